@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(relicscan VERSION 0.1.0 DESCRIPTION "Field scan station for archaeology" LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+	set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+	set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+	set(CMAKE_C_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+option(RELICSCAN_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(RELICSCAN_BUILD_BENCH "Build relicscan_bench" ON)
+option(RELICSCAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+add_compile_options(-Wall -Wextra)
+if(RELICSCAN_SANITIZE)
+	add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+	add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Dependencies: Debian 12 packages only (see scripts/setup-debian.sh).
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io filters search kdtree features registration)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+
+include(cmake/PclTarget.cmake)
+
+add_subdirectory(core)
+add_subdirectory(drivers)
+add_subdirectory(station)
+
+if(RELICSCAN_BUILD_TESTS)
+	find_package(GTest REQUIRED)
+	enable_testing()
+	add_subdirectory(tests)
+endif()
+if(RELICSCAN_BUILD_BENCH)
+	find_package(benchmark REQUIRED)
+	add_subdirectory(bench)
+endif()

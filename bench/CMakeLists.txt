@@ -1,0 +1,1 @@
+# relicscan_bench: Google Benchmark programs for the hot paths (built by the default build).

@@ -1,0 +1,45 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+
+namespace relicscan::cloud {
+
+enum class CloudFormat { Unknown, Ply, Pcd, Xyz };
+
+/* By extension (.ply, .pcd, .xyz, .txt), then by the first bytes ("ply", "# .PCD"). */
+CloudFormat detectCloudFormat(const std::filesystem::path &path);
+
+struct ReadCloudResult {
+	Status status;
+	PointCloud cloud;
+	/* For each kept point, its 0-based index among the file's vertices. */
+	std::vector<uint32_t> sourceIndex;
+	size_t pointsInFile = 0;
+	size_t droppedNonFinite = 0; // NaN or Inf coordinates, dropped
+	std::string format;          // "ply-binary-le", "ply-ascii", "pcd", "xyz", ...
+};
+
+/* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD and
+ * XYZ/TXT ("x y z [r g b [nx ny nz]]"). Colour and normals are read when present. */
+ReadCloudResult readCloud(const std::filesystem::path &path);
+
+/* One extra per-vertex property of a PLY file being written. */
+struct PlyFloatProperty {
+	std::string name;
+	const std::vector<float> *values;
+};
+
+/* Writes a binary little-endian PLY atomically: float x y z, the extra float properties,
+ * uint index when given, uchar red green blue when cloud has colours, float nx ny nz when it has
+ * normals. */
+Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
+		const std::vector<PlyFloatProperty> &extra = {},
+		const std::vector<uint32_t> *index = nullptr);
+
+} // namespace relicscan::cloud

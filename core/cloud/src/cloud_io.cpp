@@ -1,0 +1,275 @@
+#include "relicscan/cloud/cloud_io.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+
+#include "ply_reader.h"
+#include "relicscan/common/log.h"
+
+namespace relicscan::cloud {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower(std::string s)
+{
+	std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+	return s;
+}
+
+Status readWholeFile(const fs::path &path, std::string &data)
+{
+	std::error_code ec;
+	if (!fs::exists(path, ec))
+		return {StatusCode::NotFound, "input " + path.string() + " does not exist"};
+	if (fs::is_directory(path, ec))
+		return {StatusCode::BadInput, "input " + path.string() + " is a folder, not a point cloud"};
+	FILE *f = std::fopen(path.c_str(), "rb");
+	if (!f)
+		return {StatusCode::IoError, "cannot open " + path.string() + ": " + std::strerror(errno)};
+	std::fseek(f, 0, SEEK_END);
+	long size = std::ftell(f);
+	std::fseek(f, 0, SEEK_SET);
+	data.resize(size > 0 ? static_cast<size_t>(size) : 0);
+	size_t got = data.empty() ? 0 : std::fread(data.data(), 1, data.size(), f);
+	std::fclose(f);
+	if (got != data.size())
+		return {StatusCode::IoError, "cannot read " + path.string()};
+	return {};
+}
+
+Status parseXyz(std::string_view data, PointCloud &cloud)
+{
+	const char *p = data.data();
+	const char *end = p + data.size();
+	size_t lineNo = 0;
+	int columns = -1;
+	while (p < end) {
+		const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
+		const char *le = nl ? nl : end;
+		lineNo++;
+		double v[9];
+		int n = 0;
+		const char *q = p;
+		bool comment = false;
+		while (q < le) {
+			while (q < le && (*q == ' ' || *q == '\t' || *q == ',' || *q == ';' || *q == '\r'))
+				q++;
+			if (q >= le)
+				break;
+			if (n == 0 && (*q == '#' || *q == '/' || *q == '%')) {
+				comment = true;
+				break;
+			}
+			double x;
+			auto [r, ec] = std::from_chars(q, le, x);
+			if (ec != std::errc()) {
+				char buf[40];
+				size_t len = std::min<size_t>(le - q, sizeof(buf) - 1);
+				std::memcpy(buf, q, len);
+				buf[len] = 0;
+				char *e2;
+				x = std::strtod(buf, &e2);
+				if (e2 == buf)
+					return {StatusCode::BadInput, "XYZ line " + std::to_string(lineNo) +
+									      " has a value that is not a number"};
+				r = q + (e2 - buf);
+			}
+			if (n < 9)
+				v[n] = x;
+			n++;
+			q = r;
+		}
+		p = nl ? nl + 1 : end;
+		if (comment || n == 0)
+			continue;
+		if (n < 3)
+			return {StatusCode::BadInput,
+				"XYZ line " + std::to_string(lineNo) + " has fewer than 3 values"};
+		int cols = n >= 9 ? 9 : (n >= 6 ? 6 : 3);
+		if (columns < 0)
+			columns = cols;
+		cloud.points.emplace_back(float(v[0]), float(v[1]), float(v[2]));
+		if (columns >= 6) {
+			if (cols < 6)
+				return {StatusCode::BadInput, "XYZ line " + std::to_string(lineNo) +
+								      " has no colour where earlier lines have one"};
+			auto c = [](double x) {
+				return static_cast<uint8_t>(std::clamp(std::round(x), 0.0, 255.0));
+			};
+			cloud.colors.push_back({c(v[3]), c(v[4]), c(v[5])});
+		}
+		if (columns >= 9)
+			cloud.normals.emplace_back(float(v[6]), float(v[7]), float(v[8]));
+	}
+	if (cloud.points.empty())
+		return {StatusCode::BadInput, "XYZ file has no points"};
+	return {};
+}
+
+Status readPcd(const fs::path &path, PointCloud &cloud)
+{
+	pcl::PCLPointCloud2 blob;
+	pcl::PCDReader reader;
+	pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+	if (reader.read(path.string(), blob) < 0)
+		return {StatusCode::BadInput, "PCD file " + path.string() + " is malformed or truncated"};
+	auto hasField = [&](const char *name) {
+		return std::any_of(blob.fields.begin(), blob.fields.end(),
+				   [&](const pcl::PCLPointField &f) { return f.name == name; });
+	};
+	if (!hasField("x") || !hasField("y") || !hasField("z"))
+		return {StatusCode::BadInput, "PCD file has no x, y, z fields"};
+	size_t n = static_cast<size_t>(blob.width) * blob.height;
+	if (n == 0)
+		return {StatusCode::BadInput, "PCD file has no points"};
+	if (hasField("rgb") || hasField("rgba")) {
+		pcl::PointCloud<pcl::PointXYZRGB> pc;
+		pcl::fromPCLPointCloud2(blob, pc);
+		cloud.points.reserve(pc.size());
+		cloud.colors.reserve(pc.size());
+		for (const auto &pt : pc) {
+			cloud.points.emplace_back(pt.x, pt.y, pt.z);
+			cloud.colors.push_back({pt.r, pt.g, pt.b});
+		}
+	} else {
+		pcl::PointCloud<pcl::PointXYZ> pc;
+		pcl::fromPCLPointCloud2(blob, pc);
+		cloud.points.reserve(pc.size());
+		for (const auto &pt : pc)
+			cloud.points.emplace_back(pt.x, pt.y, pt.z);
+	}
+	if (hasField("normal_x") && hasField("normal_y") && hasField("normal_z")) {
+		pcl::PointCloud<pcl::Normal> pn;
+		pcl::fromPCLPointCloud2(blob, pn);
+		cloud.normals.reserve(pn.size());
+		for (const auto &nn : pn)
+			cloud.normals.emplace_back(nn.normal_x, nn.normal_y, nn.normal_z);
+	}
+	return {};
+}
+
+} // namespace
+
+CloudFormat detectCloudFormat(const fs::path &path)
+{
+	std::string ext = lower(path.extension().string());
+	if (ext == ".ply")
+		return CloudFormat::Ply;
+	if (ext == ".pcd")
+		return CloudFormat::Pcd;
+	if (ext == ".xyz" || ext == ".txt" || ext == ".asc" || ext == ".pts")
+		return CloudFormat::Xyz;
+	std::ifstream in(path, std::ios::binary);
+	char head[16] = {};
+	in.read(head, sizeof(head) - 1);
+	std::string_view h(head);
+	if (h.substr(0, 3) == "ply")
+		return CloudFormat::Ply;
+	if (h.find(".PCD") != std::string_view::npos || h.substr(0, 7) == "VERSION")
+		return CloudFormat::Pcd;
+	return CloudFormat::Unknown;
+}
+
+ReadCloudResult readCloud(const fs::path &path)
+{
+	ReadCloudResult result;
+	std::error_code ec;
+	if (!fs::exists(path, ec)) {
+		result.status = {StatusCode::NotFound, "input " + path.string() + " does not exist"};
+		return result;
+	}
+	if (fs::is_regular_file(path, ec) && fs::file_size(path, ec) == 0) {
+		result.status = {StatusCode::BadInput, "input " + path.string() + " is empty"};
+		return result;
+	}
+	CloudFormat format = detectCloudFormat(path);
+	PointCloud raw;
+	Status status;
+	switch (format) {
+	case CloudFormat::Ply: {
+		std::string data;
+		status = readWholeFile(path, data);
+		if (!status.ok())
+			break;
+		PlyContents ply;
+		status = readPly(data, ply);
+		if (!status.ok())
+			break;
+		raw.points = std::move(ply.points);
+		raw.colors = std::move(ply.colors);
+		raw.normals = std::move(ply.normals);
+		size_t nl = data.find("format ");
+		std::string f = nl == std::string::npos ? "" : data.substr(nl + 7, 20);
+		result.format = f.rfind("ascii", 0) == 0      ? "ply-ascii"
+				: f.rfind("binary_big", 0) == 0 ? "ply-binary-be"
+								: "ply-binary-le";
+		break;
+	}
+	case CloudFormat::Pcd:
+		status = readPcd(path, raw);
+		result.format = "pcd";
+		break;
+	case CloudFormat::Xyz: {
+		std::string data;
+		status = readWholeFile(path, data);
+		if (status.ok())
+			status = parseXyz(data, raw);
+		result.format = "xyz";
+		break;
+	}
+	case CloudFormat::Unknown:
+		status = {StatusCode::BadInput, "input " + path.string() +
+							" has an unknown format (expected .ply, .pcd, .xyz or .txt)"};
+		break;
+	}
+	if (!status.ok()) {
+		if (status.message().find(path.filename().string()) == std::string::npos)
+			status = {status.code(), path.filename().string() + ": " + status.message()};
+		result.status = status;
+		return result;
+	}
+
+	result.pointsInFile = raw.points.size();
+	const bool color = raw.hasColors(), normal = raw.hasNormals();
+	result.cloud.points.reserve(raw.size());
+	result.sourceIndex.reserve(raw.size());
+	if (color)
+		result.cloud.colors.reserve(raw.size());
+	if (normal)
+		result.cloud.normals.reserve(raw.size());
+	for (size_t i = 0; i < raw.size(); i++) {
+		if (!raw.points[i].allFinite()) {
+			result.droppedNonFinite++;
+			continue;
+		}
+		result.cloud.points.push_back(raw.points[i]);
+		result.sourceIndex.push_back(static_cast<uint32_t>(i));
+		if (color)
+			result.cloud.colors.push_back(raw.colors[i]);
+		if (normal)
+			result.cloud.normals.push_back(raw.normals[i]);
+	}
+	if (result.cloud.empty()) {
+		result.status = {StatusCode::BadInput,
+				 path.filename().string() + ": all " + std::to_string(result.pointsInFile) +
+					 " points have NaN or infinite coordinates"};
+		return result;
+	}
+	if (result.droppedNonFinite > 0)
+		log::category("cloud")->warn("{}: dropped {} of {} points with NaN/Inf coordinates",
+					     path.filename().string(), result.droppedNonFinite,
+					     result.pointsInFile);
+	return result;
+}
+
+} // namespace relicscan::cloud

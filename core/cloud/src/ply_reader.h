@@ -1,0 +1,21 @@
+#pragma once
+
+#include <string_view>
+#include <vector>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+
+namespace relicscan::cloud {
+
+struct PlyContents {
+	size_t vertexCount = 0;
+	std::vector<Eigen::Vector3f> points;
+	std::vector<Rgb> colors;
+	std::vector<Eigen::Vector3f> normals;
+};
+
+/* Parses a whole PLY file held in memory. */
+Status readPly(std::string_view data, PlyContents &out);
+
+} // namespace relicscan::cloud

@@ -1,0 +1,44 @@
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include "relicscan/common/status.h"
+
+namespace relicscan {
+
+/* Writes a file so that it is complete or absent: data goes to "<path>.tmp-<pid>", is fsync'ed,
+ * then renamed over path, and the folder is fsync'ed. */
+Status writeFileAtomic(const std::filesystem::path &path, std::string_view data);
+
+/* Fsyncs a file or folder by path. */
+Status fsyncPath(const std::filesystem::path &path);
+
+/* A folder of outputs that becomes visible all at once: files are written into a hidden staging
+ * folder next to the target, and commit() fsyncs them and renames the staging folder into place
+ * (replacing an earlier output folder of the same name). If commit() is not called, the staging
+ * folder is removed on destruction, so a failure leaves nothing half-written. */
+class StagedDir
+{
+public:
+	StagedDir() = default;
+	~StagedDir();
+	StagedDir(const StagedDir &) = delete;
+	StagedDir &operator=(const StagedDir &) = delete;
+
+	/* Creates the staging folder for target; fails if target's parent cannot be written. */
+	Status open(const std::filesystem::path &target);
+
+	const std::filesystem::path &path() const { return staging_; }
+	std::filesystem::path file(std::string_view name) const { return staging_ / name; }
+
+	Status commit();
+
+private:
+	std::filesystem::path target_;
+	std::filesystem::path staging_;
+	bool committed_ = false;
+};
+
+} // namespace relicscan

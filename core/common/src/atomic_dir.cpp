@@ -1,0 +1,149 @@
+#include "relicscan/common/atomic_dir.h"
+
+#include <cerrno>
+#include <cstring>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <system_error>
+#include <unistd.h>
+
+namespace relicscan {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+Status ioError(const std::string &what, const fs::path &path, int err)
+{
+	return {StatusCode::IoError, what + " " + path.string() + ": " + std::strerror(err)};
+}
+
+} // namespace
+
+Status fsyncPath(const fs::path &path)
+{
+	int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return ioError("cannot open", path, errno);
+	int ret = ::fsync(fd);
+	int err = errno;
+	::close(fd);
+	/* Some file systems refuse fsync on folders (EINVAL); that is not a data loss. */
+	if (ret < 0 && err != EINVAL)
+		return ioError("cannot fsync", path, err);
+	return {};
+}
+
+Status writeFileAtomic(const fs::path &path, std::string_view data)
+{
+	fs::path tmp = path;
+	tmp += ".tmp-" + std::to_string(::getpid());
+	int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+	if (fd < 0)
+		return ioError("cannot create", tmp, errno);
+	const char *p = data.data();
+	size_t left = data.size();
+	while (left > 0) {
+		ssize_t n = ::write(fd, p, left);
+		if (n < 0) {
+			if (errno == EINTR)
+				continue;
+			int err = errno;
+			::close(fd);
+			::unlink(tmp.c_str());
+			return ioError("cannot write", tmp, err);
+		}
+		p += n;
+		left -= static_cast<size_t>(n);
+	}
+	if (::fsync(fd) < 0) {
+		int err = errno;
+		::close(fd);
+		::unlink(tmp.c_str());
+		return ioError("cannot fsync", tmp, err);
+	}
+	::close(fd);
+	if (::rename(tmp.c_str(), path.c_str()) < 0) {
+		int err = errno;
+		::unlink(tmp.c_str());
+		return ioError("cannot rename into", path, err);
+	}
+	fs::path parent = path.parent_path();
+	return fsyncPath(parent.empty() ? fs::path(".") : parent);
+}
+
+StagedDir::~StagedDir()
+{
+	if (!staging_.empty() && !committed_) {
+		std::error_code ec;
+		fs::remove_all(staging_, ec);
+	}
+}
+
+Status StagedDir::open(const fs::path &target)
+{
+	if (target.empty())
+		return {StatusCode::InvalidArgument, "no output folder given"};
+	target_ = fs::absolute(target).lexically_normal();
+	if (target_.filename().empty())
+		target_ = target_.parent_path();
+	std::error_code ec;
+	if (fs::exists(target_, ec) && !fs::is_directory(target_, ec))
+		return {StatusCode::IoError, "output " + target.string() + " exists and is not a folder"};
+	fs::path parent = target_.parent_path();
+	fs::create_directories(parent, ec);
+	if (ec)
+		return {StatusCode::IoError,
+			"cannot create folder " + parent.string() + ": " + ec.message()};
+	std::string name = ".";
+	name += target_.filename().string();
+	name += ".staging-";
+	name += std::to_string(::getpid());
+	staging_ = parent / name;
+	fs::remove_all(staging_, ec);
+	if (::mkdir(staging_.c_str(), 0755) < 0) {
+		int err = errno;
+		staging_.clear();
+		return ioError("cannot write output folder in", parent, err);
+	}
+	return {};
+}
+
+Status StagedDir::commit()
+{
+	if (staging_.empty())
+		return {StatusCode::Internal, "staged folder was not opened"};
+	std::error_code ec;
+	for (const auto &entry : fs::directory_iterator(staging_, ec)) {
+		if (entry.is_regular_file()) {
+			if (Status s = fsyncPath(entry.path()); !s.ok())
+				return s;
+		}
+	}
+	if (Status s = fsyncPath(staging_); !s.ok())
+		return s;
+
+	if (!fs::exists(target_, ec)) {
+		/* The whole set appears at once. */
+		if (::rename(staging_.c_str(), target_.c_str()) < 0)
+			return ioError("cannot rename output into", target_, errno);
+	} else {
+		/* The folder exists (maybe holding the user's other files): each output replaces
+		 * its older version atomically; nothing else in the folder is touched. */
+		for (const auto &entry : fs::directory_iterator(staging_, ec)) {
+			fs::path dst = target_ / entry.path().filename();
+			if (entry.is_directory(ec)) {
+				fs::remove_all(dst, ec);
+			}
+			if (::rename(entry.path().c_str(), dst.c_str()) < 0)
+				return ioError("cannot rename output into", dst, errno);
+		}
+		fs::remove_all(staging_, ec);
+	}
+	committed_ = true;
+	if (Status s = fsyncPath(target_); !s.ok())
+		return s;
+	return fsyncPath(target_.parent_path());
+}
+
+} // namespace relicscan

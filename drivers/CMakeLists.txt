@@ -1,0 +1,1 @@
+# relicscan_drivers: hardware behind small interfaces (issue 4 fills this folder).

@@ -1,0 +1,10 @@
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace relicscan::station {
+
+/* Each subcommand registers itself on the app; its callback sets the process exit code. */
+void addUnfoldCommand(CLI::App &app, int &exitCode);
+
+} // namespace relicscan::station

@@ -1,0 +1,73 @@
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "relicscan/common/atomic_dir.h"
+#include "test_data.h"
+
+using namespace relicscan;
+namespace fs = std::filesystem;
+
+TEST(StagedDir, NothingVisibleUntilCommit)
+{
+	test::TempDir dir;
+	fs::path target = dir.path() / "out";
+	{
+		StagedDir staged;
+		ASSERT_TRUE(staged.open(target).ok());
+		std::ofstream(staged.file("a.txt")) << "a";
+		EXPECT_FALSE(fs::exists(target));
+		/* No commit: the staging folder goes away and target never appears. */
+	}
+	EXPECT_FALSE(fs::exists(target));
+	EXPECT_TRUE(fs::is_empty(dir.path()));
+
+	StagedDir staged;
+	ASSERT_TRUE(staged.open(target).ok());
+	std::ofstream(staged.file("a.txt")) << "a";
+	ASSERT_TRUE(staged.commit().ok());
+	EXPECT_TRUE(fs::exists(target / "a.txt"));
+}
+
+TEST(StagedDir, ReplacesOwnFilesKeepsOthers)
+{
+	test::TempDir dir;
+	fs::path target = dir.path() / "out";
+	fs::create_directory(target);
+	std::ofstream(target / "mine.txt") << "user";
+	std::ofstream(target / "a.txt") << "old";
+	StagedDir staged;
+	ASSERT_TRUE(staged.open(target).ok());
+	std::ofstream(staged.file("a.txt")) << "new";
+	ASSERT_TRUE(staged.commit().ok());
+	std::ifstream a(target / "a.txt");
+	std::string s;
+	a >> s;
+	EXPECT_EQ(s, "new");
+	EXPECT_TRUE(fs::exists(target / "mine.txt"));
+	EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
+}
+
+TEST(StagedDir, UnwritableParentFails)
+{
+	if (::geteuid() == 0)
+		GTEST_SKIP() << "running as root: permissions do not stop writes";
+	test::TempDir dir;
+	fs::permissions(dir.path(), fs::perms::owner_read | fs::perms::owner_exec);
+	StagedDir staged;
+	Status s = staged.open(dir.path() / "out");
+	fs::permissions(dir.path(), fs::perms::owner_all);
+	EXPECT_EQ(s.code(), StatusCode::IoError);
+}
+
+TEST(WriteFileAtomic, WritesWholeFile)
+{
+	test::TempDir dir;
+	ASSERT_TRUE(writeFileAtomic(dir.path() / "f", "hello").ok());
+	std::ifstream f(dir.path() / "f");
+	std::string s;
+	f >> s;
+	EXPECT_EQ(s, "hello");
+	EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
+	EXPECT_EQ(writeFileAtomic(dir.path() / "missing" / "f", "x").code(), StatusCode::IoError);
+}
