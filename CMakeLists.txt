@@ -28,7 +28,7 @@ endif()
 # Dependencies: Debian 12 packages only (see scripts/setup-debian.sh).
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d structured_light)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io filters search kdtree features registration)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)

@@ -1,0 +1,89 @@
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "relicscan/common/status.h"
+#include "relicscan/sl/camera_model.h"
+#include "relicscan/sl/image.h"
+
+namespace relicscan::sim {
+
+/* The synthetic relic, in the turntable frame (mm, Z up, standing on the plate at z = 0). */
+struct RelicConfig {
+	std::vector<Eigen::Vector2d> profile; // (z, radius), z increasing, linear between
+	sl::Image relief;                     // grey, 8 or 16 bit read as 0..1 in reliefLevels; empty = none
+	std::vector<float> reliefLevels;      // relief.width * relief.height values in 0..1
+	double reliefDepthMm = 0.5;
+	sl::Image albedo;                     // RGB; empty = uniform
+	Eigen::Vector3d uniformAlbedo{0.62, 0.45, 0.33};
+};
+
+struct BoardConfig {
+	int cols = 8;           // inner corners
+	int rows = 6;
+	double squareMm = 12.0;
+	double marginMm = 10.0; // white border around the squares
+	double liftMm = 15.0;   // height of the lowest row of inner corners above the plate
+	double white = 0.80, black = 0.06;
+};
+
+struct RigConfig {
+	sl::CameraModel camera;
+	sl::CameraModel projector;
+	sl::Pose cameraFromWorld;    // world = turntable frame at turntable angle 0
+	sl::Pose projectorFromWorld;
+	double ambient = 0.03;       // irradiance of room light relative to the projector's white
+	double projectorGamma = 2.2; // display response (patterns are pre-compensated for it)
+	double cameraGamma = 1.0 / 2.2; // output = linear^cameraGamma (an sRGB-like encoding)
+	double exposure = 0.85;      // linear signal of a white Lambertian surface facing the projector
+	double fullWellElectrons = 20000.0;
+	double readNoiseElectrons = 6.0;
+	double blurSigmaPx = 0.7;    // defocus (Gaussian) in camera pixels
+	double nominalDistanceMm = 350.0; // projector irradiance falls off as (nominal / distance)^2
+	double plateRadiusMm = 110.0;
+	double plateAlbedo = 0.25;
+};
+
+struct SceneConfig {
+	std::string name = "default-jar";
+	RelicConfig relic;
+	BoardConfig board;
+	RigConfig rig;
+	int views = 24;
+};
+
+struct SceneResult {
+	Status status;
+	SceneConfig scene;
+};
+
+/* The rig geometry from a few numbers: camera and projector on a circle of distanceMm around the
+ * axis, looking at targetZ, the projector azimuthDeg away from the camera. */
+struct RigLayout {
+	int cameraWidth = 1280, cameraHeight = 960;
+	double cameraFocalPx = 2200.0;
+	int projectorWidth = 1280, projectorHeight = 720;
+	double projectorFocalPx = 1900.0;
+	double distanceMm = 350.0;
+	double projectorAzimuthDeg = 20.0;
+	double cameraHeightMm = 95.0;
+	double projectorHeightMm = 80.0;
+	double targetZMm = 50.0;
+};
+RigConfig makeRig(const RigLayout &layout);
+
+/* The built-in scene: a decorated jar (incised bands, cord-mark rows, painted stripes). */
+SceneConfig defaultScene();
+
+/* A scene file (TOML); relative paths are taken from the file's folder. Keys not given keep the
+ * defaults of defaultScene(). Unknown keys are rejected, naming the key. */
+SceneResult loadScene(const std::filesystem::path &path);
+
+/* A smaller rig (640 x 480 camera, 640 x 360 projector, same field of view) for fast tests. */
+RigConfig smallRig();
+
+} // namespace relicscan::sim

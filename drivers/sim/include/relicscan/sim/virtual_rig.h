@@ -1,0 +1,88 @@
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "relicscan/sim/scene.h"
+#include "relicscan/sl/camera_model.h"
+#include "relicscan/sl/image.h"
+#include "relicscan/sl/pattern_set.h"
+
+namespace relicscan::sim {
+
+class RelicSurface;
+
+/* What stands on the plate for a view: the relic, or the calibration board tilted back by tiltDeg
+ * (board frame: origin at the first inner corner, x along a row of corners, y down the board). */
+struct Subject {
+	enum class Kind { Relic, Board } kind = Kind::Relic;
+	double boardTiltDeg = 0.0;
+};
+
+enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board };
+
+/* Everything about one view that does not depend on the projected pattern, computed once: per
+ * camera pixel the projector coordinates of the surface point it sees, the shading terms, and the
+ * truth (the point in the turntable frame). Each pattern frame is then a lookup. */
+struct ViewGeometry {
+	int width = 0, height = 0;
+	double turntableRad = 0.0;
+	std::vector<float> u, v;             // projector pixel (NaN where nothing is hit)
+	std::vector<float> direct;           // irradiance per unit projector emission x exposure (0 in shadow)
+	std::vector<float> grey;             // luminance of the albedo (0 where nothing is hit)
+	std::vector<Eigen::Vector3f> albedo; // linear RGB reflectance
+	std::vector<Eigen::Vector3f> point;  // turntable (object) frame, mm
+	std::vector<HitKind> hit;
+};
+
+class VirtualRig
+{
+public:
+	explicit VirtualRig(const SceneConfig &scene);
+	~VirtualRig();
+
+	const SceneConfig &scene() const { return scene_; }
+	const RelicSurface &relic() const { return *relic_; }
+
+	/* Ray casts every camera pixel (parallel over rows). */
+	ViewGeometry computeView(double turntableRad, const Subject &subject = {}) const;
+
+	/* A grey camera frame of the projector showing `pattern` (8-bit, projector size): bilinear
+	 * lookup, display gamma, Lambertian shading and ambient, defocus blur, shot and read noise,
+	 * camera gamma, 8-bit quantisation. seed makes the noise reproducible. */
+	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
+	/* The same in colour (RGB) for a uniform projector level (255 = white). */
+	sl::Image renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const;
+
+	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
+	std::vector<Eigen::Vector3d> boardCorners() const;
+	sl::Pose turntableFromBoard(double tiltDeg) const;
+
+	/* Truth: the turntable axis in the camera frame (point at the plate's surface, direction up). */
+	Eigen::Vector3d axisPointCamera() const;
+	Eigen::Vector3d axisDirectionCamera() const;
+	/* Truth: projector from camera. */
+	sl::Pose projectorFromCamera() const;
+
+private:
+	bool castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, double tMax, const Subject &subject,
+		     const sl::Pose &boardPose, double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo,
+		     HitKind &kind) const;
+	double boardAlbedo(const Eigen::Vector3d &pBoard) const;
+
+	SceneConfig scene_;
+	std::unique_ptr<RelicSurface> relic_;
+	std::vector<Eigen::Vector2d> cameraRays_; // undistorted normalised coordinates per pixel
+};
+
+/* Renders every frame of a pattern set for one view (frame i with noise seed seed + i). */
+std::vector<sl::Image> captureSequence(const VirtualRig &rig, const ViewGeometry &view, const sl::PatternSet &set,
+				       uint64_t seed);
+
+/* Pattern options matching the rig's projector (size, display gamma). */
+sl::PatternSetOptions rigPatternOptions(const RigConfig &rig, bool rows, int phaseSteps = 4);
+
+} // namespace relicscan::sim

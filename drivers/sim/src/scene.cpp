@@ -1,0 +1,331 @@
+#include "relicscan/sim/scene.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include <Eigen/Geometry>
+#include <opencv2/imgcodecs.hpp>
+#include <toml++/toml.h>
+
+namespace relicscan::sim {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+sl::Pose lookAt(const Eigen::Vector3d &eye, const Eigen::Vector3d &target)
+{
+	const Eigen::Vector3d z = (target - eye).normalized();
+	const Eigen::Vector3d x = Eigen::Vector3d(0, 0, -1).cross(z).normalized();
+	const Eigen::Vector3d y = z.cross(x);
+	sl::Pose p;
+	p.R.row(0) = x.transpose();
+	p.R.row(1) = y.transpose();
+	p.R.row(2) = z.transpose();
+	p.t = -p.R * eye;
+	return p;
+}
+
+double smoothstep(double e0, double e1, double x)
+{
+	const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
+	return t * t * (3 - 2 * t);
+}
+
+/* Relief levels of the default jar, in 0..1: an incised double groove, a zigzag band, a band of
+ * oblique cord marks and a raised rib, on a base level of 0.4. */
+void makeJarRelief(RelicConfig &relic, double zMax)
+{
+	const int w = 1440, h = 400;
+	relic.relief = sl::Image(w, h, 1, 0);
+	relic.reliefLevels.assign(static_cast<size_t>(w) * h, 0.4f);
+	for (int r = 0; r < h; ++r) {
+		const double z = zMax * (1.0 - double(r) / (h - 1));
+		for (int c = 0; c < w; ++c) {
+			const double theta = 2.0 * M_PI * c / w;
+			const double arc = theta * 40.0; // mm along a 40 mm radius
+			double v = 0.4;
+			/* Two incised grooves (1.2 mm wide) at z = 78 and 82. */
+			for (double zg : {78.0, 82.0})
+				v -= 0.4 * (1.0 - smoothstep(0.3, 0.6, std::fabs(z - zg)));
+			/* Zigzag band between z = 52 and 64: a 1 mm wide ridge on a triangle wave. */
+			if (z > 51 && z < 65) {
+				const double period = 12.0;
+				const double ph = std::fmod(arc, period) / period;
+				const double zz = 52.0 + 12.0 * (ph < 0.5 ? 2 * ph : 2 - 2 * ph);
+				v += 0.6 * (1.0 - smoothstep(0.3, 0.7, std::fabs(z - zz)));
+			}
+			/* Oblique cord marks between z = 18 and 34. */
+			if (z > 18 && z < 34) {
+				const double s = std::sin(2.0 * M_PI * (arc + 0.8 * z) / 3.0);
+				v -= 0.3 * smoothstep(0.2, 0.9, s) * smoothstep(18, 20, z) * (1 - smoothstep(32, 34, z));
+			}
+			/* A raised rib at z = 44 (the shoulder). */
+			v += 0.6 * (1.0 - smoothstep(0.6, 1.2, std::fabs(z - 44.0)));
+			v = std::clamp(v, 0.0, 1.0);
+			relic.reliefLevels[static_cast<size_t>(r) * w + c] = static_cast<float>(v);
+			relic.relief.row(r)[c] = static_cast<uint8_t>(std::lround(v * 255));
+		}
+	}
+}
+
+void makeJarAlbedo(RelicConfig &relic, double zMax)
+{
+	const int w = 720, h = 200;
+	relic.albedo = sl::Image(w, h, 3, 0);
+	for (int r = 0; r < h; ++r) {
+		const double z = zMax * (1.0 - double(r) / (h - 1));
+		for (int c = 0; c < w; ++c) {
+			const double theta = 360.0 * c / w;
+			Eigen::Vector3d a(0.66, 0.44, 0.31);
+			if (z > 86 && z < 91)
+				a = {0.22, 0.13, 0.10}; // a dark painted band
+			if (z > 8 && z < 12)
+				a = {0.85, 0.80, 0.70}; // a white slip band
+			if (z > 66 && z < 74 && std::fmod(theta, 30.0) < 6.0)
+				a = {0.45, 0.16, 0.10}; // red painted metopes
+			uint8_t *p = relic.albedo.row(r) + 3 * c;
+			for (int k = 0; k < 3; ++k)
+				p[k] = static_cast<uint8_t>(std::lround(255 * a[k]));
+		}
+	}
+}
+
+Status loadGrey(const fs::path &path, RelicConfig &relic)
+{
+	cv::Mat m = cv::imread(path.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
+	if (m.empty())
+		return {StatusCode::NotFound, "cannot read relief image " + path.string()};
+	const double scale = m.depth() == CV_16U ? 65535.0 : 255.0;
+	relic.relief = sl::Image(m.cols, m.rows, 1, 0);
+	relic.reliefLevels.resize(static_cast<size_t>(m.cols) * m.rows);
+	for (int r = 0; r < m.rows; ++r)
+		for (int c = 0; c < m.cols; ++c) {
+			const double v = (m.depth() == CV_16U ? m.at<uint16_t>(r, c) : m.at<uint8_t>(r, c)) / scale;
+			relic.reliefLevels[static_cast<size_t>(r) * m.cols + c] = static_cast<float>(v);
+			relic.relief.row(r)[c] = static_cast<uint8_t>(std::lround(v * 255));
+		}
+	return {};
+}
+
+Status loadColour(const fs::path &path, RelicConfig &relic)
+{
+	cv::Mat m = cv::imread(path.string(), cv::IMREAD_COLOR);
+	if (m.empty())
+		return {StatusCode::NotFound, "cannot read albedo image " + path.string()};
+	relic.albedo = sl::Image(m.cols, m.rows, 3, 0);
+	for (int r = 0; r < m.rows; ++r)
+		for (int c = 0; c < m.cols; ++c) {
+			const cv::Vec3b bgr = m.at<cv::Vec3b>(r, c);
+			uint8_t *p = relic.albedo.row(r) + 3 * c;
+			p[0] = bgr[2];
+			p[1] = bgr[1];
+			p[2] = bgr[0];
+		}
+	return {};
+}
+
+Status checkKeys(const toml::table &t, const std::string &section, const std::set<std::string> &known)
+{
+	for (const auto &[k, v] : t) {
+		(void)v;
+		if (!known.count(std::string(k.str())))
+			return {StatusCode::BadInput, "scene: unknown key '" + section + std::string(k.str()) + "'"};
+	}
+	return {};
+}
+
+Status readDist(const toml::table &t, const char *key, std::array<double, 5> &out)
+{
+	const toml::node *n = t.get(key);
+	if (!n)
+		return {};
+	const toml::array *a = n->as_array();
+	if (!a || a->size() != 5)
+		return {StatusCode::BadInput, std::string("scene: rig.") + key + " must be 5 numbers (k1 k2 p1 p2 k3)"};
+	for (size_t i = 0; i < 5; ++i) {
+		auto v = (*a)[i].value<double>();
+		if (!v)
+			return {StatusCode::BadInput, std::string("scene: rig.") + key + " must be numbers"};
+		out[i] = *v;
+	}
+	return {};
+}
+
+} // namespace
+
+RigConfig makeRig(const RigLayout &l)
+{
+	RigConfig rig;
+	const double sc = l.cameraWidth / 1280.0, sp = l.projectorWidth / 1280.0;
+	rig.camera = {l.cameraWidth, l.cameraHeight, l.cameraFocalPx, l.cameraFocalPx * 1.0015,
+		      l.cameraWidth / 2.0 - 0.5 + 4.2 * sc, l.cameraHeight / 2.0 - 0.5 - 3.1 * sc,
+		      {-0.06, 0.09, 0.0004, -0.0003, 0.0}};
+	rig.projector = {l.projectorWidth, l.projectorHeight, l.projectorFocalPx, l.projectorFocalPx,
+			 l.projectorWidth / 2.0 - 0.5 - 2.0 * sp, l.projectorHeight / 2.0 - 0.5 + 10.0 * sp,
+			 {0.015, -0.02, 0.0, 0.0, 0.0}};
+	const double az = l.projectorAzimuthDeg * M_PI / 180.0;
+	const Eigen::Vector3d target(0, 0, l.targetZMm);
+	rig.cameraFromWorld = lookAt({l.distanceMm, 0, l.cameraHeightMm}, target);
+	rig.projectorFromWorld =
+		lookAt({l.distanceMm * std::cos(az), l.distanceMm * std::sin(az), l.projectorHeightMm}, target);
+	rig.nominalDistanceMm = l.distanceMm;
+	return rig;
+}
+
+RigConfig smallRig()
+{
+	RigLayout l;
+	l.cameraWidth = 640;
+	l.cameraHeight = 480;
+	l.cameraFocalPx = 1100.0;
+	l.projectorWidth = 640;
+	l.projectorHeight = 360;
+	l.projectorFocalPx = 950.0;
+	return makeRig(l);
+}
+
+SceneConfig defaultScene()
+{
+	SceneConfig s;
+	s.relic.profile = {{0.0, 30.0}, {12.0, 38.0}, {44.0, 46.0}, {80.0, 34.0}, {92.0, 30.0}, {100.0, 32.0}};
+	s.relic.reliefDepthMm = 0.5;
+	makeJarRelief(s.relic, 100.0);
+	makeJarAlbedo(s.relic, 100.0);
+	s.rig = makeRig({});
+	return s;
+}
+
+SceneResult loadScene(const fs::path &path)
+{
+	SceneResult r;
+	r.scene = defaultScene();
+	SceneConfig &s = r.scene;
+	s.name = path.stem().string();
+	toml::table root;
+	try {
+		root = toml::parse_file(path.string());
+	} catch (const toml::parse_error &e) {
+		r.status = {StatusCode::BadInput, "scene " + path.string() + ": " + std::string(e.description())};
+		return r;
+	}
+	if (Status st = checkKeys(root, "", {"relic", "scan", "rig", "board"}); !st.ok())
+		return {st, {}};
+	const fs::path dir = path.parent_path();
+	auto fail = [&](const std::string &m) { return SceneResult{{StatusCode::BadInput, "scene: " + m}, {}}; };
+
+	if (const toml::table *relic = root["relic"].as_table()) {
+		if (Status st = checkKeys(*relic, "relic.", {"profile", "relief", "relief_depth_mm", "albedo"}); !st.ok())
+			return {st, {}};
+		if (const toml::array *prof = (*relic)["profile"].as_array()) {
+			s.relic.profile.clear();
+			for (const toml::node &n : *prof) {
+				const toml::array *pt = n.as_array();
+				if (!pt || pt->size() != 2 || !(*pt)[0].value<double>() || !(*pt)[1].value<double>())
+					return fail("relic.profile must be a list of [z_mm, radius_mm]");
+				s.relic.profile.emplace_back(*(*pt)[0].value<double>(), *(*pt)[1].value<double>());
+			}
+			if (s.relic.profile.size() < 2)
+				return fail("relic.profile needs at least 2 points");
+			for (size_t i = 0; i < s.relic.profile.size(); ++i) {
+				if (s.relic.profile[i].y() <= 0)
+					return fail("relic.profile radii must be > 0");
+				if (i > 0 && s.relic.profile[i].x() <= s.relic.profile[i - 1].x())
+					return fail("relic.profile z must increase");
+			}
+			if (s.relic.profile.front().x() != 0.0)
+				return fail("relic.profile must start at z = 0 (the relic stands on the plate)");
+			/* A user profile replaces the default jar's decoration unless images are given. */
+			s.relic.relief = {};
+			s.relic.reliefLevels.clear();
+			s.relic.albedo = {};
+		}
+		s.relic.reliefDepthMm = (*relic)["relief_depth_mm"].value_or(s.relic.reliefDepthMm);
+		if (!(s.relic.reliefDepthMm >= 0 && s.relic.reliefDepthMm <= 20))
+			return fail("relic.relief_depth_mm must be in 0..20");
+		if (auto f = (*relic)["relief"].value<std::string>()) {
+			if (Status st = loadGrey(dir / *f, s.relic); !st.ok())
+				return {st, {}};
+		}
+		if (auto f = (*relic)["albedo"].value<std::string>()) {
+			if (Status st = loadColour(dir / *f, s.relic); !st.ok())
+				return {st, {}};
+		}
+	}
+	if (const toml::table *scan = root["scan"].as_table()) {
+		if (Status st = checkKeys(*scan, "scan.", {"views"}); !st.ok())
+			return {st, {}};
+		s.views = (*scan)["views"].value_or(s.views);
+		if (s.views < 1 || s.views > 360)
+			return fail("scan.views must be in 1..360");
+	}
+	if (const toml::table *board = root["board"].as_table()) {
+		if (Status st = checkKeys(*board, "board.", {"cols", "rows", "square_mm"}); !st.ok())
+			return {st, {}};
+		s.board.cols = (*board)["cols"].value_or(s.board.cols);
+		s.board.rows = (*board)["rows"].value_or(s.board.rows);
+		s.board.squareMm = (*board)["square_mm"].value_or(s.board.squareMm);
+		if (s.board.cols < 3 || s.board.rows < 3 || s.board.squareMm <= 0)
+			return fail("board needs cols, rows >= 3 and square_mm > 0");
+	}
+	if (const toml::table *rig = root["rig"].as_table()) {
+		if (Status st = checkKeys(*rig, "rig.",
+					  {"preset", "camera_width", "camera_height", "camera_focal_px", "projector_width",
+					   "projector_height", "projector_focal_px", "distance_mm", "projector_azimuth_deg",
+					   "camera_height_mm", "projector_height_mm", "target_z_mm", "camera_distortion",
+					   "projector_distortion", "ambient", "exposure", "blur_px", "read_noise_e",
+					   "full_well_e", "camera_gamma", "projector_gamma", "plate_radius_mm"});
+		    !st.ok())
+			return {st, {}};
+		RigLayout l;
+		if (auto p = (*rig)["preset"].value<std::string>()) {
+			if (*p == "small") {
+				l.cameraWidth = 640;
+				l.cameraHeight = 480;
+				l.cameraFocalPx = 1100;
+				l.projectorWidth = 640;
+				l.projectorHeight = 360;
+				l.projectorFocalPx = 950;
+			} else if (*p != "default") {
+				return fail("rig.preset must be \"default\" or \"small\"");
+			}
+		}
+		l.cameraWidth = (*rig)["camera_width"].value_or(l.cameraWidth);
+		l.cameraHeight = (*rig)["camera_height"].value_or(l.cameraHeight);
+		l.cameraFocalPx = (*rig)["camera_focal_px"].value_or(l.cameraFocalPx);
+		l.projectorWidth = (*rig)["projector_width"].value_or(l.projectorWidth);
+		l.projectorHeight = (*rig)["projector_height"].value_or(l.projectorHeight);
+		l.projectorFocalPx = (*rig)["projector_focal_px"].value_or(l.projectorFocalPx);
+		l.distanceMm = (*rig)["distance_mm"].value_or(l.distanceMm);
+		l.projectorAzimuthDeg = (*rig)["projector_azimuth_deg"].value_or(l.projectorAzimuthDeg);
+		l.cameraHeightMm = (*rig)["camera_height_mm"].value_or(l.cameraHeightMm);
+		l.projectorHeightMm = (*rig)["projector_height_mm"].value_or(l.projectorHeightMm);
+		l.targetZMm = (*rig)["target_z_mm"].value_or(l.targetZMm);
+		if (l.cameraWidth < 64 || l.cameraHeight < 64 || l.projectorWidth < 64 || l.projectorHeight < 64 ||
+		    l.cameraWidth > 8192 || l.cameraHeight > 8192 || l.projectorWidth > 8192 || l.projectorHeight > 8192)
+			return fail("rig sizes must be in 64..8192");
+		if (l.cameraFocalPx <= 0 || l.projectorFocalPx <= 0 || l.distanceMm <= 50)
+			return fail("rig focal lengths must be > 0 and distance_mm > 50");
+		RigConfig cfg = makeRig(l);
+		if (Status st = readDist(*rig, "camera_distortion", cfg.camera.dist); !st.ok())
+			return {st, {}};
+		if (Status st = readDist(*rig, "projector_distortion", cfg.projector.dist); !st.ok())
+			return {st, {}};
+		cfg.ambient = (*rig)["ambient"].value_or(cfg.ambient);
+		cfg.exposure = (*rig)["exposure"].value_or(cfg.exposure);
+		cfg.blurSigmaPx = (*rig)["blur_px"].value_or(cfg.blurSigmaPx);
+		cfg.readNoiseElectrons = (*rig)["read_noise_e"].value_or(cfg.readNoiseElectrons);
+		cfg.fullWellElectrons = (*rig)["full_well_e"].value_or(cfg.fullWellElectrons);
+		cfg.cameraGamma = (*rig)["camera_gamma"].value_or(cfg.cameraGamma);
+		cfg.projectorGamma = (*rig)["projector_gamma"].value_or(cfg.projectorGamma);
+		cfg.plateRadiusMm = (*rig)["plate_radius_mm"].value_or(cfg.plateRadiusMm);
+		if (cfg.ambient < 0 || cfg.exposure <= 0 || cfg.blurSigmaPx < 0 || cfg.readNoiseElectrons < 0 ||
+		    cfg.fullWellElectrons < 100 || cfg.cameraGamma <= 0.1 || cfg.projectorGamma <= 0.1)
+			return fail("rig noise/light values out of range");
+		s.rig = cfg;
+	}
+	return r;
+}
+
+} // namespace relicscan::sim

@@ -1,0 +1,336 @@
+#include "relicscan/sim/virtual_rig.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "relicscan/sim/relic_surface.h"
+
+namespace relicscan::sim {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Eigen::Matrix3d rotZ(double a)
+{
+	return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+float luminance(const Eigen::Vector3f &c)
+{
+	return 0.299f * c.x() + 0.587f * c.y() + 0.114f * c.z();
+}
+
+} // namespace
+
+VirtualRig::VirtualRig(const SceneConfig &scene) : scene_(scene), relic_(std::make_unique<RelicSurface>(scene_.relic))
+{
+	const sl::CameraModel &cam = scene_.rig.camera;
+	cameraRays_.resize(static_cast<size_t>(cam.width) * cam.height);
+	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &r) {
+		for (int y = r.start; y < r.end; ++y)
+			for (int x = 0; x < cam.width; ++x)
+				cameraRays_[static_cast<size_t>(y) * cam.width + x] = cam.pixelToNormalized({double(x), double(y)});
+	});
+}
+
+VirtualRig::~VirtualRig() = default;
+
+sl::Pose VirtualRig::turntableFromBoard(double tiltDeg) const
+{
+	const BoardConfig &b = scene_.board;
+	const double tau = tiltDeg * M_PI / 180.0;
+	const Eigen::Vector3d bx(0, 1, 0), by(std::sin(tau), 0, -std::cos(tau));
+	const Eigen::Vector3d bz = bx.cross(by);
+	sl::Pose p;
+	p.R.col(0) = bx;
+	p.R.col(1) = by;
+	p.R.col(2) = bz;
+	const double S = b.squareMm;
+	p.t = Eigen::Vector3d(-(b.rows - 1) / 2.0 * S * std::sin(tau), -(b.cols - 1) / 2.0 * S,
+			      b.liftMm + (b.rows - 1) * S * std::cos(tau));
+	return p;
+}
+
+std::vector<Eigen::Vector3d> VirtualRig::boardCorners() const
+{
+	std::vector<Eigen::Vector3d> c;
+	for (int j = 0; j < scene_.board.rows; ++j)
+		for (int i = 0; i < scene_.board.cols; ++i)
+			c.emplace_back(i * scene_.board.squareMm, j * scene_.board.squareMm, 0.0);
+	return c;
+}
+
+double VirtualRig::boardAlbedo(const Eigen::Vector3d &p) const
+{
+	const BoardConfig &b = scene_.board;
+	const double S = b.squareMm;
+	if (p.x() < -S || p.x() > b.cols * S || p.y() < -S || p.y() > b.rows * S)
+		return b.white;
+	const long i = static_cast<long>(std::floor(p.x() / S)), j = static_cast<long>(std::floor(p.y() / S));
+	return ((i + j) & 1) ? b.white : b.black;
+}
+
+bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, double tMax, const Subject &subject,
+			 const sl::Pose &boardPose, double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo,
+			 HitKind &kind) const
+{
+	t = tMax;
+	kind = HitKind::None;
+	/* The plate, seen from above. */
+	if (d.z() < 0 && o.z() > 0) {
+		const double tp = -o.z() / d.z();
+		if (tp > 1e-9 && tp < t) {
+			const Eigen::Vector3d p = o + tp * d;
+			if (p.x() * p.x() + p.y() * p.y() <= scene_.rig.plateRadiusMm * scene_.rig.plateRadiusMm) {
+				t = tp;
+				normal = Eigen::Vector3d::UnitZ();
+				albedo = Eigen::Vector3f::Constant(static_cast<float>(scene_.rig.plateAlbedo));
+				kind = HitKind::Plate;
+			}
+		}
+	}
+	if (subject.kind == Subject::Kind::Relic) {
+		SurfaceHit h;
+		if (relic_->intersect(o, d, 1e-9, t, h)) {
+			t = h.t;
+			normal = h.normal;
+			albedo = h.albedo;
+			kind = h.side ? HitKind::RelicSide : HitKind::RelicLid;
+		}
+	} else {
+		const Eigen::Vector3d ob = boardPose.R.transpose() * (o - boardPose.t);
+		const Eigen::Vector3d db = boardPose.R.transpose() * d;
+		if (std::fabs(db.z()) > 1e-12) {
+			const double tb = -ob.z() / db.z();
+			if (tb > 1e-9 && tb < t) {
+				const Eigen::Vector3d p = ob + tb * db;
+				const BoardConfig &b = scene_.board;
+				const double S = b.squareMm, m = b.marginMm;
+				if (p.x() >= -S - m && p.x() <= b.cols * S + m && p.y() >= -S - m && p.y() <= b.rows * S + m) {
+					t = tb;
+					normal = boardPose.R.col(2);
+					albedo = Eigen::Vector3f::Constant(static_cast<float>(boardAlbedo(p)));
+					kind = HitKind::Board;
+				}
+			}
+		}
+	}
+	return kind != HitKind::None;
+}
+
+ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject) const
+{
+	const RigConfig &rig = scene_.rig;
+	const sl::CameraModel &cam = rig.camera;
+	ViewGeometry g;
+	g.width = cam.width;
+	g.height = cam.height;
+	g.turntableRad = turntableRad;
+	const size_t n = static_cast<size_t>(cam.width) * cam.height;
+	const float nan = std::numeric_limits<float>::quiet_NaN();
+	g.u.assign(n, nan);
+	g.v.assign(n, nan);
+	g.direct.assign(n, 0.0f);
+	g.grey.assign(n, 0.0f);
+	g.albedo.assign(n, Eigen::Vector3f::Zero());
+	g.point.assign(n, Eigen::Vector3f::Constant(nan));
+	g.hit.assign(n, HitKind::None);
+
+	const Eigen::Matrix3d toObject = rotZ(-turntableRad), toWorld = rotZ(turntableRad);
+	const sl::Pose worldFromCamera = rig.cameraFromWorld.inverse();
+	const Eigen::Vector3d camO = toObject * worldFromCamera.t;
+	const Eigen::Matrix3d camToObject = toObject * worldFromCamera.R;
+	const Eigen::Vector3d projO = toObject * rig.projectorFromWorld.inverse().t;
+	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject.boardTiltDeg) : sl::Pose{};
+	const double d0 = rig.nominalDistanceMm;
+
+	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &range) {
+		for (int y = range.start; y < range.end; ++y) {
+			for (int x = 0; x < cam.width; ++x) {
+				const size_t i = static_cast<size_t>(y) * cam.width + x;
+				const Eigen::Vector2d &xn = cameraRays_[i];
+				const Eigen::Vector3d d = (camToObject * Eigen::Vector3d(xn.x(), xn.y(), 1.0)).normalized();
+				double t;
+				Eigen::Vector3d nrm;
+				Eigen::Vector3f alb;
+				HitKind kind;
+				if (!castRay(camO, d, kInf, subject, boardPose, t, nrm, alb, kind))
+					continue;
+				const Eigen::Vector3d p = camO + t * d;
+				if (nrm.dot(d) > 0)
+					nrm = -nrm; // two-sided board: the side the camera sees
+				g.hit[i] = kind;
+				g.point[i] = p.cast<float>();
+				g.albedo[i] = alb;
+				g.grey[i] = luminance(alb);
+				/* Projector coordinates of the point. */
+				const Eigen::Vector3d pp = rig.projectorFromWorld.apply(toWorld * p);
+				if (pp.z() <= 1.0)
+					continue;
+				const Eigen::Vector2d uv = rig.projector.project(pp);
+				if (!rig.projector.contains(uv))
+					continue;
+				g.u[i] = static_cast<float>(uv.x());
+				g.v[i] = static_cast<float>(uv.y());
+				/* Light from the projector: facing it, not shadowed. */
+				Eigen::Vector3d l = projO - p;
+				const double dist = l.norm();
+				l /= dist;
+				const double cosi = nrm.dot(l);
+				if (cosi <= 0)
+					continue;
+				double ts;
+				Eigen::Vector3d ns;
+				Eigen::Vector3f as;
+				HitKind ks;
+				if (castRay(p + 0.01 * nrm, l, dist, subject, boardPose, ts, ns, as, ks))
+					continue;
+				g.direct[i] = static_cast<float>(rig.exposure * cosi * (d0 / dist) * (d0 / dist));
+			}
+		}
+	});
+	return g;
+}
+
+namespace {
+
+/* Blur, noise, response and quantisation of one linear signal plane (0..1 = full well). */
+void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, int channels, int channel)
+{
+	if (rig.blurSigmaPx > 0.05)
+		cv::GaussianBlur(signal, signal, cv::Size(0, 0), rig.blurSigmaPx, rig.blurSigmaPx, cv::BORDER_REPLICATE);
+	cv::Mat noise(signal.size(), CV_32F);
+	rng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
+	const float fw = static_cast<float>(rig.fullWellElectrons);
+	const float read2 = static_cast<float>(rig.readNoiseElectrons * rig.readNoiseElectrons);
+	const float gamma = static_cast<float>(rig.cameraGamma);
+	const int n = signal.rows * signal.cols;
+	const float *s = signal.ptr<float>();
+	const float *z = noise.ptr<float>();
+	for (int i = 0; i < n; ++i) {
+		const float e = std::max(s[i], 0.0f) * fw;
+		const float noisy = e + z[i] * std::sqrt(e + read2);
+		const float lin = std::clamp(noisy / fw, 0.0f, 1.0f);
+		out[static_cast<size_t>(i) * channels + channel] =
+			static_cast<uint8_t>(std::lround(255.0f * std::pow(lin, gamma)));
+	}
+}
+
+/* The projector's optics: each projector pixel spreads as a cubic B-spline (a blur of about 0.58
+ * projector pixels), which is what makes the projected image continuous. */
+inline void bsplineWeights(float f, float w[4])
+{
+	const float f2 = f * f, f3 = f2 * f;
+	w[0] = (1 - f) * (1 - f) * (1 - f) / 6.0f;
+	w[1] = (3 * f3 - 6 * f2 + 4) / 6.0f;
+	w[2] = (-3 * f3 + 3 * f2 + 3 * f + 1) / 6.0f;
+	w[3] = f3 / 6.0f;
+}
+
+float sampleEmission(const std::vector<float> &lin, int pw, int ph, float u, float v)
+{
+	const float fx = std::floor(u), fy = std::floor(v);
+	const int x0 = static_cast<int>(fx), y0 = static_cast<int>(fy);
+	float wx[4], wy[4];
+	bsplineWeights(u - fx, wx);
+	bsplineWeights(v - fy, wy);
+	int xs[4];
+	for (int k = 0; k < 4; ++k)
+		xs[k] = std::clamp(x0 - 1 + k, 0, pw - 1);
+	float sum = 0.0f;
+	for (int j = 0; j < 4; ++j) {
+		const float *row = lin.data() + static_cast<size_t>(std::clamp(y0 - 1 + j, 0, ph - 1)) * pw;
+		sum += wy[j] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+	}
+	return sum;
+}
+
+} // namespace
+
+sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	float lut[256];
+	for (int k = 0; k < 256; ++k)
+		lut[k] = static_cast<float>(std::pow(k / 255.0, rig.projectorGamma));
+	std::vector<float> lin(pattern.data.size());
+	for (size_t k = 0; k < lin.size(); ++k)
+		lin[k] = lut[pattern.data[k]];
+	cv::Mat signal(view.height, view.width, CV_32F);
+	float *s = signal.ptr<float>();
+	const float amb = static_cast<float>(rig.ambient * rig.exposure);
+	const size_t n = static_cast<size_t>(view.width) * view.height;
+	cv::parallel_for_(cv::Range(0, view.height), [&](const cv::Range &r) {
+		for (size_t i = static_cast<size_t>(r.start) * view.width; i < static_cast<size_t>(r.end) * view.width; ++i) {
+			const float e = view.direct[i] > 0
+						? sampleEmission(lin, pattern.width, pattern.height, view.u[i], view.v[i])
+						: 0.0f;
+			s[i] = view.grey[i] * (amb + view.direct[i] * e);
+		}
+	});
+	sl::Image out(view.width, view.height, 1);
+	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 1);
+	expose(signal, rig, rng, out.data.data(), 1, 0);
+	return out;
+}
+
+sl::Image VirtualRig::renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	const float e = static_cast<float>(std::pow(level / 255.0, rig.projectorGamma));
+	const float amb = static_cast<float>(rig.ambient * rig.exposure);
+	sl::Image out(view.width, view.height, 3);
+	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 7);
+	const size_t n = static_cast<size_t>(view.width) * view.height;
+	for (int c = 0; c < 3; ++c) {
+		cv::Mat signal(view.height, view.width, CV_32F);
+		float *s = signal.ptr<float>();
+		for (size_t i = 0; i < n; ++i)
+			s[i] = view.albedo[i][c] * (amb + view.direct[i] * e);
+		expose(signal, rig, rng, out.data.data(), 3, c);
+	}
+	return out;
+}
+
+Eigen::Vector3d VirtualRig::axisPointCamera() const
+{
+	return scene_.rig.cameraFromWorld.t;
+}
+
+Eigen::Vector3d VirtualRig::axisDirectionCamera() const
+{
+	return scene_.rig.cameraFromWorld.R.col(2);
+}
+
+sl::Pose VirtualRig::projectorFromCamera() const
+{
+	return scene_.rig.projectorFromWorld * scene_.rig.cameraFromWorld.inverse();
+}
+
+std::vector<sl::Image> captureSequence(const VirtualRig &rig, const ViewGeometry &view, const sl::PatternSet &set,
+				       uint64_t seed)
+{
+	std::vector<sl::Image> frames(set.frameCount());
+	for (int i = 0; i < set.frameCount(); ++i)
+		frames[i] = rig.renderGray(view, set.render(i), seed + static_cast<uint64_t>(i));
+	return frames;
+}
+
+sl::PatternSetOptions rigPatternOptions(const RigConfig &rig, bool rows, int phaseSteps)
+{
+	sl::PatternSetOptions o;
+	o.projectorWidth = rig.projector.width;
+	o.projectorHeight = rig.projector.height;
+	o.rows = rows;
+	o.phaseSteps = phaseSteps;
+	o.projectorGamma = rig.projectorGamma;
+	return o;
+}
+
+} // namespace relicscan::sim
