@@ -3,3 +3,6 @@ target_sources(relicscan_core PRIVATE
 	src/pattern_set.cpp
 	src/decode.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# sqrt without errno handling and if-converted float compares, so that the per-row loops vectorise.
+set_source_files_properties(src/decode.cpp TARGET_DIRECTORY relicscan_core PROPERTIES
+	COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")

@@ -213,12 +213,13 @@ void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, i
 	const int n = signal.rows * signal.cols;
 	const float *s = signal.ptr<float>();
 	const float *z = noise.ptr<float>();
+	const bool linear = std::fabs(gamma - 1.0f) < 1e-6f;
 	for (int i = 0; i < n; ++i) {
 		const float e = std::max(s[i], 0.0f) * fw;
 		const float noisy = e + z[i] * std::sqrt(e + read2);
-		const float lin = std::clamp(noisy / fw, 0.0f, 1.0f);
-		out[static_cast<size_t>(i) * channels + channel] =
-			static_cast<uint8_t>(std::lround(255.0f * std::pow(lin, gamma)));
+		float lin = std::clamp(noisy / fw, 0.0f, 1.0f);
+		lin = linear ? lin : std::pow(lin, gamma);
+		out[static_cast<size_t>(i) * channels + channel] = static_cast<uint8_t>(255.0f * lin + 0.5f);
 	}
 }
 
@@ -265,7 +266,6 @@ sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &patt
 	cv::Mat signal(view.height, view.width, CV_32F);
 	float *s = signal.ptr<float>();
 	const float amb = static_cast<float>(rig.ambient * rig.exposure);
-	const size_t n = static_cast<size_t>(view.width) * view.height;
 	cv::parallel_for_(cv::Range(0, view.height), [&](const cv::Range &r) {
 		for (size_t i = static_cast<size_t>(r.start) * view.width; i < static_cast<size_t>(r.end) * view.width; ++i) {
 			const float e = view.direct[i] > 0

@@ -72,7 +72,8 @@ Accuracy compare(const Rendered &r, const sl::DecodeResult &d, double tolerance)
 {
 	Accuracy a;
 	for (size_t i = 0; i < r.view.u.size(); ++i) {
-		const bool lit = r.view.direct[i] > 0.05f && r.view.grey[i] > 0.2f;
+		/* Lit: the white - black contrast the camera gets is at least twice the decoder's minimum. */
+		const bool lit = r.view.grey[i] * r.view.direct[i] * 255.0f >= 2.0f * sl::DecodeOptions{}.minContrast;
 		a.lit += lit;
 		if (!d.valid(i) || std::isnan(r.view.u[i]))
 			continue;

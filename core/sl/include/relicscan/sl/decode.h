@@ -55,5 +55,8 @@ struct DecodeResult {
 DecodeResult decode(const PatternSet &set, const std::vector<const Image *> &frames,
 		    const DecodeOptions &options = {});
 DecodeResult decode(const PatternSet &set, const std::vector<Image> &frames, const DecodeOptions &options = {});
+/* The same into an earlier result, reusing its memory (one view after another). */
+void decodeInto(const PatternSet &set, const std::vector<const Image *> &frames, const DecodeOptions &options,
+		DecodeResult &result);
 
 } // namespace relicscan::sl

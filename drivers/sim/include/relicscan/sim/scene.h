@@ -38,7 +38,7 @@ struct RigConfig {
 	sl::Pose projectorFromWorld;
 	double ambient = 0.03;       // irradiance of room light relative to the projector's white
 	double projectorGamma = 2.2; // display response (patterns are pre-compensated for it)
-	double cameraGamma = 1.0 / 2.2; // output = linear^cameraGamma (an sRGB-like encoding)
+	double cameraGamma = 1.0;    // output = linear^cameraGamma (1: raw, as machine-vision cameras are run for SL)
 	double exposure = 0.85;      // linear signal of a white Lambertian surface facing the projector
 	double fullWellElectrons = 20000.0;
 	double readNoiseElectrons = 6.0;
