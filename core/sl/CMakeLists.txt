@@ -1,7 +1,13 @@
 target_sources(relicscan_core PRIVATE
 	src/camera_model.cpp
 	src/pattern_set.cpp
-	src/decode.cpp)
+	src/decode.cpp
+	src/triangulate.cpp
+	src/calibration_io.cpp
+	src/calibrate_camera.cpp
+	src/calibrate_projector.cpp
+	src/turntable_axis.cpp
+	src/procam_calibration.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # sqrt without errno handling and if-converted float compares, so that the per-row loops vectorise.
 set_source_files_properties(src/decode.cpp TARGET_DIRECTORY relicscan_core PROPERTIES

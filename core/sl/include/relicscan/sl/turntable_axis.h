@@ -1,0 +1,35 @@
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "relicscan/common/status.h"
+#include "relicscan/sl/calibrate_camera.h"
+#include "relicscan/sl/camera_model.h"
+
+namespace relicscan::sl {
+
+/* One board pose on the turntable: the camera's pose of the board, the turntable angle, and the
+ * placement (poses of one placement show the same board in the same place on the plate, turned). */
+struct AxisObservation {
+	Pose cameraFromBoard;
+	double turntableRad = 0.0;
+	int placement = 0;
+};
+
+struct TurntableAxisResult {
+	Status status;
+	Eigen::Vector3d point = Eigen::Vector3d::Zero();     // camera frame, on the plate's surface
+	Eigen::Vector3d direction = Eigen::Vector3d::UnitZ(); // camera frame, up (turntable angles count
+							      // counter-clockwise seen from above)
+	double rmsMm = 0.0; // residual of the board corners against the fitted rotation
+};
+
+/* Direction: least squares over every pair of poses in a placement of the rotation vectors of
+ * their relative rotations against the known angle differences. Centre: linear least squares of
+ * (I - Rot(a, dtheta)) c = X_j - Rot(a, dtheta) X_i over every pair and every corner. The point
+ * is moved along the axis to the plate: board.liftMm below the lowest row of corners. */
+TurntableAxisResult estimateTurntableAxis(const std::vector<AxisObservation> &observations, const BoardSpec &board);
+
+} // namespace relicscan::sl
