@@ -3,7 +3,8 @@
 add_library(relicscan_sim
 	src/scene.cpp
 	src/relic_surface.cpp
-	src/virtual_rig.cpp)
+	src/virtual_rig.cpp
+	src/sim_calibration.cpp)
 add_library(relicscan::sim ALIAS relicscan_sim)
 target_include_directories(relicscan_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(relicscan_sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -66,14 +66,30 @@ std::vector<Eigen::Vector3d> VirtualRig::boardCorners() const
 	return c;
 }
 
-double VirtualRig::boardAlbedo(const Eigen::Vector3d &p) const
+double VirtualRig::boardAlbedo(const Eigen::Vector3d &p, double footprint) const
 {
+	/* The checker averaged over the pixel's footprint (a box of that width in board units): per
+	 * axis a signed ramp across each edge, their product is the box-filtered checker. */
 	const BoardConfig &b = scene_.board;
-	const double S = b.squareMm;
-	if (p.x() < -S || p.x() > b.cols * S || p.y() < -S || p.y() > b.rows * S)
-		return b.white;
-	const long i = static_cast<long>(std::floor(p.x() / S)), j = static_cast<long>(std::floor(p.y() / S));
-	return ((i + j) & 1) ? b.white : b.black;
+	const double S = b.squareMm, w = std::max(footprint, 1e-6);
+	auto ramp = [&](double x, double lo, double hi) {
+		/* +-1 by the parity of the square, ramping to 0 over w/2 at every edge; outside the
+		 * checker area (lo..hi) the margin is white. */
+		const double q = x / S;
+		const double k = std::floor(q);
+		const double edge = S * std::min(q - k, k + 1 - q);
+		const double sign = (static_cast<long>(k) & 1) ? -1.0 : 1.0;
+		double v = sign * std::clamp(edge / (0.5 * w), 0.0, 1.0);
+		/* The outer edges of the checker area blend into the white margin. */
+		const double out = std::clamp(0.5 + std::max(lo - x, x - hi) / w, 0.0, 1.0);
+		return std::pair<double, double>(v, out);
+	};
+	const auto [sx, ox] = ramp(p.x(), -S, b.cols * S);
+	const auto [sy, oy] = ramp(p.y(), -S, b.rows * S);
+	const double inChecker = 0.5 - 0.5 * sx * sy; // 1 = white where the parities differ
+	const double checker = b.black + (b.white - b.black) * inChecker;
+	const double outside = std::max(ox, oy);
+	return checker * (1.0 - outside) + b.white * outside;
 }
 
 bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, double tMax, const Subject &subject,
@@ -115,7 +131,9 @@ bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, dou
 				if (p.x() >= -S - m && p.x() <= b.cols * S + m && p.y() >= -S - m && p.y() <= b.rows * S + m) {
 					t = tb;
 					normal = boardPose.R.col(2);
-					albedo = Eigen::Vector3f::Constant(static_cast<float>(boardAlbedo(p)));
+					const double footprint =
+						tb / scene_.rig.camera.fx / std::max(0.2, std::fabs(db.z()));
+					albedo = Eigen::Vector3f::Constant(static_cast<float>(boardAlbedo(p, footprint)));
 					kind = HitKind::Board;
 				}
 			}

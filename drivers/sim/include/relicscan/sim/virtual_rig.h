@@ -71,7 +71,7 @@ private:
 	bool castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, double tMax, const Subject &subject,
 		     const sl::Pose &boardPose, double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo,
 		     HitKind &kind) const;
-	double boardAlbedo(const Eigen::Vector3d &pBoard) const;
+	double boardAlbedo(const Eigen::Vector3d &pBoard, double footprint) const;
 
 	SceneConfig scene_;
 	std::unique_ptr<RelicSurface> relic_;

@@ -1,0 +1,49 @@
+#include "relicscan/sim/sim_calibration.h"
+
+#include <cmath>
+
+#include "relicscan/sl/decode.h"
+
+namespace relicscan::sim {
+
+sl::BoardSpec simBoardSpec(const SceneConfig &scene)
+{
+	return {scene.board.cols, scene.board.rows, scene.board.squareMm, scene.board.liftMm};
+}
+
+sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibrationOptions &options)
+{
+	const RigConfig &cfg = rig.scene().rig;
+	const sl::BoardSpec board = simBoardSpec(rig.scene());
+	auto ps = sl::makePatternSet(rigPatternOptions(cfg, true));
+	if (!ps.status.ok())
+		return {ps.status, {}, 0, 0, 0.0};
+	sl::DecodeOptions dopt;
+	dopt.gamma = 1.0 / cfg.cameraGamma;
+	std::vector<sl::BoardObservation> obs;
+	const int total = static_cast<int>(options.tiltsDeg.size() * options.anglesDeg.size());
+	int done = 0;
+	uint64_t seed = options.seed;
+	for (size_t p = 0; p < options.tiltsDeg.size(); ++p) {
+		for (double angleDeg : options.anglesDeg) {
+			const double rad = angleDeg * M_PI / 180.0;
+			const ViewGeometry view = rig.computeView(rad, {Subject::Kind::Board, options.tiltsDeg[p]});
+			const std::vector<sl::Image> frames = captureSequence(rig, view, ps.set, seed);
+			seed += 1000;
+			const sl::DecodeResult decoded = sl::decode(ps.set, frames, dopt);
+			sl::BoardObservation o =
+				sl::observeBoard(frames[ps.set.indexOf(sl::FrameKind::White)], decoded, board);
+			o.turntableRad = rad;
+			o.placement = static_cast<int>(p);
+			obs.push_back(std::move(o));
+			if (options.progress)
+				options.progress(++done, total);
+		}
+	}
+	sl::ProcamCalibrationOptions copt;
+	copt.estimateAxis = true;
+	return sl::calibrateProcam(obs, board, cfg.camera.width, cfg.camera.height, cfg.projector.width,
+				   cfg.projector.height, copt);
+}
+
+} // namespace relicscan::sim
