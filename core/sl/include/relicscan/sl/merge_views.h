@@ -1,0 +1,55 @@
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+#include "relicscan/sl/calibration.h"
+
+namespace relicscan::sl {
+
+/* One view's points in the camera frame and the turntable angle it was taken at. */
+struct ViewCloud {
+	cloud::PointCloud cloud;
+	double turntableRad = 0.0;
+};
+
+struct MergeOptions {
+	double plateMarginMm = 0.8;    // points lower than this (turntable frame) are the plate
+	double maxRadiusMm = 150.0;    // farther from the axis: background
+	double maxHeightMm = 400.0;
+	double voxelMm = 0.25;         // 0: no downsampling (points of a voxel are averaged)
+	bool icp = false;              // refine each view against the others (PCL ICP) ...
+	double icpMaxCorrespondenceMm = 1.5;
+	double icpMaxShiftMm = 1.0;    // ... and reject a refinement that moves a view more than this
+	double icpMaxRotationDeg = 1.0;
+	int outlierNeighbours = 16;    // statistical outlier removal (PCL), 0: none
+	double outlierStddev = 2.0;
+};
+
+struct MergeResult {
+	Status status;
+	cloud::PointCloud cloud; // turntable frame
+	size_t inputPoints = 0, afterCrop = 0, afterVoxel = 0, afterOutliers = 0;
+	int icpAccepted = 0, icpRejected = 0;
+};
+
+/* Turntable frame of a point seen at turntable angle a: Rz(-a) * turntableFromCamera * p. */
+cloud::PointCloud toTurntableFrame(const cloud::PointCloud &cameraPoints, const Calibration &calibration,
+				   double turntableRad);
+
+/* Crops plate and background from a cloud in the turntable frame. */
+cloud::PointCloud cropToRelic(const cloud::PointCloud &turntablePoints, const MergeOptions &options);
+
+/* Averages the points (and colours) in each voxel of size voxelMm. */
+cloud::PointCloud voxelDownsample(const cloud::PointCloud &cloud, double voxelMm);
+
+/* Views (camera frame) -> one cloud in the turntable frame: rotate by the turntable angle about
+ * the calibrated axis, crop, optional ICP, voxel downsampling, statistical outlier removal. */
+MergeResult mergeViews(const std::vector<ViewCloud> &views, const Calibration &calibration,
+		       const MergeOptions &options = {});
+/* The same for views already in the turntable frame (cropped or not). */
+MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const MergeOptions &options = {});
+
+} // namespace relicscan::sl

@@ -1,0 +1,194 @@
+#include "relicscan/sl/merge_views.h"
+
+#include <cmath>
+#include <unordered_map>
+
+#include <Eigen/Geometry>
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/icp.h>
+
+#include "relicscan/common/log.h"
+
+namespace relicscan::sl {
+
+namespace {
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr toPcl(const cloud::PointCloud &c)
+{
+	auto p = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+	p->reserve(c.size());
+	for (const auto &q : c.points)
+		p->push_back({q.x(), q.y(), q.z()});
+	return p;
+}
+
+void append(cloud::PointCloud &to, const cloud::PointCloud &from)
+{
+	to.points.insert(to.points.end(), from.points.begin(), from.points.end());
+	if (from.hasColors())
+		to.colors.insert(to.colors.end(), from.colors.begin(), from.colors.end());
+}
+
+} // namespace
+
+cloud::PointCloud toTurntableFrame(const cloud::PointCloud &cameraPoints, const Calibration &calibration,
+				   double turntableRad)
+{
+	const Pose tc = calibration.turntableFromCamera();
+	const Eigen::Matrix3d Rz = Eigen::AngleAxisd(-turntableRad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+	const Eigen::Matrix3f R = (Rz * tc.R).cast<float>();
+	const Eigen::Vector3f t = (Rz * tc.t).cast<float>();
+	cloud::PointCloud out;
+	out.points.reserve(cameraPoints.size());
+	for (const auto &p : cameraPoints.points)
+		out.points.push_back(R * p + t);
+	out.colors = cameraPoints.colors;
+	return out;
+}
+
+cloud::PointCloud cropToRelic(const cloud::PointCloud &in, const MergeOptions &o)
+{
+	cloud::PointCloud out;
+	const bool colours = in.hasColors();
+	const float r2 = static_cast<float>(o.maxRadiusMm * o.maxRadiusMm);
+	for (size_t i = 0; i < in.size(); ++i) {
+		const Eigen::Vector3f &p = in.points[i];
+		if (p.z() < o.plateMarginMm || p.z() > o.maxHeightMm || p.x() * p.x() + p.y() * p.y() > r2)
+			continue;
+		out.points.push_back(p);
+		if (colours)
+			out.colors.push_back(in.colors[i]);
+	}
+	return out;
+}
+
+cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
+{
+	if (voxelMm <= 0.0 || in.empty())
+		return in;
+	struct Acc {
+		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+		Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
+		uint32_t n = 0;
+	};
+	const double inv = 1.0 / voxelMm;
+	auto key = [&](const Eigen::Vector3f &p) {
+		const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) & 0x1FFFFF;
+		const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) & 0x1FFFFF;
+		const int64_t z = static_cast<int64_t>(std::floor(p.z() * inv)) & 0x1FFFFF;
+		return static_cast<uint64_t>(x | (y << 21) | (z << 42));
+	};
+	std::unordered_map<uint64_t, uint32_t> index;
+	index.reserve(in.size() / 2);
+	std::vector<Acc> acc;
+	const bool colours = in.hasColors();
+	for (size_t i = 0; i < in.size(); ++i) {
+		auto [it, inserted] = index.try_emplace(key(in.points[i]), static_cast<uint32_t>(acc.size()));
+		if (inserted)
+			acc.emplace_back();
+		Acc &a = acc[it->second];
+		a.sum += in.points[i].cast<double>();
+		if (colours)
+			a.rgb += Eigen::Vector3d(in.colors[i][0], in.colors[i][1], in.colors[i][2]);
+		++a.n;
+	}
+	cloud::PointCloud out;
+	out.points.reserve(acc.size());
+	for (const Acc &a : acc) {
+		out.points.push_back((a.sum / a.n).cast<float>());
+		if (colours) {
+			const Eigen::Vector3d c = a.rgb / a.n;
+			out.colors.push_back({static_cast<uint8_t>(std::lround(c.x())), static_cast<uint8_t>(std::lround(c.y())),
+					      static_cast<uint8_t>(std::lround(c.z()))});
+		}
+	}
+	return out;
+}
+
+MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const MergeOptions &o)
+{
+	MergeResult r;
+	auto log = log::category("sl");
+	for (auto &v : views) {
+		r.inputPoints += v.size();
+		v = cropToRelic(v, o);
+		r.afterCrop += v.size();
+	}
+	if (o.icp) {
+		/* Each view against the union of the others so far, downsampled. */
+		cloud::PointCloud reference;
+		for (size_t k = 0; k < views.size(); ++k) {
+			cloud::PointCloud small = voxelDownsample(views[k], std::max(1.0, o.voxelMm * 4));
+			if (k > 0 && !reference.empty() && small.size() > 100) {
+				pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
+				icp.setInputSource(toPcl(small));
+				icp.setInputTarget(toPcl(reference));
+				icp.setMaxCorrespondenceDistance(o.icpMaxCorrespondenceMm);
+				icp.setMaximumIterations(30);
+				pcl::PointCloud<pcl::PointXYZ> aligned;
+				icp.align(aligned);
+				const Eigen::Matrix4f T = icp.getFinalTransformation();
+				const Eigen::Matrix3f R = T.block<3, 3>(0, 0);
+				const double shift = T.block<3, 1>(0, 3).norm();
+				const double rotDeg = Eigen::AngleAxisf(R).angle() * 180.0 / M_PI;
+				if (icp.hasConverged() && shift <= o.icpMaxShiftMm && rotDeg <= o.icpMaxRotationDeg) {
+					for (auto &p : views[k].points)
+						p = R * p + T.block<3, 1>(0, 3);
+					for (auto &p : small.points)
+						p = R * p + T.block<3, 1>(0, 3);
+					++r.icpAccepted;
+				} else {
+					log->info("ICP of view {} rejected: shift {:.3f} mm, rotation {:.3f} deg", k, shift, rotDeg);
+					++r.icpRejected;
+				}
+			}
+			append(reference, small);
+		}
+	}
+	cloud::PointCloud all;
+	for (const auto &v : views)
+		append(all, v);
+	views.clear();
+	all = voxelDownsample(all, o.voxelMm);
+	r.afterVoxel = all.size();
+	if (o.outlierNeighbours > 0 && all.size() > static_cast<size_t>(o.outlierNeighbours) * 2) {
+		pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor(true);
+		auto in = toPcl(all);
+		sor.setInputCloud(in);
+		sor.setMeanK(o.outlierNeighbours);
+		sor.setStddevMulThresh(o.outlierStddev);
+		pcl::Indices keep;
+		sor.filter(keep);
+		cloud::PointCloud kept;
+		kept.points.reserve(keep.size());
+		for (int i : keep) {
+			kept.points.push_back(all.points[i]);
+			if (all.hasColors())
+				kept.colors.push_back(all.colors[i]);
+		}
+		all = std::move(kept);
+	}
+	r.afterOutliers = all.size();
+	r.cloud = std::move(all);
+	if (r.cloud.empty())
+		r.status = {StatusCode::TooFewPoints, "merge: no points left after cropping and filtering"};
+	return r;
+}
+
+MergeResult mergeViews(const std::vector<ViewCloud> &views, const Calibration &calibration, const MergeOptions &o)
+{
+	if (!calibration.hasAxis) {
+		MergeResult r;
+		r.status = {StatusCode::InvalidArgument, "merge: the calibration has no turntable axis"};
+		return r;
+	}
+	std::vector<cloud::PointCloud> t;
+	t.reserve(views.size());
+	for (const auto &v : views)
+		t.push_back(toTurntableFrame(v.cloud, calibration, v.turntableRad));
+	return mergeTurntableViews(std::move(t), o);
+}
+
+} // namespace relicscan::sl
