@@ -9,5 +9,7 @@ target_compile_definitions(relicscan_test_support INTERFACE
 	RELICSCAN_DEFAULT_TEST_DATA="${RELICSCAN_DEFAULT_TEST_DATA}"
 	RELICSCAN_BINARY="$<TARGET_FILE:relicscan>")
 target_link_libraries(relicscan_test_support INTERFACE GTest::gtest GTest::gtest_main)
+# Designated initialisers with defaulted members are the tests' idiom.
+target_compile_options(relicscan_test_support INTERFACE -Wno-missing-field-initializers)
 
 add_subdirectory(unit)

@@ -1,0 +1,7 @@
+target_sources(relicscan_core PRIVATE
+	src/bspline.cpp
+	src/axis_estimation.cpp
+	src/prime_meridian.cpp
+	src/section_fit.cpp
+	src/unfold.cpp)
+target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -1,0 +1,39 @@
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace relicscan::unfold {
+
+/* One sample of a slab of points around a cross-section, in the section's frame. */
+struct SectionSample {
+	float angle;  // radians, in the section's reference frame
+	float offset; // signed distance from the section plane (mm)
+	float radius; // distance from the guide (mm)
+};
+
+struct SectionFitOptions {
+	int fourierOrder = 4;     // highest harmonic of the radius as a function of the angle
+	double wallGapMm = 2.0;   // points farther inside the outer envelope are an inner wall
+	size_t maxSamples = 6000; // the fit uses at most this many (evenly strided)
+};
+
+/* The radius of a cross-section as a smooth function of the angle:
+ * r(a, s) = a0 + sum_k (a_k cos ka + b_k sin ka) + g1 s + g2 s^2, fitted with Huber weights to the
+ * outer wall of the slab; angles without data fall back to the fitted circle (a0). */
+struct SectionFitResult {
+	bool ok = false;
+	int order = 0;
+	Eigen::VectorXd coefficients; // a0, a1, b1, ..., aK, bK, g1, g2
+	double circleRadius = 0.0;
+	double scatterMm = 0.0;
+	std::vector<uint8_t> covered; // 72 angular bins (5 degrees) holding data
+	size_t samplesUsed = 0;
+
+	double radiusAt(double angleRad) const;
+};
+
+SectionFitResult fitSection(const std::vector<SectionSample> &samples, const SectionFitOptions &options = {});
+
+} // namespace relicscan::unfold

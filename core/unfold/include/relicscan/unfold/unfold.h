@@ -1,0 +1,116 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+#include "relicscan/unfold/axis_estimation.h"
+
+namespace relicscan::unfold {
+
+enum class GuideMode { Axis, Centerline };
+enum class SplitMode { Guide, Meridian };
+enum class Method { Paper, Cylinder, Cone };
+
+const char *guideModeName(GuideMode m);
+const char *splitModeName(SplitMode m);
+const char *methodName(Method m);
+
+struct UnfoldOptions {
+	int rows = 20;                  // control grid sections along the guide (paper 3.3), 1..1000
+	int cols = 36;                  // sections around, 3..3600
+	GuideMode guide = GuideMode::Axis;
+	SplitMode split = SplitMode::Guide;
+	Method method = Method::Paper;
+	double rotateDeg = 0.0;         // prime meridian angle, CCW seen from +Z, from +X (paper 3.6)
+	double filterLo = 0.0;          // keep points with gamma in [filterLo, filterHi] (paper 3.5)
+	double filterHi = 1.0;
+	AxisOptions axis;               // auto, z, or given
+	double epsMm = 0.0;             // meridian half-width; 0: derived from the point spacing
+	int fourierOrder = 4;           // section radius as a Fourier series of the angle
+	std::function<void(const char *stage)> progress; // called when a stage starts
+};
+
+/* Checks ranges; the message names the option. */
+Status validateOptions(const UnfoldOptions &options);
+
+/* Per cell stretch of the development: developed length over surface length of the cell's
+ * mid-lines, along the row (u) and along the meridian (v). */
+struct CellDistortion {
+	float rowStretch = 1.0f;
+	float meridianStretch = 1.0f;
+};
+
+struct DistortionSummary {
+	double rowMax = 1.0, rowRms = 0.0;           // max stretch; rms of (stretch - 1)
+	double meridianMax = 1.0, meridianRms = 0.0;
+};
+
+struct UnfoldResult {
+	Status status;
+
+	AxisResult axis;                // in input coordinates
+	double epsMm = 0.0;             // meridian half-width used
+	size_t meridianPoints = 0;      // points in the meridian band (outer wall)
+	double meanRadiusMm = 0.0;
+	double pointSpacingMm = 0.0;
+
+	int rows = 0, cols = 0;
+	/* (rows+1) x (cols+1) control points, row-major, input coordinates (column cols repeats 0). */
+	std::vector<Eigen::Vector3d> controlPoints;
+	/* The same in the aligned frame (axis = Z, meridian angle 0 = +X before rotation). */
+	std::vector<Eigen::Vector3d> controlPointsAligned;
+	/* Developed control points: for each grid node the developed (x, y), both for the side right
+	 * of the meridian (positive x) and, for the seam column and beyond, the left side. */
+	std::vector<Eigen::Vector2d> developedControlPoints; // (rows+1) x (cols+1), right side
+	std::vector<Eigen::Vector2d> developedControlPointsLeft; // (rows+1) x (cols+1), left side
+	int seamColumn = 0;             // cells j < seamColumn develop to the right, others left
+
+	/* Per input point (same order as the cloud given). */
+	std::vector<float> x, y, d;     // developed plane (mm) and signed distance D (mm)
+	std::vector<float> gamma;       // |D| / max|D|
+	std::vector<int32_t> cell;      // i * cols + j
+	std::vector<uint8_t> kept;      // 1 where gamma is in the filter range
+	size_t pointsKept = 0;
+	double maxAbsD = 0.0;
+
+	std::vector<CellDistortion> distortion; // rows x cols
+	DistortionSummary distortionSummary;
+
+	std::map<std::string, double> timingsMs;
+};
+
+/* The unfolding with caches: the axis and the aligned cloud are kept across calls, the section
+ * fits are kept per section height, so a new rotation, rows, columns or filter recomputes only
+ * what depends on them (the web page's dial). */
+class Unfolder
+{
+public:
+	Unfolder();
+	~Unfolder();
+	Unfolder(const Unfolder &) = delete;
+	Unfolder &operator=(const Unfolder &) = delete;
+
+	/* Takes the cloud (millimetres); drops every cache. */
+	void setCloud(cloud::PointCloud cloud);
+	const cloud::PointCloud &cloud() const;
+
+	UnfoldResult run(const UnfoldOptions &options);
+
+private:
+	struct Impl;
+	std::unique_ptr<Impl> impl_;
+};
+
+/* One call: unfold a cloud with the given options. */
+UnfoldResult unfoldCloud(const cloud::PointCloud &cloud, const UnfoldOptions &options);
+
+} // namespace relicscan::unfold

@@ -1,0 +1,313 @@
+#include "relicscan/unfold/axis_estimation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+
+#include "relicscan/common/log.h"
+#include "robust.h"
+
+namespace relicscan::unfold {
+
+namespace {
+
+constexpr int kSlices = 24;
+constexpr double kSliceLo = 0.06, kSliceHi = 0.94; // interior of the height range (no lids)
+
+struct SliceFit {
+	std::vector<Eigen::Vector3d> centres; // (cx, cy, z) in the frame of the trial axis
+	std::vector<double> weights;
+	double scatter = 1e9; // relative radial scatter
+	double meanRadius = 0.0;
+};
+
+SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &origin,
+		   const Eigen::Vector3d &direction)
+{
+	SliceFit fit;
+	const Eigen::Matrix3d R = alignedFrame(direction);
+	std::vector<Eigen::Vector3d> a(sample.size());
+	std::vector<double> zs(sample.size());
+	for (size_t i = 0; i < sample.size(); i++) {
+		a[i] = R * (sample[i] - origin);
+		zs[i] = a[i].z();
+	}
+	std::vector<double> sorted = zs;
+	std::sort(sorted.begin(), sorted.end());
+	const double z0 = sorted[sorted.size() / 100], z1 = sorted[sorted.size() - 1 - sorted.size() / 100];
+	const double height = z1 - z0;
+	if (!(height > 0.0))
+		return fit;
+	const double lo = z0 + kSliceLo * height, step = (kSliceHi - kSliceLo) * height / kSlices;
+	std::vector<std::vector<size_t>> members(kSlices);
+	for (size_t i = 0; i < a.size(); i++) {
+		int k = static_cast<int>(std::floor((zs[i] - lo) / step));
+		if (k >= 0 && k < kSlices)
+			members[k].push_back(i);
+	}
+	std::vector<double> residuals;
+	double radiusSum = 0.0;
+	int radiusCount = 0;
+	std::vector<Eigen::Vector2d> xy;
+	for (int k = 0; k < kSlices; k++) {
+		if (members[k].size() < 12)
+			continue;
+		xy.clear();
+		for (size_t i : members[k])
+			xy.emplace_back(a[i].x(), a[i].y());
+		CircleFit c = fitCircle(xy);
+		if (!c.ok)
+			continue;
+		const double zc = lo + (k + 0.5) * step;
+		fit.centres.emplace_back(c.centre.x(), c.centre.y(), zc);
+		fit.weights.push_back(static_cast<double>(members[k].size()));
+		/* Radial residuals about the circle, with the radius allowed to change linearly
+		 * with height inside the slice (vases, cones). */
+		double szz = 0, szr = 0, sr = 0, sz = 0;
+		const double nk = static_cast<double>(members[k].size());
+		std::vector<double> rr(members[k].size()), dz(members[k].size());
+		for (size_t m = 0; m < members[k].size(); m++) {
+			const Eigen::Vector3d &p = a[members[k][m]];
+			rr[m] = std::hypot(p.x() - c.centre.x(), p.y() - c.centre.y());
+			dz[m] = p.z() - zc;
+			szz += dz[m] * dz[m];
+			szr += dz[m] * rr[m];
+			sr += rr[m];
+			sz += dz[m];
+		}
+		const double meanR = sr / nk, meanZ = sz / nk;
+		const double varZ = szz / nk - meanZ * meanZ;
+		const double slope = varZ > 1e-12 ? (szr / nk - meanZ * meanR) / varZ : 0.0;
+		for (size_t m = 0; m < rr.size(); m++)
+			residuals.push_back(rr[m] - (meanR + slope * (dz[m] - meanZ)));
+		radiusSum += c.radius;
+		radiusCount++;
+	}
+	if (radiusCount < 3)
+		return fit;
+	fit.meanRadius = radiusSum / radiusCount;
+	fit.scatter = robustScale(residuals) / std::max(fit.meanRadius, 1e-9);
+	return fit;
+}
+
+struct Trial {
+	Eigen::Vector3d origin, direction;
+	SliceFit fit;
+};
+
+Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
+	     Eigen::Vector3d direction)
+{
+	Trial trial{origin, direction, {}};
+	for (int iter = 0; iter < 12; iter++) {
+		SliceFit fit = fitSlices(sample, origin, direction);
+		trial = {origin, direction, fit};
+		if (fit.centres.size() < 3)
+			return trial;
+		/* Weighted line through the slice centres: c = (alpha + beta z, gamma + delta z). */
+		Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+		Eigen::Vector2d bx = Eigen::Vector2d::Zero(), by = Eigen::Vector2d::Zero();
+		for (size_t k = 0; k < fit.centres.size(); k++) {
+			const double w = fit.weights[k], z = fit.centres[k].z();
+			A(0, 0) += w;
+			A(0, 1) += w * z;
+			A(1, 1) += w * z * z;
+			bx += w * Eigen::Vector2d(fit.centres[k].x(), fit.centres[k].x() * z);
+			by += w * Eigen::Vector2d(fit.centres[k].y(), fit.centres[k].y() * z);
+		}
+		A(1, 0) = A(0, 1);
+		const Eigen::Vector2d lx = A.ldlt().solve(bx), ly = A.ldlt().solve(by);
+		const Eigen::Matrix3d R = alignedFrame(direction);
+		const Eigen::Vector3d newOrigin = origin + R.transpose() * Eigen::Vector3d(lx(0), ly(0), 0.0);
+		const Eigen::Vector3d newDirection =
+			(R.transpose() * Eigen::Vector3d(lx(1), ly(1), 1.0)).normalized();
+		const double shift = (newOrigin - origin).norm();
+		const double turn = std::acos(std::clamp(newDirection.dot(direction), -1.0, 1.0));
+		origin = newOrigin;
+		direction = newDirection;
+		if (shift < 1e-5 && turn < 1e-7)
+			break;
+	}
+	trial = {origin, direction, fitSlices(sample, origin, direction)};
+	return trial;
+}
+
+Eigen::Vector3d orientLikeInputZ(Eigen::Vector3d d)
+{
+	const Eigen::Vector3d refs[3] = {Eigen::Vector3d::UnitZ(), Eigen::Vector3d::UnitY(),
+					 Eigen::Vector3d::UnitX()};
+	for (const auto &ref : refs) {
+		const double c = d.dot(ref);
+		if (std::abs(c) > 1e-3)
+			return c < 0 ? Eigen::Vector3d(-d) : d;
+	}
+	return d;
+}
+
+} // namespace
+
+Eigen::Matrix3d alignedFrame(const Eigen::Vector3d &direction)
+{
+	const Eigen::Vector3d z = direction.normalized();
+	Eigen::Vector3d x = Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitX().dot(z) * z;
+	if (x.norm() < 1e-6)
+		x = Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY().dot(z) * z;
+	x.normalize();
+	const Eigen::Vector3d y = z.cross(x);
+	Eigen::Matrix3d R;
+	R.row(0) = x.transpose();
+	R.row(1) = y.transpose();
+	R.row(2) = z.transpose();
+	return R;
+}
+
+CircleFit fitCircle(const std::vector<Eigen::Vector2d> &pts)
+{
+	CircleFit fit;
+	const size_t n = pts.size();
+	if (n < 3)
+		return fit;
+	/* Algebraic (Kasa) start, centred for conditioning. */
+	Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+	for (const auto &p : pts)
+		mean += p;
+	mean /= static_cast<double>(n);
+	Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+	Eigen::Vector3d b = Eigen::Vector3d::Zero();
+	for (const auto &p0 : pts) {
+		const Eigen::Vector2d p = p0 - mean;
+		const Eigen::Vector3d row(p.x(), p.y(), 1.0);
+		const double rhs = -(p.squaredNorm());
+		A += row * row.transpose();
+		b += row * rhs;
+	}
+	const Eigen::Vector3d s = A.ldlt().solve(b);
+	Eigen::Vector2d c(-s(0) / 2.0, -s(1) / 2.0);
+	double r2 = c.squaredNorm() - s(2);
+	if (!(r2 > 0.0) || !std::isfinite(r2))
+		return fit;
+	double r = std::sqrt(r2);
+
+	/* Geometric refinement with Huber weights. */
+	std::vector<double> res(n);
+	double scale = 0.0;
+	for (int iter = 0; iter < 12; iter++) {
+		for (size_t i = 0; i < n; i++)
+			res[i] = ((pts[i] - mean) - c).norm() - r;
+		scale = std::max(robustScale(res), 1e-9);
+		const double k = 1.345 * scale;
+		Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+		Eigen::Vector3d g = Eigen::Vector3d::Zero();
+		for (size_t i = 0; i < n; i++) {
+			const Eigen::Vector2d d = (pts[i] - mean) - c;
+			const double dist = d.norm();
+			if (dist < 1e-12)
+				continue;
+			const Eigen::Vector3d J(-d.x() / dist, -d.y() / dist, -1.0);
+			const double w = std::abs(res[i]) <= k ? 1.0 : k / std::abs(res[i]);
+			H += w * J * J.transpose();
+			g += w * J * res[i];
+		}
+		const Eigen::Vector3d step = H.ldlt().solve(-g);
+		if (!step.allFinite())
+			break;
+		c += step.head<2>();
+		r += step(2);
+		if (step.norm() < 1e-9 * std::max(1.0, r))
+			break;
+	}
+	for (size_t i = 0; i < n; i++)
+		res[i] = ((pts[i] - mean) - c).norm() - r;
+	fit.ok = r > 0.0 && std::isfinite(r);
+	fit.centre = c + mean;
+	fit.radius = r;
+	fit.scatter = robustScale(res);
+	return fit;
+}
+
+AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options)
+{
+	AxisResult result;
+	auto logger = log::category("unfold");
+	const size_t stride = std::max<size_t>(1, points.size() / std::max<size_t>(options.samplePoints, 1));
+	std::vector<Eigen::Vector3d> sample;
+	sample.reserve(points.size() / stride + 1);
+	for (size_t i = 0; i < points.size(); i += stride)
+		sample.push_back(points[i].cast<double>());
+	if (sample.size() < 50) {
+		result.status = {StatusCode::TooFewPoints, "too few points to find the axis: " +
+								  std::to_string(points.size()) +
+								  " (at least 50 needed)"};
+		return result;
+	}
+
+	Trial best;
+	if (options.mode == AxisMode::Auto) {
+		Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+		for (const auto &p : sample)
+			centroid += p;
+		centroid /= static_cast<double>(sample.size());
+		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+		for (const auto &p : sample)
+			cov += (p - centroid) * (p - centroid).transpose();
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		bool have = false;
+		for (int k = 2; k >= 0; k--) {
+			Trial t = refine(sample, centroid, eig.eigenvectors().col(k));
+			logger->debug("axis trial {}: scatter {:.4f}, {} slices", k, t.fit.scatter,
+				      t.fit.centres.size());
+			if (!have || t.fit.scatter < best.fit.scatter) {
+				best = t;
+				have = true;
+			}
+		}
+		if (best.fit.centres.size() < 3) {
+			result.status = {StatusCode::NotRotational,
+					 "the cloud is not a relic of revolution: no axis gives circular "
+					 "cross-sections"};
+			return result;
+		}
+		if (best.fit.scatter > options.maxScatter) {
+			char buf[200];
+			std::snprintf(buf, sizeof(buf),
+				      "the cloud is not a relic of revolution: its cross-sections scatter "
+				      "%.1f %% of the radius about the best axis (at most %.1f %% accepted)",
+				      100.0 * best.fit.scatter, 100.0 * options.maxScatter);
+			result.status = {StatusCode::NotRotational, buf};
+			return result;
+		}
+		best.direction = orientLikeInputZ(best.direction);
+	} else {
+		Eigen::Vector3d o = Eigen::Vector3d::Zero(), d = Eigen::Vector3d::UnitZ();
+		if (options.mode == AxisMode::Given) {
+			o = options.point;
+			d = options.direction;
+			if (!(d.norm() > 1e-12) || !d.allFinite() || !o.allFinite()) {
+				result.status = {StatusCode::InvalidArgument,
+						 "--axis direction must be a non-zero vector"};
+				return result;
+			}
+			d.normalize();
+		}
+		best = {o, d, fitSlices(sample, o, d)};
+		if (best.fit.centres.size() >= 3 && best.fit.scatter > options.maxScatter)
+			logger->warn("the given axis fits poorly: cross-sections scatter {:.1f} % of the radius",
+				     100.0 * best.fit.scatter);
+	}
+
+	/* The origin moves along the axis to the level of the lowest point. */
+	double lowest = std::numeric_limits<double>::infinity();
+	for (const auto &p : points)
+		lowest = std::min(lowest, (p.cast<double>() - best.origin).dot(best.direction));
+	/* Keep the point on the axis nearest the cloud's centre line. */
+	result.direction = best.direction;
+	result.origin = best.origin + lowest * best.direction;
+	result.scatter = best.fit.centres.size() >= 3 ? best.fit.scatter : 1.0;
+	result.meanRadius = best.fit.meanRadius;
+	result.slicesUsed = static_cast<int>(best.fit.centres.size());
+	result.quality = std::clamp(1.0 - result.scatter / options.maxScatter, 0.0, 1.0);
+	return result;
+}
+
+} // namespace relicscan::unfold

@@ -1,0 +1,142 @@
+#include "relicscan/unfold/prime_meridian.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "robust.h"
+
+namespace relicscan::unfold {
+
+MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const MeridianOptions &options)
+{
+	MeridianResult result;
+	const double spacing = std::max(cloud.spacingMm, 1e-3);
+	double eps = options.halfWidthMm > 0.0 ? options.halfWidthMm : 1.5 * spacing;
+	const float cr = static_cast<float>(std::cos(options.angleRad));
+	const float sr = static_cast<float>(std::sin(options.angleRad));
+	const size_t n = cloud.size();
+
+	std::vector<uint32_t> band;
+	for (int attempt = 0; attempt < 12; attempt++) {
+		band.clear();
+		const float e = static_cast<float>(eps);
+		for (size_t i = 0; i < n; i++) {
+			const float c = std::cos(cloud.theta[i]), s = std::sin(cloud.theta[i]);
+			/* Coordinates after turning by -angle: x' = r cos(t - a), y' = r sin(t - a). */
+			const float xr = cloud.r[i] * (c * cr + s * sr);
+			const float yr = cloud.r[i] * (s * cr - c * sr);
+			if (xr >= 0.0f && std::abs(yr) <= e)
+				band.push_back(static_cast<uint32_t>(i));
+		}
+		if (band.size() >= options.minPoints || options.halfWidthMm > 0.0)
+			break;
+		eps *= 1.5;
+		if (eps > 0.25 * std::max(cloud.maxRadius, 1.0))
+			break;
+	}
+	result.halfWidthMm = eps;
+	result.bandPoints = band.size();
+	if (band.size() < 8) {
+		result.status = {StatusCode::TooFewPoints,
+				 "too few points on the prime meridian (" + std::to_string(band.size()) +
+					 " within " + std::to_string(eps) + " mm of the meridian plane)"};
+		return result;
+	}
+
+	/* Order along the outline: bins of the polar angle about a point on the axis half-way up. */
+	const double zc = 0.5 * (cloud.zMin + cloud.zMax);
+	const double profileLength = (cloud.zMax - cloud.zMin) + 2.0 * cloud.maxRadius;
+	/* About eight band points per bin, and bins no shorter than the point spacing. */
+	const int bins = std::clamp(std::min(static_cast<int>(band.size() / 8),
+					     static_cast<int>(profileLength / std::max(spacing, 0.25))),
+				    24, 1500);
+	const double gap = options.wallGapMm > 0.0 ? options.wallGapMm : std::max(1.5, 4.0 * spacing);
+	struct Sample {
+		float dist, r, z;
+	};
+	std::vector<std::vector<Sample>> perBin(bins);
+	for (uint32_t i : band) {
+		const double r = cloud.r[i], z = cloud.z[i];
+		const double ang = std::atan2(z - zc, r); // -pi/2 .. pi/2
+		int b = static_cast<int>((ang + M_PI_2) / M_PI * bins);
+		b = std::clamp(b, 0, bins - 1);
+		perBin[b].push_back({static_cast<float>(std::hypot(r, z - zc)), static_cast<float>(r),
+				     static_cast<float>(z)});
+	}
+	std::vector<double> rs, zs;
+	for (auto &samples : perBin) {
+		if (samples.size() < 2)
+			continue;
+		std::sort(samples.begin(), samples.end(),
+			  [](const Sample &a, const Sample &b) { return a.dist > b.dist; });
+		/* The outer wall: from the farthest point inwards until a gap wider than a wall. */
+		size_t keep = 1;
+		while (keep < samples.size() && samples[keep - 1].dist - samples[keep].dist < gap)
+			keep++;
+		rs.clear();
+		zs.clear();
+		for (size_t k = 0; k < keep; k++) {
+			rs.push_back(samples[k].r);
+			zs.push_back(samples[k].z);
+		}
+		result.profile.emplace_back(median(rs), median(zs));
+	}
+	/* A bin's median lies inside the outline's ends, and a thin band may stop short of the
+	 * relic's end: move each end sample out along the profile's end tangent to the last point
+	 * near it, looking in a band four times wider. */
+	if (result.profile.size() >= 3) {
+		const float wide = static_cast<float>(4.0 * eps);
+		const double nearEnd = std::max(4.0, 8.0 * spacing);
+		auto extend = [&](size_t end, size_t next) {
+			const Eigen::Vector2d t = (result.profile[end] - result.profile[next]).normalized();
+			if (!t.allFinite())
+				return;
+			const Eigen::Vector2d q = result.profile[end];
+			double reach = 0.0;
+			for (size_t i = 0; i < n; i++) {
+				const float c = std::cos(cloud.theta[i]), s = std::sin(cloud.theta[i]);
+				const float xr = cloud.r[i] * (c * cr + s * sr);
+				const float yr = cloud.r[i] * (s * cr - c * sr);
+				if (xr < 0.0f || std::abs(yr) > wide)
+					continue;
+				const Eigen::Vector2d p(cloud.r[i], cloud.z[i]);
+				const Eigen::Vector2d d = p - q;
+				const double along = d.dot(t);
+				const double across = std::abs(d.x() * t.y() - d.y() * t.x());
+				if (along > reach && along < nearEnd && across < gap)
+					reach = along;
+			}
+			result.profile[end] += reach * t;
+		};
+		const size_t last = result.profile.size() - 1;
+		extend(0, 1);
+		extend(last, last - 1);
+	}
+	if (result.profile.size() < 6) {
+		result.status = {StatusCode::TooFewPoints,
+				 "the prime meridian has too few points to fit a curve (" +
+					 std::to_string(result.profile.size()) + " profile samples)"};
+		return result;
+	}
+
+	Eigen::MatrixXd q(result.profile.size(), 2);
+	double length = 0.0;
+	for (size_t k = 0; k < result.profile.size(); k++) {
+		q.row(k) = result.profile[k].transpose();
+		if (k > 0)
+			length += (result.profile[k] - result.profile[k - 1]).norm();
+	}
+	const int maxCtrl = static_cast<int>(result.profile.size());
+	const int ctrl = std::clamp(static_cast<int>(std::round(length / options.knotSpacingMm)) + 3, 4,
+				    std::min(maxCtrl, 200));
+	BSplineFitResult fit = fitBSpline(q, 3, ctrl);
+	if (!fit.status.ok()) {
+		result.status = fit.status;
+		return result;
+	}
+	result.curve = std::move(fit.curve);
+	result.curveRmsMm = fit.rmsResidual;
+	return result;
+}
+
+} // namespace relicscan::unfold

@@ -1,0 +1,156 @@
+#include "relicscan/unfold/section_fit.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+
+#include "robust.h"
+
+namespace relicscan::unfold {
+
+namespace {
+
+constexpr int kBins = 72;
+
+int angleBin(double a)
+{
+	double t = std::fmod(a, 2.0 * M_PI);
+	if (t < 0)
+		t += 2.0 * M_PI;
+	return std::min(kBins - 1, static_cast<int>(t / (2.0 * M_PI) * kBins));
+}
+
+void designRow(const SectionSample &s, int order, double *row)
+{
+	row[0] = 1.0;
+	for (int k = 1; k <= order; k++) {
+		row[2 * k - 1] = std::cos(k * s.angle);
+		row[2 * k] = std::sin(k * s.angle);
+	}
+	row[2 * order + 1] = s.offset;
+	row[2 * order + 2] = double(s.offset) * s.offset;
+}
+
+/* Huber-weighted least squares of radius on the design; returns coefficients and the scale. */
+Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int order, int iterations,
+			 double &scale)
+{
+	const int m = 2 * order + 3;
+	Eigen::VectorXd x = Eigen::VectorXd::Zero(m);
+	std::vector<double> res(data.size(), 0.0);
+	double row[64];
+	scale = 0.0;
+	for (int it = 0; it < iterations; it++) {
+		const double k = it == 0 ? 1e300 : 1.345 * std::max(scale, 1e-6);
+		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
+		Eigen::VectorXd b = Eigen::VectorXd::Zero(m);
+		for (size_t i = 0; i < data.size(); i++) {
+			designRow(*data[i], order, row);
+			const double w = std::abs(res[i]) <= k ? 1.0 : k / std::abs(res[i]);
+			Eigen::Map<const Eigen::VectorXd> r(row, m);
+			A.selfadjointView<Eigen::Lower>().rankUpdate(r, w);
+			b += w * data[i]->radius * r;
+		}
+		A = A.selfadjointView<Eigen::Lower>();
+		A.diagonal().array() += 1e-9;
+		x = A.ldlt().solve(b);
+		for (size_t i = 0; i < data.size(); i++) {
+			designRow(*data[i], order, row);
+			res[i] = data[i]->radius - Eigen::Map<const Eigen::VectorXd>(row, m).dot(x);
+		}
+		scale = robustScale(res);
+	}
+	return x;
+}
+
+double evaluate(const Eigen::VectorXd &c, int order, double angle, double offset)
+{
+	SectionSample s{static_cast<float>(angle), static_cast<float>(offset), 0.0f};
+	double row[64];
+	designRow(s, order, row);
+	return Eigen::Map<const Eigen::VectorXd>(row, 2 * order + 3).dot(c);
+}
+
+} // namespace
+
+double SectionFitResult::radiusAt(double angleRad) const
+{
+	if (!ok)
+		return circleRadius;
+	const int b = angleBin(angleRad);
+	const bool near = covered.empty() || covered[b] || covered[(b + 1) % kBins] ||
+			  covered[(b + kBins - 1) % kBins];
+	if (!near)
+		return circleRadius;
+	return evaluate(coefficients, order, angleRad, 0.0);
+}
+
+SectionFitResult fitSection(const std::vector<SectionSample> &samplesIn, const SectionFitOptions &options)
+{
+	SectionFitResult result;
+	result.covered.assign(kBins, 0);
+	if (samplesIn.size() < 10)
+		return result;
+	const size_t stride = std::max<size_t>(1, samplesIn.size() / options.maxSamples);
+	std::vector<const SectionSample *> samples;
+	samples.reserve(samplesIn.size() / stride + 1);
+	float offLo = 1e30f, offHi = -1e30f;
+	for (size_t i = 0; i < samplesIn.size(); i += stride) {
+		samples.push_back(&samplesIn[i]);
+		offLo = std::min(offLo, samplesIn[i].offset);
+		offHi = std::max(offHi, samplesIn[i].offset);
+	}
+	result.samplesUsed = samples.size();
+
+	/* Outer envelope: the farthest sample per angular bin and offset quarter. */
+	constexpr int kSub = 4;
+	std::vector<const SectionSample *> envelope(kBins * kSub, nullptr);
+	const float offSpan = std::max(offHi - offLo, 1e-6f);
+	for (const SectionSample *s : samples) {
+		const int b = angleBin(s->angle);
+		result.covered[b] = 1;
+		const int q = std::min(kSub - 1, static_cast<int>((s->offset - offLo) / offSpan * kSub));
+		const SectionSample *&slot = envelope[b * kSub + q];
+		if (!slot || s->radius > slot->radius)
+			slot = s;
+	}
+	std::vector<const SectionSample *> env;
+	for (const SectionSample *s : envelope)
+		if (s)
+			env.push_back(s);
+	const int coveredBins = static_cast<int>(std::count(result.covered.begin(), result.covered.end(), 1));
+	const double coverage = static_cast<double>(coveredBins) / kBins;
+	int order = options.fourierOrder;
+	if (coverage < 0.75)
+		order = std::min(order, 1);
+	if (coverage < 0.3)
+		order = 0;
+	while (order > 0 && static_cast<int>(env.size()) < 3 * (2 * order + 3))
+		order--;
+	if (static_cast<int>(env.size()) < 4)
+		return result;
+
+	double scale = 0.0;
+	Eigen::VectorXd envFit = huberFit(env, order, 4, scale);
+
+	/* The outer wall: samples not farther inside the envelope than a wall gap. */
+	std::vector<const SectionSample *> outer;
+	outer.reserve(samples.size());
+	for (const SectionSample *s : samples)
+		if (s->radius >= evaluate(envFit, order, s->angle, s->offset) - options.wallGapMm)
+			outer.push_back(s);
+	if (outer.size() < 8)
+		outer = env;
+
+	result.order = order;
+	result.coefficients = huberFit(outer, order, 5, scale);
+	result.scatterMm = scale;
+	double circleScale = 0.0;
+	Eigen::VectorXd circle = huberFit(outer, 0, 4, circleScale);
+	result.circleRadius = circle(0);
+	result.ok = result.coefficients.allFinite() && std::isfinite(result.circleRadius);
+	return result;
+}
+
+} // namespace relicscan::unfold
