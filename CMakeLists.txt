@@ -27,6 +27,7 @@ endif()
 
 # Dependencies: Debian 12 packages only (see scripts/setup-debian.sh).
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io filters search kdtree features registration)

@@ -3,5 +3,7 @@ target_sources(relicscan_core PRIVATE
 	src/axis_estimation.cpp
 	src/prime_meridian.cpp
 	src/section_fit.cpp
-	src/unfold.cpp)
+	src/unfold.cpp
+	src/raster.cpp
+	src/unfold_outputs.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

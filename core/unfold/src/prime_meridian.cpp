@@ -81,11 +81,39 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 		}
 		result.profile.emplace_back(median(rs), median(zs));
 	}
+	/* An inner wall seen past the rim: samples with a sample of a steep stretch (a wall) at the
+	 * same height farther out by more than a wall gap. A base has only base samples farther out
+	 * and stays. */
+	{
+		const size_t m = result.profile.size();
+		std::vector<uint8_t> drop(m, 0);
+		for (size_t j = 0; j + 1 < m; j++) {
+			const Eigen::Vector2d &a = result.profile[j], &b = result.profile[j + 1];
+			const Eigen::Vector2d dir = b - a;
+			if (std::abs(dir.y()) <= std::abs(dir.x()))
+				continue; // not a wall
+			const double zlo = std::min(a.y(), b.y()), zhi = std::max(a.y(), b.y());
+			for (size_t k = 0; k < m; k++) {
+				const Eigen::Vector2d &q = result.profile[k];
+				if (drop[k] || q.y() < zlo || q.y() > zhi)
+					continue;
+				const double rWall = a.x() + (q.y() - a.y()) / dir.y() * dir.x();
+				if (rWall > q.x() + gap)
+					drop[k] = 1;
+			}
+		}
+		std::vector<Eigen::Vector2d> kept;
+		for (size_t k = 0; k < m; k++)
+			if (!drop[k])
+				kept.push_back(result.profile[k]);
+		result.profile = std::move(kept);
+	}
 	/* A bin's median lies inside the outline's ends, and a thin band may stop short of the
 	 * relic's end: move each end sample out along the profile's end tangent to the last point
-	 * near it, looking in a band four times wider. */
+	 * near it, looking in a band about 10 degrees wide
+	 * (a relic's base and rim are level over that much). */
 	if (result.profile.size() >= 3) {
-		const float wide = static_cast<float>(4.0 * eps);
+		const float wide = static_cast<float>(std::max(4.0 * eps, 0.17 * cloud.maxRadius)); // ~10 degrees
 		const double nearEnd = std::max(4.0, 8.0 * spacing);
 		auto extend = [&](size_t end, size_t next) {
 			const Eigen::Vector2d t = (result.profile[end] - result.profile[next]).normalized();

@@ -1,6 +1,8 @@
 add_executable(core_tests
 	cloud_io_test.cpp
 	atomic_dir_test.cpp
-	unfold_test.cpp)
+	unfold_test.cpp
+	axis_test.cpp
+	bspline_test.cpp)
 target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)

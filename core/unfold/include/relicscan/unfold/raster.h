@@ -1,0 +1,59 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+#include "relicscan/unfold/unfold.h"
+
+namespace relicscan::unfold {
+
+/* A plain image: rows top to bottom, channels interleaved (RGB), 8 or 16 bits per channel. */
+struct Image {
+	int width = 0, height = 0, channels = 0, bits = 8;
+	std::vector<uint8_t> data; // 16-bit samples in native byte order
+
+	bool empty() const { return data.empty(); }
+	const uint8_t *pixel(int x, int y) const
+	{
+		return data.data() + (static_cast<size_t>(y) * width + x) * channels * (bits / 8);
+	}
+};
+
+struct RasterOptions {
+	double mmPerPx = 0.0;     // pixel size; 0: from dpi, else about targetWidthPx across
+	double dpi = 0.0;
+	int targetWidthPx = 2048;
+	int holeFillPx = 2;       // holes up to this size are filled; larger gaps stay empty
+	int maxSidePx = 20000;
+	bool relief = true, relief16 = true, sections = true, distortion = true; // unfolded always
+};
+
+struct RasterResult {
+	Status status;
+	double mmPerPx = 0.0, dpi = 0.0;
+	int width = 0, height = 0;
+	double x0 = 0.0, y0 = 0.0;  // developed coordinates of the top-left pixel corner (+x right, +y up)
+	double relief16Zero = 32768.0, relief16MmPerUnit = 0.0; // D = (value - zero) * mm_per_unit; 0 = no data
+	double reliefScaleMm = 0.0; // |D| at the ends of relief.png's colour bar
+	Image unfolded, relief, relief16, sections, distortion;
+	std::map<std::string, double> timingsMs;
+};
+
+/* Splats the kept points of an unfolding into the developed plane and renders the images:
+ * colour (shaded relief where the cloud has no colour), relief with colour and scale bars, 16-bit
+ * relief, sections with the grid and the prime meridian, and the distortion per cell. */
+RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &unfolding,
+			  const RasterOptions &options = {});
+
+/* Writes a PNG atomically with its pixel density (pHYs) set from dpi. */
+Status writePng(const std::filesystem::path &path, const Image &image, double dpi);
+
+/* Encodes a PNG in memory (with pHYs). */
+std::vector<uint8_t> encodePng(const Image &image, double dpi);
+
+} // namespace relicscan::unfold

@@ -1,0 +1,42 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+#include "relicscan/unfold/raster.h"
+#include "relicscan/unfold/unfold.h"
+
+namespace relicscan::unfold {
+
+/* What the metadata says about where the cloud came from. */
+struct OutputContext {
+	std::string input;             // the input's path or name
+	size_t pointsIn = 0;           // points in the input (before NaN/Inf were dropped)
+	const std::vector<uint32_t> *sourceIndex = nullptr; // per cloud point, its index in the input
+	std::map<std::string, double> timingsMs;            // earlier stages (reading, ...)
+};
+
+/* The metadata.json document of an unfolding. */
+nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &result,
+			      const RasterResult &raster, const OutputContext &context);
+
+/* Writes unfolded.png, relief.png, relief16.png, sections.png, distortion.png, developed.ply and
+ * metadata.json into an existing folder (a staging folder: the caller renames it into place). */
+Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::PointCloud &cloud,
+			  const UnfoldOptions &options, const UnfoldResult &result,
+			  const RasterResult &raster, const OutputContext &context,
+			  nlohmann::json *summary = nullptr);
+
+/* Unfolds, renders and writes everything into an existing folder in one call. summary (may be
+ * null) receives the metadata document. */
+Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t> &sourceIndex,
+		      const UnfoldOptions &options, const std::filesystem::path &folder,
+		      nlohmann::json *summary = nullptr, const RasterOptions &raster = {});
+
+} // namespace relicscan::unfold

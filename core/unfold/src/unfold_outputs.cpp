@@ -1,0 +1,165 @@
+#include "relicscan/unfold/unfold_outputs.h"
+
+#include <chrono>
+#include <future>
+
+#include <nlohmann/json.hpp>
+
+#include "relicscan/cloud/cloud_io.h"
+#include "relicscan/common/atomic_dir.h"
+
+namespace relicscan::unfold {
+
+namespace {
+
+nlohmann::json vec(const Eigen::Vector3d &v)
+{
+	return nlohmann::json::array({v.x(), v.y(), v.z()});
+}
+
+} // namespace
+
+nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &r,
+			      const RasterResult &raster, const OutputContext &context)
+{
+	using nlohmann::json;
+	json m;
+	m["input"] = context.input;
+	m["points_in"] = context.pointsIn;
+	m["points_kept"] = r.pointsKept;
+	m["rows"] = r.rows;
+	m["cols"] = r.cols;
+	m["guide"] = guideModeName(options.guide);
+	m["split"] = splitModeName(options.split);
+	m["method"] = methodName(options.method);
+	m["rotate_deg"] = options.rotateDeg;
+	m["filter"] = json::array({options.filterLo, options.filterHi});
+	m["eps"] = r.epsMm;
+	m["axis"] = {{"mode", options.axis.mode == AxisMode::Auto     ? "auto"
+			      : options.axis.mode == AxisMode::GivenZ ? "z"
+								      : "given"},
+		     {"origin", vec(r.axis.origin)},
+		     {"direction", vec(r.axis.direction)},
+		     {"quality", r.axis.quality},
+		     {"scatter", r.axis.scatter}};
+	m["mean_radius_mm"] = r.meanRadiusMm;
+	m["point_spacing_mm"] = r.pointSpacingMm;
+	m["meridian_points"] = r.meridianPoints;
+	m["max_abs_d_mm"] = r.maxAbsD;
+	m["mm_per_px"] = raster.mmPerPx;
+	m["dpi"] = raster.dpi;
+	m["image"] = {{"width", raster.width}, {"height", raster.height}, {"x0", raster.x0}, {"y0", raster.y0}};
+	m["relief16"] = {{"zero_value", raster.relief16Zero},
+			 {"mm_per_unit", raster.relief16MmPerUnit},
+			 {"no_data_value", 0}};
+	m["relief_colour_scale_mm"] = raster.reliefScaleMm;
+	const int stride = r.cols + 1;
+	json cp = json::array(), dcp = json::array(), seamLeft = json::array();
+	for (int i = 0; i <= r.rows; i++) {
+		json row = json::array(), drow = json::array();
+		for (int j = 0; j <= r.cols; j++) {
+			row.push_back(vec(r.controlPoints[i * stride + j]));
+			const Eigen::Vector2d &d = j <= r.seamColumn ? r.developedControlPoints[i * stride + j]
+								    : r.developedControlPointsLeft[i * stride + j];
+			drow.push_back(json::array({d.x(), d.y()}));
+		}
+		const Eigen::Vector2d &sl = r.developedControlPointsLeft[i * stride + r.seamColumn];
+		seamLeft.push_back(json::array({sl.x(), sl.y()}));
+		cp.push_back(std::move(row));
+		dcp.push_back(std::move(drow));
+	}
+	m["control_points"] = std::move(cp);
+	m["developed_control_points"] = std::move(dcp);
+	m["seam_column"] = r.seamColumn;
+	m["developed_seam_left"] = std::move(seamLeft);
+	const auto &ds = r.distortionSummary;
+	m["distortion"] = {{"row_max", ds.rowMax},
+			   {"row_rms", ds.rowRms},
+			   {"meridian_max", ds.meridianMax},
+			   {"meridian_rms", ds.meridianRms},
+			   {"note", "stretch = developed / surface length of each cell's mid-lines; rms of stretch - 1"}};
+	json t = json::object();
+	for (const auto &[k, v] : context.timingsMs)
+		t[k] = v;
+	for (const auto &[k, v] : r.timingsMs)
+		t[k] = v;
+	for (const auto &[k, v] : raster.timingsMs)
+		t[k] = v;
+	m["timings_ms"] = std::move(t);
+	return m;
+}
+
+Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::PointCloud &cloud,
+			  const UnfoldOptions &options, const UnfoldResult &r, const RasterResult &raster,
+			  const OutputContext &context, nlohmann::json *summary)
+{
+	auto t0 = std::chrono::steady_clock::now();
+	/* developed.ply: the kept points in the developed plane. */
+	auto writeDeveloped = [&]() -> Status {
+		cloud::PointCloud dev;
+		std::vector<float> gamma;
+		std::vector<uint32_t> index;
+		dev.points.reserve(r.pointsKept);
+		const bool colour = cloud.hasColors();
+		for (size_t k = 0; k < r.x.size(); k++) {
+			if (!r.kept[k])
+				continue;
+			dev.points.emplace_back(r.x[k], r.y[k], r.d[k]);
+			gamma.push_back(r.gamma[k]);
+			index.push_back(context.sourceIndex ? (*context.sourceIndex)[k] : static_cast<uint32_t>(k));
+			if (colour)
+				dev.colors.push_back(cloud.colors[k]);
+		}
+		return cloud::writePly(folder / "developed.ply", dev, {{"gamma", &gamma}}, &index);
+	};
+	/* The files are independent: write them on both cores. */
+	std::vector<std::future<Status>> jobs;
+	jobs.push_back(std::async(std::launch::async, writeDeveloped));
+	const std::pair<const char *, const Image *> images[] = {
+		{"unfolded.png", &raster.unfolded}, {"relief.png", &raster.relief},
+		{"relief16.png", &raster.relief16}, {"sections.png", &raster.sections},
+		{"distortion.png", &raster.distortion}};
+	std::vector<Status> pngStatus;
+	for (const auto &[name, image] : images) {
+		if (image->empty())
+			continue;
+		jobs.push_back(std::async(std::launch::async, [&, name = name, image = image] {
+			return writePng(folder / name, *image, raster.dpi);
+		}));
+	}
+	Status first;
+	for (auto &j : jobs) {
+		Status s = j.get();
+		if (!s.ok() && first.ok())
+			first = s;
+	}
+	if (!first.ok())
+		return first;
+	OutputContext ctx = context;
+	ctx.timingsMs["write"] =
+		std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+	nlohmann::json meta = unfoldMetadata(options, r, raster, ctx);
+	Status s = writeFileAtomic(folder / "metadata.json", meta.dump(2) + "\n");
+	if (summary)
+		*summary = std::move(meta);
+	return s;
+}
+
+Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t> &sourceIndex,
+		      const UnfoldOptions &options, const std::filesystem::path &folder,
+		      nlohmann::json *summary, const RasterOptions &rasterOptions)
+{
+	UnfoldResult result = unfoldCloud(cloud, options);
+	if (!result.status.ok())
+		return result.status;
+	RasterResult raster = renderImages(cloud, result, rasterOptions);
+	if (!raster.status.ok())
+		return raster.status;
+	OutputContext ctx;
+	ctx.input = "cloud.ply";
+	ctx.pointsIn = cloud.size();
+	ctx.sourceIndex = sourceIndex.size() == cloud.size() ? &sourceIndex : nullptr;
+	return writeUnfoldOutputs(folder, cloud, options, result, raster, ctx, summary);
+}
+
+} // namespace relicscan::unfold
