@@ -1,0 +1,5 @@
+add_executable(station_tests cli_unfold_test.cpp)
+target_link_libraries(station_tests PRIVATE relicscan::core relicscan_test_support ${OpenCV_LIBS})
+target_include_directories(station_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_dependencies(station_tests relicscan)
+gtest_discover_tests(station_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS station)

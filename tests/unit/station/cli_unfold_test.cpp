@@ -1,0 +1,320 @@
+/* relicscan unfold as a user runs it: the process, its exit code, its stderr, its files. */
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sys/wait.h>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "relicscan/cloud/cloud_io.h"
+#include "synthetic_relic.h"
+#include "test_data.h"
+
+using namespace relicscan;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CliRun {
+	int exitCode = -1;
+	std::string out, err;
+};
+
+CliRun runCli(const std::string &args)
+{
+	test::TempDir tmp;
+	const fs::path errFile = tmp.path() / "stderr";
+	const std::string cmd = std::string(RELICSCAN_BINARY) + " " + args + " 2>" + errFile.string();
+	CliRun r;
+	FILE *p = ::popen(cmd.c_str(), "r");
+	std::array<char, 4096> buf;
+	size_t n;
+	while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0)
+		r.out.append(buf.data(), n);
+	const int status = ::pclose(p);
+	r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+	std::ifstream e(errFile);
+	r.err.assign(std::istreambuf_iterator<char>(e), {});
+	return r;
+}
+
+void writeText(const fs::path &p, const std::string &s)
+{
+	std::ofstream(p, std::ios::binary) << s;
+}
+
+size_t lines(const std::string &s)
+{
+	return static_cast<size_t>(std::count(s.begin(), s.end(), '\n'));
+}
+
+double vase(double z)
+{
+	return 40.0 + 8.0 * std::sin(M_PI * z / 120.0);
+}
+
+/* Reads a PNG chunk's payload by type. */
+std::string pngChunk(const fs::path &png, const char *type)
+{
+	std::ifstream f(png, std::ios::binary);
+	std::string d((std::istreambuf_iterator<char>(f)), {});
+	size_t pos = 8;
+	while (pos + 8 <= d.size()) {
+		const uint32_t len = (uint8_t(d[pos]) << 24) | (uint8_t(d[pos + 1]) << 16) |
+				     (uint8_t(d[pos + 2]) << 8) | uint8_t(d[pos + 3]);
+		if (d.compare(pos + 4, 4, type) == 0)
+			return d.substr(pos + 8, len);
+		pos += 12 + len;
+	}
+	return {};
+}
+
+} // namespace
+
+TEST(CliUnfold, BadInputGivesOneLineAndNoOutput)
+{
+	test::TempDir dir;
+	const fs::path d = dir.path();
+	std::string truncated = "ply\nformat binary_little_endian 1.0\nelement vertex 1000\n"
+				"property float x\nproperty float y\nproperty float z\nend_header\n";
+	truncated += std::string(600, '\1');
+	writeText(d / "empty.ply", "");
+	writeText(d / "header.ply", "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\n"
+				    "property float y\nproperty float z\nend_header\n");
+	writeText(d / "trunc.ply", truncated);
+	writeText(d / "cloud.abc", "1 2 3\n");
+	writeText(d / "faces.ply", "ply\nformat ascii 1.0\nelement face 0\nend_header\n");
+	writeText(d / "nan.xyz", "nan 1 2\n1 inf 2\n");
+	writeText(d / "few.xyz", "1 2 3\n4 5 6\n7 8 9\n");
+	{
+		/* A box is not a relic of revolution. */
+		std::ofstream box(d / "box.xyz");
+		for (int k = 0; k < 4000; k++) {
+			const double s = (k % 97) / 96.0 * 60.0 - 30.0, z = (k / 97) * 2.5;
+			const int f = k % 4;
+			box << (f == 0 ? 30.0 : f == 1 ? -30.0 : s) << " " << (f == 2 ? 30.0 : f == 3 ? -30.0 : s)
+			    << " " << z << "\n";
+		}
+	}
+	auto good = test::makeRelic({.radius = vase, .heightMm = 120.0, .points = 20000});
+	ASSERT_TRUE(cloud::writePly(d / "good.ply", good.cloud).ok());
+	writeText(d / "file", "x");
+
+	struct Case {
+		std::string args, expect;
+		int exitCode;
+	};
+	const std::string out = (d / "out").string();
+	const std::vector<Case> cases = {
+		{"unfold " + (d / "empty.ply").string() + " -o " + out, "empty", 3},
+		{"unfold " + (d / "header.ply").string() + " -o " + out, "no vertices", 3},
+		{"unfold " + (d / "trunc.ply").string() + " -o " + out, "truncated", 3},
+		{"unfold " + (d / "cloud.abc").string() + " -o " + out, "unknown format", 3},
+		{"unfold " + (d / "faces.ply").string() + " -o " + out, "no vertex", 3},
+		{"unfold " + (d / "nan.xyz").string() + " -o " + out, "NaN", 3},
+		{"unfold " + (d / "few.xyz").string() + " -o " + out, "too few points", 3},
+		{"unfold " + (d / "box.xyz").string() + " -o " + out, "not a relic of revolution", 3},
+		{"unfold " + (d / "missing.ply").string() + " -o " + out, "does not exist", 4},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --rows 0", "rows", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --rows 1001", "rows", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --cols 2", "cols", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --cols 3601", "cols", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --filter 0.8:0.2", "filter", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --filter 0:1.5", "filter", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --filter abc", "filter", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + out + " --axis 1,2,3", "axis", 2},
+		{"unfold " + (d / "good.ply").string() + " -o " + (d / "file" / "out").string(), "cannot", 4},
+	};
+	for (const Case &c : cases) {
+		CliRun r = runCli(c.args);
+		EXPECT_EQ(r.exitCode, c.exitCode) << c.args << "\n" << r.err;
+		EXPECT_EQ(lines(r.err), 1u) << c.args << "\n" << r.err;
+		EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << "\n" << r.err;
+		EXPECT_FALSE(fs::exists(out)) << c.args;
+	}
+	/* Nothing half-written is left next to the output either. */
+	for (const auto &e : fs::directory_iterator(d))
+		EXPECT_EQ(e.path().filename().string().find(".staging"), std::string::npos) << e.path();
+}
+
+TEST(CliUnfold, WritesAllOutputs)
+{
+	test::TempDir dir;
+	auto relic = test::makeRelic({.radius = vase, .heightMm = 120.0, .points = 60000, .colour = true});
+	/* Some NaN points in the file: dropped, and the index still refers to the file. */
+	cloud::PointCloud withNan = relic.cloud;
+	withNan.points.insert(withNan.points.begin() + 10, Eigen::Vector3f(NAN, 0, 0));
+	withNan.colors.insert(withNan.colors.begin() + 10, cloud::Rgb{0, 0, 0});
+	const fs::path in = dir.path() / "vase.ply", out = dir.path() / "out";
+	ASSERT_TRUE(cloud::writePly(in, withNan).ok());
+	CliRun r = runCli("unfold " + in.string() + " -o " + out.string() + " --axis z --mm-per-px 0.25 --json");
+	ASSERT_EQ(r.exitCode, 0) << r.err;
+	for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
+			      "developed.ply", "metadata.json"})
+		EXPECT_TRUE(fs::exists(out / f)) << f;
+
+	auto summary = nlohmann::json::parse(r.out);
+	EXPECT_EQ(summary["points_in"], relic.cloud.size() + 1);
+	std::ifstream mf(out / "metadata.json");
+	auto meta = nlohmann::json::parse(mf);
+	for (const char *key : {"input", "points_in", "points_kept", "rows", "cols", "guide", "split", "method",
+				"rotate_deg", "filter", "eps", "axis", "mm_per_px", "dpi", "image", "relief16",
+				"control_points", "developed_control_points", "distortion", "timings_ms"})
+		EXPECT_TRUE(meta.contains(key)) << key;
+	EXPECT_EQ(meta["control_points"].size(), 21u);
+	EXPECT_EQ(meta["control_points"][0].size(), 37u);
+	EXPECT_DOUBLE_EQ(meta["mm_per_px"].get<double>(), 0.25);
+	EXPECT_NEAR(meta["dpi"].get<double>(), 101.6, 1e-6);
+
+	/* pHYs: 0.25 mm per pixel = 4000 pixels per metre. */
+	const std::string phys = pngChunk(out / "unfolded.png", "pHYs");
+	ASSERT_EQ(phys.size(), 9u);
+	const uint32_t ppm = (uint8_t(phys[0]) << 24) | (uint8_t(phys[1]) << 16) | (uint8_t(phys[2]) << 8) |
+			     uint8_t(phys[3]);
+	EXPECT_EQ(ppm, 4000u);
+	EXPECT_EQ(phys[8], 1);
+
+	/* developed.ply: one vertex per kept point, the index into the input file. */
+	auto dev = cloud::readCloud(out / "developed.ply");
+	ASSERT_TRUE(dev.status.ok()) << dev.status.message();
+	EXPECT_EQ(dev.cloud.size(), meta["points_kept"].get<size_t>());
+	EXPECT_TRUE(dev.cloud.hasColors());
+	std::ifstream pf(out / "developed.ply", std::ios::binary);
+	std::string header;
+	for (std::string line; std::getline(pf, line) && line != "end_header";)
+		header += line + "\n";
+	EXPECT_NE(header.find("property float gamma"), std::string::npos);
+	EXPECT_NE(header.find("property uint index"), std::string::npos);
+	/* Check one developed point against the exact development, through its index. */
+	pf.seekg(static_cast<std::streamoff>(header.size() + std::string("end_header\n").size()));
+	double worst = 0;
+	for (int k = 0; k < 200; k++) {
+		float v[4];
+		uint32_t index;
+		uint8_t rgb[3];
+		pf.read(reinterpret_cast<char *>(v), 16);
+		pf.read(reinterpret_cast<char *>(&index), 4);
+		pf.read(reinterpret_cast<char *>(rgb), 3);
+		ASSERT_NE(index, 10u); // the NaN point is not there
+		const size_t src = index > 10 ? index - 1 : index;
+		if (std::abs(relic.theta[src]) > 3.0)
+			continue;
+		worst = std::max({worst, std::abs(v[0] - relic.radiusAt[src] * relic.theta[src]),
+				  std::abs(v[1] - relic.s[src])});
+		EXPECT_EQ(rgb[0], relic.cloud.colors[src][0]);
+	}
+	EXPECT_LT(worst, 0.5);
+
+	/* relief16.png maps D linearly as the metadata says: mean D matches the relief (0 here, the
+	 * chords' sag aside) and no-data pixels are 0. */
+	cv::Mat r16 = cv::imread((out / "relief16.png").string(), cv::IMREAD_UNCHANGED);
+	ASSERT_EQ(r16.type(), CV_16U);
+	EXPECT_EQ(r16.cols, meta["image"]["width"].get<int>());
+	const double zero = meta["relief16"]["zero_value"], mmPerUnit = meta["relief16"]["mm_per_unit"];
+	double sum = 0;
+	int count = 0;
+	for (int y = 0; y < r16.rows; y++)
+		for (int x = 0; x < r16.cols; x++)
+			if (uint16_t v = r16.at<uint16_t>(y, x)) {
+				sum += (v - zero) * mmPerUnit;
+				count++;
+			}
+	ASSERT_GT(count, r16.total() / 2);
+	EXPECT_NEAR(sum / count, 0.0, 0.15);
+	/* The image's width matches the relic's widest row. */
+	EXPECT_NEAR(r16.cols * 0.25, 2 * M_PI * 48.0, 2.0);
+}
+
+TEST(CliUnfold, RealTomatoSoupCan)
+{
+	RELICSCAN_REQUIRE_DATA(path, "ycb/005_tomato_soup_can.ply");
+	test::TempDir tmp;
+	const fs::path out = tmp.path() / "can";
+	CliRun r = runCli("unfold " + path.string() + " -o " + out.string() + " --axis auto --quiet");
+	ASSERT_EQ(r.exitCode, 0) << r.err;
+	std::ifstream mf(out / "metadata.json");
+	auto meta = nlohmann::json::parse(mf);
+	/* The scan's axis is not through the origin; the estimate points up like the input. */
+	const Eigen::Vector3d o(meta["axis"]["origin"][0], meta["axis"]["origin"][1], meta["axis"]["origin"][2]);
+	const Eigen::Vector3d dir(meta["axis"]["direction"][0], meta["axis"]["direction"][1],
+				  meta["axis"]["direction"][2]);
+	EXPECT_GT(std::hypot(o.x(), o.y()), 5.0);
+	EXPECT_GT(dir.z(), 0.9);
+
+	/* Developed width = the can's circumference (YCB: 66 mm across). */
+	auto input = cloud::readCloud(path);
+	auto dev = cloud::readCloud(out / "developed.ply");
+	ASSERT_TRUE(dev.status.ok());
+	std::vector<float> xs;
+	for (const auto &p : dev.cloud.points)
+		xs.push_back(p.x());
+	std::sort(xs.begin(), xs.end());
+	const double width = xs[xs.size() * 999 / 1000] - xs[xs.size() / 1000];
+	EXPECT_NEAR(width, M_PI * 66.0, 0.03 * M_PI * 66.0);
+
+	/* Not mirrored: x grows with the angle counter-clockwise seen from the input's +Z. */
+	std::ifstream pf(out / "developed.ply", std::ios::binary);
+	std::string line;
+	const Eigen::Vector3d ex = (Eigen::Vector3d::UnitX() - dir.dot(Eigen::Vector3d::UnitX()) * dir).normalized();
+	const Eigen::Vector3d ey = dir.cross(ex);
+	double sxy = 0, sxx = 0, syy = 0;
+	int n = 0;
+	/* developed.ply's index refers to the input; take the angle from the input point. */
+	while (std::getline(pf, line) && line != "end_header") {
+	}
+	for (size_t k = 0; k < dev.cloud.size(); k++) {
+		float v[4];
+		uint32_t index;
+		uint8_t rgb[3];
+		pf.read(reinterpret_cast<char *>(v), 16);
+		pf.read(reinterpret_cast<char *>(&index), 4);
+		pf.read(reinterpret_cast<char *>(rgb), 3);
+		if (k % 20 || std::abs(v[0]) > 80.0f)
+			continue;
+		const Eigen::Vector3d q = input.cloud.points[index].cast<double>() - o;
+		const double theta = std::atan2(q.dot(ey), q.dot(ex));
+		sxy += v[0] * theta;
+		sxx += double(v[0]) * v[0];
+		syy += theta * theta;
+		n++;
+	}
+	ASSERT_GT(n, 1000);
+	EXPECT_GT(sxy / std::sqrt(sxx * syy), 0.99);
+
+	/* Upright: the red band is in the upper half and its lower edge is level. */
+	cv::Mat img = cv::imread((out / "unfolded.png").string(), cv::IMREAD_COLOR);
+	ASSERT_FALSE(img.empty());
+	auto red = [&](int y, int x) {
+		const cv::Vec3b p = img.at<cv::Vec3b>(y, x); // BGR
+		return p[2] > 110 && p[1] < 70 && p[0] < 70;
+	};
+	std::vector<double> edges;
+	for (int x = 0; x < img.cols; x += 4) {
+		int redUpper = 0;
+		for (int y = 0; y < img.rows / 2; y++)
+			redUpper += red(y, x);
+		if (redUpper < img.rows * 3 / 10)
+			continue; // not the front of the label, where the red band is tall
+		/* Lowest red row above 60 % of the height, in a run of red. */
+		int edge = -1;
+		for (int y = static_cast<int>(0.6 * img.rows); y > 2; y--)
+			if (red(y, x) && red(y - 1, x) && red(y - 2, x)) {
+				edge = y;
+				break;
+			}
+		if (edge > 0)
+			edges.push_back(edge);
+	}
+	ASSERT_GT(edges.size(), 50u);
+	std::sort(edges.begin(), edges.end());
+	const double med = edges[edges.size() / 2];
+	EXPECT_LT(med, 0.55 * img.rows);
+	EXPECT_GT(med, 0.2 * img.rows);
+	/* Level: the middle half of the columns agree within 2 % of the height (the medallion and
+	 * the letters cut into the band elsewhere). */
+	const double spread = edges[edges.size() * 3 / 4] - edges[edges.size() / 4];
+	EXPECT_LT(spread, 0.02 * img.rows);
+}
