@@ -20,6 +20,8 @@ option(RELICSCAN_BUILD_BENCH "Build relicscan_bench" ON)
 option(RELICSCAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 add_compile_options(-Wall -Wextra)
+# Only the libraries a binary really calls are loaded at start-up (PCL and OpenCV bring many).
+add_link_options(-Wl,--as-needed)
 if(RELICSCAN_SANITIZE)
 	add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 	add_link_options(-fsanitize=address,undefined)
@@ -28,6 +30,7 @@ endif()
 # Dependencies: Debian 12 packages only (see scripts/setup-debian.sh).
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(PNG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io filters search kdtree features registration)

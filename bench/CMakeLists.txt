@@ -1,1 +1,7 @@
 # relicscan_bench: Google Benchmark programs for the hot paths (built by the default build).
+add_executable(relicscan_bench
+	bench_unfold.cpp)
+target_link_libraries(relicscan_bench PRIVATE relicscan::core benchmark::benchmark benchmark::benchmark_main
+	${OpenCV_LIBS})
+target_include_directories(relicscan_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
+target_include_directories(relicscan_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -4,7 +4,7 @@ add_library(relicscan_station
 	src/cmd_unfold.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(relicscan_station PUBLIC relicscan::core CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
+target_link_libraries(relicscan_station PUBLIC relicscan::core CLI11::CLI11 PRIVATE opencv_core)
 target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 add_executable(relicscan src/main.cpp)

@@ -16,23 +16,43 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	const float sr = static_cast<float>(std::sin(options.angleRad));
 	const size_t n = cloud.size();
 
+	const bool haveXy = cloud.x.size() == n && cloud.y.size() == n;
+	auto turned = [&](size_t i, float &xr, float &yr) {
+		/* Coordinates after turning by -angle: x' = r cos(t - a), y' = r sin(t - a). */
+		float px, py;
+		if (haveXy) {
+			px = cloud.x[i];
+			py = cloud.y[i];
+		} else {
+			px = cloud.r[i] * std::cos(cloud.theta[i]);
+			py = cloud.r[i] * std::sin(cloud.theta[i]);
+		}
+		xr = px * cr + py * sr;
+		yr = py * cr - px * sr;
+	};
+	/* One pass collects a wide band (about 10 degrees: a relic's base and rim are level over
+	 * that much) used to find the outline's ends; the band proper is taken from it. */
+	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
+	std::vector<uint32_t> wideBand;
+	for (size_t i = 0; i < n; i++) {
+		float xr, yr;
+		turned(i, xr, yr);
+		if (xr >= 0.0f && std::abs(yr) <= wide)
+			wideBand.push_back(static_cast<uint32_t>(i));
+	}
 	std::vector<uint32_t> band;
 	for (int attempt = 0; attempt < 12; attempt++) {
 		band.clear();
 		const float e = static_cast<float>(eps);
-		for (size_t i = 0; i < n; i++) {
-			const float c = std::cos(cloud.theta[i]), s = std::sin(cloud.theta[i]);
-			/* Coordinates after turning by -angle: x' = r cos(t - a), y' = r sin(t - a). */
-			const float xr = cloud.r[i] * (c * cr + s * sr);
-			const float yr = cloud.r[i] * (s * cr - c * sr);
-			if (xr >= 0.0f && std::abs(yr) <= e)
-				band.push_back(static_cast<uint32_t>(i));
+		for (uint32_t i : wideBand) {
+			float xr, yr;
+			turned(i, xr, yr);
+			if (std::abs(yr) <= e)
+				band.push_back(i);
 		}
-		if (band.size() >= options.minPoints || options.halfWidthMm > 0.0)
+		if (band.size() >= options.minPoints || options.halfWidthMm > 0.0 || e >= wide)
 			break;
-		eps *= 1.5;
-		if (eps > 0.25 * std::max(cloud.maxRadius, 1.0))
-			break;
+		eps = std::min<double>(eps * 1.5, wide);
 	}
 	result.halfWidthMm = eps;
 	result.bandPoints = band.size();
@@ -110,10 +130,8 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	}
 	/* A bin's median lies inside the outline's ends, and a thin band may stop short of the
 	 * relic's end: move each end sample out along the profile's end tangent to the last point
-	 * near it, looking in a band about 10 degrees wide
-	 * (a relic's base and rim are level over that much). */
+	 * near it in the wide band. */
 	if (result.profile.size() >= 3) {
-		const float wide = static_cast<float>(std::max(4.0 * eps, 0.17 * cloud.maxRadius)); // ~10 degrees
 		const double nearEnd = std::max(4.0, 8.0 * spacing);
 		auto extend = [&](size_t end, size_t next) {
 			const Eigen::Vector2d t = (result.profile[end] - result.profile[next]).normalized();
@@ -121,14 +139,8 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 				return;
 			const Eigen::Vector2d q = result.profile[end];
 			double reach = 0.0;
-			for (size_t i = 0; i < n; i++) {
-				const float c = std::cos(cloud.theta[i]), s = std::sin(cloud.theta[i]);
-				const float xr = cloud.r[i] * (c * cr + s * sr);
-				const float yr = cloud.r[i] * (s * cr - c * sr);
-				if (xr < 0.0f || std::abs(yr) > wide)
-					continue;
-				const Eigen::Vector2d p(cloud.r[i], cloud.z[i]);
-				const Eigen::Vector2d d = p - q;
+			for (uint32_t i : wideBand) {
+				const Eigen::Vector2d d(cloud.r[i] - q.x(), cloud.z[i] - q.y());
 				const double along = d.dot(t);
 				const double across = std::abs(d.x() * t.y() - d.y() * t.x());
 				if (along > reach && along < nearEnd && across < gap)

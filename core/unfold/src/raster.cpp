@@ -1,14 +1,14 @@
 #include "relicscan/unfold/raster.h"
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <zlib.h>
+#include <png.h>
 
 #include "relicscan/common/atomic_dir.h"
 
@@ -109,34 +109,46 @@ cv::Mat withLegend(const cv::Mat &rgb, double mmPerPx, const std::function<cv::V
 
 std::vector<uint8_t> encodePng(const Image &image, double dpi)
 {
-	const int type = CV_MAKETYPE(image.bits == 16 ? CV_16U : CV_8U, image.channels);
-	cv::Mat m(image.height, image.width, type, const_cast<uint8_t *>(image.data.data()));
-	cv::Mat bgr;
-	if (image.channels == 3)
-		cv::cvtColor(m, bgr, cv::COLOR_RGB2BGR);
-	else
-		bgr = m;
-	std::vector<uint8_t> png;
-	cv::imencode(".png", bgr, png, {cv::IMWRITE_PNG_COMPRESSION, 2, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_FILTERED});
-	/* pHYs after IHDR (8 byte signature + 25 byte IHDR chunk). */
-	if (dpi > 0 && png.size() > 33) {
-		const uint32_t ppm = static_cast<uint32_t>(std::lround(dpi / 0.0254));
-		uint8_t chunk[21];
-		auto be32 = [](uint8_t *p, uint32_t v) {
-			p[0] = v >> 24;
-			p[1] = v >> 16;
-			p[2] = v >> 8;
-			p[3] = v;
-		};
-		be32(chunk, 9);
-		std::memcpy(chunk + 4, "pHYs", 4);
-		be32(chunk + 8, ppm);
-		be32(chunk + 12, ppm);
-		chunk[16] = 1; // unit: metre
-		be32(chunk + 17, static_cast<uint32_t>(crc32(0, chunk + 4, 13)));
-		png.insert(png.begin() + 33, chunk, chunk + 21);
+	/* libpng directly: it writes pHYs, and OpenCV's imgcodecs would pull in GDAL and a hundred
+	 * more libraries at start-up. */
+	std::vector<uint8_t> out;
+	png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+	if (!png)
+		return out;
+	png_infop info = png_create_info_struct(png);
+	if (!info || setjmp(png_jmpbuf(png))) {
+		png_destroy_write_struct(&png, info ? &info : nullptr);
+		out.clear();
+		return out;
 	}
-	return png;
+	png_set_write_fn(
+		png, &out,
+		[](png_structp p, png_bytep data, png_size_t len) {
+			auto *v = static_cast<std::vector<uint8_t> *>(png_get_io_ptr(p));
+			v->insert(v->end(), data, data + len);
+		},
+		nullptr);
+	const int colorType = image.channels == 3 ? PNG_COLOR_TYPE_RGB
+			      : image.channels == 4 ? PNG_COLOR_TYPE_RGBA
+						    : PNG_COLOR_TYPE_GRAY;
+	png_set_IHDR(png, info, image.width, image.height, image.bits, colorType, PNG_INTERLACE_NONE,
+		     PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+	if (dpi > 0) {
+		const auto ppm = static_cast<png_uint_32>(std::lround(dpi / 0.0254));
+		png_set_pHYs(png, info, ppm, ppm, PNG_RESOLUTION_METER);
+	}
+	png_set_compression_level(png, 1);
+	png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
+	png_write_info(png, info);
+	if (image.bits == 16 && std::endian::native == std::endian::little)
+		png_set_swap(png);
+	const size_t rowBytes = static_cast<size_t>(image.width) * image.channels * (image.bits / 8);
+	out.reserve(rowBytes * image.height / 3);
+	for (int y = 0; y < image.height; y++)
+		png_write_row(png, const_cast<png_bytep>(image.data.data() + y * rowBytes));
+	png_write_end(png, nullptr);
+	png_destroy_write_struct(&png, &info);
+	return out;
 }
 
 Status writePng(const std::filesystem::path &path, const Image &image, double dpi)
@@ -187,107 +199,136 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	res.y0 = ymax + S * (H - (ymax - ymin) / S) * 0.0; // top edge at the highest point
 	res.y0 = ymax;
 
-	/* Splat. */
+	/* Splat: each kept point adds to its own pixel; a point also covers a disc about its
+	 * spacing wide, weighing 0.15 there (a separable box of the sums). Points far off the
+	 * surface (lids, an inner wall, outliers) weigh little where they overlap it. */
 	const bool colour = cloud.hasColors() && cloud.size() == n;
-	cv::Mat count(h, w, CV_32F, cv::Scalar(0)), sumD(h, w, CV_32F, cv::Scalar(0));
-	cv::Mat sumRgb(h, w, CV_32FC3, cv::Scalar(0, 0, 0));
-	cv::Mat cellId(h, w, CV_32S, cv::Scalar(-1));
-	const float invS = static_cast<float>(1.0 / S);
-	/* A robust scale of D: points far off the surface (lids, an inner wall, outliers) weigh
-	 * little where they overlap the surface. */
 	std::vector<double> dSample;
 	for (size_t k = 0; k < n; k += std::max<size_t>(1, n / 20000))
 		if (u.kept[k])
 			dSample.push_back(u.d[k]);
 	std::sort(dSample.begin(), dSample.end());
-	double dMedian = dSample.empty() ? 0.0 : dSample[dSample.size() / 2];
+	const double dMedian = dSample.empty() ? 0.0 : dSample[dSample.size() / 2];
 	std::vector<double> dev;
 	for (double v : dSample)
 		dev.push_back(std::abs(v - dMedian));
 	std::sort(dev.begin(), dev.end());
 	const double dScale = dev.empty() ? 0.0 : 1.4826 * dev[dev.size() / 2];
 	const float softD = static_cast<float>(3.0 * dScale + 0.05);
-	/* Each point covers a disc about its spacing wide; its own pixel weighs most. */
-	const double footprint = std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0);
-	const int rad = static_cast<int>(std::floor(footprint));
+	const int rad = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
+
+	struct Acc {
+		float w, d, r, g, b;
+	};
+	const size_t npx = static_cast<size_t>(w) * h;
+	std::vector<Acc> acc(npx, Acc{0, 0, 0, 0, 0});
+	cv::Mat cellId(h, w, CV_32S, cv::Scalar(-1));
+	int *cells = cellId.ptr<int>();
+	const float invS = static_cast<float>(1.0 / S);
+	const float fmed = static_cast<float>(dMedian);
 	for (size_t k = 0; k < n; k++) {
 		if (!u.kept[k])
 			continue;
 		const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
 		const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
-		const float dd = (u.d[k] - static_cast<float>(dMedian)) / softD;
+		const float dd = (u.d[k] - fmed) / softD;
 		const float wd = 1.0f / (1.0f + dd * dd);
-		cv::Vec3f rgb(0, 0, 0);
-		if (colour)
-			rgb = cv::Vec3f(cloud.colors[k][0], cloud.colors[k][1], cloud.colors[k][2]);
-		for (int dy = -rad; dy <= rad; dy++) {
-			const int rr = r + dy;
-			if (rr < 0 || rr >= h)
-				continue;
-			for (int dx = -rad; dx <= rad; dx++) {
-				const int cc = c + dx;
-				if (cc < 0 || cc >= w || dx * dx + dy * dy > footprint * footprint)
-					continue;
-				const float wgt = wd * ((dx == 0 && dy == 0) ? 1.0f : 0.15f);
-				count.ptr<float>(rr)[cc] += wgt;
-				sumD.ptr<float>(rr)[cc] += wgt * u.d[k];
-				if (colour)
-					sumRgb.ptr<cv::Vec3f>(rr)[cc] += wgt * rgb;
-				if (dx == 0 && dy == 0)
-					cellId.ptr<int>(rr)[cc] = u.cell[k];
-				else if (cellId.ptr<int>(rr)[cc] < 0)
-					cellId.ptr<int>(rr)[cc] = u.cell[k];
-			}
+		Acc &a = acc[static_cast<size_t>(r) * w + c];
+		a.w += wd;
+		a.d += wd * u.d[k];
+		if (colour) {
+			a.r += wd * cloud.colors[k][0];
+			a.g += wd * cloud.colors[k][1];
+			a.b += wd * cloud.colors[k][2];
 		}
+		cells[static_cast<size_t>(r) * w + c] = u.cell[k];
 	}
-	res.timingsMs["splat_points"] = msSince(t0);
-	cv::Mat mask = count > 0;
-	/* Holes up to holeFillPx: a closing of the mask; values by normalised convolution. */
-	cv::Mat filled = mask.clone();
-	cv::Mat dImg, rgbImg;
-	{
-		cv::Mat safeCount;
-		cv::max(count, 1e-12f, safeCount);
-		cv::divide(sumD, safeCount, dImg);
-		std::vector<cv::Mat> ch(3);
-		cv::split(sumRgb, ch);
-		for (auto &c : ch)
-			cv::divide(c, safeCount, c);
-		cv::merge(ch, rgbImg);
-	}
-	res.timingsMs["splat_divide"] = msSince(t0);
-	if (options.holeFillPx > 0) {
-		const int k = 2 * options.holeFillPx + 1;
-		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE,
-				 cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
-		cv::Mat holes = filled & ~mask;
-		if (cv::countNonZero(holes) > 0) {
-			cv::Mat m32;
-			mask.convertTo(m32, CV_32F, 1.0 / 255.0);
-			cv::Mat den, numD, numRgb;
-			const cv::Size ks(k, k);
-			cv::boxFilter(m32, den, -1, ks, {-1, -1}, false);
-			cv::boxFilter(dImg.mul(m32), numD, -1, ks, {-1, -1}, false);
-			cv::Mat m3;
-			cv::merge(std::vector<cv::Mat>{m32, m32, m32}, m3);
-			cv::boxFilter(rgbImg.mul(m3), numRgb, -1, ks, {-1, -1}, false);
-			cv::Mat cellNear, cellF;
-			cellId.convertTo(cellF, CV_32F); // ids < 2^24 are exact
-			cv::dilate(cellF, cellNear, cv::getStructuringElement(cv::MORPH_RECT, ks));
-			for (int r = 0; r < h; r++) {
-				const uint8_t *hp = holes.ptr<uint8_t>(r);
+	/* Separable box sum of radius rad. */
+	auto boxSum = [&](const std::vector<Acc> &in, int radius) {
+		std::vector<Acc> tmp(npx), out(npx);
+		auto add = [](Acc &x, const Acc &y, float s) {
+			x.w += s * y.w;
+			x.d += s * y.d;
+			x.r += s * y.r;
+			x.g += s * y.g;
+			x.b += s * y.b;
+		};
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
+			for (int r = rr.start; r < rr.end; r++) {
+				const Acc *row = &in[static_cast<size_t>(r) * w];
+				Acc *o = &tmp[static_cast<size_t>(r) * w];
+				Acc run{0, 0, 0, 0, 0};
+				for (int c = 0; c < std::min(radius, w); c++)
+					add(run, row[c], 1);
 				for (int c = 0; c < w; c++) {
-					if (!hp[c])
-						continue;
-					const float dd = den.at<float>(r, c);
-					if (dd <= 0)
-						continue;
-					dImg.at<float>(r, c) = numD.at<float>(r, c) / dd;
-					rgbImg.at<cv::Vec3f>(r, c) = numRgb.at<cv::Vec3f>(r, c) / dd;
-					cellId.at<int>(r, c) = static_cast<int>(cellNear.at<float>(r, c));
+					if (c + radius < w)
+						add(run, row[c + radius], 1);
+					if (c - radius - 1 >= 0)
+						add(run, row[c - radius - 1], -1);
+					o[c] = run;
 				}
 			}
+		});
+		/* Vertical pass row by row (a running sum per column keeps memory access linear). */
+		cv::parallel_for_(cv::Range(0, w), [&](const cv::Range &cr) {
+			const int c0 = cr.start, c1 = cr.end;
+			std::vector<Acc> run(c1 - c0, Acc{0, 0, 0, 0, 0});
+			for (int r = 0; r < std::min(radius, h); r++)
+				for (int c = c0; c < c1; c++)
+					add(run[c - c0], tmp[static_cast<size_t>(r) * w + c], 1);
+			for (int r = 0; r < h; r++) {
+				const Acc *inRow = r + radius < h ? &tmp[static_cast<size_t>(r + radius) * w] : nullptr;
+				const Acc *outRow = r - radius - 1 >= 0 ? &tmp[static_cast<size_t>(r - radius - 1) * w] : nullptr;
+				Acc *o = &out[static_cast<size_t>(r) * w];
+				for (int c = c0; c < c1; c++) {
+					Acc &x = run[c - c0];
+					if (inRow)
+						add(x, inRow[c], 1);
+					if (outRow)
+						add(x, outRow[c], -1);
+					o[c] = x;
+				}
+			}
+		}, 2.0);
+		return out;
+	};
+	if (rad > 0) {
+		std::vector<Acc> around = boxSum(acc, rad);
+		for (size_t p = 0; p < npx; p++) {
+			Acc &a = around[p];
+			const Acc &c = acc[p];
+			a = Acc{c.w + 0.15f * (a.w - c.w), c.d + 0.15f * (a.d - c.d), c.r + 0.15f * (a.r - c.r),
+				c.g + 0.15f * (a.g - c.g), c.b + 0.15f * (a.b - c.b)};
 		}
+		acc.swap(around);
+	}
+	cv::Mat mask(h, w, CV_8U);
+	for (size_t p = 0; p < npx; p++)
+		mask.ptr<uint8_t>()[p] = acc[p].w > 1e-6f ? 255 : 0;
+	res.timingsMs["splat_points"] = msSince(t0);
+	/* Holes up to holeFillPx: a closing of the mask; values by normalised box sums. */
+	cv::Mat filled = mask.clone();
+	if (options.holeFillPx > 0) {
+		const int k = 2 * options.holeFillPx + 1;
+		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+		std::vector<Acc> near = boxSum(acc, options.holeFillPx);
+		cv::Mat cellF, cellNear;
+		cellId.convertTo(cellF, CV_32F); // ids < 2^24 are exact
+		cv::dilate(cellF, cellNear, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+		const uint8_t *fp = filled.ptr<uint8_t>(), *mp = mask.ptr<uint8_t>();
+		for (size_t p = 0; p < npx; p++)
+			if (fp[p] && !mp[p] && near[p].w > 0) {
+				acc[p] = near[p];
+				if (cells[p] < 0)
+					cells[p] = static_cast<int>(cellNear.ptr<float>()[p]);
+			}
+	}
+	cv::Mat dImg(h, w, CV_32F), rgbImg(h, w, CV_32FC3);
+	for (size_t p = 0; p < npx; p++) {
+		const Acc &a = acc[p];
+		const float inv = a.w > 0 ? 1.0f / a.w : 0.0f;
+		dImg.ptr<float>()[p] = a.d * inv;
+		rgbImg.ptr<cv::Vec3f>()[p] = cv::Vec3f(a.r * inv, a.g * inv, a.b * inv);
 	}
 	res.timingsMs["splat"] = msSince(t0);
 	t0 = Clock::now();

@@ -74,16 +74,16 @@ double evaluate(const Eigen::VectorXd &c, int order, double angle, double offset
 
 } // namespace
 
-double SectionFitResult::radiusAt(double angleRad) const
+double SectionFitResult::radiusAt(double angleRad, double offsetMm) const
 {
 	if (!ok)
-		return circleRadius;
+		return circleRadius + circleSlope * offsetMm;
 	const int b = angleBin(angleRad);
 	const bool near = covered.empty() || covered[b] || covered[(b + 1) % kBins] ||
 			  covered[(b + kBins - 1) % kBins];
 	if (!near)
-		return circleRadius;
-	return evaluate(coefficients, order, angleRad, 0.0);
+		return circleRadius + circleSlope * offsetMm;
+	return evaluate(coefficients, order, angleRad, offsetMm);
 }
 
 SectionFitResult fitSection(const std::vector<SectionSample> &samplesIn, const SectionFitOptions &options)
@@ -149,6 +149,7 @@ SectionFitResult fitSection(const std::vector<SectionSample> &samplesIn, const S
 	double circleScale = 0.0;
 	Eigen::VectorXd circle = huberFit(outer, 0, 4, circleScale);
 	result.circleRadius = circle(0);
+	result.circleSlope = circle(1);
 	result.ok = result.coefficients.allFinite() && std::isfinite(result.circleRadius);
 	return result;
 }

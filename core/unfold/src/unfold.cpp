@@ -247,8 +247,20 @@ struct Unfolder::Impl {
 	Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); // aligned = rotation * (p - origin)
 	std::vector<Eigen::Vector3f> aligned;
 	CylindricalCloud cyl;
-	std::vector<uint32_t> zOrder; // point indices sorted by aligned z
-	std::vector<float> zSorted;
+	/* Point indices bucketed by aligned z (counting sort): zRange() gives the points of a slab. */
+	static constexpr int kBuckets = 8192;
+	std::vector<uint32_t> zOrder;
+	std::vector<uint32_t> bucketStart; // kBuckets + 1
+	double bucketWidth = 1.0;
+	std::pair<size_t, size_t> zRange(double lo, double hi) const
+	{
+		auto bucket = [&](double z) {
+			return std::clamp(static_cast<int>(std::floor((z - cyl.zMin) / bucketWidth)), 0, kBuckets - 1);
+		};
+		if (hi < cyl.zMin || lo > cyl.zMax)
+			return {0, 0};
+		return {bucketStart[bucket(lo)], bucketStart[bucket(hi) + 1]};
+	}
 	double meanRadius = 0.0;
 
 	bool haveGuide = false;
@@ -287,6 +299,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	rotation = alignedFrame(axis.direction);
 	const size_t n = cloud.size();
 	aligned.resize(n);
+	cyl.x.resize(n);
+	cyl.y.resize(n);
 	cyl.r.resize(n);
 	cyl.theta.resize(n);
 	cyl.z.resize(n);
@@ -296,6 +310,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	for (size_t i = 0; i < n; i++) {
 		const Eigen::Vector3f a = R * (cloud.points[i] - o);
 		aligned[i] = a;
+		cyl.x[i] = a.x();
+		cyl.y[i] = a.y();
 		cyl.r[i] = std::hypot(a.x(), a.y());
 		cyl.theta[i] = std::atan2(a.y(), a.x());
 		cyl.z[i] = a.z();
@@ -317,12 +333,20 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
 
+	bucketWidth = std::max((zMax - zMin) / kBuckets, 1e-9);
+	std::vector<uint32_t> bucketOf(n);
+	bucketStart.assign(kBuckets + 1, 0);
+	for (size_t i = 0; i < n; i++) {
+		bucketOf[i] = static_cast<uint32_t>(
+			std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1));
+		bucketStart[bucketOf[i] + 1]++;
+	}
+	for (int b = 0; b < kBuckets; b++)
+		bucketStart[b + 1] += bucketStart[b];
 	zOrder.resize(n);
-	std::iota(zOrder.begin(), zOrder.end(), 0u);
-	std::sort(zOrder.begin(), zOrder.end(), [&](uint32_t a, uint32_t b) { return cyl.z[a] < cyl.z[b]; });
-	zSorted.resize(n);
-	for (size_t k = 0; k < n; k++)
-		zSorted[k] = cyl.z[zOrder[k]];
+	std::vector<uint32_t> fill(bucketStart.begin(), bucketStart.end() - 1);
+	for (size_t i = 0; i < n; i++)
+		zOrder[fill[bucketOf[i]]++] = static_cast<uint32_t>(i);
 
 	axisKey = options;
 	haveAxis = true;
@@ -341,18 +365,19 @@ Status Unfolder::Impl::prepareCenterline()
 	std::vector<Eigen::Vector3d> centres;
 	std::vector<Eigen::Vector2d> xy;
 	for (int k = 0; k < slices; k++) {
-		const float lo = static_cast<float>(cyl.zMin + k * step), hi = static_cast<float>(lo + step);
-		auto b = std::lower_bound(zSorted.begin(), zSorted.end(), lo);
-		auto e = std::upper_bound(zSorted.begin(), zSorted.end(), hi);
-		const size_t count = static_cast<size_t>(e - b);
-		if (count < 20)
+		const double lo = cyl.zMin + k * step, hi = lo + step;
+		const auto [b, e] = zRange(lo, hi);
+		if (e - b < 20)
 			continue;
-		const size_t stride = std::max<size_t>(1, count / 3000);
+		const size_t stride = std::max<size_t>(1, (e - b) / 3000);
 		xy.clear();
-		for (auto it = b; it < e; it += static_cast<ptrdiff_t>(stride)) {
-			const Eigen::Vector3f &a = aligned[zOrder[it - zSorted.begin()]];
-			xy.emplace_back(a.x(), a.y());
+		for (size_t it = b; it < e; it += stride) {
+			const Eigen::Vector3f &a = aligned[zOrder[it]];
+			if (a.z() >= lo && a.z() < hi)
+				xy.emplace_back(a.x(), a.y());
 		}
+		if (xy.size() < 20)
+			continue;
 		CircleFit c = fitCircle(xy);
 		if (c.ok)
 			centres.emplace_back(c.centre.x(), c.centre.y(), lo + 0.5 * step);
@@ -410,13 +435,15 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 		samples.push_back({static_cast<float>(std::atan2(radial.dot(e2), radial.dot(e1))),
 				   static_cast<float>(s), static_cast<float>(radial.norm())});
 	};
+	/* A slab holds far more points than a smooth fit needs: take an even stride. */
 	if (axisGuide) {
-		auto b = std::lower_bound(zSorted.begin(), zSorted.end(), static_cast<float>(o.z() - halfWidth));
-		auto e = std::upper_bound(zSorted.begin(), zSorted.end(), static_cast<float>(o.z() + halfWidth));
-		for (auto k = b; k < e; ++k)
-			add(zOrder[k - zSorted.begin()]);
+		const auto [b, e] = zRange(o.z() - halfWidth, o.z() + halfWidth);
+		const size_t stride = std::max<size_t>(1, (e - b) / (2 * fo.maxSamples));
+		for (size_t k = b; k < e; k += stride)
+			add(zOrder[k]);
 	} else {
-		for (uint32_t i = 0; i < aligned.size(); i++)
+		const size_t stride = std::max<size_t>(1, aligned.size() / (40 * fo.maxSamples));
+		for (uint32_t i = 0; i < aligned.size(); i += stride)
 			add(i);
 	}
 	SectionFitResult fit = fitSection(samples, fo);
@@ -556,19 +583,33 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (int i = 0; i < rows; i++)
 		rowSpacing += (sec.origin[i + 1] - sec.origin[i]).norm();
 	rowSpacing /= rows;
+	/* The slab: half a row, from the cloud's height (not the meridian's, which the dial moves). */
+	if (axisGuide)
+		rowSpacing = (m.cyl.zMax - m.cyl.zMin) / rows;
 	const double halfWidth = std::clamp(0.5 * rowSpacing, 2.0 * m.cyl.spacingMm, 10.0);
 	SectionFitOptions fo;
 	fo.fourierOrder = options.fourierOrder;
 	fo.wallGapMm = std::max(1.5, 4.0 * m.cyl.spacingMm);
+	/* With the straight axis the fits are made on a fixed grid of heights (a quarter of the slab
+	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
+	 * sections' heights a little and reuses the fits. */
+	const double gridStep = 0.25 * halfWidth;
 	for (int i = 0; i <= rows; i++) {
-		const SectionFitResult fit = m.sectionFit(sec.origin[i], sec.tangent[i], sec.e1[i], sec.e2[i],
+		Eigen::Vector3d fitOrigin = sec.origin[i];
+		double fitOffset = 0.0;
+		if (axisGuide) {
+			const double k = std::round((sec.origin[i].z() - m.cyl.zMin) / gridStep);
+			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
+			fitOffset = sec.origin[i].z() - fitOrigin.z();
+		}
+		const SectionFitResult fit = m.sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i],
 							  halfWidth, axisGuide, fo);
 		const double fallback = (meridianPoint[i] - sec.origin[i]).norm();
 		P[i * stride] = meridianPoint[i];
 		P[i * stride + cols] = meridianPoint[i];
 		for (int j = 1; j < cols; j++) {
 			const double a = sec.meridianAngle[i] + kTwoPi * j / cols;
-			double r = fit.ok ? fit.radiusAt(a) : fallback;
+			double r = fit.ok ? fit.radiusAt(a, fitOffset) : fallback;
 			if (!(r > 0.0) || !std::isfinite(r))
 				r = fallback;
 			P[i * stride + j] = sec.origin[i] + r * (std::cos(a) * sec.e1[i] + std::sin(a) * sec.e2[i]);

@@ -27,11 +27,13 @@ struct SectionFitResult {
 	int order = 0;
 	Eigen::VectorXd coefficients; // a0, a1, b1, ..., aK, bK, g1, g2
 	double circleRadius = 0.0;
+	double circleSlope = 0.0; // d radius / d offset of the circle
 	double scatterMm = 0.0;
 	std::vector<uint8_t> covered; // 72 angular bins (5 degrees) holding data
 	size_t samplesUsed = 0;
 
-	double radiusAt(double angleRad) const;
+	/* The radius at an angle, offset mm off the section plane (within the slab). */
+	double radiusAt(double angleRad, double offsetMm = 0.0) const;
 };
 
 SectionFitResult fitSection(const std::vector<SectionSample> &samples, const SectionFitOptions &options = {});

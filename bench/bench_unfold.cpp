@@ -1,0 +1,129 @@
+/* Unfolding benchmarks on a 651,912-point decorated jar (the size of the paper's largest scan).
+ *   BM_Unfold: what `relicscan unfold` does: read the PLY, unfold (rows 20 x cols 36), render all
+ *     images, write all outputs.
+ *   BM_Rerender: after a change of the dial (rotation) on a cached Unfolder: re-unfold and render
+ *     the colour image in memory (what the web page's dial needs).
+ *   BM_CylinderUnrollBaseline: the plain reference: read the same PLY, unroll about Z
+ *     (x = R phi, y = z), splat the colours and write one PNG. */
+#include <cmath>
+#include <filesystem>
+
+#include <benchmark/benchmark.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "relicscan/cloud/cloud_io.h"
+#include "relicscan/common/atomic_dir.h"
+#include "relicscan/unfold/unfold_outputs.h"
+#include "synthetic_relic.h"
+
+using namespace relicscan;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr size_t kPoints = 651912;
+
+const fs::path &jarPly()
+{
+	static const fs::path path = [] {
+		fs::path p = fs::temp_directory_path() / "relicscan-bench-jar-651912.ply";
+		if (!fs::exists(p)) {
+			auto relic = test::makeRelic(
+				{.radius = [](double z) { return 45.0 + 12.0 * std::sin(M_PI * z / 160.0) - 0.001 * z * z; },
+				 .heightMm = 160.0,
+				 .points = kPoints,
+				 .relief = [](double th, double z) {
+					 return 0.3 * std::max(0.0, std::sin(12 * th) * std::sin(z / 6.0));
+				 },
+				 .noiseMm = 0.03,
+				 .colour = true});
+			(void)cloud::writePly(p, relic.cloud);
+		}
+		return p;
+	}();
+	return path;
+}
+
+void BM_Unfold(benchmark::State &state)
+{
+	const fs::path in = jarPly();
+	const fs::path out = fs::temp_directory_path() / "relicscan-bench-out";
+	for (auto _ : state) {
+		StagedDir staged;
+		(void)staged.open(out);
+		auto input = cloud::readCloud(in);
+		unfold::UnfoldOptions options;
+		unfold::Unfolder unfolder;
+		unfolder.setCloud(std::move(input.cloud));
+		auto result = unfolder.run(options);
+		auto raster = unfold::renderImages(unfolder.cloud(), result);
+		unfold::OutputContext ctx;
+		ctx.input = in.string();
+		ctx.pointsIn = input.pointsInFile;
+		ctx.sourceIndex = &input.sourceIndex;
+		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, raster, ctx);
+		if (!s.ok() || !result.status.ok())
+			state.SkipWithError("unfold failed");
+		(void)staged.commit();
+	}
+	state.counters["points"] = kPoints;
+}
+BENCHMARK(BM_Unfold)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_Rerender(benchmark::State &state)
+{
+	auto input = cloud::readCloud(jarPly());
+	unfold::Unfolder unfolder;
+	unfolder.setCloud(std::move(input.cloud));
+	unfold::UnfoldOptions options;
+	(void)unfolder.run(options);
+	unfold::RasterOptions ro;
+	ro.relief = ro.relief16 = ro.sections = ro.distortion = false;
+	int k = 0;
+	for (auto _ : state) {
+		options.rotateDeg = 15.0 * (++k % 24);
+		auto result = unfolder.run(options);
+		auto raster = unfold::renderImages(unfolder.cloud(), result, ro);
+		benchmark::DoNotOptimize(raster.unfolded.data.data());
+	}
+}
+BENCHMARK(BM_Rerender)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_CylinderUnrollBaseline(benchmark::State &state)
+{
+	const fs::path in = jarPly();
+	const fs::path out = fs::temp_directory_path() / "relicscan-bench-cylinder.png";
+	for (auto _ : state) {
+		auto input = cloud::readCloud(in);
+		const auto &pts = input.cloud.points;
+		double rSum = 0, zMin = 1e300, zMax = -1e300;
+		for (const auto &p : pts) {
+			rSum += std::hypot(p.x(), p.y());
+			zMin = std::min<double>(zMin, p.z());
+			zMax = std::max<double>(zMax, p.z());
+		}
+		const double R = rSum / pts.size(), S = 2 * M_PI * R / 2048;
+		const int w = 2049, h = static_cast<int>((zMax - zMin) / S) + 1;
+		cv::Mat sum(h, w, CV_32FC4, cv::Scalar::all(0));
+		for (size_t k = 0; k < pts.size(); k++) {
+			const double phi = std::atan2(pts[k].y(), pts[k].x());
+			const int c = static_cast<int>((R * phi + M_PI * R) / S), r = static_cast<int>((zMax - pts[k].z()) / S);
+			const auto &rgb = input.cloud.colors[k];
+			sum.at<cv::Vec4f>(r, c) += cv::Vec4f(rgb[2], rgb[1], rgb[0], 1.0f);
+		}
+		cv::Mat img(h, w, CV_8UC3, cv::Scalar::all(255));
+		for (int r = 0; r < h; r++)
+			for (int c = 0; c < w; c++) {
+				const cv::Vec4f v = sum.at<cv::Vec4f>(r, c);
+				if (v[3] > 0)
+					img.at<cv::Vec3b>(r, c) = cv::Vec3b(v[0] / v[3], v[1] / v[3], v[2] / v[3]);
+			}
+		std::vector<uint8_t> png;
+		cv::imencode(".png", img, png);
+		(void)writeFileAtomic(out, std::string_view(reinterpret_cast<const char *>(png.data()), png.size()));
+	}
+}
+BENCHMARK(BM_CylinderUnrollBaseline)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+} // namespace
