@@ -2,11 +2,13 @@
 
 #include <CLI/CLI.hpp>
 
+#include "relicscan/common/heap.h"
 #include "relicscan/common/log.h"
 #include "relicscan/station/commands.h"
 
 int main(int argc, char **argv)
 {
+	relicscan::tuneHeapForLargeBuffers();
 	CLI::App app{"relicscan: field scan station for archaeology"};
 	app.require_subcommand(1);
 	app.set_version_flag("--version", "relicscan 0.1.0");

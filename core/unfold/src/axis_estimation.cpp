@@ -34,8 +34,11 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		zs[i] = a[i].z();
 	}
 	std::vector<double> sorted = zs;
-	std::sort(sorted.begin(), sorted.end());
-	const double z0 = sorted[sorted.size() / 100], z1 = sorted[sorted.size() - 1 - sorted.size() / 100];
+	const size_t lo1 = sorted.size() / 100, hi1 = sorted.size() - 1 - sorted.size() / 100;
+	std::nth_element(sorted.begin(), sorted.begin() + lo1, sorted.end());
+	const double z0 = sorted[lo1];
+	std::nth_element(sorted.begin(), sorted.begin() + hi1, sorted.end());
+	const double z1 = sorted[hi1];
 	const double height = z1 - z0;
 	if (!(height > 0.0))
 		return fit;
@@ -126,7 +129,7 @@ Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
 		const double turn = std::acos(std::clamp(newDirection.dot(direction), -1.0, 1.0));
 		origin = newOrigin;
 		direction = newDirection;
-		if (shift < 1e-5 && turn < 1e-7)
+		if (shift < 1e-4 && turn < 1e-6)
 			break;
 	}
 	trial = {origin, direction, fitSlices(sample, origin, direction)};
@@ -192,7 +195,7 @@ CircleFit fitCircle(const std::vector<Eigen::Vector2d> &pts)
 	/* Geometric refinement with Huber weights. */
 	std::vector<double> res(n);
 	double scale = 0.0;
-	for (int iter = 0; iter < 12; iter++) {
+	for (int iter = 0; iter < 8; iter++) {
 		for (size_t i = 0; i < n; i++)
 			res[i] = ((pts[i] - mean) - c).norm() - r;
 		scale = std::max(robustScale(res), 1e-9);
@@ -214,7 +217,7 @@ CircleFit fitCircle(const std::vector<Eigen::Vector2d> &pts)
 			break;
 		c += step.head<2>();
 		r += step(2);
-		if (step.norm() < 1e-9 * std::max(1.0, r))
+		if (step.norm() < 1e-7 * std::max(1.0, r))
 			break;
 	}
 	for (size_t i = 0; i < n; i++)
@@ -252,8 +255,14 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		for (const auto &p : sample)
 			cov += (p - centroid) * (p - centroid).transpose();
 		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		/* Screen the three principal axes with one slice fit each; refine the two best. */
+		std::vector<std::pair<double, int>> screen;
+		for (int k = 0; k < 3; k++)
+			screen.emplace_back(fitSlices(sample, centroid, eig.eigenvectors().col(k)).scatter, k);
+		std::sort(screen.begin(), screen.end());
 		bool have = false;
-		for (int k = 2; k >= 0; k--) {
+		for (int c = 0; c < 2; c++) {
+			const int k = screen[c].second;
 			Trial t = refine(sample, centroid, eig.eigenvectors().col(k));
 			logger->debug("axis trial {}: scatter {:.4f}, {} slices", k, t.fit.scatter,
 				      t.fit.centres.size());

@@ -23,18 +23,22 @@ double msSince(Clock::time_point t0)
 	return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-Image fromMat(const cv::Mat &m)
+Image makeImage(int width, int height, int channels, int bits, uint8_t fill)
 {
 	Image img;
-	img.width = m.cols;
-	img.height = m.rows;
-	img.channels = m.channels();
-	img.bits = m.depth() == CV_16U ? 16 : 8;
-	const size_t rowBytes = static_cast<size_t>(m.cols) * m.elemSize();
-	img.data.resize(rowBytes * m.rows);
-	for (int y = 0; y < m.rows; y++)
-		std::memcpy(img.data.data() + y * rowBytes, m.ptr(y), rowBytes);
+	img.width = width;
+	img.height = height;
+	img.channels = channels;
+	img.bits = bits;
+	img.data.assign(static_cast<size_t>(width) * height * channels * (bits / 8), fill);
 	return img;
+}
+
+/* A cv::Mat over an Image's pixels (no copy). */
+cv::Mat wrap(Image &img)
+{
+	return cv::Mat(img.height, img.width, CV_MAKETYPE(img.bits == 16 ? CV_16U : CV_8U, img.channels),
+		       img.data.data());
 }
 
 /* Diverging blue - white - red for t in [-1, 1], as RGB. */
@@ -77,14 +81,19 @@ std::string fmt(const char *f, double v)
 	return buf;
 }
 
-/* A legend strip under an image: a colour bar and a scale bar. */
-cv::Mat withLegend(const cv::Mat &rgb, double mmPerPx, const std::function<cv::Vec3f(float)> &ramp,
-		   const std::string &lo, const std::string &mid, const std::string &hi)
+constexpr int kLegendStrip = 64;
+
+/* An image with room for a legend strip below. */
+Image makeLegendImage(int width, int height)
 {
-	const int strip = 64;
-	cv::Mat out(rgb.rows + strip, std::max(rgb.cols, 360), CV_8UC3, cv::Scalar(255, 255, 255));
-	rgb.copyTo(out(cv::Rect(0, 0, rgb.cols, rgb.rows)));
-	const int barW = std::min(256, out.cols / 3), barX = 12, barY = rgb.rows + 14;
+	return makeImage(std::max(width, 360), height + kLegendStrip, 3, 8, 255);
+}
+
+/* The legend strip under the first imageRows rows: a colour bar and a scale bar. */
+void drawLegend(cv::Mat &out, int imageRows, double mmPerPx, const std::function<cv::Vec3f(float)> &ramp,
+		const std::string &lo, const std::string &mid, const std::string &hi)
+{
+	const int barW = std::min(256, out.cols / 3), barX = 12, barY = imageRows + 14;
 	for (int x = 0; x < barW; x++) {
 		const cv::Vec3f c = ramp(static_cast<float>(x) / (barW - 1));
 		cv::line(out, {barX + x, barY}, {barX + x, barY + 14}, cv::Scalar(c[0], c[1], c[2]));
@@ -93,7 +102,6 @@ cv::Mat withLegend(const cv::Mat &rgb, double mmPerPx, const std::function<cv::V
 	putLabel(out, lo, {barX, barY + 32});
 	putLabel(out, mid, {barX + barW / 2 - 8, barY + 32});
 	putLabel(out, hi, {barX + barW - 50, barY + 32});
-	/* Scale bar. */
 	const double widthMm = out.cols * mmPerPx;
 	const double len = niceLength(0.25 * widthMm);
 	const int lenPx = static_cast<int>(std::round(len / mmPerPx));
@@ -102,7 +110,6 @@ cv::Mat withLegend(const cv::Mat &rgb, double mmPerPx, const std::function<cv::V
 		cv::rectangle(out, {sx, sy - 3}, {sx + lenPx, sy + 3}, cv::Scalar(20, 20, 20), cv::FILLED);
 		putLabel(out, fmt(len >= 1 ? "%.0f mm" : "%.1f mm", len), {sx, sy + 25});
 	}
-	return out;
 }
 
 } // namespace
@@ -243,9 +250,12 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		}
 		cells[static_cast<size_t>(r) * w + c] = u.cell[k];
 	}
-	/* Separable box sum of radius rad. */
-	auto boxSum = [&](const std::vector<Acc> &in, int radius) {
-		std::vector<Acc> tmp(npx), out(npx);
+	/* Box sums of radius R = max(rad, holeFillPx), separable, into one extra buffer: the
+	 * horizontal pass row by row, the vertical pass in place with a ring of rows. */
+	const int R = std::max(rad, std::max(options.holeFillPx, 0));
+	std::vector<Acc> around;
+	if (R > 0) {
+		around.resize(npx);
 		auto add = [](Acc &x, const Acc &y, float s) {
 			x.w += s * y.w;
 			x.d += s * y.d;
@@ -255,207 +265,203 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		};
 		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
 			for (int r = rr.start; r < rr.end; r++) {
-				const Acc *row = &in[static_cast<size_t>(r) * w];
-				Acc *o = &tmp[static_cast<size_t>(r) * w];
+				const Acc *row = &acc[static_cast<size_t>(r) * w];
+				Acc *o = &around[static_cast<size_t>(r) * w];
 				Acc run{0, 0, 0, 0, 0};
-				for (int c = 0; c < std::min(radius, w); c++)
+				for (int c = 0; c < std::min(R, w); c++)
 					add(run, row[c], 1);
 				for (int c = 0; c < w; c++) {
-					if (c + radius < w)
-						add(run, row[c + radius], 1);
-					if (c - radius - 1 >= 0)
-						add(run, row[c - radius - 1], -1);
+					if (c + R < w)
+						add(run, row[c + R], 1);
+					if (c - R - 1 >= 0)
+						add(run, row[c - R - 1], -1);
 					o[c] = run;
 				}
 			}
 		});
-		/* Vertical pass row by row (a running sum per column keeps memory access linear). */
 		cv::parallel_for_(cv::Range(0, w), [&](const cv::Range &cr) {
-			const int c0 = cr.start, c1 = cr.end;
-			std::vector<Acc> run(c1 - c0, Acc{0, 0, 0, 0, 0});
-			for (int r = 0; r < std::min(radius, h); r++)
-				for (int c = c0; c < c1; c++)
-					add(run[c - c0], tmp[static_cast<size_t>(r) * w + c], 1);
+			const int c0 = cr.start, nc = cr.end - cr.start;
+			const int ringRows = 2 * R + 2;
+			std::vector<Acc> ring(static_cast<size_t>(ringRows) * nc), run(nc, Acc{0, 0, 0, 0, 0});
+			auto src = [&](int r) { return &around[static_cast<size_t>(r) * w + c0]; };
+			for (int r = 0; r < std::min(R, h); r++) {
+				std::copy(src(r), src(r) + nc, &ring[static_cast<size_t>(r % ringRows) * nc]);
+				for (int c = 0; c < nc; c++)
+					add(run[c], src(r)[c], 1);
+			}
 			for (int r = 0; r < h; r++) {
-				const Acc *inRow = r + radius < h ? &tmp[static_cast<size_t>(r + radius) * w] : nullptr;
-				const Acc *outRow = r - radius - 1 >= 0 ? &tmp[static_cast<size_t>(r - radius - 1) * w] : nullptr;
-				Acc *o = &out[static_cast<size_t>(r) * w];
-				for (int c = c0; c < c1; c++) {
-					Acc &x = run[c - c0];
-					if (inRow)
-						add(x, inRow[c], 1);
-					if (outRow)
-						add(x, outRow[c], -1);
-					o[c] = x;
+				if (r + R < h) {
+					Acc *keep = &ring[static_cast<size_t>((r + R) % ringRows) * nc];
+					std::copy(src(r + R), src(r + R) + nc, keep);
+					for (int c = 0; c < nc; c++)
+						add(run[c], keep[c], 1);
 				}
+				if (r - R - 1 >= 0) {
+					const Acc *gone = &ring[static_cast<size_t>((r - R - 1) % ringRows) * nc];
+					for (int c = 0; c < nc; c++)
+						add(run[c], gone[c], -1);
+				}
+				std::copy(run.begin(), run.end(), src(r));
 			}
 		}, 2.0);
-		return out;
-	};
-	if (rad > 0) {
-		std::vector<Acc> around = boxSum(acc, rad);
-		for (size_t p = 0; p < npx; p++) {
-			Acc &a = around[p];
-			const Acc &c = acc[p];
-			a = Acc{c.w + 0.15f * (a.w - c.w), c.d + 0.15f * (a.d - c.d), c.r + 0.15f * (a.r - c.r),
-				c.g + 0.15f * (a.g - c.g), c.b + 0.15f * (a.b - c.b)};
-		}
-		acc.swap(around);
 	}
 	cv::Mat mask(h, w, CV_8U);
 	for (size_t p = 0; p < npx; p++)
 		mask.ptr<uint8_t>()[p] = acc[p].w > 1e-6f ? 255 : 0;
-	res.timingsMs["splat_points"] = msSince(t0);
-	/* Holes up to holeFillPx: a closing of the mask; values by normalised box sums. */
-	cv::Mat filled = mask.clone();
+	/* Holes up to holeFillPx: a closing of the mask, values from the box sums. */
+	cv::Mat filled = mask;
 	if (options.holeFillPx > 0) {
 		const int k = 2 * options.holeFillPx + 1;
 		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
-		std::vector<Acc> near = boxSum(acc, options.holeFillPx);
-		cv::Mat cellF, cellNear;
-		cellId.convertTo(cellF, CV_32F); // ids < 2^24 are exact
-		cv::dilate(cellF, cellNear, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+	}
+	{
 		const uint8_t *fp = filled.ptr<uint8_t>(), *mp = mask.ptr<uint8_t>();
-		for (size_t p = 0; p < npx; p++)
-			if (fp[p] && !mp[p] && near[p].w > 0) {
-				acc[p] = near[p];
-				if (cells[p] < 0)
-					cells[p] = static_cast<int>(cellNear.ptr<float>()[p]);
+		for (size_t p = 0; p < npx; p++) {
+			if (rad > 0 && mp[p]) {
+				const Acc &a = around[p];
+				Acc &c = acc[p];
+				c = Acc{c.w + 0.15f * (a.w - c.w), c.d + 0.15f * (a.d - c.d), c.r + 0.15f * (a.r - c.r),
+					c.g + 0.15f * (a.g - c.g), c.b + 0.15f * (a.b - c.b)};
+			} else if (fp[p] && !mp[p] && R > 0 && around[p].w > 0) {
+				acc[p] = around[p];
+				/* The cell of a filled hole: of a drawn neighbour. */
+				const int r = static_cast<int>(p / w), c = static_cast<int>(p % w);
+				for (int dy = -R; dy <= R && cells[p] < 0; dy++)
+					for (int dx = -R; dx <= R; dx++) {
+						const int rr = r + dy, cc = c + dx;
+						if (rr >= 0 && rr < h && cc >= 0 && cc < w && mp[rr * w + cc] &&
+						    cells[rr * w + cc] >= 0) {
+							cells[p] = cells[rr * w + cc];
+							break;
+						}
+					}
 			}
+		}
 	}
-	cv::Mat dImg(h, w, CV_32F), rgbImg(h, w, CV_32FC3);
-	for (size_t p = 0; p < npx; p++) {
-		const Acc &a = acc[p];
-		const float inv = a.w > 0 ? 1.0f / a.w : 0.0f;
-		dImg.ptr<float>()[p] = a.d * inv;
-		rgbImg.ptr<cv::Vec3f>()[p] = cv::Vec3f(a.r * inv, a.g * inv, a.b * inv);
-	}
+	std::vector<Acc>().swap(around);
+	cv::Mat dImg(h, w, CV_32F);
+	for (size_t p = 0; p < npx; p++)
+		dImg.ptr<float>()[p] = acc[p].w > 0 ? acc[p].d / acc[p].w : 0.0f;
 	res.timingsMs["splat"] = msSince(t0);
 	t0 = Clock::now();
 
-	/* Hill shading of D (light from the upper left). */
-	cv::Mat gx, gy;
-	cv::Sobel(dImg, gx, CV_32F, 1, 0, 3, 1.0 / (8.0 * S));
-	cv::Sobel(dImg, gy, CV_32F, 0, 1, 3, 1.0 / (8.0 * S));
+	/* Hill shading of D (light from the upper left), central differences. */
 	cv::Mat shade(h, w, CV_32F);
 	{
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
-		for (int r = 0; r < h; r++) {
-			const float *px = gx.ptr<float>(r), *py = gy.ptr<float>(r);
-			float *ps = shade.ptr<float>(r);
-			for (int c = 0; c < w; c++) {
-				/* Surface z = D, image rows grow downwards: the up-slope is -gy. */
-				const float nx = -zf * px[c], ny = -zf * py[c];
-				const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-				ps[c] = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
-			}
-		}
-	}
-
-	/* unfolded.png */
-	{
-		cv::Mat out(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
-		for (int r = 0; r < h; r++) {
-			const uint8_t *fp = filled.ptr<uint8_t>(r);
-			for (int c = 0; c < w; c++) {
-				if (!fp[c])
-					continue;
-				if (colour) {
-					const cv::Vec3f v = rgbImg.at<cv::Vec3f>(r, c);
-					out.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(v[0]),
-									    cv::saturate_cast<uint8_t>(v[1]),
-									    cv::saturate_cast<uint8_t>(v[2]));
-				} else {
-					const uint8_t g = cv::saturate_cast<uint8_t>(40 + 215 * shade.at<float>(r, c));
-					out.at<cv::Vec3b>(r, c) = cv::Vec3b(g, g, g);
+		const float inv2S = static_cast<float>(0.5 / S);
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
+			for (int r = rr.start; r < rr.end; r++) {
+				const float *row = dImg.ptr<float>(r);
+				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
+				const float *down = dImg.ptr<float>(std::min(r + 1, h - 1));
+				float *ps = shade.ptr<float>(r);
+				for (int c = 0; c < w; c++) {
+					const float gx = (row[std::min(c + 1, w - 1)] - row[std::max(c - 1, 0)]) * inv2S;
+					const float gy = (down[c] - up[c]) * inv2S;
+					const float nx = -zf * gx, ny = -zf * gy;
+					const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
+					ps[c] = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
 				}
 			}
-		}
-		res.unfolded = fromMat(out);
+		});
 	}
+	const uint8_t *fp = filled.ptr<uint8_t>();
+	const float *dp = dImg.ptr<float>(), *sp = shade.ptr<float>();
 
-	/* The relief's scale: the 99th percentile of |D| over drawn pixels. */
-	std::vector<float> absD;
-	absD.reserve(static_cast<size_t>(cv::countNonZero(filled)));
-	for (int r = 0; r < h; r++) {
-		const uint8_t *fp = filled.ptr<uint8_t>(r);
-		const float *dp = dImg.ptr<float>(r);
-		for (int c = 0; c < w; c++)
-			if (fp[c])
-				absD.push_back(std::abs(dp[c]));
+	/* unfolded.png */
+	res.unfolded = makeImage(w, h, 3, 8, 255);
+	{
+		uint8_t *o = res.unfolded.data.data();
+		for (size_t p = 0; p < npx; p++, o += 3) {
+			if (!fp[p])
+				continue;
+			if (colour) {
+				const float inv = 1.0f / acc[p].w;
+				o[0] = cv::saturate_cast<uint8_t>(acc[p].r * inv);
+				o[1] = cv::saturate_cast<uint8_t>(acc[p].g * inv);
+				o[2] = cv::saturate_cast<uint8_t>(acc[p].b * inv);
+			} else {
+				o[0] = o[1] = o[2] = cv::saturate_cast<uint8_t>(40 + 215 * sp[p]);
+			}
+		}
 	}
+	std::vector<Acc>().swap(acc);
+
+	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
+	 * sigmas so that lids or an inner wall do not wash the decoration out. */
+	std::vector<float> absD;
+	for (size_t p = 0; p < npx; p += 3)
+		if (fp[p])
+			absD.push_back(std::abs(dp[p]));
 	double scale = 0.0;
 	if (!absD.empty()) {
 		const size_t q = std::min(absD.size() - 1, static_cast<size_t>(0.99 * absD.size()));
 		std::nth_element(absD.begin(), absD.begin() + q, absD.end());
 		scale = absD[q];
 	}
-	/* Decoration stands out of a surface mostly at D ~ 0: cap the scale at a few robust sigmas
-	 * so that lids or an inner wall do not wash it out. */
 	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
 	if (!(scale > 0))
 		scale = std::max(u.maxAbsD, 1e-3);
 	res.reliefScaleMm = scale;
 
 	if (options.relief) {
-		cv::Mat out(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
+		res.relief = makeLegendImage(w, h);
+		cv::Mat out = wrap(res.relief);
+		const float invScale = static_cast<float>(1.0 / scale);
 		for (int r = 0; r < h; r++) {
-			const uint8_t *fp = filled.ptr<uint8_t>(r);
+			uint8_t *o = out.ptr<uint8_t>(r);
 			for (int c = 0; c < w; c++) {
-				if (!fp[c])
+				const size_t p = static_cast<size_t>(r) * w + c;
+				if (!fp[p])
 					continue;
-				const cv::Vec3f col = diverging(static_cast<float>(dImg.at<float>(r, c) / scale));
-				const float s = 0.45f + 0.55f * shade.at<float>(r, c);
-				out.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(col[0] * s),
-								    cv::saturate_cast<uint8_t>(col[1] * s),
-								    cv::saturate_cast<uint8_t>(col[2] * s));
+				const cv::Vec3f col = diverging(dp[p] * invScale);
+				const float s = 0.45f + 0.55f * sp[p];
+				o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
+				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 			}
 		}
-		res.relief = fromMat(withLegend(out, S, [](float t) { return diverging(2 * t - 1); },
-						fmt("-%.2f mm", scale), "0", fmt("+%.2f mm", scale)));
+		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
+			   fmt("+%.2f mm", scale));
 	}
 
 	if (options.relief16) {
 		const double maxAbs = std::max(u.maxAbsD, 1e-6);
 		res.relief16MmPerUnit = maxAbs / 32000.0;
-		cv::Mat out(h, w, CV_16U, cv::Scalar(0));
-		for (int r = 0; r < h; r++) {
-			const uint8_t *fp = filled.ptr<uint8_t>(r);
-			for (int c = 0; c < w; c++)
-				if (fp[c])
-					out.at<uint16_t>(r, c) = static_cast<uint16_t>(std::clamp<long>(
-						std::lround(res.relief16Zero + dImg.at<float>(r, c) / res.relief16MmPerUnit),
-						1, 65535));
-		}
-		res.relief16 = fromMat(out);
+		res.relief16 = makeImage(w, h, 1, 16, 0);
+		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
+		const double inv = 1.0 / res.relief16MmPerUnit;
+		for (size_t p = 0; p < npx; p++)
+			if (fp[p])
+				o[p] = static_cast<uint16_t>(
+					std::clamp<long>(std::lround(res.relief16Zero + dp[p] * inv), 1, 65535));
 	}
 
-	auto toPx = [&](const Eigen::Vector2d &p) {
-		return cv::Point(static_cast<int>(std::lround((p.x() - xmin) / S)),
-				 static_cast<int>(std::lround((ymax - p.y()) / S)));
+	auto toPx = [&](const Eigen::Vector2d &pt) {
+		return cv::Point(static_cast<int>(std::lround((pt.x() - xmin) / S)),
+				 static_cast<int>(std::lround((ymax - pt.y()) / S)));
 	};
 	const int rows = u.rows, cols = u.cols, stride = cols + 1;
 	if (options.sections) {
 		static const cv::Vec3f palette[] = {{230, 159, 0},  {86, 180, 233}, {0, 158, 115},
 						    {240, 228, 66}, {0, 114, 178},  {213, 94, 0},
 						    {204, 121, 167}, {150, 150, 150}};
-		cv::Mat out(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
-		for (int r = 0; r < h; r++) {
-			const uint8_t *fp = filled.ptr<uint8_t>(r);
-			const int *cp = cellId.ptr<int>(r);
-			for (int c = 0; c < w; c++) {
-				if (!fp[c] || cp[c] < 0)
-					continue;
-				const int i = cp[c] / cols, j = cp[c] % cols;
-				cv::Vec3f col = palette[(j + 3 * i) % 8];
-				if (i % 2)
-					col = 0.75f * col;
-				const float s = 0.7f + 0.3f * shade.at<float>(r, c);
-				out.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(col[0] * s),
-								    cv::saturate_cast<uint8_t>(col[1] * s),
-								    cv::saturate_cast<uint8_t>(col[2] * s));
-			}
+		res.sections = makeImage(w, h, 3, 8, 255);
+		cv::Mat out = wrap(res.sections);
+		uint8_t *o = res.sections.data.data();
+		for (size_t p = 0; p < npx; p++) {
+			if (!fp[p] || cells[p] < 0)
+				continue;
+			const int i = cells[p] / cols, j = cells[p] % cols;
+			cv::Vec3f col = palette[(j + 3 * i) % 8];
+			if (i % 2)
+				col = 0.75f * col;
+			const float s = 0.7f + 0.3f * sp[p];
+			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
+			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 		}
 		const int seam = u.seamColumn;
 		const cv::Scalar grid(40, 40, 40);
@@ -486,37 +492,37 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		for (int i = 0; i <= rows; i++)
 			meridian.push_back(node(i, 0, false));
 		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
-		res.sections = fromMat(out);
 	}
 
 	if (options.distortion && !u.distortion.empty()) {
 		/* Two panels at half size: stretch along rows | along the meridian. */
 		const int pw = std::max(1, w / 2), ph = std::max(1, h / 2);
-		cv::Mat small;
-		cv::resize(cellId, small, {pw, ph}, 0, 0, cv::INTER_NEAREST);
-		cv::Mat smallMask;
-		cv::resize(filled, smallMask, {pw, ph}, 0, 0, cv::INTER_NEAREST);
 		const float full = 0.05f; // 5 % stretch at the end of the colour bar
-		cv::Mat out(ph + 22, 2 * pw + 8, CV_8UC3, cv::Scalar(255, 255, 255));
+		res.distortion = makeLegendImage(2 * pw + 8, ph + 22);
+		cv::Mat out = wrap(res.distortion);
 		for (int panel = 0; panel < 2; panel++) {
 			const int ox = panel * (pw + 8);
-			for (int r = 0; r < ph; r++)
+			for (int r = 0; r < ph; r++) {
+				uint8_t *o = out.ptr<uint8_t>(r + 22);
 				for (int c = 0; c < pw; c++) {
-					const int id = small.at<int>(r, c);
-					if (!smallMask.at<uint8_t>(r, c) || id < 0 ||
-					    id >= static_cast<int>(u.distortion.size()))
+					const size_t p = static_cast<size_t>(std::min(2 * r, h - 1)) * w + std::min(2 * c, w - 1);
+					const int id = cells[p];
+					if (!fp[p] || id < 0 || id >= static_cast<int>(u.distortion.size()))
 						continue;
 					const CellDistortion &cd = u.distortion[id];
-					const float s = panel == 0 ? cd.rowStretch : cd.meridianStretch;
-					const cv::Vec3f col = sequential(std::abs(s - 1.0f) / full);
-					out.at<cv::Vec3b>(r + 22, c + ox) = cv::Vec3b(col[0], col[1], col[2]);
+					const float st = panel == 0 ? cd.rowStretch : cd.meridianStretch;
+					const cv::Vec3f col = sequential(std::abs(st - 1.0f) / full);
+					o[3 * (c + ox)] = static_cast<uint8_t>(col[0]);
+					o[3 * (c + ox) + 1] = static_cast<uint8_t>(col[1]);
+					o[3 * (c + ox) + 2] = static_cast<uint8_t>(col[2]);
 				}
+			}
 			const auto &ds = u.distortionSummary;
 			putLabel(out, panel == 0 ? fmt("along rows: max %.3f", ds.rowMax)
 						 : fmt("along the meridian: max %.3f", ds.meridianMax),
 				 {ox + 4, 15});
 		}
-		res.distortion = fromMat(withLegend(out, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch"));
+		drawLegend(out, ph + 22, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch");
 	}
 	res.timingsMs["render"] = msSince(t0);
 	return res;

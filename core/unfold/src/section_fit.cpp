@@ -32,34 +32,36 @@ void designRow(const SectionSample &s, int order, double *row)
 	row[2 * order + 2] = double(s.offset) * s.offset;
 }
 
-/* Huber-weighted least squares of radius on the design; returns coefficients and the scale. */
+/* Huber-weighted least squares of radius on the design; returns coefficients and the scale.
+ * The design matrix is built once; each iteration is one weighted normal-equation product. */
 Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int order, int iterations,
 			 double &scale)
 {
 	const int m = 2 * order + 3;
-	Eigen::VectorXd x = Eigen::VectorXd::Zero(m);
-	std::vector<double> res(data.size(), 0.0);
+	const Eigen::Index n = static_cast<Eigen::Index>(data.size());
+	Eigen::MatrixXd X(n, m);
+	Eigen::VectorXd y(n);
 	double row[64];
+	for (Eigen::Index i = 0; i < n; i++) {
+		designRow(*data[i], order, row);
+		X.row(i) = Eigen::Map<const Eigen::RowVectorXd>(row, m);
+		y(i) = data[i]->radius;
+	}
+	Eigen::VectorXd x = Eigen::VectorXd::Zero(m), w = Eigen::VectorXd::Ones(n), res(n);
+	std::vector<double> resv(static_cast<size_t>(n));
 	scale = 0.0;
 	for (int it = 0; it < iterations; it++) {
-		const double k = it == 0 ? 1e300 : 1.345 * std::max(scale, 1e-6);
-		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
-		Eigen::VectorXd b = Eigen::VectorXd::Zero(m);
-		for (size_t i = 0; i < data.size(); i++) {
-			designRow(*data[i], order, row);
-			const double w = std::abs(res[i]) <= k ? 1.0 : k / std::abs(res[i]);
-			Eigen::Map<const Eigen::VectorXd> r(row, m);
-			A.selfadjointView<Eigen::Lower>().rankUpdate(r, w);
-			b += w * data[i]->radius * r;
-		}
-		A = A.selfadjointView<Eigen::Lower>();
+		Eigen::MatrixXd A = X.transpose() * w.asDiagonal() * X;
 		A.diagonal().array() += 1e-9;
+		const Eigen::VectorXd b = X.transpose() * (w.array() * y.array()).matrix();
 		x = A.ldlt().solve(b);
-		for (size_t i = 0; i < data.size(); i++) {
-			designRow(*data[i], order, row);
-			res[i] = data[i]->radius - Eigen::Map<const Eigen::VectorXd>(row, m).dot(x);
-		}
-		scale = robustScale(res);
+		res = y - X * x;
+		for (Eigen::Index i = 0; i < n; i++)
+			resv[i] = res(i);
+		scale = robustScale(resv);
+		const double k = 1.345 * std::max(scale, 1e-6);
+		for (Eigen::Index i = 0; i < n; i++)
+			w(i) = std::abs(res(i)) <= k ? 1.0 : k / std::abs(res(i));
 	}
 	return x;
 }

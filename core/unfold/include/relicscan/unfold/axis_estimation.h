@@ -18,7 +18,7 @@ struct AxisOptions {
 	AxisMode mode = AxisMode::Auto;
 	Eigen::Vector3d point = Eigen::Vector3d::Zero();
 	Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
-	size_t samplePoints = 40000;   // points used by the estimation
+	size_t samplePoints = 8000;   // points used by the estimation
 	double maxScatter = 0.06;      // fail when the radial scatter exceeds this fraction of the radius
 };
 

@@ -16,7 +16,7 @@ struct SectionSample {
 struct SectionFitOptions {
 	int fourierOrder = 4;     // highest harmonic of the radius as a function of the angle
 	double wallGapMm = 2.0;   // points farther inside the outer envelope are an inner wall
-	size_t maxSamples = 6000; // the fit uses at most this many (evenly strided)
+	size_t maxSamples = 2500; // the fit uses at most this many (evenly strided)
 };
 
 /* The radius of a cross-section as a smooth function of the angle:
