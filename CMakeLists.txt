@@ -38,6 +38,7 @@ find_package(PkgConfig REQUIRED)
 include(cmake/PclTarget.cmake)
 
 add_subdirectory(core)
+include(drivers/options.cmake)
 add_subdirectory(drivers)
 add_subdirectory(station)
 

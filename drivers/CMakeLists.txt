@@ -1,1 +1,29 @@
-# relicscan_drivers: hardware behind small interfaces (issue 4 fills this folder).
+# relicscan_drivers: hardware behind small interfaces (DESIGN.md "Drivers").
+#   relicscan_drivers_common  the interfaces and the logic that touches no kernel (planning, patterns)
+#   relicscan_drivers_<name>  one target per real driver, built when its library is found
+#   relicscan_drivers         factory + mocks, linking all of the above: what others link
+add_library(relicscan_drivers_common STATIC
+	common/src/result.cpp
+	common/src/clock.cpp
+	common/src/device.cpp
+	common/src/image.cpp
+	common/src/turntable.cpp
+	common/src/button.cpp
+	common/src/status_led.cpp
+	common/src/camera.cpp
+	common/src/projector.cpp)
+target_include_directories(relicscan_drivers_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(relicscan_drivers_common PUBLIC relicscan::core Threads::Threads)
+
+add_library(relicscan_drivers STATIC
+	src/factory.cpp
+	mock/src/mock_faults.cpp
+	mock/src/mock_turntable.cpp
+	mock/src/mock_button.cpp
+	mock/src/mock_status_led.cpp
+	mock/src/mock_camera.cpp
+	mock/src/mock_projector.cpp
+	mock/src/mock_backends.cpp)
+add_library(relicscan::drivers ALIAS relicscan_drivers)
+target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
+target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)

@@ -1,0 +1,6 @@
+add_executable(drivers_tests
+	factory_test.cpp
+	turntable_test.cpp
+	mock_test.cpp)
+target_link_libraries(drivers_tests PRIVATE relicscan::drivers GTest::gtest GTest::gtest_main)
+gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
