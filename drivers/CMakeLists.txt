@@ -11,9 +11,26 @@ add_library(relicscan_drivers_common STATIC
 	common/src/button.cpp
 	common/src/status_led.cpp
 	common/src/camera.cpp
-	common/src/projector.cpp)
+	common/src/projector.cpp
+	common/src/step_planner.cpp
+	common/src/step_executor.cpp
+	common/src/driver_clock.cpp
+	common/src/button_debouncer.cpp)
 target_include_directories(relicscan_drivers_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_drivers_common PUBLIC relicscan::core Threads::Threads)
+
+# GPIO drivers' logic over the GpioChip seam: always built and tested; libgpiod only in gpiod_chip.cpp.
+add_library(relicscan_drivers_gpio STATIC
+	gpiod/src/gpio_turntable.cpp
+	gpiod/src/gpio_button.cpp
+	gpiod/src/gpio_status_led.cpp)
+target_include_directories(relicscan_drivers_gpio PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/gpiod/include)
+target_link_libraries(relicscan_drivers_gpio PUBLIC relicscan_drivers_common)
+
+if(RELICSCAN_WITH_GPIOD)
+	add_library(relicscan_drivers_gpiod STATIC gpiod/src/gpiod_chip.cpp gpiod/src/gpiod_backends.cpp)
+	target_link_libraries(relicscan_drivers_gpiod PUBLIC relicscan_drivers_gpio PRIVATE PkgConfig::RELICSCAN_GPIOD)
+endif()
 
 add_library(relicscan_drivers STATIC
 	src/factory.cpp
@@ -27,3 +44,8 @@ add_library(relicscan_drivers STATIC
 add_library(relicscan::drivers ALIAS relicscan_drivers)
 target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)
+target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio)
+if(RELICSCAN_WITH_GPIOD)
+	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpiod)
+	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_GPIOD)
+endif()

@@ -66,6 +66,27 @@ bool ledLevelAt(LedPattern pattern, unsigned errorCode, int64_t sinceStartNs)
 	return phases.back().on;
 }
 
+int64_t ledNextChangeNs(LedPattern pattern, unsigned errorCode, int64_t sinceStartNs)
+{
+	const auto phases = ledCycle(pattern, errorCode);
+	if (phases.size() < 2)
+		return -1;
+	int64_t period = 0;
+	for (const auto &p : phases)
+		period += p.durationNs;
+	if (sinceStartNs < 0)
+		return 0;
+	const int64_t cycleStart = sinceStartNs - sinceStartNs % period;
+	int64_t t = cycleStart;
+	for (size_t i = 0; i < phases.size(); ++i) {
+		t += phases[i].durationNs;
+		const bool next = phases[(i + 1) % phases.size()].on;
+		if (t > sinceStartNs && next != phases[i].on)
+			return t;
+	}
+	return t; /* the cycle's end: its first phase differs from its last */
+}
+
 int StatusLed::set(LedPattern pattern)
 {
 	if (pattern == LedPattern::ErrorCode)

@@ -1,6 +1,10 @@
 add_executable(drivers_tests
 	factory_test.cpp
 	turntable_test.cpp
-	mock_test.cpp)
+	mock_test.cpp
+	step_planner_test.cpp
+	step_executor_test.cpp
+	button_debouncer_test.cpp
+	gpio_test.cpp)
 target_link_libraries(drivers_tests PRIVATE relicscan::drivers GTest::gtest GTest::gtest_main)
 gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)

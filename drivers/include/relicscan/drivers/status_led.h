@@ -42,6 +42,9 @@ std::vector<LedPhase> ledCycle(LedPattern pattern, unsigned errorCode = 0);
 /* The level of a pattern at a time since it started (cycle repeated). */
 bool ledLevelAt(LedPattern pattern, unsigned errorCode, int64_t sinceStartNs);
 
+/* When, after sinceStartNs, the level next changes (as a time since the start); -1: never. */
+int64_t ledNextChangeNs(LedPattern pattern, unsigned errorCode, int64_t sinceStartNs);
+
 /* The station's status LED. */
 class StatusLed : public Device
 {

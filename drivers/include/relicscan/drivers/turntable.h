@@ -84,6 +84,8 @@ protected:
 	virtual void doStop() = 0;
 
 	int64_t angleToMicrosteps(double angleRad) const;
+	/* For hooks that move outside doMove() (homing): keeps the position true if homing fails. */
+	void recordMovement(int64_t microsteps) { position_ += microsteps; }
 
 private:
 	int moveToTarget(double targetRad);
