@@ -2,6 +2,9 @@
 #   relicscan_drivers_common  the interfaces and the logic that touches no kernel (planning, patterns)
 #   relicscan_drivers_<name>  one target per real driver, built when its library is found
 #   relicscan_drivers         factory + mocks, linking all of the above: what others link
+# GCC 12 warns -Wrestrict on "literal" + std::string at -O2 (GCC bug 105651, a false positive).
+set(RELICSCAN_DRIVERS_WARNINGS $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-restrict>)
+
 add_library(relicscan_drivers_common STATIC
 	common/src/result.cpp
 	common/src/clock.cpp
@@ -32,6 +35,19 @@ if(RELICSCAN_WITH_GPIOD)
 	target_link_libraries(relicscan_drivers_gpiod PUBLIC relicscan_drivers_gpio PRIVATE PkgConfig::RELICSCAN_GPIOD)
 endif()
 
+# V4L2: kernel headers only (always built); the kernel calls go through V4l2Io.
+find_package(JPEG REQUIRED)
+add_library(relicscan_drivers_v4l2 STATIC
+	v4l2/src/v4l2_io.cpp
+	v4l2/src/v4l2_format.cpp
+	v4l2/src/v4l2_probe.cpp
+	v4l2/src/pixel_convert.cpp
+	v4l2/src/mjpeg_decoder.cpp
+	v4l2/src/v4l2_camera.cpp
+	v4l2/src/v4l2_backends.cpp)
+target_include_directories(relicscan_drivers_v4l2 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/v4l2/include)
+target_link_libraries(relicscan_drivers_v4l2 PUBLIC relicscan_drivers_common PRIVATE JPEG::JPEG)
+
 add_library(relicscan_drivers STATIC
 	src/factory.cpp
 	mock/src/mock_faults.cpp
@@ -44,8 +60,16 @@ add_library(relicscan_drivers STATIC
 add_library(relicscan::drivers ALIAS relicscan_drivers)
 target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)
-target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio)
+target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2)
+target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_V4L2)
 if(RELICSCAN_WITH_GPIOD)
 	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpiod)
 	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_GPIOD)
+endif()
+
+foreach(_t relicscan_drivers_common relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers)
+	target_compile_options(${_t} PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
+endforeach()
+if(RELICSCAN_WITH_GPIOD)
+	target_compile_options(relicscan_drivers_gpiod PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endif()

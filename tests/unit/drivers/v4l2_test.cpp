@@ -1,0 +1,456 @@
+#include <cerrno>
+#include <memory>
+
+#include <gtest/gtest.h>
+
+#include "fake_v4l2_device.h"
+#include "jpeg_test_util.h"
+#include "relicscan/drivers/v4l2/mjpeg_decoder.h"
+#include "relicscan/drivers/v4l2/pixel_convert.h"
+#include "relicscan/drivers/v4l2/v4l2_camera.h"
+#include "relicscan/drivers/v4l2/v4l2_format.h"
+#include "relicscan/drivers/v4l2/v4l2_probe.h"
+
+using namespace relicscan::drivers;
+using namespace relicscan::drivers::test;
+
+namespace {
+
+constexpr int64_t ms = kNsPerMs;
+
+class SharedIo : public V4l2Io
+{
+public:
+	explicit SharedIo(std::shared_ptr<FakeV4l2Device> d) : d_(std::move(d)) {}
+	int open(const std::string &p) override { return d_->open(p); }
+	void close(int fd) override { d_->close(fd); }
+	int ioctl(int fd, unsigned long r, void *a) override { return d_->ioctl(fd, r, a); }
+	int mmap(int fd, size_t l, int64_t o, void *&a) override { return d_->mmap(fd, l, o, a); }
+	void munmap(void *a, size_t l) override { d_->munmap(a, l); }
+	int poll(int fd, short e, int t, short &r) override { return d_->poll(fd, e, t, r); }
+	int64_t nowNs() override { return d_->nowNs(); }
+	std::vector<std::string> listDevices() override { return d_->listDevices(); }
+
+private:
+	std::shared_ptr<FakeV4l2Device> d_;
+};
+
+std::shared_ptr<FakeV4l2Device> webcam()
+{
+	auto d = std::make_shared<FakeV4l2Device>();
+	d->formats = {{V4L2_PIX_FMT_MJPEG, {{1280, 960}, {640, 480}}, {30, 15}},
+		      {V4L2_PIX_FMT_YUYV, {{1280, 960}, {640, 480}}, {15, 7.5}}};
+	d->addControl(V4L2_CID_EXPOSURE_AUTO, "Auto Exposure", 0, 3, 1, 3, V4L2_CTRL_TYPE_MENU);
+	d->addControl(V4L2_CID_EXPOSURE_ABSOLUTE, "Exposure Time, Absolute", 3, 2047, 1, 250);
+	d->addControl(V4L2_CID_GAIN, "Gain", 0, 255, 1, 32);
+	d->addControl(V4L2_CID_AUTO_WHITE_BALANCE, "White Balance, Auto", 0, 1, 1, 1,
+		      V4L2_CTRL_TYPE_BOOLEAN);
+	d->addControl(V4L2_CID_WHITE_BALANCE_TEMPERATURE, "White Balance Temperature", 2800, 6500, 10, 4600);
+	return d;
+}
+
+/* A YUYV image whose Y is x + y (mod 256) and U = V = 128 (grey). */
+std::vector<uint8_t> yuyvRamp(uint32_t w, uint32_t h, uint32_t bpl, uint8_t mark)
+{
+	std::vector<uint8_t> d(size_t(bpl) * h, 0);
+	for (uint32_t y = 0; y < h; ++y)
+		for (uint32_t x = 0; x < w; ++x) {
+			d[y * bpl + 2 * x] = uint8_t(x + y);
+			d[y * bpl + 2 * x + 1] = 128;
+		}
+	d[0] = mark;
+	return d;
+}
+
+struct Cam {
+	std::shared_ptr<FakeV4l2Device> dev;
+	std::unique_ptr<V4l2Camera> cam;
+
+	explicit Cam(std::shared_ptr<FakeV4l2Device> d, unsigned buffers = 4) : dev(std::move(d))
+	{
+		cam = std::make_unique<V4l2Camera>("/dev/video0", buffers, std::make_unique<SharedIo>(dev));
+	}
+	/* V4L2 timestamps have microseconds: times on the microsecond keep the arithmetic exact. */
+	int64_t now() const { return dev->nowNs() / kNsPerUs * kNsPerUs; }
+	void frame(int64_t ts, uint32_t seq)
+	{
+		FakeFrame f;
+		f.timestampNs = ts;
+		f.sequence = seq;
+		f.data = yuyvRamp(dev->setFormat.width, dev->setFormat.height, dev->setFormat.bytesperline,
+				  uint8_t(seq));
+		dev->frames.push_back(std::move(f));
+	}
+};
+
+} // namespace
+
+TEST(V4l2Format, PrefersTheSizeThenUncompressed)
+{
+	std::vector<V4l2SizeOption> o = {{V4L2_PIX_FMT_MJPEG, 1280, 960, {30, 15}},
+					 {V4L2_PIX_FMT_YUYV, 1280, 960, {15, 7.5}},
+					 {V4L2_PIX_FMT_GREY, 640, 480, {60}}};
+	auto c = chooseV4l2Format(o, {1280, 960, PixelFormat::Grey8, 15});
+	ASSERT_TRUE(c.ok());
+	EXPECT_EQ(c->fourcc, uint32_t(V4L2_PIX_FMT_YUYV)); // not GREY at the wrong size
+	EXPECT_EQ(c->width, 1280u);
+	EXPECT_DOUBLE_EQ(c->fps, 15.0);
+
+	/* too fast for YUYV here: the fastest it has */
+	c = chooseV4l2Format(o, {1280, 960, PixelFormat::Rgb8, 25});
+	ASSERT_TRUE(c.ok());
+	EXPECT_EQ(c->fourcc, uint32_t(V4L2_PIX_FMT_YUYV));
+	EXPECT_DOUBLE_EQ(c->fps, 15.0);
+
+	/* colour cannot come from GREY: 640x480 is not even considered */
+	c = chooseV4l2Format(o, {640, 480, PixelFormat::Rgb8, 30});
+	ASSERT_TRUE(c.ok());
+	EXPECT_EQ(c->width, 1280u);
+	EXPECT_EQ(c->fourcc, uint32_t(V4L2_PIX_FMT_YUYV));
+	c = chooseV4l2Format(o, {640, 480, PixelFormat::Grey8, 30});
+	EXPECT_EQ(c->fourcc, uint32_t(V4L2_PIX_FMT_GREY));
+	EXPECT_DOUBLE_EQ(c->fps, 60.0);
+}
+
+TEST(V4l2Format, SizeFallbacks)
+{
+	std::vector<V4l2SizeOption> o = {{V4L2_PIX_FMT_YUYV, 640, 480, {}},
+					 {V4L2_PIX_FMT_YUYV, 1920, 1080, {}},
+					 {V4L2_PIX_FMT_YUYV, 1600, 1200, {}}};
+	/* the smallest that covers 1280x960 */
+	auto c = chooseV4l2Format(o, {1280, 960, PixelFormat::Grey8, 15});
+	EXPECT_EQ(c->width, 1600u);
+	EXPECT_EQ(c->fps, 0.0); // no rates listed: leave the device's
+	/* none covers: the largest */
+	c = chooseV4l2Format(o, {4000, 3000, PixelFormat::Grey8, 15});
+	EXPECT_EQ(c->width, 1920u);
+
+	std::vector<V4l2SizeOption> odd = {{v4l2_fourcc('H', '2', '6', '4'), 1280, 720, {30}},
+					   {V4L2_PIX_FMT_GREY, 640, 480, {30}}};
+	auto none = chooseV4l2Format(odd, {1280, 720, PixelFormat::Rgb8, 30});
+	ASSERT_FALSE(none.ok());
+	EXPECT_EQ(none.error(), -ENOTSUP);
+	EXPECT_NE(none.message().find("H264 GREY"), std::string::npos) << none.message();
+}
+
+TEST(V4l2Camera, NegotiatesFormatRateAndBuffers)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({1280, 960, PixelFormat::Grey8, 10}), 0) << c.cam->lastError();
+	EXPECT_EQ(c.dev->setFormat.pixelformat, uint32_t(V4L2_PIX_FMT_YUYV));
+	EXPECT_EQ(c.dev->setFormat.width, 1280u);
+	EXPECT_EQ(c.dev->setInterval.numerator, 1000u);
+	EXPECT_EQ(c.dev->setInterval.denominator, 15000u); // 15 fps: the slowest at least 10
+	EXPECT_EQ(c.cam->format().width, 1280u);
+	EXPECT_EQ(c.cam->format().format, PixelFormat::Grey8);
+	EXPECT_NEAR(c.cam->format().fps, 15.0, 1e-9);
+	EXPECT_EQ(c.cam->bufferCount(), 4u);
+	EXPECT_EQ(c.dev->maps, 4);
+	EXPECT_EQ(c.cam->cardName(), "Fake Cam");
+	c.cam->close();
+	EXPECT_EQ(c.dev->unmaps, 4);
+	EXPECT_EQ(c.dev->bufferCount(), 0u); // REQBUFS 0
+	EXPECT_EQ(c.dev->closes, 1);
+}
+
+TEST(V4l2Camera, DriverAdjustedSizeIsGranted)
+{
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_GREY, {{752, 480}}, {60}}};
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({1280, 960, PixelFormat::Grey8, 30}), 0);
+	EXPECT_EQ(c.cam->format().width, 752u);
+	EXPECT_EQ(c.cam->format().height, 480u);
+	EXPECT_NEAR(c.cam->format().fps, 60.0, 1e-9);
+}
+
+TEST(V4l2Camera, BuffersCycleAndAreRequeued)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	EXPECT_EQ(c.dev->queuedCount(), 4u);
+	const int64_t t0 = c.now();
+	for (uint32_t i = 0; i < 10; ++i)
+		c.frame(t0 + i * 66 * ms, i);
+	for (uint32_t i = 0; i < 10; ++i) {
+		Frame f;
+		ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0) << c.cam->lastError();
+		EXPECT_EQ(f.sequence, i);
+		EXPECT_EQ(f.data[0], uint8_t(i)); // the frame's own pixels, from its own buffer
+		EXPECT_EQ(f.data[1], 1);          // Y of (1, 0)
+		EXPECT_EQ(f.data[640 * 3 + 5], 8); // Y of (5, 3)
+		EXPECT_EQ(f.timestampNs, t0 + int64_t(i) * 66 * ms);
+		EXPECT_EQ(c.dev->queuedCount(), 4u); // given back before grab returns
+	}
+	std::vector<uint32_t> expected = {0, 1, 2, 3, 0, 1, 2, 3, 0, 1};
+	EXPECT_EQ(c.dev->dequeued, expected);
+	EXPECT_EQ(c.dev->qbufCount, 14);
+	ASSERT_EQ(c.cam->stop(), 0);
+	EXPECT_EQ(c.dev->streamOffs, 1);
+}
+
+TEST(V4l2Camera, StaleFramesDroppedByStartOfExposure)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t shown = c.now(); // the projector's flip
+	c.frame(shown - 30 * ms, 1);
+	c.frame(shown - 1, 2);
+	c.frame(shown + 5 * ms, 3);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
+	EXPECT_EQ(f.sequence, 3u);
+	EXPECT_EQ(c.cam->staleDropped(), 2u);
+	EXPECT_EQ(c.dev->queuedCount(), 4u); // the stale ones went back too
+}
+
+TEST(V4l2Camera, EndOfFrameTimestampsCountBackTheFrame)
+{
+	auto d = webcam();
+	d->tsSource = V4L2_BUF_FLAG_TSTAMP_SRC_EOF;
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 10'000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t interval = kNsPerS / 15;
+	const int64_t shown = c.now();
+	/* ended 50 ms after the flip: its exposure began before it */
+	c.frame(shown + 50 * ms, 1);
+	c.frame(shown + 50 * ms + interval + 10 * ms, 2);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
+	EXPECT_EQ(f.sequence, 2u);
+	EXPECT_EQ(c.cam->staleDropped(), 1u);
+	EXPECT_NEAR(double(f.timestampNs), double(shown + 50 * ms + 10 * ms - 10 * ms), 1000.0);
+}
+
+TEST(V4l2Camera, CorruptFramesDropped)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t t0 = c.now();
+	c.frame(t0 + 1000, 1);
+	c.dev->frames.back().error = true;
+	c.frame(t0 + 2000, 2);
+	c.dev->frames.back().bytesused = 1000; // short
+	c.frame(t0 + 3000, 3);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0);
+	EXPECT_EQ(f.sequence, 3u);
+	EXPECT_EQ(c.cam->corruptDropped(), 2u);
+}
+
+TEST(V4l2Camera, DeviceGoneMidStream)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t t0 = c.now();
+	c.frame(t0 + 1000, 1);
+	FakeFrame gone;
+	gone.dequeueErrno = ENODEV;
+	c.dev->frames.push_back(gone);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0);
+	EXPECT_EQ(c.cam->grab(t0, kNsPerS, f), -ENODEV);
+	EXPECT_NE(c.cam->lastError().find("device gone"), std::string::npos) << c.cam->lastError();
+	EXPECT_EQ(c.cam->grab(t0, kNsPerS, f), -ENODEV); // and stays so
+	c.cam->close();
+}
+
+TEST(V4l2Camera, TimeoutWithoutFreshFrames)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t t0 = c.now();
+	c.frame(t0 - 100 * ms, 1);
+	Frame f;
+	EXPECT_EQ(c.cam->grab(t0, 500 * ms, f), -ETIMEDOUT);
+	EXPECT_EQ(c.cam->staleDropped(), 1u);
+	EXPECT_NE(c.cam->lastError().find("1 stale"), std::string::npos) << c.cam->lastError();
+}
+
+TEST(V4l2Camera, Controls)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 8000;
+	ctl.analogueGain = 2.0;
+	ctl.whiteBalanceK = 9000; // beyond 6500: clamped
+	ASSERT_EQ(c.cam->setControls(ctl), 0) << c.cam->lastError();
+	EXPECT_EQ(c.dev->controls[V4L2_CID_EXPOSURE_AUTO].value, V4L2_EXPOSURE_MANUAL);
+	EXPECT_EQ(c.dev->controls[V4L2_CID_EXPOSURE_ABSOLUTE].value, 80); // 100 us units
+	EXPECT_EQ(c.dev->controls[V4L2_CID_GAIN].value, 64);               // twice the default
+	EXPECT_EQ(c.dev->controls[V4L2_CID_AUTO_WHITE_BALANCE].value, 0);
+	EXPECT_EQ(c.dev->controls[V4L2_CID_WHITE_BALANCE_TEMPERATURE].value, 6500);
+
+	CameraControls ae;
+	ae.autoExposure = true;
+	ASSERT_EQ(c.cam->setControls(ae), 0);
+	EXPECT_EQ(c.dev->controls[V4L2_CID_EXPOSURE_AUTO].value, V4L2_EXPOSURE_APERTURE_PRIORITY);
+
+	c.dev->controls.erase(V4L2_CID_WHITE_BALANCE_TEMPERATURE);
+	CameraControls wb;
+	wb.whiteBalanceK = 5000;
+	EXPECT_EQ(c.cam->setControls(wb), -ENOTSUP);
+	EXPECT_NE(c.cam->lastError().find("white balance temperature"), std::string::npos);
+}
+
+TEST(V4l2Camera, RefusesWhatItCannotUse)
+{
+	auto meta = webcam();
+	meta->capabilities = V4L2_CAP_META_CAPTURE | V4L2_CAP_STREAMING;
+	Cam m(meta);
+	EXPECT_EQ(m.cam->open({}), -ENOTSUP);
+	EXPECT_NE(m.cam->lastError().find("other /dev/video"), std::string::npos);
+	EXPECT_EQ(meta->closes, 1);
+
+	auto few = webcam();
+	few->maxBuffers = 2;
+	Cam f(few);
+	EXPECT_EQ(f.cam->open({}), -ENOMEM);
+	EXPECT_EQ(few->unmaps, 0);
+
+	auto denied = webcam();
+	denied->openErrno = EACCES;
+	Cam d(denied);
+	EXPECT_EQ(d.cam->open({}), -EACCES);
+	EXPECT_NE(d.cam->lastError().find("video group"), std::string::npos);
+
+	auto noParm = webcam();
+	noParm->supportsParm = false;
+	Cam n(noParm);
+	ASSERT_EQ(n.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	EXPECT_NEAR(n.cam->format().fps, 5.0, 1e-9); // unknown rate: the safe assumption
+}
+
+TEST(V4l2Camera, MjpegOnlyCameraDecodes)
+{
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_MJPEG, {{64, 48}}, {30}}};
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Rgb8, 30}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const auto rgb = testImageRgb(64, 48);
+	FakeFrame fr;
+	fr.timestampNs = d->nowNs() + 1;
+	fr.data = encodeJpeg(rgb.data(), 64, 48, 3, 95);
+	d->frames.push_back(fr);
+	FakeFrame bad = fr;
+	bad.data.resize(bad.data.size() / 3); // truncated: decodes with a warning or fails
+	bad.data[2] = 0x00;                   // and a broken marker: fails
+	d->frames.push_front(bad);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0) << c.cam->lastError();
+	EXPECT_EQ(c.cam->corruptDropped(), 1u);
+	ASSERT_EQ(f.data.size(), rgb.size());
+	EXPECT_LT(meanAbsDiff(f.data, rgb), 3.0);
+}
+
+TEST(PixelConvert, YuvAndRgb)
+{
+	/* two pixels of YUYV: Y0=81 U=90 Y1=81 V=240 is BT.601 red (255, 0, 0) */
+	const uint8_t red[4] = {81, 90, 81, 240};
+	Frame f;
+	f.allocate(2, 1, PixelFormat::Rgb8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_YUYV, red, 4, 4, f), 0);
+	EXPECT_NEAR(f.data[0], 255, 2);
+	EXPECT_NEAR(f.data[1], 0, 2);
+	EXPECT_NEAR(f.data[2], 0, 2);
+	const uint8_t uyvy[4] = {90, 81, 240, 81};
+	Frame u;
+	u.allocate(2, 1, PixelFormat::Rgb8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_UYVY, uyvy, 4, 4, u), 0);
+	EXPECT_EQ(u.data, f.data);
+
+	/* NV12 4x2: Y plane then interleaved UV at half resolution */
+	const uint8_t nv12[12] = {16, 235, 16, 235, 16, 235, 16, 235, 128, 128, 128, 128};
+	Frame g;
+	g.allocate(4, 2, PixelFormat::Grey8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_NV12, nv12, 12, 4, g), 0);
+	EXPECT_EQ(g.data, std::vector<uint8_t>({16, 235, 16, 235, 16, 235, 16, 235}));
+	Frame c;
+	c.allocate(4, 2, PixelFormat::Rgb8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_NV12, nv12, 12, 4, c), 0);
+	EXPECT_EQ(c.data[0], 0);
+	EXPECT_EQ(c.data[3], 255); // limited-range white
+
+	/* Y16 little-endian to grey8 (high byte) and grey16 (as is) */
+	const uint8_t y16[4] = {0x34, 0x12, 0xff, 0xff};
+	Frame a, b;
+	a.allocate(2, 1, PixelFormat::Grey8);
+	b.allocate(2, 1, PixelFormat::Grey16);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_Y16, y16, 4, 4, a), 0);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_Y16, y16, 4, 4, b), 0);
+	EXPECT_EQ(a.data, std::vector<uint8_t>({0x12, 0xff}));
+	EXPECT_EQ(reinterpret_cast<const uint16_t *>(b.data.data())[0], 0x1234);
+
+	/* BGR24 to grey: the luma of pure green is 255 * 150/256 = 149.4 */
+	const uint8_t bgr[3] = {0, 255, 0};
+	Frame l;
+	l.allocate(1, 1, PixelFormat::Grey8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_BGR24, bgr, 3, 3, l), 0);
+	EXPECT_EQ(l.data[0], 149);
+
+	/* short buffers and padded lines */
+	EXPECT_EQ(convertV4l2Image(V4L2_PIX_FMT_YUYV, red, 3, 4, f), -EINVAL);
+	EXPECT_EQ(convertV4l2Image(v4l2_fourcc('H', '2', '6', '4'), red, 4, 4, f), -ENOTSUP);
+	const uint8_t padded[10] = {1, 2, 9, 9, 9, 3, 4, 9, 9, 9};
+	Frame p;
+	p.allocate(2, 2, PixelFormat::Grey8);
+	ASSERT_EQ(convertV4l2Image(V4L2_PIX_FMT_GREY, padded, 10, 5, p), 0);
+	EXPECT_EQ(p.data, std::vector<uint8_t>({1, 2, 3, 4}));
+}
+
+TEST(MjpegDecoder, GreyAndColourRoundTrip)
+{
+	const auto rgb = testImageRgb(80, 60);
+	const auto jpeg = encodeJpeg(rgb.data(), 80, 60, 3, 95);
+	Frame c;
+	c.allocate(80, 60, PixelFormat::Rgb8);
+	ASSERT_EQ(decodeJpeg(jpeg.data(), jpeg.size(), c), 0);
+	EXPECT_LT(meanAbsDiff(c.data, rgb), 3.0);
+
+	Frame g;
+	g.allocate(80, 60, PixelFormat::Grey8);
+	ASSERT_EQ(decodeJpeg(jpeg.data(), jpeg.size(), g), 0);
+	std::vector<uint8_t> lum;
+	for (size_t i = 0; i < rgb.size(); i += 3)
+		lum.push_back(uint8_t((77 * rgb[i] + 150 * rgb[i + 1] + 29 * rgb[i + 2] + 128) >> 8));
+	EXPECT_LT(meanAbsDiff(g.data, lum), 3.0);
+
+	Frame wrong;
+	wrong.allocate(40, 30, PixelFormat::Rgb8);
+	std::string why;
+	EXPECT_EQ(decodeJpeg(jpeg.data(), jpeg.size(), wrong, &why), -EBADMSG);
+	EXPECT_NE(why.find("80x60"), std::string::npos) << why;
+	const uint8_t junk[] = {0xff, 0xd8, 0x00, 0x01, 0x02, 0x03};
+	EXPECT_EQ(decodeJpeg(junk, sizeof(junk), c, &why), -EBADMSG);
+	EXPECT_FALSE(why.empty());
+	EXPECT_EQ(decodeJpeg(jpeg.data() + 2, jpeg.size() - 2, c), -EBADMSG);
+}
+
+TEST(V4l2Probe, ListsFormatsAndControls)
+{
+	auto d = webcam();
+	d->devices = {"/dev/video0", "/dev/video1"};
+	SharedIo io(d);
+	auto infos = probeV4l2Devices(io);
+	ASSERT_EQ(infos.size(), 2u);
+	EXPECT_TRUE(infos[0].capture);
+	EXPECT_EQ(infos[0].card, "Fake Cam");
+	EXPECT_EQ(infos[0].bus, "usb-fake-1");
+	ASSERT_EQ(infos[0].formats.size(), 4u);
+	EXPECT_EQ(infos[0].formats[0].fourcc, uint32_t(V4L2_PIX_FMT_MJPEG));
+	EXPECT_EQ(infos[0].formats[0].fps, std::vector<double>({30, 15}));
+	ASSERT_EQ(infos[0].controls.size(), 5u);
+	EXPECT_EQ(infos[0].controls[0].name, "White Balance, Auto"); // lowest id first
+	EXPECT_EQ(d->closes, 2);
+}
