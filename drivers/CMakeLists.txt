@@ -48,6 +48,15 @@ add_library(relicscan_drivers_v4l2 STATIC
 target_include_directories(relicscan_drivers_v4l2 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/v4l2/include)
 target_link_libraries(relicscan_drivers_v4l2 PUBLIC relicscan_drivers_common PRIVATE JPEG::JPEG)
 
+# DRM/KMS: the projector's logic over DrmBackend (always built); libdrm only in drm_device.cpp.
+add_library(relicscan_drivers_kms STATIC drm/src/drm_projector.cpp)
+target_include_directories(relicscan_drivers_kms PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/drm/include)
+target_link_libraries(relicscan_drivers_kms PUBLIC relicscan_drivers_common)
+if(RELICSCAN_WITH_DRM)
+	add_library(relicscan_drivers_drm STATIC drm/src/drm_device.cpp drm/src/drm_backends.cpp)
+	target_link_libraries(relicscan_drivers_drm PUBLIC relicscan_drivers_kms PRIVATE PkgConfig::RELICSCAN_LIBDRM)
+endif()
+
 add_library(relicscan_drivers STATIC
 	src/factory.cpp
 	mock/src/mock_faults.cpp
@@ -60,16 +69,21 @@ add_library(relicscan_drivers STATIC
 add_library(relicscan::drivers ALIAS relicscan_drivers)
 target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)
-target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2)
+target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms)
 target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_V4L2)
 if(RELICSCAN_WITH_GPIOD)
 	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpiod)
 	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_GPIOD)
 endif()
 
-foreach(_t relicscan_drivers_common relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers)
+foreach(_t relicscan_drivers_common relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms relicscan_drivers)
 	target_compile_options(${_t} PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endforeach()
 if(RELICSCAN_WITH_GPIOD)
 	target_compile_options(relicscan_drivers_gpiod PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
+endif()
+if(RELICSCAN_WITH_DRM)
+	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_drm)
+	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_DRM)
+	target_compile_options(relicscan_drivers_drm PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endif()
