@@ -57,6 +57,15 @@ if(RELICSCAN_WITH_DRM)
 	target_link_libraries(relicscan_drivers_drm PUBLIC relicscan_drivers_kms PRIVATE PkgConfig::RELICSCAN_LIBDRM)
 endif()
 
+# libcamera: the camera's logic over LcBackend (always built); libcamera only in libcamera_session.cpp.
+add_library(relicscan_drivers_lccam STATIC libcamera/src/libcamera_camera.cpp)
+target_include_directories(relicscan_drivers_lccam PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libcamera/include)
+target_link_libraries(relicscan_drivers_lccam PUBLIC relicscan_drivers_common relicscan_drivers_v4l2)
+if(RELICSCAN_WITH_LIBCAMERA)
+	add_library(relicscan_drivers_libcamera STATIC libcamera/src/libcamera_session.cpp libcamera/src/libcamera_backends.cpp)
+	target_link_libraries(relicscan_drivers_libcamera PUBLIC relicscan_drivers_lccam PRIVATE PkgConfig::RELICSCAN_LIBCAMERA)
+endif()
+
 add_library(relicscan_drivers STATIC
 	src/factory.cpp
 	mock/src/mock_faults.cpp
@@ -69,18 +78,23 @@ add_library(relicscan_drivers STATIC
 add_library(relicscan::drivers ALIAS relicscan_drivers)
 target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)
-target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms)
+target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms relicscan_drivers_lccam)
 target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_V4L2)
 if(RELICSCAN_WITH_GPIOD)
 	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpiod)
 	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_GPIOD)
 endif()
 
-foreach(_t relicscan_drivers_common relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms relicscan_drivers)
+foreach(_t relicscan_drivers_common relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms relicscan_drivers_lccam relicscan_drivers)
 	target_compile_options(${_t} PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endforeach()
 if(RELICSCAN_WITH_GPIOD)
 	target_compile_options(relicscan_drivers_gpiod PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
+endif()
+if(RELICSCAN_WITH_LIBCAMERA)
+	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_libcamera)
+	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_LIBCAMERA)
+	target_compile_options(relicscan_drivers_libcamera PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endif()
 if(RELICSCAN_WITH_DRM)
 	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_drm)
