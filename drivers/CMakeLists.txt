@@ -74,9 +74,11 @@ add_library(relicscan_drivers STATIC
 	mock/src/mock_status_led.cpp
 	mock/src/mock_camera.cpp
 	mock/src/mock_projector.cpp
-	mock/src/mock_backends.cpp)
+	mock/src/mock_backends.cpp
+	inventory/src/inventory.cpp)
 add_library(relicscan::drivers ALIAS relicscan_drivers)
-target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include)
+target_include_directories(relicscan_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/mock/include
+	${CMAKE_CURRENT_SOURCE_DIR}/inventory/include)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_common)
 target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_gpio relicscan_drivers_v4l2 relicscan_drivers_kms relicscan_drivers_lccam)
 target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_V4L2)

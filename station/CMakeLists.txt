@@ -1,9 +1,10 @@
 # The command-line front end and (later) the daemon. One executable with subcommands.
 add_library(relicscan_station
-	src/cli_common.cpp)
+	src/cli_common.cpp
+	src/cmd_hw_check.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(relicscan_station PUBLIC relicscan::core CLI11::CLI11)
+target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers CLI11::CLI11)
 
 add_executable(relicscan src/main.cpp)
 target_link_libraries(relicscan PRIVATE relicscan::station)

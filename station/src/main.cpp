@@ -14,6 +14,7 @@ int main(int argc, char **argv)
 	app.add_flag("-v,--verbose", verbose, "log details on stderr");
 
 	int exitCode = 0;
+	relicscan::station::addHwCheckCommand(app, exitCode);
 
 	app.parse_complete_callback([&] {
 		relicscan::log::setLevel(verbose ? spdlog::level::debug : spdlog::level::warn);

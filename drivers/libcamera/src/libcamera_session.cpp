@@ -35,7 +35,7 @@ std::shared_ptr<lc::CameraManager> sharedManager(int &error)
 	error = 0;
 	if (auto cm = weak.lock())
 		return cm;
-	setenv("LIBCAMERA_LOG_LEVELS", "*:WARN", 0); // its INFO chatter on stderr, unless asked for
+	setenv("LIBCAMERA_LOG_LEVELS", "*:ERROR", 0); // its chatter on stderr, unless asked for
 	std::shared_ptr<lc::CameraManager> cm(new lc::CameraManager, [](lc::CameraManager *p) {
 		p->stop();
 		delete p;

@@ -8,6 +8,7 @@ add_executable(drivers_tests
 	gpio_test.cpp
 	v4l2_test.cpp
 	drm_test.cpp
-	libcamera_test.cpp)
+	libcamera_test.cpp
+	inventory_test.cpp)
 target_link_libraries(drivers_tests PRIVATE relicscan::drivers JPEG::JPEG GTest::gtest GTest::gtest_main)
 gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)

@@ -1,0 +1,340 @@
+/*
+ * relicscan hw-check: what a field engineer runs first on a new station. Lists the GPIO chips
+ * and lines, video nodes with formats and controls, libcamera cameras and DRM connectors; with
+ * --exercise blinks the LED, turns the table a quarter turn and back, shows a test pattern and
+ * grabs frames of it. Says what is missing line by line, exits non-zero then; never throws.
+ */
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "relicscan/common/status.h"
+#include "relicscan/drivers/clock.h"
+#include "relicscan/drivers/factory.h"
+#include "relicscan/drivers/gpiod/gpio_turntable.h"
+#include "relicscan/drivers/inventory.h"
+#include "relicscan/drivers/v4l2/v4l2_io.h"
+#include "relicscan/station/commands.h"
+
+namespace relicscan::station {
+
+namespace {
+
+using namespace relicscan::drivers;
+
+struct HwCheckOptions {
+	bool exercise = false;
+	std::string gpioChip = "/dev/gpiochip0";
+	int step = -1;
+	int dir = -1;
+	int enable = -1;
+	bool enableActiveLow = false;
+	int home = -1;
+	bool homeActiveLow = false;
+	int button = -1;
+	int led = -1;
+	int fullSteps = 200;
+	int microsteps = 16;
+	double gear = 1.0;
+	std::string camera;    // "" = the first one found
+	std::string projector; // "" = the first card with a connected display
+};
+
+struct Tally {
+	int missing = 0;
+	int failed = 0;
+
+	void say(const std::string &section, const std::string &line) { std::printf("%s: %s\n", section.c_str(), line.c_str()); }
+	void missingLine(const std::string &section, const std::string &why)
+	{
+		++missing;
+		say(section, "missing: " + why);
+	}
+	void failLine(const std::string &section, const std::string &why)
+	{
+		++failed;
+		say(section, "FAILED: " + why);
+	}
+};
+
+std::string reason(int error, const std::string &message)
+{
+	return message.empty() ? errorName(error) : message; // the drivers' messages carry the errno
+}
+
+double meanOf(const Frame &f)
+{
+	if (f.data.empty())
+		return 0.0;
+	double s = 0;
+	for (uint8_t v : f.data)
+		s += v;
+	return s / double(f.data.size());
+}
+
+void exerciseLed(const HwCheckOptions &o, Tally &t)
+{
+	if (o.led < 0) {
+		t.say("led", "skipped (no --led line)");
+		return;
+	}
+	StatusLedConfig c;
+	c.device = "gpiod:" + o.gpioChip;
+	c.line = {o.led};
+	auto led = createStatusLed(c);
+	if (!led)
+		return t.failLine("led", reason(led.error(), led.message()));
+	if (int r = (*led)->set(LedPattern::FastBlink); r < 0)
+		return t.failLine("led", reason(r, (*led)->lastError()));
+	std::this_thread::sleep_for(std::chrono::seconds(2));
+	if (int r = (*led)->set(LedPattern::Off); r < 0)
+		return t.failLine("led", reason(r, (*led)->lastError()));
+	t.say("led", "blinked fast for 2 s on line " + std::to_string(o.led) + " (did it?)");
+}
+
+void exerciseTurntable(const HwCheckOptions &o, Tally &t)
+{
+	if (o.step < 0 || o.dir < 0) {
+		t.say("turntable", "skipped (no --step and --dir lines)");
+		return;
+	}
+	TurntableConfig c;
+	c.device = "gpiod:" + o.gpioChip;
+	c.step = {o.step};
+	c.dir = {o.dir};
+	c.enable = {o.enable, o.enableActiveLow};
+	c.home = {o.home, o.homeActiveLow, GpioBias::PullUp};
+	c.stepper.fullStepsPerRev = o.fullSteps;
+	c.stepper.microsteps = o.microsteps;
+	c.stepper.gearRatio = o.gear;
+	auto table = createTurntable(c);
+	if (!table)
+		return t.failLine("turntable", reason(table.error(), table.message()));
+	Turntable &tt = **table;
+	if (int r = tt.enable(true); r < 0)
+		return t.failLine("turntable", reason(r, tt.lastError()));
+	if (o.home >= 0) {
+		if (int r = tt.home(); r < 0) {
+			t.failLine("turntable", "homing: " + reason(r, tt.lastError()));
+			(void)tt.enable(false);
+			return;
+		}
+		t.say("turntable", "homed");
+	}
+	const int64_t start = tt.positionMicrosteps();
+	for (double a : {std::numbers::pi / 2, -std::numbers::pi / 2}) {
+		if (int r = tt.rotateBy(a); r < 0) {
+			t.failLine("turntable", reason(r, tt.lastError()));
+			(void)tt.enable(false);
+			return;
+		}
+		if (auto *g = dynamic_cast<GpioTurntable *>(&tt)) {
+			const auto s = g->lastMoveStats();
+			char b[160];
+			std::snprintf(b, sizeof(b), "%s quarter turn: %lld steps, %lld late (> 100 us), worst %.1f us, mean %.1f us%s",
+				      a > 0 ? "forward" : "back", (long long)s.steps, (long long)s.lateSteps,
+				      double(s.maxLateNs) / 1000.0, s.meanLateNs() / 1000.0,
+				      g->lastMoveRealtime() ? ", SCHED_FIFO" : "");
+			t.say("turntable", b);
+		}
+	}
+	(void)tt.enable(false);
+	if (tt.positionMicrosteps() != start)
+		return t.failLine("turntable", "position off by " + std::to_string(tt.positionMicrosteps() - start));
+	t.say("turntable", "a quarter turn and back: " + std::to_string(tt.microstepsPerRevolution() / 4) +
+				   " microsteps each way (did the plate come back to its mark?)");
+}
+
+void exerciseButton(const HwCheckOptions &o, Tally &t)
+{
+	if (o.button < 0) {
+		t.say("button", "skipped (no --button line)");
+		return;
+	}
+	ButtonConfig c;
+	c.device = "gpiod:" + o.gpioChip;
+	c.line = {o.button, true, GpioBias::PullUp};
+	auto button = createButton(c);
+	if (!button)
+		return t.failLine("button", reason(button.error(), button.message()));
+	std::printf("button: press the button within 10 s ...\n");
+	std::fflush(stdout);
+	ButtonEvent e;
+	int r = (*button)->waitEvent(10 * kNsPerS, e);
+	if (r == -ETIMEDOUT)
+		return t.failLine("button", "no press within 10 s (wiring? active level? pull-up?)");
+	if (r < 0)
+		return t.failLine("button", reason(r, (*button)->lastError()));
+	t.say("button", e.type == ButtonEventType::LongPress ? "long press" : "press");
+}
+
+/* Vertical bars: a pattern in which a camera sees columns. */
+std::vector<uint8_t> testPattern(uint32_t w, uint32_t h, uint8_t level)
+{
+	std::vector<uint8_t> p(size_t(w) * h);
+	for (uint32_t y = 0; y < h; ++y)
+		for (uint32_t x = 0; x < w; ++x)
+			p[size_t(y) * w + x] = ((x / 32) % 2) ? level : uint8_t(level / 4);
+	return p;
+}
+
+void exerciseDisplayAndCamera(const std::string &cameraDevice,
+			      const std::string &projectorDevice, Tally &t)
+{
+	std::unique_ptr<Projector> projector;
+	if (projectorDevice.empty()) {
+		t.say("projector", "skipped (no display to use)");
+	} else {
+		ProjectorConfig pc;
+		pc.device = projectorDevice;
+		auto p = createProjector(pc);
+		if (!p) {
+			t.failLine("projector", reason(p.error(), p.message()));
+		} else if (int r = (*p)->open(); r < 0) {
+			t.failLine("projector", reason(r, (*p)->lastError()));
+		} else {
+			projector = std::move(p.value());
+			t.say("projector", "opened " + projector->description());
+		}
+	}
+	std::unique_ptr<Camera> camera;
+	if (cameraDevice.empty()) {
+		t.say("camera", "skipped (no camera to use)");
+	} else {
+		CameraConfig cc;
+		cc.device = cameraDevice;
+		auto c = createCamera(cc);
+		if (!c) {
+			t.failLine("camera", reason(c.error(), c.message()));
+		} else if (int r = (*c)->open(cc.format); r < 0) {
+			t.failLine("camera", reason(r, (*c)->lastError()));
+		} else if (int s = (*c)->start(); s < 0) {
+			t.failLine("camera", reason(s, (*c)->lastError()));
+		} else {
+			camera = std::move(c.value());
+			const auto &f = camera->format();
+			char b[128];
+			std::snprintf(b, sizeof(b), "streaming %ux%u %s at %.2f fps", f.width, f.height,
+				      pixelFormatName(f.format), f.fps);
+			t.say("camera", camera->description() + ": " + b);
+		}
+	}
+
+	double means[2] = {0, 0};
+	for (int i = 0; i < 2; ++i) {
+		int64_t shownAt = monotonicNowNs();
+		if (projector) {
+			const auto &m = projector->mode();
+			auto img = testPattern(m.width, m.height, i == 0 ? 255 : 0);
+			if (int r = projector->show({m.width, m.height, PixelFormat::Grey8, m.width, img.data()}, shownAt); r < 0) {
+				t.failLine("projector", reason(r, projector->lastError()));
+				projector.reset();
+			} else {
+				t.say("projector", std::string(i == 0 ? "bright" : "dark") + " pattern on screen " +
+							   std::to_string((monotonicNowNs() - shownAt) / kNsPerUs) +
+							   " us after its flip");
+			}
+		}
+		if (camera) {
+			Frame f;
+			if (int r = camera->grab(shownAt, 3 * kNsPerS, f); r < 0) {
+				t.failLine("camera", reason(r, camera->lastError()));
+				camera.reset();
+			} else {
+				means[i] = meanOf(f);
+				char b[160];
+				std::snprintf(b, sizeof(b), "frame %llu, exposure began %.1f ms after the pattern, mean level %.1f",
+					      (unsigned long long)f.sequence, double(f.timestampNs - shownAt) / 1e6, means[i]);
+				t.say("camera", b);
+			}
+		}
+	}
+	if (camera && projector) {
+		char b[128];
+		std::snprintf(b, sizeof(b), "bright pattern %.1f vs dark %.1f: %s", means[0], means[1],
+			      means[0] > means[1] + 10 ? "the camera sees the projector" : "no difference (aimed? lens cap?)");
+		if (means[0] > means[1] + 10)
+			t.say("camera", b);
+		else
+			t.failLine("camera", b);
+	}
+	if (projector)
+		projector->close();
+	if (camera)
+		camera->close();
+}
+
+int runHwCheck(const HwCheckOptions &o)
+{
+	Tally t;
+	auto io = makeSystemV4l2Io();
+	const auto sections = takeInventory(*io);
+	std::string firstCamera, firstDisplay;
+	for (const auto &s : sections) {
+		for (const auto &l : s.lines)
+			t.say(s.name, l);
+		for (const auto &m : s.missing)
+			t.missingLine(s.name, m);
+		if (!s.missing.empty())
+			continue;
+		if (s.name == "libcamera" && firstCamera.empty())
+			firstCamera = "libcamera:0";
+		if (s.name == "v4l2" && firstCamera.empty())
+			for (const auto &l : s.lines)
+				if (l.find(": capture") != std::string::npos) {
+					firstCamera = "v4l2:" + l.substr(0, l.find(' '));
+					break;
+				}
+		if (s.name == "drm" && firstDisplay.empty())
+			for (const auto &l : s.lines)
+				if (l.rfind("/dev/dri/", 0) == 0) {
+					firstDisplay = "drm:" + l.substr(0, l.find(' '));
+					break;
+				}
+	}
+
+	if (o.exercise) {
+		exerciseLed(o, t);
+		exerciseTurntable(o, t);
+		exerciseButton(o, t);
+		exerciseDisplayAndCamera(o.camera.empty() ? firstCamera : o.camera,
+					 o.projector.empty() ? firstDisplay : o.projector, t);
+	}
+
+	std::printf("hw-check: %d missing, %d failed\n", t.missing, t.failed);
+	if (t.missing || t.failed)
+		return Status(StatusCode::NotFound, "").exitCode();
+	return 0;
+}
+
+} // namespace
+
+void addHwCheckCommand(CLI::App &app, int &exitCode)
+{
+	auto options = std::make_shared<HwCheckOptions>();
+	CLI::App *cmd = app.add_subcommand("hw-check", "list the station's hardware; --exercise moves it");
+	cmd->add_flag("--exercise", options->exercise, "blink the LED, turn the table, show a pattern, grab frames");
+	cmd->add_option("--gpio-chip", options->gpioChip, "GPIO chip of the turntable, button and LED")->capture_default_str();
+	cmd->add_option("--step", options->step, "STEP line offset");
+	cmd->add_option("--dir", options->dir, "DIR line offset");
+	cmd->add_option("--enable", options->enable, "ENABLE line offset");
+	cmd->add_flag("--enable-active-low", options->enableActiveLow, "ENABLE is active low (A4988, DRV8825, TMC2209)");
+	cmd->add_option("--home", options->home, "HOME switch line offset");
+	cmd->add_flag("--home-active-low", options->homeActiveLow, "the HOME switch pulls the line low");
+	cmd->add_option("--button", options->button, "button line offset (active low, pull-up)");
+	cmd->add_option("--led", options->led, "status LED line offset");
+	cmd->add_option("--full-steps", options->fullSteps, "motor full steps per revolution")->capture_default_str();
+	cmd->add_option("--microsteps", options->microsteps, "driver microsteps")->capture_default_str();
+	cmd->add_option("--gear", options->gear, "motor revolutions per table revolution")->capture_default_str();
+	cmd->add_option("--camera", options->camera, "camera device string (default: the first found)");
+	cmd->add_option("--projector", options->projector, "projector device string (default: the first display)");
+	cmd->callback([options, &exitCode] { exitCode = runHwCheck(*options); });
+}
+
+} // namespace relicscan::station
