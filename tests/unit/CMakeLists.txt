@@ -1,3 +1,4 @@
 add_subdirectory(core)
 add_subdirectory(station)
 add_subdirectory(sl)
+add_subdirectory(drivers)
