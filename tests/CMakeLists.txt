@@ -13,3 +13,4 @@ target_link_libraries(relicscan_test_support INTERFACE GTest::gtest GTest::gtest
 target_compile_options(relicscan_test_support INTERFACE -Wno-missing-field-initializers)
 
 add_subdirectory(unit)
+add_subdirectory(integration)

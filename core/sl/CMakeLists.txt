@@ -8,8 +8,10 @@ target_sources(relicscan_core PRIVATE
 	src/calibrate_projector.cpp
 	src/turntable_axis.cpp
 	src/procam_calibration.cpp
-	src/merge_views.cpp)
+	src/merge_views.cpp
+	src/image_io.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # sqrt without errno handling and if-converted float compares, so that the per-row loops vectorise.
 set_source_files_properties(src/decode.cpp TARGET_DIRECTORY relicscan_core PROPERTIES
 	COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+target_link_libraries(relicscan_core PRIVATE opencv_calib3d)

@@ -8,4 +8,4 @@ add_library(relicscan_sim
 add_library(relicscan::sim ALIAS relicscan_sim)
 target_include_directories(relicscan_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(relicscan_sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(relicscan_sim PUBLIC relicscan::core PRIVATE ${OpenCV_LIBS})
+target_link_libraries(relicscan_sim PUBLIC relicscan::core PRIVATE opencv_core opencv_imgproc)

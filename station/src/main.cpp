@@ -18,6 +18,8 @@ int main(int argc, char **argv)
 	int exitCode = 0;
 	relicscan::station::addUnfoldCommand(app, exitCode);
 	relicscan::station::addHwCheckCommand(app, exitCode);
+	relicscan::station::addCalibrateCommand(app, exitCode);
+	relicscan::station::addScanCommand(app, exitCode);
 
 	app.parse_complete_callback([&] {
 		relicscan::log::setLevel(verbose ? spdlog::level::debug : spdlog::level::warn);

@@ -5,8 +5,9 @@
 #include <set>
 
 #include <Eigen/Geometry>
-#include <opencv2/imgcodecs.hpp>
 #include <toml++/toml.h>
+
+#include "relicscan/sl/image_io.h"
 
 namespace relicscan::sim {
 
@@ -94,35 +95,23 @@ void makeJarAlbedo(RelicConfig &relic, double zMax)
 
 Status loadGrey(const fs::path &path, RelicConfig &relic)
 {
-	cv::Mat m = cv::imread(path.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
-	if (m.empty())
-		return {StatusCode::NotFound, "cannot read relief image " + path.string()};
-	const double scale = m.depth() == CV_16U ? 65535.0 : 255.0;
-	relic.relief = sl::Image(m.cols, m.rows, 1, 0);
-	relic.reliefLevels.resize(static_cast<size_t>(m.cols) * m.rows);
-	for (int r = 0; r < m.rows; ++r)
-		for (int c = 0; c < m.cols; ++c) {
-			const double v = (m.depth() == CV_16U ? m.at<uint16_t>(r, c) : m.at<uint8_t>(r, c)) / scale;
-			relic.reliefLevels[static_cast<size_t>(r) * m.cols + c] = static_cast<float>(v);
-			relic.relief.row(r)[c] = static_cast<uint8_t>(std::lround(v * 255));
-		}
+	sl::PngReadResult r = sl::readPng(path, 1);
+	if (!r.status.ok())
+		return {r.status.code(), "relief image: " + r.status.message()};
+	relic.relief = std::move(r.image);
+	const size_t n = relic.relief.pixels();
+	relic.reliefLevels.resize(n);
+	for (size_t i = 0; i < n; ++i)
+		relic.reliefLevels[i] = r.levels16.empty() ? relic.relief.data[i] / 255.0f : r.levels16[i] / 65535.0f;
 	return {};
 }
 
 Status loadColour(const fs::path &path, RelicConfig &relic)
 {
-	cv::Mat m = cv::imread(path.string(), cv::IMREAD_COLOR);
-	if (m.empty())
-		return {StatusCode::NotFound, "cannot read albedo image " + path.string()};
-	relic.albedo = sl::Image(m.cols, m.rows, 3, 0);
-	for (int r = 0; r < m.rows; ++r)
-		for (int c = 0; c < m.cols; ++c) {
-			const cv::Vec3b bgr = m.at<cv::Vec3b>(r, c);
-			uint8_t *p = relic.albedo.row(r) + 3 * c;
-			p[0] = bgr[2];
-			p[1] = bgr[1];
-			p[2] = bgr[0];
-		}
+	sl::PngReadResult r = sl::readPng(path, 3);
+	if (!r.status.ok())
+		return {r.status.code(), "albedo image: " + r.status.message()};
+	relic.albedo = std::move(r.image);
 	return {};
 }
 

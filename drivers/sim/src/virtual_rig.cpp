@@ -331,6 +331,18 @@ sl::Pose VirtualRig::projectorFromCamera() const
 	return scene_.rig.projectorFromWorld * scene_.rig.cameraFromWorld.inverse();
 }
 
+sl::Calibration VirtualRig::trueCalibration() const
+{
+	sl::Calibration c;
+	c.camera = scene_.rig.camera;
+	c.projector = scene_.rig.projector;
+	c.projectorFromCamera = projectorFromCamera();
+	c.hasAxis = true;
+	c.axisPoint = axisPointCamera();
+	c.axisDirection = axisDirectionCamera();
+	return c;
+}
+
 std::vector<sl::Image> captureSequence(const VirtualRig &rig, const ViewGeometry &view, const sl::PatternSet &set,
 				       uint64_t seed)
 {

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 
 #include "relicscan/sim/scene.h"
+#include "relicscan/sl/calibration.h"
 #include "relicscan/sl/camera_model.h"
 #include "relicscan/sl/image.h"
 #include "relicscan/sl/pattern_set.h"
@@ -66,6 +67,8 @@ public:
 	Eigen::Vector3d axisDirectionCamera() const;
 	/* Truth: projector from camera. */
 	sl::Pose projectorFromCamera() const;
+	/* Truth: the whole calibration (for tests that separate reconstruction from calibration). */
+	sl::Calibration trueCalibration() const;
 
 private:
 	bool castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, double tMax, const Subject &subject,

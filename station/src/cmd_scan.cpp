@@ -1,0 +1,73 @@
+/* relicscan scan --sim: the one-button scan on the virtual rig. */
+#include <cstdio>
+
+#include <nlohmann/json.hpp>
+
+#include "relicscan/station/cli_common.h"
+#include "relicscan/station/commands.h"
+#include "scan_job.h"
+
+namespace relicscan::station {
+
+namespace {
+
+struct ScanArgs {
+	bool sim = false, quiet = false, icp = false, noUnfold = false;
+	std::string scene, calibration, out, id;
+	int views = 0;
+	double voxel = 0.25;
+};
+
+} // namespace
+
+void addScanCommand(CLI::App &app, int &exitCode)
+{
+	auto args = std::make_shared<ScanArgs>();
+	CLI::App *cmd = app.add_subcommand("scan", "Scan a relic: capture, reconstruct, merge and unfold");
+	cmd->add_flag("--sim", args->sim, "on the virtual rig (the only rig this command drives so far)");
+	cmd->add_option("--scene", args->scene, "virtual rig scene file (TOML); default: a decorated jar");
+	cmd->add_option("--calibration", args->calibration, "calibration file; default: calibrate first");
+	cmd->add_option("--out", args->out, "folder that receives <scan-id>/")->required();
+	cmd->add_option("--id", args->id, "scan id (default sim-<UTC time>)");
+	cmd->add_option("--views", args->views, "turntable views (default: the scene's)");
+	cmd->add_option("--voxel", args->voxel, "voxel size of the merged cloud (mm, 0 = none)")->capture_default_str();
+	cmd->add_flag("--icp", args->icp, "refine the views with ICP (rejected when it drifts)");
+	cmd->add_flag("--no-unfold", args->noUnfold, "stop after the merged cloud");
+	cmd->add_flag("-q,--quiet", args->quiet, "no progress");
+	cmd->callback([args, &exitCode] {
+		if (!args->sim) {
+			exitCode = reportError({StatusCode::InvalidArgument,
+						"scan needs --sim (the hardware scan runs in the daemon)"});
+			return;
+		}
+		if (args->voxel < 0 || args->voxel > 10) {
+			exitCode = reportError({StatusCode::InvalidArgument, "--voxel must be in 0..10 mm"});
+			return;
+		}
+		Progress progress(args->quiet);
+		SimScanOptions o;
+		o.scene = args->scene;
+		o.calibration = args->calibration;
+		o.outDir = args->out;
+		o.scanId = args->id;
+		o.views = args->views;
+		o.icp = args->icp;
+		o.voxelMm = args->voxel;
+		o.unfold = !args->noUnfold;
+		o.progress = [&](const std::string &stage, int done, int total) {
+			progress.stage(stage + " " + std::to_string(done) + "/" + std::to_string(total));
+		};
+		SimScanResult r = runSimScan(o);
+		progress.done();
+		if (!r.status.ok()) {
+			exitCode = reportError(r.status);
+			return;
+		}
+		std::printf("%s: %zu points from %zu views in %.1f s\n", r.scanDir.c_str(),
+			    r.manifest["points"]["final"].get<size_t>(), r.manifest["views"].size(),
+			    r.manifest["timings_ms"]["total"].get<double>() / 1000.0);
+		exitCode = 0;
+	});
+}
+
+} // namespace relicscan::station

@@ -1,0 +1,139 @@
+/* The whole scan on the virtual rig (small rig, few views), against the synthetic relic's truth. */
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "relicscan/cloud/cloud_io.h"
+#include "relicscan/sim/relic_surface.h"
+#include "relicscan/sim/virtual_rig.h"
+#include "relicscan/sl/calibration.h"
+#include "scan_job.h"
+#include "test_data.h"
+
+using namespace relicscan;
+
+namespace {
+
+constexpr int kViews = 8;
+
+sim::SceneConfig testScene()
+{
+	sim::SceneConfig s = sim::defaultScene();
+	s.rig = sim::smallRig();
+	s.views = kViews;
+	return s;
+}
+
+std::filesystem::path writeSceneFile(const std::filesystem::path &dir)
+{
+	const auto p = dir / "scene.toml";
+	std::ofstream(p) << "[rig]\npreset = \"small\"\n[scan]\nviews = " << kViews << "\n";
+	return p;
+}
+
+struct Accuracy {
+	double rms = 0.0;
+	size_t points = 0;
+	double coverage = 0.0;
+};
+
+/* RMS distance of the side-wall points to the true surface, and the fraction of the visible side
+ * surface (cells of 1 deg x 1 mm seen lit by the camera in some view) that has a point within 1 mm. */
+Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig)
+{
+	const sim::RelicSurface &relic = rig.relic();
+	const int nt = 360, nz = static_cast<int>(relic.zMax());
+	auto cell = [&](const Eigen::Vector3f &p) {
+		double th = std::atan2(p.y(), p.x()) * 180.0 / M_PI;
+		if (th < 0)
+			th += 360.0;
+		const int a = std::min(nt - 1, static_cast<int>(th)), b = std::clamp(static_cast<int>(p.z()), 0, nz - 1);
+		return static_cast<size_t>(b) * nt + a;
+	};
+	std::vector<char> visible(static_cast<size_t>(nt) * nz, 0), covered(visible.size(), 0);
+	const sim::SceneConfig &s = rig.scene();
+	for (int k = 0; k < s.views; ++k) {
+		const sim::ViewGeometry v = rig.computeView(2.0 * M_PI * k / s.views);
+		for (size_t i = 0; i < v.point.size(); ++i)
+			if (v.hit[i] == sim::HitKind::RelicSide && v.direct[i] > 0.05f && v.grey[i] > 0.15f)
+				visible[cell(v.point[i])] = 1;
+	}
+	Accuracy a;
+	double ss = 0.0;
+	for (const auto &p : c.points) {
+		if (p.z() < 1.0 || p.z() > relic.zMax() - 1.0)
+			continue; /* the foot and the lid's rim */
+		const double d = relic.sideDistance(p.cast<double>());
+		if (std::fabs(d) > 1.0)
+			continue; /* not on the side wall (the lid) */
+		ss += d * d;
+		++a.points;
+		covered[cell(p)] = 1;
+	}
+	a.rms = std::sqrt(ss / std::max<size_t>(a.points, 1));
+	size_t vis = 0, cov = 0;
+	for (size_t i = 0; i < visible.size(); ++i) {
+		const int z = static_cast<int>(i / nt);
+		if (!visible[i] || z < 2 || z > nz - 3)
+			continue;
+		++vis;
+		cov += covered[i];
+	}
+	a.coverage = vis ? double(cov) / vis : 0.0;
+	return a;
+}
+
+} // namespace
+
+TEST(SimScan, ReconstructsTheJarWithTheRigsTrueCalibration)
+{
+	test::TempDir tmp;
+	const sim::VirtualRig rig(testScene());
+	const auto calibPath = tmp.path() / "true.yml";
+	ASSERT_TRUE(sl::writeCalibration(calibPath, rig.trueCalibration()).ok());
+	station::SimScanOptions o;
+	o.scene = writeSceneFile(tmp.path());
+	o.calibration = calibPath;
+	o.outDir = tmp.path() / "scans";
+	o.scanId = "truth";
+	o.unfold = false;
+	const auto r = station::runSimScan(o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const auto cloud = cloud::readCloud(r.scanDir / "cloud.ply");
+	ASSERT_TRUE(cloud.status.ok());
+	const Accuracy a = measure(cloud.cloud, rig);
+	std::printf("true calibration: %zu side points, rms %.4f mm, coverage %.2f %%\n", a.points, a.rms, 100 * a.coverage);
+	EXPECT_LE(a.rms, 0.1);
+	EXPECT_GE(a.coverage, 0.95);
+}
+
+TEST(SimScan, OneButtonScanCalibratesReconstructsAndUnfolds)
+{
+	test::TempDir tmp;
+	const sim::VirtualRig rig(testScene());
+	station::SimScanOptions o;
+	o.scene = writeSceneFile(tmp.path());
+	o.outDir = tmp.path() / "scans";
+	o.scanId = "jar";
+	const auto r = station::runSimScan(o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	for (const char *f : {"cloud.ply", "manifest.json", "calibration.yml", "unfolded.png", "relief.png",
+			      "developed.ply", "metadata.json"})
+		EXPECT_TRUE(std::filesystem::exists(r.scanDir / f)) << f;
+	EXPECT_EQ(r.manifest["views"].size(), static_cast<size_t>(kViews));
+	const auto cloud = cloud::readCloud(r.scanDir / "cloud.ply");
+	ASSERT_TRUE(cloud.status.ok());
+	EXPECT_TRUE(cloud.cloud.hasColors());
+	const Accuracy a = measure(cloud.cloud, rig);
+	std::printf("estimated calibration: %zu side points, rms %.4f mm, coverage %.2f %%\n", a.points, a.rms,
+		    100 * a.coverage);
+	EXPECT_LE(a.rms, 0.2);
+	EXPECT_GE(a.coverage, 0.95);
+	/* developed.ply's index refers to cloud.ply. */
+	const auto dev = cloud::readCloud(r.scanDir / "developed.ply");
+	ASSERT_TRUE(dev.status.ok());
+	EXPECT_GT(dev.cloud.size(), cloud.cloud.size() / 2);
+}
