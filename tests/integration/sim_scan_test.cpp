@@ -1,6 +1,7 @@
 /* The whole scan on the virtual rig (small rig, few views), against the synthetic relic's truth. */
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -86,6 +87,38 @@ Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig)
 	return a;
 }
 
+/* developed.ply as the unfolding writes it: float x y z gamma, uint index, uchar rgb. */
+struct Developed {
+	std::vector<float> d;
+	std::vector<uint32_t> index;
+};
+
+Developed readDeveloped(const std::filesystem::path &path)
+{
+	Developed out;
+	std::ifstream f(path, std::ios::binary);
+	std::string line, props;
+	size_t n = 0;
+	while (std::getline(f, line) && line != "end_header") {
+		if (line.rfind("element vertex ", 0) == 0)
+			n = std::stoul(line.substr(15));
+		else if (line.rfind("property ", 0) == 0)
+			props += line.substr(9) + ";";
+	}
+	if (props != "float x;float y;float z;float gamma;uint index;uchar red;uchar green;uchar blue;")
+		return out;
+	std::vector<char> buf(23);
+	for (size_t i = 0; i < n && f.read(buf.data(), 23); ++i) {
+		float z;
+		uint32_t idx;
+		std::memcpy(&z, buf.data() + 8, 4);
+		std::memcpy(&idx, buf.data() + 16, 4);
+		out.d.push_back(z);
+		out.index.push_back(idx);
+	}
+	return out;
+}
+
 } // namespace
 
 TEST(SimScan, ReconstructsTheJarWithTheRigsTrueCalibration)
@@ -133,7 +166,28 @@ TEST(SimScan, OneButtonScanCalibratesReconstructsAndUnfolds)
 	EXPECT_LE(a.rms, 0.2);
 	EXPECT_GE(a.coverage, 0.95);
 	/* developed.ply's index refers to cloud.ply. */
-	const auto dev = cloud::readCloud(r.scanDir / "developed.ply");
-	ASSERT_TRUE(dev.status.ok());
-	EXPECT_GT(dev.cloud.size(), cloud.cloud.size() / 2);
+	const Developed dev = readDeveloped(r.scanDir / "developed.ply");
+	ASSERT_GT(dev.index.size(), cloud.cloud.size() / 2);
+	/* The unfolded relief (developed z = D, the distance to the patch surface) correlates with
+	 * the true relief at the points it came from. */
+	double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+	size_t n = 0;
+	for (size_t i = 0; i < dev.index.size(); ++i) {
+		ASSERT_LT(dev.index[i], cloud.cloud.size());
+		const Eigen::Vector3f &p = cloud.cloud.points[dev.index[i]];
+		if (p.z() < 2.0 || p.z() > rig.relic().zMax() - 2.0)
+			continue;
+		const double truth = rig.relic().relief(std::atan2(p.y(), p.x()), p.z());
+		const double d = dev.d[i];
+		sx += truth;
+		sy += d;
+		sxx += truth * truth;
+		syy += d * d;
+		sxy += truth * d;
+		++n;
+	}
+	const double cov = sxy / n - sx / n * sy / n;
+	const double corr = cov / std::sqrt((sxx / n - sx / n * sx / n) * (syy / n - sy / n * sy / n));
+	std::printf("unfolded relief vs true relief: correlation %.3f over %zu points\n", corr, n);
+	EXPECT_GT(corr, 0.5);
 }
