@@ -217,7 +217,9 @@ SimScanResult runSimScan(const SimScanOptions &options)
 			r.status = tr.status;
 			return r;
 		}
-		cloud::PointCloud tt = sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calib, angle), mopt);
+		/* Cropped and downsampled per view, so that a scan holds about one voxel grid's worth. */
+		cloud::PointCloud tt = sl::voxelDownsample(
+			sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calib, angle), mopt), mopt.voxelMm);
 		tTriangulate += msSince(t);
 		viewInfo.push_back({{"index", k},
 				    {"turntable_deg", angle * 180.0 / M_PI},

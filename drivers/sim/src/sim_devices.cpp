@@ -1,0 +1,210 @@
+#include "relicscan/sim/sim_devices.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+
+#include "relicscan/drivers/backend_entry.h"
+#include "relicscan/drivers/clock.h"
+#include "relicscan/drivers/factory.h"
+
+namespace relicscan::sim {
+
+SimWorld::SimWorld(const SceneConfig &scene) : rig_(scene)
+{
+	pattern_ = sl::Image(scene.rig.projector.width, scene.rig.projector.height, 1, 0);
+}
+
+void SimWorld::setTurntableRad(double angleRad)
+{
+	std::lock_guard lock(mutex_);
+	angleRad_ = angleRad;
+}
+
+double SimWorld::turntableRad() const
+{
+	std::lock_guard lock(mutex_);
+	return angleRad_;
+}
+
+void SimWorld::show(sl::Image pattern)
+{
+	std::lock_guard lock(mutex_);
+	pattern_ = std::move(pattern);
+}
+
+sl::Image SimWorld::capture(bool colour)
+{
+	std::lock_guard lock(mutex_);
+	if (!view_ || viewAngle_ != angleRad_) {
+		view_ = std::make_unique<ViewGeometry>(rig_.computeView(angleRad_));
+		viewAngle_ = angleRad_;
+	}
+	++frames_;
+	if (!colour)
+		return rig_.renderGray(*view_, pattern_, frames_);
+	uint64_t sum = 0;
+	for (uint8_t v : pattern_.data)
+		sum += v;
+	const uint8_t level = static_cast<uint8_t>(pattern_.data.empty() ? 0 : sum / pattern_.data.size());
+	return rig_.renderColor(*view_, level, frames_);
+}
+
+namespace {
+
+std::mutex gWorldMutex;
+std::shared_ptr<SimWorld> gWorld;
+
+using namespace relicscan::drivers;
+
+class SimTurntable : public Turntable
+{
+public:
+	SimTurntable(const StepperConfig &stepper, std::shared_ptr<SimWorld> world)
+		: Turntable(stepper), world_(std::move(world)) {}
+	std::string description() const override { return "sim turntable (virtual rig)"; }
+
+protected:
+	int doEnable(bool) override { return 0; }
+	int doHome() override
+	{
+		world_->setTurntableRad(stepperConfig().homeOffsetDeg * M_PI / 180.0);
+		return 0;
+	}
+	int doMove(int64_t microsteps, int64_t &done) override
+	{
+		const double perStep = 2.0 * M_PI / static_cast<double>(microstepsPerRevolution());
+		world_->setTurntableRad(static_cast<double>(positionMicrosteps() + microsteps) * perStep);
+		done = microsteps;
+		return 0;
+	}
+	void doStop() override {}
+
+private:
+	std::shared_ptr<SimWorld> world_;
+};
+
+class SimProjector : public Projector
+{
+public:
+	explicit SimProjector(std::shared_ptr<SimWorld> world) : world_(std::move(world)) {}
+	std::string description() const override { return "sim projector (virtual rig)"; }
+
+protected:
+	int doOpen(DisplayMode &mode) override
+	{
+		const auto &p = world_->rig().scene().rig.projector;
+		mode = {static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height), 60.0,
+			std::to_string(p.width) + "x" + std::to_string(p.height)};
+		return 0;
+	}
+	int doShow(const ImageView &image, int64_t &shownAtNs) override
+	{
+		/* Centred, black around, cropped, never scaled (the Projector contract). */
+		const auto &p = world_->rig().scene().rig.projector;
+		sl::Image img(p.width, p.height, 1, 0);
+		const int ox = (p.width - static_cast<int>(image.width)) / 2;
+		const int oy = (p.height - static_cast<int>(image.height)) / 2;
+		const size_t bpp = bytesPerPixel(image.format);
+		for (int y = 0; y < p.height; ++y) {
+			const int sy = y - oy;
+			if (sy < 0 || sy >= static_cast<int>(image.height))
+				continue;
+			const uint8_t *src = image.row(static_cast<uint32_t>(sy));
+			for (int x = 0; x < p.width; ++x) {
+				const int sx = x - ox;
+				if (sx < 0 || sx >= static_cast<int>(image.width))
+					continue;
+				const uint8_t *px = src + sx * bpp;
+				img.row(y)[x] = bpp == 1 ? px[0]
+							 : static_cast<uint8_t>((299 * px[0] + 587 * px[1] + 114 * px[2]) / 1000);
+			}
+		}
+		world_->show(std::move(img));
+		shownAtNs = monotonicNowNs();
+		return 0;
+	}
+	void doClose() override {}
+
+private:
+	std::shared_ptr<SimWorld> world_;
+};
+
+class SimCamera : public Camera
+{
+public:
+	explicit SimCamera(std::shared_ptr<SimWorld> world) : world_(std::move(world)) {}
+	std::string description() const override { return "sim camera (virtual rig)"; }
+
+protected:
+	int doOpen(const CameraFormat &requested, CameraFormat &granted) override
+	{
+		const auto &c = world_->rig().scene().rig.camera;
+		granted = {static_cast<uint32_t>(c.width), static_cast<uint32_t>(c.height),
+			   requested.format == PixelFormat::Rgb8 ? PixelFormat::Rgb8 : PixelFormat::Grey8, requested.fps};
+		return 0;
+	}
+	int doSetControls(const CameraControls &) override { return 0; }
+	int doStart() override { return 0; }
+	int doStop() override { return 0; }
+	void doClose() override {}
+	int doGrab(int64_t notBeforeNs, int64_t, Frame &frame) override
+	{
+		const bool colour = format().format == PixelFormat::Rgb8;
+		const sl::Image img = world_->capture(colour);
+		frame.allocate(static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
+			       colour ? PixelFormat::Rgb8 : PixelFormat::Grey8);
+		std::memcpy(frame.data.data(), img.data.data(), img.data.size());
+		frame.sequence = ++sequence_;
+		/* The exposure starts now, after what was shown reached the screen. */
+		frame.timestampNs = std::max(monotonicNowNs(), notBeforeNs);
+		return 0;
+	}
+
+private:
+	std::shared_ptr<SimWorld> world_;
+	uint64_t sequence_ = 0;
+};
+
+using DeviceResult = Result<std::unique_ptr<Device>>;
+
+} // namespace
+
+void setSimWorld(std::shared_ptr<SimWorld> world)
+{
+	std::lock_guard lock(gWorldMutex);
+	gWorld = std::move(world);
+}
+
+std::shared_ptr<SimWorld> simWorld()
+{
+	std::lock_guard lock(gWorldMutex);
+	if (!gWorld)
+		gWorld = std::make_shared<SimWorld>(defaultScene());
+	return gWorld;
+}
+
+int registerSimBackends()
+{
+	int ret = registerBackend(DeviceKind::Turntable, "sim", [](const DeviceUri &, const DeviceConfig &c) -> DeviceResult {
+		const auto *config = configAs<TurntableConfig>(c);
+		if (!config)
+			return DeviceResult::failure(-EINVAL, "not a turntable config");
+		if (auto why = config->stepper.validate(); !why.empty())
+			return DeviceResult::failure(-EINVAL, why);
+		return std::unique_ptr<Device>(new SimTurntable(config->stepper, simWorld()));
+	});
+	if (ret < 0 && ret != -EEXIST)
+		return ret;
+	ret = registerBackend(DeviceKind::Camera, "sim", [](const DeviceUri &, const DeviceConfig &) -> DeviceResult {
+		return std::unique_ptr<Device>(new SimCamera(simWorld()));
+	});
+	if (ret < 0 && ret != -EEXIST)
+		return ret;
+	ret = registerBackend(DeviceKind::Projector, "sim", [](const DeviceUri &, const DeviceConfig &) -> DeviceResult {
+		return std::unique_ptr<Device>(new SimProjector(simWorld()));
+	});
+	return ret == -EEXIST ? 0 : ret;
+}
+
+} // namespace relicscan::sim
