@@ -305,9 +305,13 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			}
 		}, 2.0);
 	}
+	/* Drawn: pixels holding a point, or with a splat footprint over them. */
+	std::vector<uint8_t> own(npx);
+	for (size_t p = 0; p < npx; p++)
+		own[p] = acc[p].w > 1e-6f;
 	cv::Mat mask(h, w, CV_8U);
 	for (size_t p = 0; p < npx; p++)
-		mask.ptr<uint8_t>()[p] = acc[p].w > 1e-6f ? 255 : 0;
+		mask.ptr<uint8_t>()[p] = (acc[p].w > 1e-6f || (rad > 0 && around[p].w > 1e-6f)) ? 255 : 0;
 	/* Holes up to holeFillPx: a closing of the mask, values from the box sums. */
 	cv::Mat filled = mask;
 	if (options.holeFillPx > 0) {
@@ -324,13 +328,14 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 					c.g + 0.15f * (a.g - c.g), c.b + 0.15f * (a.b - c.b)};
 			} else if (fp[p] && !mp[p] && R > 0 && around[p].w > 0) {
 				acc[p] = around[p];
-				/* The cell of a filled hole: of a drawn neighbour. */
+			}
+			if (fp[p] && cells[p] < 0) {
+				/* A pixel drawn by a footprint or a filled hole: the cell of a point near. */
 				const int r = static_cast<int>(p / w), c = static_cast<int>(p % w);
 				for (int dy = -R; dy <= R && cells[p] < 0; dy++)
 					for (int dx = -R; dx <= R; dx++) {
 						const int rr = r + dy, cc = c + dx;
-						if (rr >= 0 && rr < h && cc >= 0 && cc < w && mp[rr * w + cc] &&
-						    cells[rr * w + cc] >= 0) {
+						if (rr >= 0 && rr < h && cc >= 0 && cc < w && own[rr * w + cc]) {
 							cells[p] = cells[rr * w + cc];
 							break;
 						}
