@@ -37,7 +37,8 @@ const fs::path &jarPly()
 					 return 0.3 * std::max(0.0, std::sin(12 * th) * std::sin(z / 6.0));
 				 },
 				 .noiseMm = 0.03,
-				 .colour = true});
+				 .colour = true,
+				 .colourAt = {}});
 			(void)cloud::writePly(p, relic.cloud);
 		}
 		return p;

@@ -1,7 +1,8 @@
 # The command-line front end and (later) the daemon. One executable with subcommands.
 add_library(relicscan_station
 	src/cli_common.cpp
-	src/cmd_unfold.cpp)
+	src/cmd_unfold.cpp
+	src/cmd_demo.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_station PUBLIC relicscan::core CLI11::CLI11 PRIVATE opencv_core)

@@ -17,6 +17,7 @@ int main(int argc, char **argv)
 
 	int exitCode = 0;
 	relicscan::station::addUnfoldCommand(app, exitCode);
+	relicscan::station::addDemoCommand(app, exitCode);
 
 	app.parse_complete_callback([&] {
 		relicscan::log::setLevel(verbose ? spdlog::level::debug : spdlog::level::warn);

@@ -6,5 +6,6 @@ namespace relicscan::station {
 
 /* Each subcommand registers itself on the app; its callback sets the process exit code. */
 void addUnfoldCommand(CLI::App &app, int &exitCode);
+void addDemoCommand(CLI::App &app, int &exitCode);
 
 } // namespace relicscan::station
