@@ -34,7 +34,10 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	 * that much) used to find the outline's ends; the band proper is taken from it. */
 	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
 	std::vector<uint32_t> wideBand;
+	const bool haveInward = cloud.inward.size() == n;
 	for (size_t i = 0; i < n; i++) {
+		if (haveInward && cloud.inward[i])
+			continue;
 		float xr, yr;
 		turned(i, xr, yr);
 		if (xr >= 0.0f && std::abs(yr) <= wide)

@@ -184,7 +184,7 @@ void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 		const double dv = -(h11 * g2 - h12 * g1) / det;
 		u += std::clamp(du, -1.0, 1.0);
 		v += std::clamp(dv, -1.0, 1.0);
-		if (std::abs(du) + std::abs(dv) < 1e-10)
+		if (std::abs(du) + std::abs(dv) < 1e-8)
 			return;
 	}
 }
@@ -302,7 +302,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	cyl.x.resize(n);
 	cyl.y.resize(n);
 	cyl.r.resize(n);
-	cyl.theta.resize(n);
+	cyl.theta.clear(); // the aligned x, y serve instead
 	cyl.z.resize(n);
 	const Eigen::Matrix3f R = rotation.cast<float>();
 	const Eigen::Vector3f o = axis.origin.cast<float>();
@@ -313,12 +313,21 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 		cyl.x[i] = a.x();
 		cyl.y[i] = a.y();
 		cyl.r[i] = std::hypot(a.x(), a.y());
-		cyl.theta[i] = std::atan2(a.y(), a.x());
 		cyl.z[i] = a.z();
 		zMin = std::min<double>(zMin, a.z());
 		zMax = std::max<double>(zMax, a.z());
 		rMax = std::max<double>(rMax, cyl.r[i]);
 		rSum += cyl.r[i];
+	}
+	/* Normals, when the input has them, tell an inner wall at once: it faces the axis. */
+	cyl.inward.clear();
+	if (cloud.hasNormals()) {
+		cyl.inward.resize(n);
+		for (size_t i = 0; i < n; i++) {
+			const Eigen::Vector3f nn = R * cloud.normals[i];
+			const float radial = nn.x() * cyl.x[i] + nn.y() * cyl.y[i];
+			cyl.inward[i] = radial < -0.3f * nn.norm() * cyl.r[i];
+		}
 	}
 	cyl.zMin = zMin;
 	cyl.zMax = zMax;
@@ -327,8 +336,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 
 	/* Point spacing from the covered area: angular coverage x mean radius x height. */
 	std::vector<uint8_t> bins(360, 0);
-	for (size_t i = 0; i < n; i++)
-		bins[std::min(359, static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 360.0))] = 1;
+	for (size_t i = 0; i < n; i += 7)
+		bins[std::min(359, static_cast<int>((std::atan2(cyl.y[i], cyl.x[i]) + M_PI) / kTwoPi * 360.0))] = 1;
 	const double coverage = std::count(bins.begin(), bins.end(), 1) / 360.0;
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
@@ -426,7 +435,10 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 		return it->second;
 
 	std::vector<SectionSample> samples;
+	const bool haveInward = cyl.inward.size() == aligned.size();
 	auto add = [&](uint32_t i) {
+		if (haveInward && cyl.inward[i])
+			return;
 		const Eigen::Vector3d p = aligned[i].cast<double>() - o;
 		const double s = p.dot(t);
 		if (std::abs(s) > halfWidth)

@@ -300,3 +300,26 @@ TEST(Unfold, OptionsOutOfRangeAreRejected)
 	EXPECT_EQ(unfoldCloud(tiny, UnfoldOptions{}).status.code(), StatusCode::TooFewPoints);
 }
 
+
+TEST(Unfold, NormalsSeparateAThinInnerWall)
+{
+	/* An inner wall only 1 mm inside (closer than the wall gap the geometry alone can tell),
+	 * told apart by its normals, which face the axis. */
+	auto relic = makeRelic({.radius = [](double) { return 40.0; }, .heightMm = 80.0, .points = 120000, .innerWallMm = 1.0});
+	for (size_t k = 0; k < relic.cloud.size(); k++) {
+		const double th = relic.theta[k];
+		const float sign = relic.inner[k] ? -1.0f : 1.0f;
+		relic.cloud.normals.emplace_back(sign * std::cos(th), sign * std::sin(th), 0.0f);
+	}
+	UnfoldOptions o = fine();
+	auto r = unfoldCloud(relic.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const int stride = r.cols + 1;
+	double worst = 0;
+	for (int i = 0; i <= r.rows; i++)
+		for (int j = 0; j < r.cols; j++) {
+			const auto &p = r.controlPointsAligned[i * stride + j];
+			worst = std::max(worst, std::abs(std::hypot(p.x(), p.y()) - 40.0));
+		}
+	EXPECT_LT(worst, 0.05); // on the outer wall (without the normals: 1.16 mm off, between the walls)
+}

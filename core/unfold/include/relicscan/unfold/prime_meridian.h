@@ -13,6 +13,7 @@ namespace relicscan::unfold {
 struct CylindricalCloud {
 	std::vector<float> x, y;        // aligned coordinates
 	std::vector<float> r, theta, z; // theta in (-pi, pi], counter-clockwise from +X seen from +Z
+	std::vector<uint8_t> inward;    // 1: the point's normal faces the axis (an inner wall); may be empty
 	double spacingMm = 1.0;         // typical distance between neighbouring points
 	double zMin = 0.0, zMax = 0.0;
 	double maxRadius = 0.0;
