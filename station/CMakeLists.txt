@@ -2,6 +2,7 @@
 add_library(relicscan_station
 	src/cli_common.cpp
 	src/cmd_unfold.cpp
+	src/cmd_demo.cpp
 	src/cmd_hw_check.cpp
 	src/cmd_calibrate.cpp
 	src/cmd_scan.cpp

@@ -17,6 +17,7 @@ int main(int argc, char **argv)
 
 	int exitCode = 0;
 	relicscan::station::addUnfoldCommand(app, exitCode);
+	relicscan::station::addDemoCommand(app, exitCode);
 	relicscan::station::addHwCheckCommand(app, exitCode);
 	relicscan::station::addCalibrateCommand(app, exitCode);
 	relicscan::station::addScanCommand(app, exitCode);
