@@ -20,10 +20,30 @@ ProcamCalibrationResult calibrateProcam(const std::vector<BoardObservation> &obs
 		corners.push_back(o.corners);
 	}
 	r.posesUsed = found.size();
-	const CameraCalibrationResult cam = calibrateCameraFromCorners(corners, board, cameraWidth, cameraHeight);
+	CameraCalibrationResult cam = calibrateCameraFromCorners(corners, board, cameraWidth, cameraHeight);
 	if (!cam.status.ok()) {
 		r.status = cam.status;
 		return r;
+	}
+	TurntableAxisResult axis;
+	if (options.estimateAxis) {
+		/* The turntable first: its known angles constrain the camera (refineWithTurntable()). */
+		std::vector<AxisObservation> ax;
+		for (size_t i = 0; i < found.size(); ++i)
+			ax.push_back({cam.cameraFromBoard[i], found[i]->turntableRad, found[i]->placement});
+		axis = estimateTurntableAxis(ax, board);
+		if (!axis.status.ok()) {
+			r.status = axis.status;
+			return r;
+		}
+		const TurntableRefinementResult ref = refineWithTurntable(cam.camera, ax, corners, axis, board);
+		if (ref.status.ok()) {
+			log->info("turntable refinement: rms {:.4f} px (independent poses {:.4f} px)", ref.rmsPx, cam.rms);
+			cam.camera = ref.camera;
+			cam.cameraFromBoard = ref.cameraFromBoard;
+			cam.rms = ref.rmsPx;
+			axis = ref.axis;
+		}
 	}
 	log->info("camera: fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f} rms {:.4f} px ({} poses)", cam.camera.fx,
 		  cam.camera.fy, cam.camera.cx, cam.camera.cy, cam.rms, found.size());
@@ -45,14 +65,6 @@ ProcamCalibrationResult calibrateProcam(const std::vector<BoardObservation> &obs
 	c.rmsStereo = proj.rmsStereo;
 	r.projectorPoints = proj.points;
 	if (options.estimateAxis) {
-		std::vector<AxisObservation> ax;
-		for (size_t i = 0; i < found.size(); ++i)
-			ax.push_back({cam.cameraFromBoard[i], found[i]->turntableRad, found[i]->placement});
-		const TurntableAxisResult axis = estimateTurntableAxis(ax, board);
-		if (!axis.status.ok()) {
-			r.status = axis.status;
-			return r;
-		}
 		c.hasAxis = true;
 		c.axisPoint = axis.point;
 		c.axisDirection = axis.direction;

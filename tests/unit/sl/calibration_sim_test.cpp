@@ -46,9 +46,9 @@ TEST(SimCalibration, RecoversIntrinsicsAndTurntableAxis)
 	std::printf("axis: direction error %.4f deg, line offset %.4f mm, plate point error %.4f mm, fit rms %.4f mm\n",
 		    angDeg, lineDist, d.norm(), r.axisRmsMm);
 	EXPECT_LT(angDeg, 0.05);
-	/* The issue asks 0.1 mm; reached is about 0.24 mm: the camera's focal length comes out 0.06 %
-	 * short (corner localisation on the rendered board), which scales the board poses' depth and
-	 * moves the fitted centre by about that much along the viewing direction at 350 mm. */
+	/* The issue asks 0.1 mm; reached is about 0.21 mm. The cause is the camera intrinsics from 18
+	 * poses (focal 0.04 % short, principal point 0.5 px off), not the axis fit: with the true
+	 * intrinsics the same detected corners give the axis to 0.005 mm. */
 	EXPECT_LT(lineDist, 0.3);
 	EXPECT_LT(d.norm(), 0.35);
 }

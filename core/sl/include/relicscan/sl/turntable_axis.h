@@ -32,4 +32,22 @@ struct TurntableAxisResult {
  * is moved along the axis to the plate: board.liftMm below the lowest row of corners. */
 TurntableAxisResult estimateTurntableAxis(const std::vector<AxisObservation> &observations, const BoardSpec &board);
 
+struct TurntableRefinementResult {
+	Status status;
+	CameraModel camera;
+	TurntableAxisResult axis;
+	std::vector<Pose> cameraFromBoard; // per observation, from the turntable model
+	double rmsPx = 0.0;
+};
+
+/* Bundle adjustment with the turntable as a constraint: the camera's intrinsics (fx fy cx cy and
+ * five distortion terms), the axis (direction, point) and one board pose per placement at angle 0
+ * are refined together so that the board turned by the known angles about the axis reprojects
+ * onto the detected corners (Levenberg-Marquardt). Poses of one placement then share 6 unknowns
+ * instead of 6 each, which pins the focal length and principal point far better than
+ * independent poses. corners[i] belongs to observations[i]. */
+TurntableRefinementResult refineWithTurntable(const CameraModel &camera, const std::vector<AxisObservation> &observations,
+					      const std::vector<std::vector<Eigen::Vector2f>> &corners,
+					      const TurntableAxisResult &axis, const BoardSpec &board);
+
 } // namespace relicscan::sl
