@@ -1,5 +1,6 @@
 #include "relicscan/sl/calibration.h"
 
+#include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 
