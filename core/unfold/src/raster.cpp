@@ -306,9 +306,6 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		}, 2.0);
 	}
 	/* Drawn: pixels holding a point, or with a splat footprint over them. */
-	std::vector<uint8_t> own(npx);
-	for (size_t p = 0; p < npx; p++)
-		own[p] = acc[p].w > 1e-6f;
 	cv::Mat mask(h, w, CV_8U);
 	for (size_t p = 0; p < npx; p++)
 		mask.ptr<uint8_t>()[p] = (acc[p].w > 1e-6f || (rad > 0 && around[p].w > 1e-6f)) ? 255 : 0;
@@ -329,19 +326,19 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			} else if (fp[p] && !mp[p] && R > 0 && around[p].w > 0) {
 				acc[p] = around[p];
 			}
-			if (fp[p] && cells[p] < 0) {
-				/* A pixel drawn by a footprint or a filled hole: the cell of a point near. */
-				const int r = static_cast<int>(p / w), c = static_cast<int>(p % w);
-				for (int dy = -R; dy <= R && cells[p] < 0; dy++)
-					for (int dx = -R; dx <= R; dx++) {
-						const int rr = r + dy, cc = c + dx;
-						if (rr >= 0 && rr < h && cc >= 0 && cc < w && own[rr * w + cc]) {
-							cells[p] = cells[rr * w + cc];
-							break;
-						}
-					}
-			}
 		}
+	}
+	/* A pixel drawn by a footprint or a filled hole takes the cell of a point near it (only
+	 * the sections and distortion images need cells). */
+	if ((options.sections || options.distortion) && R > 0) {
+		cv::Mat cellF, cellNear;
+		cellId.convertTo(cellF, CV_32F); // ids < 2^24 are exact; -1 where no point
+		cv::dilate(cellF, cellNear, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
+		const uint8_t *fp = filled.ptr<uint8_t>();
+		const float *near = cellNear.ptr<float>();
+		for (size_t p = 0; p < npx; p++)
+			if (fp[p] && cells[p] < 0)
+				cells[p] = static_cast<int>(near[p]);
 	}
 	std::vector<Acc>().swap(around);
 	cv::Mat dImg(h, w, CV_32F);

@@ -184,7 +184,7 @@ void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 		const double dv = -(h11 * g2 - h12 * g1) / det;
 		u += std::clamp(du, -1.0, 1.0);
 		v += std::clamp(dv, -1.0, 1.0);
-		if (std::abs(du) + std::abs(dv) < 1e-8)
+		if (std::abs(du) + std::abs(dv) < 1e-6) // a micrometre on a 1 m cell
 			return;
 	}
 }
@@ -741,6 +741,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			     P[(i + 1) * stride + j + 1]};
 	};
 
+	std::vector<double> meridianAngle0(rows + 1);
+	for (int i = 0; i <= rows; i++)
+		meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
 	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
 		for (int idx = range.start; idx < range.end; idx++) {
 			const Eigen::Vector3d q = m.aligned[idx].cast<double>();
@@ -750,7 +753,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
 			const double frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
 			const double ang = std::atan2(rq.dot(sec.e2[i]), rq.dot(sec.e1[i]));
-			const double rel = wrapTwoPi(ang - sec.meridianAngle[i]);
+			double rel = ang - meridianAngle0[i]; // in (-3 pi, pi]
+			while (rel < 0.0)
+				rel += kTwoPi;
 			int j = std::clamp(static_cast<int>(rel / kTwoPi * cols), 0, cols - 1);
 			double u = rel / kTwoPi * cols - j, v = 1.0 - frac;
 			if (options.method != Method::Paper) {
