@@ -50,14 +50,14 @@ TEST(StagedDir, ReplacesOwnFilesKeepsOthers)
 
 TEST(StagedDir, UnwritableParentFails)
 {
-	if (::geteuid() == 0)
-		GTEST_SKIP() << "running as root: permissions do not stop writes";
+	/* A parent that is a file cannot hold the output (permissions would not stop root). */
 	test::TempDir dir;
-	fs::permissions(dir.path(), fs::perms::owner_read | fs::perms::owner_exec);
+	std::ofstream(dir.path() / "file") << "x";
 	StagedDir staged;
-	Status s = staged.open(dir.path() / "out");
-	fs::permissions(dir.path(), fs::perms::owner_all);
+	Status s = staged.open(dir.path() / "file" / "out");
 	EXPECT_EQ(s.code(), StatusCode::IoError);
+	EXPECT_NE(s.message().find("cannot"), std::string::npos) << s.message();
+	EXPECT_FALSE(fs::exists(dir.path() / "file" / "out"));
 }
 
 TEST(WriteFileAtomic, WritesWholeFile)
