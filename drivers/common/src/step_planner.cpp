@@ -59,6 +59,19 @@ int64_t StepSchedule::stepTimeNs(int64_t i) const
 	return std::llround(t * 1e9);
 }
 
+double StepSchedule::speedAt(int64_t i) const
+{
+	if (i <= 0 || i >= steps || steps == 0)
+		return 0.0;
+	const double x = double(i);
+	const double n = double(steps);
+	if (x <= rampDistance)
+		return std::sqrt(2.0 * accel * x);
+	if (x <= n - rampDistance)
+		return speed;
+	return std::sqrt(2.0 * accel * (n - x));
+}
+
 std::vector<int64_t> StepSchedule::stepTimesNs() const
 {
 	std::vector<int64_t> times;

@@ -1,4 +1,5 @@
 #include <cerrno>
+#include <cmath>
 
 #include <gtest/gtest.h>
 
@@ -96,7 +97,9 @@ TEST(StepExecutor, StopAndFailureKeepTheCount)
 	out.stopAfter = 123;
 	ExecutionStats stats;
 	const StepSchedule s = planMove(1000, {1000.0, 2000.0});
-	EXPECT_EQ(executeSchedule(s, out, clock, stop, {}, stats), -ECANCELED);
+	ExecuteOptions halt;
+	halt.rampDownOnStop = false;
+	EXPECT_EQ(executeSchedule(s, out, clock, stop, halt, stats), -ECANCELED);
 	EXPECT_EQ(stats.steps, 123);
 
 	RecordingOutput failing;
@@ -133,4 +136,50 @@ TEST(StepExecutor, HomeAndDeadline)
 		due += s.stepTimeNs(i) + 1'000 <= 2'000'000'000;
 	EXPECT_EQ(stats.steps, due);
 	EXPECT_GT(due, 500);
+}
+
+TEST(StepExecutor, StopBrakesAtTheScheduledDeceleration)
+{
+	FakeClock clock;
+	RecordingOutput out;
+	out.clock = &clock;
+	std::atomic<bool> stop{false};
+	out.stopAfterFlag = &stop;
+	out.stopAfter = 3000; // cruising at 4000 steps/s
+	const double a = 8000.0;
+	const StepSchedule s = planMove(10000, {4000.0, a});
+	ExecutionStats stats;
+	EXPECT_EQ(executeSchedule(s, out, clock, stop, {}, stats), -ECANCELED);
+	/* braking distance v^2 / 2a = 1000 steps */
+	EXPECT_EQ(stats.steps, 4000);
+	ASSERT_EQ(out.pulses.size(), 4000u);
+	std::vector<double> v;
+	for (size_t k = 3000; k < out.pulses.size(); ++k)
+		v.push_back(1e9 / double(out.pulses[k] - out.pulses[k - 1]));
+	EXPECT_NEAR(v.front(), 4000.0, 60.0);               // no jump in speed at the stop
+	EXPECT_NEAR(v.back(), 1.0 / std::sqrt(2.0 / a), 1.0); // the last interval of a ramp to rest
+	for (size_t k = 1; k < v.size(); ++k)
+		ASSERT_LE(v[k], v[k - 1] + 1e-6) << k; // only slowing down
+	/* deceleration over 10 intervals (one interval's 1 ns rounding is 1 % of a*dt at this speed) */
+	auto mid = [&](size_t k) { return 0.5e-9 * double(out.pulses[3000 + k] + out.pulses[2999 + k]); };
+	for (size_t k = 10; k < v.size(); ++k)
+		ASSERT_LE((v[k - 10] - v[k]) / (mid(k) - mid(k - 10)), a * 1.01) << k;
+	/* braking took v / a = 0.5 s */
+	EXPECT_NEAR(double(out.pulses.back() - out.pulses[2999]), 0.5e9, 1e3);
+}
+
+TEST(StepExecutor, StopNearTheEndFinishesTheRamp)
+{
+	FakeClock clock;
+	RecordingOutput out;
+	out.clock = &clock;
+	std::atomic<bool> stop{false};
+	out.stopAfterFlag = &stop;
+	out.stopAfter = 9500; // already decelerating, 500 steps to go, braking distance 500
+	const StepSchedule s = planMove(10000, {4000.0, 8000.0});
+	ExecutionStats stats;
+	const int64_t start = clock.nowNs() + 1000;
+	EXPECT_EQ(executeSchedule(s, out, clock, stop, {}, stats), -ECANCELED);
+	EXPECT_EQ(stats.steps, 10000);
+	EXPECT_EQ(out.pulses.back(), start + s.durationNs);
 }

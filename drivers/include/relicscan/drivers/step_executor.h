@@ -26,6 +26,7 @@ struct ExecuteOptions {
 	int64_t deadlineNs = 0;      // absolute; 0: none. Past it the move fails with -ETIMEDOUT
 	int64_t dirSetupNs = 1'000;  // DIR to first STEP
 	int64_t lateThresholdNs = 100'000; // steps later than this are counted as late
+	bool rampDownOnStop = true;  // on stop, brake at the schedule's acceleration (else halt)
 };
 
 /* How well the clock kept the plan. */
@@ -43,7 +44,9 @@ struct ExecutionStats {
  * Executes a schedule: DIR, then each step at start + stepTimeNs(i) (absolute sleeps, so a late
  * step does not delay the ones after it), measuring how late each pulse went out. Returns 0 when
  * done (or home reached), -ECANCELED when stop became true, -ETIMEDOUT past the deadline, or the
- * output's error. stats.steps is exact in every case.
+ * output's error. stats.steps is exact in every case. On stop the table brakes from its current
+ * speed at the schedule's acceleration, so a load does not slip steps: v^2 / 2a more steps (or the
+ * rest of the move when that is shorter), then -ECANCELED; without rampDownOnStop it halts at once.
  */
 int executeSchedule(const StepSchedule &schedule, StepOutput &output, DriverClock &clock,
 		    const std::atomic<bool> &stop, const ExecuteOptions &options, ExecutionStats &stats);

@@ -34,6 +34,8 @@ struct StepSchedule {
 
 	/* Time of step i (1..steps) from the start of the move, rounded to ns. */
 	int64_t stepTimeNs(int64_t i) const;
+	/* The profile's speed (steps/s) where step i is taken. */
+	double speedAt(int64_t i) const;
 	/* All step times: only for short moves and tests (a long move is 8 bytes a step). */
 	std::vector<int64_t> stepTimesNs() const;
 

@@ -64,7 +64,7 @@ public:
 	[[nodiscard]] int rotateBy(double angleRad);
 	/* Absolute, unwrapped angle: rotateTo(4*pi) from 0 turns twice. */
 	[[nodiscard]] int rotateTo(double angleRad);
-	/* Aborts a running move (thread-safe). The position stays exact. */
+	/* Brakes a running move to rest (thread-safe); it returns -ECANCELED. The position stays exact. */
 	int stop();
 
 	double positionRad() const;
