@@ -3,6 +3,6 @@ add_executable(relicscan_bench
 	bench_unfold.cpp
 	bench_decode.cpp)
 target_link_libraries(relicscan_bench PRIVATE relicscan::core relicscan::sim benchmark::benchmark
-	benchmark::benchmark_main ${OpenCV_LIBS})
+	${OpenCV_LIBS})
 target_include_directories(relicscan_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
 target_include_directories(relicscan_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -14,6 +14,7 @@
 
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
+#include "relicscan/common/heap.h"
 #include "relicscan/unfold/unfold_outputs.h"
 #include "synthetic_relic.h"
 
@@ -128,3 +129,15 @@ void BM_CylinderUnrollBaseline(benchmark::State &state)
 BENCHMARK(BM_CylinderUnrollBaseline)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 } // namespace
+
+/* The program's main: the heap set up as relicscan's own main does. */
+int main(int argc, char **argv)
+{
+	relicscan::tuneHeapForLargeBuffers();
+	benchmark::Initialize(&argc, argv);
+	if (benchmark::ReportUnrecognizedArguments(argc, argv))
+		return 1;
+	benchmark::RunSpecifiedBenchmarks();
+	benchmark::Shutdown();
+	return 0;
+}

@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <png.h>
+#include <zlib.h>
 
 #include "relicscan/common/atomic_dir.h"
 
@@ -145,6 +146,7 @@ std::vector<uint8_t> encodePng(const Image &image, double dpi)
 		png_set_pHYs(png, info, ppm, ppm, PNG_RESOLUTION_METER);
 	}
 	png_set_compression_level(png, 1);
+	png_set_compression_strategy(png, Z_RLE); // fast, and good on filtered image rows
 	png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
 	png_write_info(png, info);
 	if (image.bits == 16 && std::endian::native == std::endian::little)
