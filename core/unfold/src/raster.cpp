@@ -205,8 +205,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	res.width = w;
 	res.height = h;
 	res.x0 = xmin;
-	res.y0 = ymax + S * (H - (ymax - ymin) / S) * 0.0; // top edge at the highest point
-	res.y0 = ymax;
+	res.y0 = ymax; // the top edge at the highest point
 
 	/* Splat: each kept point adds to its own pixel; a point also covers a disc about its
 	 * spacing wide, weighing 0.15 there (a separable box of the sums). Points far off the
