@@ -348,9 +348,11 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	res.timingsMs["splat"] = msSince(t0);
 	t0 = Clock::now();
 
-	/* Hill shading of D (light from the upper left), central differences. */
-	cv::Mat shade(h, w, CV_32F);
-	{
+	/* Hill shading of D (light from the upper left), central differences; not needed when only
+	 * the colour image of a coloured cloud is asked for (the dial's re-render). */
+	const bool needShade = !colour || options.relief || options.sections;
+	cv::Mat shade(h, w, CV_32F, cv::Scalar(0));
+	if (needShade) {
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
 		const float inv2S = static_cast<float>(0.5 / S);
@@ -395,7 +397,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
 	 * sigmas so that lids or an inner wall do not wash the decoration out. */
 	std::vector<float> absD;
-	for (size_t p = 0; p < npx; p += 3)
+	for (size_t p = 0; options.relief && p < npx; p += 3)
 		if (fp[p])
 			absD.push_back(std::abs(dp[p]));
 	double scale = 0.0;
