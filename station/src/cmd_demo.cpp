@@ -78,10 +78,8 @@ void addDemoCommand(CLI::App &app, int &exitCode)
 		options.rows = 40;
 		options.cols = 120;
 		options.progress = [&](const char *stage) { progress.stage(stage); };
-		std::vector<uint32_t> index(jar.cloud.size());
-		for (size_t k = 0; k < index.size(); k++)
-			index[k] = static_cast<uint32_t>(k);
-		if (Status s = unfold::unfoldToFolder(jar.cloud, index, options, staged.path()); !s.ok()) {
+		if (Status s = unfold::unfoldToFolder(jar.cloud, {}, options, staged.path(), nullptr, {}, "relic.ply");
+		    !s.ok()) {
 			exitCode = reportError(s);
 			return;
 		}

@@ -342,15 +342,17 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				cells[p] = static_cast<int>(near[p]);
 	}
 	std::vector<Acc>().swap(around);
-	cv::Mat dImg(h, w, CV_32F);
-	for (size_t p = 0; p < npx; p++)
-		dImg.ptr<float>()[p] = acc[p].w > 0 ? acc[p].d / acc[p].w : 0.0f;
+	/* D per pixel: for the shading, relief and relief16 (not for the dial's colour image). */
+	const bool needShade = !colour || options.relief || options.sections;
+	cv::Mat dImg(h, w, CV_32F, cv::Scalar(0));
+	if (needShade || options.relief16)
+		for (size_t p = 0; p < npx; p++)
+			dImg.ptr<float>()[p] = acc[p].w > 0 ? acc[p].d / acc[p].w : 0.0f;
 	res.timingsMs["splat"] = msSince(t0);
 	t0 = Clock::now();
 
 	/* Hill shading of D (light from the upper left), central differences; not needed when only
 	 * the colour image of a coloured cloud is asked for (the dial's re-render). */
-	const bool needShade = !colour || options.relief || options.sections;
 	cv::Mat shade(h, w, CV_32F, cv::Scalar(0));
 	if (needShade) {
 		const float zf = 3.0f;

@@ -147,7 +147,7 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 
 Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t> &sourceIndex,
 		      const UnfoldOptions &options, const std::filesystem::path &folder,
-		      nlohmann::json *summary, const RasterOptions &rasterOptions)
+		      nlohmann::json *summary, const RasterOptions &rasterOptions, const std::string &inputName)
 {
 	UnfoldResult result = unfoldCloud(cloud, options);
 	if (!result.status.ok())
@@ -156,7 +156,7 @@ Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t
 	if (!raster.status.ok())
 		return raster.status;
 	OutputContext ctx;
-	ctx.input = "cloud.ply";
+	ctx.input = inputName;
 	ctx.pointsIn = cloud.size();
 	ctx.sourceIndex = sourceIndex.size() == cloud.size() ? &sourceIndex : nullptr;
 	return writeUnfoldOutputs(folder, cloud, options, result, raster, ctx, summary);

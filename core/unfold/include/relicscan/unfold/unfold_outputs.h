@@ -33,10 +33,12 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 			  const RasterResult &raster, const OutputContext &context,
 			  nlohmann::json *summary = nullptr);
 
-/* Unfolds, renders and writes everything into an existing folder in one call. summary (may be
- * null) receives the metadata document. */
+/* Unfolds, renders and writes everything into an existing folder in one call. sourceIndex maps
+ * cloud points to the input's (empty: the identity); summary (may be null) receives the metadata
+ * document; inputName is what the metadata names as the input. */
 Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t> &sourceIndex,
 		      const UnfoldOptions &options, const std::filesystem::path &folder,
-		      nlohmann::json *summary = nullptr, const RasterOptions &raster = {});
+		      nlohmann::json *summary = nullptr, const RasterOptions &raster = {},
+		      const std::string &inputName = "cloud.ply");
 
 } // namespace relicscan::unfold
