@@ -1,10 +1,64 @@
+#include <algorithm>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
 
 namespace relicscan::cloud {
+
+Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::vector<PlyColumn> &columns,
+		       const uint8_t *keep)
+{
+	size_t count = n;
+	if (keep) {
+		count = 0;
+		for (size_t k = 0; k < n; k++)
+			count += keep[k] != 0;
+	}
+	std::string header = "ply\nformat binary_little_endian 1.0\ncomment relicscan, units mm\n";
+	header += "element vertex " + std::to_string(count) + "\n";
+	size_t stride = 0;
+	for (const auto &c : columns) {
+		header += c.type == PlyColumn::Type::Float  ? "property float "
+			  : c.type == PlyColumn::Type::UInt ? "property uint "
+							    : "property uchar ";
+		header += c.name + "\n";
+		stride += c.type == PlyColumn::Type::UChar ? 1 : 4;
+	}
+	header += "end_header\n";
+
+	AtomicFile file;
+	if (Status s = file.open(path); !s.ok())
+		return s;
+	(void)file.write(header.data(), header.size());
+	/* Vertices in chunks of about 256 KiB, written as they are filled. */
+	const size_t perChunk = std::max<size_t>(1, (256u << 10) / std::max<size_t>(stride, 1));
+	std::vector<char> chunk(perChunk * stride);
+	size_t k = 0;
+	while (k < n) {
+		char *p = chunk.data();
+		size_t filled = 0;
+		for (; k < n && filled < perChunk; k++) {
+			if (keep && !keep[k])
+				continue;
+			for (const auto &c : columns) {
+				const char *src = static_cast<const char *>(c.data) + k * c.stride;
+				if (c.type == PlyColumn::Type::UChar) {
+					*p++ = *src;
+				} else {
+					std::memcpy(p, src, 4);
+					p += 4;
+				}
+			}
+			filled++;
+		}
+		if (Status s = file.write(chunk.data(), filled * stride); !s.ok())
+			return s;
+	}
+	return file.commit();
+}
 
 Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
 		const std::vector<PlyFloatProperty> &extra, const std::vector<uint32_t> *index)
@@ -15,47 +69,32 @@ Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
 			return {StatusCode::Internal, "PLY property '" + e.name + "' has the wrong size"};
 	if (index && index->size() != n)
 		return {StatusCode::Internal, "PLY index has the wrong size"};
-	const bool color = cloud.hasColors(), normal = cloud.hasNormals();
-
-	std::string header = "ply\nformat binary_little_endian 1.0\ncomment relicscan, units mm\n";
-	header += "element vertex " + std::to_string(n) + "\n";
-	header += "property float x\nproperty float y\nproperty float z\n";
+	using T = PlyColumn::Type;
+	std::vector<PlyColumn> columns;
+	const char *pts = reinterpret_cast<const char *>(cloud.points.data());
+	const size_t ps = sizeof(cloud.points[0]);
+	columns.push_back({"x", T::Float, pts, ps});
+	columns.push_back({"y", T::Float, pts + 4, ps});
+	columns.push_back({"z", T::Float, pts + 8, ps});
 	for (const auto &e : extra)
-		header += "property float " + e.name + "\n";
+		columns.push_back({e.name, T::Float, e.values->data(), 4});
 	if (index)
-		header += "property uint index\n";
-	if (color)
-		header += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
-	if (normal)
-		header += "property float nx\nproperty float ny\nproperty float nz\n";
-	header += "end_header\n";
-
-	const size_t stride = 12 + 4 * extra.size() + (index ? 4 : 0) + (color ? 3 : 0) + (normal ? 12 : 0);
-	std::string data;
-	data.resize(header.size() + stride * n);
-	std::memcpy(data.data(), header.data(), header.size());
-	char *p = data.data() + header.size();
-	for (size_t i = 0; i < n; i++) {
-		std::memcpy(p, cloud.points[i].data(), 12);
-		p += 12;
-		for (const auto &e : extra) {
-			std::memcpy(p, &(*e.values)[i], 4);
-			p += 4;
-		}
-		if (index) {
-			std::memcpy(p, &(*index)[i], 4);
-			p += 4;
-		}
-		if (color) {
-			std::memcpy(p, cloud.colors[i].data(), 3);
-			p += 3;
-		}
-		if (normal) {
-			std::memcpy(p, cloud.normals[i].data(), 12);
-			p += 12;
-		}
+		columns.push_back({"index", T::UInt, index->data(), 4});
+	if (cloud.hasColors()) {
+		const char *c = reinterpret_cast<const char *>(cloud.colors.data());
+		const size_t cs = sizeof(cloud.colors[0]);
+		columns.push_back({"red", T::UChar, c, cs});
+		columns.push_back({"green", T::UChar, c + 1, cs});
+		columns.push_back({"blue", T::UChar, c + 2, cs});
 	}
-	return writeFileAtomic(path, data);
+	if (cloud.hasNormals()) {
+		const char *c = reinterpret_cast<const char *>(cloud.normals.data());
+		const size_t cs = sizeof(cloud.normals[0]);
+		columns.push_back({"nx", T::Float, c, cs});
+		columns.push_back({"ny", T::Float, c + 4, cs});
+		columns.push_back({"nz", T::Float, c + 8, cs});
+	}
+	return writePlyColumns(path, n, columns);
 }
 
 } // namespace relicscan::cloud

@@ -34,42 +34,116 @@ Status fsyncPath(const fs::path &path)
 	return {};
 }
 
-Status writeFileAtomic(const fs::path &path, std::string_view data)
+namespace {
+
+constexpr size_t kWriteBuffer = size_t(1) << 20;
+
+Status writeAll(int fd, const char *p, size_t left, const fs::path &path)
 {
-	fs::path tmp = path;
-	tmp += ".tmp-" + std::to_string(::getpid());
-	int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-	if (fd < 0)
-		return ioError("cannot create", tmp, errno);
-	const char *p = data.data();
-	size_t left = data.size();
 	while (left > 0) {
 		ssize_t n = ::write(fd, p, left);
 		if (n < 0) {
 			if (errno == EINTR)
 				continue;
-			int err = errno;
-			::close(fd);
-			::unlink(tmp.c_str());
-			return ioError("cannot write", tmp, err);
+			return ioError("cannot write", path, errno);
 		}
 		p += n;
 		left -= static_cast<size_t>(n);
 	}
-	if (::fsync(fd) < 0) {
-		int err = errno;
-		::close(fd);
-		::unlink(tmp.c_str());
-		return ioError("cannot fsync", tmp, err);
+	return {};
+}
+
+} // namespace
+
+AtomicFile::~AtomicFile()
+{
+	discard();
+}
+
+void AtomicFile::discard()
+{
+	if (fd_ >= 0) {
+		::close(fd_);
+		::unlink(tmp_.c_str());
+		fd_ = -1;
 	}
-	::close(fd);
-	if (::rename(tmp.c_str(), path.c_str()) < 0) {
-		int err = errno;
-		::unlink(tmp.c_str());
-		return ioError("cannot rename into", path, err);
+}
+
+Status AtomicFile::open(const fs::path &path)
+{
+	discard();
+	path_ = path;
+	tmp_ = path;
+	tmp_ += ".tmp-" + std::to_string(::getpid());
+	error_ = {};
+	buffer_.clear();
+	fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+	if (fd_ < 0)
+		error_ = ioError("cannot create", tmp_, errno);
+	return error_;
+}
+
+Status AtomicFile::flush()
+{
+	if (error_.ok() && !buffer_.empty())
+		error_ = writeAll(fd_, buffer_.data(), buffer_.size(), tmp_);
+	buffer_.clear();
+	return error_;
+}
+
+Status AtomicFile::write(const void *data, size_t size)
+{
+	if (!error_.ok())
+		return error_;
+	if (fd_ < 0)
+		return error_ = {StatusCode::Internal, "write to a file that is not open: " + path_.string()};
+	const char *p = static_cast<const char *>(data);
+	if (buffer_.size() + size <= kWriteBuffer) {
+		if (buffer_.capacity() < kWriteBuffer)
+			buffer_.reserve(kWriteBuffer);
+		buffer_.append(p, size);
+		return {};
 	}
-	fs::path parent = path.parent_path();
+	if (Status s = flush(); !s.ok())
+		return s;
+	if (size >= kWriteBuffer)
+		return error_ = writeAll(fd_, p, size, tmp_);
+	buffer_.append(p, size);
+	return {};
+}
+
+Status AtomicFile::commit()
+{
+	if (fd_ < 0 && error_.ok())
+		error_ = {StatusCode::Internal, "commit of a file that is not open: " + path_.string()};
+	if (Status s = flush(); !s.ok()) {
+		discard();
+		return s;
+	}
+	if (::fsync(fd_) < 0) {
+		error_ = ioError("cannot fsync", tmp_, errno);
+		discard();
+		return error_;
+	}
+	::close(fd_);
+	fd_ = -1;
+	if (::rename(tmp_.c_str(), path_.c_str()) < 0) {
+		error_ = ioError("cannot rename into", path_, errno);
+		::unlink(tmp_.c_str());
+		return error_;
+	}
+	fs::path parent = path_.parent_path();
 	return fsyncPath(parent.empty() ? fs::path(".") : parent);
+}
+
+Status writeFileAtomic(const fs::path &path, std::string_view data)
+{
+	AtomicFile f;
+	if (Status s = f.open(path); !s.ok())
+		return s;
+	if (Status s = f.write(data.data(), data.size()); !s.ok())
+		return s;
+	return f.commit();
 }
 
 StagedDir::~StagedDir()

@@ -115,26 +115,25 @@ void drawLegend(cv::Mat &out, int imageRows, double mmPerPx, const std::function
 
 } // namespace
 
-std::vector<uint8_t> encodePng(const Image &image, double dpi)
+namespace {
+
+/* libpng directly: it writes pHYs, and OpenCV's imgcodecs would pull in GDAL and a hundred more
+ * libraries at start-up. sink(data, size) takes the encoded bytes as they come; false when
+ * libpng failed. */
+template<typename Sink>
+bool encodePngTo(const Image &image, double dpi, Sink &sink)
 {
-	/* libpng directly: it writes pHYs, and OpenCV's imgcodecs would pull in GDAL and a hundred
-	 * more libraries at start-up. */
-	std::vector<uint8_t> out;
 	png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
 	if (!png)
-		return out;
+		return false;
 	png_infop info = png_create_info_struct(png);
 	if (!info || setjmp(png_jmpbuf(png))) {
 		png_destroy_write_struct(&png, info ? &info : nullptr);
-		out.clear();
-		return out;
+		return false;
 	}
 	png_set_write_fn(
-		png, &out,
-		[](png_structp p, png_bytep data, png_size_t len) {
-			auto *v = static_cast<std::vector<uint8_t> *>(png_get_io_ptr(p));
-			v->insert(v->end(), data, data + len);
-		},
+		png, &sink,
+		[](png_structp p, png_bytep data, png_size_t len) { (*static_cast<Sink *>(png_get_io_ptr(p)))(data, len); },
 		nullptr);
 	const int colorType = image.channels == 3 ? PNG_COLOR_TYPE_RGB
 			      : image.channels == 4 ? PNG_COLOR_TYPE_RGBA
@@ -147,16 +146,28 @@ std::vector<uint8_t> encodePng(const Image &image, double dpi)
 	}
 	png_set_compression_level(png, 1);
 	png_set_compression_strategy(png, Z_RLE); // fast, and good on filtered image rows
+	png_set_compression_buffer_size(png, 256 * 1024);
 	png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
 	png_write_info(png, info);
 	if (image.bits == 16 && std::endian::native == std::endian::little)
 		png_set_swap(png);
 	const size_t rowBytes = static_cast<size_t>(image.width) * image.channels * (image.bits / 8);
-	out.reserve(rowBytes * image.height / 3);
 	for (int y = 0; y < image.height; y++)
 		png_write_row(png, const_cast<png_bytep>(image.data.data() + y * rowBytes));
 	png_write_end(png, nullptr);
 	png_destroy_write_struct(&png, &info);
+	return true;
+}
+
+} // namespace
+
+std::vector<uint8_t> encodePng(const Image &image, double dpi)
+{
+	std::vector<uint8_t> out;
+	out.reserve(image.data.size() / 2);
+	auto sink = [&out](const uint8_t *data, size_t len) { out.insert(out.end(), data, data + len); };
+	if (!encodePngTo(image, dpi, sink))
+		out.clear();
 	return out;
 }
 
@@ -164,8 +175,14 @@ Status writePng(const std::filesystem::path &path, const Image &image, double dp
 {
 	if (image.empty())
 		return {StatusCode::Internal, "no image to write to " + path.string()};
-	const std::vector<uint8_t> png = encodePng(image, dpi);
-	return writeFileAtomic(path, std::string_view(reinterpret_cast<const char *>(png.data()), png.size()));
+	AtomicFile file;
+	if (Status s = file.open(path); !s.ok())
+		return s;
+	/* Straight into the file: no copy of the encoded image in memory. */
+	auto sink = [&file](const uint8_t *data, size_t len) { (void)file.write(data, len); };
+	if (!encodePngTo(image, dpi, sink))
+		return {StatusCode::Internal, "cannot encode " + path.string() + " (libpng)"};
+	return file.commit();
 }
 
 RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u, const RasterOptions &options)

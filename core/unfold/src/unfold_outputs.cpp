@@ -96,21 +96,28 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	auto t0 = std::chrono::steady_clock::now();
 	/* developed.ply: the kept points in the developed plane. */
 	auto writeDeveloped = [&]() -> Status {
-		cloud::PointCloud dev;
-		std::vector<float> gamma;
-		std::vector<uint32_t> index;
-		dev.points.reserve(r.pointsKept);
-		const bool colour = cloud.hasColors();
-		for (size_t k = 0; k < r.x.size(); k++) {
-			if (!r.kept[k])
-				continue;
-			dev.points.emplace_back(r.x[k], r.y[k], r.d[k]);
-			gamma.push_back(r.gamma[k]);
-			index.push_back(context.sourceIndex ? (*context.sourceIndex)[k] : static_cast<uint32_t>(k));
-			if (colour)
-				dev.colors.push_back(cloud.colors[k]);
+		using T = cloud::PlyColumn::Type;
+		std::vector<uint32_t> identity;
+		const uint32_t *index = context.sourceIndex ? context.sourceIndex->data() : nullptr;
+		if (!index) {
+			identity.resize(r.x.size());
+			for (size_t k = 0; k < identity.size(); k++)
+				identity[k] = static_cast<uint32_t>(k);
+			index = identity.data();
 		}
-		return cloud::writePly(folder / "developed.ply", dev, {{"gamma", &gamma}}, &index);
+		std::vector<cloud::PlyColumn> columns = {{"x", T::Float, r.x.data(), 4},
+							 {"y", T::Float, r.y.data(), 4},
+							 {"z", T::Float, r.d.data(), 4},
+							 {"gamma", T::Float, r.gamma.data(), 4},
+							 {"index", T::UInt, index, 4}};
+		if (cloud.hasColors()) {
+			const char *c = reinterpret_cast<const char *>(cloud.colors.data());
+			const size_t cs = sizeof(cloud.colors[0]);
+			columns.push_back({"red", T::UChar, c, cs});
+			columns.push_back({"green", T::UChar, c + 1, cs});
+			columns.push_back({"blue", T::UChar, c + 2, cs});
+		}
+		return cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data());
 	};
 	/* The files are independent: write them on both cores. */
 	std::vector<std::future<Status>> jobs;

@@ -42,4 +42,19 @@ Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
 		const std::vector<PlyFloatProperty> &extra = {},
 		const std::vector<uint32_t> *index = nullptr);
 
+/* One column of a PLY vertex element being written: a name, a type of 1 byte (uchar) or 4 bytes
+ * (float or uint), and where the values of vertex k are: data + k * stride. */
+struct PlyColumn {
+	enum class Type { Float, UInt, UChar };
+	std::string name;
+	Type type;
+	const void *data;
+	size_t stride;
+};
+
+/* Writes a binary little-endian PLY atomically from columns, streamed to the file: vertices k in
+ * [0, n) with keep == nullptr or keep[k] != 0, in order. */
+Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::vector<PlyColumn> &columns,
+		       const uint8_t *keep = nullptr);
+
 } // namespace relicscan::cloud

@@ -8,6 +8,32 @@
 
 namespace relicscan {
 
+/* A file written in pieces that is complete or absent: the pieces go through a buffer to
+ * "<path>.tmp-<pid>"; commit() flushes, fsyncs, renames it over path and fsyncs the folder.
+ * Without commit() (an error on the way, an exception) the temporary file is removed. */
+class AtomicFile
+{
+public:
+	AtomicFile() = default;
+	~AtomicFile();
+	AtomicFile(const AtomicFile &) = delete;
+	AtomicFile &operator=(const AtomicFile &) = delete;
+
+	Status open(const std::filesystem::path &path);
+	/* Appends; the first error is kept and returned by every later call and by commit(). */
+	Status write(const void *data, size_t size);
+	Status commit();
+
+private:
+	Status flush();
+	void discard();
+
+	std::filesystem::path path_, tmp_;
+	int fd_ = -1;
+	Status error_;
+	std::string buffer_;
+};
+
 /* Writes a file so that it is complete or absent: data goes to "<path>.tmp-<pid>", is fsync'ed,
  * then renamed over path, and the folder is fsync'ed. */
 Status writeFileAtomic(const std::filesystem::path &path, std::string_view data);
