@@ -59,12 +59,11 @@ void BM_Unfold(benchmark::State &state)
 		unfold::Unfolder unfolder;
 		unfolder.setCloud(std::move(input.cloud));
 		auto result = unfolder.run(options);
-		auto raster = unfold::renderImages(unfolder.cloud(), result);
 		unfold::OutputContext ctx;
 		ctx.input = in.string();
 		ctx.pointsIn = input.pointsInFile;
 		ctx.sourceIndex = &input.sourceIndex;
-		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, raster, ctx);
+		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, {}, ctx);
 		if (!s.ok() || !result.status.ok())
 			state.SkipWithError("unfold failed");
 		(void)staged.commit();

@@ -133,19 +133,15 @@ int runUnfold(const UnfoldArgs &a)
 	unfold::RasterOptions ro;
 	ro.mmPerPx = a.mmPerPx;
 	ro.dpi = a.dpi;
-	unfold::RasterResult raster = unfold::renderImages(unfolder.cloud(), result, ro);
-	if (!raster.status.ok()) {
-		progress.done();
-		return reportError(raster.status);
-	}
-	progress.stage("writing");
 	nlohmann::json meta;
-	if (Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result,
-						  raster, ctx, &meta);
+	unfold::RasterResult raster;
+	if (Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, ro, ctx,
+						  &meta, &raster);
 	    !s.ok()) {
 		progress.done();
 		return reportError(s);
 	}
+	progress.stage("writing");
 	if (Status s = staged.commit(); !s.ok()) {
 		progress.done();
 		return reportError(s);

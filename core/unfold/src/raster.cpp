@@ -121,7 +121,7 @@ namespace {
  * libraries at start-up. sink(data, size) takes the encoded bytes as they come; false when
  * libpng failed. */
 template<typename Sink>
-bool encodePngTo(const Image &image, double dpi, Sink &sink)
+bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 {
 	png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
 	if (!png)
@@ -153,7 +153,7 @@ bool encodePngTo(const Image &image, double dpi, Sink &sink)
 		png_set_swap(png);
 	const size_t rowBytes = static_cast<size_t>(image.width) * image.channels * (image.bits / 8);
 	for (int y = 0; y < image.height; y++)
-		png_write_row(png, const_cast<png_bytep>(image.data.data() + y * rowBytes));
+		png_write_row(png, const_cast<png_bytep>(image.data + y * rowBytes));
 	png_write_end(png, nullptr);
 	png_destroy_write_struct(&png, &info);
 	return true;
@@ -161,17 +161,17 @@ bool encodePngTo(const Image &image, double dpi, Sink &sink)
 
 } // namespace
 
-std::vector<uint8_t> encodePng(const Image &image, double dpi)
+std::vector<uint8_t> encodePng(ImageView image, double dpi)
 {
 	std::vector<uint8_t> out;
-	out.reserve(image.data.size() / 2);
+	out.reserve(static_cast<size_t>(image.width) * image.height * image.channels * image.bits / 16);
 	auto sink = [&out](const uint8_t *data, size_t len) { out.insert(out.end(), data, data + len); };
 	if (!encodePngTo(image, dpi, sink))
 		out.clear();
 	return out;
 }
 
-Status writePng(const std::filesystem::path &path, const Image &image, double dpi)
+Status writePng(const std::filesystem::path &path, ImageView image, double dpi)
 {
 	if (image.empty())
 		return {StatusCode::Internal, "no image to write to " + path.string()};
@@ -413,6 +413,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	}
 	std::vector<Acc>().swap(acc);
 
+	if (options.onImage)
+		options.onImage("unfolded.png", res.unfolded, res.dpi);
 	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
 	 * sigmas so that lids or an inner wall do not wash the decoration out. */
 	std::vector<float> absD;
@@ -449,6 +451,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		}
 		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
 			   fmt("+%.2f mm", scale));
+		if (options.onImage)
+			options.onImage("relief.png", res.relief, res.dpi);
 	}
 
 	if (options.relief16) {
@@ -461,6 +465,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			if (fp[p])
 				o[p] = static_cast<uint16_t>(
 					std::clamp<long>(std::lround(res.relief16Zero + dp[p] * inv), 1, 65535));
+		if (options.onImage)
+			options.onImage("relief16.png", res.relief16, res.dpi);
 	}
 
 	auto toPx = [&](const Eigen::Vector2d &pt) {
@@ -516,6 +522,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		for (int i = 0; i <= rows; i++)
 			meridian.push_back(node(i, 0, false));
 		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
+		if (options.onImage)
+			options.onImage("sections.png", res.sections, res.dpi);
 	}
 
 	if (options.distortion && !u.distortion.empty()) {
@@ -547,6 +555,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				 {ox + 4, 15});
 		}
 		drawLegend(out, ph + 22, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch");
+		if (options.onImage)
+			options.onImage("distortion.png", res.distortion, res.dpi);
 	}
 	res.timingsMs["render"] = msSince(t0);
 	return res;

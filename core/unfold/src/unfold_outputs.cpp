@@ -90,10 +90,9 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 }
 
 Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::PointCloud &cloud,
-			  const UnfoldOptions &options, const UnfoldResult &r, const RasterResult &raster,
-			  const OutputContext &context, nlohmann::json *summary)
+			  const UnfoldOptions &options, const UnfoldResult &r, const RasterOptions &rasterOptions,
+			  const OutputContext &context, nlohmann::json *summary, RasterResult *rasterOut)
 {
-	auto t0 = std::chrono::steady_clock::now();
 	/* developed.ply: the kept points in the developed plane. */
 	auto writeDeveloped = [&]() -> Status {
 		using T = cloud::PlyColumn::Type;
@@ -119,36 +118,51 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 		}
 		return cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data());
 	};
-	/* The files are independent: write them on both cores. */
+	/* The files are independent: developed.ply is written while the images are drawn, and each
+	 * image is encoded as soon as it is finished (the two cores share the work). */
 	std::vector<std::future<Status>> jobs;
 	jobs.push_back(std::async(std::launch::async, writeDeveloped));
-	const std::pair<const char *, const Image *> images[] = {
-		{"unfolded.png", &raster.unfolded}, {"relief.png", &raster.relief},
-		{"relief16.png", &raster.relief16}, {"sections.png", &raster.sections},
-		{"distortion.png", &raster.distortion}};
-	std::vector<Status> pngStatus;
-	for (const auto &[name, image] : images) {
-		if (image->empty())
-			continue;
-		jobs.push_back(std::async(std::launch::async, [&, name = name, image = image] {
-			return writePng(folder / name, *image, raster.dpi);
+	RasterOptions ro = rasterOptions;
+	auto previous = rasterOptions.onImage;
+	ro.onImage = [&](const char *name, ImageView image, double dpi) {
+		if (previous)
+			previous(name, image, dpi);
+		jobs.push_back(std::async(std::launch::async, [&folder, name = std::string(name), image, dpi] {
+			return writePng(folder / name, image, dpi);
 		}));
+	};
+	auto waitAll = [&jobs] {
+		Status first;
+		for (auto &j : jobs) {
+			Status s = j.get();
+			if (!s.ok() && first.ok())
+				first = s;
+		}
+		return first;
+	};
+	RasterResult raster;
+	try {
+		raster = renderImages(cloud, r, ro);
+	} catch (...) {
+		/* The encoders read the images being unwound: let them finish first. */
+		(void)waitAll();
+		throw;
 	}
-	Status first;
-	for (auto &j : jobs) {
-		Status s = j.get();
-		if (!s.ok() && first.ok())
-			first = s;
-	}
+	const auto tDrawn = std::chrono::steady_clock::now();
+	Status first = waitAll();
+	if (!raster.status.ok())
+		return raster.status;
 	if (!first.ok())
 		return first;
 	OutputContext ctx = context;
-	ctx.timingsMs["write"] =
-		std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+	/* What writing added after the images were drawn (the rest ran alongside). */
+	ctx.timingsMs["write"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - tDrawn).count();
 	nlohmann::json meta = unfoldMetadata(options, r, raster, ctx);
 	Status s = writeFileAtomic(folder / "metadata.json", meta.dump(2) + "\n");
 	if (summary)
 		*summary = std::move(meta);
+	if (rasterOut)
+		*rasterOut = std::move(raster);
 	return s;
 }
 
@@ -159,14 +173,11 @@ Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t
 	UnfoldResult result = unfoldCloud(cloud, options);
 	if (!result.status.ok())
 		return result.status;
-	RasterResult raster = renderImages(cloud, result, rasterOptions);
-	if (!raster.status.ok())
-		return raster.status;
 	OutputContext ctx;
 	ctx.input = inputName;
 	ctx.pointsIn = cloud.size();
 	ctx.sourceIndex = sourceIndex.size() == cloud.size() ? &sourceIndex : nullptr;
-	return writeUnfoldOutputs(folder, cloud, options, result, raster, ctx, summary);
+	return writeUnfoldOutputs(folder, cloud, options, result, rasterOptions, ctx, summary);
 }
 
 } // namespace relicscan::unfold

@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -24,6 +25,20 @@ struct Image {
 	}
 };
 
+/* The pixels of an Image without owning them (valid while the image's data is not reallocated;
+ * moving the Image keeps them). */
+struct ImageView {
+	int width = 0, height = 0, channels = 0, bits = 8;
+	const uint8_t *data = nullptr;
+	ImageView() = default;
+	ImageView(const Image &image)
+		: width(image.width), height(image.height), channels(image.channels), bits(image.bits),
+		  data(image.empty() ? nullptr : image.data.data())
+	{
+	}
+	bool empty() const { return data == nullptr; }
+};
+
 struct RasterOptions {
 	double mmPerPx = 0.0;     // pixel size; 0: from dpi, else about targetWidthPx across
 	double dpi = 0.0;
@@ -31,6 +46,10 @@ struct RasterOptions {
 	int holeFillPx = 2;       // holes up to this size are filled; larger gaps stay empty
 	int maxSidePx = 20000;
 	bool relief = true, relief16 = true, sections = true, distortion = true; // unfolded always
+	/* Called as soon as each image is finished (name: its file name, e.g. "relief.png"), from
+	 * the rendering thread; its pixels are not touched again (the result moves them, it does not
+	 * copy them), so they may be encoded meanwhile. */
+	std::function<void(const char *name, ImageView image, double dpi)> onImage;
 };
 
 struct RasterResult {
@@ -51,9 +70,9 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &un
 			  const RasterOptions &options = {});
 
 /* Writes a PNG atomically with its pixel density (pHYs) set from dpi. */
-Status writePng(const std::filesystem::path &path, const Image &image, double dpi);
+Status writePng(const std::filesystem::path &path, ImageView image, double dpi);
 
 /* Encodes a PNG in memory (with pHYs). */
-std::vector<uint8_t> encodePng(const Image &image, double dpi);
+std::vector<uint8_t> encodePng(ImageView image, double dpi);
 
 } // namespace relicscan::unfold
