@@ -247,8 +247,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	};
 	const size_t npx = static_cast<size_t>(w) * h;
 	std::vector<Acc> acc(npx, Acc{0, 0, 0, 0, 0});
-	cv::Mat cellId(h, w, CV_32S, cv::Scalar(-1));
-	int *cells = cellId.ptr<int>();
+	std::vector<int32_t> cellIds(npx, -1);
+	int32_t *cells = cellIds.data();
 	const float invS = static_cast<float>(1.0 / S);
 	const float fmed = static_cast<float>(dMedian);
 	for (size_t k = 0; k < n; k++) {
@@ -268,109 +268,208 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		}
 		cells[static_cast<size_t>(r) * w + c] = u.cell[k];
 	}
-	/* Box sums of radius R = max(rad, holeFillPx), separable, into one extra buffer: the
-	 * horizontal pass row by row, the vertical pass in place with a ring of rows. */
+
+	/* One pass over the sums gives each pixel its value: with a footprint (rad > 0) its own sum
+	 * blended with 0.15 of the box sum of radius R = max(rad, holeFillPx) about it, drawn where
+	 * either holds a point; without one its own sum where it holds a point, else the box sum (a
+	 * hole candidate). The box is separable: per band of rows, a ring of row sums and running
+	 * column sums (in double: no drift over long runs). Out: D per pixel, the colour straight
+	 * into unfolded.png, and the drawn mask; the sums are not kept. */
 	const int R = std::max(rad, std::max(options.holeFillPx, 0));
-	std::vector<Acc> around;
-	if (R > 0) {
-		around.resize(npx);
-		auto add = [](Acc &x, const Acc &y, float s) {
-			x.w += s * y.w;
-			x.d += s * y.d;
-			x.r += s * y.r;
-			x.g += s * y.g;
-			x.b += s * y.b;
+	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F);
+	res.unfolded = makeImage(w, h, 3, 8, 255);
+	uint8_t *rgb = res.unfolded.data.data();
+	uint8_t *maskp = mask.ptr<uint8_t>();
+	float *dOut = dImg.ptr<float>();
+	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
+	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
+	auto emit = [&](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
+		maskp[p] = drawn ? 255 : 0;
+		if (vw > 1e-6f) {
+			if (!drawn && rad == 0)
+				candidate[p] = 1;
+			const float inv = 1.0f / vw;
+			dOut[p] = vd * inv;
+			if (colour) {
+				rgb[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
+				rgb[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
+				rgb[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
+			}
+		} else {
+			dOut[p] = 0.0f;
+		}
+	};
+	if (R == 0) {
+		for (size_t p = 0; p < npx; p++) {
+			const Acc &a = acc[p];
+			emit(p, a.w, a.d, a.r, a.g, a.b, a.w > 1e-6f);
+		}
+	} else {
+		struct Sum {
+			double w, d, r, g, b;
 		};
 		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
-			for (int r = rr.start; r < rr.end; r++) {
-				const Acc *row = &acc[static_cast<size_t>(r) * w];
-				Acc *o = &around[static_cast<size_t>(r) * w];
-				Acc run{0, 0, 0, 0, 0};
+			const int ringRows = 2 * R + 1;
+			std::vector<Acc> ring(static_cast<size_t>(ringRows) * w);
+			std::vector<Sum> run(w, Sum{0, 0, 0, 0, 0});
+			auto slot = [&](int q) { return &ring[static_cast<size_t>(q % ringRows) * w]; };
+			/* The box sum of acc row q along the row, radius R, into o. */
+			auto rowSum = [&](int q, Acc *o) {
+				const Acc *row = &acc[static_cast<size_t>(q) * w];
+				Sum s{0, 0, 0, 0, 0};
+				auto add = [&s](const Acc &a, double k) {
+					s.w += k * a.w;
+					s.d += k * a.d;
+					s.r += k * a.r;
+					s.g += k * a.g;
+					s.b += k * a.b;
+				};
 				for (int c = 0; c < std::min(R, w); c++)
-					add(run, row[c], 1);
+					add(row[c], 1);
 				for (int c = 0; c < w; c++) {
 					if (c + R < w)
-						add(run, row[c + R], 1);
+						add(row[c + R], 1);
 					if (c - R - 1 >= 0)
-						add(run, row[c - R - 1], -1);
-					o[c] = run;
+						add(row[c - R - 1], -1);
+					o[c] = Acc{static_cast<float>(s.w), static_cast<float>(s.d), static_cast<float>(s.r),
+						   static_cast<float>(s.g), static_cast<float>(s.b)};
 				}
+			};
+			auto addRow = [&](const Acc *o, double k) {
+				for (int c = 0; c < w; c++) {
+					run[c].w += k * o[c].w;
+					run[c].d += k * o[c].d;
+					run[c].r += k * o[c].r;
+					run[c].g += k * o[c].g;
+					run[c].b += k * o[c].b;
+				}
+			};
+			const int first = std::max(0, rr.start - R);
+			for (int q = first; q < std::min(h, rr.start + R); q++) {
+				rowSum(q, slot(q));
+				addRow(slot(q), 1);
 			}
-		});
-		cv::parallel_for_(cv::Range(0, w), [&](const cv::Range &cr) {
-			const int c0 = cr.start, nc = cr.end - cr.start;
-			const int ringRows = 2 * R + 2;
-			std::vector<Acc> ring(static_cast<size_t>(ringRows) * nc), run(nc, Acc{0, 0, 0, 0, 0});
-			auto src = [&](int r) { return &around[static_cast<size_t>(r) * w + c0]; };
-			for (int r = 0; r < std::min(R, h); r++) {
-				std::copy(src(r), src(r) + nc, &ring[static_cast<size_t>(r % ringRows) * nc]);
-				for (int c = 0; c < nc; c++)
-					add(run[c], src(r)[c], 1);
-			}
-			for (int r = 0; r < h; r++) {
+			for (int r = rr.start; r < rr.end; r++) {
+				if (r - R - 1 >= first)
+					addRow(slot(r - R - 1), -1);
 				if (r + R < h) {
-					Acc *keep = &ring[static_cast<size_t>((r + R) % ringRows) * nc];
-					std::copy(src(r + R), src(r + R) + nc, keep);
-					for (int c = 0; c < nc; c++)
-						add(run[c], keep[c], 1);
+					rowSum(r + R, slot(r + R));
+					addRow(slot(r + R), 1);
 				}
-				if (r - R - 1 >= 0) {
-					const Acc *gone = &ring[static_cast<size_t>((r - R - 1) % ringRows) * nc];
-					for (int c = 0; c < nc; c++)
-						add(run[c], gone[c], -1);
+				for (int c = 0; c < w; c++) {
+					const size_t p = static_cast<size_t>(r) * w + c;
+					const Acc &a = acc[p];
+					const Sum &b = run[c];
+					if (rad > 0) {
+						/* Drawn where the blend has weight (a point far off the
+						 * surface alone weighs next to nothing: not drawn). */
+						const float vw = a.w + 0.15f * (static_cast<float>(b.w) - a.w);
+						if (vw > 1e-6f)
+							emit(p, vw, a.d + 0.15f * (static_cast<float>(b.d) - a.d),
+							     a.r + 0.15f * (static_cast<float>(b.r) - a.r),
+							     a.g + 0.15f * (static_cast<float>(b.g) - a.g),
+							     a.b + 0.15f * (static_cast<float>(b.b) - a.b), true);
+						else
+							emit(p, 0, 0, 0, 0, 0, false);
+					} else if (a.w > 1e-6f) {
+						emit(p, a.w, a.d, a.r, a.g, a.b, true);
+					} else {
+						emit(p, static_cast<float>(b.w), static_cast<float>(b.d), static_cast<float>(b.r),
+						     static_cast<float>(b.g), static_cast<float>(b.b), false);
+					}
 				}
-				std::copy(run.begin(), run.end(), src(r));
 			}
-		}, 2.0);
+		}, 8.0);
 	}
-	/* Drawn: pixels holding a point, or with a splat footprint over them. */
-	cv::Mat mask(h, w, CV_8U);
-	for (size_t p = 0; p < npx; p++)
-		mask.ptr<uint8_t>()[p] = (acc[p].w > 1e-6f || (rad > 0 && around[p].w > 1e-6f)) ? 255 : 0;
-	/* Holes up to holeFillPx: a closing of the mask, values from the box sums. */
-	cv::Mat filled = mask;
+	std::vector<Acc>().swap(acc);
+
+	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
+	 * value found above, pixels left out are cleared. */
+	cv::Mat filled; // its own pixels: the fill below tells drawn from closed pixels
 	if (options.holeFillPx > 0) {
 		const int k = 2 * options.holeFillPx + 1;
 		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+	} else {
+		filled = mask;
 	}
-	{
-		const uint8_t *fp = filled.ptr<uint8_t>(), *mp = mask.ptr<uint8_t>();
-		for (size_t p = 0; p < npx; p++) {
-			if (rad > 0 && mp[p]) {
-				const Acc &a = around[p];
-				Acc &c = acc[p];
-				c = Acc{c.w + 0.15f * (a.w - c.w), c.d + 0.15f * (a.d - c.d), c.r + 0.15f * (a.r - c.r),
-					c.g + 0.15f * (a.g - c.g), c.b + 0.15f * (a.b - c.b)};
-			} else if (fp[p] && !mp[p] && R > 0 && around[p].w > 0) {
-				acc[p] = around[p];
+	uint8_t *fw = filled.ptr<uint8_t>();
+	const int reach = 2 * std::max(options.holeFillPx, 0) + R;
+	for (int r = 0; r < h; r++) {
+		for (int c = 0; c < w; c++) {
+			const size_t p = static_cast<size_t>(r) * w + c;
+			if (!fw[p]) {
+				dOut[p] = 0.0f;
+				if (colour)
+					rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] = 255;
+				continue;
+			}
+			if (maskp[p] || (rad == 0 && candidate[p]))
+				continue;
+			/* Closed by the closing but with no point within R (a hole wider than the
+			 * box): the mean of the drawn pixels around it, which the closing's reach
+			 * guarantees exist. */
+			double sd = 0, sr = 0, sg = 0, sb = 0;
+			int cnt = 0;
+			for (int q = std::max(0, r - reach); q <= std::min(h - 1, r + reach); q++)
+				for (int e = std::max(0, c - reach); e <= std::min(w - 1, c + reach); e++) {
+					const size_t o = static_cast<size_t>(q) * w + e;
+					if (!maskp[o])
+						continue;
+					sd += dOut[o];
+					sr += rgb[3 * o];
+					sg += rgb[3 * o + 1];
+					sb += rgb[3 * o + 2];
+					cnt++;
+				}
+			if (cnt == 0) {
+				fw[p] = 0;
+				continue;
+			}
+			dOut[p] = static_cast<float>(sd / cnt);
+			if (colour) {
+				rgb[3 * p] = static_cast<uint8_t>(std::lround(sr / cnt));
+				rgb[3 * p + 1] = static_cast<uint8_t>(std::lround(sg / cnt));
+				rgb[3 * p + 2] = static_cast<uint8_t>(std::lround(sb / cnt));
 			}
 		}
 	}
-	/* A pixel drawn by a footprint or a filled hole takes the cell of a point near it (only
-	 * the sections and distortion images need cells). */
+	const uint8_t *fp = fw;
+	/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it
+	 * (only the sections and distortion images need cells): a max along rows, then down the
+	 * columns for just those pixels. */
 	if ((options.sections || options.distortion) && R > 0) {
-		cv::Mat cellF, cellNear;
-		cellId.convertTo(cellF, CV_32F); // ids < 2^24 are exact; -1 where no point
-		cv::dilate(cellF, cellNear, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
-		const uint8_t *fp = filled.ptr<uint8_t>();
-		const float *near = cellNear.ptr<float>();
-		for (size_t p = 0; p < npx; p++)
-			if (fp[p] && cells[p] < 0)
-				cells[p] = static_cast<int>(near[p]);
+		std::vector<int32_t> rowMax(npx);
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
+			for (int r = rr.start; r < rr.end; r++) {
+				const int32_t *in = cells + static_cast<size_t>(r) * w;
+				int32_t *o = &rowMax[static_cast<size_t>(r) * w];
+				for (int c = 0; c < w; c++) {
+					int32_t m = -1;
+					for (int q = std::max(0, c - R); q <= std::min(w - 1, c + R); q++)
+						m = std::max(m, in[q]);
+					o[c] = m;
+				}
+			}
+		});
+		for (int r = 0; r < h; r++)
+			for (int c = 0; c < w; c++) {
+				const size_t p = static_cast<size_t>(r) * w + c;
+				if (!fp[p] || cells[p] >= 0)
+					continue;
+				int32_t m = -1;
+				for (int q = std::max(0, r - R); q <= std::min(h - 1, r + R); q++)
+					m = std::max(m, rowMax[static_cast<size_t>(q) * w + c]);
+				cells[p] = m;
+			}
 	}
-	std::vector<Acc>().swap(around);
-	/* D per pixel: for the shading, relief and relief16 (not for the dial's colour image). */
 	const bool needShade = !colour || options.relief || options.sections;
-	cv::Mat dImg(h, w, CV_32F, cv::Scalar(0));
-	if (needShade || options.relief16)
-		for (size_t p = 0; p < npx; p++)
-			dImg.ptr<float>()[p] = acc[p].w > 0 ? acc[p].d / acc[p].w : 0.0f;
 	res.timingsMs["splat"] = msSince(t0);
 	t0 = Clock::now();
 
-	/* Hill shading of D (light from the upper left), central differences; not needed when only
-	 * the colour image of a coloured cloud is asked for (the dial's re-render). */
-	cv::Mat shade(h, w, CV_32F, cv::Scalar(0));
+	/* Hill shading of D (light from the upper left), central differences, in 1/255 steps; not
+	 * needed when only the colour image of a coloured cloud is asked for (the dial's
+	 * re-render). */
+	std::vector<uint8_t> shade(needShade ? npx : 0);
 	if (needShade) {
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
@@ -380,38 +479,29 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				const float *row = dImg.ptr<float>(r);
 				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
 				const float *down = dImg.ptr<float>(std::min(r + 1, h - 1));
-				float *ps = shade.ptr<float>(r);
+				uint8_t *ps = &shade[static_cast<size_t>(r) * w];
 				for (int c = 0; c < w; c++) {
 					const float gx = (row[std::min(c + 1, w - 1)] - row[std::max(c - 1, 0)]) * inv2S;
 					const float gy = (down[c] - up[c]) * inv2S;
 					const float nx = -zf * gx, ny = -zf * gy;
 					const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-					ps[c] = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
+					ps[c] = static_cast<uint8_t>(
+						std::lround(255.0f * std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv)));
 				}
 			}
 		});
 	}
-	const uint8_t *fp = filled.ptr<uint8_t>();
-	const float *dp = dImg.ptr<float>(), *sp = shade.ptr<float>();
+	const float *dp = dOut;
+	const uint8_t *sh = shade.data();
+	auto sp = [sh](size_t p) { return static_cast<float>(sh[p]) * (1.0f / 255.0f); };
 
-	/* unfolded.png */
-	res.unfolded = makeImage(w, h, 3, 8, 255);
-	{
-		uint8_t *o = res.unfolded.data.data();
-		for (size_t p = 0; p < npx; p++, o += 3) {
-			if (!fp[p])
-				continue;
-			if (colour) {
-				const float inv = 1.0f / acc[p].w;
-				o[0] = cv::saturate_cast<uint8_t>(acc[p].r * inv);
-				o[1] = cv::saturate_cast<uint8_t>(acc[p].g * inv);
-				o[2] = cv::saturate_cast<uint8_t>(acc[p].b * inv);
-			} else {
-				o[0] = o[1] = o[2] = cv::saturate_cast<uint8_t>(40 + 215 * sp[p]);
-			}
-		}
+	/* unfolded.png: the colour is in place; a cloud without colour shows its shaded relief. */
+	if (!colour) {
+		uint8_t *o = rgb;
+		for (size_t p = 0; p < npx; p++, o += 3)
+			if (fp[p])
+				o[0] = o[1] = o[2] = cv::saturate_cast<uint8_t>(40 + 215 * sp(p));
 	}
-	std::vector<Acc>().swap(acc);
 
 	if (options.onImage)
 		options.onImage("unfolded.png", res.unfolded, res.dpi);
@@ -443,7 +533,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				if (!fp[p])
 					continue;
 				const cv::Vec3f col = diverging(dp[p] * invScale);
-				const float s = 0.45f + 0.55f * sp[p];
+				const float s = 0.45f + 0.55f * sp(p);
 				o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
 				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
@@ -488,7 +578,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			cv::Vec3f col = palette[(j + 3 * i) % 8];
 			if (i % 2)
 				col = 0.75f * col;
-			const float s = 0.7f + 0.3f * sp[p];
+			const float s = 0.7f + 0.3f * sp(p);
 			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
