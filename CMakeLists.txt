@@ -20,6 +20,16 @@ option(RELICSCAN_BUILD_BENCH "Build relicscan_bench" ON)
 option(RELICSCAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 add_compile_options(-Wall -Wextra)
+# Static libraries also go into the modules (librelicscan_*.so, see core/common plugin.h).
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(RELICSCAN_PLUGIN_BUILD_DIR ${CMAKE_BINARY_DIR}/lib/relicscan)
+# A module: built into the build tree's lib/relicscan (where the executables find it) and
+# installed to lib/relicscan next to bin/.
+function(relicscan_plugin target)
+	set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RELICSCAN_PLUGIN_BUILD_DIR}
+		CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+	install(TARGETS ${target} LIBRARY DESTINATION lib/relicscan)
+endfunction()
 # Only the libraries a binary really calls are loaded at start-up (PCL and OpenCV bring many).
 add_link_options(-Wl,--as-needed)
 if(RELICSCAN_SANITIZE)

@@ -57,13 +57,18 @@ if(RELICSCAN_WITH_DRM)
 	target_link_libraries(relicscan_drivers_drm PUBLIC relicscan_drivers_kms PRIVATE PkgConfig::RELICSCAN_LIBDRM)
 endif()
 
-# libcamera: the camera's logic over LcBackend (always built); libcamera only in libcamera_session.cpp.
-add_library(relicscan_drivers_lccam STATIC libcamera/src/libcamera_camera.cpp)
+# libcamera: the camera's logic over LcBackend (always built), and the loader of the module that
+# holds libcamera_session.cpp, the only file calling libcamera (loaded on first use: libcamera and
+# its tracing library are not loaded by every command).
+add_library(relicscan_drivers_lccam STATIC libcamera/src/libcamera_camera.cpp libcamera/src/libcamera_loader.cpp
+	libcamera/src/libcamera_backends.cpp)
 target_include_directories(relicscan_drivers_lccam PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libcamera/include)
 target_link_libraries(relicscan_drivers_lccam PUBLIC relicscan_drivers_common relicscan_drivers_v4l2)
 if(RELICSCAN_WITH_LIBCAMERA)
-	add_library(relicscan_drivers_libcamera STATIC libcamera/src/libcamera_session.cpp libcamera/src/libcamera_backends.cpp)
-	target_link_libraries(relicscan_drivers_libcamera PUBLIC relicscan_drivers_lccam PRIVATE PkgConfig::RELICSCAN_LIBCAMERA)
+	add_library(relicscan_libcamera MODULE libcamera/src/libcamera_session.cpp libcamera/src/libcamera_plugin.cpp)
+	target_include_directories(relicscan_libcamera PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libcamera/include)
+	target_link_libraries(relicscan_libcamera PRIVATE relicscan_drivers_common PkgConfig::RELICSCAN_LIBCAMERA)
+	relicscan_plugin(relicscan_libcamera)
 endif()
 
 add_library(relicscan_drivers STATIC
@@ -94,9 +99,9 @@ if(RELICSCAN_WITH_GPIOD)
 	target_compile_options(relicscan_drivers_gpiod PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endif()
 if(RELICSCAN_WITH_LIBCAMERA)
-	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_libcamera)
+	add_dependencies(relicscan_drivers relicscan_libcamera)
 	target_compile_definitions(relicscan_drivers PUBLIC RELICSCAN_HAVE_LIBCAMERA)
-	target_compile_options(relicscan_drivers_libcamera PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
+	target_compile_options(relicscan_libcamera PRIVATE ${RELICSCAN_DRIVERS_WARNINGS})
 endif()
 if(RELICSCAN_WITH_DRM)
 	target_link_libraries(relicscan_drivers PUBLIC relicscan_drivers_drm)

@@ -6,13 +6,9 @@
 #include <cstdio>
 #include <fstream>
 
-#include <pcl/PCLPointCloud2.h>
-#include <pcl/conversions.h>
-#include <pcl/io/pcd_io.h>
-#include <pcl/point_types.h>
-
 #include "ply_reader.h"
 #include "relicscan/common/log.h"
+#include "relicscan/common/plugin.h"
 
 namespace relicscan::cloud {
 
@@ -116,45 +112,17 @@ Status parseXyz(std::string_view data, PointCloud &cloud)
 	return {};
 }
 
+/* PCD through PCL, in a module (PCL's I/O library loads VTK and much more at start-up). */
 Status readPcd(const fs::path &path, PointCloud &cloud)
 {
-	pcl::PCLPointCloud2 blob;
-	pcl::PCDReader reader;
-	pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
-	if (reader.read(path.string(), blob) < 0)
-		return {StatusCode::BadInput, "PCD file " + path.string() + " is malformed or truncated"};
-	auto hasField = [&](const char *name) {
-		return std::any_of(blob.fields.begin(), blob.fields.end(),
-				   [&](const pcl::PCLPointField &f) { return f.name == name; });
-	};
-	if (!hasField("x") || !hasField("y") || !hasField("z"))
-		return {StatusCode::BadInput, "PCD file has no x, y, z fields"};
-	size_t n = static_cast<size_t>(blob.width) * blob.height;
-	if (n == 0)
-		return {StatusCode::BadInput, "PCD file has no points"};
-	if (hasField("rgb") || hasField("rgba")) {
-		pcl::PointCloud<pcl::PointXYZRGB> pc;
-		pcl::fromPCLPointCloud2(blob, pc);
-		cloud.points.reserve(pc.size());
-		cloud.colors.reserve(pc.size());
-		for (const auto &pt : pc) {
-			cloud.points.emplace_back(pt.x, pt.y, pt.z);
-			cloud.colors.push_back({pt.r, pt.g, pt.b});
-		}
-	} else {
-		pcl::PointCloud<pcl::PointXYZ> pc;
-		pcl::fromPCLPointCloud2(blob, pc);
-		cloud.points.reserve(pc.size());
-		for (const auto &pt : pc)
-			cloud.points.emplace_back(pt.x, pt.y, pt.z);
-	}
-	if (hasField("normal_x") && hasField("normal_y") && hasField("normal_z")) {
-		pcl::PointCloud<pcl::Normal> pn;
-		pcl::fromPCLPointCloud2(blob, pn);
-		cloud.normals.reserve(pn.size());
-		for (const auto &nn : pn)
-			cloud.normals.emplace_back(nn.normal_x, nn.normal_y, nn.normal_z);
-	}
+	using ReadPcd = int (*)(const char *, PointCloud *, std::string *);
+	const PluginSymbol sym = pluginSymbol("pcd", "relicscanReadPcd");
+	if (!sym.address)
+		return {StatusCode::Internal, "cannot read PCD: " + sym.error};
+	std::string error;
+	const int code = reinterpret_cast<ReadPcd>(sym.address)(path.c_str(), &cloud, &error);
+	if (code != 0)
+		return {static_cast<StatusCode>(code), error};
 	return {};
 }
 

@@ -4,6 +4,7 @@ add_executable(core_tests
 	unfold_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
-	raster_test.cpp)
+	raster_test.cpp
+	plugin_test.cpp)
 target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)
