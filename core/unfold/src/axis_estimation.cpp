@@ -100,10 +100,10 @@ struct Trial {
 };
 
 Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
-	     Eigen::Vector3d direction)
+	     Eigen::Vector3d direction, int maxIterations = 12)
 {
 	Trial trial{origin, direction, {}};
-	for (int iter = 0; iter < 12; iter++) {
+	for (int iter = 0; iter < maxIterations; iter++) {
 		SliceFit fit = fitSlices(sample, origin, direction);
 		trial = {origin, direction, fit};
 		if (fit.centres.size() < 3)
@@ -255,15 +255,21 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		for (const auto &p : sample)
 			cov += (p - centroid) * (p - centroid).transpose();
 		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-		/* Screen the three principal axes with one slice fit each; refine the two best. */
+		/* Coarse to fine: screen the three principal axes with one slice fit each and refine
+		 * the two best on a quarter of the sample, then polish the winner on all of it. */
+		std::vector<Eigen::Vector3d> coarse;
+		for (size_t i = 0; i < sample.size(); i += 4)
+			coarse.push_back(sample[i]);
+		if (coarse.size() < 200)
+			coarse = sample;
 		std::vector<std::pair<double, int>> screen;
 		for (int k = 0; k < 3; k++)
-			screen.emplace_back(fitSlices(sample, centroid, eig.eigenvectors().col(k)).scatter, k);
+			screen.emplace_back(fitSlices(coarse, centroid, eig.eigenvectors().col(k)).scatter, k);
 		std::sort(screen.begin(), screen.end());
 		bool have = false;
 		for (int c = 0; c < 2; c++) {
 			const int k = screen[c].second;
-			Trial t = refine(sample, centroid, eig.eigenvectors().col(k));
+			Trial t = refine(coarse, centroid, eig.eigenvectors().col(k));
 			logger->debug("axis trial {}: scatter {:.4f}, {} slices", k, t.fit.scatter,
 				      t.fit.centres.size());
 			if (!have || t.fit.scatter < best.fit.scatter) {
@@ -271,6 +277,8 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 				have = true;
 			}
 		}
+		if (coarse.size() < sample.size() && best.fit.centres.size() >= 3)
+			best = refine(sample, best.origin, best.direction, 4);
 		if (best.fit.centres.size() < 3) {
 			result.status = {StatusCode::NotRotational,
 					 "the cloud is not a relic of revolution: no axis gives circular "
