@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <mutex>
 #include <numeric>
 
 #include <Eigen/Dense>
@@ -267,6 +269,7 @@ struct Unfolder::Impl {
 	GuideCurve guide;
 
 	std::map<std::string, SectionFitResult> sectionCache;
+	std::mutex sectionMutex; // the sections are fitted in parallel
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	Status prepareCenterline();
@@ -430,9 +433,12 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 	char key[256];
 	std::snprintf(key, sizeof(key), "%.6f %.6f %.6f %.8f %.8f %.8f %.6f %d %.4f", o.x(), o.y(), o.z(),
 		      t.x(), t.y(), t.z(), halfWidth, fo.fourierOrder, fo.wallGapMm);
-	auto it = sectionCache.find(key);
-	if (it != sectionCache.end())
-		return it->second;
+	{
+		std::lock_guard lock(sectionMutex);
+		auto it = sectionCache.find(key);
+		if (it != sectionCache.end())
+			return it->second;
+	}
 
 	std::vector<SectionSample> samples;
 	const bool haveInward = cyl.inward.size() == aligned.size();
@@ -459,6 +465,7 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 			add(i);
 	}
 	SectionFitResult fit = fitSection(samples, fo);
+	std::lock_guard lock(sectionMutex);
 	sectionCache.emplace(key, fit);
 	return fit;
 }
@@ -606,7 +613,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
 	 * sections' heights a little and reuses the fits. */
 	const double gridStep = 0.25 * halfWidth;
-	for (int i = 0; i <= rows; i++) {
+	/* The sections are independent: fitted on both cores. */
+	cv::parallel_for_(cv::Range(0, rows + 1), [&](const cv::Range &range) {
+	for (int i = range.start; i < range.end; i++) {
 		Eigen::Vector3d fitOrigin = sec.origin[i];
 		double fitOffset = 0.0;
 		if (axisGuide) {
@@ -627,6 +636,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			P[i * stride + j] = sec.origin[i] + r * (std::cos(a) * sec.e1[i] + std::sin(a) * sec.e2[i]);
 		}
 	}
+	});
 	result.controlPointsAligned = P;
 	result.timingsMs["sections"] = msSince(t0);
 
