@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <memory>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -83,6 +84,22 @@ std::string fmt(const char *f, double v)
 }
 
 constexpr int kLegendStrip = 64;
+
+/* fn(row) for every row in [0, h), on all cores. */
+template<typename Fn>
+void forRows(int h, const Fn &fn)
+{
+	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+		for (int r = rows.start; r < rows.end; r++)
+			fn(r);
+	});
+}
+
+/* Round to nearest for values >= 0 (no libm call per pixel). */
+inline long roundPositive(double v)
+{
+	return static_cast<long>(v + 0.5);
+}
 
 /* An image with room for a legend strip below. */
 Image makeLegendImage(int width, int height)
@@ -246,28 +263,42 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		float w, d, r, g, b;
 	};
 	const size_t npx = static_cast<size_t>(w) * h;
-	std::vector<Acc> acc(npx, Acc{0, 0, 0, 0, 0});
-	std::vector<int32_t> cellIds(npx, -1);
-	int32_t *cells = cellIds.data();
+	/* Bands of rows on all cores: each band clears its rows and takes the points that fall in
+	 * them (every band reads all points; the writes, scattered, are the cost). */
+	std::unique_ptr<Acc[]> accBuf(new Acc[npx]);
+	std::unique_ptr<int32_t[]> cellBuf(new int32_t[npx]);
+	Acc *acc = accBuf.get();
+	int32_t *cells = cellBuf.get();
 	const float invS = static_cast<float>(1.0 / S);
 	const float fmed = static_cast<float>(dMedian);
-	for (size_t k = 0; k < n; k++) {
-		if (!u.kept[k])
-			continue;
-		const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
-		const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
-		const float dd = (u.d[k] - fmed) / softD;
-		const float wd = 1.0f / (1.0f + dd * dd);
-		Acc &a = acc[static_cast<size_t>(r) * w + c];
-		a.w += wd;
-		a.d += wd * u.d[k];
-		if (colour) {
-			a.r += wd * cloud.colors[k][0];
-			a.g += wd * cloud.colors[k][1];
-			a.b += wd * cloud.colors[k][2];
+	const int bands = std::clamp(cv::getNumThreads(), 1, 16);
+	cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range &br) {
+		for (int band = br.start; band < br.end; band++) {
+			const int r0 = static_cast<int>(static_cast<int64_t>(h) * band / bands);
+			const int r1 = static_cast<int>(static_cast<int64_t>(h) * (band + 1) / bands);
+			std::fill(acc + static_cast<size_t>(r0) * w, acc + static_cast<size_t>(r1) * w, Acc{0, 0, 0, 0, 0});
+			std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
+			for (size_t k = 0; k < n; k++) {
+				if (!u.kept[k])
+					continue;
+				const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
+				if (r < r0 || r >= r1)
+					continue;
+				const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
+				const float dd = (u.d[k] - fmed) / softD;
+				const float wd = 1.0f / (1.0f + dd * dd);
+				Acc &a = acc[static_cast<size_t>(r) * w + c];
+				a.w += wd;
+				a.d += wd * u.d[k];
+				if (colour) {
+					a.r += wd * cloud.colors[k][0];
+					a.g += wd * cloud.colors[k][1];
+					a.b += wd * cloud.colors[k][2];
+				}
+				cells[static_cast<size_t>(r) * w + c] = u.cell[k];
+			}
 		}
-		cells[static_cast<size_t>(r) * w + c] = u.cell[k];
-	}
+	});
 
 	/* One pass over the sums gives each pixel its value: with a footprint (rad > 0) its own sum
 	 * blended with 0.15 of the box sum of radius R = max(rad, holeFillPx) about it, drawn where
@@ -381,7 +412,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			}
 		}, 8.0);
 	}
-	std::vector<Acc>().swap(acc);
+	accBuf.reset();
+	acc = nullptr;
 
 	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
 	 * value found above, pixels left out are cleared. */
@@ -394,7 +426,9 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	}
 	uint8_t *fw = filled.ptr<uint8_t>();
 	const int reach = 2 * std::max(options.holeFillPx, 0) + R;
-	for (int r = 0; r < h; r++) {
+	/* Rows in parallel: only undrawn pixels are written, only drawn ones read around them. */
+	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+	for (int r = rows.start; r < rows.end; r++) {
 		for (int c = 0; c < w; c++) {
 			const size_t p = static_cast<size_t>(r) * w + c;
 			if (!fw[p]) {
@@ -433,6 +467,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			}
 		}
 	}
+	});
 	const uint8_t *fp = fw;
 	/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it
 	 * (only the sections and distortion images need cells): a max along rows, then down the
@@ -451,7 +486,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				}
 			}
 		});
-		for (int r = 0; r < h; r++)
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+		for (int r = rows.start; r < rows.end; r++)
 			for (int c = 0; c < w; c++) {
 				const size_t p = static_cast<size_t>(r) * w + c;
 				if (!fp[p] || cells[p] >= 0)
@@ -461,6 +497,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 					m = std::max(m, rowMax[static_cast<size_t>(q) * w + c]);
 				cells[p] = m;
 			}
+		});
 	}
 	const bool needShade = !colour || options.relief || options.sections;
 	res.timingsMs["splat"] = msSince(t0);
@@ -485,8 +522,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 					const float gy = (down[c] - up[c]) * inv2S;
 					const float nx = -zf * gx, ny = -zf * gy;
 					const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-					ps[c] = static_cast<uint8_t>(
-						std::lround(255.0f * std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv)));
+					ps[c] = static_cast<uint8_t>(roundPositive(
+						std::min(255.0f, 255.0f * std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv))));
 				}
 			}
 		});
@@ -496,12 +533,13 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	auto sp = [sh](size_t p) { return static_cast<float>(sh[p]) * (1.0f / 255.0f); };
 
 	/* unfolded.png: the colour is in place; a cloud without colour shows its shaded relief. */
-	if (!colour) {
-		uint8_t *o = rgb;
-		for (size_t p = 0; p < npx; p++, o += 3)
-			if (fp[p])
-				o[0] = o[1] = o[2] = cv::saturate_cast<uint8_t>(40 + 215 * sp(p));
-	}
+	if (!colour)
+		forRows(h, [&](int r) {
+			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
+				if (fp[p])
+					rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] =
+						cv::saturate_cast<uint8_t>(40 + 215 * sp(p));
+		});
 
 	if (options.onImage)
 		options.onImage("unfolded.png", res.unfolded, res.dpi);
@@ -526,7 +564,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		res.relief = makeLegendImage(w, h);
 		cv::Mat out = wrap(res.relief);
 		const float invScale = static_cast<float>(1.0 / scale);
-		for (int r = 0; r < h; r++) {
+		forRows(h, [&](int r) {
 			uint8_t *o = out.ptr<uint8_t>(r);
 			for (int c = 0; c < w; c++) {
 				const size_t p = static_cast<size_t>(r) * w + c;
@@ -538,7 +576,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 			}
-		}
+		});
 		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
 			   fmt("+%.2f mm", scale));
 		if (options.onImage)
@@ -551,10 +589,12 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		res.relief16 = makeImage(w, h, 1, 16, 0);
 		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
 		const double inv = 1.0 / res.relief16MmPerUnit;
-		for (size_t p = 0; p < npx; p++)
-			if (fp[p])
-				o[p] = static_cast<uint16_t>(
-					std::clamp<long>(std::lround(res.relief16Zero + dp[p] * inv), 1, 65535));
+		forRows(h, [&](int r) {
+			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
+				if (fp[p])
+					o[p] = static_cast<uint16_t>(std::clamp<long>(
+						roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1, 65535));
+		});
 		if (options.onImage)
 			options.onImage("relief16.png", res.relief16, res.dpi);
 	}
@@ -571,7 +611,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		res.sections = makeImage(w, h, 3, 8, 255);
 		cv::Mat out = wrap(res.sections);
 		uint8_t *o = res.sections.data.data();
-		for (size_t p = 0; p < npx; p++) {
+		forRows(h, [&](int row) {
+		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w; p++) {
 			if (!fp[p] || cells[p] < 0)
 				continue;
 			const int i = cells[p] / cols, j = cells[p] % cols;
@@ -583,6 +624,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 		}
+		});
 		const int seam = u.seamColumn;
 		const cv::Scalar grid(40, 40, 40);
 		auto node = [&](int i, int j, bool leftSide) {
