@@ -155,21 +155,23 @@ void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector
 }
 
 struct Patch {
-	Eigen::Vector3d a, b, c, e; // P_ij, P_i(j+1), P_(i+1)j, P_(i+1)(j+1)
-	/* Paper eq. (5): P(u, v) = (1-u)(1-v) P_(i+1)j + u(1-v) P_(i+1)(j+1) + (1-u)v P_ij + uv P_i(j+1). */
-	Eigen::Vector3d at(double u, double v) const
+	/* Paper eq. (5): P(u, v) = (1-u)(1-v) P_(i+1)j + u(1-v) P_(i+1)(j+1) + (1-u)v P_ij + uv P_i(j+1),
+	 * kept as P = c + u eu + v ev + uv k (the same surface, fewer operations per evaluation). */
+	Eigen::Vector3d c, eu, ev, k;
+	Patch(const Eigen::Vector3d &a, const Eigen::Vector3d &b, const Eigen::Vector3d &c0, const Eigen::Vector3d &e)
+		: c(c0), eu(e - c0), ev(a - c0), k((b - a) - (e - c0))
 	{
-		return (1 - u) * (1 - v) * c + u * (1 - v) * e + (1 - u) * v * a + u * v * b;
 	}
-	Eigen::Vector3d du(double v) const { return (1 - v) * (e - c) + v * (b - a); }
-	Eigen::Vector3d dv(double u) const { return (1 - u) * (a - c) + u * (b - e); }
-	Eigen::Vector3d duv() const { return (b - a) - (e - c); }
+	Eigen::Vector3d at(double u, double v) const { return c + u * eu + v * (ev + u * k); }
+	Eigen::Vector3d du(double v) const { return eu + v * k; }
+	Eigen::Vector3d dv(double u) const { return ev + u * k; }
+	const Eigen::Vector3d &duv() const { return k; }
 };
 
 /* Closest point of the (unclamped) bilinear patch to q by Newton's method from (u, v). */
 void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, double &v)
 {
-	const Eigen::Vector3d puv = patch.duv();
+	const Eigen::Vector3d &puv = patch.duv();
 	for (int it = 0; it < 8; it++) {
 		const Eigen::Vector3d r = patch.at(u, v) - q;
 		const Eigen::Vector3d pu = patch.du(v), pv = patch.dv(u);
@@ -747,8 +749,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		return std::min(lo, rows - 1);
 	};
 	auto patchOf = [&](int i, int j) {
-		return Patch{P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
-			     P[(i + 1) * stride + j + 1]};
+		return Patch(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
+			     P[(i + 1) * stride + j + 1]);
 	};
 
 	std::vector<double> meridianAngle0(rows + 1);
