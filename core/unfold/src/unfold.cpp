@@ -764,7 +764,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			const double s0 = rq.dot(sec.tangent[i]);
 			const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
 			const double frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
-			const double ang = std::atan2(rq.dot(sec.e2[i]), rq.dot(sec.e1[i]));
+			/* In float: the angle only seeds u and picks the column (Newton refines u). */
+			const double ang = std::atan2(static_cast<float>(rq.dot(sec.e2[i])), static_cast<float>(rq.dot(sec.e1[i])));
 			double rel = ang - meridianAngle0[i]; // in (-3 pi, pi]
 			while (rel < 0.0)
 				rel += kTwoPi;
