@@ -60,6 +60,14 @@ Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::v
 	return file.commit();
 }
 
+void addColourColumns(std::vector<PlyColumn> &columns, const std::vector<Rgb> &colours)
+{
+	const char *c = reinterpret_cast<const char *>(colours.data());
+	columns.push_back({"red", PlyColumn::Type::UChar, c, sizeof(Rgb)});
+	columns.push_back({"green", PlyColumn::Type::UChar, c + 1, sizeof(Rgb)});
+	columns.push_back({"blue", PlyColumn::Type::UChar, c + 2, sizeof(Rgb)});
+}
+
 Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
 		const std::vector<PlyFloatProperty> &extra, const std::vector<uint32_t> *index)
 {
@@ -80,13 +88,8 @@ Status writePly(const std::filesystem::path &path, const PointCloud &cloud,
 		columns.push_back({e.name, T::Float, e.values->data(), 4});
 	if (index)
 		columns.push_back({"index", T::UInt, index->data(), 4});
-	if (cloud.hasColors()) {
-		const char *c = reinterpret_cast<const char *>(cloud.colors.data());
-		const size_t cs = sizeof(cloud.colors[0]);
-		columns.push_back({"red", T::UChar, c, cs});
-		columns.push_back({"green", T::UChar, c + 1, cs});
-		columns.push_back({"blue", T::UChar, c + 2, cs});
-	}
+	if (cloud.hasColors())
+		addColourColumns(columns, cloud.colors);
 	if (cloud.hasNormals()) {
 		const char *c = reinterpret_cast<const char *>(cloud.normals.data());
 		const size_t cs = sizeof(cloud.normals[0]);

@@ -109,13 +109,8 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 							 {"z", T::Float, r.d.data(), 4},
 							 {"gamma", T::Float, r.gamma.data(), 4},
 							 {"index", T::UInt, index, 4}};
-		if (cloud.hasColors()) {
-			const char *c = reinterpret_cast<const char *>(cloud.colors.data());
-			const size_t cs = sizeof(cloud.colors[0]);
-			columns.push_back({"red", T::UChar, c, cs});
-			columns.push_back({"green", T::UChar, c + 1, cs});
-			columns.push_back({"blue", T::UChar, c + 2, cs});
-		}
+		if (cloud.hasColors())
+			cloud::addColourColumns(columns, cloud.colors);
 		return cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data());
 	};
 	/* The files are independent: developed.ply is written while the images are drawn, and each

@@ -52,6 +52,9 @@ struct PlyColumn {
 	size_t stride;
 };
 
+/* Appends uchar red, green, blue columns over colours. */
+void addColourColumns(std::vector<PlyColumn> &columns, const std::vector<Rgb> &colours);
+
 /* Writes a binary little-endian PLY atomically from columns, streamed to the file: vertices k in
  * [0, n) with keep == nullptr or keep[k] != 0, in order. */
 Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::vector<PlyColumn> &columns,
