@@ -8,6 +8,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include <map>
+
 #include <benchmark/benchmark.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -82,12 +84,19 @@ void BM_Rerender(benchmark::State &state)
 	unfold::RasterOptions ro;
 	ro.relief = ro.relief16 = ro.sections = ro.distortion = false;
 	int k = 0;
+	std::map<std::string, double> stageMs;
 	for (auto _ : state) {
 		options.rotateDeg = 15.0 * (++k % 24);
 		auto result = unfolder.run(options);
 		auto raster = unfold::renderImages(unfolder.cloud(), result, ro);
 		benchmark::DoNotOptimize(raster.unfolded.data.data());
+		for (const auto *t : {&result.timingsMs, &raster.timingsMs})
+			for (const auto &[name, ms] : *t)
+				stageMs[name] += ms;
 	}
+	/* Where the time goes (mean ms per re-render). */
+	for (const auto &[name, ms] : stageMs)
+		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
 BENCHMARK(BM_Rerender)->Unit(benchmark::kMillisecond)->UseRealTime();
 
