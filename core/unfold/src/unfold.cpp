@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
 
+#include "relicscan/common/fast_math.h"
 #include "relicscan/common/log.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
@@ -764,8 +765,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			const double s0 = rq.dot(sec.tangent[i]);
 			const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
 			const double frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
-			/* In float: the angle only seeds u and picks the column (Newton refines u). */
-			const double ang = std::atan2(static_cast<float>(rq.dot(sec.e2[i])), static_cast<float>(rq.dot(sec.e1[i])));
+			/* The paper's method needs the angle only to pick the column and seed u (Newton
+			 * refines u): the fast atan2 does; the analytic peers use the angle itself. */
+			const double ay = rq.dot(sec.e2[i]), ax = rq.dot(sec.e1[i]);
+			const double ang = options.method == Method::Paper ? fastAtan2(ay, ax) : std::atan2(ay, ax);
 			double rel = ang - meridianAngle0[i]; // in (-3 pi, pi]
 			while (rel < 0.0)
 				rel += kTwoPi;

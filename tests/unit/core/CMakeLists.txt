@@ -5,6 +5,7 @@ add_executable(core_tests
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
-	plugin_test.cpp)
+	plugin_test.cpp
+	fast_math_test.cpp)
 target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)
