@@ -543,62 +543,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 
 	if (options.onImage)
 		options.onImage("unfolded.png", res.unfolded, res.dpi);
-	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
-	 * sigmas so that lids or an inner wall do not wash the decoration out. */
-	std::vector<float> absD;
-	for (size_t p = 0; options.relief && p < npx; p += 3)
-		if (fp[p])
-			absD.push_back(std::abs(dp[p]));
-	double scale = 0.0;
-	if (!absD.empty()) {
-		const size_t q = std::min(absD.size() - 1, static_cast<size_t>(0.99 * absD.size()));
-		std::nth_element(absD.begin(), absD.begin() + q, absD.end());
-		scale = absD[q];
-	}
-	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
-	if (!(scale > 0))
-		scale = std::max(u.maxAbsD, 1e-3);
-	res.reliefScaleMm = scale;
-
-	if (options.relief) {
-		res.relief = makeLegendImage(w, h);
-		cv::Mat out = wrap(res.relief);
-		const float invScale = static_cast<float>(1.0 / scale);
-		forRows(h, [&](int r) {
-			uint8_t *o = out.ptr<uint8_t>(r);
-			for (int c = 0; c < w; c++) {
-				const size_t p = static_cast<size_t>(r) * w + c;
-				if (!fp[p])
-					continue;
-				const cv::Vec3f col = diverging(dp[p] * invScale);
-				const float s = 0.45f + 0.55f * sp(p);
-				o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
-				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
-				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
-			}
-		});
-		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
-			   fmt("+%.2f mm", scale));
-		if (options.onImage)
-			options.onImage("relief.png", res.relief, res.dpi);
-	}
-
-	if (options.relief16) {
-		const double maxAbs = std::max(u.maxAbsD, 1e-6);
-		res.relief16MmPerUnit = maxAbs / 32000.0;
-		res.relief16 = makeImage(w, h, 1, 16, 0);
-		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
-		const double inv = 1.0 / res.relief16MmPerUnit;
-		forRows(h, [&](int r) {
-			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
-				if (fp[p])
-					o[p] = static_cast<uint16_t>(std::clamp<long>(
-						roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1, 65535));
-		});
-		if (options.onImage)
-			options.onImage("relief16.png", res.relief16, res.dpi);
-	}
-
+	/* The images that take longest to encode are drawn first, so that their encoding overlaps
+	 * the drawing of the others. */
 	auto toPx = [&](const Eigen::Vector2d &pt) {
 		return cv::Point(static_cast<int>(std::lround((pt.x() - xmin) / S)),
 				 static_cast<int>(std::lround((ymax - pt.y()) / S)));
@@ -656,6 +602,62 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
 		if (options.onImage)
 			options.onImage("sections.png", res.sections, res.dpi);
+	}
+
+	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
+	 * sigmas so that lids or an inner wall do not wash the decoration out. */
+	std::vector<float> absD;
+	for (size_t p = 0; options.relief && p < npx; p += 3)
+		if (fp[p])
+			absD.push_back(std::abs(dp[p]));
+	double scale = 0.0;
+	if (!absD.empty()) {
+		const size_t q = std::min(absD.size() - 1, static_cast<size_t>(0.99 * absD.size()));
+		std::nth_element(absD.begin(), absD.begin() + q, absD.end());
+		scale = absD[q];
+	}
+	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
+	if (!(scale > 0))
+		scale = std::max(u.maxAbsD, 1e-3);
+	res.reliefScaleMm = scale;
+
+	if (options.relief) {
+		res.relief = makeLegendImage(w, h);
+		cv::Mat out = wrap(res.relief);
+		const float invScale = static_cast<float>(1.0 / scale);
+		forRows(h, [&](int r) {
+			uint8_t *o = out.ptr<uint8_t>(r);
+			for (int c = 0; c < w; c++) {
+				const size_t p = static_cast<size_t>(r) * w + c;
+				if (!fp[p])
+					continue;
+				const cv::Vec3f col = diverging(dp[p] * invScale);
+				const float s = 0.45f + 0.55f * sp(p);
+				o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
+				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
+			}
+		});
+		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
+			   fmt("+%.2f mm", scale));
+		if (options.onImage)
+			options.onImage("relief.png", res.relief, res.dpi);
+	}
+
+	if (options.relief16) {
+		const double maxAbs = std::max(u.maxAbsD, 1e-6);
+		res.relief16MmPerUnit = maxAbs / 32000.0;
+		res.relief16 = makeImage(w, h, 1, 16, 0);
+		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
+		const double inv = 1.0 / res.relief16MmPerUnit;
+		forRows(h, [&](int r) {
+			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
+				if (fp[p])
+					o[p] = static_cast<uint16_t>(std::clamp<long>(
+						roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1, 65535));
+		});
+		if (options.onImage)
+			options.onImage("relief16.png", res.relief16, res.dpi);
 	}
 
 	if (options.distortion && !u.distortion.empty()) {
