@@ -137,6 +137,73 @@ namespace {
 /* libpng directly: it writes pHYs, and OpenCV's imgcodecs would pull in GDAL and a hundred more
  * libraries at start-up. sink(data, size) takes the encoded bytes as they come; false when
  * libpng failed. */
+/* The zlib stream of an image's rows with PNG's Sub filter (what libpng writes with
+ * PNG_FILTER_SUB), deflated in strips on all cores: Z_RLE matches only at distance 1, so a strip
+ * loses nothing by not seeing the one before; each strip ends on a byte boundary (a sync flush),
+ * the last with the final block, and the adler32 of the whole is combined from the strips'.
+ * Empty on a zlib error. */
+std::vector<uint8_t> deflateRows(const ImageView &image)
+{
+	const size_t bpp = static_cast<size_t>(image.channels) * (image.bits / 8);
+	const size_t rowBytes = static_cast<size_t>(image.width) * bpp;
+	const int strips = std::clamp(image.height / 96, 1, 8);
+	struct Strip {
+		std::vector<uint8_t> out;
+		uLong adler = 1;
+		size_t length = 0;
+		bool ok = false;
+	};
+	std::vector<Strip> parts(strips);
+	cv::parallel_for_(cv::Range(0, strips), [&](const cv::Range &range) {
+		std::vector<uint8_t> raw(rowBytes), in;
+		for (int k = range.start; k < range.end; k++) {
+			const int y0 = static_cast<int>(static_cast<int64_t>(image.height) * k / strips);
+			const int y1 = static_cast<int>(static_cast<int64_t>(image.height) * (k + 1) / strips);
+			in.resize((rowBytes + 1) * (y1 - y0));
+			uint8_t *o = in.data();
+			for (int y = y0; y < y1; y++) {
+				const uint8_t *row = image.data + static_cast<size_t>(y) * rowBytes;
+				if (image.bits == 16 && std::endian::native == std::endian::little) {
+					for (size_t i = 0; i < rowBytes; i += 2) {
+						raw[i] = row[i + 1];
+						raw[i + 1] = row[i];
+					}
+					row = raw.data();
+				}
+				*o++ = 1; // Sub
+				for (size_t i = 0; i < rowBytes; i++)
+					*o++ = static_cast<uint8_t>(row[i] - (i >= bpp ? row[i - bpp] : 0));
+			}
+			Strip &part = parts[k];
+			part.length = in.size();
+			part.adler = adler32(1, in.data(), static_cast<uInt>(in.size()));
+			z_stream z{};
+			if (deflateInit2(&z, 1, Z_DEFLATED, -15, 8, Z_RLE) != Z_OK)
+				continue;
+			part.out.resize(deflateBound(&z, in.size()) + 64);
+			z.next_in = in.data();
+			z.avail_in = static_cast<uInt>(in.size());
+			z.next_out = part.out.data();
+			z.avail_out = static_cast<uInt>(part.out.size());
+			const int ret = deflate(&z, k == strips - 1 ? Z_FINISH : Z_SYNC_FLUSH);
+			part.ok = k == strips - 1 ? ret == Z_STREAM_END : ret == Z_OK && z.avail_in == 0;
+			part.out.resize(z.total_out);
+			deflateEnd(&z);
+		}
+	});
+	std::vector<uint8_t> stream = {0x78, 0x01}; // deflate, 32 KiB window, fastest
+	uLong adler = 1;
+	for (const Strip &part : parts) {
+		if (!part.ok)
+			return {};
+		stream.insert(stream.end(), part.out.begin(), part.out.end());
+		adler = adler32_combine(adler, part.adler, static_cast<z_off_t>(part.length));
+	}
+	for (int shift = 24; shift >= 0; shift -= 8)
+		stream.push_back(static_cast<uint8_t>(adler >> shift));
+	return stream;
+}
+
 template<typename Sink>
 bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 {
@@ -161,17 +228,19 @@ bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 		const auto ppm = static_cast<png_uint_32>(std::lround(dpi / 0.0254));
 		png_set_pHYs(png, info, ppm, ppm, PNG_RESOLUTION_METER);
 	}
-	png_set_compression_level(png, 1);
-	png_set_compression_strategy(png, Z_RLE); // fast, and good on filtered image rows
-	png_set_compression_buffer_size(png, 256 * 1024);
-	png_set_filter(png, PNG_FILTER_TYPE_BASE, PNG_FILTER_SUB);
+	/* libpng writes the signature, IHDR and pHYs, and every chunk with its CRC; the image data
+	 * is deflated on all cores (deflateRows) and goes in as IDAT chunks. */
+	const std::vector<uint8_t> idat = deflateRows(image);
+	if (idat.empty()) {
+		png_destroy_write_struct(&png, &info);
+		return false;
+	}
 	png_write_info(png, info);
-	if (image.bits == 16 && std::endian::native == std::endian::little)
-		png_set_swap(png);
-	const size_t rowBytes = static_cast<size_t>(image.width) * image.channels * (image.bits / 8);
-	for (int y = 0; y < image.height; y++)
-		png_write_row(png, const_cast<png_bytep>(image.data + y * rowBytes));
-	png_write_end(png, nullptr);
+	constexpr size_t kChunk = size_t(1) << 20;
+	for (size_t at = 0; at < idat.size(); at += kChunk)
+		png_write_chunk(png, reinterpret_cast<png_const_bytep>("IDAT"), idat.data() + at,
+				std::min(kChunk, idat.size() - at));
+	png_write_chunk(png, reinterpret_cast<png_const_bytep>("IEND"), nullptr, 0);
 	png_destroy_write_struct(&png, &info);
 	return true;
 }

@@ -6,6 +6,7 @@ add_executable(core_tests
 	bspline_test.cpp
 	raster_test.cpp
 	plugin_test.cpp
-	fast_math_test.cpp)
-target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support)
+	fast_math_test.cpp
+	png_test.cpp)
+target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support PNG::PNG)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)
