@@ -731,11 +731,19 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (int i = 0; i <= rows; i++)
 		sectionZ[i] = sec.origin[i].z();
 
+	/* With the axis the sections are planes z = z_i, increasing: a guess from the mean spacing,
+	 * corrected by stepping (the split by meridian spaces them unevenly). */
+	const double zStep = (sectionZ[rows] - sectionZ[0]) / rows;
 	auto rowOf = [&](const Eigen::Vector3d &p) -> int {
 		if (axisGuide) {
-			int i = static_cast<int>(std::upper_bound(sectionZ.begin(), sectionZ.end(), p.z()) -
-						 sectionZ.begin()) - 1;
-			return std::clamp(i, 0, rows - 1);
+			const double z = p.z();
+			int i = zStep > 0 ? static_cast<int>(std::clamp((z - sectionZ[0]) / zStep, 0.0, double(rows - 1)))
+					  : 0;
+			while (i > 0 && z < sectionZ[i])
+				i--;
+			while (i < rows - 1 && z >= sectionZ[i + 1])
+				i++;
+			return i;
 		}
 		int lo = 0, hi = rows; // largest i with (p - O_i).t_i >= 0
 		if ((p - sec.origin[0]).dot(sec.tangent[0]) < 0)
@@ -749,10 +757,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		}
 		return std::min(lo, rows - 1);
 	};
-	auto patchOf = [&](int i, int j) {
-		return Patch(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
-			     P[(i + 1) * stride + j + 1]);
-	};
+	std::vector<Patch> patches;
+	patches.reserve(static_cast<size_t>(rows) * cols);
+	for (int i = 0; i < rows; i++)
+		for (int j = 0; j < cols; j++)
+			patches.emplace_back(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
+					     P[(i + 1) * stride + j + 1]);
+	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
 
 	std::vector<double> meridianAngle0(rows + 1);
 	for (int i = 0; i <= rows; i++)
@@ -784,9 +795,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				result.cell[idx] = i * cols + j;
 				continue;
 			}
-			Patch patch = patchOf(i, j);
+			const Patch *patch = &patchOf(i, j);
 			for (int moves = 0; moves < 4; moves++) {
-				projectToPatch(patch, q, u, v);
+				projectToPatch(*patch, q, u, v);
 				int di = 0, dj = 0;
 				if (u < -1e-6)
 					dj = -1;
@@ -806,13 +817,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 					i += di;
 					v = di < 0 ? std::max(0.0, v - 1.0) : std::min(1.0, v + 1.0);
 				}
-				patch = patchOf(i, j);
+				patch = &patchOf(i, j);
 			}
 			u = std::clamp(u, 0.0, 1.0);
 			v = std::clamp(v, i == 0 ? -1e9 : 0.0, i == rows - 1 ? 1e9 : 1.0);
 			v = std::clamp(v, -3.0, 4.0);
-			const Eigen::Vector3d foot = patch.at(u, v);
-			Eigen::Vector3d normal = patch.du(v).cross(patch.dv(u));
+			const Eigen::Vector3d foot = patch->at(u, v);
+			Eigen::Vector3d normal = patch->du(v).cross(patch->dv(u));
 			const Eigen::Vector3d outward = foot - sec.origin[i] -
 							(foot - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
 			if (normal.dot(outward) < 0)
