@@ -347,7 +347,19 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			const int r1 = static_cast<int>(static_cast<int64_t>(h) * (band + 1) / bands);
 			std::fill(acc + static_cast<size_t>(r0) * w, acc + static_cast<size_t>(r1) * w, Acc{0, 0, 0, 0, 0});
 			std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
+			/* The sums' cells are hit in the points' order, all over a large grid: ask for the
+			 * cell of a point a few ahead while this one is added (misses then overlap). */
+			constexpr size_t kAhead = 12;
 			for (size_t k = 0; k < n; k++) {
+				if (k + kAhead < n) {
+					const size_t ka = k + kAhead;
+					const int ra = std::min(h - 1, static_cast<int>((ymax - u.y[ka]) * invS));
+					if (ra >= r0 && ra < r1) {
+						const int ca = std::min(w - 1, static_cast<int>((u.x[ka] - xmin) * invS));
+						__builtin_prefetch(&acc[static_cast<size_t>(ra) * w + ca], 1);
+						__builtin_prefetch(&cells[static_cast<size_t>(ra) * w + ca], 1);
+					}
+				}
 				if (!u.kept[k])
 					continue;
 				const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
