@@ -4,6 +4,7 @@
 #include <future>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
@@ -116,13 +117,15 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	/* The files are independent: developed.ply is written while the images are drawn, and each
 	 * image is encoded as soon as it is finished (the two cores share the work). */
 	std::vector<std::future<Status>> jobs;
-	jobs.push_back(std::async(std::launch::async, writeDeveloped));
+	/* With one thread (--threads 1) the files are written one after the other at the end. */
+	const std::launch policy = cv::getNumThreads() > 1 ? std::launch::async : std::launch::deferred;
+	jobs.push_back(std::async(policy, writeDeveloped));
 	RasterOptions ro = rasterOptions;
 	auto previous = rasterOptions.onImage;
 	ro.onImage = [&](const char *name, ImageView image, double dpi) {
 		if (previous)
 			previous(name, image, dpi);
-		jobs.push_back(std::async(std::launch::async, [&folder, name = std::string(name), image, dpi] {
+		jobs.push_back(std::async(policy, [&folder, name = std::string(name), image, dpi] {
 			return writePng(folder / name, image, dpi);
 		}));
 	};
