@@ -11,6 +11,19 @@ sl::BoardSpec simBoardSpec(const SceneConfig &scene)
 	return {scene.board.cols, scene.board.rows, scene.board.squareMm, scene.board.liftMm};
 }
 
+std::vector<BoardPlacement> defaultBoardPlacements()
+{
+	return {
+		{0.0, {0.0, 0.0}, 0.0},
+		{-25.0, {0.0, 0.0}, 0.0},
+		{25.0, {0.0, 0.0}, 0.0},
+		{0.0, {0.0, 55.0}, 0.0},
+		{0.0, {0.0, -55.0}, 0.0},
+		{20.0, {55.0, 0.0}, 0.0},
+		{-20.0, {-55.0, 0.0}, 0.0},
+	};
+}
+
 sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibrationOptions &options)
 {
 	const RigConfig &cfg = rig.scene().rig;
@@ -21,13 +34,15 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 	sl::DecodeOptions dopt;
 	dopt.gamma = 1.0 / cfg.cameraGamma;
 	std::vector<sl::BoardObservation> obs;
-	const int total = static_cast<int>(options.tiltsDeg.size() * options.anglesDeg.size());
+	const int total = static_cast<int>(options.placements.size() * options.anglesDeg.size());
 	int done = 0;
 	uint64_t seed = options.seed;
-	for (size_t p = 0; p < options.tiltsDeg.size(); ++p) {
+	for (size_t p = 0; p < options.placements.size(); ++p) {
+		const BoardPlacement &bp = options.placements[p];
+		const Subject subject{Subject::Kind::Board, bp.tiltDeg, bp.offsetMm, bp.yawDeg};
 		for (double angleDeg : options.anglesDeg) {
 			const double rad = angleDeg * M_PI / 180.0;
-			const ViewGeometry view = rig.computeView(rad, {Subject::Kind::Board, options.tiltsDeg[p]});
+			const ViewGeometry view = rig.computeView(rad, subject);
 			const std::vector<sl::Image> frames = captureSequence(rig, view, ps.set, seed);
 			seed += 1000;
 			const sl::DecodeResult decoded = sl::decode(ps.set, frames, dopt);

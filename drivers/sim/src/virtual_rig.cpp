@@ -41,10 +41,10 @@ VirtualRig::VirtualRig(const SceneConfig &scene) : scene_(scene), relic_(std::ma
 
 VirtualRig::~VirtualRig() = default;
 
-sl::Pose VirtualRig::turntableFromBoard(double tiltDeg) const
+sl::Pose VirtualRig::turntableFromBoard(const Subject &subject) const
 {
 	const BoardConfig &b = scene_.board;
-	const double tau = tiltDeg * M_PI / 180.0;
+	const double tau = subject.boardTiltDeg * M_PI / 180.0;
 	const Eigen::Vector3d bx(0, 1, 0), by(std::sin(tau), 0, -std::cos(tau));
 	const Eigen::Vector3d bz = bx.cross(by);
 	sl::Pose p;
@@ -54,6 +54,10 @@ sl::Pose VirtualRig::turntableFromBoard(double tiltDeg) const
 	const double S = b.squareMm;
 	p.t = Eigen::Vector3d(-(b.rows - 1) / 2.0 * S * std::sin(tau), -(b.cols - 1) / 2.0 * S,
 			      b.liftMm + (b.rows - 1) * S * std::cos(tau));
+	/* So far centred on the axis; then turned and moved on the plate. */
+	const Eigen::Matrix3d yaw = rotZ(subject.boardYawDeg * M_PI / 180.0);
+	p.R = yaw * p.R;
+	p.t = yaw * p.t + Eigen::Vector3d(subject.boardOffsetMm.x(), subject.boardOffsetMm.y(), 0.0);
 	return p;
 }
 
@@ -165,7 +169,7 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 	const Eigen::Vector3d camO = toObject * worldFromCamera.t;
 	const Eigen::Matrix3d camToObject = toObject * worldFromCamera.R;
 	const Eigen::Vector3d projO = toObject * rig.projectorFromWorld.inverse().t;
-	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject.boardTiltDeg) : sl::Pose{};
+	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject) : sl::Pose{};
 	const double d0 = rig.nominalDistanceMm;
 
 	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &range) {

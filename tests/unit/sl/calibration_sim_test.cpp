@@ -1,4 +1,5 @@
 /* Calibration through rendered boards on the virtual rig recovers the rig's truth. */
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 
@@ -14,16 +15,20 @@ TEST(SimCalibration, RecoversIntrinsicsAndTurntableAxis)
 	sim::SceneConfig scene = sim::defaultScene();
 	scene.rig = sim::smallRig();
 	const sim::VirtualRig rig(scene);
+	const auto t0 = std::chrono::steady_clock::now();
 	const auto r = sim::calibrateSim(rig);
+	const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const sl::Calibration &c = r.calibration;
 	const sl::CameraModel &tc = scene.rig.camera, &tp = scene.rig.projector;
-	std::printf("%zu poses; camera fx %.2f fy %.2f cx %.2f cy %.2f (truth %.2f %.2f %.2f %.2f) rms %.3f\n", r.posesUsed,
-		    c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy, tc.fx, tc.fy, tc.cx, tc.cy, c.rmsCamera);
+	std::printf("%zu poses in %.1f s; camera fx %.2f fy %.2f cx %.2f cy %.2f (truth %.2f %.2f %.2f %.2f) rms %.3f\n", r.posesUsed,
+		    seconds, c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy, tc.fx, tc.fy, tc.cx, tc.cy, c.rmsCamera);
 	std::printf("projector fx %.2f fy %.2f cx %.2f cy %.2f (truth %.2f %.2f %.2f %.2f) rms %.3f, stereo %.3f\n",
 		    c.projector.fx, c.projector.fy, c.projector.cx, c.projector.cy, tp.fx, tp.fy, tp.cx, tp.cy,
 		    c.rmsProjector, c.rmsStereo);
-	EXPECT_EQ(r.posesUsed, 18u);
+	/* 7 placements x 6 angles; at the extreme angles a board 55 mm off the axis may leave the
+	 * image and is not found. */
+	EXPECT_GE(r.posesUsed, 38u);
 	EXPECT_NEAR(c.camera.fx / tc.fx, 1.0, 0.005);
 	EXPECT_NEAR(c.camera.fy / tc.fy, 1.0, 0.005);
 	EXPECT_NEAR(c.projector.fx / tp.fx, 1.0, 0.005);
@@ -45,10 +50,9 @@ TEST(SimCalibration, RecoversIntrinsicsAndTurntableAxis)
 	const double lineDist = (d - d.dot(ta) * ta).norm();
 	std::printf("axis: direction error %.4f deg, line offset %.4f mm, plate point error %.4f mm, fit rms %.4f mm\n",
 		    angDeg, lineDist, d.norm(), r.axisRmsMm);
-	EXPECT_LT(angDeg, 0.05);
-	/* The issue asks 0.1 mm; reached is about 0.21 mm. The cause is the camera intrinsics from 18
-	 * poses (focal 0.04 % short, principal point 0.5 px off), not the axis fit: with the true
-	 * intrinsics the same detected corners give the axis to 0.005 mm. */
-	EXPECT_LT(lineDist, 0.3);
-	EXPECT_LT(d.norm(), 0.35);
+	/* The issue's figures. Reached: 0.0023 deg, 0.018 mm (plate point 0.020 mm); with the noise
+	 * seeds 11-13 instead of 7: up to 0.0063 deg, 0.047 mm. */
+	EXPECT_LE(angDeg, 0.05);
+	EXPECT_LE(lineDist, 0.1);
+	EXPECT_LE(d.norm(), 0.1);
 }

@@ -16,11 +16,16 @@ namespace relicscan::sim {
 
 class RelicSurface;
 
-/* What stands on the plate for a view: the relic, or the calibration board tilted back by tiltDeg
- * (board frame: origin at the first inner corner, x along a row of corners, y down the board). */
+/* What stands on the plate for a view: the relic, or the calibration board in its holder, tilted
+ * back by boardTiltDeg, its centre at boardOffsetMm on the plate (turntable frame at angle 0) and
+ * turned by boardYawDeg about the vertical through that centre; its lowest row of inner corners is
+ * always BoardConfig::liftMm above the plate (board frame: origin at the first inner corner, x along
+ * a row of corners, y down the board). */
 struct Subject {
 	enum class Kind { Relic, Board } kind = Kind::Relic;
 	double boardTiltDeg = 0.0;
+	Eigen::Vector2d boardOffsetMm = Eigen::Vector2d::Zero();
+	double boardYawDeg = 0.0;
 };
 
 enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board };
@@ -60,7 +65,7 @@ public:
 
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
 	std::vector<Eigen::Vector3d> boardCorners() const;
-	sl::Pose turntableFromBoard(double tiltDeg) const;
+	sl::Pose turntableFromBoard(const Subject &board) const;
 
 	/* Truth: the turntable axis in the camera frame (point at the plate's surface, direction up). */
 	Eigen::Vector3d axisPointCamera() const;
