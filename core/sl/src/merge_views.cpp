@@ -4,6 +4,7 @@
 #include <unordered_map>
 
 #include <Eigen/Geometry>
+#include <pcl/features/normal_3d.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -22,6 +23,47 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr toPcl(const cloud::PointCloud &c)
 	for (const auto &q : c.points)
 		p->push_back({q.x(), q.y(), q.z()});
 	return p;
+}
+
+/* Points with normals from their k nearest neighbours (oriented away from the axis: views of a
+ * relic face outwards). */
+pcl::PointCloud<pcl::PointNormal>::Ptr withNormals(const cloud::PointCloud &c)
+{
+	auto xyz = toPcl(c);
+	pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+	ne.setInputCloud(xyz);
+	ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+	ne.setKSearch(12);
+	pcl::PointCloud<pcl::Normal> normals;
+	ne.compute(normals);
+	auto out = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+	out->reserve(c.size());
+	for (size_t i = 0; i < c.size(); ++i) {
+		const Eigen::Vector3f &p = c.points[i];
+		Eigen::Vector3f n(normals[i].normal_x, normals[i].normal_y, normals[i].normal_z);
+		if (!n.allFinite())
+			continue;
+		if (n.x() * p.x() + n.y() * p.y() < 0)
+			n = -n;
+		pcl::PointNormal q;
+		q.x = p.x();
+		q.y = p.y();
+		q.z = p.z();
+		q.normal_x = n.x();
+		q.normal_y = n.y();
+		q.normal_z = n.z();
+		q.curvature = normals[i].curvature;
+		out->push_back(q);
+	}
+	return out;
+}
+
+void transformInPlace(pcl::PointCloud<pcl::PointNormal> &c, const Eigen::Matrix3f &R, const Eigen::Vector3f &t)
+{
+	for (auto &q : c) {
+		q.getVector3fMap() = R * q.getVector3fMap() + t;
+		q.getNormalVector3fMap() = R * q.getNormalVector3fMap();
+	}
 }
 
 void append(cloud::PointCloud &to, const cloud::PointCloud &from)
@@ -117,34 +159,48 @@ MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const Merg
 		r.afterCrop += v.size();
 	}
 	if (o.icp) {
-		/* Each view against the union of the others so far, downsampled. */
-		cloud::PointCloud reference;
+		/* Each view against the union of the others so far, downsampled; point-to-plane (a
+		 * point-to-point fit between two samplings of one curved surface slides along it by a
+		 * fraction of the sample spacing). */
+		r.icp.resize(views.size());
+		auto reference = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
 		for (size_t k = 0; k < views.size(); ++k) {
-			cloud::PointCloud small = voxelDownsample(views[k], std::max(1.0, o.voxelMm * 4));
-			if (k > 0 && !reference.empty() && small.size() > 100) {
-				pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> icp;
-				icp.setInputSource(toPcl(small));
-				icp.setInputTarget(toPcl(reference));
+			const cloud::PointCloud small = voxelDownsample(views[k], std::max(1.0, o.voxelMm * 4));
+			if (small.size() < 100)
+				continue;
+			auto source = withNormals(small);
+			if (k > 0 && !reference->empty()) {
+				pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal> icp;
+				icp.setInputSource(source);
+				icp.setInputTarget(reference);
 				icp.setMaxCorrespondenceDistance(o.icpMaxCorrespondenceMm);
-				icp.setMaximumIterations(30);
-				pcl::PointCloud<pcl::PointXYZ> aligned;
+				icp.setMaximumIterations(50);
+				icp.setTransformationEpsilon(1e-10);
+				icp.setEuclideanFitnessEpsilon(1e-10);
+				pcl::PointCloud<pcl::PointNormal> aligned;
 				icp.align(aligned);
 				const Eigen::Matrix4f T = icp.getFinalTransformation();
 				const Eigen::Matrix3f R = T.block<3, 3>(0, 0);
-				const double shift = T.block<3, 1>(0, 3).norm();
-				const double rotDeg = Eigen::AngleAxisf(R).angle() * 180.0 / M_PI;
-				if (icp.hasConverged() && shift <= o.icpMaxShiftMm && rotDeg <= o.icpMaxRotationDeg) {
+				const Eigen::Vector3f t = T.block<3, 1>(0, 3);
+				IcpOutcome &out = r.icp[k];
+				out.converged = icp.hasConverged();
+				out.shiftMm = t.norm();
+				out.rotationDeg = Eigen::AngleAxisf(R).angle() * 180.0 / M_PI;
+				if (out.converged && out.shiftMm <= o.icpMaxShiftMm && out.rotationDeg <= o.icpMaxRotationDeg) {
 					for (auto &p : views[k].points)
-						p = R * p + T.block<3, 1>(0, 3);
-					for (auto &p : small.points)
-						p = R * p + T.block<3, 1>(0, 3);
+						p = R * p + t;
+					transformInPlace(*source, R, t);
+					out.state = IcpOutcome::State::Accepted;
+					out.correction = {R.cast<double>(), t.cast<double>()};
 					++r.icpAccepted;
 				} else {
-					log->info("ICP of view {} rejected: shift {:.3f} mm, rotation {:.3f} deg", k, shift, rotDeg);
+					log->info("ICP of view {} rejected: shift {:.3f} mm, rotation {:.3f} deg{}", k, out.shiftMm,
+						  out.rotationDeg, out.converged ? "" : ", not converged");
+					out.state = IcpOutcome::State::Rejected;
 					++r.icpRejected;
 				}
 			}
-			append(reference, small);
+			*reference += *source;
 		}
 	}
 	cloud::PointCloud all;

@@ -28,11 +28,21 @@ struct MergeOptions {
 	double outlierStddev = 2.0;
 };
 
+/* What ICP did to one view (turntable frame). */
+struct IcpOutcome {
+	enum class State { NotRun, Accepted, Rejected } state = State::NotRun;
+	Pose correction;          // applied to the view: identity unless Accepted
+	double shiftMm = 0.0;     // of ICP's transform, whether applied or not
+	double rotationDeg = 0.0;
+	bool converged = false;
+};
+
 struct MergeResult {
 	Status status;
 	cloud::PointCloud cloud; // turntable frame
 	size_t inputPoints = 0, afterCrop = 0, afterVoxel = 0, afterOutliers = 0;
 	int icpAccepted = 0, icpRejected = 0;
+	std::vector<IcpOutcome> icp; // per view when options.icp (the first view is the reference: NotRun)
 };
 
 /* Turntable frame of a point seen at turntable angle a: Rz(-a) * turntableFromCamera * p. */
