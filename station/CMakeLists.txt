@@ -6,7 +6,8 @@ add_library(relicscan_station
 	src/cmd_hw_check.cpp
 	src/cmd_calibrate.cpp
 	src/cmd_scan.cpp
-	src/scan_job.cpp)
+	src/scan_job.cpp
+	src/scan_session.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11 PRIVATE opencv_core)

@@ -11,8 +11,10 @@
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/log.h"
+#include "relicscan/drivers/factory.h"
 #include "relicscan/sim/scene.h"
 #include "relicscan/sim/sim_calibration.h"
+#include "relicscan/sim/sim_devices.h"
 #include "relicscan/sim/virtual_rig.h"
 #include "relicscan/sl/decode.h"
 #include "relicscan/sl/merge_views.h"
@@ -107,10 +109,149 @@ SimCalibrateResult runSimCalibrate(const SimCalibrateOptions &options)
 	return r;
 }
 
-SimScanResult runSimScan(const SimScanOptions &options)
+SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &patterns,
+			    const sl::Calibration &calibration, const DeviceScanOptions &options, StagedDir *staged)
 {
 	SimScanResult r;
 	auto log = log::category("sl");
+	StagedDir own;
+	if (!staged) {
+		if (options.scanId.empty()) {
+			r.status = {StatusCode::InvalidArgument, "scan: no scan id"};
+			return r;
+		}
+		if (Status st = own.open(options.outDir / options.scanId); !st.ok()) {
+			r.status = st;
+			return r;
+		}
+		staged = &own;
+	}
+	nlohmann::json timings = nlohmann::json::object();
+	if (options.manifest.is_object() && options.manifest.contains("timings_ms"))
+		timings = options.manifest["timings_ms"];
+	auto t = Clock::now();
+
+	/* Capture and reconstruct each view, the next view's capture overlapping this one's decoding. */
+	ScanSessionOptions so = options.session;
+	if (options.progress)
+		so.progress = [&](int done, int total) { options.progress("view", done, total); };
+	ScanSessionResult session = runScanSession(devices, patterns, calibration, so);
+	if (!session.status.ok()) {
+		r.status = session.status;
+		return r;
+	}
+	const ScanSessionTimings &st = session.timings;
+	timings["capture"] = st.captureMs;
+	timings["capture_waiting"] = st.waitMs;
+	timings["decode"] = st.decodeMs;
+	timings["triangulate"] = st.triangulateMs;
+	timings["views"] = st.loopMs;
+	timings["capture_overlapping_reconstruction"] = st.overlapMs;
+	nlohmann::json viewInfo = nlohmann::json::array();
+	std::vector<cloud::PointCloud> views;
+	for (ScanView &v : session.views) {
+		viewInfo.push_back({{"index", v.index},
+				    {"turntable_deg", v.turntableRad * 180.0 / M_PI},
+				    {"valid_pixels", v.validPixels},
+				    {"points", v.points},
+				    {"points_on_relic", v.cloud.size()}});
+		views.push_back(std::move(v.cloud));
+	}
+	session.views.clear();
+
+	t = Clock::now();
+	sl::MergeOptions mopt = options.session.crop;
+	mopt.icp = options.icp;
+	sl::MergeResult merged = sl::mergeTurntableViews(std::move(views), mopt);
+	if (!merged.status.ok()) {
+		r.status = merged.status;
+		return r;
+	}
+	timings["merge"] = msSince(t);
+	if (options.progress)
+		options.progress("merged", 1, 1);
+
+	t = Clock::now();
+	if (Status s = cloud::writePly(staged->file("cloud.ply"), merged.cloud); !s.ok()) {
+		r.status = s;
+		return r;
+	}
+	timings["write_cloud"] = msSince(t);
+
+	nlohmann::json files = nlohmann::json::array({"cloud.ply", "manifest.json"});
+	if (options.keepCalibration) {
+		if (Status s = sl::writeCalibration(staged->file("calibration.yml"), calibration); !s.ok()) {
+			r.status = s;
+			return r;
+		}
+		files.push_back("calibration.yml");
+	}
+	nlohmann::json unfoldSummary;
+	if (options.unfold) {
+		t = Clock::now();
+		unfold::UnfoldOptions uo;
+		uo.axis.mode = unfold::AxisMode::GivenZ;
+		std::vector<uint32_t> index(merged.cloud.size());
+		for (size_t i = 0; i < index.size(); ++i)
+			index[i] = static_cast<uint32_t>(i);
+		if (Status s = unfold::unfoldToFolder(merged.cloud, index, uo, staged->path(), &unfoldSummary); !s.ok()) {
+			r.status = {s.code(), "unfold: " + s.message()};
+			return r;
+		}
+		timings["unfold"] = msSince(t);
+		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
+				      "developed.ply", "metadata.json"})
+			if (fs::exists(staged->file(f)))
+				files.push_back(f);
+		if (options.progress)
+			options.progress("unfolded", 1, 1);
+	}
+	timings["total"] = msSince(options.started);
+
+	nlohmann::json &m = r.manifest;
+	m = options.manifest.is_object() ? options.manifest : nlohmann::json::object();
+	m["scan_id"] = options.scanId;
+	m["devices"] = {{"turntable", devices.turntable.description()},
+			{"projector", devices.projector.description()},
+			{"camera", devices.camera.description()},
+			{"camera_format",
+			 {{"width", session.cameraFormat.width},
+			  {"height", session.cameraFormat.height},
+			  {"pixels", drivers::pixelFormatName(session.cameraFormat.format)}}}};
+	m["patterns"] = patterns.toJson();
+	m["views"] = viewInfo;
+	m["capture"] = {{"frames_per_view", session.framesPerView},
+			{"overlap", options.session.overlap},
+			{"views_in_memory_at_most", session.peakViewsHeld}};
+	m["points"] = {{"input", merged.inputPoints},
+		       {"after_crop", merged.afterCrop},
+		       {"after_voxel", merged.afterVoxel},
+		       {"final", merged.afterOutliers},
+		       {"voxel_mm", mopt.voxelMm},
+		       {"icp_accepted", merged.icpAccepted},
+		       {"icp_rejected", merged.icpRejected}};
+	m["frame"] = "turntable: Z up along the axis, origin on the axis at the plate, mm";
+	m["timings_ms"] = timings;
+	m["peak_rss_kib"] = peakRssKiB();
+	m["files"] = files;
+	if (!unfoldSummary.is_null())
+		m["unfold"] = {{"axis", "z"}, {"metadata", "metadata.json"}};
+	if (Status s = writeFileAtomic(staged->file("manifest.json"), m.dump(2) + "\n"); !s.ok()) {
+		r.status = s;
+		return r;
+	}
+	if (Status s = staged->commit(); !s.ok()) {
+		r.status = s;
+		return r;
+	}
+	r.scanDir = options.outDir / options.scanId;
+	log->info("scan {} written: {} points", options.scanId, merged.cloud.size());
+	return r;
+}
+
+SimScanResult runSimScan(const SimScanOptions &options)
+{
+	SimScanResult r;
 	const auto tStart = Clock::now();
 	nlohmann::json timings = nlohmann::json::object();
 	LoadedScene ls = loadSceneOrDefault(options.scene);
@@ -132,14 +273,17 @@ SimScanResult runSimScan(const SimScanOptions &options)
 		return r;
 	}
 
+	/* The virtual rig as devices: the scan below drives them as it would drive real ones. */
 	auto t = Clock::now();
-	const sim::VirtualRig rig(scene);
+	auto world = std::make_shared<sim::SimWorld>(scene);
+	const sim::VirtualRig &rig = world->rig();
 	timings["rig_setup"] = msSince(t);
 
 	/* Calibration: given, or on the rig now (and kept with the scan). */
 	t = Clock::now();
 	sl::Calibration calib;
 	nlohmann::json calibInfo;
+	bool calibrated = false;
 	if (!options.calibration.empty()) {
 		sl::CalibrationReadResult cr = sl::readCalibration(options.calibration);
 		if (!cr.status.ok()) {
@@ -167,147 +311,65 @@ SimScanResult runSimScan(const SimScanOptions &options)
 			return r;
 		}
 		calib = c.calibration;
-		if (Status st = sl::writeCalibration(staged.file("calibration.yml"), calib); !st.ok()) {
-			r.status = st;
-			return r;
-		}
+		calibrated = true;
 		calibInfo = {{"source", "calibrated on the virtual rig"}, {"file", "calibration.yml"}, {"poses", c.posesUsed}};
 	}
 	calibInfo.update(calibrationJson(calib));
 	timings["calibration"] = msSince(t);
 
-	/* Capture and reconstruct each view; only one view's frames are held at a time. */
 	auto ps = sl::makePatternSet(sim::rigPatternOptions(scene.rig, false));
 	if (!ps.status.ok()) {
 		r.status = ps.status;
 		return r;
 	}
-	sl::DecodeOptions dopt;
-	dopt.gamma = 1.0 / scene.rig.cameraGamma;
-	const sl::Triangulator triangulator(calib);
-	sl::MergeOptions mopt;
-	mopt.voxelMm = options.voxelMm;
-	mopt.icp = options.icp;
-	mopt.maxRadiusMm = std::min(mopt.maxRadiusMm, scene.rig.plateRadiusMm);
-	std::vector<cloud::PointCloud> views;
-	nlohmann::json viewInfo = nlohmann::json::array();
-	double tRender = 0, tDecode = 0, tTriangulate = 0;
-	sl::DecodeResult decoded;
-	for (int k = 0; k < scene.views; ++k) {
-		const double angle = 2.0 * M_PI * k / scene.views;
-		t = Clock::now();
-		const sim::ViewGeometry view = rig.computeView(angle);
-		std::vector<sl::Image> frames = sim::captureSequence(rig, view, ps.set, 100000ull * (k + 1));
-		const sl::Image colour = rig.renderColor(view, 255, 100000ull * (k + 1) + 99999);
-		tRender += msSince(t);
-		t = Clock::now();
-		std::vector<const sl::Image *> ptrs;
-		for (const auto &f : frames)
-			ptrs.push_back(&f);
-		sl::decodeInto(ps.set, ptrs, dopt, decoded);
-		if (!decoded.status.ok()) {
-			r.status = decoded.status;
+
+	/* The "sim" devices from the drivers' factory, over this scene's world. */
+	struct WorldScope {
+		explicit WorldScope(std::shared_ptr<sim::SimWorld> w) { sim::setSimWorld(std::move(w)); }
+		~WorldScope() { sim::setSimWorld(nullptr); }
+	} worldScope(world);
+	if (int e = sim::registerSimBackends(); e < 0) {
+		r.status = {StatusCode::Internal, "registering the sim devices: " + drivers::errorName(e)};
+		return r;
+	}
+	drivers::TurntableConfig tc;
+	tc.device = "sim";
+	tc.stepper.microsteps = 256; // 0.007 deg steps (the view angles are the table's, whatever the step)
+	drivers::CameraConfig cc;
+	cc.device = "sim";
+	drivers::ProjectorConfig pc;
+	pc.device = "sim";
+	auto table = drivers::createTurntable(tc);
+	auto camera = drivers::createCamera(cc);
+	auto projector = drivers::createProjector(pc);
+	for (const std::string *why : {table ? nullptr : &table.message(), camera ? nullptr : &camera.message(),
+				       projector ? nullptr : &projector.message()})
+		if (why) {
+			r.status = {StatusCode::Internal, "sim devices: " + *why};
 			return r;
 		}
-		frames.clear();
-		tDecode += msSince(t);
-		t = Clock::now();
-		sl::TriangulateResult tr = triangulator.triangulate(decoded, &colour);
-		if (!tr.status.ok()) {
-			r.status = tr.status;
-			return r;
-		}
-		/* Cropped and downsampled per view, so that a scan holds about one voxel grid's worth. */
-		cloud::PointCloud tt = sl::voxelDownsample(
-			sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calib, angle), mopt), mopt.voxelMm);
-		tTriangulate += msSince(t);
-		viewInfo.push_back({{"index", k},
-				    {"turntable_deg", angle * 180.0 / M_PI},
-				    {"valid_pixels", decoded.validCount},
-				    {"points", tr.cloud.size()},
-				    {"points_on_relic", tt.size()}});
-		views.push_back(std::move(tt));
-		if (options.progress)
-			options.progress("view", k + 1, scene.views);
-	}
-	timings["render"] = tRender;
-	timings["decode"] = tDecode;
-	timings["triangulate"] = tTriangulate;
 
-	t = Clock::now();
-	sl::MergeResult merged = sl::mergeTurntableViews(std::move(views), mopt);
-	if (!merged.status.ok()) {
-		r.status = merged.status;
-		return r;
-	}
-	timings["merge"] = msSince(t);
-	if (options.progress)
-		options.progress("merged", 1, 1);
-
-	t = Clock::now();
-	if (Status st = cloud::writePly(staged.file("cloud.ply"), merged.cloud); !st.ok()) {
-		r.status = st;
-		return r;
-	}
-	timings["write_cloud"] = msSince(t);
-
-	nlohmann::json files = nlohmann::json::array({"cloud.ply", "manifest.json"});
-	if (calibInfo.contains("file"))
-		files.push_back("calibration.yml");
-	nlohmann::json unfoldSummary;
-	if (options.unfold) {
-		t = Clock::now();
-		unfold::UnfoldOptions uo;
-		uo.axis.mode = unfold::AxisMode::GivenZ;
-		std::vector<uint32_t> index(merged.cloud.size());
-		for (size_t i = 0; i < index.size(); ++i)
-			index[i] = static_cast<uint32_t>(i);
-		if (Status st = unfold::unfoldToFolder(merged.cloud, index, uo, staged.path(), &unfoldSummary); !st.ok()) {
-			r.status = {st.code(), "unfold: " + st.message()};
-			return r;
-		}
-		timings["unfold"] = msSince(t);
-		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
-				      "developed.ply", "metadata.json"})
-			if (fs::exists(staged.file(f)))
-				files.push_back(f);
-		if (options.progress)
-			options.progress("unfolded", 1, 1);
-	}
-	timings["total"] = msSince(tStart);
-
-	nlohmann::json &m = r.manifest;
-	m["scan_id"] = scanId;
-	m["scene"] = {{"name", scene.name}, {"file", options.scene.empty() ? "built-in" : options.scene.string()},
-		      {"camera", {scene.rig.camera.width, scene.rig.camera.height}},
-		      {"projector", {scene.rig.projector.width, scene.rig.projector.height}}};
-	m["calibration"] = calibInfo;
-	m["patterns"] = ps.set.toJson();
-	m["views"] = viewInfo;
-	m["points"] = {{"input", merged.inputPoints},
-		       {"after_crop", merged.afterCrop},
-		       {"after_voxel", merged.afterVoxel},
-		       {"final", merged.afterOutliers},
-		       {"voxel_mm", mopt.voxelMm},
-		       {"icp_accepted", merged.icpAccepted},
-		       {"icp_rejected", merged.icpRejected}};
-	m["frame"] = "turntable: Z up along the axis, origin on the axis at the plate, mm";
-	m["timings_ms"] = timings;
-	m["peak_rss_kib"] = peakRssKiB();
-	m["files"] = files;
-	if (!unfoldSummary.is_null())
-		m["unfold"] = {{"axis", "z"}, {"metadata", "metadata.json"}};
-	if (Status st = writeFileAtomic(staged.file("manifest.json"), m.dump(2) + "\n"); !st.ok()) {
-		r.status = st;
-		return r;
-	}
-	if (Status st = staged.commit(); !st.ok()) {
-		r.status = st;
-		return r;
-	}
-	r.scanDir = options.outDir / scanId;
-	log->info("scan {} written: {} points", scanId, merged.cloud.size());
-	return r;
+	DeviceScanOptions d;
+	d.outDir = options.outDir;
+	d.scanId = scanId;
+	d.session.views = scene.views;
+	d.session.cameraFormat = {static_cast<uint32_t>(scene.rig.camera.width),
+				  static_cast<uint32_t>(scene.rig.camera.height), drivers::PixelFormat::Rgb8, 15.0};
+	d.session.decode.gamma = 1.0 / scene.rig.cameraGamma;
+	d.session.crop.voxelMm = options.voxelMm;
+	d.session.crop.maxRadiusMm = std::min(d.session.crop.maxRadiusMm, scene.rig.plateRadiusMm);
+	d.icp = options.icp;
+	d.unfold = options.unfold;
+	d.keepCalibration = calibrated;
+	d.started = tStart;
+	d.progress = options.progress;
+	d.manifest["scene"] = {{"name", scene.name},
+			       {"file", options.scene.empty() ? "built-in" : options.scene.string()},
+			       {"camera", {scene.rig.camera.width, scene.rig.camera.height}},
+			       {"projector", {scene.rig.projector.width, scene.rig.projector.height}}};
+	d.manifest["calibration"] = calibInfo;
+	d.manifest["timings_ms"] = timings;
+	return runDeviceScan({**table, **projector, **camera}, ps.set, calib, d, &staged);
 }
 
 } // namespace relicscan::station

@@ -7,7 +7,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/status.h"
+#include "scan_session.h"
 
 namespace relicscan::station {
 
@@ -34,6 +36,27 @@ struct SimScanResult {
 };
 
 SimScanResult runSimScan(const SimScanOptions &options);
+
+/* The part of a scan that drives the devices and writes the scan folder: every view through
+ * runScanSession(), merge, cloud.ply, the unfold outputs, manifest.json; written into a staging
+ * folder that becomes outDir/scanId/ at the end, or is removed when anything fails. */
+struct DeviceScanOptions {
+	std::filesystem::path outDir;
+	std::string scanId;
+	ScanSessionOptions session;   // views, camera format, decoding, per-view crop and voxels
+	bool icp = false;
+	bool unfold = true;
+	bool keepCalibration = false; // calibration.yml in the scan folder
+	nlohmann::json manifest;      // merged into the manifest (scene, calibration, earlier timings_ms)
+	std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now(); // for timings_ms.total
+	std::function<void(const std::string &stage, int done, int total)> progress;
+};
+
+/* staged: a staging folder the caller opened (and may have written to), else one is opened here
+ * for outDir/scanId. */
+SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &patterns,
+			    const sl::Calibration &calibration, const DeviceScanOptions &options,
+			    StagedDir *staged = nullptr);
 
 /* Calibration on the virtual rig alone (relicscan calibrate --sim). */
 struct SimCalibrateOptions {

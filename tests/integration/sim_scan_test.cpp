@@ -157,6 +157,17 @@ TEST(SimScan, OneButtonScanCalibratesReconstructsAndUnfolds)
 			      "developed.ply", "metadata.json"})
 		EXPECT_TRUE(std::filesystem::exists(r.scanDir / f)) << f;
 	EXPECT_EQ(r.manifest["views"].size(), static_cast<size_t>(kViews));
+	/* Captured through the drivers' interfaces (the "sim" devices), the next view's capture
+	 * overlapping this one's reconstruction, never more than two views' frames in memory. */
+	EXPECT_EQ(r.manifest["devices"]["camera"], "sim camera (virtual rig)");
+	EXPECT_EQ(r.manifest["devices"]["turntable"], "sim turntable (virtual rig)");
+	EXPECT_EQ(r.manifest["devices"]["projector"], "sim projector (virtual rig)");
+	EXPECT_TRUE(r.manifest["capture"]["overlap"].get<bool>());
+	EXPECT_LE(r.manifest["capture"]["views_in_memory_at_most"].get<int>(), 2);
+	for (const char *k : {"calibration", "capture", "decode", "triangulate", "views", "capture_overlapping_reconstruction",
+			      "merge", "unfold", "total"})
+		EXPECT_TRUE(r.manifest["timings_ms"].contains(k)) << k;
+	std::printf("timings (ms): %s\n", r.manifest["timings_ms"].dump().c_str());
 	const auto cloud = cloud::readCloud(r.scanDir / "cloud.ply");
 	ASSERT_TRUE(cloud.status.ok());
 	EXPECT_TRUE(cloud.cloud.hasColors());

@@ -41,13 +41,7 @@ sl::Image SimWorld::capture(bool colour)
 		viewAngle_ = angleRad_;
 	}
 	++frames_;
-	if (!colour)
-		return rig_.renderGray(*view_, pattern_, frames_);
-	uint64_t sum = 0;
-	for (uint8_t v : pattern_.data)
-		sum += v;
-	const uint8_t level = static_cast<uint8_t>(pattern_.data.empty() ? 0 : sum / pattern_.data.size());
-	return rig_.renderColor(*view_, level, frames_);
+	return colour ? rig_.renderColor(*view_, pattern_, frames_) : rig_.renderGray(*view_, pattern_, frames_);
 }
 
 namespace {

@@ -276,15 +276,41 @@ float sampleEmission(const std::vector<float> &lin, int pw, int ph, float u, flo
 
 } // namespace
 
-sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+namespace {
+
+/* Linear projector emission per pattern pixel (display gamma). */
+std::vector<float> emission(const sl::Image &pattern, double projectorGamma)
 {
-	const RigConfig &rig = scene_.rig;
 	float lut[256];
 	for (int k = 0; k < 256; ++k)
-		lut[k] = static_cast<float>(std::pow(k / 255.0, rig.projectorGamma));
+		lut[k] = static_cast<float>(std::pow(k / 255.0, projectorGamma));
 	std::vector<float> lin(pattern.data.size());
 	for (size_t k = 0; k < lin.size(); ++k)
 		lin[k] = lut[pattern.data[k]];
+	return lin;
+}
+
+/* The light each camera pixel receives per unit reflectance: ambient + projector. */
+std::vector<float> irradiance(const ViewGeometry &view, const std::vector<float> &lin, const sl::Image &pattern,
+			      const RigConfig &rig)
+{
+	std::vector<float> e(static_cast<size_t>(view.width) * view.height);
+	const float amb = static_cast<float>(rig.ambient * rig.exposure);
+	cv::parallel_for_(cv::Range(0, view.height), [&](const cv::Range &r) {
+		for (size_t i = static_cast<size_t>(r.start) * view.width; i < static_cast<size_t>(r.end) * view.width; ++i)
+			e[i] = amb + (view.direct[i] > 0
+					      ? view.direct[i] * sampleEmission(lin, pattern.width, pattern.height, view.u[i], view.v[i])
+					      : 0.0f);
+	});
+	return e;
+}
+
+} // namespace
+
+sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	const std::vector<float> lin = emission(pattern, rig.projectorGamma);
 	cv::Mat signal(view.height, view.width, CV_32F);
 	float *s = signal.ptr<float>();
 	const float amb = static_cast<float>(rig.ambient * rig.exposure);
@@ -299,6 +325,23 @@ sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &patt
 	sl::Image out(view.width, view.height, 1);
 	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 1);
 	expose(signal, rig, rng, out.data.data(), 1, 0);
+	return out;
+}
+
+sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	const std::vector<float> e = irradiance(view, emission(pattern, rig.projectorGamma), pattern, rig);
+	sl::Image out(view.width, view.height, 3);
+	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 7);
+	const size_t n = static_cast<size_t>(view.width) * view.height;
+	for (int c = 0; c < 3; ++c) {
+		cv::Mat signal(view.height, view.width, CV_32F);
+		float *s = signal.ptr<float>();
+		for (size_t i = 0; i < n; ++i)
+			s[i] = view.albedo[i][c] * e[i];
+		expose(signal, rig, rng, out.data.data(), 3, c);
+	}
 	return out;
 }
 

@@ -20,7 +20,8 @@ public:
 	void setTurntableRad(double angleRad);
 	double turntableRad() const;
 	void show(sl::Image pattern);
-	/* The camera's frame of what is shown now: grey, or RGB (colour of the mean level shown). */
+	/* The camera's frame of what is shown now, grey or RGB. The view's geometry is cast once per
+	 * turntable angle; each frame gets its own noise. */
 	sl::Image capture(bool colour);
 
 private:

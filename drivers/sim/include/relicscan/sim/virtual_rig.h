@@ -60,7 +60,9 @@ public:
 	 * lookup, display gamma, Lambertian shading and ambient, defocus blur, shot and read noise,
 	 * camera gamma, 8-bit quantisation. seed makes the noise reproducible. */
 	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
-	/* The same in colour (RGB) for a uniform projector level (255 = white). */
+	/* The same in colour (RGB): each channel through the albedo's, with its own noise. */
+	sl::Image renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
+	/* In colour for a uniform projector level (255 = white). */
 	sl::Image renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const;
 
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */

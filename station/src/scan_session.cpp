@@ -1,0 +1,366 @@
+#include "scan_session.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstring>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "relicscan/common/log.h"
+#include "relicscan/sl/triangulate.h"
+
+namespace relicscan::station {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point t)
+{
+	return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+/* "camera: grab failed: EIO (Input/output error): grab: injected fault" */
+Status deviceStatus(const drivers::Device &device, const std::string &call, int error)
+{
+	const StatusCode code = error == -ENODEV || error == -ENOENT ? StatusCode::NotFound
+				: error == -EINVAL                   ? StatusCode::InvalidArgument
+								     : StatusCode::IoError;
+	std::string m = std::string(drivers::deviceKindName(device.kind())) + ": " + call + " failed: " +
+			drivers::errorName(error);
+	if (!device.lastError().empty())
+		m += ": " + device.lastError();
+	return {code, m};
+}
+
+/* A camera frame as the decoder's grey image (luminance of RGB) and, when asked, as the colour
+ * image kept for the points (RGB as captured, or the grey). */
+Status frameToImages(const drivers::Frame &f, sl::Image &grey, sl::Image *colour)
+{
+	const int w = static_cast<int>(f.width), h = static_cast<int>(f.height);
+	if (f.format != drivers::PixelFormat::Grey8 && f.format != drivers::PixelFormat::Rgb8)
+		return {StatusCode::InvalidArgument,
+			std::string("camera: the scan takes grey8 or rgb8 frames, not ") + drivers::pixelFormatName(f.format)};
+	if (f.data.size() < static_cast<size_t>(f.stride) * f.height)
+		return {StatusCode::Internal, "camera: a frame smaller than its size says"};
+	grey = sl::Image(w, h, 1);
+	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+	for (int y = 0; y < h; ++y) {
+		const uint8_t *src = f.row(static_cast<uint32_t>(y));
+		uint8_t *dst = grey.row(y);
+		if (!rgb) {
+			std::memcpy(dst, src, static_cast<size_t>(w));
+			continue;
+		}
+		for (int x = 0; x < w; ++x)
+			dst[x] = static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) / 1000u);
+	}
+	if (colour) {
+		if (!rgb) {
+			*colour = grey;
+		} else {
+			*colour = sl::Image(w, h, 3);
+			for (int y = 0; y < h; ++y)
+				std::memcpy(colour->row(y), f.row(static_cast<uint32_t>(y)), static_cast<size_t>(w) * 3);
+		}
+	}
+	return {};
+}
+
+/* One view's frames, from capture to reconstruction. */
+struct CapturedView {
+	int index = 0;
+	double turntableRad = 0.0;
+	std::vector<sl::Image> frames; // grey, one per pattern
+	sl::Image colour;              // the white frame as captured
+};
+
+/* Puts the devices back (blank screen, camera closed, motor off), also when the scan failed. */
+class DeviceGuard
+{
+public:
+	explicit DeviceGuard(const ScanDevices &d) : d_(d) {}
+	~DeviceGuard()
+	{
+		if (cameraOpen)
+			d_.camera.close();
+		if (projectorOpen) {
+			int64_t t = 0;
+			(void)d_.projector.blank(t);
+			d_.projector.close();
+		}
+		if (tableEnabled)
+			(void)d_.turntable.enable(false);
+	}
+	bool tableEnabled = false, projectorOpen = false, cameraOpen = false;
+
+private:
+	const ScanDevices &d_;
+};
+
+/* Decode, triangulate (column planes), turntable frame, crop, voxels. */
+class Reconstructor
+{
+public:
+	Reconstructor(const sl::PatternSet &set, const sl::Calibration &c, const ScanSessionOptions &o)
+		: set_(set), calibration_(c), options_(o), triangulator_(c) {}
+
+	Status run(CapturedView &v, ScanView &out, ScanSessionTimings &t)
+	{
+		auto t0 = Clock::now();
+		std::vector<const sl::Image *> ptrs;
+		for (const auto &f : v.frames)
+			ptrs.push_back(&f);
+		sl::decodeInto(set_, ptrs, options_.decode, decoded_);
+		if (!decoded_.status.ok())
+			return {decoded_.status.code(), "view " + std::to_string(v.index) + ": " + decoded_.status.message()};
+		v.frames.clear();
+		v.frames.shrink_to_fit();
+		t.decodeMs += msSince(t0);
+		t0 = Clock::now();
+		sl::TriangulateResult tr = triangulator_.triangulate(decoded_, &v.colour);
+		if (!tr.status.ok())
+			return {tr.status.code(), "view " + std::to_string(v.index) + ": " + tr.status.message()};
+		out.index = v.index;
+		out.turntableRad = v.turntableRad;
+		out.validPixels = decoded_.validCount;
+		out.points = tr.cloud.size();
+		out.cloud = sl::voxelDownsample(
+			sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calibration_, v.turntableRad), options_.crop),
+			options_.crop.voxelMm);
+		v.colour = {};
+		t.triangulateMs += msSince(t0);
+		return {};
+	}
+
+private:
+	const sl::PatternSet &set_;
+	const sl::Calibration &calibration_;
+	const ScanSessionOptions &options_;
+	sl::Triangulator triangulator_;
+	sl::DecodeResult decoded_; // memory reused from view to view
+};
+
+} // namespace
+
+ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSet &patterns,
+				 const sl::Calibration &calibration, const ScanSessionOptions &options)
+{
+	ScanSessionResult r;
+	auto log = log::category("scan");
+	if (options.views < 1 || options.views > 360) {
+		r.status = {StatusCode::InvalidArgument, "scan: views must be in 1..360"};
+		return r;
+	}
+	if (!calibration.hasAxis) {
+		r.status = {StatusCode::InvalidArgument, "scan: the calibration has no turntable axis"};
+		return r;
+	}
+	const int white = patterns.indexOf(sl::FrameKind::White);
+	if (white < 0) {
+		r.status = {StatusCode::InvalidArgument, "scan: the pattern set has no white frame"};
+		return r;
+	}
+	r.framesPerView = patterns.frameCount();
+
+	/* Devices up: motor on, home, screen, camera streaming. */
+	DeviceGuard guard(devices);
+	drivers::Turntable &table = devices.turntable;
+	drivers::Projector &projector = devices.projector;
+	drivers::Camera &camera = devices.camera;
+	if (int e = table.enable(true); e < 0) {
+		r.status = deviceStatus(table, "enable", e);
+		return r;
+	}
+	guard.tableEnabled = true;
+	if (options.home) {
+		if (int e = table.home(); e < 0) {
+			r.status = deviceStatus(table, "home", e);
+			return r;
+		}
+	}
+	if (int e = projector.open(); e < 0) {
+		r.status = deviceStatus(projector, "open", e);
+		return r;
+	}
+	guard.projectorOpen = true;
+	if (static_cast<int>(projector.mode().width) != patterns.projectorWidth() ||
+	    static_cast<int>(projector.mode().height) != patterns.projectorHeight()) {
+		r.status = {StatusCode::InvalidArgument,
+			    "projector: the display is " + std::to_string(projector.mode().width) + "x" +
+				    std::to_string(projector.mode().height) + ", the patterns are for " +
+				    std::to_string(patterns.projectorWidth()) + "x" + std::to_string(patterns.projectorHeight())};
+		return r;
+	}
+	if (int e = camera.open(options.cameraFormat); e < 0) {
+		r.status = deviceStatus(camera, "open", e);
+		return r;
+	}
+	guard.cameraOpen = true;
+	r.cameraFormat = camera.format();
+	if (static_cast<int>(camera.format().width) != calibration.camera.width ||
+	    static_cast<int>(camera.format().height) != calibration.camera.height) {
+		r.status = {StatusCode::InvalidArgument,
+			    "camera: gives " + std::to_string(camera.format().width) + "x" +
+				    std::to_string(camera.format().height) + " frames, the calibration is for " +
+				    std::to_string(calibration.camera.width) + "x" + std::to_string(calibration.camera.height)};
+		return r;
+	}
+	if (int e = camera.start(); e < 0) {
+		r.status = deviceStatus(camera, "start", e);
+		return r;
+	}
+
+	/* The patterns, rendered once. */
+	std::vector<sl::Image> images(static_cast<size_t>(patterns.frameCount()));
+	for (int i = 0; i < patterns.frameCount(); ++i)
+		images[i] = patterns.render(i);
+
+	Reconstructor reconstructor(patterns, calibration, options);
+	ScanSessionTimings &tm = r.timings;
+
+	/* The worker: one view at a time. The capture hands a view over only when the worker is idle,
+	 * so at most two views' frames exist: the one reconstructed and the one captured. */
+	std::mutex mutex;
+	std::condition_variable cv;
+	std::optional<CapturedView> slot;
+	bool busy = false, finish = false;
+	Status workerStatus;
+	int held = 0;
+	auto noteHeld = [&](int delta) {
+		std::lock_guard lock(mutex);
+		held += delta;
+		r.peakViewsHeld = std::max(r.peakViewsHeld, held);
+	};
+	auto process = [&](CapturedView &v) -> Status {
+		ScanView out;
+		Status st = reconstructor.run(v, out, tm);
+		v = {};
+		noteHeld(-1);
+		if (!st.ok())
+			return st;
+		r.views.push_back(std::move(out));
+		if (options.progress)
+			options.progress(static_cast<int>(r.views.size()), options.views);
+		return {};
+	};
+	std::thread worker;
+	if (options.overlap)
+		worker = std::thread([&] {
+			for (;;) {
+				CapturedView v;
+				{
+					std::unique_lock lock(mutex);
+					cv.wait(lock, [&] { return slot.has_value() || finish; });
+					if (!slot)
+						return;
+					v = std::move(*slot);
+					slot.reset();
+				}
+				Status st = process(v);
+				std::lock_guard lock(mutex);
+				busy = false;
+				if (!st.ok() && workerStatus.ok())
+					workerStatus = st;
+				cv.notify_all();
+			}
+		});
+
+	const auto tLoop = Clock::now();
+	Status captureStatus;
+	for (int k = 0; k < options.views && captureStatus.ok(); ++k) {
+		{
+			std::lock_guard lock(mutex);
+			if (!workerStatus.ok())
+				break;
+		}
+		const auto tc = Clock::now();
+		noteHeld(+1);
+		CapturedView v;
+		v.index = k;
+		if (int e = table.rotateTo(2.0 * M_PI * k / options.views); e < 0) {
+			captureStatus = deviceStatus(table, "rotate to view " + std::to_string(k), e);
+			noteHeld(-1);
+			break;
+		}
+		v.turntableRad = table.positionRad(); // the step the table stands on, not the one asked
+		v.frames.resize(images.size());
+		drivers::Frame frame;
+		for (size_t i = 0; i < images.size() && captureStatus.ok(); ++i) {
+			const sl::Image &p = images[i];
+			const drivers::ImageView iv{static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height),
+						    drivers::PixelFormat::Grey8, static_cast<uint32_t>(p.width), p.data.data()};
+			int64_t shownAt = 0;
+			if (int e = projector.show(iv, shownAt); e < 0) {
+				captureStatus = deviceStatus(projector, "show pattern " + std::to_string(i), e);
+				break;
+			}
+			/* The first frame exposed after the pattern reached the screen. */
+			if (int e = camera.grab(shownAt, options.grabTimeoutNs, frame); e < 0) {
+				captureStatus = deviceStatus(camera, "grab view " + std::to_string(k) + " pattern " + std::to_string(i), e);
+				break;
+			}
+			if (frame.width != camera.format().width || frame.height != camera.format().height) {
+				captureStatus = {StatusCode::Internal, "camera: a frame of another size than granted"};
+				break;
+			}
+			captureStatus = frameToImages(frame, v.frames[i], static_cast<int>(i) == white ? &v.colour : nullptr);
+		}
+		if (!captureStatus.ok()) {
+			noteHeld(-1);
+			break;
+		}
+		tm.captureMs += msSince(tc);
+		if (!options.overlap) {
+			captureStatus = process(v);
+			continue;
+		}
+		const auto tw = Clock::now();
+		std::unique_lock lock(mutex);
+		cv.wait(lock, [&] { return !busy; });
+		tm.waitMs += msSince(tw);
+		if (!workerStatus.ok()) {
+			--held; // this view is dropped
+			break;
+		}
+		busy = true;
+		slot = std::move(v);
+		cv.notify_all();
+	}
+	if (worker.joinable()) {
+		const auto tw = Clock::now();
+		{
+			std::unique_lock lock(mutex);
+			cv.wait(lock, [&] { return !busy; });
+			finish = true;
+			cv.notify_all();
+		}
+		worker.join();
+		tm.waitMs += msSince(tw);
+	}
+	tm.loopMs = msSince(tLoop);
+	tm.overlapMs = std::max(0.0, tm.captureMs + tm.decodeMs + tm.triangulateMs - tm.loopMs);
+
+	/* Devices down (the guard does it again harmlessly): the last view's frames are done. */
+	if (int e = camera.stop(); e < 0 && captureStatus.ok() && workerStatus.ok())
+		captureStatus = deviceStatus(camera, "stop", e);
+	if (!captureStatus.ok())
+		r.status = captureStatus;
+	else if (!workerStatus.ok())
+		r.status = workerStatus;
+	if (!r.status.ok()) {
+		log->error("scan stopped: {}", r.status.message());
+		r.views.clear();
+		return r;
+	}
+	log->info("scan: {} views, capture {:.0f} ms, decode {:.0f} ms, triangulate {:.0f} ms, loop {:.0f} ms "
+		  "(overlap {:.0f} ms), at most {} views in memory",
+		  r.views.size(), tm.captureMs, tm.decodeMs, tm.triangulateMs, tm.loopMs, tm.overlapMs, r.peakViewsHeld);
+	return r;
+}
+
+} // namespace relicscan::station

@@ -1,0 +1,76 @@
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <vector>
+
+#include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/status.h"
+#include "relicscan/drivers/camera.h"
+#include "relicscan/drivers/projector.h"
+#include "relicscan/drivers/turntable.h"
+#include "relicscan/sl/calibration.h"
+#include "relicscan/sl/decode.h"
+#include "relicscan/sl/merge_views.h"
+#include "relicscan/sl/pattern_set.h"
+
+namespace relicscan::station {
+
+/* The devices a scan drives (not owned; not yet opened or enabled: the session does that and puts
+ * them back at the end, also on failure). Real, sim or mock: the same loop. */
+struct ScanDevices {
+	drivers::Turntable &turntable;
+	drivers::Projector &projector;
+	drivers::Camera &camera;
+};
+
+struct ScanSessionOptions {
+	int views = 24;              // view k at 2 pi k / views from home
+	bool home = true;            // seek the home switch first
+	/* What the camera is asked for; its size must be the calibration's. Rgb8 gives coloured
+	 * points (patterns are decoded on the luminance), Grey8 grey ones. */
+	drivers::CameraFormat cameraFormat{1280, 960, drivers::PixelFormat::Rgb8, 15.0};
+	int64_t grabTimeoutNs = 5'000'000'000;
+	bool overlap = true;         // reconstruct view k on a worker thread while view k+1 is captured
+	sl::DecodeOptions decode;
+	sl::MergeOptions crop;       // per view: plate and background crop, voxel size
+	/* Called after each view is reconstructed (from the worker thread when overlapping). */
+	std::function<void(int done, int total)> progress;
+};
+
+/* One view, reconstructed: turntable frame, cropped and voxel-averaged. */
+struct ScanView {
+	int index = 0;
+	double turntableRad = 0.0; // where the table actually stood (its microstep position)
+	size_t validPixels = 0;
+	size_t points = 0;         // triangulated, before cropping
+	cloud::PointCloud cloud;
+};
+
+struct ScanSessionTimings {
+	double captureMs = 0.0;     // turning, showing and grabbing (calling thread)
+	double waitMs = 0.0;        // capture waiting for the worker to take a view
+	double decodeMs = 0.0;      // worker
+	double triangulateMs = 0.0; // worker: triangulation, turntable frame, crop, voxels
+	double loopMs = 0.0;        // first move to last view reconstructed
+	/* Capture and reconstruction running at the same time: capture + decode + triangulate - loop. */
+	double overlapMs = 0.0;
+};
+
+struct ScanSessionResult {
+	Status status;
+	std::vector<ScanView> views; // in capture order
+	ScanSessionTimings timings;
+	int framesPerView = 0;
+	int peakViewsHeld = 0;       // views whose frames were in memory at once (at most 2)
+	drivers::CameraFormat cameraFormat; // as granted
+};
+
+/* For each view: turn the table there (and wait), for each pattern show it and grab the first frame
+ * exposed after it reached the screen, then decode, triangulate by column planes, move the points
+ * into the turntable frame, crop and voxelise. A device failure ends the scan with a Status naming
+ * the device, the call and the driver's reason. */
+ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSet &patterns,
+				 const sl::Calibration &calibration, const ScanSessionOptions &options);
+
+} // namespace relicscan::station
