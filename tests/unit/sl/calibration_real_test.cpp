@@ -7,6 +7,7 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -118,6 +119,60 @@ double denseReprojectionRms(const sl::Calibration &c, const std::vector<Pose> &p
 	return n ? std::sqrt(ss / n) : 1e9;
 }
 
+/* The projector's intrinsics alone, without any R, T: each pose's board samples (camera pixel ->
+ * ray -> the board plane from the camera's pose of the corners) against their decoded projector
+ * pixels, the projector's pose of that board solved freely (solvePnP) with the intrinsics given.
+ * RMS over all poses, projector pixels. */
+double projectorIntrinsicsRms(const sl::CameraModel &camera, const sl::CameraModel &projector, const std::vector<Pose> &poses,
+			      const sl::BoardSpec &board)
+{
+	cv::Mat K = (cv::Mat_<double>(3, 3) << camera.fx, 0, camera.cx, 0, camera.fy, camera.cy, 0, 0, 1);
+	cv::Mat D(1, 5, CV_64F), P = (cv::Mat_<double>(3, 3) << projector.fx, 0, projector.cx, 0, projector.fy, projector.cy, 0, 0, 1);
+	cv::Mat PD(1, 5, CV_64F);
+	for (int i = 0; i < 5; ++i) {
+		D.at<double>(i) = camera.dist[i];
+		PD.at<double>(i) = projector.dist[i];
+	}
+	std::vector<cv::Point3f> objCorners;
+	for (const auto &c : board.corners())
+		objCorners.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()), 0.0f);
+	double ss = 0.0;
+	size_t n = 0;
+	for (const auto &p : poses) {
+		const auto &o = p.observation;
+		std::vector<cv::Point2f> img;
+		for (const auto &c : o.corners)
+			img.emplace_back(c.x(), c.y());
+		cv::Mat rv, tv, R;
+		cv::solvePnP(objCorners, img, K, D, rv, tv);
+		cv::Rodrigues(rv, R);
+		Eigen::Matrix3d Re;
+		cv::cv2eigen(R, Re);
+		const Eigen::Vector3d t(tv.at<double>(0), tv.at<double>(1), tv.at<double>(2));
+		const Eigen::Vector3d nrm = Re.col(2);
+		std::vector<cv::Point3f> obj;
+		std::vector<cv::Point2f> proj;
+		for (size_t k = 0; k < o.cameraPixels.size(); ++k) {
+			const Eigen::Vector2d xn = camera.pixelToNormalized(o.cameraPixels[k].cast<double>());
+			const Eigen::Vector3d ray(xn.x(), xn.y(), 1.0);
+			const Eigen::Vector3d X = ray * (nrm.dot(t) / nrm.dot(ray));
+			const Eigen::Vector3d B = Re.transpose() * (X - t);
+			obj.emplace_back(static_cast<float>(B.x()), static_cast<float>(B.y()), 0.0f);
+			proj.emplace_back(o.projectorPixels[k].x(), o.projectorPixels[k].y());
+		}
+		cv::Mat prv, ptv;
+		cv::solvePnP(obj, proj, P, PD, prv, ptv, false, cv::SOLVEPNP_ITERATIVE);
+		std::vector<cv::Point2f> back;
+		cv::projectPoints(obj, prv, ptv, P, PD, back);
+		for (size_t k = 0; k < back.size(); ++k) {
+			const cv::Point2f d = back[k] - proj[k];
+			ss += d.dot(d);
+			++n;
+		}
+	}
+	return n ? std::sqrt(ss / n) : 1e9;
+}
+
 } // namespace
 
 TEST(RealCapture, OpenCvPatternLayoutMatchesTheProjectedImages)
@@ -174,9 +229,11 @@ TEST(RealCapture, CalibratesCameraWithin2PercentOfTheReference)
 	EXPECT_TRUE(within(c.camera.cx, camK.at<double>(0, 2), 0.02));
 	EXPECT_TRUE(within(c.camera.cy, camK.at<double>(1, 2), 0.02));
 	/* The projector: the reference's focal lengths (about 3950 px) are twice ours and do not
-	 * describe its own captures: the camera's 1280 pixels see about 705 projector columns at
-	 * similar distances, which needs a projector focal length near 0.55 x the camera's. The test
-	 * that decides: the rows predicted from the decoded columns (epipolar consistency). */
+	 * describe its own captures in 1024 x 768 projector pixels: the camera's 1280 pixels see about
+	 * 705 projector columns at similar distances, which needs a projector focal length near 0.55 x
+	 * the camera's. Halved, they fit nearly as well as ours (its calibrate.py multiplies projector
+	 * coordinates by graycode_step; see docs/structured_light.md). The tests that decide: the dense
+	 * samples reprojected with the extrinsics, and with the intrinsics alone. */
 	cv::Mat camD, projD, refR;
 	ref["cam_dist"] >> camD;
 	ref["proj_dist"] >> projD;
@@ -196,6 +253,22 @@ TEST(RealCapture, CalibratesCameraWithin2PercentOfTheReference)
 		    ours, refRms1, refRms2);
 	EXPECT_LT(ours, 1.0);
 	EXPECT_LT(ours, std::min(refRms1, refRms2));
+	/* The projector's intrinsics alone (no R, T: each board pose solved freely in the projector):
+	 * ours, the reference's, and the reference's halved (as if its projector pixels were twice
+	 * ours: a graycode_step of 2 or a 2048 x 1536 size given to its calibrate.py). */
+	sl::CameraModel refHalf = reference.projector;
+	refHalf.fx /= 2;
+	refHalf.fy /= 2;
+	refHalf.cx /= 2;
+	refHalf.cy /= 2;
+	const double intrOurs = projectorIntrinsicsRms(c.camera, c.projector, poses, kaminoBoard());
+	const double intrRef = projectorIntrinsicsRms(c.camera, reference.projector, poses, kaminoBoard());
+	const double intrHalf = projectorIntrinsicsRms(c.camera, refHalf, poses, kaminoBoard());
+	std::printf("projector intrinsics alone (free board poses): %.3f px ours, %.3f px the reference's, %.3f px the "
+		    "reference's halved\n",
+		    intrOurs, intrRef, intrHalf);
+	EXPECT_LT(intrOurs, 1.0);
+	EXPECT_LT(intrOurs, intrRef);
 	/* The reprojection errors are of a kind with the reference's 0.857 px: sub-pixel. Ours come
 	 * from other points (dense plane samples with integer Gray codes, not corners). */
 	EXPECT_LT(c.rmsCamera, refRms);
