@@ -37,6 +37,7 @@ sl::Image SimWorld::capture(bool colour)
 {
 	std::lock_guard lock(mutex_);
 	if (!view_ || viewAngle_ != angleRad_) {
+		view_.reset(); // one view's geometry at a time (about 50 MB at 1280 x 960)
 		view_ = std::make_unique<ViewGeometry>(rig_.computeView(angleRad_));
 		viewAngle_ = angleRad_;
 	}
