@@ -174,7 +174,7 @@ TEST(SimScan, OneButtonScanCalibratesReconstructsAndUnfolds)
 	const Accuracy a = measure(cloud.cloud, rig);
 	std::printf("estimated calibration: %zu side points, rms %.4f mm, coverage %.2f %%\n", a.points, a.rms,
 		    100 * a.coverage);
-	EXPECT_LE(a.rms, 0.2);
+	EXPECT_LE(a.rms, 0.1); // the figure, as with the true calibration (reached: 0.026 mm)
 	EXPECT_GE(a.coverage, 0.95);
 	/* developed.ply's index refers to cloud.ply. */
 	const Developed dev = readDeveloped(r.scanDir / "developed.ply");

@@ -42,7 +42,11 @@ ProcamCalibrationResult calibrateProcam(const std::vector<BoardObservation> &obs
 			cam.camera = ref.camera;
 			cam.cameraFromBoard = ref.cameraFromBoard;
 			cam.rms = ref.rmsPx;
+			/* The refined poses are exact turns about the refined axis; the fit of the
+			 * independent poses says how well the board poses agreed with one axis. */
+			const double fitRms = axis.rmsMm;
 			axis = ref.axis;
+			axis.rmsMm = fitRms;
 		}
 	}
 	log->info("camera: fx {:.2f} fy {:.2f} cx {:.2f} cy {:.2f} rms {:.4f} px ({} poses)", cam.camera.fx,

@@ -17,7 +17,7 @@ struct ProcamCalibrationResult {
 	Calibration calibration;
 	size_t posesUsed = 0;      // boards found
 	size_t projectorPoints = 0;
-	double axisRmsMm = 0.0;
+	double axisRmsMm = 0.0; // corners of the independently fitted board poses against turns about one axis
 };
 
 /* Camera from the corners, projector by the plane-based method, the turntable axis from the
