@@ -178,3 +178,49 @@ TEST(MergeViews, IcpThatWouldMoveAViewTooFarIsRejectedAndTheViewKeepsItsPose)
 			EXPECT_LT(poseErrorMm(r.icp[k].correction, views[k]).second, 0.05) << k;
 		}
 }
+
+TEST(MergeViews, IcpOnASurfaceOfRevolutionNeverMovesAViewBeyondTheLimits)
+{
+	/* A plain surface of revolution (no lobes: nothing holds the rotation about the axis), as a
+	 * relic of revolution with shallow relief is at ICP's 1 mm voxels. Whatever ICP does, a view is
+	 * either moved within the limits or keeps its (here exact) pose. On the virtual rig's jar
+	 * (0.5 mm relief) ICP turns views by 18 - 26 deg about the axis and is rejected. */
+	std::vector<cloud::PointCloud> views;
+	for (int k = 0; k < kViews; ++k) {
+		std::mt19937 rng(300 + k);
+		std::normal_distribution<float> noise(0.0f, 0.02f);
+		cloud::PointCloud c;
+		const double a = 2.0 * M_PI * k / kViews, step = 0.5 / 42.0, half = 70.0 * M_PI / 180.0;
+		for (double z = 2.0; z <= 80.0; z += 0.5)
+			for (double th = -a - half; th <= -a + half; th += step) {
+				const double r = 42.0 - 0.002 * (z - 40.0) * (z - 40.0);
+				c.points.emplace_back(static_cast<float>(r * std::cos(th)) + noise(rng),
+						      static_cast<float>(r * std::sin(th)) + noise(rng), static_cast<float>(z) + noise(rng));
+			}
+		views.push_back(std::move(c));
+	}
+	const sl::MergeOptions o = icpOptions();
+	const sl::MergeResult r = sl::mergeTurntableViews(views, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_EQ(r.icpAccepted + r.icpRejected, kViews - 1);
+	EXPECT_GE(r.icpRejected, 1); // here views 1 - 4 slide 13 - 14 deg about the axis
+	size_t offset = views[0].size();
+	for (int k = 1; k < kViews; ++k) {
+		const sl::IcpOutcome &out = r.icp[k];
+		std::printf("view %d: %s, ICP shift %.3f mm, rotation %.3f deg\n", k,
+			    out.state == sl::IcpOutcome::State::Accepted ? "accepted" : "rejected", out.shiftMm, out.rotationDeg);
+		double moved = 0.0;
+		for (size_t i = 0; i < views[k].size(); ++i)
+			moved = std::max<double>(moved, (r.cloud.points[offset + i] - views[k].points[i]).norm());
+		offset += views[k].size();
+		if (out.state == sl::IcpOutcome::State::Accepted) {
+			EXPECT_LE(out.shiftMm, o.icpMaxShiftMm) << k;
+			EXPECT_LE(out.rotationDeg, o.icpMaxRotationDeg) << k;
+			/* A turn of at most 1 deg at a radius of 42 mm, and the shift. */
+			EXPECT_LE(moved, 42.0 * o.icpMaxRotationDeg * M_PI / 180.0 + o.icpMaxShiftMm + 1e-3) << k;
+		} else {
+			EXPECT_EQ(out.state, sl::IcpOutcome::State::Rejected) << k;
+			EXPECT_EQ(moved, 0.0) << k;
+		}
+	}
+}
