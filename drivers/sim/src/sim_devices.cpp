@@ -37,17 +37,12 @@ sl::Image SimWorld::capture(bool colour)
 {
 	std::lock_guard lock(mutex_);
 	if (!view_ || viewAngle_ != angleRad_) {
+		view_.reset(); // one view's geometry at a time (about 50 MB at 1280 x 960)
 		view_ = std::make_unique<ViewGeometry>(rig_.computeView(angleRad_));
 		viewAngle_ = angleRad_;
 	}
 	++frames_;
-	if (!colour)
-		return rig_.renderGray(*view_, pattern_, frames_);
-	uint64_t sum = 0;
-	for (uint8_t v : pattern_.data)
-		sum += v;
-	const uint8_t level = static_cast<uint8_t>(pattern_.data.empty() ? 0 : sum / pattern_.data.size());
-	return rig_.renderColor(*view_, level, frames_);
+	return colour ? rig_.renderColor(*view_, pattern_, frames_) : rig_.renderGray(*view_, pattern_, frames_);
 }
 
 namespace {

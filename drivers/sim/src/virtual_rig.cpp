@@ -41,10 +41,10 @@ VirtualRig::VirtualRig(const SceneConfig &scene) : scene_(scene), relic_(std::ma
 
 VirtualRig::~VirtualRig() = default;
 
-sl::Pose VirtualRig::turntableFromBoard(double tiltDeg) const
+sl::Pose VirtualRig::turntableFromBoard(const Subject &subject) const
 {
 	const BoardConfig &b = scene_.board;
-	const double tau = tiltDeg * M_PI / 180.0;
+	const double tau = subject.boardTiltDeg * M_PI / 180.0;
 	const Eigen::Vector3d bx(0, 1, 0), by(std::sin(tau), 0, -std::cos(tau));
 	const Eigen::Vector3d bz = bx.cross(by);
 	sl::Pose p;
@@ -54,6 +54,10 @@ sl::Pose VirtualRig::turntableFromBoard(double tiltDeg) const
 	const double S = b.squareMm;
 	p.t = Eigen::Vector3d(-(b.rows - 1) / 2.0 * S * std::sin(tau), -(b.cols - 1) / 2.0 * S,
 			      b.liftMm + (b.rows - 1) * S * std::cos(tau));
+	/* So far centred on the axis; then turned and moved on the plate. */
+	const Eigen::Matrix3d yaw = rotZ(subject.boardYawDeg * M_PI / 180.0);
+	p.R = yaw * p.R;
+	p.t = yaw * p.t + Eigen::Vector3d(subject.boardOffsetMm.x(), subject.boardOffsetMm.y(), 0.0);
 	return p;
 }
 
@@ -165,7 +169,7 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 	const Eigen::Vector3d camO = toObject * worldFromCamera.t;
 	const Eigen::Matrix3d camToObject = toObject * worldFromCamera.R;
 	const Eigen::Vector3d projO = toObject * rig.projectorFromWorld.inverse().t;
-	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject.boardTiltDeg) : sl::Pose{};
+	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject) : sl::Pose{};
 	const double d0 = rig.nominalDistanceMm;
 
 	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &range) {
@@ -272,15 +276,41 @@ float sampleEmission(const std::vector<float> &lin, int pw, int ph, float u, flo
 
 } // namespace
 
-sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+namespace {
+
+/* Linear projector emission per pattern pixel (display gamma). */
+std::vector<float> emission(const sl::Image &pattern, double projectorGamma)
 {
-	const RigConfig &rig = scene_.rig;
 	float lut[256];
 	for (int k = 0; k < 256; ++k)
-		lut[k] = static_cast<float>(std::pow(k / 255.0, rig.projectorGamma));
+		lut[k] = static_cast<float>(std::pow(k / 255.0, projectorGamma));
 	std::vector<float> lin(pattern.data.size());
 	for (size_t k = 0; k < lin.size(); ++k)
 		lin[k] = lut[pattern.data[k]];
+	return lin;
+}
+
+/* The light each camera pixel receives per unit reflectance: ambient + projector. */
+std::vector<float> irradiance(const ViewGeometry &view, const std::vector<float> &lin, const sl::Image &pattern,
+			      const RigConfig &rig)
+{
+	std::vector<float> e(static_cast<size_t>(view.width) * view.height);
+	const float amb = static_cast<float>(rig.ambient * rig.exposure);
+	cv::parallel_for_(cv::Range(0, view.height), [&](const cv::Range &r) {
+		for (size_t i = static_cast<size_t>(r.start) * view.width; i < static_cast<size_t>(r.end) * view.width; ++i)
+			e[i] = amb + (view.direct[i] > 0
+					      ? view.direct[i] * sampleEmission(lin, pattern.width, pattern.height, view.u[i], view.v[i])
+					      : 0.0f);
+	});
+	return e;
+}
+
+} // namespace
+
+sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	const std::vector<float> lin = emission(pattern, rig.projectorGamma);
 	cv::Mat signal(view.height, view.width, CV_32F);
 	float *s = signal.ptr<float>();
 	const float amb = static_cast<float>(rig.ambient * rig.exposure);
@@ -295,6 +325,23 @@ sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &patt
 	sl::Image out(view.width, view.height, 1);
 	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 1);
 	expose(signal, rig, rng, out.data.data(), 1, 0);
+	return out;
+}
+
+sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	const RigConfig &rig = scene_.rig;
+	const std::vector<float> e = irradiance(view, emission(pattern, rig.projectorGamma), pattern, rig);
+	sl::Image out(view.width, view.height, 3);
+	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 7);
+	const size_t n = static_cast<size_t>(view.width) * view.height;
+	for (int c = 0; c < 3; ++c) {
+		cv::Mat signal(view.height, view.width, CV_32F);
+		float *s = signal.ptr<float>();
+		for (size_t i = 0; i < n; ++i)
+			s[i] = view.albedo[i][c] * e[i];
+		expose(signal, rig, rng, out.data.data(), 3, c);
+	}
 	return out;
 }
 

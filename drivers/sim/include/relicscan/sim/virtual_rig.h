@@ -16,11 +16,16 @@ namespace relicscan::sim {
 
 class RelicSurface;
 
-/* What stands on the plate for a view: the relic, or the calibration board tilted back by tiltDeg
- * (board frame: origin at the first inner corner, x along a row of corners, y down the board). */
+/* What stands on the plate for a view: the relic, or the calibration board in its holder, tilted
+ * back by boardTiltDeg, its centre at boardOffsetMm on the plate (turntable frame at angle 0) and
+ * turned by boardYawDeg about the vertical through that centre; its lowest row of inner corners is
+ * always BoardConfig::liftMm above the plate (board frame: origin at the first inner corner, x along
+ * a row of corners, y down the board). */
 struct Subject {
 	enum class Kind { Relic, Board } kind = Kind::Relic;
 	double boardTiltDeg = 0.0;
+	Eigen::Vector2d boardOffsetMm = Eigen::Vector2d::Zero();
+	double boardYawDeg = 0.0;
 };
 
 enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board };
@@ -55,12 +60,14 @@ public:
 	 * lookup, display gamma, Lambertian shading and ambient, defocus blur, shot and read noise,
 	 * camera gamma, 8-bit quantisation. seed makes the noise reproducible. */
 	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
-	/* The same in colour (RGB) for a uniform projector level (255 = white). */
+	/* The same in colour (RGB): each channel through the albedo's, with its own noise. */
+	sl::Image renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
+	/* In colour for a uniform projector level (255 = white). */
 	sl::Image renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const;
 
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
 	std::vector<Eigen::Vector3d> boardCorners() const;
-	sl::Pose turntableFromBoard(double tiltDeg) const;
+	sl::Pose turntableFromBoard(const Subject &board) const;
 
 	/* Truth: the turntable axis in the camera frame (point at the plate's surface, direction up). */
 	Eigen::Vector3d axisPointCamera() const;
