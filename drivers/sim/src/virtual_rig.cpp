@@ -345,24 +345,6 @@ sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pat
 	return out;
 }
 
-sl::Image VirtualRig::renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const
-{
-	const RigConfig &rig = scene_.rig;
-	const float e = static_cast<float>(std::pow(level / 255.0, rig.projectorGamma));
-	const float amb = static_cast<float>(rig.ambient * rig.exposure);
-	sl::Image out(view.width, view.height, 3);
-	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 7);
-	const size_t n = static_cast<size_t>(view.width) * view.height;
-	for (int c = 0; c < 3; ++c) {
-		cv::Mat signal(view.height, view.width, CV_32F);
-		float *s = signal.ptr<float>();
-		for (size_t i = 0; i < n; ++i)
-			s[i] = view.albedo[i][c] * (amb + view.direct[i] * e);
-		expose(signal, rig, rng, out.data.data(), 3, c);
-	}
-	return out;
-}
-
 Eigen::Vector3d VirtualRig::axisPointCamera() const
 {
 	return scene_.rig.cameraFromWorld.t;

@@ -62,8 +62,6 @@ public:
 	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
 	/* The same in colour (RGB): each channel through the albedo's, with its own noise. */
 	sl::Image renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
-	/* In colour for a uniform projector level (255 = white). */
-	sl::Image renderColor(const ViewGeometry &view, uint8_t level, uint64_t seed) const;
 
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
 	std::vector<Eigen::Vector3d> boardCorners() const;
