@@ -383,7 +383,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 
 	/* One pass over the sums gives each pixel its value: with a footprint (rad > 0) its own sum
 	 * blended with 0.15 of the box sum of radius R = max(rad, holeFillPx) about it, drawn where
-	 * either holds a point; without one its own sum where it holds a point, else the box sum (a
+	 * the blend has weight; without one its own sum where it holds a point, else the box sum (a
 	 * hole candidate). The box is separable: per band of rows, a ring of row sums and running
 	 * column sums (in double: no drift over long runs). Out: D per pixel, the colour straight
 	 * into unfolded.png, and the drawn mask; the sums are not kept. */
