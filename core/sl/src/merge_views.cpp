@@ -4,11 +4,13 @@
 #include <unordered_map>
 
 #include <Eigen/Geometry>
-#include <pcl/features/normal_3d.h>
+#include <pcl/common/centroid.h>
+#include <pcl/common/eigen.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/registration/icp.h>
+#include <pcl/search/kdtree.h>
 
 #include "relicscan/common/log.h"
 
@@ -25,24 +27,32 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr toPcl(const cloud::PointCloud &c)
 	return p;
 }
 
-/* Points with normals from their k nearest neighbours (oriented away from the axis: views of a
- * relic face outwards). */
+/* Points with normals from their 12 nearest neighbours (the plane of least variance, as PCL's
+ * NormalEstimation fits it, but without its library: libpcl_features is 42 MB and costs every
+ * command 40 ms at start-up), oriented away from the axis: views of a relic face outwards. */
 pcl::PointCloud<pcl::PointNormal>::Ptr withNormals(const cloud::PointCloud &c)
 {
 	auto xyz = toPcl(c);
-	pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
-	ne.setInputCloud(xyz);
-	ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
-	ne.setKSearch(12);
-	pcl::PointCloud<pcl::Normal> normals;
-	ne.compute(normals);
+	pcl::search::KdTree<pcl::PointXYZ> tree;
+	tree.setInputCloud(xyz);
 	auto out = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
 	out->reserve(c.size());
+	pcl::Indices nn;
+	std::vector<float> d2;
 	for (size_t i = 0; i < c.size(); ++i) {
-		const Eigen::Vector3f &p = c.points[i];
-		Eigen::Vector3f n(normals[i].normal_x, normals[i].normal_y, normals[i].normal_z);
+		if (tree.nearestKSearch((*xyz)[i], 12, nn, d2) < 3)
+			continue;
+		Eigen::Matrix3f cov;
+		Eigen::Vector4f centroid;
+		if (pcl::computeMeanAndCovarianceMatrix(*xyz, nn, cov, centroid) < 3)
+			continue;
+		float lambda = 0.0f;
+		Eigen::Vector3f n;
+		pcl::eigen33(cov, lambda, n);
+		const float trace = cov.trace();
 		if (!n.allFinite())
 			continue;
+		const Eigen::Vector3f &p = c.points[i];
 		if (n.x() * p.x() + n.y() * p.y() < 0)
 			n = -n;
 		pcl::PointNormal q;
@@ -52,7 +62,7 @@ pcl::PointCloud<pcl::PointNormal>::Ptr withNormals(const cloud::PointCloud &c)
 		q.normal_x = n.x();
 		q.normal_y = n.y();
 		q.normal_z = n.z();
-		q.curvature = normals[i].curvature;
+		q.curvature = trace > 0.0f ? std::abs(lambda / trace) : 0.0f;
 		out->push_back(q);
 	}
 	return out;
