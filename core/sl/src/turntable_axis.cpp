@@ -14,24 +14,28 @@ TurntableAxisResult estimateTurntableAxis(const std::vector<AxisObservation> &ob
 	std::map<int, std::vector<const AxisObservation *>> groups;
 	for (const auto &o : obs)
 		groups[o.placement].push_back(&o);
+	/* Every pair of poses of one placement at different turntable angles: fn(first, second, turn). */
+	auto forEachPair = [&](auto &&fn) {
+		for (const auto &[placement, g] : groups) {
+			(void)placement;
+			for (size_t i = 0; i < g.size(); ++i)
+				for (size_t j = i + 1; j < g.size(); ++j) {
+					const double dt = g[j]->turntableRad - g[i]->turntableRad;
+					if (std::fabs(dt) >= 1e-3)
+						fn(*g[i], *g[j], dt);
+				}
+		}
+	};
 	/* Direction. */
 	Eigen::Vector3d num = Eigen::Vector3d::Zero();
 	double den = 0.0;
 	size_t pairs = 0;
-	for (const auto &[placement, g] : groups) {
-		(void)placement;
-		for (size_t i = 0; i < g.size(); ++i)
-			for (size_t j = i + 1; j < g.size(); ++j) {
-				const double dt = g[j]->turntableRad - g[i]->turntableRad;
-				if (std::fabs(dt) < 1e-3)
-					continue;
-				const Eigen::AngleAxisd aa(g[j]->cameraFromBoard.R * g[i]->cameraFromBoard.R.transpose());
-				const Eigen::Vector3d w = aa.axis() * aa.angle();
-				num += w * dt;
-				den += dt * dt;
-				++pairs;
-			}
-	}
+	forEachPair([&](const AxisObservation &oi, const AxisObservation &oj, double dt) {
+		const Eigen::AngleAxisd aa(oj.cameraFromBoard.R * oi.cameraFromBoard.R.transpose());
+		num += aa.axis() * aa.angle() * dt;
+		den += dt * dt;
+		++pairs;
+	});
 	if (pairs < 2 || den <= 0.0) {
 		r.status = {StatusCode::TooFewPoints, "turntable axis: needs at least 3 board poses at different turntable angles"};
 		return r;
@@ -42,22 +46,12 @@ TurntableAxisResult estimateTurntableAxis(const std::vector<AxisObservation> &ob
 	Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
 	Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
 	auto rows = [&](auto &&fn) {
-		for (const auto &[placement, g] : groups) {
-			(void)placement;
-			for (size_t i = 0; i < g.size(); ++i)
-				for (size_t j = i + 1; j < g.size(); ++j) {
-					const double dt = g[j]->turntableRad - g[i]->turntableRad;
-					if (std::fabs(dt) < 1e-3)
-						continue;
-					const Eigen::Matrix3d Rot = Eigen::AngleAxisd(dt, a).toRotationMatrix();
-					const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() - Rot;
-					for (const Eigen::Vector3d &p : corners) {
-						const Eigen::Vector3d Xi = g[i]->cameraFromBoard.apply(p);
-						const Eigen::Vector3d Xj = g[j]->cameraFromBoard.apply(p);
-						fn(A, Rot, Xi, Xj);
-					}
-				}
-		}
+		forEachPair([&](const AxisObservation &oi, const AxisObservation &oj, double dt) {
+			const Eigen::Matrix3d Rot = Eigen::AngleAxisd(dt, a).toRotationMatrix();
+			const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() - Rot;
+			for (const Eigen::Vector3d &p : corners)
+				fn(A, Rot, oi.cameraFromBoard.apply(p), oj.cameraFromBoard.apply(p));
+		});
 	};
 	rows([&](const Eigen::Matrix3d &A, const Eigen::Matrix3d &Rot, const Eigen::Vector3d &Xi, const Eigen::Vector3d &Xj) {
 		const Eigen::Vector3d b = Xj - Rot * Xi;
