@@ -129,7 +129,7 @@ int runUnfold(const UnfoldArgs &a)
 		progress.done();
 		return reportError(result.status);
 	}
-	progress.stage("images");
+	progress.stage("images and files");
 	unfold::RasterOptions ro;
 	ro.mmPerPx = a.mmPerPx;
 	ro.dpi = a.dpi;
@@ -141,7 +141,7 @@ int runUnfold(const UnfoldArgs &a)
 		progress.done();
 		return reportError(s);
 	}
-	progress.stage("writing");
+	progress.stage("saving");
 	if (Status s = staged.commit(); !s.ok()) {
 		progress.done();
 		return reportError(s);
