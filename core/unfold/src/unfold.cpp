@@ -159,8 +159,9 @@ struct Patch {
 	/* Paper eq. (5): P(u, v) = (1-u)(1-v) P_(i+1)j + u(1-v) P_(i+1)(j+1) + (1-u)v P_ij + uv P_i(j+1),
 	 * kept as P = c + u eu + v ev + uv k (the same surface, fewer operations per evaluation). */
 	Eigen::Vector3d c, eu, ev, k;
+	double twist; // |k|, mm: how far the patch is from a parallelogram
 	Patch(const Eigen::Vector3d &a, const Eigen::Vector3d &b, const Eigen::Vector3d &c0, const Eigen::Vector3d &e)
-		: c(c0), eu(e - c0), ev(a - c0), k((b - a) - (e - c0))
+		: c(c0), eu(e - c0), ev(a - c0), k((b - a) - (e - c0)), twist(k.norm())
 	{
 	}
 	Eigen::Vector3d at(double u, double v) const { return c + u * eu + v * (ev + u * k); }
@@ -169,7 +170,13 @@ struct Patch {
 	const Eigen::Vector3d &duv() const { return k; }
 };
 
-/* Closest point of the (unclamped) bilinear patch to q by Newton's method from (u, v). */
+/* How far from the true foot a projection may stop, mm (float output keeps 1.5e-5 mm at 200 mm). */
+constexpr double kFootToleranceMm = 1e-4;
+
+/* Closest point of the (unclamped) bilinear patch to q by Newton's method from (u, v).
+ * The squared distance's third derivatives are 2 k.pu and 2 k.pv (the patch is linear in u and
+ * in v), so after a full Newton step e the foot is within about |k| |e|^2 mm of the true one:
+ * the loop stops there instead of taking one more step to see it is small. */
 void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, double &v)
 {
 	const Eigen::Vector3d &puv = patch.duv();
@@ -179,9 +186,11 @@ void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 		double h11 = pu.dot(pu), h22 = pv.dot(pv), h12 = pu.dot(pv) + r.dot(puv);
 		const double g1 = pu.dot(r), g2 = pv.dot(r);
 		double det = h11 * h22 - h12 * h12;
+		bool newton = true;
 		if (!(det > 1e-18 * h11 * h22)) {
 			h12 = pu.dot(pv); // Gauss-Newton when the full Hessian is not positive
 			det = h11 * h22 - h12 * h12;
+			newton = false;
 			if (!(det > 0))
 				return;
 		}
@@ -189,8 +198,11 @@ void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 		const double dv = -(h11 * g2 - h12 * g1) / det;
 		u += std::clamp(du, -1.0, 1.0);
 		v += std::clamp(dv, -1.0, 1.0);
-		if (std::abs(du) + std::abs(dv) < 1e-6) // a micrometre on a 1 m cell
+		const double step = std::abs(du) + std::abs(dv);
+		if (step < 1e-6) // a micrometre on a 1 m cell
 			return;
+		if (newton && step < 1.0 && patch.twist * step * step < kFootToleranceMm)
+			return; // converged quadratically: the next step would be below the tolerance
 	}
 }
 
