@@ -28,6 +28,8 @@ set(RELICSCAN_PLUGIN_BUILD_DIR ${CMAKE_BINARY_DIR}/lib/relicscan)
 function(relicscan_plugin target)
 	set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RELICSCAN_PLUGIN_BUILD_DIR}
 		CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+	# The static libraries inside stay private to the module (only its entry points are exported).
+	target_link_options(${target} PRIVATE -Wl,--exclude-libs,ALL)
 	install(TARGETS ${target} LIBRARY DESTINATION lib/relicscan)
 endfunction()
 # Only the libraries a binary really calls are loaded at start-up (PCL and OpenCV bring many).

@@ -13,6 +13,14 @@ target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11 PRIVATE opencv_core)
 target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
+# The station's commands as a module (see main.cpp): the executable links only the objects of
+# unfold and demo from the library above, and --as-needed keeps the rest of its libraries out.
+add_library(relicscan_station_module MODULE src/station_module.cpp)
+set_target_properties(relicscan_station_module PROPERTIES OUTPUT_NAME relicscan_station)
+target_link_libraries(relicscan_station_module PRIVATE relicscan::station)
+relicscan_plugin(relicscan_station_module)
+
 add_executable(relicscan src/main.cpp)
 target_link_libraries(relicscan PRIVATE relicscan::station)
+add_dependencies(relicscan relicscan_station_module)
 install(TARGETS relicscan RUNTIME DESTINATION bin)

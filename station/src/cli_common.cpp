@@ -3,7 +3,33 @@
 #include <cstdio>
 #include <unistd.h>
 
+#include "relicscan/common/log.h"
+#include "relicscan/station/commands.h"
+
 namespace relicscan::station {
+
+void configureApp(CLI::App &app, bool &verbose)
+{
+	app.require_subcommand(1);
+	app.set_version_flag("--version", "relicscan 0.1.0");
+	app.add_flag("-v,--verbose", verbose, "log details on stderr");
+}
+
+int parseAndRun(CLI::App &app, int argc, char **argv, const bool &verbose, const int &exitCode)
+{
+	app.parse_complete_callback([&] {
+		relicscan::log::setLevel(verbose ? spdlog::level::debug : spdlog::level::warn);
+	});
+	try {
+		app.parse(argc, argv);
+	} catch (const CLI::ParseError &e) {
+		if (e.get_exit_code() == 0)
+			return app.exit(e);
+		std::fprintf(stderr, "relicscan: %s\n", e.what());
+		return 2;
+	}
+	return exitCode;
+}
 
 int reportError(const Status &status)
 {

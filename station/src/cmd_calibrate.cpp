@@ -130,7 +130,7 @@ Status calibrateSim(const CalibrateArgs &args, Progress &progress)
 void addCalibrateCommand(CLI::App &app, int &exitCode)
 {
 	auto args = std::make_shared<CalibrateArgs>();
-	CLI::App *cmd = app.add_subcommand("calibrate", "Calibrate camera, projector (and turntable axis) into one YAML file");
+	CLI::App *cmd = app.add_subcommand("calibrate", kCalibrateSummary);
 	cmd->add_option("--procam", args->procam, "folder of capture_*/graycode_*.png (OpenCV GrayCodePattern layout)");
 	cmd->add_flag("--sim", args->sim, "calibrate the virtual rig through rendered boards (with the turntable axis)");
 	cmd->add_option("--scene", args->scene, "virtual rig scene file (TOML), with --sim");

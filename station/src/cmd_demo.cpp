@@ -54,7 +54,7 @@ void addDemoCommand(CLI::App &app, int &exitCode)
 	auto out = std::make_shared<std::string>("out");
 	auto points = std::make_shared<size_t>(400000);
 	auto quiet = std::make_shared<bool>(false);
-	CLI::App *cmd = app.add_subcommand("demo", "unfold a built-in decorated jar (a synthetic relic) into a folder");
+	CLI::App *cmd = app.add_subcommand("demo", kDemoSummary);
 	cmd->add_option("-o,--out", *out, "output folder")->capture_default_str();
 	cmd->add_option("--points", *points, "points of the jar")->capture_default_str()->check(CLI::Range(1000, 5000000));
 	cmd->add_flag("--quiet", *quiet, "no progress");

@@ -318,7 +318,7 @@ int runHwCheck(const HwCheckOptions &o)
 void addHwCheckCommand(CLI::App &app, int &exitCode)
 {
 	auto options = std::make_shared<HwCheckOptions>();
-	CLI::App *cmd = app.add_subcommand("hw-check", "list the station's hardware; --exercise moves it");
+	CLI::App *cmd = app.add_subcommand("hw-check", kHwCheckSummary);
 	cmd->add_flag("--exercise", options->exercise, "blink the LED, turn the table, show a pattern, grab frames");
 	cmd->add_option("--gpio-chip", options->gpioChip, "GPIO chip of the turntable, button and LED")->capture_default_str();
 	cmd->add_option("--step", options->step, "STEP line offset");

@@ -23,7 +23,7 @@ struct ScanArgs {
 void addScanCommand(CLI::App &app, int &exitCode)
 {
 	auto args = std::make_shared<ScanArgs>();
-	CLI::App *cmd = app.add_subcommand("scan", "Scan a relic: capture, reconstruct, merge and unfold");
+	CLI::App *cmd = app.add_subcommand("scan", kScanSummary);
 	cmd->add_flag("--sim", args->sim, "on the virtual rig (the only rig this command drives so far)");
 	cmd->add_option("--scene", args->scene, "virtual rig scene file (TOML); default: a decorated jar");
 	cmd->add_option("--calibration", args->calibration, "calibration file; default: calibrate first");

@@ -170,7 +170,7 @@ int runUnfold(const UnfoldArgs &a)
 void addUnfoldCommand(CLI::App &app, int &exitCode)
 {
 	auto args = std::make_shared<UnfoldArgs>();
-	CLI::App *cmd = app.add_subcommand("unfold", "unfold a point cloud of a relic into flat, metric images");
+	CLI::App *cmd = app.add_subcommand("unfold", kUnfoldSummary);
 	cmd->add_option("INPUT", args->input, "point cloud: PLY, PCD, XYZ/TXT, in millimetres")->required();
 	cmd->add_option("-o,--out", args->out, "output folder")->required();
 	cmd->add_option("--rows", args->rows, "control grid sections along the guide (1..1000)")->capture_default_str();

@@ -1,0 +1,19 @@
+/* librelicscan_station.so: the station's commands (hw-check, calibrate, scan), loaded by the
+ * relicscan executable when one of them runs. It parses the same command line again. */
+#include <CLI/CLI.hpp>
+
+#include "relicscan/common/plugin.h"
+#include "relicscan/station/commands.h"
+
+RELICSCAN_PLUGIN_EXPORT int relicscanStationMain(int argc, char **argv)
+{
+	using namespace relicscan::station;
+	CLI::App app{kAppSummary};
+	bool verbose = false;
+	configureApp(app, verbose);
+	int exitCode = 0;
+	addHwCheckCommand(app, exitCode);
+	addCalibrateCommand(app, exitCode);
+	addScanCommand(app, exitCode);
+	return parseAndRun(app, argc, argv, verbose, exitCode);
+}
