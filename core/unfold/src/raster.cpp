@@ -1,6 +1,7 @@
 #include "relicscan/unfold/raster.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -276,14 +277,31 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	RasterResult res;
 	auto t0 = Clock::now();
 	const size_t n = u.x.size();
+	/* The kept points' extent: per chunk on all cores, branch-free so that it vectorises. */
+	constexpr size_t kChunk = 1 << 16;
+	const int chunks = static_cast<int>((n + kChunk - 1) / kChunk);
+	std::vector<std::array<float, 4>> extent(chunks); // -xmin, xmax, -ymin, ymax
+	cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
+		for (int ch = cr.start; ch < cr.end; ch++) {
+			float nx = -HUGE_VALF, px = -HUGE_VALF, ny = -HUGE_VALF, py = -HUGE_VALF;
+			for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
+				const float keep = u.kept[k] ? 0.0f : -HUGE_VALF;
+				nx = std::max(nx, keep - u.x[k]);
+				px = std::max(px, keep + u.x[k]);
+				ny = std::max(ny, keep - u.y[k]);
+				py = std::max(py, keep + u.y[k]);
+			}
+			extent[ch] = {nx, px, ny, py};
+		}
+	});
 	double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
-	for (size_t k = 0; k < n; k++) {
-		if (!u.kept[k])
-			continue;
-		xmin = std::min<double>(xmin, u.x[k]);
-		xmax = std::max<double>(xmax, u.x[k]);
-		ymin = std::min<double>(ymin, u.y[k]);
-		ymax = std::max<double>(ymax, u.y[k]);
+	for (const auto &e : extent) {
+		if (!(e[1] > -HUGE_VALF))
+			continue; // no kept point in the chunk
+		xmin = std::min<double>(xmin, -e[0]);
+		xmax = std::max<double>(xmax, e[1]);
+		ymin = std::min<double>(ymin, -e[2]);
+		ymax = std::max<double>(ymax, e[3]);
 	}
 	if (!(xmax >= xmin)) {
 		res.status = {StatusCode::TooFewPoints, "no point passes the filter: nothing to draw"};
@@ -297,7 +315,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	if (!(S > 0))
 		S = 0.1;
 	const double W = std::ceil((xmax - xmin) / S) + 1, H = std::ceil((ymax - ymin) / S) + 1;
-	if (W > options.maxSidePx || H > options.maxSidePx) {
+	const double maxSide = std::min(options.maxSidePx, 65535); // rows and columns fit 16 bits
+	if (W > maxSide || H > maxSide) {
 		res.status = {StatusCode::InvalidArgument,
 			      fmt("the image would be %.0f", W) + fmt(" x %.0f px; choose a larger pixel size", H)};
 		return res;
@@ -318,13 +337,15 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	for (size_t k = 0; k < n; k += std::max<size_t>(1, n / 20000))
 		if (u.kept[k])
 			dSample.push_back(u.d[k]);
-	std::sort(dSample.begin(), dSample.end());
-	const double dMedian = dSample.empty() ? 0.0 : dSample[dSample.size() / 2];
+	auto middle = [](std::vector<double> &v) {
+		std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+		return v[v.size() / 2];
+	};
+	const double dMedian = dSample.empty() ? 0.0 : middle(dSample);
 	std::vector<double> dev;
 	for (double v : dSample)
 		dev.push_back(std::abs(v - dMedian));
-	std::sort(dev.begin(), dev.end());
-	const double dScale = dev.empty() ? 0.0 : 1.4826 * dev[dev.size() / 2];
+	const double dScale = dev.empty() ? 0.0 : 1.4826 * middle(dev);
 	const float softD = static_cast<float>(3.0 * dScale + 0.05);
 	const int rad = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
 
@@ -332,67 +353,92 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		float w, d, r, g, b;
 	};
 	const size_t npx = static_cast<size_t>(w) * h;
-	/* Bands of rows on all cores: each band clears its rows and takes the points that fall in
-	 * them (every band reads all points; the writes, scattered, are the cost). */
-	std::unique_ptr<Acc[]> accBuf(new Acc[npx]);
-	std::unique_ptr<int32_t[]> cellBuf(new int32_t[npx]);
-	Acc *acc = accBuf.get();
-	int32_t *cells = cellBuf.get();
+	const bool needCells = options.sections || options.distortion;
+	const int R = std::max(rad, std::max(options.holeFillPx, 0));
+	/* The image is drawn in tiles of rows, each on one core with its own sums (a few MiB that
+	 * stay in cache, rather than 20 bytes per pixel of fresh memory hit at random): the kept
+	 * points are first sorted into the tiles by a counting sort that keeps their order. */
+	const int tileRows = std::max(32, R);
+	const int tiles = (h + tileRows - 1) / tileRows;
 	const float invS = static_cast<float>(1.0 / S);
 	const float fmed = static_cast<float>(dMedian);
-	const int bands = std::clamp(cv::getNumThreads(), 1, 16);
-	cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range &br) {
-		for (int band = br.start; band < br.end; band++) {
-			const int r0 = static_cast<int>(static_cast<int64_t>(h) * band / bands);
-			const int r1 = static_cast<int>(static_cast<int64_t>(h) * (band + 1) / bands);
-			std::fill(acc + static_cast<size_t>(r0) * w, acc + static_cast<size_t>(r1) * w, Acc{0, 0, 0, 0, 0});
-			std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
-			/* The sums' cells are hit in the points' order, all over a large grid: ask for the
-			 * cell of a point a few ahead while this one is added (misses then overlap). */
-			constexpr size_t kAhead = 12;
-			for (size_t k = 0; k < n; k++) {
-				if (k + kAhead < n) {
-					const size_t ka = k + kAhead;
-					const int ra = std::min(h - 1, static_cast<int>((ymax - u.y[ka]) * invS));
-					if (ra >= r0 && ra < r1) {
-						const int ca = std::min(w - 1, static_cast<int>((u.x[ka] - xmin) * invS));
-						__builtin_prefetch(&acc[static_cast<size_t>(ra) * w + ca], 1);
-						__builtin_prefetch(&cells[static_cast<size_t>(ra) * w + ca], 1);
+	/* What a point brings to its pixel, copied in the sort so that each tile reads its points in
+	 * one sequential run. */
+	struct Hit {
+		uint16_t row, col;
+		float d;
+		int32_t cell;
+		uint8_t r, g, b, pad;
+	};
+	static_assert(sizeof(Hit) == 16);
+	std::vector<uint32_t> tileStart(static_cast<size_t>(tiles) + 1, 0);
+	std::vector<Hit> hits;
+	{
+		/* Per chunk of points (all cores): each point's pixel and the chunk's count per tile;
+		 * then each chunk scatters its points from its own offsets (input order kept). */
+		std::vector<uint32_t> pixelOf(n);
+		std::vector<uint32_t> counts(static_cast<size_t>(chunks) * tiles, 0);
+		cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
+			for (int ch = cr.start; ch < cr.end; ch++) {
+				uint32_t *count = &counts[static_cast<size_t>(ch) * tiles];
+				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
+					if (!u.kept[k]) {
+						pixelOf[k] = UINT32_MAX;
+						continue;
 					}
+					const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
+					const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
+					pixelOf[k] = static_cast<uint32_t>(r) * static_cast<uint32_t>(w) + static_cast<uint32_t>(c);
+					count[r / tileRows]++;
 				}
-				if (!u.kept[k])
-					continue;
-				const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
-				if (r < r0 || r >= r1)
-					continue;
-				const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
-				const float dd = (u.d[k] - fmed) / softD;
-				const float wd = 1.0f / (1.0f + dd * dd);
-				Acc &a = acc[static_cast<size_t>(r) * w + c];
-				a.w += wd;
-				a.d += wd * u.d[k];
-				if (colour) {
-					a.r += wd * cloud.colors[k][0];
-					a.g += wd * cloud.colors[k][1];
-					a.b += wd * cloud.colors[k][2];
-				}
-				cells[static_cast<size_t>(r) * w + c] = u.cell[k];
+			}
+		});
+		/* counts[ch][t] becomes where chunk ch's points of tile t start. */
+		uint32_t at = 0;
+		for (int t = 0; t < tiles; t++) {
+			tileStart[t] = at;
+			for (int ch = 0; ch < chunks; ch++) {
+				const uint32_t c = counts[static_cast<size_t>(ch) * tiles + t];
+				counts[static_cast<size_t>(ch) * tiles + t] = at;
+				at += c;
 			}
 		}
-	});
+		tileStart[tiles] = at;
+		hits.resize(at);
+		cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
+			for (int ch = cr.start; ch < cr.end; ch++) {
+				uint32_t *fillAt = &counts[static_cast<size_t>(ch) * tiles];
+				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
+					if (pixelOf[k] == UINT32_MAX)
+						continue;
+					const uint32_t r = pixelOf[k] / static_cast<uint32_t>(w);
+					const uint32_t c = pixelOf[k] - r * static_cast<uint32_t>(w);
+					Hit &hit = hits[fillAt[r / tileRows]++];
+					hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), u.d[k], u.cell[k], 0, 0, 0, 0};
+					if (colour) {
+						hit.r = cloud.colors[k][0];
+						hit.g = cloud.colors[k][1];
+						hit.b = cloud.colors[k][2];
+					}
+				}
+			}
+		});
+	}
 
-	/* One pass over the sums gives each pixel its value: with a footprint (rad > 0) its own sum
-	 * blended with 0.15 of the box sum of radius R = max(rad, holeFillPx) about it, drawn where
-	 * the blend has weight; without one its own sum where it holds a point, else the box sum (a
-	 * hole candidate). The box is separable: per band of rows, a ring of row sums and running
-	 * column sums (in double: no drift over long runs). Out: D per pixel, the colour straight
-	 * into unfolded.png, and the drawn mask; the sums are not kept. */
-	const int R = std::max(rad, std::max(options.holeFillPx, 0));
+	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
+	 * pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box sum
+	 * of radius R about it, drawn where the blend has weight; without one its own sum where it
+	 * holds a point, else the box sum (a hole candidate). The box is separable: a ring of row
+	 * sums and running column sums (in double: no drift over long runs). Out: D per pixel, the
+	 * colour straight into unfolded.png, the drawn mask, and each pixel's cell (the last point's
+	 * in input order, when the sections or distortion are drawn). */
 	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F);
 	res.unfolded = makeImage(w, h, 3, 8, 255);
 	uint8_t *rgb = res.unfolded.data.data();
 	uint8_t *maskp = mask.ptr<uint8_t>();
 	float *dOut = dImg.ptr<float>();
+	std::unique_ptr<int32_t[]> cellBuf(needCells ? new int32_t[npx] : nullptr);
+	int32_t *cells = cellBuf.get();
 	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
 	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
 	auto emit = [&](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
@@ -411,23 +457,53 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			dOut[p] = 0.0f;
 		}
 	};
-	if (R == 0) {
-		for (size_t p = 0; p < npx; p++) {
-			const Acc &a = acc[p];
-			emit(p, a.w, a.d, a.r, a.g, a.b, a.w > 1e-6f);
-		}
-	} else {
-		struct Sum {
-			double w, d, r, g, b;
-		};
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
-			const int ringRows = 2 * R + 1;
-			std::vector<Acc> ring(static_cast<size_t>(ringRows) * w);
-			std::vector<Sum> run(w, Sum{0, 0, 0, 0, 0});
+	struct Sum {
+		double w, d, r, g, b;
+	};
+	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
+		const int ringRows = 2 * R + 1;
+		std::vector<Acc> local(static_cast<size_t>(tileRows + 2 * R) * w);
+		std::vector<Acc> ring(static_cast<size_t>(ringRows) * w);
+		std::vector<Sum> run(w);
+		for (int t = tr.start; t < tr.end; t++) {
+			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
+			const int a0 = std::max(0, r0 - R), a1 = std::min(h, r1 + R); // rows of sums needed
+			std::fill(local.begin(), local.begin() + static_cast<ptrdiff_t>(a1 - a0) * w, Acc{0, 0, 0, 0, 0});
+			if (cells)
+				std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
+			auto accRow = [&](int q) { return &local[static_cast<size_t>(q - a0) * w]; };
+			for (int s = std::max(0, a0 / tileRows); s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
+				for (uint32_t e = tileStart[s]; e < tileStart[s + 1]; e++) {
+					const Hit &hit = hits[e];
+					const int r = hit.row;
+					if (r < a0 || r >= a1)
+						continue;
+					const float dd = (hit.d - fmed) / softD;
+					const float wd = 1.0f / (1.0f + dd * dd);
+					Acc &a = accRow(r)[hit.col];
+					a.w += wd;
+					a.d += wd * hit.d;
+					if (colour) {
+						a.r += wd * hit.r;
+						a.g += wd * hit.g;
+						a.b += wd * hit.b;
+					}
+					if (cells && r >= r0 && r < r1)
+						cells[static_cast<size_t>(r) * w + hit.col] = hit.cell;
+				}
+			if (R == 0) {
+				for (int r = r0; r < r1; r++)
+					for (int c = 0; c < w; c++) {
+						const Acc &a = accRow(r)[c];
+						emit(static_cast<size_t>(r) * w + c, a.w, a.d, a.r, a.g, a.b, a.w > 1e-6f);
+					}
+				continue;
+			}
+			std::fill(run.begin(), run.end(), Sum{0, 0, 0, 0, 0});
 			auto slot = [&](int q) { return &ring[static_cast<size_t>(q % ringRows) * w]; };
-			/* The box sum of acc row q along the row, radius R, into o. */
+			/* The box sum of row q of the sums along the row, radius R, into o. */
 			auto rowSum = [&](int q, Acc *o) {
-				const Acc *row = &acc[static_cast<size_t>(q) * w];
+				const Acc *row = accRow(q);
 				Sum s{0, 0, 0, 0, 0};
 				auto add = [&s](const Acc &a, double k) {
 					s.w += k * a.w;
@@ -456,21 +532,21 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 					run[c].b += k * o[c].b;
 				}
 			};
-			const int first = std::max(0, rr.start - R);
-			for (int q = first; q < std::min(h, rr.start + R); q++) {
+			for (int q = a0; q < std::min(h, r0 + R); q++) {
 				rowSum(q, slot(q));
 				addRow(slot(q), 1);
 			}
-			for (int r = rr.start; r < rr.end; r++) {
-				if (r - R - 1 >= first)
+			for (int r = r0; r < r1; r++) {
+				if (r - R - 1 >= a0)
 					addRow(slot(r - R - 1), -1);
 				if (r + R < h) {
 					rowSum(r + R, slot(r + R));
 					addRow(slot(r + R), 1);
 				}
+				const Acc *own = accRow(r);
 				for (int c = 0; c < w; c++) {
 					const size_t p = static_cast<size_t>(r) * w + c;
-					const Acc &a = acc[p];
+					const Acc &a = own[c];
 					const Sum &b = run[c];
 					if (rad > 0) {
 						/* Drawn where the blend has weight (a point far off the
@@ -491,10 +567,9 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 					}
 				}
 			}
-		}, 8.0);
-	}
-	accBuf.reset();
-	acc = nullptr;
+		}
+	});
+	hits = {};
 
 	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
 	 * value found above, pixels left out are cleared. */
@@ -747,23 +822,32 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		const float full = 0.05f; // 5 % stretch at the end of the colour bar
 		res.distortion = makeLegendImage(2 * pw + 8, ph + 22);
 		cv::Mat out = wrap(res.distortion);
+		/* Each cell's two colours, then a look-up per pixel. */
+		const int ncells = static_cast<int>(u.distortion.size());
+		std::vector<std::array<uint8_t, 6>> cellColour(ncells);
+		for (int id = 0; id < ncells; id++)
+			for (int panel = 0; panel < 2; panel++) {
+				const CellDistortion &cd = u.distortion[id];
+				const float st = panel == 0 ? cd.rowStretch : cd.meridianStretch;
+				const cv::Vec3f col = sequential(std::abs(st - 1.0f) / full);
+				for (int ch = 0; ch < 3; ch++)
+					cellColour[id][3 * panel + ch] = static_cast<uint8_t>(col[ch]);
+			}
 		for (int panel = 0; panel < 2; panel++) {
 			const int ox = panel * (pw + 8);
-			for (int r = 0; r < ph; r++) {
+			forRows(ph, [&](int r) {
 				uint8_t *o = out.ptr<uint8_t>(r + 22);
 				for (int c = 0; c < pw; c++) {
 					const size_t p = static_cast<size_t>(std::min(2 * r, h - 1)) * w + std::min(2 * c, w - 1);
 					const int id = cells[p];
-					if (!fp[p] || id < 0 || id >= static_cast<int>(u.distortion.size()))
+					if (!fp[p] || id < 0 || id >= ncells)
 						continue;
-					const CellDistortion &cd = u.distortion[id];
-					const float st = panel == 0 ? cd.rowStretch : cd.meridianStretch;
-					const cv::Vec3f col = sequential(std::abs(st - 1.0f) / full);
-					o[3 * (c + ox)] = static_cast<uint8_t>(col[0]);
-					o[3 * (c + ox) + 1] = static_cast<uint8_t>(col[1]);
-					o[3 * (c + ox) + 2] = static_cast<uint8_t>(col[2]);
+					const uint8_t *col = &cellColour[id][3 * panel];
+					o[3 * (c + ox)] = col[0];
+					o[3 * (c + ox) + 1] = col[1];
+					o[3 * (c + ox) + 2] = col[2];
 				}
-			}
+			});
 			const auto &ds = u.distortionSummary;
 			putLabel(out, panel == 0 ? fmt("along rows: max %.3f", ds.rowMax)
 						 : fmt("along the meridian: max %.3f", ds.meridianMax),
