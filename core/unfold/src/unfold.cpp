@@ -160,8 +160,9 @@ struct Patch {
 	 * kept as P = c + u eu + v ev + uv k (the same surface, fewer operations per evaluation). */
 	Eigen::Vector3d c, eu, ev, k;
 	double twist; // |k|, mm: how far the patch is from a parallelogram
+	Eigen::Vector3d outward; // the normal at the patch's centre, away from the guide (set by the caller)
 	Patch(const Eigen::Vector3d &a, const Eigen::Vector3d &b, const Eigen::Vector3d &c0, const Eigen::Vector3d &e)
-		: c(c0), eu(e - c0), ev(a - c0), k((b - a) - (e - c0)), twist(k.norm())
+		: c(c0), eu(e - c0), ev(a - c0), k((b - a) - (e - c0)), twist(k.norm()), outward(Eigen::Vector3d::Zero())
 	{
 	}
 	Eigen::Vector3d at(double u, double v) const { return c + u * eu + v * (ev + u * k); }
@@ -173,11 +174,12 @@ struct Patch {
 /* How far from the true foot a projection may stop, mm (float output keeps 1.5e-5 mm at 200 mm). */
 constexpr double kFootToleranceMm = 1e-4;
 
-/* Closest point of the (unclamped) bilinear patch to q by Newton's method from (u, v).
+/* Closest point of the (unclamped) bilinear patch to q by Newton's method from (u, v); false
+ * when it did not converge.
  * The squared distance's third derivatives are 2 k.pu and 2 k.pv (the patch is linear in u and
  * in v), so after a full Newton step e the foot is within about |k| |e|^2 mm of the true one:
  * the loop stops there instead of taking one more step to see it is small. */
-void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, double &v)
+bool projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, double &v)
 {
 	const Eigen::Vector3d &puv = patch.duv();
 	for (int it = 0; it < 8; it++) {
@@ -192,18 +194,20 @@ void projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 			det = h11 * h22 - h12 * h12;
 			newton = false;
 			if (!(det > 0))
-				return;
+				return false;
 		}
-		const double du = -(h22 * g1 - h12 * g2) / det;
-		const double dv = -(h11 * g2 - h12 * g1) / det;
+		const double inv = -1.0 / det;
+		const double du = (h22 * g1 - h12 * g2) * inv;
+		const double dv = (h11 * g2 - h12 * g1) * inv;
 		u += std::clamp(du, -1.0, 1.0);
 		v += std::clamp(dv, -1.0, 1.0);
 		const double step = std::abs(du) + std::abs(dv);
 		if (step < 1e-6) // a micrometre on a 1 m cell
-			return;
+			return true;
 		if (newton && step < 1.0 && patch.twist * step * step < kFootToleranceMm)
-			return; // converged quadratically: the next step would be below the tolerance
+			return true; // converged quadratically: the next step would be below the tolerance
 	}
+	return false;
 }
 
 } // namespace
@@ -772,9 +776,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	std::vector<Patch> patches;
 	patches.reserve(static_cast<size_t>(rows) * cols);
 	for (int i = 0; i < rows; i++)
-		for (int j = 0; j < cols; j++)
-			patches.emplace_back(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
-					     P[(i + 1) * stride + j + 1]);
+		for (int j = 0; j < cols; j++) {
+			Patch &patch = patches.emplace_back(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
+							    P[(i + 1) * stride + j + 1]);
+			const Eigen::Vector3d centre = patch.at(0.5, 0.5), normal = patch.du(0.5).cross(patch.dv(0.5));
+			const Eigen::Vector3d away = centre - sec.origin[i] - (centre - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
+			patch.outward = normal.dot(away) < 0 ? -normal : normal;
+		}
 	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
 
 	std::vector<double> meridianAngle0(rows + 1);
@@ -808,8 +816,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				continue;
 			}
 			const Patch *patch = &patchOf(i, j);
+			bool converged = false; // the foot is a stationary point of the patch it ends on
 			for (int moves = 0; moves < 4; moves++) {
-				projectToPatch(*patch, q, u, v);
+				converged = projectToPatch(*patch, q, u, v);
 				int di = 0, dj = 0;
 				if (u < -1e-6)
 					dj = -1;
@@ -821,6 +830,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 					di = 1;
 				if (di == 0 && dj == 0)
 					break;
+				converged = false; // moved on (a crease between patches can end the loop here)
 				if (dj != 0) {
 					j = (j + dj + cols) % cols;
 					u = dj < 0 ? std::min(1.0, u + 1.0) : std::max(0.0, u - 1.0);
@@ -831,17 +841,27 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				}
 				patch = &patchOf(i, j);
 			}
-			u = std::clamp(u, 0.0, 1.0);
-			v = std::clamp(v, i == 0 ? -1e9 : 0.0, i == rows - 1 ? 1e9 : 1.0);
-			v = std::clamp(v, -3.0, 4.0);
+			const double uc = std::clamp(u, 0.0, 1.0);
+			const double vc = std::clamp(std::clamp(v, i == 0 ? -1e9 : 0.0, i == rows - 1 ? 1e9 : 1.0), -3.0, 4.0);
+			const bool inside = converged && uc == u && vc == v;
+			u = uc;
+			v = vc;
 			const Eigen::Vector3d foot = patch->at(u, v);
-			Eigen::Vector3d normal = patch->du(v).cross(patch->dv(u));
-			const Eigen::Vector3d outward = foot - sec.origin[i] -
-							(foot - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
-			if (normal.dot(outward) < 0)
-				normal = -normal;
-			const double nn = normal.norm();
-			const double dist = nn > 0 ? (q - foot).dot(normal) / nn : (q - foot).norm();
+			double dist;
+			if (inside) {
+				/* The foot is the closest point: q - foot lies along the normal there, so D is
+				 * its length, signed by the side of the patch q is on. */
+				const Eigen::Vector3d off = q - foot;
+				dist = off.dot(patch->outward) < 0 ? -off.norm() : off.norm();
+			} else {
+				Eigen::Vector3d normal = patch->du(v).cross(patch->dv(u));
+				const Eigen::Vector3d outward = foot - sec.origin[i] -
+								(foot - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
+				if (normal.dot(outward) < 0)
+					normal = -normal;
+				const double nn = normal.norm();
+				dist = nn > 0 ? (q - foot).dot(normal) / nn : (q - foot).norm();
+			}
 			const std::vector<Eigen::Vector2d> &dev = j < seam ? right : left;
 			const Eigen::Vector2d &A = dev[i * stride + j], &B = dev[i * stride + j + 1],
 					      &C = dev[(i + 1) * stride + j], &E = dev[(i + 1) * stride + j + 1];
