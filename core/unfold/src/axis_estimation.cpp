@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <Eigen/Dense>
+#include <opencv2/core/utility.hpp>
 
 #include "relicscan/common/log.h"
 #include "robust.h"
@@ -49,11 +50,17 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		if (k >= 0 && k < kSlices)
 			members[k].push_back(i);
 	}
-	std::vector<double> residuals;
-	double radiusSum = 0.0;
-	int radiusCount = 0;
+	/* The slices are fitted on all cores, then gathered in order (the same result as one by one). */
+	struct Slice {
+		bool ok = false;
+		Eigen::Vector3d centre;
+		double radius = 0.0;
+		std::vector<double> residuals;
+	};
+	std::vector<Slice> slices(kSlices);
+	cv::parallel_for_(cv::Range(0, kSlices), [&](const cv::Range &range) {
 	std::vector<Eigen::Vector2d> xy;
-	for (int k = 0; k < kSlices; k++) {
+	for (int k = range.start; k < range.end; k++) {
 		if (members[k].size() < 12)
 			continue;
 		xy.clear();
@@ -63,8 +70,10 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		if (!c.ok)
 			continue;
 		const double zc = lo + (k + 0.5) * step;
-		fit.centres.emplace_back(c.centre.x(), c.centre.y(), zc);
-		fit.weights.push_back(static_cast<double>(members[k].size()));
+		Slice &slice = slices[k];
+		slice.ok = true;
+		slice.centre = Eigen::Vector3d(c.centre.x(), c.centre.y(), zc);
+		slice.radius = c.radius;
 		/* Radial residuals about the circle, with the radius allowed to change linearly
 		 * with height inside the slice (vases, cones). */
 		double szz = 0, szr = 0, sr = 0, sz = 0;
@@ -82,9 +91,21 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		const double meanR = sr / nk, meanZ = sz / nk;
 		const double varZ = szz / nk - meanZ * meanZ;
 		const double slope = varZ > 1e-12 ? (szr / nk - meanZ * meanR) / varZ : 0.0;
+		slice.residuals.resize(rr.size());
 		for (size_t m = 0; m < rr.size(); m++)
-			residuals.push_back(rr[m] - (meanR + slope * (dz[m] - meanZ)));
-		radiusSum += c.radius;
+			slice.residuals[m] = rr[m] - (meanR + slope * (dz[m] - meanZ));
+	}
+	});
+	std::vector<double> residuals;
+	double radiusSum = 0.0;
+	int radiusCount = 0;
+	for (int k = 0; k < kSlices; k++) {
+		if (!slices[k].ok)
+			continue;
+		fit.centres.push_back(slices[k].centre);
+		fit.weights.push_back(static_cast<double>(members[k].size()));
+		residuals.insert(residuals.end(), slices[k].residuals.begin(), slices[k].residuals.end());
+		radiusSum += slices[k].radius;
 		radiusCount++;
 	}
 	if (radiusCount < 3)

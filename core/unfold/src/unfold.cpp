@@ -328,16 +328,21 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	cyl.z.resize(n);
 	const Eigen::Matrix3f R = rotation.cast<float>();
 	const Eigen::Vector3f o = axis.origin.cast<float>();
+	/* The transform on all cores; the sums in order after it (the same figures as one loop). */
+	cv::parallel_for_(cv::Range(0, static_cast<int>((n + 65535) / 65536)), [&](const cv::Range &range) {
+		for (size_t i = static_cast<size_t>(range.start) * 65536; i < std::min(n, static_cast<size_t>(range.end) * 65536); i++) {
+			const Eigen::Vector3f a = R * (cloud.points[i] - o);
+			aligned[i] = a;
+			cyl.x[i] = a.x();
+			cyl.y[i] = a.y();
+			cyl.r[i] = std::hypot(a.x(), a.y());
+			cyl.z[i] = a.z();
+		}
+	});
 	double zMin = 1e300, zMax = -1e300, rMax = 0.0, rSum = 0.0;
 	for (size_t i = 0; i < n; i++) {
-		const Eigen::Vector3f a = R * (cloud.points[i] - o);
-		aligned[i] = a;
-		cyl.x[i] = a.x();
-		cyl.y[i] = a.y();
-		cyl.r[i] = std::hypot(a.x(), a.y());
-		cyl.z[i] = a.z();
-		zMin = std::min<double>(zMin, a.z());
-		zMax = std::max<double>(zMax, a.z());
+		zMin = std::min<double>(zMin, cyl.z[i]);
+		zMax = std::max<double>(zMax, cyl.z[i]);
 		rMax = std::max<double>(rMax, cyl.r[i]);
 		rSum += cyl.r[i];
 	}
@@ -367,11 +372,13 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	bucketWidth = std::max((zMax - zMin) / kBuckets, 1e-9);
 	std::vector<uint32_t> bucketOf(n);
 	bucketStart.assign(kBuckets + 1, 0);
-	for (size_t i = 0; i < n; i++) {
-		bucketOf[i] = static_cast<uint32_t>(
-			std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1));
+	cv::parallel_for_(cv::Range(0, static_cast<int>((n + 65535) / 65536)), [&](const cv::Range &range) {
+		for (size_t i = static_cast<size_t>(range.start) * 65536; i < std::min(n, static_cast<size_t>(range.end) * 65536); i++)
+			bucketOf[i] = static_cast<uint32_t>(
+				std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1));
+	});
+	for (size_t i = 0; i < n; i++)
 		bucketStart[bucketOf[i] + 1]++;
-	}
 	for (int b = 0; b < kBuckets; b++)
 		bucketStart[b + 1] += bucketStart[b];
 	zOrder.resize(n);
