@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <memory>
+#include <numeric>
 
 #include "ply_reader.h"
 #include "relicscan/common/log.h"
@@ -22,7 +24,14 @@ std::string lower(std::string s)
 	return s;
 }
 
-Status readWholeFile(const fs::path &path, std::string &data)
+/* A file's bytes, read in one go into a buffer that is not cleared first. */
+struct FileBytes {
+	std::unique_ptr<char[]> data;
+	size_t size = 0;
+	std::string_view view() const { return {data.get(), size}; }
+};
+
+Status readWholeFile(const fs::path &path, FileBytes &bytes)
 {
 	std::error_code ec;
 	if (!fs::exists(path, ec))
@@ -35,10 +44,11 @@ Status readWholeFile(const fs::path &path, std::string &data)
 	std::fseek(f, 0, SEEK_END);
 	long size = std::ftell(f);
 	std::fseek(f, 0, SEEK_SET);
-	data.resize(size > 0 ? static_cast<size_t>(size) : 0);
-	size_t got = data.empty() ? 0 : std::fread(data.data(), 1, data.size(), f);
+	bytes.size = size > 0 ? static_cast<size_t>(size) : 0;
+	bytes.data.reset(new char[std::max<size_t>(bytes.size, 1)]);
+	size_t got = bytes.size == 0 ? 0 : std::fread(bytes.data.get(), 1, bytes.size, f);
 	std::fclose(f);
-	if (got != data.size())
+	if (got != bytes.size)
 		return {StatusCode::IoError, "cannot read " + path.string()};
 	return {};
 }
@@ -165,10 +175,11 @@ ReadCloudResult readCloud(const fs::path &path)
 	Status status;
 	switch (format) {
 	case CloudFormat::Ply: {
-		std::string data;
-		status = readWholeFile(path, data);
+		FileBytes bytes;
+		status = readWholeFile(path, bytes);
 		if (!status.ok())
 			break;
+		const std::string_view data = bytes.view();
 		PlyContents ply;
 		status = readPly(data, ply);
 		if (!status.ok())
@@ -177,7 +188,7 @@ ReadCloudResult readCloud(const fs::path &path)
 		raw.colors = std::move(ply.colors);
 		raw.normals = std::move(ply.normals);
 		size_t nl = data.find("format ");
-		std::string f = nl == std::string::npos ? "" : data.substr(nl + 7, 20);
+		std::string f = nl == std::string::npos ? "" : std::string(data.substr(nl + 7, 20));
 		result.format = f.rfind("ascii", 0) == 0      ? "ply-ascii"
 				: f.rfind("binary_big", 0) == 0 ? "ply-binary-be"
 								: "ply-binary-le";
@@ -188,10 +199,10 @@ ReadCloudResult readCloud(const fs::path &path)
 		result.format = "pcd";
 		break;
 	case CloudFormat::Xyz: {
-		std::string data;
-		status = readWholeFile(path, data);
+		FileBytes bytes;
+		status = readWholeFile(path, bytes);
 		if (status.ok())
-			status = parseXyz(data, raw);
+			status = parseXyz(bytes.view(), raw);
 		result.format = "xyz";
 		break;
 	}
@@ -209,6 +220,15 @@ ReadCloudResult readCloud(const fs::path &path)
 
 	result.pointsInFile = raw.points.size();
 	const bool color = raw.hasColors(), normal = raw.hasNormals();
+	const bool allFinite = std::all_of(raw.points.begin(), raw.points.end(),
+					   [](const Eigen::Vector3f &p) { return p.allFinite(); });
+	if (allFinite && !raw.empty()) {
+		/* The usual case: the cloud is the file's, no copy. */
+		result.sourceIndex.resize(raw.size());
+		std::iota(result.sourceIndex.begin(), result.sourceIndex.end(), 0u);
+		result.cloud = std::move(raw);
+		return result;
+	}
 	result.cloud.points.reserve(raw.size());
 	result.sourceIndex.reserve(raw.size());
 	if (color)
