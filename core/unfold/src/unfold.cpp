@@ -324,7 +324,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	cyl.x.resize(n);
 	cyl.y.resize(n);
 	cyl.r.resize(n);
-	cyl.theta.clear(); // the aligned x, y serve instead
+	cyl.theta.resize(n); // the projection's seed angle with the straight axis, kept for the dial
 	cyl.z.resize(n);
 	const Eigen::Matrix3f R = rotation.cast<float>();
 	const Eigen::Vector3f o = axis.origin.cast<float>();
@@ -336,6 +336,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
 			cyl.r[i] = std::hypot(a.x(), a.y());
+			cyl.theta[i] = std::atan2(a.y(), a.x());
 			cyl.z[i] = a.z();
 		}
 	});
@@ -792,6 +793,14 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		}
 	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
 
+	/* With the straight axis the sections' frame (e1, e2) is the aligned x, y, so a point's
+	 * angle in it is the one cached with the axis (the paper's method; the analytic peers
+	 * take the angle itself from atan2 all the same). */
+	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
+				  m.cyl.theta.size() == m.cloud.size() &&
+				  (sec.e1[0] - Eigen::Vector3d::UnitX()).norm() < 1e-12 &&
+				  (sec.e2[0] - Eigen::Vector3d::UnitY()).norm() < 1e-12;
+	const double colsPerRadian = cols / kTwoPi;
 	std::vector<double> meridianAngle0(rows + 1);
 	for (int i = 0; i <= rows; i++)
 		meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
@@ -805,13 +814,19 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			const double frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
 			/* The paper's method needs the angle only to pick the column and seed u (Newton
 			 * refines u): the fast atan2 does; the analytic peers use the angle itself. */
-			const double ay = rq.dot(sec.e2[i]), ax = rq.dot(sec.e1[i]);
-			const double ang = options.method == Method::Paper ? fastAtan2(ay, ax) : std::atan2(ay, ax);
+			double ang;
+			if (thetaIsAngle)
+				ang = m.cyl.theta[idx]; // the sections' frame is the aligned one: cached per point
+			else {
+				const double ay = rq.dot(sec.e2[i]), ax = rq.dot(sec.e1[i]);
+				ang = options.method == Method::Paper ? fastAtan2(ay, ax) : std::atan2(ay, ax);
+			}
 			double rel = ang - meridianAngle0[i]; // in (-3 pi, pi]
 			while (rel < 0.0)
 				rel += kTwoPi;
-			int j = std::clamp(static_cast<int>(rel / kTwoPi * cols), 0, cols - 1);
-			double u = rel / kTwoPi * cols - j, v = 1.0 - frac;
+			const double colPos = rel * colsPerRadian;
+			int j = std::clamp(static_cast<int>(colPos), 0, cols - 1);
+			double u = colPos - j, v = 1.0 - frac;
 			if (options.method != Method::Paper) {
 				const double phi = wrapPi(ang - sec.meridianAngle[i]);
 				float dd = 0.0f;
