@@ -757,11 +757,16 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 
 	/* With the axis the sections are planes z = z_i, increasing: a guess from the mean spacing,
 	 * corrected by stepping (the split by meridian spaces them unevenly). */
-	const double zStep = (sectionZ[rows] - sectionZ[0]) / rows;
+	const double zStep = (sectionZ[rows] - sectionZ[0]) / rows, invZStep = zStep > 0 ? 1.0 / zStep : 0.0;
+	/* With the axis, s0 - s1 below is the row's height: its inverse per row. */
+	std::vector<double> invRowHeight(rows, 0.0);
+	for (int i = 0; i < rows; i++)
+		if (sectionZ[i + 1] - sectionZ[i] != 0.0)
+			invRowHeight[i] = 1.0 / (sectionZ[i + 1] - sectionZ[i]);
 	auto rowOf = [&](const Eigen::Vector3d &p) -> int {
 		if (axisGuide) {
 			const double z = p.z();
-			int i = zStep > 0 ? static_cast<int>(std::clamp((z - sectionZ[0]) / zStep, 0.0, double(rows - 1)))
+			int i = zStep > 0 ? static_cast<int>(std::clamp((z - sectionZ[0]) * invZStep, 0.0, double(rows - 1)))
 					  : 0;
 			while (i > 0 && z < sectionZ[i])
 				i--;
@@ -810,8 +815,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			int i = rowOf(q);
 			const Eigen::Vector3d rq = q - sec.origin[i];
 			const double s0 = rq.dot(sec.tangent[i]);
-			const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
-			const double frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
+			double frac;
+			if (axisGuide) {
+				frac = invRowHeight[i] != 0.0 ? s0 * invRowHeight[i] : 0.5;
+			} else {
+				const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
+				frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
+			}
 			/* The paper's method needs the angle only to pick the column and seed u (Newton
 			 * refines u): the fast atan2 does; the analytic peers use the angle itself. */
 			double ang;
