@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
@@ -120,14 +121,19 @@ struct Trial {
 	SliceFit fit;
 };
 
+/* Iterates the axis to the line through its slices' centres. A trial still scattering more than
+ * giveUpScatter after a few iterations is abandoned (it cannot beat the trial that set it). */
 Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
-	     Eigen::Vector3d direction, int maxIterations = 12)
+	     Eigen::Vector3d direction, int maxIterations = 12,
+	     double giveUpScatter = std::numeric_limits<double>::infinity())
 {
 	Trial trial{origin, direction, {}};
 	for (int iter = 0; iter < maxIterations; iter++) {
 		SliceFit fit = fitSlices(sample, origin, direction);
 		trial = {origin, direction, fit};
 		if (fit.centres.size() < 3)
+			return trial;
+		if (iter >= 2 && fit.scatter > giveUpScatter)
 			return trial;
 		/* Weighted line through the slice centres: c = (alpha + beta z, gamma + delta z). */
 		Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
@@ -290,7 +296,8 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		bool have = false;
 		for (int c = 0; c < 2; c++) {
 			const int k = screen[c].second;
-			Trial t = refine(coarse, centroid, eig.eigenvectors().col(k));
+			Trial t = refine(coarse, centroid, eig.eigenvectors().col(k), 12,
+					 have ? 5.0 * best.fit.scatter : std::numeric_limits<double>::infinity());
 			logger->debug("axis trial {}: scatter {:.4f}, {} slices", k, t.fit.scatter,
 				      t.fit.centres.size());
 			if (!have || t.fit.scatter < best.fit.scatter) {

@@ -336,7 +336,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
 			cyl.r[i] = std::hypot(a.x(), a.y());
-			cyl.theta[i] = std::atan2(a.y(), a.x());
+			cyl.theta[i] = static_cast<float>(fastAtan2(a.y(), a.x())); // a seed: 1.7e-6 rad is plenty
 			cyl.z[i] = a.z();
 		}
 	});
