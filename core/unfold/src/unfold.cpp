@@ -266,7 +266,8 @@ struct Unfolder::Impl {
 	AxisOptions axisKey;
 	AxisResult axis;
 	Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); // aligned = rotation * (p - origin)
-	std::vector<Eigen::Vector3f> aligned;
+	/* A point in the axis-aligned frame (the cylindrical cloud keeps its x, y, z). */
+	Eigen::Vector3d aligned(size_t i) const { return {cyl.x[i], cyl.y[i], cyl.z[i]}; }
 	CylindricalCloud cyl;
 	/* Point indices bucketed by aligned z (counting sort): zRange() gives the points of a slab. */
 	static constexpr int kBuckets = 8192;
@@ -320,7 +321,6 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 		return axis.status;
 	rotation = alignedFrame(axis.direction);
 	const size_t n = cloud.size();
-	aligned.resize(n);
 	cyl.x.resize(n);
 	cyl.y.resize(n);
 	cyl.r.resize(n);
@@ -332,7 +332,6 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	cv::parallel_for_(cv::Range(0, static_cast<int>((n + 65535) / 65536)), [&](const cv::Range &range) {
 		for (size_t i = static_cast<size_t>(range.start) * 65536; i < std::min(n, static_cast<size_t>(range.end) * 65536); i++) {
 			const Eigen::Vector3f a = R * (cloud.points[i] - o);
-			aligned[i] = a;
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
 			cyl.r[i] = std::hypot(a.x(), a.y());
@@ -411,7 +410,7 @@ Status Unfolder::Impl::prepareCenterline()
 		const size_t stride = std::max<size_t>(1, (e - b) / 3000);
 		xy.clear();
 		for (size_t it = b; it < e; it += stride) {
-			const Eigen::Vector3f &a = aligned[zOrder[it]];
+			const Eigen::Vector3d a = aligned(zOrder[it]);
 			if (a.z() >= lo && a.z() < hi)
 				xy.emplace_back(a.x(), a.y());
 		}
@@ -468,11 +467,11 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 	}
 
 	std::vector<SectionSample> samples;
-	const bool haveInward = cyl.inward.size() == aligned.size();
+	const bool haveInward = cyl.inward.size() == cyl.size();
 	auto add = [&](uint32_t i) {
 		if (haveInward && cyl.inward[i])
 			return;
-		const Eigen::Vector3d p = aligned[i].cast<double>() - o;
+		const Eigen::Vector3d p = aligned(i) - o;
 		const double s = p.dot(t);
 		if (std::abs(s) > halfWidth)
 			return;
@@ -487,8 +486,8 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 		for (size_t k = b; k < e; k += stride)
 			add(zOrder[k]);
 	} else {
-		const size_t stride = std::max<size_t>(1, aligned.size() / (40 * fo.maxSamples));
-		for (uint32_t i = 0; i < aligned.size(); i += stride)
+		const size_t stride = std::max<size_t>(1, cyl.size() / (40 * fo.maxSamples));
+		for (uint32_t i = 0; i < cyl.size(); i += stride)
 			add(i);
 	}
 	SectionFitResult fit = fitSection(samples, fo);
@@ -811,7 +810,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
 	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
 		for (int idx = range.start; idx < range.end; idx++) {
-			const Eigen::Vector3d q = m.aligned[idx].cast<double>();
+			const Eigen::Vector3d q = m.aligned(idx);
 			int i = rowOf(q);
 			const Eigen::Vector3d rq = q - sec.origin[i];
 			const double s0 = rq.dot(sec.tangent[i]);
