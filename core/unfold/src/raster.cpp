@@ -149,7 +149,8 @@ std::vector<uint8_t> deflateRows(const ImageView &image)
 	const size_t rowBytes = static_cast<size_t>(image.width) * bpp;
 	const int strips = std::clamp(image.height / 96, 1, 8);
 	struct Strip {
-		std::vector<uint8_t> out;
+		std::unique_ptr<uint8_t[]> out; // not cleared: only what deflate writes is touched
+		size_t outBytes = 0;
 		uLong adler = 1;
 		size_t length = 0;
 		bool ok = false;
@@ -181,23 +182,29 @@ std::vector<uint8_t> deflateRows(const ImageView &image)
 			z_stream z{};
 			if (deflateInit2(&z, 1, Z_DEFLATED, -15, 8, Z_RLE) != Z_OK)
 				continue;
-			part.out.resize(deflateBound(&z, in.size()) + 64);
+			const size_t bound = deflateBound(&z, in.size()) + 64;
+			part.out.reset(new uint8_t[bound]);
 			z.next_in = in.data();
 			z.avail_in = static_cast<uInt>(in.size());
-			z.next_out = part.out.data();
-			z.avail_out = static_cast<uInt>(part.out.size());
+			z.next_out = part.out.get();
+			z.avail_out = static_cast<uInt>(bound);
 			const int ret = deflate(&z, k == strips - 1 ? Z_FINISH : Z_SYNC_FLUSH);
 			part.ok = k == strips - 1 ? ret == Z_STREAM_END : ret == Z_OK && z.avail_in == 0;
-			part.out.resize(z.total_out);
+			part.outBytes = z.total_out;
 			deflateEnd(&z);
 		}
 	});
-	std::vector<uint8_t> stream = {0x78, 0x01}; // deflate, 32 KiB window, fastest
+	size_t total = 6;
+	for (const Strip &part : parts)
+		total += part.outBytes;
+	std::vector<uint8_t> stream;
+	stream.reserve(total);
+	stream = {0x78, 0x01}; // deflate, 32 KiB window, fastest
 	uLong adler = 1;
 	for (const Strip &part : parts) {
 		if (!part.ok)
 			return {};
-		stream.insert(stream.end(), part.out.begin(), part.out.end());
+		stream.insert(stream.end(), part.out.get(), part.out.get() + part.outBytes);
 		adler = adler32_combine(adler, part.adler, static_cast<z_off_t>(part.length));
 	}
 	for (int shift = 24; shift >= 0; shift -= 8)
