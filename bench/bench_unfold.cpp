@@ -5,6 +5,7 @@
  *     the colour image in memory (what the web page's dial needs).
  *   BM_CylinderUnrollBaseline: the plain reference: read the same PLY, unroll about Z
  *     (x = R phi, y = z), splat the colours and write one PNG. */
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 
@@ -53,10 +54,15 @@ void BM_Unfold(benchmark::State &state)
 {
 	const fs::path in = jarPly();
 	const fs::path out = fs::temp_directory_path() / "relicscan-bench-out";
+	std::map<std::string, double> stageMs;
+	using Clock = std::chrono::steady_clock;
+	auto since = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };
 	for (auto _ : state) {
 		StagedDir staged;
 		(void)staged.open(out);
+		auto t0 = Clock::now();
 		auto input = cloud::readCloud(in);
+		stageMs["read"] += since(t0);
 		unfold::UnfoldOptions options;
 		unfold::Unfolder unfolder;
 		unfolder.setCloud(std::move(input.cloud));
@@ -65,12 +71,25 @@ void BM_Unfold(benchmark::State &state)
 		ctx.input = in.string();
 		ctx.pointsIn = input.pointsInFile;
 		ctx.sourceIndex = &input.sourceIndex;
-		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, {}, ctx);
+		unfold::RasterResult raster;
+		t0 = Clock::now();
+		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, {}, ctx,
+						      nullptr, &raster);
+		stageMs["outputs"] += since(t0);
 		if (!s.ok() || !result.status.ok())
 			state.SkipWithError("unfold failed");
+		t0 = Clock::now();
 		(void)staged.commit();
+		stageMs["commit"] += since(t0);
+		for (const auto *t : {&result.timingsMs, &raster.timingsMs})
+			for (const auto &[name, ms] : *t)
+				stageMs[name] += ms;
 	}
 	state.counters["points"] = kPoints;
+	/* Where the time goes (mean ms per run; outputs = drawing, encoding and writing, which
+	 * overlap: render, splat and write are its parts). */
+	for (const auto &[name, ms] : stageMs)
+		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
 BENCHMARK(BM_Unfold)->Unit(benchmark::kMillisecond)->UseRealTime();
 
