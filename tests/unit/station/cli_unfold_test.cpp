@@ -318,3 +318,27 @@ TEST(CliUnfold, RealTomatoSoupCan)
 	const double spread = edges[edges.size() * 3 / 4] - edges[edges.size() / 4];
 	EXPECT_LT(spread, 0.02 * img.rows);
 }
+
+/* The station's commands live in librelicscan_station.so: the executable lists them, hands them
+ * the whole command line, and their own parser answers (options, --help, errors). */
+TEST(CliStationModule, CommandsAreForwardedToTheModule)
+{
+	const CliRun help = runCli("--help");
+	EXPECT_EQ(help.exitCode, 0);
+	for (const char *cmd : {"unfold", "demo", "hw-check", "calibrate", "scan"})
+		EXPECT_NE(help.out.find(cmd), std::string::npos) << cmd << " missing from --help:\n" << help.out;
+
+	const CliRun scanHelp = runCli("scan --help");
+	EXPECT_EQ(scanHelp.exitCode, 0) << scanHelp.err;
+	EXPECT_NE(scanHelp.out.find("--sim"), std::string::npos) << scanHelp.out; // the module's option
+
+	const CliRun bad = runCli("calibrate -o " + (fs::temp_directory_path() / "relicscan-never.yml").string() + " --no-such-option");
+	EXPECT_EQ(bad.exitCode, 2);
+	EXPECT_EQ(lines(bad.err), 1u) << bad.err;
+	EXPECT_NE(bad.err.find("--no-such-option"), std::string::npos) << bad.err;
+
+	const CliRun verbose = runCli("-v scan --out " + (fs::temp_directory_path() / "relicscan-no-such-dir/x").string());
+	EXPECT_NE(verbose.exitCode, 0);
+	EXPECT_NE(verbose.err.find("librelicscan_station.so"), std::string::npos)
+		<< "-v should log the module being loaded:\n" << verbose.err;
+}
