@@ -41,7 +41,6 @@ endif()
 
 # Dependencies: Debian 12 packages only (see scripts/setup-debian.sh).
 find_package(Threads REQUIRED)
-find_package(ZLIB REQUIRED)
 find_package(PNG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs calib3d structured_light)
@@ -50,6 +49,8 @@ find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
+# libdeflate deflates the PNGs (faster than zlib at the same setting; a libtiff-dev dependency too).
+pkg_check_modules(RELICSCAN_LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 include(cmake/PclTarget.cmake)
 

@@ -11,4 +11,4 @@ apt-get install -y -q --no-install-recommends \
 	libeigen3-dev libpcl-dev libopencv-dev libopencv-contrib-dev \
 	libcli11-dev nlohmann-json3-dev libspdlog-dev libtomlplusplus-dev libcpp-httplib-dev \
 	libgtest-dev libgmock-dev libbenchmark-dev \
-	libgpiod-dev libcamera-dev libdrm-dev libsystemd-dev libjpeg-dev libpng-dev zlib1g-dev
+	libgpiod-dev libcamera-dev libdrm-dev libsystemd-dev libjpeg-dev libpng-dev libdeflate-dev

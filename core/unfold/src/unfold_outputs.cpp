@@ -1,7 +1,9 @@
 #include "relicscan/unfold/unfold_outputs.h"
 
+#include <algorithm>
 #include <chrono>
 #include <future>
+#include <semaphore>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utility.hpp>
@@ -122,11 +124,17 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	jobs.push_back(std::async(policy, writeDeveloped));
 	RasterOptions ro = rasterOptions;
 	auto previous = rasterOptions.onImage;
+	/* At most one encoder per core at a time: each holds its image's filtered rows (a copy as
+	 * large as the image) and fresh memory is dear. */
+	std::counting_semaphore<16> encoders(std::clamp(cv::getNumThreads(), 1, 16));
 	ro.onImage = [&](const char *name, ImageView image, double dpi) {
 		if (previous)
 			previous(name, image, dpi);
-		jobs.push_back(std::async(policy, [&folder, name = std::string(name), image, dpi] {
-			return writePng(folder / name, image, dpi);
+		jobs.push_back(std::async(policy, [&folder, &encoders, name = std::string(name), image, dpi] {
+			encoders.acquire();
+			Status s = writePng(folder / name, image, dpi);
+			encoders.release();
+			return s;
 		}));
 	};
 	auto waitAll = [&jobs] {
