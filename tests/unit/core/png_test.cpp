@@ -1,4 +1,4 @@
-/* PNGs written on all cores read back exactly with libpng. */
+/* PNGs (Sub-filtered rows deflated by libdeflate, the container by libpng) read back exactly with libpng. */
 #include <cstring>
 #include <random>
 
