@@ -24,9 +24,16 @@ int angleBin(double a)
 void designRow(const SectionSample &s, int order, double *row)
 {
 	row[0] = 1.0;
+	/* cos ka, sin ka by the angle-addition recurrence from one cos and sin (the rounding grows
+	 * by about one ulp per order: 1e-15 at order 16). */
+	const double c1 = std::cos(static_cast<double>(s.angle)), s1 = std::sin(static_cast<double>(s.angle));
+	double ck = 1.0, sk = 0.0;
 	for (int k = 1; k <= order; k++) {
-		row[2 * k - 1] = std::cos(k * s.angle);
-		row[2 * k] = std::sin(k * s.angle);
+		const double c = ck * c1 - sk * s1;
+		sk = sk * c1 + ck * s1;
+		ck = c;
+		row[2 * k - 1] = ck;
+		row[2 * k] = sk;
 	}
 	row[2 * order + 1] = s.offset;
 	row[2 * order + 2] = double(s.offset) * s.offset;

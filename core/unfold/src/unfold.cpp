@@ -468,9 +468,20 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 
 	std::vector<SectionSample> samples;
 	const bool haveInward = cyl.inward.size() == cyl.size();
+	/* With the straight axis (the sections' frame is the aligned one) a sample is the point's
+	 * cached angle, its height above the section and its radius. */
+	const bool inAxisFrame = axisGuide && cyl.theta.size() == cyl.size() && (e1 - Eigen::Vector3d::UnitX()).norm() < 1e-12 &&
+				  (e2 - Eigen::Vector3d::UnitY()).norm() < 1e-12 && (t - Eigen::Vector3d::UnitZ()).norm() < 1e-12 &&
+				  o.x() == 0.0 && o.y() == 0.0;
 	auto add = [&](uint32_t i) {
 		if (haveInward && cyl.inward[i])
 			return;
+		if (inAxisFrame) {
+			const double s = static_cast<double>(cyl.z[i]) - o.z();
+			if (std::abs(s) <= halfWidth)
+				samples.push_back({cyl.theta[i], static_cast<float>(s), cyl.r[i]});
+			return;
+		}
 		const Eigen::Vector3d p = aligned(i) - o;
 		const double s = p.dot(t);
 		if (std::abs(s) > halfWidth)
