@@ -6,8 +6,8 @@
 
 namespace relicscan::unfold {
 
-/* Median of a copy (values unchanged). */
-inline double median(std::vector<double> v)
+/* Median of v, reordering it. */
+inline double medianInPlace(std::vector<double> &v)
 {
 	if (v.empty())
 		return 0.0;
@@ -21,16 +21,24 @@ inline double median(std::vector<double> v)
 	return m;
 }
 
-/* 1.4826 * median absolute deviation from the median: sigma for Gaussian data. */
+/* Median of a copy (values unchanged). */
+inline double median(std::vector<double> v)
+{
+	return medianInPlace(v);
+}
+
+/* 1.4826 * median absolute deviation from the median: sigma for Gaussian data. The fits call it
+ * every iteration: one scratch buffer per thread, no allocation. */
 inline double robustScale(const std::vector<double> &v)
 {
 	if (v.size() < 2)
 		return 0.0;
-	const double m = median(v);
-	std::vector<double> dev(v.size());
+	thread_local std::vector<double> scratch;
+	scratch.assign(v.begin(), v.end());
+	const double m = medianInPlace(scratch);
 	for (size_t i = 0; i < v.size(); i++)
-		dev[i] = std::abs(v[i] - m);
-	return 1.4826 * median(std::move(dev));
+		scratch[i] = std::abs(v[i] - m);
+	return 1.4826 * medianInPlace(scratch);
 }
 
 } // namespace relicscan::unfold
