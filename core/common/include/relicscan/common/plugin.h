@@ -4,9 +4,9 @@
 
 namespace relicscan {
 
-/* Parts that need heavy libraries (PCL's file I/O with VTK, libcamera with its tracing) are
- * modules loaded on first use, so that every command starts in a few tens of milliseconds and a
- * station without a camera module still unfolds. A module is librelicscan_<name>.so, looked for
+/* Parts that need heavy libraries (PCL's file I/O with VTK, libcamera with its tracing, the
+ * station's commands with the drivers, OpenCV's calibration and PCL) are modules loaded on first
+ * use, so that unfold starts in about 20 ms and a station without a camera module still unfolds. A module is librelicscan_<name>.so, looked for
  * in $RELICSCAN_PLUGIN_DIR, then <the executable's folder>/../lib/relicscan (installed), then
  * the build tree's lib/relicscan. */
 struct PluginSymbol {
