@@ -604,32 +604,19 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	});
 	const uint8_t *fp = fw;
 	/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it
-	 * (only the sections and distortion images need cells): a max along rows, then down the
-	 * columns for just those pixels. */
+	 * (only the sections and distortion images need cells). */
 	if ((options.sections || options.distortion) && R > 0) {
-		std::vector<int32_t> rowMax(npx);
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
-			for (int r = rr.start; r < rr.end; r++) {
-				const int32_t *in = cells + static_cast<size_t>(r) * w;
-				int32_t *o = &rowMax[static_cast<size_t>(r) * w];
-				for (int c = 0; c < w; c++) {
-					int32_t m = -1;
-					for (int q = std::max(0, c - R); q <= std::min(w - 1, c + R); q++)
-						m = std::max(m, in[q]);
-					o[c] = m;
-				}
-			}
-		});
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
-		for (int r = rows.start; r < rows.end; r++)
+		/* The max over the (2R + 1)^2 square is a dilation: OpenCV's (vectorised, separable)
+		 * on the ids as floats (exact: at most 3.6 million cells). */
+		cv::Mat near;
+		cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
+		cv::dilate(near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
+		forRows(h, [&](int r) {
+			const float *nr = near.ptr<float>(r);
 			for (int c = 0; c < w; c++) {
 				const size_t p = static_cast<size_t>(r) * w + c;
-				if (!fp[p] || cells[p] >= 0)
-					continue;
-				int32_t m = -1;
-				for (int q = std::max(0, r - R); q <= std::min(h - 1, r + R); q++)
-					m = std::max(m, rowMax[static_cast<size_t>(q) * w + c]);
-				cells[p] = m;
+				if (fp[p] && cells[p] < 0)
+					cells[p] = static_cast<int32_t>(nr[c]);
 			}
 		});
 	}
