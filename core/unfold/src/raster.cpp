@@ -727,15 +727,61 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 
 	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
 	 * sigmas so that lids or an inner wall do not wash the decoration out. */
-	std::vector<float> absD;
-	for (size_t p = 0; options.relief && p < npx; p += 3)
-		if (fp[p])
-			absD.push_back(std::abs(dp[p]));
 	double scale = 0.0;
-	if (!absD.empty()) {
-		const size_t q = std::min(absD.size() - 1, static_cast<size_t>(0.99 * absD.size()));
-		std::nth_element(absD.begin(), absD.begin() + q, absD.end());
-		scale = absD[q];
+	if (options.relief) {
+		/* Over every third pixel that is drawn: a histogram of |D| on all cores finds the bin
+		 * that holds the percentile's rank, and only that bin's values are ordered (the same
+		 * value as ordering them all). */
+		constexpr int kBins = 4096;
+		const int bands = std::clamp(cv::getNumThreads(), 1, 16);
+		std::vector<std::vector<uint32_t>> hist(bands, std::vector<uint32_t>(kBins + 1, 0));
+		std::vector<float> bandMax(bands, 0.0f);
+		const size_t samples = (npx + 2) / 3;
+		auto sampleRange = [&](int b) {
+			return std::pair<size_t, size_t>{samples * b / bands * 3, samples * (b + 1) / bands * 3};
+		};
+		cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range &br) {
+			for (int b = br.start; b < br.end; b++) {
+				const auto [p0, p1] = sampleRange(b);
+				for (size_t p = p0; p < p1; p += 3)
+					if (fp[p])
+						bandMax[b] = std::max(bandMax[b], std::abs(dp[p]));
+			}
+		});
+		const float top = *std::max_element(bandMax.begin(), bandMax.end());
+		const float toBin = top > 0 ? kBins / top : 0.0f;
+		auto binOf = [&](float a) { return std::min(kBins, static_cast<int>(a * toBin)); };
+		cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range &br) {
+			for (int b = br.start; b < br.end; b++) {
+				const auto [p0, p1] = sampleRange(b);
+				for (size_t p = p0; p < p1; p += 3)
+					if (fp[p])
+						hist[b][binOf(std::abs(dp[p]))]++;
+			}
+		});
+		size_t count = 0;
+		for (int b = 0; b < bands; b++)
+			for (int k = 0; k <= kBins; k++)
+				count += hist[b][k];
+		if (count > 0) {
+			const size_t q = std::min(count - 1, static_cast<size_t>(0.99 * count));
+			size_t below = 0;
+			int bin = 0;
+			for (; bin <= kBins; bin++) {
+				size_t inBin = 0;
+				for (int b = 0; b < bands; b++)
+					inBin += hist[b][bin];
+				if (below + inBin > q)
+					break;
+				below += inBin;
+			}
+			std::vector<float> inBin;
+			for (size_t p = 0; p < npx; p += 3)
+				if (fp[p] && binOf(std::abs(dp[p])) == bin)
+					inBin.push_back(std::abs(dp[p]));
+			std::nth_element(inBin.begin(), inBin.begin() + (q - below), inBin.end());
+			scale = inBin[q - below];
+		}
 	}
 	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
 	if (!(scale > 0))
