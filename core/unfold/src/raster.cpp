@@ -352,23 +352,17 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	std::vector<uint32_t> tileStart(static_cast<size_t>(tiles) + 1, 0);
 	std::vector<Hit> hits;
 	{
-		/* Per chunk of points (all cores): each point's pixel and the chunk's count per tile;
-		 * then each chunk scatters its points from its own offsets (input order kept). */
-		std::vector<uint32_t> pixelOf(n);
+		/* Per chunk of points (all cores): the chunk's count per tile; then each chunk scatters
+		 * its points from its own offsets (input order kept). */
+		auto rowOf = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
+		auto colOf = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
 		std::vector<uint32_t> counts(static_cast<size_t>(chunks) * tiles, 0);
 		cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
 			for (int ch = cr.start; ch < cr.end; ch++) {
 				uint32_t *count = &counts[static_cast<size_t>(ch) * tiles];
-				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
-					if (!u.kept[k]) {
-						pixelOf[k] = UINT32_MAX;
-						continue;
-					}
-					const int r = std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS));
-					const int c = std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS));
-					pixelOf[k] = static_cast<uint32_t>(r) * static_cast<uint32_t>(w) + static_cast<uint32_t>(c);
-					count[r / tileRows]++;
-				}
+				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++)
+					if (u.kept[k])
+						count[rowOf(k) / tileRows]++;
 			}
 		});
 		/* counts[ch][t] becomes where chunk ch's points of tile t start. */
@@ -387,10 +381,9 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			for (int ch = cr.start; ch < cr.end; ch++) {
 				uint32_t *fillAt = &counts[static_cast<size_t>(ch) * tiles];
 				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
-					if (pixelOf[k] == UINT32_MAX)
+					if (!u.kept[k])
 						continue;
-					const uint32_t r = pixelOf[k] / static_cast<uint32_t>(w);
-					const uint32_t c = pixelOf[k] - r * static_cast<uint32_t>(w);
+					const int r = rowOf(k), c = colOf(k);
 					Hit &hit = hits[fillAt[r / tileRows]++];
 					hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), u.d[k], u.cell[k], 0, 0, 0, 0};
 					if (colour) {
