@@ -8,15 +8,15 @@
 
 namespace relicscan::station {
 
-void configureApp(CLI::App &app, bool &verbose)
+int runApp(int argc, char **argv, const std::function<void(CLI::App &, int &)> &addCommands)
 {
+	CLI::App app{kAppSummary};
 	app.require_subcommand(1);
 	app.set_version_flag("--version", "relicscan 0.1.0");
+	bool verbose = false;
 	app.add_flag("-v,--verbose", verbose, "log details on stderr");
-}
-
-int parseAndRun(CLI::App &app, int argc, char **argv, const bool &verbose, const int &exitCode)
-{
+	int exitCode = 0;
+	addCommands(app, exitCode);
 	app.parse_complete_callback([&] {
 		relicscan::log::setLevel(verbose ? spdlog::level::debug : spdlog::level::warn);
 	});

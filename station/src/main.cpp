@@ -40,14 +40,11 @@ int main(int argc, char **argv)
 {
 	using namespace relicscan::station;
 	relicscan::tuneHeapForLargeBuffers();
-	CLI::App app{kAppSummary};
-	bool verbose = false;
-	configureApp(app, verbose);
-	int exitCode = 0;
-	addUnfoldCommand(app, exitCode);
-	addDemoCommand(app, exitCode);
-	addModuleCommand(app, "hw-check", kHwCheckSummary, argc, argv, exitCode);
-	addModuleCommand(app, "calibrate", kCalibrateSummary, argc, argv, exitCode);
-	addModuleCommand(app, "scan", kScanSummary, argc, argv, exitCode);
-	return parseAndRun(app, argc, argv, verbose, exitCode);
+	return runApp(argc, argv, [&](CLI::App &app, int &exitCode) {
+		addUnfoldCommand(app, exitCode);
+		addDemoCommand(app, exitCode);
+		addModuleCommand(app, "hw-check", kHwCheckSummary, argc, argv, exitCode);
+		addModuleCommand(app, "calibrate", kCalibrateSummary, argc, argv, exitCode);
+		addModuleCommand(app, "scan", kScanSummary, argc, argv, exitCode);
+	});
 }

@@ -8,12 +8,9 @@
 RELICSCAN_PLUGIN_EXPORT int relicscanStationMain(int argc, char **argv)
 {
 	using namespace relicscan::station;
-	CLI::App app{kAppSummary};
-	bool verbose = false;
-	configureApp(app, verbose);
-	int exitCode = 0;
-	addHwCheckCommand(app, exitCode);
-	addCalibrateCommand(app, exitCode);
-	addScanCommand(app, exitCode);
-	return parseAndRun(app, argc, argv, verbose, exitCode);
+	return runApp(argc, argv, [](CLI::App &app, int &exitCode) {
+		addHwCheckCommand(app, exitCode);
+		addCalibrateCommand(app, exitCode);
+		addScanCommand(app, exitCode);
+	});
 }

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <functional>
+
 #include <CLI/CLI.hpp>
 
 namespace relicscan::station {
@@ -13,13 +15,11 @@ inline constexpr const char *kCalibrateSummary =
 	"Calibrate camera, projector (and turntable axis) into one YAML file";
 inline constexpr const char *kScanSummary = "Scan a relic: capture, reconstruct, merge and unfold";
 
-/* The top level of the command line (name, --version, -v), shared by the executable and the
- * station module, which parses the same arguments again. */
-void configureApp(CLI::App &app, bool &verbose);
-
-/* Parses argv and runs the chosen subcommand; returns the process exit code (2 for a bad
- * command line, else what the subcommand set in exitCode). */
-int parseAndRun(CLI::App &app, int argc, char **argv, const bool &verbose, const int &exitCode);
+/* The whole command line: the top level (name, --version, -v) with the subcommands addCommands
+ * registers; parses argv, runs the chosen one and returns the process exit code (2 for a bad
+ * command line). The executable and the station module, which parses the same arguments again,
+ * both run through it. */
+int runApp(int argc, char **argv, const std::function<void(CLI::App &app, int &exitCode)> &addCommands);
 
 /* Each subcommand registers itself on the app; its callback sets the process exit code. */
 void addUnfoldCommand(CLI::App &app, int &exitCode);
