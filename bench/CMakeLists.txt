@@ -1,8 +1,13 @@
 # relicscan_bench: Google Benchmark programs for the hot paths (built by the default build).
 add_executable(relicscan_bench
 	bench_unfold.cpp
-	bench_decode.cpp)
+	bench_decode.cpp
+	cylinder_baseline.cpp)
 target_link_libraries(relicscan_bench PRIVATE relicscan::core relicscan::sim benchmark::benchmark
 	${OpenCV_LIBS})
 target_include_directories(relicscan_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
 target_include_directories(relicscan_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+# The cylinder unroll as a process of its own (the reference of the unfold process's target).
+add_executable(relicscan_cylinder_baseline cylinder_baseline_main.cpp cylinder_baseline.cpp)
+target_link_libraries(relicscan_cylinder_baseline PRIVATE relicscan::core)

@@ -3,7 +3,7 @@
  *     images, write all outputs.
  *   BM_Rerender: after a change of the dial (rotation) on a cached Unfolder: re-unfold and render
  *     the colour image in memory (what the web page's dial needs).
- *   BM_CylinderUnrollBaseline: the plain reference: read the same PLY, unroll about Z
+ *   BM_CylinderUnrollBaseline: the plain reference (cylinder_baseline.h): read the same PLY, unroll about Z
  *     (x = R phi, y = z), splat the colours and write one PNG. */
 #include <chrono>
 #include <cmath>
@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cylinder_baseline.h"
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/heap.h"
@@ -125,29 +126,8 @@ void BM_CylinderUnrollBaseline(benchmark::State &state)
 	const fs::path out = fs::temp_directory_path() / "relicscan-bench-cylinder.png";
 	for (auto _ : state) {
 		auto input = cloud::readCloud(in);
-		const auto &pts = input.cloud.points;
-		double rSum = 0, zMin = 1e300, zMax = -1e300;
-		for (const auto &p : pts) {
-			rSum += std::hypot(p.x(), p.y());
-			zMin = std::min<double>(zMin, p.z());
-			zMax = std::max<double>(zMax, p.z());
-		}
-		const double R = rSum / pts.size(), S = 2 * M_PI * R / 2048;
-		const int w = 2049, h = static_cast<int>((zMax - zMin) / S) + 1;
-		cv::Mat sum(h, w, CV_32FC4, cv::Scalar::all(0));
-		for (size_t k = 0; k < pts.size(); k++) {
-			const double phi = std::atan2(pts[k].y(), pts[k].x());
-			const int c = static_cast<int>((R * phi + M_PI * R) / S), r = static_cast<int>((zMax - pts[k].z()) / S);
-			const auto &rgb = input.cloud.colors[k];
-			sum.at<cv::Vec4f>(r, c) += cv::Vec4f(rgb[2], rgb[1], rgb[0], 1.0f);
-		}
-		cv::Mat img(h, w, CV_8UC3, cv::Scalar::all(255));
-		for (int r = 0; r < h; r++)
-			for (int c = 0; c < w; c++) {
-				const cv::Vec4f v = sum.at<cv::Vec4f>(r, c);
-				if (v[3] > 0)
-					img.at<cv::Vec3b>(r, c) = cv::Vec3b(v[0] / v[3], v[1] / v[3], v[2] / v[3]);
-			}
+		const unfold::Image unrolled = bench::cylinderUnroll(input.cloud, /*bgr=*/true);
+		const cv::Mat img(unrolled.height, unrolled.width, CV_8UC3, const_cast<uint8_t *>(unrolled.data.data()));
 		std::vector<uint8_t> png;
 		cv::imencode(".png", img, png);
 		(void)writeFileAtomic(out, std::string_view(reinterpret_cast<const char *>(png.data()), png.size()));
