@@ -8,6 +8,8 @@
 #include <cstring>
 #include <sstream>
 
+#include <opencv2/core/utility.hpp>
+
 namespace relicscan::cloud {
 
 namespace {
@@ -394,33 +396,35 @@ Status readPly(std::string_view data, PlyContents &out)
 				     ve.properties[0].type == PlyType::Float32 &&
 				     ve.properties[1].type == PlyType::Float32 &&
 				     ve.properties[2].type == PlyType::Float32;
-		for (size_t v = 0; v < ve.count; v++, p += stride) {
-			if (fastXyz && !hasColor && !hasNormal) {
-				std::memcpy(out.points[v].data(), p, 12);
-				continue;
-			}
-			if (fastXyz) {
-				std::memcpy(out.points[v].data(), p, 12);
-				if (hasColor) {
-					const Property *pr[3] = {&ve.properties[ir], &ve.properties[ig],
-								 &ve.properties[ib]};
-					const int idx[3] = {ir, ig, ib};
-					for (int c = 0; c < 3; c++) {
-						if (pr[c]->type == PlyType::Uint8)
-							out.colors[v][c] = static_cast<uint8_t>(p[offsets[idx[c]]]);
-						else
-							out.colors[v][c] = toColor(
-								loadBinary(p + offsets[idx[c]], pr[c]->type, swap),
-								pr[c]->type);
+		if (fastXyz) {
+			/* The common layout: each vertex is independent, chunks of them on all cores. */
+			const char *base = p;
+			constexpr size_t kChunk = size_t(1) << 16;
+			cv::parallel_for_(cv::Range(0, static_cast<int>((ve.count + kChunk - 1) / kChunk)), [&](const cv::Range &range) {
+				for (size_t v = range.start * kChunk; v < std::min(ve.count, range.end * kChunk); v++) {
+					const char *q = base + v * stride;
+					std::memcpy(out.points[v].data(), q, 12);
+					if (hasColor) {
+						const Property *pr[3] = {&ve.properties[ir], &ve.properties[ig], &ve.properties[ib]};
+						const int idx[3] = {ir, ig, ib};
+						for (int c = 0; c < 3; c++) {
+							if (pr[c]->type == PlyType::Uint8)
+								out.colors[v][c] = static_cast<uint8_t>(q[offsets[idx[c]]]);
+							else
+								out.colors[v][c] = toColor(loadBinary(q + offsets[idx[c]], pr[c]->type, swap),
+											   pr[c]->type);
+						}
 					}
+					if (hasNormal)
+						out.normals[v] = Eigen::Vector3f(
+							float(loadBinary(q + offsets[inx], ve.properties[inx].type, swap)),
+							float(loadBinary(q + offsets[iny], ve.properties[iny].type, swap)),
+							float(loadBinary(q + offsets[inz], ve.properties[inz].type, swap)));
 				}
-				if (hasNormal)
-					out.normals[v] = Eigen::Vector3f(
-						float(loadBinary(p + offsets[inx], ve.properties[inx].type, swap)),
-						float(loadBinary(p + offsets[iny], ve.properties[iny].type, swap)),
-						float(loadBinary(p + offsets[inz], ve.properties[inz].type, swap)));
-				continue;
-			}
+			});
+			return {};
+		}
+		for (size_t v = 0; v < ve.count; v++, p += stride) {
 			for (size_t k = 0; k < nProps; k++)
 				values[k] = loadBinary(p + offsets[k], ve.properties[k].type, swap);
 			store(v);

@@ -342,9 +342,14 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	}
 
 	/* The origin moves along the axis to the level of the lowest point. */
-	double lowest = std::numeric_limits<double>::infinity();
-	for (const auto &p : points)
-		lowest = std::min(lowest, (p.cast<double>() - best.origin).dot(best.direction));
+	constexpr size_t kChunk = size_t(1) << 16;
+	std::vector<double> chunkLowest((points.size() + kChunk - 1) / kChunk, std::numeric_limits<double>::infinity());
+	cv::parallel_for_(cv::Range(0, static_cast<int>(chunkLowest.size())), [&](const cv::Range &range) {
+		for (int ch = range.start; ch < range.end; ch++)
+			for (size_t i = ch * kChunk; i < std::min(points.size(), (ch + 1) * kChunk); i++)
+				chunkLowest[ch] = std::min(chunkLowest[ch], (points[i].cast<double>() - best.origin).dot(best.direction));
+	});
+	const double lowest = *std::min_element(chunkLowest.begin(), chunkLowest.end());
 	/* Keep the point on the axis nearest the cloud's centre line. */
 	result.direction = best.direction;
 	result.origin = best.origin + lowest * best.direction;

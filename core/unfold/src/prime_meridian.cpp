@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <opencv2/core/utility.hpp>
+
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -33,16 +35,24 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	/* One pass collects a wide band (about 10 degrees: a relic's base and rim are level over
 	 * that much) used to find the outline's ends; the band proper is taken from it. */
 	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
-	std::vector<uint32_t> wideBand;
 	const bool haveInward = cloud.inward.size() == n;
-	for (size_t i = 0; i < n; i++) {
-		if (haveInward && cloud.inward[i])
-			continue;
-		float xr, yr;
-		turned(i, xr, yr);
-		if (xr >= 0.0f && std::abs(yr) <= wide)
-			wideBand.push_back(static_cast<uint32_t>(i));
-	}
+	/* Chunks of points on all cores, joined in order. */
+	constexpr size_t kChunk = size_t(1) << 16;
+	std::vector<std::vector<uint32_t>> parts((n + kChunk - 1) / kChunk);
+	cv::parallel_for_(cv::Range(0, static_cast<int>(parts.size())), [&](const cv::Range &range) {
+		for (int ch = range.start; ch < range.end; ch++)
+			for (size_t i = ch * kChunk; i < std::min(n, (ch + 1) * kChunk); i++) {
+				if (haveInward && cloud.inward[i])
+					continue;
+				float xr, yr;
+				turned(i, xr, yr);
+				if (xr >= 0.0f && std::abs(yr) <= wide)
+					parts[ch].push_back(static_cast<uint32_t>(i));
+			}
+	});
+	std::vector<uint32_t> wideBand;
+	for (const auto &part : parts)
+		wideBand.insert(wideBand.end(), part.begin(), part.end());
 	std::vector<uint32_t> band;
 	for (int attempt = 0; attempt < 12; attempt++) {
 		band.clear();

@@ -14,6 +14,7 @@
 #include <png.h>
 
 #include "relicscan/common/atomic_dir.h"
+#include "counting_sort.h"
 
 namespace relicscan::unfold {
 
@@ -349,52 +350,21 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		uint8_t r, g, b, pad;
 	};
 	static_assert(sizeof(Hit) == 16);
-	std::vector<uint32_t> tileStart(static_cast<size_t>(tiles) + 1, 0);
-	std::vector<Hit> hits;
-	{
-		/* Per chunk of points (all cores): the chunk's count per tile; then each chunk scatters
-		 * its points from its own offsets (input order kept). */
-		auto rowOf = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
-		auto colOf = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
-		std::vector<uint32_t> counts(static_cast<size_t>(chunks) * tiles, 0);
-		cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
-			for (int ch = cr.start; ch < cr.end; ch++) {
-				uint32_t *count = &counts[static_cast<size_t>(ch) * tiles];
-				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++)
-					if (u.kept[k])
-						count[rowOf(k) / tileRows]++;
+	auto rowOf = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
+	auto colOf = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
+	std::vector<Hit> hits(static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1))));
+	const std::vector<uint32_t> tileStart = countingSort(
+		n, tiles, [&](size_t k) { return u.kept[k] ? rowOf(k) / tileRows : -1; },
+		[&](size_t k, uint32_t at) {
+			const int r = rowOf(k), c = colOf(k);
+			Hit &hit = hits[at];
+			hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), u.d[k], u.cell[k], 0, 0, 0, 0};
+			if (colour) {
+				hit.r = cloud.colors[k][0];
+				hit.g = cloud.colors[k][1];
+				hit.b = cloud.colors[k][2];
 			}
 		});
-		/* counts[ch][t] becomes where chunk ch's points of tile t start. */
-		uint32_t at = 0;
-		for (int t = 0; t < tiles; t++) {
-			tileStart[t] = at;
-			for (int ch = 0; ch < chunks; ch++) {
-				const uint32_t c = counts[static_cast<size_t>(ch) * tiles + t];
-				counts[static_cast<size_t>(ch) * tiles + t] = at;
-				at += c;
-			}
-		}
-		tileStart[tiles] = at;
-		hits.resize(at);
-		cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
-			for (int ch = cr.start; ch < cr.end; ch++) {
-				uint32_t *fillAt = &counts[static_cast<size_t>(ch) * tiles];
-				for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
-					if (!u.kept[k])
-						continue;
-					const int r = rowOf(k), c = colOf(k);
-					Hit &hit = hits[fillAt[r / tileRows]++];
-					hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), u.d[k], u.cell[k], 0, 0, 0, 0};
-					if (colour) {
-						hit.r = cloud.colors[k][0];
-						hit.g = cloud.colors[k][1];
-						hit.b = cloud.colors[k][2];
-					}
-				}
-			}
-		});
-	}
 
 	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
 	 * pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box sum

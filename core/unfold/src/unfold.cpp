@@ -15,6 +15,7 @@
 #include "relicscan/common/log.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
+#include "counting_sort.h"
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -364,27 +365,17 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	/* Point spacing from the covered area: angular coverage x mean radius x height. */
 	std::vector<uint8_t> bins(360, 0);
 	for (size_t i = 0; i < n; i += 7)
-		bins[std::min(359, static_cast<int>((std::atan2(cyl.y[i], cyl.x[i]) + M_PI) / kTwoPi * 360.0))] = 1;
+		bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 360.0), 0, 359)] = 1;
 	const double coverage = std::count(bins.begin(), bins.end(), 1) / 360.0;
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
 
 	bucketWidth = std::max((zMax - zMin) / kBuckets, 1e-9);
-	std::vector<uint32_t> bucketOf(n);
-	bucketStart.assign(kBuckets + 1, 0);
-	cv::parallel_for_(cv::Range(0, static_cast<int>((n + 65535) / 65536)), [&](const cv::Range &range) {
-		for (size_t i = static_cast<size_t>(range.start) * 65536; i < std::min(n, static_cast<size_t>(range.end) * 65536); i++)
-			bucketOf[i] = static_cast<uint32_t>(
-				std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1));
-	});
-	for (size_t i = 0; i < n; i++)
-		bucketStart[bucketOf[i] + 1]++;
-	for (int b = 0; b < kBuckets; b++)
-		bucketStart[b + 1] += bucketStart[b];
 	zOrder.resize(n);
-	std::vector<uint32_t> fill(bucketStart.begin(), bucketStart.end() - 1);
-	for (size_t i = 0; i < n; i++)
-		zOrder[fill[bucketOf[i]]++] = static_cast<uint32_t>(i);
+	bucketStart = countingSort(
+		n, kBuckets,
+		[&](size_t i) { return std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1); },
+		[&](size_t i, uint32_t at) { zOrder[at] = static_cast<uint32_t>(i); });
 
 	axisKey = options;
 	haveAxis = true;
