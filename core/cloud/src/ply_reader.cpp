@@ -8,7 +8,7 @@
 #include <cstring>
 #include <sstream>
 
-#include <opencv2/core/utility.hpp>
+#include "relicscan/common/parallel.h"
 
 namespace relicscan::cloud {
 
@@ -399,9 +399,8 @@ Status readPly(std::string_view data, PlyContents &out)
 		if (fastXyz) {
 			/* The common layout: each vertex is independent, chunks of them on all cores. */
 			const char *base = p;
-			constexpr size_t kChunk = size_t(1) << 16;
-			cv::parallel_for_(cv::Range(0, static_cast<int>((ve.count + kChunk - 1) / kChunk)), [&](const cv::Range &range) {
-				for (size_t v = range.start * kChunk; v < std::min(ve.count, range.end * kChunk); v++) {
+			forChunks(ve.count, kPointChunk, [&](size_t begin, size_t end, size_t) {
+				for (size_t v = begin; v < end; v++) {
 					const char *q = base + v * stride;
 					std::memcpy(out.points[v].data(), q, 12);
 					if (hasColor) {

@@ -8,6 +8,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "relicscan/common/log.h"
+#include "relicscan/common/parallel.h"
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -342,12 +343,10 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	}
 
 	/* The origin moves along the axis to the level of the lowest point. */
-	constexpr size_t kChunk = size_t(1) << 16;
-	std::vector<double> chunkLowest((points.size() + kChunk - 1) / kChunk, std::numeric_limits<double>::infinity());
-	cv::parallel_for_(cv::Range(0, static_cast<int>(chunkLowest.size())), [&](const cv::Range &range) {
-		for (int ch = range.start; ch < range.end; ch++)
-			for (size_t i = ch * kChunk; i < std::min(points.size(), (ch + 1) * kChunk); i++)
-				chunkLowest[ch] = std::min(chunkLowest[ch], (points[i].cast<double>() - best.origin).dot(best.direction));
+	std::vector<double> chunkLowest(chunkCount(points.size(), kPointChunk), std::numeric_limits<double>::infinity());
+	forChunks(points.size(), kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		for (size_t i = begin; i < end; i++)
+			chunkLowest[ch] = std::min(chunkLowest[ch], (points[i].cast<double>() - best.origin).dot(best.direction));
 	});
 	const double lowest = *std::min_element(chunkLowest.begin(), chunkLowest.end());
 	/* Keep the point on the axis nearest the cloud's centre line. */

@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-#include <opencv2/core/utility.hpp>
+#include "relicscan/common/parallel.h"
 
 namespace relicscan::unfold {
 
@@ -16,36 +16,31 @@ namespace relicscan::unfold {
 template<typename BucketOf, typename Place>
 std::vector<uint32_t> countingSort(size_t n, int buckets, const BucketOf &bucketOf, const Place &place)
 {
-	constexpr size_t kChunk = size_t(1) << 16;
-	const int chunks = static_cast<int>((n + kChunk - 1) / kChunk);
-	std::vector<uint32_t> counts(static_cast<size_t>(chunks) * buckets, 0);
-	cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
-		for (int ch = cr.start; ch < cr.end; ch++) {
-			uint32_t *count = &counts[static_cast<size_t>(ch) * buckets];
-			for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++)
-				if (const int b = bucketOf(k); b >= 0)
-					count[b]++;
-		}
+	const size_t chunks = chunkCount(n, kPointChunk);
+	std::vector<uint32_t> counts(chunks * buckets, 0);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		uint32_t *count = &counts[ch * buckets];
+		for (size_t k = begin; k < end; k++)
+			if (const int b = bucketOf(k); b >= 0)
+				count[b]++;
 	});
 	/* counts[ch][b] becomes where chunk ch's items of bucket b start. */
 	std::vector<uint32_t> start(static_cast<size_t>(buckets) + 1, 0);
 	uint32_t at = 0;
 	for (int b = 0; b < buckets; b++) {
 		start[b] = at;
-		for (int ch = 0; ch < chunks; ch++) {
-			const uint32_t c = counts[static_cast<size_t>(ch) * buckets + b];
-			counts[static_cast<size_t>(ch) * buckets + b] = at;
+		for (size_t ch = 0; ch < chunks; ch++) {
+			const uint32_t c = counts[ch * buckets + b];
+			counts[ch * buckets + b] = at;
 			at += c;
 		}
 	}
 	start[buckets] = at;
-	cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
-		for (int ch = cr.start; ch < cr.end; ch++) {
-			uint32_t *next = &counts[static_cast<size_t>(ch) * buckets];
-			for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++)
-				if (const int b = bucketOf(k); b >= 0)
-					place(k, next[b]++);
-		}
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		uint32_t *next = &counts[ch * buckets];
+		for (size_t k = begin; k < end; k++)
+			if (const int b = bucketOf(k); b >= 0)
+				place(k, next[b]++);
 	});
 	return start;
 }

@@ -3,8 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include <opencv2/core/utility.hpp>
-
+#include "relicscan/common/parallel.h"
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -37,18 +36,16 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
 	const bool haveInward = cloud.inward.size() == n;
 	/* Chunks of points on all cores, joined in order. */
-	constexpr size_t kChunk = size_t(1) << 16;
-	std::vector<std::vector<uint32_t>> parts((n + kChunk - 1) / kChunk);
-	cv::parallel_for_(cv::Range(0, static_cast<int>(parts.size())), [&](const cv::Range &range) {
-		for (int ch = range.start; ch < range.end; ch++)
-			for (size_t i = ch * kChunk; i < std::min(n, (ch + 1) * kChunk); i++) {
-				if (haveInward && cloud.inward[i])
-					continue;
-				float xr, yr;
-				turned(i, xr, yr);
-				if (xr >= 0.0f && std::abs(yr) <= wide)
-					parts[ch].push_back(static_cast<uint32_t>(i));
-			}
+	std::vector<std::vector<uint32_t>> parts(chunkCount(n, kPointChunk));
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		for (size_t i = begin; i < end; i++) {
+			if (haveInward && cloud.inward[i])
+				continue;
+			float xr, yr;
+			turned(i, xr, yr);
+			if (xr >= 0.0f && std::abs(yr) <= wide)
+				parts[ch].push_back(static_cast<uint32_t>(i));
+		}
 	});
 	std::vector<uint32_t> wideBand;
 	for (const auto &part : parts)

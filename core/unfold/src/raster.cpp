@@ -14,6 +14,7 @@
 #include <png.h>
 
 #include "relicscan/common/atomic_dir.h"
+#include "relicscan/common/parallel.h"
 #include "counting_sort.h"
 
 namespace relicscan::unfold {
@@ -257,21 +258,17 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	auto t0 = Clock::now();
 	const size_t n = u.x.size();
 	/* The kept points' extent: per chunk on all cores, branch-free so that it vectorises. */
-	constexpr size_t kChunk = 1 << 16;
-	const int chunks = static_cast<int>((n + kChunk - 1) / kChunk);
-	std::vector<std::array<float, 4>> extent(chunks); // -xmin, xmax, -ymin, ymax
-	cv::parallel_for_(cv::Range(0, chunks), [&](const cv::Range &cr) {
-		for (int ch = cr.start; ch < cr.end; ch++) {
-			float nx = -HUGE_VALF, px = -HUGE_VALF, ny = -HUGE_VALF, py = -HUGE_VALF;
-			for (size_t k = ch * kChunk; k < std::min(n, (ch + 1) * kChunk); k++) {
-				const float keep = u.kept[k] ? 0.0f : -HUGE_VALF;
-				nx = std::max(nx, keep - u.x[k]);
-				px = std::max(px, keep + u.x[k]);
-				ny = std::max(ny, keep - u.y[k]);
-				py = std::max(py, keep + u.y[k]);
-			}
-			extent[ch] = {nx, px, ny, py};
+	std::vector<std::array<float, 4>> extent(chunkCount(n, kPointChunk)); // -xmin, xmax, -ymin, ymax
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float nx = -HUGE_VALF, px = -HUGE_VALF, ny = -HUGE_VALF, py = -HUGE_VALF;
+		for (size_t k = begin; k < end; k++) {
+			const float keep = u.kept[k] ? 0.0f : -HUGE_VALF;
+			nx = std::max(nx, keep - u.x[k]);
+			px = std::max(px, keep + u.x[k]);
+			ny = std::max(ny, keep - u.y[k]);
+			py = std::max(py, keep + u.y[k]);
 		}
+		extent[ch] = {nx, px, ny, py};
 	});
 	double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
 	for (const auto &e : extent) {

@@ -13,6 +13,7 @@
 
 #include "relicscan/common/fast_math.h"
 #include "relicscan/common/log.h"
+#include "relicscan/common/parallel.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
 #include "counting_sort.h"
@@ -330,8 +331,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	const Eigen::Matrix3f R = rotation.cast<float>();
 	const Eigen::Vector3f o = axis.origin.cast<float>();
 	/* The transform on all cores; the sums in order after it (the same figures as one loop). */
-	cv::parallel_for_(cv::Range(0, static_cast<int>((n + 65535) / 65536)), [&](const cv::Range &range) {
-		for (size_t i = static_cast<size_t>(range.start) * 65536; i < std::min(n, static_cast<size_t>(range.end) * 65536); i++) {
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
+		for (size_t i = begin; i < end; i++) {
 			const Eigen::Vector3f a = R * (cloud.points[i] - o);
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
