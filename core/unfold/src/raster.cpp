@@ -624,67 +624,13 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 
 	if (options.onImage)
 		options.onImage("unfolded.png", res.unfolded, res.dpi);
-	/* The images that take longest to encode are drawn first, so that their encoding overlaps
-	 * the drawing of the others. */
+	/* The images that take longest to encode are drawn first (relief, then sections), so that
+	 * their encoding overlaps the drawing of the others. */
 	auto toPx = [&](const Eigen::Vector2d &pt) {
 		return cv::Point(static_cast<int>(std::lround((pt.x() - xmin) / S)),
 				 static_cast<int>(std::lround((ymax - pt.y()) / S)));
 	};
 	const int rows = u.rows, cols = u.cols, stride = cols + 1;
-	if (options.sections) {
-		static const cv::Vec3f palette[] = {{230, 159, 0},  {86, 180, 233}, {0, 158, 115},
-						    {240, 228, 66}, {0, 114, 178},  {213, 94, 0},
-						    {204, 121, 167}, {150, 150, 150}};
-		res.sections = makeImage(w, h, 3, 8, 255);
-		cv::Mat out = wrap(res.sections);
-		uint8_t *o = res.sections.data.data();
-		forRows(h, [&](int row) {
-		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w; p++) {
-			if (!fp[p] || cells[p] < 0)
-				continue;
-			const int i = cells[p] / cols, j = cells[p] % cols;
-			cv::Vec3f col = palette[(j + 3 * i) % 8];
-			if (i % 2)
-				col = 0.75f * col;
-			const float s = 0.7f + 0.3f * sp(p);
-			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
-			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
-			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
-		}
-		});
-		const int seam = u.seamColumn;
-		const cv::Scalar grid(40, 40, 40);
-		auto node = [&](int i, int j, bool leftSide) {
-			return toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
-					     : u.developedControlPoints[i * stride + j]);
-		};
-		for (int i = 0; i <= rows; i++) {
-			std::vector<cv::Point> a, b;
-			for (int j = 0; j <= seam; j++)
-				a.push_back(node(i, j, false));
-			for (int j = seam; j <= cols; j++)
-				b.push_back(node(i, j, true));
-			cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
-			cv::polylines(out, b, false, grid, 1, cv::LINE_AA);
-		}
-		for (int j = 0; j <= cols; j++) {
-			for (bool leftSide : {false, true}) {
-				if ((!leftSide && j > seam) || (leftSide && j < seam))
-					continue;
-				std::vector<cv::Point> a;
-				for (int i = 0; i <= rows; i++)
-					a.push_back(node(i, j, leftSide));
-				cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
-			}
-		}
-		std::vector<cv::Point> meridian;
-		for (int i = 0; i <= rows; i++)
-			meridian.push_back(node(i, 0, false));
-		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
-		if (options.onImage)
-			options.onImage("sections.png", res.sections, res.dpi);
-	}
-
 	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
 	 * sigmas so that lids or an inner wall do not wash the decoration out. */
 	double scale = 0.0;
@@ -769,6 +715,60 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			   fmt("+%.2f mm", scale));
 		if (options.onImage)
 			options.onImage("relief.png", res.relief, res.dpi);
+	}
+
+	if (options.sections) {
+		static const cv::Vec3f palette[] = {{230, 159, 0},  {86, 180, 233}, {0, 158, 115},
+						    {240, 228, 66}, {0, 114, 178},  {213, 94, 0},
+						    {204, 121, 167}, {150, 150, 150}};
+		res.sections = makeImage(w, h, 3, 8, 255);
+		cv::Mat out = wrap(res.sections);
+		uint8_t *o = res.sections.data.data();
+		forRows(h, [&](int row) {
+		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w; p++) {
+			if (!fp[p] || cells[p] < 0)
+				continue;
+			const int i = cells[p] / cols, j = cells[p] % cols;
+			cv::Vec3f col = palette[(j + 3 * i) % 8];
+			if (i % 2)
+				col = 0.75f * col;
+			const float s = 0.7f + 0.3f * sp(p);
+			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
+			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
+		}
+		});
+		const int seam = u.seamColumn;
+		const cv::Scalar grid(40, 40, 40);
+		auto node = [&](int i, int j, bool leftSide) {
+			return toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
+					     : u.developedControlPoints[i * stride + j]);
+		};
+		for (int i = 0; i <= rows; i++) {
+			std::vector<cv::Point> a, b;
+			for (int j = 0; j <= seam; j++)
+				a.push_back(node(i, j, false));
+			for (int j = seam; j <= cols; j++)
+				b.push_back(node(i, j, true));
+			cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
+			cv::polylines(out, b, false, grid, 1, cv::LINE_AA);
+		}
+		for (int j = 0; j <= cols; j++) {
+			for (bool leftSide : {false, true}) {
+				if ((!leftSide && j > seam) || (leftSide && j < seam))
+					continue;
+				std::vector<cv::Point> a;
+				for (int i = 0; i <= rows; i++)
+					a.push_back(node(i, j, leftSide));
+				cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
+			}
+		}
+		std::vector<cv::Point> meridian;
+		for (int i = 0; i <= rows; i++)
+			meridian.push_back(node(i, 0, false));
+		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
+		if (options.onImage)
+			options.onImage("sections.png", res.sections, res.dpi);
 	}
 
 	if (options.relief16) {
