@@ -270,6 +270,15 @@ struct Unfolder::Impl {
 	Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); // aligned = rotation * (p - origin)
 	/* A point in the axis-aligned frame (the cylindrical cloud keeps its x, y, z). */
 	Eigen::Vector3d aligned(size_t i) const { return {cyl.x[i], cyl.y[i], cyl.z[i]}; }
+	/* Whether a section (origin o, normal t, frame e1, e2) is in the aligned frame, on the axis:
+	 * then a point's angle in it is its cached cyl.theta, its radius cyl.r. */
+	bool sectionIsAligned(const Eigen::Vector3d &o, const Eigen::Vector3d &t, const Eigen::Vector3d &e1,
+			      const Eigen::Vector3d &e2) const
+	{
+		return cyl.theta.size() == cyl.size() && (e1 - Eigen::Vector3d::UnitX()).norm() < 1e-12 &&
+		       (e2 - Eigen::Vector3d::UnitY()).norm() < 1e-12 && (t - Eigen::Vector3d::UnitZ()).norm() < 1e-12 &&
+		       o.x() == 0.0 && o.y() == 0.0;
+	}
 	CylindricalCloud cyl;
 	/* Point indices bucketed by aligned z (counting sort): zRange() gives the points of a slab. */
 	static constexpr int kBuckets = 8192;
@@ -462,9 +471,7 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 	const bool haveInward = cyl.inward.size() == cyl.size();
 	/* With the straight axis (the sections' frame is the aligned one) a sample is the point's
 	 * cached angle, its height above the section and its radius. */
-	const bool inAxisFrame = axisGuide && cyl.theta.size() == cyl.size() && (e1 - Eigen::Vector3d::UnitX()).norm() < 1e-12 &&
-				  (e2 - Eigen::Vector3d::UnitY()).norm() < 1e-12 && (t - Eigen::Vector3d::UnitZ()).norm() < 1e-12 &&
-				  o.x() == 0.0 && o.y() == 0.0;
+	const bool inAxisFrame = axisGuide && sectionIsAligned(o, t, e1, e2);
 	auto add = [&](uint32_t i) {
 		if (haveInward && cyl.inward[i])
 			return;
@@ -804,9 +811,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * angle in it is the one cached with the axis (the paper's method; the analytic peers
 	 * take the angle itself from atan2 all the same). */
 	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
-				  m.cyl.theta.size() == m.cloud.size() &&
-				  (sec.e1[0] - Eigen::Vector3d::UnitX()).norm() < 1e-12 &&
-				  (sec.e2[0] - Eigen::Vector3d::UnitY()).norm() < 1e-12;
+				  m.sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
 	const double colsPerRadian = cols / kTwoPi;
 	std::vector<double> meridianAngle0(rows + 1);
 	for (int i = 0; i <= rows; i++)

@@ -12,7 +12,7 @@ namespace relicscan::unfold {
 /* A cloud in the axis-aligned frame (axis = Z, z >= 0), in cylindrical coordinates. */
 struct CylindricalCloud {
 	std::vector<float> x, y;        // aligned coordinates
-	std::vector<float> r, theta, z; // theta in (-pi, pi], counter-clockwise from +X seen from +Z
+	std::vector<float> r, theta, z; // theta in (-pi, pi], counter-clockwise from +X seen from +Z (to 2e-6 rad)
 	std::vector<uint8_t> inward;    // 1: the point's normal faces the axis (an inner wall); may be empty
 	double spacingMm = 1.0;         // typical distance between neighbouring points
 	double zMin = 0.0, zMax = 0.0;
