@@ -15,11 +15,7 @@ unfold::Image cylinderUnroll(const cloud::PointCloud &cloud, bool bgr)
 		zMax = std::max<double>(zMax, p.z());
 	}
 	const double R = rSum / std::max<size_t>(pts.size(), 1), S = 2 * M_PI * R / 2048;
-	unfold::Image img;
-	img.width = 2049;
-	img.height = static_cast<int>((zMax - zMin) / S) + 1;
-	img.channels = 3;
-	img.data.assign(static_cast<size_t>(img.width) * img.height * 3, 255);
+	unfold::Image img = unfold::makeImage(2049, static_cast<int>((zMax - zMin) / S) + 1, 3, 8, 255);
 	std::vector<float> sum(static_cast<size_t>(img.width) * img.height * 4, 0.0f);
 	const bool colour = cloud.hasColors();
 	for (size_t k = 0; k < pts.size(); k++) {

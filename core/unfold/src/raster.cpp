@@ -19,15 +19,6 @@
 
 namespace relicscan::unfold {
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double msSince(Clock::time_point t0)
-{
-	return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 Image makeImage(int width, int height, int channels, int bits, uint8_t fill)
 {
 	Image img;
@@ -37,6 +28,15 @@ Image makeImage(int width, int height, int channels, int bits, uint8_t fill)
 	img.bits = bits;
 	img.data.assign(static_cast<size_t>(width) * height * channels * (bits / 8), fill);
 	return img;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point t0)
+{
+	return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
 /* A cv::Mat over an Image's pixels (no copy). */

@@ -64,12 +64,7 @@ Decoded decode(const std::vector<uint8_t> &file)
 
 Image noisyImage(int width, int height, int channels, int bits, unsigned seed)
 {
-	Image img;
-	img.width = width;
-	img.height = height;
-	img.channels = channels;
-	img.bits = bits;
-	img.data.resize(static_cast<size_t>(width) * height * channels * (bits / 8));
+	Image img = makeImage(width, height, channels, bits);
 	std::mt19937 rng(seed);
 	for (size_t i = 0; i < img.data.size(); i++)
 		img.data[i] = static_cast<uint8_t>(i % 97 < 40 ? 200 : rng()); // runs and noise

@@ -25,6 +25,9 @@ struct Image {
 	}
 };
 
+/* An image of the given size and format, every byte set to fill. */
+Image makeImage(int width, int height, int channels, int bits, uint8_t fill = 0);
+
 /* The pixels of an Image without owning them (valid while the image's data is not reallocated;
  * moving the Image keeps them). */
 struct ImageView {
