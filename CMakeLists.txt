@@ -49,7 +49,7 @@ find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
-# libdeflate deflates the PNGs (faster than zlib at the same setting; a libtiff-dev dependency too).
+# libdeflate: the PNG streams' Adler-32 (ten times zlib's; a libtiff-dev dependency of OpenCV too).
 pkg_check_modules(RELICSCAN_LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 include(cmake/PclTarget.cmake)

@@ -5,5 +5,6 @@ target_sources(relicscan_core PRIVATE
 	src/section_fit.cpp
 	src/unfold.cpp
 	src/raster.cpp
+	src/png_deflate.cpp
 	src/unfold_outputs.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -8,7 +8,6 @@
 #include <cstring>
 #include <memory>
 
-#include <libdeflate.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <png.h>
@@ -16,6 +15,7 @@
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/parallel.h"
 #include "counting_sort.h"
+#include "png_deflate.h"
 
 namespace relicscan::unfold {
 
@@ -137,54 +137,10 @@ void drawLegend(cv::Mat &out, int imageRows, double mmPerPx, const std::function
 
 namespace {
 
-/* libpng directly: it writes pHYs, and OpenCV's imgcodecs would pull in GDAL and a hundred more
- * libraries at start-up. sink(data, size) takes the encoded bytes as they come; false when
- * libpng failed. */
-/* The zlib stream of an image's rows with PNG's Sub filter (what libpng writes with
- * PNG_FILTER_SUB), by libdeflate at level 1: 15-30 % less time than zlib's fastest (Z_RLE) on
- * these images and 3-9 % smaller. One image is one stream on one core; writeUnfoldOutputs
- * encodes the images side by side. Empty on failure. */
-struct Deflated {
-	std::unique_ptr<uint8_t[]> data; // not cleared first: only what is written is touched
-	size_t size = 0;
-};
-
-Deflated deflateRows(const ImageView &image)
-{
-	const size_t bpp = static_cast<size_t>(image.channels) * (image.bits / 8);
-	const size_t rowBytes = static_cast<size_t>(image.width) * bpp;
-	const size_t inSize = (rowBytes + 1) * static_cast<size_t>(image.height);
-	std::unique_ptr<uint8_t[]> in(new uint8_t[inSize]);
-	std::vector<uint8_t> swapped(image.bits == 16 ? rowBytes : 0);
-	uint8_t *o = in.get();
-	for (int y = 0; y < image.height; y++) {
-		const uint8_t *row = image.data + static_cast<size_t>(y) * rowBytes;
-		if (image.bits == 16 && std::endian::native == std::endian::little) {
-			for (size_t i = 0; i < rowBytes; i += 2) { // PNG's samples are big endian
-				swapped[i] = row[i + 1];
-				swapped[i + 1] = row[i];
-			}
-			row = swapped.data();
-		}
-		*o++ = 1; // Sub
-		for (size_t i = 0; i < bpp; i++)
-			*o++ = row[i];
-		for (size_t i = bpp; i < rowBytes; i++)
-			*o++ = static_cast<uint8_t>(row[i] - row[i - bpp]);
-	}
-	Deflated out;
-	libdeflate_compressor *compressor = libdeflate_alloc_compressor(1);
-	if (!compressor)
-		return out;
-	const size_t bound = libdeflate_zlib_compress_bound(compressor, inSize);
-	out.data.reset(new uint8_t[bound]);
-	out.size = libdeflate_zlib_compress(compressor, in.get(), inSize, out.data.get(), bound);
-	libdeflate_free_compressor(compressor);
-	if (out.size == 0)
-		out.data.reset();
-	return out;
-}
-
+/* libpng writes the container (signature, IHDR, pHYs, each chunk's CRC): OpenCV's imgcodecs
+ * would pull in GDAL and a hundred more libraries at start-up. The rows are filtered and deflated
+ * by deflatePngRows (png_deflate.h), in row bands on all cores for a large image. sink(data, size)
+ * takes the encoded bytes as they come; false when it failed. */
 template<typename Sink>
 bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 {
@@ -209,18 +165,21 @@ bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 		const auto ppm = static_cast<png_uint_32>(std::lround(dpi / 0.0254));
 		png_set_pHYs(png, info, ppm, ppm, PNG_RESOLUTION_METER);
 	}
-	/* libpng writes the signature, IHDR and pHYs, and every chunk with its CRC; the image data
-	 * is deflated by deflateRows and goes in as IDAT chunks. */
-	const Deflated idat = deflateRows(image);
+	/* Bands of a large image side by side (a band is worth a thread from about a megabyte). */
+	const size_t bytes = static_cast<size_t>(image.width) * image.height * image.channels * (image.bits / 8);
+	PngDeflateOptions deflateOptions;
+	deflateOptions.pieces = static_cast<int>(std::clamp<size_t>(bytes >> 20, 1, std::max(cv::getNumThreads(), 1)));
+	const PngDeflateResult idat = deflatePngRows(image, deflateOptions);
 	if (idat.size == 0) {
 		png_destroy_write_struct(&png, &info);
 		return false;
 	}
 	png_write_info(png, info);
 	constexpr size_t kChunk = size_t(1) << 20;
-	for (size_t at = 0; at < idat.size; at += kChunk)
-		png_write_chunk(png, reinterpret_cast<png_const_bytep>("IDAT"), idat.data.get() + at,
-				std::min(kChunk, idat.size - at));
+	for (const auto &part : idat.parts)
+		for (size_t at = 0; at < part.size; at += kChunk)
+			png_write_chunk(png, reinterpret_cast<png_const_bytep>("IDAT"), part.data.get() + at,
+					std::min(kChunk, part.size - at));
 	png_write_chunk(png, reinterpret_cast<png_const_bytep>("IEND"), nullptr, 0);
 	png_destroy_write_struct(&png, &info);
 	return true;

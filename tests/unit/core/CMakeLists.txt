@@ -8,8 +8,9 @@ add_executable(core_tests
 	plugin_test.cpp
 	fast_math_test.cpp
 	png_test.cpp
+	png_deflate_test.cpp
 	counting_sort_test.cpp)
-target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support PNG::PNG)
-# counting_sort.h is the unfolding's own header (not installed).
+target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support PNG::PNG ZLIB::ZLIB)
+# counting_sort.h and png_deflate.h are the unfolding's own headers (not installed).
 target_include_directories(core_tests PRIVATE ${CMAKE_SOURCE_DIR}/core/unfold/src)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)

@@ -1,4 +1,4 @@
-/* PNGs (Sub-filtered rows deflated by libdeflate, the container by libpng) read back exactly with libpng. */
+/* PNGs (Sub-filtered rows deflated by png_deflate, the container by libpng) read back exactly with libpng. */
 #include <cstring>
 #include <random>
 
@@ -76,7 +76,8 @@ Image noisyImage(int width, int height, int channels, int bits, unsigned seed)
 TEST(Png, ColourAndSixteenBitImagesRoundTripWithTheirDensity)
 {
 	for (const auto &[w, h, ch, bits] : {std::tuple{301, 517, 3, 8}, std::tuple{257, 1000, 1, 16},
-					    std::tuple{5, 3, 3, 8}, std::tuple{64, 2000, 1, 8}}) {
+					    std::tuple{5, 3, 3, 8}, std::tuple{64, 2000, 1, 8},
+					    std::tuple{1200, 1000, 3, 8} /* in bands on all cores */}) {
 		const Image img = noisyImage(w, h, ch, bits, static_cast<unsigned>(w * h));
 		const std::vector<uint8_t> file = encodePng(img, 300.0);
 		const Decoded d = decode(file);
