@@ -451,6 +451,29 @@ uint32_t adler32Combine(uint32_t a, uint32_t b, size_t lenB)
 	return sum1 | (sum2 << 16);
 }
 
+/* One row with PNG's Sub filter (each byte less the byte one pixel left, 16-bit samples big
+ * endian first), behind its filter type byte. */
+void subFilterRow(const uint8_t *__restrict row, uint8_t *__restrict out, size_t rowBytes, size_t bpp, bool sixteen)
+{
+	*out++ = 1;
+	const size_t first = std::min(bpp, rowBytes);
+	if (sixteen) {
+		for (size_t i = 0; i + 1 < first; i += 2) {
+			out[i] = row[i + 1];
+			out[i + 1] = row[i];
+		}
+		for (size_t i = first; i + 1 < rowBytes; i += 2) {
+			out[i] = static_cast<uint8_t>(row[i + 1] - row[i + 1 - bpp]);
+			out[i + 1] = static_cast<uint8_t>(row[i] - row[i - bpp]);
+		}
+		return;
+	}
+	for (size_t i = 0; i < first; i++)
+		out[i] = row[i];
+	for (size_t i = first; i < rowBytes; i++)
+		out[i] = static_cast<uint8_t>(row[i] - row[i - bpp]);
+}
+
 } // namespace
 
 void huffmanCodeLengths(const uint32_t *freq, int n, int maxBits, uint8_t *lengths)
@@ -516,27 +539,8 @@ PngDeflateResult deflatePngRows(const ImageView &image, const PngDeflateOptions 
 
 	auto compressPiece = [&](size_t k) {
 		const size_t y0 = height * k / pieces, y1 = height * (k + 1) / pieces;
-		/* Sub filter (16-bit samples big endian first): each byte less the byte one pixel left. */
-		for (size_t y = y0; y < y1; y++) {
-			const uint8_t *row = image.data + y * rowBytes;
-			uint8_t *o = filtered.get() + y * stride;
-			*o++ = 1;
-			if (image.bits == 16) {
-				for (size_t i = 0; i < rowBytes; i += 2) {
-					uint8_t hi = row[i + 1], lo = row[i];
-					if (i >= bpp) {
-						hi = static_cast<uint8_t>(hi - row[i - bpp + 1]);
-						lo = static_cast<uint8_t>(lo - row[i - bpp]);
-					}
-					o[i] = hi;
-					o[i + 1] = lo;
-				}
-			} else {
-				std::memcpy(o, row, std::min(bpp, rowBytes));
-				for (size_t i = bpp; i < rowBytes; i++)
-					o[i] = static_cast<uint8_t>(row[i] - row[i - bpp]);
-			}
-		}
+		for (size_t y = y0; y < y1; y++)
+			subFilterRow(image.data + y * rowBytes, filtered.get() + y * stride, rowBytes, bpp, image.bits == 16);
 		const uint8_t *begin = filtered.get() + y0 * stride, *end = filtered.get() + y1 * stride;
 		const size_t n = end - begin;
 		adler[k] = libdeflate_adler32(1, begin, n);
