@@ -69,6 +69,13 @@ uint64_t load64(const uint8_t *p)
 	return v;
 }
 
+/* 0x80 in each byte of x that is zero, nothing elsewhere. */
+uint64_t zeroBytes(uint64_t x)
+{
+	constexpr uint64_t k7f = 0x7f7f7f7f7f7f7f7full;
+	return ~(((x & k7f) + k7f) | x | k7f);
+}
+
 /* How far a and b agree, knowing their first kMinMatch bytes do; at most max. */
 size_t matchLength(const uint8_t *a, const uint8_t *b, size_t max)
 {
@@ -95,6 +102,11 @@ struct BitWriter {
 	void put(uint32_t value, int n)
 	{
 		bits |= uint64_t(value) << count;
+		count += n;
+	}
+	void put64(uint64_t value, int n)
+	{
+		bits |= value << count;
 		count += n;
 	}
 	void flush()
@@ -241,8 +253,8 @@ public:
 	size_t blocks = 0, storedBlocks = 0;
 
 private:
-	/* Tokens from p for about blockBytes_ bytes (a match may run past): literals as the byte,
-	 * matches as 0x8000 | distance index << 8 | (length - 3). Returns where the block ends. */
+	/* Tokens from p for about blockBytes_ bytes (a match may run past): a literal as its byte, a
+	 * match as 256 + (distance index << 8) + length - 3. Returns where the block ends. */
 	const uint8_t *tokenize(const uint8_t *p)
 	{
 		litFreq_.fill(0);
@@ -251,7 +263,26 @@ private:
 		const uint8_t *stop = std::min(end_, p + blockBytes_);
 		const size_t d0 = distance_[0], d1 = distance_[1];
 		const uint8_t *from0 = begin_ + d0, *from1 = d1 ? begin_ + d1 : end_;
+		/* Where both distances reach back into the piece and 8 bytes can be read. */
+		const uint8_t *fastFrom = std::max(from0, d1 ? from1 : from0);
+		const uint8_t *fastTo = end_ - std::min<size_t>(end_ - begin_, 8);
 		while (p < stop) {
+			if (p >= fastFrom && p < fastTo) {
+				/* Five literals at once when no match of four starts at any of them: the
+				 * bytes that equal theirs one distance back, as a mask, hold no four in a row. */
+				const uint64_t here = load64(p);
+				const uint64_t z0 = zeroBytes(here ^ load64(p - d0));
+				const uint64_t z1 = d1 ? zeroBytes(here ^ load64(p - d1)) : 0;
+				const uint64_t runs = (z0 & z0 >> 8 & z0 >> 16 & z0 >> 24) | (z1 & z1 >> 8 & z1 >> 16 & z1 >> 24);
+				if ((runs & 0x8080808080ull) == 0) {
+					for (int i = 0; i < 5; i++) {
+						litFreq_[p[i]]++;
+						tokens_[nTokens_++] = p[i];
+					}
+					p += 5;
+					continue;
+				}
+			}
 			size_t best = 0;
 			int which = 0;
 			if (p + kMinMatch <= end_) {
@@ -268,7 +299,7 @@ private:
 				}
 			}
 			if (best) {
-				tokens_[nTokens_++] = static_cast<uint16_t>(0x8000 | which << 8 | (best - 3));
+				tokens_[nTokens_++] = static_cast<uint16_t>(256 + (which << 8) + best - 3);
 				litFreq_[257 + kLengths.code[best]]++;
 				distFreq_[distCode_[which]]++;
 				p += best;
@@ -393,27 +424,28 @@ private:
 				bw_.put(rleExtra[i], kRleExtraBits[rle[i] - 16]);
 		}
 
-		/* A match's length and distance codes with their extra bits: at most 15 + 5 + 15 + 13. */
-		std::array<uint32_t, 2> distBits;
-		std::array<int, 2> distCount;
+		/* Every token's bits in one table: a literal's code, or a match's length code, its extra
+		 * bits, the distance code and its extra bits (at most 15 + 5 + 15 + 13 bits). */
+		std::array<uint64_t, 768> tokenBits;
+		std::array<uint8_t, 768> tokenCount;
+		for (int b = 0; b < 256; b++)
+			tokenBits[b] = litCode[b], tokenCount[b] = litLen[b];
 		for (int k = 0; k < 2; k++) {
-			const int c = distCode_[k];
-			distBits[k] = distCode[c] | uint32_t(distExtraValue_[k]) << distLen[c];
-			distCount[k] = distLen[c] + kDistExtra[c];
+			const int dc = distCode_[k];
+			const uint64_t dBits = distCode[dc] | uint64_t(distExtraValue_[k]) << distLen[dc];
+			const int dCount = distLen[dc] + kDistExtra[dc];
+			for (size_t len = 3; len <= kMaxMatch; len++) {
+				const int c = kLengths.code[len], sym = 257 + c;
+				const int n = litLen[sym] + kLenExtra[c];
+				const size_t t = 256 + (k << 8) + len - 3;
+				tokenBits[t] = litCode[sym] | uint64_t(len - kLenBase[c]) << litLen[sym] | dBits << n;
+				tokenCount[t] = static_cast<uint8_t>(n + dCount);
+			}
 		}
 		for (size_t t = 0; t < nTokens_; t++) {
 			const uint16_t token = tokens_[t];
 			bw_.flush();
-			if (token < 0x8000) {
-				bw_.put(litCode[token], litLen[token]);
-				continue;
-			}
-			const size_t len = (token & 0xff) + 3;
-			const int c = kLengths.code[len], s = 257 + c;
-			bw_.put(litCode[s], litLen[s]);
-			bw_.put(static_cast<uint32_t>(len - kLenBase[c]), kLenExtra[c]);
-			const int k = (token >> 8) & 1;
-			bw_.put(distBits[k], distCount[k]);
+			bw_.put64(tokenBits[token], tokenCount[token]);
 		}
 		bw_.flush();
 		bw_.put(litCode[256], litLen[256]);
