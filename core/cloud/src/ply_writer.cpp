@@ -9,7 +9,7 @@
 namespace relicscan::cloud {
 
 Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::vector<PlyColumn> &columns,
-		       const uint8_t *keep)
+		       const uint8_t *keep, FileSync sync)
 {
 	size_t count = n;
 	if (keep) {
@@ -57,7 +57,7 @@ Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::v
 		if (Status s = file.write(chunk.data(), filled * stride); !s.ok())
 			return s;
 	}
-	return file.commit();
+	return file.commit(sync);
 }
 
 void addColourColumns(std::vector<PlyColumn> &columns, const std::vector<Rgb> &colours)

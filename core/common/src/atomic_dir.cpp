@@ -112,7 +112,7 @@ Status AtomicFile::write(const void *data, size_t size)
 	return {};
 }
 
-Status AtomicFile::commit()
+Status AtomicFile::commit(FileSync sync)
 {
 	if (fd_ < 0 && error_.ok())
 		error_ = {StatusCode::Internal, "commit of a file that is not open: " + path_.string()};
@@ -120,11 +120,15 @@ Status AtomicFile::commit()
 		discard();
 		return s;
 	}
-	if (::fsync(fd_) < 0) {
+	if (sync == FileSync::Now && ::fsync(fd_) < 0) {
 		error_ = ioError("cannot fsync", tmp_, errno);
 		discard();
 		return error_;
 	}
+	/* Staged: writeback starts now and runs alongside; the StagedDir's fsync waits for what is
+	 * left. A file system without it (EINVAL, ENOSYS) loses nothing: that fsync still comes. */
+	if (sync == FileSync::Staged)
+		(void)::sync_file_range(fd_, 0, 0, SYNC_FILE_RANGE_WRITE);
 	::close(fd_);
 	fd_ = -1;
 	if (::rename(tmp_.c_str(), path_.c_str()) < 0) {
@@ -132,18 +136,20 @@ Status AtomicFile::commit()
 		::unlink(tmp_.c_str());
 		return error_;
 	}
+	if (sync == FileSync::Staged)
+		return {};
 	fs::path parent = path_.parent_path();
 	return fsyncPath(parent.empty() ? fs::path(".") : parent);
 }
 
-Status writeFileAtomic(const fs::path &path, std::string_view data)
+Status writeFileAtomic(const fs::path &path, std::string_view data, FileSync sync)
 {
 	AtomicFile f;
 	if (Status s = f.open(path); !s.ok())
 		return s;
 	if (Status s = f.write(data.data(), data.size()); !s.ok())
 		return s;
-	return f.commit();
+	return f.commit(sync);
 }
 
 StagedDir::~StagedDir()

@@ -197,7 +197,7 @@ std::vector<uint8_t> encodePng(ImageView image, double dpi)
 	return out;
 }
 
-Status writePng(const std::filesystem::path &path, ImageView image, double dpi)
+Status writePng(const std::filesystem::path &path, ImageView image, double dpi, FileSync sync)
 {
 	if (image.empty())
 		return {StatusCode::Internal, "no image to write to " + path.string()};
@@ -208,7 +208,7 @@ Status writePng(const std::filesystem::path &path, ImageView image, double dpi)
 	auto sink = [&file](const uint8_t *data, size_t len) { (void)file.write(data, len); };
 	if (!encodePngTo(image, dpi, sink))
 		return {StatusCode::Internal, "cannot encode " + path.string() + " (libpng)"};
-	return file.commit();
+	return file.commit(sync);
 }
 
 RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u, const RasterOptions &options)
@@ -284,9 +284,6 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	const float softD = static_cast<float>(3.0 * dScale + 0.05);
 	const int rad = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
 
-	struct Acc {
-		float w, d, r, g, b;
-	};
 	const size_t npx = static_cast<size_t>(w) * h;
 	const bool needCells = options.sections || options.distortion;
 	const int R = std::max(rad, std::max(options.holeFillPx, 0));
@@ -325,8 +322,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
 	 * pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box sum
 	 * of radius R about it, drawn where the blend has weight; without one its own sum where it
-	 * holds a point, else the box sum (a hole candidate). The box is separable: a ring of row
-	 * sums and running column sums (in double: no drift over long runs). Out: D per pixel, the
+	 * holds a point, else the box sum (a hole candidate). The box is separable: sums along the
+	 * rows, then down the columns (see the planes below). Out: D per pixel, the
 	 * colour straight into unfolded.png, the drawn mask, and each pixel's cell (the last point's
 	 * in input order, when the sections or distortion are drawn). */
 	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F);
@@ -354,21 +351,25 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			dOut[p] = 0.0f;
 		}
 	};
-	struct Sum {
-		double w, d, r, g, b;
-	};
+	/* The sums in planes (weight, weight x D, and the colour's), float: the box sums are
+	 * straight sums of (2R + 1) values along the row then (2R + 1) rows, so nothing drifts and
+	 * no pixel without a point in reach gets a weight; the loops vectorise. */
+	const int planes = colour ? 5 : 2;
+	const int pw = w + 2 * R; // a row of sums with R zero columns each side
 	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
-		const int ringRows = 2 * R + 1;
-		std::vector<Acc> local(static_cast<size_t>(tileRows + 2 * R) * w);
-		std::vector<Acc> ring(static_cast<size_t>(ringRows) * w);
-		std::vector<Sum> run(w);
+		const int maxRows = tileRows + 2 * R;
+		const size_t sumPlane = static_cast<size_t>(maxRows) * pw, rowPlane = static_cast<size_t>(maxRows) * w;
+		std::vector<float> sums(planes * sumPlane), rowSums(R > 0 ? planes * rowPlane : 0);
+		std::vector<float> box(R > 0 ? static_cast<size_t>(planes) * w : 0);
 		for (int t = tr.start; t < tr.end; t++) {
 			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
 			const int a0 = std::max(0, r0 - R), a1 = std::min(h, r1 + R); // rows of sums needed
-			std::fill(local.begin(), local.begin() + static_cast<ptrdiff_t>(a1 - a0) * w, Acc{0, 0, 0, 0, 0});
+			for (int k = 0; k < planes; k++)
+				std::fill_n(sums.begin() + k * sumPlane, static_cast<size_t>(a1 - a0) * pw, 0.0f);
 			if (cells)
 				std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
-			auto accRow = [&](int q) { return &local[static_cast<size_t>(q - a0) * w]; };
+			/* Plane k, row q (a0 <= q < a1), column 0. */
+			auto sumRow = [&](int k, int q) { return &sums[k * sumPlane + static_cast<size_t>(q - a0) * pw + R]; };
 			for (int s = std::max(0, a0 / tileRows); s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
 				for (uint32_t e = tileStart[s]; e < tileStart[s + 1]; e++) {
 					const Hit &hit = hits[e];
@@ -377,90 +378,74 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 						continue;
 					const float dd = (hit.d - fmed) / softD;
 					const float wd = 1.0f / (1.0f + dd * dd);
-					Acc &a = accRow(r)[hit.col];
-					a.w += wd;
-					a.d += wd * hit.d;
+					const size_t at = static_cast<size_t>(r - a0) * pw + R + hit.col;
+					sums[at] += wd;
+					sums[sumPlane + at] += wd * hit.d;
 					if (colour) {
-						a.r += wd * hit.r;
-						a.g += wd * hit.g;
-						a.b += wd * hit.b;
+						sums[2 * sumPlane + at] += wd * hit.r;
+						sums[3 * sumPlane + at] += wd * hit.g;
+						sums[4 * sumPlane + at] += wd * hit.b;
 					}
 					if (cells && r >= r0 && r < r1)
 						cells[static_cast<size_t>(r) * w + hit.col] = hit.cell;
 				}
+			auto value = [&](const float *const *v, int c, int k) { return colour || k < 2 ? v[k][c] : 0.0f; };
 			if (R == 0) {
-				for (int r = r0; r < r1; r++)
-					for (int c = 0; c < w; c++) {
-						const Acc &a = accRow(r)[c];
-						emit(static_cast<size_t>(r) * w + c, a.w, a.d, a.r, a.g, a.b, a.w > 1e-6f);
-					}
+				for (int r = r0; r < r1; r++) {
+					const float *own[5];
+					for (int k = 0; k < planes; k++)
+						own[k] = sumRow(k, r);
+					for (int c = 0; c < w; c++)
+						emit(static_cast<size_t>(r) * w + c, own[0][c], own[1][c], value(own, c, 2),
+						     value(own, c, 3), value(own, c, 4), own[0][c] > 1e-6f);
+				}
 				continue;
 			}
-			std::fill(run.begin(), run.end(), Sum{0, 0, 0, 0, 0});
-			auto slot = [&](int q) { return &ring[static_cast<size_t>(q % ringRows) * w]; };
-			/* The box sum of row q of the sums along the row, radius R, into o. */
-			auto rowSum = [&](int q, Acc *o) {
-				const Acc *row = accRow(q);
-				Sum s{0, 0, 0, 0, 0};
-				auto add = [&s](const Acc &a, double k) {
-					s.w += k * a.w;
-					s.d += k * a.d;
-					s.r += k * a.r;
-					s.g += k * a.g;
-					s.b += k * a.b;
-				};
-				for (int c = 0; c < std::min(R, w); c++)
-					add(row[c], 1);
-				for (int c = 0; c < w; c++) {
-					if (c + R < w)
-						add(row[c + R], 1);
-					if (c - R - 1 >= 0)
-						add(row[c - R - 1], -1);
-					o[c] = Acc{static_cast<float>(s.w), static_cast<float>(s.d), static_cast<float>(s.r),
-						   static_cast<float>(s.g), static_cast<float>(s.b)};
+			/* Along the rows: each sum over the 2R + 1 columns about it (the zero columns
+			 * stand for the image's edges). */
+			for (int k = 0; k < planes; k++)
+				for (int q = a0; q < a1; q++) {
+					const float *__restrict in = sumRow(k, q) - R;
+					float *__restrict o = &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * w];
+					for (int c = 0; c < w; c++)
+						o[c] = in[c];
+					for (int e = 1; e <= 2 * R; e++)
+						for (int c = 0; c < w; c++)
+							o[c] += in[c + e];
 				}
-			};
-			auto addRow = [&](const Acc *o, double k) {
-				for (int c = 0; c < w; c++) {
-					run[c].w += k * o[c].w;
-					run[c].d += k * o[c].d;
-					run[c].r += k * o[c].r;
-					run[c].g += k * o[c].g;
-					run[c].b += k * o[c].b;
-				}
-			};
-			for (int q = a0; q < std::min(h, r0 + R); q++) {
-				rowSum(q, slot(q));
-				addRow(slot(q), 1);
-			}
 			for (int r = r0; r < r1; r++) {
-				if (r - R - 1 >= a0)
-					addRow(slot(r - R - 1), -1);
-				if (r + R < h) {
-					rowSum(r + R, slot(r + R));
-					addRow(slot(r + R), 1);
+				/* Down the columns: the 2R + 1 rows about r (those in the image). */
+				const int q0 = std::max(a0, r - R), q1 = std::min(a1 - 1, r + R);
+				const float *b[5], *own[5];
+				for (int k = 0; k < planes; k++) {
+					float *__restrict o = &box[static_cast<size_t>(k) * w];
+					const float *first = &rowSums[k * rowPlane + static_cast<size_t>(q0 - a0) * w];
+					for (int c = 0; c < w; c++)
+						o[c] = first[c];
+					for (int q = q0 + 1; q <= q1; q++) {
+						const float *__restrict in = &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * w];
+						for (int c = 0; c < w; c++)
+							o[c] += in[c];
+					}
+					b[k] = o;
+					own[k] = sumRow(k, r);
 				}
-				const Acc *own = accRow(r);
 				for (int c = 0; c < w; c++) {
 					const size_t p = static_cast<size_t>(r) * w + c;
-					const Acc &a = own[c];
-					const Sum &b = run[c];
+					const float aw = own[0][c];
 					if (rad > 0) {
 						/* Drawn where the blend has weight (a point far off the
 						 * surface alone weighs next to nothing: not drawn). */
-						const float vw = a.w + 0.15f * (static_cast<float>(b.w) - a.w);
+						auto blend = [&](int k) { return value(own, c, k) + 0.15f * (value(b, c, k) - value(own, c, k)); };
+						const float vw = blend(0);
 						if (vw > 1e-6f)
-							emit(p, vw, a.d + 0.15f * (static_cast<float>(b.d) - a.d),
-							     a.r + 0.15f * (static_cast<float>(b.r) - a.r),
-							     a.g + 0.15f * (static_cast<float>(b.g) - a.g),
-							     a.b + 0.15f * (static_cast<float>(b.b) - a.b), true);
+							emit(p, vw, blend(1), blend(2), blend(3), blend(4), true);
 						else
 							emit(p, 0, 0, 0, 0, 0, false);
-					} else if (a.w > 1e-6f) {
-						emit(p, a.w, a.d, a.r, a.g, a.b, true);
+					} else if (aw > 1e-6f) {
+						emit(p, aw, own[1][c], value(own, c, 2), value(own, c, 3), value(own, c, 4), true);
 					} else {
-						emit(p, static_cast<float>(b.w), static_cast<float>(b.d), static_cast<float>(b.r),
-						     static_cast<float>(b.g), static_cast<float>(b.b), false);
+						emit(p, b[0][c], b[1][c], value(b, c, 2), value(b, c, 3), value(b, c, 4), false);
 					}
 				}
 			}

@@ -114,7 +114,8 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 							 {"index", T::UInt, index, 4}};
 		if (cloud.hasColors())
 			cloud::addColourColumns(columns, cloud.colors);
-		return cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data());
+		Status s = cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data(), FileSync::Staged);
+		return s.ok() ? fsyncPath(folder / "developed.ply") : s;
 	};
 	/* The files are independent: developed.ply is written while the images are drawn, and each
 	 * image is encoded as soon as it is finished (the two cores share the work). */
@@ -132,9 +133,10 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 			previous(name, image, dpi);
 		jobs.push_back(std::async(policy, [&folder, &encoders, name = std::string(name), image, dpi] {
 			encoders.acquire();
-			Status s = writePng(folder / name, image, dpi);
+			Status s = writePng(folder / name, image, dpi, FileSync::Staged);
 			encoders.release();
-			return s;
+			/* Waiting for the disk holds no encoder back. */
+			return s.ok() ? fsyncPath(folder / name) : s;
 		}));
 	};
 	auto waitAll = [&jobs] {
@@ -164,7 +166,7 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	/* What writing added after the images were drawn (the rest ran alongside). */
 	ctx.timingsMs["write"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - tDrawn).count();
 	nlohmann::json meta = unfoldMetadata(options, r, raster, ctx);
-	Status s = writeFileAtomic(folder / "metadata.json", meta.dump(2) + "\n");
+	Status s = writeFileAtomic(folder / "metadata.json", meta.dump(2) + "\n", FileSync::Staged);
 	if (summary)
 		*summary = std::move(meta);
 	if (rasterOut)

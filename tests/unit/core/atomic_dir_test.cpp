@@ -75,28 +75,31 @@ TEST(WriteFileAtomic, WritesWholeFile)
 
 TEST(AtomicFile, PiecesOfAllSizesArriveInOrderOnlyAtCommit)
 {
-	test::TempDir dir;
-	const fs::path path = dir.path() / "f.bin";
-	std::string expect;
-	{
-		AtomicFile f;
-		ASSERT_TRUE(f.open(path).ok());
-		/* Small pieces (buffered), one larger than the buffer (written through), small again. */
-		for (size_t size : {size_t(1), size_t(1000), size_t(700000), size_t(3) << 20, size_t(5), size_t(900000)}) {
-			std::string piece(size, '\0');
-			for (size_t i = 0; i < size; i++)
-				piece[i] = static_cast<char>((expect.size() + i) * 7 % 251);
-			ASSERT_TRUE(f.write(piece.data(), piece.size()).ok());
-			expect += piece;
+	/* The same whether the commit waits for the disk or leaves that to a StagedDir. */
+	for (FileSync sync : {FileSync::Now, FileSync::Staged}) {
+		test::TempDir dir;
+		const fs::path path = dir.path() / "f.bin";
+		std::string expect;
+		{
+			AtomicFile f;
+			ASSERT_TRUE(f.open(path).ok());
+			/* Small pieces (buffered), one larger than the buffer (written through), small again. */
+			for (size_t size : {size_t(1), size_t(1000), size_t(700000), size_t(3) << 20, size_t(5), size_t(900000)}) {
+				std::string piece(size, '\0');
+				for (size_t i = 0; i < size; i++)
+					piece[i] = static_cast<char>((expect.size() + i) * 7 % 251);
+				ASSERT_TRUE(f.write(piece.data(), piece.size()).ok());
+				expect += piece;
+			}
+			EXPECT_FALSE(fs::exists(path)) << "visible before commit";
+			ASSERT_TRUE(f.commit(sync).ok());
 		}
-		EXPECT_FALSE(fs::exists(path)) << "visible before commit";
-		ASSERT_TRUE(f.commit().ok());
+		std::ifstream in(path, std::ios::binary);
+		const std::string got((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+		EXPECT_EQ(got.size(), expect.size());
+		EXPECT_TRUE(got == expect);
+		EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
 	}
-	std::ifstream in(path, std::ios::binary);
-	const std::string got((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-	EXPECT_EQ(got.size(), expect.size());
-	EXPECT_TRUE(got == expect);
-	EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
 }
 
 TEST(AtomicFile, WithoutCommitNothingIsLeft)

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/status.h"
 
 namespace relicscan::cloud {
@@ -58,6 +59,6 @@ void addColourColumns(std::vector<PlyColumn> &columns, const std::vector<Rgb> &c
 /* Writes a binary little-endian PLY atomically from columns, streamed to the file: vertices k in
  * [0, n) with keep == nullptr or keep[k] != 0, in order. */
 Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::vector<PlyColumn> &columns,
-		       const uint8_t *keep = nullptr);
+		       const uint8_t *keep = nullptr, FileSync sync = FileSync::Now);
 
 } // namespace relicscan::cloud

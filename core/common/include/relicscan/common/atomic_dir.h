@@ -8,9 +8,16 @@
 
 namespace relicscan {
 
+/* When a committed file's data reaches the disk: before commit() returns (Now: fsync of the
+ * file and its folder), or later, for a file in a StagedDir, whose commit() fsyncs every file
+ * before the folder becomes visible (Staged: the disk is only asked to start writing, so that
+ * the writing overlaps what the program does next instead of holding the writer up). */
+enum class FileSync { Now, Staged };
+
 /* A file written in pieces that is complete or absent: the pieces go through a buffer to
- * "<path>.tmp-<pid>"; commit() flushes, fsyncs, renames it over path and fsyncs the folder.
- * Without commit() (an error on the way, an exception) the temporary file is removed. */
+ * "<path>.tmp-<pid>"; commit() flushes, fsyncs (see FileSync), renames it over path and fsyncs
+ * the folder. Without commit() (an error on the way, an exception) the temporary file is
+ * removed. */
 class AtomicFile
 {
 public:
@@ -22,7 +29,7 @@ public:
 	Status open(const std::filesystem::path &path);
 	/* Appends; the first error is kept and returned by every later call and by commit(). */
 	Status write(const void *data, size_t size);
-	Status commit();
+	Status commit(FileSync sync = FileSync::Now);
 
 private:
 	Status flush();
@@ -35,8 +42,8 @@ private:
 };
 
 /* Writes a file so that it is complete or absent: data goes to "<path>.tmp-<pid>", is fsync'ed,
- * then renamed over path, and the folder is fsync'ed. */
-Status writeFileAtomic(const std::filesystem::path &path, std::string_view data);
+ * then renamed over path, and the folder is fsync'ed (with FileSync::Staged: see there). */
+Status writeFileAtomic(const std::filesystem::path &path, std::string_view data, FileSync sync = FileSync::Now);
 
 /* Fsyncs a file or folder by path. */
 Status fsyncPath(const std::filesystem::path &path);

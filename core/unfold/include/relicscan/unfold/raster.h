@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "relicscan/cloud/point_cloud.h"
+#include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/status.h"
 #include "relicscan/unfold/unfold.h"
 
@@ -73,7 +74,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &un
 			  const RasterOptions &options = {});
 
 /* Writes a PNG atomically with its pixel density (pHYs) set from dpi. */
-Status writePng(const std::filesystem::path &path, ImageView image, double dpi);
+Status writePng(const std::filesystem::path &path, ImageView image, double dpi, FileSync sync = FileSync::Now);
 
 /* Encodes a PNG in memory (with pHYs). */
 std::vector<uint8_t> encodePng(ImageView image, double dpi);

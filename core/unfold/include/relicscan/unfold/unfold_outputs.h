@@ -27,16 +27,17 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 			      const RasterResult &raster, const OutputContext &context);
 
 /* Renders the images and writes unfolded.png, relief.png, relief16.png, sections.png,
- * distortion.png, developed.ply and metadata.json into an existing folder (a staging folder: the
- * caller renames it into place). developed.ply is written while the images are drawn, each PNG
- * as soon as its image is finished. summary (may be null) receives the metadata document,
+ * distortion.png, developed.ply and metadata.json into a StagedDir's folder, whose commit()
+ * fsyncs them and puts them in place (each file is only handed to the disk here:
+ * FileSync::Staged). developed.ply is written while the images are drawn, each PNG as soon as
+ * its image is finished. summary (may be null) receives the metadata document,
  * rasterOut (may be null) the images. */
 Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::PointCloud &cloud,
 			  const UnfoldOptions &options, const UnfoldResult &result,
 			  const RasterOptions &rasterOptions, const OutputContext &context,
 			  nlohmann::json *summary = nullptr, RasterResult *rasterOut = nullptr);
 
-/* Unfolds, renders and writes everything into an existing folder in one call. sourceIndex maps
+/* Unfolds, renders and writes everything into a StagedDir's folder in one call. sourceIndex maps
  * cloud points to the input's (empty: the identity); summary (may be null) receives the metadata
  * document; inputName is what the metadata names as the input. */
 Status unfoldToFolder(const cloud::PointCloud &cloud, const std::vector<uint32_t> &sourceIndex,
