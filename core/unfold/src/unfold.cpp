@@ -345,7 +345,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 			const Eigen::Vector3f a = R * (cloud.points[i] - o);
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
-			cyl.r[i] = std::hypot(a.x(), a.y());
+			/* What glibc's hypotf computes, inline (it is a call per point otherwise). */
+			cyl.r[i] = static_cast<float>(std::sqrt(double(a.x()) * a.x() + double(a.y()) * a.y()));
 			cyl.theta[i] = static_cast<float>(fastAtan2(a.y(), a.x())); // a seed: 1.7e-6 rad is plenty
 			cyl.z[i] = a.z();
 		}
