@@ -345,10 +345,15 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 			const Eigen::Vector3f a = R * (cloud.points[i] - o);
 			cyl.x[i] = a.x();
 			cyl.y[i] = a.y();
-			/* What glibc's hypotf computes, inline (it is a call per point otherwise). */
-			cyl.r[i] = static_cast<float>(std::sqrt(double(a.x()) * a.x() + double(a.y()) * a.y()));
-			cyl.theta[i] = static_cast<float>(fastAtan2(a.y(), a.x())); // a seed: 1.7e-6 rad is plenty
 			cyl.z[i] = a.z();
+		}
+		/* From the arrays, so that the loop vectorises: the radius as glibc's hypotf
+		 * computes it (a call per point otherwise), the angle a seed (1.7e-6 rad is plenty). */
+		const float *__restrict x = cyl.x.data(), *__restrict y = cyl.y.data();
+		float *__restrict r = cyl.r.data(), *__restrict theta = cyl.theta.data();
+		for (size_t i = begin; i < end; i++) {
+			r[i] = static_cast<float>(std::sqrt(double(x[i]) * x[i] + double(y[i]) * y[i]));
+			theta[i] = static_cast<float>(fastAtan2(y[i], x[i]));
 		}
 	});
 	double zMin = 1e300, zMax = -1e300, rMax = 0.0, rSum = 0.0;
