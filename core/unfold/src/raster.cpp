@@ -668,14 +668,20 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		res.sections = makeImage(w, h, 3, 8, 255);
 		cv::Mat out = wrap(res.sections);
 		uint8_t *o = res.sections.data.data();
+		/* Each cell's colour once (not two divisions per pixel). */
+		std::vector<cv::Vec3f> cellColour(static_cast<size_t>(rows) * cols);
+		for (int i = 0; i < rows; i++)
+			for (int j = 0; j < cols; j++) {
+				cv::Vec3f col = palette[(j + 3 * i) % 8];
+				if (i % 2)
+					col = 0.75f * col;
+				cellColour[static_cast<size_t>(i) * cols + j] = col;
+			}
 		forRows(h, [&](int row) {
 		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w; p++) {
 			if (!fp[p] || cells[p] < 0)
 				continue;
-			const int i = cells[p] / cols, j = cells[p] % cols;
-			cv::Vec3f col = palette[(j + 3 * i) % 8];
-			if (i % 2)
-				col = 0.75f * col;
+			const cv::Vec3f &col = cellColour[cells[p]];
 			const float s = 0.7f + 0.3f * sp(p);
 			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
