@@ -305,7 +305,8 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	static_assert(sizeof(Hit) == 16);
 	auto rowOf = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
 	auto colOf = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
-	std::vector<Hit> hits(static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1))));
+	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
+	std::unique_ptr<Hit[]> hits(new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
 	const std::vector<uint32_t> tileStart = countingSort(
 		n, tiles, [&](size_t k) { return u.kept[k] ? rowOf(k) / tileRows : -1; },
 		[&](size_t k, uint32_t at) {
@@ -451,7 +452,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			}
 		}
 	});
-	hits = {};
+	hits.reset();
 
 	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
 	 * value found above, pixels left out are cleared. */
