@@ -5,7 +5,9 @@ add_executable(relicscan_bench
 	cylinder_baseline.cpp)
 target_link_libraries(relicscan_bench PRIVATE relicscan::core relicscan::sim benchmark::benchmark
 	${OpenCV_LIBS})
-target_include_directories(relicscan_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support)
+# png_deflate.h is the unfolding's own header (BM_PngDeflate), libdeflate its comparison.
+target_include_directories(relicscan_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support ${CMAKE_SOURCE_DIR}/core/unfold/src)
+target_link_libraries(relicscan_bench PRIVATE PkgConfig::RELICSCAN_LIBDEFLATE)
 target_include_directories(relicscan_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # The cylinder unroll as a process of its own (the reference of the unfold process's target).

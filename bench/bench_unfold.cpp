@@ -3,6 +3,8 @@
  *     images, write all outputs.
  *   BM_Rerender: after a change of the dial (rotation) on a cached Unfolder: re-unfold and render
  *     the colour image in memory (what the web page's dial needs).
+ *   BM_PngDeflate, BM_PngDeflateLibdeflate: the five images' rows deflated by relicscan's own
+ *     deflate and by libdeflate's fastest level, on one core.
  *   BM_CylinderUnrollBaseline: the plain reference (cylinder_baseline.h): read the same PLY, unroll about Z
  *     (x = R phi, y = z), splat the colours and write one PNG. */
 #include <chrono>
@@ -15,7 +17,10 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <libdeflate.h>
+
 #include "cylinder_baseline.h"
+#include "png_deflate.h"
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/heap.h"
@@ -134,6 +139,73 @@ void BM_CylinderUnrollBaseline(benchmark::State &state)
 	}
 }
 BENCHMARK(BM_CylinderUnrollBaseline)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/* The bench jar's five images, drawn once. */
+const unfold::RasterResult &jarImages()
+{
+	static const unfold::RasterResult images = [] {
+		auto input = cloud::readCloud(jarPly());
+		unfold::Unfolder unfolder;
+		unfolder.setCloud(std::move(input.cloud));
+		const auto result = unfolder.run({});
+		return unfold::renderImages(unfolder.cloud(), result, {});
+	}();
+	return images;
+}
+
+std::vector<unfold::ImageView> jarImageViews()
+{
+	const auto &r = jarImages();
+	return {r.unfolded, r.relief, r.relief16, r.sections, r.distortion};
+}
+
+/* BM_PngDeflate: the five images' rows deflated on one core by relicscan's deflate
+ * (png_deflate.h); BM_PngDeflateLibdeflate: the same Sub-filtered rows by libdeflate at level 1
+ * (what it replaced). Bytes out in the counters. */
+void BM_PngDeflate(benchmark::State &state)
+{
+	const auto views = jarImageViews();
+	size_t bytes = 0;
+	for (auto _ : state) {
+		bytes = 0;
+		for (const auto &v : views)
+			bytes += unfold::deflatePngRows(v).size;
+	}
+	state.counters["bytes_out"] = static_cast<double>(bytes);
+}
+BENCHMARK(BM_PngDeflate)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_PngDeflateLibdeflate(benchmark::State &state)
+{
+	const auto views = jarImageViews();
+	std::vector<std::vector<uint8_t>> filtered;
+	for (const auto &v : views) {
+		const size_t bpp = static_cast<size_t>(v.channels) * v.bits / 8, rowBytes = v.width * bpp;
+		std::vector<uint8_t> f;
+		for (int y = 0; y < v.height; y++) {
+			const uint8_t *row = v.data + y * rowBytes;
+			f.push_back(1);
+			for (size_t i = 0; i < rowBytes; i++) {
+				const size_t be = v.bits == 16 ? i ^ 1 : i;
+				f.push_back(static_cast<uint8_t>(row[be] - (i >= bpp ? row[be - bpp] : 0)));
+			}
+		}
+		filtered.push_back(std::move(f));
+	}
+	libdeflate_compressor *c = libdeflate_alloc_compressor(1);
+	std::vector<uint8_t> out;
+	size_t bytes = 0;
+	for (auto _ : state) {
+		bytes = 0;
+		for (const auto &f : filtered) {
+			out.resize(libdeflate_zlib_compress_bound(c, f.size()));
+			bytes += libdeflate_zlib_compress(c, f.data(), f.size(), out.data(), out.size());
+		}
+	}
+	libdeflate_free_compressor(c);
+	state.counters["bytes_out"] = static_cast<double>(bytes);
+}
+BENCHMARK(BM_PngDeflateLibdeflate)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 } // namespace
 
