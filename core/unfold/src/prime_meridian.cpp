@@ -38,14 +38,30 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	/* Chunks of points on all cores, joined in order. */
 	std::vector<std::vector<uint32_t>> parts(chunkCount(n, kPointChunk));
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		for (size_t i = begin; i < end; i++) {
-			if (haveInward && cloud.inward[i])
-				continue;
-			float xr, yr;
-			turned(i, xr, yr);
-			if (xr >= 0.0f && std::abs(yr) <= wide)
-				parts[ch].push_back(static_cast<uint32_t>(i));
+		if (!haveXy) {
+			for (size_t i = begin; i < end; i++) {
+				if (haveInward && cloud.inward[i])
+					continue;
+				float xr, yr;
+				turned(i, xr, yr);
+				if (xr >= 0.0f && std::abs(yr) <= wide)
+					parts[ch].push_back(static_cast<uint32_t>(i));
+			}
+			return;
 		}
+		/* The test for the whole chunk first (a loop that vectorises: the same arithmetic as
+		 * turned()), then the indices that pass. */
+		thread_local std::vector<uint8_t> pass;
+		pass.resize(end - begin);
+		const float *__restrict x = cloud.x.data(), *__restrict y = cloud.y.data();
+		uint8_t *__restrict ok = pass.data();
+		for (size_t i = begin; i < end; i++) {
+			const float xr = x[i] * cr + y[i] * sr, yr = y[i] * cr - x[i] * sr;
+			ok[i - begin] = (xr >= 0.0f) & (std::abs(yr) <= wide);
+		}
+		for (size_t i = begin; i < end; i++)
+			if (ok[i - begin] && !(haveInward && cloud.inward[i]))
+				parts[ch].push_back(static_cast<uint32_t>(i));
 	});
 	std::vector<uint32_t> wideBand;
 	for (const auto &part : parts)
