@@ -921,22 +921,35 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 
 	/* Projection filter (3.5). */
 	t0 = Clock::now();
-	double maxAbs = 0.0;
-	for (float dd : result.d)
-		maxAbs = std::max(maxAbs, static_cast<double>(std::abs(dd)));
+	/* On all cores, per chunk (a maximum and a count: the same figures in any order). */
+	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float m = 0.0f;
+		for (size_t k = begin; k < end; k++)
+			m = std::max(m, std::abs(result.d[k]));
+		chunkMax[ch] = m;
+	});
+	const double maxAbs = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0;
 	result.maxAbsD = maxAbs;
 	result.gamma.resize(n);
 	result.kept.resize(n);
-	size_t kept = 0;
 	const float lo = static_cast<float>(options.filterLo), hi = static_cast<float>(options.filterHi);
-	for (size_t k = 0; k < n; k++) {
-		const float g = maxAbs > 0 ? static_cast<float>(std::abs(result.d[k]) / maxAbs) : 0.0f;
-		result.gamma[k] = g;
-		const bool keep = g >= lo && g <= hi;
-		result.kept[k] = keep;
-		kept += keep;
-	}
-	result.pointsKept = kept;
+	std::vector<size_t> chunkKept(chunkMax.size(), 0);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		const float *__restrict d = result.d.data();
+		float *__restrict gamma = result.gamma.data();
+		uint8_t *__restrict keptOut = result.kept.data();
+		size_t count = 0;
+		for (size_t k = begin; k < end; k++) {
+			const float g = maxAbs > 0 ? static_cast<float>(std::abs(d[k]) / maxAbs) : 0.0f;
+			gamma[k] = g;
+			const bool keep = g >= lo && g <= hi;
+			keptOut[k] = keep;
+			count += keep;
+		}
+		chunkKept[ch] = count;
+	});
+	result.pointsKept = std::accumulate(chunkKept.begin(), chunkKept.end(), size_t(0));
 
 	/* Distortion per cell: developed over surface length of the cell's mid-lines. */
 	result.distortion.resize(static_cast<size_t>(rows) * cols);
