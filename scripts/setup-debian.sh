@@ -11,4 +11,6 @@ apt-get install -y -q --no-install-recommends \
 	libeigen3-dev libpcl-dev libopencv-dev libopencv-contrib-dev \
 	libcli11-dev nlohmann-json3-dev libspdlog-dev libtomlplusplus-dev libcpp-httplib-dev \
 	libgtest-dev libgmock-dev libbenchmark-dev \
-	libgpiod-dev libcamera-dev libdrm-dev libsystemd-dev libjpeg-dev libpng-dev libdeflate-dev
+	libgpiod-dev libcamera-dev libdrm-dev libsystemd-dev libjpeg-dev libpng-dev libdeflate-dev \
+	libssl-dev libarchive-dev libtinyobjloader-dev \
+	chromium chromium-driver systemd
