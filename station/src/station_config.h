@@ -1,0 +1,117 @@
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include <nlohmann/json.hpp>
+
+#include "relicscan/common/status.h"
+#include "relicscan/drivers/button.h"
+#include "relicscan/drivers/camera.h"
+#include "relicscan/drivers/projector.h"
+#include "relicscan/drivers/status_led.h"
+#include "relicscan/drivers/turntable.h"
+
+namespace relicscan::station {
+
+/*
+ * The station's configuration: one TOML file (default /etc/relicscan/station.toml), every key
+ * checked when it is read. An unknown section or key, a wrong type or a value out of range is
+ * refused with one line naming it: "<file>: [http] port: 70000 is out of range 1..65535".
+ *
+ * [http]     bind, port, token_file, tls_cert, tls_key (both or neither), web_root (empty: found),
+ *            max_connections_per_client (1..64), timeout_s (1..600)
+ * [storage]  state_dir, min_free_mb (0..10^7)
+ * [drivers]  turntable "gpiod:CHIP" | "mock[:faults]" | "sim"; camera "v4l2:/dev/videoN" |
+ *            "libcamera:N" | "sim" | "mock"; projector "drm:/dev/dri/cardN" | "sim" | "mock";
+ *            button and led "gpiod:CHIP:LINE" | "mock" | "sim" | "none"
+ * [turntable] step_line, dir_line, enable_line, home_line (offsets on the turntable's chip),
+ *            dir_active_low, enable_active_low, home_active_low, microsteps, full_steps_per_rev,
+ *            gear_ratio, max_speed_deg_s, accel_deg_s2, home_speed_deg_s, home_offset_deg, realtime
+ * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure_us (0: auto), gain (0: auto)
+ * [projector] connector, mode
+ * [button]   active_low, bias ("as-is" | "pull-up" | "pull-down" | "disabled"), long_press_ms
+ *            (default 2000), debounce_ms
+ * [led]      active_low
+ * [sim]      scene (a virtual rig scene file; empty: the built-in one)
+ * [scan]     views (1..360), voxel_mm (0..10), icp
+ * [unfold]   rows (1..1000), cols (3..3600)
+ */
+struct StationConfig {
+	struct Http {
+		std::string bind = "0.0.0.0";
+		int port = 8080;
+		std::filesystem::path tokenFile = "/var/lib/relicscan/token";
+		std::filesystem::path tlsCert; // both set: HTTPS
+		std::filesystem::path tlsKey;
+		std::filesystem::path webRoot; // empty: the installed or the source tree's web/
+		int maxConnectionsPerClient = 4;
+		int timeoutS = 10;             // read and write timeouts of a connection
+	} http;
+	struct Storage {
+		std::filesystem::path stateDir = "/var/lib/relicscan";
+		int64_t minFreeMb = 500;
+	} storage;
+	/* [drivers] as written (device strings), and the driver configs made from them and the
+	 * device sections; button / led "none": buttonWired / ledWired false. */
+	struct Drivers {
+		std::string turntable = "sim", camera = "sim", projector = "sim", button = "none", led = "none";
+	} drivers;
+	drivers::TurntableConfig turntable;
+	drivers::CameraConfig camera;
+	drivers::ProjectorConfig projector;
+	drivers::ButtonConfig button;
+	drivers::StatusLedConfig led;
+	bool buttonWired = false;
+	bool ledWired = false;
+	struct Sim {
+		std::filesystem::path scene;
+	} sim;
+	struct Scan {
+		int views = 24;
+		double voxelMm = 0.25;
+		bool icp = false;
+	} scan;
+	struct Unfold {
+		int rows = 20;
+		int cols = 36;
+	} unfold;
+
+	std::filesystem::path source; // the file it was read from (empty: defaults / a string)
+
+	/* The turntable, camera and projector are all "sim": the virtual rig. */
+	bool onVirtualRig() const;
+};
+
+struct StationConfigResult {
+	Status status; // InvalidArgument with the one line naming file, section and key; NotFound; IoError
+	StationConfig config;
+};
+
+/* Reads and checks a file. */
+StationConfigResult loadStationConfig(const std::filesystem::path &path);
+/* Parses and checks TOML text; sourceName is what messages name as the file. */
+StationConfigResult parseStationConfig(std::string_view toml, const std::string &sourceName);
+
+/* The config as JSON for the manifest and /status (same section and key names as the file;
+ * no secrets: paths only). */
+nlohmann::json stationConfigJson(const StationConfig &config);
+
+/* The API token. */
+struct TokenResult {
+	Status status;
+	std::string token;  // 64 hex digits (32 random bytes from getrandom)
+	bool created = false;
+};
+/* Reads the token file, or when it is absent makes it: 32 random bytes as hex, mode 0600, written
+ * atomically (its folder created 0700 when missing). A file that is empty, shorter than 32
+ * characters or readable by group or others is refused with the reason. */
+TokenResult loadOrCreateToken(const std::filesystem::path &file);
+/* Reads it only (relicscan token). */
+TokenResult readToken(const std::filesystem::path &file);
+/* Constant-time comparison (the length is not secret). */
+bool tokensEqual(std::string_view a, std::string_view b);
+
+} // namespace relicscan::station
