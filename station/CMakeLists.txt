@@ -1,4 +1,9 @@
 # The command-line front end and (later) the daemon. One executable with subcommands.
+# The daemon's config (toml++), token and crash-safe scan store (OpenSSL's SHA-256 and
+# constant-time compare, libarchive's tar).
+find_package(tomlplusplus REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(LibArchive REQUIRED)
 add_library(relicscan_station
 	src/cli_common.cpp
 	src/cmd_unfold.cpp
@@ -7,10 +12,13 @@ add_library(relicscan_station
 	src/cmd_calibrate.cpp
 	src/cmd_scan.cpp
 	src/scan_job.cpp
-	src/scan_session.cpp)
+	src/scan_session.cpp
+	src/station_config.cpp
+	src/scan_store.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11 PRIVATE opencv_core)
+target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11
+	PRIVATE opencv_core tomlplusplus::tomlplusplus OpenSSL::Crypto LibArchive::LibArchive)
 target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # The station's commands as a module (see main.cpp): the executable links only the objects of

@@ -142,6 +142,11 @@ private:
 	std::filesystem::path stateDir_, scans_, incoming_, trash_, calibration_;
 	std::vector<std::string> removed_;
 	mutable std::mutex idMutex_;
+	/* The last ids handed out (under idMutex_): ids not yet begun are not taken twice. */
+	std::string lastIdBase_;
+	int lastIdNn_ = -1;
+	std::string lastRenderScan_, lastRenderBase_;
+	int lastRenderNn_ = -1;
 };
 
 } // namespace relicscan::station

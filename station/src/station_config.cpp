@@ -1,0 +1,840 @@
+#include "station_config.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <map>
+#include <sys/random.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+#include <arpa/inet.h>
+#include <openssl/crypto.h>
+#include <toml++/toml.h>
+
+#include "relicscan/common/log.h"
+#include "relicscan/drivers/factory.h"
+
+namespace relicscan::station {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+auto logger()
+{
+	return log::category("config");
+}
+
+const char *typeName(const toml::node &n)
+{
+	switch (n.type()) {
+	case toml::node_type::string: return "a string";
+	case toml::node_type::integer: return "an integer";
+	case toml::node_type::floating_point: return "a number";
+	case toml::node_type::boolean: return "a boolean";
+	case toml::node_type::array: return "an array";
+	case toml::node_type::table: return "a table";
+	case toml::node_type::date: return "a date";
+	case toml::node_type::time: return "a time";
+	case toml::node_type::date_time: return "a date-time";
+	default: return "nothing";
+	}
+}
+
+std::string number(double v)
+{
+	char buf[64];
+	std::snprintf(buf, sizeof buf, "%g", v);
+	return buf;
+}
+
+std::string joined(const std::vector<std::string> &v)
+{
+	std::string s;
+	for (const auto &x : v)
+		s += (s.empty() ? "" : ", ") + x;
+	return s;
+}
+
+/* One section of the file: the keys it may hold, typed getters that check range and record the
+ * first error as "<file>: [section] key: reason". */
+class Section
+{
+public:
+	Section(const std::string &file, const toml::table &root, std::string name, std::vector<std::string> keys,
+		std::string &error)
+		: file_(file), name_(std::move(name)), keys_(std::move(keys)), error_(error)
+	{
+		if (const toml::node *n = root.get(name_))
+			table_ = n->as_table();
+		if (!table_)
+			return;
+		for (const auto &[k, v] : *table_) {
+			(void)v;
+			const std::string key(k.str());
+			if (std::find(keys_.begin(), keys_.end(), key) == keys_.end()) {
+				fail(key, "unknown key (known: " + joined(keys_) + ")");
+				return;
+			}
+		}
+	}
+
+	bool ok() const { return error_.empty(); }
+
+	void fail(const std::string &key, const std::string &why)
+	{
+		if (error_.empty())
+			error_ = file_ + ": [" + name_ + "] " + key + ": " + why;
+	}
+
+	const toml::node *node(const char *key) const { return table_ ? table_->get(key) : nullptr; }
+	bool has(const char *key) const { return node(key) != nullptr; }
+
+	void integer(const char *key, int64_t lo, int64_t hi, int64_t &out)
+	{
+		const toml::node *n = node(key);
+		if (!n || !ok())
+			return;
+		if (!n->is_integer())
+			return fail(key, std::string("must be an integer, not ") + typeName(*n));
+		const int64_t v = n->as_integer()->get();
+		if (v < lo || v > hi)
+			return fail(key, std::to_string(v) + " is out of range " + std::to_string(lo) + ".." +
+						 std::to_string(hi));
+		out = v;
+	}
+	void integer(const char *key, int lo, int hi, int &out)
+	{
+		int64_t v = out;
+		integer(key, int64_t(lo), int64_t(hi), v);
+		out = static_cast<int>(v);
+	}
+	/* An integer or a float; loOpen: the lower bound itself is refused (a speed > 0). */
+	void real(const char *key, double lo, double hi, double &out, bool loOpen = false)
+	{
+		const toml::node *n = node(key);
+		if (!n || !ok())
+			return;
+		double v = 0;
+		if (n->is_integer())
+			v = double(n->as_integer()->get());
+		else if (n->is_floating_point())
+			v = n->as_floating_point()->get();
+		else
+			return fail(key, std::string("must be a number, not ") + typeName(*n));
+		const bool in = loOpen ? (v > lo && v <= hi) : (v >= lo && v <= hi);
+		if (!in)
+			return fail(key, number(v) + " is out of range " + (loOpen ? "(" : "") + number(lo) +
+						 (loOpen ? ", " : "..") + number(hi) + (loOpen ? "]" : ""));
+		out = v;
+	}
+	void boolean(const char *key, bool &out)
+	{
+		const toml::node *n = node(key);
+		if (!n || !ok())
+			return;
+		if (!n->is_boolean())
+			return fail(key, std::string("must be true or false, not ") + typeName(*n));
+		out = n->as_boolean()->get();
+	}
+	/* Present: true and out set. */
+	bool string(const char *key, std::string &out, size_t maxLen = 4096)
+	{
+		const toml::node *n = node(key);
+		if (!n || !ok())
+			return false;
+		if (!n->is_string()) {
+			fail(key, std::string("must be a string, not ") + typeName(*n));
+			return false;
+		}
+		const std::string &v = n->as_string()->get();
+		if (v.size() > maxLen) {
+			fail(key, "is longer than " + std::to_string(maxLen) + " characters");
+			return false;
+		}
+		for (char c : v)
+			if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+				fail(key, "holds control characters");
+				return false;
+			}
+		out = v;
+		return true;
+	}
+	void path(const char *key, fs::path &out, bool required)
+	{
+		std::string s;
+		if (!string(key, s))
+			return;
+		if (required && s.empty())
+			return fail(key, "must not be empty");
+		out = s;
+	}
+	void choice(const char *key, const std::vector<std::string> &names, std::string &out)
+	{
+		std::string s;
+		if (!string(key, s))
+			return;
+		if (std::find(names.begin(), names.end(), s) == names.end())
+			return fail(key, "'" + s + "' is not one of " + joined(names));
+		out = s;
+	}
+
+private:
+	const std::string &file_;
+	std::string name_;
+	std::vector<std::string> keys_;
+	std::string &error_;
+	const toml::table *table_ = nullptr;
+};
+
+const std::vector<std::string> kSections = {"http",   "storage",   "drivers", "turntable", "camera", "projector",
+					    "button", "led",       "sim",     "scan",      "unfold"};
+
+/* "gpiod:CHIP" style checks of a [drivers] string: the scheme one of those allowed for the kind,
+ * a target where the scheme needs one (needsTarget) and none where it must not have one. */
+bool checkDevice(Section &s, const char *key, const std::string &text,
+		 const std::map<std::string, int> &schemes, const std::string &expected)
+{
+	auto uri = drivers::parseDeviceUri(text);
+	if (!uri) {
+		s.fail(key, uri.message() + " (expected " + expected + ")");
+		return false;
+	}
+	auto it = schemes.find(uri->scheme);
+	if (it == schemes.end()) {
+		s.fail(key, "'" + text + "' is not " + expected);
+		return false;
+	}
+	/* 1: a target is needed, 0: none allowed, -1: optional. */
+	if ((it->second == 1 && uri->target.empty()) || (it->second == 0 && !uri->target.empty())) {
+		s.fail(key, "'" + text + "' is not " + expected);
+		return false;
+	}
+	return true;
+}
+
+/* button / led: "gpiod:CHIP:LINE" | "mock[:faults]" | "sim" | "none". */
+bool lineDevice(Section &s, const char *key, const std::string &text, std::string &device, int &line, bool &wired)
+{
+	const std::string expected = "gpiod:CHIP:LINE, mock, sim or none";
+	line = -1;
+	wired = false;
+	if (text == "none") {
+		device = "none";
+		return true;
+	}
+	if (text.rfind("gpiod:", 0) == 0) {
+		const auto colon = text.rfind(':');
+		const std::string chip = text.substr(0, colon);
+		const std::string off = text.substr(colon + 1);
+		if (colon < 6 || chip == "gpiod" || off.empty() || off.size() > 4 ||
+		    !std::all_of(off.begin(), off.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+			s.fail(key, "'" + text + "' is not " + expected + " (LINE a number 0..4095)");
+			return false;
+		}
+		const int v = std::stoi(off);
+		if (v > 4095) {
+			s.fail(key, "line " + off + " is out of range 0..4095");
+			return false;
+		}
+		if (!checkDevice(s, key, chip, {{"gpiod", 1}}, expected))
+			return false;
+		device = chip;
+		line = v;
+		wired = true;
+		return true;
+	}
+	if (!checkDevice(s, key, text, {{"mock", -1}, {"sim", 0}}, expected))
+		return false;
+	device = text;
+	wired = true;
+	return true;
+}
+
+std::string chipName(const std::string &device)
+{
+	std::string t = device.substr(device.find(':') + 1);
+	if (t.rfind("/dev/", 0) == 0)
+		t = t.substr(5);
+	return t;
+}
+
+void checkExisting(Section &s, const char *key, const fs::path &p, bool folder)
+{
+	if (p.empty() || !s.ok())
+		return;
+	std::error_code ec;
+	const auto st = fs::status(p, ec);
+	if (ec || !fs::exists(st))
+		return s.fail(key, p.string() + ": no such " + (folder ? "folder" : "file"));
+	if (folder ? !fs::is_directory(st) : !fs::is_regular_file(st))
+		return s.fail(key, p.string() + " is not a " + (folder ? "folder" : "regular file"));
+}
+
+const char *biasName(drivers::GpioBias b)
+{
+	switch (b) {
+	case drivers::GpioBias::PullUp: return "pull-up";
+	case drivers::GpioBias::PullDown: return "pull-down";
+	case drivers::GpioBias::Disabled: return "disabled";
+	default: return "as-is";
+	}
+}
+
+StationConfigResult parseTable(const toml::table &root, const std::string &file)
+{
+	StationConfigResult r;
+	StationConfig &c = r.config;
+	std::string error;
+	auto failed = [&] {
+		r.status = {StatusCode::InvalidArgument, error};
+		return r;
+	};
+
+	for (const auto &[k, v] : root) {
+		const std::string key(k.str());
+		if (std::find(kSections.begin(), kSections.end(), key) == kSections.end()) {
+			error = file + ": " + (v.is_table() ? "[" + key + "]: unknown section" : key + ": a key outside any section") +
+				" (known sections: " + joined(kSections) + ")";
+			return failed();
+		}
+		if (!v.is_table()) {
+			error = file + ": [" + key + "]: must be a section, not " + typeName(v);
+			return failed();
+		}
+	}
+
+	{
+		Section s(file, root, "http",
+			  {"bind", "port", "token_file", "tls_cert", "tls_key", "web_root", "max_connections_per_client",
+			   "timeout_s"},
+			  error);
+		if (s.string("bind", c.http.bind)) {
+			in6_addr a6;
+			in_addr a4;
+			if (c.http.bind != "localhost" && inet_pton(AF_INET, c.http.bind.c_str(), &a4) != 1 &&
+			    inet_pton(AF_INET6, c.http.bind.c_str(), &a6) != 1)
+				s.fail("bind", "'" + c.http.bind + "' is not an IPv4 or IPv6 address (or localhost)");
+		}
+		s.integer("port", 1, 65535, c.http.port);
+		s.path("token_file", c.http.tokenFile, true);
+		s.path("tls_cert", c.http.tlsCert, false);
+		s.path("tls_key", c.http.tlsKey, false);
+		s.path("web_root", c.http.webRoot, false);
+		s.integer("max_connections_per_client", 1, 64, c.http.maxConnectionsPerClient);
+		s.integer("timeout_s", 1, 600, c.http.timeoutS);
+		if (s.ok() && c.http.tlsCert.empty() != c.http.tlsKey.empty())
+			s.fail(c.http.tlsCert.empty() ? "tls_cert" : "tls_key",
+			       "must be set when " + std::string(c.http.tlsCert.empty() ? "tls_key" : "tls_cert") +
+				       " is (both or neither)");
+		checkExisting(s, "tls_cert", c.http.tlsCert, false);
+		checkExisting(s, "tls_key", c.http.tlsKey, false);
+		checkExisting(s, "web_root", c.http.webRoot, true);
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "storage", {"state_dir", "min_free_mb"}, error);
+		s.path("state_dir", c.storage.stateDir, true);
+		s.integer("min_free_mb", int64_t(0), int64_t(10'000'000), c.storage.minFreeMb);
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "drivers", {"turntable", "camera", "projector", "button", "led"}, error);
+		auto &d = c.drivers;
+		s.string("turntable", d.turntable, 256);
+		if (s.ok())
+			checkDevice(s, "turntable", d.turntable, {{"gpiod", 1}, {"mock", -1}, {"sim", 0}},
+				    "gpiod:CHIP, mock[:faults] or sim");
+		s.string("camera", d.camera, 256);
+		if (s.ok())
+			checkDevice(s, "camera", d.camera, {{"v4l2", 1}, {"libcamera", 1}, {"mock", -1}, {"sim", 0}},
+				    "v4l2:/dev/videoN, libcamera:N, mock or sim");
+		s.string("projector", d.projector, 256);
+		if (s.ok())
+			checkDevice(s, "projector", d.projector, {{"drm", 1}, {"mock", -1}, {"sim", 0}},
+				    "drm:/dev/dri/cardN, mock or sim");
+		s.string("button", d.button, 256);
+		if (s.ok())
+			lineDevice(s, "button", d.button, c.button.device, c.button.line.offset, c.buttonWired);
+		s.string("led", d.led, 256);
+		if (s.ok())
+			lineDevice(s, "led", d.led, c.led.device, c.led.line.offset, c.ledWired);
+		if (s.ok() && c.buttonWired && c.ledWired && c.button.line.wired() && c.button.device == c.led.device &&
+		    c.button.line.offset == c.led.line.offset)
+			s.fail("led", "line " + std::to_string(c.led.line.offset) + " is the button's line");
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "turntable",
+			  {"step_line", "dir_line", "enable_line", "home_line", "dir_active_low", "enable_active_low",
+			   "home_active_low", "microsteps", "full_steps_per_rev", "gear_ratio", "max_speed_deg_s",
+			   "accel_deg_s2", "home_speed_deg_s", "home_offset_deg", "realtime"},
+			  error);
+		auto &t = c.turntable;
+		auto &st = t.stepper;
+		t.device = c.drivers.turntable;
+		s.integer("step_line", -1, 4095, t.step.offset);
+		s.integer("dir_line", -1, 4095, t.dir.offset);
+		s.integer("enable_line", -1, 4095, t.enable.offset);
+		s.integer("home_line", -1, 4095, t.home.offset);
+		s.boolean("dir_active_low", t.dir.activeLow);
+		s.boolean("enable_active_low", t.enable.activeLow);
+		s.boolean("home_active_low", t.home.activeLow);
+		s.integer("microsteps", 1, 256, st.microsteps);
+		s.integer("full_steps_per_rev", 1, 100'000, st.fullStepsPerRev);
+		s.real("gear_ratio", 0.0, 1000.0, st.gearRatio, true);
+		s.real("max_speed_deg_s", 0.0, 3600.0, st.maxSpeedDegS, true);
+		s.real("accel_deg_s2", 0.0, 100'000.0, st.accelDegS2, true);
+		s.real("home_speed_deg_s", 0.0, 3600.0, st.homeSpeedDegS, true);
+		s.real("home_offset_deg", -360.0, 360.0, st.homeOffsetDeg);
+		s.boolean("realtime", t.realtime);
+		if (s.ok() && (st.microsteps & (st.microsteps - 1)) != 0)
+			s.fail("microsteps", std::to_string(st.microsteps) + " is not a power of two (1, 2, 4 .. 256)");
+		if (s.ok()) {
+			const double exact = double(st.fullStepsPerRev) * st.microsteps * st.gearRatio;
+			if (std::abs(exact - std::round(exact)) > 1e-6)
+				s.fail("gear_ratio", "full_steps_per_rev * microsteps * gear_ratio = " + number(exact) +
+							     " is not a whole number of microsteps");
+		}
+		if (s.ok() && st.homeSpeedDegS > st.maxSpeedDegS)
+			s.fail("home_speed_deg_s", number(st.homeSpeedDegS) + " is above max_speed_deg_s (" +
+							   number(st.maxSpeedDegS) + ")");
+		if (s.ok() && t.device.rfind("gpiod", 0) == 0) {
+			if (!t.step.wired())
+				s.fail("step_line", "must be set when [drivers] turntable is gpiod");
+			else if (!t.dir.wired())
+				s.fail("dir_line", "must be set when [drivers] turntable is gpiod");
+			const std::pair<const char *, int> lines[] = {{"step_line", t.step.offset},
+								       {"dir_line", t.dir.offset},
+								       {"enable_line", t.enable.offset},
+								       {"home_line", t.home.offset}};
+			for (size_t i = 0; i < 4 && s.ok(); ++i)
+				for (size_t j = 0; j < i && s.ok(); ++j)
+					if (lines[i].second >= 0 && lines[i].second == lines[j].second)
+						s.fail(lines[i].first, std::to_string(lines[i].second) + " is also " +
+									       lines[j].first);
+			/* The button and the LED on the same chip must not take the table's lines. */
+			const std::pair<const char *, drivers::GpioLineConfig *> others[] = {
+				{"button", &c.button.line}, {"led", &c.led.line}};
+			for (const auto &[name, line] : others) {
+				const std::string &dev = std::string(name) == "button" ? c.button.device : c.led.device;
+				if (!s.ok() || !line->wired() || dev.rfind("gpiod:", 0) != 0 ||
+				    chipName(dev) != chipName(t.device))
+					continue;
+				for (const auto &[lname, off] : lines)
+					if (off == line->offset)
+						s.fail(lname, std::to_string(off) + " is also the " + name + "'s line");
+			}
+		}
+		if (s.ok()) {
+			if (std::string why = st.validate(); !why.empty())
+				s.fail("stepper", why);
+		}
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "camera", {"width", "height", "pixel_format", "fps", "exposure_us", "gain"}, error);
+		auto &cam = c.camera;
+		cam.device = c.drivers.camera;
+		int w = int(cam.format.width), h = int(cam.format.height);
+		s.integer("width", 16, 16384, w);
+		s.integer("height", 16, 16384, h);
+		cam.format.width = uint32_t(w);
+		cam.format.height = uint32_t(h);
+		std::string pf = cam.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8";
+		s.choice("pixel_format", {"rgb8", "grey8"}, pf);
+		cam.format.format = pf == "rgb8" ? drivers::PixelFormat::Rgb8 : drivers::PixelFormat::Grey8;
+		s.real("fps", 0.0, 1000.0, cam.format.fps, true);
+		double exposure = 0, gain = 0;
+		s.real("exposure_us", 0.0, 10'000'000.0, exposure);
+		s.real("gain", 0.0, 1000.0, gain);
+		if (exposure > 0)
+			cam.controls.exposureUs = exposure;
+		if (gain > 0)
+			cam.controls.analogueGain = gain;
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "projector", {"connector", "mode"}, error);
+		auto &p = c.projector;
+		p.device = c.drivers.projector;
+		if (s.string("connector", p.connector, 64) &&
+		    !std::all_of(p.connector.begin(), p.connector.end(),
+				 [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_'; }))
+			s.fail("connector", "'" + p.connector + "' is not a connector name (HDMI-A-1, DSI-1, ...)");
+		if (s.string("mode", p.mode, 64) && !p.mode.empty()) {
+			if (auto m = drivers::parseDisplayMode(p.mode); !m)
+				s.fail("mode", m.message());
+		}
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "button", {"active_low", "bias", "long_press_ms", "debounce_ms"}, error);
+		auto &b = c.button;
+		b.longPressMs = 2000.0;
+		s.boolean("active_low", b.line.activeLow);
+		std::string bias = biasName(b.line.bias);
+		s.choice("bias", {"as-is", "pull-up", "pull-down", "disabled"}, bias);
+		b.line.bias = bias == "pull-up"     ? drivers::GpioBias::PullUp
+			      : bias == "pull-down" ? drivers::GpioBias::PullDown
+			      : bias == "disabled"  ? drivers::GpioBias::Disabled
+						    : drivers::GpioBias::AsIs;
+		s.real("long_press_ms", 100.0, 60'000.0, b.longPressMs);
+		s.real("debounce_ms", 0.0, 1000.0, b.debounceMs);
+		if (s.ok() && b.debounceMs >= b.longPressMs)
+			s.fail("debounce_ms", number(b.debounceMs) + " is not below long_press_ms (" +
+						      number(b.longPressMs) + ")");
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "led", {"active_low"}, error);
+		s.boolean("active_low", c.led.line.activeLow);
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "sim", {"scene"}, error);
+		s.path("scene", c.sim.scene, false);
+		checkExisting(s, "scene", c.sim.scene, false);
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "scan", {"views", "voxel_mm", "icp"}, error);
+		s.integer("views", 1, 360, c.scan.views);
+		s.real("voxel_mm", 0.0, 10.0, c.scan.voxelMm);
+		s.boolean("icp", c.scan.icp);
+		if (!s.ok())
+			return failed();
+	}
+	{
+		Section s(file, root, "unfold", {"rows", "cols"}, error);
+		s.integer("rows", 1, 1000, c.unfold.rows);
+		s.integer("cols", 3, 3600, c.unfold.cols);
+		if (!s.ok())
+			return failed();
+	}
+	return r;
+}
+
+std::string toHex(const unsigned char *p, size_t n)
+{
+	static const char kDigits[] = "0123456789abcdef";
+	std::string s(2 * n, '0');
+	for (size_t i = 0; i < n; ++i) {
+		s[2 * i] = kDigits[p[i] >> 4];
+		s[2 * i + 1] = kDigits[p[i] & 15];
+	}
+	return s;
+}
+
+Status ioError(const std::string &what, const fs::path &p, int err)
+{
+	return {StatusCode::IoError, what + " " + p.string() + ": " + std::strerror(err)};
+}
+
+Status fsyncFd(const fs::path &p, bool folder)
+{
+	const int fd = ::open(p.c_str(), (folder ? O_RDONLY | O_DIRECTORY : O_RDONLY) | O_CLOEXEC);
+	if (fd < 0)
+		return ioError("cannot open", p, errno);
+	const int ret = ::fsync(fd);
+	const int err = errno;
+	::close(fd);
+	if (ret < 0 && err != EINVAL)
+		return ioError("cannot fsync", p, err);
+	return {};
+}
+
+/* Creates the missing folders of p, each 0700. */
+Status makeFolders(const fs::path &p)
+{
+	if (p.empty())
+		return {};
+	struct stat st;
+	if (::stat(p.c_str(), &st) == 0)
+		return S_ISDIR(st.st_mode) ? Status{}
+					   : Status{StatusCode::IoError, p.string() + " exists and is not a folder"};
+	if (Status s = makeFolders(p.parent_path()); !s.ok())
+		return s;
+	if (::mkdir(p.c_str(), 0700) < 0 && errno != EEXIST)
+		return ioError("cannot create folder", p, errno);
+	return fsyncFd(p.parent_path().empty() ? fs::path(".") : p.parent_path(), true);
+}
+
+} // namespace
+
+bool StationConfig::onVirtualRig() const
+{
+	return drivers.turntable == "sim" && drivers.camera == "sim" && drivers.projector == "sim";
+}
+
+StationConfigResult parseStationConfig(std::string_view text, const std::string &sourceName)
+{
+	toml::table root;
+	try {
+		root = toml::parse(text, sourceName);
+	} catch (const toml::parse_error &e) {
+		StationConfigResult r;
+		const auto &where = e.source().begin;
+		r.status = {StatusCode::InvalidArgument, sourceName + ":" + std::to_string(where.line) + ":" +
+								 std::to_string(where.column) + ": " +
+								 std::string(e.description())};
+		return r;
+	}
+	return parseTable(root, sourceName);
+}
+
+StationConfigResult loadStationConfig(const fs::path &path)
+{
+	StationConfigResult r;
+	std::error_code ec;
+	if (!fs::exists(path, ec)) {
+		r.status = {StatusCode::NotFound, path.string() + ": no such file"};
+		return r;
+	}
+	FILE *f = std::fopen(path.c_str(), "rb");
+	if (!f) {
+		r.status = ioError("cannot read", path, errno);
+		return r;
+	}
+	std::string text;
+	char buf[8192];
+	size_t n;
+	while ((n = std::fread(buf, 1, sizeof buf, f)) > 0 && text.size() < (size_t(1) << 20))
+		text.append(buf, n);
+	const bool bad = std::ferror(f);
+	std::fclose(f);
+	if (bad) {
+		r.status = {StatusCode::IoError, "cannot read " + path.string()};
+		return r;
+	}
+	if (text.size() >= (size_t(1) << 20)) {
+		r.status = {StatusCode::InvalidArgument, path.string() + ": larger than 1 MiB"};
+		return r;
+	}
+	r = parseStationConfig(text, path.string());
+	r.config.source = path;
+	return r;
+}
+
+nlohmann::json stationConfigJson(const StationConfig &c)
+{
+	using nlohmann::json;
+	auto lineJson = [](int offset) { return offset; };
+	const auto &t = c.turntable;
+	return json{
+		{"http",
+		 {{"bind", c.http.bind},
+		  {"port", c.http.port},
+		  {"token_file", c.http.tokenFile.string()},
+		  {"tls_cert", c.http.tlsCert.string()},
+		  {"tls_key", c.http.tlsKey.string()},
+		  {"web_root", c.http.webRoot.string()},
+		  {"max_connections_per_client", c.http.maxConnectionsPerClient},
+		  {"timeout_s", c.http.timeoutS}}},
+		{"storage", {{"state_dir", c.storage.stateDir.string()}, {"min_free_mb", c.storage.minFreeMb}}},
+		{"drivers",
+		 {{"turntable", c.drivers.turntable},
+		  {"camera", c.drivers.camera},
+		  {"projector", c.drivers.projector},
+		  {"button", c.drivers.button},
+		  {"led", c.drivers.led}}},
+		{"turntable",
+		 {{"step_line", lineJson(t.step.offset)},
+		  {"dir_line", lineJson(t.dir.offset)},
+		  {"enable_line", lineJson(t.enable.offset)},
+		  {"home_line", lineJson(t.home.offset)},
+		  {"dir_active_low", t.dir.activeLow},
+		  {"enable_active_low", t.enable.activeLow},
+		  {"home_active_low", t.home.activeLow},
+		  {"microsteps", t.stepper.microsteps},
+		  {"full_steps_per_rev", t.stepper.fullStepsPerRev},
+		  {"gear_ratio", t.stepper.gearRatio},
+		  {"max_speed_deg_s", t.stepper.maxSpeedDegS},
+		  {"accel_deg_s2", t.stepper.accelDegS2},
+		  {"home_speed_deg_s", t.stepper.homeSpeedDegS},
+		  {"home_offset_deg", t.stepper.homeOffsetDeg},
+		  {"realtime", t.realtime}}},
+		{"camera",
+		 {{"width", c.camera.format.width},
+		  {"height", c.camera.format.height},
+		  {"pixel_format", c.camera.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8"},
+		  {"fps", c.camera.format.fps},
+		  {"exposure_us", c.camera.controls.exposureUs.value_or(0.0)},
+		  {"gain", c.camera.controls.analogueGain.value_or(0.0)}}},
+		{"projector", {{"connector", c.projector.connector}, {"mode", c.projector.mode}}},
+		{"button",
+		 {{"active_low", c.button.line.activeLow},
+		  {"bias", biasName(c.button.line.bias)},
+		  {"long_press_ms", c.button.longPressMs},
+		  {"debounce_ms", c.button.debounceMs}}},
+		{"led", {{"active_low", c.led.line.activeLow}}},
+		{"sim", {{"scene", c.sim.scene.string()}}},
+		{"scan", {{"views", c.scan.views}, {"voxel_mm", c.scan.voxelMm}, {"icp", c.scan.icp}}},
+		{"unfold", {{"rows", c.unfold.rows}, {"cols", c.unfold.cols}}},
+	};
+}
+
+TokenResult readToken(const fs::path &file)
+{
+	TokenResult r;
+	const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NOCTTY);
+	if (fd < 0) {
+		const int err = errno;
+		r.status = err == ENOENT ? Status{StatusCode::NotFound, "token file " + file.string() +
+										" does not exist (the daemon makes it at its first start)"}
+					 : ioError("cannot read token file", file, err);
+		return r;
+	}
+	struct stat st;
+	if (::fstat(fd, &st) < 0) {
+		r.status = ioError("cannot stat token file", file, errno);
+		::close(fd);
+		return r;
+	}
+	if (!S_ISREG(st.st_mode)) {
+		::close(fd);
+		r.status = {StatusCode::InvalidArgument, "token file " + file.string() + " is not a regular file"};
+		return r;
+	}
+	if (st.st_mode & 077) {
+		::close(fd);
+		char mode[8];
+		std::snprintf(mode, sizeof mode, "%04o", unsigned(st.st_mode & 07777));
+		r.status = {StatusCode::InvalidArgument, "token file " + file.string() + " is open to group or others (mode " +
+								 mode + "); chmod 600 " + file.string()};
+		return r;
+	}
+	if (st.st_size > 4096) {
+		::close(fd);
+		r.status = {StatusCode::InvalidArgument, "token file " + file.string() + " is larger than 4096 bytes"};
+		return r;
+	}
+	std::string text(size_t(st.st_size), '\0');
+	size_t got = 0;
+	while (got < text.size()) {
+		const ssize_t n = ::read(fd, text.data() + got, text.size() - got);
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (n <= 0)
+			break;
+		got += size_t(n);
+	}
+	::close(fd);
+	text.resize(got);
+	while (!text.empty() && (text.back() == '\n' || text.back() == '\r' || text.back() == ' ' || text.back() == '\t'))
+		text.pop_back();
+	if (text.empty()) {
+		r.status = {StatusCode::InvalidArgument, "token file " + file.string() + " is empty"};
+		return r;
+	}
+	if (text.size() < 32) {
+		r.status = {StatusCode::InvalidArgument,
+			    "token file " + file.string() + " holds fewer than 32 characters (" + std::to_string(text.size()) + ")"};
+		return r;
+	}
+	for (char ch : text)
+		if (ch <= ' ' || ch > '~') {
+			r.status = {StatusCode::InvalidArgument,
+				    "token file " + file.string() + " holds characters other than printable ASCII"};
+			return r;
+		}
+	r.token = std::move(text);
+	return r;
+}
+
+TokenResult loadOrCreateToken(const fs::path &file)
+{
+	TokenResult r = readToken(file);
+	if (r.status.code() != StatusCode::NotFound)
+		return r;
+	r = {};
+	const fs::path folder = file.parent_path().empty() ? fs::path(".") : file.parent_path();
+	if (Status s = makeFolders(folder); !s.ok()) {
+		r.status = s;
+		return r;
+	}
+	unsigned char bytes[32];
+	size_t got = 0;
+	while (got < sizeof bytes) {
+		const ssize_t n = ::getrandom(bytes + got, sizeof bytes - got, 0);
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (n < 0) {
+			r.status = ioError("getrandom for", file, errno);
+			return r;
+		}
+		got += size_t(n);
+	}
+	const std::string token = toHex(bytes, sizeof bytes);
+	OPENSSL_cleanse(bytes, sizeof bytes);
+	const std::string content = token + "\n";
+
+	fs::path tmp = file;
+	tmp += ".tmp-" + std::to_string(::getpid());
+	::unlink(tmp.c_str());
+	const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC | O_NOFOLLOW, 0600);
+	if (fd < 0) {
+		r.status = ioError("cannot create", tmp, errno);
+		return r;
+	}
+	Status s;
+	if (::fchmod(fd, 0600) < 0)
+		s = ioError("cannot chmod", tmp, errno);
+	size_t done = 0;
+	while (s.ok() && done < content.size()) {
+		const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (n < 0)
+			s = ioError("cannot write", tmp, errno);
+		else
+			done += size_t(n);
+	}
+	if (s.ok() && ::fsync(fd) < 0)
+		s = ioError("cannot fsync", tmp, errno);
+	::close(fd);
+	if (s.ok() && ::renameat2(AT_FDCWD, tmp.c_str(), AT_FDCWD, file.c_str(), RENAME_NOREPLACE) < 0) {
+		const int err = errno;
+		::unlink(tmp.c_str());
+		if (err == EEXIST) // another process made it first: that one counts
+			return readToken(file);
+		s = ioError("cannot rename into", file, err);
+	}
+	if (!s.ok()) {
+		::unlink(tmp.c_str());
+		r.status = s;
+		return r;
+	}
+	if (Status fs = fsyncFd(folder, true); !fs.ok()) {
+		r.status = fs;
+		return r;
+	}
+	logger()->info("made a new API token in {} (relicscan token prints it)", file.string());
+	r.token = token;
+	r.created = true;
+	return r;
+}
+
+bool tokensEqual(std::string_view a, std::string_view b)
+{
+	if (a.size() != b.size())
+		return false;
+	return CRYPTO_memcmp(a.data(), b.data(), a.size()) == 0;
+}
+
+} // namespace relicscan::station
