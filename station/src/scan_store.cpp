@@ -617,6 +617,15 @@ Status ScanStore::open(const fs::path &stateDir)
 	}
 	if (Status s = fsyncFolder(stateDir_); !s.ok())
 		return s;
+	/* What list() will skip, said once here rather than at every listing. */
+	for (fs::directory_iterator it(scans_, ec), end; !ec && it != end; it.increment(ec)) {
+		const std::string n = it->path().filename().string();
+		json m;
+		if (!isValidScanId(n) || !isRealDir(it->path()))
+			logger()->warn("scans/{}: not a scan folder (ignored)", n);
+		else if (Status s = readManifest(n, m); !s.ok())
+			logger()->warn("scans/{}: ignored: {}", n, s.message());
+	}
 	return {};
 }
 
@@ -659,7 +668,7 @@ Status ScanStore::beginScan(const std::string &id, std::unique_ptr<StagedScan> &
 
 Status ScanStore::beginRender(const std::string &scanId, std::unique_ptr<StagedScan> &out)
 {
-	if (!isValidScanId(scanId) || !isRealDir(scans_ / scanId))
+	if (!exists(scanId))
 		return notFound("no scan '" + scanId + "'");
 	const fs::path renders = scans_ / scanId / "renders";
 	std::string rid;
@@ -699,13 +708,13 @@ std::vector<ScanSummary> ScanStore::list() const
 		if (isValidScanId(n) && isRealDir(it->path()))
 			ids.push_back(n);
 		else
-			logger()->warn("scans/{}: not a scan folder, skipped", n);
+			logger()->debug("scans/{}: not a scan folder, skipped", n);
 	}
 	std::sort(ids.rbegin(), ids.rend());
 	for (const auto &id : ids) {
 		json m;
 		if (Status s = readManifest(id, m); !s.ok()) {
-			logger()->warn("scans/{}: skipped: {}", id, s.message());
+			logger()->debug("scans/{}: skipped: {}", id, s.message());
 			continue;
 		}
 		ScanSummary sum;

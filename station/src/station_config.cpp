@@ -36,7 +36,7 @@ const char *typeName(const toml::node &n)
 	switch (n.type()) {
 	case toml::node_type::string: return "a string";
 	case toml::node_type::integer: return "an integer";
-	case toml::node_type::floating_point: return "a number";
+	case toml::node_type::floating_point: return "a floating-point number";
 	case toml::node_type::boolean: return "a boolean";
 	case toml::node_type::array: return "an array";
 	case toml::node_type::table: return "a table";
@@ -50,7 +50,7 @@ const char *typeName(const toml::node &n)
 std::string number(double v)
 {
 	char buf[64];
-	std::snprintf(buf, sizeof buf, "%g", v);
+	std::snprintf(buf, sizeof buf, "%.10g", v);
 	return buf;
 }
 
@@ -201,6 +201,10 @@ const std::vector<std::string> kSections = {"http",   "storage",   "drivers", "t
 bool checkDevice(Section &s, const char *key, const std::string &text,
 		 const std::map<std::string, int> &schemes, const std::string &expected)
 {
+	if (text.empty()) {
+		s.fail(key, "must not be empty (expected " + expected + ")");
+		return false;
+	}
 	auto uri = drivers::parseDeviceUri(text);
 	if (!uri) {
 		s.fail(key, uri.message() + " (expected " + expected + ")");

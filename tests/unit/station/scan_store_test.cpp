@@ -64,6 +64,18 @@ std::string bytes(size_t n, unsigned seed)
 	return s;
 }
 
+/* coreutils' sha256sum of a file: a second implementation, outside this process. */
+std::string sha256sumOf(const fs::path &p)
+{
+	FILE *f = ::popen(("sha256sum '" + p.string() + "'").c_str(), "r");
+	if (!f)
+		return {};
+	char buf[256] = {};
+	const size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+	::pclose(f);
+	return std::string(buf, n).substr(0, 64);
+}
+
 size_t entries(const fs::path &dir)
 {
 	std::error_code ec;
@@ -236,6 +248,7 @@ TEST(ScanStore, CommitWritesAManifestWhoseSumsMatch)
 		ASSERT_TRUE(m["files"].contains(name));
 		EXPECT_EQ(m["files"][name]["size"], data.size());
 		EXPECT_EQ(m["files"][name]["sha256"], sha256Of(data));
+		EXPECT_EQ(m["files"][name]["sha256"], sha256sumOf(store.scanDir(id) / name));
 		EXPECT_EQ(readAll(store.scanDir(id) / name), data);
 	}
 	/* The well-known value for the empty file. */
