@@ -2,9 +2,11 @@
 
 #include <time.h>
 
+#include "relicscan/drivers/step_executor.h"
+
 namespace relicscan::drivers {
 
-int64_t monotonicNowNs()
+RELICSCAN_STEPPING_CODE int64_t monotonicNowNs()
 {
 	timespec ts{};
 	clock_gettime(CLOCK_MONOTONIC, &ts);

@@ -4,15 +4,16 @@
 #include <time.h>
 
 #include "relicscan/drivers/clock.h"
+#include "relicscan/drivers/step_executor.h"
 
 namespace relicscan::drivers {
 
-int64_t MonotonicClock::nowNs()
+RELICSCAN_STEPPING_CODE int64_t MonotonicClock::nowNs()
 {
 	return monotonicNowNs();
 }
 
-void MonotonicClock::sleepUntilNs(int64_t deadlineNs)
+RELICSCAN_STEPPING_CODE void MonotonicClock::sleepUntilNs(int64_t deadlineNs)
 {
 	for (;;) {
 		const int64_t now = monotonicNowNs();

@@ -8,79 +8,136 @@ namespace relicscan::drivers {
 
 namespace {
 
-struct Stepper {
-	StepOutput &output;
-	DriverClock &clock;
-	const ExecuteOptions &options;
-	ExecutionStats &stats;
-
-	int stepAt(int64_t due)
-	{
-		clock.sleepUntilNs(due);
-		const int64_t late = std::max<int64_t>(0, clock.nowNs() - due);
-		if (int ret = output.pulse(); ret < 0)
-			return ret;
-		++stats.steps;
-		stats.sumLateNs += late;
-		stats.maxLateNs = std::max(stats.maxLateNs, late);
-		if (late > options.lateThresholdNs)
-			++stats.lateSteps;
-		return 0;
-	}
-};
-
-/* Brakes from step i (made at lastNs) at the schedule's acceleration; the rest of the move if shorter. */
-int brake(const StepSchedule &s, int64_t i, int64_t start, Stepper &stepper)
+/* The speed (steps/s) a pulse at nowNs after one at prevNs commands, never above the plan's
+ * (and the plan's when within the 0.1 % that whole nanoseconds make). */
+RELICSCAN_STEPPING_CODE double commandedSpeed(double planned, int64_t prevNs, int64_t nowNs)
 {
-	const double v = s.speedAt(i);
-	const int64_t rest = s.steps - i;
-	const int64_t k = int64_t(std::floor(v * v / (2.0 * s.accel) + 1e-9));
-	if (rest <= k) {
-		for (int64_t j = i + 1; j <= s.steps; ++j)
-			if (int ret = stepper.stepAt(start + s.stepTimeNs(j)); ret < 0)
-				return ret;
-		return -ECANCELED;
-	}
-	const int64_t t0 = start + s.stepTimeNs(i);
-	for (int64_t j = 1; j <= k; ++j) {
-		const double dt = (v - std::sqrt(std::max(0.0, v * v - 2.0 * s.accel * double(j)))) / s.accel;
-		if (int ret = stepper.stepAt(t0 + std::llround(dt * 1e9)); ret < 0)
-			return ret;
-	}
-	return -ECANCELED;
+	if (nowNs <= prevNs)
+		return planned;
+	const double actual = 1e9 / double(nowNs - prevNs);
+	return actual >= 0.999 * planned ? planned : actual;
 }
 
-} // namespace
-
-int executeSchedule(const StepSchedule &schedule, StepOutput &output, DriverClock &clock,
-		    const std::atomic<bool> &stop, const ExecuteOptions &options, ExecutionStats &stats)
+template<typename Stopped>
+RELICSCAN_STEPPING_CODE int execute(const StepSchedule &schedule, StepOutput &output, DriverClock &clock, const Stopped &stopped,
+	    const ExecuteOptions &o, ExecutionStats &stats)
 {
 	stats = {};
 	if (schedule.steps == 0)
 		return 0;
 	if (int ret = output.setDirection(schedule.direction > 0); ret < 0)
 		return ret;
-	const int64_t start = clock.nowNs() + std::max<int64_t>(0, options.dirSetupNs);
-	Stepper stepper{output, clock, options, stats};
-	for (int64_t i = 1; i <= schedule.steps; ++i) {
-		if (stop.load(std::memory_order_relaxed))
-			return options.rampDownOnStop && i > 1 ? brake(schedule, i - 1, start, stepper) : -ECANCELED;
-		const int64_t due = start + schedule.stepTimeNs(i);
-		if (options.deadlineNs && due > options.deadlineNs)
+	/* Re-plans keep the plan's peak: never faster than it, at its acceleration. */
+	const StepperLimits limits{std::max(schedule.speed, schedule.startSpeed), schedule.accel};
+
+	/* The running segment: a schedule whose step j is step base + j of the move, from segStart. */
+	StepSchedule seg = schedule;
+	int64_t segStart = clock.nowNs() + std::max<int64_t>(0, o.dirSetupNs);
+	int64_t base = 0;
+	int64_t end = schedule.steps;
+	int64_t lastDue = segStart;
+	int64_t lastActual = segStart;
+	int64_t prevActual = segStart;
+	bool braking = false;
+
+	for (int64_t i = 1; i <= end; ++i) {
+		if (!braking && stopped()) {
+			if (!o.rampDownOnStop || i == 1)
+				return -ECANCELED;
+			braking = true;
+			/* The plan's speed there (after a re-plan: the segment's, which began at the speed the
+			 * late step commanded); one long interval of jitter is not a slower table. */
+			const double v = seg.speedAt(i - 1 - base);
+			const int64_t k = int64_t(std::floor(v * v / (2.0 * schedule.accel) + 1e-9));
+			if (k == 0)
+				return -ECANCELED;
+			if (end - (i - 1) > k) {
+				/* Brake now; when the rest is shorter, the segment is slowing to rest already. */
+				seg = planMoveFrom(k, v, limits);
+				segStart = lastDue;
+				base = i - 1;
+				end = i - 1 + k;
+			}
+		}
+		const int64_t due = segStart + seg.stepTimeNs(i - base);
+		if (o.deadlineNs && due > o.deadlineNs)
 			return -ETIMEDOUT;
-		if (int ret = stepper.stepAt(due); ret < 0)
+		clock.sleepUntilNs(due);
+		const int64_t woke = clock.nowNs();
+		const int64_t late = std::max<int64_t>(0, woke - due);
+		if (o.lateLimitNs > 0 && late > o.lateLimitNs) {
+			stats.tooLateStep = i;
+			stats.tooLateNs = late;
+			return -ETIME;
+		}
+		if (int ret = output.pulse(); ret < 0)
 			return ret;
-		if (options.stopAtHome) {
+		/* When the pulse had gone out: the thread may also be held off inside the output. */
+		const int64_t now = clock.nowNs();
+		const int64_t slip = std::max<int64_t>(0, now - due);
+		++stats.steps;
+		stats.sumLateNs += late;
+		stats.maxLateNs = std::max(stats.maxLateNs, late);
+		if (late > o.lateThresholdNs)
+			++stats.lateSteps;
+		if (i > 1)
+			stats.minIntervalNs = stats.minIntervalNs ? std::min(stats.minIntervalNs, now - lastActual)
+								  : now - lastActual;
+		prevActual = lastActual;
+		lastActual = now;
+		lastDue = due;
+		if (o.lateLimitNs > 0 && slip > o.lateLimitNs + o.lateThresholdNs) {
+			stats.tooLateStep = i;
+			stats.tooLateNs = slip;
+			return -ETIME;
+		}
+		if (o.stopAtHome) {
 			bool active = false;
 			if (int ret = output.homeActive(active); ret < 0)
 				return ret;
-			if (active == options.homeTarget) {
+			if (active == o.homeTarget) {
 				stats.homeReached = true;
 				return 0;
 			}
 		}
+		if (i == end || slip == 0)
+			continue;
+		const int64_t planned = seg.stepTimeNs(i + 1 - base) - seg.stepTimeNs(i - base);
+		if (double(slip) <= o.replanFraction * double(planned))
+			continue; // absolute deadlines absorb it
+		/* Re-plan from now at the speed this late step commanded: the next steps speed up from
+		 * it at the acceleration, none of them is overdue. */
+		const double v = commandedSpeed(seg.speedAt(i - base), prevActual, now);
+		int64_t rest = end - i;
+		if (braking) {
+			/* Still stopping: brake from the lower speed, no speed-up. */
+			rest = std::min<int64_t>(rest, int64_t(std::floor(v * v / (2.0 * schedule.accel) + 1e-9)));
+			if (rest == 0)
+				return -ECANCELED;
+			end = i + rest;
+		}
+		seg = planMoveFrom(rest, v, limits);
+		segStart = now;
+		base = i;
+		lastDue = now;
+		++stats.replans;
 	}
-	return 0;
+	return braking ? -ECANCELED : 0;
+}
+
+} // namespace
+
+RELICSCAN_STEPPING_CODE int executeSchedule(const StepSchedule &schedule, StepOutput &output, DriverClock &clock, const StopToken &stop,
+		    const ExecuteOptions &options, ExecutionStats &stats)
+{
+	return execute(schedule, output, clock, [&] { return stop.stopped(); }, options, stats);
+}
+
+RELICSCAN_STEPPING_CODE int executeSchedule(const StepSchedule &schedule, StepOutput &output, DriverClock &clock,
+		    const std::atomic<bool> &stop, const ExecuteOptions &options, ExecutionStats &stats)
+{
+	return execute(schedule, output, clock, [&] { return stop.load(std::memory_order_relaxed); }, options,
+		       stats);
 }
 
 } // namespace relicscan::drivers

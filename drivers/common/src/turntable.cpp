@@ -67,11 +67,27 @@ double Turntable::positionRad() const
 	return double(position_.load()) * 2.0 * std::numbers::pi / double(microstepsPerRev_);
 }
 
+int Turntable::refuseIfStopped(const char *what)
+{
+	if (!stopPending())
+		return 0;
+	clearStop();
+	return fail(-ECANCELED, std::string(what) + ": stopped (stop() came before it began)");
+}
+
+void Turntable::answerStop(int ret)
+{
+	if (ret == -ECANCELED)
+		clearStop();
+}
+
 int Turntable::enable(bool on)
 {
 	int ret = doEnable(on);
 	if (ret < 0)
 		return ret;
+	if (!on)
+		clearStop(); // de-energised: nothing left to stop
 	enabled_ = on;
 	logger()->debug("{}", on ? "enabled" : "disabled");
 	return 0;
@@ -82,7 +98,12 @@ int Turntable::home()
 	if (!enabled_)
 		return fail(-EPERM, "home: turntable not enabled");
 	homed_ = false;
+	if (int ret = refuseIfStopped("home"); ret < 0) {
+		targetRad_ = positionRad();
+		return ret;
+	}
 	int ret = doHome();
+	answerStop(ret);
 	if (ret < 0) {
 		targetRad_ = positionRad();
 		return ret;
@@ -121,9 +142,14 @@ int Turntable::moveToTarget(double targetRad)
 		targetRad_ = targetRad;
 		return 0;
 	}
+	if (int ret = refuseIfStopped("rotate"); ret < 0)
+		return ret;
 	int64_t done = 0;
 	int ret = doMove(delta, done);
+	answerStop(ret);
 	position_ += done;
+	if (ret == -ETIME)
+		homed_ = false; // steps may have slipped: the position is no longer known to be true
 	if (ret == 0 && done != delta)
 		ret = fail(-EIO, "rotate: moved " + std::to_string(done) + " of " +
 					 std::to_string(delta) + " microsteps");
@@ -139,6 +165,7 @@ int Turntable::moveToTarget(double targetRad)
 
 int Turntable::stop()
 {
+	stopRequests_.fetch_add(1, std::memory_order_acq_rel);
 	doStop();
 	return 0;
 }

@@ -2,14 +2,23 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <pthread.h>
 #include <sched.h>
 #include <set>
 #include <sys/mman.h>
-#include <thread>
+#include <sys/resource.h>
+#include <unistd.h>
+#include <vector>
 
 #include "relicscan/common/log.h"
+
+/* The stepping code is in a section of its own so that it can be locked without the rest. */
+extern "C" {
+extern const char __start_relicscan_rt_text[] __attribute__((weak));
+extern const char __stop_relicscan_rt_text[] __attribute__((weak));
+}
 
 namespace relicscan::drivers {
 
@@ -22,6 +31,8 @@ const auto &logger()
 }
 
 constexpr double kPi = std::numbers::pi;
+constexpr size_t kStackBytes = 128 * 1024;
+constexpr size_t kPage = 4096;
 
 } // namespace
 
@@ -31,43 +42,44 @@ class GpioTurntable::Output : public StepOutput
 public:
 	Output(GpioTurntable &t) : t_(t) {}
 
-	int setDirection(bool forward) override
-	{
-		int ret = t_.chip_->setValue(t_.dirHandle_, forward);
-		if (ret < 0)
-			return ret;
-		return 0;
-	}
-
-	int pulse() override
-	{
-		if (int ret = t_.chip_->setValue(t_.stepHandle_, true); ret < 0)
-			return ret;
-		t_.clock_->sleepUntilNs(t_.clock_->nowNs() + t_.config_.stepPulseNs);
-		return t_.chip_->setValue(t_.stepHandle_, false);
-	}
-
-	int homeActive(bool &active) override
-	{
-		/* Edges since the last look; on any, read the level itself (bounces end in it). */
-		bool sawEdge = false;
-		GpioEdgeEvent e;
-		int ret;
-		while ((ret = t_.chip_->waitEdge(t_.homeHandle_, 0, e)) == 0)
-			sawEdge = true;
-		if (ret != -ETIMEDOUT)
-			return ret;
-		if (sawEdge) {
-			if ((ret = t_.chip_->getValue(t_.homeHandle_, t_.homeLevel_)) < 0)
-				return ret;
-		}
-		active = t_.homeLevel_;
-		return 0;
-	}
+	int setDirection(bool forward) override;
+	int pulse() override;
+	int homeActive(bool &active) override;
 
 private:
 	GpioTurntable &t_;
 };
+
+RELICSCAN_STEPPING_CODE int GpioTurntable::Output::setDirection(bool forward)
+{
+	return t_.chip_->setValue(t_.dirHandle_, forward);
+}
+
+RELICSCAN_STEPPING_CODE int GpioTurntable::Output::pulse()
+{
+	if (int ret = t_.chip_->setValue(t_.stepHandle_, true); ret < 0)
+		return ret;
+	t_.clock_->sleepUntilNs(t_.clock_->nowNs() + t_.config_.stepPulseNs);
+	return t_.chip_->setValue(t_.stepHandle_, false);
+}
+
+RELICSCAN_STEPPING_CODE int GpioTurntable::Output::homeActive(bool &active)
+{
+	/* Edges since the last look; on any, read the level itself (bounces end in it). */
+	bool sawEdge = false;
+	GpioEdgeEvent e;
+	int ret;
+	while ((ret = t_.chip_->waitEdge(t_.homeHandle_, 0, e)) == 0)
+		sawEdge = true;
+	if (ret != -ETIMEDOUT)
+		return ret;
+	if (sawEdge) {
+		if ((ret = t_.chip_->getValue(t_.homeHandle_, t_.homeLevel_)) < 0)
+			return ret;
+	}
+	active = t_.homeLevel_;
+	return 0;
+}
 
 Result<std::unique_ptr<GpioTurntable>> GpioTurntable::create(const TurntableConfig &config,
 							     std::unique_ptr<GpioChip> chip,
@@ -108,6 +120,17 @@ GpioTurntable::GpioTurntable(const TurntableConfig &config, std::unique_ptr<Gpio
 
 GpioTurntable::~GpioTurntable()
 {
+	if (threadStarted_) {
+		{
+			std::lock_guard lock(jobMutex_);
+			quit_ = true;
+		}
+		jobCv_.notify_all();
+		pthread_join(thread_, nullptr);
+		munmap(stack_, kStackBytes);
+	}
+	for (const auto &[begin, length] : lockedRegions_)
+		munlock(reinterpret_cast<const void *>(begin), length);
 	/* Leave the motor unpowered and the lines free. */
 	if (enableHandle_ >= 0)
 		chip_->setValue(enableHandle_, false);
@@ -163,11 +186,11 @@ ExecutionStats GpioTurntable::lastMoveStats() const
 
 int GpioTurntable::doEnable(bool on)
 {
-	if (on && config_.lockMemory && !memoryLocked_) {
-		if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0)
-			memoryLocked_ = true;
-		else
-			logger()->warn("mlockall: {} (continuing without locked memory)", errorName(-errno));
+	if (on) {
+		if (int ret = startSteppingThread(); ret < 0)
+			return ret;
+		if (config_.lockMemory && !memoryLocked_)
+			lockSteppingMemory();
 	}
 	if (enableHandle_ < 0)
 		return 0;
@@ -176,45 +199,171 @@ int GpioTurntable::doEnable(bool on)
 	return 0;
 }
 
-int GpioTurntable::run(const StepSchedule &schedule, const ExecuteOptions &options, int64_t &done,
-		       ExecutionStats &stats)
+ExecuteOptions GpioTurntable::baseOptions() const
 {
-	stop_ = false;
-	int ret = 0;
-	bool realtime = false;
-	std::thread stepper([&] {
-		if (config_.realtime) {
-			sched_param p{};
-			p.sched_priority = config_.realtimePriority;
-			int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p);
-			realtime = err == 0;
-			if (err)
-				logger()->warn("SCHED_FIFO {}: {} (stepping without it)", p.sched_priority,
-					       errorName(-err));
+	ExecuteOptions options;
+	options.dirSetupNs = config_.dirSetupNs;
+	options.lateLimitNs = config_.stepLateLimitNs;
+	return options;
+}
+
+int GpioTurntable::tooLate(const ExecutionStats &stats)
+{
+	char b[256];
+	std::snprintf(b, sizeof(b),
+		      "step %lld went out %.1f ms late (limit %.1f ms): the stepping thread was held off "
+		      "and the table may have slipped (Klipper's \"timer too close\"); home again",
+		      (long long)stats.tooLateStep, double(stats.tooLateNs) / 1e6,
+		      double(config_.stepLateLimitNs) / 1e6);
+	return fail(-ETIME, b);
+}
+
+namespace {
+
+std::string kib(size_t bytes)
+{
+	return std::to_string((bytes + 1023) / 1024) + " KiB";
+}
+
+} // namespace
+
+void *GpioTurntable::steppingEntry(void *self)
+{
+	static_cast<GpioTurntable *>(self)->steppingLoop();
+	return nullptr;
+}
+
+int GpioTurntable::startSteppingThread()
+{
+	if (threadStarted_)
+		return 0;
+	/* Its own stack, so that locking it locks 128 KiB and not the default 8 MiB. */
+	stack_ = mmap(nullptr, kStackBytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_STACK, -1, 0);
+	if (stack_ == MAP_FAILED) {
+		stack_ = nullptr;
+		return fail(-ENOMEM, "stepping thread: no memory for its stack");
+	}
+	pthread_attr_t attr;
+	pthread_attr_init(&attr);
+	pthread_attr_setstack(&attr, stack_, kStackBytes);
+	const int err = pthread_create(&thread_, &attr, &GpioTurntable::steppingEntry, this);
+	pthread_attr_destroy(&attr);
+	if (err) {
+		munmap(stack_, kStackBytes);
+		stack_ = nullptr;
+		return fail(-err, "stepping thread: " + errorName(-err));
+	}
+	pthread_setname_np(thread_, "relicscan-step");
+	threadStarted_ = true;
+	std::unique_lock lock(jobMutex_);
+	jobCv_.wait(lock, [&] { return steppingTid_.load() != 0; }); // running, its priority set
+	return 0;
+}
+
+RELICSCAN_STEPPING_CODE void GpioTurntable::steppingLoop()
+{
+	if (config_.realtime) {
+		sched_param p{};
+		p.sched_priority = config_.realtimePriority;
+		const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p);
+		realtimeGranted_ = err == 0;
+		if (err)
+			logger()->warn("SCHED_FIFO {}: {} (stepping without it: CAP_SYS_NICE, or RLIMIT_RTPRIO "
+				       "/ LimitRTPRIO= for the station's user)",
+				       p.sched_priority, errorName(-err));
+	}
+	Output output(*this);
+	std::unique_lock lock(jobMutex_);
+	steppingTid_ = pid_t(gettid());
+	jobCv_.notify_all();
+	for (;;) {
+		jobCv_.wait(lock, [&] { return quit_ || (job_ && !jobDone_); });
+		if (quit_)
+			return;
+		Job &job = *job_;
+		lock.unlock();
+		job.result = executeSchedule(*job.schedule, output, *clock_, job.stop, *job.options, *job.stats);
+		lock.lock();
+		jobDone_ = true;
+		jobCv_.notify_all();
+	}
+}
+
+void GpioTurntable::lockSteppingMemory()
+{
+	/* What the stepping thread touches: its stack, this object (and its Output, on that stack),
+	 * the chip object and the library's line structures, and the stepping code. libc, libm and
+	 * the vDSO stay unlocked: their pages are shared by every process and stay resident. */
+	std::vector<std::pair<const void *, size_t>> regions = {
+		{stack_, kStackBytes}, {this, sizeof(*this)}, {chip_.get(), 512}, {clock_.get(), 64}};
+	for (const auto &r : chip_->steppingMemory())
+		regions.push_back(r);
+	const auto rtBegin = reinterpret_cast<uintptr_t>(&__start_relicscan_rt_text[0]);
+	const auto rtEnd = reinterpret_cast<uintptr_t>(&__stop_relicscan_rt_text[0]);
+	if (rtBegin && rtEnd > rtBegin)
+		regions.push_back({&__start_relicscan_rt_text[0], size_t(rtEnd - rtBegin)});
+	size_t total = 0;
+	for (const auto &[address, length] : regions) {
+		if (!address || !length)
+			continue;
+		const uintptr_t begin = uintptr_t(address) & ~(kPage - 1);
+		const uintptr_t end = (uintptr_t(address) + length + kPage - 1) & ~(kPage - 1);
+		if (mlock(reinterpret_cast<const void *>(begin), end - begin) != 0) {
+			const int err = -errno;
+			rlimit rl{};
+			getrlimit(RLIMIT_MEMLOCK, &rl);
+			logger()->warn("mlock {} for the stepping thread: {} (RLIMIT_MEMLOCK {} for this user; "
+				       "LimitMEMLOCK= in the unit raises it); stepping with unlocked memory",
+				       kib(end - begin), errorName(err),
+				       rl.rlim_cur == RLIM_INFINITY ? std::string("unlimited") : kib(rl.rlim_cur));
+			for (const auto &[b, n] : lockedRegions_)
+				munlock(reinterpret_cast<const void *>(b), n);
+			lockedRegions_.clear();
+			return;
 		}
-		Output output(*this);
-		ret = executeSchedule(schedule, output, *clock_, stop_, options, stats);
-	});
-	stepper.join();
+		total += end - begin;
+		lockedRegions_.push_back({begin, end - begin});
+	}
+	lockedBytes_ = total;
+	memoryLocked_ = true;
+	logger()->debug("locked {} for the stepping thread", kib(total));
+}
+
+int GpioTurntable::run(const StepSchedule &schedule, const ExecuteOptions &options, const StopToken &stop,
+		       int64_t &done, ExecutionStats &stats)
+{
+	if (int ret = startSteppingThread(); ret < 0)
+		return ret;
+	Job job{&schedule, &options, stop, &stats, 0};
+	{
+		std::unique_lock lock(jobMutex_);
+		job_ = &job;
+		jobDone_ = false;
+		jobCv_.notify_all();
+		jobCv_.wait(lock, [&] { return jobDone_; });
+		job_ = nullptr;
+	}
+	const int ret = job.result;
 	done = stats.steps * schedule.direction;
 	{
 		std::lock_guard lock(statsMutex_);
 		lastStats_ = stats;
-		lastRealtime_ = realtime;
+		lastRealtime_ = realtimeGranted_;
 	}
-	if (stats.lateSteps)
-		logger()->debug("{} of {} steps late, worst {} us", stats.lateSteps, stats.steps,
-				stats.maxLateNs / 1000);
+	if (stats.lateSteps || stats.replans)
+		logger()->debug("{} of {} steps late, worst {} us, {} re-plans", stats.lateSteps, stats.steps,
+				stats.maxLateNs / 1000, stats.replans);
 	return ret;
 }
 
 int GpioTurntable::doMove(int64_t microsteps, int64_t &done)
 {
-	ExecuteOptions options;
-	options.dirSetupNs = config_.dirSetupNs;
+	const ExecuteOptions options = baseOptions();
 	ExecutionStats stats;
 	const StepSchedule schedule = planMove(microsteps, stepperLimits(config_.stepper));
-	int ret = run(schedule, options, done, stats);
+	int ret = run(schedule, options, stopToken(), done, stats);
+	if (ret == -ETIME)
+		return tooLate(stats);
 	if (ret == -ECANCELED)
 		return fail(ret, "move stopped after " + std::to_string(done) + " microsteps");
 	if (ret < 0)
@@ -231,8 +380,9 @@ int GpioTurntable::doHome()
 	const StepperLimits limits = stepperLimits(s, true);
 	const int64_t start = clock_->nowNs();
 	const int64_t deadline = start + int64_t(s.homeTimeoutS * 1e9);
-	ExecuteOptions options;
-	options.dirSetupNs = config_.dirSetupNs;
+	/* One token for the back-off and the seek: a stop between them is not lost. */
+	const StopToken stop = stopToken();
+	ExecuteOptions options = baseOptions();
 	options.deadlineNs = deadline;
 	ExecutionStats stats;
 	int64_t done = 0;
@@ -246,8 +396,12 @@ int GpioTurntable::doHome()
 		options.stopAtHome = true;
 		options.homeTarget = false;
 		const StepSchedule away = planMove(-angleToMicrosteps(30.0 * kPi / 180.0), limits);
-		int ret = run(away, options, done, stats);
+		int ret = run(away, options, stop, done, stats);
 		recordMovement(done);
+		if (ret == -ETIME)
+			return tooLate(stats);
+		if (ret == -ECANCELED)
+			return fail(ret, "homing stopped while backing off the switch");
 		if (ret == -ETIMEDOUT)
 			return fail(ret, "home switch still active at the timeout");
 		if (ret < 0)
@@ -260,8 +414,10 @@ int GpioTurntable::doHome()
 	const int64_t travel = angleToMicrosteps(s.homeMaxTravelDeg * kPi / 180.0);
 	options.stopAtHome = true;
 	const StepSchedule seek = planMove(travel, limits);
-	int ret = run(seek, options, done, stats);
+	int ret = run(seek, options, stop, done, stats);
 	recordMovement(done);
+	if (ret == -ETIME)
+		return tooLate(stats);
 	if (ret == -ETIMEDOUT)
 		return fail(ret, "home switch not reached within " + std::to_string(s.homeTimeoutS) +
 					 " s (table stalled, or switch unplugged)");
@@ -277,7 +433,7 @@ int GpioTurntable::doHome()
 
 void GpioTurntable::doStop()
 {
-	stop_ = true;
+	/* Turntable::stop() counted the request; the stepping thread watches the count. */
 }
 
 } // namespace relicscan::drivers

@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <vector>
@@ -23,7 +24,11 @@ public:
 			now_ = deadlineNs;
 		if (lateEvery_ && sleeps_ % lateEvery_ == 0)
 			now_ += lateByNs_;
+		if (auto it = lateAt_.find(sleeps_); it != lateAt_.end())
+			now_ += it->second;
 	}
+	/* The sleep-th sleep from now on (1 = the next) wakes byNs late. */
+	void lateOnce(int64_t sleep, int64_t byNs) { lateAt_[sleeps_ + sleep] = byNs; }
 	void advance(int64_t ns) { now_ += ns; }
 	void makeLate(int every, int64_t byNs)
 	{
@@ -35,6 +40,7 @@ public:
 	int64_t sleeps_ = 0;
 	int lateEvery_ = 0;
 	int64_t lateByNs_ = 0;
+	std::map<int64_t, int64_t> lateAt_;
 };
 
 /* A shared handle so a test keeps looking at a clock the driver owns. */
@@ -81,6 +87,7 @@ public:
 	int64_t homeAfterSteps = -1;
 	bool homeInitiallyActive = false;
 	int64_t homeReleaseAfterSteps = -1; // with homeInitiallyActive: releases after these steps
+	std::function<void(int64_t pulses)> onPulse; // after each STEP pulse's rising edge
 
 	FakeLineState *byOffset(int offset)
 	{
@@ -123,8 +130,11 @@ public:
 			++l.rises;
 		l.value = active;
 		l.writes.push_back({s_->clock->nowNs(), active});
-		if (l.config.offset == s_->stepOffset && active)
+		if (l.config.offset == s_->stepOffset && active) {
 			onStep(l.rises);
+			if (s_->onPulse)
+				s_->onPulse(l.rises);
+		}
 		return 0;
 	}
 	int getValue(int handle, bool &active) override

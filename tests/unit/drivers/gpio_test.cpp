@@ -217,6 +217,76 @@ TEST(GpioTurntable, NoSwitchWithinTheTravel)
 	EXPECT_NE(rig.table->lastError().find("not found within 400"), std::string::npos);
 }
 
+TEST(GpioTurntable, StopBeforeAMoveIsNotLost)
+{
+	Rig rig;
+	ASSERT_EQ(rig.make(tableConfig()), 0);
+	ASSERT_EQ(rig.table->enable(true), 0);
+	ASSERT_EQ(rig.table->stop(), 0); // e.g. the abort came while the station was grabbing
+	EXPECT_TRUE(rig.table->stopPending());
+	EXPECT_EQ(rig.table->rotateBy(kPi / 2), -ECANCELED);
+	EXPECT_EQ(rig.line(17).rises, 0);
+	EXPECT_EQ(rig.table->positionMicrosteps(), 0);
+	EXPECT_FALSE(rig.table->stopPending()); // answered
+	ASSERT_EQ(rig.table->rotateBy(kPi / 2), 0);
+	EXPECT_EQ(rig.line(17).rises, 1200);
+}
+
+TEST(GpioTurntable, StopBetweenBackOffAndSeekIsNotLost)
+{
+	Rig rig;
+	rig.state->homeInitiallyActive = true;
+	rig.state->homeReleaseAfterSteps = 40;
+	rig.state->homeAfterSteps = 40 + 500;
+	ASSERT_EQ(rig.make(tableConfig()), 0);
+	ASSERT_EQ(rig.table->enable(true), 0);
+	/* the stop comes on the step that releases the switch: the back-off ends "home reached" */
+	rig.state->onPulse = [&](int64_t pulses) {
+		if (pulses == 40)
+			(void)rig.table->stop();
+	};
+	EXPECT_EQ(rig.table->home(), -ECANCELED);
+	EXPECT_EQ(rig.line(17).rises, 40); // the seek never started
+	EXPECT_FALSE(rig.table->homed());
+	EXPECT_EQ(rig.table->positionMicrosteps(), -40);
+	EXPECT_FALSE(rig.table->stopPending());
+}
+
+TEST(GpioTurntable, StopDuringAMoveBrakes)
+{
+	Rig rig;
+	ASSERT_EQ(rig.make(tableConfig()), 0);
+	ASSERT_EQ(rig.table->enable(true), 0);
+	rig.state->onPulse = [&](int64_t pulses) {
+		if (pulses == 2000)
+			(void)rig.table->stop();
+	};
+	/* 90 deg/s = 1200 steps/s, 180 deg/s^2 = 2400 steps/s^2: braking takes 300 steps */
+	EXPECT_EQ(rig.table->rotateBy(2 * kPi), -ECANCELED);
+	EXPECT_EQ(rig.line(17).rises, 2300);
+	EXPECT_EQ(rig.table->positionMicrosteps(), 2300);
+	EXPECT_NE(rig.table->lastError().find("stopped after 2300"), std::string::npos) << rig.table->lastError();
+}
+
+TEST(GpioTurntable, TooLateAStepFailsAndUnhomes)
+{
+	Rig rig;
+	ASSERT_EQ(rig.make(tableConfig()), 0);
+	ASSERT_EQ(rig.table->enable(true), 0);
+	rig.state->homeAfterSteps = 100;
+	ASSERT_EQ(rig.table->home(), 0);
+	ASSERT_TRUE(rig.table->homed());
+	const int64_t before = rig.line(17).rises;
+	/* sleeps alternate: step k's due time, then its pulse: the (2k-1)th is step k's */
+	rig.state->clock->lateOnce(2 * 600 - 1, 30'000'000);
+	EXPECT_EQ(rig.table->rotateBy(kPi), -ETIME);
+	EXPECT_EQ(rig.line(17).rises - before, 599);
+	EXPECT_FALSE(rig.table->homed());
+	EXPECT_NE(rig.table->lastError().find("timer too close"), std::string::npos) << rig.table->lastError();
+	EXPECT_NE(rig.table->lastError().find("step 600 went out 30.0 ms late"), std::string::npos)
+		<< rig.table->lastError();
+}
+
 TEST(GpioButton, EdgesBecomeEvents)
 {
 	auto state = std::make_shared<FakeGpioState>();

@@ -144,3 +144,23 @@ TEST(TurntableFaults, FailAfterN)
 	EXPECT_EQ(t.positionMicrosteps(), before);
 	EXPECT_EQ(before, 2 * 229); // 0.1 rad = 229.18 microsteps; targets 229, 458
 }
+
+TEST(TurntableBookkeeping, AStopIsAnsweredOnce)
+{
+	MockTurntable t(geared());
+	ASSERT_EQ(t.enable(true), 0);
+	ASSERT_EQ(t.stop(), 0);
+	ASSERT_EQ(t.stop(), 0); // twice before anything moves: still one answer
+	EXPECT_EQ(t.rotateBy(kPi), -ECANCELED);
+	EXPECT_EQ(t.positionMicrosteps(), 0);
+	EXPECT_EQ(t.home(), 0); // answered: homing runs
+	ASSERT_EQ(t.rotateBy(kPi), 0);
+	EXPECT_EQ(t.positionMicrosteps(), 7200);
+	std::vector<std::string> expected = {"enable 1", "stop", "stop", "home", "move 7200"};
+	EXPECT_EQ(t.recorder().callNames(), expected);
+	/* a stop while idle, then the motor switched off: nothing is left to stop */
+	ASSERT_EQ(t.stop(), 0);
+	ASSERT_EQ(t.enable(false), 0);
+	ASSERT_EQ(t.enable(true), 0);
+	EXPECT_EQ(t.rotateBy(kPi), 0);
+}

@@ -45,9 +45,24 @@ struct StepSchedule {
 	double rampDistance = 0.0;
 	double rampTime = 0.0;
 	double totalTime = 0.0;
+	/* planMoveFrom(): the speed at step 0 (0 from rest) and the length of the slow-down (equal
+	 * to rampDistance from rest). brakeOnly: too fast to stop within the steps at accel, the
+	 * whole schedule slows down at accel and its last step is taken at endSpeed > 0. */
+	double startSpeed = 0.0;
+	double downDistance = 0.0;
+	bool brakeOnly = false;
+	double endSpeed = 0.0;
 };
 
 /* Pure: no clock, no GPIO. microsteps may be negative (direction -1). Limits must be > 0. */
 StepSchedule planMove(int64_t microsteps, const StepperLimits &limits);
+
+/*
+ * The same from a moving start: at step 0 the table already turns at startSpeed (steps/s, >= 0,
+ * clamped to maxSpeed). It speeds up at accel to the peak, cruises, and slows down at accel to
+ * rest on the last step; when startSpeed^2 / 2a exceeds the steps it only slows down (brakeOnly).
+ * The executor re-plans with it after a late step, and brakes with it on stop(). Pure.
+ */
+StepSchedule planMoveFrom(int64_t microsteps, double startSpeed, const StepperLimits &limits);
 
 } // namespace relicscan::drivers

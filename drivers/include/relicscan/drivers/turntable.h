@@ -27,6 +27,18 @@ struct StepperConfig {
 	std::string validate() const;
 };
 
+/*
+ * The stop requests a moving thread has to answer: stop() bumps requests; an operation is
+ * stopped while requests differs from handled (the count answered already), so a stop is never
+ * lost between the check and the move, or between two runs of one operation.
+ */
+struct StopToken {
+	const std::atomic<uint64_t> *requests = nullptr;
+	uint64_t handled = 0;
+
+	bool stopped() const { return requests && requests->load(std::memory_order_acquire) != handled; }
+};
+
 struct TurntableConfig {
 	std::string device = "mock"; // "gpiod:/dev/gpiochip0", "sim", "mock[:faults]"
 	StepperConfig stepper;
@@ -40,13 +52,20 @@ struct TurntableConfig {
 	int dirSetupNs = 1'000;     // DIR change to first STEP edge
 	bool realtime = false;      // SCHED_FIFO for the stepping thread
 	int realtimePriority = 50;
-	bool lockMemory = false;    // mlockall before moving
+	bool lockMemory = false;    // lock the stepping thread's memory (stack, code, data) at enable
+	/* A step later than this fails the move with -ETIME (the table was held still at speed and
+	 * may have slipped; the table is then no longer homed). 0: no limit. */
+	int64_t stepLateLimitNs = 20'000'000;
 };
 
 /*
  * A turntable. Public calls check state and limits, keep the position and log; the protected
  * hooks are the only thing a real, mock or sim table writes. All calls but stop() come from one
  * thread; stop() may come from any thread and makes a running move return -ECANCELED.
+ *
+ * A stop is never lost: one that comes while no move runs stops the next home(), rotateBy() or
+ * rotateTo() (-ECANCELED before anything moves). It stays pending until an operation has
+ * answered it with -ECANCELED, or until enable(false) or clearStop().
  *
  * Position is kept in microsteps. rotateBy() and rotateTo() aim at an absolute target angle and
  * round only that, so a thousand rotateBy(2*pi/7) end exactly where the arithmetic says: no drift.
@@ -64,8 +83,13 @@ public:
 	[[nodiscard]] int rotateBy(double angleRad);
 	/* Absolute, unwrapped angle: rotateTo(4*pi) from 0 turns twice. */
 	[[nodiscard]] int rotateTo(double angleRad);
-	/* Brakes a running move to rest (thread-safe); it returns -ECANCELED. The position stays exact. */
+	/* Brakes a running move to rest (thread-safe); it returns -ECANCELED. The position stays exact.
+	 * With no move running, the next one returns -ECANCELED at once. */
 	int stop();
+	/* A stop() not yet answered (thread-safe). */
+	bool stopPending() const { return stopRequests_.load(std::memory_order_acquire) != stopsHandled_.load(); }
+	/* Forgets a pending stop (the caller has answered it otherwise). */
+	void clearStop() { stopsHandled_ = stopRequests_.load(std::memory_order_acquire); }
 
 	double positionRad() const;
 	int64_t positionMicrosteps() const { return position_.load(); }
@@ -86,9 +110,15 @@ protected:
 	int64_t angleToMicrosteps(double angleRad) const;
 	/* For hooks that move outside doMove() (homing): keeps the position true if homing fails. */
 	void recordMovement(int64_t microsteps) { position_ += microsteps; }
+	/* What a hook's move must watch: stopped while a stop() is not yet answered. */
+	StopToken stopToken() const { return {&stopRequests_, stopsHandled_.load()}; }
 
 private:
 	int moveToTarget(double targetRad);
+	/* -ECANCELED for an operation that a pending stop refuses, else 0. */
+	int refuseIfStopped(const char *what);
+	/* After an operation returned ret: a -ECANCELED answers the stops requested so far. */
+	void answerStop(int ret);
 
 	StepperConfig stepper_;
 	int64_t microstepsPerRev_;
@@ -96,6 +126,8 @@ private:
 	double targetRad_ = 0.0; // last commanded absolute angle
 	bool enabled_ = false;
 	bool homed_ = false;
+	std::atomic<uint64_t> stopRequests_{0};
+	std::atomic<uint64_t> stopsHandled_{0}; // written by the moving thread only
 };
 
 } // namespace relicscan::drivers

@@ -52,6 +52,9 @@ public:
 	/* Waits for the next edge of an edge-event input: 0, -ETIMEDOUT (timeoutNs 0: only a look). */
 	virtual int waitEdge(int handle, int64_t timeoutNs, GpioEdgeEvent &event) = 0;
 	virtual void release(int handle) = 0;
+	/* The memory setValue/getValue/waitEdge touch beyond the chip object itself (the library's
+	 * line structures), for a stepping thread that locks what it uses. */
+	virtual std::vector<std::pair<const void *, size_t>> steppingMemory() const { return {}; }
 };
 
 /* Opens a chip by path (the real one: openGpiodChip). */

@@ -1,8 +1,13 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <memory>
 #include <mutex>
+#include <pthread.h>
+#include <sys/types.h>
+#include <utility>
+#include <vector>
 
 #include "relicscan/drivers/driver_clock.h"
 #include "relicscan/drivers/gpiod/gpio_chip.h"
@@ -13,8 +18,12 @@ namespace relicscan::drivers {
 
 /*
  * A stepper turntable on STEP/DIR/ENABLE outputs and an optional HOME input (edge events). Each
- * move is planned by planMove() and executed on a stepping thread of its own (SCHED_FIFO when
- * config.realtime) with absolute sleeps; lastMoveStats() says how late the steps went out.
+ * move is planned by planMove() and executed by executeSchedule() on one stepping thread that
+ * lives as long as the table (made at the first enable(), SCHED_FIFO once when config.realtime);
+ * lastMoveStats() says how late the steps went out. With config.lockMemory, enable() locks what
+ * that thread touches (its own 128 KiB stack, this object, the chip's line structures and the
+ * pages of the stepping code), not the whole process: mlockall(MCL_FUTURE) would also lock every
+ * later camera, display and image buffer. A refusal (RLIMIT_MEMLOCK) is logged, not fatal.
  * Homing turns in the positive direction at homeSpeedDegS until HOME becomes active (first
  * backing off if it already is), fails with -ETIMEDOUT after homeTimeoutS and with -EIO after
  * homeMaxTravelDeg. Without a HOME line, home() only declares the current position home.
@@ -32,6 +41,10 @@ public:
 	ExecutionStats lastMoveStats() const;
 	/* True when SCHED_FIFO was asked for and granted on the last move. */
 	bool lastMoveRealtime() const { return lastRealtime_; }
+	/* Bytes mlock()ed for the stepping thread (0: not asked, or refused). */
+	size_t lockedBytes() const { return lockedBytes_; }
+	/* The stepping thread's id (gettid), 0 before the first enable(). */
+	pid_t steppingThreadId() const { return steppingTid_.load(); }
 
 protected:
 	int doEnable(bool on) override;
@@ -46,8 +59,14 @@ private:
 		      std::unique_ptr<DriverClock> clock);
 	int requestLines();
 	/* Plans and runs on the stepping thread; done is signed. */
-	int run(const StepSchedule &schedule, const ExecuteOptions &options, int64_t &done,
-		ExecutionStats &stats);
+	int run(const StepSchedule &schedule, const ExecuteOptions &options, const StopToken &stop,
+		int64_t &done, ExecutionStats &stats);
+	ExecuteOptions baseOptions() const;
+	int tooLate(const ExecutionStats &stats);
+	int startSteppingThread();
+	void steppingLoop();
+	static void *steppingEntry(void *self);
+	void lockSteppingMemory();
 
 	TurntableConfig config_;
 	std::unique_ptr<GpioChip> chip_;
@@ -57,11 +76,31 @@ private:
 	int enableHandle_ = -1;
 	int homeHandle_ = -1;
 	bool homeLevel_ = false;
-	std::atomic<bool> stop_{false};
 	mutable std::mutex statsMutex_;
 	ExecutionStats lastStats_;
 	bool lastRealtime_ = false;
 	bool memoryLocked_ = false;
+	size_t lockedBytes_ = 0;
+	std::vector<std::pair<uintptr_t, size_t>> lockedRegions_; // unlocked with the table
+
+	/* The stepping thread and the one job it runs at a time (no allocation per move). */
+	struct Job {
+		const StepSchedule *schedule = nullptr;
+		const ExecuteOptions *options = nullptr;
+		StopToken stop;
+		ExecutionStats *stats = nullptr;
+		int result = 0;
+	};
+	std::mutex jobMutex_;
+	std::condition_variable jobCv_;
+	Job *job_ = nullptr;
+	bool jobDone_ = false;
+	bool quit_ = false;
+	bool threadStarted_ = false;
+	bool realtimeGranted_ = false;
+	pthread_t thread_{};
+	void *stack_ = nullptr;
+	std::atomic<pid_t> steppingTid_{0};
 };
 
 } // namespace relicscan::drivers
