@@ -19,8 +19,10 @@ Creator gpiodCreator(Make make)
 		if (!config)
 			return DeviceResult::failure(-EINVAL, "wrong config kind for gpiod");
 		if (uri.target.empty())
-			return DeviceResult::failure(-EINVAL, "gpiod needs a chip: gpiod:/dev/gpiochip0");
-		auto chip = openGpiodChip(devicePath(uri.target));
+			return DeviceResult::failure(-EINVAL, "gpiod needs a chip: gpiod:/dev/gpiochip0, "
+							      "gpiod:0, gpiod:gpiochip0 or gpiod:<label>");
+		/* The target as given: a path, a number, a name or a label (a label has no /dev/). */
+		auto chip = openGpiodChip(uri.target);
 		if (!chip)
 			return DeviceResult::failure(chip.error(), chip.message());
 		auto device = make(*config, std::move(chip.value()));

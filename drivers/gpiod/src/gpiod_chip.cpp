@@ -1,21 +1,22 @@
 /*
- * The only file that calls libgpiod (1.6, C++ bindings). A port to libgpiod 2 rewrites this file
- * and nothing else. The bindings throw std::system_error; every call is wrapped and turned into
- * a negative errno here, so no exception leaves this file.
+ * The only file that calls libgpiod (1.6, its C API: the C++ bindings allocate a line_bulk and a
+ * vector on every set_value and event_wait, twice a step on the stepping thread). A port to
+ * libgpiod 2 rewrites this file and nothing else. Nothing on the stepping path (setValue,
+ * getValue, waitEdge) allocates: a map lookup, then one ioctl, ppoll or read.
  */
 #include "relicscan/drivers/gpiod/gpiod_chip.h"
 
 #include <algorithm>
-#include <bitset>
 #include <cerrno>
-#include <chrono>
-#include <filesystem>
+#include <cstdlib>
+#include <cstring>
+#include <dirent.h>
 #include <map>
-#include <system_error>
 
-#include <gpiod.hpp>
+#include <gpiod.h>
 
 #include "relicscan/common/log.h"
+#include "relicscan/drivers/step_executor.h"
 
 namespace relicscan::drivers {
 
@@ -27,33 +28,27 @@ const auto &logger()
 	return l;
 }
 
-int errnoOf(const std::exception &e)
+int lastErrno()
 {
-	if (const auto *se = dynamic_cast<const std::system_error *>(&e)) {
-		int v = se->code().value();
-		return v > 0 ? -v : -EIO;
-	}
-	if (dynamic_cast<const std::out_of_range *>(&e))
-		return -EINVAL;
-	return -EIO;
+	return errno > 0 ? -errno : -EIO;
 }
 
-std::bitset<32> flagsOf(const GpioLineConfig &line)
+int flagsOf(const GpioLineConfig &line)
 {
-	std::bitset<32> flags;
+	int flags = 0;
 	if (line.activeLow)
-		flags |= gpiod::line_request::FLAG_ACTIVE_LOW;
+		flags |= GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW;
 	switch (line.bias) {
 	case GpioBias::AsIs:
 		break;
 	case GpioBias::PullUp:
-		flags |= gpiod::line_request::FLAG_BIAS_PULL_UP;
+		flags |= GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_UP;
 		break;
 	case GpioBias::PullDown:
-		flags |= gpiod::line_request::FLAG_BIAS_PULL_DOWN;
+		flags |= GPIOD_LINE_REQUEST_FLAG_BIAS_PULL_DOWN;
 		break;
 	case GpioBias::Disabled:
-		flags |= gpiod::line_request::FLAG_BIAS_DISABLE;
+		flags |= GPIOD_LINE_REQUEST_FLAG_BIAS_DISABLE;
 		break;
 	}
 	return flags;
@@ -62,78 +57,79 @@ std::bitset<32> flagsOf(const GpioLineConfig &line)
 class GpiodChip : public GpioChip
 {
 public:
-	GpiodChip(gpiod::chip chip, std::string path) : chip_(std::move(chip)), path_(std::move(path)) {}
+	GpiodChip(gpiod_chip *chip, std::string path) : chip_(chip), path_(std::move(path)) {}
 	~GpiodChip() override
 	{
 		for (auto &[handle, line] : lines_)
-			releaseLine(line);
+			gpiod_line_release(line);
+		gpiod_chip_close(chip_); // closes the chip's fd (line fds went with their release)
 	}
 
 	std::string path() const override { return path_; }
-
-	unsigned lineCount() const override
-	{
-		try {
-			return chip_.num_lines();
-		} catch (const std::exception &) {
-			return 0;
-		}
-	}
+	unsigned lineCount() const override { return gpiod_chip_num_lines(chip_); }
 
 	int requestOutput(const GpioLineConfig &config, bool initialActive, int &handle) override
 	{
-		return request(config, gpiod::line_request::DIRECTION_OUTPUT, initialActive, handle);
+		return request(config, GPIOD_LINE_REQUEST_DIRECTION_OUTPUT, initialActive, handle);
 	}
 
 	int requestInput(const GpioLineConfig &config, bool edgeEvents, int &handle) override
 	{
 		return request(config,
-			       edgeEvents ? gpiod::line_request::EVENT_BOTH_EDGES
-					  : gpiod::line_request::DIRECTION_INPUT,
+			       edgeEvents ? GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES : GPIOD_LINE_REQUEST_DIRECTION_INPUT,
 			       false, handle);
 	}
 
-	int setValue(int handle, bool active) override
+	RELICSCAN_STEPPING_CODE int setValue(int handle, bool active) override
 	{
-		auto *line = find(handle);
+		gpiod_line *line = find(handle);
 		if (!line)
 			return -EBADF;
-		try {
-			line->set_value(active ? 1 : 0);
-			return 0;
-		} catch (const std::exception &e) {
-			return errnoOf(e);
-		}
+		return gpiod_line_set_value(line, active ? 1 : 0) < 0 ? lastErrno() : 0;
 	}
 
-	int getValue(int handle, bool &active) override
+	RELICSCAN_STEPPING_CODE int getValue(int handle, bool &active) override
 	{
-		auto *line = find(handle);
+		gpiod_line *line = find(handle);
 		if (!line)
 			return -EBADF;
-		try {
-			active = line->get_value() != 0;
-			return 0;
-		} catch (const std::exception &e) {
-			return errnoOf(e);
-		}
+		const int v = gpiod_line_get_value(line);
+		if (v < 0)
+			return lastErrno();
+		active = v != 0;
+		return 0;
 	}
 
-	int waitEdge(int handle, int64_t timeoutNs, GpioEdgeEvent &event) override
+	RELICSCAN_STEPPING_CODE int waitEdge(int handle, int64_t timeoutNs, GpioEdgeEvent &event) override
 	{
-		auto *line = find(handle);
+		gpiod_line *line = find(handle);
 		if (!line)
 			return -EBADF;
-		try {
-			if (!line->event_wait(std::chrono::nanoseconds(timeoutNs < 0 ? 0 : timeoutNs)))
-				return -ETIMEDOUT;
-			gpiod::line_event e = line->event_read();
-			event.rising = e.event_type == gpiod::line_event::RISING_EDGE;
-			event.timestampNs = e.timestamp.count();
-			return 0;
-		} catch (const std::exception &e) {
-			return errnoOf(e);
+		const int64_t t = std::max<int64_t>(0, timeoutNs);
+		const timespec ts{time_t(t / 1'000'000'000), long(t % 1'000'000'000)};
+		const int ready = gpiod_line_event_wait(line, &ts);
+		if (ready < 0)
+			return lastErrno();
+		if (ready == 0)
+			return -ETIMEDOUT;
+		gpiod_line_event e;
+		if (gpiod_line_event_read(line, &e) < 0)
+			return lastErrno();
+		event.rising = e.event_type == GPIOD_LINE_EVENT_RISING_EDGE;
+		event.timestampNs = int64_t(e.ts.tv_sec) * 1'000'000'000 + e.ts.tv_nsec;
+		return 0;
+	}
+
+	std::vector<std::pair<const void *, size_t>> steppingMemory() const override
+	{
+		/* gpiod_line and gpiod_chip are opaque: their first 256 bytes hold what a value or an
+		 * event call reads (the fd, the state); the map's nodes are found through it. */
+		std::vector<std::pair<const void *, size_t>> m{{chip_, 256}};
+		for (const auto &entry : lines_) {
+			m.push_back({entry.second, 256});
+			m.push_back({&entry, sizeof(entry)});
 		}
+		return m;
 	}
 
 	void release(int handle) override
@@ -141,7 +137,7 @@ public:
 		auto it = lines_.find(handle);
 		if (it == lines_.end())
 			return;
-		releaseLine(it->second);
+		gpiod_line_release(it->second);
 		lines_.erase(it);
 	}
 
@@ -150,98 +146,145 @@ private:
 	{
 		if (config.offset < 0)
 			return -EINVAL;
-		try {
-			gpiod::line line = chip_.get_line(unsigned(config.offset));
-			gpiod::line_request req;
-			req.consumer = kGpioConsumer;
-			req.request_type = type;
-			req.flags = flagsOf(config);
-			line.request(req, initialActive ? 1 : 0);
-			handle = nextHandle_++;
-			lines_.emplace(handle, std::move(line));
-			logger()->debug("{}: line {} requested (type {}, active {})", path_, config.offset,
-					type, config.activeLow ? "low" : "high");
-			return 0;
-		} catch (const std::exception &e) {
-			logger()->debug("{}: line {}: {}", path_, config.offset, e.what());
-			return errnoOf(e);
+		gpiod_line *line = gpiod_chip_get_line(chip_, unsigned(config.offset));
+		if (!line)
+			return lastErrno();
+		gpiod_line_request_config req{};
+		req.consumer = kGpioConsumer;
+		req.request_type = type;
+		req.flags = flagsOf(config);
+		if (gpiod_line_request(line, &req, initialActive ? 1 : 0) < 0) {
+			const int err = lastErrno();
+			logger()->debug("{}: line {}: {}", path_, config.offset, errorName(err));
+			return err;
 		}
+		handle = nextHandle_++;
+		lines_.emplace(handle, line);
+		logger()->debug("{}: line {} requested (type {}, active {})", path_, config.offset, type,
+				config.activeLow ? "low" : "high");
+		return 0;
 	}
 
-	gpiod::line *find(int handle)
+	RELICSCAN_STEPPING_CODE gpiod_line *find(int handle)
 	{
 		auto it = lines_.find(handle);
-		return it == lines_.end() ? nullptr : &it->second;
+		return it == lines_.end() ? nullptr : it->second;
 	}
 
-	static void releaseLine(gpiod::line &line)
-	{
-		try {
-			if (line.is_requested())
-				line.release();
-		} catch (const std::exception &) {
-		}
-	}
-
-	gpiod::chip chip_;
+	gpiod_chip *chip_;
 	std::string path_;
-	std::map<int, gpiod::line> lines_;
+	std::map<int, gpiod_line *> lines_; // owned by chip_
 	int nextHandle_ = 1;
 };
 
+bool allDigits(const std::string &s)
+{
+	return !s.empty() && s.size() < 6 && std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
+/* /dev/gpiochip*, sorted (scandir, as libgpiod's own iterator lists them). */
+std::vector<std::string> chipNames(int &error)
+{
+	dirent **names = nullptr;
+	const int n = scandir(
+		"/dev", &names, [](const dirent *d) { return std::strncmp(d->d_name, "gpiochip", 8) == 0 ? 1 : 0; },
+		alphasort);
+	std::vector<std::string> out;
+	error = n < 0 ? lastErrno() : 0;
+	for (int i = 0; i < n; ++i) {
+		out.emplace_back(names[i]->d_name);
+		free(names[i]);
+	}
+	free(names);
+	return out;
+}
+
 } // namespace
 
-Result<std::unique_ptr<GpioChip>> openGpiodChip(const std::string &path)
+Result<std::unique_ptr<GpioChip>> openGpiodChip(const std::string &target)
 {
 	using R = Result<std::unique_ptr<GpioChip>>;
-	try {
-		gpiod::chip chip(path, gpiod::chip::OPEN_LOOKUP);
-		if (!chip)
-			return R::failure(-ENODEV, path + ": not a GPIO chip");
-		return R(std::make_unique<GpiodChip>(std::move(chip), path));
-	} catch (const std::exception &e) {
-		int err = errnoOf(e);
-		return R::failure(err, path + ": " + e.what());
+	if (target.empty())
+		return R::failure(-EINVAL, "no GPIO chip given (a path, a number, a name or a label)");
+	std::string path;
+	if (target.find('/') != std::string::npos)
+		path = target;
+	else if (allDigits(target))
+		path = "/dev/gpiochip" + std::to_string(std::strtoul(target.c_str(), nullptr, 10));
+	else if (target.rfind("gpiochip", 0) == 0)
+		path = "/dev/" + target;
+	if (!path.empty()) {
+		errno = 0;
+		gpiod_chip *chip = gpiod_chip_open(path.c_str());
+		if (!chip) {
+			const int err = lastErrno();
+			return R::failure(err, path + ": " + errorName(err) +
+						       (err == -ENOTTY ? " (not a GPIO chip)" :
+							err == -EACCES ? " (is the user in the gpio group?)" : ""));
+		}
+		return R(std::make_unique<GpiodChip>(chip, path));
 	}
+
+	/* A label: "pinctrl-rp1" names the Raspberry Pi 5's header chip whatever its number. */
+	int error = 0;
+	std::string seen;
+	for (const auto &name : chipNames(error)) {
+		const std::string p = "/dev/" + name;
+		gpiod_chip *chip = gpiod_chip_open(p.c_str());
+		if (!chip) {
+			seen += (seen.empty() ? "" : ", ") + name + " (" + errorName(lastErrno()) + ")";
+			continue;
+		}
+		const std::string label = gpiod_chip_label(chip);
+		if (label == target) {
+			logger()->debug("GPIO chip '{}' is {}", target, p);
+			return R(std::make_unique<GpiodChip>(chip, p));
+		}
+		seen += (seen.empty() ? "" : ", ") + name + " [" + label + "]";
+		gpiod_chip_close(chip);
+	}
+	return R::failure(-ENOENT, "no GPIO chip with the label '" + target + "' (there are: " +
+					   (seen.empty() ? std::string("none") : seen) + ")");
 }
 
 Result<std::vector<GpioChipInfo>> listGpiodChips()
 {
 	using R = Result<std::vector<GpioChipInfo>>;
-	std::vector<GpioChipInfo> chips;
-	std::error_code ec;
-	std::vector<std::string> paths;
-	for (const auto &entry : std::filesystem::directory_iterator("/dev", ec)) {
-		const std::string name = entry.path().filename().string();
-		if (name.rfind("gpiochip", 0) == 0)
-			paths.push_back(entry.path().string());
-	}
-	if (ec)
-		return R::failure(-ec.value(), "/dev: " + ec.message());
-	std::sort(paths.begin(), paths.end());
-	if (paths.empty())
+	int error = 0;
+	const auto names = chipNames(error);
+	if (error)
+		return R::failure(error, "/dev: " + errorName(error));
+	if (names.empty())
 		return R::failure(-ENOENT, "no /dev/gpiochip* (no GPIO controller, or gpio-cdev missing)");
-	for (const auto &path : paths) {
+	std::vector<GpioChipInfo> chips;
+	for (const auto &name : names) {
 		GpioChipInfo info;
-		info.path = path;
-		try {
-			gpiod::chip chip(path, gpiod::chip::OPEN_BY_PATH);
-			info.name = chip.name();
-			info.label = chip.label();
-			for (unsigned i = 0; i < chip.num_lines(); ++i) {
-				gpiod::line line = chip.get_line(i);
-				GpioLineInfo li;
-				li.offset = i;
-				li.name = line.name();
-				li.consumer = line.consumer();
-				li.output = line.direction() == gpiod::line::DIRECTION_OUTPUT;
-				li.activeLow = line.active_state() == gpiod::line::ACTIVE_LOW;
-				li.used = line.is_used();
-				info.lines.push_back(std::move(li));
-			}
-		} catch (const std::exception &e) {
-			info.label = std::string("(unreadable: ") + e.what() + ")";
+		info.path = "/dev/" + name;
+		info.name = name;
+		gpiod_chip *chip = gpiod_chip_open(info.path.c_str());
+		if (!chip) {
+			info.label = "(unreadable: " + errorName(lastErrno()) + ")";
+			chips.push_back(std::move(info));
+			continue;
 		}
+		info.name = gpiod_chip_name(chip);
+		info.label = gpiod_chip_label(chip);
+		for (unsigned i = 0; i < gpiod_chip_num_lines(chip); ++i) {
+			gpiod_line *line = gpiod_chip_get_line(chip, i);
+			if (!line)
+				continue;
+			GpioLineInfo li;
+			li.offset = i;
+			if (const char *n = gpiod_line_name(line))
+				li.name = n;
+			if (const char *c = gpiod_line_consumer(line))
+				li.consumer = c;
+			li.output = gpiod_line_direction(line) == GPIOD_LINE_DIRECTION_OUTPUT;
+			li.activeLow = gpiod_line_active_state(line) == GPIOD_LINE_ACTIVE_STATE_LOW;
+			li.used = gpiod_line_is_used(line);
+			info.lines.push_back(std::move(li));
+		}
+		gpiod_chip_close(chip);
 		chips.push_back(std::move(info));
 	}
 	return chips;

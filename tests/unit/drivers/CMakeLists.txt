@@ -14,3 +14,20 @@ add_executable(drivers_tests
 target_link_libraries(drivers_tests PRIVATE relicscan::drivers JPEG::JPEG relicscan_test_support)
 add_dependencies(drivers_tests relicscan)
 gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+
+# The real libgpiod and gpiod_chip.cpp over a fake of the GPIO character device (uAPI v1): the
+# shim's open/close/ioctl/stat/lstat/access/scandir are exported from the executable, so they
+# take precedence over libc's for libgpiod.so as well. Allocation counting replaces malloc: not
+# under the sanitizers, which bring their own.
+if(RELICSCAN_WITH_GPIOD)
+	add_executable(drivers_gpio_uapi_tests
+		gpio_uapi/gpio_uapi_test.cpp
+		gpio_uapi/fake_gpio_uapi.cpp
+		gpio_uapi/uapi_shim.c)
+	set_target_properties(drivers_gpio_uapi_tests PROPERTIES ENABLE_EXPORTS ON)
+	if(RELICSCAN_SANITIZE)
+		target_compile_definitions(drivers_gpio_uapi_tests PRIVATE RELICSCAN_NO_MALLOC_COUNT)
+	endif()
+	target_link_libraries(drivers_gpio_uapi_tests PRIVATE relicscan::drivers relicscan_test_support ${CMAKE_DL_LIBS})
+	gtest_discover_tests(drivers_gpio_uapi_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+endif()

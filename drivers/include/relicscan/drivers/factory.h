@@ -20,7 +20,7 @@ namespace relicscan::drivers {
  * A device string: "scheme" or "scheme:target". Schemes are lower-case [a-z0-9_-]+.
  *   mock                    mock[:fault,fault...]  faults: fail-after=N, gone, timeout, stall
  *   sim                     the virtual rig (registered by the sim library)
- *   gpiod:/dev/gpiochip0    (gpiod:gpiochip0 means the same)
+ *   gpiod:/dev/gpiochip0    (or gpiod:0, gpiod:gpiochip0, or the chip's label: gpiod:pinctrl-rp1)
  *   v4l2:/dev/video0
  *   libcamera:0             index in the camera manager's list, or a camera id
  *   drm:/dev/dri/card0
