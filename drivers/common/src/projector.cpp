@@ -32,7 +32,10 @@ int Projector::show(const ImageView &image, int64_t &shownAtNs)
 		return fail(-EINVAL, "show: empty image");
 	if (image.stride < image.width * bytesPerPixel(image.format))
 		return fail(-EINVAL, "show: stride shorter than a row");
-	return doShow(image, shownAtNs);
+	int ret = doShow(image, shownAtNs);
+	if (ret == 0)
+		shownAtNs += latencyNs_;
+	return ret;
 }
 
 int Projector::blank(int64_t &shownAtNs)
@@ -41,7 +44,10 @@ int Projector::blank(int64_t &shownAtNs)
 		return fail(-EPERM, "blank: projector not open");
 	std::vector<uint8_t> black(size_t(mode_.width) * mode_.height, 0);
 	ImageView view{mode_.width, mode_.height, PixelFormat::Grey8, mode_.width, black.data()};
-	return doShow(view, shownAtNs);
+	int ret = doShow(view, shownAtNs);
+	if (ret == 0)
+		shownAtNs += latencyNs_;
+	return ret;
 }
 
 void Projector::close()

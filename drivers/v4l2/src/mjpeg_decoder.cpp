@@ -24,7 +24,16 @@ extern "C" void onJpegError(j_common_ptr cinfo)
 	std::longjmp(err->jump, 1);
 }
 
-extern "C" void onJpegMessage(j_common_ptr, int) {}
+/* Warnings (level -1) are how libjpeg reports a truncated or corrupt stream that it decodes
+ * anyway (grey fill after "Premature end of JPEG file"): counted, the first one kept. */
+extern "C" void onJpegMessage(j_common_ptr cinfo, int level)
+{
+	if (level >= 0)
+		return;
+	auto *err = reinterpret_cast<ErrorManager *>(cinfo->err);
+	if (err->pub.num_warnings++ == 0)
+		(*cinfo->err->format_message)(cinfo, err->message);
+}
 
 /* Plain C-style body: nothing with a destructor lives across the setjmp. */
 int decodeInto(const uint8_t *data, size_t size, uint8_t *out, uint32_t stride, uint32_t width,
@@ -59,7 +68,12 @@ int decodeInto(const uint8_t *data, size_t size, uint8_t *out, uint32_t stride, 
 		jpeg_read_scanlines(&cinfo, &row, 1);
 	}
 	jpeg_finish_decompress(&cinfo);
+	const long warnings = err.pub.num_warnings;
 	jpeg_destroy_decompress(&cinfo);
+	if (warnings > 0) {
+		std::snprintf(why, whyLen, "corrupt JPEG (%ld warnings, the first: %s)", warnings, err.message);
+		return -EBADMSG;
+	}
 	return 0;
 }
 

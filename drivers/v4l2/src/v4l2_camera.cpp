@@ -226,8 +226,11 @@ int V4l2Camera::setControl(uint32_t id, const char *name, double value, int64_t 
 		return gone("a control");
 	if (ret < 0)
 		return fail(ret, path_ + ": set " + name + " " + std::to_string(clamped) + ": " + errorName(ret));
+	/* S_CTRL returns the value the driver set: drivers clamp and round to steps of their own. */
+	if (c.value != int32_t(clamped))
+		logger()->info("{}: {} {} asked, the driver set {}", path_, name, clamped, c.value);
 	if (applied)
-		*applied = clamped;
+		*applied = c.value;
 	return 0;
 }
 
@@ -302,16 +305,23 @@ int V4l2Camera::queue(uint32_t index)
 
 int V4l2Camera::doStart()
 {
-	for (uint32_t i = 0; i < buffers_.size(); ++i)
-		if (int ret = queue(i); ret < 0)
-			return ret;
 	int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+	/* A failed start leaves the queued buffers queued (vb2 gives them back as QUEUED): STREAMOFF
+	 * takes them all back, so that a retry can queue them again. */
+	auto unwind = [&] { io_->ioctl(fd_, VIDIOC_STREAMOFF, &type); };
+	for (uint32_t i = 0; i < buffers_.size(); ++i)
+		if (int ret = queue(i); ret < 0) {
+			unwind();
+			return ret;
+		}
 	int ret = io_->ioctl(fd_, VIDIOC_STREAMON, &type);
 	if (ret == -ENODEV)
 		return gone("stream on");
-	if (ret < 0)
+	if (ret < 0) {
+		unwind();
 		return fail(ret, path_ + ": VIDIOC_STREAMON: " + errorName(ret) +
-					 (ret == -ENOSPC ? " (USB bandwidth: try MJPEG or a lower rate)" : ""));
+					 (ret == -ENOSPC ? " (USB bandwidth: try MJPEG, a lower rate or another USB port)" : ""));
+	}
 	return 0;
 }
 
@@ -390,10 +400,15 @@ int V4l2Camera::doGrab(int64_t notBeforeNs, int64_t deadlineNs, Frame &frame)
 			ts = int64_t(b.timestamp.tv_sec) * kNsPerS + int64_t(b.timestamp.tv_usec) * kNsPerUs;
 		else
 			ts = io_->nowNs(); // no usable timestamp: the dequeue time, treated as end of frame
-		int64_t exposureStart = ts;
+		/* Start of the first row's exposure (every other row of a rolling shutter starts later).
+		 * SOE is the start of the frame's readout (uvcvideo: its first USB packet), which comes
+		 * after the first row's exposure: less the exposure (unknown in auto: at most a frame
+		 * interval). EOF: less the readout (at most a frame interval) and the exposure. */
+		const int64_t exposure = exposureNs_ > 0 ? exposureNs_ : frameIntervalNs_;
+		int64_t exposureStart = ts - exposure;
 		if ((b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) != V4L2_BUF_FLAG_TSTAMP_SRC_SOE ||
 		    (b.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) != V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC)
-			exposureStart = ts - frameIntervalNs_ - exposureNs_;
+			exposureStart = ts - frameIntervalNs_ - exposure;
 
 		if (exposureStart < notBeforeNs) {
 			++staleDropped_;

@@ -45,6 +45,26 @@ int enumerateV4l2Formats(V4l2Io &io, int fd, const CameraFormat &hint,
 					      sw.step_height)});
 			break;
 		}
+		if (sizes.empty()) {
+			/* No ENUM_FRAMESIZES (some drivers, e.g. older bridges and loopback devices): ask what
+			 * the driver would make of the request (TRY_FMT), and what it has set now (G_FMT). */
+			v4l2_format tf{};
+			tf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+			tf.fmt.pix.pixelformat = desc.pixelformat;
+			tf.fmt.pix.width = hint.width;
+			tf.fmt.pix.height = hint.height;
+			tf.fmt.pix.field = V4L2_FIELD_NONE;
+			if (io.ioctl(fd, VIDIOC_TRY_FMT, &tf) == 0 && tf.fmt.pix.pixelformat == desc.pixelformat &&
+			    tf.fmt.pix.width && tf.fmt.pix.height)
+				sizes.push_back({tf.fmt.pix.width, tf.fmt.pix.height});
+			v4l2_format gf{};
+			gf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+			if (io.ioctl(fd, VIDIOC_G_FMT, &gf) == 0 && gf.fmt.pix.pixelformat == desc.pixelformat &&
+			    gf.fmt.pix.width && gf.fmt.pix.height &&
+			    std::find(sizes.begin(), sizes.end(), std::make_pair(gf.fmt.pix.width, gf.fmt.pix.height)) ==
+				    sizes.end())
+				sizes.push_back({gf.fmt.pix.width, gf.fmt.pix.height});
+		}
 		for (const auto &[w, h] : sizes) {
 			V4l2SizeOption o;
 			o.fourcc = desc.pixelformat;

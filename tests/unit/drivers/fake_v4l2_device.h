@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <chrono>
 #include <deque>
+#include <functional>
+#include <thread>
 #include <map>
 #include <poll.h>
 #include <string>
@@ -35,7 +38,16 @@ struct FakeFormat {
 struct FakeControl {
 	v4l2_queryctrl info{};
 	int32_t value = 0;
+	int32_t roundTo = 0; // the step the driver really rounds to (0: info.step)
 	std::vector<int32_t> writes;
+};
+
+/* When a live frame's rows were exposed: row r from row0StartNs + r * lineNs for exposureNs. */
+struct FakeRollingShutter {
+	int64_t row0StartNs = 0;
+	int64_t lineNs = 0;
+	int64_t exposureNs = 0;
+	uint32_t rows = 0;
 };
 
 /*
@@ -58,6 +70,23 @@ public:
 	bool supportsParm = true;
 	std::deque<FakeFrame> frames;
 	std::vector<std::string> devices = {"/dev/video0"};
+	int streamOnErrno = 0;    // the next streamOnFailures STREAMONs fail with it (ENOSPC: USB bandwidth)
+	int streamOnFailures = 0;
+	bool enumFrameSizes = true; // false: ENUM_FRAMESIZES is ENOTTY (TRY_FMT/G_FMT still work)
+
+	/*
+	 * Live mode: frames are made at the frame rate in real time, not taken from `frames`. Frame k
+	 * starts exposing its first row at liveStartNs + k / fps, each next row lineNs later (rolling
+	 * shutter), for the exposure the EXPOSURE_ABSOLUTE control says (100 us units); it is ready
+	 * when its last row is read out, and stamped like uvcvideo: SOE = when the first row is
+	 * read out (its exposure's end), EOF = ready. A frame with no queued buffer is lost. render
+	 * fills the pixels from the rows' timing (the test's scene). poll sleeps for real.
+	 */
+	bool live = false;
+	double liveFps = 100.0;
+	int64_t liveStartNs = 0;
+	int64_t lineNs = 10'000;
+	std::function<void(const FakeRollingShutter &, std::vector<uint8_t> &)> render;
 
 	/* What the driver saw. */
 	v4l2_pix_format setFormat{};
@@ -113,6 +142,8 @@ public:
 	int poll(int, short, int timeoutMs, short &revents) override
 	{
 		revents = 0;
+		if (live)
+			return livePoll(timeoutMs, revents);
 		if (streaming && !frames.empty() && (!queued_.empty() || frames.front().dequeueErrno)) {
 			revents = frames.front().dequeueErrno ? short(POLLERR) : short(POLLIN);
 			return 1;
@@ -142,6 +173,8 @@ public:
 			return 0;
 		}
 		case VIDIOC_ENUM_FRAMESIZES: {
+			if (!enumFrameSizes)
+				return -ENOTTY;
 			auto *s = static_cast<v4l2_frmsizeenum *>(arg);
 			const FakeFormat *f = find(s->pixel_format);
 			if (!f || s->index >= f->sizes.size())
@@ -161,9 +194,21 @@ public:
 			iv->discrete.denominator = uint32_t(f->fps[iv->index] * 1000 + 0.5);
 			return 0;
 		}
+		case VIDIOC_G_FMT: {
+			auto *fmt = static_cast<v4l2_format *>(arg);
+			if (setFormat.pixelformat) {
+				fmt->fmt.pix = setFormat;
+				return 0;
+			}
+			fmt->fmt.pix.pixelformat = formats.front().fourcc; // the power-on format
+			fmt->fmt.pix.width = formats.front().sizes.front().first;
+			fmt->fmt.pix.height = formats.front().sizes.front().second;
+			return 0;
+		}
+		case VIDIOC_TRY_FMT:
 		case VIDIOC_S_FMT: {
 			auto *fmt = static_cast<v4l2_format *>(arg);
-			if (streaming || !buffers_.empty())
+			if (request == VIDIOC_S_FMT && (streaming || !buffers_.empty()))
 				return -EBUSY;
 			const FakeFormat *f = find(fmt->fmt.pix.pixelformat);
 			if (!f)
@@ -180,7 +225,8 @@ public:
 				    : f->fourcc == V4L2_PIX_FMT_MJPEG   ? p.width * p.height * 2
 									: p.bytesperline * p.height;
 			p.field = V4L2_FIELD_NONE;
-			setFormat = p;
+			if (request == VIDIOC_S_FMT)
+				setFormat = p;
 			return 0;
 		}
 		case VIDIOC_S_PARM:
@@ -225,6 +271,15 @@ public:
 			auto *b = static_cast<v4l2_buffer *>(arg);
 			if (!streaming)
 				return -EINVAL;
+			if (live) {
+				completeLive();
+				if (done_.empty())
+					return -EAGAIN;
+				auto d = done_.front();
+				done_.pop_front();
+				*b = d;
+				return 0;
+			}
 			if (frames.empty() || (queued_.empty() && !frames.front().dequeueErrno))
 				return -EAGAIN;
 			FakeFrame fr = frames.front();
@@ -248,12 +303,21 @@ public:
 		}
 		case VIDIOC_STREAMON:
 			++streamOns;
+			if (streamOnFailures > 0) {
+				--streamOnFailures;
+				return -streamOnErrno; // the queued buffers stay queued, as vb2 leaves them
+			}
 			streaming = true;
+			if (live) {
+				liveStartNs = liveStartNs ? liveStartNs : nowNs();
+				nextLive_ = 0;
+			}
 			return 0;
 		case VIDIOC_STREAMOFF:
 			++streamOffs;
 			streaming = false;
 			queued_.clear();
+			done_.clear();
 			return 0;
 		case VIDIOC_QUERYCTRL: {
 			auto *q = static_cast<v4l2_queryctrl *>(arg);
@@ -281,8 +345,17 @@ public:
 				c->value = it->second.value;
 				return 0;
 			}
-			if (c->value < it->second.info.minimum || c->value > it->second.info.maximum)
-				return -ERANGE;
+			/* v4l2-ctrls clamps integers into range and rounds them to the step; a menu
+			 * index out of range is EINVAL. The value set is written back. */
+			const auto &q = it->second.info;
+			if (q.type == V4L2_CTRL_TYPE_MENU && (c->value < q.minimum || c->value > q.maximum))
+				return -EINVAL;
+			int64_t v = std::clamp<int64_t>(c->value, q.minimum, q.maximum);
+			const int64_t step = it->second.roundTo ? it->second.roundTo : std::max(1, q.step);
+			v = q.minimum + (v - q.minimum + step / 2) / step * step;
+			if (v > q.maximum)
+				v -= step;
+			c->value = int32_t(v);
 			it->second.value = c->value;
 			it->second.writes.push_back(c->value);
 			return 0;
@@ -321,8 +394,84 @@ private:
 		return nullptr;
 	}
 
+	int64_t liveExposureNs() const
+	{
+		auto it = controls.find(V4L2_CID_EXPOSURE_ABSOLUTE);
+		return it == controls.end() ? int64_t(1e9 / liveFps / 2) : int64_t(it->second.value) * 100'000;
+	}
+
+	FakeRollingShutter liveTiming(int64_t k) const
+	{
+		FakeRollingShutter t;
+		t.row0StartNs = liveStartNs + int64_t(double(k) * 1e9 / liveFps);
+		t.lineNs = lineNs;
+		t.exposureNs = liveExposureNs();
+		t.rows = setFormat.height;
+		return t;
+	}
+	int64_t liveReadyNs(int64_t k) const
+	{
+		const auto t = liveTiming(k);
+		return t.row0StartNs + t.exposureNs + int64_t(t.rows) * t.lineNs;
+	}
+
+	/* Every frame read out by now goes into the next queued buffer (or is lost). */
+	void completeLive()
+	{
+		if (!streaming)
+			return;
+		const int64_t now = nowNs();
+		while (liveReadyNs(nextLive_) <= now) {
+			const int64_t k = nextLive_++;
+			if (queued_.empty())
+				continue; // no buffer: the frame is lost (its sequence number too)
+			const uint32_t index = queued_.front();
+			queued_.pop_front();
+			const auto t = liveTiming(k);
+			std::vector<uint8_t> data(buffers_[index].size(), 0);
+			if (render)
+				render(t, data);
+			std::memcpy(buffers_[index].data(), data.data(), data.size());
+			v4l2_buffer b{};
+			b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+			b.memory = V4L2_MEMORY_MMAP;
+			b.index = index;
+			b.bytesused = setFormat.sizeimage;
+			b.sequence = uint32_t(k);
+			const int64_t ts = tsSource == V4L2_BUF_FLAG_TSTAMP_SRC_SOE ? t.row0StartNs + t.exposureNs
+										     : liveReadyNs(k);
+			b.flags = V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC | tsSource;
+			b.timestamp.tv_sec = ts / kNsPerS;
+			b.timestamp.tv_usec = (ts % kNsPerS) / kNsPerUs;
+			done_.push_back(b);
+			dequeued.push_back(index);
+		}
+	}
+
+	int livePoll(int timeoutMs, short &revents)
+	{
+		completeLive();
+		if (!done_.empty()) {
+			revents = POLLIN;
+			return 1;
+		}
+		if (!streaming || queued_.empty()) {
+			std::this_thread::sleep_for(std::chrono::milliseconds(std::max(timeoutMs, 1)));
+			return 0;
+		}
+		const int64_t until = std::min(liveReadyNs(nextLive_), nowNs() + int64_t(timeoutMs) * kNsPerMs);
+		std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, until - nowNs())));
+		completeLive();
+		if (done_.empty())
+			return 0;
+		revents = POLLIN;
+		return 1;
+	}
+
 	std::vector<std::vector<uint8_t>> buffers_;
 	std::deque<uint32_t> queued_;
+	std::deque<v4l2_buffer> done_;
+	int64_t nextLive_ = 0;
 	int64_t offset_ = 0;
 };
 

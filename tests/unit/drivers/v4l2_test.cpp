@@ -1,4 +1,7 @@
+#include <algorithm>
 #include <cerrno>
+#include <cmath>
+#include <cstdio>
 #include <memory>
 
 #include <gtest/gtest.h>
@@ -10,6 +13,7 @@
 #include "relicscan/drivers/v4l2/v4l2_camera.h"
 #include "relicscan/drivers/v4l2/v4l2_format.h"
 #include "relicscan/drivers/v4l2/v4l2_probe.h"
+#include "relicscan/drivers/projector_latency.h"
 
 using namespace relicscan::drivers;
 using namespace relicscan::drivers::test;
@@ -168,6 +172,9 @@ TEST(V4l2Camera, BuffersCycleAndAreRequeued)
 {
 	Cam c(webcam());
 	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 10'000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
 	ASSERT_EQ(c.cam->start(), 0);
 	EXPECT_EQ(c.dev->queuedCount(), 4u);
 	const int64_t t0 = c.now();
@@ -175,12 +182,12 @@ TEST(V4l2Camera, BuffersCycleAndAreRequeued)
 		c.frame(t0 + i * 66 * ms, i);
 	for (uint32_t i = 0; i < 10; ++i) {
 		Frame f;
-		ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0) << c.cam->lastError();
+		ASSERT_EQ(c.cam->grab(t0 - 10 * ms, kNsPerS, f), 0) << c.cam->lastError();
 		EXPECT_EQ(f.sequence, i);
 		EXPECT_EQ(f.data[0], uint8_t(i)); // the frame's own pixels, from its own buffer
 		EXPECT_EQ(f.data[1], 1);          // Y of (1, 0)
 		EXPECT_EQ(f.data[640 * 3 + 5], 8); // Y of (5, 3)
-		EXPECT_EQ(f.timestampNs, t0 + int64_t(i) * 66 * ms);
+		EXPECT_EQ(f.timestampNs, t0 + int64_t(i) * 66 * ms - 10 * ms); // SOE less the exposure
 		EXPECT_EQ(c.dev->queuedCount(), 4u); // given back before grab returns
 	}
 	std::vector<uint32_t> expected = {0, 1, 2, 3, 0, 1, 2, 3, 0, 1};
@@ -194,11 +201,15 @@ TEST(V4l2Camera, StaleFramesDroppedByStartOfExposure)
 {
 	Cam c(webcam());
 	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 10'000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
 	ASSERT_EQ(c.cam->start(), 0);
 	const int64_t shown = c.now(); // the projector's flip
-	c.frame(shown - 30 * ms, 1);
-	c.frame(shown - 1, 2);
-	c.frame(shown + 5 * ms, 3);
+	/* SOE stamps: the end of the first row's exposure */
+	c.frame(shown - 30 * ms + 10 * ms, 1);
+	c.frame(shown - 1 + 10 * ms, 2);
+	c.frame(shown + 5 * ms + 10 * ms, 3);
 	Frame f;
 	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
 	EXPECT_EQ(f.sequence, 3u);
@@ -240,7 +251,7 @@ TEST(V4l2Camera, CorruptFramesDropped)
 	c.dev->frames.back().bytesused = 1000; // short
 	c.frame(t0 + 3000, 3);
 	Frame f;
-	ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0);
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0);
 	EXPECT_EQ(f.sequence, 3u);
 	EXPECT_EQ(c.cam->corruptDropped(), 2u);
 }
@@ -256,10 +267,10 @@ TEST(V4l2Camera, DeviceGoneMidStream)
 	gone.dequeueErrno = ENODEV;
 	c.dev->frames.push_back(gone);
 	Frame f;
-	ASSERT_EQ(c.cam->grab(t0, kNsPerS, f), 0);
-	EXPECT_EQ(c.cam->grab(t0, kNsPerS, f), -ENODEV);
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0);
+	EXPECT_EQ(c.cam->grab(0, kNsPerS, f), -ENODEV);
 	EXPECT_NE(c.cam->lastError().find("device gone"), std::string::npos) << c.cam->lastError();
-	EXPECT_EQ(c.cam->grab(t0, kNsPerS, f), -ENODEV); // and stays so
+	EXPECT_EQ(c.cam->grab(0, kNsPerS, f), -ENODEV); // and stays so
 	c.cam->close();
 }
 
@@ -453,4 +464,222 @@ TEST(V4l2Probe, ListsFormatsAndControls)
 	ASSERT_EQ(infos[0].controls.size(), 5u);
 	EXPECT_EQ(infos[0].controls[0].name, "White Balance, Auto"); // lowest id first
 	EXPECT_EQ(d->closes, 2);
+}
+
+TEST(V4l2Camera, FailedStreamOnGivesTheBuffersBack)
+{
+	Cam c(webcam());
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	c.dev->streamOnErrno = ENOSPC; // uvcvideo: not enough USB bandwidth for this format and rate
+	c.dev->streamOnFailures = 1;
+	EXPECT_EQ(c.cam->start(), -ENOSPC);
+	EXPECT_NE(c.cam->lastError().find("USB bandwidth"), std::string::npos) << c.cam->lastError();
+	EXPECT_EQ(c.dev->queuedCount(), 0u); // STREAMOFF took them back
+	EXPECT_FALSE(c.cam->isStreaming());
+	/* and a retry (after the other camera on the bus stopped) works */
+	ASSERT_EQ(c.cam->start(), 0) << c.cam->lastError();
+	EXPECT_EQ(c.dev->queuedCount(), 4u);
+	const int64_t t0 = c.now();
+	c.frame(t0 + 100 * ms, 1);
+	Frame f;
+	EXPECT_EQ(c.cam->grab(t0, kNsPerS, f), 0);
+}
+
+TEST(V4l2Camera, TruncatedMjpegFrameDropped)
+{
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_MJPEG, {{64, 48}}, {30}}};
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 30}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const auto rgb = testImageRgb(64, 48);
+	FakeFrame good;
+	good.timestampNs = d->nowNs() + 1;
+	good.sequence = 2;
+	good.data = encodeJpeg(rgb.data(), 64, 48, 3, 95);
+	FakeFrame cut = good; // the USB transfer ended early: libjpeg decodes it with a warning
+	cut.sequence = 1;
+	cut.data.resize(cut.data.size() * 6 / 10);
+	d->frames = {cut, good};
+	Frame f;
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0) << c.cam->lastError();
+	EXPECT_EQ(f.sequence, 2u);
+	EXPECT_EQ(c.cam->corruptDropped(), 1u);
+
+	Frame direct;
+	direct.allocate(64, 48, PixelFormat::Rgb8);
+	std::string why;
+	EXPECT_EQ(decodeJpeg(cut.data.data(), cut.data.size(), direct, &why), -EBADMSG);
+	EXPECT_NE(why.find("corrupt JPEG"), std::string::npos) << why;
+}
+
+TEST(V4l2Camera, NoFrameSizeEnumerationFallsBackToTryFmt)
+{
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_YUYV, {{640, 480}, {320, 240}}, {30}}};
+	d->enumFrameSizes = false;
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 30}), 0) << c.cam->lastError();
+	EXPECT_EQ(c.dev->setFormat.width, 640u);
+	EXPECT_EQ(c.cam->format().height, 480u);
+}
+
+/* The driver rounds the exposure to steps of its own (4 x 100 us from 3 here, though it says 1): the
+ * value S_CTRL gives back is the exposure; SOE timestamps (uvcvideo: the first USB packet, the
+ * end of the first row's exposure) count it back. */
+TEST(V4l2Camera, ControlValueReadBackAndSoeLessTheExposure)
+{
+	auto d = webcam();
+	d->controls[V4L2_CID_EXPOSURE_ABSOLUTE].roundTo = 4;
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 8500; // 85, set as 3 + 21 * 4 = 87
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
+	EXPECT_EQ(c.dev->controls[V4L2_CID_EXPOSURE_ABSOLUTE].value, 87);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t shown = c.now();
+	c.frame(shown + 5 * ms, 1);  // began 3.7 ms before the flip
+	c.frame(shown + 70 * ms, 2); // began 61.3 ms after it
+	Frame f;
+	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
+	EXPECT_EQ(f.sequence, 2u);
+	EXPECT_EQ(f.timestampNs, shown + 70 * ms - 8700 * kNsPerUs);
+	EXPECT_EQ(c.cam->staleDropped(), 1u);
+}
+
+namespace {
+
+/* Light on the scene over time: level 0 (black) or 1 (white) from each time on. */
+struct Scene {
+	std::vector<std::pair<int64_t, double>> changes{{0, 0.0}};
+
+	double litFraction(int64_t from, int64_t to) const
+	{
+		double lit = 0.0;
+		for (size_t i = 0; i < changes.size(); ++i) {
+			const int64_t a = std::max(from, changes[i].first);
+			const int64_t b = std::min(to, i + 1 < changes.size() ? changes[i + 1].first : INT64_MAX);
+			if (b > a)
+				lit += changes[i].second * double(b - a);
+		}
+		return lit / double(to - from);
+	}
+	/* Rows of a rolling shutter, each the mean light over its own exposure. */
+	void render(const FakeRollingShutter &t, std::vector<uint8_t> &data, uint32_t width) const
+	{
+		for (uint32_t r = 0; r < t.rows; ++r) {
+			const int64_t s = t.row0StartNs + int64_t(r) * t.lineNs;
+			const auto v = uint8_t(std::lround(20.0 + 200.0 * litFraction(s, s + t.exposureNs)));
+			std::fill(data.begin() + r * width, data.begin() + (r + 1) * width, v);
+		}
+	}
+};
+
+/* A projector whose light comes latency after the flip it reports (scan-out and input lag). */
+class LaggyProjector : public Projector
+{
+public:
+	LaggyProjector(std::shared_ptr<FakeV4l2Device> d, Scene &scene, int64_t latency)
+		: d_(std::move(d)), scene_(scene), latency_(latency)
+	{
+	}
+	std::string description() const override { return "laggy projector"; }
+
+protected:
+	int doOpen(DisplayMode &mode) override
+	{
+		mode = {64, 48, 60.0, "64x48"};
+		return 0;
+	}
+	int doShow(const ImageView &image, int64_t &shownAtNs) override
+	{
+		shownAtNs = d_->nowNs(); // the vblank
+		scene_.changes.push_back({shownAtNs + latency_, image.data[0] > 127 ? 1.0 : 0.0});
+		return 0;
+	}
+	void doClose() override {}
+
+private:
+	std::shared_ptr<FakeV4l2Device> d_;
+	Scene &scene_;
+	int64_t latency_;
+};
+
+std::shared_ptr<FakeV4l2Device> liveGreyCamera(Scene &scene)
+{
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_GREY, {{64, 48}}, {100}}};
+	d->live = true;
+	d->liveFps = 100.0;
+	d->lineNs = 100'000; // 48 rows read out over 4.8 ms
+	d->render = [&scene](const FakeRollingShutter &t, std::vector<uint8_t> &data) { scene.render(t, data, 64); };
+	return d;
+}
+
+} // namespace
+
+/* Live frames at 100 fps, a rolling shutter over 4.8 ms, 3 ms of exposure, SOE stamps: the frame
+ * grab() takes after a flip has no row exposed before it. */
+TEST(V4l2Camera, LiveRollingShutterFramesAreWhollyAfterTheFlip)
+{
+	Scene scene;
+	auto d = liveGreyCamera(scene);
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 3000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	for (int i = 0; i < 5; ++i) {
+		Frame f;
+		ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0);
+		const int64_t shown = d->nowNs() + 3'700'000 * i; // at any phase of the frames
+		scene.changes.push_back({shown, i % 2 ? 0.0 : 1.0});
+		ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0) << c.cam->lastError();
+		const uint8_t want = i % 2 ? 20 : 220;
+		for (uint32_t y = 0; y < 48; ++y)
+			ASSERT_EQ(f.row(y)[0], want) << "trial " << i << " row " << y;
+		EXPECT_GE(f.timestampNs, shown);
+		EXPECT_LT(f.timestampNs, shown + 10'000'000 + 1000); // the first such frame
+	}
+}
+
+TEST(ProjectorLatency, MeasuredOnARollingShutter)
+{
+	Scene scene;
+	auto d = liveGreyCamera(scene);
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 3000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const int64_t trueLatency = 23'000'000; // scan-out of a 60 Hz frame and 6 ms of input lag
+	LaggyProjector projector(d, scene, trueLatency);
+	ASSERT_EQ(projector.open(), 0);
+	projector.setLatencyNs(5'000'000); // restored afterwards
+	ProjectorLatencyOptions o;
+	o.settleNs = 60'000'000;
+	const auto r = measureProjectorLatency(projector, *c.cam, o);
+	ASSERT_EQ(r.status, 0) << r.message;
+	std::printf("[ figures ] projector latency %.2f ms (true 23 ms; light after %.2f ms; %zu trials%s)\n",
+		    r.latencyNs / 1e6, r.lowerNs / 1e6, r.upperNs.size(), r.consistent ? "" : ", inconsistent");
+	EXPECT_EQ(projector.latencyNs(), 5'000'000);
+	/* never early (the safe side), but for the 2 % of a 3 ms exposure "fully lit" allows */
+	EXPECT_GE(r.latencyNs, trueLatency - 100'000);
+	EXPECT_LE(r.latencyNs, trueLatency + 10'000'000); // within a frame of the truth
+	EXPECT_LE(r.lowerNs, trueLatency);
+	EXPECT_NEAR(r.blackLevel, 20.0, 1.0);
+	EXPECT_NEAR(r.whiteLevel, 220.0, 1.0);
+
+	/* with it set, the frame after a flip is all of the new pattern */
+	projector.setLatencyNs(r.latencyNs);
+	int64_t shown = 0;
+	const std::vector<uint8_t> black(64 * 48, 0);
+	ASSERT_EQ(projector.show({64, 48, PixelFormat::Grey8, 64, black.data()}, shown), 0);
+	Frame f;
+	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
+	for (uint32_t y = 0; y < 48; ++y)
+		ASSERT_NEAR(f.row(y)[0], 20, 5) << "row " << y; // within 2 % of the exposure of white
 }

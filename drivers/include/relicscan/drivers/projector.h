@@ -45,6 +45,12 @@ public:
 	bool isOpen() const { return open_; }
 	const DisplayMode &mode() const { return mode_; }
 
+	/* Added to every time show() and blank() return: from the flip (vblank) to the light on the
+	 * relic, i.e. scan-out and the projector's input lag, as measureProjectorLatency() measures
+	 * it (projector_latency.h). 0 until set: the station sets it from its calibration. */
+	void setLatencyNs(int64_t latencyNs) { latencyNs_ = latencyNs; }
+	int64_t latencyNs() const { return latencyNs_; }
+
 protected:
 	virtual int doOpen(DisplayMode &mode) = 0;
 	/* image is Grey8 or Rgb8 and valid; blank() shows a black image through this too. */
@@ -54,6 +60,7 @@ protected:
 private:
 	DisplayMode mode_;
 	bool open_ = false;
+	int64_t latencyNs_ = 0;
 };
 
 } // namespace relicscan::drivers
