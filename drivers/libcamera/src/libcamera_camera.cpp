@@ -80,6 +80,31 @@ Result<LcCameraInfo> selectLibcameraCamera(const std::vector<LcCameraInfo> &came
 	return Result<LcCameraInfo>::failure(-ENODEV, "no camera '" + t + "' (there are: " + list + ")");
 }
 
+std::pair<double, double> colourGainsForKelvin(double kelvin)
+{
+	/* Tanner Helland's fit of the blackbody's sRGB colour (1000..40000 K), 0..255. */
+	const double t = std::clamp(kelvin, 1000.0, 40000.0) / 100.0;
+	double r, g, b;
+	if (t <= 66.0) {
+		r = 255.0;
+		g = 99.4708025861 * std::log(t) - 161.1195681661;
+	} else {
+		r = 329.698727446 * std::pow(t - 60.0, -0.1332047592);
+		g = 288.1221695283 * std::pow(t - 60.0, -0.0755148492);
+	}
+	if (t >= 66.0)
+		b = 255.0;
+	else if (t <= 19.0)
+		b = 1.0;
+	else
+		b = 138.5177312231 * std::log(t - 10.0) - 305.0447927307;
+	r = std::clamp(r, 1.0, 255.0);
+	g = std::clamp(g, 1.0, 255.0);
+	b = std::clamp(b, 1.0, 255.0);
+	/* The gains that turn that light grey: green over red, green over blue. */
+	return {g / r, g / b};
+}
+
 LibcameraCamera::LibcameraCamera(std::string target, unsigned bufferCount, std::unique_ptr<LcBackend> backend)
 	: target_(std::move(target)), bufferCount_(std::max(3u, bufferCount)), backend_(std::move(backend))
 {
@@ -169,6 +194,12 @@ int LibcameraCamera::doOpen(const CameraFormat &requested, CameraFormat &granted
 
 int LibcameraCamera::doSetControls(const CameraControls &c)
 {
+	if (c.exposureUs && *c.exposureUs * 1000.0 > double(frameDurationNs_))
+		return fail(-EINVAL, info_.id + ": exposure " + std::to_string(std::lround(*c.exposureUs)) +
+					     " us is longer than the frame duration the rate pins (" +
+					     std::to_string(frameDurationNs_ / kNsPerUs) + " us at " +
+					     std::to_string(1e9 / double(frameDurationNs_)) +
+					     " fps): every frame would be stale; lower the exposure or the fps");
 	if (c.exposureUs) {
 		controls_.exposureUs = int32_t(std::lround(*c.exposureUs));
 		controls_.aeEnable = false;
@@ -179,9 +210,15 @@ int LibcameraCamera::doSetControls(const CameraControls &c)
 	}
 	if (c.analogueGain)
 		controls_.analogueGain = float(*c.analogueGain);
-	if (c.whiteBalanceK) {
+	if (c.colourGains || c.whiteBalanceK) {
+		/* ColourTemperature is only metadata in libcamera 0.0.3: manual white balance is gains. */
+		const auto gains = c.colourGains ? *c.colourGains : colourGainsForKelvin(*c.whiteBalanceK);
+		if (!(gains.first > 0.0 && gains.first < 32.0 && gains.second > 0.0 && gains.second < 32.0))
+			return fail(-EINVAL, info_.id + ": colour gains must be in (0, 32)");
 		controls_.awbEnable = false;
-		controls_.colourTempK = int32_t(std::lround(*c.whiteBalanceK));
+		controls_.colourGains = std::pair<float, float>(float(gains.first), float(gains.second));
+		if (c.whiteBalanceK)
+			controls_.colourTempK = int32_t(std::lround(*c.whiteBalanceK));
 	}
 	/* Queued requests keep what they had; grab() tells their frames by the metadata. */
 	return 0;
@@ -229,13 +266,23 @@ int LibcameraCamera::doGrab(int64_t notBeforeNs, int64_t deadlineNs, Frame &fram
 			return fail(ret, info_.id + ": camera disconnected");
 		if (ret < 0)
 			return fail(ret, info_.id + ": waiting for a request: " + errorName(ret));
-		if (c.cancelled)
+		if (c.cancelled) {
+			/* Queued again at once: a request that is not requeued is a buffer lost for good. */
+			++failedRequeued_;
+			if (int q = backend_->queue(c.buffer, controls_); q < 0)
+				return fail(q, info_.id + ": requeue after a " + (c.error ? "frame error" : "cancelled request") +
+						       ": " + errorName(q));
 			continue;
+		}
 
 		const int64_t arrived = backend_->nowNs();
 		int64_t start;
 		if (c.sensorTimestampNs && std::llabs(*c.sensorTimestampNs - arrived) < kPlausibleNs) {
-			start = *c.sensorTimestampNs;
+			/* Start of frame: the first row's exposure ended then. */
+			const int64_t exposure =
+				(c.exposureUs ? *c.exposureUs : controls_.exposureUs.value_or(int32_t(frameDurationNs_ / kNsPerUs))) *
+				kNsPerUs;
+			start = *c.sensorTimestampNs - exposure;
 		} else {
 			const int64_t exposure = (c.exposureUs ? *c.exposureUs : controls_.exposureUs.value_or(0)) * kNsPerUs;
 			const int64_t duration = c.frameDurationUs ? *c.frameDurationUs * kNsPerUs : frameDurationNs_;

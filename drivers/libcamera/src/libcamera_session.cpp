@@ -82,8 +82,12 @@ void applyControls(lc::ControlList &list, const LcControls &c)
 		list.set(lc::controls::AnalogueGain, *c.analogueGain);
 	if (c.awbEnable)
 		list.set(lc::controls::AwbEnable, *c.awbEnable);
-	if (c.colourTempK)
-		list.set(lc::controls::ColourTemperature, *c.colourTempK);
+	/* ColourTemperature is metadata only in 0.0.3: the IPAs take manual white balance as
+	 * ColourGains (with AwbEnable off). */
+	if (c.colourGains) {
+		const float gains[2] = {c.colourGains->first, c.colourGains->second};
+		list.set(lc::controls::ColourGains, lc::Span<const float, 2>(gains));
+	}
 	if (c.frameDurationUs) {
 		const int64_t limits[2] = {*c.frameDurationUs, *c.frameDurationUs};
 		list.set(lc::controls::FrameDurationLimits, lc::Span<const int64_t, 2>(limits));
@@ -231,8 +235,10 @@ public:
 			c.bytesused = 0;
 			for (const auto &p : fm.planes())
 				c.bytesused += p.bytesused;
-			if (fm.status != lc::FrameMetadata::FrameSuccess)
+			if (fm.status != lc::FrameMetadata::FrameSuccess) {
 				c.cancelled = true;
+				c.error = fm.status == lc::FrameMetadata::FrameError;
+			}
 		}
 		if (c.buffer < maps_.size())
 			c.data = maps_[c.buffer].data + maps_[c.buffer].offset;

@@ -212,7 +212,7 @@ TEST(LibcameraCamera, RequestLoopAndControls)
 	for (unsigned i = 0; i < 4; ++i)
 		EXPECT_EQ(s->queued[i].first, i);
 
-	s->completions.push_back(done(2, 40, s->now + kNsPerMs, 12000));
+	s->completions.push_back(done(2, 40, s->now + 13 * kNsPerMs, 12000)); // exposed from now + 1 ms
 	Frame f;
 	ASSERT_EQ(cam->grab(s->now, kNsPerS, f), 0) << cam->lastError();
 	EXPECT_EQ(f.sequence, 40u);
@@ -236,11 +236,11 @@ TEST(LibcameraCamera, StaleByTimestampAndByOldExposure)
 	const int64_t shown = s->now;
 	s->completions.push_back(done(0, 1, shown - 5 * kNsPerMs, 20000)); // exposed before the flip
 	s->completions.push_back(done(1, 2, shown + 5 * kNsPerMs, 8000));  // after, but old settings
-	s->completions.push_back(done(2, 3, shown + 9 * kNsPerMs, 19800)); // within 5 %
+	s->completions.push_back(done(2, 3, shown + 25 * kNsPerMs, 19800)); // within 5 %
 	Frame f;
 	ASSERT_EQ(cam->grab(shown, kNsPerS, f), 0);
 	EXPECT_EQ(f.sequence, 3u);
-	EXPECT_EQ(f.timestampNs, shown + 9 * kNsPerMs);
+	EXPECT_EQ(f.timestampNs, shown + 25 * kNsPerMs - 19800 * kNsPerUs); // start of frame less the exposure
 	EXPECT_EQ(cam->staleDropped(), 2u);
 	/* stale ones went back with the new exposure */
 	EXPECT_EQ(s->queued[4].first, 0u);
@@ -281,4 +281,96 @@ TEST(LibcameraCamera, DisconnectIsAClearError)
 	cam->close();
 	EXPECT_EQ(s->stops, 1);
 	EXPECT_EQ(s->releases, 1);
+}
+
+/* SensorTimestamp is the start of frame: the end of the first row's exposure. A frame stamped
+ * 10 ms after the flip with 20 ms of exposure began 10 ms before it: stale. */
+TEST(LibcameraCamera, SensorTimestampLessTheExposure)
+{
+	auto s = std::make_shared<Script>();
+	auto cam = make(s);
+	ASSERT_EQ(cam->open({1640, 1232, PixelFormat::Grey8, 10}), 0);
+	s->image.assign(size_t(1640 + 32) * 1232, 5);
+	CameraControls ctl;
+	ctl.exposureUs = 20000;
+	ASSERT_EQ(cam->setControls(ctl), 0);
+	ASSERT_EQ(cam->start(), 0);
+	const int64_t shown = s->now;
+	s->completions.push_back(done(0, 1, shown + 10 * kNsPerMs, 20000));
+	s->completions.push_back(done(1, 2, shown + 110 * kNsPerMs, 20000));
+	Frame f;
+	ASSERT_EQ(cam->grab(shown, kNsPerS, f), 0);
+	EXPECT_EQ(f.sequence, 2u);
+	EXPECT_EQ(f.timestampNs, shown + 90 * kNsPerMs);
+	EXPECT_EQ(cam->staleDropped(), 1u);
+}
+
+TEST(LibcameraCamera, FailedAndCancelledRequestsAreQueuedAgain)
+{
+	auto s = std::make_shared<Script>();
+	auto cam = make(s);
+	ASSERT_EQ(cam->open({1640, 1232, PixelFormat::Grey8, 10}), 0);
+	s->image.assign(size_t(1640 + 32) * 1232, 5);
+	ASSERT_EQ(cam->start(), 0);
+	ASSERT_EQ(s->queued.size(), 4u);
+	const int64_t t = s->now;
+	for (unsigned b = 0; b < 4; ++b) { // every request fails once: a bad cable, a dropped frame
+		LcCompletion c = done(b, b, t + 50 * kNsPerMs);
+		c.cancelled = true;
+		c.error = b % 2 == 0;
+		s->completions.push_back(c);
+	}
+	s->completions.push_back(done(0, 9, t + 150 * kNsPerMs));
+	Frame f;
+	ASSERT_EQ(cam->grab(t, kNsPerS, f), 0) << cam->lastError();
+	EXPECT_EQ(f.sequence, 9u);
+	EXPECT_EQ(cam->failedRequeued(), 4u);
+	/* each failed buffer went back to the camera (4 at start + 4 requeued + the frame's) */
+	ASSERT_EQ(s->queued.size(), 9u);
+	for (unsigned b = 0; b < 4; ++b)
+		EXPECT_EQ(s->queued[4 + b].first, b);
+}
+
+TEST(LibcameraCamera, ManualWhiteBalanceIsColourGains)
+{
+	const auto d65 = colourGainsForKelvin(6500);
+	EXPECT_NEAR(d65.first, 1.0, 0.03); // daylight is near sRGB's white
+	EXPECT_NEAR(d65.second, 1.0, 0.03);
+	const auto tungsten = colourGainsForKelvin(3000);
+	EXPECT_LT(tungsten.first, 0.8); // warm light: less red gain, more blue
+	EXPECT_GT(tungsten.second, 1.4);
+
+	auto s = std::make_shared<Script>();
+	auto cam = make(s);
+	ASSERT_EQ(cam->open({1640, 1232, PixelFormat::Rgb8, 10}), 0);
+	CameraControls ctl;
+	ctl.whiteBalanceK = 3000;
+	ASSERT_EQ(cam->setControls(ctl), 0);
+	ASSERT_EQ(cam->start(), 0);
+	EXPECT_EQ(s->started.awbEnable, std::optional<bool>(false));
+	ASSERT_TRUE(s->started.colourGains.has_value());
+	EXPECT_NEAR(s->started.colourGains->first, tungsten.first, 1e-6);
+	EXPECT_NEAR(s->started.colourGains->second, tungsten.second, 1e-6);
+	CameraControls gains;
+	gains.colourGains = std::make_pair(1.5, 2.25);
+	ASSERT_EQ(cam->setControls(gains), 0);
+	s->completions.push_back(done(1, 1, s->now + 200 * kNsPerMs));
+	s->image.assign(size_t(1640 * 3 + 32) * 1232, 5);
+	Frame f;
+	ASSERT_EQ(cam->grab(0, kNsPerS, f), 0) << cam->lastError();
+	ASSERT_TRUE(s->queued.back().second.colourGains.has_value());
+	EXPECT_FLOAT_EQ(s->queued.back().second.colourGains->second, 2.25f);
+}
+
+TEST(LibcameraCamera, RefusesAnExposureLongerThanTheFrame)
+{
+	auto s = std::make_shared<Script>();
+	auto cam = make(s);
+	ASSERT_EQ(cam->open({1640, 1232, PixelFormat::Grey8, 10}), 0); // FrameDurationLimits {100 ms, 100 ms}
+	CameraControls ctl;
+	ctl.exposureUs = 150000;
+	EXPECT_EQ(cam->setControls(ctl), -EINVAL);
+	EXPECT_NE(cam->lastError().find("longer than the frame duration"), std::string::npos) << cam->lastError();
+	ctl.exposureUs = 90000;
+	EXPECT_EQ(cam->setControls(ctl), 0);
 }

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "relicscan/drivers/device.h"
 #include "relicscan/drivers/image.h"
@@ -22,6 +23,9 @@ struct CameraControls {
 	std::optional<double> exposureUs;    // manual exposure (turns auto exposure off)
 	std::optional<double> analogueGain;  // 1.0 = unity
 	std::optional<double> whiteBalanceK; // colour temperature (turns auto white balance off)
+	/* Manual white balance as {red, blue} gains (green 1), where a driver takes gains (libcamera):
+	 * wins over whiteBalanceK, which is turned into gains by a blackbody approximation there. */
+	std::optional<std::pair<double, double>> colourGains;
 	std::optional<bool> autoExposure;    // explicit AE on/off (ignored when exposureUs is set)
 };
 

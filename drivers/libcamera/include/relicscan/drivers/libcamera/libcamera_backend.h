@@ -3,6 +3,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -34,14 +35,16 @@ struct LcControls {
 	std::optional<float> analogueGain;    // AnalogueGain
 	std::optional<bool> aeEnable;         // AeEnable
 	std::optional<bool> awbEnable;        // AwbEnable
-	std::optional<int32_t> colourTempK;   // ColourTemperature
+	std::optional<int32_t> colourTempK;   // (metadata only in 0.0.3: not sent, see colourGains)
+	std::optional<std::pair<float, float>> colourGains; // ColourGains {red, blue}: manual white balance
 	std::optional<int64_t> frameDurationUs; // FrameDurationLimits {d, d}
 };
 
 /* A completed request, as the driver needs it. */
 struct LcCompletion {
 	unsigned buffer = 0;
-	bool cancelled = false;
+	bool cancelled = false;  // the request was cancelled, or its buffer completed with an error
+	bool error = false;      // (of those: FrameMetadata::FrameError)
 	uint32_t sequence = 0;
 	std::optional<int64_t> sensorTimestampNs; // SensorTimestamp metadata
 	std::optional<int32_t> exposureUs;        // ExposureTime metadata: what the frame really had
