@@ -42,6 +42,7 @@ struct HwCheckOptions {
 	int fullSteps = 200;
 	int microsteps = 16;
 	double gear = 1.0;
+	bool noRealtime = false;
 	std::string camera;    // "" = the first one found
 	std::string projector; // "" = the first card with a connected display
 };
@@ -113,6 +114,10 @@ void exerciseTurntable(const HwCheckOptions &o, Tally &t)
 	c.stepper.fullStepsPerRev = o.fullSteps;
 	c.stepper.microsteps = o.microsteps;
 	c.stepper.gearRatio = o.gear;
+	/* The settings of a scan, so that the lateness printed is the station's: a SCHED_FIFO
+	 * stepping thread with its memory locked (--no-realtime for a plain one). */
+	c.realtime = !o.noRealtime;
+	c.lockMemory = !o.noRealtime;
 	auto table = createTurntable(c);
 	if (!table)
 		return t.failLine("turntable", reason(table.error(), table.message()));
@@ -136,11 +141,16 @@ void exerciseTurntable(const HwCheckOptions &o, Tally &t)
 		}
 		if (auto *g = dynamic_cast<GpioTurntable *>(&tt)) {
 			const auto s = g->lastMoveStats();
-			char b[160];
-			std::snprintf(b, sizeof(b), "%s quarter turn: %lld steps, %lld late (> 100 us), worst %.1f us, mean %.1f us%s",
+			char b[320];
+			std::snprintf(b, sizeof(b),
+				      "%s quarter turn: %lld steps, %lld late (> 100 us), worst %.1f us, mean %.1f us, "
+				      "%lld re-plans, shortest interval %.1f us, %s, %s",
 				      a > 0 ? "forward" : "back", (long long)s.steps, (long long)s.lateSteps,
-				      double(s.maxLateNs) / 1000.0, s.meanLateNs() / 1000.0,
-				      g->lastMoveRealtime() ? ", SCHED_FIFO" : "");
+				      double(s.maxLateNs) / 1000.0, s.meanLateNs() / 1000.0, (long long)s.replans,
+				      double(s.minIntervalNs) / 1000.0,
+				      g->lastMoveRealtime() ? "SCHED_FIFO" : (o.noRealtime ? "not real-time (asked)" : "SCHED_FIFO refused"),
+				      g->lockedBytes() ? (std::to_string(g->lockedBytes() / 1024) + " KiB locked").c_str()
+						       : "memory not locked");
 			t.say("turntable", b);
 		}
 	}
@@ -281,22 +291,11 @@ int runHwCheck(const HwCheckOptions &o)
 			t.say(s.name, l);
 		for (const auto &m : s.missing)
 			t.missingLine(s.name, m);
-		if (!s.missing.empty())
-			continue;
-		if (s.name == "libcamera" && firstCamera.empty())
-			firstCamera = "libcamera:0";
-		if (s.name == "v4l2" && firstCamera.empty())
-			for (const auto &l : s.lines)
-				if (l.find(": capture") != std::string::npos) {
-					firstCamera = "v4l2:" + l.substr(0, l.find(' '));
-					break;
-				}
+		/* The drivers' choice: libcamera before V4L2, and the DRM card with a display connected. */
+		if ((s.name == "libcamera" || s.name == "v4l2") && firstCamera.empty())
+			firstCamera = s.preferred;
 		if (s.name == "drm" && firstDisplay.empty())
-			for (const auto &l : s.lines)
-				if (l.rfind("/dev/dri/", 0) == 0) {
-					firstDisplay = "drm:" + l.substr(0, l.find(' '));
-					break;
-				}
+			firstDisplay = s.preferred;
 	}
 
 	if (o.exercise) {
@@ -320,7 +319,9 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 	auto options = std::make_shared<HwCheckOptions>();
 	CLI::App *cmd = app.add_subcommand("hw-check", kHwCheckSummary);
 	cmd->add_flag("--exercise", options->exercise, "blink the LED, turn the table, show a pattern, grab frames");
-	cmd->add_option("--gpio-chip", options->gpioChip, "GPIO chip of the turntable, button and LED")->capture_default_str();
+	cmd->add_option("--gpio-chip", options->gpioChip,
+			"GPIO chip of the turntable, button and LED: a path, a number, a name or a label (pinctrl-rp1)")
+		->capture_default_str();
 	cmd->add_option("--step", options->step, "STEP line offset");
 	cmd->add_option("--dir", options->dir, "DIR line offset");
 	cmd->add_option("--enable", options->enable, "ENABLE line offset");
@@ -332,6 +333,8 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 	cmd->add_option("--full-steps", options->fullSteps, "motor full steps per revolution")->capture_default_str();
 	cmd->add_option("--microsteps", options->microsteps, "driver microsteps")->capture_default_str();
 	cmd->add_option("--gear", options->gear, "motor revolutions per table revolution")->capture_default_str();
+	cmd->add_flag("--no-realtime", options->noRealtime,
+		      "step without SCHED_FIFO and locked memory (a scan uses both)");
 	cmd->add_option("--camera", options->camera, "camera device string (default: the first found)");
 	cmd->add_option("--projector", options->projector, "projector device string (default: the first display)");
 	cmd->callback([options, &exitCode] { exitCode = runHwCheck(*options); });

@@ -75,6 +75,8 @@ InventorySection formatV4l2Inventory(const std::vector<V4l2DeviceInfo> &devices)
 		if (!d.capture)
 			continue;
 		++capture;
+		if (s.preferred.empty())
+			s.preferred = "v4l2:" + d.path;
 		for (const auto &f : d.formats)
 			s.lines.push_back("  " + fourccName(f.fourcc) + " " + std::to_string(f.width) + "x" +
 					  std::to_string(f.height) + " " + fpsList(f.fps));
@@ -109,6 +111,8 @@ InventorySection formatLibcameraInventory(const Result<std::vector<LcCameraListi
 			s.lines.push_back("  " + fourccName(o.fourcc) + sizes);
 		}
 	}
+	if (!cameras->empty())
+		s.preferred = "libcamera:0";
 	if (cameras->empty())
 		s.missing.push_back("libcamera finds no camera (sensor cable? camera_auto_detect=1 or a "
 				    "dtoverlay in config.txt?)");
@@ -134,6 +138,8 @@ InventorySection formatDrmInventory(const Result<std::vector<DrmCardInfo>> &card
 				modes += " (+" + std::to_string(c.modes.size() - 8) + ")";
 			s.lines.push_back("  " + c.name + (c.connected ? " connected" : " disconnected") + modes);
 			connected += c.connected;
+			if (c.connected && !c.modes.empty() && s.preferred.empty())
+				s.preferred = "drm:" + card.path;
 		}
 	}
 	if (cards->empty())

@@ -98,3 +98,19 @@ TEST(Inventory, CamerasAndDisplays)
 	ASSERT_EQ(off.missing.size(), 1u);
 	EXPECT_NE(off.missing[0].find("no display connected"), std::string::npos);
 }
+
+/* A Raspberry Pi: card0 is v3d (render only, no connector), card1 vc4 with the HDMI ports. */
+TEST(Inventory, DisplayCardIsOneWithAConnectedDisplay)
+{
+	DrmCardInfo v3d{"/dev/dri/card0", "v3d", {}, ""};
+	DrmCardInfo vc4{"/dev/dri/card1", "vc4", {}, ""};
+	vc4.connectors.push_back({32, "HDMI-A-1", false, {}, {}});
+	vc4.connectors.push_back({33, "HDMI-A-2", true, {{1920, 1080, 60, true, "1920x1080", 0}}, {91}});
+	auto s = formatDrmInventory(std::vector<DrmCardInfo>{v3d, vc4});
+	EXPECT_TRUE(s.missing.empty());
+	EXPECT_EQ(s.preferred, "drm:/dev/dri/card1");
+	vc4.connectors[1].connected = false;
+	auto none = formatDrmInventory(std::vector<DrmCardInfo>{v3d, vc4});
+	EXPECT_EQ(none.preferred, "");
+	EXPECT_FALSE(none.missing.empty());
+}

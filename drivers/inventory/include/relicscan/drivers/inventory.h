@@ -17,6 +17,10 @@ struct InventorySection {
 	std::string name;                 // "gpio", "v4l2", "libcamera", "drm"
 	std::vector<std::string> lines;   // indented listing
 	std::vector<std::string> missing; // one reason a line; empty: the subsystem is usable
+	/* The device string hw-check exercises by default: the first capture node, camera, or DRM
+	 * card with a display connected (not card0 because it is first: on a Pi that is v3d, which
+	 * renders but has no connector). Empty: none usable. */
+	std::string preferred;
 };
 
 /* Pure formatters (tests give them made-up listings). */
