@@ -288,9 +288,10 @@ TEST_F(GpioUapi, StopFromAnotherThreadBrakes)
 	EXPECT_LT(edges.size(), 1500u + 180u + 400u);
 	const Timing t = compare(edges, 0, planMove(6400, stepperLimits(tableConfig().stepper)));
 	EXPECT_GE(t.minRatio, 0.5);
-	/* the last intervals lengthen: it came to rest, it did not halt at speed */
+	/* it came to rest, it did not halt at speed: the last interval is far longer than the
+	 * cruise's 417 us (a ramp's last step from rest at 16000 steps/s^2 takes 11 ms) */
 	const size_t n = edges.size();
-	EXPECT_GT(edges[n - 1] - edges[n - 2], 3 * (edges[n - 150] - edges[n - 151]));
+	EXPECT_GT(edges[n - 1] - edges[n - 2], 3 * 416'667);
 	EXPECT_FALSE(table->stopPending());
 }
 
@@ -305,21 +306,20 @@ TEST_F(GpioUapi, BouncingButtonGivesOnePress)
 	ASSERT_TRUE(made.ok()) << made.message();
 	auto &button = *made.value();
 	std::atomic<int64_t> lastPressEdge{0};
+	/* Each bounce is a burst of edges with the kernel's timestamps 0.5 ms apart (the debouncer
+	 * goes by them), so a busy machine delaying this thread changes nothing. */
 	std::thread finger([&] {
-		auto at = [](int64_t ms) { std::this_thread::sleep_for(std::chrono::milliseconds(ms)); };
-		at(50);
-		for (int b = 0; b < 7; ++b) { // contact bounce for 3 ms, ending pressed
-			fake().driveInput(chip, kButton, b % 2 == 0 ? 0 : 1, monotonicNowNs());
-			std::this_thread::sleep_for(std::chrono::microseconds(500));
-		}
-		lastPressEdge = monotonicNowNs();
+		std::this_thread::sleep_for(std::chrono::milliseconds(50));
+		const int64_t t = monotonicNowNs();
+		for (int b = 0; b < 7; ++b) // contact bounce for 3 ms, ending pressed
+			fake().driveInput(chip, kButton, b % 2 == 0 ? 0 : 1, t + b * 500'000);
+		lastPressEdge = t + 3'500'000;
 		fake().driveInput(chip, kButton, 1, lastPressEdge); // one more bounce up
 		fake().driveInput(chip, kButton, 0, lastPressEdge + 1000);
-		at(200);
-		for (int b = 0; b < 5; ++b) { // release, bouncing
-			fake().driveInput(chip, kButton, b % 2 == 0 ? 1 : 0, monotonicNowNs());
-			std::this_thread::sleep_for(std::chrono::microseconds(400));
-		}
+		std::this_thread::sleep_for(std::chrono::milliseconds(200));
+		const int64_t r = monotonicNowNs();
+		for (int b = 0; b < 5; ++b) // release, bouncing
+			fake().driveInput(chip, kButton, b % 2 == 0 ? 1 : 0, r + b * 400'000);
 	});
 	ButtonEvent e;
 	ASSERT_EQ(button.waitEvent(3 * kNsPerS, e), 0) << button.lastError();
