@@ -772,7 +772,7 @@ TokenResult loadOrCreateToken(const fs::path &file)
 		r.status = s;
 		return r;
 	}
-	unsigned char bytes[32];
+	unsigned char bytes[36]; // 32 for the token, 4 for the temporary file's name
 	size_t got = 0;
 	while (got < sizeof bytes) {
 		const ssize_t n = ::getrandom(bytes + got, sizeof bytes - got, 0);
@@ -784,13 +784,12 @@ TokenResult loadOrCreateToken(const fs::path &file)
 		}
 		got += size_t(n);
 	}
-	const std::string token = toHex(bytes, sizeof bytes);
+	const std::string token = toHex(bytes, 32);
+	fs::path tmp = file;
+	tmp += ".tmp-" + std::to_string(::getpid()) + "-" + toHex(bytes + 32, 4);
 	OPENSSL_cleanse(bytes, sizeof bytes);
 	const std::string content = token + "\n";
 
-	fs::path tmp = file;
-	tmp += ".tmp-" + std::to_string(::getpid());
-	::unlink(tmp.c_str());
 	const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC | O_NOFOLLOW, 0600);
 	if (fd < 0) {
 		r.status = ioError("cannot create", tmp, errno);

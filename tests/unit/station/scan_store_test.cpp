@@ -267,6 +267,18 @@ TEST(ScanStore, CommitWritesAManifestWhoseSumsMatch)
 	EXPECT_FALSE(again);
 	EXPECT_EQ(store.beginScan("../x", again).code(), StatusCode::InvalidArgument);
 
+	/* A folder that appeared in scans/ meanwhile is never replaced (RENAME_NOREPLACE). */
+	const std::string other = store.newScanId();
+	std::unique_ptr<StagedScan> late;
+	ASSERT_TRUE(store.beginScan(other, late).ok());
+	writeBytes(late->file("cloud.ply"), "new");
+	fs::create_directory(store.scanDir(other));
+	writeBytes(store.scanDir(other) / "cloud.ply", "old");
+	EXPECT_FALSE(late->commit({}).ok());
+	late.reset();
+	EXPECT_EQ(readAll(store.scanDir(other) / "cloud.ply"), "old");
+	EXPECT_EQ(entries(dir.path() / "state" / ".incoming"), 0u);
+
 	const auto summaries = store.list();
 	ASSERT_EQ(summaries.size(), 1u);
 	EXPECT_EQ(summaries[0].id, id);

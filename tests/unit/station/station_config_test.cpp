@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <fstream>
 #include <sys/stat.h>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -439,4 +440,22 @@ TEST(StationToken, TokensEqualComparesEveryByte)
 	EXPECT_FALSE(tokensEqual(a, a + "a"));
 	EXPECT_FALSE(tokensEqual(a, ""));
 	EXPECT_FALSE(tokensEqual(std::string("a\0b", 3), std::string("a\0c", 3)));
+}
+
+TEST(StationToken, TwoStartsAtOnceAgreeOnOneToken)
+{
+	for (int round = 0; round < 20; ++round) {
+		test::TempDir dir;
+		const fs::path file = dir.path() / "token";
+		TokenResult a, b;
+		std::thread ta([&] { a = loadOrCreateToken(file); });
+		std::thread tb([&] { b = loadOrCreateToken(file); });
+		ta.join();
+		tb.join();
+		ASSERT_TRUE(a.status.ok()) << a.status.message();
+		ASSERT_TRUE(b.status.ok()) << b.status.message();
+		EXPECT_EQ(a.token, b.token);
+		EXPECT_EQ(readToken(file).token, a.token);
+		EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
+	}
 }
