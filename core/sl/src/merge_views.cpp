@@ -159,6 +159,33 @@ cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
 	return out;
 }
 
+namespace {
+
+/* Statistical outlier removal (PCL), keeping colours with their points. */
+cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
+{
+	if (o.outlierNeighbours > 0 && all.size() > static_cast<size_t>(o.outlierNeighbours) * 2) {
+		pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor(true);
+		auto in = toPcl(all);
+		sor.setInputCloud(in);
+		sor.setMeanK(o.outlierNeighbours);
+		sor.setStddevMulThresh(o.outlierStddev);
+		pcl::Indices keep;
+		sor.filter(keep);
+		cloud::PointCloud kept;
+		kept.points.reserve(keep.size());
+		for (int i : keep) {
+			kept.points.push_back(all.points[i]);
+			if (all.hasColors())
+				kept.colors.push_back(all.colors[i]);
+		}
+		return kept;
+	}
+	return all;
+}
+
+} // namespace
+
 MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const MergeOptions &o)
 {
 	MergeResult r;
@@ -219,23 +246,7 @@ MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const Merg
 	views.clear();
 	all = voxelDownsample(all, o.voxelMm);
 	r.afterVoxel = all.size();
-	if (o.outlierNeighbours > 0 && all.size() > static_cast<size_t>(o.outlierNeighbours) * 2) {
-		pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor(true);
-		auto in = toPcl(all);
-		sor.setInputCloud(in);
-		sor.setMeanK(o.outlierNeighbours);
-		sor.setStddevMulThresh(o.outlierStddev);
-		pcl::Indices keep;
-		sor.filter(keep);
-		cloud::PointCloud kept;
-		kept.points.reserve(keep.size());
-		for (int i : keep) {
-			kept.points.push_back(all.points[i]);
-			if (all.hasColors())
-				kept.colors.push_back(all.colors[i]);
-		}
-		all = std::move(kept);
-	}
+	all = removeOutliers(std::move(all), o);
 	r.afterOutliers = all.size();
 	r.cloud = std::move(all);
 	if (r.cloud.empty())
@@ -255,6 +266,126 @@ MergeResult mergeViews(const std::vector<ViewCloud> &views, const Calibration &c
 	for (const auto &v : views)
 		t.push_back(toTurntableFrame(v.cloud, calibration, v.turntableRad));
 	return mergeTurntableViews(std::move(t), o);
+}
+
+} // namespace relicscan::sl
+
+namespace relicscan::sl {
+
+struct VoxelMerger::Impl {
+	struct Acc {
+		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+		Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
+		uint32_t n = 0;
+	};
+	double voxelMm = 0.0;
+	std::unordered_map<uint64_t, uint32_t> index;
+	std::vector<Acc> acc;
+	bool colours = false, first = true;
+	size_t input = 0, cropped = 0;
+	cloud::PointCloud raw; // voxelMm 0
+};
+
+VoxelMerger::VoxelMerger(double voxelMm) : impl_(std::make_unique<Impl>())
+{
+	impl_->voxelMm = voxelMm;
+}
+VoxelMerger::~VoxelMerger() = default;
+VoxelMerger::VoxelMerger(VoxelMerger &&) noexcept = default;
+VoxelMerger &VoxelMerger::operator=(VoxelMerger &&) noexcept = default;
+
+void VoxelMerger::add(const cloud::PointCloud &points, const MergeOptions &options)
+{
+	Impl &m = *impl_;
+	m.input += points.size();
+	const cloud::PointCloud in = cropToRelic(points, options);
+	m.cropped += in.size();
+	if (in.empty())
+		return;
+	/* Colours count only when every view has them (as in a concatenation). */
+	if (m.first)
+		m.colours = in.hasColors();
+	else if (m.colours && !in.hasColors())
+		m.colours = false;
+	m.first = false;
+	if (m.voxelMm <= 0.0) {
+		cloud::PointCloud &r = m.raw;
+		if (!m.colours)
+			r.colors.clear();
+		r.points.insert(r.points.end(), in.points.begin(), in.points.end());
+		if (m.colours)
+			r.colors.insert(r.colors.end(), in.colors.begin(), in.colors.end());
+		return;
+	}
+	const double inv = 1.0 / m.voxelMm;
+	auto key = [&](const Eigen::Vector3f &p) {
+		const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) & 0x1FFFFF;
+		const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) & 0x1FFFFF;
+		const int64_t z = static_cast<int64_t>(std::floor(p.z() * inv)) & 0x1FFFFF;
+		return static_cast<uint64_t>(x | (y << 21) | (z << 42));
+	};
+	if (m.index.empty())
+		m.index.reserve(in.size());
+	for (size_t i = 0; i < in.size(); ++i) {
+		auto [it, inserted] = m.index.try_emplace(key(in.points[i]), static_cast<uint32_t>(m.acc.size()));
+		if (inserted)
+			m.acc.emplace_back();
+		Impl::Acc &a = m.acc[it->second];
+		a.sum += in.points[i].cast<double>();
+		if (m.colours)
+			a.rgb += Eigen::Vector3d(in.colors[i][0], in.colors[i][1], in.colors[i][2]);
+		++a.n;
+	}
+}
+
+size_t VoxelMerger::inputPoints() const
+{
+	return impl_->input;
+}
+
+size_t VoxelMerger::croppedPoints() const
+{
+	return impl_->cropped;
+}
+
+size_t VoxelMerger::voxels() const
+{
+	return impl_->voxelMm <= 0.0 ? impl_->raw.size() : impl_->acc.size();
+}
+
+cloud::PointCloud VoxelMerger::averages() const
+{
+	const Impl &m = *impl_;
+	if (m.voxelMm <= 0.0)
+		return m.raw;
+	cloud::PointCloud out;
+	out.points.reserve(m.acc.size());
+	if (m.colours)
+		out.colors.reserve(m.acc.size());
+	for (const Impl::Acc &a : m.acc) {
+		out.points.push_back((a.sum / a.n).cast<float>());
+		if (m.colours) {
+			const Eigen::Vector3d c = a.rgb / a.n;
+			out.colors.push_back({static_cast<uint8_t>(std::lround(c.x())), static_cast<uint8_t>(std::lround(c.y())),
+					      static_cast<uint8_t>(std::lround(c.z()))});
+		}
+	}
+	return out;
+}
+
+MergeResult finishMerge(const VoxelMerger &merger, const MergeOptions &o)
+{
+	MergeResult r;
+	r.inputPoints = merger.inputPoints();
+	r.afterCrop = merger.croppedPoints();
+	cloud::PointCloud all = merger.averages();
+	r.afterVoxel = all.size();
+	all = removeOutliers(std::move(all), o);
+	r.afterOutliers = all.size();
+	r.cloud = std::move(all);
+	if (r.cloud.empty())
+		r.status = {StatusCode::TooFewPoints, "merge: no points left after cropping and filtering"};
+	return r;
 }
 
 } // namespace relicscan::sl

@@ -224,3 +224,53 @@ TEST(MergeViews, IcpOnASurfaceOfRevolutionNeverMovesAViewBeyondTheLimits)
 		}
 	}
 }
+
+/* Views folded one by one into the voxel grid give exactly the merge of all of them at the end:
+ * the same points, colours and counts, bit for bit. */
+TEST(VoxelMerger, FoldingViewsAsTheyArriveEqualsMergingThemAtTheEnd)
+{
+	std::vector<cloud::PointCloud> views;
+	for (int k = 0; k < 6; ++k) {
+		cloud::PointCloud v = vaseView(2.0 * M_PI * k / 6, 100 + k);
+		v.colors.resize(v.points.size());
+		for (size_t i = 0; i < v.size(); ++i)
+			v.colors[i] = {static_cast<uint8_t>(i * 7), static_cast<uint8_t>(k * 40), static_cast<uint8_t>(i % 251)};
+		/* A few points below the plate and beyond the background: cropped by both. */
+		v.points.push_back({0.0f, 0.0f, -5.0f});
+		v.colors.push_back({1, 2, 3});
+		v.points.push_back({500.0f, 0.0f, 50.0f});
+		v.colors.push_back({1, 2, 3});
+		views.push_back(std::move(v));
+	}
+	sl::MergeOptions o;
+	o.voxelMm = 0.5;
+	sl::VoxelMerger merger(o.voxelMm);
+	for (const auto &v : views)
+		merger.add(v, o);
+	const sl::MergeResult folded = sl::finishMerge(merger, o);
+	const sl::MergeResult atEnd = sl::mergeTurntableViews(views, o);
+	ASSERT_TRUE(folded.status.ok()) << folded.status.message();
+	ASSERT_TRUE(atEnd.status.ok());
+	EXPECT_EQ(folded.inputPoints, atEnd.inputPoints);
+	EXPECT_EQ(folded.afterCrop, atEnd.afterCrop);
+	EXPECT_EQ(folded.afterCrop + 12, folded.inputPoints); // the two planted points of each view
+	EXPECT_EQ(folded.afterVoxel, atEnd.afterVoxel);
+	EXPECT_LT(folded.afterVoxel, folded.afterCrop);     // voxels did average points
+	ASSERT_EQ(folded.cloud.size(), atEnd.cloud.size());
+	ASSERT_TRUE(folded.cloud.hasColors());
+	for (size_t i = 0; i < folded.cloud.size(); ++i) {
+		ASSERT_EQ(folded.cloud.points[i], atEnd.cloud.points[i]) << i;
+		ASSERT_EQ(folded.cloud.colors[i], atEnd.cloud.colors[i]) << i;
+	}
+	/* The averages themselves: one voxel's mean, by hand. */
+	sl::VoxelMerger two(1.0);
+	cloud::PointCloud a;
+	a.points = {{10.2f, 10.2f, 10.2f}, {10.8f, 10.4f, 10.6f}, {20.5f, 10.5f, 10.5f}};
+	two.add(a, o);
+	const cloud::PointCloud avg = two.averages();
+	ASSERT_EQ(avg.size(), 2u);
+	EXPECT_NEAR(avg.points[0].x(), 10.5f, 1e-5f);
+	EXPECT_NEAR(avg.points[0].y(), 10.3f, 1e-5f);
+	EXPECT_NEAR(avg.points[0].z(), 10.4f, 1e-5f);
+	EXPECT_FLOAT_EQ(avg.points[1].x(), 20.5f);
+}

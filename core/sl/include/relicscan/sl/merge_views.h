@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstddef>
+#include <memory>
 #include <vector>
 
 #include "relicscan/cloud/point_cloud.h"
@@ -61,5 +62,37 @@ MergeResult mergeViews(const std::vector<ViewCloud> &views, const Calibration &c
 		       const MergeOptions &options = {});
 /* The same for views already in the turntable frame (cropped or not). */
 MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const MergeOptions &options = {});
+
+/*
+ * The views folded into one voxel grid as they arrive (a scan folds each view on its worker
+ * thread while the next is captured), so that after the last view only the averages and the
+ * outlier removal are left. Folding views v0, v1, ... gives exactly what voxelDownsample of their
+ * concatenation gives (the same sums in the same order, voxels in first-seen order). One caller at
+ * a time.
+ */
+class VoxelMerger
+{
+public:
+	explicit VoxelMerger(double voxelMm);
+	~VoxelMerger();
+	VoxelMerger(VoxelMerger &&) noexcept;
+	VoxelMerger &operator=(VoxelMerger &&) noexcept;
+
+	/* Crops (options as for the merge) and folds one view (turntable frame). */
+	void add(const cloud::PointCloud &turntablePoints, const MergeOptions &options);
+	size_t inputPoints() const;
+	size_t croppedPoints() const;
+	size_t voxels() const;
+	/* The voxels' averages (voxelMm 0: the cropped points as they came). */
+	cloud::PointCloud averages() const;
+
+private:
+	struct Impl;
+	std::unique_ptr<Impl> impl_;
+};
+
+/* The end of a merge whose views were folded: the averages, then the statistical outlier removal
+ * of mergeTurntableViews (without ICP, which needs the views apart). */
+MergeResult finishMerge(const VoxelMerger &merger, const MergeOptions &options = {});
 
 } // namespace relicscan::sl
