@@ -13,3 +13,10 @@ target_include_directories(relicscan_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS}
 # The cylinder unroll as a process of its own (the reference of the unfold process's target).
 add_executable(relicscan_cylinder_baseline cylinder_baseline_main.cpp cylinder_baseline.cpp)
 target_link_libraries(relicscan_cylinder_baseline PRIVATE relicscan::core)
+
+# BM_Preview: the daemon's preview through its HTTP server on loopback (the station library).
+pkg_check_modules(RELICSCAN_HTTPLIB_BENCH REQUIRED IMPORTED_TARGET cpp-httplib)
+add_executable(relicscan_station_bench bench_daemon.cpp)
+target_include_directories(relicscan_station_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support ${CMAKE_SOURCE_DIR}/station/src)
+target_link_libraries(relicscan_station_bench PRIVATE relicscan::station benchmark::benchmark benchmark::benchmark_main
+	PkgConfig::RELICSCAN_HTTPLIB_BENCH)

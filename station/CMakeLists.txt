@@ -1,4 +1,4 @@
-# The command-line front end and (later) the daemon. One executable with subcommands.
+# The command-line front end and the daemon. One executable with subcommands.
 # The daemon's config (toml++), token and crash-safe scan store (OpenSSL's SHA-256 and
 # constant-time compare, libarchive's tar).
 find_package(tomlplusplus REQUIRED)
@@ -14,12 +14,22 @@ add_library(relicscan_station
 	src/scan_job.cpp
 	src/scan_session.cpp
 	src/station_config.cpp
-	src/scan_store.cpp)
+	src/scan_store.cpp
+	src/station.cpp
+	src/http_api.cpp
+	src/cmd_daemon.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11
 	PRIVATE opencv_core tomlplusplus::tomlplusplus OpenSSL::Crypto LibArchive::LibArchive)
 target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+# The daemon: cpp-httplib (Debian builds it as a library, with OpenSSL: its pkg-config flags must
+# be the ones the library was built with), libsystemd (sd_notify, the watchdog).
+pkg_check_modules(RELICSCAN_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(RELICSCAN_SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+target_link_libraries(relicscan_station PRIVATE PkgConfig::RELICSCAN_HTTPLIB PkgConfig::RELICSCAN_SYSTEMD)
+target_compile_definitions(relicscan_station PRIVATE RELICSCAN_VERSION="${PROJECT_VERSION}"
+	RELICSCAN_SOURCE_WEB_DIR="${CMAKE_CURRENT_SOURCE_DIR}/web")
 
 # The station's commands as a module (see main.cpp): the executable links only the objects of
 # unfold and demo from the library above, and --as-needed keeps the rest of its libraries out.

@@ -46,5 +46,7 @@ int main(int argc, char **argv)
 		addModuleCommand(app, "hw-check", kHwCheckSummary, argc, argv, exitCode);
 		addModuleCommand(app, "calibrate", kCalibrateSummary, argc, argv, exitCode);
 		addModuleCommand(app, "scan", kScanSummary, argc, argv, exitCode);
+		addModuleCommand(app, "daemon", kDaemonSummary, argc, argv, exitCode);
+		addModuleCommand(app, "token", kTokenSummary, argc, argv, exitCode);
 	});
 }

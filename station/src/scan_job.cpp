@@ -115,7 +115,10 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	SimScanResult r;
 	auto log = log::category("sl");
 	StagedDir own;
-	if (!staged) {
+	const bool intoFolder = !staged && !options.folder.empty();
+	auto file = [&](const char *name) { return intoFolder ? options.folder / name : staged->file(name); };
+	const fs::path outFolder = intoFolder ? options.folder : fs::path();
+	if (!staged && !intoFolder) {
 		if (options.scanId.empty()) {
 			r.status = {StatusCode::InvalidArgument, "scan: no scan id"};
 			return r;
@@ -133,6 +136,13 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 
 	/* Capture and reconstruct each view, the next view's capture overlapping this one's decoding. */
 	ScanSessionOptions so = options.session;
+	/* Without ICP (which needs the views apart) each view is folded into the merge's voxel grid
+	 * as it is reconstructed. */
+	sl::MergeOptions mopt = options.session.crop;
+	mopt.icp = options.icp;
+	sl::VoxelMerger merger(mopt.voxelMm);
+	if (!options.icp)
+		so.merger = &merger;
 	if (options.progress)
 		so.progress = [&](int done, int total) { options.progress("view", done, total); };
 	ScanSessionResult session = runScanSession(devices, patterns, calibration, so);
@@ -140,6 +150,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		r.status = session.status;
 		return r;
 	}
+	r.lastFrame = session.lastFrame;
 	const ScanSessionTimings &st = session.timings;
 	timings["capture"] = st.captureMs;
 	timings["capture_waiting"] = st.waitMs;
@@ -154,15 +165,22 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 				    {"turntable_deg", v.turntableRad * 180.0 / M_PI},
 				    {"valid_pixels", v.validPixels},
 				    {"points", v.points},
-				    {"points_on_relic", v.cloud.size()}});
+				    {"points_on_relic", v.keptPoints}});
 		views.push_back(std::move(v.cloud));
 	}
 	session.views.clear();
 
+	const std::atomic<bool> *cancel = options.session.cancel;
+	auto cancelled = [&] { return cancel && cancel->load(); };
+	if (cancelled()) {
+		r.status = cancelledStatus("scan");
+		return r;
+	}
 	t = Clock::now();
-	sl::MergeOptions mopt = options.session.crop;
-	mopt.icp = options.icp;
-	sl::MergeResult merged = sl::mergeTurntableViews(std::move(views), mopt);
+	if (options.stage)
+		options.stage("merging");
+	sl::MergeResult merged =
+		options.icp ? sl::mergeTurntableViews(std::move(views), mopt) : sl::finishMerge(merger, mopt);
 	if (!merged.status.ok()) {
 		r.status = merged.status;
 		return r;
@@ -172,15 +190,21 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		options.progress("merged", 1, 1);
 
 	t = Clock::now();
-	if (Status s = cloud::writePly(staged->file("cloud.ply"), merged.cloud); !s.ok()) {
+	if (cancelled()) {
+		r.status = cancelledStatus("scan");
+		return r;
+	}
+	if (Status s = cloud::writePly(file("cloud.ply"), merged.cloud); !s.ok()) {
 		r.status = s;
 		return r;
 	}
 	timings["write_cloud"] = msSince(t);
 
-	nlohmann::json files = nlohmann::json::array({"cloud.ply", "manifest.json"});
+	nlohmann::json files = nlohmann::json::array({"cloud.ply"});
+	if (!intoFolder)
+		files.push_back("manifest.json");
 	if (options.keepCalibration) {
-		if (Status s = sl::writeCalibration(staged->file("calibration.yml"), calibration); !s.ok()) {
+		if (Status s = sl::writeCalibration(file("calibration.yml"), calibration); !s.ok()) {
 			r.status = s;
 			return r;
 		}
@@ -189,24 +213,35 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	nlohmann::json unfoldSummary;
 	if (options.unfold) {
 		t = Clock::now();
+		if (cancelled()) {
+			r.status = cancelledStatus("scan");
+			return r;
+		}
+		if (options.stage)
+			options.stage("unfolding");
 		unfold::UnfoldOptions uo;
 		uo.axis.mode = unfold::AxisMode::GivenZ;
+		uo.rows = options.unfoldRows;
+		uo.cols = options.unfoldCols;
 		std::vector<uint32_t> index(merged.cloud.size());
 		for (size_t i = 0; i < index.size(); ++i)
 			index[i] = static_cast<uint32_t>(i);
-		if (Status s = unfold::unfoldToFolder(merged.cloud, index, uo, staged->path(), &unfoldSummary); !s.ok()) {
+		if (Status s = unfold::unfoldToFolder(merged.cloud, index, uo, intoFolder ? outFolder : staged->path(), &unfoldSummary); !s.ok()) {
 			r.status = {s.code(), "unfold: " + s.message()};
 			return r;
 		}
 		timings["unfold"] = msSince(t);
 		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
 				      "developed.ply", "metadata.json"})
-			if (fs::exists(staged->file(f)))
+			if (fs::exists(file(f)))
 				files.push_back(f);
 		if (options.progress)
 			options.progress("unfolded", 1, 1);
+		if (options.stage)
+			options.stage("saving");
 	}
 	timings["total"] = msSince(options.started);
+	timings["after_last_frame"] = msSince(session.lastFrame);
 
 	nlohmann::json &m = r.manifest;
 	m = options.manifest.is_object() ? options.manifest : nlohmann::json::object();
@@ -234,8 +269,15 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	m["timings_ms"] = timings;
 	m["peak_rss_kib"] = peakRssKiB();
 	m["files"] = files;
-	if (!unfoldSummary.is_null())
-		m["unfold"] = {{"axis", "z"}, {"metadata", "metadata.json"}};
+	if (!unfoldSummary.is_null()) {
+		m["unfold"] = {{"axis", "z"}, {"metadata", "metadata.json"}, {"rows", options.unfoldRows}, {"cols", options.unfoldCols}};
+		if (unfoldSummary.contains("mm_per_px"))
+			m["unfold"]["mm_per_px"] = unfoldSummary["mm_per_px"];
+	}
+	if (intoFolder) {
+		log->info("scan {} reconstructed: {} points", options.scanId, merged.cloud.size());
+		return r;
+	}
 	if (Status s = writeFileAtomic(staged->file("manifest.json"), m.dump(2) + "\n"); !s.ok()) {
 		r.status = s;
 		return r;

@@ -31,6 +31,7 @@ struct SimScanOptions {
 
 struct SimScanResult {
 	Status status;
+	std::chrono::steady_clock::time_point lastFrame; // of the capture (the daemon's "after the last frame")
 	std::filesystem::path scanDir;
 	nlohmann::json manifest;
 };
@@ -50,10 +51,16 @@ struct DeviceScanOptions {
 	nlohmann::json manifest;      // merged into the manifest (scene, calibration, earlier timings_ms)
 	std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now(); // for timings_ms.total
 	std::function<void(const std::string &stage, int done, int total)> progress;
+	/* After the capture: "merging", "unfolding", "saving" as each starts. */
+	std::function<void(const char *stage)> stage;
+	int unfoldRows = 20, unfoldCols = 36;
+	/* Write into this existing folder (the daemon's staging folder under .incoming/) and stop
+	 * there: no manifest.json, no commit; the manifest comes back in the result. */
+	std::filesystem::path folder;
 };
 
-/* staged: a staging folder the caller opened (and may have written to), else one is opened here
- * for outDir/scanId. */
+/* staged: a staging folder the caller opened (and may have written to), else (and without
+ * options.folder) one is opened here for outDir/scanId. */
 SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &patterns,
 			    const sl::Calibration &calibration, const DeviceScanOptions &options,
 			    StagedDir *staged = nullptr);

@@ -132,6 +132,11 @@ public:
 		out.cloud = sl::voxelDownsample(
 			sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calibration_, v.turntableRad), options_.crop),
 			options_.crop.voxelMm);
+		out.keptPoints = out.cloud.size();
+		if (options_.merger) {
+			options_.merger->add(out.cloud, options_.crop);
+			out.cloud = {};
+		}
 		v.colour = {};
 		t.triangulateMs += msSince(t0);
 		return {};
@@ -146,6 +151,22 @@ private:
 };
 
 } // namespace
+
+namespace {
+constexpr const char *kCancelled = ": cancelled on request";
+} // namespace
+
+Status cancelledStatus(const std::string &what)
+{
+	return {StatusCode::Internal, what + kCancelled};
+}
+
+bool isCancelled(const Status &status)
+{
+	const std::string &m = status.message();
+	const std::string k = kCancelled;
+	return !status.ok() && m.size() >= k.size() && m.compare(m.size() - k.size(), k.size(), k) == 0;
+}
 
 ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSet &patterns,
 				 const sl::Calibration &calibration, const ScanSessionOptions &options)
@@ -177,9 +198,17 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		return r;
 	}
 	guard.tableEnabled = true;
+	auto cancelled = [&] { return options.cancel && options.cancel->load(std::memory_order_relaxed); };
+	const Status cancelStatus = cancelledStatus("scan");
 	if (options.home) {
+		if (options.stage)
+			options.stage("homing", 0, options.views);
+		if (cancelled()) {
+			r.status = cancelStatus;
+			return r;
+		}
 		if (int e = table.home(); e < 0) {
-			r.status = deviceStatus(table, "home", e);
+			r.status = cancelled() ? cancelStatus : deviceStatus(table, "home", e);
 			return r;
 		}
 	}
@@ -278,6 +307,12 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			if (!workerStatus.ok())
 				break;
 		}
+		if (cancelled()) {
+			captureStatus = cancelStatus;
+			break;
+		}
+		if (options.stage)
+			options.stage("capturing", k, options.views);
 		const auto tc = Clock::now();
 		noteHeld(+1);
 		CapturedView v;
@@ -291,6 +326,10 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		v.frames.resize(images.size());
 		drivers::Frame frame;
 		for (size_t i = 0; i < images.size() && captureStatus.ok(); ++i) {
+			if (cancelled()) {
+				captureStatus = cancelStatus;
+				break;
+			}
 			const sl::Image &p = images[i];
 			const drivers::ImageView iv{static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height),
 						    drivers::PixelFormat::Grey8, static_cast<uint32_t>(p.width), p.data.data()};
@@ -309,6 +348,7 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 				break;
 			}
 			captureStatus = frameToImages(frame, v.frames[i], static_cast<int>(i) == white ? &v.colour : nullptr);
+			r.lastFrame = Clock::now();
 		}
 		if (!captureStatus.ok()) {
 			noteHeld(-1);
@@ -332,6 +372,8 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		cv.notify_all();
 	}
 	if (worker.joinable()) {
+		if (options.stage && captureStatus.ok())
+			options.stage("reconstructing", options.views, options.views);
 		const auto tw = Clock::now();
 		{
 			std::unique_lock lock(mutex);
@@ -348,12 +390,17 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 	/* Devices down (the guard does it again harmlessly): the last view's frames are done. */
 	if (int e = camera.stop(); e < 0 && captureStatus.ok() && workerStatus.ok())
 		captureStatus = deviceStatus(camera, "stop", e);
-	if (!captureStatus.ok())
+	if (cancelled()) // a move ended by the caller's stop() reports ECANCELED: it is the cancel
+		r.status = cancelStatus;
+	else if (!captureStatus.ok())
 		r.status = captureStatus;
 	else if (!workerStatus.ok())
 		r.status = workerStatus;
 	if (!r.status.ok()) {
-		log->error("scan stopped: {}", r.status.message());
+		if (isCancelled(r.status))
+			log->info("scan stopped: {}", r.status.message());
+		else
+			log->error("scan stopped: {}", r.status.message());
 		r.views.clear();
 		return r;
 	}

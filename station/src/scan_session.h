@@ -1,5 +1,7 @@
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <cstddef>
 #include <functional>
 #include <vector>
@@ -36,6 +38,18 @@ struct ScanSessionOptions {
 	sl::MergeOptions crop;       // per view: plate and background crop, voxel size
 	/* Called after each view is reconstructed (from the worker thread when overlapping). */
 	std::function<void(int done, int total)> progress;
+	/* Called from the calling thread as the capture goes: "homing", "capturing" (view = the view
+	 * about to be captured, 0-based), "reconstructing" (the last views' reconstruction after the
+	 * last frame). */
+	std::function<void(const char *stage, int view, int views)> stage;
+	/* Set from any thread to stop the scan: checked before every move and every pattern (the
+	 * caller also stops the turntable, which ends a running move); the scan then returns
+	 * cancelledStatus("scan") with the devices put back (projector blanked, motor off). */
+	const std::atomic<bool> *cancel = nullptr;
+	/* When set, each view is folded into it as soon as it is reconstructed (on the worker, while
+	 * the next view is captured) and the view's own cloud is let go: after the last frame only
+	 * the merge's averages and outlier removal are left. */
+	sl::VoxelMerger *merger = nullptr;
 };
 
 /* One view, reconstructed: turntable frame, cropped and voxel-averaged. */
@@ -44,7 +58,8 @@ struct ScanView {
 	double turntableRad = 0.0; // where the table actually stood (its microstep position)
 	size_t validPixels = 0;
 	size_t points = 0;         // triangulated, before cropping
-	cloud::PointCloud cloud;
+	size_t keptPoints = 0;     // after cropping and voxels
+	cloud::PointCloud cloud;   // empty when folded into options.merger
 };
 
 struct ScanSessionTimings {
@@ -64,7 +79,13 @@ struct ScanSessionResult {
 	int framesPerView = 0;
 	int peakViewsHeld = 0;       // views whose frames were in memory at once (at most 2)
 	drivers::CameraFormat cameraFormat; // as granted
+	std::chrono::steady_clock::time_point lastFrame; // when the last pattern's frame came
 };
+
+/* A job stopped on request. Status has no code of its own for it (core's codes say what is wrong
+ * with data); isCancelled() tells it from a failure. */
+Status cancelledStatus(const std::string &what);
+bool isCancelled(const Status &status);
 
 /* For each view: turn the table there (and wait), for each pattern show it and grab the first frame
  * exposed after it reached the screen, then decode, triangulate by column planes, move the points

@@ -12,5 +12,7 @@ RELICSCAN_PLUGIN_EXPORT int relicscanStationMain(int argc, char **argv)
 		addHwCheckCommand(app, exitCode);
 		addCalibrateCommand(app, exitCode);
 		addScanCommand(app, exitCode);
+		addDaemonCommand(app, exitCode);
+		addTokenCommand(app, exitCode);
 	});
 }

@@ -14,6 +14,9 @@ inline constexpr const char *kHwCheckSummary = "list the station's hardware; --e
 inline constexpr const char *kCalibrateSummary =
 	"Calibrate camera, projector (and turntable axis) into one YAML file";
 inline constexpr const char *kScanSummary = "Scan a relic: capture, reconstruct, merge and unfold";
+inline constexpr const char *kDaemonSummary =
+	"run the station: button, turntable, projector, camera, storage, HTTP API and web page";
+inline constexpr const char *kTokenSummary = "print the station's API token (for curl and the web page)";
 
 /* The whole command line: the top level (name, --version, -v) with the subcommands addCommands
  * registers; parses argv, runs the chosen one and returns the process exit code (2 for a bad
@@ -27,5 +30,7 @@ void addDemoCommand(CLI::App &app, int &exitCode);
 void addHwCheckCommand(CLI::App &app, int &exitCode);
 void addCalibrateCommand(CLI::App &app, int &exitCode);
 void addScanCommand(CLI::App &app, int &exitCode);
+void addDaemonCommand(CLI::App &app, int &exitCode);
+void addTokenCommand(CLI::App &app, int &exitCode);
 
 } // namespace relicscan::station

@@ -1,0 +1,691 @@
+#include "http_api.h"
+
+#include <atomic>
+#include <cerrno>
+#include <charconv>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <regex>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <httplib.h>
+
+#include "relicscan/common/log.h"
+#include "scan_store.h"
+#include "station.h"
+
+#ifndef RELICSCAN_VERSION
+#define RELICSCAN_VERSION "0.0.0"
+#endif
+
+namespace relicscan::station {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+constexpr size_t kMaxBody = 64 * 1024;
+constexpr int kMaxInFlightPerClient = 6;
+constexpr int kMaxEventStreams = 16;
+constexpr int kThreads = 24;
+
+void sendJson(httplib::Response &res, int status, const json &body)
+{
+	res.status = status;
+	res.set_header("Cache-Control", "no-store");
+	res.set_content(body.dump() + "\n", "application/json");
+}
+
+void sendError(httplib::Response &res, int status, const std::string &error, const std::string &detail)
+{
+	sendJson(res, status, {{"error", error}, {"detail", detail}});
+}
+
+void sendReply(httplib::Response &res, const StationReply &r)
+{
+	if (r.httpStatus >= 400) {
+		sendError(res, r.httpStatus, r.error, r.detail);
+		return;
+	}
+	json body = r.body.is_object() ? r.body : json::object();
+	if (!r.id.empty() && !body.contains("id"))
+		body["id"] = r.id;
+	sendJson(res, r.httpStatus, body);
+}
+
+const char *reasonFor(int status)
+{
+	switch (status) {
+	case 400:
+		return "bad_request";
+	case 401:
+		return "unauthorized";
+	case 404:
+		return "not_found";
+	case 405:
+		return "method_not_allowed";
+	case 409:
+		return "conflict";
+	case 413:
+		return "payload_too_large";
+	case 416:
+		return "range_not_satisfiable";
+	case 503:
+		return "unavailable";
+	default:
+		return status >= 500 ? "internal" : "error";
+	}
+}
+
+/* An integer or number query parameter; false with the message when it is not one. */
+template<typename T>
+bool paramNumber(const httplib::Request &req, const char *name, std::optional<T> &out, std::string &error)
+{
+	if (!req.has_param(name))
+		return true;
+	const std::string v = req.get_param_value(name);
+	T value{};
+	const char *b = v.data(), *e = v.data() + v.size();
+	std::from_chars_result r;
+	if constexpr (std::is_floating_point_v<T>) {
+		try {
+			size_t used = 0;
+			value = static_cast<T>(std::stod(v, &used));
+			r.ptr = b + used;
+			r.ec = std::errc();
+		} catch (...) {
+			r.ptr = b;
+			r.ec = std::errc::invalid_argument;
+		}
+		if (r.ec == std::errc() && !std::isfinite(value))
+			r.ec = std::errc::invalid_argument;
+	} else {
+		r = std::from_chars(b, e, value);
+	}
+	if (v.empty() || r.ec != std::errc() || r.ptr != e) {
+		error = std::string(name) + " must be a number, got \"" + v.substr(0, 32) + "\"";
+		return false;
+	}
+	out = value;
+	return true;
+}
+
+/* A JSON body's optional integer field. */
+bool bodyInt(const json &body, const char *name, std::optional<int> &out, std::string &error)
+{
+	if (!body.contains(name))
+		return true;
+	const json &v = body[name];
+	if (!v.is_number_integer()) {
+		error = std::string(name) + " must be an integer";
+		return false;
+	}
+	const int64_t x = v.get<int64_t>();
+	if (x < INT32_MIN || x > INT32_MAX) {
+		error = std::string(name) + " is out of range";
+		return false;
+	}
+	out = static_cast<int>(x);
+	return true;
+}
+
+bool bodyNumber(const json &body, const char *name, std::optional<double> &out, std::string &error)
+{
+	if (!body.contains(name))
+		return true;
+	if (!body[name].is_number()) {
+		error = std::string(name) + " must be a number";
+		return false;
+	}
+	out = body[name].get<double>();
+	return true;
+}
+
+bool bodyString(const json &body, const char *name, std::string &out, std::string &error)
+{
+	if (!body.contains(name))
+		return true;
+	if (!body[name].is_string()) {
+		error = std::string(name) + " must be a string";
+		return false;
+	}
+	out = body[name].get<std::string>();
+	return true;
+}
+
+/* Parses a request body as a JSON object (an empty body is {}); false with the reason. */
+bool parseBody(const httplib::Request &req, json &out, std::string &error)
+{
+	if (req.body.empty()) {
+		out = json::object();
+		return true;
+	}
+	out = json::parse(req.body, nullptr, false);
+	if (out.is_discarded()) {
+		error = "the body is not valid JSON";
+		return false;
+	}
+	if (!out.is_object()) {
+		error = "the body must be a JSON object";
+		return false;
+	}
+	return true;
+}
+
+bool onlyKnownFields(const json &body, std::initializer_list<const char *> known, std::string &error)
+{
+	for (auto &[key, value] : body.items()) {
+		bool ok = false;
+		for (const char *k : known)
+			ok = ok || key == k;
+		if (!ok) {
+			error = "unknown field \"" + key.substr(0, 40) + "\"";
+			return false;
+		}
+	}
+	return true;
+}
+
+/* One event stream's queue of formatted events. */
+struct EventQueue {
+	std::mutex mutex;
+	std::condition_variable cv;
+	std::deque<std::string> items;
+	bool closed = false;
+	static constexpr size_t kMaxItems = 256; // a client that does not read loses the oldest
+};
+
+} // namespace
+
+fs::path findWebRoot(const StationConfig &config)
+{
+	std::vector<fs::path> candidates;
+	if (!config.http.webRoot.empty())
+		candidates.push_back(config.http.webRoot);
+	std::error_code ec;
+	const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+	if (!ec)
+		candidates.push_back(exe.parent_path().parent_path() / "share/relicscan/web");
+	candidates.push_back("/usr/share/relicscan/web");
+#ifdef RELICSCAN_SOURCE_WEB_DIR
+	candidates.push_back(RELICSCAN_SOURCE_WEB_DIR);
+#endif
+	for (const fs::path &c : candidates)
+		if (fs::is_regular_file(c / "index.html", ec))
+			return c;
+	return {};
+}
+
+struct HttpApi::Impl {
+	Station &station;
+	StationConfig config;
+	std::string token;
+	fs::path webRoot;
+	std::unique_ptr<httplib::Server> server;
+	int port = 0;
+	std::atomic<bool> stopping{false};
+
+	std::mutex clientsMutex;
+	std::map<std::string, int> inFlight; // per client address
+	int eventStreams = 0;
+
+	std::mutex queuesMutex;
+	std::vector<std::weak_ptr<EventQueue>> queues;
+
+	Impl(Station &s, const StationConfig &c, std::string t) : station(s), config(c), token(std::move(t)) {}
+
+	bool authorised(const httplib::Request &req) const
+	{
+		const std::string auth = req.get_header_value("Authorization");
+		if (auth.rfind("Bearer ", 0) == 0)
+			return tokensEqual(auth.substr(7), token);
+		if (req.method == "GET" && req.has_param("access_token"))
+			return tokensEqual(req.get_param_value("access_token"), token);
+		return false;
+	}
+
+	void releaseClient(const std::string &addr)
+	{
+		std::lock_guard lock(clientsMutex);
+		auto it = inFlight.find(addr);
+		if (it != inFlight.end() && --it->second <= 0)
+			inFlight.erase(it);
+	}
+
+	void routes();
+	void serveFile(httplib::Response &res, const StoredFile &f, const httplib::Request &req, const std::string &id);
+	void serveEvents(const httplib::Request &req, httplib::Response &res);
+	void serveStatic(const httplib::Request &req, httplib::Response &res, const std::string &name);
+	bool renderRequestFromQuery(const httplib::Request &req, RenderRequest &q, std::string &error);
+};
+
+HttpApi::HttpApi(Station &station, const StationConfig &config, std::string token)
+	: impl_(std::make_unique<Impl>(station, config, std::move(token)))
+{
+}
+
+HttpApi::~HttpApi()
+{
+	stop();
+}
+
+int HttpApi::port() const
+{
+	return impl_->port;
+}
+
+Status HttpApi::bind()
+{
+	Impl &m = *impl_;
+	auto log = log::category("http");
+	const bool tls = !m.config.http.tlsCert.empty() && !m.config.http.tlsKey.empty();
+	if (tls) {
+		auto ssl = std::make_unique<httplib::SSLServer>(m.config.http.tlsCert.c_str(), m.config.http.tlsKey.c_str());
+		if (!ssl->is_valid())
+			return {StatusCode::BadInput, "[http] tls_cert / tls_key: cannot load " + m.config.http.tlsCert.string() +
+							      " and " + m.config.http.tlsKey.string() + " as a PEM certificate and key"};
+		m.server = std::move(ssl);
+	} else {
+		m.server = std::make_unique<httplib::Server>();
+	}
+	m.webRoot = findWebRoot(m.config);
+	if (m.webRoot.empty())
+		log->warn("no web page found (looked for index.html in [http] web_root, share/relicscan/web, "
+			  "/usr/share/relicscan/web): the API is served, the page is not");
+	httplib::Server &s = *m.server;
+	s.new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
+	s.set_payload_max_length(kMaxBody);
+	s.set_read_timeout(m.config.http.timeoutS, 0);
+	s.set_write_timeout(m.config.http.timeoutS, 0);
+	s.set_keep_alive_timeout(5);
+	s.set_keep_alive_max_count(100);
+	m.routes();
+	if (!s.bind_to_port(m.config.http.bind, m.config.http.port))
+		return {StatusCode::IoError, "[http] cannot listen on " + m.config.http.bind + ":" +
+						     std::to_string(m.config.http.port) + ": " + std::strerror(errno)};
+	m.port = m.config.http.port;
+	log->info("listening on {}://{}:{}", tls ? "https" : "http", m.config.http.bind, m.port);
+	return {};
+}
+
+void HttpApi::serve()
+{
+	if (impl_->server)
+		impl_->server->listen_after_bind();
+}
+
+void HttpApi::stop()
+{
+	Impl &m = *impl_;
+	if (m.stopping.exchange(true))
+		return;
+	{
+		std::lock_guard lock(m.queuesMutex);
+		for (auto &w : m.queues)
+			if (auto q = w.lock()) {
+				std::lock_guard ql(q->mutex);
+				q->closed = true;
+				q->cv.notify_all();
+			}
+	}
+	if (m.server)
+		m.server->stop();
+}
+
+void HttpApi::Impl::serveStatic(const httplib::Request &, httplib::Response &res, const std::string &name)
+{
+	if (webRoot.empty()) {
+		sendError(res, 404, "not_found", "the web page is not installed");
+		return;
+	}
+	const fs::path p = webRoot / name;
+	struct stat st{};
+	if (::lstat(p.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) {
+		sendError(res, 404, "not_found", "no such page");
+		return;
+	}
+	std::ifstream in(p, std::ios::binary);
+	std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+	const std::string ext = p.extension().string();
+	const char *type = ext == ".html" ? "text/html; charset=utf-8"
+			   : ext == ".js" ? "text/javascript; charset=utf-8"
+			   : ext == ".css" ? "text/css; charset=utf-8"
+			   : ext == ".svg" ? "image/svg+xml"
+			   : ext == ".png" ? "image/png"
+			   : ext == ".json" ? "application/json"
+					    : "application/octet-stream";
+	res.set_header("Cache-Control", "no-cache");
+	res.set_header("X-Content-Type-Options", "nosniff");
+	res.set_content(std::move(body), type);
+}
+
+void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const httplib::Request &req, const std::string &)
+{
+	if (!f.status.ok()) {
+		sendError(res, 404, "not_found", f.status.message());
+		return;
+	}
+	const std::string etag = "\"" + f.sha256 + "\"";
+	res.set_header("ETag", etag);
+	res.set_header("Cache-Control", "private, max-age=31536000, immutable"); // stored files never change
+	res.set_header("X-Content-Type-Options", "nosniff");
+	if (req.get_header_value("If-None-Match") == etag) {
+		res.status = 304;
+		return;
+	}
+	const int fd = ::open(f.path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
+	if (fd < 0) {
+		sendError(res, 404, "not_found", "the file went away");
+		return;
+	}
+	auto shared = std::make_shared<int>(fd);
+	res.set_content_provider(
+		f.size, f.contentType,
+		[shared](size_t offset, size_t length, httplib::DataSink &sink) {
+			char buf[64 * 1024];
+			while (length > 0) {
+				const size_t want = std::min(length, sizeof buf);
+				const ssize_t n = ::pread(*shared, buf, want, static_cast<off_t>(offset));
+				if (n <= 0)
+					return false;
+				if (!sink.write(buf, static_cast<size_t>(n)))
+					return false;
+				offset += static_cast<size_t>(n);
+				length -= static_cast<size_t>(n);
+			}
+			return true;
+		},
+		[shared](bool) { ::close(*shared); });
+}
+
+void HttpApi::Impl::serveEvents(const httplib::Request &req, httplib::Response &res)
+{
+	{
+		std::lock_guard lock(clientsMutex);
+		if (eventStreams >= kMaxEventStreams) {
+			sendError(res, 503, "too_many_streams", "too many event streams are open");
+			return;
+		}
+		++eventStreams;
+	}
+	auto q = std::make_shared<EventQueue>();
+	{
+		std::lock_guard lock(queuesMutex);
+		queues.erase(std::remove_if(queues.begin(), queues.end(), [](auto &w) { return w.expired(); }), queues.end());
+		queues.push_back(q);
+	}
+	const int token = station.subscribe([q](const std::string &event, const json &data) {
+		std::lock_guard lock(q->mutex);
+		if (q->items.size() >= EventQueue::kMaxItems)
+			q->items.pop_front();
+		q->items.push_back("event: " + event + "\ndata: " + data.dump() + "\n\n");
+		q->cv.notify_all();
+	});
+	res.set_header("Cache-Control", "no-store");
+	res.set_header("X-Accel-Buffering", "no");
+	const std::string addr = req.remote_addr;
+	res.set_chunked_content_provider(
+		"text/event-stream",
+		[this, q](size_t, httplib::DataSink &sink) {
+			std::string out;
+			{
+				std::unique_lock lock(q->mutex);
+				q->cv.wait_for(lock, std::chrono::seconds(15), [&] { return !q->items.empty() || q->closed; });
+				if (q->closed || stopping)
+					return false;
+				if (q->items.empty())
+					out = ": keep-alive\n\n";
+				while (!q->items.empty()) {
+					out += q->items.front();
+					q->items.pop_front();
+				}
+			}
+			return sink.write(out.data(), out.size());
+		},
+		[this, token, addr](bool) {
+			station.unsubscribe(token);
+			std::lock_guard lock(clientsMutex);
+			--eventStreams;
+		});
+}
+
+bool HttpApi::Impl::renderRequestFromQuery(const httplib::Request &req, RenderRequest &q, std::string &error)
+{
+	std::optional<int> width;
+	if (!paramNumber(req, "rows", q.rows, error) || !paramNumber(req, "cols", q.cols, error) ||
+	    !paramNumber(req, "rotate_deg", q.rotateDeg, error) || !paramNumber(req, "width", width, error))
+		return false;
+	if (width)
+		q.widthPx = *width;
+	if (req.has_param("filter")) {
+		const std::string f = req.get_param_value("filter");
+		const size_t colon = f.find(':');
+		try {
+			size_t a = 0, b = 0;
+			if (colon == std::string::npos)
+				throw std::invalid_argument("no colon");
+			const double lo = std::stod(f.substr(0, colon), &a);
+			const double hi = std::stod(f.substr(colon + 1), &b);
+			if (a != colon || b != f.size() - colon - 1)
+				throw std::invalid_argument("trailing");
+			q.filterLo = lo;
+			q.filterHi = hi;
+		} catch (...) {
+			error = "filter must be LO:HI, two numbers in 0..1";
+			return false;
+		}
+	}
+	for (auto [name, field] : {std::pair{"method", &q.method}, std::pair{"guide", &q.guide},
+				   std::pair{"split", &q.split}, std::pair{"image", &q.image}})
+		if (req.has_param(name))
+			*field = req.get_param_value(name);
+	return true;
+}
+
+void HttpApi::Impl::routes()
+{
+	httplib::Server &s = *server;
+	auto log = log::category("http");
+
+	/* Token and per-client limit before any route. */
+	s.set_pre_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
+		/* Counted first: the post-routing handler, which every response passes, releases it. */
+		int n = 0;
+		{
+			std::lock_guard lock(clientsMutex);
+			n = ++inFlight[req.remote_addr];
+		}
+		if (stopping) {
+			sendError(res, 503, "stopping", "the station is shutting down");
+			return httplib::Server::HandlerResponse::Handled;
+		}
+		if (n > kMaxInFlightPerClient) {
+			sendError(res, 503, "too_many_requests", "too many requests in flight from this client");
+			return httplib::Server::HandlerResponse::Handled;
+		}
+		const bool api = req.path.rfind("/api/", 0) == 0;
+		if (api && req.path != "/api/v1/health" && !authorised(req)) {
+			res.set_header("WWW-Authenticate", "Bearer realm=\"relicscan\"");
+			sendError(res, 401, "unauthorized",
+				  "a valid token is needed (Authorization: Bearer <token>; relicscan token prints it)");
+			return httplib::Server::HandlerResponse::Handled;
+		}
+		return httplib::Server::HandlerResponse::Unhandled;
+	});
+	s.set_post_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
+		releaseClient(req.remote_addr);
+		log::category("http")->debug("{} {} {}", req.method, req.path, res.status);
+	});
+	s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request &, httplib::Response &res) {
+		if (res.body.empty() && !res.is_chunked_content_provider_ && !res.content_provider_ && res.status != 304)
+			sendError(res, res.status, reasonFor(res.status),
+				  res.status == 413 ? "the body is larger than 64 KiB"
+				  : res.status == 404 ? "no such path"
+				  : res.status == 400 ? "the request could not be read (a POST needs a Content-Length, 0 for no body)"
+						      : "the request failed");
+		return httplib::Server::HandlerResponse::Handled;
+	}));
+	s.set_exception_handler([log](const httplib::Request &req, httplib::Response &res, std::exception_ptr ep) {
+		std::string what = "unknown";
+		try {
+			std::rethrow_exception(ep);
+		} catch (const std::exception &e) {
+			what = e.what();
+		} catch (...) {
+		}
+		log->error("{} {}: {}", req.method, req.path, what);
+		sendError(res, 500, "internal", what);
+	});
+
+	/* The page. */
+	s.Get("/", [this](const httplib::Request &req, httplib::Response &res) { serveStatic(req, res, "index.html"); });
+	s.Get(R"(/([a-z0-9_-]{1,64}\.(html|js|css|svg|png|json)))",
+	      [this](const httplib::Request &req, httplib::Response &res) { serveStatic(req, res, req.matches[1]); });
+
+	const std::string id = R"((\d{8}-\d{6}-\d{2}))";
+	const std::string rid = R"((r-\d{8}-\d{6}-\d{2}))";
+	const std::string name = R"(([a-z0-9_]{1,48}(?:\.[a-z0-9]{1,8}){1,3}))";
+
+	s.Get("/api/v1/health", [](const httplib::Request &, httplib::Response &res) {
+		sendJson(res, 200, {{"ok", true}, {"version", RELICSCAN_VERSION}});
+	});
+	s.Get("/api/v1/status",
+	      [this](const httplib::Request &, httplib::Response &res) { sendJson(res, 200, station.status()); });
+	s.Get("/api/v1/events", [this](const httplib::Request &req, httplib::Response &res) { serveEvents(req, res); });
+
+	s.Post("/api/v1/scans", [this](const httplib::Request &req, httplib::Response &res) {
+		json body;
+		std::string error;
+		ScanRequest r;
+		if (!parseBody(req, body, error) || !onlyKnownFields(body, {"views", "rows", "cols"}, error) ||
+		    !bodyInt(body, "views", r.views, error) || !bodyInt(body, "rows", r.rows, error) ||
+		    !bodyInt(body, "cols", r.cols, error)) {
+			sendError(res, 400, "invalid_request", error);
+			return;
+		}
+		sendReply(res, station.startScan(r));
+	});
+	s.Post("/api/v1/scans/current/cancel",
+	       [this](const httplib::Request &, httplib::Response &res) { sendReply(res, station.cancel()); });
+	s.Get("/api/v1/scans", [this](const httplib::Request &, httplib::Response &res) {
+		json list = json::array();
+		for (const ScanSummary &sc : station.store().list())
+			list.push_back({{"id", sc.id},
+					{"status", sc.status},
+					{"started", sc.started},
+					{"points", sc.points},
+					{"thumbnail", sc.hasUnfolded ? json("/api/v1/scans/" + sc.id + "/files/unfolded.png")
+								     : json(nullptr)}});
+		sendJson(res, 200, {{"scans", list}});
+	});
+	s.Get("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+		json m;
+		const std::string sid = req.matches[1];
+		if (Status st = station.store().readManifest(sid, m); !st.ok()) {
+			sendError(res, 404, "not_found", "no scan " + sid);
+			return;
+		}
+		sendJson(res, 200, m);
+	});
+	s.Delete("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+		sendReply(res, station.deleteScan(req.matches[1]));
+	});
+	s.Get("/api/v1/scans/" + id + "/files/" + name, [this](const httplib::Request &req, httplib::Response &res) {
+		serveFile(res, station.store().file(std::string(req.matches[1]), std::string(req.matches[2])), req,
+			  req.matches[1]);
+	});
+	s.Get("/api/v1/scans/" + id + "/renders/" + rid + "/files/" + name,
+	      [this](const httplib::Request &req, httplib::Response &res) {
+		      serveFile(res,
+				station.store().renderFile(std::string(req.matches[1]), std::string(req.matches[2]),
+							   std::string(req.matches[3])),
+				req, req.matches[1]);
+	      });
+	s.Get("/api/v1/scans/" + id + "/renders/" + rid, [this](const httplib::Request &req, httplib::Response &res) {
+		json m;
+		if (!station.store().readRenderManifest(std::string(req.matches[1]), std::string(req.matches[2]), m).ok()) {
+			sendError(res, 404, "not_found", "no such render");
+			return;
+		}
+		sendJson(res, 200, m);
+	});
+	s.Get("/api/v1/scans/" + id + "/archive", [this](const httplib::Request &req, httplib::Response &res) {
+		const std::string sid = req.matches[1];
+		if (!station.store().exists(sid)) {
+			sendError(res, 404, "not_found", "no scan " + sid);
+			return;
+		}
+		res.set_header("Content-Disposition", "attachment; filename=\"relicscan-" + sid + ".tar\"");
+		res.set_chunked_content_provider("application/x-tar", [this, sid](size_t, httplib::DataSink &sink) {
+			Status st = station.store().writeArchive(
+				sid, [&](const char *data, size_t size) { return sink.write(data, size); });
+			if (!st.ok()) {
+				log::category("http")->warn("archive of {}: {}", sid, st.message());
+				return false;
+			}
+			sink.done();
+			return true;
+		});
+	});
+	s.Get("/api/v1/scans/" + id + "/preview", [this](const httplib::Request &req, httplib::Response &res) {
+		RenderRequest q;
+		std::string error;
+		if (!renderRequestFromQuery(req, q, error)) {
+			sendError(res, 400, "invalid_field", error);
+			return;
+		}
+		PreviewReply p = station.preview(req.matches[1], q);
+		if (p.reply.httpStatus >= 400) {
+			sendReply(res, p.reply);
+			return;
+		}
+		char buf[64];
+		std::snprintf(buf, sizeof buf, "%.6g", p.mmPerPx);
+		res.set_header("X-Mm-Per-Px", buf);
+		std::snprintf(buf, sizeof buf, "%.6g", p.widthMm);
+		res.set_header("X-Image-Width-Mm", buf);
+		std::snprintf(buf, sizeof buf, "%.6g", p.heightMm);
+		res.set_header("X-Image-Height-Mm", buf);
+		res.set_header("Access-Control-Expose-Headers", "X-Mm-Per-Px, X-Image-Width-Mm, X-Image-Height-Mm");
+		res.set_header("Cache-Control", "no-store");
+		res.set_content(std::string(p.png.begin(), p.png.end()), "image/png");
+	});
+	s.Post("/api/v1/scans/" + id + "/unfold", [this](const httplib::Request &req, httplib::Response &res) {
+		json body;
+		std::string error;
+		RenderRequest q;
+		if (!parseBody(req, body, error) ||
+		    !onlyKnownFields(body, {"rows", "cols", "rotate_deg", "filter", "method", "guide", "split"}, error) ||
+		    !bodyInt(body, "rows", q.rows, error) || !bodyInt(body, "cols", q.cols, error) ||
+		    !bodyNumber(body, "rotate_deg", q.rotateDeg, error) || !bodyString(body, "method", q.method, error) ||
+		    !bodyString(body, "guide", q.guide, error) || !bodyString(body, "split", q.split, error)) {
+			sendError(res, 400, "invalid_request", error);
+			return;
+		}
+		if (body.contains("filter")) {
+			const json &f = body["filter"];
+			if (!f.is_array() || f.size() != 2 || !f[0].is_number() || !f[1].is_number()) {
+				sendError(res, 400, "invalid_request", "filter must be [lo, hi], two numbers in 0..1");
+				return;
+			}
+			q.filterLo = f[0].get<double>();
+			q.filterHi = f[1].get<double>();
+		}
+		sendReply(res, station.saveRender(req.matches[1], q));
+	});
+	s.Post("/api/v1/calibration",
+	       [this](const httplib::Request &, httplib::Response &res) { sendReply(res, station.startCalibration()); });
+	s.Post("/api/v1/calibration/continue", [this](const httplib::Request &, httplib::Response &res) {
+		sendReply(res, station.continueCalibration());
+	});
+}
+
+} // namespace relicscan::station

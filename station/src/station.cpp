@@ -1,0 +1,1235 @@
+#include "station.h"
+
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <list>
+
+#include <malloc.h>
+
+#include "relicscan/cloud/cloud_io.h"
+#include "relicscan/common/log.h"
+#include "relicscan/drivers/factory.h"
+#include "relicscan/drivers/projector_latency.h"
+#include "relicscan/sim/scene.h"
+#include "relicscan/sim/sim_calibration.h"
+#include "relicscan/sim/sim_devices.h"
+#include "relicscan/sim/virtual_rig.h"
+#include "relicscan/sl/calibrate_projector.h"
+#include "relicscan/sl/calibration.h"
+#include "relicscan/sl/decode.h"
+#include "relicscan/sl/pattern_set.h"
+#include "relicscan/sl/procam_calibration.h"
+#include "relicscan/unfold/raster.h"
+#include "relicscan/unfold/unfold.h"
+#include "relicscan/unfold/unfold_outputs.h"
+#include "scan_job.h"
+
+#ifndef RELICSCAN_VERSION
+#define RELICSCAN_VERSION "0.0.0"
+#endif
+
+namespace relicscan::station {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string isoNow()
+{
+	const auto now = std::chrono::system_clock::now();
+	const std::time_t t = std::chrono::system_clock::to_time_t(now);
+	std::tm tm{};
+	gmtime_r(&t, &tm);
+	char buf[32];
+	std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+	return buf;
+}
+
+std::string compactNow()
+{
+	const std::time_t t = std::time(nullptr);
+	std::tm tm{};
+	gmtime_r(&t, &tm);
+	char buf[32];
+	std::strftime(buf, sizeof buf, "%Y%m%d-%H%M%S", &tm);
+	return buf;
+}
+
+StationReply reply(int httpStatus, std::string error = {}, std::string detail = {})
+{
+	StationReply r;
+	r.httpStatus = httpStatus;
+	r.error = std::move(error);
+	r.detail = std::move(detail);
+	return r;
+}
+
+/* The device a failure names ("camera: grab ... failed: ..."), else the job's kind. */
+std::string failedPart(const std::string &message, const std::string &fallback)
+{
+	for (const char *d : {"turntable", "camera", "projector", "button", "status LED"})
+		if (message.rfind(std::string(d) + ":", 0) == 0)
+			return d;
+	if (message.find("No space") != std::string::npos || message.find("ENOSPC") != std::string::npos)
+		return "storage";
+	return fallback;
+}
+
+/* Bounds a calibration must meet to be used (px, mm). */
+constexpr double kMaxRmsCameraPx = 1.0;
+constexpr double kMaxRmsProjectorPx = 1.5;
+constexpr double kMaxRmsStereoPx = 2.0;
+constexpr double kMaxAxisRmsMm = 1.0;
+
+json calibrationFigures(const sl::ProcamCalibrationResult &c)
+{
+	return {{"rms_camera", c.calibration.rmsCamera},
+		{"rms_projector", c.calibration.rmsProjector},
+		{"rms_stereo", c.calibration.rmsStereo},
+		{"axis_rms_mm", c.axisRmsMm},
+		{"poses", c.posesUsed},
+		{"projector_points", c.projectorPoints}};
+}
+
+} // namespace
+
+const char *stationStateName(StationState state)
+{
+	switch (state) {
+	case StationState::Idle:
+		return "idle";
+	case StationState::Homing:
+		return "homing";
+	case StationState::Capturing:
+		return "capturing";
+	case StationState::Reconstructing:
+		return "reconstructing";
+	case StationState::Merging:
+		return "merging";
+	case StationState::Unfolding:
+		return "unfolding";
+	case StationState::Saving:
+		return "saving";
+	case StationState::Calibrating:
+		return "calibrating";
+	case StationState::Done:
+		return "done";
+	case StationState::Failed:
+		return "failed";
+	case StationState::Cancelled:
+		return "cancelled";
+	}
+	return "unknown";
+}
+
+bool stationBusy(StationState s)
+{
+	return s != StationState::Idle && s != StationState::Done && s != StationState::Failed &&
+	       s != StationState::Cancelled;
+}
+
+/* The devices, made once at start. */
+struct Station::Devices {
+	std::shared_ptr<sim::SimWorld> world; // the virtual rig's world, when any device is "sim"
+	bool rig = false;                     // every device is the virtual rig's
+	sim::SceneConfig scene;
+	std::unique_ptr<drivers::Turntable> table;
+	std::unique_ptr<drivers::Camera> camera;
+	std::unique_ptr<drivers::Projector> projector;
+	std::unique_ptr<drivers::Button> button;
+	std::unique_ptr<drivers::StatusLed> led;
+	sl::PatternSet patterns;      // what a scan shows
+	sl::PatternSet calibPatterns; // with rows, for calibration
+	drivers::CameraFormat cameraFormat;
+	double decodeGamma = 1.0;
+	double plateRadiusMm = 0.0;
+	sl::Calibration calibration;
+};
+
+/* The Unfolders of the last scans looked at, so that the dial redoes only what changed. */
+struct Station::UnfolderCache {
+	struct Entry {
+		std::string id;
+		std::shared_ptr<unfold::Unfolder> unfolder;
+		std::shared_ptr<std::mutex> lock; // an Unfolder runs one request at a time
+		int rows = 20, cols = 36;         // the scan's own grid
+	};
+	std::mutex mutex;
+	std::list<Entry> entries; // most recent first
+	size_t capacity = 2;
+};
+
+Station::Station(StationConfig config)
+	: config_(std::move(config)), devices_(std::make_unique<Devices>()), cache_(std::make_unique<UnfolderCache>())
+{
+}
+
+Station::~Station()
+{
+	shutdown();
+}
+
+const StationConfig &Station::config() const
+{
+	return config_;
+}
+
+void Station::useButtonAndLed(drivers::Button *button, drivers::StatusLed *led)
+{
+	button_ = button;
+	led_ = led;
+}
+
+Status Station::start()
+{
+	auto log = log::category("station");
+	if (Status st = store_.open(config_.storage.stateDir); !st.ok())
+		return st;
+	for (const std::string &left : store_.removedLeftovers())
+		log->warn("removed an unfinished write from an earlier run: {}", left);
+
+	Devices &d = *devices_;
+	const StationConfig::Drivers &dc = config_.drivers;
+	const bool anySim = dc.turntable == "sim" || dc.camera == "sim" || dc.projector == "sim";
+	d.rig = config_.onVirtualRig();
+	if (anySim) {
+		if (config_.sim.scene.empty()) {
+			d.scene = sim::defaultScene();
+		} else {
+			sim::SceneResult sr = sim::loadScene(config_.sim.scene);
+			if (!sr.status.ok())
+				return {sr.status.code(), "[sim] scene: " + sr.status.message()};
+			d.scene = std::move(sr.scene);
+		}
+		d.world = std::make_shared<sim::SimWorld>(d.scene);
+		sim::setSimWorld(d.world);
+		if (int e = sim::registerSimBackends(); e < 0 && e != -EEXIST)
+			return {StatusCode::Internal, "registering the virtual rig's devices: " + drivers::errorName(e)};
+		const sim::RigConfig &rig = d.scene.rig;
+		d.cameraFormat = {static_cast<uint32_t>(rig.camera.width), static_cast<uint32_t>(rig.camera.height),
+				  drivers::PixelFormat::Rgb8, 15.0};
+		d.decodeGamma = 1.0 / rig.cameraGamma;
+		d.plateRadiusMm = rig.plateRadiusMm;
+	}
+	if (!d.rig)
+		d.cameraFormat = config_.camera.format;
+
+	drivers::TurntableConfig tc = config_.turntable;
+	if (dc.turntable == "sim")
+		tc.stepper.microsteps = 256; // 0.007 deg steps on the virtual table
+	auto table = drivers::createTurntable(tc);
+	if (!table)
+		return {StatusCode::NotFound, "turntable " + config_.drivers.turntable + ": " + table.message()};
+	d.table = std::move(*table);
+	auto camera = drivers::createCamera(config_.camera);
+	if (!camera)
+		return {StatusCode::NotFound, "camera " + config_.drivers.camera + ": " + camera.message()};
+	d.camera = std::move(*camera);
+	auto projector = drivers::createProjector(config_.projector);
+	if (!projector)
+		return {StatusCode::NotFound, "projector " + config_.drivers.projector + ": " + projector.message()};
+	d.projector = std::move(*projector);
+	if (button_ || led_) {
+		/* given by useButtonAndLed() */
+	} else if (config_.buttonWired) {
+		auto button = drivers::createButton(config_.button);
+		if (!button)
+			return {StatusCode::NotFound, "button " + config_.drivers.button + ": " + button.message()};
+		d.button = std::move(*button);
+	}
+	if (!led_ && !button_ && config_.ledWired) {
+		auto led = drivers::createStatusLed(config_.led);
+		if (!led)
+			return {StatusCode::NotFound, "led " + config_.drivers.led + ": " + led.message()};
+		d.led = std::move(*led);
+	}
+	if (!button_)
+		button_ = d.button.get();
+	if (!led_)
+		led_ = d.led.get();
+
+	/* The patterns are the projector's size: on the rig its configured one, else the mode the
+	 * display gives (opened once here, which also proves the projector is there). */
+	sl::PatternSetOptions po;
+	if (d.rig) {
+		po = sim::rigPatternOptions(d.scene.rig, false);
+	} else {
+		if (int e = d.projector->open(); e < 0)
+			return {StatusCode::NotFound, "projector " + config_.drivers.projector + ": open failed: " +
+							      drivers::errorName(e) + ": " + d.projector->lastError()};
+		po.projectorWidth = static_cast<int>(d.projector->mode().width);
+		po.projectorHeight = static_cast<int>(d.projector->mode().height);
+		int64_t t = 0;
+		(void)d.projector->blank(t);
+		d.projector->close();
+	}
+	auto ps = sl::makePatternSet(po);
+	if (!ps.status.ok())
+		return ps.status;
+	d.patterns = std::move(ps.set);
+	po.rows = true;
+	auto cps = sl::makePatternSet(po);
+	if (!cps.status.ok())
+		return cps.status;
+	d.calibPatterns = std::move(cps.set);
+
+	if (Status st = loadCalibration(); !st.ok())
+		log->warn("no usable calibration: {}", st.message());
+
+	if (led_) {
+		if (int e = led_->set(drivers::LedPattern::On); e < 0)
+			log->warn("status LED: {}", drivers::errorName(e));
+	}
+	if (button_)
+		buttonThread_ = std::thread([this] { buttonLoop(); });
+
+	log->info("station ready: turntable {}, camera {}, projector {}, button {}, led {}, state {}",
+		  d.table->description(), d.camera->description(), d.projector->description(),
+		  button_ ? button_->description() : "none", led_ ? led_->description() : "none",
+		  config_.storage.stateDir.string());
+	if (d.rig && !hasCalibration_) {
+		log->info("the virtual rig has no calibration yet: calibrating it now");
+		StationReply r = startCalibration();
+		if (r.httpStatus >= 400)
+			return {StatusCode::Internal, "calibration: " + r.detail};
+	}
+	return {};
+}
+
+Status Station::loadCalibration()
+{
+	const fs::path file = store_.currentCalibration();
+	if (file.empty())
+		return {StatusCode::NotFound, "no calibration/current.yml"};
+	sl::CalibrationReadResult cr = sl::readCalibration(file);
+	if (!cr.status.ok())
+		return cr.status;
+	if (!cr.calibration.hasAxis)
+		return {StatusCode::BadInput, file.string() + " has no turntable axis"};
+	if (cr.calibration.camera.width != static_cast<int>(devices_->cameraFormat.width) ||
+	    cr.calibration.camera.height != static_cast<int>(devices_->cameraFormat.height) ||
+	    cr.calibration.projector.width != devices_->patterns.projectorWidth() ||
+	    cr.calibration.projector.height != devices_->patterns.projectorHeight())
+		return {StatusCode::BadInput, file.string() + " is for another camera or projector size than the station's"};
+	json figures;
+	(void)store_.readCalibrationInfo(figures);
+	std::lock_guard lock(mutex_);
+	devices_->calibration = cr.calibration;
+	hasCalibration_ = true;
+	calibrationInfo_ = figures.is_object() ? figures : json::object();
+	calibrationInfo_["file"] = "calibration/current.yml";
+	calibrationInfo_["rms_camera"] = cr.calibration.rmsCamera;
+	calibrationInfo_["rms_projector"] = cr.calibration.rmsProjector;
+	calibrationInfo_["rms_stereo"] = cr.calibration.rmsStereo;
+	/* Frames count as fresh only once the light of a pattern has reached the relic. */
+	if (devices_->projector && calibrationInfo_.contains("projector_latency_ns") &&
+	    calibrationInfo_["projector_latency_ns"].is_number_integer())
+		devices_->projector->setLatencyNs(calibrationInfo_["projector_latency_ns"].get<int64_t>());
+	return {};
+}
+
+void Station::shutdown()
+{
+	if (stopping_.exchange(true))
+		return;
+	(void)cancel();
+	placementCv_.notify_all();
+	if (jobThread_.joinable())
+		jobThread_.join();
+	if (buttonThread_.joinable())
+		buttonThread_.join();
+	if (led_)
+		(void)led_->set(drivers::LedPattern::Off);
+	if (devices_ && devices_->world)
+		sim::setSimWorld(nullptr);
+}
+
+/* ---- state and events ------------------------------------------------------------------ */
+
+void Station::setState(StationState state, const std::string &stage)
+{
+	json doc;
+	{
+		std::lock_guard lock(mutex_);
+		state_ = state;
+		if (job_.is_object() && !stage.empty())
+			job_["stage"] = stage;
+		doc = statusLocked();
+	}
+	updateLed();
+	emit("state", doc);
+}
+
+void Station::progress(const std::string &stage, int view, int views, double percent)
+{
+	json p;
+	{
+		std::lock_guard lock(mutex_);
+		if (!job_.is_object())
+			return;
+		job_["stage"] = stage;
+		job_["view"] = view;
+		job_["views"] = views;
+		job_["percent"] = std::round(percent * 10.0) / 10.0;
+		p = {{"kind", job_["kind"]}, {"id", job_["id"]}, {"stage", stage}, {"view", view}, {"views", views},
+		     {"percent", job_["percent"]}};
+	}
+	emit("progress", p);
+}
+
+void Station::emit(const std::string &event, const json &data)
+{
+	std::lock_guard lock(listenersMutex_);
+	for (auto &[token, listener] : listeners_)
+		listener(event, data);
+}
+
+int Station::subscribe(Listener listener)
+{
+	json first;
+	{
+		std::lock_guard lock(mutex_);
+		first = statusLocked();
+	}
+	std::lock_guard lock(listenersMutex_);
+	const int token = nextListener_++;
+	listener("state", first); // a client that connects mid-scan gets the current state first
+	listeners_[token] = std::move(listener);
+	return token;
+}
+
+void Station::unsubscribe(int token)
+{
+	std::lock_guard lock(listenersMutex_);
+	listeners_.erase(token);
+}
+
+json Station::status() const
+{
+	std::lock_guard lock(mutex_);
+	return statusLocked();
+}
+
+StationState Station::state() const
+{
+	std::lock_guard lock(mutex_);
+	return state_;
+}
+
+std::string Station::currentScanId() const
+{
+	std::lock_guard lock(mutex_);
+	return currentScan_;
+}
+
+json Station::statusLocked() const
+{
+	json s;
+	s["state"] = stationStateName(state_);
+	s["job"] = job_;
+	s["last_error"] = lastError_;
+	const Devices &d = *devices_;
+	s["devices"] = {{"turntable", d.table ? d.table->description() : config_.drivers.turntable},
+			{"camera", d.camera ? d.camera->description() : config_.drivers.camera},
+			{"projector", d.projector ? d.projector->description() : config_.drivers.projector},
+			{"button", button_ ? button_->description() : "none"},
+			{"led", led_ ? led_->description() : "none"},
+			{"virtual_rig", d.rig}};
+	json c = hasCalibration_ ? calibrationInfo_ : json::object();
+	c["present"] = hasCalibration_;
+	s["calibration"] = c;
+	s["free_mb"] = store_.stateDir().empty() ? 0 : store_.freeMb();
+	s["version"] = RELICSCAN_VERSION;
+	return s;
+}
+
+std::string Station::statusLine() const
+{
+	std::lock_guard lock(mutex_);
+	std::string line = stationStateName(state_);
+	if (job_.is_object()) {
+		line += " " + job_.value("kind", std::string()) + " " + job_.value("id", std::string());
+		const std::string stage = job_.value("stage", std::string());
+		if (!stage.empty())
+			line += ": " + stage;
+		if (job_.value("views", 0) > 0 && stage == "capturing")
+			line += " view " + std::to_string(job_.value("view", 0)) + "/" + std::to_string(job_.value("views", 0));
+	} else if (lastError_.is_object() && state_ == StationState::Failed) {
+		line += ": " + lastError_.value("detail", std::string());
+	}
+	return line;
+}
+
+void Station::updateLed()
+{
+	if (!led_)
+		return;
+	drivers::LedPattern p;
+	{
+		std::lock_guard lock(mutex_);
+		p = stationBusy(state_) ? drivers::LedPattern::SlowBlink
+		    : ledFault_         ? drivers::LedPattern::FastBlink
+					: drivers::LedPattern::On;
+	}
+	std::lock_guard ledLock(ledMutex_);
+	if (led_->pattern() == p)
+		return;
+	if (int e = led_->set(p); e < 0)
+		log::category("station")->warn("status LED: {}", drivers::errorName(e));
+}
+
+void Station::finishJob(const Status &status, const std::string &kind)
+{
+	auto log = log::category("station");
+	json err, doc;
+	{
+		/* The end state and the job's end in one step: no one sees a job gone and a stage left. */
+		std::lock_guard lock(mutex_);
+		if (status.ok()) {
+			state_ = StationState::Done;
+		} else if (isCancelled(status) || cancel_) {
+			state_ = StationState::Cancelled;
+		} else {
+			state_ = StationState::Failed;
+			lastError_ = {{"error", failedPart(status.message(), kind)}, {"detail", status.message()}, {"at", isoNow()}};
+			err = lastError_;
+			ledFault_ = true;
+		}
+		job_ = nullptr;
+		currentScan_.clear();
+		cancel_ = false;
+		doc = statusLocked();
+	}
+	if (status.ok())
+		log->info("{} done", kind);
+	else if (isCancelled(status))
+		log->info("{} cancelled", kind);
+	else
+		log->error("{} failed: {}", kind, status.message());
+	/* The scan's large buffers (views, the merged cloud, the unfold's images) go back to the
+	 * system: the daemon's memory stays what one job needs. */
+	malloc_trim(0);
+	updateLed();
+	if (!err.is_null())
+		emit("error", {{"error", err["error"]}, {"detail", err["detail"]}});
+	emit("state", doc);
+}
+
+/* ---- jobs ------------------------------------------------------------------------------ */
+
+StationReply Station::startScan(const ScanRequest &request)
+{
+	if (request.views && (*request.views < 1 || *request.views > 360))
+		return reply(400, "invalid_field", "views must be in 1..360");
+	if (request.rows && (*request.rows < 1 || *request.rows > 1000))
+		return reply(400, "invalid_field", "rows must be in 1..1000");
+	if (request.cols && (*request.cols < 3 || *request.cols > 3600))
+		return reply(400, "invalid_field", "cols must be in 3..3600");
+	std::string id;
+	{
+		std::lock_guard lock(mutex_);
+		if (stopping_)
+			return reply(503, "stopping", "the station is shutting down");
+		if (stationBusy(state_))
+			return reply(409, "busy", std::string("the station is busy: ") + stationStateName(state_) +
+							  (job_.is_object() ? " " + job_.value("id", std::string()) : ""));
+		if (!hasCalibration_)
+			return reply(503, "no_calibration",
+				     "the station has no calibration: calibrate it first (POST /api/v1/calibration)");
+		const int64_t freeMb = store_.freeMb();
+		if (freeMb < config_.storage.minFreeMb)
+			return reply(507, "disk_full", "only " + std::to_string(freeMb) + " MiB free on " +
+							       config_.storage.stateDir.string() + ", at least " +
+							       std::to_string(config_.storage.minFreeMb) + " MiB needed");
+		id = store_.newScanId();
+		if (id.empty())
+			return reply(503, "busy", "no free scan id this second, try again");
+		state_ = StationState::Homing;
+		currentScan_ = id;
+		cancel_ = false;
+		const int views = request.views.value_or(config_.scan.views);
+		job_ = {{"kind", "scan"}, {"id", id}, {"stage", "starting"}, {"view", 0}, {"views", views},
+			{"percent", 0.0}, {"started", isoNow()}};
+		ledFault_ = false;
+	}
+	if (jobThread_.joinable())
+		jobThread_.join(); // the previous job's thread, already finished
+	jobThread_ = std::thread([this, id, request] { runScan(id, request); });
+	setState(StationState::Homing, "homing");
+	StationReply r = reply(202);
+	r.id = id;
+	return r;
+}
+
+StationReply Station::cancel()
+{
+	std::string id;
+	{
+		std::lock_guard lock(mutex_);
+		if (!stationBusy(state_) || !job_.is_object())
+			return reply(404, "no_job", "no job is running");
+		id = job_.value("id", std::string());
+		cancel_ = true;
+	}
+	placementCv_.notify_all();
+	/* Ends a running move at once; the session then blanks the projector and turns the motor off. */
+	if (devices_->table)
+		devices_->table->stop();
+	log::category("station")->info("cancel requested for {}", id);
+	StationReply r = reply(202);
+	r.id = id;
+	return r;
+}
+
+void Station::runScan(std::string id, ScanRequest request)
+{
+	const auto started = Clock::now();
+	const std::string startedIso = isoNow();
+	Devices &d = *devices_;
+	std::unique_ptr<StagedScan> staged;
+	if (Status st = store_.beginScan(id, staged); !st.ok()) {
+		finishJob(st, "scan");
+		return;
+	}
+	const int views = request.views.value_or(config_.scan.views);
+	d.table->clearStop(); // a stop from an earlier job's cancel must not cancel this one's moves
+	DeviceScanOptions o;
+	o.folder = staged->path();
+	o.scanId = id;
+	o.session.views = views;
+	o.session.cameraFormat = d.cameraFormat;
+	o.session.decode.gamma = d.decodeGamma;
+	o.session.crop.voxelMm = config_.scan.voxelMm;
+	if (d.plateRadiusMm > 0)
+		o.session.crop.maxRadiusMm = std::min(o.session.crop.maxRadiusMm, d.plateRadiusMm);
+	o.session.cancel = &cancel_;
+	o.session.stage = [&](const char *stage, int view, int n) {
+		const std::string s = stage;
+		if (s == "homing")
+			setState(StationState::Homing, s);
+		else if (s == "capturing") {
+			if (state() != StationState::Capturing)
+				setState(StationState::Capturing, s);
+			progress(s, view + 1, n, 80.0 * view / n);
+		} else if (s == "reconstructing") {
+			setState(StationState::Reconstructing, s);
+			progress(s, n, n, 80.0);
+		}
+	};
+	o.stage = [&](const char *stage) {
+		const std::string s = stage;
+		if (s == "merging") {
+			setState(StationState::Merging, s);
+			progress(s, views, views, 82.0);
+		} else if (s == "unfolding") {
+			setState(StationState::Unfolding, s);
+			progress(s, views, views, 88.0);
+		} else if (s == "saving") {
+			setState(StationState::Saving, s);
+			progress(s, views, views, 96.0);
+		}
+	};
+	o.icp = config_.scan.icp;
+	o.unfold = true;
+	o.unfoldRows = request.rows.value_or(config_.unfold.rows);
+	o.unfoldCols = request.cols.value_or(config_.unfold.cols);
+	o.keepCalibration = true;
+	o.started = started;
+	sl::Calibration calibration;
+	json calibInfo;
+	{
+		std::lock_guard lock(mutex_);
+		calibration = d.calibration;
+		calibInfo = calibrationInfo_;
+	}
+	o.manifest["id"] = id;
+	o.manifest["started"] = startedIso;
+	o.manifest["config"] = stationConfigJson(config_);
+	o.manifest["calibration"] = calibInfo;
+	o.manifest["calibration"]["file"] = "calibration.yml";
+	o.manifest["calibration"]["source"] = "calibration/current.yml";
+	o.manifest["software"] = {{"name", "relicscan"}, {"version", RELICSCAN_VERSION}};
+	if (d.rig)
+		o.manifest["scene"] = {{"name", d.scene.name},
+				       {"file", config_.sim.scene.empty() ? "built-in" : config_.sim.scene.string()}};
+
+	SimScanResult r = runDeviceScan({*d.table, *d.projector, *d.camera}, d.patterns, calibration, o);
+	if (!r.status.ok()) {
+		staged.reset(); // nothing of a failed scan stays
+		finishJob(r.status, "scan");
+		return;
+	}
+	json manifest = std::move(r.manifest);
+	manifest.erase("scan_id");
+	manifest["id"] = id;
+	manifest["status"] = "complete";
+	manifest["finished"] = isoNow();
+	json written;
+	if (Status st = staged->commit(std::move(manifest), &written); !st.ok()) {
+		staged.reset();
+		finishJob(st, "scan");
+		return;
+	}
+	staged.reset();
+	log::category("station")->info("scan {} stored: {:.0f} ms after its last frame, {:.1f} s in all", id,
+				       std::chrono::duration<double, std::milli>(Clock::now() - r.lastFrame).count(),
+				       std::chrono::duration<double>(Clock::now() - started).count());
+	const uint64_t points = written.contains("points") ? written["points"].value("final", uint64_t(0)) : 0;
+	emit("scan_done", {{"id", id}, {"points", points}});
+	finishJob({}, "scan");
+}
+
+StationReply Station::startCalibration()
+{
+	{
+		std::lock_guard lock(mutex_);
+		if (stopping_)
+			return reply(503, "stopping", "the station is shutting down");
+		if (stationBusy(state_))
+			return reply(409, "busy", std::string("the station is busy: ") + stationStateName(state_));
+		state_ = StationState::Calibrating;
+		cancel_ = false;
+		waitingPlacement_ = false;
+		job_ = {{"kind", "calibration"}, {"id", "calibration"}, {"stage", "starting"}, {"view", 0},
+			{"views", 0}, {"percent", 0.0}, {"started", isoNow()}};
+	}
+	if (jobThread_.joinable())
+		jobThread_.join();
+	jobThread_ = std::thread([this] { runCalibration(); });
+	setState(StationState::Calibrating, "calibrating");
+	StationReply r = reply(202);
+	r.id = "calibration";
+	return r;
+}
+
+StationReply Station::continueCalibration()
+{
+	std::lock_guard lock(mutex_);
+	if (state_ != StationState::Calibrating || !waitingPlacement_)
+		return reply(409, "not_waiting", "no calibration is waiting for the board to be placed");
+	waitingPlacement_ = false;
+	placementCv_.notify_all();
+	return reply(202);
+}
+
+void Station::runCalibration()
+{
+	auto log = log::category("station");
+	Devices &d = *devices_;
+	const auto t0 = Clock::now();
+	sl::ProcamCalibrationResult c;
+	int64_t projectorLatencyNs = 0; // the virtual rig's projector has none
+	d.table->clearStop();
+	const std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
+	const std::vector<double> anglesDeg = sim::SimCalibrationOptions().anglesDeg;
+	const int nPlacements = static_cast<int>(placements.size());
+	const int nAngles = static_cast<int>(anglesDeg.size());
+	auto placementProgress = [&](int placement, const std::string &instruction, double percent) {
+		{
+			std::lock_guard lock(mutex_);
+			if (job_.is_object()) {
+				job_["placement"] = placement;
+				job_["placements"] = nPlacements;
+				job_["instruction"] = instruction;
+			}
+		}
+		progress("calibrating", placement, nPlacements, percent);
+	};
+	auto instructionFor = [&](int p) {
+		const sim::BoardPlacement &bp = placements[static_cast<size_t>(p)];
+		char buf[256];
+		std::snprintf(buf, sizeof buf,
+			      "placement %d of %d: stand the board on the turntable %.0f mm %s of the centre, %.0f mm %s "
+			      "the camera, tilted %.0f deg %s",
+			      p + 1, nPlacements, std::abs(bp.offsetMm.y()), bp.offsetMm.y() >= 0 ? "left" : "right",
+			      std::abs(bp.offsetMm.x()), bp.offsetMm.x() >= 0 ? "towards" : "away from", std::abs(bp.tiltDeg),
+			      bp.tiltDeg >= 0 ? "back" : "forward");
+		return std::string(buf);
+	};
+
+	if (d.rig) {
+		/* The virtual rig: the same placements and angles, rendered (no one to place the board). */
+		sim::SimCalibrationOptions so;
+		so.progress = [&](int done, int total) {
+			const int p = std::min(nPlacements - 1, done / std::max(1, nAngles));
+			placementProgress(p + 1, instructionFor(p), 95.0 * done / std::max(1, total));
+		};
+		c = sim::calibrateSim(d.world->rig(), so);
+		if (cancel_) {
+			finishJob(cancelledStatus("calibration"), "calibration");
+			return;
+		}
+	} else {
+		/* Real devices: for each placement the user stands the board and confirms (button press or
+		 * POST /calibration/continue); the table turns it to each angle; the full pattern set with
+		 * rows is shown and captured; each pose is decoded and observed. */
+		std::vector<sl::BoardObservation> observations;
+		sl::BoardSpec board; // the station's printed board: 9 x 7 inner corners, 10 mm
+		Status st;
+		if (int e = d.table->enable(true); e < 0)
+			st = {StatusCode::IoError, "turntable: enable failed: " + drivers::errorName(e)};
+		if (st.ok())
+			if (int e = d.table->home(); e < 0)
+				st = {StatusCode::IoError, "turntable: home failed: " + drivers::errorName(e)};
+		bool projOpen = false, camOpen = false;
+		if (st.ok()) {
+			if (int e = d.projector->open(); e < 0)
+				st = {StatusCode::IoError, "projector: open failed: " + drivers::errorName(e)};
+			else
+				projOpen = true;
+		}
+		if (st.ok()) {
+			if (int e = d.camera->open(d.cameraFormat); e < 0)
+				st = {StatusCode::IoError, "camera: open failed: " + drivers::errorName(e)};
+			else if (camOpen = true; (e = d.camera->start()) < 0)
+				st = {StatusCode::IoError, "camera: start failed: " + drivers::errorName(e)};
+		}
+		/* The projector's latency (scan-out and input lag), measured on the plate before the board
+		 * is placed, stored with the calibration and added to every show() from then on. */
+		int64_t latencyNs = 0;
+		if (st.ok()) {
+			placementProgress(0, "measuring the projector's latency: keep the plate clear", 1.0);
+			const drivers::ProjectorLatencyResult lat = drivers::measureProjectorLatency(*d.projector, *d.camera, {});
+			if (lat.status < 0)
+				st = {StatusCode::IoError, "projector: latency not measured: " + lat.message};
+			else
+				latencyNs = lat.latencyNs;
+			d.projector->setLatencyNs(latencyNs);
+		}
+		std::vector<sl::Image> images;
+		for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
+			images.push_back(d.calibPatterns.render(i));
+		const int white = d.calibPatterns.indexOf(sl::FrameKind::White);
+		for (int p = 0; st.ok() && p < nPlacements; ++p) {
+			placementProgress(p + 1, instructionFor(p) + ", then press the button or \"continue\"",
+					  95.0 * p / nPlacements);
+			{
+				std::unique_lock lock(mutex_);
+				waitingPlacement_ = true;
+				placementCv_.wait(lock, [&] { return !waitingPlacement_ || cancel_ || stopping_; });
+				waitingPlacement_ = false;
+			}
+			if (cancel_ || stopping_) {
+				st = cancelledStatus("calibration");
+				break;
+			}
+			for (int a = 0; st.ok() && a < nAngles; ++a) {
+				if (int e = d.table->rotateTo(anglesDeg[static_cast<size_t>(a)] * M_PI / 180.0); e < 0) {
+					st = cancel_ ? cancelledStatus("calibration")
+						     : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
+					break;
+				}
+				std::vector<sl::Image> frames(images.size());
+				for (size_t i = 0; st.ok() && i < images.size(); ++i) {
+					const sl::Image &img = images[i];
+					const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
+								    drivers::PixelFormat::Grey8, static_cast<uint32_t>(img.width),
+								    img.data.data()};
+					int64_t shownAt = 0;
+					if (int e = d.projector->show(iv, shownAt); e < 0) {
+						st = {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
+						break;
+					}
+					drivers::Frame f;
+					if (int e = d.camera->grab(shownAt, 5'000'000'000, f); e < 0) {
+						st = {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
+						break;
+					}
+					sl::Image g(static_cast<int>(f.width), static_cast<int>(f.height), 1);
+					const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+					for (uint32_t y = 0; y < f.height; ++y) {
+						const uint8_t *src = f.row(y);
+						uint8_t *dst = g.row(static_cast<int>(y));
+						for (uint32_t x = 0; x < f.width; ++x)
+							dst[x] = rgb ? static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] +
+											     114u * src[3 * x + 2] + 500u) / 1000u)
+								     : src[x];
+					}
+					frames[i] = std::move(g);
+				}
+				if (!st.ok())
+					break;
+				std::vector<const sl::Image *> ptrs;
+				for (const auto &f : frames)
+					ptrs.push_back(&f);
+				sl::DecodeOptions dopt;
+				const sl::DecodeResult decoded = sl::decode(d.calibPatterns, ptrs, dopt);
+				sl::BoardObservation ob = sl::observeBoard(frames[static_cast<size_t>(white)], decoded, board);
+				ob.turntableRad = d.table->positionRad();
+				ob.placement = p;
+				observations.push_back(std::move(ob));
+			}
+		}
+		if (camOpen) {
+			(void)d.camera->stop();
+			d.camera->close();
+		}
+		if (projOpen) {
+			int64_t t = 0;
+			(void)d.projector->blank(t);
+			d.projector->close();
+		}
+		(void)d.table->enable(false);
+		if (!st.ok()) {
+			finishJob(st, "calibration");
+			return;
+		}
+		sl::ProcamCalibrationOptions po;
+		po.estimateAxis = true;
+		c = sl::calibrateProcam(observations, board, static_cast<int>(d.cameraFormat.width),
+					static_cast<int>(d.cameraFormat.height), d.calibPatterns.projectorWidth(),
+					d.calibPatterns.projectorHeight(), po);
+		projectorLatencyNs = latencyNs;
+	}
+	if (!c.status.ok()) {
+		finishJob({c.status.code(), "calibration: " + c.status.message()}, "calibration");
+		return;
+	}
+	json figures = calibrationFigures(c);
+	figures["created"] = isoNow();
+	figures["projector_latency_ns"] = projectorLatencyNs;
+	figures["time_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+	if (c.calibration.rmsCamera > kMaxRmsCameraPx || c.calibration.rmsProjector > kMaxRmsProjectorPx ||
+	    c.calibration.rmsStereo > kMaxRmsStereoPx || c.axisRmsMm > kMaxAxisRmsMm) {
+		char buf[256];
+		std::snprintf(buf, sizeof buf,
+			      "calibration refused: rms camera %.3f px (max %.1f), projector %.3f px (max %.1f), stereo %.3f px "
+			      "(max %.1f), axis %.3f mm (max %.1f)",
+			      c.calibration.rmsCamera, kMaxRmsCameraPx, c.calibration.rmsProjector, kMaxRmsProjectorPx,
+			      c.calibration.rmsStereo, kMaxRmsStereoPx, c.axisRmsMm, kMaxAxisRmsMm);
+		finishJob({StatusCode::BadInput, buf}, "calibration");
+		return;
+	}
+	const fs::path tmp = store_.stateDir() / ".incoming" / ("calibration-" + compactNow() + ".yml");
+	Status st = sl::writeCalibration(tmp, c.calibration);
+	if (st.ok())
+		st = store_.installCalibration(tmp, figures);
+	std::error_code ec;
+	fs::remove(tmp, ec);
+	if (st.ok())
+		st = loadCalibration();
+	if (!st.ok()) {
+		finishJob(st, "calibration");
+		return;
+	}
+	log->info("calibrated: rms camera {:.3f} px, projector {:.3f} px, stereo {:.3f} px, axis {:.3f} mm",
+		  c.calibration.rmsCamera, c.calibration.rmsProjector, c.calibration.rmsStereo, c.axisRmsMm);
+	json info;
+	{
+		std::lock_guard lock(mutex_);
+		info = calibrationInfo_;
+		info["present"] = true;
+	}
+	emit("calibration_done", info);
+	finishJob({}, "calibration");
+}
+
+/* ---- the button ------------------------------------------------------------------------ */
+
+void Station::onButtonPress()
+{
+	auto log = log::category("station");
+	bool acknowledge = false, waiting = false;
+	StationState s;
+	{
+		std::lock_guard lock(mutex_);
+		s = state_;
+		waiting = waitingPlacement_;
+		if (!stationBusy(s) && ledFault_) {
+			ledFault_ = false; // the fault is seen: the LED goes back to steady
+			acknowledge = true;
+		}
+	}
+	if (acknowledge) {
+		log->info("button: fault acknowledged");
+		updateLed();
+		return;
+	}
+	if (waiting) {
+		(void)continueCalibration();
+		return;
+	}
+	if (stationBusy(s)) {
+		log->info("button: pressed while {}: hold it 2 s to cancel", stationStateName(s));
+		return;
+	}
+	StationReply r = startScan({});
+	if (r.httpStatus >= 400)
+		log->warn("button: cannot start a scan: {}", r.detail);
+	else
+		log->info("button: scan {} started", r.id);
+}
+
+void Station::onButtonLongPress()
+{
+	if (stationBusy(state())) {
+		(void)cancel();
+		log::category("station")->info("button: long press, cancelling");
+	}
+}
+
+void Station::buttonLoop()
+{
+	auto log = log::category("station");
+	bool reported = false;
+	while (!stopping_) {
+		drivers::ButtonEvent ev;
+		const int e = button_->waitEvent(200'000'000, ev);
+		if (e == -ETIMEDOUT)
+			continue;
+		if (e < 0) {
+			if (!reported)
+				log->error("button: {}: {}", drivers::errorName(e), button_->lastError());
+			reported = true;
+			std::this_thread::sleep_for(std::chrono::milliseconds(500));
+			continue;
+		}
+		reported = false;
+		if (ev.type == drivers::ButtonEventType::LongPress)
+			onButtonLongPress();
+		else
+			onButtonPress();
+	}
+}
+
+/* ---- stored scans ---------------------------------------------------------------------- */
+
+StationReply Station::deleteScan(const std::string &id)
+{
+	if (!isValidScanId(id))
+		return reply(404, "not_found", "no scan " + id);
+	if (currentScanId() == id)
+		return reply(409, "being_written", "scan " + id + " is being written");
+	{
+		std::lock_guard lock(cache_->mutex);
+		cache_->entries.remove_if([&](const UnfolderCache::Entry &e) { return e.id == id; });
+	}
+	Status st = store_.remove(id);
+	if (st.code() == StatusCode::NotFound)
+		return reply(404, "not_found", "no scan " + id);
+	if (!st.ok())
+		return reply(500, "storage", st.message());
+	StationReply r = reply(200);
+	r.body = {{"deleted", id}};
+	return r;
+}
+
+namespace {
+
+struct RenderSetup {
+	StationReply reply;
+	unfold::UnfoldOptions options;
+};
+
+RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCols)
+{
+	RenderSetup s;
+	unfold::UnfoldOptions &o = s.options;
+	o.axis.mode = unfold::AxisMode::GivenZ; // a station scan is in the turntable frame
+	o.rows = q.rows.value_or(defaultRows);
+	o.cols = q.cols.value_or(defaultCols);
+	o.rotateDeg = q.rotateDeg.value_or(0.0);
+	o.filterLo = q.filterLo.value_or(0.0);
+	o.filterHi = q.filterHi.value_or(1.0);
+	if (q.method == "paper")
+		o.method = unfold::Method::Paper;
+	else if (q.method == "cylinder")
+		o.method = unfold::Method::Cylinder;
+	else if (q.method == "cone")
+		o.method = unfold::Method::Cone;
+	else
+		s.reply = reply(400, "invalid_field", "method must be paper, cylinder or cone");
+	if (q.guide == "axis")
+		o.guide = unfold::GuideMode::Axis;
+	else if (q.guide == "centerline")
+		o.guide = unfold::GuideMode::Centerline;
+	else
+		s.reply = reply(400, "invalid_field", "guide must be axis or centerline");
+	if (q.split == "guide")
+		o.split = unfold::SplitMode::Guide;
+	else if (q.split == "meridian")
+		o.split = unfold::SplitMode::Meridian;
+	else
+		s.reply = reply(400, "invalid_field", "split must be guide or meridian");
+	if (s.reply.httpStatus < 400)
+		if (Status st = unfold::validateOptions(o); !st.ok())
+			s.reply = reply(400, "invalid_field", st.message());
+	return s;
+}
+
+} // namespace
+
+PreviewReply Station::preview(const std::string &id, const RenderRequest &request)
+{
+	PreviewReply out;
+	if (!isValidScanId(id) || !store_.exists(id)) {
+		out.reply = reply(404, "not_found", "no scan " + id);
+		return out;
+	}
+	if (request.widthPx < 64 || request.widthPx > 4096) {
+		out.reply = reply(400, "invalid_field", "width must be in 64..4096");
+		return out;
+	}
+	const std::string &image = request.image;
+	if (image != "unfolded" && image != "relief" && image != "sections" && image != "distortion") {
+		out.reply = reply(400, "invalid_field", "image must be unfolded, relief, sections or distortion");
+		return out;
+	}
+
+	/* The scan's Unfolder, cached (LRU). */
+	UnfolderCache::Entry entry;
+	{
+		std::lock_guard lock(cache_->mutex);
+		for (auto it = cache_->entries.begin(); it != cache_->entries.end(); ++it)
+			if (it->id == id) {
+				cache_->entries.splice(cache_->entries.begin(), cache_->entries, it);
+				entry = cache_->entries.front();
+				break;
+			}
+	}
+	if (!entry.unfolder) {
+		StoredFile f = store_.file(id, "cloud.ply");
+		if (!f.status.ok()) {
+			out.reply = reply(404, "not_found", "scan " + id + " has no cloud.ply");
+			return out;
+		}
+		cloud::ReadCloudResult rr = cloud::readCloud(f.path);
+		if (!rr.status.ok()) {
+			out.reply = reply(500, "storage", "cloud.ply of " + id + ": " + rr.status.message());
+			return out;
+		}
+		entry.id = id;
+		entry.unfolder = std::make_shared<unfold::Unfolder>();
+		entry.unfolder->setCloud(std::move(rr.cloud));
+		entry.lock = std::make_shared<std::mutex>();
+		json m;
+		if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
+			entry.rows = m["unfold"].value("rows", config_.unfold.rows);
+			entry.cols = m["unfold"].value("cols", config_.unfold.cols);
+		} else {
+			entry.rows = config_.unfold.rows;
+			entry.cols = config_.unfold.cols;
+		}
+		std::lock_guard lock(cache_->mutex);
+		cache_->entries.push_front(entry);
+		while (cache_->entries.size() > cache_->capacity)
+			cache_->entries.pop_back();
+	}
+	RenderSetup setup = renderOptions(request, entry.rows, entry.cols);
+	if (setup.reply.httpStatus >= 400) {
+		out.reply = setup.reply;
+		return out;
+	}
+	std::lock_guard runLock(*entry.lock);
+	const unfold::UnfoldResult result = entry.unfolder->run(setup.options);
+	if (!result.status.ok()) {
+		out.reply = reply(422, "unfold", result.status.message());
+		return out;
+	}
+	unfold::RasterOptions ro;
+	ro.targetWidthPx = request.widthPx;
+	ro.relief = image == "relief";
+	ro.relief16 = false;
+	ro.sections = image == "sections";
+	ro.distortion = image == "distortion";
+	const unfold::RasterResult raster = unfold::renderImages(entry.unfolder->cloud(), result, ro);
+	if (!raster.status.ok()) {
+		out.reply = reply(500, "render", raster.status.message());
+		return out;
+	}
+	const unfold::Image &img = image == "relief"	   ? raster.relief
+				   : image == "sections"   ? raster.sections
+				   : image == "distortion" ? raster.distortion
+							   : raster.unfolded;
+	out.png = unfold::encodePng(img, raster.dpi);
+	out.mmPerPx = raster.mmPerPx;
+	out.widthMm = raster.width * raster.mmPerPx;
+	out.heightMm = raster.height * raster.mmPerPx;
+	out.reply = reply(200);
+	return out;
+}
+
+StationReply Station::saveRender(const std::string &id, const RenderRequest &request)
+{
+	if (!isValidScanId(id) || !store_.exists(id))
+		return reply(404, "not_found", "no scan " + id);
+	json m;
+	int rows = config_.unfold.rows, cols = config_.unfold.cols;
+	if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
+		rows = m["unfold"].value("rows", rows);
+		cols = m["unfold"].value("cols", cols);
+	}
+	RenderSetup setup = renderOptions(request, rows, cols);
+	if (setup.reply.httpStatus >= 400)
+		return setup.reply;
+	StoredFile f = store_.file(id, "cloud.ply");
+	if (!f.status.ok())
+		return reply(404, "not_found", "scan " + id + " has no cloud.ply");
+	cloud::ReadCloudResult rr = cloud::readCloud(f.path);
+	if (!rr.status.ok())
+		return reply(500, "storage", "cloud.ply of " + id + ": " + rr.status.message());
+	const unfold::UnfoldResult result = unfold::unfoldCloud(rr.cloud, setup.options);
+	if (!result.status.ok())
+		return reply(422, "unfold", result.status.message());
+	std::unique_ptr<StagedScan> staged;
+	if (Status st = store_.beginRender(id, staged); !st.ok())
+		return reply(500, "storage", st.message());
+	unfold::OutputContext ctx;
+	ctx.input = "cloud.ply";
+	ctx.pointsIn = rr.cloud.size();
+	json summary;
+	if (Status st = unfold::writeUnfoldOutputs(staged->path(), rr.cloud, setup.options, result, {}, ctx, &summary);
+	    !st.ok())
+		return reply(500, "storage", st.message());
+	const std::string rid = staged->id();
+	json manifest = {{"id", rid},
+			 {"scan", id},
+			 {"status", "complete"},
+			 {"created", isoNow()},
+			 {"options",
+			  {{"rows", setup.options.rows},
+			   {"cols", setup.options.cols},
+			   {"rotate_deg", setup.options.rotateDeg},
+			   {"filter", {setup.options.filterLo, setup.options.filterHi}},
+			   {"method", request.method},
+			   {"guide", request.guide},
+			   {"split", request.split}}},
+			 {"software", {{"name", "relicscan"}, {"version", RELICSCAN_VERSION}}}};
+	json written;
+	if (Status st = staged->commit(manifest, &written); !st.ok())
+		return reply(500, "storage", st.message());
+	StationReply r = reply(201);
+	r.id = rid;
+	json files = json::object();
+	if (written.contains("files"))
+		for (auto &[name, info] : written["files"].items())
+			files[name] = "/api/v1/scans/" + id + "/renders/" + rid + "/files/" + name;
+	r.body = {{"id", rid}, {"files", files}};
+	return r;
+}
+
+Status Station::reload(const StationConfig &next)
+{
+	std::lock_guard lock(mutex_);
+	const StationConfig &cur = config_;
+	auto differs = [](const json &a, const json &b) { return a != b; };
+	const json ca = stationConfigJson(cur), cb = stationConfigJson(next);
+	for (const char *section : {"http", "drivers", "sim", "turntable", "camera", "projector", "button", "led"})
+		if (ca.contains(section) && cb.contains(section) && differs(ca[section], cb[section]))
+			return {StatusCode::InvalidArgument,
+				std::string("[") + section + "] changed: that needs a restart (systemctl restart relicscan)"};
+	if (cur.storage.stateDir != next.storage.stateDir)
+		return {StatusCode::InvalidArgument, "[storage] state_dir changed: that needs a restart"};
+	config_.scan = next.scan;
+	config_.unfold = next.unfold;
+	config_.storage.minFreeMb = next.storage.minFreeMb;
+	config_.source = next.source;
+	return {};
+}
+
+} // namespace relicscan::station

@@ -1,0 +1,178 @@
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "relicscan/common/status.h"
+#include "scan_store.h"
+#include "station_config.h"
+
+namespace relicscan::drivers {
+class Turntable;
+class Camera;
+class Projector;
+class Button;
+class StatusLed;
+} // namespace relicscan::drivers
+
+namespace relicscan::station {
+
+/* Where the station is. Done, Failed and Cancelled are the idle station after a job that ended
+ * so (a new job may start from them). */
+enum class StationState {
+	Idle,
+	Homing,
+	Capturing,
+	Reconstructing,
+	Merging,
+	Unfolding,
+	Saving,
+	Calibrating,
+	Done,
+	Failed,
+	Cancelled,
+};
+const char *stationStateName(StationState state);
+/* A job runs (not idle, done, failed or cancelled). */
+bool stationBusy(StationState state);
+
+/* What a request to the station gets: an HTTP-like status and either an id or an error. */
+struct StationReply {
+	int httpStatus = 200;
+	std::string id;
+	std::string error, detail; // set when httpStatus >= 400
+	nlohmann::json body;       // extra answer fields
+};
+
+struct ScanRequest {
+	std::optional<int> views, rows, cols;
+};
+
+/* A re-render of a stored scan for the dial (preview) or to keep (saved render). */
+struct RenderRequest {
+	std::optional<int> rows, cols;
+	std::optional<double> rotateDeg, filterLo, filterHi;
+	std::string method = "paper"; // paper | cylinder | cone
+	std::string guide = "axis";   // axis | centerline
+	std::string split = "guide";  // guide | meridian
+	std::string image = "unfolded"; // preview only: unfolded | relief | sections | distortion
+	int widthPx = 1024;             // preview only
+};
+struct PreviewReply {
+	StationReply reply;
+	std::vector<uint8_t> png;
+	double mmPerPx = 0.0, widthMm = 0.0, heightMm = 0.0;
+};
+
+/*
+ * The station: owns the devices, the storage and the one job that runs at a time (a scan or a
+ * calibration) as a state machine; the HTTP API, the button and systemd talk to it. Thread-safe:
+ * every public call may come from any thread.
+ */
+class Station
+{
+public:
+	explicit Station(StationConfig config);
+	~Station();
+	Station(const Station &) = delete;
+	Station &operator=(const Station &) = delete;
+
+	/* Button and LED given by the caller instead of the config's (before start(); tests drive a
+	 * mock button and read a mock LED this way). Not owned: they must outlive the station. */
+	void useButtonAndLed(drivers::Button *button, drivers::StatusLed *led);
+
+	/* Opens the storage (removing a crash's leftovers), creates the devices, loads the current
+	 * calibration, starts the button thread; on the virtual rig without a calibration, starts
+	 * the calibration job. A device that cannot be created fails the start with its reason. */
+	Status start();
+	/* Cancels a running job (the table stops, the projector blanks), joins every thread. */
+	void shutdown();
+
+	StationReply startScan(const ScanRequest &request);
+	StationReply startCalibration();
+	StationReply continueCalibration();
+	StationReply cancel();
+
+	nlohmann::json status() const;
+	StationState state() const;
+	/* One line for systemd's STATUS=. */
+	std::string statusLine() const;
+
+	/* The scan being written by the running job ("" when none). */
+	std::string currentScanId() const;
+
+	StationReply deleteScan(const std::string &id);
+	PreviewReply preview(const std::string &id, const RenderRequest &request);
+	StationReply saveRender(const std::string &id, const RenderRequest &request);
+
+	ScanStore &store() { return store_; }
+	const StationConfig &config() const;
+	/* SIGHUP: takes the parts of a new config that can change while running ([scan], [unfold],
+	 * [storage] min_free_mb); refuses one whose devices, state dir or http differ (those need a
+	 * restart) with the reason, keeping the old. */
+	Status reload(const StationConfig &config);
+
+	/* Events for /events: state, progress, scan_done, calibration_done, error. */
+	using Listener = std::function<void(const std::string &event, const nlohmann::json &data)>;
+	int subscribe(Listener listener);
+	void unsubscribe(int token);
+
+	/* The button's events (also what the button thread calls). */
+	void onButtonPress();
+	void onButtonLongPress();
+
+private:
+	struct Devices;
+	struct Job;
+	struct UnfolderCache;
+
+	void setState(StationState state, const std::string &stage = {});
+	void emit(const std::string &event, const nlohmann::json &data);
+	void progress(const std::string &stage, int view, int views, double percent);
+	nlohmann::json statusLocked() const;
+	void updateLed();
+	void finishJob(const Status &status, const std::string &kind);
+	void runScan(std::string id, ScanRequest request);
+	void runCalibration();
+	Status loadCalibration();
+	void buttonLoop();
+
+	mutable std::mutex mutex_;
+	std::mutex ledMutex_; // the LED is set from the job, the button and the API threads
+	StationConfig config_;
+	ScanStore store_;
+	std::unique_ptr<Devices> devices_;
+	std::unique_ptr<UnfolderCache> cache_;
+	drivers::Button *button_ = nullptr; // the config's or the caller's
+	drivers::StatusLed *led_ = nullptr;
+
+	StationState state_ = StationState::Idle;
+	nlohmann::json job_;       // null when idle
+	nlohmann::json lastError_; // null or {error, detail, at}
+	nlohmann::json calibrationInfo_;
+	bool hasCalibration_ = false;
+	bool ledFault_ = false;    // fast blink until the next press
+	std::string currentScan_;
+
+	std::thread jobThread_, buttonThread_;
+	std::atomic<bool> cancel_{false};
+	std::atomic<bool> stopping_{false};
+	bool waitingPlacement_ = false;
+	std::condition_variable placementCv_;
+
+	std::mutex listenersMutex_;
+	std::map<int, Listener> listeners_;
+	int nextListener_ = 1;
+};
+
+} // namespace relicscan::station

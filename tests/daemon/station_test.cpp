@@ -1,0 +1,178 @@
+/* The Station in this process, on the virtual rig or with mock devices in place of some: the
+ * button and the LED through the mock GPIO devices, device faults and a full disk. */
+#include <gtest/gtest.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <thread>
+
+#include <sys/mount.h>
+
+#include "relicscan/drivers/mock/mock_button.h"
+#include "relicscan/drivers/mock/mock_status_led.h"
+#include "relicscan/sim/scene.h"
+#include "station.h"
+#include "station_config.h"
+#include "test_data.h"
+/* Last: httplib.h brings <resolv.h>, whose _res macro breaks Eigen's headers after it. */
+#include "daemon_harness.h"
+
+namespace relicscan::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace std::chrono_literals;
+using drivers::LedPattern;
+using station::Station;
+using station::StationConfig;
+
+bool waitFor(const std::function<bool()> &pred, std::chrono::milliseconds timeout)
+{
+	const auto until = std::chrono::steady_clock::now() + timeout;
+	while (std::chrono::steady_clock::now() < until) {
+		if (pred())
+			return true;
+		std::this_thread::sleep_for(10ms);
+	}
+	return pred();
+}
+
+class StationInProcess : public ::testing::Test
+{
+protected:
+	void SetUp() override
+	{
+		std::string error;
+		ASSERT_FALSE(rigCalibrationCache(error).empty()) << error;
+		scene_ = tmp_.path() / "scene.toml";
+		std::ofstream(scene_) << "[rig]\npreset = \"small\"\n[scan]\nviews = 2\n";
+		sim::SceneResult sr = sim::loadScene(scene_);
+		ASSERT_TRUE(sr.status.ok()) << sr.status.message();
+		rig_ = sr.scene.rig;
+	}
+
+	/* The config, parsed by the daemon's own parser, with the given device strings. */
+	StationConfig config(const std::string &turntable, const std::string &camera, const std::string &projector,
+			     const fs::path &state)
+	{
+		std::ostringstream t;
+		t << "[storage]\nstate_dir = \"" << state.string() << "\"\nmin_free_mb = 0\n"
+		  << "[drivers]\nturntable = \"" << turntable << "\"\ncamera = \"" << camera << "\"\nprojector = \""
+		  << projector << "\"\n[camera]\nwidth = " << rig_.camera.width << "\nheight = " << rig_.camera.height
+		  << "\npixel_format = \"rgb8\"\n[projector]\nmode = \"" << rig_.projector.width << "x"
+		  << rig_.projector.height << "\"\n[sim]\nscene = \"" << scene_.string() << "\"\n[scan]\nviews = 2\n";
+		station::StationConfigResult r = station::parseStationConfig(t.str(), "test.toml");
+		EXPECT_TRUE(r.status.ok()) << r.status.message() << "\n" << t.str();
+		return r.config;
+	}
+
+	TempDir tmp_;
+	fs::path scene_;
+	sim::RigConfig rig_;
+};
+
+TEST_F(StationInProcess, ButtonStartsLongPressCancelsTheLedFollows)
+{
+	const fs::path state = tmp_.path() / "state";
+	installRigCalibration(state);
+	drivers::MockButton button; // outlive the station, which uses them
+	drivers::MockStatusLed led;
+	Station st(config("sim", "sim", "sim", state));
+	st.useButtonAndLed(&button, &led);
+	ASSERT_TRUE(st.start().ok());
+	EXPECT_EQ(led.pattern(), LedPattern::On); // steady: idle
+
+	button.push({drivers::ButtonEventType::Press, 0});
+	ASSERT_TRUE(waitFor([&] { return st.state() == station::StationState::Capturing; }, 60s))
+		<< st.status().dump();
+	EXPECT_EQ(led.pattern(), LedPattern::SlowBlink); // working
+	/* A short press while working changes nothing. */
+	button.push({drivers::ButtonEventType::Press, 0});
+	std::this_thread::sleep_for(300ms);
+	EXPECT_TRUE(station::stationBusy(st.state()));
+
+	button.push({drivers::ButtonEventType::LongPress, 0});
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 30s));
+	EXPECT_EQ(st.state(), station::StationState::Cancelled);
+	EXPECT_EQ(led.pattern(), LedPattern::On);
+	EXPECT_TRUE(st.store().list().empty());
+	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
+
+	/* The LED's record: on, slow blink while the scan ran, on again. */
+	const auto calls = led.recorder().callNames();
+	ASSERT_GE(calls.size(), 3u);
+	EXPECT_NE(std::find_if(calls.begin(), calls.end(), [](const std::string &c) { return c.find("slow") != std::string::npos; }),
+		  calls.end());
+	st.shutdown();
+	EXPECT_EQ(led.pattern(), LedPattern::Off);
+}
+
+struct Fault {
+	const char *turntable, *camera, *projector;
+	const char *device; // what last_error names
+};
+
+class StationFaults : public StationInProcess, public ::testing::WithParamInterface<Fault>
+{
+};
+
+TEST_P(StationFaults, AFaultFailsTheScanWithItsReasonTheLedShowsItNothingIsStored)
+{
+	const Fault f = GetParam();
+	const fs::path state = tmp_.path() / "state";
+	installRigCalibration(state);
+	drivers::MockButton button; // outlive the station, which uses them
+	drivers::MockStatusLed led;
+	Station st(config(f.turntable, f.camera, f.projector, state));
+	st.useButtonAndLed(&button, &led);
+	ASSERT_TRUE(st.start().ok());
+	const station::StationReply r = st.startScan({});
+	ASSERT_EQ(r.httpStatus, 202) << r.detail;
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 120s));
+	EXPECT_EQ(st.state(), station::StationState::Failed);
+	const json s = st.status();
+	EXPECT_EQ(s["last_error"]["error"], f.device) << s.dump();
+	EXPECT_FALSE(s["last_error"]["detail"].get<std::string>().empty());
+	EXPECT_EQ(led.pattern(), LedPattern::FastBlink); // failed, until the next press
+	EXPECT_TRUE(st.store().list().empty());
+	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
+	/* The press acknowledges the fault; the station is idle, and takes the next press as a scan. */
+	button.push({drivers::ButtonEventType::Press, 0});
+	ASSERT_TRUE(waitFor([&] { return led.pattern() == LedPattern::On; }, 5s));
+	EXPECT_FALSE(station::stationBusy(st.state()));
+}
+
+INSTANTIATE_TEST_SUITE_P(Devices, StationFaults,
+			 ::testing::Values(Fault{"mock:stall", "sim", "sim", "turntable"},
+					   Fault{"sim", "mock:fail-after=12", "sim", "camera"},
+					   Fault{"sim", "sim", "mock:fail-after=5", "projector"}),
+			 [](const auto &info) { return std::string(info.param.device); });
+
+TEST_F(StationInProcess, ADiskThatFillsUpFailsTheScanCleanly)
+{
+	/* A 600 KiB file system as the state dir: the scan starts and runs out of space writing. */
+	const fs::path state = tmp_.path() / "small-disk";
+	fs::create_directories(state);
+	if (::mount("tmpfs", state.c_str(), "tmpfs", 0, "size=600k") != 0)
+		GTEST_SKIP() << "cannot mount a small tmpfs here (" << std::strerror(errno) << "): needs root";
+	struct Unmount {
+		fs::path p;
+		~Unmount() { ::umount2(p.c_str(), MNT_DETACH); }
+	} unmount{state};
+	installRigCalibration(state);
+	Station st(config("sim", "sim", "sim", state));
+	ASSERT_TRUE(st.start().ok());
+	const station::StationReply r = st.startScan({});
+	ASSERT_EQ(r.httpStatus, 202) << r.detail;
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 120s));
+	EXPECT_EQ(st.state(), station::StationState::Failed);
+	const json s = st.status();
+	EXPECT_EQ(s["last_error"]["error"], "storage") << s.dump();
+	EXPECT_TRUE(st.store().list().empty());
+	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
+	EXPECT_TRUE(fs::exists(state / "calibration" / "current.yml"));
+}
+
+} // namespace
+} // namespace relicscan::test
