@@ -1,0 +1,909 @@
+/*
+ * relicscan station page: plain JavaScript, no framework, nothing downloaded. It speaks only the
+ * HTTP API of docs/api.md (under /api/v1).
+ *
+ * Stable element ids (tests/web/page_test.cpp uses them):
+ *   token:       #token-panel, #token-input, #token-save, #token-msg (shown on 401), #token-change
+ *   station:     #state (data-state = the station's state), #progress (<progress>, value = percent),
+ *                #progress-label ("capturing, view 3 of 24, 12 %"), #scan-start, #scan-cancel,
+ *                #scan-views, #action-msg, #last-error, #conn (data-live = "true" while /events is open)
+ *   calibration: #calibration, #calib-start, #calib-guide, #calib-steps, #calib-instruction,
+ *                #calib-continue, #calib-figures, #calib-msg
+ *   scans:       #scan-list; each <li class="scan"> has data-scan-id and data-status, an
+ *                <a class="open"> to the scan's page, a <button class="delete"> (asks to confirm:
+ *                <button class="confirm-delete">), an <a class="archive"> (the .tar)
+ *   scan page:   #scan-view (data-scan-id), #tab-unfolded, #tab-relief, #tab-sections, #tab-distortion,
+ *                #preview-img (data-state = "loading" | "ready" | "error", data-source = "stored" |
+ *                "preview", data-params = the query the shown image was rendered with, data-seq),
+ *                #mm-per-px, #scale-bar, #scale-bar-label, #rows, #cols, #filter-lo, #filter-hi,
+ *                #dial (drag it round: pointer events, mouse, pen or touch; arrow keys),
+ *                #rotate-deg, #method, #save-render, #save-msg, #render-files, #file-list
+ *
+ * Routes (location.hash): "#/" the station and its scans, "#/scan/<id>" one scan.
+ */
+'use strict';
+
+const API = '/api/v1';
+const TOKEN_KEY = 'relicscan.token';
+const DEBOUNCE_MS = 150;
+const SCAN_ID = /^\d{8}-\d{6}-\d{2}$/;
+
+const $ = (id) => document.getElementById(id);
+const el = (tag, props = {}, ...children) => {
+	const e = document.createElement(tag);
+	for (const [k, v] of Object.entries(props)) {
+		if (k === 'class') e.className = v;
+		else if (k === 'dataset') Object.assign(e.dataset, v);
+		else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
+		else if (v !== undefined && v !== null && v !== false) e.setAttribute(k, v === true ? '' : v);
+	}
+	for (const c of children) if (c !== null && c !== undefined) e.append(c);
+	return e;
+};
+
+/* ---------- token and requests ---------- */
+
+let token = localStorage.getItem(TOKEN_KEY) || '';
+
+class ApiError extends Error {
+	constructor(status, error, detail) {
+		super(detail || error || ('HTTP ' + status));
+		this.status = status;
+		this.error = error;
+		this.detail = detail;
+	}
+}
+
+function withToken(url) {
+	return url + (url.includes('?') ? '&' : '?') + 'access_token=' + encodeURIComponent(token);
+}
+
+async function api(path, { method = 'GET', body, signal, raw = false } = {}) {
+	const headers = { Authorization: 'Bearer ' + token };
+	if (body !== undefined) headers['Content-Type'] = 'application/json';
+	let res;
+	try {
+		res = await fetch(path.startsWith('/') ? path : API + '/' + path, {
+			method, headers, signal, cache: 'no-store',
+			body: body === undefined ? undefined : JSON.stringify(body),
+		});
+	} catch (e) {
+		if (e.name === 'AbortError') throw e;
+		throw new ApiError(0, 'network', 'The station does not answer (' + e.message + ').');
+	}
+	if (!res.ok) {
+		let j = {};
+		try { j = await res.json(); } catch (_) { /* not JSON */ }
+		if (res.status === 401) askToken('The station refused the token (401 unauthorized). ' +
+			'Type the token that relicscan token prints on the station.');
+		throw new ApiError(res.status, j.error, j.detail);
+	}
+	if (raw) return res;
+	const type = res.headers.get('Content-Type') || '';
+	return type.includes('json') ? res.json() : res.text();
+}
+
+function errorWords(e) {
+	if (!(e instanceof ApiError)) return String(e && e.message || e);
+	const what = {
+		400: 'The station refused the request',
+		401: 'The token is wrong',
+		404: 'Not found',
+		409: 'The station is busy',
+		413: 'The request is too large',
+		503: 'The station is not calibrated',
+		507: 'The station\'s disk is too full',
+	}[e.status] || (e.status ? 'Error ' + e.status : 'No connection');
+	return what + (e.detail ? ': ' + e.detail : e.error ? ' (' + e.error + ')' : '') +
+		(/[.!?]$/.test(e.detail || '') ? '' : '.');
+}
+
+function showMsg(node, text, kind = 'info') {
+	node.textContent = text || '';
+	node.dataset.kind = kind;
+	node.hidden = !text;
+}
+
+function askToken(message) {
+	const panel = $('token-panel');
+	panel.hidden = false;
+	$('app').hidden = !token;  // nothing works without a token
+	$('token-cancel').hidden = !token;
+	$('token-input').value = '';
+	showMsg($('token-msg'), message || '', message ? 'error' : 'info');
+	if (message) stopEvents();
+	$('token-input').focus();
+}
+
+$('token-form').addEventListener('submit', async (ev) => {
+	ev.preventDefault();
+	const t = $('token-input').value.trim();
+	if (!t) return;
+	showMsg($('token-msg'), 'Checking the token...', 'info');
+	try {
+		const res = await fetch(API + '/status', { headers: { Authorization: 'Bearer ' + t }, cache: 'no-store' });
+		if (res.status === 401) {
+			showMsg($('token-msg'), 'The station refused this token (401 unauthorized). Check it: relicscan token on the station prints it.', 'error');
+			return;
+		}
+		if (!res.ok) throw new Error('HTTP ' + res.status);
+		token = t;
+		localStorage.setItem(TOKEN_KEY, t);
+		showMsg($('token-msg'), '');
+		$('token-panel').hidden = true;
+		start();
+	} catch (e) {
+		showMsg($('token-msg'), 'The station does not answer (' + e.message + ').', 'error');
+	}
+});
+$('token-change').addEventListener('click', () => askToken(''));
+$('token-cancel').addEventListener('click', () => { $('token-panel').hidden = true; $('app').hidden = false; });
+
+/* ---------- the station: state, progress, events ---------- */
+
+const WORKING = new Set(['homing', 'capturing', 'reconstructing', 'merging', 'unfolding', 'saving', 'calibrating']);
+let station = null;  // the last /status document
+let events = null;
+let eventsRetry = null;
+
+function stageWords(job) {
+	if (!job) return '';
+	let s = job.stage || job.kind;
+	if (job.stage === 'capturing' && job.views) s += ', view ' + job.view + ' of ' + job.views;
+	if (job.kind === 'calibration' && job.placements) s += ', placement ' + job.placement + ' of ' + job.placements;
+	if (typeof job.percent === 'number') s += ', ' + Math.round(job.percent) + ' %';
+	return s;
+}
+
+function applyStatus(st) {
+	station = st;
+	const state = st.state || 'unknown';
+	const job = st.job || null;
+	const busy = !!job || WORKING.has(state);
+	const stateNode = $('state');
+	stateNode.dataset.state = state;
+	stateNode.textContent = state;
+	$('scan-start').disabled = busy;
+	$('calib-start').disabled = busy;
+	$('scan-cancel').disabled = !busy;
+	$('app').dataset.busy = busy ? 'true' : 'false';
+	applyProgress(job, state);
+	applyError(st.last_error, state);
+	applyCalibration(st);
+	const dev = st.devices || {};
+	$('station-info').textContent = [
+		st.version ? 'relicscan ' + st.version : '',
+		typeof st.free_mb === 'number' ? (st.free_mb / 1024).toFixed(1) + ' GB free' : '',
+		['turntable', 'camera', 'projector'].filter((k) => dev[k]).map((k) => k + ': ' + dev[k]).join(', '),
+	].filter(Boolean).join(' · ');
+}
+
+function applyProgress(job, state) {
+	const bar = $('progress');
+	const label = $('progress-label');
+	if (job) {
+		bar.value = Math.max(0, Math.min(100, job.percent || 0));
+		bar.dataset.stage = job.stage || '';
+		label.textContent = (job.kind === 'calibration' ? 'calibrating: ' : 'scan ' + (job.id || '') + ': ') + stageWords(job);
+	} else {
+		bar.value = state === 'done' ? 100 : 0;
+		bar.dataset.stage = '';
+		label.textContent = {
+			idle: 'idle: put the relic on the turntable and press Scan',
+			done: 'done: the last job finished; ready for the next',
+			failed: 'failed: see the error below; ready for the next',
+			cancelled: 'cancelled; ready for the next',
+		}[state] || state;
+	}
+}
+
+const DEVICE_WORDS = {
+	camera: 'The camera failed', turntable: 'The turntable failed', projector: 'The projector failed',
+	disk: 'The disk is too full', storage: 'Storing the scan failed', calibration: 'The calibration failed',
+	reconstruct: 'The reconstruction failed', unfold: 'The unfolding failed', cancelled: 'Cancelled',
+};
+function applyError(err, state) {
+	const box = $('last-error');
+	if (!err) { box.hidden = true; return; }
+	box.hidden = false;
+	box.dataset.current = state === 'failed' ? 'true' : 'false';
+	$('last-error-title').textContent = (DEVICE_WORDS[err.error] || ('Last error: ' + (err.error || 'unknown'))) + ': ';
+	$('last-error-detail').textContent = err.detail || '';
+	$('last-error-at').textContent = err.at ? ' (' + formatTime(err.at) + ')' : '';
+}
+
+function stopEvents() {
+	if (events) events.close();
+	events = null;
+	clearTimeout(eventsRetry);
+	$('conn').dataset.live = 'false';
+}
+
+function startEvents() {
+	stopEvents();
+	const es = new EventSource(withToken(API + '/events'));
+	events = es;
+	const on = (name, fn) => es.addEventListener(name, (ev) => {
+		let data = null;
+		try { data = JSON.parse(ev.data); } catch (_) { return; }
+		fn(data);
+	});
+	es.onopen = () => { $('conn').dataset.live = 'true'; $('conn').title = 'live'; };
+	on('state', applyStatus);
+	on('progress', (p) => {
+		if (!station) return;
+		station.job = Object.assign({}, station.job || {}, p);
+		if (p.stage) station.state = p.stage;
+		applyStatus(station);
+	});
+	on('scan_done', (d) => {
+		showMsg($('action-msg'), 'Scan ' + d.id + ' done: ' + formatPoints(d.points) + ' points.', 'ok');
+		loadScans();
+	});
+	on('calibration_done', (c) => {
+		if (station) { station.calibration = c; applyCalibration(station); }
+		showMsg($('calib-msg'), 'Calibration stored.', 'ok');
+		$('calibration').open = true;
+	});
+	// A job's failure is an "error" event with JSON data; the EventSource's own errors have none.
+	es.addEventListener('error', (ev) => {
+		if (ev.data) {
+			try {
+				const e = JSON.parse(ev.data);
+				applyError(Object.assign({ at: new Date().toISOString() }, e), 'failed');
+			} catch (_) { /* ignore */ }
+			return;
+		}
+		$('conn').dataset.live = 'false';
+		$('conn').title = 'reconnecting';
+		if (es.readyState === EventSource.CLOSED) {
+			// The server refused the stream (401?) or went away: ask /status why, then retry.
+			events = null;
+			refreshStatus().then((ok) => {
+				if (ok) eventsRetry = setTimeout(startEvents, 2000);
+			});
+		}
+	});
+}
+
+async function refreshStatus() {
+	try {
+		applyStatus(await api('status'));
+		return true;
+	} catch (e) {
+		if (e.status === 401) return false;
+		$('state').textContent = 'no connection';
+		$('state').dataset.state = 'unknown';
+		eventsRetry = setTimeout(() => refreshStatus().then((ok) => ok && startEvents()), 5000);
+		return false;
+	}
+}
+
+async function post(path, body, msgNode) {
+	try {
+		const r = await api(path, { method: 'POST', body });
+		return r;
+	} catch (e) {
+		showMsg(msgNode, errorWords(e), 'error');
+		return null;
+	}
+}
+
+$('scan-start').addEventListener('click', async () => {
+	const views = parseInt($('scan-views').value, 10);
+	const body = Number.isFinite(views) ? { views } : undefined;
+	showMsg($('action-msg'), '');
+	$('scan-start').disabled = true;
+	const r = await post('scans', body, $('action-msg'));
+	if (r) showMsg($('action-msg'), 'Scan ' + r.id + ' started.', 'ok');
+	else if (station) applyStatus(station);
+});
+$('scan-cancel').addEventListener('click', async () => {
+	const r = await post('scans/current/cancel', undefined, $('action-msg'));
+	if (r) showMsg($('action-msg'), 'Cancelling ' + r.id + '...', 'info');
+});
+
+/* ---------- calibration ---------- */
+
+function applyCalibration(st) {
+	const job = st.job;
+	const calibrating = job && job.kind === 'calibration';
+	$('calib-guide').hidden = !calibrating;
+	if (calibrating) {
+		$('calibration').open = true;
+		const n = job.placements || 0;
+		const k = job.placement || 0;
+		const steps = $('calib-steps');
+		if (steps.children.length !== n) {
+			steps.replaceChildren(...Array.from({ length: n }, (_, i) => el('li', {}, 'placement ' + (i + 1))));
+		}
+		Array.from(steps.children).forEach((li, i) => {
+			li.dataset.step = i + 1 < k ? 'done' : i + 1 === k ? 'current' : 'todo';
+		});
+		$('calib-instruction').textContent = (n ? 'Placement ' + k + ' of ' + n + ': ' : '') + (job.instruction || 'wait...');
+	}
+	const c = st.calibration;
+	const fig = $('calib-figures');
+	if (!c || !c.present) {
+		$('calib-summary').textContent = 'none';
+		fig.replaceChildren(el('dt', {}, 'calibration'), el('dd', {}, 'none: a scan on real hardware needs one'));
+		return;
+	}
+	$('calib-summary').textContent = c.created ? formatTime(c.created) : '';
+	const rows = [
+		['file', c.file],
+		['created', c.created && formatTime(c.created)],
+		['camera rms', fmtNum(c.rms_camera, 3, ' px')],
+		['projector rms', fmtNum(c.rms_projector, 3, ' px')],
+		['stereo rms', fmtNum(c.rms_stereo, 3, ' px')],
+		['turntable axis rms', fmtNum(c.axis_rms_mm, 3, ' mm')],
+	].filter(([, v]) => v);
+	fig.replaceChildren(...rows.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, v)]));
+}
+
+$('calib-start').addEventListener('click', async () => {
+	showMsg($('calib-msg'), '');
+	const r = await post('calibration', undefined, $('calib-msg'));
+	if (r) showMsg($('calib-msg'), 'Calibration started: follow the placements below.', 'ok');
+});
+$('calib-continue').addEventListener('click', async () => {
+	const r = await post('calibration/continue', undefined, $('calib-msg'));
+	if (r !== null) showMsg($('calib-msg'), 'Capturing this placement...', 'info');
+});
+
+/* ---------- the list of scans ---------- */
+
+const thumbs = new Map();  // scan id -> blob URL
+let thumbQueue = [];
+let thumbActive = 0;
+const thumbObserver = 'IntersectionObserver' in window ? new IntersectionObserver((entries) => {
+	for (const e of entries) {
+		if (e.isIntersecting) {
+			thumbObserver.unobserve(e.target);
+			queueThumb(e.target);
+		}
+	}
+}, { rootMargin: '200px' }) : null;
+
+function queueThumb(img) {
+	thumbQueue.push(img);
+	pumpThumbs();
+}
+function pumpThumbs() {
+	while (thumbActive < 2 && thumbQueue.length) {
+		const img = thumbQueue.shift();
+		const id = img.dataset.scanId;
+		if (thumbs.has(id)) { img.src = thumbs.get(id); continue; }
+		thumbActive++;
+		api(img.dataset.url, { raw: true })
+			.then((r) => r.blob())
+			.then((b) => {
+				const url = URL.createObjectURL(b);
+				thumbs.set(id, url);
+				img.src = url;
+			})
+			.catch(() => { img.alt = 'no image'; img.classList.add('missing'); })
+			.finally(() => { thumbActive--; pumpThumbs(); });
+	}
+}
+
+function formatTime(iso) {
+	const d = new Date(iso);
+	if (isNaN(d)) return iso || '';
+	return d.toLocaleString(undefined, { year: 'numeric', month: 'short', day: 'numeric', hour: '2-digit', minute: '2-digit' });
+}
+function formatPoints(n) {
+	return typeof n === 'number' ? n.toLocaleString('en-US') : '?';
+}
+function fmtNum(v, digits, unit = '') {
+	return typeof v === 'number' ? v.toFixed(digits) + unit : '';
+}
+function formatBytes(n) {
+	if (typeof n !== 'number') return '';
+	if (n < 1024) return n + ' B';
+	if (n < 1024 * 1024) return (n / 1024).toFixed(1) + ' KiB';
+	return (n / 1024 / 1024).toFixed(1) + ' MiB';
+}
+function scanPath(id) { return API + '/scans/' + encodeURIComponent(id); }
+
+let scansLoading = null;
+async function loadScans() {
+	if (scansLoading) return scansLoading;
+	scansLoading = (async () => {
+		try {
+			const { scans } = await api('scans');
+			renderScans(scans || []);
+		} catch (e) {
+			showMsg($('scans-msg'), errorWords(e), 'error');
+		} finally {
+			scansLoading = null;
+		}
+	})();
+	return scansLoading;
+}
+
+function renderScans(scans) {
+	const list = $('scan-list');
+	const ids = new Set(scans.map((s) => s.id));
+	for (const [id, url] of thumbs) if (!ids.has(id)) { URL.revokeObjectURL(url); thumbs.delete(id); }
+	showMsg($('scans-msg'), scans.length ? '' : 'No scans yet: put a relic on the turntable and press Scan.', 'info');
+	thumbQueue = [];
+	list.replaceChildren(...scans.map(scanCard));
+}
+
+function scanCard(s) {
+	const img = el('img', { class: 'thumb', alt: 'unfolded image of ' + s.id, dataset: { scanId: s.id } });
+	if (s.thumbnail) {
+		img.dataset.url = s.thumbnail;
+		if (thumbs.has(s.id)) img.src = thumbs.get(s.id);
+		else if (thumbObserver) thumbObserver.observe(img);
+		else queueThumb(img);
+	} else {
+		img.classList.add('missing');
+		img.alt = 'no image';
+	}
+	const href = '#/scan/' + encodeURIComponent(s.id);
+	const confirmRow = el('div', { class: 'confirm', hidden: true },
+		el('span', {}, 'Delete scan ' + s.id + ' for good?'),
+		el('button', { type: 'button', class: 'danger confirm-delete', onclick: () => deleteScan(s.id, card) }, 'Delete'),
+		el('button', { type: 'button', class: 'quiet', onclick: () => { confirmRow.hidden = true; } }, 'Keep'));
+	const files = el('details', { class: 'card-files', ontoggle: (ev) => { if (ev.target.open) fillFiles(s.id, fileList); } },
+		el('summary', {}, 'files'));
+	const fileList = el('ul', { class: 'files' });
+	files.append(fileList);
+	const card = el('li', { class: 'scan', dataset: { scanId: s.id, status: s.status || '' } },
+		el('a', { class: 'open thumb-link', href }, img),
+		el('div', { class: 'card-body' },
+			el('a', { class: 'open title', href }, formatTime(s.started) || s.id),
+			el('div', { class: 'muted small' }, s.id),
+			el('div', {}, el('span', { class: 'points' }, formatPoints(s.points) + ' points'), ' ',
+				el('span', { class: 'badge', dataset: { status: s.status || '' } }, s.status || '?')),
+			el('div', { class: 'row small-gap' },
+				el('a', { class: 'button archive', href: withToken(scanPath(s.id) + '/archive'), download: s.id + '.tar' }, '.tar'),
+				el('button', { type: 'button', class: 'quiet delete', onclick: () => { confirmRow.hidden = false; } }, 'delete')),
+			confirmRow,
+			files));
+	return card;
+}
+
+async function fillFiles(id, list) {
+	try {
+		const m = await api(scanPath(id));
+		list.replaceChildren(...fileItems(id, m.files || {}));
+	} catch (e) {
+		list.replaceChildren(el('li', { class: 'msg', dataset: { kind: 'error' } }, errorWords(e)));
+	}
+}
+
+function fileItems(id, files) {
+	const items = Object.keys(files).sort().map((name) => el('li', {},
+		el('a', { href: withToken(scanPath(id) + '/files/' + encodeURIComponent(name)), download: name }, name),
+		' ', el('span', { class: 'muted small' }, formatBytes(files[name].size))));
+	items.push(el('li', {}, el('a', { class: 'archive', href: withToken(scanPath(id) + '/archive'), download: id + '.tar' }, id + '.tar'),
+		' ', el('span', { class: 'muted small' }, 'everything, one file')));
+	return items;
+}
+
+async function deleteScan(id, card) {
+	try {
+		await api(scanPath(id), { method: 'DELETE' });
+		card.remove();
+		const url = thumbs.get(id);
+		if (url) { URL.revokeObjectURL(url); thumbs.delete(id); }
+		showMsg($('action-msg'), 'Scan ' + id + ' deleted.', 'ok');
+		if (!$('scan-list').children.length) loadScans();
+	} catch (e) {
+		showMsg($('action-msg'), errorWords(e), 'error');
+	}
+}
+$('scans-refresh').addEventListener('click', loadScans);
+
+/* ---------- one scan: the image and the paper's controls ---------- */
+
+const view = {
+	id: null,
+	manifest: null,
+	image: 'unfolded',
+	seq: 0,          // the last change's number
+	shown: 0,        // the number of the change the shown image answers
+	inFlight: null,  // {seq, controller}
+	pending: false,  // a change came while a request was in flight
+	timer: null,
+	blobUrl: null,
+	mmPerPx: null,
+	defaults: { rows: 20, cols: 36 },
+};
+
+function controlValues() {
+	let lo = parseFloat($('filter-lo').value);
+	let hi = parseFloat($('filter-hi').value);
+	if (lo > hi) [lo, hi] = [hi, lo];
+	return {
+		rows: parseInt($('rows').value, 10),
+		cols: parseInt($('cols').value, 10),
+		rotate_deg: normDeg(parseFloat($('rotate-deg').value) || 0),
+		filter: [lo, hi],
+		method: $('method').value,
+	};
+}
+
+function previewQuery(v, image, width) {
+	const q = new URLSearchParams({
+		image,
+		rows: v.rows,
+		cols: v.cols,
+		rotate_deg: +v.rotate_deg.toFixed(2),
+		filter: v.filter[0].toFixed(2) + ':' + v.filter[1].toFixed(2),
+		method: v.method,
+		width,
+	});
+	return q.toString();
+}
+
+function previewWidth() {
+	const fig = $('figure');
+	const css = fig.clientWidth || 800;
+	const px = Math.round(css * Math.min(window.devicePixelRatio || 1, 2) / 64) * 64;
+	return Math.max(64, Math.min(4096, px || 1024));
+}
+
+/* Every change of a control: debounced, then one request at a time; the latest wins. */
+function changed() {
+	view.seq++;
+	updateOutputs();
+	clearTimeout(view.timer);
+	view.timer = setTimeout(requestPreview, DEBOUNCE_MS);
+}
+
+function requestPreview() {
+	if (!view.id) return;
+	if (view.inFlight) { view.pending = true; return; }
+	const seq = view.seq;
+	const id = view.id;
+	const image = view.image;
+	const query = previewQuery(controlValues(), image, previewWidth());
+	const controller = new AbortController();
+	view.inFlight = { seq, controller };
+	view.pending = false;
+	setBusy(true);
+	api(scanPath(id) + '/preview?' + query, { raw: true, signal: controller.signal })
+		.then(async (res) => {
+			const blob = await res.blob();
+			// Stale: another scan or tab by now, or an answer older than the one shown.
+			if (id !== view.id || image !== view.image || seq <= view.shown) return;
+			const mm = parseFloat(res.headers.get('X-Mm-Per-Px'));
+			const wmm = parseFloat(res.headers.get('X-Image-Width-Mm'));
+			const hmm = parseFloat(res.headers.get('X-Image-Height-Mm'));
+			await showImage(blob, { source: 'preview', params: query, seq, mmPerPx: mm, widthMm: wmm, heightMm: hmm });
+			showMsg($('preview-msg'), '');
+		})
+		.catch((e) => {
+			if (e.name === 'AbortError') return;
+			if (id !== view.id) return;
+			$('preview-img').dataset.state = 'error';
+			showMsg($('preview-msg'), errorWords(e), 'error');
+		})
+		.finally(() => {
+			if (view.inFlight && view.inFlight.seq === seq) view.inFlight = null;
+			if (view.pending || (view.id === id && view.seq > seq && !view.timer)) {
+				view.pending = false;
+				requestPreview();
+			} else {
+				setBusy(false);
+			}
+		});
+	view.timer = null;
+}
+
+async function showImage(blob, info) {
+	const img = $('preview-img');
+	const url = URL.createObjectURL(blob);
+	const probe = new Image();
+	probe.src = url;
+	try { await probe.decode(); } catch (_) {
+		URL.revokeObjectURL(url);
+		throw new ApiError(0, 'image', 'The station sent an image this browser cannot show.');
+	}
+	// Stale by now: a newer preview is shown (a stored image only stands in until the first one).
+	if (info.source === 'stored' ? view.shown > 0 : info.seq <= view.shown) { URL.revokeObjectURL(url); return; }
+	img.src = url;
+	try { await img.decode(); } catch (_) { /* shown anyway */ }
+	if (view.blobUrl) URL.revokeObjectURL(view.blobUrl);
+	view.blobUrl = url;
+	if (info.seq !== undefined) view.shown = info.seq;
+	view.mmPerPx = Number.isFinite(info.mmPerPx) && info.mmPerPx > 0 ? info.mmPerPx : null;
+	img.dataset.source = info.source;
+	img.dataset.params = info.params || '';
+	img.dataset.seq = String(view.shown);
+	img.dataset.state = info.source === 'stored' ? 'loading' : 'ready';
+	img.alt = view.image + ' image of scan ' + view.id;
+	$('mm-per-px').textContent = view.mmPerPx ? view.mmPerPx.toFixed(4) + ' mm per pixel' : '';
+	$('image-size-mm').textContent = Number.isFinite(info.widthMm) && Number.isFinite(info.heightMm)
+		? '· ' + info.widthMm.toFixed(1) + ' × ' + info.heightMm.toFixed(1) + ' mm'
+		: '';
+	drawScaleBar();
+}
+
+function setBusy(b) {
+	$('figure').dataset.busy = b ? 'true' : 'false';
+	if (b && $('preview-img').dataset.state !== 'ready') $('preview-img').dataset.state = 'loading';
+}
+
+/* A bar of a round length (1, 2 or 5 times a power of ten, in mm) about a fifth of the shown width. */
+function drawScaleBar() {
+	const img = $('preview-img');
+	const bar = $('scale-bar');
+	if (!view.mmPerPx || !img.naturalWidth || !img.clientWidth) { bar.hidden = true; return; }
+	const cssPerPx = img.clientWidth / img.naturalWidth;
+	const target = img.naturalWidth * view.mmPerPx / 5;
+	const p = Math.pow(10, Math.floor(Math.log10(target)));
+	const mm = [5, 2, 1].map((k) => k * p).find((m) => m <= target) || p;
+	const lengthCss = mm / view.mmPerPx * cssPerPx;
+	bar.hidden = false;
+	$('scale-bar-line').style.width = lengthCss.toFixed(1) + 'px';
+	$('scale-bar-label').textContent = (mm >= 10 ? mm.toFixed(0) : +mm.toPrecision(2)) + ' mm';
+	bar.dataset.mm = String(mm);
+}
+window.addEventListener('resize', drawScaleBar);
+
+function updateOutputs() {
+	const v = controlValues();
+	$('rows-out').textContent = v.rows;
+	$('cols-out').textContent = v.cols;
+	$('filter-out').textContent = v.filter[0].toFixed(2) + ' – ' + v.filter[1].toFixed(2);
+	const fill = $('filter-fill');
+	fill.style.left = (v.filter[0] * 100) + '%';
+	fill.style.right = ((1 - v.filter[1]) * 100) + '%';
+	setDial(v.rotate_deg);
+}
+
+/* The filter's two handles: neither passes the other. */
+for (const [id, other, isLo] of [['filter-lo', 'filter-hi', true], ['filter-hi', 'filter-lo', false]]) {
+	$(id).addEventListener('input', () => {
+		const a = parseFloat($(id).value);
+		const b = parseFloat($(other).value);
+		if (isLo ? a > b : a < b) $(id).value = b;
+		// The lower handle on top when both sit at the right end, so it can be dragged back.
+		$('filter-lo').style.zIndex = parseFloat($('filter-lo').value) > 0.5 ? 3 : 1;
+		changed();
+	});
+}
+for (const id of ['rows', 'cols', 'method']) $(id).addEventListener('input', changed);
+$('rotate-deg').addEventListener('input', () => {
+	if ($('rotate-deg').value === '' || !Number.isFinite(parseFloat($('rotate-deg').value))) return;
+	changed();
+});
+$('rotate-deg').addEventListener('change', () => {
+	$('rotate-deg').value = fmtDeg(normDeg(parseFloat($('rotate-deg').value) || 0));
+	changed();
+});
+for (const b of document.querySelectorAll('[data-nudge]')) {
+	b.addEventListener('click', () => setRotation(dialDeg + parseFloat(b.dataset.nudge)));
+}
+
+/* ---------- the jog dial ---------- */
+
+let dialDeg = 0;
+function normDeg(d) { return ((d % 360) + 360) % 360; }
+function fmtDeg(d) { return String(+d.toFixed(1)); }
+
+function setDial(deg) {
+	dialDeg = deg;
+	// The angle is counter-clockwise seen from +Z, from +X (the paper's dial): screen y points down.
+	$('dial-knob').setAttribute('transform', 'rotate(' + (-deg).toFixed(2) + ')');
+	$('dial').setAttribute('aria-valuenow', fmtDeg(deg));
+	$('dial').setAttribute('aria-valuetext', fmtDeg(deg) + ' degrees');
+}
+
+function setRotation(deg) {
+	deg = normDeg(deg);
+	$('rotate-deg').value = fmtDeg(deg);
+	changed();
+}
+
+(function makeTicks() {
+	const g = $('dial-ticks');
+	for (let i = 0; i < 72; i++) {
+		const a = i * 5 * Math.PI / 180;
+		const r0 = i % 18 === 0 ? 80 : i % 6 === 0 ? 86 : 90;
+		const line = document.createElementNS('http://www.w3.org/2000/svg', 'line');
+		line.setAttribute('x1', (r0 * Math.cos(a)).toFixed(2));
+		line.setAttribute('y1', (-r0 * Math.sin(a)).toFixed(2));
+		line.setAttribute('x2', (95 * Math.cos(a)).toFixed(2));
+		line.setAttribute('y2', (-95 * Math.sin(a)).toFixed(2));
+		if (i % 18 === 0) line.setAttribute('class', 'major');
+		g.append(line);
+	}
+})();
+
+/* Drag round: the dial turns by the angle the pointer turns about its centre (a jog dial: grab
+ * it anywhere). Pointer events cover mouse, pen and touch; touch-action: none in the CSS. */
+(function dialDrag() {
+	const dial = $('dial');
+	let drag = null;
+	const angleOf = (ev) => {
+		const r = dial.getBoundingClientRect();
+		const x = ev.clientX - (r.left + r.width / 2);
+		const y = (r.top + r.height / 2) - ev.clientY;
+		return Math.atan2(y, x) * 180 / Math.PI;
+	};
+	dial.addEventListener('pointerdown', (ev) => {
+		if (ev.button !== undefined && ev.button > 0) return;
+		ev.preventDefault();
+		dial.setPointerCapture(ev.pointerId);
+		drag = { id: ev.pointerId, last: angleOf(ev) };
+		dial.classList.add('dragging');
+		dial.focus({ preventScroll: true });
+	});
+	dial.addEventListener('pointermove', (ev) => {
+		if (!drag || ev.pointerId !== drag.id) return;
+		const a = angleOf(ev);
+		let d = a - drag.last;
+		if (d > 180) d -= 360;
+		if (d < -180) d += 360;
+		drag.last = a;
+		if (d !== 0) setRotation(dialDeg + d);
+	});
+	const end = (ev) => {
+		if (!drag || ev.pointerId !== drag.id) return;
+		drag = null;
+		dial.classList.remove('dragging');
+	};
+	dial.addEventListener('pointerup', end);
+	dial.addEventListener('pointercancel', end);
+	dial.addEventListener('keydown', (ev) => {
+		const step = ev.shiftKey ? 15 : 1;
+		const d = { ArrowLeft: step, ArrowUp: step, ArrowRight: -step, ArrowDown: -step, PageUp: 15, PageDown: -15 }[ev.key];
+		if (d === undefined) return;
+		ev.preventDefault();
+		setRotation(dialDeg + d);
+	});
+	dial.addEventListener('wheel', (ev) => {
+		ev.preventDefault();
+		setRotation(dialDeg + (ev.deltaY < 0 ? 1 : -1) * (ev.shiftKey ? 15 : 1));
+	}, { passive: false });
+})();
+
+/* ---------- tabs, save, open ---------- */
+
+for (const tab of document.querySelectorAll('#tabs [role=tab]')) {
+	tab.addEventListener('click', () => selectTab(tab.dataset.image));
+}
+function selectTab(image) {
+	view.image = image;
+	for (const t of document.querySelectorAll('#tabs [role=tab]')) t.setAttribute('aria-selected', t.dataset.image === image ? 'true' : 'false');
+	if (view.inFlight) view.inFlight.controller.abort();
+	view.inFlight = null;
+	view.shown = 0;
+	view.seq++;
+	$('preview-img').dataset.state = 'loading';
+	showStored(image);
+	changed();
+}
+
+/* The stored image of the tab at once (when the scan has it), the preview with the controls after. */
+async function showStored(image) {
+	const id = view.id;
+	const name = image + '.png';
+	if (!view.manifest || !view.manifest.files || !view.manifest.files[name]) return;
+	try {
+		const res = await api(scanPath(id) + '/files/' + name, { raw: true });
+		const blob = await res.blob();
+		if (id !== view.id || image !== view.image || view.shown > 0) return;
+		const u = view.manifest.unfold || {};
+		await showImage(blob, { source: 'stored', params: '', mmPerPx: image === 'unfolded' ? u.mm_per_px : NaN });
+	} catch (_) { /* the preview will tell */ }
+}
+
+$('save-render').addEventListener('click', async () => {
+	if (!view.id) return;
+	const v = controlValues();
+	showMsg($('save-msg'), 'Saving the render...', 'info');
+	$('save-render').disabled = true;
+	try {
+		const r = await api(scanPath(view.id) + '/unfold', { method: 'POST', body: v });
+		showMsg($('save-msg'), 'Saved as ' + r.id + ' (rotation ' + fmtDeg(v.rotate_deg) + '°, ' + v.rows + ' × ' + v.cols + ', ' + v.method + ').', 'ok');
+		const files = r.files || {};
+		$('render-files').replaceChildren(...Object.keys(files).sort().map((name) =>
+			el('li', {}, el('a', { href: withToken(files[name]), download: r.id + '-' + name }, r.id + '/' + name))));
+	} catch (e) {
+		showMsg($('save-msg'), errorWords(e), 'error');
+	} finally {
+		$('save-render').disabled = false;
+	}
+});
+
+function resetControls() {
+	const u = (view.manifest && view.manifest.unfold) || {};
+	const cfg = (view.manifest && view.manifest.config && view.manifest.config.unfold) || {};
+	const rows = u.rows || cfg.rows || view.defaults.rows;
+	const cols = u.cols || cfg.cols || view.defaults.cols;
+	$('rows').max = Math.max(200, rows);
+	$('cols').max = Math.max(360, cols);
+	$('rows').value = rows;
+	$('cols').value = cols;
+	$('filter-lo').value = 0;
+	$('filter-hi').value = 1;
+	$('rotate-deg').value = 0;
+	$('method').value = 'paper';
+	updateOutputs();
+}
+$('reset-controls').addEventListener('click', () => { resetControls(); changed(); });
+
+async function openScan(id) {
+	$('app').dataset.page = 'scan';
+	$('scans-view').hidden = true;
+	$('scan-view').hidden = false;
+	$('scan-view').dataset.scanId = id;
+	$('scan-title').textContent = id;
+	if (view.inFlight) view.inFlight.controller.abort();
+	Object.assign(view, { id, manifest: null, seq: view.seq + 1, shown: 0, inFlight: null, pending: false, mmPerPx: null });
+	const img = $('preview-img');
+	img.removeAttribute('src');
+	img.dataset.state = 'loading';
+	img.dataset.source = '';
+	img.dataset.params = '';
+	$('scale-bar').hidden = true;
+	$('mm-per-px').textContent = '';
+	$('image-size-mm').textContent = '';
+	showMsg($('save-msg'), '');
+	showMsg($('preview-msg'), '');
+	$('render-files').replaceChildren();
+	$('file-list').replaceChildren();
+	try {
+		const m = await api(scanPath(id));
+		if (view.id !== id) return;
+		view.manifest = m;
+		$('scan-title').textContent = (m.started ? formatTime(m.started) + ' · ' : '') + id;
+		$('file-list').replaceChildren(...fileItems(id, m.files || {}));
+		const meta = [
+			['status', m.status], ['started', m.started && formatTime(m.started)], ['finished', m.finished && formatTime(m.finished)],
+			['points', formatPoints(m.points)], ['views', Array.isArray(m.views) ? m.views.length : m.views],
+			['mm per pixel', m.unfold && fmtNum(m.unfold.mm_per_px, 4)],
+			['calibration', m.calibration && m.calibration.file],
+			['software', m.software && (m.software.name + ' ' + m.software.version)],
+		].filter(([, v]) => v !== undefined && v !== null && v !== '');
+		$('scan-meta').replaceChildren(...meta.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, String(v))]));
+	} catch (e) {
+		showMsg($('preview-msg'), errorWords(e), 'error');
+		if (e.status === 404) { img.dataset.state = 'error'; return; }
+	}
+	resetControls();
+	selectTab('unfolded');
+}
+
+function closeScan() {
+	if (view.inFlight) view.inFlight.controller.abort();
+	clearTimeout(view.timer);
+	Object.assign(view, { id: null, inFlight: null, pending: false, timer: null });
+	$('scan-view').hidden = true;
+	$('scans-view').hidden = false;
+	$('app').dataset.page = 'list';
+}
+
+function route() {
+	if (!token) return;
+	const m = location.hash.match(/^#\/scan\/([^/]+)$/);
+	const id = m ? decodeURIComponent(m[1]) : null;
+	if (id && SCAN_ID.test(id)) {
+		if (view.id !== id) openScan(id);
+	} else {
+		closeScan();
+		loadScans();
+	}
+}
+window.addEventListener('hashchange', route);
+
+/* ---------- start ---------- */
+
+async function start() {
+	$('app').hidden = false;
+	const ok = await refreshStatus();
+	if (!ok && !token) return;
+	if (ok) startEvents();
+	route();
+}
+
+updateOutputs();
+if (token) start();
+else askToken('');
