@@ -15,3 +15,4 @@ target_compile_options(relicscan_test_support INTERFACE -Wno-missing-field-initi
 add_subdirectory(unit)
 add_subdirectory(integration)
 add_subdirectory(daemon)
+add_subdirectory(web)

@@ -1,0 +1,609 @@
+/*
+ * The station's web page in headless Chromium, against `relicscan daemon` on the virtual rig.
+ *
+ * Debian's chromium and chromium-driver, spoken to over WebDriver (W3C JSON over HTTP, with
+ * cpp-httplib's client): load the page, refuse a wrong token with the 401 message, enter the
+ * token, start a scan, follow it to done (the page's progress shows "view k of N"), open the scan,
+ * read the shown image's pixels, turn the jog dial by dragging it round with a touch pointer, wait
+ * for the re-rendered image and check that its pixels changed. A screenshot of the page is kept
+ * in the build tree (tests/web/artifacts/page.png). Skips, saying so, without chromium or its driver.
+ */
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <nlohmann/json.hpp>
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr const char *kChromium = "/usr/bin/chromium";
+constexpr const char *kChromedriver = "/usr/bin/chromedriver";
+constexpr const char *kElementKey = "element-6066-11e4-a52e-4f735466cecf";
+constexpr int kViews = 4;
+/* The first start calibrates the virtual rig; a scan and the first preview (which loads the
+ * scan's cloud into the Unfolder) follow. Generous: the machine is shared. */
+constexpr auto kIdleTimeout = std::chrono::minutes(10);
+constexpr auto kScanTimeout = std::chrono::minutes(10);
+constexpr auto kPreviewTimeout = std::chrono::minutes(3);
+
+int freeLoopbackPort()
+{
+	const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+	if (fd < 0)
+		return -1;
+	sockaddr_in a{};
+	a.sin_family = AF_INET;
+	a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	a.sin_port = 0;
+	socklen_t len = sizeof(a);
+	int port = -1;
+	if (::bind(fd, reinterpret_cast<sockaddr *>(&a), sizeof(a)) == 0 &&
+	    ::getsockname(fd, reinterpret_cast<sockaddr *>(&a), &len) == 0)
+		port = ntohs(a.sin_port);
+	::close(fd);
+	return port;
+}
+
+/* Starts argv in a process group of its own, stdout and stderr to log. */
+pid_t spawn(const std::vector<std::string> &argv, const fs::path &log)
+{
+	std::vector<char *> args;
+	for (const auto &a : argv)
+		args.push_back(const_cast<char *>(a.c_str()));
+	args.push_back(nullptr);
+	const pid_t pid = ::fork();
+	if (pid == 0) {
+		::setpgid(0, 0);
+		const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+		if (fd >= 0) {
+			::dup2(fd, 1);
+			::dup2(fd, 2);
+		}
+		::execv(args[0], args.data());
+		::_exit(127);
+	}
+	if (pid > 0)
+		::setpgid(pid, pid); // both sides, so the group exists before anyone signals it
+	return pid;
+}
+
+/* SIGTERM to the whole group, SIGKILL after 10 s, reaped. */
+void killGroup(pid_t &pid)
+{
+	if (pid <= 0)
+		return;
+	::kill(-pid, SIGTERM);
+	const auto until = Clock::now() + std::chrono::seconds(10);
+	int status = 0;
+	while (::waitpid(pid, &status, WNOHANG) == 0) {
+		if (Clock::now() > until) {
+			::kill(-pid, SIGKILL);
+			::waitpid(pid, &status, 0);
+			break;
+		}
+		std::this_thread::sleep_for(std::chrono::milliseconds(50));
+	}
+	::kill(-pid, SIGKILL); // anything left in the group (chromium's children)
+	pid = -1;
+}
+
+bool exited(pid_t pid)
+{
+	int status = 0;
+	return pid <= 0 || ::waitpid(pid, &status, WNOHANG) == pid;
+}
+
+std::string readFile(const fs::path &p)
+{
+	std::ifstream f(p, std::ios::binary);
+	std::ostringstream s;
+	s << f.rdbuf();
+	return s.str();
+}
+
+std::string tail(const fs::path &p, size_t n = 4000)
+{
+	const std::string s = readFile(p);
+	return s.size() > n ? s.substr(s.size() - n) : s;
+}
+
+std::string base64Decode(const std::string &in)
+{
+	std::string out;
+	unsigned buf = 0;
+	int bits = 0;
+	for (const char c : in) {
+		int v;
+		if (c >= 'A' && c <= 'Z')
+			v = c - 'A';
+		else if (c >= 'a' && c <= 'z')
+			v = c - 'a' + 26;
+		else if (c >= '0' && c <= '9')
+			v = c - '0' + 52;
+		else if (c == '+')
+			v = 62;
+		else if (c == '/')
+			v = 63;
+		else
+			continue; // '=' and line breaks
+		buf = (buf << 6) | static_cast<unsigned>(v);
+		bits += 6;
+		if (bits >= 8) {
+			bits -= 8;
+			out.push_back(static_cast<char>((buf >> bits) & 0xff));
+		}
+	}
+	return out;
+}
+
+/* W3C WebDriver over HTTP: every call returns the response's "value", or null with error() set. */
+class WebDriver {
+public:
+	explicit WebDriver(int port) : http_("127.0.0.1", port)
+	{
+		http_.set_connection_timeout(10);
+		http_.set_read_timeout(300);
+		http_.set_write_timeout(30);
+	}
+
+	json call(const std::string &method, const std::string &path, const json &body = json::object())
+	{
+		const std::string url = (path.rfind("/session", 0) == 0 || path == "/status")
+						? path
+						: "/session/" + session_ + path;
+		httplib::Result r = method == "GET"      ? http_.Get(url)
+				    : method == "DELETE" ? http_.Delete(url)
+							 : http_.Post(url, body.dump(), "application/json");
+		if (!r) {
+			error_ = method + " " + url + ": " + httplib::to_string(r.error());
+			return nullptr;
+		}
+		json j = json::parse(r->body, nullptr, false);
+		if (j.is_discarded() || !j.contains("value")) {
+			error_ = method + " " + url + ": HTTP " + std::to_string(r->status) + " " + r->body.substr(0, 300);
+			return nullptr;
+		}
+		if (r->status != 200) {
+			const json &v = j["value"];
+			error_ = method + " " + url + ": " + v.value("error", "?") + ": " +
+				 v.value("message", "").substr(0, 300);
+			return nullptr;
+		}
+		error_.clear();
+		return j["value"];
+	}
+
+	bool ready()
+	{
+		const json v = call("GET", "/status");
+		return v.is_object() && v.value("ready", false);
+	}
+
+	bool newSession(const std::vector<std::string> &args)
+	{
+		const json caps = {{"capabilities",
+				    {{"alwaysMatch",
+				      {{"browserName", "chrome"},
+				       {"goog:chromeOptions", {{"binary", kChromium}, {"args", args}}}}}}}};
+		const json v = call("POST", "/session", caps);
+		if (v.is_null() || !v.contains("sessionId"))
+			return false;
+		session_ = v["sessionId"];
+		return true;
+	}
+	void endSession()
+	{
+		if (!session_.empty())
+			call("DELETE", "/session/" + session_);
+		session_.clear();
+	}
+	bool hasSession() const { return !session_.empty(); }
+
+	bool navigate(const std::string &url) { return !call("POST", "/url", {{"url", url}}).is_null() || error_.empty(); }
+	std::string find(const std::string &css)
+	{
+		const json v = call("POST", "/element", {{"using", "css selector"}, {"value", css}});
+		return v.is_object() && v.contains(kElementKey) ? v[kElementKey].get<std::string>() : std::string();
+	}
+	bool click(const std::string &css)
+	{
+		const std::string e = find(css);
+		return !e.empty() && (call("POST", "/element/" + e + "/click"), error_.empty());
+	}
+	bool clear(const std::string &css)
+	{
+		const std::string e = find(css);
+		return !e.empty() && (call("POST", "/element/" + e + "/clear"), error_.empty());
+	}
+	bool type(const std::string &css, const std::string &text)
+	{
+		const std::string e = find(css);
+		return !e.empty() && (call("POST", "/element/" + e + "/value", {{"text", text}}), error_.empty());
+	}
+	json script(const std::string &js, const json &args = json::array())
+	{
+		return call("POST", "/execute/sync", {{"script", js}, {"args", args}});
+	}
+	json asyncScript(const std::string &js, const json &args = json::array())
+	{
+		return call("POST", "/execute/async", {{"script", js}, {"args", args}});
+	}
+	bool actions(const json &sources)
+	{
+		call("POST", "/actions", {{"actions", sources}});
+		const bool ok = error_.empty();
+		call("DELETE", "/actions");
+		return ok;
+	}
+	/* The viewport as PNG bytes (empty on failure). */
+	std::string screenshot()
+	{
+		const json v = call("GET", "/screenshot");
+		return v.is_string() ? base64Decode(v.get<std::string>()) : std::string();
+	}
+
+	/* Polls a script until it returns something truthy (not null, false, 0 or ""). */
+	json waitFor(const std::string &js, Clock::duration timeout, const json &args = json::array(),
+		     const std::function<bool()> &abort = {})
+	{
+		const auto until = Clock::now() + timeout;
+		while (Clock::now() < until) {
+			json v = script(js, args);
+			const bool truthy = !v.is_null() && !(v.is_boolean() && !v.get<bool>()) &&
+					    !(v.is_number() && v.get<double>() == 0) &&
+					    !(v.is_string() && v.get<std::string>().empty());
+			if (truthy)
+				return v;
+			if (abort && abort())
+				return nullptr;
+			std::this_thread::sleep_for(std::chrono::milliseconds(250));
+		}
+		return nullptr;
+	}
+
+	const std::string &error() const { return error_; }
+
+private:
+	httplib::Client http_;
+	std::string session_;
+	std::string error_;
+};
+
+/* The shown image (#preview-img) drawn into a canvas of 48 columns, as grey levels, with its
+ * natural size and the query it was rendered with. */
+constexpr const char *kReadImage = R"JS(
+const img = document.getElementById('preview-img');
+if (!img.complete || !img.naturalWidth) return null;
+const w = 48, h = Math.max(1, Math.min(96, Math.round(48 * img.naturalHeight / img.naturalWidth)));
+const c = document.createElement('canvas');
+c.width = w; c.height = h;
+const g = c.getContext('2d');
+g.drawImage(img, 0, 0, w, h);
+const d = g.getImageData(0, 0, w, h).data;
+const grey = [];
+for (let i = 0; i < d.length; i += 4)
+	grey.push(Math.round(0.299 * d[i] + 0.587 * d[i + 1] + 0.114 * d[i + 2]));
+return {w: img.naturalWidth, h: img.naturalHeight, cols: w, rows: h, grey,
+	params: img.dataset.params, source: img.dataset.source};
+)JS";
+
+struct Shown {
+	int width = 0, height = 0, cols = 0, rows = 0;
+	std::vector<int> grey;
+	std::string params;
+};
+
+std::optional<Shown> shown(const json &v)
+{
+	if (!v.is_object())
+		return std::nullopt;
+	Shown s;
+	s.width = v["w"];
+	s.height = v["h"];
+	s.cols = v["cols"];
+	s.rows = v["rows"];
+	s.grey = v["grey"].get<std::vector<int>>();
+	s.params = v["params"];
+	return s;
+}
+
+double stddev(const std::vector<int> &v)
+{
+	double m = 0, q = 0;
+	for (int x : v)
+		m += x;
+	m /= std::max<size_t>(1, v.size());
+	for (int x : v)
+		q += (x - m) * (x - m);
+	return std::sqrt(q / std::max<size_t>(1, v.size()));
+}
+
+/* The query parameter's value in "a=1&b=2" (undecoded). */
+std::string queryValue(const std::string &query, const std::string &key)
+{
+	std::istringstream s(query);
+	std::string kv;
+	while (std::getline(s, kv, '&')) {
+		if (kv.rfind(key + "=", 0) == 0)
+			return kv.substr(key.size() + 1);
+	}
+	return {};
+}
+
+class WebPage : public ::testing::Test {
+protected:
+	void SetUp() override
+	{
+		if (!fs::exists(kChromium) || !fs::exists(kChromedriver))
+			GTEST_SKIP() << "no " << (fs::exists(kChromium) ? kChromedriver : kChromium)
+				     << ": the web page test needs Debian's chromium and chromium-driver";
+		char tmpl[] = "/tmp/relicscan-web-XXXXXX";
+		ASSERT_NE(::mkdtemp(tmpl), nullptr);
+		dir_ = tmpl;
+		port_ = freeLoopbackPort();
+		ASSERT_GT(port_, 0);
+		std::ofstream(dir_ / "scene.toml") << "[rig]\npreset = \"small\"\n[scan]\nviews = " << kViews << "\n";
+		std::ofstream(dir_ / "station.toml")
+			<< "[http]\nbind = \"127.0.0.1\"\nport = " << port_ << "\ntoken_file = \""
+			<< (dir_ / "token").string() << "\"\nweb_root = \"" << RELICSCAN_WEB_ROOT << "\"\n"
+			<< "[storage]\nstate_dir = \"" << (dir_ / "state").string() << "\"\nmin_free_mb = 10\n"
+			<< "[drivers]\nturntable = \"sim\"\ncamera = \"sim\"\nprojector = \"sim\"\n"
+			<< "[sim]\nscene = \"" << (dir_ / "scene.toml").string() << "\"\n"
+			<< "[scan]\nviews = " << kViews << "\n";
+
+		daemon_ = spawn({RELICSCAN_BINARY, "daemon", "--config", (dir_ / "station.toml").string()},
+				dir_ / "daemon.log");
+		ASSERT_GT(daemon_, 0);
+		station_ = std::make_unique<httplib::Client>("127.0.0.1", port_);
+		station_->set_connection_timeout(5);
+		station_->set_read_timeout(300);
+		// Health answers once the port is bound (the first calibration may still be running).
+		const auto until = Clock::now() + kIdleTimeout;
+		bool healthy = false;
+		while (!healthy && Clock::now() < until && !exited(daemon_)) {
+			auto r = station_->Get("/api/v1/health");
+			healthy = r && r->status == 200;
+			if (!healthy)
+				std::this_thread::sleep_for(std::chrono::milliseconds(250));
+		}
+		ASSERT_TRUE(healthy) << "the daemon did not answer /api/v1/health; its log:\n" << tail(dir_ / "daemon.log");
+		token_ = readFile(dir_ / "token");
+		while (!token_.empty() && std::isspace(static_cast<unsigned char>(token_.back())))
+			token_.pop_back();
+		ASSERT_GE(token_.size(), 32u) << "the daemon made no token file";
+
+		const int driverPort = freeLoopbackPort();
+		driver_ = spawn({kChromedriver, "--port=" + std::to_string(driverPort)}, dir_ / "chromedriver.log");
+		ASSERT_GT(driver_, 0);
+		wd_ = std::make_unique<WebDriver>(driverPort);
+		const auto driverUntil = Clock::now() + std::chrono::seconds(30);
+		while (!wd_->ready() && Clock::now() < driverUntil)
+			std::this_thread::sleep_for(std::chrono::milliseconds(100));
+		ASSERT_TRUE(wd_->ready()) << "chromedriver did not start: " << tail(dir_ / "chromedriver.log");
+		ASSERT_TRUE(wd_->newSession({"--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+					     "--no-first-run", "--disable-background-networking",
+					     "--disable-component-update", "--disable-sync",
+					     "--user-data-dir=" + (dir_ / "chromium").string(),
+					     "--window-size=1280,900"}))
+			<< "no WebDriver session: " << wd_->error();
+	}
+
+	void TearDown() override
+	{
+		if (wd_ && wd_->hasSession()) {
+			if (HasFailure())
+				saveScreenshot("page-failure.png");
+			wd_->endSession();
+		}
+		killGroup(driver_);
+		killGroup(daemon_);
+		if (HasFailure() && !dir_.empty())
+			std::printf("the daemon's log (%s):\n%s\n", (dir_ / "daemon.log").c_str(),
+				    tail(dir_ / "daemon.log").c_str());
+		else if (!dir_.empty()) {
+			std::error_code ec;
+			fs::remove_all(dir_, ec);
+		}
+	}
+
+	fs::path saveScreenshot(const std::string &name)
+	{
+		const std::string png = wd_->screenshot();
+		if (png.size() < 8)
+			return {};
+		const fs::path out = fs::path(RELICSCAN_WEB_ARTIFACTS) / name;
+		std::error_code ec;
+		fs::create_directories(out.parent_path(), ec);
+		std::ofstream(out, std::ios::binary) << png;
+		std::printf("screenshot: %s\n", out.c_str());
+		return out;
+	}
+
+	/* What the page says, for failure messages. */
+	std::string pageSays()
+	{
+		const json v = wd_->script(R"JS(
+			const t = (id) => { const e = document.getElementById(id); return e && !e.hidden ? e.textContent.trim() : ''; };
+			return ['state', 'progress-label', 'action-msg', 'last-error', 'token-msg', 'preview-msg', 'scans-msg']
+				.map((id) => id + ': ' + t(id)).join(' | ');)JS");
+		return v.is_string() ? v.get<std::string>() : wd_->error();
+	}
+
+	fs::path dir_;
+	int port_ = 0;
+	pid_t daemon_ = -1, driver_ = -1;
+	std::string token_;
+	std::unique_ptr<httplib::Client> station_;
+	std::unique_ptr<WebDriver> wd_;
+};
+
+TEST_F(WebPage, ScanThenTurnTheDial)
+{
+	WebDriver &wd = *wd_;
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/")) << wd.error();
+
+	// Asked for the token; a wrong one is refused with the 401 message.
+	ASSERT_FALSE(wd.waitFor("return !document.getElementById('token-panel').hidden", std::chrono::seconds(20)).is_null())
+		<< "the page did not ask for the token: " << pageSays();
+	ASSERT_TRUE(wd.type("#token-input", "not-the-token-0123456789abcdef")) << wd.error();
+	ASSERT_TRUE(wd.click("#token-save")) << wd.error();
+	const json refused = wd.waitFor(R"JS(const m = document.getElementById('token-msg');
+		return !m.hidden && m.dataset.kind === 'error' ? m.textContent : '';)JS", std::chrono::seconds(20));
+	ASSERT_TRUE(refused.is_string()) << "no message for a wrong token: " << pageSays();
+	EXPECT_NE(refused.get<std::string>().find("401"), std::string::npos) << refused;
+
+	// The right one: kept in localStorage, the events stream opens, the state is shown.
+	ASSERT_TRUE(wd.clear("#token-input")) << wd.error();
+	ASSERT_TRUE(wd.type("#token-input", token_)) << wd.error();
+	ASSERT_TRUE(wd.click("#token-save")) << wd.error();
+	ASSERT_FALSE(wd.waitFor("return document.getElementById('token-panel').hidden && "
+				"document.getElementById('conn').dataset.live === 'true'",
+				std::chrono::seconds(30))
+			     .is_null())
+		<< "the page did not connect to /events: " << pageSays();
+	EXPECT_EQ(wd.script("return localStorage.getItem('relicscan.token')"), token_);
+
+	// Idle (after the first start's calibration of the virtual rig), then a scan.
+	const json idle = wd.waitFor(R"JS(const s = document.getElementById('state').dataset.state;
+		return ['idle', 'done', 'failed', 'cancelled'].includes(s) ? s : '';)JS", kIdleTimeout,
+				     json::array(), [&] { return exited(daemon_); });
+	ASSERT_FALSE(idle.is_null()) << "the station never became idle: " << pageSays();
+	wd.script(R"JS(window.__seen = [];
+		new MutationObserver(() => window.__seen.push(document.getElementById('progress-label').textContent))
+			.observe(document.getElementById('progress-label'), {childList: true, characterData: true, subtree: true});)JS");
+	ASSERT_TRUE(wd.click("#scan-start")) << wd.error();
+	const json done = wd.waitFor(R"JS(const s = document.getElementById('state').dataset.state;
+		if (s === 'failed') return 'failed';
+		const li = document.querySelector('#scan-list li.scan');
+		return s === 'done' && li && document.getElementById('action-msg').textContent.includes('done') ? s : '';)JS",
+				     kScanTimeout, json::array(), [&] { return exited(daemon_); });
+	ASSERT_EQ(done, "done") << "the scan did not finish: " << pageSays();
+	const json seen = wd.script("return window.__seen");
+	bool sawView = false;
+	for (const auto &label : seen)
+		sawView |= label.get<std::string>().find("of " + std::to_string(kViews)) != std::string::npos;
+	EXPECT_TRUE(sawView) << "the progress never said \"view k of " << kViews << "\": " << seen.dump();
+
+	// The list: the new scan first, with its points and a thumbnail fetched with the token.
+	const json card = wd.waitFor(R"JS(const li = document.querySelector('#scan-list li.scan');
+		const img = li && li.querySelector('img.thumb');
+		return img && img.complete && img.naturalWidth > 0
+			? {id: li.dataset.scanId, status: li.dataset.status, points: li.querySelector('.points').textContent} : null;)JS",
+				     std::chrono::seconds(60));
+	ASSERT_TRUE(card.is_object()) << "no thumbnail in the list: " << pageSays();
+	std::string points = card["points"];
+	points.erase(std::remove(points.begin(), points.end(), ','), points.end());
+	EXPECT_GT(std::atol(points.c_str()), 1000) << card;
+
+	// The scan's page: the first preview (the Unfolder is loaded for it).
+	ASSERT_TRUE(wd.click("#scan-list li.scan a.open.title")) << wd.error();
+	const json first = wd.waitFor(std::string(R"JS(const i = document.getElementById('preview-img');
+		if (i.dataset.source !== 'preview' || i.dataset.state !== 'ready' ||
+		    document.getElementById('figure').dataset.busy !== 'false') return null;)JS") + kReadImage,
+				      kPreviewTimeout);
+	const auto before = shown(first);
+	ASSERT_TRUE(before) << "no preview shown: " << pageSays();
+	EXPECT_GT(stddev(before->grey), 3.0) << "the shown image is blank";
+
+	// The mm per pixel shown is the one the station sends with the same render.
+	{
+		auto r = station_->Get("/api/v1/scans/" + card["id"].get<std::string>() + "/preview?" + before->params,
+				       {{"Authorization", "Bearer " + token_}});
+		ASSERT_TRUE(r && r->status == 200) << (r ? r->body : httplib::to_string(r.error()));
+		const double mmPerPx = std::atof(r->get_header_value("X-Mm-Per-Px").c_str());
+		EXPECT_GT(mmPerPx, 0.0);
+		const json text = wd.script("return document.getElementById('mm-per-px').textContent");
+		ASSERT_TRUE(text.is_string());
+		EXPECT_NEAR(std::atof(text.get<std::string>().c_str()), mmPerPx, 1e-4) << text;
+		EXPECT_EQ(wd.script("return document.getElementById('scale-bar').hidden"), false);
+	}
+
+	// Turn the dial: a touch dragged a quarter turn counter-clockwise round its centre.
+	const json rect = wd.script(R"JS(const d = document.getElementById('dial');
+		d.scrollIntoView({block: 'center'});
+		const r = d.getBoundingClientRect();
+		return [r.left + r.width / 2, r.top + r.height / 2, r.width];)JS");
+	ASSERT_TRUE(rect.is_array()) << wd.error();
+	const double cx = rect[0], cy = rect[1], radius = 0.35 * rect[2].get<double>();
+	json moves = json::array();
+	moves.push_back({{"type", "pointerMove"}, {"duration", 0}, {"x", std::lround(cx + radius)}, {"y", std::lround(cy)}});
+	moves.push_back({{"type", "pointerDown"}, {"button", 0}});
+	for (int deg = 10; deg <= 90; deg += 10) {
+		const double a = deg * M_PI / 180.0;
+		moves.push_back({{"type", "pointerMove"},
+				 {"duration", 20},
+				 {"x", std::lround(cx + radius * std::cos(a))},
+				 {"y", std::lround(cy - radius * std::sin(a))}});
+	}
+	moves.push_back({{"type", "pointerUp"}, {"button", 0}});
+	ASSERT_TRUE(wd.actions(json::array(
+		{{{"type", "pointer"}, {"id", "finger"}, {"parameters", {{"pointerType", "touch"}}}, {"actions", moves}}})))
+		<< wd.error();
+	const json deg = wd.script("return parseFloat(document.getElementById('rotate-deg').value)");
+	ASSERT_TRUE(deg.is_number()) << deg;
+	// Integer pointer positions on a 60 px radius: within 3 degrees of the quarter turn.
+	EXPECT_NEAR(deg.get<double>(), 90.0, 3.0) << "the dial did not follow the drag";
+
+	const auto after = shown(wd.waitFor(std::string(R"JS(const i = document.getElementById('preview-img');
+		if (i.dataset.state !== 'ready' || document.getElementById('figure').dataset.busy !== 'false' ||
+		    i.dataset.params === arguments[0]) return null;)JS") + kReadImage,
+					    kPreviewTimeout, json::array({before->params})));
+	ASSERT_TRUE(after) << "no new preview after the dial turned: " << pageSays();
+	EXPECT_NEAR(std::atof(queryValue(after->params, "rotate_deg").c_str()), deg.get<double>(), 0.06) << after->params;
+	EXPECT_EQ(queryValue(before->params, "rotate_deg"), "0") << before->params;
+	ASSERT_EQ(after->grey.size(), before->grey.size()) << "the image's shape changed";
+	size_t differ = 0;
+	double sum = 0;
+	for (size_t i = 0; i < before->grey.size(); ++i) {
+		const int d = std::abs(after->grey[i] - before->grey[i]);
+		differ += d > 8;
+		sum += d;
+	}
+	const double fraction = static_cast<double>(differ) / before->grey.size();
+	std::printf("dial %.1f deg: %.1f %% of %zu samples differ by more than 8 grey levels (mean %.1f)\n",
+		    deg.get<double>(), 100 * fraction, before->grey.size(), sum / before->grey.size());
+	EXPECT_GT(fraction, 0.05) << "the shown image did not change with the rotation";
+
+	// The artifacts: the scan's page on a laptop, then on a phone (Chromium's device emulation).
+	wd.script("window.scrollTo(0, 0)");
+	std::this_thread::sleep_for(std::chrono::milliseconds(400)); // the busy mark fades out
+	const fs::path png = saveScreenshot("page.png");
+	EXPECT_FALSE(png.empty()) << "no screenshot: " << wd.error();
+	wd.call("POST", "/goog/cdp/execute",
+		{{"cmd", "Emulation.setDeviceMetricsOverride"},
+		 {"params", {{"width", 390}, {"height", 844}, {"deviceScaleFactor", 2}, {"mobile", true}}}});
+	if (wd.error().empty()) {
+		std::this_thread::sleep_for(std::chrono::milliseconds(400));
+		EXPECT_EQ(wd.script("return document.documentElement.scrollWidth <= window.innerWidth"), true)
+			<< "the page is wider than a phone's screen";
+		saveScreenshot("page-phone.png");
+	}
+}
+
+} // namespace
