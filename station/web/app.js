@@ -98,9 +98,11 @@ function errorWords(e) {
 		(/[.!?]$/.test(e.detail || '') ? '' : '.');
 }
 
-function showMsg(node, text, kind = 'info') {
+/* A transient message (a job "started") goes when the job ends. */
+function showMsg(node, text, kind = 'info', transient = false) {
 	node.textContent = text || '';
 	node.dataset.kind = kind;
+	node.dataset.transient = transient ? 'true' : 'false';
 	node.hidden = !text;
 }
 
@@ -148,10 +150,10 @@ let eventsRetry = null;
 
 function stageWords(job) {
 	if (!job) return '';
-	let s = job.stage || job.kind;
+	let s = job.stage === 'calibrating' ? '' : (job.stage || job.kind);
 	if (job.stage === 'capturing' && job.views) s += ', view ' + job.view + ' of ' + job.views;
-	if (job.kind === 'calibration' && job.placements) s += ', placement ' + job.placement + ' of ' + job.placements;
-	if (typeof job.percent === 'number') s += ', ' + Math.round(job.percent) + ' %';
+	if (job.kind === 'calibration' && job.placements) s += (s ? ', ' : '') + 'placement ' + job.placement + ' of ' + job.placements;
+	if (typeof job.percent === 'number') s += (s ? ', ' : '') + Math.round(job.percent) + ' %';
 	return s;
 }
 
@@ -166,6 +168,9 @@ function applyStatus(st) {
 	$('scan-start').disabled = busy;
 	$('calib-start').disabled = busy;
 	$('scan-cancel').disabled = !busy;
+	if ($('app').dataset.busy === 'true' && !busy) {
+		for (const id of ['action-msg', 'calib-msg']) if ($(id).dataset.transient === 'true') showMsg($(id), '');
+	}
 	$('app').dataset.busy = busy ? 'true' : 'false';
 	applyProgress(job, state);
 	applyError(st.last_error, state);
@@ -184,7 +189,7 @@ function applyProgress(job, state) {
 	if (job) {
 		bar.value = Math.max(0, Math.min(100, job.percent || 0));
 		bar.dataset.stage = job.stage || '';
-		label.textContent = (job.kind === 'calibration' ? 'calibrating: ' : 'scan ' + (job.id || '') + ': ') + stageWords(job);
+		label.textContent = (job.kind === 'calibration' ? 'calibration: ' : 'scan ' + (job.id || '') + ': ') + stageWords(job);
 	} else {
 		bar.value = state === 'done' ? 100 : 0;
 		bar.dataset.stage = '';
@@ -295,12 +300,12 @@ $('scan-start').addEventListener('click', async () => {
 	showMsg($('action-msg'), '');
 	$('scan-start').disabled = true;
 	const r = await post('scans', body, $('action-msg'));
-	if (r) showMsg($('action-msg'), 'Scan ' + r.id + ' started.', 'ok');
+	if (r) showMsg($('action-msg'), 'Scan ' + r.id + ' started.', 'ok', true);
 	else if (station) applyStatus(station);
 });
 $('scan-cancel').addEventListener('click', async () => {
 	const r = await post('scans/current/cancel', undefined, $('action-msg'));
-	if (r) showMsg($('action-msg'), 'Cancelling ' + r.id + '...', 'info');
+	if (r) showMsg($('action-msg'), 'Cancelling ' + r.id + '...', 'info', true);
 });
 
 /* ---------- calibration ---------- */
@@ -324,6 +329,7 @@ function applyCalibration(st) {
 	}
 	const c = st.calibration;
 	const fig = $('calib-figures');
+	fig.hidden = !!calibrating;  // the new figures show at the end
 	if (!c || !c.present) {
 		$('calib-summary').textContent = 'none';
 		fig.replaceChildren(el('dt', {}, 'calibration'), el('dd', {}, 'none: a scan on real hardware needs one'));
@@ -344,11 +350,11 @@ function applyCalibration(st) {
 $('calib-start').addEventListener('click', async () => {
 	showMsg($('calib-msg'), '');
 	const r = await post('calibration', undefined, $('calib-msg'));
-	if (r) showMsg($('calib-msg'), 'Calibration started: follow the placements below.', 'ok');
+	if (r) showMsg($('calib-msg'), 'Calibration started: follow the placements below.', 'ok', true);
 });
 $('calib-continue').addEventListener('click', async () => {
 	const r = await post('calibration/continue', undefined, $('calib-msg'));
-	if (r !== null) showMsg($('calib-msg'), 'Capturing this placement...', 'info');
+	if (r !== null) showMsg($('calib-msg'), 'Capturing this placement...', 'info', true);
 });
 
 /* ---------- the list of scans ---------- */
@@ -833,6 +839,7 @@ $('reset-controls').addEventListener('click', () => { resetControls(); changed()
 async function openScan(id) {
 	$('app').dataset.page = 'scan';
 	$('scans-view').hidden = true;
+	window.scrollTo(0, 0);
 	$('scan-view').hidden = false;
 	$('scan-view').dataset.scanId = id;
 	$('scan-title').textContent = id;
