@@ -79,8 +79,9 @@ async function api(path, { method = 'GET', body, signal, raw = false } = {}) {
 		throw new ApiError(res.status, j.error, j.detail);
 	}
 	if (raw) return res;
-	const type = res.headers.get('Content-Type') || '';
-	return type.includes('json') ? res.json() : res.text();
+	const text = await res.text();
+	if (!(res.headers.get('Content-Type') || '').includes('json') || !text) return text;
+	try { return JSON.parse(text); } catch (_) { return text; }
 }
 
 function errorWords(e) {
@@ -202,10 +203,11 @@ function applyProgress(job, state) {
 	}
 }
 
+/* last_error.error: the part that failed (the daemon's names), else the job's kind. */
 const DEVICE_WORDS = {
 	camera: 'The camera failed', turntable: 'The turntable failed', projector: 'The projector failed',
-	disk: 'The disk is too full', storage: 'Storing the scan failed', calibration: 'The calibration failed',
-	reconstruct: 'The reconstruction failed', unfold: 'The unfolding failed', cancelled: 'Cancelled',
+	button: 'The button failed', 'status LED': 'The status LED failed', storage: 'Storing the scan failed',
+	scan: 'The scan failed', calibration: 'The calibration failed',
 };
 function applyError(err, state) {
 	const box = $('last-error');
