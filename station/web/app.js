@@ -58,13 +58,15 @@ function withToken(url) {
 	return url + (url.includes('?') ? '&' : '?') + 'access_token=' + encodeURIComponent(token);
 }
 
-async function api(path, { method = 'GET', body, signal, raw = false } = {}) {
+/* cache: stored files never change (the daemon sends them immutable, with their sha256 as ETag):
+ * 'default' for those; everything else is asked afresh. */
+async function api(path, { method = 'GET', body, signal, raw = false, cache = 'no-store' } = {}) {
 	const headers = { Authorization: 'Bearer ' + token };
 	if (body !== undefined) headers['Content-Type'] = 'application/json';
 	let res;
 	try {
 		res = await fetch(path.startsWith('/') ? path : API + '/' + path, {
-			method, headers, signal, cache: 'no-store',
+			method, headers, signal, cache,
 			body: body === undefined ? undefined : JSON.stringify(body),
 		});
 	} catch (e) {
@@ -383,7 +385,7 @@ function pumpThumbs() {
 		const id = img.dataset.scanId;
 		if (thumbs.has(id)) { img.src = thumbs.get(id); continue; }
 		thumbActive++;
-		api(img.dataset.url, { raw: true })
+		api(img.dataset.url, { raw: true, cache: 'default' })
 			.then((r) => r.blob())
 			.then((b) => {
 				const url = URL.createObjectURL(b);
@@ -795,7 +797,7 @@ async function showStored(image) {
 	const name = image + '.png';
 	if (!view.manifest || !view.manifest.files || !view.manifest.files[name]) return;
 	try {
-		const res = await api(scanPath(id) + '/files/' + name, { raw: true });
+		const res = await api(scanPath(id) + '/files/' + name, { raw: true, cache: 'default' });
 		const blob = await res.blob();
 		if (id !== view.id || image !== view.image || view.shown > 0) return;
 		const u = view.manifest.unfold || {};
