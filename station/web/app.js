@@ -329,7 +329,9 @@ function applyCalibration(st) {
 		Array.from(steps.children).forEach((li, i) => {
 			li.dataset.step = i + 1 < k ? 'done' : i + 1 === k ? 'current' : 'todo';
 		});
-		$('calib-instruction').textContent = (n ? 'Placement ' + k + ' of ' + n + ': ' : '') + (job.instruction || 'wait...');
+		const text = job.instruction || 'wait...';
+		const prefix = n && k >= 1 && !/^placement \d/i.test(text) ? 'Placement ' + k + ' of ' + n + ': ' : '';
+		$('calib-instruction').textContent = prefix + text.charAt(0).toUpperCase() + text.slice(1);
 	}
 	const c = st.calibration;
 	const fig = $('calib-figures');
@@ -357,8 +359,14 @@ $('calib-start').addEventListener('click', async () => {
 	if (r) showMsg($('calib-msg'), 'Calibration started: follow the placements below.', 'ok', true);
 });
 $('calib-continue').addEventListener('click', async () => {
-	const r = await post('calibration/continue', undefined, $('calib-msg'));
-	if (r !== null) showMsg($('calib-msg'), 'Capturing this placement...', 'info', true);
+	try {
+		await api('calibration/continue', { method: 'POST' });
+		showMsg($('calib-msg'), 'Capturing this placement...', 'info', true);
+	} catch (e) {
+		showMsg($('calib-msg'), e.status === 409
+			? 'The station is not waiting for the board now' + (e.detail ? ' (' + e.detail + ')' : '') + '.'
+			: errorWords(e), 'error', true);
+	}
 });
 
 /* ---------- the list of scans ---------- */

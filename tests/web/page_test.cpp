@@ -46,6 +46,7 @@ constexpr const char *kChromium = "/usr/bin/chromium";
 constexpr const char *kChromedriver = "/usr/bin/chromedriver";
 constexpr const char *kElementKey = "element-6066-11e4-a52e-4f735466cecf";
 constexpr int kViews = 4;
+constexpr int kTurnDeg = 45; // the drag on the dial
 /* The first start calibrates the virtual rig; a scan and the first preview (which loads the
  * scan's cloud into the Unfolder) follow. Generous: the machine is shared. */
 constexpr auto kIdleTimeout = std::chrono::minutes(10);
@@ -295,12 +296,13 @@ private:
 	std::string error_;
 };
 
-/* The shown image (#preview-img) drawn into a canvas of 48 columns, as grey levels, with its
- * natural size and the query it was rendered with. */
+/* The shown image (#preview-img) drawn into a canvas of 48 x 24 samples (the whole image, whatever
+ * its aspect: a re-render's size may differ by a few pixels), as grey levels, with its natural size
+ * and the query it was rendered with. */
 constexpr const char *kReadImage = R"JS(
 const img = document.getElementById('preview-img');
 if (!img.complete || !img.naturalWidth) return null;
-const w = 48, h = Math.max(1, Math.min(96, Math.round(48 * img.naturalHeight / img.naturalWidth)));
+const w = 48, h = 24;
 const c = document.createElement('canvas');
 c.width = w; c.height = h;
 const g = c.getContext('2d');
@@ -489,7 +491,18 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 		<< "the page did not connect to /events: " << pageSays();
 	EXPECT_EQ(wd.script("return localStorage.getItem('relicscan.token')"), token_);
 
-	// Idle (after the first start's calibration of the virtual rig), then a scan.
+	// Idle after the first start's calibration of the virtual rig (the API says so, then the
+	// page), then a scan.
+	bool calibrated = false;
+	for (const auto until = Clock::now() + kIdleTimeout; !calibrated && Clock::now() < until && !exited(daemon_);) {
+		auto r = station_->Get("/api/v1/status", {{"Authorization", "Bearer " + token_}});
+		const json st = r && r->status == 200 ? json::parse(r->body, nullptr, false) : json();
+		calibrated = st.is_object() && st["job"].is_null() && st["calibration"].is_object() &&
+			     st["calibration"].value("present", false);
+		if (!calibrated)
+			std::this_thread::sleep_for(std::chrono::milliseconds(500));
+	}
+	ASSERT_TRUE(calibrated) << "the virtual rig was not calibrated at the first start: " << pageSays();
 	const json idle = wd.waitFor(R"JS(const s = document.getElementById('state').dataset.state;
 		return ['idle', 'done', 'failed', 'cancelled'].includes(s) ? s : '';)JS", kIdleTimeout,
 				     json::array(), [&] { return exited(daemon_); });
@@ -544,7 +557,9 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 		EXPECT_EQ(wd.script("return document.getElementById('scale-bar').hidden"), false);
 	}
 
-	// Turn the dial: a touch dragged a quarter turn counter-clockwise round its centre.
+	// Turn the dial: a touch dragged an eighth of a turn counter-clockwise round its centre. (Not
+	// a quarter: the small rig's 4 views, 90 deg apart, and the relic's decoration make a quarter
+	// turn's image nearly the same; 45 deg moves the decoration by half its period.)
 	const json rect = wd.script(R"JS(const d = document.getElementById('dial');
 		d.scrollIntoView({block: 'center'});
 		const r = d.getBoundingClientRect();
@@ -554,7 +569,7 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	json moves = json::array();
 	moves.push_back({{"type", "pointerMove"}, {"duration", 0}, {"x", std::lround(cx + radius)}, {"y", std::lround(cy)}});
 	moves.push_back({{"type", "pointerDown"}, {"button", 0}});
-	for (int deg = 10; deg <= 90; deg += 10) {
+	for (int deg = 5; deg <= kTurnDeg; deg += 5) {
 		const double a = deg * M_PI / 180.0;
 		moves.push_back({{"type", "pointerMove"},
 				 {"duration", 20},
@@ -567,8 +582,8 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 		<< wd.error();
 	const json deg = wd.script("return parseFloat(document.getElementById('rotate-deg').value)");
 	ASSERT_TRUE(deg.is_number()) << deg;
-	// Integer pointer positions on a 60 px radius: within 3 degrees of the quarter turn.
-	EXPECT_NEAR(deg.get<double>(), 90.0, 3.0) << "the dial did not follow the drag";
+	// Integer pointer positions on a 60 px radius: within 3 degrees of the drag.
+	EXPECT_NEAR(deg.get<double>(), kTurnDeg, 3.0) << "the dial did not follow the drag";
 
 	const auto after = shown(wd.waitFor(std::string(R"JS(const i = document.getElementById('preview-img');
 		if (i.dataset.state !== 'ready' || document.getElementById('figure').dataset.busy !== 'false' ||
@@ -577,7 +592,7 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	ASSERT_TRUE(after) << "no new preview after the dial turned: " << pageSays();
 	EXPECT_NEAR(std::atof(queryValue(after->params, "rotate_deg").c_str()), deg.get<double>(), 0.06) << after->params;
 	EXPECT_EQ(queryValue(before->params, "rotate_deg"), "0") << before->params;
-	ASSERT_EQ(after->grey.size(), before->grey.size()) << "the image's shape changed";
+	ASSERT_EQ(after->grey.size(), before->grey.size());
 	size_t differ = 0;
 	double sum = 0;
 	for (size_t i = 0; i < before->grey.size(); ++i) {
