@@ -603,7 +603,9 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	const double fraction = static_cast<double>(differ) / before->grey.size();
 	std::printf("dial %.1f deg: %.1f %% of %zu samples differ by more than 8 grey levels (mean %.1f)\n",
 		    deg.get<double>(), 100 * fraction, before->grey.size(), sum / before->grey.size());
-	EXPECT_GT(fraction, 0.05) << "the shown image did not change with the rotation";
+	// Measured here: 45 deg moves 82 % of the samples by more than 8 levels; a quarter turn, nearly
+	// a symmetry of this scan, 12 % (holes and noise); the same render twice, 0.
+	EXPECT_GT(fraction, 0.3) << "the shown image did not change with the rotation";
 
 	// The artifacts: the scan's page on a laptop, then on a phone (Chromium's device emulation).
 	wd.script("window.scrollTo(0, 0)");
