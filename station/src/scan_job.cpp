@@ -179,8 +179,12 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	t = Clock::now();
 	if (options.stage)
 		options.stage("merging");
+	/* Folded views had their outliers removed one by one on the worker (a statistical outlier
+	 * removal over the whole merged cloud took seconds after the last frame). */
+	sl::MergeOptions finish = mopt;
+	finish.outlierNeighbours = 0;
 	sl::MergeResult merged =
-		options.icp ? sl::mergeTurntableViews(std::move(views), mopt) : sl::finishMerge(merger, mopt);
+		options.icp ? sl::mergeTurntableViews(std::move(views), mopt) : sl::finishMerge(merger, finish);
 	if (!merged.status.ok()) {
 		r.status = merged.status;
 		return r;

@@ -134,6 +134,7 @@ public:
 			options_.crop.voxelMm);
 		out.keptPoints = out.cloud.size();
 		if (options_.merger) {
+			out.cloud = sl::removeOutliers(std::move(out.cloud), options_.crop);
 			options_.merger->add(out.cloud, options_.crop);
 			out.cloud = {};
 		}

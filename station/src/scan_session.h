@@ -46,9 +46,9 @@ struct ScanSessionOptions {
 	 * caller also stops the turntable, which ends a running move); the scan then returns
 	 * cancelledStatus("scan") with the devices put back (projector blanked, motor off). */
 	const std::atomic<bool> *cancel = nullptr;
-	/* When set, each view is folded into it as soon as it is reconstructed (on the worker, while
-	 * the next view is captured) and the view's own cloud is let go: after the last frame only
-	 * the merge's averages and outlier removal are left. */
+	/* When set, each view's outliers are removed (crop's outlier options) and the view is folded
+	 * into it as soon as it is reconstructed (on the worker, while the next view is captured), and
+	 * the view's own cloud is let go: after the last frame only the merge's averages are left. */
 	sl::VoxelMerger *merger = nullptr;
 };
 

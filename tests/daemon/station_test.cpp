@@ -86,7 +86,8 @@ TEST_F(StationInProcess, ButtonStartsLongPressCancelsTheLedFollows)
 	button.push({drivers::ButtonEventType::Press, 0});
 	ASSERT_TRUE(waitFor([&] { return st.state() == station::StationState::Capturing; }, 60s))
 		<< st.status().dump();
-	EXPECT_EQ(led.pattern(), LedPattern::SlowBlink); // working
+	/* The LED follows the state right after it (it is set outside the station's lock). */
+	EXPECT_TRUE(waitFor([&] { return led.pattern() == LedPattern::SlowBlink; }, 2s)); // working
 	/* A short press while working changes nothing. */
 	button.push({drivers::ButtonEventType::Press, 0});
 	std::this_thread::sleep_for(300ms);
@@ -95,7 +96,7 @@ TEST_F(StationInProcess, ButtonStartsLongPressCancelsTheLedFollows)
 	button.push({drivers::ButtonEventType::LongPress, 0});
 	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 30s));
 	EXPECT_EQ(st.state(), station::StationState::Cancelled);
-	EXPECT_EQ(led.pattern(), LedPattern::On);
+	EXPECT_TRUE(waitFor([&] { return led.pattern() == LedPattern::On; }, 2s));
 	EXPECT_TRUE(st.store().list().empty());
 	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
 
@@ -134,7 +135,7 @@ TEST_P(StationFaults, AFaultFailsTheScanWithItsReasonTheLedShowsItNothingIsStore
 	const json s = st.status();
 	EXPECT_EQ(s["last_error"]["error"], f.device) << s.dump();
 	EXPECT_FALSE(s["last_error"]["detail"].get<std::string>().empty());
-	EXPECT_EQ(led.pattern(), LedPattern::FastBlink); // failed, until the next press
+	EXPECT_TRUE(waitFor([&] { return led.pattern() == LedPattern::FastBlink; }, 2s)); // failed, until the next press
 	EXPECT_TRUE(st.store().list().empty());
 	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
 	/* The press acknowledges the fault; the station is idle, and takes the next press as a scan. */

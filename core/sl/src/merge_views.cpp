@@ -159,9 +159,6 @@ cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
 	return out;
 }
 
-namespace {
-
-/* Statistical outlier removal (PCL), keeping colours with their points. */
 cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
 {
 	if (o.outlierNeighbours > 0 && all.size() > static_cast<size_t>(o.outlierNeighbours) * 2) {
@@ -183,8 +180,6 @@ cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
 	}
 	return all;
 }
-
-} // namespace
 
 MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const MergeOptions &o)
 {

@@ -91,6 +91,10 @@ private:
 	std::unique_ptr<Impl> impl_;
 };
 
+/* Statistical outlier removal (PCL; options.outlierNeighbours, outlierStddev; 0 neighbours:
+ * none), colours kept with their points. */
+cloud::PointCloud removeOutliers(cloud::PointCloud cloud, const MergeOptions &options);
+
 /* The end of a merge whose views were folded: the averages, then the statistical outlier removal
  * of mergeTurntableViews (without ICP, which needs the views apart). */
 MergeResult finishMerge(const VoxelMerger &merger, const MergeOptions &options = {});

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The daemon over many scans on the virtual rig: each scan's time, the time after its last frame,
+# and the daemon's resident memory (VmRSS) idle, after each scan, and its peak (VmHWM).
+#   bench/daemon_scans.sh BUILD_DIR SCANS [VIEWS] [small|default]
+# e.g. bench/daemon_scans.sh build/release 20 3 small    (memory over 20 scans)
+#      bench/daemon_scans.sh build/release 1 24 default  (the 24-view scan of the built-in jar)
+set -euo pipefail
+build=${1:?build dir}; scans=${2:-20}; views=${3:-3}; rig=${4:-small}
+bin="$build/station/relicscan"
+dir=$(mktemp -d /tmp/relicscan-daemon-bench-XXXXXX)
+trap 'kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; rm -rf "$dir"' EXIT
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+scene=""
+if [ "$rig" = small ]; then
+	printf '[rig]\npreset = "small"\n[scan]\nviews = %s\n' "$views" > "$dir/scene.toml"
+	scene="scene = \"$dir/scene.toml\""
+fi
+cat > "$dir/station.toml" <<TOML
+[http]
+bind = "127.0.0.1"
+port = $port
+token_file = "$dir/token"
+[storage]
+state_dir = "$dir/state"
+min_free_mb = 1
+[sim]
+$scene
+[scan]
+views = $views
+TOML
+"$bin" daemon --config "$dir/station.toml" > "$dir/log" 2>&1 &
+pid=$!
+url="http://127.0.0.1:$port/api/v1"
+until curl -sf "$url/health" > /dev/null; do sleep 0.2; done
+auth="Authorization: Bearer $(cat "$dir/token")"
+state() { curl -sf -H "$auth" "$url/status" | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["state"] if d["job"] is None else "busy")'; }
+t0=$(date +%s.%N)
+until [ "$(state)" != busy ]; do sleep 0.5; done # the first start calibrates the rig
+echo "calibration: $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s"
+rss() { awk '/^VmRSS/ {print $2}' /proc/$pid/status; }
+echo "idle RSS: $(rss) KiB"
+for i in $(seq 1 "$scans"); do
+	t=$(date +%s.%N)
+	curl -sf -H "$auth" -d '' "$url/scans" > /dev/null
+	sleep 0.2
+	until [ "$(state)" != busy ]; do sleep 0.2; done
+	[ "$(state)" = done ] || { echo "scan $i: $(state)"; tail -5 "$dir/log"; exit 1; }
+	after=$(grep -o 'stored: [0-9]* ms after its last frame' "$dir/log" | tail -1 | grep -o '[0-9]* ms')
+	echo "scan $i: $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame, RSS $(rss) KiB"
+done
+echo "peak RSS (VmHWM): $(awk '/^VmHWM/ {print $2}' /proc/$pid/status) KiB"
