@@ -811,8 +811,16 @@ void Station::runCalibration()
 			{
 				std::unique_lock lock(mutex_);
 				waitingPlacement_ = true;
+				if (job_.is_object())
+					job_["waiting"] = true; // for the page: "board placed, continue" now answers
+			}
+			emit("state", status());
+			{
+				std::unique_lock lock(mutex_);
 				placementCv_.wait(lock, [&] { return !waitingPlacement_ || cancel_ || stopping_; });
 				waitingPlacement_ = false;
+				if (job_.is_object())
+					job_["waiting"] = false;
 			}
 			if (cancel_ || stopping_) {
 				st = cancelledStatus("calibration");

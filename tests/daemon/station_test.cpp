@@ -109,6 +109,53 @@ TEST_F(StationInProcess, ButtonStartsLongPressCancelsTheLedFollows)
 	EXPECT_EQ(led.pattern(), LedPattern::Off);
 }
 
+TEST_F(StationInProcess, CalibrationOnDevicesWaitsForEachPlacementAndCancels)
+{
+	/* Not the virtual rig (a mock table): the calibration is the devices' own, with the user
+	 * placing the board. No calibration yet, so a scan is refused first. */
+	const fs::path state = tmp_.path() / "state";
+	drivers::MockButton button;
+	drivers::MockStatusLed led;
+	Station st(config("mock", "sim", "sim", state));
+	st.useButtonAndLed(&button, &led);
+	ASSERT_TRUE(st.start().ok());
+	const station::StationReply refused = st.startScan({});
+	EXPECT_EQ(refused.httpStatus, 503);
+	EXPECT_NE(refused.detail.find("calibrat"), std::string::npos) << refused.detail;
+	EXPECT_EQ(st.continueCalibration().httpStatus, 409); // nothing waits
+
+	ASSERT_EQ(st.startCalibration().httpStatus, 202);
+	EXPECT_EQ(st.startScan({}).httpStatus, 409); // one job at a time
+	auto waitingFor = [&](int placement) {
+		return waitFor(
+			[&] {
+				const json s = st.status();
+				return s["job"].is_object() && s["job"].value("waiting", false) &&
+				       s["job"].value("placement", 0) == placement;
+			},
+			120s);
+	};
+	/* The projector's latency is measured first (the virtual projector's light is there at once),
+	 * then the station waits for the board in placement 1, with the instruction. */
+	ASSERT_TRUE(waitingFor(1)) << st.status().dump();
+	const json s1 = st.status();
+	EXPECT_EQ(s1["state"], "calibrating");
+	EXPECT_EQ(s1["job"]["placements"], 7);
+	EXPECT_NE(s1["job"]["instruction"].get<std::string>().find("placement 1 of 7"), std::string::npos);
+	/* The button confirms the placement as "continue" does. */
+	button.push({drivers::ButtonEventType::Press, 0});
+	ASSERT_TRUE(waitingFor(2)) << st.status().dump();
+	EXPECT_EQ(st.continueCalibration().httpStatus, 202);
+	ASSERT_TRUE(waitFor([&] { return !st.status()["job"].value("waiting", true); }, 10s));
+	ASSERT_TRUE(waitingFor(3)) << st.status().dump();
+	/* A long press cancels while it waits. */
+	button.push({drivers::ButtonEventType::LongPress, 0});
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 30s));
+	EXPECT_EQ(st.state(), station::StationState::Cancelled);
+	EXPECT_FALSE(st.status()["calibration"].value("present", true));
+	EXPECT_TRUE(st.store().currentCalibration().empty());
+}
+
 struct Fault {
 	const char *turntable, *camera, *projector;
 	const char *device; // what last_error names
