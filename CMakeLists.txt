@@ -68,3 +68,5 @@ if(RELICSCAN_BUILD_BENCH)
 	find_package(benchmark REQUIRED)
 	add_subdirectory(bench)
 endif()
+
+include(cmake/Packaging.cmake)

@@ -1,0 +1,18 @@
+# The station's packaging: the systemd unit, the install tree and (once the daemon reads it) the
+# default config. Label packaging; a test skips (exit 77) when its tool is not installed.
+set(RELICSCAN_UNIT_SOURCE ${PROJECT_SOURCE_DIR}/systemd/relicscan.service)
+
+# systemd-analyze verify of the unit as written, with only ExecStart's /usr/bin/relicscan
+# rewritten to the build's binary (verify needs the program to exist).
+add_test(NAME packaging.unit_verify
+	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_unit.sh verify ${RELICSCAN_UNIT_SOURCE} $<TARGET_FILE:relicscan>)
+# The sandbox: `systemd-analyze security --offline=true` exposure at most 4.0 (issue 10).
+add_test(NAME packaging.unit_security
+	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_unit.sh security ${RELICSCAN_UNIT_SOURCE} 4.0)
+# `cmake --install` into a DESTDIR: every file in place, the unit's paths those of the prefix,
+# and the installed executable finding its installed modules.
+add_test(NAME packaging.install_tree
+	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR}
+		${CMAKE_INSTALL_PREFIX} ${CMAKE_INSTALL_FULL_SYSCONFDIR})
+set_tests_properties(packaging.unit_verify packaging.unit_security packaging.install_tree
+	PROPERTIES LABELS packaging SKIP_RETURN_CODE 77 TIMEOUT 120)
