@@ -1,5 +1,6 @@
 # The station's packaging: the systemd unit, the install tree and (once the daemon reads it) the
 # default config. Label packaging; a test skips (exit 77) when its tool is not installed.
+include(GNUInstallDirs)
 set(RELICSCAN_UNIT_SOURCE ${PROJECT_SOURCE_DIR}/systemd/relicscan.service)
 
 # systemd-analyze verify of the unit as written, with only ExecStart's /usr/bin/relicscan
