@@ -48,16 +48,18 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_RELEASE 1)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_PACKAGE_PRIORITY optional)
-set(CPACK_DEBIAN_PACKAGE_DESCRIPTION "field scan station for archaeology
- relicscan runs a scan station: a relic on a GPIO-driven turntable, structured light from a
- DRM/KMS projector, a V4L2 or libcamera camera; it reconstructs a point cloud and unfolds the
- relic's surface into a flat, metric image of its decoration. The relicscan service serves an
- HTTP API and a web page with the unfolding's controls; as installed it runs on the virtual rig
- (see /etc/relicscan/station.toml).")
+# The long description (CPack puts the summary above it and indents its lines).
+set(CPACK_DEBIAN_PACKAGE_DESCRIPTION "relicscan runs a scan station: a relic on a GPIO-driven turntable, structured light
+from a DRM/KMS projector, a V4L2 or libcamera camera. It reconstructs a point cloud and unfolds
+the relic's surface into a flat, metric image of its decoration. The relicscan service serves
+an HTTP API and a web page with the unfolding's controls; as installed it runs on the virtual
+rig (see /etc/relicscan/station.toml).")
 # The libraries' packages from dpkg-shlibdeps, over the executable and the modules; adduser for
 # postinst.
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser")
+# The IPA modules of libcamera's ISP pipelines (Raspberry Pi, rkisp1, ...); UVC cameras need none.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libcamera-ipa")
 # Maintainer scripts (systemd/deb/) and the config as a conffile (dpkg keeps the administrator's
 # changes on upgrade and asks when both changed).
 set(RELICSCAN_DEB_CONTROL_DIR ${CMAKE_BINARY_DIR}/deb-control)

@@ -111,7 +111,7 @@ in_root getent passwd relicscan > /dev/null || fail "no relicscan user"
 for g in video render gpio; do
 	in_root id -nG relicscan | tr ' ' '\n' | grep -qx "$g" || fail "relicscan is not in group $g"
 done
-[ "$(stat -c '%U %a' "$root/var/lib/relicscan")" = "relicscan 750" ] || fail "/var/lib/relicscan: $(stat -c '%U %a' "$root/var/lib/relicscan")"
+[ "$(in_root stat -c '%U %a' /var/lib/relicscan)" = "relicscan 750" ] || fail "/var/lib/relicscan: $(in_root stat -c '%U %a' /var/lib/relicscan)"
 [ -L "$root/etc/systemd/system/multi-user.target.wants/relicscan.service" ] || fail "relicscan.service not enabled"
 # shellcheck disable=SC2016 # dpkg-query's own ${...}
 in_root dpkg-query -W -f '${Conffiles}\n' relicscan | grep -q '/etc/relicscan/station.toml' || fail "station.toml is not a conffile"
@@ -144,7 +144,7 @@ grep -qi '<!doctype html' "$root/tmp/page.html" || fail "GET / is not an HTML pa
 cmp -s "$root/tmp/page.html" "$root/usr/share/relicscan/web/index.html" || fail "GET / is not /usr/share/relicscan/web/index.html"
 step "GET /: the installed index.html ($(stat -c %s "$root/tmp/page.html") bytes, text/html)"
 token=$(in_root /usr/bin/relicscan token --config /etc/relicscan/station.toml) || fail "relicscan token"
-[ "$(stat -c '%U %a' "$root/var/lib/relicscan/token")" = "relicscan 600" ] || fail "token file: $(stat -c '%U %a' "$root/var/lib/relicscan/token")"
+[ "$(in_root stat -c '%U %a' /var/lib/relicscan/token)" = "relicscan 600" ] || fail "token file: $(in_root stat -c '%U %a' /var/lib/relicscan/token)"
 code=$(curl -s -o /dev/null -w '%{http_code}' "$url/api/v1/status")
 [ "$code" = 401 ] || fail "GET /api/v1/status without the token: $code"
 state=$(curl -fsS -H "Authorization: Bearer $token" "$url/api/v1/status" | jq -r .state) || fail "GET /api/v1/status with the token"
