@@ -17,3 +17,11 @@ add_test(NAME packaging.install_tree
 		${CMAKE_INSTALL_PREFIX} ${CMAKE_INSTALL_FULL_SYSCONFDIR})
 set_tests_properties(packaging.unit_verify packaging.unit_security packaging.install_tree
 	PROPERTIES LABELS packaging SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The default config through the daemon's own checker (station_config.cpp).
+find_package(tomlplusplus REQUIRED)
+add_executable(packaging_tests default_config_test.cpp)
+target_link_libraries(packaging_tests PRIVATE relicscan::station relicscan_test_support tomlplusplus::tomlplusplus)
+target_include_directories(packaging_tests PRIVATE ${PROJECT_SOURCE_DIR}/station/src)
+target_compile_definitions(packaging_tests PRIVATE RELICSCAN_DEFAULT_CONFIG="${PROJECT_SOURCE_DIR}/systemd/station.toml")
+gtest_discover_tests(packaging_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS packaging)
