@@ -1,16 +1,23 @@
 #!/usr/bin/env bash
 # The .deb on a fresh Debian 12: builds the package (cpack -G DEB, prefix /usr), unpacks a clean
 # bookworm root (debootstrap once, then cached), installs the package there with apt (its Depends
-# from the Debian mirror), runs `relicscan daemon --config /etc/relicscan/station.toml` as the
-# relicscan user inside the chroot (systemd cannot run there) on a loopback port, fetches the page
-# and /api/v1/health, then removes and purges the package, and cleans up. Run as root.
+# from the Debian mirror), then
+#  1. runs `relicscan daemon --config /etc/relicscan/station.toml` as the relicscan user in the
+#     chroot (no systemd) on a loopback port: the page, /api/v1/health, the token, SIGTERM;
+#  2. when systemd-nspawn is there (Debian: systemd-container), boots the root with systemd in a
+#     container of its own network, where the enabled unit starts at boot with the config as
+#     shipped (0.0.0.0:8080): the sandbox applied to the running daemon, the page and the health
+#     through it, reload, stop, and remove and purge with systemd running;
+#     else removes and purges in the chroot;
+# and cleans up. Run as root.
 #
-#   scripts/deb_smoke_test.sh [--deb FILE] [--build-dir DIR] [--port N] [--keep]
+#   scripts/deb_smoke_test.sh [--deb FILE] [--build-dir DIR] [--port N] [--no-systemd] [--keep]
 #
 #   --deb FILE       test this package instead of building one
 #   --build-dir DIR  where to build the package (default build/deb)
-#   --port N         the daemon's loopback port (default: a free one)
-#   --keep           leave the chroot in place (its path is printed)
+#   --port N         the chroot daemon's loopback port (default: a free one)
+#   --no-systemd     skip the systemd container stage
+#   --keep           leave the root in place (its path is printed)
 # Environment: RELICSCAN_DEB_CACHE (default /var/cache/relicscan-deb-smoke: the base root's
 # tarball and apt's downloaded packages), DEBIAN_MIRROR (default http://deb.debian.org/debian).
 set -euo pipefail
@@ -20,14 +27,15 @@ fi
 cd "$(dirname "$0")/.."
 start=$(date +%s)
 
-deb="" build_dir=build/deb port="" keep=0
+deb="" build_dir=build/deb port="" keep=0 systemd=1
 while [ $# -gt 0 ]; do
 	case "$1" in
 	--deb) deb=$(realpath "$2"); shift 2 ;;
 	--build-dir) build_dir=$2; shift 2 ;;
 	--port) port=$2; shift 2 ;;
 	--keep) keep=1; shift ;;
-	*) echo "usage: $0 [--deb FILE] [--build-dir DIR] [--port N] [--keep]" >&2; exit 2 ;;
+	--no-systemd) systemd=0; shift ;;
+	*) echo "usage: $0 [--deb FILE] [--build-dir DIR] [--port N] [--no-systemd] [--keep]" >&2; exit 2 ;;
 	esac
 done
 cache=${RELICSCAN_DEB_CACHE:-/var/cache/relicscan-deb-smoke}
@@ -68,28 +76,36 @@ if [ ! -f "$base" ]; then
 		deb ${mirror%/debian}/debian-security bookworm-security main
 	EOF
 	rm -rf "$tmp"/var/cache/apt/archives/*.deb
+	chmod 0755 "$tmp"
 	tar -C "$tmp" -cf "$base.part" . && mv "$base.part" "$base"
 	rm -rf "$tmp"
 fi
 root=$(mktemp -d /var/tmp/relicscan-smoke.XXXXXX)
-daemon_pid=""
+daemon_pid="" nspawn_pid=""
 cleanup() {
 	set +e
 	if [ -n "$daemon_pid" ] && kill -0 "$daemon_pid" 2>/dev/null; then
 		kill -TERM "$daemon_pid"; sleep 2; kill -KILL "$daemon_pid" 2>/dev/null
 	fi
-	for m in var/cache/apt/archives dev/pts dev sys proc; do
-		mountpoint -q "$root/$m" && umount -l "$root/$m"
-	done
-	if [ "$keep" -eq 1 ]; then
-		echo "kept the chroot in $root"
-	else
-		rm -rf --one-file-system "$root"
+	if [ -n "$nspawn_pid" ] && kill -0 "$nspawn_pid" 2>/dev/null; then
+		kill -TERM "$nspawn_pid"; sleep 5; kill -KILL "$nspawn_pid" 2>/dev/null
 	fi
+	unmount_root
+	if [ "$keep" -eq 1 ]; then
+		echo "kept the root in $root"
+	else
+		rm -rf --one-file-system "$root" "$root.boot.log"
+	fi
+}
+unmount_root() {
+	for m in var/cache/apt/archives dev/pts dev sys proc; do
+		if mountpoint -q "$root/$m"; then umount -l "$root/$m"; fi
+	done
 }
 trap cleanup EXIT
 step "fresh root in $root"
 tar -C "$root" -xf "$base"
+chmod 0755 "$root" # it is / there (mktemp made it 0700)
 mount -t proc proc "$root/proc"
 mount -t sysfs -o ro sysfs "$root/sys"
 mount --bind /dev "$root/dev"
@@ -123,6 +139,7 @@ step "postinst: user relicscan (groups $(in_root id -nG relicscan)), /var/lib/re
 if [ -z "$port" ]; then
 	port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 fi
+cp -p "$root/etc/relicscan/station.toml" "$root/tmp/station.toml.shipped"
 sed -i -e "s/^bind = .*/bind = \"127.0.0.1\"/" -e "s/^port = .*/port = $port/" "$root/etc/relicscan/station.toml"
 step "relicscan daemon --config /etc/relicscan/station.toml as relicscan on 127.0.0.1:$port"
 chroot "$root" env -i PATH=/usr/bin:/bin HOME=/var/lib/relicscan LANG=C.UTF-8 \
@@ -157,17 +174,98 @@ daemon_pid=""
 [ "$rc" -eq 0 ] || { cat "$root/tmp/daemon.log"; fail "the daemon exited with $rc on SIGTERM"; }
 step "SIGTERM: the daemon stopped, exit 0"
 
-# 5. remove keeps the config and the state; purge removes them (no scan stored) and keeps the user.
-in_root apt-get remove -y -q relicscan > "$root/tmp/remove.log" 2>&1 || { cat "$root/tmp/remove.log"; fail "apt-get remove"; }
-if [ ! -f "$root/etc/relicscan/station.toml" ] || [ ! -f "$root/var/lib/relicscan/token" ]; then
-	fail "remove deleted the config or the state"
+# remove keeps the config and the state; purge removes them (no scan stored) and keeps the user.
+remove_and_purge() { # remove_and_purge RUNNER (in_root or in_container)
+	local run=$1
+	$run apt-get remove -y -q relicscan > "$root/tmp/remove.log" 2>&1 || { cat "$root/tmp/remove.log"; fail "apt-get remove"; }
+	if [ ! -f "$root/etc/relicscan/station.toml" ] || [ ! -f "$root/var/lib/relicscan/token" ]; then
+		fail "remove deleted the config or the state"
+	fi
+	[ ! -e "$root/usr/bin/relicscan" ] || fail "remove left /usr/bin/relicscan"
+	$run dpkg --purge relicscan > "$root/tmp/purge.log" 2>&1 || { cat "$root/tmp/purge.log"; fail "dpkg --purge"; }
+	if [ -e "$root/etc/relicscan" ] || [ -e "$root/var/lib/relicscan" ]; then
+		fail "purge left /etc/relicscan or /var/lib/relicscan"
+	fi
+	$run getent passwd relicscan > /dev/null || fail "purge removed the relicscan user"
+	step "remove: config and state kept; purge: both gone, the user kept"
+}
+
+if [ "$systemd" -eq 1 ] && ! command -v systemd-nspawn >/dev/null; then
+	echo "note: no systemd-nspawn (apt-get install systemd-container): the systemd stage is skipped"
+	systemd=0
 fi
-[ ! -e "$root/usr/bin/relicscan" ] || fail "remove left /usr/bin/relicscan"
-in_root dpkg --purge relicscan > "$root/tmp/purge.log" 2>&1 || { cat "$root/tmp/purge.log"; fail "dpkg --purge"; }
-if [ -e "$root/etc/relicscan" ] || [ -e "$root/var/lib/relicscan" ]; then
-	fail "purge left /etc/relicscan or /var/lib/relicscan"
+if [ "$systemd" -eq 0 ]; then
+	remove_and_purge in_root
+	echo "OK: deb smoke test passed in $(($(date +%s) - start)) s (without the systemd stage)"
+	exit 0
 fi
-in_root getent passwd relicscan > /dev/null || fail "purge removed the relicscan user"
-step "remove: config and state kept; purge: both gone, the user kept"
+
+# 5. systemd: the root booted in a container with a network of its own (only lo), the config as
+# shipped and an empty state folder, so the service's start at boot is a first start.
+cp -p "$root/tmp/station.toml.shipped" "$root/etc/relicscan/station.toml"
+find "$root/var/lib/relicscan" -mindepth 1 -delete
+unmount_root
+step "booting the root with systemd (systemd-nspawn --boot --private-network)"
+systemd-nspawn --quiet --directory="$root" --boot --private-network --register=no --keep-unit \
+	--console=read-only > "$root.boot.log" 2>&1 &
+nspawn_pid=$!
+leader=""
+for _ in $(seq 1 100); do
+	leader=$(ps --ppid "$nspawn_pid" -o pid= 2>/dev/null | tr -d ' ' | head -1)
+	[ -n "$leader" ] && break
+	kill -0 "$nspawn_pid" 2>/dev/null || { cat "$root.boot.log"; fail "systemd-nspawn exited"; }
+	sleep 0.1
+done
+[ -n "$leader" ] || fail "no container"
+in_container() { nsenter --target "$leader" --mount --uts --ipc --net --pid -- env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 DEBIAN_FRONTEND=noninteractive "$@"; }
+in_netns() { nsenter --target "$leader" --net -- "$@"; } # the host's curl in the container's network
+journal() { in_container journalctl -u relicscan --no-pager -o cat | tail -40; }
+active=""
+for _ in $(seq 1 300); do
+	active=$(in_container systemctl is-active relicscan 2>/dev/null || true)
+	case "$active" in active | failed) break ;; esac
+	sleep 0.5
+done
+[ "$active" = active ] || { journal; fail "relicscan.service is '$active' after boot"; }
+mainpid=$(in_container systemctl show -P MainPID relicscan)
+step "relicscan.service active (Type=notify: READY=1 came), MainPID $mainpid, status '$(in_container systemctl show -P StatusText relicscan)'"
+# The sandbox as the kernel sees it on the running daemon.
+status=$(in_container cat "/proc/$mainpid/status")
+field() { printf '%s\n' "$status" | sed -n "s/^$1:[[:space:]]*//p"; }
+[ "$(field Uid | cut -f1)" = "$(in_container id -u relicscan)" ] || fail "the daemon runs as uid $(field Uid)"
+for g in video render gpio; do
+	printf ' %s ' "$(field Groups)" | grep -q " $(in_container getent group "$g" | cut -d: -f3) " || fail "the daemon lacks group $g ($(field Groups))"
+done
+[ "$(field NoNewPrivs)" = 1 ] || fail "NoNewPrivs is $(field NoNewPrivs)"
+[ "$(field Seccomp)" = 2 ] || fail "Seccomp is $(field Seccomp) (2: filter)"
+[ "$(field CapBnd)" = 0000000000000000 ] || fail "CapBnd is $(field CapBnd)"
+[ "$(field CapEff)" = 0000000000000000 ] || fail "CapEff is $(field CapEff)"
+step "sandbox on the daemon: uid relicscan, groups $(field Groups), NoNewPrivs 1, seccomp filter, no capabilities"
+health=$(in_netns curl -fsS http://127.0.0.1:8080/api/v1/health) || { journal; fail "GET /api/v1/health under systemd"; }
+printf '%s' "$health" | jq -e '.ok == true' > /dev/null || fail "/api/v1/health under systemd gave $health"
+in_netns curl -fsS -o "$root/tmp/page2.html" http://127.0.0.1:8080/ || fail "GET / under systemd"
+cmp -s "$root/tmp/page2.html" "$root/usr/share/relicscan/web/index.html" || fail "GET / under systemd is not the installed page"
+token=$(in_container relicscan token) || fail "relicscan token (default config)"
+state=$(in_netns curl -fsS -H "Authorization: Bearer $token" http://127.0.0.1:8080/api/v1/status | jq -r .state) ||
+	fail "GET /api/v1/status under systemd"
+step "under systemd on 0.0.0.0:8080 (the shipped config): /api/v1/health $health, the page, /status '$state'"
+in_container systemctl reload relicscan || { journal; fail "systemctl reload"; }
+sleep 1
+if [ "$(in_container systemctl is-active relicscan)" != active ] || [ "$(in_container systemctl show -P MainPID relicscan)" != "$mainpid" ]; then
+	journal
+	fail "after reload the service is not the same running daemon"
+fi
+in_container systemctl stop relicscan || fail "systemctl stop"
+result=$(in_container systemctl show -P Result relicscan)
+[ "$result" = success ] || { journal; fail "stop: Result=$result"; }
+if in_container journalctl -u relicscan --no-pager -o cat | grep -qF "$token"; then fail "the token is in the journal"; fi
+step "reload: same MainPID; stop: Result=success; the token not in the journal"
+in_container systemctl start relicscan || { journal; fail "systemctl start"; }
+remove_and_purge in_container
+[ "$(in_container systemctl is-active relicscan 2>/dev/null || true)" != active ] || fail "the service still runs after remove"
+in_container systemctl poweroff > /dev/null 2>&1 || true
+for _ in $(seq 1 60); do kill -0 "$nspawn_pid" 2>/dev/null || break; sleep 0.5; done
+nspawn_pid=""
+rm -f "$root.boot.log"
 
 echo "OK: deb smoke test passed in $(($(date +%s) - start)) s"
