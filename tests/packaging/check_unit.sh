@@ -17,7 +17,7 @@ fi
 
 case "$mode" in
 verify)
-	binary=${3:?the relicscan binary}
+	binary=$(realpath "${3:?the relicscan binary}")
 	[ -x "$binary" ] || { echo "FAIL: $binary is not an executable (build the relicscan target)"; exit 1; }
 	# The same file under its own name (verify derives the unit's type and name from it), with
 	# only the executable's path changed: verify checks that ExecStart's program exists.
