@@ -25,3 +25,7 @@ target_link_libraries(packaging_tests PRIVATE relicscan::station relicscan_test_
 target_include_directories(packaging_tests PRIVATE ${PROJECT_SOURCE_DIR}/station/src)
 target_compile_definitions(packaging_tests PRIVATE RELICSCAN_DEFAULT_CONFIG="${PROJECT_SOURCE_DIR}/systemd/station.toml")
 gtest_discover_tests(packaging_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS packaging)
+# The same file through the executable's own command line (exit codes and the one-line message).
+add_test(NAME packaging.default_config_cli
+	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_config_cli.sh $<TARGET_FILE:relicscan> ${PROJECT_SOURCE_DIR}/systemd/station.toml)
+set_tests_properties(packaging.default_config_cli PROPERTIES LABELS packaging TIMEOUT 120)
