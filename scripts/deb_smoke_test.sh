@@ -167,12 +167,18 @@ code=$(curl -s -o /dev/null -w '%{http_code}' "$url/api/v1/status")
 state=$(curl -fsS -H "Authorization: Bearer $token" "$url/api/v1/status" | jq -r .state) || fail "GET /api/v1/status with the token"
 step "relicscan token: ${#token} characters, file 0600; /status: 401 without it, state '$state' with it"
 grep -q "$token" "$root/tmp/daemon.log" && fail "the token is in the daemon's log"
+stop_state=$(curl -fsS -H "Authorization: Bearer $token" "$url/api/v1/status" | jq -r .state)
+t0=$(date +%s)
 kill -TERM "$daemon_pid"
 rc=0
 wait "$daemon_pid" || rc=$?
 daemon_pid=""
+took=$(($(date +%s) - t0))
 [ "$rc" -eq 0 ] || { cat "$root/tmp/daemon.log"; fail "the daemon exited with $rc on SIGTERM"; }
-step "SIGTERM: the daemon stopped, exit 0"
+step "SIGTERM while '$stop_state': the daemon stopped in $took s, exit 0"
+if [ "$took" -gt 30 ]; then
+	echo "WARNING: SIGTERM took $took s while '$stop_state': under systemd TimeoutStopSec=30 would SIGKILL it"
+fi
 
 # remove keeps the config and the state; purge removes them (no scan stored) and keeps the user.
 remove_and_purge() { # remove_and_purge RUNNER (in_root or in_container)
@@ -201,9 +207,8 @@ if [ "$systemd" -eq 0 ]; then
 fi
 
 # 5. systemd: the root booted in a container with a network of its own (only lo), the config as
-# shipped and an empty state folder, so the service's start at boot is a first start.
+# shipped, the state folder the chroot's daemon left (its token and calibration).
 cp -p "$root/tmp/station.toml.shipped" "$root/etc/relicscan/station.toml"
-find "$root/var/lib/relicscan" -mindepth 1 -delete
 unmount_root
 step "booting the root with systemd (systemd-nspawn --boot --private-network)"
 systemd-nspawn --quiet --directory="$root" --boot --private-network --register=no --keep-unit \
@@ -211,7 +216,7 @@ systemd-nspawn --quiet --directory="$root" --boot --private-network --register=n
 nspawn_pid=$!
 leader=""
 for _ in $(seq 1 100); do
-	leader=$(ps --ppid "$nspawn_pid" -o pid= 2>/dev/null | tr -d ' ' | head -1)
+	leader=$(ps --ppid "$nspawn_pid" -o pid= 2>/dev/null | tr -d ' ' | head -1 || true)
 	[ -n "$leader" ] && break
 	kill -0 "$nspawn_pid" 2>/dev/null || { cat "$root.boot.log"; fail "systemd-nspawn exited"; }
 	sleep 0.1
@@ -255,6 +260,15 @@ if [ "$(in_container systemctl is-active relicscan)" != active ] || [ "$(in_cont
 	journal
 	fail "after reload the service is not the same running daemon"
 fi
+# A stop while calibrating waits for the calibration (see the chroot's SIGTERM): let it end first.
+t0=$(date +%s)
+while [ "$state" = calibrating ] && [ $(($(date +%s) - t0)) -lt 600 ]; do
+	sleep 2
+	state=$(in_netns curl -fsS -H "Authorization: Bearer $token" http://127.0.0.1:8080/api/v1/status | jq -r .state)
+done
+[ "$state" != calibrating ] || fail "still calibrating after 600 s"
+[ "$state" != failed ] || { journal; fail "the station failed under systemd"; }
+step "under systemd: the station '$state' after $(($(date +%s) - t0)) s more (the first start's calibration of the virtual rig, in the sandbox)"
 in_container systemctl stop relicscan || fail "systemctl stop"
 result=$(in_container systemctl show -P Result relicscan)
 [ "$result" = success ] || { journal; fail "stop: Result=$result"; }
