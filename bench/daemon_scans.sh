@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # The daemon over many scans on the virtual rig: each scan's time, the time after its last frame,
 # and the daemon's resident memory (VmRSS) idle, after each scan, and its peak (VmHWM).
-#   bench/daemon_scans.sh BUILD_DIR SCANS [VIEWS] [small|default]
-# e.g. bench/daemon_scans.sh build/release 20 3 small    (memory over 20 scans)
-#      bench/daemon_scans.sh build/release 1 24 default  (the 24-view scan of the built-in jar)
+#   bench/daemon_scans.sh BUILD_DIR SCANS [VIEWS[,VIEWS...]] [small|default]
+# (scan i takes the i-th of the views given, cyclically)
+# e.g. bench/daemon_scans.sh build/release 20 3 small        (memory over 20 scans)
+#      bench/daemon_scans.sh build/release 2 8,24 default    (8 and 24 views of the built-in jar)
 set -euo pipefail
-build=${1:?build dir}; scans=${2:-20}; views=${3:-3}; rig=${4:-small}
+build=${1:?build dir}; scans=${2:-20}; viewList=${3:-3}; rig=${4:-small}
+IFS=, read -r -a viewsOf <<< "$viewList"
+views=${viewsOf[0]}
 bin="$build/station/relicscan"
 dir=$(mktemp -d /tmp/relicscan-daemon-bench-XXXXXX)
 trap 'kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; rm -rf "$dir"' EXIT
@@ -41,11 +44,12 @@ rss() { awk '/^VmRSS/ {print $2}' /proc/$pid/status; }
 echo "idle RSS: $(rss) KiB"
 for i in $(seq 1 "$scans"); do
 	t=$(date +%s.%N)
-	curl -sf -H "$auth" -d '' "$url/scans" > /dev/null
+	v=${viewsOf[$(( (i - 1) % ${#viewsOf[@]} ))]}
+	curl -sf -H "$auth" -H 'Content-Type: application/json' -d "{\"views\": $v}" "$url/scans" > /dev/null
 	sleep 0.2
 	until [ "$(state)" != busy ]; do sleep 0.2; done
 	[ "$(state)" = done ] || { echo "scan $i: $(state)"; tail -5 "$dir/log"; exit 1; }
 	after=$(grep -o 'stored: [0-9]* ms after its last frame' "$dir/log" | tail -1 | grep -o '[0-9]* ms')
-	echo "scan $i: $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame, RSS $(rss) KiB"
+	echo "scan $i ($v views): $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame, RSS $(rss) KiB"
 done
 echo "peak RSS (VmHWM): $(awk '/^VmHWM/ {print $2}' /proc/$pid/status) KiB"

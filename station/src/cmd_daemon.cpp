@@ -135,7 +135,7 @@ void addTokenCommand(CLI::App &app, int &exitCode)
 		}
 		TokenResult tr = readToken(cr.config.http.tokenFile);
 		if (!tr.status.ok()) {
-			exitCode = reportError({tr.status.code(), tr.status.message() + " (the daemon makes the token at its first start)"});
+			exitCode = reportError(tr.status);
 			return;
 		}
 		std::printf("%s\n", tr.token.c_str());

@@ -453,12 +453,18 @@ std::string Station::statusLine() const
 	std::lock_guard lock(mutex_);
 	std::string line = stationStateName(state_);
 	if (job_.is_object()) {
-		line += " " + job_.value("kind", std::string()) + " " + job_.value("id", std::string());
+		/* "capturing scan 20261216-141502-00: view 3/24", "calibrating: placement 2/7 (waiting for the board)" */
 		const std::string stage = job_.value("stage", std::string());
-		if (!stage.empty())
-			line += ": " + stage;
-		if (job_.value("views", 0) > 0 && stage == "capturing")
-			line += " view " + std::to_string(job_.value("view", 0)) + "/" + std::to_string(job_.value("views", 0));
+		if (job_.value("kind", std::string()) == "scan") {
+			line += " scan " + job_.value("id", std::string());
+			if (stage == "capturing")
+				line += ": view " + std::to_string(job_.value("view", 0)) + "/" + std::to_string(job_.value("views", 0));
+		} else if (job_.contains("placement")) {
+			line += ": placement " + std::to_string(job_.value("placement", 0)) + "/" +
+				std::to_string(job_.value("placements", 0));
+			if (job_.value("waiting", false))
+				line += " (waiting for the board)";
+		}
 	} else if (lastError_.is_object() && state_ == StationState::Failed) {
 		line += ": " + lastError_.value("detail", std::string());
 	}
@@ -755,12 +761,13 @@ void Station::runCalibration()
 	if (d.rig) {
 		/* The virtual rig: the same placements and angles, rendered (no one to place the board). */
 		sim::SimCalibrationOptions so;
+		so.cancel = &cancel_; // a cancel or SIGTERM stops it between poses (a pose is about a second)
 		so.progress = [&](int done, int total) {
 			const int p = std::min(nPlacements - 1, done / std::max(1, nAngles));
 			placementProgress(p + 1, instructionFor(p), 95.0 * done / std::max(1, total));
 		};
 		c = sim::calibrateSim(d.world->rig(), so);
-		if (cancel_) {
+		if (cancel_ || isCancelled(c.status)) {
 			finishJob(cancelledStatus("calibration"), "calibration");
 			return;
 		}

@@ -406,6 +406,25 @@ TEST_F(DaemonApi, TheWebPageIsServed)
 	EXPECT_NE(r->body.find("<html"), std::string::npos);
 }
 
+TEST_F(DaemonApi, SigtermDuringTheFirstCalibrationStopsAtOnce)
+{
+	/* A fresh state dir: the daemon starts calibrating the rig; systemd's stop must not wait
+	 * for the calibration to end (TimeoutStopSec would kill it). */
+	DaemonOptions o;
+	o.stateDir = tmp_.path() / "fresh";
+	Daemon d(o);
+	std::string error;
+	ASSERT_TRUE(d.start(error)) << error;
+	ASSERT_TRUE(d.waitStatus([](const json &s) { return s["state"] == "calibrating"; }, 30s));
+	std::this_thread::sleep_for(1s);
+	const auto t0 = std::chrono::steady_clock::now();
+	EXPECT_EQ(d.terminate(30s), 0) << d.log();
+	const double stopS = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+	EXPECT_LT(stopS, 10.0) << d.log(); // a pose of the rig's calibration is about a second
+	EXPECT_FALSE(fs::exists(o.stateDir / "calibration" / "current.yml"));
+	EXPECT_NE(d.log().find("calibration cancelled"), std::string::npos) << d.log();
+}
+
 TEST_F(DaemonApi, SigtermStopsCleanlyAndSighupKeepsTheOldConfigWhenTheNewIsBad)
 {
 	auto d = startDaemon();

@@ -41,6 +41,11 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 		const BoardPlacement &bp = options.placements[p];
 		const Subject subject{Subject::Kind::Board, bp.tiltDeg, bp.offsetMm, bp.yawDeg};
 		for (double angleDeg : options.anglesDeg) {
+			if (options.cancel && options.cancel->load()) {
+				sl::ProcamCalibrationResult cancelled;
+				cancelled.status = {StatusCode::Internal, "calibration: cancelled on request"};
+				return cancelled;
+			}
 			const double rad = angleDeg * M_PI / 180.0;
 			const ViewGeometry view = rig.computeView(rad, subject);
 			const std::vector<sl::Image> frames = captureSequence(rig, view, ps.set, seed);

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <vector>
@@ -34,6 +35,9 @@ struct SimCalibrationOptions {
 	std::vector<double> anglesDeg = {-50.0, -30.0, -10.0, 10.0, 30.0, 50.0};
 	uint64_t seed = 7;
 	std::function<void(int done, int total)> progress; // may be empty
+	/* Set from another thread to stop between poses: the result is then an Internal status
+	 * "calibration: cancelled on request" (what the station's isCancelled() recognises). */
+	const std::atomic<bool> *cancel = nullptr;
 };
 
 /* The board of the scene as the calibration sees it. */
