@@ -1,6 +1,7 @@
 #include "relicscan/unfold/axis_estimation.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -21,9 +22,20 @@ constexpr double kSliceLo = 0.06, kSliceHi = 0.94; // interior of the height ran
 struct SliceFit {
 	std::vector<Eigen::Vector3d> centres; // (cx, cy, z) in the frame of the trial axis
 	std::vector<double> weights;
+	/* Per slice, the lever of a tilt on its centre: z + k R (k = dR/dz, the slice's slope). A
+	 * trial axis tilted by delta from the true one cuts a slice whose radius grows with the tilt
+	 * on one side (k delta x), so the fitted centre moves by delta (z + k R), not delta z: a bowl
+	 * (k > 1) would otherwise overshoot at every iteration and never converge. */
+	std::vector<double> levers;
 	double scatter = 1e9; // relative radial scatter
 	double meanRadius = 0.0;
+	double inlierShare = 0.0; // share of points within the inlier band of their slice's section model
+	size_t points = 0;        // points in the slices
 };
+
+/* The inlier band about a slice's section model: 3 robust sigmas, between 2 % and 5 % of the
+ * radius (a noisy scan is not refused for its noise, nor a box accepted for its scatter). */
+constexpr double kInlierMin = 0.02, kInlierMax = 0.05;
 
 SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &origin,
 		   const Eigen::Vector3d &direction)
@@ -56,7 +68,8 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 	struct Slice {
 		bool ok = false;
 		Eigen::Vector3d centre;
-		double radius = 0.0;
+		double radius = 0.0, slope = 0.0;
+		size_t inliers = 0;
 		std::vector<double> residuals;
 	};
 	std::vector<Slice> slices(kSlices);
@@ -96,24 +109,73 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		slice.residuals.resize(rr.size());
 		for (size_t m = 0; m < rr.size(); m++)
 			slice.residuals[m] = rr[m] - (meanR + slope * (dz[m] - meanZ));
+		slice.slope = slope;
+		/* The section model the inliers are counted against: the radius as a0 + s dz + the
+		 * first and second harmonics of the angle (an oval, hand-made section is a relic),
+		 * Huber-weighted so that a handle or a lid in the slice does not move it. */
+		constexpr int kTerms = 6;
+		const size_t ns = members[k].size();
+		Eigen::MatrixXd X(ns, kTerms);
+		Eigen::VectorXd y(ns);
+		for (size_t m = 0; m < ns; m++) {
+			const Eigen::Vector3d &p = a[members[k][m]];
+			const double ang = std::atan2(p.y() - c.centre.y(), p.x() - c.centre.x());
+			X.row(m) << 1.0, dz[m], std::cos(ang), std::sin(ang), std::cos(2 * ang), std::sin(2 * ang);
+			y(m) = rr[m];
+		}
+		Eigen::VectorXd res(ns);
+		double sigma = 0.0;
+		const Eigen::VectorXd coef = robustLinearFit(X, y, 1e-3 * c.radius, res, sigma);
+		const double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+		/* A slice is a section when its inliers go at least 60 degrees around the centre (a
+		 * straight strip fits a huge circle that it hardly goes around). */
+		std::array<uint8_t, 36> around{};
+		for (size_t m = 0; m < ns; m++)
+			if (std::abs(res(m)) <= band) {
+				slice.inliers++;
+				const Eigen::Vector3d &p = a[members[k][m]];
+				const double ang = std::atan2(p.y() - c.centre.y(), p.x() - c.centre.x());
+				around[std::clamp(static_cast<int>((ang + M_PI) / (2 * M_PI) * 36.0), 0, 35)] = 1;
+			}
+		if (std::count(around.begin(), around.end(), 1) < 6)
+			slice.inliers = 0;
+		/* The section's centre: the circle's moved by the model's first harmonic (to first
+		 * order the offset of the centre), so that an oval section (whose circle fit scatters
+		 * by its ovality) or a lid, base or handle cut by the slice (which the Huber weights
+		 * leave out) does not move it. */
+		slice.centre = Eigen::Vector3d(c.centre.x() + coef(2), c.centre.y() + coef(3), zc);
+		slice.radius = coef(0);
 	}
 	});
 	std::vector<double> residuals;
 	double radiusSum = 0.0;
 	int radiusCount = 0;
+	/* The share is the mean of the slices' shares: a lid or a base inside the height range holds
+	 * many points in one slice, and is one slice of 24. */
+	double shareSum = 0.0;
+	int shareSlices = 0;
+	size_t total = 0;
 	for (int k = 0; k < kSlices; k++) {
+		total += members[k].size();
+		if (members[k].size() >= 12)
+			shareSlices++;
 		if (!slices[k].ok)
 			continue;
+		shareSum += static_cast<double>(slices[k].inliers) / members[k].size();
 		fit.centres.push_back(slices[k].centre);
-		fit.weights.push_back(static_cast<double>(members[k].size()));
+		/* A slice weighs by its inliers (a slice cutting a lid or a handle weighs less). */
+		fit.weights.push_back(static_cast<double>(slices[k].inliers));
+		fit.levers.push_back(slices[k].centre.z() + slices[k].slope * slices[k].radius);
 		residuals.insert(residuals.end(), slices[k].residuals.begin(), slices[k].residuals.end());
 		radiusSum += slices[k].radius;
 		radiusCount++;
 	}
+	fit.points = total;
 	if (radiusCount < 3)
 		return fit;
 	fit.meanRadius = radiusSum / radiusCount;
 	fit.scatter = robustScale(residuals) / std::max(fit.meanRadius, 1e-9);
+	fit.inlierShare = shareSlices ? shareSum / shareSlices : 0.0;
 	return fit;
 }
 
@@ -122,11 +184,11 @@ struct Trial {
 	SliceFit fit;
 };
 
-/* Iterates the axis to the line through its slices' centres. A trial still scattering more than
- * giveUpScatter after a few iterations is abandoned (it cannot beat the trial that set it). */
+/* Iterates the axis to the line through its slices' centres. A trial whose inlier share is
+ * still below giveUpShare after a few iterations is abandoned (it cannot beat the trial that
+ * set it). */
 Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
-	     Eigen::Vector3d direction, int maxIterations = 12,
-	     double giveUpScatter = std::numeric_limits<double>::infinity())
+	     Eigen::Vector3d direction, int maxIterations = 12, double giveUpShare = -1.0)
 {
 	Trial trial{origin, direction, {}};
 	for (int iter = 0; iter < maxIterations; iter++) {
@@ -134,13 +196,14 @@ Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
 		trial = {origin, direction, fit};
 		if (fit.centres.size() < 3)
 			return trial;
-		if (iter >= 2 && fit.scatter > giveUpScatter)
+		if (iter >= 2 && fit.inlierShare < giveUpShare)
 			return trial;
-		/* Weighted line through the slice centres: c = (alpha + beta z, gamma + delta z). */
+		/* Weighted line through the slice centres against their levers (see SliceFit):
+		 * c = (alpha + beta L, gamma + delta L). */
 		Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
 		Eigen::Vector2d bx = Eigen::Vector2d::Zero(), by = Eigen::Vector2d::Zero();
 		for (size_t k = 0; k < fit.centres.size(); k++) {
-			const double w = fit.weights[k], z = fit.centres[k].z();
+			const double w = fit.weights[k], z = fit.levers[k];
 			A(0, 0) += w;
 			A(0, 1) += w * z;
 			A(1, 1) += w * z * z;
@@ -157,6 +220,8 @@ Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
 		const double turn = std::acos(std::clamp(newDirection.dot(direction), -1.0, 1.0));
 		origin = newOrigin;
 		direction = newDirection;
+		log::category("unfold")->trace("axis iteration {}: shift {:.5f} mm, turn {:.6f} deg, share {:.3f}", iter, shift,
+					       turn * 180.0 / M_PI, fit.inlierShare);
 		if (shift < 1e-4 && turn < 1e-6)
 			break;
 	}
@@ -283,43 +348,55 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		for (const auto &p : sample)
 			cov += (p - centroid) * (p - centroid).transpose();
 		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-		/* Coarse to fine: screen the three principal axes with one slice fit each and refine
-		 * the two best on a quarter of the sample, then polish the winner on all of it. */
+		/* Coarse to fine: every principal axis (a squat relic has its symmetry axis as the
+		 * smallest, a tall one as the largest) and the input's Z through the centroid are
+		 * refined on a quarter of the sample; the one with the largest inlier share wins, the
+		 * input's Z when it fits as well (within 2 points of share); the winner is polished on
+		 * all of the sample. */
 		std::vector<Eigen::Vector3d> coarse;
 		for (size_t i = 0; i < sample.size(); i += 4)
 			coarse.push_back(sample[i]);
 		if (coarse.size() < 200)
 			coarse = sample;
+		std::vector<Eigen::Vector3d> starts = {eig.eigenvectors().col(0), eig.eigenvectors().col(1),
+						       eig.eigenvectors().col(2), Eigen::Vector3d::UnitZ()};
 		std::vector<std::pair<double, int>> screen;
-		for (int k = 0; k < 3; k++)
-			screen.emplace_back(fitSlices(coarse, centroid, eig.eigenvectors().col(k)).scatter, k);
+		for (int k = 0; k < 4; k++)
+			screen.emplace_back(-fitSlices(coarse, centroid, starts[k]).inlierShare, k);
 		std::sort(screen.begin(), screen.end());
-		bool have = false;
-		for (int c = 0; c < 2; c++) {
-			const int k = screen[c].second;
-			Trial t = refine(coarse, centroid, eig.eigenvectors().col(k), 12,
-					 have ? 5.0 * best.fit.scatter : std::numeric_limits<double>::infinity());
-			logger->debug("axis trial {}: scatter {:.4f}, {} slices", k, t.fit.scatter,
-				      t.fit.centres.size());
-			if (!have || t.fit.scatter < best.fit.scatter) {
-				best = t;
-				have = true;
+		std::vector<Trial> trials(4);
+		std::vector<bool> tried(4, false);
+		double bestShare = -1.0;
+		int bestK = -1;
+		for (const auto &[negShare, k] : screen) {
+			trials[k] = refine(coarse, centroid, starts[k], 12, bestShare - 0.3);
+			tried[k] = true;
+			logger->debug("axis trial {}: inlier share {:.3f}, scatter {:.4f}, {} slices", k,
+				      trials[k].fit.inlierShare, trials[k].fit.scatter, trials[k].fit.centres.size());
+			if (trials[k].fit.centres.size() >= 3 && trials[k].fit.inlierShare > bestShare) {
+				bestShare = trials[k].fit.inlierShare;
+				bestK = k;
 			}
 		}
+		if (bestK >= 0 && bestK != 3 && trials[3].fit.centres.size() >= 3 &&
+		    trials[3].fit.inlierShare >= bestShare - 0.02)
+			bestK = 3;
+		if (bestK >= 0)
+			best = trials[bestK];
 		if (coarse.size() < sample.size() && best.fit.centres.size() >= 3)
-			best = refine(sample, best.origin, best.direction, 4);
+			best = refine(sample, best.origin, best.direction, 30);
 		if (best.fit.centres.size() < 3) {
 			result.status = {StatusCode::NotRotational,
 					 "the cloud is not a relic of revolution: no axis gives circular "
 					 "cross-sections"};
 			return result;
 		}
-		if (best.fit.scatter > options.maxScatter) {
-			char buf[200];
+		if (best.fit.inlierShare < options.minInlierShare) {
+			char buf[240];
 			std::snprintf(buf, sizeof(buf),
-				      "the cloud is not a relic of revolution: its cross-sections scatter "
-				      "%.1f %% of the radius about the best axis (at most %.1f %% accepted)",
-				      100.0 * best.fit.scatter, 100.0 * options.maxScatter);
+				      "the cloud is not a relic of revolution: only %.0f %% of its points lie on "
+				      "round or oval cross-sections about the best axis (at least %.0f %% needed)",
+				      100.0 * best.fit.inlierShare, 100.0 * options.minInlierShare);
 			result.status = {StatusCode::NotRotational, buf};
 			return result;
 		}
@@ -337,9 +414,9 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 			d.normalize();
 		}
 		best = {o, d, fitSlices(sample, o, d)};
-		if (best.fit.centres.size() >= 3 && best.fit.scatter > options.maxScatter)
-			logger->warn("the given axis fits poorly: cross-sections scatter {:.1f} % of the radius",
-				     100.0 * best.fit.scatter);
+		if (best.fit.centres.size() >= 3 && best.fit.inlierShare < options.minInlierShare)
+			logger->warn("the given axis fits poorly: {:.0f} % of the points lie on its cross-sections",
+				     100.0 * best.fit.inlierShare);
 	}
 
 	/* The origin moves along the axis to the level of the lowest point. */
@@ -355,7 +432,8 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	result.scatter = best.fit.centres.size() >= 3 ? best.fit.scatter : 1.0;
 	result.meanRadius = best.fit.meanRadius;
 	result.slicesUsed = static_cast<int>(best.fit.centres.size());
-	result.quality = std::clamp(1.0 - result.scatter / options.maxScatter, 0.0, 1.0);
+	result.inlierShare = best.fit.centres.size() >= 3 ? best.fit.inlierShare : 0.0;
+	result.quality = result.inlierShare;
 	return result;
 }
 

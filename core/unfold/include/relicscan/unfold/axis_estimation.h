@@ -19,7 +19,10 @@ struct AxisOptions {
 	Eigen::Vector3d point = Eigen::Vector3d::Zero();
 	Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
 	size_t samplePoints = 8000;   // points used by the estimation
-	double maxScatter = 0.06;      // fail when the radial scatter exceeds this fraction of the radius
+	double maxScatter = 0.06;      // (kept for callers; the refusal is decided by minInlierShare)
+	/* Auto: refuse ("not a relic of revolution") when fewer points than this share lie on round
+	 * or oval cross-sections about the best axis. */
+	double minInlierShare = 0.7;
 };
 
 struct AxisResult {
@@ -29,14 +32,20 @@ struct AxisResult {
 	/* Robust radial scatter about the axis (1.4826 MAD of the radius within height slices),
 	 * relative to the mean radius; 0 for a perfect surface of revolution. */
 	double scatter = 0.0;
-	double quality = 0.0;   // 1 - scatter / maxScatter, clamped to [0, 1]
+	/* The share of the points in the height slices that lie within the inlier band of their
+	 * slice's section (radius + first and second harmonics of the angle, Huber-fitted; band 3
+	 * robust sigmas, 2-5 % of the radius): handles, lids and ovality do not lower it as they
+	 * raise the scatter. */
+	double inlierShare = 0.0;
+	double quality = 0.0;   // the inlier share (1 for a perfect surface of revolution)
 	double meanRadius = 0.0;
 	int slicesUsed = 0;
 };
 
-/* Finds (or checks) the axis of a relic of revolution. Auto: starts from each principal axis,
- * refines by fitting circles to height slices and a line through their centres, and keeps the
- * best; the direction points the way the input's +Z does. The origin is moved along the axis to
+/* Finds (or checks) the axis of a relic of revolution. Auto: starts from each principal axis and
+ * the input's Z, refines by fitting circles to height slices and a line through their centres,
+ * and keeps the one with the largest inlier share (the input's Z when it fits as well); the
+ * direction points the way the input's +Z does. The origin is moved along the axis to
  * the level of the lowest point. */
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options = {});
 
