@@ -8,7 +8,10 @@
 #include <memory>
 #include <numeric>
 
+#include <tiny_obj_loader.h>
+
 #include "ply_reader.h"
+#include "relicscan/cloud/mesh_sampling.h"
 #include "relicscan/common/log.h"
 #include "relicscan/common/plugin.h"
 
@@ -136,6 +139,48 @@ Status readPcd(const fs::path &path, PointCloud &cloud)
 	return {};
 }
 
+/* OBJ through tinyobjloader: the vertices (with their colours when every vertex has one) and
+ * the faces, triangulated. */
+Status readObj(const fs::path &path, Mesh &mesh)
+{
+	tinyobj::attrib_t attrib;
+	std::vector<tinyobj::shape_t> shapes;
+	std::vector<tinyobj::material_t> materials;
+	std::string warn, err;
+	const std::string base = path.parent_path().string() + "/";
+	if (!tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, path.c_str(), base.c_str(), true, false)) {
+		while (!err.empty() && (err.back() == '\n' || err.back() == '\r'))
+			err.pop_back();
+		return {StatusCode::BadInput, "cannot read OBJ: " + (err.empty() ? std::string("malformed") : err)};
+	}
+	const size_t nv = attrib.vertices.size() / 3;
+	if (nv == 0)
+		return {StatusCode::BadInput, "OBJ file has no vertices"};
+	mesh.vertices.resize(nv);
+	for (size_t v = 0; v < nv; v++)
+		mesh.vertices[v] = Eigen::Vector3f(attrib.vertices[3 * v], attrib.vertices[3 * v + 1], attrib.vertices[3 * v + 2]);
+	if (attrib.colors.size() == 3 * nv) {
+		mesh.colors.resize(nv);
+		for (size_t v = 0; v < nv; v++)
+			for (int c = 0; c < 3; c++)
+				mesh.colors[v][c] = static_cast<uint8_t>(std::clamp(std::lround(attrib.colors[3 * v + c] * 255.0), 0L, 255L));
+	}
+	for (const auto &shape : shapes) {
+		const auto &ix = shape.mesh.indices;
+		size_t at = 0;
+		for (unsigned char corners : shape.mesh.num_face_vertices) {
+			for (unsigned k = 2; k < corners; k++) {
+				const int a = ix[at].vertex_index, b = ix[at + k - 1].vertex_index, c = ix[at + k].vertex_index;
+				if (a < 0 || b < 0 || c < 0 || size_t(a) >= nv || size_t(b) >= nv || size_t(c) >= nv)
+					return {StatusCode::BadInput, "OBJ face refers to a vertex that does not exist"};
+				mesh.triangles.push_back({uint32_t(a), uint32_t(b), uint32_t(c)});
+			}
+			at += corners;
+		}
+	}
+	return {};
+}
+
 } // namespace
 
 CloudFormat detectCloudFormat(const fs::path &path)
@@ -147,6 +192,8 @@ CloudFormat detectCloudFormat(const fs::path &path)
 		return CloudFormat::Pcd;
 	if (ext == ".xyz" || ext == ".txt" || ext == ".asc" || ext == ".pts")
 		return CloudFormat::Xyz;
+	if (ext == ".obj")
+		return CloudFormat::Obj;
 	std::ifstream in(path, std::ios::binary);
 	char head[16] = {};
 	in.read(head, sizeof(head) - 1);
@@ -159,6 +206,11 @@ CloudFormat detectCloudFormat(const fs::path &path)
 }
 
 ReadCloudResult readCloud(const fs::path &path)
+{
+	return readCloud(path, ReadCloudOptions{});
+}
+
+ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 {
 	ReadCloudResult result;
 	std::error_code ec;
@@ -173,6 +225,26 @@ ReadCloudResult readCloud(const fs::path &path)
 	CloudFormat format = detectCloudFormat(path);
 	PointCloud raw;
 	Status status;
+	Mesh mesh; // a file's faces, when it has them
+	auto takeMesh = [&](PointCloud &vertices) {
+		result.meshVertices = vertices.size();
+		result.meshTriangles = mesh.triangles.size();
+		if (!options.sampleMeshes || mesh.triangles.empty())
+			return Status{};
+		mesh.vertices = std::move(vertices.points);
+		if (vertices.colors.size() == mesh.vertices.size())
+			mesh.colors = std::move(vertices.colors);
+		MeshSampleOptions mo;
+		mo.densityPerMm2 = options.meshDensityPerMm2;
+		MeshSampleResult sampled = sampleMeshSurface(mesh, mo);
+		if (!sampled.status.ok())
+			return sampled.status;
+		vertices = std::move(sampled.cloud);
+		result.meshSampled = true;
+		result.meshAreaMm2 = sampled.areaMm2;
+		result.meshDensityPerMm2 = sampled.densityPerMm2;
+		return Status{};
+	};
 	switch (format) {
 	case CloudFormat::Ply: {
 		FileBytes bytes;
@@ -187,6 +259,8 @@ ReadCloudResult readCloud(const fs::path &path)
 		raw.points = std::move(ply.points);
 		raw.colors = std::move(ply.colors);
 		raw.normals = std::move(ply.normals);
+		mesh.triangles = std::move(ply.triangles);
+		status = takeMesh(raw);
 		size_t nl = data.find("format ");
 		std::string f = nl == std::string::npos ? "" : std::string(data.substr(nl + 7, 20));
 		result.format = f.rfind("ascii", 0) == 0      ? "ply-ascii"
@@ -206,9 +280,20 @@ ReadCloudResult readCloud(const fs::path &path)
 		result.format = "xyz";
 		break;
 	}
+	case CloudFormat::Obj:
+		status = readObj(path, mesh);
+		result.format = "obj";
+		if (status.ok()) {
+			raw.points = std::move(mesh.vertices);
+			raw.colors = std::move(mesh.colors);
+			mesh.vertices.clear();
+			mesh.colors.clear();
+			status = takeMesh(raw);
+		}
+		break;
 	case CloudFormat::Unknown:
 		status = {StatusCode::BadInput, "input " + path.string() +
-							" has an unknown format (expected .ply, .pcd, .xyz or .txt)"};
+							" has an unknown format (expected .ply, .pcd, .xyz, .txt or .obj)"};
 		break;
 	}
 	if (!status.ok()) {

@@ -167,7 +167,111 @@ const char *skipSpace(const char *p, const char *end)
 
 } // namespace
 
+namespace {
+
+struct PlyLayout {
+	std::vector<Element> elements;
+	size_t vertexElement = 0;
+	bool ascii = false, swap = false;
+};
+
+/* The vertices, from p on; p is left after them. */
+Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOut, PlyLayout &layout);
+
+/* The faces after the vertices (from p on): triangles, polygons fanned. */
+Status readPlyFaces(const char *p, const char *end, const PlyLayout &layout, PlyContents &out)
+{
+	const auto &elements = layout.elements;
+	for (size_t i = layout.vertexElement + 1; i < elements.size(); i++) {
+		const Element &e = elements[i];
+		int listIndex = -1;
+		for (size_t k = 0; k < e.properties.size(); k++)
+			if (e.properties[k].isList &&
+			    (e.properties[k].name == "vertex_indices" || e.properties[k].name == "vertex_index"))
+				listIndex = static_cast<int>(k);
+		const bool faces = e.name == "face" && listIndex >= 0;
+		if (faces)
+			out.triangles.reserve(out.triangles.size() + e.count);
+		std::vector<double> corners;
+		for (size_t item = 0; item < e.count; item++) {
+			if (layout.ascii) {
+				const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
+				const char *le = nl ? nl : end;
+				if (p >= end)
+					return {StatusCode::BadInput, "PLY data is truncated in element '" + e.name + "'"};
+				if (faces) {
+					/* Properties before the list are single numbers. */
+					const char *q = p;
+					for (int k = 0; k <= listIndex; k++) {
+						q = skipSpace(q, le);
+						double v = 0;
+						auto [r, ec] = std::from_chars(q, le, v);
+						if (ec != std::errc())
+							return {StatusCode::BadInput, "PLY face " + std::to_string(item) + " is malformed"};
+						q = r;
+						if (k == listIndex) {
+							const size_t n = static_cast<size_t>(v);
+							corners.resize(n);
+							for (size_t c = 0; c < n; c++) {
+								q = skipSpace(q, le);
+								auto [r2, ec2] = std::from_chars(q, le, corners[c]);
+								if (ec2 != std::errc())
+									return {StatusCode::BadInput, "PLY face " + std::to_string(item) + " is malformed"};
+								q = r2;
+							}
+						}
+					}
+				}
+				p = nl ? nl + 1 : end;
+			} else {
+				for (size_t k = 0; k < e.properties.size(); k++) {
+					const Property &prop = e.properties[k];
+					size_t items = 1;
+					if (prop.isList) {
+						if (end - p < static_cast<ptrdiff_t>(typeSize(prop.countType)))
+							return {StatusCode::BadInput, "PLY data is truncated in element '" + e.name + "'"};
+						items = static_cast<size_t>(loadBinary(p, prop.countType, layout.swap));
+						p += typeSize(prop.countType);
+					}
+					const size_t bytes = items * typeSize(prop.type);
+					if (end - p < static_cast<ptrdiff_t>(bytes))
+						return {StatusCode::BadInput, "PLY data is truncated in element '" + e.name + "'"};
+					if (faces && static_cast<int>(k) == listIndex) {
+						corners.resize(items);
+						for (size_t c = 0; c < items; c++)
+							corners[c] = loadBinary(p + c * typeSize(prop.type), prop.type, layout.swap);
+					}
+					p += bytes;
+				}
+			}
+			if (!faces)
+				continue;
+			for (size_t c = 2; c < corners.size(); c++) {
+				const double a = corners[0], b = corners[c - 1], d = corners[c];
+				if (!(a >= 0 && b >= 0 && d >= 0 && a < out.vertexCount && b < out.vertexCount && d < out.vertexCount))
+					return {StatusCode::BadInput, "PLY face " + std::to_string(item) +
+									      " refers to a vertex that does not exist"};
+				out.triangles.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(b), static_cast<uint32_t>(d)});
+			}
+		}
+	}
+	return {};
+}
+
+} // namespace
+
 Status readPly(std::string_view data, PlyContents &out)
+{
+	const char *p = nullptr;
+	PlyLayout layout;
+	if (Status s = readPlyVertices(data, out, p, layout); !s.ok())
+		return s;
+	return readPlyFaces(p, data.data() + data.size(), layout, out);
+}
+
+namespace {
+
+Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOut, PlyLayout &layout)
 {
 	/* Header. */
 	if (data.size() < 4 || data.substr(0, 3) != "ply")
@@ -254,6 +358,10 @@ Status readPly(std::string_view data, PlyContents &out)
 		}
 	if (vertexElement == elements.size())
 		return {StatusCode::BadInput, "PLY file has no vertex element"};
+	layout.elements = elements;
+	layout.vertexElement = vertexElement;
+	layout.ascii = format == Format::Ascii;
+	layout.swap = (format == Format::BinaryBe) != (std::endian::native == std::endian::big);
 	const Element &ve = elements[vertexElement];
 	if (ve.count == 0)
 		return {StatusCode::BadInput, "PLY file has no vertices"};
@@ -352,6 +460,7 @@ Status readPly(std::string_view data, PlyContents &out)
 			const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
 			p = nl ? nl + 1 : end;
 		}
+		pOut = p;
 		return {};
 	}
 
@@ -421,6 +530,7 @@ Status readPly(std::string_view data, PlyContents &out)
 							float(loadBinary(q + offsets[inz], ve.properties[inz].type, swap)));
 				}
 			});
+			pOut = p + ve.count * stride;
 			return {};
 		}
 		for (size_t v = 0; v < ve.count; v++, p += stride) {
@@ -428,6 +538,7 @@ Status readPly(std::string_view data, PlyContents &out)
 				values[k] = loadBinary(p + offsets[k], ve.properties[k].type, swap);
 			store(v);
 		}
+		pOut = p;
 		return {};
 	}
 
@@ -457,7 +568,10 @@ Status readPly(std::string_view data, PlyContents &out)
 		}
 		store(v);
 	}
+	pOut = p;
 	return {};
 }
+
+} // namespace
 
 } // namespace relicscan::cloud

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <array>
 #include <string_view>
 #include <vector>
 
@@ -13,6 +14,9 @@ struct PlyContents {
 	std::vector<Eigen::Vector3f> points;
 	std::vector<Rgb> colors;
 	std::vector<Eigen::Vector3f> normals;
+	/* The faces' triangles (polygons fanned from their first corner), when the file has a face
+	 * element with vertex_indices (or vertex_index) after its vertices. */
+	std::vector<std::array<uint32_t, 3>> triangles;
 };
 
 /* Parses a whole PLY file held in memory. */

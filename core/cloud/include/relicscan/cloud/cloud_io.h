@@ -11,9 +11,9 @@
 
 namespace relicscan::cloud {
 
-enum class CloudFormat { Unknown, Ply, Pcd, Xyz };
+enum class CloudFormat { Unknown, Ply, Pcd, Xyz, Obj };
 
-/* By extension (.ply, .pcd, .xyz, .txt), then by the first bytes ("ply", "# .PCD"). */
+/* By extension (.ply, .pcd, .xyz, .txt, .obj), then by the first bytes ("ply", "# .PCD"). */
 CloudFormat detectCloudFormat(const std::filesystem::path &path);
 
 struct ReadCloudResult {
@@ -23,12 +23,28 @@ struct ReadCloudResult {
 	std::vector<uint32_t> sourceIndex;
 	size_t pointsInFile = 0;
 	size_t droppedNonFinite = 0; // NaN or Inf coordinates, dropped
-	std::string format;          // "ply-binary-le", "ply-ascii", "pcd", "xyz", ...
+	std::string format;          // "ply-binary-le", "ply-ascii", "pcd", "xyz", "obj", ...
+	/* A mesh (PLY or OBJ with faces) read with ReadCloudOptions::sampleMeshes: the cloud holds
+	 * samples of its faces, and sourceIndex numbers the samples (it is the identity). */
+	bool meshSampled = false;
+	size_t meshVertices = 0, meshTriangles = 0;
+	double meshAreaMm2 = 0.0, meshDensityPerMm2 = 0.0;
 };
 
-/* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD and
- * XYZ/TXT ("x y z [r g b [nx ny nz]]"). Colour and normals are read when present. */
+struct ReadCloudOptions {
+	/* A file with faces is sampled uniformly by area on them (mesh_sampling.h) instead of being
+	 * read as its vertices. */
+	bool sampleMeshes = false;
+	double meshDensityPerMm2 = 0.0; // 0: the default of MeshSampleOptions
+};
+
+/* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD,
+ * XYZ/TXT ("x y z [r g b [nx ny nz]]") and OBJ (tinyobjloader; vertices, and vertex colours
+ * when every vertex has one). Colour and normals are read when present. */
 ReadCloudResult readCloud(const std::filesystem::path &path);
+
+/* The same, a mesh sampled on its faces when options.sampleMeshes. */
+ReadCloudResult readCloud(const std::filesystem::path &path, const ReadCloudOptions &options);
 
 /* One extra per-vertex property of a PLY file being written. */
 struct PlyFloatProperty {
