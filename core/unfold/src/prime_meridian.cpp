@@ -34,13 +34,22 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	/* One pass collects a wide band (about 10 degrees: a relic's base and rim are level over
 	 * that much) used to find the outline's ends; the band proper is taken from it. */
 	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
-	const bool haveInward = cloud.inward.size() == n;
+	/* Points to leave out: an inner wall told by the normals, appendages. */
+	const bool haveInward = cloud.inward.size() == n || cloud.appendage.size() == n;
+	std::vector<uint8_t> skipStore;
+	if (cloud.appendage.size() == n) {
+		skipStore = cloud.appendage;
+		if (cloud.inward.size() == n)
+			for (size_t i = 0; i < n; i++)
+				skipStore[i] |= cloud.inward[i];
+	}
+	const std::vector<uint8_t> &skip = cloud.appendage.size() == n ? skipStore : cloud.inward;
 	/* Chunks of points on all cores, joined in order. */
 	std::vector<std::vector<uint32_t>> parts(chunkCount(n, kPointChunk));
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		if (!haveXy) {
 			for (size_t i = begin; i < end; i++) {
-				if (haveInward && cloud.inward[i])
+				if (haveInward && skip[i])
 					continue;
 				float xr, yr;
 				turned(i, xr, yr);
@@ -60,7 +69,7 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 			ok[i - begin] = (xr >= 0.0f) & (std::abs(yr) <= wide);
 		}
 		for (size_t i = begin; i < end; i++)
-			if (ok[i - begin] && !(haveInward && cloud.inward[i]))
+			if (ok[i - begin] && !(haveInward && skip[i]))
 				parts[ch].push_back(static_cast<uint32_t>(i));
 	});
 	std::vector<uint32_t> wideBand;

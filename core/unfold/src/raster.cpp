@@ -211,11 +211,129 @@ Status writePng(const std::filesystem::path &path, ImageView image, double dpi, 
 	return file.commit(sync);
 }
 
+const char *reliefSourceName(ReliefSource source)
+{
+	return source == ReliefSource::Smooth ? "smooth" : "patch";
+}
+
+namespace {
+
+/* base.png: the base's points splatted looking along the axis from below (each point to its
+ * pixel, the mean of its colour or relief), holes up to 2 px closed, hill-shaded relief where
+ * the cloud has no colour, and a scale bar in the strip below. */
+void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, RasterResult &res)
+{
+	const size_t m = u.baseIndex.size();
+	float xmin = HUGE_VALF, xmax = -HUGE_VALF, ymin = HUGE_VALF, ymax = -HUGE_VALF;
+	for (size_t k = 0; k < m; k++) {
+		xmin = std::min(xmin, u.baseX[k]);
+		xmax = std::max(xmax, u.baseX[k]);
+		ymin = std::min(ymin, u.baseY[k]);
+		ymax = std::max(ymax, u.baseY[k]);
+	}
+	const int w = static_cast<int>(std::ceil((xmax - xmin) / S)) + 1, h = static_cast<int>(std::ceil((ymax - ymin) / S)) + 1;
+	if (w <= 0 || h <= 0 || w > 20000 || h > 20000)
+		return;
+	res.baseX0 = xmin;
+	res.baseY0 = ymin;
+	const bool colour = cloud.hasColors() && cloud.size() == u.x.size();
+	cv::Mat sums(h, w, CV_32FC2, cv::Scalar::all(0));
+	for (size_t k = 0; k < m; k++) {
+		const int c = std::min(w - 1, static_cast<int>((u.baseX[k] - xmin) / S));
+		const int r = std::min(h - 1, static_cast<int>((u.baseY[k] - ymin) / S));
+		const uint32_t i = u.baseIndex[k];
+		cv::Vec2f &px = sums.at<cv::Vec2f>(r, c);
+		px[0] += 1.0f;
+		px[1] += u.relief[i];
+	}
+	cv::Mat mask(h, w, CV_8U), d(h, w, CV_32F, cv::Scalar(0)), rgb(h, w, CV_8UC3, cv::Scalar::all(255));
+	std::vector<cv::Vec3f> colourSum(colour ? static_cast<size_t>(w) * h : 0, cv::Vec3f(0, 0, 0));
+	if (colour)
+		for (size_t k = 0; k < m; k++) {
+			const int c = std::min(w - 1, static_cast<int>((u.baseX[k] - xmin) / S));
+			const int r = std::min(h - 1, static_cast<int>((u.baseY[k] - ymin) / S));
+			const auto &cc = cloud.colors[u.baseIndex[k]];
+			colourSum[static_cast<size_t>(r) * w + c] += cv::Vec3f(cc[0], cc[1], cc[2]);
+		}
+	for (int r = 0; r < h; r++)
+		for (int c = 0; c < w; c++) {
+			const cv::Vec2f &px = sums.at<cv::Vec2f>(r, c);
+			mask.at<uint8_t>(r, c) = px[0] > 0 ? 255 : 0;
+			if (px[0] > 0) {
+				d.at<float>(r, c) = px[1] / px[0];
+				if (colour) {
+					const cv::Vec3f v = colourSum[static_cast<size_t>(r) * w + c] / px[0];
+					rgb.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(v[0]), cv::saturate_cast<uint8_t>(v[1]),
+									    cv::saturate_cast<uint8_t>(v[2]));
+				}
+			}
+		}
+	/* Holes up to 2 px: the closing of the mask, filled with the mean of the drawn pixels near. */
+	cv::Mat filled;
+	cv::morphologyEx(mask, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+	for (int r = 0; r < h; r++)
+		for (int c = 0; c < w; c++) {
+			if (!filled.at<uint8_t>(r, c) || mask.at<uint8_t>(r, c))
+				continue;
+			double sd = 0;
+			cv::Vec3d sc(0, 0, 0);
+			int cnt = 0;
+			for (int q = std::max(0, r - 2); q <= std::min(h - 1, r + 2); q++)
+				for (int e = std::max(0, c - 2); e <= std::min(w - 1, c + 2); e++)
+					if (mask.at<uint8_t>(q, e)) {
+						sd += d.at<float>(q, e);
+						const cv::Vec3b &v = rgb.at<cv::Vec3b>(q, e);
+						sc += cv::Vec3d(v[0], v[1], v[2]);
+						cnt++;
+					}
+			if (cnt == 0) {
+				filled.at<uint8_t>(r, c) = 0;
+				continue;
+			}
+			d.at<float>(r, c) = static_cast<float>(sd / cnt);
+			if (colour)
+				rgb.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(sc[0] / cnt), cv::saturate_cast<uint8_t>(sc[1] / cnt),
+								    cv::saturate_cast<uint8_t>(sc[2] / cnt));
+		}
+	res.base = makeLegendImage(w, h);
+	cv::Mat out = wrap(res.base);
+	const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
+	for (int r = 0; r < h; r++)
+		for (int c = 0; c < w; c++) {
+			if (!filled.at<uint8_t>(r, c))
+				continue;
+			cv::Vec3b v;
+			if (colour) {
+				v = rgb.at<cv::Vec3b>(r, c);
+			} else {
+				const float gx = (d.at<float>(r, std::min(c + 1, w - 1)) - d.at<float>(r, std::max(c - 1, 0))) / float(2 * S);
+				const float gy = (d.at<float>(std::min(r + 1, h - 1), c) - d.at<float>(std::max(r - 1, 0), c)) / float(2 * S);
+				const float nx = -3.0f * gx, ny = -3.0f * gy, inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
+				const float sh = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
+				const uint8_t g = cv::saturate_cast<uint8_t>(40 + 215 * sh);
+				v = cv::Vec3b(g, g, g);
+			}
+			out.at<cv::Vec3b>(r, c) = v;
+		}
+	const double len = niceLength(0.25 * out.cols * S);
+	const int lenPx = static_cast<int>(std::round(len / S));
+	const int sx = 16, sy = h + 20;
+	cv::rectangle(out, {sx, sy - 3}, {sx + lenPx, sy + 3}, cv::Scalar(20, 20, 20), cv::FILLED);
+	putLabel(out, fmt(len >= 1 ? "%.0f mm" : "%.1f mm", len), {sx, sy + 25});
+	putLabel(out, "base, seen from below", {std::min(sx + lenPx + 30, std::max(out.cols - 200, 0)), sy + 5});
+}
+
+} // namespace
+
 RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u, const RasterOptions &options)
 {
 	RasterResult res;
 	auto t0 = Clock::now();
 	const size_t n = u.x.size();
+	/* The relief drawn: to the smooth surface, or the paper's D to the patches. */
+	const bool smooth = options.reliefSource == ReliefSource::Smooth && u.relief.size() == n;
+	const std::vector<float> &relief = smooth ? u.relief : u.d;
+	res.reliefSource = smooth ? ReliefSource::Smooth : ReliefSource::Patch;
 	/* The kept points' extent: per chunk on all cores, branch-free so that it vectorises. */
 	std::vector<std::array<float, 4>> extent(chunkCount(n, kPointChunk)); // -xmin, xmax, -ymin, ymax
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
@@ -271,7 +389,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	std::vector<double> dSample;
 	for (size_t k = 0; k < n; k += std::max<size_t>(1, n / 20000))
 		if (u.kept[k])
-			dSample.push_back(u.d[k]);
+			dSample.push_back(relief[k]);
 	auto middle = [](std::vector<double> &v) {
 		std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
 		return v[v.size() / 2];
@@ -312,7 +430,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		[&](size_t k, uint32_t at) {
 			const int r = rowOf(k), c = colOf(k);
 			Hit &hit = hits[at];
-			hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), u.d[k], u.cell[k], 0, 0, 0, 0};
+			hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), relief[k], u.cell[k], 0, 0, 0, 0};
 			if (colour) {
 				hit.r = cloud.colors[k][0];
 				hit.g = cloud.colors[k][1];
@@ -636,7 +754,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	}
 	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
 	if (!(scale > 0))
-		scale = std::max(u.maxAbsD, 1e-3);
+		scale = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-3);
 	res.reliefScaleMm = scale;
 
 	if (options.relief) {
@@ -723,7 +841,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	}
 
 	if (options.relief16) {
-		const double maxAbs = std::max(u.maxAbsD, 1e-6);
+		const double maxAbs = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-6);
 		res.relief16MmPerUnit = maxAbs / 32000.0;
 		res.relief16 = makeImage(w, h, 1, 16, 0);
 		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
@@ -778,6 +896,11 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		drawLegend(out, ph + 22, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch");
 		if (options.onImage)
 			options.onImage("distortion.png", res.distortion, res.dpi);
+	}
+	if (options.base && !u.baseIndex.empty()) {
+		drawBase(cloud, u, S, res);
+		if (options.onImage && !res.base.empty())
+			options.onImage("base.png", res.base, res.dpi);
 	}
 	res.timingsMs["render"] = msSince(t0);
 	return res;

@@ -1,6 +1,7 @@
 #include "relicscan/unfold/unfold.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -116,6 +117,81 @@ Eigen::Vector3d atArc(const MeridianPolyline &m, double s)
 	return m.p[k - 1] + f * (m.p[k] - m.p[k - 1]);
 }
 
+/* Where a point lies along the meridian's profile (in the half-plane of radius and height about
+ * the axis): a grid over (r, z) holding for each cell the nearest dense profile sample within
+ * reach of it. Rows are then found by the profile's arc, not by height, where the profile runs
+ * flat (a base, a bowl's floor, a shoulder) or turns back down (a rolled rim). */
+struct ProfileLookup {
+	std::vector<double> r, z, arc; // the dense profile
+	double r0 = 0.0, z0 = 0.0, inv = 1.0;
+	int nr = 0, nz = 0;
+	std::vector<int32_t> nearest; // per cell, the sample; -1 out of reach
+
+	void build(const MeridianPolyline &m, double reachMm)
+	{
+		const size_t n = m.p.size();
+		r.resize(n);
+		z.resize(n);
+		arc = m.arc;
+		double rMax = 0.0, zLo = 1e300, zHi = -1e300;
+		for (size_t k = 0; k < n; k++) {
+			r[k] = std::hypot(m.p[k].x(), m.p[k].y());
+			z[k] = m.p[k].z();
+			rMax = std::max(rMax, r[k]);
+			zLo = std::min(zLo, z[k]);
+			zHi = std::max(zHi, z[k]);
+		}
+		const double cell = std::max(0.2, (arc.back() + 1e-9) / 1000.0);
+		inv = 1.0 / cell;
+		r0 = -reachMm;
+		z0 = zLo - reachMm;
+		nr = static_cast<int>((rMax + 2 * reachMm) * inv) + 2;
+		nz = static_cast<int>((zHi - zLo + 2 * reachMm) * inv) + 2;
+		nearest.assign(static_cast<size_t>(nr) * nz, -1);
+		std::vector<float> best(nearest.size(), 1e30f);
+		const int reachCells = static_cast<int>(std::ceil(reachMm * inv));
+		for (size_t k = 0; k < n; k++) {
+			const int cr = static_cast<int>((r[k] - r0) * inv), cz = static_cast<int>((z[k] - z0) * inv);
+			for (int a = std::max(0, cz - reachCells); a <= std::min(nz - 1, cz + reachCells); a++)
+				for (int b = std::max(0, cr - reachCells); b <= std::min(nr - 1, cr + reachCells); b++) {
+					const double dr = r0 + (b + 0.5) * cell - r[k], dz = z0 + (a + 0.5) * cell - z[k];
+					const float d = static_cast<float>(dr * dr + dz * dz);
+					const size_t at = static_cast<size_t>(a) * nr + b;
+					if (d < best[at]) {
+						best[at] = d;
+						nearest[at] = static_cast<int32_t>(k);
+					}
+				}
+		}
+	}
+	/* The profile's height at arc length s. */
+	double heightAt(double s) const
+	{
+		const size_t k = std::min(arc.size() - 1, static_cast<size_t>(std::lower_bound(arc.begin(), arc.end(), s) - arc.begin()));
+		if (k == 0)
+			return z[0];
+		const double span = arc[k] - arc[k - 1], f = span > 0 ? (s - arc[k - 1]) / span : 0.0;
+		return z[k - 1] + f * (z[k] - z[k - 1]);
+	}
+	/* The arc length of the foot of (rq, zq) on the profile; false out of reach. */
+	bool arcOf(double rq, double zq, double &s) const
+	{
+		const int b = static_cast<int>((rq - r0) * inv), a = static_cast<int>((zq - z0) * inv);
+		if (a < 0 || b < 0 || a >= nz || b >= nr)
+			return false;
+		const int32_t k = nearest[static_cast<size_t>(a) * nr + b];
+		if (k < 0)
+			return false;
+		/* Along the sample's segment: the projection on the neighbouring samples. */
+		const size_t ka = k > 0 ? k - 1 : 0, kb = std::min(r.size() - 1, static_cast<size_t>(k) + 1);
+		const double tr = r[kb] - r[ka], tz = z[kb] - z[ka], len2 = tr * tr + tz * tz;
+		double f = len2 > 0 ? ((rq - r[ka]) * tr + (zq - z[ka]) * tz) / len2 : 0.0;
+		f = std::clamp(f, 0.0, 1.0);
+		s = arc[ka] + f * (arc[kb] - arc[ka]);
+		return true;
+	}
+};
+
 struct GuideCurve {
 	BSplineCurve curve; // xyz over [0, 1], bottom to top
 	std::vector<Eigen::Vector3d> p; // dense samples
@@ -212,11 +288,56 @@ bool projectToPatch(const Patch &patch, const Eigen::Vector3d &q, double &u, dou
 	return false;
 }
 
+/* The rank-th largest |v[k]| over the k where use(k) holds (0 when none): on all cores, only the
+ * values near the top are ordered. */
+template<typename Use>
+double kthLargestAbs(const std::vector<float> &v, const Use &use, size_t rank)
+{
+	const size_t n = v.size();
+	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float m = 0.0f;
+		for (size_t k = begin; k < end; k++)
+			if (use(k))
+				m = std::max(m, std::abs(v[k]));
+		chunkMax[ch] = m;
+	});
+	const float top = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0f;
+	if (!(top > 0.0f))
+		return 0.0;
+	for (float cut = 0.5f * top;; cut *= 0.25f) {
+		std::vector<std::vector<float>> parts(chunkMax.size());
+		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+			for (size_t k = begin; k < end; k++)
+				if (std::abs(v[k]) >= cut && use(k))
+					parts[ch].push_back(std::abs(v[k]));
+		});
+		std::vector<float> high;
+		for (const auto &part : parts)
+			high.insert(high.end(), part.begin(), part.end());
+		if (high.size() >= rank || cut < 1e-6f * top) {
+			if (high.empty())
+				return top;
+			const size_t r = std::min(rank, high.size());
+			std::nth_element(high.begin(), high.begin() + (r - 1), high.end(), std::greater<float>());
+			return high[r - 1];
+		}
+	}
+}
+
 } // namespace
 
 const char *guideModeName(GuideMode m)
 {
-	return m == GuideMode::Axis ? "axis" : "centerline";
+	switch (m) {
+	case GuideMode::Axis:
+		return "axis";
+	case GuideMode::Centerline:
+		return "centerline";
+	case GuideMode::Meridian:
+		return "meridian";
+	}
+	return "axis";
 }
 
 const char *splitModeName(SplitMode m)
@@ -302,7 +423,19 @@ struct Unfolder::Impl {
 	std::map<std::string, SectionFitResult> sectionCache;
 	std::mutex sectionMutex; // the sections are fitted in parallel
 
+	size_t appendagePoints = 0;
+	/* The smooth profile r0(z) of the relief (see prepareSmoothProfile), tabulated. */
+	/* findAppendages' sections: per slab of height, the first and second harmonics of the radius
+	 * (an oval's shape), taken out before the profile is fitted. */
+	std::vector<std::array<float, 4>> slabHarmonics;
+	double slabZ0 = 0.0, slabStep = 1.0;
+	bool haveProfile = false;
+	std::vector<float> profileR, profileSlope;
+	double profileZ0 = 0.0, profileInvStep = 1.0;
+
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
+	void findAppendages();
+	void prepareSmoothProfile();
 	Status prepareCenterline();
 	SectionFitResult sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
 				    const Eigen::Vector3d &e1, const Eigen::Vector3d &e2, double halfWidth,
@@ -314,7 +447,8 @@ namespace {
 bool sameAxisOptions(const AxisOptions &a, const AxisOptions &b)
 {
 	return a.mode == b.mode && a.point == b.point && a.direction == b.direction &&
-	       a.samplePoints == b.samplePoints && a.maxScatter == b.maxScatter;
+	       a.samplePoints == b.samplePoints && a.maxScatter == b.maxScatter &&
+	       a.minInlierShare == b.minInlierShare;
 }
 
 } // namespace
@@ -393,10 +527,231 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 		[&](size_t i) { return std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1); },
 		[&](size_t i, uint32_t at) { zOrder[at] = static_cast<uint32_t>(i); });
 
+	findAppendages();
+	haveProfile = false;
+
 	axisKey = options;
 	haveAxis = true;
 	timings["axis"] = msSince(t0);
 	return {};
+}
+
+void Unfolder::Impl::prepareSmoothProfile()
+{
+	/* The mean radius about the axis as a cubic B-spline of the height (uniform knots 6 mm or
+	 * 4 point spacings apart), fitted robustly to the outer wall: from the 75th percentile of
+	 * each knot span (above an inner wall), three Huber then three Tukey iterations, so that
+	 * grooves, ridges and bands narrower than the knots are left out of it (they are relief) and
+	 * the chords of the grid do not enter it. */
+	haveProfile = true;
+	profileR.clear();
+	profileSlope.clear();
+	const size_t n = cyl.size();
+	const double height = cyl.zMax - cyl.zMin;
+	if (!(height > 0.0) || n < 100)
+		return;
+	const double h = std::max({6.0, 4.0 * cyl.spacingMm, height / 80.0});
+	const int spans = std::max(1, static_cast<int>(std::ceil(height / h)));
+	const double step = height / spans;
+	const int coeffs = spans + 3;
+	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
+	const size_t stride = std::max<size_t>(1, n / 60000);
+	std::vector<double> zs, rs;
+	for (size_t i = 0; i < n; i += stride) {
+		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
+			continue;
+		zs.push_back((cyl.z[i] - cyl.zMin) / step);
+		double r = cyl.r[i];
+		if (!slabHarmonics.empty() && r > 0.0) {
+			const int sl = std::clamp(static_cast<int>((cyl.z[i] - slabZ0) / slabStep), 0,
+						  static_cast<int>(slabHarmonics.size()) - 1);
+			const auto &hm = slabHarmonics[sl];
+			const double c = cyl.x[i] / r, sn = cyl.y[i] / r;
+			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
+		}
+		rs.push_back(r);
+	}
+	const size_t m = zs.size();
+	if (m < 50)
+		return;
+	auto basis = [&](double u, int &span, double b[4]) {
+		span = std::clamp(static_cast<int>(u), 0, spans - 1);
+		const double t = u - span, t2 = t * t, t3 = t2 * t, s = 1.0 - t;
+		b[0] = s * s * s / 6.0;
+		b[1] = (3 * t3 - 6 * t2 + 4) / 6.0;
+		b[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0;
+		b[3] = t3 / 6.0;
+	};
+	/* The start: the 75th percentile of each span, as the spline's coefficients. */
+	std::vector<std::vector<double>> perSpan(spans);
+	for (size_t k = 0; k < m; k++)
+		perSpan[std::clamp(static_cast<int>(zs[k]), 0, spans - 1)].push_back(rs[k]);
+	Eigen::VectorXd coef = Eigen::VectorXd::Zero(coeffs);
+	std::vector<double> level(spans, 0.0);
+	double last = 0.0;
+	for (int sp = 0; sp < spans; sp++) {
+		if (!perSpan[sp].empty()) {
+			auto &v = perSpan[sp];
+			std::nth_element(v.begin(), v.begin() + v.size() * 3 / 4, v.end());
+			last = v[v.size() * 3 / 4];
+		}
+		level[sp] = last;
+	}
+	for (int c = 0; c < coeffs; c++)
+		coef(c) = level[std::clamp(c - 1, 0, spans - 1)];
+	std::vector<double> res(m), resv(m);
+	Eigen::VectorXd w(m);
+	auto evaluate = [&](double u, double &slope) {
+		int span;
+		double b[4];
+		basis(u, span, b);
+		const double t = u - span, s = 1.0 - t;
+		const double d[4] = {-0.5 * s * s, 0.5 * (3 * t * t - 4 * t), 0.5 * (-3 * t * t + 2 * t + 1), 0.5 * t * t};
+		double v = 0.0;
+		slope = 0.0;
+		for (int q = 0; q < 4; q++) {
+			v += b[q] * coef(span + q);
+			slope += d[q] * coef(span + q);
+		}
+		slope /= step;
+		return v;
+	};
+	const double minScale = 0.005; // mm: a noiseless synthetic surface still gets finite weights
+	for (int it = 0; it < 10; it++) {
+		double slope;
+		for (size_t k = 0; k < m; k++)
+			resv[k] = res[k] = rs[k] - evaluate(zs[k], slope);
+		const double sigma = std::max(robustScale(resv), minScale);
+		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
+		Eigen::VectorXd b = Eigen::VectorXd::Zero(coeffs);
+		for (size_t k = 0; k < m; k++) {
+			double wk;
+			if (it < 3) {
+				const double kk = 1.345 * sigma;
+				wk = std::abs(res[k]) <= kk ? 1.0 : kk / std::abs(res[k]);
+			} else {
+				const double u = res[k] / (4.685 * sigma);
+				wk = std::abs(u) < 1.0 ? (1 - u * u) * (1 - u * u) : 0.0;
+			}
+			if (wk == 0.0)
+				continue;
+			/* The surface is sampled by area, so an oval section has more points where its
+			 * radius is larger: 1 / r weighs the angles evenly (the mean radius of the
+			 * section, as the sections' fits have it). */
+			wk /= std::max(rs[k], 1e-3);
+			int span;
+			double bb[4];
+			basis(zs[k], span, bb);
+			for (int p = 0; p < 4; p++) {
+				b(span + p) += wk * bb[p] * rs[k];
+				for (int q = 0; q < 4; q++)
+					A(span + p, span + q) += wk * bb[p] * bb[q];
+			}
+		}
+		A.diagonal().array() += 1e-6 * (A.diagonal().maxCoeff() + 1e-12);
+		const Eigen::VectorXd next = A.ldlt().solve(b);
+		if (!next.allFinite())
+			break;
+		coef = next;
+	}
+	constexpr int kTable = 4096;
+	profileR.resize(kTable + 1);
+	profileSlope.resize(kTable + 1);
+	profileZ0 = cyl.zMin;
+	profileInvStep = kTable / height;
+	for (int k = 0; k <= kTable; k++) {
+		double slope;
+		profileR[k] = static_cast<float>(evaluate(static_cast<double>(k) / kTable * spans, slope));
+		profileSlope[k] = static_cast<float>(slope);
+	}
+}
+
+void Unfolder::Impl::findAppendages()
+{
+	/* Per slab of height, the section as the axis estimation models it (radius + first and
+	 * second harmonics + a slope, Huber-fitted: a handle is a minority of a slab's points); the
+	 * points farther out than max(2 wall gaps, 4 % of the radius, 5 robust sigmas) are an
+	 * appendage when they cover less than 40 % of the circle (all around, it is a rim or a
+	 * flange, part of the relic of revolution). */
+	const size_t n = cyl.size();
+	cyl.appendage.clear();
+	appendagePoints = 0;
+	slabHarmonics.clear();
+	const double height = cyl.zMax - cyl.zMin;
+	if (!(height > 0.0) || n < 200)
+		return;
+	const double gap = std::max(1.5, 4.0 * cyl.spacingMm);
+	const int slabs = std::clamp(static_cast<int>(height / std::max(2.0, 3.0 * cyl.spacingMm)), 8, 240);
+	const double step = height / slabs;
+	std::vector<uint8_t> flags(n, 0);
+	std::vector<size_t> counts(slabs, 0);
+	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
+	slabZ0 = cyl.zMin;
+	slabStep = step;
+	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
+		std::vector<uint32_t> members;
+		for (int sl = range.start; sl < range.end; sl++) {
+			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
+			const auto [b, e] = zRange(lo, hi);
+			members.clear();
+			for (size_t k = b; k < e; k++) {
+				const uint32_t i = zOrder[k];
+				if (cyl.z[i] >= lo && (cyl.z[i] < hi || sl == slabs - 1) && cyl.r[i] > 0.0f)
+					members.push_back(i);
+			}
+			if (members.size() < 40)
+				continue;
+			constexpr int kTerms = 6;
+			auto row = [&](uint32_t i, double *x) {
+				const double c = cyl.x[i] / cyl.r[i], s = cyl.y[i] / cyl.r[i];
+				x[0] = 1.0;
+				x[1] = cyl.z[i] - zc;
+				x[2] = c;
+				x[3] = s;
+				x[4] = 2 * c * c - 1;
+				x[5] = 2 * s * c;
+			};
+			const size_t stride = std::max<size_t>(1, members.size() / 3000);
+			const size_t ns = (members.size() + stride - 1) / stride;
+			Eigen::MatrixXd X(ns, kTerms);
+			Eigen::VectorXd y(ns), res(ns);
+			for (size_t m = 0; m < ns; m++) {
+				double x[kTerms];
+				row(members[m * stride], x);
+				X.row(m) = Eigen::Map<Eigen::Matrix<double, 1, kTerms>>(x);
+				y(m) = cyl.r[members[m * stride]];
+			}
+			double sigma = 0.0;
+			const Eigen::VectorXd coef = robustLinearFit(X, y, 0.01 * gap, res, sigma);
+			slabHarmonics[sl] = {static_cast<float>(coef(2)), static_cast<float>(coef(3)), static_cast<float>(coef(4)),
+					     static_cast<float>(coef(5))};
+			const double cut = std::max({2.0 * gap, 0.04 * coef(0), 5.0 * sigma});
+			std::array<uint8_t, 36> bins{};
+			size_t found = 0;
+			for (uint32_t i : members) {
+				double x[kTerms];
+				row(i, x);
+				double model = 0.0;
+				for (int t = 0; t < kTerms; t++)
+					model += x[t] * coef(t);
+				if (cyl.r[i] - model > cut) {
+					flags[i] = 1;
+					found++;
+					bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+				}
+			}
+			const int covered = static_cast<int>(std::count(bins.begin(), bins.end(), 1));
+			if (covered > 14) {
+				for (uint32_t i : members)
+					flags[i] = 0;
+				found = 0;
+			}
+			counts[sl] = found;
+		}
+	});
+	appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));
+	if (appendagePoints > 0)
+		cyl.appendage = std::move(flags);
 }
 
 Status Unfolder::Impl::prepareCenterline()
@@ -478,8 +833,9 @@ SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eige
 	/* With the straight axis (the sections' frame is the aligned one) a sample is the point's
 	 * cached angle, its height above the section and its radius. */
 	const bool inAxisFrame = axisGuide && sectionIsAligned(o, t, e1, e2);
+	const bool haveAppendage = cyl.appendage.size() == cyl.size();
 	auto add = [&](uint32_t i) {
-		if (haveInward && cyl.inward[i])
+		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
 			return;
 		if (inAxisFrame) {
 			const double s = static_cast<double>(cyl.z[i]) - o.z();
@@ -577,7 +933,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	/* Guide, split points and cross-sections (3.3, Fig. 7 and 18). */
 	stage("sections");
 	t0 = Clock::now();
-	if (!axisGuide) {
+	const bool meridianGuide = options.guide == GuideMode::Meridian;
+	if (options.guide == GuideMode::Centerline) {
 		result.status = m.prepareCenterline();
 		if (!result.status.ok())
 			return result;
@@ -589,9 +946,33 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	sec.e1.resize(rows + 1);
 	sec.e2.resize(rows + 1);
 	sec.meridianAngle.resize(rows + 1);
+	/* The base: the profile's first stretch when it starts near the axis and runs within 20
+	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
+	 * rows start where the wall does (dense samples from kBase on). */
+	size_t kBase = 0;
+	if (axisGuide) {
+		double rMaxM = 0.0;
+		for (const auto &p : mline.p)
+			rMaxM = std::max(rMaxM, std::hypot(p.x(), p.y()));
+		if (std::hypot(mline.p[0].x(), mline.p[0].y()) < 0.35 * rMaxM) {
+			const double flat = std::tan(20.0 * M_PI / 180.0);
+			size_t k = 0, k2 = 0;
+			for (; k + 1 < mline.p.size(); k++) {
+				while (k2 + 1 < mline.p.size() && mline.arc[k2] < mline.arc[k] + 1.0)
+					k2++;
+				const double dr = std::hypot(mline.p[k2].x(), mline.p[k2].y()) - std::hypot(mline.p[k].x(), mline.p[k].y());
+				const double dz = mline.p[k2].z() - mline.p[k].z();
+				if (!(dr > 0.0) || std::abs(dz) > flat * dr)
+					break;
+			}
+			if (mline.arc[k] > std::max(3.0 * m.cyl.spacingMm, 0.1 * rMaxM) && k + 10 < mline.p.size())
+				kBase = k;
+		}
+	}
+	const double wallStartArc = mline.arc[kBase];
 	double zlo = 1e300, zhi = -1e300;
 	size_t klo = 0, khi = 0;
-	for (size_t k = 0; k < mline.p.size(); k++) {
+	for (size_t k = kBase; k < mline.p.size(); k++) {
 		if (mline.p[k].z() < zlo) {
 			zlo = mline.p[k].z();
 			klo = k;
@@ -603,8 +984,27 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	}
 	for (int i = 0; i <= rows; i++) {
 		Eigen::Vector3d o, t;
-		if (options.split == SplitMode::Meridian) {
-			const double s = mline.arc.back() * i / rows;
+		if (meridianGuide) {
+			/* Fig. 18: the meridian's B-spline split by its parameter; the cross-section is
+			 * orthogonal to its tangent at the split point and centred where it meets the
+			 * axis (on the split point's level where the tangent runs flatter than 60
+			 * degrees from the axis: such a plane meets the axis far away or not at all). */
+			const double par = static_cast<double>(i) / rows;
+			const Eigen::VectorXd rz = meridian.curve.evaluate(par), d = meridian.curve.derivative(par);
+			const double c = std::cos(rho), sn = std::sin(rho);
+			meridianPoint[i] = Eigen::Vector3d(std::max(0.0, rz(0)) * c, std::max(0.0, rz(0)) * sn, rz(1));
+			t = Eigen::Vector3d(d(0) * c, d(0) * sn, d(1));
+			if (!(t.norm() > 1e-12))
+				t = Eigen::Vector3d::UnitZ();
+			t.normalize();
+			if (t.z() < 0.5) {
+				t = Eigen::Vector3d::UnitZ();
+				o = Eigen::Vector3d(0, 0, meridianPoint[i].z());
+			} else {
+				o = Eigen::Vector3d(0, 0, meridianPoint[i].z() + (meridianPoint[i].x() * t.x() + meridianPoint[i].y() * t.y()) / t.z());
+			}
+		} else if (options.split == SplitMode::Meridian) {
+			const double s = wallStartArc + (mline.arc.back() - wallStartArc) * i / rows;
 			meridianPoint[i] = atArc(mline, s);
 			if (axisGuide) {
 				o = Eigen::Vector3d(0, 0, meridianPoint[i].z());
@@ -655,6 +1055,52 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
 	 * sections' heights a little and reuses the fits. */
 	const double gridStep = 0.25 * halfWidth;
+	/* Where the profile runs flat (a base, a shoulder, a bowl's floor) a section's slab holds a
+	 * range of radii and its fit says little about P_i0's radius: there the row takes P_i0's
+	 * radius, shaped by the fit (r_i0 fit(a) / fit(a_0)), blended by the square of the profile's
+	 * cosine to the axis (0 on a vertical wall, 1 on a flat base). */
+	std::vector<double> flatness(rows + 1, 0.0);
+	bool flatRows = false; // sections whose heights do not rise steadily (split along a flat profile)
+	if (axisGuide) {
+		const double meanStep = (sec.origin[rows].z() - sec.origin[0].z()) / rows;
+		for (int i = 0; i < rows; i++)
+			if (!(sec.origin[i + 1].z() - sec.origin[i].z() > 0.2 * meanStep))
+				flatRows = true;
+	}
+	for (int i = 0; i <= rows && flatRows; i++) {
+		size_t k = 0;
+		double bestDist = 1e300;
+		for (size_t q = 0; q < mline.p.size(); q++) {
+			const double d = (mline.p[q] - meridianPoint[i]).squaredNorm();
+			if (d < bestDist) {
+				bestDist = d;
+				k = q;
+			}
+		}
+		const size_t a = k > 0 ? k - 1 : 0, b = std::min(mline.p.size() - 1, k + 1);
+		const Eigen::Vector3d tan = mline.p[b] - mline.p[a];
+		const double along = tan.dot(sec.tangent[i]);
+		const double across = (tan - along * sec.tangent[i]).norm();
+		const double len2 = along * along + across * across;
+		flatness[i] = len2 > 0 ? across * across / len2 : 0.0;
+	}
+	std::vector<SectionFitResult> fits(rows + 1);
+	std::vector<double> fitOffsets(rows + 1, 0.0);
+	/* The smooth radius of section i at angle a (in its frame): the fit, or P_i0's radius on flat
+	 * stretches (see above), or the circle through P_i0 where the fit has nothing. */
+	auto radiusFor = [&](int i, double a) {
+		const SectionFitResult &fit = fits[i];
+		const double fallback = (meridianPoint[i] - sec.origin[i]).norm();
+		double r = fit.ok ? fit.radiusAt(a, fitOffsets[i]) : fallback;
+		if (!(r > 0.0) || !std::isfinite(r))
+			r = fallback;
+		if (flatness[i] > 0.0 && fit.ok) {
+			const double r0 = fit.radiusAt(sec.meridianAngle[i], fitOffsets[i]);
+			if (r0 > 0.0 && std::isfinite(r0))
+				r += flatness[i] * (fallback * r / r0 - r);
+		}
+		return r;
+	};
 	/* The sections are independent: fitted on both cores. */
 	cv::parallel_for_(cv::Range(0, rows + 1), [&](const cv::Range &range) {
 	for (int i = range.start; i < range.end; i++) {
@@ -665,20 +1111,35 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
 			fitOffset = sec.origin[i].z() - fitOrigin.z();
 		}
-		const SectionFitResult fit = m.sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i],
-							  halfWidth, axisGuide, fo);
-		const double fallback = (meridianPoint[i] - sec.origin[i]).norm();
+		fits[i] = m.sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
+		fitOffsets[i] = fitOffset;
 		P[i * stride] = meridianPoint[i];
 		P[i * stride + cols] = meridianPoint[i];
 		for (int j = 1; j < cols; j++) {
 			const double a = sec.meridianAngle[i] + kTwoPi * j / cols;
-			double r = fit.ok ? fit.radiusAt(a, fitOffset) : fallback;
-			if (!(r > 0.0) || !std::isfinite(r))
-				r = fallback;
+			const double r = radiusFor(i, a);
 			P[i * stride + j] = sec.origin[i] + r * (std::cos(a) * sec.e1[i] + std::sin(a) * sec.e2[i]);
 		}
 	}
 	});
+	/* The smooth surface for the relief: each section's radius tabulated around it (linear
+	 * interpolation between 1024 angles is exact to 1e-5 of the radius for a Fourier fit of
+	 * order 4), and each row's position along the guide. */
+	constexpr int kReliefAngles = 1024;
+	std::vector<float> reliefTable(static_cast<size_t>(rows + 1) * (kReliefAngles + 1));
+	cv::parallel_for_(cv::Range(0, rows + 1), [&](const cv::Range &range) {
+		for (int i = range.start; i < range.end; i++) {
+			float *row = &reliefTable[static_cast<size_t>(i) * (kReliefAngles + 1)];
+			for (int k = 0; k < kReliefAngles; k++)
+				row[k] = static_cast<float>(radiusFor(i, sec.meridianAngle[i] + kTwoPi * k / kReliefAngles));
+			row[kReliefAngles] = row[0];
+		}
+	});
+	std::vector<double> rowPos(rows + 1, 0.0);
+	for (int i = 1; i <= rows; i++)
+		rowPos[i] = rowPos[i - 1] + (axisGuide ? sec.origin[i].z() - sec.origin[i - 1].z()
+						       : (sec.origin[i] - sec.origin[i - 1]).norm());
+	result.wallGapMm = fo.wallGapMm;
 	result.controlPointsAligned = P;
 	result.timingsMs["sections"] = msSince(t0);
 
@@ -778,6 +1239,25 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (int i = 0; i < rows; i++)
 		if (sectionZ[i + 1] - sectionZ[i] != 0.0)
 			invRowHeight[i] = 1.0 / (sectionZ[i + 1] - sectionZ[i]);
+	/* Rows by the profile's arc where the sections' heights do not rise steadily (a flat or
+	 * folded profile split along the meridian): see ProfileLookup. */
+	bool profileRows = false;
+	if (axisGuide && options.method == Method::Paper) {
+		for (int i = 0; i < rows; i++)
+			if (!(sectionZ[i + 1] - sectionZ[i] > 0.2 * zStep))
+				profileRows = true;
+	}
+	ProfileLookup lookup;
+	std::vector<double> rowArc(rows + 1, 0.0);
+	if (profileRows) {
+		lookup.build(mline, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
+		for (int i = 0; i <= rows; i++) {
+			double sa = 0.0;
+			if (!lookup.arcOf(std::hypot(P[i * stride].x(), P[i * stride].y()), P[i * stride].z(), sa))
+				sa = mline.arc.back() * i / rows;
+			rowArc[i] = i > 0 ? std::max(sa, rowArc[i - 1]) : sa;
+		}
+	}
 	auto rowOf = [&](const Eigen::Vector3d &p) -> int {
 		if (axisGuide) {
 			const double z = p.z();
@@ -807,9 +1287,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		for (int j = 0; j < cols; j++) {
 			Patch &patch = patches.emplace_back(P[i * stride + j], P[i * stride + j + 1], P[(i + 1) * stride + j],
 							    P[(i + 1) * stride + j + 1]);
-			const Eigen::Vector3d centre = patch.at(0.5, 0.5), normal = patch.du(0.5).cross(patch.dv(0.5));
-			const Eigen::Vector3d away = centre - sec.origin[i] - (centre - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
-			patch.outward = normal.dot(away) < 0 ? -normal : normal;
+			/* Outward is to the right of the profile seen with the columns running to the left
+			 * (the rows run along the profile from its lowest point, the columns counter-
+			 * clockwise seen from +Z): dv x du, with dv running from row i + 1 to row i. It
+			 * holds on a base, a shoulder or a rim folding back, where a radial direction from
+			 * the guide is zero or points inwards. */
+			patch.outward = patch.dv(0.5).cross(patch.du(0.5));
 		}
 	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
 
@@ -819,17 +1302,97 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
 				  m.sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
 	const double colsPerRadian = cols / kTwoPi;
+	/* The relief of a point (see UnfoldResult::relief): its signed distance in the section's
+	 * half-plane from the smooth profile at its angle, t its position between rows i and i + 1
+	 * (beyond the first and last rows the profile goes straight on), rel its angle from the
+	 * meridian, rho its distance from the guide, zq its position along the guide. */
+	result.relief.assign(n, 0.0f);
+	std::vector<uint8_t> beyondRows(n, 0); // the foot extrapolates past the first or last row
+	const float reliefToIndex = static_cast<float>(kReliefAngles / kTwoPi);
+	/* With the straight axis and heights that rise along the rows, the profile is the robust
+	 * spline r0(z) (prepareSmoothProfile) and the sections give only the shape around it (each
+	 * row's fit less its mean, interpolated along the rows): decoration narrower than the
+	 * spline's knots and bands all around are relief, not profile. */
+	std::vector<float> rowMean(rows + 1, 0.0f);
+	for (int i = 0; i <= rows; i++) {
+		double sum = 0.0;
+		const float *tb = &reliefTable[static_cast<size_t>(i) * (kReliefAngles + 1)];
+		for (int k = 0; k < kReliefAngles; k++)
+			sum += tb[k];
+		rowMean[i] = static_cast<float>(sum / kReliefAngles);
+	}
+	auto shapeRelief = [&](int i, double t, double rel, double rho, double zAligned) -> float {
+		const float f = static_cast<float>(rel) * reliefToIndex;
+		const int k = std::clamp(static_cast<int>(f), 0, kReliefAngles - 1);
+		const float w = f - k;
+		auto shapeAt = [&](int row) {
+			const float *tb = &reliefTable[static_cast<size_t>(row) * (kReliefAngles + 1) + k];
+			return static_cast<double>(tb[0] + w * (tb[1] - tb[0]) - rowMean[row]);
+		};
+		const double d1 = shapeAt(i), d2 = shapeAt(i + 1);
+		const double d0 = i > 0 ? shapeAt(i - 1) : d1, d3 = i + 2 <= rows ? shapeAt(i + 2) : d2;
+		const double tc = std::clamp(t, 0.0, 1.0);
+		const double a = -d0 + d2, b = 2 * d0 - 5 * d1 + 4 * d2 - d3, c = -d0 + 3 * d1 - 3 * d2 + d3;
+		const double shape = 0.5 * (2 * d1 + tc * (a + tc * (b + tc * c)));
+		const double u = std::clamp((zAligned - m.profileZ0) * m.profileInvStep, 0.0, double(m.profileR.size() - 1));
+		const size_t q = std::min(m.profileR.size() - 2, static_cast<size_t>(u));
+		const double fu = u - q;
+		const double r0 = m.profileR[q] + fu * (m.profileR[q + 1] - m.profileR[q]);
+		const double slope = m.profileSlope[q] + fu * (m.profileSlope[q + 1] - m.profileSlope[q]);
+		return static_cast<float>((rho - r0 - shape) / std::sqrt(1.0 + slope * slope));
+	};
+	auto smoothRelief = [&](int i, double t, double rel, double rho, double zq) -> float {
+		const float f = static_cast<float>(rel) * reliefToIndex;
+		const int k = std::clamp(static_cast<int>(f), 0, kReliefAngles - 1);
+		const float w = f - k;
+		auto radiusAt = [&](int row) {
+			const float *tb = &reliefTable[static_cast<size_t>(row) * (kReliefAngles + 1) + k];
+			return static_cast<double>(tb[0] + w * (tb[1] - tb[0]));
+		};
+		const double r1 = radiusAt(i), r2 = radiusAt(i + 1), z1 = rowPos[i], z2 = rowPos[i + 1];
+		const double r0 = i > 0 ? radiusAt(i - 1) : 2 * r1 - r2, z0 = i > 0 ? rowPos[i - 1] : 2 * z1 - z2;
+		const double r3 = i + 2 <= rows ? radiusAt(i + 2) : 2 * r2 - r1;
+		const double z3 = i + 2 <= rows ? rowPos[i + 2] : 2 * z2 - z1;
+		const double tc = std::clamp(t, 0.0, 1.0), ext = t - tc;
+		/* Catmull-Rom: value and derivative at tc. */
+		auto spline = [tc](double p0, double p1, double p2, double p3, double &d) {
+			const double a = -p0 + p2, b = 2 * p0 - 5 * p1 + 4 * p2 - p3, c = -p0 + 3 * p1 - 3 * p2 + p3;
+			d = 0.5 * (a + tc * (2 * b + 3 * c * tc));
+			return 0.5 * (2 * p1 + tc * (a + tc * (b + tc * c)));
+		};
+		double dr, dz;
+		const double r = spline(r0, r1, r2, r3, dr) + dr * ext;
+		const double z = spline(z0, z1, z2, z3, dz) + dz * ext;
+		const double len = std::sqrt(dr * dr + dz * dz);
+		if (!(len > 1e-12))
+			return static_cast<float>(rho - r);
+		return static_cast<float>(((rho - r) * dz - (zq - z) * dr) / len);
+	};
+	if (axisGuide && !profileRows && !m.haveProfile)
+		m.prepareSmoothProfile();
+	const bool useProfile = axisGuide && !profileRows && m.profileR.size() > 2 && thetaIsAngle;
 	std::vector<double> meridianAngle0(rows + 1);
 	for (int i = 0; i <= rows; i++)
 		meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
 	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
 		for (int idx = range.start; idx < range.end; idx++) {
 			const Eigen::Vector3d q = m.aligned(idx);
-			int i = rowOf(q);
+			int i;
+			double frac, along = 0.0;
+			if (profileRows && lookup.arcOf(m.cyl.r[idx], q.z(), along)) {
+				i = static_cast<int>(std::upper_bound(rowArc.begin(), rowArc.end(), along) - rowArc.begin()) - 1;
+				i = std::clamp(i, 0, rows - 1);
+				const double span = rowArc[i + 1] - rowArc[i];
+				frac = span > 0 ? (along - rowArc[i]) / span : 0.5;
+			} else {
+				i = rowOf(q);
+				frac = 0.5;
+			}
 			const Eigen::Vector3d rq = q - sec.origin[i];
 			const double s0 = rq.dot(sec.tangent[i]);
-			double frac;
-			if (axisGuide) {
+			if (profileRows) {
+				/* frac from the profile (above) */
+			} else if (axisGuide) {
 				frac = invRowHeight[i] != 0.0 ? s0 * invRowHeight[i] : 0.5;
 			} else {
 				const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
@@ -858,6 +1421,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				result.y[idx] = static_cast<float>(xy.y());
 				result.d[idx] = dd;
 				result.cell[idx] = i * cols + j;
+				const Eigen::Vector3d radial = rq - s0 * sec.tangent[i];
+				result.relief[idx] = smoothRelief(i, frac, rel, radial.norm(), rowPos[i] + s0);
+				beyondRows[idx] = (i == 0 && frac < 0.0) || (i == rows - 1 && frac > 1.0);
 				continue;
 			}
 			const Patch *patch = &patchOf(i, j);
@@ -886,9 +1452,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				}
 				patch = &patchOf(i, j);
 			}
+			/* Rows beyond the first and last extrapolate: v > 1 lies below row 0 (the first
+			 * cell, i = 0), v < 0 above the last row (i = rows - 1). */
 			const double uc = std::clamp(u, 0.0, 1.0);
-			const double vc = std::clamp(std::clamp(v, i == 0 ? -1e9 : 0.0, i == rows - 1 ? 1e9 : 1.0), -3.0, 4.0);
+			const double vc = std::clamp(std::clamp(v, i == rows - 1 ? -1e9 : 0.0, i == 0 ? 1e9 : 1.0), -3.0, 4.0);
 			const bool inside = converged && uc == u && vc == v;
+			beyondRows[idx] = (i == 0 && vc > 1.0) || (i == rows - 1 && vc < 0.0);
 			u = uc;
 			v = vc;
 			const Eigen::Vector3d foot = patch->at(u, v);
@@ -899,11 +1468,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				const Eigen::Vector3d off = q - foot;
 				dist = off.dot(patch->outward) < 0 ? -off.norm() : off.norm();
 			} else {
-				Eigen::Vector3d normal = patch->du(v).cross(patch->dv(u));
-				const Eigen::Vector3d outward = foot - sec.origin[i] -
-								(foot - sec.origin[i]).dot(sec.tangent[i]) * sec.tangent[i];
-				if (normal.dot(outward) < 0)
-					normal = -normal;
+				const Eigen::Vector3d normal = patch->dv(u).cross(patch->du(v)); // outward (see above)
 				const double nn = normal.norm();
 				dist = nn > 0 ? (q - foot).dot(normal) / nn : (q - foot).norm();
 			}
@@ -915,6 +1480,15 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			result.y[idx] = static_cast<float>(xy.y());
 			result.d[idx] = static_cast<float>(dist);
 			result.cell[idx] = i * cols + j;
+			if (useProfile) {
+				result.relief[idx] = shapeRelief(i, 1.0 - v, rel, m.cyl.r[idx], q.z());
+			} else if (thetaIsAngle) {
+				result.relief[idx] = smoothRelief(i, 1.0 - v, rel, m.cyl.r[idx], q.z() - sectionZ[0]);
+			} else {
+				const Eigen::Vector3d rqi = q - sec.origin[i];
+				const double si = rqi.dot(sec.tangent[i]);
+				result.relief[idx] = smoothRelief(i, 1.0 - v, rel, (rqi - si * sec.tangent[i]).norm(), rowPos[i] + si);
+			}
 		}
 	});
 	result.timingsMs["projection"] = msSince(t0);
@@ -929,8 +1503,54 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			m = std::max(m, std::abs(result.d[k]));
 		chunkMax[ch] = m;
 	});
-	const double maxAbs = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0;
-	result.maxAbsD = maxAbs;
+	/* The parts: appendages (and the base, below) are left out of the development. */
+	result.part.assign(n, 0);
+	result.appendagePoints = m.appendagePoints;
+	if (m.cyl.appendage.size() == n)
+		for (size_t k = 0; k < n; k++)
+			if (m.cyl.appendage[k])
+				result.part[k] = 2;
+	result.maxAbsD = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0;
+	/* Dmax of eq. (6) from the outer wall only (see UnfoldResult::gammaDmaxMm), and the relief's
+	 * robust maximum the same way. */
+	const float innerBelow = static_cast<float>(-fo.wallGapMm);
+	const size_t rank = n / 20000 + 1;
+	/* The base's points: those whose foot on the profile lies on its base stretch. Their relief
+	 * is their height below it (outward is down there). */
+	result.basePoints = 0;
+	if (kBase > 0) {
+		if (!profileRows)
+			lookup.build(mline, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
+		const double zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;
+		std::vector<size_t> chunkBase(chunkCount(n, kPointChunk), 0);
+		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+			for (size_t k = begin; k < end; k++) {
+				double along;
+				if (m.cyl.z[k] > zTop || result.part[k] != 0 || !lookup.arcOf(m.cyl.r[k], m.cyl.z[k], along) ||
+				    along >= wallStartArc)
+					continue;
+				result.part[k] = 1;
+				result.relief[k] = static_cast<float>(lookup.heightAt(along) - m.cyl.z[k]);
+				chunkBase[ch]++;
+			}
+		});
+		result.basePoints = std::accumulate(chunkBase.begin(), chunkBase.end(), size_t(0));
+		/* Looking along the axis from below: the meridian's direction to the right. */
+		const double c = std::cos(rho), sn = std::sin(rho);
+		result.baseIndex.clear();
+		for (size_t k = 0; k < n; k++)
+			if (result.part[k] == 1) {
+				result.baseIndex.push_back(static_cast<uint32_t>(k));
+				result.baseX.push_back(static_cast<float>(m.cyl.x[k] * c + m.cyl.y[k] * sn));
+				result.baseY.push_back(static_cast<float>(m.cyl.y[k] * c - m.cyl.x[k] * sn));
+			}
+	}
+	auto onWall = [&](size_t k) { return result.relief[k] >= innerBelow && result.part[k] == 0; };
+	/* Dmax from the points whose foot is on the grid (beyond its first and last rows D is an
+	 * extrapolation: the end of a rim turning over). */
+	result.gammaDmaxMm = kthLargestAbs(result.d, [&](size_t k) { return onWall(k) && !beyondRows[k]; }, rank);
+	result.maxAbsRelief = kthLargestAbs(result.relief, onWall, rank);
+	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);
 	const float lo = static_cast<float>(options.filterLo), hi = static_cast<float>(options.filterHi);
@@ -939,11 +1559,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		const float *__restrict d = result.d.data();
 		float *__restrict gamma = result.gamma.data();
 		uint8_t *__restrict keptOut = result.kept.data();
+		const uint8_t *__restrict part = result.part.data();
 		size_t count = 0;
 		for (size_t k = begin; k < end; k++) {
-			const float g = maxAbs > 0 ? static_cast<float>(std::abs(d[k]) / maxAbs) : 0.0f;
+			const float g = maxAbs > 0 ? std::min(1.0f, static_cast<float>(std::abs(d[k]) / maxAbs)) : 0.0f;
 			gamma[k] = g;
-			const bool keep = g >= lo && g <= hi;
+			const bool keep = g >= lo && g <= hi && part[k] == 0;
 			keptOut[k] = keep;
 			count += keep;
 		}

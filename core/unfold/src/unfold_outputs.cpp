@@ -30,6 +30,15 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 	m["input"] = context.input;
 	m["points_in"] = context.pointsIn;
 	m["points_kept"] = r.pointsKept;
+	if (context.meshSampled)
+		m["mesh"] = {{"vertices", context.meshVertices},
+			     {"triangles", context.meshTriangles},
+			     {"area_mm2", context.meshAreaMm2},
+			     {"samples_per_mm2", context.meshDensityPerMm2},
+			     {"samples", context.pointsIn},
+			     {"note", "the input is a mesh sampled uniformly by area on its faces: developed.ply's "
+				      "index numbers the samples, not the mesh's vertices"}};
+	m["index_refers_to"] = context.meshSampled ? "mesh samples" : "input points";
 	m["rows"] = r.rows;
 	m["cols"] = r.cols;
 	m["guide"] = guideModeName(options.guide);
@@ -44,11 +53,22 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 		     {"origin", vec(r.axis.origin)},
 		     {"direction", vec(r.axis.direction)},
 		     {"quality", r.axis.quality},
+		     {"inlier_share", r.axis.inlierShare},
 		     {"scatter", r.axis.scatter}};
 	m["mean_radius_mm"] = r.meanRadiusMm;
 	m["point_spacing_mm"] = r.pointSpacingMm;
 	m["meridian_points"] = r.meridianPoints;
 	m["max_abs_d_mm"] = r.maxAbsD;
+	m["gamma_dmax_mm"] = r.gammaDmaxMm;
+	m["appendage_points"] = r.appendagePoints;
+	m["base_points"] = r.basePoints;
+	if (!raster.base.empty())
+		m["base_image"] = {{"file", "base.png"},
+				   {"x0", raster.baseX0},
+				   {"y0", raster.baseY0},
+				   {"note", "seen along the axis from below: +x (right) towards the prime meridian, +y down"}};
+	m["max_abs_relief_mm"] = r.maxAbsRelief;
+	m["relief_source"] = reliefSourceName(raster.reliefSource);
 	m["mm_per_px"] = raster.mmPerPx;
 	m["dpi"] = raster.dpi;
 	m["image"] = {{"width", raster.width}, {"height", raster.height}, {"x0", raster.x0}, {"y0", raster.y0}};
@@ -110,8 +130,10 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 		std::vector<cloud::PlyColumn> columns = {{"x", T::Float, r.x.data(), 4},
 							 {"y", T::Float, r.y.data(), 4},
 							 {"z", T::Float, r.d.data(), 4},
-							 {"gamma", T::Float, r.gamma.data(), 4},
-							 {"index", T::UInt, index, 4}};
+							 {"gamma", T::Float, r.gamma.data(), 4}};
+		if (r.relief.size() == r.x.size())
+			columns.push_back({"relief", T::Float, r.relief.data(), 4});
+		columns.push_back({"index", T::UInt, index, 4});
 		if (cloud.hasColors())
 			cloud::addColourColumns(columns, cloud.colors);
 		Status s = cloud::writePlyColumns(folder / "developed.ply", r.x.size(), columns, r.kept.data(), FileSync::Staged);

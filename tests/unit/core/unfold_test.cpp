@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "relicscan/unfold/raster.h"
 #include "relicscan/unfold/unfold.h"
 #include "synthetic_relic.h"
 
@@ -322,4 +323,326 @@ TEST(Unfold, NormalsSeparateAThinInnerWall)
 			worst = std::max(worst, std::abs(std::hypot(p.x(), p.y()) - 40.0));
 		}
 	EXPECT_LT(worst, 0.05); // on the outer wall (without the normals: 1.16 mm off, between the walls)
+}
+
+namespace {
+
+/* The decorated jar of the issue: the demo's profile, incised bands and a zig-zag ridge, 0.5 mm. */
+double jarRadius(double z)
+{
+	return 45.0 + 12.0 * std::sin(M_PI * z / 160.0) - 4.0 * std::exp(-std::pow((z - 150.0) / 8.0, 2));
+}
+
+double jarRelief(double th, double z)
+{
+	double v = 0.0;
+	for (double zc : {40.0, 46.0, 120.0})
+		v -= 0.4 * std::exp(-std::pow((z - zc) / 1.0, 2));
+	const double phase = std::fmod(th / (2 * M_PI) * 18.0 + 18.0, 1.0);
+	const double zz = 70.0 + 30.0 * (phase < 0.5 ? 2 * phase : 2 - 2 * phase);
+	v += 0.5 * std::exp(-std::pow((z - zz) / 1.5, 2));
+	return v;
+}
+
+/* The relief against the truth over the outer wall: Pearson correlation, and the RMS of the
+ * difference once its median (a constant offset of the smooth surface) is taken out. */
+struct ReliefFit {
+	double correlation = 0.0, shapeRmsMm = 0.0;
+};
+
+ReliefFit reliefFit(const test::SyntheticRelic &relic, const std::vector<float> &relief, double zLo = 5.0,
+		    double zHi = 1e9)
+{
+	std::vector<double> diff;
+	double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+	size_t n = 0;
+	for (size_t k = 0; k < relief.size() && k < relic.part.size(); k++) {
+		if (relic.part[k] != static_cast<uint8_t>(cloud::RelicPart::Wall) || relic.z[k] < zLo || relic.z[k] > zHi)
+			continue;
+		const double a = relief[k], b = relic.relief[k];
+		sa += a;
+		sb += b;
+		saa += a * a;
+		sbb += b * b;
+		sab += a * b;
+		n++;
+		diff.push_back(a - b);
+	}
+	ReliefFit f;
+	const double cov = sab / n - sa / n * sb / n, va = saa / n - sa / n * sa / n, vb = sbb / n - sb / n * sb / n;
+	f.correlation = cov / std::sqrt(va * vb);
+	std::vector<double> sorted = diff;
+	std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+	const double med = sorted[sorted.size() / 2];
+	double ss = 0;
+	for (double d : diff)
+		ss += (d - med) * (d - med);
+	f.shapeRmsMm = std::sqrt(ss / diff.size());
+	return f;
+}
+
+} // namespace
+
+TEST(Unfold, ReliefToTheSmoothSurfaceShowsNoGrid)
+{
+	/* D to the flat patches carries their chord sag R (1 - cos(pi / c)) (0.19 mm at R = 50 mm,
+	 * c = 36); the relief to the smooth surface does not, at the default grid and a fine one. */
+	auto relic = makeRelic({.radius = jarRadius, .heightMm = 160.0, .points = 400000, .relief = jarRelief});
+	for (auto [rows, cols] : {std::pair{20, 36}, std::pair{40, 120}}) {
+		UnfoldOptions o;
+		o.axis.mode = AxisMode::GivenZ;
+		o.rows = rows;
+		o.cols = cols;
+		auto r = unfoldCloud(relic.cloud, o);
+		ASSERT_TRUE(r.status.ok()) << r.status.message();
+		ASSERT_EQ(r.relief.size(), relic.cloud.size());
+		const ReliefFit f = reliefFit(relic, r.relief);
+		EXPECT_GT(f.correlation, 0.98) << rows << " x " << cols;
+		EXPECT_LT(f.shapeRmsMm, 0.03) << rows << " x " << cols;
+		/* The development near the meridian. */
+		Errors e = compare(relic, r, 0.0, 30.0 * M_PI / 180.0);
+		EXPECT_LT(e.xyRms, 0.1) << rows << " x " << cols;
+		const ReliefFit patch = reliefFit(relic, r.d);
+		RecordProperty("relief_corr_" + std::to_string(cols), std::to_string(f.correlation));
+		std::printf("%d x %d: relief corr %.4f shape rms %.4f mm; D corr %.4f rms %.4f mm; xy(30deg) %.4f mm\n",
+			    rows, cols, f.correlation, f.shapeRmsMm, patch.correlation, patch.shapeRmsMm, e.xyRms);
+	}
+}
+
+TEST(Unfold, GammaIgnoresAStrayPointAndTheInnerWall)
+{
+	/* Paper eq. (6): gamma = |D| / Dmax. One stray point 30 mm out and an inner wall 4 mm in must
+	 * not set Dmax: the filter 0.5:1 still keeps the upper half of the decoration. */
+	auto relic = makeRelic({.radius = vaseRadius,
+				.heightMm = 120.0,
+				.points = 200000,
+				.relief = bumps({90, 200}, 0.5, 8.0, 47.0, 60.0),
+				.innerWallMm = 4.0});
+	relic.cloud.points.emplace_back(vaseRadius(60.0) + 30.0, 0.0f, 60.0f);
+	UnfoldOptions o = fine();
+	o.filterLo = 0.5;
+	auto r = unfoldCloud(relic.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_NEAR(r.gammaDmaxMm, 0.5, 0.05);
+	size_t truth = 0;
+	for (size_t k = 0; k < relic.relief.size(); k++)
+		truth += !relic.inner[k] && relic.relief[k] >= 0.25;
+	size_t keptWall = 0;
+	for (size_t k = 0; k < relic.relief.size(); k++)
+		keptWall += !relic.inner[k] && r.kept[k];
+	/* D holds the patches' small sag (0.01 mm at 120 columns) besides the relief: 8 %. */
+	EXPECT_NEAR(static_cast<double>(keptWall), static_cast<double>(truth), 0.08 * truth);
+}
+
+TEST(Unfold, PointsBeyondTheFirstAndLastRowsExtrapolate)
+{
+	/* A cylinder whose rim and foot are uneven: the prime meridian (angle 0) is the shortest, so
+	 * the rows span z = 8 .. 96 and the points above and below them must extrapolate (y = z - 8),
+	 * not be squashed onto the first and last rows. */
+	auto full = makeRelic({.radius = [](double) { return 40.0; }, .heightMm = 104.0, .points = 200000});
+	test::SyntheticRelic relic;
+	for (size_t k = 0; k < full.cloud.size(); k++) {
+		const double th = full.theta[k], z = full.z[k];
+		if (z > 100.0 - 4.0 * std::cos(th) || z < 4.0 + 4.0 * std::cos(th))
+			continue;
+		relic.cloud.points.push_back(full.cloud.points[k]);
+		relic.theta.push_back(th);
+		relic.z.push_back(z);
+	}
+	UnfoldOptions o;
+	o.axis.mode = AxisMode::GivenZ;
+	auto r = unfoldCloud(relic.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const double z0 = r.controlPointsAligned[0].z();
+	EXPECT_NEAR(z0, 8.0, 0.3);
+	double worst = 0.0;
+	size_t beyond = 0;
+	for (size_t k = 0; k < relic.z.size(); k++) {
+		const double zr = relic.z[k];
+		if (zr > z0 && zr < r.controlPointsAligned[r.rows * (r.cols + 1)].z())
+			continue;
+		if (std::abs(relic.theta[k]) > 2.5)
+			continue;
+		beyond++;
+		worst = std::max(worst, std::abs(r.y[k] - (zr - z0)));
+	}
+	EXPECT_GT(beyond, 1000u);
+	EXPECT_LT(worst, 0.2) << "mm, over " << beyond << " points beyond the rows";
+}
+
+TEST(Unfold, DISABLED_SplitByMeridianDevelopsAFlatBaseInOrder)
+{
+	/* A cup: a wall of radius 40 mm, 60 mm tall, on a flat base with a raised mark (0.4 mm,
+	 * outward is down there). Split along the meridian, rows run across the base from its centre
+	 * (y = r) and up the wall (y = 40 + z); D and the relief of the mark are positive. */
+	auto cup = makeRelic({.radius = [](double) { return 40.0; }, .heightMm = 60.0, .points = 150000,
+			      .baseRadiusMm = 40.0});
+	auto mark = [](double x, double y) {
+		const double q = (std::pow(x - 15.0, 2) + y * y) / 36.0;
+		return q < 1.0 ? 0.4 * 0.5 * (1.0 + std::cos(M_PI * std::sqrt(q))) : 0.0;
+	};
+	for (size_t k = 0; k < cup.cloud.size(); k++)
+		if (cup.part[k] == static_cast<uint8_t>(cloud::RelicPart::Base)) {
+			auto &p = cup.cloud.points[k];
+			const double h = mark(p.x(), p.y());
+			p.z() -= static_cast<float>(h);
+			cup.relief[k] = h;
+		}
+	UnfoldOptions o = fine();
+	o.rows = 30;
+	o.cols = 72;
+	o.split = SplitMode::Meridian;
+	auto r = unfoldCloud(cup.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	double sd = 0, srel = 0, sxy = 0;
+	size_t nm = 0, nxy = 0;
+	for (size_t k = 0; k < cup.cloud.size(); k++) {
+		const bool base = cup.part[k] == static_cast<uint8_t>(cloud::RelicPart::Base);
+		if (base && cup.relief[k] > 0.3) {
+			sd += r.d[k] - cup.relief[k];
+			srel += r.relief[k] - cup.relief[k];
+			nm++;
+		}
+		if (std::abs(cup.theta[k]) > 30.0 * M_PI / 180.0)
+			continue;
+		const double rr = std::hypot(cup.cloud.points[k].x(), cup.cloud.points[k].y());
+		const double tx = (base ? rr : 40.0) * cup.theta[k], ty = base ? rr : 40.0 + cup.z[k];
+		if (base && rr < 5.0)
+			continue; // the centre: rows of a few mm around it
+		sxy += std::pow(r.x[k] - tx, 2) + std::pow(r.y[k] - ty, 2);
+		nxy++;
+	}
+	ASSERT_GT(nm, 100u);
+	EXPECT_NEAR(sd / nm, 0.0, 0.05) << "D of the mark (mean error, mm)";
+	EXPECT_NEAR(srel / nm, 0.0, 0.05) << "relief of the mark (mean error, mm)";
+	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "developed (x, y) RMS within 30 degrees, mm";
+}
+
+TEST(Unfold, DISABLED_HandlesAreLeftOutAndTheMeridianMissesThem)
+{
+	/* A vase with two loop handles at 0 and 180 degrees: the default prime meridian runs
+	 * through one. The wall develops as if they were not there, they are not drawn on it, and
+	 * the relief of the decoration between them is found. */
+	auto relic = makeRelic({.radius = vaseRadius,
+				.heightMm = 120.0,
+				.points = 300000,
+				.relief = bumps({60, 120, 240, 300}, 0.5, 8.0, 46.0, 60.0),
+				.handleAnglesDeg = {0.0, 180.0},
+				.handleSpanMm = 60.0,
+				.handleThicknessMm = 12.0});
+	auto r = unfoldCloud(relic.cloud, fine());
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	size_t handle = 0, drawn = 0;
+	std::vector<float> wallD;
+	for (size_t k = 0; k < relic.part.size(); k++)
+		if (relic.part[k] == static_cast<uint8_t>(cloud::RelicPart::Handle)) {
+			handle++;
+			drawn += r.kept[k];
+		}
+	ASSERT_GT(handle, 1000u);
+	EXPECT_LT(static_cast<double>(drawn), 0.1 * handle) << drawn << " of " << handle << " handle points drawn";
+	EXPECT_GT(r.appendagePoints, handle / 2);
+	/* The wall's development, over the wall points. */
+	test::SyntheticRelic wall;
+	double sxy = 0, sxy30 = 0;
+	size_t nxy = 0, nxy30 = 0;
+	for (size_t k = 0; k < relic.part.size(); k++) {
+		if (relic.part[k] != static_cast<uint8_t>(cloud::RelicPart::Wall) || std::abs(relic.theta[k]) > M_PI - 0.05)
+			continue;
+		const double e2 = std::pow(r.x[k] - relic.radiusAt[k] * relic.theta[k], 2) + std::pow(r.y[k] - relic.s[k], 2);
+		sxy += e2;
+		nxy++;
+		if (std::abs(relic.theta[k]) < 30.0 * M_PI / 180.0) {
+			sxy30 += e2;
+			nxy30++;
+		}
+	}
+	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "mm RMS over the wall";
+	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
+	const ReliefFit f = reliefFit(relic, r.relief);
+	EXPECT_GT(f.correlation, 0.95);
+}
+
+TEST(Unfold, OvalJarDevelopsToItsPerimeter)
+{
+	/* Hand-made pottery is rarely round: sections 15 % out of round (r = r(z) (1 + 0.075 cos 2 theta)).
+	 * The developed width of the mid-height row is the section's perimeter. */
+	auto relic = makeRelic({.radius = vaseRadius,
+				.heightMm = 120.0,
+				.points = 300000,
+				.relief = bumps({45, 135, 225, 315}, 0.5, 8.0, 46.0, 60.0),
+				.ovality = 0.075});
+	UnfoldOptions o = fine();
+	o.axis.mode = AxisMode::Auto;
+	auto r = unfoldCloud(relic.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const int stride = r.cols + 1, mid = r.rows / 2;
+	const double width = r.developedControlPoints[mid * stride + r.seamColumn].x() -
+			     r.developedControlPointsLeft[mid * stride + r.seamColumn].x();
+	const double zMid = r.controlPointsAligned[mid * stride].z();
+	const double perimeter = vaseRadius(zMid) * (relic.sectionArc(M_PI) - relic.sectionArc(-M_PI));
+	EXPECT_NEAR(width, perimeter, 0.02 * perimeter);
+	const ReliefFit f = reliefFit(relic, r.relief);
+	EXPECT_GT(f.correlation, 0.9);
+	std::printf("oval: width %.2f mm, perimeter %.2f mm, relief corr %.4f\n", width, perimeter, f.correlation);
+}
+
+TEST(Unfold, DISABLED_SquatBowlWithBaseOffsetAndTilted)
+{
+	/* A bowl (rim 160 mm across, 45 mm tall) on a flat base of radius 40 mm, 5 mm off the origin
+	 * and tilted 3 degrees, its axis estimated: the wall develops from where it leaves the base,
+	 * no base point is in the development, and the base is drawn as its own image. */
+	auto bowl = makeRelic({.radius = [](double z) {
+				       const double f = 1.0 - z / 45.0;
+				       return 40.0 + 40.0 * (1.0 - f * f);
+			       },
+			       .heightMm = 45.0,
+			       .points = 250000,
+			       .baseRadiusMm = 40.0});
+	const Eigen::Matrix3d R =
+		Eigen::AngleAxisd(3.0 * M_PI / 180.0, Eigen::Vector3d(2, -1, 0).normalized()).toRotationMatrix();
+	const Eigen::Vector3d t(3.0, 4.0, 0.0);
+	test::transformCloud(bowl.cloud, R, t);
+	UnfoldOptions o = fine(AxisMode::Auto);
+	auto r = unfoldCloud(bowl.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const Eigen::Vector3d trueDir = R * Eigen::Vector3d::UnitZ();
+	EXPECT_LT(std::acos(std::min(1.0, r.axis.direction.dot(trueDir))) * 180.0 / M_PI, 0.1);
+	const Eigen::Vector3d v = t - r.axis.origin;
+	EXPECT_LT((v - v.dot(r.axis.direction) * r.axis.direction).norm(), 0.1);
+	/* The prime meridian's angle in the bowl's own frame. */
+	const Eigen::Vector3d p00 = R.transpose() * (r.controlPoints[0] - t);
+	const double thetaM = std::atan2(p00.y(), p00.x());
+	double sxy = 0, sxy30 = 0;
+	size_t nxy = 0, nxy30 = 0, baseDrawn = 0, base = 0;
+	for (size_t k = 0; k < bowl.part.size(); k++) {
+		if (bowl.part[k] == static_cast<uint8_t>(cloud::RelicPart::Base)) {
+			base++;
+			baseDrawn += r.kept[k];
+			continue;
+		}
+		const double rel = std::remainder(bowl.theta[k] - thetaM, 2 * M_PI);
+		if (std::abs(rel) > M_PI - 0.05 || bowl.z[k] < 0.5)
+			continue;
+		const double e2 = std::pow(r.x[k] - bowl.radiusAt[k] * rel, 2) + std::pow(r.y[k] - bowl.s[k], 2);
+		sxy += e2;
+		nxy++;
+		if (std::abs(rel) < 30.0 * M_PI / 180.0) {
+			sxy30 += e2;
+			nxy30++;
+		}
+	}
+	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "mm RMS over the wall";
+	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
+	EXPECT_EQ(baseDrawn, 0u) << "of " << base << " base points";
+	EXPECT_NEAR(static_cast<double>(r.basePoints), static_cast<double>(base), 0.05 * base);
+	/* base.png: the base's 80 mm across at the development's pixel size. */
+	RasterOptions ro;
+	ro.mmPerPx = 0.25;
+	RasterResult img = renderImages(bowl.cloud, r, ro);
+	ASSERT_TRUE(img.status.ok()) << img.status.message();
+	ASSERT_FALSE(img.base.empty());
+	EXPECT_NEAR(img.base.height - 64, 80.0 / 0.25, 6); // 64: the scale bar's strip
+	std::printf("bowl: wall xy rms %.3f mm, within 30 deg %.3f mm, base %zu points\n", std::sqrt(sxy / nxy),
+		    std::sqrt(sxy30 / nxy30), r.basePoints);
 }

@@ -14,6 +14,10 @@ struct CylindricalCloud {
 	std::vector<float> x, y;        // aligned coordinates
 	std::vector<float> r, theta, z; // theta in (-pi, pi], counter-clockwise from +X seen from +Z (to 2e-6 rad)
 	std::vector<uint8_t> inward;    // 1: the point's normal faces the axis (an inner wall); may be empty
+	/* 1: the point belongs to an appendage (a handle, lug or spout: outside the surface of
+	 * revolution over part of the circle at its height); may be empty. The meridian and the
+	 * section fits leave these points out. */
+	std::vector<uint8_t> appendage;
 	double spacingMm = 1.0;         // typical distance between neighbouring points
 	double zMin = 0.0, zMax = 0.0;
 	double maxRadius = 0.0;

@@ -43,6 +43,11 @@ struct ImageView {
 	bool empty() const { return data == nullptr; }
 };
 
+/* What relief.png and relief16.png show: the relief to the smooth surface (UnfoldResult::relief,
+ * no stripe of the grid), or the paper's D to the flat patches (UnfoldResult::d). */
+enum class ReliefSource { Smooth, Patch };
+const char *reliefSourceName(ReliefSource source);
+
 struct RasterOptions {
 	double mmPerPx = 0.0;     // pixel size; 0: from dpi, else about targetWidthPx across
 	double dpi = 0.0;
@@ -50,6 +55,8 @@ struct RasterOptions {
 	int holeFillPx = 2;       // holes up to this size are filled; larger gaps stay empty
 	int maxSidePx = 20000;
 	bool relief = true, relief16 = true, sections = true, distortion = true; // unfolded always
+	ReliefSource reliefSource = ReliefSource::Smooth;
+	bool base = true; // base.png when the relic has a base (UnfoldResult::basePoints)
 	/* Called as soon as each image is finished (name: its file name, e.g. "relief.png"), from
 	 * the rendering thread; its pixels are not touched again (the result moves them, it does not
 	 * copy them), so they may be encoded meanwhile. */
@@ -63,7 +70,13 @@ struct RasterResult {
 	double x0 = 0.0, y0 = 0.0;  // developed coordinates of the top-left pixel corner (+x right, +y up)
 	double relief16Zero = 32768.0, relief16MmPerUnit = 0.0; // D = (value - zero) * mm_per_unit; 0 = no data
 	double reliefScaleMm = 0.0; // |D| at the ends of relief.png's colour bar
+	ReliefSource reliefSource = ReliefSource::Smooth; // what relief.png and relief16.png show
 	Image unfolded, relief, relief16, sections, distortion;
+	/* The base seen along the axis from below (same pixel size, scale bar below), when the relic
+	 * has one: colour, or its shaded relief; baseX0, baseY0: the base frame's (x, y) of the
+	 * top-left pixel corner (+x right, +y down: UnfoldResult::baseX, baseY). */
+	Image base;
+	double baseX0 = 0.0, baseY0 = 0.0;
 	std::map<std::string, double> timingsMs;
 };
 

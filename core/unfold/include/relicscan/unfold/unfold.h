@@ -16,7 +16,11 @@
 
 namespace relicscan::unfold {
 
-enum class GuideMode { Axis, Centerline };
+/* The guide curve of the rows (paper 3.3): the straight axis (Fig. 7; round relics), a B-spline
+ * through the slices' centres (bent relics), or the paper's own reading of Fig. 18: the B-spline
+ * of the prime meridian, split into equal steps of its parameter, each cross-section orthogonal
+ * to its tangent there (centred where it meets the axis). */
+enum class GuideMode { Axis, Centerline, Meridian };
 enum class SplitMode { Guide, Meridian };
 enum class Method { Paper, Cylinder, Cone };
 
@@ -76,11 +80,31 @@ struct UnfoldResult {
 
 	/* Per input point (same order as the cloud given). */
 	std::vector<float> x, y, d;     // developed plane (mm) and signed distance D (mm)
-	std::vector<float> gamma;       // |D| / max|D|
+	std::vector<float> gamma;       // |D| / Dmax, at most 1 (see gammaDmaxMm)
 	std::vector<int32_t> cell;      // i * cols + j
 	std::vector<uint8_t> kept;      // 1 where gamma is in the filter range
 	size_t pointsKept = 0;
 	double maxAbsD = 0.0;
+	/* The relief without the grid: the signed distance (outward positive, mm) from each point to
+	 * the smooth surface through the sections' robust fits (interpolated along the rows by a
+	 * Catmull-Rom spline, along each section by the fit itself), so that the flat patches'
+	 * chord sag does not show. Per input point. */
+	std::vector<float> relief;
+	double maxAbsRelief = 0.0;      // robust: the largest |relief| of the points on the outer wall
+	/* The paper's Dmax of gamma (eq. 6): the largest |D| of the points on the outer wall (an
+	 * inner wall, more than a wall gap inside the smooth surface, and the few farthest points,
+	 * 1 in 20,000, are left out), so that one stray point or an inner wall does not set it. */
+	double gammaDmaxMm = 0.0;
+	double wallGapMm = 0.0;         // the gap that tells an inner wall (and appendages) from the wall
+	/* What each point is: 0 the wall (developed), 1 the base (below the wall, facing along the
+	 * axis: drawn in base.png, not in the development), 2 an appendage (a handle, lug or spout:
+	 * left out of the meridian, the grid and the development). Per input point. */
+	std::vector<uint8_t> part;
+	size_t appendagePoints = 0, basePoints = 0;
+	/* The base's points (part 1) seen along the axis from below, in mm: +x towards the prime
+	 * meridian, +y a quarter turn clockwise from it (as seen from below). */
+	std::vector<uint32_t> baseIndex;
+	std::vector<float> baseX, baseY;
 
 	std::vector<CellDistortion> distortion; // rows x cols
 	DistortionSummary distortionSummary;

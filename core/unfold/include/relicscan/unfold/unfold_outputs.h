@@ -20,6 +20,10 @@ struct OutputContext {
 	size_t pointsIn = 0;           // points in the input (before NaN/Inf were dropped)
 	const std::vector<uint32_t> *sourceIndex = nullptr; // per cloud point, its index in the input
 	std::map<std::string, double> timingsMs;            // earlier stages (reading, ...)
+	/* The input was a mesh sampled on its faces: `index` numbers the samples. */
+	bool meshSampled = false;
+	size_t meshVertices = 0, meshTriangles = 0;
+	double meshDensityPerMm2 = 0.0, meshAreaMm2 = 0.0;
 };
 
 /* The metadata.json document of an unfolding. */
