@@ -1,4 +1,5 @@
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -19,7 +20,8 @@ struct UnfoldArgs {
 	std::string input;
 	std::string out;
 	int rows = 20, cols = 36;
-	std::string guide = "axis", split = "guide", method = "paper";
+	std::string guide = "axis", split = "guide", method = "paper", relief = "smooth";
+	double meshDensity = 0.0;
 	double rotate = 0.0;
 	std::string filter = "0:1";
 	std::string axis = "auto";
@@ -84,7 +86,9 @@ int runUnfold(const UnfoldArgs &a)
 	unfold::UnfoldOptions options;
 	options.rows = a.rows;
 	options.cols = a.cols;
-	options.guide = a.guide == "centerline" ? unfold::GuideMode::Centerline : unfold::GuideMode::Axis;
+	options.guide = a.guide == "centerline" ? unfold::GuideMode::Centerline
+			: a.guide == "meridian" ? unfold::GuideMode::Meridian
+						: unfold::GuideMode::Axis;
 	options.split = a.split == "meridian" ? unfold::SplitMode::Meridian : unfold::SplitMode::Guide;
 	options.method = a.method == "cylinder" ? unfold::Method::Cylinder
 			 : a.method == "cone"   ? unfold::Method::Cone
@@ -99,6 +103,9 @@ int runUnfold(const UnfoldArgs &a)
 		return reportError({s.code(), "--" + s.message()});
 	if (a.mmPerPx < 0 || a.dpi < 0 || a.eps < 0)
 		return reportError({StatusCode::InvalidArgument, "--mm-per-px, --dpi and --eps must be positive"});
+	if (!(a.meshDensity >= 0.0) || !std::isfinite(a.meshDensity) || a.meshDensity > 10000.0)
+		return reportError({StatusCode::InvalidArgument,
+				    "--mesh-density must be a number of samples per mm^2 between 0 (automatic) and 10000"});
 	if (a.threads > 0)
 		cv::setNumThreads(a.threads);
 
@@ -111,7 +118,10 @@ int runUnfold(const UnfoldArgs &a)
 
 	auto t0 = Clock::now();
 	progress.stage("reading");
-	cloud::ReadCloudResult input = cloud::readCloud(a.input);
+	cloud::ReadCloudOptions readOptions;
+	readOptions.sampleMeshes = true; // a mesh is sampled on its faces, not read as its vertices
+	readOptions.meshDensityPerMm2 = a.meshDensity;
+	cloud::ReadCloudResult input = cloud::readCloud(a.input, readOptions);
 	if (!input.status.ok()) {
 		progress.done();
 		return reportError(input.status);
@@ -120,6 +130,13 @@ int runUnfold(const UnfoldArgs &a)
 	ctx.input = a.input;
 	ctx.pointsIn = input.pointsInFile;
 	ctx.sourceIndex = &input.sourceIndex;
+	ctx.meshSampled = input.meshSampled;
+	ctx.meshVertices = input.meshVertices;
+	ctx.meshTriangles = input.meshTriangles;
+	ctx.meshDensityPerMm2 = input.meshDensityPerMm2;
+	ctx.meshAreaMm2 = input.meshAreaMm2;
+	if (input.meshSampled)
+		ctx.pointsIn = input.cloud.size();
 	ctx.timingsMs["read"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 
 	unfold::Unfolder unfolder;
@@ -133,6 +150,7 @@ int runUnfold(const UnfoldArgs &a)
 	unfold::RasterOptions ro;
 	ro.mmPerPx = a.mmPerPx;
 	ro.dpi = a.dpi;
+	ro.reliefSource = a.relief == "patch" ? unfold::ReliefSource::Patch : unfold::ReliefSource::Smooth;
 	nlohmann::json meta;
 	unfold::RasterResult raster;
 	if (Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, ro, ctx,
@@ -171,13 +189,24 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 {
 	auto args = std::make_shared<UnfoldArgs>();
 	CLI::App *cmd = app.add_subcommand("unfold", kUnfoldSummary);
-	cmd->add_option("INPUT", args->input, "point cloud: PLY, PCD, XYZ/TXT, in millimetres")->required();
+	cmd->add_option("INPUT", args->input,
+			"point cloud or mesh, in millimetres: PLY, PCD, XYZ/TXT, OBJ (a mesh is sampled on its faces)")
+		->required();
 	cmd->add_option("-o,--out", args->out, "output folder")->required();
 	cmd->add_option("--rows", args->rows, "control grid sections along the guide (1..1000)")->capture_default_str();
 	cmd->add_option("--cols", args->cols, "sections around (3..3600)")->capture_default_str();
-	cmd->add_option("--guide", args->guide, "axis | centerline")
-		->check(CLI::IsMember({"axis", "centerline"}))
+	cmd->add_option("--guide", args->guide,
+			"axis (round relics) | centerline (bent relics) | meridian (the paper's Fig. 18: the "
+			"meridian's B-spline, sections orthogonal to it)")
+		->check(CLI::IsMember({"axis", "centerline", "meridian"}))
 		->capture_default_str();
+	cmd->add_option("--relief", args->relief,
+			"what relief.png and relief16.png show: smooth (distance to the smooth surface, no grid "
+			"stripes) | patch (the paper's D to the flat patches)")
+		->check(CLI::IsMember({"smooth", "patch"}))
+		->capture_default_str();
+	cmd->add_option("--mesh-density", args->meshDensity,
+			"samples per mm^2 on a mesh's faces (default: about 300,000 samples)");
 	cmd->add_option("--split", args->split, "guide | meridian")
 		->check(CLI::IsMember({"guide", "meridian"}))
 		->capture_default_str();

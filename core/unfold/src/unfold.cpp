@@ -686,6 +686,8 @@ void Unfolder::Impl::findAppendages()
 	std::vector<uint8_t> flags(n, 0);
 	std::vector<size_t> counts(slabs, 0);
 	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
+	std::vector<std::array<uint8_t, 36>> slabBins(slabs);
+	std::vector<std::array<double, 7>> slabModel(slabs, std::array<double, 7>{});
 	slabZ0 = cyl.zMin;
 	slabStep = step;
 	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
@@ -745,8 +747,45 @@ void Unfolder::Impl::findAppendages()
 				for (uint32_t i : members)
 					flags[i] = 0;
 				found = 0;
+				bins.fill(0);
 			}
 			counts[sl] = found;
+			slabBins[sl] = bins;
+			slabModel[sl] = {coef(0), coef(1), coef(2), coef(3), coef(4), coef(5), sigma};
+		}
+	});
+	/* Where an appendage joins the wall it is closer to it than the cut: within 3 slabs and one
+	 * angular bin of the points found, points more than max(half a wall gap, 3 sigmas, 1 % of the
+	 * radius) outside are the appendage too (decoration stays: it is within half a wall gap). */
+	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
+		for (int sl = range.start; sl < range.end; sl++) {
+			std::array<uint8_t, 36> near{};
+			for (int q = std::max(0, sl - 3); q <= std::min(slabs - 1, sl + 3); q++)
+				for (int b = 0; b < 36; b++)
+					if (slabBins[q][b])
+						near[b] = near[(b + 1) % 36] = near[(b + 35) % 36] = 1;
+			if (std::count(near.begin(), near.end(), 1) == 0 || slabModel[sl][0] <= 0.0)
+				continue;
+			const auto &mo = slabModel[sl];
+			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
+			const double cut = std::max({0.5 * gap, 3.0 * mo[6], 0.01 * mo[0]});
+			const auto [b, e] = zRange(lo, hi);
+			size_t found = 0;
+			for (size_t k = b; k < e; k++) {
+				const uint32_t i = zOrder[k];
+				if (flags[i] || !(cyl.z[i] >= lo && (cyl.z[i] < hi || sl == slabs - 1)) || !(cyl.r[i] > 0.0f))
+					continue;
+				if (!near[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)])
+					continue;
+				const double c = cyl.x[i] / cyl.r[i], sn = cyl.y[i] / cyl.r[i];
+				const double model = mo[0] + mo[1] * (cyl.z[i] - zc) + mo[2] * c + mo[3] * sn + mo[4] * (2 * c * c - 1) +
+						     mo[5] * (2 * sn * c);
+				if (cyl.r[i] - model > cut) {
+					flags[i] = 1;
+					found++;
+				}
+			}
+			counts[sl] += found;
 		}
 	});
 	appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));

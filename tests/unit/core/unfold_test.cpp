@@ -540,6 +540,14 @@ TEST(Unfold, DISABLED_HandlesAreLeftOutAndTheMeridianMissesThem)
 			drawn += r.kept[k];
 		}
 	ASSERT_GT(handle, 1000u);
+	{
+		const int st = r.cols + 1;
+		for (int i = 0; i <= r.rows; i += 5)
+			std::printf("row %d: P0 %.2f %.2f %.2f  P30 r %.2f  dev y %.2f\n", i, r.controlPointsAligned[i * st].x(),
+				    r.controlPointsAligned[i * st].y(), r.controlPointsAligned[i * st].z(),
+				    r.controlPointsAligned[i * st + 30].norm(), r.developedControlPoints[i * st].y());
+		std::printf("meridian points %zu eps %.3f appendage %zu\n", r.meridianPoints, r.epsMm, r.appendagePoints);
+	}
 	EXPECT_LT(static_cast<double>(drawn), 0.1 * handle) << drawn << " of " << handle << " handle points drawn";
 	EXPECT_GT(r.appendagePoints, handle / 2);
 	/* The wall's development, over the wall points. */

@@ -187,15 +187,16 @@ TEST(CliUnfold, WritesAllOutputs)
 	for (std::string line; std::getline(pf, line) && line != "end_header";)
 		header += line + "\n";
 	EXPECT_NE(header.find("property float gamma"), std::string::npos);
+	EXPECT_NE(header.find("property float relief"), std::string::npos);
 	EXPECT_NE(header.find("property uint index"), std::string::npos);
 	/* Check one developed point against the exact development, through its index. */
 	pf.seekg(static_cast<std::streamoff>(header.size() + std::string("end_header\n").size()));
 	double worst = 0;
 	for (int k = 0; k < 200; k++) {
-		float v[4];
+		float v[5]; // x y z gamma relief
 		uint32_t index;
 		uint8_t rgb[3];
-		pf.read(reinterpret_cast<char *>(v), 16);
+		pf.read(reinterpret_cast<char *>(v), 20);
 		pf.read(reinterpret_cast<char *>(&index), 4);
 		pf.read(reinterpret_cast<char *>(rgb), 3);
 		ASSERT_NE(index, 10u); // the NaN point is not there
@@ -266,10 +267,10 @@ TEST(CliUnfold, RealTomatoSoupCan)
 	while (std::getline(pf, line) && line != "end_header") {
 	}
 	for (size_t k = 0; k < dev.cloud.size(); k++) {
-		float v[4];
+		float v[5]; // x y z gamma relief
 		uint32_t index;
 		uint8_t rgb[3];
-		pf.read(reinterpret_cast<char *>(v), 16);
+		pf.read(reinterpret_cast<char *>(v), 20);
 		pf.read(reinterpret_cast<char *>(&index), 4);
 		pf.read(reinterpret_cast<char *>(rgb), 3);
 		if (k % 20 || std::abs(v[0]) > 80.0f)
