@@ -540,14 +540,6 @@ TEST(Unfold, DISABLED_HandlesAreLeftOutAndTheMeridianMissesThem)
 			drawn += r.kept[k];
 		}
 	ASSERT_GT(handle, 1000u);
-	{
-		const int st = r.cols + 1;
-		for (int i = 0; i <= r.rows; i += 5)
-			std::printf("row %d: P0 %.2f %.2f %.2f  P30 r %.2f  dev y %.2f\n", i, r.controlPointsAligned[i * st].x(),
-				    r.controlPointsAligned[i * st].y(), r.controlPointsAligned[i * st].z(),
-				    r.controlPointsAligned[i * st + 30].norm(), r.developedControlPoints[i * st].y());
-		std::printf("meridian points %zu eps %.3f appendage %zu\n", r.meridianPoints, r.epsMm, r.appendagePoints);
-	}
 	EXPECT_LT(static_cast<double>(drawn), 0.1 * handle) << drawn << " of " << handle << " handle points drawn";
 	EXPECT_GT(r.appendagePoints, handle / 2);
 	/* The wall's development, over the wall points. */
@@ -653,4 +645,28 @@ TEST(Unfold, DISABLED_SquatBowlWithBaseOffsetAndTilted)
 	EXPECT_NEAR(img.base.height - 64, 80.0 / 0.25, 6); // 64: the scale bar's strip
 	std::printf("bowl: wall xy rms %.3f mm, within 30 deg %.3f mm, base %zu points\n", std::sqrt(sxy / nxy),
 		    std::sqrt(sxy30 / nxy30), r.basePoints);
+}
+
+TEST(Unfold, MeridianGuideCutsSectionsOrthogonalToTheMeridian)
+{
+	/* The paper's Fig. 18: the guide is the meridian's B-spline; on a cone each cross-section is
+	 * the plane through P_i0 orthogonal to the slant (normal (b, 1) / |(b, 1)| in (r, z), b =
+	 * dr/dz), so every control point of a row lies in it; on a cylinder the sections are level
+	 * and the development is the exact one. */
+	auto cone = makeRelic({.radius = [](double z) { return 55.0 - 0.25 * z; }, .heightMm = 120.0, .points = 150000});
+	UnfoldOptions o = fine();
+	o.guide = GuideMode::Meridian;
+	auto r = unfoldCloud(cone.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const Eigen::Vector3d t = Eigen::Vector3d(-0.25, 0.0, 1.0).normalized();
+	const int stride = r.cols + 1;
+	double worst = 0.0;
+	for (int i = 1; i < r.rows; i++)
+		for (int j = 0; j < r.cols; j++)
+			worst = std::max(worst, std::abs((r.controlPointsAligned[i * stride + j] - r.controlPointsAligned[i * stride]).dot(t)));
+	EXPECT_LT(worst, 0.05) << "mm off the section's plane";
+	auto cyl = makeRelic({.radius = [](double) { return 50.0; }, .heightMm = 120.0, .points = 150000});
+	auto c = unfoldCloud(cyl.cloud, o);
+	ASSERT_TRUE(c.status.ok()) << c.status.message();
+	EXPECT_LT(compare(cyl, c).xyRms, 0.2);
 }
