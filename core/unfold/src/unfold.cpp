@@ -428,6 +428,7 @@ struct Unfolder::Impl {
 	/* findAppendages' sections: per slab of height, the first and second harmonics of the radius
 	 * (an oval's shape), taken out before the profile is fitted. */
 	std::vector<std::array<float, 4>> slabHarmonics;
+	std::vector<float> slabRadius; // the slabs' mean radius (0: no fit)
 	double slabZ0 = 0.0, slabStep = 1.0;
 	bool haveProfile = false;
 	std::vector<float> profileR, profileSlope;
@@ -565,6 +566,11 @@ void Unfolder::Impl::prepareSmoothProfile()
 		if (!slabHarmonics.empty() && r > 0.0) {
 			const int sl = std::clamp(static_cast<int>((cyl.z[i] - slabZ0) / slabStep), 0,
 						  static_cast<int>(slabHarmonics.size()) - 1);
+			/* A lid or a base in the slab, far inside its wall: not the profile. */
+			if (slabRadius[sl] > 0.0f && r < slabRadius[sl] - std::max(3.0 * std::max(1.5, 4.0 * cyl.spacingMm), 0.1 * slabRadius[sl])) {
+				zs.pop_back();
+				continue;
+			}
 			const auto &hm = slabHarmonics[sl];
 			const double c = cyl.x[i] / r, sn = cyl.y[i] / r;
 			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
@@ -677,6 +683,7 @@ void Unfolder::Impl::findAppendages()
 	cyl.appendage.clear();
 	appendagePoints = 0;
 	slabHarmonics.clear();
+	slabRadius.clear();
 	const double height = cyl.zMax - cyl.zMin;
 	if (!(height > 0.0) || n < 200)
 		return;
@@ -686,6 +693,7 @@ void Unfolder::Impl::findAppendages()
 	std::vector<uint8_t> flags(n, 0);
 	std::vector<size_t> counts(slabs, 0);
 	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
+	slabRadius.assign(slabs, 0.0f);
 	std::vector<std::array<uint8_t, 36>> slabBins(slabs);
 	std::vector<std::array<double, 7>> slabModel(slabs, std::array<double, 7>{});
 	slabZ0 = cyl.zMin;
@@ -725,6 +733,7 @@ void Unfolder::Impl::findAppendages()
 			}
 			double sigma = 0.0;
 			const Eigen::VectorXd coef = robustLinearFit(X, y, 0.01 * gap, res, sigma);
+			slabRadius[sl] = static_cast<float>(coef(0));
 			slabHarmonics[sl] = {static_cast<float>(coef(2)), static_cast<float>(coef(3)), static_cast<float>(coef(4)),
 					     static_cast<float>(coef(5))};
 			const double cut = std::max({2.0 * gap, 0.04 * coef(0), 5.0 * sigma});
@@ -1584,10 +1593,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				result.baseY.push_back(static_cast<float>(m.cyl.y[k] * c - m.cyl.x[k] * sn));
 			}
 	}
-	auto onWall = [&](size_t k) { return result.relief[k] >= innerBelow && result.part[k] == 0; };
-	/* Dmax from the points whose foot is on the grid (beyond its first and last rows D is an
-	 * extrapolation: the end of a rim turning over). */
-	result.gammaDmaxMm = kthLargestAbs(result.d, [&](size_t k) { return onWall(k) && !beyondRows[k]; }, rank);
+	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an inner
+	 * wall, a lid), not an appendage or the base, and with its foot on the grid (beyond the first
+	 * and last rows D is an extrapolation: the end of a rim turning over). */
+	auto onWall = [&](size_t k) {
+		return result.relief[k] >= innerBelow && result.d[k] >= innerBelow && result.part[k] == 0 && !beyondRows[k];
+	};
+	result.gammaDmaxMm = kthLargestAbs(result.d, onWall, rank);
 	result.maxAbsRelief = kthLargestAbs(result.relief, onWall, rank);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
