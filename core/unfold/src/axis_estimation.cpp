@@ -222,7 +222,9 @@ Trial refine(const std::vector<Eigen::Vector3d> &sample, Eigen::Vector3d origin,
 		direction = newDirection;
 		log::category("unfold")->trace("axis iteration {}: shift {:.5f} mm, turn {:.6f} deg, share {:.3f}", iter, shift,
 					       turn * 180.0 / M_PI, fit.inlierShare);
-		if (shift < 1e-4 && turn < 1e-6)
+		/* Converged: 2 um and 0.001 degrees (the slices' centres are not exact: smaller steps
+		 * are their noise). */
+		if (shift < 2e-3 && turn < 2e-5)
 			break;
 	}
 	trial = {origin, direction, fitSlices(sample, origin, direction)};
@@ -384,7 +386,7 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		if (bestK >= 0)
 			best = trials[bestK];
 		if (coarse.size() < sample.size() && best.fit.centres.size() >= 3)
-			best = refine(sample, best.origin, best.direction, 30);
+			best = refine(sample, best.origin, best.direction, 12);
 		if (best.fit.centres.size() < 3) {
 			result.status = {StatusCode::NotRotational,
 					 "the cloud is not a relic of revolution: no axis gives circular "

@@ -528,12 +528,14 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 		[&](size_t i) { return std::clamp(static_cast<int>((cyl.z[i] - zMin) / bucketWidth), 0, kBuckets - 1); },
 		[&](size_t i, uint32_t at) { zOrder[at] = static_cast<uint32_t>(i); });
 
+	timings["axis"] = msSince(t0);
+	t0 = Clock::now();
 	findAppendages();
 	haveProfile = false;
+	timings["appendages"] = msSince(t0);
 
 	axisKey = options;
 	haveAxis = true;
-	timings["axis"] = msSince(t0);
 	return {};
 }
 
@@ -556,7 +558,7 @@ void Unfolder::Impl::prepareSmoothProfile()
 	const double step = height / spans;
 	const int coeffs = spans + 3;
 	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
-	const size_t stride = std::max<size_t>(1, n / 60000);
+	const size_t stride = std::max<size_t>(1, n / 20000); // a spline of tens of coefficients
 	std::vector<double> zs, rs;
 	for (size_t i = 0; i < n; i += stride) {
 		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
@@ -721,7 +723,7 @@ void Unfolder::Impl::findAppendages()
 				x[4] = 2 * c * c - 1;
 				x[5] = 2 * s * c;
 			};
-			const size_t stride = std::max<size_t>(1, members.size() / 3000);
+			const size_t stride = std::max<size_t>(1, members.size() / 600); // a 6-term model: 600 samples are plenty
 			const size_t ns = (members.size() + stride - 1) / stride;
 			Eigen::MatrixXd X(ns, kTerms);
 			Eigen::VectorXd y(ns), res(ns);
@@ -1599,8 +1601,15 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	auto onWall = [&](size_t k) {
 		return result.relief[k] >= innerBelow && result.d[k] >= innerBelow && result.part[k] == 0 && !beyondRows[k];
 	};
-	result.gammaDmaxMm = kthLargestAbs(result.d, onWall, rank);
-	result.maxAbsRelief = kthLargestAbs(result.relief, onWall, rank);
+	/* Which points are on the wall, once (both maxima read it). */
+	std::vector<uint8_t> wall(n);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
+		for (size_t k = begin; k < end; k++)
+			wall[k] = onWall(k);
+	});
+	auto isWall = [&](size_t k) { return wall[k] != 0; };
+	result.gammaDmaxMm = kthLargestAbs(result.d, isWall, rank);
+	result.maxAbsRelief = kthLargestAbs(result.relief, isWall, rank);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);
