@@ -1000,6 +1000,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
 	 * rows start where the wall does (dense samples from kBase on). */
 	size_t kBase = 0;
+	bool haveCorner = false;
+	Eigen::Vector2d cornerRZ = Eigen::Vector2d::Zero();
 	if (axisGuide) {
 		double rMaxM = 0.0;
 		for (const auto &p : mline.p)
@@ -1019,6 +1021,39 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				kBase = k;
 		}
 	}
+	/* The spline rounds the corner between base and wall (its knots are 5 mm apart), so the
+	 * slope passes 20 degrees a little up the wall: the corner is where the base's line (its
+	 * first 70 %) meets the wall's (2 to 6 mm past that point). */
+	if (kBase > 0) {
+		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
+		size_t kb = static_cast<size_t>(0.7 * kBase), kw0 = kBase, kw1 = kBase;
+		while (kw0 + 1 < mline.p.size() && mline.arc[kw0] < mline.arc[kBase] + 2.0)
+			kw0++;
+		kw1 = kw0;
+		while (kw1 + 1 < mline.p.size() && mline.arc[kw1] < mline.arc[kBase] + 6.0)
+			kw1++;
+		const Eigen::Vector2d b0(rAt(0), mline.p[0].z()), b1(rAt(kb), mline.p[kb].z());
+		const Eigen::Vector2d w0(rAt(kw0), mline.p[kw0].z()), w1(rAt(kw1), mline.p[kw1].z());
+		const Eigen::Vector2d db = b1 - b0, dw = w1 - w0;
+		const double det = db.x() * dw.y() - db.y() * dw.x();
+		if (std::abs(det) > 1e-6 * db.norm() * dw.norm() && kw1 > kw0) {
+			const Eigen::Vector2d rhs = w0 - b0;
+			const double tb = (rhs.x() * dw.y() - rhs.y() * dw.x()) / det;
+			const Eigen::Vector2d corner = b0 + tb * db;
+			size_t best = kBase;
+			double bestDist = 1e300;
+			for (size_t k = kb; k <= kw1; k++) {
+				const double d = (Eigen::Vector2d(rAt(k), mline.p[k].z()) - corner).squaredNorm();
+				if (d < bestDist) {
+					bestDist = d;
+					best = k;
+				}
+			}
+			kBase = best;
+			haveCorner = true;
+			cornerRZ = corner;
+		}
+	}
 	const double wallStartArc = mline.arc[kBase];
 	double zlo = 1e300, zhi = -1e300;
 	size_t klo = 0, khi = 0;
@@ -1032,6 +1067,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			khi = k;
 		}
 	}
+	/* The wall's first row on the corner itself (the spline passes a little inside it). */
+	if (haveCorner && cornerRZ.y() < zhi)
+		zlo = cornerRZ.y();
+	const Eigen::Vector3d corner3(cornerRZ.x() * std::cos(rho), cornerRZ.x() * std::sin(rho), cornerRZ.y());
 	for (int i = 0; i <= rows; i++) {
 		Eigen::Vector3d o, t;
 		if (meridianGuide) {
@@ -1079,6 +1118,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				t = guideTangent(m.guide, k);
 			}
 			meridianPoint[i] = crossPlane(mline, o, t);
+		}
+		if (i == 0 && haveCorner && !meridianGuide) {
+			meridianPoint[0] = corner3;
+			o = Eigen::Vector3d(0, 0, corner3.z());
 		}
 		sec.origin[i] = o;
 		sec.tangent[i] = t;
