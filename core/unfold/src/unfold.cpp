@@ -431,6 +431,8 @@ struct Unfolder::Impl {
 	std::vector<float> slabRadius; // the slabs' mean radius (0: no fit)
 	double slabZ0 = 0.0, slabStep = 1.0;
 	bool haveProfile = false;
+	/* Per-point scratch of run(), kept so that a re-render touches no fresh memory. */
+	std::vector<uint8_t> scratchBeyond, scratchWall;
 	std::vector<float> profileR, profileSlope;
 	double profileZ0 = 0.0, profileInvStep = 1.0;
 
@@ -1400,7 +1402,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * (beyond the first and last rows the profile goes straight on), rel its angle from the
 	 * meridian, rho its distance from the guide, zq its position along the guide. */
 	result.relief.assign(n, 0.0f);
-	std::vector<uint8_t> beyondRows(n, 0); // the foot extrapolates past the first or last row
+	std::vector<uint8_t> &beyondRows = m.scratchBeyond; // the foot extrapolates past the first or last row
+	beyondRows.resize(n); // every entry is written by the projection
 	const float reliefToIndex = static_cast<float>(kReliefAngles / kTwoPi);
 	/* With the straight axis and heights that rise along the rows, the profile is the robust
 	 * spline r0(z) (prepareSmoothProfile) and the sections give only the shape around it (each
@@ -1644,15 +1647,51 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	auto onWall = [&](size_t k) {
 		return result.relief[k] >= innerBelow && result.d[k] >= innerBelow && result.part[k] == 0 && !beyondRows[k];
 	};
-	/* Which points are on the wall, once (both maxima read it). */
-	std::vector<uint8_t> wall(n);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
-		for (size_t k = begin; k < end; k++)
-			wall[k] = onWall(k);
+	/* Both maxima in two passes on all cores: the wall mask with each chunk's largest |D| and
+	 * |relief|, then the values above half the largest, ordered (kthLargestAbs when too few). */
+	std::vector<uint8_t> &wall = m.scratchWall;
+	wall.resize(n);
+	const size_t chunks = chunkCount(n, kPointChunk);
+	std::vector<float> topD(chunks, 0.0f), topR(chunks, 0.0f);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float md = 0.0f, mr = 0.0f;
+		for (size_t k = begin; k < end; k++) {
+			const bool w = onWall(k);
+			wall[k] = w;
+			if (w) {
+				md = std::max(md, std::abs(result.d[k]));
+				mr = std::max(mr, std::abs(result.relief[k]));
+			}
+		}
+		topD[ch] = md;
+		topR[ch] = mr;
 	});
-	auto isWall = [&](size_t k) { return wall[k] != 0; };
-	result.gammaDmaxMm = kthLargestAbs(result.d, isWall, rank);
-	result.maxAbsRelief = kthLargestAbs(result.relief, isWall, rank);
+	const float cutD = 0.5f * (chunks ? *std::max_element(topD.begin(), topD.end()) : 0.0f);
+	const float cutR = 0.5f * (chunks ? *std::max_element(topR.begin(), topR.end()) : 0.0f);
+	std::vector<std::vector<float>> highD(chunks), highR(chunks);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		for (size_t k = begin; k < end; k++) {
+			if (!wall[k])
+				continue;
+			if (std::abs(result.d[k]) >= cutD)
+				highD[ch].push_back(std::abs(result.d[k]));
+			if (std::abs(result.relief[k]) >= cutR)
+				highR[ch].push_back(std::abs(result.relief[k]));
+		}
+	});
+	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &values, float cut) {
+		std::vector<float> high;
+		for (const auto &part : parts)
+			high.insert(high.end(), part.begin(), part.end());
+		if (!(cut > 0.0f))
+			return 0.0;
+		if (high.size() < rank)
+			return kthLargestAbs(values, [&](size_t k) { return wall[k] != 0; }, rank);
+		std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(), std::greater<float>());
+		return static_cast<double>(high[rank - 1]);
+	};
+	result.gammaDmaxMm = kth(highD, result.d, cutD);
+	result.maxAbsRelief = kth(highR, result.relief, cutR);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);
