@@ -1647,51 +1647,62 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	auto onWall = [&](size_t k) {
 		return result.relief[k] >= innerBelow && result.d[k] >= innerBelow && result.part[k] == 0 && !beyondRows[k];
 	};
-	/* Both maxima in two passes on all cores: the wall mask with each chunk's largest |D| and
-	 * |relief|, then the values above half the largest, ordered (kthLargestAbs when too few). */
+	/* Both maxima in one pass on all cores: the wall mask with each chunk's rank largest |D| and
+	 * |relief| (a min-heap each, touched only by a value above its least); the rank-th largest of
+	 * their union is the rank-th largest of all (kthLargestAbs when too few or all near zero). */
 	std::vector<uint8_t> &wall = m.scratchWall;
 	wall.resize(n);
 	const size_t chunks = chunkCount(n, kPointChunk);
-	std::vector<float> topD(chunks, 0.0f), topR(chunks, 0.0f);
+	std::vector<std::vector<float>> topD(chunks), topR(chunks);
+	std::vector<float> maxD(chunks, 0.0f), maxR(chunks, 0.0f);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		std::vector<float> &hd = topD[ch], &hr = topR[ch];
+		hd.reserve(rank);
+		hr.reserve(rank);
+		auto offer = [&](std::vector<float> &h, float a) {
+			if (h.size() < rank) {
+				h.push_back(a);
+				std::push_heap(h.begin(), h.end(), std::greater<float>());
+			} else if (a > h.front()) {
+				std::pop_heap(h.begin(), h.end(), std::greater<float>());
+				h.back() = a;
+				std::push_heap(h.begin(), h.end(), std::greater<float>());
+			}
+		};
 		float md = 0.0f, mr = 0.0f;
 		for (size_t k = begin; k < end; k++) {
 			const bool w = onWall(k);
 			wall[k] = w;
 			if (w) {
-				md = std::max(md, std::abs(result.d[k]));
-				mr = std::max(mr, std::abs(result.relief[k]));
+				const float ad = std::abs(result.d[k]), ar = std::abs(result.relief[k]);
+				md = std::max(md, ad);
+				mr = std::max(mr, ar);
+				if (hd.size() < rank || ad > hd.front())
+					offer(hd, ad);
+				if (hr.size() < rank || ar > hr.front())
+					offer(hr, ar);
 			}
 		}
-		topD[ch] = md;
-		topR[ch] = mr;
+		maxD[ch] = md;
+		maxR[ch] = mr;
 	});
-	const float cutD = 0.5f * (chunks ? *std::max_element(topD.begin(), topD.end()) : 0.0f);
-	const float cutR = 0.5f * (chunks ? *std::max_element(topR.begin(), topR.end()) : 0.0f);
-	std::vector<std::vector<float>> highD(chunks), highR(chunks);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		for (size_t k = begin; k < end; k++) {
-			if (!wall[k])
-				continue;
-			if (std::abs(result.d[k]) >= cutD)
-				highD[ch].push_back(std::abs(result.d[k]));
-			if (std::abs(result.relief[k]) >= cutR)
-				highR[ch].push_back(std::abs(result.relief[k]));
-		}
-	});
-	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &values, float cut) {
+	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &maxima,
+		       const std::vector<float> &values) {
+		const float top = chunks ? *std::max_element(maxima.begin(), maxima.end()) : 0.0f;
+		if (!(top > 0.0f))
+			return 0.0;
 		std::vector<float> high;
 		for (const auto &part : parts)
 			high.insert(high.end(), part.begin(), part.end());
-		if (!(cut > 0.0f))
-			return 0.0;
-		if (high.size() < rank)
-			return kthLargestAbs(values, [&](size_t k) { return wall[k] != 0; }, rank);
-		std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(), std::greater<float>());
-		return static_cast<double>(high[rank - 1]);
+		if (high.size() >= rank) {
+			std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(), std::greater<float>());
+			if (high[rank - 1] >= 1e-5f * top)
+				return static_cast<double>(high[rank - 1]);
+		}
+		return kthLargestAbs(values, [&](size_t k) { return wall[k] != 0; }, rank);
 	};
-	result.gammaDmaxMm = kth(highD, result.d, cutD);
-	result.maxAbsRelief = kth(highR, result.relief, cutR);
+	result.gammaDmaxMm = kth(topD, maxD, result.d);
+	result.maxAbsRelief = kth(topR, maxR, result.relief);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);
