@@ -236,7 +236,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		}
 		timings["unfold"] = msSince(t);
 		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
-				      "developed.ply", "metadata.json"})
+				      "base.png", "developed.ply", "metadata.json"})
 			if (fs::exists(file(f)))
 				files.push_back(f);
 		if (options.progress)

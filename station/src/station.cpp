@@ -1063,8 +1063,10 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 		o.guide = unfold::GuideMode::Axis;
 	else if (q.guide == "centerline")
 		o.guide = unfold::GuideMode::Centerline;
+	else if (q.guide == "meridian")
+		o.guide = unfold::GuideMode::Meridian;
 	else
-		s.reply = reply(400, "invalid_field", "guide must be axis or centerline");
+		s.reply = reply(400, "invalid_field", "guide must be axis, centerline or meridian");
 	if (q.split == "guide")
 		o.split = unfold::SplitMode::Guide;
 	else if (q.split == "meridian")
@@ -1152,6 +1154,7 @@ PreviewReply Station::preview(const std::string &id, const RenderRequest &reques
 	ro.relief16 = false;
 	ro.sections = image == "sections";
 	ro.distortion = image == "distortion";
+	ro.base = false; // the dial's image only
 	const unfold::RasterResult raster = unfold::renderImages(entry.unfolder->cloud(), result, ro);
 	if (!raster.status.ok()) {
 		out.reply = reply(500, "render", raster.status.message());

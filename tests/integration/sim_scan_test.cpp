@@ -87,9 +87,10 @@ Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig)
 	return a;
 }
 
-/* developed.ply as the unfolding writes it: float x y z gamma, uint index, uchar rgb. */
+/* developed.ply as the unfolding writes it: float x y z gamma relief, uint index, uchar rgb. */
 struct Developed {
-	std::vector<float> d;
+	std::vector<float> d;      // z: D, the distance to the patch
+	std::vector<float> relief; // to the smooth surface
 	std::vector<uint32_t> index;
 };
 
@@ -105,15 +106,17 @@ Developed readDeveloped(const std::filesystem::path &path)
 		else if (line.rfind("property ", 0) == 0)
 			props += line.substr(9) + ";";
 	}
-	if (props != "float x;float y;float z;float gamma;uint index;uchar red;uchar green;uchar blue;")
+	if (props != "float x;float y;float z;float gamma;float relief;uint index;uchar red;uchar green;uchar blue;")
 		return out;
-	std::vector<char> buf(23);
-	for (size_t i = 0; i < n && f.read(buf.data(), 23); ++i) {
-		float z;
+	std::vector<char> buf(27);
+	for (size_t i = 0; i < n && f.read(buf.data(), 27); ++i) {
+		float z, relief;
 		uint32_t idx;
 		std::memcpy(&z, buf.data() + 8, 4);
-		std::memcpy(&idx, buf.data() + 16, 4);
+		std::memcpy(&relief, buf.data() + 16, 4);
+		std::memcpy(&idx, buf.data() + 20, 4);
 		out.d.push_back(z);
+		out.relief.push_back(relief);
 		out.index.push_back(idx);
 	}
 	return out;
