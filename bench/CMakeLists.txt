@@ -18,5 +18,5 @@ target_link_libraries(relicscan_cylinder_baseline PRIVATE relicscan::core)
 pkg_check_modules(RELICSCAN_HTTPLIB_BENCH REQUIRED IMPORTED_TARGET cpp-httplib)
 add_executable(relicscan_station_bench bench_daemon.cpp)
 target_include_directories(relicscan_station_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support ${CMAKE_SOURCE_DIR}/station/src)
-target_link_libraries(relicscan_station_bench PRIVATE relicscan::station benchmark::benchmark benchmark::benchmark_main
+target_link_libraries(relicscan_station_bench PRIVATE relicscan::station benchmark::benchmark
 	PkgConfig::RELICSCAN_HTTPLIB_BENCH)

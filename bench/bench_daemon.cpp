@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "relicscan/cloud/cloud_io.h"
+#include "relicscan/common/heap.h"
 #include "relicscan/common/log.h"
 #include "scan_store.h"
 #include "station.h"
@@ -118,3 +119,15 @@ void BM_Preview(benchmark::State &state)
 BENCHMARK(BM_Preview)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(20);
 
 } // namespace
+
+/* The heap set up as the relicscan executable's main does for the daemon. */
+int main(int argc, char **argv)
+{
+	relicscan::tuneHeapForLargeBuffers();
+	benchmark::Initialize(&argc, argv);
+	if (benchmark::ReportUnrecognizedArguments(argc, argv))
+		return 1;
+	benchmark::RunSpecifiedBenchmarks();
+	benchmark::Shutdown();
+	return 0;
+}
