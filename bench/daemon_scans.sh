@@ -49,7 +49,9 @@ for i in $(seq 1 "$scans"); do
 	sleep 0.2
 	until [ "$(state)" != busy ]; do sleep 0.2; done
 	[ "$(state)" = done ] || { echo "scan $i: $(state)"; tail -5 "$dir/log"; exit 1; }
-	after=$(grep -o 'stored: [0-9]* ms after its last frame' "$dir/log" | tail -1 | grep -o '[0-9]* ms')
-	echo "scan $i ($v views): $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame, RSS $(rss) KiB"
+	after=$(grep -o 'stored: [0-9]* ms after its last frame (commit [0-9]* ms)' "$dir/log" | tail -1 | sed 's/stored: //; s/ after its last frame//')
+	id=$(ls "$dir/state/scans" | sort | tail -1)
+	parts=$(python3 -c "import json; t=json.load(open('$dir/state/scans/$id/manifest.json'))['timings_ms']; print(', '.join('%s %.0f' % (k, t.get(k, 0)) for k in ('last_view_after_its_frame', 'merge', 'write_cloud', 'unfold')))")
+	echo "scan $i ($v views): $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame ($parts ms), RSS $(rss) KiB"
 done
 echo "peak RSS (VmHWM): $(awk '/^VmHWM/ {print $2}' /proc/$pid/status) KiB"

@@ -158,6 +158,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	timings["triangulate"] = st.triangulateMs;
 	timings["views"] = st.loopMs;
 	timings["capture_overlapping_reconstruction"] = st.overlapMs;
+	timings["last_view_after_its_frame"] = st.lastViewMs; // the first part of after_last_frame
 	nlohmann::json viewInfo = nlohmann::json::array();
 	std::vector<cloud::PointCloud> views;
 	for (ScanView &v : session.views) {

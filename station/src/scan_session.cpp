@@ -386,6 +386,8 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		tm.waitMs += msSince(tw);
 	}
 	tm.loopMs = msSince(tLoop);
+	if (r.lastFrame.time_since_epoch().count() != 0)
+		tm.lastViewMs = msSince(r.lastFrame);
 	tm.overlapMs = std::max(0.0, tm.captureMs + tm.decodeMs + tm.triangulateMs - tm.loopMs);
 
 	/* Devices down (the guard does it again harmlessly): the last view's frames are done. */

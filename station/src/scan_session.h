@@ -70,6 +70,7 @@ struct ScanSessionTimings {
 	double loopMs = 0.0;        // first move to last view reconstructed
 	/* Capture and reconstruction running at the same time: capture + decode + triangulate - loop. */
 	double overlapMs = 0.0;
+	double lastViewMs = 0.0;    // from the last frame until its view was reconstructed (the worker's tail)
 };
 
 struct ScanSessionResult {

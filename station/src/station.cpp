@@ -676,14 +676,18 @@ void Station::runScan(std::string id, ScanRequest request)
 	manifest["status"] = "complete";
 	manifest["finished"] = isoNow();
 	json written;
+	const auto tCommit = Clock::now();
 	if (Status st = staged->commit(std::move(manifest), &written); !st.ok()) {
 		staged.reset();
 		finishJob(st, "scan");
 		return;
 	}
 	staged.reset();
-	log::category("station")->info("scan {} stored: {:.0f} ms after its last frame, {:.1f} s in all", id,
-				       std::chrono::duration<double, std::milli>(Clock::now() - r.lastFrame).count(),
+	/* After the last frame: the last view's reconstruction, merge, cloud.ply, unfold (in the
+	 * manifest's timings_ms), then the store's sha256, fsyncs and rename (here). */
+	log::category("station")->info("scan {} stored: {:.0f} ms after its last frame (commit {:.0f} ms), {:.1f} s in all",
+				       id, std::chrono::duration<double, std::milli>(Clock::now() - r.lastFrame).count(),
+				       std::chrono::duration<double, std::milli>(Clock::now() - tCommit).count(),
 				       std::chrono::duration<double>(Clock::now() - started).count());
 	const uint64_t points = written.contains("points") ? written["points"].value("final", uint64_t(0)) : 0;
 	emit("scan_done", {{"id", id}, {"points", points}});
