@@ -89,19 +89,6 @@ bool isRealDir(const fs::path &p)
 	return ::lstat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
 }
 
-Status fsyncFolder(const fs::path &p)
-{
-	const int fd = ::open(p.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-	if (fd < 0)
-		return ioError("cannot open folder", p, errno);
-	const int ret = ::fsync(fd);
-	const int err = errno;
-	::close(fd);
-	if (ret < 0 && err != EINVAL)
-		return ioError("cannot fsync", p, err);
-	return {};
-}
-
 /* mkdir 0750 unless it is there (as a real folder). */
 Status makeFolder(const fs::path &p)
 {
@@ -529,12 +516,12 @@ Status StagedScan::commit(json manifest, json *written)
 		return s;
 	/* Deepest folders first, then the staged folder and .incoming. */
 	for (auto it = folders.rbegin(); it != folders.rend(); ++it)
-		if (Status s = fsyncFolder(path_ / *it); !s.ok())
+		if (Status s = fsyncPath(path_ / *it); !s.ok())
 			return s;
-	if (Status s = fsyncFolder(path_); !s.ok())
+	if (Status s = fsyncPath(path_); !s.ok())
 		return s;
 	const fs::path incoming = path_.parent_path();
-	if (Status s = fsyncFolder(incoming); !s.ok())
+	if (Status s = fsyncPath(incoming); !s.ok())
 		return s;
 
 	/* A render's renders/ folder is made (and made durable) before it receives the render. */
@@ -544,7 +531,7 @@ Status StagedScan::commit(json manifest, json *written)
 			return ioError("cannot create folder", parent, errno);
 		if (!isRealDir(parent))
 			return {StatusCode::IoError, parent.string() + " is not a folder"};
-		if (Status s = fsyncFolder(parent.parent_path()); !s.ok())
+		if (Status s = fsyncPath(parent.parent_path()); !s.ok())
 			return s;
 	}
 	if (::renameat2(AT_FDCWD, path_.c_str(), AT_FDCWD, target_.c_str(), RENAME_NOREPLACE) < 0) {
@@ -554,9 +541,9 @@ Status StagedScan::commit(json manifest, json *written)
 		return ioError("cannot rename into", target_, err);
 	}
 	committed_ = true;
-	if (Status s = fsyncFolder(parent); !s.ok())
+	if (Status s = fsyncPath(parent); !s.ok())
 		return s;
-	if (Status s = fsyncFolder(incoming); !s.ok())
+	if (Status s = fsyncPath(incoming); !s.ok())
 		return s;
 	logger()->info("stored {} ({} files)", target_.lexically_relative(parent.parent_path()).string(),
 		       manifest["files"].size());
@@ -602,7 +589,7 @@ Status ScanStore::open(const fs::path &stateDir)
 			removed_.push_back(name);
 		}
 		if (!entries.empty())
-			if (Status s = fsyncFolder(p); !s.ok())
+			if (Status s = fsyncPath(p); !s.ok())
 				return s;
 	}
 	/* An interrupted installCalibration's temporary files. */
@@ -615,7 +602,7 @@ Status ScanStore::open(const fs::path &stateDir)
 			removed_.push_back("calibration/" + n);
 		}
 	}
-	if (Status s = fsyncFolder(stateDir_); !s.ok())
+	if (Status s = fsyncPath(stateDir_); !s.ok())
 		return s;
 	/* What list() will skip, said once here rather than at every listing. */
 	for (fs::directory_iterator it(scans_, ec), end; !ec && it != end; it.increment(ec)) {
@@ -880,12 +867,12 @@ Status ScanStore::remove(std::string_view id)
 	const fs::path src = scans_ / id;
 	if (::renameat2(AT_FDCWD, src.c_str(), AT_FDCWD, dest.c_str(), RENAME_NOREPLACE) < 0)
 		return ioError("cannot move to .trash:", src, errno);
-	if (Status s = fsyncFolder(scans_); !s.ok())
+	if (Status s = fsyncPath(scans_); !s.ok())
 		return s;
-	if (Status s = fsyncFolder(trash_); !s.ok())
+	if (Status s = fsyncPath(trash_); !s.ok())
 		return s;
 	removeTree(dest);
-	(void)fsyncFolder(trash_);
+	(void)fsyncPath(trash_);
 	logger()->info("removed scan {}", std::string(id));
 	return {};
 }
@@ -1004,7 +991,7 @@ Status ScanStore::installCalibration(const fs::path &ymlFile, const json &figure
 		if (::access(curJson.c_str(), F_OK) == 0 &&
 		    ::link(curJson.c_str(), (calibration_ / (name + ".json")).c_str()) < 0)
 			return ioError("cannot keep the previous calibration as", calibration_ / (name + ".json"), errno);
-		if (Status s = fsyncFolder(calibration_); !s.ok())
+		if (Status s = fsyncPath(calibration_); !s.ok())
 			return s;
 		logger()->info("kept the previous calibration as calibration/{}.yml", name);
 	}

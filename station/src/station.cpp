@@ -151,14 +151,17 @@ struct Station::Devices {
 	sl::Calibration calibration;
 };
 
-/* The Unfolders of the last scans looked at, so that the dial redoes only what changed. */
+/* A scan's Unfolder, kept so that the dial redoes only what changed. */
+struct Station::CachedUnfolder {
+	std::string id;
+	std::shared_ptr<unfold::Unfolder> unfolder;
+	std::shared_ptr<std::mutex> lock; // an Unfolder runs one request at a time
+	int rows = 20, cols = 36;         // the scan's own grid
+};
+
+/* The Unfolders of the last scans looked at. */
 struct Station::UnfolderCache {
-	struct Entry {
-		std::string id;
-		std::shared_ptr<unfold::Unfolder> unfolder;
-		std::shared_ptr<std::mutex> lock; // an Unfolder runs one request at a time
-		int rows = 20, cols = 36;         // the scan's own grid
-	};
+	using Entry = CachedUnfolder;
 	std::mutex mutex;
 	std::list<Entry> entries; // most recent first
 	size_t capacity = 2;
@@ -1085,6 +1088,44 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 
 } // namespace
 
+/* The scan's Unfolder from the cache (LRU of the last scans looked at), made from cloud.ply on a
+ * miss; rows and cols are the scan's own grid. */
+StationReply Station::cachedUnfolder(const std::string &id, CachedUnfolder &entry)
+{
+	{
+		std::lock_guard lock(cache_->mutex);
+		for (auto it = cache_->entries.begin(); it != cache_->entries.end(); ++it)
+			if (it->id == id) {
+				cache_->entries.splice(cache_->entries.begin(), cache_->entries, it);
+				entry = cache_->entries.front();
+				return reply(200);
+			}
+	}
+	StoredFile f = store_.file(id, "cloud.ply");
+	if (!f.status.ok())
+		return reply(404, "not_found", "scan " + id + " has no cloud.ply");
+	cloud::ReadCloudResult rr = cloud::readCloud(f.path);
+	if (!rr.status.ok())
+		return reply(500, "storage", "cloud.ply of " + id + ": " + rr.status.message());
+	entry.id = id;
+	entry.unfolder = std::make_shared<unfold::Unfolder>();
+	entry.unfolder->setCloud(std::move(rr.cloud));
+	entry.lock = std::make_shared<std::mutex>();
+	json m;
+	if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
+		entry.rows = m["unfold"].value("rows", config_.unfold.rows);
+		entry.cols = m["unfold"].value("cols", config_.unfold.cols);
+	} else {
+		entry.rows = config_.unfold.rows;
+		entry.cols = config_.unfold.cols;
+	}
+	std::lock_guard lock(cache_->mutex);
+	cache_->entries.push_front(entry);
+	while (cache_->entries.size() > cache_->capacity)
+		cache_->entries.pop_back();
+	return reply(200);
+}
+
 PreviewReply Station::preview(const std::string &id, const RenderRequest &request)
 {
 	PreviewReply out;
@@ -1102,44 +1143,10 @@ PreviewReply Station::preview(const std::string &id, const RenderRequest &reques
 		return out;
 	}
 
-	/* The scan's Unfolder, cached (LRU). */
 	UnfolderCache::Entry entry;
-	{
-		std::lock_guard lock(cache_->mutex);
-		for (auto it = cache_->entries.begin(); it != cache_->entries.end(); ++it)
-			if (it->id == id) {
-				cache_->entries.splice(cache_->entries.begin(), cache_->entries, it);
-				entry = cache_->entries.front();
-				break;
-			}
-	}
-	if (!entry.unfolder) {
-		StoredFile f = store_.file(id, "cloud.ply");
-		if (!f.status.ok()) {
-			out.reply = reply(404, "not_found", "scan " + id + " has no cloud.ply");
-			return out;
-		}
-		cloud::ReadCloudResult rr = cloud::readCloud(f.path);
-		if (!rr.status.ok()) {
-			out.reply = reply(500, "storage", "cloud.ply of " + id + ": " + rr.status.message());
-			return out;
-		}
-		entry.id = id;
-		entry.unfolder = std::make_shared<unfold::Unfolder>();
-		entry.unfolder->setCloud(std::move(rr.cloud));
-		entry.lock = std::make_shared<std::mutex>();
-		json m;
-		if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
-			entry.rows = m["unfold"].value("rows", config_.unfold.rows);
-			entry.cols = m["unfold"].value("cols", config_.unfold.cols);
-		} else {
-			entry.rows = config_.unfold.rows;
-			entry.cols = config_.unfold.cols;
-		}
-		std::lock_guard lock(cache_->mutex);
-		cache_->entries.push_front(entry);
-		while (cache_->entries.size() > cache_->capacity)
-			cache_->entries.pop_back();
+	if (StationReply r = cachedUnfolder(id, entry); r.httpStatus >= 400) {
+		out.reply = r;
+		return out;
 	}
 	RenderSetup setup = renderOptions(request, entry.rows, entry.cols);
 	if (setup.reply.httpStatus >= 400) {
@@ -1180,22 +1187,16 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 {
 	if (!isValidScanId(id) || !store_.exists(id))
 		return reply(404, "not_found", "no scan " + id);
-	json m;
-	int rows = config_.unfold.rows, cols = config_.unfold.cols;
-	if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
-		rows = m["unfold"].value("rows", rows);
-		cols = m["unfold"].value("cols", cols);
-	}
-	RenderSetup setup = renderOptions(request, rows, cols);
+	/* The dial's Unfolder: a render saved after turning it redoes only what changed. */
+	UnfolderCache::Entry entry;
+	if (StationReply r = cachedUnfolder(id, entry); r.httpStatus >= 400)
+		return r;
+	RenderSetup setup = renderOptions(request, entry.rows, entry.cols);
 	if (setup.reply.httpStatus >= 400)
 		return setup.reply;
-	StoredFile f = store_.file(id, "cloud.ply");
-	if (!f.status.ok())
-		return reply(404, "not_found", "scan " + id + " has no cloud.ply");
-	cloud::ReadCloudResult rr = cloud::readCloud(f.path);
-	if (!rr.status.ok())
-		return reply(500, "storage", "cloud.ply of " + id + ": " + rr.status.message());
-	const unfold::UnfoldResult result = unfold::unfoldCloud(rr.cloud, setup.options);
+	std::lock_guard runLock(*entry.lock);
+	const cloud::PointCloud &cloud = entry.unfolder->cloud();
+	const unfold::UnfoldResult result = entry.unfolder->run(setup.options);
 	if (!result.status.ok())
 		return reply(422, "unfold", result.status.message());
 	std::unique_ptr<StagedScan> staged;
@@ -1203,9 +1204,9 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 		return reply(500, "storage", st.message());
 	unfold::OutputContext ctx;
 	ctx.input = "cloud.ply";
-	ctx.pointsIn = rr.cloud.size();
+	ctx.pointsIn = cloud.size();
 	json summary;
-	if (Status st = unfold::writeUnfoldOutputs(staged->path(), rr.cloud, setup.options, result, {}, ctx, &summary);
+	if (Status st = unfold::writeUnfoldOutputs(staged->path(), cloud, setup.options, result, {}, ctx, &summary);
 	    !st.ok())
 		return reply(500, "storage", st.message());
 	const std::string rid = staged->id();

@@ -134,6 +134,7 @@ public:
 private:
 	struct Devices;
 	struct Job;
+	struct CachedUnfolder;
 	struct UnfolderCache;
 
 	void setState(StationState state, const std::string &stage = {});
@@ -146,6 +147,7 @@ private:
 	void runCalibration();
 	Status loadCalibration();
 	void buttonLoop();
+	StationReply cachedUnfolder(const std::string &id, CachedUnfolder &entry);
 
 	mutable std::mutex mutex_;
 	std::mutex ledMutex_; // the LED is set from the job, the button and the API threads

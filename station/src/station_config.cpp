@@ -17,6 +17,7 @@
 #include <openssl/crypto.h>
 #include <toml++/toml.h>
 
+#include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/log.h"
 #include "relicscan/drivers/factory.h"
 
@@ -550,19 +551,6 @@ Status ioError(const std::string &what, const fs::path &p, int err)
 	return {StatusCode::IoError, what + " " + p.string() + ": " + std::strerror(err)};
 }
 
-Status fsyncFd(const fs::path &p, bool folder)
-{
-	const int fd = ::open(p.c_str(), (folder ? O_RDONLY | O_DIRECTORY : O_RDONLY) | O_CLOEXEC);
-	if (fd < 0)
-		return ioError("cannot open", p, errno);
-	const int ret = ::fsync(fd);
-	const int err = errno;
-	::close(fd);
-	if (ret < 0 && err != EINVAL)
-		return ioError("cannot fsync", p, err);
-	return {};
-}
-
 /* Creates the missing folders of p, each 0700. */
 Status makeFolders(const fs::path &p)
 {
@@ -576,7 +564,7 @@ Status makeFolders(const fs::path &p)
 		return s;
 	if (::mkdir(p.c_str(), 0700) < 0 && errno != EEXIST)
 		return ioError("cannot create folder", p, errno);
-	return fsyncFd(p.parent_path().empty() ? fs::path(".") : p.parent_path(), true);
+	return fsyncPath(p.parent_path().empty() ? fs::path(".") : p.parent_path());
 }
 
 } // namespace
@@ -823,7 +811,7 @@ TokenResult loadOrCreateToken(const fs::path &file)
 		r.status = s;
 		return r;
 	}
-	if (Status fs = fsyncFd(folder, true); !fs.ok()) {
+	if (Status fs = fsyncPath(folder); !fs.ok()) {
 		r.status = fs;
 		return r;
 	}

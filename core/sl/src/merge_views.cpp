@@ -120,43 +120,9 @@ cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
 {
 	if (voxelMm <= 0.0 || in.empty())
 		return in;
-	struct Acc {
-		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-		Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
-		uint32_t n = 0;
-	};
-	const double inv = 1.0 / voxelMm;
-	auto key = [&](const Eigen::Vector3f &p) {
-		const int64_t x = static_cast<int64_t>(std::floor(p.x() * inv)) & 0x1FFFFF;
-		const int64_t y = static_cast<int64_t>(std::floor(p.y() * inv)) & 0x1FFFFF;
-		const int64_t z = static_cast<int64_t>(std::floor(p.z() * inv)) & 0x1FFFFF;
-		return static_cast<uint64_t>(x | (y << 21) | (z << 42));
-	};
-	std::unordered_map<uint64_t, uint32_t> index;
-	index.reserve(in.size() / 2);
-	std::vector<Acc> acc;
-	const bool colours = in.hasColors();
-	for (size_t i = 0; i < in.size(); ++i) {
-		auto [it, inserted] = index.try_emplace(key(in.points[i]), static_cast<uint32_t>(acc.size()));
-		if (inserted)
-			acc.emplace_back();
-		Acc &a = acc[it->second];
-		a.sum += in.points[i].cast<double>();
-		if (colours)
-			a.rgb += Eigen::Vector3d(in.colors[i][0], in.colors[i][1], in.colors[i][2]);
-		++a.n;
-	}
-	cloud::PointCloud out;
-	out.points.reserve(acc.size());
-	for (const Acc &a : acc) {
-		out.points.push_back((a.sum / a.n).cast<float>());
-		if (colours) {
-			const Eigen::Vector3d c = a.rgb / a.n;
-			out.colors.push_back({static_cast<uint8_t>(std::lround(c.x())), static_cast<uint8_t>(std::lround(c.y())),
-					      static_cast<uint8_t>(std::lround(c.z()))});
-		}
-	}
-	return out;
+	VoxelMerger merger(voxelMm);
+	merger.fold(in);
+	return merger.averages();
 }
 
 cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
@@ -291,10 +257,15 @@ VoxelMerger &VoxelMerger::operator=(VoxelMerger &&) noexcept = default;
 
 void VoxelMerger::add(const cloud::PointCloud &points, const MergeOptions &options)
 {
-	Impl &m = *impl_;
-	m.input += points.size();
+	impl_->input += points.size();
 	const cloud::PointCloud in = cropToRelic(points, options);
-	m.cropped += in.size();
+	impl_->cropped += in.size();
+	fold(in);
+}
+
+void VoxelMerger::fold(const cloud::PointCloud &in)
+{
+	Impl &m = *impl_;
 	if (in.empty())
 		return;
 	/* Colours count only when every view has them (as in a concatenation). */

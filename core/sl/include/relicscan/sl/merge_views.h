@@ -80,6 +80,8 @@ public:
 
 	/* Crops (options as for the merge) and folds one view (turntable frame). */
 	void add(const cloud::PointCloud &turntablePoints, const MergeOptions &options);
+	/* Folds points as they are (no crop, not counted as input): what voxelDownsample() does. */
+	void fold(const cloud::PointCloud &points);
 	size_t inputPoints() const;
 	size_t croppedPoints() const;
 	size_t voxels() const;
