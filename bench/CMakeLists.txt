@@ -2,6 +2,7 @@
 add_executable(relicscan_bench
 	bench_unfold.cpp
 	bench_decode.cpp
+	bench_reconstruct.cpp
 	cylinder_baseline.cpp)
 target_link_libraries(relicscan_bench PRIVATE relicscan::core relicscan::sim benchmark::benchmark
 	${OpenCV_LIBS})

@@ -9,6 +9,9 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/point_types.h>
+
 #include "relicscan/sl/merge_views.h"
 
 using namespace relicscan;
@@ -273,4 +276,48 @@ TEST(VoxelMerger, FoldingViewsAsTheyArriveEqualsMergingThemAtTheEnd)
 	EXPECT_NEAR(avg.points[0].y(), 10.3f, 1e-5f);
 	EXPECT_NEAR(avg.points[0].z(), 10.4f, 1e-5f);
 	EXPECT_FLOAT_EQ(avg.points[1].x(), 20.5f);
+}
+
+/* removeOutliers spreads the neighbour searches over threads; what it keeps must be what PCL's
+ * StatisticalOutlierRemoval keeps, point for point, and the planted outliers must be gone. */
+TEST(RemoveOutliers, KeepsExactlyWhatPclsStatisticalOutlierRemovalKeeps)
+{
+	cloud::PointCloud c = vaseView(0.4, 7);
+	ASSERT_GT(c.size(), 20000u);
+	std::mt19937 rng(11);
+	std::uniform_real_distribution<double> radius(55.0, 90.0), angle(-M_PI, M_PI), height(0.0, 80.0);
+	const size_t surface = c.size();
+	for (int i = 0; i < 300; ++i) { /* stray points in the air, 10 mm or more off the vase */
+		const double r = radius(rng), a = angle(rng);
+		c.points.emplace_back(static_cast<float>(r * std::cos(a)), static_cast<float>(r * std::sin(a)),
+				      static_cast<float>(height(rng)));
+	}
+	for (size_t i = 0; i < c.size(); ++i)
+		c.colors.push_back({static_cast<uint8_t>(i % 251), static_cast<uint8_t>(i % 7), 3});
+	sl::MergeOptions o;
+	o.outlierNeighbours = 16;
+	o.outlierStddev = 2.0;
+
+	auto in = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+	for (const auto &p : c.points)
+		in->push_back({p.x(), p.y(), p.z()});
+	pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor(true);
+	sor.setInputCloud(in);
+	sor.setMeanK(o.outlierNeighbours);
+	sor.setStddevMulThresh(o.outlierStddev);
+	pcl::Indices keep;
+	sor.filter(keep);
+
+	const cloud::PointCloud kept = sl::removeOutliers(c, o);
+	ASSERT_EQ(kept.size(), keep.size());
+	ASSERT_EQ(kept.colors.size(), keep.size());
+	size_t strayKept = 0;
+	for (size_t j = 0; j < keep.size(); ++j) {
+		const size_t i = static_cast<size_t>(keep[j]);
+		ASSERT_EQ(kept.points[j], c.points[i]) << "point " << j;
+		ASSERT_EQ(kept.colors[j][0], c.colors[i][0]);
+		strayKept += i >= surface;
+	}
+	EXPECT_EQ(strayKept, 0u) << "of 300 stray points";
+	EXPECT_GT(kept.size(), surface * 95 / 100);
 }
