@@ -783,7 +783,13 @@ void Station::runCalibration()
 		 * POST /calibration/continue); the table turns it to each angle; the full pattern set with
 		 * rows is shown and captured; each pose is decoded and observed. */
 		std::vector<sl::BoardObservation> observations;
-		sl::BoardSpec board; // the station's printed board: 9 x 7 inner corners, 10 mm
+		sl::BoardSpec board; // the station's printed board ([calibration] in the config)
+		{
+			std::lock_guard lock(mutex_);
+			board.cols = config_.calibration.boardCols;
+			board.rows = config_.calibration.boardRows;
+			board.squareMm = config_.calibration.squareMm;
+		}
 		Status st;
 		if (int e = d.table->enable(true); e < 0)
 			st = {StatusCode::IoError, "turntable: enable failed: " + drivers::errorName(e)};
@@ -1250,6 +1256,7 @@ Status Station::reload(const StationConfig &next)
 		return {StatusCode::InvalidArgument, "[storage] state_dir changed: that needs a restart"};
 	config_.scan = next.scan;
 	config_.unfold = next.unfold;
+	config_.calibration = next.calibration; // read when a calibration starts
 	config_.storage.minFreeMb = next.storage.minFreeMb;
 	config_.source = next.source;
 	return {};

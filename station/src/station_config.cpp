@@ -195,7 +195,7 @@ private:
 };
 
 const std::vector<std::string> kSections = {"http",   "storage",   "drivers", "turntable", "camera", "projector",
-					    "button", "led",       "sim",     "scan",      "unfold"};
+					    "button", "led",       "sim",     "scan",      "unfold", "calibration"};
 
 /* "gpiod:CHIP" style checks of a [drivers] string: the scheme one of those allowed for the kind,
  * a target where the scheme needs one (needsTarget) and none where it must not have one. */
@@ -532,6 +532,14 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		if (!s.ok())
 			return failed();
 	}
+	{
+		Section s(file, root, "calibration", {"board_cols", "board_rows", "square_mm"}, error);
+		s.integer("board_cols", 3, 50, c.calibration.boardCols);
+		s.integer("board_rows", 3, 50, c.calibration.boardRows);
+		s.real("square_mm", 1.0, 200.0, c.calibration.squareMm);
+		if (!s.ok())
+			return failed();
+	}
 	return r;
 }
 
@@ -678,6 +686,10 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		{"sim", {{"scene", c.sim.scene.string()}}},
 		{"scan", {{"views", c.scan.views}, {"voxel_mm", c.scan.voxelMm}, {"icp", c.scan.icp}}},
 		{"unfold", {{"rows", c.unfold.rows}, {"cols", c.unfold.cols}}},
+		{"calibration",
+		 {{"board_cols", c.calibration.boardCols},
+		  {"board_rows", c.calibration.boardRows},
+		  {"square_mm", c.calibration.squareMm}}},
 	};
 }
 

@@ -38,6 +38,8 @@ namespace relicscan::station {
  * [sim]      scene (a virtual rig scene file; empty: the built-in one)
  * [scan]     views (1..360), voxel_mm (0..10), icp
  * [unfold]   rows (1..1000), cols (3..3600)
+ * [calibration] board_cols (3..50), board_rows (3..50): the printed board's inner corners across
+ *            and down; square_mm (1..200): its square's side as printed (measure it)
  */
 struct StationConfig {
 	struct Http {
@@ -78,6 +80,11 @@ struct StationConfig {
 		int rows = 20;
 		int cols = 36;
 	} unfold;
+	struct Calibration {
+		int boardCols = 9; // inner corners, as sl::BoardSpec counts them
+		int boardRows = 7;
+		double squareMm = 10.0;
+	} calibration;
 
 	std::filesystem::path source; // the file it was read from (empty: defaults / a string)
 

@@ -132,6 +132,11 @@ const BadCase kBad[] = {
 	{"[unfold]\nrows = 1001\n", "[unfold] rows", "out of range"},
 	{"[unfold]\ncols = 2\n", "[unfold] cols", "out of range 3..3600"},
 	{"[unfold]\ncols = 3601\n", "[unfold] cols", "out of range"},
+	{"[calibration]\nboard_cols = 2\n", "[calibration] board_cols", "out of range 3..50"},
+	{"[calibration]\nboard_rows = 51\n", "[calibration] board_rows", "out of range 3..50"},
+	{"[calibration]\nsquare_mm = 0.5\n", "[calibration] square_mm", "out of range 1..200"},
+	{"[calibration]\nsquare_mm = \"10\"\n", "[calibration] square_mm", "number"},
+	{"[calibration]\nsquare = 10\n", "[calibration] square", "unknown key"},
 	// not TOML at all
 	{"[http\nport = 1\n", "station.toml:1:", ""},
 	{"[http]\nport = 1\nport = 2\n", "station.toml:3:", ""},
@@ -199,6 +204,9 @@ TEST(StationConfig, DefaultsAreTheDocumentedOnes)
 	EXPECT_FALSE(c.scan.icp);
 	EXPECT_EQ(c.unfold.rows, 20);
 	EXPECT_EQ(c.unfold.cols, 36);
+	EXPECT_EQ(c.calibration.boardCols, 9);
+	EXPECT_EQ(c.calibration.boardRows, 7);
+	EXPECT_EQ(c.calibration.squareMm, 10.0);
 	EXPECT_EQ(c.turntable.stepper.validate(), "");
 	EXPECT_FALSE(c.camera.controls.exposureUs.has_value());
 	EXPECT_FALSE(c.camera.controls.analogueGain.has_value());
@@ -259,6 +267,10 @@ icp = true
 [unfold]
 rows = 40
 cols = 120
+[calibration]
+board_cols = 11
+board_rows = 8
+square_mm = 15.5
 )";
 	const StationConfigResult r = parseStationConfig(text, "hw.toml");
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
@@ -312,6 +324,9 @@ cols = 120
 	EXPECT_TRUE(c.scan.icp);
 	EXPECT_EQ(c.unfold.rows, 40);
 	EXPECT_EQ(c.unfold.cols, 120);
+	EXPECT_EQ(c.calibration.boardCols, 11);
+	EXPECT_EQ(c.calibration.boardRows, 8);
+	EXPECT_EQ(c.calibration.squareMm, 15.5);
 
 	// The JSON snapshot uses the file's names and values.
 	const nlohmann::json j = stationConfigJson(c);
@@ -321,6 +336,7 @@ cols = 120
 	EXPECT_EQ(j["camera"]["pixel_format"], "rgb8");
 	EXPECT_EQ(j["button"]["bias"], "pull-up");
 	EXPECT_EQ(j["unfold"]["cols"], 120);
+	EXPECT_EQ(j["calibration"]["square_mm"], 15.5);
 	EXPECT_EQ(j["storage"]["state_dir"], "/srv/relicscan");
 }
 
