@@ -17,6 +17,7 @@ add_library(relicscan_station
 	src/scan_store.cpp
 	src/station.cpp
 	src/http_api.cpp
+	src/http_connection.cpp
 	src/cmd_daemon.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -27,7 +28,10 @@ target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIR
 # be the ones the library was built with), libsystemd (sd_notify, the watchdog).
 pkg_check_modules(RELICSCAN_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 pkg_check_modules(RELICSCAN_SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
-target_link_libraries(relicscan_station PRIVATE PkgConfig::RELICSCAN_HTTPLIB PkgConfig::RELICSCAN_SYSTEMD)
+# OpenSSL directly too: http_connection.cpp runs the TLS handshake and records on cpp-httplib's SSL_CTX.
+find_package(OpenSSL REQUIRED)
+target_link_libraries(relicscan_station PRIVATE PkgConfig::RELICSCAN_HTTPLIB PkgConfig::RELICSCAN_SYSTEMD
+	OpenSSL::SSL OpenSSL::Crypto)
 target_compile_definitions(relicscan_station PRIVATE RELICSCAN_VERSION="${PROJECT_VERSION}"
 	RELICSCAN_SOURCE_WEB_DIR="${CMAKE_CURRENT_SOURCE_DIR}/web")
 

@@ -17,6 +17,7 @@
 
 #include <httplib.h>
 
+#include "http_connection.h"
 #include "relicscan/common/log.h"
 #include "scan_store.h"
 #include "station.h"
@@ -33,7 +34,6 @@ using json = nlohmann::json;
 namespace {
 
 constexpr size_t kMaxBody = 64 * 1024;
-constexpr int kMaxInFlightPerClient = 6;
 constexpr int kMaxEventStreams = 16;
 constexpr int kThreads = 24;
 
@@ -234,7 +234,6 @@ struct HttpApi::Impl {
 	std::atomic<bool> stopping{false};
 
 	std::mutex clientsMutex;
-	std::map<std::string, int> inFlight; // per client address
 	int eventStreams = 0;
 
 	std::mutex queuesMutex;
@@ -250,14 +249,6 @@ struct HttpApi::Impl {
 		if (req.method == "GET" && req.has_param("access_token"))
 			return tokensEqual(req.get_param_value("access_token"), token);
 		return false;
-	}
-
-	void releaseClient(const std::string &addr)
-	{
-		std::lock_guard lock(clientsMutex);
-		auto it = inFlight.find(addr);
-		if (it != inFlight.end() && --it->second <= 0)
-			inFlight.erase(it);
 	}
 
 	void routes();
@@ -287,15 +278,16 @@ Status HttpApi::bind()
 	Impl &m = *impl_;
 	auto log = log::category("http");
 	const bool tls = !m.config.http.tlsCert.empty() && !m.config.http.tlsKey.empty();
-	if (tls) {
-		auto ssl = std::make_unique<httplib::SSLServer>(m.config.http.tlsCert.c_str(), m.config.http.tlsKey.c_str());
-		if (!ssl->is_valid())
-			return {StatusCode::BadInput, "[http] tls_cert / tls_key: cannot load " + m.config.http.tlsCert.string() +
-							      " and " + m.config.http.tlsKey.string() + " as a PEM certificate and key"};
-		m.server = std::move(ssl);
-	} else {
-		m.server = std::make_unique<httplib::Server>();
-	}
+	ConnectionLimits limits;
+	limits.maxPerClient = m.config.http.maxConnectionsPerClient;
+	limits.timeoutS = m.config.http.timeoutS;
+	limits.keepAliveTimeoutS = 5;
+	limits.keepAliveMaxCount = 100;
+	std::string error;
+	m.server = makeLimitedServer(limits, tls ? m.config.http.tlsCert.string() : std::string(),
+				     tls ? m.config.http.tlsKey.string() : std::string(), error);
+	if (!m.server)
+		return {StatusCode::BadInput, "[http] tls_cert / tls_key: " + error};
 	m.webRoot = findWebRoot(m.config);
 	if (m.webRoot.empty())
 		log->warn("no web page found (looked for index.html in [http] web_root, share/relicscan/web, "
@@ -305,8 +297,6 @@ Status HttpApi::bind()
 	s.set_payload_max_length(kMaxBody);
 	s.set_read_timeout(m.config.http.timeoutS, 0);
 	s.set_write_timeout(m.config.http.timeoutS, 0);
-	s.set_keep_alive_timeout(5);
-	s.set_keep_alive_max_count(100);
 	m.routes();
 	if (!s.bind_to_port(m.config.http.bind, m.config.http.port))
 		return {StatusCode::IoError, "[http] cannot listen on " + m.config.http.bind + ":" +
@@ -495,20 +485,10 @@ void HttpApi::Impl::routes()
 	httplib::Server &s = *server;
 	auto log = log::category("http");
 
-	/* Token and per-client limit before any route. */
+	/* The token before any route (the per-client limit is on connections: http_connection.h). */
 	s.set_pre_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
-		/* Counted first: the post-routing handler, which every response passes, releases it. */
-		int n = 0;
-		{
-			std::lock_guard lock(clientsMutex);
-			n = ++inFlight[req.remote_addr];
-		}
 		if (stopping) {
 			sendError(res, 503, "stopping", "the station is shutting down");
-			return httplib::Server::HandlerResponse::Handled;
-		}
-		if (n > kMaxInFlightPerClient) {
-			sendError(res, 503, "too_many_requests", "too many requests in flight from this client");
 			return httplib::Server::HandlerResponse::Handled;
 		}
 		const bool api = req.path.rfind("/api/", 0) == 0;
@@ -520,8 +500,7 @@ void HttpApi::Impl::routes()
 		}
 		return httplib::Server::HandlerResponse::Unhandled;
 	});
-	s.set_post_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
-		releaseClient(req.remote_addr);
+	s.set_post_routing_handler([](const httplib::Request &req, httplib::Response &res) {
 		log::category("http")->debug("{} {} {}", req.method, req.path, res.status);
 	});
 	s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request &, httplib::Response &res) {

@@ -49,7 +49,7 @@ struct StationConfig {
 		std::filesystem::path tlsCert; // both set: HTTPS
 		std::filesystem::path tlsKey;
 		std::filesystem::path webRoot; // empty: the installed or the source tree's web/
-		int maxConnectionsPerClient = 4;
+		int maxConnectionsPerClient = 8; // a browser opens up to 6 at once
 		int timeoutS = 10;             // read and write timeouts of a connection
 	} http;
 	struct Storage {

@@ -4,10 +4,11 @@
 pkg_check_modules(RELICSCAN_HTTPLIB_TESTS REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(LibArchive REQUIRED)
 find_package(OpenSSL REQUIRED)
-add_executable(daemon_tests daemon_harness.cpp daemon_api_test.cpp daemon_crash_test.cpp station_test.cpp)
+add_executable(daemon_tests daemon_harness.cpp daemon_api_test.cpp daemon_connection_test.cpp daemon_crash_test.cpp
+	station_test.cpp)
 target_include_directories(daemon_tests PRIVATE ${CMAKE_SOURCE_DIR}/station/src)
 target_link_libraries(daemon_tests PRIVATE relicscan::station relicscan::sim relicscan_test_support
-	PkgConfig::RELICSCAN_HTTPLIB_TESTS LibArchive::LibArchive OpenSSL::Crypto PNG::PNG)
+	PkgConfig::RELICSCAN_HTTPLIB_TESTS LibArchive::LibArchive OpenSSL::SSL OpenSSL::Crypto PNG::PNG)
 target_compile_definitions(daemon_tests PRIVATE
 	RELICSCAN_DAEMON_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/rig-calibration")
 add_dependencies(daemon_tests relicscan relicscan_station_module)

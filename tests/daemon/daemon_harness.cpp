@@ -96,7 +96,7 @@ bool Daemon::start(std::string &error)
 	{
 		std::ofstream c(config_);
 		c << "[http]\nbind = \"127.0.0.1\"\nport = " << port_ << "\ntoken_file = \""
-		  << (options_.stateDir / "token").string() << "\"\ntimeout_s = 5\n"
+		  << (options_.stateDir / "token").string() << "\"\ntimeout_s = 5\n" << options_.http
 		  << "[storage]\nstate_dir = \"" << options_.stateDir.string() << "\"\nmin_free_mb = " << options_.minFreeMb
 		  << "\n[drivers]\n" << options_.drivers << "[sim]\nscene = \"" << scene_.string() << "\"\n"
 		  << "[scan]\nviews = " << options_.views << "\n" << options_.extraConfig;
@@ -118,7 +118,8 @@ bool Daemon::start(std::string &error)
 			error = "the daemon exited: " + log();
 			return false;
 		}
-		httplib::Client c("127.0.0.1", port_);
+		httplib::Client c(baseUrl());
+		c.enable_server_certificate_verification(false);
 		c.set_connection_timeout(1, 0);
 		if (auto r = c.Get("/api/v1/health"); r && r->status == 200)
 			return true;
@@ -182,9 +183,15 @@ std::string Daemon::token() const
 	return t;
 }
 
+std::string Daemon::baseUrl() const
+{
+	return std::string(options_.tls ? "https" : "http") + "://127.0.0.1:" + std::to_string(port_);
+}
+
 std::unique_ptr<httplib::Client> Daemon::client() const
 {
-	auto c = std::make_unique<httplib::Client>("127.0.0.1", port_);
+	auto c = std::make_unique<httplib::Client>(baseUrl());
+	c->enable_server_certificate_verification(false);
 	c->set_connection_timeout(5, 0);
 	c->set_read_timeout(120, 0);
 	c->set_default_headers(auth());

@@ -38,6 +38,8 @@ DecodedPng decodePng(const std::string &bytes);
 struct DaemonOptions {
 	std::filesystem::path stateDir;
 	std::string extraConfig;  // appended TOML (sections not otherwise written)
+	std::string http;         // more [http] lines ("tls_cert = ...\n")
+	bool tls = false;         // the http lines configure HTTPS: the harness speaks it (no verification)
 	int views = 3;
 	int minFreeMb = 1;
 	std::string drivers = "turntable = \"sim\"\ncamera = \"sim\"\nprojector = \"sim\"\n";
@@ -64,6 +66,7 @@ public:
 	std::string token() const;
 	httplib::Headers auth() const { return {{"Authorization", "Bearer " + token()}}; }
 	std::unique_ptr<httplib::Client> client() const;
+	std::string baseUrl() const; // "http://127.0.0.1:PORT" or https
 
 	nlohmann::json status();
 	/* Polls /status until pred holds (true) or the timeout passes (false). */

@@ -185,7 +185,7 @@ TEST(StationConfig, DefaultsAreTheDocumentedOnes)
 	EXPECT_EQ(c.http.tokenFile, "/var/lib/relicscan/token");
 	EXPECT_TRUE(c.http.tlsCert.empty());
 	EXPECT_TRUE(c.http.tlsKey.empty());
-	EXPECT_EQ(c.http.maxConnectionsPerClient, 4);
+	EXPECT_EQ(c.http.maxConnectionsPerClient, 8);
 	EXPECT_EQ(c.http.timeoutS, 10);
 	EXPECT_EQ(c.storage.stateDir, "/var/lib/relicscan");
 	EXPECT_EQ(c.storage.minFreeMb, 500);

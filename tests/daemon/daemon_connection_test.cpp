@@ -1,0 +1,256 @@
+/* The daemon's connections: a client that opens connections and stalls them keeps at most
+ * [http] max_connections_per_client of them served (the rest answered 503 at once), the other
+ * clients are served meanwhile, a stalled connection is closed after [http] timeout_s; and HTTPS
+ * with a certificate (the TLS handshake and records on the same limits). Raw sockets on loopback,
+ * the stalling client on 127.0.0.2. */
+#include <gtest/gtest.h>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <openssl/evp.h>
+#include <openssl/pem.h>
+#include <openssl/rsa.h>
+#include <openssl/x509.h>
+
+#include "daemon_harness.h"
+#include "test_data.h"
+
+namespace relicscan::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace std::chrono_literals;
+
+class DaemonConnections : public ::testing::Test
+{
+protected:
+	void SetUp() override
+	{
+		std::string error;
+		ASSERT_FALSE(rigCalibrationCache(error).empty()) << error;
+	}
+
+	std::unique_ptr<Daemon> startDaemon(DaemonOptions o)
+	{
+		o.stateDir = tmp_.path() / "state";
+		installRigCalibration(o.stateDir);
+		auto d = std::make_unique<Daemon>(o);
+		std::string error;
+		EXPECT_TRUE(d->start(error)) << error;
+		return d;
+	}
+
+	TempDir tmp_;
+};
+
+/* A TCP connection from source address `from` to the daemon; -1 on failure. */
+int connectFrom(const char *from, int port)
+{
+	const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+	if (fd < 0)
+		return -1;
+	sockaddr_in src{};
+	src.sin_family = AF_INET;
+	::inet_pton(AF_INET, from, &src.sin_addr);
+	sockaddr_in dst{};
+	dst.sin_family = AF_INET;
+	dst.sin_port = htons(static_cast<uint16_t>(port));
+	::inet_pton(AF_INET, "127.0.0.1", &dst.sin_addr);
+	if (::bind(fd, reinterpret_cast<sockaddr *>(&src), sizeof src) < 0 ||
+	    ::connect(fd, reinterpret_cast<sockaddr *>(&dst), sizeof dst) < 0) {
+		::close(fd);
+		return -1;
+	}
+	return fd;
+}
+
+/* What the server sends until it closes the connection or `wait` passes; closed says which. */
+std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed)
+{
+	std::string got;
+	closed = false;
+	const auto until = std::chrono::steady_clock::now() + wait;
+	for (;;) {
+		const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
+		if (left.count() <= 0)
+			return got;
+		pollfd p{fd, POLLIN, 0};
+		if (::poll(&p, 1, static_cast<int>(left.count())) <= 0)
+			return got;
+		char buf[4096];
+		const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+		if (n <= 0) {
+			closed = true;
+			return got;
+		}
+		got.append(buf, static_cast<size_t>(n));
+	}
+}
+
+TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledOnesAreClosed)
+{
+	DaemonOptions o;
+	o.http = "max_connections_per_client = 3\n";
+	o.views = 3;
+	auto d = startDaemon(o); // timeout_s = 5 (the harness)
+	ASSERT_TRUE(d->running());
+
+	/* 12 connections from 127.0.0.2, each with half a request line and then nothing. */
+	std::vector<int> stalled;
+	for (int i = 0; i < 12; ++i) {
+		const int fd = connectFrom("127.0.0.2", d->port());
+		ASSERT_GE(fd, 0) << std::strerror(errno);
+		const std::string part = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n";
+		ASSERT_EQ(::send(fd, part.data(), part.size(), MSG_NOSIGNAL), static_cast<ssize_t>(part.size()));
+		stalled.push_back(fd);
+	}
+	/* Nine of them are answered 503 and closed at once (well before the 5 s read timeout); three
+	 * are being served, waiting for the rest of their request. */
+	std::this_thread::sleep_for(1s);
+	int refused = 0;
+	std::vector<int> held;
+	for (int fd : stalled) {
+		bool closed = false;
+		const std::string got = readUntilClosed(fd, 100ms, closed);
+		if (closed) {
+			EXPECT_EQ(got.rfind("HTTP/1.1 503", 0), 0u) << got;
+			EXPECT_NE(got.find("too_many_connections"), std::string::npos) << got;
+			EXPECT_NE(got.find("Retry-After: 1"), std::string::npos) << got;
+			++refused;
+			::close(fd);
+		} else {
+			EXPECT_TRUE(got.empty()) << got;
+			held.push_back(fd);
+		}
+	}
+	EXPECT_EQ(refused, 9);
+	ASSERT_EQ(held.size(), 3u);
+
+	/* Meanwhile another client is served, again and again, and so are 127.0.0.2's three. */
+	for (int i = 0; i < 5; ++i) {
+		auto c = d->client();
+		auto r = c->Get("/api/v1/status");
+		ASSERT_TRUE(r) << "request " << i;
+		EXPECT_EQ(r->status, 200);
+	}
+	EXPECT_EQ(d->status()["state"], "idle");
+
+	/* The held ones are closed by the server after its read timeout (5 s), with a 400 for the
+	 * request that never ended. */
+	for (int fd : held) {
+		bool closed = false;
+		const std::string got = readUntilClosed(fd, 15s, closed);
+		EXPECT_TRUE(closed) << "a stalled connection was kept past timeout_s";
+		EXPECT_EQ(got.rfind("HTTP/1.1 400", 0), 0u) << got;
+		::close(fd);
+	}
+
+	/* Its slots are free again: a whole request from 127.0.0.2 is answered. */
+	const int fd = connectFrom("127.0.0.2", d->port());
+	ASSERT_GE(fd, 0);
+	const std::string req = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+	ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), static_cast<ssize_t>(req.size()));
+	bool closed = false;
+	const std::string got = readUntilClosed(fd, 5s, closed);
+	::close(fd);
+	EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u) << got;
+	EXPECT_NE(got.find("\"ok\":true"), std::string::npos) << got;
+	EXPECT_NE(d->log().find("127.0.0.2: more than 3 connections at once, refused"), std::string::npos) << d->log();
+}
+
+/* A self-signed certificate for 127.0.0.1 (RSA 2048, a day), PEM. */
+void writeSelfSigned(const fs::path &cert, const fs::path &key)
+{
+	EVP_PKEY *pkey = EVP_RSA_gen(2048);
+	ASSERT_NE(pkey, nullptr);
+	X509 *x = X509_new();
+	ASN1_INTEGER_set(X509_get_serialNumber(x), 1);
+	X509_gmtime_adj(X509_getm_notBefore(x), 0);
+	X509_gmtime_adj(X509_getm_notAfter(x), 86400);
+	X509_set_pubkey(x, pkey);
+	X509_NAME *name = X509_get_subject_name(x);
+	X509_NAME_add_entry_by_txt(name, "CN", MBSTRING_ASC, reinterpret_cast<const unsigned char *>("127.0.0.1"), -1, -1, 0);
+	X509_set_issuer_name(x, name);
+	ASSERT_GT(X509_sign(x, pkey, EVP_sha256()), 0);
+	FILE *f = std::fopen(cert.c_str(), "w");
+	ASSERT_NE(f, nullptr);
+	PEM_write_X509(f, x);
+	std::fclose(f);
+	f = std::fopen(key.c_str(), "w");
+	ASSERT_NE(f, nullptr);
+	PEM_write_PrivateKey(f, pkey, nullptr, nullptr, 0, nullptr, nullptr);
+	std::fclose(f);
+	X509_free(x);
+	EVP_PKEY_free(pkey);
+}
+
+TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
+{
+	const fs::path cert = tmp_.path() / "cert.pem", key = tmp_.path() / "key.pem";
+	writeSelfSigned(cert, key);
+	if (HasFatalFailure())
+		return;
+	DaemonOptions o;
+	o.http = "tls_cert = \"" + cert.string() + "\"\ntls_key = \"" + key.string() + "\"\nmax_connections_per_client = 2\n";
+	o.tls = true;
+	auto d = startDaemon(o);
+	ASSERT_TRUE(d->running());
+
+	/* The API over TLS, with the token; keep-alive: several requests on one connection. */
+	auto c = d->client();
+	for (int i = 0; i < 3; ++i) {
+		auto r = c->Get("/api/v1/status");
+		ASSERT_TRUE(r) << httplib::to_string(r.error());
+		EXPECT_EQ(r->status, 200);
+		EXPECT_EQ(json::parse(r->body)["state"], "idle");
+	}
+	httplib::Client anon(d->baseUrl());
+	anon.enable_server_certificate_verification(false);
+	auto r = anon.Get("/api/v1/status");
+	ASSERT_TRUE(r);
+	EXPECT_EQ(r->status, 401);
+
+	/* Plain HTTP to the HTTPS port gets no HTTP answer. */
+	httplib::Client plain("127.0.0.1", d->port());
+	plain.set_read_timeout(3, 0);
+	auto p = plain.Get("/api/v1/health");
+	EXPECT_TRUE(!p || p->status != 200);
+
+	/* Connections from 127.0.0.2 that start no handshake: two are held (until timeout_s), the
+	 * third is closed at once; the daemon goes on serving over TLS meanwhile. */
+	std::vector<int> stalled;
+	for (int i = 0; i < 2; ++i)
+		stalled.push_back(connectFrom("127.0.0.2", d->port()));
+	std::this_thread::sleep_for(300ms); /* taken by pool threads, in order */
+	const int third = connectFrom("127.0.0.2", d->port());
+	ASSERT_GE(third, 0);
+	bool thirdClosed = false;
+	EXPECT_EQ(readUntilClosed(third, 2s, thirdClosed), "");
+	EXPECT_TRUE(thirdClosed) << "a third stalled connection was not refused";
+	::close(third);
+	for (int fd : stalled) {
+		bool closed = false;
+		readUntilClosed(fd, 200ms, closed);
+		EXPECT_FALSE(closed) << "a stalled handshake within the limit was closed before timeout_s";
+	}
+	for (int i = 0; i < 3; ++i) {
+		auto s = c->Get("/api/v1/health");
+		ASSERT_TRUE(s);
+		EXPECT_EQ(s->status, 200);
+	}
+	for (int fd : stalled) {
+		ASSERT_GE(fd, 0);
+		bool closed = false;
+		readUntilClosed(fd, 12s, closed);
+		EXPECT_TRUE(closed);
+		::close(fd);
+	}
+}
+
+} // namespace
+} // namespace relicscan::test
