@@ -188,6 +188,11 @@ void Station::useButtonAndLed(drivers::Button *button, drivers::StatusLed *led)
 	led_ = led;
 }
 
+void Station::calibrateRigByHand(bool byHand)
+{
+	rigByHand_ = byHand;
+}
+
 Status Station::start()
 {
 	auto log = log::category("station");
@@ -765,7 +770,7 @@ void Station::runCalibration()
 		return std::string(buf);
 	};
 
-	if (d.rig) {
+	if (d.rig && !rigByHand_) {
 		/* The virtual rig: the same placements and angles, rendered (no one to place the board). */
 		sim::SimCalibrationOptions so;
 		so.cancel = &cancel_; // a cancel or SIGTERM stops it between poses (a pose is about a second)
@@ -789,6 +794,7 @@ void Station::runCalibration()
 			board.cols = config_.calibration.boardCols;
 			board.rows = config_.calibration.boardRows;
 			board.squareMm = config_.calibration.squareMm;
+			board.liftMm = config_.calibration.liftMm;
 		}
 		Status st;
 		if (int e = d.table->enable(true); e < 0)
@@ -886,6 +892,7 @@ void Station::runCalibration()
 				for (const auto &f : frames)
 					ptrs.push_back(&f);
 				sl::DecodeOptions dopt;
+				dopt.gamma = d.decodeGamma;
 				const sl::DecodeResult decoded = sl::decode(d.calibPatterns, ptrs, dopt);
 				sl::BoardObservation ob = sl::observeBoard(frames[static_cast<size_t>(white)], decoded, board);
 				ob.turntableRad = d.table->positionRad();

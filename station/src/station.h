@@ -91,6 +91,12 @@ public:
 	 * mock button and read a mock LED this way). Not owned: they must outlive the station. */
 	void useButtonAndLed(drivers::Button *button, drivers::StatusLed *led);
 
+	/* The virtual rig's calibration as on the station's own devices (before start()): it waits at
+	 * each placement for someone to stand the board (a test, through sim::SimWorld::setSubject)
+	 * and continue, and solves from what the devices captured, instead of rendering the poses
+	 * itself. */
+	void calibrateRigByHand(bool byHand);
+
 	/* Opens the storage (removing a crash's leftovers), creates the devices, loads the current
 	 * calibration, starts the button thread; on the virtual rig without a calibration, starts
 	 * the calibration job. A device that cannot be created fails the start with its reason. */
@@ -163,6 +169,7 @@ private:
 	nlohmann::json lastError_; // null or {error, detail, at}
 	nlohmann::json calibrationInfo_;
 	bool hasCalibration_ = false;
+	bool rigByHand_ = false;
 	bool ledFault_ = false;    // fast blink until the next press
 	std::string currentScan_;
 

@@ -533,10 +533,11 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			return failed();
 	}
 	{
-		Section s(file, root, "calibration", {"board_cols", "board_rows", "square_mm"}, error);
+		Section s(file, root, "calibration", {"board_cols", "board_rows", "square_mm", "lift_mm"}, error);
 		s.integer("board_cols", 3, 50, c.calibration.boardCols);
 		s.integer("board_rows", 3, 50, c.calibration.boardRows);
 		s.real("square_mm", 1.0, 200.0, c.calibration.squareMm);
+		s.real("lift_mm", 0.0, 200.0, c.calibration.liftMm);
 		if (!s.ok())
 			return failed();
 	}
@@ -689,7 +690,8 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		{"calibration",
 		 {{"board_cols", c.calibration.boardCols},
 		  {"board_rows", c.calibration.boardRows},
-		  {"square_mm", c.calibration.squareMm}}},
+		  {"square_mm", c.calibration.squareMm},
+		  {"lift_mm", c.calibration.liftMm}}},
 	};
 }
 

@@ -39,7 +39,9 @@ namespace relicscan::station {
  * [scan]     views (1..360), voxel_mm (0..10), icp
  * [unfold]   rows (1..1000), cols (3..3600)
  * [calibration] board_cols (3..50), board_rows (3..50): the printed board's inner corners across
- *            and down; square_mm (1..200): its square's side as printed (measure it)
+ *            and down; square_mm (1..200): its square's side as printed (measure it); lift_mm
+ *            (0..200): the height of its lowest row of inner corners above the plate when it stands
+ *            in its holder (where the turntable frame's z = 0 is put). Defaults: the virtual rig's.
  */
 struct StationConfig {
 	struct Http {
@@ -81,9 +83,10 @@ struct StationConfig {
 		int cols = 36;
 	} unfold;
 	struct Calibration {
-		int boardCols = 9; // inner corners, as sl::BoardSpec counts them
-		int boardRows = 7;
-		double squareMm = 10.0;
+		int boardCols = 8; // inner corners, as sl::BoardSpec counts them
+		int boardRows = 6;
+		double squareMm = 12.0;
+		double liftMm = 15.0;
 	} calibration;
 
 	std::filesystem::path source; // the file it was read from (empty: defaults / a string)

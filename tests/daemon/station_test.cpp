@@ -11,6 +11,10 @@
 #include "relicscan/drivers/mock/mock_button.h"
 #include "relicscan/drivers/mock/mock_status_led.h"
 #include "relicscan/sim/scene.h"
+#include "relicscan/sim/sim_calibration.h"
+#include "relicscan/sim/sim_devices.h"
+#include "relicscan/sim/virtual_rig.h"
+#include "relicscan/sl/calibration.h"
 #include "station.h"
 #include "station_config.h"
 #include "test_data.h"
@@ -154,6 +158,75 @@ TEST_F(StationInProcess, CalibrationOnDevicesWaitsForEachPlacementAndCancels)
 	EXPECT_EQ(st.state(), station::StationState::Cancelled);
 	EXPECT_FALSE(st.status()["calibration"].value("present", true));
 	EXPECT_TRUE(st.store().currentCalibration().empty());
+}
+
+TEST_F(StationInProcess, CalibrationOnDevicesByHandRecoversTheRigWithinItsBounds)
+{
+	/* The whole device calibration (latency, 7 placements placed by hand x 6 angles, decode,
+	 * board observation, the final solve, the bounds, the install) on the virtual rig's devices:
+	 * the test stands the board where each instruction says, as a person would. The result
+	 * against the rig's truth. */
+	const fs::path state = tmp_.path() / "state";
+	StationConfig c = config("sim", "sim", "sim", state);
+	sim::SceneResult sr = sim::loadScene(scene_);
+	ASSERT_TRUE(sr.status.ok());
+	const sim::BoardConfig &b = sr.scene.board;
+	ASSERT_EQ(c.calibration.boardCols, b.cols) << "the config's default board is the rig's";
+	ASSERT_EQ(c.calibration.boardRows, b.rows);
+	ASSERT_EQ(c.calibration.squareMm, b.squareMm);
+	ASSERT_EQ(c.calibration.liftMm, b.liftMm);
+	Station st(c);
+	st.calibrateRigByHand(true);
+	ASSERT_TRUE(st.start().ok()); // no calibration yet: it starts one, waiting for the board
+	const std::shared_ptr<sim::SimWorld> world = sim::simWorld();
+	ASSERT_NE(world, nullptr);
+	const std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
+	for (size_t p = 0; p < placements.size(); ++p) {
+		ASSERT_TRUE(waitFor(
+			[&] {
+				const json s = st.status();
+				return s["job"].is_object() && s["job"].value("waiting", false) &&
+				       s["job"].value("placement", 0) == static_cast<int>(p) + 1;
+			},
+			300s))
+			<< st.status().dump();
+		const sim::BoardPlacement &bp = placements[p];
+		world->setSubject({sim::Subject::Kind::Board, bp.tiltDeg, bp.offsetMm, bp.yawDeg});
+		ASSERT_EQ(st.continueCalibration().httpStatus, 202);
+	}
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 600s)) << st.status().dump();
+	world->setSubject({});
+	const json s = st.status();
+	ASSERT_EQ(st.state(), station::StationState::Done) << s.dump();
+	ASSERT_TRUE(s["calibration"].value("present", false)) << s.dump();
+
+	const sl::CalibrationReadResult got = sl::readCalibration(st.store().currentCalibration());
+	ASSERT_TRUE(got.status.ok()) << got.status.message();
+	const sl::Calibration &cal = got.calibration;
+	const sim::VirtualRig rig(sr.scene);
+	const sl::Calibration truth = rig.trueCalibration();
+	std::printf("by hand: rms camera %.3f px, projector %.3f px, stereo %.3f px\n", cal.rmsCamera, cal.rmsProjector,
+		    cal.rmsStereo);
+	/* The rig calibrated by calibrateSim reaches 0.5 % and 0.05 deg (calibration_sim_test); by
+	 * hand the same poses go through the devices (the camera's own noise per frame). */
+	EXPECT_NEAR(cal.camera.fx / truth.camera.fx, 1.0, 0.01);
+	EXPECT_NEAR(cal.camera.fy / truth.camera.fy, 1.0, 0.01);
+	EXPECT_NEAR(cal.projector.fx / truth.projector.fx, 1.0, 0.01);
+	ASSERT_TRUE(cal.hasAxis);
+	const Eigen::Vector3d ta = rig.axisDirectionCamera(), tp = rig.axisPointCamera();
+	const double angDeg = std::acos(std::clamp(cal.axisDirection.dot(ta), -1.0, 1.0)) * 180.0 / M_PI;
+	const Eigen::Vector3d d = cal.axisPoint - tp;
+	std::printf("by hand: fx %.4f, fy %.4f, projector fx %.4f of the truth; axis %.4f deg, line %.4f mm, plate point "
+		    "%.4f mm\n",
+		    cal.camera.fx / truth.camera.fx, cal.camera.fy / truth.camera.fy, cal.projector.fx / truth.projector.fx,
+		    angDeg, (d - d.dot(ta) * ta).norm(), d.norm());
+	EXPECT_LE(angDeg, 0.1);
+	EXPECT_LE((d - d.dot(ta) * ta).norm(), 0.2) << "axis line offset, mm";
+	EXPECT_LE(d.norm(), 0.3) << "plate point, mm (the board's lift_mm puts it)";
+	/* A scan on it works. */
+	ASSERT_EQ(st.startScan({}).httpStatus, 202);
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 600s)) << st.status().dump();
+	EXPECT_EQ(st.state(), station::StationState::Done) << st.status().dump();
 }
 
 struct Fault {

@@ -33,13 +33,21 @@ void SimWorld::show(sl::Image pattern)
 	pattern_ = std::move(pattern);
 }
 
+void SimWorld::setSubject(const Subject &subject)
+{
+	std::lock_guard lock(mutex_);
+	subject_ = subject;
+	subjectChanged_ = true;
+}
+
 sl::Image SimWorld::capture(bool colour)
 {
 	std::lock_guard lock(mutex_);
-	if (!view_ || viewAngle_ != angleRad_) {
+	if (!view_ || viewAngle_ != angleRad_ || subjectChanged_) {
 		view_.reset(); // one view's geometry at a time (about 50 MB at 1280 x 960)
-		view_ = std::make_unique<ViewGeometry>(rig_.computeView(angleRad_));
+		view_ = std::make_unique<ViewGeometry>(rig_.computeView(angleRad_, subject_));
 		viewAngle_ = angleRad_;
+		subjectChanged_ = false;
 	}
 	++frames_;
 	return colour ? rig_.renderColor(*view_, pattern_, frames_) : rig_.renderGray(*view_, pattern_, frames_);

@@ -137,6 +137,7 @@ const BadCase kBad[] = {
 	{"[calibration]\nsquare_mm = 0.5\n", "[calibration] square_mm", "out of range 1..200"},
 	{"[calibration]\nsquare_mm = \"10\"\n", "[calibration] square_mm", "number"},
 	{"[calibration]\nsquare = 10\n", "[calibration] square", "unknown key"},
+	{"[calibration]\nlift_mm = -1\n", "[calibration] lift_mm", "out of range 0..200"},
 	// not TOML at all
 	{"[http\nport = 1\n", "station.toml:1:", ""},
 	{"[http]\nport = 1\nport = 2\n", "station.toml:3:", ""},
@@ -204,9 +205,10 @@ TEST(StationConfig, DefaultsAreTheDocumentedOnes)
 	EXPECT_FALSE(c.scan.icp);
 	EXPECT_EQ(c.unfold.rows, 20);
 	EXPECT_EQ(c.unfold.cols, 36);
-	EXPECT_EQ(c.calibration.boardCols, 9);
-	EXPECT_EQ(c.calibration.boardRows, 7);
-	EXPECT_EQ(c.calibration.squareMm, 10.0);
+	EXPECT_EQ(c.calibration.boardCols, 8); // the virtual rig's board
+	EXPECT_EQ(c.calibration.boardRows, 6);
+	EXPECT_EQ(c.calibration.squareMm, 12.0);
+	EXPECT_EQ(c.calibration.liftMm, 15.0);
 	EXPECT_EQ(c.turntable.stepper.validate(), "");
 	EXPECT_FALSE(c.camera.controls.exposureUs.has_value());
 	EXPECT_FALSE(c.camera.controls.analogueGain.has_value());
@@ -271,6 +273,7 @@ cols = 120
 board_cols = 11
 board_rows = 8
 square_mm = 15.5
+lift_mm = 0
 )";
 	const StationConfigResult r = parseStationConfig(text, "hw.toml");
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
@@ -327,6 +330,7 @@ square_mm = 15.5
 	EXPECT_EQ(c.calibration.boardCols, 11);
 	EXPECT_EQ(c.calibration.boardRows, 8);
 	EXPECT_EQ(c.calibration.squareMm, 15.5);
+	EXPECT_EQ(c.calibration.liftMm, 0.0);
 
 	// The JSON snapshot uses the file's names and values.
 	const nlohmann::json j = stationConfigJson(c);

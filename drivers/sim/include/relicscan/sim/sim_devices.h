@@ -20,6 +20,9 @@ public:
 	void setTurntableRad(double angleRad);
 	double turntableRad() const;
 	void show(sl::Image pattern);
+	/* What stands on the plate: the relic (the default) or the calibration board in a placement,
+	 * as a person would stand it there during a calibration on the station's devices. */
+	void setSubject(const Subject &subject);
 	/* The camera's frame of what is shown now, grey or RGB. The view's geometry is cast once per
 	 * turntable angle; each frame gets its own noise. */
 	sl::Image capture(bool colour);
@@ -31,6 +34,8 @@ private:
 	sl::Image pattern_;
 	std::unique_ptr<ViewGeometry> view_;
 	double viewAngle_ = 0.0;
+	Subject subject_;
+	bool subjectChanged_ = false;
 	uint64_t frames_ = 0;
 };
 
