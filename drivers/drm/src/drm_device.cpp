@@ -109,10 +109,17 @@ public:
 			close();
 			return -ENOTSUP;
 		}
-		if (drmSetMaster(fd_) < 0 && !drmIsMaster(fd_)) {
-			int err = -errno;
-			close();
-			return err ? err : -EBUSY;
+		/* The first opener of a card is master already (SET_MASTER is then a no-op). A file that
+		 * is not has found another master there: SET_MASTER gives EBUSY, or EACCES without
+		 * CAP_SYS_ADMIN, and drmIsMaster's probe overwrites errno with its own EACCES; either way
+		 * the card is another program's (a desktop, a display manager). */
+		if (drmSetMaster(fd_) < 0) {
+			const int err = errno;
+			if (!drmIsMaster(fd_)) {
+				logger()->debug("{}: SET_MASTER: {}", path, errorName(-err));
+				close();
+				return -EBUSY;
+			}
 		}
 		cap = 0;
 		monotonic_ = drmGetCap(fd_, DRM_CAP_TIMESTAMP_MONOTONIC, &cap) == 0 && cap;

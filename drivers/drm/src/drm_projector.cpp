@@ -18,6 +18,10 @@ const auto &logger()
 	return l;
 }
 
+/* SETCRTC and PAGE_FLIP need DRM master: EACCES once it is lost. */
+constexpr const char *kNotMaster =
+	" (no longer DRM master: another program, or logind on a VT switch, took the display)";
+
 std::string modeList(const std::vector<DrmMode> &modes)
 {
 	std::string s;
@@ -116,7 +120,9 @@ int DrmProjector::doOpen(DisplayMode &mode)
 	if (int ret = backend_->open(path_); ret < 0)
 		return fail(ret, path_ + ": " + errorName(ret) +
 					 (ret == -EACCES ? " (is the user in the video group?)" : "") +
-					 (ret == -EBUSY ? " (another program is DRM master: a desktop?)" : ""));
+					 (ret == -EBUSY ? " (another program is DRM master: a desktop?)" : "") +
+					 (ret == -ENOTSUP ? " (no KMS or no dumb buffers: a render-only card such as v3d?)"
+							  : ""));
 	opened_ = true;
 	auto bail = [&](int ret, std::string why) {
 		release();
@@ -160,7 +166,8 @@ int DrmProjector::doOpen(DisplayMode &mode)
 	}
 	front_ = 0;
 	if (int ret = backend_->setCrtc(crtcId_, buffers_[0].fbId, connectorId_, mode_); ret < 0)
-		return bail(ret, "setting " + connectorName_ + " to " + mode_.name + ": " + errorName(ret));
+		return bail(ret, "setting " + connectorName_ + " to " + mode_.name + ": " + errorName(ret) +
+					 (ret == -EACCES ? kNotMaster : ""));
 	if (!backend_->monotonicTimestamps())
 		logger()->warn("{}: vblank timestamps are not CLOCK_MONOTONIC; using the event's arrival", path_);
 	mode.width = mode_.width;
@@ -211,11 +218,27 @@ int DrmProjector::doShow(const ImageView &image, int64_t &shownAtNs)
 	DrmBuffer &b = buffers_[back];
 	blitToXrgb(image, b.map, b.width, b.height, b.pitch);
 	const uint64_t id = ++flips_;
-	int ret = backend_->pageFlip(crtcId_, b.fbId, id);
+	/* EBUSY: the CRTC's previous commit (the mode set, a flip) has not finished, or the CRTC is
+	 * off after a hotplug. Asked again once a refresh until the flip timeout, then reported. */
+	const int64_t busyUntil = backend_->nowNs() + int64_t(kFlipTimeoutMs) * kNsPerMs;
+	const int refreshMs = mode_.refreshHz > 0.0 ? std::max(1, int(std::ceil(1000.0 / mode_.refreshHz))) : 17;
+	int ret;
+	int busy = 0;
+	while ((ret = backend_->pageFlip(crtcId_, b.fbId, id)) == -EBUSY && backend_->nowNs() < busyUntil) {
+		++busy;
+		DrmFlipEvent ev;
+		if (backend_->waitFlip(refreshMs, ev) == 0)
+			++stray_; // nothing of ours is pending: an old flip's event
+	}
+	if (busy)
+		logger()->debug("{}: page flip busy {} times", path_, busy);
 	if (ret == -ENODEV)
 		return fail(ret, path_ + ": display gone");
+	if (ret == -EBUSY)
+		return fail(ret, connectorName_ + ": page flip: " + errorName(ret) + " for " +
+					 std::to_string(kFlipTimeoutMs) + " ms (a previous commit never finished, or the CRTC is off)");
 	if (ret < 0)
-		return fail(ret, connectorName_ + ": page flip: " + errorName(ret));
+		return fail(ret, connectorName_ + ": page flip: " + errorName(ret) + (ret == -EACCES ? kNotMaster : ""));
 	flipPending_ = true;
 	if ((ret = waitForFlip(id, shownAtNs)) < 0)
 		return ret;

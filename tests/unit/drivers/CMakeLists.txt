@@ -31,3 +31,19 @@ if(RELICSCAN_WITH_GPIOD)
 	target_link_libraries(drivers_gpio_uapi_tests PRIVATE relicscan::drivers relicscan_test_support ${CMAKE_DL_LIBS})
 	gtest_discover_tests(drivers_gpio_uapi_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
 endif()
+
+# The real libdrm, drm_device.cpp and drm_projector.cpp over a fake of a DRM/KMS card's kernel
+# interface: the shim's open/openat/close/ioctl/mmap/munmap are exported from the executable, so
+# they take precedence over libc's for libdrm.so and libstdc++.so as well (and over the
+# sanitizers' interceptors: the fallbacks are raw system calls).
+if(RELICSCAN_WITH_DRM)
+	add_executable(drivers_drm_uapi_tests
+		drm_uapi/drm_uapi_test.cpp
+		drm_uapi/fake_drm_uapi.cpp
+		drm_uapi/drm_shim.c)
+	set_target_properties(drivers_drm_uapi_tests PROPERTIES ENABLE_EXPORTS ON)
+	target_include_directories(drivers_drm_uapi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+	target_link_libraries(drivers_drm_uapi_tests PRIVATE relicscan::drivers relicscan_test_support
+		PkgConfig::RELICSCAN_LIBDRM)
+	gtest_discover_tests(drivers_drm_uapi_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+endif()
