@@ -66,7 +66,8 @@ add_library(relicscan_drivers_lccam STATIC libcamera/src/libcamera_camera.cpp li
 target_include_directories(relicscan_drivers_lccam PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libcamera/include)
 target_link_libraries(relicscan_drivers_lccam PUBLIC relicscan_drivers_common relicscan_drivers_v4l2)
 if(RELICSCAN_WITH_LIBCAMERA)
-	add_library(relicscan_libcamera MODULE libcamera/src/libcamera_session.cpp libcamera/src/libcamera_plugin.cpp)
+	add_library(relicscan_libcamera MODULE libcamera/src/libcamera_session.cpp libcamera/src/libcamera_controls.cpp
+		libcamera/src/libcamera_plugin.cpp)
 	target_include_directories(relicscan_libcamera PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libcamera/include)
 	target_link_libraries(relicscan_libcamera PRIVATE relicscan_drivers_common PkgConfig::RELICSCAN_LIBCAMERA)
 	relicscan_plugin(relicscan_libcamera)

@@ -13,6 +13,7 @@
 
 #include "relicscan/common/log.h"
 #include "relicscan/drivers/clock.h"
+#include "libcamera_controls.h"
 
 namespace relicscan::drivers {
 
@@ -70,28 +71,6 @@ int optionsOf(lc::Camera &camera, std::vector<LcStreamOption> &out)
 		out.push_back(std::move(o));
 	}
 	return 0;
-}
-
-void applyControls(lc::ControlList &list, const LcControls &c)
-{
-	if (c.aeEnable)
-		list.set(lc::controls::AeEnable, *c.aeEnable);
-	if (c.exposureUs)
-		list.set(lc::controls::ExposureTime, *c.exposureUs);
-	if (c.analogueGain)
-		list.set(lc::controls::AnalogueGain, *c.analogueGain);
-	if (c.awbEnable)
-		list.set(lc::controls::AwbEnable, *c.awbEnable);
-	/* ColourTemperature is metadata only in 0.0.3: the IPAs take manual white balance as
-	 * ColourGains (with AwbEnable off). */
-	if (c.colourGains) {
-		const float gains[2] = {c.colourGains->first, c.colourGains->second};
-		list.set(lc::controls::ColourGains, lc::Span<const float, 2>(gains));
-	}
-	if (c.frameDurationUs) {
-		const int64_t limits[2] = {*c.frameDurationUs, *c.frameDurationUs};
-		list.set(lc::controls::FrameDurationLimits, lc::Span<const int64_t, 2>(limits));
-	}
 }
 
 class LibcameraSession : public LcBackend
@@ -153,22 +132,19 @@ public:
 			return ret;
 		const auto &buffers = allocator_->buffers(stream_);
 		for (size_t i = 0; i < buffers.size(); ++i) {
-			const auto &planes = buffers[i]->planes();
-			if (planes.empty())
-				return -EINVAL;
-			size_t length = 0;
-			for (size_t p = 0; p < planes.size(); ++p) {
-				/* One dmabuf, planes back to back: what the converter reads. */
-				if (planes[p].fd.get() != planes[0].fd.get())
-					return -ENOTSUP;
-				if (p > 0 && planes[p].offset != planes[p - 1].offset + planes[p - 1].length)
-					return -ENOTSUP;
-				length = std::max<size_t>(length, size_t(planes[p].offset) + planes[p].length);
+			/* One dmabuf, planes back to back: what the converter reads. */
+			std::vector<LcPlane> planes;
+			for (const auto &p : buffers[i]->planes())
+				planes.push_back({p.fd.get(), p.offset, p.length});
+			auto m = lcMapping(planes);
+			if (!m) {
+				logger()->error("buffer {}: {}", i, m.message());
+				return m.error();
 			}
-			void *map = mmap(nullptr, length, PROT_READ, MAP_SHARED, planes[0].fd.get(), 0);
+			void *map = mmap(nullptr, m->length, PROT_READ, MAP_SHARED, planes[0].fd, 0);
 			if (map == MAP_FAILED)
 				return -errno;
-			maps_.push_back({static_cast<uint8_t *>(map), length, planes[0].offset});
+			maps_.push_back({static_cast<uint8_t *>(map), m->length, m->dataOffset});
 			std::unique_ptr<lc::Request> request = camera_->createRequest(i);
 			if (!request)
 				return -ENOMEM;
@@ -188,7 +164,15 @@ public:
 	int start(const LcControls &controls) override
 	{
 		lc::ControlList list(lc::controls::controls);
-		applyControls(list, controls);
+		/* Controls the camera lacks are not sent (libcamera would log an error for each, on every
+		 * request): said once here. */
+		const auto missing = applyLcControls(list, controls, &camera_->controls());
+		if (!missing.empty()) {
+			std::string names;
+			for (const auto &n : missing)
+				names += (names.empty() ? "" : ", ") + n;
+			logger()->warn("{}: the camera has no {}: not set", camera_->id(), names);
+		}
 		{
 			std::lock_guard lock(mutex_);
 			completed_.clear();
@@ -207,7 +191,7 @@ public:
 		}
 		lc::Request *r = requests_[buffer].get();
 		r->reuse(lc::Request::ReuseBuffers);
-		applyControls(r->controls(), controls);
+		applyLcControls(r->controls(), controls, &camera_->controls());
 		return camera_->queueRequest(r);
 	}
 
@@ -224,7 +208,7 @@ public:
 		lock.unlock();
 
 		c.buffer = unsigned(r->cookie());
-		c.cancelled = r->status() == lc::Request::RequestCancelled;
+		std::optional<lc::FrameMetadata::Status> bufferStatus;
 		const lc::ControlList &meta = r->metadata();
 		c.sensorTimestampNs = meta.get(lc::controls::SensorTimestamp);
 		c.exposureUs = meta.get(lc::controls::ExposureTime);
@@ -235,11 +219,11 @@ public:
 			c.bytesused = 0;
 			for (const auto &p : fm.planes())
 				c.bytesused += p.bytesused;
-			if (fm.status != lc::FrameMetadata::FrameSuccess) {
-				c.cancelled = true;
-				c.error = fm.status == lc::FrameMetadata::FrameError;
-			}
+			bufferStatus = fm.status;
 		}
+		const LcOutcome outcome = lcOutcome(r->status(), bufferStatus);
+		c.cancelled = outcome.cancelled;
+		c.error = outcome.error;
 		if (c.buffer < maps_.size())
 			c.data = maps_[c.buffer].data + maps_[c.buffer].offset;
 		return 0;

@@ -47,3 +47,15 @@ if(RELICSCAN_WITH_DRM)
 		PkgConfig::RELICSCAN_LIBDRM)
 	gtest_discover_tests(drivers_drm_uapi_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
 endif()
+
+# libcamera_session.cpp's libcamera-typed logic (libcamera_controls.cpp) on the real libcamera:
+# no camera is needed for control lists, statuses and plane layouts.
+if(RELICSCAN_WITH_LIBCAMERA)
+	add_executable(drivers_libcamera_tests libcamera_controls_test.cpp
+		${PROJECT_SOURCE_DIR}/drivers/libcamera/src/libcamera_controls.cpp)
+	target_include_directories(drivers_libcamera_tests PRIVATE ${PROJECT_SOURCE_DIR}/drivers/libcamera/src
+		${PROJECT_SOURCE_DIR}/drivers/libcamera/include)
+	target_link_libraries(drivers_libcamera_tests PRIVATE relicscan_drivers_common relicscan_test_support
+		PkgConfig::RELICSCAN_LIBCAMERA)
+	gtest_discover_tests(drivers_libcamera_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+endif()
