@@ -21,6 +21,7 @@
 #include "relicscan/drivers/inventory.h"
 #include "relicscan/drivers/v4l2/v4l2_io.h"
 #include "relicscan/station/commands.h"
+#include "station_config.h"
 
 namespace relicscan::station {
 
@@ -45,6 +46,7 @@ struct HwCheckOptions {
 	bool noRealtime = false;
 	std::string camera;    // "" = the first one found
 	std::string projector; // "" = the first card with a connected display
+	std::string config;    // the daemon's TOML: the turntable as a scan drives it
 };
 
 struct Tally {
@@ -99,32 +101,51 @@ void exerciseLed(const HwCheckOptions &o, Tally &t)
 	t.say("led", "blinked fast for 2 s on line " + std::to_string(o.led) + " (did it?)");
 }
 
-void exerciseTurntable(const HwCheckOptions &o, Tally &t)
+/* The turntable as the daemon makes it from its config: lines, speeds, the real-time setting. */
+TurntableConfig stationTurntable(const StationConfig &station, Tally &t)
 {
-	if (o.step < 0 || o.dir < 0) {
-		t.say("turntable", "skipped (no --step and --dir lines)");
+	const TurntableConfig &c = station.turntable;
+	char b[320];
+	std::snprintf(b, sizeof(b),
+		      "the station's settings (%s): %s, max %.1f deg/s, accel %.1f deg/s^2, %s, memory %s",
+		      station.source.string().c_str(), c.device.c_str(), c.stepper.maxSpeedDegS, c.stepper.accelDegS2,
+		      c.realtime ? "realtime" : "not realtime", c.lockMemory ? "locked" : "not locked");
+	t.say("turntable", b);
+	return c;
+}
+
+void exerciseTurntable(const HwCheckOptions &o, const StationConfig *station, Tally &t)
+{
+	if (!station && (o.step < 0 || o.dir < 0)) {
+		t.say("turntable", "skipped (no --step and --dir lines, no --config)");
 		return;
 	}
-	TurntableConfig c;
-	c.device = "gpiod:" + o.gpioChip;
-	c.step = {o.step};
-	c.dir = {o.dir};
-	c.enable = {o.enable, o.enableActiveLow};
-	c.home = {o.home, o.homeActiveLow, GpioBias::PullUp};
-	c.stepper.fullStepsPerRev = o.fullSteps;
-	c.stepper.microsteps = o.microsteps;
-	c.stepper.gearRatio = o.gear;
-	/* The settings of a scan, so that the lateness printed is the station's: a SCHED_FIFO
-	 * stepping thread with its memory locked (--no-realtime for a plain one). */
-	c.realtime = !o.noRealtime;
-	c.lockMemory = !o.noRealtime;
+	if (station && station->drivers.turntable == "sim") {
+		t.say("turntable", "skipped (" + station->source.string() + " has the virtual rig's table)");
+		return;
+	}
+	TurntableConfig c = station ? stationTurntable(*station, t) : TurntableConfig{};
+	if (!station) {
+		c.device = "gpiod:" + o.gpioChip;
+		c.step = {o.step};
+		c.dir = {o.dir};
+		c.enable = {o.enable, o.enableActiveLow};
+		c.home = {o.home, o.homeActiveLow, GpioBias::PullUp};
+		c.stepper.fullStepsPerRev = o.fullSteps;
+		c.stepper.microsteps = o.microsteps;
+		c.stepper.gearRatio = o.gear;
+		/* The settings of a scan, so that the lateness printed is the station's: a SCHED_FIFO
+		 * stepping thread with its memory locked (--no-realtime for a plain one). */
+		c.realtime = !o.noRealtime;
+		c.lockMemory = !o.noRealtime;
+	}
 	auto table = createTurntable(c);
 	if (!table)
 		return t.failLine("turntable", reason(table.error(), table.message()));
 	Turntable &tt = **table;
 	if (int r = tt.enable(true); r < 0)
 		return t.failLine("turntable", reason(r, tt.lastError()));
-	if (o.home >= 0) {
+	if (c.home.offset >= 0) {
 		if (int r = tt.home(); r < 0) {
 			t.failLine("turntable", "homing: " + reason(r, tt.lastError()));
 			(void)tt.enable(false);
@@ -148,7 +169,8 @@ void exerciseTurntable(const HwCheckOptions &o, Tally &t)
 				      a > 0 ? "forward" : "back", (long long)s.steps, (long long)s.lateSteps,
 				      double(s.maxLateNs) / 1000.0, s.meanLateNs() / 1000.0, (long long)s.replans,
 				      double(s.minIntervalNs) / 1000.0,
-				      g->lastMoveRealtime() ? "SCHED_FIFO" : (o.noRealtime ? "not real-time (asked)" : "SCHED_FIFO refused"),
+				      g->lastMoveRealtime() ? "SCHED_FIFO"
+							    : (!c.realtime ? "not real-time (as configured)" : "SCHED_FIFO refused"),
 				      g->lockedBytes() ? (std::to_string(g->lockedBytes() / 1024) + " KiB locked").c_str()
 						       : "memory not locked");
 			t.say("turntable", b);
@@ -283,6 +305,14 @@ void exerciseDisplayAndCamera(const std::string &cameraDevice,
 int runHwCheck(const HwCheckOptions &o)
 {
 	Tally t;
+	StationConfigResult station;
+	if (!o.config.empty()) {
+		station = loadStationConfig(o.config);
+		if (!station.status.ok()) {
+			std::fprintf(stderr, "hw-check: %s\n", station.status.message().c_str());
+			return station.status.exitCode();
+		}
+	}
 	auto io = makeSystemV4l2Io();
 	const auto sections = takeInventory(*io);
 	std::string firstCamera, firstDisplay;
@@ -300,7 +330,7 @@ int runHwCheck(const HwCheckOptions &o)
 
 	if (o.exercise) {
 		exerciseLed(o, t);
-		exerciseTurntable(o, t);
+		exerciseTurntable(o, o.config.empty() ? nullptr : &station.config, t);
 		exerciseButton(o, t);
 		exerciseDisplayAndCamera(o.camera.empty() ? firstCamera : o.camera,
 					 o.projector.empty() ? firstDisplay : o.projector, t);
@@ -322,19 +352,28 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 	cmd->add_option("--gpio-chip", options->gpioChip,
 			"GPIO chip of the turntable, button and LED: a path, a number, a name or a label (pinctrl-rp1)")
 		->capture_default_str();
-	cmd->add_option("--step", options->step, "STEP line offset");
-	cmd->add_option("--dir", options->dir, "DIR line offset");
-	cmd->add_option("--enable", options->enable, "ENABLE line offset");
-	cmd->add_flag("--enable-active-low", options->enableActiveLow, "ENABLE is active low (A4988, DRV8825, TMC2209)");
-	cmd->add_option("--home", options->home, "HOME switch line offset");
-	cmd->add_flag("--home-active-low", options->homeActiveLow, "the HOME switch pulls the line low");
+	auto *config = cmd->add_option("--config", options->config,
+				       "the daemon's station.toml: the turntable exercised as a scan drives it (its lines, "
+				       "speeds and realtime setting)");
+	std::vector<CLI::Option *> tableOptions;
+	tableOptions.push_back(cmd->add_option("--step", options->step, "STEP line offset"));
+	tableOptions.push_back(cmd->add_option("--dir", options->dir, "DIR line offset"));
+	tableOptions.push_back(cmd->add_option("--enable", options->enable, "ENABLE line offset"));
+	tableOptions.push_back(cmd->add_flag("--enable-active-low", options->enableActiveLow,
+					     "ENABLE is active low (A4988, DRV8825, TMC2209)"));
+	tableOptions.push_back(cmd->add_option("--home", options->home, "HOME switch line offset"));
+	tableOptions.push_back(cmd->add_flag("--home-active-low", options->homeActiveLow, "the HOME switch pulls the line low"));
 	cmd->add_option("--button", options->button, "button line offset (active low, pull-up)");
 	cmd->add_option("--led", options->led, "status LED line offset");
-	cmd->add_option("--full-steps", options->fullSteps, "motor full steps per revolution")->capture_default_str();
-	cmd->add_option("--microsteps", options->microsteps, "driver microsteps")->capture_default_str();
-	cmd->add_option("--gear", options->gear, "motor revolutions per table revolution")->capture_default_str();
-	cmd->add_flag("--no-realtime", options->noRealtime,
-		      "step without SCHED_FIFO and locked memory (a scan uses both)");
+	tableOptions.push_back(
+		cmd->add_option("--full-steps", options->fullSteps, "motor full steps per revolution")->capture_default_str());
+	tableOptions.push_back(cmd->add_option("--microsteps", options->microsteps, "driver microsteps")->capture_default_str());
+	tableOptions.push_back(
+		cmd->add_option("--gear", options->gear, "motor revolutions per table revolution")->capture_default_str());
+	tableOptions.push_back(cmd->add_flag("--no-realtime", options->noRealtime,
+					     "step without SCHED_FIFO and locked memory (a scan uses both)"));
+	for (CLI::Option *opt : tableOptions)
+		config->excludes(opt); // the file says how the table is wired and driven
 	cmd->add_option("--camera", options->camera, "camera device string (default: the first found)");
 	cmd->add_option("--projector", options->projector, "projector device string (default: the first display)");
 	cmd->callback([options, &exitCode] { exitCode = runHwCheck(*options); });

@@ -58,3 +58,43 @@ TEST(HwCheck, BadArgumentsExitTwo)
 		<< bad.out;
 	EXPECT_EQ(bad.exitCode, 4);
 }
+
+/* --config: the turntable is driven as the daemon's config says (its steps, gear, speeds and
+ * realtime setting), not with hw-check's own defaults; the lines of the command line then
+ * contradict the file. */
+TEST(HwCheck, TheTurntableExerciseTakesTheStationsConfig)
+{
+	const std::string path = ::testing::TempDir() + "hw_check_station.toml";
+	{
+		FILE *f = std::fopen(path.c_str(), "w");
+		ASSERT_NE(f, nullptr);
+		std::fputs("[drivers]\nturntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock\"\n\n"
+			   "[turntable]\nfull_steps_per_rev = 400\nmicrosteps = 8\ngear_ratio = 3.0\n"
+			   "max_speed_deg_s = 45.0\naccel_deg_s2 = 90.0\nhome_speed_deg_s = 10.0\nrealtime = true\n",
+			   f);
+		std::fclose(f);
+	}
+	const CliRun r = run("hw-check --exercise --config " + path + " --camera mock --projector mock");
+	EXPECT_NE(r.out.find("turntable: the station's settings (" + path +
+			     "): mock, max 45.0 deg/s, accel 90.0 deg/s^2, realtime, memory not locked"),
+		  std::string::npos)
+		<< r.out;
+	/* A quarter of 400 full steps x 8 microsteps x 3 motor turns per table turn. */
+	EXPECT_NE(r.out.find("turntable: a quarter turn and back: 2400 microsteps each way"), std::string::npos) << r.out;
+
+	const CliRun both = run("hw-check --exercise --config " + path + " --step 17 --dir 27");
+	EXPECT_EQ(both.exitCode, 2) << both.out;
+	EXPECT_NE(both.out.find("excludes"), std::string::npos) << both.out;
+
+	{
+		FILE *f = std::fopen(path.c_str(), "w");
+		ASSERT_NE(f, nullptr);
+		std::fputs("[turntable]\nmicrosteps = 12\n", f);
+		std::fclose(f);
+	}
+	const CliRun bad = run("hw-check --exercise --config " + path);
+	EXPECT_EQ(bad.exitCode, 2) << bad.out;
+	EXPECT_NE(bad.out.find("microsteps"), std::string::npos) << bad.out;
+	EXPECT_EQ(bad.out.find("turntable: a quarter turn"), std::string::npos) << bad.out;
+	std::remove(path.c_str());
+}
