@@ -59,3 +59,17 @@ if(RELICSCAN_WITH_LIBCAMERA)
 		PkgConfig::RELICSCAN_LIBCAMERA)
 	gtest_discover_tests(drivers_libcamera_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
 endif()
+
+# The real libcamera (its UVC pipeline handler), libcamera_session.cpp (the module, loaded as the
+# program loads it) and libcamera_camera.cpp over a fake USB camera: udev's enumerator, the media
+# controller, the V4L2 node (libcamera's raw syscalls) and sysfs, exported from the executable.
+if(RELICSCAN_WITH_LIBCAMERA)
+	add_executable(drivers_libcamera_uvc_tests
+		libcamera_uapi/libcamera_uvc_test.cpp
+		libcamera_uapi/fake_uvc_uapi.cpp
+		libcamera_uapi/uvc_shim.c)
+	set_target_properties(drivers_libcamera_uvc_tests PROPERTIES ENABLE_EXPORTS ON)
+	target_link_libraries(drivers_libcamera_uvc_tests PRIVATE relicscan::drivers relicscan_test_support ${CMAKE_DL_LIBS})
+	add_dependencies(drivers_libcamera_uvc_tests relicscan_libcamera)
+	gtest_discover_tests(drivers_libcamera_uvc_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)
+endif()
