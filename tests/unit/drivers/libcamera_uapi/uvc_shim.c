@@ -56,7 +56,9 @@ long relicscanRawSyscall(long n, long a, long b, long c, long d, long e, long f)
 	return ret;
 }
 
-long syscall(long n, ...)
+/* Reads six arguments whatever the caller passed (as the kernel's entry does with registers):
+ * the sixth may lie in the caller's frame, which ASan would take for an overflow. */
+__attribute__((no_sanitize_address)) long syscall(long n, ...)
 {
 	va_list ap;
 	va_start(ap, n);
