@@ -135,6 +135,9 @@ int LibcameraCamera::doOpen(const CameraFormat &requested, CameraFormat &granted
 		return fail(ret, info_.id + ": " + errorName(ret) +
 					 (ret == -EBUSY ? " (in use by another program: libcamera-hello, a daemon?)" : ""));
 	acquired_ = true;
+	support_ = backend_->controlSupport();
+	if (!support_.frameDuration)
+		logger()->info("{}: no FrameDurationLimits: the camera keeps its own frame rate", info_.id);
 	auto bail = [&](int ret, std::string why) {
 		backend_->release();
 		acquired_ = false;
@@ -194,7 +197,21 @@ int LibcameraCamera::doOpen(const CameraFormat &requested, CameraFormat &granted
 
 int LibcameraCamera::doSetControls(const CameraControls &c)
 {
-	if (c.exposureUs && *c.exposureUs * 1000.0 > double(frameDurationNs_))
+	/* As the V4L2 driver: a control the camera does not have is -ENOTSUP, nothing changed. */
+	auto missing = [&](const char *control, const char *what) {
+		return fail(-ENOTSUP, info_.id + ": the camera has no " + control + " control: no " + what +
+					      " through libcamera" +
+					      (support_.frameDuration ? "" : " (a USB camera: v4l2:/dev/videoN has its controls)"));
+	};
+	if (c.exposureUs && !support_.exposure)
+		return missing("ExposureTime", "manual exposure");
+	if (c.autoExposure && !c.exposureUs && !support_.aeEnable)
+		return missing("AeEnable", "auto exposure switch");
+	if (c.analogueGain && !support_.analogueGain)
+		return missing("AnalogueGain", "gain");
+	if ((c.colourGains || c.whiteBalanceK) && !support_.colourGains)
+		return missing("ColourGains", "manual white balance");
+	if (c.exposureUs && support_.frameDuration && *c.exposureUs * 1000.0 > double(frameDurationNs_))
 		return fail(-EINVAL, info_.id + ": exposure " + std::to_string(std::lround(*c.exposureUs)) +
 					     " us is longer than the frame duration the rate pins (" +
 					     std::to_string(frameDurationNs_ / kNsPerUs) + " us at " +

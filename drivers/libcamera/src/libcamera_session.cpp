@@ -108,6 +108,21 @@ public:
 		return 0;
 	}
 
+	LcControlSupport controlSupport() override
+	{
+		LcControlSupport s;
+		if (!camera_)
+			return s;
+		const lc::ControlInfoMap &m = camera_->controls();
+		auto has = [&](const lc::ControlId &id) { return m.find(&id) != m.end(); };
+		s.exposure = has(lc::controls::ExposureTime);
+		s.analogueGain = has(lc::controls::AnalogueGain);
+		s.aeEnable = has(lc::controls::AeEnable);
+		s.colourGains = has(lc::controls::ColourGains) && has(lc::controls::AwbEnable);
+		s.frameDuration = has(lc::controls::FrameDurationLimits);
+		return s;
+	}
+
 	int streamOptions(std::vector<LcStreamOption> &options) override
 	{
 		return camera_ ? optionsOf(*camera_, options) : -ENODEV;

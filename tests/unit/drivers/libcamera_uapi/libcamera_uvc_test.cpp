@@ -190,3 +190,27 @@ TEST_F(LibcameraUvc, StopCancelsTheQueuedRequestsAndAStartAgainStreams)
 	camera.reset();
 	EXPECT_EQ(fake().openFds(), 0);
 }
+
+TEST_F(LibcameraUvc, ControlsTheCameraLacksAreRefused)
+{
+	auto camera = openCamera(vga());
+	ASSERT_TRUE(camera);
+	CameraControls wb;
+	wb.whiteBalanceK = 5000;
+	EXPECT_EQ(camera->setControls(wb), -ENOTSUP);
+	EXPECT_NE(camera->lastError().find("no ColourGains control: no manual white balance"), std::string::npos)
+		<< camera->lastError();
+	EXPECT_NE(camera->lastError().find("v4l2:/dev/videoN"), std::string::npos) << camera->lastError();
+
+	/* The rate is not pinned on UVC (no FrameDurationLimits): an exposure longer than a frame
+	 * at 30 fps is the camera's business, and its frames come. */
+	CameraControls longer;
+	longer.exposureUs = 50000;
+	ASSERT_EQ(camera->setControls(longer), 0) << camera->lastError();
+	ASSERT_EQ(camera->start(), 0) << camera->lastError();
+	Frame f;
+	ASSERT_EQ(camera->grab(monotonicNowNs(), 2 * kNsPerS, f), 0) << camera->lastError();
+	EXPECT_TRUE(fakeFrame(f, 50'000'000)); // its exposure began 50 ms before the readout
+	EXPECT_EQ(fake().controlValues().at(V4L2_CID_EXPOSURE_ABSOLUTE), 500);
+	camera->close();
+}

@@ -40,6 +40,16 @@ struct LcControls {
 	std::optional<int64_t> frameDurationUs; // FrameDurationLimits {d, d}
 };
 
+/* The controls a camera takes (its Camera::controls()): the UVC pipeline of 0.0.3 has only
+ * ExposureTime, AeEnable and AnalogueGain of these (and Brightness, Contrast, Saturation). */
+struct LcControlSupport {
+	bool exposure = true;      // ExposureTime
+	bool analogueGain = true;  // AnalogueGain
+	bool aeEnable = true;      // AeEnable
+	bool colourGains = true;   // ColourGains with AwbEnable
+	bool frameDuration = true; // FrameDurationLimits
+};
+
 /* A completed request, as the driver needs it. */
 struct LcCompletion {
 	unsigned buffer = 0;
@@ -66,6 +76,8 @@ public:
 	virtual int startManager() = 0;
 	virtual std::vector<LcCameraInfo> cameras() = 0;
 	virtual int acquire(const std::string &id) = 0;
+	/* After acquire(). */
+	virtual LcControlSupport controlSupport() { return {}; }
 	/* The still stream's formats (StreamRole::StillCapture). */
 	virtual int streamOptions(std::vector<LcStreamOption> &options) = 0;
 	/* Configures and validates; config comes back as adjusted; then allocates and maps buffers. */

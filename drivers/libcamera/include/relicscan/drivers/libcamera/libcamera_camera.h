@@ -61,6 +61,7 @@ private:
 	LcCameraInfo info_;
 	LcStreamConfig stream_;
 	LcControls controls_;
+	LcControlSupport support_;
 	PixelFormat output_ = PixelFormat::Grey8;
 	int64_t frameDurationNs_ = 0;
 	bool acquired_ = false;
