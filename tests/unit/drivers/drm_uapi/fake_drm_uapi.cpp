@@ -297,6 +297,7 @@ void FakeDrmUapi::reset()
 		const std::string path = dirPath_ + "/" + c->spec.name;
 		syscall(SYS_unlinkat, AT_FDCWD, path.c_str(), 0);
 	}
+	retired_.insert(retired_.end(), cards_.begin(), cards_.end());
 	cards_.clear();
 	unknown_.clear();
 	busyFlips = 0;

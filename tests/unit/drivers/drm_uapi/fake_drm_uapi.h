@@ -136,6 +136,7 @@ private:
 	std::condition_variable wake_;
 	std::thread vblankThread_;
 	std::vector<Card *> cards_;
+	std::vector<Card *> retired_; // removed by reset(), kept for the fds still open on them
 	std::vector<File *> files_; // by fd number
 	std::vector<std::string> unknown_;
 	std::vector<std::pair<void *, Buffer *>> mappings_;

@@ -100,8 +100,10 @@ FakeGpioUapi &FakeGpioUapi::instance()
 void FakeGpioUapi::reset()
 {
 	std::lock_guard lock(mutex_);
-	for (Chip *c : chips_)
+	for (Chip *c : chips_) {
 		c->removed = true; // kept: fds still point at it
+		retired_.push_back(c);
+	}
 	chips_.erase(std::remove_if(chips_.begin(), chips_.end(), [](Chip *c) { return c->removed; }), chips_.end());
 	onOutput = nullptr;
 	delayBeforeSet = nullptr;

@@ -71,6 +71,7 @@ private:
 
 	mutable std::mutex mutex_;
 	std::vector<Chip *> chips_;
+	std::vector<Chip *> retired_; // removed by reset(), kept for the fds still open on them
 	std::vector<Fd *> fds_; // by fd number
 	std::atomic<int> watched_{0};
 	std::atomic<uint64_t> allocations_{0};
