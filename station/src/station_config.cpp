@@ -402,6 +402,9 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		s.real("home_speed_deg_s", 0.0, 3600.0, st.homeSpeedDegS, true);
 		s.real("home_offset_deg", -360.0, 360.0, st.homeOffsetDeg);
 		s.boolean("realtime", t.realtime);
+		/* A real-time stepping thread also locks what it touches (stack, code, data: about 150 KiB,
+		 * within the unit's LimitMEMLOCK=8M): a page fault on it would be a late step. */
+		t.lockMemory = t.realtime;
 		if (s.ok() && (st.microsteps & (st.microsteps - 1)) != 0)
 			s.fail("microsteps", std::to_string(st.microsteps) + " is not a power of two (1, 2, 4 .. 256)");
 		if (s.ok()) {

@@ -199,6 +199,8 @@ TEST(StationConfig, DefaultsAreTheDocumentedOnes)
 	EXPECT_TRUE(c.onVirtualRig());
 	EXPECT_FALSE(c.buttonWired);
 	EXPECT_FALSE(c.ledWired);
+	EXPECT_FALSE(c.turntable.realtime);
+	EXPECT_FALSE(c.turntable.lockMemory);
 	EXPECT_EQ(c.button.longPressMs, 2000.0);
 	EXPECT_EQ(c.scan.views, 24);
 	EXPECT_EQ(c.scan.voxelMm, 0.25);
@@ -311,6 +313,7 @@ lift_mm = 0
 	EXPECT_EQ(c.turntable.stepper.homeSpeedDegS, 10.0);
 	EXPECT_EQ(c.turntable.stepper.homeOffsetDeg, -12.5);
 	EXPECT_TRUE(c.turntable.realtime);
+	EXPECT_TRUE(c.turntable.lockMemory); // with realtime
 	EXPECT_EQ(c.turntable.stepper.validate(), "");
 	EXPECT_EQ(c.camera.device, "v4l2:/dev/video0");
 	EXPECT_EQ(c.camera.format.width, 1920u);
