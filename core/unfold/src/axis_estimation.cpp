@@ -115,27 +115,27 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		 * Huber-weighted so that a handle or a lid in the slice does not move it. */
 		constexpr int kTerms = 6;
 		const size_t ns = members[k].size();
-		Eigen::MatrixXd X(ns, kTerms);
-		Eigen::VectorXd y(ns);
+		std::vector<std::array<double, kTerms>> X(ns);
+		std::vector<double> res;
+		std::vector<uint8_t> bin(ns);
 		for (size_t m = 0; m < ns; m++) {
 			const Eigen::Vector3d &p = a[members[k][m]];
-			const double ang = std::atan2(p.y() - c.centre.y(), p.x() - c.centre.x());
-			X.row(m) << 1.0, dz[m], std::cos(ang), std::sin(ang), std::cos(2 * ang), std::sin(2 * ang);
-			y(m) = rr[m];
+			const double dx = p.x() - c.centre.x(), dy = p.y() - c.centre.y();
+			bin[m] = static_cast<uint8_t>(std::clamp(static_cast<int>((std::atan2(dy, dx) + M_PI) / (2 * M_PI) * 36.0), 0, 35));
+			/* cos and sin of the angle about the centre, and of twice it. */
+			const double cs = rr[m] > 0.0 ? dx / rr[m] : 1.0, sn = rr[m] > 0.0 ? dy / rr[m] : 0.0;
+			X[m] = {1.0, dz[m], cs, sn, cs * cs - sn * sn, 2.0 * sn * cs};
 		}
-		Eigen::VectorXd res(ns);
 		double sigma = 0.0;
-		const Eigen::VectorXd coef = robustLinearFit(X, y, 1e-3 * c.radius, res, sigma);
+		const Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, rr, 1e-3 * c.radius, res, sigma);
 		const double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
 		/* A slice is a section when its inliers go at least 60 degrees around the centre (a
 		 * straight strip fits a huge circle that it hardly goes around). */
 		std::array<uint8_t, 36> around{};
 		for (size_t m = 0; m < ns; m++)
-			if (std::abs(res(m)) <= band) {
+			if (std::abs(res[m]) <= band) {
 				slice.inliers++;
-				const Eigen::Vector3d &p = a[members[k][m]];
-				const double ang = std::atan2(p.y() - c.centre.y(), p.x() - c.centre.x());
-				around[std::clamp(static_cast<int>((ang + M_PI) / (2 * M_PI) * 36.0), 0, 35)] = 1;
+				around[bin[m]] = 1;
 			}
 		if (std::count(around.begin(), around.end(), 1) < 6)
 			slice.inliers = 0;

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -47,44 +48,76 @@ inline double robustScale(const std::vector<double> &v)
  * of y, three Huber iterations then three of Tukey's bisquare (c = 4.685 sigma, sigma at least
  * minScale), so that a minority far off (a handle in a section's slab) has no weight at all and
  * a Huber start from plain least squares (which such a minority drags) is not needed. res gets
- * the residuals, sigma their robust scale. */
-inline Eigen::VectorXd robustLinearFit(const Eigen::MatrixXd &X, const Eigen::VectorXd &y, double minScale,
-				       Eigen::VectorXd &res, double &sigma)
+ * the residuals, sigma their robust scale. M terms, the rows of X one array each: the weighted
+ * normal equations are summed row by row in fixed-size matrices (the fits of the axis's slices
+ * and of the appendages' slabs are hundreds of them on a few hundred samples each). */
+template<int M>
+Eigen::Matrix<double, M, 1> robustLinearFit(const std::vector<std::array<double, M>> &X, const std::vector<double> &y,
+					    double minScale, std::vector<double> &res, double &sigma)
 {
-	const Eigen::Index n = X.rows(), m = X.cols();
-	Eigen::VectorXd coef = Eigen::VectorXd::Zero(m);
-	std::vector<double> resv(static_cast<size_t>(n));
-	for (Eigen::Index i = 0; i < n; i++)
-		resv[i] = y(i);
-	coef(0) = median(resv);
-	res = y - X * coef;
-	Eigen::VectorXd w(n);
+	using Vec = Eigen::Matrix<double, M, 1>;
+	using Mat = Eigen::Matrix<double, M, M>;
+	const size_t n = X.size();
+	Vec coef = Vec::Zero();
+	res.assign(y.begin(), y.end());
+	coef(0) = medianInPlace(res);
+	std::vector<double> w(n);
+	auto residuals = [&] {
+		for (size_t i = 0; i < n; i++) {
+			double p = 0.0;
+#pragma GCC unroll 16
+			for (int t = 0; t < M; t++)
+				p += X[i][t] * coef(t);
+			res[i] = y[i] - p;
+		}
+	};
+	residuals();
+	/* The sums of w x_p y and w x_p x_q (q <= p), row by row into one array (independent
+	 * accumulators: no chain of dependent additions). */
+	constexpr int kSums = M * (M + 1) / 2 + M;
 	for (int it = 0; it < 6; it++) {
-		for (Eigen::Index i = 0; i < n; i++)
-			resv[i] = res(i);
-		sigma = std::max(robustScale(resv), minScale);
+		sigma = std::max(robustScale(res), minScale);
+		const double k = (it < 3 ? 1.345 : 4.685) * sigma;
 		if (it < 3) {
-			const double k = 1.345 * sigma;
-			for (Eigen::Index i = 0; i < n; i++)
-				w(i) = std::abs(res(i)) <= k ? 1.0 : k / std::abs(res(i));
+			for (size_t i = 0; i < n; i++) {
+				const double a = std::abs(res[i]);
+				w[i] = a <= k ? 1.0 : k / a;
+			}
 		} else {
-			const double c = 4.685 * sigma;
-			for (Eigen::Index i = 0; i < n; i++) {
-				const double u = res(i) / c;
-				w(i) = std::abs(u) < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
+			for (size_t i = 0; i < n; i++) {
+				const double u = res[i] / k, v = 1.0 - u * u;
+				w[i] = std::abs(u) < 1.0 ? v * v : 0.0;
 			}
 		}
-		Eigen::MatrixXd A = X.transpose() * w.asDiagonal() * X;
+		double sums[kSums] = {};
+		for (size_t i = 0; i < n; i++) {
+			const std::array<double, M> &x = X[i];
+			int e = 0;
+#pragma GCC unroll 16
+			for (int p = 0; p < M; p++) {
+				const double wp = w[i] * x[p];
+				sums[e++] += wp * y[i];
+#pragma GCC unroll 16
+				for (int q = 0; q <= p; q++)
+					sums[e++] += wp * x[q];
+			}
+		}
+		Mat A;
+		Vec b;
+		int e = 0;
+		for (int p = 0; p < M; p++) {
+			b(p) = sums[e++];
+			for (int q = 0; q <= p; q++)
+				A(p, q) = A(q, p) = sums[e++];
+		}
 		A.diagonal().array() += 1e-9;
-		const Eigen::VectorXd next = A.ldlt().solve(X.transpose() * (w.array() * y.array()).matrix());
+		const Vec next = A.ldlt().solve(b);
 		if (!next.allFinite())
 			break;
 		coef = next;
-		res = y - X * coef;
+		residuals();
 	}
-	for (Eigen::Index i = 0; i < n; i++)
-		resv[i] = res(i);
-	sigma = robustScale(resv);
+	sigma = robustScale(res);
 	return coef;
 }
 

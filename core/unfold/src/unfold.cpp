@@ -406,14 +406,15 @@ struct Unfolder::Impl {
 	std::vector<uint32_t> zOrder;
 	std::vector<uint32_t> bucketStart; // kBuckets + 1
 	double bucketWidth = 1.0;
+	int bucketOf(double z) const
+	{
+		return std::clamp(static_cast<int>(std::floor((z - cyl.zMin) / bucketWidth)), 0, kBuckets - 1);
+	}
 	std::pair<size_t, size_t> zRange(double lo, double hi) const
 	{
-		auto bucket = [&](double z) {
-			return std::clamp(static_cast<int>(std::floor((z - cyl.zMin) / bucketWidth)), 0, kBuckets - 1);
-		};
 		if (hi < cyl.zMin || lo > cyl.zMax)
 			return {0, 0};
-		return {bucketStart[bucket(lo)], bucketStart[bucket(hi) + 1]};
+		return {bucketStart[bucketOf(lo)], bucketStart[bucketOf(hi) + 1]};
 	}
 	double meanRadius = 0.0;
 
@@ -432,9 +433,13 @@ struct Unfolder::Impl {
 	double slabZ0 = 0.0, slabStep = 1.0;
 	bool haveProfile = false;
 	/* Per-point scratch of run(), kept so that a re-render touches no fresh memory. */
-	std::vector<uint8_t> scratchBeyond, scratchWall;
+	std::vector<uint8_t> scratchBeyond, scratchWall, scratchSlab;
+	std::vector<float> scratchShape;
 	std::vector<float> profileR, profileSlope;
 	double profileZ0 = 0.0, profileInvStep = 1.0;
+	/* Per point, what the relief needs of the profile (it depends on the axis only, not on the
+	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
+	std::vector<float> profileOff, profileInvNorm;
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	void findAppendages();
@@ -551,6 +556,8 @@ void Unfolder::Impl::prepareSmoothProfile()
 	haveProfile = true;
 	profileR.clear();
 	profileSlope.clear();
+	profileOff.clear();
+	profileInvNorm.clear();
 	const size_t n = cyl.size();
 	const double height = cyl.zMax - cyl.zMin;
 	if (!(height > 0.0) || n < 100)
@@ -674,6 +681,20 @@ void Unfolder::Impl::prepareSmoothProfile()
 		profileR[k] = static_cast<float>(evaluate(static_cast<double>(k) / kTable * spans, slope));
 		profileSlope[k] = static_cast<float>(slope);
 	}
+	profileOff.resize(n);
+	profileInvNorm.resize(n);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
+		const double last = static_cast<double>(profileR.size() - 1);
+		for (size_t i = begin; i < end; i++) {
+			const double u = std::clamp((cyl.z[i] - profileZ0) * profileInvStep, 0.0, last);
+			const size_t q = std::min(profileR.size() - 2, static_cast<size_t>(u));
+			const double fu = u - q;
+			const double r0 = profileR[q] + fu * (profileR[q + 1] - profileR[q]);
+			const double slope = profileSlope[q] + fu * (profileSlope[q + 1] - profileSlope[q]);
+			profileOff[i] = static_cast<float>(cyl.r[i] - r0);
+			profileInvNorm[i] = static_cast<float>(1.0 / std::sqrt(1.0 + slope * slope));
+		}
+	});
 }
 
 void Unfolder::Impl::findAppendages()
@@ -700,73 +721,149 @@ void Unfolder::Impl::findAppendages()
 	slabRadius.assign(slabs, 0.0f);
 	std::vector<std::array<uint8_t, 36>> slabBins(slabs);
 	std::vector<std::array<double, 7>> slabModel(slabs, std::array<double, 7>{});
+	std::vector<uint8_t> slabFitted(slabs, 0);
 	slabZ0 = cyl.zMin;
 	slabStep = step;
+	/* Each point's slab (kNoSlab: none, or on the axis), in one pass over the arrays in order: a
+	 * slab's points are then told by one byte each, not by their height read in the z order. */
+	constexpr uint8_t kNoSlab = 255;
+	static_assert(240 < kNoSlab);
+	std::vector<uint8_t> &slabOf = scratchSlab;
+	slabOf.resize(n);
+	const size_t chunks = chunkCount(n, kPointChunk);
+	std::vector<std::vector<uint32_t>> chunkSlabCount(chunks, std::vector<uint32_t>(slabs, 0));
+	const double zMin = cyl.zMin;
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		std::vector<uint32_t> &count = chunkSlabCount[ch];
+		for (size_t i = begin; i < end; i++) {
+			const double z = cyl.z[i];
+			int sl = std::clamp(static_cast<int>((z - zMin) / step), 0, slabs - 1);
+			/* The slab whose [lo, lo + step) holds z (the last one also takes its top). */
+			while (sl > 0 && z < zMin + sl * step)
+				sl--;
+			while (sl < slabs - 1 && !(z < (zMin + sl * step) + step))
+				sl++;
+			const bool in = z >= zMin + sl * step && cyl.r[i] > 0.0f;
+			slabOf[i] = in ? static_cast<uint8_t>(sl) : kNoSlab;
+			count[sl] += in;
+		}
+	});
+	std::vector<size_t> slabCount(slabs, 0);
+	for (const auto &count : chunkSlabCount)
+		for (int sl = 0; sl < slabs; sl++)
+			slabCount[sl] += count[sl];
+	const bool allInSlabs = std::accumulate(slabCount.begin(), slabCount.end(), size_t(0)) == n;
+	constexpr int kTerms = 6;
+	auto designRow = [&](uint32_t i, double zc, double *x) {
+		const double c = cyl.x[i] / cyl.r[i], s = cyl.y[i] / cyl.r[i];
+		x[0] = 1.0;
+		x[1] = cyl.z[i] - zc;
+		x[2] = c;
+		x[3] = s;
+		x[4] = 2 * c * c - 1;
+		x[5] = 2 * s * c;
+	};
+	/* Each slab's model from an even stride of its points (in z order). */
 	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
-		std::vector<uint32_t> members;
 		for (int sl = range.start; sl < range.end; sl++) {
-			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
-			const auto [b, e] = zRange(lo, hi);
-			members.clear();
-			for (size_t k = b; k < e; k++) {
-				const uint32_t i = zOrder[k];
-				if (cyl.z[i] >= lo && (cyl.z[i] < hi || sl == slabs - 1) && cyl.r[i] > 0.0f)
-					members.push_back(i);
-			}
-			if (members.size() < 40)
+			if (slabCount[sl] < 40)
 				continue;
-			constexpr int kTerms = 6;
-			auto row = [&](uint32_t i, double *x) {
-				const double c = cyl.x[i] / cyl.r[i], s = cyl.y[i] / cyl.r[i];
-				x[0] = 1.0;
-				x[1] = cyl.z[i] - zc;
-				x[2] = c;
-				x[3] = s;
-				x[4] = 2 * c * c - 1;
-				x[5] = 2 * s * c;
+			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
+			const size_t stride = std::max<size_t>(1, slabCount[sl] / 600); // a 6-term model: 600 samples are plenty
+			const size_t ns = (slabCount[sl] + stride - 1) / stride;
+			std::vector<std::array<double, kTerms>> X(ns);
+			std::vector<double> y(ns), res;
+			/* Every stride-th of the slab's points in z order. When every point is in a slab, a
+			 * bucket strictly inside the slab's holds only its points: only the two end buckets
+			 * are read point by point (each sample is checked; the walk over all is the
+			 * fallback). */
+			size_t m = 0;
+			auto take = [&](uint32_t i) {
+				designRow(i, zc, X[m].data());
+				y[m] = cyl.r[i];
+				m++;
 			};
-			const size_t stride = std::max<size_t>(1, members.size() / 600); // a 6-term model: 600 samples are plenty
-			const size_t ns = (members.size() + stride - 1) / stride;
-			Eigen::MatrixXd X(ns, kTerms);
-			Eigen::VectorXd y(ns), res(ns);
-			for (size_t m = 0; m < ns; m++) {
-				double x[kTerms];
-				row(members[m * stride], x);
-				X.row(m) = Eigen::Map<Eigen::Matrix<double, 1, kTerms>>(x);
-				y(m) = cyl.r[members[m * stride]];
+			auto walk = [&](size_t b, size_t e, size_t &member, bool check) {
+				for (size_t k = b; k < e && m < ns; k++) {
+					const uint32_t i = zOrder[k];
+					if (check && slabOf[i] != sl)
+						continue;
+					if (member++ % stride == 0)
+						take(i);
+				}
+			};
+			const int q0 = bucketOf(lo), q1 = bucketOf(hi);
+			bool exact = allInSlabs;
+			size_t member = 0;
+			for (int q = q0; q <= q1 && exact && m < ns; q++) {
+				const size_t b = bucketStart[q], e = bucketStart[q + 1];
+				if (q == q0 || q == q1) {
+					walk(b, e, member, true);
+					continue;
+				}
+				for (size_t at = (member + stride - 1) / stride * stride; at < member + (e - b) && m < ns; at += stride) {
+					const uint32_t i = zOrder[b + (at - member)];
+					if (slabOf[i] != sl) {
+						exact = false;
+						break;
+					}
+					take(i);
+				}
+				member += e - b;
+			}
+			if (!exact || m != ns) {
+				const auto [b, e] = zRange(lo, hi);
+				m = 0;
+				member = 0;
+				walk(b, e, member, true);
 			}
 			double sigma = 0.0;
-			const Eigen::VectorXd coef = robustLinearFit(X, y, 0.01 * gap, res, sigma);
+			const Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, y, 0.01 * gap, res, sigma);
 			slabRadius[sl] = static_cast<float>(coef(0));
 			slabHarmonics[sl] = {static_cast<float>(coef(2)), static_cast<float>(coef(3)), static_cast<float>(coef(4)),
 					     static_cast<float>(coef(5))};
-			const double cut = std::max({2.0 * gap, 0.04 * coef(0), 5.0 * sigma});
-			std::array<uint8_t, 36> bins{};
-			size_t found = 0;
-			for (uint32_t i : members) {
-				double x[kTerms];
-				row(i, x);
-				double model = 0.0;
-				for (int t = 0; t < kTerms; t++)
-					model += x[t] * coef(t);
-				if (cyl.r[i] - model > cut) {
-					flags[i] = 1;
-					found++;
-					bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
-				}
-			}
-			const int covered = static_cast<int>(std::count(bins.begin(), bins.end(), 1));
-			if (covered > 14) {
-				for (uint32_t i : members)
-					flags[i] = 0;
-				found = 0;
-				bins.fill(0);
-			}
-			counts[sl] = found;
-			slabBins[sl] = bins;
 			slabModel[sl] = {coef(0), coef(1), coef(2), coef(3), coef(4), coef(5), sigma};
+			slabFitted[sl] = 1;
 		}
 	});
+	/* The points farther out than the cut, in one pass in order (a handle is a few of them). */
+	std::vector<double> slabCut(slabs, 0.0);
+	for (int sl = 0; sl < slabs; sl++)
+		slabCut[sl] = std::max({2.0 * gap, 0.04 * slabModel[sl][0], 5.0 * slabModel[sl][6]});
+	std::vector<std::vector<uint32_t>> chunkOut(chunks);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		for (size_t i = begin; i < end; i++) {
+			const uint8_t sl = slabOf[i];
+			if (sl == kNoSlab || !slabFitted[sl])
+				continue;
+			const auto &mo = slabModel[sl];
+			double x[kTerms];
+			designRow(static_cast<uint32_t>(i), cyl.zMin + sl * step + 0.5 * step, x);
+			double model = 0.0;
+			for (int t = 0; t < kTerms; t++)
+				model += x[t] * mo[t];
+			if (cyl.r[i] - model > slabCut[sl])
+				chunkOut[ch].push_back(static_cast<uint32_t>(i));
+		}
+	});
+	for (const auto &out : chunkOut)
+		for (uint32_t i : out) {
+			flags[i] = 1;
+			counts[slabOf[i]]++;
+			slabBins[slabOf[i]][std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+		}
+	/* All around, it is a rim or a flange. */
+	std::vector<uint8_t> rim(slabs, 0);
+	for (int sl = 0; sl < slabs; sl++)
+		if (std::count(slabBins[sl].begin(), slabBins[sl].end(), 1) > 14) {
+			rim[sl] = 1;
+			counts[sl] = 0;
+			slabBins[sl].fill(0);
+		}
+	for (const auto &out : chunkOut)
+		for (uint32_t i : out)
+			if (rim[slabOf[i]])
+				flags[i] = 0;
 	/* Where an appendage joins the wall it is closer to it than the cut: within 3 slabs and one
 	 * angular bin of the points found, points more than max(half a wall gap, 3 sigmas, 1 % of the
 	 * radius) outside are the appendage too (decoration stays: it is within half a wall gap). */
@@ -1417,25 +1514,28 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			sum += tb[k];
 		rowMean[i] = static_cast<float>(sum / kReliefAngles);
 	}
-	auto shapeRelief = [&](int i, double t, double rel, double rho, double zAligned) -> float {
+	/* The rows' shape about their mean (the profile's radius is r0), tabulated around them. */
+	std::vector<float> &shapeTable = m.scratchShape;
+	shapeTable.resize(reliefTable.size());
+	for (int i = 0; i <= rows; i++)
+		for (int k = 0; k <= kReliefAngles; k++) {
+			const size_t at = static_cast<size_t>(i) * (kReliefAngles + 1) + k;
+			shapeTable[at] = reliefTable[at] - rowMean[i];
+		}
+	auto shapeRelief = [&](int i, double t, double rel, size_t idx) -> float {
 		const float f = static_cast<float>(rel) * reliefToIndex;
 		const int k = std::clamp(static_cast<int>(f), 0, kReliefAngles - 1);
 		const float w = f - k;
 		auto shapeAt = [&](int row) {
-			const float *tb = &reliefTable[static_cast<size_t>(row) * (kReliefAngles + 1) + k];
-			return static_cast<double>(tb[0] + w * (tb[1] - tb[0]) - rowMean[row]);
+			const float *tb = &shapeTable[static_cast<size_t>(row) * (kReliefAngles + 1) + k];
+			return tb[0] + w * (tb[1] - tb[0]);
 		};
-		const double d1 = shapeAt(i), d2 = shapeAt(i + 1);
-		const double d0 = i > 0 ? shapeAt(i - 1) : d1, d3 = i + 2 <= rows ? shapeAt(i + 2) : d2;
-		const double tc = std::clamp(t, 0.0, 1.0);
-		const double a = -d0 + d2, b = 2 * d0 - 5 * d1 + 4 * d2 - d3, c = -d0 + 3 * d1 - 3 * d2 + d3;
-		const double shape = 0.5 * (2 * d1 + tc * (a + tc * (b + tc * c)));
-		const double u = std::clamp((zAligned - m.profileZ0) * m.profileInvStep, 0.0, double(m.profileR.size() - 1));
-		const size_t q = std::min(m.profileR.size() - 2, static_cast<size_t>(u));
-		const double fu = u - q;
-		const double r0 = m.profileR[q] + fu * (m.profileR[q + 1] - m.profileR[q]);
-		const double slope = m.profileSlope[q] + fu * (m.profileSlope[q + 1] - m.profileSlope[q]);
-		return static_cast<float>((rho - r0 - shape) / std::sqrt(1.0 + slope * slope));
+		const float d1 = shapeAt(i), d2 = shapeAt(i + 1);
+		const float d0 = i > 0 ? shapeAt(i - 1) : d1, d3 = i + 2 <= rows ? shapeAt(i + 2) : d2;
+		const float tc = static_cast<float>(std::clamp(t, 0.0, 1.0));
+		const float a = -d0 + d2, b = 2 * d0 - 5 * d1 + 4 * d2 - d3, c = -d0 + 3 * d1 - 3 * d2 + d3;
+		const float shape = 0.5f * (2 * d1 + tc * (a + tc * (b + tc * c)));
+		return (m.profileOff[idx] - shape) * m.profileInvNorm[idx];
 	};
 	auto smoothRelief = [&](int i, double t, double rel, double rho, double zq) -> float {
 		const float f = static_cast<float>(rel) * reliefToIndex;
@@ -1577,7 +1677,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			result.d[idx] = static_cast<float>(dist);
 			result.cell[idx] = i * cols + j;
 			if (useProfile) {
-				result.relief[idx] = shapeRelief(i, 1.0 - v, rel, m.cyl.r[idx], q.z());
+				result.relief[idx] = shapeRelief(i, 1.0 - v, rel, idx);
 			} else if (thetaIsAngle) {
 				result.relief[idx] = smoothRelief(i, 1.0 - v, rel, m.cyl.r[idx], q.z() - sectionZ[0]);
 			} else {
