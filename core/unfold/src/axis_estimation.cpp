@@ -365,12 +365,30 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		std::vector<std::pair<double, int>> screen;
 		for (int k = 0; k < 4; k++)
 			screen.emplace_back(-fitSlices(coarse, centroid, starts[k]).inlierShare, k);
-		std::sort(screen.begin(), screen.end());
+		/* Best screened first; of equal ones the input's Z (it wins a tie below anyway). */
+		std::sort(screen.begin(), screen.end(), [](const auto &a, const auto &b) {
+			if (a.first != b.first)
+				return a.first < b.first;
+			return (a.second == 3) != (b.second == 3) ? a.second == 3 : a.second < b.second;
+		});
 		std::vector<Trial> trials(4);
 		std::vector<bool> tried(4, false);
 		double bestShare = -1.0;
 		int bestK = -1;
 		for (const auto &[negShare, k] : screen) {
+			/* A start within a degree of an axis already refined converges to it: that trial
+			 * stands for it (a station scan's Z is its largest principal axis, or near it). */
+			int same = -1;
+			for (int j = 0; j < 4 && same < 0; j++)
+				if (tried[j] && trials[j].fit.centres.size() >= 3 &&
+				    std::abs(starts[k].normalized().dot(trials[j].direction)) > std::cos(M_PI / 180.0))
+					same = j;
+			if (same >= 0) {
+				trials[k] = trials[same];
+				tried[k] = true;
+				logger->debug("axis trial {}: within a degree of trial {}", k, same);
+				continue;
+			}
 			trials[k] = refine(coarse, centroid, starts[k], 12, bestShare - 0.3);
 			tried[k] = true;
 			logger->debug("axis trial {}: inlier share {:.3f}, scatter {:.4f}, {} slices", k,

@@ -616,8 +616,7 @@ void Unfolder::Impl::prepareSmoothProfile()
 	}
 	for (int c = 0; c < coeffs; c++)
 		coef(c) = level[std::clamp(c - 1, 0, spans - 1)];
-	std::vector<double> res(m), resv(m);
-	Eigen::VectorXd w(m);
+	std::vector<double> res(m);
 	auto evaluate = [&](double u, double &slope) {
 		int span;
 		double b[4];
@@ -634,11 +633,21 @@ void Unfolder::Impl::prepareSmoothProfile()
 		return v;
 	};
 	const double minScale = 0.005; // mm: a noiseless synthetic surface still gets finite weights
+	/* Each sample's span and basis, once (the heights do not change between iterations). */
+	std::vector<int> spanOf(m);
+	std::vector<std::array<double, 4>> basisOf(m);
+	for (size_t k = 0; k < m; k++)
+		basis(zs[k], spanOf[k], basisOf[k].data());
 	for (int it = 0; it < 10; it++) {
-		double slope;
-		for (size_t k = 0; k < m; k++)
-			resv[k] = res[k] = rs[k] - evaluate(zs[k], slope);
-		const double sigma = std::max(robustScale(resv), minScale);
+		for (size_t k = 0; k < m; k++) {
+			const double *bk = basisOf[k].data();
+			const int span = spanOf[k];
+			double v = 0.0;
+			for (int q = 0; q < 4; q++)
+				v += bk[q] * coef(span + q);
+			res[k] = rs[k] - v;
+		}
+		const double sigma = std::max(robustScale(res), minScale);
 		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
 		Eigen::VectorXd b = Eigen::VectorXd::Zero(coeffs);
 		for (size_t k = 0; k < m; k++) {
@@ -656,9 +665,8 @@ void Unfolder::Impl::prepareSmoothProfile()
 			 * radius is larger: 1 / r weighs the angles evenly (the mean radius of the
 			 * section, as the sections' fits have it). */
 			wk /= std::max(rs[k], 1e-3);
-			int span;
-			double bb[4];
-			basis(zs[k], span, bb);
+			const int span = spanOf[k];
+			const double *bb = basisOf[k].data();
 			for (int p = 0; p < 4; p++) {
 				b(span + p) += wk * bb[p] * rs[k];
 				for (int q = 0; q < 4; q++)
