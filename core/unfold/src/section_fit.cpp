@@ -95,6 +95,37 @@ double SectionFitResult::radiusAt(double angleRad, double offsetMm) const
 	return evaluate(coefficients, order, angleRad, offsetMm);
 }
 
+void AngleHarmonics::build(const std::vector<double> &anglesRad, int maxOrder)
+{
+	order = maxOrder;
+	angles = anglesRad;
+	cs.resize(angles.size() * 2 * order);
+	double row[64];
+	for (size_t k = 0; k < angles.size(); k++) {
+		designRow({static_cast<float>(angles[k]), 0.0f, 0.0f}, order, row);
+		std::copy(row + 1, row + 1 + 2 * order, cs.begin() + k * 2 * order);
+	}
+}
+
+double SectionFitResult::radiusAt(const AngleHarmonics &h, size_t k, double offsetMm) const
+{
+	if (!ok || order > h.order)
+		return order > h.order ? radiusAt(h.angles[k], offsetMm) : circleRadius + circleSlope * offsetMm;
+	const int b = angleBin(h.angles[k]);
+	const bool near = covered.empty() || covered[b] || covered[(b + 1) % kBins] ||
+			  covered[(b + kBins - 1) % kBins];
+	if (!near)
+		return circleRadius + circleSlope * offsetMm;
+	/* The row designRow would give: the recurrence's first terms do not depend on the order. */
+	double row[64];
+	row[0] = 1.0;
+	std::copy_n(h.cs.begin() + k * 2 * h.order, 2 * order, row + 1);
+	const float off = static_cast<float>(offsetMm);
+	row[2 * order + 1] = off;
+	row[2 * order + 2] = double(off) * off;
+	return Eigen::Map<const Eigen::VectorXd>(row, 2 * order + 3).dot(coefficients);
+}
+
 SectionFitResult fitSection(const std::vector<SectionSample> &samplesIn, const SectionFitOptions &options)
 {
 	SectionFitResult result;

@@ -1327,11 +1327,38 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * order 4), and each row's position along the guide. */
 	constexpr int kReliefAngles = 1024;
 	std::vector<float> reliefTable(static_cast<size_t>(rows + 1) * (kReliefAngles + 1));
+	/* With every row's meridian at the same angle (the axis guide), the table's angles are the
+	 * same for all rows: their sines and cosines once (radiusFor's arithmetic otherwise). */
+	bool sameAngles = true;
+	for (int i = 1; i <= rows; i++)
+		sameAngles = sameAngles && sec.meridianAngle[i] == sec.meridianAngle[0];
+	AngleHarmonics harmonics;
+	if (sameAngles) {
+		std::vector<double> angles(kReliefAngles);
+		for (int k = 0; k < kReliefAngles; k++)
+			angles[k] = sec.meridianAngle[0] + kTwoPi * k / kReliefAngles;
+		harmonics.build(angles, fo.fourierOrder);
+	}
 	cv::parallel_for_(cv::Range(0, rows + 1), [&](const cv::Range &range) {
 		for (int i = range.start; i < range.end; i++) {
 			float *row = &reliefTable[static_cast<size_t>(i) * (kReliefAngles + 1)];
-			for (int k = 0; k < kReliefAngles; k++)
-				row[k] = static_cast<float>(radiusFor(i, sec.meridianAngle[i] + kTwoPi * k / kReliefAngles));
+			const SectionFitResult &fit = fits[i];
+			if (!sameAngles || !fit.ok) {
+				for (int k = 0; k < kReliefAngles; k++)
+					row[k] = static_cast<float>(radiusFor(i, sec.meridianAngle[i] + kTwoPi * k / kReliefAngles));
+			} else {
+				/* radiusFor(i, angles[k]), its fit at the meridian once. */
+				const double fallback = (meridianPoint[i] - sec.origin[i]).norm();
+				const double r0 = flatness[i] > 0.0 ? fit.radiusAt(sec.meridianAngle[i], fitOffsets[i]) : 0.0;
+				for (int k = 0; k < kReliefAngles; k++) {
+					double r = fit.radiusAt(harmonics, k, fitOffsets[i]);
+					if (!(r > 0.0) || !std::isfinite(r))
+						r = fallback;
+					if (flatness[i] > 0.0 && r0 > 0.0 && std::isfinite(r0))
+						r += flatness[i] * (fallback * r / r0 - r);
+					row[k] = static_cast<float>(r);
+				}
+			}
 			row[kReliefAngles] = row[0];
 		}
 	});
@@ -1700,20 +1727,27 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	/* Projection filter (3.5). */
 	t0 = Clock::now();
 	/* On all cores, per chunk (a maximum and a count: the same figures in any order). */
+	/* The parts in the same pass: appendages (and the base, below) are left out of the
+	 * development. */
 	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		float m = 0.0f;
-		for (size_t k = begin; k < end; k++)
-			m = std::max(m, std::abs(result.d[k]));
-		chunkMax[ch] = m;
-	});
-	/* The parts: appendages (and the base, below) are left out of the development. */
-	result.part.assign(n, 0);
+	result.part.resize(n);
 	result.appendagePoints = m.appendagePoints;
-	if (m.cyl.appendage.size() == n)
-		for (size_t k = 0; k < n; k++)
-			if (m.cyl.appendage[k])
-				result.part[k] = 2;
+	const bool haveAppendages = m.cyl.appendage.size() == n;
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		const float *__restrict d = result.d.data();
+		uint8_t *__restrict part = result.part.data();
+		float mx = 0.0f;
+		for (size_t k = begin; k < end; k++)
+			mx = std::max(mx, std::abs(d[k]));
+		if (haveAppendages) {
+			const uint8_t *__restrict app = m.cyl.appendage.data();
+			for (size_t k = begin; k < end; k++)
+				part[k] = static_cast<uint8_t>(2 * app[k]);
+		} else {
+			std::fill(part + begin, part + end, uint8_t(0));
+		}
+		chunkMax[ch] = mx;
+	});
 	result.maxAbsD = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0;
 	/* Dmax of eq. (6) from the outer wall only (see UnfoldResult::gammaDmaxMm), and the relief's
 	 * robust maximum the same way. */

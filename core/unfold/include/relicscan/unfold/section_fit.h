@@ -19,6 +19,16 @@ struct SectionFitOptions {
 	size_t maxSamples = 2500; // the fit uses at most this many (evenly strided)
 };
 
+/* cos ka and sin ka (k = 1..order) at a list of angles, as SectionFitResult::radiusAt computes
+ * them: sections evaluated at the same angles (a table around each row) share them. */
+struct AngleHarmonics {
+	int order = 0;
+	std::vector<double> angles;
+	std::vector<double> cs; // per angle: cos a, sin a, cos 2a, sin 2a, ... up to order
+
+	void build(const std::vector<double> &anglesRad, int maxOrder);
+};
+
 /* The radius of a cross-section as a smooth function of the angle:
  * r(a, s) = a0 + sum_k (a_k cos ka + b_k sin ka) + g1 s + g2 s^2, fitted with Huber weights to the
  * outer wall of the slab; angles without data fall back to the fitted circle (a0). */
@@ -34,6 +44,8 @@ struct SectionFitResult {
 
 	/* The radius at an angle, offset mm off the section plane (within the slab). */
 	double radiusAt(double angleRad, double offsetMm = 0.0) const;
+	/* The same at h.angles[k] (the fit's order at most h.order), without its sine and cosine. */
+	double radiusAt(const AngleHarmonics &h, size_t k, double offsetMm = 0.0) const;
 };
 
 SectionFitResult fitSection(const std::vector<SectionSample> &samples, const SectionFitOptions &options = {});
