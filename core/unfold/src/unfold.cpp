@@ -689,6 +689,12 @@ void Unfolder::Impl::prepareSmoothProfile()
 		profileR[k] = static_cast<float>(evaluate(static_cast<double>(k) / kTable * spans, slope));
 		profileSlope[k] = static_cast<float>(slope);
 	}
+	/* The normal factor tabulated too and interpolated like r0 (no square root and division per
+	 * point: the relief moves by 3e-8 mm on the bench jar, 0.23 um on the YCB tomato can where
+	 * the profile turns into its lids). */
+	std::vector<float> invNorm(kTable + 1);
+	for (int k = 0; k <= kTable; k++)
+		invNorm[k] = static_cast<float>(1.0 / std::sqrt(1.0 + double(profileSlope[k]) * profileSlope[k]));
 	profileOff.resize(n);
 	profileInvNorm.resize(n);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
@@ -698,9 +704,8 @@ void Unfolder::Impl::prepareSmoothProfile()
 			const size_t q = std::min(profileR.size() - 2, static_cast<size_t>(u));
 			const double fu = u - q;
 			const double r0 = profileR[q] + fu * (profileR[q + 1] - profileR[q]);
-			const double slope = profileSlope[q] + fu * (profileSlope[q + 1] - profileSlope[q]);
 			profileOff[i] = static_cast<float>(cyl.r[i] - r0);
-			profileInvNorm[i] = static_cast<float>(1.0 / std::sqrt(1.0 + slope * slope));
+			profileInvNorm[i] = static_cast<float>(invNorm[q] + fu * (invNorm[q + 1] - invNorm[q]));
 		}
 	});
 }
