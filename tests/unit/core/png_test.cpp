@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 #include <png.h>
 
-#include "relicscan/unfold/raster.h"
+#include "relicscan/unfold/png_writer.h"
 
 using namespace relicscan;
 using namespace relicscan::unfold;

@@ -10,38 +10,12 @@
 #include "relicscan/cloud/point_cloud.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/status.h"
+#include "relicscan/unfold/image.h"
+#include "relicscan/unfold/png_writer.h"
 #include "relicscan/unfold/unfold.h"
 
 namespace relicscan::unfold {
 
-/* A plain image: rows top to bottom, channels interleaved (RGB), 8 or 16 bits per channel. */
-struct Image {
-	int width = 0, height = 0, channels = 0, bits = 8;
-	std::vector<uint8_t> data; // 16-bit samples in native byte order
-
-	bool empty() const { return data.empty(); }
-	const uint8_t *pixel(int x, int y) const
-	{
-		return data.data() + (static_cast<size_t>(y) * width + x) * channels * (bits / 8);
-	}
-};
-
-/* An image of the given size and format, every byte set to fill. */
-Image makeImage(int width, int height, int channels, int bits, uint8_t fill = 0);
-
-/* The pixels of an Image without owning them (valid while the image's data is not reallocated;
- * moving the Image keeps them). */
-struct ImageView {
-	int width = 0, height = 0, channels = 0, bits = 8;
-	const uint8_t *data = nullptr;
-	ImageView() = default;
-	ImageView(const Image &image)
-		: width(image.width), height(image.height), channels(image.channels), bits(image.bits),
-		  data(image.empty() ? nullptr : image.data.data())
-	{
-	}
-	bool empty() const { return data == nullptr; }
-};
 
 /* What relief.png and relief16.png show: the relief to the smooth surface (UnfoldResult::relief,
  * no stripe of the grid), or the paper's D to the flat patches (UnfoldResult::d). */
@@ -85,11 +59,5 @@ struct RasterResult {
  * relief, sections with the grid and the prime meridian, and the distortion per cell. */
 RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &unfolding,
 			  const RasterOptions &options = {});
-
-/* Writes a PNG atomically with its pixel density (pHYs) set from dpi. */
-Status writePng(const std::filesystem::path &path, ImageView image, double dpi, FileSync sync = FileSync::Now);
-
-/* Encodes a PNG in memory (with pHYs). */
-std::vector<uint8_t> encodePng(ImageView image, double dpi);
 
 } // namespace relicscan::unfold
