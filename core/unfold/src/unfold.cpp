@@ -18,6 +18,7 @@
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
 #include "counting_sort.h"
+#include "development.h"
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -1375,79 +1376,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.controlPointsAligned = P;
 	result.timingsMs["sections"] = msSince(t0);
 
-	/* Developed control points (3.4): row edge lengths and meridian segment lengths kept. */
-	const int seam = (cols + 1) / 2;
+	/* Developed control points (3.4) and the analytic peers: development.h. */
+	const PeerDevelopment peers = fitPeers(P, rows, cols, zlo, options.method);
+	GridDevelopment grid = developGrid(P, rows, cols, peers);
+	const int seam = grid.seam;
 	result.seamColumn = seam;
-	std::vector<Eigen::Vector2d> right((rows + 1) * stride, Eigen::Vector2d::Zero());
-	std::vector<Eigen::Vector2d> left((rows + 1) * stride, Eigen::Vector2d::Zero());
-	std::vector<double> yRow(rows + 1, 0.0);
-	for (int i = 1; i <= rows; i++)
-		yRow[i] = yRow[i - 1] + (P[i * stride] - P[(i - 1) * stride]).norm();
-
-	/* Cylinder and cone developments (the peers) as functions of an aligned point. */
-	double cylR = 0.0;
-	int cylCount = 0;
-	double coneA = 0.0, coneB = 0.0;
-	{
-		double sz = 0, sr = 0, szz = 0, szr = 0;
-		for (int i = 0; i <= rows; i++)
-			for (int j = 0; j < cols; j++) {
-				const Eigen::Vector3d &p = P[i * stride + j];
-				const double r = std::hypot(p.x(), p.y());
-				cylR += r;
-				cylCount++;
-				sz += p.z();
-				sr += r;
-				szz += p.z() * p.z();
-				szr += p.z() * r;
-			}
-		cylR /= std::max(cylCount, 1);
-		const double nn = cylCount, var = szz / nn - (sz / nn) * (sz / nn);
-		coneB = var > 1e-9 ? (szr / nn - (sz / nn) * (sr / nn)) / var : 0.0;
-		coneA = sr / nn - coneB * sz / nn;
-	}
-	const bool coneIsCylinder = std::abs(coneB) < 1e-4;
-	const double coneL = std::sqrt(1.0 + coneB * coneB);
-	const double coneZa = coneIsCylinder ? 0.0 : -coneA / coneB;
-	const double coneRhoLow = std::abs(zlo - coneZa) * coneL;
-	/* phi: angle from the prime meridian, in (-pi, pi] (or the given side). */
-	auto developAnalytic = [&](const Eigen::Vector3d &p, double phi, float &d) -> Eigen::Vector2d {
-		const double r = std::hypot(p.x(), p.y());
-		if (options.method == Method::Cylinder || coneIsCylinder) {
-			d = static_cast<float>(r - (options.method == Method::Cylinder ? cylR : coneA));
-			const double radius = options.method == Method::Cylinder ? cylR : coneA;
-			return {radius * phi, p.z() - zlo};
-		}
-		const double ell = (r * coneB + (p.z() - coneZa)) / coneL;
-		const double rr = std::abs(ell);
-		const double psi = phi * std::abs(coneB) / coneL;
-		d = static_cast<float>((r - (coneA + coneB * p.z())) / coneL);
-		if (coneB > 0)
-			return {rr * std::sin(psi), rr * std::cos(psi) - coneRhoLow};
-		return {rr * std::sin(psi), coneRhoLow - rr * std::cos(psi)};
-	};
-
-	for (int i = 0; i <= rows; i++) {
-		if (options.method == Method::Paper) {
-			right[i * stride] = {0.0, yRow[i]};
-			for (int j = 0; j < seam; j++)
-				right[i * stride + j + 1] =
-					right[i * stride + j] +
-					Eigen::Vector2d((P[i * stride + j + 1] - P[i * stride + j]).norm(), 0.0);
-			left[i * stride + cols] = {0.0, yRow[i]};
-			for (int j = cols - 1; j >= seam; j--)
-				left[i * stride + j] =
-					left[i * stride + j + 1] -
-					Eigen::Vector2d((P[i * stride + j + 1] - P[i * stride + j]).norm(), 0.0);
-		} else {
-			float dd;
-			for (int j = 0; j <= cols; j++) {
-				const double phiR = kTwoPi * j / cols;
-				right[i * stride + j] = developAnalytic(P[i * stride + j], phiR, dd);
-				left[i * stride + j] = developAnalytic(P[i * stride + j], phiR - kTwoPi, dd);
-			}
-		}
-	}
+	const std::vector<Eigen::Vector2d> &right = grid.right, &left = grid.left;
+	auto developAnalytic = [&peers](const Eigen::Vector3d &p, double phi, float &d) { return peers.develop(p, phi, d); };
 	result.developedControlPoints = right;
 	result.developedControlPointsLeft = left;
 

@@ -2,6 +2,7 @@ add_executable(core_tests
 	cloud_io_test.cpp
 	atomic_dir_test.cpp
 	unfold_test.cpp
+	development_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
