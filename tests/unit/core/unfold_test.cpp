@@ -1,3 +1,4 @@
+#include <array>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -669,4 +670,67 @@ TEST(Unfold, MeridianGuideCutsSectionsOrthogonalToTheMeridian)
 	auto c = unfoldCloud(cyl.cloud, o);
 	ASSERT_TRUE(c.status.ok()) << c.status.message();
 	EXPECT_LT(compare(cyl, c).xyRms, 0.2);
+}
+
+namespace {
+
+/* A round bump 0.5 mm high, 10 mm in radius at 60 degrees on the vase, unfolded with the dial at
+ * 0 (the bump between the meridian and the seam) and at 60 (the bump on the prime meridian, whose
+ * 5 mm-knot spline follows it): the mean relief and D over the points above 0.3 mm of true relief,
+ * and the truth's mean there. */
+struct BumpFigures {
+	double relief = 0.0, d = 0.0, truth = 0.0;
+};
+
+std::array<BumpFigures, 2> bumpOnAndOffTheMeridian()
+{
+	auto relic = makeRelic({.radius = vaseRadius,
+				.heightMm = 120.0,
+				.points = 300000,
+				.relief = bumps({60}, 0.5, 10.0, 48.0, 60.0)});
+	UnfoldOptions o = fine();
+	Unfolder unfolder;
+	unfolder.setCloud(relic.cloud);
+	std::array<BumpFigures, 2> out;
+	for (int k = 0; k < 2; k++) {
+		o.rotateDeg = k == 0 ? 0.0 : 60.0;
+		const auto r = unfolder.run(o);
+		EXPECT_TRUE(r.status.ok()) << r.status.message();
+		size_t nb = 0;
+		for (size_t q = 0; q < relic.relief.size() && q < r.relief.size(); q++)
+			if (relic.relief[q] > 0.3) {
+				out[k].relief += r.relief[q];
+				out[k].d += r.d[q];
+				out[k].truth += relic.relief[q];
+				nb++;
+			}
+		EXPECT_GT(nb, 300u);
+		out[k].relief /= std::max<size_t>(nb, 1);
+		out[k].d /= std::max<size_t>(nb, 1);
+		out[k].truth /= std::max<size_t>(nb, 1);
+		std::printf("dial %.0f: bump relief %.4f D %.4f truth %.4f mm\n", o.rotateDeg, out[k].relief, out[k].d,
+			    out[k].truth);
+	}
+	return out;
+}
+
+} // namespace
+
+TEST(Unfold, DecorationTurnedOntoTheMeridianKeepsItsRelief)
+{
+	/* The relief is to the smooth surface (the profile r0 fitted over all angles, the rows' shape
+	 * about it), not to the meridian's spline: the bump keeps its height on the meridian. */
+	const auto f = bumpOnAndOffTheMeridian();
+	for (const auto &b : f)
+		EXPECT_NEAR(b.relief, b.truth, 0.03);
+	EXPECT_NEAR(f[1].relief, f[0].relief, 0.005) << "the dial moves the relief";
+}
+
+TEST(Unfold, DISABLED_DecorationTurnedOntoTheMeridianKeepsItsD)
+{
+	/* D (developed.ply's z, gamma's filter) is to the patches, whose P_i0 is on the meridian's
+	 * spline: on the meridian the bump's D is 0.25 mm for 0.40 true (off it 0.40). */
+	const auto f = bumpOnAndOffTheMeridian();
+	for (const auto &b : f)
+		EXPECT_NEAR(b.d, b.truth, 0.03);
 }
