@@ -1319,8 +1319,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		}
 		fits[i] = m.sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
 		fitOffsets[i] = fitOffset;
-		P[i * stride] = meridianPoint[i];
-		P[i * stride + cols] = meridianPoint[i];
+		/* With the axis and rows by height, P_i0 takes the section fit's radius at the meridian
+		 * like every other column (the meridian's spline, 5 mm knots, follows a decoration on
+		 * it that its neighbours do not); the spline still gives the rows' heights. */
+		Eigen::Vector3d p0 = meridianPoint[i];
+		if (axisGuide && options.split == SplitMode::Guide && fits[i].ok && !(i == 0 && haveCorner) &&
+		    flatness[i] == 0.0) {
+			const double a = sec.meridianAngle[i], r = fits[i].radiusAt(a, fitOffset);
+			if (r > 0.0 && std::isfinite(r))
+				p0 = sec.origin[i] + r * (std::cos(a) * sec.e1[i] + std::sin(a) * sec.e2[i]);
+		}
+		P[i * stride] = p0;
+		P[i * stride + cols] = p0;
 		for (int j = 1; j < cols; j++) {
 			const double a = sec.meridianAngle[i] + kTwoPi * j / cols;
 			const double r = radiusFor(i, a);

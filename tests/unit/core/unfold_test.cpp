@@ -726,10 +726,11 @@ TEST(Unfold, DecorationTurnedOntoTheMeridianKeepsItsRelief)
 	EXPECT_NEAR(f[1].relief, f[0].relief, 0.005) << "the dial moves the relief";
 }
 
-TEST(Unfold, DISABLED_DecorationTurnedOntoTheMeridianKeepsItsD)
+TEST(Unfold, DecorationTurnedOntoTheMeridianKeepsItsD)
 {
-	/* D (developed.ply's z, gamma's filter) is to the patches, whose P_i0 is on the meridian's
-	 * spline: on the meridian the bump's D is 0.25 mm for 0.40 true (off it 0.40). */
+	/* D (developed.ply's z, gamma's filter) is to the patches: P_i0 takes the section fit's radius
+	 * like its neighbours, not the meridian's spline (5 mm knots), which follows the bump (its D
+	 * was 0.25 mm on the meridian for 0.40 true, 0.40 off it). */
 	const auto f = bumpOnAndOffTheMeridian();
 	for (const auto &b : f)
 		EXPECT_NEAR(b.d, b.truth, 0.03);
