@@ -832,6 +832,39 @@ void Unfolder::Impl::findAppendages()
 				walk(b, e, member, true);
 			}
 			double sigma = 0.0;
+			/* Two handles opposite each other are a second harmonic: a model fitted to every
+			 * point follows them. So first the radius and slope alone; the samples beyond the
+			 * cut from that, when they cover at most 14 of 36 bins (not an oval all round),
+			 * are left out of the model's fit. */
+			{
+				std::vector<std::array<double, 2>> X0(ns);
+				for (size_t q = 0; q < ns; q++)
+					X0[q] = {X[q][0], X[q][1]};
+				double sigma0 = 0.0;
+				std::vector<double> res0;
+				const Eigen::Vector2d c0 = robustLinearFit<2>(X0, y, 0.01 * gap, res0, sigma0);
+				const double cut0 = std::max({2.0 * gap, 0.04 * c0(0), 5.0 * sigma0});
+				std::array<uint8_t, 36> bins0{};
+				std::vector<uint8_t> out(ns, 0);
+				size_t nOut = 0;
+				for (size_t q = 0; q < ns; q++)
+					if (res0[q] > cut0) {
+						out[q] = 1;
+						nOut++;
+						bins0[std::clamp(static_cast<int>((std::atan2(X[q][3], X[q][2]) + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+					}
+				if (nOut > 0 && std::count(bins0.begin(), bins0.end(), 1) <= 14 && ns - nOut >= 40) {
+					std::vector<std::array<double, kTerms>> Xk;
+					std::vector<double> yk;
+					for (size_t q = 0; q < ns; q++)
+						if (!out[q]) {
+							Xk.push_back(X[q]);
+							yk.push_back(y[q]);
+						}
+					X = std::move(Xk);
+					y = std::move(yk);
+				}
+			}
 			const Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, y, 0.01 * gap, res, sigma);
 			slabRadius[sl] = static_cast<float>(coef(0));
 			slabHarmonics[sl] = {static_cast<float>(coef(2)), static_cast<float>(coef(3)), static_cast<float>(coef(4)),

@@ -519,7 +519,7 @@ TEST(Unfold, DISABLED_SplitByMeridianDevelopsAFlatBaseInOrder)
 	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "developed (x, y) RMS within 30 degrees, mm";
 }
 
-TEST(Unfold, DISABLED_HandlesAreLeftOutAndTheMeridianMissesThem)
+TEST(Unfold, HandlesAreLeftOutAndTheMeridianMissesThem)
 {
 	/* A vase with two loop handles at 0 and 180 degrees: the default prime meridian runs
 	 * through one. The wall develops as if they were not there, they are not drawn on it, and
@@ -562,6 +562,8 @@ TEST(Unfold, DISABLED_HandlesAreLeftOutAndTheMeridianMissesThem)
 	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
 	const ReliefFit f = reliefFit(relic, r.relief);
 	EXPECT_GT(f.correlation, 0.95);
+	std::printf("handles: wall xy rms %.3f mm, within 30 deg %.3f mm, %zu of %zu handle points drawn, relief corr %.4f\n",
+		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), drawn, handle, f.correlation);
 }
 
 TEST(Unfold, OvalJarDevelopsToItsPerimeter)
