@@ -4,6 +4,8 @@
  * scan's last frame that each takes can be read off (docs/performance.md). */
 #include <benchmark/benchmark.h>
 
+#include <opencv2/core/utility.hpp>
+
 #include "relicscan/sim/virtual_rig.h"
 #include "relicscan/sl/decode.h"
 #include "relicscan/sl/merge_views.h"
@@ -108,14 +110,18 @@ void BM_ViewCropVoxels(benchmark::State &state)
 }
 BENCHMARK(BM_ViewCropVoxels)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+/* Arg: OpenCV's worker threads (the neighbour searches are spread over them). */
 void BM_ViewOutliers(benchmark::State &state)
 {
+	const int before = cv::getNumThreads();
+	cv::setNumThreads(static_cast<int>(state.range(0)));
 	for (auto _ : state) {
 		cloud::PointCloud c = sl::removeOutliers(voxels(), view().crop);
 		benchmark::DoNotOptimize(c.size());
 	}
+	cv::setNumThreads(before);
 }
-BENCHMARK(BM_ViewOutliers)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ViewOutliers)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_ViewFold(benchmark::State &state)
 {

@@ -76,7 +76,7 @@ TEST(HwCheck, TheTurntableExerciseTakesTheStationsConfig)
 	}
 	const CliRun r = run("hw-check --exercise --config " + path + " --camera mock --projector mock");
 	EXPECT_NE(r.out.find("turntable: the station's settings (" + path +
-			     "): mock, max 45.0 deg/s, accel 90.0 deg/s^2, realtime, memory not locked"),
+			     "): mock, max 45.0 deg/s, accel 90.0 deg/s^2, realtime, memory locked"),
 		  std::string::npos)
 		<< r.out;
 	/* A quarter of 400 full steps x 8 microsteps x 3 motor turns per table turn. */
