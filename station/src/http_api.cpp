@@ -280,9 +280,7 @@ Status HttpApi::bind()
 	const bool tls = !m.config.http.tlsCert.empty() && !m.config.http.tlsKey.empty();
 	ConnectionLimits limits;
 	limits.maxPerClient = m.config.http.maxConnectionsPerClient;
-	limits.timeoutS = m.config.http.timeoutS;
-	limits.keepAliveTimeoutS = 5;
-	limits.keepAliveMaxCount = 100;
+	limits.timeoutS = m.config.http.timeoutS; // keep-alive: ConnectionLimits' 5 s and 100 requests
 	std::string error;
 	m.server = makeLimitedServer(limits, tls ? m.config.http.tlsCert.string() : std::string(),
 				     tls ? m.config.http.tlsKey.string() : std::string(), error);
