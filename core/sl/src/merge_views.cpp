@@ -4,7 +4,6 @@
 #include <unordered_map>
 
 #include <Eigen/Geometry>
-#include <opencv2/core/utility.hpp>
 #include <pcl/common/centroid.h>
 #include <pcl/common/eigen.h>
 #include <pcl/point_cloud.h>
@@ -13,6 +12,7 @@
 #include <pcl/search/kdtree.h>
 
 #include "relicscan/common/log.h"
+#include "relicscan/sl/neighbour_distances.h"
 
 namespace relicscan::sl {
 
@@ -126,58 +126,40 @@ cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
 }
 
 /* PCL's StatisticalOutlierRemoval (1.13, applyFilterIndices) with its k-nearest-neighbour searches
- * spread over OpenCV's worker threads, as PCL's own *OMP filters share one search tree: the tree is
- * only read while searching. The figures are PCL's: each point's mean distance to its meanK nearest
- * neighbours (the query point itself, at distance 0, is the first of meanK + 1 found), the mean and
- * the sample standard deviation of those over the cloud, and a point is kept when its mean distance is
- * at most mean + stddevMul * stddev. On one view of the built-in jar (150,000 points, k = 16) this
- * was three quarters of the time a scan spends after its last frame, on one core. */
+ * on a grid of cells instead of FLANN's k-d tree (neighbour_distances.h: the same distances to the
+ * last bit, about five times faster on a view, spread over OpenCV's threads). The figures are PCL's:
+ * each point's mean distance to its meanK nearest neighbours, the mean and the sample standard
+ * deviation of those over the cloud, and a point is kept when its mean distance is at most
+ * mean + stddevMul * stddev. On one view of the built-in jar (150,000 points, k = 16) PCL's filter
+ * was three fifths of the time a scan spends after its last frame. */
 cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
 {
 	const int k = o.outlierNeighbours;
 	if (k <= 0 || all.size() <= static_cast<size_t>(k) * 2)
 		return all;
-	auto in = toPcl(all);
-	pcl::search::KdTree<pcl::PointXYZ> tree(false); // unsorted, as PCL's filter asks (FLANN sorts k results anyway)
-	tree.setInputCloud(in);
-	const int n = static_cast<int>(in->size());
-	std::vector<float> meanDistance(static_cast<size_t>(n), 0.0f);
-	std::vector<uint8_t> found(static_cast<size_t>(n), 0);
-	cv::parallel_for_(cv::Range(0, n), [&](const cv::Range &range) {
-		pcl::Indices nnIndices(static_cast<size_t>(k) + 1);
-		std::vector<float> nnSquared(static_cast<size_t>(k) + 1);
-		for (int i = range.start; i < range.end; ++i) {
-			if (tree.nearestKSearch(i, k + 1, nnIndices, nnSquared) == 0)
-				continue;
-			double sum = 0.0;
-			for (int j = 1; j < k + 1; ++j)
-				sum += std::sqrt(nnSquared[static_cast<size_t>(j)]);
-			meanDistance[static_cast<size_t>(i)] = static_cast<float>(sum / k);
-			found[static_cast<size_t>(i)] = 1;
-		}
-	}, 16);
+	NeighbourDistanceOptions no;
+	no.k = k;
+	no.cellMm = o.voxelMm > 0.0 ? 3.0 * o.voxelMm : 0.0; // about 9 points a cell on a voxelised surface
+	const std::vector<float> meanDistance = meanNeighbourDistances(all.points, no).meanDistance;
+	const size_t n = all.size();
 	double sum = 0.0, squares = 0.0;
-	size_t valid = 0;
-	for (int i = 0; i < n; ++i) {
-		sum += meanDistance[static_cast<size_t>(i)];
-		squares += double(meanDistance[static_cast<size_t>(i)]) * meanDistance[static_cast<size_t>(i)];
-		valid += found[static_cast<size_t>(i)];
+	for (size_t i = 0; i < n; ++i) {
+		sum += meanDistance[i];
+		squares += double(meanDistance[i]) * meanDistance[i];
 	}
-	if (valid < 2)
-		return all;
-	const double mean = sum / static_cast<double>(valid);
-	const double variance = (squares - sum * sum / static_cast<double>(valid)) / (static_cast<double>(valid) - 1);
+	const double mean = sum / static_cast<double>(n);
+	const double variance = (squares - sum * sum / static_cast<double>(n)) / (static_cast<double>(n) - 1);
 	const double threshold = mean + o.outlierStddev * std::sqrt(variance);
 	cloud::PointCloud kept;
 	kept.points.reserve(all.size());
 	if (all.hasColors())
 		kept.colors.reserve(all.size());
-	for (int i = 0; i < n; ++i) {
-		if (meanDistance[static_cast<size_t>(i)] > threshold)
+	for (size_t i = 0; i < n; ++i) {
+		if (meanDistance[i] > threshold)
 			continue;
-		kept.points.push_back(all.points[static_cast<size_t>(i)]);
+		kept.points.push_back(all.points[i]);
 		if (all.hasColors())
-			kept.colors.push_back(all.colors[static_cast<size_t>(i)]);
+			kept.colors.push_back(all.colors[i]);
 	}
 	return kept;
 }

@@ -1,0 +1,31 @@
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace relicscan::sl {
+
+/*
+ * Each point's mean distance to its k nearest other points, as PCL's StatisticalOutlierRemoval
+ * measures it (the k + 1 nearest with the point itself first, sorted by distance; the square
+ * roots of the last k summed in that order), found exactly on a grid of cubic cells instead of a
+ * k-d tree: the cells around a point are searched ring by ring until no unvisited cell can hold a
+ * nearer point. The squared distances are summed as FLANN's L2_Simple sums them, so the figures are
+ * a k-d tree's to the last bit. On a voxel-downsampled view (points on a 0.25 mm grid) this is about
+ * five times faster than PCL's KdTreeFLANN searches; it stands in for them in removeOutliers.
+ */
+struct NeighbourDistanceOptions {
+	int k = 16;
+	double cellMm = 0.0; // the grid's cell; 0: from the cloud's extent and size
+};
+
+struct NeighbourDistanceResult {
+	std::vector<float> meanDistance; // one per point; 0 where the cloud has k points or fewer
+	double cellMm = 0.0;             // the cell used
+};
+
+NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f> &points,
+					       const NeighbourDistanceOptions &options = {});
+
+} // namespace relicscan::sl

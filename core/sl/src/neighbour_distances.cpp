@@ -1,0 +1,152 @@
+#include "relicscan/sl/neighbour_distances.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <unordered_map>
+
+#include <opencv2/core/utility.hpp>
+
+namespace relicscan::sl {
+
+namespace {
+
+constexpr int kBits = 21; // per axis in a cell key
+constexpr int64_t kMaxCell = (int64_t(1) << kBits) - 2;
+
+uint64_t cellKey(int64_t x, int64_t y, int64_t z)
+{
+	return (uint64_t(x) << (2 * kBits)) | (uint64_t(y) << kBits) | uint64_t(z);
+}
+
+/* FLANN's L2_Simple<float> on three floats: the squares summed in order, in float. */
+inline float squaredDistance(const Eigen::Vector3f &a, const Eigen::Vector3f &b)
+{
+	float r = 0.0f;
+	float d = a.x() - b.x();
+	r += d * d;
+	d = a.y() - b.y();
+	r += d * d;
+	d = a.z() - b.z();
+	r += d * d;
+	return r;
+}
+
+} // namespace
+
+NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f> &points,
+					       const NeighbourDistanceOptions &options)
+{
+	NeighbourDistanceResult r;
+	const size_t n = points.size();
+	const int k = options.k;
+	r.meanDistance.assign(n, 0.0f);
+	if (k <= 0 || n <= static_cast<size_t>(k))
+		return r;
+
+	Eigen::Vector3f lo = points[0], hi = points[0];
+	for (const auto &p : points) {
+		lo = lo.cwiseMin(p);
+		hi = hi.cwiseMax(p);
+	}
+	const Eigen::Vector3d extent = (hi - lo).cast<double>();
+	double h = options.cellMm;
+	if (!(h > 0.0)) {
+		/* About k + 1 points a cell if they filled the box; on a surface fewer, which costs a
+		 * ring more but never a wrong neighbour. */
+		const double volume = std::max(extent.x(), 1e-3) * std::max(extent.y(), 1e-3) * std::max(extent.z(), 1e-3);
+		h = std::cbrt(volume * (k + 1) / static_cast<double>(n));
+	}
+	h = std::max({h, extent.maxCoeff() / double(kMaxCell), 1e-6});
+	r.cellMm = h;
+	const double inv = 1.0 / h;
+
+	/* Points sorted by cell; each cell's range in the sorted order. */
+	std::vector<int64_t> cx(n), cy(n), cz(n);
+	std::vector<std::pair<uint64_t, uint32_t>> order(n);
+	for (size_t i = 0; i < n; ++i) {
+		cx[i] = static_cast<int64_t>((double(points[i].x()) - lo.x()) * inv);
+		cy[i] = static_cast<int64_t>((double(points[i].y()) - lo.y()) * inv);
+		cz[i] = static_cast<int64_t>((double(points[i].z()) - lo.z()) * inv);
+		order[i] = {cellKey(cx[i], cy[i], cz[i]), static_cast<uint32_t>(i)};
+	}
+	std::sort(order.begin(), order.end());
+	std::vector<Eigen::Vector3f> sorted(n);
+	std::unordered_map<uint64_t, std::pair<uint32_t, uint32_t>> cells; // key -> [begin, end)
+	cells.reserve(n / 4 + 16);
+	for (size_t j = 0; j < n; ++j) {
+		sorted[j] = points[order[j].second];
+		auto [it, fresh] = cells.try_emplace(order[j].first, static_cast<uint32_t>(j), static_cast<uint32_t>(j + 1));
+		if (!fresh)
+			it->second.second = static_cast<uint32_t>(j + 1);
+	}
+	const int64_t maxX = *std::max_element(cx.begin(), cx.end()), maxY = *std::max_element(cy.begin(), cy.end()),
+		      maxZ = *std::max_element(cz.begin(), cz.end());
+	const int64_t maxRing = std::max({maxX, maxY, maxZ}) + 1;
+
+	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
+		std::vector<float> best(static_cast<size_t>(k) + 1); // a max-heap of the k + 1 nearest
+		for (int jj = range.start; jj < range.end; ++jj) {
+			/* In cell order, for the caches; the result goes to the point's own index. */
+			const uint32_t i = order[static_cast<size_t>(jj)].second;
+			const Eigen::Vector3f &q = points[i];
+			const int64_t qx = cx[i], qy = cy[i], qz = cz[i];
+			/* The query's offsets in its cell, for each cell's nearest possible distance. */
+			const double fx = (double(q.x()) - lo.x()) * inv - double(qx), fy = (double(q.y()) - lo.y()) * inv - double(qy),
+				     fz = (double(q.z()) - lo.z()) * inv - double(qz);
+			size_t count = 0;
+			auto visit = [&](int64_t x, int64_t y, int64_t z) {
+				if (x < 0 || y < 0 || z < 0 || x > maxX || y > maxY || z > maxZ)
+					return;
+				if (count == best.size()) {
+					/* Skip a cell that cannot hold a nearer point than the k + 1-th. */
+					auto gap = [](int64_t c, int64_t qc, double f) {
+						return c > qc ? double(c - qc) - f : c < qc ? f - double(c - qc) - 1.0 : 0.0;
+					};
+					const double gx = gap(x, qx, fx), gy = gap(y, qy, fy), gz = gap(z, qz, fz);
+					if ((gx * gx + gy * gy + gz * gz) * h * h > double(best.front()) * (1.0 + 1e-6))
+						return;
+				}
+				const auto it = cells.find(cellKey(x, y, z));
+				if (it == cells.end())
+					return;
+				for (uint32_t j = it->second.first; j < it->second.second; ++j) {
+					const float d = squaredDistance(q, sorted[j]);
+					if (count < best.size()) {
+						best[count++] = d;
+						std::push_heap(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(count));
+					} else if (d < best.front()) {
+						std::pop_heap(best.begin(), best.end());
+						best.back() = d;
+						std::push_heap(best.begin(), best.end());
+					}
+				}
+			};
+			for (int64_t ring = 0; ring <= maxRing; ++ring) {
+				for (int64_t dx = -ring; dx <= ring; ++dx)
+					for (int64_t dy = -ring; dy <= ring; ++dy) {
+						const bool edge = dx == -ring || dx == ring || dy == -ring || dy == ring;
+						if (edge) {
+							for (int64_t dz = -ring; dz <= ring; ++dz)
+								visit(qx + dx, qy + dy, qz + dz);
+						} else {
+							visit(qx + dx, qy + dy, qz - ring);
+							if (ring > 0)
+								visit(qx + dx, qy + dy, qz + ring);
+						}
+					}
+				/* Every point beyond this ring is at least `ring` cells away. */
+				if (count == best.size() && double(best.front()) <= double(ring) * double(ring) * h * h)
+					break;
+			}
+			std::sort(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(count));
+			double sum = 0.0;
+			for (size_t j = 1; j < count; ++j)
+				sum += std::sqrt(best[j]);
+			r.meanDistance[i] = static_cast<float>(sum / k);
+		}
+	}, 16);
+	return r;
+}
+
+} // namespace relicscan::sl
