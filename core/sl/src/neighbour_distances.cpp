@@ -84,66 +84,133 @@ NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f
 		      maxZ = *std::max_element(cz.begin(), cz.end());
 	const int64_t maxRing = std::max({maxX, maxY, maxZ}) + 1;
 
-	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
-		std::vector<float> best(static_cast<size_t>(k) + 1); // a max-heap of the k + 1 nearest
-		for (int jj = range.start; jj < range.end; ++jj) {
-			/* In cell order, for the caches; the result goes to the point's own index. */
-			const uint32_t i = order[static_cast<size_t>(jj)].second;
-			const Eigen::Vector3f &q = points[i];
-			const int64_t qx = cx[i], qy = cy[i], qz = cz[i];
-			/* The query's offsets in its cell, for each cell's nearest possible distance. */
-			const double fx = (double(q.x()) - lo.x()) * inv - double(qx), fy = (double(q.y()) - lo.y()) * inv - double(qy),
-				     fz = (double(q.z()) - lo.z()) * inv - double(qz);
-			size_t count = 0;
-			auto visit = [&](int64_t x, int64_t y, int64_t z) {
-				if (x < 0 || y < 0 || z < 0 || x > maxX || y > maxY || z > maxZ)
+	/* The exact search for one point: the cells around it ring by ring until no unvisited cell
+	 * can hold a nearer point than the k + 1-th found. Only for the points the block below does
+	 * not settle. */
+	auto ringSearch = [&](uint32_t i, std::vector<float> &best) {
+		const Eigen::Vector3f &q = points[i];
+		const int64_t qx = cx[i], qy = cy[i], qz = cz[i];
+		/* The query's offsets in its cell, for each cell's nearest possible distance. */
+		const double fx = (double(q.x()) - lo.x()) * inv - double(qx), fy = (double(q.y()) - lo.y()) * inv - double(qy),
+			     fz = (double(q.z()) - lo.z()) * inv - double(qz);
+		best.resize(static_cast<size_t>(k) + 1); // a max-heap of the k + 1 nearest
+		size_t count = 0;
+		auto visit = [&](int64_t x, int64_t y, int64_t z) {
+			if (x < 0 || y < 0 || z < 0 || x > maxX || y > maxY || z > maxZ)
+				return;
+			if (count == best.size()) {
+				/* Skip a cell that cannot hold a nearer point than the k + 1-th. */
+				auto gap = [](int64_t c, int64_t qc, double f) {
+					return c > qc ? double(c - qc) - f : c < qc ? f - double(c - qc) - 1.0 : 0.0;
+				};
+				const double gx = gap(x, qx, fx), gy = gap(y, qy, fy), gz = gap(z, qz, fz);
+				if ((gx * gx + gy * gy + gz * gz) * h * h > double(best.front()) * (1.0 + 1e-6))
 					return;
-				if (count == best.size()) {
-					/* Skip a cell that cannot hold a nearer point than the k + 1-th. */
-					auto gap = [](int64_t c, int64_t qc, double f) {
-						return c > qc ? double(c - qc) - f : c < qc ? f - double(c - qc) - 1.0 : 0.0;
-					};
-					const double gx = gap(x, qx, fx), gy = gap(y, qy, fy), gz = gap(z, qz, fz);
-					if ((gx * gx + gy * gy + gz * gz) * h * h > double(best.front()) * (1.0 + 1e-6))
-						return;
-				}
-				const auto it = cells.find(cellKey(x, y, z));
-				if (it == cells.end())
-					return;
-				for (uint32_t j = it->second.first; j < it->second.second; ++j) {
-					const float d = squaredDistance(q, sorted[j]);
-					if (count < best.size()) {
-						best[count++] = d;
-						std::push_heap(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(count));
-					} else if (d < best.front()) {
-						std::pop_heap(best.begin(), best.end());
-						best.back() = d;
-						std::push_heap(best.begin(), best.end());
-					}
-				}
-			};
-			for (int64_t ring = 0; ring <= maxRing; ++ring) {
-				for (int64_t dx = -ring; dx <= ring; ++dx)
-					for (int64_t dy = -ring; dy <= ring; ++dy) {
-						const bool edge = dx == -ring || dx == ring || dy == -ring || dy == ring;
-						if (edge) {
-							for (int64_t dz = -ring; dz <= ring; ++dz)
-								visit(qx + dx, qy + dy, qz + dz);
-						} else {
-							visit(qx + dx, qy + dy, qz - ring);
-							if (ring > 0)
-								visit(qx + dx, qy + dy, qz + ring);
-						}
-					}
-				/* Every point beyond this ring is at least `ring` cells away. */
-				if (count == best.size() && double(best.front()) <= double(ring) * double(ring) * h * h)
-					break;
 			}
-			std::sort(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(count));
-			double sum = 0.0;
-			for (size_t j = 1; j < count; ++j)
-				sum += std::sqrt(best[j]);
-			r.meanDistance[i] = static_cast<float>(sum / k);
+			const auto it = cells.find(cellKey(x, y, z));
+			if (it == cells.end())
+				return;
+			for (uint32_t j = it->second.first; j < it->second.second; ++j) {
+				const float d = squaredDistance(q, sorted[j]);
+				if (count < best.size()) {
+					best[count++] = d;
+					std::push_heap(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(count));
+				} else if (d < best.front()) {
+					std::pop_heap(best.begin(), best.end());
+					best.back() = d;
+					std::push_heap(best.begin(), best.end());
+				}
+			}
+		};
+		for (int64_t ring = 0; ring <= maxRing; ++ring) {
+			for (int64_t dx = -ring; dx <= ring; ++dx)
+				for (int64_t dy = -ring; dy <= ring; ++dy) {
+					const bool edge = dx == -ring || dx == ring || dy == -ring || dy == ring;
+					if (edge) {
+						for (int64_t dz = -ring; dz <= ring; ++dz)
+							visit(qx + dx, qy + dy, qz + dz);
+					} else {
+						visit(qx + dx, qy + dy, qz - ring);
+						if (ring > 0)
+							visit(qx + dx, qy + dy, qz + ring);
+					}
+				}
+			/* Every point beyond this ring is at least `ring` cells away. */
+			if (count == best.size() && double(best.front()) <= double(ring) * double(ring) * h * h)
+				break;
+		}
+		best.resize(count);
+	};
+
+	/* The cells in key order, each a run of the sorted points. */
+	std::vector<uint32_t> runs; // the first sorted index of each cell, then n
+	runs.reserve(cells.size() + 1);
+	for (size_t j = 0; j < n; ++j)
+		if (j == 0 || order[j].first != order[j - 1].first)
+			runs.push_back(static_cast<uint32_t>(j));
+	runs.push_back(static_cast<uint32_t>(n));
+	/* The first sorted point whose key is not below `key`. */
+	auto lowerBound = [&](uint64_t key) {
+		return static_cast<uint32_t>(std::lower_bound(order.begin(), order.end(), key,
+							       [](const std::pair<uint64_t, uint32_t> &e, uint64_t v) { return e.first < v; }) -
+					     order.begin());
+	};
+
+	/* Cell by cell: the points of the 3 x 3 x 3 cells around it are the candidates of each of its
+	 * points (z is the key's lowest field, so each (x, y) column of three cells is one run of the
+	 * sorted points: nine ranges). A point whose k + 1-th nearest candidate is nearer than the
+	 * block's nearest face holds its k + 1 nearest in the block; the others take the ring search. */
+	const int cellCount = static_cast<int>(runs.size() - 1);
+	cv::parallel_for_(cv::Range(0, cellCount), [&](const cv::Range &range) {
+		std::vector<float> d;
+		std::vector<float> best;
+		std::pair<uint32_t, uint32_t> span[9];
+		for (int c = range.start; c < range.end; ++c) {
+			const uint32_t b = runs[static_cast<size_t>(c)], e = runs[static_cast<size_t>(c) + 1];
+			const uint32_t first = order[b].second;
+			const int64_t x = cx[first], y = cy[first], z = cz[first];
+			int spans = 0;
+			for (int64_t dx = -1; dx <= 1; ++dx)
+				for (int64_t dy = -1; dy <= 1; ++dy) {
+					if (x + dx < 0 || y + dy < 0 || x + dx > maxX || y + dy > maxY)
+						continue;
+					const uint32_t from = lowerBound(cellKey(x + dx, y + dy, std::max<int64_t>(z - 1, 0)));
+					const uint32_t to = lowerBound(cellKey(x + dx, y + dy, z + 2));
+					if (from < to)
+						span[spans++] = {from, to};
+				}
+			for (uint32_t jj = b; jj < e; ++jj) {
+				const uint32_t i = order[jj].second;
+				const Eigen::Vector3f &q = points[i];
+				d.clear();
+				for (int s = 0; s < spans; ++s)
+					for (uint32_t j = span[s].first; j < span[s].second; ++j)
+						d.push_back(squaredDistance(q, sorted[j]));
+				const double fx = (double(q.x()) - lo.x()) * inv - double(x),
+					     fy = (double(q.y()) - lo.y()) * inv - double(y),
+					     fz = (double(q.z()) - lo.z()) * inv - double(z);
+				const double face = h * (1.0 + std::min({fx, 1.0 - fx, fy, 1.0 - fy, fz, 1.0 - fz}));
+				const auto kth = d.begin() + k;
+				bool settled = d.size() > static_cast<size_t>(k);
+				if (settled) {
+					std::nth_element(d.begin(), kth, d.end());
+					settled = double(*kth) < face * face * (1.0 - 1e-5);
+				}
+				const float *nearest = d.data();
+				size_t count = static_cast<size_t>(k) + 1;
+				if (settled) {
+					std::sort(d.begin(), kth + 1);
+				} else {
+					ringSearch(i, best);
+					std::sort(best.begin(), best.end());
+					nearest = best.data();
+					count = best.size();
+				}
+				double sum = 0.0;
+				for (size_t j = 1; j < count; ++j)
+					sum += std::sqrt(nearest[j]);
+				r.meanDistance[i] = static_cast<float>(sum / k);
+			}
 		}
 	}, 16);
 	return r;
