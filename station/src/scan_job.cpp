@@ -159,6 +159,11 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	timings["views"] = st.loopMs;
 	timings["capture_overlapping_reconstruction"] = st.overlapMs;
 	timings["last_view_after_its_frame"] = st.lastViewMs; // the first part of after_last_frame
+	timings["last_view"] = {{"decode", st.lastView.decodeMs},
+				{"triangulate", st.lastView.triangulateMs},
+				{"crop_voxels", st.lastView.cropVoxelsMs},
+				{"outliers", st.lastView.outliersMs},
+				{"fold", st.lastView.foldMs}};
 	nlohmann::json viewInfo = nlohmann::json::array();
 	std::vector<cloud::PointCloud> views;
 	for (ScanView &v : session.views) {

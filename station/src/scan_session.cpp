@@ -111,6 +111,8 @@ public:
 
 	Status run(CapturedView &v, ScanView &out, ScanSessionTimings &t)
 	{
+		ViewStageTimings &st = t.lastView;
+		st = {};
 		auto t0 = Clock::now();
 		std::vector<const sl::Image *> ptrs;
 		for (const auto &f : v.frames)
@@ -120,8 +122,15 @@ public:
 			return {decoded_.status.code(), "view " + std::to_string(v.index) + ": " + decoded_.status.message()};
 		v.frames.clear();
 		v.frames.shrink_to_fit();
-		t.decodeMs += msSince(t0);
+		st.decodeMs = msSince(t0);
+		t.decodeMs += st.decodeMs;
 		t0 = Clock::now();
+		auto lap = [&t0] {
+			const double ms = msSince(t0);
+			t0 = Clock::now();
+			return ms;
+		};
+		const auto tView = t0;
 		sl::TriangulateResult tr = triangulator_.triangulate(decoded_, &v.colour);
 		if (!tr.status.ok())
 			return {tr.status.code(), "view " + std::to_string(v.index) + ": " + tr.status.message()};
@@ -129,17 +138,21 @@ public:
 		out.turntableRad = v.turntableRad;
 		out.validPixels = decoded_.validCount;
 		out.points = tr.cloud.size();
+		st.triangulateMs = lap();
 		out.cloud = sl::voxelDownsample(
 			sl::cropToRelic(sl::toTurntableFrame(tr.cloud, calibration_, v.turntableRad), options_.crop),
 			options_.crop.voxelMm);
 		out.keptPoints = out.cloud.size();
+		st.cropVoxelsMs = lap();
 		if (options_.merger) {
 			out.cloud = sl::removeOutliers(std::move(out.cloud), options_.crop);
+			st.outliersMs = lap();
 			options_.merger->add(out.cloud, options_.crop);
 			out.cloud = {};
+			st.foldMs = lap();
 		}
 		v.colour = {};
-		t.triangulateMs += msSince(t0);
+		t.triangulateMs += msSince(tView);
 		return {};
 	}
 

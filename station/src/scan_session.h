@@ -62,6 +62,15 @@ struct ScanView {
 	cloud::PointCloud cloud;   // empty when folded into options.merger
 };
 
+/* One view's reconstruction stage by stage (the worker's clock). */
+struct ViewStageTimings {
+	double decodeMs = 0.0;
+	double triangulateMs = 0.0;
+	double cropVoxelsMs = 0.0; // turntable frame, crop, voxels
+	double outliersMs = 0.0;
+	double foldMs = 0.0;       // into the merge's voxel grid
+};
+
 struct ScanSessionTimings {
 	double captureMs = 0.0;     // turning, showing and grabbing (calling thread)
 	double waitMs = 0.0;        // capture waiting for the worker to take a view
@@ -71,6 +80,7 @@ struct ScanSessionTimings {
 	/* Capture and reconstruction running at the same time: capture + decode + triangulate - loop. */
 	double overlapMs = 0.0;
 	double lastViewMs = 0.0;    // from the last frame until its view was reconstructed (the worker's tail)
+	ViewStageTimings lastView;  // the last view reconstructed, stage by stage
 };
 
 struct ScanSessionResult {

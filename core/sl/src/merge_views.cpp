@@ -1,7 +1,7 @@
 #include "relicscan/sl/merge_views.h"
 
 #include <cmath>
-#include <unordered_map>
+#include <algorithm>
 
 #include <Eigen/Geometry>
 #include <pcl/common/centroid.h>
@@ -250,6 +250,9 @@ MergeResult mergeViews(const std::vector<ViewCloud> &views, const Calibration &c
 
 namespace relicscan::sl {
 
+/* The voxels as two arrays sorted by voxel key (each view merged in, from the back, in place):
+ * no node per voxel to allocate while folding or to free at the end (a hash map's 570,000 nodes
+ * took about 100 ms to free after a 24-view scan). A voxel's points are summed in arrival order. */
 struct VoxelMerger::Impl {
 	struct Acc {
 		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -257,8 +260,9 @@ struct VoxelMerger::Impl {
 		uint32_t n = 0;
 	};
 	double voxelMm = 0.0;
-	std::unordered_map<uint64_t, uint32_t> index;
-	std::vector<Acc> acc;
+	std::vector<uint64_t> keys; // sorted, one per voxel
+	std::vector<Acc> acc;       // beside keys
+	std::vector<std::pair<uint64_t, uint32_t>> view; // a view's (key, index), reused
 	bool colours = false, first = true;
 	size_t input = 0, cropped = 0;
 	cloud::PointCloud raw; // voxelMm 0
@@ -307,17 +311,55 @@ void VoxelMerger::fold(const cloud::PointCloud &in)
 		const int64_t z = static_cast<int64_t>(std::floor(p.z() * inv)) & 0x1FFFFF;
 		return static_cast<uint64_t>(x | (y << 21) | (z << 42));
 	};
-	if (m.index.empty())
-		m.index.reserve(in.size());
-	for (size_t i = 0; i < in.size(); ++i) {
-		auto [it, inserted] = m.index.try_emplace(key(in.points[i]), static_cast<uint32_t>(m.acc.size()));
-		if (inserted)
-			m.acc.emplace_back();
-		Impl::Acc &a = m.acc[it->second];
-		a.sum += in.points[i].cast<double>();
-		if (m.colours)
-			a.rgb += Eigen::Vector3d(in.colors[i][0], in.colors[i][1], in.colors[i][2]);
-		++a.n;
+	/* The view's points by key, each voxel's in arrival order. */
+	std::vector<std::pair<uint64_t, uint32_t>> &v = m.view;
+	v.resize(in.size());
+	for (size_t i = 0; i < in.size(); ++i)
+		v[i] = {key(in.points[i]), static_cast<uint32_t>(i)};
+	std::sort(v.begin(), v.end());
+	/* The voxels this view adds. */
+	size_t fresh = 0;
+	for (size_t j = 0, i = 0; j < v.size();) {
+		const uint64_t k = v[j].first;
+		while (i < m.keys.size() && m.keys[i] < k)
+			++i;
+		fresh += i == m.keys.size() || m.keys[i] != k;
+		while (j < v.size() && v[j].first == k)
+			++j;
+	}
+	/* Merged from the back, in place. */
+	const size_t old = m.keys.size();
+	m.keys.resize(old + fresh);
+	m.acc.resize(old + fresh);
+	size_t w = old + fresh, i = old, j = v.size();
+	while (j > 0) {
+		const uint64_t k = v[j - 1].first;
+		size_t g = j - 1;
+		while (g > 0 && v[g - 1].first == k)
+			--g;
+		while (i > 0 && m.keys[i - 1] > k) {
+			--i;
+			--w;
+			m.keys[w] = m.keys[i];
+			m.acc[w] = m.acc[i];
+		}
+		--w;
+		if (i > 0 && m.keys[i - 1] == k) {
+			--i;
+			m.acc[w] = m.acc[i];
+		} else {
+			m.acc[w] = Impl::Acc{};
+		}
+		m.keys[w] = k;
+		Impl::Acc &a = m.acc[w];
+		for (size_t e = g; e < j; ++e) {
+			const uint32_t p = v[e].second;
+			a.sum += in.points[p].cast<double>();
+			if (m.colours)
+				a.rgb += Eigen::Vector3d(in.colors[p][0], in.colors[p][1], in.colors[p][2]);
+			++a.n;
+		}
+		j = g;
 	}
 }
 
