@@ -36,7 +36,13 @@ pid=$!
 url="http://127.0.0.1:$port/api/v1"
 until curl -sf "$url/health" > /dev/null; do sleep 0.2; done
 auth="Authorization: Bearer $(cat "$dir/token")"
-state() { curl -sf -H "$auth" "$url/status" | python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["state"] if d["job"] is None else "busy")'; }
+# The state, or "busy" while a job runs. Polled with grep, not python: on 2 cores a python start
+# every 0.2 s took a tenth of a core from the scan it measures.
+state() {
+	local s
+	s=$(curl -sf -H "$auth" "$url/status") || return 0
+	if grep -q '"job":null' <<< "$s"; then grep -o '"state":"[a-z]*"' <<< "$s" | head -1 | cut -d'"' -f4; else echo busy; fi
+}
 t0=$(date +%s.%N)
 until [ "$(state)" != busy ]; do sleep 0.5; done # the first start calibrates the rig
 echo "calibration: $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s"
@@ -51,7 +57,7 @@ for i in $(seq 1 "$scans"); do
 	[ "$(state)" = done ] || { echo "scan $i: $(state)"; tail -5 "$dir/log"; exit 1; }
 	after=$(grep -o 'stored: [0-9]* ms after its last frame (commit [0-9]* ms)' "$dir/log" | tail -1 | sed 's/stored: //; s/ after its last frame//')
 	id=$(ls "$dir/state/scans" | sort | tail -1)
-	parts=$(python3 -c "import json; t=json.load(open('$dir/state/scans/$id/manifest.json'))['timings_ms']; print(', '.join('%s %.0f' % (k, t.get(k, 0)) for k in ('last_view_after_its_frame', 'merge', 'write_cloud', 'unfold')))")
+	parts=$(python3 -c "import json; t=json.load(open('$dir/state/scans/$id/manifest.json'))['timings_ms']; l=t.get('last_view', {}); print(', '.join('%s %.0f' % (k, t.get(k, 0)) for k in ('last_view_after_its_frame', 'merge', 'write_cloud', 'unfold')) + ' ms; last view: ' + ', '.join('%s %.0f' % kv for kv in l.items()))")
 	echo "scan $i ($v views): $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame ($parts ms), RSS $(rss) KiB"
 done
 echo "peak RSS (VmHWM): $(awk '/^VmHWM/ {print $2}' /proc/$pid/status) KiB"
