@@ -446,6 +446,9 @@ struct Unfolder::Impl {
 	void findAppendages();
 	void prepareSmoothProfile();
 	Status prepareCenterline();
+	bool refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
+			      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, Eigen::Vector2d &out,
+			      Eigen::Vector2d &outWallDir, Eigen::Vector2d &outBaseDir) const;
 	SectionFitResult sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
 				    const Eigen::Vector3d &e1, const Eigen::Vector3d &e2, double halfWidth,
 				    bool axisGuide, const SectionFitOptions &fo);
@@ -1010,6 +1013,128 @@ Status Unfolder::Impl::prepareCenterline()
 	return {};
 }
 
+/* The corner between a flat base and the wall, from the points near the meridian: the base's
+ * line (z = a + b r, fitted to the points under the spline's base stretch base0..base1) meets the
+ * wall's curve (its offset from the line through the rough corner along wallDir, quadratic in
+ * the distance along it, plus a term in the angle from the meridian for oval sections), fitted to
+ * the points 1.5 to 10 mm up the wall. The spline (5 mm knots) rounds the corner; the points do
+ * not: on the squat bowl of the tests the spline's lines put the corner 0.5 mm up the wall, which
+ * the whole development's y carried. false when either fit has too few points or they do not
+ * meet near the rough corner. */
+bool Unfolder::Impl::refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
+				      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, Eigen::Vector2d &out,
+				      Eigen::Vector2d &outWallDir, Eigen::Vector2d &outBaseDir) const
+{
+	const size_t n = cyl.size();
+	if (zOrder.size() != n || n == 0)
+		return false;
+	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
+	const double sector = 20.0 * M_PI / 180.0, gate = std::max(1.0, 4.0 * cyl.spacingMm);
+	const Eigen::Vector2d w = wallDir.normalized(), nrm(-w.y(), w.x());
+	const Eigen::Vector2d db = base1 - base0;
+	const double baseLen = db.norm();
+	if (!(baseLen > 1.0))
+		return false;
+	const Eigen::Vector2d ub = db / baseLen;
+	const double rLo = base0.x() + 0.3 * (corner.x() - base0.x()), rHi = corner.x() - 2.5;
+	const double tLo = 1.5, tHi = 10.0;
+	const double zLo = std::min(corner.y(), corner.y() + tHi * w.y()) - 2.0 * gate;
+	const double zHi = std::max(corner.y(), corner.y() + tHi * w.y()) + 2.0 * gate;
+	std::vector<Eigen::Vector2d> basePts;	 // (r, z)
+	std::vector<Eigen::Vector3d> wallPts; // (t, h, angle from the meridian)
+	const auto [b, e] = zRange(zLo, zHi);
+	for (size_t at = b; at < e; at++) {
+		const uint32_t i = zOrder[at];
+		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
+			continue;
+		const double da = std::remainder(static_cast<double>(cyl.theta[i]) - angleRad, 2.0 * M_PI);
+		if (std::abs(da) > sector)
+			continue;
+		const Eigen::Vector2d q(cyl.r[i], cyl.z[i]);
+		if (q.x() >= rLo && q.x() <= rHi) {
+			const Eigen::Vector2d rel = q - base0;
+			const double off = rel.x() * ub.y() - rel.y() * ub.x();
+			if (std::abs(off) < gate)
+				basePts.push_back(q);
+		}
+		const Eigen::Vector2d rel = q - corner;
+		const double t = rel.dot(w), h = rel.dot(nrm);
+		if (t >= tLo && t <= tHi && std::abs(h) < gate + 0.02 * t * t)
+			wallPts.emplace_back(t, h, da);
+	}
+	if (basePts.size() < 30 || wallPts.size() < 30)
+		return false;
+	/* Least squares with two trims at 3 sigma (rounding, stray points). */
+	Eigen::Vector2d baseFit;
+	Eigen::Vector4d wallFit;
+	std::vector<uint8_t> useB(basePts.size(), 1), useW(wallPts.size(), 1);
+	for (int pass = 0; pass < 3; pass++) {
+		Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+		Eigen::Vector2d y = Eigen::Vector2d::Zero();
+		for (size_t k = 0; k < basePts.size(); k++)
+			if (useB[k]) {
+				const Eigen::Vector2d row(1.0, basePts[k].x());
+				A += row * row.transpose();
+				y += row * basePts[k].y();
+			}
+		baseFit = A.ldlt().solve(y);
+		Eigen::Matrix4d B = Eigen::Matrix4d::Zero();
+		Eigen::Vector4d c = Eigen::Vector4d::Zero();
+		for (size_t k = 0; k < wallPts.size(); k++)
+			if (useW[k]) {
+				const double t = wallPts[k].x();
+				const Eigen::Vector4d row(1.0, t, t * t, wallPts[k].z());
+				B += row * row.transpose();
+				c += row * wallPts[k].y();
+			}
+		wallFit = B.ldlt().solve(c);
+		if (!baseFit.allFinite() || !wallFit.allFinite())
+			return false;
+		if (pass == 2)
+			break;
+		double sb = 0, sw = 0;
+		size_t nb = 0, nw = 0;
+		for (size_t k = 0; k < basePts.size(); k++)
+			if (useB[k]) {
+				sb += std::pow(basePts[k].y() - baseFit(0) - baseFit(1) * basePts[k].x(), 2);
+				nb++;
+			}
+		for (size_t k = 0; k < wallPts.size(); k++)
+			if (useW[k]) {
+				const double t = wallPts[k].x();
+				sw += std::pow(wallPts[k].y() - wallFit(0) - wallFit(1) * t - wallFit(2) * t * t - wallFit(3) * wallPts[k].z(), 2);
+				nw++;
+			}
+		const double cb = 9.0 * sb / std::max<size_t>(nb, 1) + 1e-8, cw = 9.0 * sw / std::max<size_t>(nw, 1) + 1e-8;
+		for (size_t k = 0; k < basePts.size(); k++)
+			useB[k] = std::pow(basePts[k].y() - baseFit(0) - baseFit(1) * basePts[k].x(), 2) <= cb;
+		for (size_t k = 0; k < wallPts.size(); k++) {
+			const double t = wallPts[k].x();
+			useW[k] = std::pow(wallPts[k].y() - wallFit(0) - wallFit(1) * t - wallFit(2) * t * t - wallFit(3) * wallPts[k].z(), 2) <= cw;
+		}
+	}
+	/* The wall's curve at the meridian, p(t) = corner + t w + h(t) n, meets the base's line where
+	 * g(t) = z(t) - a - b r(t) = 0: Newton from t = 0. */
+	auto at = [&](double t) { return Eigen::Vector2d(corner + t * w + (wallFit(0) + wallFit(1) * t + wallFit(2) * t * t) * nrm); };
+	double t = 0.0;
+	for (int it = 0; it < 20; it++) {
+		const Eigen::Vector2d p = at(t), dp = w + (wallFit(1) + 2.0 * wallFit(2) * t) * nrm;
+		const double g = p.y() - baseFit(0) - baseFit(1) * p.x(), dg = dp.y() - baseFit(1) * dp.x();
+		if (!(std::abs(dg) > 1e-9))
+			return false;
+		const double step = g / dg;
+		t -= step;
+		if (std::abs(step) < 1e-7)
+			break;
+	}
+	if (!(std::abs(t) < 5.0))
+		return false;
+	out = at(t);
+	outWallDir = (w + (wallFit(1) + 2.0 * wallFit(2) * t) * nrm).normalized();
+	outBaseDir = -Eigen::Vector2d(1.0, baseFit(1)).normalized();
+	return out.allFinite() && outWallDir.allFinite();
+}
+
 SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
 					    const Eigen::Vector3d &e1, const Eigen::Vector3d &e2,
 					    double halfWidth, bool axisGuide, const SectionFitOptions &fo)
@@ -1147,7 +1272,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * rows start where the wall does (dense samples from kBase on). */
 	size_t kBase = 0;
 	bool haveCorner = false;
-	Eigen::Vector2d cornerRZ = Eigen::Vector2d::Zero();
+	/* The corner in (radius, height), and the directions from it up the wall and across the base
+	 * to the axis: the points on the base's side of their bisector are the base's. */
+	Eigen::Vector2d cornerRZ = Eigen::Vector2d::Zero(), cornerWallDir = Eigen::Vector2d::UnitY(),
+			cornerBaseDir = -Eigen::Vector2d::UnitX();
 	if (axisGuide) {
 		double rMaxM = 0.0;
 		for (const auto &p : mline.p)
@@ -1198,6 +1326,20 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			kBase = best;
 			haveCorner = true;
 			cornerRZ = corner;
+			cornerWallDir = dw.normalized();
+			cornerBaseDir = -db.normalized();
+			Eigen::Vector2d refined;
+			if (m.refineBaseCorner(rho, b0, b1, corner, dw, refined, cornerWallDir, cornerBaseDir)) {
+				cornerRZ = refined;
+				bestDist = 1e300;
+				for (size_t k = kb; k <= kw1; k++) {
+					const double d = (Eigen::Vector2d(rAt(k), mline.p[k].z()) - refined).squaredNorm();
+					if (d < bestDist) {
+						bestDist = d;
+						kBase = k;
+					}
+				}
+			}
 		}
 	}
 	const double wallStartArc = mline.arc[kBase];
@@ -1346,7 +1488,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		Eigen::Vector3d fitOrigin = sec.origin[i];
 		double fitOffset = 0.0;
 		if (axisGuide) {
-			const double k = std::round((sec.origin[i].z() - m.cyl.zMin) / gridStep);
+			double k = std::round((sec.origin[i].z() - m.cyl.zMin) / gridStep);
+			/* The first row on a base's corner: a slab about it holds the base's edge inside
+			 * the wall, which pulls the fit in; the slab just above it, whose fit (quadratic
+			 * in the height) reaches down to the corner, holds only the wall. */
+			if (i == 0 && haveCorner)
+				k = std::ceil((sec.origin[i].z() + halfWidth - m.cyl.zMin) / gridStep);
 			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
 			fitOffset = sec.origin[i].z() - fitOrigin.z();
 		}
@@ -1743,12 +1890,21 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		if (!profileRows)
 			lookup.build(mline, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
 		const double zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;
+		/* The spline rounds the corner, so the foot on it of a base point near the corner may
+		 * lie past wallStartArc: with the corner known, the side of the bisector decides. */
+		const Eigen::Vector2d bisector = (cornerBaseDir - cornerWallDir).normalized();
+		/* The base's edge is the corner to within the axis's error and the corner's fit (a
+		 * quarter of the point spacing): the points that close to it are the base's (a wall
+		 * point that close is at most that far up the first row). */
+		const double cornerMargin = 0.25 * m.cyl.spacingMm;
 		std::vector<size_t> chunkBase(chunkCount(n, kPointChunk), 0);
 		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 			for (size_t k = begin; k < end; k++) {
 				double along;
-				if (m.cyl.z[k] > zTop || result.part[k] != 0 || !lookup.arcOf(m.cyl.r[k], m.cyl.z[k], along) ||
-				    along >= wallStartArc)
+				if (m.cyl.z[k] > zTop || result.part[k] != 0 || !lookup.arcOf(m.cyl.r[k], m.cyl.z[k], along))
+					continue;
+				if (haveCorner ? (Eigen::Vector2d(m.cyl.r[k], m.cyl.z[k]) - cornerRZ).dot(bisector) <= -cornerMargin
+					       : along >= wallStartArc)
 					continue;
 				result.part[k] = 1;
 				result.relief[k] = static_cast<float>(lookup.heightAt(along) - m.cyl.z[k]);

@@ -590,7 +590,7 @@ TEST(Unfold, OvalJarDevelopsToItsPerimeter)
 	std::printf("oval: width %.2f mm, perimeter %.2f mm, relief corr %.4f\n", width, perimeter, f.correlation);
 }
 
-TEST(Unfold, DISABLED_SquatBowlWithBaseOffsetAndTilted)
+TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 {
 	/* A bowl (rim 160 mm across, 45 mm tall) on a flat base of radius 40 mm, 5 mm off the origin
 	 * and tilted 3 degrees, its axis estimated: the wall develops from where it leaves the base,
@@ -610,9 +610,11 @@ TEST(Unfold, DISABLED_SquatBowlWithBaseOffsetAndTilted)
 	auto r = unfoldCloud(bowl.cloud, o);
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const Eigen::Vector3d trueDir = R * Eigen::Vector3d::UnitZ();
-	EXPECT_LT(std::acos(std::min(1.0, r.axis.direction.dot(trueDir))) * 180.0 / M_PI, 0.1);
+	const double axisDeg = std::acos(std::min(1.0, r.axis.direction.dot(trueDir))) * 180.0 / M_PI;
+	EXPECT_LT(axisDeg, 0.1);
 	const Eigen::Vector3d v = t - r.axis.origin;
-	EXPECT_LT((v - v.dot(r.axis.direction) * r.axis.direction).norm(), 0.1);
+	const double axisMm = (v - v.dot(r.axis.direction) * r.axis.direction).norm();
+	EXPECT_LT(axisMm, 0.1);
 	/* The prime meridian's angle in the bowl's own frame. */
 	const Eigen::Vector3d p00 = R.transpose() * (r.controlPoints[0] - t);
 	const double thetaM = std::atan2(p00.y(), p00.x());
@@ -646,8 +648,8 @@ TEST(Unfold, DISABLED_SquatBowlWithBaseOffsetAndTilted)
 	ASSERT_TRUE(img.status.ok()) << img.status.message();
 	ASSERT_FALSE(img.base.empty());
 	EXPECT_NEAR(img.base.height - 64, 80.0 / 0.25, 6); // 64: the scale bar's strip
-	std::printf("bowl: wall xy rms %.3f mm, within 30 deg %.3f mm, base %zu points\n", std::sqrt(sxy / nxy),
-		    std::sqrt(sxy30 / nxy30), r.basePoints);
+	std::printf("bowl: wall xy rms %.3f mm, within 30 deg %.3f mm, axis %.4f deg %.4f mm, base %zu of %zu points\n",
+		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), axisDeg, axisMm, r.basePoints, base);
 }
 
 TEST(Unfold, MeridianGuideCutsSectionsOrthogonalToTheMeridian)
