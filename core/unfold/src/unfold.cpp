@@ -383,6 +383,20 @@ Status validateOptions(const UnfoldOptions &o)
 	return {};
 }
 
+/* A flat base's corner with the wall (Unfolder::Impl::refineBaseCorner), in the half-plane of
+ * radius and height: the base's line z = baseA + baseB r, the wall's curve
+ * origin + t w + (h0 + h1 t + h2 t^2) n near the meridian, meeting at t = tCorner. */
+struct BaseCorner {
+	Eigen::Vector2d point = Eigen::Vector2d::Zero(), wallDir = Eigen::Vector2d::UnitY(),
+			baseDir = -Eigen::Vector2d::UnitX();
+	double baseA = 0.0, baseB = 0.0;
+	Eigen::Vector2d origin = Eigen::Vector2d::Zero(), w = Eigen::Vector2d::UnitY(), n = -Eigen::Vector2d::UnitX();
+	double h0 = 0.0, h1 = 0.0, h2 = 0.0, tCorner = 0.0;
+
+	Eigen::Vector2d wallAt(double t) const { return origin + t * w + (h0 + h1 * t + h2 * t * t) * n; }
+	double baseZ(double r) const { return baseA + baseB * r; }
+};
+
 struct Unfolder::Impl {
 	cloud::PointCloud cloud;
 
@@ -447,8 +461,7 @@ struct Unfolder::Impl {
 	void prepareSmoothProfile();
 	Status prepareCenterline();
 	bool refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
-			      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, Eigen::Vector2d &out,
-			      Eigen::Vector2d &outWallDir, Eigen::Vector2d &outBaseDir) const;
+			      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, BaseCorner &out) const;
 	SectionFitResult sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
 				    const Eigen::Vector3d &e1, const Eigen::Vector3d &e2, double halfWidth,
 				    bool axisGuide, const SectionFitOptions &fo);
@@ -1022,8 +1035,7 @@ Status Unfolder::Impl::prepareCenterline()
  * the whole development's y carried. false when either fit has too few points or they do not
  * meet near the rough corner. */
 bool Unfolder::Impl::refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
-				      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, Eigen::Vector2d &out,
-				      Eigen::Vector2d &outWallDir, Eigen::Vector2d &outBaseDir) const
+				      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, BaseCorner &out) const
 {
 	const size_t n = cyl.size();
 	if (zOrder.size() != n || n == 0)
@@ -1043,20 +1055,25 @@ bool Unfolder::Impl::refineBaseCorner(double angleRad, const Eigen::Vector2d &ba
 	std::vector<Eigen::Vector2d> basePts;	 // (r, z)
 	std::vector<Eigen::Vector3d> wallPts; // (t, h, angle from the meridian)
 	const auto [b, e] = zRange(zLo, zHi);
+	/* At most about 20,000 of the base's points (an even stride over the band's). */
+	const size_t baseStride = std::max<size_t>(1, (e - b) / 20000);
+	size_t seen = 0;
 	for (size_t at = b; at < e; at++) {
 		const uint32_t i = zOrder[at];
 		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
 			continue;
 		const double da = std::remainder(static_cast<double>(cyl.theta[i]) - angleRad, 2.0 * M_PI);
-		if (std::abs(da) > sector)
-			continue;
 		const Eigen::Vector2d q(cyl.r[i], cyl.z[i]);
-		if (q.x() >= rLo && q.x() <= rHi) {
+		/* The base all around (a plane across the axis: a mark on it, on the meridian, weighs
+		 * little), the wall near the meridian (it may be oval). */
+		if (q.x() >= rLo && q.x() <= rHi && (seen++ % baseStride) == 0) {
 			const Eigen::Vector2d rel = q - base0;
 			const double off = rel.x() * ub.y() - rel.y() * ub.x();
 			if (std::abs(off) < gate)
 				basePts.push_back(q);
 		}
+		if (std::abs(da) > sector)
+			continue;
 		const Eigen::Vector2d rel = q - corner;
 		const double t = rel.dot(w), h = rel.dot(nrm);
 		if (t >= tLo && t <= tHi && std::abs(h) < gate + 0.02 * t * t)
@@ -1129,10 +1146,19 @@ bool Unfolder::Impl::refineBaseCorner(double angleRad, const Eigen::Vector2d &ba
 	}
 	if (!(std::abs(t) < 5.0))
 		return false;
-	out = at(t);
-	outWallDir = (w + (wallFit(1) + 2.0 * wallFit(2) * t) * nrm).normalized();
-	outBaseDir = -Eigen::Vector2d(1.0, baseFit(1)).normalized();
-	return out.allFinite() && outWallDir.allFinite();
+	out.point = at(t);
+	out.wallDir = (w + (wallFit(1) + 2.0 * wallFit(2) * t) * nrm).normalized();
+	out.baseDir = -Eigen::Vector2d(1.0, baseFit(1)).normalized();
+	out.baseA = baseFit(0);
+	out.baseB = baseFit(1);
+	out.origin = corner;
+	out.w = w;
+	out.n = nrm;
+	out.h0 = wallFit(0);
+	out.h1 = wallFit(1);
+	out.h2 = wallFit(2);
+	out.tCorner = t;
+	return out.point.allFinite() && out.wallDir.allFinite();
 }
 
 SectionFitResult Unfolder::Impl::sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
@@ -1248,7 +1274,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	}
 	result.epsMm = meridian.halfWidthMm;
 	result.meridianPoints = meridian.bandPoints;
-	const MeridianPolyline mline = sampleMeridian(meridian.curve, rho);
+	MeridianPolyline mline = sampleMeridian(meridian.curve, rho);
 	result.timingsMs["meridian"] = msSince(t0);
 
 	/* Guide, split points and cross-sections (3.3, Fig. 7 and 18). */
@@ -1269,9 +1295,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	sec.meridianAngle.resize(rows + 1);
 	/* The base: the profile's first stretch when it starts near the axis and runs within 20
 	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
-	 * rows start where the wall does (dense samples from kBase on). */
+	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
+	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
+	const bool separateBase = options.split == SplitMode::Guide;
 	size_t kBase = 0;
-	bool haveCorner = false;
+	bool haveCorner = false, refinedCorner = false;
+	BaseCorner bc;
 	/* The corner in (radius, height), and the directions from it up the wall and across the base
 	 * to the axis: the points on the base's side of their bisector are the base's. */
 	Eigen::Vector2d cornerRZ = Eigen::Vector2d::Zero(), cornerWallDir = Eigen::Vector2d::UnitY(),
@@ -1328,21 +1357,59 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			cornerRZ = corner;
 			cornerWallDir = dw.normalized();
 			cornerBaseDir = -db.normalized();
-			Eigen::Vector2d refined;
-			if (m.refineBaseCorner(rho, b0, b1, corner, dw, refined, cornerWallDir, cornerBaseDir)) {
-				cornerRZ = refined;
-				bestDist = 1e300;
-				for (size_t k = kb; k <= kw1; k++) {
-					const double d = (Eigen::Vector2d(rAt(k), mline.p[k].z()) - refined).squaredNorm();
-					if (d < bestDist) {
-						bestDist = d;
-						kBase = k;
-					}
-				}
+			if (m.refineBaseCorner(rho, b0, b1, corner, dw, bc)) {
+				refinedCorner = true;
+				cornerRZ = bc.point;
+				cornerWallDir = bc.wallDir;
+				cornerBaseDir = bc.baseDir;
 			}
 		}
 	}
-	const double wallStartArc = mline.arc[kBase];
+	/* The profile through the corner: the spline up to 5 mm before it, the base's line to it,
+	 * the wall's curve for 8 mm from it (both fitted where the spline is not rounded), then the
+	 * spline again; it starts on the axis (the base's line from the spline's first sample). The
+	 * rows' heights, the split along the meridian and the base's relief follow it. */
+	if (refinedCorner) {
+		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
+		const double c = std::cos(rho), sn = std::sin(rho), step = std::max(0.01, mline.arc.back() / 4000.0);
+		MeridianPolyline sharp;
+		auto push = [&](const Eigen::Vector2d &q) {
+			const Eigen::Vector3d p(q.x() * c, q.x() * sn, q.y());
+			sharp.arc.push_back(sharp.p.empty() ? 0.0 : sharp.arc.back() + (p - sharp.p.back()).norm());
+			sharp.p.push_back(p);
+		};
+		const double rJoin = std::max(0.0, cornerRZ.x() - 5.0), tJoin = 8.0;
+		if (rAt(0) > 0.0 && rAt(0) < rJoin)
+			push({0.0, mline.p[0].z() - bc.baseB * rAt(0)});
+		size_t k = 0;
+		for (; k < kBase && rAt(k) < rJoin; k++)
+			push({rAt(k), mline.p[k].z()});
+		const double r0 = sharp.p.empty() ? 0.0 : std::hypot(sharp.p.back().x(), sharp.p.back().y());
+		const int nb = std::max(2, static_cast<int>(std::ceil((cornerRZ.x() - r0) / step)));
+		for (int q = sharp.p.empty() ? 0 : 1; q <= nb; q++) {
+			const double r = r0 + (cornerRZ.x() - r0) * q / nb;
+			push(q == nb ? cornerRZ : Eigen::Vector2d(r, bc.baseZ(r)));
+		}
+		const size_t corner = sharp.p.size() - 1;
+		const int nw = std::max(2, static_cast<int>(std::ceil((tJoin - bc.tCorner) / step)));
+		for (int q = 1; q <= nw; q++)
+			push(bc.wallAt(bc.tCorner + (tJoin - bc.tCorner) * q / nw));
+		for (; k < mline.p.size(); k++)
+			if (k > kBase && (Eigen::Vector2d(rAt(k), mline.p[k].z()) - bc.origin).dot(bc.w) > tJoin)
+				break;
+		for (; k < mline.p.size(); k++)
+			push({rAt(k), mline.p[k].z()});
+		mline = std::move(sharp);
+		kBase = corner;
+	}
+	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
+	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
+	 * the wall, each part in equal arcs. */
+	const int nBase = !separateBase && haveCorner && !meridianGuide && options.split == SplitMode::Meridian
+				  ? std::clamp(static_cast<int>(std::lround(rows * mline.arc[kBase] / mline.arc.back())), 1, rows - 1)
+				  : 0;
+	const int cornerRow = nBase;
+	const double wallStartArc = separateBase || nBase > 0 ? mline.arc[kBase] : 0.0;
 	double zlo = 1e300, zhi = -1e300;
 	size_t klo = 0, khi = 0;
 	for (size_t k = kBase; k < mline.p.size(); k++) {
@@ -1359,6 +1426,39 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	if (haveCorner && cornerRZ.y() < zhi)
 		zlo = cornerRZ.y();
 	const Eigen::Vector3d corner3(cornerRZ.x() * std::cos(rho), cornerRZ.x() * std::sin(rho), cornerRZ.y());
+	/* The base's rows at radii r_i = r_corner i / nBase from the axis, each at the median height
+	 * of the points around it all around the axis (within a row's width of r_i and 2 mm of the
+	 * profile): the meridian's spline follows a mark on the base, which its ring does not. */
+	std::vector<double> baseRowZ(nBase, 0.0);
+	if (nBase > 0) {
+		const double width = cornerRZ.x() / nBase, half = std::max(0.5 * width, 2.0 * m.cyl.spacingMm), gate = 2.0;
+		std::vector<std::vector<float>> ring(nBase);
+		double zMinB = 1e300, zMaxB = -1e300;
+		for (int i = 0; i < nBase; i++) {
+			baseRowZ[i] = atArc(mline, wallStartArc * i / nBase).z();
+			zMinB = std::min(zMinB, baseRowZ[i]);
+			zMaxB = std::max(zMaxB, baseRowZ[i]);
+		}
+		const size_t n = m.cyl.size();
+		const bool haveInward = m.cyl.inward.size() == n, haveAppendage = m.cyl.appendage.size() == n;
+		const auto [b, e] = m.zRange(zMinB - gate, zMaxB + gate);
+		for (size_t at = b; at < e; at++) {
+			const uint32_t k = m.zOrder[at];
+			if ((haveInward && m.cyl.inward[k]) || (haveAppendage && m.cyl.appendage[k]))
+				continue;
+			const double r = m.cyl.r[k];
+			const int i = static_cast<int>(std::lround(r / width));
+			if (i < 0 || i >= nBase || std::abs(r - i * width) > half || std::abs(m.cyl.z[k] - baseRowZ[i]) > gate)
+				continue;
+			ring[i].push_back(m.cyl.z[k]);
+		}
+		for (int i = 0; i < nBase; i++)
+			if (ring[i].size() >= 10) {
+				auto mid = ring[i].begin() + ring[i].size() / 2;
+				std::nth_element(ring[i].begin(), mid, ring[i].end());
+				baseRowZ[i] = *mid;
+			}
+	}
 	for (int i = 0; i <= rows; i++) {
 		Eigen::Vector3d o, t;
 		if (meridianGuide) {
@@ -1381,8 +1481,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				o = Eigen::Vector3d(0, 0, meridianPoint[i].z() + (meridianPoint[i].x() * t.x() + meridianPoint[i].y() * t.y()) / t.z());
 			}
 		} else if (options.split == SplitMode::Meridian) {
-			const double s = wallStartArc + (mline.arc.back() - wallStartArc) * i / rows;
+			const double s = i < nBase ? wallStartArc * i / nBase
+						   : wallStartArc + (mline.arc.back() - wallStartArc) * (i - nBase) / (rows - nBase);
 			meridianPoint[i] = atArc(mline, s);
+			if (i < nBase) {
+				const double r = cornerRZ.x() * i / nBase;
+				meridianPoint[i] = Eigen::Vector3d(r * std::cos(rho), r * std::sin(rho), baseRowZ[i]);
+			}
 			if (axisGuide) {
 				o = Eigen::Vector3d(0, 0, meridianPoint[i].z());
 				t = Eigen::Vector3d::UnitZ();
@@ -1407,8 +1512,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			}
 			meridianPoint[i] = crossPlane(mline, o, t);
 		}
-		if (i == 0 && haveCorner && !meridianGuide) {
-			meridianPoint[0] = corner3;
+		if (i == cornerRow && haveCorner && !meridianGuide && (separateBase || nBase > 0)) {
+			meridianPoint[i] = corner3;
 			o = Eigen::Vector3d(0, 0, corner3.z());
 		}
 		sec.origin[i] = o;
@@ -1464,6 +1569,11 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		const double across = (tan - along * sec.tangent[i]).norm();
 		const double len2 = along * along + across * across;
 		flatness[i] = len2 > 0 ? across * across / len2 : 0.0;
+		/* The base's rows are flat, the corner's is the wall's foot. */
+		if (i < nBase)
+			flatness[i] = 1.0;
+		else if (i == nBase && nBase > 0)
+			flatness[i] = 0.0;
 	}
 	std::vector<SectionFitResult> fits(rows + 1);
 	std::vector<double> fitOffsets(rows + 1, 0.0);
@@ -1492,7 +1602,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			/* The first row on a base's corner: a slab about it holds the base's edge inside
 			 * the wall, which pulls the fit in; the slab just above it, whose fit (quadratic
 			 * in the height) reaches down to the corner, holds only the wall. */
-			if (i == 0 && haveCorner)
+			if (i == cornerRow && haveCorner && (separateBase || nBase > 0))
 				k = std::ceil((sec.origin[i].z() + halfWidth - m.cyl.zMin) / gridStep);
 			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
 			fitOffset = sec.origin[i].z() - fitOrigin.z();
@@ -1886,7 +1996,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	/* The base's points: those whose foot on the profile lies on its base stretch. Their relief
 	 * is their height below it (outward is down there). */
 	result.basePoints = 0;
-	if (kBase > 0) {
+	if (kBase > 0 && separateBase) {
 		if (!profileRows)
 			lookup.build(mline, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
 		const double zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;

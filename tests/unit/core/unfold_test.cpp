@@ -471,7 +471,7 @@ TEST(Unfold, PointsBeyondTheFirstAndLastRowsExtrapolate)
 	EXPECT_LT(worst, 0.2) << "mm, over " << beyond << " points beyond the rows";
 }
 
-TEST(Unfold, DISABLED_SplitByMeridianDevelopsAFlatBaseInOrder)
+TEST(Unfold, SplitByMeridianDevelopsAFlatBaseInOrder)
 {
 	/* A cup: a wall of radius 40 mm, 60 mm tall, on a flat base with a raised mark (0.4 mm,
 	 * outward is down there). Split along the meridian, rows run across the base from its centre
@@ -517,6 +517,19 @@ TEST(Unfold, DISABLED_SplitByMeridianDevelopsAFlatBaseInOrder)
 	EXPECT_NEAR(sd / nm, 0.0, 0.05) << "D of the mark (mean error, mm)";
 	EXPECT_NEAR(srel / nm, 0.0, 0.05) << "relief of the mark (mean error, mm)";
 	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "developed (x, y) RMS within 30 degrees, mm";
+	/* In order: each row's P_i0 further out across the base or further up the wall (a row on
+	 * the corner), the first on the axis. */
+	const int stride = r.cols + 1;
+	auto rOf = [&](int i) { return std::hypot(r.controlPointsAligned[i * stride].x(), r.controlPointsAligned[i * stride].y()); };
+	EXPECT_LT(rOf(0), 0.01);
+	for (int i = 0; i < r.rows; i++) {
+		const double dr = rOf(i + 1) - rOf(i);
+		const double dz = r.controlPointsAligned[(i + 1) * stride].z() - r.controlPointsAligned[i * stride].z();
+		EXPECT_GT(std::max(dr, dz), 1.0) << "row " << i;
+		EXPECT_GT(std::min(dr, dz), -0.5) << "row " << i; // the spline's ripple on the wall: 0.24 mm
+	}
+	std::printf("cup split by meridian: mark D error %.4f mm, relief error %.4f mm, xy rms (30 deg) %.3f mm\n", sd / nm,
+		    srel / nm, std::sqrt(sxy / nxy));
 }
 
 TEST(Unfold, HandlesAreLeftOutAndTheMeridianMissesThem)
