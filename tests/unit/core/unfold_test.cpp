@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/raster.h"
 #include "relicscan/unfold/unfold.h"
 #include "synthetic_relic.h"
@@ -751,4 +752,82 @@ TEST(Unfold, DecorationTurnedOntoTheMeridianKeepsItsD)
 	const auto f = bumpOnAndOffTheMeridian();
 	for (const auto &b : f)
 		EXPECT_NEAR(b.d, b.truth, 0.03);
+}
+
+namespace {
+
+/* A vase with a narrow neck (15.5 mm at z = 100) under a lip flaring to 32 mm at the top (130):
+ * seen from the axis half-way up, the lip's polar angle (69 degrees at z = 115 down to 64 at the
+ * top) folds back over the neck's (64 to 69). */
+double neckVaseRadius(double z)
+{
+	return 14.0 + 28.0 * std::exp(-std::pow((z - 45.0) / 32.0, 2)) + (z > 100.0 ? 0.02 * (z - 100.0) * (z - 100.0) : 0.0);
+}
+
+} // namespace
+
+/* Not met yet (disabled): the meridian's bins by the polar angle about the axis half-way up fold
+ * on the lip, whose points then hide the neck's (the outline jumps 36 mm from the neck's foot at
+ * z = 96 to the lip's top and back; split along the meridian the development is 2.4 mm RMS off).
+ * No single point on the axis sees this profile without a fold (the shoulder wants it below
+ * z ~ 109, the lip's top above ~ 103, and the bins' outer-wall rule narrows that further:
+ * trying 16 heights left a 12.8 mm jump at best); ordering by a walk along the outline is needed. */
+TEST(Unfold, DISABLED_MeridianOrdersANarrowNeckUnderAFlaringLip)
+{
+	auto relic = makeRelic({.radius = neckVaseRadius, .heightMm = 130.0, .points = 250000});
+	CylindricalCloud c;
+	double area = 0.0;
+	for (int k = 0; k < 1300; k++) {
+		const double z0 = 0.1 * k, z1 = z0 + 0.1;
+		area += M_PI * (neckVaseRadius(z0) + neckVaseRadius(z1)) * std::hypot(0.1, neckVaseRadius(z1) - neckVaseRadius(z0));
+	}
+	c.spacingMm = std::sqrt(area / relic.cloud.size());
+	c.zMin = 1e9;
+	c.zMax = -1e9;
+	for (const auto &p : relic.cloud.points) {
+		c.x.push_back(p.x());
+		c.y.push_back(p.y());
+		c.z.push_back(p.z());
+		c.r.push_back(std::hypot(p.x(), p.y()));
+		c.theta.push_back(std::atan2(p.y(), p.x()));
+		c.zMin = std::min<double>(c.zMin, p.z());
+		c.zMax = std::max<double>(c.zMax, p.z());
+		c.maxRadius = std::max<double>(c.maxRadius, c.r.back());
+	}
+	const MeridianResult m = extractPrimeMeridian(c);
+	ASSERT_TRUE(m.status.ok()) << m.status.message();
+	/* The profile is r(z): its samples in order rise, and lie on it. */
+	size_t back = 0;
+	double worstOff = 0.0, longestStep = 0.0;
+	for (size_t k = 0; k < m.profile.size(); k++) {
+		if (k > 0)
+			longestStep = std::max(longestStep, (m.profile[k] - m.profile[k - 1]).norm());
+		if (k > 0 && m.profile[k].y() < m.profile[k - 1].y() - 0.05)
+			back++;
+		const double z = std::clamp(m.profile[k].y(), 0.0, 130.0);
+		if (z > 2.0 && z < 128.0)
+			worstOff = std::max(worstOff, std::abs(m.profile[k].x() - neckVaseRadius(z)) /
+							     std::sqrt(1.0 + std::pow((neckVaseRadius(z + 0.01) - neckVaseRadius(z - 0.01)) / 0.02, 2)));
+	}
+	EXPECT_EQ(back, 0u) << "of " << m.profile.size() << " samples step back along the profile";
+	EXPECT_LT(worstOff, 0.3) << "mm off the profile";
+	EXPECT_LT(longestStep, 3.0) << "mm between samples (the whole neck is sampled)";
+	/* The development. */
+	auto r = unfoldCloud(relic.cloud, fine());
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const Errors e = compare(relic, r), e30 = compare(relic, r, 0.0, 30.0 * M_PI / 180.0);
+	EXPECT_LT(e.xyRms, 0.2) << "mm";
+	EXPECT_LT(e30.xyRms, 0.1) << "mm within 30 degrees";
+	EXPECT_LT(e.dRms, 0.05) << "mm";
+	/* Split along the meridian, the rows follow its spline. */
+	UnfoldOptions o = fine();
+	o.split = SplitMode::Meridian;
+	auto rs = unfoldCloud(relic.cloud, o);
+	ASSERT_TRUE(rs.status.ok()) << rs.status.message();
+	const Errors es = compare(relic, rs), es30 = compare(relic, rs, 0.0, 30.0 * M_PI / 180.0);
+	EXPECT_LT(es.xyRms, 0.3) << "mm, split along the meridian";
+	EXPECT_LT(es30.xyRms, 0.1) << "mm within 30 degrees, split along the meridian";
+	std::printf("neck vase: %zu samples, %zu step back, longest step %.2f mm, worst %.3f mm off; xy rms %.3f mm, within 30 deg %.3f mm, D rms %.3f mm; "
+		    "split by meridian %.3f / %.3f mm\n",
+		    m.profile.size(), back, longestStep, worstOff, e.xyRms, e30.xyRms, e.dRms, es.xyRms, es30.xyRms);
 }
