@@ -136,6 +136,64 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 		}
 		result.profile.emplace_back(median(rs), median(zs));
 	}
+	/* The polar angle about the point half-way up folds where the profile's tangent line meets
+	 * the axis beyond it (a lip flaring over a narrow neck): the lip's bins hold the neck too,
+	 * whose points the outer-wall rule drops, and the outline jumps from the neck's foot to the
+	 * lip's top and back. Where it jumps (a step more than 4 x the median step and 3 wall gaps),
+	 * the outline is walked instead: from the first sample, each step about one median step
+	 * ahead along the last direction, the outer wall among the band points there (within 3
+	 * steps across it; from the outermost inwards until a gap wider than a wall), its median the
+	 * next sample. */
+	if (result.profile.size() >= 6) {
+		std::vector<double> steps;
+		for (size_t k = 1; k < result.profile.size(); k++)
+			steps.push_back((result.profile[k] - result.profile[k - 1]).norm());
+		const double typical = median(steps), largest = *std::max_element(steps.begin(), steps.end());
+		if (largest > std::max(4.0 * typical, 3.0 * gap)) {
+			const double h = std::max({typical, 2.0 * spacing, 0.25});
+			std::vector<Eigen::Vector2d> pts;
+			pts.reserve(band.size());
+			for (uint32_t i : band)
+				pts.emplace_back(cloud.r[i], cloud.z[i]);
+			std::vector<Eigen::Vector2d> walk{result.profile[0]};
+			Eigen::Vector2d dir = (result.profile[1] - result.profile[0]).normalized();
+			const size_t maxSteps = static_cast<size_t>(4.0 * profileLength / h) + 10;
+			std::vector<std::pair<double, Eigen::Vector2d>> ahead;
+			for (size_t step = 0; step < maxSteps && dir.allFinite(); step++) {
+				const Eigen::Vector2d p = walk.back(), nrm(dir.y(), -dir.x());
+				ahead.clear();
+				for (const auto &q : pts) {
+					const Eigen::Vector2d d = q - p;
+					const double along = d.dot(dir), across = d.dot(nrm);
+					if (along > 0.5 * h && along < 1.5 * h && std::abs(across) < 3.0 * h + gap)
+						ahead.emplace_back(across, q);
+				}
+				if (ahead.size() < 2)
+					break;
+				std::sort(ahead.begin(), ahead.end(), [](const auto &a, const auto &b) { return a.first > b.first; });
+				size_t keep = 1;
+				while (keep < ahead.size() && ahead[keep - 1].first - ahead[keep].first < gap)
+					keep++;
+				rs.clear();
+				zs.clear();
+				for (size_t k = 0; k < keep; k++) {
+					rs.push_back(ahead[k].second.x());
+					zs.push_back(ahead[k].second.y());
+				}
+				const Eigen::Vector2d next(median(rs), median(zs));
+				const Eigen::Vector2d nd = (next - p).normalized();
+				if (!nd.allFinite() || nd.dot(dir) < 0.0)
+					break; // turned back: the end (a rim's top seen edge-on)
+				walk.push_back(next);
+				dir = nd;
+			}
+			double walkLargest = 0.0;
+			for (size_t k = 1; k < walk.size(); k++)
+				walkLargest = std::max(walkLargest, (walk[k] - walk[k - 1]).norm());
+			if (walk.size() >= 6 && walkLargest < 0.5 * largest)
+				result.profile = std::move(walk);
+		}
+	}
 	/* An inner wall seen past the rim: samples with a sample of a steep stretch (a wall) at the
 	 * same height farther out by more than a wall gap. A base has only base samples farther out
 	 * and stays. */

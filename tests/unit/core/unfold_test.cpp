@@ -766,13 +766,11 @@ double neckVaseRadius(double z)
 
 } // namespace
 
-/* Not met yet (disabled): the meridian's bins by the polar angle about the axis half-way up fold
- * on the lip, whose points then hide the neck's (the outline jumps 36 mm from the neck's foot at
- * z = 96 to the lip's top and back; split along the meridian the development is 2.4 mm RMS off).
- * No single point on the axis sees this profile without a fold (the shoulder wants it below
- * z ~ 109, the lip's top above ~ 103, and the bins' outer-wall rule narrows that further:
- * trying 16 heights left a 12.8 mm jump at best); ordering by a walk along the outline is needed. */
-TEST(Unfold, DISABLED_MeridianOrdersANarrowNeckUnderAFlaringLip)
+/* The meridian's bins by the polar angle about the axis half-way up fold on the lip, whose points
+ * then hide the neck's (on main the outline jumped 36 mm from the neck's foot at z = 96 to the
+ * lip's top and back, and split along the meridian the development was 2.4 mm RMS off): the
+ * outline is walked there instead. */
+TEST(Unfold, MeridianOrdersANarrowNeckUnderAFlaringLip)
 {
 	auto relic = makeRelic({.radius = neckVaseRadius, .heightMm = 130.0, .points = 250000});
 	CylindricalCloud c;
