@@ -81,15 +81,23 @@ double meanOf(const Frame &f)
 	return s / double(f.data.size());
 }
 
-void exerciseLed(const HwCheckOptions &o, Tally &t)
+void exerciseLed(const HwCheckOptions &o, const StationConfig *station, Tally &t)
 {
-	if (o.led < 0) {
+	StatusLedConfig c;
+	if (station) {
+		if (!station->ledWired) {
+			t.say("led", "skipped (" + station->source.string() + " has led = \"" + station->drivers.led + "\")");
+			return;
+		}
+		c = station->led;
+		t.say("led", "the station's led: " + station->drivers.led);
+	} else if (o.led < 0) {
 		t.say("led", "skipped (no --led line)");
 		return;
+	} else {
+		c.device = "gpiod:" + o.gpioChip;
+		c.line = {o.led};
 	}
-	StatusLedConfig c;
-	c.device = "gpiod:" + o.gpioChip;
-	c.line = {o.led};
 	auto led = createStatusLed(c);
 	if (!led)
 		return t.failLine("led", reason(led.error(), led.message()));
@@ -98,7 +106,7 @@ void exerciseLed(const HwCheckOptions &o, Tally &t)
 	std::this_thread::sleep_for(std::chrono::seconds(2));
 	if (int r = (*led)->set(LedPattern::Off); r < 0)
 		return t.failLine("led", reason(r, (*led)->lastError()));
-	t.say("led", "blinked fast for 2 s on line " + std::to_string(o.led) + " (did it?)");
+	t.say("led", "blinked fast for 2 s on line " + std::to_string(c.line.offset) + " (did it?)");
 }
 
 /* The turntable as the daemon makes it from its config: lines, speeds, the real-time setting. */
@@ -183,15 +191,23 @@ void exerciseTurntable(const HwCheckOptions &o, const StationConfig *station, Ta
 				   " microsteps each way (did the plate come back to its mark?)");
 }
 
-void exerciseButton(const HwCheckOptions &o, Tally &t)
+void exerciseButton(const HwCheckOptions &o, const StationConfig *station, Tally &t)
 {
-	if (o.button < 0) {
+	ButtonConfig c;
+	if (station) {
+		if (!station->buttonWired) {
+			t.say("button", "skipped (" + station->source.string() + " has button = \"" + station->drivers.button + "\")");
+			return;
+		}
+		c = station->button;
+		t.say("button", "the station's button: " + station->drivers.button);
+	} else if (o.button < 0) {
 		t.say("button", "skipped (no --button line)");
 		return;
+	} else {
+		c.device = "gpiod:" + o.gpioChip;
+		c.line = {o.button, true, GpioBias::PullUp};
 	}
-	ButtonConfig c;
-	c.device = "gpiod:" + o.gpioChip;
-	c.line = {o.button, true, GpioBias::PullUp};
 	auto button = createButton(c);
 	if (!button)
 		return t.failLine("button", reason(button.error(), button.message()));
@@ -329,11 +345,26 @@ int runHwCheck(const HwCheckOptions &o)
 	}
 
 	if (o.exercise) {
-		exerciseLed(o, t);
-		exerciseTurntable(o, o.config.empty() ? nullptr : &station.config, t);
-		exerciseButton(o, t);
-		exerciseDisplayAndCamera(o.camera.empty() ? firstCamera : o.camera,
-					 o.projector.empty() ? firstDisplay : o.projector, t);
+		const StationConfig *file = o.config.empty() ? nullptr : &station.config;
+		exerciseLed(o, file, t);
+		exerciseTurntable(o, file, t);
+		exerciseButton(o, file, t);
+		/* The command line's devices, else the file's (the virtual rig's are not hardware), else
+		 * the first found. */
+		auto device = [&](const std::string &given, const std::string &configured, const char *what,
+				  const std::string &found) {
+			if (!given.empty() || !file)
+				return given.empty() ? found : given;
+			if (configured == "sim") {
+				t.say(what, "the virtual rig's in " + file->source.string() + ": the first found is checked");
+				return found;
+			}
+			return configured;
+		};
+		const std::string camera = device(o.camera, file ? file->drivers.camera : "", "camera", firstCamera);
+		const std::string projector =
+			device(o.projector, file ? file->drivers.projector : "", "projector", firstDisplay);
+		exerciseDisplayAndCamera(camera, projector, t);
 	}
 
 	std::printf("hw-check: %d missing, %d failed\n", t.missing, t.failed);
@@ -353,8 +384,9 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 			"GPIO chip of the turntable, button and LED: a path, a number, a name or a label (pinctrl-rp1)")
 		->capture_default_str();
 	auto *config = cmd->add_option("--config", options->config,
-				       "the daemon's station.toml: the turntable exercised as a scan drives it (its lines, "
-				       "speeds and realtime setting)");
+				       "the daemon's station.toml: its turntable exercised as a scan drives it (lines, "
+				       "speeds, realtime), its button, LED, camera and projector (--camera and "
+				       "--projector still choose others)");
 	std::vector<CLI::Option *> tableOptions;
 	tableOptions.push_back(cmd->add_option("--step", options->step, "STEP line offset"));
 	tableOptions.push_back(cmd->add_option("--dir", options->dir, "DIR line offset"));
@@ -363,8 +395,8 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 					     "ENABLE is active low (A4988, DRV8825, TMC2209)"));
 	tableOptions.push_back(cmd->add_option("--home", options->home, "HOME switch line offset"));
 	tableOptions.push_back(cmd->add_flag("--home-active-low", options->homeActiveLow, "the HOME switch pulls the line low"));
-	cmd->add_option("--button", options->button, "button line offset (active low, pull-up)");
-	cmd->add_option("--led", options->led, "status LED line offset");
+	tableOptions.push_back(cmd->add_option("--button", options->button, "button line offset (active low, pull-up)"));
+	tableOptions.push_back(cmd->add_option("--led", options->led, "status LED line offset"));
 	tableOptions.push_back(
 		cmd->add_option("--full-steps", options->fullSteps, "motor full steps per revolution")->capture_default_str());
 	tableOptions.push_back(cmd->add_option("--microsteps", options->microsteps, "driver microsteps")->capture_default_str());
@@ -373,7 +405,7 @@ void addHwCheckCommand(CLI::App &app, int &exitCode)
 	tableOptions.push_back(cmd->add_flag("--no-realtime", options->noRealtime,
 					     "step without SCHED_FIFO and locked memory (a scan uses both)"));
 	for (CLI::Option *opt : tableOptions)
-		config->excludes(opt); // the file says how the table is wired and driven
+		config->excludes(opt); // the file says how the table, button and LED are wired and driven
 	cmd->add_option("--camera", options->camera, "camera device string (default: the first found)");
 	cmd->add_option("--projector", options->projector, "projector device string (default: the first display)");
 	cmd->callback([options, &exitCode] { exitCode = runHwCheck(*options); });

@@ -98,3 +98,42 @@ TEST(HwCheck, TheTurntableExerciseTakesTheStationsConfig)
 	EXPECT_EQ(bad.out.find("turntable: a quarter turn"), std::string::npos) << bad.out;
 	std::remove(path.c_str());
 }
+
+/* --config also gives the button, the LED, the camera and the projector: the file's devices are
+ * exercised without flags (here a mock projector whose flips never come, and an LED on a chip that
+ * does not exist, which must fail naming the chip), a device the file leaves "none" is skipped
+ * naming the file, and the LED's and button's lines on the command line contradict the file. */
+TEST(HwCheck, TheStationsConfigGivesTheButtonLedCameraAndProjector)
+{
+	const std::string path = ::testing::TempDir() + "hw_check_devices.toml";
+	{
+		FILE *f = std::fopen(path.c_str(), "w");
+		ASSERT_NE(f, nullptr);
+		std::fputs("[drivers]\nturntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock:timeout\"\n"
+			   "led = \"gpiod:/dev/gpiochip-absent:5\"\n",
+			   f);
+		std::fclose(f);
+	}
+	const CliRun r = run("hw-check --exercise --config " + path);
+	EXPECT_EQ(r.exitCode, 4) << r.out;
+	EXPECT_NE(r.out.find("led: the station's led: gpiod:/dev/gpiochip-absent:5"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("led: FAILED: status-led 'gpiod:/dev/gpiochip-absent': /dev/gpiochip-absent: ENOENT"),
+		  std::string::npos)
+		<< r.out;
+	EXPECT_NE(r.out.find("button: skipped (" + path + " has button = \"none\")"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("projector: FAILED: show: no flip event"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("camera: mock camera: streaming 1280x960 grey8"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("hw-check: "), std::string::npos) << r.out;
+
+	/* The command line still chooses the camera and projector: a working mock projector. */
+	const CliRun given = run("hw-check --exercise --config " + path + " --projector mock");
+	EXPECT_EQ(given.out.find("no flip event"), std::string::npos) << given.out;
+	EXPECT_NE(given.out.find("camera: FAILED: bright pattern 127.5 vs dark 127.5"), std::string::npos) << given.out;
+
+	for (const char *flag : {"--led 5", "--button 6"}) {
+		const CliRun both = run("hw-check --exercise --config " + path + " " + flag);
+		EXPECT_EQ(both.exitCode, 2) << flag << ": " << both.out;
+		EXPECT_NE(both.out.find("excludes"), std::string::npos) << flag << ": " << both.out;
+	}
+	std::remove(path.c_str());
+}
