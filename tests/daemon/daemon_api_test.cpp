@@ -40,11 +40,7 @@ protected:
 	{
 		if (o.stateDir.empty())
 			o.stateDir = tmp_.path() / "state";
-		installRigCalibration(o.stateDir);
-		auto d = std::make_unique<Daemon>(o);
-		std::string error;
-		EXPECT_TRUE(d->start(error)) << error;
-		return d;
+		return startCalibratedDaemon(o);
 	}
 
 	/* Starts a scan and waits for it to end; returns the scan's id ("" on failure). */

@@ -38,11 +38,7 @@ protected:
 	std::unique_ptr<Daemon> startDaemon(DaemonOptions o)
 	{
 		o.stateDir = tmp_.path() / "state";
-		installRigCalibration(o.stateDir);
-		auto d = std::make_unique<Daemon>(o);
-		std::string error;
-		EXPECT_TRUE(d->start(error)) << error;
-		return d;
+		return startCalibratedDaemon(o);
 	}
 
 	TempDir tmp_;

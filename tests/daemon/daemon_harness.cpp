@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <openssl/evp.h>
 #include <png.h>
@@ -277,6 +278,16 @@ void installRigCalibration(const fs::path &stateDir)
 	for (const char *f : {"current.yml", "current.json"})
 		if (fs::exists(cache / f))
 			fs::copy_file(cache / f, stateDir / "calibration" / f, fs::copy_options::overwrite_existing);
+}
+
+std::unique_ptr<Daemon> startCalibratedDaemon(DaemonOptions o)
+{
+	EXPECT_FALSE(o.stateDir.empty());
+	installRigCalibration(o.stateDir);
+	auto d = std::make_unique<Daemon>(o);
+	std::string error;
+	EXPECT_TRUE(d->start(error)) << error;
+	return d;
 }
 
 EventStream::EventStream(const Daemon &daemon) : client_(daemon.client())

@@ -87,6 +87,9 @@ private:
 std::filesystem::path rigCalibrationCache(std::string &error);
 /* Copies it into a state dir's calibration/. */
 void installRigCalibration(const std::filesystem::path &stateDir);
+/* A daemon on o.stateDir (which must be set) with the rig's calibration installed there, started
+ * (a failure to start is a test failure, with the daemon's reason). */
+std::unique_ptr<Daemon> startCalibratedDaemon(DaemonOptions o);
 
 /* An /events stream read on a thread. */
 class EventStream
