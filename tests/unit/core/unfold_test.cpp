@@ -666,6 +666,82 @@ TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), axisDeg, axisMm, r.basePoints, base);
 }
 
+TEST(Unfold, DISABLED_SquatCanWithRecessedEndsTiltedAndOffset)
+{
+	/* DISABLED: fails on main (4f88005): the axis is right, but the ends are unrolled into the
+	 * wall: all 195,454 end points drawn, the wall 9.3 mm RMS off, no base.png (without the ends
+	 * the same test gives 0.009 mm). Issue 11's first target.
+	 * A tuna can (86 mm across, 33 mm tall) with its base and lid recessed 3 mm inside the wall,
+	 * tilted 20 degrees and 12 mm off the origin, its axis estimated (the symmetry axis is its
+	 * smallest principal axis): the wall develops to the truth, no point of the ends is drawn on
+	 * it, and the base is drawn as its own image. */
+	auto can = makeRelic({.radius = [](double) { return 43.0; },
+			      .heightMm = 33.0,
+			      .points = 150000,
+			      .baseRadiusMm = 43.0,
+			      .lidRadiusMm = 43.0,
+			      .endInsetMm = 3.0});
+	const Eigen::Matrix3d R =
+		Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d(2, -1, 0).normalized()).toRotationMatrix();
+	const Eigen::Vector3d t(12.0, -7.0, 3.0);
+	test::transformCloud(can.cloud, R, t);
+	UnfoldOptions o = fine(AxisMode::Auto);
+	auto r = unfoldCloud(can.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const Eigen::Vector3d trueDir = R * Eigen::Vector3d::UnitZ();
+	EXPECT_LT(std::acos(std::min(1.0, std::abs(r.axis.direction.dot(trueDir)))) * 180.0 / M_PI, 0.1);
+	const Eigen::Vector3d v = t - r.axis.origin;
+	EXPECT_LT((v - v.dot(r.axis.direction) * r.axis.direction).norm(), 0.1);
+	/* Whichever way up the axis came out: the wall's y runs from the end it starts at. */
+	const bool upright = r.axis.direction.dot(trueDir) > 0.0;
+	const Eigen::Vector3d p00 = R.transpose() * (r.controlPoints[0] - t);
+	const double thetaM = std::atan2(p00.y(), p00.x());
+	double sxy = 0, sxy30 = 0, y0 = 0;
+	size_t nxy = 0, nxy30 = 0, endsDrawn = 0, ends = 0;
+	/* The development's y origin: the mean offset (y minus the truth's height along the wall). */
+	std::vector<size_t> wall;
+	for (size_t k = 0; k < can.part.size(); k++) {
+		const auto part = static_cast<cloud::RelicPart>(can.part[k]);
+		if (part == cloud::RelicPart::Base || part == cloud::RelicPart::Lid) {
+			ends++;
+			endsDrawn += r.kept[k];
+			continue;
+		}
+		if (part == cloud::RelicPart::Wall && r.kept[k] && can.z[k] > 0.5 && can.z[k] < 32.5)
+			wall.push_back(k);
+	}
+	ASSERT_GT(wall.size(), 10000u);
+	for (size_t k : wall)
+		y0 += r.y[k] - (upright ? can.z[k] : 33.0 - can.z[k]);
+	y0 /= static_cast<double>(wall.size());
+	for (size_t k : wall) {
+		double rel = std::remainder(can.theta[k] - thetaM, 2 * M_PI);
+		if (!upright)
+			rel = -rel;
+		if (std::abs(rel) > M_PI - 0.05)
+			continue;
+		const double e2 = std::pow(r.x[k] - 43.0 * rel, 2) + std::pow(r.y[k] - y0 - (upright ? can.z[k] : 33.0 - can.z[k]), 2);
+		sxy += e2;
+		nxy++;
+		if (std::abs(rel) < 30.0 * M_PI / 180.0) {
+			sxy30 += e2;
+			nxy30++;
+		}
+	}
+	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "mm RMS over the wall";
+	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
+	EXPECT_LT(std::abs(y0), 0.5) << "mm: the wall's first row where the wall starts";
+	EXPECT_EQ(endsDrawn, 0u) << "of " << ends << " points on the ends";
+	RasterOptions ro;
+	ro.mmPerPx = 0.25;
+	RasterResult img = renderImages(can.cloud, r, ro);
+	ASSERT_TRUE(img.status.ok()) << img.status.message();
+	EXPECT_FALSE(img.base.empty()) << "base.png";
+	std::printf("can: wall xy rms %.3f mm, within 30 deg %.3f mm, y0 %.3f mm, %zu of %zu end points drawn, "
+		    "base points %zu\n",
+		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), y0, endsDrawn, ends, r.basePoints);
+}
+
 TEST(Unfold, MeridianGuideCutsSectionsOrthogonalToTheMeridian)
 {
 	/* The paper's Fig. 18: the guide is the meridian's B-spline; on a cone each cross-section is
