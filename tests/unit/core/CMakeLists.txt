@@ -3,6 +3,7 @@ add_executable(core_tests
 	atomic_dir_test.cpp
 	unfold_test.cpp
 	development_test.cpp
+	projection_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
