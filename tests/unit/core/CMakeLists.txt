@@ -4,6 +4,7 @@ add_executable(core_tests
 	unfold_test.cpp
 	development_test.cpp
 	projection_test.cpp
+	grid_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
