@@ -99,3 +99,54 @@ TEST(Grid, ConeControlPointsLieOnTheConeAtTheirSectionsHeight)
 			EXPECT_NEAR(g.reliefTable[i * (kReliefAngles + 1) + 300], r(20.0 * i), 1e-4);
 	}
 }
+
+TEST(Grid, FlatRowsAcrossABaseTakeTheirMeridianPointsRadius)
+{
+	/* Rows across a flat base (split along the meridian): every section is the plane z = 0, the
+	 * meridian runs out along +X, row i's meridian point at r_i = 10 i mm. The slab's fit is the
+	 * wall's circle (R = 50 mm, the base's points inside it), which says nothing of r_i: a flat
+	 * row's control points lie on the circle through its meridian point (flatness 1). */
+	const int rows = 4, cols = 12;
+	Sections sec;
+	std::vector<Eigen::Vector3d> meridianPoints, meridian;
+	for (int i = 0; i <= rows; i++) {
+		sec.origin.emplace_back(0.0, 0.0, 0.0);
+		sec.tangent.push_back(Eigen::Vector3d::UnitZ());
+		sec.e1.push_back(Eigen::Vector3d::UnitX());
+		sec.e2.push_back(Eigen::Vector3d::UnitY());
+		sec.meridianAngle.push_back(0.0);
+		meridianPoints.emplace_back(10.0 * i, 0.0, 0.0);
+	}
+	for (int k = 0; k <= 400; k++)
+		meridian.emplace_back(50.0 * k / 400.0, 0.0, 0.0);
+	ControlGridInput in;
+	in.sections = &sec;
+	in.meridianPoints = meridianPoints;
+	in.meridian = meridian;
+	in.fitSection = [](int, double &offset) {
+		std::vector<SectionSample> samples;
+		for (int a = 0; a < 180; a++) {
+			const float angle = static_cast<float>(-M_PI + 2.0 * M_PI * a / 180.0);
+			for (int s = -6; s <= 6; s++)
+				samples.push_back({angle, static_cast<float>(0.5 * s), 50.0f}); // the wall
+			for (int r = 5; r < 48; r += 3)
+				samples.push_back({angle, 0.0f, static_cast<float>(r)}); // the base
+		}
+		offset = 0.0;
+		return fitSection(samples);
+	};
+	ControlGridOptions o;
+	o.rows = rows;
+	o.cols = cols;
+	const ControlGrid g = buildControlGrid(in, o);
+	for (int i = 0; i <= rows; i++) {
+		EXPECT_NEAR(g.flatness[i], 1.0, 1e-12);
+		ASSERT_TRUE(g.fits[i].ok); // the fit's circle, rescaled to r_i (not the fallback circle)
+		EXPECT_NEAR(g.fits[i].radiusAt(0.0), 50.0, 0.5);
+		for (int j = 0; j <= cols; j++) {
+			const double a = 2.0 * M_PI * (j % cols) / cols;
+			const Eigen::Vector3d truth(10.0 * i * std::cos(a), 10.0 * i * std::sin(a), 0.0);
+			EXPECT_LT((g.P[i * (cols + 1) + j] - truth).norm(), 1e-4) << i << " " << j;
+		}
+	}
+}
