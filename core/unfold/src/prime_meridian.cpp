@@ -190,7 +190,21 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 			double walkLargest = 0.0;
 			for (size_t k = 1; k < walk.size(); k++)
 				walkLargest = std::max(walkLargest, (walk[k] - walk[k - 1]).norm());
-			if (walk.size() >= 6 && walkLargest < 0.5 * largest)
+			/* The walk must span the outline it replaces, in radius and in height: on a can
+			 * whose base is recessed into the wall, the bins' outline runs across the base, then
+			 * jumps to the wall's foot, and a walk from the axis ends at the base's rim (it
+			 * would leave the base alone as the profile, the wall lost). */
+			auto span = [](const std::vector<Eigen::Vector2d> &pts) {
+				Eigen::Vector2d lo = pts.front(), hi = pts.front();
+				for (const auto &q : pts) {
+					lo = lo.cwiseMin(q);
+					hi = hi.cwiseMax(q);
+				}
+				return Eigen::Vector2d(hi - lo);
+			};
+			const Eigen::Vector2d outline = span(result.profile), walked = span(walk);
+			if (walk.size() >= 6 && walkLargest < 0.5 * largest && walked.x() >= 0.9 * outline.x() &&
+			    walked.y() >= 0.9 * outline.y())
 				result.profile = std::move(walk);
 		}
 	}

@@ -668,9 +668,10 @@ TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 
 TEST(Unfold, DISABLED_SquatCanWithRecessedEndsTiltedAndOffset)
 {
-	/* DISABLED: fails on main (4f88005): the axis is right, but the ends are unrolled into the
-	 * wall: all 195,454 end points drawn, the wall 9.3 mm RMS off, no base.png (without the ends
-	 * the same test gives 0.009 mm). Issue 11's first target.
+	/* DISABLED: the axis and the wall pass (0.036 mm RMS, 0.033 mm within 30 degrees), but every
+	 * point of the ends (195,454) is still drawn on the wall and no base.png is made: a base
+	 * recessed into the wall is not yet told from the wall (the base found is one that starts
+	 * the profile below the wall). Issue 11's first target.
 	 * A tuna can (86 mm across, 33 mm tall) with its base and lid recessed 3 mm inside the wall,
 	 * tilted 20 degrees and 12 mm off the origin, its axis estimated (the symmetry axis is its
 	 * smallest principal axis): the wall develops to the truth, no point of the ends is drawn on
@@ -904,4 +905,51 @@ TEST(Unfold, MeridianOrdersANarrowNeckUnderAFlaringLip)
 	std::printf("neck vase: %zu samples, %zu step back, longest step %.2f mm, worst %.3f mm off; xy rms %.3f mm, within 30 deg %.3f mm, D rms %.3f mm; "
 		    "split by meridian %.3f / %.3f mm\n",
 		    m.profile.size(), back, longestStep, worstOff, e.xyRms, e30.xyRms, e.dRms, es.xyRms, es30.xyRms);
+}
+
+TEST(Unfold, MeridianOfACanWithRecessedEndsIsItsWall)
+{
+	/* A can whose base and lid sit 3 mm inside the wall: about the mid-height point the bins
+	 * beyond the wall's ends hold only the ends, so the outline runs across the base, jumps to the
+	 * wall's foot, climbs the wall and runs across the lid. The walk that mends a jump must not
+	 * take over here (from the axis it ends at the base's rim, and the profile was the base
+	 * alone): the profile is the wall, r = 43 mm from z = 0 to 33. */
+	auto relic = makeRelic({.radius = [](double) { return 43.0; },
+				.heightMm = 33.0,
+				.points = 150000,
+				.baseRadiusMm = 43.0,
+				.lidRadiusMm = 43.0,
+				.endInsetMm = 3.0});
+	CylindricalCloud c;
+	c.spacingMm = std::sqrt((2.0 * M_PI * 43.0 * 33.0 + 2.0 * M_PI * 43.0 * 43.0) / relic.cloud.size());
+	c.zMin = 1e9;
+	c.zMax = -1e9;
+	for (const auto &p : relic.cloud.points) {
+		c.x.push_back(p.x());
+		c.y.push_back(p.y());
+		c.z.push_back(p.z());
+		c.r.push_back(std::hypot(p.x(), p.y()));
+		c.theta.push_back(std::atan2(p.y(), p.x()));
+		c.zMin = std::min<double>(c.zMin, p.z());
+		c.zMax = std::max<double>(c.zMax, p.z());
+		c.maxRadius = std::max<double>(c.maxRadius, c.r.back());
+	}
+	const MeridianResult m = extractPrimeMeridian(c);
+	ASSERT_TRUE(m.status.ok()) << m.status.message();
+	ASSERT_GT(m.profile.size(), 10u);
+	double zLo = 1e9, zHi = -1e9, worst = 0.0;
+	size_t off = 0;
+	for (const auto &q : m.profile) {
+		zLo = std::min(zLo, q.y());
+		zHi = std::max(zHi, q.y());
+		worst = std::max(worst, std::abs(q.x() - 43.0));
+		off += std::abs(q.x() - 43.0) > 0.1;
+	}
+	EXPECT_LT(zLo, 1.0) << "mm: the profile starts at the wall's foot";
+	EXPECT_GT(zHi, 32.0) << "mm: and ends at its top";
+	/* Two samples of the lid's rim (z = 30, r 41.3 and 42.8 mm) are not yet told from the wall
+	 * (no wall sample at their height farther out by a wall gap); all others are the wall's. */
+	EXPECT_LE(off, 2u) << "samples more than 0.1 mm off the wall (r = 43 mm), of " << m.profile.size();
+	std::printf("can meridian: %zu samples, z %.2f to %.2f mm, %zu off the wall, worst %.3f mm\n", m.profile.size(),
+		    zLo, zHi, off, worst);
 }
