@@ -841,25 +841,14 @@ double neckVaseRadius(double z)
 	return 14.0 + 28.0 * std::exp(-std::pow((z - 45.0) / 32.0, 2)) + (z > 100.0 ? 0.02 * (z - 100.0) * (z - 100.0) : 0.0);
 }
 
-} // namespace
-
-/* The meridian's bins by the polar angle about the axis half-way up fold on the lip, whose points
- * then hide the neck's (on main the outline jumped 36 mm from the neck's foot at z = 96 to the
- * lip's top and back, and split along the meridian the development was 2.4 mm RMS off): the
- * outline is walked there instead. */
-TEST(Unfold, MeridianOrdersANarrowNeckUnderAFlaringLip)
+/* A cloud already in the axis-aligned frame as the meridian's input, with the given spacing. */
+CylindricalCloud cylindricalCloud(const cloud::PointCloud &cloud, double spacingMm)
 {
-	auto relic = makeRelic({.radius = neckVaseRadius, .heightMm = 130.0, .points = 250000});
 	CylindricalCloud c;
-	double area = 0.0;
-	for (int k = 0; k < 1300; k++) {
-		const double z0 = 0.1 * k, z1 = z0 + 0.1;
-		area += M_PI * (neckVaseRadius(z0) + neckVaseRadius(z1)) * std::hypot(0.1, neckVaseRadius(z1) - neckVaseRadius(z0));
-	}
-	c.spacingMm = std::sqrt(area / relic.cloud.size());
+	c.spacingMm = spacingMm;
 	c.zMin = 1e9;
 	c.zMax = -1e9;
-	for (const auto &p : relic.cloud.points) {
+	for (const auto &p : cloud.points) {
 		c.x.push_back(p.x());
 		c.y.push_back(p.y());
 		c.z.push_back(p.z());
@@ -869,6 +858,24 @@ TEST(Unfold, MeridianOrdersANarrowNeckUnderAFlaringLip)
 		c.zMax = std::max<double>(c.zMax, p.z());
 		c.maxRadius = std::max<double>(c.maxRadius, c.r.back());
 	}
+	return c;
+}
+
+} // namespace
+
+/* The meridian's bins by the polar angle about the axis half-way up fold on the lip, whose points
+ * then hide the neck's (on main the outline jumped 36 mm from the neck's foot at z = 96 to the
+ * lip's top and back, and split along the meridian the development was 2.4 mm RMS off): the
+ * outline is walked there instead. */
+TEST(Unfold, MeridianOrdersANarrowNeckUnderAFlaringLip)
+{
+	auto relic = makeRelic({.radius = neckVaseRadius, .heightMm = 130.0, .points = 250000});
+	double area = 0.0;
+	for (int k = 0; k < 1300; k++) {
+		const double z0 = 0.1 * k, z1 = z0 + 0.1;
+		area += M_PI * (neckVaseRadius(z0) + neckVaseRadius(z1)) * std::hypot(0.1, neckVaseRadius(z1) - neckVaseRadius(z0));
+	}
+	const CylindricalCloud c = cylindricalCloud(relic.cloud, std::sqrt(area / relic.cloud.size()));
 	const MeridianResult m = extractPrimeMeridian(c);
 	ASSERT_TRUE(m.status.ok()) << m.status.message();
 	/* The profile is r(z): its samples in order rise, and lie on it. */
@@ -920,20 +927,8 @@ TEST(Unfold, MeridianOfACanWithRecessedEndsIsItsWall)
 				.baseRadiusMm = 43.0,
 				.lidRadiusMm = 43.0,
 				.endInsetMm = 3.0});
-	CylindricalCloud c;
-	c.spacingMm = std::sqrt((2.0 * M_PI * 43.0 * 33.0 + 2.0 * M_PI * 43.0 * 43.0) / relic.cloud.size());
-	c.zMin = 1e9;
-	c.zMax = -1e9;
-	for (const auto &p : relic.cloud.points) {
-		c.x.push_back(p.x());
-		c.y.push_back(p.y());
-		c.z.push_back(p.z());
-		c.r.push_back(std::hypot(p.x(), p.y()));
-		c.theta.push_back(std::atan2(p.y(), p.x()));
-		c.zMin = std::min<double>(c.zMin, p.z());
-		c.zMax = std::max<double>(c.zMax, p.z());
-		c.maxRadius = std::max<double>(c.maxRadius, c.r.back());
-	}
+	const CylindricalCloud c =
+		cylindricalCloud(relic.cloud, std::sqrt((2.0 * M_PI * 43.0 * 33.0 + 2.0 * M_PI * 43.0 * 43.0) / relic.cloud.size()));
 	const MeridianResult m = extractPrimeMeridian(c);
 	ASSERT_TRUE(m.status.ok()) << m.status.message();
 	ASSERT_GT(m.profile.size(), 10u);
