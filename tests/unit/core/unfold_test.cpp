@@ -53,6 +53,17 @@ UnfoldOptions fine(AxisMode axis = AxisMode::GivenZ)
 	return o;
 }
 
+/* A tuna can: 86 mm across, 33 mm tall, its base and lid recessed 3 mm inside the wall. */
+cloud::SyntheticRelic recessedCan()
+{
+	return makeRelic({.radius = [](double) { return 43.0; },
+			  .heightMm = 33.0,
+			  .points = 150000,
+			  .baseRadiusMm = 43.0,
+			  .lidRadiusMm = 43.0,
+			  .endInsetMm = 3.0});
+}
+
 /* Round bumps of the given height (mm) and radius (mm) at the given angles, half-way up. */
 std::function<double(double, double)> bumps(std::vector<double> anglesDeg, double height,
 					    double radiusMm, double surfaceRadius, double zc)
@@ -676,12 +687,7 @@ TEST(Unfold, DISABLED_SquatCanWithRecessedEndsTiltedAndOffset)
 	 * tilted 20 degrees and 12 mm off the origin, its axis estimated (the symmetry axis is its
 	 * smallest principal axis): the wall develops to the truth, no point of the ends is drawn on
 	 * it, and the base is drawn as its own image. */
-	auto can = makeRelic({.radius = [](double) { return 43.0; },
-			      .heightMm = 33.0,
-			      .points = 150000,
-			      .baseRadiusMm = 43.0,
-			      .lidRadiusMm = 43.0,
-			      .endInsetMm = 3.0});
+	auto can = recessedCan();
 	const Eigen::Matrix3d R =
 		Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d(2, -1, 0).normalized()).toRotationMatrix();
 	const Eigen::Vector3d t(12.0, -7.0, 3.0);
@@ -921,12 +927,7 @@ TEST(Unfold, MeridianOfACanWithRecessedEndsIsItsWall)
 	 * wall's foot, climbs the wall and runs across the lid. The walk that mends a jump must not
 	 * take over here (from the axis it ends at the base's rim, and the profile was the base
 	 * alone): the profile is the wall, r = 43 mm from z = 0 to 33. */
-	auto relic = makeRelic({.radius = [](double) { return 43.0; },
-				.heightMm = 33.0,
-				.points = 150000,
-				.baseRadiusMm = 43.0,
-				.lidRadiusMm = 43.0,
-				.endInsetMm = 3.0});
+	auto relic = recessedCan();
 	const CylindricalCloud c =
 		cylindricalCloud(relic.cloud, std::sqrt((2.0 * M_PI * 43.0 * 33.0 + 2.0 * M_PI * 43.0 * 43.0) / relic.cloud.size()));
 	const MeridianResult m = extractPrimeMeridian(c);
