@@ -127,7 +127,7 @@ cloud::PointCloud voxelDownsample(const cloud::PointCloud &in, double voxelMm)
 
 /* PCL's StatisticalOutlierRemoval (1.13, applyFilterIndices) with its k-nearest-neighbour searches
  * on a grid of cells instead of FLANN's k-d tree (neighbour_distances.h: the same distances to the
- * last bit, about five times faster on a view, spread over OpenCV's threads). The figures are PCL's:
+ * last bit, 2.5 times faster on a view on one core, spread over OpenCV's threads). The figures are PCL's:
  * each point's mean distance to its meanK nearest neighbours, the mean and the sample standard
  * deviation of those over the cloud, and a point is kept when its mean distance is at most
  * mean + stddevMul * stddev. On one view of the built-in jar (150,000 points, k = 16) PCL's filter

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <unordered_map>
 
 #include <opencv2/core/utility.hpp>
 
@@ -72,14 +71,16 @@ NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f
 	}
 	std::sort(order.begin(), order.end());
 	std::vector<Eigen::Vector3f> sorted(n);
-	std::unordered_map<uint64_t, std::pair<uint32_t, uint32_t>> cells; // key -> [begin, end)
-	cells.reserve(n / 4 + 16);
-	for (size_t j = 0; j < n; ++j) {
+	for (size_t j = 0; j < n; ++j)
 		sorted[j] = points[order[j].second];
-		auto [it, fresh] = cells.try_emplace(order[j].first, static_cast<uint32_t>(j), static_cast<uint32_t>(j + 1));
-		if (!fresh)
-			it->second.second = static_cast<uint32_t>(j + 1);
-	}
+	/* The first sorted point whose key is not below `key`: a cell's points are
+	 * [lowerBound(key), lowerBound(key + 1)), and z being the key's lowest field, a column of
+	 * cells along z is one run too. */
+	auto lowerBound = [&](uint64_t key) {
+		return static_cast<uint32_t>(std::lower_bound(order.begin(), order.end(), key,
+							       [](const std::pair<uint64_t, uint32_t> &e, uint64_t v) { return e.first < v; }) -
+					     order.begin());
+	};
 	const int64_t maxX = *std::max_element(cx.begin(), cx.end()), maxY = *std::max_element(cy.begin(), cy.end()),
 		      maxZ = *std::max_element(cz.begin(), cz.end());
 	const int64_t maxRing = std::max({maxX, maxY, maxZ}) + 1;
@@ -107,10 +108,9 @@ NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f
 				if ((gx * gx + gy * gy + gz * gz) * h * h > double(best.front()) * (1.0 + 1e-6))
 					return;
 			}
-			const auto it = cells.find(cellKey(x, y, z));
-			if (it == cells.end())
-				return;
-			for (uint32_t j = it->second.first; j < it->second.second; ++j) {
+			const uint64_t key = cellKey(x, y, z);
+			const uint32_t from = lowerBound(key), to = lowerBound(key + 1);
+			for (uint32_t j = from; j < to; ++j) {
 				const float d = squaredDistance(q, sorted[j]);
 				if (count < best.size()) {
 					best[count++] = d;
@@ -144,17 +144,10 @@ NeighbourDistanceResult meanNeighbourDistances(const std::vector<Eigen::Vector3f
 
 	/* The cells in key order, each a run of the sorted points. */
 	std::vector<uint32_t> runs; // the first sorted index of each cell, then n
-	runs.reserve(cells.size() + 1);
 	for (size_t j = 0; j < n; ++j)
 		if (j == 0 || order[j].first != order[j - 1].first)
 			runs.push_back(static_cast<uint32_t>(j));
 	runs.push_back(static_cast<uint32_t>(n));
-	/* The first sorted point whose key is not below `key`. */
-	auto lowerBound = [&](uint64_t key) {
-		return static_cast<uint32_t>(std::lower_bound(order.begin(), order.end(), key,
-							       [](const std::pair<uint64_t, uint32_t> &e, uint64_t v) { return e.first < v; }) -
-					     order.begin());
-	};
 
 	/* Cell by cell: the points of the 3 x 3 x 3 cells around it are the candidates of each of its
 	 * points (z is the key's lowest field, so each (x, y) column of three cells is one run of the

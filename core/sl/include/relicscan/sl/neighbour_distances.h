@@ -10,10 +10,13 @@ namespace relicscan::sl {
  * Each point's mean distance to its k nearest other points, as PCL's StatisticalOutlierRemoval
  * measures it (the k + 1 nearest with the point itself first, sorted by distance; the square
  * roots of the last k summed in that order), found exactly on a grid of cubic cells instead of a
- * k-d tree: the cells around a point are searched ring by ring until no unvisited cell can hold a
+ * k-d tree: a cell's points take the 3 x 3 x 3 cells around it as candidates, and a point whose
+ * k + 1-th nearest candidate is nearer than that block's faces is settled there; the others (1.8 %
+ * on a view of the built-in jar) are searched ring by ring until no unvisited cell can hold a
  * nearer point. The squared distances are summed as FLANN's L2_Simple sums them, so the figures are
- * a k-d tree's to the last bit. On a voxel-downsampled view (points on a 0.25 mm grid) this is about
- * five times faster than PCL's KdTreeFLANN searches; it stands in for them in removeOutliers.
+ * a k-d tree's to the last bit. On one voxel-downsampled view of the built-in jar (150,350 points)
+ * this took 250 ms against PCL's KdTreeFLANN searches' 635 ms on one core (BM_ViewOutliers/1); it
+ * stands in for them in removeOutliers.
  */
 struct NeighbourDistanceOptions {
 	int k = 16;
