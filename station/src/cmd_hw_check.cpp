@@ -232,15 +232,13 @@ std::vector<uint8_t> testPattern(uint32_t w, uint32_t h, uint8_t level)
 	return p;
 }
 
-void exerciseDisplayAndCamera(const std::string &cameraDevice,
-			      const std::string &projectorDevice, Tally &t)
+/* The projector and camera as configured (an empty device: none to use). */
+void exerciseDisplayAndCamera(const CameraConfig &cc, const ProjectorConfig &pc, Tally &t)
 {
 	std::unique_ptr<Projector> projector;
-	if (projectorDevice.empty()) {
+	if (pc.device.empty()) {
 		t.say("projector", "skipped (no display to use)");
 	} else {
-		ProjectorConfig pc;
-		pc.device = projectorDevice;
 		auto p = createProjector(pc);
 		if (!p) {
 			t.failLine("projector", reason(p.error(), p.message()));
@@ -252,11 +250,9 @@ void exerciseDisplayAndCamera(const std::string &cameraDevice,
 		}
 	}
 	std::unique_ptr<Camera> camera;
-	if (cameraDevice.empty()) {
+	if (cc.device.empty()) {
 		t.say("camera", "skipped (no camera to use)");
 	} else {
-		CameraConfig cc;
-		cc.device = cameraDevice;
 		auto c = createCamera(cc);
 		if (!c) {
 			t.failLine("camera", reason(c.error(), c.message()));
@@ -349,21 +345,22 @@ int runHwCheck(const HwCheckOptions &o)
 		exerciseLed(o, file, t);
 		exerciseTurntable(o, file, t);
 		exerciseButton(o, file, t);
-		/* The command line's devices, else the file's (the virtual rig's are not hardware), else
-		 * the first found. */
-		auto device = [&](const std::string &given, const std::string &configured, const char *what,
-				  const std::string &found) {
-			if (!given.empty() || !file)
-				return given.empty() ? found : given;
-			if (configured == "sim") {
+		/* The command line's device, else the file's whole config as the daemon uses it (the
+		 * virtual rig's is not hardware), else the first found. */
+		auto pick = [&](auto config, const std::string &given, const auto *configured, const char *what,
+				const std::string &found) {
+			config.device = given.empty() ? found : given;
+			if (!given.empty() || !configured)
+				return config;
+			if (configured->device == "sim") {
 				t.say(what, "the virtual rig's in " + file->source.string() + ": the first found is checked");
-				return found;
+				return config;
 			}
-			return configured;
+			return *configured;
 		};
-		const std::string camera = device(o.camera, file ? file->drivers.camera : "", "camera", firstCamera);
-		const std::string projector =
-			device(o.projector, file ? file->drivers.projector : "", "projector", firstDisplay);
+		const CameraConfig camera = pick(CameraConfig{}, o.camera, file ? &file->camera : nullptr, "camera", firstCamera);
+		const ProjectorConfig projector =
+			pick(ProjectorConfig{}, o.projector, file ? &file->projector : nullptr, "projector", firstDisplay);
 		exerciseDisplayAndCamera(camera, projector, t);
 	}
 
