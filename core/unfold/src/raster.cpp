@@ -744,6 +744,21 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 				cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
 			}
 		}
+		/* The appendages (part 2: handles, lugs, spouts) in their own colour where they stand on
+		 * the wall, over the grid and under the meridian: each point at its developed (x, y), which
+		 * it has though it is not developed. */
+		if (u.part.size() == n)
+			for (size_t k = 0; k < n; k++) {
+				if (u.part[k] != 2)
+					continue;
+				const cv::Point q = toPx(Eigen::Vector2d(u.x[k], u.y[k]));
+				if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h)
+					continue;
+				uint8_t *px = o + 3 * (static_cast<size_t>(q.y) * w + q.x);
+				px[0] = kAppendageColour[0];
+				px[1] = kAppendageColour[1];
+				px[2] = kAppendageColour[2];
+			}
 		std::vector<cv::Point> meridian;
 		for (int i = 0; i <= rows; i++)
 			meridian.push_back(node(i, 0, false));

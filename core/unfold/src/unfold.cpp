@@ -19,6 +19,7 @@
 #include "relicscan/unfold/section_fit.h"
 #include "counting_sort.h"
 #include "development.h"
+#include "ends.h"
 #include "grid.h"
 #include "projection.h"
 #include "robust.h"
@@ -292,6 +293,8 @@ struct Unfolder::Impl {
 	std::mutex sectionMutex; // the sections are fitted in parallel
 
 	size_t appendagePoints = 0;
+	/* The flat ends inside the wall (cyl.appendage 2 + their index), found with the axis. */
+	std::vector<EndLevel> ends;
 	/* The smooth profile r0(z) of the relief (see prepareSmoothProfile), tabulated. */
 	/* findAppendages' sections: per slab of height, the first and second harmonics of the radius
 	 * (an oval's shape), taken out before the profile is fitted. */
@@ -588,6 +591,7 @@ void Unfolder::Impl::findAppendages()
 	const size_t n = cyl.size();
 	cyl.appendage.clear();
 	appendagePoints = 0;
+	ends.clear();
 	slabHarmonics.clear();
 	slabRadius.clear();
 	const double height = cyl.zMax - cyl.zMin;
@@ -597,6 +601,19 @@ void Unfolder::Impl::findAppendages()
 	const int slabs = std::clamp(static_cast<int>(height / std::max(2.0, 3.0 * cyl.spacingMm)), 8, 240);
 	const double step = height / slabs;
 	std::vector<uint8_t> flags(n, 0);
+	/* The flat ends inside the wall first (ends.h): a can's recessed lid outnumbers the wall in
+	 * its slab, so they are left out of the slabs' fits (and, flagged 2 + their index, of the
+	 * meridian, the profile and the sections' fits). */
+	{
+		EndsOptions eo;
+		eo.spacingMm = cyl.spacingMm;
+		EndsResult found = findInteriorEnds(cyl.r, cyl.theta, cyl.z, {}, eo);
+		ends = std::move(found.levels);
+		if (!ends.empty())
+			for (size_t i = 0; i < n; i++)
+				if (found.level[i])
+					flags[i] = static_cast<uint8_t>(1 + found.level[i]);
+	}
 	std::vector<size_t> counts(slabs, 0);
 	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
 	slabRadius.assign(slabs, 0.0f);
@@ -624,7 +641,7 @@ void Unfolder::Impl::findAppendages()
 				sl--;
 			while (sl < slabs - 1 && !(z < (zMin + sl * step) + step))
 				sl++;
-			const bool in = z >= zMin + sl * step && cyl.r[i] > 0.0f;
+			const bool in = z >= zMin + sl * step && cyl.r[i] > 0.0f && flags[i] == 0;
 			slabOf[i] = in ? static_cast<uint8_t>(sl) : kNoSlab;
 			count[sl] += in;
 		}
@@ -813,7 +830,7 @@ void Unfolder::Impl::findAppendages()
 		}
 	});
 	appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));
-	if (appendagePoints > 0)
+	if (appendagePoints > 0 || !ends.empty())
 		cyl.appendage = std::move(flags);
 }
 
@@ -1521,7 +1538,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		if (haveAppendages) {
 			const uint8_t *__restrict app = m.cyl.appendage.data();
 			for (size_t k = begin; k < end; k++)
-				part[k] = static_cast<uint8_t>(2 * app[k]);
+				part[k] = app[k] == 0 ? uint8_t(0) : app[k] == 1 ? uint8_t(2) : uint8_t(3);
 		} else {
 			std::fill(part + begin, part + end, uint8_t(0));
 		}
@@ -1561,9 +1578,38 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			}
 		});
 		result.basePoints = std::accumulate(chunkBase.begin(), chunkBase.end(), size_t(0));
-		/* Looking along the axis from below: the meridian's direction to the right. */
+	}
+	/* The ends inside the wall (found with the axis: a can's recessed base and lid, an inner
+	 * floor): the lowest, in the lower half, is the base when the profile has none (its relief
+	 * the height below it); the others stay part 3, left out of the development (their relief
+	 * the height above them). */
+	result.endPoints = 0;
+	result.endLevelsMm.clear();
+	if (!m.ends.empty() && haveAppendages) {
+		const bool endIsBase = result.basePoints == 0 && m.ends[0].z < 0.5 * (m.cyl.zMin + m.cyl.zMax);
+		for (size_t k = 0; k < n; k++) {
+			const uint8_t a = m.cyl.appendage[k];
+			if (a < 2)
+				continue;
+			const double dz = m.cyl.z[k] - m.ends[a - 2].z;
+			if (a == 2 && endIsBase) {
+				result.part[k] = 1;
+				result.relief[k] = static_cast<float>(-dz);
+				result.basePoints++;
+			} else {
+				result.relief[k] = static_cast<float>(dz);
+				result.endPoints++;
+			}
+		}
+		for (size_t l = endIsBase ? 1 : 0; l < m.ends.size(); l++)
+			result.endLevelsMm.push_back(m.ends[l].z);
+	}
+	/* The base looking along the axis from below: the meridian's direction to the right. */
+	result.baseIndex.clear();
+	result.baseX.clear();
+	result.baseY.clear();
+	if (result.basePoints > 0) {
 		const double c = std::cos(rho), sn = std::sin(rho);
-		result.baseIndex.clear();
 		for (size_t k = 0; k < n; k++)
 			if (result.part[k] == 1) {
 				result.baseIndex.push_back(static_cast<uint32_t>(k));

@@ -62,6 +62,9 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 	m["gamma_dmax_mm"] = r.gammaDmaxMm;
 	m["appendage_points"] = r.appendagePoints;
 	m["base_points"] = r.basePoints;
+	/* Flat ends inside the wall left out of the development (a recessed lid, an inner floor). */
+	m["end_points"] = r.endPoints;
+	m["end_levels_mm"] = r.endLevelsMm;
 	if (!raster.base.empty())
 		m["base_image"] = {{"file", "base.png"},
 				   {"x0", raster.baseX0},

@@ -5,6 +5,7 @@ add_executable(core_tests
 	development_test.cpp
 	projection_test.cpp
 	grid_test.cpp
+	ends_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp

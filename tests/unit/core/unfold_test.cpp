@@ -587,8 +587,30 @@ TEST(Unfold, HandlesAreLeftOutAndTheMeridianMissesThem)
 	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
 	const ReliefFit f = reliefFit(relic, r.relief);
 	EXPECT_GT(f.correlation, 0.95);
-	std::printf("handles: wall xy rms %.3f mm, within 30 deg %.3f mm, %zu of %zu handle points drawn, relief corr %.4f\n",
-		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), drawn, handle, f.correlation);
+	/* sections.png draws the handles in their own colour where they stand on the wall: the one
+	 * on the meridian within 10 mm of x = 0 (its tube is 12 mm thick), the other at the seam
+	 * (x = +-pi r, at least 125 mm out), none between them. */
+	RasterOptions ro;
+	ro.mmPerPx = 0.5;
+	ro.relief = ro.relief16 = ro.distortion = false;
+	const RasterResult img = renderImages(relic.cloud, r, ro);
+	ASSERT_TRUE(img.status.ok()) << img.status.message();
+	size_t onMeridian = 0, atSeam = 0, between = 0;
+	for (int row = 0; row < img.sections.height; row++)
+		for (int col = 0; col < img.sections.width; col++) {
+			const uint8_t *px = img.sections.data.data() + 3 * (static_cast<size_t>(row) * img.sections.width + col);
+			if (px[0] != kAppendageColour[0] || px[1] != kAppendageColour[1] || px[2] != kAppendageColour[2])
+				continue;
+			const double x = std::abs(img.x0 + (col + 0.5) * img.mmPerPx);
+			(x < 10.0 ? onMeridian : x > 115.0 ? atSeam : between)++;
+		}
+	/* The meridian's handle stands on about 12 x 60 mm of wall: at least half of it coloured. */
+	EXPECT_GT(static_cast<double>(onMeridian), 0.5 * 12.0 * 60.0 / (ro.mmPerPx * ro.mmPerPx));
+	EXPECT_GT(atSeam, 0u);
+	EXPECT_EQ(between, 0u);
+	std::printf("handles: wall xy rms %.3f mm, within 30 deg %.3f mm, %zu of %zu handle points drawn, relief corr %.4f; "
+		    "sections.png handle pixels %zu on the meridian, %zu at the seam, %zu between\n",
+		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), drawn, handle, f.correlation, onMeridian, atSeam, between);
 }
 
 TEST(Unfold, OvalJarDevelopsToItsPerimeter)
@@ -677,16 +699,12 @@ TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), axisDeg, axisMm, r.basePoints, base);
 }
 
-TEST(Unfold, DISABLED_SquatCanWithRecessedEndsTiltedAndOffset)
+TEST(Unfold, SquatCanWithRecessedEndsTiltedAndOffset)
 {
-	/* DISABLED: the axis and the wall pass (0.036 mm RMS, 0.033 mm within 30 degrees), but every
-	 * point of the ends (195,454) is still drawn on the wall and no base.png is made: a base
-	 * recessed into the wall is not yet told from the wall (the base found is one that starts
-	 * the profile below the wall). Issue 11's first target.
-	 * A tuna can (86 mm across, 33 mm tall) with its base and lid recessed 3 mm inside the wall,
+	/* A tuna can (86 mm across, 33 mm tall) with its base and lid recessed 3 mm inside the wall,
 	 * tilted 20 degrees and 12 mm off the origin, its axis estimated (the symmetry axis is its
 	 * smallest principal axis): the wall develops to the truth, no point of the ends is drawn on
-	 * it, and the base is drawn as its own image. */
+	 * it, the base is drawn as its own image and the lid is counted as an end. */
 	auto can = recessedCan();
 	const Eigen::Matrix3d R =
 		Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d(2, -1, 0).normalized()).toRotationMatrix();
@@ -739,6 +757,16 @@ TEST(Unfold, DISABLED_SquatCanWithRecessedEndsTiltedAndOffset)
 	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
 	EXPECT_LT(std::abs(y0), 0.5) << "mm: the wall's first row where the wall starts";
 	EXPECT_EQ(endsDrawn, 0u) << "of " << ends << " points on the ends";
+	/* Whichever end the axis starts at is the base; the other is the lid, at 3 mm inside the
+	 * wall's far end. */
+	size_t base = 0, lid = 0;
+	for (uint8_t p : can.part) {
+		base += p == static_cast<uint8_t>(upright ? cloud::RelicPart::Base : cloud::RelicPart::Lid);
+		lid += p == static_cast<uint8_t>(upright ? cloud::RelicPart::Lid : cloud::RelicPart::Base);
+	}
+	EXPECT_NEAR(static_cast<double>(r.basePoints), static_cast<double>(base), 0.01 * base);
+	EXPECT_NEAR(static_cast<double>(r.endPoints), static_cast<double>(lid), 0.01 * lid);
+	ASSERT_EQ(r.endLevelsMm.size(), 1u);
 	RasterOptions ro;
 	ro.mmPerPx = 0.25;
 	RasterResult img = renderImages(can.cloud, r, ro);

@@ -15,7 +15,8 @@ struct CylindricalCloud {
 	std::vector<float> r, theta, z; // theta in (-pi, pi], counter-clockwise from +X seen from +Z (to 2e-6 rad)
 	std::vector<uint8_t> inward;    // 1: the point's normal faces the axis (an inner wall); may be empty
 	/* 1: the point belongs to an appendage (a handle, lug or spout: outside the surface of
-	 * revolution over part of the circle at its height); may be empty. The meridian and the
+	 * revolution over part of the circle at its height); 2 + l: to the l-th flat end inside the
+	 * wall (a can's recessed base or lid, an inner floor); may be empty. The meridian and the
 	 * section fits leave these points out. */
 	std::vector<uint8_t> appendage;
 	double spacingMm = 1.0;         // typical distance between neighbouring points

@@ -22,6 +22,10 @@ namespace relicscan::unfold {
 enum class ReliefSource { Smooth, Patch };
 const char *reliefSourceName(ReliefSource source);
 
+/* sections.png draws the appendages' points (UnfoldResult::part 2: handles, lugs, spouts) where
+ * they stand on the wall in this colour (RGB), which no cell of the grid has. */
+inline constexpr uint8_t kAppendageColour[3] = {255, 0, 255};
+
 struct RasterOptions {
 	double mmPerPx = 0.0;     // pixel size; 0: from dpi, else about targetWidthPx across
 	double dpi = 0.0;
@@ -56,7 +60,8 @@ struct RasterResult {
 
 /* Splats the kept points of an unfolding into the developed plane and renders the images:
  * colour (shaded relief where the cloud has no colour), relief with colour and scale bars, 16-bit
- * relief, sections with the grid and the prime meridian, and the distortion per cell. */
+ * relief, sections with the grid, the prime meridian and the appendages, and the distortion per
+ * cell. */
 RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &unfolding,
 			  const RasterOptions &options = {});
 

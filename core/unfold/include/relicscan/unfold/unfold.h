@@ -98,9 +98,12 @@ struct UnfoldResult {
 	double wallGapMm = 0.0;         // the gap that tells an inner wall (and appendages) from the wall
 	/* What each point is: 0 the wall (developed), 1 the base (below the wall, facing along the
 	 * axis: drawn in base.png, not in the development), 2 an appendage (a handle, lug or spout:
-	 * left out of the meridian, the grid and the development). Per input point. */
+	 * left out of the meridian, the grid and the development), 3 an end inside the wall (a flat
+	 * disc across the axis within the wall, not on its profile: a can's recessed lid, an inner
+	 * floor; left out of the development; a recessed base is part 1). Per input point. */
 	std::vector<uint8_t> part;
-	size_t appendagePoints = 0, basePoints = 0;
+	size_t appendagePoints = 0, basePoints = 0, endPoints = 0;
+	std::vector<double> endLevelsMm; // the heights (along the axis) of the ends of part 3
 	/* The base's points (part 1) seen along the axis from below, in mm: +x towards the prime
 	 * meridian, +y a quarter turn clockwise from it (as seen from below). */
 	std::vector<uint32_t> baseIndex;

@@ -1,0 +1,200 @@
+#include "ends.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "relicscan/common/log.h"
+
+namespace relicscan::unfold
+{
+
+namespace
+{
+
+auto logger = log::category("unfold.ends");
+
+constexpr double kWallBandMm = 4.0; // how far the wall must go on below and above a disc
+constexpr size_t kMaxLevels = 8;
+
+/* The q-quantile of v (reordered). */
+float quantile(std::vector<float> &v, double q)
+{
+	auto at = v.begin() + std::min(v.size() - 1, static_cast<size_t>(q * v.size()));
+	std::nth_element(v.begin(), at, v.end());
+	return *at;
+}
+
+} // namespace
+
+EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> theta,
+    std::span<const float> z, std::span<const uint8_t> skip, const EndsOptions &options)
+{
+	EndsResult out;
+	const size_t n = r.size();
+	if (z.size() != n || theta.size() != n || !(options.spacingMm > 0.0)
+	    || options.angleBins < 4)
+		return out;
+	const bool haveSkip = skip.size() == n;
+	auto used = [&](size_t k) { return !(haveSkip && skip[k]); };
+	const double spacing = options.spacingMm;
+	double bin = options.binMm > 0.0 ? options.binMm : std::max(0.1, 0.5 * spacing);
+
+	/* The heights in bins of a half spacing, an empty bin either side (no peak's window is cut
+	 * by the range's end). */
+	float zLo = HUGE_VALF, zHi = -HUGE_VALF;
+	for (size_t k = 0; k < n; k++)
+		if (used(k)) {
+			zLo = std::min(zLo, z[k]);
+			zHi = std::max(zHi, z[k]);
+		}
+	if (!(zHi > zLo))
+		return out;
+	bin = std::max(bin, (zHi - zLo) / 1e6);
+	zLo -= static_cast<float>(bin);
+	const int bins = static_cast<int>(std::floor((zHi - zLo) / bin)) + 2;
+	std::vector<uint32_t> count(bins, 0);
+	for (size_t k = 0; k < n; k++)
+		if (used(k))
+			count[std::min(bins - 1, static_cast<int>((z[k] - zLo) / bin))]++;
+	auto at = [&](int b) -> double { return b >= 0 && b < bins ? count[b] : 0.0; };
+	auto window = [&](int b) { return at(b - 1) + at(b) + at(b + 1); };
+
+	/* Peaks: a local maximum of the three-bin window (a plateau's first bin: a disc without
+	 * noise fills one bin, so three windows tie) that stands well above the heights 2 to 8 mm
+	 * around it; the highest first, none within 2 mm of another. */
+	const int near = static_cast<int>(std::ceil(2.0 / bin)),
+		  far = static_cast<int>(std::ceil(8.0 / bin));
+	std::vector<std::pair<double, int>> peaks;
+	for (int b = 0; b < bins; b++) {
+		const double w = window(b);
+		if (w < 100 || w <= window(b - 1) || w < window(b + 1))
+			continue;
+		double around = 0.0;
+		int aroundBins = 0;
+		for (int q = b - far; q <= b + far; q++)
+			if (std::abs(q - b) >= near && q >= 0 && q < bins) {
+				around += at(q);
+				aroundBins++;
+			}
+		if (aroundBins > 0 && w < options.minContrast * 3.0 * around / aroundBins)
+			continue;
+		peaks.emplace_back(w, b);
+	}
+	std::sort(peaks.begin(), peaks.end(), std::greater<>());
+	std::vector<int> chosen;
+	for (const auto &[w, b] : peaks)
+		if (chosen.size() < kMaxLevels
+		    && std::none_of(chosen.begin(), chosen.end(),
+			[&](int c) { return std::abs(c - b) < near; }))
+			chosen.push_back(b);
+	std::sort(chosen.begin(), chosen.end());
+
+	const int sectors = options.angleBins;
+	auto sectorOf = [&](size_t k) {
+		return std::clamp(
+		    static_cast<int>((theta[k] + M_PI) / (2.0 * M_PI) * sectors), 0, sectors - 1);
+	};
+	const double margin = 0.25 * spacing, clearlyInside = std::max(2.0, 4.0 * spacing);
+	const double density = 1.0 / (spacing * spacing);
+	out.level.assign(n, 0);
+	std::vector<uint32_t> nearby;
+	std::vector<float> zs;
+	std::vector<std::vector<float>> below(sectors), above(sectors);
+	std::vector<float> wall(sectors);
+	for (int b : chosen) {
+		const double zc = zLo + (b + 0.5) * bin;
+		const double reach = 1.0 + 2.0 + kWallBandMm + 1.0;
+		nearby.clear();
+		for (size_t k = 0; k < n; k++)
+			if (used(k) && std::abs(z[k] - zc) < reach && out.level[k] == 0)
+				nearby.push_back(static_cast<uint32_t>(k));
+		/* The disc's height and thickness from the points within 1 mm of the peak (the disc
+		 * outnumbers the wall there): the median and 3.5 robust sigmas, at least a bin, at
+		 * most 1 mm. */
+		zs.clear();
+		for (uint32_t k : nearby)
+			if (std::abs(z[k] - zc) < 1.0)
+				zs.push_back(z[k]);
+		if (zs.size() < 100)
+			continue;
+		EndLevel level;
+		level.z = quantile(zs, 0.5);
+		for (float &v : zs)
+			v = static_cast<float>(std::abs(v - level.z));
+		level.halfThicknessMm = std::clamp(3.5 * 1.4826 * quantile(zs, 0.5), bin, 1.0);
+		/* The wall below and above: per sector the 90th percentile of the radius in a band
+		 * of 4 mm beyond the disc's thickness; over half the sectors on both sides, or it
+		 * is not inside the wall (a base under the wall, a lid on top: the profile's own).
+		 */
+		const double gapZ = std::max({3.0 * level.halfThicknessMm, 2.0 * spacing, 0.3});
+		for (int s = 0; s < sectors; s++) {
+			below[s].clear();
+			above[s].clear();
+		}
+		for (uint32_t k : nearby) {
+			const double dz = z[k] - level.z;
+			if (std::abs(dz) < gapZ || std::abs(dz) > gapZ + kWallBandMm)
+				continue;
+			(dz < 0 ? below : above)[sectorOf(k)].push_back(r[k]);
+		}
+		int covered = 0;
+		double wallSum = 0.0;
+		for (int s = 0; s < sectors; s++) {
+			wall[s] = 0.0f;
+			if (below[s].size() < 3 || above[s].size() < 3)
+				continue;
+			wall[s] = std::min(quantile(below[s], 0.9), quantile(above[s], 0.9));
+			wallSum += wall[s];
+			covered++;
+		}
+		if (2 * covered < sectors)
+			continue;
+		const float wallMean = static_cast<float>(wallSum / covered);
+		for (int s = 0; s < sectors; s++)
+			if (wall[s] == 0.0f)
+				wall[s] = wallMean;
+		/* Does it meet the wall? Its rim: the largest radius of its points clearly inside.
+		 */
+		double gap = HUGE_VAL;
+		size_t inside = 0;
+		for (uint32_t k : nearby)
+			if (std::abs(z[k] - level.z) <= level.halfThicknessMm) {
+				const double in = wall[sectorOf(k)] - r[k];
+				if (in > clearlyInside) {
+					level.radiusMm
+					    = std::max(level.radiusMm, static_cast<double>(r[k]));
+					gap = std::min(gap, in);
+					inside++;
+				}
+			}
+		const double full
+		    = M_PI * std::pow(std::max(0.0, wallMean - clearlyInside), 2) * density;
+		if (inside < 100 || inside < options.minShare * full)
+			continue;
+		level.reachesWall = gap <= clearlyInside + 2.0 * spacing;
+		/* Its points: nearer its plane than the wall (a quarter spacing towards the wall),
+		 * or within two spacings of the rim of a disc that stops inside the wall. */
+		const uint8_t id = static_cast<uint8_t>(out.levels.size() + 1);
+		for (uint32_t k : nearby) {
+			const double dz = std::abs(z[k] - level.z);
+			if (dz > level.halfThicknessMm)
+				continue;
+			const bool in = level.reachesWall ? wall[sectorOf(k)] - r[k] > dz - margin
+							  : r[k] <= level.radiusMm + 2.0 * spacing;
+			if (in) {
+				out.level[k] = id;
+				level.points++;
+			}
+		}
+		logger->debug("an end inside the wall at z {:.3f} mm (+-{:.3f}): {} points out to "
+			      "{:.1f} mm{}",
+		    level.z, level.halfThicknessMm, level.points, level.radiusMm,
+		    level.reachesWall ? ", meeting the wall" : "");
+		out.levels.push_back(level);
+	}
+	if (out.levels.empty())
+		out.level.clear();
+	return out;
+}
+
+} // namespace relicscan::unfold
