@@ -180,9 +180,14 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 				}
 			}
 		}
-	/* Holes up to 2 px: the closing of the mask, filled with the mean of the drawn pixels near. */
+	/* Holes up to 2 px, or up to 2 of the base's point spacings (its points over its disc)
+	 * when the pixel is finer than that (each point is drawn to its own pixel only): the closing
+	 * of the mask, filled with the mean of the drawn pixels near. */
+	const double baseSpacing = std::sqrt(0.25 * M_PI * (xmax - xmin) * (ymax - ymin) / std::max<size_t>(m, 1));
+	const int hole = std::clamp(static_cast<int>(std::ceil(2.0 * baseSpacing / S)), 2, 8);
 	cv::Mat filled;
-	cv::morphologyEx(mask, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+	cv::morphologyEx(mask, filled, cv::MORPH_CLOSE,
+			 cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * hole + 1, 2 * hole + 1}));
 	for (int r = 0; r < h; r++)
 		for (int c = 0; c < w; c++) {
 			if (!filled.at<uint8_t>(r, c) || mask.at<uint8_t>(r, c))
@@ -190,8 +195,8 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 			double sd = 0;
 			cv::Vec3d sc(0, 0, 0);
 			int cnt = 0;
-			for (int q = std::max(0, r - 2); q <= std::min(h - 1, r + 2); q++)
-				for (int e = std::max(0, c - 2); e <= std::min(w - 1, c + 2); e++)
+			for (int q = std::max(0, r - hole); q <= std::min(h - 1, r + hole); q++)
+				for (int e = std::max(0, c - hole); e <= std::min(w - 1, c + hole); e++)
 					if (mask.at<uint8_t>(q, e)) {
 						sd += d.at<float>(q, e);
 						const cv::Vec3b &v = rgb.at<cv::Vec3b>(q, e);

@@ -756,6 +756,12 @@ TEST(Unfold, SquatCanWithRecessedEndsTiltedAndOffset)
 	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "mm RMS over the wall";
 	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
 	EXPECT_LT(std::abs(y0), 0.5) << "mm: the wall's first row where the wall starts";
+	/* The wall has no relief, up to its ends too (a lid left in the profile's fit pulled the
+	 * smooth surface 5 mm in at the ends' heights). */
+	double srel = 0.0;
+	for (size_t k : wall)
+		srel += r.relief[k] * r.relief[k];
+	EXPECT_LT(std::sqrt(srel / wall.size()), 0.03) << "mm RMS relief on the wall";
 	EXPECT_EQ(endsDrawn, 0u) << "of " << ends << " points on the ends";
 	/* Whichever end the axis starts at is the base; the other is the lid, at 3 mm inside the
 	 * wall's far end. */
@@ -771,10 +777,29 @@ TEST(Unfold, SquatCanWithRecessedEndsTiltedAndOffset)
 	ro.mmPerPx = 0.25;
 	RasterResult img = renderImages(can.cloud, r, ro);
 	ASSERT_TRUE(img.status.ok()) << img.status.message();
-	EXPECT_FALSE(img.base.empty()) << "base.png";
+	ASSERT_FALSE(img.base.empty()) << "base.png";
+	/* Drawn at 0.1 mm, finer than the point spacing (0.24 mm): the base's disc (86 mm across)
+	 * without holes, every pixel within 42 mm of its centre drawn (white is no data). */
+	ro.mmPerPx = 0.1;
+	const RasterResult fine = renderImages(can.cloud, r, ro);
+	ASSERT_FALSE(fine.base.empty());
+	const double cx = -fine.baseX0 / 0.1, cy = -fine.baseY0 / 0.1; // the axis' pixel
+	size_t inDisc = 0, holes = 0;
+	for (int row = 0; row < fine.base.height - 64; row++)
+		for (int col = 0; col < fine.base.width; col++) {
+			if (std::hypot(col + 0.5 - cx, row + 0.5 - cy) * 0.1 > 42.0)
+				continue;
+			const uint8_t *px = fine.base.data.data() + 3 * (static_cast<size_t>(row) * fine.base.width + col);
+			inDisc++;
+			holes += px[0] == 255 && px[1] == 255 && px[2] == 255;
+		}
+	EXPECT_GT(inDisc, 500000u);
+	EXPECT_LT(static_cast<double>(holes), 1e-3 * inDisc) << holes << " of " << inDisc << " pixels";
 	std::printf("can: wall xy rms %.3f mm, within 30 deg %.3f mm, y0 %.3f mm, %zu of %zu end points drawn, "
-		    "base points %zu\n",
-		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), y0, endsDrawn, ends, r.basePoints);
+		    "base points %zu, end points %zu, wall relief %.4f mm RMS; base.png at 0.1 mm: %zu of %zu px in the disc "
+		    "empty\n",
+		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), y0, endsDrawn, ends, r.basePoints, r.endPoints,
+		    std::sqrt(srel / wall.size()), holes, inDisc);
 }
 
 TEST(Unfold, MeridianGuideCutsSectionsOrthogonalToTheMeridian)
