@@ -20,6 +20,7 @@
 #include "counting_sort.h"
 #include "development.h"
 #include "ends.h"
+#include "filter.h"
 #include "grid.h"
 #include "projection.h"
 #include "robust.h"
@@ -140,43 +141,6 @@ void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector
 		e1 = Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY().dot(t) * t;
 	e1.normalize();
 	e2 = t.cross(e1);
-}
-
-/* The rank-th largest |v[k]| over the k where use(k) holds (0 when none): on all cores, only the
- * values near the top are ordered. */
-template<typename Use>
-double kthLargestAbs(const std::vector<float> &v, const Use &use, size_t rank)
-{
-	const size_t n = v.size();
-	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		float m = 0.0f;
-		for (size_t k = begin; k < end; k++)
-			if (use(k))
-				m = std::max(m, std::abs(v[k]));
-		chunkMax[ch] = m;
-	});
-	const float top = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0f;
-	if (!(top > 0.0f))
-		return 0.0;
-	for (float cut = 0.5f * top;; cut *= 0.25f) {
-		std::vector<std::vector<float>> parts(chunkMax.size());
-		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-			for (size_t k = begin; k < end; k++)
-				if (std::abs(v[k]) >= cut && use(k))
-					parts[ch].push_back(std::abs(v[k]));
-		});
-		std::vector<float> high;
-		for (const auto &part : parts)
-			high.insert(high.end(), part.begin(), part.end());
-		if (high.size() >= rank || cut < 1e-6f * top) {
-			if (high.empty())
-				return top;
-			const size_t r = std::min(rank, high.size());
-			std::nth_element(high.begin(), high.begin() + (r - 1), high.end(), std::greater<float>());
-			return high[r - 1];
-		}
-	}
 }
 
 } // namespace
@@ -303,7 +267,7 @@ struct Unfolder::Impl {
 	double slabZ0 = 0.0, slabStep = 1.0;
 	bool haveProfile = false;
 	/* Per-point scratch of run(), kept so that a re-render touches no fresh memory. */
-	std::vector<uint8_t> scratchBeyond, scratchWall, scratchSlab;
+	std::vector<uint8_t> scratchBeyond, scratchSlab;
 	std::vector<float> profileR, profileSlope;
 	double profileZ0 = 0.0, profileInvStep = 1.0;
 	/* Per point, what the relief needs of the profile (it depends on the axis only, not on the
@@ -1522,19 +1486,13 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 
 	/* Projection filter (3.5). */
 	t0 = Clock::now();
-	/* On all cores, per chunk (a maximum and a count: the same figures in any order). */
-	/* The parts in the same pass: appendages (and the base, below) are left out of the
-	 * development. */
-	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
+	/* What each point is: appendages, the ends inside the wall and the base (below) are left
+	 * out of the development. */
 	result.part.resize(n);
 	result.appendagePoints = m.appendagePoints;
 	const bool haveAppendages = m.cyl.appendage.size() == n;
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		const float *__restrict d = result.d.data();
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
 		uint8_t *__restrict part = result.part.data();
-		float mx = 0.0f;
-		for (size_t k = begin; k < end; k++)
-			mx = std::max(mx, std::abs(d[k]));
 		if (haveAppendages) {
 			const uint8_t *__restrict app = m.cyl.appendage.data();
 			for (size_t k = begin; k < end; k++)
@@ -1542,13 +1500,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		} else {
 			std::fill(part + begin, part + end, uint8_t(0));
 		}
-		chunkMax[ch] = mx;
 	});
-	result.maxAbsD = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0;
-	/* Dmax of eq. (6) from the outer wall only (see UnfoldResult::gammaDmaxMm), and the relief's
-	 * robust maximum the same way. */
-	const float innerBelow = static_cast<float>(-fo.wallGapMm);
-	const size_t rank = n / 20000 + 1;
 	/* The base's points: those whose foot on the profile lies on its base stretch. Their relief
 	 * is their height below it (outward is down there). */
 	result.basePoints = 0;
@@ -1617,89 +1569,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				result.baseY.push_back(static_cast<float>(m.cyl.y[k] * c - m.cyl.x[k] * sn));
 			}
 	}
-	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an inner
-	 * wall, a lid), not an appendage or the base, and with its foot on the grid (beyond the first
-	 * and last rows D is an extrapolation: the end of a rim turning over). */
-	auto onWall = [&](size_t k) {
-		return result.relief[k] >= innerBelow && result.d[k] >= innerBelow && result.part[k] == 0 && !beyondRows[k];
-	};
-	/* Both maxima in one pass on all cores: the wall mask with each chunk's rank largest |D| and
-	 * |relief| (a min-heap each, touched only by a value above its least); the rank-th largest of
-	 * their union is the rank-th largest of all (kthLargestAbs when too few or all near zero). */
-	std::vector<uint8_t> &wall = m.scratchWall;
-	wall.resize(n);
-	const size_t chunks = chunkCount(n, kPointChunk);
-	std::vector<std::vector<float>> topD(chunks), topR(chunks);
-	std::vector<float> maxD(chunks, 0.0f), maxR(chunks, 0.0f);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		std::vector<float> &hd = topD[ch], &hr = topR[ch];
-		hd.reserve(rank);
-		hr.reserve(rank);
-		auto offer = [&](std::vector<float> &h, float a) {
-			if (h.size() < rank) {
-				h.push_back(a);
-				std::push_heap(h.begin(), h.end(), std::greater<float>());
-			} else if (a > h.front()) {
-				std::pop_heap(h.begin(), h.end(), std::greater<float>());
-				h.back() = a;
-				std::push_heap(h.begin(), h.end(), std::greater<float>());
-			}
-		};
-		float md = 0.0f, mr = 0.0f;
-		for (size_t k = begin; k < end; k++) {
-			const bool w = onWall(k);
-			wall[k] = w;
-			if (w) {
-				const float ad = std::abs(result.d[k]), ar = std::abs(result.relief[k]);
-				md = std::max(md, ad);
-				mr = std::max(mr, ar);
-				if (hd.size() < rank || ad > hd.front())
-					offer(hd, ad);
-				if (hr.size() < rank || ar > hr.front())
-					offer(hr, ar);
-			}
-		}
-		maxD[ch] = md;
-		maxR[ch] = mr;
-	});
-	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &maxima,
-		       const std::vector<float> &values) {
-		const float top = chunks ? *std::max_element(maxima.begin(), maxima.end()) : 0.0f;
-		if (!(top > 0.0f))
-			return 0.0;
-		std::vector<float> high;
-		for (const auto &part : parts)
-			high.insert(high.end(), part.begin(), part.end());
-		if (high.size() >= rank) {
-			std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(), std::greater<float>());
-			if (high[rank - 1] >= 1e-5f * top)
-				return static_cast<double>(high[rank - 1]);
-		}
-		return kthLargestAbs(values, [&](size_t k) { return wall[k] != 0; }, rank);
-	};
-	result.gammaDmaxMm = kth(topD, maxD, result.d);
-	result.maxAbsRelief = kth(topR, maxR, result.relief);
-	const double maxAbs = result.gammaDmaxMm;
-	result.gamma.resize(n);
-	result.kept.resize(n);
-	const float lo = static_cast<float>(options.filterLo), hi = static_cast<float>(options.filterHi);
-	std::vector<size_t> chunkKept(chunkMax.size(), 0);
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		const float *__restrict d = result.d.data();
-		float *__restrict gamma = result.gamma.data();
-		uint8_t *__restrict keptOut = result.kept.data();
-		const uint8_t *__restrict part = result.part.data();
-		size_t count = 0;
-		for (size_t k = begin; k < end; k++) {
-			const float g = maxAbs > 0 ? std::min(1.0f, static_cast<float>(std::abs(d[k]) / maxAbs)) : 0.0f;
-			gamma[k] = g;
-			const bool keep = g >= lo && g <= hi && part[k] == 0;
-			keptOut[k] = keep;
-			count += keep;
-		}
-		chunkKept[ch] = count;
-	});
-	result.pointsKept = std::accumulate(chunkKept.begin(), chunkKept.end(), size_t(0));
+	/* gamma, Dmax and the points kept (filter.h). */
+	FilterOptions flo;
+	flo.lo = options.filterLo;
+	flo.hi = options.filterHi;
+	flo.wallGapMm = fo.wallGapMm;
+	FilterResult filtered = filterPoints({result.d, result.relief, result.part, beyondRows}, flo);
+	result.gamma = std::move(filtered.gamma);
+	result.kept = std::move(filtered.kept);
+	result.pointsKept = filtered.pointsKept;
+	result.maxAbsD = filtered.maxAbsD;
+	result.gammaDmaxMm = filtered.gammaDmaxMm;
+	result.maxAbsRelief = filtered.maxAbsRelief;
 
 	/* Distortion per cell: developed over surface length of the cell's mid-lines. */
 	result.distortion.resize(static_cast<size_t>(rows) * cols);

@@ -6,6 +6,7 @@ add_executable(core_tests
 	projection_test.cpp
 	grid_test.cpp
 	ends_test.cpp
+	filter_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp

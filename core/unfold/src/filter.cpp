@@ -1,0 +1,154 @@
+#include "filter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <numeric>
+
+#include "relicscan/common/parallel.h"
+
+namespace relicscan::unfold
+{
+
+double kthLargestAbs(std::span<const float> v, std::span<const uint8_t> use, size_t rank)
+{
+	/* On all cores, only the values near the top are ordered. */
+	const size_t n = v.size();
+	const bool all = use.size() != n;
+	auto used = [&](size_t k) { return all || use[k] != 0; };
+	rank = std::max<size_t>(rank, 1);
+	std::vector<float> chunkMax(chunkCount(n, kPointChunk), 0.0f);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float m = 0.0f;
+		for (size_t k = begin; k < end; k++)
+			if (used(k))
+				m = std::max(m, std::abs(v[k]));
+		chunkMax[ch] = m;
+	});
+	const float top = n ? *std::max_element(chunkMax.begin(), chunkMax.end()) : 0.0f;
+	if (!(top > 0.0f))
+		return 0.0;
+	for (float cut = 0.5f * top;; cut *= 0.25f) {
+		std::vector<std::vector<float>> parts(chunkMax.size());
+		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+			for (size_t k = begin; k < end; k++)
+				if (std::abs(v[k]) >= cut && used(k))
+					parts[ch].push_back(std::abs(v[k]));
+		});
+		std::vector<float> high;
+		for (const auto &part : parts)
+			high.insert(high.end(), part.begin(), part.end());
+		if (high.size() >= rank || cut < 1e-6f * top) {
+			if (high.empty())
+				return top;
+			const size_t r = std::min(rank, high.size());
+			std::nth_element(high.begin(), high.begin() + (r - 1), high.end(),
+			    std::greater<float>());
+			return high[r - 1];
+		}
+	}
+}
+
+FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
+{
+	FilterResult result;
+	const size_t n = in.d.size();
+	if (in.relief.size() != n || in.part.size() != n || in.beyondRows.size() != n)
+		return result;
+	const float innerBelow = static_cast<float>(-options.wallGapMm);
+	const size_t rank = n / 20000 + 1;
+	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an
+	 * inner wall, a lid), not an appendage or the base, and with its foot on the grid (beyond
+	 * the first and last rows D is an extrapolation: the end of a rim turning over). */
+	auto onWall = [&](size_t k) {
+		return in.relief[k] >= innerBelow && in.d[k] >= innerBelow && in.part[k] == 0
+		    && !in.beyondRows[k];
+	};
+	/* Both maxima in one pass on all cores: the wall mask with each chunk's rank largest |D|
+	 * and |relief| (a min-heap each, touched only by a value above its least); the rank-th
+	 * largest of their union is the rank-th largest of all (kthLargestAbs when too few or all
+	 * near zero). */
+	std::vector<uint8_t> wall(n);
+	const size_t chunks = chunkCount(n, kPointChunk);
+	std::vector<std::vector<float>> topD(chunks), topR(chunks);
+	std::vector<float> maxD(chunks, 0.0f), maxR(chunks, 0.0f), maxAll(chunks, 0.0f);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		std::vector<float> &hd = topD[ch], &hr = topR[ch];
+		hd.reserve(rank);
+		hr.reserve(rank);
+		auto offer = [&](std::vector<float> &h, float a) {
+			if (h.size() < rank) {
+				h.push_back(a);
+				std::push_heap(h.begin(), h.end(), std::greater<float>());
+			} else if (a > h.front()) {
+				std::pop_heap(h.begin(), h.end(), std::greater<float>());
+				h.back() = a;
+				std::push_heap(h.begin(), h.end(), std::greater<float>());
+			}
+		};
+		float md = 0.0f, mr = 0.0f, ma = 0.0f;
+		for (size_t k = begin; k < end; k++) {
+			const float ad = std::abs(in.d[k]);
+			ma = std::max(ma, ad);
+			const bool w = onWall(k);
+			wall[k] = w;
+			if (w) {
+				const float ar = std::abs(in.relief[k]);
+				md = std::max(md, ad);
+				mr = std::max(mr, ar);
+				if (hd.size() < rank || ad > hd.front())
+					offer(hd, ad);
+				if (hr.size() < rank || ar > hr.front())
+					offer(hr, ar);
+			}
+		}
+		maxD[ch] = md;
+		maxR[ch] = mr;
+		maxAll[ch] = ma;
+	});
+	result.maxAbsD = n ? *std::max_element(maxAll.begin(), maxAll.end()) : 0.0;
+	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &maxima,
+		       std::span<const float> values) {
+		const float top = chunks ? *std::max_element(maxima.begin(), maxima.end()) : 0.0f;
+		if (!(top > 0.0f))
+			return 0.0;
+		std::vector<float> high;
+		for (const auto &part : parts)
+			high.insert(high.end(), part.begin(), part.end());
+		if (high.size() >= rank) {
+			std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(),
+			    std::greater<float>());
+			if (high[rank - 1] >= 1e-5f * top)
+				return static_cast<double>(high[rank - 1]);
+		}
+		return kthLargestAbs(values, wall, rank);
+	};
+	result.gammaDmaxMm = kth(topD, maxD, in.d);
+	result.maxAbsRelief = kth(topR, maxR, in.relief);
+	const double maxAbs = result.gammaDmaxMm;
+	result.gamma.resize(n);
+	result.kept.resize(n);
+	const float lo = static_cast<float>(options.lo), hi = static_cast<float>(options.hi);
+	std::vector<size_t> chunkKept(chunks, 0);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		const float *__restrict d = in.d.data();
+		float *__restrict gamma = result.gamma.data();
+		uint8_t *__restrict keptOut = result.kept.data();
+		const uint8_t *__restrict part = in.part.data();
+		size_t count = 0;
+		for (size_t k = begin; k < end; k++) {
+			const float g = maxAbs > 0
+			    ? std::min(1.0f, static_cast<float>(std::abs(d[k]) / maxAbs))
+			    : 0.0f;
+			gamma[k] = g;
+			const bool keep = g >= lo && g <= hi && part[k] == 0;
+			keptOut[k] = keep;
+			count += keep;
+		}
+		chunkKept[ch] = count;
+	});
+	result.pointsKept = std::accumulate(chunkKept.begin(), chunkKept.end(), size_t(0));
+	return result;
+}
+
+} // namespace relicscan::unfold

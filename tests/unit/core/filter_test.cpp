@@ -1,0 +1,112 @@
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "filter.h"
+
+using namespace relicscan::unfold;
+
+namespace
+{
+
+/* A wall of n points with D uniform in [-a, a] (relief the same), plus extras appended. */
+struct Points {
+	std::vector<float> d, relief;
+	std::vector<uint8_t> part, beyond;
+	void add(float dk, float rk, uint8_t p = 0, uint8_t b = 0)
+	{
+		d.push_back(dk);
+		relief.push_back(rk);
+		part.push_back(p);
+		beyond.push_back(b);
+	}
+	FilterInput input() const { return {d, relief, part, beyond}; }
+};
+
+} // namespace
+
+TEST(Filter, DmaxIsTheWallsRankthLargestAndGammaItsRatio)
+{
+	/* 100,000 wall points with |D| = 0.5 k / n (k = 0..n-1): rank = n / 20000 + 1 = 6, so Dmax
+	 * is the 6th largest, 0.5 (n - 6) / n; relief 2 |D| the same way. gamma = min(1, |D| /
+	 * Dmax) to float precision; with [0.2, 0.8] the points with gamma in it are kept, and no
+	 * other. */
+	Points p;
+	const size_t n = 100000;
+	for (size_t k = 0; k < n; k++) {
+		const float v = 0.5f * static_cast<float>(k) / n;
+		p.add(k % 2 ? v : -v, k % 2 ? 2 * v : -2 * v);
+	}
+	FilterOptions o;
+	o.lo = 0.2;
+	o.hi = 0.8;
+	const FilterResult f = filterPoints(p.input(), o);
+	const double dmax = 0.5 * static_cast<double>(n - 6) / n;
+	EXPECT_NEAR(f.gammaDmaxMm, dmax, 1e-7);
+	EXPECT_NEAR(f.maxAbsRelief, 2 * dmax, 2e-7);
+	EXPECT_NEAR(f.maxAbsD, 0.5 * (n - 1.0) / n, 1e-7);
+	size_t kept = 0, wrong = 0;
+	for (size_t k = 0; k < n; k++) {
+		const double g = std::min(1.0, std::abs(p.d[k]) / dmax);
+		EXPECT_NEAR(f.gamma[k], g, 1e-6) << k;
+		const bool want = f.gamma[k] >= 0.2f && f.gamma[k] <= 0.8f;
+		wrong += want != (f.kept[k] != 0);
+		kept += want;
+	}
+	EXPECT_EQ(wrong, 0u);
+	EXPECT_EQ(f.pointsKept, kept);
+	EXPECT_NEAR(static_cast<double>(kept), 0.6 * n, 0.001 * n);
+}
+
+TEST(Filter, AnInnerWallStrayPointsAppendagesAndTheRowsEndsDoNotSetDmax)
+{
+	/* The wall's |D| up to 0.3 mm; an inner wall 5 mm inside (relief and D -5, beyond a wall
+	 * gap of 2 mm), appendages 8 mm out (part 2), points past the last row 4 mm out and 3 stray
+	 * points 20 mm out (fewer than rank = 4): Dmax stays the wall's 0.3 mm. Appendages and the
+	 * base are never kept; the inner wall and the stray points are (gamma 1), as the paper
+	 * keeps every point its filter range takes. */
+	Points p;
+	std::mt19937 rng(3);
+	std::uniform_real_distribution<float> uni(-0.3f, 0.3f);
+	for (int k = 0; k < 60000; k++)
+		p.add(uni(rng), 0.0f);
+	p.add(0.3f, 0.3f);
+	for (int k = 0; k < 5000; k++)
+		p.add(-5.0f, -5.0f);
+	for (int k = 0; k < 2000; k++)
+		p.add(8.0f, 8.0f, 2);
+	for (int k = 0; k < 1000; k++)
+		p.add(0.1f, 0.1f, 1);
+	for (int k = 0; k < 2000; k++)
+		p.add(4.0f, 4.0f, 0, 1);
+	for (int k = 0; k < 3; k++)
+		p.add(20.0f, 20.0f);
+	FilterOptions o;
+	const FilterResult f = filterPoints(p.input(), o);
+	EXPECT_NEAR(f.gammaDmaxMm, 0.3, 1e-3);
+	EXPECT_NEAR(f.maxAbsD, 20.0, 1e-6);
+	size_t keptParts = 0, innerKept = 0;
+	for (size_t k = 0; k < p.d.size(); k++) {
+		keptParts += p.part[k] != 0 && f.kept[k];
+		innerKept += p.d[k] == -5.0f && f.kept[k] && f.gamma[k] == 1.0f;
+	}
+	EXPECT_EQ(keptParts, 0u);
+	EXPECT_EQ(innerKept, 5000u);
+}
+
+TEST(Filter, KthLargestAbsOverTheUsedValues)
+{
+	/* |v| = 1..1000 over every other value used (the odd ones): the 10th largest used is 981.
+	 */
+	std::vector<float> v(1000);
+	std::vector<uint8_t> use(1000);
+	for (int k = 0; k < 1000; k++) {
+		v[k] = (k % 3 ? 1.0f : -1.0f) * (k + 1);
+		use[k] = (k + 1) % 2;
+	}
+	EXPECT_DOUBLE_EQ(kthLargestAbs(v, use, 10), 981.0);
+	EXPECT_DOUBLE_EQ(kthLargestAbs(v, {}, 10), 991.0);
+	EXPECT_DOUBLE_EQ(kthLargestAbs(v, std::vector<uint8_t>(1000, 0), 10), 0.0);
+}
