@@ -19,6 +19,7 @@
 #include "relicscan/unfold/section_fit.h"
 #include "counting_sort.h"
 #include "development.h"
+#include "distortion.h"
 #include "ends.h"
 #include "filter.h"
 #include "grid.h"
@@ -1413,10 +1414,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	GridDevelopment grid = developGrid(P, rows, cols, peers);
 	const int seam = grid.seam;
 	result.seamColumn = seam;
-	const std::vector<Eigen::Vector2d> &right = grid.right, &left = grid.left;
-	auto developAnalytic = [&peers](const Eigen::Vector3d &p, double phi, float &d) { return peers.develop(p, phi, d); };
-	result.developedControlPoints = right;
-	result.developedControlPointsLeft = left;
+	result.developedControlPoints = grid.right;
+	result.developedControlPointsLeft = grid.left;
 
 	/* Project every point to its patch (3.4) and develop it. */
 	stage("projection");
@@ -1446,7 +1445,6 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		}
 	}
 	const std::vector<Patch> patches = buildPatches(P, rows, cols);
-	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
 
 	/* With the straight axis the sections' frame (e1, e2) is the aligned x, y, so a point's
 	 * angle in it is the one cached with the axis (the paper's method; the analytic peers
@@ -1582,38 +1580,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.gammaDmaxMm = filtered.gammaDmaxMm;
 	result.maxAbsRelief = filtered.maxAbsRelief;
 
-	/* Distortion per cell: developed over surface length of the cell's mid-lines. */
-	result.distortion.resize(static_cast<size_t>(rows) * cols);
-	double sumRow = 0, sumMer = 0;
-	DistortionSummary &ds = result.distortionSummary;
-	ds.rowMax = ds.meridianMax = 0.0;
-	for (int i = 0; i < rows; i++)
-		for (int j = 0; j < cols; j++) {
-			const Patch patch = patchOf(i, j);
-			const std::vector<Eigen::Vector2d> &dev = j < seam ? right : left;
-			auto dAt = [&](double u, double v) -> Eigen::Vector2d {
-				if (options.method == Method::Paper)
-					return (1 - u) * (1 - v) * dev[(i + 1) * stride + j] +
-					       u * (1 - v) * dev[(i + 1) * stride + j + 1] +
-					       (1 - u) * v * dev[i * stride + j] + u * v * dev[i * stride + j + 1];
-				float dd;
-				const double phi = kTwoPi * (j + u) / cols - (j < seam ? 0.0 : kTwoPi);
-				return developAnalytic(patch.at(u, v), phi, dd);
-			};
-			const double row3 = (patch.at(1, 0.5) - patch.at(0, 0.5)).norm();
-			const double mer3 = (patch.at(0.5, 1) - patch.at(0.5, 0)).norm();
-			const double rowD = (dAt(1, 0.5) - dAt(0, 0.5)).norm();
-			const double merD = (dAt(0.5, 1) - dAt(0.5, 0)).norm();
-			CellDistortion &cd = result.distortion[i * cols + j];
-			cd.rowStretch = static_cast<float>(row3 > 1e-12 ? rowD / row3 : 1.0);
-			cd.meridianStretch = static_cast<float>(mer3 > 1e-12 ? merD / mer3 : 1.0);
-			ds.rowMax = std::max(ds.rowMax, static_cast<double>(cd.rowStretch));
-			ds.meridianMax = std::max(ds.meridianMax, static_cast<double>(cd.meridianStretch));
-			sumRow += (cd.rowStretch - 1.0) * (cd.rowStretch - 1.0);
-			sumMer += (cd.meridianStretch - 1.0) * (cd.meridianStretch - 1.0);
-		}
-	ds.rowRms = std::sqrt(sumRow / (rows * cols));
-	ds.meridianRms = std::sqrt(sumMer / (rows * cols));
+	/* Distortion per cell (distortion.h). */
+	DistortionResult distortion = measureDistortion(patches, grid, peers, rows, cols);
+	result.distortion = std::move(distortion.cells);
+	result.distortionSummary = distortion.summary;
 
 	/* Control points back in input coordinates. */
 	result.controlPoints.resize(P.size());

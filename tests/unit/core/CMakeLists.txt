@@ -7,6 +7,7 @@ add_executable(core_tests
 	grid_test.cpp
 	ends_test.cpp
 	filter_test.cpp
+	distortion_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
