@@ -17,6 +17,7 @@
 #include "relicscan/common/parallel.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
+#include "base_profile.h"
 #include "counting_sort.h"
 #include "development.h"
 #include "distortion.h"
@@ -36,71 +37,6 @@ constexpr double kTwoPi = 2.0 * M_PI;
 double msSince(Clock::time_point t0)
 {
 	return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-/* The meridian curve as a dense 3D polyline at the dial's angle. */
-struct MeridianPolyline {
-	std::vector<Eigen::Vector3d> p;
-	std::vector<double> arc; // cumulative arc length
-};
-
-MeridianPolyline sampleMeridian(const BSplineCurve &curve, double angleRad, int samples = 4000)
-{
-	MeridianPolyline m;
-	m.p.resize(samples + 1);
-	m.arc.resize(samples + 1, 0.0);
-	const double c = std::cos(angleRad), s = std::sin(angleRad);
-	for (int k = 0; k <= samples; k++) {
-		const Eigen::VectorXd rz = curve.evaluate(static_cast<double>(k) / samples);
-		const double r = std::max(0.0, rz(0));
-		m.p[k] = Eigen::Vector3d(r * c, r * s, rz(1));
-		if (k > 0)
-			m.arc[k] = m.arc[k - 1] + (m.p[k] - m.p[k - 1]).norm();
-	}
-	return m;
-}
-
-/* The point where the meridian crosses a plane; of several, the one farthest from the plane's
- * origin (the outer profile). Falls back to the nearest end. */
-Eigen::Vector3d crossPlane(const MeridianPolyline &m, const Eigen::Vector3d &o, const Eigen::Vector3d &t)
-{
-	double best = -1.0;
-	Eigen::Vector3d hit = Eigen::Vector3d::Zero();
-	double prev = (m.p[0] - o).dot(t);
-	if (prev == 0.0) {
-		hit = m.p[0];
-		best = (m.p[0] - o).norm();
-	}
-	for (size_t k = 1; k < m.p.size(); k++) {
-		const double cur = (m.p[k] - o).dot(t);
-		if ((prev <= 0.0 && cur >= 0.0) || (prev >= 0.0 && cur <= 0.0)) {
-			const double f = prev == cur ? 0.0 : prev / (prev - cur);
-			const Eigen::Vector3d p = m.p[k - 1] + f * (m.p[k] - m.p[k - 1]);
-			const double dist = (p - o).norm();
-			if (dist > best) {
-				best = dist;
-				hit = p;
-			}
-		}
-		prev = cur;
-	}
-	if (best >= 0.0)
-		return hit;
-	const double d0 = std::abs((m.p.front() - o).dot(t)), d1 = std::abs((m.p.back() - o).dot(t));
-	return d0 < d1 ? m.p.front() : m.p.back();
-}
-
-Eigen::Vector3d atArc(const MeridianPolyline &m, double s)
-{
-	auto it = std::lower_bound(m.arc.begin(), m.arc.end(), s);
-	if (it == m.arc.begin())
-		return m.p.front();
-	if (it == m.arc.end())
-		return m.p.back();
-	const size_t k = static_cast<size_t>(it - m.arc.begin());
-	const double span = m.arc[k] - m.arc[k - 1];
-	const double f = span > 0 ? (s - m.arc[k - 1]) / span : 0.0;
-	return m.p[k - 1] + f * (m.p[k] - m.p[k - 1]);
 }
 
 struct GuideCurve {
@@ -200,20 +136,6 @@ Status validateOptions(const UnfoldOptions &o)
 		return {StatusCode::InvalidArgument, "Fourier order must be 0..16"};
 	return {};
 }
-
-/* A flat base's corner with the wall (Unfolder::Impl::refineBaseCorner), in the half-plane of
- * radius and height: the base's line z = baseA + baseB r, the wall's curve
- * origin + t w + (h0 + h1 t + h2 t^2) n near the meridian, meeting at t = tCorner. */
-struct BaseCorner {
-	Eigen::Vector2d point = Eigen::Vector2d::Zero(), wallDir = Eigen::Vector2d::UnitY(),
-			baseDir = -Eigen::Vector2d::UnitX();
-	double baseA = 0.0, baseB = 0.0;
-	Eigen::Vector2d origin = Eigen::Vector2d::Zero(), w = Eigen::Vector2d::UnitY(), n = -Eigen::Vector2d::UnitX();
-	double h0 = 0.0, h1 = 0.0, h2 = 0.0, tCorner = 0.0;
-
-	Eigen::Vector2d wallAt(double t) const { return origin + t * w + (h0 + h1 * t + h2 * t * t) * n; }
-	double baseZ(double r) const { return baseA + baseB * r; }
-};
 
 struct Unfolder::Impl {
 	cloud::PointCloud cloud;
@@ -1131,110 +1053,24 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
 	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
 	const bool separateBase = options.split == SplitMode::Guide;
-	size_t kBase = 0;
-	bool haveCorner = false, refinedCorner = false;
-	BaseCorner bc;
+	/* The base and its corner (base_profile.h), with the axis only. */
+	BaseProfile bp;
+	if (axisGuide) {
+		BaseProfileOptions bpo;
+		bpo.angleRad = rho;
+		bpo.spacingMm = m.cyl.spacingMm;
+		bp = findBaseProfile(std::move(mline), bpo,
+				     [&](const Eigen::Vector2d &b0, const Eigen::Vector2d &b1, const Eigen::Vector2d &corner,
+					 const Eigen::Vector2d &wallDir, BaseCorner &out) {
+					     return m.refineBaseCorner(rho, b0, b1, corner, wallDir, out);
+				     });
+		mline = std::move(bp.profile);
+	}
+	const size_t kBase = bp.kBase;
+	const bool haveCorner = bp.haveCorner;
 	/* The corner in (radius, height), and the directions from it up the wall and across the base
 	 * to the axis: the points on the base's side of their bisector are the base's. */
-	Eigen::Vector2d cornerRZ = Eigen::Vector2d::Zero(), cornerWallDir = Eigen::Vector2d::UnitY(),
-			cornerBaseDir = -Eigen::Vector2d::UnitX();
-	if (axisGuide) {
-		double rMaxM = 0.0;
-		for (const auto &p : mline.p)
-			rMaxM = std::max(rMaxM, std::hypot(p.x(), p.y()));
-		if (std::hypot(mline.p[0].x(), mline.p[0].y()) < 0.35 * rMaxM) {
-			const double flat = std::tan(20.0 * M_PI / 180.0);
-			size_t k = 0, k2 = 0;
-			for (; k + 1 < mline.p.size(); k++) {
-				while (k2 + 1 < mline.p.size() && mline.arc[k2] < mline.arc[k] + 1.0)
-					k2++;
-				const double dr = std::hypot(mline.p[k2].x(), mline.p[k2].y()) - std::hypot(mline.p[k].x(), mline.p[k].y());
-				const double dz = mline.p[k2].z() - mline.p[k].z();
-				if (!(dr > 0.0) || std::abs(dz) > flat * dr)
-					break;
-			}
-			if (mline.arc[k] > std::max(3.0 * m.cyl.spacingMm, 0.1 * rMaxM) && k + 10 < mline.p.size())
-				kBase = k;
-		}
-	}
-	/* The spline rounds the corner between base and wall (its knots are 5 mm apart), so the
-	 * slope passes 20 degrees a little up the wall: the corner is where the base's line (its
-	 * first 70 %) meets the wall's (2 to 6 mm past that point). */
-	if (kBase > 0) {
-		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
-		size_t kb = static_cast<size_t>(0.7 * kBase), kw0 = kBase, kw1 = kBase;
-		while (kw0 + 1 < mline.p.size() && mline.arc[kw0] < mline.arc[kBase] + 2.0)
-			kw0++;
-		kw1 = kw0;
-		while (kw1 + 1 < mline.p.size() && mline.arc[kw1] < mline.arc[kBase] + 6.0)
-			kw1++;
-		const Eigen::Vector2d b0(rAt(0), mline.p[0].z()), b1(rAt(kb), mline.p[kb].z());
-		const Eigen::Vector2d w0(rAt(kw0), mline.p[kw0].z()), w1(rAt(kw1), mline.p[kw1].z());
-		const Eigen::Vector2d db = b1 - b0, dw = w1 - w0;
-		const double det = db.x() * dw.y() - db.y() * dw.x();
-		if (std::abs(det) > 1e-6 * db.norm() * dw.norm() && kw1 > kw0) {
-			const Eigen::Vector2d rhs = w0 - b0;
-			const double tb = (rhs.x() * dw.y() - rhs.y() * dw.x()) / det;
-			const Eigen::Vector2d corner = b0 + tb * db;
-			size_t best = kBase;
-			double bestDist = 1e300;
-			for (size_t k = kb; k <= kw1; k++) {
-				const double d = (Eigen::Vector2d(rAt(k), mline.p[k].z()) - corner).squaredNorm();
-				if (d < bestDist) {
-					bestDist = d;
-					best = k;
-				}
-			}
-			kBase = best;
-			haveCorner = true;
-			cornerRZ = corner;
-			cornerWallDir = dw.normalized();
-			cornerBaseDir = -db.normalized();
-			if (m.refineBaseCorner(rho, b0, b1, corner, dw, bc)) {
-				refinedCorner = true;
-				cornerRZ = bc.point;
-				cornerWallDir = bc.wallDir;
-				cornerBaseDir = bc.baseDir;
-			}
-		}
-	}
-	/* The profile through the corner: the spline up to 5 mm before it, the base's line to it,
-	 * the wall's curve for 8 mm from it (both fitted where the spline is not rounded), then the
-	 * spline again; it starts on the axis (the base's line from the spline's first sample). The
-	 * rows' heights, the split along the meridian and the base's relief follow it. */
-	if (refinedCorner) {
-		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
-		const double c = std::cos(rho), sn = std::sin(rho), step = std::max(0.01, mline.arc.back() / 4000.0);
-		MeridianPolyline sharp;
-		auto push = [&](const Eigen::Vector2d &q) {
-			const Eigen::Vector3d p(q.x() * c, q.x() * sn, q.y());
-			sharp.arc.push_back(sharp.p.empty() ? 0.0 : sharp.arc.back() + (p - sharp.p.back()).norm());
-			sharp.p.push_back(p);
-		};
-		const double rJoin = std::max(0.0, cornerRZ.x() - 5.0), tJoin = 8.0;
-		if (rAt(0) > 0.0 && rAt(0) < rJoin)
-			push({0.0, mline.p[0].z() - bc.baseB * rAt(0)});
-		size_t k = 0;
-		for (; k < kBase && rAt(k) < rJoin; k++)
-			push({rAt(k), mline.p[k].z()});
-		const double r0 = sharp.p.empty() ? 0.0 : std::hypot(sharp.p.back().x(), sharp.p.back().y());
-		const int nb = std::max(2, static_cast<int>(std::ceil((cornerRZ.x() - r0) / step)));
-		for (int q = sharp.p.empty() ? 0 : 1; q <= nb; q++) {
-			const double r = r0 + (cornerRZ.x() - r0) * q / nb;
-			push(q == nb ? cornerRZ : Eigen::Vector2d(r, bc.baseZ(r)));
-		}
-		const size_t corner = sharp.p.size() - 1;
-		const int nw = std::max(2, static_cast<int>(std::ceil((tJoin - bc.tCorner) / step)));
-		for (int q = 1; q <= nw; q++)
-			push(bc.wallAt(bc.tCorner + (tJoin - bc.tCorner) * q / nw));
-		for (; k < mline.p.size(); k++)
-			if (k > kBase && (Eigen::Vector2d(rAt(k), mline.p[k].z()) - bc.origin).dot(bc.w) > tJoin)
-				break;
-		for (; k < mline.p.size(); k++)
-			push({rAt(k), mline.p[k].z()});
-		mline = std::move(sharp);
-		kBase = corner;
-	}
+	const Eigen::Vector2d cornerRZ = bp.cornerRZ, cornerWallDir = bp.cornerWallDir, cornerBaseDir = bp.cornerBaseDir;
 	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
 	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
 	 * the wall, each part in equal arcs. */

@@ -8,6 +8,7 @@ add_executable(core_tests
 	ends_test.cpp
 	filter_test.cpp
 	distortion_test.cpp
+	base_profile_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
