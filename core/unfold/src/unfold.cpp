@@ -26,6 +26,7 @@
 #include "grid.h"
 #include "projection.h"
 #include "robust.h"
+#include "sections.h"
 
 namespace relicscan::unfold {
 
@@ -37,47 +38,6 @@ constexpr double kTwoPi = 2.0 * M_PI;
 double msSince(Clock::time_point t0)
 {
 	return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-struct GuideCurve {
-	BSplineCurve curve; // xyz over [0, 1], bottom to top
-	std::vector<Eigen::Vector3d> p; // dense samples
-	std::vector<double> arc;
-};
-
-/* Index of the dense guide sample closest to the plane through the guide perpendicular at it
- * that holds q (the foot of q on the guide). */
-size_t footOnGuide(const GuideCurve &g, const Eigen::Vector3d &q)
-{
-	size_t best = 0;
-	double bestDist = 1e300;
-	for (size_t k = 0; k < g.p.size(); k++) {
-		const double d = (g.p[k] - q).squaredNorm();
-		if (d < bestDist) {
-			bestDist = d;
-			best = k;
-		}
-	}
-	return best;
-}
-
-Eigen::Vector3d guideTangent(const GuideCurve &g, size_t k)
-{
-	const size_t a = k > 0 ? k - 1 : 0, b = std::min(g.p.size() - 1, k + 1);
-	Eigen::Vector3d t = g.p[b] - g.p[a];
-	if (t.norm() < 1e-12)
-		return Eigen::Vector3d::UnitZ();
-	t.normalize();
-	return t.z() < 0 ? Eigen::Vector3d(-t) : t;
-}
-
-void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector3d &e2)
-{
-	e1 = Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitX().dot(t) * t;
-	if (e1.norm() < 1e-6)
-		e1 = Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY().dot(t) * t;
-	e1.normalize();
-	e2 = t.cross(e1);
 }
 
 } // namespace
@@ -1041,13 +1001,6 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		if (!result.status.ok())
 			return result;
 	}
-	Sections sec;
-	std::vector<Eigen::Vector3d> meridianPoint(rows + 1);
-	sec.origin.resize(rows + 1);
-	sec.tangent.resize(rows + 1);
-	sec.e1.resize(rows + 1);
-	sec.e2.resize(rows + 1);
-	sec.meridianAngle.resize(rows + 1);
 	/* The base: the profile's first stretch when it starts near the axis and runs within 20
 	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
 	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
@@ -1079,22 +1032,6 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				  : 0;
 	const int cornerRow = nBase;
 	const double wallStartArc = separateBase || nBase > 0 ? mline.arc[kBase] : 0.0;
-	double zlo = 1e300, zhi = -1e300;
-	size_t klo = 0, khi = 0;
-	for (size_t k = kBase; k < mline.p.size(); k++) {
-		if (mline.p[k].z() < zlo) {
-			zlo = mline.p[k].z();
-			klo = k;
-		}
-		if (mline.p[k].z() > zhi) {
-			zhi = mline.p[k].z();
-			khi = k;
-		}
-	}
-	/* The wall's first row on the corner itself (the spline passes a little inside it). */
-	if (haveCorner && cornerRZ.y() < zhi)
-		zlo = cornerRZ.y();
-	const Eigen::Vector3d corner3(cornerRZ.x() * std::cos(rho), cornerRZ.x() * std::sin(rho), cornerRZ.y());
 	/* The base's rows at radii r_i = r_corner i / nBase from the axis, each at the median height
 	 * of the points around it all around the axis (within a row's width of r_i and 2 mm of the
 	 * profile): the meridian's spline follows a mark on the base, which its ring does not. */
@@ -1128,69 +1065,23 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 				baseRowZ[i] = *mid;
 			}
 	}
-	for (int i = 0; i <= rows; i++) {
-		Eigen::Vector3d o, t;
-		if (meridianGuide) {
-			/* Fig. 18: the meridian's B-spline split by its parameter; the cross-section is
-			 * orthogonal to its tangent at the split point and centred where it meets the
-			 * axis (on the split point's level where the tangent runs flatter than 60
-			 * degrees from the axis: such a plane meets the axis far away or not at all). */
-			const double par = static_cast<double>(i) / rows;
-			const Eigen::VectorXd rz = meridian.curve.evaluate(par), d = meridian.curve.derivative(par);
-			const double c = std::cos(rho), sn = std::sin(rho);
-			meridianPoint[i] = Eigen::Vector3d(std::max(0.0, rz(0)) * c, std::max(0.0, rz(0)) * sn, rz(1));
-			t = Eigen::Vector3d(d(0) * c, d(0) * sn, d(1));
-			if (!(t.norm() > 1e-12))
-				t = Eigen::Vector3d::UnitZ();
-			t.normalize();
-			if (t.z() < 0.5) {
-				t = Eigen::Vector3d::UnitZ();
-				o = Eigen::Vector3d(0, 0, meridianPoint[i].z());
-			} else {
-				o = Eigen::Vector3d(0, 0, meridianPoint[i].z() + (meridianPoint[i].x() * t.x() + meridianPoint[i].y() * t.y()) / t.z());
-			}
-		} else if (options.split == SplitMode::Meridian) {
-			const double s = i < nBase ? wallStartArc * i / nBase
-						   : wallStartArc + (mline.arc.back() - wallStartArc) * (i - nBase) / (rows - nBase);
-			meridianPoint[i] = atArc(mline, s);
-			if (i < nBase) {
-				const double r = cornerRZ.x() * i / nBase;
-				meridianPoint[i] = Eigen::Vector3d(r * std::cos(rho), r * std::sin(rho), baseRowZ[i]);
-			}
-			if (axisGuide) {
-				o = Eigen::Vector3d(0, 0, meridianPoint[i].z());
-				t = Eigen::Vector3d::UnitZ();
-			} else {
-				const size_t k = footOnGuide(m.guide, meridianPoint[i]);
-				o = m.guide.p[k];
-				t = guideTangent(m.guide, k);
-			}
-		} else {
-			if (axisGuide) {
-				o = Eigen::Vector3d(0, 0, zlo + (zhi - zlo) * i / rows);
-				t = Eigen::Vector3d::UnitZ();
-			} else {
-				const size_t k0 = footOnGuide(m.guide, mline.p[klo]);
-				const size_t k1 = footOnGuide(m.guide, mline.p[khi]);
-				const double s = m.guide.arc[k0] + (m.guide.arc[k1] - m.guide.arc[k0]) * i / rows;
-				size_t k = static_cast<size_t>(
-					std::lower_bound(m.guide.arc.begin(), m.guide.arc.end(), s) - m.guide.arc.begin());
-				k = std::min(k, m.guide.p.size() - 1);
-				o = m.guide.p[k];
-				t = guideTangent(m.guide, k);
-			}
-			meridianPoint[i] = crossPlane(mline, o, t);
-		}
-		if (i == cornerRow && haveCorner && !meridianGuide && (separateBase || nBase > 0)) {
-			meridianPoint[i] = corner3;
-			o = Eigen::Vector3d(0, 0, corner3.z());
-		}
-		sec.origin[i] = o;
-		sec.tangent[i] = t;
-		referenceFrame(t, sec.e1[i], sec.e2[i]);
-		const Eigen::Vector3d rad = meridianPoint[i] - o;
-		sec.meridianAngle[i] = axisGuide ? rho : std::atan2(rad.dot(sec.e2[i]), rad.dot(sec.e1[i]));
-	}
+	/* The sections along the guide and each row's meridian point (sections.h). */
+	SectionPlan plan;
+	plan.rows = rows;
+	plan.angleRad = rho;
+	plan.guide = options.guide;
+	plan.split = options.split;
+	plan.kBase = kBase;
+	plan.haveCorner = haveCorner;
+	plan.cornerRow = haveCorner && (separateBase || nBase > 0);
+	plan.cornerRZ = cornerRZ;
+	plan.nBase = nBase;
+	plan.wallStartArc = wallStartArc;
+	plan.baseRowZ = baseRowZ;
+	PlacedSections placed = placeSections(mline, meridian.curve, m.guide, plan);
+	Sections &sec = placed.sections;
+	std::vector<Eigen::Vector3d> &meridianPoint = placed.meridianPoints;
+	const double zlo = placed.zLow;
 
 	/* Control points: P_i0 on the meridian, P_ij from a robust smooth fit of the section. */
 	const int stride = cols + 1;

@@ -9,6 +9,7 @@ add_executable(core_tests
 	filter_test.cpp
 	distortion_test.cpp
 	base_profile_test.cpp
+	sections_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp

@@ -1,0 +1,144 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "sections.h"
+
+using namespace relicscan::unfold;
+
+namespace
+{
+
+/* A polyline at angle rho through the (radius, height) corners given, every step mm. */
+MeridianPolyline polyline(
+    const std::vector<Eigen::Vector2d> &corners, double rho = 0.0, double step = 0.05)
+{
+	MeridianPolyline m;
+	auto push = [&](const Eigen::Vector2d &q) {
+		const Eigen::Vector3d p(q.x() * std::cos(rho), q.x() * std::sin(rho), q.y());
+		m.arc.push_back(m.p.empty() ? 0.0 : m.arc.back() + (p - m.p.back()).norm());
+		m.p.push_back(p);
+	};
+	push(corners[0]);
+	for (size_t c = 1; c < corners.size(); c++) {
+		const int n
+		    = static_cast<int>(std::ceil((corners[c] - corners[c - 1]).norm() / step));
+		for (int k = 1; k <= n; k++)
+			push(corners[c - 1] + (corners[c] - corners[c - 1]) * k / n);
+	}
+	return m;
+}
+
+/* A degree-1 B-spline in (radius, height) through two points. */
+BSplineCurve line(const Eigen::Vector2d &a, const Eigen::Vector2d &b)
+{
+	BSplineCurve c;
+	c.degree = 1;
+	c.knots = {0, 0, 1, 1};
+	c.controlPoints.resize(2, 2);
+	c.controlPoints << a.x(), a.y(), b.x(), b.y();
+	return c;
+}
+
+} // namespace
+
+TEST(Sections, WithTheAxisLevelPlanesFromTheWallsLowestToItsHighestPoint)
+{
+	/* A cylinder's meridian (r 40, z 10..110) at 30 degrees, 4 rows: planes z = 10 + 25 i
+	 * across the axis, P_i0 where the meridian crosses them, the frame the aligned X, Y. */
+	const double rho = M_PI / 6;
+	SectionPlan plan;
+	plan.rows = 4;
+	plan.angleRad = rho;
+	const PlacedSections s = placeSections(
+	    polyline({{40, 10}, {40, 110}}, rho), line({40, 10}, {40, 110}), {}, plan);
+	ASSERT_EQ(s.sections.origin.size(), 5u);
+	EXPECT_NEAR(s.zLow, 10.0, 1e-12);
+	EXPECT_NEAR(s.zHigh, 110.0, 1e-12);
+	for (int i = 0; i <= 4; i++) {
+		EXPECT_NEAR((s.sections.origin[i] - Eigen::Vector3d(0, 0, 10 + 25.0 * i)).norm(),
+		    0.0, 1e-9);
+		EXPECT_NEAR((s.sections.tangent[i] - Eigen::Vector3d::UnitZ()).norm(), 0.0, 1e-12);
+		EXPECT_NEAR((s.sections.e1[i] - Eigen::Vector3d::UnitX()).norm(), 0.0, 1e-12);
+		EXPECT_NEAR((s.sections.e2[i] - Eigen::Vector3d::UnitY()).norm(), 0.0, 1e-12);
+		EXPECT_NEAR(s.sections.meridianAngle[i], rho, 1e-12);
+		const Eigen::Vector3d want(40 * std::cos(rho), 40 * std::sin(rho), 10 + 25.0 * i);
+		EXPECT_NEAR((s.meridianPoints[i] - want).norm(), 0.0, 1e-9) << i;
+	}
+}
+
+TEST(Sections, SplitAlongTheMeridianRowsCrossTheBaseThenClimbTheWall)
+{
+	/* A base from the axis to the corner (40, 0), then a wall to (40, 60); 6 rows, 2 across the
+	 * base (at radii 0 and 20, the heights given), row 2 on the corner, the other 4 at equal
+	 * arcs of the wall (z = 15, 30, 45, 60); every section level. */
+	const MeridianPolyline m = polyline({{0, 0}, {40, 0}, {40, 60}});
+	SectionPlan plan;
+	plan.rows = 6;
+	plan.split = SplitMode::Meridian;
+	plan.kBase = static_cast<size_t>(
+	    std::lower_bound(m.arc.begin(), m.arc.end(), 40.0 - 1e-9) - m.arc.begin());
+	plan.haveCorner = plan.cornerRow = true;
+	plan.cornerRZ = {40.0, 0.0};
+	plan.nBase = 2;
+	plan.wallStartArc = 40.0;
+	plan.baseRowZ = {0.1, 0.2};
+	const PlacedSections s = placeSections(m, line({0, 0}, {40, 60}), {}, plan);
+	const std::vector<Eigen::Vector3d> want = {{0, 0, 0.1}, {20, 0, 0.2}, {40, 0, 0},
+	    {40, 0, 15}, {40, 0, 30}, {40, 0, 45}, {40, 0, 60}};
+	for (int i = 0; i <= 6; i++) {
+		EXPECT_NEAR((s.meridianPoints[i] - want[i]).norm(), 0.0, 1e-9) << i;
+		EXPECT_NEAR(s.sections.origin[i].z(), want[i].z(), 1e-9) << i;
+		EXPECT_NEAR((s.sections.tangent[i] - Eigen::Vector3d::UnitZ()).norm(), 0.0, 1e-12);
+	}
+}
+
+TEST(Sections, TheMeridianGuideCutsOrthogonallyToTheMeridian)
+{
+	/* Fig. 18 on a cone's meridian (r, z) from (50, 0) to (40, 40): each section's normal is
+	 * the meridian's tangent (-10, 40) / |(-10, 40)| turned to the dial's angle, P_i0 at equal
+	 * parameters lies in its plane, and the plane's origin is on the axis. */
+	const double rho = 0.4;
+	SectionPlan plan;
+	plan.rows = 4;
+	plan.angleRad = rho;
+	plan.guide = GuideMode::Meridian;
+	const PlacedSections s
+	    = placeSections(polyline({{50, 0}, {40, 40}}, rho), line({50, 0}, {40, 40}), {}, plan);
+	const Eigen::Vector2d tr = Eigen::Vector2d(-10, 40).normalized();
+	const Eigen::Vector3d t(tr.x() * std::cos(rho), tr.x() * std::sin(rho), tr.y());
+	for (int i = 0; i <= 4; i++) {
+		EXPECT_NEAR((s.sections.tangent[i] - t).norm(), 0.0, 1e-9);
+		const double r = 50.0 - 10.0 * i / 4, z = 40.0 * i / 4;
+		EXPECT_NEAR(
+		    (s.meridianPoints[i] - Eigen::Vector3d(r * std::cos(rho), r * std::sin(rho), z))
+			.norm(),
+		    0.0, 1e-9);
+		EXPECT_NEAR((s.meridianPoints[i] - s.sections.origin[i]).dot(t), 0.0, 1e-9);
+		EXPECT_NEAR(
+		    std::hypot(s.sections.origin[i].x(), s.sections.origin[i].y()), 0.0, 1e-12);
+		EXPECT_NEAR(s.sections.e1[i].dot(t), 0.0, 1e-12);
+		EXPECT_NEAR(s.sections.e2[i].dot(t), 0.0, 1e-12);
+	}
+}
+
+TEST(Sections, TheGuidesFootTangentAndTheReferenceFrame)
+{
+	/* A guide sampled down a line from (0, 0, 10) to (3, 0, 6): the foot of a point is its
+	 * nearest sample, the tangent points up; the frame of Z is (X, Y), of X is (Y, Z). */
+	GuideCurve g;
+	for (int k = 0; k <= 10; k++) {
+		g.p.emplace_back(0.3 * k, 0.0, 10.0 - 0.4 * k);
+		g.arc.push_back(0.5 * k);
+	}
+	EXPECT_EQ(footOnGuide(g, Eigen::Vector3d(1.25, 5.0, 8.3)), 4u);
+	const Eigen::Vector3d t = guideTangent(g, 4);
+	EXPECT_NEAR((t - Eigen::Vector3d(-0.6, 0.0, 0.8)).norm(), 0.0, 1e-12);
+	Eigen::Vector3d e1, e2;
+	referenceFrame(Eigen::Vector3d::UnitZ(), e1, e2);
+	EXPECT_NEAR((e1 - Eigen::Vector3d::UnitX()).norm() + (e2 - Eigen::Vector3d::UnitY()).norm(),
+	    0.0, 1e-12);
+	referenceFrame(Eigen::Vector3d::UnitX(), e1, e2);
+	EXPECT_NEAR((e1 - Eigen::Vector3d::UnitY()).norm() + (e2 - Eigen::Vector3d::UnitZ()).norm(),
+	    0.0, 1e-12);
+}
