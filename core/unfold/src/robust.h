@@ -9,13 +9,83 @@
 
 namespace relicscan::unfold {
 
+/* std::nth_element's contract on v[0, n): v[k] is the k-th smallest, none before it larger, none
+ * after it smaller (the same value as std's: an order statistic is unique; the order of the rest
+ * may differ). Quickselect with a branchless partition (a point's side is an add, not a jump: a
+ * residual's side is a coin toss, and std's partition mispredicts half its branches), a median
+ * of three pivots, the pivot's equals gathered when none is below it (many equal values), and
+ * std::nth_element past 2 log2 n + 8 rounds (its worst case, not quickselect's). */
+inline void selectInPlace(double *v, size_t n, size_t k)
+{
+	size_t lo = 0, hi = n; // v[k] is in [lo, hi)
+	int rounds = 8;
+	for (size_t m = n; m > 1; m >>= 1)
+		rounds += 2;
+	while (hi - lo > 24) {
+		if (--rounds < 0) {
+			std::nth_element(v + lo, v + k, v + hi);
+			return;
+		}
+		/* The median of the first, middle and last as pivot, moved to lo. */
+		const size_t a = lo, b = lo + (hi - lo) / 2, c = hi - 1;
+		size_t p;
+		if (v[a] < v[b])
+			p = v[b] < v[c] ? b : (v[a] < v[c] ? c : a);
+		else
+			p = v[a] < v[c] ? a : (v[b] < v[c] ? c : b);
+		std::swap(v[lo], v[p]);
+		const double pivot = v[lo];
+		/* [lo + 1, first) below the pivot, [first, read) not. */
+		size_t first = lo + 1;
+		for (size_t read = lo + 1; read < hi; read++) {
+			const double x = v[read];
+			v[read] = v[first];
+			v[first] = x;
+			first += x < pivot;
+		}
+		/* The pivot between the two parts. */
+		const size_t at = first - 1;
+		std::swap(v[lo], v[at]);
+		if (k == at)
+			return;
+		if (k < at) {
+			hi = at;
+			continue;
+		}
+		if (at == lo) {
+			/* None below the pivot: its equals next to it, so that many equal values end
+			 * in one round. [at + 1, eq) equal to the pivot, [eq, read) above it. */
+			size_t eq = at + 1;
+			for (size_t read = at + 1; read < hi; read++) {
+				const double x = v[read];
+				v[read] = v[eq];
+				v[eq] = x;
+				eq += !(pivot < x);
+			}
+			if (k < eq)
+				return;
+			lo = eq;
+			continue;
+		}
+		lo = at + 1;
+	}
+	/* A few left: insertion sort. */
+	for (size_t i = lo + 1; i < hi; i++) {
+		const double x = v[i];
+		size_t j = i;
+		for (; j > lo && x < v[j - 1]; j--)
+			v[j] = v[j - 1];
+		v[j] = x;
+	}
+}
+
 /* Median of v, reordering it. */
 inline double medianInPlace(std::vector<double> &v)
 {
 	if (v.empty())
 		return 0.0;
 	const size_t mid = v.size() / 2;
-	std::nth_element(v.begin(), v.begin() + mid, v.end());
+	selectInPlace(v.data(), v.size(), mid);
 	double m = v[mid];
 	if (v.size() % 2 == 0) {
 		const double lower = *std::max_element(v.begin(), v.begin() + mid);

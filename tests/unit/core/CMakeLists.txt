@@ -13,6 +13,7 @@ add_executable(core_tests
 	png_test.cpp
 	png_deflate_test.cpp
 	counting_sort_test.cpp
+	robust_test.cpp
 	mesh_test.cpp)
 target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support PNG::PNG ZLIB::ZLIB)
 # counting_sort.h and png_deflate.h are the unfolding's own headers (not installed).
