@@ -92,6 +92,77 @@ inline long roundPositive(double v)
 	return static_cast<long>(v + 0.5);
 }
 
+/* o[c] = in[c] + in[c + 1] + ... + in[c + 2R], added in that order, in one pass (a pass per term
+ * stored and reloaded o each time: the same sums, twice the memory traffic); R known at compile
+ * time for the usual footprints so that the terms unroll and the columns vectorise. */
+template<int kR>
+void boxAlongRowFixed(const float *__restrict in, float *__restrict o, int w)
+{
+	for (int c = 0; c < w; c++) {
+		float acc = in[c];
+#pragma GCC unroll 16
+		for (int e = 1; e <= 2 * kR; e++)
+			acc += in[c + e];
+		o[c] = acc;
+	}
+}
+
+void boxAlongRow(const float *in, float *o, int w, int R)
+{
+	switch (R) {
+	case 1:
+		return boxAlongRowFixed<1>(in, o, w);
+	case 2:
+		return boxAlongRowFixed<2>(in, o, w);
+	case 3:
+		return boxAlongRowFixed<3>(in, o, w);
+	case 4:
+		return boxAlongRowFixed<4>(in, o, w);
+	default:
+		for (int c = 0; c < w; c++) {
+			float acc = in[c];
+			for (int e = 1; e <= 2 * R; e++)
+				acc += in[c + e];
+			o[c] = acc;
+		}
+	}
+}
+
+/* o[c] = the sum of count rows (stride apart from first) at column c, added from the first row
+ * down, in one pass (as boxAlongRow). */
+template<int kCount>
+void boxDownColumnsFixed(const float *__restrict first, size_t stride, float *__restrict o, int w)
+{
+	for (int c = 0; c < w; c++) {
+		float acc = first[c];
+#pragma GCC unroll 16
+		for (int t = 1; t < kCount; t++)
+			acc += first[t * stride + c];
+		o[c] = acc;
+	}
+}
+
+void boxDownColumns(const float *first, size_t stride, int count, float *o, int w)
+{
+	switch (count) {
+	case 3:
+		return boxDownColumnsFixed<3>(first, stride, o, w);
+	case 5:
+		return boxDownColumnsFixed<5>(first, stride, o, w);
+	case 7:
+		return boxDownColumnsFixed<7>(first, stride, o, w);
+	case 9:
+		return boxDownColumnsFixed<9>(first, stride, o, w);
+	default:
+		for (int c = 0; c < w; c++) {
+			float acc = first[c];
+			for (int t = 1; t < count; t++)
+				acc += first[t * stride + c];
+			o[c] = acc;
+		}
+	}
+}
+
 /* An image with room for a legend strip below. */
 Image makeLegendImage(int width, int height)
 {
@@ -435,29 +506,15 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			/* Along the rows: each sum over the 2R + 1 columns about it (the zero columns
 			 * stand for the image's edges). */
 			for (int k = 0; k < planes; k++)
-				for (int q = a0; q < a1; q++) {
-					const float *__restrict in = sumRow(k, q) - R;
-					float *__restrict o = &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * w];
-					for (int c = 0; c < w; c++)
-						o[c] = in[c];
-					for (int e = 1; e <= 2 * R; e++)
-						for (int c = 0; c < w; c++)
-							o[c] += in[c + e];
-				}
+				for (int q = a0; q < a1; q++)
+					boxAlongRow(sumRow(k, q) - R, &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * w], w, R);
 			for (int r = r0; r < r1; r++) {
 				/* Down the columns: the 2R + 1 rows about r (those in the image). */
 				const int q0 = std::max(a0, r - R), q1 = std::min(a1 - 1, r + R);
 				const float *b[5], *own[5];
 				for (int k = 0; k < planes; k++) {
 					float *__restrict o = &box[static_cast<size_t>(k) * w];
-					const float *first = &rowSums[k * rowPlane + static_cast<size_t>(q0 - a0) * w];
-					for (int c = 0; c < w; c++)
-						o[c] = first[c];
-					for (int q = q0 + 1; q <= q1; q++) {
-						const float *__restrict in = &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * w];
-						for (int c = 0; c < w; c++)
-							o[c] += in[c];
-					}
+					boxDownColumns(&rowSums[k * rowPlane + static_cast<size_t>(q0 - a0) * w], w, q1 - q0 + 1, o, w);
 					b[k] = o;
 					own[k] = sumRow(k, r);
 				}

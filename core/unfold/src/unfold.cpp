@@ -506,6 +506,7 @@ void Unfolder::Impl::prepareSmoothProfile()
 	std::vector<std::array<double, 4>> basisOf(m);
 	for (size_t k = 0; k < m; k++)
 		basis(zs[k], spanOf[k], basisOf[k].data());
+	std::vector<double> band(static_cast<size_t>(coeffs) * 4), rhs(coeffs);
 	for (int it = 0; it < 10; it++) {
 		for (size_t k = 0; k < m; k++) {
 			const double *bk = basisOf[k].data();
@@ -516,8 +517,11 @@ void Unfolder::Impl::prepareSmoothProfile()
 			res[k] = rs[k] - v;
 		}
 		const double sigma = std::max(robustScale(res), minScale);
-		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
-		Eigen::VectorXd b = Eigen::VectorXd::Zero(coeffs);
+		/* The normal equations are banded (4 basis functions a sample): their lower band
+		 * (LDLT reads the lower triangle) summed in flat arrays, entry by entry in the
+		 * samples' order as into the matrix. */
+		std::fill(band.begin(), band.end(), 0.0);
+		std::fill(rhs.begin(), rhs.end(), 0.0);
 		for (size_t k = 0; k < m; k++) {
 			double wk;
 			if (it < 3) {
@@ -535,11 +539,20 @@ void Unfolder::Impl::prepareSmoothProfile()
 			wk /= std::max(rs[k], 1e-3);
 			const int span = spanOf[k];
 			const double *bb = basisOf[k].data();
+			double *bandRow = &band[static_cast<size_t>(span) * 4];
 			for (int p = 0; p < 4; p++) {
-				b(span + p) += wk * bb[p] * rs[k];
-				for (int q = 0; q < 4; q++)
-					A(span + p, span + q) += wk * bb[p] * bb[q];
+				rhs[span + p] += wk * bb[p] * rs[k];
+				/* A(span + p, span + q), q <= p, at band[(span + q) * 4 + p - q]. */
+				for (int q = 0; q <= p; q++)
+					bandRow[q * 4 + p - q] += wk * bb[p] * bb[q];
 			}
+		}
+		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
+		Eigen::VectorXd b(coeffs);
+		for (int c = 0; c < coeffs; c++) {
+			b(c) = rhs[c];
+			for (int d = 0; d < 4 && c + d < coeffs; d++)
+				A(c + d, c) = A(c, c + d) = band[static_cast<size_t>(c) * 4 + d];
 		}
 		A.diagonal().array() += 1e-6 * (A.diagonal().maxCoeff() + 1e-12);
 		const Eigen::VectorXd next = A.ldlt().solve(b);
