@@ -249,6 +249,27 @@ struct BaseCorner {
 	double baseZ(double r) const { return baseA + baseB * r; }
 };
 
+/* An allocator whose resize leaves new floats uninitialised (value-initialisation would zero
+ * them first, on one core: a per-point array is then written on all of them). */
+template<typename T>
+struct DefaultInitAllocator : std::allocator<T> {
+	template<typename U>
+	struct rebind {
+		using other = DefaultInitAllocator<U>;
+	};
+	using std::allocator<T>::allocator;
+	template<typename U>
+	void construct(U *p) noexcept(std::is_nothrow_default_constructible_v<U>)
+	{
+		::new (static_cast<void *>(p)) U;
+	}
+	template<typename U, typename... Args>
+	void construct(U *p, Args &&...args)
+	{
+		::new (static_cast<void *>(p)) U(std::forward<Args>(args)...);
+	}
+};
+
 struct Unfolder::Impl {
 	cloud::PointCloud cloud;
 
@@ -305,7 +326,7 @@ struct Unfolder::Impl {
 	double profileZ0 = 0.0, profileInvStep = 1.0;
 	/* Per point, what the relief needs of the profile (it depends on the axis only, not on the
 	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
-	std::vector<float> profileOff, profileInvNorm;
+	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	void findAppendages();
@@ -424,8 +445,6 @@ void Unfolder::Impl::prepareSmoothProfile()
 	haveProfile = true;
 	profileR.clear();
 	profileSlope.clear();
-	profileOff.clear();
-	profileInvNorm.clear();
 	const size_t n = cyl.size();
 	const double height = cyl.zMax - cyl.zMin;
 	if (!(height > 0.0) || n < 100)
@@ -626,12 +645,13 @@ void Unfolder::Impl::findAppendages()
 	slabOf.resize(n);
 	const size_t chunks = chunkCount(n, kPointChunk);
 	std::vector<std::vector<uint32_t>> chunkSlabCount(chunks, std::vector<uint32_t>(slabs, 0));
-	const double zMin = cyl.zMin;
+	const double zMin = cyl.zMin, invStep = 1.0 / step;
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		std::vector<uint32_t> &count = chunkSlabCount[ch];
 		for (size_t i = begin; i < end; i++) {
 			const double z = cyl.z[i];
-			int sl = std::clamp(static_cast<int>((z - zMin) / step), 0, slabs - 1);
+			/* A guess (a product, not a division); the steps below make it exact. */
+			int sl = std::clamp(static_cast<int>((z - zMin) * invStep), 0, slabs - 1);
 			/* The slab whose [lo, lo + step) holds z (the last one also takes its top). */
 			while (sl > 0 && z < zMin + sl * step)
 				sl--;
@@ -757,11 +777,25 @@ void Unfolder::Impl::findAppendages()
 	std::vector<double> slabCut(slabs, 0.0);
 	for (int sl = 0; sl < slabs; sl++)
 		slabCut[sl] = std::max({2.0 * gap, 0.04 * slabModel[sl][0], 5.0 * slabModel[sl][6]});
+	/* The model's least value over its slab: |cos|, |sin|, |cos 2a|, |sin 2a| <= 1 and the
+	 * height within half a step of the slab's middle (a whole step and a micrometre taken for
+	 * the rounding); a point no farther out than that by the cut is not out, without its
+	 * angle's divisions (on a round wall nearly all of them). */
+	std::vector<float> slabSure(slabs, -HUGE_VALF);
+	for (int sl = 0; sl < slabs; sl++) {
+		const auto &mo = slabModel[sl];
+		const double waves = std::abs(mo[2]) + std::abs(mo[3]) + std::abs(mo[4]) + std::abs(mo[5]);
+		const double least = mo[0] - std::abs(mo[1]) * step - waves * (1.0 + 1e-6) - 1e-3 - 1e-9 * std::abs(mo[0]);
+		if (slabFitted[sl] && std::isfinite(least))
+			slabSure[sl] = static_cast<float>(std::nextafter(least + slabCut[sl], -HUGE_VAL));
+	}
 	std::vector<std::vector<uint32_t>> chunkOut(chunks);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		for (size_t i = begin; i < end; i++) {
 			const uint8_t sl = slabOf[i];
 			if (sl == kNoSlab || !slabFitted[sl])
+				continue;
+			if (cyl.r[i] < slabSure[sl])
 				continue;
 			const auto &mo = slabModel[sl];
 			double x[kTerms];
