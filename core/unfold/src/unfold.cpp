@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <future>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -1159,6 +1160,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	const double rho = options.rotateDeg * M_PI / 180.0;
 	const bool axisGuide = options.guide == GuideMode::Axis;
 
+	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
+	 * a thread of its own beside the meridian and the sections (it is mostly one core's work),
+	 * waited for at the projection (or on any return before it: the future's destructor). */
+	std::future<void> profileJob;
+	if (axisGuide && !m.haveProfile) {
+		try {
+			profileJob = std::async(std::launch::async, [&m] { m.prepareSmoothProfile(); });
+		} catch (const std::system_error &) {
+			m.prepareSmoothProfile(); // no thread to be had
+		}
+	}
+
 	/* Prime meridian (paper 3.2) and its B-spline (3.3). */
 	stage("meridian");
 	auto t0 = Clock::now();
@@ -1519,7 +1532,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * take the angle itself from atan2 all the same). */
 	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
 				  m.sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
-	if (axisGuide && !profileRows && !m.haveProfile)
+	if (profileJob.valid())
+		profileJob.get();
+	else if (axisGuide && !profileRows && !m.haveProfile)
 		m.prepareSmoothProfile();
 	ProjectionOptions po;
 	po.method = options.method;
