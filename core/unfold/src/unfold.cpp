@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <future>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -97,6 +98,27 @@ Status validateOptions(const UnfoldOptions &o)
 	return {};
 }
 
+/* An allocator whose resize leaves new floats uninitialised (value-initialisation would zero
+ * them first, on one core: a per-point array is then written on all of them). */
+template<typename T>
+struct DefaultInitAllocator : std::allocator<T> {
+	template<typename U>
+	struct rebind {
+		using other = DefaultInitAllocator<U>;
+	};
+	using std::allocator<T>::allocator;
+	template<typename U>
+	void construct(U *p) noexcept(std::is_nothrow_default_constructible_v<U>)
+	{
+		::new (static_cast<void *>(p)) U;
+	}
+	template<typename U, typename... Args>
+	void construct(U *p, Args &&...args)
+	{
+		::new (static_cast<void *>(p)) U(std::forward<Args>(args)...);
+	}
+};
+
 struct Unfolder::Impl {
 	cloud::PointCloud cloud;
 
@@ -155,7 +177,7 @@ struct Unfolder::Impl {
 	double profileZ0 = 0.0, profileInvStep = 1.0;
 	/* Per point, what the relief needs of the profile (it depends on the axis only, not on the
 	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
-	std::vector<float> profileOff, profileInvNorm;
+	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	void findAppendages();
@@ -274,8 +296,6 @@ void Unfolder::Impl::prepareSmoothProfile()
 	haveProfile = true;
 	profileR.clear();
 	profileSlope.clear();
-	profileOff.clear();
-	profileInvNorm.clear();
 	const size_t n = cyl.size();
 	const double height = cyl.zMax - cyl.zMin;
 	if (!(height > 0.0) || n < 100)
@@ -356,6 +376,7 @@ void Unfolder::Impl::prepareSmoothProfile()
 	std::vector<std::array<double, 4>> basisOf(m);
 	for (size_t k = 0; k < m; k++)
 		basis(zs[k], spanOf[k], basisOf[k].data());
+	std::vector<double> band(static_cast<size_t>(coeffs) * 4), rhs(coeffs);
 	for (int it = 0; it < 10; it++) {
 		for (size_t k = 0; k < m; k++) {
 			const double *bk = basisOf[k].data();
@@ -366,8 +387,11 @@ void Unfolder::Impl::prepareSmoothProfile()
 			res[k] = rs[k] - v;
 		}
 		const double sigma = std::max(robustScale(res), minScale);
-		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
-		Eigen::VectorXd b = Eigen::VectorXd::Zero(coeffs);
+		/* The normal equations are banded (4 basis functions a sample): their lower band
+		 * (LDLT reads the lower triangle) summed in flat arrays, entry by entry in the
+		 * samples' order as into the matrix. */
+		std::fill(band.begin(), band.end(), 0.0);
+		std::fill(rhs.begin(), rhs.end(), 0.0);
 		for (size_t k = 0; k < m; k++) {
 			double wk;
 			if (it < 3) {
@@ -385,11 +409,20 @@ void Unfolder::Impl::prepareSmoothProfile()
 			wk /= std::max(rs[k], 1e-3);
 			const int span = spanOf[k];
 			const double *bb = basisOf[k].data();
+			double *bandRow = &band[static_cast<size_t>(span) * 4];
 			for (int p = 0; p < 4; p++) {
-				b(span + p) += wk * bb[p] * rs[k];
-				for (int q = 0; q < 4; q++)
-					A(span + p, span + q) += wk * bb[p] * bb[q];
+				rhs[span + p] += wk * bb[p] * rs[k];
+				/* A(span + p, span + q), q <= p, at band[(span + q) * 4 + p - q]. */
+				for (int q = 0; q <= p; q++)
+					bandRow[q * 4 + p - q] += wk * bb[p] * bb[q];
 			}
+		}
+		Eigen::MatrixXd A = Eigen::MatrixXd::Zero(coeffs, coeffs);
+		Eigen::VectorXd b(coeffs);
+		for (int c = 0; c < coeffs; c++) {
+			b(c) = rhs[c];
+			for (int d = 0; d < 4 && c + d < coeffs; d++)
+				A(c + d, c) = A(c, c + d) = band[static_cast<size_t>(c) * 4 + d];
 		}
 		A.diagonal().array() += 1e-6 * (A.diagonal().maxCoeff() + 1e-12);
 		const Eigen::VectorXd next = A.ldlt().solve(b);
@@ -477,12 +510,13 @@ void Unfolder::Impl::findAppendages()
 	slabOf.resize(n);
 	const size_t chunks = chunkCount(n, kPointChunk);
 	std::vector<std::vector<uint32_t>> chunkSlabCount(chunks, std::vector<uint32_t>(slabs, 0));
-	const double zMin = cyl.zMin;
+	const double zMin = cyl.zMin, invStep = 1.0 / step;
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		std::vector<uint32_t> &count = chunkSlabCount[ch];
 		for (size_t i = begin; i < end; i++) {
 			const double z = cyl.z[i];
-			int sl = std::clamp(static_cast<int>((z - zMin) / step), 0, slabs - 1);
+			/* A guess (a product, not a division); the steps below make it exact. */
+			int sl = std::clamp(static_cast<int>((z - zMin) * invStep), 0, slabs - 1);
 			/* The slab whose [lo, lo + step) holds z (the last one also takes its top). */
 			while (sl > 0 && z < zMin + sl * step)
 				sl--;
@@ -608,11 +642,25 @@ void Unfolder::Impl::findAppendages()
 	std::vector<double> slabCut(slabs, 0.0);
 	for (int sl = 0; sl < slabs; sl++)
 		slabCut[sl] = std::max({2.0 * gap, 0.04 * slabModel[sl][0], 5.0 * slabModel[sl][6]});
+	/* The model's least value over its slab: |cos|, |sin|, |cos 2a|, |sin 2a| <= 1 and the
+	 * height within half a step of the slab's middle (a whole step and a micrometre taken for
+	 * the rounding); a point no farther out than that by the cut is not out, without its
+	 * angle's divisions (on a round wall nearly all of them). */
+	std::vector<float> slabSure(slabs, -HUGE_VALF);
+	for (int sl = 0; sl < slabs; sl++) {
+		const auto &mo = slabModel[sl];
+		const double waves = std::abs(mo[2]) + std::abs(mo[3]) + std::abs(mo[4]) + std::abs(mo[5]);
+		const double least = mo[0] - std::abs(mo[1]) * step - waves * (1.0 + 1e-6) - 1e-3 - 1e-9 * std::abs(mo[0]);
+		if (slabFitted[sl] && std::isfinite(least))
+			slabSure[sl] = static_cast<float>(std::nextafter(least + slabCut[sl], -HUGE_VAL));
+	}
 	std::vector<std::vector<uint32_t>> chunkOut(chunks);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		for (size_t i = begin; i < end; i++) {
 			const uint8_t sl = slabOf[i];
 			if (sl == kNoSlab || !slabFitted[sl])
+				continue;
+			if (cyl.r[i] < slabSure[sl])
 				continue;
 			const auto &mo = slabModel[sl];
 			double x[kTerms];
@@ -976,6 +1024,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	const double rho = options.rotateDeg * M_PI / 180.0;
 	const bool axisGuide = options.guide == GuideMode::Axis;
 
+	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
+	 * a thread of its own beside the meridian and the sections (it is mostly one core's work),
+	 * waited for at the projection (or on any return before it: the future's destructor). */
+	std::future<void> profileJob;
+	if (axisGuide && !m.haveProfile) {
+		try {
+			profileJob = std::async(std::launch::async, [&m] { m.prepareSmoothProfile(); });
+		} catch (const std::system_error &) {
+			m.prepareSmoothProfile(); // no thread to be had
+		}
+	}
+
 	/* Prime meridian (paper 3.2) and its B-spline (3.3). */
 	stage("meridian");
 	auto t0 = Clock::now();
@@ -1178,7 +1238,9 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	 * take the angle itself from atan2 all the same). */
 	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
 				  m.sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
-	if (axisGuide && !profileRows && !m.haveProfile)
+	if (profileJob.valid())
+		profileJob.get();
+	else if (axisGuide && !profileRows && !m.haveProfile)
 		m.prepareSmoothProfile();
 	ProjectionOptions po;
 	po.method = options.method;
