@@ -10,6 +10,7 @@ add_executable(core_tests
 	distortion_test.cpp
 	base_profile_test.cpp
 	sections_test.cpp
+	splat_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp

@@ -1,0 +1,454 @@
+#include "splat.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "counting_sort.h"
+#include "relicscan/common/parallel.h"
+
+namespace relicscan::unfold
+{
+
+namespace
+{
+
+using Clock = std::chrono::steady_clock;
+
+/* o[c] = in[c] + in[c + 1] + ... + in[c + 2R], added in that order, in one pass (a pass per term
+ * stored and reloaded o each time: the same sums, twice the memory traffic); R known at compile
+ * time for the usual footprints so that the terms unroll and the columns vectorise. */
+template<int kR> void boxAlongRowFixed(const float *__restrict in, float *__restrict o, int w)
+{
+	for (int c = 0; c < w; c++) {
+		float acc = in[c];
+#pragma GCC unroll 16
+		for (int e = 1; e <= 2 * kR; e++)
+			acc += in[c + e];
+		o[c] = acc;
+	}
+}
+
+void boxAlongRow(const float *in, float *o, int w, int R)
+{
+	switch (R) {
+	case 1:
+		return boxAlongRowFixed<1>(in, o, w);
+	case 2:
+		return boxAlongRowFixed<2>(in, o, w);
+	case 3:
+		return boxAlongRowFixed<3>(in, o, w);
+	case 4:
+		return boxAlongRowFixed<4>(in, o, w);
+	default:
+		for (int c = 0; c < w; c++) {
+			float acc = in[c];
+			for (int e = 1; e <= 2 * R; e++)
+				acc += in[c + e];
+			o[c] = acc;
+		}
+	}
+}
+
+/* o[c] = the sum of count rows (stride apart from first) at column c, added from the first row
+ * down, in one pass (as boxAlongRow). */
+template<int kCount>
+void boxDownColumnsFixed(const float *__restrict first, size_t stride, float *__restrict o, int w)
+{
+	for (int c = 0; c < w; c++) {
+		float acc = first[c];
+#pragma GCC unroll 16
+		for (int t = 1; t < kCount; t++)
+			acc += first[t * stride + c];
+		o[c] = acc;
+	}
+}
+
+void boxDownColumns(const float *first, size_t stride, int count, float *o, int w)
+{
+	switch (count) {
+	case 3:
+		return boxDownColumnsFixed<3>(first, stride, o, w);
+	case 5:
+		return boxDownColumnsFixed<5>(first, stride, o, w);
+	case 7:
+		return boxDownColumnsFixed<7>(first, stride, o, w);
+	case 9:
+		return boxDownColumnsFixed<9>(first, stride, o, w);
+	default:
+		for (int c = 0; c < w; c++) {
+			float acc = first[c];
+			for (int t = 1; t < count; t++)
+				acc += first[t * stride + c];
+			o[c] = acc;
+		}
+	}
+}
+
+} // namespace
+
+Splat splatPoints(
+    const cloud::PointCloud &cloud, const UnfoldResult &u, const SplatOptions &options)
+{
+	Splat out;
+	const auto t0 = Clock::now();
+	const size_t n = u.x.size();
+	/* The relief drawn: to the smooth surface, or the paper's D to the patches. */
+	const bool smooth = options.reliefSource == ReliefSource::Smooth && u.relief.size() == n;
+	const std::vector<float> &relief = smooth ? u.relief : u.d;
+	out.reliefSource = smooth ? ReliefSource::Smooth : ReliefSource::Patch;
+	/* The kept points' extent: per chunk on all cores, branch-free so that it vectorises. */
+	std::vector<std::array<float, 4>> extent(
+	    chunkCount(n, kPointChunk)); // -xmin, xmax, -ymin, ymax
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		float nx = -HUGE_VALF, px = -HUGE_VALF, ny = -HUGE_VALF, py = -HUGE_VALF;
+		for (size_t k = begin; k < end; k++) {
+			const float keep = u.kept[k] ? 0.0f : -HUGE_VALF;
+			nx = std::max(nx, keep - u.x[k]);
+			px = std::max(px, keep + u.x[k]);
+			ny = std::max(ny, keep - u.y[k]);
+			py = std::max(py, keep + u.y[k]);
+		}
+		extent[ch] = {nx, px, ny, py};
+	});
+	double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
+	for (const auto &e : extent) {
+		if (!(e[1] > -HUGE_VALF))
+			continue; // no kept point in the chunk
+		xmin = std::min<double>(xmin, -e[0]);
+		xmax = std::max<double>(xmax, e[1]);
+		ymin = std::min<double>(ymin, -e[2]);
+		ymax = std::max<double>(ymax, e[3]);
+	}
+	if (!(xmax >= xmin)) {
+		out.status
+		    = {StatusCode::TooFewPoints, "no point passes the filter: nothing to draw"};
+		return out;
+	}
+	double S = options.mmPerPx;
+	if (!(S > 0) && options.dpi > 0)
+		S = 25.4 / options.dpi;
+	if (!(S > 0))
+		S = std::max(xmax - xmin, ymax - ymin) > 0 ? (xmax - xmin) / options.targetWidthPx
+							   : 0.1;
+	if (!(S > 0))
+		S = 0.1;
+	const double W = std::ceil((xmax - xmin) / S) + 1, H = std::ceil((ymax - ymin) / S) + 1;
+	const double maxSide = std::min(options.maxSidePx, 65535); // rows and columns fit 16 bits
+	if (W > maxSide || H > maxSide) {
+		char buf[128];
+		std::snprintf(buf, sizeof buf,
+		    "the image would be %.0f x %.0f px; choose a larger pixel size", W, H);
+		out.status = {StatusCode::InvalidArgument, buf};
+		return out;
+	}
+	const int w = static_cast<int>(W), h = static_cast<int>(H);
+	out.mmPerPx = S;
+	out.width = w;
+	out.height = h;
+	out.x0 = xmin;
+	out.y0 = ymax; // the top edge at the highest point
+
+	/* Splat: each kept point adds to its own pixel; a point also covers a disc about its
+	 * spacing wide, weighing 0.15 there (a separable box of the sums). Points far off the
+	 * surface (lids, an inner wall, outliers) weigh little where they overlap it. */
+	const bool colour = cloud.hasColors() && cloud.size() == n;
+	std::vector<double> dSample;
+	for (size_t k = 0; k < n; k += std::max<size_t>(1, n / 20000))
+		if (u.kept[k])
+			dSample.push_back(relief[k]);
+	auto middle = [](std::vector<double> &v) {
+		std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+		return v[v.size() / 2];
+	};
+	const double dMedian = dSample.empty() ? 0.0 : middle(dSample);
+	std::vector<double> dev;
+	for (double v : dSample)
+		dev.push_back(std::abs(v - dMedian));
+	const double dScale = dev.empty() ? 0.0 : 1.4826 * middle(dev);
+	const float softD = static_cast<float>(3.0 * dScale + 0.05);
+	const int rad
+	    = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
+
+	const size_t npx = static_cast<size_t>(w) * h;
+	const bool needCells = options.cells;
+	const int R = std::max(rad, std::max(options.holeFillPx, 0));
+	/* The image is drawn in tiles of rows, each on one core with its own sums (a few MiB that
+	 * stay in cache, rather than 20 bytes per pixel of fresh memory hit at random): the kept
+	 * points are first sorted into the tiles by a counting sort that keeps their order. */
+	const int tileRows = std::max(32, R);
+	const int tiles = (h + tileRows - 1) / tileRows;
+	const float invS = static_cast<float>(1.0 / S);
+	const float fmed = static_cast<float>(dMedian);
+	/* What a point brings to its pixel, copied in the sort so that each tile reads its points
+	 * in one sequential run. */
+	struct Hit {
+		uint16_t row, col;
+		float d;
+		int32_t cell;
+		uint8_t r, g, b, pad;
+	};
+	static_assert(sizeof(Hit) == 16);
+	auto rowOf
+	    = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
+	auto colOf
+	    = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
+	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
+	std::unique_ptr<Hit[]> hits(
+	    new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
+	const std::vector<uint32_t> tileStart = countingSort(
+	    n, tiles, [&](size_t k) { return u.kept[k] ? rowOf(k) / tileRows : -1; },
+	    [&](size_t k, uint32_t at) {
+		    const int r = rowOf(k), c = colOf(k);
+		    Hit &hit = hits[at];
+		    hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), relief[k], u.cell[k],
+			0, 0, 0, 0};
+		    if (colour) {
+			    hit.r = cloud.colors[k][0];
+			    hit.g = cloud.colors[k][1];
+			    hit.b = cloud.colors[k][2];
+		    }
+	    });
+
+	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
+	 * pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box sum
+	 * of radius R about it, drawn where the blend has weight; without one its own sum where it
+	 * holds a point, else the box sum (a hole candidate). The box is separable: sums along the
+	 * rows, then down the columns (see the planes below). Out: D per pixel, the
+	 * colour straight into unfolded.png, the drawn mask, and each pixel's cell (the last
+	 * point's in input order, when the sections or distortion are drawn). */
+	out.relief.reset(new float[npx]);
+	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F, out.relief.get());
+	out.colourImage = makeImage(w, h, 3, 8, 255);
+	uint8_t *rgb = out.colourImage.data.data();
+	uint8_t *maskp = mask.ptr<uint8_t>();
+	float *dOut = dImg.ptr<float>();
+	out.cells.reset(needCells ? new int32_t[npx] : nullptr);
+	int32_t *cells = out.cells.get();
+	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
+	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
+	auto emit = [&](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
+		maskp[p] = drawn ? 255 : 0;
+		if (vw > 1e-6f) {
+			if (!drawn && rad == 0)
+				candidate[p] = 1;
+			const float inv = 1.0f / vw;
+			dOut[p] = vd * inv;
+			if (colour) {
+				rgb[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
+				rgb[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
+				rgb[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
+			}
+		} else {
+			dOut[p] = 0.0f;
+		}
+	};
+	/* The sums in planes (weight, weight x D, and the colour's), float: the box sums are
+	 * straight sums of (2R + 1) values along the row then (2R + 1) rows, so nothing drifts and
+	 * no pixel without a point in reach gets a weight; the loops vectorise. */
+	const int planes = colour ? 5 : 2;
+	const int pw = w + 2 * R; // a row of sums with R zero columns each side
+	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
+		const int maxRows = tileRows + 2 * R;
+		const size_t sumPlane = static_cast<size_t>(maxRows) * pw,
+			     rowPlane = static_cast<size_t>(maxRows) * w;
+		std::vector<float> sums(planes * sumPlane), rowSums(R > 0 ? planes * rowPlane : 0);
+		std::vector<float> box(R > 0 ? static_cast<size_t>(planes) * w : 0);
+		for (int t = tr.start; t < tr.end; t++) {
+			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
+			const int a0 = std::max(0, r0 - R),
+				  a1 = std::min(h, r1 + R); // rows of sums needed
+			for (int k = 0; k < planes; k++)
+				std::fill_n(sums.begin() + k * sumPlane,
+				    static_cast<size_t>(a1 - a0) * pw, 0.0f);
+			if (cells)
+				std::fill(cells + static_cast<size_t>(r0) * w,
+				    cells + static_cast<size_t>(r1) * w, -1);
+			/* Plane k, row q (a0 <= q < a1), column 0. */
+			auto sumRow = [&](int k, int q) {
+				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * pw + R];
+			};
+			for (int s = std::max(0, a0 / tileRows);
+			     s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
+				for (uint32_t e = tileStart[s]; e < tileStart[s + 1]; e++) {
+					const Hit &hit = hits[e];
+					const int r = hit.row;
+					if (r < a0 || r >= a1)
+						continue;
+					const float dd = (hit.d - fmed) / softD;
+					const float wd = 1.0f / (1.0f + dd * dd);
+					const size_t at
+					    = static_cast<size_t>(r - a0) * pw + R + hit.col;
+					sums[at] += wd;
+					sums[sumPlane + at] += wd * hit.d;
+					if (colour) {
+						sums[2 * sumPlane + at] += wd * hit.r;
+						sums[3 * sumPlane + at] += wd * hit.g;
+						sums[4 * sumPlane + at] += wd * hit.b;
+					}
+					if (cells && r >= r0 && r < r1)
+						cells[static_cast<size_t>(r) * w + hit.col]
+						    = hit.cell;
+				}
+			auto value = [&](const float *const *v, int c, int k) {
+				return colour || k < 2 ? v[k][c] : 0.0f;
+			};
+			if (R == 0) {
+				for (int r = r0; r < r1; r++) {
+					const float *own[5];
+					for (int k = 0; k < planes; k++)
+						own[k] = sumRow(k, r);
+					for (int c = 0; c < w; c++)
+						emit(static_cast<size_t>(r) * w + c, own[0][c],
+						    own[1][c], value(own, c, 2), value(own, c, 3),
+						    value(own, c, 4), own[0][c] > 1e-6f);
+				}
+				continue;
+			}
+			/* Along the rows: each sum over the 2R + 1 columns about it (the zero
+			 * columns stand for the image's edges). */
+			for (int k = 0; k < planes; k++)
+				for (int q = a0; q < a1; q++)
+					boxAlongRow(sumRow(k, q) - R,
+					    &rowSums[k * rowPlane
+						+ static_cast<size_t>(q - a0) * w],
+					    w, R);
+			for (int r = r0; r < r1; r++) {
+				/* Down the columns: the 2R + 1 rows about r (those in the image).
+				 */
+				const int q0 = std::max(a0, r - R), q1 = std::min(a1 - 1, r + R);
+				const float *b[5], *own[5];
+				for (int k = 0; k < planes; k++) {
+					float *__restrict o = &box[static_cast<size_t>(k) * w];
+					boxDownColumns(&rowSums[k * rowPlane
+							   + static_cast<size_t>(q0 - a0) * w],
+					    w, q1 - q0 + 1, o, w);
+					b[k] = o;
+					own[k] = sumRow(k, r);
+				}
+				for (int c = 0; c < w; c++) {
+					const size_t p = static_cast<size_t>(r) * w + c;
+					const float aw = own[0][c];
+					if (rad > 0) {
+						/* Drawn where the blend has weight (a point far off
+						 * the surface alone weighs next to nothing: not
+						 * drawn). */
+						auto blend = [&](int k) {
+							return value(own, c, k)
+							    + 0.15f
+							    * (value(b, c, k) - value(own, c, k));
+						};
+						const float vw = blend(0);
+						if (vw > 1e-6f)
+							emit(p, vw, blend(1), blend(2), blend(3),
+							    blend(4), true);
+						else
+							emit(p, 0, 0, 0, 0, 0, false);
+					} else if (aw > 1e-6f) {
+						emit(p, aw, own[1][c], value(own, c, 2),
+						    value(own, c, 3), value(own, c, 4), true);
+					} else {
+						emit(p, b[0][c], b[1][c], value(b, c, 2),
+						    value(b, c, 3), value(b, c, 4), false);
+					}
+				}
+			}
+		}
+	});
+	hits.reset();
+
+	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
+	 * value found above, pixels left out are cleared. */
+	/* Its own pixels (the splat's drawn mask): the fill below tells drawn from closed pixels.
+	 */
+	out.drawn.reset(new uint8_t[npx]);
+	cv::Mat filled(h, w, CV_8U, out.drawn.get());
+	if (options.holeFillPx > 0) {
+		const int k = 2 * options.holeFillPx + 1;
+		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE,
+		    cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+	} else {
+		mask.copyTo(filled);
+	}
+	uint8_t *fw = filled.ptr<uint8_t>();
+	const int reach = 2 * std::max(options.holeFillPx, 0) + R;
+	/* Rows in parallel: only undrawn pixels are written, only drawn ones read around them. */
+	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+		for (int r = rows.start; r < rows.end; r++) {
+			for (int c = 0; c < w; c++) {
+				const size_t p = static_cast<size_t>(r) * w + c;
+				if (!fw[p]) {
+					dOut[p] = 0.0f;
+					if (colour)
+						rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] = 255;
+					continue;
+				}
+				if (maskp[p] || (rad == 0 && candidate[p]))
+					continue;
+				/* Closed by the closing but with no point within R (a hole wider
+				 * than the box): the mean of the drawn pixels around it, which the
+				 * closing's reach guarantees exist. */
+				double sd = 0, sr = 0, sg = 0, sb = 0;
+				int cnt = 0;
+				for (int q = std::max(0, r - reach);
+				     q <= std::min(h - 1, r + reach); q++)
+					for (int e = std::max(0, c - reach);
+					     e <= std::min(w - 1, c + reach); e++) {
+						const size_t o = static_cast<size_t>(q) * w + e;
+						if (!maskp[o])
+							continue;
+						sd += dOut[o];
+						sr += rgb[3 * o];
+						sg += rgb[3 * o + 1];
+						sb += rgb[3 * o + 2];
+						cnt++;
+					}
+				if (cnt == 0) {
+					fw[p] = 0;
+					continue;
+				}
+				dOut[p] = static_cast<float>(sd / cnt);
+				if (colour) {
+					rgb[3 * p] = static_cast<uint8_t>(std::lround(sr / cnt));
+					rgb[3 * p + 1]
+					    = static_cast<uint8_t>(std::lround(sg / cnt));
+					rgb[3 * p + 2]
+					    = static_cast<uint8_t>(std::lround(sb / cnt));
+				}
+			}
+		}
+	});
+	const uint8_t *fp = fw;
+	/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it
+	 * (only the sections and distortion images need cells). */
+	if (needCells && R > 0) {
+		/* The max over the (2R + 1)^2 square is a dilation: OpenCV's (vectorised,
+		 * separable) on the ids as floats (exact: at most 3.6 million cells). */
+		cv::Mat near;
+		cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
+		cv::dilate(
+		    near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+			for (int r = rows.start; r < rows.end; r++) {
+				const float *nr = near.ptr<float>(r);
+				for (int c = 0; c < w; c++) {
+					const size_t p = static_cast<size_t>(r) * w + c;
+					if (fp[p] && cells[p] < 0)
+						cells[p] = static_cast<int32_t>(nr[c]);
+				}
+			}
+		});
+	}
+	out.colour = colour;
+	out.reliefScaleMm = dScale;
+	out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+	return out;
+}
+
+} // namespace relicscan::unfold
