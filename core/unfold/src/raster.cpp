@@ -15,10 +15,11 @@
 #include "relicscan/common/parallel.h"
 #include "splat.h"
 
-namespace relicscan::unfold {
+namespace relicscan::unfold
+{
 
-
-namespace {
+namespace
+{
 
 using Clock = std::chrono::steady_clock;
 
@@ -30,8 +31,8 @@ double msSince(Clock::time_point t0)
 /* A cv::Mat over an Image's pixels (no copy). */
 cv::Mat wrap(Image &img)
 {
-	return cv::Mat(img.height, img.width, CV_MAKETYPE(img.bits == 16 ? CV_16U : CV_8U, img.channels),
-		       img.data.data());
+	return cv::Mat(img.height, img.width,
+	    CV_MAKETYPE(img.bits == 16 ? CV_16U : CV_8U, img.channels), img.data.data());
 }
 
 /* Diverging blue - white - red for t in [-1, 1], as RGB. */
@@ -46,8 +47,8 @@ cv::Vec3f diverging(float t)
 cv::Vec3f sequential(float t)
 {
 	t = std::clamp(t, 0.0f, 1.0f);
-	static const cv::Vec3f stops[] = {{255, 255, 255}, {254, 224, 139}, {244, 109, 67},
-					  {165, 0, 38}, {60, 0, 30}};
+	static const cv::Vec3f stops[]
+	    = {{255, 255, 255}, {254, 224, 139}, {244, 109, 67}, {165, 0, 38}, {60, 0, 30}};
 	const float f = t * 4.0f;
 	const int k = std::min(3, static_cast<int>(f));
 	return stops[k] + (f - k) * (stops[k + 1] - stops[k]);
@@ -64,7 +65,8 @@ double niceLength(double maxMm)
 
 void putLabel(cv::Mat &img, const std::string &text, cv::Point at, double scale = 0.45)
 {
-	cv::putText(img, text, at, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(30, 30, 30), 1, cv::LINE_AA);
+	cv::putText(
+	    img, text, at, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(30, 30, 30), 1, cv::LINE_AA);
 }
 
 std::string fmt(const char *f, double v)
@@ -77,8 +79,7 @@ std::string fmt(const char *f, double v)
 constexpr int kLegendStrip = 64;
 
 /* fn(row) for every row in [0, h), on all cores. */
-template<typename Fn>
-void forRows(int h, const Fn &fn)
+template<typename Fn> void forRows(int h, const Fn &fn)
 {
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
 		for (int r = rows.start; r < rows.end; r++)
@@ -99,13 +100,15 @@ Image makeLegendImage(int width, int height)
 }
 
 /* The legend strip under the first imageRows rows: a colour bar and a scale bar. */
-void drawLegend(cv::Mat &out, int imageRows, double mmPerPx, const std::function<cv::Vec3f(float)> &ramp,
-		const std::string &lo, const std::string &mid, const std::string &hi)
+void drawLegend(cv::Mat &out, int imageRows, double mmPerPx,
+    const std::function<cv::Vec3f(float)> &ramp, const std::string &lo, const std::string &mid,
+    const std::string &hi)
 {
 	const int barW = std::min(256, out.cols / 3), barX = 12, barY = imageRows + 14;
 	for (int x = 0; x < barW; x++) {
 		const cv::Vec3f c = ramp(static_cast<float>(x) / (barW - 1));
-		cv::line(out, {barX + x, barY}, {barX + x, barY + 14}, cv::Scalar(c[0], c[1], c[2]));
+		cv::line(
+		    out, {barX + x, barY}, {barX + x, barY + 14}, cv::Scalar(c[0], c[1], c[2]));
 	}
 	cv::rectangle(out, {barX - 1, barY - 1}, {barX + barW, barY + 15}, cv::Scalar(60, 60, 60));
 	putLabel(out, lo, {barX, barY + 32});
@@ -116,7 +119,8 @@ void drawLegend(cv::Mat &out, int imageRows, double mmPerPx, const std::function
 	const int lenPx = static_cast<int>(std::round(len / mmPerPx));
 	const int sx = out.cols - lenPx - 16, sy = barY + 7;
 	if (sx > barX + barW + 60) {
-		cv::rectangle(out, {sx, sy - 3}, {sx + lenPx, sy + 3}, cv::Scalar(20, 20, 20), cv::FILLED);
+		cv::rectangle(
+		    out, {sx, sy - 3}, {sx + lenPx, sy + 3}, cv::Scalar(20, 20, 20), cv::FILLED);
 		putLabel(out, fmt(len >= 1 ? "%.0f mm" : "%.1f mm", len), {sx, sy + 25});
 	}
 }
@@ -128,7 +132,8 @@ const char *reliefSourceName(ReliefSource source)
 	return source == ReliefSource::Smooth ? "smooth" : "patch";
 }
 
-namespace {
+namespace
+{
 
 /* base.png: the base's points splatted looking along the axis from below (each point to its
  * pixel, the mean of its colour or relief), holes up to 2 px closed, hill-shaded relief where
@@ -143,7 +148,8 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 		ymin = std::min(ymin, u.baseY[k]);
 		ymax = std::max(ymax, u.baseY[k]);
 	}
-	const int w = static_cast<int>(std::ceil((xmax - xmin) / S)) + 1, h = static_cast<int>(std::ceil((ymax - ymin) / S)) + 1;
+	const int w = static_cast<int>(std::ceil((xmax - xmin) / S)) + 1,
+		  h = static_cast<int>(std::ceil((ymax - ymin) / S)) + 1;
 	if (w <= 0 || h <= 0 || w > 20000 || h > 20000)
 		return;
 	res.baseX0 = xmin;
@@ -158,8 +164,10 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 		px[0] += 1.0f;
 		px[1] += u.relief[i];
 	}
-	cv::Mat mask(h, w, CV_8U), d(h, w, CV_32F, cv::Scalar(0)), rgb(h, w, CV_8UC3, cv::Scalar::all(255));
-	std::vector<cv::Vec3f> colourSum(colour ? static_cast<size_t>(w) * h : 0, cv::Vec3f(0, 0, 0));
+	cv::Mat mask(h, w, CV_8U), d(h, w, CV_32F, cv::Scalar(0)),
+	    rgb(h, w, CV_8UC3, cv::Scalar::all(255));
+	std::vector<cv::Vec3f> colourSum(
+	    colour ? static_cast<size_t>(w) * h : 0, cv::Vec3f(0, 0, 0));
 	if (colour)
 		for (size_t k = 0; k < m; k++) {
 			const int c = std::min(w - 1, static_cast<int>((u.baseX[k] - xmin) / S));
@@ -174,20 +182,24 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 			if (px[0] > 0) {
 				d.at<float>(r, c) = px[1] / px[0];
 				if (colour) {
-					const cv::Vec3f v = colourSum[static_cast<size_t>(r) * w + c] / px[0];
-					rgb.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(v[0]), cv::saturate_cast<uint8_t>(v[1]),
-									    cv::saturate_cast<uint8_t>(v[2]));
+					const cv::Vec3f v
+					    = colourSum[static_cast<size_t>(r) * w + c] / px[0];
+					rgb.at<cv::Vec3b>(r, c)
+					    = cv::Vec3b(cv::saturate_cast<uint8_t>(v[0]),
+						cv::saturate_cast<uint8_t>(v[1]),
+						cv::saturate_cast<uint8_t>(v[2]));
 				}
 			}
 		}
 	/* Holes up to 2 px, or up to 2 of the base's point spacings (its points over its disc)
-	 * when the pixel is finer than that (each point is drawn to its own pixel only): the closing
-	 * of the mask, filled with the mean of the drawn pixels near. */
-	const double baseSpacing = std::sqrt(0.25 * M_PI * (xmax - xmin) * (ymax - ymin) / std::max<size_t>(m, 1));
+	 * when the pixel is finer than that (each point is drawn to its own pixel only): the
+	 * closing of the mask, filled with the mean of the drawn pixels near. */
+	const double baseSpacing
+	    = std::sqrt(0.25 * M_PI * (xmax - xmin) * (ymax - ymin) / std::max<size_t>(m, 1));
 	const int hole = std::clamp(static_cast<int>(std::ceil(2.0 * baseSpacing / S)), 2, 8);
 	cv::Mat filled;
 	cv::morphologyEx(mask, filled, cv::MORPH_CLOSE,
-			 cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * hole + 1, 2 * hole + 1}));
+	    cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * hole + 1, 2 * hole + 1}));
 	for (int r = 0; r < h; r++)
 		for (int c = 0; c < w; c++) {
 			if (!filled.at<uint8_t>(r, c) || mask.at<uint8_t>(r, c))
@@ -196,7 +208,8 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 			cv::Vec3d sc(0, 0, 0);
 			int cnt = 0;
 			for (int q = std::max(0, r - hole); q <= std::min(h - 1, r + hole); q++)
-				for (int e = std::max(0, c - hole); e <= std::min(w - 1, c + hole); e++)
+				for (int e = std::max(0, c - hole); e <= std::min(w - 1, c + hole);
+				     e++)
 					if (mask.at<uint8_t>(q, e)) {
 						sd += d.at<float>(q, e);
 						const cv::Vec3b &v = rgb.at<cv::Vec3b>(q, e);
@@ -209,8 +222,10 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 			}
 			d.at<float>(r, c) = static_cast<float>(sd / cnt);
 			if (colour)
-				rgb.at<cv::Vec3b>(r, c) = cv::Vec3b(cv::saturate_cast<uint8_t>(sc[0] / cnt), cv::saturate_cast<uint8_t>(sc[1] / cnt),
-								    cv::saturate_cast<uint8_t>(sc[2] / cnt));
+				rgb.at<cv::Vec3b>(r, c)
+				    = cv::Vec3b(cv::saturate_cast<uint8_t>(sc[0] / cnt),
+					cv::saturate_cast<uint8_t>(sc[1] / cnt),
+					cv::saturate_cast<uint8_t>(sc[2] / cnt));
 		}
 	res.base = makeLegendImage(w, h);
 	cv::Mat out = wrap(res.base);
@@ -223,10 +238,16 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 			if (colour) {
 				v = rgb.at<cv::Vec3b>(r, c);
 			} else {
-				const float gx = (d.at<float>(r, std::min(c + 1, w - 1)) - d.at<float>(r, std::max(c - 1, 0))) / float(2 * S);
-				const float gy = (d.at<float>(std::min(r + 1, h - 1), c) - d.at<float>(std::max(r - 1, 0), c)) / float(2 * S);
-				const float nx = -3.0f * gx, ny = -3.0f * gy, inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-				const float sh = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
+				const float gx = (d.at<float>(r, std::min(c + 1, w - 1))
+						     - d.at<float>(r, std::max(c - 1, 0)))
+				    / float(2 * S);
+				const float gy = (d.at<float>(std::min(r + 1, h - 1), c)
+						     - d.at<float>(std::max(r - 1, 0), c))
+				    / float(2 * S);
+				const float nx = -3.0f * gx, ny = -3.0f * gy,
+					    inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
+				const float sh
+				    = std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv);
 				const uint8_t g = cv::saturate_cast<uint8_t>(40 + 215 * sh);
 				v = cv::Vec3b(g, g, g);
 			}
@@ -237,112 +258,47 @@ void drawBase(const cloud::PointCloud &cloud, const UnfoldResult &u, double S, R
 	const int sx = 16, sy = h + 20;
 	cv::rectangle(out, {sx, sy - 3}, {sx + lenPx, sy + 3}, cv::Scalar(20, 20, 20), cv::FILLED);
 	putLabel(out, fmt(len >= 1 ? "%.0f mm" : "%.1f mm", len), {sx, sy + 25});
-	putLabel(out, "base, seen from below", {std::min(sx + lenPx + 30, std::max(out.cols - 200, 0)), sy + 5});
+	putLabel(out, "base, seen from below",
+	    {std::min(sx + lenPx + 30, std::max(out.cols - 200, 0)), sy + 5});
 }
 
-} // namespace
-
-RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u, const RasterOptions &options)
-{
-	RasterResult res;
-	/* The kept points splatted into the developed plane (splat.h). */
-	SplatOptions so;
-	so.mmPerPx = options.mmPerPx;
-	so.dpi = options.dpi;
-	so.targetWidthPx = options.targetWidthPx;
-	so.holeFillPx = options.holeFillPx;
-	so.maxSidePx = options.maxSidePx;
-	so.cells = options.sections || options.distortion;
-	so.reliefSource = options.reliefSource;
-	Splat splat = splatPoints(cloud, u, so);
-	if (!splat.status.ok()) {
-		res.status = splat.status;
-		return res;
-	}
-	const bool smooth = splat.reliefSource == ReliefSource::Smooth;
-	res.reliefSource = splat.reliefSource;
-	const int w = splat.width, h = splat.height;
-	const double S = splat.mmPerPx, xmin = splat.x0, ymax = splat.y0, dScale = splat.reliefScaleMm;
-	const size_t npx = static_cast<size_t>(w) * h;
-	const bool colour = splat.colour;
-	res.mmPerPx = S;
-	res.dpi = 25.4 / S;
-	res.width = w;
-	res.height = h;
-	res.x0 = xmin;
-	res.y0 = ymax;
-	res.unfolded = std::move(splat.colourImage);
-	uint8_t *rgb = res.unfolded.data.data();
-	float *dOut = splat.relief.get();
-	const cv::Mat dImg(h, w, CV_32F, dOut);
-	const uint8_t *fp = splat.drawn.get();
-	const size_t n = u.x.size();
-	const int32_t *cells = splat.cells.get();
-	res.timingsMs["splat"] = splat.ms;
-	auto t0 = Clock::now();
-	const bool needShade = !colour || options.relief || options.sections;
-
-	/* Hill shading of D (light from the upper left), central differences, in 1/255 steps; not
-	 * needed when only the colour image of a coloured cloud is asked for (the dial's
-	 * re-render). */
-	std::vector<uint8_t> shade(needShade ? npx : 0);
-	if (needShade) {
-		const float zf = 3.0f;
-		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
-		const float inv2S = static_cast<float>(0.5 / S);
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
-			for (int r = rr.start; r < rr.end; r++) {
-				const float *row = dImg.ptr<float>(r);
-				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
-				const float *down = dImg.ptr<float>(std::min(r + 1, h - 1));
-				uint8_t *ps = &shade[static_cast<size_t>(r) * w];
-				for (int c = 0; c < w; c++) {
-					const float gx = (row[std::min(c + 1, w - 1)] - row[std::max(c - 1, 0)]) * inv2S;
-					const float gy = (down[c] - up[c]) * inv2S;
-					const float nx = -zf * gx, ny = -zf * gy;
-					const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-					ps[c] = static_cast<uint8_t>(roundPositive(
-						std::min(255.0f, 255.0f * std::max(0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv))));
-				}
-			}
-		});
-	}
-	const float *dp = dOut;
-	const uint8_t *sh = shade.data();
-	auto sp = [sh](size_t p) { return static_cast<float>(sh[p]) * (1.0f / 255.0f); };
-
-	/* unfolded.png: the colour is in place; a cloud without colour shows its shaded relief. */
-	if (!colour)
-		forRows(h, [&](int r) {
-			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
-				if (fp[p])
-					rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] =
-						cv::saturate_cast<uint8_t>(40 + 215 * sp(p));
-		});
-
-	if (options.onImage)
-		options.onImage("unfolded.png", res.unfolded, res.dpi);
-	/* The images that take longest to encode are drawn first (relief, then sections), so that
-	 * their encoding overlaps the drawing of the others. */
-	auto toPx = [&](const Eigen::Vector2d &pt) {
+/* The splat's planes as the painters read them. */
+struct Canvas {
+	int w = 0, h = 0;
+	size_t npx = 0;
+	double S = 0.0, xmin = 0.0, ymax = 0.0;
+	const float *dp = nullptr; // the relief per pixel
+	const uint8_t *fp = nullptr; // drawn (or a closed hole)
+	const int32_t *cells = nullptr; // the cell per pixel (when asked)
+	const uint8_t *shade = nullptr; // hill shading in 1/255 steps (when asked)
+	float sp(size_t p) const { return static_cast<float>(shade[p]) * (1.0f / 255.0f); }
+	cv::Point toPx(const Eigen::Vector2d &pt) const
+	{
 		return cv::Point(static_cast<int>(std::lround((pt.x() - xmin) / S)),
-				 static_cast<int>(std::lround((ymax - pt.y()) / S)));
-	};
-	const int rows = u.rows, cols = u.cols, stride = cols + 1;
-	/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
-	 * sigmas so that lids or an inner wall do not wash the decoration out. */
+		    static_cast<int>(std::lround((ymax - pt.y()) / S)));
+	}
+};
+
+/* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
+ * sigmas so that lids or an inner wall do not wash the decoration out. */
+double reliefScale(const Canvas &cv, bool wanted, double dScale, double fallback)
+{
+	const size_t npx = cv.npx;
+	const float *dp = cv.dp;
+	const uint8_t *fp = cv.fp;
 	double scale = 0.0;
-	if (options.relief) {
-		/* Over every third pixel that is drawn: a histogram of |D| on all cores finds the bin
-		 * that holds the percentile's rank, and only that bin's values are ordered (the same
-		 * value as ordering them all). */
+	if (wanted) {
+		/* Over every third pixel that is drawn: a histogram of |D| on all cores finds the
+		 * bin that holds the percentile's rank, and only that bin's values are ordered (the
+		 * same value as ordering them all). */
 		constexpr int kBins = 4096;
 		const int bands = std::clamp(cv::getNumThreads(), 1, 16);
 		std::vector<std::vector<uint32_t>> hist(bands, std::vector<uint32_t>(kBins + 1, 0));
 		std::vector<float> bandMax(bands, 0.0f);
 		const size_t samples = (npx + 2) / 3;
 		auto sampleRange = [&](int b) {
-			return std::pair<size_t, size_t>{samples * b / bands * 3, samples * (b + 1) / bands * 3};
+			return std::pair<size_t, size_t> {
+			    samples * b / bands * 3, samples * (b + 1) / bands * 3};
 		};
 		cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range &br) {
 			for (int b = br.start; b < br.end; b++) {
@@ -389,50 +345,74 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	}
 	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
 	if (!(scale > 0))
-		scale = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-3);
-	res.reliefScaleMm = scale;
+		scale = std::max(fallback, 1e-3);
+	return scale;
+}
 
-	if (options.relief) {
-		res.relief = makeLegendImage(w, h);
-		cv::Mat out = wrap(res.relief);
-		const float invScale = static_cast<float>(1.0 / scale);
-		forRows(h, [&](int r) {
-			uint8_t *o = out.ptr<uint8_t>(r);
-			for (int c = 0; c < w; c++) {
-				const size_t p = static_cast<size_t>(r) * w + c;
-				if (!fp[p])
-					continue;
-				const cv::Vec3f col = diverging(dp[p] * invScale);
-				const float s = 0.45f + 0.55f * sp(p);
-				o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
-				o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
-				o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
-			}
-		});
-		drawLegend(out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
-			   fmt("+%.2f mm", scale));
-		if (options.onImage)
-			options.onImage("relief.png", res.relief, res.dpi);
-	}
+/* relief.png: the relief in a diverging colour scale to +-scale, shaded, with its bar. */
+void drawRelief(const Canvas &cv, double scale, const RasterOptions &options, RasterResult &res)
+{
+	const int w = cv.w;
+	const int h = cv.h;
+	const double S = cv.S;
+	const float *dp = cv.dp;
+	const uint8_t *fp = cv.fp;
+	auto sp = [&cv](size_t p) { return cv.sp(p); };
+	res.relief = makeLegendImage(w, h);
+	cv::Mat out = wrap(res.relief);
+	const float invScale = static_cast<float>(1.0 / scale);
+	forRows(h, [&](int r) {
+		uint8_t *o = out.ptr<uint8_t>(r);
+		for (int c = 0; c < w; c++) {
+			const size_t p = static_cast<size_t>(r) * w + c;
+			if (!fp[p])
+				continue;
+			const cv::Vec3f col = diverging(dp[p] * invScale);
+			const float s = 0.45f + 0.55f * sp(p);
+			o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
+			o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+			o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
+		}
+	});
+	drawLegend(
+	    out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
+	    fmt("+%.2f mm", scale));
+	if (options.onImage)
+		options.onImage("relief.png", res.relief, res.dpi);
+}
 
-	if (options.sections) {
-		static const cv::Vec3f palette[] = {{230, 159, 0},  {86, 180, 233}, {0, 158, 115},
-						    {240, 228, 66}, {0, 114, 178},  {213, 94, 0},
-						    {204, 121, 167}, {150, 150, 150}};
-		res.sections = makeImage(w, h, 3, 8, 255);
-		cv::Mat out = wrap(res.sections);
-		uint8_t *o = res.sections.data.data();
-		/* Each cell's colour once (not two divisions per pixel). */
-		std::vector<cv::Vec3f> cellColour(static_cast<size_t>(rows) * cols);
-		for (int i = 0; i < rows; i++)
-			for (int j = 0; j < cols; j++) {
-				cv::Vec3f col = palette[(j + 3 * i) % 8];
-				if (i % 2)
-					col = 0.75f * col;
-				cellColour[static_cast<size_t>(i) * cols + j] = col;
-			}
-		forRows(h, [&](int row) {
-		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w; p++) {
+/* sections.png: the cells in colours over the shading, the grid, the appendages and the prime
+ * meridian. */
+void drawSections(
+    const Canvas &cv, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
+{
+	const int w = cv.w;
+	const int h = cv.h;
+	const uint8_t *fp = cv.fp;
+	const int32_t *cells = cv.cells;
+	auto sp = [&cv](size_t p) { return cv.sp(p); };
+	auto toPx = [&cv](const Eigen::Vector2d &pt) { return cv.toPx(pt); };
+	const int rows = u.rows;
+	const int cols = u.cols;
+	const int stride = u.cols + 1;
+	const size_t n = u.x.size();
+	static const cv::Vec3f palette[] = {{230, 159, 0}, {86, 180, 233}, {0, 158, 115},
+	    {240, 228, 66}, {0, 114, 178}, {213, 94, 0}, {204, 121, 167}, {150, 150, 150}};
+	res.sections = makeImage(w, h, 3, 8, 255);
+	cv::Mat out = wrap(res.sections);
+	uint8_t *o = res.sections.data.data();
+	/* Each cell's colour once (not two divisions per pixel). */
+	std::vector<cv::Vec3f> cellColour(static_cast<size_t>(rows) * cols);
+	for (int i = 0; i < rows; i++)
+		for (int j = 0; j < cols; j++) {
+			cv::Vec3f col = palette[(j + 3 * i) % 8];
+			if (i % 2)
+				col = 0.75f * col;
+			cellColour[static_cast<size_t>(i) * cols + j] = col;
+		}
+	forRows(h, [&](int row) {
+		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w;
+		     p++) {
 			if (!fp[p] || cells[p] < 0)
 				continue;
 			const cv::Vec3f &col = cellColour[cells[p]];
@@ -441,112 +421,249 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 		}
-		});
-		const int seam = u.seamColumn;
-		const cv::Scalar grid(40, 40, 40);
-		auto node = [&](int i, int j, bool leftSide) {
-			return toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
-					     : u.developedControlPoints[i * stride + j]);
-		};
-		for (int i = 0; i <= rows; i++) {
-			std::vector<cv::Point> a, b;
-			for (int j = 0; j <= seam; j++)
-				a.push_back(node(i, j, false));
-			for (int j = seam; j <= cols; j++)
-				b.push_back(node(i, j, true));
+	});
+	const int seam = u.seamColumn;
+	const cv::Scalar grid(40, 40, 40);
+	auto node = [&](int i, int j, bool leftSide) {
+		return toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
+				     : u.developedControlPoints[i * stride + j]);
+	};
+	for (int i = 0; i <= rows; i++) {
+		std::vector<cv::Point> a, b;
+		for (int j = 0; j <= seam; j++)
+			a.push_back(node(i, j, false));
+		for (int j = seam; j <= cols; j++)
+			b.push_back(node(i, j, true));
+		cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
+		cv::polylines(out, b, false, grid, 1, cv::LINE_AA);
+	}
+	for (int j = 0; j <= cols; j++) {
+		for (bool leftSide : {false, true}) {
+			if ((!leftSide && j > seam) || (leftSide && j < seam))
+				continue;
+			std::vector<cv::Point> a;
+			for (int i = 0; i <= rows; i++)
+				a.push_back(node(i, j, leftSide));
 			cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
-			cv::polylines(out, b, false, grid, 1, cv::LINE_AA);
 		}
-		for (int j = 0; j <= cols; j++) {
-			for (bool leftSide : {false, true}) {
-				if ((!leftSide && j > seam) || (leftSide && j < seam))
-					continue;
-				std::vector<cv::Point> a;
-				for (int i = 0; i <= rows; i++)
-					a.push_back(node(i, j, leftSide));
-				cv::polylines(out, a, false, grid, 1, cv::LINE_AA);
-			}
+	}
+	/* The appendages (part 2: handles, lugs, spouts) in their own colour where they stand on
+	 * the wall, over the grid and under the meridian: each point at its developed (x, y), which
+	 * it has though it is not developed. */
+	if (u.part.size() == n)
+		for (size_t k = 0; k < n; k++) {
+			if (u.part[k] != 2)
+				continue;
+			const cv::Point q = toPx(Eigen::Vector2d(u.x[k], u.y[k]));
+			if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h)
+				continue;
+			uint8_t *px = o + 3 * (static_cast<size_t>(q.y) * w + q.x);
+			px[0] = kAppendageColour[0];
+			px[1] = kAppendageColour[1];
+			px[2] = kAppendageColour[2];
 		}
-		/* The appendages (part 2: handles, lugs, spouts) in their own colour where they stand on
-		 * the wall, over the grid and under the meridian: each point at its developed (x, y), which
-		 * it has though it is not developed. */
-		if (u.part.size() == n)
-			for (size_t k = 0; k < n; k++) {
-				if (u.part[k] != 2)
-					continue;
-				const cv::Point q = toPx(Eigen::Vector2d(u.x[k], u.y[k]));
-				if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h)
-					continue;
-				uint8_t *px = o + 3 * (static_cast<size_t>(q.y) * w + q.x);
-				px[0] = kAppendageColour[0];
-				px[1] = kAppendageColour[1];
-				px[2] = kAppendageColour[2];
-			}
-		std::vector<cv::Point> meridian;
-		for (int i = 0; i <= rows; i++)
-			meridian.push_back(node(i, 0, false));
-		cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
-		if (options.onImage)
-			options.onImage("sections.png", res.sections, res.dpi);
-	}
+	std::vector<cv::Point> meridian;
+	for (int i = 0; i <= rows; i++)
+		meridian.push_back(node(i, 0, false));
+	cv::polylines(out, meridian, false, cv::Scalar(220, 20, 20), 2, cv::LINE_AA);
+	if (options.onImage)
+		options.onImage("sections.png", res.sections, res.dpi);
+}
 
-	if (options.relief16) {
-		const double maxAbs = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-6);
-		res.relief16MmPerUnit = maxAbs / 32000.0;
-		res.relief16 = makeImage(w, h, 1, 16, 0);
-		auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
-		const double inv = 1.0 / res.relief16MmPerUnit;
-		forRows(h, [&](int r) {
-			for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
-				if (fp[p])
-					o[p] = static_cast<uint16_t>(std::clamp<long>(
-						roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1, 65535));
-		});
-		if (options.onImage)
-			options.onImage("relief16.png", res.relief16, res.dpi);
-	}
+/* relief16.png: the relief in 16 bits about relief16Zero, 32000 units to the largest |relief|. */
+void drawRelief16(const Canvas &cv, const UnfoldResult &u, bool smooth,
+    const RasterOptions &options, RasterResult &res)
+{
+	const int w = cv.w;
+	const int h = cv.h;
+	const float *dp = cv.dp;
+	const uint8_t *fp = cv.fp;
+	const double maxAbs = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-6);
+	res.relief16MmPerUnit = maxAbs / 32000.0;
+	res.relief16 = makeImage(w, h, 1, 16, 0);
+	auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
+	const double inv = 1.0 / res.relief16MmPerUnit;
+	forRows(h, [&](int r) {
+		for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
+			if (fp[p])
+				o[p] = static_cast<uint16_t>(std::clamp<long>(
+				    roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1,
+				    65535));
+	});
+	if (options.onImage)
+		options.onImage("relief16.png", res.relief16, res.dpi);
+}
 
-	if (options.distortion && !u.distortion.empty()) {
-		/* Two panels at half size: stretch along rows | along the meridian. */
-		const int pw = std::max(1, w / 2), ph = std::max(1, h / 2);
-		const float full = 0.05f; // 5 % stretch at the end of the colour bar
-		res.distortion = makeLegendImage(2 * pw + 8, ph + 22);
-		cv::Mat out = wrap(res.distortion);
-		/* Each cell's two colours, then a look-up per pixel. */
-		const int ncells = static_cast<int>(u.distortion.size());
-		std::vector<std::array<uint8_t, 6>> cellColour(ncells);
-		for (int id = 0; id < ncells; id++)
-			for (int panel = 0; panel < 2; panel++) {
-				const CellDistortion &cd = u.distortion[id];
-				const float st = panel == 0 ? cd.rowStretch : cd.meridianStretch;
-				const cv::Vec3f col = sequential(std::abs(st - 1.0f) / full);
-				for (int ch = 0; ch < 3; ch++)
-					cellColour[id][3 * panel + ch] = static_cast<uint8_t>(col[ch]);
-			}
+/* distortion.png: each cell's stretch along the rows and along the meridian, two panels. */
+void drawDistortion(
+    const Canvas &cv, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
+{
+	const int w = cv.w;
+	const int h = cv.h;
+	const double S = cv.S;
+	const uint8_t *fp = cv.fp;
+	const int32_t *cells = cv.cells;
+	/* Two panels at half size: stretch along rows | along the meridian. */
+	const int pw = std::max(1, w / 2), ph = std::max(1, h / 2);
+	const float full = 0.05f; // 5 % stretch at the end of the colour bar
+	res.distortion = makeLegendImage(2 * pw + 8, ph + 22);
+	cv::Mat out = wrap(res.distortion);
+	/* Each cell's two colours, then a look-up per pixel. */
+	const int ncells = static_cast<int>(u.distortion.size());
+	std::vector<std::array<uint8_t, 6>> cellColour(ncells);
+	for (int id = 0; id < ncells; id++)
 		for (int panel = 0; panel < 2; panel++) {
-			const int ox = panel * (pw + 8);
-			forRows(ph, [&](int r) {
-				uint8_t *o = out.ptr<uint8_t>(r + 22);
-				for (int c = 0; c < pw; c++) {
-					const size_t p = static_cast<size_t>(std::min(2 * r, h - 1)) * w + std::min(2 * c, w - 1);
-					const int id = cells[p];
-					if (!fp[p] || id < 0 || id >= ncells)
-						continue;
-					const uint8_t *col = &cellColour[id][3 * panel];
-					o[3 * (c + ox)] = col[0];
-					o[3 * (c + ox) + 1] = col[1];
-					o[3 * (c + ox) + 2] = col[2];
-				}
-			});
-			const auto &ds = u.distortionSummary;
-			putLabel(out, panel == 0 ? fmt("along rows: max %.3f", ds.rowMax)
-						 : fmt("along the meridian: max %.3f", ds.meridianMax),
-				 {ox + 4, 15});
+			const CellDistortion &cd = u.distortion[id];
+			const float st = panel == 0 ? cd.rowStretch : cd.meridianStretch;
+			const cv::Vec3f col = sequential(std::abs(st - 1.0f) / full);
+			for (int ch = 0; ch < 3; ch++)
+				cellColour[id][3 * panel + ch] = static_cast<uint8_t>(col[ch]);
 		}
-		drawLegend(out, ph + 22, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch");
-		if (options.onImage)
-			options.onImage("distortion.png", res.distortion, res.dpi);
+	for (int panel = 0; panel < 2; panel++) {
+		const int ox = panel * (pw + 8);
+		forRows(ph, [&](int r) {
+			uint8_t *o = out.ptr<uint8_t>(r + 22);
+			for (int c = 0; c < pw; c++) {
+				const size_t p = static_cast<size_t>(std::min(2 * r, h - 1)) * w
+				    + std::min(2 * c, w - 1);
+				const int id = cells[p];
+				if (!fp[p] || id < 0 || id >= ncells)
+					continue;
+				const uint8_t *col = &cellColour[id][3 * panel];
+				o[3 * (c + ox)] = col[0];
+				o[3 * (c + ox) + 1] = col[1];
+				o[3 * (c + ox) + 2] = col[2];
+			}
+		});
+		const auto &ds = u.distortionSummary;
+		putLabel(out,
+		    panel == 0 ? fmt("along rows: max %.3f", ds.rowMax)
+			       : fmt("along the meridian: max %.3f", ds.meridianMax),
+		    {ox + 4, 15});
 	}
+	drawLegend(out, ph + 22, 2 * S, sequential, "0 %", "2.5 %", "5 % stretch");
+	if (options.onImage)
+		options.onImage("distortion.png", res.distortion, res.dpi);
+}
+
+} // namespace
+
+RasterResult renderImages(
+    const cloud::PointCloud &cloud, const UnfoldResult &u, const RasterOptions &options)
+{
+	RasterResult res;
+	/* The kept points splatted into the developed plane (splat.h). */
+	SplatOptions so;
+	so.mmPerPx = options.mmPerPx;
+	so.dpi = options.dpi;
+	so.targetWidthPx = options.targetWidthPx;
+	so.holeFillPx = options.holeFillPx;
+	so.maxSidePx = options.maxSidePx;
+	so.cells = options.sections || options.distortion;
+	so.reliefSource = options.reliefSource;
+	Splat splat = splatPoints(cloud, u, so);
+	if (!splat.status.ok()) {
+		res.status = splat.status;
+		return res;
+	}
+	const bool smooth = splat.reliefSource == ReliefSource::Smooth;
+	res.reliefSource = splat.reliefSource;
+	const int w = splat.width, h = splat.height;
+	const double S = splat.mmPerPx, xmin = splat.x0, ymax = splat.y0,
+		     dScale = splat.reliefScaleMm;
+	const size_t npx = static_cast<size_t>(w) * h;
+	const bool colour = splat.colour;
+	res.mmPerPx = S;
+	res.dpi = 25.4 / S;
+	res.width = w;
+	res.height = h;
+	res.x0 = xmin;
+	res.y0 = ymax;
+	res.unfolded = std::move(splat.colourImage);
+	uint8_t *rgb = res.unfolded.data.data();
+	float *dOut = splat.relief.get();
+	const cv::Mat dImg(h, w, CV_32F, dOut);
+	const uint8_t *fp = splat.drawn.get();
+	const int32_t *cells = splat.cells.get();
+	res.timingsMs["splat"] = splat.ms;
+	auto t0 = Clock::now();
+	const bool needShade = !colour || options.relief || options.sections;
+
+	/* Hill shading of D (light from the upper left), central differences, in 1/255 steps; not
+	 * needed when only the colour image of a coloured cloud is asked for (the dial's
+	 * re-render). */
+	std::vector<uint8_t> shade(needShade ? npx : 0);
+	if (needShade) {
+		const float zf = 3.0f;
+		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
+		const float inv2S = static_cast<float>(0.5 / S);
+		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
+			for (int r = rr.start; r < rr.end; r++) {
+				const float *row = dImg.ptr<float>(r);
+				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
+				const float *down = dImg.ptr<float>(std::min(r + 1, h - 1));
+				uint8_t *ps = &shade[static_cast<size_t>(r) * w];
+				for (int c = 0; c < w; c++) {
+					const float gx = (row[std::min(c + 1, w - 1)]
+							     - row[std::max(c - 1, 0)])
+					    * inv2S;
+					const float gy = (down[c] - up[c]) * inv2S;
+					const float nx = -zf * gx, ny = -zf * gy;
+					const float inv
+					    = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
+					ps[c] = static_cast<uint8_t>(roundPositive(std::min(255.0f,
+					    255.0f
+						* std::max(
+						    0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv))));
+				}
+			}
+		});
+	}
+	const float *dp = dOut;
+	const uint8_t *sh = shade.data();
+	auto sp = [sh](size_t p) { return static_cast<float>(sh[p]) * (1.0f / 255.0f); };
+
+	/* unfolded.png: the colour is in place; a cloud without colour shows its shaded relief. */
+	if (!colour)
+		forRows(h, [&](int r) {
+			for (size_t p = static_cast<size_t>(r) * w;
+			     p < static_cast<size_t>(r + 1) * w; p++)
+				if (fp[p])
+					rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2]
+					    = cv::saturate_cast<uint8_t>(40 + 215 * sp(p));
+		});
+
+	if (options.onImage)
+		options.onImage("unfolded.png", res.unfolded, res.dpi);
+	/* The images that take longest to encode are drawn first (relief, then sections), so that
+	 * their encoding overlaps the drawing of the others. */
+	Canvas cv;
+	cv.w = w;
+	cv.h = h;
+	cv.npx = npx;
+	cv.S = S;
+	cv.xmin = xmin;
+	cv.ymax = ymax;
+	cv.dp = dp;
+	cv.fp = fp;
+	cv.cells = cells;
+	cv.shade = sh;
+	/* The relief's scale (reliefScale), then the images. */
+	const double scale
+	    = reliefScale(cv, options.relief, dScale, smooth ? u.maxAbsRelief : u.maxAbsD);
+	res.reliefScaleMm = scale;
+
+	if (options.relief)
+		drawRelief(cv, scale, options, res);
+
+	if (options.sections)
+		drawSections(cv, u, options, res);
+
+	if (options.relief16)
+		drawRelief16(cv, u, smooth, options, res);
+
+	if (options.distortion && !u.distortion.empty())
+		drawDistortion(cv, u, options, res);
 	if (options.base && !u.baseIndex.empty()) {
 		drawBase(cloud, u, S, res);
 		if (options.onImage && !res.base.empty())
