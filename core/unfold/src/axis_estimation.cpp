@@ -50,9 +50,9 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 	}
 	std::vector<double> sorted = zs;
 	const size_t lo1 = sorted.size() / 100, hi1 = sorted.size() - 1 - sorted.size() / 100;
-	std::nth_element(sorted.begin(), sorted.begin() + lo1, sorted.end());
+	selectInPlace(sorted.data(), sorted.size(), lo1);
 	const double z0 = sorted[lo1];
-	std::nth_element(sorted.begin(), sorted.begin() + hi1, sorted.end());
+	selectInPlace(sorted.data(), sorted.size(), hi1);
 	const double z1 = sorted[hi1];
 	const double height = z1 - z0;
 	if (!(height > 0.0))

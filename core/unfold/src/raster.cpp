@@ -14,6 +14,7 @@
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/parallel.h"
 #include "counting_sort.h"
+#include "robust.h"
 
 namespace relicscan::unfold {
 
@@ -374,7 +375,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		if (u.kept[k])
 			dSample.push_back(relief[k]);
 	auto middle = [](std::vector<double> &v) {
-		std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+		selectInPlace(v.data(), v.size(), v.size() / 2);
 		return v[v.size() / 2];
 	};
 	const double dMedian = dSample.empty() ? 0.0 : middle(dSample);
@@ -408,8 +409,12 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	auto colOf = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
 	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
 	std::unique_ptr<Hit[]> hits(new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
+	/* Each row's tile from a table (a division per point otherwise, twice). */
+	std::vector<int> tileOfRow(h);
+	for (int r = 0; r < h; r++)
+		tileOfRow[r] = r / tileRows;
 	const std::vector<uint32_t> tileStart = countingSort(
-		n, tiles, [&](size_t k) { return u.kept[k] ? rowOf(k) / tileRows : -1; },
+		n, tiles, [&](size_t k) { return u.kept[k] ? tileOfRow[rowOf(k)] : -1; },
 		[&](size_t k, uint32_t at) {
 			const int r = rowOf(k), c = colOf(k);
 			Hit &hit = hits[at];
