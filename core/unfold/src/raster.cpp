@@ -466,13 +466,16 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
 		const int maxRows = tileRows + 2 * R;
 		const size_t sumPlane = static_cast<size_t>(maxRows) * pw, rowPlane = static_cast<size_t>(maxRows) * w;
-		std::vector<float> sums(planes * sumPlane), rowSums(R > 0 ? planes * rowPlane : 0);
-		std::vector<float> box(R > 0 ? static_cast<size_t>(planes) * w : 0);
+		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of sums it
+		 * uses, and the row and box sums are written before they are read. */
+		std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
+		std::unique_ptr<float[]> rowSums(new float[R > 0 ? planes * rowPlane : 0]);
+		std::unique_ptr<float[]> box(new float[R > 0 ? static_cast<size_t>(planes) * w : 0]);
 		for (int t = tr.start; t < tr.end; t++) {
 			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
 			const int a0 = std::max(0, r0 - R), a1 = std::min(h, r1 + R); // rows of sums needed
 			for (int k = 0; k < planes; k++)
-				std::fill_n(sums.begin() + k * sumPlane, static_cast<size_t>(a1 - a0) * pw, 0.0f);
+				std::fill_n(sums.get() + k * sumPlane, static_cast<size_t>(a1 - a0) * pw, 0.0f);
 			if (cells)
 				std::fill(cells + static_cast<size_t>(r0) * w, cells + static_cast<size_t>(r1) * w, -1);
 			/* Plane k, row q (a0 <= q < a1), column 0. */
