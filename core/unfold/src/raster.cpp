@@ -627,7 +627,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 	/* Hill shading of D (light from the upper left), central differences, in 1/255 steps; not
 	 * needed when only the colour image of a coloured cloud is asked for (the dial's
 	 * re-render). */
-	std::vector<uint8_t> shade(needShade ? npx : 0);
+	std::unique_ptr<uint8_t[]> shade(needShade ? new uint8_t[npx] : nullptr); // every pixel written below
 	if (needShade) {
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
@@ -650,7 +650,7 @@ RasterResult renderImages(const cloud::PointCloud &cloud, const UnfoldResult &u,
 		});
 	}
 	const float *dp = dOut;
-	const uint8_t *sh = shade.data();
+	const uint8_t *sh = shade.get();
 	auto sp = [sh](size_t p) { return static_cast<float>(sh[p]) * (1.0f / 255.0f); };
 
 	/* unfolded.png: the colour is in place; a cloud without colour shows its shaded relief. */
