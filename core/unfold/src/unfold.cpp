@@ -1162,9 +1162,10 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 
 	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
 	 * a thread of its own beside the meridian and the sections (it is mostly one core's work),
-	 * waited for at the projection (or on any return before it: the future's destructor). */
+	 * waited for at the projection (or on any return before it: the future's destructor). Not
+	 * when the unfolding is held to one thread (cv::setNumThreads, --threads 1). */
 	std::future<void> profileJob;
-	if (axisGuide && !m.haveProfile) {
+	if (axisGuide && !m.haveProfile && cv::getNumThreads() > 1) {
 		try {
 			profileJob = std::async(std::launch::async, [&m] { m.prepareSmoothProfile(); });
 		} catch (const std::system_error &) {
