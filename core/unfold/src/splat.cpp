@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "counting_sort.h"
+#include "robust.h"
 #include "relicscan/common/parallel.h"
 
 namespace relicscan::unfold
@@ -164,7 +165,7 @@ Splat splatPoints(
 		if (u.kept[k])
 			dSample.push_back(relief[k]);
 	auto middle = [](std::vector<double> &v) {
-		std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+		selectInPlace(v.data(), v.size(), v.size() / 2);
 		return v[v.size() / 2];
 	};
 	const double dMedian = dSample.empty() ? 0.0 : middle(dSample);
@@ -202,8 +203,12 @@ Splat splatPoints(
 	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
 	std::unique_ptr<Hit[]> hits(
 	    new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
+	/* Each row's tile from a table (a division per point otherwise, twice). */
+	std::vector<int> tileOfRow(h);
+	for (int r = 0; r < h; r++)
+		tileOfRow[r] = r / tileRows;
 	const std::vector<uint32_t> tileStart = countingSort(
-	    n, tiles, [&](size_t k) { return u.kept[k] ? rowOf(k) / tileRows : -1; },
+	    n, tiles, [&](size_t k) { return u.kept[k] ? tileOfRow[rowOf(k)] : -1; },
 	    [&](size_t k, uint32_t at) {
 		    const int r = rowOf(k), c = colOf(k);
 		    Hit &hit = hits[at];
@@ -258,14 +263,17 @@ Splat splatPoints(
 		const int maxRows = tileRows + 2 * R;
 		const size_t sumPlane = static_cast<size_t>(maxRows) * pw,
 			     rowPlane = static_cast<size_t>(maxRows) * w;
-		std::vector<float> sums(planes * sumPlane), rowSums(R > 0 ? planes * rowPlane : 0);
-		std::vector<float> box(R > 0 ? static_cast<size_t>(planes) * w : 0);
+		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of sums it
+		 * uses, and the row and box sums are written before they are read. */
+		std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
+		std::unique_ptr<float[]> rowSums(new float[R > 0 ? planes * rowPlane : 0]);
+		std::unique_ptr<float[]> box(new float[R > 0 ? static_cast<size_t>(planes) * w : 0]);
 		for (int t = tr.start; t < tr.end; t++) {
 			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
 			const int a0 = std::max(0, r0 - R),
 				  a1 = std::min(h, r1 + R); // rows of sums needed
 			for (int k = 0; k < planes; k++)
-				std::fill_n(sums.begin() + k * sumPlane,
+				std::fill_n(sums.get() + k * sumPlane,
 				    static_cast<size_t>(a1 - a0) * pw, 0.0f);
 			if (cells)
 				std::fill(cells + static_cast<size_t>(r0) * w,
