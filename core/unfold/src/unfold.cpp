@@ -25,6 +25,7 @@
 #include "ends.h"
 #include "filter.h"
 #include "grid.h"
+#include "parts.h"
 #include "projection.h"
 #include "robust.h"
 #include "sections.h"
@@ -1274,89 +1275,32 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 
 	/* Projection filter (3.5). */
 	t0 = Clock::now();
-	/* What each point is: appendages, the ends inside the wall and the base (below) are left
+	/* What each point is (parts.h): appendages, the ends inside the wall and the base are left
 	 * out of the development. */
-	result.part.resize(n);
-	result.appendagePoints = m.appendagePoints;
-	const bool haveAppendages = m.cyl.appendage.size() == n;
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
-		uint8_t *__restrict part = result.part.data();
-		if (haveAppendages) {
-			const uint8_t *__restrict app = m.cyl.appendage.data();
-			for (size_t k = begin; k < end; k++)
-				part[k] = app[k] == 0 ? uint8_t(0) : app[k] == 1 ? uint8_t(2) : uint8_t(3);
-		} else {
-			std::fill(part + begin, part + end, uint8_t(0));
-		}
-	});
-	/* The base's points: those whose foot on the profile lies on its base stretch. Their relief
-	 * is their height below it (outward is down there). */
-	result.basePoints = 0;
-	if (kBase > 0 && separateBase) {
+	PartsOptions pao;
+	pao.angleRad = rho;
+	pao.spacingMm = m.cyl.spacingMm;
+	pao.baseOnProfile = kBase > 0 && separateBase;
+	if (pao.baseOnProfile) {
 		if (!profileRows)
 			lookup.build(mline.p, mline.arc, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
-		const double zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;
-		/* The spline rounds the corner, so the foot on it of a base point near the corner may
-		 * lie past wallStartArc: with the corner known, the side of the bisector decides. */
-		const Eigen::Vector2d bisector = (cornerBaseDir - cornerWallDir).normalized();
-		/* The base's edge is the corner to within the axis's error and the corner's fit (a
-		 * quarter of the point spacing): the points that close to it are the base's (a wall
-		 * point that close is at most that far up the first row). */
-		const double cornerMargin = 0.25 * m.cyl.spacingMm;
-		std::vector<size_t> chunkBase(chunkCount(n, kPointChunk), 0);
-		forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-			for (size_t k = begin; k < end; k++) {
-				double along;
-				if (m.cyl.z[k] > zTop || result.part[k] != 0 || !lookup.arcOf(m.cyl.r[k], m.cyl.z[k], along))
-					continue;
-				if (haveCorner ? (Eigen::Vector2d(m.cyl.r[k], m.cyl.z[k]) - cornerRZ).dot(bisector) <= -cornerMargin
-					       : along >= wallStartArc)
-					continue;
-				result.part[k] = 1;
-				result.relief[k] = static_cast<float>(lookup.heightAt(along) - m.cyl.z[k]);
-				chunkBase[ch]++;
-			}
-		});
-		result.basePoints = std::accumulate(chunkBase.begin(), chunkBase.end(), size_t(0));
+		pao.lookup = &lookup;
+		pao.zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;
+		pao.wallStartArc = wallStartArc;
+		pao.haveCorner = haveCorner;
+		pao.cornerRZ = cornerRZ;
+		pao.cornerWallDir = cornerWallDir;
+		pao.cornerBaseDir = cornerBaseDir;
 	}
-	/* The ends inside the wall (found with the axis: a can's recessed base and lid, an inner
-	 * floor): the lowest, in the lower half, is the base when the profile has none (its relief
-	 * the height below it); the others stay part 3, left out of the development (their relief
-	 * the height above them). */
-	result.endPoints = 0;
-	result.endLevelsMm.clear();
-	if (!m.ends.empty() && haveAppendages) {
-		const bool endIsBase = result.basePoints == 0 && m.ends[0].z < 0.5 * (m.cyl.zMin + m.cyl.zMax);
-		for (size_t k = 0; k < n; k++) {
-			const uint8_t a = m.cyl.appendage[k];
-			if (a < 2)
-				continue;
-			const double dz = m.cyl.z[k] - m.ends[a - 2].z;
-			if (a == 2 && endIsBase) {
-				result.part[k] = 1;
-				result.relief[k] = static_cast<float>(-dz);
-				result.basePoints++;
-			} else {
-				result.relief[k] = static_cast<float>(dz);
-				result.endPoints++;
-			}
-		}
-		for (size_t l = endIsBase ? 1 : 0; l < m.ends.size(); l++)
-			result.endLevelsMm.push_back(m.ends[l].z);
-	}
-	/* The base looking along the axis from below: the meridian's direction to the right. */
-	result.baseIndex.clear();
-	result.baseX.clear();
-	result.baseY.clear();
-	if (result.basePoints > 0) {
-		const double c = std::cos(rho), sn = std::sin(rho);
-		for (size_t k = 0; k < n; k++)
-			if (result.part[k] == 1) {
-				result.baseIndex.push_back(static_cast<uint32_t>(k));
-				result.baseX.push_back(static_cast<float>(m.cyl.x[k] * c + m.cyl.y[k] * sn));
-				result.baseY.push_back(static_cast<float>(m.cyl.y[k] * c - m.cyl.x[k] * sn));
-			}
-	}
+	Parts parts = assignParts(m.cyl, m.ends, result.relief, pao);
+	result.part = std::move(parts.part);
+	result.appendagePoints = m.appendagePoints;
+	result.basePoints = parts.basePoints;
+	result.endPoints = parts.endPoints;
+	result.endLevelsMm = std::move(parts.endLevelsMm);
+	result.baseIndex = std::move(parts.baseIndex);
+	result.baseX = std::move(parts.baseX);
+	result.baseY = std::move(parts.baseY);
 	/* gamma, Dmax and the points kept (filter.h). */
 	FilterOptions flo;
 	flo.lo = options.filterLo;

@@ -11,6 +11,7 @@ add_executable(core_tests
 	base_profile_test.cpp
 	sections_test.cpp
 	splat_test.cpp
+	parts_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
