@@ -20,7 +20,7 @@ struct UnfoldArgs {
 	std::string input;
 	std::string out;
 	int rows = 20, cols = 36;
-	std::string guide = "axis", split = "guide", method = "paper", relief = "smooth";
+	std::string guide = "axis", split = "auto", method = "paper", relief = "smooth";
 	double meshDensity = 0.0;
 	double rotate = 0.0;
 	std::string filter = "0:1";
@@ -89,7 +89,9 @@ int runUnfold(const UnfoldArgs &a)
 	options.guide = a.guide == "centerline" ? unfold::GuideMode::Centerline
 			: a.guide == "meridian" ? unfold::GuideMode::Meridian
 						: unfold::GuideMode::Axis;
-	options.split = a.split == "meridian" ? unfold::SplitMode::Meridian : unfold::SplitMode::Guide;
+	options.split = a.split == "meridian" ? unfold::SplitMode::Meridian
+			: a.split == "guide"  ? unfold::SplitMode::Guide
+					      : unfold::SplitMode::Auto;
 	options.method = a.method == "cylinder" ? unfold::Method::Cylinder
 			 : a.method == "cone"   ? unfold::Method::Cone
 						: unfold::Method::Paper;
@@ -207,8 +209,9 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 		->capture_default_str();
 	cmd->add_option("--mesh-density", args->meshDensity,
 			"samples per mm^2 on a mesh's faces (default: about 300,000 samples)");
-	cmd->add_option("--split", args->split, "guide | meridian")
-		->check(CLI::IsMember({"guide", "meridian"}))
+	cmd->add_option("--split", args->split,
+			"guide | meridian | auto (the meridian's when a quarter of the wall runs within 20 deg of flat)")
+		->check(CLI::IsMember({"guide", "meridian", "auto"}))
 		->capture_default_str();
 	cmd->add_option("--rotate", args->rotate, "prime meridian angle in degrees, CCW seen from +Z")
 		->capture_default_str();

@@ -1091,8 +1091,10 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 		o.split = unfold::SplitMode::Guide;
 	else if (q.split == "meridian")
 		o.split = unfold::SplitMode::Meridian;
+	else if (q.split == "auto")
+		o.split = unfold::SplitMode::Auto;
 	else
-		s.reply = reply(400, "invalid_field", "split must be guide or meridian");
+		s.reply = reply(400, "invalid_field", "split must be guide, meridian or auto");
 	if (s.reply.httpStatus < 400)
 		if (Status st = unfold::validateOptions(o); !st.ok())
 			s.reply = reply(400, "invalid_field", st.message());

@@ -64,7 +64,7 @@ struct RenderRequest {
 	std::optional<double> rotateDeg, filterLo, filterHi;
 	std::string method = "paper"; // paper | cylinder | cone
 	std::string guide = "axis";   // axis | centerline
-	std::string split = "guide";  // guide | meridian
+	std::string split = "auto";   // guide | meridian | auto
 	std::string image = "unfolded"; // preview only: unfolded | relief | sections | distortion
 	int widthPx = 1024;             // preview only
 };

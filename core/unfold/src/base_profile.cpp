@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace relicscan::unfold
 {
@@ -24,6 +25,9 @@ BaseProfile findBaseProfile(
 		if (std::hypot(mline.p[0].x(), mline.p[0].y()) < 0.35 * rMaxM) {
 			const double flat = std::tan(20.0 * M_PI / 180.0);
 			size_t k = 0, k2 = 0;
+			double startAngle = 0.0;
+			size_t bendStart = SIZE_MAX;
+			const double kBend = 5.0 * M_PI / 180.0;
 			for (; k + 1 < mline.p.size(); k++) {
 				while (
 				    k2 + 1 < mline.p.size() && mline.arc[k2] < mline.arc[k] + 1.0)
@@ -33,6 +37,20 @@ BaseProfile findBaseProfile(
 				const double dz = mline.p[k2].z() - mline.p[k].z();
 				if (!(dr > 0.0) || std::abs(dz) > flat * dr)
 					break;
+				/* ... and straight: a plate's rim, flat too, bends away from the
+				 * base for good, a mark on the base for a few mm (the bend must
+				 * last 8 mm; the base ends where it began). */
+				const double angle = std::atan2(dz, dr);
+				if (k == 0)
+					startAngle = angle;
+				if (std::abs(angle - startAngle) <= kBend) {
+					bendStart = SIZE_MAX;
+				} else if (bendStart == SIZE_MAX) {
+					bendStart = k;
+				} else if (mline.arc[k] - mline.arc[bendStart] >= 8.0) {
+					k = bendStart;
+					break;
+				}
 			}
 			if (mline.arc[k] > std::max(3.0 * options.spacingMm, 0.1 * rMaxM)
 			    && k + 10 < mline.p.size())

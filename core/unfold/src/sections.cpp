@@ -39,6 +39,29 @@ void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector
 	e2 = t.cross(e1);
 }
 
+bool chooseSplit(const MeridianPolyline &profile, size_t wallStart)
+{
+	const size_t m = profile.p.size();
+	if (m < 2 || wallStart + 1 >= m || profile.arc.size() != m)
+		return false;
+	const double flat = std::tan(20.0 * M_PI / 180.0);
+	double flatArc = 0.0;
+	size_t k = wallStart;
+	while (k + 1 < m) {
+		size_t k2 = k + 1;
+		while (k2 + 1 < m && profile.arc[k2] < profile.arc[k] + 1.0)
+			k2++;
+		const double dr = std::hypot(profile.p[k2].x(), profile.p[k2].y())
+		    - std::hypot(profile.p[k].x(), profile.p[k].y());
+		const double dz = profile.p[k2].z() - profile.p[k].z();
+		if (std::abs(dz) <= flat * std::abs(dr))
+			flatArc += profile.arc[k2] - profile.arc[k];
+		k = k2;
+	}
+	const double wall = profile.arc.back() - profile.arc[wallStart];
+	return wall > 0.0 && flatArc >= 0.25 * wall;
+}
+
 PlacedSections placeSections(const MeridianPolyline &profile, const BSplineCurve &meridianCurve,
     const GuideCurve &guide, const SectionPlan &plan)
 {

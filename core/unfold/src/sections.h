@@ -30,6 +30,12 @@ Eigen::Vector3d guideTangent(const GuideCurve &g, size_t k);
  * when X is along t), e2 = t x e1. */
 void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector3d &e2);
 
+/* Whether the rows should be split along the meridian (SplitMode::Auto): a quarter or more of
+ * the wall's profile (from sample wallStart: past a base) runs within 20 degrees of flat, over
+ * steps of 1 mm (a plate, a flaring rim, a shallow bowl), where equal steps of height would
+ * stretch a row over a long run of the profile. */
+bool chooseSplit(const MeridianPolyline &profile, size_t wallStart);
+
 /* Where the rows + 1 cross-sections go (paper 3.3, Fig. 7 and 18). */
 struct SectionPlan {
 	int rows = 20;

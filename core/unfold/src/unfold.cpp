@@ -59,7 +59,15 @@ const char *guideModeName(GuideMode m)
 
 const char *splitModeName(SplitMode m)
 {
-	return m == SplitMode::Guide ? "guide" : "meridian";
+	switch (m) {
+	case SplitMode::Guide:
+		return "guide";
+	case SplitMode::Meridian:
+		return "meridian";
+	case SplitMode::Auto:
+		return "auto";
+	}
+	return "guide";
 }
 
 const char *methodName(Method m)
@@ -1063,11 +1071,6 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		if (!result.status.ok())
 			return result;
 	}
-	/* The base: the profile's first stretch when it starts near the axis and runs within 20
-	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
-	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
-	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
-	const bool separateBase = options.split == SplitMode::Guide;
 	/* The base and its corner (base_profile.h), with the axis only. */
 	BaseProfile bp;
 	if (axisGuide) {
@@ -1082,6 +1085,16 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		mline = std::move(bp.profile);
 	}
 	const size_t kBase = bp.kBase;
+	/* The split: Auto takes the meridian's where the wall runs flat (sections.h). */
+	const SplitMode split = options.split != SplitMode::Auto ? options.split
+				: axisGuide && chooseSplit(mline, kBase) ? SplitMode::Meridian
+									 : SplitMode::Guide;
+	result.split = split;
+	/* The base: the profile's first stretch when it starts near the axis and runs within 20
+	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
+	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
+	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
+	const bool separateBase = split == SplitMode::Guide;
 	const bool haveCorner = bp.haveCorner;
 	/* The corner in (radius, height), and the directions from it up the wall and across the base
 	 * to the axis: the points on the base's side of their bisector are the base's. */
@@ -1089,7 +1102,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
 	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
 	 * the wall, each part in equal arcs. */
-	const int nBase = !separateBase && haveCorner && !meridianGuide && options.split == SplitMode::Meridian
+	const int nBase = !separateBase && haveCorner && !meridianGuide && split == SplitMode::Meridian
 				  ? std::clamp(static_cast<int>(std::lround(rows * mline.arc[kBase] / mline.arc.back())), 1, rows - 1)
 				  : 0;
 	const int cornerRow = nBase;
@@ -1132,7 +1145,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	plan.rows = rows;
 	plan.angleRad = rho;
 	plan.guide = options.guide;
-	plan.split = options.split;
+	plan.split = split;
 	plan.kBase = kBase;
 	plan.haveCorner = haveCorner;
 	plan.cornerRow = haveCorner && (separateBase || nBase > 0);
@@ -1167,7 +1180,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	go.cols = cols;
 	go.fourierOrder = fo.fourierOrder;
 	go.axisGuide = axisGuide;
-	go.meridianFromFit = axisGuide && options.split == SplitMode::Guide;
+	go.meridianFromFit = axisGuide && split == SplitMode::Guide;
 	go.keepRow = haveCorner ? 0 : -1;
 	go.nBase = nBase;
 	ControlGridInput gi;

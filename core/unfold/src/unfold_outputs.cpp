@@ -42,7 +42,8 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 	m["rows"] = r.rows;
 	m["cols"] = r.cols;
 	m["guide"] = guideModeName(options.guide);
-	m["split"] = splitModeName(options.split);
+	m["split"] = splitModeName(r.split);
+	m["split_asked"] = splitModeName(options.split);
 	m["method"] = methodName(options.method);
 	m["rotate_deg"] = options.rotateDeg;
 	m["filter"] = json::array({options.filterLo, options.filterHi});

@@ -147,3 +147,26 @@ TEST(BaseProfile, NoBaseWhenTheProfileStartsOnTheWallOrTheFlatIsShort)
 	EXPECT_EQ(
 	    findBaseProfile(polyline({{0, 0}, {2, 0}, {40, 30}, {40, 60}}), o, nullptr).kBase, 0u);
 }
+
+TEST(BaseProfile, APlatesBaseEndsWhereItsFlatRimBendsAwayAMarkDoesNotEndIt)
+{
+	/* A plate: the base out to r = 40 at z = 0, the rim rising 15 mm over 80 mm (10.6 degrees,
+	 * as flat as 20 degrees allows): the base ends at the bend (40, 0), which lasts. A base
+	 * with a mark (a bump 0.4 mm high over 12 mm at r = 15) and a wall at r = 40: the mark
+	 * bends the profile for a few mm only, and the base still ends at the wall. */
+	BaseProfileOptions o;
+	o.spacingMm = 0.5;
+	const BaseProfile plate = findBaseProfile(polyline({{0, 0}, {40, 0}, {120, 15}}), o, nullptr);
+	ASSERT_TRUE(plate.haveCorner);
+	EXPECT_NEAR(plate.cornerRZ.x(), 40.0, 0.05);
+	EXPECT_NEAR(plate.cornerRZ.y(), 0.0, 0.01);
+	std::vector<Eigen::Vector2d> marked;
+	for (int k = 0; k <= 400; k++) {
+		const double r = 0.1 * k, q = std::abs(r - 15.0) / 6.0;
+		marked.emplace_back(r, q < 1.0 ? 0.2 * (1.0 + std::cos(M_PI * q)) : 0.0);
+	}
+	marked.emplace_back(40.0, 40.0);
+	const BaseProfile cup = findBaseProfile(polyline(marked), o, nullptr);
+	ASSERT_TRUE(cup.haveCorner);
+	EXPECT_NEAR(cup.cornerRZ.x(), 40.0, 0.05);
+}

@@ -142,3 +142,20 @@ TEST(Sections, TheGuidesFootTangentAndTheReferenceFrame)
 	EXPECT_NEAR((e1 - Eigen::Vector3d::UnitY()).norm() + (e2 - Eigen::Vector3d::UnitZ()).norm(),
 	    0.0, 1e-12);
 }
+
+TEST(Sections, AutoSplitsAlongTheMeridianWhereAQuarterOfTheWallRunsFlat)
+{
+	/* A plate's rim (10.6 degrees from flat), a can's wall (upright) and a wall whose lowest
+	 * fifth flares within 20 degrees of flat: the meridian's split for the first only; past a
+	 * base (wallStart) the base's flat does not count. */
+	EXPECT_TRUE(chooseSplit(polyline({{40, 0}, {120, 15}}), 0));
+	EXPECT_FALSE(chooseSplit(polyline({{43, 0}, {43, 33}}), 0));
+	const MeridianPolyline flare = polyline({{40, 0}, {58.8, 3.4}, {60, 80}});
+	const double flat = flare.arc.back() > 0 ? 19.1 / flare.arc.back() : 0.0;
+	ASSERT_LT(flat, 0.25);
+	EXPECT_FALSE(chooseSplit(flare, 0));
+	const MeridianPolyline cup = polyline({{0, 0}, {40, 0}, {40, 60}});
+	EXPECT_TRUE(chooseSplit(cup, 0)) << "the base counts from the profile's start";
+	const size_t wallStart = static_cast<size_t>(std::lower_bound(cup.arc.begin(), cup.arc.end(), 40.0) - cup.arc.begin());
+	EXPECT_FALSE(chooseSplit(cup, wallStart));
+}

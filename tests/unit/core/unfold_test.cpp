@@ -544,6 +544,46 @@ TEST(Unfold, SplitByMeridianDevelopsAFlatBaseInOrder)
 		    srel / nm, std::sqrt(sxy / nxy));
 }
 
+TEST(Unfold, APlateIsSplitAlongItsMeridianByDefault)
+{
+	/* A plate: a flat base of radius 40 mm and a rim flaring out to 120 mm while rising 15 mm
+	 * (10.6 degrees from flat). Without --split the rows follow the meridian (the whole rim runs
+	 * flat: equal steps of height would stretch each row over 5 mm of rim per mm of height), in
+	 * order from the axis; within 30 degrees of the meridian the development is the truth (x = r
+	 * theta, y = r across the base, 40 + s up the rim). A bowl whose wall stands steeper keeps
+	 * the guide's split (Unfold.SquatBowlWithBaseOffsetAndTilted). */
+	const double slope = 80.0 / 15.0;
+	auto plate = makeRelic({.radius = [slope](double z) { return 40.0 + slope * z; },
+				.heightMm = 15.0,
+				.points = 200000,
+				.baseRadiusMm = 40.0});
+	UnfoldOptions o = fine();
+	auto r = unfoldCloud(plate.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_EQ(r.split, SplitMode::Meridian);
+	const int stride = r.cols + 1;
+	auto rOf = [&](int i) { return std::hypot(r.controlPointsAligned[i * stride].x(), r.controlPointsAligned[i * stride].y()); };
+	EXPECT_LT(rOf(0), 0.01);
+	for (int i = 0; i < r.rows; i++)
+		EXPECT_GT(rOf(i + 1) - rOf(i), 1.0) << "row " << i;
+	double sxy = 0;
+	size_t nxy = 0;
+	for (size_t k = 0; k < plate.cloud.size(); k++) {
+		if (std::abs(plate.theta[k]) > 30.0 * M_PI / 180.0)
+			continue;
+		const bool base = plate.part[k] == static_cast<uint8_t>(cloud::RelicPart::Base);
+		const double rr = std::hypot(plate.cloud.points[k].x(), plate.cloud.points[k].y());
+		if (base && rr < 5.0)
+			continue; // the centre: rows of a few mm around it
+		const double tx = rr * plate.theta[k], ty = base ? rr : 40.0 + plate.s[k];
+		sxy += std::pow(r.x[k] - tx, 2) + std::pow(r.y[k] - ty, 2);
+		nxy++;
+	}
+	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "developed (x, y) RMS within 30 degrees, mm";
+	std::printf("plate: split %s, xy rms (30 deg) %.3f mm over %zu points\n", splitModeName(r.split), std::sqrt(sxy / nxy),
+		    nxy);
+}
+
 TEST(Unfold, HandlesAreLeftOutAndTheMeridianMissesThem)
 {
 	/* A vase with two loop handles at 0 and 180 degrees: the default prime meridian runs
@@ -686,6 +726,7 @@ TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 	}
 	EXPECT_LT(std::sqrt(sxy / nxy), 0.3) << "mm RMS over the wall";
 	EXPECT_LT(std::sqrt(sxy30 / nxy30), 0.1) << "mm RMS within 30 degrees of the meridian";
+	EXPECT_EQ(r.split, SplitMode::Guide) << "the wall stands steeper than 20 degrees from flat";
 	EXPECT_EQ(baseDrawn, 0u) << "of " << base << " base points";
 	EXPECT_NEAR(static_cast<double>(r.basePoints), static_cast<double>(base), 0.05 * base);
 	/* base.png: the base's 80 mm across at the development's pixel size. */

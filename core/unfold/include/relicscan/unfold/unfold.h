@@ -21,7 +21,10 @@ namespace relicscan::unfold {
  * of the prime meridian, split into equal steps of its parameter, each cross-section orthogonal
  * to its tangent there (centred where it meets the axis). */
 enum class GuideMode { Axis, Centerline, Meridian };
-enum class SplitMode { Guide, Meridian };
+/* Split points: equal steps along the guide (the paper), equal arcs of the meridian (bowls,
+ * plates, flaring rims), or Auto: the meridian's when a quarter of the wall's profile or more
+ * runs within 20 degrees of flat (chooseSplit), else the guide's. */
+enum class SplitMode { Guide, Meridian, Auto };
 enum class Method { Paper, Cylinder, Cone };
 
 const char *guideModeName(GuideMode m);
@@ -32,7 +35,7 @@ struct UnfoldOptions {
 	int rows = 20;                  // control grid sections along the guide (paper 3.3), 1..1000
 	int cols = 36;                  // sections around, 3..3600
 	GuideMode guide = GuideMode::Axis;
-	SplitMode split = SplitMode::Guide;
+	SplitMode split = SplitMode::Auto;
 	Method method = Method::Paper;
 	double rotateDeg = 0.0;         // prime meridian angle, CCW seen from +Z, from +X (paper 3.6)
 	double filterLo = 0.0;          // keep points with gamma in [filterLo, filterHi] (paper 3.5)
@@ -68,6 +71,7 @@ struct UnfoldResult {
 	double pointSpacingMm = 0.0;
 
 	int rows = 0, cols = 0;
+	SplitMode split = SplitMode::Guide; // the split used (Auto resolved)
 	/* (rows+1) x (cols+1) control points, row-major, input coordinates (column cols repeats 0). */
 	std::vector<Eigen::Vector3d> controlPoints;
 	/* The same in the aligned frame (axis = Z, meridian angle 0 = +X before rotation). */
