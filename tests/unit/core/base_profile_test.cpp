@@ -3,30 +3,18 @@
 #include <gtest/gtest.h>
 
 #include "base_profile.h"
+#include "unfold_geometry.h"
 
 using namespace relicscan::unfold;
 
 namespace
 {
 
-/* A polyline in the half-plane at angle 0 (x = radius, z = height) through the corners given,
- * sampled every step mm. */
-MeridianPolyline polyline(const std::vector<Eigen::Vector2d> &corners, double step = 0.05)
+/* A dense profile through the (radius, height) corners given, at angle rho. */
+MeridianPolyline polyline(
+    const std::vector<Eigen::Vector2d> &corners, double rho = 0.0, double step = 0.05)
 {
-	MeridianPolyline m;
-	auto push = [&](const Eigen::Vector2d &q) {
-		const Eigen::Vector3d p(q.x(), 0.0, q.y());
-		m.arc.push_back(m.p.empty() ? 0.0 : m.arc.back() + (p - m.p.back()).norm());
-		m.p.push_back(p);
-	};
-	push(corners[0]);
-	for (size_t c = 1; c < corners.size(); c++) {
-		const int n
-		    = static_cast<int>(std::ceil((corners[c] - corners[c - 1]).norm() / step));
-		for (int k = 1; k <= n; k++)
-			push(corners[c - 1] + (corners[c] - corners[c - 1]) * k / n);
-	}
-	return m;
+	return relicscan::unfold::test::profilePolyline(corners, rho, step);
 }
 
 double radius(const Eigen::Vector3d &p)
@@ -62,7 +50,8 @@ TEST(MeridianPolyline, AtArcAndTheOuterCrossingOfAPlane)
 	/* A rim folding back: out along z = 0 to r = 40, up to z = 30, in to r = 30 and down to
 	 * z = 10. The plane z = 20 crosses it twice (r 40 and 30): the outer one; atArc walks the
 	 * arc (clamped at the ends); a plane beyond the polyline gives the end nearer to it. */
-	const MeridianPolyline m = polyline({{0, 0}, {40, 0}, {40, 30}, {30, 30}, {30, 10}}, 1.0);
+	const MeridianPolyline m
+	    = polyline({{0, 0}, {40, 0}, {40, 30}, {30, 30}, {30, 10}}, 0.0, 1.0);
 	const Eigen::Vector3d hit
 	    = crossPlane(m, Eigen::Vector3d(0, 0, 20), Eigen::Vector3d::UnitZ());
 	EXPECT_NEAR(hit.x(), 40.0, 1e-9);
@@ -156,7 +145,8 @@ TEST(BaseProfile, APlatesBaseEndsWhereItsFlatRimBendsAwayAMarkDoesNotEndIt)
 	 * bends the profile for a few mm only, and the base still ends at the wall. */
 	BaseProfileOptions o;
 	o.spacingMm = 0.5;
-	const BaseProfile plate = findBaseProfile(polyline({{0, 0}, {40, 0}, {120, 15}}), o, nullptr);
+	const BaseProfile plate
+	    = findBaseProfile(polyline({{0, 0}, {40, 0}, {120, 15}}), o, nullptr);
 	ASSERT_TRUE(plate.haveCorner);
 	EXPECT_NEAR(plate.cornerRZ.x(), 40.0, 0.05);
 	EXPECT_NEAR(plate.cornerRZ.y(), 0.0, 0.01);

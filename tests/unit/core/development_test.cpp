@@ -3,26 +3,11 @@
 #include <gtest/gtest.h>
 
 #include "development.h"
+#include "unfold_geometry.h"
 
 using namespace relicscan::unfold;
 
-namespace {
-
-/* A control grid on a surface of revolution about Z: rows + 1 sections at z = i h, cols + 1
- * columns (the last repeats the first), radius r(z). */
-template<typename Radius>
-std::vector<Eigen::Vector3d> revolutionGrid(int rows, int cols, double h, Radius r)
-{
-	std::vector<Eigen::Vector3d> P;
-	for (int i = 0; i <= rows; i++)
-		for (int j = 0; j <= cols; j++) {
-			const double a = 2.0 * M_PI * (j % cols) / cols, z = i * h;
-			P.emplace_back(r(z) * std::cos(a), r(z) * std::sin(a), z);
-		}
-	return P;
-}
-
-} // namespace
+using relicscan::unfold::test::revolutionGrid;
 
 TEST(Development, PaperGridKeepsChordsAndMeridianSegments)
 {
@@ -62,10 +47,12 @@ TEST(Development, ConePeerIsAnIsometricSector)
 	for (int i = 0; i <= rows; i++)
 		for (int j = 0; j <= cols; j++) {
 			float d = 1.0f;
-			const Eigen::Vector2d xy = peers.develop(P[i * stride + j], 2.0 * M_PI * j / cols, d);
+			const Eigen::Vector2d xy
+			    = peers.develop(P[i * stride + j], 2.0 * M_PI * j / cols, d);
 			EXPECT_NEAR(d, 0.0f, 1e-5f);
 			const double slant = (zApex - 20.0 * i) * L;
-			EXPECT_NEAR((xy - Eigen::Vector2d(0.0, peers.coneRhoLow)).norm(), slant, 1e-9);
+			EXPECT_NEAR(
+			    (xy - Eigen::Vector2d(0.0, peers.coneRhoLow)).norm(), slant, 1e-9);
 			EXPECT_NEAR((g.right[i * stride + j] - xy).norm(), 0.0, 1e-12);
 		}
 	/* The sector's angle: a full turn (the meridian's right side to its left side) develops to
@@ -86,8 +73,10 @@ TEST(Development, CylinderPeerUnrollsAtTheMeanRadius)
 	const GridDevelopment g = developGrid(P, rows, cols, peers);
 	for (int i = 0; i <= rows; i++)
 		for (int j = 0; j <= cols; j++) {
-			EXPECT_NEAR(g.right[i * stride + j].x(), peers.cylR * 2.0 * M_PI * j / cols, 1e-9);
-			EXPECT_NEAR(g.left[i * stride + j].x(), peers.cylR * (2.0 * M_PI * j / cols - 2.0 * M_PI), 1e-9);
+			EXPECT_NEAR(
+			    g.right[i * stride + j].x(), peers.cylR * 2.0 * M_PI * j / cols, 1e-9);
+			EXPECT_NEAR(g.left[i * stride + j].x(),
+			    peers.cylR * (2.0 * M_PI * j / cols - 2.0 * M_PI), 1e-9);
 			EXPECT_NEAR(g.right[i * stride + j].y(), 15.0 * i - 5.0, 1e-9);
 		}
 }

@@ -3,27 +3,11 @@
 #include <gtest/gtest.h>
 
 #include "distortion.h"
+#include "unfold_geometry.h"
 
 using namespace relicscan::unfold;
 
-namespace
-{
-
-/* A control grid on a surface of revolution about Z: rows + 1 sections at z = i h, cols + 1
- * columns (the last repeats the first), radius r(z). */
-template<typename Radius>
-std::vector<Eigen::Vector3d> revolutionGrid(int rows, int cols, double h, Radius r)
-{
-	std::vector<Eigen::Vector3d> P;
-	for (int i = 0; i <= rows; i++)
-		for (int j = 0; j <= cols; j++) {
-			const double a = 2.0 * M_PI * (j % cols) / cols, z = i * h;
-			P.emplace_back(r(z) * std::cos(a), r(z) * std::sin(a), z);
-		}
-	return P;
-}
-
-} // namespace
+using relicscan::unfold::test::revolutionGrid;
 
 TEST(Distortion, ThePapersMapKeepsRowsAndShearsAConesMeridians)
 {

@@ -3,30 +3,18 @@
 #include <gtest/gtest.h>
 
 #include "sections.h"
+#include "unfold_geometry.h"
 
 using namespace relicscan::unfold;
 
 namespace
 {
 
-/* A polyline at angle rho through the (radius, height) corners given, every step mm. */
+/* A dense profile through the (radius, height) corners given, at angle rho. */
 MeridianPolyline polyline(
     const std::vector<Eigen::Vector2d> &corners, double rho = 0.0, double step = 0.05)
 {
-	MeridianPolyline m;
-	auto push = [&](const Eigen::Vector2d &q) {
-		const Eigen::Vector3d p(q.x() * std::cos(rho), q.x() * std::sin(rho), q.y());
-		m.arc.push_back(m.p.empty() ? 0.0 : m.arc.back() + (p - m.p.back()).norm());
-		m.p.push_back(p);
-	};
-	push(corners[0]);
-	for (size_t c = 1; c < corners.size(); c++) {
-		const int n
-		    = static_cast<int>(std::ceil((corners[c] - corners[c - 1]).norm() / step));
-		for (int k = 1; k <= n; k++)
-			push(corners[c - 1] + (corners[c] - corners[c - 1]) * k / n);
-	}
-	return m;
+	return relicscan::unfold::test::profilePolyline(corners, rho, step);
 }
 
 /* A degree-1 B-spline in (radius, height) through two points. */
@@ -156,6 +144,7 @@ TEST(Sections, AutoSplitsAlongTheMeridianWhereAQuarterOfTheWallRunsFlat)
 	EXPECT_FALSE(chooseSplit(flare, 0));
 	const MeridianPolyline cup = polyline({{0, 0}, {40, 0}, {40, 60}});
 	EXPECT_TRUE(chooseSplit(cup, 0)) << "the base counts from the profile's start";
-	const size_t wallStart = static_cast<size_t>(std::lower_bound(cup.arc.begin(), cup.arc.end(), 40.0) - cup.arc.begin());
+	const size_t wallStart = static_cast<size_t>(
+	    std::lower_bound(cup.arc.begin(), cup.arc.end(), 40.0) - cup.arc.begin());
 	EXPECT_FALSE(chooseSplit(cup, wallStart));
 }
