@@ -68,38 +68,41 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	 * and |relief| (a min-heap each, touched only by a value above its least); the rank-th
 	 * largest of their union is the rank-th largest of all (kthLargestAbs when too few or all
 	 * near zero). */
-	std::vector<uint8_t> wall(n);
 	const size_t chunks = chunkCount(n, kPointChunk);
 	std::vector<std::vector<float>> topD(chunks), topR(chunks);
 	std::vector<float> maxD(chunks, 0.0f), maxR(chunks, 0.0f), maxAll(chunks, 0.0f);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		/* Each heap starts as rank zeros (a valid min-heap; |values| are >= 0, so the
+		 * rank-th largest is the same, or zero where there are fewer: then the fallback, as
+		 * before), so that a point costs two comparisons and no size check. */
 		std::vector<float> &hd = topD[ch], &hr = topR[ch];
-		hd.reserve(rank);
-		hr.reserve(rank);
+		hd.assign(rank, 0.0f);
+		hr.assign(rank, 0.0f);
 		auto offer = [&](std::vector<float> &h, float a) {
-			if (h.size() < rank) {
-				h.push_back(a);
-				std::push_heap(h.begin(), h.end(), std::greater<float>());
-			} else if (a > h.front()) {
-				std::pop_heap(h.begin(), h.end(), std::greater<float>());
-				h.back() = a;
-				std::push_heap(h.begin(), h.end(), std::greater<float>());
-			}
+			std::pop_heap(h.begin(), h.end(), std::greater<float>());
+			h.back() = a;
+			std::push_heap(h.begin(), h.end(), std::greater<float>());
 		};
-		float md = 0.0f, mr = 0.0f, ma = 0.0f;
+		const float *__restrict d = in.d.data(), *__restrict rel = in.relief.data();
+		const uint8_t *__restrict part = in.part.data(),
+					  *__restrict beyond = in.beyondRows.data();
+		float md = 0.0f, mr = 0.0f, ma = 0.0f, floorD = 0.0f, floorR = 0.0f;
 		for (size_t k = begin; k < end; k++) {
-			const float ad = std::abs(in.d[k]);
+			const float ad = std::abs(d[k]), ar = std::abs(rel[k]);
 			ma = std::max(ma, ad);
-			const bool w = onWall(k);
-			wall[k] = w;
-			if (w) {
-				const float ar = std::abs(in.relief[k]);
-				md = std::max(md, ad);
-				mr = std::max(mr, ar);
-				if (hd.size() < rank || ad > hd.front())
+			const bool w = (rel[k] >= innerBelow) & (d[k] >= innerBelow)
+			    & (part[k] == 0) & (beyond[k] == 0);
+			md = std::max(md, w ? ad : 0.0f);
+			mr = std::max(mr, w ? ar : 0.0f);
+			if (w && (ad > floorD || ar > floorR)) [[unlikely]] {
+				if (ad > floorD) {
 					offer(hd, ad);
-				if (hr.size() < rank || ar > hr.front())
+					floorD = hd.front();
+				}
+				if (ar > floorR) {
 					offer(hr, ar);
+					floorR = hr.front();
+				}
 			}
 		}
 		maxD[ch] = md;
@@ -121,6 +124,11 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 			if (high[rank - 1] >= 1e-5f * top)
 				return static_cast<double>(high[rank - 1]);
 		}
+		/* Rare (fewer wall points than the rank, or nearly all at zero): the wall mask
+		 * then. */
+		std::vector<uint8_t> wall(n);
+		for (size_t k = 0; k < n; k++)
+			wall[k] = onWall(k);
 		return kthLargestAbs(values, wall, rank);
 	};
 	result.gammaDmaxMm = kth(topD, maxD, in.d);
