@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "relicscan/common/log.h"
+#include "relicscan/common/parallel.h"
 
 namespace relicscan::unfold
 {
@@ -42,20 +43,37 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 	/* The heights in bins of a half spacing, an empty bin either side (no peak's window is cut
 	 * by the range's end). */
 	float zLo = HUGE_VALF, zHi = -HUGE_VALF;
-	for (size_t k = 0; k < n; k++)
-		if (used(k)) {
-			zLo = std::min(zLo, z[k]);
-			zHi = std::max(zHi, z[k]);
-		}
+	if (options.zMax > options.zMin) {
+		zLo = static_cast<float>(options.zMin);
+		zHi = static_cast<float>(options.zMax);
+	} else {
+		for (size_t k = 0; k < n; k++)
+			if (used(k)) {
+				zLo = std::min(zLo, z[k]);
+				zHi = std::max(zHi, z[k]);
+			}
+	}
 	if (!(zHi > zLo))
 		return out;
 	bin = std::max(bin, (zHi - zLo) / 1e6);
 	zLo -= static_cast<float>(bin);
 	const int bins = static_cast<int>(std::floor((zHi - zLo) / bin)) + 2;
+	/* Per chunk on all cores, then summed (the same counts in any order). */
+	const float invBin = static_cast<float>(1.0 / bin);
+	const size_t chunks = chunkCount(n, kPointChunk);
+	std::vector<std::vector<uint32_t>> chunkCounts(chunks);
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		std::vector<uint32_t> &c = chunkCounts[ch];
+		c.assign(bins, 0);
+		for (size_t k = begin; k < end; k++)
+			if (used(k))
+				c[std::clamp(
+				    static_cast<int>((z[k] - zLo) * invBin), 0, bins - 1)]++;
+	});
 	std::vector<uint32_t> count(bins, 0);
-	for (size_t k = 0; k < n; k++)
-		if (used(k))
-			count[std::min(bins - 1, static_cast<int>((z[k] - zLo) / bin))]++;
+	for (const auto &c : chunkCounts)
+		for (int q = 0; q < bins; q++)
+			count[q] += c[q];
 	auto at = [&](int b) -> double { return b >= 0 && b < bins ? count[b] : 0.0; };
 	auto window = [&](int b) { return at(b - 1) + at(b) + at(b + 1); };
 
@@ -96,6 +114,8 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 	};
 	const double margin = 0.25 * spacing, clearlyInside = std::max(2.0, 4.0 * spacing);
 	const double density = 1.0 / (spacing * spacing);
+	if (chosen.empty())
+		return out;
 	out.level.assign(n, 0);
 	std::vector<uint32_t> nearby;
 	std::vector<float> zs;

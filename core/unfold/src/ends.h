@@ -23,6 +23,8 @@ struct EndsOptions {
 	 * radius 43 mm over bins of 0.2 mm gives 4.6). */
 	double minContrast = 2.0;
 	int angleBins = 36; // the wall's radius around the disc, per sector
+	/* The points' height range when the caller knows it (zMax > zMin), else found in a pass. */
+	double zMin = 0.0, zMax = 0.0;
 };
 
 struct EndLevel {

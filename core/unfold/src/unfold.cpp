@@ -496,6 +496,8 @@ void Unfolder::Impl::findAppendages()
 	{
 		EndsOptions eo;
 		eo.spacingMm = cyl.spacingMm;
+		eo.zMin = cyl.zMin;
+		eo.zMax = cyl.zMax;
 		EndsResult found = findInteriorEnds(cyl.r, cyl.theta, cyl.z, {}, eo);
 		ends = std::move(found.levels);
 		if (!ends.empty())
