@@ -20,20 +20,17 @@ BaseProfile findBaseProfile(
 	const double rho = options.angleRad;
 	if (mline.p.size() > 1) {
 		double rMaxM = 0.0;
-		for (const auto &p : mline.p)
-			rMaxM = std::max(rMaxM, std::hypot(p.x(), p.y()));
-		if (std::hypot(mline.p[0].x(), mline.p[0].y()) < 0.35 * rMaxM) {
+		for (size_t k = 0; k < mline.p.size(); k++)
+			rMaxM = std::max(rMaxM, radiusAt(mline, k));
+		if (radiusAt(mline, 0) < 0.35 * rMaxM) {
 			const double flat = std::tan(20.0 * M_PI / 180.0);
-			size_t k = 0, k2 = 0;
+			size_t k = 0;
 			double startAngle = 0.0;
 			size_t bendStart = SIZE_MAX;
 			const double kBend = 5.0 * M_PI / 180.0;
 			for (; k + 1 < mline.p.size(); k++) {
-				while (
-				    k2 + 1 < mline.p.size() && mline.arc[k2] < mline.arc[k] + 1.0)
-					k2++;
-				const double dr = std::hypot(mline.p[k2].x(), mline.p[k2].y())
-				    - std::hypot(mline.p[k].x(), mline.p[k].y());
+				const size_t k2 = sampleAfter(mline, k, 1.0);
+				const double dr = radiusAt(mline, k2) - radiusAt(mline, k);
 				const double dz = mline.p[k2].z() - mline.p[k].z();
 				if (!(dr > 0.0) || std::abs(dz) > flat * dr)
 					break;
@@ -61,13 +58,10 @@ BaseProfile findBaseProfile(
 	 * slope passes 20 degrees a little up the wall: the corner is where the base's line (its
 	 * first 70 %) meets the wall's (2 to 6 mm past that point). */
 	if (kBase > 0) {
-		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
-		size_t kb = static_cast<size_t>(0.7 * kBase), kw0 = kBase, kw1 = kBase;
-		while (kw0 + 1 < mline.p.size() && mline.arc[kw0] < mline.arc[kBase] + 2.0)
-			kw0++;
-		kw1 = kw0;
-		while (kw1 + 1 < mline.p.size() && mline.arc[kw1] < mline.arc[kBase] + 6.0)
-			kw1++;
+		auto rAt = [&](size_t k) { return radiusAt(mline, k); };
+		const size_t kb = static_cast<size_t>(0.7 * kBase),
+			     kw0 = sampleAfter(mline, kBase, 2.0),
+			     kw1 = sampleAfter(mline, kBase, 6.0);
 		const Eigen::Vector2d b0(rAt(0), mline.p[0].z()), b1(rAt(kb), mline.p[kb].z());
 		const Eigen::Vector2d w0(rAt(kw0), mline.p[kw0].z()),
 		    w1(rAt(kw1), mline.p[kw1].z());
@@ -105,7 +99,7 @@ BaseProfile findBaseProfile(
 	 * spline again; it starts on the axis (the base's line from the spline's first sample). The
 	 * rows' heights, the split along the meridian and the base's relief follow it. */
 	if (refinedCorner) {
-		auto rAt = [&](size_t k) { return std::hypot(mline.p[k].x(), mline.p[k].y()); };
+		auto rAt = [&](size_t k) { return radiusAt(mline, k); };
 		const double c = std::cos(rho), sn = std::sin(rho),
 			     step = std::max(0.01, mline.arc.back() / 4000.0);
 		MeridianPolyline sharp;

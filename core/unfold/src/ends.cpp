@@ -123,7 +123,9 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 	std::vector<float> wall(sectors);
 	for (int b : chosen) {
 		const double zc = zLo + (b + 0.5) * bin;
-		const double reach = 1.0 + 2.0 + kWallBandMm + 1.0;
+		/* The level lies within 1 mm of the peak, its thickness at most 1 mm, the bands
+		 * below and above it from gapZ (below) out to kWallBandMm beyond. */
+		const double reach = 1.0 + std::max({3.0, 2.0 * spacing, 0.3}) + kWallBandMm;
 		nearby.clear();
 		for (size_t k = 0; k < n; k++)
 			if (used(k) && std::abs(z[k] - zc) < reach && out.level[k] == 0)

@@ -60,17 +60,19 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an
 	 * inner wall, a lid), not an appendage or the base, and with its foot on the grid (beyond
 	 * the first and last rows D is an extrapolation: the end of a rim turning over). */
-	auto onWall = [&](size_t k) {
-		return in.relief[k] >= innerBelow && in.d[k] >= innerBelow && in.part[k] == 0
-		    && !in.beyondRows[k];
+	const float *__restrict d = in.d.data(), *__restrict rel = in.relief.data();
+	const uint8_t *__restrict part = in.part.data(), *__restrict beyond = in.beyondRows.data();
+	auto onWall = [=](size_t k) {
+		return (rel[k] >= innerBelow) & (d[k] >= innerBelow) & (part[k] == 0)
+		    & (beyond[k] == 0);
 	};
-	/* Both maxima in one pass on all cores: the wall mask with each chunk's rank largest |D|
-	 * and |relief| (a min-heap each, touched only by a value above its least); the rank-th
-	 * largest of their union is the rank-th largest of all (kthLargestAbs when too few or all
-	 * near zero). */
+	/* Both maxima in one pass on all cores: each chunk's rank largest |D| and |relief| on the
+	 * wall (a min-heap each, touched only by a value above its least); the rank-th largest of
+	 * their union is the rank-th largest of all (kthLargestAbs when all but a few are near
+	 * zero). */
 	const size_t chunks = chunkCount(n, kPointChunk);
 	std::vector<std::vector<float>> topD(chunks), topR(chunks);
-	std::vector<float> maxD(chunks, 0.0f), maxR(chunks, 0.0f), maxAll(chunks, 0.0f);
+	std::vector<float> maxAll(chunks, 0.0f);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		/* Each heap starts as rank zeros (a valid min-heap; |values| are >= 0, so the
 		 * rank-th largest is the same, or zero where there are fewer: then the fallback, as
@@ -83,18 +85,11 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 			h.back() = a;
 			std::push_heap(h.begin(), h.end(), std::greater<float>());
 		};
-		const float *__restrict d = in.d.data(), *__restrict rel = in.relief.data();
-		const uint8_t *__restrict part = in.part.data(),
-					  *__restrict beyond = in.beyondRows.data();
-		float md = 0.0f, mr = 0.0f, ma = 0.0f, floorD = 0.0f, floorR = 0.0f;
+		float ma = 0.0f, floorD = 0.0f, floorR = 0.0f;
 		for (size_t k = begin; k < end; k++) {
 			const float ad = std::abs(d[k]), ar = std::abs(rel[k]);
 			ma = std::max(ma, ad);
-			const bool w = (rel[k] >= innerBelow) & (d[k] >= innerBelow)
-			    & (part[k] == 0) & (beyond[k] == 0);
-			md = std::max(md, w ? ad : 0.0f);
-			mr = std::max(mr, w ? ar : 0.0f);
-			if (w && (ad > floorD || ar > floorR)) [[unlikely]] {
+			if (onWall(k) && (ad > floorD || ar > floorR)) [[unlikely]] {
 				if (ad > floorD) {
 					offer(hd, ad);
 					floorD = hd.front();
@@ -105,44 +100,42 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 				}
 			}
 		}
-		maxD[ch] = md;
-		maxR[ch] = mr;
 		maxAll[ch] = ma;
 	});
 	result.maxAbsD = n ? *std::max_element(maxAll.begin(), maxAll.end()) : 0.0;
-	auto kth = [&](std::vector<std::vector<float>> &parts, const std::vector<float> &maxima,
-		       std::span<const float> values) {
-		const float top = chunks ? *std::max_element(maxima.begin(), maxima.end()) : 0.0f;
+	std::vector<uint8_t> wall; // the wall mask, made only for the rare fallback
+	auto kth = [&](std::vector<std::vector<float>> &heaps, std::span<const float> values) {
+		std::vector<float> high; // at least rank values: each heap holds rank
+		for (const auto &h : heaps)
+			high.insert(high.end(), h.begin(), h.end());
+		if (high.empty())
+			return 0.0;
+		/* The largest wall value is in its chunk's heap. */
+		const float top = *std::max_element(high.begin(), high.end());
 		if (!(top > 0.0f))
 			return 0.0;
-		std::vector<float> high;
-		for (const auto &part : parts)
-			high.insert(high.end(), part.begin(), part.end());
-		if (high.size() >= rank) {
-			std::nth_element(high.begin(), high.begin() + (rank - 1), high.end(),
-			    std::greater<float>());
-			if (high[rank - 1] >= 1e-5f * top)
-				return static_cast<double>(high[rank - 1]);
+		std::nth_element(
+		    high.begin(), high.begin() + (rank - 1), high.end(), std::greater<float>());
+		if (high[rank - 1] >= 1e-5f * top)
+			return static_cast<double>(high[rank - 1]);
+		/* Fewer wall points than the rank, or nearly all at zero. */
+		if (wall.empty()) {
+			wall.resize(n);
+			for (size_t k = 0; k < n; k++)
+				wall[k] = onWall(k);
 		}
-		/* Rare (fewer wall points than the rank, or nearly all at zero): the wall mask
-		 * then. */
-		std::vector<uint8_t> wall(n);
-		for (size_t k = 0; k < n; k++)
-			wall[k] = onWall(k);
 		return kthLargestAbs(values, wall, rank);
 	};
-	result.gammaDmaxMm = kth(topD, maxD, in.d);
-	result.maxAbsRelief = kth(topR, maxR, in.relief);
+	result.gammaDmaxMm = kth(topD, in.d);
+	result.maxAbsRelief = kth(topR, in.relief);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);
 	const float lo = static_cast<float>(options.lo), hi = static_cast<float>(options.hi);
 	std::vector<size_t> chunkKept(chunks, 0);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		const float *__restrict d = in.d.data();
 		float *__restrict gamma = result.gamma.data();
 		uint8_t *__restrict keptOut = result.kept.data();
-		const uint8_t *__restrict part = in.part.data();
 		size_t count = 0;
 		for (size_t k = begin; k < end; k++) {
 			const float g = maxAbs > 0

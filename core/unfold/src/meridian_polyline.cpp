@@ -65,4 +65,12 @@ Eigen::Vector3d atArc(const MeridianPolyline &m, double s)
 	return m.p[k - 1] + f * (m.p[k] - m.p[k - 1]);
 }
 
+size_t sampleAfter(const MeridianPolyline &m, size_t k, double mm)
+{
+	if (k + 1 >= m.p.size())
+		return m.p.empty() ? 0 : m.p.size() - 1;
+	const auto it = std::lower_bound(m.arc.begin() + k + 1, m.arc.end() - 1, m.arc[k] + mm);
+	return static_cast<size_t>(it - m.arc.begin());
+}
+
 } // namespace relicscan::unfold

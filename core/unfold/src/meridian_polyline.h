@@ -1,5 +1,7 @@
 #pragma once
 
+#include <cmath>
+#include <cstddef>
 #include <vector>
 
 #include <Eigen/Core>
@@ -23,6 +25,15 @@ MeridianPolyline sampleMeridian(const BSplineCurve &curve, double angleRad, int 
  * farthest from the plane's origin (the outer profile). Falls back to the nearest end. */
 Eigen::Vector3d crossPlane(
     const MeridianPolyline &m, const Eigen::Vector3d &o, const Eigen::Vector3d &t);
+
+/* Sample k's distance from the axis. */
+inline double radiusAt(const MeridianPolyline &m, size_t k)
+{
+	return std::hypot(m.p[k].x(), m.p[k].y());
+}
+
+/* The first sample after k at least mm of arc past it (the last sample if none). */
+size_t sampleAfter(const MeridianPolyline &m, size_t k, double mm);
 
 /* The point at arc length s along the polyline (clamped to its ends). */
 Eigen::Vector3d atArc(const MeridianPolyline &m, double s);

@@ -281,11 +281,11 @@ struct Canvas {
 
 /* The relief's scale: the 99th percentile of |D| over drawn pixels, capped at a few robust
  * sigmas so that lids or an inner wall do not wash the decoration out. */
-double reliefScale(const Canvas &cv, bool wanted, double dScale, double fallback)
+double reliefScale(const Canvas &canvas, bool wanted, double dScale, double fallback)
 {
-	const size_t npx = cv.npx;
-	const float *dp = cv.dp;
-	const uint8_t *fp = cv.fp;
+	const size_t npx = canvas.npx;
+	const float *dp = canvas.dp;
+	const uint8_t *fp = canvas.fp;
 	double scale = 0.0;
 	if (wanted) {
 		/* Over every third pixel that is drawn: a histogram of |D| on all cores finds the
@@ -350,14 +350,13 @@ double reliefScale(const Canvas &cv, bool wanted, double dScale, double fallback
 }
 
 /* relief.png: the relief in a diverging colour scale to +-scale, shaded, with its bar. */
-void drawRelief(const Canvas &cv, double scale, const RasterOptions &options, RasterResult &res)
+void drawRelief(const Canvas &canvas, double scale, const RasterOptions &options, RasterResult &res)
 {
-	const int w = cv.w;
-	const int h = cv.h;
-	const double S = cv.S;
-	const float *dp = cv.dp;
-	const uint8_t *fp = cv.fp;
-	auto sp = [&cv](size_t p) { return cv.sp(p); };
+	const int w = canvas.w;
+	const int h = canvas.h;
+	const double S = canvas.S;
+	const float *dp = canvas.dp;
+	const uint8_t *fp = canvas.fp;
 	res.relief = makeLegendImage(w, h);
 	cv::Mat out = wrap(res.relief);
 	const float invScale = static_cast<float>(1.0 / scale);
@@ -368,7 +367,7 @@ void drawRelief(const Canvas &cv, double scale, const RasterOptions &options, Ra
 			if (!fp[p])
 				continue;
 			const cv::Vec3f col = diverging(dp[p] * invScale);
-			const float s = 0.45f + 0.55f * sp(p);
+			const float s = 0.45f + 0.55f * canvas.sp(p);
 			o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
@@ -384,14 +383,12 @@ void drawRelief(const Canvas &cv, double scale, const RasterOptions &options, Ra
 /* sections.png: the cells in colours over the shading, the grid, the appendages and the prime
  * meridian. */
 void drawSections(
-    const Canvas &cv, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
+    const Canvas &canvas, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
 {
-	const int w = cv.w;
-	const int h = cv.h;
-	const uint8_t *fp = cv.fp;
-	const int32_t *cells = cv.cells;
-	auto sp = [&cv](size_t p) { return cv.sp(p); };
-	auto toPx = [&cv](const Eigen::Vector2d &pt) { return cv.toPx(pt); };
+	const int w = canvas.w;
+	const int h = canvas.h;
+	const uint8_t *fp = canvas.fp;
+	const int32_t *cells = canvas.cells;
 	const int rows = u.rows;
 	const int cols = u.cols;
 	const int stride = u.cols + 1;
@@ -416,7 +413,7 @@ void drawSections(
 			if (!fp[p] || cells[p] < 0)
 				continue;
 			const cv::Vec3f &col = cellColour[cells[p]];
-			const float s = 0.7f + 0.3f * sp(p);
+			const float s = 0.7f + 0.3f * canvas.sp(p);
 			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
@@ -425,8 +422,8 @@ void drawSections(
 	const int seam = u.seamColumn;
 	const cv::Scalar grid(40, 40, 40);
 	auto node = [&](int i, int j, bool leftSide) {
-		return toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
-				     : u.developedControlPoints[i * stride + j]);
+		return canvas.toPx(leftSide ? u.developedControlPointsLeft[i * stride + j]
+					    : u.developedControlPoints[i * stride + j]);
 	};
 	for (int i = 0; i <= rows; i++) {
 		std::vector<cv::Point> a, b;
@@ -454,7 +451,7 @@ void drawSections(
 		for (size_t k = 0; k < n; k++) {
 			if (u.part[k] != 2)
 				continue;
-			const cv::Point q = toPx(Eigen::Vector2d(u.x[k], u.y[k]));
+			const cv::Point q = canvas.toPx(Eigen::Vector2d(u.x[k], u.y[k]));
 			if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h)
 				continue;
 			uint8_t *px = o + 3 * (static_cast<size_t>(q.y) * w + q.x);
@@ -471,13 +468,13 @@ void drawSections(
 }
 
 /* relief16.png: the relief in 16 bits about relief16Zero, 32000 units to the largest |relief|. */
-void drawRelief16(const Canvas &cv, const UnfoldResult &u, bool smooth,
+void drawRelief16(const Canvas &canvas, const UnfoldResult &u, bool smooth,
     const RasterOptions &options, RasterResult &res)
 {
-	const int w = cv.w;
-	const int h = cv.h;
-	const float *dp = cv.dp;
-	const uint8_t *fp = cv.fp;
+	const int w = canvas.w;
+	const int h = canvas.h;
+	const float *dp = canvas.dp;
+	const uint8_t *fp = canvas.fp;
 	const double maxAbs = std::max(smooth ? u.maxAbsRelief : u.maxAbsD, 1e-6);
 	res.relief16MmPerUnit = maxAbs / 32000.0;
 	res.relief16 = makeImage(w, h, 1, 16, 0);
@@ -496,13 +493,13 @@ void drawRelief16(const Canvas &cv, const UnfoldResult &u, bool smooth,
 
 /* distortion.png: each cell's stretch along the rows and along the meridian, two panels. */
 void drawDistortion(
-    const Canvas &cv, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
+    const Canvas &canvas, const UnfoldResult &u, const RasterOptions &options, RasterResult &res)
 {
-	const int w = cv.w;
-	const int h = cv.h;
-	const double S = cv.S;
-	const uint8_t *fp = cv.fp;
-	const int32_t *cells = cv.cells;
+	const int w = canvas.w;
+	const int h = canvas.h;
+	const double S = canvas.S;
+	const uint8_t *fp = canvas.fp;
+	const int32_t *cells = canvas.cells;
 	/* Two panels at half size: stretch along rows | along the meridian. */
 	const int pw = std::max(1, w / 2), ph = std::max(1, h / 2);
 	const float full = 0.05f; // 5 % stretch at the end of the colour bar
@@ -592,7 +589,8 @@ RasterResult renderImages(
 	/* Hill shading of D (light from the upper left), central differences, in 1/255 steps; not
 	 * needed when only the colour image of a coloured cloud is asked for (the dial's
 	 * re-render). */
-	std::unique_ptr<uint8_t[]> shade(needShade ? new uint8_t[npx] : nullptr); // every pixel written below
+	std::unique_ptr<uint8_t[]> shade(
+	    needShade ? new uint8_t[npx] : nullptr); // every pixel written below
 	if (needShade) {
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
@@ -637,33 +635,33 @@ RasterResult renderImages(
 		options.onImage("unfolded.png", res.unfolded, res.dpi);
 	/* The images that take longest to encode are drawn first (relief, then sections), so that
 	 * their encoding overlaps the drawing of the others. */
-	Canvas cv;
-	cv.w = w;
-	cv.h = h;
-	cv.npx = npx;
-	cv.S = S;
-	cv.xmin = xmin;
-	cv.ymax = ymax;
-	cv.dp = dp;
-	cv.fp = fp;
-	cv.cells = cells;
-	cv.shade = sh;
+	Canvas canvas;
+	canvas.w = w;
+	canvas.h = h;
+	canvas.npx = npx;
+	canvas.S = S;
+	canvas.xmin = xmin;
+	canvas.ymax = ymax;
+	canvas.dp = dp;
+	canvas.fp = fp;
+	canvas.cells = cells;
+	canvas.shade = sh;
 	/* The relief's scale (reliefScale), then the images. */
 	const double scale
-	    = reliefScale(cv, options.relief, dScale, smooth ? u.maxAbsRelief : u.maxAbsD);
+	    = reliefScale(canvas, options.relief, dScale, smooth ? u.maxAbsRelief : u.maxAbsD);
 	res.reliefScaleMm = scale;
 
 	if (options.relief)
-		drawRelief(cv, scale, options, res);
+		drawRelief(canvas, scale, options, res);
 
 	if (options.sections)
-		drawSections(cv, u, options, res);
+		drawSections(canvas, u, options, res);
 
 	if (options.relief16)
-		drawRelief16(cv, u, smooth, options, res);
+		drawRelief16(canvas, u, smooth, options, res);
 
 	if (options.distortion && !u.distortion.empty())
-		drawDistortion(cv, u, options, res);
+		drawDistortion(canvas, u, options, res);
 	if (options.base && !u.baseIndex.empty()) {
 		drawBase(cloud, u, S, res);
 		if (options.onImage && !res.base.empty())

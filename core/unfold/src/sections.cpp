@@ -48,11 +48,8 @@ bool chooseSplit(const MeridianPolyline &profile, size_t wallStart)
 	double flatArc = 0.0;
 	size_t k = wallStart;
 	while (k + 1 < m) {
-		size_t k2 = k + 1;
-		while (k2 + 1 < m && profile.arc[k2] < profile.arc[k] + 1.0)
-			k2++;
-		const double dr = std::hypot(profile.p[k2].x(), profile.p[k2].y())
-		    - std::hypot(profile.p[k].x(), profile.p[k].y());
+		const size_t k2 = sampleAfter(profile, k, 1.0);
+		const double dr = radiusAt(profile, k2) - radiusAt(profile, k);
 		const double dz = profile.p[k2].z() - profile.p[k].z();
 		if (std::abs(dz) <= flat * std::abs(dr))
 			flatArc += profile.arc[k2] - profile.arc[k];

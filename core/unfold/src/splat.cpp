@@ -11,8 +11,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "counting_sort.h"
-#include "robust.h"
 #include "relicscan/common/parallel.h"
+#include "robust.h"
 
 namespace relicscan::unfold
 {
@@ -263,11 +263,12 @@ Splat splatPoints(
 		const int maxRows = tileRows + 2 * R;
 		const size_t sumPlane = static_cast<size_t>(maxRows) * pw,
 			     rowPlane = static_cast<size_t>(maxRows) * w;
-		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of sums it
-		 * uses, and the row and box sums are written before they are read. */
+		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of
+		 * sums it uses, and the row and box sums are written before they are read. */
 		std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
 		std::unique_ptr<float[]> rowSums(new float[R > 0 ? planes * rowPlane : 0]);
-		std::unique_ptr<float[]> box(new float[R > 0 ? static_cast<size_t>(planes) * w : 0]);
+		std::unique_ptr<float[]> box(
+		    new float[R > 0 ? static_cast<size_t>(planes) * w : 0]);
 		for (int t = tr.start; t < tr.end; t++) {
 			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
 			const int a0 = std::max(0, r0 - R),

@@ -170,7 +170,6 @@ struct Unfolder::Impl {
 	std::map<std::string, SectionFitResult> sectionCache;
 	std::mutex sectionMutex; // the sections are fitted in parallel
 
-	size_t appendagePoints = 0;
 	/* The flat ends inside the wall (cyl.appendage 2 + their index), found with the axis. */
 	std::vector<EndLevel> ends;
 	/* The smooth profile r0(z) of the relief (see prepareSmoothProfile), tabulated. */
@@ -479,7 +478,6 @@ void Unfolder::Impl::findAppendages()
 	 * flange, part of the relic of revolution). */
 	const size_t n = cyl.size();
 	cyl.appendage.clear();
-	appendagePoints = 0;
 	ends.clear();
 	slabHarmonics.clear();
 	slabRadius.clear();
@@ -735,7 +733,7 @@ void Unfolder::Impl::findAppendages()
 			counts[sl] += found;
 		}
 	});
-	appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));
+	const size_t appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));
 	if (appendagePoints > 0 || !ends.empty())
 		cyl.appendage = std::move(flags);
 }
@@ -1104,10 +1102,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
 	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
 	 * the wall, each part in equal arcs. */
-	const int nBase = !separateBase && haveCorner && !meridianGuide && split == SplitMode::Meridian
+	const int nBase = split == SplitMode::Meridian && haveCorner && !meridianGuide
 				  ? std::clamp(static_cast<int>(std::lround(rows * mline.arc[kBase] / mline.arc.back())), 1, rows - 1)
 				  : 0;
+	/* Row nBase lies on the base's corner (a base drawn apart, or one developed across). */
 	const int cornerRow = nBase;
+	const bool rowOnCorner = haveCorner && (separateBase || nBase > 0);
 	const double wallStartArc = separateBase || nBase > 0 ? mline.arc[kBase] : 0.0;
 	/* The base's rows at radii r_i = r_corner i / nBase from the axis, each at the median height
 	 * of the points around it all around the axis (within a row's width of r_i and 2 mm of the
@@ -1150,7 +1150,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	plan.split = split;
 	plan.kBase = kBase;
 	plan.haveCorner = haveCorner;
-	plan.cornerRow = haveCorner && (separateBase || nBase > 0);
+	plan.cornerRow = rowOnCorner;
 	plan.cornerRZ = cornerRZ;
 	plan.nBase = nBase;
 	plan.wallStartArc = wallStartArc;
@@ -1197,7 +1197,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 			/* The first row on a base's corner: a slab about it holds the base's edge inside
 			 * the wall, which pulls the fit in; the slab just above it, whose fit (quadratic
 			 * in the height) reaches down to the corner, holds only the wall. */
-			if (i == cornerRow && haveCorner && (separateBase || nBase > 0))
+			if (i == cornerRow && rowOnCorner)
 				k = std::ceil((sec.origin[i].z() + halfWidth - m.cyl.zMin) / gridStep);
 			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
 			fitOffset = sec.origin[i].z() - fitOrigin.z();
@@ -1309,7 +1309,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	}
 	Parts parts = assignParts(m.cyl, m.ends, result.relief, pao);
 	result.part = std::move(parts.part);
-	result.appendagePoints = m.appendagePoints;
+	result.appendagePoints = parts.appendagePoints;
 	result.basePoints = parts.basePoints;
 	result.endPoints = parts.endPoints;
 	result.endLevelsMm = std::move(parts.endLevelsMm);
