@@ -37,6 +37,9 @@ struct SliceFit {
  * radius (a noisy scan is not refused for its noise, nor a box accepted for its scatter). */
 constexpr double kInlierMin = 0.02, kInlierMax = 0.05;
 
+/* The input's Z wins over a direction whose inlier share is at most this much larger. */
+constexpr double kPreferZ = 0.02;
+
 SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &origin,
 		   const Eigen::Vector3d &direction)
 {
@@ -353,7 +356,7 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		/* Coarse to fine: every principal axis (a squat relic has its symmetry axis as the
 		 * smallest, a tall one as the largest) and the input's Z through the centroid are
 		 * refined on a quarter of the sample; the one with the largest inlier share wins, the
-		 * input's Z when it fits as well (within 2 points of share); the winner is polished on
+		 * input's Z when it fits as well (within kPreferZ of share); the winner is polished on
 		 * all of the sample. */
 		std::vector<Eigen::Vector3d> coarse;
 		for (size_t i = 0; i < sample.size(); i += 4)
@@ -362,19 +365,33 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 			coarse = sample;
 		std::vector<Eigen::Vector3d> starts = {eig.eigenvectors().col(0), eig.eigenvectors().col(1),
 						       eig.eigenvectors().col(2), Eigen::Vector3d::UnitZ()};
-		std::vector<std::pair<double, int>> screen;
-		for (int k = 0; k < 4; k++)
-			screen.emplace_back(-fitSlices(coarse, centroid, starts[k]).inlierShare, k);
-		/* Best screened first; of equal ones the input's Z (it wins a tie below anyway). */
-		std::sort(screen.begin(), screen.end(), [](const auto &a, const auto &b) {
-			if (a.first != b.first)
-				return a.first < b.first;
-			return (a.second == 3) != (b.second == 3) ? a.second == 3 : a.second < b.second;
-		});
 		std::vector<Trial> trials(4);
 		std::vector<bool> tried(4, false);
 		double bestShare = -1.0;
 		int bestK = -1;
+		auto record = [&](int k) {
+			tried[k] = true;
+			logger->debug("axis trial {}: inlier share {:.3f}, scatter {:.4f}, {} slices", k,
+				      trials[k].fit.inlierShare, trials[k].fit.scatter, trials[k].fit.centres.size());
+			if (trials[k].fit.centres.size() >= 3 && trials[k].fit.inlierShare > bestShare) {
+				bestShare = trials[k].fit.inlierShare;
+				bestK = k;
+			}
+		};
+		/* The input's Z first (a station scan, and most exports, stand the relic on it): a
+		 * share is at most 1, so when Z's is within kPreferZ of that no other direction can
+		 * take its place and none is tried. */
+		trials[3] = refine(coarse, centroid, starts[3], 12);
+		record(3);
+		const bool zSettles = trials[3].fit.centres.size() >= 3 && trials[3].fit.inlierShare >= 1.0 - kPreferZ;
+		if (zSettles)
+			logger->debug("axis: the input's Z fits (share {:.3f}): no other direction tried",
+				      trials[3].fit.inlierShare);
+		/* Else the principal axes, the best screened first. */
+		std::vector<std::pair<double, int>> screen;
+		for (int k = 0; k < 3 && !zSettles; k++)
+			screen.emplace_back(-fitSlices(coarse, centroid, starts[k]).inlierShare, k);
+		std::sort(screen.begin(), screen.end());
 		for (const auto &[negShare, k] : screen) {
 			/* A start within a degree of an axis already refined converges to it: that trial
 			 * stands for it (a station scan's Z is its largest principal axis, or near it). */
@@ -389,17 +406,12 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 				logger->debug("axis trial {}: within a degree of trial {}", k, same);
 				continue;
 			}
+			/* A trial still 0.3 below the best after a few iterations is given up. */
 			trials[k] = refine(coarse, centroid, starts[k], 12, bestShare - 0.3);
-			tried[k] = true;
-			logger->debug("axis trial {}: inlier share {:.3f}, scatter {:.4f}, {} slices", k,
-				      trials[k].fit.inlierShare, trials[k].fit.scatter, trials[k].fit.centres.size());
-			if (trials[k].fit.centres.size() >= 3 && trials[k].fit.inlierShare > bestShare) {
-				bestShare = trials[k].fit.inlierShare;
-				bestK = k;
-			}
+			record(k);
 		}
 		if (bestK >= 0 && bestK != 3 && trials[3].fit.centres.size() >= 3 &&
-		    trials[3].fit.inlierShare >= bestShare - 0.02)
+		    trials[3].fit.inlierShare >= bestShare - kPreferZ)
 			bestK = 3;
 		if (bestK >= 0)
 			best = trials[bestK];
