@@ -442,11 +442,18 @@ private:
 				tokenCount[t] = static_cast<uint8_t>(n + dCount);
 			}
 		}
-		for (size_t t = 0; t < nTokens_; t++) {
-			const uint16_t token = tokens_[t];
-			bw_.flush();
-			bw_.put64(tokenBits[token], tokenCount[token]);
+		/* The writer's state in a local copy: bytes stored through its uint8_t pointer may alias
+		 * any object the compiler cannot see is distinct, so the member's bits, count and
+		 * pointer (and the token count) were reloaded and stored back for every token. */
+		BitWriter bw = bw_;
+		const uint16_t *tokens = tokens_.get();
+		const size_t nTokens = nTokens_;
+		for (size_t t = 0; t < nTokens; t++) {
+			const uint16_t token = tokens[t];
+			bw.flush();
+			bw.put64(tokenBits[token], tokenCount[token]);
 		}
+		bw_ = bw;
 		bw_.flush();
 		bw_.put(litCode[256], litLen[256]);
 	}
