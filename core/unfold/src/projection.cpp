@@ -350,7 +350,10 @@ ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGr
 				/* The foot is the closest point: q - foot lies along the normal there, so D is
 				 * its length, signed by the side of the patch q is on. */
 				const Eigen::Vector3d off = q - foot;
-				dist = off.dot(patch->outward) < 0 ? -off.norm() : off.norm();
+				/* The sign as a factor, not a branch: on relief and noise it is a coin toss,
+				 * and a mispredicted branch waited for the square root (the same value). */
+				const double side = off.dot(patch->outward) < 0 ? -1.0 : 1.0;
+				dist = side * off.norm();
 			} else {
 				const Eigen::Vector3d normal = patch->dv(u).cross(patch->du(v)); // outward (see above)
 				const double nn = normal.norm();
