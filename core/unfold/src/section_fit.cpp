@@ -1,6 +1,7 @@
 #include "relicscan/unfold/section_fit.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include <Eigen/Dense>
@@ -41,8 +42,8 @@ void designRow(const SectionSample &s, int order, double *row)
 
 /* Huber-weighted least squares of radius on the design; returns coefficients and the scale.
  * The design matrix is built once; each iteration is one weighted normal-equation product. */
-Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int order, int iterations,
-			 double &scale)
+Eigen::VectorXd huberFitAnyOrder(const std::vector<const SectionSample *> &data, int order, int iterations,
+				 double &scale)
 {
 	const int m = 2 * order + 3;
 	const Eigen::Index n = static_cast<Eigen::Index>(data.size());
@@ -71,6 +72,86 @@ Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int ord
 			w(i) = std::abs(res(i)) <= k ? 1.0 : k / std::abs(res(i));
 	}
 	return x;
+}
+
+/* The same fit for M = 2 order + 3 terms known at compile time (the orders up to the default
+ * 4): the normal equations' lower triangle summed row by row into independent accumulators, as
+ * robustLinearFit does, instead of the general matrix product of X^T diag(w) X (which also made
+ * a temporary of X's size every iteration). The sums are the same up to their order of
+ * addition. */
+template<int M>
+Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, int order, int iterations,
+			      double &scale)
+{
+	using Vec = Eigen::Matrix<double, M, 1>;
+	using Mat = Eigen::Matrix<double, M, M>;
+	const size_t n = data.size();
+	std::vector<std::array<double, M>> X(n);
+	std::vector<double> y(n), w(n, 1.0), res(n);
+	double row[64];
+	for (size_t i = 0; i < n; i++) {
+		designRow(*data[i], order, row);
+		std::copy_n(row, M, X[i].data());
+		y[i] = data[i]->radius;
+	}
+	Vec x = Vec::Zero();
+	scale = 0.0;
+	constexpr int kSums = M * (M + 1) / 2 + M;
+	for (int it = 0; it < iterations; it++) {
+		double sums[kSums] = {};
+		for (size_t i = 0; i < n; i++) {
+			const std::array<double, M> &xi = X[i];
+			int e = 0;
+#pragma GCC unroll 16
+			for (int p = 0; p < M; p++) {
+				const double wp = w[i] * xi[p];
+				sums[e++] += wp * y[i];
+#pragma GCC unroll 16
+				for (int q = 0; q <= p; q++)
+					sums[e++] += wp * xi[q];
+			}
+		}
+		Mat A;
+		Vec b;
+		int e = 0;
+		for (int p = 0; p < M; p++) {
+			b(p) = sums[e++];
+			for (int q = 0; q <= p; q++)
+				A(p, q) = A(q, p) = sums[e++];
+		}
+		A.diagonal().array() += 1e-9;
+		x = A.ldlt().solve(b);
+		for (size_t i = 0; i < n; i++) {
+			double pr = 0.0;
+#pragma GCC unroll 16
+			for (int t = 0; t < M; t++)
+				pr += X[i][t] * x(t);
+			res[i] = y[i] - pr;
+		}
+		scale = robustScale(res);
+		const double k = 1.345 * std::max(scale, 1e-6);
+		for (size_t i = 0; i < n; i++)
+			w[i] = std::abs(res[i]) <= k ? 1.0 : k / std::abs(res[i]);
+	}
+	return Eigen::VectorXd(x);
+}
+
+Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int order, int iterations, double &scale)
+{
+	switch (order) {
+	case 0:
+		return huberFitFixed<3>(data, order, iterations, scale);
+	case 1:
+		return huberFitFixed<5>(data, order, iterations, scale);
+	case 2:
+		return huberFitFixed<7>(data, order, iterations, scale);
+	case 3:
+		return huberFitFixed<9>(data, order, iterations, scale);
+	case 4:
+		return huberFitFixed<11>(data, order, iterations, scale);
+	default:
+		return huberFitAnyOrder(data, order, iterations, scale);
+	}
 }
 
 double evaluate(const Eigen::VectorXd &c, int order, double angle, double offset)
