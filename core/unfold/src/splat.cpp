@@ -196,10 +196,17 @@ Splat splatPoints(
 		uint8_t r, g, b, pad;
 	};
 	static_assert(sizeof(Hit) == 16);
-	auto rowOf
-	    = [&](size_t k) { return std::min(h - 1, static_cast<int>((ymax - u.y[k]) * invS)); };
-	auto colOf
-	    = [&](size_t k) { return std::min(w - 1, static_cast<int>((u.x[k] - xmin) * invS)); };
+	/* The sort's two passes read the arrays through raw pointers and the scalars by value: with
+	 * everything by reference, each store of a count or of a Hit's bytes (which may alias
+	 * anything) made the compiler reload the chain closure -> vector -> data for every array
+	 * at every point. */
+	const float *const ux = u.x.data(), *const uy = u.y.data(), *const ud = relief.data();
+	const int32_t *const ucell = u.cell.data();
+	const uint8_t *const ukept = u.kept.data();
+	const std::array<uint8_t, 3> *const ucolour = colour ? cloud.colors.data() : nullptr;
+	const int hLast = h - 1, wLast = w - 1;
+	auto rowOf = [=](size_t k) { return std::min(hLast, static_cast<int>((ymax - uy[k]) * invS)); };
+	auto colOf = [=](size_t k) { return std::min(wLast, static_cast<int>((ux[k] - xmin) * invS)); };
 	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
 	std::unique_ptr<Hit[]> hits(
 	    new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
@@ -207,18 +214,19 @@ Splat splatPoints(
 	std::vector<int> tileOfRow(h);
 	for (int r = 0; r < h; r++)
 		tileOfRow[r] = r / tileRows;
+	const int *const tileRow = tileOfRow.data();
+	Hit *const hitOut = hits.get();
 	const std::vector<uint32_t> tileStart = countingSort(
-	    n, tiles, [&](size_t k) { return u.kept[k] ? tileOfRow[rowOf(k)] : -1; },
-	    [&](size_t k, uint32_t at) {
-		    const int r = rowOf(k), c = colOf(k);
-		    Hit &hit = hits[at];
-		    hit = {static_cast<uint16_t>(r), static_cast<uint16_t>(c), relief[k], u.cell[k],
-			0, 0, 0, 0};
-		    if (colour) {
-			    hit.r = cloud.colors[k][0];
-			    hit.g = cloud.colors[k][1];
-			    hit.b = cloud.colors[k][2];
+	    n, tiles, [=](size_t k) { return ukept[k] ? tileRow[rowOf(k)] : -1; },
+	    [=](size_t k, uint32_t at) {
+		    Hit hit = {static_cast<uint16_t>(rowOf(k)), static_cast<uint16_t>(colOf(k)), ud[k],
+			ucell[k], 0, 0, 0, 0};
+		    if (ucolour) {
+			    hit.r = ucolour[k][0];
+			    hit.g = ucolour[k][1];
+			    hit.b = ucolour[k][2];
 		    }
+		    hitOut[at] = hit;
 	    });
 
 	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
