@@ -246,83 +246,94 @@ Splat splatPoints(
 	int32_t *cells = out.cells.get();
 	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
 	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
-	auto emit = [&](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
-		maskp[p] = drawn ? 255 : 0;
-		if (vw > 1e-6f) {
-			if (!drawn && rad == 0)
-				candidate[p] = 1;
-			const float inv = 1.0f / vw;
-			dOut[p] = vd * inv;
-			if (colour) {
-				rgb[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
-				rgb[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
-				rgb[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
-			}
-		} else {
-			dOut[p] = 0.0f;
-		}
-	};
 	/* The sums in planes (weight, weight x D, and the colour's), float: the box sums are
 	 * straight sums of (2R + 1) values along the row then (2R + 1) rows, so nothing drifts and
 	 * no pixel without a point in reach gets a weight; the loops vectorise. */
 	const int planes = colour ? 5 : 2;
 	const int pw = w + 2 * R; // a row of sums with R zero columns each side
 	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
-		const int maxRows = tileRows + 2 * R;
-		const size_t sumPlane = static_cast<size_t>(maxRows) * pw,
-			     rowPlane = static_cast<size_t>(maxRows) * w;
+		/* Locals, and emit's captures by value (see the sort above): the stores of sums and
+		 * pixels otherwise reloaded each captured variable through its reference. */
+		const Hit *const hitIn = hits.get();
+		const uint32_t *const tileFrom = tileStart.data();
+		const float med = fmed, soft = softD;
+		const bool col = colour;
+		const int W = w, footprint = rad;
+		int32_t *const cellOut = cells;
+		uint8_t *const maskOut = maskp, *const rgbOut = rgb, *const candOut = candidate.data();
+		float *const dst = dOut;
+		const int boxR = R, sumW = pw;
+		auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
+			maskOut[p] = drawn ? 255 : 0;
+			if (vw > 1e-6f) {
+				if (!drawn && footprint == 0)
+					candOut[p] = 1;
+				const float inv = 1.0f / vw;
+				dst[p] = vd * inv;
+				if (col) {
+					rgbOut[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
+					rgbOut[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
+					rgbOut[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
+				}
+			} else {
+				dst[p] = 0.0f;
+			}
+		};
+		const int maxRows = tileRows + 2 * boxR;
+		const size_t sumPlane = static_cast<size_t>(maxRows) * sumW,
+			     rowPlane = static_cast<size_t>(maxRows) * W;
 		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of
 		 * sums it uses, and the row and box sums are written before they are read. */
 		std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
-		std::unique_ptr<float[]> rowSums(new float[R > 0 ? planes * rowPlane : 0]);
+		std::unique_ptr<float[]> rowSums(new float[boxR > 0 ? planes * rowPlane : 0]);
 		std::unique_ptr<float[]> box(
-		    new float[R > 0 ? static_cast<size_t>(planes) * w : 0]);
+		    new float[boxR > 0 ? static_cast<size_t>(planes) * W : 0]);
 		for (int t = tr.start; t < tr.end; t++) {
 			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
-			const int a0 = std::max(0, r0 - R),
-				  a1 = std::min(h, r1 + R); // rows of sums needed
+			const int a0 = std::max(0, r0 - boxR),
+				  a1 = std::min(h, r1 + boxR); // rows of sums needed
 			for (int k = 0; k < planes; k++)
 				std::fill_n(sums.get() + k * sumPlane,
-				    static_cast<size_t>(a1 - a0) * pw, 0.0f);
-			if (cells)
-				std::fill(cells + static_cast<size_t>(r0) * w,
-				    cells + static_cast<size_t>(r1) * w, -1);
+				    static_cast<size_t>(a1 - a0) * sumW, 0.0f);
+			if (cellOut)
+				std::fill(cellOut + static_cast<size_t>(r0) * W,
+				    cellOut + static_cast<size_t>(r1) * W, -1);
 			/* Plane k, row q (a0 <= q < a1), column 0. */
 			auto sumRow = [&](int k, int q) {
-				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * pw + R];
+				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * sumW + boxR];
 			};
 			for (int s = std::max(0, a0 / tileRows);
 			     s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
-				for (uint32_t e = tileStart[s]; e < tileStart[s + 1]; e++) {
-					const Hit &hit = hits[e];
+				for (uint32_t e = tileFrom[s]; e < tileFrom[s + 1]; e++) {
+					const Hit &hit = hitIn[e];
 					const int r = hit.row;
 					if (r < a0 || r >= a1)
 						continue;
-					const float dd = (hit.d - fmed) / softD;
+					const float dd = (hit.d - med) / soft;
 					const float wd = 1.0f / (1.0f + dd * dd);
 					const size_t at
-					    = static_cast<size_t>(r - a0) * pw + R + hit.col;
+					    = static_cast<size_t>(r - a0) * sumW + boxR + hit.col;
 					sums[at] += wd;
 					sums[sumPlane + at] += wd * hit.d;
-					if (colour) {
+					if (col) {
 						sums[2 * sumPlane + at] += wd * hit.r;
 						sums[3 * sumPlane + at] += wd * hit.g;
 						sums[4 * sumPlane + at] += wd * hit.b;
 					}
-					if (cells && r >= r0 && r < r1)
-						cells[static_cast<size_t>(r) * w + hit.col]
+					if (cellOut && r >= r0 && r < r1)
+						cellOut[static_cast<size_t>(r) * W + hit.col]
 						    = hit.cell;
 				}
 			auto value = [&](const float *const *v, int c, int k) {
-				return colour || k < 2 ? v[k][c] : 0.0f;
+				return col || k < 2 ? v[k][c] : 0.0f;
 			};
-			if (R == 0) {
+			if (boxR == 0) {
 				for (int r = r0; r < r1; r++) {
 					const float *own[5];
 					for (int k = 0; k < planes; k++)
 						own[k] = sumRow(k, r);
-					for (int c = 0; c < w; c++)
-						emit(static_cast<size_t>(r) * w + c, own[0][c],
+					for (int c = 0; c < W; c++)
+						emit(static_cast<size_t>(r) * W + c, own[0][c],
 						    own[1][c], value(own, c, 2), value(own, c, 3),
 						    value(own, c, 4), own[0][c] > 1e-6f);
 				}
@@ -332,27 +343,27 @@ Splat splatPoints(
 			 * columns stand for the image's edges). */
 			for (int k = 0; k < planes; k++)
 				for (int q = a0; q < a1; q++)
-					boxAlongRow(sumRow(k, q) - R,
+					boxAlongRow(sumRow(k, q) - boxR,
 					    &rowSums[k * rowPlane
-						+ static_cast<size_t>(q - a0) * w],
-					    w, R);
+						+ static_cast<size_t>(q - a0) * W],
+					    W, boxR);
 			for (int r = r0; r < r1; r++) {
 				/* Down the columns: the 2R + 1 rows about r (those in the image).
 				 */
-				const int q0 = std::max(a0, r - R), q1 = std::min(a1 - 1, r + R);
+				const int q0 = std::max(a0, r - boxR), q1 = std::min(a1 - 1, r + boxR);
 				const float *b[5], *own[5];
 				for (int k = 0; k < planes; k++) {
-					float *__restrict o = &box[static_cast<size_t>(k) * w];
+					float *__restrict o = &box[static_cast<size_t>(k) * W];
 					boxDownColumns(&rowSums[k * rowPlane
-							   + static_cast<size_t>(q0 - a0) * w],
-					    w, q1 - q0 + 1, o, w);
+							   + static_cast<size_t>(q0 - a0) * W],
+					    W, q1 - q0 + 1, o, W);
 					b[k] = o;
 					own[k] = sumRow(k, r);
 				}
-				for (int c = 0; c < w; c++) {
-					const size_t p = static_cast<size_t>(r) * w + c;
+				for (int c = 0; c < W; c++) {
+					const size_t p = static_cast<size_t>(r) * W + c;
 					const float aw = own[0][c];
-					if (rad > 0) {
+					if (footprint > 0) {
 						/* Drawn where the blend has weight (a point far off
 						 * the surface alone weighs next to nothing: not
 						 * drawn). */
