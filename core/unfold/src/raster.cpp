@@ -36,7 +36,7 @@ cv::Mat wrap(Image &img)
 }
 
 /* Diverging blue - white - red for t in [-1, 1], as RGB. */
-cv::Vec3f diverging(float t)
+inline cv::Vec3f diverging(float t)
 {
 	t = std::clamp(t, -1.0f, 1.0f);
 	const cv::Vec3f white(247, 247, 247), blue(33, 102, 172), red(178, 24, 43);
@@ -78,7 +78,9 @@ std::string fmt(const char *f, double v)
 
 constexpr int kLegendStrip = 64;
 
-/* fn(row) for every row in [0, h), on all cores. */
+/* fn(row) for every row in [0, h), on all cores. The painters' row functions copy what they read
+ * into locals first: a byte stored to an image may alias anything, so a variable captured by
+ * reference was reloaded through its reference at every pixel. */
 template<typename Fn> void forRows(int h, const Fn &fn)
 {
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
@@ -361,13 +363,19 @@ void drawRelief(const Canvas &canvas, double scale, const RasterOptions &options
 	cv::Mat out = wrap(res.relief);
 	const float invScale = static_cast<float>(1.0 / scale);
 	forRows(h, [&](int r) {
+		/* Locals: see forRows. */
+		const int W = w;
+		const float *const d = dp;
+		const uint8_t *const f = fp;
+		const Canvas pixels = canvas;
+		const float is = invScale;
 		uint8_t *o = out.ptr<uint8_t>(r);
-		for (int c = 0; c < w; c++) {
-			const size_t p = static_cast<size_t>(r) * w + c;
-			if (!fp[p])
+		for (int c = 0; c < W; c++) {
+			const size_t p = static_cast<size_t>(r) * W + c;
+			if (!f[p])
 				continue;
-			const cv::Vec3f col = diverging(dp[p] * invScale);
-			const float s = 0.45f + 0.55f * canvas.sp(p);
+			const cv::Vec3f col = diverging(d[p] * is);
+			const float s = 0.45f + 0.55f * pixels.sp(p);
 			o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
 			o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
@@ -408,15 +416,21 @@ void drawSections(
 			cellColour[static_cast<size_t>(i) * cols + j] = col;
 		}
 	forRows(h, [&](int row) {
-		for (size_t p = static_cast<size_t>(row) * w; p < static_cast<size_t>(row + 1) * w;
-		     p++) {
-			if (!fp[p] || cells[p] < 0)
+		/* Locals: see forRows. */
+		const size_t W = static_cast<size_t>(w);
+		const uint8_t *const f = fp;
+		const int32_t *const cell = cells;
+		const cv::Vec3f *const colourOf = cellColour.data();
+		const Canvas pixels = canvas;
+		uint8_t *const img = o;
+		for (size_t p = static_cast<size_t>(row) * W; p < static_cast<size_t>(row + 1) * W; p++) {
+			if (!f[p] || cell[p] < 0)
 				continue;
-			const cv::Vec3f &col = cellColour[cells[p]];
-			const float s = 0.7f + 0.3f * canvas.sp(p);
-			o[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
-			o[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
-			o[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
+			const cv::Vec3f &col = colourOf[cell[p]];
+			const float s = 0.7f + 0.3f * pixels.sp(p);
+			img[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
+			img[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+			img[3 * p + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
 		}
 	});
 	const int seam = u.seamColumn;
@@ -519,17 +533,22 @@ void drawDistortion(
 	for (int panel = 0; panel < 2; panel++) {
 		const int ox = panel * (pw + 8);
 		forRows(ph, [&](int r) {
+			/* Locals: see forRows. */
+			const int W = w, H = h, panelW = pw, x0 = ox, nc = ncells, at = 3 * panel;
+			const uint8_t *const f = fp;
+			const int32_t *const cell = cells;
+			const std::array<uint8_t, 6> *const colourOf = cellColour.data();
 			uint8_t *o = out.ptr<uint8_t>(r + 22);
-			for (int c = 0; c < pw; c++) {
-				const size_t p = static_cast<size_t>(std::min(2 * r, h - 1)) * w
-				    + std::min(2 * c, w - 1);
-				const int id = cells[p];
-				if (!fp[p] || id < 0 || id >= ncells)
+			for (int c = 0; c < panelW; c++) {
+				const size_t p = static_cast<size_t>(std::min(2 * r, H - 1)) * W
+				    + std::min(2 * c, W - 1);
+				const int id = cell[p];
+				if (!f[p] || id < 0 || id >= nc)
 					continue;
-				const uint8_t *col = &cellColour[id][3 * panel];
-				o[3 * (c + ox)] = col[0];
-				o[3 * (c + ox) + 1] = col[1];
-				o[3 * (c + ox) + 2] = col[2];
+				const uint8_t *col = &colourOf[id][at];
+				o[3 * (c + x0)] = col[0];
+				o[3 * (c + x0) + 1] = col[1];
+				o[3 * (c + x0) + 2] = col[2];
 			}
 		});
 		const auto &ds = u.distortionSummary;
@@ -596,23 +615,28 @@ RasterResult renderImages(
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
 		const float inv2S = static_cast<float>(0.5 / S);
 		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
+			/* Locals: see forRows. */
+			const int W = w, H = h;
+			const float z = zf, halfInvS = inv2S;
+			const cv::Vec3f light = L;
+			uint8_t *const shadeOut = shade.get();
 			for (int r = rr.start; r < rr.end; r++) {
 				const float *row = dImg.ptr<float>(r);
 				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
-				const float *down = dImg.ptr<float>(std::min(r + 1, h - 1));
-				uint8_t *ps = &shade[static_cast<size_t>(r) * w];
-				for (int c = 0; c < w; c++) {
-					const float gx = (row[std::min(c + 1, w - 1)]
+				const float *down = dImg.ptr<float>(std::min(r + 1, H - 1));
+				uint8_t *ps = &shadeOut[static_cast<size_t>(r) * W];
+				for (int c = 0; c < W; c++) {
+					const float gx = (row[std::min(c + 1, W - 1)]
 							     - row[std::max(c - 1, 0)])
-					    * inv2S;
-					const float gy = (down[c] - up[c]) * inv2S;
-					const float nx = -zf * gx, ny = -zf * gy;
+					    * halfInvS;
+					const float gy = (down[c] - up[c]) * halfInvS;
+					const float nx = -z * gx, ny = -z * gy;
 					const float inv
 					    = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
 					ps[c] = static_cast<uint8_t>(roundPositive(std::min(255.0f,
 					    255.0f
 						* std::max(
-						    0.0f, (nx * L[0] + ny * L[1] + L[2]) * inv))));
+						    0.0f, (nx * light[0] + ny * light[1] + light[2]) * inv))));
 				}
 			}
 		});
