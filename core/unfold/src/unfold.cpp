@@ -231,11 +231,17 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	const Eigen::Vector3f o = axis.origin.cast<float>();
 	/* The transform on all cores; the sums in order after it (the same figures as one loop). */
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
+		/* The frame and the arrays as locals: R and o were reloaded through their references
+		 * after every coordinate stored (a float store may alias them). */
+		const Eigen::Matrix3f Rl = R;
+		const Eigen::Vector3f ol = o;
+		const Eigen::Vector3f *const in = cloud.points.data();
+		float *const ax = cyl.x.data(), *const ay = cyl.y.data(), *const az = cyl.z.data();
 		for (size_t i = begin; i < end; i++) {
-			const Eigen::Vector3f a = R * (cloud.points[i] - o);
-			cyl.x[i] = a.x();
-			cyl.y[i] = a.y();
-			cyl.z[i] = a.z();
+			const Eigen::Vector3f a = Rl * (in[i] - ol);
+			ax[i] = a.x();
+			ay[i] = a.y();
+			az[i] = a.z();
 		}
 		/* From the arrays, so that the loop vectorises: the radius as glibc's hypotf
 		 * computes it (a call per point otherwise), the angle a seed (1.7e-6 rad is plenty). */
