@@ -134,15 +134,20 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	const float lo = static_cast<float>(options.lo), hi = static_cast<float>(options.hi);
 	std::vector<size_t> chunkKept(chunks, 0);
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
+		/* Locals: a byte stored to kept may alias anything captured by reference. */
 		float *__restrict gamma = result.gamma.data();
 		uint8_t *__restrict keptOut = result.kept.data();
+		const float *__restrict dk = d;
+		const uint8_t *__restrict pk = part;
+		const double dMax = maxAbs;
+		const float gLo = lo, gHi = hi;
 		size_t count = 0;
 		for (size_t k = begin; k < end; k++) {
-			const float g = maxAbs > 0
-			    ? std::min(1.0f, static_cast<float>(std::abs(d[k]) / maxAbs))
+			const float g = dMax > 0
+			    ? std::min(1.0f, static_cast<float>(std::abs(dk[k]) / dMax))
 			    : 0.0f;
 			gamma[k] = g;
-			const bool keep = g >= lo && g <= hi && part[k] == 0;
+			const bool keep = g >= gLo && g <= gHi && pk[k] == 0;
 			keptOut[k] = keep;
 			count += keep;
 		}
