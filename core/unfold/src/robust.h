@@ -114,6 +114,51 @@ inline double robustScale(const std::vector<double> &v)
 	return 1.4826 * medianInPlace(scratch);
 }
 
+/* The weighted least-squares normal equations of y ~ X coef: A = sum w x x^T (1e-9 added on the
+ * diagonal), b = sum w x y, over the rows x of X (M terms each). The lower triangle is summed row
+ * by row into one array of independent accumulators (no chain of dependent additions), the
+ * upper mirrored from it. */
+template<int M>
+void weightedNormalEquations(const std::vector<std::array<double, M>> &X, const std::vector<double> &y,
+			     const std::vector<double> &w, Eigen::Matrix<double, M, M> &A, Eigen::Matrix<double, M, 1> &b)
+{
+	constexpr int kSums = M * (M + 1) / 2 + M;
+	double sums[kSums] = {};
+	for (size_t i = 0; i < X.size(); i++) {
+		const std::array<double, M> &x = X[i];
+		int e = 0;
+#pragma GCC unroll 16
+		for (int p = 0; p < M; p++) {
+			const double wp = w[i] * x[p];
+			sums[e++] += wp * y[i];
+#pragma GCC unroll 16
+			for (int q = 0; q <= p; q++)
+				sums[e++] += wp * x[q];
+		}
+	}
+	int e = 0;
+	for (int p = 0; p < M; p++) {
+		b(p) = sums[e++];
+		for (int q = 0; q <= p; q++)
+			A(p, q) = A(q, p) = sums[e++];
+	}
+	A.diagonal().array() += 1e-9;
+}
+
+/* res = y - X coef, row by row. */
+template<int M>
+void linearResiduals(const std::vector<std::array<double, M>> &X, const std::vector<double> &y,
+		     const Eigen::Matrix<double, M, 1> &coef, std::vector<double> &res)
+{
+	for (size_t i = 0; i < X.size(); i++) {
+		double p = 0.0;
+#pragma GCC unroll 16
+		for (int t = 0; t < M; t++)
+			p += X[i][t] * coef(t);
+		res[i] = y[i] - p;
+	}
+}
+
 /* Robust linear least squares y ~ X coef, with X's first column the constant: from the median
  * of y, three Huber iterations then three of Tukey's bisquare (c = 4.685 sigma, sigma at least
  * minScale), so that a minority far off (a handle in a section's slab) has no weight at all and
@@ -132,19 +177,7 @@ Eigen::Matrix<double, M, 1> robustLinearFit(const std::vector<std::array<double,
 	res.assign(y.begin(), y.end());
 	coef(0) = medianInPlace(res);
 	std::vector<double> w(n);
-	auto residuals = [&] {
-		for (size_t i = 0; i < n; i++) {
-			double p = 0.0;
-#pragma GCC unroll 16
-			for (int t = 0; t < M; t++)
-				p += X[i][t] * coef(t);
-			res[i] = y[i] - p;
-		}
-	};
-	residuals();
-	/* The sums of w x_p y and w x_p x_q (q <= p), row by row into one array (independent
-	 * accumulators: no chain of dependent additions). */
-	constexpr int kSums = M * (M + 1) / 2 + M;
+	linearResiduals<M>(X, y, coef, res);
 	for (int it = 0; it < 6; it++) {
 		sigma = std::max(robustScale(res), minScale);
 		const double k = (it < 3 ? 1.345 : 4.685) * sigma;
@@ -159,33 +192,14 @@ Eigen::Matrix<double, M, 1> robustLinearFit(const std::vector<std::array<double,
 				w[i] = std::abs(u) < 1.0 ? v * v : 0.0;
 			}
 		}
-		double sums[kSums] = {};
-		for (size_t i = 0; i < n; i++) {
-			const std::array<double, M> &x = X[i];
-			int e = 0;
-#pragma GCC unroll 16
-			for (int p = 0; p < M; p++) {
-				const double wp = w[i] * x[p];
-				sums[e++] += wp * y[i];
-#pragma GCC unroll 16
-				for (int q = 0; q <= p; q++)
-					sums[e++] += wp * x[q];
-			}
-		}
 		Mat A;
 		Vec b;
-		int e = 0;
-		for (int p = 0; p < M; p++) {
-			b(p) = sums[e++];
-			for (int q = 0; q <= p; q++)
-				A(p, q) = A(q, p) = sums[e++];
-		}
-		A.diagonal().array() += 1e-9;
+		weightedNormalEquations<M>(X, y, w, A, b);
 		const Vec next = A.ldlt().solve(b);
 		if (!next.allFinite())
 			break;
 		coef = next;
-		residuals();
+		linearResiduals<M>(X, y, coef, res);
 	}
 	sigma = robustScale(res);
 	return coef;

@@ -75,10 +75,10 @@ Eigen::VectorXd huberFitAnyOrder(const std::vector<const SectionSample *> &data,
 }
 
 /* The same fit for M = 2 order + 3 terms known at compile time (the orders up to the default
- * 4): the normal equations' lower triangle summed row by row into independent accumulators, as
- * robustLinearFit does, instead of the general matrix product of X^T diag(w) X (which also made
- * a temporary of X's size every iteration). The sums are the same up to their order of
- * addition. */
+ * 4): the normal equations' lower triangle summed row by row in fixed-size arrays as
+ * robustLinearFit does (weightedNormalEquations, robust.h), instead of the general product
+ * X^T diag(w) X (which also made a temporary of X's size every iteration). The sums are the
+ * same up to their order of addition. */
 template<int M>
 Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, int order, int iterations,
 			      double &scale)
@@ -96,38 +96,12 @@ Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, in
 	}
 	Vec x = Vec::Zero();
 	scale = 0.0;
-	constexpr int kSums = M * (M + 1) / 2 + M;
 	for (int it = 0; it < iterations; it++) {
-		double sums[kSums] = {};
-		for (size_t i = 0; i < n; i++) {
-			const std::array<double, M> &xi = X[i];
-			int e = 0;
-#pragma GCC unroll 16
-			for (int p = 0; p < M; p++) {
-				const double wp = w[i] * xi[p];
-				sums[e++] += wp * y[i];
-#pragma GCC unroll 16
-				for (int q = 0; q <= p; q++)
-					sums[e++] += wp * xi[q];
-			}
-		}
 		Mat A;
 		Vec b;
-		int e = 0;
-		for (int p = 0; p < M; p++) {
-			b(p) = sums[e++];
-			for (int q = 0; q <= p; q++)
-				A(p, q) = A(q, p) = sums[e++];
-		}
-		A.diagonal().array() += 1e-9;
+		weightedNormalEquations<M>(X, y, w, A, b);
 		x = A.ldlt().solve(b);
-		for (size_t i = 0; i < n; i++) {
-			double pr = 0.0;
-#pragma GCC unroll 16
-			for (int t = 0; t < M; t++)
-				pr += X[i][t] * x(t);
-			res[i] = y[i] - pr;
-		}
+		linearResiduals<M>(X, y, x, res);
 		scale = robustScale(res);
 		const double k = 1.345 * std::max(scale, 1e-6);
 		for (size_t i = 0; i < n; i++)

@@ -96,3 +96,40 @@ TEST(RobustSelect, MedianScaleAndLineFitAgainstKnownValues)
 			inliers.push_back(res[i]);
 	EXPECT_NEAR(robustScale(inliers), 0.01, 0.0015);
 }
+
+TEST(RobustNormalEquations, MatchTheDenseProductAndTheResidualsTheirDefinition)
+{
+	/* 500 rows of 4 terms (the first the constant), random weights: A = X^T diag(w) X + 1e-9 I
+	 * and b = X^T diag(w) y as Eigen's dense products give them, to 1e-12 relative; A
+	 * symmetric; the residuals y - X c exactly as their definition sums them. */
+	constexpr int M = 4;
+	std::mt19937 rng(5);
+	std::uniform_real_distribution<double> u(-2.0, 2.0), wt(0.0, 1.0);
+	const size_t n = 500;
+	std::vector<std::array<double, M>> X(n);
+	std::vector<double> y(n), w(n);
+	Eigen::MatrixXd Xd(n, M);
+	Eigen::VectorXd yd(n), wd(n);
+	for (size_t i = 0; i < n; i++) {
+		X[i] = {1.0, u(rng), u(rng), u(rng)};
+		y[i] = u(rng);
+		w[i] = wt(rng);
+		for (int t = 0; t < M; t++)
+			Xd(i, t) = X[i][t];
+		yd(i) = y[i];
+		wd(i) = w[i];
+	}
+	Eigen::Matrix<double, M, M> A;
+	Eigen::Matrix<double, M, 1> b;
+	weightedNormalEquations<M>(X, y, w, A, b);
+	const Eigen::MatrixXd Aref = Xd.transpose() * wd.asDiagonal() * Xd + 1e-9 * Eigen::MatrixXd::Identity(M, M);
+	const Eigen::VectorXd bref = Xd.transpose() * (wd.array() * yd.array()).matrix();
+	EXPECT_LT((A - Aref).norm(), 1e-12 * Aref.norm());
+	EXPECT_LT((b - bref).norm(), 1e-12 * bref.norm());
+	EXPECT_EQ(A, A.transpose());
+	const Eigen::Matrix<double, M, 1> c(0.5, -1.0, 2.0, 0.25);
+	std::vector<double> res(n);
+	linearResiduals<M>(X, y, c, res);
+	for (size_t i = 0; i < n; i++)
+		EXPECT_EQ(res[i], y[i] - (((X[i][0] * c(0) + X[i][1] * c(1)) + X[i][2] * c(2)) + X[i][3] * c(3)));
+}
