@@ -423,7 +423,8 @@ void drawSections(
 		const cv::Vec3f *const colourOf = cellColour.data();
 		const Canvas pixels = canvas;
 		uint8_t *const img = o;
-		for (size_t p = static_cast<size_t>(row) * W; p < static_cast<size_t>(row + 1) * W; p++) {
+		for (size_t p = static_cast<size_t>(row) * W; p < static_cast<size_t>(row + 1) * W;
+		     p++) {
 			if (!f[p] || cell[p] < 0)
 				continue;
 			const cv::Vec3f &col = colourOf[cell[p]];
@@ -635,8 +636,9 @@ RasterResult renderImages(
 					    = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
 					ps[c] = static_cast<uint8_t>(roundPositive(std::min(255.0f,
 					    255.0f
-						* std::max(
-						    0.0f, (nx * light[0] + ny * light[1] + light[2]) * inv))));
+						* std::max(0.0f,
+						    (nx * light[0] + ny * light[1] + light[2])
+							* inv))));
 				}
 			}
 		});

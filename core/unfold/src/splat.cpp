@@ -205,8 +205,10 @@ Splat splatPoints(
 	const uint8_t *const ukept = u.kept.data();
 	const std::array<uint8_t, 3> *const ucolour = colour ? cloud.colors.data() : nullptr;
 	const int hLast = h - 1, wLast = w - 1;
-	auto rowOf = [=](size_t k) { return std::min(hLast, static_cast<int>((ymax - uy[k]) * invS)); };
-	auto colOf = [=](size_t k) { return std::min(wLast, static_cast<int>((ux[k] - xmin) * invS)); };
+	auto rowOf
+	    = [=](size_t k) { return std::min(hLast, static_cast<int>((ymax - uy[k]) * invS)); };
+	auto colOf
+	    = [=](size_t k) { return std::min(wLast, static_cast<int>((ux[k] - xmin) * invS)); };
 	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
 	std::unique_ptr<Hit[]> hits(
 	    new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
@@ -219,8 +221,8 @@ Splat splatPoints(
 	const std::vector<uint32_t> tileStart = countingSort(
 	    n, tiles, [=](size_t k) { return ukept[k] ? tileRow[rowOf(k)] : -1; },
 	    [=](size_t k, uint32_t at) {
-		    Hit hit = {static_cast<uint16_t>(rowOf(k)), static_cast<uint16_t>(colOf(k)), ud[k],
-			ucell[k], 0, 0, 0, 0};
+		    Hit hit = {static_cast<uint16_t>(rowOf(k)), static_cast<uint16_t>(colOf(k)),
+			ud[k], ucell[k], 0, 0, 0, 0};
 		    if (ucolour) {
 			    hit.r = ucolour[k][0];
 			    hit.g = ucolour[k][1];
@@ -260,10 +262,12 @@ Splat splatPoints(
 		const bool col = colour;
 		const int W = w, footprint = rad;
 		int32_t *const cellOut = cells;
-		uint8_t *const maskOut = maskp, *const rgbOut = rgb, *const candOut = candidate.data();
+		uint8_t *const maskOut = maskp, *const rgbOut = rgb,
+			       *const candOut = candidate.data();
 		float *const dst = dOut;
 		const int boxR = R, sumW = pw;
-		auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
+		auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb,
+				bool drawn) {
 			maskOut[p] = drawn ? 255 : 0;
 			if (vw > 1e-6f) {
 				if (!drawn && footprint == 0)
@@ -300,7 +304,8 @@ Splat splatPoints(
 				    cellOut + static_cast<size_t>(r1) * W, -1);
 			/* Plane k, row q (a0 <= q < a1), column 0. */
 			auto sumRow = [&](int k, int q) {
-				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * sumW + boxR];
+				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * sumW
+				    + boxR];
 			};
 			for (int s = std::max(0, a0 / tileRows);
 			     s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
@@ -350,7 +355,8 @@ Splat splatPoints(
 			for (int r = r0; r < r1; r++) {
 				/* Down the columns: the 2R + 1 rows about r (those in the image).
 				 */
-				const int q0 = std::max(a0, r - boxR), q1 = std::min(a1 - 1, r + boxR);
+				const int q0 = std::max(a0, r - boxR),
+					  q1 = std::min(a1 - 1, r + boxR);
 				const float *b[5], *own[5];
 				for (int k = 0; k < planes; k++) {
 					float *__restrict o = &box[static_cast<size_t>(k) * W];

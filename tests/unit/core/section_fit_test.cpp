@@ -11,7 +11,8 @@ using namespace relicscan::unfold;
 namespace
 {
 
-/* A section's radius as the fit models it: a0 + sum (a_k cos ka + b_k sin ka) + g1 off + g2 off^2. */
+/* A section's radius as the fit models it: a0 + sum (a_k cos ka + b_k sin ka) + g1 off + g2 off^2.
+ */
 struct Truth {
 	double a0 = 50.0;
 	std::vector<double> a, b; // a[k - 1], b[k - 1]: harmonic k
@@ -26,8 +27,8 @@ struct Truth {
 };
 
 /* n samples at random angles in [0, span) and offsets in [-3, 3] mm, with Gaussian noise. */
-std::vector<SectionSample> sample(const Truth &t, size_t n, double noiseMm, double span = 2 * M_PI,
-				  unsigned seed = 7)
+std::vector<SectionSample> sample(
+    const Truth &t, size_t n, double noiseMm, double span = 2 * M_PI, unsigned seed = 7)
 {
 	std::mt19937 rng(seed);
 	std::uniform_real_distribution<double> angle(0.0, span), off(-3.0, 3.0);
@@ -35,7 +36,8 @@ std::vector<SectionSample> sample(const Truth &t, size_t n, double noiseMm, doub
 	std::vector<SectionSample> s(n);
 	for (auto &p : s) {
 		const double a = angle(rng), o = off(rng);
-		p = {static_cast<float>(a), static_cast<float>(o), static_cast<float>(t.at(a, o) + noise(rng))};
+		p = {static_cast<float>(a), static_cast<float>(o),
+		    static_cast<float>(t.at(a, o) + noise(rng))};
 	}
 	return s;
 }
@@ -82,7 +84,8 @@ TEST(SectionFit, RecoversAFourthOrderSectionsCoefficients)
 	/* The scatter is the noise's sigma (within 15 %). */
 	EXPECT_NEAR(fit.scatterMm, 0.02, 0.003);
 	/* The circle: the mean radius and the slope. */
-	EXPECT_NEAR(fit.circleRadius, t.a0 + t.g2 * 3.0, 0.05); // the mean of off^2 over [-3, 3] is 3
+	EXPECT_NEAR(
+	    fit.circleRadius, t.a0 + t.g2 * 3.0, 0.05); // the mean of off^2 over [-3, 3] is 3
 	EXPECT_NEAR(fit.circleSlope, t.g1, 0.01);
 }
 
@@ -90,7 +93,8 @@ TEST(SectionFit, HigherOrdersAgreeWithTheFourthOnTheSameData)
 {
 	/* The orders up to 4 and the higher ones are fitted by different code (fixed-size sums, the
 	 * general product): on a section without harmonics above the 4th, order 6 finds the same
-	 * coefficients and next to nothing above. Order 6 with a 6th harmonic in the truth finds it. */
+	 * coefficients and next to nothing above. Order 6 with a 6th harmonic in the truth finds
+	 * it. */
 	const Truth t = oval();
 	const auto samples = sample(t, 2000, 0.0);
 	SectionFitOptions o4, o6;
@@ -122,7 +126,8 @@ TEST(SectionFit, HigherOrdersAgreeWithTheFourthOnTheSameData)
 		tk.b.resize(order);
 		SectionFitOptions ok;
 		ok.fourierOrder = order;
-		const SectionFitResult fk = fitSection(sample(tk, 1500, 0.0, 2 * M_PI, 11 + order), ok);
+		const SectionFitResult fk
+		    = fitSection(sample(tk, 1500, 0.0, 2 * M_PI, 11 + order), ok);
 		ASSERT_TRUE(fk.ok) << order;
 		EXPECT_EQ(fk.order, order);
 		EXPECT_LT(worstError(fk, tk), 1e-4) << order;
@@ -140,11 +145,13 @@ TEST(SectionFit, AnInnerWallAndStrayPointsDoNotMoveTheWall)
 	std::uniform_real_distribution<double> all(0.0, 2 * M_PI), off(-3.0, 3.0);
 	for (int k = 0; k < 300; k++) {
 		const double a = all(rng), o = off(rng);
-		s.push_back({static_cast<float>(a), static_cast<float>(o), static_cast<float>(t.at(a, o) - 3.0)});
+		s.push_back({static_cast<float>(a), static_cast<float>(o),
+		    static_cast<float>(t.at(a, o) - 3.0)});
 	}
 	for (int k = 0; k < 40; k++) {
 		const double a = all(rng), o = off(rng);
-		s.push_back({static_cast<float>(a), static_cast<float>(o), static_cast<float>(t.at(a, o) + 5.0)});
+		s.push_back({static_cast<float>(a), static_cast<float>(o),
+		    static_cast<float>(t.at(a, o) + 5.0)});
 	}
 	const SectionFitResult fit = fitSection(s);
 	ASSERT_TRUE(fit.ok);
