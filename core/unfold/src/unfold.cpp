@@ -527,18 +527,24 @@ void Unfolder::Impl::findAppendages()
 	std::vector<std::vector<uint32_t>> chunkSlabCount(chunks, std::vector<uint32_t>(slabs, 0));
 	const double zMin = cyl.zMin, invStep = 1.0 / step;
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
-		std::vector<uint32_t> &count = chunkSlabCount[ch];
+		/* Locals: a byte stored to slabOf may alias anything captured by reference. */
+		uint32_t *const count = chunkSlabCount[ch].data();
+		const float *const pz = cyl.z.data(), *const pr = cyl.r.data();
+		const uint8_t *const flag = flags.data();
+		uint8_t *const slabOut = slabOf.data();
+		const double z0 = zMin, dz = step, invDz = invStep;
+		const int last = slabs - 1;
 		for (size_t i = begin; i < end; i++) {
-			const double z = cyl.z[i];
+			const double z = pz[i];
 			/* A guess (a product, not a division); the steps below make it exact. */
-			int sl = std::clamp(static_cast<int>((z - zMin) * invStep), 0, slabs - 1);
+			int sl = std::clamp(static_cast<int>((z - z0) * invDz), 0, last);
 			/* The slab whose [lo, lo + step) holds z (the last one also takes its top). */
-			while (sl > 0 && z < zMin + sl * step)
+			while (sl > 0 && z < z0 + sl * dz)
 				sl--;
-			while (sl < slabs - 1 && !(z < (zMin + sl * step) + step))
+			while (sl < last && !(z < (z0 + sl * dz) + dz))
 				sl++;
-			const bool in = z >= zMin + sl * step && cyl.r[i] > 0.0f && flags[i] == 0;
-			slabOf[i] = in ? static_cast<uint8_t>(sl) : kNoSlab;
+			const bool in = z >= z0 + sl * dz && pr[i] > 0.0f && flag[i] == 0;
+			slabOut[i] = in ? static_cast<uint8_t>(sl) : kNoSlab;
 			count[sl] += in;
 		}
 	});
