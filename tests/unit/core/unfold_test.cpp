@@ -740,6 +740,67 @@ TEST(Unfold, SquatBowlWithBaseOffsetAndTilted)
 		    std::sqrt(sxy / nxy), std::sqrt(sxy30 / nxy30), axisDeg, axisMm, r.basePoints, base);
 }
 
+TEST(Unfold, BaseImageIsSeenFromBelowWithTheMeridianToTheRight)
+{
+	/* Two marks coloured on a bowl's base: green on the prime meridian (the dial at 0, the
+	 * meridian along +X) 30 mm out, red 90 degrees counter-clockwise from it (seen from above:
+	 * +Y) 20 mm out. Seen from below with the meridian to the right and +y down, green lies
+	 * 30 mm right of the axis and red 20 mm below it (above it, were the image mirrored; left or
+	 * right of it, were it turned), each within 1 mm. */
+	cloud::RelicSpec spec;
+	spec.radius = [](double z) {
+		const double f = 1.0 - z / 45.0;
+		return 40.0 + 40.0 * (1.0 - f * f);
+	};
+	spec.heightMm = 45.0;
+	spec.points = 250000;
+	spec.colour = true;
+	spec.baseRadiusMm = 40.0;
+	auto bowl = makeRelic(spec);
+	const cloud::Rgb red{220, 20, 20}, green{20, 200, 20};
+	for (size_t k = 0; k < bowl.part.size(); k++) {
+		if (bowl.part[k] != static_cast<uint8_t>(cloud::RelicPart::Base))
+			continue;
+		const Eigen::Vector2f p = bowl.cloud.points[k].head<2>();
+		if ((p - Eigen::Vector2f(0.0f, 20.0f)).norm() < 4.0f)
+			bowl.cloud.colors[k] = red;
+		if ((p - Eigen::Vector2f(30.0f, 0.0f)).norm() < 4.0f)
+			bowl.cloud.colors[k] = green;
+	}
+	auto r = unfoldCloud(bowl.cloud, fine());
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	ASSERT_NEAR(std::atan2(r.controlPoints[0].y(), r.controlPoints[0].x()), 0.0, 1e-6) << "the meridian along +X";
+	RasterOptions ro;
+	ro.mmPerPx = 0.25;
+	const RasterResult img = renderImages(bowl.cloud, r, ro);
+	ASSERT_TRUE(img.status.ok()) << img.status.message();
+	ASSERT_FALSE(img.base.empty());
+	ASSERT_EQ(img.base.channels, 3);
+	const double cx = -img.baseX0 / 0.25, cy = -img.baseY0 / 0.25; // the axis' pixel
+	auto centroid = [&](const cloud::Rgb &c, size_t &count) {
+		Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+		count = 0;
+		for (int y = 0; y < img.base.height; y++)
+			for (int x = 0; x < img.base.width; x++) {
+				const uint8_t *px = img.base.pixel(x, y);
+				if (std::abs(px[0] - c[0]) < 40 && std::abs(px[1] - c[1]) < 40 && std::abs(px[2] - c[2]) < 40) {
+					sum += Eigen::Vector2d(x + 0.5 - cx, y + 0.5 - cy);
+					count++;
+				}
+			}
+		return count ? Eigen::Vector2d(sum * 0.25 / static_cast<double>(count)) : sum;
+	};
+	size_t nRed = 0, nGreen = 0;
+	const Eigen::Vector2d atRed = centroid(red, nRed), atGreen = centroid(green, nGreen);
+	/* A mark 8 mm across is about 800 px at 0.25 mm. */
+	EXPECT_GT(nRed, 500u);
+	EXPECT_GT(nGreen, 500u);
+	EXPECT_NEAR(atGreen.x(), 30.0, 1.0);
+	EXPECT_NEAR(atGreen.y(), 0.0, 1.0);
+	EXPECT_NEAR(atRed.x(), 0.0, 1.0);
+	EXPECT_NEAR(atRed.y(), 20.0, 1.0);
+}
+
 TEST(Unfold, SquatCanWithRecessedEndsTiltedAndOffset)
 {
 	/* A tuna can (86 mm across, 33 mm tall) with its base and lid recessed 3 mm inside the wall,
