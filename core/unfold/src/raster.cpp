@@ -357,24 +357,19 @@ void drawRelief(const Canvas &canvas, double scale, const RasterOptions &options
 	const int w = canvas.w;
 	const int h = canvas.h;
 	const double S = canvas.S;
-	const float *dp = canvas.dp;
-	const uint8_t *fp = canvas.fp;
 	res.relief = makeLegendImage(w, h);
 	cv::Mat out = wrap(res.relief);
 	const float invScale = static_cast<float>(1.0 / scale);
 	forRows(h, [&](int r) {
 		/* Locals: see forRows. */
-		const int W = w;
-		const float *const d = dp;
-		const uint8_t *const f = fp;
 		const Canvas pixels = canvas;
 		const float is = invScale;
 		uint8_t *o = out.ptr<uint8_t>(r);
-		for (int c = 0; c < W; c++) {
-			const size_t p = static_cast<size_t>(r) * W + c;
-			if (!f[p])
+		for (int c = 0; c < pixels.w; c++) {
+			const size_t p = static_cast<size_t>(r) * pixels.w + c;
+			if (!pixels.fp[p])
 				continue;
-			const cv::Vec3f col = diverging(d[p] * is);
+			const cv::Vec3f col = diverging(pixels.dp[p] * is);
 			const float s = 0.45f + 0.55f * pixels.sp(p);
 			o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
 			o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
@@ -395,8 +390,6 @@ void drawSections(
 {
 	const int w = canvas.w;
 	const int h = canvas.h;
-	const uint8_t *fp = canvas.fp;
-	const int32_t *cells = canvas.cells;
 	const int rows = u.rows;
 	const int cols = u.cols;
 	const int stride = u.cols + 1;
@@ -417,17 +410,15 @@ void drawSections(
 		}
 	forRows(h, [&](int row) {
 		/* Locals: see forRows. */
-		const size_t W = static_cast<size_t>(w);
-		const uint8_t *const f = fp;
-		const int32_t *const cell = cells;
-		const cv::Vec3f *const colourOf = cellColour.data();
 		const Canvas pixels = canvas;
+		const size_t W = static_cast<size_t>(pixels.w);
+		const cv::Vec3f *const colourOf = cellColour.data();
 		uint8_t *const img = o;
 		for (size_t p = static_cast<size_t>(row) * W; p < static_cast<size_t>(row + 1) * W;
 		     p++) {
-			if (!f[p] || cell[p] < 0)
+			if (!pixels.fp[p] || pixels.cells[p] < 0)
 				continue;
-			const cv::Vec3f &col = colourOf[cell[p]];
+			const cv::Vec3f &col = colourOf[pixels.cells[p]];
 			const float s = 0.7f + 0.3f * pixels.sp(p);
 			img[3 * p] = cv::saturate_cast<uint8_t>(col[0] * s);
 			img[3 * p + 1] = cv::saturate_cast<uint8_t>(col[1] * s);

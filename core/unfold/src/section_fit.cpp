@@ -80,9 +80,9 @@ Eigen::VectorXd huberFitAnyOrder(const std::vector<const SectionSample *> &data,
  * X^T diag(w) X (which also made a temporary of X's size every iteration). The sums are the
  * same up to their order of addition. */
 template<int M>
-Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, int order, int iterations,
-			      double &scale)
+Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, int iterations, double &scale)
 {
+	constexpr int kOrder = (M - 3) / 2;
 	using Vec = Eigen::Matrix<double, M, 1>;
 	using Mat = Eigen::Matrix<double, M, M>;
 	const size_t n = data.size();
@@ -90,7 +90,7 @@ Eigen::VectorXd huberFitFixed(const std::vector<const SectionSample *> &data, in
 	std::vector<double> y(n), w(n, 1.0), res(n);
 	double row[64];
 	for (size_t i = 0; i < n; i++) {
-		designRow(*data[i], order, row);
+		designRow(*data[i], kOrder, row);
 		std::copy_n(row, M, X[i].data());
 		y[i] = data[i]->radius;
 	}
@@ -114,15 +114,15 @@ Eigen::VectorXd huberFit(const std::vector<const SectionSample *> &data, int ord
 {
 	switch (order) {
 	case 0:
-		return huberFitFixed<3>(data, order, iterations, scale);
+		return huberFitFixed<3>(data, iterations, scale);
 	case 1:
-		return huberFitFixed<5>(data, order, iterations, scale);
+		return huberFitFixed<5>(data, iterations, scale);
 	case 2:
-		return huberFitFixed<7>(data, order, iterations, scale);
+		return huberFitFixed<7>(data, iterations, scale);
 	case 3:
-		return huberFitFixed<9>(data, order, iterations, scale);
+		return huberFitFixed<9>(data, iterations, scale);
 	case 4:
-		return huberFitFixed<11>(data, order, iterations, scale);
+		return huberFitFixed<11>(data, iterations, scale);
 	default:
 		return huberFitAnyOrder(data, order, iterations, scale);
 	}
