@@ -21,3 +21,7 @@ add_executable(relicscan_station_bench bench_daemon.cpp)
 target_include_directories(relicscan_station_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests/support ${CMAKE_SOURCE_DIR}/station/src)
 target_link_libraries(relicscan_station_bench PRIVATE relicscan::station benchmark::benchmark
 	PkgConfig::RELICSCAN_HTTPLIB_BENCH)
+
+# The synthetic relics of the unfolding's output checks (docs/performance.md, evidence).
+add_executable(relicscan_write_cases write_cases.cpp)
+target_link_libraries(relicscan_write_cases PRIVATE relicscan::core)

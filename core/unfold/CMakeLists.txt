@@ -13,6 +13,7 @@ target_sources(relicscan_core PRIVATE
 	src/meridian_polyline.cpp
 	src/base_profile.cpp
 	src/sections.cpp
+	src/plan.cpp
 	src/parts.cpp
 	src/splat.cpp
 	src/raster.cpp
@@ -24,6 +25,6 @@ target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 # GCC may compute both sides of a select and vectorise the per-point and per-pixel loops that
 # have conditions or square roots in them (the radius and angle of every point: 5 x faster).
 # Results are unchanged: no reassociation, no fast-math.
-set_source_files_properties(src/unfold.cpp src/development.cpp src/projection.cpp src/grid.cpp src/ends.cpp src/filter.cpp src/distortion.cpp src/meridian_polyline.cpp src/base_profile.cpp src/sections.cpp src/parts.cpp src/splat.cpp src/raster.cpp src/png_writer.cpp src/png_deflate.cpp src/prime_meridian.cpp
+set_source_files_properties(src/unfold.cpp src/development.cpp src/projection.cpp src/grid.cpp src/ends.cpp src/filter.cpp src/distortion.cpp src/meridian_polyline.cpp src/base_profile.cpp src/sections.cpp src/plan.cpp src/parts.cpp src/splat.cpp src/raster.cpp src/png_writer.cpp src/png_deflate.cpp src/prime_meridian.cpp
 	src/section_fit.cpp src/axis_estimation.cpp src/bspline.cpp TARGET_DIRECTORY relicscan_core
 	PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")

@@ -29,13 +29,7 @@ ControlGrid buildControlGrid(const ControlGridInput &input, const ControlGridOpt
 	 * cosine to the axis (0 on a vertical wall, 1 on a flat base). */
 	std::vector<double> &flatness = out.flatness;
 	flatness.assign(rows + 1, 0.0);
-	bool flatRows = false; // sections whose heights do not rise steadily (split along a flat profile)
-	if (axisGuide) {
-		const double meanStep = (sec.origin[rows].z() - sec.origin[0].z()) / rows;
-		for (int i = 0; i < rows; i++)
-			if (!(sec.origin[i + 1].z() - sec.origin[i].z() > 0.2 * meanStep))
-				flatRows = true;
-	}
+	const bool flatRows = options.flatRows;
 	for (int i = 0; i <= rows && flatRows; i++) {
 		size_t k = 0;
 		double bestDist = 1e300;

@@ -23,6 +23,9 @@ struct ControlGridOptions {
 	/* With a base developed along the meridian: its rows (0..nBase - 1) are flat, row nBase is
 	 * the wall's foot. */
 	int nBase = 0;
+	/* The sections' heights do not rise steadily (the axis guide split along a flat profile,
+	 * sectionsRiseSteadily): each row's flatness is measured from the profile. */
+	bool flatRows = false;
 };
 
 /* What the control grid is made of (aligned frame): the sections, each row's meridian point and

@@ -179,4 +179,13 @@ PlacedSections placeSections(const MeridianPolyline &profile, const BSplineCurve
 	return out;
 }
 
+bool sectionsRiseSteadily(const Sections &sections, int rows)
+{
+	const double meanStep = (sections.origin[rows].z() - sections.origin[0].z()) / rows;
+	for (int i = 0; i < rows; i++)
+		if (!(sections.origin[i + 1].z() - sections.origin[i].z() > 0.2 * meanStep))
+			return false;
+	return true;
+}
+
 } // namespace relicscan::unfold

@@ -36,6 +36,11 @@ void referenceFrame(const Eigen::Vector3d &t, Eigen::Vector3d &e1, Eigen::Vector
  * stretch a row over a long run of the profile. */
 bool chooseSplit(const MeridianPolyline &profile, size_t wallStart);
 
+/* Whether the sections' heights rise steadily: every step more than a fifth of the mean step
+ * (false where the rows are split along a flat or folded profile: points then find their row by
+ * their foot on the profile, not by their height). */
+bool sectionsRiseSteadily(const Sections &sections, int rows);
+
 /* Where the rows + 1 cross-sections go (paper 3.3, Fig. 7 and 18). */
 struct SectionPlan {
 	int rows = 20;

@@ -26,6 +26,7 @@
 #include "filter.h"
 #include "grid.h"
 #include "parts.h"
+#include "plan.h"
 #include "projection.h"
 #include "robust.h"
 #include "sections.h"
@@ -188,14 +189,35 @@ struct Unfolder::Impl {
 	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
+	/* findAppendages' steps, in order. */
+	struct AppendageSlabs;
 	void findAppendages();
+	void findInteriorEndsStage(std::vector<uint8_t> &flags);
+	void assignSlabs(AppendageSlabs &s, const std::vector<uint8_t> &flags);
+	void sampleSlab(const AppendageSlabs &s, int sl, std::vector<std::array<double, 6>> &X,
+			std::vector<double> &y) const;
+	void fitSlabModels(AppendageSlabs &s);
+	std::vector<std::vector<uint32_t>> pointsBeyondCut(const AppendageSlabs &s) const;
+	void growAppendages(AppendageSlabs &s, std::vector<uint8_t> &flags) const;
 	void prepareSmoothProfile();
+	void smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const;
 	Status prepareCenterline();
 	bool refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
 			      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, BaseCorner &out) const;
 	SectionFitResult sectionFit(const Eigen::Vector3d &o, const Eigen::Vector3d &t,
 				    const Eigen::Vector3d &e1, const Eigen::Vector3d &e2, double halfWidth,
 				    bool axisGuide, const SectionFitOptions &fo);
+
+	/* The stages of run() over one plan (plan.h), in order. */
+	void startPlan(UnfoldPlan &plan, const UnfoldOptions &options) const;
+	std::future<void> startSmoothProfile(const UnfoldPlan &plan);
+	Status planMeridian(UnfoldPlan &plan, double epsMm);
+	Status planBase(UnfoldPlan &plan, SplitMode askedSplit);
+	std::vector<double> baseRowHeights(const UnfoldPlan &plan) const;
+	void planControlGrid(UnfoldPlan &plan, int fourierOrder);
+	void planRelief(UnfoldPlan &plan, std::future<void> &profileJob);
+	ProjectionResult projectStage(const UnfoldPlan &plan);
+	Parts partsStage(const UnfoldPlan &plan, std::span<float> relief) const;
 };
 
 namespace {
@@ -300,57 +322,43 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	return {};
 }
 
-void Unfolder::Impl::prepareSmoothProfile()
+namespace {
+
+/* The uniform cubic B-spline's four basis functions at u (in spans) and the span they start at. */
+inline void cubicBasis(double u, int spans, int &span, double b[4])
 {
-	/* The mean radius about the axis as a cubic B-spline of the height (uniform knots 6 mm or
-	 * 4 point spacings apart), fitted robustly to the outer wall: from the 75th percentile of
-	 * each knot span (above an inner wall), three Huber then three Tukey iterations, so that
-	 * grooves, ridges and bands narrower than the knots are left out of it (they are relief) and
-	 * the chords of the grid do not enter it. */
-	haveProfile = true;
-	profileR.clear();
-	profileSlope.clear();
-	const size_t n = cyl.size();
-	const double height = cyl.zMax - cyl.zMin;
-	if (!(height > 0.0) || n < 100)
-		return;
-	const double h = std::max({6.0, 4.0 * cyl.spacingMm, height / 80.0});
-	const int spans = std::max(1, static_cast<int>(std::ceil(height / h)));
-	const double step = height / spans;
-	const int coeffs = spans + 3;
-	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
-	const size_t stride = std::max<size_t>(1, n / 20000); // a spline of tens of coefficients
-	std::vector<double> zs, rs;
-	for (size_t i = 0; i < n; i += stride) {
-		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
-			continue;
-		zs.push_back((cyl.z[i] - cyl.zMin) / step);
-		double r = cyl.r[i];
-		if (!slabHarmonics.empty() && r > 0.0) {
-			const int sl = std::clamp(static_cast<int>((cyl.z[i] - slabZ0) / slabStep), 0,
-						  static_cast<int>(slabHarmonics.size()) - 1);
-			/* A lid or a base in the slab, far inside its wall: not the profile. */
-			if (slabRadius[sl] > 0.0f && r < slabRadius[sl] - std::max(3.0 * std::max(1.5, 4.0 * cyl.spacingMm), 0.1 * slabRadius[sl])) {
-				zs.pop_back();
-				continue;
-			}
-			const auto &hm = slabHarmonics[sl];
-			const double c = cyl.x[i] / r, sn = cyl.y[i] / r;
-			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
-		}
-		rs.push_back(r);
+	span = std::clamp(static_cast<int>(u), 0, spans - 1);
+	const double t = u - span, t2 = t * t, t3 = t2 * t, s = 1.0 - t;
+	b[0] = s * s * s / 6.0;
+	b[1] = (3 * t3 - 6 * t2 + 4) / 6.0;
+	b[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0;
+	b[3] = t3 / 6.0;
+}
+
+/* The spline's value at u and its slope per mm (step: the span's length in mm). */
+double evaluateSpline(const Eigen::VectorXd &coef, int spans, double step, double u, double &slope)
+{
+	int span;
+	double b[4];
+	cubicBasis(u, spans, span, b);
+	const double t = u - span, s = 1.0 - t;
+	const double d[4] = {-0.5 * s * s, 0.5 * (3 * t * t - 4 * t), 0.5 * (-3 * t * t + 2 * t + 1), 0.5 * t * t};
+	double v = 0.0;
+	slope = 0.0;
+	for (int q = 0; q < 4; q++) {
+		v += b[q] * coef(span + q);
+		slope += d[q] * coef(span + q);
 	}
+	slope /= step;
+	return v;
+}
+
+/* The robust fit of the profile's spline to samples (zs in spans, rs radii): from the 75th
+ * percentile of each span, three Huber then seven Tukey iterations of weighted least squares. */
+Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vector<double> &rs, int spans)
+{
 	const size_t m = zs.size();
-	if (m < 50)
-		return;
-	auto basis = [&](double u, int &span, double b[4]) {
-		span = std::clamp(static_cast<int>(u), 0, spans - 1);
-		const double t = u - span, t2 = t * t, t3 = t2 * t, s = 1.0 - t;
-		b[0] = s * s * s / 6.0;
-		b[1] = (3 * t3 - 6 * t2 + 4) / 6.0;
-		b[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0;
-		b[3] = t3 / 6.0;
-	};
+	const int coeffs = spans + 3;
 	/* The start: the 75th percentile of each span, as the spline's coefficients. */
 	std::vector<std::vector<double>> perSpan(spans);
 	for (size_t k = 0; k < m; k++)
@@ -369,27 +377,12 @@ void Unfolder::Impl::prepareSmoothProfile()
 	for (int c = 0; c < coeffs; c++)
 		coef(c) = level[std::clamp(c - 1, 0, spans - 1)];
 	std::vector<double> res(m);
-	auto evaluate = [&](double u, double &slope) {
-		int span;
-		double b[4];
-		basis(u, span, b);
-		const double t = u - span, s = 1.0 - t;
-		const double d[4] = {-0.5 * s * s, 0.5 * (3 * t * t - 4 * t), 0.5 * (-3 * t * t + 2 * t + 1), 0.5 * t * t};
-		double v = 0.0;
-		slope = 0.0;
-		for (int q = 0; q < 4; q++) {
-			v += b[q] * coef(span + q);
-			slope += d[q] * coef(span + q);
-		}
-		slope /= step;
-		return v;
-	};
 	const double minScale = 0.005; // mm: a noiseless synthetic surface still gets finite weights
 	/* Each sample's span and basis, once (the heights do not change between iterations). */
 	std::vector<int> spanOf(m);
 	std::vector<std::array<double, 4>> basisOf(m);
 	for (size_t k = 0; k < m; k++)
-		basis(zs[k], spanOf[k], basisOf[k].data());
+		cubicBasis(zs[k], spans, spanOf[k], basisOf[k].data());
 	std::vector<double> band(static_cast<size_t>(coeffs) * 4), rhs(coeffs);
 	for (int it = 0; it < 10; it++) {
 		for (size_t k = 0; k < m; k++) {
@@ -444,6 +437,63 @@ void Unfolder::Impl::prepareSmoothProfile()
 			break;
 		coef = next;
 	}
+	return coef;
+}
+
+} // namespace
+
+void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const
+{
+	/* The outer wall's points (every stride-th: a spline of tens of coefficients), their height
+	 * in spans and their radius with the slab's oval harmonics taken out; a lid or a base far
+	 * inside its slab's wall left out. */
+	const size_t n = cyl.size();
+	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
+	const size_t stride = std::max<size_t>(1, n / 20000);
+	for (size_t i = 0; i < n; i += stride) {
+		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
+			continue;
+		zs.push_back((cyl.z[i] - cyl.zMin) / step);
+		double r = cyl.r[i];
+		if (!slabHarmonics.empty() && r > 0.0) {
+			const int sl = std::clamp(static_cast<int>((cyl.z[i] - slabZ0) / slabStep), 0,
+						  static_cast<int>(slabHarmonics.size()) - 1);
+			/* A lid or a base in the slab, far inside its wall: not the profile. */
+			if (slabRadius[sl] > 0.0f && r < slabRadius[sl] - std::max(3.0 * std::max(1.5, 4.0 * cyl.spacingMm), 0.1 * slabRadius[sl])) {
+				zs.pop_back();
+				continue;
+			}
+			const auto &hm = slabHarmonics[sl];
+			const double c = cyl.x[i] / r, sn = cyl.y[i] / r;
+			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
+		}
+		rs.push_back(r);
+	}
+}
+
+void Unfolder::Impl::prepareSmoothProfile()
+{
+	/* The mean radius about the axis as a cubic B-spline of the height (uniform knots 6 mm or
+	 * 4 point spacings apart), fitted robustly to the outer wall: from the 75th percentile of
+	 * each knot span (above an inner wall), three Huber then three Tukey iterations, so that
+	 * grooves, ridges and bands narrower than the knots are left out of it (they are relief) and
+	 * the chords of the grid do not enter it. */
+	haveProfile = true;
+	profileR.clear();
+	profileSlope.clear();
+	const size_t n = cyl.size();
+	const double height = cyl.zMax - cyl.zMin;
+	if (!(height > 0.0) || n < 100)
+		return;
+	const double h = std::max({6.0, 4.0 * cyl.spacingMm, height / 80.0});
+	const int spans = std::max(1, static_cast<int>(std::ceil(height / h)));
+	const double step = height / spans;
+	std::vector<double> zs, rs;
+	smoothProfileSamples(step, zs, rs);
+	if (zs.size() < 50)
+		return;
+	const Eigen::VectorXd coef = fitProfileSpline(zs, rs, spans);
+	auto evaluate = [&](double u, double &slope) { return evaluateSpline(coef, spans, step, u, slope); };
 	constexpr int kTable = 4096;
 	profileR.resize(kTable + 1);
 	profileSlope.resize(kTable + 1);
@@ -475,52 +525,98 @@ void Unfolder::Impl::prepareSmoothProfile()
 	});
 }
 
-void Unfolder::Impl::findAppendages()
+namespace {
+
+constexpr int kSlabTerms = 6;
+constexpr uint8_t kNoSlab = 255;
+
+/* The slabs' section model's terms for point i of the cylindrical cloud, about height zc: 1, the
+ * height, the first and second harmonics of the angle. */
+inline void slabDesignRow(const CylindricalCloud &cyl, uint32_t i, double zc, double *x)
 {
-	/* Per slab of height, the section as the axis estimation models it (radius + first and
-	 * second harmonics + a slope, Huber-fitted: a handle is a minority of a slab's points); the
-	 * points farther out than max(2 wall gaps, 4 % of the radius, 5 robust sigmas) are an
-	 * appendage when they cover less than 40 % of the circle (all around, it is a rim or a
-	 * flange, part of the relic of revolution). */
-	const size_t n = cyl.size();
-	cyl.appendage.clear();
-	ends.clear();
-	slabHarmonics.clear();
-	slabRadius.clear();
-	const double height = cyl.zMax - cyl.zMin;
-	if (!(height > 0.0) || n < 200)
-		return;
-	const double gap = std::max(1.5, 4.0 * cyl.spacingMm);
-	const int slabs = std::clamp(static_cast<int>(height / std::max(2.0, 3.0 * cyl.spacingMm)), 8, 240);
-	const double step = height / slabs;
-	std::vector<uint8_t> flags(n, 0);
+	const double c = cyl.x[i] / cyl.r[i], s = cyl.y[i] / cyl.r[i];
+	x[0] = 1.0;
+	x[1] = cyl.z[i] - zc;
+	x[2] = c;
+	x[3] = s;
+	x[4] = 2 * c * c - 1;
+	x[5] = 2 * s * c;
+}
+
+/* Leaves out of a slab's samples those beyond the cut from a fit of the radius and slope alone,
+ * when they cover at most 14 of 36 bins: two handles opposite each other are a second harmonic,
+ * which a model fitted to every point follows (not an oval all round). */
+void dropOutlyingSamples(std::vector<std::array<double, kSlabTerms>> &X, std::vector<double> &y, double gap)
+{
+	const size_t ns = X.size();
+	std::vector<std::array<double, 2>> X0(ns);
+	for (size_t q = 0; q < ns; q++)
+		X0[q] = {X[q][0], X[q][1]};
+	double sigma0 = 0.0;
+	std::vector<double> res0;
+	const Eigen::Vector2d c0 = robustLinearFit<2>(X0, y, 0.01 * gap, res0, sigma0);
+	const double cut0 = std::max({2.0 * gap, 0.04 * c0(0), 5.0 * sigma0});
+	std::array<uint8_t, 36> bins0{};
+	std::vector<uint8_t> out(ns, 0);
+	size_t nOut = 0;
+	for (size_t q = 0; q < ns; q++)
+		if (res0[q] > cut0) {
+			out[q] = 1;
+			nOut++;
+			bins0[std::clamp(static_cast<int>((std::atan2(X[q][3], X[q][2]) + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+		}
+	if (nOut > 0 && std::count(bins0.begin(), bins0.end(), 1) <= 14 && ns - nOut >= 40) {
+		std::vector<std::array<double, kSlabTerms>> Xk;
+		std::vector<double> yk;
+		for (size_t q = 0; q < ns; q++)
+			if (!out[q]) {
+				Xk.push_back(X[q]);
+				yk.push_back(y[q]);
+			}
+		X = std::move(Xk);
+		y = std::move(yk);
+	}
+}
+
+} // namespace
+
+/* findAppendages' slabs of height and their section models. */
+struct Unfolder::Impl::AppendageSlabs {
+	int slabs = 0;
+	double step = 1.0, gap = 1.5;
+	std::vector<size_t> slabCount;   // the points in each slab
+	bool allInSlabs = false;         // every point is in a slab
+	std::vector<std::array<double, 7>> model; // per slab: the 6 terms' coefficients, sigma
+	std::vector<uint8_t> fitted;
+	std::vector<std::array<uint8_t, 36>> bins; // per slab: the angular bins of its appendage points
+	std::vector<size_t> counts;      // per slab: its appendage points
+};
+
+void Unfolder::Impl::findInteriorEndsStage(std::vector<uint8_t> &flags)
+{
 	/* The flat ends inside the wall first (ends.h): a can's recessed lid outnumbers the wall in
 	 * its slab, so they are left out of the slabs' fits (and, flagged 2 + their index, of the
 	 * meridian, the profile and the sections' fits). */
-	{
-		EndsOptions eo;
-		eo.spacingMm = cyl.spacingMm;
-		eo.zMin = cyl.zMin;
-		eo.zMax = cyl.zMax;
-		EndsResult found = findInteriorEnds(cyl.r, cyl.theta, cyl.z, {}, eo);
-		ends = std::move(found.levels);
-		if (!ends.empty())
-			for (size_t i = 0; i < n; i++)
-				if (found.level[i])
-					flags[i] = static_cast<uint8_t>(1 + found.level[i]);
-	}
-	std::vector<size_t> counts(slabs, 0);
-	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
-	slabRadius.assign(slabs, 0.0f);
-	std::vector<std::array<uint8_t, 36>> slabBins(slabs);
-	std::vector<std::array<double, 7>> slabModel(slabs, std::array<double, 7>{});
-	std::vector<uint8_t> slabFitted(slabs, 0);
-	slabZ0 = cyl.zMin;
-	slabStep = step;
+	EndsOptions eo;
+	eo.spacingMm = cyl.spacingMm;
+	eo.zMin = cyl.zMin;
+	eo.zMax = cyl.zMax;
+	EndsResult found = findInteriorEnds(cyl.r, cyl.theta, cyl.z, {}, eo);
+	ends = std::move(found.levels);
+	if (!ends.empty())
+		for (size_t i = 0; i < cyl.size(); i++)
+			if (found.level[i])
+				flags[i] = static_cast<uint8_t>(1 + found.level[i]);
+}
+
+void Unfolder::Impl::assignSlabs(AppendageSlabs &s, const std::vector<uint8_t> &flags)
+{
 	/* Each point's slab (kNoSlab: none, or on the axis), in one pass over the arrays in order: a
 	 * slab's points are then told by one byte each, not by their height read in the z order. */
-	constexpr uint8_t kNoSlab = 255;
 	static_assert(240 < kNoSlab);
+	const size_t n = cyl.size();
+	const int slabs = s.slabs;
+	const double step = s.step;
 	std::vector<uint8_t> &slabOf = scratchSlab;
 	slabOf.resize(n);
 	const size_t chunks = chunkCount(n, kPointChunk);
@@ -548,182 +644,154 @@ void Unfolder::Impl::findAppendages()
 			count[sl] += in;
 		}
 	});
-	std::vector<size_t> slabCount(slabs, 0);
+	s.slabCount.assign(slabs, 0);
 	for (const auto &count : chunkSlabCount)
 		for (int sl = 0; sl < slabs; sl++)
-			slabCount[sl] += count[sl];
-	const bool allInSlabs = std::accumulate(slabCount.begin(), slabCount.end(), size_t(0)) == n;
-	constexpr int kTerms = 6;
-	auto designRow = [&](uint32_t i, double zc, double *x) {
-		const double c = cyl.x[i] / cyl.r[i], s = cyl.y[i] / cyl.r[i];
-		x[0] = 1.0;
-		x[1] = cyl.z[i] - zc;
-		x[2] = c;
-		x[3] = s;
-		x[4] = 2 * c * c - 1;
-		x[5] = 2 * s * c;
+			s.slabCount[sl] += count[sl];
+	s.allInSlabs = std::accumulate(s.slabCount.begin(), s.slabCount.end(), size_t(0)) == n;
+}
+
+void Unfolder::Impl::sampleSlab(const AppendageSlabs &s, int sl, std::vector<std::array<double, kSlabTerms>> &X,
+				std::vector<double> &y) const
+{
+	/* Every stride-th of the slab's points in z order. When every point is in a slab, a bucket
+	 * strictly inside the slab's holds only its points: only the two end buckets are read point
+	 * by point (each sample is checked; the walk over all is the fallback). */
+	const std::vector<uint8_t> &slabOf = scratchSlab;
+	const double lo = cyl.zMin + sl * s.step, hi = lo + s.step, zc = lo + 0.5 * s.step;
+	const size_t stride = std::max<size_t>(1, s.slabCount[sl] / 600); // a 6-term model: 600 samples are plenty
+	const size_t ns = (s.slabCount[sl] + stride - 1) / stride;
+	X.resize(ns);
+	y.resize(ns);
+	size_t m = 0;
+	auto take = [&](uint32_t i) {
+		slabDesignRow(cyl, i, zc, X[m].data());
+		y[m] = cyl.r[i];
+		m++;
 	};
+	auto walk = [&](size_t b, size_t e, size_t &member, bool check) {
+		for (size_t k = b; k < e && m < ns; k++) {
+			const uint32_t i = zOrder[k];
+			if (check && slabOf[i] != sl)
+				continue;
+			if (member++ % stride == 0)
+				take(i);
+		}
+	};
+	const int q0 = bucketOf(lo), q1 = bucketOf(hi);
+	bool exact = s.allInSlabs;
+	size_t member = 0;
+	for (int q = q0; q <= q1 && exact && m < ns; q++) {
+		const size_t b = bucketStart[q], e = bucketStart[q + 1];
+		if (q == q0 || q == q1) {
+			walk(b, e, member, true);
+			continue;
+		}
+		for (size_t at = (member + stride - 1) / stride * stride; at < member + (e - b) && m < ns; at += stride) {
+			const uint32_t i = zOrder[b + (at - member)];
+			if (slabOf[i] != sl) {
+				exact = false;
+				break;
+			}
+			take(i);
+		}
+		member += e - b;
+	}
+	if (!exact || m != ns) {
+		const auto [b, e] = zRange(lo, hi);
+		m = 0;
+		member = 0;
+		walk(b, e, member, true);
+	}
+}
+
+void Unfolder::Impl::fitSlabModels(AppendageSlabs &s)
+{
 	/* Each slab's model from an even stride of its points (in z order). */
+	const int slabs = s.slabs;
+	s.model.assign(slabs, std::array<double, 7>{});
+	s.fitted.assign(slabs, 0);
+	slabHarmonics.assign(slabs, {0.0f, 0.0f, 0.0f, 0.0f});
+	slabRadius.assign(slabs, 0.0f);
 	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
 		for (int sl = range.start; sl < range.end; sl++) {
-			if (slabCount[sl] < 40)
+			if (s.slabCount[sl] < 40)
 				continue;
-			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
-			const size_t stride = std::max<size_t>(1, slabCount[sl] / 600); // a 6-term model: 600 samples are plenty
-			const size_t ns = (slabCount[sl] + stride - 1) / stride;
-			std::vector<std::array<double, kTerms>> X(ns);
-			std::vector<double> y(ns), res;
-			/* Every stride-th of the slab's points in z order. When every point is in a slab, a
-			 * bucket strictly inside the slab's holds only its points: only the two end buckets
-			 * are read point by point (each sample is checked; the walk over all is the
-			 * fallback). */
-			size_t m = 0;
-			auto take = [&](uint32_t i) {
-				designRow(i, zc, X[m].data());
-				y[m] = cyl.r[i];
-				m++;
-			};
-			auto walk = [&](size_t b, size_t e, size_t &member, bool check) {
-				for (size_t k = b; k < e && m < ns; k++) {
-					const uint32_t i = zOrder[k];
-					if (check && slabOf[i] != sl)
-						continue;
-					if (member++ % stride == 0)
-						take(i);
-				}
-			};
-			const int q0 = bucketOf(lo), q1 = bucketOf(hi);
-			bool exact = allInSlabs;
-			size_t member = 0;
-			for (int q = q0; q <= q1 && exact && m < ns; q++) {
-				const size_t b = bucketStart[q], e = bucketStart[q + 1];
-				if (q == q0 || q == q1) {
-					walk(b, e, member, true);
-					continue;
-				}
-				for (size_t at = (member + stride - 1) / stride * stride; at < member + (e - b) && m < ns; at += stride) {
-					const uint32_t i = zOrder[b + (at - member)];
-					if (slabOf[i] != sl) {
-						exact = false;
-						break;
-					}
-					take(i);
-				}
-				member += e - b;
-			}
-			if (!exact || m != ns) {
-				const auto [b, e] = zRange(lo, hi);
-				m = 0;
-				member = 0;
-				walk(b, e, member, true);
-			}
+			std::vector<std::array<double, kSlabTerms>> X;
+			std::vector<double> y, res;
+			sampleSlab(s, sl, X, y);
+			dropOutlyingSamples(X, y, s.gap);
 			double sigma = 0.0;
-			/* Two handles opposite each other are a second harmonic: a model fitted to every
-			 * point follows them. So first the radius and slope alone; the samples beyond the
-			 * cut from that, when they cover at most 14 of 36 bins (not an oval all round),
-			 * are left out of the model's fit. */
-			{
-				std::vector<std::array<double, 2>> X0(ns);
-				for (size_t q = 0; q < ns; q++)
-					X0[q] = {X[q][0], X[q][1]};
-				double sigma0 = 0.0;
-				std::vector<double> res0;
-				const Eigen::Vector2d c0 = robustLinearFit<2>(X0, y, 0.01 * gap, res0, sigma0);
-				const double cut0 = std::max({2.0 * gap, 0.04 * c0(0), 5.0 * sigma0});
-				std::array<uint8_t, 36> bins0{};
-				std::vector<uint8_t> out(ns, 0);
-				size_t nOut = 0;
-				for (size_t q = 0; q < ns; q++)
-					if (res0[q] > cut0) {
-						out[q] = 1;
-						nOut++;
-						bins0[std::clamp(static_cast<int>((std::atan2(X[q][3], X[q][2]) + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
-					}
-				if (nOut > 0 && std::count(bins0.begin(), bins0.end(), 1) <= 14 && ns - nOut >= 40) {
-					std::vector<std::array<double, kTerms>> Xk;
-					std::vector<double> yk;
-					for (size_t q = 0; q < ns; q++)
-						if (!out[q]) {
-							Xk.push_back(X[q]);
-							yk.push_back(y[q]);
-						}
-					X = std::move(Xk);
-					y = std::move(yk);
-				}
-			}
-			const Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, y, 0.01 * gap, res, sigma);
+			const Eigen::Matrix<double, kSlabTerms, 1> coef = robustLinearFit<kSlabTerms>(X, y, 0.01 * s.gap, res, sigma);
 			slabRadius[sl] = static_cast<float>(coef(0));
 			slabHarmonics[sl] = {static_cast<float>(coef(2)), static_cast<float>(coef(3)), static_cast<float>(coef(4)),
 					     static_cast<float>(coef(5))};
-			slabModel[sl] = {coef(0), coef(1), coef(2), coef(3), coef(4), coef(5), sigma};
-			slabFitted[sl] = 1;
+			s.model[sl] = {coef(0), coef(1), coef(2), coef(3), coef(4), coef(5), sigma};
+			s.fitted[sl] = 1;
 		}
 	});
+}
+
+std::vector<std::vector<uint32_t>> Unfolder::Impl::pointsBeyondCut(const AppendageSlabs &s) const
+{
 	/* The points farther out than the cut, in one pass in order (a handle is a few of them). */
+	const int slabs = s.slabs;
+	const double step = s.step, gap = s.gap;
 	std::vector<double> slabCut(slabs, 0.0);
 	for (int sl = 0; sl < slabs; sl++)
-		slabCut[sl] = std::max({2.0 * gap, 0.04 * slabModel[sl][0], 5.0 * slabModel[sl][6]});
+		slabCut[sl] = std::max({2.0 * gap, 0.04 * s.model[sl][0], 5.0 * s.model[sl][6]});
 	/* The model's least value over its slab: |cos|, |sin|, |cos 2a|, |sin 2a| <= 1 and the
 	 * height within half a step of the slab's middle (a whole step and a micrometre taken for
 	 * the rounding); a point no farther out than that by the cut is not out, without its
 	 * angle's divisions (on a round wall nearly all of them). */
 	std::vector<float> slabSure(slabs, -HUGE_VALF);
 	for (int sl = 0; sl < slabs; sl++) {
-		const auto &mo = slabModel[sl];
+		const auto &mo = s.model[sl];
 		const double waves = std::abs(mo[2]) + std::abs(mo[3]) + std::abs(mo[4]) + std::abs(mo[5]);
 		const double least = mo[0] - std::abs(mo[1]) * step - waves * (1.0 + 1e-6) - 1e-3 - 1e-9 * std::abs(mo[0]);
-		if (slabFitted[sl] && std::isfinite(least))
+		if (s.fitted[sl] && std::isfinite(least))
 			slabSure[sl] = static_cast<float>(std::nextafter(least + slabCut[sl], -HUGE_VAL));
 	}
-	std::vector<std::vector<uint32_t>> chunkOut(chunks);
+	const size_t n = cyl.size();
+	const std::vector<uint8_t> &slabOf = scratchSlab;
+	std::vector<std::vector<uint32_t>> chunkOut(chunkCount(n, kPointChunk));
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
 		for (size_t i = begin; i < end; i++) {
 			const uint8_t sl = slabOf[i];
-			if (sl == kNoSlab || !slabFitted[sl])
+			if (sl == kNoSlab || !s.fitted[sl])
 				continue;
 			if (cyl.r[i] < slabSure[sl])
 				continue;
-			const auto &mo = slabModel[sl];
-			double x[kTerms];
-			designRow(static_cast<uint32_t>(i), cyl.zMin + sl * step + 0.5 * step, x);
+			const auto &mo = s.model[sl];
+			double x[kSlabTerms];
+			slabDesignRow(cyl, static_cast<uint32_t>(i), cyl.zMin + sl * step + 0.5 * step, x);
 			double model = 0.0;
-			for (int t = 0; t < kTerms; t++)
+			for (int t = 0; t < kSlabTerms; t++)
 				model += x[t] * mo[t];
 			if (cyl.r[i] - model > slabCut[sl])
 				chunkOut[ch].push_back(static_cast<uint32_t>(i));
 		}
 	});
-	for (const auto &out : chunkOut)
-		for (uint32_t i : out) {
-			flags[i] = 1;
-			counts[slabOf[i]]++;
-			slabBins[slabOf[i]][std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
-		}
-	/* All around, it is a rim or a flange. */
-	std::vector<uint8_t> rim(slabs, 0);
-	for (int sl = 0; sl < slabs; sl++)
-		if (std::count(slabBins[sl].begin(), slabBins[sl].end(), 1) > 14) {
-			rim[sl] = 1;
-			counts[sl] = 0;
-			slabBins[sl].fill(0);
-		}
-	for (const auto &out : chunkOut)
-		for (uint32_t i : out)
-			if (rim[slabOf[i]])
-				flags[i] = 0;
+	return chunkOut;
+}
+
+void Unfolder::Impl::growAppendages(AppendageSlabs &s, std::vector<uint8_t> &flags) const
+{
 	/* Where an appendage joins the wall it is closer to it than the cut: within 3 slabs and one
 	 * angular bin of the points found, points more than max(half a wall gap, 3 sigmas, 1 % of the
 	 * radius) outside are the appendage too (decoration stays: it is within half a wall gap). */
+	const int slabs = s.slabs;
+	const double step = s.step, gap = s.gap;
 	cv::parallel_for_(cv::Range(0, slabs), [&](const cv::Range &range) {
 		for (int sl = range.start; sl < range.end; sl++) {
 			std::array<uint8_t, 36> near{};
 			for (int q = std::max(0, sl - 3); q <= std::min(slabs - 1, sl + 3); q++)
 				for (int b = 0; b < 36; b++)
-					if (slabBins[q][b])
+					if (s.bins[q][b])
 						near[b] = near[(b + 1) % 36] = near[(b + 35) % 36] = 1;
-			if (std::count(near.begin(), near.end(), 1) == 0 || slabModel[sl][0] <= 0.0)
+			if (std::count(near.begin(), near.end(), 1) == 0 || s.model[sl][0] <= 0.0)
 				continue;
-			const auto &mo = slabModel[sl];
+			const auto &mo = s.model[sl];
 			const double lo = cyl.zMin + sl * step, hi = lo + step, zc = lo + 0.5 * step;
 			const double cut = std::max({0.5 * gap, 3.0 * mo[6], 0.01 * mo[0]});
 			const auto [b, e] = zRange(lo, hi);
@@ -742,10 +810,61 @@ void Unfolder::Impl::findAppendages()
 					found++;
 				}
 			}
-			counts[sl] += found;
+			s.counts[sl] += found;
 		}
 	});
-	const size_t appendagePoints = std::accumulate(counts.begin(), counts.end(), size_t(0));
+}
+
+void Unfolder::Impl::findAppendages()
+{
+	/* Per slab of height, the section as the axis estimation models it (radius + first and
+	 * second harmonics + a slope, Huber-fitted: a handle is a minority of a slab's points); the
+	 * points farther out than max(2 wall gaps, 4 % of the radius, 5 robust sigmas) are an
+	 * appendage when they cover less than 40 % of the circle (all around, it is a rim or a
+	 * flange, part of the relic of revolution). */
+	const size_t n = cyl.size();
+	cyl.appendage.clear();
+	ends.clear();
+	slabHarmonics.clear();
+	slabRadius.clear();
+	const double height = cyl.zMax - cyl.zMin;
+	if (!(height > 0.0) || n < 200)
+		return;
+	AppendageSlabs s;
+	s.gap = std::max(1.5, 4.0 * cyl.spacingMm);
+	s.slabs = std::clamp(static_cast<int>(height / std::max(2.0, 3.0 * cyl.spacingMm)), 8, 240);
+	s.step = height / s.slabs;
+	const int slabs = s.slabs;
+	std::vector<uint8_t> flags(n, 0);
+	findInteriorEndsStage(flags);
+	s.counts.assign(slabs, 0);
+	s.bins.assign(slabs, {});
+	slabZ0 = cyl.zMin;
+	slabStep = s.step;
+	assignSlabs(s, flags);
+	fitSlabModels(s);
+	const std::vector<std::vector<uint32_t>> chunkOut = pointsBeyondCut(s);
+	const std::vector<uint8_t> &slabOf = scratchSlab;
+	for (const auto &out : chunkOut)
+		for (uint32_t i : out) {
+			flags[i] = 1;
+			s.counts[slabOf[i]]++;
+			s.bins[slabOf[i]][std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+		}
+	/* All around, it is a rim or a flange. */
+	std::vector<uint8_t> rim(slabs, 0);
+	for (int sl = 0; sl < slabs; sl++)
+		if (std::count(s.bins[sl].begin(), s.bins[sl].end(), 1) > 14) {
+			rim[sl] = 1;
+			s.counts[sl] = 0;
+			s.bins[sl].fill(0);
+		}
+	for (const auto &out : chunkOut)
+		for (uint32_t i : out)
+			if (rim[slabOf[i]])
+				flags[i] = 0;
+	growAppendages(s, flags);
+	const size_t appendagePoints = std::accumulate(s.counts.begin(), s.counts.end(), size_t(0));
 	if (appendagePoints > 0 || !ends.empty())
 		cyl.appendage = std::move(flags);
 }
@@ -1013,6 +1132,255 @@ const cloud::PointCloud &Unfolder::cloud() const
 	return impl_->cloud;
 }
 
+/* The stages of Unfolder::run, in order. Each reads the plan's fields that the stages before it
+ * wrote and writes its own (plan.h). */
+
+void Unfolder::Impl::startPlan(UnfoldPlan &plan, const UnfoldOptions &options) const
+{
+	plan.rows = options.rows;
+	plan.cols = options.cols;
+	plan.angleRad = options.rotateDeg * M_PI / 180.0;
+	plan.guide = options.guide;
+	plan.method = options.method;
+	plan.axisGuide = options.guide == GuideMode::Axis;
+}
+
+std::future<void> Unfolder::Impl::startSmoothProfile(const UnfoldPlan &plan)
+{
+	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
+	 * a thread of its own beside the meridian and the sections (it is mostly one core's work),
+	 * waited for at the relief's stage (or on any return before it: the future's destructor).
+	 * Not when the unfolding is held to one thread (cv::setNumThreads, --threads 1). */
+	std::future<void> job;
+	if (plan.axisGuide && !haveProfile && cv::getNumThreads() > 1) {
+		try {
+			job = std::async(std::launch::async, [this] { prepareSmoothProfile(); });
+		} catch (const std::system_error &) {
+			prepareSmoothProfile(); // no thread to be had
+		}
+	}
+	return job;
+}
+
+Status Unfolder::Impl::planMeridian(UnfoldPlan &plan, double epsMm)
+{
+	/* Prime meridian (paper 3.2) and its B-spline (3.3). */
+	MeridianOptions mo;
+	mo.angleRad = plan.angleRad;
+	mo.halfWidthMm = epsMm;
+	plan.meridian = extractPrimeMeridian(cyl, mo);
+	if (!plan.meridian.status.ok())
+		return plan.meridian.status;
+	plan.profile = sampleMeridian(plan.meridian.curve, plan.angleRad);
+	return {};
+}
+
+Status Unfolder::Impl::planBase(UnfoldPlan &plan, SplitMode askedSplit)
+{
+	if (plan.guide == GuideMode::Centerline) {
+		Status s = prepareCenterline();
+		if (!s.ok())
+			return s;
+	}
+	/* The base and its corner (base_profile.h), with the axis only. */
+	if (plan.axisGuide) {
+		BaseProfileOptions bpo;
+		bpo.angleRad = plan.angleRad;
+		bpo.spacingMm = cyl.spacingMm;
+		const double rho = plan.angleRad;
+		plan.base = findBaseProfile(std::move(plan.profile), bpo,
+					    [&](const Eigen::Vector2d &b0, const Eigen::Vector2d &b1,
+						const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir,
+						BaseCorner &out) {
+						    return refineBaseCorner(rho, b0, b1, corner, wallDir, out);
+					    });
+		plan.profile = std::move(plan.base.profile);
+	}
+	const MeridianPolyline &mline = plan.profile;
+	const size_t kBase = plan.base.kBase;
+	const bool haveCorner = plan.base.haveCorner;
+	/* The split: Auto takes the meridian's where the wall runs flat (sections.h). */
+	plan.split = askedSplit != SplitMode::Auto			? askedSplit
+		     : plan.axisGuide && chooseSplit(mline, kBase) ? SplitMode::Meridian
+								    : SplitMode::Guide;
+	/* The base: the profile's first stretch when it starts near the axis and runs within 20
+	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
+	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
+	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
+	plan.separateBase = plan.split == SplitMode::Guide;
+	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
+	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
+	 * the wall, each part in equal arcs. */
+	const int rows = plan.rows;
+	plan.nBase = plan.split == SplitMode::Meridian && haveCorner && plan.guide != GuideMode::Meridian
+			     ? std::clamp(static_cast<int>(std::lround(rows * mline.arc[kBase] / mline.arc.back())), 1,
+					  rows - 1)
+			     : 0;
+	/* Row nBase lies on the base's corner (a base drawn apart, or one developed across). */
+	plan.cornerRow = plan.nBase;
+	plan.rowOnCorner = haveCorner && (plan.separateBase || plan.nBase > 0);
+	plan.wallStartArc = plan.separateBase || plan.nBase > 0 ? mline.arc[kBase] : 0.0;
+	plan.baseRowZ = baseRowHeights(plan);
+	return {};
+}
+
+std::vector<double> Unfolder::Impl::baseRowHeights(const UnfoldPlan &plan) const
+{
+	/* The base's rows at radii r_i = r_corner i / nBase from the axis, each at the median height
+	 * of the points around it all around the axis (within a row's width of r_i and 2 mm of the
+	 * profile): the meridian's spline follows a mark on the base, which its ring does not. */
+	const int nBase = plan.nBase;
+	std::vector<double> baseRowZ(nBase, 0.0);
+	if (nBase <= 0)
+		return baseRowZ;
+	const double width = plan.base.cornerRZ.x() / nBase, half = std::max(0.5 * width, 2.0 * cyl.spacingMm),
+		     gate = 2.0;
+	std::vector<std::vector<float>> ring(nBase);
+	double zMinB = 1e300, zMaxB = -1e300;
+	for (int i = 0; i < nBase; i++) {
+		baseRowZ[i] = atArc(plan.profile, plan.wallStartArc * i / nBase).z();
+		zMinB = std::min(zMinB, baseRowZ[i]);
+		zMaxB = std::max(zMaxB, baseRowZ[i]);
+	}
+	const size_t n = cyl.size();
+	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
+	const auto [b, e] = zRange(zMinB - gate, zMaxB + gate);
+	for (size_t at = b; at < e; at++) {
+		const uint32_t k = zOrder[at];
+		if ((haveInward && cyl.inward[k]) || (haveAppendage && cyl.appendage[k]))
+			continue;
+		const double r = cyl.r[k];
+		const int i = static_cast<int>(std::lround(r / width));
+		if (i < 0 || i >= nBase || std::abs(r - i * width) > half || std::abs(cyl.z[k] - baseRowZ[i]) > gate)
+			continue;
+		ring[i].push_back(cyl.z[k]);
+	}
+	for (int i = 0; i < nBase; i++)
+		if (ring[i].size() >= 10) {
+			auto mid = ring[i].begin() + ring[i].size() / 2;
+			std::nth_element(ring[i].begin(), mid, ring[i].end());
+			baseRowZ[i] = *mid;
+		}
+	return baseRowZ;
+}
+
+void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
+{
+	/* Control points: P_i0 on the meridian, P_ij from a robust smooth fit of the section. */
+	const int rows = plan.rows;
+	const Sections &sec = plan.placed.sections;
+	const bool axisGuide = plan.axisGuide;
+	double rowSpacing = 0.0;
+	for (int i = 0; i < rows; i++)
+		rowSpacing += (sec.origin[i + 1] - sec.origin[i]).norm();
+	rowSpacing /= rows;
+	/* The slab: half a row, from the cloud's height (not the meridian's, which the dial moves). */
+	if (axisGuide)
+		rowSpacing = (cyl.zMax - cyl.zMin) / rows;
+	const double halfWidth = std::clamp(0.5 * rowSpacing, 2.0 * cyl.spacingMm, 10.0);
+	plan.slabHalfWidthMm = halfWidth;
+	SectionFitOptions &fo = plan.fits;
+	fo.fourierOrder = fourierOrder;
+	fo.wallGapMm = std::max(1.5, 4.0 * cyl.spacingMm);
+	/* With the straight axis the fits are made on a fixed grid of heights (a quarter of the slab
+	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
+	 * sections' heights a little and reuses the fits. */
+	const double gridStep = 0.25 * halfWidth;
+	plan.fitGridStepMm = gridStep;
+	ControlGridOptions go;
+	go.rows = rows;
+	go.cols = plan.cols;
+	go.fourierOrder = fo.fourierOrder;
+	go.axisGuide = axisGuide;
+	go.meridianFromFit = axisGuide && plan.split == SplitMode::Guide;
+	go.keepRow = plan.base.haveCorner ? 0 : -1;
+	go.nBase = plan.nBase;
+	go.flatRows = plan.flatRows;
+	ControlGridInput gi;
+	gi.sections = &sec;
+	gi.meridianPoints = plan.placed.meridianPoints;
+	gi.meridian = plan.profile.p;
+	const int cornerRow = plan.cornerRow;
+	const bool rowOnCorner = plan.rowOnCorner;
+	gi.fitSection = [&](int i, double &offset) {
+		Eigen::Vector3d fitOrigin = sec.origin[i];
+		double fitOffset = 0.0;
+		if (axisGuide) {
+			double k = std::round((sec.origin[i].z() - cyl.zMin) / gridStep);
+			/* The first row on a base's corner: a slab about it holds the base's edge inside
+			 * the wall, which pulls the fit in; the slab just above it, whose fit (quadratic
+			 * in the height) reaches down to the corner, holds only the wall. */
+			if (i == cornerRow && rowOnCorner)
+				k = std::ceil((sec.origin[i].z() + halfWidth - cyl.zMin) / gridStep);
+			fitOrigin = Eigen::Vector3d(0, 0, cyl.zMin + k * gridStep);
+			fitOffset = sec.origin[i].z() - fitOrigin.z();
+		}
+		offset = fitOffset;
+		return sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
+	};
+	plan.grid = buildControlGrid(gi, go);
+}
+
+void Unfolder::Impl::planRelief(UnfoldPlan &plan, std::future<void> &profileJob)
+{
+	/* With the straight axis the sections' frame (e1, e2) is the aligned x, y, so a point's
+	 * angle in it is the one cached with the axis (the paper's method; the analytic peers
+	 * take the angle itself from atan2 all the same). */
+	const Sections &sec = plan.placed.sections;
+	plan.thetaIsAngle = plan.axisGuide && plan.method == Method::Paper &&
+			    sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
+	if (profileJob.valid())
+		profileJob.get();
+	else if (plan.axisGuide && !plan.profileRows && !haveProfile)
+		prepareSmoothProfile();
+	plan.useProfile = plan.axisGuide && !plan.profileRows && profileR.size() > 2 && plan.thetaIsAngle;
+}
+
+ProjectionResult Unfolder::Impl::projectStage(const UnfoldPlan &plan)
+{
+	/* Project every point to its patch (3.4) and develop it. */
+	ProjectionOptions po;
+	po.method = plan.method;
+	po.axisGuide = plan.axisGuide;
+	po.profileRows = plan.profileRows;
+	po.thetaIsAngle = plan.thetaIsAngle;
+	po.useProfile = plan.useProfile;
+	ProjectionGrid pg;
+	pg.rows = plan.rows;
+	pg.cols = plan.cols;
+	pg.sections = &plan.placed.sections;
+	pg.patches = plan.patches;
+	pg.developed = &plan.developed;
+	pg.peers = &plan.peers;
+	pg.reliefTable = plan.grid.reliefTable;
+	pg.rowPos = plan.grid.rowPos;
+	pg.lookup = &plan.lookup;
+	pg.rowArc = plan.rowArc;
+	pg.profileOff = profileOff;
+	pg.profileInvNorm = profileInvNorm;
+	return projectPoints(cyl, pg, po, std::move(scratchBeyond));
+}
+
+Parts Unfolder::Impl::partsStage(const UnfoldPlan &plan, std::span<float> relief) const
+{
+	/* What each point is (parts.h): appendages, the ends inside the wall and the base are left
+	 * out of the development. */
+	PartsOptions pao;
+	pao.angleRad = plan.angleRad;
+	pao.spacingMm = cyl.spacingMm;
+	pao.baseOnProfile = plan.base.kBase > 0 && plan.separateBase;
+	if (pao.baseOnProfile) {
+		pao.lookup = &plan.lookup;
+		pao.zTop = plan.profile.p[plan.base.kBase].z() + 2.0 * plan.fits.wallGapMm;
+		pao.wallStartArc = plan.wallStartArc;
+		pao.haveCorner = plan.base.haveCorner;
+		pao.cornerRZ = plan.base.cornerRZ;
+		pao.cornerWallDir = plan.base.cornerWallDir;
+		pao.cornerBaseDir = plan.base.cornerBaseDir;
+	}
+	return assignParts(cyl, ends, relief, pao);
+}
+
 UnfoldResult Unfolder::run(const UnfoldOptions &options)
 {
 	UnfoldResult result;
@@ -1039,287 +1407,53 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.axis = m.axis;
 	result.meanRadiusMm = m.meanRadius;
 	result.pointSpacingMm = m.cyl.spacingMm;
-	const int rows = options.rows, cols = options.cols;
-	result.rows = rows;
-	result.cols = cols;
-	const double rho = options.rotateDeg * M_PI / 180.0;
-	const bool axisGuide = options.guide == GuideMode::Axis;
+	result.rows = options.rows;
+	result.cols = options.cols;
+	UnfoldPlan plan;
+	m.startPlan(plan, options);
+	std::future<void> profileJob = m.startSmoothProfile(plan);
 
-	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
-	 * a thread of its own beside the meridian and the sections (it is mostly one core's work),
-	 * waited for at the projection (or on any return before it: the future's destructor). Not
-	 * when the unfolding is held to one thread (cv::setNumThreads, --threads 1). */
-	std::future<void> profileJob;
-	if (axisGuide && !m.haveProfile && cv::getNumThreads() > 1) {
-		try {
-			profileJob = std::async(std::launch::async, [&m] { m.prepareSmoothProfile(); });
-		} catch (const std::system_error &) {
-			m.prepareSmoothProfile(); // no thread to be had
-		}
-	}
-
-	/* Prime meridian (paper 3.2) and its B-spline (3.3). */
 	stage("meridian");
 	auto t0 = Clock::now();
-	MeridianOptions mo;
-	mo.angleRad = rho;
-	mo.halfWidthMm = options.epsMm;
-	MeridianResult meridian = extractPrimeMeridian(m.cyl, mo);
-	if (!meridian.status.ok()) {
-		result.status = meridian.status;
+	result.status = m.planMeridian(plan, options.epsMm);
+	if (!result.status.ok())
 		return result;
-	}
-	result.epsMm = meridian.halfWidthMm;
-	result.meridianPoints = meridian.bandPoints;
-	MeridianPolyline mline = sampleMeridian(meridian.curve, rho);
+	result.epsMm = plan.meridian.halfWidthMm;
+	result.meridianPoints = plan.meridian.bandPoints;
 	result.timingsMs["meridian"] = msSince(t0);
 
-	/* Guide, split points and cross-sections (3.3, Fig. 7 and 18). */
 	stage("sections");
 	t0 = Clock::now();
-	const bool meridianGuide = options.guide == GuideMode::Meridian;
-	if (options.guide == GuideMode::Centerline) {
-		result.status = m.prepareCenterline();
-		if (!result.status.ok())
-			return result;
-	}
-	/* The base and its corner (base_profile.h), with the axis only. */
-	BaseProfile bp;
-	if (axisGuide) {
-		BaseProfileOptions bpo;
-		bpo.angleRad = rho;
-		bpo.spacingMm = m.cyl.spacingMm;
-		bp = findBaseProfile(std::move(mline), bpo,
-				     [&](const Eigen::Vector2d &b0, const Eigen::Vector2d &b1, const Eigen::Vector2d &corner,
-					 const Eigen::Vector2d &wallDir, BaseCorner &out) {
-					     return m.refineBaseCorner(rho, b0, b1, corner, wallDir, out);
-				     });
-		mline = std::move(bp.profile);
-	}
-	const size_t kBase = bp.kBase;
-	/* The split: Auto takes the meridian's where the wall runs flat (sections.h). */
-	const SplitMode split = options.split != SplitMode::Auto ? options.split
-				: axisGuide && chooseSplit(mline, kBase) ? SplitMode::Meridian
-									 : SplitMode::Guide;
-	result.split = split;
-	/* The base: the profile's first stretch when it starts near the axis and runs within 20
-	 * degrees of flat (it faces along the axis): it is drawn as its own image, and the wall's
-	 * rows start where the wall does (dense samples from kBase on). Split along the meridian,
-	 * the base is developed: its rows run from the axis to the corner, the wall's from there. */
-	const bool separateBase = split == SplitMode::Guide;
-	const bool haveCorner = bp.haveCorner;
-	/* The corner in (radius, height), and the directions from it up the wall and across the base
-	 * to the axis: the points on the base's side of their bisector are the base's. */
-	const Eigen::Vector2d cornerRZ = bp.cornerRZ, cornerWallDir = bp.cornerWallDir, cornerBaseDir = bp.cornerBaseDir;
-	/* Split along the meridian with a base: nBase rows across it (the corner on row nBase, so
-	 * that no patch cuts the corner, whose chord would shorten every row above it), the rest up
-	 * the wall, each part in equal arcs. */
-	const int nBase = split == SplitMode::Meridian && haveCorner && !meridianGuide
-				  ? std::clamp(static_cast<int>(std::lround(rows * mline.arc[kBase] / mline.arc.back())), 1, rows - 1)
-				  : 0;
-	/* Row nBase lies on the base's corner (a base drawn apart, or one developed across). */
-	const int cornerRow = nBase;
-	const bool rowOnCorner = haveCorner && (separateBase || nBase > 0);
-	const double wallStartArc = separateBase || nBase > 0 ? mline.arc[kBase] : 0.0;
-	/* The base's rows at radii r_i = r_corner i / nBase from the axis, each at the median height
-	 * of the points around it all around the axis (within a row's width of r_i and 2 mm of the
-	 * profile): the meridian's spline follows a mark on the base, which its ring does not. */
-	std::vector<double> baseRowZ(nBase, 0.0);
-	if (nBase > 0) {
-		const double width = cornerRZ.x() / nBase, half = std::max(0.5 * width, 2.0 * m.cyl.spacingMm), gate = 2.0;
-		std::vector<std::vector<float>> ring(nBase);
-		double zMinB = 1e300, zMaxB = -1e300;
-		for (int i = 0; i < nBase; i++) {
-			baseRowZ[i] = atArc(mline, wallStartArc * i / nBase).z();
-			zMinB = std::min(zMinB, baseRowZ[i]);
-			zMaxB = std::max(zMaxB, baseRowZ[i]);
-		}
-		const size_t n = m.cyl.size();
-		const bool haveInward = m.cyl.inward.size() == n, haveAppendage = m.cyl.appendage.size() == n;
-		const auto [b, e] = m.zRange(zMinB - gate, zMaxB + gate);
-		for (size_t at = b; at < e; at++) {
-			const uint32_t k = m.zOrder[at];
-			if ((haveInward && m.cyl.inward[k]) || (haveAppendage && m.cyl.appendage[k]))
-				continue;
-			const double r = m.cyl.r[k];
-			const int i = static_cast<int>(std::lround(r / width));
-			if (i < 0 || i >= nBase || std::abs(r - i * width) > half || std::abs(m.cyl.z[k] - baseRowZ[i]) > gate)
-				continue;
-			ring[i].push_back(m.cyl.z[k]);
-		}
-		for (int i = 0; i < nBase; i++)
-			if (ring[i].size() >= 10) {
-				auto mid = ring[i].begin() + ring[i].size() / 2;
-				std::nth_element(ring[i].begin(), mid, ring[i].end());
-				baseRowZ[i] = *mid;
-			}
-	}
-	/* The sections along the guide and each row's meridian point (sections.h). */
-	SectionPlan plan;
-	plan.rows = rows;
-	plan.angleRad = rho;
-	plan.guide = options.guide;
-	plan.split = split;
-	plan.kBase = kBase;
-	plan.haveCorner = haveCorner;
-	plan.cornerRow = rowOnCorner;
-	plan.cornerRZ = cornerRZ;
-	plan.nBase = nBase;
-	plan.wallStartArc = wallStartArc;
-	plan.baseRowZ = baseRowZ;
-	PlacedSections placed = placeSections(mline, meridian.curve, m.guide, plan);
-	Sections &sec = placed.sections;
-	std::vector<Eigen::Vector3d> &meridianPoint = placed.meridianPoints;
-	const double zlo = placed.zLow;
-
-	/* Control points: P_i0 on the meridian, P_ij from a robust smooth fit of the section. */
-	const int stride = cols + 1;
-	double rowSpacing = 0.0;
-	for (int i = 0; i < rows; i++)
-		rowSpacing += (sec.origin[i + 1] - sec.origin[i]).norm();
-	rowSpacing /= rows;
-	/* The slab: half a row, from the cloud's height (not the meridian's, which the dial moves). */
-	if (axisGuide)
-		rowSpacing = (m.cyl.zMax - m.cyl.zMin) / rows;
-	const double halfWidth = std::clamp(0.5 * rowSpacing, 2.0 * m.cyl.spacingMm, 10.0);
-	SectionFitOptions fo;
-	fo.fourierOrder = options.fourierOrder;
-	fo.wallGapMm = std::max(1.5, 4.0 * m.cyl.spacingMm);
-	/* With the straight axis the fits are made on a fixed grid of heights (a quarter of the slab
-	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
-	 * sections' heights a little and reuses the fits. */
-	const double gridStep = 0.25 * halfWidth;
-	ControlGridOptions go;
-	go.rows = rows;
-	go.cols = cols;
-	go.fourierOrder = fo.fourierOrder;
-	go.axisGuide = axisGuide;
-	go.meridianFromFit = axisGuide && split == SplitMode::Guide;
-	go.keepRow = haveCorner ? 0 : -1;
-	go.nBase = nBase;
-	ControlGridInput gi;
-	gi.sections = &sec;
-	gi.meridianPoints = meridianPoint;
-	gi.meridian = mline.p;
-	gi.fitSection = [&](int i, double &offset) {
-		Eigen::Vector3d fitOrigin = sec.origin[i];
-		double fitOffset = 0.0;
-		if (axisGuide) {
-			double k = std::round((sec.origin[i].z() - m.cyl.zMin) / gridStep);
-			/* The first row on a base's corner: a slab about it holds the base's edge inside
-			 * the wall, which pulls the fit in; the slab just above it, whose fit (quadratic
-			 * in the height) reaches down to the corner, holds only the wall. */
-			if (i == cornerRow && rowOnCorner)
-				k = std::ceil((sec.origin[i].z() + halfWidth - m.cyl.zMin) / gridStep);
-			fitOrigin = Eigen::Vector3d(0, 0, m.cyl.zMin + k * gridStep);
-			fitOffset = sec.origin[i].z() - fitOrigin.z();
-		}
-		offset = fitOffset;
-		return m.sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
-	};
-	ControlGrid cg = buildControlGrid(gi, go);
-	const std::vector<Eigen::Vector3d> &P = cg.P;
-	const std::vector<float> &reliefTable = cg.reliefTable;
-	const std::vector<double> &rowPos = cg.rowPos;
-	result.wallGapMm = fo.wallGapMm;
-	result.controlPointsAligned = P;
+	result.status = m.planBase(plan, options.split);
+	if (!result.status.ok())
+		return result;
+	result.split = plan.split;
+	planSections(plan, m.guide);
+	m.planControlGrid(plan, options.fourierOrder);
+	result.wallGapMm = plan.fits.wallGapMm;
+	result.controlPointsAligned = plan.grid.P;
 	result.timingsMs["sections"] = msSince(t0);
+	planDevelopment(plan);
+	result.seamColumn = plan.developed.seam;
+	result.developedControlPoints = plan.developed.right;
+	result.developedControlPointsLeft = plan.developed.left;
 
-	/* Developed control points (3.4) and the analytic peers: development.h. */
-	const PeerDevelopment peers = fitPeers(P, rows, cols, zlo, options.method);
-	GridDevelopment grid = developGrid(P, rows, cols, peers);
-	const int seam = grid.seam;
-	result.seamColumn = seam;
-	result.developedControlPoints = grid.right;
-	result.developedControlPointsLeft = grid.left;
-
-	/* Project every point to its patch (3.4) and develop it. */
 	stage("projection");
 	t0 = Clock::now();
-	const size_t n = m.cloud.size();
-	std::vector<double> sectionZ(rows + 1);
-	for (int i = 0; i <= rows; i++)
-		sectionZ[i] = sec.origin[i].z();
-	const double zStep = (sectionZ[rows] - sectionZ[0]) / rows;
-	/* Rows by the profile's arc where the sections' heights do not rise steadily (a flat or
-	 * folded profile split along the meridian): see ProfileLookup. */
-	bool profileRows = false;
-	if (axisGuide && options.method == Method::Paper) {
-		for (int i = 0; i < rows; i++)
-			if (!(sectionZ[i + 1] - sectionZ[i] > 0.2 * zStep))
-				profileRows = true;
-	}
-	ProfileLookup lookup;
-	std::vector<double> rowArc(rows + 1, 0.0);
-	if (profileRows) {
-		lookup.build(mline.p, mline.arc, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
-		for (int i = 0; i <= rows; i++) {
-			double sa = 0.0;
-			if (!lookup.arcOf(std::hypot(P[i * stride].x(), P[i * stride].y()), P[i * stride].z(), sa))
-				sa = mline.arc.back() * i / rows;
-			rowArc[i] = i > 0 ? std::max(sa, rowArc[i - 1]) : sa;
-		}
-	}
-	const std::vector<Patch> patches = buildPatches(P, rows, cols);
-
-	/* With the straight axis the sections' frame (e1, e2) is the aligned x, y, so a point's
-	 * angle in it is the one cached with the axis (the paper's method; the analytic peers
-	 * take the angle itself from atan2 all the same). */
-	const bool thetaIsAngle = axisGuide && options.method == Method::Paper &&
-				  m.sectionIsAligned(sec.origin[0], sec.tangent[0], sec.e1[0], sec.e2[0]);
-	if (profileJob.valid())
-		profileJob.get();
-	else if (axisGuide && !profileRows && !m.haveProfile)
-		m.prepareSmoothProfile();
-	ProjectionOptions po;
-	po.method = options.method;
-	po.axisGuide = axisGuide;
-	po.profileRows = profileRows;
-	po.thetaIsAngle = thetaIsAngle;
-	po.useProfile = axisGuide && !profileRows && m.profileR.size() > 2 && thetaIsAngle;
-	ProjectionGrid pg;
-	pg.rows = rows;
-	pg.cols = cols;
-	pg.sections = &sec;
-	pg.patches = patches;
-	pg.developed = &grid;
-	pg.peers = &peers;
-	pg.reliefTable = reliefTable;
-	pg.rowPos = rowPos;
-	pg.lookup = &lookup;
-	pg.rowArc = rowArc;
-	pg.profileOff = m.profileOff;
-	pg.profileInvNorm = m.profileInvNorm;
-	ProjectionResult projected = projectPoints(m.cyl, pg, po, std::move(m.scratchBeyond));
+	planRows(plan);
+	m.planRelief(plan, profileJob);
+	ProjectionResult projected = m.projectStage(plan);
 	result.x = std::move(projected.x);
 	result.y = std::move(projected.y);
 	result.d = std::move(projected.d);
 	result.cell = std::move(projected.cell);
 	result.relief = std::move(projected.relief);
 	m.scratchBeyond = std::move(projected.beyondRows);
-	const std::vector<uint8_t> &beyondRows = m.scratchBeyond;
 	result.timingsMs["projection"] = msSince(t0);
 
 	/* Projection filter (3.5). */
 	t0 = Clock::now();
-	/* What each point is (parts.h): appendages, the ends inside the wall and the base are left
-	 * out of the development. */
-	PartsOptions pao;
-	pao.angleRad = rho;
-	pao.spacingMm = m.cyl.spacingMm;
-	pao.baseOnProfile = kBase > 0 && separateBase;
-	if (pao.baseOnProfile) {
-		if (!profileRows)
-			lookup.build(mline.p, mline.arc, std::max(3.0 * fo.wallGapMm, 0.75 * mline.arc.back() / rows));
-		pao.lookup = &lookup;
-		pao.zTop = mline.p[kBase].z() + 2.0 * fo.wallGapMm;
-		pao.wallStartArc = wallStartArc;
-		pao.haveCorner = haveCorner;
-		pao.cornerRZ = cornerRZ;
-		pao.cornerWallDir = cornerWallDir;
-		pao.cornerBaseDir = cornerBaseDir;
-	}
-	Parts parts = assignParts(m.cyl, m.ends, result.relief, pao);
+	Parts parts = m.partsStage(plan, result.relief);
 	result.part = std::move(parts.part);
 	result.appendagePoints = parts.appendagePoints;
 	result.basePoints = parts.basePoints;
@@ -1332,8 +1466,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	FilterOptions flo;
 	flo.lo = options.filterLo;
 	flo.hi = options.filterHi;
-	flo.wallGapMm = fo.wallGapMm;
-	FilterResult filtered = filterPoints({result.d, result.relief, result.part, beyondRows}, flo);
+	flo.wallGapMm = plan.fits.wallGapMm;
+	FilterResult filtered = filterPoints({result.d, result.relief, result.part, m.scratchBeyond}, flo);
 	result.gamma = std::move(filtered.gamma);
 	result.kept = std::move(filtered.kept);
 	result.pointsKept = filtered.pointsKept;
@@ -1342,16 +1476,17 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.maxAbsRelief = filtered.maxAbsRelief;
 
 	/* Distortion per cell (distortion.h). */
-	DistortionResult distortion = measureDistortion(patches, grid, peers, rows, cols);
+	DistortionResult distortion = measureDistortion(plan.patches, plan.developed, plan.peers, plan.rows, plan.cols);
 	result.distortion = std::move(distortion.cells);
 	result.distortionSummary = distortion.summary;
 
 	/* Control points back in input coordinates. */
+	const std::vector<Eigen::Vector3d> &P = plan.grid.P;
 	result.controlPoints.resize(P.size());
 	for (size_t k = 0; k < P.size(); k++)
 		result.controlPoints[k] = m.rotation.transpose() * P[k] + m.axis.origin;
 	result.timingsMs["filter_distortion"] = msSince(t0);
-	logger->debug("unfolded {} points: eps {:.3f} mm, meridian {} points, max |D| {:.3f} mm", n,
+	logger->debug("unfolded {} points: eps {:.3f} mm, meridian {} points, max |D| {:.3f} mm", m.cloud.size(),
 		      result.epsMm, result.meridianPoints, result.maxAbsD);
 	return result;
 }

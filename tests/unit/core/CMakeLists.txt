@@ -12,6 +12,7 @@ add_executable(core_tests
 	sections_test.cpp
 	splat_test.cpp
 	parts_test.cpp
+	plan_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "grid.h"
+#include "sections.h"
 
 using namespace relicscan::unfold;
 
@@ -138,6 +139,8 @@ TEST(Grid, FlatRowsAcrossABaseTakeTheirMeridianPointsRadius)
 	ControlGridOptions o;
 	o.rows = rows;
 	o.cols = cols;
+	o.flatRows = !sectionsRiseSteadily(sec, rows); // all at z = 0: the plan decides flat rows
+	ASSERT_TRUE(o.flatRows);
 	const ControlGrid g = buildControlGrid(in, o);
 	for (int i = 0; i <= rows; i++) {
 		EXPECT_NEAR(g.flatness[i], 1.0, 1e-12);

@@ -30,6 +30,22 @@ BSplineCurve line(const Eigen::Vector2d &a, const Eigen::Vector2d &b)
 
 } // namespace
 
+TEST(Sections, RiseSteadilyUnlessAStepIsUnderAFifthOfTheMeanStep)
+{
+	/* Heights 0, 10, 20, 30: steady; 0, 10, 11.9, 30 (a step of 1.9 < 2 mm, a fifth of the mean
+	 * 10): not; a step down: not. */
+	auto sections = [](std::vector<double> z) {
+		Sections s;
+		for (double h : z)
+			s.origin.emplace_back(0.0, 0.0, h);
+		return s;
+	};
+	EXPECT_TRUE(sectionsRiseSteadily(sections({0, 10, 20, 30}), 3));
+	EXPECT_TRUE(sectionsRiseSteadily(sections({0, 10, 12.1, 30}), 3));
+	EXPECT_FALSE(sectionsRiseSteadily(sections({0, 10, 11.9, 30}), 3));
+	EXPECT_FALSE(sectionsRiseSteadily(sections({0, 20, 15, 30}), 3));
+}
+
 TEST(Sections, WithTheAxisLevelPlanesFromTheWallsLowestToItsHighestPoint)
 {
 	/* A cylinder's meridian (r 40, z 10..110) at 30 degrees, 4 rows: planes z = 10 + 25 i
