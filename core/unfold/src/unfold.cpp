@@ -179,6 +179,10 @@ struct Unfolder::Impl {
 	std::vector<std::array<float, 4>> slabHarmonics;
 	std::vector<float> slabRadius; // the slabs' mean radius (0: no fit)
 	double slabZ0 = 0.0, slabStep = 1.0;
+	/* A flat base at the bottom: its plane's top (findBottomBaseTop; -inf without one). Its
+	 * points are left out of the slabs' models and the smooth profile: the base's ring near
+	 * the wall is as far out as the wall's foot, and it outnumbers the wall in its slab. */
+	double bottomBaseTop = -HUGE_VAL;
 	bool haveProfile = false;
 	/* Per-point scratch of run(), kept so that a re-render touches no fresh memory. */
 	std::vector<uint8_t> scratchBeyond, scratchSlab;
@@ -201,6 +205,7 @@ struct Unfolder::Impl {
 	void growAppendages(AppendageSlabs &s, std::vector<uint8_t> &flags) const;
 	void prepareSmoothProfile();
 	void smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const;
+	double findBottomBaseTop() const;
 	Status prepareCenterline();
 	bool refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
 			      const Eigen::Vector2d &corner, const Eigen::Vector2d &wallDir, BaseCorner &out) const;
@@ -442,6 +447,38 @@ Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vecto
 
 } // namespace
 
+double Unfolder::Impl::findBottomBaseTop() const
+{
+	/* The points of the lowest 5 mm within 60 % of that height's outer radius (its 95th
+	 * percentile): when they lie on one plane at the bottom (a robust scale of their heights
+	 * under 0.25 mm, their median within max(1 mm, 5 sigmas) of the lowest point) and are a fifth
+	 * of that height's points or more, they are a flat base, whose plane reaches out to the
+	 * wall's foot. Its top: 5 robust sigmas (at least 0.05 mm) over the median; -inf without one
+	 * (a round bottom, a foot ring, an open end). */
+	const size_t n = cyl.size();
+	const size_t stride = std::max<size_t>(1, n / 40000);
+	const double zLow = cyl.zMin + 5.0;
+	std::vector<double> radii;
+	for (size_t i = 0; i < n; i += stride)
+		if (cyl.z[i] < zLow)
+			radii.push_back(cyl.r[i]);
+	if (radii.size() < 100)
+		return -HUGE_VAL;
+	std::nth_element(radii.begin(), radii.begin() + radii.size() * 95 / 100, radii.end());
+	const double inside = 0.6 * radii[radii.size() * 95 / 100];
+	std::vector<double> zs;
+	for (size_t i = 0; i < n; i += stride)
+		if (cyl.z[i] < zLow && cyl.r[i] < inside)
+			zs.push_back(cyl.z[i]);
+	if (zs.size() < 50 || zs.size() < radii.size() / 5)
+		return -HUGE_VAL;
+	const double scale = robustScale(zs);
+	const double median = medianInPlace(zs);
+	if (!(scale < 0.25) || median - cyl.zMin > std::max(1.0, 5.0 * scale))
+		return -HUGE_VAL;
+	return median + std::max(5.0 * scale, 0.05);
+}
+
 void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const
 {
 	/* The outer wall's points (every stride-th: a spline of tens of coefficients), their height
@@ -450,8 +487,13 @@ void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, 
 	const size_t n = cyl.size();
 	const bool haveInward = cyl.inward.size() == n, haveAppendage = cyl.appendage.size() == n;
 	const size_t stride = std::max<size_t>(1, n / 20000);
+	const double baseTop = bottomBaseTop;
 	for (size_t i = 0; i < n; i += stride) {
 		if ((haveInward && cyl.inward[i]) || (haveAppendage && cyl.appendage[i]))
+			continue;
+		/* On a flat base's plane (its ring near the wall is as far out as the wall's foot): the
+		 * base is not the wall's profile, whose lowest span then follows the wall above it. */
+		if (cyl.z[i] < baseTop)
 			continue;
 		zs.push_back((cyl.z[i] - cyl.zMin) / step);
 		double r = cyl.r[i];
@@ -628,7 +670,7 @@ void Unfolder::Impl::assignSlabs(AppendageSlabs &s, const std::vector<uint8_t> &
 		const float *const pz = cyl.z.data(), *const pr = cyl.r.data();
 		const uint8_t *const flag = flags.data();
 		uint8_t *const slabOut = slabOf.data();
-		const double z0 = zMin, dz = step, invDz = invStep;
+		const double z0 = zMin, dz = step, invDz = invStep, baseTop = bottomBaseTop;
 		const int last = slabs - 1;
 		for (size_t i = begin; i < end; i++) {
 			const double z = pz[i];
@@ -639,7 +681,7 @@ void Unfolder::Impl::assignSlabs(AppendageSlabs &s, const std::vector<uint8_t> &
 				sl--;
 			while (sl < last && !(z < (z0 + sl * dz) + dz))
 				sl++;
-			const bool in = z >= z0 + sl * dz && pr[i] > 0.0f && flag[i] == 0;
+			const bool in = z >= z0 + sl * dz && pr[i] > 0.0f && flag[i] == 0 && z >= baseTop;
 			slabOut[i] = in ? static_cast<uint8_t>(sl) : kNoSlab;
 			count[sl] += in;
 		}
@@ -825,6 +867,7 @@ void Unfolder::Impl::findAppendages()
 	const size_t n = cyl.size();
 	cyl.appendage.clear();
 	ends.clear();
+	bottomBaseTop = -HUGE_VAL;
 	slabHarmonics.clear();
 	slabRadius.clear();
 	const double height = cyl.zMax - cyl.zMin;
@@ -841,6 +884,7 @@ void Unfolder::Impl::findAppendages()
 	s.bins.assign(slabs, {});
 	slabZ0 = cyl.zMin;
 	slabStep = s.step;
+	bottomBaseTop = findBottomBaseTop();
 	assignSlabs(s, flags);
 	fitSlabModels(s);
 	const std::vector<std::vector<uint32_t>> chunkOut = pointsBeyondCut(s);
@@ -1499,3 +1543,4 @@ UnfoldResult unfoldCloud(const cloud::PointCloud &cloud, const UnfoldOptions &op
 }
 
 } // namespace relicscan::unfold
+

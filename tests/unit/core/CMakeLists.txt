@@ -13,6 +13,7 @@ add_executable(core_tests
 	splat_test.cpp
 	parts_test.cpp
 	plan_test.cpp
+	evidence_test.cpp
 	axis_test.cpp
 	bspline_test.cpp
 	raster_test.cpp
