@@ -202,6 +202,8 @@ struct Unfolder::Impl {
 			std::vector<double> &y) const;
 	void fitSlabModels(AppendageSlabs &s);
 	std::vector<std::vector<uint32_t>> pointsBeyondCut(const AppendageSlabs &s) const;
+	void keepDecoration(AppendageSlabs &s, std::vector<uint8_t> &flags,
+			    const std::vector<std::vector<uint32_t>> &found) const;
 	void growAppendages(AppendageSlabs &s, std::vector<uint8_t> &flags) const;
 	void prepareSmoothProfile();
 	void smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const;
@@ -857,6 +859,149 @@ void Unfolder::Impl::growAppendages(AppendageSlabs &s, std::vector<uint8_t> &fla
 	});
 }
 
+void Unfolder::Impl::keepDecoration(AppendageSlabs &s, std::vector<uint8_t> &flags,
+				    const std::vector<std::vector<uint32_t>> &found) const
+{
+	/* The points found beyond the cut, in cells of one slab by about a slab's width of arc,
+	 * joined into pieces (cells that touch, the angle wrapping). A piece is an appendage (a loop
+	 * handle, a spout) when at least two of its cells hold the wall and, a clear gap (3 mm, 2
+	 * wall gaps) farther out, the piece: it stands off the wall with the wall seen under it, as
+	 * a loop does. Otherwise, when it rises from the wall (its points come within 2 wall gaps of
+	 * the cut), it is decoration (a boss, a lug, a short cordon): left in the wall, its relief
+	 * measured like any other. */
+	const int slabs = s.slabs;
+	const double step = s.step, gap = s.gap;
+	double rMax = 0.0;
+	for (int sl = 0; sl < slabs; sl++)
+		if (s.fitted[sl])
+			rMax = std::max(rMax, s.model[sl][0]);
+	const int bins = std::clamp(static_cast<int>(std::lround(kTwoPi * rMax / step)), 36, 720);
+	auto binOf = [&](uint32_t i) {
+		return std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * bins), 0, bins - 1);
+	};
+	const std::vector<uint8_t> &slabOf = scratchSlab;
+	/* The cells with points found, as indices sl * bins + b. */
+	std::vector<int32_t> cellPiece(static_cast<size_t>(slabs) * bins, -1);
+	std::vector<uint8_t> slabFound(slabs, 0);
+	size_t candidates = 0;
+	for (const auto &out : found)
+		for (uint32_t i : out)
+			if (flags[i] == 1) {
+				cellPiece[static_cast<size_t>(slabOf[i]) * bins + binOf(i)] = 0;
+				slabFound[slabOf[i]] = 1;
+				candidates++;
+			}
+	if (candidates == 0)
+		return;
+	/* The pieces: a flood fill over the cells found (8 neighbours, the angle wrapping). */
+	std::vector<int> pieceLoops;
+	std::vector<size_t> stack;
+	for (size_t c = 0; c < cellPiece.size(); c++) {
+		if (cellPiece[c] != 0)
+			continue;
+		const int id = static_cast<int>(pieceLoops.size()) + 1;
+		pieceLoops.push_back(0);
+		cellPiece[c] = id;
+		stack.assign(1, c);
+		while (!stack.empty()) {
+			const size_t at = stack.back();
+			stack.pop_back();
+			const int sl = static_cast<int>(at / bins), b = static_cast<int>(at % bins);
+			for (int dsl = -1; dsl <= 1; dsl++)
+				for (int db = -1; db <= 1; db++) {
+					const int q = sl + dsl;
+					if (q < 0 || q >= slabs)
+						continue;
+					const size_t nb = static_cast<size_t>(q) * bins + (b + db + bins) % bins;
+					if (cellPiece[nb] == 0) {
+						cellPiece[nb] = id;
+						stack.push_back(nb);
+					}
+				}
+		}
+	}
+	/* Per cell of a piece: every point's distance out of its slab's model, sorted, and its
+	 * quarter of the cell (two halves of its arc by two of its height). A loop cell holds the
+	 * wall (within max(half a wall gap, 3 sigmas)) and, past a gap, the piece, both in each of
+	 * its four quarters: the piece stands over the wall. A piece that ends abruptly beside the
+	 * wall (an applied cordon's end) has the two side by side, never in all four quarters. */
+	const double loopGap = std::max(3.0, 2.0 * gap);
+	/* Per piece, how near its points beyond the cut come to the cut: a piece that rises from the
+	 * wall crosses it; one that floats clear of it (a stray point, a detached fragment) does not
+	 * and is no decoration. */
+	std::vector<float> pieceLeast(pieceLoops.size(), HUGE_VALF);
+	std::vector<std::vector<std::pair<float, uint8_t>>> cellOut;
+	for (int sl = 0; sl < slabs; sl++) {
+		if (!slabFound[sl] || !s.fitted[sl])
+			continue;
+		const auto &mo = s.model[sl];
+		const double lo = cyl.zMin + sl * step, zc = lo + 0.5 * step;
+		const double wall = std::max(0.5 * gap, 3.0 * mo[6]), cut = std::max({2.0 * gap, 0.04 * mo[0], 5.0 * mo[6]});
+		cellOut.assign(bins, {});
+		const auto [b, e] = zRange(lo, lo + step);
+		for (size_t k = b; k < e; k++) {
+			const uint32_t i = zOrder[k];
+			if (slabOf[i] != sl)
+				continue;
+			const double f = (cyl.theta[i] + M_PI) / kTwoPi * bins;
+			const int bin = std::clamp(static_cast<int>(f), 0, bins - 1);
+			if (cellPiece[static_cast<size_t>(sl) * bins + bin] <= 0)
+				continue;
+			double x[kSlabTerms];
+			slabDesignRow(cyl, i, zc, x);
+			double model = 0.0;
+			for (int t = 0; t < kSlabTerms; t++)
+				model += x[t] * mo[t];
+			const uint8_t quarter = static_cast<uint8_t>((f - bin >= 0.5 ? 1 : 0) | (cyl.z[i] >= zc ? 2 : 0));
+			const double out = cyl.r[i] - model;
+			cellOut[bin].emplace_back(static_cast<float>(out), quarter);
+			if (out > cut) {
+				float &least = pieceLeast[cellPiece[static_cast<size_t>(sl) * bins + bin] - 1];
+				least = std::min(least, static_cast<float>(out - cut));
+			}
+		}
+		for (int bin = 0; bin < bins; bin++) {
+			auto &v = cellOut[bin];
+			if (v.size() < 8)
+				continue;
+			std::sort(v.begin(), v.end());
+			size_t far = v.size();
+			for (size_t q = 1; q < v.size(); q++)
+				if (v[q].first - v[q - 1].first >= loopGap && v[q].first > cut) {
+					far = q;
+					break;
+				}
+			if (far == v.size())
+				continue;
+			unsigned wallQuarters = 0, farQuarters = 0;
+			for (size_t q = 0; q < v.size(); q++) {
+				if (q >= far)
+					farQuarters |= 1u << v[q].second;
+				else if (std::abs(v[q].first) <= wall)
+					wallQuarters |= 1u << v[q].second;
+			}
+			if ((wallQuarters & farQuarters) == 0xFu)
+				pieceLoops[cellPiece[static_cast<size_t>(sl) * bins + bin] - 1]++;
+		}
+	}
+	/* The decoration's points back in the wall; the appendages' counts and bins anew. */
+	std::fill(s.counts.begin(), s.counts.end(), 0);
+	for (auto &bb : s.bins)
+		bb.fill(0);
+	for (const auto &out : found)
+		for (uint32_t i : out) {
+			if (flags[i] != 1)
+				continue;
+			const int piece = cellPiece[static_cast<size_t>(slabOf[i]) * bins + binOf(i)];
+			if (piece > 0 && pieceLoops[piece - 1] < 2 && pieceLeast[piece - 1] <= 2.0 * gap) {
+				flags[i] = 0;
+				continue;
+			}
+			s.counts[slabOf[i]]++;
+			s.bins[slabOf[i]][std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 36.0), 0, 35)] = 1;
+		}
+}
+
 void Unfolder::Impl::findAppendages()
 {
 	/* Per slab of height, the section as the axis estimation models it (radius + first and
@@ -907,6 +1052,7 @@ void Unfolder::Impl::findAppendages()
 		for (uint32_t i : out)
 			if (rim[slabOf[i]])
 				flags[i] = 0;
+	keepDecoration(s, flags, chunkOut);
 	growAppendages(s, flags);
 	const size_t appendagePoints = std::accumulate(s.counts.begin(), s.counts.end(), size_t(0));
 	if (appendagePoints > 0 || !ends.empty())

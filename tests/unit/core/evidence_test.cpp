@@ -1,7 +1,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -45,26 +44,6 @@ FootFigures footFigures(const cloud::SyntheticRelic &relic, const UnfoldResult &
 		if (relic.z[k] < 6.0)
 			foot.push_back(a);
 	}
-	if (getenv("EVIDENCE_DEBUG")) {
-		std::vector<std::vector<double>> band(24);
-		std::vector<std::vector<double>> sgn(24);
-		for (size_t k = 0; k < relic.z.size(); k++) {
-			if (relic.part[k] != static_cast<uint8_t>(cloud::RelicPart::Wall)
-			    || r.part[k] != 0)
-				continue;
-			const int b = std::clamp(static_cast<int>(relic.z[k] / 5.0), 0, 23);
-			band[b].push_back(std::abs(r.relief[k] - relic.relief[k]));
-			sgn[b].push_back(r.relief[k]);
-		}
-		for (int b = 0; b < 24; b++)
-			if (!band[b].empty()) {
-				double m = 0;
-				for (double v : sgn[b])
-					m += v;
-				std::printf("z %3d..%3d: p99 %.3f mean %.3f n %zu\n", b * 5,
-				    b * 5 + 5, p99(band[b]), m / sgn[b].size(), band[b].size());
-			}
-	}
 	return {p99(foot), p99(wall), foot.size(), wall.size()};
 }
 
@@ -107,4 +86,58 @@ TEST(Evidence, APlainBasedVesselHasNoBandAtItsFoot)
 		EXPECT_LE(f.footP99, 0.1);
 		EXPECT_LE(f.wallP99, 0.1);
 	}
+}
+
+TEST(Evidence, BossesAndCordonsStayLoopHandlesGoOut)
+{
+	/* A jar (held out: not the vase the issue measured) with an applied boss 6 mm high and 10
+	 * mm across at 40 degrees, an applied cordon 4 mm high over 50 degrees of arc at 200
+	 * degrees, and two loop handles at 90 and 300 degrees. The boss and the cordon are
+	 * decoration: at least 95 % of their points are developed (the boss lost 1,217 of 1,523
+	 * before, a hole ringed by its flank). The handles leave the wall as a loop does: at least
+	 * 90 % of their points stay out of the development. */
+	auto radius = [](double z) { return 48.0 + 10.0 * std::sin(z / 130.0 * M_PI); };
+	auto relief = [&](double theta, double z) {
+		const double rb = radius(60.0);
+		const double dx = rb * std::remainder(theta - 40.0 * M_PI / 180.0, 2.0 * M_PI),
+			     dz = z - 60.0;
+		const double q = (dx * dx + dz * dz) / 25.0;
+		double h = q < 1.0 ? 6.0 * std::sqrt(1.0 - q) : 0.0;
+		const double a = std::remainder(theta - 200.0 * M_PI / 180.0, 2.0 * M_PI);
+		const double w = (z - 30.0) / 3.0;
+		if (std::abs(a) < 25.0 * M_PI / 180.0 && std::abs(w) < 1.0)
+			h = std::max(h, 4.0 * std::sqrt(1.0 - w * w));
+		return h;
+	};
+	const cloud::SyntheticRelic jar = makeRelic({.radius = radius,
+	    .heightMm = 130.0,
+	    .points = 300000,
+	    .relief = relief,
+	    .noiseMm = 0.02,
+	    .seed = 21,
+	    .handleAnglesDeg = {90.0, 300.0},
+	    .handleZMm = 85.0,
+	    .handleSpanMm = 40.0,
+	    .handleThicknessMm = 9.0});
+	const UnfoldResult r = unfoldDefault(jar);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	size_t boss = 0, bossKept = 0, cordon = 0, cordonKept = 0, handle = 0, handleOut = 0;
+	for (size_t k = 0; k < jar.z.size(); k++) {
+		if (jar.part[k] == static_cast<uint8_t>(cloud::RelicPart::Handle)) {
+			handle++;
+			handleOut += r.part[k] != 0;
+		} else if (jar.relief[k] > 0.5) {
+			const bool isBoss = jar.z[k] > 45.0;
+			(isBoss ? boss : cordon)++;
+			(isBoss ? bossKept : cordonKept) += r.part[k] == 0;
+		}
+	}
+	std::printf("boss %zu of %zu developed, cordon %zu of %zu, handles %zu of %zu out\n",
+	    bossKept, boss, cordonKept, cordon, handleOut, handle);
+	ASSERT_GT(boss, 500u);
+	ASSERT_GT(cordon, 1000u);
+	ASSERT_GT(handle, 1000u);
+	EXPECT_GE(bossKept, 0.95 * boss);
+	EXPECT_GE(cordonKept, 0.95 * cordon);
+	EXPECT_GE(handleOut, 0.9 * handle);
 }
