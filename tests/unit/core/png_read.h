@@ -16,7 +16,7 @@ namespace relicscan::unfold::test
 
 struct DecodedPng {
 	int width = 0, height = 0, channels = 0, bits = 0;
-	double ppm = 0.0;          // pixels per metre (pHYs), 0 when absent
+	double ppm = 0.0; // pixels per metre (pHYs), 0 when absent
 	std::vector<uint8_t> data; // rows top to bottom, 16-bit samples in native order
 	bool ok = false;
 
@@ -40,7 +40,7 @@ inline DecodedPng decodePng(const std::vector<uint8_t> &file)
 	struct Reader {
 		const std::vector<uint8_t> *file;
 		size_t at = 0;
-	} reader{&file};
+	} reader {&file};
 	if (setjmp(png_jmpbuf(png))) {
 		png_destroy_read_struct(&png, &info, nullptr);
 		return {};

@@ -17,7 +17,8 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
 sl::CameraModel trueCamera()
 {
@@ -49,7 +50,9 @@ sl::Calibration axisTruth()
 	sl::Calibration c;
 	c.hasAxis = true;
 	c.axisPoint = Eigen::Vector3d(6.0, 70.0, 450.0);
-	c.axisDirection = Eigen::Vector3d(0.03, -std::cos(25.0 * M_PI / 180.0), std::sin(25.0 * M_PI / 180.0)).normalized();
+	c.axisDirection
+	    = Eigen::Vector3d(0.03, -std::cos(25.0 * M_PI / 180.0), std::sin(25.0 * M_PI / 180.0))
+		  .normalized();
 	return c;
 }
 
@@ -67,8 +70,8 @@ double rotationDeg(const Eigen::Matrix3d &a, const Eigen::Matrix3d &b)
  * the vertical and leaning back by leanDeg, its lowest row of corners board().liftMm above the
  * plate; seen at the turntable angles given: camera from board = (turntable from camera)^-1 Rz(a)
  * (turntable from board). */
-std::vector<sl::AxisObservation> placement(int id, double offsetMm, double tiltDeg, double leanDeg,
-					   const std::vector<double> &anglesDeg)
+std::vector<sl::AxisObservation> placement(
+    int id, double offsetMm, double tiltDeg, double leanDeg, const std::vector<double> &anglesDeg)
 {
 	const sl::BoardSpec b = board();
 	const sl::Pose cameraFromTurntable = axisTruth().turntableFromCamera().inverse();
@@ -77,31 +80,35 @@ std::vector<sl::AxisObservation> placement(int id, double offsetMm, double tiltD
 	R.col(0) = Eigen::Vector3d(0, 1, 0);
 	R.col(1) = Eigen::Vector3d(0, 0, -1);
 	R.col(2) = R.col(0).cross(R.col(1));
-	R = Eigen::AngleAxisd(tiltDeg * M_PI / 180.0, Eigen::Vector3d::UnitZ()) *
-	    Eigen::AngleAxisd(leanDeg * M_PI / 180.0, Eigen::Vector3d::UnitY()) * R;
+	R = Eigen::AngleAxisd(tiltDeg * M_PI / 180.0, Eigen::Vector3d::UnitZ())
+	    * Eigen::AngleAxisd(leanDeg * M_PI / 180.0, Eigen::Vector3d::UnitY()) * R;
 	/* The lowest row's middle corner at (offsetMm, 0, liftMm). */
-	const Eigen::Vector3d lowMiddle(0.5 * (b.cols - 1) * b.squareMm, (b.rows - 1) * b.squareMm, 0.0);
-	const sl::Pose turntableFromBoard{R, Eigen::Vector3d(offsetMm, 0.0, b.liftMm) - R * lowMiddle};
+	const Eigen::Vector3d lowMiddle(
+	    0.5 * (b.cols - 1) * b.squareMm, (b.rows - 1) * b.squareMm, 0.0);
+	const sl::Pose turntableFromBoard {
+	    R, Eigen::Vector3d(offsetMm, 0.0, b.liftMm) - R * lowMiddle};
 	std::vector<sl::AxisObservation> out;
 	for (double deg : anglesDeg) {
 		sl::AxisObservation o;
 		o.turntableRad = deg * M_PI / 180.0;
 		o.placement = id;
-		const sl::Pose turn{Eigen::AngleAxisd(o.turntableRad, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
-				    Eigen::Vector3d::Zero()};
+		const sl::Pose turn {
+		    Eigen::AngleAxisd(o.turntableRad, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+		    Eigen::Vector3d::Zero()};
 		o.cameraFromBoard = cameraFromTurntable * turn * turntableFromBoard;
 		out.push_back(o);
 	}
 	return out;
 }
 
-/* Three placements (one upright, one turned and leaning back, one leaning forward), five angles each. */
+/* Three placements (one upright, one turned and leaning back, one leaning forward), five angles
+ * each. */
 std::vector<sl::AxisObservation> observations()
 {
 	std::vector<sl::AxisObservation> all;
 	for (const auto &p : {placement(0, 10.0, 0.0, 0.0, {-40, -20, 0, 20, 40}),
-			      placement(1, -20.0, 25.0, 20.0, {-30, -10, 10, 30, 50}),
-			      placement(2, 25.0, -20.0, -15.0, {-50, -25, 0, 25})})
+		 placement(1, -20.0, 25.0, 20.0, {-30, -10, 10, 30, 50}),
+		 placement(2, 25.0, -20.0, -15.0, {-50, -25, 0, 25})})
 		all.insert(all.end(), p.begin(), p.end());
 	return all;
 }
@@ -111,25 +118,28 @@ std::vector<sl::AxisObservation> observations()
 std::vector<sl::AxisObservation> handHeldViews()
 {
 	const sl::BoardSpec b = board();
-	const Eigen::Vector3d centre(0.5 * (b.cols - 1) * b.squareMm, 0.5 * (b.rows - 1) * b.squareMm, 0.0);
+	const Eigen::Vector3d centre(
+	    0.5 * (b.cols - 1) * b.squareMm, 0.5 * (b.rows - 1) * b.squareMm, 0.0);
 	std::vector<sl::AxisObservation> out;
 	int k = 0;
 	for (int iy = -1; iy <= 1; iy++)
 		for (int ix = -1; ix <= 1; ix++, k++) {
 			const double a = 2.0 * M_PI * k / 9.0, tilt = 25.0 * M_PI / 180.0;
-			const Eigen::Matrix3d R = sl::axisAngle(Eigen::Vector3d(std::cos(a), std::sin(a), 0.0), tilt) *
-						  sl::axisAngle(Eigen::Vector3d::UnitZ(), 0.1 * (k - 4));
+			const Eigen::Matrix3d R
+			    = sl::axisAngle(Eigen::Vector3d(std::cos(a), std::sin(a), 0.0), tilt)
+			    * sl::axisAngle(Eigen::Vector3d::UnitZ(), 0.1 * (k - 4));
 			const double z = 320.0 + 20.0 * (k % 3);
 			sl::AxisObservation o;
-			o.cameraFromBoard = {R, Eigen::Vector3d(0.24 * ix * z, 0.15 * iy * z, z) - R * centre};
+			o.cameraFromBoard
+			    = {R, Eigen::Vector3d(0.24 * ix * z, 0.15 * iy * z, z) - R * centre};
 			out.push_back(o);
 		}
 	return out;
 }
 
 /* The corners the camera sees of each observation, with Gaussian noise of sigmaPx. */
-std::vector<std::vector<Eigen::Vector2f>> projectCorners(const sl::CameraModel &camera,
-							 const std::vector<sl::AxisObservation> &obs, double sigmaPx)
+std::vector<std::vector<Eigen::Vector2f>> projectCorners(
+    const sl::CameraModel &camera, const std::vector<sl::AxisObservation> &obs, double sigmaPx)
 {
 	std::mt19937 rng(5);
 	std::normal_distribution<double> noise(0.0, sigmaPx);
@@ -139,7 +149,8 @@ std::vector<std::vector<Eigen::Vector2f>> projectCorners(const sl::CameraModel &
 		for (const Eigen::Vector3d &p : board().corners()) {
 			const Eigen::Vector2d px = camera.project(o.cameraFromBoard.apply(p));
 			EXPECT_TRUE(camera.contains(px, 5.0)) << px.transpose();
-			v.emplace_back(static_cast<float>(px.x() + noise(rng)), static_cast<float>(px.y() + noise(rng)));
+			v.emplace_back(static_cast<float>(px.x() + noise(rng)),
+			    static_cast<float>(px.y() + noise(rng)));
 		}
 		out.push_back(std::move(v));
 	}
@@ -157,13 +168,15 @@ TEST(CalibrationDirect, EstimateTurntableAxisGivesTheAxisBack)
 	const sl::TurntableAxisResult r = sl::estimateTurntableAxis(obs, board());
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	std::printf("axis error %.2e deg, plate point error %.2e mm, rms %.2e mm\n",
-		    angleDeg(r.direction, truth.axisDirection), (r.point - truth.axisPoint).norm(), r.rmsMm);
+	    angleDeg(r.direction, truth.axisDirection), (r.point - truth.axisPoint).norm(),
+	    r.rmsMm);
 	EXPECT_LT(angleDeg(r.direction, truth.axisDirection), 0.01);
 	EXPECT_GT(r.direction.dot(truth.axisDirection), 0.0); // up, not down
 	EXPECT_LT((r.point - truth.axisPoint).norm(), 1e-6);
 	EXPECT_LT(r.rmsMm, 1e-6);
 
-	/* Poses with errors (0.02 deg, 0.05 mm, as a board's pose from corners has): still within 0.05 deg, 0.3 mm. */
+	/* Poses with errors (0.02 deg, 0.05 mm, as a board's pose from corners has): still within
+	 * 0.05 deg, 0.3 mm. */
 	auto noisy = obs;
 	std::mt19937 rng(9);
 	std::normal_distribution<double> n(0.0, 1.0);
@@ -192,11 +205,13 @@ TEST(CalibrationDirect, CalibrateCameraFromCornersGivesTheCameraBack)
 	const sl::CameraModel truth = trueCamera();
 	const auto obs = handHeldViews();
 	const auto corners = projectCorners(truth, obs, 0.05);
-	const sl::CameraCalibrationResult r = sl::calibrateCameraFromCorners(corners, board(), truth.width, truth.height);
+	const sl::CameraCalibrationResult r
+	    = sl::calibrateCameraFromCorners(corners, board(), truth.width, truth.height);
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
-	std::printf("fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f k2 %.5f rms %.4f px (truth %.3f %.3f %.3f %.3f %.5f %.5f)\n",
-		    r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.dist[0], r.camera.dist[1], r.rms,
-		    truth.fx, truth.fy, truth.cx, truth.cy, truth.dist[0], truth.dist[1]);
+	std::printf("fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f k2 %.5f rms %.4f px (truth %.3f %.3f "
+		    "%.3f %.3f %.5f %.5f)\n",
+	    r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.dist[0], r.camera.dist[1],
+	    r.rms, truth.fx, truth.fy, truth.cx, truth.cy, truth.dist[0], truth.dist[1]);
 	EXPECT_EQ(r.camera.width, truth.width);
 	EXPECT_EQ(r.camera.height, truth.height);
 	EXPECT_NEAR(r.camera.fx / truth.fx, 1.0, 0.002);
@@ -214,24 +229,30 @@ TEST(CalibrationDirect, CalibrateCameraFromCornersGivesTheCameraBack)
 		EXPECT_LT(rotationDeg(r.cameraFromBoard[k].R, obs[k].cameraFromBoard.R), 0.1) << k;
 		EXPECT_LT((r.cameraFromBoard[k].t - obs[k].cameraFromBoard.t).norm(), 0.5) << k;
 	}
-	/* The same corners, pixel for pixel, through the calibrated camera and poses: within 0.2 px. */
+	/* The same corners, pixel for pixel, through the calibrated camera and poses: within 0.2
+	 * px. */
 	double worst = 0.0;
 	for (size_t k = 0; k < obs.size(); k++)
 		for (size_t j = 0; j < corners[k].size(); j++) {
-			const Eigen::Vector3d X = obs[k].cameraFromBoard.apply(board().corners()[j]);
-			worst = std::max(worst, (r.camera.project(r.cameraFromBoard[k].apply(board().corners()[j])) -
-						 truth.project(X)).norm());
+			const Eigen::Vector3d X
+			    = obs[k].cameraFromBoard.apply(board().corners()[j]);
+			worst = std::max(worst,
+			    (r.camera.project(r.cameraFromBoard[k].apply(board().corners()[j]))
+				- truth.project(X))
+				.norm());
 		}
 	EXPECT_LT(worst, 0.2);
 
 	/* A view with a corner missing, and too few views. */
 	auto short1 = corners;
 	short1[1].pop_back();
-	EXPECT_EQ(sl::calibrateCameraFromCorners(short1, board(), truth.width, truth.height).status.code(),
-		  StatusCode::InvalidArgument);
+	EXPECT_EQ(sl::calibrateCameraFromCorners(short1, board(), truth.width, truth.height)
+		      .status.code(),
+	    StatusCode::InvalidArgument);
 	const std::vector<std::vector<Eigen::Vector2f>> two(corners.begin(), corners.begin() + 2);
-	EXPECT_EQ(sl::calibrateCameraFromCorners(two, board(), truth.width, truth.height).status.code(),
-		  StatusCode::TooFewPoints);
+	EXPECT_EQ(
+	    sl::calibrateCameraFromCorners(two, board(), truth.width, truth.height).status.code(),
+	    StatusCode::TooFewPoints);
 }
 
 /* The turntable bundle adjustment from a perturbed start (fx +1 %, cx +4 px, k1 off by 0.02, the
@@ -254,11 +275,12 @@ TEST(CalibrationDirect, RefineWithTurntableGivesTheRigBack)
 	axisStart.direction = sl::axisAngle(tilt, 0.3 * M_PI / 180.0) * axis.axisDirection;
 	axisStart.point = axis.axisPoint + 2.0 * axis.axisDirection.cross(tilt);
 	/* The poses the refinement starts from: the true ones (it takes one per placement). */
-	const sl::TurntableRefinementResult r = sl::refineWithTurntable(start, obs, corners, axisStart, board());
+	const sl::TurntableRefinementResult r
+	    = sl::refineWithTurntable(start, obs, corners, axisStart, board());
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
-	std::printf("refined fx %.4f fy %.4f cx %.4f cy %.4f k1 %.6f; axis %.2e deg; rms %.2e px\n", r.camera.fx,
-		    r.camera.fy, r.camera.cx, r.camera.cy, r.camera.dist[0], angleDeg(r.axis.direction, axis.axisDirection),
-		    r.rmsPx);
+	std::printf("refined fx %.4f fy %.4f cx %.4f cy %.4f k1 %.6f; axis %.2e deg; rms %.2e px\n",
+	    r.camera.fx, r.camera.fy, r.camera.cx, r.camera.cy, r.camera.dist[0],
+	    angleDeg(r.axis.direction, axis.axisDirection), r.rmsPx);
 	EXPECT_NEAR(r.camera.fx / truth.fx, 1.0, 1e-4);
 	EXPECT_NEAR(r.camera.fy / truth.fy, 1.0, 1e-4);
 	EXPECT_NEAR(r.camera.cx, truth.cx, 0.05);
@@ -289,8 +311,9 @@ TEST(CalibrationDirect, CalibrateProjectorFromPlanesGivesTheProjectorBack)
 	projector.cx = 630.0;
 	projector.cy = 600.0; // an offset projector throws upwards
 	projector.dist = {0.02, -0.01, 0.0, 0.0, 0.0};
-	const sl::Pose projectorFromCamera{sl::axisAngle(Eigen::Vector3d(0.1, 1.0, 0.05), -12.0 * M_PI / 180.0),
-					   Eigen::Vector3d(110.0, -15.0, 20.0)};
+	const sl::Pose projectorFromCamera {
+	    sl::axisAngle(Eigen::Vector3d(0.1, 1.0, 0.05), -12.0 * M_PI / 180.0),
+	    Eigen::Vector3d(110.0, -15.0, 20.0)};
 	const auto obs = observations();
 	std::vector<sl::BoardObservation> boards(obs.size());
 	std::vector<sl::Pose> poses;
@@ -300,9 +323,11 @@ TEST(CalibrationDirect, CalibrateProjectorFromPlanesGivesTheProjectorBack)
 		poses.push_back(obs[k].cameraFromBoard);
 		for (double y = 0.0; y <= (b.rows - 1) * b.squareMm; y += 2.5)
 			for (double x = 0.0; x <= (b.cols - 1) * b.squareMm; x += 2.5) {
-				const Eigen::Vector3d Xc = obs[k].cameraFromBoard.apply({x, y, 0.0});
+				const Eigen::Vector3d Xc
+				    = obs[k].cameraFromBoard.apply({x, y, 0.0});
 				const Eigen::Vector3d Xp = projectorFromCamera.apply(Xc);
-				const Eigen::Vector2d pc = camera.project(Xc), pp = projector.project(Xp);
+				const Eigen::Vector2d pc = camera.project(Xc),
+						      pp = projector.project(Xp);
 				if (!camera.contains(pc) || !projector.contains(pp) || Xp.z() <= 0)
 					continue;
 				boards[k].cameraPixels.push_back(pc.cast<float>());
@@ -312,14 +337,15 @@ TEST(CalibrationDirect, CalibrateProjectorFromPlanesGivesTheProjectorBack)
 	}
 	for (size_t k = 0; k < boards.size(); k++)
 		ASSERT_GT(boards[k].cameraPixels.size(), 500u) << k;
-	const sl::ProjectorCalibrationResult r =
-		sl::calibrateProjectorFromPlanes(camera, poses, pointers, projector.width, projector.height);
+	const sl::ProjectorCalibrationResult r = sl::calibrateProjectorFromPlanes(
+	    camera, poses, pointers, projector.width, projector.height);
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const double rErr = rotationDeg(r.projectorFromCamera.R, projectorFromCamera.R);
 	const double tErr = (r.projectorFromCamera.t - projectorFromCamera.t).norm();
-	std::printf("projector fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f; R %.4f deg, T %.4f mm; rms %.4f / %.4f px, %zu points\n",
-		    r.projector.fx, r.projector.fy, r.projector.cx, r.projector.cy, r.projector.dist[0], rErr, tErr,
-		    r.rmsProjector, r.rmsStereo, r.points);
+	std::printf("projector fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f; R %.4f deg, T %.4f mm; rms "
+		    "%.4f / %.4f px, %zu points\n",
+	    r.projector.fx, r.projector.fy, r.projector.cx, r.projector.cy, r.projector.dist[0],
+	    rErr, tErr, r.rmsProjector, r.rmsStereo, r.points);
 	EXPECT_EQ(r.projector.width, projector.width);
 	EXPECT_EQ(r.projector.height, projector.height);
 	EXPECT_NEAR(r.projector.fx / projector.fx, 1.0, 1e-4);
@@ -339,11 +365,14 @@ TEST(CalibrationDirect, CalibrateProjectorFromPlanesGivesTheProjectorBack)
 	/* Two poses with samples are too few. */
 	const std::vector<const sl::BoardObservation *> two(pointers.begin(), pointers.begin() + 2);
 	const std::vector<sl::Pose> twoPoses(poses.begin(), poses.begin() + 2);
-	EXPECT_EQ(sl::calibrateProjectorFromPlanes(camera, twoPoses, two, projector.width, projector.height).status.code(),
-		  StatusCode::TooFewPoints);
+	EXPECT_EQ(sl::calibrateProjectorFromPlanes(
+		      camera, twoPoses, two, projector.width, projector.height)
+		      .status.code(),
+	    StatusCode::TooFewPoints);
 }
 
-namespace {
+namespace
+{
 
 /* A grey image of the board seen by a pinhole camera: each pixel is the mean of 4 x 4 rays
  * meeting the board's plane; squares alternate black (first square, above-left of corner 0) and
@@ -360,16 +389,21 @@ sl::Image renderBoard(const sl::CameraModel &camera, const sl::Pose &cameraFromB
 			double sum = 0.0;
 			for (int sy = 0; sy < 4; sy++)
 				for (int sx = 0; sx < 4; sx++) {
-					const Eigen::Vector3d ray(((u - 0.375 + 0.25 * sx) - camera.cx) / camera.fx,
-								  ((v - 0.375 + 0.25 * sy) - camera.cy) / camera.fy, 1.0);
-					const Eigen::Vector3d q = boardFromCamera.apply(ray * (d / n.dot(ray)));
-					const double i = std::floor(q.x() / b.squareMm), j = std::floor(q.y() / b.squareMm);
+					const Eigen::Vector3d ray(
+					    ((u - 0.375 + 0.25 * sx) - camera.cx) / camera.fx,
+					    ((v - 0.375 + 0.25 * sy) - camera.cy) / camera.fy, 1.0);
+					const Eigen::Vector3d q
+					    = boardFromCamera.apply(ray * (d / n.dot(ray)));
+					const double i = std::floor(q.x() / b.squareMm),
+						     j = std::floor(q.y() / b.squareMm);
 					if (i < -2 || j < -2 || i > b.cols || j > b.rows)
 						sum += 128.0;
-					else if (i < -1 || j < -1 || i > b.cols - 1 || j > b.rows - 1)
+					else if (i < -1 || j < -1 || i > b.cols - 1
+					    || j > b.rows - 1)
 						sum += 235.0;
 					else
-						sum += (static_cast<int>(i + j) % 2 == 0) ? 20.0 : 235.0;
+						sum += (static_cast<int>(i + j) % 2 == 0) ? 20.0
+											  : 235.0;
 				}
 			img.row(v)[u] = static_cast<uint8_t>(std::lround(sum / 16.0));
 		}
@@ -389,13 +423,16 @@ TEST(CalibrationDirect, FindBoardCornersFindsTheProjectedCorners)
 	camera.cx = 401.0;
 	camera.cy = 297.5;
 	const sl::BoardSpec b = board();
-	const Eigen::Vector3d centre(0.5 * (b.cols - 1) * b.squareMm, 0.5 * (b.rows - 1) * b.squareMm, 0.0);
+	const Eigen::Vector3d centre(
+	    0.5 * (b.cols - 1) * b.squareMm, 0.5 * (b.rows - 1) * b.squareMm, 0.0);
 	for (double rollDeg : {8.0, 188.0}) {
 		SCOPED_TRACE(rollDeg);
-		/* Board facing the camera 300 mm away, turned 20 degrees about its vertical, rolled in the image. */
-		const Eigen::Matrix3d R = sl::axisAngle(Eigen::Vector3d::UnitZ(), rollDeg * M_PI / 180.0) *
-					  sl::axisAngle(Eigen::Vector3d::UnitY(), 20.0 * M_PI / 180.0);
-		const sl::Pose cameraFromBoard{R, Eigen::Vector3d(0.0, 0.0, 300.0) - R * centre};
+		/* Board facing the camera 300 mm away, turned 20 degrees about its vertical, rolled
+		 * in the image. */
+		const Eigen::Matrix3d R
+		    = sl::axisAngle(Eigen::Vector3d::UnitZ(), rollDeg * M_PI / 180.0)
+		    * sl::axisAngle(Eigen::Vector3d::UnitY(), 20.0 * M_PI / 180.0);
+		const sl::Pose cameraFromBoard {R, Eigen::Vector3d(0.0, 0.0, 300.0) - R * centre};
 		const sl::Image img = renderBoard(camera, cameraFromBoard);
 		const std::vector<Eigen::Vector2f> found = sl::findBoardCorners(img, b);
 		ASSERT_EQ(found.size(), static_cast<size_t>(b.cols * b.rows));

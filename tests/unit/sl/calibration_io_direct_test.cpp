@@ -11,7 +11,8 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
 /* Values with full mantissas (no short decimal form), so that a lossy write shows. */
 sl::Calibration fullCalibration()
@@ -23,17 +24,19 @@ sl::Calibration fullCalibration()
 	c.camera.fy = 1836.987654321098765;
 	c.camera.cx = 727.3141592653589793;
 	c.camera.cy = 541.2718281828459045;
-	c.camera.dist = {-0.1234567890123457, 0.0987654321098765, 1.2345678901234567e-4, -9.876543210987654e-5,
-			 -0.0111111111111111};
+	c.camera.dist = {-0.1234567890123457, 0.0987654321098765, 1.2345678901234567e-4,
+	    -9.876543210987654e-5, -0.0111111111111111};
 	c.projector.width = 1920;
 	c.projector.height = 1080;
 	c.projector.fx = 2401.7320508075688772;
 	c.projector.fy = 2402.2360679774997897;
 	c.projector.cx = 961.4142135623730950;
 	c.projector.cy = 1079.6180339887498949;
-	c.projector.dist = {0.0314159265358979, -0.0271828182845905, 3.3e-5 / 7.0, -1e-4 / 3.0, 0.001 / 9.0};
+	c.projector.dist
+	    = {0.0314159265358979, -0.0271828182845905, 3.3e-5 / 7.0, -1e-4 / 3.0, 0.001 / 9.0};
 	c.projectorFromCamera.R = sl::axisAngle(Eigen::Vector3d(0.3, -1.0, 0.2), 0.41234567890123);
-	c.projectorFromCamera.t = Eigen::Vector3d(-151.23456789012345, 3.14159265358979, 12.718281828459045);
+	c.projectorFromCamera.t
+	    = Eigen::Vector3d(-151.23456789012345, 3.14159265358979, 12.718281828459045);
 	c.hasAxis = true;
 	c.axisPoint = Eigen::Vector3d(10.123456789012345, 61.98765432109876, 402.71828182845904);
 	c.axisDirection = Eigen::Vector3d(0.01, -0.92, -0.39).normalized();
@@ -71,11 +74,14 @@ TEST(CalibrationIoDirect, EveryFieldRoundTrips)
 	expectModelsEqual(c.projector, b.projector, "projector");
 	for (int i = 0; i < 3; i++) {
 		for (int j = 0; j < 3; j++)
-			EXPECT_EQ(c.projectorFromCamera.R(i, j), b.projectorFromCamera.R(i, j)) << "R(" << i << "," << j << ")";
-		EXPECT_EQ(c.projectorFromCamera.t[i], b.projectorFromCamera.t[i]) << "T[" << i << "]";
+			EXPECT_EQ(c.projectorFromCamera.R(i, j), b.projectorFromCamera.R(i, j))
+			    << "R(" << i << "," << j << ")";
+		EXPECT_EQ(c.projectorFromCamera.t[i], b.projectorFromCamera.t[i])
+		    << "T[" << i << "]";
 		EXPECT_EQ(c.axisPoint[i], b.axisPoint[i]) << "axis point[" << i << "]";
 		/* The reader normalises the direction: a unit vector may move by an ulp. */
-		EXPECT_NEAR(c.axisDirection[i], b.axisDirection[i], 1e-15) << "axis direction[" << i << "]";
+		EXPECT_NEAR(c.axisDirection[i], b.axisDirection[i], 1e-15)
+		    << "axis direction[" << i << "]";
 	}
 	EXPECT_TRUE(b.hasAxis);
 	EXPECT_EQ(c.rmsCamera, b.rmsCamera);
@@ -85,7 +91,8 @@ TEST(CalibrationIoDirect, EveryFieldRoundTrips)
 	const auto again = dir.path() / "again.yml";
 	ASSERT_TRUE(sl::writeCalibration(again, b).ok());
 	std::ifstream fa(path), fb(again);
-	const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
+	const std::string ta((std::istreambuf_iterator<char>(fa)), {}),
+	    tb((std::istreambuf_iterator<char>(fb)), {});
 	EXPECT_FALSE(ta.empty());
 	EXPECT_EQ(ta, tb);
 }

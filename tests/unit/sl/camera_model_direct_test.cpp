@@ -12,7 +12,8 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
 /* A 1280 x 960 camera with strong barrel distortion, both tangential terms and k3. */
 sl::CameraModel distortedCamera()
@@ -30,7 +31,8 @@ sl::CameraModel distortedCamera()
 
 } // namespace
 
-/* The formula of OpenCV's model, term by term, at hand-picked points (radial only, tangential only). */
+/* The formula of OpenCV's model, term by term, at hand-picked points (radial only, tangential
+ * only). */
 TEST(CameraModelDirect, DistortNormalizedIsTheFiveTermFormula)
 {
 	sl::CameraModel c;
@@ -44,7 +46,8 @@ TEST(CameraModelDirect, DistortNormalizedIsTheFiveTermFormula)
 	const Eigen::Vector2d b = c.distortNormalized({0.3, -0.4});
 	EXPECT_NEAR(b.x(), 0.3 * 1.0625, 1e-14);
 	EXPECT_NEAR(b.y(), -0.4 * 1.0625, 1e-14);
-	/* p1 alone: dx = 2 p1 x y, dy = p1 (r^2 + 2 y^2); p2 alone: dx = p2 (r^2 + 2 x^2), dy = 2 p2 x y. */
+	/* p1 alone: dx = 2 p1 x y, dy = p1 (r^2 + 2 y^2); p2 alone: dx = p2 (r^2 + 2 x^2), dy = 2
+	 * p2 x y. */
 	c.dist = {0.0, 0.0, 0.01, 0.0, 0.0};
 	const Eigen::Vector2d p1 = c.distortNormalized({0.3, -0.4});
 	EXPECT_NEAR(p1.x(), 0.3 + 2 * 0.01 * 0.3 * -0.4, 1e-14);
@@ -58,7 +61,8 @@ TEST(CameraModelDirect, DistortNormalizedIsTheFiveTermFormula)
 	EXPECT_EQ(c.distortNormalized({0.3, -0.4}), Eigen::Vector2d(0.3, -0.4));
 }
 
-/* project() equals cv::projectPoints (identity pose) within 1e-9 px over points filling the image. */
+/* project() equals cv::projectPoints (identity pose) within 1e-9 px over points filling the image.
+ */
 TEST(CameraModelDirect, ProjectEqualsOpenCvsProjectPoints)
 {
 	const sl::CameraModel c = distortedCamera();
@@ -90,10 +94,12 @@ TEST(CameraModelDirect, UndistortInvertsDistortOverTheImage)
 			const Eigen::Vector2d xd((u - c.cx) / c.fx, (v - c.cy) / c.fy);
 			const Eigen::Vector2d xn = c.undistortNormalized(xd);
 			const Eigen::Vector2d again = c.distortNormalized(xn);
-			worstPx = std::max(worstPx, std::hypot((again.x() - xd.x()) * c.fx, (again.y() - xd.y()) * c.fy));
+			worstPx = std::max(worstPx,
+			    std::hypot((again.x() - xd.x()) * c.fx, (again.y() - xd.y()) * c.fy));
 			/* The other way: this undistorted point, distorted and undistorted. */
 			const Eigen::Vector2d back = c.undistortNormalized(c.distortNormalized(xn));
-			worstBack = std::max(worstBack, std::hypot((back.x() - xn.x()) * c.fx, (back.y() - xn.y()) * c.fy));
+			worstBack = std::max(worstBack,
+			    std::hypot((back.x() - xn.x()) * c.fx, (back.y() - xn.y()) * c.fy));
 			/* pixelToNormalized is the same undistortion of the pixel. */
 			const Eigen::Vector2d viaPixel = c.pixelToNormalized(px);
 			ASSERT_LT((viaPixel - xn).norm(), 1e-12);
@@ -126,7 +132,8 @@ TEST(CameraModelDirect, PixelRayOfAProjectionIsTheRayThroughThePoint)
 	sl::CameraModel pinhole = c;
 	pinhole.dist = {};
 	const Eigen::Vector3d ray = pinhole.pixelRay({c.cx + 220.0, c.cy - 109.0});
-	const Eigen::Vector3d truth = Eigen::Vector3d(220.0 / c.fx, -109.0 / c.fy, 1.0).normalized();
+	const Eigen::Vector3d truth
+	    = Eigen::Vector3d(220.0 / c.fx, -109.0 / c.fy, 1.0).normalized();
 	EXPECT_LT((ray - truth).norm(), 1e-14);
 	/* The principal point looks straight down the optical axis. */
 	EXPECT_LT((c.pixelRay({c.cx, c.cy}) - Eigen::Vector3d::UnitZ()).norm(), 1e-14);

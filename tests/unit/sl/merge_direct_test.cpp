@@ -18,7 +18,8 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
 /* A camera 400 mm from the axis, looking down on it at 25 degrees, the axis a little off the
  * optical axis. */
@@ -27,14 +28,17 @@ sl::Calibration rigCalibration()
 	sl::Calibration c;
 	c.hasAxis = true;
 	c.axisPoint = Eigen::Vector3d(8.0, 95.0, 410.0);
-	c.axisDirection = Eigen::Vector3d(0.02, -std::cos(25.0 * M_PI / 180.0), -std::sin(25.0 * M_PI / 180.0)).normalized();
+	c.axisDirection
+	    = Eigen::Vector3d(0.02, -std::cos(25.0 * M_PI / 180.0), -std::sin(25.0 * M_PI / 180.0))
+		  .normalized();
 	return c;
 }
 
 /* Turntable frame at angle a -> camera frame: the inverse of toTurntableFrame's documented map. */
 Eigen::Vector3d toCamera(const sl::Calibration &c, double turntableRad, const Eigen::Vector3d &p)
 {
-	const Eigen::Matrix3d Rz = Eigen::AngleAxisd(turntableRad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+	const Eigen::Matrix3d Rz
+	    = Eigen::AngleAxisd(turntableRad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
 	return c.turntableFromCamera().inverse().apply(Rz * p);
 }
 
@@ -65,17 +69,20 @@ TEST(MergeDirect, ToTurntableFrameUndoesTheCameraPoseAndTheTurn)
 		for (int k = 0; k < 50; k++) {
 			truth.emplace_back(u(rng), u(rng), u(rng) + 60.0);
 			cam.points.push_back(toCamera(c, a, truth.back()).cast<float>());
-			cam.colors.push_back({static_cast<uint8_t>(k), 7, static_cast<uint8_t>(deg)});
+			cam.colors.push_back(
+			    {static_cast<uint8_t>(k), 7, static_cast<uint8_t>(deg)});
 		}
 		const cloud::PointCloud t = sl::toTurntableFrame(cam, c, a);
 		ASSERT_EQ(t.size(), truth.size());
 		for (size_t k = 0; k < truth.size(); k++) {
-			EXPECT_LT((t.points[k].cast<double>() - truth[k]).norm(), 1e-4) << deg << " deg, point " << k;
+			EXPECT_LT((t.points[k].cast<double>() - truth[k]).norm(), 1e-4)
+			    << deg << " deg, point " << k;
 			EXPECT_EQ(t.colors[k], cam.colors[k]);
 		}
 		/* The axis point is the origin at every angle; 50 mm up the axis is (0, 0, 50). */
 		cloud::PointCloud axis;
-		axis.points = {c.axisPoint.cast<float>(), (c.axisPoint + 50.0 * c.axisDirection).cast<float>()};
+		axis.points = {c.axisPoint.cast<float>(),
+		    (c.axisPoint + 50.0 * c.axisDirection).cast<float>()};
 		const cloud::PointCloud ta = sl::toTurntableFrame(axis, c, a);
 		EXPECT_LT(ta.points[0].norm(), 1e-4);
 		EXPECT_LT((ta.points[1] - Eigen::Vector3f(0, 0, 50)).norm(), 1e-4);
@@ -101,9 +108,15 @@ TEST(MergeDirect, CropToRelicCutsAtItsLimits)
 		bool kept;
 	};
 	const std::vector<Case> cases = {
-		{{10.0f, 0.0f, 0.79f}, false},   {{10.0f, 0.0f, 0.81f}, true},    {{0.0f, 0.0f, -20.0f}, false},
-		{{0.0f, 0.0f, 399.9f}, true},    {{0.0f, 0.0f, 400.1f}, false},   {{105.0f, 105.0f, 50.0f}, true},  // r 148.5
-		{{107.0f, 107.0f, 50.0f}, false}, /* r 151.3 */ {{-149.9f, 0.0f, 50.0f}, true}, {{0.0f, -150.1f, 50.0f}, false},
+	    {{10.0f, 0.0f, 0.79f}, false},
+	    {{10.0f, 0.0f, 0.81f}, true},
+	    {{0.0f, 0.0f, -20.0f}, false},
+	    {{0.0f, 0.0f, 399.9f}, true},
+	    {{0.0f, 0.0f, 400.1f}, false},
+	    {{105.0f, 105.0f, 50.0f}, true}, // r 148.5
+	    {{107.0f, 107.0f, 50.0f}, false},
+	    /* r 151.3 */ {{-149.9f, 0.0f, 50.0f}, true},
+	    {{0.0f, -150.1f, 50.0f}, false},
 	};
 	cloud::PointCloud in;
 	for (size_t k = 0; k < cases.size(); k++) {
@@ -128,17 +141,22 @@ TEST(MergeDirect, CropToRelicCutsAtItsLimits)
 TEST(MergeDirect, VoxelDownsampleAveragesEachVoxel)
 {
 	const double voxel = 0.5;
-	const Eigen::Vector3d offsets[4] = {{0.05, 0.1, 0.2}, {0.45, 0.3, 0.1}, {0.2, 0.45, 0.4}, {0.3, 0.05, 0.35}};
-	const Eigen::Vector3d meanOffset = (offsets[0] + offsets[1] + offsets[2] + offsets[3]) / 4.0;
+	const Eigen::Vector3d offsets[4]
+	    = {{0.05, 0.1, 0.2}, {0.45, 0.3, 0.1}, {0.2, 0.45, 0.4}, {0.3, 0.05, 0.35}};
+	const Eigen::Vector3d meanOffset
+	    = (offsets[0] + offsets[1] + offsets[2] + offsets[3]) / 4.0;
 	cloud::PointCloud in;
 	/* Points arrive interleaved across voxels (all first points, then all second, ...). */
 	for (int o = 0; o < 4; o++)
 		for (int i = -3; i < 3; i++)
 			for (int j = -3; j < 3; j++)
 				for (int k = -3; k < 3; k++) {
-					in.points.push_back((Eigen::Vector3d(i, j, k) * voxel + offsets[o]).cast<float>());
-					in.colors.push_back({static_cast<uint8_t>(10 * o), static_cast<uint8_t>(100 + o),
-							     static_cast<uint8_t>(200)});
+					in.points.push_back(
+					    (Eigen::Vector3d(i, j, k) * voxel + offsets[o])
+						.cast<float>());
+					in.colors.push_back({static_cast<uint8_t>(10 * o),
+					    static_cast<uint8_t>(100 + o),
+					    static_cast<uint8_t>(200)});
 				}
 	const cloud::PointCloud out = sl::voxelDownsample(in, voxel);
 	ASSERT_EQ(out.size(), 216u);
@@ -150,7 +168,7 @@ TEST(MergeDirect, VoxelDownsampleAveragesEachVoxel)
 		seen[{cell.x(), cell.y(), cell.z()}]++;
 		EXPECT_LT((p - (cell.cast<double>() * voxel + meanOffset)).norm(), 1e-5) << n;
 		/* Colour means 15, 101.5 -> 102 (rounded half away from zero), 200. */
-		EXPECT_EQ(out.colors[n], (cloud::Rgb{15, 102, 200})) << n;
+		EXPECT_EQ(out.colors[n], (cloud::Rgb {15, 102, 200})) << n;
 	}
 	EXPECT_EQ(seen.size(), 216u); // every voxel once
 	/* Voxel 0: the cloud as it is. */
@@ -165,7 +183,8 @@ TEST(MergeDirect, VoxelMergerFoldAccumulatesVoxelMeans)
 {
 	sl::VoxelMerger m(1.0);
 	cloud::PointCloud a, b;
-	a.points = {{0.2f, 0.2f, -5.2f}, {0.6f, 0.4f, -5.6f}, {500.5f, 0.5f, 0.5f}}; // below the plate, far out: kept
+	a.points = {{0.2f, 0.2f, -5.2f}, {0.6f, 0.4f, -5.6f},
+	    {500.5f, 0.5f, 0.5f}}; // below the plate, far out: kept
 	a.colors = {{10, 20, 30}, {30, 40, 50}, {1, 1, 1}};
 	m.fold(a);
 	EXPECT_EQ(m.inputPoints(), 0u);
@@ -187,7 +206,7 @@ TEST(MergeDirect, VoxelMergerFoldAccumulatesVoxelMeans)
 	const int v0 = find(avg, {0.5f, 0.5f, -5.4f});
 	ASSERT_GE(v0, 0);
 	EXPECT_LT((avg.points[v0] - Eigen::Vector3f(0.5f, 0.5f, -16.1f / 3.0f)).norm(), 1e-5f);
-	EXPECT_EQ(avg.colors[v0], (cloud::Rgb{30, 40, 50}));
+	EXPECT_EQ(avg.colors[v0], (cloud::Rgb {30, 40, 50}));
 	const int far = find(avg, {500.5f, 0.5f, 0.5f});
 	ASSERT_GE(far, 0);
 	EXPECT_EQ(avg.points[far], Eigen::Vector3f(500.5f, 0.5f, 0.5f));
@@ -222,11 +241,13 @@ TEST(MergeDirect, MergeViewsGivesTheCloudBackWithinTheVoxelSize)
 	for (int v = 0; v < kViews; v++) {
 		sl::ViewCloud view;
 		view.turntableRad = 2.0 * M_PI * v / kViews;
-		/* The camera looks along -X of the turntable frame at angle 0; at angle a it sees the
-		 * relic's side at object angle -a. */
+		/* The camera looks along -X of the turntable frame at angle 0; at angle a it sees
+		 * the relic's side at object angle -a. */
 		for (size_t k = 0; k < truth.size(); k++)
-			if (std::abs(std::remainder(truthTheta[k] + view.turntableRad, 2 * M_PI)) < 75.0 * M_PI / 180.0)
-				view.cloud.points.push_back(toCamera(c, view.turntableRad, truth[k]).cast<float>());
+			if (std::abs(std::remainder(truthTheta[k] + view.turntableRad, 2 * M_PI))
+			    < 75.0 * M_PI / 180.0)
+				view.cloud.points.push_back(
+				    toCamera(c, view.turntableRad, truth[k]).cast<float>());
 		views.push_back(std::move(view));
 	}
 	sl::MergeOptions o;
@@ -243,7 +264,8 @@ TEST(MergeDirect, MergeViewsGivesTheCloudBackWithinTheVoxelSize)
 	pcl::PointCloud<pcl::PointXYZ>::Ptr mergedPcl(new pcl::PointCloud<pcl::PointXYZ>);
 	for (const auto &p : r.cloud.points)
 		mergedPcl->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-	auto farthest = [](const pcl::PointCloud<pcl::PointXYZ>::Ptr &from, const pcl::PointCloud<pcl::PointXYZ>::Ptr &to) {
+	auto farthest = [](const pcl::PointCloud<pcl::PointXYZ>::Ptr &from,
+			    const pcl::PointCloud<pcl::PointXYZ>::Ptr &to) {
 		pcl::KdTreeFLANN<pcl::PointXYZ> tree;
 		tree.setInputCloud(to);
 		std::vector<int> idx(1);
@@ -255,9 +277,11 @@ TEST(MergeDirect, MergeViewsGivesTheCloudBackWithinTheVoxelSize)
 		}
 		return worst;
 	};
-	const double mergedToTruth = farthest(mergedPcl, truthPcl), truthToMerged = farthest(truthPcl, mergedPcl);
-	std::printf("merged %zu points of %zu; farthest merged-to-truth %.3f mm, truth-to-merged %.3f mm\n",
-		    r.cloud.size(), r.inputPoints, mergedToTruth, truthToMerged);
+	const double mergedToTruth = farthest(mergedPcl, truthPcl),
+		     truthToMerged = farthest(truthPcl, mergedPcl);
+	std::printf(
+	    "merged %zu points of %zu; farthest merged-to-truth %.3f mm, truth-to-merged %.3f mm\n",
+	    r.cloud.size(), r.inputPoints, mergedToTruth, truthToMerged);
 	/* A voxel's mean and a sample in it are at most its diagonal apart. */
 	EXPECT_LT(mergedToTruth, std::sqrt(3.0) * voxel);
 	EXPECT_LT(truthToMerged, std::sqrt(3.0) * voxel);
@@ -265,7 +289,8 @@ TEST(MergeDirect, MergeViewsGivesTheCloudBackWithinTheVoxelSize)
 	double worstRadial = 0.0;
 	for (const auto &p : r.cloud.points) {
 		const double th = std::atan2(p.y(), p.x());
-		worstRadial = std::max(worstRadial, std::abs(std::hypot(p.x(), p.y()) - lobedRadius(th, p.z())));
+		worstRadial = std::max(
+		    worstRadial, std::abs(std::hypot(p.x(), p.y()) - lobedRadius(th, p.z())));
 	}
 	std::printf("farthest merged point from the surface (radially): %.4f mm\n", worstRadial);
 	EXPECT_LT(worstRadial, 0.02);
