@@ -325,8 +325,9 @@ double reliefScale(const Canvas &canvas, bool wanted, double dScale, double fall
 		for (int b = 0; b < bands; b++)
 			for (int k = 0; k <= kBins; k++)
 				count += hist[b][k];
-		if (count > 0) {
-			const size_t q = std::min(count - 1, static_cast<size_t>(0.99 * count));
+		/* The value of rank q among the sampled |D|: its bin from the histogram, then only
+		 * that bin's values ordered. */
+		auto valueAtRank = [&](size_t q) {
 			size_t below = 0;
 			int bin = 0;
 			for (; bin <= kBins; bin++) {
@@ -342,10 +343,28 @@ double reliefScale(const Canvas &canvas, bool wanted, double dScale, double fall
 				if (fp[p] && binOf(std::abs(dp[p])) == bin)
 					inBin.push_back(std::abs(dp[p]));
 			std::nth_element(inBin.begin(), inBin.begin() + (q - below), inBin.end());
-			scale = inBin[q - below];
+			return static_cast<double>(inBin[q - below]);
+		};
+		if (count > 0) {
+			scale = valueAtRank(std::min(count - 1, static_cast<size_t>(0.99 * count)));
+			scale = std::min(scale, std::max(6.0 * dScale, 0.05));
+			/* Decoration on a small share of the wall (a band, a stamp) is above the noise
+			 * but under the 99th percentile: the scale reaches the 90th percentile of the
+			 * pixels beyond 4 sigmas (and 0.01 mm) when they are 50 or more, so that it is
+			 * drawn in its colours and not saturated; a plain wall keeps the scale above. */
+			const double noise = std::max(4.0 * dScale, 0.01);
+			const int noiseBin = binOf(static_cast<float>(noise));
+			size_t quiet = 0;
+			for (int b = 0; b < bands; b++)
+				for (int k = 0; k <= noiseBin; k++)
+					quiet += hist[b][k];
+			const size_t loud = count - quiet;
+			if (loud >= 50) {
+				const double feature = valueAtRank(quiet + static_cast<size_t>(0.9 * (loud - 1)));
+				scale = std::max(scale, feature);
+			}
 		}
 	}
-	scale = std::min(scale, std::max(6.0 * dScale, 0.05));
 	if (!(scale > 0))
 		scale = std::max(fallback, 1e-3);
 	return scale;

@@ -358,10 +358,6 @@ TEST(UnfoldToFolderDirect, ReliefPngShowsTheBandRedTheGrooveBluePlainWhite)
  * 0.5 % of the wall must not saturate at a scale hundreds of times smaller than they are. */
 TEST(UnfoldToFolderDirect, ReliefPngScaleReachesTheDecoration)
 {
-	GTEST_SKIP()
-	    << "bug: raster.cpp reliefScale takes the 99th percentile of |relief| over all drawn "
-	       "pixels, so "
-	       "decoration on under 1 % of the wall sets a scale of 0.0015 mm (band +0.5 mm)";
 	const Folder &f = bandedFolder();
 	ASSERT_TRUE(f.status.ok()) << f.status.message();
 	const double scale = f.file["relief_colour_scale_mm"].get<double>();
