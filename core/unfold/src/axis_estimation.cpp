@@ -73,6 +73,7 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		Eigen::Vector3d centre;
 		double radius = 0.0, slope = 0.0;
 		size_t inliers = 0;
+		size_t innerInliers = 0; // on an inner wall inside the section
 		std::vector<double> residuals;
 	};
 	std::vector<Slice> slices(kSlices);
@@ -130,8 +131,38 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 			X[m] = {1.0, dz[m], cs, sn, cs * cs - sn * sn, 2.0 * sn * cs};
 		}
 		double sigma = 0.0;
-		const Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, rr, 1e-3 * c.radius, res, sigma);
-		const double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+		Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, rr, 1e-3 * c.radius, res, sigma);
+		double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+		/* Two walls in the slice (a vessel scanned inside, a lid that outnumbers the wall):
+		 * the fit lies between them, with many points far to either side of it. The section
+		 * is the outer one: fitted again, twice, to the points outside the band's inner edge. */
+		auto far = [&](int side) {
+			size_t count = 0;
+			for (size_t m = 0; m < ns; m++)
+				count += side * res[m] > band;
+			return count;
+		};
+		if (far(-1) >= ns * 15 / 100 && far(1) >= ns * 15 / 100) {
+			for (int pass = 0; pass < 2; pass++) {
+				std::vector<std::array<double, kTerms>> Xo;
+				std::vector<double> ro, reso;
+				for (size_t m = 0; m < ns; m++)
+					if (res[m] > -band) {
+						Xo.push_back(X[m]);
+						ro.push_back(rr[m]);
+					}
+				if (Xo.size() < 12)
+					break;
+				coef = robustLinearFit<kTerms>(Xo, ro, 1e-3 * c.radius, reso, sigma);
+				for (size_t m = 0; m < ns; m++) {
+					double v = 0.0;
+					for (int t = 0; t < kTerms; t++)
+						v += X[m][t] * coef(t);
+					res[m] = rr[m] - v;
+				}
+				band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+			}
+		}
 		/* A slice is a section when its inliers go at least 60 degrees around the centre (a
 		 * straight strip fits a huge circle that it hardly goes around). */
 		std::array<uint8_t, 36> around{};
@@ -142,6 +173,28 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 			}
 		if (std::count(around.begin(), around.end(), 1) < 6)
 			slice.inliers = 0;
+		/* A vessel scanned inside too: its inner wall is a second section inside the first
+		 * (the median of the points well inside the model, and those within the band of it),
+		 * round as well when it holds a tenth of the slice and goes 60 degrees around. It
+		 * counts in the share, not in the slice's weight (the centres are the outer wall's). */
+		if (slice.inliers > 0) {
+			std::vector<double> inside;
+			for (size_t m = 0; m < ns; m++)
+				if (res[m] < -2.0 * band)
+					inside.push_back(res[m]);
+			if (inside.size() >= ns / 10 && inside.size() >= 12) {
+				const double level = medianInPlace(inside);
+				std::array<uint8_t, 36> innerAround{};
+				size_t inner = 0;
+				for (size_t m = 0; m < ns; m++)
+					if (std::abs(res[m] - level) <= band) {
+						inner++;
+						innerAround[bin[m]] = 1;
+					}
+				if (inner >= ns / 10 && std::count(innerAround.begin(), innerAround.end(), 1) >= 6)
+					slice.innerInliers = inner;
+			}
+		}
 		/* The section's centre: the circle's moved by the model's first harmonic (to first
 		 * order the offset of the centre), so that an oval section (whose circle fit scatters
 		 * by its ovality) or a lid, base or handle cut by the slice (which the Huber weights
@@ -164,7 +217,7 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 			shareSlices++;
 		if (!slices[k].ok)
 			continue;
-		shareSum += static_cast<double>(slices[k].inliers) / members[k].size();
+		shareSum += static_cast<double>(slices[k].inliers + slices[k].innerInliers) / members[k].size();
 		fit.centres.push_back(slices[k].centre);
 		/* A slice weighs by its inliers (a slice cutting a lid or a handle weighs less). */
 		fit.weights.push_back(static_cast<double>(slices[k].inliers));

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include "relicscan/unfold/unfold.h"
@@ -140,4 +141,51 @@ TEST(Evidence, BossesAndCordonsStayLoopHandlesGoOut)
 	EXPECT_GE(bossKept, 0.95 * boss);
 	EXPECT_GE(cordonKept, 0.95 * cordon);
 	EXPECT_GE(handleOut, 0.9 * handle);
+}
+TEST(Evidence, AMugScannedInsideUnfoldsWithTheAutoAxis)
+{
+	/* A mug as a real scan has it (the YCB mug is not in the shared data): a wall 40 mm in
+	 * radius, 95 mm tall, its inside scanned 4 mm in, a flat base, a loop handle; 0.05 mm of
+	 * noise, tilted 23 degrees and off the origin. Its inner wall is round too: it unfolds with
+	 * --axis auto (refused before: 54 % of the points on round sections), the axis within 0.2
+	 * degrees and 0.3 mm, the development's width within 3 % of the perimeter 2 pi 40 mm. */
+	cloud::SyntheticRelic mug = makeRelic({.radius = [](double) { return 40.0; },
+	    .heightMm = 95.0,
+	    .points = 300000,
+	    .noiseMm = 0.05,
+	    .innerWallMm = 4.0,
+	    .seed = 5,
+	    .baseRadiusMm = 40.0,
+	    .handleAnglesDeg = {0.0},
+	    .handleSpanMm = 60.0,
+	    .handleThicknessMm = 12.0});
+	const Eigen::Vector3d axisTruth
+	    = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 0.3, 0).normalized())
+	    * Eigen::Vector3d::UnitZ();
+	const Eigen::Matrix3f R
+	    = Eigen::AngleAxisf(0.4f, Eigen::Vector3f(1, 0.3f, 0).normalized()).toRotationMatrix();
+	const Eigen::Vector3f shift(30, -12, 7);
+	for (auto &p : mug.cloud.points)
+		p = R * p + shift;
+	const UnfoldResult r = unfoldDefault(mug);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const double angle
+	    = std::acos(std::min(1.0, std::abs(r.axis.direction.dot(axisTruth)))) * 180.0 / M_PI;
+	/* The axis's distance from the true axis's point at mid-height. */
+	const Eigen::Vector3d mid = (R * Eigen::Vector3f(0, 0, 47.5f) + shift).cast<double>();
+	const Eigen::Vector3d off = mid - r.axis.origin;
+	const double miss = (off - off.dot(r.axis.direction) * r.axis.direction).norm();
+	float xMin = 1e9f, xMax = -1e9f;
+	for (size_t k = 0; k < mug.z.size(); k++)
+		if (mug.part[k] == static_cast<uint8_t>(cloud::RelicPart::Wall) && !mug.inner[k]
+		    && r.part[k] == 0 && std::abs(mug.z[k] - 47.5) < 10.0) {
+			xMin = std::min(xMin, r.x[k]);
+			xMax = std::max(xMax, r.x[k]);
+		}
+	const double width = xMax - xMin, perimeter = 2.0 * M_PI * 40.0;
+	std::printf("inlier share %.3f, axis %.3f deg and %.3f mm off, width %.1f of %.1f mm\n",
+	    r.axis.inlierShare, angle, miss, width, perimeter);
+	EXPECT_LT(angle, 0.2);
+	EXPECT_LT(miss, 0.3);
+	EXPECT_NEAR(width, perimeter, 0.03 * perimeter);
 }
