@@ -56,7 +56,7 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	if (in.relief.size() != n || in.part.size() != n || in.beyondRows.size() != n)
 		return result;
 	const float innerBelow = static_cast<float>(-options.wallGapMm);
-	const size_t rank = n / 20000 + 1;
+	const size_t rank = gammaLeftOut(n) + 1;
 	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an
 	 * inner wall, a lid), not an appendage or the base, and with its foot on the grid (beyond
 	 * the first and last rows D is an extrapolation: the end of a rim turning over). */

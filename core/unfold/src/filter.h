@@ -1,5 +1,6 @@
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -10,6 +11,7 @@ namespace relicscan::unfold
 
 /* The projection filter (paper 3.5, eq. 6): gamma = min(1, |D| / Dmax) and the points kept, with
  * Dmax taken from the outer wall only, so that one stray point or an inner wall does not set it. */
+
 struct FilterOptions {
 	double lo = 0.0, hi = 1.0; // keep the points whose gamma lies in [lo, hi]
 	/* A point more than this inside the smooth surface or its patch is not the outer wall (an
@@ -30,10 +32,20 @@ struct FilterResult {
 	size_t pointsKept = 0;
 	double maxAbsD = 0.0; // over every point
 	/* Over the outer wall (part 0, not more than a wall gap inside, its foot on the grid), past
-	 * the farthest 1 in 20,000: the paper's Dmax, and the relief's robust maximum. */
+	 * the farthest gammaLeftOut(n): the paper's Dmax, and the relief's robust maximum. */
 	double gammaDmaxMm = 0.0;
 	double maxAbsRelief = 0.0;
 };
+
+/* How many of the farthest points Dmax leaves out of n: 1 in 20,000, but at least 20 (at most
+ * 1 in 25 of a small cloud), so that one stray point moves Dmax by one step of the distribution's
+ * high tail at any size (about 0.1-0.4 % of the points kept by a filter; the farthest alone moved
+ * it to the stray point below 20,000 points). */
+inline size_t gammaLeftOut(size_t n)
+{
+	constexpr size_t kOneIn = 20000, kAtLeast = 20, kAtMostOneIn = 25;
+	return std::max(n / kOneIn, std::min(kAtLeast, n / kAtMostOneIn));
+}
 
 FilterResult filterPoints(const FilterInput &input, const FilterOptions &options);
 
