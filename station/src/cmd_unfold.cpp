@@ -208,7 +208,7 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 		->check(CLI::IsMember({"smooth", "patch"}))
 		->capture_default_str();
 	cmd->add_option("--mesh-density", args->meshDensity,
-			"samples per mm^2 on a mesh's faces (default: about 300,000 samples)");
+			"samples per mm^2 on a mesh's faces (default: one per vertex, 300,000 to 2,000,000 samples)");
 	cmd->add_option("--split", args->split,
 			"guide | meridian | auto (the meridian's when a quarter of the wall runs within 20 deg of flat)")
 		->check(CLI::IsMember({"guide", "meridian", "auto"}))

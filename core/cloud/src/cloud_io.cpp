@@ -139,8 +139,9 @@ Status readPcd(const fs::path &path, PointCloud &cloud)
 	return {};
 }
 
-/* OBJ through tinyobjloader: the vertices (with their colours when every vertex has one) and
- * the faces, triangulated. */
+/* OBJ through tinyobjloader: the vertices (with their colours when every vertex has one), the
+ * faces, triangulated, and the vertex normals when every vertex has one (a vertex's corners may
+ * name different normals: their mean). */
 Status readObj(const fs::path &path, Mesh &mesh)
 {
 	tinyobj::attrib_t attrib;
@@ -165,6 +166,8 @@ Status readObj(const fs::path &path, Mesh &mesh)
 			for (int c = 0; c < 3; c++)
 				mesh.colors[v][c] = static_cast<uint8_t>(std::clamp(std::lround(attrib.colors[3 * v + c] * 255.0), 0L, 255L));
 	}
+	const size_t nn = attrib.normals.size() / 3;
+	std::vector<Eigen::Vector3f> normalSum(nn > 0 ? nv : 0, Eigen::Vector3f::Zero());
 	for (const auto &shape : shapes) {
 		const auto &ix = shape.mesh.indices;
 		size_t at = 0;
@@ -175,8 +178,23 @@ Status readObj(const fs::path &path, Mesh &mesh)
 					return {StatusCode::BadInput, "OBJ face refers to a vertex that does not exist"};
 				mesh.triangles.push_back({uint32_t(a), uint32_t(b), uint32_t(c)});
 			}
+			for (unsigned k = 0; k < corners && nn > 0; k++) {
+				const int v = ix[at + k].vertex_index, n = ix[at + k].normal_index;
+				if (v >= 0 && size_t(v) < nv && n >= 0 && size_t(n) < nn)
+					normalSum[v] += Eigen::Vector3f(attrib.normals[3 * n], attrib.normals[3 * n + 1],
+									attrib.normals[3 * n + 2])
+								.normalized();
+			}
 			at += corners;
 		}
+	}
+	const bool everyVertex = nn > 0 && std::all_of(normalSum.begin(), normalSum.end(), [](const Eigen::Vector3f &n) {
+		return n.allFinite() && n.squaredNorm() > 0.0f;
+	});
+	if (everyVertex) {
+		mesh.normals = std::move(normalSum);
+		for (auto &n : mesh.normals)
+			n.normalize();
 	}
 	return {};
 }
@@ -234,6 +252,8 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 		mesh.vertices = std::move(vertices.points);
 		if (vertices.colors.size() == mesh.vertices.size())
 			mesh.colors = std::move(vertices.colors);
+		if (vertices.normals.size() == mesh.vertices.size())
+			mesh.normals = std::move(vertices.normals);
 		MeshSampleOptions mo;
 		mo.densityPerMm2 = options.meshDensityPerMm2;
 		MeshSampleResult sampled = sampleMeshSurface(mesh, mo);
@@ -243,6 +263,8 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 		result.meshSampled = true;
 		result.meshAreaMm2 = sampled.areaMm2;
 		result.meshDensityPerMm2 = sampled.densityPerMm2;
+		result.meshVertexNormals = !mesh.normals.empty();
+		result.meshNormalsFlipped = sampled.normalsFlipped;
 		return Status{};
 	};
 	switch (format) {
@@ -286,8 +308,10 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 		if (status.ok()) {
 			raw.points = std::move(mesh.vertices);
 			raw.colors = std::move(mesh.colors);
+			raw.normals = std::move(mesh.normals);
 			mesh.vertices.clear();
 			mesh.colors.clear();
+			mesh.normals.clear();
 			status = takeMesh(raw);
 		}
 		break;

@@ -29,6 +29,9 @@ struct ReadCloudResult {
 	bool meshSampled = false;
 	size_t meshVertices = 0, meshTriangles = 0;
 	double meshAreaMm2 = 0.0, meshDensityPerMm2 = 0.0;
+	/* The samples' normals: the vertex normals interpolated (else the faces'), turned over when
+	 * the mesh faced inwards on the whole (mesh_sampling.h). */
+	bool meshVertexNormals = false, meshNormalsFlipped = false;
 };
 
 struct ReadCloudOptions {
@@ -39,8 +42,8 @@ struct ReadCloudOptions {
 };
 
 /* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD,
- * XYZ/TXT ("x y z [r g b [nx ny nz]]") and OBJ (tinyobjloader; vertices, and vertex colours
- * when every vertex has one). Colour and normals are read when present. */
+ * XYZ/TXT ("x y z [r g b [nx ny nz]]") and OBJ (tinyobjloader; vertices, and vertex colours and
+ * normals when every vertex has one). Colour and normals are read when present. */
 ReadCloudResult readCloud(const std::filesystem::path &path);
 
 /* The same, a mesh sampled on its faces when options.sampleMeshes. */
