@@ -1,5 +1,5 @@
 # make_mesh_jar.py OUT.ply AROUND PROFILE: a photogrammetry-like export for docs/performance.md (meshes):
-# inside down to 20 mm) as one triangle mesh, binary PLY, float xyz + uchar rgb, uint faces.
+# a decorated jar (outside, rim, inside down to 20 mm) as one triangle mesh, binary PLY, float xyz + uchar rgb, uint faces.
 import math, sys, random
 from array import array
 out, A, P = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])

@@ -271,15 +271,16 @@ Status readPly(std::string_view data, PlyContents &out)
 
 namespace {
 
-Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOut, PlyLayout &layout)
+/* The header: the elements and their properties, the format; bodyStart is the first byte after
+ * end_header's line. */
+Status parsePlyHeader(std::string_view data, PlyLayout &layout, size_t &bodyStart)
 {
-	/* Header. */
 	if (data.size() < 4 || data.substr(0, 3) != "ply")
 		return {StatusCode::BadInput, "not a PLY file (no 'ply' magic)"};
 	size_t headerEnd = data.find("end_header");
 	if (headerEnd == std::string_view::npos)
 		return {StatusCode::BadInput, "PLY header has no end_header"};
-	size_t bodyStart = data.find('\n', headerEnd);
+	bodyStart = data.find('\n', headerEnd);
 	if (bodyStart == std::string_view::npos)
 		bodyStart = data.size();
 	else
@@ -358,124 +359,128 @@ Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOu
 		}
 	if (vertexElement == elements.size())
 		return {StatusCode::BadInput, "PLY file has no vertex element"};
-	layout.elements = elements;
+	layout.elements = std::move(elements);
 	layout.vertexElement = vertexElement;
 	layout.ascii = format == Format::Ascii;
 	layout.swap = (format == Format::BinaryBe) != (std::endian::native == std::endian::big);
-	const Element &ve = elements[vertexElement];
-	if (ve.count == 0)
-		return {StatusCode::BadInput, "PLY file has no vertices"};
-	int ix = findProperty(ve, {"x"}), iy = findProperty(ve, {"y"}), iz = findProperty(ve, {"z"});
-	if (ix < 0 || iy < 0 || iz < 0)
-		return {StatusCode::BadInput, "PLY vertices have no x, y, z properties"};
-	int ir = findProperty(ve, {"red", "r", "diffuse_red"});
-	int ig = findProperty(ve, {"green", "g", "diffuse_green"});
-	int ib = findProperty(ve, {"blue", "b", "diffuse_blue"});
-	bool hasColor = ir >= 0 && ig >= 0 && ib >= 0;
-	int inx = findProperty(ve, {"nx", "normal_x"}), iny = findProperty(ve, {"ny", "normal_y"}),
-	    inz = findProperty(ve, {"nz", "normal_z"});
-	bool hasNormal = inx >= 0 && iny >= 0 && inz >= 0;
+	return {};
+}
 
-	out.vertexCount = ve.count;
-	out.points.resize(ve.count);
-	if (hasColor)
-		out.colors.resize(ve.count);
-	if (hasNormal)
-		out.normals.resize(ve.count);
+/* Which of the vertex element's properties are x, y, z, the colour and the normal. */
+struct VertexColumns {
+	int ix = -1, iy = -1, iz = -1, ir = -1, ig = -1, ib = -1, inx = -1, iny = -1, inz = -1;
+	bool hasColor = false, hasNormal = false;
+};
 
-	const char *p = data.data() + bodyStart;
-	const char *end = data.data() + data.size();
+VertexColumns findVertexColumns(const Element &ve)
+{
+	VertexColumns c;
+	c.ix = findProperty(ve, {"x"});
+	c.iy = findProperty(ve, {"y"});
+	c.iz = findProperty(ve, {"z"});
+	c.ir = findProperty(ve, {"red", "r", "diffuse_red"});
+	c.ig = findProperty(ve, {"green", "g", "diffuse_green"});
+	c.ib = findProperty(ve, {"blue", "b", "diffuse_blue"});
+	c.hasColor = c.ir >= 0 && c.ig >= 0 && c.ib >= 0;
+	c.inx = findProperty(ve, {"nx", "normal_x"});
+	c.iny = findProperty(ve, {"ny", "normal_y"});
+	c.inz = findProperty(ve, {"nz", "normal_z"});
+	c.hasNormal = c.inx >= 0 && c.iny >= 0 && c.inz >= 0;
+	return c;
+}
+
+/* Vertex v from the values of its properties. */
+void storeVertex(const Element &ve, const VertexColumns &c, const std::vector<double> &values, size_t v,
+		 PlyContents &out)
+{
+	out.points[v] = Eigen::Vector3f(float(values[c.ix]), float(values[c.iy]), float(values[c.iz]));
+	if (c.hasColor)
+		out.colors[v] = {toColor(values[c.ir], ve.properties[c.ir].type),
+				 toColor(values[c.ig], ve.properties[c.ig].type),
+				 toColor(values[c.ib], ve.properties[c.ib].type)};
+	if (c.hasNormal)
+		out.normals[v] = Eigen::Vector3f(float(values[c.inx]), float(values[c.iny]), float(values[c.inz]));
+}
+
+/* ASCII: the elements before the vertices skipped (one line per item), then the vertices. */
+Status readAsciiVertices(const char *p, const char *end, const PlyLayout &layout, const VertexColumns &cols,
+			 PlyContents &out, const char *&pOut)
+{
+	const Element &ve = layout.elements[layout.vertexElement];
+	size_t skipLines = 0;
+	for (size_t i = 0; i < layout.vertexElement; i++)
+		skipLines += layout.elements[i].count;
+	for (size_t i = 0; i < skipLines; i++) {
+		const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
+		if (!nl)
+			return {StatusCode::BadInput, "PLY data is truncated before the vertices"};
+		p = nl + 1;
+	}
 	const size_t nProps = ve.properties.size();
 	std::vector<double> values(nProps);
-
-	auto store = [&](size_t v) {
-		out.points[v] = Eigen::Vector3f(float(values[ix]), float(values[iy]), float(values[iz]));
-		if (hasColor)
-			out.colors[v] = {toColor(values[ir], ve.properties[ir].type),
-					 toColor(values[ig], ve.properties[ig].type),
-					 toColor(values[ib], ve.properties[ib].type)};
-		if (hasNormal)
-			out.normals[v] = Eigen::Vector3f(float(values[inx]), float(values[iny]),
-							 float(values[inz]));
-	};
-
-	if (format == Format::Ascii) {
-		/* Skip the elements before the vertices: one line per item. */
-		size_t skipLines = 0;
-		for (size_t i = 0; i < vertexElement; i++)
-			skipLines += elements[i].count;
-		for (size_t i = 0; i < skipLines; i++) {
-			const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
-			if (!nl)
-				return {StatusCode::BadInput, "PLY data is truncated before the vertices"};
-			p = nl + 1;
-		}
-		for (size_t v = 0; v < ve.count; v++) {
-			for (size_t k = 0; k < nProps; k++) {
-				const Property &prop = ve.properties[k];
-				size_t items = 1;
-				if (prop.isList) {
-					p = skipSpace(p, end);
-					double n = 0;
-					auto [q, ec] = std::from_chars(p, end, n);
-					if (ec != std::errc())
-						return {StatusCode::BadInput,
-							"PLY data is truncated or malformed at vertex " +
-								std::to_string(v)};
-					p = q;
-					items = static_cast<size_t>(n);
-				}
-				for (size_t it = 0; it < items; it++) {
-					p = skipSpace(p, end);
-					while (p < end && *p == '\n' && k == 0 && it == 0)
-						p = skipSpace(p + 1, end);
-					double x = 0;
-					auto [q, ec] = std::from_chars(p, end, x);
-					if (ec != std::errc()) {
-						/* from_chars does not take "nan"/"inf" spelt in every way. */
-						if (p < end && (*p == 'n' || *p == 'N' || *p == 'i' ||
-								*p == 'I' || *p == '-' || *p == '+')) {
-							char *e2 = nullptr;
-							std::string tok(p, std::min<size_t>(end - p, 32));
-							x = std::strtod(tok.c_str(), &e2);
-							if (e2 == tok.c_str())
-								return {StatusCode::BadInput,
-									"PLY data is malformed at vertex " +
-										std::to_string(v)};
-							q = p + (e2 - tok.c_str());
-						} else {
-							return {StatusCode::BadInput,
-								"PLY data is truncated or malformed at vertex " +
-									std::to_string(v) + " of " +
-									std::to_string(ve.count)};
-						}
-					}
-					p = q;
-					if (!prop.isList)
-						values[k] = x;
-				}
+	for (size_t v = 0; v < ve.count; v++) {
+		for (size_t k = 0; k < nProps; k++) {
+			const Property &prop = ve.properties[k];
+			size_t items = 1;
+			if (prop.isList) {
+				p = skipSpace(p, end);
+				double n = 0;
+				auto [q, ec] = std::from_chars(p, end, n);
+				if (ec != std::errc())
+					return {StatusCode::BadInput,
+						"PLY data is truncated or malformed at vertex " + std::to_string(v)};
+				p = q;
+				items = static_cast<size_t>(n);
 			}
-			store(v);
-			/* To the end of the line. */
-			const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
-			p = nl ? nl + 1 : end;
+			for (size_t it = 0; it < items; it++) {
+				p = skipSpace(p, end);
+				while (p < end && *p == '\n' && k == 0 && it == 0)
+					p = skipSpace(p + 1, end);
+				double x = 0;
+				auto [q, ec] = std::from_chars(p, end, x);
+				if (ec != std::errc()) {
+					/* from_chars does not take "nan"/"inf" spelt in every way. */
+					if (p < end && (*p == 'n' || *p == 'N' || *p == 'i' || *p == 'I' || *p == '-' ||
+							*p == '+')) {
+						char *e2 = nullptr;
+						std::string tok(p, std::min<size_t>(end - p, 32));
+						x = std::strtod(tok.c_str(), &e2);
+						if (e2 == tok.c_str())
+							return {StatusCode::BadInput,
+								"PLY data is malformed at vertex " + std::to_string(v)};
+						q = p + (e2 - tok.c_str());
+					} else {
+						return {StatusCode::BadInput, "PLY data is truncated or malformed at vertex " +
+										      std::to_string(v) + " of " +
+										      std::to_string(ve.count)};
+					}
+				}
+				p = q;
+				if (!prop.isList)
+					values[k] = x;
+			}
 		}
-		pOut = p;
-		return {};
+		storeVertex(ve, cols, values, v, out);
+		/* To the end of the line. */
+		const char *nl = static_cast<const char *>(std::memchr(p, '\n', end - p));
+		p = nl ? nl + 1 : end;
 	}
+	pOut = p;
+	return {};
+}
 
-	const bool swap = (format == Format::BinaryBe) != (std::endian::native == std::endian::big);
-	/* Skip the elements before the vertices. */
-	for (size_t i = 0; i < vertexElement; i++) {
-		const Element &e = elements[i];
+/* Binary: past the elements before the vertices. */
+Status skipBinaryElementsBefore(const char *&p, const char *end, const PlyLayout &layout)
+{
+	for (size_t i = 0; i < layout.vertexElement; i++) {
+		const Element &e = layout.elements[i];
 		for (size_t item = 0; item < e.count; item++) {
 			for (const auto &prop : e.properties) {
 				size_t items = 1;
 				if (prop.isList) {
 					if (end - p < static_cast<ptrdiff_t>(typeSize(prop.countType)))
-						return {StatusCode::BadInput,
-							"PLY data is truncated before the vertices"};
-					items = static_cast<size_t>(loadBinary(p, prop.countType, swap));
+						return {StatusCode::BadInput, "PLY data is truncated before the vertices"};
+					items = static_cast<size_t>(loadBinary(p, prop.countType, layout.swap));
 					p += typeSize(prop.countType);
 				}
 				size_t bytes = items * typeSize(prop.type);
@@ -485,91 +490,132 @@ Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOu
 			}
 		}
 	}
+	return {};
+}
 
-	if (ve.fixedSize()) {
-		const size_t stride = ve.stride();
-		const size_t available = static_cast<size_t>(end - p) / stride;
-		if (available < ve.count)
-			return {StatusCode::BadInput, "PLY data is truncated: the header declares " +
-							      std::to_string(ve.count) +
-							      " vertices, the file holds " +
-							      std::to_string(available)};
-		std::vector<size_t> offsets(nProps);
-		size_t off = 0;
-		for (size_t k = 0; k < nProps; k++) {
-			offsets[k] = off;
-			off += typeSize(ve.properties[k].type);
-		}
-		/* The common layout (float xyz first, little endian) is a straight copy. */
-		const bool fastXyz = !swap && ix == 0 && iy == 1 && iz == 2 &&
-				     ve.properties[0].type == PlyType::Float32 &&
-				     ve.properties[1].type == PlyType::Float32 &&
-				     ve.properties[2].type == PlyType::Float32;
-		if (fastXyz) {
-			/* The common layout: each vertex is independent, chunks of them on all cores. */
-			const char *base = p;
-			forChunks(ve.count, kPointChunk, [&](size_t begin, size_t end, size_t) {
-				for (size_t v = begin; v < end; v++) {
-					const char *q = base + v * stride;
-					std::memcpy(out.points[v].data(), q, 12);
-					if (hasColor) {
-						const Property *pr[3] = {&ve.properties[ir], &ve.properties[ig], &ve.properties[ib]};
-						const int idx[3] = {ir, ig, ib};
-						for (int c = 0; c < 3; c++) {
-							if (pr[c]->type == PlyType::Uint8)
-								out.colors[v][c] = static_cast<uint8_t>(q[offsets[idx[c]]]);
-							else
-								out.colors[v][c] = toColor(loadBinary(q + offsets[idx[c]], pr[c]->type, swap),
-											   pr[c]->type);
-						}
+/* Binary vertices of a fixed size: the common layout (little endian float x y z first) in
+ * chunks on all cores, any other value by value. */
+Status readFixedBinaryVertices(const char *p, const char *end, const PlyLayout &layout,
+			       const VertexColumns &cols, PlyContents &out, const char *&pOut)
+{
+	const Element &ve = layout.elements[layout.vertexElement];
+	const bool swap = layout.swap;
+	const size_t nProps = ve.properties.size();
+	const size_t stride = ve.stride();
+	const size_t available = static_cast<size_t>(end - p) / stride;
+	if (available < ve.count)
+		return {StatusCode::BadInput, "PLY data is truncated: the header declares " + std::to_string(ve.count) +
+						      " vertices, the file holds " + std::to_string(available)};
+	std::vector<size_t> offsets(nProps);
+	size_t off = 0;
+	for (size_t k = 0; k < nProps; k++) {
+		offsets[k] = off;
+		off += typeSize(ve.properties[k].type);
+	}
+	const bool fastXyz = !swap && cols.ix == 0 && cols.iy == 1 && cols.iz == 2 &&
+			     ve.properties[0].type == PlyType::Float32 && ve.properties[1].type == PlyType::Float32 &&
+			     ve.properties[2].type == PlyType::Float32;
+	if (fastXyz) {
+		/* Each vertex is independent. */
+		const char *base = p;
+		const int ir = cols.ir, ig = cols.ig, ib = cols.ib, inx = cols.inx, iny = cols.iny, inz = cols.inz;
+		forChunks(ve.count, kPointChunk, [&](size_t begin, size_t end, size_t) {
+			for (size_t v = begin; v < end; v++) {
+				const char *q = base + v * stride;
+				std::memcpy(out.points[v].data(), q, 12);
+				if (cols.hasColor) {
+					const Property *pr[3] = {&ve.properties[ir], &ve.properties[ig], &ve.properties[ib]};
+					const int idx[3] = {ir, ig, ib};
+					for (int c = 0; c < 3; c++) {
+						if (pr[c]->type == PlyType::Uint8)
+							out.colors[v][c] = static_cast<uint8_t>(q[offsets[idx[c]]]);
+						else
+							out.colors[v][c] = toColor(loadBinary(q + offsets[idx[c]], pr[c]->type, swap),
+										   pr[c]->type);
 					}
-					if (hasNormal)
-						out.normals[v] = Eigen::Vector3f(
-							float(loadBinary(q + offsets[inx], ve.properties[inx].type, swap)),
-							float(loadBinary(q + offsets[iny], ve.properties[iny].type, swap)),
-							float(loadBinary(q + offsets[inz], ve.properties[inz].type, swap)));
 				}
-			});
-			pOut = p + ve.count * stride;
-			return {};
-		}
-		for (size_t v = 0; v < ve.count; v++, p += stride) {
-			for (size_t k = 0; k < nProps; k++)
-				values[k] = loadBinary(p + offsets[k], ve.properties[k].type, swap);
-			store(v);
-		}
-		pOut = p;
+				if (cols.hasNormal)
+					out.normals[v] = Eigen::Vector3f(
+						float(loadBinary(q + offsets[inx], ve.properties[inx].type, swap)),
+						float(loadBinary(q + offsets[iny], ve.properties[iny].type, swap)),
+						float(loadBinary(q + offsets[inz], ve.properties[inz].type, swap)));
+			}
+		});
+		pOut = p + ve.count * stride;
 		return {};
 	}
+	std::vector<double> values(nProps);
+	for (size_t v = 0; v < ve.count; v++, p += stride) {
+		for (size_t k = 0; k < nProps; k++)
+			values[k] = loadBinary(p + offsets[k], ve.properties[k].type, swap);
+		storeVertex(ve, cols, values, v, out);
+	}
+	pOut = p;
+	return {};
+}
 
+/* Binary vertices with a list property (skipped), value by value. */
+Status readListBinaryVertices(const char *p, const char *end, const PlyLayout &layout,
+			      const VertexColumns &cols, PlyContents &out, const char *&pOut)
+{
+	const Element &ve = layout.elements[layout.vertexElement];
+	const bool swap = layout.swap;
+	const size_t nProps = ve.properties.size();
+	std::vector<double> values(nProps);
 	for (size_t v = 0; v < ve.count; v++) {
 		for (size_t k = 0; k < nProps; k++) {
 			const Property &prop = ve.properties[k];
 			if (prop.isList) {
 				if (end - p < static_cast<ptrdiff_t>(typeSize(prop.countType)))
-					return {StatusCode::BadInput, "PLY data is truncated at vertex " +
-									      std::to_string(v)};
+					return {StatusCode::BadInput, "PLY data is truncated at vertex " + std::to_string(v)};
 				size_t items = static_cast<size_t>(loadBinary(p, prop.countType, swap));
 				p += typeSize(prop.countType);
 				size_t bytes = items * typeSize(prop.type);
 				if (end - p < static_cast<ptrdiff_t>(bytes))
-					return {StatusCode::BadInput, "PLY data is truncated at vertex " +
-									      std::to_string(v)};
+					return {StatusCode::BadInput, "PLY data is truncated at vertex " + std::to_string(v)};
 				p += bytes;
 				continue;
 			}
 			size_t sz = typeSize(prop.type);
 			if (end - p < static_cast<ptrdiff_t>(sz))
-				return {StatusCode::BadInput, "PLY data is truncated: vertex " +
-								      std::to_string(v) + " of " +
+				return {StatusCode::BadInput, "PLY data is truncated: vertex " + std::to_string(v) + " of " +
 								      std::to_string(ve.count)};
 			values[k] = loadBinary(p, prop.type, swap);
 			p += sz;
 		}
-		store(v);
+		storeVertex(ve, cols, values, v, out);
 	}
 	pOut = p;
 	return {};
+}
+
+Status readPlyVertices(std::string_view data, PlyContents &out, const char *&pOut, PlyLayout &layout)
+{
+	size_t bodyStart = 0;
+	if (Status s = parsePlyHeader(data, layout, bodyStart); !s.ok())
+		return s;
+	const Element &ve = layout.elements[layout.vertexElement];
+	if (ve.count == 0)
+		return {StatusCode::BadInput, "PLY file has no vertices"};
+	const VertexColumns cols = findVertexColumns(ve);
+	if (cols.ix < 0 || cols.iy < 0 || cols.iz < 0)
+		return {StatusCode::BadInput, "PLY vertices have no x, y, z properties"};
+	out.vertexCount = ve.count;
+	out.points.resize(ve.count);
+	if (cols.hasColor)
+		out.colors.resize(ve.count);
+	if (cols.hasNormal)
+		out.normals.resize(ve.count);
+
+	const char *p = data.data() + bodyStart;
+	const char *end = data.data() + data.size();
+	if (layout.ascii)
+		return readAsciiVertices(p, end, layout, cols, out, pOut);
+	if (Status s = skipBinaryElementsBefore(p, end, layout); !s.ok())
+		return s;
+	if (ve.fixedSize())
+		return readFixedBinaryVertices(p, end, layout, cols, out, pOut);
+	return readListBinaryVertices(p, end, layout, cols, out, pOut);
 }
 
 } // namespace
