@@ -31,9 +31,9 @@ struct Points {
 TEST(Filter, DmaxIsTheWallsRankthLargestAndGammaItsRatio)
 {
 	/* 100,000 wall points with |D| = 0.5 k / n (k = 0..n-1): 20 left out (at least 20, 1 in
-	 * 20,000 would be 5), so Dmax is the 21st largest, 0.5 (n - 21) / n; relief 2 |D| the same way. gamma = min(1, |D| /
-	 * Dmax) to float precision; with [0.2, 0.8] the points with gamma in it are kept, and no
-	 * other. */
+	 * 20,000 would be 5), so Dmax is the 21st largest, 0.5 (n - 21) / n; relief 2 |D| the same
+	 * way. gamma = min(1, |D| / Dmax) to float precision; with [0.2, 0.8] the points with gamma
+	 * in it are kept, and no other. */
 	Points p;
 	const size_t n = 100000;
 	for (size_t k = 0; k < n; k++) {
