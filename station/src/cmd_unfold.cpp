@@ -7,6 +7,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "relicscan/cloud/cloud_io.h"
+#include "relicscan/cloud/units.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/station/cli_common.h"
 #include "relicscan/station/commands.h"
@@ -25,6 +26,7 @@ struct UnfoldArgs {
 	double rotate = 0.0;
 	std::string filter = "0:1";
 	std::string axis = "auto";
+	std::string units = "mm";
 	double mmPerPx = 0.0, dpi = 0.0, eps = 0.0;
 	int threads = 0;
 	bool quiet = false, json = false;
@@ -101,6 +103,10 @@ int runUnfold(const UnfoldArgs &a)
 		return reportError(s);
 	if (Status s = parseAxis(a.axis, options.axis); !s.ok())
 		return reportError(s);
+	cloud::LengthUnit unit = cloud::LengthUnit::Millimetre;
+	if (!cloud::parseLengthUnit(a.units, unit))
+		return reportError({StatusCode::InvalidArgument, "--units expects mm, cm or m, got '" + a.units + "'"});
+	options.axis.point *= cloud::millimetresPer(unit); // given in the input's units
 	if (Status s = unfold::validateOptions(options); !s.ok())
 		return reportError({s.code(), "--" + s.message()});
 	if (a.mmPerPx < 0 || a.dpi < 0 || a.eps < 0)
@@ -123,7 +129,11 @@ int runUnfold(const UnfoldArgs &a)
 	cloud::ReadCloudOptions readOptions;
 	readOptions.sampleMeshes = true; // a mesh is sampled on its faces, not read as its vertices
 	readOptions.meshDensityPerMm2 = a.meshDensity;
+	readOptions.millimetresPerUnit = cloud::millimetresPer(unit); // scaled as read, before a mesh is sampled
 	cloud::ReadCloudResult input = cloud::readCloud(a.input, readOptions);
+	if (input.status.ok()) /* a mesh's size from its vertices: a few samples may miss its ends */
+		input.status = input.meshSampled ? cloud::checkExtent(input.meshAcrossMm, unit)
+						 : cloud::checkCloudExtent(input.cloud, unit);
 	if (!input.status.ok()) {
 		progress.done();
 		return reportError(input.status);
@@ -192,7 +202,8 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 	auto args = std::make_shared<UnfoldArgs>();
 	CLI::App *cmd = app.add_subcommand("unfold", kUnfoldSummary);
 	cmd->add_option("INPUT", args->input,
-			"point cloud or mesh, in millimetres: PLY, PCD, XYZ/TXT, OBJ (a mesh is sampled on its faces)")
+			"point cloud or mesh, in millimetres (or --units): PLY, PCD, XYZ/TXT, OBJ (a mesh is sampled on "
+			"its faces)")
 		->required();
 	cmd->add_option("-o,--out", args->out, "output folder")->required();
 	cmd->add_option("--rows", args->rows, "control grid sections along the guide (1..1000)")->capture_default_str();
@@ -218,6 +229,11 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 	cmd->add_option("--filter", args->filter, "keep points with gamma = |D|/max|D| in LO:HI")
 		->capture_default_str();
 	cmd->add_option("--axis", args->axis, "auto | z | X,Y,Z,DX,DY,DZ")->capture_default_str();
+	cmd->add_option("--units", args->units,
+			"mm | cm | m: the input's unit, scaled to millimetres as it is read (a cloud under 1 mm or "
+			"over 5 m across is refused)")
+		->check(CLI::IsMember({"mm", "cm", "m"}))
+		->capture_default_str();
 	cmd->add_option("--method", args->method, "paper | cylinder | cone")
 		->check(CLI::IsMember({"paper", "cylinder", "cone"}))
 		->capture_default_str();

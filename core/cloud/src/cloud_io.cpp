@@ -12,6 +12,7 @@
 
 #include "ply_reader.h"
 #include "relicscan/cloud/mesh_sampling.h"
+#include "relicscan/cloud/units.h"
 #include "relicscan/common/log.h"
 #include "relicscan/common/plugin.h"
 
@@ -245,10 +246,12 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 	Status status;
 	Mesh mesh; // a file's faces, when it has them
 	auto takeMesh = [&](PointCloud &vertices) {
+		scaleCloud(vertices, options.millimetresPerUnit);
 		result.meshVertices = vertices.size();
 		result.meshTriangles = mesh.triangles.size();
 		if (!options.sampleMeshes || mesh.triangles.empty())
 			return Status{};
+		result.meshAcrossMm = cloudAcrossMm(vertices);
 		mesh.vertices = std::move(vertices.points);
 		if (vertices.colors.size() == mesh.vertices.size())
 			mesh.colors = std::move(vertices.colors);
@@ -292,6 +295,7 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 	}
 	case CloudFormat::Pcd:
 		status = readPcd(path, raw);
+		scaleCloud(raw, options.millimetresPerUnit);
 		result.format = "pcd";
 		break;
 	case CloudFormat::Xyz: {
@@ -299,6 +303,7 @@ ReadCloudResult readCloud(const fs::path &path, const ReadCloudOptions &options)
 		status = readWholeFile(path, bytes);
 		if (status.ok())
 			status = parseXyz(bytes.view(), raw);
+		scaleCloud(raw, options.millimetresPerUnit);
 		result.format = "xyz";
 		break;
 	}

@@ -6,18 +6,21 @@
 
 #include <Eigen/Geometry>
 
-namespace relicscan::cloud {
+namespace relicscan::cloud
+{
 
 double defaultMeshDensity(double areaMm2, size_t vertices)
 {
 	if (!(areaMm2 > 0.0))
 		return 0.0;
 	const size_t samples = std::clamp(vertices, kMeshSamplesAtLeast, kMeshSamplesAtMost);
-	const double spacing = std::max(std::sqrt(areaMm2 / static_cast<double>(samples)), kMeshSpacingAtLeastMm);
+	const double spacing
+	    = std::max(std::sqrt(areaMm2 / static_cast<double>(samples)), kMeshSpacingAtLeastMm);
 	return 1.0 / (spacing * spacing);
 }
 
-namespace {
+namespace
+{
 
 /* Each triangle's area, and whether the faces (or the vertex normals) face inwards on the whole. */
 Status measureFaces(const Mesh &mesh, std::vector<double> &area, double &total, bool &inwards)
@@ -35,8 +38,10 @@ Status measureFaces(const Mesh &mesh, std::vector<double> &area, double &total, 
 		const auto &tri = mesh.triangles[t];
 		if (tri[0] >= nv || tri[1] >= nv || tri[2] >= nv)
 			return {StatusCode::BadInput,
-				"mesh face " + std::to_string(t) + " refers to a vertex that does not exist"};
-		const Eigen::Vector3d a = mesh.vertices[tri[0]].cast<double>(), b = mesh.vertices[tri[1]].cast<double>(),
+			    "mesh face " + std::to_string(t)
+				+ " refers to a vertex that does not exist"};
+		const Eigen::Vector3d a = mesh.vertices[tri[0]].cast<double>(),
+				      b = mesh.vertices[tri[1]].cast<double>(),
 				      c = mesh.vertices[tri[2]].cast<double>();
 		const Eigen::Vector3d cross = (b - a).cross(c - a);
 		const double s = 0.5 * cross.norm();
@@ -46,8 +51,11 @@ Status measureFaces(const Mesh &mesh, std::vector<double> &area, double &total, 
 		total += s;
 		Eigen::Vector3d n = cross; // |n| = 2 area
 		if (vertexNormals) {
-			const Eigen::Vector3d m = (mesh.normals[tri[0]] + mesh.normals[tri[1]] + mesh.normals[tri[2]]).cast<double>();
-			n = m.allFinite() && m.norm() > 0 ? (m.normalized() * 2.0 * s).eval() : Eigen::Vector3d::Zero();
+			const Eigen::Vector3d m
+			    = (mesh.normals[tri[0]] + mesh.normals[tri[1]] + mesh.normals[tri[2]])
+				  .cast<double>();
+			n = m.allFinite() && m.norm() > 0 ? (m.normalized() * 2.0 * s).eval()
+							  : Eigen::Vector3d::Zero();
 		}
 		outward += 0.5 * n.dot((a + b + c) / 3.0 - centroid);
 	}
@@ -101,9 +109,11 @@ MeshSampleResult sampleMeshSurface(const Mesh &mesh, const MeshSampleOptions &op
 		if (count == 0)
 			continue;
 		const auto &tri = mesh.triangles[t];
-		const Eigen::Vector3d a = mesh.vertices[tri[0]].cast<double>(), b = mesh.vertices[tri[1]].cast<double>(),
+		const Eigen::Vector3d a = mesh.vertices[tri[0]].cast<double>(),
+				      b = mesh.vertices[tri[1]].cast<double>(),
 				      c = mesh.vertices[tri[2]].cast<double>();
-		const Eigen::Vector3f faceNormal = ((b - a).cross(c - a).normalized() * facing).cast<float>();
+		const Eigen::Vector3f faceNormal
+		    = ((b - a).cross(c - a).normalized() * facing).cast<float>();
 		for (size_t k = 0; k < count; k++) {
 			const double r1 = std::sqrt(uni(rng)), r2 = uni(rng);
 			const double wa = 1.0 - r1, wb = r1 * (1.0 - r2), wc = r1 * r2;
@@ -111,9 +121,10 @@ MeshSampleResult sampleMeshSurface(const Mesh &mesh, const MeshSampleOptions &op
 			result.face.push_back(static_cast<uint32_t>(t));
 			Eigen::Vector3f n = faceNormal;
 			if (vertexNormals) {
-				const Eigen::Vector3f m = static_cast<float>(wa) * mesh.normals[tri[0]] +
-							  static_cast<float>(wb) * mesh.normals[tri[1]] +
-							  static_cast<float>(wc) * mesh.normals[tri[2]];
+				const Eigen::Vector3f m
+				    = static_cast<float>(wa) * mesh.normals[tri[0]]
+				    + static_cast<float>(wb) * mesh.normals[tri[1]]
+				    + static_cast<float>(wc) * mesh.normals[tri[2]];
 				const float len = m.norm();
 				if (len > 1e-12f && std::isfinite(len))
 					n = m * (facing / len);
@@ -122,9 +133,10 @@ MeshSampleResult sampleMeshSurface(const Mesh &mesh, const MeshSampleOptions &op
 			if (colour) {
 				Rgb rgb;
 				for (int ch = 0; ch < 3; ch++)
-					rgb[ch] = static_cast<uint8_t>(std::clamp(
-						std::lround(wa * mesh.colors[tri[0]][ch] + wb * mesh.colors[tri[1]][ch] +
-							    wc * mesh.colors[tri[2]][ch]),
+					rgb[ch] = static_cast<uint8_t>(
+					    std::clamp(std::lround(wa * mesh.colors[tri[0]][ch]
+							   + wb * mesh.colors[tri[1]][ch]
+							   + wc * mesh.colors[tri[2]][ch]),
 						0L, 255L));
 				cloud.colors.push_back(rgb);
 			}

@@ -1,10 +1,13 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <random>
 
 #include <gtest/gtest.h>
 
 #include "relicscan/cloud/cloud_io.h"
+#include "relicscan/cloud/mesh_sampling.h"
+#include "relicscan/cloud/units.h"
 #include "test_data.h"
 
 using namespace relicscan;
@@ -192,4 +195,123 @@ TEST(CloudIo, RealYcbScan)
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	EXPECT_EQ(r.pointsInFile, 400000u);
 	EXPECT_TRUE(r.cloud.hasColors());
+}
+
+TEST(CloudUnits, ParsedAndNamed)
+{
+	LengthUnit u = LengthUnit::Millimetre;
+	EXPECT_TRUE(parseLengthUnit("m", u));
+	EXPECT_EQ(u, LengthUnit::Metre);
+	EXPECT_DOUBLE_EQ(millimetresPer(u), 1000.0);
+	EXPECT_TRUE(parseLengthUnit("cm", u));
+	EXPECT_DOUBLE_EQ(millimetresPer(u), 10.0);
+	EXPECT_STREQ(lengthUnitName(u), "cm");
+	EXPECT_TRUE(parseLengthUnit("mm", u));
+	EXPECT_DOUBLE_EQ(millimetresPer(u), 1.0);
+	EXPECT_FALSE(parseLengthUnit("km", u));
+	EXPECT_FALSE(parseLengthUnit("M", u));
+	EXPECT_EQ(u, LengthUnit::Millimetre); // left as it was
+}
+
+TEST(CloudUnits, ScaleCloudScalesThePointsOnly)
+{
+	/* Points times the factor (float rounding of the exact product), colours and normals as they
+	 * were; a factor of 1 leaves the cloud as it is. */
+	PointCloud c = sample();
+	for (size_t i = 0; i < c.size(); i++)
+		c.normals.emplace_back(0.0f, 0.6f, 0.8f);
+	const PointCloud before = c;
+	scaleCloud(c, 1000.0);
+	ASSERT_EQ(c.size(), before.size());
+	for (size_t i = 0; i < c.size(); i++) {
+		for (int a = 0; a < 3; a++)
+			EXPECT_EQ(c.points[i][a], static_cast<float>(double(before.points[i][a]) * 1000.0)) << i;
+		EXPECT_EQ(c.colors[i], before.colors[i]);
+		EXPECT_EQ(c.normals[i], before.normals[i]);
+	}
+	scaleCloud(c, 1.0);
+	for (size_t i = 0; i < c.size(); i++)
+		EXPECT_EQ(c.points[i], static_cast<float>(1000.0) * before.points[i]);
+}
+
+TEST(CloudUnits, ReadCloudScalesAsItReadsBeforeAMeshIsSampled)
+{
+	/* An XYZ file in centimetres read with 10 mm per unit: ten times its numbers. A mesh in metres
+	 * (a 10 x 20 cm rectangle, 0.02 m^2) read with 1000 mm per unit: 20,000 mm^2 and the default
+	 * 300,000 samples; read as millimetres (0.02 mm^2) it gave the 0.05 mm spacing's 8 samples. */
+	TempDir dir;
+	writeText(dir.path() / "a.xyz", "1 2 3\n-4.5 0.25 7\n");
+	ReadCloudOptions o;
+	o.millimetresPerUnit = 10.0;
+	const ReadCloudResult x = readCloud(dir.path() / "a.xyz", o);
+	ASSERT_TRUE(x.status.ok()) << x.status.message();
+	ASSERT_EQ(x.cloud.size(), 2u);
+	EXPECT_EQ(x.cloud.points[1], Eigen::Vector3f(-45.0f, 2.5f, 70.0f));
+	writeText(dir.path() / "plate.ply", "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+					    "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+					    "end_header\n0 0 0\n0.1 0 0\n0.1 0.2 0\n0 0.2 0\n3 0 1 2\n3 0 2 3\n");
+	o.sampleMeshes = true;
+	o.millimetresPerUnit = 1000.0;
+	const ReadCloudResult m = readCloud(dir.path() / "plate.ply", o);
+	ASSERT_TRUE(m.status.ok()) << m.status.message();
+	EXPECT_NEAR(m.meshAreaMm2, 20000.0, 1e-2);
+	EXPECT_NEAR(m.meshAcrossMm, 200.0, 1e-3); // its vertices'
+	EXPECT_NEAR(static_cast<double>(m.cloud.size()), 300000.0, 4.0);
+	float maxX = 0, maxY = 0;
+	for (const auto &p : m.cloud.points) {
+		maxX = std::max(maxX, p.x());
+		maxY = std::max(maxY, p.y());
+	}
+	EXPECT_NEAR(maxX, 100.0f, 0.5f);
+	EXPECT_NEAR(maxY, 200.0f, 0.5f);
+	o.millimetresPerUnit = 1.0;
+	EXPECT_LT(readCloud(dir.path() / "plate.ply", o).cloud.size(), 20u);
+}
+
+TEST(CloudUnits, TheExtentNamesTheSizeAndTheUnitToUse)
+{
+	/* A box 160 x 80 x 55 mm (a bowl's size) of 20,000 points: 160 mm across, within 0.5 mm. */
+	std::mt19937 rng(5);
+	std::uniform_real_distribution<float> ux(-80.0f, 80.0f), uy(-40.0f, 40.0f), uz(0.0f, 55.0f);
+	PointCloud box;
+	for (int k = 0; k < 20000; k++)
+		box.points.emplace_back(ux(rng), uy(rng), uz(rng));
+	EXPECT_NEAR(cloudAcrossMm(box), 160.0, 0.5);
+	EXPECT_TRUE(checkCloudExtent(box, LengthUnit::Millimetre).ok());
+	/* One stray point 10 m away does not make it 10 m across. */
+	PointCloud stray = box;
+	stray.points.emplace_back(10000.0f, 0.0f, 0.0f);
+	EXPECT_NEAR(cloudAcrossMm(stray), 160.0, 0.5);
+	EXPECT_TRUE(checkCloudExtent(stray, LengthUnit::Millimetre).ok());
+
+	/* The same numbers in metres read as millimetres: 0.16 mm; metres would make it 160 mm. */
+	PointCloud metres = box;
+	scaleCloud(metres, 0.001);
+	const Status small = checkCloudExtent(metres, LengthUnit::Millimetre);
+	EXPECT_EQ(small.code(), StatusCode::BadInput);
+	EXPECT_EQ(small.message(), "the cloud is 0.16 mm across: is it in metres? use --units m");
+	/* In centimetres (16 mm read as mm is a relic's size; 1.6 mm as well: both pass). */
+	PointCloud cm = box;
+	scaleCloud(cm, 0.01);
+	EXPECT_TRUE(checkCloudExtent(cm, LengthUnit::Millimetre).ok());
+	/* Millimetres read as metres: 160 m; millimetres make it 160 mm, centimetres 1.6 m. */
+	PointCloud huge = box;
+	scaleCloud(huge, 1000.0);
+	const Status big = checkCloudExtent(huge, LengthUnit::Metre);
+	EXPECT_EQ(big.message(), "the cloud is 160 m across: is it in millimetres? use --units mm");
+	/* Too large in millimetres already: no unit helps. */
+	const Status none = checkCloudExtent(huge, LengthUnit::Millimetre);
+	EXPECT_EQ(none.code(), StatusCode::BadInput);
+	EXPECT_EQ(none.message(), "the cloud is 160 m across, more than 5 m, read in millimetres: check its units "
+				  "(--units mm|cm|m) and its stray points");
+	/* The bounds: 1 mm and 5 m across pass, just outside does not. */
+	PointCloud pair;
+	pair.points = {{0, 0, 0}, {1.0f, 0, 0}};
+	EXPECT_TRUE(checkCloudExtent(pair, LengthUnit::Millimetre).ok());
+	pair.points[1].x() = 0.99f;
+	EXPECT_FALSE(checkCloudExtent(pair, LengthUnit::Millimetre).ok());
+	pair.points[1].x() = 5000.0f;
+	EXPECT_TRUE(checkCloudExtent(pair, LengthUnit::Millimetre).ok());
+	pair.points[1].x() = 5001.0f;
+	EXPECT_FALSE(checkCloudExtent(pair, LengthUnit::Millimetre).ok());
 }

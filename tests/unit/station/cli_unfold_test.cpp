@@ -343,3 +343,168 @@ TEST(CliStationModule, CommandsAreForwardedToTheModule)
 	EXPECT_NE(verbose.err.find("librelicscan_station.so"), std::string::npos)
 		<< "-v should log the module being loaded:\n" << verbose.err;
 }
+
+namespace {
+
+/* The vase as a mesh of rings (72 around, 41 up), its coordinates times `scale`, ascii PLY. */
+void writeVaseMesh(const fs::path &path, double scale)
+{
+	const int around = 72, up = 40;
+	std::ofstream f(path);
+	f << "ply\nformat ascii 1.0\nelement vertex " << around * (up + 1)
+	  << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << 2 * around * up
+	  << "\nproperty list uchar int vertex_indices\nend_header\n";
+	f.precision(9);
+	for (int a = 0; a <= up; a++)
+		for (int b = 0; b < around; b++) {
+			const double z = 120.0 * a / up, th = 2 * M_PI * b / around;
+			f << scale * vase(z) * std::cos(th) << ' ' << scale * vase(z) * std::sin(th) << ' ' << scale * z << '\n';
+		}
+	for (int a = 0; a < up; a++)
+		for (int b = 0; b < around; b++) {
+			const int p = a * around + b, q = a * around + (b + 1) % around;
+			f << "3 " << p << ' ' << q << ' ' << p + around << "\n3 " << q << ' ' << q + around << ' ' << p + around
+			  << '\n';
+		}
+}
+
+nlohmann::json readMetadata(const fs::path &dir)
+{
+	std::ifstream f(dir / "metadata.json");
+	return nlohmann::json::parse(f);
+}
+
+bool noStagingLeft(const fs::path &dir)
+{
+	for (const auto &e : fs::directory_iterator(dir))
+		if (e.path().filename().string().find(".staging") != std::string::npos)
+			return false;
+	return true;
+}
+
+} // namespace
+
+TEST(CliUnfold, UnitsScaleTheInputToMillimetres)
+{
+	/* The vase (120 mm tall, 96 mm wide) as a cloud in millimetres and the same numbers divided by 1000
+	 * (metres): read as millimetres the metre cloud is refused with one line
+	 * naming its size and the option, nothing written; with --units m it unfolds as the
+	 * millimetre cloud does (the same developed width within 0.01 mm, the same image). */
+	test::TempDir dir;
+	const fs::path d = dir.path();
+	auto relic = test::makeRelic({.radius = vase, .heightMm = 120.0, .points = 20000});
+	ASSERT_TRUE(cloud::writePly(d / "mm.ply", relic.cloud).ok());
+	cloud::PointCloud metres = relic.cloud;
+	for (auto &p : metres.points)
+		p *= 0.001f;
+	ASSERT_TRUE(cloud::writePly(d / "m.ply", metres).ok());
+
+	const CliRun refused = runCli("unfold " + (d / "m.ply").string() + " -o " + (d / "out-refused").string());
+	EXPECT_EQ(refused.exitCode, 3) << refused.err;
+	EXPECT_EQ(lines(refused.err), 1u) << refused.err;
+	EXPECT_NE(refused.err.find("the cloud is 0.12 mm across: is it in metres? use --units m"), std::string::npos)
+		<< refused.err;
+	EXPECT_FALSE(fs::exists(d / "out-refused"));
+	EXPECT_TRUE(noStagingLeft(d));
+
+	const CliRun inMm = runCli("unfold " + (d / "mm.ply").string() + " -o " + (d / "out-mm").string() + " --quiet");
+	ASSERT_EQ(inMm.exitCode, 0) << inMm.err;
+	const CliRun inM =
+		runCli("unfold " + (d / "m.ply").string() + " -o " + (d / "out-m").string() + " --quiet --units m");
+	ASSERT_EQ(inM.exitCode, 0) << inM.err;
+	const auto a = readMetadata(d / "out-mm"), b = readMetadata(d / "out-m");
+	EXPECT_EQ(a["image"]["width"], b["image"]["width"]);
+	EXPECT_EQ(a["image"]["height"], b["image"]["height"]);
+	EXPECT_NEAR(a["point_spacing_mm"].get<double>(), b["point_spacing_mm"].get<double>(), 1e-4);
+	auto width = [](const fs::path &ply) {
+		auto dev = cloud::readCloud(ply);
+		float lo = 1e30f, hi = -1e30f;
+		for (const auto &p : dev.cloud.points) {
+			lo = std::min(lo, p.x());
+			hi = std::max(hi, p.x());
+		}
+		return static_cast<double>(hi - lo);
+	};
+	const double wMm = width(d / "out-mm" / "developed.ply");
+	EXPECT_NEAR(wMm, 2 * M_PI * 48.0, 3.0);
+	EXPECT_NEAR(width(d / "out-m" / "developed.ply"), wMm, 0.01);
+
+	/* In centimetres: scaled by 10. A unit that is not one: an option error. */
+	cloud::PointCloud cm = relic.cloud;
+	for (auto &p : cm.points)
+		p *= 0.1f;
+	ASSERT_TRUE(cloud::writePly(d / "cm.ply", cm).ok());
+	const CliRun inCm =
+		runCli("unfold " + (d / "cm.ply").string() + " -o " + (d / "out-cm").string() + " --quiet --units cm");
+	ASSERT_EQ(inCm.exitCode, 0) << inCm.err;
+	EXPECT_NEAR(width(d / "out-cm" / "developed.ply"), wMm, 0.01);
+	const CliRun bad = runCli("unfold " + (d / "cm.ply").string() + " -o " + (d / "out-bad").string() + " --units km");
+	EXPECT_EQ(bad.exitCode, 2);
+	EXPECT_EQ(lines(bad.err), 1u) << bad.err;
+	EXPECT_NE(bad.err.find("--units"), std::string::npos) << bad.err;
+	EXPECT_FALSE(fs::exists(d / "out-bad"));
+}
+
+TEST(CliUnfold, AMeshInMetresIsScaledBeforeItIsSampled)
+{
+	/* The issue's case on a synthetic vase mesh exported in metres (0.12 across): read as
+	 * millimetres it was sampled at the 0.05 mm spacing into a few dozen points and refused with
+	 * "too few points to unfold"; now it is refused by its size, and with --units m it is sampled
+	 * in millimetres (300,000 samples) and unfolds, the developed mid row the vase's
+	 * circumference (the facets' chords) within 1 %. */
+	test::TempDir dir;
+	const fs::path d = dir.path();
+	writeVaseMesh(d / "vase-m.ply", 0.001);
+	const CliRun refused = runCli("unfold " + (d / "vase-m.ply").string() + " -o " + (d / "refused").string());
+	EXPECT_EQ(refused.exitCode, 3) << refused.err;
+	EXPECT_EQ(lines(refused.err), 1u) << refused.err;
+	EXPECT_NE(refused.err.find("the cloud is 0.12 mm across: is it in metres? use --units m"), std::string::npos)
+		<< refused.err;
+	EXPECT_FALSE(fs::exists(d / "refused"));
+	EXPECT_TRUE(noStagingLeft(d));
+
+	const CliRun r = runCli("unfold " + (d / "vase-m.ply").string() + " -o " + (d / "out").string() +
+				" --quiet --units m --axis z");
+	ASSERT_EQ(r.exitCode, 0) << r.err;
+	const auto meta = readMetadata(d / "out");
+	EXPECT_NEAR(meta["mesh"]["samples"].get<double>(), 300000.0, 3000.0);
+	EXPECT_NEAR(meta["mesh"]["area_mm2"].get<double>(), 2 * M_PI * 45.0 * 120.0, 0.1 * 2 * M_PI * 45.0 * 120.0);
+	const auto &cp = meta["developed_control_points"];
+	const int rows = meta["rows"];
+	ASSERT_EQ(cp.size(), static_cast<size_t>(rows + 1));
+	/* The developed width of the mid row from its control points (seam to seam). */
+	const auto &left = meta["developed_seam_left"];
+	const int mid = rows / 2, seam = meta["seam_column"];
+	const double width = cp[mid][seam][0].get<double>() - left[mid][0].get<double>();
+	const double z = meta["control_points"][mid][0][2].get<double>();
+	EXPECT_NEAR(width, 2 * M_PI * vase(z), 0.01 * 2 * M_PI * vase(z)) << "z " << z;
+}
+
+TEST(CliUnfold, RealYcbBowlMeshInMetres)
+{
+	/* The YCB bowl as published: a mesh in metres, 0.16 across. Read as millimetres it is refused
+	 * with its size and the option; with --units m it unfolds. */
+	const std::vector<std::string> candidates = {"ycb/024_bowl.ply", "ycb/024_bowl.obj",
+						     "ycb/024_bowl/google_16k/nontextured.ply",
+						     "ycb/024_bowl/google_16k/textured.obj"};
+	fs::path path;
+	for (const auto &c : candidates)
+		if (path.empty())
+			path = test::testDataFile(c);
+	if (path.empty())
+		GTEST_SKIP() << "test data " << (test::testDataDir() / candidates[0]).string()
+			     << " (or .obj, or 024_bowl/google_16k/nontextured.ply) is absent (set RELICSCAN_TEST_DATA)";
+	test::TempDir tmp;
+	const CliRun refused = runCli("unfold " + path.string() + " -o " + (tmp.path() / "refused").string());
+	EXPECT_EQ(refused.exitCode, 3) << refused.err;
+	EXPECT_EQ(lines(refused.err), 1u) << refused.err;
+	EXPECT_NE(refused.err.find("mm across: is it in metres? use --units m"), std::string::npos) << refused.err;
+	EXPECT_FALSE(fs::exists(tmp.path() / "refused"));
+	const CliRun r =
+		runCli("unfold " + path.string() + " -o " + (tmp.path() / "bowl").string() + " --quiet --units m");
+	ASSERT_EQ(r.exitCode, 0) << r.err;
+	const auto meta = readMetadata(tmp.path() / "bowl");
+	/* In millimetres: a bowl 160 mm across has a surface of tens of thousands of mm^2. */
+	EXPECT_GT(meta["mesh"]["area_mm2"].get<double>(), 20000.0);
+	EXPECT_LT(meta["mesh"]["area_mm2"].get<double>(), 200000.0);
+}

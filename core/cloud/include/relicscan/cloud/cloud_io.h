@@ -32,6 +32,7 @@ struct ReadCloudResult {
 	/* The samples' normals: the vertex normals interpolated (else the faces'), turned over when
 	 * the mesh faced inwards on the whole (mesh_sampling.h). */
 	bool meshVertexNormals = false, meshNormalsFlipped = false;
+	double meshAcrossMm = 0.0; // the vertices' size across (units.h: cloudAcrossMm)
 };
 
 struct ReadCloudOptions {
@@ -39,6 +40,9 @@ struct ReadCloudOptions {
 	 * read as its vertices. */
 	bool sampleMeshes = false;
 	double meshDensityPerMm2 = 0.0; // 0: the default of MeshSampleOptions
+	/* Millimetres per unit of the file (units.h: millimetresPer): the points are scaled by it
+	 * (scaleCloud) as soon as they are read, before a mesh is sampled. */
+	double millimetresPerUnit = 1.0;
 };
 
 /* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD,

@@ -10,7 +10,8 @@
 #include "relicscan/cloud/point_cloud.h"
 #include "relicscan/common/status.h"
 
-namespace relicscan::cloud {
+namespace relicscan::cloud
+{
 
 /* A triangle mesh (a photogrammetry export): vertices, optional per-vertex colours, triangles,
  * optional per-vertex normals. */
