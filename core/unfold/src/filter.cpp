@@ -56,7 +56,10 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	if (in.relief.size() != n || in.part.size() != n || in.beyondRows.size() != n)
 		return result;
 	const float innerBelow = static_cast<float>(-options.wallGapMm);
-	const size_t rank = gammaLeftOut(n) + 1;
+	/* Dmax past the farthest gammaLeftOut(n); the relief's maximum (relief16's full scale, where a
+	 * stray point costs resolution only, and leaving out a small decoration's top would clip it)
+	 * past the farthest 1 in 20,000. */
+	const size_t rankD = gammaLeftOut(n) + 1, rankR = n / 20000 + 1;
 	/* The outer wall: not more than a wall gap inside the smooth surface nor its patch (an
 	 * inner wall, a lid), not an appendage or the base, and with its foot on the grid (beyond
 	 * the first and last rows D is an extrapolation: the end of a rim turning over). */
@@ -66,10 +69,10 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 		return (rel[k] >= innerBelow) & (d[k] >= innerBelow) & (part[k] == 0)
 		    & (beyond[k] == 0);
 	};
-	/* Both maxima in one pass on all cores: each chunk's rank largest |D| and |relief| on the
-	 * wall (a min-heap each, touched only by a value above its least); the rank-th largest of
-	 * their union is the rank-th largest of all (kthLargestAbs when all but a few are near
-	 * zero). */
+	/* Both maxima in one pass on all cores: each chunk's rankD largest |D| and rankR largest
+	 * |relief| on the wall (a min-heap each, touched only by a value above its least); the
+	 * rank-th largest of their union is the rank-th largest of all (kthLargestAbs when all but
+	 * a few are near zero). */
 	const size_t chunks = chunkCount(n, kPointChunk);
 	std::vector<std::vector<float>> topD(chunks), topR(chunks);
 	std::vector<float> maxAll(chunks, 0.0f);
@@ -78,8 +81,8 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 		 * rank-th largest is the same, or zero where there are fewer: then the fallback, as
 		 * before), so that a point costs two comparisons and no size check. */
 		std::vector<float> &hd = topD[ch], &hr = topR[ch];
-		hd.assign(rank, 0.0f);
-		hr.assign(rank, 0.0f);
+		hd.assign(rankD, 0.0f);
+		hr.assign(rankR, 0.0f);
 		auto offer = [&](std::vector<float> &h, float a) {
 			std::pop_heap(h.begin(), h.end(), std::greater<float>());
 			h.back() = a;
@@ -104,7 +107,8 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 	});
 	result.maxAbsD = n ? *std::max_element(maxAll.begin(), maxAll.end()) : 0.0;
 	std::vector<uint8_t> wall; // the wall mask, made only for the rare fallback
-	auto kth = [&](std::vector<std::vector<float>> &heaps, std::span<const float> values) {
+	auto kth = [&](std::vector<std::vector<float>> &heaps, std::span<const float> values,
+		       size_t rank) {
 		std::vector<float> high; // at least rank values: each heap holds rank
 		for (const auto &h : heaps)
 			high.insert(high.end(), h.begin(), h.end());
@@ -126,8 +130,8 @@ FilterResult filterPoints(const FilterInput &in, const FilterOptions &options)
 		}
 		return kthLargestAbs(values, wall, rank);
 	};
-	result.gammaDmaxMm = kth(topD, in.d);
-	result.maxAbsRelief = kth(topR, in.relief);
+	result.gammaDmaxMm = kth(topD, in.d, rankD);
+	result.maxAbsRelief = kth(topR, in.relief, rankR);
 	const double maxAbs = result.gammaDmaxMm;
 	result.gamma.resize(n);
 	result.kept.resize(n);

@@ -31,8 +31,9 @@ struct FilterResult {
 	std::vector<uint8_t> kept;
 	size_t pointsKept = 0;
 	double maxAbsD = 0.0; // over every point
-	/* Over the outer wall (part 0, not more than a wall gap inside, its foot on the grid), past
-	 * the farthest gammaLeftOut(n): the paper's Dmax, and the relief's robust maximum. */
+	/* Over the outer wall (part 0, not more than a wall gap inside, its foot on the grid): past
+	 * the farthest gammaLeftOut(n), the paper's Dmax; past the farthest 1 in 20,000, the
+	 * relief's robust maximum (relief16's scale: a stray point there costs resolution only). */
 	double gammaDmaxMm = 0.0;
 	double maxAbsRelief = 0.0;
 };

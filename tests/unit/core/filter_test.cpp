@@ -31,9 +31,10 @@ struct Points {
 TEST(Filter, DmaxIsTheWallsRankthLargestAndGammaItsRatio)
 {
 	/* 100,000 wall points with |D| = 0.5 k / n (k = 0..n-1): 20 left out (at least 20, 1 in
-	 * 20,000 would be 5), so Dmax is the 21st largest, 0.5 (n - 21) / n; relief 2 |D| the same
-	 * way. gamma = min(1, |D| / Dmax) to float precision; with [0.2, 0.8] the points with gamma
-	 * in it are kept, and no other. */
+	 * 20,000 would be 5), so Dmax is the 21st largest, 0.5 (n - 21) / n; relief 2 |D|, its
+	 * maximum past the farthest 1 in 20,000: the 6th largest, (n - 6) / n. gamma = min(1, |D| /
+	 * Dmax) to float precision; with [0.2, 0.8] the points with gamma in it are kept, and no
+	 * other. */
 	Points p;
 	const size_t n = 100000;
 	for (size_t k = 0; k < n; k++) {
@@ -46,7 +47,7 @@ TEST(Filter, DmaxIsTheWallsRankthLargestAndGammaItsRatio)
 	const FilterResult f = filterPoints(p.input(), o);
 	const double dmax = 0.5 * static_cast<double>(n - 21) / n;
 	EXPECT_NEAR(f.gammaDmaxMm, dmax, 1e-7);
-	EXPECT_NEAR(f.maxAbsRelief, 2 * dmax, 2e-7);
+	EXPECT_NEAR(f.maxAbsRelief, (n - 6.0) / n, 2e-7);
 	EXPECT_NEAR(f.maxAbsD, 0.5 * (n - 1.0) / n, 1e-7);
 	size_t kept = 0, wrong = 0;
 	for (size_t k = 0; k < n; k++) {
@@ -152,7 +153,9 @@ TEST(Filter, DmaxIsAHighQuantileOfTheWallAtEverySize)
 {
 	/* |D| with known quantiles Q(p): Dmax leaves out the farthest 20 (1 in 25 of 100 points, 1 in
 	 * 20,000 of a large cloud), so it lies between Q(1 - 21 / n) and Q(1 - 20 / n). Below 20,000
-	 * points it was the largest, Q(1 - 0.5 / n). */
+	 * points it was the largest, Q(1 - 0.5 / n). The relief's maximum (relief16's scale, which a
+	 * stray point does not falsify) still leaves out 1 in 20,000 only: Q(1 - (n / 20000 + 0.5) /
+	 * n). */
 	const double sigma = 0.2;
 	EXPECT_EQ(gammaLeftOut(100), 4u);
 	EXPECT_EQ(gammaLeftOut(500), 20u);
@@ -165,7 +168,7 @@ TEST(Filter, DmaxIsAHighQuantileOfTheWallAtEverySize)
 		const double m = static_cast<double>(gammaLeftOut(n));
 		EXPECT_GE(f.gammaDmaxMm, halfNormalQuantile(1.0 - (m + 1.0) / n, sigma) - 1e-6) << n;
 		EXPECT_LE(f.gammaDmaxMm, halfNormalQuantile(1.0 - m / n, sigma) + 1e-6) << n;
-		EXPECT_NEAR(f.maxAbsRelief, f.gammaDmaxMm, 1e-9) << n;
+		EXPECT_NEAR(f.maxAbsRelief, halfNormalQuantile(1.0 - (n / 20000 + 0.5) / n, sigma), 1e-6) << n;
 		EXPECT_NEAR(f.maxAbsD, halfNormalQuantile(1.0 - 0.5 / n, sigma), 1e-6) << n;
 	}
 }
