@@ -40,8 +40,9 @@ struct FilterResult {
 
 /* How many of the farthest points Dmax leaves out of n: 1 in 20,000, but at least 20 (at most
  * 1 in 25 of a small cloud), so that one stray point moves Dmax by one step of the distribution's
- * high tail at any size (about 0.1-0.4 % of the points kept by a filter; the farthest alone moved
- * it to the stray point below 20,000 points). */
+ * high tail at any size: the share a filter keeps by 0.18-0.48 % of the points on a half-normal
+ * D of 50,000 to 500 points (leaving out the farthest 1 in 20,000 alone, 1.4 % at 50,000, and
+ * below 20,000 points Dmax became the stray point's). The same as before from 400,000 on. */
 inline size_t gammaLeftOut(size_t n)
 {
 	constexpr size_t kOneIn = 20000, kAtLeast = 20, kAtMostOneIn = 25;
