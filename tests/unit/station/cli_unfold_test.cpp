@@ -508,3 +508,42 @@ TEST(CliUnfold, RealYcbBowlMeshInMetres)
 	EXPECT_GT(meta["mesh"]["area_mm2"].get<double>(), 20000.0);
 	EXPECT_LT(meta["mesh"]["area_mm2"].get<double>(), 200000.0);
 }
+
+TEST(CliUnfold, OneStrayPointChangesTheShareAFilterKeepsByAtMostOnePercent)
+{
+	/* The issue's case: a decorated vase of 5,000 points (a band of 0.5 mm, 0.02 mm noise) and
+	 * the same with one point 8 mm out from its wall. `--filter 0.3:1` and `--filter 0:0.5`
+	 * keep shares of the cloud that differ by at most 1 % of its points, and Dmax moves by less
+	 * than 10 %. Before, Dmax became the stray point's 8 mm (from 0.6) and 0.3:1 kept the stray
+	 * point alone. */
+	test::TempDir dir;
+	const fs::path d = dir.path();
+	auto relic = test::makeRelic({.radius = vase,
+				      .heightMm = 120.0,
+				      .points = 5000,
+				      .relief = [](double, double z) { return std::abs(z - 60.0) < 8.0 ? 0.5 : 0.0; },
+				      .noiseMm = 0.02});
+	ASSERT_TRUE(cloud::writePly(d / "clean.ply", relic.cloud).ok());
+	cloud::PointCloud stray = relic.cloud;
+	const Eigen::Vector3f p = relic.cloud.points[relic.cloud.size() / 2];
+	const float r = std::hypot(p.x(), p.y());
+	stray.points.emplace_back(p.x() * (r + 8.0f) / r, p.y() * (r + 8.0f) / r, p.z());
+	ASSERT_TRUE(cloud::writePly(d / "stray.ply", stray).ok());
+	for (const char *filter : {"0.3:1", "0:0.5"}) {
+		double share[2], dmax[2];
+		for (int k = 0; k < 2; k++) {
+			const fs::path out = d / (std::string(k ? "stray-" : "clean-") + filter);
+			const CliRun run = runCli("unfold " + (d / (k ? "stray.ply" : "clean.ply")).string() + " -o " +
+						  out.string() + " --quiet --filter " + filter);
+			ASSERT_EQ(run.exitCode, 0) << run.err;
+			const auto meta = readMetadata(out);
+			share[k] = meta["points_kept"].get<double>() / meta["points_in"].get<double>();
+			dmax[k] = meta["gamma_dmax_mm"].get<double>();
+		}
+		std::printf("--filter %s: kept %.2f %% -> %.2f %% of the points with the stray point, Dmax %.3f -> "
+			    "%.3f mm\n",
+			    filter, 100 * share[0], 100 * share[1], dmax[0], dmax[1]);
+		EXPECT_LT(std::abs(share[1] - share[0]), 0.01) << filter;
+		EXPECT_LT(std::abs(dmax[1] - dmax[0]), 0.1 * dmax[0]) << filter;
+	}
+}
