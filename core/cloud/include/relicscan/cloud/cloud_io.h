@@ -29,6 +29,10 @@ struct ReadCloudResult {
 	bool meshSampled = false;
 	size_t meshVertices = 0, meshTriangles = 0;
 	double meshAreaMm2 = 0.0, meshDensityPerMm2 = 0.0;
+	/* The samples' normals: the vertex normals interpolated (else the faces'), turned over when
+	 * the mesh faced inwards on the whole (mesh_sampling.h). */
+	bool meshVertexNormals = false, meshNormalsFlipped = false;
+	double meshAcrossMm = 0.0; // the vertices' size across (units.h: cloudAcrossMm)
 };
 
 struct ReadCloudOptions {
@@ -36,11 +40,14 @@ struct ReadCloudOptions {
 	 * read as its vertices. */
 	bool sampleMeshes = false;
 	double meshDensityPerMm2 = 0.0; // 0: the default of MeshSampleOptions
+	/* Millimetres per unit of the file (units.h: millimetresPer): the points are scaled by it
+	 * (scaleCloud) as soon as they are read, before a mesh is sampled. */
+	double millimetresPerUnit = 1.0;
 };
 
 /* Reads PLY (ascii, binary little and big endian; a mesh is read as its vertices), PCD,
- * XYZ/TXT ("x y z [r g b [nx ny nz]]") and OBJ (tinyobjloader; vertices, and vertex colours
- * when every vertex has one). Colour and normals are read when present. */
+ * XYZ/TXT ("x y z [r g b [nx ny nz]]") and OBJ (tinyobjloader; vertices, and vertex colours and
+ * normals when every vertex has one). Colour and normals are read when present. */
 ReadCloudResult readCloud(const std::filesystem::path &path);
 
 /* The same, a mesh sampled on its faces when options.sampleMeshes. */
