@@ -273,7 +273,10 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 		if (k > 0)
 			length += (result.profile[k] - result.profile[k - 1]).norm();
 	}
-	const int maxCtrl = static_cast<int>(result.profile.size());
+	/* At least two samples a control point: a sparse band (a cloud of tens of thousands of
+	 * points) gives few samples, and a fit with about as many control points as samples, across
+	 * a gap of them, is near-singular (one control point 53 m out on a 50,000-point jar). */
+	const int maxCtrl = std::max(4, static_cast<int>(result.profile.size()) / 2);
 	const int ctrl = std::clamp(static_cast<int>(std::round(length / options.knotSpacingMm)) + 3, 4,
 				    std::min(maxCtrl, 200));
 	BSplineFitResult fit = fitBSpline(q, 3, ctrl);

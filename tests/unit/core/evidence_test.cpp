@@ -189,3 +189,42 @@ TEST(Evidence, AMugScannedInsideUnfoldsWithTheAutoAxis)
 	EXPECT_LT(miss, 0.3);
 	EXPECT_NEAR(width, perimeter, 0.03 * perimeter);
 }
+TEST(Evidence, ASparseCloudDevelopsAsADenseOne)
+{
+	/* A jar of 50,000 points (a quick scan, a decimated export): its meridian band holds few
+	 * profile samples (40), and a spline with nearly as many control points across a gap of
+	 * them was near-singular: control points 53 m out, every point developed 1.6 m up, max |D|
+	 * 131 mm. Now the rows are in place: the development's height within 2 % of the profile's
+	 * length and its mid-height width within 2 % of the perimeter; max |D| under 1 mm. */
+	auto radius = [](double z) {
+		return 45.0 + 12.0 * std::sin(M_PI * z / 160.0)
+		    - 4.0 * std::exp(-std::pow((z - 150.0) / 8.0, 2));
+	};
+	const cloud::SyntheticRelic jar
+	    = makeRelic({.radius = radius, .heightMm = 160.0, .points = 50000, .noiseMm = 0.02});
+	UnfoldOptions o;
+	o.rows = 40;
+	o.cols = 120;
+	o.axis.mode = AxisMode::Auto;
+	const UnfoldResult r = unfoldCloud(jar.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	double length = 0.0;
+	for (int k = 1; k <= 1600; k++) {
+		const double z0 = 0.1 * (k - 1), z1 = 0.1 * k;
+		length += std::hypot(radius(z1) - radius(z0), z1 - z0);
+	}
+	float yMin = 1e9f, yMax = -1e9f, xMin = 1e9f, xMax = -1e9f;
+	for (size_t k = 0; k < jar.z.size(); k++) {
+		yMin = std::min(yMin, r.y[k]);
+		yMax = std::max(yMax, r.y[k]);
+		if (std::abs(jar.z[k] - 80.0) < 3.0) {
+			xMin = std::min(xMin, r.x[k]);
+			xMax = std::max(xMax, r.x[k]);
+		}
+	}
+	std::printf("height %.1f of %.1f mm, width %.1f of %.1f mm, max |D| %.3f mm\n", yMax - yMin,
+	    length, xMax - xMin, 2.0 * M_PI * radius(80.0), r.maxAbsD);
+	EXPECT_NEAR(yMax - yMin, length, 0.02 * length);
+	EXPECT_NEAR(xMax - xMin, 2.0 * M_PI * radius(80.0), 0.02 * 2.0 * M_PI * radius(80.0));
+	EXPECT_LT(r.maxAbsD, 1.0);
+}
