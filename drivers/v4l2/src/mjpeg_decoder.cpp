@@ -6,6 +6,8 @@
 #include <vector>
 
 #include <jpeglib.h>
+// after jpeglib.h: the message codes
+#include <jerror.h>
 
 namespace relicscan::drivers {
 
@@ -14,7 +16,10 @@ namespace {
 struct ErrorManager {
 	jpeg_error_mgr pub;
 	std::jmp_buf jump;
-	char message[JMSG_LENGTH_MAX];
+	char message[JMSG_LENGTH_MAX];        // the error, or the first data-losing warning
+	char harmlessMessage[JMSG_LENGTH_MAX]; // the first warning that leaves the pixels whole
+	long lossy;
+	long harmless;
 };
 
 extern "C" void onJpegError(j_common_ptr cinfo)
@@ -24,15 +29,40 @@ extern "C" void onJpegError(j_common_ptr cinfo)
 	std::longjmp(err->jump, 1);
 }
 
-/* Warnings (level -1) are how libjpeg reports a truncated or corrupt stream that it decodes
- * anyway (grey fill after "Premature end of JPEG file"): counted, the first one kept. */
+/* Warnings (level -1) are how libjpeg reports a stream that it decodes anyway. Those that mean
+ * data is missing or wrong (a truncated transfer: "Premature end of JPEG file" and a grey fill;
+ * a bad entropy code; a lost restart marker) make the frame unusable; the others do not touch
+ * the pixels: "extraneous bytes before marker", which some UVC cameras (the Logitech C270) raise
+ * on every frame, an unknown JFIF revision or Adobe transform code, a bad ICC profile. The first
+ * warning of each kind is kept for the message. */
+bool losesData(int code)
+{
+	switch (code) {
+	case JWRN_JPEG_EOF:
+	case JWRN_HIT_MARKER:
+	case JWRN_HUFF_BAD_CODE:
+	case JWRN_ARITH_BAD_CODE:
+	case JWRN_MUST_RESYNC:
+	case JWRN_BOGUS_PROGRESSION:
+	case JWRN_NOT_SEQUENTIAL:
+		return true;
+	default:
+		return false;
+	}
+}
+
 extern "C" void onJpegMessage(j_common_ptr cinfo, int level)
 {
 	if (level >= 0)
 		return;
 	auto *err = reinterpret_cast<ErrorManager *>(cinfo->err);
-	if (err->pub.num_warnings++ == 0)
-		(*cinfo->err->format_message)(cinfo, err->message);
+	err->pub.num_warnings++;
+	if (losesData(err->pub.msg_code)) {
+		if (err->lossy++ == 0)
+			(*cinfo->err->format_message)(cinfo, err->message);
+	} else if (err->harmless++ == 0) {
+		(*cinfo->err->format_message)(cinfo, err->harmlessMessage);
+	}
 }
 
 /* Plain C-style body: nothing with a destructor lives across the setjmp. */
@@ -45,6 +75,8 @@ int decodeInto(const uint8_t *data, size_t size, uint8_t *out, uint32_t stride, 
 	err.pub.error_exit = onJpegError;
 	err.pub.emit_message = onJpegMessage;
 	err.message[0] = 0;
+	err.harmlessMessage[0] = 0;
+	err.lossy = err.harmless = 0;
 	if (setjmp(err.jump)) {
 		std::snprintf(why, whyLen, "%s", err.message);
 		jpeg_destroy_decompress(&cinfo);
@@ -68,12 +100,16 @@ int decodeInto(const uint8_t *data, size_t size, uint8_t *out, uint32_t stride, 
 		jpeg_read_scanlines(&cinfo, &row, 1);
 	}
 	jpeg_finish_decompress(&cinfo);
-	const long warnings = err.pub.num_warnings;
+	const long lossy = err.lossy;
+	const long harmless = err.harmless;
 	jpeg_destroy_decompress(&cinfo);
-	if (warnings > 0) {
-		std::snprintf(why, whyLen, "corrupt JPEG (%ld warnings, the first: %s)", warnings, err.message);
+	if (lossy > 0) {
+		std::snprintf(why, whyLen, "corrupt JPEG (%ld data-losing warnings, the first: %s)", lossy,
+			      err.message);
 		return -EBADMSG;
 	}
+	if (harmless > 0)
+		std::snprintf(why, whyLen, "%ld harmless warnings, the first: %s", harmless, err.harmlessMessage);
 	return 0;
 }
 
@@ -102,8 +138,8 @@ int decodeJpeg(const uint8_t *data, size_t size, Frame &frame, std::string *why)
 		ret = decodeInto(data, size, frame.data.data(), frame.stride, frame.width, frame.height,
 				 frame.format == PixelFormat::Grey8, message, sizeof(message));
 	}
-	if (ret < 0 && why)
-		*why = message;
+	if (why)
+		*why = message; // on success: the harmless warnings, if any
 	return ret;
 }
 

@@ -51,6 +51,23 @@ inline std::vector<uint8_t> encodeJpeg(const uint8_t *pixels, uint32_t w, uint32
 	return out;
 }
 
+/* The JPEG with `count` bytes of garbage (not 0xff) inserted before the first marker `marker`
+ * (0xc0 SOF0, 0xda SOS, 0xd9 EOI...): libjpeg skips them with JWRN_EXTRANEOUS_DATA ("Corrupt JPEG
+ * data: N extraneous bytes before marker 0x..") and decodes the image whole, as on the UVC
+ * cameras that send such bytes in every frame. Empty when the marker is not there. */
+inline std::vector<uint8_t> withExtraneousBytes(const std::vector<uint8_t> &jpeg, uint8_t marker, size_t count)
+{
+	for (size_t i = 2; i + 1 < jpeg.size(); ++i)
+		if (jpeg[i] == 0xff && jpeg[i + 1] == marker) {
+			std::vector<uint8_t> out(jpeg.begin(), jpeg.begin() + long(i));
+			for (size_t k = 0; k < count; ++k)
+				out.push_back(uint8_t(0x10 + k % 0x60));
+			out.insert(out.end(), jpeg.begin() + long(i), jpeg.end());
+			return out;
+		}
+	return {};
+}
+
 inline double meanAbsDiff(const std::vector<uint8_t> &a, const std::vector<uint8_t> &b)
 {
 	if (a.size() != b.size() || a.empty())

@@ -513,6 +513,54 @@ TEST(V4l2Camera, TruncatedMjpegFrameDropped)
 	EXPECT_NE(why.find("corrupt JPEG"), std::string::npos) << why;
 }
 
+/* A camera that puts stray bytes before a marker of every frame (the Logitech C270 does):
+ * libjpeg warns "extraneous bytes before marker" and decodes the image whole, so the frames are
+ * kept; a truncated frame among them is still dropped. */
+TEST(V4l2Camera, MjpegExtraneousBytesKeepTheFrame)
+{
+	const auto rgb = testImageRgb(64, 48);
+	const auto clean = encodeJpeg(rgb.data(), 64, 48, 3, 95);
+	Frame want;
+	want.allocate(64, 48, PixelFormat::Rgb8);
+	ASSERT_EQ(decodeJpeg(clean.data(), clean.size(), want), 0);
+	for (const uint8_t marker : {uint8_t(0xc0), uint8_t(0xc4), uint8_t(0xda), uint8_t(0xd9)}) {
+		const auto stray = withExtraneousBytes(clean, marker, 3);
+		ASSERT_EQ(stray.size(), clean.size() + 3) << std::hex << int(marker);
+		Frame f;
+		f.allocate(64, 48, PixelFormat::Rgb8);
+		std::string why;
+		ASSERT_EQ(decodeJpeg(stray.data(), stray.size(), f, &why), 0) << why;
+		if (marker != 0xd9) // before EOI the entropy decoder may take them as fill bits, silently
+			EXPECT_NE(why.find("extraneous bytes before marker"), std::string::npos) << why;
+		EXPECT_EQ(f.data, want.data) << "the pixels are the clean JPEG's, marker " << std::hex << int(marker);
+	}
+
+	auto d = webcam();
+	d->formats = {{V4L2_PIX_FMT_MJPEG, {{64, 48}}, {30}}};
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Rgb8, 30}), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	FakeFrame a;
+	a.timestampNs = d->nowNs() + 1;
+	a.sequence = 1;
+	a.data = withExtraneousBytes(clean, 0xc0, 2);
+	FakeFrame cut = a; // and a truncated one, which must still go
+	cut.sequence = 2;
+	cut.data.resize(cut.data.size() * 6 / 10);
+	FakeFrame b = a;
+	b.sequence = 3;
+	b.data = withExtraneousBytes(clean, 0xda, 1);
+	d->frames = {a, cut, b};
+	Frame f;
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0) << c.cam->lastError();
+	EXPECT_EQ(f.sequence, 1u);
+	EXPECT_EQ(f.data, want.data);
+	ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0) << c.cam->lastError();
+	EXPECT_EQ(f.sequence, 3u);
+	EXPECT_EQ(f.data, want.data);
+	EXPECT_EQ(c.cam->corruptDropped(), 1u); // the truncated one only
+}
+
 TEST(V4l2Camera, NoFrameSizeEnumerationFallsBackToTryFmt)
 {
 	auto d = webcam();
