@@ -69,7 +69,17 @@ int GpioButton::doWaitEvent(int64_t timeoutNs, ButtonEvent &event)
 		if (ret != -ETIMEDOUT)
 			return fail(ret, "button line: " + errorName(ret));
 
+		/* The events drained, the line's level itself: a bounce longer than the kernel's queue
+		 * (16 events) loses the newest edges, the release among them, and the button would stay
+		 * pressed into a long press. A level that differs from what the edges said is an edge
+		 * now (the time is read first: an edge queued after it is later, in order). */
 		const int64_t now = clock_->nowNs();
+		bool level = false;
+		if ((ret = chip_->getValue(handle_, level)) < 0)
+			return fail(ret, "button line: cannot read it: " + errorName(ret));
+		if (level != debouncer_.rawPressed())
+			debouncer_.edge(level, now);
+
 		if (auto e = debouncer_.poll(now)) {
 			event = *e;
 			return 0;

@@ -29,6 +29,8 @@ public:
 	/* When poll() could next give something without a new edge (max int64: never). */
 	int64_t nextDueNs() const;
 	bool pressed() const { return stable_; }
+	/* The raw level the edges so far leave the line at (debounced or not yet). */
+	bool rawPressed() const { return raw_; }
 
 	static constexpr int64_t kNever = std::numeric_limits<int64_t>::max();
 

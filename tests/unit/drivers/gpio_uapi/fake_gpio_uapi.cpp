@@ -8,6 +8,7 @@
 #include <ctime>
 #include <dirent.h>
 #include <fcntl.h>
+#include <sys/ioctl.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
 #include <sys/syscall.h>
@@ -21,6 +22,7 @@ namespace relicscan::drivers::test {
 namespace {
 
 constexpr size_t kMaxFd = 4096;
+constexpr size_t kEventQueue = 16; // the kernel's per-request event FIFO
 std::atomic<FakeGpioUapi *> gInstance{nullptr}; // constant-initialised: safe before main
 thread_local int tInFake = 0; // in the executable: initial-exec TLS, no allocation
 
@@ -67,6 +69,7 @@ struct FakeGpioUapi::Line {
 	uint32_t eventFlags = 0;
 	int physical = 0;
 	int eventWriteFd = -1;
+	uint64_t eventsDropped = 0; // by the full queue
 	std::vector<int64_t> rising;
 };
 
@@ -147,6 +150,15 @@ void FakeGpioUapi::emitLocked(Line &l, int64_t ts)
 	const uint32_t want = logical ? GPIOEVENT_REQUEST_RISING_EDGE : GPIOEVENT_REQUEST_FALLING_EDGE;
 	if (!(l.eventFlags & want))
 		return;
+	/* The kernel keeps 16 events per line request (uAPI v1: a kfifo of 16 gpioevent_data) and
+	 * drops the new ones while it is full ("event FIFO is full - event dropped"). The pipe's
+	 * count, asked by the raw system call (the shim's ioctl would come back here). */
+	int queued = 0;
+	if (::syscall(SYS_ioctl, l.eventWriteFd, FIONREAD, &queued) == 0 &&
+	    size_t(queued) >= kEventQueue * sizeof(gpioevent_data)) {
+		++l.eventsDropped;
+		return;
+	}
 	gpioevent_data e{};
 	e.timestamp = uint64_t(ts);
 	e.id = logical ? GPIOEVENT_EVENT_RISING_EDGE : GPIOEVENT_EVENT_FALLING_EDGE;
@@ -164,6 +176,12 @@ void FakeGpioUapi::driveInput(int chip, unsigned offset, int physical, int64_t t
 		return;
 	l.physical = physical;
 	emitLocked(l, timestampNs);
+}
+
+uint64_t FakeGpioUapi::eventsDropped(int chip, unsigned offset)
+{
+	std::lock_guard lock(mutex_);
+	return chips_.at(size_t(chip))->lines.at(offset).eventsDropped;
 }
 
 std::vector<int64_t> FakeGpioUapi::risingEdges(int chip, unsigned offset)

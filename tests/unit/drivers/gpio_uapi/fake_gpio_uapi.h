@@ -33,9 +33,13 @@ public:
 	/* A line the kernel holds (a driver's): requesting it is EBUSY. */
 	void holdLine(int chip, unsigned offset, const std::string &consumer);
 
-	/* Physical level of a line; sets an input and queues its edge event (if requested). */
+	/* Physical level of a line; sets an input and queues its edge event (if requested). As in
+	 * the kernel, a request queues at most 16 events: while 16 are unread, new ones are dropped
+	 * (the level still changes). */
 	int level(int chip, unsigned offset);
 	void driveInput(int chip, unsigned offset, int physical, int64_t timestampNs);
+	/* Events of a line dropped because its queue was full. */
+	uint64_t eventsDropped(int chip, unsigned offset);
 
 	/* Called (without the fake's lock) after an output line changed physically. */
 	std::function<void(int chip, unsigned offset, int physical, int64_t timeNs)> onOutput;

@@ -329,6 +329,36 @@ TEST_F(GpioUapi, BouncingButtonGivesOnePress)
 	EXPECT_EQ(button.waitEvent(300 * kNsPerMs, e), -ETIMEDOUT); // no second press from the bounces
 }
 
+/* A press held 200 ms, then a release that bounces 17 times while the button is not read: the
+ * kernel keeps 16 events, the last (the release) is dropped, and the edges read say "pressed".
+ * The line's level says released: a press, not a long press that would cancel a scan. */
+TEST_F(GpioUapi, ReleaseLostPastTheEventQueueIsStillARelease)
+{
+	ButtonConfig bc;
+	bc.line = {int(kButton), true, GpioBias::PullUp};
+	fake().driveInput(chip, kButton, 1, monotonicNowNs()); // released: pulled up
+	auto c = openGpiodChip("gpiochip0");
+	ASSERT_TRUE(c.ok()) << c.message();
+	auto made = GpioButton::create(bc, std::move(c.value()), std::make_unique<MonotonicClock>());
+	ASSERT_TRUE(made.ok()) << made.message();
+	auto &button = *made.value();
+	ButtonEvent e;
+	const int64_t pressed = monotonicNowNs();
+	fake().driveInput(chip, kButton, 0, pressed);
+	ASSERT_EQ(button.waitEvent(0, e), -ETIMEDOUT); // the press edge read, not yet debounced
+	std::this_thread::sleep_for(std::chrono::milliseconds(200));
+	const int64_t r = monotonicNowNs();
+	for (int b = 0; b < 17; ++b) // release, press, ..., release: 17 edges 0.3 ms apart
+		fake().driveInput(chip, kButton, b % 2 == 0 ? 1 : 0, r + b * 300'000);
+	ASSERT_EQ(fake().eventsDropped(chip, kButton), 1u); // the final release
+	ASSERT_EQ(fake().level(chip, kButton), 1);          // released
+	ASSERT_EQ(button.waitEvent(3 * kNsPerS, e), 0) << button.lastError();
+	EXPECT_EQ(e.type, ButtonEventType::Press);
+	EXPECT_EQ(e.timestampNs, pressed);
+	EXPECT_EQ(button.waitEvent(int64_t(bc.longPressMs * kNsPerMs) + 300 * kNsPerMs, e), -ETIMEDOUT)
+		<< "a long press came after the release";
+}
+
 TEST_F(GpioUapi, SteppingThreadAllocatesNothingAndStays)
 {
 	TableWorld world;
