@@ -742,6 +742,7 @@ void Station::runCalibration()
 	const auto t0 = Clock::now();
 	sl::ProcamCalibrationResult c;
 	int64_t projectorLatencyNs = 0; // the virtual rig's projector has none
+	int64_t projectorLatencyLowerNs = 0, projectorLatencyJitterNs = 0;
 	d.table->clearStop();
 	const std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
 	const std::vector<double> anglesDeg = sim::SimCalibrationOptions().anglesDeg;
@@ -823,8 +824,11 @@ void Station::runCalibration()
 			const drivers::ProjectorLatencyResult lat = drivers::measureProjectorLatency(*d.projector, *d.camera, {});
 			if (lat.status < 0)
 				st = {StatusCode::IoError, "projector: latency not measured: " + lat.message};
-			else
+			else {
 				latencyNs = lat.latencyNs;
+				projectorLatencyLowerNs = lat.lowerNs;
+				projectorLatencyJitterNs = lat.jitterNs;
+			}
 			d.projector->setLatencyNs(latencyNs);
 		}
 		std::vector<sl::Image> images;
@@ -928,6 +932,9 @@ void Station::runCalibration()
 	json figures = calibrationFigures(c);
 	figures["created"] = isoNow();
 	figures["projector_latency_ns"] = projectorLatencyNs;
+	/* its spread over the trials (files written before these keys read as before) */
+	figures["projector_latency_lower_ns"] = projectorLatencyLowerNs;
+	figures["projector_latency_jitter_ns"] = projectorLatencyJitterNs;
 	figures["time_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 	if (c.calibration.rmsCamera > kMaxRmsCameraPx || c.calibration.rmsProjector > kMaxRmsProjectorPx ||
 	    c.calibration.rmsStereo > kMaxRmsStereoPx || c.axisRmsMm > kMaxAxisRmsMm) {

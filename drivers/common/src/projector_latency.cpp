@@ -91,7 +91,7 @@ ProjectorLatencyResult measureProjectorLatency(Projector &projector, Camera &cam
 	const Shown black = fill(projector.mode(), 0);
 	const Shown white = fill(projector.mode(), 255);
 	const double period = camera.format().fps > 0 ? 1e9 / camera.format().fps : 33e6;
-	int64_t leastUpper = INT64_MAX, greatestLower = INT64_MIN, greatestUpper = 0;
+	int64_t leastUpper = INT64_MAX, greatestUpper = INT64_MIN, leastLower = INT64_MAX, greatestLower = INT64_MIN;
 	for (int trial = 0; trial < std::max(1, o.trials); ++trial) {
 		int64_t t = 0;
 		if (int ret = projector.show(black.view, t); ret < 0)
@@ -140,17 +140,24 @@ ProjectorLatencyResult measureProjectorLatency(Projector &projector, Camera &cam
 		const int64_t upper = seen[k].start - flip;
 		const int64_t lower = k > 0 ? seen[k - 1].start - flip : upper - int64_t(period);
 		r.upperNs.push_back(upper);
+		r.trialLowerNs.push_back(lower);
 		leastUpper = std::min(leastUpper, upper);
 		greatestUpper = std::max(greatestUpper, upper);
+		leastLower = std::min(leastLower, lower);
 		greatestLower = std::max(greatestLower, lower);
 		r.blackLevel = blackLevel;
 		r.whiteLevel = whiteLevel;
 	}
-	r.consistent = greatestLower < leastUpper;
-	r.latencyNs = std::max<int64_t>(0, r.consistent ? leastUpper : greatestUpper);
-	r.lowerNs = std::max<int64_t>(0, std::min(greatestLower, r.latencyNs));
-	logger()->info("projector latency: {:.1f} ms (the light came after {:.1f} ms; {} trials{})", r.latencyNs / 1e6,
-		       r.lowerNs / 1e6, r.upperNs.size(), r.consistent ? "" : ", inconsistent: the largest taken");
+	/* Each trial's light came in (lower, upper]: the bound for every trial is the largest upper
+	 * one (the least upper bound would be early for a trial whose latency was longer). */
+	r.jitterNs = std::max<int64_t>(0, greatestLower - leastUpper);
+	r.consistent = r.jitterNs == 0;
+	r.latencyNs = std::max<int64_t>(0, greatestUpper + std::max<int64_t>(0, o.marginNs));
+	r.lowerNs = std::max<int64_t>(0, leastLower);
+	logger()->info("projector latency: {:.1f} ms kept (the largest of {} trials' bounds {:.1f} ms + {:.1f} ms; "
+		       "the light came after {:.1f} ms at the earliest; jitter at least {:.1f} ms)",
+		       r.latencyNs / 1e6, r.upperNs.size(), greatestUpper / 1e6, std::max<int64_t>(0, o.marginNs) / 1e6,
+		       r.lowerNs / 1e6, r.jitterNs / 1e6);
 	return r;
 }
 

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -654,6 +655,53 @@ private:
 	int64_t latency_;
 };
 
+/* A projector whose clock is not the camera's, so its flips fall at any phase of the camera's
+ * frames, and whose light comes a jittering latency after each flip (its input lag is not always
+ * the same). Show n flips at the first time at or after now that lies shows[n].phaseNs into one of
+ * the camera's frame periods (from its first frame's start), and its light comes shows[n].latencyNs
+ * later: the phases and latencies are the test's, so the bounds a trial gets are known. */
+class JitteryProjector : public Projector
+{
+public:
+	struct Show {
+		int64_t phaseNs;
+		int64_t latencyNs;
+	};
+	JitteryProjector(std::shared_ptr<FakeV4l2Device> d, Scene &scene, std::vector<Show> shows)
+		: d_(std::move(d)), scene_(scene), shows_(std::move(shows))
+	{
+	}
+	std::string description() const override { return "jittery projector"; }
+	int64_t lastLatency() const { return last_; }
+
+protected:
+	int doOpen(DisplayMode &mode) override
+	{
+		mode = {64, 48, 60.0, "64x48"};
+		return 0;
+	}
+	int doShow(const ImageView &image, int64_t &shownAtNs) override
+	{
+		const Show &s = shows_[count_++ % shows_.size()];
+		const auto period = int64_t(1e9 / d_->liveFps);
+		const int64_t now = d_->nowNs();
+		const int64_t k = (now - d_->liveStartNs - s.phaseNs + period - 1) / period;
+		shownAtNs = d_->liveStartNs + k * period + s.phaseNs;
+		std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, shownAtNs - d_->nowNs())));
+		last_ = s.latencyNs;
+		scene_.changes.push_back({shownAtNs + s.latencyNs, image.data[0] > 127 ? 1.0 : 0.0});
+		return 0;
+	}
+	void doClose() override {}
+
+private:
+	std::shared_ptr<FakeV4l2Device> d_;
+	Scene &scene_;
+	std::vector<Show> shows_;
+	size_t count_ = 0;
+	int64_t last_ = 0;
+};
+
 std::shared_ptr<FakeV4l2Device> liveGreyCamera(Scene &scene)
 {
 	auto d = webcam();
@@ -716,7 +764,7 @@ TEST(ProjectorLatency, MeasuredOnARollingShutter)
 	EXPECT_EQ(projector.latencyNs(), 5'000'000);
 	/* never early (the safe side), but for the 2 % of a 3 ms exposure "fully lit" allows */
 	EXPECT_GE(r.latencyNs, trueLatency - 100'000);
-	EXPECT_LE(r.latencyNs, trueLatency + 10'000'000); // within a frame of the truth
+	EXPECT_LE(r.latencyNs, trueLatency + 10'000'000 + o.marginNs); // within a frame (and the margin)
 	EXPECT_LE(r.lowerNs, trueLatency);
 	EXPECT_NEAR(r.blackLevel, 20.0, 1.0);
 	EXPECT_NEAR(r.whiteLevel, 220.0, 1.0);
@@ -730,4 +778,83 @@ TEST(ProjectorLatency, MeasuredOnARollingShutter)
 	ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0);
 	for (uint32_t y = 0; y < 48; ++y)
 		ASSERT_NEAR(f.row(y)[0], 20, 5) << "row " << y; // within 2 % of the exposure of white
+}
+
+/* The latency jitters by 5.5 ms (21 to 26.5 ms), less than the camera's 10 ms period: the six
+ * trials' bounds (lower, upper] all overlap, (13, 23], (18, 28], (15, 25], (16, 26], (14, 24],
+ * (19, 29] ms by the flips' phases, so the least upper bound (the former rule, 23 ms) is early
+ * for the trials whose light came later. The latency kept must hold for every one: a frame
+ * grabbed after any show, whatever its latency and phase, is all of the new pattern. */
+TEST(ProjectorLatency, JitteringProjectorGetsABoundForEveryTrial)
+{
+	Scene scene;
+	auto d = liveGreyCamera(scene);
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
+	CameraControls ctl;
+	ctl.exposureUs = 3000;
+	ASSERT_EQ(c.cam->setControls(ctl), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const auto msNs = [](double v) { return int64_t(v * 1e6); };
+	const JitteryProjector::Show black{0, msNs(22)};
+	/* the trials' white shows: phase, latency (first fully lit frame at 30 ms from the phase's frame) */
+	const std::vector<JitteryProjector::Show> trials = {{msNs(7), msNs(21)},   {msNs(2), msNs(26.5)},
+							    {msNs(5), msNs(23.5)}, {msNs(4), msNs(25)},
+							    {msNs(6), msNs(22)},   {msNs(1), msNs(26.5)}};
+	/* then shows to check the latency kept on: the longest latency at every phase */
+	const std::vector<int64_t> checkPhases = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
+	std::vector<JitteryProjector::Show> shows;
+	for (const auto &t : trials) {
+		shows.push_back(black);
+		shows.push_back(t);
+	}
+	for (int64_t p : checkPhases) {
+		shows.push_back({msNs(double(p) + 0.5), msNs(26.5)}); // black, its light gone this late
+		shows.push_back({msNs(double(p)), msNs(26.5)});
+	}
+	JitteryProjector projector(d, scene, shows);
+	ASSERT_EQ(projector.open(), 0);
+	ProjectorLatencyOptions o;
+	o.settleNs = 60'000'000;
+	o.trials = int(trials.size());
+	const auto r = measureProjectorLatency(projector, *c.cam, o);
+	ASSERT_EQ(r.status, 0) << r.message;
+	std::string bounds;
+	char buf[64];
+	for (size_t i = 0; i < r.upperNs.size(); ++i) {
+		std::snprintf(buf, sizeof buf, " (%.2f, %.2f]", r.trialLowerNs[i] / 1e6, r.upperNs[i] / 1e6);
+		bounds += buf;
+	}
+	std::printf("[ figures ] jittering projector (21-26.5 ms): kept %.2f ms, lower %.2f ms, jitter >= %.2f ms; "
+		    "trials%s\n",
+		    r.latencyNs / 1e6, r.lowerNs / 1e6, r.jitterNs / 1e6, bounds.c_str());
+	ASSERT_EQ(r.upperNs.size(), trials.size());
+	ASSERT_EQ(r.trialLowerNs.size(), trials.size());
+	for (size_t i = 0; i < trials.size(); ++i) {
+		/* each trial's bounds hold its own latency (but for the 2 % of a 3 ms exposure "fully
+		 * lit" allows) */
+		EXPECT_GE(r.upperNs[i], trials[i].latencyNs - 60'000) << "trial " << i;
+		EXPECT_LT(r.trialLowerNs[i], trials[i].latencyNs) << "trial " << i;
+	}
+	/* the bound kept holds for the longest latency, within a camera period and the margin */
+	const int64_t most = msNs(26.5), least = msNs(21);
+	EXPECT_GE(r.latencyNs, most);
+	EXPECT_LE(r.latencyNs, most + 10'000'000 + o.marginNs);
+	EXPECT_LE(r.lowerNs, least);
+	EXPECT_LE(r.jitterNs, most - least);
+	EXPECT_TRUE(r.consistent); // one latency (26.5 ms) fits every trial's bounds
+
+	/* with it set, the first frame after every show is all of the new pattern */
+	projector.setLatencyNs(r.latencyNs);
+	const std::vector<uint8_t> blackImage(64 * 48, 0), whiteImage(64 * 48, 255);
+	for (size_t i = 0; i < 2 * checkPhases.size(); ++i) {
+		int64_t shown = 0;
+		const bool lit = i % 2 == 1;
+		ASSERT_EQ(projector.show({64, 48, PixelFormat::Grey8, 64, (lit ? whiteImage : blackImage).data()}, shown),
+			  0);
+		Frame f;
+		ASSERT_EQ(c.cam->grab(shown, kNsPerS, f), 0) << c.cam->lastError();
+		for (uint32_t y = 0; y < 48; ++y)
+			ASSERT_NEAR(f.row(y)[0], lit ? 220 : 20, 5) << "show " << i << " row " << y;
+	}
 }
