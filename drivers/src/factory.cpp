@@ -173,7 +173,10 @@ std::vector<std::string> registeredSchemes(DeviceKind kind)
 
 Result<std::unique_ptr<Turntable>> createTurntable(const TurntableConfig &config)
 {
-	return create<Turntable>(DeviceKind::Turntable, config);
+	auto table = create<Turntable>(DeviceKind::Turntable, config);
+	if (table)
+		table.value()->setSettleNs(config.settleNs);
+	return table;
 }
 
 Result<std::unique_ptr<Button>> createButton(const ButtonConfig &config)

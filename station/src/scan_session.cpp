@@ -337,6 +337,9 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			break;
 		}
 		v.turntableRad = table.positionRad(); // the step the table stands on, not the one asked
+		/* The plate rings for a while after the move's last step: no frame exposed before it
+		 * settled (the patterns are shown meanwhile; [turntable] settle_ms). */
+		const int64_t settledAt = table.settledAtNs();
 		v.frames.resize(images.size());
 		drivers::Frame frame;
 		for (size_t i = 0; i < images.size() && captureStatus.ok(); ++i) {
@@ -353,7 +356,7 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 				break;
 			}
 			/* The first frame exposed after the pattern reached the screen. */
-			if (int e = camera.grab(shownAt, options.grabTimeoutNs, frame); e < 0) {
+			if (int e = camera.grab(std::max(shownAt, settledAt), options.grabTimeoutNs, frame); e < 0) {
 				captureStatus = deviceStatus(camera, "grab view " + std::to_string(k) + " pattern " + std::to_string(i), e);
 				break;
 			}

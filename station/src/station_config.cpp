@@ -382,7 +382,8 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		Section s(file, root, "turntable",
 			  {"step_line", "dir_line", "enable_line", "home_line", "dir_active_low", "enable_active_low",
 			   "home_active_low", "microsteps", "full_steps_per_rev", "gear_ratio", "max_speed_deg_s",
-			   "accel_deg_s2", "home_speed_deg_s", "home_offset_deg", "realtime"},
+			   "accel_deg_s2", "home_speed_deg_s", "home_offset_deg", "realtime", "settle_ms",
+			   "step_late_limit_us", "step_pulse_us"},
 			  error);
 		auto &t = c.turntable;
 		auto &st = t.stepper;
@@ -402,6 +403,17 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		s.real("home_speed_deg_s", 0.0, 3600.0, st.homeSpeedDegS, true);
 		s.real("home_offset_deg", -360.0, 360.0, st.homeOffsetDeg);
 		s.boolean("realtime", t.realtime);
+		/* The move's timing: the plate's settle time after a move (hw-check measures it), the
+		 * lateness that fails a move (0: none), the STEP pulse's high time. */
+		double settleMs = double(t.settleNs) / 1e6;
+		s.real("settle_ms", 0.0, 10'000.0, settleMs);
+		t.settleNs = int64_t(std::llround(settleMs * 1e6));
+		int64_t lateUs = t.stepLateLimitNs / 1000;
+		s.integer("step_late_limit_us", 0, 1'000'000, lateUs);
+		t.stepLateLimitNs = lateUs * 1000;
+		double pulseUs = t.stepPulseNs / 1000.0;
+		s.real("step_pulse_us", 0.1, 1000.0, pulseUs);
+		t.stepPulseNs = int(std::lround(pulseUs * 1000.0));
 		/* A real-time stepping thread also locks what it touches (stack, code, data: about 150 KiB,
 		 * within the unit's LimitMEMLOCK=8M): a page fault on it would be a late step. */
 		t.lockMemory = t.realtime;
@@ -672,7 +684,10 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"accel_deg_s2", t.stepper.accelDegS2},
 		  {"home_speed_deg_s", t.stepper.homeSpeedDegS},
 		  {"home_offset_deg", t.stepper.homeOffsetDeg},
-		  {"realtime", t.realtime}}},
+		  {"realtime", t.realtime},
+		  {"settle_ms", double(t.settleNs) / 1e6},
+		  {"step_late_limit_us", t.stepLateLimitNs / 1000},
+		  {"step_pulse_us", t.stepPulseNs / 1000.0}}},
 		{"camera",
 		 {{"width", c.camera.format.width},
 		  {"height", c.camera.format.height},

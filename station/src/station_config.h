@@ -29,7 +29,10 @@ namespace relicscan::station {
  *            button and led "gpiod:CHIP:LINE" | "mock" | "sim" | "none"
  * [turntable] step_line, dir_line, enable_line, home_line (offsets on the turntable's chip),
  *            dir_active_low, enable_active_low, home_active_low, microsteps, full_steps_per_rev,
- *            gear_ratio, max_speed_deg_s, accel_deg_s2, home_speed_deg_s, home_offset_deg, realtime
+ *            gear_ratio, max_speed_deg_s, accel_deg_s2, home_speed_deg_s, home_offset_deg, realtime,
+ *            settle_ms (0..10000, default 0: the plate's settle time after a move, no frame exposed
+ *            before it; hw-check measures it), step_late_limit_us (0..1000000, default 20000: a
+ *            step this late fails the move; 0: no limit), step_pulse_us (0.1..1000, default 2)
  * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure_us (0: auto), gain (0: auto)
  * [projector] connector, mode
  * [button]   active_low, bias ("as-is" | "pull-up" | "pull-down" | "disabled"), long_press_ms

@@ -9,6 +9,7 @@
 #include "relicscan/drivers/mock/mock_camera.h"
 #include "relicscan/drivers/mock/mock_projector.h"
 #include "relicscan/drivers/mock/mock_turntable.h"
+#include "relicscan/drivers/mock/ringing_plate.h"
 #include "relicscan/sl/pattern_set.h"
 #include "scan_job.h"
 #include "scan_session.h"
@@ -203,4 +204,66 @@ TEST(ScanSession, AScanWithoutPointsFailsWithoutAFolder)
 	ASSERT_FALSE(r.status.ok());
 	EXPECT_EQ(r.status.code(), StatusCode::TooFewPoints) << r.status.message();
 	EXPECT_TRUE(emptyOrMissing(o.outDir));
+}
+
+/* A plate that rings after each move (4 px, decaying over 80 ms): without a settle time the first
+ * frame of a view is exposed while it still swings, and its image is shifted; with settle_ms the
+ * ring time, no frame of the scan is exposed before the plate is still. */
+TEST(ScanSession, FirstFrameAfterAMoveWaitsForTheRingingPlate)
+{
+	const drivers::RingingPlate plate;
+	const double stillPx = 0.1;
+	for (const int64_t settle : {int64_t(0), plate.ringNs(stillPx)}) {
+		Mocks m;
+		m.table.setSettleNs(settle);
+		struct Seen {
+			int64_t moveEnd;
+			double displacementPx;
+			double diffFromStill;
+		};
+		std::vector<Seen> seen;
+		drivers::Frame still;
+		m.camera.setGenerator([&](drivers::Frame &f) {
+			plate.render(m.table, f);
+			if (still.data.size() != f.data.size()) {
+				still = f;
+				still.timestampNs = 0;
+				/* the still plate: the same texture with no shift */
+				for (uint32_t y = 0; y < still.height; ++y)
+					for (uint32_t x = 0; x < still.width; ++x) {
+						const double shade = 0.6 + 0.4 * double(y) / double(still.height);
+						still.row(y)[x] = uint8_t(std::lround(
+							128.0 + 100.0 * shade * std::sin(2.0 * M_PI * double(x) / 16.0)));
+					}
+			}
+			double diff = 0;
+			for (size_t i = 0; i < f.data.size(); ++i)
+				diff += std::abs(int(f.data[i]) - int(still.data[i]));
+			const int64_t end = m.table.lastMoveEndNs();
+			seen.push_back({end, plate.displacementPx(f.timestampNs - end), diff / double(f.data.size())});
+		});
+		const auto r = station::runScanSession(m.devices(), smallPatterns(), smallCalibration(), sessionOptions(4));
+		ASSERT_TRUE(r.status.ok()) << r.status.message();
+		double worstFirstPx = 0, worstFirstDiff = 0, worstPx = 0;
+		int views = 0;
+		for (size_t i = 0; i < seen.size(); ++i) {
+			worstPx = std::max(worstPx, std::abs(seen[i].displacementPx));
+			if (i == 0 || seen[i].moveEnd != seen[i - 1].moveEnd) {
+				++views;
+				worstFirstPx = std::max(worstFirstPx, std::abs(seen[i].displacementPx));
+				worstFirstDiff = std::max(worstFirstDiff, seen[i].diffFromStill);
+			}
+		}
+		std::printf("[ figures ] settle %.0f ms: first frames of %d views shifted up to %.2f px (%.1f grey levels "
+			    "from the still plate), any frame %.2f px\n",
+			    settle / 1e6, views, worstFirstPx, worstFirstDiff, worstPx);
+		EXPECT_EQ(views, 4); // the home and three moves
+		if (settle == 0) {
+			EXPECT_GT(worstFirstPx, 3.0); // the fake can fail: the first frame swings
+			EXPECT_GT(worstFirstDiff, 20.0);
+		} else {
+			EXPECT_LE(worstPx, stillPx);
+			EXPECT_LT(worstFirstDiff, 3.0); // grey levels, against 70 without
+		}
+	}
 }

@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "relicscan/common/log.h"
+#include "relicscan/drivers/clock.h"
 
 namespace relicscan::drivers {
 
@@ -103,6 +104,7 @@ int Turntable::home()
 		return ret;
 	}
 	int ret = doHome();
+	lastMoveEndNs_ = monotonicNowNs();
 	answerStop(ret);
 	if (ret < 0) {
 		targetRad_ = positionRad();
@@ -146,6 +148,7 @@ int Turntable::moveToTarget(double targetRad)
 		return ret;
 	int64_t done = 0;
 	int ret = doMove(delta, done);
+	lastMoveEndNs_ = monotonicNowNs();
 	answerStop(ret);
 	position_ += done;
 	if (ret == -ETIME)

@@ -482,3 +482,48 @@ TEST(StationToken, TwoStartsAtOnceAgreeOnOneToken)
 		EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1);
 	}
 }
+
+/* [turntable] settle_ms, step_late_limit_us, step_pulse_us: the values reach TurntableConfig in
+ * its units, the defaults are the driver's, and a bad one is refused with one line. */
+TEST(StationConfig, TurntableTimingKeys)
+{
+	const StationConfigResult d = parseStationConfig("", "empty.toml");
+	ASSERT_TRUE(d.status.ok()) << d.status.message();
+	EXPECT_EQ(d.config.turntable.settleNs, 0);
+	EXPECT_EQ(d.config.turntable.stepLateLimitNs, 20'000'000);
+	EXPECT_EQ(d.config.turntable.stepPulseNs, 2'000);
+
+	const StationConfigResult r = parseStationConfig(
+		"[turntable]\nsettle_ms = 250.5\nstep_late_limit_us = 5000\nstep_pulse_us = 0.5\n", "station.toml");
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_EQ(r.config.turntable.settleNs, 250'500'000);
+	EXPECT_EQ(r.config.turntable.stepLateLimitNs, 5'000'000);
+	EXPECT_EQ(r.config.turntable.stepPulseNs, 500);
+	const auto j = stationConfigJson(r.config);
+	EXPECT_DOUBLE_EQ(j["turntable"]["settle_ms"].get<double>(), 250.5);
+	EXPECT_EQ(j["turntable"]["step_late_limit_us"].get<int64_t>(), 5000);
+	EXPECT_DOUBLE_EQ(j["turntable"]["step_pulse_us"].get<double>(), 0.5);
+	const StationConfigResult off = parseStationConfig("[turntable]\nstep_late_limit_us = 0\n", "station.toml");
+	ASSERT_TRUE(off.status.ok()) << off.status.message();
+	EXPECT_EQ(off.config.turntable.stepLateLimitNs, 0); // no limit
+
+	const BadCase bad[] = {
+		{"[turntable]\nsettle_ms = -1\n", "[turntable] settle_ms", "out of range 0..10000"},
+		{"[turntable]\nsettle_ms = 20000\n", "[turntable] settle_ms", "out of range"},
+		{"[turntable]\nsettle_ms = \"1\"\n", "[turntable] settle_ms", "number"},
+		{"[turntable]\nstep_late_limit_us = 2000000\n", "[turntable] step_late_limit_us", "out of range 0..1000000"},
+		{"[turntable]\nstep_late_limit_us = 1.5\n", "[turntable] step_late_limit_us", "integer"},
+		{"[turntable]\nstep_pulse_us = 0.05\n", "[turntable] step_pulse_us", "out of range 0.1..1000"},
+		{"[turntable]\nstep_pulse_us = 5000\n", "[turntable] step_pulse_us", "out of range"},
+		{"[turntable]\nsettle = 10\n", "[turntable] settle", "unknown key"},
+	};
+	for (const BadCase &c : bad) {
+		SCOPED_TRACE(c.toml);
+		const StationConfigResult e = parseStationConfig(c.toml, "station.toml");
+		ASSERT_FALSE(e.status.ok());
+		const std::string &m = e.status.message();
+		EXPECT_NE(m.find(c.mustName), std::string::npos) << m;
+		EXPECT_NE(m.find(c.why), std::string::npos) << m;
+		EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+	}
+}

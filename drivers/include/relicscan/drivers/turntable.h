@@ -56,6 +56,9 @@ struct TurntableConfig {
 	/* A step later than this fails the move with -ETIME (the table was held still at speed and
 	 * may have slipped; the table is then no longer homed). 0: no limit. */
 	int64_t stepLateLimitNs = 20'000'000;
+	/* After a move the plate (and the relic on it) rings for a while: frames exposed before
+	 * settleNs after the move's last step are not used (Turntable::settledAtNs()). */
+	int64_t settleNs = 0;
 };
 
 /*
@@ -98,6 +101,13 @@ public:
 	bool homed() const { return homed_; }
 	const StepperConfig &stepperConfig() const { return stepper_; }
 
+	/* When the last move (rotate or home) ended (CLOCK_MONOTONIC; 0 before any), and from when
+	 * the plate is still: that plus settleNs. The factory sets settleNs from the config. */
+	int64_t lastMoveEndNs() const { return lastMoveEndNs_; }
+	void setSettleNs(int64_t settleNs) { settleNs_ = settleNs < 0 ? 0 : settleNs; }
+	int64_t settleNs() const { return settleNs_; }
+	int64_t settledAtNs() const { return lastMoveEndNs_ ? lastMoveEndNs_ + settleNs_ : 0; }
+
 protected:
 	virtual int doEnable(bool on) = 0;
 	/* Moves towards the switch until it triggers; 0 when found. */
@@ -124,6 +134,8 @@ private:
 	int64_t microstepsPerRev_;
 	std::atomic<int64_t> position_{0};
 	double targetRad_ = 0.0; // last commanded absolute angle
+	int64_t lastMoveEndNs_ = 0;
+	int64_t settleNs_ = 0;
 	bool enabled_ = false;
 	bool homed_ = false;
 	std::atomic<uint64_t> stopRequests_{0};
