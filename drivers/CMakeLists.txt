@@ -16,6 +16,7 @@ add_library(relicscan_drivers_common STATIC
 	common/src/camera.cpp
 	common/src/projector.cpp
 	common/src/projector_latency.cpp
+	common/src/settle_measure.cpp
 	common/src/step_planner.cpp
 	common/src/step_executor.cpp
 	common/src/driver_clock.cpp

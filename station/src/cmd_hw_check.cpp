@@ -19,6 +19,7 @@
 #include "relicscan/drivers/factory.h"
 #include "relicscan/drivers/gpiod/gpio_turntable.h"
 #include "relicscan/drivers/inventory.h"
+#include "relicscan/drivers/settle_measure.h"
 #include "relicscan/drivers/v4l2/v4l2_io.h"
 #include "relicscan/station/commands.h"
 #include "station_config.h"
@@ -115,11 +116,50 @@ TurntableConfig stationTurntable(const StationConfig &station, Tally &t)
 	const TurntableConfig &c = station.turntable;
 	char b[320];
 	std::snprintf(b, sizeof(b),
-		      "the station's settings (%s): %s, max %.1f deg/s, accel %.1f deg/s^2, %s, memory %s",
+		      "the station's settings (%s): %s, max %.1f deg/s, accel %.1f deg/s^2, %s, memory %s, "
+		      "step pulse %.1f us, late limit %.1f ms, settle %.0f ms",
 		      station.source.string().c_str(), c.device.c_str(), c.stepper.maxSpeedDegS, c.stepper.accelDegS2,
-		      c.realtime ? "realtime" : "not realtime", c.lockMemory ? "locked" : "not locked");
+		      c.realtime ? "realtime" : "not realtime", c.lockMemory ? "locked" : "not locked", c.stepPulseNs / 1e3,
+		      double(c.stepLateLimitNs) / 1e6, double(c.settleNs) / 1e6);
 	t.say("turntable", b);
 	return c;
+}
+
+/* The plate's real settle time, by frame differences after a move, with the station's camera
+ * (a fixed exposure helps; the calibration board on the plate gives the texture). Needs a camera
+ * that is not the virtual rig's; the table is moved 15 degrees and back. */
+void measurePlateSettle(const StationConfig &station, Turntable &table, Tally &t)
+{
+	const CameraConfig &cc = station.camera;
+	if (cc.device.empty() || cc.device == "sim" || cc.device.rfind("mock", 0) == 0) {
+		t.say("turntable", "settle time not measured (no real camera in " + station.source.string() + ")");
+		return;
+	}
+	auto c = createCamera(cc);
+	if (!c)
+		return t.failLine("turntable", "settle time: camera: " + reason(c.error(), c.message()));
+	Camera &camera = **c;
+	if (int r = camera.open(cc.format); r < 0)
+		return t.failLine("turntable", "settle time: camera: " + reason(r, camera.lastError()));
+	if (int r = camera.start(); r < 0) {
+		camera.close();
+		return t.failLine("turntable", "settle time: camera: " + reason(r, camera.lastError()));
+	}
+	const SettleResult s = measureSettleTime(table, camera);
+	camera.close();
+	const int64_t back = table.rotateBy(-SettleOptions{}.moveRad);
+	if (s.status < 0)
+		return t.failLine("turntable", "settle time: " + reason(s.status, s.message));
+	char b[320];
+	std::snprintf(b, sizeof(b),
+		      "the plate settled %.0f ms after a 15 degree move (frame differences: peak %.1f, floor %.2f, "
+		      "threshold %.2f grey levels, %zu frames); settle_ms is %.0f%s",
+		      s.settleNs / 1e6, s.peakDiff, s.floorDiff, s.threshold, s.diffs.size() + 1,
+		      double(station.turntable.settleNs) / 1e6,
+		      station.turntable.settleNs < s.settleNs ? ": raise it" : "");
+	t.say("turntable", b);
+	if (back < 0)
+		t.failLine("turntable", "moving back: " + reason(int(back), table.lastError()));
 }
 
 void exerciseTurntable(const HwCheckOptions &o, const StationConfig *station, Tally &t)
@@ -172,10 +212,13 @@ void exerciseTurntable(const HwCheckOptions &o, const StationConfig *station, Ta
 			const auto s = g->lastMoveStats();
 			char b[320];
 			std::snprintf(b, sizeof(b),
-				      "%s quarter turn: %lld steps, %lld late (> 100 us), worst %.1f us, mean %.1f us, "
+				      "%s quarter turn: %lld steps, %lld late (> 100 us), worst %.1f us (limit %.1f ms), "
+				      "mean %.1f us, p50 <= %.0f us, p99 <= %.0f us, "
 				      "%lld re-plans, shortest interval %.1f us, %s, %s",
 				      a > 0 ? "forward" : "back", (long long)s.steps, (long long)s.lateSteps,
-				      double(s.maxLateNs) / 1000.0, s.meanLateNs() / 1000.0, (long long)s.replans,
+				      double(s.maxLateNs) / 1000.0, double(c.stepLateLimitNs) / 1e6, s.meanLateNs() / 1000.0,
+				      double(s.lateQuantileNs(0.5)) / 1000.0, double(s.lateQuantileNs(0.99)) / 1000.0,
+				      (long long)s.replans,
 				      double(s.minIntervalNs) / 1000.0,
 				      g->lastMoveRealtime() ? "SCHED_FIFO"
 							    : (!c.realtime ? "not real-time (as configured)" : "SCHED_FIFO refused"),
@@ -184,6 +227,8 @@ void exerciseTurntable(const HwCheckOptions &o, const StationConfig *station, Ta
 			t.say("turntable", b);
 		}
 	}
+	if (station)
+		measurePlateSettle(*station, tt, t);
 	(void)tt.enable(false);
 	if (tt.positionMicrosteps() != start)
 		return t.failLine("turntable", "position off by " + std::to_string(tt.positionMicrosteps() - start));

@@ -78,6 +78,7 @@ RELICSCAN_STEPPING_CODE int execute(const StepSchedule &schedule, StepOutput &ou
 		++stats.steps;
 		stats.sumLateNs += late;
 		stats.maxLateNs = std::max(stats.maxLateNs, late);
+		stats.countLate(late);
 		if (late > o.lateThresholdNs)
 			++stats.lateSteps;
 		if (i > 1)

@@ -10,7 +10,8 @@ add_executable(drivers_tests
 	drm_test.cpp
 	libcamera_test.cpp
 	inventory_test.cpp
-	hw_check_test.cpp)
+	hw_check_test.cpp
+	settle_test.cpp)
 target_link_libraries(drivers_tests PRIVATE relicscan::drivers JPEG::JPEG relicscan_test_support)
 add_dependencies(drivers_tests relicscan)
 gtest_discover_tests(drivers_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS drivers)

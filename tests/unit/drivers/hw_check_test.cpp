@@ -79,6 +79,10 @@ TEST(HwCheck, TheTurntableExerciseTakesTheStationsConfig)
 			     "): mock, max 45.0 deg/s, accel 90.0 deg/s^2, realtime, memory locked"),
 		  std::string::npos)
 		<< r.out;
+	EXPECT_NE(r.out.find("memory locked, step pulse 2.0 us, late limit 20.0 ms, settle 0 ms"), std::string::npos)
+		<< r.out;
+	EXPECT_NE(r.out.find("turntable: settle time not measured (no real camera in " + path + ")"), std::string::npos)
+		<< r.out;
 	/* A quarter of 400 full steps x 8 microsteps x 3 motor turns per table turn. */
 	EXPECT_NE(r.out.find("turntable: a quarter turn and back: 2400 microsteps each way"), std::string::npos) << r.out;
 

@@ -88,6 +88,15 @@ TEST(StepExecutor, SmallLatenessAbsorbedByAbsoluteDeadlines)
 	EXPECT_EQ(out.pulses[100], start + s.stepTimeNs(101));
 	EXPECT_EQ(out.pulses[998], start + s.stepTimeNs(999));
 	EXPECT_EQ(stats.minIntervalNs, s.stepTimeNs(101) - s.stepTimeNs(100) - 200'000);
+	/* 990 steps on time, 10 at 200 us (bucket [128, 256) us): the median under 1 us, p99 too
+	 * (990 of 1000), p99.5 the late ones' bucket, bounded by the max */
+	EXPECT_EQ(stats.lateHistogram[0], 990);
+	EXPECT_EQ(stats.lateHistogram[8], 10);
+	EXPECT_EQ(stats.lateQuantileNs(0.5), 1000);
+	EXPECT_EQ(stats.lateQuantileNs(0.99), 1000);
+	EXPECT_EQ(stats.lateQuantileNs(0.995), 200'000);
+	EXPECT_EQ(stats.lateQuantileNs(1.0), 200'000);
+	EXPECT_EQ(ExecutionStats{}.lateQuantileNs(0.99), 0);
 }
 
 /* A step 3 ms late while cruising at 4000 steps/s (12 intervals): the overdue steps must not go

@@ -1,6 +1,10 @@
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <atomic>
+#include <bit>
+#include <cmath>
 #include <cstdint>
 
 #include "relicscan/drivers/driver_clock.h"
@@ -53,7 +57,36 @@ struct ExecutionStats {
 	int64_t tooLateStep = 0;   // -ETIME: the step that was too late (1-based), and by how much
 	int64_t tooLateNs = 0;
 
+	/* Lateness in powers of two of a microsecond, kept without allocating: bucket 0 is under
+	 * 1 us, bucket b in [2^(b-1), 2^b) us, the last everything above. */
+	static constexpr int kLateBuckets = 24;
+	std::array<int64_t, kLateBuckets> lateHistogram{};
+
 	double meanLateNs() const { return steps ? double(sumLateNs) / double(steps) : 0.0; }
+	void countLate(int64_t lateNs)
+	{
+		const auto us = uint64_t(lateNs / 1000);
+		const int b = us == 0 ? 0 : std::min(kLateBuckets - 1, int(std::bit_width(us)));
+		++lateHistogram[size_t(b)];
+	}
+	/* The fraction-quantile of the lateness (0.99: p99), as its bucket's upper edge in ns (an
+	 * upper bound within a factor 2; the max for the top bucket): 0 with no steps. */
+	int64_t lateQuantileNs(double fraction) const
+	{
+		int64_t total = 0;
+		for (int64_t c : lateHistogram)
+			total += c;
+		if (total == 0)
+			return 0;
+		const auto want = int64_t(std::ceil(fraction * double(total)));
+		int64_t seen = 0;
+		for (int b = 0; b < kLateBuckets; ++b) {
+			seen += lateHistogram[size_t(b)];
+			if (seen >= want)
+				return b == kLateBuckets - 1 ? maxLateNs : std::min(maxLateNs, (int64_t(1) << b) * 1000);
+		}
+		return maxLateNs;
+	}
 };
 
 /*
