@@ -234,6 +234,36 @@ int V4l2Camera::setControl(uint32_t id, const char *name, double value, int64_t 
 	return 0;
 }
 
+void V4l2Camera::noteExposure(int64_t exposureNs)
+{
+	if (exposureNs == exposureNs_ && !exposureHistory_.empty())
+		return;
+	exposureNs_ = exposureNs;
+	if (exposureHistory_.size() == kExposureHistory)
+		exposureHistory_.erase(exposureHistory_.begin());
+	exposureHistory_.push_back({io_->nowNs(), exposureNs});
+}
+
+int64_t V4l2Camera::exposureStartOf(int64_t ts, int64_t readoutNs) const
+{
+	auto startWith = [&](int64_t exposureNs) { return ts - readoutNs - (exposureNs > 0 ? exposureNs : frameIntervalNs_); };
+	if (exposureHistory_.empty())
+		return startWith(exposureNs_);
+	/* Each exposure whose span [since, next change) holds the start it gives could be the one
+	 * the frame had; the earliest such start is the safe one. None (a clock step): the earliest
+	 * start any gives. The oldest kept is taken as in force before its time too. */
+	int64_t plausible = INT64_MAX, earliest = INT64_MAX;
+	for (size_t i = 0; i < exposureHistory_.size(); ++i) {
+		const int64_t start = startWith(exposureHistory_[i].exposureNs);
+		const int64_t since = i == 0 ? INT64_MIN : exposureHistory_[i].sinceNs;
+		const int64_t until = i + 1 < exposureHistory_.size() ? exposureHistory_[i + 1].sinceNs : INT64_MAX;
+		earliest = std::min(earliest, start);
+		if (start >= since && start < until)
+			plausible = std::min(plausible, start);
+	}
+	return plausible != INT64_MAX ? plausible : earliest;
+}
+
 int V4l2Camera::doSetControls(const CameraControls &controls)
 {
 	if (controls.exposureUs) {
@@ -245,7 +275,7 @@ int V4l2Camera::doSetControls(const CameraControls &controls)
 					 &applied);
 		    ret < 0)
 			return ret;
-		exposureNs_ = applied * 100 * kNsPerUs;
+		noteExposure(applied * 100 * kNsPerUs);
 	} else if (controls.autoExposure) {
 		if (*controls.autoExposure) {
 			/* UVC cameras mostly know aperture priority only; others full auto. */
@@ -255,7 +285,7 @@ int V4l2Camera::doSetControls(const CameraControls &controls)
 				ret = setControl(V4L2_CID_EXPOSURE_AUTO, "auto exposure", V4L2_EXPOSURE_AUTO);
 			if (ret < 0)
 				return ret;
-			exposureNs_ = 0;
+			noteExposure(0);
 		} else if (int ret = setControl(V4L2_CID_EXPOSURE_AUTO, "auto exposure", V4L2_EXPOSURE_MANUAL);
 			   ret < 0) {
 			return ret;
@@ -404,11 +434,9 @@ int V4l2Camera::doGrab(int64_t notBeforeNs, int64_t deadlineNs, Frame &frame)
 		 * SOE is the start of the frame's readout (uvcvideo: its first USB packet), which comes
 		 * after the first row's exposure: less the exposure (unknown in auto: at most a frame
 		 * interval). EOF: less the readout (at most a frame interval) and the exposure. */
-		const int64_t exposure = exposureNs_ > 0 ? exposureNs_ : frameIntervalNs_;
-		int64_t exposureStart = ts - exposure;
-		if ((b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) != V4L2_BUF_FLAG_TSTAMP_SRC_SOE ||
-		    (b.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) != V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC)
-			exposureStart = ts - frameIntervalNs_ - exposure;
+		const bool soe = (b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE &&
+				 (b.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
+		const int64_t exposureStart = exposureStartOf(ts, soe ? 0 : frameIntervalNs_);
 
 		if (exposureStart < notBeforeNs) {
 			++staleDropped_;

@@ -358,6 +358,8 @@ public:
 			c->value = int32_t(v);
 			it->second.value = c->value;
 			it->second.writes.push_back(c->value);
+			if (c->id == V4L2_CID_EXPOSURE_ABSOLUTE)
+				exposureChanges_.push_back({nowNs(), int64_t(c->value) * 100'000});
 			return 0;
 		}
 		default:
@@ -394,10 +396,18 @@ private:
 		return nullptr;
 	}
 
-	int64_t liveExposureNs() const
+	/* The exposure a live frame that starts exposing at startNs gets: the control's value in
+	 * force then (a sensor latches it at the frame's start: frames in flight keep theirs). */
+	int64_t liveExposureNs(int64_t startNs) const
 	{
 		auto it = controls.find(V4L2_CID_EXPOSURE_ABSOLUTE);
-		return it == controls.end() ? int64_t(1e9 / liveFps / 2) : int64_t(it->second.value) * 100'000;
+		if (it == controls.end())
+			return int64_t(1e9 / liveFps / 2);
+		for (auto c = exposureChanges_.rbegin(); c != exposureChanges_.rend(); ++c)
+			if (c->first <= startNs)
+				return c->second;
+		const int32_t before = exposureChanges_.empty() ? it->second.value : it->second.info.default_value;
+		return int64_t(before) * 100'000;
 	}
 
 	FakeRollingShutter liveTiming(int64_t k) const
@@ -405,7 +415,7 @@ private:
 		FakeRollingShutter t;
 		t.row0StartNs = liveStartNs + int64_t(double(k) * 1e9 / liveFps);
 		t.lineNs = lineNs;
-		t.exposureNs = liveExposureNs();
+		t.exposureNs = liveExposureNs(t.row0StartNs);
 		t.rows = setFormat.height;
 		return t;
 	}
@@ -473,6 +483,7 @@ private:
 	std::deque<v4l2_buffer> done_;
 	int64_t nextLive_ = 0;
 	int64_t offset_ = 0;
+	std::vector<std::pair<int64_t, int64_t>> exposureChanges_; // (when set, exposure ns)
 };
 
 } // namespace relicscan::drivers::test

@@ -858,3 +858,46 @@ TEST(ProjectorLatency, JitteringProjectorGetsABoundForEveryTrial)
 			ASSERT_NEAR(f.row(y)[0], lit ? 220 : 20, 5) << "show " << i << " row " << y;
 	}
 }
+
+/* Frames in flight when a shorter exposure is set keep the longer one they were exposed with (the
+ * sensor latched it at their start): 25 ms, then 2 ms set 5 ms into a frame's exposure. Dated by
+ * the exposure set now, that frame would start 23 ms after its true start, after the change, and
+ * pass as fresh; dated by the one in force, it is stale, and the next frame (the first exposed
+ * wholly after the change) is the one grabbed, dated to its true start. */
+TEST(V4l2Camera, ExposureChangeWhileFramesAreInFlight)
+{
+	Scene scene;
+	auto d = liveGreyCamera(scene);
+	d->formats = {{V4L2_PIX_FMT_GREY, {{64, 48}}, {30}}};
+	d->liveFps = 30.0;
+	Cam c(d);
+	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 30}), 0);
+	CameraControls longer;
+	longer.exposureUs = 25'000;
+	ASSERT_EQ(c.cam->setControls(longer), 0);
+	ASSERT_EQ(c.cam->start(), 0);
+	const double period = 1e9 / 30.0;
+	auto trueStart = [&](uint32_t seq) { return d->liveStartNs + int64_t(double(seq) * period); };
+	for (int round = 0; round < 3; ++round) {
+		Frame f;
+		ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0) << c.cam->lastError();
+		/* dated right while the exposure holds (to the microstep of V4L2 timestamps) */
+		EXPECT_NEAR(double(f.timestampNs), double(trueStart(f.sequence)), 1000.0);
+		/* 5 ms into the exposure of the next frame, set the shorter one */
+		const uint32_t inFlight = f.sequence + 1;
+		const int64_t at = trueStart(inFlight) + 5 * ms;
+		std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(0, at - d->nowNs())));
+		CameraControls shorter;
+		shorter.exposureUs = round % 2 == 0 ? 2'000 : 25'000;
+		const int64_t changed = d->nowNs();
+		ASSERT_EQ(c.cam->setControls(shorter), 0);
+		if (round % 2 == 1)
+			continue; // back to 25 ms (a longer one: no frame looks fresher)
+		ASSERT_LT(changed, trueStart(inFlight) + 20 * ms) << "the test thread was held off: no frame in flight";
+		ASSERT_EQ(c.cam->grab(changed, kNsPerS, f), 0) << c.cam->lastError();
+		EXPECT_GE(trueStart(f.sequence), changed) << "frame " << f.sequence << " began exposing before the change";
+		EXPECT_EQ(f.sequence, inFlight + 1);
+		EXPECT_NEAR(double(f.timestampNs), double(trueStart(f.sequence)), 1000.0);
+		EXPECT_GE(c.cam->staleDropped(), 1u);
+	}
+}

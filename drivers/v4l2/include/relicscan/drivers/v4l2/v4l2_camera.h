@@ -20,7 +20,10 @@ namespace relicscan::drivers {
  * Exposure start from the buffer timestamp (CLOCK_MONOTONIC): with TSTAMP_SRC_SOE it is the
  * timestamp; with end-of-frame timestamps it is taken as timestamp - frame interval - exposure
  * (the readout takes at most a frame interval): early rather than late, so a frame is never
- * wrongly taken as fresh.
+ * wrongly taken as fresh. The exposure is the one in force when the frame was exposed, not the
+ * one set now: the last changes are kept with their times, and a frame is dated by each exposure
+ * whose time span holds the start it gives (timestamp less that exposure); when several do (a
+ * frame in flight while a shorter exposure was set), the earliest start.
  */
 class V4l2Camera : public Camera
 {
@@ -54,6 +57,11 @@ private:
 	};
 
 	int setControl(uint32_t id, const char *name, double value, int64_t *applied = nullptr);
+	/* Records a change of the exposure (0: automatic, unknown) at the time it was set. */
+	void noteExposure(int64_t exposureNs);
+	/* The start of a frame's first row's exposure from its timestamp; readoutNs is added for
+	 * end-of-frame timestamps. */
+	int64_t exposureStartOf(int64_t timestampNs, int64_t readoutNs) const;
 	int queue(uint32_t index);
 	int gone(const char *what);
 	void unmapAll();
@@ -70,6 +78,12 @@ private:
 	uint32_t sizeImage_ = 0;
 	int64_t frameIntervalNs_ = 0;
 	int64_t exposureNs_ = 0; // manual exposure, 0 when automatic
+	struct ExposureChange {
+		int64_t sinceNs;
+		int64_t exposureNs; // 0: automatic
+	};
+	static constexpr size_t kExposureHistory = 8; // far more than the frames in flight
+	std::vector<ExposureChange> exposureHistory_;   // oldest first
 	std::vector<Buffer> buffers_;
 	uint64_t staleDropped_ = 0;
 	uint64_t corruptDropped_ = 0;
