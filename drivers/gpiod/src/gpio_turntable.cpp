@@ -1,5 +1,6 @@
 #include "relicscan/drivers/gpiod/gpio_turntable.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -114,7 +115,10 @@ Result<std::unique_ptr<GpioTurntable>> GpioTurntable::create(const TurntableConf
 
 GpioTurntable::GpioTurntable(const TurntableConfig &config, std::unique_ptr<GpioChip> chip,
 			     std::unique_ptr<DriverClock> clock)
-	: Turntable(config.stepper), config_(config), chip_(std::move(chip)), clock_(std::move(clock))
+	: Turntable(config.stepper), config_(config), chip_(std::move(chip)), clock_(std::move(clock)),
+	  memoryLock_([](const void *address, size_t length, bool lock) {
+		  return (lock ? mlock(address, length) : munlock(address, length)) == 0 ? 0 : -errno;
+	  })
 {
 }
 
@@ -130,7 +134,7 @@ GpioTurntable::~GpioTurntable()
 		munmap(stack_, kStackBytes);
 	}
 	for (const auto &[begin, length] : lockedRegions_)
-		munlock(reinterpret_cast<const void *>(begin), length);
+		memoryLock_(reinterpret_cast<const void *>(begin), length, false);
 	/* Leave the motor unpowered and the lines free. */
 	if (enableHandle_ >= 0)
 		chip_->setValue(enableHandle_, false);
@@ -277,12 +281,11 @@ RELICSCAN_STEPPING_CODE void GpioTurntable::steppingLoop()
 	steppingTid_ = pid_t(gettid());
 	jobCv_.notify_all();
 	for (;;) {
-		jobCv_.wait(lock, [&] { return quit_ || (job_ && !jobDone_); });
+		jobCv_.wait(lock, [&] { return quit_ || (jobPending_ && !jobDone_); });
 		if (quit_)
 			return;
-		Job &job = *job_;
 		lock.unlock();
-		job.result = executeSchedule(*job.schedule, output, *clock_, job.stop, *job.options, *job.stats);
+		job_.result = executeSchedule(job_.schedule, output, *clock_, job_.stop, job_.options, job_.stats);
 		lock.lock();
 		jobDone_ = true;
 		jobCv_.notify_all();
@@ -302,14 +305,22 @@ void GpioTurntable::lockSteppingMemory()
 	const auto rtEnd = reinterpret_cast<uintptr_t>(&__stop_relicscan_rt_text[0]);
 	if (rtBegin && rtEnd > rtBegin)
 		regions.push_back({&__start_relicscan_rt_text[0], size_t(rtEnd - rtBegin)});
+	/* Whole pages, overlapping ones merged (the line structs and what they point to share pages). */
+	std::vector<std::pair<uintptr_t, uintptr_t>> pages;
+	for (const auto &[address, length] : regions)
+		if (address && length)
+			pages.push_back({uintptr_t(address) & ~(kPage - 1),
+					 (uintptr_t(address) + length + kPage - 1) & ~(kPage - 1)});
+	std::sort(pages.begin(), pages.end());
+	std::vector<std::pair<uintptr_t, uintptr_t>> merged;
+	for (const auto &p : pages)
+		if (!merged.empty() && p.first <= merged.back().second)
+			merged.back().second = std::max(merged.back().second, p.second);
+		else
+			merged.push_back(p);
 	size_t total = 0;
-	for (const auto &[address, length] : regions) {
-		if (!address || !length)
-			continue;
-		const uintptr_t begin = uintptr_t(address) & ~(kPage - 1);
-		const uintptr_t end = (uintptr_t(address) + length + kPage - 1) & ~(kPage - 1);
-		if (mlock(reinterpret_cast<const void *>(begin), end - begin) != 0) {
-			const int err = -errno;
+	for (const auto &[begin, end] : merged) {
+		if (const int err = memoryLock_(reinterpret_cast<const void *>(begin), end - begin, true); err < 0) {
 			rlimit rl{};
 			getrlimit(RLIMIT_MEMLOCK, &rl);
 			logger()->warn("mlock {} for the stepping thread: {} (RLIMIT_MEMLOCK {} for this user; "
@@ -317,7 +328,7 @@ void GpioTurntable::lockSteppingMemory()
 				       kib(end - begin), errorName(err),
 				       rl.rlim_cur == RLIM_INFINITY ? std::string("unlimited") : kib(rl.rlim_cur));
 			for (const auto &[b, n] : lockedRegions_)
-				munlock(reinterpret_cast<const void *>(b), n);
+				memoryLock_(reinterpret_cast<const void *>(b), n, false);
 			lockedRegions_.clear();
 			return;
 		}
@@ -334,16 +345,22 @@ int GpioTurntable::run(const StepSchedule &schedule, const ExecuteOptions &optio
 {
 	if (int ret = startSteppingThread(); ret < 0)
 		return ret;
-	Job job{&schedule, &options, stop, &stats, 0};
+	int ret = 0;
 	{
 		std::unique_lock lock(jobMutex_);
-		job_ = &job;
+		job_.schedule = schedule;
+		job_.options = options;
+		job_.stop = stop;
+		job_.stats = stats;
+		job_.result = 0;
+		jobPending_ = true;
 		jobDone_ = false;
 		jobCv_.notify_all();
 		jobCv_.wait(lock, [&] { return jobDone_; });
-		job_ = nullptr;
+		jobPending_ = false;
+		stats = job_.stats;
+		ret = job_.result;
 	}
-	const int ret = job.result;
 	done = stats.steps * schedule.direction;
 	{
 		std::lock_guard lock(statsMutex_);

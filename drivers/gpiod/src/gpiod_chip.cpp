@@ -11,7 +11,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <dirent.h>
+#include <link.h>
 #include <map>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include <gpiod.h>
 
@@ -26,6 +29,44 @@ const auto &logger()
 {
 	static const auto l = log::category("gpiod");
 	return l;
+}
+
+constexpr size_t kMaxLibraryText = 256 * 1024; // libgpiod 1.6's is about 30 KiB
+
+/* An address in a mapped page of this process (mincore fails with ENOMEM for others). */
+bool mappedPage(uintptr_t address)
+{
+	static const auto page = uintptr_t(sysconf(_SC_PAGESIZE));
+	if (address < page || address > (uintptr_t(1) << 47))
+		return false;
+	unsigned char resident = 0;
+	return mincore(reinterpret_cast<void *>(address & ~(page - 1)), page, &resident) == 0;
+}
+
+/* The executable segment of the shared object that holds address (its code). */
+std::pair<const void *, size_t> libraryText(const void *address)
+{
+	struct Search {
+		uintptr_t address;
+		std::pair<const void *, size_t> found{nullptr, 0};
+	} search{reinterpret_cast<uintptr_t>(address)};
+	dl_iterate_phdr(
+		[](dl_phdr_info *info, size_t, void *data) {
+			auto *s = static_cast<Search *>(data);
+			for (int i = 0; i < info->dlpi_phnum; ++i) {
+				const ElfW(Phdr) &ph = info->dlpi_phdr[i];
+				if (ph.p_type != PT_LOAD || !(ph.p_flags & PF_X))
+					continue;
+				const uintptr_t begin = info->dlpi_addr + ph.p_vaddr;
+				if (s->address >= begin && s->address < begin + ph.p_memsz) {
+					s->found = {reinterpret_cast<const void *>(begin), size_t(ph.p_memsz)};
+					return 1;
+				}
+			}
+			return 0;
+		},
+		&search);
+	return search.found;
 }
 
 int lastErrno()
@@ -128,7 +169,20 @@ public:
 		for (const auto &entry : lines_) {
 			m.push_back({entry.second, 256});
 			m.push_back({&entry, sizeof(entry)});
+			/* and what a line points to: libgpiod 1.6 keeps the request's fd in a line_fd_handle
+			 * of its own (malloc'ed at the request, read by every value call). The struct is
+			 * opaque, so each aligned word of it that is the address of a mapped page has that
+			 * page locked (its chip, its fd handle; at most a page or two more than needed). */
+			const auto *words = reinterpret_cast<const uintptr_t *>(entry.second);
+			for (size_t i = 0; i < 256 / sizeof(uintptr_t); ++i)
+				if (mappedPage(words[i]))
+					m.push_back({reinterpret_cast<const void *>(words[i]), 16});
 		}
+		/* libgpiod's own code (gpiod_line_set_value and what it calls: a few pages). */
+		/* Not when libgpiod is linked in statically: that segment is the whole program's. */
+		if (const auto text = libraryText(reinterpret_cast<const void *>(&gpiod_line_set_value));
+		    text.second && text.second <= kMaxLibraryText)
+			m.push_back(text);
 		return m;
 	}
 

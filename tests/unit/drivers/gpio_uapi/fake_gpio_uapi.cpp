@@ -202,6 +202,33 @@ void FakeGpioUapi::watchAllocations(int tid)
 	watched_ = tid;
 }
 
+void FakeGpioUapi::recordAllocationsFrom(const void *codeBegin, size_t length)
+{
+	recordEnd_ = 0;
+	if (!length)
+		return; // stopped: what was recorded stays
+	recorded_ = 0;
+	recordBegin_ = uintptr_t(codeBegin);
+	recordEnd_ = uintptr_t(codeBegin) + length;
+}
+
+std::vector<std::pair<uintptr_t, size_t>> FakeGpioUapi::recordedAllocations() const
+{
+	const size_t n = std::min<size_t>(recorded_.load(), 256);
+	return std::vector<std::pair<uintptr_t, size_t>>(records_, records_ + n);
+}
+
+void FakeGpioUapi::noteAlloc(void *p, size_t n, void *caller)
+{
+	const auto c = uintptr_t(caller);
+	const uintptr_t end = recordEnd_.load(std::memory_order_relaxed);
+	if (!p || !end || c < recordBegin_.load(std::memory_order_relaxed) || c >= end)
+		return;
+	const size_t i = recorded_++;
+	if (i < 256)
+		records_[i] = {uintptr_t(p), n};
+}
+
 void FakeGpioUapi::countAlloc()
 {
 	const int w = watched_.load(std::memory_order_relaxed);
@@ -543,5 +570,11 @@ void relicscanFakeGpioCountAlloc(void)
 	/* Before the instance exists (static init, its own construction) nothing is watched. */
 	if (FakeGpioUapi *f = relicscan::drivers::test::gInstance.load(std::memory_order_acquire))
 		f->countAlloc();
+}
+
+void relicscanFakeGpioNoteAlloc(void *p, size_t n, void *caller)
+{
+	if (FakeGpioUapi *f = relicscan::drivers::test::gInstance.load(std::memory_order_acquire))
+		f->noteAlloc(p, n, caller);
 }
 }

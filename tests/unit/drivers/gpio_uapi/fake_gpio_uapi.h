@@ -55,6 +55,10 @@ public:
 	/* Allocations made by thread tid while it is outside the fake (0: count nothing). */
 	void watchAllocations(int tid);
 	uint64_t allocations() const { return allocations_.load(); }
+	/* Records the blocks malloc or calloc returned to code in [codeBegin, codeBegin + length)
+	 * (a library's text: libgpiod's), from any thread, up to 256; length 0 stops. */
+	void recordAllocationsFrom(const void *codeBegin, size_t length);
+	std::vector<std::pair<uintptr_t, size_t>> recordedAllocations() const;
 
 	// The shim's entry points.
 	bool open(const char *path, int &ret);
@@ -64,6 +68,7 @@ public:
 	bool access(const char *path, int &ret);
 	bool scandir(const char *dir, void *names, int (*filter)(const void *), int &ret);
 	void countAlloc();
+	void noteAlloc(void *p, size_t n, void *caller);
 
 private:
 	struct Line;
@@ -80,6 +85,9 @@ private:
 	std::atomic<int> watched_{0};
 	std::atomic<uint64_t> allocations_{0};
 	std::atomic<bool> active_{false};
+	std::atomic<uintptr_t> recordBegin_{0}, recordEnd_{0};
+	std::atomic<size_t> recorded_{0};
+	std::pair<uintptr_t, size_t> records_[256] = {}; // filled without allocating
 };
 
 } // namespace relicscan::drivers::test

@@ -9,7 +9,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <dlfcn.h>
 #include <fstream>
+#include <link.h>
 #include <numbers>
 #include <string>
 #include <sys/mman.h>
@@ -424,4 +426,100 @@ TEST_F(GpioUapi, LocksOnlyWhatTheSteppingThreadTouches)
 	EXPECT_LE(vmLockedKiB() - before, locked / 1024 + 4);
 	munmap(p, big);
 	ASSERT_EQ(table->rotateBy(kPi / 4), 0);
+}
+
+namespace {
+
+/* The executable segment of the shared object holding address. */
+std::pair<uintptr_t, size_t> textOf(const void *address)
+{
+	std::pair<uintptr_t, uintptr_t> s{uintptr_t(address), 0};
+	std::pair<uintptr_t, size_t> found{0, 0};
+	struct Ctx {
+		uintptr_t address;
+		std::pair<uintptr_t, size_t> *found;
+	} ctx{s.first, &found};
+	dl_iterate_phdr(
+		[](dl_phdr_info *info, size_t, void *data) {
+			auto *c = static_cast<Ctx *>(data);
+			for (int i = 0; i < info->dlpi_phnum; ++i) {
+				const ElfW(Phdr) &ph = info->dlpi_phdr[i];
+				const uintptr_t b = info->dlpi_addr + ph.p_vaddr;
+				if (ph.p_type == PT_LOAD && (ph.p_flags & PF_X) && c->address >= b && c->address < b + ph.p_memsz) {
+					*c->found = {b, size_t(ph.p_memsz)};
+					return 1;
+				}
+			}
+			return 0;
+		},
+		&ctx);
+	return found;
+}
+
+bool covered(const std::vector<std::pair<uintptr_t, size_t>> &regions, uintptr_t begin, size_t length)
+{
+	for (const auto &[b, n] : regions)
+		if (begin >= b && begin + length <= b + n)
+			return true;
+	return false;
+}
+
+} // namespace
+
+/* What the stepping thread touches is inside what enable() locks, checked through the lock call
+ * (a test's: no mlock, so no CAP_IPC_LOCK or RLIMIT_MEMLOCK needed): every block libgpiod
+ * allocated for the table's lines (the line structs and the line_fd_handle each request keeps
+ * its fd in), libgpiod's code, and the move's schedule, options and stats (in the table object,
+ * not on the caller's stack). */
+TEST_F(GpioUapi, LockedRegionsHoldWhatTheSteppingThreadTouches)
+{
+	if (!relicscanFakeGpioCountsAllocs())
+		GTEST_SKIP() << "allocations are not seen under the sanitizers";
+	TableWorld world;
+	world.chip = chip;
+	world.attach(fake());
+	void *setValue = dlsym(RTLD_DEFAULT, "gpiod_line_set_value");
+	ASSERT_NE(setValue, nullptr);
+	const auto gpiodText = textOf(setValue);
+	ASSERT_GT(gpiodText.second, 0u);
+	auto opened = openGpiodChip("/dev/gpiochip0");
+	ASSERT_TRUE(opened.ok()) << opened.message();
+	TurntableConfig c = tableConfig();
+	c.lockMemory = true;
+	fake().recordAllocationsFrom(reinterpret_cast<const void *>(gpiodText.first), gpiodText.second);
+	auto made = GpioTurntable::create(c, std::move(opened.value()), std::make_unique<MonotonicClock>());
+	fake().recordAllocationsFrom(nullptr, 0);
+	ASSERT_TRUE(made.ok()) << made.message();
+	auto &table = *made.value();
+	const auto blocks = fake().recordedAllocations();
+	std::vector<std::pair<uintptr_t, size_t>> asked;
+	table.setMemoryLock([&](const void *address, size_t length, bool lock) {
+		if (lock)
+			asked.push_back({uintptr_t(address), length});
+		return 0;
+	});
+	ASSERT_EQ(table.enable(true), 0);
+	size_t total = 0;
+	for (const auto &r : asked)
+		total += r.second;
+	std::printf("[ figures ] %zu blocks libgpiod allocated for 4 lines (%zu bytes); %zu regions locked, %zu KiB\n",
+		    blocks.size(),
+		    [&] {
+			    size_t n = 0;
+			    for (const auto &b : blocks)
+				    n += b.second;
+			    return n;
+		    }(),
+		    asked.size(), total / 1024);
+	EXPECT_GE(blocks.size(), 8u); // a line and an fd handle per request: step, dir, enable, home
+	for (const auto &[b, n] : blocks)
+		EXPECT_TRUE(covered(asked, b, n)) << "libgpiod's block of " << n << " bytes at " << std::hex << b;
+	EXPECT_TRUE(covered(asked, gpiodText.first, gpiodText.second)) << "libgpiod's code";
+	for (const auto &[p, n] : table.jobMemory())
+		EXPECT_TRUE(covered(asked, uintptr_t(p), n)) << "the job";
+	EXPECT_EQ(table.lockedRegions().size(), asked.size());
+	EXPECT_EQ(table.lockedBytes(), total);
+	EXPECT_LT(total, 1024u * 1024); // not the process
+	ASSERT_EQ(table.rotateBy(kPi / 8), 0) << table.lastError();
+	EXPECT_GT(table.lastMoveStats().steps, 0);
 }

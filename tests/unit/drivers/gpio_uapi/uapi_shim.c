@@ -26,6 +26,7 @@ int relicscanFakeGpioAccess(const char *path, int *ret);
 int relicscanFakeGpioScandir(const char *dir, struct dirent ***names, int (*filter)(const struct dirent *),
 			     int (*compar)(const struct dirent **, const struct dirent **), int *ret);
 void relicscanFakeGpioCountAlloc(void);
+void relicscanFakeGpioNoteAlloc(void *p, size_t n, void *caller);
 
 static void *next(const char *name)
 {
@@ -136,13 +137,17 @@ extern void *__libc_realloc(void *, size_t);
 void *malloc(size_t n)
 {
 	relicscanFakeGpioCountAlloc();
-	return __libc_malloc(n);
+	void *p = __libc_malloc(n);
+	relicscanFakeGpioNoteAlloc(p, n, __builtin_return_address(0));
+	return p;
 }
 
 void *calloc(size_t n, size_t size)
 {
 	relicscanFakeGpioCountAlloc();
-	return __libc_calloc(n, size);
+	void *p = __libc_calloc(n, size);
+	relicscanFakeGpioNoteAlloc(p, n * size, __builtin_return_address(0));
+	return p;
 }
 
 void *realloc(void *p, size_t n)

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <pthread.h>
@@ -21,8 +22,10 @@ namespace relicscan::drivers {
  * move is planned by planMove() and executed by executeSchedule() on one stepping thread that
  * lives as long as the table (made at the first enable(), SCHED_FIFO once when config.realtime);
  * lastMoveStats() says how late the steps went out. With config.lockMemory, enable() locks what
- * that thread touches (its own 128 KiB stack, this object, the chip's line structures and the
- * pages of the stepping code), not the whole process: mlockall(MCL_FUTURE) would also lock every
+ * that thread touches (its own 128 KiB stack, this object with the job it runs: schedule,
+ * options and stats are copied into it, not read from the caller's stack; the chip's and
+ * libgpiod's line structures with the blocks they point to, libgpiod's code and the pages of the
+ * stepping code), not the whole process: mlockall(MCL_FUTURE) would also lock every
  * later camera, display and image buffer. A refusal (RLIMIT_MEMLOCK) is logged, not fatal.
  * Homing turns in the positive direction at homeSpeedDegS until HOME becomes active (first
  * backing off if it already is), fails with -ETIMEDOUT after homeTimeoutS and with -EIO after
@@ -45,6 +48,16 @@ public:
 	size_t lockedBytes() const { return lockedBytes_; }
 	/* The stepping thread's id (gettid), 0 before the first enable(). */
 	pid_t steppingThreadId() const { return steppingTid_.load(); }
+	/* The page-aligned regions locked (begin, length), and the lock call itself: mlock()
+	 * (0 or -errno; lock false: munlock) unless a test puts its own before enable(). */
+	const std::vector<std::pair<uintptr_t, size_t>> &lockedRegions() const { return lockedRegions_; }
+	using MemoryLock = std::function<int(const void *address, size_t length, bool lock)>;
+	void setMemoryLock(MemoryLock lock) { memoryLock_ = std::move(lock); }
+	/* What the stepping thread reads and writes of a move (inside this object). */
+	std::vector<std::pair<const void *, size_t>> jobMemory() const
+	{
+		return {{&job_, sizeof(job_)}};
+	}
 
 protected:
 	int doEnable(bool on) override;
@@ -82,18 +95,21 @@ private:
 	bool memoryLocked_ = false;
 	size_t lockedBytes_ = 0;
 	std::vector<std::pair<uintptr_t, size_t>> lockedRegions_; // unlocked with the table
+	MemoryLock memoryLock_;
 
-	/* The stepping thread and the one job it runs at a time (no allocation per move). */
+	/* The stepping thread and the one job it runs at a time (no allocation per move): copied in
+	 * and out, so that all it touches is in this (locked) object, not on the caller's stack. */
 	struct Job {
-		const StepSchedule *schedule = nullptr;
-		const ExecuteOptions *options = nullptr;
+		StepSchedule schedule;
+		ExecuteOptions options;
 		StopToken stop;
-		ExecutionStats *stats = nullptr;
+		ExecutionStats stats;
 		int result = 0;
 	};
 	std::mutex jobMutex_;
 	std::condition_variable jobCv_;
-	Job *job_ = nullptr;
+	Job job_;
+	bool jobPending_ = false;
 	bool jobDone_ = false;
 	bool quit_ = false;
 	bool threadStarted_ = false;
