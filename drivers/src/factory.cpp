@@ -191,7 +191,10 @@ Result<std::unique_ptr<StatusLed>> createStatusLed(const StatusLedConfig &config
 
 Result<std::unique_ptr<Camera>> createCamera(const CameraConfig &config)
 {
-	return create<Camera>(DeviceKind::Camera, config);
+	auto camera = create<Camera>(DeviceKind::Camera, config);
+	if (camera)
+		camera.value()->setConfiguredControls(config.controls);
+	return camera;
 }
 
 Result<std::unique_ptr<Projector>> createProjector(const ProjectorConfig &config)

@@ -312,6 +312,9 @@ void exerciseDisplayAndCamera(const CameraConfig &cc, const ProjectorConfig &pc,
 			std::snprintf(b, sizeof(b), "streaming %ux%u %s at %.2f fps", f.width, f.height,
 				      pixelFormatName(f.format), f.fps);
 			t.say("camera", camera->description() + ": " + b);
+			/* as the device has them (V4L2: read back from the driver), after the config's */
+			t.say("camera", "controls: " + describeControls(camera->readControls()) +
+						(cc.controls.any() ? " (asked: " + describeControls(cc.controls) + ")" : ""));
 		}
 	}
 

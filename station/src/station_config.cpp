@@ -463,7 +463,8 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			return failed();
 	}
 	{
-		Section s(file, root, "camera", {"width", "height", "pixel_format", "fps", "exposure_us", "gain"}, error);
+		Section s(file, root, "camera",
+			  {"width", "height", "pixel_format", "fps", "exposure_us", "gain", "white_balance_k"}, error);
 		auto &cam = c.camera;
 		cam.device = c.drivers.camera;
 		int w = int(cam.format.width), h = int(cam.format.height);
@@ -482,6 +483,13 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			cam.controls.exposureUs = exposure;
 		if (gain > 0)
 			cam.controls.analogueGain = gain;
+		/* A fixed white balance (colour temperature), 0: automatic. */
+		double wb = 0;
+		s.real("white_balance_k", 0.0, 20'000.0, wb);
+		if (s.ok() && wb > 0 && wb < 1000)
+			s.fail("white_balance_k", number(wb) + " is not 0 (automatic) or 1000..20000");
+		if (wb > 0)
+			cam.controls.whiteBalanceK = wb;
 		if (!s.ok())
 			return failed();
 	}
@@ -694,6 +702,7 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"pixel_format", c.camera.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8"},
 		  {"fps", c.camera.format.fps},
 		  {"exposure_us", c.camera.controls.exposureUs.value_or(0.0)},
+		  {"white_balance_k", c.camera.controls.whiteBalanceK.value_or(0.0)},
 		  {"gain", c.camera.controls.analogueGain.value_or(0.0)}}},
 		{"projector", {{"connector", c.projector.connector}, {"mode", c.projector.mode}}},
 		{"button",

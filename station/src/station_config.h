@@ -33,7 +33,9 @@ namespace relicscan::station {
  *            settle_ms (0..10000, default 0: the plate's settle time after a move, no frame exposed
  *            before it; hw-check measures it), step_late_limit_us (0..1000000, default 20000: a
  *            step this late fails the move; 0: no limit), step_pulse_us (0.1..1000, default 2)
- * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure_us (0: auto), gain (0: auto)
+ * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure_us (0: auto), gain (0: auto),
+ *            white_balance_k (0: auto, else 1000..20000); the three are applied when the camera opens
+ *            (a control the camera lacks fails it with one line) and read back
  * [projector] connector, mode
  * [button]   active_low, bias ("as-is" | "pull-up" | "pull-down" | "disabled"), long_press_ms
  *            (default 2000), debounce_ms

@@ -2,7 +2,9 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 
+#include "relicscan/common/log.h"
 #include "relicscan/drivers/clock.h"
 
 namespace relicscan::drivers {
@@ -23,7 +25,43 @@ int Camera::open(const CameraFormat &requested)
 	clearError();
 	format_ = granted;
 	open_ = true;
+	applied_ = {};
+	if (configured_.any()) {
+		if ((ret = setControls(configured_)) < 0) {
+			const std::string why = lastError();
+			doClose();
+			open_ = false;
+			return fail(ret, why + " (the [camera] controls of the config)");
+		}
+		log::category("camera")->info("{}: controls {}", description(), describeControls(readControls()));
+	}
 	return 0;
+}
+
+std::string describeControls(const CameraControls &c)
+{
+	char b[96];
+	std::string s;
+	auto add = [&](const std::string &part) { s += (s.empty() ? "" : ", ") + part; };
+	if (c.exposureUs) {
+		std::snprintf(b, sizeof b, "exposure %.0f us", *c.exposureUs);
+		add(b);
+	} else if (c.autoExposure) {
+		add(*c.autoExposure ? "auto exposure" : "auto exposure off");
+	}
+	if (c.analogueGain) {
+		std::snprintf(b, sizeof b, "gain %.2f", *c.analogueGain);
+		add(b);
+	}
+	if (c.colourGains) {
+		std::snprintf(b, sizeof b, "colour gains %.2f/%.2f", c.colourGains->first, c.colourGains->second);
+		add(b);
+	}
+	if (c.whiteBalanceK) {
+		std::snprintf(b, sizeof b, "white balance %.0f K", *c.whiteBalanceK);
+		add(b);
+	}
+	return s.empty() ? "as the camera has them" : s;
 }
 
 int Camera::setControls(const CameraControls &controls)
@@ -37,7 +75,24 @@ int Camera::setControls(const CameraControls &controls)
 	if (controls.whiteBalanceK &&
 	    !(*controls.whiteBalanceK >= 1000.0 && *controls.whiteBalanceK <= 20000.0))
 		return fail(-EINVAL, "setControls: whiteBalanceK must be in [1000, 20000]");
-	return doSetControls(controls);
+	const int ret = doSetControls(controls);
+	if (ret == 0) {
+		if (controls.exposureUs) {
+			applied_.exposureUs = controls.exposureUs;
+			applied_.autoExposure.reset();
+		} else if (controls.autoExposure) {
+			applied_.autoExposure = controls.autoExposure;
+			if (*controls.autoExposure)
+				applied_.exposureUs.reset();
+		}
+		if (controls.analogueGain)
+			applied_.analogueGain = controls.analogueGain;
+		if (controls.whiteBalanceK)
+			applied_.whiteBalanceK = controls.whiteBalanceK;
+		if (controls.colourGains)
+			applied_.colourGains = controls.colourGains;
+	}
+	return ret;
 }
 
 int Camera::start()

@@ -319,6 +319,40 @@ int V4l2Camera::doSetControls(const CameraControls &controls)
 	return 0;
 }
 
+CameraControls V4l2Camera::doReadControls() const
+{
+	/* From the driver (G_CTRL): what it set, in the units setControls() takes. */
+	CameraControls c;
+	auto get = [&](uint32_t id, int32_t &value, v4l2_queryctrl *info = nullptr) {
+		v4l2_queryctrl q{};
+		q.id = id;
+		if (io_->ioctl(fd_, VIDIOC_QUERYCTRL, &q) < 0 || (q.flags & V4L2_CTRL_FLAG_DISABLED))
+			return false;
+		v4l2_control v{};
+		v.id = id;
+		if (io_->ioctl(fd_, VIDIOC_G_CTRL, &v) < 0)
+			return false;
+		value = v.value;
+		if (info)
+			*info = q;
+		return true;
+	};
+	int32_t v = 0;
+	if (get(V4L2_CID_EXPOSURE_AUTO, v)) {
+		c.autoExposure = v != V4L2_EXPOSURE_MANUAL;
+		if (v == V4L2_EXPOSURE_MANUAL && get(V4L2_CID_EXPOSURE_ABSOLUTE, v))
+			c.exposureUs = double(v) * 100.0;
+	}
+	v4l2_queryctrl q{};
+	if (get(V4L2_CID_ANALOGUE_GAIN, v, &q) || get(V4L2_CID_GAIN, v, &q)) {
+		const double unity = q.default_value > 0 ? q.default_value : std::max(1, q.minimum);
+		c.analogueGain = double(v) / unity;
+	}
+	if (get(V4L2_CID_AUTO_WHITE_BALANCE, v) && v == 0 && get(V4L2_CID_WHITE_BALANCE_TEMPERATURE, v))
+		c.whiteBalanceK = double(v);
+	return c;
+}
+
 int V4l2Camera::queue(uint32_t index)
 {
 	v4l2_buffer b{};

@@ -39,6 +39,7 @@ TEST(HwCheck, ExerciseWithMocksRunsToTheEndAndFails)
 	EXPECT_EQ(r.exitCode, 4) << r.out;
 	EXPECT_NE(r.out.find("projector: FAILED: show: no flip event"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("camera: mock camera: streaming 1280x960 grey8"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("camera: controls: as the camera has them"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("led: skipped (no --led line)"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("hw-check: "), std::string::npos) << r.out;
 	EXPECT_EQ(r.out.find("Segmentation"), std::string::npos);
@@ -114,7 +115,7 @@ TEST(HwCheck, TheStationsConfigGivesTheButtonLedCameraAndProjector)
 		FILE *f = std::fopen(path.c_str(), "w");
 		ASSERT_NE(f, nullptr);
 		std::fputs("[drivers]\nturntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock:timeout\"\n"
-			   "led = \"gpiod:/dev/gpiochip-absent:5\"\n",
+			   "led = \"gpiod:/dev/gpiochip-absent:5\"\n[camera]\nexposure_us = 8000\ngain = 2\n",
 			   f);
 		std::fclose(f);
 	}
@@ -127,6 +128,10 @@ TEST(HwCheck, TheStationsConfigGivesTheButtonLedCameraAndProjector)
 	EXPECT_NE(r.out.find("button: skipped (" + path + " has button = \"none\")"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("projector: FAILED: show: no flip event"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("camera: mock camera: streaming 1280x960 grey8"), std::string::npos) << r.out;
+	/* the file's controls applied at open and printed as the camera has them */
+	EXPECT_NE(r.out.find("camera: controls: exposure 8000 us, gain 2.00 (asked: exposure 8000 us, gain 2.00)"),
+		  std::string::npos)
+		<< r.out;
 	EXPECT_NE(r.out.find("hw-check: "), std::string::npos) << r.out;
 
 	/* The command line still chooses the camera and projector: a working mock projector. */

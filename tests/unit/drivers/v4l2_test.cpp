@@ -901,3 +901,44 @@ TEST(V4l2Camera, ExposureChangeWhileFramesAreInFlight)
 		EXPECT_GE(c.cam->staleDropped(), 1u);
 	}
 }
+
+/* The config's controls (what the factory sets) are applied by open() and read back from the
+ * driver with G_CTRL, in setControls()' units; a control the camera lacks fails open(), the
+ * device closed, with one line naming it. */
+TEST(V4l2Camera, ConfiguredControlsAppliedAtOpenAndReadBack)
+{
+	auto d = webcam();
+	Cam c(d);
+	CameraControls wanted;
+	wanted.exposureUs = 8000;
+	wanted.analogueGain = 2.0;
+	wanted.whiteBalanceK = 5000;
+	c.cam->setConfiguredControls(wanted);
+	ASSERT_EQ(c.cam->open({640, 480, PixelFormat::Grey8, 15}), 0) << c.cam->lastError();
+	EXPECT_EQ(d->controls.at(V4L2_CID_EXPOSURE_AUTO).value, V4L2_EXPOSURE_MANUAL);
+	EXPECT_EQ(d->controls.at(V4L2_CID_EXPOSURE_ABSOLUTE).value, 80);
+	EXPECT_EQ(d->controls.at(V4L2_CID_GAIN).value, 64); // twice the default, taken as unity
+	EXPECT_EQ(d->controls.at(V4L2_CID_AUTO_WHITE_BALANCE).value, 0);
+	EXPECT_EQ(d->controls.at(V4L2_CID_WHITE_BALANCE_TEMPERATURE).value, 5000);
+	/* what the driver has, not what was asked: it rounds the temperature to its own steps */
+	d->controls.at(V4L2_CID_WHITE_BALANCE_TEMPERATURE).value = 4990;
+	const CameraControls back = c.cam->readControls();
+	EXPECT_EQ(back.exposureUs.value_or(0), 8000.0);
+	EXPECT_EQ(back.analogueGain.value_or(0), 2.0);
+	EXPECT_EQ(back.whiteBalanceK.value_or(0), 4990.0);
+	EXPECT_FALSE(back.autoExposure.value_or(true));
+	EXPECT_EQ(describeControls(back), "exposure 8000 us, gain 2.00, white balance 4990 K");
+	c.cam->close();
+
+	auto bare = webcam();
+	bare->controls.erase(V4L2_CID_WHITE_BALANCE_TEMPERATURE);
+	Cam b(bare);
+	b.cam->setConfiguredControls(wanted);
+	EXPECT_EQ(b.cam->open({640, 480, PixelFormat::Grey8, 15}), -ENOTSUP);
+	const std::string why = b.cam->lastError();
+	EXPECT_NE(why.find("no white balance temperature control"), std::string::npos) << why;
+	EXPECT_NE(why.find("[camera] controls of the config"), std::string::npos) << why;
+	EXPECT_EQ(why.find('\n'), std::string::npos) << why;
+	EXPECT_FALSE(b.cam->isOpen());
+	EXPECT_EQ(bare->closes, 1); // the node closed again
+}

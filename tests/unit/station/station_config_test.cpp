@@ -527,3 +527,23 @@ TEST(StationConfig, TurntableTimingKeys)
 		EXPECT_EQ(m.find('\n'), std::string::npos) << m;
 	}
 }
+
+/* [camera] white_balance_k: 0 leaves white balance automatic, 1000..20000 fixes it. */
+TEST(StationConfig, CameraWhiteBalanceKey)
+{
+	const StationConfigResult d = parseStationConfig("", "empty.toml");
+	ASSERT_TRUE(d.status.ok()) << d.status.message();
+	EXPECT_FALSE(d.config.camera.controls.whiteBalanceK.has_value());
+	const StationConfigResult r = parseStationConfig("[camera]\nwhite_balance_k = 4600\n", "station.toml");
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_EQ(r.config.camera.controls.whiteBalanceK.value_or(0), 4600.0);
+	EXPECT_EQ(stationConfigJson(r.config)["camera"]["white_balance_k"].get<double>(), 4600.0);
+	for (const char *bad : {"[camera]\nwhite_balance_k = 500\n", "[camera]\nwhite_balance_k = 30000\n",
+				"[camera]\nwhite_balance_k = \"warm\"\n"}) {
+		SCOPED_TRACE(bad);
+		const StationConfigResult e = parseStationConfig(bad, "station.toml");
+		ASSERT_FALSE(e.status.ok());
+		EXPECT_NE(e.status.message().find("[camera] white_balance_k"), std::string::npos) << e.status.message();
+		EXPECT_EQ(e.status.message().find('\n'), std::string::npos);
+	}
+}

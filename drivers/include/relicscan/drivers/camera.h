@@ -27,7 +27,12 @@ struct CameraControls {
 	 * wins over whiteBalanceK, which is turned into gains by a blackbody approximation there. */
 	std::optional<std::pair<double, double>> colourGains;
 	std::optional<bool> autoExposure;    // explicit AE on/off (ignored when exposureUs is set)
+
+	bool any() const { return exposureUs || analogueGain || whiteBalanceK || colourGains || autoExposure; }
 };
+
+/* "exposure 8000 us, gain 2.00, white balance 4600 K" (what is set; "as the camera has them"). */
+std::string describeControls(const CameraControls &controls);
 
 struct CameraConfig {
 	std::string device = "mock"; // "v4l2:/dev/video0", "libcamera:0" (index or id), "sim", "mock"
@@ -60,6 +65,14 @@ public:
 	/* The granted format (valid after open()). */
 	const CameraFormat &format() const { return format_; }
 
+	/* Controls open() applies once the device is open (the factory sets them from the config's
+	 * [camera] keys): a control the camera lacks fails open() with its reason, the device closed. */
+	void setConfiguredControls(const CameraControls &controls) { configured_ = controls; }
+	const CameraControls &configuredControls() const { return configured_; }
+	/* The controls as the device has them now (V4L2: read back from the driver; otherwise those
+	 * applied). Open only. */
+	CameraControls readControls() const { return doReadControls(); }
+
 protected:
 	virtual int doOpen(const CameraFormat &requested, CameraFormat &granted) = 0;
 	virtual int doSetControls(const CameraControls &controls) = 0;
@@ -68,9 +81,13 @@ protected:
 	virtual void doClose() = 0;
 	/* deadlineNs is absolute CLOCK_MONOTONIC. */
 	virtual int doGrab(int64_t notBeforeNs, int64_t deadlineNs, Frame &frame) = 0;
+	/* What the device reports; by default the controls set since open(). */
+	virtual CameraControls doReadControls() const { return applied_; }
 
 private:
 	CameraFormat format_;
+	CameraControls configured_;
+	CameraControls applied_;
 	bool open_ = false;
 	bool streaming_ = false;
 };

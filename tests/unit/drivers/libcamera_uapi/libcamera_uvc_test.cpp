@@ -214,3 +214,43 @@ TEST_F(LibcameraUvc, ControlsTheCameraLacksAreRefused)
 	EXPECT_EQ(fake().controlValues().at(V4L2_CID_EXPOSURE_ABSOLUTE), 500);
 	camera->close();
 }
+
+/* The config's [camera] controls reach the camera through the factory with no setControls() call
+ * (before, the backends were built from bufferCount alone and every scan ran on auto exposure):
+ * open() applies them, the fake's V4L2 node has them, and readControls() says so. A control the
+ * camera lacks (white balance on UVC through libcamera) fails open() with one line naming it. */
+TEST_F(LibcameraUvc, TheConfigsControlsReachTheCameraAtOpen)
+{
+	CameraConfig c;
+	c.device = "libcamera:0";
+	c.format = vga();
+	c.controls.exposureUs = 20000;
+	c.controls.analogueGain = 2.0;
+	auto made = createCamera(c);
+	ASSERT_TRUE(made) << made.message();
+	auto &camera = *made.value();
+	ASSERT_EQ(camera.open(vga()), 0) << camera.lastError();
+	ASSERT_EQ(camera.start(), 0) << camera.lastError();
+	Frame f;
+	ASSERT_EQ(camera.grab(monotonicNowNs(), 2 * kNsPerS, f), 0) << camera.lastError();
+	const auto v = fake().controlValues();
+	EXPECT_EQ(v.at(V4L2_CID_EXPOSURE_AUTO), V4L2_EXPOSURE_MANUAL);
+	EXPECT_EQ(v.at(V4L2_CID_EXPOSURE_ABSOLUTE), 200);
+	EXPECT_EQ(v.at(V4L2_CID_GAIN), 85);
+	EXPECT_TRUE(fakeFrame(f, 20'000'000)); // exposed 20 ms before its readout: the manual exposure
+	const CameraControls back = camera.readControls();
+	EXPECT_EQ(back.exposureUs.value_or(0), 20000.0);
+	EXPECT_EQ(back.analogueGain.value_or(0), 2.0);
+	EXPECT_EQ(describeControls(back), "exposure 20000 us, gain 2.00");
+	camera.close();
+
+	c.controls.whiteBalanceK = 5000;
+	auto lacking = createCamera(c);
+	ASSERT_TRUE(lacking) << lacking.message();
+	EXPECT_EQ(lacking.value()->open(vga()), -ENOTSUP);
+	const std::string why = lacking.value()->lastError();
+	EXPECT_NE(why.find("no ColourGains control"), std::string::npos) << why;
+	EXPECT_NE(why.find("[camera] controls of the config"), std::string::npos) << why;
+	EXPECT_EQ(why.find('\n'), std::string::npos) << why;
+	EXPECT_FALSE(lacking.value()->isOpen());
+}

@@ -49,6 +49,7 @@ protected:
 	int doStop() override;
 	void doClose() override;
 	int doGrab(int64_t notBeforeNs, int64_t deadlineNs, Frame &frame) override;
+	CameraControls doReadControls() const override;
 
 private:
 	struct Buffer {
