@@ -7,9 +7,11 @@
 
 #include "relicscan/common/log.h"
 
-namespace relicscan::drivers {
+namespace relicscan::drivers
+{
 
-namespace {
+namespace
+{
 
 double meanAbsDiff(const Frame &a, const Frame &b)
 {
@@ -52,7 +54,8 @@ SettleResult measureSettleTime(Turntable &table, Camera &camera, const SettleOpt
 			break;
 	}
 	if (frames.size() < 8)
-		return failWith(-EINVAL, "only " + std::to_string(frames.size()) + " frames in the window");
+		return failWith(
+		    -EINVAL, "only " + std::to_string(frames.size()) + " frames in the window");
 	const Frame &still = frames.back();
 	for (size_t i = 0; i + 1 < frames.size(); ++i)
 		r.diffs.push_back({frames[i].timestampNs - end, meanAbsDiff(frames[i], still)});
@@ -63,17 +66,19 @@ SettleResult measureSettleTime(Turntable &table, Camera &camera, const SettleOpt
 			r.floorDiff = std::max(r.floorDiff, r.diffs[i].second);
 	}
 	if (r.floorDiff > r.peakDiff / 2 && r.peakDiff > o.minLevel)
-		return failWith(-EAGAIN, "did not settle within the window (the last quarter differs by " +
-						 std::to_string(r.floorDiff) + ", the peak " + std::to_string(r.peakDiff) +
-						 "): a longer window, or is the plate still moving?");
+		return failWith(-EAGAIN,
+		    "did not settle within the window (the last quarter differs by "
+			+ std::to_string(r.floorDiff) + ", the peak " + std::to_string(r.peakDiff)
+			+ "): a longer window, or is the plate still moving?");
 	r.threshold = std::max(o.minLevel, o.noiseFactor * r.floorDiff);
 	size_t first = n; // the first frame after which none is above the threshold
 	while (first > 0 && r.diffs[first - 1].second <= r.threshold)
 		--first;
 	r.settleNs = first < n ? std::max<int64_t>(0, r.diffs[first].first) : r.diffs.back().first;
-	log::category("turntable")->info("settle time: {:.0f} ms after the move (differences peak {:.1f}, floor {:.2f}, "
-					 "threshold {:.2f}; {} frames)",
-					 r.settleNs / 1e6, r.peakDiff, r.floorDiff, r.threshold, frames.size());
+	log::category("turntable")
+	    ->info("settle time: {:.0f} ms after the move (differences peak {:.1f}, floor {:.2f}, "
+		   "threshold {:.2f}; {} frames)",
+		r.settleNs / 1e6, r.peakDiff, r.floorDiff, r.threshold, frames.size());
 	return r;
 }
 

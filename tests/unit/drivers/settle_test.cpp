@@ -12,14 +12,16 @@
 
 using namespace relicscan::drivers;
 
-namespace {
+namespace
+{
 
 struct Rig {
 	MockTurntable table;
 	MockCamera camera;
 	RingingPlate plate;
 
-	explicit Rig(const RingingPlate &p) : plate(p)
+	explicit Rig(const RingingPlate &p)
+	    : plate(p)
 	{
 		camera.setGenerator([this](Frame &f) { plate.render(table, f); });
 		EXPECT_EQ(table.enable(true), 0);
@@ -45,9 +47,11 @@ TEST(SettleTime, FoundFromFrameDifferencesOfARingingPlate)
 		ASSERT_EQ(r.status, 0) << r.message;
 		const int64_t truth = p.ringNs(0.05);
 		const int64_t period = 1'000'000'000 / 30;
-		std::printf("[ figures ] plate ringing %.0f ms decay (within 0.05 px after %.0f ms): settle measured %.0f ms "
+		std::printf("[ figures ] plate ringing %.0f ms decay (within 0.05 px after %.0f "
+			    "ms): settle measured %.0f ms "
 			    "(differences peak %.1f, floor %.2f, %zu frames)\n",
-			    decay / 1e6, truth / 1e6, r.settleNs / 1e6, r.peakDiff, r.floorDiff, r.diffs.size());
+		    decay / 1e6, truth / 1e6, r.settleNs / 1e6, r.peakDiff, r.floorDiff,
+		    r.diffs.size());
 		EXPECT_LE(r.settleNs, truth + period);
 		EXPECT_GE(r.settleNs, truth - int64_t(1e9 / p.frequencyHz / 2) - period);
 		EXPECT_GT(r.peakDiff, 50.0); // the first frames swing by pixels

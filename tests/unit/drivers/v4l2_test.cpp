@@ -531,8 +531,9 @@ TEST(V4l2Camera, MjpegExtraneousBytesKeepTheFrame)
 		f.allocate(64, 48, PixelFormat::Rgb8);
 		std::string why;
 		ASSERT_EQ(decodeJpeg(stray.data(), stray.size(), f, &why), 0) << why;
-		if (marker != 0xd9) // before EOI the entropy decoder may take them as fill bits, silently
+		if (marker != 0xd9) { // before EOI the entropy decoder may take them as fill bits, silently
 			EXPECT_NE(why.find("extraneous bytes before marker"), std::string::npos) << why;
+		}
 		EXPECT_EQ(f.data, want.data) << "the pixels are the clean JPEG's, marker " << std::hex << int(marker);
 	}
 

@@ -8,7 +8,8 @@
 #include "relicscan/drivers/camera.h"
 #include "relicscan/drivers/turntable.h"
 
-namespace relicscan::drivers {
+namespace relicscan::drivers
+{
 
 /*
  * How long the plate (and what stands on it) rings after a move, from what the camera sees: one
@@ -28,18 +29,19 @@ struct SettleOptions {
 	double moveRad = 0.2617993877991494; // 15 degrees: a view's step of a 24-view scan
 	int64_t windowNs = 1'500'000'000;
 	int64_t grabTimeoutNs = 2'000'000'000;
-	double minLevel = 1.0;    // grey levels: differences below this are still
+	double minLevel = 1.0; // grey levels: differences below this are still
 	double noiseFactor = 3.0; // times the floor
 };
 
 struct SettleResult {
-	int status = 0;       // 0, or a negative errno
-	std::string message;  // why not, in one line
+	int status = 0; // 0, or a negative errno
+	std::string message; // why not, in one line
 	int64_t settleNs = 0; // after the move's last step
 	double peakDiff = 0.0;
 	double floorDiff = 0.0;
 	double threshold = 0.0;
-	std::vector<std::pair<int64_t, double>> diffs; // per frame: exposure start after the move, difference
+	std::vector<std::pair<int64_t, double>>
+	    diffs; // per frame: exposure start after the move, difference
 };
 
 SettleResult measureSettleTime(Turntable &table, Camera &camera, const SettleOptions &options = {});

@@ -7,7 +7,8 @@
 #include "relicscan/drivers/image.h"
 #include "relicscan/drivers/turntable.h"
 
-namespace relicscan::drivers {
+namespace relicscan::drivers
+{
 
 /*
  * A plate that rings after a move: the image the camera sees is shifted sideways by a damped
@@ -27,12 +28,14 @@ struct RingingPlate {
 		if (sinceMoveNs < 0)
 			return 0.0;
 		const double t = double(sinceMoveNs) / 1e9;
-		return amplitudePx * std::exp(-double(sinceMoveNs) / double(decayNs)) *
-		       std::cos(2.0 * std::numbers::pi * frequencyHz * t);
+		return amplitudePx * std::exp(-double(sinceMoveNs) / double(decayNs))
+		    * std::cos(2.0 * std::numbers::pi * frequencyHz * t);
 	}
 	int64_t ringNs(double thresholdPx) const
 	{
-		return thresholdPx >= amplitudePx ? 0 : int64_t(double(decayNs) * std::log(amplitudePx / thresholdPx));
+		return thresholdPx >= amplitudePx
+		    ? 0
+		    : int64_t(double(decayNs) * std::log(amplitudePx / thresholdPx));
 	}
 	void render(const Turntable &table, Frame &frame) const
 	{
@@ -42,8 +45,10 @@ struct RingingPlate {
 			uint8_t *row = frame.row(y);
 			const double shade = 0.6 + 0.4 * double(y) / double(frame.height);
 			for (uint32_t x = 0; x < frame.width; ++x)
-				row[x] = uint8_t(std::lround(
-					128.0 + 100.0 * shade * std::sin(2.0 * std::numbers::pi * (double(x) - d) / 16.0)));
+				row[x] = uint8_t(std::lround(128.0
+				    + 100.0 * shade
+					* std::sin(
+					    2.0 * std::numbers::pi * (double(x) - d) / 16.0)));
 		}
 	}
 };
