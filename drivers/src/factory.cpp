@@ -173,7 +173,10 @@ std::vector<std::string> registeredSchemes(DeviceKind kind)
 
 Result<std::unique_ptr<Turntable>> createTurntable(const TurntableConfig &config)
 {
-	return create<Turntable>(DeviceKind::Turntable, config);
+	auto table = create<Turntable>(DeviceKind::Turntable, config);
+	if (table)
+		table.value()->setSettleNs(config.settleNs);
+	return table;
 }
 
 Result<std::unique_ptr<Button>> createButton(const ButtonConfig &config)
@@ -188,7 +191,10 @@ Result<std::unique_ptr<StatusLed>> createStatusLed(const StatusLedConfig &config
 
 Result<std::unique_ptr<Camera>> createCamera(const CameraConfig &config)
 {
-	return create<Camera>(DeviceKind::Camera, config);
+	auto camera = create<Camera>(DeviceKind::Camera, config);
+	if (camera)
+		camera.value()->setConfiguredControls(config.controls);
+	return camera;
 }
 
 Result<std::unique_ptr<Projector>> createProjector(const ProjectorConfig &config)

@@ -39,6 +39,7 @@ TEST(HwCheck, ExerciseWithMocksRunsToTheEndAndFails)
 	EXPECT_EQ(r.exitCode, 4) << r.out;
 	EXPECT_NE(r.out.find("projector: FAILED: show: no flip event"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("camera: mock camera: streaming 1280x960 grey8"), std::string::npos) << r.out;
+	EXPECT_NE(r.out.find("camera: controls: as the camera has them"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("led: skipped (no --led line)"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("hw-check: "), std::string::npos) << r.out;
 	EXPECT_EQ(r.out.find("Segmentation"), std::string::npos);
@@ -79,6 +80,10 @@ TEST(HwCheck, TheTurntableExerciseTakesTheStationsConfig)
 			     "): mock, max 45.0 deg/s, accel 90.0 deg/s^2, realtime, memory locked"),
 		  std::string::npos)
 		<< r.out;
+	EXPECT_NE(r.out.find("memory locked, step pulse 2.0 us, late limit 20.0 ms, settle 0 ms"), std::string::npos)
+		<< r.out;
+	EXPECT_NE(r.out.find("turntable: settle time not measured (no real camera in " + path + ")"), std::string::npos)
+		<< r.out;
 	/* A quarter of 400 full steps x 8 microsteps x 3 motor turns per table turn. */
 	EXPECT_NE(r.out.find("turntable: a quarter turn and back: 2400 microsteps each way"), std::string::npos) << r.out;
 
@@ -110,7 +115,7 @@ TEST(HwCheck, TheStationsConfigGivesTheButtonLedCameraAndProjector)
 		FILE *f = std::fopen(path.c_str(), "w");
 		ASSERT_NE(f, nullptr);
 		std::fputs("[drivers]\nturntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock:timeout\"\n"
-			   "led = \"gpiod:/dev/gpiochip-absent:5\"\n",
+			   "led = \"gpiod:/dev/gpiochip-absent:5\"\n[camera]\nexposure_us = 8000\ngain = 2\n",
 			   f);
 		std::fclose(f);
 	}
@@ -123,6 +128,10 @@ TEST(HwCheck, TheStationsConfigGivesTheButtonLedCameraAndProjector)
 	EXPECT_NE(r.out.find("button: skipped (" + path + " has button = \"none\")"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("projector: FAILED: show: no flip event"), std::string::npos) << r.out;
 	EXPECT_NE(r.out.find("camera: mock camera: streaming 1280x960 grey8"), std::string::npos) << r.out;
+	/* the file's controls applied at open and printed as the camera has them */
+	EXPECT_NE(r.out.find("camera: controls: exposure 8000 us, gain 2.00 (asked: exposure 8000 us, gain 2.00)"),
+		  std::string::npos)
+		<< r.out;
 	EXPECT_NE(r.out.find("hw-check: "), std::string::npos) << r.out;
 
 	/* The command line still chooses the camera and projector: a working mock projector. */

@@ -33,9 +33,13 @@ public:
 	/* A line the kernel holds (a driver's): requesting it is EBUSY. */
 	void holdLine(int chip, unsigned offset, const std::string &consumer);
 
-	/* Physical level of a line; sets an input and queues its edge event (if requested). */
+	/* Physical level of a line; sets an input and queues its edge event (if requested). As in
+	 * the kernel, a request queues at most 16 events: while 16 are unread, new ones are dropped
+	 * (the level still changes). */
 	int level(int chip, unsigned offset);
 	void driveInput(int chip, unsigned offset, int physical, int64_t timestampNs);
+	/* Events of a line dropped because its queue was full. */
+	uint64_t eventsDropped(int chip, unsigned offset);
 
 	/* Called (without the fake's lock) after an output line changed physically. */
 	std::function<void(int chip, unsigned offset, int physical, int64_t timeNs)> onOutput;
@@ -51,6 +55,10 @@ public:
 	/* Allocations made by thread tid while it is outside the fake (0: count nothing). */
 	void watchAllocations(int tid);
 	uint64_t allocations() const { return allocations_.load(); }
+	/* Records the blocks malloc or calloc returned to code in [codeBegin, codeBegin + length)
+	 * (a library's text: libgpiod's), from any thread, up to 256; length 0 stops. */
+	void recordAllocationsFrom(const void *codeBegin, size_t length);
+	std::vector<std::pair<uintptr_t, size_t>> recordedAllocations() const;
 
 	// The shim's entry points.
 	bool open(const char *path, int &ret);
@@ -60,6 +68,7 @@ public:
 	bool access(const char *path, int &ret);
 	bool scandir(const char *dir, void *names, int (*filter)(const void *), int &ret);
 	void countAlloc();
+	void noteAlloc(void *p, size_t n, void *caller);
 
 private:
 	struct Line;
@@ -76,6 +85,9 @@ private:
 	std::atomic<int> watched_{0};
 	std::atomic<uint64_t> allocations_{0};
 	std::atomic<bool> active_{false};
+	std::atomic<uintptr_t> recordBegin_{0}, recordEnd_{0};
+	std::atomic<size_t> recorded_{0};
+	std::pair<uintptr_t, size_t> records_[256] = {}; // filled without allocating
 };
 
 } // namespace relicscan::drivers::test

@@ -9,7 +9,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <dlfcn.h>
 #include <fstream>
+#include <link.h>
 #include <numbers>
 #include <string>
 #include <sys/mman.h>
@@ -329,6 +331,36 @@ TEST_F(GpioUapi, BouncingButtonGivesOnePress)
 	EXPECT_EQ(button.waitEvent(300 * kNsPerMs, e), -ETIMEDOUT); // no second press from the bounces
 }
 
+/* A press held 200 ms, then a release that bounces 17 times while the button is not read: the
+ * kernel keeps 16 events, the last (the release) is dropped, and the edges read say "pressed".
+ * The line's level says released: a press, not a long press that would cancel a scan. */
+TEST_F(GpioUapi, ReleaseLostPastTheEventQueueIsStillARelease)
+{
+	ButtonConfig bc;
+	bc.line = {int(kButton), true, GpioBias::PullUp};
+	fake().driveInput(chip, kButton, 1, monotonicNowNs()); // released: pulled up
+	auto c = openGpiodChip("gpiochip0");
+	ASSERT_TRUE(c.ok()) << c.message();
+	auto made = GpioButton::create(bc, std::move(c.value()), std::make_unique<MonotonicClock>());
+	ASSERT_TRUE(made.ok()) << made.message();
+	auto &button = *made.value();
+	ButtonEvent e;
+	const int64_t pressed = monotonicNowNs();
+	fake().driveInput(chip, kButton, 0, pressed);
+	ASSERT_EQ(button.waitEvent(0, e), -ETIMEDOUT); // the press edge read, not yet debounced
+	std::this_thread::sleep_for(std::chrono::milliseconds(200));
+	const int64_t r = monotonicNowNs();
+	for (int b = 0; b < 17; ++b) // release, press, ..., release: 17 edges 0.3 ms apart
+		fake().driveInput(chip, kButton, b % 2 == 0 ? 1 : 0, r + b * 300'000);
+	ASSERT_EQ(fake().eventsDropped(chip, kButton), 1u); // the final release
+	ASSERT_EQ(fake().level(chip, kButton), 1);          // released
+	ASSERT_EQ(button.waitEvent(3 * kNsPerS, e), 0) << button.lastError();
+	EXPECT_EQ(e.type, ButtonEventType::Press);
+	EXPECT_EQ(e.timestampNs, pressed);
+	EXPECT_EQ(button.waitEvent(int64_t(bc.longPressMs * kNsPerMs) + 300 * kNsPerMs, e), -ETIMEDOUT)
+		<< "a long press came after the release";
+}
+
 TEST_F(GpioUapi, SteppingThreadAllocatesNothingAndStays)
 {
 	TableWorld world;
@@ -394,4 +426,100 @@ TEST_F(GpioUapi, LocksOnlyWhatTheSteppingThreadTouches)
 	EXPECT_LE(vmLockedKiB() - before, locked / 1024 + 4);
 	munmap(p, big);
 	ASSERT_EQ(table->rotateBy(kPi / 4), 0);
+}
+
+namespace {
+
+/* The executable segment of the shared object holding address. */
+std::pair<uintptr_t, size_t> textOf(const void *address)
+{
+	std::pair<uintptr_t, uintptr_t> s{uintptr_t(address), 0};
+	std::pair<uintptr_t, size_t> found{0, 0};
+	struct Ctx {
+		uintptr_t address;
+		std::pair<uintptr_t, size_t> *found;
+	} ctx{s.first, &found};
+	dl_iterate_phdr(
+		[](dl_phdr_info *info, size_t, void *data) {
+			auto *c = static_cast<Ctx *>(data);
+			for (int i = 0; i < info->dlpi_phnum; ++i) {
+				const ElfW(Phdr) &ph = info->dlpi_phdr[i];
+				const uintptr_t b = info->dlpi_addr + ph.p_vaddr;
+				if (ph.p_type == PT_LOAD && (ph.p_flags & PF_X) && c->address >= b && c->address < b + ph.p_memsz) {
+					*c->found = {b, size_t(ph.p_memsz)};
+					return 1;
+				}
+			}
+			return 0;
+		},
+		&ctx);
+	return found;
+}
+
+bool covered(const std::vector<std::pair<uintptr_t, size_t>> &regions, uintptr_t begin, size_t length)
+{
+	for (const auto &[b, n] : regions)
+		if (begin >= b && begin + length <= b + n)
+			return true;
+	return false;
+}
+
+} // namespace
+
+/* What the stepping thread touches is inside what enable() locks, checked through the lock call
+ * (a test's: no mlock, so no CAP_IPC_LOCK or RLIMIT_MEMLOCK needed): every block libgpiod
+ * allocated for the table's lines (the line structs and the line_fd_handle each request keeps
+ * its fd in), libgpiod's code, and the move's schedule, options and stats (in the table object,
+ * not on the caller's stack). */
+TEST_F(GpioUapi, LockedRegionsHoldWhatTheSteppingThreadTouches)
+{
+	if (!relicscanFakeGpioCountsAllocs())
+		GTEST_SKIP() << "allocations are not seen under the sanitizers";
+	TableWorld world;
+	world.chip = chip;
+	world.attach(fake());
+	void *setValue = dlsym(RTLD_DEFAULT, "gpiod_line_set_value");
+	ASSERT_NE(setValue, nullptr);
+	const auto gpiodText = textOf(setValue);
+	ASSERT_GT(gpiodText.second, 0u);
+	auto opened = openGpiodChip("/dev/gpiochip0");
+	ASSERT_TRUE(opened.ok()) << opened.message();
+	TurntableConfig c = tableConfig();
+	c.lockMemory = true;
+	fake().recordAllocationsFrom(reinterpret_cast<const void *>(gpiodText.first), gpiodText.second);
+	auto made = GpioTurntable::create(c, std::move(opened.value()), std::make_unique<MonotonicClock>());
+	fake().recordAllocationsFrom(nullptr, 0);
+	ASSERT_TRUE(made.ok()) << made.message();
+	auto &table = *made.value();
+	const auto blocks = fake().recordedAllocations();
+	std::vector<std::pair<uintptr_t, size_t>> asked;
+	table.setMemoryLock([&](const void *address, size_t length, bool lock) {
+		if (lock)
+			asked.push_back({uintptr_t(address), length});
+		return 0;
+	});
+	ASSERT_EQ(table.enable(true), 0);
+	size_t total = 0;
+	for (const auto &r : asked)
+		total += r.second;
+	std::printf("[ figures ] %zu blocks libgpiod allocated for 4 lines (%zu bytes); %zu regions locked, %zu KiB\n",
+		    blocks.size(),
+		    [&] {
+			    size_t n = 0;
+			    for (const auto &b : blocks)
+				    n += b.second;
+			    return n;
+		    }(),
+		    asked.size(), total / 1024);
+	EXPECT_GE(blocks.size(), 8u); // a line and an fd handle per request: step, dir, enable, home
+	for (const auto &[b, n] : blocks)
+		EXPECT_TRUE(covered(asked, b, n)) << "libgpiod's block of " << n << " bytes at " << std::hex << b;
+	EXPECT_TRUE(covered(asked, gpiodText.first, gpiodText.second)) << "libgpiod's code";
+	for (const auto &[p, n] : table.jobMemory())
+		EXPECT_TRUE(covered(asked, uintptr_t(p), n)) << "the job";
+	EXPECT_EQ(table.lockedRegions().size(), asked.size());
+	EXPECT_EQ(table.lockedBytes(), total);
+	EXPECT_LT(total, 1024u * 1024); // not the process
+	ASSERT_EQ(table.rotateBy(kPi / 8), 0) << table.lastError();
+	EXPECT_GT(table.lastMoveStats().steps, 0);
 }
