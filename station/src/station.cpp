@@ -804,17 +804,25 @@ void Station::runCalibration()
 			if (int e = d.table->home(); e < 0)
 				st = {StatusCode::IoError, "turntable: home failed: " + drivers::errorName(e)};
 		bool projOpen = false, camOpen = false;
+		/* The device's own words after the error's name (a control the camera lacks, a busy
+		 * connector), as a scan reports them. */
+		auto failed = [](const drivers::Device &device, const char *what, int e) {
+			std::string m = std::string(what) + drivers::errorName(e);
+			if (!device.lastError().empty())
+				m += ": " + device.lastError();
+			return Status{StatusCode::IoError, m};
+		};
 		if (st.ok()) {
 			if (int e = d.projector->open(); e < 0)
-				st = {StatusCode::IoError, "projector: open failed: " + drivers::errorName(e)};
+				st = failed(*d.projector, "projector: open failed: ", e);
 			else
 				projOpen = true;
 		}
 		if (st.ok()) {
 			if (int e = d.camera->open(d.cameraFormat); e < 0)
-				st = {StatusCode::IoError, "camera: open failed: " + drivers::errorName(e)};
+				st = failed(*d.camera, "camera: open failed: ", e);
 			else if (camOpen = true; (e = d.camera->start()) < 0)
-				st = {StatusCode::IoError, "camera: start failed: " + drivers::errorName(e)};
+				st = failed(*d.camera, "camera: start failed: ", e);
 		}
 		/* The projector's latency (scan-out and input lag), measured on the plate before the board
 		 * is placed, stored with the calibration and added to every show() from then on. */
