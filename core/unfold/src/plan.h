@@ -72,6 +72,7 @@ struct UnfoldPlan {
 	 * table (grid.reliefTable, grid.rowPos). */
 	bool thetaIsAngle = false; // a point's angle in the sections' frame is its cached angle
 	bool useProfile = false; // the relief is measured from the smooth profile
+	bool reliefFromProfile = false; // the meridian guide: the relief is r - r0(z) along the profile's normal
 };
 
 /* The stages that read the plan alone (the others read the cloud too: Unfolder::Impl). */

@@ -224,6 +224,7 @@ struct Unfolder::Impl {
 	void planControlGrid(UnfoldPlan &plan, int fourierOrder);
 	void planRelief(UnfoldPlan &plan, std::future<void> &profileJob);
 	ProjectionResult projectStage(const UnfoldPlan &plan);
+	void reliefFromProfile(std::vector<float> &relief) const;
 	Parts partsStage(const UnfoldPlan &plan, std::span<float> relief) const;
 };
 
@@ -1342,7 +1343,8 @@ std::future<void> Unfolder::Impl::startSmoothProfile(const UnfoldPlan &plan)
 	 * waited for at the relief's stage (or on any return before it: the future's destructor).
 	 * Not when the unfolding is held to one thread (cv::setNumThreads, --threads 1). */
 	std::future<void> job;
-	if (plan.axisGuide && !haveProfile && cv::getNumThreads() > 1) {
+	const bool wanted = plan.axisGuide || plan.guide == GuideMode::Meridian;
+	if (wanted && !haveProfile && cv::getNumThreads() > 1) {
 		try {
 			job = std::async(std::launch::async, [this] { prepareSmoothProfile(); });
 		} catch (const std::system_error &) {
@@ -1524,6 +1526,26 @@ void Unfolder::Impl::planRelief(UnfoldPlan &plan, std::future<void> &profileJob)
 	else if (plan.axisGuide && !plan.profileRows && !haveProfile)
 		prepareSmoothProfile();
 	plan.useProfile = plan.axisGuide && !plan.profileRows && profileR.size() > 2 && plan.thetaIsAngle;
+	/* The meridian guide's tilted sections stand on origins on the axis spaced unlike its rows
+	 * (a frame that jumps about 1.5 mm a row): its relief is measured from the smooth profile
+	 * about the same straight axis, along the profile's normal (the section's shape, an oval's,
+	 * is not taken out there). */
+	if (plan.guide == GuideMode::Meridian) {
+		if (!haveProfile)
+			prepareSmoothProfile();
+		plan.reliefFromProfile = profileR.size() > 2;
+	}
+}
+
+void Unfolder::Impl::reliefFromProfile(std::vector<float> &relief) const
+{
+	const size_t n = cyl.size();
+	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
+		const float *const off = profileOff.data(), *const inv = profileInvNorm.data();
+		float *const out = relief.data();
+		for (size_t i = begin; i < end; i++)
+			out[i] = off[i] * inv[i];
+	});
 }
 
 ProjectionResult Unfolder::Impl::projectStage(const UnfoldPlan &plan)
@@ -1639,6 +1661,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.cell = std::move(projected.cell);
 	result.relief = std::move(projected.relief);
 	m.scratchBeyond = std::move(projected.beyondRows);
+	if (plan.reliefFromProfile)
+		m.reliefFromProfile(result.relief);
 	result.timingsMs["projection"] = msSince(t0);
 
 	/* Projection filter (3.5). */

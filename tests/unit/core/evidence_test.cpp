@@ -228,3 +228,70 @@ TEST(Evidence, ASparseCloudDevelopsAsADenseOne)
 	EXPECT_NEAR(xMax - xMin, 2.0 * M_PI * radius(80.0), 0.02 * 2.0 * M_PI * radius(80.0));
 	EXPECT_LT(r.maxAbsD, 1.0);
 }
+
+TEST(Evidence, TheMeridianGuidesReliefIsTrueAtTheMeridian)
+{
+	/* The paper's Fig. 18 reading (--guide meridian) on a held-out decorated bottle: its rows
+	 * are tilted sections, so its development's (x, y) differs from the parallels' by design;
+	 * its relief must not. Within 10 degrees of the meridian the relief correlates with the
+	 * truth at 0.95 or more (0.15 on the vase before: it was measured from the section origins
+	 * on the axis, a frame that jumped about 1.5 mm a row). */
+	auto radius = [](double z) {
+		return 35.0 + 18.0 * std::sin(z / 140.0 * M_PI) + 5.0 * std::cos(z / 30.0);
+	};
+	auto relief = [](double theta, double z) {
+		const double band = 0.4 * std::exp(-std::pow((z - 70.0) / 1.5, 2));
+		const double dots = std::cos(8.0 * theta) > 0.7
+		    ? 0.3 * std::exp(-std::pow((z - 40.0) / 2.0, 2))
+		    : 0.0;
+		return band + dots - 0.3 * std::exp(-std::pow((z - 100.0) / 1.0, 2));
+	};
+	const cloud::SyntheticRelic bottle = makeRelic({.radius = radius,
+	    .heightMm = 140.0,
+	    .points = 300000,
+	    .relief = relief,
+	    .noiseMm = 0.01,
+	    .seed = 31});
+	UnfoldOptions o;
+	o.rows = 40;
+	o.cols = 120;
+	o.guide = GuideMode::Meridian;
+	const UnfoldResult r = unfoldCloud(bottle.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0, ss = 0;
+	size_t n = 0;
+	for (size_t k = 0; k < bottle.z.size(); k++) {
+		if (std::abs(bottle.theta[k]) > 10.0 * M_PI / 180.0 || bottle.z[k] < 5.0
+		    || bottle.z[k] > 135.0 || r.part[k] != 0)
+			continue;
+		const double a = r.relief[k], b = bottle.relief[k];
+		sa += a;
+		sb += b;
+		saa += a * a;
+		sbb += b * b;
+		sab += a * b;
+		ss += (a - b) * (a - b);
+		n++;
+	}
+	ASSERT_GT(n, 5000u);
+	const double cov = sab / n - sa / n * sb / n, va = saa / n - sa / n * sa / n,
+		     vb = sbb / n - sb / n * sb / n;
+	const double correlation = cov / std::sqrt(va * vb);
+	std::printf("within 10 degrees of the meridian: relief correlation %.3f, RMS %.3f mm (%zu "
+		    "points)\n",
+	    correlation, std::sqrt(ss / n), n);
+	EXPECT_GE(correlation, 0.95);
+	/* The development's (x, y) against the parallels' (r theta, s): it differs by design, the
+	 * rows being tilted sections (the figure docs/ARCHITECTURE.md gives). */
+	double sxy = 0;
+	size_t nxy = 0;
+	for (size_t k = 0; k < bottle.z.size(); k++) {
+		if (std::abs(bottle.theta[k]) > M_PI - 0.05 || r.part[k] != 0)
+			continue;
+		sxy += std::pow(r.x[k] - bottle.radiusAt[k] * bottle.theta[k], 2)
+		    + std::pow(r.y[k] - bottle.s[k], 2);
+		nxy++;
+	}
+	std::printf(
+	    "the development's (x, y) against the parallels': %.1f mm RMS\n", std::sqrt(sxy / nxy));
+}
