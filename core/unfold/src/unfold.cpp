@@ -309,6 +309,18 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	for (size_t i = 0; i < n; i += 7)
 		bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 360.0), 0, 359)] = 1;
 	const double coverage = std::count(bins.begin(), bins.end(), 1) / 360.0;
+	/* A fragment's axis is not what the estimation finds: its slices are arcs that many axes fit
+	 * (a sherd of 80 degrees took one 87 degrees off at 97 % "round sections"). Until sherds have
+	 * an axis of their own, a cloud covering less than three quarters of the circle about the
+	 * axis found is refused, saying how much it covers and that --axis gives one. */
+	if (options.mode == AxisMode::Auto && coverage < 0.75) {
+		char buf[320];
+		std::snprintf(buf, sizeof(buf),
+			      "the cloud covers only %.0f degrees around the axis found (a sherd or a partial scan): its "
+			      "axis cannot be estimated from it; give it with --axis X,Y,Z,DX,DY,DZ",
+			      coverage * 360.0);
+		return {StatusCode::NotRotational, buf};
+	}
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
 

@@ -295,3 +295,54 @@ TEST(Evidence, TheMeridianGuidesReliefIsTrueAtTheMeridian)
 	std::printf(
 	    "the development's (x, y) against the parallels': %.1f mm RMS\n", std::sqrt(sxy / nxy));
 }
+
+namespace
+{
+
+/* A fragment of a jar's wall: the points of a whole jar within the arc and heights given,
+ * tilted about X and moved, as a sherd lies on a scanner's table. */
+cloud::PointCloud sherdOf(double arcDeg, double z0, double z1, double tiltRad, unsigned seed)
+{
+	const cloud::SyntheticRelic jar = makeRelic(
+	    {.radius = [](double z) { return 70.0 + 10.0 * std::sin(z / 200.0 * M_PI); },
+		.heightMm = 200.0,
+		.points = 600000,
+		.noiseMm = 0.02,
+		.seed = seed});
+	cloud::PointCloud sherd;
+	const Eigen::Matrix3f R
+	    = Eigen::AngleAxisf(static_cast<float>(tiltRad), Eigen::Vector3f::UnitX())
+		  .toRotationMatrix();
+	for (size_t k = 0; k < jar.z.size(); k++)
+		if (std::abs(jar.theta[k]) <= 0.5 * arcDeg * M_PI / 180.0 && jar.z[k] >= z0
+		    && jar.z[k] <= z1)
+			sherd.points.push_back(R * jar.cloud.points[k] + Eigen::Vector3f(5, 8, -3));
+	return sherd;
+}
+
+} // namespace
+
+TEST(Evidence, ASherdIsRefusedAnAutoAxisSayingSo)
+{
+	/* Until sherds have an axis of their own (issue 19), a fragment must not get a wrong axis
+	 * without a word (an 80 degree sherd took one 87 degrees off, at 97 % "round sections"):
+	 * with --axis auto it is refused with one line naming the arc it covers and --axis; a whole
+	 * vessel with a missing 60 degrees (300 of 360) still unfolds. */
+	for (double tilt : {0.6, 1.2}) {
+		const cloud::PointCloud sherd = sherdOf(80.0, 60.0, 120.0, tilt, 41);
+		UnfoldOptions o;
+		o.axis.mode = AxisMode::Auto;
+		const UnfoldResult r = unfoldCloud(sherd, o);
+		EXPECT_EQ(r.status.code(), StatusCode::NotRotational) << r.status.message();
+		EXPECT_NE(r.status.message().find("--axis"), std::string::npos)
+		    << r.status.message();
+		EXPECT_NE(r.status.message().find("degrees"), std::string::npos)
+		    << r.status.message();
+		std::printf("%s\n", r.status.message().c_str());
+	}
+	const cloud::PointCloud broken = sherdOf(300.0, 0.0, 200.0, 0.3, 42);
+	UnfoldOptions o;
+	o.axis.mode = AxisMode::Auto;
+	const UnfoldResult r = unfoldCloud(broken, o);
+	EXPECT_TRUE(r.status.ok()) << r.status.message();
+}
