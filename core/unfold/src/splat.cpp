@@ -92,19 +92,15 @@ void boxDownColumns(const float *first, size_t stride, int count, float *o, int 
 	}
 }
 
-} // namespace
+/* The kept points' extent in the developed plane (xmax < xmin: none kept). */
+struct Extent {
+	double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
+};
 
-Splat splatPoints(
-    const cloud::PointCloud &cloud, const UnfoldResult &u, const SplatOptions &options)
+/* Per chunk on all cores, branch-free so that it vectorises. */
+Extent keptExtent(const UnfoldResult &u)
 {
-	Splat out;
-	const auto t0 = Clock::now();
 	const size_t n = u.x.size();
-	/* The relief drawn: to the smooth surface, or the paper's D to the patches. */
-	const bool smooth = options.reliefSource == ReliefSource::Smooth && u.relief.size() == n;
-	const std::vector<float> &relief = smooth ? u.relief : u.d;
-	out.reliefSource = smooth ? ReliefSource::Smooth : ReliefSource::Patch;
-	/* The kept points' extent: per chunk on all cores, branch-free so that it vectorises. */
 	std::vector<std::array<float, 4>> extent(
 	    chunkCount(n, kPointChunk)); // -xmin, xmax, -ymin, ymax
 	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t ch) {
@@ -118,108 +114,111 @@ Splat splatPoints(
 		}
 		extent[ch] = {nx, px, ny, py};
 	});
-	double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
+	Extent out;
 	for (const auto &e : extent) {
 		if (!(e[1] > -HUGE_VALF))
 			continue; // no kept point in the chunk
-		xmin = std::min<double>(xmin, -e[0]);
-		xmax = std::max<double>(xmax, e[1]);
-		ymin = std::min<double>(ymin, -e[2]);
-		ymax = std::max<double>(ymax, e[3]);
+		out.xmin = std::min<double>(out.xmin, -e[0]);
+		out.xmax = std::max<double>(out.xmax, e[1]);
+		out.ymin = std::min<double>(out.ymin, -e[2]);
+		out.ymax = std::max<double>(out.ymax, e[3]);
 	}
-	if (!(xmax >= xmin)) {
-		out.status
-		    = {StatusCode::TooFewPoints, "no point passes the filter: nothing to draw"};
-		return out;
-	}
+	return out;
+}
+
+/* The pixel size, mm: as asked, from the DPI, or the target width over the extent. */
+double pixelSizeMm(const SplatOptions &options, const Extent &e)
+{
 	double S = options.mmPerPx;
 	if (!(S > 0) && options.dpi > 0)
 		S = 25.4 / options.dpi;
 	if (!(S > 0))
-		S = std::max(xmax - xmin, ymax - ymin) > 0 ? (xmax - xmin) / options.targetWidthPx
-							   : 0.1;
+		S = std::max(e.xmax - e.xmin, e.ymax - e.ymin) > 0
+		    ? (e.xmax - e.xmin) / options.targetWidthPx
+		    : 0.1;
 	if (!(S > 0))
 		S = 0.1;
-	const double W = std::ceil((xmax - xmin) / S) + 1, H = std::ceil((ymax - ymin) / S) + 1;
-	const double maxSide = std::min(options.maxSidePx, 65535); // rows and columns fit 16 bits
-	if (W > maxSide || H > maxSide) {
-		char buf[128];
-		std::snprintf(buf, sizeof buf,
-		    "the image would be %.0f x %.0f px; choose a larger pixel size", W, H);
-		out.status = {StatusCode::InvalidArgument, buf};
-		return out;
-	}
-	const int w = static_cast<int>(W), h = static_cast<int>(H);
-	out.mmPerPx = S;
-	out.width = w;
-	out.height = h;
-	out.x0 = xmin;
-	out.y0 = ymax; // the top edge at the highest point
+	return S;
+}
 
-	/* Splat: each kept point adds to its own pixel; a point also covers a disc about its
-	 * spacing wide, weighing 0.15 there (a separable box of the sums). Points far off the
-	 * surface (lids, an inner wall, outliers) weigh little where they overlap it. */
-	const bool colour = cloud.hasColors() && cloud.size() == n;
+/* The kept points' relief: its median and robust sigma, from about 20,000 of them. */
+struct ReliefSpread {
+	double median = 0.0, scale = 0.0;
+};
+
+ReliefSpread reliefSpread(
+    const std::vector<float> &relief, const std::vector<uint8_t> &kept, size_t n)
+{
 	std::vector<double> dSample;
 	for (size_t k = 0; k < n; k += std::max<size_t>(1, n / 20000))
-		if (u.kept[k])
+		if (kept[k])
 			dSample.push_back(relief[k]);
 	auto middle = [](std::vector<double> &v) {
 		selectInPlace(v.data(), v.size(), v.size() / 2);
 		return v[v.size() / 2];
 	};
-	const double dMedian = dSample.empty() ? 0.0 : middle(dSample);
+	ReliefSpread out;
+	out.median = dSample.empty() ? 0.0 : middle(dSample);
 	std::vector<double> dev;
 	for (double v : dSample)
-		dev.push_back(std::abs(v - dMedian));
-	const double dScale = dev.empty() ? 0.0 : 1.4826 * middle(dev);
-	const float softD = static_cast<float>(3.0 * dScale + 0.05);
-	const int rad
-	    = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
+		dev.push_back(std::abs(v - out.median));
+	out.scale = dev.empty() ? 0.0 : 1.4826 * middle(dev);
+	return out;
+}
 
-	const size_t npx = static_cast<size_t>(w) * h;
-	const bool needCells = options.cells;
-	const int R = std::max(rad, std::max(options.holeFillPx, 0));
-	/* The image is drawn in tiles of rows, each on one core with its own sums (a few MiB that
-	 * stay in cache, rather than 20 bytes per pixel of fresh memory hit at random): the kept
-	 * points are first sorted into the tiles by a counting sort that keeps their order. */
-	const int tileRows = std::max(32, R);
-	const int tiles = (h + tileRows - 1) / tileRows;
-	const float invS = static_cast<float>(1.0 / S);
-	const float fmed = static_cast<float>(dMedian);
-	/* What a point brings to its pixel, copied in the sort so that each tile reads its points
-	 * in one sequential run. */
-	struct Hit {
-		uint16_t row, col;
-		float d;
-		int32_t cell;
-		uint8_t r, g, b, pad;
-	};
-	static_assert(sizeof(Hit) == 16);
-	/* The sort's two passes read the arrays through raw pointers and the scalars by value: with
-	 * everything by reference, each store of a count or of a Hit's bytes (which may alias
-	 * anything) made the compiler reload the chain closure -> vector -> data for every array
-	 * at every point. */
-	const float *const ux = u.x.data(), *const uy = u.y.data(), *const ud = relief.data();
+/* The image's size and place in the developed plane, and its tiles of rows. */
+struct Raster {
+	int w = 0, h = 0;
+	double xmin = 0.0, ymax = 0.0;
+	float invS = 0.0f;
+	int tileRows = 0, tiles = 0;
+};
+
+/* What a point brings to its pixel, copied in the sort so that each tile reads its points in one
+ * sequential run. */
+struct Hit {
+	uint16_t row, col;
+	float d;
+	int32_t cell;
+	uint8_t r, g, b, pad;
+};
+static_assert(sizeof(Hit) == 16);
+
+/* The kept points sorted into the tiles by a counting sort that keeps their order. */
+struct TileHits {
+	std::unique_ptr<Hit[]> hits;
+	std::vector<uint32_t> tileStart; // each tile's first hit, then the count
+};
+
+/* The arrays are raw pointers and the scalars values, all captured by value: with everything by
+ * reference, each store of a count or of a Hit's bytes (which may alias anything) made the
+ * compiler reload the chain closure -> vector -> data for every array at every point. */
+TileHits sortIntoTiles(const UnfoldResult &u, const float *const ud,
+    const std::array<uint8_t, 3> *const ucolour, const Raster raster)
+{
+	const size_t n = u.x.size();
+	const float *const ux = u.x.data(), *const uy = u.y.data();
 	const int32_t *const ucell = u.cell.data();
 	const uint8_t *const ukept = u.kept.data();
-	const std::array<uint8_t, 3> *const ucolour = colour ? cloud.colors.data() : nullptr;
-	const int hLast = h - 1, wLast = w - 1;
+	const double xmin = raster.xmin, ymax = raster.ymax;
+	const float invS = raster.invS;
+	const int hLast = raster.h - 1, wLast = raster.w - 1;
 	auto rowOf
 	    = [=](size_t k) { return std::min(hLast, static_cast<int>((ymax - uy[k]) * invS)); };
 	auto colOf
 	    = [=](size_t k) { return std::min(wLast, static_cast<int>((ux[k] - xmin) * invS)); };
+	TileHits out;
 	/* Not cleared first (10 MiB for the bench jar): the sort writes every entry. */
-	std::unique_ptr<Hit[]> hits(
+	out.hits.reset(
 	    new Hit[static_cast<size_t>(std::count(u.kept.begin(), u.kept.end(), uint8_t(1)))]);
 	/* Each row's tile from a table (a division per point otherwise, twice). */
-	std::vector<int> tileOfRow(h);
-	for (int r = 0; r < h; r++)
-		tileOfRow[r] = r / tileRows;
+	std::vector<int> tileOfRow(raster.h);
+	for (int r = 0; r < raster.h; r++)
+		tileOfRow[r] = r / raster.tileRows;
 	const int *const tileRow = tileOfRow.data();
-	Hit *const hitOut = hits.get();
-	const std::vector<uint32_t> tileStart = countingSort(
-	    n, tiles, [=](size_t k) { return ukept[k] ? tileRow[rowOf(k)] : -1; },
+	Hit *const hitOut = out.hits.get();
+	out.tileStart = countingSort(
+	    n, raster.tiles, [=](size_t k) { return ukept[k] ? tileRow[rowOf(k)] : -1; },
 	    [=](size_t k, uint32_t at) {
 		    Hit hit = {static_cast<uint16_t>(rowOf(k)), static_cast<uint16_t>(colOf(k)),
 			ud[k], ucell[k], 0, 0, 0, 0};
@@ -230,188 +229,182 @@ Splat splatPoints(
 		    }
 		    hitOut[at] = hit;
 	    });
+	return out;
+}
 
-	/* Per tile: its sums (with R rows above and below), then one pass over them gives each
-	 * pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box sum
-	 * of radius R about it, drawn where the blend has weight; without one its own sum where it
-	 * holds a point, else the box sum (a hole candidate). The box is separable: sums along the
-	 * rows, then down the columns (see the planes below). Out: D per pixel, the
-	 * colour straight into unfolded.png, the drawn mask, and each pixel's cell (the last
-	 * point's in input order, when the sections or distortion are drawn). */
-	out.relief.reset(new float[npx]);
-	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F, out.relief.get());
-	out.colourImage = makeImage(w, h, 3, 8, 255);
-	uint8_t *rgb = out.colourImage.data.data();
-	uint8_t *maskp = mask.ptr<uint8_t>();
-	float *dOut = dImg.ptr<float>();
-	out.cells.reset(needCells ? new int32_t[npx] : nullptr);
-	int32_t *cells = out.cells.get();
-	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
-	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
-	/* The sums in planes (weight, weight x D, and the colour's), float: the box sums are
-	 * straight sums of (2R + 1) values along the row then (2R + 1) rows, so nothing drifts and
-	 * no pixel without a point in reach gets a weight; the loops vectorise. */
-	const int planes = colour ? 5 : 2;
-	const int pw = w + 2 * R; // a row of sums with R zero columns each side
-	cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range &tr) {
-		/* Locals, and emit's captures by value (see the sort above): the stores of sums and
-		 * pixels otherwise reloaded each captured variable through its reference. */
-		const Hit *const hitIn = hits.get();
-		const uint32_t *const tileFrom = tileStart.data();
-		const float med = fmed, soft = softD;
-		const bool col = colour;
-		const int W = w, footprint = rad;
-		int32_t *const cellOut = cells;
-		uint8_t *const maskOut = maskp, *const rgbOut = rgb,
-			       *const candOut = candidate.data();
-		float *const dst = dOut;
-		const int boxR = R, sumW = pw;
-		auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb,
-				bool drawn) {
-			maskOut[p] = drawn ? 255 : 0;
-			if (vw > 1e-6f) {
-				if (!drawn && footprint == 0)
-					candOut[p] = 1;
-				const float inv = 1.0f / vw;
-				dst[p] = vd * inv;
-				if (col) {
-					rgbOut[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
-					rgbOut[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
-					rgbOut[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
-				}
-			} else {
-				dst[p] = 0.0f;
+/* What the tiles read and where they write, all views, passed by value. */
+struct TileJob {
+	const Hit *hits;
+	const uint32_t *tileStart;
+	Raster raster;
+	int footprint, boxR, planes, sumW;
+	float med, soft;
+	bool colour;
+	float *d;
+	uint8_t *mask, *rgb, *candidate;
+	int32_t *cells;
+};
+
+/* Tiles [tBegin, tEnd): per tile its sums (with R rows above and below), then one pass over them
+ * gives each pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box
+ * sum of radius R about it, drawn where the blend has weight; without one its own sum where it
+ * holds a point, else the box sum (a hole candidate). The box is separable: sums along the rows,
+ * then down the columns. Out: D per pixel, the colour straight into unfolded.png, the drawn mask,
+ * and each pixel's cell (the last point's in input order, when the sections or distortion are
+ * drawn). */
+void drawTiles(const TileJob job, int tBegin, int tEnd)
+{
+	/* Locals, and emit's captures by value (see sortIntoTiles): the stores of sums and pixels
+	 * otherwise reloaded each captured variable through its reference. */
+	const Hit *const hitIn = job.hits;
+	const uint32_t *const tileFrom = job.tileStart;
+	const float med = job.med, soft = job.soft;
+	const bool col = job.colour;
+	const int W = job.raster.w, h = job.raster.h, footprint = job.footprint;
+	const int tileRows = job.raster.tileRows, tiles = job.raster.tiles, planes = job.planes;
+	int32_t *const cellOut = job.cells;
+	uint8_t *const maskOut = job.mask, *const rgbOut = job.rgb, *const candOut = job.candidate;
+	float *const dst = job.d;
+	const int boxR = job.boxR, sumW = job.sumW;
+	auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
+		maskOut[p] = drawn ? 255 : 0;
+		if (vw > 1e-6f) {
+			if (!drawn && footprint == 0)
+				candOut[p] = 1;
+			const float inv = 1.0f / vw;
+			dst[p] = vd * inv;
+			if (col) {
+				rgbOut[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
+				rgbOut[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
+				rgbOut[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
 			}
+		} else {
+			dst[p] = 0.0f;
+		}
+	};
+	const int maxRows = tileRows + 2 * boxR;
+	const size_t sumPlane = static_cast<size_t>(maxRows) * sumW,
+		     rowPlane = static_cast<size_t>(maxRows) * W;
+	/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of sums it
+	 * uses, and the row and box sums are written before they are read. */
+	std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
+	std::unique_ptr<float[]> rowSums(new float[boxR > 0 ? planes * rowPlane : 0]);
+	std::unique_ptr<float[]> box(new float[boxR > 0 ? static_cast<size_t>(planes) * W : 0]);
+	for (int t = tBegin; t < tEnd; t++) {
+		const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
+		const int a0 = std::max(0, r0 - boxR),
+			  a1 = std::min(h, r1 + boxR); // rows of sums needed
+		for (int k = 0; k < planes; k++)
+			std::fill_n(
+			    sums.get() + k * sumPlane, static_cast<size_t>(a1 - a0) * sumW, 0.0f);
+		if (cellOut)
+			std::fill(cellOut + static_cast<size_t>(r0) * W,
+			    cellOut + static_cast<size_t>(r1) * W, -1);
+		/* Plane k, row q (a0 <= q < a1), column 0. */
+		auto sumRow = [&](int k, int q) {
+			return &sums[k * sumPlane + static_cast<size_t>(q - a0) * sumW + boxR];
 		};
-		const int maxRows = tileRows + 2 * boxR;
-		const size_t sumPlane = static_cast<size_t>(maxRows) * sumW,
-			     rowPlane = static_cast<size_t>(maxRows) * W;
-		/* Not cleared here (3 MiB a call on the bench jar): each tile clears the rows of
-		 * sums it uses, and the row and box sums are written before they are read. */
-		std::unique_ptr<float[]> sums(new float[planes * sumPlane]);
-		std::unique_ptr<float[]> rowSums(new float[boxR > 0 ? planes * rowPlane : 0]);
-		std::unique_ptr<float[]> box(
-		    new float[boxR > 0 ? static_cast<size_t>(planes) * W : 0]);
-		for (int t = tr.start; t < tr.end; t++) {
-			const int r0 = t * tileRows, r1 = std::min(h, r0 + tileRows);
-			const int a0 = std::max(0, r0 - boxR),
-				  a1 = std::min(h, r1 + boxR); // rows of sums needed
-			for (int k = 0; k < planes; k++)
-				std::fill_n(sums.get() + k * sumPlane,
-				    static_cast<size_t>(a1 - a0) * sumW, 0.0f);
-			if (cellOut)
-				std::fill(cellOut + static_cast<size_t>(r0) * W,
-				    cellOut + static_cast<size_t>(r1) * W, -1);
-			/* Plane k, row q (a0 <= q < a1), column 0. */
-			auto sumRow = [&](int k, int q) {
-				return &sums[k * sumPlane + static_cast<size_t>(q - a0) * sumW
-				    + boxR];
-			};
-			for (int s = std::max(0, a0 / tileRows);
-			     s <= std::min(tiles - 1, (a1 - 1) / tileRows); s++)
-				for (uint32_t e = tileFrom[s]; e < tileFrom[s + 1]; e++) {
-					const Hit &hit = hitIn[e];
-					const int r = hit.row;
-					if (r < a0 || r >= a1)
-						continue;
-					const float dd = (hit.d - med) / soft;
-					const float wd = 1.0f / (1.0f + dd * dd);
-					const size_t at
-					    = static_cast<size_t>(r - a0) * sumW + boxR + hit.col;
-					sums[at] += wd;
-					sums[sumPlane + at] += wd * hit.d;
-					if (col) {
-						sums[2 * sumPlane + at] += wd * hit.r;
-						sums[3 * sumPlane + at] += wd * hit.g;
-						sums[4 * sumPlane + at] += wd * hit.b;
-					}
-					if (cellOut && r >= r0 && r < r1)
-						cellOut[static_cast<size_t>(r) * W + hit.col]
-						    = hit.cell;
+		const int sLast = std::min(tiles - 1, (a1 - 1) / tileRows);
+		for (int s = std::max(0, a0 / tileRows); s <= sLast; s++)
+			for (uint32_t e = tileFrom[s]; e < tileFrom[s + 1]; e++) {
+				const Hit &hit = hitIn[e];
+				const int r = hit.row;
+				if (r < a0 || r >= a1)
+					continue;
+				const float dd = (hit.d - med) / soft;
+				const float wd = 1.0f / (1.0f + dd * dd);
+				const size_t at
+				    = static_cast<size_t>(r - a0) * sumW + boxR + hit.col;
+				sums[at] += wd;
+				sums[sumPlane + at] += wd * hit.d;
+				if (col) {
+					sums[2 * sumPlane + at] += wd * hit.r;
+					sums[3 * sumPlane + at] += wd * hit.g;
+					sums[4 * sumPlane + at] += wd * hit.b;
 				}
-			auto value = [&](const float *const *v, int c, int k) {
-				return col || k < 2 ? v[k][c] : 0.0f;
-			};
-			if (boxR == 0) {
-				for (int r = r0; r < r1; r++) {
-					const float *own[5];
-					for (int k = 0; k < planes; k++)
-						own[k] = sumRow(k, r);
-					for (int c = 0; c < W; c++)
-						emit(static_cast<size_t>(r) * W + c, own[0][c],
-						    own[1][c], value(own, c, 2), value(own, c, 3),
-						    value(own, c, 4), own[0][c] > 1e-6f);
-				}
-				continue;
+				if (cellOut && r >= r0 && r < r1)
+					cellOut[static_cast<size_t>(r) * W + hit.col] = hit.cell;
 			}
-			/* Along the rows: each sum over the 2R + 1 columns about it (the zero
-			 * columns stand for the image's edges). */
-			for (int k = 0; k < planes; k++)
-				for (int q = a0; q < a1; q++)
-					boxAlongRow(sumRow(k, q) - boxR,
-					    &rowSums[k * rowPlane
-						+ static_cast<size_t>(q - a0) * W],
-					    W, boxR);
+		auto value = [&](const float *const *v, int c, int k) {
+			return col || k < 2 ? v[k][c] : 0.0f;
+		};
+		if (boxR == 0) {
 			for (int r = r0; r < r1; r++) {
-				/* Down the columns: the 2R + 1 rows about r (those in the image).
-				 */
-				const int q0 = std::max(a0, r - boxR),
-					  q1 = std::min(a1 - 1, r + boxR);
-				const float *b[5], *own[5];
-				for (int k = 0; k < planes; k++) {
-					float *__restrict o = &box[static_cast<size_t>(k) * W];
-					boxDownColumns(&rowSums[k * rowPlane
-							   + static_cast<size_t>(q0 - a0) * W],
-					    W, q1 - q0 + 1, o, W);
-					b[k] = o;
+				const float *own[5];
+				for (int k = 0; k < planes; k++)
 					own[k] = sumRow(k, r);
-				}
-				for (int c = 0; c < W; c++) {
-					const size_t p = static_cast<size_t>(r) * W + c;
-					const float aw = own[0][c];
-					if (footprint > 0) {
-						/* Drawn where the blend has weight (a point far off
-						 * the surface alone weighs next to nothing: not
-						 * drawn). */
-						auto blend = [&](int k) {
-							return value(own, c, k)
-							    + 0.15f
-							    * (value(b, c, k) - value(own, c, k));
-						};
-						const float vw = blend(0);
-						if (vw > 1e-6f)
-							emit(p, vw, blend(1), blend(2), blend(3),
-							    blend(4), true);
-						else
-							emit(p, 0, 0, 0, 0, 0, false);
-					} else if (aw > 1e-6f) {
-						emit(p, aw, own[1][c], value(own, c, 2),
-						    value(own, c, 3), value(own, c, 4), true);
-					} else {
-						emit(p, b[0][c], b[1][c], value(b, c, 2),
-						    value(b, c, 3), value(b, c, 4), false);
-					}
+				for (int c = 0; c < W; c++)
+					emit(static_cast<size_t>(r) * W + c, own[0][c], own[1][c],
+					    value(own, c, 2), value(own, c, 3), value(own, c, 4),
+					    own[0][c] > 1e-6f);
+			}
+			continue;
+		}
+		/* Along the rows: each sum over the 2R + 1 columns about it (the zero columns stand
+		 * for the image's edges). */
+		for (int k = 0; k < planes; k++)
+			for (int q = a0; q < a1; q++)
+				boxAlongRow(sumRow(k, q) - boxR,
+				    &rowSums[k * rowPlane + static_cast<size_t>(q - a0) * W], W,
+				    boxR);
+		for (int r = r0; r < r1; r++) {
+			/* Down the columns: the 2R + 1 rows about r (those in the image). */
+			const int q0 = std::max(a0, r - boxR), q1 = std::min(a1 - 1, r + boxR);
+			const float *b[5], *own[5];
+			for (int k = 0; k < planes; k++) {
+				float *__restrict o = &box[static_cast<size_t>(k) * W];
+				boxDownColumns(
+				    &rowSums[k * rowPlane + static_cast<size_t>(q0 - a0) * W], W,
+				    q1 - q0 + 1, o, W);
+				b[k] = o;
+				own[k] = sumRow(k, r);
+			}
+			for (int c = 0; c < W; c++) {
+				const size_t p = static_cast<size_t>(r) * W + c;
+				const float aw = own[0][c];
+				if (footprint > 0) {
+					/* Drawn where the blend has weight (a point far off the
+					 * surface alone weighs next to nothing: not drawn). */
+					auto blend = [&](int k) {
+						return value(own, c, k)
+						    + 0.15f * (value(b, c, k) - value(own, c, k));
+					};
+					const float vw = blend(0);
+					if (vw > 1e-6f)
+						emit(p, vw, blend(1), blend(2), blend(3), blend(4),
+						    true);
+					else
+						emit(p, 0, 0, 0, 0, 0, false);
+				} else if (aw > 1e-6f) {
+					emit(p, aw, own[1][c], value(own, c, 2), value(own, c, 3),
+					    value(own, c, 4), true);
+				} else {
+					emit(p, b[0][c], b[1][c], value(b, c, 2), value(b, c, 3),
+					    value(b, c, 4), false);
 				}
 			}
 		}
-	});
-	hits.reset();
+	}
+}
 
-	/* Holes up to holeFillPx: a closing of the drawn mask; a filled pixel keeps the box sum's
-	 * value found above, pixels left out are cleared. */
-	/* Its own pixels (the splat's drawn mask): the fill below tells drawn from closed pixels.
-	 */
-	out.drawn.reset(new uint8_t[npx]);
-	cv::Mat filled(h, w, CV_8U, out.drawn.get());
-	if (options.holeFillPx > 0) {
-		const int k = 2 * options.holeFillPx + 1;
+/* Holes up to holeFillPx: a closing of the drawn mask into filled; a filled pixel keeps the box
+ * sum's value the tiles found, or (closed but with no point within R: a hole wider than the box)
+ * the mean of the drawn pixels within reach, which the closing's reach guarantees exist; pixels
+ * left out are cleared. */
+void closeHoles(const cv::Mat &mask, cv::Mat &filled, int holeFillPx, int R, int rad,
+    const uint8_t *const candidate, float *const dOut, uint8_t *const rgb, bool colour)
+{
+	const int h = mask.rows, w = mask.cols;
+	if (holeFillPx > 0) {
+		const int k = 2 * holeFillPx + 1;
 		cv::morphologyEx(mask, filled, cv::MORPH_CLOSE,
 		    cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
 	} else {
 		mask.copyTo(filled);
 	}
 	uint8_t *fw = filled.ptr<uint8_t>();
-	const int reach = 2 * std::max(options.holeFillPx, 0) + R;
+	const uint8_t *maskp = mask.ptr<uint8_t>();
+	const int reach = 2 * std::max(holeFillPx, 0) + R;
 	/* Rows in parallel: only undrawn pixels are written, only drawn ones read around them. */
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
 		for (int r = rows.start; r < rows.end; r++) {
@@ -425,13 +418,10 @@ Splat splatPoints(
 				}
 				if (maskp[p] || (rad == 0 && candidate[p]))
 					continue;
-				/* Closed by the closing but with no point within R (a hole wider
-				 * than the box): the mean of the drawn pixels around it, which the
-				 * closing's reach guarantees exist. */
 				double sd = 0, sr = 0, sg = 0, sb = 0;
 				int cnt = 0;
-				for (int q = std::max(0, r - reach);
-				     q <= std::min(h - 1, r + reach); q++)
+				const int qLast = std::min(h - 1, r + reach);
+				for (int q = std::max(0, r - reach); q <= qLast; q++)
 					for (int e = std::max(0, c - reach);
 					     e <= std::min(w - 1, c + reach); e++) {
 						const size_t o = static_cast<size_t>(q) * w + e;
@@ -458,29 +448,127 @@ Splat splatPoints(
 			}
 		}
 	});
-	const uint8_t *fp = fw;
-	/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it
-	 * (only the sections and distortion images need cells). */
-	if (needCells && R > 0) {
-		/* The max over the (2R + 1)^2 square is a dilation: OpenCV's (vectorised,
-		 * separable) on the ids as floats (exact: at most 3.6 million cells). */
-		cv::Mat near;
-		cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
-		cv::dilate(
-		    near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
-			for (int r = rows.start; r < rows.end; r++) {
-				const float *nr = near.ptr<float>(r);
-				for (int c = 0; c < w; c++) {
-					const size_t p = static_cast<size_t>(r) * w + c;
-					if (fp[p] && cells[p] < 0)
-						cells[p] = static_cast<int32_t>(nr[c]);
-				}
+}
+
+/* A pixel drawn by a footprint or a filled hole takes the largest cell id within R of it. The
+ * max over the (2R + 1)^2 square is a dilation: OpenCV's (vectorised, separable) on the ids as
+ * floats (exact: at most 3.6 million cells). */
+void spreadCells(int32_t *const cells, const uint8_t *const fp, int w, int h, int R)
+{
+	cv::Mat near;
+	cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
+	cv::dilate(near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
+	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
+		for (int r = rows.start; r < rows.end; r++) {
+			const float *nr = near.ptr<float>(r);
+			for (int c = 0; c < w; c++) {
+				const size_t p = static_cast<size_t>(r) * w + c;
+				if (fp[p] && cells[p] < 0)
+					cells[p] = static_cast<int32_t>(nr[c]);
 			}
-		});
+		}
+	});
+}
+
+} // namespace
+
+Splat splatPoints(
+    const cloud::PointCloud &cloud, const UnfoldResult &u, const SplatOptions &options)
+{
+	Splat out;
+	const auto t0 = Clock::now();
+	const size_t n = u.x.size();
+	/* The relief drawn: to the smooth surface, or the paper's D to the patches. */
+	const bool smooth = options.reliefSource == ReliefSource::Smooth && u.relief.size() == n;
+	const std::vector<float> &relief = smooth ? u.relief : u.d;
+	out.reliefSource = smooth ? ReliefSource::Smooth : ReliefSource::Patch;
+	const Extent extent = keptExtent(u);
+	if (!(extent.xmax >= extent.xmin)) {
+		out.status
+		    = {StatusCode::TooFewPoints, "no point passes the filter: nothing to draw"};
+		return out;
 	}
+	const double S = pixelSizeMm(options, extent);
+	const double W = std::ceil((extent.xmax - extent.xmin) / S) + 1,
+		     H = std::ceil((extent.ymax - extent.ymin) / S) + 1;
+	const double maxSide = std::min(options.maxSidePx, 65535); // rows and columns fit 16 bits
+	if (W > maxSide || H > maxSide) {
+		char buf[128];
+		std::snprintf(buf, sizeof buf,
+		    "the image would be %.0f x %.0f px; choose a larger pixel size", W, H);
+		out.status = {StatusCode::InvalidArgument, buf};
+		return out;
+	}
+	const int w = static_cast<int>(W), h = static_cast<int>(H);
+	out.mmPerPx = S;
+	out.width = w;
+	out.height = h;
+	out.x0 = extent.xmin;
+	out.y0 = extent.ymax; // the top edge at the highest point
+
+	/* Splat: each kept point adds to its own pixel; a point also covers a disc about its
+	 * spacing wide, weighing 0.15 there (a separable box of the sums). Points far off the
+	 * surface (lids, an inner wall, outliers) weigh little where they overlap it. */
+	const bool colour = cloud.hasColors() && cloud.size() == n;
+	const ReliefSpread spread = reliefSpread(relief, u.kept, n);
+	const float softD = static_cast<float>(3.0 * spread.scale + 0.05);
+	const int rad
+	    = static_cast<int>(std::floor(std::clamp(0.9 * u.pointSpacingMm / S, 0.0, 4.0)));
+	const size_t npx = static_cast<size_t>(w) * h;
+	const bool needCells = options.cells;
+	const int R = std::max(rad, std::max(options.holeFillPx, 0));
+	/* The image is drawn in tiles of rows, each on one core with its own sums (a few MiB that
+	 * stay in cache, rather than 20 bytes per pixel of fresh memory hit at random). */
+	Raster raster;
+	raster.w = w;
+	raster.h = h;
+	raster.xmin = extent.xmin;
+	raster.ymax = extent.ymax;
+	raster.invS = static_cast<float>(1.0 / S);
+	raster.tileRows = std::max(32, R);
+	raster.tiles = (h + raster.tileRows - 1) / raster.tileRows;
+	TileHits sorted = sortIntoTiles(
+	    u, relief.data(), colour ? cloud.colors.data() : nullptr, raster);
+
+	out.relief.reset(new float[npx]);
+	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F, out.relief.get());
+	out.colourImage = makeImage(w, h, 3, 8, 255);
+	out.cells.reset(needCells ? new int32_t[npx] : nullptr);
+	/* Undrawn pixels that have a box sum all the same (no footprint: hole candidates). */
+	std::vector<uint8_t> candidate(rad > 0 ? 0 : npx, 0);
+	/* The sums in planes (weight, weight x D, and the colour's), float: the box sums are
+	 * straight sums of (2R + 1) values along the row then (2R + 1) rows, so nothing drifts and
+	 * no pixel without a point in reach gets a weight; the loops vectorise. */
+	TileJob job;
+	job.hits = sorted.hits.get();
+	job.tileStart = sorted.tileStart.data();
+	job.raster = raster;
+	job.footprint = rad;
+	job.boxR = R;
+	job.planes = colour ? 5 : 2;
+	job.sumW = w + 2 * R; // a row of sums with R zero columns each side
+	job.med = static_cast<float>(spread.median);
+	job.soft = softD;
+	job.colour = colour;
+	job.d = dImg.ptr<float>();
+	job.mask = mask.ptr<uint8_t>();
+	job.rgb = out.colourImage.data.data();
+	job.candidate = candidate.data();
+	job.cells = out.cells.get();
+	cv::parallel_for_(cv::Range(0, raster.tiles),
+	    [job](const cv::Range &tr) { drawTiles(job, tr.start, tr.end); });
+	sorted.hits.reset();
+
+	/* Its own pixels (the splat's drawn mask): the fill tells drawn from closed pixels. */
+	out.drawn.reset(new uint8_t[npx]);
+	cv::Mat filled(h, w, CV_8U, out.drawn.get());
+	closeHoles(mask, filled, options.holeFillPx, R, rad, candidate.data(), job.d, job.rgb,
+	    colour);
+	/* Only the sections and distortion images need cells. */
+	if (needCells && R > 0)
+		spreadCells(out.cells.get(), filled.ptr<uint8_t>(), w, h, R);
 	out.colour = colour;
-	out.reliefScaleMm = dScale;
+	out.reliefScaleMm = spread.scale;
 	out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 	return out;
 }
