@@ -124,41 +124,111 @@ void ProfileLookup::build(const std::vector<Eigen::Vector3d> &p, const std::vect
 	}
 }
 
-ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGrid &grid,
-			       const ProjectionOptions &options, std::vector<uint8_t> reuse)
-{
-	ProjectionResult result;
-	const int rows = grid.rows, cols = grid.cols, stride = cols + 1;
-	const Sections &sec = *grid.sections;
-	const bool axisGuide = options.axisGuide, profileRows = options.profileRows;
-	const bool thetaIsAngle = options.thetaIsAngle, useProfile = options.useProfile;
-	const int seam = grid.developed->seam;
-	const std::vector<Eigen::Vector2d> &right = grid.developed->right, &left = grid.developed->left;
-	const PeerDevelopment *peers = grid.peers;
-	auto developAnalytic = [peers](const Eigen::Vector3d &p, double phi, float &d) { return peers->develop(p, phi, d); };
-	const ProfileLookup *lookup = grid.lookup;
-	const std::span<const double> rowArc = grid.rowArc, rowPos = grid.rowPos;
-	const std::span<const float> reliefTable = grid.reliefTable;
-	const std::span<const Patch> patches = grid.patches;
-	auto patchOf = [&](int i, int j) -> const Patch & { return patches[static_cast<size_t>(i) * cols + j]; };
-	const size_t n = cloud.size();
-	result.x.assign(n, 0.0f);
-	result.y.assign(n, 0.0f);
-	result.d.assign(n, 0.0f);
-	result.cell.assign(n, 0);
-	std::vector<double> sectionZ(rows + 1);
-	for (int i = 0; i <= rows; i++)
-		sectionZ[i] = sec.origin[i].z();
+namespace {
 
-	/* With the axis the sections are planes z = z_i, increasing: a guess from the mean spacing,
-	 * corrected by stepping (the split by meridian spaces them unevenly). */
-	const double zStep = (sectionZ[rows] - sectionZ[0]) / rows, invZStep = zStep > 0 ? 1.0 / zStep : 0.0;
+/* Where a projection writes one point's figures (raw pointers: a store of a byte through them may
+ * alias anything, and the vectors' data would be reloaded after each). */
+struct ProjectionOut {
+	float *x, *y, *d, *relief;
+	int32_t *cell;
+	uint8_t *beyondRows;
+};
+
+/* The tables of rows made once per projection: the sections' heights, each row's inverse height,
+ * the meridian's angle per row in [0, 2 pi), the rows' shape about their mean. */
+struct RowTables {
+	std::vector<double> sectionZ, invRowHeight, meridianAngle0;
+	std::vector<float> shapeTable;
+};
+
+RowTables rowTablesOf(const ProjectionGrid &grid, bool useProfile)
+{
+	const int rows = grid.rows;
+	const Sections &sec = *grid.sections;
+	RowTables t;
+	t.sectionZ.resize(rows + 1);
+	for (int i = 0; i <= rows; i++)
+		t.sectionZ[i] = sec.origin[i].z();
 	/* With the axis, s0 - s1 below is the row's height: its inverse per row. */
-	std::vector<double> invRowHeight(rows, 0.0);
+	t.invRowHeight.assign(rows, 0.0);
 	for (int i = 0; i < rows; i++)
-		if (sectionZ[i + 1] - sectionZ[i] != 0.0)
-			invRowHeight[i] = 1.0 / (sectionZ[i + 1] - sectionZ[i]);
-	auto rowOf = [&](const Eigen::Vector3d &p) -> int {
+		if (t.sectionZ[i + 1] - t.sectionZ[i] != 0.0)
+			t.invRowHeight[i] = 1.0 / (t.sectionZ[i + 1] - t.sectionZ[i]);
+	/* With the straight axis and heights that rise along the rows, the profile is the robust
+	 * spline r0(z) (prepareSmoothProfile) and the sections give only the shape around it (each
+	 * row's fit less its mean, interpolated along the rows): decoration narrower than the
+	 * spline's knots and bands all around are relief, not profile. */
+	if (useProfile) {
+		const std::span<const float> reliefTable = grid.reliefTable;
+		std::vector<float> rowMean(rows + 1, 0.0f);
+		for (int i = 0; i <= rows; i++) {
+			double sum = 0.0;
+			const float *tb = &reliefTable[static_cast<size_t>(i) * (kReliefAngles + 1)];
+			for (int k = 0; k < kReliefAngles; k++)
+				sum += tb[k];
+			rowMean[i] = static_cast<float>(sum / kReliefAngles);
+		}
+		/* The rows' shape about their mean (the profile's radius is r0), tabulated around them. */
+		t.shapeTable.resize(reliefTable.size());
+		for (int i = 0; i <= rows; i++)
+			for (int k = 0; k <= kReliefAngles; k++) {
+				const size_t at = static_cast<size_t>(i) * (kReliefAngles + 1) + k;
+				t.shapeTable[at] = reliefTable[at] - rowMean[i];
+			}
+	}
+	t.meridianAngle0.resize(rows + 1);
+	for (int i = 0; i <= rows; i++)
+		t.meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
+	return t;
+}
+
+/* The projection of one point after another: views of the cloud, the grid and the row tables,
+ * and the options, so that a copy of it on each core's stack is all locals (a store of a byte
+ * otherwise reloads every captured array's pointer); then per point its row and column, its foot
+ * on the patches, its development and its relief. */
+struct PointProjector {
+	std::span<const float> pointX, pointY, pointZ, pointR, pointTheta; // the cloud's
+	int rows, cols, stride;
+	std::span<const Eigen::Vector3d> origin, tangent, e1, e2;
+	std::span<const double> meridianAngle;
+	bool axisGuide, profileRows, thetaIsAngle, useProfile;
+	Method method;
+	int seam;
+	std::span<const Eigen::Vector2d> right, left;
+	const PeerDevelopment *peers;
+	const ProfileLookup *lookup;
+	std::span<const double> rowArc, rowPos;
+	std::span<const float> reliefTable, profileOff, profileInvNorm, shapeTable;
+	std::span<const Patch> patches;
+	std::span<const double> sectionZ, invRowHeight, meridianAngle0;
+	double zStep, invZStep, colsPerRadian;
+	float reliefToIndex;
+
+	PointProjector(const CylindricalCloud &cloud, const ProjectionGrid &grid, const ProjectionOptions &options,
+		       const RowTables &tables)
+		: pointX(cloud.x), pointY(cloud.y), pointZ(cloud.z), pointR(cloud.r), pointTheta(cloud.theta), rows(grid.rows),
+		  cols(grid.cols),
+		  stride(grid.cols + 1), origin(grid.sections->origin), tangent(grid.sections->tangent),
+		  e1(grid.sections->e1), e2(grid.sections->e2), meridianAngle(grid.sections->meridianAngle),
+		  axisGuide(options.axisGuide), profileRows(options.profileRows), thetaIsAngle(options.thetaIsAngle),
+		  useProfile(options.useProfile), method(options.method), seam(grid.developed->seam),
+		  right(grid.developed->right), left(grid.developed->left), peers(grid.peers), lookup(grid.lookup),
+		  rowArc(grid.rowArc), rowPos(grid.rowPos), reliefTable(grid.reliefTable), profileOff(grid.profileOff),
+		  profileInvNorm(grid.profileInvNorm), shapeTable(tables.shapeTable), patches(grid.patches),
+		  sectionZ(tables.sectionZ), invRowHeight(tables.invRowHeight), meridianAngle0(tables.meridianAngle0)
+	{
+		/* With the axis the sections are planes z = z_i, increasing: a guess from the mean
+		 * spacing, corrected by stepping (the split by meridian spaces them unevenly). */
+		zStep = (sectionZ[rows] - sectionZ[0]) / rows;
+		invZStep = zStep > 0 ? 1.0 / zStep : 0.0;
+		colsPerRadian = cols / kTwoPi;
+		reliefToIndex = static_cast<float>(kReliefAngles / kTwoPi);
+	}
+
+	const Patch &patchOf(int i, int j) const { return patches[static_cast<size_t>(i) * cols + j]; }
+
+	int rowOf(const Eigen::Vector3d &p) const
+	{
 		if (axisGuide) {
 			const double z = p.z();
 			int i = zStep > 0 ? static_cast<int>(std::clamp((z - sectionZ[0]) * invZStep, 0.0, double(rows - 1)))
@@ -170,50 +240,25 @@ ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGr
 			return i;
 		}
 		int lo = 0, hi = rows; // largest i with (p - O_i).t_i >= 0
-		if ((p - sec.origin[0]).dot(sec.tangent[0]) < 0)
+		if ((p - origin[0]).dot(tangent[0]) < 0)
 			return 0;
 		while (hi - lo > 1) {
 			const int mid = (lo + hi) / 2;
-			if ((p - sec.origin[mid]).dot(sec.tangent[mid]) >= 0)
+			if ((p - origin[mid]).dot(tangent[mid]) >= 0)
 				lo = mid;
 			else
 				hi = mid;
 		}
 		return std::min(lo, rows - 1);
-	};
-	const double colsPerRadian = cols / kTwoPi;
+	}
+
 	/* The relief of a point (see UnfoldResult::relief): its signed distance in the section's
 	 * half-plane from the smooth profile at its angle, t its position between rows i and i + 1
 	 * (beyond the first and last rows the profile goes straight on), rel its angle from the
-	 * meridian, rho its distance from the guide, zq its position along the guide. */
-	result.relief.assign(n, 0.0f);
-	std::vector<uint8_t> &beyondRows = result.beyondRows; // the foot extrapolates past the first or last row
-	beyondRows = std::move(reuse);
-	beyondRows.resize(n); // every entry is written by the projection
-	const float reliefToIndex = static_cast<float>(kReliefAngles / kTwoPi);
-	/* With the straight axis and heights that rise along the rows, the profile is the robust
-	 * spline r0(z) (prepareSmoothProfile) and the sections give only the shape around it (each
-	 * row's fit less its mean, interpolated along the rows): decoration narrower than the
-	 * spline's knots and bands all around are relief, not profile. */
-	std::vector<float> shapeTable;
-	if (useProfile) {
-		std::vector<float> rowMean(rows + 1, 0.0f);
-		for (int i = 0; i <= rows; i++) {
-			double sum = 0.0;
-			const float *tb = &reliefTable[static_cast<size_t>(i) * (kReliefAngles + 1)];
-			for (int k = 0; k < kReliefAngles; k++)
-				sum += tb[k];
-			rowMean[i] = static_cast<float>(sum / kReliefAngles);
-		}
-		/* The rows' shape about their mean (the profile's radius is r0), tabulated around them. */
-		shapeTable.resize(reliefTable.size());
-		for (int i = 0; i <= rows; i++)
-			for (int k = 0; k <= kReliefAngles; k++) {
-				const size_t at = static_cast<size_t>(i) * (kReliefAngles + 1) + k;
-				shapeTable[at] = reliefTable[at] - rowMean[i];
-			}
-	}
-	auto shapeRelief = [&](int i, double t, double rel, size_t idx) -> float {
+	 * meridian, rho its distance from the guide, zq its position along the guide. With the
+	 * robust profile: the point's distance from r0 less the rows' shape. */
+	float shapeRelief(int i, double t, double rel, size_t idx) const
+	{
 		const float f = static_cast<float>(rel) * reliefToIndex;
 		const int k = std::clamp(static_cast<int>(f), 0, kReliefAngles - 1);
 		const float w = f - k;
@@ -226,9 +271,11 @@ ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGr
 		const float tc = static_cast<float>(std::clamp(t, 0.0, 1.0));
 		const float a = -d0 + d2, b = 2 * d0 - 5 * d1 + 4 * d2 - d3, c = -d0 + 3 * d1 - 3 * d2 + d3;
 		const float shape = 0.5f * (2 * d1 + tc * (a + tc * (b + tc * c)));
-		return (grid.profileOff[idx] - shape) * grid.profileInvNorm[idx];
-	};
-	auto smoothRelief = [&](int i, double t, double rel, double rho, double zq) -> float {
+		return (profileOff[idx] - shape) * profileInvNorm[idx];
+	}
+
+	float smoothRelief(int i, double t, double rel, double rho, double zq) const
+	{
 		const float f = static_cast<float>(rel) * reliefToIndex;
 		const int k = std::clamp(static_cast<int>(f), 0, kReliefAngles - 1);
 		const float w = f - k;
@@ -254,129 +301,191 @@ ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGr
 		if (!(len > 1e-12))
 			return static_cast<float>(rho - r);
 		return static_cast<float>(((rho - r) * dz - (zq - z) * dr) / len);
+	}
+
+	/* Where a point starts: its row i and height fraction frac in it (by the profile's arc, the
+	 * height or the sections' planes), its offset rq from the section's origin and height s0
+	 * along its tangent, its angle rel from the meridian, and the column j and the seed (u, v). */
+	struct Start {
+		int i, j;
+		double frac, s0, ang, rel, u, v;
+		Eigen::Vector3d rq;
 	};
-	std::vector<double> meridianAngle0(rows + 1);
-	for (int i = 0; i <= rows; i++)
-		meridianAngle0[i] = wrapTwoPi(sec.meridianAngle[i]);
-	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range &range) {
-		for (int idx = range.start; idx < range.end; idx++) {
-			const Eigen::Vector3d q(cloud.x[idx], cloud.y[idx], cloud.z[idx]);
-			int i;
-			double frac, along = 0.0;
-			if (profileRows && lookup->arcOf(cloud.r[idx], q.z(), along)) {
-				i = static_cast<int>(std::upper_bound(rowArc.begin(), rowArc.end(), along) - rowArc.begin()) - 1;
-				i = std::clamp(i, 0, rows - 1);
-				const double span = rowArc[i + 1] - rowArc[i];
-				frac = span > 0 ? (along - rowArc[i]) / span : 0.5;
-			} else {
-				i = rowOf(q);
-				frac = 0.5;
+
+	[[gnu::always_inline]] Start locate(int idx, const Eigen::Vector3d &q) const
+	{
+		Start st;
+		int &i = st.i;
+		double &frac = st.frac;
+		double along = 0.0;
+		if (profileRows && lookup->arcOf(pointR[idx], q.z(), along)) {
+			i = static_cast<int>(std::upper_bound(rowArc.begin(), rowArc.end(), along) - rowArc.begin()) - 1;
+			i = std::clamp(i, 0, rows - 1);
+			const double span = rowArc[i + 1] - rowArc[i];
+			frac = span > 0 ? (along - rowArc[i]) / span : 0.5;
+		} else {
+			i = rowOf(q);
+			frac = 0.5;
+		}
+		st.rq = q - origin[i];
+		st.s0 = st.rq.dot(tangent[i]);
+		if (profileRows) {
+			/* frac from the profile (above) */
+		} else if (axisGuide) {
+			frac = invRowHeight[i] != 0.0 ? st.s0 * invRowHeight[i] : 0.5;
+		} else {
+			const double s1 = (q - origin[i + 1]).dot(tangent[i + 1]);
+			frac = (st.s0 - s1) != 0.0 ? st.s0 / (st.s0 - s1) : 0.5;
+		}
+		/* The paper's method needs the angle only to pick the column and seed u (Newton
+		 * refines u): the fast atan2 does; the analytic peers use the angle itself. */
+		if (thetaIsAngle)
+			st.ang = pointTheta[idx]; // the sections' frame is the aligned one: cached per point
+		else {
+			const double ay = st.rq.dot(e2[i]), ax = st.rq.dot(e1[i]);
+			st.ang = method == Method::Paper ? fastAtan2(ay, ax) : std::atan2(ay, ax);
+		}
+		st.rel = st.ang - meridianAngle0[i]; // in (-3 pi, pi]
+		while (st.rel < 0.0)
+			st.rel += kTwoPi;
+		const double colPos = st.rel * colsPerRadian;
+		st.j = std::clamp(static_cast<int>(colPos), 0, cols - 1);
+		st.u = colPos - st.j;
+		st.v = 1.0 - frac;
+		return st;
+	}
+
+	/* A peer's development (a cylinder or a cone): by the angle, not the patches. */
+	[[gnu::always_inline]] void developPeer(int idx, const Eigen::Vector3d &q, const Start &st, ProjectionOut out) const
+	{
+		const int i = st.i;
+		const double phi = wrapPi(st.ang - meridianAngle[i]);
+		float dd = 0.0f;
+		const Eigen::Vector2d xy = peers->develop(q, phi, dd);
+		out.x[idx] = static_cast<float>(xy.x());
+		out.y[idx] = static_cast<float>(xy.y());
+		out.d[idx] = dd;
+		out.cell[idx] = i * cols + st.j;
+		const Eigen::Vector3d radial = st.rq - st.s0 * tangent[i];
+		out.relief[idx] = smoothRelief(i, st.frac, st.rel, radial.norm(), rowPos[i] + st.s0);
+		out.beyondRows[idx] = (i == 0 && st.frac < 0.0) || (i == rows - 1 && st.frac > 1.0);
+	}
+
+	/* Newton on the patch (i, j) from (u, v), moving to the neighbouring patch while the foot
+	 * leaves it (at most four moves); true when the foot is a stationary point of the patch it
+	 * ends on. */
+	[[gnu::always_inline]] bool walkPatches(const Eigen::Vector3d &q, int &i, int &j, double &u, double &v) const
+	{
+		bool converged = false;
+		for (int moves = 0; moves < 4; moves++) {
+			converged = newtonFoot(patchOf(i, j), q, u, v);
+			int di = 0, dj = 0;
+			if (u < -1e-6)
+				dj = -1;
+			else if (u > 1 + 1e-6)
+				dj = 1;
+			if (v > 1 + 1e-6 && i > 0)
+				di = -1;
+			else if (v < -1e-6 && i < rows - 1)
+				di = 1;
+			if (di == 0 && dj == 0)
+				break;
+			converged = false; // moved on (a crease between patches can end the loop here)
+			if (dj != 0) {
+				j = (j + dj + cols) % cols;
+				u = dj < 0 ? std::min(1.0, u + 1.0) : std::max(0.0, u - 1.0);
 			}
-			const Eigen::Vector3d rq = q - sec.origin[i];
-			const double s0 = rq.dot(sec.tangent[i]);
-			if (profileRows) {
-				/* frac from the profile (above) */
-			} else if (axisGuide) {
-				frac = invRowHeight[i] != 0.0 ? s0 * invRowHeight[i] : 0.5;
-			} else {
-				const double s1 = (q - sec.origin[i + 1]).dot(sec.tangent[i + 1]);
-				frac = (s0 - s1) != 0.0 ? s0 / (s0 - s1) : 0.5;
-			}
-			/* The paper's method needs the angle only to pick the column and seed u (Newton
-			 * refines u): the fast atan2 does; the analytic peers use the angle itself. */
-			double ang;
-			if (thetaIsAngle)
-				ang = cloud.theta[idx]; // the sections' frame is the aligned one: cached per point
-			else {
-				const double ay = rq.dot(sec.e2[i]), ax = rq.dot(sec.e1[i]);
-				ang = options.method == Method::Paper ? fastAtan2(ay, ax) : std::atan2(ay, ax);
-			}
-			double rel = ang - meridianAngle0[i]; // in (-3 pi, pi]
-			while (rel < 0.0)
-				rel += kTwoPi;
-			const double colPos = rel * colsPerRadian;
-			int j = std::clamp(static_cast<int>(colPos), 0, cols - 1);
-			double u = colPos - j, v = 1.0 - frac;
-			if (options.method != Method::Paper) {
-				const double phi = wrapPi(ang - sec.meridianAngle[i]);
-				float dd = 0.0f;
-				const Eigen::Vector2d xy = developAnalytic(q, phi, dd);
-				result.x[idx] = static_cast<float>(xy.x());
-				result.y[idx] = static_cast<float>(xy.y());
-				result.d[idx] = dd;
-				result.cell[idx] = i * cols + j;
-				const Eigen::Vector3d radial = rq - s0 * sec.tangent[i];
-				result.relief[idx] = smoothRelief(i, frac, rel, radial.norm(), rowPos[i] + s0);
-				beyondRows[idx] = (i == 0 && frac < 0.0) || (i == rows - 1 && frac > 1.0);
-				continue;
-			}
-			const Patch *patch = &patchOf(i, j);
-			bool converged = false; // the foot is a stationary point of the patch it ends on
-			for (int moves = 0; moves < 4; moves++) {
-				converged = newtonFoot(*patch, q, u, v);
-				int di = 0, dj = 0;
-				if (u < -1e-6)
-					dj = -1;
-				else if (u > 1 + 1e-6)
-					dj = 1;
-				if (v > 1 + 1e-6 && i > 0)
-					di = -1;
-				else if (v < -1e-6 && i < rows - 1)
-					di = 1;
-				if (di == 0 && dj == 0)
-					break;
-				converged = false; // moved on (a crease between patches can end the loop here)
-				if (dj != 0) {
-					j = (j + dj + cols) % cols;
-					u = dj < 0 ? std::min(1.0, u + 1.0) : std::max(0.0, u - 1.0);
-				}
-				if (di != 0) {
-					i += di;
-					v = di < 0 ? std::max(0.0, v - 1.0) : std::min(1.0, v + 1.0);
-				}
-				patch = &patchOf(i, j);
-			}
-			/* Rows beyond the first and last extrapolate: v > 1 lies below row 0 (the first
-			 * cell, i = 0), v < 0 above the last row (i = rows - 1). */
-			const double uc = std::clamp(u, 0.0, 1.0);
-			const double vc = std::clamp(std::clamp(v, i == rows - 1 ? -1e9 : 0.0, i == 0 ? 1e9 : 1.0), -3.0, 4.0);
-			const bool inside = converged && uc == u && vc == v;
-			beyondRows[idx] = (i == 0 && vc > 1.0) || (i == rows - 1 && vc < 0.0);
-			u = uc;
-			v = vc;
-			const Eigen::Vector3d foot = patch->at(u, v);
-			double dist;
-			if (inside) {
-				/* The foot is the closest point: q - foot lies along the normal there, so D is
-				 * its length, signed by the side of the patch q is on. */
-				const Eigen::Vector3d off = q - foot;
-				/* The sign as a factor, not a branch: on relief and noise it is a coin toss,
-				 * and a mispredicted branch waited for the square root (the same value). */
-				const double side = off.dot(patch->outward) < 0 ? -1.0 : 1.0;
-				dist = side * off.norm();
-			} else {
-				const Eigen::Vector3d normal = patch->dv(u).cross(patch->du(v)); // outward (see above)
-				const double nn = normal.norm();
-				dist = nn > 0 ? (q - foot).dot(normal) / nn : (q - foot).norm();
-			}
-			const std::vector<Eigen::Vector2d> &dev = j < seam ? right : left;
-			const Eigen::Vector2d &A = dev[i * stride + j], &B = dev[i * stride + j + 1],
-					      &C = dev[(i + 1) * stride + j], &E = dev[(i + 1) * stride + j + 1];
-			const Eigen::Vector2d xy = (1 - u) * (1 - v) * C + u * (1 - v) * E + (1 - u) * v * A + u * v * B;
-			result.x[idx] = static_cast<float>(xy.x());
-			result.y[idx] = static_cast<float>(xy.y());
-			result.d[idx] = static_cast<float>(dist);
-			result.cell[idx] = i * cols + j;
-			if (useProfile) {
-				result.relief[idx] = shapeRelief(i, 1.0 - v, rel, idx);
-			} else if (thetaIsAngle) {
-				result.relief[idx] = smoothRelief(i, 1.0 - v, rel, cloud.r[idx], q.z() - sectionZ[0]);
-			} else {
-				const Eigen::Vector3d rqi = q - sec.origin[i];
-				const double si = rqi.dot(sec.tangent[i]);
-				result.relief[idx] = smoothRelief(i, 1.0 - v, rel, (rqi - si * sec.tangent[i]).norm(), rowPos[i] + si);
+			if (di != 0) {
+				i += di;
+				v = di < 0 ? std::max(0.0, v - 1.0) : std::min(1.0, v + 1.0);
 			}
 		}
+		return converged;
+	}
+
+	/* The paper's method: the foot on the patches, D, the development by (u, v) and the relief. */
+	[[gnu::always_inline]] void projectOnPatches(int idx, const Eigen::Vector3d &q, Start st, ProjectionOut out) const
+	{
+		int i = st.i, j = st.j;
+		double u = st.u, v = st.v;
+		const bool converged = walkPatches(q, i, j, u, v);
+		const Patch *patch = &patchOf(i, j);
+		/* Rows beyond the first and last extrapolate: v > 1 lies below row 0 (the first
+		 * cell, i = 0), v < 0 above the last row (i = rows - 1). */
+		const double uc = std::clamp(u, 0.0, 1.0);
+		const double vc = std::clamp(std::clamp(v, i == rows - 1 ? -1e9 : 0.0, i == 0 ? 1e9 : 1.0), -3.0, 4.0);
+		const bool inside = converged && uc == u && vc == v;
+		out.beyondRows[idx] = (i == 0 && vc > 1.0) || (i == rows - 1 && vc < 0.0);
+		u = uc;
+		v = vc;
+		const Eigen::Vector3d foot = patch->at(u, v);
+		double dist;
+		if (inside) {
+			/* The foot is the closest point: q - foot lies along the normal there, so D is
+			 * its length, signed by the side of the patch q is on. */
+			const Eigen::Vector3d off = q - foot;
+			/* The sign as a factor, not a branch: on relief and noise it is a coin toss,
+			 * and a mispredicted branch waited for the square root (the same value). */
+			const double side = off.dot(patch->outward) < 0 ? -1.0 : 1.0;
+			dist = side * off.norm();
+		} else {
+			const Eigen::Vector3d normal = patch->dv(u).cross(patch->du(v)); // outward (see above)
+			const double nn = normal.norm();
+			dist = nn > 0 ? (q - foot).dot(normal) / nn : (q - foot).norm();
+		}
+		const std::span<const Eigen::Vector2d> dev = j < seam ? right : left;
+		const Eigen::Vector2d &A = dev[i * stride + j], &B = dev[i * stride + j + 1],
+				      &C = dev[(i + 1) * stride + j], &E = dev[(i + 1) * stride + j + 1];
+		const Eigen::Vector2d xy = (1 - u) * (1 - v) * C + u * (1 - v) * E + (1 - u) * v * A + u * v * B;
+		out.x[idx] = static_cast<float>(xy.x());
+		out.y[idx] = static_cast<float>(xy.y());
+		out.d[idx] = static_cast<float>(dist);
+		out.cell[idx] = i * cols + j;
+		if (useProfile) {
+			out.relief[idx] = shapeRelief(i, 1.0 - v, st.rel, idx);
+		} else if (thetaIsAngle) {
+			out.relief[idx] = smoothRelief(i, 1.0 - v, st.rel, pointR[idx], q.z() - sectionZ[0]);
+		} else {
+			const Eigen::Vector3d rqi = q - origin[i];
+			const double si = rqi.dot(tangent[i]);
+			out.relief[idx] = smoothRelief(i, 1.0 - v, st.rel, (rqi - si * tangent[i]).norm(), rowPos[i] + si);
+		}
+	}
+
+	[[gnu::always_inline]] void project(int idx, ProjectionOut out) const
+	{
+		const Eigen::Vector3d q(pointX[idx], pointY[idx], pointZ[idx]);
+		const Start st = locate(idx, q);
+		if (method != Method::Paper)
+			developPeer(idx, q, st, out);
+		else
+			projectOnPatches(idx, q, st, out);
+	}
+};
+
+} // namespace
+
+ProjectionResult projectPoints(const CylindricalCloud &cloud, const ProjectionGrid &grid,
+			       const ProjectionOptions &options, std::vector<uint8_t> reuse)
+{
+	ProjectionResult result;
+	const size_t n = cloud.size();
+	result.x.assign(n, 0.0f);
+	result.y.assign(n, 0.0f);
+	result.d.assign(n, 0.0f);
+	result.cell.assign(n, 0);
+	result.relief.assign(n, 0.0f);
+	result.beyondRows = std::move(reuse);
+	result.beyondRows.resize(n); // every entry is written by the projection
+	const RowTables tables = rowTablesOf(grid, options.useProfile);
+	const PointProjector projector(cloud, grid, options, tables);
+	const ProjectionOut out{result.x.data(),      result.y.data(),    result.d.data(),
+				result.relief.data(), result.cell.data(), result.beyondRows.data()};
+	cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [projector, out](const cv::Range &range) {
+		const PointProjector p = projector; // locals (see PointProjector)
+		const ProjectionOut o = out;
+		for (int idx = range.start; idx < range.end; idx++)
+			p.project(idx, o);
 	});
 	return result;
 }
