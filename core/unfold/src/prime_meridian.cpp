@@ -8,33 +8,38 @@
 
 namespace relicscan::unfold {
 
-MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const MeridianOptions &options)
-{
-	MeridianResult result;
-	const double spacing = std::max(cloud.spacingMm, 1e-3);
-	double eps = options.halfWidthMm > 0.0 ? options.halfWidthMm : 1.5 * spacing;
-	const float cr = static_cast<float>(std::cos(options.angleRad));
-	const float sr = static_cast<float>(std::sin(options.angleRad));
-	const size_t n = cloud.size();
+namespace {
 
-	const bool haveXy = cloud.x.size() == n && cloud.y.size() == n;
-	auto turned = [&](size_t i, float &xr, float &yr) {
-		/* Coordinates after turning by -angle: x' = r cos(t - a), y' = r sin(t - a). */
+/* A point's coordinates after turning by -angle: x' = r cos(t - a), y' = r sin(t - a). Views of
+ * the cloud's arrays, passed by value (a loop that appends to a vector then keeps them in
+ * registers). */
+struct Turn {
+	const float *x, *y, *r, *theta;
+	bool haveXy;
+	float cr, sr;
+
+	void operator()(size_t i, float &xr, float &yr) const
+	{
 		float px, py;
 		if (haveXy) {
-			px = cloud.x[i];
-			py = cloud.y[i];
+			px = x[i];
+			py = y[i];
 		} else {
-			px = cloud.r[i] * std::cos(cloud.theta[i]);
-			py = cloud.r[i] * std::sin(cloud.theta[i]);
+			px = r[i] * std::cos(theta[i]);
+			py = r[i] * std::sin(theta[i]);
 		}
 		xr = px * cr + py * sr;
 		yr = py * cr - px * sr;
-	};
-	/* One pass collects a wide band (about 10 degrees: a relic's base and rim are level over
-	 * that much) used to find the outline's ends; the band proper is taken from it. */
-	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
-	/* Points to leave out: an inner wall told by the normals, appendages. */
+	}
+};
+
+/* The points at x' >= 0 within wide of the meridian plane, in the cloud's order, leaving out an
+ * inner wall told by the normals and appendages. */
+std::vector<uint32_t> wideBandOf(const CylindricalCloud &cloud, const Turn turned, float wide)
+{
+	const size_t n = cloud.size();
+	const float cr = turned.cr, sr = turned.sr;
+	const bool haveXy = turned.haveXy;
 	const bool haveInward = cloud.inward.size() == n || cloud.appendage.size() == n;
 	std::vector<uint8_t> skipStore;
 	if (cloud.appendage.size() == n) {
@@ -75,6 +80,14 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 	std::vector<uint32_t> wideBand;
 	for (const auto &part : parts)
 		wideBand.insert(wideBand.end(), part.begin(), part.end());
+	return wideBand;
+}
+
+/* The band proper: the wide band's points within eps of the plane, eps widened (x 1.5, up to
+ * wide) until minPoints qualify unless the half width was given. */
+std::vector<uint32_t> bandOf(const std::vector<uint32_t> &wideBand, const Turn turned, float wide,
+			     const MeridianOptions &options, double &eps)
+{
 	std::vector<uint32_t> band;
 	for (int attempt = 0; attempt < 12; attempt++) {
 		band.clear();
@@ -89,6 +102,212 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 			break;
 		eps = std::min<double>(eps * 1.5, wide);
 	}
+	return band;
+}
+
+/* The outline ordered by bins of the polar angle about (0, zc): per bin the outer wall, from the
+ * farthest point inwards until a gap wider than a wall, its median the bin's sample. */
+std::vector<Eigen::Vector2d> binnedOutline(const CylindricalCloud &cloud, const std::vector<uint32_t> &band, int bins,
+					   double zc, double gap)
+{
+	struct Sample {
+		float dist, r, z;
+	};
+	std::vector<std::vector<Sample>> perBin(bins);
+	for (uint32_t i : band) {
+		const double r = cloud.r[i], z = cloud.z[i];
+		const double ang = std::atan2(z - zc, r); // -pi/2 .. pi/2
+		int b = static_cast<int>((ang + M_PI_2) / M_PI * bins);
+		b = std::clamp(b, 0, bins - 1);
+		perBin[b].push_back({static_cast<float>(std::hypot(r, z - zc)), static_cast<float>(r),
+				     static_cast<float>(z)});
+	}
+	std::vector<Eigen::Vector2d> profile;
+	std::vector<double> rs, zs;
+	for (auto &samples : perBin) {
+		if (samples.size() < 2)
+			continue;
+		std::sort(samples.begin(), samples.end(),
+			  [](const Sample &a, const Sample &b) { return a.dist > b.dist; });
+		size_t keep = 1;
+		while (keep < samples.size() && samples[keep - 1].dist - samples[keep].dist < gap)
+			keep++;
+		rs.clear();
+		zs.clear();
+		for (size_t k = 0; k < keep; k++) {
+			rs.push_back(samples[k].r);
+			zs.push_back(samples[k].z);
+		}
+		profile.emplace_back(median(rs), median(zs));
+	}
+	return profile;
+}
+
+/* The polar angle about the point half-way up folds where the profile's tangent line meets the
+ * axis beyond it (a lip flaring over a narrow neck): the lip's bins hold the neck too, whose
+ * points the outer-wall rule drops, and the outline jumps from the neck's foot to the lip's top
+ * and back. Where it jumps (a step more than 4 x the median step and 3 wall gaps), the outline is
+ * walked instead: from the first sample, each step about one median step ahead along the last
+ * direction, the outer wall among the band points there (within 3 steps across it; from the
+ * outermost inwards until a gap wider than a wall), its median the next sample. */
+void walkWhereTheOutlineJumps(const CylindricalCloud &cloud, const std::vector<uint32_t> &band, double spacing,
+			      double gap, double profileLength, std::vector<Eigen::Vector2d> &profile)
+{
+	if (profile.size() < 6)
+		return;
+	std::vector<double> steps;
+	for (size_t k = 1; k < profile.size(); k++)
+		steps.push_back((profile[k] - profile[k - 1]).norm());
+	const double typical = median(steps), largest = *std::max_element(steps.begin(), steps.end());
+	if (!(largest > std::max(4.0 * typical, 3.0 * gap)))
+		return;
+	const double h = std::max({typical, 2.0 * spacing, 0.25});
+	std::vector<Eigen::Vector2d> pts;
+	pts.reserve(band.size());
+	for (uint32_t i : band)
+		pts.emplace_back(cloud.r[i], cloud.z[i]);
+	std::vector<Eigen::Vector2d> walk{profile[0]};
+	Eigen::Vector2d dir = (profile[1] - profile[0]).normalized();
+	const size_t maxSteps = static_cast<size_t>(4.0 * profileLength / h) + 10;
+	std::vector<std::pair<double, Eigen::Vector2d>> ahead;
+	std::vector<double> rs, zs;
+	for (size_t step = 0; step < maxSteps && dir.allFinite(); step++) {
+		const Eigen::Vector2d p = walk.back(), nrm(dir.y(), -dir.x());
+		ahead.clear();
+		for (const auto &q : pts) {
+			const Eigen::Vector2d d = q - p;
+			const double along = d.dot(dir), across = d.dot(nrm);
+			if (along > 0.5 * h && along < 1.5 * h && std::abs(across) < 3.0 * h + gap)
+				ahead.emplace_back(across, q);
+		}
+		if (ahead.size() < 2)
+			break;
+		std::sort(ahead.begin(), ahead.end(), [](const auto &a, const auto &b) { return a.first > b.first; });
+		size_t keep = 1;
+		while (keep < ahead.size() && ahead[keep - 1].first - ahead[keep].first < gap)
+			keep++;
+		rs.clear();
+		zs.clear();
+		for (size_t k = 0; k < keep; k++) {
+			rs.push_back(ahead[k].second.x());
+			zs.push_back(ahead[k].second.y());
+		}
+		const Eigen::Vector2d next(median(rs), median(zs));
+		const Eigen::Vector2d nd = (next - p).normalized();
+		if (!nd.allFinite() || nd.dot(dir) < 0.0)
+			break; // turned back: the end (a rim's top seen edge-on)
+		walk.push_back(next);
+		dir = nd;
+	}
+	double walkLargest = 0.0;
+	for (size_t k = 1; k < walk.size(); k++)
+		walkLargest = std::max(walkLargest, (walk[k] - walk[k - 1]).norm());
+	/* The walk must span the outline it replaces, in radius and in height: on a can whose base
+	 * is recessed into the wall, the bins' outline runs across the base, then jumps to the
+	 * wall's foot, and a walk from the axis ends at the base's rim (it would leave the base
+	 * alone as the profile, the wall lost). */
+	auto span = [](const std::vector<Eigen::Vector2d> &pts) {
+		Eigen::Vector2d lo = pts.front(), hi = pts.front();
+		for (const auto &q : pts) {
+			lo = lo.cwiseMin(q);
+			hi = hi.cwiseMax(q);
+		}
+		return Eigen::Vector2d(hi - lo);
+	};
+	const Eigen::Vector2d outline = span(profile), walked = span(walk);
+	if (walk.size() >= 6 && walkLargest < 0.5 * largest && walked.x() >= 0.9 * outline.x() &&
+	    walked.y() >= 0.9 * outline.y())
+		profile = std::move(walk);
+}
+
+/* An inner wall seen past the rim: samples with a sample of a steep stretch (a wall) at the same
+ * height farther out by more than a wall gap. A base has only base samples farther out and
+ * stays. */
+void dropInnerWall(double gap, std::vector<Eigen::Vector2d> &profile)
+{
+	const size_t m = profile.size();
+	/* The samples through a local pointer: a store to drop would reload the vector's. */
+	const Eigen::Vector2d *const samples = profile.data();
+	std::vector<uint8_t> drop(m, 0);
+	uint8_t *const dropped = drop.data();
+	for (size_t j = 0; j + 1 < m; j++) {
+		const Eigen::Vector2d &a = samples[j], &b = samples[j + 1];
+		const Eigen::Vector2d dir = b - a;
+		if (std::abs(dir.y()) <= std::abs(dir.x()))
+			continue; // not a wall
+		const double zlo = std::min(a.y(), b.y()), zhi = std::max(a.y(), b.y());
+		for (size_t k = 0; k < m; k++) {
+			const Eigen::Vector2d &q = samples[k];
+			if (dropped[k] || q.y() < zlo || q.y() > zhi)
+				continue;
+			const double rWall = a.x() + (q.y() - a.y()) / dir.y() * dir.x();
+			if (rWall > q.x() + gap)
+				dropped[k] = 1;
+		}
+	}
+	std::vector<Eigen::Vector2d> kept;
+	for (size_t k = 0; k < m; k++)
+		if (!drop[k])
+			kept.push_back(profile[k]);
+	profile = std::move(kept);
+}
+
+/* Moves profile[end] out along the profile's end tangent (from profile[next]) to the last point
+ * of the wide band near it. Not inlined: inlined twice into its caller, its test was made a
+ * select whose result the next point's test waits for (about 0.25 ms more on the bench jar, one
+ * core); out of line it keeps the branch, as when it was a lambda. */
+[[gnu::noinline]] void extendEnd(const CylindricalCloud &cloud, const std::vector<uint32_t> &wideBand, double nearEnd,
+				 double gap, std::vector<Eigen::Vector2d> &profile, size_t end, size_t next)
+{
+	const Eigen::Vector2d t = (profile[end] - profile[next]).normalized();
+	if (!t.allFinite())
+		return;
+	const Eigen::Vector2d q = profile[end];
+	double reach = 0.0;
+	for (uint32_t i : wideBand) {
+		const Eigen::Vector2d d(cloud.r[i] - q.x(), cloud.z[i] - q.y());
+		const double along = d.dot(t);
+		const double across = std::abs(d.x() * t.y() - d.y() * t.x());
+		if (along > reach && along < nearEnd && across < gap)
+			reach = along;
+	}
+	profile[end] += reach * t;
+}
+
+/* A bin's median lies inside the outline's ends, and a thin band may stop short of the relic's
+ * end: move each end sample out along the profile's end tangent to the last point near it in the
+ * wide band. */
+void extendEnds(const CylindricalCloud &cloud, const std::vector<uint32_t> &wideBand, double spacing, double gap,
+		std::vector<Eigen::Vector2d> &profile)
+{
+	if (profile.size() < 3)
+		return;
+	const double nearEnd = std::max(4.0, 8.0 * spacing);
+	const size_t last = profile.size() - 1;
+	extendEnd(cloud, wideBand, nearEnd, gap, profile, 0, 1);
+	extendEnd(cloud, wideBand, nearEnd, gap, profile, last, last - 1);
+}
+
+} // namespace
+
+MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const MeridianOptions &options)
+{
+	MeridianResult result;
+	const double spacing = std::max(cloud.spacingMm, 1e-3);
+	double eps = options.halfWidthMm > 0.0 ? options.halfWidthMm : 1.5 * spacing;
+	const size_t n = cloud.size();
+	const Turn turned{cloud.x.data(),
+			  cloud.y.data(),
+			  cloud.r.data(),
+			  cloud.theta.data(),
+			  cloud.x.size() == n && cloud.y.size() == n,
+			  static_cast<float>(std::cos(options.angleRad)),
+			  static_cast<float>(std::sin(options.angleRad))};
+	/* One pass collects a wide band (about 10 degrees: a relic's base and rim are level over
+	 * that much) used to find the outline's ends; the band proper is taken from it. */
+	const float wide = static_cast<float>(std::max(6.0 * eps, 0.17 * std::max(cloud.maxRadius, 1.0)));
+	const std::vector<uint32_t> wideBand = wideBandOf(cloud, turned, wide);
+	const std::vector<uint32_t> band = bandOf(wideBand, turned, wide, options, eps);
 	result.halfWidthMm = eps;
 	result.bandPoints = band.size();
 	if (band.size() < 8) {
@@ -106,159 +325,10 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 					     static_cast<int>(profileLength / std::max(spacing, 0.25))),
 				    24, 1500);
 	const double gap = options.wallGapMm > 0.0 ? options.wallGapMm : std::max(1.5, 4.0 * spacing);
-	struct Sample {
-		float dist, r, z;
-	};
-	std::vector<std::vector<Sample>> perBin(bins);
-	for (uint32_t i : band) {
-		const double r = cloud.r[i], z = cloud.z[i];
-		const double ang = std::atan2(z - zc, r); // -pi/2 .. pi/2
-		int b = static_cast<int>((ang + M_PI_2) / M_PI * bins);
-		b = std::clamp(b, 0, bins - 1);
-		perBin[b].push_back({static_cast<float>(std::hypot(r, z - zc)), static_cast<float>(r),
-				     static_cast<float>(z)});
-	}
-	std::vector<double> rs, zs;
-	for (auto &samples : perBin) {
-		if (samples.size() < 2)
-			continue;
-		std::sort(samples.begin(), samples.end(),
-			  [](const Sample &a, const Sample &b) { return a.dist > b.dist; });
-		/* The outer wall: from the farthest point inwards until a gap wider than a wall. */
-		size_t keep = 1;
-		while (keep < samples.size() && samples[keep - 1].dist - samples[keep].dist < gap)
-			keep++;
-		rs.clear();
-		zs.clear();
-		for (size_t k = 0; k < keep; k++) {
-			rs.push_back(samples[k].r);
-			zs.push_back(samples[k].z);
-		}
-		result.profile.emplace_back(median(rs), median(zs));
-	}
-	/* The polar angle about the point half-way up folds where the profile's tangent line meets
-	 * the axis beyond it (a lip flaring over a narrow neck): the lip's bins hold the neck too,
-	 * whose points the outer-wall rule drops, and the outline jumps from the neck's foot to the
-	 * lip's top and back. Where it jumps (a step more than 4 x the median step and 3 wall gaps),
-	 * the outline is walked instead: from the first sample, each step about one median step
-	 * ahead along the last direction, the outer wall among the band points there (within 3
-	 * steps across it; from the outermost inwards until a gap wider than a wall), its median the
-	 * next sample. */
-	if (result.profile.size() >= 6) {
-		std::vector<double> steps;
-		for (size_t k = 1; k < result.profile.size(); k++)
-			steps.push_back((result.profile[k] - result.profile[k - 1]).norm());
-		const double typical = median(steps), largest = *std::max_element(steps.begin(), steps.end());
-		if (largest > std::max(4.0 * typical, 3.0 * gap)) {
-			const double h = std::max({typical, 2.0 * spacing, 0.25});
-			std::vector<Eigen::Vector2d> pts;
-			pts.reserve(band.size());
-			for (uint32_t i : band)
-				pts.emplace_back(cloud.r[i], cloud.z[i]);
-			std::vector<Eigen::Vector2d> walk{result.profile[0]};
-			Eigen::Vector2d dir = (result.profile[1] - result.profile[0]).normalized();
-			const size_t maxSteps = static_cast<size_t>(4.0 * profileLength / h) + 10;
-			std::vector<std::pair<double, Eigen::Vector2d>> ahead;
-			for (size_t step = 0; step < maxSteps && dir.allFinite(); step++) {
-				const Eigen::Vector2d p = walk.back(), nrm(dir.y(), -dir.x());
-				ahead.clear();
-				for (const auto &q : pts) {
-					const Eigen::Vector2d d = q - p;
-					const double along = d.dot(dir), across = d.dot(nrm);
-					if (along > 0.5 * h && along < 1.5 * h && std::abs(across) < 3.0 * h + gap)
-						ahead.emplace_back(across, q);
-				}
-				if (ahead.size() < 2)
-					break;
-				std::sort(ahead.begin(), ahead.end(), [](const auto &a, const auto &b) { return a.first > b.first; });
-				size_t keep = 1;
-				while (keep < ahead.size() && ahead[keep - 1].first - ahead[keep].first < gap)
-					keep++;
-				rs.clear();
-				zs.clear();
-				for (size_t k = 0; k < keep; k++) {
-					rs.push_back(ahead[k].second.x());
-					zs.push_back(ahead[k].second.y());
-				}
-				const Eigen::Vector2d next(median(rs), median(zs));
-				const Eigen::Vector2d nd = (next - p).normalized();
-				if (!nd.allFinite() || nd.dot(dir) < 0.0)
-					break; // turned back: the end (a rim's top seen edge-on)
-				walk.push_back(next);
-				dir = nd;
-			}
-			double walkLargest = 0.0;
-			for (size_t k = 1; k < walk.size(); k++)
-				walkLargest = std::max(walkLargest, (walk[k] - walk[k - 1]).norm());
-			/* The walk must span the outline it replaces, in radius and in height: on a can
-			 * whose base is recessed into the wall, the bins' outline runs across the base, then
-			 * jumps to the wall's foot, and a walk from the axis ends at the base's rim (it
-			 * would leave the base alone as the profile, the wall lost). */
-			auto span = [](const std::vector<Eigen::Vector2d> &pts) {
-				Eigen::Vector2d lo = pts.front(), hi = pts.front();
-				for (const auto &q : pts) {
-					lo = lo.cwiseMin(q);
-					hi = hi.cwiseMax(q);
-				}
-				return Eigen::Vector2d(hi - lo);
-			};
-			const Eigen::Vector2d outline = span(result.profile), walked = span(walk);
-			if (walk.size() >= 6 && walkLargest < 0.5 * largest && walked.x() >= 0.9 * outline.x() &&
-			    walked.y() >= 0.9 * outline.y())
-				result.profile = std::move(walk);
-		}
-	}
-	/* An inner wall seen past the rim: samples with a sample of a steep stretch (a wall) at the
-	 * same height farther out by more than a wall gap. A base has only base samples farther out
-	 * and stays. */
-	{
-		const size_t m = result.profile.size();
-		std::vector<uint8_t> drop(m, 0);
-		for (size_t j = 0; j + 1 < m; j++) {
-			const Eigen::Vector2d &a = result.profile[j], &b = result.profile[j + 1];
-			const Eigen::Vector2d dir = b - a;
-			if (std::abs(dir.y()) <= std::abs(dir.x()))
-				continue; // not a wall
-			const double zlo = std::min(a.y(), b.y()), zhi = std::max(a.y(), b.y());
-			for (size_t k = 0; k < m; k++) {
-				const Eigen::Vector2d &q = result.profile[k];
-				if (drop[k] || q.y() < zlo || q.y() > zhi)
-					continue;
-				const double rWall = a.x() + (q.y() - a.y()) / dir.y() * dir.x();
-				if (rWall > q.x() + gap)
-					drop[k] = 1;
-			}
-		}
-		std::vector<Eigen::Vector2d> kept;
-		for (size_t k = 0; k < m; k++)
-			if (!drop[k])
-				kept.push_back(result.profile[k]);
-		result.profile = std::move(kept);
-	}
-	/* A bin's median lies inside the outline's ends, and a thin band may stop short of the
-	 * relic's end: move each end sample out along the profile's end tangent to the last point
-	 * near it in the wide band. */
-	if (result.profile.size() >= 3) {
-		const double nearEnd = std::max(4.0, 8.0 * spacing);
-		auto extend = [&](size_t end, size_t next) {
-			const Eigen::Vector2d t = (result.profile[end] - result.profile[next]).normalized();
-			if (!t.allFinite())
-				return;
-			const Eigen::Vector2d q = result.profile[end];
-			double reach = 0.0;
-			for (uint32_t i : wideBand) {
-				const Eigen::Vector2d d(cloud.r[i] - q.x(), cloud.z[i] - q.y());
-				const double along = d.dot(t);
-				const double across = std::abs(d.x() * t.y() - d.y() * t.x());
-				if (along > reach && along < nearEnd && across < gap)
-					reach = along;
-			}
-			result.profile[end] += reach * t;
-		};
-		const size_t last = result.profile.size() - 1;
-		extend(0, 1);
-		extend(last, last - 1);
-	}
+	result.profile = binnedOutline(cloud, band, bins, zc, gap);
+	walkWhereTheOutlineJumps(cloud, band, spacing, gap, profileLength, result.profile);
+	dropInnerWall(gap, result.profile);
+	extendEnds(cloud, wideBand, spacing, gap, result.profile);
 	if (result.profile.size() < 6) {
 		result.status = {StatusCode::TooFewPoints,
 				 "the prime meridian has too few points to fit a curve (" +
