@@ -25,23 +25,26 @@ float quantile(std::vector<float> &v, double q)
 	return *at;
 }
 
-} // namespace
+/* The used points' heights in bins of a half spacing, an empty bin either side (no peak's window
+ * is cut by the range's end). */
+struct Histogram {
+	float zLo = 0.0f;
+	double bin = 0.0;
+	int bins = 0;
+	std::vector<uint32_t> count;
 
-EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> theta,
-    std::span<const float> z, std::span<const uint8_t> skip, const EndsOptions &options)
+	double at(int b) const { return b >= 0 && b < bins ? count[b] : 0.0; }
+	double window(int b) const { return at(b - 1) + at(b) + at(b + 1); }
+};
+
+/* False when the heights span nothing. */
+bool heightHistogram(std::span<const float> z, std::span<const uint8_t> skip, const EndsOptions &options,
+    Histogram &out)
 {
-	EndsResult out;
-	const size_t n = r.size();
-	if (z.size() != n || theta.size() != n || !(options.spacingMm > 0.0)
-	    || options.angleBins < 4)
-		return out;
+	const size_t n = z.size();
 	const bool haveSkip = skip.size() == n;
 	auto used = [&](size_t k) { return !(haveSkip && skip[k]); };
-	const double spacing = options.spacingMm;
-	double bin = options.binMm > 0.0 ? options.binMm : std::max(0.1, 0.5 * spacing);
-
-	/* The heights in bins of a half spacing, an empty bin either side (no peak's window is cut
-	 * by the range's end). */
+	double bin = options.binMm > 0.0 ? options.binMm : std::max(0.1, 0.5 * options.spacingMm);
 	float zLo = HUGE_VALF, zHi = -HUGE_VALF;
 	if (options.zMax > options.zMin) {
 		zLo = static_cast<float>(options.zMin);
@@ -54,7 +57,7 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 			}
 	}
 	if (!(zHi > zLo))
-		return out;
+		return false;
 	bin = std::max(bin, (zHi - zLo) / 1e6);
 	zLo -= static_cast<float>(bin);
 	const int bins = static_cast<int>(std::floor((zHi - zLo) / bin)) + 2;
@@ -70,31 +73,38 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 				c[std::clamp(
 				    static_cast<int>((z[k] - zLo) * invBin), 0, bins - 1)]++;
 	});
-	std::vector<uint32_t> count(bins, 0);
+	out.zLo = zLo;
+	out.bin = bin;
+	out.bins = bins;
+	out.count.assign(bins, 0);
 	for (const auto &c : chunkCounts)
 		for (int q = 0; q < bins; q++)
-			count[q] += c[q];
-	auto at = [&](int b) -> double { return b >= 0 && b < bins ? count[b] : 0.0; };
-	auto window = [&](int b) { return at(b - 1) + at(b) + at(b + 1); };
+			out.count[q] += c[q];
+	return true;
+}
 
-	/* Peaks: a local maximum of the three-bin window (a plateau's first bin: a disc without
-	 * noise fills one bin, so three windows tie) that stands well above the heights 2 to 8 mm
-	 * around it; the highest first, none within 2 mm of another. */
+/* Peaks: a local maximum of the three-bin window (a plateau's first bin: a disc without noise
+ * fills one bin, so three windows tie) that stands well above the heights 2 to 8 mm around it;
+ * the highest first, none within 2 mm of another. The bins chosen, lowest first. */
+std::vector<int> peakBins(const Histogram &hist, double minContrast)
+{
+	const double bin = hist.bin;
+	const int bins = hist.bins;
 	const int near = static_cast<int>(std::ceil(2.0 / bin)),
 		  far = static_cast<int>(std::ceil(8.0 / bin));
 	std::vector<std::pair<double, int>> peaks;
 	for (int b = 0; b < bins; b++) {
-		const double w = window(b);
-		if (w < 100 || w <= window(b - 1) || w < window(b + 1))
+		const double w = hist.window(b);
+		if (w < 100 || w <= hist.window(b - 1) || w < hist.window(b + 1))
 			continue;
 		double around = 0.0;
 		int aroundBins = 0;
 		for (int q = b - far; q <= b + far; q++)
 			if (std::abs(q - b) >= near && q >= 0 && q < bins) {
-				around += at(q);
+				around += hist.at(q);
 				aroundBins++;
 			}
-		if (aroundBins > 0 && w < options.minContrast * 3.0 * around / aroundBins)
+		if (aroundBins > 0 && w < minContrast * 3.0 * around / aroundBins)
 			continue;
 		peaks.emplace_back(w, b);
 	}
@@ -106,48 +116,73 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 			[&](int c) { return std::abs(c - b) < near; }))
 			chosen.push_back(b);
 	std::sort(chosen.begin(), chosen.end());
+	return chosen;
+}
 
-	const int sectors = options.angleBins;
-	auto sectorOf = [&](size_t k) {
-		return std::clamp(
-		    static_cast<int>((theta[k] + M_PI) / (2.0 * M_PI) * sectors), 0, sectors - 1);
-	};
-	const double margin = 0.25 * spacing, clearlyInside = std::max(2.0, 4.0 * spacing);
-	const double density = 1.0 / (spacing * spacing);
-	if (chosen.empty())
-		return out;
-	out.level.assign(n, 0);
+/* One peak after another: is it a disc inside the wall, and which points are its own. Holds the
+ * points, the figures that do not change from peak to peak, and the buffers reused. */
+struct DiscSearch {
+	std::span<const float> r, theta, z;
+	std::span<const uint8_t> skip;
+	bool haveSkip;
+	const EndsOptions &options;
+	double spacing, bin;
+	int sectors;
+	double margin, clearlyInside, density;
 	std::vector<uint32_t> nearby;
 	std::vector<float> zs;
-	std::vector<std::vector<float>> below(sectors), above(sectors);
-	std::vector<float> wall(sectors);
-	for (int b : chosen) {
-		const double zc = zLo + (b + 0.5) * bin;
+	std::vector<std::vector<float>> below, above;
+	std::vector<float> wall;
+
+	DiscSearch(std::span<const float> r_, std::span<const float> theta_, std::span<const float> z_,
+	    std::span<const uint8_t> skip_, const EndsOptions &options_, double bin_)
+		: r(r_), theta(theta_), z(z_), skip(skip_), haveSkip(skip_.size() == r_.size()),
+		  options(options_), spacing(options_.spacingMm), bin(bin_),
+		  sectors(options_.angleBins), margin(0.25 * spacing),
+		  clearlyInside(std::max(2.0, 4.0 * spacing)), density(1.0 / (spacing * spacing)),
+		  below(sectors), above(sectors), wall(sectors)
+	{
+	}
+
+	bool used(size_t k) const { return !(haveSkip && skip[k]); }
+	int sectorOf(size_t k) const
+	{
+		return std::clamp(
+		    static_cast<int>((theta[k] + M_PI) / (2.0 * M_PI) * sectors), 0, sectors - 1);
+	}
+
+	/* The points not yet taken near the peak's height zc; the disc's height and thickness from
+	 * those within 1 mm of it (the disc outnumbers the wall there): the median and 3.5 robust
+	 * sigmas, at least a bin, at most 1 mm. False with fewer than 100 points there. */
+	bool discHeight(double zc, const std::vector<uint8_t> &taken, EndLevel &level)
+	{
 		/* The level lies within 1 mm of the peak, its thickness at most 1 mm, the bands
 		 * below and above it from gapZ (below) out to kWallBandMm beyond. */
 		const double reach = 1.0 + std::max({3.0, 2.0 * spacing, 0.3}) + kWallBandMm;
+		const size_t n = r.size();
 		nearby.clear();
 		for (size_t k = 0; k < n; k++)
-			if (used(k) && std::abs(z[k] - zc) < reach && out.level[k] == 0)
+			if (used(k) && std::abs(z[k] - zc) < reach && taken[k] == 0)
 				nearby.push_back(static_cast<uint32_t>(k));
-		/* The disc's height and thickness from the points within 1 mm of the peak (the disc
-		 * outnumbers the wall there): the median and 3.5 robust sigmas, at least a bin, at
-		 * most 1 mm. */
 		zs.clear();
 		for (uint32_t k : nearby)
 			if (std::abs(z[k] - zc) < 1.0)
 				zs.push_back(z[k]);
 		if (zs.size() < 100)
-			continue;
-		EndLevel level;
+			return false;
 		level.z = quantile(zs, 0.5);
 		for (float &v : zs)
 			v = static_cast<float>(std::abs(v - level.z));
 		level.halfThicknessMm = std::clamp(3.5 * 1.4826 * quantile(zs, 0.5), bin, 1.0);
-		/* The wall below and above: per sector the 90th percentile of the radius in a band
-		 * of 4 mm beyond the disc's thickness; over half the sectors on both sides, or it
-		 * is not inside the wall (a base under the wall, a lid on top: the profile's own).
-		 */
+		return true;
+	}
+
+	/* The wall below and above: per sector the 90th percentile of the radius in a band of 4 mm
+	 * beyond the disc's thickness; over half the sectors on both sides, or it is not inside the
+	 * wall (a base under the wall, a lid on top: the profile's own). The sectors without it take
+	 * the mean; false when it is not inside. */
+	bool wallAround(const EndLevel &level, float &wallMean)
+	{
 		const double gapZ = std::max({3.0 * level.halfThicknessMm, 2.0 * spacing, 0.3});
 		for (int s = 0; s < sectors; s++) {
 			below[s].clear();
@@ -170,11 +205,24 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 			covered++;
 		}
 		if (2 * covered < sectors)
-			continue;
-		const float wallMean = static_cast<float>(wallSum / covered);
+			return false;
+		wallMean = static_cast<float>(wallSum / covered);
 		for (int s = 0; s < sectors; s++)
 			if (wall[s] == 0.0f)
 				wall[s] = wallMean;
+		return true;
+	}
+
+	/* The peak at bin b (the histogram starting at zLo): a disc inside the wall, its points
+	 * marked id in taken; false when it is none. */
+	bool find(int b, float zLo, uint8_t id, std::vector<uint8_t> &taken, EndLevel &level)
+	{
+		const double zc = zLo + (b + 0.5) * bin;
+		if (!discHeight(zc, taken, level))
+			return false;
+		float wallMean = 0.0f;
+		if (!wallAround(level, wallMean))
+			return false;
 		/* Does it meet the wall? Its rim: the largest radius of its points clearly inside.
 		 */
 		double gap = HUGE_VAL;
@@ -192,11 +240,10 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 		const double full
 		    = M_PI * std::pow(std::max(0.0, wallMean - clearlyInside), 2) * density;
 		if (inside < 100 || inside < options.minShare * full)
-			continue;
+			return false;
 		level.reachesWall = gap <= clearlyInside + 2.0 * spacing;
 		/* Its points: nearer its plane than the wall (a quarter spacing towards the wall),
 		 * or within two spacings of the rim of a disc that stops inside the wall. */
-		const uint8_t id = static_cast<uint8_t>(out.levels.size() + 1);
 		for (uint32_t k : nearby) {
 			const double dz = std::abs(z[k] - level.z);
 			if (dz > level.halfThicknessMm)
@@ -204,10 +251,37 @@ EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> the
 			const bool in = level.reachesWall ? wall[sectorOf(k)] - r[k] > dz - margin
 							  : r[k] <= level.radiusMm + 2.0 * spacing;
 			if (in) {
-				out.level[k] = id;
+				taken[k] = id;
 				level.points++;
 			}
 		}
+		return true;
+	}
+};
+
+} // namespace
+
+EndsResult findInteriorEnds(std::span<const float> r, std::span<const float> theta,
+    std::span<const float> z, std::span<const uint8_t> skip, const EndsOptions &options)
+{
+	EndsResult out;
+	const size_t n = r.size();
+	if (z.size() != n || theta.size() != n || !(options.spacingMm > 0.0)
+	    || options.angleBins < 4)
+		return out;
+	Histogram hist;
+	if (!heightHistogram(z, skip, options, hist))
+		return out;
+	const std::vector<int> chosen = peakBins(hist, options.minContrast);
+	if (chosen.empty())
+		return out;
+	out.level.assign(n, 0);
+	DiscSearch search(r, theta, z, skip, options, hist.bin);
+	for (int b : chosen) {
+		EndLevel level;
+		const uint8_t id = static_cast<uint8_t>(out.levels.size() + 1);
+		if (!search.find(b, hist.zLo, id, out.level, level))
+			continue;
 		logger->debug("an end inside the wall at z {:.3f} mm (+-{:.3f}): {} points out to "
 			      "{:.1f} mm{}",
 		    level.z, level.halfThicknessMm, level.points, level.radiusMm,
