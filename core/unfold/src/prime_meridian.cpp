@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "relicscan/common/parallel.h"
 #include "robust.h"
@@ -105,6 +106,26 @@ std::vector<uint32_t> bandOf(const std::vector<uint32_t> &wideBand, const Turn t
 	return band;
 }
 
+/* The outer wall among count samples ordered outermost first (outward(k) falling): from the
+ * first inwards until a gap wider than a wall; the median of their (radius, height) at(k). rs
+ * and zs are buffers. */
+template<typename Outward, typename At>
+Eigen::Vector2d outerWallMedian(size_t count, const Outward &outward, const At &at, double gap,
+				std::vector<double> &rs, std::vector<double> &zs)
+{
+	size_t keep = 1;
+	while (keep < count && outward(keep - 1) - outward(keep) < gap)
+		keep++;
+	rs.clear();
+	zs.clear();
+	for (size_t k = 0; k < keep; k++) {
+		const auto [r, z] = at(k);
+		rs.push_back(r);
+		zs.push_back(z);
+	}
+	return Eigen::Vector2d(median(rs), median(zs));
+}
+
 /* The outline ordered by bins of the polar angle about (0, zc): per bin the outer wall, from the
  * farthest point inwards until a gap wider than a wall, its median the bin's sample. */
 std::vector<Eigen::Vector2d> binnedOutline(const CylindricalCloud &cloud, const std::vector<uint32_t> &band, int bins,
@@ -129,16 +150,9 @@ std::vector<Eigen::Vector2d> binnedOutline(const CylindricalCloud &cloud, const 
 			continue;
 		std::sort(samples.begin(), samples.end(),
 			  [](const Sample &a, const Sample &b) { return a.dist > b.dist; });
-		size_t keep = 1;
-		while (keep < samples.size() && samples[keep - 1].dist - samples[keep].dist < gap)
-			keep++;
-		rs.clear();
-		zs.clear();
-		for (size_t k = 0; k < keep; k++) {
-			rs.push_back(samples[k].r);
-			zs.push_back(samples[k].z);
-		}
-		profile.emplace_back(median(rs), median(zs));
+		profile.push_back(outerWallMedian(
+			samples.size(), [&](size_t k) { return samples[k].dist; },
+			[&](size_t k) { return std::pair<double, double>(samples[k].r, samples[k].z); }, gap, rs, zs));
 	}
 	return profile;
 }
@@ -183,16 +197,10 @@ void walkWhereTheOutlineJumps(const CylindricalCloud &cloud, const std::vector<u
 		if (ahead.size() < 2)
 			break;
 		std::sort(ahead.begin(), ahead.end(), [](const auto &a, const auto &b) { return a.first > b.first; });
-		size_t keep = 1;
-		while (keep < ahead.size() && ahead[keep - 1].first - ahead[keep].first < gap)
-			keep++;
-		rs.clear();
-		zs.clear();
-		for (size_t k = 0; k < keep; k++) {
-			rs.push_back(ahead[k].second.x());
-			zs.push_back(ahead[k].second.y());
-		}
-		const Eigen::Vector2d next(median(rs), median(zs));
+		const Eigen::Vector2d next = outerWallMedian(
+			ahead.size(), [&](size_t k) { return ahead[k].first; },
+			[&](size_t k) { return std::pair<double, double>(ahead[k].second.x(), ahead[k].second.y()); }, gap,
+			rs, zs);
 		const Eigen::Vector2d nd = (next - p).normalized();
 		if (!nd.allFinite() || nd.dot(dir) < 0.0)
 			break; // turned back: the end (a rim's top seen edge-on)
