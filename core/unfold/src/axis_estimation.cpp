@@ -40,6 +40,134 @@ constexpr double kInlierMin = 0.02, kInlierMax = 0.05;
 /* The input's Z wins over a direction whose inlier share is at most this much larger. */
 constexpr double kPreferZ = 0.02;
 
+/* One slice of a trial axis (aligned points a, its members, its fitted circle c, its middle
+ * height zc). */
+struct Slice {
+	bool ok = false;
+	Eigen::Vector3d centre;
+	double radius = 0.0, slope = 0.0;
+	size_t inliers = 0;
+	size_t innerInliers = 0; // on an inner wall inside the section
+	std::vector<double> residuals;
+};
+
+Slice fitSlice(const std::vector<Eigen::Vector3d> &a, const std::vector<size_t> &members, const CircleFit &c, double zc)
+{
+	Slice slice;
+	slice.ok = true;
+	slice.centre = Eigen::Vector3d(c.centre.x(), c.centre.y(), zc);
+	slice.radius = c.radius;
+	/* Radial residuals about the circle, with the radius allowed to change linearly
+	 * with height inside the slice (vases, cones). */
+	double szz = 0, szr = 0, sr = 0, sz = 0;
+	const double nk = static_cast<double>(members.size());
+	std::vector<double> rr(members.size()), dz(members.size());
+	for (size_t m = 0; m < members.size(); m++) {
+		const Eigen::Vector3d &p = a[members[m]];
+		rr[m] = std::hypot(p.x() - c.centre.x(), p.y() - c.centre.y());
+		dz[m] = p.z() - zc;
+		szz += dz[m] * dz[m];
+		szr += dz[m] * rr[m];
+		sr += rr[m];
+		sz += dz[m];
+	}
+	const double meanR = sr / nk, meanZ = sz / nk;
+	const double varZ = szz / nk - meanZ * meanZ;
+	const double slope = varZ > 1e-12 ? (szr / nk - meanZ * meanR) / varZ : 0.0;
+	slice.residuals.resize(rr.size());
+	for (size_t m = 0; m < rr.size(); m++)
+		slice.residuals[m] = rr[m] - (meanR + slope * (dz[m] - meanZ));
+	slice.slope = slope;
+	/* The section model the inliers are counted against: the radius as a0 + s dz + the
+	 * first and second harmonics of the angle (an oval, hand-made section is a relic),
+	 * Huber-weighted so that a handle or a lid in the slice does not move it. */
+	constexpr int kTerms = 6;
+	const size_t ns = members.size();
+	std::vector<std::array<double, kTerms>> X(ns);
+	std::vector<double> res;
+	std::vector<uint8_t> bin(ns);
+	for (size_t m = 0; m < ns; m++) {
+		const Eigen::Vector3d &p = a[members[m]];
+		const double dx = p.x() - c.centre.x(), dy = p.y() - c.centre.y();
+		bin[m] = static_cast<uint8_t>(std::clamp(static_cast<int>((std::atan2(dy, dx) + M_PI) / (2 * M_PI) * 36.0), 0, 35));
+		/* cos and sin of the angle about the centre, and of twice it. */
+		const double cs = rr[m] > 0.0 ? dx / rr[m] : 1.0, sn = rr[m] > 0.0 ? dy / rr[m] : 0.0;
+		X[m] = {1.0, dz[m], cs, sn, cs * cs - sn * sn, 2.0 * sn * cs};
+	}
+	double sigma = 0.0;
+	Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, rr, 1e-3 * c.radius, res, sigma);
+	double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+	/* Two walls in the slice (a vessel scanned inside, a lid that outnumbers the wall):
+	 * the fit lies between them, with many points far to either side of it. The section
+	 * is the outer one: fitted again, twice, to the points outside the band's inner edge. */
+	auto far = [&](int side) {
+		size_t count = 0;
+		for (size_t m = 0; m < ns; m++)
+			count += side * res[m] > band;
+		return count;
+	};
+	if (far(-1) >= ns * 15 / 100 && far(1) >= ns * 15 / 100) {
+		for (int pass = 0; pass < 2; pass++) {
+			std::vector<std::array<double, kTerms>> Xo;
+			std::vector<double> ro, reso;
+			for (size_t m = 0; m < ns; m++)
+				if (res[m] > -band) {
+					Xo.push_back(X[m]);
+					ro.push_back(rr[m]);
+				}
+			if (Xo.size() < 12)
+				break;
+			coef = robustLinearFit<kTerms>(Xo, ro, 1e-3 * c.radius, reso, sigma);
+			for (size_t m = 0; m < ns; m++) {
+				double v = 0.0;
+				for (int t = 0; t < kTerms; t++)
+					v += X[m][t] * coef(t);
+				res[m] = rr[m] - v;
+			}
+			band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
+		}
+	}
+	/* A slice is a section when its inliers go at least 60 degrees around the centre (a
+	 * straight strip fits a huge circle that it hardly goes around). */
+	std::array<uint8_t, 36> around{};
+	for (size_t m = 0; m < ns; m++)
+		if (std::abs(res[m]) <= band) {
+			slice.inliers++;
+			around[bin[m]] = 1;
+		}
+	if (std::count(around.begin(), around.end(), 1) < 6)
+		slice.inliers = 0;
+	/* A vessel scanned inside too: its inner wall is a second section inside the first
+	 * (the median of the points well inside the model, and those within the band of it),
+	 * round as well when it holds a tenth of the slice and goes 60 degrees around. It
+	 * counts in the share, not in the slice's weight (the centres are the outer wall's). */
+	if (slice.inliers > 0) {
+		std::vector<double> inside;
+		for (size_t m = 0; m < ns; m++)
+			if (res[m] < -2.0 * band)
+				inside.push_back(res[m]);
+		if (inside.size() >= ns / 10 && inside.size() >= 12) {
+			const double level = medianInPlace(inside);
+			std::array<uint8_t, 36> innerAround{};
+			size_t inner = 0;
+			for (size_t m = 0; m < ns; m++)
+				if (std::abs(res[m] - level) <= band) {
+					inner++;
+					innerAround[bin[m]] = 1;
+				}
+			if (inner >= ns / 10 && std::count(innerAround.begin(), innerAround.end(), 1) >= 6)
+				slice.innerInliers = inner;
+		}
+	}
+	/* The section's centre: the circle's moved by the model's first harmonic (to first
+	 * order the offset of the centre), so that an oval section (whose circle fit scatters
+	 * by its ovality) or a lid, base or handle cut by the slice (which the Huber weights
+	 * leave out) does not move it. */
+	slice.centre = Eigen::Vector3d(c.centre.x() + coef(2), c.centre.y() + coef(3), zc);
+	slice.radius = coef(0);
+	return slice;
+}
+
 SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &origin,
 		   const Eigen::Vector3d &direction)
 {
@@ -67,141 +195,19 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		if (k >= 0 && k < kSlices)
 			members[k].push_back(i);
 	}
-	/* The slices are fitted on all cores, then gathered in order (the same result as one by one). */
-	struct Slice {
-		bool ok = false;
-		Eigen::Vector3d centre;
-		double radius = 0.0, slope = 0.0;
-		size_t inliers = 0;
-		size_t innerInliers = 0; // on an inner wall inside the section
-		std::vector<double> residuals;
-	};
 	std::vector<Slice> slices(kSlices);
 	cv::parallel_for_(cv::Range(0, kSlices), [&](const cv::Range &range) {
-	std::vector<Eigen::Vector2d> xy;
-	for (int k = range.start; k < range.end; k++) {
-		if (members[k].size() < 12)
-			continue;
-		xy.clear();
-		for (size_t i : members[k])
-			xy.emplace_back(a[i].x(), a[i].y());
-		CircleFit c = fitCircle(xy);
-		if (!c.ok)
-			continue;
-		const double zc = lo + (k + 0.5) * step;
-		Slice &slice = slices[k];
-		slice.ok = true;
-		slice.centre = Eigen::Vector3d(c.centre.x(), c.centre.y(), zc);
-		slice.radius = c.radius;
-		/* Radial residuals about the circle, with the radius allowed to change linearly
-		 * with height inside the slice (vases, cones). */
-		double szz = 0, szr = 0, sr = 0, sz = 0;
-		const double nk = static_cast<double>(members[k].size());
-		std::vector<double> rr(members[k].size()), dz(members[k].size());
-		for (size_t m = 0; m < members[k].size(); m++) {
-			const Eigen::Vector3d &p = a[members[k][m]];
-			rr[m] = std::hypot(p.x() - c.centre.x(), p.y() - c.centre.y());
-			dz[m] = p.z() - zc;
-			szz += dz[m] * dz[m];
-			szr += dz[m] * rr[m];
-			sr += rr[m];
-			sz += dz[m];
+		std::vector<Eigen::Vector2d> xy;
+		for (int k = range.start; k < range.end; k++) {
+			if (members[k].size() < 12)
+				continue;
+			xy.clear();
+			for (size_t i : members[k])
+				xy.emplace_back(a[i].x(), a[i].y());
+			const CircleFit c = fitCircle(xy);
+			if (c.ok)
+				slices[k] = fitSlice(a, members[k], c, lo + (k + 0.5) * step);
 		}
-		const double meanR = sr / nk, meanZ = sz / nk;
-		const double varZ = szz / nk - meanZ * meanZ;
-		const double slope = varZ > 1e-12 ? (szr / nk - meanZ * meanR) / varZ : 0.0;
-		slice.residuals.resize(rr.size());
-		for (size_t m = 0; m < rr.size(); m++)
-			slice.residuals[m] = rr[m] - (meanR + slope * (dz[m] - meanZ));
-		slice.slope = slope;
-		/* The section model the inliers are counted against: the radius as a0 + s dz + the
-		 * first and second harmonics of the angle (an oval, hand-made section is a relic),
-		 * Huber-weighted so that a handle or a lid in the slice does not move it. */
-		constexpr int kTerms = 6;
-		const size_t ns = members[k].size();
-		std::vector<std::array<double, kTerms>> X(ns);
-		std::vector<double> res;
-		std::vector<uint8_t> bin(ns);
-		for (size_t m = 0; m < ns; m++) {
-			const Eigen::Vector3d &p = a[members[k][m]];
-			const double dx = p.x() - c.centre.x(), dy = p.y() - c.centre.y();
-			bin[m] = static_cast<uint8_t>(std::clamp(static_cast<int>((std::atan2(dy, dx) + M_PI) / (2 * M_PI) * 36.0), 0, 35));
-			/* cos and sin of the angle about the centre, and of twice it. */
-			const double cs = rr[m] > 0.0 ? dx / rr[m] : 1.0, sn = rr[m] > 0.0 ? dy / rr[m] : 0.0;
-			X[m] = {1.0, dz[m], cs, sn, cs * cs - sn * sn, 2.0 * sn * cs};
-		}
-		double sigma = 0.0;
-		Eigen::Matrix<double, kTerms, 1> coef = robustLinearFit<kTerms>(X, rr, 1e-3 * c.radius, res, sigma);
-		double band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
-		/* Two walls in the slice (a vessel scanned inside, a lid that outnumbers the wall):
-		 * the fit lies between them, with many points far to either side of it. The section
-		 * is the outer one: fitted again, twice, to the points outside the band's inner edge. */
-		auto far = [&](int side) {
-			size_t count = 0;
-			for (size_t m = 0; m < ns; m++)
-				count += side * res[m] > band;
-			return count;
-		};
-		if (far(-1) >= ns * 15 / 100 && far(1) >= ns * 15 / 100) {
-			for (int pass = 0; pass < 2; pass++) {
-				std::vector<std::array<double, kTerms>> Xo;
-				std::vector<double> ro, reso;
-				for (size_t m = 0; m < ns; m++)
-					if (res[m] > -band) {
-						Xo.push_back(X[m]);
-						ro.push_back(rr[m]);
-					}
-				if (Xo.size() < 12)
-					break;
-				coef = robustLinearFit<kTerms>(Xo, ro, 1e-3 * c.radius, reso, sigma);
-				for (size_t m = 0; m < ns; m++) {
-					double v = 0.0;
-					for (int t = 0; t < kTerms; t++)
-						v += X[m][t] * coef(t);
-					res[m] = rr[m] - v;
-				}
-				band = std::clamp(3.0 * sigma, kInlierMin * c.radius, kInlierMax * c.radius);
-			}
-		}
-		/* A slice is a section when its inliers go at least 60 degrees around the centre (a
-		 * straight strip fits a huge circle that it hardly goes around). */
-		std::array<uint8_t, 36> around{};
-		for (size_t m = 0; m < ns; m++)
-			if (std::abs(res[m]) <= band) {
-				slice.inliers++;
-				around[bin[m]] = 1;
-			}
-		if (std::count(around.begin(), around.end(), 1) < 6)
-			slice.inliers = 0;
-		/* A vessel scanned inside too: its inner wall is a second section inside the first
-		 * (the median of the points well inside the model, and those within the band of it),
-		 * round as well when it holds a tenth of the slice and goes 60 degrees around. It
-		 * counts in the share, not in the slice's weight (the centres are the outer wall's). */
-		if (slice.inliers > 0) {
-			std::vector<double> inside;
-			for (size_t m = 0; m < ns; m++)
-				if (res[m] < -2.0 * band)
-					inside.push_back(res[m]);
-			if (inside.size() >= ns / 10 && inside.size() >= 12) {
-				const double level = medianInPlace(inside);
-				std::array<uint8_t, 36> innerAround{};
-				size_t inner = 0;
-				for (size_t m = 0; m < ns; m++)
-					if (std::abs(res[m] - level) <= band) {
-						inner++;
-						innerAround[bin[m]] = 1;
-					}
-				if (inner >= ns / 10 && std::count(innerAround.begin(), innerAround.end(), 1) >= 6)
-					slice.innerInliers = inner;
-			}
-		}
-		/* The section's centre: the circle's moved by the model's first harmonic (to first
-		 * order the offset of the centre), so that an oval section (whose circle fit scatters
-		 * by its ovality) or a lid, base or handle cut by the slice (which the Huber weights
-		 * leave out) does not move it. */
-		slice.centre = Eigen::Vector3d(c.centre.x() + coef(2), c.centre.y() + coef(3), zc);
-		slice.radius = coef(0);
-	}
 	});
 	std::vector<double> residuals;
 	double radiusSum = 0.0;
