@@ -10,16 +10,9 @@ using namespace relicscan::unfold;
 namespace
 {
 
-/* A degree-1 B-spline in (radius, height) through two points (the meridian's curve; with the
- * axis guide the sections come from the dense profile). */
 BSplineCurve line(const Eigen::Vector2d &a, const Eigen::Vector2d &b)
 {
-	BSplineCurve c;
-	c.degree = 1;
-	c.knots = {0, 0, 1, 1};
-	c.controlPoints.resize(2, 2);
-	c.controlPoints << a.x(), a.y(), b.x(), b.y();
-	return c;
+	return relicscan::unfold::test::lineCurve(a, b);
 }
 
 /* A plan by hand, as the stages before planSections leave it: the axis guide, the profile

@@ -17,15 +17,9 @@ MeridianPolyline polyline(
 	return relicscan::unfold::test::profilePolyline(corners, rho, step);
 }
 
-/* A degree-1 B-spline in (radius, height) through two points. */
 BSplineCurve line(const Eigen::Vector2d &a, const Eigen::Vector2d &b)
 {
-	BSplineCurve c;
-	c.degree = 1;
-	c.knots = {0, 0, 1, 1};
-	c.controlPoints.resize(2, 2);
-	c.controlPoints << a.x(), a.y(), b.x(), b.y();
-	return c;
+	return relicscan::unfold::test::lineCurve(a, b);
 }
 
 } // namespace

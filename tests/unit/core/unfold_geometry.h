@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 
 #include "meridian_polyline.h"
+#include "relicscan/unfold/bspline.h"
 
 /* Exact geometry for the unfolding's stage tests: a control grid on a surface of revolution and a
  * dense profile polyline through given corners. */
@@ -45,6 +46,18 @@ inline MeridianPolyline profilePolyline(
 			push(corners[c - 1] + (corners[c] - corners[c - 1]) * k / n);
 	}
 	return m;
+}
+
+/* A degree-1 B-spline in (radius, height) through two points (a meridian's curve where the
+ * stage reads the dense profile). */
+inline BSplineCurve lineCurve(const Eigen::Vector2d &a, const Eigen::Vector2d &b)
+{
+	BSplineCurve c;
+	c.degree = 1;
+	c.knots = {0, 0, 1, 1};
+	c.controlPoints.resize(2, 2);
+	c.controlPoints << a.x(), a.y(), b.x(), b.y();
+	return c;
 }
 
 } // namespace relicscan::unfold::test

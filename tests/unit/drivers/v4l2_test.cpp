@@ -88,6 +88,20 @@ struct Cam {
 	}
 };
 
+/* The live camera at 64 x 48 grey, 100 fps, 3 ms of exposure, streaming. */
+::testing::AssertionResult startLive(Cam &c)
+{
+	if (int e = c.cam->open({64, 48, PixelFormat::Grey8, 100}); e != 0)
+		return ::testing::AssertionFailure() << "open: " << e;
+	CameraControls ctl;
+	ctl.exposureUs = 3000;
+	if (int e = c.cam->setControls(ctl); e != 0)
+		return ::testing::AssertionFailure() << "setControls: " << e;
+	if (int e = c.cam->start(); e != 0)
+		return ::testing::AssertionFailure() << "start: " << e;
+	return ::testing::AssertionSuccess();
+}
+
 } // namespace
 
 TEST(V4l2Format, PrefersTheSizeThenUncompressed)
@@ -723,11 +737,7 @@ TEST(V4l2Camera, LiveRollingShutterFramesAreWhollyAfterTheFlip)
 	Scene scene;
 	auto d = liveGreyCamera(scene);
 	Cam c(d);
-	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
-	CameraControls ctl;
-	ctl.exposureUs = 3000;
-	ASSERT_EQ(c.cam->setControls(ctl), 0);
-	ASSERT_EQ(c.cam->start(), 0);
+	ASSERT_TRUE(startLive(c));
 	for (int i = 0; i < 5; ++i) {
 		Frame f;
 		ASSERT_EQ(c.cam->grab(0, kNsPerS, f), 0);
@@ -747,11 +757,7 @@ TEST(ProjectorLatency, MeasuredOnARollingShutter)
 	Scene scene;
 	auto d = liveGreyCamera(scene);
 	Cam c(d);
-	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
-	CameraControls ctl;
-	ctl.exposureUs = 3000;
-	ASSERT_EQ(c.cam->setControls(ctl), 0);
-	ASSERT_EQ(c.cam->start(), 0);
+	ASSERT_TRUE(startLive(c));
 	const int64_t trueLatency = 23'000'000; // scan-out of a 60 Hz frame and 6 ms of input lag
 	LaggyProjector projector(d, scene, trueLatency);
 	ASSERT_EQ(projector.open(), 0);
@@ -791,11 +797,7 @@ TEST(ProjectorLatency, JitteringProjectorGetsABoundForEveryTrial)
 	Scene scene;
 	auto d = liveGreyCamera(scene);
 	Cam c(d);
-	ASSERT_EQ(c.cam->open({64, 48, PixelFormat::Grey8, 100}), 0);
-	CameraControls ctl;
-	ctl.exposureUs = 3000;
-	ASSERT_EQ(c.cam->setControls(ctl), 0);
-	ASSERT_EQ(c.cam->start(), 0);
+	ASSERT_TRUE(startLive(c));
 	const auto msNs = [](double v) { return int64_t(v * 1e6); };
 	const JitteryProjector::Show black{0, msNs(22)};
 	/* the trials' white shows: phase, latency (first fully lit frame at 30 ms from the phase's frame) */
