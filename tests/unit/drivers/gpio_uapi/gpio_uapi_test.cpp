@@ -50,6 +50,25 @@ protected:
 		fake().reset();
 	}
 	static FakeGpioUapi &fake() { return FakeGpioUapi::instance(); }
+	/* The button on kButton, active low, pulled up and released; null (a failure added) when
+	 * the chip or the line cannot be had. */
+	std::unique_ptr<GpioButton> releasedButton()
+	{
+		ButtonConfig bc;
+		bc.line = {int(kButton), true, GpioBias::PullUp};
+		fake().driveInput(chip, kButton, 1, monotonicNowNs()); // released: pulled up
+		auto c = openGpiodChip("gpiochip0");
+		if (!c.ok()) {
+			ADD_FAILURE() << c.message();
+			return nullptr;
+		}
+		auto made = GpioButton::create(bc, std::move(c.value()), std::make_unique<MonotonicClock>());
+		if (!made.ok()) {
+			ADD_FAILURE() << made.message();
+			return nullptr;
+		}
+		return std::move(made.value());
+	}
 
 	int chip = 0;
 };
@@ -299,14 +318,9 @@ TEST_F(GpioUapi, StopFromAnotherThreadBrakes)
 
 TEST_F(GpioUapi, BouncingButtonGivesOnePress)
 {
-	ButtonConfig bc;
-	bc.line = {int(kButton), true, GpioBias::PullUp};
-	fake().driveInput(chip, kButton, 1, monotonicNowNs()); // released: pulled up
-	auto c = openGpiodChip("gpiochip0");
-	ASSERT_TRUE(c.ok()) << c.message();
-	auto made = GpioButton::create(bc, std::move(c.value()), std::make_unique<MonotonicClock>());
-	ASSERT_TRUE(made.ok()) << made.message();
-	auto &button = *made.value();
+	const std::unique_ptr<GpioButton> made = releasedButton();
+	ASSERT_TRUE(made);
+	auto &button = *made;
 	std::atomic<int64_t> lastPressEdge{0};
 	/* Each bounce is a burst of edges with the kernel's timestamps 0.5 ms apart (the debouncer
 	 * goes by them), so a busy machine delaying this thread changes nothing. */
@@ -336,14 +350,9 @@ TEST_F(GpioUapi, BouncingButtonGivesOnePress)
  * The line's level says released: a press, not a long press that would cancel a scan. */
 TEST_F(GpioUapi, ReleaseLostPastTheEventQueueIsStillARelease)
 {
-	ButtonConfig bc;
-	bc.line = {int(kButton), true, GpioBias::PullUp};
-	fake().driveInput(chip, kButton, 1, monotonicNowNs()); // released: pulled up
-	auto c = openGpiodChip("gpiochip0");
-	ASSERT_TRUE(c.ok()) << c.message();
-	auto made = GpioButton::create(bc, std::move(c.value()), std::make_unique<MonotonicClock>());
-	ASSERT_TRUE(made.ok()) << made.message();
-	auto &button = *made.value();
+	const std::unique_ptr<GpioButton> made = releasedButton();
+	ASSERT_TRUE(made);
+	auto &button = *made;
 	ButtonEvent e;
 	const int64_t pressed = monotonicNowNs();
 	fake().driveInput(chip, kButton, 0, pressed);
@@ -357,7 +366,7 @@ TEST_F(GpioUapi, ReleaseLostPastTheEventQueueIsStillARelease)
 	ASSERT_EQ(button.waitEvent(3 * kNsPerS, e), 0) << button.lastError();
 	EXPECT_EQ(e.type, ButtonEventType::Press);
 	EXPECT_EQ(e.timestampNs, pressed);
-	EXPECT_EQ(button.waitEvent(int64_t(bc.longPressMs * kNsPerMs) + 300 * kNsPerMs, e), -ETIMEDOUT)
+	EXPECT_EQ(button.waitEvent(int64_t(ButtonConfig{}.longPressMs * kNsPerMs) + 300 * kNsPerMs, e), -ETIMEDOUT)
 		<< "a long press came after the release";
 }
 
