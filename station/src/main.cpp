@@ -48,5 +48,6 @@ int main(int argc, char **argv)
 		addModuleCommand(app, "scan", kScanSummary, argc, argv, exitCode);
 		addModuleCommand(app, "daemon", kDaemonSummary, argc, argv, exitCode);
 		addModuleCommand(app, "token", kTokenSummary, argc, argv, exitCode);
+		addModuleCommand(app, "export", kExportSummary, argc, argv, exitCode);
 	});
 }

@@ -14,5 +14,6 @@ RELICSCAN_PLUGIN_EXPORT int relicscanStationMain(int argc, char **argv)
 		addScanCommand(app, exitCode);
 		addDaemonCommand(app, exitCode);
 		addTokenCommand(app, exitCode);
+		addExportCommand(app, exitCode);
 	});
 }

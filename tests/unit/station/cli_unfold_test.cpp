@@ -10,7 +10,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "relicscan/cloud/cloud_io.h"
+#include "cli_run.h"
 #include "synthetic_relic.h"
+#include "cli_run.h"
 #include "test_data.h"
 
 using namespace relicscan;
@@ -18,28 +20,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct CliRun {
-	int exitCode = -1;
-	std::string out, err;
-};
-
-CliRun runCli(const std::string &args)
-{
-	test::TempDir tmp;
-	const fs::path errFile = tmp.path() / "stderr";
-	const std::string cmd = std::string(RELICSCAN_BINARY) + " " + args + " 2>" + errFile.string();
-	CliRun r;
-	FILE *p = ::popen(cmd.c_str(), "r");
-	std::array<char, 4096> buf;
-	size_t n;
-	while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0)
-		r.out.append(buf.data(), n);
-	const int status = ::pclose(p);
-	r.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-	std::ifstream e(errFile);
-	r.err.assign(std::istreambuf_iterator<char>(e), {});
-	return r;
-}
+using test::CliRun;
+using test::runCli;
 
 void writeText(const fs::path &p, const std::string &s)
 {
