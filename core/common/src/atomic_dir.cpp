@@ -1,8 +1,10 @@
 #include "relicscan/common/atomic_dir.h"
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <fcntl.h>
+#include <sys/random.h>
 #include <sys/stat.h>
 #include <system_error>
 #include <unistd.h>
@@ -73,11 +75,31 @@ Status AtomicFile::open(const fs::path &path)
 {
 	discard();
 	path_ = path;
-	tmp_ = path;
-	tmp_ += ".tmp-" + std::to_string(::getpid());
 	error_ = {};
 	buffer_.clear();
-	fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+	/* An unpredictable name, created here and nowhere else (O_EXCL), never through a symlink
+	 * planted under it (O_NOFOLLOW): a guessed "<path>.tmp-<pid>" symlink would otherwise have the
+	 * write go wherever it points. */
+	for (int attempt = 0; attempt < 8; ++attempt) {
+		unsigned char bytes[8];
+		size_t got = 0;
+		while (got < sizeof bytes) {
+			const ssize_t n = ::getrandom(bytes + got, sizeof bytes - got, 0);
+			if (n < 0 && errno == EINTR)
+				continue;
+			if (n < 0)
+				return error_ = ioError("getrandom for", path, errno);
+			got += size_t(n);
+		}
+		char hex[2 * sizeof bytes + 1];
+		for (size_t i = 0; i < sizeof bytes; ++i)
+			std::snprintf(hex + 2 * i, 3, "%02x", bytes[i]);
+		tmp_ = path;
+		tmp_ += ".tmp-" + std::to_string(::getpid()) + "-" + hex;
+		fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
+		if (fd_ >= 0 || errno != EEXIST)
+			break;
+	}
 	if (fd_ < 0)
 		error_ = ioError("cannot create", tmp_, errno);
 	return error_;

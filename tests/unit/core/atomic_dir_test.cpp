@@ -1,6 +1,8 @@
 #include <fstream>
 #include <iterator>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include "relicscan/common/atomic_dir.h"
@@ -116,4 +118,28 @@ TEST(AtomicFile, WithoutCommitNothingIsLeft)
 	EXPECT_EQ(g.write("x", 1).code(), StatusCode::IoError) << "the first error sticks";
 	EXPECT_FALSE(g.commit().ok());
 	EXPECT_TRUE(fs::is_empty(dir.path()));
+}
+
+/* Issue 20 row 13: a temporary is created by its writer alone, under a name nobody can plant a
+ * symlink at beforehand; two writers of one path do not share one. */
+TEST(AtomicFile, TemporaryIsExclusiveUnpredictableAndNotFollowed)
+{
+	test::TempDir dir;
+	const fs::path target = dir.path() / "current.yml", victim = dir.path() / "victim";
+	{
+		std::ofstream(victim) << "keep";
+	}
+	/* The names a writer of this process could have guessed to use. */
+	fs::create_symlink(victim, fs::path(target.string() + ".tmp-" + std::to_string(::getpid())));
+	AtomicFile a, b;
+	ASSERT_TRUE(a.open(target).ok());
+	ASSERT_TRUE(b.open(target).ok());
+	ASSERT_TRUE(a.write("first", 5).ok());
+	ASSERT_TRUE(b.write("second", 6).ok());
+	ASSERT_TRUE(a.commit().ok());
+	ASSERT_TRUE(b.commit().ok()) << "the second writer's temporary was the first's";
+	std::ifstream v(victim), t(target);
+	EXPECT_EQ(std::string(std::istreambuf_iterator<char>(v), {}), "keep") << "written through a planted symlink";
+	EXPECT_FALSE(fs::is_symlink(target));
+	EXPECT_EQ(std::string(std::istreambuf_iterator<char>(t), {}), "second");
 }
