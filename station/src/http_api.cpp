@@ -1,5 +1,6 @@
 #include "http_api.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -35,7 +36,92 @@ namespace {
 
 constexpr size_t kMaxBody = 64 * 1024;
 constexpr int kMaxEventStreams = 16;
-constexpr int kThreads = 24;
+/* Threads serve connections (keep-alive included) and a request's head is read on one: more than
+ * clients x max_connections_per_client of a few slow-header clients (3 x 8), so that the others are
+ * served meanwhile (docs/api.md "Limits"). */
+constexpr int kThreads = 64;
+/* At most this many ranges in a Range header, else 416. */
+constexpr size_t kMaxRanges = 8;
+
+/* On every answer (the front's own refusals too). */
+const std::vector<std::pair<std::string, std::string>> kSecurityHeaders = {
+	{"Content-Security-Policy", "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
+				    "connect-src 'self'; manifest-src 'self'; base-uri 'none'; form-action 'self'; "
+				    "frame-ancestors 'none'"},
+	{"X-Content-Type-Options", "nosniff"},
+	{"X-Frame-Options", "DENY"},
+	{"Referrer-Policy", "no-referrer"},
+	{"Cross-Origin-Opener-Policy", "same-origin"},
+	{"Cross-Origin-Resource-Policy", "same-origin"},
+};
+
+/* The POST routes: the only requests with a body (the front refuses a body anywhere else). */
+bool takesBody(const std::string &method, const std::string &path)
+{
+	static const std::regex kPost(R"(/api/v1/(scans|scans/current/cancel|scans/\d{8}-\d{6}-\d{2}/unfold|calibration|calibration/continue))");
+	return method == "POST" && std::regex_match(path, kPost);
+}
+
+/* The ranges of a Range header on a body of `size` bytes (RFC 9110 14.2), checked: 0 when the
+ * header is absent or not a byte-range set (ignored: the whole body), 1 with [first, last] for one
+ * satisfiable range (clamped to the body), 2 for several satisfiable, non-overlapping ranges
+ * (ignored too: the whole body; cpp-httplib's multipart answers are built in memory), -1 for an
+ * unsatisfiable set, too many ranges or overlapping ones (416). */
+int checkRanges(const std::string &header, uint64_t size, uint64_t &first, uint64_t &last)
+{
+	if (header.rfind("bytes=", 0) != 0)
+		return 0;
+	std::vector<std::pair<uint64_t, uint64_t>> ranges;
+	size_t p = 6;
+	bool any = false;
+	for (;;) {
+		const size_t comma = header.find(',', p);
+		std::string spec = header.substr(p, comma == std::string::npos ? std::string::npos : comma - p);
+		spec.erase(0, spec.find_first_not_of(" \t"));
+		spec.erase(spec.find_last_not_of(" \t") + 1);
+		const size_t dash = spec.find('-');
+		if (dash == std::string::npos)
+			return 0;
+		auto number = [](const std::string &t, uint64_t &v) {
+			const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+			return !t.empty() && ec == std::errc() && ptr == t.data() + t.size();
+		};
+		const std::string a = spec.substr(0, dash), b = spec.substr(dash + 1);
+		uint64_t x = 0, y = 0;
+		if (a.empty()) { /* the last y bytes */
+			if (!number(b, y))
+				return 0;
+			if (y > 0 && size > 0) {
+				ranges.emplace_back(size - std::min(y, size), size - 1);
+				any = true;
+			}
+		} else {
+			if (!number(a, x) || (!b.empty() && (!number(b, y) || y < x)))
+				return 0;
+			if (x < size) {
+				ranges.emplace_back(x, b.empty() ? size - 1 : std::min(y, size - 1));
+				any = true;
+			}
+		}
+		if (ranges.size() > kMaxRanges)
+			return -1;
+		if (comma == std::string::npos)
+			break;
+		p = comma + 1;
+	}
+	if (!any)
+		return -1;
+	std::vector<std::pair<uint64_t, uint64_t>> sorted = ranges;
+	std::sort(sorted.begin(), sorted.end());
+	for (size_t i = 1; i < sorted.size(); ++i)
+		if (sorted[i].first <= sorted[i - 1].second)
+			return -1;
+	if (ranges.size() > 1)
+		return 2;
+	first = ranges[0].first;
+	last = ranges[0].second;
+	return 1;
+}
 
 void sendJson(httplib::Response &res, int status, const json &body)
 {
@@ -251,6 +337,33 @@ struct HttpApi::Impl {
 		return false;
 	}
 
+	/* text with the state dir's absolute path (and its canonical one) cut off. */
+	std::string relativeToStateDir(std::string text) const
+	{
+		std::error_code ec;
+		const std::string dirs[2] = {config.storage.stateDir.lexically_normal().string(),
+					     fs::weakly_canonical(config.storage.stateDir, ec).string()};
+		for (std::string d : dirs) {
+			while (d.size() > 1 && d.back() == '/')
+				d.pop_back();
+			if (d.size() <= 1)
+				continue;
+			std::string out;
+			size_t from = 0;
+			for (size_t p; (p = text.find(d, from)) != std::string::npos;) {
+				out.append(text, from, p - from);
+				from = p + d.size();
+				if (from < text.size() && text[from] == '/')
+					++from;
+				else
+					out += '.';
+			}
+			out.append(text, from, std::string::npos);
+			text = std::move(out);
+		}
+		return text;
+	}
+
 	void routes();
 	void serveFile(httplib::Response &res, const StoredFile &f, const httplib::Request &req, const std::string &id);
 	void serveEvents(const httplib::Request &req, httplib::Response &res);
@@ -281,6 +394,11 @@ Status HttpApi::bind()
 	ConnectionLimits limits;
 	limits.maxPerClient = m.config.http.maxConnectionsPerClient;
 	limits.timeoutS = m.config.http.timeoutS; // keep-alive: ConnectionLimits' 5 s and 100 requests
+	limits.maxBody = kMaxBody;
+	limits.headTimeoutMs = std::min(m.config.http.timeoutS, 5) * 1000;
+	limits.bodyTimeoutMs = m.config.http.timeoutS * 1000;
+	limits.bodyAllowed = takesBody;
+	limits.headers = kSecurityHeaders;
 	std::string error;
 	m.server = makeLimitedServer(limits, tls ? m.config.http.tlsCert.string() : std::string(),
 				     tls ? m.config.http.tlsKey.string() : std::string(), error);
@@ -293,6 +411,12 @@ Status HttpApi::bind()
 	httplib::Server &s = *m.server;
 	s.new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
 	s.set_payload_max_length(kMaxBody);
+	{
+		httplib::Headers h;
+		for (const auto &[k, v] : kSecurityHeaders)
+			h.emplace(k, v);
+		s.set_default_headers(h);
+	}
 	s.set_read_timeout(m.config.http.timeoutS, 0);
 	s.set_write_timeout(m.config.http.timeoutS, 0);
 	m.routes();
@@ -351,7 +475,6 @@ void HttpApi::Impl::serveStatic(const httplib::Request &, httplib::Response &res
 			   : ext == ".json" ? "application/json"
 					    : "application/octet-stream";
 	res.set_header("Cache-Control", "no-cache");
-	res.set_header("X-Content-Type-Options", "nosniff");
 	res.set_content(std::move(body), type);
 }
 
@@ -364,20 +487,50 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 	const std::string etag = "\"" + f.sha256 + "\"";
 	res.set_header("ETag", etag);
 	res.set_header("Cache-Control", "private, max-age=31536000, immutable"); // stored files never change
-	res.set_header("X-Content-Type-Options", "nosniff");
 	if (req.get_header_value("If-None-Match") == etag) {
 		res.status = 304;
 		return;
 	}
-	const int fd = ::open(f.path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
-	if (fd < 0) {
+	const int fd = ::open(f.path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NOCTTY);
+	struct stat st{};
+	if (fd < 0 || ::fstat(fd, &st) < 0 || !S_ISREG(st.st_mode) || st.st_nlink != 1 ||
+	    uint64_t(st.st_size) != f.size) {
+		if (fd >= 0)
+			::close(fd);
 		sendError(res, 404, "not_found", "the file went away");
 		return;
 	}
+	/* A Range (cpp-httplib's own handling is turned off in http_connection.cpp): one range served
+	 * from the file, clamped; several valid ones ignored (the whole file); a bad set 416. */
+	uint64_t first = 0, last = f.size ? f.size - 1 : 0;
+	const int ranged = req.has_header("Range") ? checkRanges(req.get_header_value("Range"), f.size, first, last) : 0;
+	if (ranged < 0) {
+		::close(fd);
+		res.set_header("Content-Range", "bytes */" + std::to_string(f.size));
+		sendError(res, 416, "range_not_satisfiable",
+			  "the ranges are not within the file's " + std::to_string(f.size) + " bytes, overlap or are more than " +
+				  std::to_string(kMaxRanges));
+		return;
+	}
+	res.set_header("Accept-Ranges", "bytes");
+	uint64_t start = 0, count = f.size;
+	if (ranged == 1) {
+		start = first;
+		count = last - first + 1;
+		res.status = 206;
+		res.set_header("Content-Range", "bytes " + std::to_string(first) + "-" + std::to_string(last) + "/" +
+							std::to_string(f.size));
+	}
 	auto shared = std::make_shared<int>(fd);
+	if (count == 0) {
+		res.set_content("", f.contentType);
+		::close(fd);
+		return;
+	}
 	res.set_content_provider(
-		f.size, f.contentType,
-		[shared](size_t offset, size_t length, httplib::DataSink &sink) {
+		count, f.contentType,
+		[shared, start](size_t offset, size_t length, httplib::DataSink &sink) {
+			offset += start;
 			char buf[64 * 1024];
 			while (length > 0) {
 				const size_t want = std::min(length, sizeof buf);
@@ -498,7 +651,12 @@ void HttpApi::Impl::routes()
 		}
 		return httplib::Server::HandlerResponse::Unhandled;
 	});
-	s.set_post_routing_handler([](const httplib::Request &req, httplib::Response &res) {
+	s.set_post_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
+		if (req.path.rfind("/api/", 0) == 0 && !res.has_header("Cache-Control"))
+			res.set_header("Cache-Control", "no-store");
+		/* Errors name files relative to the state dir: its absolute path is not the client's. */
+		if (res.status >= 400 && !res.body.empty())
+			res.body = relativeToStateDir(res.body);
 		log::category("http")->debug("{} {} {}", req.method, req.path, res.status);
 	});
 	s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request &, httplib::Response &res) {

@@ -1,7 +1,10 @@
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace httplib {
 class Server;
@@ -23,11 +26,38 @@ namespace relicscan::station {
  * The connection itself (keep-alive loop, read and write timeouts, TLS over OpenSSL with the
  * server's SSL_CTX) is served as cpp-httplib does it, through its protected process_request.
  */
+/*
+ * Before cpp-httplib parses anything, the front reads each request's head itself, under bounds
+ * (cpp-httplib 0.11 has none of them: it reads headers a byte at a time with no count, size or
+ * deadline, and reads chunked or unframed bodies whole):
+ * - the request line at most maxRequestLine bytes (else 414), the head at most maxHeadBytes and
+ *   maxHeaders lines (else 431), all of it within headTimeoutMs of its first byte (else 408);
+ * - the body by its framing: Content-Length over maxBody is refused (413) before a byte of it is
+ *   read; a chunked body is decoded here and refused (413) as soon as its chunks pass maxBody; a
+ *   request with neither has no body (RFC 9112 6.3: what follows is the next request); both, or a
+ *   coding other than chunked, 400 / 501; a body for a route that takes none (bodyAllowed) 404;
+ *   the whole body within bodyTimeoutMs;
+ * - then cpp-httplib gets the head (Content-Length rewritten) and the body from memory, and writes
+ *   its response to the socket.
+ * A refusal is answered with one JSON error and Connection: close, the connection drained (at most
+ * 8 MiB / 1 s, so that the client reads the answer rather than a reset) and closed. Memory per
+ * connection: maxHeadBytes + 4 KiB + maxBody.
+ */
 struct ConnectionLimits {
 	int maxPerClient = 8;
 	int timeoutS = 10;         // read and write timeouts (also the TLS handshake's)
 	int keepAliveTimeoutS = 5; // an idle keep-alive connection is closed after this
 	int keepAliveMaxCount = 100;
+	size_t maxRequestLine = 8192;
+	size_t maxHeadBytes = 16384;
+	int maxHeaders = 64;
+	size_t maxBody = 64 * 1024;
+	int headTimeoutMs = 5000;
+	int bodyTimeoutMs = 10000;
+	/* Whether a request with this method and path may carry a body (empty: any). */
+	std::function<bool(const std::string &method, const std::string &path)> bodyAllowed;
+	/* Headers added to every answer of the front's own (the API adds them to its answers). */
+	std::vector<std::pair<std::string, std::string>> headers;
 };
 
 /* Plain HTTP when certFile is empty. nullptr with error set when the certificate or key cannot be

@@ -299,14 +299,20 @@ StoredFile resolve(const fs::path &folder, const json &manifest, std::string_vie
 	f.path = folder / n;
 	struct stat st;
 	if (::lstat(f.path.c_str(), &st) < 0 || !S_ISREG(st.st_mode))
-		return missing(n + " is not a regular file in " + folder.string());
+		return missing(n + " is not a regular file in its folder");
+	/* A second link is a file that also lives elsewhere (a hard link made into the state dir
+	 * to serve a file from outside it): not served. */
+	if (st.st_nlink != 1) {
+		logger()->error("{}: {} links, not served (a stored file has one)", f.path.string(), st.st_nlink);
+		return missing(n + " is not a file of this scan's alone (it has other links)");
+	}
 	/* The folder is not a symlink and the name has no '/': it can only be inside; checked
 	 * again on the resolved path in case an upper folder moved. */
 	std::error_code ec;
 	const fs::path real = fs::canonical(f.path, ec);
 	const fs::path realFolder = fs::canonical(folder, ec);
 	if (ec || real.parent_path() != realFolder)
-		return missing(n + " resolves outside " + folder.string());
+		return missing(n + " resolves outside its folder");
 	f.size = uint64_t(st.st_size);
 	if (f.size != entry["size"].get<uint64_t>()) {
 		logger()->error("{}: size {} differs from its manifest's {}", f.path.string(), f.size,

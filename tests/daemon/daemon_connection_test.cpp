@@ -44,50 +44,6 @@ protected:
 	TempDir tmp_;
 };
 
-/* A TCP connection from source address `from` to the daemon; -1 on failure. */
-int connectFrom(const char *from, int port)
-{
-	const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-	if (fd < 0)
-		return -1;
-	sockaddr_in src{};
-	src.sin_family = AF_INET;
-	::inet_pton(AF_INET, from, &src.sin_addr);
-	sockaddr_in dst{};
-	dst.sin_family = AF_INET;
-	dst.sin_port = htons(static_cast<uint16_t>(port));
-	::inet_pton(AF_INET, "127.0.0.1", &dst.sin_addr);
-	if (::bind(fd, reinterpret_cast<sockaddr *>(&src), sizeof src) < 0 ||
-	    ::connect(fd, reinterpret_cast<sockaddr *>(&dst), sizeof dst) < 0) {
-		::close(fd);
-		return -1;
-	}
-	return fd;
-}
-
-/* What the server sends until it closes the connection or `wait` passes; closed says which. */
-std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed)
-{
-	std::string got;
-	closed = false;
-	const auto until = std::chrono::steady_clock::now() + wait;
-	for (;;) {
-		const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
-		if (left.count() <= 0)
-			return got;
-		pollfd p{fd, POLLIN, 0};
-		if (::poll(&p, 1, static_cast<int>(left.count())) <= 0)
-			return got;
-		char buf[4096];
-		const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-		if (n <= 0) {
-			closed = true;
-			return got;
-		}
-		got.append(buf, static_cast<size_t>(n));
-	}
-}
-
 TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledOnesAreClosed)
 {
 	DaemonOptions o;
@@ -136,13 +92,13 @@ TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledO
 	}
 	EXPECT_EQ(d->status()["state"], "idle");
 
-	/* The held ones are closed by the server after its read timeout (5 s), with a 400 for the
+	/* The held ones are closed by the server after the head's deadline (5 s), with a 408 for the
 	 * request that never ended. */
 	for (int fd : held) {
 		bool closed = false;
 		const std::string got = readUntilClosed(fd, 15s, closed);
 		EXPECT_TRUE(closed) << "a stalled connection was kept past timeout_s";
-		EXPECT_EQ(got.rfind("HTTP/1.1 400", 0), 0u) << got;
+		EXPECT_EQ(got.rfind("HTTP/1.1 408", 0), 0u) << got;
 		::close(fd);
 	}
 
@@ -157,6 +113,12 @@ TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledO
 	EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u) << got;
 	EXPECT_NE(got.find("\"ok\":true"), std::string::npos) << got;
 	EXPECT_NE(d->log().find("127.0.0.2: more than 3 connections at once, refused"), std::string::npos) << d->log();
+	/* The other refusals of that minute are not a line each (a summary line a minute). */
+	const std::string log = d->log();
+	size_t lines = 0;
+	for (size_t p = log.find("connections at once"); p != std::string::npos; p = log.find("connections at once", p + 1))
+		++lines;
+	EXPECT_EQ(lines, 1u) << log;
 }
 
 /* A self-signed certificate for 127.0.0.1 (RSA 2048, a day), PEM. */
@@ -181,6 +143,7 @@ void writeSelfSigned(const fs::path &cert, const fs::path &key)
 	ASSERT_NE(f, nullptr);
 	PEM_write_PrivateKey(f, pkey, nullptr, nullptr, 0, nullptr, nullptr);
 	std::fclose(f);
+	fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write);
 	X509_free(x);
 	EVP_PKEY_free(pkey);
 }

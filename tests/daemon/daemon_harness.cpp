@@ -1,5 +1,7 @@
 #include "daemon_harness.h"
 
+#include <arpa/inet.h>
+
 #include <cerrno>
 #include <csignal>
 #include <cstring>
@@ -9,6 +11,7 @@
 #include <netinet/in.h>
 #include <openssl/evp.h>
 #include <png.h>
+#include <poll.h>
 #include <sys/file.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -128,6 +131,60 @@ bool Daemon::start(std::string &error)
 	}
 	error = "the daemon did not answer /health within 60 s: " + log();
 	return false;
+}
+
+long Daemon::vmHwmKb() const
+{
+	if (pid_ <= 0)
+		return -1;
+	std::ifstream in("/proc/" + std::to_string(pid_) + "/status");
+	std::string line;
+	while (std::getline(in, line))
+		if (line.rfind("VmHWM:", 0) == 0)
+			return std::stol(line.substr(6));
+	return -1;
+}
+
+int connectFrom(const char *from, int port)
+{
+	const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+	if (fd < 0)
+		return -1;
+	sockaddr_in src{};
+	src.sin_family = AF_INET;
+	::inet_pton(AF_INET, from, &src.sin_addr);
+	sockaddr_in dst{};
+	dst.sin_family = AF_INET;
+	dst.sin_port = htons(static_cast<uint16_t>(port));
+	::inet_pton(AF_INET, "127.0.0.1", &dst.sin_addr);
+	if (::bind(fd, reinterpret_cast<sockaddr *>(&src), sizeof src) < 0 ||
+	    ::connect(fd, reinterpret_cast<sockaddr *>(&dst), sizeof dst) < 0) {
+		::close(fd);
+		return -1;
+	}
+	return fd;
+}
+
+std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed)
+{
+	std::string got;
+	closed = false;
+	const auto until = std::chrono::steady_clock::now() + wait;
+	for (;;) {
+		const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
+		if (left.count() <= 0)
+			return got;
+		pollfd p{fd, POLLIN, 0};
+		if (::poll(&p, 1, static_cast<int>(left.count())) <= 0)
+			return got;
+		char buf[4096];
+		const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+		if (n <= 0) {
+			closed = true;
+			return got;
+		}
+		got.append(buf, static_cast<size_t>(n));
+	}
 }
 
 bool Daemon::running()

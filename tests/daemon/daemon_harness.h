@@ -60,6 +60,9 @@ public:
 	bool running();
 
 	int port() const { return port_; }
+	pid_t pid() const { return pid_; }
+	/* The process's peak resident set (VmHWM), in KiB; -1 when it cannot be read. */
+	long vmHwmKb() const;
 	const std::filesystem::path &configFile() const { return config_; }
 	const std::filesystem::path &logFile() const { return log_; }
 	std::string log() const { return readFile(log_); }
@@ -79,6 +82,12 @@ private:
 	int port_ = 0;
 	pid_t pid_ = -1;
 };
+
+/* A TCP connection from source address `from` (a loopback address) to 127.0.0.1:port; -1 on
+ * failure. */
+int connectFrom(const char *from, int port);
+/* What the server sends until it closes the connection or `wait` passes; closed says which. */
+std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed);
 
 /* The small virtual rig's calibration, made once by a daemon at its first start (it calibrates by
  * itself) and kept in the build tree: ctest runs each test in a process of its own, and the first
