@@ -11,9 +11,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <openssl/err.h>
 #include <openssl/evp.h>
 #include <openssl/pem.h>
 #include <openssl/rsa.h>
+#include <openssl/ssl.h>
 #include <openssl/x509.h>
 
 #include "daemon_harness.h"
@@ -148,6 +150,33 @@ void writeSelfSigned(const fs::path &cert, const fs::path &key)
 	EVP_PKEY_free(pkey);
 }
 
+/* Whether a TLS handshake with the daemon succeeds when the client offers only these versions
+ * and suites (the negotiated suite's name in `suite`). */
+bool handshakeWith(int port, int minVersion, int maxVersion, const char *ciphers, const char *suites, std::string &suite)
+{
+	SSL_CTX *ctx = SSL_CTX_new(TLS_client_method());
+	SSL_CTX_set_min_proto_version(ctx, minVersion);
+	SSL_CTX_set_max_proto_version(ctx, maxVersion);
+	SSL_CTX_set_security_level(ctx, 0);
+	if (ciphers)
+		SSL_CTX_set_cipher_list(ctx, ciphers);
+	if (suites)
+		SSL_CTX_set_ciphersuites(ctx, suites);
+	const int fd = connectFrom("127.0.0.1", port);
+	SSL *ssl = SSL_new(ctx);
+	SSL_set_fd(ssl, fd);
+	const bool ok = fd >= 0 && SSL_connect(ssl) == 1;
+	suite = ok ? SSL_get_cipher_name(ssl) : "";
+	if (ok)
+		SSL_shutdown(ssl);
+	SSL_free(ssl);
+	SSL_CTX_free(ctx);
+	ERR_clear_error();
+	if (fd >= 0)
+		::close(fd);
+	return ok;
+}
+
 TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
 {
 	const fs::path cert = tmp_.path() / "cert.pem", key = tmp_.path() / "key.pem";
@@ -173,6 +202,18 @@ TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
 	auto r = anon.Get("/api/v1/status");
 	ASSERT_TRUE(r);
 	EXPECT_EQ(r->status, 401);
+
+	/* Mozilla's intermediate profile: TLS 1.2 with ECDHE and an AEAD suite, TLS 1.3; not RSA key
+	 * exchange, CBC, SHA-1 or TLS 1.1. */
+	std::string suite;
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-RSA-AES128-GCM-SHA256", nullptr, suite));
+	EXPECT_EQ(suite, "ECDHE-RSA-AES128-GCM-SHA256");
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-RSA-CHACHA20-POLY1305", nullptr, suite));
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_3_VERSION, TLS1_3_VERSION, nullptr, "TLS_AES_256_GCM_SHA384", suite));
+	EXPECT_EQ(suite, "TLS_AES_256_GCM_SHA384");
+	for (const char *weak : {"AES128-SHA", "AES256-GCM-SHA384", "ECDHE-RSA-AES128-SHA", "ECDHE-RSA-AES128-SHA256"})
+		EXPECT_FALSE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, weak, nullptr, suite)) << weak << ": " << suite;
+	EXPECT_FALSE(handshakeWith(d->port(), TLS1_VERSION, TLS1_1_VERSION, "ALL:@SECLEVEL=0", nullptr, suite)) << suite;
 
 	/* Plain HTTP to the HTTPS port gets no HTTP answer. */
 	httplib::Client plain("127.0.0.1", d->port());
@@ -209,6 +250,26 @@ TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
 		EXPECT_TRUE(closed);
 		::close(fd);
 	}
+}
+
+TEST_F(DaemonConnections, AKeyFileOpenToOthersIsRefusedWithOneLine)
+{
+	const fs::path cert = tmp_.path() / "cert.pem", key = tmp_.path() / "key.pem";
+	writeSelfSigned(cert, key);
+	if (HasFatalFailure())
+		return;
+	fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read);
+	DaemonOptions o;
+	o.stateDir = tmp_.path() / "state";
+	installRigCalibration(o.stateDir);
+	o.http = "tls_cert = \"" + cert.string() + "\"\ntls_key = \"" + key.string() + "\"\n";
+	o.tls = true;
+	Daemon d(o);
+	std::string error;
+	EXPECT_FALSE(d.start(error)) << "a world-readable key was taken";
+	const std::string log = d.log();
+	EXPECT_NE(log.find("key file " + key.string() + " is open to group or others (mode 0644); chmod 600"), std::string::npos)
+		<< log;
 }
 
 } // namespace
