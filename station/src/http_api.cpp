@@ -578,8 +578,19 @@ void HttpApi::Impl::serveEvents(const httplib::Request &req, httplib::Response &
 		[this, q](size_t, httplib::DataSink &sink) {
 			std::string out;
 			{
+				/* A client that went away frees its stream (and its connection) within 250 ms,
+				 * not at the next keep-alive comment 15 s later. */
 				std::unique_lock lock(q->mutex);
-				q->cv.wait_for(lock, std::chrono::seconds(15), [&] { return !q->items.empty() || q->closed; });
+				const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+				while (!q->cv.wait_for(lock, std::chrono::milliseconds(250),
+						       [&] { return !q->items.empty() || q->closed; }) &&
+				       std::chrono::steady_clock::now() < until) {
+					lock.unlock();
+					const bool gone = stopping || (sink.is_writable && !sink.is_writable());
+					lock.lock();
+					if (gone)
+						return false;
+				}
 				if (q->closed || stopping)
 					return false;
 				if (q->items.empty())

@@ -431,3 +431,89 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 
 } // namespace
 } // namespace relicscan::test
+
+namespace relicscan::test {
+namespace {
+
+/* Rows 8 and 9: closed event streams free their client's connections at once; a burst of 1,000
+ * requests from 6 clients (one address, each within the per-client limit) during a scan gets no
+ * 5xx, and the scan completes with its files. */
+TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx)
+{
+	DaemonOptions o;
+	o.views = 6;
+	auto d = startDaemon(o);
+	/* 8 streams from 127.0.0.2 (its limit), closed by the client. */
+	std::vector<int> streams;
+	const std::string req = "GET /api/v1/events HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + d->token() + "\r\n\r\n";
+	for (int i = 0; i < 8; ++i) {
+		const int fd = connectFrom("127.0.0.2", d->port());
+		ASSERT_GE(fd, 0);
+		ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), ssize_t(req.size()));
+		bool closed = false;
+		const std::string got = readUntilClosed(fd, 500ms, closed);
+		EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u) << got;
+		streams.push_back(fd);
+	}
+	for (int fd : streams)
+		::close(fd);
+	const auto closedAt = Clock::now();
+	std::this_thread::sleep_for(1s);
+	for (int i = 0; i < 8; ++i) {
+		const int fd = connectFrom("127.0.0.2", d->port());
+		ASSERT_GE(fd, 0);
+		const std::string h = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+		ASSERT_EQ(::send(fd, h.data(), h.size(), MSG_NOSIGNAL), ssize_t(h.size()));
+		bool closed = false;
+		const std::string got = readUntilClosed(fd, 3s, closed);
+		::close(fd);
+		EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u)
+			<< "1 s after 8 streams were closed: " << got.substr(0, 200) << " ("
+			<< std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - closedAt).count() << " ms)";
+	}
+
+	auto c = d->client();
+	auto r = c->Post("/api/v1/scans", json{{"views", 6}}.dump(), "application/json");
+	ASSERT_TRUE(r);
+	ASSERT_EQ(r->status, 202) << r->body;
+	const std::string id = json::parse(r->body)["id"];
+	std::atomic<int> ok{0}, server{0}, other{0}, failed{0};
+	std::vector<std::thread> clients;
+	for (int k = 0; k < 6; ++k)
+		clients.emplace_back([&, k] {
+			auto cl = d->client();
+			for (int i = 0; i < 167 && (k * 167 + i) < 1000; ++i) {
+				const char *paths[] = {"/api/v1/status", "/api/v1/scans", "/api/v1/health", "/"};
+				auto res = cl->Get(paths[i % 4]);
+				if (!res)
+					++failed;
+				else if (res->status >= 500)
+					++server;
+				else if (res->status == 200)
+					++ok;
+				else
+					++other;
+			}
+		});
+	for (auto &t : clients)
+		t.join();
+	std::printf("burst: %d ok, %d 5xx, %d other, %d failed\n", ok.load(), server.load(), other.load(), failed.load());
+	EXPECT_EQ(server, 0);
+	EXPECT_EQ(failed, 0);
+	EXPECT_EQ(ok, 1000);
+	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s)) << d->log();
+	EXPECT_EQ(d->status()["state"], "done");
+	json m;
+	auto mr = c->Get(("/api/v1/scans/" + id).c_str());
+	ASSERT_TRUE(mr);
+	ASSERT_EQ(mr->status, 200);
+	m = json::parse(mr->body);
+	for (const auto &[name, entry] : m["files"].items()) {
+		const std::string bytes = readFile(tmp_.path() / "state" / "scans" / id / name);
+		EXPECT_EQ(bytes.size(), entry["size"].get<size_t>()) << name;
+		EXPECT_EQ(sha256Hex(bytes), entry["sha256"].get<std::string>()) << name;
+	}
+}
+
+} // namespace
+} // namespace relicscan::test
