@@ -883,6 +883,49 @@ Status ScanStore::remove(std::string_view id)
 	return {};
 }
 
+std::vector<ScanStore::RenderUse> ScanStore::renders() const
+{
+	std::vector<RenderUse> out;
+	for (const ScanSummary &sc : list()) {
+		const fs::path folder = scans_ / sc.id / "renders";
+		if (!isRealDir(folder))
+			continue;
+		std::error_code ec;
+		for (const auto &e : fs::directory_iterator(folder, ec)) {
+			const std::string rid = e.path().filename().string();
+			if (!isValidRenderId(rid) || !isRealDir(e.path()))
+				continue;
+			RenderUse u{sc.id, rid, 0};
+			for (auto it = fs::recursive_directory_iterator(e.path(), ec); !ec && it != fs::recursive_directory_iterator();
+			     it.increment(ec)) {
+				struct stat st;
+				if (::lstat(it->path().c_str(), &st) == 0 && S_ISREG(st.st_mode))
+					u.bytes += uint64_t(st.st_size);
+			}
+			out.push_back(std::move(u));
+		}
+	}
+	std::sort(out.begin(), out.end(), [](const RenderUse &a, const RenderUse &b) { return a.renderId < b.renderId; });
+	return out;
+}
+
+Status ScanStore::removeRender(std::string_view id, std::string_view rid)
+{
+	if (!exists(id) || !isValidRenderId(rid) || !isRealDir(scans_ / id / "renders" / rid))
+		return notFound("no render '" + std::string(rid) + "' of scan '" + std::string(id) + "'");
+	fs::path dest = trash_ / (std::string(id) + "-" + std::string(rid));
+	for (int k = 1; ::access(dest.c_str(), F_OK) == 0; ++k)
+		dest = trash_ / (std::string(id) + "-" + std::string(rid) + "-" + std::to_string(k));
+	const fs::path src = scans_ / id / "renders" / rid;
+	if (::renameat2(AT_FDCWD, src.c_str(), AT_FDCWD, dest.c_str(), RENAME_NOREPLACE) < 0)
+		return ioError("cannot move to .trash:", src, errno);
+	(void)fsyncPath(scans_ / id / "renders");
+	removeTree(dest);
+	(void)fsyncPath(trash_);
+	logger()->info("removed render {} of scan {}", std::string(rid), std::string(id));
+	return {};
+}
+
 int64_t ScanStore::freeMb() const
 {
 	struct statvfs v;

@@ -122,6 +122,16 @@ public:
 	 * sink in pieces (sink returns false to stop: the client went away). */
 	Status writeArchive(std::string_view id, const std::function<bool(const char *data, size_t size)> &sink) const;
 
+	/* A saved render and the bytes its folder holds. */
+	struct RenderUse {
+		std::string scanId, renderId;
+		uint64_t bytes = 0;
+	};
+	/* Every saved render of every scan, oldest first (render ids are their UTC creation times). */
+	std::vector<RenderUse> renders() const;
+	/* Removes scans/<id>/renders/<rid> (through .trash/, as remove()). NotFound when absent. */
+	Status removeRender(std::string_view id, std::string_view rid);
+
 	/* Renames scans/<id> into .trash/, fsyncs scans/, then removes it. NotFound when absent. */
 	Status remove(std::string_view id);
 

@@ -1061,6 +1061,8 @@ struct RenderSetup {
 	unfold::UnfoldOptions options;
 };
 
+constexpr int64_t kMaxRenderCells = 200 * 360;
+
 RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCols)
 {
 	RenderSetup s;
@@ -1068,6 +1070,14 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 	o.axis.mode = unfold::AxisMode::GivenZ; // a station scan is in the turntable frame
 	o.rows = q.rows.value_or(defaultRows);
 	o.cols = q.cols.value_or(defaultCols);
+	/* The grid's size bounds a render's time, memory and files (1000 x 3600 wrote 605 MB and took
+	 * 2.7 GB): at most the page's largest, 200 x 360. */
+	if (int64_t(o.rows) * o.cols > kMaxRenderCells) {
+		s.reply = reply(400, "invalid_field",
+				"rows x cols is at most " + std::to_string(kMaxRenderCells) + " (200 x 360), got " +
+					std::to_string(o.rows) + " x " + std::to_string(o.cols));
+		return s;
+	}
 	o.rotateDeg = q.rotateDeg.value_or(0.0);
 	o.filterLo = q.filterLo.value_or(0.0);
 	o.filterHi = q.filterHi.value_or(1.0);
@@ -1209,6 +1219,13 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 	RenderSetup setup = renderOptions(request, entry.rows, entry.cols);
 	if (setup.reply.httpStatus >= 400)
 		return setup.reply;
+	/* Room on the disk: old renders go first (they can be made again), never scans. */
+	const int64_t minFree = config_.storage.minFreeMb;
+	for (auto old = store_.renders(); store_.freeMb() < minFree && !old.empty(); old.erase(old.begin()))
+		(void)store_.removeRender(old.front().scanId, old.front().renderId);
+	if (const int64_t freeMb = store_.freeMb(); freeMb < minFree)
+		return reply(507, "disk_full", "only " + std::to_string(freeMb) + " MiB free, " + std::to_string(minFree) +
+						       " MiB needed ([storage] min_free_mb)");
 	std::lock_guard runLock(*entry.lock);
 	const cloud::PointCloud &cloud = entry.unfolder->cloud();
 	const unfold::UnfoldResult result = entry.unfolder->run(setup.options);
@@ -1241,6 +1258,22 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 	json written;
 	if (Status st = staged->commit(manifest, &written); !st.ok())
 		return reply(500, "storage", st.message());
+	/* The quota of saved renders (all scans) and min_free_mb after this one: the oldest others go. */
+	{
+		auto all = store_.renders();
+		uint64_t total = 0;
+		for (const auto &u : all)
+			total += u.bytes;
+		const uint64_t quota = uint64_t(config_.storage.renderQuotaMb) << 20;
+		for (const auto &u : all) {
+			if (total <= quota && store_.freeMb() >= minFree)
+				break;
+			if (u.renderId == rid)
+				continue;
+			if (store_.removeRender(u.scanId, u.renderId).ok())
+				total -= u.bytes;
+		}
+	}
 	StationReply r = reply(201);
 	r.id = rid;
 	json files = json::object();
@@ -1267,6 +1300,7 @@ Status Station::reload(const StationConfig &next)
 	config_.unfold = next.unfold;
 	config_.calibration = next.calibration; // read when a calibration starts
 	config_.storage.minFreeMb = next.storage.minFreeMb;
+	config_.storage.renderQuotaMb = next.storage.renderQuotaMb;
 	config_.source = next.source;
 	return {};
 }

@@ -345,9 +345,10 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			return failed();
 	}
 	{
-		Section s(file, root, "storage", {"state_dir", "min_free_mb"}, error);
+		Section s(file, root, "storage", {"state_dir", "min_free_mb", "render_quota_mb"}, error);
 		s.path("state_dir", c.storage.stateDir, true);
 		s.integer("min_free_mb", int64_t(0), int64_t(10'000'000), c.storage.minFreeMb);
+		s.integer("render_quota_mb", int64_t(1), int64_t(10'000'000), c.storage.renderQuotaMb);
 		if (!s.ok())
 			return failed();
 	}
@@ -650,7 +651,8 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"web_root", c.http.webRoot.string()},
 		  {"max_connections_per_client", c.http.maxConnectionsPerClient},
 		  {"timeout_s", c.http.timeoutS}}},
-		{"storage", {{"state_dir", c.storage.stateDir.string()}, {"min_free_mb", c.storage.minFreeMb}}},
+		{"storage", {{"state_dir", c.storage.stateDir.string()}, {"min_free_mb", c.storage.minFreeMb},
+			     {"render_quota_mb", c.storage.renderQuotaMb}}},
 		{"drivers",
 		 {{"turntable", c.drivers.turntable},
 		  {"camera", c.drivers.camera},

@@ -57,6 +57,7 @@ struct StationConfig {
 	struct Storage {
 		std::filesystem::path stateDir = "/var/lib/relicscan";
 		int64_t minFreeMb = 500;
+		int64_t renderQuotaMb = 2048; // saved renders, all scans: the oldest are removed past it
 	} storage;
 	/* [drivers] as written (device strings), and the driver configs made from them and the
 	 * device sections; button / led "none": buttonWired / ledWired false. */

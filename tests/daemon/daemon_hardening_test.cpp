@@ -9,6 +9,8 @@
  *   errors that do not name the state dir (row 12), the security headers on every answer. */
 #include <gtest/gtest.h>
 
+#include <csignal>
+
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
@@ -513,6 +515,79 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 		EXPECT_EQ(bytes.size(), entry["size"].get<size_t>()) << name;
 		EXPECT_EQ(sha256Hex(bytes), entry["sha256"].get<std::string>()) << name;
 	}
+}
+
+} // namespace
+} // namespace relicscan::test
+
+namespace relicscan::test {
+namespace {
+
+/* Row 7: renders are bounded in size (rows x cols), by a quota of the state dir (the oldest
+ * renders removed past it) and by min_free_mb (old renders removed first, then 507). */
+TEST_F(DaemonHardening, RendersAreBoundedInSizeByAQuotaAndByFreeSpace)
+{
+	DaemonOptions o;
+	o.extraConfig = "";
+	auto d = startDaemon(o);
+	/* render_quota_mb = 1 through a reload (the harness writes [storage] itself). */
+	auto setStorage = [&](const std::string &lines) {
+		std::string text = readFile(d->configFile());
+		const size_t p = text.find("\n[drivers]");
+		ASSERT_NE(p, std::string::npos);
+		const size_t q = text.find("min_free_mb = ");
+		text = text.substr(0, q) + lines + text.substr(p);
+		std::ofstream(d->configFile()) << text;
+		d->signal(SIGHUP);
+		std::this_thread::sleep_for(1500ms);
+	};
+	auto c = d->client();
+	auto r = c->Post("/api/v1/scans", json{{"views", 2}}.dump(), "application/json");
+	ASSERT_TRUE(r);
+	ASSERT_EQ(r->status, 202) << r->body;
+	const std::string id = json::parse(r->body)["id"];
+	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s)) << d->log();
+	const std::string unfold = "/api/v1/scans/" + id + "/unfold";
+
+	auto big = c->Post(unfold.c_str(), json{{"rows", 300}, {"cols", 400}}.dump(), "application/json");
+	ASSERT_TRUE(big);
+	EXPECT_EQ(big->status, 400) << big->body;
+	EXPECT_NE(big->body.find("rows x cols"), std::string::npos) << big->body;
+
+	setStorage("min_free_mb = 1\nrender_quota_mb = 1\n");
+	std::vector<std::string> rids;
+	for (int i = 0; i < 3; ++i) {
+		auto s = c->Post(unfold.c_str(), json{{"rows", 20}, {"cols", 36}, {"rotate_deg", 10 * i}}.dump(), "application/json");
+		ASSERT_TRUE(s);
+		ASSERT_EQ(s->status, 201) << s->body;
+		rids.push_back(json::parse(s->body)["id"]);
+	}
+	const fs::path renders = tmp_.path() / "state" / "scans" / id / "renders";
+	uint64_t total = 0;
+	int kept = 0;
+	for (const auto &e : fs::recursive_directory_iterator(renders))
+		if (e.is_regular_file())
+			total += e.file_size();
+	for (const auto &e : fs::directory_iterator(renders))
+		kept += e.is_directory();
+	std::printf("3 renders saved under a 1 MiB quota: %d kept, %llu bytes\n", kept, static_cast<unsigned long long>(total));
+	EXPECT_TRUE(fs::exists(renders / rids.back())) << "the newest render was removed";
+	EXPECT_TRUE(total <= (1u << 20) || kept == 1) << kept << " renders, " << total << " bytes";
+	EXPECT_FALSE(fs::exists(renders / rids.front())) << "the oldest render outlived the quota";
+
+	/* min_free_mb above what is free: the old renders go first, then 507; the scan stays. */
+	const int64_t freeMb = d->status().value("free_mb", int64_t(0));
+	ASSERT_GT(freeMb, 0);
+	setStorage("min_free_mb = " + std::to_string(freeMb + 100000) + "\nrender_quota_mb = 1\n");
+	auto full = c->Post(unfold.c_str(), json{{"rows", 20}, {"cols", 36}}.dump(), "application/json");
+	ASSERT_TRUE(full);
+	EXPECT_EQ(full->status, 507) << full->body;
+	EXPECT_NE(full->body.find("min_free_mb"), std::string::npos) << full->body;
+	kept = 0;
+	for (const auto &e : fs::directory_iterator(renders))
+		kept += e.is_directory();
+	EXPECT_EQ(kept, 0) << "old renders were not removed first";
+	EXPECT_TRUE(fs::exists(tmp_.path() / "state" / "scans" / id / "manifest.json"));
 }
 
 } // namespace
