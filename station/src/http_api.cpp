@@ -40,7 +40,7 @@ constexpr int kMaxEventStreams = 16;
  * clients x max_connections_per_client of a few slow-header clients (3 x 8), so that the others are
  * served meanwhile (docs/api.md "Limits"). */
 constexpr int kThreads = 64;
-/* At most this many ranges in a Range header, else 416. */
+/* At most this many ranges in a Range header, else 416 (checkRanges, http_connection.h). */
 constexpr size_t kMaxRanges = 8;
 
 /* On every answer (the front's own refusals too). */
@@ -62,66 +62,6 @@ bool takesBody(const std::string &method, const std::string &path)
 	return method == "POST" && std::regex_match(path, kPost);
 }
 
-/* The ranges of a Range header on a body of `size` bytes (RFC 9110 14.2), checked: 0 when the
- * header is absent or not a byte-range set (ignored: the whole body), 1 with [first, last] for one
- * satisfiable range (clamped to the body), 2 for several satisfiable, non-overlapping ranges
- * (ignored too: the whole body; cpp-httplib's multipart answers are built in memory), -1 for an
- * unsatisfiable set, too many ranges or overlapping ones (416). */
-int checkRanges(const std::string &header, uint64_t size, uint64_t &first, uint64_t &last)
-{
-	if (header.rfind("bytes=", 0) != 0)
-		return 0;
-	std::vector<std::pair<uint64_t, uint64_t>> ranges;
-	size_t p = 6;
-	bool any = false;
-	for (;;) {
-		const size_t comma = header.find(',', p);
-		std::string spec = header.substr(p, comma == std::string::npos ? std::string::npos : comma - p);
-		spec.erase(0, spec.find_first_not_of(" \t"));
-		spec.erase(spec.find_last_not_of(" \t") + 1);
-		const size_t dash = spec.find('-');
-		if (dash == std::string::npos)
-			return 0;
-		auto number = [](const std::string &t, uint64_t &v) {
-			const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
-			return !t.empty() && ec == std::errc() && ptr == t.data() + t.size();
-		};
-		const std::string a = spec.substr(0, dash), b = spec.substr(dash + 1);
-		uint64_t x = 0, y = 0;
-		if (a.empty()) { /* the last y bytes */
-			if (!number(b, y))
-				return 0;
-			if (y > 0 && size > 0) {
-				ranges.emplace_back(size - std::min(y, size), size - 1);
-				any = true;
-			}
-		} else {
-			if (!number(a, x) || (!b.empty() && (!number(b, y) || y < x)))
-				return 0;
-			if (x < size) {
-				ranges.emplace_back(x, b.empty() ? size - 1 : std::min(y, size - 1));
-				any = true;
-			}
-		}
-		if (ranges.size() > kMaxRanges)
-			return -1;
-		if (comma == std::string::npos)
-			break;
-		p = comma + 1;
-	}
-	if (!any)
-		return -1;
-	std::vector<std::pair<uint64_t, uint64_t>> sorted = ranges;
-	std::sort(sorted.begin(), sorted.end());
-	for (size_t i = 1; i < sorted.size(); ++i)
-		if (sorted[i].first <= sorted[i - 1].second)
-			return -1;
-	if (ranges.size() > 1)
-		return 2;
-	first = ranges[0].first;
-	last = ranges[0].second;
-	return 1;
-}
 
 void sendJson(httplib::Response &res, int status, const json &body)
 {
@@ -330,10 +270,10 @@ struct HttpApi::Impl {
 	bool authorised(const httplib::Request &req) const
 	{
 		const std::string auth = req.get_header_value("Authorization");
+		/* Only from the header: a token in a URL stays in histories, logs and Referer headers
+		 * (the page reads events and downloads through fetch). */
 		if (auth.rfind("Bearer ", 0) == 0)
 			return tokensEqual(auth.substr(7), token);
-		if (req.method == "GET" && req.has_param("access_token"))
-			return tokensEqual(req.get_param_value("access_token"), token);
 		return false;
 	}
 
@@ -503,7 +443,7 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 	/* A Range (cpp-httplib's own handling is turned off in http_connection.cpp): one range served
 	 * from the file, clamped; several valid ones ignored (the whole file); a bad set 416. */
 	uint64_t first = 0, last = f.size ? f.size - 1 : 0;
-	const int ranged = req.has_header("Range") ? checkRanges(req.get_header_value("Range"), f.size, first, last) : 0;
+	const int ranged = req.has_header("Range") ? checkRanges(req.get_header_value("Range"), f.size, kMaxRanges, first, last) : 0;
 	if (ranged < 0) {
 		::close(fd);
 		res.set_header("Content-Range", "bytes */" + std::to_string(f.size));

@@ -692,6 +692,40 @@ class LimitedServer final : public Limited<httplib::Server>
 public:
 	explicit LimitedServer(const ConnectionLimits &l) : Limited(l) {}
 
+	/* The bytes as one connection's input, through the front and the routes; answers dropped. */
+	void serveBytes(const std::string &bytes)
+	{
+		int sv[2];
+		if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) < 0)
+			return;
+		int big = 4 << 20;
+		::setsockopt(sv[0], SOL_SOCKET, SO_SNDBUF, &big, sizeof big);
+		::setsockopt(sv[1], SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+		for (size_t at = 0; at < bytes.size();) {
+			const ssize_t n = ::send(sv[0], bytes.data() + at, bytes.size() - at, MSG_NOSIGNAL | MSG_DONTWAIT);
+			if (n <= 0)
+				break;
+			at += size_t(n);
+		}
+		::shutdown(sv[0], SHUT_WR);
+		/* Answers go nowhere: the peer's end is drained as they come. */
+		class Sink : public PlainStream
+		{
+		public:
+			using PlainStream::PlainStream;
+			bool is_writable() const override { return true; }
+			ssize_t write(const char *, size_t size) override { return static_cast<ssize_t>(size); }
+		} strm(sv[1], 100);
+		std::atomic<socket_t> listening{sv[1]};
+		const std::string addr = "fuzz";
+		keepAlive(strm, limits_, listening, refusals_, addr,
+			  [this](httplib::Stream &s, bool last, bool &closed) {
+				  return this->process_request(s, last, closed, [](httplib::Request &req) { req.ranges.clear(); });
+			  });
+		::close(sv[0]);
+		::close(sv[1]);
+	}
+
 private:
 	bool process_and_close_socket(socket_t fd) override
 	{
@@ -769,6 +803,68 @@ constexpr const char *kTls12Ciphers = "ECDHE-ECDSA-AES128-GCM-SHA256:ECDHE-RSA-A
 constexpr const char *kTls13Suites = "TLS_AES_128_GCM_SHA256:TLS_AES_256_GCM_SHA384:TLS_CHACHA20_POLY1305_SHA256";
 
 } // namespace
+
+int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last)
+{
+	if (header.rfind("bytes=", 0) != 0)
+		return 0;
+	std::vector<std::pair<uint64_t, uint64_t>> ranges;
+	size_t p = 6;
+	bool any = false;
+	for (;;) {
+		const size_t comma = header.find(',', p);
+		std::string spec = header.substr(p, comma == std::string::npos ? std::string::npos : comma - p);
+		spec.erase(0, spec.find_first_not_of(" \t"));
+		spec.erase(spec.find_last_not_of(" \t") + 1);
+		const size_t dash = spec.find('-');
+		if (dash == std::string::npos)
+			return 0;
+		auto number = [](const std::string &t, uint64_t &v) {
+			const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+			return !t.empty() && ec == std::errc() && ptr == t.data() + t.size();
+		};
+		const std::string a = spec.substr(0, dash), b = spec.substr(dash + 1);
+		uint64_t x = 0, y = 0;
+		if (a.empty()) { /* the last y bytes */
+			if (!number(b, y))
+				return 0;
+			if (y > 0 && size > 0) {
+				ranges.emplace_back(size - std::min(y, size), size - 1);
+				any = true;
+			}
+		} else {
+			if (!number(a, x) || (!b.empty() && (!number(b, y) || y < x)))
+				return 0;
+			if (x < size) {
+				ranges.emplace_back(x, b.empty() ? size - 1 : std::min(y, size - 1));
+				any = true;
+			}
+		}
+		if (ranges.size() > maxRanges)
+			return -1;
+		if (comma == std::string::npos)
+			break;
+		p = comma + 1;
+	}
+	if (!any)
+		return -1;
+	std::vector<std::pair<uint64_t, uint64_t>> sorted = ranges;
+	std::sort(sorted.begin(), sorted.end());
+	for (size_t i = 1; i < sorted.size(); ++i)
+		if (sorted[i].first <= sorted[i - 1].second)
+			return -1;
+	if (ranges.size() > 1)
+		return 2;
+	first = ranges[0].first;
+	last = ranges[0].second;
+	return 1;
+}
+
+void serveBytes(httplib::Server &server, const std::string &bytes)
+{
+	if (auto *s = dynamic_cast<LimitedServer *>(&server))
+		s->serveBytes(bytes);
+}
 
 std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits, const std::string &certFile,
 						   const std::string &keyFile, std::string &error)

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -64,5 +65,16 @@ struct ConnectionLimits {
  * loaded. */
 std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits, const std::string &certFile,
 						   const std::string &keyFile, std::string &error);
+
+/* The ranges of a Range header on a body of `size` bytes (RFC 9110 14.2), checked: 0 when the
+ * header is absent or not a byte-range set (ignored: the whole body), 1 with [first, last] for one
+ * satisfiable range (clamped to the body), 2 for several satisfiable, non-overlapping ranges
+ * (ignored too: the whole body; cpp-httplib's multipart answers are built in memory), -1 for an
+ * unsatisfiable set, too many ranges or overlapping ones (416). */
+int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last);
+
+/* For the fuzz target (tests/fuzz): the bytes as one plain connection's input to a server made by
+ * makeLimitedServer, through the front and the server's routes; the answers are dropped. */
+void serveBytes(httplib::Server &server, const std::string &bytes);
 
 } // namespace relicscan::station

@@ -54,8 +54,28 @@ class ApiError extends Error {
 	}
 }
 
-function withToken(url) {
-	return url + (url.includes('?') ? '&' : '?') + 'access_token=' + encodeURIComponent(token);
+/* Downloads: the token rides in a fetch's Authorization header, never in a URL (where history,
+ * logs and Referer headers would keep it); the file is handed to the browser as a blob. The link's
+ * href is the plain path (no token: opened by hand it gets 401). */
+function downloadLink(path, name, text, props = {}) {
+	return el('a', Object.assign({ href: path, download: name, dataset: { download: path },
+		onclick: (ev) => { ev.preventDefault(); download(path, name, ev.currentTarget); } }, props), text);
+}
+async function download(path, name, link) {
+	link.dataset.state = 'loading';
+	try {
+		const blob = await (await api(path, { raw: true, cache: 'default' })).blob();
+		const url = URL.createObjectURL(blob);
+		const a = el('a', { href: url, download: name, hidden: true });
+		document.body.append(a);
+		a.click();
+		a.remove();
+		setTimeout(() => URL.revokeObjectURL(url), 60000);
+		link.dataset.state = 'done';
+	} catch (e) {
+		link.dataset.state = 'error';
+		link.title = errorWords(e);
+	}
 }
 
 /* cache: stored files never change (the daemon sends them immutable, with their sha256 as ETag):
@@ -222,56 +242,76 @@ function applyError(err, state) {
 }
 
 function stopEvents() {
-	if (events) events.close();
+	if (events) events.abort();
 	events = null;
 	clearTimeout(eventsRetry);
 	$('conn').dataset.live = 'false';
 }
 
+/* The server-sent events read through fetch (the token in the Authorization header, not in the
+ * URL as EventSource would need): the stream's text split into events at blank lines. */
 function startEvents() {
 	stopEvents();
-	const es = new EventSource(withToken(API + '/events'));
-	events = es;
-	const on = (name, fn) => es.addEventListener(name, (ev) => {
-		let data = null;
-		try { data = JSON.parse(ev.data); } catch (_) { return; }
-		fn(data);
-	});
-	es.onopen = () => { $('conn').dataset.live = 'true'; $('conn').title = 'live'; };
-	on('state', applyStatus);
-	on('progress', (p) => {
-		if (!station) return;
-		station.job = Object.assign({}, station.job || {}, p);
-		if (p.stage) station.state = p.stage;
-		applyStatus(station);
-	});
-	on('scan_done', (d) => {
-		showMsg($('action-msg'), 'Scan ' + d.id + ' done: ' + formatPoints(d.points) + ' points.', 'ok');
-		loadScans();
-	});
-	on('calibration_done', (c) => {
-		if (station) { station.calibration = c; applyCalibration(station); }
-		showMsg($('calib-msg'), 'Calibration stored.', 'ok');
-		$('calibration').open = true;
-	});
-	// A job's failure is an "error" event with JSON data; the EventSource's own errors have none.
-	es.addEventListener('error', (ev) => {
-		if (ev.data) {
-			try {
-				const e = JSON.parse(ev.data);
-				applyError(Object.assign({ at: new Date().toISOString() }, e), 'failed');
-			} catch (_) { /* ignore */ }
-			return;
+	const ctl = new AbortController();
+	events = ctl;
+	const handlers = {
+		state: applyStatus,
+		progress: (p) => {
+			if (!station) return;
+			station.job = Object.assign({}, station.job || {}, p);
+			if (p.stage) station.state = p.stage;
+			applyStatus(station);
+		},
+		scan_done: (d) => {
+			showMsg($('action-msg'), 'Scan ' + d.id + ' done: ' + formatPoints(d.points) + ' points.', 'ok');
+			loadScans();
+		},
+		calibration_done: (c) => {
+			if (station) { station.calibration = c; applyCalibration(station); }
+			showMsg($('calib-msg'), 'Calibration stored.', 'ok');
+			$('calibration').open = true;
+		},
+		// A job's failure: an "error" event with JSON data.
+		error: (e) => applyError(Object.assign({ at: new Date().toISOString() }, e), 'failed'),
+	};
+	const dispatch = (block) => {
+		let name = 'message', data = '';
+		for (const line of block.split('\n')) {
+			if (line.startsWith('event:')) name = line.slice(6).trim();
+			else if (line.startsWith('data:')) data += (data ? '\n' : '') + line.slice(5).replace(/^ /, '');
 		}
+		if (!data || !handlers[name]) return;
+		let parsed = null;
+		try { parsed = JSON.parse(data); } catch (_) { return; }
+		handlers[name](parsed);
+	};
+	(async () => {
+		const res = await api('events', { raw: true, signal: ctl.signal });
+		$('conn').dataset.live = 'true';
+		$('conn').title = 'live';
+		const reader = res.body.getReader();
+		const decoder = new TextDecoder();
+		let buf = '';
+		for (;;) {
+			const { value, done } = await reader.read();
+			if (done) break;
+			buf += decoder.decode(value, { stream: true }).replace(/\r\n?/g, '\n');
+			for (let end; (end = buf.indexOf('\n\n')) >= 0;) {
+				dispatch(buf.slice(0, end));
+				buf = buf.slice(end + 2);
+			}
+		}
+	})().catch((e) => {
+		if (e && e.name === 'AbortError') return;
+	}).finally(() => {
+		if (events !== ctl) return; // stopped or replaced
+		events = null;
 		$('conn').dataset.live = 'false';
 		$('conn').title = 'reconnecting';
-		if (es.readyState === EventSource.CLOSED) {
-			// The server refused the stream (401?) or went away: ask /status why, then retry.
-			events = null;
-			refreshStatus().then((ok) => {
-				if (ok) eventsRetry = setTimeout(startEvents, 2000);
-			});
-		}
+		// The server refused the stream (401?) or went away: ask /status why, then retry.
+		refreshStatus().then((ok) => {
+			if (ok) eventsRetry = setTimeout(startEvents, 2000);
+		});
 	});
 }
 
@@ -477,7 +517,7 @@ function scanCard(s) {
 			el('div', {}, el('span', { class: 'points' }, formatPoints(s.points) + ' points'), ' ',
 				el('span', { class: 'badge', dataset: { status: s.status || '' } }, s.status || '?')),
 			el('div', { class: 'row small-gap' },
-				el('a', { class: 'button archive', href: withToken(scanPath(s.id) + '/archive'), download: s.id + '.tar' }, '.tar'),
+				downloadLink(scanPath(s.id) + '/archive', s.id + '.tar', '.tar', { class: 'button archive' }),
 				el('button', { type: 'button', class: 'quiet delete', onclick: () => { confirmRow.hidden = false; } }, 'delete')),
 			confirmRow,
 			files));
@@ -495,9 +535,9 @@ async function fillFiles(id, list) {
 
 function fileItems(id, files) {
 	const items = Object.keys(files).sort().map((name) => el('li', {},
-		el('a', { href: withToken(scanPath(id) + '/files/' + encodeURIComponent(name)), download: name }, name),
+		downloadLink(scanPath(id) + '/files/' + encodeURIComponent(name), name, name),
 		' ', el('span', { class: 'muted small' }, formatBytes(files[name].size))));
-	items.push(el('li', {}, el('a', { class: 'archive', href: withToken(scanPath(id) + '/archive'), download: id + '.tar' }, id + '.tar'),
+	items.push(el('li', {}, downloadLink(scanPath(id) + '/archive', id + '.tar', id + '.tar', { class: 'archive' }),
 		' ', el('span', { class: 'muted small' }, 'everything, one file')));
 	return items;
 }
@@ -647,11 +687,15 @@ function setBusy(b) {
 	if (b && $('preview-img').dataset.state !== 'ready') $('preview-img').dataset.state = 'loading';
 }
 
+/* The images that carry a legend of their own (a colour bar and a scale bar in a strip under the
+ * image, core/unfold raster.cpp): the page's bar would cover it. One legend per image. */
+const OWN_LEGEND = new Set(['relief', 'distortion']);
+
 /* A bar of a round length (1, 2 or 5 times a power of ten, in mm) about a fifth of the shown width. */
 function drawScaleBar() {
 	const img = $('preview-img');
 	const bar = $('scale-bar');
-	if (!view.mmPerPx || !img.naturalWidth || !img.clientWidth) { bar.hidden = true; return; }
+	if (!view.mmPerPx || !img.naturalWidth || !img.clientWidth || OWN_LEGEND.has(view.image)) { bar.hidden = true; return; }
 	const cssPerPx = img.clientWidth / img.naturalWidth;
 	const target = img.naturalWidth * view.mmPerPx / 5;
 	const p = Math.pow(10, Math.floor(Math.log10(target)));
@@ -823,7 +867,7 @@ $('save-render').addEventListener('click', async () => {
 		showMsg($('save-msg'), 'Saved as ' + r.id + ' (rotation ' + fmtDeg(v.rotate_deg) + '°, ' + v.rows + ' × ' + v.cols + ', ' + v.method + ').', 'ok');
 		const files = r.files || {};
 		$('render-files').replaceChildren(...Object.keys(files).sort().map((name) =>
-			el('li', {}, el('a', { href: withToken(files[name]), download: r.id + '-' + name }, r.id + '/' + name))));
+			el('li', {}, downloadLink(files[name], r.id + '-' + name, r.id + '/' + name))));
 	} catch (e) {
 		showMsg($('save-msg'), errorWords(e), 'error');
 	} finally {

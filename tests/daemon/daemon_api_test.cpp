@@ -102,13 +102,15 @@ TEST_F(DaemonApi, HealthNeedsNoTokenEverythingElseDoes)
 	ASSERT_TRUE(p);
 	EXPECT_EQ(p->status, 401);
 
-	/* The right token, as a header or (GET only) as access_token. */
+	/* The right token, as a header only: in a URL (access_token) it is refused. */
 	auto ok = anon.Get("/api/v1/status", d->auth());
 	ASSERT_TRUE(ok);
 	EXPECT_EQ(ok->status, 200);
-	auto q = anon.Get(("/api/v1/status?access_token=" + d->token()).c_str());
-	ASSERT_TRUE(q);
-	EXPECT_EQ(q->status, 200);
+	for (const std::string path : {"/api/v1/status", "/api/v1/events"}) {
+		auto q = anon.Get((path + "?access_token=" + d->token()).c_str());
+		ASSERT_TRUE(q);
+		EXPECT_EQ(q->status, 401) << path;
+	}
 
 	/* The token: 64 hex digits, 0600, never in the log. */
 	const std::string token = d->token();

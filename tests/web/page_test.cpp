@@ -544,6 +544,32 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	ASSERT_TRUE(before) << "no preview shown: " << pageSays();
 	EXPECT_GT(stddev(before->grey), 3.0) << "the shown image is blank";
 
+	// The token never rides in a URL (issue 20): not in what the page fetched (the event stream
+	// included: read through fetch with the Authorization header), not in a link; a download link
+	// fetches its file with the header into a blob.
+	{
+		const json leaks = wd.script(R"JS(const t = arguments[0];
+			const urls = performance.getEntriesByType('resource').map((e) => e.name)
+				.concat(Array.from(document.querySelectorAll('a[href], img[src]'), (e) => e.href || e.src));
+			// A stream still open has no resource timing entry yet: the page's handle on it says.
+			return {fetched: typeof events !== 'undefined' && events instanceof AbortController &&
+					 document.getElementById('conn').dataset.live === 'true',
+				eventSource: typeof EventSource !== 'undefined' && performance.getEntriesByType('resource')
+					.some((e) => e.initiatorType === 'other' && e.name.includes('/events')),
+				leaks: urls.filter((u) => u.includes(t) || u.includes('access_token'))};)JS",
+					     json::array({token_}));
+		ASSERT_TRUE(leaks.is_object()) << wd.error();
+		EXPECT_EQ(leaks["leaks"], json::array()) << leaks;
+		EXPECT_EQ(leaks["fetched"], true) << "the event stream is not read through fetch: " << leaks;
+		EXPECT_EQ(leaks["eventSource"], false) << leaks;
+		const json state = wd.waitFor(R"JS(const a = document.querySelector('#file-list a[data-download]');
+			if (!a) return null;
+			if (!a.dataset.state) a.click();
+			return a.dataset.state === 'done' || a.dataset.state === 'error' ? a.dataset.state + ' ' + (a.title || '') : null;)JS",
+					      std::chrono::seconds(30));
+		EXPECT_EQ(state, "done ") << "a download link did not fetch its file: " << pageSays();
+	}
+
 	// The mm per pixel shown is the one the station sends with the same render.
 	{
 		auto r = station_->Get("/api/v1/scans/" + card["id"].get<std::string>() + "/preview?" + before->params,
@@ -606,6 +632,28 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	// Measured here: 45 deg moves 82 % of the samples by more than 8 levels; a quarter turn, nearly
 	// a symmetry of this scan, 12 % (holes and noise); the same render twice, 0.
 	EXPECT_GT(fraction, 0.3) << "the shown image did not change with the rotation";
+
+	// One legend per image (issue 23 item 8): relief.png draws its own colour bar and scale bar
+	// in a strip under the image; the page's bar is not laid over it (it hid the colour bar's
+	// lower label), by the DOM's geometry.
+	ASSERT_TRUE(wd.click("#tab-relief")) << wd.error();
+	const json relief = wd.waitFor(R"JS(const i = document.getElementById('preview-img');
+		if (i.dataset.state !== 'ready' || document.getElementById('figure').dataset.busy !== 'false' ||
+		    !(i.dataset.params || '').includes('image=relief')) return null;
+		const b = document.getElementById('scale-bar'), r = i.getBoundingClientRect(), q = b.getBoundingClientRect();
+		const strip = r.bottom - r.height * 64 / i.naturalHeight; // the legend strip: the image's last 64 rows
+		return {hidden: b.hidden, overlaps: !b.hidden && q.bottom > strip && q.top < r.bottom};)JS",
+				       kPreviewTimeout);
+	ASSERT_TRUE(relief.is_object()) << "no relief preview: " << pageSays();
+	EXPECT_EQ(relief["overlaps"], false) << relief;
+	EXPECT_EQ(relief["hidden"], true) << relief;
+	ASSERT_TRUE(wd.click("#tab-unfolded")) << wd.error();
+	const json unfolded = wd.waitFor(R"JS(const i = document.getElementById('preview-img');
+		if (i.dataset.state !== 'ready' || document.getElementById('figure').dataset.busy !== 'false' ||
+		    !(i.dataset.params || '').includes('image=unfolded')) return null;
+		return {hidden: document.getElementById('scale-bar').hidden};)JS", kPreviewTimeout);
+	ASSERT_TRUE(unfolded.is_object()) << "no unfolded preview again: " << pageSays();
+	EXPECT_EQ(unfolded["hidden"], false) << "the unfolded image (no legend of its own) lost the page's scale bar";
 
 	// The artifacts: the scan's page on a laptop, then on a phone (Chromium's device emulation).
 	wd.script("window.scrollTo(0, 0)");
