@@ -244,6 +244,15 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 				std::this_thread::sleep_for(100ms);
 		}
 	});
+	struct Join {
+		std::atomic<bool> &stop;
+		std::thread &t;
+		~Join()
+		{
+			stop = true;
+			t.join();
+		}
+	} join{stop, dripper};
 	std::this_thread::sleep_for(500ms);
 	for (int i = 0; i < 6; ++i) {
 		auto c = d->client();
@@ -267,8 +276,6 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 		::close(fd);
 	}
 	EXPECT_LT(Clock::now() - start, 8s);
-	stop = true;
-	dripper.join();
 	const long hwm = d->vmHwmKb();
 	std::printf("VmHWM idle %ld KiB, after the head floods and slow heads %ld KiB\n", idle, hwm);
 	EXPECT_GT(hwm, 0);
