@@ -70,9 +70,36 @@ void sendJson(httplib::Response &res, int status, const json &body)
 	res.set_content(body.dump() + "\n", "application/json");
 }
 
+/* The state dir's absolute paths (as configured and canonical), set by bind(): errors name files
+ * relative to it (its place on the station's disk is not the client's business). */
+std::vector<std::string> gStateDirs;
+
+std::string relativeToStateDir(std::string text)
+{
+	for (std::string d : gStateDirs) {
+		while (d.size() > 1 && d.back() == '/')
+			d.pop_back();
+		if (d.size() <= 1)
+			continue;
+		std::string out;
+		size_t from = 0;
+		for (size_t p; (p = text.find(d, from)) != std::string::npos;) {
+			out.append(text, from, p - from);
+			from = p + d.size();
+			if (from < text.size() && text[from] == '/')
+				++from;
+			else
+				out += '.';
+		}
+		out.append(text, from, std::string::npos);
+		text = std::move(out);
+	}
+	return text;
+}
+
 void sendError(httplib::Response &res, int status, const std::string &error, const std::string &detail)
 {
-	sendJson(res, status, {{"error", error}, {"detail", detail}});
+	sendJson(res, status, {{"error", error}, {"detail", relativeToStateDir(detail)}});
 }
 
 void sendReply(httplib::Response &res, const StationReply &r)
@@ -277,33 +304,6 @@ struct HttpApi::Impl {
 		return false;
 	}
 
-	/* text with the state dir's absolute path (and its canonical one) cut off. */
-	std::string relativeToStateDir(std::string text) const
-	{
-		std::error_code ec;
-		const std::string dirs[2] = {config.storage.stateDir.lexically_normal().string(),
-					     fs::weakly_canonical(config.storage.stateDir, ec).string()};
-		for (std::string d : dirs) {
-			while (d.size() > 1 && d.back() == '/')
-				d.pop_back();
-			if (d.size() <= 1)
-				continue;
-			std::string out;
-			size_t from = 0;
-			for (size_t p; (p = text.find(d, from)) != std::string::npos;) {
-				out.append(text, from, p - from);
-				from = p + d.size();
-				if (from < text.size() && text[from] == '/')
-					++from;
-				else
-					out += '.';
-			}
-			out.append(text, from, std::string::npos);
-			text = std::move(out);
-		}
-		return text;
-	}
-
 	void routes();
 	void serveFile(httplib::Response &res, const StoredFile &f, const httplib::Request &req, const std::string &id);
 	void serveEvents(const httplib::Request &req, httplib::Response &res);
@@ -344,6 +344,11 @@ Status HttpApi::bind()
 				     tls ? m.config.http.tlsKey.string() : std::string(), error);
 	if (!m.server)
 		return {StatusCode::BadInput, "[http] tls_cert / tls_key: " + error};
+	{
+		std::error_code ec;
+		gStateDirs = {m.config.storage.stateDir.lexically_normal().string(),
+			      fs::weakly_canonical(m.config.storage.stateDir, ec).string()};
+	}
 	m.webRoot = findWebRoot(m.config);
 	if (m.webRoot.empty())
 		log->warn("no web page found (looked for index.html in [http] web_root, share/relicscan/web, "
@@ -605,9 +610,6 @@ void HttpApi::Impl::routes()
 	s.set_post_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
 		if (req.path.rfind("/api/", 0) == 0 && !res.has_header("Cache-Control"))
 			res.set_header("Cache-Control", "no-store");
-		/* Errors name files relative to the state dir: its absolute path is not the client's. */
-		if (res.status >= 400 && !res.body.empty())
-			res.body = relativeToStateDir(res.body);
 		log::category("http")->debug("{} {} {}", req.method, req.path, res.status);
 	});
 	s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request &, httplib::Response &res) {

@@ -3,10 +3,11 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <cstdint>
-#include <cstring>
 #include <charconv>
 #include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <cstring>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -15,10 +16,10 @@
 
 #include <arpa/inet.h>
 #include <fcntl.h>
-#include <sys/stat.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <openssl/err.h>
@@ -29,22 +30,26 @@
 /* Last: its resolv.h defines _res, which breaks headers included after it. */
 #include <httplib.h>
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
-namespace {
+namespace
+{
 
 using Clock = std::chrono::steady_clock;
 
 int msLeft(Clock::time_point deadline)
 {
-	const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+	const auto left
+	    = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now())
+		  .count();
 	return left <= 0 ? 0 : left > INT32_MAX ? INT32_MAX : static_cast<int>(left);
 }
 
 /* Waits until fd is ready for events or timeoutMs passes; false on timeout or error. */
 bool waitFor(int fd, short events, int timeoutMs)
 {
-	pollfd p{fd, events, 0};
+	pollfd p {fd, events, 0};
 	for (;;) {
 		const int n = ::poll(&p, 1, timeoutMs);
 		if (n < 0 && errno == EINTR)
@@ -78,7 +83,7 @@ void addressOf(const sockaddr_storage &ss, std::string &ip, int &port)
 
 void peerOf(int fd, std::string &ip, int &port)
 {
-	sockaddr_storage ss{};
+	sockaddr_storage ss {};
 	socklen_t len = sizeof ss;
 	if (::getpeername(fd, reinterpret_cast<sockaddr *>(&ss), &len) < 0) {
 		ip.clear();
@@ -90,7 +95,7 @@ void peerOf(int fd, std::string &ip, int &port)
 
 void localOf(int fd, std::string &ip, int &port)
 {
-	sockaddr_storage ss{};
+	sockaddr_storage ss {};
 	socklen_t len = sizeof ss;
 	if (::getsockname(fd, reinterpret_cast<sockaddr *>(&ss), &len) < 0) {
 		ip.clear();
@@ -103,8 +108,12 @@ void localOf(int fd, std::string &ip, int &port)
 /* A connected socket as cpp-httplib's Stream, with its timeouts. */
 class PlainStream : public httplib::Stream
 {
-public:
-	PlainStream(int fd, int timeoutMs) : fd_(fd), timeoutMs_(timeoutMs) {}
+    public:
+	PlainStream(int fd, int timeoutMs)
+	    : fd_(fd)
+	    , timeoutMs_(timeoutMs)
+	{
+	}
 
 	bool is_readable() const override { return waitFor(fd_, POLLIN, readMs()); }
 	bool is_writable() const override { return waitFor(fd_, POLLOUT, timeoutMs_) && alive(); }
@@ -130,21 +139,27 @@ public:
 			return n;
 		}
 	}
-	void get_remote_ip_and_port(std::string &ip, int &port) const override { peerOf(fd_, ip, port); }
-	void get_local_ip_and_port(std::string &ip, int &port) const override { localOf(fd_, ip, port); }
+	void get_remote_ip_and_port(std::string &ip, int &port) const override
+	{
+		peerOf(fd_, ip, port);
+	}
+	void get_local_ip_and_port(std::string &ip, int &port) const override
+	{
+		localOf(fd_, ip, port);
+	}
 	socket_t socket() const override { return fd_; }
 	/* Bytes already read from the socket and not yet handed out (TLS records). */
 	virtual bool buffered() const { return false; }
 	/* Reads end at this time too (the front's head and body deadlines). */
 	void setReadDeadline(Clock::time_point t) { deadline_ = t; }
 
-protected:
+    protected:
 	int readMs() const { return std::min(timeoutMs_, msLeft(deadline_)); }
 
 	/* Not closed by the peer: readable with nothing to read means EOF. */
 	bool alive() const
 	{
-		pollfd p{fd_, POLLIN, 0};
+		pollfd p {fd_, POLLIN, 0};
 		if (::poll(&p, 1, 0) <= 0)
 			return true;
 		char c;
@@ -159,8 +174,12 @@ protected:
 /* The same over a TLS session on the socket. */
 class TlsStream : public PlainStream
 {
-public:
-	TlsStream(int fd, SSL *ssl, int timeoutMs) : PlainStream(fd, timeoutMs), ssl_(ssl) {}
+    public:
+	TlsStream(int fd, SSL *ssl, int timeoutMs)
+	    : PlainStream(fd, timeoutMs)
+	    , ssl_(ssl)
+	{
+	}
 
 	bool is_readable() const override { return buffered() || waitFor(fd_, POLLIN, readMs()); }
 	bool buffered() const override { return SSL_pending(ssl_) > 0; }
@@ -170,7 +189,8 @@ public:
 		for (;;) {
 			if (SSL_pending(ssl_) == 0 && !waitFor(fd_, POLLIN, readMs()))
 				return -1;
-			const int n = SSL_read(ssl_, ptr, static_cast<int>(std::min<size_t>(size, INT32_MAX)));
+			const int n = SSL_read(
+			    ssl_, ptr, static_cast<int>(std::min<size_t>(size, INT32_MAX)));
 			if (n > 0)
 				return n;
 			const int e = SSL_get_error(ssl_, n);
@@ -186,7 +206,8 @@ public:
 		for (;;) {
 			if (!is_writable())
 				return -1;
-			const int n = SSL_write(ssl_, ptr, static_cast<int>(std::min<size_t>(size, INT32_MAX)));
+			const int n = SSL_write(
+			    ssl_, ptr, static_cast<int>(std::min<size_t>(size, INT32_MAX)));
 			if (n > 0)
 				return n;
 			const int e = SSL_get_error(ssl_, n);
@@ -198,35 +219,47 @@ public:
 		}
 	}
 
-private:
+    private:
 	SSL *ssl_;
 };
 
 /* Connections in service per client address. */
 class ClientCounts
 {
-public:
-	explicit ClientCounts(int max) : max_(max) {}
-	bool acquire(const std::string &addr)
+    public:
+	explicit ClientCounts(int max)
+	    : max_(max)
 	{
-		std::lock_guard lock(mutex_);
-		int &n = counts_[addr];
-		if (n >= max_)
+	}
+	/* Waits up to waitMs for a slot: a client that closes a connection and opens the next at
+	 * once (keep-alive's end) is not refused for the moment its old one takes to be released. */
+	bool acquire(const std::string &addr, int waitMs)
+	{
+		std::unique_lock lock(mutex_);
+		if (!freed_.wait_for(lock, std::chrono::milliseconds(waitMs),
+			[&] { return counts_[addr] < max_; })) {
+			if (counts_[addr] == 0)
+				counts_.erase(addr);
 			return false;
-		++n;
+		}
+		++counts_[addr];
 		return true;
 	}
 	void release(const std::string &addr)
 	{
-		std::lock_guard lock(mutex_);
-		auto it = counts_.find(addr);
-		if (it != counts_.end() && --it->second <= 0)
-			counts_.erase(it);
+		{
+			std::lock_guard lock(mutex_);
+			auto it = counts_.find(addr);
+			if (it != counts_.end() && --it->second <= 0)
+				counts_.erase(it);
+		}
+		freed_.notify_all();
 	}
 
-private:
+    private:
 	const int max_;
 	std::mutex mutex_;
+	std::condition_variable freed_;
 	std::map<std::string, int> counts_;
 };
 
@@ -234,7 +267,7 @@ private:
  * summed up in one line when the minute is over (at the next refusal after it). */
 class RefusalLog
 {
-public:
+    public:
 	void note(const std::string &addr, const std::string &what)
 	{
 		const auto now = std::chrono::steady_clock::now();
@@ -252,7 +285,8 @@ public:
 				total += n;
 				parts += (parts.empty() ? "" : ", ") + std::to_string(n) + " " + w;
 			}
-			log->warn("{} more refused in the last minute from {} address(es): {}", total, addrs_.size(), parts);
+			log->warn("{} more refused in the last minute from {} address(es): {}",
+			    total, addrs_.size(), parts);
 		}
 		counts_.clear();
 		addrs_.clear();
@@ -261,7 +295,7 @@ public:
 		log->warn("{}: {}, refused (further refusals: one line a minute)", addr, what);
 	}
 
-private:
+    private:
 	std::mutex mutex_;
 	bool started_ = false;
 	std::chrono::steady_clock::time_point since_;
@@ -294,12 +328,12 @@ const char *statusText(int status)
 }
 
 std::string cannedAnswer(int status, const std::string &error, const std::string &detail,
-			 const ConnectionLimits &l, const char *extra = "")
+    const ConnectionLimits &l, const char *extra = "")
 {
 	const std::string body = "{\"error\":\"" + error + "\",\"detail\":\"" + detail + "\"}\n";
-	std::string out = "HTTP/1.1 " + std::to_string(status) + " " + statusText(status) +
-			  "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
-			  "\r\nCache-Control: no-store\r\n" + extra;
+	std::string out = "HTTP/1.1 " + std::to_string(status) + " " + statusText(status)
+	    + "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size())
+	    + "\r\nCache-Control: no-store\r\n" + extra;
 	for (const auto &[k, v] : l.headers)
 		out += k + ": " + v + "\r\n";
 	return out + "Connection: close\r\n\r\n" + body;
@@ -319,8 +353,11 @@ Refusal refuse(int status, std::string error, std::string detail)
 /* The connection's transport with the bytes read beyond the current request. */
 class Reader
 {
-public:
-	Reader(PlainStream &t) : t_(t) {}
+    public:
+	Reader(PlainStream &t)
+	    : t_(t)
+	{
+	}
 
 	/* More bytes into buf_ before the deadline: false on timeout (timedOut) or the end. */
 	bool fill(Clock::time_point deadline, bool &timedOut)
@@ -352,14 +389,16 @@ public:
 		pos_ = 0;
 	}
 
-private:
+    private:
 	PlainStream &t_;
 };
 
 bool iequals(std::string_view a, std::string_view b)
 {
-	return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
-		       return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
+	return a.size() == b.size()
+	    && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+		       return std::tolower(static_cast<unsigned char>(x))
+			   == std::tolower(static_cast<unsigned char>(y));
 	       });
 }
 
@@ -389,7 +428,8 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 		const size_t lineEnd = r.buf_.find("\r\n");
 		if ((lineEnd == std::string::npos ? r.buf_.size() : lineEnd) > l.maxRequestLine)
 			return refuse(414, "uri_too_long",
-				      "the request line is longer than " + std::to_string(l.maxRequestLine) + " bytes");
+			    "the request line is longer than " + std::to_string(l.maxRequestLine)
+				+ " bytes");
 		headEnd = r.buf_.find("\r\n\r\n", scanned >= 3 ? scanned - 3 : 0);
 		if (headEnd != std::string::npos && headEnd + 4 > l.maxHeadBytes)
 			headEnd = std::string::npos; // refused below
@@ -397,19 +437,20 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 			break;
 		scanned = r.buf_.size();
 		size_t lines = 0;
-		for (size_t p = r.buf_.find("\r\n"); p != std::string::npos && lines <= size_t(l.maxHeaders) + 1;
+		for (size_t p = r.buf_.find("\r\n");
+		     p != std::string::npos && lines <= size_t(l.maxHeaders) + 1;
 		     p = r.buf_.find("\r\n", p + 2))
 			++lines;
 		if (r.buf_.size() > l.maxHeadBytes || lines > size_t(l.maxHeaders) + 1)
 			return refuse(431, "headers_too_large",
-				      "the request's head is over " + std::to_string(l.maxHeadBytes) + " bytes or " +
-					      std::to_string(l.maxHeaders) + " header lines");
+			    "the request's head is over " + std::to_string(l.maxHeadBytes)
+				+ " bytes or " + std::to_string(l.maxHeaders) + " header lines");
 		bool timedOut = false;
 		if (!r.fill(headDeadline, timedOut)) {
 			if (timedOut && !r.buf_.empty())
 				return refuse(408, "request_timeout",
-					      "the request's head did not arrive within " +
-						      std::to_string(l.headTimeoutMs / 1000) + " s");
+				    "the request's head did not arrive within "
+					+ std::to_string(l.headTimeoutMs / 1000) + " s");
 			return {-1, {}, {}};
 		}
 	}
@@ -418,15 +459,17 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 	const std::string_view head(r.buf_.data(), headEnd + 2); // lines, each with its CRLF
 	{
 		size_t lines = 0, longest = 0;
-		for (size_t b = 0, e; (e = head.find("\r\n", b)) != std::string_view::npos; b = e + 2) {
+		for (size_t b = 0, e; (e = head.find("\r\n", b)) != std::string_view::npos;
+		     b = e + 2) {
 			++lines;
 			longest = std::max(longest, e - b);
 		}
-		/* cpp-httplib reads a header line of at most CPPHTTPLIB_HEADER_MAX_LENGTH (8 KiB). */
+		/* cpp-httplib reads a header line of at most CPPHTTPLIB_HEADER_MAX_LENGTH (8 KiB).
+		 */
 		if (lines > size_t(l.maxHeaders) + 1 || longest + 2 > CPPHTTPLIB_HEADER_MAX_LENGTH)
 			return refuse(431, "headers_too_large",
-				      "the request has more than " + std::to_string(l.maxHeaders) +
-					      " header lines or one longer than 8 KiB");
+			    "the request has more than " + std::to_string(l.maxHeaders)
+				+ " header lines or one longer than 8 KiB");
 	}
 	size_t p = head.find("\r\n");
 	const std::string_view line = head.substr(0, p);
@@ -446,13 +489,15 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 		const std::string_view h = head.substr(p, e - p);
 		p = e + 2;
 		const size_t colon = h.find(':');
-		if (h.empty() || h.front() == ' ' || h.front() == '\t' || colon == std::string_view::npos || colon == 0 ||
-		    h.substr(0, colon).find_first_of(" \t") != std::string_view::npos)
+		if (h.empty() || h.front() == ' ' || h.front() == '\t'
+		    || colon == std::string_view::npos || colon == 0
+		    || h.substr(0, colon).find_first_of(" \t") != std::string_view::npos)
 			return refuse(400, "bad_request", "a header line is not NAME: VALUE");
 		const std::string_view name = h.substr(0, colon), value = trim(h.substr(colon + 1));
 		if (iequals(name, "Transfer-Encoding")) {
 			if (!iequals(value, "chunked") || chunked)
-				return refuse(501, "not_implemented", "the only transfer coding taken is chunked");
+				return refuse(501, "not_implemented",
+				    "the only transfer coding taken is chunked");
 			chunked = framing = true;
 			continue;
 		}
@@ -462,9 +507,12 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 		}
 		if (iequals(name, "Content-Length")) {
 			uint64_t n = 0;
-			const auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), n);
-			if (value.empty() || ec != std::errc() || ptr != value.data() + value.size() || (length && *length != n))
-				return refuse(400, "bad_request", "Content-Length is not one number");
+			const auto [ptr, ec]
+			    = std::from_chars(value.data(), value.data() + value.size(), n);
+			if (value.empty() || ec != std::errc() || ptr != value.data() + value.size()
+			    || (length && *length != n))
+				return refuse(
+				    400, "bad_request", "Content-Length is not one number");
 			length = n;
 			framing = true;
 			continue;
@@ -477,7 +525,8 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 	if (framing && (!length || *length > 0) && l.bodyAllowed && !l.bodyAllowed(method, path))
 		return refuse(404, "not_found", "no such path takes a body");
 	if (length && *length > l.maxBody)
-		return refuse(413, "payload_too_large", "the body is larger than " + std::to_string(l.maxBody / 1024) + " KiB");
+		return refuse(413, "payload_too_large",
+		    "the body is larger than " + std::to_string(l.maxBody / 1024) + " KiB");
 	r.pos_ = headEnd + 4;
 
 	/* The body. */
@@ -487,13 +536,13 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 	}
 	const auto bodyDeadline = Clock::now() + std::chrono::milliseconds(l.bodyTimeoutMs);
 	const Refusal slow = refuse(408, "request_timeout",
-				    "the body did not arrive within " + std::to_string(l.bodyTimeoutMs / 1000) + " s");
+	    "the body did not arrive within " + std::to_string(l.bodyTimeoutMs / 1000) + " s");
 	/* At least n bytes after pos_, or a refusal (status -1: the end). */
 	auto need = [&](size_t n, Refusal &why) {
 		while (r.buf_.size() - r.pos_ < n) {
 			bool timedOut = false;
 			if (!r.fill(bodyDeadline, timedOut)) {
-				why = timedOut ? slow : Refusal{-1, {}, {}};
+				why = timedOut ? slow : Refusal {-1, {}, {}};
 				return false;
 			}
 		}
@@ -509,7 +558,8 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 				return true;
 			}
 			if (r.buf_.size() - r.pos_ > max + 2) {
-				why = refuse(400, "bad_request", "a chunk's size line or a trailer is too long");
+				why = refuse(400, "bad_request",
+				    "a chunk's size line or a trailer is too long");
 				return false;
 			}
 			if (!need(r.buf_.size() - r.pos_ + 1, why))
@@ -528,14 +578,18 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 			std::string sizeLine;
 			if (!lineOf(256, sizeLine, why))
 				return why;
-			const std::string_view hex = trim(std::string_view(sizeLine).substr(0, sizeLine.find(';')));
+			const std::string_view hex
+			    = trim(std::string_view(sizeLine).substr(0, sizeLine.find(';')));
 			uint64_t n = 0;
-			const auto [ptr, ec] = std::from_chars(hex.data(), hex.data() + hex.size(), n, 16);
+			const auto [ptr, ec]
+			    = std::from_chars(hex.data(), hex.data() + hex.size(), n, 16);
 			if (hex.empty() || ec != std::errc() || ptr != hex.data() + hex.size())
-				return refuse(400, "bad_request", "a chunk's size is not a hexadecimal number");
+				return refuse(400, "bad_request",
+				    "a chunk's size is not a hexadecimal number");
 			if (n > l.maxBody - body.size())
 				return refuse(413, "payload_too_large",
-					      "the body is larger than " + std::to_string(l.maxBody / 1024) + " KiB");
+				    "the body is larger than " + std::to_string(l.maxBody / 1024)
+					+ " KiB");
 			if (n == 0)
 				break;
 			if (!need(n + 2, why))
@@ -569,8 +623,12 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 /* One request from memory for cpp-httplib; its answer goes to the transport. */
 class RequestStream : public httplib::Stream
 {
-public:
-	RequestStream(PlainStream &t, const std::string &bytes) : t_(t), bytes_(bytes) {}
+    public:
+	RequestStream(PlainStream &t, const std::string &bytes)
+	    : t_(t)
+	    , bytes_(bytes)
+	{
+	}
 
 	bool is_readable() const override { return pos_ < bytes_.size(); }
 	bool is_writable() const override { return t_.is_writable(); }
@@ -582,11 +640,17 @@ public:
 		return static_cast<ssize_t>(n);
 	}
 	ssize_t write(const char *ptr, size_t size) override { return t_.write(ptr, size); }
-	void get_remote_ip_and_port(std::string &ip, int &port) const override { t_.get_remote_ip_and_port(ip, port); }
-	void get_local_ip_and_port(std::string &ip, int &port) const override { t_.get_local_ip_and_port(ip, port); }
+	void get_remote_ip_and_port(std::string &ip, int &port) const override
+	{
+		t_.get_remote_ip_and_port(ip, port);
+	}
+	void get_local_ip_and_port(std::string &ip, int &port) const override
+	{
+		t_.get_local_ip_and_port(ip, port);
+	}
 	socket_t socket() const override { return t_.socket(); }
 
-private:
+    private:
 	PlainStream &t_;
 	const std::string &bytes_;
 	size_t pos_ = 0;
@@ -610,9 +674,9 @@ void lingeringClose(int fd)
 /* The keep-alive loop (cpp-httplib's detail::process_server_socket_core in 0.11, with the front's
  * reading): requests on one connection until the client closes it, it idles past the keep-alive
  * timeout, the count is used up, a request is refused, or the server stops. */
-template <typename Serve>
-void keepAlive(PlainStream &strm, const ConnectionLimits &l, const std::atomic<socket_t> &listening,
-	       RefusalLog &refusals, const std::string &addr, Serve &&serveOne)
+template<typename Serve>
+bool keepAlive(PlainStream &strm, const ConnectionLimits &l, const std::atomic<socket_t> &listening,
+    RefusalLog &refusals, const std::string &addr, Serve &&serveOne)
 {
 	const int fd = strm.socket();
 	Reader reader(strm);
@@ -620,60 +684,67 @@ void keepAlive(PlainStream &strm, const ConnectionLimits &l, const std::atomic<s
 	for (int count = l.keepAliveMaxCount; count > 0 && listening != INVALID_SOCKET; --count) {
 		/* Idle: wake every 100 ms to see whether the server stopped. */
 		bool readable = reader.pending();
-		for (int waited = 0; !readable && waited < l.keepAliveTimeoutS * 1000 && listening != INVALID_SOCKET;
+		for (int waited = 0; !readable && waited < l.keepAliveTimeoutS * 1000
+		     && listening != INVALID_SOCKET;
 		     waited += 100)
 			readable = waitFor(fd, POLLIN, 100);
 		if (!readable)
-			return;
+			return false;
 		const Refusal why = readRequest(reader, l, request);
 		if (why.status < 0)
-			return;
+			return false;
 		if (why.status > 0) {
 			refusals.note(addr, std::to_string(why.status) + " " + why.error);
-			const std::string answer = cannedAnswer(why.status, why.error, why.detail, l);
+			const std::string answer
+			    = cannedAnswer(why.status, why.error, why.detail, l);
 			(void)strm.write(answer.data(), answer.size());
-			lingeringClose(fd);
-			return;
+			return true; // the caller releases the client's slot, then lingers
 		}
 		RequestStream rs(strm, request);
 		bool closed = false;
 		if (!serveOne(rs, count == 1, closed) || closed)
-			return;
+			return false;
 	}
+	return false;
 }
 
-template <typename Base>
-class Limited : public Base
+template<typename Base> class Limited : public Base
 {
-public:
-	template <typename... Args>
-	Limited(const ConnectionLimits &l, Args &&...args) : Base(std::forward<Args>(args)...), limits_(l),
-							    counts_(l.maxPerClient),
-							    tooMany_(cannedAnswer(503, "too_many_connections",
-										  "too many connections from this client at "
-										  "once; retry when one of them is done",
-										  l, "Retry-After: 1\r\n"))
+    public:
+	template<typename... Args>
+	Limited(const ConnectionLimits &l, Args &&...args)
+	    : Base(std::forward<Args>(args)...)
+	    , limits_(l)
+	    , counts_(l.maxPerClient)
+	    , tooMany_(cannedAnswer(503, "too_many_connections",
+		  "too many connections from this client at "
+		  "once; retry when one of them is done",
+		  l, "Retry-After: 1\r\n"))
 	{
 	}
 
-protected:
+    protected:
 	bool overLimit(int fd, std::string &addr)
 	{
 		int port = 0;
 		peerOf(fd, addr, port);
-		if (counts_.acquire(addr))
+		if (counts_.acquire(addr, 250))
 			return false;
-		refusals_.note(addr, "more than " + std::to_string(limits_.maxPerClient) + " connections at once");
+		refusals_.note(addr,
+		    "more than " + std::to_string(limits_.maxPerClient) + " connections at once");
 		return true;
 	}
-	void serve(PlainStream &strm, const std::string &addr)
+	/* True when a refusal was answered: close with lingeringClose (after the slot's release). */
+	bool serve(PlainStream &strm, const std::string &addr)
 	{
-		keepAlive(strm, limits_, this->svr_sock_, refusals_, addr,
-			  [this](httplib::Stream &s, bool last, bool &closed) {
-				  /* Ranges are the handlers' (http_api.cpp: validated, from the file): cpp-httplib
-				   * 0.11 builds multipart answers in memory and does not clamp them. */
-				  return this->process_request(s, last, closed, [](httplib::Request &req) { req.ranges.clear(); });
-			  });
+		return keepAlive(strm, limits_, this->svr_sock_, refusals_, addr,
+		    [this](httplib::Stream &s, bool last, bool &closed) {
+			    /* Ranges are the handlers' (http_api.cpp: validated, from the file):
+			     * cpp-httplib 0.11 builds multipart answers in memory and does not
+			     * clamp them. */
+			    return this->process_request(
+				s, last, closed, [](httplib::Request &req) { req.ranges.clear(); });
+		    });
 	}
 	static void closeSocket(int fd)
 	{
@@ -689,10 +760,14 @@ protected:
 
 class LimitedServer final : public Limited<httplib::Server>
 {
-public:
-	explicit LimitedServer(const ConnectionLimits &l) : Limited(l) {}
+    public:
+	explicit LimitedServer(const ConnectionLimits &l)
+	    : Limited(l)
+	{
+	}
 
-	/* The bytes as one connection's input, through the front and the routes; answers dropped. */
+	/* The bytes as one connection's input, through the front and the routes; answers dropped.
+	 */
 	void serveBytes(const std::string &bytes)
 	{
 		int sv[2];
@@ -702,7 +777,8 @@ public:
 		::setsockopt(sv[0], SOL_SOCKET, SO_SNDBUF, &big, sizeof big);
 		::setsockopt(sv[1], SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
 		for (size_t at = 0; at < bytes.size();) {
-			const ssize_t n = ::send(sv[0], bytes.data() + at, bytes.size() - at, MSG_NOSIGNAL | MSG_DONTWAIT);
+			const ssize_t n = ::send(sv[0], bytes.data() + at, bytes.size() - at,
+			    MSG_NOSIGNAL | MSG_DONTWAIT);
 			if (n <= 0)
 				break;
 			at += size_t(n);
@@ -711,22 +787,26 @@ public:
 		/* Answers go nowhere: the peer's end is drained as they come. */
 		class Sink : public PlainStream
 		{
-		public:
+		    public:
 			using PlainStream::PlainStream;
 			bool is_writable() const override { return true; }
-			ssize_t write(const char *, size_t size) override { return static_cast<ssize_t>(size); }
+			ssize_t write(const char *, size_t size) override
+			{
+				return static_cast<ssize_t>(size);
+			}
 		} strm(sv[1], 100);
-		std::atomic<socket_t> listening{sv[1]};
+		std::atomic<socket_t> listening {sv[1]};
 		const std::string addr = "fuzz";
 		keepAlive(strm, limits_, listening, refusals_, addr,
-			  [this](httplib::Stream &s, bool last, bool &closed) {
-				  return this->process_request(s, last, closed, [](httplib::Request &req) { req.ranges.clear(); });
-			  });
+		    [this](httplib::Stream &s, bool last, bool &closed) {
+			    return this->process_request(
+				s, last, closed, [](httplib::Request &req) { req.ranges.clear(); });
+		    });
 		::close(sv[0]);
 		::close(sv[1]);
 	}
 
-private:
+    private:
 	bool process_and_close_socket(socket_t fd) override
 	{
 		std::string addr;
@@ -736,8 +816,10 @@ private:
 			closeSocket(fd);
 			return true;
 		}
-		serve(strm, addr);
+		const bool linger = serve(strm, addr);
 		counts_.release(addr);
+		if (linger)
+			lingeringClose(fd);
 		closeSocket(fd);
 		return true;
 	}
@@ -768,10 +850,13 @@ bool handshake(SSL *ssl, int fd, Clock::time_point deadline)
 
 class LimitedSslServer final : public Limited<httplib::SSLServer>
 {
-public:
-	LimitedSslServer(const ConnectionLimits &l, const char *cert, const char *key) : Limited(l, cert, key) {}
+    public:
+	LimitedSslServer(const ConnectionLimits &l, const char *cert, const char *key)
+	    : Limited(l, cert, key)
+	{
+	}
 
-private:
+    private:
 	bool process_and_close_socket(socket_t fd) override
 	{
 		/* Counted before the handshake (a client can stall that too); past the limit the
@@ -781,17 +866,21 @@ private:
 			closeSocket(fd);
 			return true;
 		}
-		/* The whole handshake within timeout_s (a byte at a time is not a way to hold it). */
+		/* The whole handshake within timeout_s (a byte at a time is not a way to hold it).
+		 */
+		bool linger = false;
 		SSL *ssl = SSL_new(ssl_context());
-		if (ssl && SSL_set_fd(ssl, fd) == 1 &&
-		    handshake(ssl, fd, Clock::now() + std::chrono::seconds(limits_.timeoutS))) {
+		if (ssl && SSL_set_fd(ssl, fd) == 1
+		    && handshake(ssl, fd, Clock::now() + std::chrono::seconds(limits_.timeoutS))) {
 			TlsStream strm(fd, ssl, limits_.timeoutS * 1000);
-			serve(strm, addr);
+			linger = serve(strm, addr);
 			SSL_shutdown(ssl);
 		}
 		ERR_clear_error();
 		SSL_free(ssl);
 		counts_.release(addr);
+		if (linger)
+			lingeringClose(fd);
 		closeSocket(fd);
 		return true;
 	}
@@ -800,11 +889,13 @@ private:
 constexpr const char *kTls12Ciphers = "ECDHE-ECDSA-AES128-GCM-SHA256:ECDHE-RSA-AES128-GCM-SHA256:"
 				      "ECDHE-ECDSA-AES256-GCM-SHA384:ECDHE-RSA-AES256-GCM-SHA384:"
 				      "ECDHE-ECDSA-CHACHA20-POLY1305:ECDHE-RSA-CHACHA20-POLY1305";
-constexpr const char *kTls13Suites = "TLS_AES_128_GCM_SHA256:TLS_AES_256_GCM_SHA384:TLS_CHACHA20_POLY1305_SHA256";
+constexpr const char *kTls13Suites
+    = "TLS_AES_128_GCM_SHA256:TLS_AES_256_GCM_SHA384:TLS_CHACHA20_POLY1305_SHA256";
 
 } // namespace
 
-int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last)
+int checkRanges(
+    const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last)
 {
 	if (header.rfind("bytes=", 0) != 0)
 		return 0;
@@ -813,7 +904,8 @@ int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint
 	bool any = false;
 	for (;;) {
 		const size_t comma = header.find(',', p);
-		std::string spec = header.substr(p, comma == std::string::npos ? std::string::npos : comma - p);
+		std::string spec
+		    = header.substr(p, comma == std::string::npos ? std::string::npos : comma - p);
 		spec.erase(0, spec.find_first_not_of(" \t"));
 		spec.erase(spec.find_last_not_of(" \t") + 1);
 		const size_t dash = spec.find('-');
@@ -836,7 +928,8 @@ int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint
 			if (!number(a, x) || (!b.empty() && (!number(b, y) || y < x)))
 				return 0;
 			if (x < size) {
-				ranges.emplace_back(x, b.empty() ? size - 1 : std::min(y, size - 1));
+				ranges.emplace_back(
+				    x, b.empty() ? size - 1 : std::min(y, size - 1));
 				any = true;
 			}
 		}
@@ -866,30 +959,35 @@ void serveBytes(httplib::Server &server, const std::string &bytes)
 		s->serveBytes(bytes);
 }
 
-std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits, const std::string &certFile,
-						   const std::string &keyFile, std::string &error)
+std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits,
+    const std::string &certFile, const std::string &keyFile, std::string &error)
 {
 	if (certFile.empty())
 		return std::make_unique<LimitedServer>(limits);
 	/* The key's mode as the token file's: private to its owner. */
-	struct stat st{};
+	struct stat st {
+	};
 	if (::stat(keyFile.c_str(), &st) == 0 && (st.st_mode & 077)) {
 		char mode[8];
 		std::snprintf(mode, sizeof mode, "%04o", unsigned(st.st_mode & 07777));
-		error = "key file " + keyFile + " is open to group or others (mode " + mode + "); chmod 600 " + keyFile;
+		error = "key file " + keyFile + " is open to group or others (mode " + mode
+		    + "); chmod 600 " + keyFile;
 		return nullptr;
 	}
 	auto s = std::make_unique<LimitedSslServer>(limits, certFile.c_str(), keyFile.c_str());
 	if (!s->is_valid()) {
-		error = "cannot load " + certFile + " and " + keyFile + " as a PEM certificate and key";
+		error = "cannot load " + certFile + " and " + keyFile
+		    + " as a PEM certificate and key";
 		return nullptr;
 	}
 	/* Mozilla's "intermediate" profile (v5.7): TLS 1.2 and 1.3, ECDHE (and DHE, which OpenSSL
 	 * offers only with DH parameters, which are not set) with AEAD suites only. */
 	SSL_CTX *ctx = s->ssl_context();
-	if (SSL_CTX_set_min_proto_version(ctx, TLS1_2_VERSION) != 1 ||
-	    SSL_CTX_set_cipher_list(ctx, kTls12Ciphers) != 1 || SSL_CTX_set_ciphersuites(ctx, kTls13Suites) != 1) {
-		error = "OpenSSL refuses the TLS 1.2 / 1.3 suites of Mozilla's intermediate profile";
+	if (SSL_CTX_set_min_proto_version(ctx, TLS1_2_VERSION) != 1
+	    || SSL_CTX_set_cipher_list(ctx, kTls12Ciphers) != 1
+	    || SSL_CTX_set_ciphersuites(ctx, kTls13Suites) != 1) {
+		error
+		    = "OpenSSL refuses the TLS 1.2 / 1.3 suites of Mozilla's intermediate profile";
 		return nullptr;
 	}
 	SSL_CTX_set_options(ctx, SSL_OP_NO_RENEGOTIATION | SSL_OP_CIPHER_SERVER_PREFERENCE);

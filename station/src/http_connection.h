@@ -7,11 +7,13 @@
 #include <utility>
 #include <vector>
 
-namespace httplib {
+namespace httplib
+{
 class Server;
 }
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
 /*
  * The daemon's HTTP(S) server with a limit on the connections served at once per client address.
@@ -46,7 +48,7 @@ namespace relicscan::station {
  */
 struct ConnectionLimits {
 	int maxPerClient = 8;
-	int timeoutS = 10;         // read and write timeouts (also the TLS handshake's)
+	int timeoutS = 10; // read and write timeouts (also the TLS handshake's)
 	int keepAliveTimeoutS = 5; // an idle keep-alive connection is closed after this
 	int keepAliveMaxCount = 100;
 	size_t maxRequestLine = 8192;
@@ -63,15 +65,16 @@ struct ConnectionLimits {
 
 /* Plain HTTP when certFile is empty. nullptr with error set when the certificate or key cannot be
  * loaded. */
-std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits, const std::string &certFile,
-						   const std::string &keyFile, std::string &error);
+std::unique_ptr<httplib::Server> makeLimitedServer(const ConnectionLimits &limits,
+    const std::string &certFile, const std::string &keyFile, std::string &error);
 
 /* The ranges of a Range header on a body of `size` bytes (RFC 9110 14.2), checked: 0 when the
  * header is absent or not a byte-range set (ignored: the whole body), 1 with [first, last] for one
  * satisfiable range (clamped to the body), 2 for several satisfiable, non-overlapping ranges
  * (ignored too: the whole body; cpp-httplib's multipart answers are built in memory), -1 for an
  * unsatisfiable set, too many ranges or overlapping ones (416). */
-int checkRanges(const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last);
+int checkRanges(
+    const std::string &header, uint64_t size, size_t maxRanges, uint64_t &first, uint64_t &last);
 
 /* For the fuzz target (tests/fuzz): the bytes as one plain connection's input to a server made by
  * makeLimitedServer, through the front and the server's routes; the answers are dropped. */

@@ -385,7 +385,7 @@ TEST_F(DaemonApi, FullDiskRefusesTheScanAndKeepsWhatIsStored)
 	auto d = startDaemon(o);
 	auto c = d->client();
 	auto r = c->Post("/api/v1/scans", "", "application/json");
-	ASSERT_TRUE(r);
+	ASSERT_TRUE(r) << httplib::to_string(r.error()) << "\n" << d->log();
 	EXPECT_EQ(r->status, 507) << r->body;
 	EXPECT_NE(json::parse(r->body)["detail"].get<std::string>().find("MiB"), std::string::npos);
 	EXPECT_EQ(d->status()["state"], "idle");

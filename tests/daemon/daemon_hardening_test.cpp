@@ -20,8 +20,10 @@
 #include "daemon_harness.h"
 #include "test_data.h"
 
-namespace relicscan::test {
-namespace {
+namespace relicscan::test
+{
+namespace
+{
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
@@ -32,7 +34,7 @@ constexpr long kMaxHwmKb = 300 * 1024;
 
 class DaemonHardening : public ::testing::Test
 {
-protected:
+    protected:
 	void SetUp() override
 	{
 		std::string error;
@@ -50,15 +52,19 @@ protected:
 
 struct Flood {
 	bool early = false; // the answer came while the body (or head) was still being sent
-	size_t sent = 0;    // bytes sent by then
-	std::chrono::milliseconds after{0}; // from the first byte sent to the answer's
-	std::string got;    // what the server sent until it closed (or 5 s passed)
-	int status() const { return got.rfind("HTTP/1.1 ", 0) == 0 ? std::atoi(got.c_str() + 9) : 0; }
+	size_t sent = 0; // bytes sent by then
+	std::chrono::milliseconds after {0}; // from the first byte sent to the answer's
+	std::string got; // what the server sent until it closed (or 5 s passed)
+	int status() const
+	{
+		return got.rfind("HTTP/1.1 ", 0) == 0 ? std::atoi(got.c_str() + 9) : 0;
+	}
 };
 
 /* Sends `head`, then `piece` again and again up to `total` bytes, then `tail`, watching for an
  * answer after every piece; a server that neither reads nor answers for 5 s ends the sending. */
-Flood flood(int fd, const std::string &head, const std::string &piece, size_t total, const std::string &tail)
+Flood flood(int fd, const std::string &head, const std::string &piece, size_t total,
+    const std::string &tail)
 {
 	Flood f;
 	int small = 64 * 1024;
@@ -71,7 +77,7 @@ Flood flood(int fd, const std::string &head, const std::string &piece, size_t to
 			out = piece;
 			at = 0;
 		}
-		pollfd p{fd, POLLIN | POLLOUT, 0};
+		pollfd p {fd, POLLIN | POLLOUT, 0};
 		if (::poll(&p, 1, 5000) <= 0)
 			break;
 		if (p.revents & (POLLIN | POLLHUP | POLLERR)) {
@@ -79,7 +85,8 @@ Flood flood(int fd, const std::string &head, const std::string &piece, size_t to
 			break;
 		}
 		f.after = std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - t0);
-		const ssize_t n = ::send(fd, out.data() + at, out.size() - at, MSG_NOSIGNAL | MSG_DONTWAIT);
+		const ssize_t n
+		    = ::send(fd, out.data() + at, out.size() - at, MSG_NOSIGNAL | MSG_DONTWAIT);
 		if (n < 0 && errno == EAGAIN)
 			continue;
 		if (n <= 0)
@@ -115,39 +122,48 @@ TEST_F(DaemonHardening, BodiesAreRefusedWhileBeingSentWhateverTheirFraming)
 		int status;
 	};
 	const std::vector<Case> cases = {
-		{"chunked to no route (row 1)", "POST /nope HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n",
-		 chunk(16384), "0\r\n\r\n", 404},
-		{"chunked to a route (row 1)", "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n",
-		 chunk(16384), "0\r\n\r\n", 413},
-		{"no Content-Length (row 2)", "POST /nope HTTP/1.1\r\nHost: x\r\n\r\n", std::string(16384, 'a'), "", 404},
-		{"no Content-Length to a route (row 2)", "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\n\r\n",
-		 std::string(16384, 'a'), "", 401},
-		{"a large Content-Length", "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nContent-Length: 209715200\r\n\r\n",
-		 std::string(16384, 'a'), "", 413},
-		{"a body to a GET", "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nContent-Length: 209715200\r\n\r\n",
-		 std::string(16384, 'a'), "", 404},
+	    {"chunked to no route (row 1)",
+		"POST /nope HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n",
+		chunk(16384), "0\r\n\r\n", 404},
+	    {"chunked to a route (row 1)",
+		"POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n",
+		chunk(16384), "0\r\n\r\n", 413},
+	    {"no Content-Length (row 2)", "POST /nope HTTP/1.1\r\nHost: x\r\n\r\n",
+		std::string(16384, 'a'), "", 404},
+	    {"no Content-Length to a route (row 2)",
+		"POST /api/v1/scans HTTP/1.1\r\nHost: x\r\n\r\n", std::string(16384, 'a'), "", 401},
+	    {"a large Content-Length",
+		"POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nContent-Length: 209715200\r\n\r\n",
+		std::string(16384, 'a'), "", 413},
+	    {"a body to a GET",
+		"GET /api/v1/health HTTP/1.1\r\nHost: x\r\nContent-Length: 209715200\r\n\r\n",
+		std::string(16384, 'a'), "", 404},
 	};
 	for (const Case &c : cases) {
 		const int fd = connectFrom("127.0.0.1", d->port());
 		ASSERT_GE(fd, 0);
 		const Flood f = flood(fd, c.head, c.piece, kFlood, c.tail);
 		::close(fd);
-		EXPECT_TRUE(f.early) << c.what << ": no answer until the body's end (" << f.sent << " bytes sent): " << f.got.substr(0, 200);
+		EXPECT_TRUE(f.early) << c.what << ": no answer until the body's end (" << f.sent
+				     << " bytes sent): " << f.got.substr(0, 200);
 		EXPECT_EQ(f.status(), c.status) << c.what << ": " << f.got.substr(0, 300);
 		std::printf("%s: %d after %zu bytes sent, %lld ms\n", c.what, f.status(), f.sent,
-			    static_cast<long long>(f.after.count()));
+		    static_cast<long long>(f.after.count()));
 		EXPECT_LT(f.after, 3s) << c.what;
 	}
-	/* A chunked body within the limit reaches its handler whole (it names the unknown field). */
+	/* A chunked body within the limit reaches its handler whole (it names the unknown field).
+	 */
 	{
 		const int fd = connectFrom("127.0.0.1", d->port());
 		ASSERT_GE(fd, 0);
 		const std::string body = "{\"bogus_field\": 1}";
 		char hex[16];
 		std::snprintf(hex, sizeof hex, "%zx", body.size() - 5);
-		const std::string req = "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + d->token() +
-					  "\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n5\r\n" + body.substr(0, 5) +
-					  "\r\n" + hex + "\r\n" + body.substr(5) + "\r\n0\r\n\r\n";
+		const std::string req
+		    = "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer "
+		    + d->token()
+		    + "\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n5\r\n"
+		    + body.substr(0, 5) + "\r\n" + hex + "\r\n" + body.substr(5) + "\r\n0\r\n\r\n";
 		ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), ssize_t(req.size()));
 		bool closed = false;
 		const std::string got = readUntilClosed(fd, 5s, closed);
@@ -158,15 +174,18 @@ TEST_F(DaemonHardening, BodiesAreRefusedWhileBeingSentWhateverTheirFraming)
 
 	/* Row 1 scaled: 8 chunked floods at once; row 2: 8 without a length. */
 	std::vector<std::thread> threads;
-	std::atomic<int> early{0};
+	std::atomic<int> early {0};
 	for (int i = 0; i < 16; ++i)
 		threads.emplace_back([&, i] {
 			const int fd = connectFrom("127.0.0.1", d->port());
 			if (fd < 0)
 				return;
-			const Flood f = i % 2 ? flood(fd, "POST /nope HTTP/1.1\r\nHost: x\r\n\r\n", std::string(16384, 'a'), kFlood, "")
-					      : flood(fd, "POST /nope HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n",
-						      chunk(16384), kFlood, "0\r\n\r\n");
+			const Flood f = i % 2 ? flood(fd, "POST /nope HTTP/1.1\r\nHost: x\r\n\r\n",
+					    std::string(16384, 'a'), kFlood, "")
+					      : flood(fd,
+						  "POST /nope HTTP/1.1\r\nHost: "
+						  "x\r\nTransfer-Encoding: chunked\r\n\r\n",
+						  chunk(16384), kFlood, "0\r\n\r\n");
 			::close(fd);
 			early += f.early;
 		});
@@ -187,7 +206,8 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 {
 	auto d = startDaemon();
 	const long idle = d->vmHwmKb();
-	/* Row 3 scaled: 4 connections each sending 4 MiB of header lines, one a 4 MiB request line. */
+	/* Row 3 scaled: 4 connections each sending 4 MiB of header lines, one a 4 MiB request line.
+	 */
 	std::vector<std::thread> threads;
 	std::vector<Flood> floods(5);
 	for (int i = 0; i < 5; ++i)
@@ -195,23 +215,29 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 			const int fd = connectFrom("127.0.0.1", d->port());
 			if (fd < 0)
 				return;
-			floods[size_t(i)] = i < 4 ? flood(fd, "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n", "X-A: b\r\n", 4u << 20, "\r\n")
-						  : flood(fd, "GET /", std::string(4096, 'a'), 4u << 20, " HTTP/1.1\r\n\r\n");
+			floods[size_t(i)] = i < 4
+			    ? flood(fd, "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n", "X-A: b\r\n",
+				4u << 20, "\r\n")
+			    : flood(
+				fd, "GET /", std::string(4096, 'a'), 4u << 20, " HTTP/1.1\r\n\r\n");
 			::close(fd);
 		});
 	for (auto &t : threads)
 		t.join();
 	for (int i = 0; i < 5; ++i) {
 		const Flood &f = floods[size_t(i)];
-		EXPECT_TRUE(f.early) << i << ": no answer until the head's end (" << f.sent << " bytes sent)";
+		EXPECT_TRUE(f.early)
+		    << i << ": no answer until the head's end (" << f.sent << " bytes sent)";
 		EXPECT_EQ(f.status(), i < 4 ? 431 : 414) << f.got.substr(0, 300);
 	}
 	/* At most 64 header lines, each within 8 KiB. */
-	for (const auto &[headers, longest] : {std::pair{64, 100}, std::pair{65, 100}, std::pair{3, 8100}, std::pair{3, 8200}}) {
+	for (const auto &[headers, longest] :
+	    {std::pair {64, 100}, std::pair {65, 100}, std::pair {3, 8100}, std::pair {3, 8200}}) {
 		const int fd = connectFrom("127.0.0.1", d->port());
 		ASSERT_GE(fd, 0);
-		std::string req = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\nX-Long: " +
-				  std::string(size_t(longest) - 8, 'b') + "\r\n";
+		std::string req
+		    = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\nX-Long: "
+		    + std::string(size_t(longest) - 8, 'b') + "\r\n";
 		for (int i = 3; i < headers; ++i)
 			req += "X-" + std::to_string(i) + ": b\r\n";
 		req += "\r\n";
@@ -220,7 +246,8 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 		const std::string got = readUntilClosed(fd, 5s, closed);
 		::close(fd);
 		const bool ok = headers <= 64 && longest <= 8190;
-		EXPECT_EQ(got.rfind(ok ? "HTTP/1.1 200" : "HTTP/1.1 431", 0), 0u) << headers << " x " << longest << ": " << got;
+		EXPECT_EQ(got.rfind(ok ? "HTTP/1.1 200" : "HTTP/1.1 431", 0), 0u)
+		    << headers << " x " << longest << ": " << got;
 	}
 
 	/* Row 4 scaled: 8 connections from each of three addresses, a header byte a second each. */
@@ -230,16 +257,18 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 			const int fd = connectFrom(from, d->port());
 			ASSERT_GE(fd, 0) << std::strerror(errno);
 			const std::string line = "GET /api/v1/health HTTP/1.1\r\n";
-			ASSERT_EQ(::send(fd, line.data(), line.size(), MSG_NOSIGNAL), ssize_t(line.size()));
+			ASSERT_EQ(::send(fd, line.data(), line.size(), MSG_NOSIGNAL),
+			    ssize_t(line.size()));
 			slow.push_back(fd);
 		}
 	const auto start = Clock::now();
-	std::atomic<bool> stop{false};
+	std::atomic<bool> stop {false};
 	std::thread dripper([&] {
 		const std::string header = "X-Slow: aaaaaaaaaaaaaaaa";
 		for (size_t i = 0; !stop && Clock::now() - start < 9s; ++i) {
 			for (int fd : slow)
-				(void)::send(fd, &header[i % header.size()], 1, MSG_NOSIGNAL | MSG_DONTWAIT);
+				(void)::send(
+				    fd, &header[i % header.size()], 1, MSG_NOSIGNAL | MSG_DONTWAIT);
 			for (int k = 0; k < 10 && !stop; ++k)
 				std::this_thread::sleep_for(100ms);
 		}
@@ -252,7 +281,7 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 			stop = true;
 			t.join();
 		}
-	} join{stop, dripper};
+	} join {stop, dripper};
 	std::this_thread::sleep_for(500ms);
 	for (int i = 0; i < 6; ++i) {
 		auto c = d->client();
@@ -261,10 +290,12 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 		const auto t0 = Clock::now();
 		auto r = c->Get("/api/v1/status");
 		const auto took = Clock::now() - t0;
-		ASSERT_TRUE(r) << "request " << i << " during the slow heads: " << httplib::to_string(r.error());
+		ASSERT_TRUE(r) << "request " << i
+			       << " during the slow heads: " << httplib::to_string(r.error());
 		EXPECT_EQ(r->status, 200);
-		EXPECT_LT(took, 1s) << "request " << i << " took "
-				     << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms";
+		EXPECT_LT(took, 1s)
+		    << "request " << i << " took "
+		    << std::chrono::duration_cast<std::chrono::milliseconds>(took).count() << " ms";
 		std::this_thread::sleep_for(500ms);
 	}
 	/* The slow heads are answered 408 and closed at the head's deadline (5 s), not kept. */
@@ -277,13 +308,15 @@ TEST_F(DaemonHardening, HeadsAreBoundedInBytesLinesAndTime)
 	}
 	EXPECT_LT(Clock::now() - start, 8s);
 	const long hwm = d->vmHwmKb();
-	std::printf("VmHWM idle %ld KiB, after the head floods and slow heads %ld KiB\n", idle, hwm);
+	std::printf(
+	    "VmHWM idle %ld KiB, after the head floods and slow heads %ld KiB\n", idle, hwm);
 	EXPECT_GT(hwm, 0);
 	EXPECT_LE(hwm, kMaxHwmKb);
 	/* One line for the first refusal, the others summed up (not a line each). */
 	const std::string log = d->log();
 	size_t lines = 0;
-	for (size_t p = log.find(", refused"); p != std::string::npos; p = log.find(", refused", p + 1))
+	for (size_t p = log.find(", refused"); p != std::string::npos;
+	     p = log.find(", refused", p + 1))
 		++lines;
 	EXPECT_EQ(lines, 1u) << log;
 }
@@ -293,9 +326,11 @@ TEST_F(DaemonHardening, EveryAnswerCarriesTheSecurityHeaders)
 	auto d = startDaemon();
 	httplib::Client anon(d->baseUrl());
 	auto c = d->client();
-	for (auto *r : {new httplib::Result(anon.Get("/")), new httplib::Result(anon.Get("/app.js")),
-			new httplib::Result(anon.Get("/api/v1/status")), new httplib::Result(c->Get("/api/v1/status")),
-			new httplib::Result(c->Get("/api/v1/scans"))}) {
+	for (auto *r :
+	    {new httplib::Result(anon.Get("/")), new httplib::Result(anon.Get("/app.js")),
+		new httplib::Result(anon.Get("/api/v1/status")),
+		new httplib::Result(c->Get("/api/v1/status")),
+		new httplib::Result(c->Get("/api/v1/scans"))}) {
 		std::unique_ptr<httplib::Result> owned(r);
 		ASSERT_TRUE(*r);
 		const httplib::Response &res = r->value();
@@ -312,7 +347,8 @@ TEST_F(DaemonHardening, EveryAnswerCarriesTheSecurityHeaders)
 	/* The front's own refusals too. */
 	const int fd = connectFrom("127.0.0.1", d->port());
 	ASSERT_GE(fd, 0);
-	const std::string req = "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999\r\n\r\n";
+	const std::string req
+	    = "POST /api/v1/scans HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999\r\n\r\n";
 	ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), ssize_t(req.size()));
 	bool closed = false;
 	const std::string got = readUntilClosed(fd, 5s, closed);
@@ -328,12 +364,13 @@ std::string rawGet(int port, const std::string &path, const std::string &headers
 	const int fd = connectFrom("127.0.0.1", port);
 	if (fd < 0)
 		return {};
-	const std::string req = "GET " + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" + headers + "\r\n";
+	const std::string req
+	    = "GET " + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" + headers + "\r\n";
 	(void)::send(fd, req.data(), req.size(), MSG_NOSIGNAL);
 	std::string got;
 	const auto until = Clock::now() + 5s;
 	while (Clock::now() < until) {
-		pollfd p{fd, POLLIN, 0};
+		pollfd p {fd, POLLIN, 0};
 		if (::poll(&p, 1, 1000) <= 0)
 			continue;
 		char buf[16384];
@@ -379,11 +416,12 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 
 	/* Row 6: ranges on a stored file. */
 	auto c = d->client();
-	auto r = c->Post("/api/v1/scans", json{{"views", 2}}.dump(), "application/json");
+	auto r = c->Post("/api/v1/scans", json {{"views", 2}}.dump(), "application/json");
 	ASSERT_TRUE(r);
 	ASSERT_EQ(r->status, 202) << r->body;
 	const std::string id = json::parse(r->body)["id"];
-	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s)) << d->log();
+	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s))
+	    << d->log();
 	ASSERT_EQ(d->status()["state"], "done");
 	const fs::path file = tmp_.path() / "state" / "scans" / id / "unfolded.png";
 	const std::string bytes = readFile(file);
@@ -391,7 +429,9 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 	const std::string n = std::to_string(bytes.size());
 	const std::string path = "/api/v1/scans/" + id + "/files/unfolded.png";
 	const std::string auth = "Authorization: Bearer " + d->token() + "\r\n";
-	auto ranged = [&](const std::string &range) { return rawGet(d->port(), path, auth + "Range: " + range + "\r\n", bytes.size()); };
+	auto ranged = [&](const std::string &range) {
+		return rawGet(d->port(), path, auth + "Range: " + range + "\r\n", bytes.size());
+	};
 	auto bodyOf = [](const std::string &raw) { return raw.substr(raw.find("\r\n\r\n") + 4); };
 
 	std::string g = ranged("bytes=" + n + "-");
@@ -400,18 +440,20 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 	g = ranged("bytes=0-99999999999");
 	EXPECT_EQ(g.rfind("HTTP/1.1 206", 0), 0u) << g.substr(0, 300);
 	EXPECT_EQ(headerOf(g, "Content-Length"), n);
-	EXPECT_EQ(headerOf(g, "Content-Range"), "bytes 0-" + std::to_string(bytes.size() - 1) + "/" + n);
+	EXPECT_EQ(
+	    headerOf(g, "Content-Range"), "bytes 0-" + std::to_string(bytes.size() - 1) + "/" + n);
 	EXPECT_TRUE(bodyOf(g) == bytes);
 	g = ranged("bytes=10-19");
 	EXPECT_EQ(g.rfind("HTTP/1.1 206", 0), 0u) << g.substr(0, 300);
 	EXPECT_EQ(headerOf(g, "Content-Length"), "10");
 	EXPECT_EQ(bodyOf(g), bytes.substr(10, 10));
 	g = ranged("bytes=-7");
-	EXPECT_EQ(headerOf(g, "Content-Range"), "bytes " + std::to_string(bytes.size() - 7) + "-" +
-							std::to_string(bytes.size() - 1) + "/" + n);
+	EXPECT_EQ(headerOf(g, "Content-Range"),
+	    "bytes " + std::to_string(bytes.size() - 7) + "-" + std::to_string(bytes.size() - 1)
+		+ "/" + n);
 	EXPECT_EQ(bodyOf(g), bytes.substr(bytes.size() - 7));
 	for (const std::string &bad : {std::string("bytes=0-,0-"), std::string("bytes=0-9,5-14"),
-				       std::string("bytes=0-0,2-2,4-4,6-6,8-8,10-10,12-12,14-14,16-16")}) {
+		 std::string("bytes=0-0,2-2,4-4,6-6,8-8,10-10,12-12,14-14,16-16")}) {
 		g = ranged(bad);
 		EXPECT_EQ(g.rfind("HTTP/1.1 416", 0), 0u) << bad << ": " << g.substr(0, 300);
 	}
@@ -419,7 +461,8 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 	EXPECT_EQ(g.rfind("HTTP/1.1 200", 0), 0u) << g.substr(0, 300);
 	EXPECT_EQ(headerOf(g, "Content-Length"), n);
 
-	/* Row 13: a stored file with a second link (hard-linked in from elsewhere) is not served. */
+	/* Row 13: a stored file with a second link (hard-linked in from elsewhere) is not served.
+	 */
 	const fs::path relief = tmp_.path() / "state" / "scans" / id / "relief.png";
 	fs::create_hard_link(relief, tmp_.path() / "elsewhere.png");
 	g = rawGet(d->port(), "/api/v1/scans/" + id + "/files/relief.png", auth);
@@ -428,10 +471,12 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 	/* Row 12: errors do not name the state dir. */
 	const std::string stateDir = (tmp_.path() / "state").string();
 	{
-		std::ofstream(tmp_.path() / "state" / "scans" / id / "manifest.json") << "{ not json";
+		std::ofstream(tmp_.path() / "state" / "scans" / id / "manifest.json")
+		    << "{ not json";
 	}
-	for (const std::string &p : std::vector<std::string>{"/api/v1/scans/" + id, path, "/api/v1/scans/" + id + "/preview",
-				     "/api/v1/scans/20990101-000000-00/files/unfolded.png"}) {
+	for (const std::string &p : std::vector<std::string> {"/api/v1/scans/" + id, path,
+		 "/api/v1/scans/" + id + "/preview",
+		 "/api/v1/scans/20990101-000000-00/files/unfolded.png"}) {
 		g = rawGet(d->port(), p, auth, 4096);
 		EXPECT_GE(std::atoi(g.c_str() + 9), 400) << p << ": " << g.substr(0, 300);
 		EXPECT_EQ(g.find(stateDir), std::string::npos) << p << ": " << g;
@@ -441,8 +486,10 @@ TEST_F(DaemonHardening, RangesAreCheckedClampedAndServedFromTheFile)
 } // namespace
 } // namespace relicscan::test
 
-namespace relicscan::test {
-namespace {
+namespace relicscan::test
+{
+namespace
+{
 
 /* Rows 8 and 9: closed event streams free their client's connections at once; a burst of 1,000
  * requests from 6 clients (one address, each within the per-client limit) during a scan gets no
@@ -454,7 +501,8 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 	auto d = startDaemon(o);
 	/* 8 streams from 127.0.0.2 (its limit), closed by the client. */
 	std::vector<int> streams;
-	const std::string req = "GET /api/v1/events HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + d->token() + "\r\n\r\n";
+	const std::string req = "GET /api/v1/events HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer "
+	    + d->token() + "\r\n\r\n";
 	for (int i = 0; i < 8; ++i) {
 		const int fd = connectFrom("127.0.0.2", d->port());
 		ASSERT_GE(fd, 0);
@@ -471,28 +519,33 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 	for (int i = 0; i < 8; ++i) {
 		const int fd = connectFrom("127.0.0.2", d->port());
 		ASSERT_GE(fd, 0);
-		const std::string h = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
+		const std::string h
+		    = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
 		ASSERT_EQ(::send(fd, h.data(), h.size(), MSG_NOSIGNAL), ssize_t(h.size()));
 		bool closed = false;
 		const std::string got = readUntilClosed(fd, 3s, closed);
 		::close(fd);
 		EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u)
-			<< "1 s after 8 streams were closed: " << got.substr(0, 200) << " ("
-			<< std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - closedAt).count() << " ms)";
+		    << "1 s after 8 streams were closed: " << got.substr(0, 200) << " ("
+		    << std::chrono::duration_cast<std::chrono::milliseconds>(
+			   Clock::now() - closedAt)
+			   .count()
+		    << " ms)";
 	}
 
 	auto c = d->client();
-	auto r = c->Post("/api/v1/scans", json{{"views", 6}}.dump(), "application/json");
+	auto r = c->Post("/api/v1/scans", json {{"views", 6}}.dump(), "application/json");
 	ASSERT_TRUE(r);
 	ASSERT_EQ(r->status, 202) << r->body;
 	const std::string id = json::parse(r->body)["id"];
-	std::atomic<int> ok{0}, server{0}, other{0}, failed{0};
+	std::atomic<int> ok {0}, server {0}, other {0}, failed {0};
 	std::vector<std::thread> clients;
 	for (int k = 0; k < 6; ++k)
 		clients.emplace_back([&, k] {
 			auto cl = d->client();
 			for (int i = 0; i < 167 && (k * 167 + i) < 1000; ++i) {
-				const char *paths[] = {"/api/v1/status", "/api/v1/scans", "/api/v1/health", "/"};
+				const char *paths[]
+				    = {"/api/v1/status", "/api/v1/scans", "/api/v1/health", "/"};
 				auto res = cl->Get(paths[i % 4]);
 				if (!res)
 					++failed;
@@ -506,11 +559,13 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 		});
 	for (auto &t : clients)
 		t.join();
-	std::printf("burst: %d ok, %d 5xx, %d other, %d failed\n", ok.load(), server.load(), other.load(), failed.load());
+	std::printf("burst: %d ok, %d 5xx, %d other, %d failed\n", ok.load(), server.load(),
+	    other.load(), failed.load());
 	EXPECT_EQ(server, 0);
 	EXPECT_EQ(failed, 0);
 	EXPECT_EQ(ok, 1000);
-	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s)) << d->log();
+	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s))
+	    << d->log();
 	EXPECT_EQ(d->status()["state"], "done");
 	json m;
 	auto mr = c->Get(("/api/v1/scans/" + id).c_str());
@@ -527,8 +582,10 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 } // namespace
 } // namespace relicscan::test
 
-namespace relicscan::test {
-namespace {
+namespace relicscan::test
+{
+namespace
+{
 
 /* Row 7: renders are bounded in size (rows x cols), by a quota of the state dir (the oldest
  * renders removed past it) and by min_free_mb (old renders removed first, then 507). */
@@ -549,14 +606,16 @@ TEST_F(DaemonHardening, RendersAreBoundedInSizeByAQuotaAndByFreeSpace)
 		std::this_thread::sleep_for(1500ms);
 	};
 	auto c = d->client();
-	auto r = c->Post("/api/v1/scans", json{{"views", 2}}.dump(), "application/json");
+	auto r = c->Post("/api/v1/scans", json {{"views", 2}}.dump(), "application/json");
 	ASSERT_TRUE(r);
 	ASSERT_EQ(r->status, 202) << r->body;
 	const std::string id = json::parse(r->body)["id"];
-	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s)) << d->log();
+	ASSERT_TRUE(d->waitStatus([](const json &s) { return s["job"].is_null(); }, 600s))
+	    << d->log();
 	const std::string unfold = "/api/v1/scans/" + id + "/unfold";
 
-	auto big = c->Post(unfold.c_str(), json{{"rows", 300}, {"cols", 400}}.dump(), "application/json");
+	auto big = c->Post(
+	    unfold.c_str(), json {{"rows", 300}, {"cols", 400}}.dump(), "application/json");
 	ASSERT_TRUE(big);
 	EXPECT_EQ(big->status, 400) << big->body;
 	EXPECT_NE(big->body.find("rows x cols"), std::string::npos) << big->body;
@@ -564,7 +623,9 @@ TEST_F(DaemonHardening, RendersAreBoundedInSizeByAQuotaAndByFreeSpace)
 	setStorage("min_free_mb = 1\nrender_quota_mb = 1\n");
 	std::vector<std::string> rids;
 	for (int i = 0; i < 3; ++i) {
-		auto s = c->Post(unfold.c_str(), json{{"rows", 20}, {"cols", 36}, {"rotate_deg", 10 * i}}.dump(), "application/json");
+		auto s = c->Post(unfold.c_str(),
+		    json {{"rows", 20}, {"cols", 36}, {"rotate_deg", 10 * i}}.dump(),
+		    "application/json");
 		ASSERT_TRUE(s);
 		ASSERT_EQ(s->status, 201) << s->body;
 		rids.push_back(json::parse(s->body)["id"]);
@@ -577,7 +638,8 @@ TEST_F(DaemonHardening, RendersAreBoundedInSizeByAQuotaAndByFreeSpace)
 			total += e.file_size();
 	for (const auto &e : fs::directory_iterator(renders))
 		kept += e.is_directory();
-	std::printf("3 renders saved under a 1 MiB quota: %d kept, %llu bytes\n", kept, static_cast<unsigned long long>(total));
+	std::printf("3 renders saved under a 1 MiB quota: %d kept, %llu bytes\n", kept,
+	    static_cast<unsigned long long>(total));
 	EXPECT_TRUE(fs::exists(renders / rids.back())) << "the newest render was removed";
 	EXPECT_TRUE(total <= (1u << 20) || kept == 1) << kept << " renders, " << total << " bytes";
 	EXPECT_FALSE(fs::exists(renders / rids.front())) << "the oldest render outlived the quota";
@@ -586,7 +648,8 @@ TEST_F(DaemonHardening, RendersAreBoundedInSizeByAQuotaAndByFreeSpace)
 	const int64_t freeMb = d->status().value("free_mb", int64_t(0));
 	ASSERT_GT(freeMb, 0);
 	setStorage("min_free_mb = " + std::to_string(freeMb + 100000) + "\nrender_quota_mb = 1\n");
-	auto full = c->Post(unfold.c_str(), json{{"rows", 20}, {"cols", 36}}.dump(), "application/json");
+	auto full
+	    = c->Post(unfold.c_str(), json {{"rows", 20}, {"cols", 36}}.dump(), "application/json");
 	ASSERT_TRUE(full);
 	EXPECT_EQ(full->status, 507) << full->body;
 	EXPECT_NE(full->body.find("min_free_mb"), std::string::npos) << full->body;

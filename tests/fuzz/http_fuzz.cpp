@@ -20,7 +20,8 @@
 using namespace relicscan;
 using namespace relicscan::station;
 
-namespace {
+namespace
+{
 
 constexpr uint64_t kFileSize = 1000;
 
@@ -39,7 +40,8 @@ httplib::Server &server()
 		l.bodyTimeoutMs = 200;
 		l.keepAliveTimeoutS = 1;
 		l.bodyAllowed = [](const std::string &method, const std::string &path) {
-			static const std::regex kPost(R"(/api/v1/(scans|scans/current/cancel|scans/\d{8}-\d{6}-\d{2}/unfold|calibration|calibration/continue))");
+			static const std::regex kPost(
+			    R"(/api/v1/(scans|scans/current/cancel|scans/\d{8}-\d{6}-\d{2}/unfold|calibration|calibration/continue))");
 			return method == "POST" && std::regex_match(path, kPost);
 		};
 		std::string error;
@@ -53,24 +55,31 @@ httplib::Server &server()
 		sv.Get("/api/v1/status", [](const httplib::Request &, httplib::Response &res) {
 			res.set_content("{}", "application/json");
 		});
-		sv.Get("/api/v1/scans/" + id + "/files/" + name, [](const httplib::Request &req, httplib::Response &res) {
-			if (!req.ranges.empty())
-				fail("ranges", "cpp-httplib's own ranges were not cleared");
-			uint64_t first = 0, last = 0;
-			const std::string range = req.get_header_value("Range");
-			const int r = checkRanges(range, kFileSize, 8, first, last);
-			if (r == 1 && !(first <= last && last < kFileSize))
-				fail("checkRanges", range + " -> " + std::to_string(first) + "-" + std::to_string(last));
-			if (r < -1 || r > 2)
-				fail("checkRanges", range);
-			res.set_content(std::string(r == 1 ? last - first + 1 : kFileSize, 'x'), "application/octet-stream");
-		});
+		sv.Get("/api/v1/scans/" + id + "/files/" + name,
+		    [](const httplib::Request &req, httplib::Response &res) {
+			    if (!req.ranges.empty())
+				    fail("ranges", "cpp-httplib's own ranges were not cleared");
+			    uint64_t first = 0, last = 0;
+			    const std::string range = req.get_header_value("Range");
+			    const int r = checkRanges(range, kFileSize, 8, first, last);
+			    if (r == 1 && !(first <= last && last < kFileSize))
+				    fail("checkRanges",
+					range + " -> " + std::to_string(first) + "-"
+					    + std::to_string(last));
+			    if (r < -1 || r > 2)
+				    fail("checkRanges", range);
+			    res.set_content(std::string(r == 1 ? last - first + 1 : kFileSize, 'x'),
+				"application/octet-stream");
+		    });
 		for (const char *post : {"/api/v1/scans", "/api/v1/calibration"})
 			sv.Post(post, [](const httplib::Request &req, httplib::Response &res) {
 				if (req.body.size() > 64 * 1024)
-					fail("body", "a body of " + std::to_string(req.body.size()) + " bytes reached a handler");
+					fail("body",
+					    "a body of " + std::to_string(req.body.size())
+						+ " bytes reached a handler");
 				const auto j = nlohmann::json::parse(req.body, nullptr, false);
-				res.set_content(j.is_discarded() ? "bad" : j.dump(), "application/json");
+				res.set_content(
+				    j.is_discarded() ? "bad" : j.dump(), "application/json");
 			});
 		return p.release();
 	}();
