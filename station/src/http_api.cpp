@@ -494,13 +494,26 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 
 void HttpApi::Impl::serveEvents(const httplib::Request &req, httplib::Response &res)
 {
+	/* The streams are the token's (there is one): past the cap the oldest open one is ended for
+	 * this one, so that a page reloaded, or opened on another device, gets its stream rather than
+	 * a 503 while streams its holder left behind are still open. */
+	bool full = false;
 	{
 		std::lock_guard lock(clientsMutex);
-		if (eventStreams >= kMaxEventStreams) {
-			sendError(res, 503, "too_many_streams", "too many event streams are open");
-			return;
-		}
+		full = eventStreams >= kMaxEventStreams;
 		++eventStreams;
+	}
+	if (full) {
+		std::lock_guard lock(queuesMutex);
+		for (auto &w : queues)
+			if (auto old = w.lock()) {
+				std::lock_guard ql(old->mutex);
+				if (!old->closed) {
+					old->closed = true;
+					old->cv.notify_all();
+					break;
+				}
+			}
 	}
 	auto q = std::make_shared<EventQueue>();
 	{

@@ -533,6 +533,32 @@ TEST_F(DaemonHardening, StreamsFreeTheirSlotsAtOnceAndABurstDuringAScanGetsNo5xx
 		    << " ms)";
 	}
 
+	/* The 16 streams are the token's: 16 open from two addresses, a 17th from a third gets its
+	 * stream and the oldest is ended (it was 503 too_many_streams). */
+	std::vector<int> open16;
+	for (int i = 0; i < 16; ++i) {
+		const int fd = connectFrom(i < 8 ? "127.0.0.2" : "127.0.0.3", d->port());
+		ASSERT_GE(fd, 0);
+		ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), ssize_t(req.size()));
+		bool closed = false;
+		EXPECT_EQ(readUntilClosed(fd, 300ms, closed).rfind("HTTP/1.1 200", 0), 0u) << i;
+		open16.push_back(fd);
+	}
+	{
+		const int fd = connectFrom("127.0.0.4", d->port());
+		ASSERT_GE(fd, 0);
+		ASSERT_EQ(::send(fd, req.data(), req.size(), MSG_NOSIGNAL), ssize_t(req.size()));
+		bool closed = false;
+		const std::string got = readUntilClosed(fd, 500ms, closed);
+		EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u) << got.substr(0, 200);
+		::close(fd);
+		bool firstClosed = false;
+		readUntilClosed(open16.front(), 2s, firstClosed);
+		EXPECT_TRUE(firstClosed) << "the oldest stream was not ended for the new one";
+	}
+	for (int fd : open16)
+		::close(fd);
+
 	auto c = d->client();
 	auto r = c->Post("/api/v1/scans", json {{"views", 6}}.dump(), "application/json");
 	ASSERT_TRUE(r);
