@@ -232,7 +232,8 @@ class ClientCounts
 	{
 	}
 	/* Waits up to waitMs for a slot: a client that closes a connection and opens the next at
-	 * once (keep-alive's end) is not refused for the moment its old one takes to be released. */
+	 * once (keep-alive's end) is not refused for the moment its old one takes to be released.
+	 */
 	bool acquire(const std::string &addr, int waitMs)
 	{
 		std::unique_lock lock(mutex_);
@@ -734,7 +735,8 @@ template<typename Base> class Limited : public Base
 		    "more than " + std::to_string(limits_.maxPerClient) + " connections at once");
 		return true;
 	}
-	/* True when a refusal was answered: close with lingeringClose (after the slot's release). */
+	/* True when a refusal was answered: close with lingeringClose (after the slot's release).
+	 */
 	bool serve(PlainStream &strm, const std::string &addr)
 	{
 		return keepAlive(strm, limits_, this->svr_sock_, refusals_, addr,
