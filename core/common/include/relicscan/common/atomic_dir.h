@@ -15,8 +15,8 @@ namespace relicscan {
 enum class FileSync { Now, Staged };
 
 /* A file written in pieces that is complete or absent: the pieces go through a buffer to
- * "<path>.tmp-<pid>"; commit() flushes, fsyncs (see FileSync), renames it over path and fsyncs
- * the folder. Without commit() (an error on the way, an exception) the temporary file is
+ * "<path>.tmp-<pid>-<16 random hex digits>", created with O_EXCL | O_NOFOLLOW; commit() flushes,
+ * fsyncs (see FileSync), renames it over path and fsyncs the folder. Without commit() (an error on the way, an exception) the temporary file is
  * removed. */
 class AtomicFile
 {
@@ -41,8 +41,8 @@ private:
 	std::string buffer_;
 };
 
-/* Writes a file so that it is complete or absent: data goes to "<path>.tmp-<pid>", is fsync'ed,
- * then renamed over path, and the folder is fsync'ed (with FileSync::Staged: see there). */
+/* Writes a file so that it is complete or absent: data goes to an AtomicFile's temporary, is
+ * fsync'ed, then renamed over path, and the folder is fsync'ed (with FileSync::Staged: see there). */
 Status writeFileAtomic(const std::filesystem::path &path, std::string_view data, FileSync sync = FileSync::Now);
 
 /* Fsyncs a file or folder by path. */
