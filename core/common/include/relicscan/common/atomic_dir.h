@@ -16,8 +16,8 @@ enum class FileSync { Now, Staged };
 
 /* A file written in pieces that is complete or absent: the pieces go through a buffer to
  * "<path>.tmp-<pid>-<16 random hex digits>", created with O_EXCL | O_NOFOLLOW; commit() flushes,
- * fsyncs (see FileSync), renames it over path and fsyncs the folder. Without commit() (an error on the way, an exception) the temporary file is
- * removed. */
+ * fsyncs (see FileSync), renames it over path and fsyncs the folder. Without commit() (an error
+ * on the way, an exception) the temporary file is removed. */
 class AtomicFile
 {
 public:
