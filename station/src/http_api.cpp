@@ -1,5 +1,6 @@
 #include "http_api.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -35,7 +36,32 @@ namespace {
 
 constexpr size_t kMaxBody = 64 * 1024;
 constexpr int kMaxEventStreams = 16;
-constexpr int kThreads = 24;
+/* Threads serve connections (keep-alive included) and a request's head is read on one: more than
+ * clients x max_connections_per_client of a few slow-header clients (3 x 8), so that the others are
+ * served meanwhile (docs/api.md "Limits"). */
+constexpr int kThreads = 64;
+/* At most this many ranges in a Range header, else 416 (checkRanges, http_connection.h). */
+constexpr size_t kMaxRanges = 8;
+
+/* On every answer (the front's own refusals too). */
+const std::vector<std::pair<std::string, std::string>> kSecurityHeaders = {
+	{"Content-Security-Policy", "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
+				    "connect-src 'self'; manifest-src 'self'; base-uri 'none'; form-action 'self'; "
+				    "frame-ancestors 'none'"},
+	{"X-Content-Type-Options", "nosniff"},
+	{"X-Frame-Options", "DENY"},
+	{"Referrer-Policy", "no-referrer"},
+	{"Cross-Origin-Opener-Policy", "same-origin"},
+	{"Cross-Origin-Resource-Policy", "same-origin"},
+};
+
+/* The POST routes: the only requests with a body (the front refuses a body anywhere else). */
+bool takesBody(const std::string &method, const std::string &path)
+{
+	static const std::regex kPost(R"(/api/v1/(scans|scans/current/cancel|scans/\d{8}-\d{6}-\d{2}/unfold|calibration|calibration/continue))");
+	return method == "POST" && std::regex_match(path, kPost);
+}
+
 
 void sendJson(httplib::Response &res, int status, const json &body)
 {
@@ -44,9 +70,36 @@ void sendJson(httplib::Response &res, int status, const json &body)
 	res.set_content(body.dump() + "\n", "application/json");
 }
 
+/* The state dir's absolute paths (as configured and canonical), set by bind(): errors name files
+ * relative to it (its place on the station's disk is not the client's business). */
+std::vector<std::string> gStateDirs;
+
+std::string relativeToStateDir(std::string text)
+{
+	for (std::string d : gStateDirs) {
+		while (d.size() > 1 && d.back() == '/')
+			d.pop_back();
+		if (d.size() <= 1)
+			continue;
+		std::string out;
+		size_t from = 0;
+		for (size_t p; (p = text.find(d, from)) != std::string::npos;) {
+			out.append(text, from, p - from);
+			from = p + d.size();
+			if (from < text.size() && text[from] == '/')
+				++from;
+			else
+				out += '.';
+		}
+		out.append(text, from, std::string::npos);
+		text = std::move(out);
+	}
+	return text;
+}
+
 void sendError(httplib::Response &res, int status, const std::string &error, const std::string &detail)
 {
-	sendJson(res, status, {{"error", error}, {"detail", detail}});
+	sendJson(res, status, {{"error", error}, {"detail", relativeToStateDir(detail)}});
 }
 
 void sendReply(httplib::Response &res, const StationReply &r)
@@ -244,10 +297,10 @@ struct HttpApi::Impl {
 	bool authorised(const httplib::Request &req) const
 	{
 		const std::string auth = req.get_header_value("Authorization");
+		/* Only from the header: a token in a URL stays in histories, logs and Referer headers
+		 * (the page reads events and downloads through fetch). */
 		if (auth.rfind("Bearer ", 0) == 0)
 			return tokensEqual(auth.substr(7), token);
-		if (req.method == "GET" && req.has_param("access_token"))
-			return tokensEqual(req.get_param_value("access_token"), token);
 		return false;
 	}
 
@@ -281,11 +334,21 @@ Status HttpApi::bind()
 	ConnectionLimits limits;
 	limits.maxPerClient = m.config.http.maxConnectionsPerClient;
 	limits.timeoutS = m.config.http.timeoutS; // keep-alive: ConnectionLimits' 5 s and 100 requests
+	limits.maxBody = kMaxBody;
+	limits.headTimeoutMs = std::min(m.config.http.timeoutS, 5) * 1000;
+	limits.bodyTimeoutMs = m.config.http.timeoutS * 1000;
+	limits.bodyAllowed = takesBody;
+	limits.headers = kSecurityHeaders;
 	std::string error;
 	m.server = makeLimitedServer(limits, tls ? m.config.http.tlsCert.string() : std::string(),
 				     tls ? m.config.http.tlsKey.string() : std::string(), error);
 	if (!m.server)
 		return {StatusCode::BadInput, "[http] tls_cert / tls_key: " + error};
+	{
+		std::error_code ec;
+		gStateDirs = {m.config.storage.stateDir.lexically_normal().string(),
+			      fs::weakly_canonical(m.config.storage.stateDir, ec).string()};
+	}
 	m.webRoot = findWebRoot(m.config);
 	if (m.webRoot.empty())
 		log->warn("no web page found (looked for index.html in [http] web_root, share/relicscan/web, "
@@ -293,6 +356,12 @@ Status HttpApi::bind()
 	httplib::Server &s = *m.server;
 	s.new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
 	s.set_payload_max_length(kMaxBody);
+	{
+		httplib::Headers h;
+		for (const auto &[k, v] : kSecurityHeaders)
+			h.emplace(k, v);
+		s.set_default_headers(h);
+	}
 	s.set_read_timeout(m.config.http.timeoutS, 0);
 	s.set_write_timeout(m.config.http.timeoutS, 0);
 	m.routes();
@@ -351,7 +420,6 @@ void HttpApi::Impl::serveStatic(const httplib::Request &, httplib::Response &res
 			   : ext == ".json" ? "application/json"
 					    : "application/octet-stream";
 	res.set_header("Cache-Control", "no-cache");
-	res.set_header("X-Content-Type-Options", "nosniff");
 	res.set_content(std::move(body), type);
 }
 
@@ -364,20 +432,50 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 	const std::string etag = "\"" + f.sha256 + "\"";
 	res.set_header("ETag", etag);
 	res.set_header("Cache-Control", "private, max-age=31536000, immutable"); // stored files never change
-	res.set_header("X-Content-Type-Options", "nosniff");
 	if (req.get_header_value("If-None-Match") == etag) {
 		res.status = 304;
 		return;
 	}
-	const int fd = ::open(f.path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW);
-	if (fd < 0) {
+	const int fd = ::open(f.path.c_str(), O_RDONLY | O_CLOEXEC | O_NOFOLLOW | O_NOCTTY);
+	struct stat st{};
+	if (fd < 0 || ::fstat(fd, &st) < 0 || !S_ISREG(st.st_mode) || st.st_nlink != 1 ||
+	    uint64_t(st.st_size) != f.size) {
+		if (fd >= 0)
+			::close(fd);
 		sendError(res, 404, "not_found", "the file went away");
 		return;
 	}
+	/* A Range (cpp-httplib's own handling is turned off in http_connection.cpp): one range served
+	 * from the file, clamped; several valid ones ignored (the whole file); a bad set 416. */
+	uint64_t first = 0, last = f.size ? f.size - 1 : 0;
+	const int ranged = req.has_header("Range") ? checkRanges(req.get_header_value("Range"), f.size, kMaxRanges, first, last) : 0;
+	if (ranged < 0) {
+		::close(fd);
+		res.set_header("Content-Range", "bytes */" + std::to_string(f.size));
+		sendError(res, 416, "range_not_satisfiable",
+			  "the ranges are not within the file's " + std::to_string(f.size) + " bytes, overlap or are more than " +
+				  std::to_string(kMaxRanges));
+		return;
+	}
+	res.set_header("Accept-Ranges", "bytes");
+	uint64_t start = 0, count = f.size;
+	if (ranged == 1) {
+		start = first;
+		count = last - first + 1;
+		res.status = 206;
+		res.set_header("Content-Range", "bytes " + std::to_string(first) + "-" + std::to_string(last) + "/" +
+							std::to_string(f.size));
+	}
 	auto shared = std::make_shared<int>(fd);
+	if (count == 0) {
+		res.set_content("", f.contentType);
+		::close(fd);
+		return;
+	}
 	res.set_content_provider(
-		f.size, f.contentType,
-		[shared](size_t offset, size_t length, httplib::DataSink &sink) {
+		count, f.contentType,
+		[shared, start](size_t offset, size_t length, httplib::DataSink &sink) {
+			offset += start;
 			char buf[64 * 1024];
 			while (length > 0) {
 				const size_t want = std::min(length, sizeof buf);
@@ -396,13 +494,26 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 
 void HttpApi::Impl::serveEvents(const httplib::Request &req, httplib::Response &res)
 {
+	/* The streams are the token's (there is one): past the cap the oldest open one is ended for
+	 * this one, so that a page reloaded, or opened on another device, gets its stream rather than
+	 * a 503 while streams its holder left behind are still open. */
+	bool full = false;
 	{
 		std::lock_guard lock(clientsMutex);
-		if (eventStreams >= kMaxEventStreams) {
-			sendError(res, 503, "too_many_streams", "too many event streams are open");
-			return;
-		}
+		full = eventStreams >= kMaxEventStreams;
 		++eventStreams;
+	}
+	if (full) {
+		std::lock_guard lock(queuesMutex);
+		for (auto &w : queues)
+			if (auto old = w.lock()) {
+				std::lock_guard ql(old->mutex);
+				if (!old->closed) {
+					old->closed = true;
+					old->cv.notify_all();
+					break;
+				}
+			}
 	}
 	auto q = std::make_shared<EventQueue>();
 	{
@@ -425,8 +536,19 @@ void HttpApi::Impl::serveEvents(const httplib::Request &req, httplib::Response &
 		[this, q](size_t, httplib::DataSink &sink) {
 			std::string out;
 			{
+				/* A client that went away frees its stream (and its connection) within 250 ms,
+				 * not at the next keep-alive comment 15 s later. */
 				std::unique_lock lock(q->mutex);
-				q->cv.wait_for(lock, std::chrono::seconds(15), [&] { return !q->items.empty() || q->closed; });
+				const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+				while (!q->cv.wait_for(lock, std::chrono::milliseconds(250),
+						       [&] { return !q->items.empty() || q->closed; }) &&
+				       std::chrono::steady_clock::now() < until) {
+					lock.unlock();
+					const bool gone = stopping || (sink.is_writable && !sink.is_writable());
+					lock.lock();
+					if (gone)
+						return false;
+				}
 				if (q->closed || stopping)
 					return false;
 				if (q->items.empty())
@@ -498,7 +620,9 @@ void HttpApi::Impl::routes()
 		}
 		return httplib::Server::HandlerResponse::Unhandled;
 	});
-	s.set_post_routing_handler([](const httplib::Request &req, httplib::Response &res) {
+	s.set_post_routing_handler([this](const httplib::Request &req, httplib::Response &res) {
+		if (req.path.rfind("/api/", 0) == 0 && !res.has_header("Cache-Control"))
+			res.set_header("Cache-Control", "no-store");
 		log::category("http")->debug("{} {} {}", req.method, req.path, res.status);
 	});
 	s.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request &, httplib::Response &res) {

@@ -299,14 +299,20 @@ StoredFile resolve(const fs::path &folder, const json &manifest, std::string_vie
 	f.path = folder / n;
 	struct stat st;
 	if (::lstat(f.path.c_str(), &st) < 0 || !S_ISREG(st.st_mode))
-		return missing(n + " is not a regular file in " + folder.string());
+		return missing(n + " is not a regular file in its folder");
+	/* A second link is a file that also lives elsewhere (a hard link made into the state dir
+	 * to serve a file from outside it): not served. */
+	if (st.st_nlink != 1) {
+		logger()->error("{}: {} links, not served (a stored file has one)", f.path.string(), st.st_nlink);
+		return missing(n + " is not a file of this scan's alone (it has other links)");
+	}
 	/* The folder is not a symlink and the name has no '/': it can only be inside; checked
 	 * again on the resolved path in case an upper folder moved. */
 	std::error_code ec;
 	const fs::path real = fs::canonical(f.path, ec);
 	const fs::path realFolder = fs::canonical(folder, ec);
 	if (ec || real.parent_path() != realFolder)
-		return missing(n + " resolves outside " + folder.string());
+		return missing(n + " resolves outside its folder");
 	f.size = uint64_t(st.st_size);
 	if (f.size != entry["size"].get<uint64_t>()) {
 		logger()->error("{}: size {} differs from its manifest's {}", f.path.string(), f.size,
@@ -874,6 +880,49 @@ Status ScanStore::remove(std::string_view id)
 	removeTree(dest);
 	(void)fsyncPath(trash_);
 	logger()->info("removed scan {}", std::string(id));
+	return {};
+}
+
+std::vector<ScanStore::RenderUse> ScanStore::renders() const
+{
+	std::vector<RenderUse> out;
+	for (const ScanSummary &sc : list()) {
+		const fs::path folder = scans_ / sc.id / "renders";
+		if (!isRealDir(folder))
+			continue;
+		std::error_code ec;
+		for (const auto &e : fs::directory_iterator(folder, ec)) {
+			const std::string rid = e.path().filename().string();
+			if (!isValidRenderId(rid) || !isRealDir(e.path()))
+				continue;
+			RenderUse u{sc.id, rid, 0};
+			for (auto it = fs::recursive_directory_iterator(e.path(), ec); !ec && it != fs::recursive_directory_iterator();
+			     it.increment(ec)) {
+				struct stat st;
+				if (::lstat(it->path().c_str(), &st) == 0 && S_ISREG(st.st_mode))
+					u.bytes += uint64_t(st.st_size);
+			}
+			out.push_back(std::move(u));
+		}
+	}
+	std::sort(out.begin(), out.end(), [](const RenderUse &a, const RenderUse &b) { return a.renderId < b.renderId; });
+	return out;
+}
+
+Status ScanStore::removeRender(std::string_view id, std::string_view rid)
+{
+	if (!exists(id) || !isValidRenderId(rid) || !isRealDir(scans_ / id / "renders" / rid))
+		return notFound("no render '" + std::string(rid) + "' of scan '" + std::string(id) + "'");
+	fs::path dest = trash_ / (std::string(id) + "-" + std::string(rid));
+	for (int k = 1; ::access(dest.c_str(), F_OK) == 0; ++k)
+		dest = trash_ / (std::string(id) + "-" + std::string(rid) + "-" + std::to_string(k));
+	const fs::path src = scans_ / id / "renders" / rid;
+	if (::renameat2(AT_FDCWD, src.c_str(), AT_FDCWD, dest.c_str(), RENAME_NOREPLACE) < 0)
+		return ioError("cannot move to .trash:", src, errno);
+	(void)fsyncPath(scans_ / id / "renders");
+	removeTree(dest);
+	(void)fsyncPath(trash_);
+	logger()->info("removed render {} of scan {}", std::string(rid), std::string(id));
 	return {};
 }
 

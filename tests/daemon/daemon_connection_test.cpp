@@ -11,9 +11,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <openssl/err.h>
 #include <openssl/evp.h>
 #include <openssl/pem.h>
 #include <openssl/rsa.h>
+#include <openssl/ssl.h>
 #include <openssl/x509.h>
 
 #include "daemon_harness.h"
@@ -43,50 +45,6 @@ protected:
 
 	TempDir tmp_;
 };
-
-/* A TCP connection from source address `from` to the daemon; -1 on failure. */
-int connectFrom(const char *from, int port)
-{
-	const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-	if (fd < 0)
-		return -1;
-	sockaddr_in src{};
-	src.sin_family = AF_INET;
-	::inet_pton(AF_INET, from, &src.sin_addr);
-	sockaddr_in dst{};
-	dst.sin_family = AF_INET;
-	dst.sin_port = htons(static_cast<uint16_t>(port));
-	::inet_pton(AF_INET, "127.0.0.1", &dst.sin_addr);
-	if (::bind(fd, reinterpret_cast<sockaddr *>(&src), sizeof src) < 0 ||
-	    ::connect(fd, reinterpret_cast<sockaddr *>(&dst), sizeof dst) < 0) {
-		::close(fd);
-		return -1;
-	}
-	return fd;
-}
-
-/* What the server sends until it closes the connection or `wait` passes; closed says which. */
-std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed)
-{
-	std::string got;
-	closed = false;
-	const auto until = std::chrono::steady_clock::now() + wait;
-	for (;;) {
-		const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
-		if (left.count() <= 0)
-			return got;
-		pollfd p{fd, POLLIN, 0};
-		if (::poll(&p, 1, static_cast<int>(left.count())) <= 0)
-			return got;
-		char buf[4096];
-		const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
-		if (n <= 0) {
-			closed = true;
-			return got;
-		}
-		got.append(buf, static_cast<size_t>(n));
-	}
-}
 
 TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledOnesAreClosed)
 {
@@ -136,13 +94,13 @@ TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledO
 	}
 	EXPECT_EQ(d->status()["state"], "idle");
 
-	/* The held ones are closed by the server after its read timeout (5 s), with a 400 for the
+	/* The held ones are closed by the server after the head's deadline (5 s), with a 408 for the
 	 * request that never ended. */
 	for (int fd : held) {
 		bool closed = false;
 		const std::string got = readUntilClosed(fd, 15s, closed);
 		EXPECT_TRUE(closed) << "a stalled connection was kept past timeout_s";
-		EXPECT_EQ(got.rfind("HTTP/1.1 400", 0), 0u) << got;
+		EXPECT_EQ(got.rfind("HTTP/1.1 408", 0), 0u) << got;
 		::close(fd);
 	}
 
@@ -157,6 +115,12 @@ TEST_F(DaemonConnections, AStallingClientKeepsItsLimitTheOthersAreServedStalledO
 	EXPECT_EQ(got.rfind("HTTP/1.1 200", 0), 0u) << got;
 	EXPECT_NE(got.find("\"ok\":true"), std::string::npos) << got;
 	EXPECT_NE(d->log().find("127.0.0.2: more than 3 connections at once, refused"), std::string::npos) << d->log();
+	/* The other refusals of that minute are not a line each (a summary line a minute). */
+	const std::string log = d->log();
+	size_t lines = 0;
+	for (size_t p = log.find("connections at once"); p != std::string::npos; p = log.find("connections at once", p + 1))
+		++lines;
+	EXPECT_EQ(lines, 1u) << log;
 }
 
 /* A self-signed certificate for 127.0.0.1 (RSA 2048, a day), PEM. */
@@ -181,8 +145,36 @@ void writeSelfSigned(const fs::path &cert, const fs::path &key)
 	ASSERT_NE(f, nullptr);
 	PEM_write_PrivateKey(f, pkey, nullptr, nullptr, 0, nullptr, nullptr);
 	std::fclose(f);
+	fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write);
 	X509_free(x);
 	EVP_PKEY_free(pkey);
+}
+
+/* Whether a TLS handshake with the daemon succeeds when the client offers only these versions
+ * and suites (the negotiated suite's name in `suite`). */
+bool handshakeWith(int port, int minVersion, int maxVersion, const char *ciphers, const char *suites, std::string &suite)
+{
+	SSL_CTX *ctx = SSL_CTX_new(TLS_client_method());
+	SSL_CTX_set_min_proto_version(ctx, minVersion);
+	SSL_CTX_set_max_proto_version(ctx, maxVersion);
+	SSL_CTX_set_security_level(ctx, 0);
+	if (ciphers)
+		SSL_CTX_set_cipher_list(ctx, ciphers);
+	if (suites)
+		SSL_CTX_set_ciphersuites(ctx, suites);
+	const int fd = connectFrom("127.0.0.1", port);
+	SSL *ssl = SSL_new(ctx);
+	SSL_set_fd(ssl, fd);
+	const bool ok = fd >= 0 && SSL_connect(ssl) == 1;
+	suite = ok ? SSL_get_cipher_name(ssl) : "";
+	if (ok)
+		SSL_shutdown(ssl);
+	SSL_free(ssl);
+	SSL_CTX_free(ctx);
+	ERR_clear_error();
+	if (fd >= 0)
+		::close(fd);
+	return ok;
 }
 
 TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
@@ -210,6 +202,18 @@ TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
 	auto r = anon.Get("/api/v1/status");
 	ASSERT_TRUE(r);
 	EXPECT_EQ(r->status, 401);
+
+	/* Mozilla's intermediate profile: TLS 1.2 with ECDHE and an AEAD suite, TLS 1.3; not RSA key
+	 * exchange, CBC, SHA-1 or TLS 1.1. */
+	std::string suite;
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-RSA-AES128-GCM-SHA256", nullptr, suite));
+	EXPECT_EQ(suite, "ECDHE-RSA-AES128-GCM-SHA256");
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, "ECDHE-RSA-CHACHA20-POLY1305", nullptr, suite));
+	EXPECT_TRUE(handshakeWith(d->port(), TLS1_3_VERSION, TLS1_3_VERSION, nullptr, "TLS_AES_256_GCM_SHA384", suite));
+	EXPECT_EQ(suite, "TLS_AES_256_GCM_SHA384");
+	for (const char *weak : {"AES128-SHA", "AES256-GCM-SHA384", "ECDHE-RSA-AES128-SHA", "ECDHE-RSA-AES128-SHA256"})
+		EXPECT_FALSE(handshakeWith(d->port(), TLS1_2_VERSION, TLS1_2_VERSION, weak, nullptr, suite)) << weak << ": " << suite;
+	EXPECT_FALSE(handshakeWith(d->port(), TLS1_VERSION, TLS1_1_VERSION, "ALL:@SECLEVEL=0", nullptr, suite)) << suite;
 
 	/* Plain HTTP to the HTTPS port gets no HTTP answer. */
 	httplib::Client plain("127.0.0.1", d->port());
@@ -246,6 +250,26 @@ TEST_F(DaemonConnections, HttpsWithACertificateServesTheApiAndKeepsTheLimit)
 		EXPECT_TRUE(closed);
 		::close(fd);
 	}
+}
+
+TEST_F(DaemonConnections, AKeyFileOpenToOthersIsRefusedWithOneLine)
+{
+	const fs::path cert = tmp_.path() / "cert.pem", key = tmp_.path() / "key.pem";
+	writeSelfSigned(cert, key);
+	if (HasFatalFailure())
+		return;
+	fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read);
+	DaemonOptions o;
+	o.stateDir = tmp_.path() / "state";
+	installRigCalibration(o.stateDir);
+	o.http = "tls_cert = \"" + cert.string() + "\"\ntls_key = \"" + key.string() + "\"\n";
+	o.tls = true;
+	Daemon d(o);
+	std::string error;
+	EXPECT_FALSE(d.start(error)) << "a world-readable key was taken";
+	const std::string log = d.log();
+	EXPECT_NE(log.find("key file " + key.string() + " is open to group or others (mode 0644); chmod 600"), std::string::npos)
+		<< log;
 }
 
 } // namespace
