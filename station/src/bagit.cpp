@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 
 #include <set>
@@ -10,6 +11,7 @@
 
 #include <sys/stat.h>
 
+#include <nlohmann/json.hpp>
 #include <openssl/evp.h>
 
 #include "relicscan/common/atomic_dir.h"
@@ -121,6 +123,35 @@ Status parseManifest(
 }
 
 } // namespace
+
+BagInfo scanBagInfo(const fs::path &scan, const std::string &organization)
+{
+	BagInfo info;
+	if (!organization.empty())
+		info.emplace_back("Source-Organization", organization);
+	info.emplace_back("External-Identifier", scan.filename().string());
+	std::ifstream in(scan / "manifest.json");
+	const nlohmann::json m = nlohmann::json::parse(in, nullptr, false);
+	if (m.is_object()) {
+		if (m.contains("started") && m["started"].is_string())
+			info.emplace_back("Scan-Date", m["started"].get<std::string>());
+		if (m.contains("find") && m["find"].is_object())
+			for (const auto &[k, v] : m["find"].items())
+				if (v.is_string())
+					info.emplace_back("Find-" + k, v.get<std::string>());
+	}
+	return info;
+}
+
+std::string baggingDateToday()
+{
+	const std::time_t now = std::time(nullptr);
+	std::tm tm {};
+	gmtime_r(&now, &tm);
+	char buf[16];
+	std::strftime(buf, sizeof(buf), "%Y-%m-%d", &tm);
+	return buf;
+}
 
 BagPlan planBag(const fs::path &scanDir, const BagInfo &info, const std::string &baggingDate)
 {

@@ -32,6 +32,14 @@ struct BagPlan {
 	std::map<std::string, std::string> tags; // tag file name -> its content
 };
 
+/* bag-info.txt's labels of a stored scan: Source-Organization (when given), External-Identifier
+ * (the scan's id), Scan-Date (its manifest's "started") and the find's record when its manifest
+ * carries one ("find": {label: value} as Find-<label>). */
+BagInfo scanBagInfo(const std::filesystem::path &scanDir, const std::string &organization);
+
+/* Today's date in UTC, YYYY-MM-DD (Bagging-Date). */
+std::string baggingDateToday();
+
 /* The bag of the scan folder scanDir (every regular file below it, read and hashed; symlinks
  * and files of several links refused), with info's labels and baggingDate (YYYY-MM-DD). */
 BagPlan planBag(

@@ -1,10 +1,6 @@
 /* relicscan export --bagit: stored scans as BagIt 1.0 packages (RFC 8493) for an archive. */
 #include <algorithm>
 #include <cstdio>
-#include <ctime>
-#include <fstream>
-
-#include <nlohmann/json.hpp>
 
 #include "bagit.h"
 #include "relicscan/station/cli_common.h"
@@ -24,16 +20,6 @@ struct ExportArgs {
 	std::string out, organization;
 };
 
-std::string todayUtc()
-{
-	const std::time_t now = std::time(nullptr);
-	std::tm tm {};
-	gmtime_r(&now, &tm);
-	char buf[16];
-	std::strftime(buf, sizeof(buf), "%Y-%m-%d", &tm);
-	return buf;
-}
-
 /* A scan folder holds manifest.json; a folder of scans (the state dir's scans/) holds them. */
 std::vector<fs::path> scanFolders(const fs::path &p)
 {
@@ -48,27 +34,6 @@ std::vector<fs::path> scanFolders(const fs::path &p)
 			out.push_back(e.path());
 	std::sort(out.begin(), out.end());
 	return out;
-}
-
-/* bag-info.txt's labels from the scan's manifest: its id, when it was started, the station's
- * organisation, and the find's record when the scan carries one ("find": {label: value}). */
-BagInfo bagInfoOf(const fs::path &scan, const std::string &organization)
-{
-	BagInfo info;
-	if (!organization.empty())
-		info.emplace_back("Source-Organization", organization);
-	info.emplace_back("External-Identifier", scan.filename().string());
-	std::ifstream in(scan / "manifest.json");
-	const nlohmann::json m = nlohmann::json::parse(in, nullptr, false);
-	if (m.is_object()) {
-		if (m.contains("started") && m["started"].is_string())
-			info.emplace_back("Scan-Date", m["started"].get<std::string>());
-		if (m.contains("find") && m["find"].is_object())
-			for (const auto &[k, v] : m["find"].items())
-				if (v.is_string())
-					info.emplace_back("Find-" + k, v.get<std::string>());
-	}
-	return info;
 }
 
 } // namespace
@@ -103,7 +68,7 @@ void addExportCommand(CLI::App &app, int &exitCode)
 		}
 		std::error_code ec;
 		fs::create_directories(args->out, ec);
-		const std::string date = todayUtc();
+		const std::string date = baggingDateToday();
 		for (const fs::path &scan : scans) {
 			const fs::path target = fs::path(args->out) / scan.filename();
 			if (fs::exists(target, ec)) {
@@ -112,7 +77,7 @@ void addExportCommand(CLI::App &app, int &exitCode)
 				return;
 			}
 			const BagPlan plan
-			    = planBag(scan, bagInfoOf(scan, args->organization), date);
+			    = planBag(scan, scanBagInfo(scan, args->organization), date);
 			Status s = writeBagFolder(plan, scan, target);
 			if (s.ok())
 				s = validateBag(target);

@@ -724,10 +724,26 @@ void HttpApi::Impl::routes()
 			sendError(res, 404, "not_found", "no scan " + sid);
 			return;
 		}
-		res.set_header("Content-Disposition", "attachment; filename=\"relicscan-" + sid + ".tar\"");
-		res.set_chunked_content_provider("application/x-tar", [this, sid](size_t, httplib::DataSink &sink) {
+		/* format=tar (the scan's folder as it is) or format=bagit (a BagIt 1.0 package, RFC
+		 * 8493: planned, its files hashed, before the first byte is sent). */
+		const std::string format = req.has_param("format") ? req.get_param_value("format") : "tar";
+		std::shared_ptr<BagPlan> bag;
+		if (format == "bagit") {
+			bag = std::make_shared<BagPlan>(planBag(station.store().scanDir(sid),
+								scanBagInfo(station.store().scanDir(sid), ""),
+								baggingDateToday()));
+			if (!bag->status.ok()) {
+				sendError(res, 500, "storage", "scan " + sid + " cannot be bagged: " + bag->status.message());
+				return;
+			}
+		} else if (format != "tar") {
+			sendError(res, 400, "invalid_field", "format must be tar or bagit");
+			return;
+		}
+		res.set_header("Content-Disposition", "attachment; filename=\"relicscan-" + sid + (bag ? "-bagit" : "") + ".tar\"");
+		res.set_chunked_content_provider("application/x-tar", [this, sid, bag](size_t, httplib::DataSink &sink) {
 			Status st = station.store().writeArchive(
-				sid, [&](const char *data, size_t size) { return sink.write(data, size); });
+				sid, [&](const char *data, size_t size) { return sink.write(data, size); }, bag.get());
 			if (!st.ok()) {
 				log::category("http")->warn("archive of {}: {}", sid, st.message());
 				return false;

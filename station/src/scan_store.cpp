@@ -781,7 +781,8 @@ StoredFile ScanStore::renderFile(std::string_view id, std::string_view rid, std:
 	return resolve(scans_ / id / "renders" / rid, m, name);
 }
 
-Status ScanStore::writeArchive(std::string_view id, const std::function<bool(const char *, size_t)> &sink) const
+Status ScanStore::writeArchive(std::string_view id, const std::function<bool(const char *, size_t)> &sink,
+			       const BagPlan *bag) const
 {
 	if (!exists(id))
 		return notFound("no scan '" + std::string(id) + "'");
@@ -791,6 +792,23 @@ Status ScanStore::writeArchive(std::string_view id, const std::function<bool(con
 		return s;
 	/* The manifest first: a reader of the stream learns what follows. */
 	std::stable_partition(files.begin(), files.end(), [](const std::string &n) { return n == "manifest.json"; });
+	/* As a BagIt package (bagit.h): the tag files first, the scan's files under data/ (the
+	 * plan's payload, which must still be the folder's). */
+	const std::string payloadPrefix = bag ? "data/" : "";
+	if (bag) {
+		if (!bag->status.ok())
+			return bag->status;
+		std::vector<std::string> planned;
+		for (const BagFile &f : bag->payload)
+			planned.push_back(f.path);
+		std::vector<std::string> now = files;
+		std::sort(now.begin(), now.end());
+		if (now != planned)
+			return {StatusCode::IoError, "scan " + std::string(id) + " changed while bagged"};
+		for (auto &f : folders)
+			f = payloadPrefix + f;
+		folders.insert(folders.begin(), "data");
+	}
 
 	ArchiveSink ctx{&sink};
 	struct archive *a = archive_write_new();
@@ -819,11 +837,26 @@ Status ScanStore::writeArchive(std::string_view id, const std::function<bool(con
 		struct stat st;
 		if (!status.ok())
 			break;
-		if (::lstat((root / d).c_str(), &st) < 0) {
-			status = ioError("cannot stat", root / d, errno);
+		const std::string onDisk = bag ? (d == "data" ? "" : d.substr(std::min(d.size(), payloadPrefix.size()))) : d;
+		if (::lstat((root / onDisk).c_str(), &st) < 0) {
+			status = ioError("cannot stat", root / onDisk, errno);
 			break;
 		}
 		status = header(d, st, true);
+	}
+	if (bag) {
+		/* The tag files, from memory, dated now. */
+		struct stat now {};
+		::lstat(root.c_str(), &now);
+		for (const auto &[name, text] : bag->tags) {
+			if (!status.ok())
+				break;
+			struct stat st = now;
+			st.st_size = static_cast<off_t>(text.size());
+			status = header(name, st, false);
+			if (status.ok() && archive_write_data(a, text.data(), text.size()) != static_cast<la_ssize_t>(text.size()))
+				status = {StatusCode::IoError, std::string("archive: ") + archive_error_string(a)};
+		}
 	}
 	std::vector<char> buf(kReadBlock);
 	for (const auto &rel : files) {
@@ -838,7 +871,7 @@ Status ScanStore::writeArchive(std::string_view id, const std::function<bool(con
 				::close(fd);
 			break;
 		}
-		status = header(rel, st, false);
+		status = header(payloadPrefix + rel, st, false);
 		int64_t left = st.st_size;
 		while (status.ok() && left > 0) {
 			const ssize_t n = ::read(fd, buf.data(), size_t(std::min<int64_t>(left, int64_t(buf.size()))));

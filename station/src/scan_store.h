@@ -1,5 +1,7 @@
 #pragma once
 
+#include "bagit.h"
+
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -120,7 +122,8 @@ public:
 
 	/* The whole scan folder as a tar (libarchive, ustar/pax), entries "<id>/<name>", streamed to
 	 * sink in pieces (sink returns false to stop: the client went away). */
-	Status writeArchive(std::string_view id, const std::function<bool(const char *data, size_t size)> &sink) const;
+	Status writeArchive(std::string_view id, const std::function<bool(const char *data, size_t size)> &sink,
+			    const BagPlan *bag = nullptr) const;
 
 	/* A saved render and the bytes its folder holds. */
 	struct RenderUse {

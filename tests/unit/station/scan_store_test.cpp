@@ -665,3 +665,50 @@ TEST(ScanStore, FoldersAreMadePrivateToTheGroup)
 	ScanStore bad;
 	EXPECT_FALSE(bad.open(dir.path() / "file").ok());
 }
+
+TEST(ScanStore, ArchiveAsABagExtractsToABagThatValidates)
+{
+	/* format=bagit: the tar holds <id>/bagit.txt, the manifests and the scan's files under
+	 * <id>/data/ (a render's too); extracted, it is a bag that validates by RFC 8493's rules. */
+	test::TempDir dir;
+	ScanStore store;
+	ASSERT_TRUE(store.open(dir.path()).ok());
+	const std::string id = commitScan(store, sampleFiles());
+	std::unique_ptr<StagedScan> render;
+	ASSERT_TRUE(store.beginRender(id, render).ok());
+	writeBytes(render->file("unfolded.png"), bytes(3000, 12));
+	ASSERT_TRUE(render->commit({}).ok());
+	const BagPlan plan = planBag(store.scanDir(id), scanBagInfo(store.scanDir(id), "Survey"), "2026-12-24");
+	ASSERT_TRUE(plan.status.ok()) << plan.status.message();
+	std::string tar;
+	const Status s = store.writeArchive(id, [&](const char *p, size_t n) {
+		tar.append(p, n);
+		return true;
+	}, &plan);
+	ASSERT_TRUE(s.ok()) << s.message();
+	struct archive *a = archive_read_new();
+	archive_read_support_format_tar(a);
+	ASSERT_EQ(archive_read_open_memory(a, tar.data(), tar.size()), ARCHIVE_OK);
+	const fs::path out = dir.path() / "extracted";
+	archive_entry *e;
+	size_t payload = 0;
+	while (archive_read_next_header(a, &e) == ARCHIVE_OK) {
+		const fs::path to = out / archive_entry_pathname(e);
+		if (archive_entry_filetype(e) == AE_IFDIR) {
+			fs::create_directories(to);
+			continue;
+		}
+		std::string data(size_t(archive_entry_size(e)), '\0');
+		ASSERT_EQ(archive_read_data(a, data.data(), data.size()), la_ssize_t(data.size()));
+		fs::create_directories(to.parent_path());
+		std::ofstream(to, std::ios::binary) << data;
+		payload += std::string(archive_entry_pathname(e)).rfind(id + "/data/", 0) == 0;
+	}
+	archive_read_free(a);
+	EXPECT_EQ(payload, plan.payload.size());
+	const Status v = validateBag(out / id);
+	EXPECT_TRUE(v.ok()) << v.message();
+	/* A scan that changed after it was planned is not sent as that bag. */
+	writeBytes(store.scanDir(id) / "late.txt", bytes(10, 1));
+	EXPECT_EQ(store.writeArchive(id, [](const char *, size_t) { return true; }, &plan).code(), StatusCode::IoError);
+}
