@@ -12,11 +12,13 @@
 #include <cstring>
 #include <dirent.h>
 #include <link.h>
+#include <malloc.h>
 #include <map>
 #include <sys/mman.h>
 #include <unistd.h>
 
 #include <gpiod.h>
+#include <malloc.h>
 
 #include "relicscan/common/log.h"
 #include "relicscan/drivers/step_executor.h"
@@ -174,7 +176,10 @@ public:
 			 * opaque, so each aligned word of it that is the address of a mapped page has that
 			 * page locked (its chip, its fd handle; at most a page or two more than needed). */
 			const auto *words = reinterpret_cast<const uintptr_t *>(entry.second);
-			for (size_t i = 0; i < 256 / sizeof(uintptr_t); ++i)
+			/* Only the words of the struct itself: libgpiod 1.6 mallocs each line on its own
+			 * (gpiod_chip_get_line), 112 bytes in 1.6.3; past them is another allocation. */
+			const size_t bytes = std::min<size_t>(256, malloc_usable_size(entry.second));
+			for (size_t i = 0; i < bytes / sizeof(uintptr_t); ++i)
 				if (mappedPage(words[i]))
 					m.push_back({reinterpret_cast<const void *>(words[i]), 16});
 		}
