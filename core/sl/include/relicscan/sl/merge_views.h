@@ -67,8 +67,8 @@ MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const Merg
  * The views folded into one voxel grid as they arrive (a scan folds each view on its worker
  * thread while the next is captured), so that after the last view only the averages and the
  * outlier removal are left. Folding views v0, v1, ... gives exactly what voxelDownsample of their
- * concatenation gives (the same sums in the same order, voxels in first-seen order). One caller at
- * a time.
+ * concatenation gives (the same sums in the same order, the voxels sorted by their key). One
+ * caller at a time.
  */
 class VoxelMerger
 {
