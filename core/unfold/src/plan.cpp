@@ -6,6 +6,16 @@
 namespace relicscan::unfold
 {
 
+void startPlan(UnfoldPlan &plan, const UnfoldOptions &options)
+{
+	plan.rows = options.rows;
+	plan.cols = options.cols;
+	plan.angleRad = options.rotateDeg * M_PI / 180.0;
+	plan.guide = options.guide;
+	plan.method = options.method;
+	plan.axisGuide = options.guide == GuideMode::Axis;
+}
+
 void planSections(UnfoldPlan &plan, const GuideCurve &guide)
 {
 	/* The sections along the guide and each row's meridian point (sections.h). */

@@ -48,8 +48,6 @@ struct UnfoldPlan {
 	PlacedSections placed;
 
 	/* The control grid from the section fits (planControlGrid). */
-	double slabHalfWidthMm = 2.0; // a section fit's slab: half a row
-	double fitGridStepMm = 0.5; // the fits' fixed heights with the axis (a quarter slab apart)
 	SectionFitOptions fits;
 	ControlGrid grid;
 
@@ -76,6 +74,9 @@ struct UnfoldPlan {
 };
 
 /* The stages that read the plan alone (the others read the cloud too: Unfolder::Impl). */
+
+/* The plan's fields that come from the options: rows, columns, the dial, the guide, the method. */
+void startPlan(UnfoldPlan &plan, const UnfoldOptions &options);
 
 /* The sections along the guide (the centre line with GuideMode::Centerline) and each row's
  * meridian point from the profile, the base and the split; whether the rows follow the heights. */

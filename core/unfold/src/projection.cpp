@@ -191,7 +191,7 @@ struct PointProjector {
 	int rows, cols, stride;
 	std::span<const Eigen::Vector3d> origin, tangent, e1, e2;
 	std::span<const double> meridianAngle;
-	bool axisGuide, profileRows, thetaIsAngle, useProfile;
+	bool axisGuide, profileRows, thetaIsAngle, useProfile, reliefFromProfile;
 	Method method;
 	int seam;
 	std::span<const Eigen::Vector2d> right, left;
@@ -211,7 +211,8 @@ struct PointProjector {
 		  stride(grid.cols + 1), origin(grid.sections->origin), tangent(grid.sections->tangent),
 		  e1(grid.sections->e1), e2(grid.sections->e2), meridianAngle(grid.sections->meridianAngle),
 		  axisGuide(options.axisGuide), profileRows(options.profileRows), thetaIsAngle(options.thetaIsAngle),
-		  useProfile(options.useProfile), method(options.method), seam(grid.developed->seam),
+		  useProfile(options.useProfile), reliefFromProfile(options.reliefFromProfile), method(options.method),
+		  seam(grid.developed->seam),
 		  right(grid.developed->right), left(grid.developed->left), peers(grid.peers), lookup(grid.lookup),
 		  rowArc(grid.rowArc), rowPos(grid.rowPos), reliefTable(grid.reliefTable), profileOff(grid.profileOff),
 		  profileInvNorm(grid.profileInvNorm), shapeTable(tables.shapeTable), patches(grid.patches),
@@ -273,6 +274,9 @@ struct PointProjector {
 		const float shape = 0.5f * (2 * d1 + tc * (a + tc * (b + tc * c)));
 		return (profileOff[idx] - shape) * profileInvNorm[idx];
 	}
+
+	/* The robust profile's alone: the point's distance from r0 along the profile's normal. */
+	float profileRelief(size_t idx) const { return profileOff[idx] * profileInvNorm[idx]; }
 
 	float smoothRelief(int i, double t, double rel, double rho, double zq) const
 	{
@@ -367,7 +371,8 @@ struct PointProjector {
 		out.d[idx] = dd;
 		out.cell[idx] = i * cols + st.j;
 		const Eigen::Vector3d radial = st.rq - st.s0 * tangent[i];
-		out.relief[idx] = smoothRelief(i, st.frac, st.rel, radial.norm(), rowPos[i] + st.s0);
+		out.relief[idx] = reliefFromProfile ? profileRelief(idx)
+						    : smoothRelief(i, st.frac, st.rel, radial.norm(), rowPos[i] + st.s0);
 		out.beyondRows[idx] = (i == 0 && st.frac < 0.0) || (i == rows - 1 && st.frac > 1.0);
 	}
 
@@ -441,7 +446,9 @@ struct PointProjector {
 		out.y[idx] = static_cast<float>(xy.y());
 		out.d[idx] = static_cast<float>(dist);
 		out.cell[idx] = i * cols + j;
-		if (useProfile) {
+		if (reliefFromProfile) {
+			out.relief[idx] = profileRelief(idx);
+		} else if (useProfile) {
 			out.relief[idx] = shapeRelief(i, 1.0 - v, st.rel, idx);
 		} else if (thetaIsAngle) {
 			out.relief[idx] = smoothRelief(i, 1.0 - v, st.rel, pointR[idx], q.z() - sectionZ[0]);

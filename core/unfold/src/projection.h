@@ -118,6 +118,9 @@ struct ProjectionOptions {
 	bool profileRows = false;   // rows by the profile's arc (grid.lookup, grid.rowArc), not by height
 	bool thetaIsAngle = false;  // cloud.theta is each point's angle in the sections' frame
 	bool useProfile = false;    // relief from the robust profile and the rows' shape (grid.profileOff)
+	/* relief from the robust profile alone, along its normal (grid.profileOff, profileInvNorm):
+	 * the meridian guide, whose tilted sections' frame does not follow its rows. */
+	bool reliefFromProfile = false;
 };
 
 /* Per point of the cloud, in its order. */

@@ -216,7 +216,6 @@ struct Unfolder::Impl {
 				    bool axisGuide, const SectionFitOptions &fo);
 
 	/* The stages of run() over one plan (plan.h), in order. */
-	void startPlan(UnfoldPlan &plan, const UnfoldOptions &options) const;
 	std::future<void> startSmoothProfile(const UnfoldPlan &plan);
 	Status planMeridian(UnfoldPlan &plan, double epsMm);
 	Status planBase(UnfoldPlan &plan, SplitMode askedSplit);
@@ -224,7 +223,6 @@ struct Unfolder::Impl {
 	void planControlGrid(UnfoldPlan &plan, int fourierOrder);
 	void planRelief(UnfoldPlan &plan, std::future<void> &profileJob);
 	ProjectionResult projectStage(const UnfoldPlan &plan);
-	void reliefFromProfile(std::vector<float> &relief) const;
 	Parts partsStage(const UnfoldPlan &plan, std::span<float> relief) const;
 };
 
@@ -1338,16 +1336,6 @@ const cloud::PointCloud &Unfolder::cloud() const
 /* The stages of Unfolder::run, in order. Each reads the plan's fields that the stages before it
  * wrote and writes its own (plan.h). */
 
-void Unfolder::Impl::startPlan(UnfoldPlan &plan, const UnfoldOptions &options) const
-{
-	plan.rows = options.rows;
-	plan.cols = options.cols;
-	plan.angleRad = options.rotateDeg * M_PI / 180.0;
-	plan.guide = options.guide;
-	plan.method = options.method;
-	plan.axisGuide = options.guide == GuideMode::Axis;
-}
-
 std::future<void> Unfolder::Impl::startSmoothProfile(const UnfoldPlan &plan)
 {
 	/* The relief's smooth profile (with the straight axis) depends on the axis alone: fitted on
@@ -1482,7 +1470,6 @@ void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
 	if (axisGuide)
 		rowSpacing = (cyl.zMax - cyl.zMin) / rows;
 	const double halfWidth = std::clamp(0.5 * rowSpacing, 2.0 * cyl.spacingMm, 10.0);
-	plan.slabHalfWidthMm = halfWidth;
 	SectionFitOptions &fo = plan.fits;
 	fo.fourierOrder = fourierOrder;
 	fo.wallGapMm = std::max(1.5, 4.0 * cyl.spacingMm);
@@ -1490,7 +1477,6 @@ void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
 	 * apart) and evaluated at the section's offset from its grid height: the dial changes the
 	 * sections' heights a little and reuses the fits. */
 	const double gridStep = 0.25 * halfWidth;
-	plan.fitGridStepMm = gridStep;
 	ControlGridOptions go;
 	go.rows = rows;
 	go.cols = plan.cols;
@@ -1549,17 +1535,6 @@ void Unfolder::Impl::planRelief(UnfoldPlan &plan, std::future<void> &profileJob)
 	}
 }
 
-void Unfolder::Impl::reliefFromProfile(std::vector<float> &relief) const
-{
-	const size_t n = cyl.size();
-	forChunks(n, kPointChunk, [&](size_t begin, size_t end, size_t) {
-		const float *const off = profileOff.data(), *const inv = profileInvNorm.data();
-		float *const out = relief.data();
-		for (size_t i = begin; i < end; i++)
-			out[i] = off[i] * inv[i];
-	});
-}
-
 ProjectionResult Unfolder::Impl::projectStage(const UnfoldPlan &plan)
 {
 	/* Project every point to its patch (3.4) and develop it. */
@@ -1569,6 +1544,7 @@ ProjectionResult Unfolder::Impl::projectStage(const UnfoldPlan &plan)
 	po.profileRows = plan.profileRows;
 	po.thetaIsAngle = plan.thetaIsAngle;
 	po.useProfile = plan.useProfile;
+	po.reliefFromProfile = plan.reliefFromProfile;
 	ProjectionGrid pg;
 	pg.rows = plan.rows;
 	pg.cols = plan.cols;
@@ -1634,7 +1610,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.rows = options.rows;
 	result.cols = options.cols;
 	UnfoldPlan plan;
-	m.startPlan(plan, options);
+	startPlan(plan, options);
 	std::future<void> profileJob = m.startSmoothProfile(plan);
 
 	stage("meridian");
@@ -1673,8 +1649,6 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.cell = std::move(projected.cell);
 	result.relief = std::move(projected.relief);
 	m.scratchBeyond = std::move(projected.beyondRows);
-	if (plan.reliefFromProfile)
-		m.reliefFromProfile(result.relief);
 	result.timingsMs["projection"] = msSince(t0);
 
 	/* Projection filter (3.5). */

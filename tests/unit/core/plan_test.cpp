@@ -106,3 +106,25 @@ TEST(Plan, ACylindersDevelopmentKeepsTheChordsAndTheMeridian)
 			    << i << " " << j;
 	}
 }
+
+TEST(Plan, StartsFromTheOptions)
+{
+	/* The dial in radians, the straight axis only for GuideMode::Axis. */
+	UnfoldOptions o;
+	o.rows = 7;
+	o.cols = 90;
+	o.rotateDeg = 90.0;
+	o.guide = GuideMode::Meridian;
+	o.method = Method::Cone;
+	UnfoldPlan plan;
+	startPlan(plan, o);
+	EXPECT_EQ(plan.rows, 7);
+	EXPECT_EQ(plan.cols, 90);
+	EXPECT_NEAR(plan.angleRad, M_PI / 2, 1e-15);
+	EXPECT_EQ(plan.guide, GuideMode::Meridian);
+	EXPECT_EQ(plan.method, Method::Cone);
+	EXPECT_FALSE(plan.axisGuide);
+	o.guide = GuideMode::Axis;
+	startPlan(plan, o);
+	EXPECT_TRUE(plan.axisGuide);
+}
