@@ -1,18 +1,15 @@
 #include "bagit.h"
 
 #include <algorithm>
-#include <cstdio>
 #include <ctime>
 #include <fstream>
 
 #include <set>
 #include <sstream>
-#include <unistd.h>
 
 #include <sys/stat.h>
 
 #include <nlohmann/json.hpp>
-#include <openssl/evp.h>
 
 #include "relicscan/common/atomic_dir.h"
 #include "scan_store.h"
@@ -64,24 +61,6 @@ std::string decodePath(const std::string &p)
 			k += 2;
 		} else
 			out += p[k];
-	}
-	return out;
-}
-
-/* Lower-case hex SHA-256 of a tag file's text (OpenSSL EVP, as sha256File). */
-std::string sha256Text(const std::string &text, Status &status)
-{
-	unsigned char md[EVP_MAX_MD_SIZE];
-	unsigned int len = 0;
-	if (EVP_Digest(text.data(), text.size(), md, &len, EVP_sha256(), nullptr) != 1) {
-		status = {StatusCode::Internal, "bag: SHA-256 failed"};
-		return {};
-	}
-	static const char *hex = "0123456789abcdef";
-	std::string out;
-	for (unsigned int k = 0; k < len; k++) {
-		out += hex[md[k] >> 4];
-		out += hex[md[k] & 15];
 	}
 	return out;
 }

@@ -111,6 +111,18 @@ Status makeFolders(const fs::path &p)
 }
 
 /* Hashes an open file from its start; size is what was read. */
+/* Lower-case hex of a digest. */
+std::string hexOf(const unsigned char *md, unsigned len)
+{
+	static const char kDigits[] = "0123456789abcdef";
+	std::string hex(2 * len, '0');
+	for (unsigned i = 0; i < len; ++i) {
+		hex[2 * i] = kDigits[md[i] >> 4];
+		hex[2 * i + 1] = kDigits[md[i] & 15];
+	}
+	return hex;
+}
+
 Status sha256Fd(int fd, const fs::path &path, std::string &hex, uint64_t &size)
 {
 	EVP_MD_CTX *ctx = EVP_MD_CTX_new();
@@ -141,12 +153,7 @@ Status sha256Fd(int fd, const fs::path &path, std::string &hex, uint64_t &size)
 	EVP_MD_CTX_free(ctx);
 	if (!status.ok())
 		return status;
-	static const char kDigits[] = "0123456789abcdef";
-	hex.assign(2 * len, '0');
-	for (unsigned i = 0; i < len; ++i) {
-		hex[2 * i] = kDigits[md[i] >> 4];
-		hex[2 * i + 1] = kDigits[md[i] & 15];
-	}
+	hex = hexOf(md, len);
 	return {};
 }
 
@@ -451,6 +458,17 @@ const char *contentTypeFor(std::string_view name)
 	if (endsWith(".yml") || endsWith(".yaml"))
 		return "application/x-yaml";
 	return "application/octet-stream";
+}
+
+std::string sha256Text(std::string_view text, Status &status)
+{
+	unsigned char md[EVP_MAX_MD_SIZE];
+	unsigned len = 0;
+	if (EVP_Digest(text.data(), text.size(), md, &len, EVP_sha256(), nullptr) != 1) {
+		status = {StatusCode::Internal, "cannot compute a SHA-256"};
+		return {};
+	}
+	return hexOf(md, len);
 }
 
 std::string sha256File(const fs::path &path, Status &status)

@@ -44,6 +44,8 @@ bool isValidFileName(std::string_view name);
 const char *contentTypeFor(std::string_view name);
 /* Lower-case hex SHA-256 of a file (OpenSSL EVP); empty and status set on failure. */
 std::string sha256File(const std::filesystem::path &path, Status &status);
+/* The same of a text in memory (a BagIt tag file). */
+std::string sha256Text(std::string_view text, Status &status);
 
 struct ScanSummary {
 	std::string id;
