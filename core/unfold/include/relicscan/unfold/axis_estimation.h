@@ -40,6 +40,14 @@ struct AxisResult {
 	double quality = 0.0;   // the inlier share (1 for a perfect surface of revolution)
 	double meanRadius = 0.0;
 	int slicesUsed = 0;
+	/* A fragment (a sherd, a partial scan): the cloud covers arcDeg of the circle about the axis
+	 * (360 for a whole vessel), and the axis was fitted to its normals and profile, with these
+	 * standard deviations: of the direction (degrees) and of the axis' position at the
+	 * fragment's middle height (mm, across the axis). 0 when not estimated. */
+	bool fragment = false;
+	double arcDeg = 360.0;
+	double sdDeg = 0.0;
+	double sdMm = 0.0;
 };
 
 /* Finds (or checks) the axis of a relic of revolution. Auto: starts from each principal axis and

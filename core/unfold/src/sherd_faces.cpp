@@ -1,0 +1,229 @@
+#include "relicscan/unfold/sherd_faces.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+
+#include "relicscan/unfold/axis_estimation.h"
+#include "robust.h"
+
+namespace relicscan::unfold
+{
+
+std::vector<Eigen::Vector3f> estimateNormals(
+    const std::vector<Eigen::Vector3f> &points, const NormalOptions &options)
+{
+	std::vector<Eigen::Vector3f> normals(points.size(), Eigen::Vector3f::Zero());
+	if (points.size() < 3)
+		return normals;
+	pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+	cloud->resize(points.size());
+	for (size_t i = 0; i < points.size(); i++)
+		(*cloud)[i] = pcl::PointXYZ(points[i].x(), points[i].y(), points[i].z());
+	pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> estimation(2);
+	estimation.setInputCloud(cloud);
+	estimation.setSearchMethod(
+	    pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>));
+	estimation.setKSearch(std::clamp(options.neighbours, 3, static_cast<int>(points.size())));
+	/* No viewpoint flip: the sign is left arbitrary (the viewpoint would orient the interior
+	 * face the wrong way). */
+	estimation.setViewPoint(std::numeric_limits<float>::quiet_NaN(), 0.0f, 0.0f);
+	pcl::PointCloud<pcl::Normal> out;
+	estimation.compute(out);
+	for (size_t i = 0; i < points.size(); i++) {
+		const Eigen::Vector3f n(out[i].normal_x, out[i].normal_y, out[i].normal_z);
+		if (n.allFinite() && n.norm() > 0.5f)
+			normals[i] = n.normalized();
+	}
+	return normals;
+}
+
+namespace
+{
+
+/* A point in the profile's half-plane with its normal's components there. */
+struct HalfPlanePoint {
+	double r, z; // position
+	double nr, nz, nt; // normal: radial, axial, along the section's tangent
+};
+
+struct Cell {
+	Eigen::Matrix2d tensor = Eigen::Matrix2d::Zero(); // sum of m m^T of the in-plane normals
+	std::vector<uint32_t> members;
+	Eigen::Vector2d wallNormal = Eigen::Vector2d::Zero(); // towards the interior side
+	bool ok = false;
+};
+
+} // namespace
+
+FaceResult classifyFaces(const std::vector<Eigen::Vector3f> &points,
+    const std::vector<Eigen::Vector3f> &normals, const Eigen::Vector3d &axisOrigin,
+    const Eigen::Vector3d &axisDirection, const FaceOptions &options)
+{
+	FaceResult result;
+	const size_t n = points.size();
+	if (normals.size() != n) {
+		result.status
+		    = {StatusCode::InvalidArgument, "classifyFaces needs one normal per point"};
+		return result;
+	}
+	if (!(options.neighbourhoodMm > 0.0) || !(axisDirection.norm() > 0.0)) {
+		result.status = {StatusCode::InvalidArgument,
+		    "classifyFaces: the neighbourhood and the axis must be set"};
+		return result;
+	}
+	const Eigen::Matrix3d R = alignedFrame(axisDirection.normalized());
+	std::vector<HalfPlanePoint> hp(n);
+	double rMin = 1e300, rMax = -1e300, zMin = 1e300, zMax = -1e300;
+	for (size_t i = 0; i < n; i++) {
+		const Eigen::Vector3d a = R * (points[i].cast<double>() - axisOrigin);
+		const Eigen::Vector3d m = R * normals[i].cast<double>();
+		const double r = std::hypot(a.x(), a.y());
+		const double c = r > 0 ? a.x() / r : 1.0, s = r > 0 ? a.y() / r : 0.0;
+		hp[i] = {r, a.z(), m.x() * c + m.y() * s, m.z(), -m.x() * s + m.y() * c};
+		rMin = std::min(rMin, r);
+		rMax = std::max(rMax, r);
+		zMin = std::min(zMin, a.z());
+		zMax = std::max(zMax, a.z());
+	}
+	/* Cells of half the neighbourhood; each cell's wall is fitted over the 5 x 5 cells about
+	 * it. */
+	const double h = 0.5 * options.neighbourhoodMm;
+	const int nr = std::max(1, static_cast<int>((rMax - rMin) / h) + 1),
+		  nz = std::max(1, static_cast<int>((zMax - zMin) / h) + 1);
+	if (static_cast<double>(nr) * nz > 4e6) {
+		result.status = {StatusCode::InvalidArgument,
+		    "classifyFaces: the neighbourhood is too small for the cloud's size"};
+		return result;
+	}
+	std::vector<Cell> cells(static_cast<size_t>(nr) * nz);
+	auto cellOf = [&](const HalfPlanePoint &p) {
+		const int i = std::clamp(static_cast<int>((p.r - rMin) / h), 0, nr - 1);
+		const int k = std::clamp(static_cast<int>((p.z - zMin) / h), 0, nz - 1);
+		return k * nr + i;
+	};
+	for (size_t i = 0; i < n; i++) {
+		Cell &c = cells[cellOf(hp[i])];
+		const Eigen::Vector2d m(hp[i].nr, hp[i].nz);
+		c.tensor += m * m.transpose();
+		c.members.push_back(static_cast<uint32_t>(i));
+	}
+	/* The wall's normal per cell: the dominant in-plane normal over the cells about it, turned
+	 * towards the interior side: towards the axis where the wall stands (|n_r| >= 0.2), up
+	 * where it lies flat. */
+	for (int k = 0; k < nz; k++)
+		for (int i = 0; i < nr; i++) {
+			Cell &c = cells[k * nr + i];
+			if (c.members.empty())
+				continue;
+			Eigen::Matrix2d t = Eigen::Matrix2d::Zero();
+			for (int dk = -2; dk <= 2; dk++)
+				for (int di = -2; di <= 2; di++) {
+					const int kk = k + dk, ii = i + di;
+					if (kk >= 0 && kk < nz && ii >= 0 && ii < nr)
+						t += cells[kk * nr + ii].tensor;
+				}
+			Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(t);
+			Eigen::Vector2d e = eig.eigenvectors().col(1);
+			if (!(eig.eigenvalues()(1) > 0.0))
+				continue;
+			if (std::abs(e.x()) >= 0.2 ? e.x() > 0.0 : e.y() < 0.0)
+				e = -e;
+			c.wallNormal = e;
+			c.ok = true;
+		}
+	/* Break faces by their normal; the others by their side of the wall's middle: a quadratic
+	 * d(u) through the face points about each cell (u along the wall, d along its normal). */
+	result.face.assign(n, static_cast<uint8_t>(Face::Exterior));
+	result.offsetMm.assign(n, 0.0f);
+	std::vector<uint8_t> isFace(n, 0);
+	for (size_t i = 0; i < n; i++) {
+		const Cell &c = cells[cellOf(hp[i])];
+		const double along = c.ok
+		    ? std::abs(hp[i].nr * c.wallNormal.x() + hp[i].nz * c.wallNormal.y())
+		    : 0.0;
+		isFace[i] = c.ok && along >= options.faceCos;
+		if (!isFace[i])
+			result.face[i] = static_cast<uint8_t>(Face::Break);
+	}
+	for (int k = 0; k < nz; k++)
+		for (int i = 0; i < nr; i++) {
+			const Cell &c = cells[k * nr + i];
+			if (!c.ok)
+				continue;
+			const Eigen::Vector2d e = c.wallNormal, t(-e.y(), e.x());
+			const Eigen::Vector2d centre(rMin + (i + 0.5) * h, zMin + (k + 0.5) * h);
+			Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+			Eigen::Vector3d b = Eigen::Vector3d::Zero();
+			for (int dk = -2; dk <= 2; dk++)
+				for (int di = -2; di <= 2; di++) {
+					const int kk = k + dk, ii = i + di;
+					if (kk < 0 || kk >= nz || ii < 0 || ii >= nr)
+						continue;
+					for (uint32_t m : cells[kk * nr + ii].members) {
+						if (!isFace[m])
+							continue;
+						const Eigen::Vector2d q
+						    = Eigen::Vector2d(hp[m].r, hp[m].z) - centre;
+						const double u = q.dot(t) / h, d = q.dot(e);
+						const Eigen::Vector3d x(1.0, u, u * u);
+						A += x * x.transpose();
+						b += x * d;
+					}
+				}
+			A.diagonal() += Eigen::Vector3d(1e-9, 1e-6, 1e-6) * std::max(A(0, 0), 1.0);
+			const Eigen::Vector3d coef = A.ldlt().solve(b);
+			for (uint32_t m : c.members) {
+				const Eigen::Vector2d q
+				    = Eigen::Vector2d(hp[m].r, hp[m].z) - centre;
+				const double u = q.dot(t) / h, d = q.dot(e);
+				result.offsetMm[m] = static_cast<float>(
+				    d - (coef(0) + coef(1) * u + coef(2) * u * u));
+			}
+		}
+	/* Two faces: the face points lie well to either side of the middle, with few near it. */
+	std::vector<double> absOffset;
+	absOffset.reserve(n);
+	for (size_t i = 0; i < n; i++)
+		if (isFace[i])
+			absOffset.push_back(std::abs(result.offsetMm[i]));
+	const double medianHalf = absOffset.empty() ? 0.0 : median(absOffset);
+	size_t nearMiddle = 0;
+	for (double v : absOffset)
+		nearMiddle += v < 0.3 * medianHalf;
+	result.twoFaces
+	    = medianHalf >= options.minHalfThicknessMm && nearMiddle < 0.1 * absOffset.size();
+	/* Oriented normals: out of the material, so along the interior side on the interior face.
+	 */
+	for (size_t i = 0; i < n; i++) {
+		if (!isFace[i])
+			continue;
+		const Cell &c = cells[cellOf(hp[i])];
+		const double s = hp[i].nr * c.wallNormal.x() + hp[i].nz * c.wallNormal.y();
+		const bool interiorBySign = s > 0.0;
+		const bool interiorBySide = result.offsetMm[i] > 0.0;
+		bool interior = false;
+		if (options.normalsOriented)
+			interior = interiorBySign;
+		else if (result.twoFaces)
+			interior = interiorBySide;
+		result.face[i] = static_cast<uint8_t>(interior ? Face::Interior : Face::Exterior);
+	}
+	for (uint8_t f : result.face) {
+		if (f == static_cast<uint8_t>(Face::Exterior))
+			result.exterior++;
+		else if (f == static_cast<uint8_t>(Face::Interior))
+			result.interior++;
+		else
+			result.breaks++;
+	}
+	result.thicknessMm = result.twoFaces ? 2.0 * medianHalf : 0.0;
+	return result;
+}
+
+} // namespace relicscan::unfold
