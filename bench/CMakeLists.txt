@@ -1,6 +1,7 @@
 # relicscan_bench: Google Benchmark programs for the hot paths (built by the default build).
 add_executable(relicscan_bench
 	bench_unfold.cpp
+	bench_sherd.cpp
 	bench_decode.cpp
 	bench_reconstruct.cpp
 	cylinder_baseline.cpp)

@@ -1,0 +1,33 @@
+/* The fragment's axis (issue 19): a 150,000-point sherd of a jar, both faces and its breaks,
+ * tilted, no normals given (they are estimated), through estimateSherdAxis. */
+#include <cmath>
+
+#include <benchmark/benchmark.h>
+
+#include "relicscan/cloud/synthetic_sherd.h"
+#include "relicscan/unfold/sherd_axis.h"
+
+using namespace relicscan;
+
+static void BM_SherdAxis(benchmark::State &state)
+{
+	cloud::SherdSpec spec;
+	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
+	spec.z0Mm = 60;
+	spec.z1Mm = 120;
+	spec.arcDeg = 80;
+	spec.thicknessMm = 6;
+	spec.points = 150000;
+	spec.noiseMm = 0.02;
+	spec.normals = false;
+	spec.tiltDeg = 35;
+	spec.yawDeg = 20;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	for (auto _ : state) {
+		const unfold::SherdAxisResult r = unfold::estimateSherdAxis(s.cloud.points, {});
+		if (!r.status.ok())
+			state.SkipWithError(r.status.message().c_str());
+		benchmark::DoNotOptimize(r.direction);
+	}
+}
+BENCHMARK(BM_SherdAxis)->Unit(benchmark::kMillisecond)->UseRealTime();

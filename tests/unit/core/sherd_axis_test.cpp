@@ -1,0 +1,250 @@
+/* The axis of a fragment (issue 19): the line complex of the normals, the refinement with the
+ * profile and the bootstrap's standard deviations, on synthetic sherds with exact truth. */
+#include <cmath>
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "relicscan/cloud/synthetic_sherd.h"
+#include "relicscan/unfold/sherd_axis.h"
+#include "relicscan/unfold/sherd_faces.h"
+
+using namespace relicscan;
+using namespace relicscan::unfold;
+
+namespace
+{
+
+double jarRadius(double z)
+{
+	return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI);
+}
+
+/* The angle (degrees) between the axes and the distance (mm) between them at the point c. */
+struct AxisError {
+	double deg, mm;
+};
+AxisError axisError(const Eigen::Vector3d &p, const Eigen::Vector3d &d,
+    const cloud::SyntheticSherd &s, const Eigen::Vector3d &c)
+{
+	const Eigen::Vector3d td = s.axisDirection.normalized();
+	AxisError e;
+	e.deg = std::acos(std::min(1.0, std::abs(d.normalized().dot(td)))) * 180.0 / M_PI;
+	/* Both axes' points in the plane through c across the true axis. */
+	auto inPlane = [&](const Eigen::Vector3d &o, const Eigen::Vector3d &dd) {
+		return Eigen::Vector3d(o + ((c - o).dot(td) / dd.dot(td)) * dd);
+	};
+	const Eigen::Vector3d a = inPlane(p, d.normalized()), b = inPlane(s.axisPoint, td);
+	e.mm = (a - b).norm();
+	return e;
+}
+
+Eigen::Vector3d centroidOf(const cloud::PointCloud &c)
+{
+	Eigen::Vector3d g = Eigen::Vector3d::Zero();
+	for (const auto &p : c.points)
+		g += p.cast<double>();
+	return g / static_cast<double>(c.size());
+}
+
+cloud::SherdSpec jarSherd(unsigned seed)
+{
+	cloud::SherdSpec spec;
+	spec.radius = jarRadius;
+	spec.z0Mm = 60;
+	spec.z1Mm = 120;
+	spec.arcDeg = 80;
+	spec.thicknessMm = 0.0;
+	spec.points = 60000;
+	spec.noiseMm = 0.02;
+	spec.seed = seed;
+	spec.tiltDeg = 35;
+	spec.yawDeg = 20;
+	spec.offsetMm = {5, 8, -3};
+	return spec;
+}
+
+} // namespace
+
+TEST(SherdAxis, TheLineComplexOfExactNormalsIsTheAxis)
+{
+	cloud::SherdSpec spec = jarSherd(1);
+	spec.noiseMm = 0.0;
+	spec.points = 5000;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	std::vector<Eigen::Vector3d> p, n;
+	for (size_t i = 0; i < s.cloud.size(); i++) {
+		p.push_back(s.cloud.points[i].cast<double>());
+		n.push_back(s.cloud.normals[i].cast<double>());
+	}
+	const LineComplexAxis lc = fitLineComplexAxis(p, n);
+	ASSERT_TRUE(lc.ok);
+	const AxisError e = axisError(lc.point, lc.direction, s, centroidOf(s.cloud));
+	EXPECT_LT(e.deg, 0.05);
+	EXPECT_LT(e.mm, 0.05);
+	EXPECT_NEAR(lc.pitchMm, 0.0, 0.05);
+	/* A plane's normals are parallel: no axis. */
+	std::vector<Eigen::Vector3d> flat, up;
+	for (int i = 0; i < 400; i++) {
+		flat.emplace_back(i % 20, i / 20, 0.0);
+		up.emplace_back(0.0, 0.0, 1.0);
+	}
+	EXPECT_FALSE(fitLineComplexAxis(flat, up).ok);
+}
+
+TEST(SherdAxis, TheIssuesSherdsGetTheirAxisFromTheirShape)
+{
+	/* The issue's cases, no normals given: 80 deg x 60 mm of a jar's wall, outer face only,
+	 * tilted 35 deg (auto took an axis 87 deg off); the same with its inner face 6 mm in and
+	 * its break faces, tilted 70 deg: both within 0.5 deg and 0.5 mm. A 60 deg x 30 mm rim
+	 * sherd of a bowl 160 mm across, both faces: its shape leaves the axis less certain (a
+	 * bowl's rim is near a sphere's piece), and the sd says so: the error is within two of it,
+	 * or the axis is refused as not determined. */
+	cloud::SherdSpec outer = jarSherd(2);
+	cloud::SherdSpec both = jarSherd(3);
+	both.thicknessMm = 6;
+	both.tiltDeg = 70;
+	cloud::SherdSpec rim = jarSherd(4);
+	rim.radius = [](double z) {
+		return 50.0 + 30.0 * std::sin(z / 60.0 * M_PI / 2.0);
+	}; // 160 mm across at z = 60
+	rim.z0Mm = 30;
+	rim.z1Mm = 60;
+	rim.arcDeg = 60;
+	rim.thicknessMm = 5;
+	int k = 0;
+	for (const auto &spec : {outer, both, rim}) {
+		const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+		const SherdAxisResult r = estimateSherdAxis(s.cloud.points, {});
+		if (k == 2 && !r.status.ok()) {
+			/* The bowl's rim may be refused: "not determined", naming --axis. */
+			std::printf("rim sherd: %s\n", r.status.message().c_str());
+			EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
+			EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
+			continue;
+		}
+		ASSERT_TRUE(r.status.ok()) << r.status.message();
+		const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
+		std::printf("sherd %.0f deg x %.0f mm, thickness %.0f: axis %.3f deg, %.3f mm off "
+			    "(sd %.3f deg, %.3f mm), "
+			    "arc %.0f deg, line complex %.2f deg from the refined axis\n",
+		    spec.arcDeg, spec.z1Mm - spec.z0Mm, spec.thicknessMm, e.deg, e.mm, r.sdDeg,
+		    r.sdMm, r.arcDeg, r.initialErrorDeg);
+		if (k++ < 2) {
+			EXPECT_LT(e.deg, 0.5);
+			EXPECT_LT(e.mm, 0.5);
+		}
+		EXPECT_LE(e.deg, 2.0 * r.sdDeg);
+		EXPECT_LE(e.mm, 2.0 * r.sdMm);
+		EXPECT_NEAR(r.arcDeg, spec.arcDeg, 4.0);
+		EXPECT_GT(r.direction.dot(s.axisDirection),
+		    0.0); // +Z of the input and of the vessel agree here
+	}
+}
+
+/* A 60 x 60 mm sherd of a jar 180 mm across, both faces 8 mm apart, in a pose and noise of its
+ * seed (tilts 10 to 60 deg, noise 0.02 to 0.04 mm), with or without a decoration (0.3 mm). */
+cloud::SyntheticSherd squareSherd(unsigned seed, bool decorated)
+{
+	cloud::SherdSpec spec = jarSherd(100 + seed);
+	spec.arcDeg = 60.0 / (70.0 + 20.0 * std::sin(0.45 * M_PI)) * 180.0 / M_PI; // 60 mm of arc
+	spec.thicknessMm = 8;
+	spec.z0Mm = 60;
+	spec.z1Mm = 120;
+	spec.tiltDeg = 10.0 + 5.5 * seed;
+	spec.yawDeg = 31.0 * seed;
+	spec.noiseMm = 0.02 + 0.01 * (seed % 3);
+	if (decorated)
+		spec.relief = [](double th, double z) {
+			return 0.3 * std::sin(th * 30.0) * std::cos(z / 5.0);
+		};
+	return cloud::makeSherd(spec);
+}
+
+TEST(SherdAxis, ASixtyMillimetreSherdWithinHalfADegreeAndItsErrorWithinTwoSds)
+{
+	/* The plain sherd in ten poses: within 1 deg and 0.5 mm in all, within the issue's 0.5 deg
+	 * in at least eight; the sd covers the error (within two of it) in nine of ten seeds, plain
+	 * or decorated (a decoration leaves the axis less certain: the sd grows with it, or the
+	 * axis is refused). */
+	int covered[2] = {0, 0}, withinTarget = 0;
+	for (int decorated = 0; decorated < 2; decorated++)
+		for (unsigned seed = 0; seed < 10; seed++) {
+			const cloud::SyntheticSherd s = squareSherd(seed, decorated);
+			const SherdAxisResult r = estimateSherdAxis(s.cloud.points, {});
+			if (decorated && !r.status.ok()) {
+				/* Refusing is an answer too ("not determined", naming --axis). */
+				EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
+				std::printf(
+				    "decorated seed %u: %s\n", seed, r.status.message().c_str());
+				covered[1]++;
+				continue;
+			}
+			ASSERT_TRUE(r.status.ok()) << r.status.message();
+			const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
+			std::printf("%s seed %u: %.3f deg (sd %.3f), %.3f mm (sd %.3f)\n",
+			    decorated ? "decorated" : "plain", seed, e.deg, r.sdDeg, e.mm, r.sdMm);
+			covered[decorated] += e.deg <= 2.0 * r.sdDeg && e.mm <= 2.0 * r.sdMm;
+			if (!decorated) {
+				withinTarget += e.deg <= 0.5 && e.mm <= 0.5;
+				EXPECT_LT(e.deg, 1.0);
+				EXPECT_LT(e.mm, 0.5);
+			}
+		}
+	std::printf("plain: %d of 10 within the issue's 0.5 deg and 0.5 mm\n", withinTarget);
+	EXPECT_GE(withinTarget, 8);
+	EXPECT_GE(covered[0], 9);
+	EXPECT_GE(covered[1], 9);
+}
+
+TEST(SherdAxis, AFlatFragmentOfALargeJarIsRefusedOrItsSdCoversItsError)
+{
+	/* 40 x 40 mm of a storage jar 700 mm across, nearly straight-walled: little curvature to go
+	 * by. */
+	int refused = 0, covered = 0;
+	for (unsigned seed = 0; seed < 4; seed++) {
+		cloud::SherdSpec spec = jarSherd(200 + seed);
+		spec.radius = [](double z) { return 350.0 + 0.05 * z; };
+		spec.z0Mm = 100;
+		spec.z1Mm = 140;
+		spec.arcDeg = 40.0 / 350.0 * 180.0 / M_PI;
+		spec.thicknessMm = 10;
+		spec.points = 30000;
+		spec.noiseMm = 0.05;
+		const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+		const SherdAxisResult r = estimateSherdAxis(s.cloud.points, {});
+		if (!r.status.ok()) {
+			std::printf("flat seed %u: %s\n", seed, r.status.message().c_str());
+			EXPECT_NE(r.status.message().find("--axis"), std::string::npos)
+			    << r.status.message();
+			EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
+			refused++;
+			continue;
+		}
+		const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
+		std::printf("flat seed %u: %.2f deg (sd %.2f), %.2f mm (sd %.2f)\n", seed, e.deg,
+		    r.sdDeg, e.mm, r.sdMm);
+		covered += e.deg <= 2.0 * r.sdDeg && e.mm <= 2.0 * r.sdMm;
+	}
+	std::printf("flat fragments: %d of 4 refused, %d accepted with an sd covering the error\n",
+	    refused, covered);
+	EXPECT_EQ(refused + covered, 4);
+}
+
+TEST(SherdAxis, BadInputIsReported)
+{
+	std::vector<Eigen::Vector3f> pts(50, Eigen::Vector3f::Zero());
+	EXPECT_EQ(estimateSherdAxis(pts, std::vector<Eigen::Vector3f>(3)).status.code(),
+	    StatusCode::InvalidArgument);
+	EXPECT_EQ(estimateSherdAxis(pts, {}).status.code(), StatusCode::TooFewPoints);
+	/* A flat disc: refused, naming the option that gives an axis. */
+	std::vector<Eigen::Vector3f> disc, up;
+	for (int i = 0; i < 2000; i++) {
+		const double a = i * 2.39996, r = 30.0 * std::sqrt((i + 0.5) / 2000.0);
+		disc.emplace_back(r * std::cos(a), r * std::sin(a), 0.0f);
+		up.emplace_back(0.0f, 0.0f, 1.0f);
+	}
+	const SherdAxisResult r = estimateSherdAxis(disc, up);
+	EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
+	EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
+}
