@@ -10,6 +10,7 @@
 
 #include "relicscan/common/log.h"
 #include "relicscan/common/parallel.h"
+#include "relicscan/unfold/sherd_axis.h"
 #include "robust.h"
 
 namespace relicscan::unfold {
@@ -384,6 +385,77 @@ CircleFit fitCircle(const std::vector<Eigen::Vector2d> &pts)
 	fit.radius = r;
 	fit.scatter = robustScale(res);
 	return fit;
+}
+
+namespace {
+
+/* The share of the circle about the axis (o, d) that the points cover, in 1-degree bins. */
+double coverageAbout(const std::vector<Eigen::Vector3d> &points, const Eigen::Vector3d &o, const Eigen::Vector3d &d)
+{
+	const Eigen::Matrix3d R = alignedFrame(d);
+	std::vector<uint8_t> bins(360, 0);
+	for (const auto &p : points) {
+		const Eigen::Vector3d a = R * (p - o);
+		bins[std::clamp(static_cast<int>((std::atan2(a.y(), a.x()) + M_PI) / (2.0 * M_PI) * 360.0), 0, 359)] = 1;
+	}
+	return std::count(bins.begin(), bins.end(), 1) / 360.0;
+}
+
+} // namespace
+
+AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options,
+			const std::vector<Eigen::Vector3f> &normals)
+{
+	AxisResult whole = estimateAxis(points, options);
+	if (options.mode != AxisMode::Auto || whole.status.code() == StatusCode::TooFewPoints ||
+	    whole.status.code() == StatusCode::InvalidArgument)
+		return whole;
+	/* A whole vessel covers the circle about its axis; a fragment does not (about the best
+	 * axis of a whole one, nor about its own). */
+	const size_t stride = std::max<size_t>(1, points.size() / 4000);
+	std::vector<Eigen::Vector3d> sample;
+	for (size_t i = 0; i < points.size(); i += stride)
+		sample.push_back(points[i].cast<double>());
+	if (whole.status.ok() && coverageAbout(sample, whole.origin, whole.direction) >= options.minCoverage)
+		return whole;
+	auto logger = log::category("unfold");
+	SherdAxisOptions so;
+	so.samplePoints = std::max<size_t>(options.samplePoints, 100);
+	const SherdAxisResult sherd =
+		estimateSherdAxis(points, normals.size() == points.size() ? normals : std::vector<Eigen::Vector3f>{}, so);
+	AxisResult result;
+	if (!sherd.status.ok()) {
+		/* Not a whole vessel, nor a fragment with an axis: the whole vessel's refusal when
+		 * there was one (a box, a table), else the fragment's. */
+		result.status = whole.status.ok() ? sherd.status : whole.status;
+		if (!whole.status.ok() && sherd.arcDeg > 0.0 && sherd.arcDeg < options.minCoverage * 360.0)
+			result.status = sherd.status;
+		return result;
+	}
+	if (sherd.arcDeg >= options.minCoverage * 360.0 && !whole.status.ok()) {
+		/* Round about its own axis and still no fit as a whole vessel: not a relic of
+		 * revolution, as the whole vessel's search said. */
+		return whole;
+	}
+	logger->info("a fragment of {:.0f} degrees: its axis from its normals and profile, sd {:.2f} deg, {:.2f} mm",
+		     sherd.arcDeg, sherd.sdDeg, sherd.sdMm);
+	result.fragment = true;
+	result.arcDeg = sherd.arcDeg;
+	result.sdDeg = sherd.sdDeg;
+	result.sdMm = sherd.sdMm;
+	result.direction = sherd.direction;
+	result.meanRadius = sherd.meanRadiusMm;
+	/* The origin moves along the axis to the level of the lowest point, as a whole vessel's. */
+	double lowest = std::numeric_limits<double>::infinity();
+	for (const auto &p : points)
+		lowest = std::min(lowest, (p.cast<double>() - sherd.point).dot(sherd.direction));
+	result.origin = sherd.point + lowest * sherd.direction;
+	result.scatter = sherd.meanRadiusMm > 0.0 ? sherd.residualMm / sherd.meanRadiusMm : 0.0;
+	/* The fit keeps no inlier share of its own: its quality is its residual against the
+	 * radius (scatter). */
+	result.inlierShare = 1.0;
+	result.quality = 1.0;
+	return result;
 }
 
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options)

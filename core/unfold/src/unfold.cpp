@@ -245,7 +245,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	haveAxis = false;
 	haveGuide = false;
 	sectionCache.clear();
-	axis = estimateAxis(cloud.points, options);
+	axis = estimateAxis(cloud.points, options, cloud.normals);
 	if (!axis.status.ok())
 		return axis.status;
 	rotation = alignedFrame(axis.direction);
@@ -307,11 +307,11 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	for (size_t i = 0; i < n; i += 7)
 		bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * 360.0), 0, 359)] = 1;
 	const double coverage = std::count(bins.begin(), bins.end(), 1) / 360.0;
-	/* A fragment's axis is not what the estimation finds: its slices are arcs that many axes fit
-	 * (a sherd of 80 degrees took one 87 degrees off at 97 % "round sections"). Until sherds have
-	 * an axis of their own, a cloud covering less than three quarters of the circle about the
-	 * axis found is refused, saying how much it covers and that --axis gives one. */
-	if (options.mode == AxisMode::Auto && coverage < 0.75) {
+	/* A fragment's axis is found as one (estimateAxis: from its normals and profile); a cloud
+	 * that still covers less than three quarters of the circle about an axis the estimation
+	 * took for a whole vessel's is refused, saying how much it covers and that --axis gives
+	 * one. */
+	if (options.mode == AxisMode::Auto && coverage < options.minCoverage && !axis.fragment) {
 		char buf[320];
 		std::snprintf(buf, sizeof(buf),
 			      "the cloud covers only %.0f degrees around the axis found (a sherd or a partial scan): its "

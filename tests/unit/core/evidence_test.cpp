@@ -322,27 +322,31 @@ cloud::PointCloud sherdOf(double arcDeg, double z0, double z1, double tiltRad, u
 
 } // namespace
 
-TEST(Evidence, ASherdIsRefusedAnAutoAxisSayingSo)
+TEST(Evidence, ASherdGetsItsOwnAxisAtAutoNotAWrongOne)
 {
-	/* Until sherds have an axis of their own (issue 19), a fragment must not get a wrong axis
-	 * without a word (an 80 degree sherd took one 87 degrees off, at 97 % "round sections"):
-	 * with --axis auto it is refused with one line naming the arc it covers and --axis; a whole
-	 * vessel with a missing 60 degrees (300 of 360) still unfolds. */
+	/* An 80 degree sherd took an axis 87 degrees off at 97 % "round sections" (issue 19): now
+	 * the fragment's axis comes from its normals and profile, within half a degree of the true
+	 * one, with its sd; a whole vessel with a missing 60 degrees (300 of 360) is still a whole
+	 * vessel. */
 	for (double tilt : {0.6, 1.2}) {
 		const cloud::PointCloud sherd = sherdOf(80.0, 60.0, 120.0, tilt, 41);
 		UnfoldOptions o;
 		o.axis.mode = AxisMode::Auto;
-		const UnfoldResult r = unfoldCloud(sherd, o);
-		EXPECT_EQ(r.status.code(), StatusCode::NotRotational) << r.status.message();
-		EXPECT_NE(r.status.message().find("--axis"), std::string::npos)
-		    << r.status.message();
-		EXPECT_NE(r.status.message().find("degrees"), std::string::npos)
-		    << r.status.message();
-		std::printf("%s\n", r.status.message().c_str());
+		const AxisResult a = estimateAxis(sherd.points, o.axis, sherd.normals);
+		ASSERT_TRUE(a.status.ok()) << a.status.message();
+		EXPECT_TRUE(a.fragment);
+		EXPECT_NEAR(a.arcDeg, 80.0, 3.0);
+		const Eigen::Vector3d truth = Eigen::AngleAxisd(tilt, Eigen::Vector3d::UnitX()) * Eigen::Vector3d::UnitZ();
+		const double offDeg = std::acos(std::min(1.0, std::abs(a.direction.dot(truth)))) * 180.0 / M_PI;
+		EXPECT_LT(offDeg, 0.5);
+		EXPECT_GT(a.sdDeg, 0.0);
+		EXPECT_LE(offDeg, 2.0 * a.sdDeg + 0.05);
+		std::printf("sherd tilted %.1f rad: axis %.3f deg off (sd %.3f deg, %.3f mm)\n", tilt, offDeg, a.sdDeg, a.sdMm);
 	}
 	const cloud::PointCloud broken = sherdOf(300.0, 0.0, 200.0, 0.3, 42);
 	UnfoldOptions o;
 	o.axis.mode = AxisMode::Auto;
 	const UnfoldResult r = unfoldCloud(broken, o);
 	EXPECT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_FALSE(r.axis.fragment);
 }

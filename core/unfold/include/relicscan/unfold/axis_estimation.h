@@ -23,6 +23,9 @@ struct AxisOptions {
 	/* Auto: refuse ("not a relic of revolution") when fewer points than this share lie on round
 	 * or oval cross-sections about the best axis. */
 	double minInlierShare = 0.7;
+	/* Auto: a cloud covering less than this share of the circle about the axis found is a
+	 * fragment (a sherd), whose axis comes from its normals and profile instead. */
+	double minCoverage = 0.75;
 };
 
 struct AxisResult {
@@ -56,6 +59,13 @@ struct AxisResult {
  * direction points the way the input's +Z does. The origin is moved along the axis to
  * the level of the lowest point. */
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options = {});
+
+/* The same, and, Auto, a fragment's axis where the cloud covers less than minCoverage of the
+ * circle about the best axis of a whole vessel, or none fits (estimateSherdAxis: from the
+ * points' normals, these when given, one per point, else estimated): fragment, arcDeg, sdDeg
+ * and sdMm are set, or the status says the axis is not determined. */
+AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options,
+			const std::vector<Eigen::Vector3f> &normals);
 
 /* Robust circle fit in the plane (algebraic start, geometric Gauss-Newton with Huber weights). */
 struct CircleFit {
