@@ -20,7 +20,9 @@ add_library(relicscan_station
 	src/http_connection.cpp
 	src/cmd_daemon.cpp
 	src/bagit.cpp
-	src/cmd_export.cpp)
+	src/cmd_export.cpp
+	src/archive_sync.cpp
+	src/avahi_service.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11

@@ -6,10 +6,12 @@
 #include <cstring>
 #include <ctime>
 #include <thread>
+#include <unistd.h>
 
 #include <pthread.h>
 #include <systemd/sd-daemon.h>
 
+#include "avahi_service.h"
 #include "http_api.h"
 #include "relicscan/common/log.h"
 #include "relicscan/common/log_format.h"
@@ -61,6 +63,18 @@ int runDaemon(const std::string &configPath)
 		return reportError(st);
 	}
 	std::thread server([&] { api.serve(); });
+	/* The page's name on the site network ([station] avahi_service; empty: none). */
+	bool avahi = false;
+	if (!config.host.avahiService.empty()) {
+		const Status st = writeAvahiService(config.host.avahiService, config.host.name, api.port(),
+						    !config.http.tlsCert.empty());
+		avahi = st.ok();
+		if (st.ok())
+			log->info("Avahi: {} announces '{}' on port {}", config.host.avahiService.string(), config.host.name,
+				  api.port());
+		else
+			log->info("Avahi: no service file ({})", st.message());
+	}
 
 	uint64_t watchdogUs = 0;
 	const bool watchdog = sd_watchdog_enabled(0, &watchdogUs) > 0 && watchdogUs > 0;
@@ -99,6 +113,8 @@ int runDaemon(const std::string &configPath)
 		}
 	}
 	/* The table stopped and the projector blanked first, then the port closed. */
+	if (avahi)
+		::unlink(config.host.avahiService.c_str());
 	station.shutdown();
 	sd_notify(0, "STOPPING=1\nSTATUS=stopping");
 	api.stop();

@@ -18,6 +18,7 @@
 
 #include <httplib.h>
 
+#include "archive_sync.h"
 #include "http_connection.h"
 #include "relicscan/common/log.h"
 #include "scan_store.h"
@@ -685,6 +686,10 @@ void HttpApi::Impl::routes()
 					{"points", sc.points},
 					{"thumbnail", sc.hasUnfolded ? json("/api/v1/scans/" + sc.id + "/files/unfolded.png")
 								     : json(nullptr)}});
+		/* Each scan's place in the archive's queue ([archive] enabled): queued, sending, archived, failed. */
+		if (ArchiveSync *archive = station.archive())
+			for (json &sc : list)
+				sc["archive"] = archive->stateOf(sc["id"].get<std::string>());
 		sendJson(res, 200, {{"scans", list}});
 	});
 	s.Get("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
@@ -730,7 +735,7 @@ void HttpApi::Impl::routes()
 		std::shared_ptr<BagPlan> bag;
 		if (format == "bagit") {
 			bag = std::make_shared<BagPlan>(planBag(station.store().scanDir(sid),
-								scanBagInfo(station.store().scanDir(sid), ""),
+								scanBagInfo(station.store().scanDir(sid), station.config().archive.sourceOrganization),
 								baggingDateToday()));
 			if (!bag->status.ok()) {
 				sendError(res, 500, "storage", "scan " + sid + " cannot be bagged: " + bag->status.message());

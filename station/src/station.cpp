@@ -1,4 +1,5 @@
 #include "station.h"
+#include "archive_sync.h"
 
 #include <cerrno>
 #include <chrono>
@@ -200,6 +201,11 @@ Status Station::start()
 		return st;
 	for (const std::string &left : store_.removedLeftovers())
 		log->warn("removed an unfinished write from an earlier run: {}", left);
+	if (config_.archive.enabled) {
+		archive_ = std::make_unique<ArchiveSync>(store_, config_);
+		if (Status st = archive_->start(); !st.ok())
+			return {st.code(), "[archive]: " + st.message()};
+	}
 
 	Devices &d = *devices_;
 	const StationConfig::Drivers &dc = config_.drivers;
@@ -351,6 +357,8 @@ void Station::shutdown()
 		jobThread_.join();
 	if (buttonThread_.joinable())
 		buttonThread_.join();
+	if (archive_)
+		archive_->stop();
 	if (led_)
 		(void)led_->set(drivers::LedPattern::Off);
 	if (devices_ && devices_->world)
@@ -452,6 +460,7 @@ json Station::statusLocked() const
 	c["present"] = hasCalibration_;
 	s["calibration"] = c;
 	s["free_mb"] = store_.stateDir().empty() ? 0 : store_.freeMb();
+	s["archive"] = archive_ ? archive_->status() : json(nullptr);
 	s["version"] = RELICSCAN_VERSION;
 	return s;
 }
@@ -555,6 +564,8 @@ StationReply Station::startScan(const ScanRequest &request)
 		if (!hasCalibration_)
 			return reply(503, "no_calibration",
 				     "the station has no calibration: calibrate it first (POST /api/v1/calibration)");
+		if (archive_ && config_.storage.freeArchived && store_.freeMb() < config_.storage.minFreeMb)
+			archive_->freeArchived(config_.storage.minFreeMb);
 		const int64_t freeMb = store_.freeMb();
 		if (freeMb < config_.storage.minFreeMb)
 			return reply(507, "disk_full", "only " + std::to_string(freeMb) + " MiB free on " +
@@ -699,6 +710,8 @@ void Station::runScan(std::string id, ScanRequest request)
 				       std::chrono::duration<double>(Clock::now() - started).count());
 	const uint64_t points = written.contains("points") ? written["points"].value("final", uint64_t(0)) : 0;
 	emit("scan_done", {{"id", id}, {"points", points}});
+	if (archive_)
+		archive_->wake();
 	finishJob({}, "scan");
 }
 
@@ -1305,7 +1318,8 @@ Status Station::reload(const StationConfig &next)
 	const StationConfig &cur = config_;
 	auto differs = [](const json &a, const json &b) { return a != b; };
 	const json ca = stationConfigJson(cur), cb = stationConfigJson(next);
-	for (const char *section : {"http", "drivers", "sim", "turntable", "camera", "projector", "button", "led"})
+	for (const char *section :
+	     {"http", "drivers", "sim", "turntable", "camera", "projector", "button", "led", "station", "archive"})
 		if (ca.contains(section) && cb.contains(section) && differs(ca[section], cb[section]))
 			return {StatusCode::InvalidArgument,
 				std::string("[") + section + "] changed: that needs a restart (systemctl restart relicscan)"};

@@ -27,6 +27,8 @@ class StatusLed;
 
 namespace relicscan::station {
 
+class ArchiveSync;
+
 /* Where the station is. Done, Failed and Cancelled are the idle station after a job that ended
  * so (a new job may start from them). */
 enum class StationState {
@@ -122,6 +124,8 @@ public:
 	StationReply saveRender(const std::string &id, const RenderRequest &request);
 
 	ScanStore &store() { return store_; }
+	/* The archive's queue ([archive] enabled), else null. */
+	ArchiveSync *archive() { return archive_.get(); }
 	const StationConfig &config() const;
 	/* SIGHUP: takes the parts of a new config that can change while running ([scan], [unfold],
 	 * [storage] min_free_mb); refuses one whose devices, state dir or http differ (those need a
@@ -161,6 +165,7 @@ private:
 	ScanStore store_;
 	std::unique_ptr<Devices> devices_;
 	std::unique_ptr<UnfolderCache> cache_;
+	std::unique_ptr<ArchiveSync> archive_;
 	drivers::Button *button_ = nullptr; // the config's or the caller's
 	drivers::StatusLed *led_ = nullptr;
 

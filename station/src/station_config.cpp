@@ -195,7 +195,8 @@ private:
 };
 
 const std::vector<std::string> kSections = {"http",   "storage",   "drivers", "turntable", "camera", "projector",
-					    "button", "led",       "sim",     "scan",      "unfold", "calibration"};
+					    "button", "led",       "sim",     "scan",      "unfold", "calibration",
+					    "station", "archive"};
 
 /* "gpiod:CHIP" style checks of a [drivers] string: the scheme one of those allowed for the kind,
  * a target where the scheme needs one (needsTarget) and none where it must not have one. */
@@ -292,6 +293,109 @@ const char *biasName(drivers::GpioBias b)
 	}
 }
 
+/* A DNS label: what Avahi publishes and what names the station on a shared archive. */
+bool isHostLabel(const std::string &s)
+{
+	if (s.empty() || s.size() > 63 || s.front() == '-' || s.back() == '-')
+		return false;
+	return std::all_of(s.begin(), s.end(), [](char ch) { return (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') || ch == '-'; });
+}
+
+/* The machine's host name as a label (lower case, up to the first dot), else "relicscan". */
+std::string hostLabel()
+{
+	char buf[256] = {};
+	if (::gethostname(buf, sizeof buf - 1) != 0)
+		return "relicscan";
+	std::string h(buf);
+	h = h.substr(0, h.find('.'));
+	std::transform(h.begin(), h.end(), h.begin(), [](unsigned char ch) { return char(std::tolower(ch)); });
+	return isHostLabel(h) ? h : "relicscan";
+}
+
+/* rclone's --bwlimit: "off" or a rate (a number with an optional B, K, M, G, T or P), or UP:DOWN. */
+bool isBandwidth(const std::string &s)
+{
+	auto rate = [](const std::string &r) {
+		if (r == "off")
+			return true;
+		size_t i = 0, digits = 0;
+		while (i < r.size() && std::isdigit(static_cast<unsigned char>(r[i])))
+			++i, ++digits;
+		if (i < r.size() && r[i] == '.') {
+			++i;
+			while (i < r.size() && std::isdigit(static_cast<unsigned char>(r[i])))
+				++i, ++digits;
+		}
+		if (digits == 0)
+			return false;
+		if (i < r.size() && std::strchr("bBkKmMgGtTpP", r[i]))
+			++i;
+		return i == r.size();
+	};
+	const auto colon = s.find(':');
+	if (colon == std::string::npos)
+		return rate(s);
+	return rate(s.substr(0, colon)) && rate(s.substr(colon + 1));
+}
+
+/* rclone's "name:path": a remote's name (letters, digits, '_', '-', '.', ' ', not starting with
+ * '-' or ' ') before the colon; the path without ".." segments. */
+std::string remoteProblem(const std::string &remote)
+{
+	const auto colon = remote.find(':');
+	if (colon == std::string::npos || colon == 0)
+		return "'" + remote + "' is not rclone's name:path (a remote of rclone_config, a colon, a path)";
+	const std::string name = remote.substr(0, colon), path = remote.substr(colon + 1);
+	if (name.front() == '-' || name.front() == ' ' ||
+	    !std::all_of(name.begin(), name.end(), [](unsigned char ch) { return std::isalnum(ch) || std::strchr("_-. ", ch); }))
+		return "'" + name + "' is not a remote's name (letters, digits, _ - . and space)";
+	for (size_t at = 0; at <= path.size();) {
+		const size_t end = std::min(path.find('/', at), path.size());
+		if (path.substr(at, end - at) == "..")
+			return "the path '" + path + "' holds '..'";
+		at = end + 1;
+	}
+	return {};
+}
+
+bool parseHostAndArchive(const toml::table &root, const std::string &file, StationConfig &c, std::string &error)
+{
+	{
+		Section s(file, root, "station", {"name", "avahi_service"}, error);
+		if (s.string("name", c.host.name, 63) && !c.host.name.empty() && !isHostLabel(c.host.name))
+			s.fail("name", "'" + c.host.name + "' is not a host name (a-z, 0-9 and '-', 1..63 characters)");
+		s.path("avahi_service", c.host.avahiService, false);
+		if (!s.ok())
+			return false;
+		if (c.host.name.empty())
+			c.host.name = hostLabel();
+	}
+	Section s(file, root, "archive",
+		  {"enabled", "remote", "rclone_config", "bwlimit", "source_organization", "retry_min_s", "retry_max_s"},
+		  error);
+	auto &a = c.archive;
+	s.boolean("enabled", a.enabled);
+	if (s.string("remote", a.remote, 1024) && !a.remote.empty())
+		if (std::string why = remoteProblem(a.remote); !why.empty())
+			s.fail("remote", why);
+	s.path("rclone_config", a.rcloneConfig, false);
+	if (s.string("bwlimit", a.bwlimit, 64) && !isBandwidth(a.bwlimit))
+		s.fail("bwlimit", "'" + a.bwlimit + "' is not rclone's --bwlimit (off, 512k, 1M, 10M:off, ...)");
+	s.string("source_organization", a.sourceOrganization, 256);
+	s.integer("retry_min_s", 1, 3600, a.retryMinS);
+	s.integer("retry_max_s", 1, 86400, a.retryMaxS);
+	if (s.ok() && a.retryMaxS < a.retryMinS)
+		s.fail("retry_max_s", std::to_string(a.retryMaxS) + " is below retry_min_s (" + std::to_string(a.retryMinS) + ")");
+	if (s.ok() && a.enabled && a.remote.empty())
+		s.fail("remote", "must be set when enabled = true");
+	if (s.ok() && a.enabled && a.rcloneConfig.empty())
+		s.fail("rclone_config", "must be set when enabled = true");
+	if (a.enabled)
+		checkExisting(s, "rclone_config", a.rcloneConfig, false);
+	return s.ok();
+}
+
 StationConfigResult parseTable(const toml::table &root, const std::string &file)
 {
 	StationConfigResult r;
@@ -345,10 +449,11 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			return failed();
 	}
 	{
-		Section s(file, root, "storage", {"state_dir", "min_free_mb", "render_quota_mb"}, error);
+		Section s(file, root, "storage", {"state_dir", "min_free_mb", "render_quota_mb", "free_archived"}, error);
 		s.path("state_dir", c.storage.stateDir, true);
 		s.integer("min_free_mb", int64_t(0), int64_t(10'000'000), c.storage.minFreeMb);
 		s.integer("render_quota_mb", int64_t(1), int64_t(10'000'000), c.storage.renderQuotaMb);
+		s.boolean("free_archived", c.storage.freeArchived);
 		if (!s.ok())
 			return failed();
 	}
@@ -565,6 +670,8 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		if (!s.ok())
 			return failed();
 	}
+	if (!parseHostAndArchive(root, file, c, error))
+		return failed();
 	return r;
 }
 
@@ -672,7 +779,16 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"max_connections_per_client", c.http.maxConnectionsPerClient},
 		  {"timeout_s", c.http.timeoutS}}},
 		{"storage", {{"state_dir", c.storage.stateDir.string()}, {"min_free_mb", c.storage.minFreeMb},
-			     {"render_quota_mb", c.storage.renderQuotaMb}}},
+			     {"render_quota_mb", c.storage.renderQuotaMb}, {"free_archived", c.storage.freeArchived}}},
+		{"station", {{"name", c.host.name}, {"avahi_service", c.host.avahiService.string()}}},
+		{"archive",
+		 {{"enabled", c.archive.enabled},
+		  {"remote", c.archive.remote},
+		  {"rclone_config", c.archive.rcloneConfig.string()},
+		  {"bwlimit", c.archive.bwlimit},
+		  {"source_organization", c.archive.sourceOrganization},
+		  {"retry_min_s", c.archive.retryMinS},
+		  {"retry_max_s", c.archive.retryMaxS}}},
 		{"drivers",
 		 {{"turntable", c.drivers.turntable},
 		  {"camera", c.drivers.camera},

@@ -23,7 +23,12 @@ namespace relicscan::station {
  *
  * [http]     bind, port, token_file, tls_cert, tls_key (both or neither), web_root (empty: found),
  *            max_connections_per_client (1..64), timeout_s (1..600)
- * [storage]  state_dir, min_free_mb (0..10^7)
+ * [storage]  state_dir, min_free_mb (0..10^7), render_quota_mb, free_archived (archived scans removed,
+ *            oldest first, while the disk holds less than min_free_mb)
+ * [station]  name (a DNS label; empty: the host name), avahi_service (the Avahi service file written at
+ *            start, removed at stop; empty: none)
+ * [archive]  enabled, remote ("name:path" of rclone_config), rclone_config, bwlimit (rclone's),
+ *            source_organization (bag-info.txt's Source-Organization), retry_min_s, retry_max_s
  * [drivers]  turntable "gpiod:CHIP" | "mock[:faults]" | "sim"; camera "v4l2:/dev/videoN" |
  *            "libcamera:N" | "sim" | "mock"; projector "drm:/dev/dri/cardN" | "sim" | "mock";
  *            button and led "gpiod:CHIP:LINE" | "mock" | "sim" | "none"
@@ -63,7 +68,22 @@ struct StationConfig {
 		std::filesystem::path stateDir = "/var/lib/relicscan";
 		int64_t minFreeMb = 500;
 		int64_t renderQuotaMb = 2048; // saved renders, all scans: the oldest are removed past it
+		bool freeArchived = false;    // archived scans removed, oldest first, below min_free_mb
 	} storage;
+	/* [station]: the station's name on the site network and on the archive. */
+	struct Host {
+		std::string name; // as read ("" in the file: the host name, filled in here)
+		std::filesystem::path avahiService = "/etc/avahi/services/relicscan.service"; // "": none
+	} host;
+	/* [archive]: every stored scan copied as a BagIt bag to remote/<scan id>/ by rclone. */
+	struct Archive {
+		bool enabled = false;
+		std::string remote;                  // "name:path" of rclone's config
+		std::filesystem::path rcloneConfig;  // rclone's own config file
+		std::string bwlimit = "off";         // rclone's --bwlimit ("1M", "512k", "off", "UP:DOWN")
+		std::string sourceOrganization;      // bag-info.txt's Source-Organization
+		int retryMinS = 10, retryMaxS = 600; // the backoff after a failed attempt, doubling
+	} archive;
 	/* [drivers] as written (device strings), and the driver configs made from them and the
 	 * device sections; button / led "none": buttonWired / ledWired false. */
 	struct Drivers {

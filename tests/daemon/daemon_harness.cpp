@@ -103,7 +103,7 @@ bool Daemon::start(std::string &error)
 		  << (options_.stateDir / "token").string() << "\"\ntimeout_s = 5\n" << options_.http
 		  << "[storage]\nstate_dir = \"" << options_.stateDir.string() << "\"\nmin_free_mb = " << options_.minFreeMb
 		  << "\n[drivers]\n" << options_.drivers << "[sim]\nscene = \"" << scene_.string() << "\"\n"
-		  << "[scan]\nviews = " << options_.views << "\n" << options_.extraConfig;
+		  << "[scan]\nviews = " << options_.views << "\n[station]\navahi_service = \"\"\n" << options_.extraConfig;
 	}
 	pid_ = ::fork();
 	if (pid_ == 0) {
