@@ -58,8 +58,10 @@ rig (see /etc/relicscan/station.toml).")
 # postinst.
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser")
-# The IPA modules of libcamera's ISP pipelines (Raspberry Pi, rkisp1, ...); UVC cameras need none.
-set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libcamera-ipa")
+# The IPA modules of libcamera's ISP pipelines (Raspberry Pi, rkisp1, ...); UVC cameras need none;
+# rclone for [archive] (the sync to the project's storage); avahi-daemon for the page's name on the
+# site network ([station] avahi_service).
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libcamera-ipa, rclone, avahi-daemon")
 # Maintainer scripts (systemd/deb/) and the config as a conffile (dpkg keeps the administrator's
 # changes on upgrade and asks when both changed).
 set(RELICSCAN_DEB_CONTROL_DIR ${CMAKE_BINARY_DIR}/deb-control)

@@ -13,5 +13,5 @@ apt-get install -y -q --no-install-recommends \
 	libgtest-dev libgmock-dev libbenchmark-dev \
 	libgpiod-dev libcamera-dev libdrm-dev libsystemd-dev libjpeg-dev libpng-dev libdeflate-dev \
 	libssl-dev libarchive-dev libtinyobjloader-dev \
-	chromium chromium-driver systemd \
+	chromium chromium-driver systemd rclone \
 	clang-14 libclang-rt-14-dev

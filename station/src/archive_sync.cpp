@@ -423,8 +423,10 @@ Status ArchiveSync::rclone(const std::string &phase, std::vector<std::string> ar
 		[&](const std::string &line) {
 			const json j = json::parse(line, nullptr, false);
 			if (!j.is_object()) {
+				/* rclone's last line ("2026/12/24 04:38:01 Failed to copy: ...") is not JSON. */
+				const bool dated = line.size() > 20 && line[4] == '/' && line[7] == '/' && line[13] == ':';
 				if (!line.empty())
-					lastError = line;
+					lastError = dated ? line.substr(20) : line;
 				return;
 			}
 			if (j.contains("stats") && j["stats"].is_object()) {
@@ -615,13 +617,13 @@ void ArchiveSync::loop()
 			r.resend = false;
 			r.reason.clear();
 			(void)persistLocked();
+			logger()->info("{} archived: {} bytes, every SHA-256 read back from {} matches", id, bytes,
+				       remoteJoin(config_.remote, id));
 			backoffS_ = 0;
 			retryAtMs_ = 0;
 			lock.unlock();
 			std::error_code ec;
 			fs::remove_all(dir_ / "bags" / id, ec);
-			logger()->info("{} archived: {} bytes, every SHA-256 read back from {} matches", id, bytes,
-				       remoteJoin(config_.remote, id));
 			if (freeArchived_)
 				freeArchived(minFreeMb_);
 			continue;

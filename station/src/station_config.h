@@ -79,7 +79,7 @@ struct StationConfig {
 	struct Archive {
 		bool enabled = false;
 		std::string remote;                  // "name:path" of rclone's config
-		std::filesystem::path rcloneConfig;  // rclone's own config file
+		std::filesystem::path rcloneConfig = "/etc/relicscan/rclone.conf"; // rclone's own config file
 		std::string bwlimit = "off";         // rclone's --bwlimit ("1M", "512k", "off", "UP:DOWN")
 		std::string sourceOrganization;      // bag-info.txt's Source-Organization
 		int retryMinS = 10, retryMaxS = 600; // the backoff after a failed attempt, doubling

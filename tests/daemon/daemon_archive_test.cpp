@@ -302,6 +302,8 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 	ASSERT_TRUE(server.start());
 	DaemonOptions o;
 	o.stateDir = state;
+	/* Mock devices: no scan is taken here, and the virtual rig would calibrate itself meanwhile. */
+	o.drivers = "turntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock\"\n";
 	o.extraConfig = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \"" +
 			server.writeClientConfig().string() +
 			"\"\nbwlimit = \"400k\"\nretry_min_s = 1\nretry_max_s = 2\nsource_organization = \"Khirbet Survey\"\n";
@@ -316,8 +318,9 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 		return json();
 	};
 	for (int life = 0; life < 2; ++life) {
-		auto d = startCalibratedDaemon(o);
-		ASSERT_TRUE(d);
+		auto d = std::make_unique<Daemon>(o);
+		std::string error;
+		ASSERT_TRUE(d->start(error)) << error;
 		/* The scan being sent (the oldest not archived), well into its payload. */
 		const std::string target = ids[life];
 		ASSERT_TRUE(waitFor(
@@ -339,8 +342,9 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 				<< "an rclone of the killed daemon still runs: " << e.path();
 		}
 	}
-	auto d = startCalibratedDaemon(o);
-	ASSERT_TRUE(d);
+	auto d = std::make_unique<Daemon>(o);
+	std::string error;
+	ASSERT_TRUE(d->start(error)) << error;
 	ASSERT_TRUE(waitFor(
 		[&] {
 			int archived = 0;
