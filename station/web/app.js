@@ -11,7 +11,9 @@
  *                #calib-continue, #calib-figures, #calib-msg
  *   scans:       #scan-list; each <li class="scan"> has data-scan-id and data-status, an
  *                <a class="open"> to the scan's page, a <button class="delete"> (asks to confirm:
- *                <button class="confirm-delete">), an <a class="archive"> (the .tar)
+ *                <button class="confirm-delete">), an <a class="archive"> (the .tar), and with
+ *                [archive] on a <span class="archive-state"> (data-archive-state = queued | sending |
+ *                archived | failed; its title the failure's reason)
  *   scan page:   #scan-view (data-scan-id), #tab-unfolded, #tab-relief, #tab-sections, #tab-distortion,
  *                #preview-img (data-state = "loading" | "ready" | "error", data-source = "stored" |
  *                "preview", data-params = the query the shown image was rendered with, data-seq),
@@ -487,6 +489,7 @@ function renderScans(scans) {
 	showMsg($('scans-msg'), scans.length ? '' : 'No scans yet: put a relic on the turntable and press Scan.', 'info');
 	thumbQueue = [];
 	list.replaceChildren(...scans.map(scanCard));
+	showArchiveStates(scans);
 }
 
 function scanCard(s) {
@@ -956,6 +959,49 @@ function route() {
 	}
 }
 window.addEventListener('hashchange', route);
+
+/* ---------- the archive: each scan's place in the queue to the project's storage ---------- */
+
+let archiveTimer = null;
+
+function archiveWords(a) {
+	if (a.state === 'sending' && a.progress && a.progress.total_bytes > 0)
+		return 'archive: sending ' + Math.floor(100 * a.progress.bytes / a.progress.total_bytes) + ' % (' +
+			a.progress.phase + ')';
+	if (a.state === 'sending' && a.progress) return 'archive: sending (' + a.progress.phase + ')';
+	if (a.state === 'failed')
+		return 'archive: failed' + (a.retry_in_s > 0 ? ', again in ' + a.retry_in_s + ' s' : ', trying again');
+	return 'archive: ' + a.state;
+}
+
+/* Badges on the cards already shown; while any scan is queued, sending or failed, they follow. */
+function showArchiveStates(scans) {
+	let pending = false;
+	for (const s of scans) {
+		if (!s.archive) continue;
+		const card = document.querySelector('#scan-list li.scan[data-scan-id="' + s.id + '"]');
+		if (!card) continue;
+		let badge = card.querySelector('.archive-state');
+		if (!badge) {
+			badge = el('span', { class: 'badge archive-state' });
+			const body = card.querySelector('.card-body');
+			(body || card).append(badge);
+		}
+		badge.dataset.archiveState = s.archive.state;
+		badge.textContent = archiveWords(s.archive);
+		badge.title = s.archive.reason || (s.archive.archived_at ? 'archived ' + s.archive.archived_at : '');
+		pending = pending || s.archive.state !== 'archived';
+	}
+	clearTimeout(archiveTimer);
+	archiveTimer = null;
+	if (pending && !$('scans-view').hidden)
+		archiveTimer = setTimeout(async () => {
+			try {
+				const { scans: now } = await api('scans');
+				showArchiveStates(now || []);
+			} catch (e) { /* the next list refresh shows it */ }
+		}, 3000);
+}
 
 /* ---------- start ---------- */
 

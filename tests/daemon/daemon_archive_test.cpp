@@ -244,6 +244,44 @@ TEST(Archive, EveryScanArrivesAsAValidBagAndOnlyAfterItsChecksumsMatch)
 		EXPECT_TRUE(store.verify(id).ok()) << id;
 }
 
+/* [storage] free_archived with a disk that never has min_free_mb free: every scan goes, but never
+ * before it is archived. */
+TEST(Archive, FreeArchivedRemovesOnlyArchivedScans)
+{
+	REQUIRE_RCLONE();
+	TempDir tmp;
+	const fs::path state = tmp.path() / "state";
+	const auto ids = makeScans(state, 3, 200'000);
+	RcloneServer server("webdav", tmp.path() / "remote", tmp.path());
+	ASSERT_TRUE(server.start());
+	station::ScanStore store;
+	ASSERT_TRUE(store.open(state).ok());
+	station::StationConfig c = archiveConfig(state, server.writeClientConfig(), "1M");
+	c.storage.freeArchived = true;
+	c.storage.minFreeMb = 10'000'000; // 10 TB
+	ArchiveSync sync(store, c);
+	ASSERT_TRUE(sync.start().ok());
+	ASSERT_TRUE(waitFor(
+		[&] {
+			int gone = 0;
+			for (const auto &id : ids)
+				if (!store.exists(id)) {
+					EXPECT_EQ(sync.stateOf(id).value("state", ""), "archived") << id << " removed unarchived";
+					++gone;
+				}
+			return gone == 3;
+		},
+		60s))
+		<< sync.status().dump();
+	sync.stop();
+	for (const auto &id : ids)
+		expectArchivedBag(server.root() / "dig-2026" / "station-a", state, id);
+	std::map<std::string, station::ArchiveRecord> q;
+	ASSERT_TRUE(station::loadArchiveQueue(state / "archive" / "queue.json", q).ok());
+	for (const auto &id : ids)
+		EXPECT_TRUE(q[id].freed && q[id].state == station::ArchiveState::Archived) << id;
+}
+
 TEST(Archive, AServerKilledMidTransferIsRetriedUntilEveryBagIsWhole)
 {
 	REQUIRE_RCLONE();
