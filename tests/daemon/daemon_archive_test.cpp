@@ -403,5 +403,74 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 	EXPECT_EQ(d->terminate(), 0);
 }
 
+/* The issue's target: 20 scans over a link limited to 1 MB/s with two outages of the server (SFTP
+ * killed while a scan is being sent, back 2 s later): all archived, none lost, none twice. */
+TEST(DaemonArchive, TwentyScansAt1MBpsThroughTwoOutages)
+{
+	REQUIRE_RCLONE();
+	TempDir tmp;
+	const fs::path state = tmp.path() / "state";
+	const auto ids = makeScans(state, 20, 300'000);
+	RcloneServer server("sftp", tmp.path() / "remote", tmp.path());
+	ASSERT_TRUE(server.start());
+	DaemonOptions o;
+	o.stateDir = state;
+	o.drivers = "turntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock\"\n";
+	o.extraConfig = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \"" +
+			server.writeClientConfig().string() + "\"\nbwlimit = \"1M\"\nretry_min_s = 1\nretry_max_s = 2\n";
+	Daemon d(o);
+	std::string error;
+	ASSERT_TRUE(d.start(error)) << error;
+	auto scans = [&] {
+		auto r = d.client()->Get("/api/v1/scans", d.auth());
+		return r && r->status == 200 ? json::parse(r->body)["scans"] : json::array();
+	};
+	auto count = [&](const char *state) {
+		int n = 0;
+		for (const json &s : scans())
+			n += s["archive"].is_object() && s["archive"]["state"] == state;
+		return n;
+	};
+	const auto t0 = std::chrono::steady_clock::now();
+	for (int outage : {4, 12}) {
+		/* While the scan after the first `outage` ones is on its way (in any of its phases: at
+		 * 1 MB/s its payload takes 0.3 s, less than rclone's stats interval). */
+		ASSERT_TRUE(waitFor(
+			[&] {
+				for (const json &s : scans())
+					if (s["id"] == ids[outage] && s["archive"].is_object() && s["archive"]["state"] == "sending")
+						return true;
+				return false;
+			},
+			90s))
+			<< scans().dump();
+		server.stop();
+		ASSERT_TRUE(waitFor([&] { return count("failed") > 0; }, 30s)) << scans().dump();
+		std::this_thread::sleep_for(2s);
+		ASSERT_TRUE(server.start());
+	}
+	ASSERT_TRUE(waitFor([&] { return count("archived") == 20; }, 120s)) << scans().dump() << d.log();
+	const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+	const std::string log = d.log();
+	std::set<std::string> folders;
+	for (const auto &e : fs::directory_iterator(server.root() / "dig-2026" / "station-a"))
+		folders.insert(e.path().filename());
+	EXPECT_EQ(folders, std::set<std::string>(ids.begin(), ids.end())) << "lost or extra bags on the remote";
+	for (const auto &id : ids) {
+		size_t n = 0;
+		for (size_t at = 0; (at = log.find(id + " archived:", at)) != std::string::npos; ++at)
+			++n;
+		EXPECT_EQ(n, 1u) << id;
+		expectArchivedBag(server.root() / "dig-2026" / "station-a", state, id);
+	}
+	size_t failures = 0;
+	for (size_t at = 0; (at = log.find("not archived (attempt", at)) != std::string::npos; ++at)
+		++failures;
+	std::printf("20 scans of 300 kB at 1M with two outages: all archived in %.1f s, %zu failed attempts\n", seconds,
+		    failures);
+	EXPECT_GE(failures, 2u);
+	EXPECT_EQ(d.terminate(), 0);
+}
+
 } // namespace
 } // namespace relicscan::test
