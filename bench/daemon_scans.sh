@@ -3,6 +3,7 @@
 # and the daemon's resident memory (VmRSS) idle, after each scan, and its peak (VmHWM).
 #   bench/daemon_scans.sh BUILD_DIR SCANS [VIEWS[,VIEWS...]] [small|default]
 # (scan i takes the i-th of the views given, cyclically)
+# RELICSCAN_BENCH_CONFIG: more TOML for the daemon's config (bench/archive_scans.sh: [archive]).
 # e.g. bench/daemon_scans.sh build/release 20 3 small        (memory over 20 scans)
 #      bench/daemon_scans.sh build/release 2 8,24 default    (8 and 24 views of the built-in jar)
 set -euo pipefail
@@ -30,6 +31,7 @@ min_free_mb = 1
 $scene
 [scan]
 views = $views
+${RELICSCAN_BENCH_CONFIG:-}
 TOML
 "$bin" daemon --config "$dir/station.toml" > "$dir/log" 2>&1 &
 pid=$!
@@ -60,4 +62,5 @@ for i in $(seq 1 "$scans"); do
 	parts=$(python3 -c "import json; t=json.load(open('$dir/state/scans/$id/manifest.json'))['timings_ms']; l=t.get('last_view', {}); print(', '.join('%s %.0f' % (k, t.get(k, 0)) for k in ('last_view_after_its_frame', 'merge', 'write_cloud', 'unfold')) + ' ms; last view: ' + ', '.join('%s %.0f' % kv for kv in l.items()))")
 	echo "scan $i ($v views): $(python3 -c "print(round($(date +%s.%N) - $t, 1))") s, $after after the last frame ($parts ms), RSS $(rss) KiB"
 done
+[ -z "${RELICSCAN_BENCH_CONFIG:-}" ] || echo "archive: $(curl -sf -H "$auth" "$url/status" | grep -o '"archive":{[^}]*}')"
 echo "peak RSS (VmHWM): $(awk '/^VmHWM/ {print $2}' /proc/$pid/status) KiB"

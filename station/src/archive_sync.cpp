@@ -392,6 +392,8 @@ void ArchiveSync::reconcile()
 			continue;
 		}
 		logger()->info("{} was deleted before it was archived: out of the queue", it->first);
+		std::error_code ec;
+		fs::remove_all(dir_ / "bags" / it->first, ec);
 		it = queue_.erase(it);
 		changed = true;
 	}

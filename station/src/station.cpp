@@ -1325,6 +1325,8 @@ Status Station::reload(const StationConfig &next)
 				std::string("[") + section + "] changed: that needs a restart (systemctl restart relicscan)"};
 	if (cur.storage.stateDir != next.storage.stateDir)
 		return {StatusCode::InvalidArgument, "[storage] state_dir changed: that needs a restart"};
+	if (cur.storage.freeArchived != next.storage.freeArchived)
+		return {StatusCode::InvalidArgument, "[storage] free_archived changed: that needs a restart"};
 	config_.scan = next.scan;
 	config_.unfold = next.unfold;
 	config_.calibration = next.calibration; // read when a calibration starts

@@ -153,7 +153,7 @@ void expectArchivedBag(const fs::path &remoteRoot, const fs::path &state, const 
 	for (const char *name : {"cloud.ply", "notes.txt", "manifest.json"}) {
 		if (!fs::exists(scan / name))
 			continue; // freed
-		EXPECT_EQ(readFile(bag / "data" / name), readFile(scan / name)) << id << "/" << name;
+		EXPECT_EQ(sha256Hex(readFile(bag / "data" / name)), sha256Hex(readFile(scan / name))) << id << "/" << name;
 	}
 	const std::string info = readFile(bag / "bag-info.txt");
 	EXPECT_NE(info.find("External-Identifier: " + id + "\n"), std::string::npos) << info;
