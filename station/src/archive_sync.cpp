@@ -24,12 +24,14 @@
 
 extern char **environ;
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace {
+namespace
+{
 
 auto logger()
 {
@@ -39,7 +41,7 @@ auto logger()
 std::string isoNow()
 {
 	const std::time_t now = std::time(nullptr);
-	std::tm tm{};
+	std::tm tm {};
 	gmtime_r(&now, &tm);
 	char buf[32];
 	std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
@@ -48,8 +50,9 @@ std::string isoNow()
 
 int64_t steadyMs()
 {
-	return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now().time_since_epoch())
-		.count();
+	return std::chrono::duration_cast<std::chrono::milliseconds>(
+	    std::chrono::steady_clock::now().time_since_epoch())
+	    .count();
 }
 
 ArchiveState stateFromName(const std::string &s)
@@ -93,10 +96,14 @@ constexpr size_t kMaxStdout = size_t(16) << 20;
 const char *archiveStateName(ArchiveState state)
 {
 	switch (state) {
-	case ArchiveState::Sending: return "sending";
-	case ArchiveState::Archived: return "archived";
-	case ArchiveState::Failed: return "failed";
-	default: return "queued";
+	case ArchiveState::Sending:
+		return "sending";
+	case ArchiveState::Archived:
+		return "archived";
+	case ArchiveState::Failed:
+		return "failed";
+	default:
+		return "queued";
 	}
 }
 
@@ -130,8 +137,8 @@ Status saveArchiveQueue(const fs::path &file, const std::map<std::string, Archiv
 {
 	json scans = json::object();
 	for (const auto &[id, r] : queue) {
-		json j{{"state", archiveStateName(r.state)}, {"attempts", r.attempts}, {"queued_at", r.queuedAt},
-		       {"bytes", r.bytes}};
+		json j {{"state", archiveStateName(r.state)}, {"attempts", r.attempts},
+		    {"queued_at", r.queuedAt}, {"bytes", r.bytes}};
 		if (!r.reason.empty())
 			j["reason"] = r.reason;
 		if (!r.archivedAt.empty())
@@ -142,7 +149,7 @@ Status saveArchiveQueue(const fs::path &file, const std::map<std::string, Archiv
 			j["resend"] = true;
 		scans[id] = std::move(j);
 	}
-	return writeFileAtomic(file, json{{"version", 1}, {"scans", scans}}.dump(1) + "\n");
+	return writeFileAtomic(file, json {{"version", 1}, {"scans", scans}}.dump(1) + "\n");
 }
 
 std::string findExecutable(const std::string &name)
@@ -155,7 +162,8 @@ std::string findExecutable(const std::string &name)
 	while (std::getline(dirs, dir, ':')) {
 		const std::string candidate = (dir.empty() ? "." : dir) + "/" + name;
 		struct stat st;
-		if (::stat(candidate.c_str(), &st) == 0 && S_ISREG(st.st_mode) && ::access(candidate.c_str(), X_OK) == 0)
+		if (::stat(candidate.c_str(), &st) == 0 && S_ISREG(st.st_mode)
+		    && ::access(candidate.c_str(), X_OK) == 0)
 			return candidate;
 	}
 	return {};
@@ -169,8 +177,8 @@ std::string remoteJoin(const std::string &remote, const std::string &folder)
 }
 
 ProcessResult runProcess(const std::vector<std::string> &argv,
-			 const std::function<void(const std::string &line)> &onStderrLine,
-			 const std::atomic<bool> &cancel)
+    const std::function<void(const std::string &line)> &onStderrLine,
+    const std::atomic<bool> &cancel)
 {
 	ProcessResult r;
 	if (argv.empty() || argv[0].empty()) {
@@ -202,11 +210,14 @@ ProcessResult runProcess(const std::vector<std::string> &argv,
 		if (::getppid() != parent)
 			::_exit(127);
 		::setpriority(PRIO_PROCESS, 0, 19);
-		::syscall(SYS_ioprio_set, 1 /* IOPRIO_WHO_PROCESS */, 0, 3 << 13 /* IOPRIO_CLASS_IDLE */);
+		::syscall(
+		    SYS_ioprio_set, 1 /* IOPRIO_WHO_PROCESS */, 0, 3 << 13 /* IOPRIO_CLASS_IDLE */);
 		sigset_t none;
 		sigemptyset(&none);
-		::sigprocmask(SIG_SETMASK, &none, nullptr); // the daemon blocks SIGTERM in every thread
-		struct sigaction dfl {};
+		::sigprocmask(
+		    SIG_SETMASK, &none, nullptr); // the daemon blocks SIGTERM in every thread
+		struct sigaction dfl {
+		};
 		dfl.sa_handler = SIG_DFL;
 		::sigaction(SIGPIPE, &dfl, nullptr);
 		::dup2(devnull, 0);
@@ -243,7 +254,8 @@ ProcessResult runProcess(const std::vector<std::string> &argv,
 			::kill(pid, SIGKILL);
 			killAt = INT64_MAX;
 		}
-		pollfd p[2] = {{outOpen ? out[0] : -1, POLLIN, 0}, {errOpen ? err[0] : -1, POLLIN, 0}};
+		pollfd p[2]
+		    = {{outOpen ? out[0] : -1, POLLIN, 0}, {errOpen ? err[0] : -1, POLLIN, 0}};
 		if (::poll(p, 2, 100) < 0 && errno != EINTR)
 			break;
 		char buf[16384];
@@ -258,7 +270,8 @@ ProcessResult runProcess(const std::vector<std::string> &argv,
 			const ssize_t n = ::read(err[0], buf, sizeof buf);
 			if (n > 0) {
 				errBuf.append(buf, size_t(n));
-				for (size_t nl; (nl = errBuf.find('\n')) != std::string::npos; errBuf.erase(0, nl + 1))
+				for (size_t nl; (nl = errBuf.find('\n')) != std::string::npos;
+				     errBuf.erase(0, nl + 1))
 					if (onStderrLine)
 						onStderrLine(errBuf.substr(0, nl));
 				if (errBuf.size() > (size_t(1) << 20))
@@ -273,21 +286,24 @@ ProcessResult runProcess(const std::vector<std::string> &argv,
 	::close(out[0]);
 	::close(err[0]);
 	int st = 0;
-	while (::waitpid(pid, &st, 0) < 0 && errno == EINTR) {
-	}
+	while (::waitpid(pid, &st, 0) < 0 && errno == EINTR) { }
 	r.exitCode = WIFEXITED(st) ? WEXITSTATUS(st) : WIFSIGNALED(st) ? 128 + WTERMSIG(st) : -1;
 	if (r.exitCode != 0)
-		r.status = {StatusCode::IoError, argv[0] + " exited with " +
-							 (WIFSIGNALED(st) ? std::string("signal ") + std::to_string(WTERMSIG(st))
-									  : "code " + std::to_string(r.exitCode))};
+		r.status = {StatusCode::IoError,
+		    argv[0] + " exited with "
+			+ (WIFSIGNALED(st) ? std::string("signal ") + std::to_string(WTERMSIG(st))
+					   : "code " + std::to_string(r.exitCode))};
 	return r;
 }
 
 /* ---- ArchiveSync ------------------------------------------------------------------------ */
 
 ArchiveSync::ArchiveSync(ScanStore &store, const StationConfig &config)
-	: store_(store), config_(config.archive), stationName_(config.host.name),
-	  freeArchived_(config.storage.freeArchived), minFreeMb_(config.storage.minFreeMb)
+    : store_(store)
+    , config_(config.archive)
+    , stationName_(config.host.name)
+    , freeArchived_(config.storage.freeArchived)
+    , minFreeMb_(config.storage.minFreeMb)
 {
 }
 
@@ -303,7 +319,8 @@ Status ArchiveSync::start()
 	std::error_code ec;
 	fs::create_directories(dir_ / "bags", ec);
 	if (ec)
-		return {StatusCode::IoError, "cannot create " + (dir_ / "bags").string() + ": " + ec.message()};
+		return {StatusCode::IoError,
+		    "cannot create " + (dir_ / "bags").string() + ": " + ec.message()};
 	std::map<std::string, ArchiveRecord> q;
 	if (Status st = loadArchiveQueue(queueFile_, q); !st.ok())
 		return st;
@@ -318,9 +335,10 @@ Status ArchiveSync::start()
 		std::lock_guard lock(mutex_);
 		queue_ = std::move(q);
 	}
-	logger()->info("archive to {} ({} scans in the queue file{}){}", config_.remote, queue_.size(),
-		       resumed ? ", " + std::to_string(resumed) + " cut off while sending" : std::string(),
-		       rcloneBinary_.empty() ? "; rclone is not installed (apt-get install rclone)" : "");
+	logger()->info("archive to {} ({} scans in the queue file{}){}", config_.remote,
+	    queue_.size(),
+	    resumed ? ", " + std::to_string(resumed) + " cut off while sending" : std::string(),
+	    rcloneBinary_.empty() ? "; rclone is not installed (apt-get install rclone)" : "");
 	stop_ = false;
 	thread_ = std::thread([this] { loop(); });
 	return {};
@@ -385,13 +403,15 @@ void ArchiveSync::reconcile()
 		}
 		if (it->second.state == ArchiveState::Archived) {
 			if (!it->second.freed) {
-				it->second.freed = true; // removed from the station; the archive keeps it
+				it->second.freed
+				    = true; // removed from the station; the archive keeps it
 				changed = true;
 			}
 			++it;
 			continue;
 		}
-		logger()->info("{} was deleted before it was archived: out of the queue", it->first);
+		logger()->info(
+		    "{} was deleted before it was archived: out of the queue", it->first);
 		std::error_code ec;
 		fs::remove_all(dir_ / "bags" / it->first, ec);
 		it = queue_.erase(it);
@@ -401,19 +421,19 @@ void ArchiveSync::reconcile()
 		(void)persistLocked();
 }
 
-Status ArchiveSync::rclone(const std::string &phase, std::vector<std::string> args, std::string *out)
+Status ArchiveSync::rclone(
+    const std::string &phase, std::vector<std::string> args, std::string *out)
 {
 	if (rcloneBinary_.empty())
 		rcloneBinary_ = findExecutable("rclone");
 	if (rcloneBinary_.empty())
 		return {StatusCode::NotFound, "rclone is not installed (apt-get install rclone)"};
-	std::vector<std::string> argv{rcloneBinary_};
+	std::vector<std::string> argv {rcloneBinary_};
 	argv.insert(argv.end(), args.begin(), args.end());
-	const std::vector<std::string> common{"--config", config_.rcloneConfig.string(), "--bwlimit", config_.bwlimit,
-					      "--use-json-log", "--stats", "1s", "--stats-log-level", "NOTICE",
-					      "--retries", "1", "--low-level-retries", "2",
-					      "--contimeout", "5s", "--timeout", "30s", "--cache-dir",
-					      (dir_ / "cache").string(), "--ask-password=false"};
+	const std::vector<std::string> common {"--config", config_.rcloneConfig.string(),
+	    "--bwlimit", config_.bwlimit, "--use-json-log", "--stats", "1s", "--stats-log-level",
+	    "NOTICE", "--retries", "1", "--low-level-retries", "2", "--contimeout", "5s",
+	    "--timeout", "30s", "--cache-dir", (dir_ / "cache").string(), "--ask-password=false"};
 	argv.insert(argv.end(), common.begin(), common.end());
 	{
 		std::lock_guard lock(mutex_);
@@ -421,57 +441,62 @@ Status ArchiveSync::rclone(const std::string &phase, std::vector<std::string> ar
 	}
 	std::string lastError;
 	ProcessResult r = runProcess(
-		argv,
-		[&](const std::string &line) {
-			const json j = json::parse(line, nullptr, false);
-			if (!j.is_object()) {
-				/* rclone's last line ("2026/12/24 04:38:01 Failed to copy: ...") is not JSON. */
-				const bool dated = line.size() > 20 && line[4] == '/' && line[7] == '/' && line[13] == ':';
-				if (!line.empty())
-					lastError = dated ? line.substr(20) : line;
-				return;
-			}
-			if (j.contains("stats") && j["stats"].is_object()) {
-				const json &s = j["stats"];
-				std::lock_guard lock(mutex_);
-				progress_ = {{"phase", phase},
-					     {"bytes", s.value("bytes", int64_t(0))},
-					     {"total_bytes", s.value("totalBytes", int64_t(0))},
-					     {"speed_bps", s.value("speed", 0.0)},
-					     {"eta_s", s.contains("eta") && s["eta"].is_number() ? s["eta"] : json(nullptr)},
-					     {"errors", s.value("errors", 0)}};
-				return;
-			}
-			const std::string level = j.value("level", std::string());
-			if (level == "error" || level == "critical" || level == "fatal") {
-				std::string msg = j.value("msg", std::string());
-				if (j.contains("object") && j["object"].is_string())
-					msg = j["object"].get<std::string>() + ": " + msg;
-				while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' '))
-					msg.pop_back();
-				lastError = msg;
-			}
-		},
-		stop_);
+	    argv,
+	    [&](const std::string &line) {
+		    const json j = json::parse(line, nullptr, false);
+		    if (!j.is_object()) {
+			    /* rclone's last line ("2026/12/24 04:38:01 Failed to copy: ...") is not
+			     * JSON. */
+			    const bool dated = line.size() > 20 && line[4] == '/' && line[7] == '/'
+				&& line[13] == ':';
+			    if (!line.empty())
+				    lastError = dated ? line.substr(20) : line;
+			    return;
+		    }
+		    if (j.contains("stats") && j["stats"].is_object()) {
+			    const json &s = j["stats"];
+			    std::lock_guard lock(mutex_);
+			    progress_ = {{"phase", phase}, {"bytes", s.value("bytes", int64_t(0))},
+				{"total_bytes", s.value("totalBytes", int64_t(0))},
+				{"speed_bps", s.value("speed", 0.0)},
+				{"eta_s",
+				    s.contains("eta") && s["eta"].is_number() ? s["eta"]
+									      : json(nullptr)},
+				{"errors", s.value("errors", 0)}};
+			    return;
+		    }
+		    const std::string level = j.value("level", std::string());
+		    if (level == "error" || level == "critical" || level == "fatal") {
+			    std::string msg = j.value("msg", std::string());
+			    if (j.contains("object") && j["object"].is_string())
+				    msg = j["object"].get<std::string>() + ": " + msg;
+			    while (!msg.empty() && (msg.back() == '\n' || msg.back() == ' '))
+				    msg.pop_back();
+			    lastError = msg;
+		    }
+	    },
+	    stop_);
 	if (r.cancelled)
 		return {StatusCode::Internal, "stopped"};
 	if (!r.status.ok())
-		return {StatusCode::IoError, "rclone " + args[0] + " (" + phase + ") exited with code " +
-						     std::to_string(r.exitCode) + (lastError.empty() ? "" : ": " + lastError)};
+		return {StatusCode::IoError,
+		    "rclone " + args[0] + " (" + phase + ") exited with code "
+			+ std::to_string(r.exitCode) + (lastError.empty() ? "" : ": " + lastError)};
 	if (out)
 		*out = std::move(r.out);
 	return {};
 }
 
 Status ArchiveSync::prepareBag(const std::string &id, std::vector<std::string> &payload,
-			       std::map<std::string, std::string> &expected, uint64_t &bytes)
+    std::map<std::string, std::string> &expected, uint64_t &bytes)
 {
 	const fs::path scanDir = store_.scanDir(id);
 	const fs::path bags = dir_ / "bags", bag = bags / id;
 	std::error_code ec;
 	if (!fs::exists(bag / "files.txt", ec)) {
 		BagInfo info = scanBagInfo(scanDir, config_.sourceOrganization);
-		/* Scan ids are the station's clock: the station's name makes them unique in a project. */
+		/* Scan ids are the station's clock: the station's name makes them unique in a
+		 * project. */
 		info.emplace_back("Internal-Sender-Identifier", stationName_ + "/" + id);
 		BagPlan plan = planBag(scanDir, info, baggingDateToday());
 		if (!plan.status.ok())
@@ -480,7 +505,8 @@ Status ArchiveSync::prepareBag(const std::string &id, std::vector<std::string> &
 		fs::remove_all(tmp, ec);
 		fs::create_directories(tmp / "tags", ec);
 		if (ec)
-			return {StatusCode::IoError, "cannot create " + tmp.string() + ": " + ec.message()};
+			return {StatusCode::IoError,
+			    "cannot create " + tmp.string() + ": " + ec.message()};
 		for (const auto &[name, text] : plan.tags)
 			if (Status st = writeFileAtomic(tmp / "tags" / name, text); !st.ok())
 				return st;
@@ -492,7 +518,8 @@ Status ArchiveSync::prepareBag(const std::string &id, std::vector<std::string> &
 		if (Status st = fsyncPath(tmp); !st.ok())
 			return st;
 		if (::rename(tmp.c_str(), bag.c_str()) != 0)
-			return {StatusCode::IoError, "cannot rename " + tmp.string() + ": " + std::strerror(errno)};
+			return {StatusCode::IoError,
+			    "cannot rename " + tmp.string() + ": " + std::strerror(errno)};
 		if (Status st = fsyncPath(bags); !st.ok())
 			return st;
 	}
@@ -502,10 +529,12 @@ Status ArchiveSync::prepareBag(const std::string &id, std::vector<std::string> &
 		if (!line.empty())
 			payload.push_back(line);
 	expected = checksumLines(readText(bag / "tags" / "manifest-sha256.txt"));
-	for (const auto &[name, sum] : checksumLines(readText(bag / "tags" / "tagmanifest-sha256.txt")))
+	for (const auto &[name, sum] :
+	    checksumLines(readText(bag / "tags" / "tagmanifest-sha256.txt")))
 		expected[name] = sum;
 	Status st;
-	expected["tagmanifest-sha256.txt"] = sha256File(bag / "tags" / "tagmanifest-sha256.txt", st);
+	expected["tagmanifest-sha256.txt"]
+	    = sha256File(bag / "tags" / "tagmanifest-sha256.txt", st);
 	if (!st.ok())
 		return st;
 	if (expected.size() != payload.size() + 4)
@@ -518,40 +547,49 @@ Status ArchiveSync::prepareBag(const std::string &id, std::vector<std::string> &
 	return {};
 }
 
-Status ArchiveSync::sendBag(const std::string &id, const std::vector<std::string> &payload, bool resend)
+Status ArchiveSync::sendBag(
+    const std::string &id, const std::vector<std::string> &payload, bool resend)
 {
 	(void)payload;
 	const fs::path bag = dir_ / "bags" / id;
 	const std::string target = remoteJoin(config_.remote, id);
-	std::vector<std::string> data{"copy", store_.scanDir(id).string(), remoteJoin(target, "data"), "--files-from",
-				      (bag / "files.txt").string(), "--checksum", "--no-traverse"};
+	std::vector<std::string> data {"copy", store_.scanDir(id).string(),
+	    remoteJoin(target, "data"), "--files-from", (bag / "files.txt").string(), "--checksum",
+	    "--no-traverse"};
 	if (resend)
 		data.push_back("--ignore-times");
 	if (Status st = rclone("payload", data); !st.ok())
 		return st;
-	std::vector<std::string> tags{"copy", (bag / "tags").string(), target, "--checksum", "--max-depth", "1"};
+	std::vector<std::string> tags {
+	    "copy", (bag / "tags").string(), target, "--checksum", "--max-depth", "1"};
 	if (resend)
 		tags.push_back("--ignore-times");
 	return rclone("tags", tags);
 }
 
-Status ArchiveSync::verifyBag(const std::string &id, const std::map<std::string, std::string> &expected)
+Status ArchiveSync::verifyBag(
+    const std::string &id, const std::map<std::string, std::string> &expected)
 {
 	std::string out;
-	if (Status st = rclone("verify", {"hashsum", "sha256", "--download", remoteJoin(config_.remote, id)}, &out);
+	if (Status st = rclone("verify",
+		{"hashsum", "sha256", "--download", remoteJoin(config_.remote, id)}, &out);
 	    !st.ok())
 		return st;
 	const std::map<std::string, std::string> got = checksumLines(out);
 	for (const auto &[path, sum] : expected) {
 		auto it = got.find(path);
 		if (it == got.end())
-			return {StatusCode::BadInput, "read back: " + path + " is not on the remote"};
+			return {
+			    StatusCode::BadInput, "read back: " + path + " is not on the remote"};
 		if (it->second != sum)
-			return {StatusCode::BadInput, "read back: " + path + "'s SHA-256 on the remote is not the bag's"};
+			return {StatusCode::BadInput,
+			    "read back: " + path + "'s SHA-256 on the remote is not the bag's"};
 	}
 	for (const auto &[path, sum] : got)
 		if (!expected.count(path))
-			return {StatusCode::BadInput, "read back: the remote's bag holds " + path + ", which the bag does not list"};
+			return {StatusCode::BadInput,
+			    "read back: the remote's bag holds " + path
+				+ ", which the bag does not list"};
 	return {};
 }
 
@@ -572,14 +610,19 @@ void ArchiveSync::loop()
 			const int64_t now = steadyMs();
 			if (now >= retryAtMs_)
 				for (const auto &[sid, r] : queue_)
-					if ((r.state == ArchiveState::Queued || r.state == ArchiveState::Failed) && !r.freed) {
+					if ((r.state == ArchiveState::Queued
+						|| r.state == ArchiveState::Failed)
+					    && !r.freed) {
 						id = sid;
 						resend = r.resend;
 						break;
 					}
 			if (id.empty()) {
-				const int64_t waitMs = now < retryAtMs_ ? std::min<int64_t>(retryAtMs_ - now, 30'000) : 30'000;
-				cv_.wait_for(lock, std::chrono::milliseconds(waitMs), [this] { return stop_ || woken_; });
+				const int64_t waitMs = now < retryAtMs_
+				    ? std::min<int64_t>(retryAtMs_ - now, 30'000)
+				    : 30'000;
+				cv_.wait_for(lock, std::chrono::milliseconds(waitMs),
+				    [this] { return stop_ || woken_; });
 				if (woken_)
 					nextReconcile = 0;
 				woken_ = false;
@@ -619,8 +662,9 @@ void ArchiveSync::loop()
 			r.resend = false;
 			r.reason.clear();
 			(void)persistLocked();
-			logger()->info("{} archived: {} bytes, every SHA-256 read back from {} matches", id, bytes,
-				       remoteJoin(config_.remote, id));
+			logger()->info(
+			    "{} archived: {} bytes, every SHA-256 read back from {} matches", id,
+			    bytes, remoteJoin(config_.remote, id));
 			backoffS_ = 0;
 			retryAtMs_ = 0;
 			lock.unlock();
@@ -634,10 +678,12 @@ void ArchiveSync::loop()
 		r.reason = st.message();
 		r.attempts += 1;
 		r.resend = r.resend || st.message().rfind("read back:", 0) == 0;
-		backoffS_ = backoffS_ == 0 ? config_.retryMinS : std::min(config_.retryMaxS, backoffS_ * 2);
+		backoffS_ = backoffS_ == 0 ? config_.retryMinS
+					   : std::min(config_.retryMaxS, backoffS_ * 2);
 		retryAtMs_ = steadyMs() + int64_t(backoffS_) * 1000;
 		(void)persistLocked();
-		logger()->warn("{} not archived (attempt {}): {}; next attempt in {} s", id, r.attempts, r.reason, backoffS_);
+		logger()->warn("{} not archived (attempt {}): {}; next attempt in {} s", id,
+		    r.attempts, r.reason, backoffS_);
 	}
 }
 
@@ -664,8 +710,9 @@ int ArchiveSync::freeArchived(int64_t minFreeMb)
 			logger()->error("{}: cannot free its space: {}", id, st.message());
 			break;
 		}
-		logger()->info("{} removed from the station to free space ([storage] free_archived): archived {}", id,
-			       queue_[id].archivedAt);
+		logger()->info("{} removed from the station to free space ([storage] "
+			       "free_archived): archived {}",
+		    id, queue_[id].archivedAt);
 		++removed;
 	}
 	return removed;
@@ -678,7 +725,7 @@ json ArchiveSync::stateOf(const std::string &id) const
 	if (it == queue_.end())
 		return nullptr;
 	const ArchiveRecord &r = it->second;
-	json j{{"state", archiveStateName(r.state)}, {"attempts", r.attempts}};
+	json j {{"state", archiveStateName(r.state)}, {"attempts", r.attempts}};
 	if (!r.reason.empty())
 		j["reason"] = r.reason;
 	if (!r.archivedAt.empty())
@@ -698,13 +745,12 @@ json ArchiveSync::status() const
 	int counts[4] = {0, 0, 0, 0};
 	for (const auto &[id, r] : queue_)
 		counts[int(r.state)] += 1;
-	return {{"remote", config_.remote},
-		{"queued", counts[int(ArchiveState::Queued)]},
-		{"sending", counts[int(ArchiveState::Sending)]},
-		{"archived", counts[int(ArchiveState::Archived)]},
-		{"failed", counts[int(ArchiveState::Failed)]},
-		{"current", current_.empty() ? json(nullptr) : json(current_)},
-		{"progress", progress_}};
+	return {{"remote", config_.remote}, {"queued", counts[int(ArchiveState::Queued)]},
+	    {"sending", counts[int(ArchiveState::Sending)]},
+	    {"archived", counts[int(ArchiveState::Archived)]},
+	    {"failed", counts[int(ArchiveState::Failed)]},
+	    {"current", current_.empty() ? json(nullptr) : json(current_)},
+	    {"progress", progress_}};
 }
 
 } // namespace relicscan::station

@@ -16,7 +16,8 @@
 #include "relicscan/common/status.h"
 #include "station_config.h"
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
 class ScanStore;
 
@@ -42,23 +43,25 @@ const char *archiveStateName(ArchiveState state);
 
 struct ArchiveRecord {
 	ArchiveState state = ArchiveState::Queued;
-	int attempts = 0;         // rclone runs of this scan that failed
-	std::string reason;       // why the last attempt failed
+	int attempts = 0; // rclone runs of this scan that failed
+	std::string reason; // why the last attempt failed
 	std::string queuedAt, archivedAt; // ISO 8601 UTC
-	uint64_t bytes = 0;       // the bag's files, once planned
-	bool freed = false;       // removed from the station by [storage] free_archived
-	bool resend = false;      // the last read-back did not match: upload every file again
+	uint64_t bytes = 0; // the bag's files, once planned
+	bool freed = false; // removed from the station by [storage] free_archived
+	bool resend = false; // the last read-back did not match: upload every file again
 };
 
 /* The queue file: {"version": 1, "scans": {id: record}}. A missing file is an empty queue. */
-Status loadArchiveQueue(const std::filesystem::path &file, std::map<std::string, ArchiveRecord> &out);
-Status saveArchiveQueue(const std::filesystem::path &file, const std::map<std::string, ArchiveRecord> &queue);
+Status loadArchiveQueue(
+    const std::filesystem::path &file, std::map<std::string, ArchiveRecord> &out);
+Status saveArchiveQueue(
+    const std::filesystem::path &file, const std::map<std::string, ArchiveRecord> &queue);
 
 /* A child process's end. */
 struct ProcessResult {
-	Status status;      // ok when it exited 0
-	int exitCode = -1;  // its exit code, or 128 + the signal that ended it
-	std::string out;    // its stdout (at most 16 MiB)
+	Status status; // ok when it exited 0
+	int exitCode = -1; // its exit code, or 128 + the signal that ended it
+	std::string out; // its stdout (at most 16 MiB)
 	bool cancelled = false;
 };
 
@@ -71,15 +74,15 @@ std::string findExecutable(const std::string &name);
  * thread that started it (PR_SET_PDEATHSIG). cancel is looked at every 100 ms: SIGTERM, then
  * SIGKILL after 2 s. */
 ProcessResult runProcess(const std::vector<std::string> &argv,
-			 const std::function<void(const std::string &line)> &onStderrLine,
-			 const std::atomic<bool> &cancel);
+    const std::function<void(const std::string &line)> &onStderrLine,
+    const std::atomic<bool> &cancel);
 
 /* rclone's "name:path" joined with a folder below it. */
 std::string remoteJoin(const std::string &remote, const std::string &folder);
 
 class ArchiveSync
 {
-public:
+    public:
 	ArchiveSync(ScanStore &store, const StationConfig &config);
 	~ArchiveSync();
 	ArchiveSync(const ArchiveSync &) = delete;
@@ -92,9 +95,9 @@ public:
 	/* A scan was stored: look at the store now rather than at the next round. */
 	void wake();
 
-	/* {"state": "queued" | "sending" | "archived" | "failed", "reason", "attempts", "archived_at",
-	 * "progress" (sending: phase, bytes, total_bytes, speed_bps, eta_s), "retry_in_s"}; null for a
-	 * scan the queue does not hold yet. */
+	/* {"state": "queued" | "sending" | "archived" | "failed", "reason", "attempts",
+	 * "archived_at", "progress" (sending: phase, bytes, total_bytes, speed_bps, eta_s),
+	 * "retry_in_s"}; null for a scan the queue does not hold yet. */
 	nlohmann::json stateOf(const std::string &id) const;
 	/* The whole queue for /status: remote, counts per state, the scan being sent. */
 	nlohmann::json status() const;
@@ -103,15 +106,16 @@ public:
 	 * system has less than minFreeMb free. The number removed. */
 	int freeArchived(int64_t minFreeMb);
 
-private:
+    private:
 	void loop();
 	void reconcile();
 	Status persistLocked();
 	Status prepareBag(const std::string &id, std::vector<std::string> &payload,
-			  std::map<std::string, std::string> &expected, uint64_t &bytes);
+	    std::map<std::string, std::string> &expected, uint64_t &bytes);
 	Status sendBag(const std::string &id, const std::vector<std::string> &payload, bool resend);
 	Status verifyBag(const std::string &id, const std::map<std::string, std::string> &expected);
-	Status rclone(const std::string &phase, std::vector<std::string> args, std::string *out = nullptr);
+	Status rclone(
+	    const std::string &phase, std::vector<std::string> args, std::string *out = nullptr);
 	void setState(const std::string &id, ArchiveState state, const std::string &reason = {});
 
 	ScanStore &store_;
@@ -130,7 +134,7 @@ private:
 	int64_t retryAtMs_ = 0; // steady clock: no attempt before this (the backoff)
 	int backoffS_ = 0;
 	bool woken_ = false;
-	std::atomic<bool> stop_{false};
+	std::atomic<bool> stop_ {false};
 	std::thread thread_;
 };
 

@@ -2,21 +2,34 @@
 
 #include "relicscan/common/atomic_dir.h"
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
-namespace {
+namespace
+{
 
 std::string xmlEscaped(const std::string &s)
 {
 	std::string out;
 	for (char c : s) {
 		switch (c) {
-		case '&': out += "&amp;"; break;
-		case '<': out += "&lt;"; break;
-		case '>': out += "&gt;"; break;
-		case '"': out += "&quot;"; break;
-		case '\'': out += "&apos;"; break;
-		default: out += c;
+		case '&':
+			out += "&amp;";
+			break;
+		case '<':
+			out += "&lt;";
+			break;
+		case '>':
+			out += "&gt;";
+			break;
+		case '"':
+			out += "&quot;";
+			break;
+		case '\'':
+			out += "&apos;";
+			break;
+		default:
+			out += c;
 		}
 	}
 	return out;
@@ -28,23 +41,32 @@ std::string avahiServiceXml(const std::string &name, int port, bool tls)
 {
 	return "<?xml version=\"1.0\" standalone='no'?>\n"
 	       "<!DOCTYPE service-group SYSTEM \"avahi-service.dtd\">\n"
-	       "<!-- Written by relicscan daemon at start ([station] in /etc/relicscan/station.toml); removed when it stops. -->\n"
+	       "<!-- Written by relicscan daemon at start ([station] in "
+	       "/etc/relicscan/station.toml); removed when it stops. -->\n"
 	       "<service-group>\n"
-	       "  <name>" + xmlEscaped(name) + "</name>\n"
-	       "  <service>\n"
-	       "    <type>" + std::string(tls ? "_https._tcp" : "_http._tcp") + "</type>\n"
-	       "    <port>" + std::to_string(port) + "</port>\n"
-	       "    <txt-record>path=/</txt-record>\n"
-	       "  </service>\n"
-	       "</service-group>\n";
+	       "  <name>"
+	    + xmlEscaped(name)
+	    + "</name>\n"
+	      "  <service>\n"
+	      "    <type>"
+	    + std::string(tls ? "_https._tcp" : "_http._tcp")
+	    + "</type>\n"
+	      "    <port>"
+	    + std::to_string(port)
+	    + "</port>\n"
+	      "    <txt-record>path=/</txt-record>\n"
+	      "  </service>\n"
+	      "</service-group>\n";
 }
 
-Status writeAvahiService(const std::filesystem::path &file, const std::string &name, int port, bool tls)
+Status writeAvahiService(
+    const std::filesystem::path &file, const std::string &name, int port, bool tls)
 {
 	std::error_code ec;
 	const std::filesystem::path folder = file.parent_path().empty() ? "." : file.parent_path();
 	if (!std::filesystem::is_directory(folder, ec))
-		return {StatusCode::NotFound, folder.string() + " does not exist (Avahi is not installed)"};
+		return {StatusCode::NotFound,
+		    folder.string() + " does not exist (Avahi is not installed)"};
 	return writeFileAtomic(file, avahiServiceXml(name, port, tls));
 }
 

@@ -5,7 +5,8 @@
 
 #include "relicscan/common/status.h"
 
-namespace relicscan::station {
+namespace relicscan::station
+{
 
 /*
  * The station on the site network: an Avahi static service file ([station] avahi_service,
@@ -22,6 +23,7 @@ std::string avahiServiceXml(const std::string &name, int port, bool tls);
 
 /* Writes it atomically (temporary, fsync, rename). NotFound when the folder is absent (Avahi is
  * not installed): nothing is written. */
-Status writeAvahiService(const std::filesystem::path &file, const std::string &name, int port, bool tls);
+Status writeAvahiService(
+    const std::filesystem::path &file, const std::string &name, int port, bool tls);
 
 } // namespace relicscan::station

@@ -19,25 +19,30 @@
 #include "station_config.h"
 #include "test_data.h"
 
-namespace relicscan::test {
-namespace {
+namespace relicscan::test
+{
+namespace
+{
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using namespace std::chrono_literals;
 using station::ArchiveSync;
 
-#define REQUIRE_RCLONE()                                                                                   \
-	if (station::findExecutable("rclone").empty())                                                     \
-	GTEST_SKIP() << "rclone is not installed (apt-get install rclone; scripts/setup-debian.sh does): " \
-			"the archive's tests need it"
+#define REQUIRE_RCLONE()                                                                           \
+	if (station::findExecutable("rclone").empty())                                             \
+	GTEST_SKIP()                                                                               \
+	    << "rclone is not installed (apt-get install rclone; scripts/setup-debian.sh does): "  \
+	       "the archive's tests need it"
 
 /* `rclone serve webdav|sftp ROOT` on a loopback port, as a child process of the test. */
 class RcloneServer
 {
-public:
+    public:
 	RcloneServer(std::string kind, fs::path root, fs::path work)
-		: kind_(std::move(kind)), root_(std::move(root)), work_(std::move(work))
+	    : kind_(std::move(kind))
+	    , root_(std::move(root))
+	    , work_(std::move(work))
 	{
 		fs::create_directories(root_);
 		port_ = freeLoopbackPort();
@@ -47,13 +52,15 @@ public:
 	bool start()
 	{
 		const std::string addr = "127.0.0.1:" + std::to_string(port_);
-		std::vector<std::string> args{station::findExecutable("rclone"), "serve", kind_, root_.string(), "--addr", addr,
-					      "--config", "/dev/null", "--cache-dir", (work_ / "server-cache").string()};
+		std::vector<std::string> args {station::findExecutable("rclone"), "serve", kind_,
+		    root_.string(), "--addr", addr, "--config", "/dev/null", "--cache-dir",
+		    (work_ / "server-cache").string()};
 		if (kind_ == "sftp")
 			args.insert(args.end(), {"--user", "relic", "--pass", "scan"});
 		pid_ = ::fork();
 		if (pid_ == 0) {
-			const int fd = ::open((work_ / (kind_ + "-server.log")).c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+			const int fd = ::open((work_ / (kind_ + "-server.log")).c_str(),
+			    O_WRONLY | O_CREAT | O_APPEND, 0644);
 			::dup2(fd, 1);
 			::dup2(fd, 2);
 			std::vector<char *> argv;
@@ -89,12 +96,14 @@ public:
 		const fs::path conf = work_ / (kind_ + "-rclone.conf");
 		std::ofstream c(conf);
 		if (kind_ == "webdav") {
-			c << "[site]\ntype = webdav\nurl = http://127.0.0.1:" << port_ << "\nvendor = other\n";
+			c << "[site]\ntype = webdav\nurl = http://127.0.0.1:" << port_
+			  << "\nvendor = other\n";
 		} else {
 			/* The password as rclone's config holds it: rclone obscure. */
 			std::string obscured;
 			{
-				const std::string cmd = station::findExecutable("rclone") + " obscure scan";
+				const std::string cmd
+				    = station::findExecutable("rclone") + " obscure scan";
 				FILE *p = ::popen(cmd.c_str(), "r");
 				char buf[256] = {};
 				if (p && std::fgets(buf, sizeof buf, p))
@@ -111,7 +120,7 @@ public:
 	}
 	const fs::path &root() const { return root_; }
 
-private:
+    private:
 	std::string kind_;
 	fs::path root_, work_;
 	int port_ = 0;
@@ -135,9 +144,12 @@ std::vector<std::string> makeScans(const fs::path &state, int count, size_t byte
 			c = static_cast<char>(rng());
 		std::ofstream(staged->file("cloud.ply"), std::ios::binary) << cloud;
 		std::ofstream(staged->file("notes.txt")) << "scan " << i << "\n";
-		EXPECT_TRUE(staged->commit({{"id", id}, {"status", "complete"}, {"started", "2026-12-24T05:00:0" + std::to_string(i) + "Z"},
-					    {"find", {{"site", "KH"}, {"context", std::to_string(1000 + i)}}}})
-				    .ok());
+		EXPECT_TRUE(
+		    staged
+			->commit({{"id", id}, {"status", "complete"},
+			    {"started", "2026-12-24T05:00:0" + std::to_string(i) + "Z"},
+			    {"find", {{"site", "KH"}, {"context", std::to_string(1000 + i)}}}})
+			.ok());
 		ids.push_back(id);
 	}
 	return ids;
@@ -153,14 +165,17 @@ void expectArchivedBag(const fs::path &remoteRoot, const fs::path &state, const 
 	for (const char *name : {"cloud.ply", "notes.txt", "manifest.json"}) {
 		if (!fs::exists(scan / name))
 			continue; // freed
-		EXPECT_EQ(sha256Hex(readFile(bag / "data" / name)), sha256Hex(readFile(scan / name))) << id << "/" << name;
+		EXPECT_EQ(
+		    sha256Hex(readFile(bag / "data" / name)), sha256Hex(readFile(scan / name)))
+		    << id << "/" << name;
 	}
 	const std::string info = readFile(bag / "bag-info.txt");
 	EXPECT_NE(info.find("External-Identifier: " + id + "\n"), std::string::npos) << info;
 	EXPECT_NE(info.find("Find-context: "), std::string::npos) << info;
 }
 
-station::StationConfig archiveConfig(const fs::path &state, const fs::path &rcloneConf, const std::string &bwlimit)
+station::StationConfig archiveConfig(
+    const fs::path &state, const fs::path &rcloneConf, const std::string &bwlimit)
 {
 	station::StationConfig c;
 	c.storage.stateDir = state;
@@ -199,7 +214,8 @@ TEST(Archive, EveryScanArrivesAsAValidBagAndOnlyAfterItsChecksumsMatch)
 	 * earlier life): WebDAV gives rclone no checksum, so copy --checksum takes it for whole by
 	 * its size. Only the read-back catches it; the scan is sent again, every file. */
 	fs::create_directories(remoteBase / ids[1] / "data");
-	std::ofstream(remoteBase / ids[1] / "data" / "cloud.ply", std::ios::binary) << std::string(200'000, 'x');
+	std::ofstream(remoteBase / ids[1] / "data" / "cloud.ply", std::ios::binary)
+	    << std::string(200'000, 'x');
 
 	station::ScanStore store;
 	ASSERT_TRUE(store.open(state).ok());
@@ -207,29 +223,33 @@ TEST(Archive, EveryScanArrivesAsAValidBagAndOnlyAfterItsChecksumsMatch)
 	ASSERT_TRUE(sync.start().ok());
 	bool sawFailure = false;
 	ASSERT_TRUE(waitFor(
-		[&] {
-			int archived = 0;
-			for (const auto &id : ids) {
-				const json s = sync.stateOf(id);
-				if (s.is_object() && s["state"] == "failed") {
-					sawFailure = true;
-					EXPECT_EQ(id, ids[1]) << s.dump();
-					EXPECT_NE(s.value("reason", "").find("cloud.ply's SHA-256 on the remote"), std::string::npos)
-						<< s.dump();
-				}
-				archived += s.is_object() && s["state"] == "archived";
-			}
-			return archived == 3;
-		},
-		60s))
-		<< sync.status().dump();
+	    [&] {
+		    int archived = 0;
+		    for (const auto &id : ids) {
+			    const json s = sync.stateOf(id);
+			    if (s.is_object() && s["state"] == "failed") {
+				    sawFailure = true;
+				    EXPECT_EQ(id, ids[1]) << s.dump();
+				    EXPECT_NE(s.value("reason", "")
+						  .find("cloud.ply's SHA-256 on the remote"),
+					std::string::npos)
+					<< s.dump();
+			    }
+			    archived += s.is_object() && s["state"] == "archived";
+		    }
+		    return archived == 3;
+	    },
+	    60s))
+	    << sync.status().dump();
 	sync.stop();
 	EXPECT_TRUE(sawFailure) << "the torn copy was taken for archived";
 	for (const auto &id : ids)
 		expectArchivedBag(remoteBase, state, id);
 	const std::string info = readFile(remoteBase / ids[0] / "bag-info.txt");
 	EXPECT_NE(info.find("Source-Organization: Khirbet Survey\n"), std::string::npos) << info;
-	EXPECT_NE(info.find("Internal-Sender-Identifier: station-a/" + ids[0] + "\n"), std::string::npos) << info;
+	EXPECT_NE(
+	    info.find("Internal-Sender-Identifier: station-a/" + ids[0] + "\n"), std::string::npos)
+	    << info;
 	/* The queue on disk says so, and nothing is left of the bags in the state dir. */
 	std::map<std::string, station::ArchiveRecord> q;
 	ASSERT_TRUE(station::loadArchiveQueue(state / "archive" / "queue.json", q).ok());
@@ -262,17 +282,18 @@ TEST(Archive, FreeArchivedRemovesOnlyArchivedScans)
 	ArchiveSync sync(store, c);
 	ASSERT_TRUE(sync.start().ok());
 	ASSERT_TRUE(waitFor(
-		[&] {
-			int gone = 0;
-			for (const auto &id : ids)
-				if (!store.exists(id)) {
-					EXPECT_EQ(sync.stateOf(id).value("state", ""), "archived") << id << " removed unarchived";
-					++gone;
-				}
-			return gone == 3;
-		},
-		60s))
-		<< sync.status().dump();
+	    [&] {
+		    int gone = 0;
+		    for (const auto &id : ids)
+			    if (!store.exists(id)) {
+				    EXPECT_EQ(sync.stateOf(id).value("state", ""), "archived")
+					<< id << " removed unarchived";
+				    ++gone;
+			    }
+		    return gone == 3;
+	    },
+	    60s))
+	    << sync.status().dump();
 	sync.stop();
 	for (const auto &id : ids)
 		expectArchivedBag(server.root() / "dig-2026" / "station-a", state, id);
@@ -296,27 +317,29 @@ TEST(Archive, AServerKilledMidTransferIsRetriedUntilEveryBagIsWhole)
 	ArchiveSync sync(store, archiveConfig(state, server.writeClientConfig(), "300k"));
 	ASSERT_TRUE(sync.start().ok());
 	ASSERT_TRUE(waitFor(
-		[&] {
-			const json s = sync.stateOf(ids[0]);
-			return s.is_object() && s["state"] == "sending" && s.contains("progress") &&
-			       s["progress"].value("phase", "") == "payload" && s["progress"].value("bytes", 0) > 100'000;
-		},
-		30s))
-		<< sync.status().dump();
+	    [&] {
+		    const json s = sync.stateOf(ids[0]);
+		    return s.is_object() && s["state"] == "sending" && s.contains("progress")
+			&& s["progress"].value("phase", "") == "payload"
+			&& s["progress"].value("bytes", 0) > 100'000;
+	    },
+	    30s))
+	    << sync.status().dump();
 	server.stop();
-	ASSERT_TRUE(waitFor([&] { return sync.stateOf(ids[0]).value("state", "") == "failed"; }, 60s))
-		<< sync.status().dump();
+	ASSERT_TRUE(
+	    waitFor([&] { return sync.stateOf(ids[0]).value("state", "") == "failed"; }, 60s))
+	    << sync.status().dump();
 	const json failed = sync.stateOf(ids[0]);
 	EXPECT_FALSE(failed.value("reason", "").empty()) << failed.dump();
 	std::this_thread::sleep_for(1500ms); // an outage of more than one backoff
 	ASSERT_TRUE(server.start());
 	ASSERT_TRUE(waitFor(
-		[&] {
-			return sync.stateOf(ids[0]).value("state", "") == "archived" &&
-			       sync.stateOf(ids[1]).value("state", "") == "archived";
-		},
-		60s))
-		<< sync.status().dump();
+	    [&] {
+		    return sync.stateOf(ids[0]).value("state", "") == "archived"
+			&& sync.stateOf(ids[1]).value("state", "") == "archived";
+	    },
+	    60s))
+	    << sync.status().dump();
 	sync.stop();
 	const fs::path remoteBase = server.root() / "dig-2026" / "station-a";
 	for (const auto &id : ids)
@@ -340,11 +363,14 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 	ASSERT_TRUE(server.start());
 	DaemonOptions o;
 	o.stateDir = state;
-	/* Mock devices: no scan is taken here, and the virtual rig would calibrate itself meanwhile. */
+	/* Mock devices: no scan is taken here, and the virtual rig would calibrate itself
+	 * meanwhile. */
 	o.drivers = "turntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock\"\n";
-	o.extraConfig = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \"" +
-			server.writeClientConfig().string() +
-			"\"\nbwlimit = \"400k\"\nretry_min_s = 1\nretry_max_s = 2\nsource_organization = \"Khirbet Survey\"\n";
+	o.extraConfig
+	    = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \""
+	    + server.writeClientConfig().string()
+	    + "\"\nbwlimit = \"400k\"\nretry_min_s = 1\nretry_max_s = 2\nsource_organization = "
+	      "\"Khirbet Survey\"\n";
 	auto scans = [](Daemon &d) {
 		auto r = d.client()->Get("/api/v1/scans", d.auth());
 		return r && r->status == 200 ? json::parse(r->body)["scans"] : json::array();
@@ -362,13 +388,14 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 		/* The scan being sent (the oldest not archived), well into its payload. */
 		const std::string target = ids[life];
 		ASSERT_TRUE(waitFor(
-			[&] {
-				const json a = stateOf(*d, target);
-				return a.is_object() && a["state"] == "sending" && a.contains("progress") &&
-				       a["progress"].value("bytes", 0) > 100'000;
-			},
-			60s))
-			<< scans(*d).dump() << d->log();
+		    [&] {
+			    const json a = stateOf(*d, target);
+			    return a.is_object() && a["state"] == "sending"
+				&& a.contains("progress")
+				&& a["progress"].value("bytes", 0) > 100'000;
+		    },
+		    60s))
+		    << scans(*d).dump() << d->log();
 		const json st = d->status();
 		EXPECT_EQ(st["archive"]["current"], target) << st.dump();
 		d->kill9();
@@ -376,26 +403,29 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 		std::this_thread::sleep_for(300ms);
 		for (const auto &e : fs::directory_iterator("/proc")) {
 			const std::string cmdline = readFile(e.path() / "cmdline");
-			EXPECT_EQ(cmdline.find(state.string() + "/scans/" + target), std::string::npos)
-				<< "an rclone of the killed daemon still runs: " << e.path();
+			EXPECT_EQ(
+			    cmdline.find(state.string() + "/scans/" + target), std::string::npos)
+			    << "an rclone of the killed daemon still runs: " << e.path();
 		}
 	}
 	auto d = std::make_unique<Daemon>(o);
 	std::string error;
 	ASSERT_TRUE(d->start(error)) << error;
 	ASSERT_TRUE(waitFor(
-		[&] {
-			int archived = 0;
-			for (const json &s : scans(*d))
-				archived += s["archive"].is_object() && s["archive"]["state"] == "archived";
-			return archived == 3;
-		},
-		90s))
-		<< scans(*d).dump() << d->log();
+	    [&] {
+		    int archived = 0;
+		    for (const json &s : scans(*d))
+			    archived
+				+= s["archive"].is_object() && s["archive"]["state"] == "archived";
+		    return archived == 3;
+	    },
+	    90s))
+	    << scans(*d).dump() << d->log();
 	const std::string log = d->log(); // every life's, appended
 	for (const auto &id : ids) {
 		size_t n = 0;
-		for (size_t at = 0; (at = log.find(id + " archived:", at)) != std::string::npos; ++at)
+		for (size_t at = 0; (at = log.find(id + " archived:", at)) != std::string::npos;
+		     ++at)
 			++n;
 		EXPECT_EQ(n, 1u) << id << " archived " << n << " times:\n" << log;
 		expectArchivedBag(server.root() / "dig-2026" / "station-a", state, id);
@@ -416,8 +446,10 @@ TEST(DaemonArchive, TwentyScansAt1MBpsThroughTwoOutages)
 	DaemonOptions o;
 	o.stateDir = state;
 	o.drivers = "turntable = \"mock\"\ncamera = \"mock\"\nprojector = \"mock\"\n";
-	o.extraConfig = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \"" +
-			server.writeClientConfig().string() + "\"\nbwlimit = \"1M\"\nretry_min_s = 1\nretry_max_s = 2\n";
+	o.extraConfig
+	    = "[archive]\nenabled = true\nremote = \"site:dig-2026/station-a\"\nrclone_config = \""
+	    + server.writeClientConfig().string()
+	    + "\"\nbwlimit = \"1M\"\nretry_min_s = 1\nretry_max_s = 2\n";
 	Daemon d(o);
 	std::string error;
 	ASSERT_TRUE(d.start(error)) << error;
@@ -433,32 +465,37 @@ TEST(DaemonArchive, TwentyScansAt1MBpsThroughTwoOutages)
 	};
 	const auto t0 = std::chrono::steady_clock::now();
 	for (int outage : {4, 12}) {
-		/* While the scan after the first `outage` ones is on its way (in any of its phases: at
-		 * 1 MB/s its payload takes 0.3 s, less than rclone's stats interval). */
+		/* While the scan after the first `outage` ones is on its way (in any of its phases:
+		 * at 1 MB/s its payload takes 0.3 s, less than rclone's stats interval). */
 		ASSERT_TRUE(waitFor(
-			[&] {
-				for (const json &s : scans())
-					if (s["id"] == ids[outage] && s["archive"].is_object() && s["archive"]["state"] == "sending")
-						return true;
-				return false;
-			},
-			90s))
-			<< scans().dump();
+		    [&] {
+			    for (const json &s : scans())
+				    if (s["id"] == ids[outage] && s["archive"].is_object()
+					&& s["archive"]["state"] == "sending")
+					    return true;
+			    return false;
+		    },
+		    90s))
+		    << scans().dump();
 		server.stop();
 		ASSERT_TRUE(waitFor([&] { return count("failed") > 0; }, 30s)) << scans().dump();
 		std::this_thread::sleep_for(2s);
 		ASSERT_TRUE(server.start());
 	}
-	ASSERT_TRUE(waitFor([&] { return count("archived") == 20; }, 120s)) << scans().dump() << d.log();
-	const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+	ASSERT_TRUE(waitFor([&] { return count("archived") == 20; }, 120s))
+	    << scans().dump() << d.log();
+	const double seconds
+	    = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 	const std::string log = d.log();
 	std::set<std::string> folders;
 	for (const auto &e : fs::directory_iterator(server.root() / "dig-2026" / "station-a"))
 		folders.insert(e.path().filename());
-	EXPECT_EQ(folders, std::set<std::string>(ids.begin(), ids.end())) << "lost or extra bags on the remote";
+	EXPECT_EQ(folders, std::set<std::string>(ids.begin(), ids.end()))
+	    << "lost or extra bags on the remote";
 	for (const auto &id : ids) {
 		size_t n = 0;
-		for (size_t at = 0; (at = log.find(id + " archived:", at)) != std::string::npos; ++at)
+		for (size_t at = 0; (at = log.find(id + " archived:", at)) != std::string::npos;
+		     ++at)
 			++n;
 		EXPECT_EQ(n, 1u) << id;
 		expectArchivedBag(server.root() / "dig-2026" / "station-a", state, id);
@@ -466,8 +503,9 @@ TEST(DaemonArchive, TwentyScansAt1MBpsThroughTwoOutages)
 	size_t failures = 0;
 	for (size_t at = 0; (at = log.find("not archived (attempt", at)) != std::string::npos; ++at)
 		++failures;
-	std::printf("20 scans of 300 kB at 1M with two outages: all archived in %.1f s, %zu failed attempts\n", seconds,
-		    failures);
+	std::printf("20 scans of 300 kB at 1M with two outages: all archived in %.1f s, %zu failed "
+		    "attempts\n",
+	    seconds, failures);
 	EXPECT_GE(failures, 2u);
 	EXPECT_EQ(d.terminate(), 0);
 }
