@@ -358,7 +358,7 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 	REQUIRE_RCLONE();
 	TempDir tmp;
 	const fs::path state = tmp.path() / "state";
-	const auto ids = makeScans(state, 3, 500'000);
+	const auto ids = makeScans(state, 3, 800'000);
 	RcloneServer server("webdav", tmp.path() / "remote", tmp.path());
 	ASSERT_TRUE(server.start());
 	DaemonOptions o;
