@@ -9,6 +9,7 @@
 #include <random>
 #include <regex>
 #include <set>
+#include <sstream>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -398,6 +399,21 @@ TEST(DaemonArchive, Kill9MidTransferLosesNothingAndRepeatsNothing)
 		    << scans(*d).dump() << d->log();
 		const json st = d->status();
 		EXPECT_EQ(st["archive"]["current"], target) << st.dump();
+		/* The rclone sending it runs at nice 19 (the scan's own work comes first). */
+		int rclones = 0;
+		for (const auto &e : fs::directory_iterator("/proc")) {
+			const std::string cmdline = readFile(e.path() / "cmdline");
+			if (cmdline.find("rclone") == std::string::npos ||
+			    cmdline.find(state.string() + "/archive/cache") == std::string::npos)
+				continue;
+			std::istringstream stat(readFile(e.path() / "stat"));
+			std::string field;
+			for (int i = 0; i < 19 && stat >> field; ++i) {
+			} // field 19: nice (the command's name holds no space here)
+			EXPECT_EQ(field, "19") << e.path();
+			++rclones;
+		}
+		EXPECT_EQ(rclones, 1);
 		d->kill9();
 		/* The rclone it ran went with it (PR_SET_PDEATHSIG). */
 		std::this_thread::sleep_for(300ms);
