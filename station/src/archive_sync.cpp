@@ -322,8 +322,17 @@ Status ArchiveSync::start()
 		return {StatusCode::IoError,
 		    "cannot create " + (dir_ / "bags").string() + ": " + ec.message()};
 	std::map<std::string, ArchiveRecord> q;
-	if (Status st = loadArchiveQueue(queueFile_, q); !st.ok())
-		return st;
+	if (Status st = loadArchiveQueue(queueFile_, q); !st.ok()) {
+		/* Never torn by a crash (written whole); a damaged disk's: kept aside, every stored
+		 * scan queued again (rclone copy --checksum skips what is on the remote already). */
+		const fs::path aside = queueFile_.string() + ".unreadable";
+		fs::rename(queueFile_, aside, ec);
+		if (ec)
+			return {StatusCode::IoError, st.message() + "; cannot move it aside: " + ec.message()};
+		logger()->error("{}; kept as {}, every scan not on the remote will be sent again", st.message(),
+				aside.string());
+		q.clear();
+	}
 	int resumed = 0;
 	for (auto &[id, r] : q)
 		if (r.state == ArchiveState::Sending) {

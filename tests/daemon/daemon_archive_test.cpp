@@ -265,6 +265,31 @@ TEST(Archive, EveryScanArrivesAsAValidBagAndOnlyAfterItsChecksumsMatch)
 		EXPECT_TRUE(store.verify(id).ok()) << id;
 }
 
+/* A queue file that does not read (a damaged disk: a crash never tears it) is kept aside and every
+ * stored scan queued again, rather than the daemon refusing to start. */
+TEST(Archive, AnUnreadableQueueIsKeptAsideAndTheScansQueuedAgain)
+{
+	TempDir tmp;
+	const fs::path state = tmp.path() / "state";
+	const auto ids = makeScans(state, 2, 1000);
+	fs::create_directories(state / "archive");
+	std::ofstream(state / "archive" / "queue.json") << "{\"version\": 1, \"sc";
+	station::ScanStore store;
+	ASSERT_TRUE(store.open(state).ok());
+	/* A remote nobody answers: the scans stay queued or fail, they are not archived. */
+	std::ofstream(tmp.path() / "rclone.conf") << "[site]\ntype = webdav\nurl = http://127.0.0.1:1\n";
+	ArchiveSync sync(store, archiveConfig(state, tmp.path() / "rclone.conf", "off"));
+	ASSERT_TRUE(sync.start().ok());
+	EXPECT_EQ(readFile(state / "archive" / "queue.json.unreadable"), "{\"version\": 1, \"sc");
+	EXPECT_TRUE(waitFor([&] { return sync.stateOf(ids[0]).is_object() && sync.stateOf(ids[1]).is_object(); }, 10s));
+	sync.stop();
+	std::map<std::string, station::ArchiveRecord> q;
+	ASSERT_TRUE(station::loadArchiveQueue(state / "archive" / "queue.json", q).ok());
+	EXPECT_EQ(q.size(), 2u);
+	for (const auto &[id, r] : q)
+		EXPECT_NE(r.state, station::ArchiveState::Archived) << id;
+}
+
 /* [storage] free_archived with a disk that never has min_free_mb free: every scan goes, but never
  * before it is archived. */
 TEST(Archive, FreeArchivedRemovesOnlyArchivedScans)
