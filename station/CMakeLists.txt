@@ -20,11 +20,13 @@ add_library(relicscan_station
 	src/http_connection.cpp
 	src/cmd_daemon.cpp
 	src/bagit.cpp
+	src/find_record.cpp
+	src/cmd_labels.cpp
 	src/cmd_export.cpp)
 add_library(relicscan::station ALIAS relicscan_station)
 target_include_directories(relicscan_station PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relicscan_station PUBLIC relicscan::core relicscan::drivers relicscan::sim CLI11::CLI11
-	PRIVATE opencv_core tomlplusplus::tomlplusplus OpenSSL::Crypto LibArchive::LibArchive)
+	PRIVATE opencv_core opencv_imgproc opencv_objdetect opencv_wechat_qrcode tomlplusplus::tomlplusplus OpenSSL::Crypto LibArchive::LibArchive)
 target_include_directories(relicscan_station SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # The daemon: cpp-httplib (Debian builds it as a library, with OpenSSL: its pkg-config flags must
 # be the ones the library was built with), libsystemd (sd_notify, the watchdog).

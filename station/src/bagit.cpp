@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "find_record.h"
 #include "relicscan/common/atomic_dir.h"
 #include "scan_store.h"
 
@@ -114,10 +115,18 @@ BagInfo scanBagInfo(const fs::path &scan, const std::string &organization)
 	if (m.is_object()) {
 		if (m.contains("started") && m["started"].is_string())
 			info.emplace_back("Scan-Date", m["started"].get<std::string>());
-		if (m.contains("find") && m["find"].is_object())
-			for (const auto &[k, v] : m["find"].items())
-				if (v.is_string())
-					info.emplace_back("Find-" + k, v.get<std::string>());
+	}
+	/* The find's record (find.json, find_record.h): its fields and how often it was edited. */
+	RecordFile record;
+	if (readRecord(scan, record).ok() && record.present) {
+		static const std::pair<const char *, const char *> kLabels[] = {
+		    {"site", "Find-Site"}, {"trench", "Find-Trench"}, {"context", "Find-Context"},
+		    {"find", "Find-Number"}, {"material", "Find-Material"}, {"operator", "Scan-Operator"},
+		    {"notes", "Find-Notes"}};
+		for (const auto &[field, label] : kLabels)
+			if (record.record.count(field))
+				info.emplace_back(label, record.record.at(field));
+		info.emplace_back("Find-Record-Edits", std::to_string(record.log.size()));
 	}
 	return info;
 }

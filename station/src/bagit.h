@@ -33,8 +33,9 @@ struct BagPlan {
 };
 
 /* bag-info.txt's labels of a stored scan: Source-Organization (when given), External-Identifier
- * (the scan's id), Scan-Date (its manifest's "started") and the find's record when its manifest
- * carries one ("find": {label: value} as Find-<label>). */
+ * (the scan's id), Scan-Date (its manifest's "started") and the find's record when the scan has
+ * one (find.json: Find-Site, Find-Trench, Find-Context, Find-Number, Find-Material, Scan-Operator,
+ * Find-Notes for the fields set, and Find-Record-Edits, the number of edits in its log). */
 BagInfo scanBagInfo(const std::filesystem::path &scanDir, const std::string &organization);
 
 /* Today's date in UTC, YYYY-MM-DD (Bagging-Date). */

@@ -59,7 +59,9 @@ const std::vector<std::pair<std::string, std::string>> kSecurityHeaders = {
 bool takesBody(const std::string &method, const std::string &path)
 {
 	static const std::regex kPost(R"(/api/v1/(scans|scans/current/cancel|scans/\d{8}-\d{6}-\d{2}/unfold|calibration|calibration/continue))");
-	return method == "POST" && std::regex_match(path, kPost);
+	static const std::regex kPatch(R"(/api/v1/scans/\d{8}-\d{6}-\d{2})");
+	return (method == "POST" && std::regex_match(path, kPost)) ||
+	       (method == "PATCH" && std::regex_match(path, kPatch)); // the find's record
 }
 
 
@@ -230,6 +232,19 @@ bool parseBody(const httplib::Request &req, json &out, std::string &error)
 		error = "the body must be a JSON object";
 		return false;
 	}
+	return true;
+}
+
+/* The find's record fields of a body (find_record.h's checks), "" kept (a PATCH clears with it). */
+bool recordFromBody(const json &body, FindRecord &out, std::string &error)
+{
+	FindRecord fields;
+	if (Status st = recordFieldsFromJson(body, fields); !st.ok()) {
+		error = st.message();
+		return false;
+	}
+	for (const auto &[k, v] : fields)
+		out[k] = v;
 	return true;
 }
 
@@ -431,7 +446,8 @@ void HttpApi::Impl::serveFile(httplib::Response &res, const StoredFile &f, const
 	}
 	const std::string etag = "\"" + f.sha256 + "\"";
 	res.set_header("ETag", etag);
-	res.set_header("Cache-Control", "private, max-age=31536000, immutable"); // stored files never change
+	/* Stored files never change, but for the find's record (its edits). */
+	res.set_header("Cache-Control", f.path.filename() == kRecordFileName ? "no-cache" : "private, max-age=31536000, immutable");
 	if (req.get_header_value("If-None-Match") == etag) {
 		res.status = 304;
 		return;
@@ -666,9 +682,11 @@ void HttpApi::Impl::routes()
 		json body;
 		std::string error;
 		ScanRequest r;
-		if (!parseBody(req, body, error) || !onlyKnownFields(body, {"views", "rows", "cols"}, error) ||
+		if (!parseBody(req, body, error) ||
+		    !onlyKnownFields(body, {"views", "rows", "cols", "site", "trench", "context", "find", "material",
+					    "operator", "notes"}, error) ||
 		    !bodyInt(body, "views", r.views, error) || !bodyInt(body, "rows", r.rows, error) ||
-		    !bodyInt(body, "cols", r.cols, error)) {
+		    !bodyInt(body, "cols", r.cols, error) || !recordFromBody(body, r.record, error)) {
 			sendError(res, 400, "invalid_request", error);
 			return;
 		}
@@ -676,16 +694,90 @@ void HttpApi::Impl::routes()
 	});
 	s.Post("/api/v1/scans/current/cancel",
 	       [this](const httplib::Request &, httplib::Response &res) { sendReply(res, station.cancel()); });
-	s.Get("/api/v1/scans", [this](const httplib::Request &, httplib::Response &res) {
+	s.Get("/api/v1/scans", [this](const httplib::Request &req, httplib::Response &res) {
+		/* ?find=...&context=...: the scans whose record has that find number / context. */
+		std::string error;
+		json query = json::object();
+		for (const char *f : {"find", "context"})
+			if (req.has_param(f))
+				query[f] = req.get_param_value(f);
+		FindRecord filter;
+		for (const auto &[key, value] : req.params)
+			if (key != "find" && key != "context")
+				error = "unknown query parameter \"" + key.substr(0, 40) + "\" (find, context)";
+		if (error.empty() && !recordFromBody(query, filter, error))
+			error = "query: " + error;
+		if (!error.empty()) {
+			sendError(res, 400, "invalid_request", error);
+			return;
+		}
 		json list = json::array();
-		for (const ScanSummary &sc : station.store().list())
+		for (const ScanSummary &sc : station.store().list()) {
+			RecordFile rf;
+			(void)readRecord(station.store().scanDir(sc.id), rf);
+			bool keep = true;
+			for (const auto &[f, v] : filter)
+				keep = keep && rf.record.count(f) && rf.record.at(f) == v;
+			if (!keep)
+				continue;
 			list.push_back({{"id", sc.id},
 					{"status", sc.status},
 					{"started", sc.started},
 					{"points", sc.points},
+					{"record", recordJson(rf.record)},
+					{"edits", rf.log.size()},
 					{"thumbnail", sc.hasUnfolded ? json("/api/v1/scans/" + sc.id + "/files/unfolded.png")
 								     : json(nullptr)}});
+		}
 		sendJson(res, 200, {{"scans", list}});
+	});
+	/* The find's record (find_record.h): read, edit (each change logged), the last used, a label. */
+	s.Get("/api/v1/scans/" + id + "/record", [this](const httplib::Request &req, httplib::Response &res) {
+		const std::string sid = req.matches[1];
+		RecordFile rf;
+		if (!station.store().exists(sid)) {
+			sendError(res, 404, "not_found", "no scan " + sid);
+			return;
+		}
+		if (Status st = readRecord(station.store().scanDir(sid), rf); !st.ok()) {
+			sendError(res, 500, "storage", "scan " + sid + ": " + st.message());
+			return;
+		}
+		json body = recordFileJson(rf);
+		body["id"] = sid;
+		sendJson(res, 200, body);
+	});
+	s.Patch("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+		json body;
+		std::string error, by;
+		FindRecord changes;
+		if (!parseBody(req, body, error) ||
+		    !onlyKnownFields(body, {"site", "trench", "context", "find", "material", "operator", "notes", "by"},
+				     error) ||
+		    !bodyString(body, "by", by, error) || !recordFromBody(body, changes, error)) {
+			sendError(res, 400, "invalid_request", error);
+			return;
+		}
+		if (by.size() > recordFieldLimit("operator")) {
+			sendError(res, 400, "invalid_request", "by is longer than 120 characters");
+			return;
+		}
+		if (changes.empty()) {
+			sendError(res, 400, "invalid_request", "nothing to change: give one of site, trench, context, find, "
+							       "material, operator, notes");
+			return;
+		}
+		if (by.empty())
+			by = changes.count("operator") ? changes["operator"] : station.lastUsedRecord()["operator"];
+		if (by.empty())
+			by = "unknown";
+		sendReply(res, station.editRecord(req.matches[1], changes, by));
+	});
+	s.Get("/api/v1/record/last", [this](const httplib::Request &, httplib::Response &res) {
+		sendJson(res, 200, {{"record", recordJson(station.lastUsedRecord())}});
+	});
+	s.Post("/api/v1/label/read", [this](const httplib::Request &, httplib::Response &res) {
+		sendReply(res, station.readLabel());
 	});
 	s.Get("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
 		json m;

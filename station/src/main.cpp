@@ -49,5 +49,6 @@ int main(int argc, char **argv)
 		addModuleCommand(app, "daemon", kDaemonSummary, argc, argv, exitCode);
 		addModuleCommand(app, "token", kTokenSummary, argc, argv, exitCode);
 		addModuleCommand(app, "export", kExportSummary, argc, argv, exitCode);
+		addModuleCommand(app, "labels", kLabelsSummary, argc, argv, exitCode);
 	});
 }

@@ -200,6 +200,8 @@ Status Station::start()
 		return st;
 	for (const std::string &left : store_.removedLeftovers())
 		log->warn("removed an unfinished write from an earlier run: {}", left);
+	if (const int n = recoverRecordEdits(config_.storage.stateDir / "scans"); n > 0)
+		log->warn("finished or undid the interrupted record edits of {} scan(s)", n);
 
 	Devices &d = *devices_;
 	const StationConfig::Drivers &dc = config_.drivers;
@@ -552,6 +554,8 @@ StationReply Station::startScan(const ScanRequest &request)
 		if (stationBusy(state_))
 			return reply(409, "busy", std::string("the station is busy: ") + stationStateName(state_) +
 							  (job_.is_object() ? " " + job_.value("id", std::string()) : ""));
+		if (readingLabel_)
+			return reply(409, "busy", "the station is reading a label");
 		if (!hasCalibration_)
 			return reply(503, "no_calibration",
 				     "the station has no calibration: calibrate it first (POST /api/v1/calibration)");
@@ -571,9 +575,15 @@ StationReply Station::startScan(const ScanRequest &request)
 			{"percent", 0.0}, {"started", isoNow()}};
 		ledFault_ = false;
 	}
+	ScanRequest withRecord = request;
+	for (const auto &[field, value] : loadLastUsed(config_.storage.stateDir))
+		if (!withRecord.record.count(field))
+			withRecord.record[field] = value;
+	if (Status st = saveLastUsed(config_.storage.stateDir, withRecord.record); !st.ok())
+		log::category("station")->warn("cannot remember the last site, trench and operator: {}", st.message());
 	if (jobThread_.joinable())
 		jobThread_.join(); // the previous job's thread, already finished
-	jobThread_ = std::thread([this, id, request] { runScan(id, request); });
+	jobThread_ = std::thread([this, id, withRecord] { runScan(id, withRecord); });
 	setState(StationState::Homing, "homing");
 	StationReply r = reply(202);
 	r.id = id;
@@ -685,6 +695,12 @@ void Station::runScan(std::string id, ScanRequest request)
 	manifest["finished"] = isoNow();
 	json written;
 	const auto tCommit = Clock::now();
+	Status recorded = writeNewRecord(staged->path(), request.record, startedIso);
+	if (!recorded.ok()) {
+		staged.reset();
+		finishJob(recorded, "scan");
+		return;
+	}
 	if (Status st = staged->commit(std::move(manifest), &written); !st.ok()) {
 		staged.reset();
 		finishJob(st, "scan");
@@ -710,6 +726,8 @@ StationReply Station::startCalibration()
 			return reply(503, "stopping", "the station is shutting down");
 		if (stationBusy(state_))
 			return reply(409, "busy", std::string("the station is busy: ") + stationStateName(state_));
+		if (readingLabel_)
+			return reply(409, "busy", "the station is reading a label");
 		state_ = StationState::Calibrating;
 		cancel_ = false;
 		waitingPlacement_ = false;
@@ -1318,6 +1336,119 @@ Status Station::reload(const StationConfig &next)
 	config_.storage.renderQuotaMb = next.storage.renderQuotaMb;
 	config_.source = next.source;
 	return {};
+}
+
+/* ---- the find's record ------------------------------------------------------------------- */
+
+StationReply Station::editRecord(const std::string &id, const FindRecord &changes, const std::string &by)
+{
+	{
+		std::lock_guard lock(mutex_);
+		if (currentScan_ == id && stationBusy(state_))
+			return reply(409, "busy", "scan " + id + " is being written: edit its record when it is stored");
+	}
+	if (!store_.exists(id))
+		return reply(404, "not_found", "no scan " + id);
+	RecordFile file;
+	if (Status st = station::editRecord(store_.scanDir(id), changes, by, isoNow(), file); !st.ok())
+		return reply(st.code() == StatusCode::BadInput ? 400 : 500, st.code() == StatusCode::BadInput ? "invalid_field" : "storage",
+			     st.message());
+	if (Status st = saveLastUsed(config_.storage.stateDir, changes); !st.ok())
+		log::category("station")->warn("cannot remember the last site, trench and operator: {}", st.message());
+	emit("record", {{"id", id}, {"record", recordJson(file.record)}, {"edits", file.log.size()}});
+	StationReply r = reply(200);
+	r.id = id;
+	r.body = recordFileJson(file);
+	r.body["id"] = id;
+	return r;
+}
+
+FindRecord Station::lastUsedRecord() const
+{
+	return loadLastUsed(config_.storage.stateDir);
+}
+
+StationReply Station::readLabel()
+{
+	{
+		std::lock_guard lock(mutex_);
+		if (stopping_)
+			return reply(503, "stopping", "the station is shutting down");
+		if (stationBusy(state_) || readingLabel_)
+			return reply(409, "busy", std::string("the station is busy: ") +
+							  (readingLabel_ ? "reading a label" : stationStateName(state_)));
+		if (!devices_->camera || !devices_->projector)
+			return reply(503, "no_camera", "the station has no camera");
+		readingLabel_ = true;
+	}
+	Devices &d = *devices_;
+	Status st;
+	auto failed = [](const drivers::Device &device, const char *what, int e) {
+		std::string m = std::string(what) + drivers::errorName(e);
+		if (!device.lastError().empty())
+			m += ": " + device.lastError();
+		return Status{StatusCode::IoError, m};
+	};
+	bool projOpen = false, camOpen = false;
+	sl::Image grey;
+	if (int e = d.projector->open(); e < 0)
+		st = failed(*d.projector, "projector: open failed: ", e);
+	else
+		projOpen = true;
+	if (st.ok()) {
+		if (int e = d.camera->open(d.cameraFormat); e < 0)
+			st = failed(*d.camera, "camera: open failed: ", e);
+		else if (camOpen = true; (e = d.camera->start()) < 0)
+			st = failed(*d.camera, "camera: start failed: ", e);
+	}
+	if (st.ok()) {
+		/* The projector's white lights the label. */
+		const sl::Image white = d.patterns.render(d.patterns.indexOf(sl::FrameKind::White));
+		const drivers::ImageView iv{static_cast<uint32_t>(white.width), static_cast<uint32_t>(white.height),
+					    drivers::PixelFormat::Grey8, static_cast<uint32_t>(white.width), white.data.data()};
+		int64_t shownAt = 0;
+		drivers::Frame f;
+		if (int e = d.projector->show(iv, shownAt); e < 0)
+			st = {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
+		else if ((e = d.camera->grab(shownAt, 5'000'000'000, f)) < 0)
+			st = {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
+		else if (f.format != drivers::PixelFormat::Rgb8 && f.format != drivers::PixelFormat::Grey8)
+			st = {StatusCode::IoError, "camera: a label is read from grey or RGB frames only"};
+		else {
+			grey = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
+			const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+			for (uint32_t y = 0; y < f.height; ++y) {
+				const uint8_t *src = f.row(y);
+				uint8_t *dst = grey.row(static_cast<int>(y));
+				for (uint32_t x = 0; x < f.width; ++x)
+					dst[x] = rgb ? static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] +
+									     114u * src[3 * x + 2] + 500u) / 1000u)
+						     : src[x];
+			}
+		}
+	}
+	if (camOpen) {
+		(void)d.camera->stop();
+		d.camera->close();
+	}
+	if (projOpen) {
+		int64_t t = 0;
+		(void)d.projector->blank(t);
+		d.projector->close();
+	}
+	{
+		std::lock_guard lock(mutex_);
+		readingLabel_ = false;
+	}
+	if (!st.ok())
+		return reply(500, "device", st.message());
+	const LabelRead label = readLabelFromImage(grey);
+	if (!label.status.ok())
+		return reply(label.status.code() == StatusCode::NotFound ? 404 : 422,
+			     label.status.code() == StatusCode::NotFound ? "no_label" : "not_a_label", label.status.message());
+	StationReply r = reply(200);
+	r.body = {{"record", label.fields}, {"text", label.text}};
+	return r;
 }
 
 } // namespace relicscan::station

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "find_record.h"
 #include "relicscan/common/status.h"
 #include "scan_store.h"
 #include "station_config.h"
@@ -56,6 +57,7 @@ struct StationReply {
 
 struct ScanRequest {
 	std::optional<int> views, rows, cols;
+	FindRecord record; // the find's record (site, trench, operator default to the last used)
 };
 
 /* A re-render of a stored scan for the dial (preview) or to keep (saved render). */
@@ -118,6 +120,14 @@ public:
 	std::string currentScanId() const;
 
 	StationReply deleteScan(const std::string &id);
+	/* The find's record (find_record.h): edits a stored scan's, logging each change (by: who). */
+	StationReply editRecord(const std::string &id, const FindRecord &changes, const std::string &by);
+	/* The last site, trench and operator: what a scan started without them gets. */
+	FindRecord lastUsedRecord() const;
+	/* Reads the find's label held up to the camera: one frame under the projector's white, its QR
+	 * code decoded (body: {"record": fields, "text"}). 409 while a job runs, 404 when no code is
+	 * in the frame, 422 when the code is not a find label. */
+	StationReply readLabel();
 	PreviewReply preview(const std::string &id, const RenderRequest &request);
 	StationReply saveRender(const std::string &id, const RenderRequest &request);
 
@@ -171,6 +181,7 @@ private:
 	bool hasCalibration_ = false;
 	bool rigByHand_ = false;
 	bool ledFault_ = false;    // fast blink until the next press
+	bool readingLabel_ = false; // readLabel() has the camera and projector
 	std::string currentScan_;
 
 	std::thread jobThread_, buttonThread_;

@@ -15,5 +15,6 @@ RELICSCAN_PLUGIN_EXPORT int relicscanStationMain(int argc, char **argv)
 		addDaemonCommand(app, exitCode);
 		addTokenCommand(app, exitCode);
 		addExportCommand(app, exitCode);
+		addLabelsCommand(app, exitCode);
 	});
 }

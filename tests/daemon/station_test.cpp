@@ -191,7 +191,12 @@ TEST_F(StationInProcess, CalibrationOnDevicesByHandRecoversTheRigWithinItsBounds
 			300s))
 			<< st.status().dump();
 		const sim::BoardPlacement &bp = placements[p];
-		world->setSubject({sim::Subject::Kind::Board, bp.tiltDeg, bp.offsetMm, bp.yawDeg});
+		sim::Subject board;
+		board.kind = sim::Subject::Kind::Board;
+		board.boardTiltDeg = bp.tiltDeg;
+		board.boardOffsetMm = bp.offsetMm;
+		board.boardYawDeg = bp.yawDeg;
+		world->setSubject(board);
 		ASSERT_EQ(st.continueCalibration().httpStatus, 202);
 	}
 	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 600s)) << st.status().dump();
@@ -293,6 +298,80 @@ TEST_F(StationInProcess, ADiskThatFillsUpFailsTheScanCleanly)
 	EXPECT_TRUE(st.store().list().empty());
 	EXPECT_TRUE(fs::is_empty(state / ".incoming"));
 	EXPECT_TRUE(fs::exists(state / "calibration" / "current.yml"));
+}
+
+} // namespace
+} // namespace relicscan::test
+
+namespace relicscan::test {
+namespace {
+
+/* A find's label card as printed: the QR code of its text, 8 px a module, 4 modules of white. */
+std::shared_ptr<const sl::Image> labelCard(const std::string &text)
+{
+	const station::QrMatrix q = station::encodeQr(text);
+	EXPECT_TRUE(q.status.ok()) << q.status.message();
+	constexpr int kPx = 8;
+	auto img = std::make_shared<sl::Image>((q.size + 8) * kPx, (q.size + 8) * kPx, 1, 255);
+	for (int y = 0; y < q.size * kPx; ++y)
+		for (int x = 0; x < q.size * kPx; ++x)
+			if (q.at(x / kPx, y / kPx))
+				img->row(y + 4 * kPx)[x + 4 * kPx] = 0;
+	return img;
+}
+
+TEST_F(StationInProcess, AFindsLabelHeldUpToTheCameraFillsTheRecordTheScanStoresIt)
+{
+	/* The label is a card in the virtual rig's scene, before the relic, lit by the projector's
+	 * white and seen by the station's own camera driver (noise, blur, shading): its QR code gives
+	 * the record; a scan started with it stores it, and the last site, trench and operator are
+	 * what the next scan gets. */
+	const fs::path state = tmp_.path() / "state";
+	installRigCalibration(state);
+	Station st(config("sim", "sim", "sim", state));
+	ASSERT_TRUE(st.start().ok());
+	const std::shared_ptr<sim::SimWorld> world = sim::simWorld();
+	ASSERT_NE(world, nullptr);
+	station::StationReply none = st.readLabel();
+	EXPECT_EQ(none.httpStatus, 404) << none.detail; // the relic alone: no code
+	EXPECT_EQ(none.error, "no_label");
+
+	const station::FindRecord fields = {{"site", "KH-2026"}, {"trench", "B"}, {"context", "1043"},
+					    {"find", "1043-17"}, {"material", "pottery"}};
+	sim::Subject card;
+	card.kind = sim::Subject::Kind::Label;
+	card.label = labelCard(station::formatLabel(fields));
+	card.labelWidthMm = 60.0;
+	card.labelDistanceMm = 250.0;
+	card.labelTiltDeg = 12.0;
+	world->setSubject(card);
+	const station::StationReply read = st.readLabel();
+	ASSERT_EQ(read.httpStatus, 200) << read.error << ": " << read.detail;
+	EXPECT_EQ(read.body["record"], json(fields));
+
+	card.label = labelCard("https://example.org/not-a-label");
+	world->setSubject(card);
+	const station::StationReply other = st.readLabel();
+	EXPECT_EQ(other.httpStatus, 422) << other.detail;
+	EXPECT_NE(other.detail.find("not a find label"), std::string::npos) << other.detail;
+	world->setSubject({});
+
+	station::ScanRequest req;
+	req.record = read.body["record"].get<station::FindRecord>();
+	req.record["operator"] = "A. Okafor";
+	const station::StationReply started = st.startScan(req);
+	ASSERT_EQ(started.httpStatus, 202) << started.detail;
+	ASSERT_TRUE(waitFor([&] { return !station::stationBusy(st.state()); }, 600s)) << st.status().dump();
+	ASSERT_EQ(st.state(), station::StationState::Done) << st.status().dump();
+	station::RecordFile stored;
+	ASSERT_TRUE(station::readRecord(st.store().scanDir(started.id), stored).ok());
+	EXPECT_EQ(stored.record, req.record);
+	EXPECT_EQ(stored.original, req.record);
+	EXPECT_TRUE(stored.log.empty());
+	EXPECT_TRUE(st.store().verify(started.id).ok());
+	const station::FindRecord last = {{"site", "KH-2026"}, {"trench", "B"}, {"operator", "A. Okafor"}};
+	EXPECT_EQ(st.lastUsedRecord(), last);
+	st.shutdown();
 }
 
 } // namespace

@@ -39,7 +39,11 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 	uint64_t seed = options.seed;
 	for (size_t p = 0; p < options.placements.size(); ++p) {
 		const BoardPlacement &bp = options.placements[p];
-		const Subject subject{Subject::Kind::Board, bp.tiltDeg, bp.offsetMm, bp.yawDeg};
+		Subject subject;
+		subject.kind = Subject::Kind::Board;
+		subject.boardTiltDeg = bp.tiltDeg;
+		subject.boardOffsetMm = bp.offsetMm;
+		subject.boardYawDeg = bp.yawDeg;
 		for (double angleDeg : options.anglesDeg) {
 			if (options.cancel && options.cancel->load()) {
 				sl::ProcamCalibrationResult cancelled;

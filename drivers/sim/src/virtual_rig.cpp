@@ -61,6 +61,51 @@ sl::Pose VirtualRig::turntableFromBoard(const Subject &subject) const
 	return p;
 }
 
+sl::Pose VirtualRig::worldFromLabel(const Subject &subject) const
+{
+	const sl::Pose worldFromCamera = scene_.rig.cameraFromWorld.inverse();
+	const double tilt = subject.labelTiltDeg * M_PI / 180.0;
+	sl::Pose cameraFromLabel;
+	cameraFromLabel.R = Eigen::AngleAxisd(tilt, Eigen::Vector3d::UnitX()).toRotationMatrix();
+	cameraFromLabel.t = Eigen::Vector3d(0, 0, subject.labelDistanceMm);
+	sl::Pose p;
+	p.R = worldFromCamera.R * cameraFromLabel.R;
+	p.t = worldFromCamera.R * cameraFromLabel.t + worldFromCamera.t;
+	return p;
+}
+
+bool VirtualRig::labelHit(const Eigen::Vector3d &o, const Eigen::Vector3d &d, const Subject &subject,
+			  const sl::Pose &pose, double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo) const
+{
+	if (!subject.label || subject.label->empty())
+		return false;
+	const sl::Image &img = *subject.label;
+	const Eigen::Vector3d ol = pose.R.transpose() * (o - pose.t);
+	const Eigen::Vector3d dl = pose.R.transpose() * d;
+	if (std::fabs(dl.z()) < 1e-12)
+		return false;
+	const double tl = -ol.z() / dl.z();
+	if (tl <= 1e-9 || tl >= t)
+		return false;
+	const Eigen::Vector3d p = ol + tl * dl;
+	const double w = subject.labelWidthMm, h = w * img.height / img.width;
+	if (std::fabs(p.x()) > w / 2 || std::fabs(p.y()) > h / 2)
+		return false;
+	/* The printed picture, bilinear. */
+	const double fx = std::clamp((p.x() / w + 0.5) * img.width - 0.5, 0.0, img.width - 1.0);
+	const double fy = std::clamp((p.y() / h + 0.5) * img.height - 0.5, 0.0, img.height - 1.0);
+	const int x0 = static_cast<int>(fx), y0 = static_cast<int>(fy);
+	const int x1 = std::min(x0 + 1, img.width - 1), y1 = std::min(y0 + 1, img.height - 1);
+	const double ax = fx - x0, ay = fy - y0;
+	const double v = ((1 - ax) * (1 - ay) * img.at(x0, y0) + ax * (1 - ay) * img.at(x1, y0) +
+			  (1 - ax) * ay * img.at(x0, y1) + ax * ay * img.at(x1, y1)) / 255.0;
+	const BoardConfig &b = scene_.board;
+	t = tl;
+	normal = pose.R.col(2);
+	albedo = Eigen::Vector3f::Constant(static_cast<float>(b.black + (b.white - b.black) * v));
+	return true;
+}
+
 std::vector<Eigen::Vector3d> VirtualRig::boardCorners() const
 {
 	std::vector<Eigen::Vector3d> c;
@@ -115,7 +160,7 @@ bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, dou
 			}
 		}
 	}
-	if (subject.kind == Subject::Kind::Relic) {
+	if (subject.kind == Subject::Kind::Relic || subject.kind == Subject::Kind::Label) {
 		SurfaceHit h;
 		if (relic_->intersect(o, d, 1e-9, t, h)) {
 			t = h.t;
@@ -123,6 +168,8 @@ bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, dou
 			albedo = h.albedo;
 			kind = h.side ? HitKind::RelicSide : HitKind::RelicLid;
 		}
+		if (subject.kind == Subject::Kind::Label && labelHit(o, d, subject, boardPose, t, normal, albedo))
+			kind = HitKind::Label;
 	} else {
 		const Eigen::Vector3d ob = boardPose.R.transpose() * (o - boardPose.t);
 		const Eigen::Vector3d db = boardPose.R.transpose() * d;
@@ -169,7 +216,13 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 	const Eigen::Vector3d camO = toObject * worldFromCamera.t;
 	const Eigen::Matrix3d camToObject = toObject * worldFromCamera.R;
 	const Eigen::Vector3d projO = toObject * rig.projectorFromWorld.inverse().t;
-	const sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject) : sl::Pose{};
+	sl::Pose boardPose = subject.kind == Subject::Kind::Board ? turntableFromBoard(subject) : sl::Pose{};
+	if (subject.kind == Subject::Kind::Label) {
+		/* The card is held before the camera, not turned with the plate: into this view's object frame. */
+		const sl::Pose w = worldFromLabel(subject);
+		boardPose.R = toObject * w.R;
+		boardPose.t = toObject * w.t;
+	}
 	const double d0 = rig.nominalDistanceMm;
 
 	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &range) {

@@ -7,7 +7,8 @@ gtest_discover_tests(station_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS statio
 # The daemon's config, token and crash-safe scan store (no executable needed).
 find_package(OpenSSL REQUIRED)
 find_package(LibArchive REQUIRED)
-add_executable(station_store_tests station_config_test.cpp scan_store_test.cpp bagit_test.cpp)
+add_executable(station_store_tests station_config_test.cpp scan_store_test.cpp bagit_test.cpp
+	find_record_test.cpp)
 add_dependencies(station_store_tests relicscan)
 target_link_libraries(station_store_tests PRIVATE relicscan::station relicscan_test_support OpenSSL::Crypto
 	LibArchive::LibArchive)

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include "bagit.h"
+#include "find_record.h"
 #include "cli_run.h"
 #include "test_data.h"
 
@@ -35,8 +36,7 @@ fs::path makeScan(const fs::path &root, const std::string &id)
 {
 	const fs::path scan = root / id;
 	writeText(
-	    scan / "manifest.json", R"({"status": "complete", "started": "2026-12-24T01:02:03Z",
-		"find": {"site": "KH-2026", "context": "1042", "find_number": "17"}})");
+	    scan / "manifest.json", R"({"status": "complete", "started": "2026-12-24T01:02:03Z"})");
 	writeText(scan / "abc.txt", "abc");
 	writeText(scan / "cloud.ply", std::string(1000, 'x'));
 	writeText(scan / "renders" / "r1" / "relief.png", "png bytes");
@@ -136,8 +136,10 @@ TEST(BagIt, ExportWritesABagPerScanOfAFolder)
 	 * scans' ids, the find's record in bag-info.txt; again into the same folder: refused, one
 	 * line; without a format: exit 2. */
 	test::TempDir tmp;
-	makeScan(tmp.path() / "scans", "a1");
-	makeScan(tmp.path() / "scans", "b2");
+	for (const char *id : {"a1", "b2"})
+		ASSERT_TRUE(writeNewRecord(makeScan(tmp.path() / "scans", id),
+		    {{"site", "KH-2026"}, {"context", "1042"}, {"find", "17"}}, "2026-12-24T01:02:03Z")
+			.ok());
 	const fs::path out = tmp.path() / "bags";
 	const std::string args = "export --bagit " + (tmp.path() / "scans").string() + " -o "
 	    + out.string() + " --organization 'Khirbet Survey'";
@@ -150,7 +152,9 @@ TEST(BagIt, ExportWritesABagPerScanOfAFolder)
 		EXPECT_NE(
 		    info.find("External-Identifier: " + std::string(id) + "\n"), std::string::npos)
 		    << info;
-		EXPECT_NE(info.find("Find-context: 1042\n"), std::string::npos) << info;
+		EXPECT_NE(info.find("Find-Context: 1042\n"), std::string::npos) << info;
+		EXPECT_NE(info.find("Find-Number: 17\n"), std::string::npos) << info;
+		EXPECT_NE(info.find("Find-Record-Edits: 0\n"), std::string::npos) << info;
 	}
 	r = test::runCli(args);
 	EXPECT_EQ(r.exitCode, 2) << r.err;

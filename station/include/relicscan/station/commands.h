@@ -18,6 +18,7 @@ inline constexpr const char *kDaemonSummary =
 	"run the station: button, turntable, projector, camera, storage, HTTP API and web page";
 inline constexpr const char *kTokenSummary = "print the station's API token (for curl and the web page)";
 inline constexpr const char *kExportSummary = "export stored scans for an archive (--bagit: BagIt 1.0 packages)";
+inline constexpr const char *kLabelsSummary = "print find labels: an SVG sheet of QR codes the station reads";
 
 /* The whole command line: the top level (name, --version, -v) with the subcommands addCommands
  * registers; parses argv, runs the chosen one and returns the process exit code (2 for a bad
@@ -34,5 +35,6 @@ void addScanCommand(CLI::App &app, int &exitCode);
 void addDaemonCommand(CLI::App &app, int &exitCode);
 void addTokenCommand(CLI::App &app, int &exitCode);
 void addExportCommand(CLI::App &app, int &exitCode);
+void addLabelsCommand(CLI::App &app, int &exitCode);
 
 } // namespace relicscan::station

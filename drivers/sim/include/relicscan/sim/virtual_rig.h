@@ -22,13 +22,21 @@ class RelicSurface;
  * always BoardConfig::liftMm above the plate (board frame: origin at the first inner corner, x along
  * a row of corners, y down the board). */
 struct Subject {
-	enum class Kind { Relic, Board } kind = Kind::Relic;
+	enum class Kind { Relic, Board, Label } kind = Kind::Relic;
 	double boardTiltDeg = 0.0;
 	Eigen::Vector2d boardOffsetMm = Eigen::Vector2d::Zero();
 	double boardYawDeg = 0.0;
+	/* Kind::Label: the relic on the plate and, held up before it, a card with a printed picture
+	 * (a find's label: grey, row 0 at the top) labelWidthMm wide, its centre on the camera's
+	 * optical axis labelDistanceMm from the camera, facing it, tilted back by labelTiltDeg about
+	 * its horizontal centre line (the card's white and black as the board's). */
+	std::shared_ptr<const sl::Image> label;
+	double labelWidthMm = 60.0;
+	double labelDistanceMm = 250.0;
+	double labelTiltDeg = 0.0;
 };
 
-enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board };
+enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board, Label };
 
 /* Everything about one view that does not depend on the projected pattern, computed once: per
  * camera pixel the projector coordinates of the surface point it sees, the shading terms, and the
@@ -66,6 +74,9 @@ public:
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
 	std::vector<Eigen::Vector3d> boardCorners() const;
 	sl::Pose turntableFromBoard(const Subject &board) const;
+	/* The label card's frame (origin at its centre, x to the right and y down as the camera sees
+	 * it, z away from the camera) in the turntable frame at turntable angle 0. */
+	sl::Pose worldFromLabel(const Subject &label) const;
 
 	/* Truth: the turntable axis in the camera frame (point at the plate's surface, direction up). */
 	Eigen::Vector3d axisPointCamera() const;
@@ -80,6 +91,8 @@ private:
 		     const sl::Pose &boardPose, double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo,
 		     HitKind &kind) const;
 	double boardAlbedo(const Eigen::Vector3d &pBoard, double footprint) const;
+	bool labelHit(const Eigen::Vector3d &o, const Eigen::Vector3d &d, const Subject &subject, const sl::Pose &labelPose,
+		      double &t, Eigen::Vector3d &normal, Eigen::Vector3f &albedo) const;
 
 	SceneConfig scene_;
 	std::unique_ptr<RelicSurface> relic_;
