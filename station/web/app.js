@@ -19,6 +19,12 @@
  *                #dial (drag it round: pointer events, mouse, pen or touch; arrow keys),
  *                #rotate-deg, #method, #save-render, #save-msg, #render-files, #file-list
  *
+ *   the find's record (record.js): #record-panel, #record-<field> (site, trench, context, find,
+ *                material, operator, notes), #record-read-label, #record-msg; the list's filter
+ *                #filter-find, #filter-context, #filter-apply, #filter-clear; each card's
+ *                <div class="record">; on the scan page #scan-record-<field>, #scan-record-by,
+ *                #scan-record-save, #scan-record-msg, #scan-record-log (one <li> an edit)
+ *
  * Routes (location.hash): "#/" the station and its scans, "#/scan/<id>" one scan.
  */
 'use strict';
@@ -340,11 +346,11 @@ async function post(path, body, msgNode) {
 
 $('scan-start').addEventListener('click', async () => {
 	const views = parseInt($('scan-views').value, 10);
-	const body = Number.isFinite(views) ? { views } : undefined;
+	const body = Object.assign(Number.isFinite(views) ? { views } : {}, recordForScan());
 	showMsg($('action-msg'), '');
 	$('scan-start').disabled = true;
 	const r = await post('scans', body, $('action-msg'));
-	if (r) showMsg($('action-msg'), 'Scan ' + r.id + ' started.', 'ok', true);
+	if (r) { showMsg($('action-msg'), 'Scan ' + r.id + ' started.', 'ok', true); recordScanStarted(); }
 	else if (station) applyStatus(station);
 });
 $('scan-cancel').addEventListener('click', async () => {
@@ -469,7 +475,7 @@ async function loadScans() {
 	if (scansLoading) return scansLoading;
 	scansLoading = (async () => {
 		try {
-			const { scans } = await api('scans');
+			const { scans } = await api('scans' + scanFilterQuery());
 			renderScans(scans || []);
 		} catch (e) {
 			showMsg($('scans-msg'), errorWords(e), 'error');
@@ -484,7 +490,8 @@ function renderScans(scans) {
 	const list = $('scan-list');
 	const ids = new Set(scans.map((s) => s.id));
 	for (const [id, url] of thumbs) if (!ids.has(id)) { URL.revokeObjectURL(url); thumbs.delete(id); }
-	showMsg($('scans-msg'), scans.length ? '' : 'No scans yet: put a relic on the turntable and press Scan.', 'info');
+	showMsg($('scans-msg'), scans.length ? '' : scanFilterQuery() ? 'No scan has that find number and context.'
+		: 'No scans yet: put a relic on the turntable and press Scan.', 'info');
 	thumbQueue = [];
 	list.replaceChildren(...scans.map(scanCard));
 }
@@ -514,6 +521,7 @@ function scanCard(s) {
 		el('div', { class: 'card-body' },
 			el('a', { class: 'open title', href }, formatTime(s.started) || s.id),
 			el('div', { class: 'muted small' }, s.id),
+			recordLine(s),
 			el('div', {}, el('span', { class: 'points' }, formatPoints(s.points) + ' points'), ' ',
 				el('span', { class: 'badge', dataset: { status: s.status || '' } }, s.status || '?')),
 			el('div', { class: 'row small-gap' },
@@ -913,6 +921,7 @@ async function openScan(id) {
 	showMsg($('preview-msg'), '');
 	$('render-files').replaceChildren();
 	$('file-list').replaceChildren();
+	showScanRecord(id);
 	try {
 		const m = await api(scanPath(id));
 		if (view.id !== id) return;
@@ -964,6 +973,7 @@ async function start() {
 	const ok = await refreshStatus();
 	if (!ok && !token) return;
 	if (ok) startEvents();
+	loadLastRecord();
 	route();
 }
 

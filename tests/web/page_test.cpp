@@ -671,4 +671,135 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	}
 }
 
+TEST_F(WebPage, FindRecordTypedScannedFilteredEditedWithItsLog)
+{
+	/* The find's record on the page: typed before the scan, sent with it (the API's record is
+	 * what was typed), shown on the scan's card, the list filtered by find number and context,
+	 * edited on the scan's page with its log shown (the API's log says who, old and new), a
+	 * refused edit's one line shown, the last site/trench/operator filled in after a reload, and
+	 * "Read label" with no label before the camera saying so. */
+	WebDriver &wd = *wd_;
+	const httplib::Headers auth = {{"Authorization", "Bearer " + token_}};
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/")) << wd.error();
+	ASSERT_FALSE(wd.waitFor("return !document.getElementById('token-panel').hidden", std::chrono::seconds(20)).is_null());
+	ASSERT_TRUE(wd.type("#token-input", token_)) << wd.error();
+	ASSERT_TRUE(wd.click("#token-save")) << wd.error();
+	bool calibrated = false;
+	for (const auto until = Clock::now() + kIdleTimeout; !calibrated && Clock::now() < until && !exited(daemon_);) {
+		auto r = station_->Get("/api/v1/status", auth);
+		const json st = r && r->status == 200 ? json::parse(r->body, nullptr, false) : json();
+		calibrated = st.is_object() && st["job"].is_null() && st["calibration"].is_object() &&
+			     st["calibration"].value("present", false);
+		if (!calibrated)
+			std::this_thread::sleep_for(std::chrono::milliseconds(500));
+	}
+	ASSERT_TRUE(calibrated) << "the virtual rig was not calibrated at the first start: " << pageSays();
+	ASSERT_FALSE(wd.waitFor(R"JS(const s = document.getElementById('state').dataset.state;
+		return ['idle', 'done', 'failed', 'cancelled'].includes(s) ? s : '';)JS", kIdleTimeout).is_null())
+		<< pageSays();
+
+	/* No label before the camera: the page says so. */
+	ASSERT_TRUE(wd.click("#record-read-label")) << wd.error();
+	const json noLabel = wd.waitFor(R"JS(const m = document.getElementById('record-msg');
+		return !m.hidden && m.dataset.kind === 'error' ? m.textContent : '';)JS", std::chrono::seconds(60));
+	ASSERT_TRUE(noLabel.is_string()) << pageSays();
+	EXPECT_NE(noLabel.get<std::string>().find("no QR code"), std::string::npos) << noLabel;
+
+	const std::map<std::string, std::string> typed = {{"site", "KH-2026"}, {"trench", "B"}, {"context", "1043"},
+							  {"find", "1043-7"}, {"operator", "A. Okafor"}};
+	for (const auto &[field, value] : typed)
+		ASSERT_TRUE(wd.type("#record-" + field, value)) << field << ": " << wd.error();
+	ASSERT_TRUE(wd.clear("#scan-views")) << wd.error();
+	ASSERT_TRUE(wd.type("#scan-views", "1")) << wd.error();
+	ASSERT_TRUE(wd.click("#scan-start")) << wd.error();
+	const json card = wd.waitFor(R"JS(const s = document.getElementById('state').dataset.state;
+		if (s === 'failed') return 'failed';
+		const d = document.querySelector('#scan-list li.scan .record');
+		return s === 'done' && d && d.dataset.find ? {text: d.textContent, find: d.dataset.find,
+			id: d.closest('li.scan').dataset.scanId} : null;)JS",
+				     kScanTimeout, json::array(), [&] { return exited(daemon_); });
+	ASSERT_TRUE(card.is_object()) << "no scan with its record in the list: " << pageSays();
+	EXPECT_EQ(card["find"], "1043-7");
+	EXPECT_NE(card["text"].get<std::string>().find("context 1043"), std::string::npos) << card;
+	const std::string id = card["id"];
+	auto r = station_->Get(("/api/v1/scans/" + id + "/record").c_str(), auth);
+	ASSERT_TRUE(r && r->status == 200);
+	const json stored = json::parse(r->body);
+	for (const auto &[field, value] : typed)
+		EXPECT_EQ(stored["record"][field], value) << field;
+	EXPECT_EQ(stored["record"]["material"], "");
+	/* The find number went with the scan; site, trench, context and operator stay typed. */
+	EXPECT_EQ(wd.script("return document.getElementById('record-find').value"), "");
+	EXPECT_EQ(wd.script("return document.getElementById('record-site').value"), "KH-2026");
+
+	/* The filter: no match, then the find number, then the context. */
+	auto listed = [&](const std::string &find, const std::string &context) {
+		wd.clear("#filter-find");
+		wd.clear("#filter-context");
+		if (!find.empty())
+			wd.type("#filter-find", find);
+		if (!context.empty())
+			wd.type("#filter-context", context);
+		/* The old answer away, so that only the new one is read. */
+		wd.script("document.getElementById('scan-list').replaceChildren(); "
+			  "document.getElementById('scans-msg').hidden = true;");
+		wd.click("#filter-apply");
+		return wd.waitFor(R"JS(const l = document.getElementById('scan-list');
+			const m = document.getElementById('scans-msg');
+			return l.children.length ? Array.from(l.children).map((c) => c.dataset.scanId).join(',')
+				: (!m.hidden && m.textContent.includes('No scan has') ? 'none' : '');)JS",
+				  std::chrono::seconds(30));
+	};
+	EXPECT_EQ(listed("1043-8", ""), "none");
+	EXPECT_EQ(listed("1043-7", ""), id);
+	EXPECT_EQ(listed("", "1043"), id);
+	EXPECT_EQ(listed("1043-7", "9999"), "none");
+	EXPECT_EQ(listed("", ""), id);
+
+	/* The scan's page: the record in its fields; an edit saved, its log shown and stored. */
+	ASSERT_TRUE(wd.click("#scan-list li.scan a.open.title")) << wd.error();
+	ASSERT_EQ(wd.waitFor("return document.getElementById('scan-record-context').value", std::chrono::seconds(30)), "1043")
+		<< pageSays();
+	ASSERT_TRUE(wd.clear("#scan-record-context")) << wd.error();
+	ASSERT_TRUE(wd.type("#scan-record-context", "1044")) << wd.error();
+	ASSERT_TRUE(wd.type("#scan-record-by", "B. Lund")) << wd.error();
+	ASSERT_TRUE(wd.click("#scan-record-save")) << wd.error();
+	const json logged = wd.waitFor(R"JS(const l = document.querySelectorAll('#scan-record-log li');
+		return l.length ? {n: l.length, field: l[0].dataset.field, text: l[0].textContent} : null;)JS",
+				       std::chrono::seconds(30));
+	ASSERT_TRUE(logged.is_object()) << "no edit in the log: " << pageSays();
+	EXPECT_EQ(logged["n"], 1);
+	EXPECT_EQ(logged["field"], "context");
+	EXPECT_NE(logged["text"].get<std::string>().find("B. Lund"), std::string::npos) << logged;
+	r = station_->Get(("/api/v1/scans/" + id + "/record").c_str(), auth);
+	const json edited = json::parse(r->body);
+	ASSERT_EQ(edited["log"].size(), 1u) << edited.dump();
+	EXPECT_EQ(edited["log"][0]["by"], "B. Lund");
+	EXPECT_EQ(edited["log"][0]["old"], "1043");
+	EXPECT_EQ(edited["log"][0]["new"], "1044");
+	EXPECT_EQ(edited["original"]["context"], "1043");
+
+	/* Too long: the station's one line on the page, nothing stored. */
+	ASSERT_TRUE(wd.clear("#scan-record-context")) << wd.error();
+	ASSERT_TRUE(wd.type("#scan-record-context", std::string(121, 'c'))) << wd.error();
+	ASSERT_TRUE(wd.click("#scan-record-save")) << wd.error();
+	const json refused = wd.waitFor(R"JS(const m = document.getElementById('scan-record-msg');
+		return !m.hidden && m.dataset.kind === 'error' ? m.textContent : '';)JS", std::chrono::seconds(30));
+	ASSERT_TRUE(refused.is_string()) << pageSays();
+	EXPECT_NE(refused.get<std::string>().find("context is longer than 120 characters"), std::string::npos) << refused;
+	r = station_->Get(("/api/v1/scans/" + id + "/record").c_str(), auth);
+	EXPECT_EQ(json::parse(r->body)["log"].size(), 1u);
+
+	/* A reload: the station's last site, trench and operator are in the next scan's fields. */
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/#/")) << wd.error();
+	wd.script("location.reload()");
+	const json filled = wd.waitFor(R"JS(const v = (f) => document.getElementById('record-' + f).value;
+		return v('site') && v('operator') ? {site: v('site'), trench: v('trench'), op: v('operator'), find: v('find')} : null;)JS",
+				       std::chrono::seconds(30));
+	ASSERT_TRUE(filled.is_object()) << pageSays();
+	EXPECT_EQ(filled, json({{"site", "KH-2026"}, {"trench", "B"}, {"op", "A. Okafor"}, {"find", ""}}));
+	wd.script("window.scrollTo(0, 0)");
+	saveScreenshot("page-record.png");
+}
+
 } // namespace
