@@ -18,7 +18,23 @@ function recordForScan() {
 /* After a scan started: the find's own fields go, site, trench, context and operator stay. */
 function recordScanStarted() {
 	for (const f of ['find', 'material', 'notes']) document.getElementById('record-' + f).value = '';
+	recordSummary();
 }
+
+/* The folded panel's line: what the next scan will carry. */
+function recordSummary() {
+	const r = recordForScan();
+	const parts = [[r.site, r.trench].filter(Boolean).join(' '), r.context && 'context ' + r.context,
+		r.find ? 'find ' + r.find : 'no find number'].filter(Boolean);
+	document.getElementById('record-summary').textContent = parts.join(' \u00b7 ');
+}
+document.getElementById('record-form').addEventListener('input', recordSummary);
+
+/* Open or folded as the user left it (this browser). */
+const RECORD_OPEN_KEY = 'relicscan.recordOpen';
+document.getElementById('record-panel').open = localStorage.getItem(RECORD_OPEN_KEY) === 'true';
+document.getElementById('record-panel').addEventListener('toggle', (ev) =>
+	localStorage.setItem(RECORD_OPEN_KEY, ev.target.open ? 'true' : 'false'));
 
 function fillRecord(prefix, record, only) {
 	for (const f of only || RECORD_FIELDS)
@@ -33,6 +49,7 @@ async function loadLastRecord() {
 			const input = document.getElementById('record-' + f);
 			if (!input.value && record && record[f]) input.value = record[f];
 		}
+		recordSummary();
 	} catch (_) { /* shown elsewhere (the token, the connection) */ }
 }
 
@@ -44,6 +61,7 @@ document.getElementById('record-read-label').addEventListener('click', async () 
 	try {
 		const r = await api('label/read', { method: 'POST' });
 		fillRecord('record-', r.record, ['site', 'trench', 'context', 'find', 'material']);
+		recordSummary();
 		showMsg(msg, 'Label read: find ' + (r.record.find || '?') + '.', 'ok');
 	} catch (e) {
 		showMsg(msg, errorWords(e), 'error');

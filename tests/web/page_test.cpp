@@ -698,7 +698,10 @@ TEST_F(WebPage, FindRecordTypedScannedFilteredEditedWithItsLog)
 		return ['idle', 'done', 'failed', 'cancelled'].includes(s) ? s : '';)JS", kIdleTimeout).is_null())
 		<< pageSays();
 
-	/* No label before the camera: the page says so. */
+	/* The record's panel is folded (the list stays in view): open it. No label before the
+	 * camera: the page says so. */
+	EXPECT_EQ(wd.script("return document.getElementById('record-panel').open"), false);
+	ASSERT_TRUE(wd.click("#record-panel > summary")) << wd.error();
 	ASSERT_TRUE(wd.click("#record-read-label")) << wd.error();
 	const json noLabel = wd.waitFor(R"JS(const m = document.getElementById('record-msg');
 		return !m.hidden && m.dataset.kind === 'error' ? m.textContent : '';)JS", std::chrono::seconds(60));
@@ -798,6 +801,9 @@ TEST_F(WebPage, FindRecordTypedScannedFilteredEditedWithItsLog)
 				       std::chrono::seconds(30));
 	ASSERT_TRUE(filled.is_object()) << pageSays();
 	EXPECT_EQ(filled, json({{"site", "KH-2026"}, {"trench", "B"}, {"op", "A. Okafor"}, {"find", ""}}));
+	EXPECT_EQ(wd.script("return document.getElementById('record-panel').open"), true); // as left
+	EXPECT_EQ(wd.script("return document.getElementById('record-summary').textContent"),
+		  "KH-2026 B \u00b7 no find number");
 	wd.script("window.scrollTo(0, 0)");
 	saveScreenshot("page-record.png");
 }
