@@ -164,7 +164,12 @@ TEST_F(DaemonRecord, SetRememberedEditedWithItsLogFilteredAndBagged)
 	/* Across a restart: the last site, trench and operator, and what a scan without them gets.
 	 */
 	EXPECT_EQ(d->terminate(), 0) << d->log();
+	/* As a power cut in an edit before its manifest was written leaves it: undone at the start. */
+	const fs::path next = tmp_.path() / "state" / "scans" / a / "find.json.next";
+	std::ofstream(next) << "{\"record\": {\"context\": \"half\"}}\n";
 	d = start();
+	EXPECT_FALSE(fs::exists(next));
+	EXPECT_NE(d->log().find("the record's edit undone"), std::string::npos) << d->log();
 	const json last = get(*d, "/api/v1/record/last")["record"];
 	EXPECT_EQ(last["site"], "KH-2026");
 	EXPECT_EQ(last["trench"], "B");
@@ -175,7 +180,9 @@ TEST_F(DaemonRecord, SetRememberedEditedWithItsLogFilteredAndBagged)
 	EXPECT_EQ(re["record"]["site"], "KH-2026");
 	EXPECT_EQ(re["record"]["operator"], "A. Okafor");
 	EXPECT_EQ(re["record"]["find"], "1046-2");
-	EXPECT_EQ(get(*d, "/api/v1/scans/" + a + "/record")["log"].size(), 2u);
+	const json ra2 = get(*d, "/api/v1/scans/" + a + "/record");
+	EXPECT_EQ(ra2["log"].size(), 2u);
+	EXPECT_EQ(ra2["record"]["context"], "1045");
 }
 
 TEST_F(DaemonRecord, BadInputGets400WithOneClearLine)
