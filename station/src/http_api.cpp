@@ -758,8 +758,9 @@ void HttpApi::Impl::routes()
 			sendError(res, 400, "invalid_request", error);
 			return;
 		}
-		if (by.size() > recordFieldLimit("operator")) {
-			sendError(res, 400, "invalid_request", "by is longer than 120 characters");
+		FindRecord byChecked; // "by" as the operator field is checked (length, control characters)
+		if (Status st = recordFieldsFromJson(json{{"operator", by}}, byChecked); !st.ok()) {
+			sendError(res, 400, "invalid_request", "by" + st.message().substr(std::string("operator").size()));
 			return;
 		}
 		if (changes.empty()) {

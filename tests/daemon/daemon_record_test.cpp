@@ -164,7 +164,8 @@ TEST_F(DaemonRecord, SetRememberedEditedWithItsLogFilteredAndBagged)
 	/* Across a restart: the last site, trench and operator, and what a scan without them gets.
 	 */
 	EXPECT_EQ(d->terminate(), 0) << d->log();
-	/* As a power cut in an edit before its manifest was written leaves it: undone at the start. */
+	/* As a power cut in an edit before its manifest was written leaves it: undone at the start.
+	 */
 	const fs::path next = tmp_.path() / "state" / "scans" / a / "find.json.next";
 	std::ofstream(next) << "{\"record\": {\"context\": \"half\"}}\n";
 	d = start();
@@ -209,6 +210,8 @@ TEST_F(DaemonRecord, BadInputGets400WithOneClearLine)
 		"nothing to change: give one of site, trench, context, find, material, operator, "
 		"notes"},
 	    {R"([1])", "the body must be a JSON object"},
+	    {json {{"find", "2"}, {"by", std::string(121, 'b')}}.dump(),
+		"by is longer than 120 characters"},
 	};
 	for (const auto &[body, says] : cases) {
 		const auto [status, reply] = patch(body);
