@@ -1353,8 +1353,7 @@ StationReply Station::editRecord(const std::string &id, const FindRecord &change
 	if (Status st = station::editRecord(store_.scanDir(id), changes, by, isoNow(), file); !st.ok())
 		return reply(st.code() == StatusCode::BadInput ? 400 : 500, st.code() == StatusCode::BadInput ? "invalid_field" : "storage",
 			     st.message());
-	if (Status st = saveLastUsed(config_.storage.stateDir, changes); !st.ok())
-		log::category("station")->warn("cannot remember the last site, trench and operator: {}", st.message());
+	/* The last site, trench and operator stay the last scan's: an old scan's edit does not change them. */
 	emit("record", {{"id", id}, {"record", recordJson(file.record)}, {"edits", file.log.size()}});
 	StationReply r = reply(200);
 	r.id = id;

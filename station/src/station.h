@@ -122,7 +122,8 @@ public:
 	StationReply deleteScan(const std::string &id);
 	/* The find's record (find_record.h): edits a stored scan's, logging each change (by: who). */
 	StationReply editRecord(const std::string &id, const FindRecord &changes, const std::string &by);
-	/* The last site, trench and operator: what a scan started without them gets. */
+	/* The last site, trench and operator (of the last scan started with them): what a scan started
+	 * without them gets. */
 	FindRecord lastUsedRecord() const;
 	/* Reads the find's label held up to the camera: one frame under the projector's white, its QR
 	 * code decoded (body: {"record": fields, "text"}). 409 while a job runs, 404 when no code is

@@ -161,6 +161,11 @@ TEST_F(DaemonRecord, SetRememberedEditedWithItsLogFilteredAndBagged)
 	EXPECT_NE(payload.find(sha256Hex(f->body) + "  data/find.json\n"), std::string::npos)
 	    << payload;
 
+	/* An older scan's edit leaves the last site, trench and operator the last scan's. */
+	p = c->Patch(("/api/v1/scans/" + a).c_str(),
+	    json {{"trench", "C"}, {"by", "B. Lund"}}.dump(), "application/json");
+	ASSERT_EQ(p->status, 200) << p->body;
+
 	/* Across a restart: the last site, trench and operator, and what a scan without them gets.
 	 */
 	EXPECT_EQ(d->terminate(), 0) << d->log();
@@ -182,7 +187,8 @@ TEST_F(DaemonRecord, SetRememberedEditedWithItsLogFilteredAndBagged)
 	EXPECT_EQ(re["record"]["operator"], "A. Okafor");
 	EXPECT_EQ(re["record"]["find"], "1046-2");
 	const json ra2 = get(*d, "/api/v1/scans/" + a + "/record");
-	EXPECT_EQ(ra2["log"].size(), 2u);
+	EXPECT_EQ(ra2["log"].size(), 3u);
+	EXPECT_EQ(ra2["record"]["trench"], "C");
 	EXPECT_EQ(ra2["record"]["context"], "1045");
 }
 
