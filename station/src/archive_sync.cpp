@@ -670,6 +670,10 @@ void ArchiveSync::loop()
 			r.archivedAt = isoNow();
 			r.resend = false;
 			r.reason.clear();
+			/* Its record was edited while it was sent: the new one goes too. */
+			const bool again = changedWhileSending_.erase(id) > 0;
+			if (again)
+				r.state = ArchiveState::Queued;
 			(void)persistLocked();
 			logger()->info(
 			    "{} archived: {} bytes, every SHA-256 read back from {} matches", id,
@@ -694,6 +698,27 @@ void ArchiveSync::loop()
 		logger()->warn("{} not archived (attempt {}): {}; next attempt in {} s", id,
 		    r.attempts, r.reason, backoffS_);
 	}
+}
+
+void ArchiveSync::recordChanged(const std::string &id)
+{
+	{
+		std::lock_guard lock(mutex_);
+		auto it = queue_.find(id);
+		if (it == queue_.end())
+			return; // reconcile queues it with its new record
+		if (current_ == id) {
+			changedWhileSending_.insert(id);
+			return;
+		}
+		it->second.state = ArchiveState::Queued;
+		it->second.archivedAt.clear();
+		std::error_code ec;
+		fs::remove_all(dir_ / "bags" / id, ec); // planned again, with the new tag files
+		(void)persistLocked();
+		logger()->info("{} queued again: its record was edited", id);
+	}
+	wake();
 }
 
 int ArchiveSync::freeArchived(int64_t minFreeMb)

@@ -7,6 +7,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -94,6 +95,9 @@ class ArchiveSync
 	void stop();
 	/* A scan was stored: look at the store now rather than at the next round. */
 	void wake();
+	/* A scan's record was edited (its find.json and manifest changed): its bag is planned and
+	 * sent again, after the send under way if it is the one being sent. */
+	void recordChanged(const std::string &id);
 
 	/* {"state": "queued" | "sending" | "archived" | "failed", "reason", "attempts",
 	 * "archived_at", "progress" (sending: phase, bytes, total_bytes, speed_bps, eta_s),
@@ -130,6 +134,7 @@ class ArchiveSync
 	std::condition_variable cv_;
 	std::map<std::string, ArchiveRecord> queue_;
 	std::string current_;
+	std::set<std::string> changedWhileSending_; // recordChanged during their send
 	nlohmann::json progress_;
 	int64_t retryAtMs_ = 0; // steady clock: no attempt before this (the backoff)
 	int backoffS_ = 0;
