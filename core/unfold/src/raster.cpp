@@ -707,4 +707,87 @@ RasterResult renderImages(
 	return res;
 }
 
+std::array<uint8_t, 3> thicknessColour(double t)
+{
+	/* The ramp from its pale yellow on: its white start is the background's. */
+	const cv::Vec3f c = sequential(0.15f + 0.85f * std::clamp(static_cast<float>(t), 0.0f, 1.0f));
+	return {cv::saturate_cast<uint8_t>(c[0]), cv::saturate_cast<uint8_t>(c[1]),
+		cv::saturate_cast<uint8_t>(c[2])};
+}
+
+ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid, ReliefSource source)
+{
+	ThicknessImage out;
+	const int w = grid.width, h = grid.height;
+	const double S = grid.mmPerPx;
+	const size_t n = u.x.size();
+	const std::vector<float> &v = source == ReliefSource::Smooth && u.relief.size() == n ? u.relief : u.d;
+	if (w <= 0 || h <= 0 || !(S > 0.0) || u.part.size() != n || u.kept.size() != n || v.size() != n ||
+	    u.interiorPoints == 0)
+		return out;
+	/* Per pixel: the count and sum of each face's values. */
+	cv::Mat sums(h, w, CV_32FC4, cv::Scalar::all(0));
+	for (size_t k = 0; k < n; k++) {
+		const bool ext = u.part[k] == 0 && u.kept[k], in = u.part[k] == 4;
+		if (!ext && !in)
+			continue;
+		const int c = static_cast<int>(std::floor((u.x[k] - grid.x0) / S)),
+			  r = static_cast<int>(std::floor((grid.y0 - u.y[k]) / S));
+		if (c < 0 || c >= w || r < 0 || r >= h)
+			continue;
+		cv::Vec4f &px = sums.at<cv::Vec4f>(r, c);
+		px[ext ? 0 : 2] += 1.0f;
+		px[ext ? 1 : 3] += v[k];
+	}
+	const int R = std::clamp(static_cast<int>(std::lround(1.5 * u.pointSpacingMm / S)), 1, 64);
+	cv::boxFilter(sums, sums, -1, cv::Size(2 * R + 1, 2 * R + 1), cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+	cv::Mat t(h, w, CV_32F, cv::Scalar(0));
+	cv::Mat mask(h, w, CV_8U, cv::Scalar(0));
+	std::vector<float> values;
+	for (int r = 0; r < h; r++)
+		for (int c = 0; c < w; c++) {
+			const cv::Vec4f &px = sums.at<cv::Vec4f>(r, c);
+			if (px[0] < 0.5f || px[2] < 0.5f)
+				continue;
+			const float th = px[1] / px[0] - px[3] / px[2];
+			t.at<float>(r, c) = th;
+			mask.at<uint8_t>(r, c) = 255;
+			values.push_back(th);
+		}
+	if (values.empty())
+		return out;
+	out.pixels = values.size();
+	auto quantile = [&](double q) {
+		std::vector<float> tmp = values;
+		auto at = tmp.begin() + static_cast<ptrdiff_t>(q * (tmp.size() - 1));
+		std::nth_element(tmp.begin(), at, tmp.end());
+		return static_cast<double>(*at);
+	};
+	out.minMm = *std::min_element(values.begin(), values.end());
+	out.maxMm = *std::max_element(values.begin(), values.end());
+	out.medianMm = quantile(0.5);
+	out.loMm = quantile(0.01);
+	out.hiMm = quantile(0.99);
+	if (!(out.hiMm - out.loMm > 0.05)) {
+		out.loMm -= 0.05;
+		out.hiMm += 0.05;
+	}
+	out.image = makeLegendImage(w, h);
+	cv::Mat img = wrap(out.image);
+	const double lo = out.loMm, span = out.hiMm - out.loMm;
+	forRows(h, [&](int r) {
+		const float *tr = t.ptr<float>(r);
+		const uint8_t *mr = mask.ptr<uint8_t>(r);
+		cv::Vec3b *o = img.ptr<cv::Vec3b>(r);
+		for (int c = 0; c < w; c++)
+			if (mr[c]) {
+				const std::array<uint8_t, 3> col = thicknessColour((tr[c] - lo) / span);
+				o[c] = cv::Vec3b(col[0], col[1], col[2]);
+			}
+	});
+	drawLegend(img, h, S, [](float x) { return sequential(0.15f + 0.85f * x); }, fmt("%.1f mm", out.loMm),
+		   fmt("%.1f", 0.5 * (out.loMm + out.hiMm)), fmt("%.1f mm", out.hiMm));
+	return out;
+}
+
 } // namespace relicscan::unfold

@@ -18,6 +18,7 @@
 #include "relicscan/common/parallel.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
+#include "relicscan/unfold/sherd_faces.h"
 #include "base_profile.h"
 #include "counting_sort.h"
 #include "development.h"
@@ -192,6 +193,19 @@ struct Unfolder::Impl {
 	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
 	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
+	/* A fragment (the cloud covers less than three quarters of the circle about the axis): its
+	 * arc's middle angle and its faces (found with the axis), and the interior face's own
+	 * Unfolder (its points alone, about the same axis). An Unfolder of one face (the interior's)
+	 * has oneFace set: its faces are not looked for again, and its meridian's middle is
+	 * givenMiddleRad, the exterior's. */
+	bool fragment = false, oneFace = false;
+	double fragmentArcDeg = 360.0, fragmentMiddleRad = 0.0, givenMiddleRad = 0.0;
+	std::vector<uint8_t> faces;
+	size_t faceCounts[3] = {0, 0, 0};
+	std::vector<uint32_t> interiorIndex;
+	std::unique_ptr<Unfolder> interior;
+	void prepareFragment(size_t n);
+
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	/* findAppendages' steps, in order. */
 	struct AppendageSlabs;
@@ -321,6 +335,16 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	}
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
+	fragment = coverage < 0.75;
+	if (fragment) {
+		prepareFragment(n);
+		/* The exterior's spacing (the interior and the break faces are not on it). */
+		cyl.spacingMm = std::sqrt(area / std::max<size_t>(faceCounts[0], 1));
+	} else {
+		faces.clear();
+		interior.reset();
+		interiorIndex.clear();
+	}
 
 	bucketWidth = std::max((zMax - zMin) / kBuckets, 1e-9);
 	zOrder.resize(n);
@@ -331,7 +355,18 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 
 	timings["axis"] = msSince(t0);
 	t0 = Clock::now();
-	findAppendages();
+	if (!fragment) {
+		findAppendages();
+	} else {
+		/* A fragment's slabs are arcs, which the slabs' section model (harmonics of the angle)
+		 * fits to anything, relief included: its appendages and ends are not looked for (a
+		 * sherd's lug stays in its development, as decoration does). */
+		cyl.appendage.clear();
+		ends.clear();
+		bottomBaseTop = -HUGE_VAL;
+		slabHarmonics.clear();
+		slabRadius.clear();
+	}
 	haveProfile = false;
 	timings["appendages"] = msSince(t0);
 
@@ -524,6 +559,79 @@ void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, 
 		}
 		rs.push_back(r);
 	}
+}
+
+void Unfolder::Impl::prepareFragment(size_t n)
+{
+	/* The fragment's arc about the axis: the circle less its largest gap (half-degree bins); its
+	 * middle, the gap's opposite. */
+	constexpr int kArcBins = 720;
+	std::vector<uint8_t> bins(kArcBins, 0);
+	for (size_t i = 0; i < n; i++)
+		bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * kArcBins), 0, kArcBins - 1)] = 1;
+	int gap = 0, gapEnd = 0;
+	if (std::count(bins.begin(), bins.end(), 1) > 0) {
+		for (int start = 0, run = 0; start < 2 * kArcBins; start++) {
+			run = bins[start % kArcBins] ? 0 : run + 1;
+			if (run > gap && run <= kArcBins) {
+				gap = run;
+				gapEnd = start; // the gap's last bin
+			}
+		}
+	}
+	fragmentArcDeg = 360.0 * (kArcBins - gap) / kArcBins;
+	/* The arc runs from the bin after the gap for (kArcBins - gap) bins. */
+	const double arcStart = (gapEnd + 1) % kArcBins, arcBins = kArcBins - gap;
+	fragmentMiddleRad = oneFace ? givenMiddleRad
+				    : std::remainder((arcStart + 0.5 * arcBins) / kArcBins * kTwoPi - M_PI, kTwoPi);
+	axis.fragment = true;
+	axis.arcDeg = fragmentArcDeg;
+	faceCounts[0] = n;
+	faceCounts[1] = faceCounts[2] = 0;
+	faces.clear();
+	interior.reset();
+	interiorIndex.clear();
+	if (oneFace)
+		return;
+	/* The faces (sherd_faces.h): with the input's normals, taken as out of the material (as a
+	 * mesh's, turned outwards on the whole by mesh_sampling, and a scan's, towards the camera:
+	 * the inner-wall test of a whole vessel reads them so too), else PCL's, unoriented. */
+	const bool oriented = cloud.hasNormals();
+	const std::vector<Eigen::Vector3f> estimated = oriented ? std::vector<Eigen::Vector3f>{} : estimateNormals(cloud.points);
+	FaceOptions fo;
+	fo.normalsOriented = oriented;
+	FaceResult found = classifyFaces(cloud.points, oriented ? cloud.normals : estimated, axis.origin, axis.direction, fo);
+	if (!found.status.ok() || found.face.size() != n) {
+		log::category("unfold")->warn("the fragment's faces are not told apart ({}): all of it is developed",
+					      found.status.message());
+		return;
+	}
+	faces = std::move(found.face);
+	faceCounts[0] = found.exterior;
+	faceCounts[1] = found.interior;
+	faceCounts[2] = found.breaks;
+	/* Only the exterior is the wall here: the others are left out of the meridian, the profile
+	 * and the fits as an inner wall is. */
+	cyl.inward.assign(n, 0);
+	for (size_t i = 0; i < n; i++)
+		cyl.inward[i] = faces[i] != static_cast<uint8_t>(Face::Exterior);
+	/* The interior face's own unfolding: its points alone (and their colours). */
+	if (faceCounts[1] < 100)
+		return;
+	cloud::PointCloud inner;
+	inner.points.reserve(faceCounts[1]);
+	interiorIndex.reserve(faceCounts[1]);
+	for (size_t i = 0; i < n; i++)
+		if (faces[i] == static_cast<uint8_t>(Face::Interior)) {
+			interiorIndex.push_back(static_cast<uint32_t>(i));
+			inner.points.push_back(cloud.points[i]);
+			if (cloud.hasColors())
+				inner.colors.push_back(cloud.colors[i]);
+		}
+	interior = std::make_unique<Unfolder>();
+	interior->setCloud(std::move(inner));
+	interior->impl_->oneFace = true;
+	interior->impl_->givenMiddleRad = fragmentMiddleRad;
 }
 
 void Unfolder::Impl::prepareSmoothProfile()
@@ -1611,6 +1719,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.cols = options.cols;
 	UnfoldPlan plan;
 	startPlan(plan, options);
+	/* A fragment's prime meridian runs through its middle; the dial turns it from there. */
+	if (m.fragment) {
+		plan.angleRad += m.fragmentMiddleRad;
+		result.fragmentMiddleDeg = m.fragmentMiddleRad * 180.0 / M_PI;
+		result.meridianDeg = plan.angleRad * 180.0 / M_PI;
+	}
 	std::future<void> profileJob = m.startSmoothProfile(plan);
 
 	stage("meridian");
@@ -1662,6 +1776,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.baseIndex = std::move(parts.baseIndex);
 	result.baseX = std::move(parts.baseX);
 	result.baseY = std::move(parts.baseY);
+	/* A fragment's interior face (part 4) and break faces (part 5) are not developed. */
+	if (m.fragment) {
+		result.exteriorPoints = m.faceCounts[0];
+		result.interiorPoints = m.faceCounts[1];
+		result.breakPoints = m.faceCounts[2];
+		if (m.faces.size() == result.part.size()) {
+			result.face = m.faces;
+			for (size_t i = 0; i < result.part.size(); i++)
+				if (m.faces[i] != static_cast<uint8_t>(Face::Exterior))
+					result.part[i] = m.faces[i] == static_cast<uint8_t>(Face::Interior) ? 4 : 5;
+		}
+	}
 	/* gamma, Dmax and the points kept (filter.h). */
 	FilterOptions flo;
 	flo.lo = options.filterLo;
@@ -1686,9 +1812,39 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (size_t k = 0; k < P.size(); k++)
 		result.controlPoints[k] = m.rotation.transpose() * P[k] + m.axis.origin;
 	result.timingsMs["filter_distortion"] = msSince(t0);
+	if (m.interior)
+		developInterior(m, options, result);
 	logger->debug("unfolded {} points: eps {:.3f} mm, meridian {} points, max |D| {:.3f} mm", m.cloud.size(),
 		      result.epsMm, result.meridianPoints, result.maxAbsD);
 	return result;
+}
+
+void Unfolder::developInterior(Impl &m, const UnfoldOptions &options, UnfoldResult &result)
+{
+	/* The interior face: its own unfolding about the same axis (given), the same meridian (the
+	 * fragment's middle, passed on, and the dial), rows, columns and filter. Then seen from
+	 * inside the vessel: x mirrored, D and the relief along the interior's outward normal
+	 * (towards the axis), so that a bump on the inner face stands up in its relief. */
+	const auto t0 = Clock::now();
+	UnfoldOptions io = options;
+	io.axis.mode = AxisMode::Given;
+	io.axis.point = m.axis.origin;
+	io.axis.direction = m.axis.direction;
+	io.progress = {};
+	UnfoldResult inner = m.interior->run(io);
+	if (!inner.status.ok()) {
+		log::category("unfold")->warn("the fragment's interior face is not developed: {}", inner.status.message());
+		return;
+	}
+	for (auto *v : {&inner.x, &inner.d, &inner.relief})
+		for (float &f : *v)
+			f = -f;
+	for (auto *v : {&inner.developedControlPoints, &inner.developedControlPointsLeft})
+		for (Eigen::Vector2d &p : *v)
+			p.x() = -p.x();
+	result.interiorIndex = m.interiorIndex;
+	result.interior = std::make_shared<const UnfoldResult>(std::move(inner));
+	result.timingsMs["interior"] = msSince(t0);
 }
 
 UnfoldResult unfoldCloud(const cloud::PointCloud &cloud, const UnfoldOptions &options)

@@ -10,6 +10,7 @@
 
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
+#include "fragment_outputs.h"
 
 namespace relicscan::unfold {
 
@@ -113,6 +114,7 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 	for (const auto &[k, v] : raster.timingsMs)
 		t[k] = v;
 	m["timings_ms"] = std::move(t);
+	addFragmentMetadata(m, r, raster); // a fragment's faces, thickness and interior
 	return m;
 }
 
@@ -145,6 +147,7 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	};
 	/* The files are independent: developed.ply is written while the images are drawn, and each
 	 * image is encoded as soon as it is finished (the two cores share the work). */
+	FragmentOutputs fragment; // a fragment's interior (read by the jobs: declared before them)
 	std::vector<std::future<Status>> jobs;
 	/* With one thread (--threads 1) the files are written one after the other at the end. */
 	const std::launch policy = cv::getNumThreads() > 1 ? std::launch::async : std::launch::deferred;
@@ -177,6 +180,12 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	RasterResult raster;
 	try {
 		raster = renderImages(cloud, r, ro);
+		/* A fragment: thickness.png and the interior face's images and interior_developed.ply. */
+		if (r.axis.fragment) {
+			renderFragmentImages(cloud, r, ro, context, raster, fragment);
+			if (r.interior)
+				jobs.push_back(std::async(policy, [&] { return writeInteriorDeveloped(folder, r, fragment); }));
+		}
 	} catch (...) {
 		/* The encoders read the images being unwound: let them finish first. */
 		(void)waitAll();

@@ -1,9 +1,11 @@
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -41,6 +43,14 @@ struct RasterOptions {
 	std::function<void(const char *name, ImageView image, double dpi)> onImage;
 };
 
+/* thickness.png's image and figures (renderThickness). */
+struct ThicknessImage {
+	Image image;
+	double loMm = 0.0, hiMm = 0.0; // the colour bar's ends
+	double minMm = 0.0, medianMm = 0.0, maxMm = 0.0; // over the drawn pixels
+	size_t pixels = 0; // drawn
+};
+
 struct RasterResult {
 	Status status;
 	double mmPerPx = 0.0, dpi = 0.0;
@@ -55,8 +65,27 @@ struct RasterResult {
 	 * top-left pixel corner (+x right, +y down: UnfoldResult::baseX, baseY). */
 	Image base;
 	double baseX0 = 0.0, baseY0 = 0.0;
+	/* A fragment (writeUnfoldOutputs): thickness.png on this grid, and the interior face's
+	 * images (interior_*.png, at the same pixel size), when it has them. */
+	ThicknessImage thickness;
+	std::shared_ptr<RasterResult> interior;
 	std::map<std::string, double> timingsMs;
 };
+
+/* thickness.png of a fragment with both faces: per pixel of the exterior's development (its
+ * RasterResult's grid: x0, y0, mmPerPx, width, height), the wall's thickness between the faces
+ * along the normal, in mm: the mean relief (or D, as relief.png shows) of the exterior's kept
+ * points (part 0) less that of the interior's points (part 4), both measured from the same smooth
+ * surface along its normal by the exterior's projection, which puts an interior point at the
+ * foot of its normal on the exterior. Each mean over a box of about 1.5 point spacings (the
+ * interior's points are as sparse as the exterior's); drawn where both faces have points, with
+ * the sequential ramp (thicknessColour) from loMm to hiMm (the 1st and 99th percentiles of the
+ * pixels), a colour bar and a scale bar in a strip below. Empty without interior points. */
+ThicknessImage renderThickness(const UnfoldResult &unfolding, const RasterResult &grid,
+			       ReliefSource source = ReliefSource::Smooth);
+
+/* thickness.png's colour (RGB) at t in [0, 1] of its bar: pale yellow, orange, red, dark red. */
+std::array<uint8_t, 3> thicknessColour(double t);
 
 /* Splats the kept points of an unfolding into the developed plane and renders the images:
  * colour (shaded relief where the cloud has no colour), relief with colour and scale bars, 16-bit

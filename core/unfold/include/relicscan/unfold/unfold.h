@@ -116,6 +116,26 @@ struct UnfoldResult {
 	std::vector<CellDistortion> distortion; // rows x cols
 	DistortionSummary distortionSummary;
 
+	/* A fragment (axis.fragment: the cloud covers less than three quarters of the circle about
+	 * the axis, a sherd or a partial scan). Its faces are told apart about the axis
+	 * (sherd_faces.h: the input's normals, taken as out of the material, or else PCL's): `face`
+	 * per input point (Face: exterior, interior, break; empty for a whole vessel), and their
+	 * counts. Only the exterior is developed here: the interior face is part 4, a break face
+	 * part 5, neither developed nor kept. The prime meridian runs through the fragment's middle
+	 * (the centre of its arc about the axis), the dial turns it from there: meridianDeg is its
+	 * angle in the aligned frame (from its +X, counter-clockwise seen from +Z). */
+	std::vector<uint8_t> face;
+	size_t exteriorPoints = 0, interiorPoints = 0, breakPoints = 0;
+	double fragmentMiddleDeg = 0.0, meridianDeg = 0.0;
+	/* The interior face developed on its own: a second unfolding of its points alone
+	 * (interiorIndex: their indices in the cloud, in order; interior's per-point arrays follow
+	 * it) about the same axis with the same meridian, rows, columns and filter. Seen from inside
+	 * the vessel: its x is mirrored (x grows the other way round the axis than the exterior's),
+	 * its D and relief are along the interior's own outward normal (out of the material, towards
+	 * the axis). Null for a whole vessel, or a fragment with fewer than 100 interior points. */
+	std::vector<uint32_t> interiorIndex;
+	std::shared_ptr<const UnfoldResult> interior;
+
 	std::map<std::string, double> timingsMs;
 };
 
@@ -138,6 +158,7 @@ public:
 
 private:
 	struct Impl;
+	static void developInterior(Impl &m, const UnfoldOptions &options, UnfoldResult &result);
 	std::unique_ptr<Impl> impl_;
 };
 

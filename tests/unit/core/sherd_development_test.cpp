@@ -1,0 +1,336 @@
+/* The development of a fragment (issue 19, items 2-3): the exterior face alone in today's outputs,
+ * the interior face in interior_*, thickness.png, the prime meridian through the fragment's
+ * middle, on synthetic sherds with exact truth, given their true axis. */
+#include <cmath>
+#include <fstream>
+#include <iterator>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "png_read.h"
+#include "relicscan/cloud/synthetic_sherd.h"
+#include "relicscan/unfold/raster.h"
+#include "relicscan/unfold/sherd_faces.h"
+#include "relicscan/unfold/unfold.h"
+#include "relicscan/unfold/unfold_outputs.h"
+#include "test_data.h"
+
+using namespace relicscan;
+using namespace relicscan::unfold;
+
+namespace
+{
+
+double jarRadius(double z)
+{
+	return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI);
+}
+double bowlRadius(double z) // 160 mm across at its rim (z = 80)
+{
+	return 20.0 + std::sqrt(std::max(0.0, 80.0 * 80.0 - (80.0 - z) * (80.0 - z))) * 0.75;
+}
+
+/* The exterior's relief: a band round the sherd and a row of bosses. */
+double jarRelief(double th, double z)
+{
+	double v = 0.4 * std::exp(-std::pow((z - 75.0) / 1.5, 2));
+	for (int k = -2; k <= 2; k++) {
+		const double dth = th - k * 12.0 * M_PI / 180.0;
+		v += 0.6 * std::exp(-(std::pow(dth * 80.0 / 4.0, 2) + std::pow((z - 100.0) / 4.0, 2)));
+	}
+	return v;
+}
+/* The interior's relief (along its outward normal, into the vessel): throwing ridges. */
+double innerRelief(double th, double z)
+{
+	/* Grooves 1.5 mm wide every 12 mm up, and a dimple at the middle. */
+	const double u = std::fmod(z, 12.0) - 6.0;
+	return -0.3 * std::exp(-u * u / (1.5 * 1.5)) + 0.5 * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
+}
+
+cloud::SherdSpec jarSherd(double thickness, unsigned seed)
+{
+	cloud::SherdSpec spec;
+	spec.radius = jarRadius;
+	spec.z0Mm = 60;
+	spec.z1Mm = 120;
+	spec.arcDeg = 80;
+	spec.thetaMidDeg = 25;
+	spec.thicknessMm = thickness;
+	spec.relief = jarRelief;
+	spec.points = 120000;
+	spec.noiseMm = 0.02;
+	spec.seed = seed;
+	spec.tiltDeg = 35;
+	spec.yawDeg = 20;
+	spec.offsetMm = {5, 8, -3};
+	return spec;
+}
+
+/* Moves the interior points along their (exact, out of the material) normals by innerRelief. */
+std::vector<double> addInnerRelief(cloud::SyntheticSherd &s)
+{
+	std::vector<double> rel(s.face.size(), 0.0);
+	for (size_t i = 0; i < s.face.size(); i++)
+		if (s.face[i] == 1) {
+			rel[i] = innerRelief(s.theta[i], s.z[i]);
+			s.cloud.points[i] += static_cast<float>(rel[i]) * s.cloud.normals[i];
+		}
+	return rel;
+}
+
+UnfoldOptions givenAxis(const cloud::SyntheticSherd &s)
+{
+	UnfoldOptions o;
+	o.axis.mode = AxisMode::Given;
+	o.axis.point = s.axisPoint;
+	o.axis.direction = s.axisDirection;
+	return o;
+}
+
+/* A face's profile: the exterior's r(z), or the interior's, moved the thickness in along the
+ * normal, (r, height) at the exterior's height z. */
+Eigen::Vector2d faceProfile(const cloud::SherdSpec &spec, double inset, double z)
+{
+	const double h = 1e-4, dr = (spec.radius(z + h) - spec.radius(z - h)) / (2 * h), l = std::sqrt(1 + dr * dr);
+	return {spec.radius(z) - inset / l, z + inset * dr / l};
+}
+
+/* The arc length of a face's profile from z0 to z. */
+double profileArc(const cloud::SherdSpec &spec, double inset, double z)
+{
+	const int steps = 400;
+	double s = 0.0;
+	for (int k = 0; k < steps; k++) {
+		const double a = spec.z0Mm + (z - spec.z0Mm) * k / steps, b = spec.z0Mm + (z - spec.z0Mm) * (k + 1) / steps;
+		s += (faceProfile(spec, inset, b) - faceProfile(spec, inset, a)).norm();
+	}
+	return s;
+}
+
+double pearson(const std::vector<double> &a, const std::vector<double> &b)
+{
+	double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+	const double n = static_cast<double>(a.size());
+	for (size_t k = 0; k < a.size(); k++) {
+		sa += a[k];
+		sb += b[k];
+		saa += a[k] * a[k];
+		sbb += b[k] * b[k];
+		sab += a[k] * b[k];
+	}
+	const double cov = sab / n - sa / n * sb / n;
+	return cov / std::sqrt((saa / n - sa / n * sa / n) * (sbb / n - sb / n * sb / n));
+}
+
+/* A face's development against the truth: x = r(z) (theta - theta0) (sign: the way x grows),
+ * y = the profile's arc + a constant; theta0 and the constant by least squares. */
+struct Development {
+	double rms = 0.0;
+	size_t points = 0;
+};
+Development developmentError(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r,
+			     uint8_t face, const std::vector<uint32_t> *index, double sign, double inset)
+{
+	std::vector<size_t> at; // index into r's arrays
+	std::vector<size_t> src;
+	const size_t m = r.x.size();
+	for (size_t k = 0; k < m; k++) {
+		const size_t i = index ? (*index)[k] : k;
+		if (!r.kept[k] || s.face[i] != face)
+			continue;
+		at.push_back(k);
+		src.push_back(i);
+	}
+	Development d;
+	d.points = at.size();
+	if (at.empty())
+		return d;
+	double st = 0, sy = 0;
+	std::vector<double> rad(at.size()), arc(at.size());
+	for (size_t q = 0; q < at.size(); q++) {
+		const size_t i = src[q];
+		rad[q] = faceProfile(spec, inset, s.z[i]).x();
+		arc[q] = profileArc(spec, inset, s.z[i]);
+		st += s.theta[i] - sign * r.x[at[q]] / rad[q];
+		sy += r.y[at[q]] - arc[q];
+	}
+	const double th0 = st / at.size(), y0 = sy / at.size();
+	double ss = 0;
+	for (size_t q = 0; q < at.size(); q++) {
+		const size_t i = src[q];
+		const double ex = r.x[at[q]] - sign * rad[q] * (s.theta[i] - th0), ey = r.y[at[q]] - arc[q] - y0;
+		ss += ex * ex + ey * ey;
+	}
+	d.rms = std::sqrt(ss / at.size());
+	return d;
+}
+
+std::vector<uint8_t> readFile(const std::filesystem::path &p)
+{
+	std::ifstream f(p, std::ios::binary);
+	return {std::istreambuf_iterator<char>(f), {}};
+}
+
+/* t in [0, 1] of thickness.png's colour (the nearest on its ramp). */
+double rampValue(const uint8_t *px)
+{
+	double best = 1e30, bt = 0.0;
+	for (int k = 0; k <= 1000; k++) {
+		const auto c = thicknessColour(k / 1000.0);
+		const double e = std::pow(c[0] - px[0], 2) + std::pow(c[1] - px[1], 2) + std::pow(c[2] - px[2], 2);
+		if (e < best) {
+			best = e;
+			bt = k / 1000.0;
+		}
+	}
+	return bt;
+}
+
+} // namespace
+
+TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
+{
+	cloud::SherdSpec spec = jarSherd(6.0, 11);
+	cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const std::vector<double> inner = addInnerRelief(s);
+	const UnfoldOptions o = givenAxis(s);
+	const UnfoldResult r = unfoldCloud(s.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_TRUE(r.axis.fragment);
+	EXPECT_NEAR(r.axis.arcDeg, spec.arcDeg, 2.0);
+	ASSERT_EQ(r.face.size(), s.cloud.size());
+	EXPECT_EQ(r.exteriorPoints + r.interiorPoints + r.breakPoints, s.cloud.size());
+
+	/* The exterior's development and relief against the truth; the other faces out of it. */
+	const Development ext = developmentError(s, spec, r, 0, nullptr, 1.0, 0.0);
+	size_t kept = 0, foreign = 0, exteriorKept = 0;
+	std::vector<double> got, truth;
+	for (size_t i = 0; i < s.face.size(); i++) {
+		if (!r.kept[i])
+			continue;
+		kept++;
+		foreign += s.face[i] != 0;
+		if (s.face[i] == 0) {
+			exteriorKept++;
+			got.push_back(r.relief[i]);
+			truth.push_back(s.relief[i]);
+		}
+	}
+	const double corr = pearson(got, truth);
+	std::printf("jar sherd: exterior xy rms %.4f mm over %zu points, relief corr %.4f, foreign %.2f %% of %zu kept, "
+		    "exterior kept %.1f %%; faces %zu %zu %zu (truth %zu %zu %zu)\n",
+		    ext.rms, ext.points, corr, 100.0 * foreign / kept, kept, 100.0 * exteriorKept / s.counts[0],
+		    r.exteriorPoints, r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+	EXPECT_LT(ext.rms, 0.1) << "mm RMS of the exterior's development";
+	EXPECT_GT(corr, 0.95) << "exterior relief against the truth";
+	EXPECT_LT(static_cast<double>(foreign), 0.02 * kept) << "interior or break points in the exterior's development";
+	EXPECT_GT(static_cast<double>(exteriorKept), 0.95 * s.counts[0]);
+
+	/* The prime meridian through the fragment's middle: the development is centred on x = 0. */
+	double xMin = 1e30, xMax = -1e30;
+	for (size_t i = 0; i < s.face.size(); i++)
+		if (r.kept[i]) {
+			xMin = std::min<double>(xMin, r.x[i]);
+			xMax = std::max<double>(xMax, r.x[i]);
+		}
+	EXPECT_NEAR(xMin + xMax, 0.0, 2.0) << xMin << " .. " << xMax;
+
+	/* The interior: developed apart, seen from inside (x mirrored), its relief along its own
+	 * outward normal. */
+	ASSERT_TRUE(r.interior);
+	ASSERT_EQ(r.interiorIndex.size(), r.interior->x.size());
+	size_t innerIn = 0;
+	std::vector<double> ig, it;
+	for (size_t k = 0; k < r.interiorIndex.size(); k++) {
+		const uint32_t i = r.interiorIndex[k];
+		if (s.face[i] == 1 && r.interior->kept[k]) {
+			innerIn++;
+			ig.push_back(r.interior->relief[k]);
+			it.push_back(inner[i]);
+		}
+	}
+	const double innerCorr = pearson(ig, it);
+	const Development in = developmentError(s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm);
+	std::printf("jar sherd interior: %zu of %zu inner points developed (%.1f %%), relief corr %.4f, xy rms %.3f mm\n",
+		    innerIn, s.counts[1], 100.0 * innerIn / s.counts[1], innerCorr, in.rms);
+	EXPECT_GT(static_cast<double>(innerIn), 0.9 * s.counts[1]) << "of the inner face in the interior's development";
+	EXPECT_GT(innerCorr, 0.9) << "interior relief against the inner face's truth";
+	EXPECT_LT(in.rms, 0.1) << "mm RMS of the interior's development";
+
+	/* The files, checked by their pixels. */
+	relicscan::test::TempDir tmp;
+	nlohmann::json meta;
+	ASSERT_TRUE(writeUnfoldOutputs(tmp.path(), s.cloud, o, r, {}, {}, &meta).ok());
+	for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png", "developed.ply",
+			      "interior_unfolded.png", "interior_relief.png", "interior_relief16.png",
+			      "interior_developed.ply", "thickness.png"})
+		EXPECT_TRUE(std::filesystem::exists(tmp.path() / f)) << f;
+	ASSERT_TRUE(meta.contains("faces"));
+	EXPECT_EQ(meta["faces"]["interior"].get<size_t>(), r.interiorPoints);
+	EXPECT_EQ(meta["faces"]["break"].get<size_t>(), r.breakPoints);
+
+	/* interior_relief16.png at each inner point's pixel against its truth. */
+	const auto rel16 = relicscan::unfold::test::decodePng(readFile(tmp.path() / "interior_relief16.png"));
+	ASSERT_TRUE(rel16.ok);
+	const double zero = meta["interior"]["relief16"]["zero_value"], unit = meta["interior"]["relief16"]["mm_per_unit"];
+	const double ix0 = meta["interior"]["image"]["x0"], iy0 = meta["interior"]["image"]["y0"],
+		     iS = meta["interior"]["mm_per_px"];
+	std::vector<double> pg, pt;
+	for (size_t k = 0; k < r.interiorIndex.size(); k += 3) {
+		const uint32_t i = r.interiorIndex[k];
+		if (s.face[i] != 1 || !r.interior->kept[k])
+			continue;
+		const int c = static_cast<int>((r.interior->x[k] - ix0) / iS), row = static_cast<int>((iy0 - r.interior->y[k]) / iS);
+		if (c < 0 || c >= rel16.width || row < 0 || row >= rel16.height)
+			continue;
+		const uint16_t v = rel16.sample16(c, row);
+		if (v == 0)
+			continue;
+		pg.push_back((v - zero) * unit);
+		pt.push_back(inner[i]);
+	}
+	ASSERT_GT(pg.size(), 1000u);
+	const double pixCorr = pearson(pg, pt);
+	EXPECT_GT(pixCorr, 0.9) << "interior_relief16.png's pixels against the inner face's relief";
+
+	/* thickness.png at each exterior point's pixel against the true thickness along the
+	 * normal: the wall's, the exterior's relief and the interior's. */
+	const auto th = relicscan::unfold::test::decodePng(readFile(tmp.path() / "thickness.png"));
+	ASSERT_TRUE(th.ok);
+	const double lo = meta["thickness"]["colour_lo_mm"], hi = meta["thickness"]["colour_hi_mm"];
+	const double x0 = meta["image"]["x0"], y0 = meta["image"]["y0"], S = meta["mm_per_px"];
+	std::vector<double> err;
+	for (size_t i = 0; i < s.face.size(); i += 7) {
+		if (s.face[i] != 0 || !r.kept[i])
+			continue;
+		/* Away from the breaks (the box averages over 1.5 spacings). */
+		if (std::abs(s.theta[i] - spec.thetaMidDeg * M_PI / 180) > (0.5 * spec.arcDeg - 3.0) * M_PI / 180 ||
+		    s.z[i] < spec.z0Mm + 3 || s.z[i] > spec.z1Mm - 3)
+			continue;
+		const int c = static_cast<int>((r.x[i] - x0) / S), row = static_cast<int>((y0 - r.y[i]) / S);
+		if (c < 0 || c >= th.width || row < 0 || row >= th.height)
+			continue;
+		const uint8_t *px = th.pixel(c, row);
+		if (px[0] == 255 && px[1] == 255 && px[2] == 255)
+			continue;
+		/* The truth: the interior's relief at the same place (its nearest sample is the
+		 * function itself). */
+		const double truthT = spec.thicknessMm + s.relief[i] + innerRelief(s.theta[i], s.z[i]);
+		err.push_back(lo + rampValue(px) * (hi - lo) - truthT);
+	}
+	ASSERT_GT(err.size(), 1000u);
+	std::vector<double> absErr;
+	for (double e : err)
+		absErr.push_back(std::abs(e));
+	std::nth_element(absErr.begin(), absErr.begin() + absErr.size() / 2, absErr.end());
+	const double medErr = absErr[absErr.size() / 2];
+	std::nth_element(absErr.begin(), absErr.begin() + absErr.size() * 9 / 10, absErr.end());
+	const double p90 = absErr[absErr.size() * 9 / 10];
+	std::printf("jar sherd files: interior relief16 pixels corr %.4f over %zu; thickness.png |error| median %.3f, "
+		    "90 %% %.3f mm over %zu pixels (colour %.2f..%.2f mm)\n",
+		    pixCorr, pg.size(), medErr, p90, err.size(), lo, hi);
+	EXPECT_LT(medErr, 0.15) << "mm, thickness.png against the true thickness";
+	EXPECT_LT(p90, 0.4) << "mm";
+}
