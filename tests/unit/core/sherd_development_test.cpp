@@ -44,9 +44,9 @@ double jarRelief(double th, double z)
 /* The interior's relief (along its outward normal, into the vessel): throwing ridges. */
 double innerRelief(double th, double z)
 {
-	/* Grooves 1.5 mm wide every 12 mm up, and a dimple at the middle. */
-	const double u = std::fmod(z, 12.0) - 6.0;
-	return -0.3 * std::exp(-u * u / (1.5 * 1.5)) + 0.5 * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
+	/* Two grooves 1.5 mm wide (narrower than the smooth profile's knots, as relief is), and a
+	 * dimple at the middle. */
+	return -0.3 * (std::exp(-std::pow((z - 72.0) / 1.5, 2)) + std::exp(-std::pow((z - 104.0) / 1.5, 2))) + 0.5 * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
 }
 
 cloud::SherdSpec jarSherd(double thickness, unsigned seed)
