@@ -37,7 +37,7 @@ double jarRelief(double th, double z)
 	double v = 0.4 * std::exp(-std::pow((z - 75.0) / 1.5, 2));
 	for (int k = -2; k <= 2; k++) {
 		const double dth = th - k * 12.0 * M_PI / 180.0;
-		v += 0.6 * std::exp(-(std::pow(dth * 80.0 / 4.0, 2) + std::pow((z - 100.0) / 4.0, 2)));
+		v += 0.6 * std::exp(-(std::pow(dth * 80.0 / 3.0, 2) + std::pow((z - 100.0) / 3.0, 2)));
 	}
 	return v;
 }
@@ -333,4 +333,153 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 		    pixCorr, pg.size(), medErr, p90, err.size(), lo, hi);
 	EXPECT_LT(medErr, 0.15) << "mm, thickness.png against the true thickness";
 	EXPECT_LT(p90, 0.4) << "mm";
+}
+
+namespace
+{
+
+/* The figures of the targets on one unfolding. */
+struct SherdScores {
+	double exteriorRms = 0.0, reliefCorr = 0.0, foreignShare = 0.0, innerShare = 0.0, interiorRms = 0.0;
+	double xCentre = 0.0; // (x min + x max) / 2 of the development
+};
+
+SherdScores scoreSherd(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r)
+{
+	SherdScores out;
+	out.exteriorRms = developmentError(s, spec, r, 0, nullptr, 1.0, 0.0).rms;
+	size_t kept = 0, foreign = 0;
+	double xMin = 1e30, xMax = -1e30;
+	std::vector<double> got, truth;
+	for (size_t i = 0; i < s.face.size(); i++) {
+		if (!r.kept[i])
+			continue;
+		kept++;
+		foreign += s.face[i] != 0;
+		xMin = std::min<double>(xMin, r.x[i]);
+		xMax = std::max<double>(xMax, r.x[i]);
+		if (s.face[i] == 0) {
+			got.push_back(r.relief[i]);
+			truth.push_back(s.relief[i]);
+		}
+	}
+	out.reliefCorr = got.empty() ? 0.0 : pearson(got, truth);
+	out.foreignShare = static_cast<double>(foreign) / std::max<size_t>(kept, 1);
+	out.xCentre = 0.5 * (xMin + xMax);
+	if (r.interior) {
+		size_t in = 0;
+		for (size_t k = 0; k < r.interiorIndex.size(); k++)
+			in += s.face[r.interiorIndex[k]] == 1 && r.interior->kept[k];
+		out.innerShare = static_cast<double>(in) / std::max<size_t>(s.counts[1], 1);
+		out.interiorRms = developmentError(s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm).rms;
+	}
+	return out;
+}
+
+} // namespace
+
+TEST(SherdDevelopment, OuterFaceAloneTiltedHasItsReliefTrue)
+{
+	/* The issue's first sherd: 80 x 60 mm of a jar's wall, its outer face only, tilted 35
+	 * degrees: the section fits and the profile span no missing arc, the relief is true. */
+	cloud::SherdSpec spec = jarSherd(0.0, 5);
+	spec.thetaMidDeg = -130; // far from the aligned frame's +X: the meridian must find it
+	spec.relief = [](double th, double z) { return jarRelief(th + 130.0 * M_PI / 180.0, z); };
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("outer face alone: xy rms %.4f mm, relief corr %.4f, x centre %.2f mm, faces %zu %zu %zu\n",
+		    sc.exteriorRms, sc.reliefCorr, sc.xCentre, r.exteriorPoints, r.interiorPoints, r.breakPoints);
+	EXPECT_TRUE(r.axis.fragment);
+	EXPECT_LT(sc.exteriorRms, 0.1);
+	EXPECT_GT(sc.reliefCorr, 0.95);
+	EXPECT_NEAR(sc.xCentre, 0.0, 2.0);
+	EXPECT_FALSE(r.interior);
+	EXPECT_GT(r.pointsKept, static_cast<size_t>(0.98 * s.cloud.size()));
+}
+
+TEST(SherdDevelopment, TheDialTurnsTheMeridianFromTheFragmentsMiddle)
+{
+	cloud::SherdSpec spec = jarSherd(0.0, 6);
+	spec.relief = nullptr;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	UnfoldOptions o = givenAxis(s);
+	const UnfoldResult r0 = unfoldCloud(s.cloud, o);
+	o.rotateDeg = 15.0;
+	const UnfoldResult r1 = unfoldCloud(s.cloud, o);
+	ASSERT_TRUE(r0.status.ok() && r1.status.ok());
+	EXPECT_NEAR(r1.meridianDeg - r0.meridianDeg, 15.0, 1e-9);
+	EXPECT_NEAR(r0.meridianDeg, r0.fragmentMiddleDeg, 1e-9);
+	/* The meridian 15 degrees on: the development's middle 15 degrees of arc back. */
+	const double xc0 = scoreSherd(s, spec, r0).xCentre, xc1 = scoreSherd(s, spec, r1).xCentre;
+	const double R = jarRadius(90.0);
+	EXPECT_NEAR(xc1 - xc0, -R * 15.0 * M_PI / 180.0, 2.5) << xc0 << " " << xc1;
+}
+
+TEST(SherdDevelopment, BowlRimSherdAndThickWalls)
+{
+	/* A 60 deg x 30 mm rim sherd of a bowl 160 mm across, tilted 70 degrees, and jar walls 4
+	 * and 12 mm thick. */
+	struct Case {
+		const char *name;
+		cloud::SherdSpec spec;
+	};
+	std::vector<Case> cases;
+	{
+		cloud::SherdSpec b;
+		b.radius = bowlRadius;
+		b.z0Mm = 50;
+		b.z1Mm = 80;
+		b.arcDeg = 60;
+		b.thetaMidDeg = 70;
+		b.thicknessMm = 5;
+		b.relief = [](double th, double z) {
+			return 0.5 * std::exp(-(std::pow((th - 70 * M_PI / 180) * 78 / 3.0, 2) + std::pow((z - 65) / 3.0, 2)))
+			    + 0.3 * std::exp(-std::pow((z - 58) / 1.2, 2));
+		};
+		b.points = 80000;
+		b.noiseMm = 0.02;
+		b.seed = 21;
+		b.tiltDeg = 70;
+		b.yawDeg = -40;
+		b.offsetMm = {-12, 3, 20};
+		cases.push_back({"bowl rim", b});
+	}
+	for (double t : {4.0, 12.0}) {
+		cloud::SherdSpec j = jarSherd(t, 30 + static_cast<unsigned>(t));
+		j.points = 100000;
+		cases.push_back({t < 5 ? "jar 4 mm" : "jar 12 mm", j});
+	}
+	for (const Case &c : cases) {
+		const cloud::SyntheticSherd s = cloud::makeSherd(c.spec);
+		const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+		ASSERT_TRUE(r.status.ok()) << c.name << ": " << r.status.message();
+		const SherdScores sc = scoreSherd(s, c.spec, r);
+		std::printf("%s: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, inner face developed %.1f %% "
+			    "(xy rms %.4f mm), faces %zu %zu %zu (truth %zu %zu %zu)\n",
+			    c.name, sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare, 100 * sc.innerShare, sc.interiorRms,
+			    r.exteriorPoints, r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+		EXPECT_LT(sc.exteriorRms, 0.1) << c.name;
+		EXPECT_GT(sc.reliefCorr, 0.95) << c.name;
+		EXPECT_LT(sc.foreignShare, 0.02) << c.name;
+		EXPECT_GT(sc.innerShare, 0.9) << c.name;
+		EXPECT_LT(sc.interiorRms, 0.1) << c.name;
+		EXPECT_NEAR(sc.xCentre, 0.0, 2.0) << c.name;
+	}
+}
+
+TEST(SherdDevelopment, AWholeVesselHasNoFaces)
+{
+	/* A whole circle (a sherd of 360 degrees is a vessel's band): no faces, no interior. */
+	cloud::SherdSpec spec = jarSherd(0.0, 7);
+	spec.arcDeg = 360;
+	spec.thetaMidDeg = 0;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_FALSE(r.axis.fragment);
+	EXPECT_TRUE(r.face.empty());
+	EXPECT_FALSE(r.interior);
+	EXPECT_EQ(r.meridianDeg, 0.0);
 }
