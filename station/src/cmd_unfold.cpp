@@ -184,6 +184,12 @@ int runUnfold(const UnfoldArgs &a)
 		meta["output"] = a.out;
 		meta["files"] = {"unfolded.png", "relief.png", "relief16.png", "sections.png",
 				 "distortion.png", "developed.ply", "metadata.json"};
+		/* A fragment's faces (metadata "faces", "interior", "thickness"). */
+		if (meta.contains("thickness"))
+			meta["files"].push_back("thickness.png");
+		if (meta.contains("interior"))
+			for (const auto &f : meta["interior"]["files"])
+				meta["files"].push_back(f);
 		std::printf("%s\n", meta.dump(2).c_str());
 	} else if (!a.quiet) {
 		std::printf("unfolded %zu of %zu points (%d x %d sections, %.3f mm/px, %.0f dpi) into %s/\n"
@@ -191,6 +197,13 @@ int runUnfold(const UnfoldArgs &a)
 			    "metadata.json\n",
 			    result.pointsKept, input.pointsInFile, result.rows, result.cols, raster.mmPerPx,
 			    raster.dpi, a.out.c_str());
+		if (result.axis.fragment)
+			std::printf("  a fragment of %.0f degrees: faces exterior %zu, interior %zu, break %zu points%s%s\n",
+				    result.axis.arcDeg, result.exteriorPoints, result.interiorPoints, result.breakPoints,
+				    meta.contains("thickness") ? "; thickness.png" : "",
+				    meta.contains("interior")
+					? " interior_unfolded.png interior_relief.png interior_relief16.png interior_developed.ply"
+					: "");
 	}
 	return 0;
 }

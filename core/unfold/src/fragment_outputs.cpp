@@ -16,7 +16,7 @@ void renderFragmentImages(const cloud::PointCloud &cloud, const UnfoldResult &r,
 {
 	if (!r.axis.fragment || !raster.status.ok())
 		return;
-	raster.thickness = renderThickness(r, raster, raster.reliefSource);
+	raster.thickness = renderThickness(r, raster);
 	if (options.onImage && !raster.thickness.image.empty())
 		options.onImage("thickness.png", raster.thickness.image, raster.dpi);
 	if (!r.interior || r.interiorIndex.size() != r.interior->x.size())

@@ -715,29 +715,26 @@ std::array<uint8_t, 3> thicknessColour(double t)
 		cv::saturate_cast<uint8_t>(c[2])};
 }
 
-ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid, ReliefSource source)
+ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid)
 {
 	ThicknessImage out;
 	const int w = grid.width, h = grid.height;
 	const double S = grid.mmPerPx;
 	const size_t n = u.x.size();
-	const std::vector<float> &v = source == ReliefSource::Smooth && u.relief.size() == n ? u.relief : u.d;
-	if (w <= 0 || h <= 0 || !(S > 0.0) || u.part.size() != n || u.kept.size() != n || v.size() != n ||
-	    u.interiorPoints == 0)
+	if (w <= 0 || h <= 0 || !(S > 0.0) || u.thickness.size() != n || u.kept.size() != n)
 		return out;
-	/* Per pixel: the count and sum of each face's values. */
-	cv::Mat sums(h, w, CV_32FC4, cv::Scalar::all(0));
+	/* Per pixel: the count and sum of the exterior's kept points' thickness. */
+	cv::Mat sums(h, w, CV_32FC2, cv::Scalar::all(0));
 	for (size_t k = 0; k < n; k++) {
-		const bool ext = u.part[k] == 0 && u.kept[k], in = u.part[k] == 4;
-		if (!ext && !in)
+		if (!u.kept[k] || !std::isfinite(u.thickness[k]))
 			continue;
 		const int c = static_cast<int>(std::floor((u.x[k] - grid.x0) / S)),
 			  r = static_cast<int>(std::floor((grid.y0 - u.y[k]) / S));
 		if (c < 0 || c >= w || r < 0 || r >= h)
 			continue;
-		cv::Vec4f &px = sums.at<cv::Vec4f>(r, c);
-		px[ext ? 0 : 2] += 1.0f;
-		px[ext ? 1 : 3] += v[k];
+		cv::Vec2f &px = sums.at<cv::Vec2f>(r, c);
+		px[0] += 1.0f;
+		px[1] += u.thickness[k];
 	}
 	const int R = std::clamp(static_cast<int>(std::lround(1.5 * u.pointSpacingMm / S)), 1, 64);
 	cv::boxFilter(sums, sums, -1, cv::Size(2 * R + 1, 2 * R + 1), cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
@@ -746,10 +743,10 @@ ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid, 
 	std::vector<float> values;
 	for (int r = 0; r < h; r++)
 		for (int c = 0; c < w; c++) {
-			const cv::Vec4f &px = sums.at<cv::Vec4f>(r, c);
-			if (px[0] < 0.5f || px[2] < 0.5f)
+			const cv::Vec2f &px = sums.at<cv::Vec2f>(r, c);
+			if (px[0] < 0.5f)
 				continue;
-			const float th = px[1] / px[0] - px[3] / px[2];
+			const float th = px[1] / px[0];
 			t.at<float>(r, c) = th;
 			mask.at<uint8_t>(r, c) = 255;
 			values.push_back(th);

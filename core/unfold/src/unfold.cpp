@@ -205,6 +205,7 @@ struct Unfolder::Impl {
 	std::vector<uint32_t> interiorIndex;
 	std::unique_ptr<Unfolder> interior;
 	void prepareFragment(size_t n);
+	void measureThickness(UnfoldResult &result) const;
 
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	/* findAppendages' steps, in order. */
@@ -632,6 +633,74 @@ void Unfolder::Impl::prepareFragment(size_t n)
 	interior->setCloud(std::move(inner));
 	interior->impl_->oneFace = true;
 	interior->impl_->givenMiddleRad = fragmentMiddleRad;
+}
+
+void Unfolder::Impl::measureThickness(UnfoldResult &result) const
+{
+	/* Each face point's foot on the smooth surface along its normal: the same angle, the height
+	 * moved by relief r0' / sqrt(1 + r0'^2) (the profile's normal is (1, -r0') normalised). The
+	 * interior's relief averaged over cells of (arc about the middle, foot height), then each
+	 * exterior point's thickness its relief less the interior's there (bilinear). */
+	const size_t n = cyl.size();
+	const std::vector<float> &rel = result.relief;
+	if (rel.size() != n || result.part.size() != n || result.kept.size() != n)
+		return;
+	const bool haveSlope = profileSlope.size() > 2;
+	const double last = haveSlope ? static_cast<double>(profileSlope.size() - 1) : 0.0;
+	auto foot = [&](size_t i, double &u, double &z) {
+		u = std::remainder(static_cast<double>(cyl.theta[i]) - fragmentMiddleRad, kTwoPi);
+		z = cyl.z[i];
+		if (haveSlope) {
+			const double q = std::clamp((z - profileZ0) * profileInvStep, 0.0, last);
+			const double k = profileSlope[static_cast<size_t>(q)];
+			z += rel[i] * k / std::sqrt(1.0 + k * k);
+		}
+	};
+	const double cell = std::max(2.0 * cyl.spacingMm, 0.5);
+	const double rMean = std::max(meanRadius, 1.0);
+	const double du = cell / rMean, half = 0.5 * fragmentArcDeg * M_PI / 180.0 + 4.0 * du;
+	const int nu = std::max(1, static_cast<int>(std::ceil(2.0 * half / du)));
+	const double z0 = cyl.zMin - 2.0 * cell;
+	const int nz = std::max(1, static_cast<int>(std::ceil((cyl.zMax - cyl.zMin + 4.0 * cell) / cell)));
+	if (static_cast<double>(nu) * nz > 5e7)
+		return;
+	std::vector<float> sum(static_cast<size_t>(nu) * nz, 0.0f), count(sum.size(), 0.0f);
+	for (size_t i = 0; i < n; i++) {
+		if (result.part[i] != 4 || !std::isfinite(rel[i]))
+			continue;
+		double u, z;
+		foot(i, u, z);
+		const int a = static_cast<int>(std::floor((u + half) / du)), b = static_cast<int>(std::floor((z - z0) / cell));
+		if (a < 0 || a >= nu || b < 0 || b >= nz)
+			continue;
+		sum[static_cast<size_t>(b) * nu + a] += rel[i];
+		count[static_cast<size_t>(b) * nu + a] += 1.0f;
+	}
+	result.thickness.assign(n, std::numeric_limits<float>::quiet_NaN());
+	for (size_t i = 0; i < n; i++) {
+		if (result.part[i] != 0 || !std::isfinite(rel[i]))
+			continue;
+		double u, z;
+		foot(i, u, z);
+		/* Bilinear between the cells' centres, over those with points. */
+		const double fu = (u + half) / du - 0.5, fz = (z - z0) / cell - 0.5;
+		const int a = static_cast<int>(std::floor(fu)), b = static_cast<int>(std::floor(fz));
+		double ws = 0.0, vs = 0.0;
+		for (int db = 0; db <= 1; db++)
+			for (int da = 0; da <= 1; da++) {
+				const int aa = a + da, bb = b + db;
+				if (aa < 0 || aa >= nu || bb < 0 || bb >= nz)
+					continue;
+				const size_t c = static_cast<size_t>(bb) * nu + aa;
+				if (count[c] <= 0.0f)
+					continue;
+				const double w = (da ? fu - a : 1.0 - (fu - a)) * (db ? fz - b : 1.0 - (fz - b));
+				ws += w;
+				vs += w * sum[c] / count[c];
+			}
+		if (ws > 0.25)
+			result.thickness[i] = static_cast<float>(rel[i] - vs / ws);
+	}
 }
 
 void Unfolder::Impl::prepareSmoothProfile()
@@ -1812,6 +1881,8 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (size_t k = 0; k < P.size(); k++)
 		result.controlPoints[k] = m.rotation.transpose() * P[k] + m.axis.origin;
 	result.timingsMs["filter_distortion"] = msSince(t0);
+	if (m.fragment && m.faceCounts[1] > 0)
+		m.measureThickness(result);
 	if (m.interior)
 		developInterior(m, options, result);
 	logger->debug("unfolded {} points: eps {:.3f} mm, meridian {} points, max |D| {:.3f} mm", m.cloud.size(),

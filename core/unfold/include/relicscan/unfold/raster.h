@@ -72,17 +72,12 @@ struct RasterResult {
 	std::map<std::string, double> timingsMs;
 };
 
-/* thickness.png of a fragment with both faces: per pixel of the exterior's development (its
- * RasterResult's grid: x0, y0, mmPerPx, width, height), the wall's thickness between the faces
- * along the normal, in mm: the mean relief (or D, as relief.png shows) of the exterior's kept
- * points (part 0) less that of the interior's points (part 4), both measured from the same smooth
- * surface along its normal by the exterior's projection, which puts an interior point at the
- * foot of its normal on the exterior. Each mean over a box of about 1.5 point spacings (the
- * interior's points are as sparse as the exterior's); drawn where both faces have points, with
- * the sequential ramp (thicknessColour) from loMm to hiMm (the 1st and 99th percentiles of the
- * pixels), a colour bar and a scale bar in a strip below. Empty without interior points. */
-ThicknessImage renderThickness(const UnfoldResult &unfolding, const RasterResult &grid,
-			       ReliefSource source = ReliefSource::Smooth);
+/* thickness.png of a fragment with both faces: UnfoldResult::thickness of the exterior's kept
+ * points on the exterior's development (its RasterResult's grid: x0, y0, mmPerPx, width,
+ * height), in mm: per pixel the mean over a box of about 1.5 point spacings, drawn where it holds
+ * a point, with the ramp of thicknessColour from loMm to hiMm (the 1st and 99th percentiles of
+ * the pixels), a colour bar and a scale bar in a strip below. Empty without thickness. */
+ThicknessImage renderThickness(const UnfoldResult &unfolding, const RasterResult &grid);
 
 /* thickness.png's colour (RGB) at t in [0, 1] of its bar: pale yellow, orange, red, dark red. */
 std::array<uint8_t, 3> thicknessColour(double t);

@@ -126,6 +126,12 @@ struct UnfoldResult {
 	 * angle in the aligned frame (from its +X, counter-clockwise seen from +Z). */
 	std::vector<uint8_t> face;
 	size_t exteriorPoints = 0, interiorPoints = 0, breakPoints = 0;
+	/* Per input point, on the exterior face of a fragment with both faces (NaN elsewhere): the
+	 * wall's thickness there along the normal (mm), its relief less the interior's at the foot of
+	 * its normal (both measured from the exterior's smooth surface along its normal; the
+	 * interior's mean over cells of about two point spacings, bilinear between them). Empty
+	 * without an interior face. */
+	std::vector<float> thickness;
 	double fragmentMiddleDeg = 0.0, meridianDeg = 0.0;
 	/* The interior face developed on its own: a second unfolding of its points alone
 	 * (interiorIndex: their indices in the cloud, in order; interior's per-point arrays follow
