@@ -483,3 +483,25 @@ TEST(SherdDevelopment, AWholeVesselHasNoFaces)
 	EXPECT_FALSE(r.interior);
 	EXPECT_EQ(r.meridianDeg, 0.0);
 }
+
+TEST(SherdDevelopment, WithoutNormalsTheFacesComeFromTheirEstimation)
+{
+	/* A cloud without normals (a plain XYZ export): PCL's unoriented normals and the geometry
+	 * tell the faces apart. */
+	cloud::SherdSpec spec = jarSherd(8.0, 41);
+	spec.points = 100000;
+	spec.normals = false;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	ASSERT_FALSE(s.cloud.hasNormals());
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("without normals: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, inner face developed "
+		    "%.1f %%, faces %zu %zu %zu (truth %zu %zu %zu)\n",
+		    sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare, 100 * sc.innerShare, r.exteriorPoints,
+		    r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+	EXPECT_LT(sc.exteriorRms, 0.1);
+	EXPECT_GT(sc.reliefCorr, 0.95);
+	EXPECT_LT(sc.foreignShare, 0.02);
+	EXPECT_GT(sc.innerShare, 0.9);
+}

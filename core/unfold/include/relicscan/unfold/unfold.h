@@ -104,7 +104,8 @@ struct UnfoldResult {
 	 * axis: drawn in base.png, not in the development), 2 an appendage (a handle, lug or spout:
 	 * left out of the meridian, the grid and the development), 3 an end inside the wall (a flat
 	 * disc across the axis within the wall, not on its profile: a can's recessed lid, an inner
-	 * floor; left out of the development; a recessed base is part 1). Per input point. */
+	 * floor; left out of the development; a recessed base is part 1), 4 a fragment's interior
+	 * face and 5 its break faces (see face below: neither developed nor kept). Per input point. */
 	std::vector<uint8_t> part;
 	size_t appendagePoints = 0, basePoints = 0, endPoints = 0;
 	std::vector<double> endLevelsMm; // the heights (along the axis) of the ends of part 3
