@@ -594,14 +594,15 @@ void Unfolder::Impl::prepareFragment(size_t n)
 	interiorIndex.clear();
 	if (oneFace)
 		return;
-	/* The faces (sherd_faces.h): with the input's normals, taken as out of the material (as a
-	 * mesh's, turned outwards on the whole by mesh_sampling, and a scan's, towards the camera:
-	 * the inner-wall test of a whole vessel reads them so too), else PCL's, unoriented. */
-	const bool oriented = cloud.hasNormals();
-	const std::vector<Eigen::Vector3f> estimated = oriented ? std::vector<Eigen::Vector3f>{} : estimateNormals(cloud.points);
+	/* The faces (sherd_faces.h): with the input's normals, else PCL's, both read as unoriented
+	 * (their sign is not trusted: the station's merged views orient theirs away from the
+	 * turntable's axis, so a sherd's inner face would read as outer; the geometry, the side of
+	 * the wall's middle, tells the faces instead). */
+	const bool given = cloud.hasNormals();
+	const std::vector<Eigen::Vector3f> estimated = given ? std::vector<Eigen::Vector3f>{} : estimateNormals(cloud.points);
 	FaceOptions fo;
-	fo.normalsOriented = oriented;
-	FaceResult found = classifyFaces(cloud.points, oriented ? cloud.normals : estimated, axis.origin, axis.direction, fo);
+	fo.normalsOriented = false;
+	FaceResult found = classifyFaces(cloud.points, given ? cloud.normals : estimated, axis.origin, axis.direction, fo);
 	if (!found.status.ok() || found.face.size() != n) {
 		log::category("unfold")->warn("the fragment's faces are not told apart ({}): all of it is developed",
 					      found.status.message());

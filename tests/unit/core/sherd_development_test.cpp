@@ -505,3 +505,26 @@ TEST(SherdDevelopment, WithoutNormalsTheFacesComeFromTheirEstimation)
 	EXPECT_LT(sc.foreignShare, 0.02);
 	EXPECT_GT(sc.innerShare, 0.9);
 }
+
+TEST(SherdDevelopment, NormalsTurnedAwayFromTheAxisAsTheStationsDoNotMoveTheFaces)
+{
+	/* The station's merged views orient every normal away from the turntable's axis (so the
+	 * inner face's too): their sign must not decide the faces. */
+	cloud::SherdSpec spec = jarSherd(6.0, 43);
+	spec.points = 80000;
+	cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	for (size_t i = 0; i < s.cloud.size(); i++) {
+		const Eigen::Vector3f p = s.cloud.points[i] - s.axisPoint.cast<float>();
+		const Eigen::Vector3f a = s.axisDirection.cast<float>(), radial = p - p.dot(a) * a;
+		if (s.cloud.normals[i].dot(radial) < 0)
+			s.cloud.normals[i] = -s.cloud.normals[i];
+	}
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("normals away from the axis: foreign %.2f %%, inner face developed %.1f %%, relief corr %.4f\n",
+		    100 * sc.foreignShare, 100 * sc.innerShare, sc.reliefCorr);
+	EXPECT_LT(sc.foreignShare, 0.02);
+	EXPECT_GT(sc.innerShare, 0.9);
+	EXPECT_GT(sc.reliefCorr, 0.95);
+}

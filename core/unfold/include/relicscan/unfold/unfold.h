@@ -119,7 +119,7 @@ struct UnfoldResult {
 
 	/* A fragment (axis.fragment: the cloud covers less than three quarters of the circle about
 	 * the axis, a sherd or a partial scan). Its faces are told apart about the axis
-	 * (sherd_faces.h: the input's normals, taken as out of the material, or else PCL's): `face`
+	 * (sherd_faces.h: the input's normals or else PCL's, unoriented, and the wall's sides): `face`
 	 * per input point (Face: exterior, interior, break; empty for a whole vessel), and their
 	 * counts. Only the exterior is developed here: the interior face is part 4, a break face
 	 * part 5, neither developed nor kept. The prime meridian runs through the fragment's middle
