@@ -26,12 +26,12 @@ struct FragmentOutputs {
 /* Draws thickness.png and the interior's images into raster (thickness, interior), handing each
  * to onImage (the interior's named interior_*.png) as it is finished. */
 void renderFragmentImages(const cloud::PointCloud &cloud, const UnfoldResult &result,
-			  const RasterOptions &options, const OutputContext &context, RasterResult &raster,
-			  FragmentOutputs &keep);
+    const RasterOptions &options, const OutputContext &context, RasterResult &raster,
+    FragmentOutputs &keep);
 
 /* interior_developed.ply: the interior's kept points in its developed plane (as developed.ply). */
-Status writeInteriorDeveloped(const std::filesystem::path &folder, const UnfoldResult &result,
-			      const FragmentOutputs &keep);
+Status writeInteriorDeveloped(
+    const std::filesystem::path &folder, const UnfoldResult &result, const FragmentOutputs &keep);
 
 /* metadata.json's "fragment", "faces", "thickness" and "interior" (a fragment only). */
 void addFragmentMetadata(nlohmann::json &m, const UnfoldResult &result, const RasterResult &raster);

@@ -37,7 +37,8 @@ double jarRelief(double th, double z)
 	double v = 0.4 * std::exp(-std::pow((z - 75.0) / 1.5, 2));
 	for (int k = -2; k <= 2; k++) {
 		const double dth = th - k * 12.0 * M_PI / 180.0;
-		v += 0.6 * std::exp(-(std::pow(dth * 80.0 / 3.0, 2) + std::pow((z - 100.0) / 3.0, 2)));
+		v += 0.6
+		    * std::exp(-(std::pow(dth * 80.0 / 3.0, 2) + std::pow((z - 100.0) / 3.0, 2)));
 	}
 	return v;
 }
@@ -46,7 +47,10 @@ double innerRelief(double th, double z)
 {
 	/* Two grooves 1.5 mm wide (narrower than the smooth profile's knots, as relief is), and a
 	 * dimple at the middle. */
-	return -0.3 * (std::exp(-std::pow((z - 72.0) / 1.5, 2)) + std::exp(-std::pow((z - 104.0) / 1.5, 2))) + 0.5 * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
+	return -0.3
+	    * (std::exp(-std::pow((z - 72.0) / 1.5, 2)) + std::exp(-std::pow((z - 104.0) / 1.5, 2)))
+	    + 0.5
+	    * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
 }
 
 cloud::SherdSpec jarSherd(double thickness, unsigned seed)
@@ -93,7 +97,8 @@ UnfoldOptions givenAxis(const cloud::SyntheticSherd &s)
  * normal, (r, height) at the exterior's height z. */
 Eigen::Vector2d faceProfile(const cloud::SherdSpec &spec, double inset, double z)
 {
-	const double h = 1e-4, dr = (spec.radius(z + h) - spec.radius(z - h)) / (2 * h), l = std::sqrt(1 + dr * dr);
+	const double h = 1e-4, dr = (spec.radius(z + h) - spec.radius(z - h)) / (2 * h),
+		     l = std::sqrt(1 + dr * dr);
 	return {spec.radius(z) - inset / l, z + inset * dr / l};
 }
 
@@ -103,7 +108,8 @@ double profileArc(const cloud::SherdSpec &spec, double inset, double z)
 	const int steps = 400;
 	double s = 0.0;
 	for (int k = 0; k < steps; k++) {
-		const double a = spec.z0Mm + (z - spec.z0Mm) * k / steps, b = spec.z0Mm + (z - spec.z0Mm) * (k + 1) / steps;
+		const double a = spec.z0Mm + (z - spec.z0Mm) * k / steps,
+			     b = spec.z0Mm + (z - spec.z0Mm) * (k + 1) / steps;
 		s += (faceProfile(spec, inset, b) - faceProfile(spec, inset, a)).norm();
 	}
 	return s;
@@ -130,8 +136,9 @@ struct Development {
 	double rms = 0.0;
 	size_t points = 0;
 };
-Development developmentError(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r,
-			     uint8_t face, const std::vector<uint32_t> *index, double sign, double inset)
+Development developmentError(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec,
+    const UnfoldResult &r, uint8_t face, const std::vector<uint32_t> *index, double sign,
+    double inset)
 {
 	std::vector<size_t> at; // index into r's arrays
 	std::vector<size_t> src;
@@ -160,7 +167,8 @@ Development developmentError(const cloud::SyntheticSherd &s, const cloud::SherdS
 	double ss = 0;
 	for (size_t q = 0; q < at.size(); q++) {
 		const size_t i = src[q];
-		const double ex = r.x[at[q]] - sign * rad[q] * (s.theta[i] - th0), ey = r.y[at[q]] - arc[q] - y0;
+		const double ex = r.x[at[q]] - sign * rad[q] * (s.theta[i] - th0),
+			     ey = r.y[at[q]] - arc[q] - y0;
 		ss += ex * ex + ey * ey;
 	}
 	d.rms = std::sqrt(ss / at.size());
@@ -179,7 +187,8 @@ double rampValue(const uint8_t *px)
 	double best = 1e30, bt = 0.0;
 	for (int k = 0; k <= 1000; k++) {
 		const auto c = thicknessColour(k / 1000.0);
-		const double e = std::pow(c[0] - px[0], 2) + std::pow(c[1] - px[1], 2) + std::pow(c[2] - px[2], 2);
+		const double e = std::pow(c[0] - px[0], 2) + std::pow(c[1] - px[1], 2)
+		    + std::pow(c[2] - px[2], 2);
 		if (e < best) {
 			best = e;
 			bt = k / 1000.0;
@@ -219,13 +228,16 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 		}
 	}
 	const double corr = pearson(got, truth);
-	std::printf("jar sherd: exterior xy rms %.4f mm over %zu points, relief corr %.4f, foreign %.2f %% of %zu kept, "
+	std::printf("jar sherd: exterior xy rms %.4f mm over %zu points, relief corr %.4f, foreign "
+		    "%.2f %% of %zu kept, "
 		    "exterior kept %.1f %%; faces %zu %zu %zu (truth %zu %zu %zu)\n",
-		    ext.rms, ext.points, corr, 100.0 * foreign / kept, kept, 100.0 * exteriorKept / s.counts[0],
-		    r.exteriorPoints, r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+	    ext.rms, ext.points, corr, 100.0 * foreign / kept, kept,
+	    100.0 * exteriorKept / s.counts[0], r.exteriorPoints, r.interiorPoints, r.breakPoints,
+	    s.counts[0], s.counts[1], s.counts[2]);
 	EXPECT_LT(ext.rms, 0.1) << "mm RMS of the exterior's development";
 	EXPECT_GT(corr, 0.95) << "exterior relief against the truth";
-	EXPECT_LT(static_cast<double>(foreign), 0.02 * kept) << "interior or break points in the exterior's development";
+	EXPECT_LT(static_cast<double>(foreign), 0.02 * kept)
+	    << "interior or break points in the exterior's development";
 	EXPECT_GT(static_cast<double>(exteriorKept), 0.95 * s.counts[0]);
 
 	/* The prime meridian through the fragment's middle: the development is centred on x = 0. */
@@ -252,10 +264,13 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 		}
 	}
 	const double innerCorr = pearson(ig, it);
-	const Development in = developmentError(s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm);
-	std::printf("jar sherd interior: %zu of %zu inner points developed (%.1f %%), relief corr %.4f, xy rms %.3f mm\n",
-		    innerIn, s.counts[1], 100.0 * innerIn / s.counts[1], innerCorr, in.rms);
-	EXPECT_GT(static_cast<double>(innerIn), 0.9 * s.counts[1]) << "of the inner face in the interior's development";
+	const Development in
+	    = developmentError(s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm);
+	std::printf("jar sherd interior: %zu of %zu inner points developed (%.1f %%), relief corr "
+		    "%.4f, xy rms %.3f mm\n",
+	    innerIn, s.counts[1], 100.0 * innerIn / s.counts[1], innerCorr, in.rms);
+	EXPECT_GT(static_cast<double>(innerIn), 0.9 * s.counts[1])
+	    << "of the inner face in the interior's development";
 	EXPECT_GT(innerCorr, 0.9) << "interior relief against the inner face's truth";
 	EXPECT_LT(in.rms, 0.1) << "mm RMS of the interior's development";
 
@@ -263,18 +278,20 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 	relicscan::test::TempDir tmp;
 	nlohmann::json meta;
 	ASSERT_TRUE(writeUnfoldOutputs(tmp.path(), s.cloud, o, r, {}, {}, &meta).ok());
-	for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png", "developed.ply",
-			      "interior_unfolded.png", "interior_relief.png", "interior_relief16.png",
-			      "interior_developed.ply", "thickness.png"})
+	for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png",
+		 "distortion.png", "developed.ply", "interior_unfolded.png", "interior_relief.png",
+		 "interior_relief16.png", "interior_developed.ply", "thickness.png"})
 		EXPECT_TRUE(std::filesystem::exists(tmp.path() / f)) << f;
 	ASSERT_TRUE(meta.contains("faces"));
 	EXPECT_EQ(meta["faces"]["interior"].get<size_t>(), r.interiorPoints);
 	EXPECT_EQ(meta["faces"]["break"].get<size_t>(), r.breakPoints);
 
 	/* interior_relief16.png at each inner point's pixel against its truth. */
-	const auto rel16 = relicscan::unfold::test::decodePng(readFile(tmp.path() / "interior_relief16.png"));
+	const auto rel16
+	    = relicscan::unfold::test::decodePng(readFile(tmp.path() / "interior_relief16.png"));
 	ASSERT_TRUE(rel16.ok);
-	const double zero = meta["interior"]["relief16"]["zero_value"], unit = meta["interior"]["relief16"]["mm_per_unit"];
+	const double zero = meta["interior"]["relief16"]["zero_value"],
+		     unit = meta["interior"]["relief16"]["mm_per_unit"];
 	const double ix0 = meta["interior"]["image"]["x0"], iy0 = meta["interior"]["image"]["y0"],
 		     iS = meta["interior"]["mm_per_px"];
 	std::vector<double> pg, pt;
@@ -282,7 +299,8 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 		const uint32_t i = r.interiorIndex[k];
 		if (s.face[i] != 1 || !r.interior->kept[k])
 			continue;
-		const int c = static_cast<int>((r.interior->x[k] - ix0) / iS), row = static_cast<int>((iy0 - r.interior->y[k]) / iS);
+		const int c = static_cast<int>((r.interior->x[k] - ix0) / iS),
+			  row = static_cast<int>((iy0 - r.interior->y[k]) / iS);
 		if (c < 0 || c >= rel16.width || row < 0 || row >= rel16.height)
 			continue;
 		const uint16_t v = rel16.sample16(c, row);
@@ -306,10 +324,12 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 		if (s.face[i] != 0 || !r.kept[i])
 			continue;
 		/* Away from the breaks (the box averages over 1.5 spacings). */
-		if (std::abs(s.theta[i] - spec.thetaMidDeg * M_PI / 180) > (0.5 * spec.arcDeg - 3.0) * M_PI / 180 ||
-		    s.z[i] < spec.z0Mm + 3 || s.z[i] > spec.z1Mm - 3)
+		if (std::abs(s.theta[i] - spec.thetaMidDeg * M_PI / 180)
+			> (0.5 * spec.arcDeg - 3.0) * M_PI / 180
+		    || s.z[i] < spec.z0Mm + 3 || s.z[i] > spec.z1Mm - 3)
 			continue;
-		const int c = static_cast<int>((r.x[i] - x0) / S), row = static_cast<int>((y0 - r.y[i]) / S);
+		const int c = static_cast<int>((r.x[i] - x0) / S),
+			  row = static_cast<int>((y0 - r.y[i]) / S);
 		if (c < 0 || c >= th.width || row < 0 || row >= th.height)
 			continue;
 		const uint8_t *px = th.pixel(c, row);
@@ -317,7 +337,8 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 			continue;
 		/* The truth: the interior's relief at the same place (its nearest sample is the
 		 * function itself). */
-		const double truthT = spec.thicknessMm + s.relief[i] + innerRelief(s.theta[i], s.z[i]);
+		const double truthT
+		    = spec.thicknessMm + s.relief[i] + innerRelief(s.theta[i], s.z[i]);
 		err.push_back(lo + rampValue(px) * (hi - lo) - truthT);
 	}
 	ASSERT_GT(err.size(), 1000u);
@@ -328,9 +349,10 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 	const double medErr = absErr[absErr.size() / 2];
 	std::nth_element(absErr.begin(), absErr.begin() + absErr.size() * 9 / 10, absErr.end());
 	const double p90 = absErr[absErr.size() * 9 / 10];
-	std::printf("jar sherd files: interior relief16 pixels corr %.4f over %zu; thickness.png |error| median %.3f, "
+	std::printf("jar sherd files: interior relief16 pixels corr %.4f over %zu; thickness.png "
+		    "|error| median %.3f, "
 		    "90 %% %.3f mm over %zu pixels (colour %.2f..%.2f mm)\n",
-		    pixCorr, pg.size(), medErr, p90, err.size(), lo, hi);
+	    pixCorr, pg.size(), medErr, p90, err.size(), lo, hi);
 	EXPECT_LT(medErr, 0.15) << "mm, thickness.png against the true thickness";
 	EXPECT_LT(p90, 0.4) << "mm";
 }
@@ -340,11 +362,13 @@ namespace
 
 /* The figures of the targets on one unfolding. */
 struct SherdScores {
-	double exteriorRms = 0.0, reliefCorr = 0.0, foreignShare = 0.0, innerShare = 0.0, interiorRms = 0.0;
+	double exteriorRms = 0.0, reliefCorr = 0.0, foreignShare = 0.0, innerShare = 0.0,
+	       interiorRms = 0.0;
 	double xCentre = 0.0; // (x min + x max) / 2 of the development
 };
 
-SherdScores scoreSherd(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r)
+SherdScores scoreSherd(
+    const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r)
 {
 	SherdScores out;
 	out.exteriorRms = developmentError(s, spec, r, 0, nullptr, 1.0, 0.0).rms;
@@ -371,7 +395,9 @@ SherdScores scoreSherd(const cloud::SyntheticSherd &s, const cloud::SherdSpec &s
 		for (size_t k = 0; k < r.interiorIndex.size(); k++)
 			in += s.face[r.interiorIndex[k]] == 1 && r.interior->kept[k];
 		out.innerShare = static_cast<double>(in) / std::max<size_t>(s.counts[1], 1);
-		out.interiorRms = developmentError(s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm).rms;
+		out.interiorRms = developmentError(
+		    s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm)
+				      .rms;
 	}
 	return out;
 }
@@ -389,8 +415,10 @@ TEST(SherdDevelopment, OuterFaceAloneTiltedHasItsReliefTrue)
 	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const SherdScores sc = scoreSherd(s, spec, r);
-	std::printf("outer face alone: xy rms %.4f mm, relief corr %.4f, x centre %.2f mm, faces %zu %zu %zu\n",
-		    sc.exteriorRms, sc.reliefCorr, sc.xCentre, r.exteriorPoints, r.interiorPoints, r.breakPoints);
+	std::printf("outer face alone: xy rms %.4f mm, relief corr %.4f, x centre %.2f mm, faces "
+		    "%zu %zu %zu\n",
+	    sc.exteriorRms, sc.reliefCorr, sc.xCentre, r.exteriorPoints, r.interiorPoints,
+	    r.breakPoints);
 	EXPECT_TRUE(r.axis.fragment);
 	EXPECT_LT(sc.exteriorRms, 0.1);
 	EXPECT_GT(sc.reliefCorr, 0.95);
@@ -435,7 +463,9 @@ TEST(SherdDevelopment, BowlRimSherdAndThickWalls)
 		b.thetaMidDeg = 70;
 		b.thicknessMm = 5;
 		b.relief = [](double th, double z) {
-			return 0.5 * std::exp(-(std::pow((th - 70 * M_PI / 180) * 78 / 3.0, 2) + std::pow((z - 65) / 3.0, 2)))
+			return 0.5
+			    * std::exp(-(std::pow((th - 70 * M_PI / 180) * 78 / 3.0, 2)
+				+ std::pow((z - 65) / 3.0, 2)))
 			    + 0.3 * std::exp(-std::pow((z - 58) / 1.2, 2));
 		};
 		b.points = 80000;
@@ -456,10 +486,12 @@ TEST(SherdDevelopment, BowlRimSherdAndThickWalls)
 		const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
 		ASSERT_TRUE(r.status.ok()) << c.name << ": " << r.status.message();
 		const SherdScores sc = scoreSherd(s, c.spec, r);
-		std::printf("%s: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, inner face developed %.1f %% "
+		std::printf("%s: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, inner "
+			    "face developed %.1f %% "
 			    "(xy rms %.4f mm), faces %zu %zu %zu (truth %zu %zu %zu)\n",
-			    c.name, sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare, 100 * sc.innerShare, sc.interiorRms,
-			    r.exteriorPoints, r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+		    c.name, sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare,
+		    100 * sc.innerShare, sc.interiorRms, r.exteriorPoints, r.interiorPoints,
+		    r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
 		EXPECT_LT(sc.exteriorRms, 0.1) << c.name;
 		EXPECT_GT(sc.reliefCorr, 0.95) << c.name;
 		EXPECT_LT(sc.foreignShare, 0.02) << c.name;
@@ -496,10 +528,12 @@ TEST(SherdDevelopment, WithoutNormalsTheFacesComeFromTheirEstimation)
 	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const SherdScores sc = scoreSherd(s, spec, r);
-	std::printf("without normals: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, inner face developed "
+	std::printf("without normals: exterior xy rms %.4f mm, relief corr %.4f, foreign %.2f %%, "
+		    "inner face developed "
 		    "%.1f %%, faces %zu %zu %zu (truth %zu %zu %zu)\n",
-		    sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare, 100 * sc.innerShare, r.exteriorPoints,
-		    r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1], s.counts[2]);
+	    sc.exteriorRms, sc.reliefCorr, 100 * sc.foreignShare, 100 * sc.innerShare,
+	    r.exteriorPoints, r.interiorPoints, r.breakPoints, s.counts[0], s.counts[1],
+	    s.counts[2]);
 	EXPECT_LT(sc.exteriorRms, 0.1);
 	EXPECT_GT(sc.reliefCorr, 0.95);
 	EXPECT_LT(sc.foreignShare, 0.02);
@@ -522,8 +556,9 @@ TEST(SherdDevelopment, NormalsTurnedAwayFromTheAxisAsTheStationsDoNotMoveTheFace
 	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	const SherdScores sc = scoreSherd(s, spec, r);
-	std::printf("normals away from the axis: foreign %.2f %%, inner face developed %.1f %%, relief corr %.4f\n",
-		    100 * sc.foreignShare, 100 * sc.innerShare, sc.reliefCorr);
+	std::printf("normals away from the axis: foreign %.2f %%, inner face developed %.1f %%, "
+		    "relief corr %.4f\n",
+	    100 * sc.foreignShare, 100 * sc.innerShare, sc.reliefCorr);
 	EXPECT_LT(sc.foreignShare, 0.02);
 	EXPECT_GT(sc.innerShare, 0.9);
 	EXPECT_GT(sc.reliefCorr, 0.95);

@@ -34,7 +34,9 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
  * distortion.png, developed.ply and metadata.json into a StagedDir's folder, whose commit()
  * fsyncs them and puts them in place (each file is only handed to the disk here:
  * FileSync::Staged). developed.ply is written while the images are drawn, each PNG as soon as
- * its image is finished. summary (may be null) receives the metadata document,
+ * its image is finished. A fragment (UnfoldResult::axis.fragment) adds thickness.png (with both
+ * faces) and the interior's interior_unfolded.png, interior_relief.png, interior_relief16.png and
+ * interior_developed.ply (src/fragment_outputs.h). summary (may be null) receives the metadata document,
  * rasterOut (may be null) the images. */
 Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::PointCloud &cloud,
 			  const UnfoldOptions &options, const UnfoldResult &result,
