@@ -18,6 +18,7 @@
 #include "relicscan/common/parallel.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
+#include "relicscan/unfold/sherd_faces.h"
 #include "base_profile.h"
 #include "counting_sort.h"
 #include "development.h"
@@ -192,6 +193,20 @@ struct Unfolder::Impl {
 	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
 	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
+	/* A fragment (the cloud covers less than three quarters of the circle about the axis): its
+	 * arc's middle angle and its faces (found with the axis), and the interior face's own
+	 * Unfolder (its points alone, about the same axis). An Unfolder of one face (the interior's)
+	 * has oneFace set: its faces are not looked for again, and its meridian's middle is
+	 * givenMiddleRad, the exterior's. */
+	bool fragment = false, oneFace = false;
+	double fragmentArcDeg = 360.0, fragmentMiddleRad = 0.0, givenMiddleRad = 0.0;
+	std::vector<uint8_t> faces;
+	size_t faceCounts[3] = {0, 0, 0};
+	std::vector<uint32_t> interiorIndex;
+	std::unique_ptr<Unfolder> interior;
+	void prepareFragment(size_t n);
+	void measureThickness(UnfoldResult &result) const;
+
 	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
 	/* findAppendages' steps, in order. */
 	struct AppendageSlabs;
@@ -321,6 +336,16 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	}
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
+	fragment = coverage < 0.75;
+	if (fragment) {
+		prepareFragment(n);
+		/* The exterior's spacing (the interior and the break faces are not on it). */
+		cyl.spacingMm = std::sqrt(area / std::max<size_t>(faceCounts[0], 1));
+	} else {
+		faces.clear();
+		interior.reset();
+		interiorIndex.clear();
+	}
 
 	bucketWidth = std::max((zMax - zMin) / kBuckets, 1e-9);
 	zOrder.resize(n);
@@ -331,7 +356,18 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 
 	timings["axis"] = msSince(t0);
 	t0 = Clock::now();
-	findAppendages();
+	if (!fragment) {
+		findAppendages();
+	} else {
+		/* A fragment's slabs are arcs, which the slabs' section model (harmonics of the angle)
+		 * fits to anything, relief included: its appendages and ends are not looked for (a
+		 * sherd's lug stays in its development, as decoration does). */
+		cyl.appendage.clear();
+		ends.clear();
+		bottomBaseTop = -HUGE_VAL;
+		slabHarmonics.clear();
+		slabRadius.clear();
+	}
 	haveProfile = false;
 	timings["appendages"] = msSince(t0);
 
@@ -523,6 +559,148 @@ void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, 
 			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
 		}
 		rs.push_back(r);
+	}
+}
+
+void Unfolder::Impl::prepareFragment(size_t n)
+{
+	/* The fragment's arc about the axis: the circle less its largest gap (half-degree bins); its
+	 * middle, the gap's opposite. */
+	constexpr int kArcBins = 720;
+	std::vector<uint8_t> bins(kArcBins, 0);
+	for (size_t i = 0; i < n; i++)
+		bins[std::clamp(static_cast<int>((cyl.theta[i] + M_PI) / kTwoPi * kArcBins), 0, kArcBins - 1)] = 1;
+	int gap = 0, gapEnd = 0;
+	if (std::count(bins.begin(), bins.end(), 1) > 0) {
+		for (int start = 0, run = 0; start < 2 * kArcBins; start++) {
+			run = bins[start % kArcBins] ? 0 : run + 1;
+			if (run > gap && run <= kArcBins) {
+				gap = run;
+				gapEnd = start; // the gap's last bin
+			}
+		}
+	}
+	fragmentArcDeg = 360.0 * (kArcBins - gap) / kArcBins;
+	/* The arc runs from the bin after the gap for (kArcBins - gap) bins. */
+	const double arcStart = (gapEnd + 1) % kArcBins, arcBins = kArcBins - gap;
+	fragmentMiddleRad = oneFace ? givenMiddleRad
+				    : std::remainder((arcStart + 0.5 * arcBins) / kArcBins * kTwoPi - M_PI, kTwoPi);
+	axis.fragment = true;
+	axis.arcDeg = fragmentArcDeg;
+	faceCounts[0] = n;
+	faceCounts[1] = faceCounts[2] = 0;
+	faces.clear();
+	interior.reset();
+	interiorIndex.clear();
+	if (oneFace)
+		return;
+	/* The faces (sherd_faces.h): with the input's normals, else PCL's, both read as unoriented
+	 * (their sign is not trusted: the station's merged views orient theirs away from the
+	 * turntable's axis, so a sherd's inner face would read as outer; the geometry, the side of
+	 * the wall's middle, tells the faces instead). */
+	const bool given = cloud.hasNormals();
+	const std::vector<Eigen::Vector3f> estimated = given ? std::vector<Eigen::Vector3f>{} : estimateNormals(cloud.points);
+	FaceOptions fo;
+	fo.normalsOriented = false;
+	FaceResult found = classifyFaces(cloud.points, given ? cloud.normals : estimated, axis.origin, axis.direction, fo);
+	if (!found.status.ok() || found.face.size() != n) {
+		log::category("unfold")->warn("the fragment's faces are not told apart ({}): all of it is developed",
+					      found.status.message());
+		return;
+	}
+	faces = std::move(found.face);
+	faceCounts[0] = found.exterior;
+	faceCounts[1] = found.interior;
+	faceCounts[2] = found.breaks;
+	/* Only the exterior is the wall here: the others are left out of the meridian, the profile
+	 * and the fits as an inner wall is. */
+	cyl.inward.assign(n, 0);
+	for (size_t i = 0; i < n; i++)
+		cyl.inward[i] = faces[i] != static_cast<uint8_t>(Face::Exterior);
+	/* The interior face's own unfolding: its points alone (and their colours). */
+	if (faceCounts[1] < 100)
+		return;
+	cloud::PointCloud inner;
+	inner.points.reserve(faceCounts[1]);
+	interiorIndex.reserve(faceCounts[1]);
+	for (size_t i = 0; i < n; i++)
+		if (faces[i] == static_cast<uint8_t>(Face::Interior)) {
+			interiorIndex.push_back(static_cast<uint32_t>(i));
+			inner.points.push_back(cloud.points[i]);
+			if (cloud.hasColors())
+				inner.colors.push_back(cloud.colors[i]);
+		}
+	interior = std::make_unique<Unfolder>();
+	interior->setCloud(std::move(inner));
+	interior->impl_->oneFace = true;
+	interior->impl_->givenMiddleRad = fragmentMiddleRad;
+}
+
+void Unfolder::Impl::measureThickness(UnfoldResult &result) const
+{
+	/* Each face point's foot on the smooth surface along its normal: the same angle, the height
+	 * moved by relief r0' / sqrt(1 + r0'^2) (the profile's normal is (1, -r0') normalised). The
+	 * interior's relief averaged over cells of (arc about the middle, foot height), then each
+	 * exterior point's thickness its relief less the interior's there (bilinear). */
+	const size_t n = cyl.size();
+	const std::vector<float> &rel = result.relief;
+	if (rel.size() != n || result.part.size() != n || result.kept.size() != n)
+		return;
+	const bool haveSlope = profileSlope.size() > 2;
+	const double last = haveSlope ? static_cast<double>(profileSlope.size() - 1) : 0.0;
+	auto foot = [&](size_t i, double &u, double &z) {
+		u = std::remainder(static_cast<double>(cyl.theta[i]) - fragmentMiddleRad, kTwoPi);
+		z = cyl.z[i];
+		if (haveSlope) {
+			const double q = std::clamp((z - profileZ0) * profileInvStep, 0.0, last);
+			const double k = profileSlope[static_cast<size_t>(q)];
+			z += rel[i] * k / std::sqrt(1.0 + k * k);
+		}
+	};
+	const double cell = std::max(2.0 * cyl.spacingMm, 0.5);
+	const double rMean = std::max(meanRadius, 1.0);
+	const double du = cell / rMean, half = 0.5 * fragmentArcDeg * M_PI / 180.0 + 4.0 * du;
+	const int nu = std::max(1, static_cast<int>(std::ceil(2.0 * half / du)));
+	const double z0 = cyl.zMin - 2.0 * cell;
+	const int nz = std::max(1, static_cast<int>(std::ceil((cyl.zMax - cyl.zMin + 4.0 * cell) / cell)));
+	if (static_cast<double>(nu) * nz > 5e7)
+		return;
+	std::vector<float> sum(static_cast<size_t>(nu) * nz, 0.0f), count(sum.size(), 0.0f);
+	for (size_t i = 0; i < n; i++) {
+		if (result.part[i] != 4 || !std::isfinite(rel[i]))
+			continue;
+		double u, z;
+		foot(i, u, z);
+		const int a = static_cast<int>(std::floor((u + half) / du)), b = static_cast<int>(std::floor((z - z0) / cell));
+		if (a < 0 || a >= nu || b < 0 || b >= nz)
+			continue;
+		sum[static_cast<size_t>(b) * nu + a] += rel[i];
+		count[static_cast<size_t>(b) * nu + a] += 1.0f;
+	}
+	result.thickness.assign(n, std::numeric_limits<float>::quiet_NaN());
+	for (size_t i = 0; i < n; i++) {
+		if (result.part[i] != 0 || !std::isfinite(rel[i]))
+			continue;
+		double u, z;
+		foot(i, u, z);
+		/* Bilinear between the cells' centres, over those with points. */
+		const double fu = (u + half) / du - 0.5, fz = (z - z0) / cell - 0.5;
+		const int a = static_cast<int>(std::floor(fu)), b = static_cast<int>(std::floor(fz));
+		double ws = 0.0, vs = 0.0;
+		for (int db = 0; db <= 1; db++)
+			for (int da = 0; da <= 1; da++) {
+				const int aa = a + da, bb = b + db;
+				if (aa < 0 || aa >= nu || bb < 0 || bb >= nz)
+					continue;
+				const size_t c = static_cast<size_t>(bb) * nu + aa;
+				if (count[c] <= 0.0f)
+					continue;
+				const double w = (da ? fu - a : 1.0 - (fu - a)) * (db ? fz - b : 1.0 - (fz - b));
+				ws += w;
+				vs += w * sum[c] / count[c];
+			}
+		if (ws > 0.25)
+			result.thickness[i] = static_cast<float>(rel[i] - vs / ws);
 	}
 }
 
@@ -1611,6 +1789,12 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.cols = options.cols;
 	UnfoldPlan plan;
 	startPlan(plan, options);
+	/* A fragment's prime meridian runs through its middle; the dial turns it from there. */
+	if (m.fragment) {
+		plan.angleRad += m.fragmentMiddleRad;
+		result.fragmentMiddleDeg = m.fragmentMiddleRad * 180.0 / M_PI;
+		result.meridianDeg = plan.angleRad * 180.0 / M_PI;
+	}
 	std::future<void> profileJob = m.startSmoothProfile(plan);
 
 	stage("meridian");
@@ -1662,6 +1846,18 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	result.baseIndex = std::move(parts.baseIndex);
 	result.baseX = std::move(parts.baseX);
 	result.baseY = std::move(parts.baseY);
+	/* A fragment's interior face (part 4) and break faces (part 5) are not developed. */
+	if (m.fragment) {
+		result.exteriorPoints = m.faceCounts[0];
+		result.interiorPoints = m.faceCounts[1];
+		result.breakPoints = m.faceCounts[2];
+		if (m.faces.size() == result.part.size()) {
+			result.face = m.faces;
+			for (size_t i = 0; i < result.part.size(); i++)
+				if (m.faces[i] != static_cast<uint8_t>(Face::Exterior))
+					result.part[i] = m.faces[i] == static_cast<uint8_t>(Face::Interior) ? 4 : 5;
+		}
+	}
 	/* gamma, Dmax and the points kept (filter.h). */
 	FilterOptions flo;
 	flo.lo = options.filterLo;
@@ -1686,9 +1882,41 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	for (size_t k = 0; k < P.size(); k++)
 		result.controlPoints[k] = m.rotation.transpose() * P[k] + m.axis.origin;
 	result.timingsMs["filter_distortion"] = msSince(t0);
+	if (m.fragment && m.faceCounts[1] > 0)
+		m.measureThickness(result);
+	if (m.interior)
+		developInterior(m, options, result);
 	logger->debug("unfolded {} points: eps {:.3f} mm, meridian {} points, max |D| {:.3f} mm", m.cloud.size(),
 		      result.epsMm, result.meridianPoints, result.maxAbsD);
 	return result;
+}
+
+void Unfolder::developInterior(Impl &m, const UnfoldOptions &options, UnfoldResult &result)
+{
+	/* The interior face: its own unfolding about the same axis (given), the same meridian (the
+	 * fragment's middle, passed on, and the dial), rows, columns and filter. Then seen from
+	 * inside the vessel: x mirrored, D and the relief along the interior's outward normal
+	 * (towards the axis), so that a bump on the inner face stands up in its relief. */
+	const auto t0 = Clock::now();
+	UnfoldOptions io = options;
+	io.axis.mode = AxisMode::Given;
+	io.axis.point = m.axis.origin;
+	io.axis.direction = m.axis.direction;
+	io.progress = {};
+	UnfoldResult inner = m.interior->run(io);
+	if (!inner.status.ok()) {
+		log::category("unfold")->warn("the fragment's interior face is not developed: {}", inner.status.message());
+		return;
+	}
+	for (auto *v : {&inner.x, &inner.d, &inner.relief})
+		for (float &f : *v)
+			f = -f;
+	for (auto *v : {&inner.developedControlPoints, &inner.developedControlPointsLeft})
+		for (Eigen::Vector2d &p : *v)
+			p.x() = -p.x();
+	result.interiorIndex = m.interiorIndex;
+	result.interior = std::make_shared<const UnfoldResult>(std::move(inner));
+	result.timingsMs["interior"] = msSince(t0);
 }
 
 UnfoldResult unfoldCloud(const cloud::PointCloud &cloud, const UnfoldOptions &options)
