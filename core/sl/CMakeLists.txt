@@ -9,6 +9,7 @@ target_sources(relicscan_core PRIVATE
 	src/turntable_axis.cpp
 	src/procam_calibration.cpp
 	src/merge_views.cpp
+	src/reflectance.cpp
 	src/neighbour_distances.cpp
 	src/image_io.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

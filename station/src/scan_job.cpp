@@ -409,6 +409,7 @@ SimScanResult runSimScan(const SimScanOptions &options)
 				  static_cast<uint32_t>(scene.rig.camera.height), drivers::PixelFormat::Rgb8, 15.0};
 	d.session.decode.gamma = 1.0 / scene.rig.cameraGamma;
 	d.session.crop.voxelMm = options.voxelMm;
+	d.session.reflectance = options.reflectance;
 	d.session.crop.maxRadiusMm = std::min(d.session.crop.maxRadiusMm, scene.rig.plateRadiusMm);
 	d.icp = options.icp;
 	d.unfold = options.unfold;

@@ -25,6 +25,7 @@ struct SimScanOptions {
 	bool icp = false;
 	double voxelMm = 0.25;
 	bool unfold = true;
+	bool reflectance = true; // ScanSessionOptions::reflectance (false: the white frame's colour)
 	/* Progress lines ("view 3/24 ..."), may be empty. */
 	std::function<void(const std::string &stage, int done, int total)> progress;
 };

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "relicscan/common/log.h"
+#include "relicscan/sl/reflectance.h"
 #include "relicscan/sl/triangulate.h"
 
 namespace relicscan::station {
@@ -77,6 +78,7 @@ struct CapturedView {
 	double turntableRad = 0.0;
 	std::vector<sl::Image> frames; // grey, one per pattern
 	sl::Image colour;              // the white frame as captured
+	sl::Image black;               // the black frame as captured (for the reflectance)
 };
 
 /* Puts the devices back (blank screen, camera closed, motor off), also when the scan failed. */
@@ -134,6 +136,8 @@ public:
 		sl::TriangulateResult tr = triangulator_.triangulate(decoded_, &v.colour);
 		if (!tr.status.ok())
 			return {tr.status.code(), "view " + std::to_string(v.index) + ": " + tr.status.message()};
+		if (Status st = reflectance(v, tr); !st.ok())
+			return {st.code(), "view " + std::to_string(v.index) + ": " + st.message()};
 		out.index = v.index;
 		out.turntableRad = v.turntableRad;
 		out.validPixels = decoded_.validCount;
@@ -152,11 +156,26 @@ public:
 			st.foldMs = lap();
 		}
 		v.colour = {};
+		v.black = {};
 		t.triangulateMs += msSince(tView);
 		return {};
 	}
 
 private:
+	/* The colour as the surface's reflectance, weighted for the merge (sl/reflectance.h). */
+	Status reflectance(const CapturedView &v, sl::TriangulateResult &tr) const
+	{
+		if (!options_.reflectance || v.black.empty())
+			return {};
+		sl::ReflectanceOptions ro = options_.reflectanceOptions;
+		ro.gamma = options_.decode.gamma;
+		const sl::ReflectanceResult rr = sl::computeReflectance(tr, v.colour, v.black, calibration_, 1, ro);
+		if (!rr.status.ok())
+			return rr.status;
+		sl::applyReflectance(tr, rr);
+		return {};
+	}
+
 	const sl::PatternSet &set_;
 	const sl::Calibration &calibration_;
 	const ScanSessionOptions &options_;
@@ -196,6 +215,7 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		return r;
 	}
 	const int white = patterns.indexOf(sl::FrameKind::White);
+	const int black = options.reflectance ? patterns.indexOf(sl::FrameKind::Black) : -1;
 	if (white < 0) {
 		r.status = {StatusCode::InvalidArgument, "scan: the pattern set has no white frame"};
 		return r;
@@ -364,7 +384,10 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 				captureStatus = {StatusCode::Internal, "camera: a frame of another size than granted"};
 				break;
 			}
-			captureStatus = frameToImages(frame, v.frames[i], static_cast<int>(i) == white ? &v.colour : nullptr);
+			captureStatus = frameToImages(frame, v.frames[i],
+						      static_cast<int>(i) == white   ? &v.colour
+						      : static_cast<int>(i) == black ? &v.black
+										     : nullptr);
 			r.lastFrame = Clock::now();
 		}
 		if (!captureStatus.ok()) {

@@ -15,6 +15,7 @@
 #include "relicscan/sl/decode.h"
 #include "relicscan/sl/merge_views.h"
 #include "relicscan/sl/pattern_set.h"
+#include "relicscan/sl/reflectance.h"
 
 namespace relicscan::station {
 
@@ -36,6 +37,12 @@ struct ScanSessionOptions {
 	bool overlap = true;         // reconstruct view k on a worker thread while view k+1 is captured
 	sl::DecodeOptions decode;
 	sl::MergeOptions crop;       // per view: plate and background crop, voxel size
+	/* The points' colour as the surface's reflectance (white - black with the projector's
+	 * irradiance divided out, the calibration's white balance) and a blending weight per point
+	 * (frontal, well exposed) that the merge's voxels average with; false: the white frame as
+	 * captured, every view alike. reflectanceOptions.gamma is taken from decode.gamma. */
+	bool reflectance = true;
+	sl::ReflectanceOptions reflectanceOptions;
 	/* Called after each view is reconstructed (from the worker thread when overlapping). */
 	std::function<void(int done, int total)> progress;
 	/* Called from the calling thread as the capture goes: "homing", "capturing" (view = the view

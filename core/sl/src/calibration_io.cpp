@@ -83,6 +83,9 @@ Status writeCalibration(const std::filesystem::path &path, const Calibration &c)
 			fs << "turntable_axis_point" << P << "turntable_axis_direction" << D;
 		}
 		fs << "rms_camera" << c.rmsCamera << "rms_projector" << c.rmsProjector << "rms_stereo" << c.rmsStereo;
+		cv::Mat W;
+		cv::eigen2cv(c.whiteBalance, W);
+		fs << "white_balance" << W;
 		text = fs.releaseAndGetString();
 	} catch (const cv::Exception &e) {
 		return {StatusCode::Internal, std::string("cannot serialise calibration: ") + e.what()};
@@ -136,6 +139,22 @@ CalibrationReadResult readCalibration(const std::filesystem::path &path)
 		c.rmsCamera = static_cast<double>(fs["rms_camera"].empty() ? 0.0 : (double)fs["rms_camera"]);
 		c.rmsProjector = static_cast<double>(fs["rms_projector"].empty() ? 0.0 : (double)fs["rms_projector"]);
 		c.rmsStereo = static_cast<double>(fs["rms_stereo"].empty() ? 0.0 : (double)fs["rms_stereo"]);
+		/* Files written before the white balance have none: the gains stay 1 1 1. */
+		cv::Mat W;
+		fs["white_balance"] >> W;
+		if (!W.empty()) {
+			if (W.total() != 3) {
+				r.status = {StatusCode::BadInput, path.string() + ": white_balance must be 3 gains (R G B)"};
+				return r;
+			}
+			W = W.reshape(1, 3);
+			W.convertTo(W, CV_64F);
+			cv::cv2eigen(W, c.whiteBalance);
+			if (!(c.whiteBalance.minCoeff() > 0.0) || !c.whiteBalance.allFinite()) {
+				r.status = {StatusCode::BadInput, path.string() + ": white_balance gains must be > 0"};
+				return r;
+			}
+		}
 	} catch (const cv::Exception &e) {
 		r.status = {StatusCode::BadInput, "cannot parse calibration file " + path.string() + ": " + e.what()};
 	}

@@ -78,9 +78,17 @@ void transformInPlace(pcl::PointCloud<pcl::PointNormal> &c, const Eigen::Matrix3
 
 void append(cloud::PointCloud &to, const cloud::PointCloud &from)
 {
+	/* Colour weights stay beside the colours: a cloud without them counts 1 a point. */
+	if (from.hasColorWeights() && to.colorWeights.size() != to.size())
+		to.colorWeights.assign(to.size(), 1.0f);
+	const bool weights = !to.colorWeights.empty();
 	to.points.insert(to.points.end(), from.points.begin(), from.points.end());
 	if (from.hasColors())
 		to.colors.insert(to.colors.end(), from.colors.begin(), from.colors.end());
+	if (weights && from.hasColorWeights())
+		to.colorWeights.insert(to.colorWeights.end(), from.colorWeights.begin(), from.colorWeights.end());
+	else if (weights)
+		to.colorWeights.resize(to.size(), 1.0f);
 }
 
 } // namespace
@@ -97,13 +105,14 @@ cloud::PointCloud toTurntableFrame(const cloud::PointCloud &cameraPoints, const 
 	for (const auto &p : cameraPoints.points)
 		out.points.push_back(R * p + t);
 	out.colors = cameraPoints.colors;
+	out.colorWeights = cameraPoints.colorWeights;
 	return out;
 }
 
 cloud::PointCloud cropToRelic(const cloud::PointCloud &in, const MergeOptions &o)
 {
 	cloud::PointCloud out;
-	const bool colours = in.hasColors();
+	const bool colours = in.hasColors(), weights = in.hasColorWeights();
 	const float r2 = static_cast<float>(o.maxRadiusMm * o.maxRadiusMm);
 	for (size_t i = 0; i < in.size(); ++i) {
 		const Eigen::Vector3f &p = in.points[i];
@@ -112,6 +121,8 @@ cloud::PointCloud cropToRelic(const cloud::PointCloud &in, const MergeOptions &o
 		out.points.push_back(p);
 		if (colours)
 			out.colors.push_back(in.colors[i]);
+		if (weights)
+			out.colorWeights.push_back(in.colorWeights[i]);
 	}
 	return out;
 }
@@ -160,6 +171,8 @@ cloud::PointCloud removeOutliers(cloud::PointCloud all, const MergeOptions &o)
 		kept.points.push_back(all.points[i]);
 		if (all.hasColors())
 			kept.colors.push_back(all.colors[i]);
+		if (all.hasColorWeights())
+			kept.colorWeights.push_back(all.colorWeights[i]);
 	}
 	return kept;
 }
@@ -258,12 +271,15 @@ struct VoxelMerger::Impl {
 		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
 		Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
 		uint32_t n = 0;
+		/* The colour weighted by the points' colour weights (when every fold had them). */
+		Eigen::Vector3f rgbW = Eigen::Vector3f::Zero();
+		float w = 0.0f;
 	};
 	double voxelMm = 0.0;
 	std::vector<uint64_t> keys; // sorted, one per voxel
 	std::vector<Acc> acc;       // beside keys
 	std::vector<std::pair<uint64_t, uint32_t>> view; // a view's (key, index), reused
-	bool colours = false, first = true;
+	bool colours = false, weighted = false, first = true;
 	size_t input = 0, cropped = 0;
 	cloud::PointCloud raw; // voxelMm 0
 };
@@ -290,10 +306,14 @@ void VoxelMerger::fold(const cloud::PointCloud &in)
 	if (in.empty())
 		return;
 	/* Colours count only when every view has them (as in a concatenation). */
-	if (m.first)
+	if (m.first) {
 		m.colours = in.hasColors();
-	else if (m.colours && !in.hasColors())
+		m.weighted = in.hasColorWeights();
+	} else if (m.colours && !in.hasColors()) {
 		m.colours = false;
+	}
+	if (!in.hasColorWeights())
+		m.weighted = false;
 	m.first = false;
 	if (m.voxelMm <= 0.0) {
 		cloud::PointCloud &r = m.raw;
@@ -302,6 +322,10 @@ void VoxelMerger::fold(const cloud::PointCloud &in)
 		r.points.insert(r.points.end(), in.points.begin(), in.points.end());
 		if (m.colours)
 			r.colors.insert(r.colors.end(), in.colors.begin(), in.colors.end());
+		if (m.weighted)
+			r.colorWeights.insert(r.colorWeights.end(), in.colorWeights.begin(), in.colorWeights.end());
+		else
+			r.colorWeights.clear();
 		return;
 	}
 	const double inv = 1.0 / m.voxelMm;
@@ -357,6 +381,11 @@ void VoxelMerger::fold(const cloud::PointCloud &in)
 			a.sum += in.points[p].cast<double>();
 			if (m.colours)
 				a.rgb += Eigen::Vector3d(in.colors[p][0], in.colors[p][1], in.colors[p][2]);
+			if (m.weighted) {
+				const float w = in.colorWeights[p];
+				a.rgbW += w * Eigen::Vector3f(in.colors[p][0], in.colors[p][1], in.colors[p][2]);
+				a.w += w;
+			}
 			++a.n;
 		}
 		j = g;
@@ -387,10 +416,16 @@ cloud::PointCloud VoxelMerger::averages() const
 	out.points.reserve(m.acc.size());
 	if (m.colours)
 		out.colors.reserve(m.acc.size());
+	const bool weighted = m.colours && m.weighted;
+	if (weighted)
+		out.colorWeights.reserve(m.acc.size());
 	for (const Impl::Acc &a : m.acc) {
 		out.points.push_back((a.sum / a.n).cast<float>());
+		if (weighted)
+			out.colorWeights.push_back(a.w);
 		if (m.colours) {
-			const Eigen::Vector3d c = a.rgb / a.n;
+			/* Weighted when the points had weights and some of them counted (else all alike). */
+			const Eigen::Vector3d c = weighted && a.w > 0.0f ? Eigen::Vector3d(a.rgbW.cast<double>() / a.w) : Eigen::Vector3d(a.rgb / a.n);
 			out.colors.push_back({static_cast<uint8_t>(std::lround(c.x())), static_cast<uint8_t>(std::lround(c.y())),
 					      static_cast<uint8_t>(std::lround(c.z()))});
 		}
