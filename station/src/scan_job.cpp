@@ -67,7 +67,8 @@ nlohmann::json calibrationJson(const sl::Calibration &c)
 		{"rms_projector", c.rmsProjector},
 		{"rms_stereo", c.rmsStereo},
 		{"turntable_axis_point", {c.axisPoint.x(), c.axisPoint.y(), c.axisPoint.z()}},
-		{"turntable_axis_direction", {c.axisDirection.x(), c.axisDirection.y(), c.axisDirection.z()}}};
+		{"turntable_axis_direction", {c.axisDirection.x(), c.axisDirection.y(), c.axisDirection.z()}},
+		{"white_balance", {c.whiteBalance.x(), c.whiteBalance.y(), c.whiteBalance.z()}}};
 }
 
 long peakRssKiB()

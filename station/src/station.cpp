@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <list>
 
@@ -21,6 +22,7 @@
 #include "relicscan/sl/decode.h"
 #include "relicscan/sl/pattern_set.h"
 #include "relicscan/sl/procam_calibration.h"
+#include "relicscan/sl/reflectance.h"
 #include "relicscan/unfold/raster.h"
 #include "relicscan/unfold/unfold.h"
 #include "relicscan/unfold/unfold_outputs.h"
@@ -843,6 +845,9 @@ void Station::runCalibration()
 		for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
 			images.push_back(d.calibPatterns.render(i));
 		const int white = d.calibPatterns.indexOf(sl::FrameKind::White);
+		const int black = d.calibPatterns.indexOf(sl::FrameKind::Black);
+		/* The colour's white balance from the board's white squares (RGB cameras). */
+		std::vector<sl::WhiteBalanceResult> balance;
 		for (int p = 0; st.ok() && p < nPlacements; ++p) {
 			placementProgress(p + 1, instructionFor(p) + ", then press the button or \"continue\"",
 					  95.0 * p / nPlacements);
@@ -871,6 +876,7 @@ void Station::runCalibration()
 					break;
 				}
 				std::vector<sl::Image> frames(images.size());
+				sl::Image whiteRgb, blackRgb;
 				for (size_t i = 0; st.ok() && i < images.size(); ++i) {
 					const sl::Image &img = images[i];
 					const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
@@ -897,6 +903,12 @@ void Station::runCalibration()
 								     : src[x];
 					}
 					frames[i] = std::move(g);
+					if (rgb && (static_cast<int>(i) == white || static_cast<int>(i) == black)) {
+						sl::Image &c = static_cast<int>(i) == white ? whiteRgb : blackRgb;
+						c = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
+						for (uint32_t y = 0; y < f.height; ++y)
+							std::memcpy(c.row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
+					}
 				}
 				if (!st.ok())
 					break;
@@ -909,6 +921,11 @@ void Station::runCalibration()
 				sl::BoardObservation ob = sl::observeBoard(frames[static_cast<size_t>(white)], decoded, board);
 				ob.turntableRad = d.table->positionRad();
 				ob.placement = p;
+				if (!ob.corners.empty() && !whiteRgb.empty() && !blackRgb.empty()) {
+					sl::ReflectanceOptions ro;
+					ro.gamma = d.decodeGamma;
+					balance.push_back(sl::measureWhiteBalance(whiteRgb, blackRgb, ob.corners, board, ro));
+				}
 				observations.push_back(std::move(ob));
 			}
 		}
@@ -931,6 +948,8 @@ void Station::runCalibration()
 		c = sl::calibrateProcam(observations, board, static_cast<int>(d.cameraFormat.width),
 					static_cast<int>(d.cameraFormat.height), d.calibPatterns.projectorWidth(),
 					d.calibPatterns.projectorHeight(), po);
+		if (const sl::WhiteBalanceResult wb = sl::combineWhiteBalance(balance); c.status.ok() && wb.status.ok())
+			c.calibration.whiteBalance = wb.gain;
 		projectorLatencyNs = latencyNs;
 	}
 	if (!c.status.ok()) {

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "relicscan/sl/decode.h"
+#include "relicscan/sl/reflectance.h"
 
 namespace relicscan::sim {
 
@@ -34,6 +35,13 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 	sl::DecodeOptions dopt;
 	dopt.gamma = 1.0 / cfg.cameraGamma;
 	std::vector<sl::BoardObservation> obs;
+	/* The white balance from the board's white squares in colour, at the first angle of each
+	 * placement (white and black frames as an RGB camera gives them). */
+	std::vector<sl::WhiteBalanceResult> balance;
+	sl::ReflectanceOptions ropt;
+	ropt.gamma = dopt.gamma;
+	const sl::Image whitePattern = ps.set.render(ps.set.indexOf(sl::FrameKind::White));
+	const sl::Image blackPattern = ps.set.render(ps.set.indexOf(sl::FrameKind::Black));
 	const int total = static_cast<int>(options.placements.size() * options.anglesDeg.size());
 	int done = 0;
 	uint64_t seed = options.seed;
@@ -55,6 +63,10 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 				sl::observeBoard(frames[ps.set.indexOf(sl::FrameKind::White)], decoded, board);
 			o.turntableRad = rad;
 			o.placement = static_cast<int>(p);
+			if (angleDeg == options.anglesDeg.front() && !o.corners.empty())
+				balance.push_back(sl::measureWhiteBalance(rig.renderColor(view, whitePattern, seed + 1),
+									  rig.renderColor(view, blackPattern, seed + 2), o.corners,
+									  board, ropt));
 			obs.push_back(std::move(o));
 			if (options.progress)
 				options.progress(++done, total);
@@ -62,8 +74,11 @@ sl::ProcamCalibrationResult calibrateSim(const VirtualRig &rig, const SimCalibra
 	}
 	sl::ProcamCalibrationOptions copt;
 	copt.estimateAxis = true;
-	return sl::calibrateProcam(obs, board, cfg.camera.width, cfg.camera.height, cfg.projector.width,
-				   cfg.projector.height, copt);
+	sl::ProcamCalibrationResult r = sl::calibrateProcam(obs, board, cfg.camera.width, cfg.camera.height,
+							   cfg.projector.width, cfg.projector.height, copt);
+	if (const sl::WhiteBalanceResult wb = sl::combineWhiteBalance(balance); r.status.ok() && wb.status.ok())
+		r.calibration.whiteBalance = wb.gain;
+	return r;
 }
 
 } // namespace relicscan::sim

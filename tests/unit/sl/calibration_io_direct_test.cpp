@@ -43,6 +43,7 @@ sl::Calibration fullCalibration()
 	c.rmsCamera = 0.12345678901234567;
 	c.rmsProjector = 0.23456789012345678;
 	c.rmsStereo = 0.34567890123456789;
+	c.whiteBalance = Eigen::Vector3d(1.0987654321098765, 0.9123456789012345, 1.3141592653589793);
 	return c;
 }
 
@@ -87,6 +88,8 @@ TEST(CalibrationIoDirect, EveryFieldRoundTrips)
 	EXPECT_EQ(c.rmsCamera, b.rmsCamera);
 	EXPECT_EQ(c.rmsProjector, b.rmsProjector);
 	EXPECT_EQ(c.rmsStereo, b.rmsStereo);
+	for (int i = 0; i < 3; i++)
+		EXPECT_EQ(c.whiteBalance[i], b.whiteBalance[i]) << "white balance[" << i << "]";
 	/* The same file twice: written by a second write, the same bytes. */
 	const auto again = dir.path() / "again.yml";
 	ASSERT_TRUE(sl::writeCalibration(again, b).ok());
@@ -156,4 +159,38 @@ TEST(CalibrationIoDirect, TurntableFromCameraPutsTheAxisOnZAndTheCameraOnX)
 	/* Its distance from the axis is the camera centre's. */
 	const Eigen::Vector3d d = -c.axisPoint;
 	EXPECT_NEAR(camera.x(), (d - d.dot(c.axisDirection) * c.axisDirection).norm(), 1e-9);
+}
+
+/* A file written before the white balance (no white_balance key) reads with gains 1 1 1; a
+ * white_balance of the wrong size or with a gain not above 0 is refused. */
+TEST(CalibrationIoDirect, TheWhiteBalanceDefaultsToOneAndIsChecked)
+{
+	test::TempDir dir;
+	const auto path = dir.path() / "calibration.yml";
+	ASSERT_TRUE(sl::writeCalibration(path, fullCalibration()).ok());
+	std::ifstream f(path);
+	std::string text((std::istreambuf_iterator<char>(f)), {});
+	const size_t at = text.find("white_balance");
+	ASSERT_NE(at, std::string::npos);
+	const std::string before = text.substr(0, at);
+	auto write = [&](const std::string &name, const std::string &tail) {
+		const auto p = dir.path() / name;
+		std::ofstream(p) << before << tail;
+		return p;
+	};
+	const sl::CalibrationReadResult old = sl::readCalibration(write("old.yml", ""));
+	ASSERT_TRUE(old.status.ok()) << old.status.message();
+	EXPECT_EQ(old.calibration.whiteBalance, Eigen::Vector3d::Ones());
+	EXPECT_EQ(old.calibration.rmsStereo, fullCalibration().rmsStereo);
+	const char *matrix = "white_balance: !!opencv-matrix\n   rows: %d\n   cols: 1\n   dt: d\n   data: [ %s ]\n";
+	char two[200], negative[200];
+	std::snprintf(two, sizeof two, matrix, 2, "1., 1.");
+	std::snprintf(negative, sizeof negative, matrix, 3, "1., -0.5, 1.");
+	EXPECT_FALSE(sl::readCalibration(write("two.yml", two)).status.ok());
+	EXPECT_FALSE(sl::readCalibration(write("negative.yml", negative)).status.ok());
+	char good[200];
+	std::snprintf(good, sizeof good, matrix, 3, "1.25, 1., 0.75");
+	const sl::CalibrationReadResult r = sl::readCalibration(write("good.yml", good));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	EXPECT_EQ(r.calibration.whiteBalance, Eigen::Vector3d(1.25, 1.0, 0.75));
 }

@@ -55,4 +55,10 @@ TEST(SimCalibration, RecoversIntrinsicsAndTurntableAxis)
 	EXPECT_LE(angDeg, 0.05);
 	EXPECT_LE(lineDist, 0.1);
 	EXPECT_LE(d.norm(), 0.1);
+
+	/* The white balance from the board's white squares in colour: the rig's camera has no cast
+	 * and the board's white is grey, so every gain is 1. */
+	std::printf("white balance %.4f %.4f %.4f\n", c.whiteBalance.x(), c.whiteBalance.y(), c.whiteBalance.z());
+	for (int k = 0; k < 3; ++k)
+		EXPECT_NEAR(c.whiteBalance[k], 1.0, 0.01) << k;
 }

@@ -406,3 +406,58 @@ TEST(Reflectance, RecoversTheRigsAlbedoOnALeaningWall)
 	EXPECT_LT(worst, 0.015);
 	EXPECT_GT((whiteHi - whiteLo) / whiteHi, 0.15);
 }
+
+/* The board of the virtual rig in colour: its white is grey, so the gains are 1; seen through a
+ * camera whose channels respond 1.0, 0.8 and 0.6 (a colour cast), the gains undo the cast and keep
+ * the luminance. */
+TEST(Reflectance, WhiteBalanceUndoesACameraCastOnTheBoardsWhite)
+{
+	sim::SceneConfig scene = sim::defaultScene();
+	scene.rig = sim::smallRig();
+	const sim::VirtualRig rig(scene);
+	auto ps = sl::makePatternSet(sim::rigPatternOptions(scene.rig, false));
+	ASSERT_TRUE(ps.status.ok());
+	const sim::Subject board{sim::Subject::Kind::Board, 10.0, {0.0, 0.0}, 0.0};
+	const sim::ViewGeometry g = rig.computeView(0.2, board);
+	const sl::Image white = rig.renderColor(g, ps.set.render(ps.set.indexOf(sl::FrameKind::White)), 3);
+	const sl::Image black = rig.renderColor(g, ps.set.render(ps.set.indexOf(sl::FrameKind::Black)), 4);
+	const sl::BoardSpec spec = sim::simBoardSpec(scene);
+	sl::Image grey(white.width, white.height, 1);
+	for (size_t i = 0; i < grey.pixels(); ++i)
+		grey.data[i] = white.data[3 * i + 1];
+	const std::vector<Eigen::Vector2f> corners = sl::findBoardCorners(grey, spec);
+	ASSERT_EQ(corners.size(), static_cast<size_t>(spec.cols * spec.rows));
+	const sl::WhiteBalanceResult neutral = sl::measureWhiteBalance(white, black, corners, spec);
+	ASSERT_TRUE(neutral.status.ok()) << neutral.status.message();
+	EXPECT_GT(neutral.samples, 500u);
+	for (int c = 0; c < 3; ++c)
+		EXPECT_NEAR(neutral.gain[c], 1.0, 0.01) << c;
+	const double cast[3] = {1.0, 0.8, 0.6};
+	sl::Image w2 = white, b2 = black;
+	for (size_t i = 0; i < w2.data.size(); ++i) {
+		w2.data[i] = static_cast<uint8_t>(std::lround(white.data[i] * cast[i % 3]));
+		b2.data[i] = static_cast<uint8_t>(std::lround(black.data[i] * cast[i % 3]));
+	}
+	const sl::WhiteBalanceResult tinted = sl::measureWhiteBalance(w2, b2, corners, spec);
+	ASSERT_TRUE(tinted.status.ok());
+	const double lum = 0.299 * cast[0] + 0.587 * cast[1] + 0.114 * cast[2];
+	for (int c = 0; c < 3; ++c)
+		EXPECT_NEAR(tinted.gain[c], lum / cast[c], 0.01 * lum / cast[c]) << c;
+	/* Several boards: their whites summed. */
+	const sl::WhiteBalanceResult both = sl::combineWhiteBalance({tinted, tinted});
+	ASSERT_TRUE(both.status.ok());
+	EXPECT_NEAR(both.gain[2], tinted.gain[2], 1e-12);
+	EXPECT_FALSE(sl::combineWhiteBalance({}).status.ok());
+	/* The reflectance applies the calibration's gains: a grey of the tinted camera comes out grey. */
+	sl::Calibration c = pinholeRig();
+	c.whiteBalance = tinted.gain;
+	const SyntheticView s = castView(c.camera, planeCaster({0, 0, 380}, {0, 0, -1}));
+	sl::Image pw, pb;
+	renderLambertian(s, c, {0.6 * cast[0], 0.6 * cast[1], 0.6 * cast[2]}, 0.8, 0.0, pw, pb);
+	const sl::ReflectanceResult r = sl::computeReflectance(s.view, pw, pb, c, 1);
+	ASSERT_TRUE(r.status.ok());
+	const size_t mid = s.view.cloud.size() / 2 + c.camera.width / 2;
+	EXPECT_NEAR(r.colour[mid][0], r.colour[mid][2], 2.0);
+	EXPECT_NEAR(r.colour[mid][1], r.colour[mid][2], 2.0);
+}
+
