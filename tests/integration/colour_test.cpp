@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/sim/relic_surface.h"
@@ -135,6 +136,8 @@ TEST(Colour, TheAmphorasPlainZonesShowNoViewSeams)
 		ASSERT_TRUE(cloud.status.ok());
 		ASSERT_TRUE(cloud.cloud.hasColors());
 		v[reflectance] = sectorVariation(cloud.cloud, rig.relic());
+		std::printf("%s: triangulate (with the reflectance) %.0f ms over %d views\n", o.scanId.c_str(),
+			    r.manifest["timings_ms"]["triangulate"].get<double>(), kViews);
 		std::printf(
 		    "%s: %d sectors of 2 deg, %zu points: luminance p-p %.2f %%, sd %.2f %%\n",
 		    reflectance ? "reflectance" : "white frame", v[reflectance].sectors,

@@ -4,6 +4,7 @@
  * weighted merge of the views' colours, the white balance of a tinted board and its round trip
  * through the calibration file. */
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -366,7 +367,10 @@ TEST(Reflectance, RecoversTheRigsAlbedoOnALeaningWall)
 	ASSERT_TRUE(v.status.ok());
 	sl::ReflectanceOptions o;
 	o.referenceDistanceMm = scene.rig.nominalDistanceMm;
+	const auto t0 = std::chrono::steady_clock::now();
 	const sl::ReflectanceResult r = sl::computeReflectance(v, white, black, calib, 1, o);
+	std::printf("reflectance of %zu points: %.1f ms\n", v.cloud.size(),
+		    std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
 	ASSERT_TRUE(r.status.ok());
 	/* Per 10 mm of height on the relic's side: the mean reflectance and white frame. */
 	const Eigen::Vector3d truth = 255.0 * scene.rig.exposure * scene.relic.uniformAlbedo;
