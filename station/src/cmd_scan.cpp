@@ -13,7 +13,7 @@ namespace {
 
 struct ScanArgs {
 	bool sim = false, quiet = false, icp = false, noUnfold = false;
-	std::string scene, calibration, out, id;
+	std::string scene, calibration, out, id, colour = "reflectance";
 	int views = 0;
 	double voxel = 0.25;
 };
@@ -32,6 +32,11 @@ void addScanCommand(CLI::App &app, int &exitCode)
 	cmd->add_option("--views", args->views, "turntable views (default: the scene's)");
 	cmd->add_option("--voxel", args->voxel, "voxel size of the merged cloud (mm, 0 = none)")->capture_default_str();
 	cmd->add_flag("--icp", args->icp, "refine the views with ICP (rejected when it drifts)");
+	cmd->add_option("--colour", args->colour,
+			"the points' colour: reflectance (the projector's light divided out, white-balanced) or white "
+			"(the white frame as captured)")
+		->check(CLI::IsMember({"reflectance", "white"}))
+		->capture_default_str();
 	cmd->add_flag("--no-unfold", args->noUnfold, "stop after the merged cloud");
 	cmd->add_flag("-q,--quiet", args->quiet, "no progress");
 	cmd->callback([args, &exitCode] {
@@ -53,6 +58,7 @@ void addScanCommand(CLI::App &app, int &exitCode)
 		o.views = args->views;
 		o.icp = args->icp;
 		o.voxelMm = args->voxel;
+		o.reflectance = args->colour == "reflectance";
 		o.unfold = !args->noUnfold;
 		o.progress = [&](const std::string &stage, int done, int total) {
 			progress.stage(stage + " " + std::to_string(done) + "/" + std::to_string(total));

@@ -53,7 +53,8 @@ cloud::PointCloud toTurntableFrame(const cloud::PointCloud &cameraPoints, const 
 /* Crops plate and background from a cloud in the turntable frame. */
 cloud::PointCloud cropToRelic(const cloud::PointCloud &turntablePoints, const MergeOptions &options);
 
-/* Averages the points (and colours) in each voxel of size voxelMm. */
+/* Averages the points (and colours) in each voxel of size voxelMm; colours by their colorWeights when
+ * the cloud has them (VoxelMerger). */
 cloud::PointCloud voxelDownsample(const cloud::PointCloud &cloud, double voxelMm);
 
 /* Views (camera frame) -> one cloud in the turntable frame: rotate by the turntable angle about
@@ -68,7 +69,10 @@ MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const Merg
  * thread while the next is captured), so that after the last view only the averages and the
  * outlier removal are left. Folding views v0, v1, ... gives exactly what voxelDownsample of their
  * concatenation gives (the same sums in the same order, the voxels sorted by their key). One
- * caller at a time.
+ * caller at a time. When every folded cloud has colour weights (PointCloud::colorWeights: the
+ * reflectance's blending weights), a voxel's colour is their weighted mean (the plain mean when its
+ * weights sum to 0) and averages() gives each voxel the sum of its weights; otherwise colours are
+ * plain means, as before.
  */
 class VoxelMerger
 {
