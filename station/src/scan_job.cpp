@@ -67,7 +67,8 @@ nlohmann::json calibrationJson(const sl::Calibration &c)
 		{"rms_projector", c.rmsProjector},
 		{"rms_stereo", c.rmsStereo},
 		{"turntable_axis_point", {c.axisPoint.x(), c.axisPoint.y(), c.axisPoint.z()}},
-		{"turntable_axis_direction", {c.axisDirection.x(), c.axisDirection.y(), c.axisDirection.z()}}};
+		{"turntable_axis_direction", {c.axisDirection.x(), c.axisDirection.y(), c.axisDirection.z()}},
+		{"white_balance", {c.whiteBalance.x(), c.whiteBalance.y(), c.whiteBalance.z()}}};
 }
 
 long peakRssKiB()
@@ -409,6 +410,7 @@ SimScanResult runSimScan(const SimScanOptions &options)
 				  static_cast<uint32_t>(scene.rig.camera.height), drivers::PixelFormat::Rgb8, 15.0};
 	d.session.decode.gamma = 1.0 / scene.rig.cameraGamma;
 	d.session.crop.voxelMm = options.voxelMm;
+	d.session.reflectance = options.reflectance;
 	d.session.crop.maxRadiusMm = std::min(d.session.crop.maxRadiusMm, scene.rig.plateRadiusMm);
 	d.icp = options.icp;
 	d.unfold = options.unfold;
