@@ -10,7 +10,8 @@ target_sources(relicscan_core PRIVATE
 	src/procam_calibration.cpp
 	src/merge_views.cpp
 	src/neighbour_distances.cpp
-	src/image_io.cpp)
+	src/image_io.cpp
+	src/exposure_plan.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # sqrt without errno handling and if-converted float compares, so that the per-row loops vectorise.
 set_source_files_properties(src/decode.cpp TARGET_DIRECTORY relicscan_core PROPERTIES

@@ -70,6 +70,31 @@ nlohmann::json calibrationJson(const sl::Calibration &c)
 		{"turntable_axis_direction", {c.axisDirection.x(), c.axisDirection.y(), c.axisDirection.z()}}};
 }
 
+nlohmann::json exposureJson(const ExposureReport &e, sl::HdrMode mode)
+{
+	nlohmann::json brackets = nlohmann::json::array();
+	for (const sl::ExposureSetting &b : e.brackets.exposures)
+		brackets.push_back({{"exposure_us", b.exposureUs}, {"gain", b.gain}});
+	nlohmann::json j = {{"exposure_us", e.base.exposureUs},
+			    {"gain", e.base.gain},
+			    {"locked", true},
+			    {"mask_pixels", e.levels.pixels},
+			    {"white_p99", e.levels.whiteP99},
+			    {"dark_fraction", e.levels.lowModulationFraction},
+			    {"saturated_fraction", e.levels.saturatedFraction},
+			    {"metering_frames", e.meteringFrames},
+			    {"metering_ms", e.meteringMs},
+			    {"hdr", sl::hdrModeName(mode)},
+			    {"hdr_reason", e.brackets.reason},
+			    {"brackets", brackets},
+			    {"base_bracket", e.brackets.base}};
+	if (e.readBack.exposureUs)
+		j["read_back"] = {{"exposure_us", *e.readBack.exposureUs},
+				  {"gain", e.readBack.analogueGain.value_or(0.0)},
+				  {"auto_exposure", e.readBack.autoExposure.value_or(false)}};
+	return j;
+}
+
 long peakRssKiB()
 {
 	rusage u{};
@@ -268,6 +293,8 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	m["capture"] = {{"frames_per_view", session.framesPerView},
 			{"overlap", options.session.overlap},
 			{"views_in_memory_at_most", session.peakViewsHeld}};
+	if (session.exposure.metered)
+		m["capture"]["exposure"] = exposureJson(session.exposure, options.session.hdr.mode);
 	m["points"] = {{"input", merged.inputPoints},
 		       {"after_crop", merged.afterCrop},
 		       {"after_voxel", merged.afterVoxel},
@@ -410,6 +437,11 @@ SimScanResult runSimScan(const SimScanOptions &options)
 	d.session.decode.gamma = 1.0 / scene.rig.cameraGamma;
 	d.session.crop.voxelMm = options.voxelMm;
 	d.session.crop.maxRadiusMm = std::min(d.session.crop.maxRadiusMm, scene.rig.plateRadiusMm);
+	d.session.meterExposure = options.meterExposure;
+	d.session.startExposureUs = scene.rig.nominalExposureUs;
+	d.session.exposureLimits.maxUs = scene.rig.maxExposureUs;
+	d.session.exposureLimits.maxGain = scene.rig.maxGain;
+	d.session.hdr.mode = options.meterExposure ? options.hdr : sl::HdrMode::Off;
 	d.icp = options.icp;
 	d.unfold = options.unfold;
 	d.keepCalibration = calibrated;

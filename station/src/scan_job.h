@@ -25,6 +25,10 @@ struct SimScanOptions {
 	bool icp = false;
 	double voxelMm = 0.25;
 	bool unfold = true;
+	/* Exposure per relic (metered at view 0 and locked) and HDR bracketing; off: the sim camera
+	 * keeps its own auto exposure, as a camera whose controls are not applied. */
+	bool meterExposure = true;
+	sl::HdrMode hdr = sl::HdrMode::Auto;
 	/* Progress lines ("view 3/24 ..."), may be empty. */
 	std::function<void(const std::string &stage, int done, int total)> progress;
 };

@@ -164,6 +164,183 @@ private:
 	sl::DecodeResult decoded_; // memory reused from view to view
 };
 
+/* Manual exposure and gain (auto exposure off). */
+Status lockExposure(drivers::Camera &camera, const sl::ExposureSetting &e)
+{
+	drivers::CameraControls c;
+	c.exposureUs = e.exposureUs;
+	c.analogueGain = e.gain;
+	c.autoExposure = false;
+	if (int err = camera.setControls(c); err < 0)
+		return deviceStatus(camera, "set exposure " + std::to_string(std::lround(e.exposureUs)) + " us", err);
+	return {};
+}
+
+/* Shows pattern image `p` and grabs the first frame exposed after it reached the screen (and after
+ * notBeforeNs) as grey (and colour when asked). */
+Status showAndGrab(const ScanDevices &d, const sl::Image &p, int64_t notBeforeNs, int64_t timeoutNs,
+		   drivers::Frame &frame, sl::Image &grey, sl::Image *colour, const std::string &what)
+{
+	const drivers::ImageView iv{static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height),
+				    drivers::PixelFormat::Grey8, static_cast<uint32_t>(p.width), p.data.data()};
+	int64_t shownAt = 0;
+	if (int e = d.projector.show(iv, shownAt); e < 0)
+		return deviceStatus(d.projector, "show " + what, e);
+	if (int e = d.camera.grab(std::max(shownAt, notBeforeNs), timeoutNs, frame); e < 0)
+		return deviceStatus(d.camera, "grab " + what, e);
+	if (frame.width != d.camera.format().width || frame.height != d.camera.format().height)
+		return {StatusCode::Internal, "camera: a frame of another size than granted"};
+	return frameToImages(frame, grey, colour);
+}
+
+/* The relic's mask in a view: the pixels whose decoded point lies on the relic (in the crop,
+ * above the plate), each image row filled between its first and last such pixel (a relic's
+ * outline is about convex along a row; the fill takes in what did not decode: clipped
+ * highlights, too dark patches). */
+std::vector<uint8_t> relicMask(const sl::PatternSet &set, const std::vector<sl::Image> &frames,
+			       const sl::Calibration &calibration, const ScanSessionOptions &o, double turntableRad,
+			       size_t &onRelic)
+{
+	std::vector<const sl::Image *> ptrs;
+	for (const auto &f : frames)
+		ptrs.push_back(&f);
+	const sl::DecodeResult dec = sl::decode(set, ptrs, o.decode);
+	onRelic = 0;
+	if (!dec.status.ok())
+		return {};
+	const sl::Triangulator tri(calibration);
+	const sl::TriangulateResult tr = tri.triangulate(dec, nullptr);
+	if (!tr.status.ok())
+		return {};
+	const cloud::PointCloud world = sl::toTurntableFrame(tr.cloud, calibration, turntableRad);
+	const int w = dec.width, h = dec.height;
+	std::vector<int> lo(static_cast<size_t>(h), w), hi(static_cast<size_t>(h), -1);
+	for (size_t k = 0; k < world.size() && k < tr.pixel.size(); ++k) {
+		const Eigen::Vector3f &p = world.points[k];
+		if (p.z() < o.crop.plateMarginMm + 1.0 || p.z() > o.crop.maxHeightMm ||
+		    std::hypot(p.x(), p.y()) > o.crop.maxRadiusMm)
+			continue;
+		const int y = static_cast<int>(tr.pixel[k] / static_cast<uint32_t>(w));
+		const int x = static_cast<int>(tr.pixel[k] % static_cast<uint32_t>(w));
+		lo[static_cast<size_t>(y)] = std::min(lo[static_cast<size_t>(y)], x);
+		hi[static_cast<size_t>(y)] = std::max(hi[static_cast<size_t>(y)], x);
+		++onRelic;
+	}
+	std::vector<uint8_t> mask(static_cast<size_t>(w) * h, 0);
+	for (int y = 0; y < h; ++y)
+		for (int x = lo[static_cast<size_t>(y)]; x <= hi[static_cast<size_t>(y)]; ++x)
+			mask[static_cast<size_t>(y) * w + x] = 1;
+	return mask;
+}
+
+/* Exposure per relic, at the view the table stands on: the relic's mask from a capture of the
+ * whole set (the signal times 4 until at least 500 pixels decode on the relic, at most 4 tries),
+ * then white and black frames until the white's 99th percentile in the mask sits just under
+ * saturation (at most 6 steps), the brackets from the levels there. The exposure is left locked
+ * at the base. */
+Status meterRelic(const ScanDevices &d, const sl::PatternSet &set, const std::vector<sl::Image> &images,
+		  const sl::Calibration &calibration, const ScanSessionOptions &o, double turntableRad,
+		  int64_t notBeforeNs, ExposureReport &report)
+{
+	const auto t0 = Clock::now();
+	const sl::ExposureLimits &lim = o.exposureLimits;
+	sl::ExposureSetting e = sl::settingForScale(o.startExposureUs, lim);
+	const int white = set.indexOf(sl::FrameKind::White), black = set.indexOf(sl::FrameKind::Black);
+	drivers::Frame frame;
+	std::vector<uint8_t> mask;
+	for (int attempt = 0; attempt < 4 && mask.empty(); ++attempt) {
+		if (Status st = lockExposure(d.camera, e); !st.ok())
+			return st;
+		std::vector<sl::Image> frames(images.size());
+		for (size_t i = 0; i < images.size(); ++i) {
+			if (Status st = showAndGrab(d, images[i], notBeforeNs, o.grabTimeoutNs, frame, frames[i], nullptr,
+						    "metering pattern " + std::to_string(i));
+			    !st.ok())
+				return st;
+			++report.meteringFrames;
+		}
+		size_t onRelic = 0;
+		mask = relicMask(set, frames, calibration, o, turntableRad, onRelic);
+		if (onRelic < 500) {
+			mask.clear();
+			const sl::ExposureSetting up = sl::settingForScale(e.scale() * 4.0, lim);
+			if (up.scale() <= e.scale())
+				break;
+			e = up;
+		}
+	}
+	if (mask.empty())
+		return {StatusCode::BadInput, "scan: metering found no relic in view 0 (nothing decoded on the plate "
+					      "at exposures up to " + std::to_string(std::lround(e.exposureUs)) + " us)"};
+	sl::Image w, b;
+	for (int step = 0; step < 6; ++step) {
+		if (Status st = lockExposure(d.camera, e); !st.ok())
+			return st;
+		if (Status st = showAndGrab(d, images[static_cast<size_t>(white)], notBeforeNs, o.grabTimeoutNs, frame, w,
+					    nullptr, "metering white");
+		    !st.ok())
+			return st;
+		if (Status st = showAndGrab(d, images[static_cast<size_t>(black)], notBeforeNs, o.grabTimeoutNs, frame, b,
+					    nullptr, "metering black");
+		    !st.ok())
+			return st;
+		report.meteringFrames += 2;
+		report.levels = sl::measureMask(w, b, mask, lim.saturatedLevel, o.hdr.minModulation);
+		const sl::MeterStep ms = sl::meterStep(e, report.levels, lim);
+		if (ms.done)
+			break;
+		e = ms.next;
+	}
+	report.metered = true;
+	report.base = e;
+	report.brackets = sl::planBrackets(e, report.levels, o.hdr, lim);
+	if (Status st = lockExposure(d.camera, e); !st.ok())
+		return st;
+	report.readBack = d.camera.readControls();
+	report.meteringMs = msSince(t0);
+	return {};
+}
+
+/* The other exposures of a view (the base's frames are in `frames`, its white in `colour`): the
+ * bracketed frames at each, then the base locked again, and the frames fused per pixel. */
+Status captureBrackets(const ScanDevices &d, const std::vector<sl::Image> &images, const std::vector<int> &bracketed,
+		       int white, const ExposureReport &report, int saturatedLevel, int64_t notBeforeNs, int64_t timeoutNs,
+		       std::vector<sl::Image> &frames, sl::Image &colour, int view)
+{
+	const sl::BracketPlan &plan = report.brackets;
+	std::vector<std::vector<sl::Image>> brackets(plan.exposures.size());
+	std::vector<sl::Image> colours(plan.exposures.size());
+	drivers::Frame frame;
+	for (size_t b = 0; b < plan.exposures.size(); ++b) {
+		if (b == plan.base)
+			continue;
+		if (Status st = lockExposure(d.camera, plan.exposures[b]); !st.ok())
+			return st;
+		brackets[b].resize(images.size());
+		for (int i : bracketed)
+			if (Status st = showAndGrab(d, images[static_cast<size_t>(i)], notBeforeNs, timeoutNs, frame,
+						    brackets[b][static_cast<size_t>(i)], i == white ? &colours[b] : nullptr,
+						    "view " + std::to_string(view) + " exposure " + std::to_string(b) +
+							    " pattern " + std::to_string(i));
+			    !st.ok())
+				return st;
+	}
+	if (Status st = lockExposure(d.camera, plan.exposures[plan.base]); !st.ok())
+		return st;
+	brackets[plan.base] = std::move(frames);
+	colours[plan.base] = std::move(colour);
+	std::vector<uint8_t> choice;
+	sl::fuseBrackets(brackets, plan.base, white, saturatedLevel, frames, choice);
+	std::vector<const sl::Image *> cp;
+	std::vector<double> scale;
+	for (size_t b = 0; b < plan.exposures.size(); ++b) {
+		cp.push_back(&colours[b]);
+		scale.push_back(plan.exposures[plan.base].scale() / plan.exposures[b].scale());
+	}
+	colour = sl::fuseColour(cp, choice, scale);
+	return {};
+}
+
 } // namespace
 
 namespace {
@@ -262,6 +439,27 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 	std::vector<sl::Image> images(static_cast<size_t>(patterns.frameCount()));
 	for (int i = 0; i < patterns.frameCount(); ++i)
 		images[i] = patterns.render(i);
+
+	/* Exposure per relic, at view 0, locked for the scan; the brackets each view is captured at. */
+	if (options.meterExposure) {
+		if (options.stage)
+			options.stage("metering", 0, options.views);
+		if (int e = table.rotateTo(0.0); e < 0) {
+			r.status = deviceStatus(table, "rotate to view 0", e);
+			return r;
+		}
+		r.status = meterRelic(devices, patterns, images, calibration, options, table.positionRad(),
+				      table.settledAtNs(), r.exposure);
+		if (!r.status.ok())
+			return r;
+		log->info("scan: exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN in {} mask pixels, {:.1f} % dark, "
+			  "{:.2f} % saturated; {} frames, {:.0f} ms); {} exposure(s) per view ({})",
+			  r.exposure.base.exposureUs, r.exposure.base.gain, r.exposure.levels.whiteP99,
+			  r.exposure.levels.pixels, 100 * r.exposure.levels.lowModulationFraction,
+			  100 * r.exposure.levels.saturatedFraction, r.exposure.meteringFrames, r.exposure.meteringMs,
+			  r.exposure.brackets.exposures.size(), r.exposure.brackets.reason);
+	}
+	const std::vector<int> bracketed = sl::bracketFrames(patterns);
 
 	Reconstructor reconstructor(patterns, calibration, options);
 	ScanSessionTimings &tm = r.timings;
@@ -367,6 +565,10 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			captureStatus = frameToImages(frame, v.frames[i], static_cast<int>(i) == white ? &v.colour : nullptr);
 			r.lastFrame = Clock::now();
 		}
+		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1)
+			captureStatus = captureBrackets(devices, images, bracketed, white, r.exposure,
+							options.exposureLimits.saturatedLevel, settledAt,
+							options.grabTimeoutNs, v.frames, v.colour, k);
 		if (!captureStatus.ok()) {
 			noteHeld(-1);
 			break;

@@ -13,6 +13,7 @@
 #include "relicscan/drivers/turntable.h"
 #include "relicscan/sl/calibration.h"
 #include "relicscan/sl/decode.h"
+#include "relicscan/sl/exposure_plan.h"
 #include "relicscan/sl/merge_views.h"
 #include "relicscan/sl/pattern_set.h"
 
@@ -50,6 +51,26 @@ struct ScanSessionOptions {
 	 * into it as soon as it is reconstructed (on the worker, while the next view is captured), and
 	 * the view's own cloud is let go: after the last frame only the merge's averages are left. */
 	sl::VoxelMerger *merger = nullptr;
+	/* Exposure per relic: at the scan's start, at view 0, with the camera in manual, the white and
+	 * black frames are measured inside the relic's mask and the exposure (then the gain) that puts
+	 * the white frame's 99th percentile just under saturation is locked for the scan. Off: the
+	 * camera keeps the controls it was opened with. */
+	bool meterExposure = false;
+	double startExposureUs = 10000.0; // metering's first setting
+	sl::ExposureLimits exposureLimits;
+	/* HDR by exposure bracketing over the metered exposure (Off unless asked). */
+	sl::HdrOptions hdr;
+};
+
+/* What the metering chose (ScanSessionResult::exposure). */
+struct ExposureReport {
+	bool metered = false;
+	sl::ExposureSetting base;          // locked for the scan
+	sl::MaskLevels levels;             // at the base, inside the mask
+	sl::BracketPlan brackets;          // the exposures of each view, longest first
+	int meteringFrames = 0;            // frames the metering grabbed
+	double meteringMs = 0.0;
+	drivers::CameraControls readBack;  // as the camera reports them after the lock
 };
 
 /* One view, reconstructed: turntable frame, cropped and voxel-averaged. */
@@ -91,6 +112,7 @@ struct ScanSessionResult {
 	int peakViewsHeld = 0;       // views whose frames were in memory at once (at most 2)
 	drivers::CameraFormat cameraFormat; // as granted
 	std::chrono::steady_clock::time_point lastFrame; // when the last pattern's frame came
+	ExposureReport exposure;
 };
 
 /* A job stopped on request. Status has no code of its own for it (core's codes say what is wrong

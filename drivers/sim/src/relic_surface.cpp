@@ -71,15 +71,16 @@ double RelicSurface::radius(double thetaRad, double z) const
 
 Eigen::Vector3f RelicSurface::albedo(double thetaRad, double z) const
 {
+	const float k = static_cast<float>(config_.albedoScale);
 	if (config_.albedo.empty())
-		return config_.uniformAlbedo.cast<float>();
+		return k * config_.uniformAlbedo.cast<float>();
 	const sl::Image &a = config_.albedo;
 	const int c = static_cast<int>(a.width * wrapTheta(thetaRad) / (2.0 * M_PI)) % a.width;
 	const int r = std::clamp(static_cast<int>(std::lround((a.height - 1) * (1.0 - z / zMax_))), 0, a.height - 1);
 	const uint8_t *p = a.row(r) + c * a.channels;
 	if (a.channels == 1)
-		return Eigen::Vector3f::Constant(p[0] / 255.0f);
-	return {p[0] / 255.0f, p[1] / 255.0f, p[2] / 255.0f};
+		return Eigen::Vector3f::Constant(k * p[0] / 255.0f);
+	return {k * p[0] / 255.0f, k * p[1] / 255.0f, k * p[2] / 255.0f};
 }
 
 double RelicSurface::gap(const Eigen::Vector3d &p) const

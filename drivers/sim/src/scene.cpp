@@ -142,6 +142,33 @@ Status readDist(const toml::table &t, const char *key, std::array<double, 5> &ou
 	return {};
 }
 
+/* [relic] uniform_albedo, albedo_scale, specular, gloss. */
+Status readReflectance(const toml::table &relic, RelicConfig &out)
+{
+	auto fail = [](const std::string &m) { return Status{StatusCode::BadInput, "scene: " + m}; };
+	if (const toml::node *n = relic.get("uniform_albedo")) {
+		const toml::array *a = n->as_array();
+		if (!a || a->size() != 3)
+			return fail("relic.uniform_albedo must be 3 numbers (linear r g b in 0..1)");
+		for (size_t i = 0; i < 3; ++i) {
+			const auto v = (*a)[i].value<double>();
+			if (!v || *v < 0 || *v > 1)
+				return fail("relic.uniform_albedo must be 3 numbers (linear r g b in 0..1)");
+			out.uniformAlbedo[static_cast<Eigen::Index>(i)] = *v;
+		}
+	}
+	out.albedoScale = relic["albedo_scale"].value_or(out.albedoScale);
+	out.specular = relic["specular"].value_or(out.specular);
+	out.gloss = relic["gloss"].value_or(out.gloss);
+	if (!(out.albedoScale >= 0.01 && out.albedoScale <= 1.5))
+		return fail("relic.albedo_scale must be in 0.01..1.5");
+	if (!(out.specular >= 0 && out.specular <= 1))
+		return fail("relic.specular must be in 0..1");
+	if (!(out.gloss == 0 || (out.gloss >= 1 && out.gloss <= 10000)))
+		return fail("relic.gloss must be 0 (matte) or a Blinn-Phong exponent in 1..10000");
+	return {};
+}
+
 } // namespace
 
 RigConfig makeRig(const RigLayout &l)
@@ -205,7 +232,8 @@ SceneResult loadScene(const fs::path &path)
 	auto fail = [&](const std::string &m) { return SceneResult{{StatusCode::BadInput, "scene: " + m}, {}}; };
 
 	if (const toml::table *relic = root["relic"].as_table()) {
-		if (Status st = checkKeys(*relic, "relic.", {"profile", "relief", "relief_depth_mm", "albedo"}); !st.ok())
+		if (Status st = checkKeys(*relic, "relic.", {"profile", "relief", "relief_depth_mm", "albedo", "albedo_scale",
+							  "uniform_albedo", "specular", "gloss"}); !st.ok())
 			return {st, {}};
 		if (const toml::array *prof = (*relic)["profile"].as_array()) {
 			s.relic.profile.clear();
@@ -241,6 +269,8 @@ SceneResult loadScene(const fs::path &path)
 			if (Status st = loadColour(dir / *f, s.relic); !st.ok())
 				return {st, {}};
 		}
+		if (Status st = readReflectance(*relic, s.relic); !st.ok())
+			return {st, {}};
 	}
 	if (const toml::table *scan = root["scan"].as_table()) {
 		if (Status st = checkKeys(*scan, "scan.", {"views"}); !st.ok())
@@ -264,7 +294,8 @@ SceneResult loadScene(const fs::path &path)
 					   "projector_height", "projector_focal_px", "distance_mm", "projector_azimuth_deg",
 					   "camera_height_mm", "projector_height_mm", "target_z_mm", "camera_distortion",
 					   "projector_distortion", "ambient", "exposure", "blur_px", "read_noise_e",
-					   "full_well_e", "camera_gamma", "projector_gamma", "plate_radius_mm"});
+					   "full_well_e", "camera_gamma", "projector_gamma", "plate_radius_mm",
+					   "nominal_exposure_us", "max_exposure_us", "max_gain", "auto_exposure_target"});
 		    !st.ok())
 			return {st, {}};
 		RigLayout l;
@@ -309,6 +340,14 @@ SceneResult loadScene(const fs::path &path)
 		cfg.cameraGamma = (*rig)["camera_gamma"].value_or(cfg.cameraGamma);
 		cfg.projectorGamma = (*rig)["projector_gamma"].value_or(cfg.projectorGamma);
 		cfg.plateRadiusMm = (*rig)["plate_radius_mm"].value_or(cfg.plateRadiusMm);
+		cfg.nominalExposureUs = (*rig)["nominal_exposure_us"].value_or(cfg.nominalExposureUs);
+		cfg.maxExposureUs = (*rig)["max_exposure_us"].value_or(cfg.maxExposureUs);
+		cfg.maxGain = (*rig)["max_gain"].value_or(cfg.maxGain);
+		cfg.autoExposureTarget = (*rig)["auto_exposure_target"].value_or(cfg.autoExposureTarget);
+		if (!(cfg.nominalExposureUs >= 10 && cfg.maxExposureUs >= cfg.nominalExposureUs && cfg.maxGain >= 1 &&
+		      cfg.autoExposureTarget > 0 && cfg.autoExposureTarget < 1))
+			return fail("rig exposure values out of range (nominal_exposure_us >= 10, max_exposure_us >= it, "
+				    "max_gain >= 1, auto_exposure_target in 0..1)");
 		if (cfg.ambient < 0 || cfg.exposure <= 0 || cfg.blurSigmaPx < 0 || cfg.readNoiseElectrons < 0 ||
 		    cfg.fullWellElectrons < 100 || cfg.cameraGamma <= 0.1 || cfg.projectorGamma <= 0.1)
 			return fail("rig noise/light values out of range");

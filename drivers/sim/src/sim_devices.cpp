@@ -1,5 +1,6 @@
 #include "relicscan/sim/sim_devices.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -10,7 +11,7 @@
 
 namespace relicscan::sim {
 
-SimWorld::SimWorld(const SceneConfig &scene) : rig_(scene)
+SimWorld::SimWorld(const SceneConfig &scene) : rig_(scene), exposureUs_(scene.rig.nominalExposureUs)
 {
 	pattern_ = sl::Image(scene.rig.projector.width, scene.rig.projector.height, 1, 0);
 }
@@ -50,7 +51,54 @@ sl::Image SimWorld::capture(bool colour)
 		subjectChanged_ = false;
 	}
 	++frames_;
-	return colour ? rig_.renderColor(*view_, pattern_, frames_) : rig_.renderGray(*view_, pattern_, frames_);
+	const RigConfig &rc = rig_.scene().rig;
+	const SensorSettings sensor{exposureUs_ / rc.nominalExposureUs, gain_};
+	sl::Image img = colour ? rig_.renderColor(*view_, pattern_, frames_, sensor)
+			       : rig_.renderGray(*view_, pattern_, frames_, sensor);
+	if (!manual_) {
+		/* Auto exposure: half the log ratio of the target to this frame's mean level per frame. */
+		++autoFrames_;
+		double sum = 0.0;
+		for (uint8_t v : img.data)
+			sum += v;
+		const double mean = std::max(sum / (255.0 * std::max<size_t>(img.data.size(), 1)), 1e-3);
+		const double next = exposureUs_ * std::sqrt(rc.autoExposureTarget / mean);
+		exposureUs_ = std::clamp(next, 20.0, rc.maxExposureUs);
+	}
+	return img;
+}
+
+void SimWorld::setExposure(double exposureUs, double gain)
+{
+	std::lock_guard lock(mutex_);
+	manual_ = exposureUs > 0;
+	if (manual_)
+		exposureUs_ = std::min(exposureUs, rig_.scene().rig.maxExposureUs);
+	gain_ = std::clamp(gain, 1.0, rig_.scene().rig.maxGain);
+}
+
+double SimWorld::exposureUs() const
+{
+	std::lock_guard lock(mutex_);
+	return exposureUs_;
+}
+
+double SimWorld::gain() const
+{
+	std::lock_guard lock(mutex_);
+	return gain_;
+}
+
+bool SimWorld::manualExposure() const
+{
+	std::lock_guard lock(mutex_);
+	return manual_;
+}
+
+uint64_t SimWorld::autoExposedFrames() const
+{
+	std::lock_guard lock(mutex_);
+	return autoFrames_;
 }
 
 namespace {
@@ -147,7 +195,28 @@ protected:
 			   requested.format == PixelFormat::Rgb8 ? PixelFormat::Rgb8 : PixelFormat::Grey8, requested.fps};
 		return 0;
 	}
-	int doSetControls(const CameraControls &) override { return 0; }
+	int doSetControls(const CameraControls &c) override
+	{
+		/* An exposure set is manual; auto exposure off without one locks the exposure it had;
+		 * auto exposure on (without an exposure) gives the camera its own back. */
+		const double gain = c.analogueGain.value_or(world_->gain());
+		if (c.exposureUs)
+			world_->setExposure(*c.exposureUs, gain);
+		else if (c.autoExposure)
+			world_->setExposure(*c.autoExposure ? 0.0 : world_->exposureUs(), gain);
+		else
+			world_->setExposure(world_->manualExposure() ? world_->exposureUs() : 0.0, gain);
+		return 0;
+	}
+	CameraControls doReadControls() const override
+	{
+		CameraControls c;
+		c.autoExposure = !world_->manualExposure();
+		if (world_->manualExposure())
+			c.exposureUs = world_->exposureUs();
+		c.analogueGain = world_->gain();
+		return c;
+	}
 	int doStart() override { return 0; }
 	int doStop() override { return 0; }
 	void doClose() override {}

@@ -26,6 +26,15 @@ float luminance(const Eigen::Vector3f &c)
 	return 0.299f * c.x() + 0.587f * c.y() + 0.114f * c.z();
 }
 
+/* Blinn-Phong, normalised so that the lobe's energy stays about the same as it narrows. */
+float blinnPhong(const Eigen::Vector3d &n, const Eigen::Vector3d &toLight, const Eigen::Vector3d &toEye, double ks,
+		 double gloss)
+{
+	const Eigen::Vector3d h = (toLight + toEye).normalized();
+	const double c = std::max(0.0, n.dot(h));
+	return static_cast<float>(ks * (gloss + 8.0) / 8.0 * std::pow(c, gloss));
+}
+
 } // namespace
 
 VirtualRig::VirtualRig(const SceneConfig &scene) : scene_(scene), relic_(std::make_unique<RelicSurface>(scene_.relic))
@@ -160,6 +169,9 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 	g.v.assign(n, nan);
 	g.direct.assign(n, 0.0f);
 	g.grey.assign(n, 0.0f);
+	const bool glossy = scene_.relic.specular > 0 && scene_.relic.gloss > 0;
+	if (glossy)
+		g.specular.assign(n, 0.0f);
 	g.albedo.assign(n, Eigen::Vector3f::Zero());
 	g.point.assign(n, Eigen::Vector3f::Constant(nan));
 	g.hit.assign(n, HitKind::None);
@@ -214,6 +226,8 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 				if (castRay(p + 0.01 * nrm, l, dist, subject, boardPose, ts, ns, as, ks))
 					continue;
 				g.direct[i] = static_cast<float>(rig.exposure * cosi * (d0 / dist) * (d0 / dist));
+				if (glossy && (kind == HitKind::RelicSide || kind == HitKind::RelicLid))
+					g.specular[i] = g.direct[i] * blinnPhong(nrm, l, -d, scene_.relic.specular, scene_.relic.gloss);
 			}
 		}
 	});
@@ -222,8 +236,10 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 
 namespace {
 
-/* Blur, noise, response and quantisation of one linear signal plane (0..1 = full well). */
-void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, int channels, int channel)
+/* Blur, noise, the well's clipping, gain, response and quantisation of one linear signal plane
+ * (0..1 = full well). */
+void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, int channels, int channel,
+	    double gain = 1.0)
 {
 	if (rig.blurSigmaPx > 0.05)
 		cv::GaussianBlur(signal, signal, cv::Size(0, 0), rig.blurSigmaPx, rig.blurSigmaPx, cv::BORDER_REPLICATE);
@@ -236,10 +252,11 @@ void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, i
 	const float *s = signal.ptr<float>();
 	const float *z = noise.ptr<float>();
 	const bool linear = std::fabs(gamma - 1.0f) < 1e-6f;
+	const float g = static_cast<float>(gain);
 	for (int i = 0; i < n; ++i) {
-		const float e = std::max(s[i], 0.0f) * fw;
-		const float noisy = e + z[i] * std::sqrt(e + read2);
-		float lin = std::clamp(noisy / fw, 0.0f, 1.0f);
+		const float e = std::min(std::max(s[i], 0.0f), 1.0f) * fw; // the well holds fw electrons
+		const float noisy = std::clamp(e + z[i] * std::sqrt(e + read2), 0.0f, fw);
+		float lin = std::min(g * noisy / fw, 1.0f);
 		lin = linear ? lin : std::pow(lin, gamma);
 		out[static_cast<size_t>(i) * channels + channel] = static_cast<uint8_t>(255.0f * lin + 0.5f);
 	}
@@ -309,38 +326,62 @@ std::vector<float> irradiance(const ViewGeometry &view, const std::vector<float>
 
 sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
 {
+	return renderGray(view, pattern, seed, SensorSettings{});
+}
+
+sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+{
+	return renderColor(view, pattern, seed, SensorSettings{});
+}
+
+sl::Image VirtualRig::renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed,
+				 const SensorSettings &sensor) const
+{
 	const RigConfig &rig = scene_.rig;
 	const std::vector<float> lin = emission(pattern, rig.projectorGamma);
 	cv::Mat signal(view.height, view.width, CV_32F);
 	float *s = signal.ptr<float>();
+	const float k = static_cast<float>(sensor.exposureScale);
 	const float amb = static_cast<float>(rig.ambient * rig.exposure);
+	const bool glossy = !view.specular.empty();
 	cv::parallel_for_(cv::Range(0, view.height), [&](const cv::Range &r) {
 		for (size_t i = static_cast<size_t>(r.start) * view.width; i < static_cast<size_t>(r.end) * view.width; ++i) {
 			const float e = view.direct[i] > 0
 						? sampleEmission(lin, pattern.width, pattern.height, view.u[i], view.v[i])
 						: 0.0f;
-			s[i] = view.grey[i] * (amb + view.direct[i] * e);
+			s[i] = k * (view.grey[i] * (amb + view.direct[i] * e) + (glossy ? view.specular[i] * e : 0.0f));
 		}
 	});
 	sl::Image out(view.width, view.height, 1);
 	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 1);
-	expose(signal, rig, rng, out.data.data(), 1, 0);
+	expose(signal, rig, rng, out.data.data(), 1, 0, sensor.gain);
 	return out;
 }
 
-sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const
+sl::Image VirtualRig::renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed,
+				  const SensorSettings &sensor) const
 {
 	const RigConfig &rig = scene_.rig;
-	const std::vector<float> e = irradiance(view, emission(pattern, rig.projectorGamma), pattern, rig);
+	const std::vector<float> lin = emission(pattern, rig.projectorGamma);
+	const std::vector<float> e = irradiance(view, lin, pattern, rig);
 	sl::Image out(view.width, view.height, 3);
 	cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 7);
 	const size_t n = static_cast<size_t>(view.width) * view.height;
+	const float k = static_cast<float>(sensor.exposureScale);
+	std::vector<float> spec;
+	if (!view.specular.empty()) {
+		spec.assign(n, 0.0f);
+		for (size_t i = 0; i < n; ++i)
+			if (view.specular[i] > 0)
+				spec[i] = view.specular[i] *
+					  sampleEmission(lin, pattern.width, pattern.height, view.u[i], view.v[i]);
+	}
 	for (int c = 0; c < 3; ++c) {
 		cv::Mat signal(view.height, view.width, CV_32F);
 		float *s = signal.ptr<float>();
 		for (size_t i = 0; i < n; ++i)
-			s[i] = view.albedo[i][c] * e[i];
-		expose(signal, rig, rng, out.data.data(), 3, c);
+			s[i] = k * (view.albedo[i][c] * e[i] + (spec.empty() ? 0.0f : spec[i]));
+		expose(signal, rig, rng, out.data.data(), 3, c, sensor.gain);
 	}
 	return out;
 }

@@ -20,6 +20,12 @@ struct RelicConfig {
 	double reliefDepthMm = 0.5;
 	sl::Image albedo;                     // RGB; empty = uniform
 	Eigen::Vector3d uniformAlbedo{0.62, 0.45, 0.33};
+	/* Dark ware: every albedo (image or uniform) times this (0.16: black burnished ware). */
+	double albedoScale = 1.0;
+	/* A glossy surface (burnish, slip, glaze): a white Blinn-Phong lobe lit by the projector,
+	 * specular * (gloss + 8) / 8 * (n.h)^gloss times the diffuse irradiance; 0: matte. */
+	double specular = 0.0;
+	double gloss = 0.0;
 };
 
 struct BoardConfig {
@@ -46,6 +52,14 @@ struct RigConfig {
 	double nominalDistanceMm = 350.0; // projector irradiance falls off as (nominal / distance)^2
 	double plateRadiusMm = 110.0;
 	double plateAlbedo = 0.25;
+	/* The sensor: `exposure` is the signal at this exposure time and unity gain; the signal scales
+	 * with the time, the gain amplifies signal and noise after the well (which clips at full). */
+	double nominalExposureUs = 10000.0;
+	double maxExposureUs = 66000.0; // the frame period at 15 fps
+	double maxGain = 16.0;
+	/* The camera's own auto exposure (when no exposure is set): the next frame's exposure moves
+	 * the frame's mean level toward this (0..1), by half the log ratio per frame. */
+	double autoExposureTarget = 0.18;
 };
 
 struct SceneConfig {

@@ -27,6 +27,17 @@ public:
 	 * turntable angle; each frame gets its own noise. */
 	sl::Image capture(bool colour);
 
+	/* The camera's exposure: manual (exposureUs > 0, gain) or its own auto exposure (exposureUs
+	 * 0), which after each frame moves the next frame's exposure toward a mean level of the rig's
+	 * autoExposureTarget, as a camera left on auto does between the patterns of a scan. */
+	void setExposure(double exposureUs, double gain);
+	/* The exposure the next frame gets (microseconds) and the gain. */
+	double exposureUs() const;
+	double gain() const;
+	bool manualExposure() const;
+	/* Frames exposed under the camera's auto exposure so far. */
+	uint64_t autoExposedFrames() const;
+
 private:
 	VirtualRig rig_;
 	mutable std::mutex mutex_;
@@ -37,6 +48,10 @@ private:
 	Subject subject_;
 	bool subjectChanged_ = false;
 	uint64_t frames_ = 0;
+	bool manual_ = false;
+	double exposureUs_;
+	double gain_ = 1.0;
+	uint64_t autoFrames_ = 0;
 };
 
 /* The world "sim" devices attach to; the default scene's when none was set. */

@@ -39,9 +39,17 @@ struct ViewGeometry {
 	std::vector<float> u, v;             // projector pixel (NaN where nothing is hit)
 	std::vector<float> direct;           // irradiance per unit projector emission x exposure (0 in shadow)
 	std::vector<float> grey;             // luminance of the albedo (0 where nothing is hit)
+	std::vector<float> specular;         // the relic's specular lobe per unit emission (white; empty: matte)
 	std::vector<Eigen::Vector3f> albedo; // linear RGB reflectance
 	std::vector<Eigen::Vector3f> point;  // turntable (object) frame, mm
 	std::vector<HitKind> hit;
+};
+
+/* What the camera is set to for a frame: the exposure time relative to the rig's nominal one
+ * (RigConfig::nominalExposureUs) and the analogue gain. */
+struct SensorSettings {
+	double exposureScale = 1.0;
+	double gain = 1.0;
 };
 
 class VirtualRig
@@ -62,6 +70,12 @@ public:
 	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
 	/* The same in colour (RGB): each channel through the albedo's, with its own noise. */
 	sl::Image renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed) const;
+	/* The same at a sensor setting: the signal (electrons) scales with the exposure, the well
+	 * clips at full, the gain amplifies signal and noise, the output clips at 255. */
+	sl::Image renderGray(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed,
+			     const SensorSettings &sensor) const;
+	sl::Image renderColor(const ViewGeometry &view, const sl::Image &pattern, uint64_t seed,
+			      const SensorSettings &sensor) const;
 
 	/* The board's inner corners in the board frame and, for a view, in the turntable frame. */
 	std::vector<Eigen::Vector3d> boardCorners() const;
