@@ -179,6 +179,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	const ScanSessionTimings &st = session.timings;
 	timings["capture"] = st.captureMs;
 	timings["capture_waiting"] = st.waitMs;
+	timings["capture_brackets"] = st.bracketsMs;
 	timings["decode"] = st.decodeMs;
 	timings["triangulate"] = st.triangulateMs;
 	timings["views"] = st.loopMs;
@@ -291,6 +292,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	m["patterns"] = patterns.toJson();
 	m["views"] = viewInfo;
 	m["capture"] = {{"frames_per_view", session.framesPerView},
+			{"frames_grabbed_per_view", session.framesGrabbedPerView},
 			{"overlap", options.session.overlap},
 			{"views_in_memory_at_most", session.peakViewsHeld}};
 	if (session.exposure.metered)
@@ -416,6 +418,8 @@ SimScanResult runSimScan(const SimScanOptions &options)
 	tc.stepper.microsteps = 256; // 0.007 deg steps (the view angles are the table's, whatever the step)
 	drivers::CameraConfig cc;
 	cc.device = "sim";
+	if (!options.meterExposure && options.cameraExposureUs > 0)
+		cc.controls.exposureUs = options.cameraExposureUs;
 	drivers::ProjectorConfig pc;
 	pc.device = "sim";
 	auto table = drivers::createTurntable(tc);

@@ -29,6 +29,9 @@ struct SimScanOptions {
 	 * keeps its own auto exposure, as a camera whose controls are not applied. */
 	bool meterExposure = true;
 	sl::HdrMode hdr = sl::HdrMode::Auto;
+	/* Without metering: the exposure the sim camera is opened with ([camera] exposure_us), 0: its
+	 * own auto exposure. */
+	double cameraExposureUs = 0.0;
 	/* Progress lines ("view 3/24 ..."), may be empty. */
 	std::function<void(const std::string &stage, int done, int total)> progress;
 };

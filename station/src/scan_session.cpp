@@ -460,6 +460,9 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			  r.exposure.brackets.exposures.size(), r.exposure.brackets.reason);
 	}
 	const std::vector<int> bracketed = sl::bracketFrames(patterns);
+	r.framesGrabbedPerView =
+		r.framesPerView + static_cast<int>(bracketed.size()) *
+					  std::max(0, static_cast<int>(r.exposure.brackets.exposures.size()) - 1);
 
 	Reconstructor reconstructor(patterns, calibration, options);
 	ScanSessionTimings &tm = r.timings;
@@ -565,10 +568,12 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			captureStatus = frameToImages(frame, v.frames[i], static_cast<int>(i) == white ? &v.colour : nullptr);
 			r.lastFrame = Clock::now();
 		}
+		const auto tb = Clock::now();
 		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1)
 			captureStatus = captureBrackets(devices, images, bracketed, white, r.exposure,
 							options.exposureLimits.saturatedLevel, settledAt,
 							options.grabTimeoutNs, v.frames, v.colour, k);
+		tm.bracketsMs += msSince(tb);
 		if (!captureStatus.ok()) {
 			noteHeld(-1);
 			break;

@@ -94,6 +94,7 @@ struct ViewStageTimings {
 
 struct ScanSessionTimings {
 	double captureMs = 0.0;     // turning, showing and grabbing (calling thread)
+	double bracketsMs = 0.0;    // of which the other exposures of HDR, and their fusion
 	double waitMs = 0.0;        // capture waiting for the worker to take a view
 	double decodeMs = 0.0;      // worker
 	double triangulateMs = 0.0; // worker: triangulation, turntable frame, crop, voxels
@@ -108,7 +109,8 @@ struct ScanSessionResult {
 	Status status;
 	std::vector<ScanView> views; // in capture order
 	ScanSessionTimings timings;
-	int framesPerView = 0;
+	int framesPerView = 0;       // the pattern set's
+	int framesGrabbedPerView = 0; // with HDR's other exposures
 	int peakViewsHeld = 0;       // views whose frames were in memory at once (at most 2)
 	drivers::CameraFormat cameraFormat; // as granted
 	std::chrono::steady_clock::time_point lastFrame; // when the last pattern's frame came

@@ -227,12 +227,15 @@ struct CaptureCase {
 	Accuracy accuracy;
 	nlohmann::json exposure;
 	double captureMs = 0.0, totalMs = 0.0;
-	uint64_t autoFrames = 0;
+	int framesGrabbed = 0; // per view
 };
 
 /* Scans the amphora with extra [relic] lines, with the rig's true calibration. */
-CaptureCase scanAmphora(const std::string &relicLines, int views, bool meter, sl::HdrMode hdr, const char *id)
+enum class Exposure { Nominal, CamerasAuto, Metered };
+
+CaptureCase scanAmphora(const std::string &relicLines, int views, Exposure exposure, sl::HdrMode hdr, const char *id)
 {
+	const bool meter = exposure == Exposure::Metered;
 	CaptureCase out;
 	test::TempDir tmp;
 	const auto scenePath = tmp.path() / "amphora.toml";
@@ -251,6 +254,8 @@ CaptureCase scanAmphora(const std::string &relicLines, int views, bool meter, sl
 	o.unfold = false;
 	o.meterExposure = meter;
 	o.hdr = hdr;
+	/* Main before exposure per relic: the rig's nominal exposure, fixed. */
+	o.cameraExposureUs = exposure == Exposure::Nominal ? sr.scene.rig.nominalExposureUs : 0.0;
 	const auto r = station::runSimScan(o);
 	EXPECT_TRUE(r.status.ok()) << r.status.message();
 	if (!r.status.ok())
@@ -260,10 +265,13 @@ CaptureCase scanAmphora(const std::string &relicLines, int views, bool meter, sl
 	out.accuracy = measure(cloud.cloud, rig, 0.0f); // visible: lit by the projector, whatever the albedo
 	out.exposure = r.manifest["capture"].value("exposure", nlohmann::json());
 	out.captureMs = r.manifest["timings_ms"]["capture"].get<double>();
+	out.framesGrabbed = r.manifest["capture"]["frames_grabbed_per_view"].get<int>();
 	out.totalMs = r.manifest["timings_ms"]["total"].get<double>();
+	std::printf("%s timings: %s\n", id, r.manifest["timings_ms"].dump().c_str());
 	std::printf("%s (%s, hdr %s): %zu side points, rms %.4f mm, p99 %.3f mm, coverage %.2f %%, capture %.0f ms, "
 		    "total %.0f ms, exposure %s\n",
-		    id, meter ? "metered" : "camera's auto exposure", sl::hdrModeName(hdr), out.accuracy.points,
+		    id, meter ? "metered" : exposure == Exposure::Nominal ? "nominal exposure" : "camera's auto exposure",
+		    sl::hdrModeName(hdr), out.accuracy.points,
 		    out.accuracy.rms, out.accuracy.p99, 100 * out.accuracy.coverage, out.captureMs, out.totalMs,
 		    out.exposure.dump().c_str());
 	return out;
@@ -273,8 +281,8 @@ CaptureCase scanAmphora(const std::string &relicLines, int views, bool meter, sl
 
 TEST(SimCapture, DarkAmphoraKeepsItsSurfaceWithExposurePerRelic)
 {
-	const CaptureCase old = scanAmphora("albedo_scale = 0.16\n", kViews, false, sl::HdrMode::Off, "dark-auto");
-	const CaptureCase now = scanAmphora("albedo_scale = 0.16\n", kViews, true, sl::HdrMode::Auto, "dark");
+	const CaptureCase old = scanAmphora("albedo_scale = 0.16\n", kViews, Exposure::Nominal, sl::HdrMode::Off, "dark-auto");
+	const CaptureCase now = scanAmphora("albedo_scale = 0.16\n", kViews, Exposure::Metered, sl::HdrMode::Auto, "dark");
 	EXPECT_GE(now.accuracy.coverage, 0.97);
 	EXPECT_LE(now.accuracy.rms, 0.05);
 	EXPECT_LT(old.accuracy.coverage, 0.97); // on the camera's own exposure (controls not applied)
@@ -283,27 +291,51 @@ TEST(SimCapture, DarkAmphoraKeepsItsSurfaceWithExposurePerRelic)
 
 TEST(SimCapture, AlbedoFivePercent)
 {
-	const CaptureCase old = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, false, sl::HdrMode::Off, "black-auto");
-	const CaptureCase now = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, true, sl::HdrMode::Auto, "black");
+	const CaptureCase old = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, Exposure::Nominal, sl::HdrMode::Off, "black-auto");
+	const CaptureCase now = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, Exposure::Metered, sl::HdrMode::Auto, "black");
 	EXPECT_GE(now.accuracy.coverage, 0.95);
 	EXPECT_LT(old.accuracy.coverage, 0.95);
 }
 
-TEST(SimCapture, GlossyAmphora)
+/* Glazed black ware: a dark body under a glossy glaze. The highlights put the metered exposure low
+ * (their 1 % in the mask), which leaves the body too dark to decode without HDR; the second
+ * exposure lifts it. */
+TEST(SimCapture, GlossyBlackWareNeedsHdr)
 {
-	const std::string gloss = "specular = 0.25\ngloss = 60\n";
-	const CaptureCase old = scanAmphora(gloss, kViews, false, sl::HdrMode::Off, "glossy-auto");
-	const CaptureCase metered = scanAmphora(gloss, kViews, true, sl::HdrMode::Off, "glossy-metered");
-	const CaptureCase now = scanAmphora(gloss, kViews, true, sl::HdrMode::Auto, "glossy");
+	const std::string glaze = "albedo_scale = 0.16\nspecular = 0.3\ngloss = 60\n";
+	const CaptureCase old = scanAmphora(glaze, kViews, Exposure::Nominal, sl::HdrMode::Off, "glazed-nominal");
+	const CaptureCase metered = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Off, "glazed-metered");
+	const CaptureCase now = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Auto, "glazed");
+	EXPECT_GE(now.accuracy.coverage, 0.95);
+	EXPECT_LE(now.accuracy.rms, 0.06);
+	EXPECT_LE(now.accuracy.p99, 0.2); // no highlight outliers
+	EXPECT_LT(old.accuracy.coverage, 0.95);
+	EXPECT_LT(metered.accuracy.coverage, 0.95);
+	ASSERT_EQ(now.exposure["brackets"].size(), 2u);
+	EXPECT_GT(now.exposure["saturated_fraction"].get<double>(), 0.003); // why: the highlights ...
+	EXPECT_GT(now.exposure["dark_fraction"].get<double>(), 0.03);        // ... and the body
+	/* A second exposure costs the white, black and 4 phase frames (32 frames a view, not 52). */
+	EXPECT_EQ(now.framesGrabbed, metered.framesGrabbed + 6);
+	EXPECT_LE(now.framesGrabbed, 1.5 * metered.framesGrabbed);
+}
+
+/* A light glazed jar, a narrow bright lobe: no highlight outliers. */
+TEST(SimCapture, GlazedLightWareHasNoHighlightOutliers)
+{
+	const std::string glaze = "specular = 0.5\ngloss = 200\n";
+	const CaptureCase now = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Auto, "glazed-light");
 	EXPECT_GE(now.accuracy.coverage, 0.95);
 	EXPECT_LE(now.accuracy.rms, 0.06);
 	EXPECT_LE(now.accuracy.p99, 0.2);
-	EXPECT_LE(now.captureMs, 1.5 * metered.captureMs);
+	EXPECT_FALSE(now.exposure["read_back"]["auto_exposure"].get<bool>());
+	/* The controls not applied: the camera's own auto exposure moves between the patterns. */
+	const CaptureCase ae = scanAmphora(glaze, kViews, Exposure::CamerasAuto, sl::HdrMode::Off, "glazed-light-ae");
+	EXPECT_GT(ae.accuracy.p99, 0.2);
 }
 
 TEST(SimCapture, LightAmphora)
 {
-	const CaptureCase now = scanAmphora("", kViews, true, sl::HdrMode::Auto, "light");
+	const CaptureCase now = scanAmphora("", kViews, Exposure::Metered, sl::HdrMode::Auto, "light");
 	EXPECT_GE(now.accuracy.coverage, 0.97);
 	EXPECT_LE(now.accuracy.rms, 0.05);
 }

@@ -156,7 +156,7 @@ std::vector<int> bracketFrames(const PatternSet &set)
 }
 
 void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex, int saturatedLevel,
-		  std::vector<Image> &fused, std::vector<uint8_t> &choice)
+		  std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx)
 {
 	fused.clear();
 	choice.clear();
@@ -168,10 +168,28 @@ void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, 
 	for (const auto &b : brackets)
 		if (b.size() != nf || b[static_cast<size_t>(whiteIndex)].pixels() != n)
 			return;
+	/* Per exposure, the pixels near a saturated one (a square of guardPx, rows then columns). */
+	const int w = brackets[base][static_cast<size_t>(whiteIndex)].width, h = static_cast<int>(n) / std::max(w, 1);
+	std::vector<std::vector<uint8_t>> clipped(nb);
+	for (size_t b = 0; b < nb; ++b) {
+		const uint8_t *white = brackets[b][static_cast<size_t>(whiteIndex)].data.data();
+		std::vector<uint8_t> rowPass(n, 0), &out = clipped[b];
+		out.assign(n, 0);
+		for (int y = 0; y < h; ++y)
+			for (int x = 0; x < w; ++x)
+				if (white[static_cast<size_t>(y) * w + x] >= saturatedLevel)
+					for (int dx = std::max(0, x - guardPx); dx <= std::min(w - 1, x + guardPx); ++dx)
+						rowPass[static_cast<size_t>(y) * w + dx] = 1;
+		for (int y = 0; y < h; ++y)
+			for (int x = 0; x < w; ++x)
+				if (rowPass[static_cast<size_t>(y) * w + x])
+					for (int dy = std::max(0, y - guardPx); dy <= std::min(h - 1, y + guardPx); ++dy)
+						out[static_cast<size_t>(dy) * w + x] = 1;
+	}
 	choice.assign(n, static_cast<uint8_t>(nb - 1));
 	for (size_t i = 0; i < n; ++i)
 		for (size_t b = 0; b < nb; ++b)
-			if (brackets[b][static_cast<size_t>(whiteIndex)].data[i] < saturatedLevel) {
+			if (!clipped[b][i]) {
 				choice[i] = static_cast<uint8_t>(b);
 				break;
 			}

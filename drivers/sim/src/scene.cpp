@@ -295,7 +295,8 @@ SceneResult loadScene(const fs::path &path)
 					   "camera_height_mm", "projector_height_mm", "target_z_mm", "camera_distortion",
 					   "projector_distortion", "ambient", "exposure", "blur_px", "read_noise_e",
 					   "full_well_e", "camera_gamma", "projector_gamma", "plate_radius_mm",
-					   "nominal_exposure_us", "max_exposure_us", "max_gain", "auto_exposure_target"});
+					   "nominal_exposure_us", "max_exposure_us", "max_gain", "auto_exposure_target", "bloom",
+					   "bloom_px"});
 		    !st.ok())
 			return {st, {}};
 		RigLayout l;
@@ -344,6 +345,10 @@ SceneResult loadScene(const fs::path &path)
 		cfg.maxExposureUs = (*rig)["max_exposure_us"].value_or(cfg.maxExposureUs);
 		cfg.maxGain = (*rig)["max_gain"].value_or(cfg.maxGain);
 		cfg.autoExposureTarget = (*rig)["auto_exposure_target"].value_or(cfg.autoExposureTarget);
+		cfg.bloom = (*rig)["bloom"].value_or(cfg.bloom);
+		cfg.bloomPx = (*rig)["bloom_px"].value_or(cfg.bloomPx);
+		if (!(cfg.bloom >= 0 && cfg.bloom <= 1 && cfg.bloomPx >= 0 && cfg.bloomPx <= 50))
+			return fail("rig.bloom must be in 0..1 and rig.bloom_px in 0..50");
 		if (!(cfg.nominalExposureUs >= 10 && cfg.maxExposureUs >= cfg.nominalExposureUs && cfg.maxGain >= 1 &&
 		      cfg.autoExposureTarget > 0 && cfg.autoExposureTarget < 1))
 			return fail("rig exposure values out of range (nominal_exposure_us >= 10, max_exposure_us >= it, "

@@ -236,6 +236,20 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 
 namespace {
 
+/* The charge over a full well (signal over 1), a fraction of it spread into the neighbours. */
+void bloomSpill(cv::Mat &signal, const RigConfig &rig)
+{
+	if (rig.bloom <= 0)
+		return;
+	cv::Mat excess;
+	cv::max(signal - 1.0f, 0.0f, excess);
+	if (cv::countNonZero(excess) == 0)
+		return;
+	cv::GaussianBlur(excess, excess, cv::Size(0, 0), std::max(rig.bloomPx, 0.3), std::max(rig.bloomPx, 0.3),
+			 cv::BORDER_REPLICATE);
+	signal += static_cast<float>(rig.bloom) * excess;
+}
+
 /* Blur, noise, the well's clipping, gain, response and quantisation of one linear signal plane
  * (0..1 = full well). */
 void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, int channels, int channel,
@@ -243,6 +257,7 @@ void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, i
 {
 	if (rig.blurSigmaPx > 0.05)
 		cv::GaussianBlur(signal, signal, cv::Size(0, 0), rig.blurSigmaPx, rig.blurSigmaPx, cv::BORDER_REPLICATE);
+	bloomSpill(signal, rig);
 	cv::Mat noise(signal.size(), CV_32F);
 	rng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
 	const float fw = static_cast<float>(rig.fullWellElectrons);

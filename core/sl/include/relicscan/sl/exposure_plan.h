@@ -91,7 +91,7 @@ std::vector<int> bracketFrames(const PatternSet &set);
  * a frame with its inverse, the phase is a ratio), and its DN thresholds are the noise of the
  * frame that was captured. choice gets the exposure index per pixel. */
 void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex, int saturatedLevel,
-		  std::vector<Image> &fused, std::vector<uint8_t> &choice);
+		  std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx = 4);
 
 /* A colour (or grey) image per exposure fused by choice, each pixel scaled to the base exposure
  * (scale[b] = base signal / bracket b's signal), so that the colours are those of one exposure. */

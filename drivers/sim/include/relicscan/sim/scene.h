@@ -60,6 +60,10 @@ struct RigConfig {
 	/* The camera's own auto exposure (when no exposure is set): the next frame's exposure moves
 	 * the frame's mean level toward this (0..1), by half the log ratio per frame. */
 	double autoExposureTarget = 0.18;
+	/* Blooming: this fraction of the charge over a full well spills into the neighbours, spread
+	 * as a Gaussian of bloomPx (a saturated highlight lifts the pixels around it). */
+	double bloom = 0.5;
+	double bloomPx = 2.0;
 };
 
 struct SceneConfig {
