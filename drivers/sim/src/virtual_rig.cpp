@@ -270,7 +270,8 @@ void expose(cv::Mat &signal, const RigConfig &rig, cv::RNG &rng, uint8_t *out, i
 	const float g = static_cast<float>(gain);
 	for (int i = 0; i < n; ++i) {
 		const float e = std::min(std::max(s[i], 0.0f), 1.0f) * fw; // the well holds fw electrons
-		const float noisy = std::clamp(e + z[i] * std::sqrt(e + read2), 0.0f, fw);
+		/* A full well reads full (its charge is clipped before the readout's noise). */
+		const float noisy = e >= fw ? fw : std::clamp(e + z[i] * std::sqrt(e + read2), 0.0f, fw);
 		float lin = std::min(g * noisy / fw, 1.0f);
 		lin = linear ? lin : std::pow(lin, gamma);
 		out[static_cast<size_t>(i) * channels + channel] = static_cast<uint8_t>(255.0f * lin + 0.5f);
