@@ -78,6 +78,7 @@ nlohmann::json exposureJson(const ExposureReport &e, sl::HdrMode mode)
 	nlohmann::json j = {{"exposure_us", e.base.exposureUs},
 			    {"gain", e.base.gain},
 			    {"locked", true},
+			    {"metered", e.metered},
 			    {"mask_pixels", e.levels.pixels},
 			    {"white_p99", e.levels.whiteP99},
 			    {"dark_fraction", e.levels.lowModulationFraction},
@@ -295,7 +296,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 			{"frames_grabbed_per_view", session.framesGrabbedPerView},
 			{"overlap", options.session.overlap},
 			{"views_in_memory_at_most", session.peakViewsHeld}};
-	if (session.exposure.metered)
+	if (options.session.meterExposure)
 		m["capture"]["exposure"] = exposureJson(session.exposure, options.session.hdr.mode);
 	m["points"] = {{"input", merged.inputPoints},
 		       {"after_crop", merged.afterCrop},

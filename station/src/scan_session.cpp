@@ -269,9 +269,20 @@ Status meterRelic(const ScanDevices &d, const sl::PatternSet &set, const std::ve
 			e = up;
 		}
 	}
-	if (mask.empty())
-		return {StatusCode::BadInput, "scan: metering found no relic in view 0 (nothing decoded on the plate "
-					      "at exposures up to " + std::to_string(std::lround(e.exposureUs)) + " us)"};
+	if (mask.empty()) {
+		/* Nothing decoded above the plate: the scan goes on at the first setting, locked, and says so
+		 * (an empty plate ends later as a scan without points, with its own message). */
+		report.base = sl::settingForScale(o.startExposureUs, lim);
+		report.brackets.exposures = {report.base};
+		report.brackets.reason = "no relic decoded in view 0 at exposures up to " +
+					 std::to_string(std::lround(e.scale())) + " us: the first setting kept";
+		if (Status st = lockExposure(d.camera, report.base); !st.ok())
+			return st;
+		report.readBack = d.camera.readControls();
+		report.meteringMs = msSince(t0);
+		log::category("scan")->warn("scan: exposure not metered: {}", report.brackets.reason);
+		return {};
+	}
 	sl::Image w, b;
 	for (int step = 0; step < 6; ++step) {
 		if (Status st = lockExposure(d.camera, e); !st.ok())

@@ -64,7 +64,7 @@ struct ScanSessionOptions {
 
 /* What the metering chose (ScanSessionResult::exposure). */
 struct ExposureReport {
-	bool metered = false;
+	bool metered = false;              // false: nothing decoded on the relic, the first setting kept
 	sl::ExposureSetting base;          // locked for the scan
 	sl::MaskLevels levels;             // at the base, inside the mask
 	sl::BracketPlan brackets;          // the exposures of each view, longest first

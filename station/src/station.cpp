@@ -619,6 +619,11 @@ void Station::runScan(std::string id, ScanRequest request)
 	o.session.cameraFormat = d.cameraFormat;
 	o.session.decode.gamma = d.decodeGamma;
 	o.session.crop.voxelMm = config_.scan.voxelMm;
+	/* Exposure per relic and HDR ([camera] exposure, [scan] hdr); no exposure longer than a frame. */
+	o.session.meterExposure = config_.scan.meterExposure;
+	o.session.hdr.mode = config_.scan.meterExposure ? config_.scan.hdr : sl::HdrMode::Off;
+	if (d.cameraFormat.fps > 0)
+		o.session.exposureLimits.maxUs = std::min(o.session.exposureLimits.maxUs, 1e6 / d.cameraFormat.fps);
 	if (d.plateRadiusMm > 0)
 		o.session.crop.maxRadiusMm = std::min(o.session.crop.maxRadiusMm, d.plateRadiusMm);
 	o.session.cancel = &cancel_;

@@ -465,7 +465,7 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 	}
 	{
 		Section s(file, root, "camera",
-			  {"width", "height", "pixel_format", "fps", "exposure_us", "gain", "white_balance_k"}, error);
+			  {"width", "height", "pixel_format", "fps", "exposure", "exposure_us", "gain", "white_balance_k"}, error);
 		auto &cam = c.camera;
 		cam.device = c.drivers.camera;
 		int w = int(cam.format.width), h = int(cam.format.height);
@@ -479,6 +479,19 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 		s.real("fps", 0.0, 1000.0, cam.format.fps, true);
 		double exposure = 0, gain = 0;
 		s.real("exposure_us", 0.0, 10'000'000.0, exposure);
+		if (s.ok() && s.has("exposure")) {
+			/* "auto" (metered per relic) or microseconds; exposure_us is the older spelling. */
+			const toml::node *n = s.node("exposure");
+			if (s.has("exposure_us"))
+				s.fail("exposure", "is given with exposure_us too: give one (exposure = \"auto\" or microseconds)");
+			else if (n->is_string() && n->value<std::string>() == "auto")
+				exposure = 0;
+			else if (n->is_number())
+				s.real("exposure", 1.0, 10'000'000.0, exposure);
+			else
+				s.fail("exposure", "must be \"auto\" or microseconds (1..10000000)");
+		}
+		c.scan.meterExposure = exposure <= 0;
 		s.real("gain", 0.0, 1000.0, gain);
 		if (exposure > 0)
 			cam.controls.exposureUs = exposure;
@@ -542,10 +555,24 @@ StationConfigResult parseTable(const toml::table &root, const std::string &file)
 			return failed();
 	}
 	{
-		Section s(file, root, "scan", {"views", "voxel_mm", "icp"}, error);
+		Section s(file, root, "scan", {"views", "voxel_mm", "icp", "hdr"}, error);
 		s.integer("views", 1, 360, c.scan.views);
 		s.real("voxel_mm", 0.0, 10.0, c.scan.voxelMm);
 		s.boolean("icp", c.scan.icp);
+		if (const toml::node *n = s.node("hdr"); n && s.ok()) {
+			const std::string v = n->is_integer() ? std::to_string(n->value<int64_t>().value_or(0))
+								: n->value<std::string>().value_or("?");
+			if (v == "auto")
+				c.scan.hdr = sl::HdrMode::Auto;
+			else if (v == "off")
+				c.scan.hdr = sl::HdrMode::Off;
+			else if (v == "2")
+				c.scan.hdr = sl::HdrMode::Two;
+			else if (v == "3")
+				c.scan.hdr = sl::HdrMode::Three;
+			else
+				s.fail("hdr", "must be \"auto\", \"off\", 2 or 3 (exposures per view)");
+		}
 		if (!s.ok())
 			return failed();
 	}
@@ -703,7 +730,8 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"height", c.camera.format.height},
 		  {"pixel_format", c.camera.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8"},
 		  {"fps", c.camera.format.fps},
-		  {"exposure_us", c.camera.controls.exposureUs.value_or(0.0)},
+		  {"exposure", c.scan.meterExposure ? nlohmann::json("auto")
+						    : nlohmann::json(c.camera.controls.exposureUs.value_or(0.0))},
 		  {"white_balance_k", c.camera.controls.whiteBalanceK.value_or(0.0)},
 		  {"gain", c.camera.controls.analogueGain.value_or(0.0)}}},
 		{"projector", {{"connector", c.projector.connector}, {"mode", c.projector.mode}}},
@@ -714,7 +742,13 @@ nlohmann::json stationConfigJson(const StationConfig &c)
 		  {"debounce_ms", c.button.debounceMs}}},
 		{"led", {{"active_low", c.led.line.activeLow}}},
 		{"sim", {{"scene", c.sim.scene.string()}}},
-		{"scan", {{"views", c.scan.views}, {"voxel_mm", c.scan.voxelMm}, {"icp", c.scan.icp}}},
+		{"scan",
+		 {{"views", c.scan.views},
+		  {"voxel_mm", c.scan.voxelMm},
+		  {"icp", c.scan.icp},
+		  {"hdr", c.scan.hdr == sl::HdrMode::Two	 ? nlohmann::json(2)
+			  : c.scan.hdr == sl::HdrMode::Three ? nlohmann::json(3)
+							     : nlohmann::json(sl::hdrModeName(c.scan.hdr))}}},
 		{"unfold", {{"rows", c.unfold.rows}, {"cols", c.unfold.cols}}},
 		{"calibration",
 		 {{"board_cols", c.calibration.boardCols},

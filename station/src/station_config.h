@@ -10,6 +10,7 @@
 #include "relicscan/common/status.h"
 #include "relicscan/drivers/button.h"
 #include "relicscan/drivers/camera.h"
+#include "relicscan/sl/exposure_plan.h"
 #include "relicscan/drivers/projector.h"
 #include "relicscan/drivers/status_led.h"
 #include "relicscan/drivers/turntable.h"
@@ -33,7 +34,9 @@ namespace relicscan::station {
  *            settle_ms (0..10000, default 0: the plate's settle time after a move, no frame exposed
  *            before it; hw-check measures it), step_late_limit_us (0..1000000, default 20000: a
  *            step this late fails the move; 0: no limit), step_pulse_us (0.1..1000, default 2)
- * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure_us (0: auto), gain (0: auto),
+ * [camera]   width, height, pixel_format ("rgb8" | "grey8"), fps, exposure ("auto": metered per relic
+ *            at each scan's start and locked for it, the default; or microseconds, fixed; the older
+ *            exposure_us is the same number, 0 for "auto"), gain (0: auto; with a fixed exposure),
  *            white_balance_k (0: auto, else 1000..20000); the three are applied when the camera opens
  *            (a control the camera lacks fails it with one line) and read back
  * [projector] connector, mode
@@ -41,7 +44,8 @@ namespace relicscan::station {
  *            (default 2000), debounce_ms
  * [led]      active_low
  * [sim]      scene (a virtual rig scene file; empty: the built-in one)
- * [scan]     views (1..360), voxel_mm (0..10), icp
+ * [scan]     views (1..360), voxel_mm (0..10), icp, hdr ("auto": bracket where the metered levels
+ *            need it, "off", 2 or 3 exposures per view)
  * [unfold]   rows (1..1000), cols (3..3600)
  * [calibration] board_cols (3..50), board_rows (3..50): the printed board's inner corners across
  *            and down; square_mm (1..200): its square's side as printed (measure it); lift_mm
@@ -83,6 +87,10 @@ struct StationConfig {
 		int views = 24;
 		double voxelMm = 0.25;
 		bool icp = false;
+		/* [camera] exposure = "auto": metered per relic at each scan's start and locked (the
+		 * camera in manual throughout); a number: that exposure, fixed (camera.controls). */
+		bool meterExposure = true;
+		sl::HdrMode hdr = sl::HdrMode::Auto; // [scan] hdr = "auto" | "off" | 2 | 3
 	} scan;
 	struct Unfold {
 		int rows = 20;

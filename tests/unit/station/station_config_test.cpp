@@ -31,7 +31,7 @@ const BadCase kBad[] = {
 	{"[storage]\nstatedir = \"/x\"\n", "[storage] statedir", "unknown key"},
 	{"[drivers]\ncamra = \"sim\"\n", "[drivers] camra", "unknown key"},
 	{"[turntable]\nstep = 3\n", "[turntable] step", "unknown key"},
-	{"[camera]\nexposure = 3\n", "[camera] exposure", "unknown key"},
+	{"[camera]\nexposure_time = 3\n", "[camera] exposure_time", "unknown key"},
 	{"[projector]\nresolution = \"1x1\"\n", "[projector] resolution", "unknown key"},
 	{"[button]\nlong_press = 3\n", "[button] long_press", "unknown key"},
 	{"[led]\nactive_high = true\n", "[led] active_high", "unknown key"},
@@ -116,6 +116,11 @@ const BadCase kBad[] = {
 	{"[camera]\npixel_format = \"yuyv\"\n", "[camera] pixel_format", "not one of rgb8, grey8"},
 	{"[camera]\nfps = 0\n", "[camera] fps", "out of range (0, 1000]"},
 	{"[camera]\nexposure_us = -1\n", "[camera] exposure_us", "out of range"},
+	{"[camera]\nexposure = \"manual\"\n", "[camera] exposure", "\"auto\" or microseconds"},
+	{"[camera]\nexposure = 0\n", "[camera] exposure", "out of range"},
+	{"[camera]\nexposure = 8000\nexposure_us = 8000\n", "[camera] exposure", "give one"},
+	{"[scan]\nhdr = 4\n", "[scan] hdr", "\"auto\", \"off\", 2 or 3"},
+	{"[scan]\nhdr = \"on\"\n", "[scan] hdr", "\"auto\", \"off\", 2 or 3"},
 	{"[camera]\ngain = 1001\n", "[camera] gain", "out of range"},
 	{"[projector]\nmode = \"1920*1080\"\n", "[projector] mode", "WIDTHxHEIGHT"},
 	{"[projector]\nconnector = \"HDMI A 1\"\n", "[projector] connector", "not a connector name"},
@@ -546,4 +551,30 @@ TEST(StationConfig, CameraWhiteBalanceKey)
 		EXPECT_NE(e.status.message().find("[camera] white_balance_k"), std::string::npos) << e.status.message();
 		EXPECT_EQ(e.status.message().find('\n'), std::string::npos);
 	}
+}
+
+TEST(StationConfig, ExposurePerRelicAndHdrKeys)
+{
+	/* The default: metered per relic, HDR where the levels need it. */
+	const StationConfigResult d = parseStationConfig("", "empty.toml");
+	ASSERT_TRUE(d.status.ok());
+	EXPECT_TRUE(d.config.scan.meterExposure);
+	EXPECT_EQ(d.config.scan.hdr, sl::HdrMode::Auto);
+	EXPECT_FALSE(d.config.camera.controls.exposureUs);
+	const StationConfigResult a = parseStationConfig("[camera]\nexposure = \"auto\"\n[scan]\nhdr = 3\n", "a.toml");
+	ASSERT_TRUE(a.status.ok()) << a.status.message();
+	EXPECT_TRUE(a.config.scan.meterExposure);
+	EXPECT_EQ(a.config.scan.hdr, sl::HdrMode::Three);
+	/* A number: that exposure, fixed, not metered (as exposure_us, the older spelling). */
+	for (const char *text : {"[camera]\nexposure = 8000\n[scan]\nhdr = \"off\"\n", "[camera]\nexposure_us = 8000\n[scan]\nhdr = \"off\"\n"}) {
+		const StationConfigResult f = parseStationConfig(text, "f.toml");
+		ASSERT_TRUE(f.status.ok()) << f.status.message();
+		EXPECT_FALSE(f.config.scan.meterExposure) << text;
+		EXPECT_EQ(f.config.camera.controls.exposureUs.value_or(0), 8000) << text;
+		EXPECT_EQ(f.config.scan.hdr, sl::HdrMode::Off);
+		EXPECT_EQ(stationConfigJson(f.config)["camera"]["exposure"], 8000);
+	}
+	EXPECT_EQ(stationConfigJson(a.config)["camera"]["exposure"], "auto");
+	EXPECT_EQ(stationConfigJson(a.config)["scan"]["hdr"], 3);
+	EXPECT_EQ(parseStationConfig("[scan]\nhdr = 2\n", "b.toml").config.scan.hdr, sl::HdrMode::Two);
 }
