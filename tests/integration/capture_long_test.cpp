@@ -7,8 +7,10 @@ using namespace relicscan::test;
 
 TEST(CaptureLong, DarkAmphora24Views)
 {
-	const CaptureCase old = scanAmphora("albedo_scale = 0.16\n", 24, Exposure::Nominal, sl::HdrMode::Off, "dark-nominal-24");
-	const CaptureCase now = scanAmphora("albedo_scale = 0.16\n", 24, Exposure::Metered, sl::HdrMode::Auto, "dark-24");
+	const CaptureCase old = scanAmphora(
+	    "albedo_scale = 0.16\n", 24, Exposure::Nominal, sl::HdrMode::Off, "dark-nominal-24");
+	const CaptureCase now = scanAmphora(
+	    "albedo_scale = 0.16\n", 24, Exposure::Metered, sl::HdrMode::Auto, "dark-24");
 	EXPECT_GE(now.accuracy.coverage, 0.97);
 	EXPECT_LE(now.accuracy.rms, 0.05);
 	EXPECT_LT(old.accuracy.coverage, 0.97);

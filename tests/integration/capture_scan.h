@@ -18,7 +18,8 @@
 #include "scan_job.h"
 #include "test_data.h"
 
-namespace relicscan::test {
+namespace relicscan::test
+{
 
 constexpr int kViews = 8;
 
@@ -32,7 +33,8 @@ struct Accuracy {
 /* RMS distance of the side-wall points to the true surface, and the fraction of the visible side
  * surface (cells of 1 deg x 1 mm seen lit by the camera in some view, of an albedo luminance over
  * minGrey) that has a point within 1 mm. */
-inline Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig, float minGrey = 0.15f)
+inline Accuracy measure(
+    const cloud::PointCloud &c, const sim::VirtualRig &rig, float minGrey = 0.15f)
 {
 	const sim::RelicSurface &relic = rig.relic();
 	const int nt = 360, nz = static_cast<int>(relic.zMax());
@@ -40,7 +42,8 @@ inline Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig, 
 		double th = std::atan2(p.y(), p.x()) * 180.0 / M_PI;
 		if (th < 0)
 			th += 360.0;
-		const int a = std::min(nt - 1, static_cast<int>(th)), b = std::clamp(static_cast<int>(p.z()), 0, nz - 1);
+		const int a = std::min(nt - 1, static_cast<int>(th)),
+			  b = std::clamp(static_cast<int>(p.z()), 0, nz - 1);
 		return static_cast<size_t>(b) * nt + a;
 	};
 	std::vector<char> visible(static_cast<size_t>(nt) * nz, 0), covered(visible.size(), 0);
@@ -48,7 +51,8 @@ inline Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig, 
 	for (int k = 0; k < s.views; ++k) {
 		const sim::ViewGeometry v = rig.computeView(2.0 * M_PI * k / s.views);
 		for (size_t i = 0; i < v.point.size(); ++i)
-			if (v.hit[i] == sim::HitKind::RelicSide && v.direct[i] > 0.05f && v.grey[i] > minGrey)
+			if (v.hit[i] == sim::HitKind::RelicSide && v.direct[i] > 0.05f
+			    && v.grey[i] > minGrey)
 				visible[cell(v.point[i])] = 1;
 	}
 	Accuracy a;
@@ -84,9 +88,11 @@ inline Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig, 
 }
 
 /* An amphora the capture code was not tuned on (the tests above scan the built-in jar): a
- * narrow foot, a wide belly at 40 mm, a shoulder and a neck, plain (no relief), on the small rig. */
-inline const char *kAmphora = "[relic]\nprofile = [[0, 14], [6, 20], [22, 36], [40, 44], [62, 38], [78, 24], [88, 16], "
-		       "[100, 17]]\n";
+ * narrow foot, a wide belly at 40 mm, a shoulder and a neck, plain (no relief), on the small rig.
+ */
+inline const char *kAmphora
+    = "[relic]\nprofile = [[0, 14], [6, 20], [22, 36], [40, 44], [62, 38], [78, 24], [88, 16], "
+      "[100, 17]]\n";
 
 struct CaptureCase {
 	Accuracy accuracy;
@@ -98,14 +104,15 @@ struct CaptureCase {
 /* Scans the amphora with extra [relic] lines, with the rig's true calibration. */
 enum class Exposure { Nominal, CamerasAuto, Metered };
 
-inline CaptureCase scanAmphora(const std::string &relicLines, int views, Exposure exposure, sl::HdrMode hdr, const char *id)
+inline CaptureCase scanAmphora(
+    const std::string &relicLines, int views, Exposure exposure, sl::HdrMode hdr, const char *id)
 {
 	const bool meter = exposure == Exposure::Metered;
 	CaptureCase out;
 	test::TempDir tmp;
 	const auto scenePath = tmp.path() / "amphora.toml";
-	std::ofstream(scenePath) << kAmphora << relicLines << "[rig]\npreset = \"small\"\n[scan]\nviews = " << views
-				 << "\n";
+	std::ofstream(scenePath) << kAmphora << relicLines
+				 << "[rig]\npreset = \"small\"\n[scan]\nviews = " << views << "\n";
 	const sim::SceneResult sr = sim::loadScene(scenePath);
 	EXPECT_TRUE(sr.status.ok()) << sr.status.message();
 	const sim::VirtualRig rig(sr.scene);
@@ -127,20 +134,23 @@ inline CaptureCase scanAmphora(const std::string &relicLines, int views, Exposur
 		return out;
 	const auto cloud = cloud::readCloud(r.scanDir / "cloud.ply");
 	EXPECT_TRUE(cloud.status.ok());
-	out.accuracy = measure(cloud.cloud, rig, 0.0f); // visible: lit by the projector, whatever the albedo
+	out.accuracy
+	    = measure(cloud.cloud, rig, 0.0f); // visible: lit by the projector, whatever the albedo
 	out.exposure = r.manifest["capture"].value("exposure", nlohmann::json());
 	out.captureMs = r.manifest["timings_ms"]["capture"].get<double>();
 	out.framesGrabbed = r.manifest["capture"]["frames_grabbed_per_view"].get<int>();
 	out.totalMs = r.manifest["timings_ms"]["total"].get<double>();
 	std::printf("%s timings: %s\n", id, r.manifest["timings_ms"].dump().c_str());
-	std::printf("%s (%s, hdr %s): %zu side points, rms %.4f mm, p99 %.3f mm, coverage %.2f %%, capture %.0f ms, "
+	std::printf("%s (%s, hdr %s): %zu side points, rms %.4f mm, p99 %.3f mm, coverage %.2f %%, "
+		    "capture %.0f ms, "
 		    "total %.0f ms, exposure %s\n",
-		    id, meter ? "metered" : exposure == Exposure::Nominal ? "nominal exposure" : "camera's auto exposure",
-		    sl::hdrModeName(hdr), out.accuracy.points,
-		    out.accuracy.rms, out.accuracy.p99, 100 * out.accuracy.coverage, out.captureMs, out.totalMs,
-		    out.exposure.dump().c_str());
+	    id,
+	    meter				? "metered"
+		: exposure == Exposure::Nominal ? "nominal exposure"
+						: "camera's auto exposure",
+	    sl::hdrModeName(hdr), out.accuracy.points, out.accuracy.rms, out.accuracy.p99,
+	    100 * out.accuracy.coverage, out.captureMs, out.totalMs, out.exposure.dump().c_str());
 	return out;
 }
-
 
 } // namespace relicscan::test

@@ -4,9 +4,11 @@
 #include <array>
 #include <cmath>
 
-namespace relicscan::sl {
+namespace relicscan::sl
+{
 
-namespace {
+namespace
+{
 
 /* The value below which a fraction q of a histogram's count lies. */
 double percentile(const std::array<size_t, 512> &hist, size_t count, double q, int offset)
@@ -26,14 +28,15 @@ double percentile(const std::array<size_t, 512> &hist, size_t count, double q, i
 } // namespace
 
 MaskLevels measureMask(const Image &white, const Image &black, const std::vector<uint8_t> &mask,
-		       int saturatedLevel, int minModulation)
+    int saturatedLevel, int minModulation)
 {
 	MaskLevels m;
-	if (white.channels != 1 || black.channels != 1 || white.width != black.width || white.height != black.height)
+	if (white.channels != 1 || black.channels != 1 || white.width != black.width
+	    || white.height != black.height)
 		return m;
 	const size_t n = white.pixels();
 	const bool all = mask.size() != n;
-	std::array<size_t, 512> whiteHist{}, modHist{};
+	std::array<size_t, 512> whiteHist {}, modHist {};
 	size_t saturated = 0, low = 0;
 	for (size_t i = 0; i < n; ++i) {
 		if (!all && !mask[i])
@@ -64,7 +67,8 @@ ExposureSetting settingForScale(double scale, const ExposureLimits &limits)
 	return s;
 }
 
-MeterStep meterStep(const ExposureSetting &current, const MaskLevels &levels, const ExposureLimits &limits)
+MeterStep meterStep(
+    const ExposureSetting &current, const MaskLevels &levels, const ExposureLimits &limits)
 {
 	MeterStep r;
 	const double sc = current.scale();
@@ -98,8 +102,8 @@ const char *hdrModeName(HdrMode mode)
 	return "?";
 }
 
-BracketPlan planBrackets(const ExposureSetting &base, const MaskLevels &levels, const HdrOptions &options,
-			 const ExposureLimits &limits)
+BracketPlan planBrackets(const ExposureSetting &base, const MaskLevels &levels,
+    const HdrOptions &options, const ExposureLimits &limits)
 {
 	BracketPlan p;
 	p.exposures = {base};
@@ -115,8 +119,9 @@ BracketPlan planBrackets(const ExposureSetting &base, const MaskLevels &levels, 
 		return p;
 	}
 	/* The ratio that lifts the 5th percentile of modulation to twice the minimum. */
-	const double lift = std::clamp(2.0 * options.minModulation / std::max(levels.modulationP05, 1.0), 4.0,
-				       options.maxRatio);
+	const double lift
+	    = std::clamp(2.0 * options.minModulation / std::max(levels.modulationP05, 1.0), 4.0,
+		options.maxRatio);
 	const ExposureSetting longer = settingForScale(base.scale() * lift, limits);
 	const ExposureSetting shorter = settingForScale(base.scale() / lift, limits);
 	const bool canLonger = longer.scale() > base.scale() * 1.5;
@@ -138,9 +143,10 @@ BracketPlan planBrackets(const ExposureSetting &base, const MaskLevels &levels, 
 	}
 	if (addShorter)
 		p.exposures.push_back(shorter);
-	p.reason = p.exposures.size() == 1 ? "no room in the exposure limits"
-		   : std::string(dark ? "dark" : "") + (dark && bright ? " and " : "") + (bright ? "saturated" : "") +
-			     (!dark && !bright ? "asked" : "");
+	p.reason = p.exposures.size() == 1
+	    ? "no room in the exposure limits"
+	    : std::string(dark ? "dark" : "") + (dark && bright ? " and " : "")
+		+ (bright ? "saturated" : "") + (!dark && !bright ? "asked" : "");
 	return p;
 }
 
@@ -149,27 +155,30 @@ std::vector<int> bracketFrames(const PatternSet &set)
 	std::vector<int> out;
 	for (int i = 0; i < set.frameCount(); ++i) {
 		const FrameKind k = set.frame(i).kind;
-		if (k == FrameKind::White || k == FrameKind::Black || k == FrameKind::ColumnPhase || k == FrameKind::RowPhase)
+		if (k == FrameKind::White || k == FrameKind::Black || k == FrameKind::ColumnPhase
+		    || k == FrameKind::RowPhase)
 			out.push_back(i);
 	}
 	return out;
 }
 
-void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex, int saturatedLevel,
-		  std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx)
+void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex,
+    int saturatedLevel, std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx)
 {
 	fused.clear();
 	choice.clear();
-	if (brackets.empty() || base >= brackets.size() || whiteIndex < 0 ||
-	    static_cast<size_t>(whiteIndex) >= brackets[base].size())
+	if (brackets.empty() || base >= brackets.size() || whiteIndex < 0
+	    || static_cast<size_t>(whiteIndex) >= brackets[base].size())
 		return;
 	const size_t nb = brackets.size(), nf = brackets[base].size();
 	const size_t n = brackets[base][static_cast<size_t>(whiteIndex)].pixels();
 	for (const auto &b : brackets)
 		if (b.size() != nf || b[static_cast<size_t>(whiteIndex)].pixels() != n)
 			return;
-	/* Per exposure, the pixels near a saturated one (a square of guardPx, rows then columns). */
-	const int w = brackets[base][static_cast<size_t>(whiteIndex)].width, h = static_cast<int>(n) / std::max(w, 1);
+	/* Per exposure, the pixels near a saturated one (a square of guardPx, rows then columns).
+	 */
+	const int w = brackets[base][static_cast<size_t>(whiteIndex)].width,
+		  h = static_cast<int>(n) / std::max(w, 1);
 	std::vector<std::vector<uint8_t>> clipped(nb);
 	for (size_t b = 0; b < nb; ++b) {
 		const uint8_t *white = brackets[b][static_cast<size_t>(whiteIndex)].data.data();
@@ -178,12 +187,14 @@ void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, 
 		for (int y = 0; y < h; ++y)
 			for (int x = 0; x < w; ++x)
 				if (white[static_cast<size_t>(y) * w + x] >= saturatedLevel)
-					for (int dx = std::max(0, x - guardPx); dx <= std::min(w - 1, x + guardPx); ++dx)
+					for (int dx = std::max(0, x - guardPx);
+					     dx <= std::min(w - 1, x + guardPx); ++dx)
 						rowPass[static_cast<size_t>(y) * w + dx] = 1;
 		for (int y = 0; y < h; ++y)
 			for (int x = 0; x < w; ++x)
 				if (rowPass[static_cast<size_t>(y) * w + x])
-					for (int dy = std::max(0, y - guardPx); dy <= std::min(h - 1, y + guardPx); ++dy)
+					for (int dy = std::max(0, y - guardPx);
+					     dy <= std::min(h - 1, y + guardPx); ++dy)
 						out[static_cast<size_t>(dy) * w + x] = 1;
 	}
 	choice.assign(n, static_cast<uint8_t>(nb - 1));
@@ -209,7 +220,7 @@ void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, 
 }
 
 Image fuseColour(const std::vector<const Image *> &images, const std::vector<uint8_t> &choice,
-		 const std::vector<double> &scale)
+    const std::vector<double> &scale)
 {
 	if (images.empty() || images.size() != scale.size())
 		return {};
@@ -217,11 +228,12 @@ Image fuseColour(const std::vector<const Image *> &images, const std::vector<uin
 	Image out(first.width, first.height, first.channels);
 	const size_t n = first.pixels(), c = static_cast<size_t>(first.channels);
 	for (size_t i = 0; i < n; ++i) {
-		const size_t b = i < choice.size() ? std::min<size_t>(choice[i], images.size() - 1) : 0;
+		const size_t b
+		    = i < choice.size() ? std::min<size_t>(choice[i], images.size() - 1) : 0;
 		const uint8_t *src = images[b]->data.data() + i * c;
 		for (size_t k = 0; k < c; ++k)
-			out.data[i * c + k] =
-				static_cast<uint8_t>(std::min(255.0, std::round(src[k] * scale[b])));
+			out.data[i * c + k]
+			    = static_cast<uint8_t>(std::min(255.0, std::round(src[k] * scale[b])));
 	}
 	return out;
 }

@@ -10,9 +10,11 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
-/* A linear sensor over a relic whose pixel i reflects radiance[i] (DN per microsecond at gain 1). */
+/* A linear sensor over a relic whose pixel i reflects radiance[i] (DN per microsecond at gain 1).
+ */
 struct LinearSensor {
 	std::vector<double> radiance;
 	int width = 100, height = 100;
@@ -20,7 +22,8 @@ struct LinearSensor {
 	{
 		sl::Image img(width, height, 1);
 		for (size_t i = 0; i < radiance.size(); ++i)
-			img.data[i] = static_cast<uint8_t>(std::min(255.0, std::round((radiance[i] + ambient) * e.scale())));
+			img.data[i] = static_cast<uint8_t>(
+			    std::min(255.0, std::round((radiance[i] + ambient) * e.scale())));
 		return img;
 	}
 };
@@ -30,7 +33,9 @@ LinearSensor rampRelic(double lo, double hi)
 	LinearSensor s;
 	s.radiance.resize(static_cast<size_t>(s.width) * s.height);
 	for (size_t i = 0; i < s.radiance.size(); ++i)
-		s.radiance[i] = lo + (hi - lo) * static_cast<double>(i) / static_cast<double>(s.radiance.size() - 1);
+		s.radiance[i] = lo
+		    + (hi - lo) * static_cast<double>(i)
+			/ static_cast<double>(s.radiance.size() - 1);
 	return s;
 }
 
@@ -57,18 +62,21 @@ TEST(ExposurePlan, MeteringPutsTheWhitesP99JustUnderSaturation)
 {
 	const sl::ExposureLimits lim;
 	const LinearSensor relic = rampRelic(0.001, 0.02); // DN/us: p99 at 10 ms is 198
-	for (double start : {200.0, 10000.0, 60000.0}) {    // dark, about right, saturated
-		sl::ExposureSetting e{start, 1.0};
+	for (double start : {200.0, 10000.0, 60000.0}) { // dark, about right, saturated
+		sl::ExposureSetting e {start, 1.0};
 		int steps = 0;
 		for (; steps < 6; ++steps) {
-			const sl::MaskLevels m = sl::measureMask(relic.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40);
+			const sl::MaskLevels m = sl::measureMask(
+			    relic.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40);
 			const sl::MeterStep s = sl::meterStep(e, m, lim);
 			if (s.done)
 				break;
 			e = s.next;
 		}
 		EXPECT_LT(steps, 6) << start;
-		const double p99 = sl::measureMask(relic.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40).whiteP99;
+		const double p99
+		    = sl::measureMask(relic.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40)
+			  .whiteP99;
 		EXPECT_GE(p99, 0.92 * lim.targetLevel) << start;
 		EXPECT_LT(p99, lim.saturatedLevel) << start;
 		EXPECT_EQ(e.gain, 1.0);
@@ -89,15 +97,16 @@ TEST(ExposurePlan, GainOnlyPastTheLongestExposure)
 	EXPECT_EQ(c.gain, lim.maxGain);
 	/* Metering stops at the limits (a relic too dark for them) and says it is done. */
 	const LinearSensor dark = rampRelic(1e-6, 2e-5);
-	sl::ExposureSetting e{20000, lim.maxGain};
-	const sl::MeterStep s = sl::meterStep(e, sl::measureMask(dark.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40), lim);
+	sl::ExposureSetting e {20000, lim.maxGain};
+	const sl::MeterStep s = sl::meterStep(
+	    e, sl::measureMask(dark.frame(e), sl::Image(100, 100, 1, 0), {}, 250, 40), lim);
 	EXPECT_TRUE(s.done);
 }
 
 TEST(ExposurePlan, BracketsWhereTheLevelsNeedThem)
 {
 	const sl::ExposureLimits lim;
-	const sl::ExposureSetting base{5000, 1.0};
+	const sl::ExposureSetting base {5000, 1.0};
 	sl::MaskLevels fine;
 	fine.pixels = 1000;
 	fine.whiteP99 = 230;
@@ -141,16 +150,20 @@ TEST(ExposurePlan, FusionTakesTheLongestUnclippedExposurePerPixel)
 	EXPECT_EQ(bracketed.size(), 6u); // white, black, 4 phase steps
 	for (int i : bracketed) {
 		const sl::FrameKind k = set.frame(i).kind;
-		EXPECT_TRUE(k == sl::FrameKind::White || k == sl::FrameKind::Black || k == sl::FrameKind::ColumnPhase);
+		EXPECT_TRUE(k == sl::FrameKind::White || k == sl::FrameKind::Black
+		    || k == sl::FrameKind::ColumnPhase);
 	}
 	/* Long exposure (x8) and base; pixel value = frame index + 10 * exposure, white saturated
 	 * in the long exposure at x = 10 (and so within 2 px of it). */
 	const int w = 20, h = 5, nf = set.frameCount();
-	std::vector<std::vector<sl::Image>> brackets(2, std::vector<sl::Image>(static_cast<size_t>(nf)));
+	std::vector<std::vector<sl::Image>> brackets(
+	    2, std::vector<sl::Image>(static_cast<size_t>(nf)));
 	for (int b = 0; b < 2; ++b)
 		for (int f = 0; f < nf; ++f)
-			if (b == 1 || std::find(bracketed.begin(), bracketed.end(), f) != bracketed.end())
-				brackets[static_cast<size_t>(b)][static_cast<size_t>(f)] = sl::Image(w, h, 1, static_cast<uint8_t>(f + 100 * (1 - b)));
+			if (b == 1
+			    || std::find(bracketed.begin(), bracketed.end(), f) != bracketed.end())
+				brackets[static_cast<size_t>(b)][static_cast<size_t>(f)]
+				    = sl::Image(w, h, 1, static_cast<uint8_t>(f + 100 * (1 - b)));
 	brackets[0][static_cast<size_t>(white)].data[2 * w + 10] = 255;
 	std::vector<sl::Image> fused;
 	std::vector<uint8_t> choice;
@@ -159,13 +172,15 @@ TEST(ExposurePlan, FusionTakesTheLongestUnclippedExposurePerPixel)
 	for (int y = 0; y < h; ++y)
 		for (int x = 0; x < w; ++x) {
 			const bool near = std::abs(x - 10) <= 2 && std::abs(y - 2) <= 2;
-			EXPECT_EQ(choice[static_cast<size_t>(y * w + x)], near ? 1 : 0) << x << "," << y;
+			EXPECT_EQ(choice[static_cast<size_t>(y * w + x)], near ? 1 : 0)
+			    << x << "," << y;
 		}
 	const int gray = set.indexOf(sl::FrameKind::ColumnBit, 0);
 	const int phase = set.indexOf(sl::FrameKind::ColumnPhase, 0);
 	EXPECT_EQ(fused[static_cast<size_t>(phase)].at(0, 0), phase + 100); // the long exposure's
-	EXPECT_EQ(fused[static_cast<size_t>(phase)].at(10, 2), phase);      // the base's by the highlight
-	EXPECT_EQ(fused[static_cast<size_t>(gray)].at(0, 0), gray);         // Gray bits: always the base's
+	EXPECT_EQ(
+	    fused[static_cast<size_t>(phase)].at(10, 2), phase); // the base's by the highlight
+	EXPECT_EQ(fused[static_cast<size_t>(gray)].at(0, 0), gray); // Gray bits: always the base's
 	/* Colour scaled to the base: the long exposure's value / 8. */
 	sl::Image longC(w, h, 3, 160), baseC(w, h, 3, 30);
 	const sl::Image c = sl::fuseColour({&longC, &baseC}, choice, {1.0 / 8.0, 1.0});

@@ -15,7 +15,8 @@
 
 using namespace relicscan;
 
-namespace {
+namespace
+{
 
 sim::SceneConfig smallScene()
 {
@@ -26,7 +27,8 @@ sim::SceneConfig smallScene()
 	return s;
 }
 
-/* Mean level, the mean of the top 1 % and the maximum over the relic's side pixels lit by the projector. */
+/* Mean level, the mean of the top 1 % and the maximum over the relic's side pixels lit by the
+ * projector. */
 struct Levels {
 	double mean = 0.0, top = 0.0, max = 0.0;
 	size_t n = 0;
@@ -66,7 +68,8 @@ TEST(SimCapture, TheSignalScalesWithAlbedoExposureAndGainAndClipsAtTheWell)
 	const Levels b = relicLevels(gb, bright.renderGray(gb, white, 1));
 	const Levels d = relicLevels(gd, dark.renderGray(gd, white, 1));
 	ASSERT_GT(b.n, 10000u);
-	/* Lambertian, linear: 0.05 / 0.5 of the level (the truth: albedo x exposure x cos / d^2). */
+	/* Lambertian, linear: 0.05 / 0.5 of the level (the truth: albedo x exposure x cos / d^2).
+	 */
 	double want = 0.0;
 	size_t n = 0;
 	for (size_t i = 0; i < gd.hit.size(); ++i)
@@ -81,9 +84,10 @@ TEST(SimCapture, TheSignalScalesWithAlbedoExposureAndGainAndClipsAtTheWell)
 	const Levels g4 = relicLevels(gd, dark.renderGray(gd, white, 3, {1.0, 4.0}));
 	EXPECT_NEAR(d4.mean / d.mean, 4.0, 0.1);
 	EXPECT_NEAR(g4.mean / d.mean, 4.0, 0.1);
-	/* The noise against its model: shot (the electrons' count) and read noise in electrons, times
-	 * the gain, plus the 8-bit quantisation (1/12 DN^2). */
-	const double fw = s.rig.fullWellElectrons, dnPerE = 255.0 / fw, r2 = s.rig.readNoiseElectrons * s.rig.readNoiseElectrons;
+	/* The noise against its model: shot (the electrons' count) and read noise in electrons,
+	 * times the gain, plus the 8-bit quantisation (1/12 DN^2). */
+	const double fw = s.rig.fullWellElectrons, dnPerE = 255.0 / fw,
+		     r2 = s.rig.readNoiseElectrons * s.rig.readNoiseElectrons;
 	auto model = [&](const sim::SensorSettings &e) {
 		double var = 0;
 		size_t k = 0;
@@ -96,7 +100,8 @@ TEST(SimCapture, TheSignalScalesWithAlbedoExposureAndGainAndClipsAtTheWell)
 		return std::sqrt(var / k);
 	};
 	auto noise = [&](const sim::SensorSettings &e) {
-		const sl::Image a = dark.renderGray(gd, white, 10, e), c = dark.renderGray(gd, white, 11, e);
+		const sl::Image a = dark.renderGray(gd, white, 10, e),
+				c = dark.renderGray(gd, white, 11, e);
 		double ss = 0;
 		size_t k = 0;
 		for (size_t i = 0; i < gd.hit.size(); ++i)
@@ -107,7 +112,8 @@ TEST(SimCapture, TheSignalScalesWithAlbedoExposureAndGainAndClipsAtTheWell)
 			}
 		return std::sqrt(ss / k);
 	};
-	for (const sim::SensorSettings e : {sim::SensorSettings{1.0, 1.0}, {4.0, 1.0}, {1.0, 4.0}}) {
+	for (const sim::SensorSettings e :
+	    {sim::SensorSettings {1.0, 1.0}, {4.0, 1.0}, {1.0, 4.0}}) {
 		const double measured = noise(e), want = model(e);
 		EXPECT_NEAR(measured / want, 1.0, 0.1) << e.exposureScale << " x, gain " << e.gain;
 	}
@@ -144,7 +150,8 @@ TEST(SimCapture, AGlossyRelicThrowsAHighlightThatSaturatesAndBlooms)
 	/* Blooming: the pixels next to the clipped ones are lifted over a rig without it. */
 	s.rig.bloom = 0.0;
 	const sim::VirtualRig noBloom(s);
-	const sl::Image a = glossy.renderGray(gg, white, 5, {4.0, 1.0}), b = noBloom.renderGray(gg, white, 5, {4.0, 1.0});
+	const sl::Image a = glossy.renderGray(gg, white, 5, {4.0, 1.0}),
+			b = noBloom.renderGray(gg, white, 5, {4.0, 1.0});
 	double lifted = 0.0;
 	for (size_t i = 0; i < a.data.size(); ++i)
 		lifted += double(a.data[i]) - double(b.data[i]);
@@ -207,8 +214,10 @@ TEST(SimCapture, SceneKeysOfReflectanceAndSensor)
 {
 	test::TempDir tmp;
 	const auto p = tmp.path() / "s.toml";
-	std::ofstream(p) << "[relic]\nalbedo_scale = 0.16\nuniform_albedo = [0.3, 0.2, 0.1]\nspecular = 0.4\ngloss = 80\n"
-			    "[rig]\nnominal_exposure_us = 5000\nmax_exposure_us = 30000\nmax_gain = 4\nbloom = 0.2\n";
+	std::ofstream(p) << "[relic]\nalbedo_scale = 0.16\nuniform_albedo = [0.3, 0.2, "
+			    "0.1]\nspecular = 0.4\ngloss = 80\n"
+			    "[rig]\nnominal_exposure_us = 5000\nmax_exposure_us = 30000\nmax_gain "
+			    "= 4\nbloom = 0.2\n";
 	const sim::SceneResult r = sim::loadScene(p);
 	ASSERT_TRUE(r.status.ok()) << r.status.message();
 	EXPECT_EQ(r.scene.relic.albedoScale, 0.16);
@@ -219,8 +228,9 @@ TEST(SimCapture, SceneKeysOfReflectanceAndSensor)
 	EXPECT_EQ(r.scene.rig.maxExposureUs, 30000);
 	EXPECT_EQ(r.scene.rig.maxGain, 4);
 	EXPECT_EQ(r.scene.rig.bloom, 0.2);
-	for (const char *bad : {"[relic]\nalbedo_scale = 0\n", "[relic]\ngloss = 0.5\n", "[relic]\nspecular = 2\n",
-				"[relic]\nuniform_albedo = [0.3, 0.2]\n", "[rig]\nmax_exposure_us = 10\n"}) {
+	for (const char *bad :
+	    {"[relic]\nalbedo_scale = 0\n", "[relic]\ngloss = 0.5\n", "[relic]\nspecular = 2\n",
+		"[relic]\nuniform_albedo = [0.3, 0.2]\n", "[rig]\nmax_exposure_us = 10\n"}) {
 		std::ofstream(p) << bad;
 		const sim::SceneResult b = sim::loadScene(p);
 		EXPECT_FALSE(b.status.ok()) << bad;
