@@ -1,4 +1,4 @@
-/* The issue's 24-view scans of the dark amphora (about 50 s each on the shared machine): label
+/* The issue's 24-view scans of the dark amphora (the pair 39 s - 2 min on the shared machine): label
  * "long", left out of the test workflow; `ctest --test-dir build/release -L long`. */
 #include "capture_scan.h"
 
