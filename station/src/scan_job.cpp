@@ -71,6 +71,32 @@ nlohmann::json calibrationJson(const sl::Calibration &c)
 		{"white_balance", {c.whiteBalance.x(), c.whiteBalance.y(), c.whiteBalance.z()}}};
 }
 
+nlohmann::json exposureJson(const ExposureReport &e, sl::HdrMode mode)
+{
+	nlohmann::json brackets = nlohmann::json::array();
+	for (const sl::ExposureSetting &b : e.brackets.exposures)
+		brackets.push_back({{"exposure_us", b.exposureUs}, {"gain", b.gain}});
+	nlohmann::json j = {{"exposure_us", e.base.exposureUs},
+			    {"gain", e.base.gain},
+			    {"locked", true},
+			    {"metered", e.metered},
+			    {"mask_pixels", e.levels.pixels},
+			    {"white_p99", e.levels.whiteP99},
+			    {"dark_fraction", e.levels.lowModulationFraction},
+			    {"saturated_fraction", e.levels.saturatedFraction},
+			    {"metering_frames", e.meteringFrames},
+			    {"metering_ms", e.meteringMs},
+			    {"hdr", sl::hdrModeName(mode)},
+			    {"hdr_reason", e.brackets.reason},
+			    {"brackets", brackets},
+			    {"base_bracket", e.brackets.base}};
+	if (e.readBack.exposureUs)
+		j["read_back"] = {{"exposure_us", *e.readBack.exposureUs},
+				  {"gain", e.readBack.analogueGain.value_or(0.0)},
+				  {"auto_exposure", e.readBack.autoExposure.value_or(false)}};
+	return j;
+}
+
 long peakRssKiB()
 {
 	rusage u{};
@@ -155,6 +181,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	const ScanSessionTimings &st = session.timings;
 	timings["capture"] = st.captureMs;
 	timings["capture_waiting"] = st.waitMs;
+	timings["capture_brackets"] = st.bracketsMs;
 	timings["decode"] = st.decodeMs;
 	timings["triangulate"] = st.triangulateMs;
 	timings["views"] = st.loopMs;
@@ -267,8 +294,11 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	m["patterns"] = patterns.toJson();
 	m["views"] = viewInfo;
 	m["capture"] = {{"frames_per_view", session.framesPerView},
+			{"frames_grabbed_per_view", session.framesGrabbedPerView},
 			{"overlap", options.session.overlap},
 			{"views_in_memory_at_most", session.peakViewsHeld}};
+	if (options.session.meterExposure)
+		m["capture"]["exposure"] = exposureJson(session.exposure, options.session.hdr.mode);
 	m["points"] = {{"input", merged.inputPoints},
 		       {"after_crop", merged.afterCrop},
 		       {"after_voxel", merged.afterVoxel},
@@ -390,6 +420,8 @@ SimScanResult runSimScan(const SimScanOptions &options)
 	tc.stepper.microsteps = 256; // 0.007 deg steps (the view angles are the table's, whatever the step)
 	drivers::CameraConfig cc;
 	cc.device = "sim";
+	if (!options.meterExposure && options.cameraExposureUs > 0)
+		cc.controls.exposureUs = options.cameraExposureUs;
 	drivers::ProjectorConfig pc;
 	pc.device = "sim";
 	auto table = drivers::createTurntable(tc);
@@ -412,6 +444,11 @@ SimScanResult runSimScan(const SimScanOptions &options)
 	d.session.crop.voxelMm = options.voxelMm;
 	d.session.reflectance = options.reflectance;
 	d.session.crop.maxRadiusMm = std::min(d.session.crop.maxRadiusMm, scene.rig.plateRadiusMm);
+	d.session.meterExposure = options.meterExposure;
+	d.session.startExposureUs = scene.rig.nominalExposureUs;
+	d.session.exposureLimits.maxUs = scene.rig.maxExposureUs;
+	d.session.exposureLimits.maxGain = scene.rig.maxGain;
+	d.session.hdr.mode = options.meterExposure ? options.hdr : sl::HdrMode::Off;
 	d.icp = options.icp;
 	d.unfold = options.unfold;
 	d.keepCalibration = calibrated;

@@ -1,4 +1,5 @@
 /* The whole scan on the virtual rig (small rig, few views), against the synthetic relic's truth. */
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -12,13 +13,13 @@
 #include "relicscan/sim/virtual_rig.h"
 #include "relicscan/sl/calibration.h"
 #include "scan_job.h"
+#include "capture_scan.h"
 #include "test_data.h"
 
 using namespace relicscan;
+using namespace relicscan::test;
 
 namespace {
-
-constexpr int kViews = 8;
 
 sim::SceneConfig testScene()
 {
@@ -33,58 +34,6 @@ std::filesystem::path writeSceneFile(const std::filesystem::path &dir)
 	const auto p = dir / "scene.toml";
 	std::ofstream(p) << "[rig]\npreset = \"small\"\n[scan]\nviews = " << kViews << "\n";
 	return p;
-}
-
-struct Accuracy {
-	double rms = 0.0;
-	size_t points = 0;
-	double coverage = 0.0;
-};
-
-/* RMS distance of the side-wall points to the true surface, and the fraction of the visible side
- * surface (cells of 1 deg x 1 mm seen lit by the camera in some view) that has a point within 1 mm. */
-Accuracy measure(const cloud::PointCloud &c, const sim::VirtualRig &rig)
-{
-	const sim::RelicSurface &relic = rig.relic();
-	const int nt = 360, nz = static_cast<int>(relic.zMax());
-	auto cell = [&](const Eigen::Vector3f &p) {
-		double th = std::atan2(p.y(), p.x()) * 180.0 / M_PI;
-		if (th < 0)
-			th += 360.0;
-		const int a = std::min(nt - 1, static_cast<int>(th)), b = std::clamp(static_cast<int>(p.z()), 0, nz - 1);
-		return static_cast<size_t>(b) * nt + a;
-	};
-	std::vector<char> visible(static_cast<size_t>(nt) * nz, 0), covered(visible.size(), 0);
-	const sim::SceneConfig &s = rig.scene();
-	for (int k = 0; k < s.views; ++k) {
-		const sim::ViewGeometry v = rig.computeView(2.0 * M_PI * k / s.views);
-		for (size_t i = 0; i < v.point.size(); ++i)
-			if (v.hit[i] == sim::HitKind::RelicSide && v.direct[i] > 0.05f && v.grey[i] > 0.15f)
-				visible[cell(v.point[i])] = 1;
-	}
-	Accuracy a;
-	double ss = 0.0;
-	for (const auto &p : c.points) {
-		if (p.z() < 1.0 || p.z() > relic.zMax() - 1.0)
-			continue; /* the foot and the lid's rim */
-		const double d = relic.sideDistance(p.cast<double>());
-		if (std::fabs(d) > 1.0)
-			continue; /* not on the side wall (the lid) */
-		ss += d * d;
-		++a.points;
-		covered[cell(p)] = 1;
-	}
-	a.rms = std::sqrt(ss / std::max<size_t>(a.points, 1));
-	size_t vis = 0, cov = 0;
-	for (size_t i = 0; i < visible.size(); ++i) {
-		const int z = static_cast<int>(i / nt);
-		if (!visible[i] || z < 2 || z > nz - 3)
-			continue;
-		++vis;
-		cov += covered[i];
-	}
-	a.coverage = vis ? double(cov) / vis : 0.0;
-	return a;
 }
 
 /* developed.ply as the unfolding writes it: float x y z gamma relief, uint index, uchar rgb. */
@@ -204,4 +153,66 @@ TEST(SimScan, OneButtonScanCalibratesReconstructsAndUnfolds)
 	const double corr = cov / std::sqrt((sxx / n - sx / n * sx / n) * (syy / n - sy / n * sy / n));
 	std::printf("unfolded relief vs true relief: correlation %.3f over %zu points\n", corr, n);
 	EXPECT_GT(corr, 0.5);
+}
+
+TEST(SimCapture, DarkAmphoraKeepsItsSurfaceWithExposurePerRelic)
+{
+	/* 8 views here; the 24 are CaptureLong.DarkAmphora24Views (ctest -L long). */
+	const CaptureCase old = scanAmphora("albedo_scale = 0.16\n", kViews, Exposure::Nominal, sl::HdrMode::Off, "dark-nominal");
+	const CaptureCase now = scanAmphora("albedo_scale = 0.16\n", kViews, Exposure::Metered, sl::HdrMode::Auto, "dark");
+	EXPECT_GE(now.accuracy.coverage, 0.97);
+	EXPECT_LE(now.accuracy.rms, 0.05);
+	EXPECT_LT(old.accuracy.coverage, 0.97); // on the camera's own exposure (controls not applied)
+	EXPECT_TRUE(now.exposure["locked"].get<bool>());
+}
+
+TEST(SimCapture, AlbedoFivePercent)
+{
+	const CaptureCase old = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, Exposure::Nominal, sl::HdrMode::Off, "black-nominal");
+	const CaptureCase now = scanAmphora("uniform_albedo = [0.05, 0.05, 0.05]\n", kViews, Exposure::Metered, sl::HdrMode::Auto, "black");
+	EXPECT_GE(now.accuracy.coverage, 0.95);
+	EXPECT_LT(old.accuracy.coverage, 0.95);
+}
+
+/* Glazed black ware: a dark body under a glossy glaze. The highlights put the metered exposure low
+ * (their 1 % in the mask), which leaves the body too dark to decode without HDR; the second
+ * exposure lifts it. */
+TEST(SimCapture, GlossyBlackWareNeedsHdr)
+{
+	const std::string glaze = "albedo_scale = 0.16\nspecular = 0.3\ngloss = 60\n";
+	const CaptureCase old = scanAmphora(glaze, kViews, Exposure::Nominal, sl::HdrMode::Off, "glazed-nominal");
+	const CaptureCase metered = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Off, "glazed-metered");
+	const CaptureCase now = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Auto, "glazed");
+	EXPECT_GE(now.accuracy.coverage, 0.95);
+	EXPECT_LE(now.accuracy.rms, 0.06);
+	EXPECT_LE(now.accuracy.p99, 0.2); // no highlight outliers
+	EXPECT_LT(old.accuracy.coverage, 0.95);
+	EXPECT_LT(metered.accuracy.coverage, 0.95);
+	ASSERT_EQ(now.exposure["brackets"].size(), 2u);
+	EXPECT_GT(now.exposure["saturated_fraction"].get<double>(), 0.003); // why: the highlights ...
+	EXPECT_GT(now.exposure["dark_fraction"].get<double>(), 0.03);        // ... and the body
+	/* A second exposure costs the white, black and 4 phase frames (32 frames a view, not 52). */
+	EXPECT_EQ(now.framesGrabbed, metered.framesGrabbed + 6);
+	EXPECT_LE(now.framesGrabbed, 1.5 * metered.framesGrabbed);
+}
+
+/* A light glazed jar, a narrow bright lobe: no highlight outliers. */
+TEST(SimCapture, GlazedLightWareHasNoHighlightOutliers)
+{
+	const std::string glaze = "specular = 0.5\ngloss = 200\n";
+	const CaptureCase now = scanAmphora(glaze, kViews, Exposure::Metered, sl::HdrMode::Auto, "glazed-light");
+	EXPECT_GE(now.accuracy.coverage, 0.95);
+	EXPECT_LE(now.accuracy.rms, 0.06);
+	EXPECT_LE(now.accuracy.p99, 0.2);
+	EXPECT_FALSE(now.exposure["read_back"]["auto_exposure"].get<bool>());
+	/* The controls not applied: the camera's own auto exposure moves between the patterns. */
+	const CaptureCase ae = scanAmphora(glaze, kViews, Exposure::CamerasAuto, sl::HdrMode::Off, "glazed-light-ae");
+	EXPECT_GT(ae.accuracy.p99, 0.2);
+}
+
+TEST(SimCapture, LightAmphora)
+{
+	const CaptureCase now = scanAmphora("", kViews, Exposure::Metered, sl::HdrMode::Auto, "light");
+	EXPECT_GE(now.accuracy.coverage, 0.97);
+	EXPECT_LE(now.accuracy.rms, 0.05);
 }
