@@ -16,6 +16,7 @@
 #include "archive_sync.h"
 #include "bagit.h"
 #include "daemon_harness.h"
+#include "find_record.h"
 #include "scan_store.h"
 #include "station_config.h"
 #include "test_data.h"
@@ -145,11 +146,15 @@ std::vector<std::string> makeScans(const fs::path &state, int count, size_t byte
 			c = static_cast<char>(rng());
 		std::ofstream(staged->file("cloud.ply"), std::ios::binary) << cloud;
 		std::ofstream(staged->file("notes.txt")) << "scan " << i << "\n";
+		/* The find's record, as a scan started with one stores it (find_record.h). */
+		EXPECT_TRUE(station::writeNewRecord(fs::path(staged->file(station::kRecordFileName)).parent_path(),
+						    {{"site", "KH"}, {"context", std::to_string(1000 + i)}},
+						    "2026-12-24T05:00:00Z")
+				.ok());
 		EXPECT_TRUE(
 		    staged
 			->commit({{"id", id}, {"status", "complete"},
-			    {"started", "2026-12-24T05:00:0" + std::to_string(i) + "Z"},
-			    {"find", {{"site", "KH"}, {"context", std::to_string(1000 + i)}}}})
+			    {"started", "2026-12-24T05:00:0" + std::to_string(i) + "Z"}})
 			.ok());
 		ids.push_back(id);
 	}
@@ -172,7 +177,7 @@ void expectArchivedBag(const fs::path &remoteRoot, const fs::path &state, const 
 	}
 	const std::string info = readFile(bag / "bag-info.txt");
 	EXPECT_NE(info.find("External-Identifier: " + id + "\n"), std::string::npos) << info;
-	EXPECT_NE(info.find("Find-context: "), std::string::npos) << info;
+	EXPECT_NE(info.find("Find-Context: 10"), std::string::npos) << info;
 }
 
 station::StationConfig archiveConfig(
@@ -519,7 +524,8 @@ TEST(DaemonArchive, TwentyScansAt1MBpsThroughTwoOutages)
 		    90s))
 		    << scans().dump();
 		server.stop();
-		ASSERT_TRUE(waitFor([&] { return count("failed") > 0; }, 30s)) << scans().dump();
+		/* rclone gives up within its --timeout (30 s of no progress) and its retries. */
+		ASSERT_TRUE(waitFor([&] { return count("failed") > 0; }, 90s)) << scans().dump();
 		std::this_thread::sleep_for(2s);
 		ASSERT_TRUE(server.start());
 	}
