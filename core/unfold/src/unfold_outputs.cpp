@@ -57,6 +57,11 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 		     {"quality", r.axis.quality},
 		     {"inlier_share", r.axis.inlierShare},
 		     {"scatter", r.axis.scatter}};
+	/* A fragment's axis from its shape (auto) carries its uncertainty. */
+	if (r.axis.fragment && options.axis.mode == AxisMode::Auto) {
+		m["axis"]["sd_deg"] = r.axis.sdDeg;
+		m["axis"]["sd_mm"] = r.axis.sdMm;
+	}
 	m["mean_radius_mm"] = r.meanRadiusMm;
 	m["point_spacing_mm"] = r.pointSpacingMm;
 	m["meridian_points"] = r.meridianPoints;

@@ -5,8 +5,10 @@
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "relicscan/unfold/unfold.h"
+#include "relicscan/unfold/unfold_outputs.h"
 #include "synthetic_relic.h"
 
 /* What relicscan's images must not show: features that are not on the relic (issue 23). */
@@ -342,6 +344,14 @@ TEST(Evidence, ASherdGetsItsOwnAxisAtAutoNotAWrongOne)
 		EXPECT_GT(a.sdDeg, 0.0);
 		EXPECT_LE(offDeg, 2.0 * a.sdDeg + 0.05);
 		std::printf("sherd tilted %.1f rad: axis %.3f deg off (sd %.3f deg, %.3f mm)\n", tilt, offDeg, a.sdDeg, a.sdMm);
+		/* The unfolding takes it, and metadata.json carries the sd. */
+		const UnfoldResult r = unfoldCloud(sherd, o);
+		ASSERT_TRUE(r.status.ok()) << r.status.message();
+		EXPECT_TRUE(r.axis.fragment);
+		const nlohmann::json m = unfoldMetadata(o, r, RasterResult{}, OutputContext{});
+		EXPECT_DOUBLE_EQ(m["axis"]["sd_deg"].get<double>(), r.axis.sdDeg);
+		EXPECT_DOUBLE_EQ(m["axis"]["sd_mm"].get<double>(), r.axis.sdMm);
+		EXPECT_NEAR(r.axis.direction.dot(a.direction), 1.0, 1e-9);
 	}
 	const cloud::PointCloud broken = sherdOf(300.0, 0.0, 200.0, 0.3, 42);
 	UnfoldOptions o;
@@ -349,4 +359,5 @@ TEST(Evidence, ASherdGetsItsOwnAxisAtAutoNotAWrongOne)
 	const UnfoldResult r = unfoldCloud(broken, o);
 	EXPECT_TRUE(r.status.ok()) << r.status.message();
 	EXPECT_FALSE(r.axis.fragment);
+	EXPECT_FALSE(unfoldMetadata(o, r, RasterResult{}, OutputContext{})["axis"].contains("sd_deg"));
 }
