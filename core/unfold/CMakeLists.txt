@@ -20,7 +20,9 @@ target_sources(relicscan_core PRIVATE
 	src/png_writer.cpp
 	src/png_deflate.cpp
 	src/unfold_outputs.cpp
-	src/sherd_faces.cpp)
+	src/sherd_faces.cpp
+	src/sherd_record.cpp
+	src/profile_drawing.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Floating-point operations do not trap here and nothing reads errno after a square root, so
 # GCC may compute both sides of a select and vectorise the per-point and per-pixel loops that

@@ -29,7 +29,7 @@ struct UnfoldArgs {
 	std::string units = "mm";
 	double mmPerPx = 0.0, dpi = 0.0, eps = 0.0;
 	int threads = 0;
-	bool quiet = false, json = false;
+	bool quiet = false, json = false, flip = false;
 };
 
 Status parseFilter(const std::string &s, double &lo, double &hi)
@@ -99,6 +99,7 @@ int runUnfold(const UnfoldArgs &a)
 						: unfold::Method::Paper;
 	options.rotateDeg = a.rotate;
 	options.epsMm = a.eps;
+	options.flip = a.flip;
 	if (Status s = parseFilter(a.filter, options.filterLo, options.filterHi); !s.ok())
 		return reportError(s);
 	if (Status s = parseAxis(a.axis, options.axis); !s.ok())
@@ -182,15 +183,18 @@ int runUnfold(const UnfoldArgs &a)
 		meta.erase("developed_control_points");
 		meta.erase("developed_seam_left");
 		meta["output"] = a.out;
-		meta["files"] = {"unfolded.png", "relief.png", "relief16.png", "sections.png",
-				 "distortion.png", "developed.ply", "metadata.json"};
+		meta["files"] = {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
+				 "developed.ply", "metadata.json"};
+		if (meta.contains("sherd"))
+			for (const char *f : {"profile.svg", "profile.png"})
+				meta["files"].push_back(f);
 		std::printf("%s\n", meta.dump(2).c_str());
 	} else if (!a.quiet) {
 		std::printf("unfolded %zu of %zu points (%d x %d sections, %.3f mm/px, %.0f dpi) into %s/\n"
 			    "  unfolded.png relief.png relief16.png sections.png distortion.png developed.ply "
-			    "metadata.json\n",
+			    "metadata.json%s\n",
 			    result.pointsKept, input.pointsInFile, result.rows, result.cols, raster.mmPerPx,
-			    raster.dpi, a.out.c_str());
+			    raster.dpi, a.out.c_str(), meta.contains("sherd") ? " profile.svg profile.png" : "");
 	}
 	return 0;
 }
@@ -229,6 +233,9 @@ void addUnfoldCommand(CLI::App &app, int &exitCode)
 	cmd->add_option("--filter", args->filter, "keep points with gamma = |D|/max|D| in LO:HI")
 		->capture_default_str();
 	cmd->add_option("--axis", args->axis, "auto | z | X,Y,Z,DX,DY,DZ")->capture_default_str();
+	cmd->add_flag("--flip", args->flip,
+		      "turn the relic over after the axis is found (a sherd is put rim up when its rim is found, else "
+		      "the input's +Z is up)");
 	cmd->add_option("--units", args->units,
 			"mm | cm | m: the input's unit, scaled to millimetres as it is read (a cloud under 1 mm or "
 			"over 5 m across is refused)")

@@ -192,7 +192,9 @@ struct Unfolder::Impl {
 	 * dial): r - r0(z), and 1 / sqrt(1 + r0'(z)^2) (the profile's normal to the radius). */
 	std::vector<float, DefaultInitAllocator<float>> profileOff, profileInvNorm;
 
-	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
+	Status prepareAxis(const AxisOptions &options, bool flip, std::map<std::string, double> &timings);
+	bool axisFlip = false;
+	Orientation orientation = Orientation::Input;
 	/* findAppendages' steps, in order. */
 	struct AppendageSlabs;
 	void findAppendages();
@@ -237,9 +239,9 @@ bool sameAxisOptions(const AxisOptions &a, const AxisOptions &b)
 
 } // namespace
 
-Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings)
+Status Unfolder::Impl::prepareAxis(const AxisOptions &options, bool flip, std::map<std::string, double> &timings)
 {
-	if (haveAxis && sameAxisOptions(options, axisKey))
+	if (haveAxis && sameAxisOptions(options, axisKey) && flip == axisFlip)
 		return {};
 	auto t0 = Clock::now();
 	haveAxis = false;
@@ -248,6 +250,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	axis = estimateAxis(cloud.points, options);
 	if (!axis.status.ok())
 		return axis.status;
+	/* Which way up: a sherd's rim up, else the input's +Z; --flip turns it over. */
+	orientation = orientAxis(cloud.points, axis, flip);
 	rotation = alignedFrame(axis.direction);
 	const size_t n = cloud.size();
 	cyl.x.resize(n);
@@ -336,6 +340,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	timings["appendages"] = msSince(t0);
 
 	axisKey = options;
+	axisFlip = flip;
 	haveAxis = true;
 	return {};
 }
@@ -1601,10 +1606,11 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	}
 
 	stage("axis");
-	result.status = m.prepareAxis(options.axis, result.timingsMs);
+	result.status = m.prepareAxis(options.axis, options.flip, result.timingsMs);
 	if (!result.status.ok())
 		return result;
 	result.axis = m.axis;
+	result.orientation = m.orientation;
 	result.meanRadiusMm = m.meanRadius;
 	result.pointSpacingMm = m.cyl.spacingMm;
 	result.rows = options.rows;

@@ -22,8 +22,45 @@ nlohmann::json vec(const Eigen::Vector3d &v)
 
 } // namespace
 
+namespace {
+
+/* The record's part of the metadata: "sherd" (the rim fields only with a rim) and "profile". */
+void addProfileMetadata(nlohmann::json &m, const ProfileOutput &p)
+{
+	using nlohmann::json;
+	const SherdRecord &rec = p.record;
+	if (!rec.status.ok()) {
+		m["profile"] = {{"error", rec.status.message()}};
+		return;
+	}
+	json s = {{"arc_deg", rec.arcDeg},
+		  {"fragment", rec.fragment},
+		  {"height_mm", rec.heightMm},
+		  {"faces", {{"exterior", rec.faceCounts[0]}, {"interior", rec.faceCounts[1]}, {"break", rec.faceCounts[2]}}},
+		  {"points_used", rec.pointsUsed},
+		  {"two_faces", rec.twoFaces}};
+	if (rec.twoFaces)
+		s["thickness_mm"] = {{"min", rec.thicknessMinMm}, {"median", rec.thicknessMedianMm}, {"max", rec.thicknessMaxMm}};
+	if (rec.rim) {
+		s["rim_diameter_mm"] = rec.rimDiameterMm;
+		s["rim_diameter_sd_mm"] = rec.rimDiameterSdMm;
+		s["rim_eve"] = rec.rimEve;
+		s["rim_arc_deg"] = rec.rimArcDeg;
+	}
+	m["sherd"] = std::move(s);
+	m["profile"] = {{"files", {"profile.svg", "profile.png"}},
+			{"section_side", p.drawing.side == SectionSide::Left ? "left" : "right"},
+			{"section_fill", p.drawing.fill == SectionFill::Solid ? "solid" : "hatched"},
+			{"scale", "1:1, mm"},
+			{"png_dpi", p.dpi},
+			{"note", p.note}};
+}
+
+} // namespace
+
 nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &r,
-			      const RasterResult &raster, const OutputContext &context)
+			      const RasterResult &raster, const OutputContext &context,
+			      const ProfileOutput *profile)
 {
 	using nlohmann::json;
 	json m;
@@ -56,6 +93,9 @@ nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &
 		     {"quality", r.axis.quality},
 		     {"inlier_share", r.axis.inlierShare},
 		     {"scatter", r.axis.scatter}};
+	m["orientation"] = orientationName(r.orientation);
+	if (profile)
+		addProfileMetadata(m, *profile);
 	m["mean_radius_mm"] = r.meanRadiusMm;
 	m["point_spacing_mm"] = r.pointSpacingMm;
 	m["meridian_points"] = r.meridianPoints;
@@ -149,6 +189,26 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	/* With one thread (--threads 1) the files are written one after the other at the end. */
 	const std::launch policy = cv::getNumThreads() > 1 ? std::launch::async : std::launch::deferred;
 	jobs.push_back(std::async(policy, writeDeveloped));
+	/* The pottery record and its drawing, alongside the images. */
+	ProfileOutput profile;
+	jobs.push_back(std::async(policy, [&]() -> Status {
+		RecordOptions ro;
+		ro.meridianDeg = options.rotateDeg;
+		profile.record = recordSherd(cloud, r.axis, nullptr, r.part.size() == cloud.size() ? &r.part : nullptr, ro);
+		if (!profile.record.status.ok())
+			return {};
+		const ProfileDrawing drawing = drawProfile(profile.record, profile.drawing);
+		if (!drawing.status.ok()) {
+			profile.record.status = drawing.status;
+			return {};
+		}
+		profile.dpi = drawing.dpi;
+		profile.note = drawing.note;
+		Status s = writeFileAtomic(folder / "profile.svg", drawing.svg, FileSync::Staged);
+		if (s.ok())
+			s = writePng(folder / "profile.png", drawing.png, drawing.dpi, FileSync::Staged);
+		return s.ok() ? fsyncPath(folder / "profile.png") : s;
+	}));
 	RasterOptions ro = rasterOptions;
 	auto previous = rasterOptions.onImage;
 	/* At most one encoder per core at a time: each holds its image's filtered rows (a copy as
@@ -191,7 +251,7 @@ Status writeUnfoldOutputs(const std::filesystem::path &folder, const cloud::Poin
 	OutputContext ctx = context;
 	/* What writing added after the images were drawn (the rest ran alongside). */
 	ctx.timingsMs["write"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - tDrawn).count();
-	nlohmann::json meta = unfoldMetadata(options, r, raster, ctx);
+	nlohmann::json meta = unfoldMetadata(options, r, raster, ctx, &profile);
 	Status s = writeFileAtomic(folder / "metadata.json", meta.dump(2) + "\n", FileSync::Staged);
 	if (summary)
 		*summary = std::move(meta);

@@ -13,6 +13,7 @@
 #include "relicscan/cloud/point_cloud.h"
 #include "relicscan/common/status.h"
 #include "relicscan/unfold/axis_estimation.h"
+#include "relicscan/unfold/sherd_record.h"
 
 namespace relicscan::unfold {
 
@@ -41,6 +42,9 @@ struct UnfoldOptions {
 	double filterLo = 0.0;          // keep points with gamma in [filterLo, filterHi] (paper 3.5)
 	double filterHi = 1.0;
 	AxisOptions axis;               // auto, z, or given
+	/* Turn the relic over after the axis is found (--flip): a sherd's up is not known from the
+	 * scan (orientAxis in sherd_record.h: rim up, else the input's +Z). */
+	bool flip = false;
 	double epsMm = 0.0;             // meridian half-width; 0: derived from the point spacing
 	int fourierOrder = 4;           // section radius as a Fourier series of the angle
 	std::function<void(const char *stage)> progress; // called when a stage starts
@@ -65,6 +69,7 @@ struct UnfoldResult {
 	Status status;
 
 	AxisResult axis;                // in input coordinates
+	Orientation orientation = Orientation::Input; // which way up (orientAxis)
 	double epsMm = 0.0;             // meridian half-width used
 	size_t meridianPoints = 0;      // points in the meridian band (outer wall)
 	double meanRadiusMm = 0.0;

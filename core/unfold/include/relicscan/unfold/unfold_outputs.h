@@ -9,7 +9,9 @@
 
 #include "relicscan/cloud/point_cloud.h"
 #include "relicscan/common/status.h"
+#include "relicscan/unfold/profile_drawing.h"
 #include "relicscan/unfold/raster.h"
+#include "relicscan/unfold/sherd_record.h"
 #include "relicscan/unfold/unfold.h"
 
 namespace relicscan::unfold {
@@ -26,12 +28,22 @@ struct OutputContext {
 	double meshDensityPerMm2 = 0.0, meshAreaMm2 = 0.0;
 };
 
-/* The metadata.json document of an unfolding. */
+/* The pottery record's files beside the development: profile.svg and profile.png. */
+struct ProfileOutput {
+	SherdRecord record;
+	DrawingOptions drawing;
+	double dpi = 0.0; // profile.png's
+	std::string note;
+};
+
+/* The metadata.json document of an unfolding; profile (may be null) adds "sherd" and "profile". */
 nlohmann::json unfoldMetadata(const UnfoldOptions &options, const UnfoldResult &result,
-			      const RasterResult &raster, const OutputContext &context);
+			      const RasterResult &raster, const OutputContext &context,
+			      const ProfileOutput *profile = nullptr);
 
 /* Renders the images and writes unfolded.png, relief.png, relief16.png, sections.png,
- * distortion.png, developed.ply and metadata.json into a StagedDir's folder, whose commit()
+ * distortion.png, developed.ply, profile.svg and profile.png (the pottery drawing: a record that
+ * cannot be made is said in the metadata, the other files are written) and metadata.json into a StagedDir's folder, whose commit()
  * fsyncs them and puts them in place (each file is only handed to the disk here:
  * FileSync::Staged). developed.ply is written while the images are drawn, each PNG as soon as
  * its image is finished. summary (may be null) receives the metadata document,
