@@ -21,6 +21,7 @@ target_sources(relicscan_core PRIVATE
 	src/png_deflate.cpp
 	src/unfold_outputs.cpp
 	src/sherd_faces.cpp
+	src/sherd_normals.cpp
 	src/sherd_record.cpp
 	src/profile_drawing.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -302,7 +302,8 @@ MidLine sectionLine(const std::vector<Eigen::Vector2d> &q, double &thicknessOut,
 			line = straight();
 		/* The wall's width: per 2 mm of arc, the 2nd to 98th percentile of the offsets. */
 		const double bin = 2.0;
-		const int nb = std::max(1, static_cast<int>((line.s.back() + 4.0 * radius) / bin) + 1);
+		const int nb
+		    = std::max(1, static_cast<int>((line.s.back() + 4.0 * radius) / bin) + 1);
 		std::vector<std::vector<double>> offsets(nb);
 		for (const auto &p : q) {
 			double s = 0, d = 0;
@@ -555,6 +556,79 @@ LineSamples profileLine(const std::vector<HalfPoint> &pts, const std::vector<dou
 	return out;
 }
 
+/* Unoriented normals by the plane through each point's 16 nearest neighbours (the estimation
+ * PCL's NormalEstimation makes), without PCL: the unfolding's command does not load it. The
+ * neighbours are looked for in a voxel grid of 2.5 point spacings (the spacing from the voxels a
+ * coarse grid finds occupied: a surface's area). */
+std::vector<Eigen::Vector3f> planeNormals(const std::vector<Eigen::Vector3f> &p)
+{
+	std::vector<Eigen::Vector3f> normals(p.size(), Eigen::Vector3f::Zero());
+	if (p.size() < 5)
+		return normals;
+	Eigen::Vector3f lo = p[0], hi = p[0];
+	for (const auto &q : p) {
+		lo = lo.cwiseMin(q);
+		hi = hi.cwiseMax(q);
+	}
+	const double diag = std::max(1e-6, double((hi - lo).norm()));
+	auto keyOf = [&](const Eigen::Vector3f &q, double h) {
+		const int64_t x = static_cast<int64_t>((q.x() - lo.x()) / h),
+			      y = static_cast<int64_t>((q.y() - lo.y()) / h),
+			      z = static_cast<int64_t>((q.z() - lo.z()) / h);
+		return (x * 1000003 + y) * 1000033 + z;
+	};
+	std::vector<int64_t> keys(p.size());
+	const double h0 = diag / 200.0;
+	for (size_t i = 0; i < p.size(); i++)
+		keys[i] = keyOf(p[i], h0);
+	std::sort(keys.begin(), keys.end());
+	const double occupied = double(std::unique(keys.begin(), keys.end()) - keys.begin());
+	const double spacing = std::sqrt(1.5 * occupied * h0 * h0 / double(p.size()));
+	const double h = std::max(2.5 * spacing, 1e-6);
+	/* The points sorted by their voxel. */
+	std::vector<std::pair<int64_t, uint32_t>> order(p.size());
+	for (size_t i = 0; i < p.size(); i++)
+		order[i] = {keyOf(p[i], h), static_cast<uint32_t>(i)};
+	std::sort(order.begin(), order.end());
+	auto cellOf
+	    = [&](int64_t x, int64_t y, int64_t z) { return (x * 1000003 + y) * 1000033 + z; };
+	std::vector<std::pair<float, uint32_t>> near;
+	for (size_t i = 0; i < p.size(); i++) {
+		const int64_t x = static_cast<int64_t>((p[i].x() - lo.x()) / h),
+			      y = static_cast<int64_t>((p[i].y() - lo.y()) / h),
+			      z = static_cast<int64_t>((p[i].z() - lo.z()) / h);
+		near.clear();
+		for (int dx = -1; dx <= 1; dx++)
+			for (int dy = -1; dy <= 1; dy++)
+				for (int dz = -1; dz <= 1; dz++) {
+					const int64_t key = cellOf(x + dx, y + dy, z + dz);
+					auto it = std::lower_bound(order.begin(), order.end(),
+					    std::make_pair(key, uint32_t(0)));
+					for (; it != order.end() && it->first == key; ++it)
+						near.push_back(
+						    {(p[it->second] - p[i]).squaredNorm(),
+							it->second});
+				}
+		const size_t k = std::min<size_t>(16, near.size());
+		if (k < 5)
+			continue;
+		std::partial_sort(near.begin(), near.begin() + k, near.end());
+		Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+		for (size_t j = 0; j < k; j++)
+			mean += p[near[j].second].cast<double>();
+		mean /= double(k);
+		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+		for (size_t j = 0; j < k; j++) {
+			const Eigen::Vector3d d = p[near[j].second].cast<double>() - mean;
+			cov += d * d.transpose();
+		}
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		if (eig.eigenvalues()(1) > 0.0)
+			normals[i] = eig.eigenvectors().col(0).normalized().cast<float>();
+	}
+	return normals;
+}
+
 void turnOver(const std::vector<Eigen::Vector3f> &points, AxisResult &axis)
 {
 	const Eigen::Vector3d d = axis.direction.normalized();
@@ -587,7 +661,8 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 {
 	SherdRecord rec;
 	if (!(o.stepMm > 0.0) || !(o.rimToleranceMm >= 0.0) || o.maxPoints == 0) {
-		rec.status = {StatusCode::InvalidArgument, "recordSherd: stepMm and maxPoints must be positive"};
+		rec.status = {StatusCode::InvalidArgument,
+		    "recordSherd: stepMm and maxPoints must be positive"};
 		return rec;
 	}
 	const std::vector<HalfPoint> all = toHalfPlane(cloud.points, axis, part, o.maxPoints);
@@ -630,7 +705,7 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 				n[i] = cloud.normals[pts[i].index];
 			fo.normalsOriented = true;
 		} else {
-			n = estimateNormals(p);
+			n = planeNormals(p);
 		}
 		const FaceResult fr = classifyFaces(p, n, axis.origin, axis.direction, fo);
 		if (!fr.status.ok()) {

@@ -78,8 +78,10 @@ struct SherdRecord {
 };
 
 /* The record of a cloud about its axis (origin on it, direction up). faces: Face per point
- * (sherd_faces.h) when known, else the faces are told here (by the cloud's normals when it has
- * them, taken as oriented out of the material, else by PCL's estimated ones). part: the
+ * (sherd_faces.h) when known, else the faces are told here by classifyFaces (with the cloud's
+ * normals when it has them, taken as oriented out of the material, else with unoriented ones from
+ * the plane through each point's 16 nearest neighbours, as PCL estimates them but without PCL,
+ * which `relicscan unfold` does not load). part: the
  * unfolding's part per point (2 appendages and 3 ends inside the wall are left out), or null. */
 SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
     const std::vector<uint8_t> *faces = nullptr, const std::vector<uint8_t> *part = nullptr,
