@@ -176,8 +176,12 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	if (rec.rim)
 		svg += "<path id=\"rim\" d=\"" + pathOf(rimLine, false)
 		    + "\" fill=\"none\" stroke=\"#000\" stroke-width=\"" + lw + "\"/>\n";
-	svg += "<text x=\"" + num(out.axisXMm) + "\" y=\"" + num(o.marginMm + 2.0)
-	    + "\" font-family=\"sans-serif\" font-size=\"3.5\" text-anchor=\"middle\">"
+	/* A line of text within the drawing's width (about 0.55 em a character). */
+	auto fontFor = [&](const std::string &t, double size) {
+		return num(std::min(size, (out.widthMm - 10.0) / double(std::max<size_t>(1, t.size())) / 0.55));
+	};
+	svg += "<text x=\"" + num(0.5 * out.widthMm) + "\" y=\"" + num(o.marginMm + 2.0)
+	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(title, 3.5) + "\" text-anchor=\"middle\">"
 	    + escapeXml(title) + "</text>\n";
 	svg += "<g id=\"scale\">";
 	for (int k = 0; k * scaleDiv < scaleLen - 1e-9; k++)
@@ -190,7 +194,8 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	    + "\" font-family=\"sans-serif\" font-size=\"2.8\" text-anchor=\"middle\">"
 	    + fmt("%.0f mm", scaleLen) + "</text></g>\n";
 	svg += "<text id=\"note\" x=\"" + num(sbX) + "\" y=\"" + num(out.heightMm - 2.0)
-	    + "\" font-family=\"sans-serif\" font-size=\"2.5\">" + escapeXml(note) + "</text>\n";
+	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(note, 2.5) + "\">" + escapeXml(note)
+	    + "</text>\n";
 	svg += "</svg>\n";
 
 	/* profile.png: the same geometry. A very large vessel is drawn coarser (at most 12000 px
@@ -263,7 +268,14 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	/* Texts: Hershey simplex, about 21 px high at scale 1. */
 	auto text
 	    = [&](const std::string &t, double xMm, double yMm, double heightMm, bool centred) {
-		      const double scale = heightMm / mmPerPx / 21.0;
+		      double scale = heightMm / mmPerPx / 21.0;
+		      /* Within the drawing's width. */
+		      int fitBase = 0;
+		      const int fitWidth
+			  = cv::getTextSize(t, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &fitBase).width;
+		      const int avail = centred ? W - 8 : W - static_cast<int>(xMm / mmPerPx) - 8;
+		      if (fitWidth > avail && avail > 0)
+			      scale *= double(avail) / fitWidth;
 		      const int lt = std::max(1, static_cast<int>(std::lround(scale * 1.2)));
 		      int base = 0;
 		      const cv::Size size
@@ -274,7 +286,7 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 		      cv::putText(img, t, {x, static_cast<int>(yMm / mmPerPx)},
 			  cv::FONT_HERSHEY_SIMPLEX, scale, black, lt, cv::LINE_AA);
 	      };
-	text(title, out.axisXMm, o.marginMm + 2.0, 3.0, true);
+	text(title, 0.5 * out.widthMm, o.marginMm + 2.0, 3.0, true);
 	for (int k = 0; k * scaleDiv < scaleLen - 1e-9; k++) {
 		const cv::Point a = px({sbX + k * scaleDiv, sbY}),
 				b = px({sbX + (k + 1) * scaleDiv, sbY + sbH});

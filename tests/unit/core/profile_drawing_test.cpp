@@ -2,6 +2,7 @@
  * EVE, profile.svg and profile.png, and the orientation, against the truth of synthetic sherds
  * (cloud/synthetic_sherd.h) with the true axis. */
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <regex>
@@ -178,6 +179,8 @@ TEST(SherdRecord, ARimSherdsDiameterIsWithinOnePercentWithEstimatedNormals)
 	EXPECT_NEAR(rec.arcDeg, 60.0, 1.0);
 	ASSERT_TRUE(rec.rim);
 	EXPECT_LT(std::abs(rec.rimDiameterMm - 160.0) / 160.0, 0.01) << rec.rimDiameterMm;
+	std::printf("estimated normals: rim diameter %.2f mm (truth 160), EVE %.4f (truth %.4f), arc %.2f deg\n",
+	    rec.rimDiameterMm, rec.rimEve, 60.0 / 360.0, rec.arcDeg);
 	EXPECT_NEAR(rec.rimEve, 60.0 / 360.0, 0.005);
 	EXPECT_TRUE(rec.twoFaces);
 	EXPECT_NEAR(rec.thicknessMedianMm, 6.0, 0.3);
@@ -196,6 +199,8 @@ TEST(SherdRecord, RimsOfBowlsJarsAndPlates)
 		ASSERT_TRUE(rec.status.ok()) << rec.status.message();
 		ASSERT_TRUE(rec.rim);
 		const double truth = 2.0 * v.radius(v.z1);
+		std::printf("%s: rim diameter %.2f mm (truth %.2f), EVE %.4f (truth %.4f), thickness %.2f mm (truth %.1f)\n",
+		    v.name, rec.rimDiameterMm, truth, rec.rimEve, v.arcDeg / 360.0, rec.thicknessMedianMm, v.thicknessMm);
 		EXPECT_LT(std::abs(rec.rimDiameterMm - truth) / truth, 0.01)
 		    << rec.rimDiameterMm << " vs " << truth;
 		EXPECT_NEAR(rec.rimEve, v.arcDeg / 360.0, 0.005);
@@ -286,6 +291,7 @@ TEST(ProfileDrawing, TheSvgSectionFollowsTheTrueProfileWithinTwoTenthsOfAMillime
 		}
 		EXPECT_LT(worst, 0.2);
 		EXPECT_EQ(lowerBreak, 1u);
+		std::printf("%s: section path to the truth at most %.3f mm\n", v.name, worst);
 		/* And the other way: the true faces above the lower break within 0.2 mm of the
 		 * path. */
 		std::vector<Eigen::Vector2d> closed = rz;
@@ -297,6 +303,7 @@ TEST(ProfileDrawing, TheSvgSectionFollowsTheTrueProfileWithinTwoTenthsOfAMillime
 					missed = std::max(
 					    missed, distanceToPolyline((*face)[k], closed));
 		EXPECT_LT(missed, 0.2);
+		std::printf("%s: the true faces to the path at most %.3f mm\n", v.name, missed);
 		/* The outline of the exterior on the right, the axis dash-dot. */
 		EXPECT_GT(svgPath(d.svg, "outline").size(), 20u);
 		EXPECT_NE(d.svg.find("stroke-dasharray"), std::string::npos);
@@ -347,6 +354,8 @@ TEST(ProfileDrawing, ThePngIsBlackWhereTheTrueSectionIsAndWhiteBesideIt)
 		}
 	}
 	ASSERT_GT(inside, 200u);
+	std::printf("profile.png: %.4f of the section's samples black, %.4f beside it white\n",
+	    double(insideBlack) / inside, double(besideWhite) / beside);
 	EXPECT_GT(double(insideBlack) / inside, 0.995);
 	EXPECT_GT(double(besideWhite) / beside, 0.99);
 }
