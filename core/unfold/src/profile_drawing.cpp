@@ -178,11 +178,12 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 		    + "\" fill=\"none\" stroke=\"#000\" stroke-width=\"" + lw + "\"/>\n";
 	/* A line of text within the drawing's width (about 0.55 em a character). */
 	auto fontFor = [&](const std::string &t, double size) {
-		return num(std::min(size, (out.widthMm - 10.0) / double(std::max<size_t>(1, t.size())) / 0.55));
+		return num(std::min(
+		    size, (out.widthMm - 10.0) / double(std::max<size_t>(1, t.size())) / 0.55));
 	};
 	svg += "<text x=\"" + num(0.5 * out.widthMm) + "\" y=\"" + num(o.marginMm + 2.0)
-	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(title, 3.5) + "\" text-anchor=\"middle\">"
-	    + escapeXml(title) + "</text>\n";
+	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(title, 3.5)
+	    + "\" text-anchor=\"middle\">" + escapeXml(title) + "</text>\n";
 	svg += "<g id=\"scale\">";
 	for (int k = 0; k * scaleDiv < scaleLen - 1e-9; k++)
 		svg += "<rect x=\"" + num(sbX + k * scaleDiv) + "\" y=\"" + num(sbY) + "\" width=\""
@@ -194,8 +195,8 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	    + "\" font-family=\"sans-serif\" font-size=\"2.8\" text-anchor=\"middle\">"
 	    + fmt("%.0f mm", scaleLen) + "</text></g>\n";
 	svg += "<text id=\"note\" x=\"" + num(sbX) + "\" y=\"" + num(out.heightMm - 2.0)
-	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(note, 2.5) + "\">" + escapeXml(note)
-	    + "</text>\n";
+	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(note, 2.5) + "\">"
+	    + escapeXml(note) + "</text>\n";
 	svg += "</svg>\n";
 
 	/* profile.png: the same geometry. A very large vessel is drawn coarser (at most 12000 px

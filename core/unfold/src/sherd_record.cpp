@@ -665,7 +665,9 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 		    "recordSherd: stepMm and maxPoints must be positive"};
 		return rec;
 	}
-	const std::vector<HalfPoint> all = toHalfPlane(cloud.points, axis, part, o.maxPoints);
+	/* Up to 4 x maxPoints for the arc, a whole vessel's band and its rim; the section of a
+	 * fragment from maxPoints of them (the faces' normals cost most). */
+	const std::vector<HalfPoint> all = toHalfPlane(cloud.points, axis, part, 4 * o.maxPoints);
 	if (all.size() < 50) {
 		rec.status = {StatusCode::TooFewPoints,
 		    "too few points for the profile: " + std::to_string(all.size())};
@@ -679,7 +681,14 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 		rec.arcDeg = coveredArcDeg(std::move(theta));
 	}
 	rec.fragment = rec.arcDeg < kWholeArcDeg;
-	const std::vector<HalfPoint> pts = sectionPoints(all, rec.arcDeg, o);
+	std::vector<HalfPoint> pts = sectionPoints(all, rec.arcDeg, o);
+	if (pts.size() > o.maxPoints) {
+		const size_t stride = (pts.size() + o.maxPoints - 1) / o.maxPoints;
+		size_t k = 0;
+		for (size_t i = 0; i < pts.size(); i += stride)
+			pts[k++] = pts[i];
+		pts.resize(k);
+	}
 	rec.pointsUsed = pts.size();
 	if (pts.size() < 50) {
 		rec.status = {StatusCode::TooFewPoints,
@@ -795,7 +804,7 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 	std::vector<HalfPoint> rimPts = pts;
 	std::vector<double> rimS = s;
 	if (!rec.fragment) {
-		rimPts = toHalfPlane(cloud.points, axis, part, o.maxPoints);
+		rimPts = all;
 		rimS.resize(rimPts.size());
 		double dd = 0.0;
 		for (size_t i = 0; i < rimPts.size(); i++)

@@ -179,7 +179,8 @@ TEST(SherdRecord, ARimSherdsDiameterIsWithinOnePercentWithEstimatedNormals)
 	EXPECT_NEAR(rec.arcDeg, 60.0, 1.0);
 	ASSERT_TRUE(rec.rim);
 	EXPECT_LT(std::abs(rec.rimDiameterMm - 160.0) / 160.0, 0.01) << rec.rimDiameterMm;
-	std::printf("estimated normals: rim diameter %.2f mm (truth 160), EVE %.4f (truth %.4f), arc %.2f deg\n",
+	std::printf("estimated normals: rim diameter %.2f mm (truth 160), EVE %.4f (truth %.4f), "
+		    "arc %.2f deg\n",
 	    rec.rimDiameterMm, rec.rimEve, 60.0 / 360.0, rec.arcDeg);
 	EXPECT_NEAR(rec.rimEve, 60.0 / 360.0, 0.005);
 	EXPECT_TRUE(rec.twoFaces);
@@ -199,8 +200,10 @@ TEST(SherdRecord, RimsOfBowlsJarsAndPlates)
 		ASSERT_TRUE(rec.status.ok()) << rec.status.message();
 		ASSERT_TRUE(rec.rim);
 		const double truth = 2.0 * v.radius(v.z1);
-		std::printf("%s: rim diameter %.2f mm (truth %.2f), EVE %.4f (truth %.4f), thickness %.2f mm (truth %.1f)\n",
-		    v.name, rec.rimDiameterMm, truth, rec.rimEve, v.arcDeg / 360.0, rec.thicknessMedianMm, v.thicknessMm);
+		std::printf("%s: rim diameter %.2f mm (truth %.2f), EVE %.4f (truth %.4f), "
+			    "thickness %.2f mm (truth %.1f)\n",
+		    v.name, rec.rimDiameterMm, truth, rec.rimEve, v.arcDeg / 360.0,
+		    rec.thicknessMedianMm, v.thicknessMm);
 		EXPECT_LT(std::abs(rec.rimDiameterMm - truth) / truth, 0.01)
 		    << rec.rimDiameterMm << " vs " << truth;
 		EXPECT_NEAR(rec.rimEve, v.arcDeg / 360.0, 0.005);

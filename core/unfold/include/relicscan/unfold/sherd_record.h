@@ -51,7 +51,9 @@ struct RecordOptions {
 	double minRimArcDeg = 10.0;
 	double minRimArcShare = 0.25; // of the fragment's arc
 	double minRimRadiusMm = 5.0;
-	size_t maxPoints = 150000; // points used at most (an even subsample beyond)
+	/* The section's points at most (an even subsample beyond: their normals cost most); the
+	 * arc, a whole vessel's meridian band and its rim use up to 4 x as many. */
+	size_t maxPoints = 50000;
 };
 
 struct SherdRecord {
