@@ -804,7 +804,17 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 	std::vector<HalfPoint> rimPts = pts;
 	std::vector<double> rimS = s;
 	if (!rec.fragment) {
-		rimPts = all;
+		/* Only the points within 10 mm of the top and the bottom can be at an end that is
+		 * the topmost or bottommost point: the others are not projected. */
+		double zLo = 1e300, zHi = -1e300;
+		for (const auto &p : all) {
+			zLo = std::min(zLo, p.q.y());
+			zHi = std::max(zHi, p.q.y());
+		}
+		rimPts.clear();
+		for (const auto &p : all)
+			if (p.q.y() > zHi - 10.0 || p.q.y() < zLo + 10.0)
+				rimPts.push_back(p);
 		rimS.resize(rimPts.size());
 		double dd = 0.0;
 		for (size_t i = 0; i < rimPts.size(); i++)
