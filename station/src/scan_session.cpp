@@ -603,10 +603,20 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 			r.lastFrame = Clock::now();
 		}
 		const auto tb = Clock::now();
-		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1)
+		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1) {
+			/* The reflectance is (white - black) of one exposure, the base's, whose black
+			 * frame the view keeps: the fused colour (white frames of several exposures,
+			 * scaled) would not match it. Its clipped pixels weigh 0 in the merge, where
+			 * other views see the point. */
+			sl::Image baseColour;
+			if (options.reflectance)
+				baseColour = v.colour;
 			captureStatus = captureBrackets(devices, images, bracketed, white, r.exposure,
 							options.exposureLimits.saturatedLevel, settledAt,
 							options.grabTimeoutNs, v.frames, v.colour, k);
+			if (options.reflectance && !baseColour.empty())
+				v.colour = std::move(baseColour);
+		}
 		tm.bracketsMs += msSince(tb);
 		if (!captureStatus.ok()) {
 			noteHeld(-1);

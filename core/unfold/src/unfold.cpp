@@ -207,7 +207,9 @@ struct Unfolder::Impl {
 	void prepareFragment(size_t n);
 	void measureThickness(UnfoldResult &result) const;
 
-	Status prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings);
+	Status prepareAxis(const AxisOptions &options, bool flip, std::map<std::string, double> &timings);
+	bool axisFlip = false;
+	Orientation orientation = Orientation::Input;
 	/* findAppendages' steps, in order. */
 	struct AppendageSlabs;
 	void findAppendages();
@@ -252,9 +254,9 @@ bool sameAxisOptions(const AxisOptions &a, const AxisOptions &b)
 
 } // namespace
 
-Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::string, double> &timings)
+Status Unfolder::Impl::prepareAxis(const AxisOptions &options, bool flip, std::map<std::string, double> &timings)
 {
-	if (haveAxis && sameAxisOptions(options, axisKey))
+	if (haveAxis && sameAxisOptions(options, axisKey) && flip == axisFlip)
 		return {};
 	auto t0 = Clock::now();
 	haveAxis = false;
@@ -263,6 +265,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	axis = estimateAxis(cloud.points, options, cloud.normals);
 	if (!axis.status.ok())
 		return axis.status;
+	/* Which way up: a sherd's rim up, else the input's +Z; --flip turns it over. */
+	orientation = orientAxis(cloud.points, axis, flip);
 	rotation = alignedFrame(axis.direction);
 	const size_t n = cloud.size();
 	cyl.x.resize(n);
@@ -336,7 +340,17 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	}
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
-	fragment = coverage < 0.75;
+	/* A fragment is one piece around the axis: its empty bins are one gap (at least 80 % of
+	 * them). A partial scan of a whole vessel from views far apart (two patches facing each
+	 * other) is not: it is unfolded as a whole vessel's, as before. */
+	int emptyBins = 0, largestGap = 0;
+	for (int start = 0, run = 0; start < 2 * 360; start++) {
+		run = bins[start % 360] ? 0 : run + 1;
+		largestGap = std::max(largestGap, std::min(run, 360));
+	}
+	emptyBins = static_cast<int>(std::count(bins.begin(), bins.end(), 0));
+	const bool onePiece = emptyBins == 0 || largestGap >= 0.8 * emptyBins;
+	fragment = coverage < 0.75 && (onePiece || oneFace);
 	if (fragment) {
 		prepareFragment(n);
 		/* The exterior's spacing (the interior and the break faces are not on it). */
@@ -372,6 +386,7 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, std::map<std::str
 	timings["appendages"] = msSince(t0);
 
 	axisKey = options;
+	axisFlip = flip;
 	haveAxis = true;
 	return {};
 }
@@ -1779,10 +1794,11 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 	}
 
 	stage("axis");
-	result.status = m.prepareAxis(options.axis, result.timingsMs);
+	result.status = m.prepareAxis(options.axis, options.flip, result.timingsMs);
 	if (!result.status.ok())
 		return result;
 	result.axis = m.axis;
+	result.orientation = m.orientation;
 	result.meanRadiusMm = m.meanRadius;
 	result.pointSpacingMm = m.cyl.spacingMm;
 	result.rows = options.rows;
