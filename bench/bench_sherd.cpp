@@ -6,6 +6,7 @@
 
 #include "relicscan/cloud/synthetic_sherd.h"
 #include "relicscan/unfold/sherd_axis.h"
+#include "relicscan/unfold/unfold.h"
 
 using namespace relicscan;
 
@@ -31,3 +32,32 @@ static void BM_SherdAxis(benchmark::State &state)
 	}
 }
 BENCHMARK(BM_SherdAxis)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/* The whole unfolding of that sherd (issue 19's BM_Sherd: at most 0.5 s on 2 cores): the axis
+ * from its shape, its faces, the exterior's and the interior's developments, the images. */
+static void BM_Sherd(benchmark::State &state)
+{
+	cloud::SherdSpec spec;
+	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
+	spec.z0Mm = 60;
+	spec.z1Mm = 120;
+	spec.arcDeg = 80;
+	spec.thicknessMm = 6;
+	spec.points = 150000;
+	spec.noiseMm = 0.02;
+	spec.normals = false;
+	spec.tiltDeg = 35;
+	spec.yawDeg = 20;
+	spec.relief
+	    = [](double th, double z) { return 0.3 * std::sin(th * 30.0) * std::cos(z / 5.0); };
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	unfold::UnfoldOptions o;
+	o.axis.mode = unfold::AxisMode::Auto;
+	for (auto _ : state) {
+		const unfold::UnfoldResult r = unfold::unfoldCloud(s.cloud, o);
+		if (!r.status.ok())
+			state.SkipWithError(r.status.message().c_str());
+		benchmark::DoNotOptimize(r.pointsKept);
+	}
+}
+BENCHMARK(BM_Sherd)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -25,7 +25,8 @@ target_sources(relicscan_core PRIVATE
 	src/fragment_outputs.cpp
 	src/sherd_normals.cpp
 	src/sherd_record.cpp
-	src/profile_drawing.cpp)
+	src/profile_drawing.cpp
+	src/pieces.cpp)
 target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Floating-point operations do not trap here and nothing reads errno after a square root, so
 # GCC may compute both sides of a select and vectorise the per-point and per-pixel loops that

@@ -18,6 +18,7 @@
 #include "relicscan/common/parallel.h"
 #include "relicscan/unfold/prime_meridian.h"
 #include "relicscan/unfold/section_fit.h"
+#include "relicscan/unfold/pieces.h"
 #include "relicscan/unfold/sherd_faces.h"
 #include "base_profile.h"
 #include "counting_sort.h"
@@ -351,6 +352,25 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, bool flip, std::m
 	emptyBins = static_cast<int>(std::count(bins.begin(), bins.end(), 0));
 	const bool onePiece = emptyBins == 0 || largestGap >= 0.8 * emptyBins;
 	fragment = coverage < 0.75 && (onePiece || oneFace);
+	/* A fragment is one piece: two sherds scanned together (points more than a few millimetres
+	 * apart, each with 5 % of the cloud or more) are refused, saying so, before anything is
+	 * written. */
+	if (fragment && !oneFace) {
+		PiecesOptions po;
+		po.cellMm = std::max(4.0, 4.0 * cyl.spacingMm);
+		const PiecesResult pr = findPieces(cloud.points, po);
+		if (pr.pieces > 1) {
+			std::string sizes;
+			for (size_t k = 0; k < pr.sizes.size() && k < 4; k++)
+				sizes += (k ? ", " : "") + std::to_string(pr.sizes[k] * cloud.size() / std::max<size_t>(pr.samplePoints, 1));
+			char buf[320];
+			std::snprintf(buf, sizeof(buf),
+				      "the cloud holds %d separate pieces (about %s points, more than %.0f mm apart): "
+				      "unfold one piece at a time (crop the others away)",
+				      pr.pieces, sizes.c_str(), po.cellMm);
+			return {StatusCode::BadInput, buf};
+		}
+	}
 	if (fragment) {
 		prepareFragment(n);
 		/* The exterior's spacing (the interior and the break faces are not on it). */
