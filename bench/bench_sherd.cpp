@@ -58,6 +58,9 @@ static void BM_Sherd(benchmark::State &state)
 		if (!r.status.ok())
 			state.SkipWithError(r.status.message().c_str());
 		benchmark::DoNotOptimize(r.pointsKept);
+		state.counters["fragment"] = r.axis.fragment;
+		state.counters["sd_deg"] = r.axis.sdDeg;
+		state.counters["kept"] = static_cast<double>(r.pointsKept);
 	}
 }
 BENCHMARK(BM_Sherd)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
 
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
@@ -31,12 +32,22 @@ struct SliceFit {
 	double scatter = 1e9; // relative radial scatter
 	double meanRadius = 0.0;
 	double inlierShare = 0.0; // share of points within the inlier band of their slice's section model
+	double ovality = 0.0;     // the median of the slices' second harmonic over their radius
 	size_t points = 0;        // points in the slices
 };
 
 /* The inlier band about a slice's section model: 3 robust sigmas, between 2 % and 5 % of the
  * radius (a noisy scan is not refused for its noise, nor a box accepted for its scatter). */
 constexpr double kInlierMin = 0.02, kInlierMax = 0.05;
+
+/* A whole vessel's sections are no flatter than this (the second harmonic over the radius). */
+constexpr double kMaxWholeOvality = 0.25;
+
+/* A whole vessel's fit with at least this inlier share is not second-guessed. */
+constexpr double kSureShare = 0.8;
+
+/* A whole vessel's axis has at least this share of the sampled normals in its meridian planes. */
+constexpr double kMinMeridionalShare = 0.5;
 
 /* The input's Z wins over a direction whose inlier share is at most this much larger. */
 constexpr double kPreferZ = 0.02;
@@ -49,6 +60,7 @@ struct Slice {
 	double radius = 0.0, slope = 0.0;
 	size_t inliers = 0;
 	size_t innerInliers = 0; // on an inner wall inside the section
+	double ovality = 0.0;    // the section model's second harmonic over its radius
 	std::vector<double> residuals;
 };
 
@@ -166,6 +178,7 @@ Slice fitSlice(const std::vector<Eigen::Vector3d> &a, const std::vector<size_t> 
 	 * leave out) does not move it. */
 	slice.centre = Eigen::Vector3d(c.centre.x() + coef(2), c.centre.y() + coef(3), zc);
 	slice.radius = coef(0);
+	slice.ovality = coef(0) > 0.0 ? std::hypot(coef(4), coef(5)) / coef(0) : 1.0;
 	return slice;
 }
 
@@ -210,7 +223,7 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 				slices[k] = fitSlice(a, members[k], c, lo + (k + 0.5) * step);
 		}
 	});
-	std::vector<double> residuals;
+	std::vector<double> residuals, ovalities;
 	double radiusSum = 0.0;
 	int radiusCount = 0;
 	/* The share is the mean of the slices' shares: a lid or a base inside the height range holds
@@ -232,6 +245,7 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 		residuals.insert(residuals.end(), slices[k].residuals.begin(), slices[k].residuals.end());
 		radiusSum += slices[k].radius;
 		radiusCount++;
+		ovalities.push_back(slices[k].ovality);
 	}
 	fit.points = total;
 	if (radiusCount < 3)
@@ -239,6 +253,7 @@ SliceFit fitSlices(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vect
 	fit.meanRadius = radiusSum / radiusCount;
 	fit.scatter = robustScale(residuals) / std::max(fit.meanRadius, 1e-9);
 	fit.inlierShare = shareSlices ? shareSum / shareSlices : 0.0;
+	fit.ovality = median(ovalities);
 	return fit;
 }
 
@@ -401,6 +416,67 @@ double coverageAbout(const std::vector<Eigen::Vector3d> &points, const Eigen::Ve
 	return std::count(bins.begin(), bins.end(), 1) / 360.0;
 }
 
+AxisResult fragmentAxis(const std::vector<Eigen::Vector3f> &points, const SherdAxisResult &sherd);
+
+/* The share of the probe points whose surface normal lies in their meridian plane (within about
+ * 15 degrees): for a surface of revolution about (o, d) nearly all do, decoration and handles
+ * aside; an axis the surface's own curvature contradicts (a sherd's X direction, which took 97 %
+ * "round sections") leaves most normals turned about it. Each probe's normal is the plane
+ * through the sample's points within radiusMm (a hash grid of that cell). */
+double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &o, const Eigen::Vector3d &d,
+		       double radiusMm)
+{
+	if (sample.size() < 50 || !(radiusMm > 0.0))
+		return 1.0;
+	auto key = [radiusMm](const Eigen::Vector3d &p) {
+		const Eigen::Vector3i c = (p / radiusMm).array().floor().cast<int>().matrix();
+		return (static_cast<uint64_t>(c.x() & 0x1fffff) << 42) | (static_cast<uint64_t>(c.y() & 0x1fffff) << 21) |
+		       static_cast<uint64_t>(c.z() & 0x1fffff);
+	};
+	std::unordered_map<uint64_t, std::vector<uint32_t>> grid;
+	for (size_t i = 0; i < sample.size(); i++)
+		grid[key(sample[i])].push_back(static_cast<uint32_t>(i));
+	const size_t probes = std::min<size_t>(600, sample.size());
+	size_t counted = 0, meridional = 0;
+	for (size_t k = 0; k < probes; k++) {
+		const Eigen::Vector3d &p = sample[k * sample.size() / probes];
+		Eigen::Vector3d c = Eigen::Vector3d::Zero();
+		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+		int m = 0;
+		const Eigen::Vector3i base = (p / radiusMm).array().floor().cast<int>().matrix();
+		for (int dz = -1; dz <= 1; dz++)
+			for (int dy = -1; dy <= 1; dy++)
+				for (int dx = -1; dx <= 1; dx++) {
+					const Eigen::Vector3d cellCorner = ((base + Eigen::Vector3i(dx, dy, dz)).cast<double>()) * radiusMm;
+					const auto it = grid.find(key(cellCorner + Eigen::Vector3d::Constant(0.5 * radiusMm)));
+					if (it == grid.end())
+						continue;
+					for (uint32_t j : it->second)
+						if ((sample[j] - p).squaredNorm() <= radiusMm * radiusMm) {
+							c += sample[j];
+							cov += sample[j] * sample[j].transpose();
+							m++;
+						}
+				}
+		if (m < 8)
+			continue;
+		c /= m;
+		cov = cov / m - c * c.transpose();
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		/* A plane: its normal's spread well below the other two. */
+		if (!(eig.eigenvalues()(0) < 0.2 * eig.eigenvalues()(1)))
+			continue;
+		const Eigen::Vector3d n = eig.eigenvectors().col(0);
+		const Eigen::Vector3d radial = (p - o) - (p - o).dot(d) * d;
+		if (radial.norm() < 1e-9)
+			continue;
+		const Eigen::Vector3d tangent = d.cross(radial).normalized();
+		counted++;
+		meridional += std::abs(n.dot(tangent)) < 0.25;
+	}
+	return counted >= 50 ? static_cast<double>(meridional) / counted : 1.0;
+}
+
 } // namespace
 
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options,
@@ -416,8 +492,42 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	std::vector<Eigen::Vector3d> sample;
 	for (size_t i = 0; i < points.size(); i += stride)
 		sample.push_back(points[i].cast<double>());
-	if (whole.status.ok() && coverageAbout(sample, whole.origin, whole.direction) >= options.minCoverage)
-		return whole;
+	/* A whole vessel's sections are round or oval (hand-made: 15 % out of round at most, the
+	 * second harmonic 0.075); a thick sherd cut across an axis along it is a closed loop too, but
+	 * a flat one (its 60 x 6 mm section). */
+	if (whole.status.ok() && whole.ovality <= kMaxWholeOvality &&
+	    coverageAbout(sample, whole.origin, whole.direction) >= options.minCoverage) {
+		/* ... and its normals lie in its meridian planes. The probes' radius: three point
+		 * spacings of the sample over the fitted surface. */
+		double zLo = 1e300, zHi = -1e300;
+		for (const auto &p : sample) {
+			zLo = std::min(zLo, (p - whole.origin).dot(whole.direction));
+			zHi = std::max(zHi, (p - whole.origin).dot(whole.direction));
+		}
+		const double area = 2.0 * M_PI * std::max(whole.meanRadius, 1e-3) * std::max(zHi - zLo, 1e-3);
+		const double share =
+			meridionalShare(sample, whole.origin, whole.direction, 3.0 * std::sqrt(area / sample.size()));
+		/* A weak fit (below kSureShare of the points on its sections) may be a thick sherd's
+		 * closed section about an axis along it: the fragment's own axis is looked for too, and
+		 * taken when it finds a fragment. */
+		if (share >= kMinMeridionalShare && whole.inlierShare >= kSureShare)
+			return whole;
+		if (share >= kMinMeridionalShare) {
+			SherdAxisOptions so;
+			so.samplePoints = std::max<size_t>(options.samplePoints, 100);
+			const SherdAxisResult sherd = estimateSherdAxis(
+				points, normals.size() == points.size() ? normals : std::vector<Eigen::Vector3f>{}, so);
+			if (!sherd.status.ok() || sherd.arcDeg >= options.minCoverage * 360.0)
+				return whole;
+			log::category("unfold")->info("a weak whole vessel's axis ({:.0f} % on its sections) and a fragment's "
+						      "of {:.0f} degrees: the fragment's",
+						      100.0 * whole.inlierShare, sherd.arcDeg);
+			return fragmentAxis(points, sherd);
+		}
+		log::category("unfold")->info("the whole vessel's axis leaves {:.0f} % of the normals in its meridian planes: "
+					      "a fragment's axis is looked for",
+					      100.0 * share);
+	}
 	auto logger = log::category("unfold");
 	SherdAxisOptions so;
 	so.samplePoints = std::max<size_t>(options.samplePoints, 100);
@@ -439,6 +549,14 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	}
 	logger->info("a fragment of {:.0f} degrees: its axis from its normals and profile, sd {:.2f} deg, {:.2f} mm",
 		     sherd.arcDeg, sherd.sdDeg, sherd.sdMm);
+	return fragmentAxis(points, sherd);
+}
+
+namespace {
+
+AxisResult fragmentAxis(const std::vector<Eigen::Vector3f> &points, const SherdAxisResult &sherd)
+{
+	AxisResult result;
 	result.fragment = true;
 	result.arcDeg = sherd.arcDeg;
 	result.sdDeg = sherd.sdDeg;
@@ -457,6 +575,8 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	result.quality = 1.0;
 	return result;
 }
+
+} // namespace
 
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options)
 {
@@ -596,6 +716,7 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 	result.meanRadius = best.fit.meanRadius;
 	result.slicesUsed = static_cast<int>(best.fit.centres.size());
 	result.inlierShare = best.fit.centres.size() >= 3 ? best.fit.inlierShare : 0.0;
+	result.ovality = best.fit.centres.size() >= 3 ? best.fit.ovality : 0.0;
 	result.quality = result.inlierShare;
 	return result;
 }

@@ -43,6 +43,9 @@ struct AxisResult {
 	double quality = 0.0;   // the inlier share (1 for a perfect surface of revolution)
 	double meanRadius = 0.0;
 	int slicesUsed = 0;
+	/* Auto: the median over the slices of the section model's second harmonic over its radius
+	 * (0.075 for a section 15 % out of round). */
+	double ovality = 0.0;
 	/* A fragment (a sherd, a partial scan): the cloud covers arcDeg of the circle about the axis
 	 * (360 for a whole vessel), and the axis was fitted to its normals and profile, with these
 	 * standard deviations: of the direction (degrees) and of the axis' position at the
