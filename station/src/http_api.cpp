@@ -611,7 +611,8 @@ bool HttpApi::Impl::renderRequestFromQuery(const httplib::Request &req, RenderRe
 		}
 	}
 	for (auto [name, field] : {std::pair{"method", &q.method}, std::pair{"guide", &q.guide},
-				   std::pair{"split", &q.split}, std::pair{"image", &q.image}})
+				   std::pair{"split", &q.split}, std::pair{"image", &q.image},
+				   std::pair{"face", &q.face}})
 		if (req.has_param(name))
 			*field = req.get_param_value(name);
 	return true;
@@ -878,10 +879,11 @@ void HttpApi::Impl::routes()
 		std::string error;
 		RenderRequest q;
 		if (!parseBody(req, body, error) ||
-		    !onlyKnownFields(body, {"rows", "cols", "rotate_deg", "filter", "method", "guide", "split"}, error) ||
+		    !onlyKnownFields(body, {"rows", "cols", "rotate_deg", "filter", "method", "guide", "split", "face"}, error) ||
 		    !bodyInt(body, "rows", q.rows, error) || !bodyInt(body, "cols", q.cols, error) ||
 		    !bodyNumber(body, "rotate_deg", q.rotateDeg, error) || !bodyString(body, "method", q.method, error) ||
-		    !bodyString(body, "guide", q.guide, error) || !bodyString(body, "split", q.split, error)) {
+		    !bodyString(body, "guide", q.guide, error) || !bodyString(body, "split", q.split, error) ||
+		    !bodyString(body, "face", q.face, error)) {
 			sendError(res, 400, "invalid_request", error);
 			return;
 		}

@@ -1176,10 +1176,24 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 		o.split = unfold::SplitMode::Auto;
 	else
 		s.reply = reply(400, "invalid_field", "split must be guide, meridian or auto");
+	if (q.face != "exterior" && q.face != "interior")
+		s.reply = reply(400, "invalid_field", "face must be exterior or interior");
 	if (s.reply.httpStatus < 400)
 		if (Status st = unfold::validateOptions(o); !st.ok())
 			s.reply = reply(400, "invalid_field", st.message());
 	return s;
+}
+
+/* face=interior needs a sherd's interior development: 400 for a whole vessel's scan (it has no
+ * interior face to develop), 422 for a sherd whose interior face was too small to develop. */
+StationReply interiorFace(const std::string &id, const unfold::UnfoldResult &result)
+{
+	if (!result.axis.fragment)
+		return reply(400, "invalid_field", "face=interior is for a sherd's scan: scan " + id + " is a whole vessel's");
+	if (!result.interior)
+		return reply(422, "unfold", "scan " + id + ": the sherd's interior face is not developed (fewer than 100 "
+							    "interior points, or its faces are not told apart)");
+	return reply(200);
 }
 
 } // namespace
@@ -1255,6 +1269,28 @@ PreviewReply Station::preview(const std::string &id, const RenderRequest &reques
 		out.reply = reply(422, "unfold", result.status.message());
 		return out;
 	}
+	const bool interior = request.face == "interior";
+	if (interior) {
+		if (StationReply r = interiorFace(id, result); r.httpStatus >= 400) {
+			out.reply = r;
+			return out;
+		}
+		if (image == "sections" || image == "distortion") {
+			out.reply = reply(400, "invalid_field", "face=interior has the images unfolded and relief only");
+			return out;
+		}
+	}
+	/* The interior's development is rendered from its points alone (as fragment_outputs does). */
+	cloud::PointCloud inner;
+	if (interior) {
+		const cloud::PointCloud &all = entry.unfolder->cloud();
+		inner.points.reserve(result.interiorIndex.size());
+		for (uint32_t i : result.interiorIndex) {
+			inner.points.push_back(all.points[i]);
+			if (all.hasColors())
+				inner.colors.push_back(all.colors[i]);
+		}
+	}
 	unfold::RasterOptions ro;
 	ro.targetWidthPx = request.widthPx;
 	ro.relief = image == "relief";
@@ -1262,7 +1298,8 @@ PreviewReply Station::preview(const std::string &id, const RenderRequest &reques
 	ro.sections = image == "sections";
 	ro.distortion = image == "distortion";
 	ro.base = false; // the dial's image only
-	const unfold::RasterResult raster = unfold::renderImages(entry.unfolder->cloud(), result, ro);
+	const unfold::RasterResult raster = interior ? unfold::renderImages(inner, *result.interior, ro)
+						     : unfold::renderImages(entry.unfolder->cloud(), result, ro);
 	if (!raster.status.ok()) {
 		out.reply = reply(500, "render", raster.status.message());
 		return out;
@@ -1302,6 +1339,10 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 	const unfold::UnfoldResult result = entry.unfolder->run(setup.options);
 	if (!result.status.ok())
 		return reply(422, "unfold", result.status.message());
+	const bool interior = request.face == "interior";
+	if (interior)
+		if (StationReply r = interiorFace(id, result); r.httpStatus >= 400)
+			return r;
 	std::unique_ptr<StagedScan> staged;
 	if (Status st = store_.beginRender(id, staged); !st.ok())
 		return reply(500, "storage", st.message());
@@ -1324,7 +1365,8 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 			   {"filter", {setup.options.filterLo, setup.options.filterHi}},
 			   {"method", request.method},
 			   {"guide", request.guide},
-			   {"split", request.split}}},
+			   {"split", request.split},
+			   {"face", request.face}}},
 			 {"software", {{"name", "relicscan"}, {"version", RELICSCAN_VERSION}}}};
 	json written;
 	if (Status st = staged->commit(manifest, &written); !st.ok())
@@ -1351,7 +1393,10 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 	if (written.contains("files"))
 		for (auto &[name, info] : written["files"].items())
 			files[name] = "/api/v1/scans/" + id + "/renders/" + rid + "/files/" + name;
-	r.body = {{"id", rid}, {"files", files}};
+	/* image: the face's development (face=interior: interior_unfolded.png). */
+	const std::string image = interior ? "interior_unfolded.png" : "unfolded.png";
+	r.body = {{"id", rid}, {"face", request.face}, {"files", files},
+		  {"image", files.contains(image) ? files[image] : json(nullptr)}};
 	return r;
 }
 

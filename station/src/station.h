@@ -70,6 +70,9 @@ struct RenderRequest {
 	std::string guide = "axis";   // axis | centerline
 	std::string split = "auto";   // guide | meridian | auto
 	std::string image = "unfolded"; // preview only: unfolded | relief | sections | distortion
+	/* A sherd's scan: which face's development (exterior | interior); a whole vessel has only its
+	 * exterior (interior is refused with 400). */
+	std::string face = "exterior";
 	int widthPx = 1024;             // preview only
 };
 struct PreviewReply {
