@@ -15,6 +15,11 @@
  *                [archive] on a <span class="archive-state"> (data-archive-state = queued | sending |
  *                archived | failed; its title the failure's reason)
  *   scan page:   #scan-view (data-scan-id), #tab-unfolded, #tab-relief, #tab-sections, #tab-distortion,
+ *                a sherd's scan (metadata.json's sherd.fragment) also #tab-interior (the interior's
+ *                development, preview face=interior), #tab-thickness and #tab-profile (the stored
+ *                thickness.png and profile.png; profile.svg is a download: #sherd-svg), and
+ *                #sherd-figures (data-rim-mm, data-rim-sd-mm, data-arc-deg): #sherd-rim
+ *                ("rim diameter 160.2 ± 0.4 mm"), #sherd-arc ("arc 60.1°"), #sherd-more,
  *                #preview-img (data-state = "loading" | "ready" | "error", data-source = "stored" |
  *                "preview", data-params = the query the shown image was rendered with, data-seq),
  *                #mm-per-px, #scale-bar, #scale-bar-label, #rows, #cols, #filter-lo, #filter-hi,
@@ -596,9 +601,10 @@ function controlValues() {
 	};
 }
 
-function previewQuery(v, image, width) {
+function previewQuery(v, tab, width) {
+	const t = tabOf(tab);
 	const q = new URLSearchParams({
-		image,
+		image: t.image,
 		rows: v.rows,
 		cols: v.cols,
 		rotate_deg: +v.rotate_deg.toFixed(2),
@@ -606,6 +612,7 @@ function previewQuery(v, image, width) {
 		method: v.method,
 		width,
 	});
+	if (t.face) q.set('face', t.face);
 	return q.toString();
 }
 
@@ -626,6 +633,7 @@ function changed() {
 
 function requestPreview() {
 	if (!view.id) return;
+	if (!tabOf(view.image).image) { view.timer = null; return; } // a stored image only (thickness, profile)
 	if (view.inFlight) { view.pending = true; return; }
 	const seq = view.seq;
 	const id = view.id;
@@ -684,7 +692,7 @@ async function showImage(blob, info) {
 	img.dataset.source = info.source;
 	img.dataset.params = info.params || '';
 	img.dataset.seq = String(view.shown);
-	img.dataset.state = info.source === 'stored' ? 'loading' : 'ready';
+	img.dataset.state = info.source === 'stored' ? 'loading' : 'ready'; // 'file': a stored-only tab
 	img.alt = view.image + ' image of scan ' + view.id;
 	$('mm-per-px').textContent = view.mmPerPx ? view.mmPerPx.toFixed(4) + ' mm per pixel' : '';
 	$('image-size-mm').textContent = Number.isFinite(info.widthMm) && Number.isFinite(info.heightMm)
@@ -698,9 +706,22 @@ function setBusy(b) {
 	if (b && $('preview-img').dataset.state !== 'ready') $('preview-img').dataset.state = 'loading';
 }
 
+/* What each tab shows: the preview's image and face (none: the stored file only, the controls do
+ * not change it) and the stored file shown at once. */
+const TABS = {
+	unfolded: { image: 'unfolded', stored: 'unfolded.png' },
+	relief: { image: 'relief', stored: 'relief.png' },
+	sections: { image: 'sections', stored: 'sections.png' },
+	distortion: { image: 'distortion', stored: 'distortion.png' },
+	interior: { image: 'unfolded', face: 'interior', stored: 'interior_unfolded.png' },
+	thickness: { stored: 'thickness.png' },
+	profile: { stored: 'profile.png' },
+};
+const tabOf = (name) => TABS[name] || TABS.unfolded;
+
 /* The images that carry a legend of their own (a colour bar and a scale bar in a strip under the
  * image, core/unfold raster.cpp): the page's bar would cover it. One legend per image. */
-const OWN_LEGEND = new Set(['relief', 'distortion']);
+const OWN_LEGEND = new Set(['relief', 'distortion', 'thickness', 'profile']);
 
 /* A bar of a round length (1, 2 or 5 times a power of ten, in mm) about a fifth of the shown width. */
 function drawScaleBar() {
@@ -857,15 +878,29 @@ function selectTab(image) {
 /* The stored image of the tab at once (when the scan has it), the preview with the controls after. */
 async function showStored(image) {
 	const id = view.id;
-	const name = image + '.png';
-	if (!view.manifest || !view.manifest.files || !view.manifest.files[name]) return;
+	const t = tabOf(image);
+	const name = t.stored;
+	if (!view.manifest || !view.manifest.files || !view.manifest.files[name]) {
+		if (!t.image) {
+			$('preview-img').dataset.state = 'error';
+			showMsg($('preview-msg'), 'This scan has no ' + name + '.', 'error');
+		}
+		return;
+	}
 	try {
 		const res = await api(scanPath(id) + '/files/' + name, { raw: true, cache: 'default' });
 		const blob = await res.blob();
 		if (id !== view.id || image !== view.image || view.shown > 0) return;
 		const u = view.manifest.unfold || {};
-		await showImage(blob, { source: 'stored', params: '', mmPerPx: image === 'unfolded' ? u.mm_per_px : NaN });
-	} catch (_) { /* the preview will tell */ }
+		const own = image === 'unfolded' || image === 'thickness'; // at the exterior's pixel size
+		await showImage(blob, { source: t.image ? 'stored' : 'file', params: '', mmPerPx: own ? u.mm_per_px : NaN });
+	} catch (e) {
+		/* the preview will tell; a stored-only image says so itself */
+		if (!t.image && id === view.id && image === view.image) {
+			$('preview-img').dataset.state = 'error';
+			showMsg($('preview-msg'), errorWords(e), 'error');
+		}
+	}
 }
 
 $('save-render').addEventListener('click', async () => {
@@ -874,7 +909,8 @@ $('save-render').addEventListener('click', async () => {
 	showMsg($('save-msg'), 'Saving the render...', 'info');
 	$('save-render').disabled = true;
 	try {
-		const r = await api(scanPath(view.id) + '/unfold', { method: 'POST', body: v });
+		const face = tabOf(view.image).face;
+		const r = await api(scanPath(view.id) + '/unfold', { method: 'POST', body: face ? { ...v, face } : v });
 		showMsg($('save-msg'), 'Saved as ' + r.id + ' (rotation ' + fmtDeg(v.rotate_deg) + '°, ' + v.rows + ' × ' + v.cols + ', ' + v.method + ').', 'ok');
 		const files = r.files || {};
 		$('render-files').replaceChildren(...Object.keys(files).sort().map((name) =>
@@ -924,6 +960,7 @@ async function openScan(id) {
 	showMsg($('preview-msg'), '');
 	$('render-files').replaceChildren();
 	$('file-list').replaceChildren();
+	showSherd(id, null);
 	showScanRecord(id);
 	try {
 		const m = await api(scanPath(id));
@@ -939,12 +976,63 @@ async function openScan(id) {
 			['software', m.software && (m.software.name + ' ' + m.software.version)],
 		].filter(([, v]) => v !== undefined && v !== null && v !== '');
 		$('scan-meta').replaceChildren(...meta.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, String(v))]));
+		await showSherd(id, m);
+		if (view.id !== id) return;
 	} catch (e) {
 		showMsg($('preview-msg'), errorWords(e), 'error');
 		if (e.status === 404) { img.dataset.state = 'error'; return; }
 	}
 	resetControls();
 	selectTab('unfolded');
+}
+
+/* A sherd's scan (metadata.json's sherd, fragment true): its faces' tabs, and the rim's diameter
+ * +- its sd and the arc. Anything else: the whole vessel's tabs only. */
+async function showSherd(id, manifest) {
+	let sherd = null;
+	const files = (manifest && manifest.files) || {};
+	if (files['metadata.json']) {
+		try {
+			const res = await api(scanPath(id) + '/files/metadata.json', { raw: true, cache: 'default' });
+			const meta = JSON.parse(await res.text());
+			if (meta && meta.sherd && meta.sherd.fragment) sherd = meta.sherd;
+		} catch (_) { /* a whole vessel's page */ }
+	}
+	if (view.id !== id) return;
+	const has = (name) => !!(sherd && files[name]);
+	$('tab-interior').hidden = !has('interior_unfolded.png');
+	$('tab-thickness').hidden = !has('thickness.png');
+	$('tab-profile').hidden = !has('profile.png');
+	$('tab-unfolded').textContent = sherd ? 'exterior' : 'unfolded';
+	const box = $('sherd-figures');
+	box.hidden = !sherd;
+	for (const k of ['rimMm', 'rimSdMm', 'arcDeg']) delete box.dataset[k];
+	$('sherd-rim').textContent = '';
+	$('sherd-arc').textContent = '';
+	$('sherd-more').textContent = '';
+	$('sherd-svg').replaceChildren();
+	if (!sherd) return;
+	if (Number.isFinite(sherd.rim_diameter_mm)) {
+		box.dataset.rimMm = String(sherd.rim_diameter_mm);
+		box.dataset.rimSdMm = String(sherd.rim_diameter_sd_mm);
+		$('sherd-rim').textContent = 'rim diameter ' + sherd.rim_diameter_mm.toFixed(1) + ' ± ' +
+			(sherd.rim_diameter_sd_mm || 0).toFixed(1) + ' mm' +
+			(Number.isFinite(sherd.rim_eve) ? ' (EVE ' + sherd.rim_eve.toFixed(2) + ')' : '') + ' ·';
+	} else {
+		$('sherd-rim').textContent = 'no rim ·';
+	}
+	if (Number.isFinite(sherd.arc_deg)) {
+		box.dataset.arcDeg = String(sherd.arc_deg);
+		$('sherd-arc').textContent = 'arc ' + sherd.arc_deg.toFixed(1) + '°';
+	}
+	const more = [];
+	if (Number.isFinite(sherd.height_mm)) more.push('height ' + sherd.height_mm.toFixed(1) + ' mm');
+	if (sherd.thickness_mm && Number.isFinite(sherd.thickness_mm.median))
+		more.push('wall ' + sherd.thickness_mm.median.toFixed(1) + ' mm');
+	$('sherd-more').textContent = more.length ? '· ' + more.join(' · ') : '';
+	/* The drawing for publication: a download only (the store sends SVG as a file, never a page). */
+	if (files['profile.svg'])
+		$('sherd-svg').replaceChildren('· ', downloadLink(scanPath(id) + '/files/profile.svg', id + '-profile.svg', 'profile.svg'));
 }
 
 function closeScan() {

@@ -6,7 +6,10 @@
  * token, start a scan, follow it to done (the page's progress shows "view k of N"), open the scan,
  * read the shown image's pixels, turn the jog dial by dragging it round with a touch pointer, wait
  * for the re-rendered image and check that its pixels changed. A screenshot of the page is kept
- * in the build tree (tests/web/artifacts/page.png). Skips, saying so, without chromium or its driver.
+ * in the build tree (tests/web/artifacts/page.png). A sherd's stored scan (staged with the scan
+ * store and core's unfolding before the daemon starts): its exterior, interior, thickness and
+ * profile tabs and its rim's figures (page-sherd.png). Skips, saying so, without chromium or its
+ * driver.
  */
 #include <algorithm>
 #include <chrono>
@@ -33,6 +36,12 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+/* The sherd's scan is staged by the store and the unfolding the scan job uses (before
+ * httplib.h: its <resolv.h> _res macro breaks Eigen's headers after it). */
+#include "relicscan/cloud/cloud_io.h"
+#include "relicscan/cloud/synthetic_sherd.h"
+#include "relicscan/unfold/unfold_outputs.h"
+#include "scan_store.h"
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
@@ -379,6 +388,9 @@ protected:
 			<< "[sim]\nscene = \"" << (dir_ / "scene.toml").string() << "\"\n"
 			<< "[scan]\nviews = " << kViews << "\n";
 
+		beforeDaemon();
+		if (HasFatalFailure())
+			return;
 		daemon_ = spawn({RELICSCAN_BINARY, "daemon", "--config", (dir_ / "station.toml").string()},
 				dir_ / "daemon.log");
 		ASSERT_GT(daemon_, 0);
@@ -415,6 +427,9 @@ protected:
 					     "--window-size=1280,900"}))
 			<< "no WebDriver session: " << wd_->error();
 	}
+
+	/* Called with the config written, before the daemon starts (its state dir may be filled). */
+	virtual void beforeDaemon() {}
 
 	void TearDown() override
 	{
@@ -806,6 +821,169 @@ TEST_F(WebPage, FindRecordTypedScannedFilteredEditedWithItsLog)
 		  "KH-2026 B \u00b7 no find number");
 	wd.script("window.scrollTo(0, 0)");
 	saveScreenshot("page-record.png");
+}
+
+/* A rim sherd of a jar 120 mm across (80 deg of its rim, z 10..60 mm, 6 mm thick, its lower edge
+ * broken along a wandering line), standing on the turntable about its axis as a station scan of
+ * it is stored: cloud.ply, the unfolding's outputs as the scan job writes them, its manifest. (A
+ * bowl's rim sherd 160 mm across but 30 mm high is refused by the unfolding about the given
+ * axis: "the prime meridian has too few points to fit a curve".) */
+class SherdPage : public WebPage {
+protected:
+	static constexpr double kRimDiameterMm = 120.0, kArcDeg = 80.0;
+	void beforeDaemon() override
+	{
+		auto jar = [](double z) { return 60.0 - 0.002 * (z - 60.0) * (z - 60.0); };
+		relicscan::cloud::SherdSpec spec;
+		spec.radius = jar;
+		spec.z0Mm = 10.0;
+		spec.z1Mm = 60.0;
+		spec.arcDeg = kArcDeg;
+		spec.thicknessMm = 6.0;
+		spec.points = 150000;
+		spec.noiseMm = 0.02;
+		spec.thetaMidDeg = 30.0;
+		spec.seed = 3;
+		const relicscan::cloud::SyntheticSherd s = relicscan::cloud::makeSherd(spec);
+		relicscan::cloud::PointCloud cloud;
+		for (size_t i = 0; i < s.cloud.size(); i++) {
+			if (s.z[i] < spec.z0Mm + 8.0 + 3.0 * std::sin(9.0 * s.theta[i] + 3.0) + std::sin(31.0 * s.theta[i]))
+				continue; // broken off below the wandering line
+			cloud.points.push_back(s.cloud.points[i]);
+			cloud.normals.push_back(s.cloud.normals[i]);
+		}
+		relicscan::station::ScanStore store;
+		ASSERT_TRUE(store.open(dir_ / "state").ok());
+		id_ = store.newScanId();
+		std::unique_ptr<relicscan::station::StagedScan> staged;
+		ASSERT_TRUE(store.beginScan(id_, staged).ok());
+		ASSERT_TRUE(relicscan::cloud::writePly(staged->file("cloud.ply"), cloud).ok());
+		relicscan::unfold::UnfoldOptions uo;
+		uo.axis.mode = relicscan::unfold::AxisMode::GivenZ; // the turntable's frame, as the scan job
+		std::vector<uint32_t> index(cloud.size());
+		for (size_t i = 0; i < index.size(); ++i)
+			index[i] = static_cast<uint32_t>(i);
+		json summary;
+		const relicscan::Status st = relicscan::unfold::unfoldToFolder(cloud, index, uo, staged->path(), &summary);
+		ASSERT_TRUE(st.ok()) << st.message();
+		json m = {{"id", id_}, {"status", "complete"}, {"started", "2026-12-24T05:00:00Z"},
+			  {"points", {{"final", cloud.size()}}},
+			  {"unfold", {{"axis", "z"}, {"metadata", "metadata.json"}, {"rows", uo.rows}, {"cols", uo.cols}}}};
+		if (summary.contains("mm_per_px"))
+			m["unfold"]["mm_per_px"] = summary["mm_per_px"];
+		ASSERT_TRUE(staged->commit(m).ok());
+		metadata_ = json::parse(readFile(dir_ / "state" / "scans" / id_ / "metadata.json"));
+		ASSERT_TRUE(metadata_.contains("sherd")) << metadata_.dump();
+	}
+	std::string id_;
+	json metadata_;
+};
+
+/* The mean absolute difference of two PNGs' RGB, both drawn in a canvas of the first's size. */
+constexpr const char *kImagePixels = R"JS(
+	const img = document.getElementById('preview-img');
+	if (img.dataset.state !== 'ready' || !img.naturalWidth) return null;
+	const c = document.createElement('canvas');
+	c.width = img.naturalWidth; c.height = img.naturalHeight;
+	const g = c.getContext('2d');
+	g.drawImage(img, 0, 0);
+	const d = g.getImageData(0, 0, c.width, c.height).data;
+	let drawn = 0, sum = 0;
+	for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 0) { drawn++; sum += d[i] + 2 * d[i + 1] + d[i + 2]; }
+	return {w: c.width, h: c.height, drawn, mean: drawn ? sum / drawn : 0, source: img.dataset.source,
+		params: img.dataset.params, src: img.src};)JS";
+
+TEST_F(SherdPage, ASherdScanShowsItsFacesThicknessProfileAndRim)
+{
+	/* A sherd's scan on the page: the exterior, interior, thickness and profile tabs, each showing
+	 * its own image (the interior the preview with face=interior, its pixel size the
+	 * development's; thickness.png and profile.png as stored), the rim diameter +- sd and the arc
+	 * as metadata.json has them (and within 1 % and 2 deg of the truth), profile.svg a download. */
+	WebDriver &wd = *wd_;
+	const httplib::Headers auth = {{"Authorization", "Bearer " + token_}};
+	const json sherd = metadata_["sherd"];
+	ASSERT_TRUE(sherd.value("fragment", false)) << sherd.dump();
+	ASSERT_TRUE(sherd.contains("rim_diameter_mm")) << "the staged sherd's rim was not found: " << sherd.dump();
+	const double rim = sherd["rim_diameter_mm"], sd = sherd["rim_diameter_sd_mm"], arc = sherd["arc_deg"];
+	EXPECT_LT(std::abs(rim - kRimDiameterMm) / kRimDiameterMm, 0.01) << rim;
+	EXPECT_NEAR(arc, kArcDeg, 2.0);
+
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/")) << wd.error();
+	ASSERT_FALSE(wd.waitFor("return !document.getElementById('token-panel').hidden", std::chrono::seconds(20)).is_null());
+	ASSERT_TRUE(wd.type("#token-input", token_)) << wd.error();
+	ASSERT_TRUE(wd.click("#token-save")) << wd.error();
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/#/scan/" + id_)) << wd.error();
+
+	const json figures = wd.waitFor(R"JS(const b = document.getElementById('sherd-figures');
+		return !b.hidden && b.dataset.rimMm ? {rim: document.getElementById('sherd-rim').textContent,
+			arc: document.getElementById('sherd-arc').textContent, rimMm: +b.dataset.rimMm,
+			sdMm: +b.dataset.rimSdMm, arcDeg: +b.dataset.arcDeg,
+			svg: (document.querySelector('#sherd-svg a') || {}).textContent || '',
+			tabs: Array.from(document.querySelectorAll('#tabs [role=tab]')).filter((t) => !t.hidden)
+				.map((t) => t.textContent)} : null;)JS",
+					std::chrono::seconds(60));
+	ASSERT_TRUE(figures.is_object()) << "no sherd figures on the page: " << pageSays();
+	EXPECT_EQ(figures["tabs"], json({"exterior", "relief", "sections", "distortion", "interior", "thickness", "profile"}));
+	char want[160];
+	std::snprintf(want, sizeof want, "rim diameter %.1f \u00b1 %.1f mm", rim, sd);
+	EXPECT_NE(figures["rim"].get<std::string>().find(want), std::string::npos) << figures["rim"] << " vs " << want;
+	std::snprintf(want, sizeof want, "arc %.1f\u00b0", arc);
+	EXPECT_EQ(figures["arc"], want);
+	EXPECT_NEAR(figures["rimMm"].get<double>(), rim, 1e-9);
+	EXPECT_NEAR(figures["arcDeg"].get<double>(), arc, 1e-9);
+	EXPECT_EQ(figures["svg"], "profile.svg");
+
+	/* Each tab's image, once it is the one shown. */
+	auto shown = [&](const std::string &tab, const std::string &source) {
+		wd.click("#tab-" + tab);
+		return wd.waitFor(std::string("const want = arguments[0];") + R"JS(
+			const t = document.getElementById('tab-' + want.tab);
+			if (t.getAttribute('aria-selected') !== 'true') return null;
+			const r = (function () {)JS" + kImagePixels + R"JS(})();
+			return r && r.source === want.source ? r : null;)JS",
+				  kPreviewTimeout, json::array({json{{"tab", tab}, {"source", source}}}),
+				  [&] { return exited(daemon_); });
+	};
+	const json exterior = shown("unfolded", "preview");
+	ASSERT_TRUE(exterior.is_object()) << "no exterior: " << pageSays();
+	const json interior = shown("interior", "preview");
+	ASSERT_TRUE(interior.is_object()) << "no interior: " << pageSays();
+	EXPECT_EQ(queryValue(interior["params"], "face"), "interior");
+	EXPECT_EQ(queryValue(exterior["params"], "face"), "");
+	const json thickness = shown("thickness", "file");
+	ASSERT_TRUE(thickness.is_object()) << "no thickness: " << pageSays();
+	const json profile = shown("profile", "file");
+	ASSERT_TRUE(profile.is_object()) << "no profile: " << pageSays();
+	std::printf("exterior %dx%d mean %.1f, interior %dx%d mean %.1f, thickness %dx%d, profile %dx%d\n",
+		    exterior["w"].get<int>(), exterior["h"].get<int>(), exterior["mean"].get<double>(),
+		    interior["w"].get<int>(), interior["h"].get<int>(), interior["mean"].get<double>(),
+		    thickness["w"].get<int>(), thickness["h"].get<int>(), profile["w"].get<int>(), profile["h"].get<int>());
+
+	/* The interior's image is its own development: the API's preview of face=interior at the
+	 * page's query, pixel for pixel the same size; not the exterior's (the interior's arc is
+	 * shorter: (r - 6 mm) / r of the exterior's at the same pixel size). */
+	auto api = station_->Get(("/api/v1/scans/" + id_ + "/preview?" + interior["params"].get<std::string>()).c_str(), auth);
+	ASSERT_TRUE(api && api->status == 200);
+	auto apiExt = station_->Get(("/api/v1/scans/" + id_ + "/preview?" + exterior["params"].get<std::string>()).c_str(), auth);
+	ASSERT_TRUE(apiExt && apiExt->status == 200);
+	const double wInt = std::stod(api->get_header_value("X-Image-Width-Mm")),
+		     wExt = std::stod(apiExt->get_header_value("X-Image-Width-Mm"));
+	EXPECT_LT(wInt, 0.97 * wExt) << "interior " << wInt << " mm, exterior " << wExt << " mm";
+	/* thickness.png and profile.png are the stored files. */
+	for (const auto &[img, name] : {std::pair{&thickness, "thickness.png"}, std::pair{&profile, "profile.png"}}) {
+		auto f = station_->Get(("/api/v1/scans/" + id_ + "/files/" + name).c_str(), auth);
+		ASSERT_TRUE(f && f->status == 200) << name;
+		ASSERT_GT(f->body.size(), 24u);
+		const auto be32 = [&](size_t at) {
+			return int((uint8_t(f->body[at]) << 24) | (uint8_t(f->body[at + 1]) << 16) |
+				   (uint8_t(f->body[at + 2]) << 8) | uint8_t(f->body[at + 3]));
+		};
+		EXPECT_EQ((*img)["w"].get<int>(), be32(16)) << name;
+		EXPECT_EQ((*img)["h"].get<int>(), be32(20)) << name;
+		EXPECT_GT((*img)["drawn"].get<int>(), 0) << name;
+	}
+	EXPECT_NE(thickness["mean"], profile["mean"]);
+	saveScreenshot("page-sherd.png");
 }
 
 } // namespace
