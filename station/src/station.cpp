@@ -21,6 +21,7 @@
 #include "relicscan/sl/calibrate_projector.h"
 #include "relicscan/sl/calibration.h"
 #include "relicscan/sl/decode.h"
+#include "relicscan/sl/exposure_plan.h"
 #include "relicscan/sl/pattern_set.h"
 #include "relicscan/sl/procam_calibration.h"
 #include "relicscan/sl/reflectance.h"
@@ -782,6 +783,7 @@ void Station::runCalibration()
 	sl::ProcamCalibrationResult c;
 	int64_t projectorLatencyNs = 0; // the virtual rig's projector has none
 	int64_t projectorLatencyLowerNs = 0, projectorLatencyJitterNs = 0;
+	json calibrationExposures = json::array();
 	d.table->clearStop();
 	const std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
 	const std::vector<double> anglesDeg = sim::SimCalibrationOptions().anglesDeg;
@@ -863,6 +865,96 @@ void Station::runCalibration()
 			else if (camOpen = true; (e = d.camera->start()) < 0)
 				st = failed(*d.camera, "camera: start failed: ", e);
 		}
+		std::vector<sl::Image> images;
+		for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
+			images.push_back(d.calibPatterns.render(i));
+		const int white = d.calibPatterns.indexOf(sl::FrameKind::White);
+		const int black = d.calibPatterns.indexOf(sl::FrameKind::Black);
+		/* Shows a pattern and grabs the first frame exposed after it as grey (RGB kept in rgb). */
+		auto showAndGrab = [&](const sl::Image &img, sl::Image &g, sl::Image *rgbOut) -> Status {
+			const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
+						    drivers::PixelFormat::Grey8, static_cast<uint32_t>(img.width), img.data.data()};
+			int64_t shownAt = 0;
+			if (int e = d.projector->show(iv, shownAt); e < 0)
+				return {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
+			drivers::Frame f;
+			if (int e = d.camera->grab(shownAt, 5'000'000'000, f); e < 0)
+				return {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
+			g = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
+			const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+			for (uint32_t y = 0; y < f.height; ++y) {
+				const uint8_t *src = f.row(y);
+				uint8_t *dst = g.row(static_cast<int>(y));
+				for (uint32_t x = 0; x < f.width; ++x)
+					dst[x] = rgb ? static_cast<uint8_t>(
+							       (299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) /
+							       1000u)
+						     : src[x];
+			}
+			if (rgbOut) {
+				if (rgb) {
+					*rgbOut = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
+					for (uint32_t y = 0; y < f.height; ++y)
+						std::memcpy(rgbOut->row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
+				} else
+					*rgbOut = {};
+			}
+			return {};
+		};
+		/* One exposure for all of a pose's frames (issue 21): a camera on its own auto exposure
+		 * moves it between the patterns, and the projector's latency is measured at a fixed one.
+		 * [camera] exposure given: the camera has it from its config. Else metered as a scan meters
+		 * its relic, on the whole frame (the plate for the latency, then the board of each
+		 * placement): the white frame's 99th percentile put under saturation, then locked. */
+		sl::ExposureLimits limits;
+		if (d.cameraFormat.fps > 0)
+			limits.maxUs = std::min(limits.maxUs, 1e6 / d.cameraFormat.fps);
+		json exposures = json::array();
+		auto meterAndLock = [&](int placement) -> Status {
+			if (!config_.scan.meterExposure)
+				return {};
+			sl::ExposureSetting e = sl::settingForScale(ScanSessionOptions().startExposureUs, limits);
+			sl::MaskLevels levels;
+			int frames = 0;
+			for (int step = 0; step < 6; ++step) {
+				drivers::CameraControls cc;
+				cc.exposureUs = e.exposureUs;
+				cc.analogueGain = e.gain;
+				cc.autoExposure = false;
+				if (int err = d.camera->setControls(cc); err < 0)
+					return failed(*d.camera, "camera: set exposure failed: ", err);
+				sl::Image w, b;
+				if (Status s = showAndGrab(images[static_cast<size_t>(white)], w, nullptr); !s.ok())
+					return s;
+				if (Status s = showAndGrab(images[static_cast<size_t>(black)], b, nullptr); !s.ok())
+					return s;
+				frames += 2;
+				levels = sl::measureMask(w, b, {}, limits.saturatedLevel, sl::HdrOptions().minModulation);
+				const sl::MeterStep ms = sl::meterStep(e, levels, limits);
+				if (ms.done)
+					break;
+				e = ms.next;
+			}
+			drivers::CameraControls cc;
+			cc.exposureUs = e.exposureUs;
+			cc.analogueGain = e.gain;
+			cc.autoExposure = false;
+			if (int err = d.camera->setControls(cc); err < 0)
+				return failed(*d.camera, "camera: set exposure failed: ", err);
+			exposures.push_back({{"placement", placement},
+					     {"exposure_us", e.exposureUs},
+					     {"gain", e.gain},
+					     {"white_p99", levels.whiteP99},
+					     {"saturated_fraction", levels.saturatedFraction},
+					     {"frames", frames}});
+			log->info("calibration: {} at exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN, {:.2f} % saturated; "
+				  "{} frames)",
+				  placement == 0 ? std::string("the latency") : "placement " + std::to_string(placement),
+				  e.exposureUs, e.gain, levels.whiteP99, 100 * levels.saturatedFraction, frames);
+			return {};
+		};
+		if (st.ok())
+			st = meterAndLock(0);
 		/* The projector's latency (scan-out and input lag), measured on the plate before the board
 		 * is placed, stored with the calibration and added to every show() from then on. */
 		int64_t latencyNs = 0;
@@ -878,11 +970,6 @@ void Station::runCalibration()
 			}
 			d.projector->setLatencyNs(latencyNs);
 		}
-		std::vector<sl::Image> images;
-		for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
-			images.push_back(d.calibPatterns.render(i));
-		const int white = d.calibPatterns.indexOf(sl::FrameKind::White);
-		const int black = d.calibPatterns.indexOf(sl::FrameKind::Black);
 		/* The colour's white balance from the board's white squares (RGB cameras). */
 		std::vector<sl::WhiteBalanceResult> balance;
 		for (int p = 0; st.ok() && p < nPlacements; ++p) {
@@ -906,6 +993,13 @@ void Station::runCalibration()
 				st = cancelledStatus("calibration");
 				break;
 			}
+			if (int e = d.table->rotateTo(anglesDeg.front() * M_PI / 180.0); e < 0) {
+				st = cancel_ ? cancelledStatus("calibration")
+					     : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
+				break;
+			}
+			if (st = meterAndLock(p + 1); !st.ok())
+				break;
 			for (int a = 0; st.ok() && a < nAngles; ++a) {
 				if (int e = d.table->rotateTo(anglesDeg[static_cast<size_t>(a)] * M_PI / 180.0); e < 0) {
 					st = cancel_ ? cancelledStatus("calibration")
@@ -915,37 +1009,9 @@ void Station::runCalibration()
 				std::vector<sl::Image> frames(images.size());
 				sl::Image whiteRgb, blackRgb;
 				for (size_t i = 0; st.ok() && i < images.size(); ++i) {
-					const sl::Image &img = images[i];
-					const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
-								    drivers::PixelFormat::Grey8, static_cast<uint32_t>(img.width),
-								    img.data.data()};
-					int64_t shownAt = 0;
-					if (int e = d.projector->show(iv, shownAt); e < 0) {
-						st = {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
-						break;
-					}
-					drivers::Frame f;
-					if (int e = d.camera->grab(shownAt, 5'000'000'000, f); e < 0) {
-						st = {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
-						break;
-					}
-					sl::Image g(static_cast<int>(f.width), static_cast<int>(f.height), 1);
-					const bool rgb = f.format == drivers::PixelFormat::Rgb8;
-					for (uint32_t y = 0; y < f.height; ++y) {
-						const uint8_t *src = f.row(y);
-						uint8_t *dst = g.row(static_cast<int>(y));
-						for (uint32_t x = 0; x < f.width; ++x)
-							dst[x] = rgb ? static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] +
-											     114u * src[3 * x + 2] + 500u) / 1000u)
-								     : src[x];
-					}
-					frames[i] = std::move(g);
-					if (rgb && (static_cast<int>(i) == white || static_cast<int>(i) == black)) {
-						sl::Image &c = static_cast<int>(i) == white ? whiteRgb : blackRgb;
-						c = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
-						for (uint32_t y = 0; y < f.height; ++y)
-							std::memcpy(c.row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
-					}
+					const bool keepRgb = static_cast<int>(i) == white || static_cast<int>(i) == black;
+					st = showAndGrab(images[i], frames[i],
+							 keepRgb ? (static_cast<int>(i) == white ? &whiteRgb : &blackRgb) : nullptr);
 				}
 				if (!st.ok())
 					break;
@@ -988,6 +1054,7 @@ void Station::runCalibration()
 		if (const sl::WhiteBalanceResult wb = sl::combineWhiteBalance(balance); c.status.ok() && wb.status.ok())
 			c.calibration.whiteBalance = wb.gain;
 		projectorLatencyNs = latencyNs;
+		calibrationExposures = exposures;
 	}
 	if (!c.status.ok()) {
 		finishJob({c.status.code(), "calibration: " + c.status.message()}, "calibration");
@@ -999,6 +1066,8 @@ void Station::runCalibration()
 	/* its spread over the trials (files written before these keys read as before) */
 	figures["projector_latency_lower_ns"] = projectorLatencyLowerNs;
 	figures["projector_latency_jitter_ns"] = projectorLatencyJitterNs;
+	if (!calibrationExposures.empty())
+		figures["exposure"] = calibrationExposures; // the locked exposure of the latency and of each placement
 	figures["time_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 	if (c.calibration.rmsCamera > kMaxRmsCameraPx || c.calibration.rmsProjector > kMaxRmsProjectorPx ||
 	    c.calibration.rmsStereo > kMaxRmsStereoPx || c.axisRmsMm > kMaxAxisRmsMm) {
