@@ -79,6 +79,7 @@ struct CapturedView {
 	std::vector<sl::Image> frames; // grey, one per pattern
 	sl::Image colour;              // the white frame as captured
 	sl::Image black;               // the black frame as captured (for the reflectance)
+	std::vector<float> signalScale; // HDR with the reflectance: per pixel, to the base's signal
 };
 
 /* Puts the devices back (blank screen, camera closed, motor off), also when the scan failed. */
@@ -169,7 +170,8 @@ private:
 			return {};
 		sl::ReflectanceOptions ro = options_.reflectanceOptions;
 		ro.gamma = options_.decode.gamma;
-		const sl::ReflectanceResult rr = sl::computeReflectance(tr, v.colour, v.black, calibration_, 1, ro);
+		const sl::ReflectanceResult rr =
+			sl::computeReflectance(tr, v.colour, v.black, calibration_, 1, ro, v.signalScale);
 		if (!rr.status.ok())
 			return rr.status;
 		sl::applyReflectance(tr, rr);
@@ -252,6 +254,25 @@ std::vector<uint8_t> relicMask(const sl::PatternSet &set, const std::vector<sl::
 	return mask;
 }
 
+/* Per pixel the largest of its channels (grey: the image). */
+sl::Image maxChannel(const sl::Image &im)
+{
+	if (im.channels == 1)
+		return im;
+	sl::Image m(im.width, im.height, 1);
+	for (int y = 0; y < im.height; ++y) {
+		const uint8_t *src = im.row(y);
+		uint8_t *dst = m.row(y);
+		for (int x = 0; x < im.width; ++x) {
+			uint8_t v = src[static_cast<size_t>(x) * im.channels];
+			for (int c = 1; c < im.channels; ++c)
+				v = std::max(v, src[static_cast<size_t>(x) * im.channels + c]);
+			dst[x] = v;
+		}
+	}
+	return m;
+}
+
 /* Exposure per relic, at the view the table stands on: the relic's mask from a capture of the
  * whole set (the signal times 4 until at least 500 pixels decode on the relic, at most 4 tries),
  * then white and black frames until the white's 99th percentile in the mask sits just under
@@ -302,20 +323,23 @@ Status meterRelic(const ScanDevices &d, const sl::PatternSet &set, const std::ve
 		log::category("scan")->warn("scan: exposure not metered: {}", report.brackets.reason);
 		return {};
 	}
-	sl::Image w, b;
+	sl::Image w, b, wc, bc;
 	for (int step = 0; step < 6; ++step) {
 		if (Status st = lockExposure(d.camera, e); !st.ok())
 			return st;
 		if (Status st = showAndGrab(d, images[static_cast<size_t>(white)], notBeforeNs, o.grabTimeoutNs, frame, w,
-					    nullptr, "metering white");
+					    &wc, "metering white");
 		    !st.ok())
 			return st;
 		if (Status st = showAndGrab(d, images[static_cast<size_t>(black)], notBeforeNs, o.grabTimeoutNs, frame, b,
-					    nullptr, "metering black");
+					    &bc, "metering black");
 		    !st.ok())
 			return st;
 		report.meteringFrames += 2;
-		report.levels = sl::measureMask(w, b, mask, lim.saturatedLevel, o.hdr.minModulation);
+		/* Metered on each pixel's brightest channel: the colour (the reflectance) needs every
+		 * channel unclipped, and a red relic's red clips well before its luminance does. */
+		report.levels =
+			sl::measureMask(maxChannel(wc), maxChannel(bc), mask, lim.saturatedLevel, o.hdr.minModulation);
 		const sl::MeterStep ms = sl::meterStep(e, report.levels, lim);
 		if (ms.done)
 			break;
@@ -331,17 +355,23 @@ Status meterRelic(const ScanDevices &d, const sl::PatternSet &set, const std::ve
 	return {};
 }
 
-/* The other exposures of a view (the base's frames are in `frames`, its white in `colour`): the
- * bracketed frames at each, then the base locked again, and the frames fused per pixel. */
+/* The other exposures of a view (the base's frames, white and black are in v): the bracketed
+ * frames at each, then the base locked again, and the frames fused per pixel. Without a black
+ * index the colour is the fused white frames, each pixel scaled to the base exposure. With one
+ * (the reflectance), each pixel's white and black are those of the exposure its fusion chose,
+ * as captured, and v.signalScale the factor to the base's signal: a pixel too dark in the base
+ * gets its reflectance from the longer exposure's (white - black), its 8-bit steps and noise a
+ * quarter of the base's there, the same exposure its geometry is decoded from. */
 Status captureBrackets(const ScanDevices &d, const std::vector<sl::Image> &images, const std::vector<int> &bracketed,
-		       int white, const ExposureReport &report, int saturatedLevel, int64_t notBeforeNs, int64_t timeoutNs,
-		       std::vector<sl::Image> &frames, sl::Image &colour, int view)
+		       int white, int black, const ExposureReport &report, int saturatedLevel, int64_t notBeforeNs,
+		       int64_t timeoutNs, CapturedView &v)
 {
 	const sl::BracketPlan &plan = report.brackets;
-	std::vector<std::vector<sl::Image>> brackets(plan.exposures.size());
-	std::vector<sl::Image> colours(plan.exposures.size());
+	const size_t nb = plan.exposures.size();
+	std::vector<std::vector<sl::Image>> brackets(nb);
+	std::vector<sl::Image> colours(nb), blacks(nb);
 	drivers::Frame frame;
-	for (size_t b = 0; b < plan.exposures.size(); ++b) {
+	for (size_t b = 0; b < nb; ++b) {
 		if (b == plan.base)
 			continue;
 		if (Status st = lockExposure(d.camera, plan.exposures[b]); !st.ok())
@@ -349,25 +379,47 @@ Status captureBrackets(const ScanDevices &d, const std::vector<sl::Image> &image
 		brackets[b].resize(images.size());
 		for (int i : bracketed)
 			if (Status st = showAndGrab(d, images[static_cast<size_t>(i)], notBeforeNs, timeoutNs, frame,
-						    brackets[b][static_cast<size_t>(i)], i == white ? &colours[b] : nullptr,
-						    "view " + std::to_string(view) + " exposure " + std::to_string(b) +
+						    brackets[b][static_cast<size_t>(i)],
+						    i == white		     ? &colours[b]
+						    : black >= 0 && i == black ? &blacks[b]
+									       : nullptr,
+						    "view " + std::to_string(v.index) + " exposure " + std::to_string(b) +
 							    " pattern " + std::to_string(i));
 			    !st.ok())
 				return st;
 	}
 	if (Status st = lockExposure(d.camera, plan.exposures[plan.base]); !st.ok())
 		return st;
-	brackets[plan.base] = std::move(frames);
-	colours[plan.base] = std::move(colour);
+	brackets[plan.base] = std::move(v.frames);
+	colours[plan.base] = std::move(v.colour);
+	blacks[plan.base] = std::move(v.black);
+	/* Saturation per bracket on the white frame's brightest channel (a clipped red bends the
+	 * grey before the grey clips, its phase and its colour with it). */
+	std::vector<sl::Image> brightest(nb);
+	std::vector<const sl::Image *> sp;
+	for (size_t b = 0; b < nb; ++b) {
+		brightest[b] = maxChannel(colours[b]);
+		sp.push_back(&brightest[b]);
+	}
 	std::vector<uint8_t> choice;
-	sl::fuseBrackets(brackets, plan.base, white, saturatedLevel, frames, choice);
-	std::vector<const sl::Image *> cp;
+	sl::fuseBrackets(brackets, plan.base, white, saturatedLevel, sp, v.frames, choice);
+	std::vector<const sl::Image *> cp, bp;
 	std::vector<double> scale;
-	for (size_t b = 0; b < plan.exposures.size(); ++b) {
+	for (size_t b = 0; b < nb; ++b) {
 		cp.push_back(&colours[b]);
+		bp.push_back(&blacks[b]);
 		scale.push_back(plan.exposures[plan.base].scale() / plan.exposures[b].scale());
 	}
-	colour = sl::fuseColour(cp, choice, scale);
+	if (black < 0) {
+		v.colour = sl::fuseColour(cp, choice, scale);
+		return {};
+	}
+	const std::vector<double> asCaptured(nb, 1.0);
+	v.colour = sl::fuseColour(cp, choice, asCaptured);
+	v.black = sl::fuseColour(bp, choice, asCaptured);
+	v.signalScale.resize(choice.size());
+	for (size_t i = 0; i < choice.size(); ++i)
+		v.signalScale[i] = static_cast<float>(scale[std::min<size_t>(choice[i], nb - 1)]);
 	return {};
 }
 
@@ -604,18 +656,9 @@ ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSe
 		}
 		const auto tb = Clock::now();
 		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1) {
-			/* The reflectance is (white - black) of one exposure, the base's, whose black
-			 * frame the view keeps: the fused colour (white frames of several exposures,
-			 * scaled) would not match it. Its clipped pixels weigh 0 in the merge, where
-			 * other views see the point. */
-			sl::Image baseColour;
-			if (options.reflectance)
-				baseColour = v.colour;
-			captureStatus = captureBrackets(devices, images, bracketed, white, r.exposure,
+			captureStatus = captureBrackets(devices, images, bracketed, white, black, r.exposure,
 							options.exposureLimits.saturatedLevel, settledAt,
-							options.grabTimeoutNs, v.frames, v.colour, k);
-			if (options.reflectance && !baseColour.empty())
-				v.colour = std::move(baseColour);
+							options.grabTimeoutNs, v);
 		}
 		tm.bracketsMs += msSince(tb);
 		if (!captureStatus.ok()) {

@@ -147,7 +147,8 @@ TEST(Colour, TheAmphorasPlainZonesShowNoViewSeams)
 	ASSERT_GE(v[1].sectors, 170);
 	/* The white frame's colour is each view's lighting: 7.2 % here (2.65 % with 24 views). */
 	EXPECT_GT(v[0].peakToPeak, 0.02);
-	/* The reflectance: the target (0.39 % here, 0.32 % with 24 views). */
+	/* The reflectance: the issue's target, with the default capture (exposure metered, HDR auto:
+	 * 0.29 % here; 1.33 % when the metering read the grey and the fusion took clipped red). */
 	EXPECT_LE(v[1].peakToPeak, 0.005);
 	EXPECT_LE(v[1].sd, 0.002);
 }

@@ -165,6 +165,13 @@ std::vector<int> bracketFrames(const PatternSet &set)
 void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex,
     int saturatedLevel, std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx)
 {
+	fuseBrackets(brackets, base, whiteIndex, saturatedLevel, {}, fused, choice, guardPx);
+}
+
+void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex,
+    int saturatedLevel, const std::vector<const Image *> &saturationWhite, std::vector<Image> &fused,
+    std::vector<uint8_t> &choice, int guardPx)
+{
 	fused.clear();
 	choice.clear();
 	if (brackets.empty() || base >= brackets.size() || whiteIndex < 0
@@ -175,13 +182,22 @@ void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, 
 	for (const auto &b : brackets)
 		if (b.size() != nf || b[static_cast<size_t>(whiteIndex)].pixels() != n)
 			return;
+	if (!saturationWhite.empty()) {
+		if (saturationWhite.size() != nb)
+			return;
+		for (const Image *im : saturationWhite)
+			if (!im || im->channels != 1 || im->pixels() != n)
+				return;
+	}
 	/* Per exposure, the pixels near a saturated one (a square of guardPx, rows then columns).
 	 */
 	const int w = brackets[base][static_cast<size_t>(whiteIndex)].width,
 		  h = static_cast<int>(n) / std::max(w, 1);
 	std::vector<std::vector<uint8_t>> clipped(nb);
 	for (size_t b = 0; b < nb; ++b) {
-		const uint8_t *white = brackets[b][static_cast<size_t>(whiteIndex)].data.data();
+		const uint8_t *white = saturationWhite.empty()
+		    ? brackets[b][static_cast<size_t>(whiteIndex)].data.data()
+		    : saturationWhite[b]->data.data();
 		std::vector<uint8_t> rowPass(n, 0), &out = clipped[b];
 		out.assign(n, 0);
 		for (int y = 0; y < h; ++y)

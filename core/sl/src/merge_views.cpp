@@ -419,13 +419,47 @@ cloud::PointCloud VoxelMerger::averages() const
 	const bool weighted = m.colours && m.weighted;
 	if (weighted)
 		out.colorWeights.reserve(m.acc.size());
-	for (const Impl::Acc &a : m.acc) {
+	/* A voxel none of whose points has a usable colour (weight 0 in every one: grazing light, a
+	 * clipped channel, no normal) takes the weighted colour of the voxels within kFillVoxels of it
+	 * that have one: its own is a division by a clamped angle, too dark (on the amphora's plain
+	 * zones such voxels, of points an HDR bracket decodes at grazing light, made 0.53 % p-p of
+	 * luminance from sector to sector instead of 0.29 %). Without any, the plain average. */
+	constexpr int kFillVoxels = 2;
+	auto neighbourColour = [&](uint64_t k, Eigen::Vector3d &c) {
+		const int64_t kx = static_cast<int64_t>(k & 0x1FFFFF), ky = static_cast<int64_t>((k >> 21) & 0x1FFFFF),
+			      kz = static_cast<int64_t>((k >> 42) & 0x1FFFFF);
+		Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+		double w = 0.0;
+		for (int dz = -kFillVoxels; dz <= kFillVoxels; ++dz)
+			for (int dy = -kFillVoxels; dy <= kFillVoxels; ++dy)
+				for (int dx = -kFillVoxels; dx <= kFillVoxels; ++dx) {
+					const uint64_t nk = static_cast<uint64_t>(((kx + dx) & 0x1FFFFF) | (((ky + dy) & 0x1FFFFF) << 21) |
+										  (((kz + dz) & 0x1FFFFF) << 42));
+					const auto it = std::lower_bound(m.keys.begin(), m.keys.end(), nk);
+					if (it == m.keys.end() || *it != nk)
+						continue;
+					const Impl::Acc &b = m.acc[static_cast<size_t>(it - m.keys.begin())];
+					sum += b.rgbW.cast<double>();
+					w += b.w;
+				}
+		if (!(w > 0.0))
+			return false;
+		c = sum / w;
+		return true;
+	};
+	for (size_t v = 0; v < m.acc.size(); ++v) {
+		const Impl::Acc &a = m.acc[v];
 		out.points.push_back((a.sum / a.n).cast<float>());
 		if (weighted)
 			out.colorWeights.push_back(a.w);
 		if (m.colours) {
 			/* Weighted when the points had weights and some of them counted (else all alike). */
-			const Eigen::Vector3d c = weighted && a.w > 0.0f ? Eigen::Vector3d(a.rgbW.cast<double>() / a.w) : Eigen::Vector3d(a.rgb / a.n);
+			Eigen::Vector3d c = weighted && a.w > 0.0f ? Eigen::Vector3d(a.rgbW.cast<double>() / a.w) : Eigen::Vector3d(a.rgb / a.n);
+			if (weighted && !(a.w > 0.0f)) {
+				Eigen::Vector3d filled;
+				if (neighbourColour(m.keys[v], filled))
+					c = filled;
+			}
 			out.colors.push_back({static_cast<uint8_t>(std::lround(c.x())), static_cast<uint8_t>(std::lround(c.y())),
 					      static_cast<uint8_t>(std::lround(c.z()))});
 		}

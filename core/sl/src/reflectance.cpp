@@ -125,7 +125,8 @@ std::vector<Eigen::Vector3f> gridNormals(const TriangulateResult &view, const Ca
 }
 
 ReflectanceResult computeReflectance(const TriangulateResult &view, const Image &white,
-    const Image &black, const Calibration &calibration, int step, const ReflectanceOptions &o)
+    const Image &black, const Calibration &calibration, int step, const ReflectanceOptions &o,
+    const std::vector<float> &signalScale)
 {
 	ReflectanceResult r;
 	const CameraModel &cam = calibration.camera;
@@ -141,6 +142,11 @@ ReflectanceResult computeReflectance(const TriangulateResult &view, const Image 
 	if (view.pixel.size() != n) {
 		r.status = {StatusCode::InvalidArgument,
 		    "reflectance: the view has no pixel index per point"};
+		return r;
+	}
+	if (!signalScale.empty() && signalScale.size() != white.pixels()) {
+		r.status = {StatusCode::InvalidArgument,
+		    "reflectance: the signal scale must have one value per camera pixel"};
 		return r;
 	}
 	r.normal = gridNormals(view, cam, step, o);
@@ -161,8 +167,10 @@ ReflectanceResult computeReflectance(const TriangulateResult &view, const Image 
 		if (nrm.isZero()) {
 			/* No surface to divide the light out of: the white frame as it is, not
 			 * blended in. */
-			r.colour[i] = {static_cast<uint8_t>(wRaw.x()),
-			    static_cast<uint8_t>(wRaw.y()), static_cast<uint8_t>(wRaw.z())};
+			const float k = signalScale.empty() ? 1.0f : signalScale[view.pixel[i]];
+			const Eigen::Vector3f c = (wRaw * k).cwiseMin(255.0f);
+			r.colour[i] = {static_cast<uint8_t>(std::lround(c.x())),
+			    static_cast<uint8_t>(std::lround(c.y())), static_cast<uint8_t>(std::lround(c.z()))};
 			++r.withoutNormal;
 			continue;
 		}
@@ -181,6 +189,7 @@ ReflectanceResult computeReflectance(const TriangulateResult &view, const Image 
 		const double luminance
 		    = kLumR * signal.x() + kLumG * signal.y() + kLumB * signal.z();
 		double quality = std::clamp(luminance / o.goodSignalDn, 0.0, 1.0);
+		const double scale = signalScale.empty() ? 1.0 : signalScale[view.pixel[i]];
 		if (wRaw.maxCoeff() >= saturated) {
 			quality = 0.0;
 			++r.clipped;
@@ -190,8 +199,8 @@ ReflectanceResult computeReflectance(const TriangulateResult &view, const Image 
 		for (int c = 0; c < 3; ++c) {
 			/* Linear reflectance in DN at the reference, balanced, then through the
 			 * camera's response again so that the colour reads like its frames. */
-			const double v
-			    = std::clamp(signal[c] / irradiance * gain[c] / 255.0, 0.0, 1.0);
+			const double v = std::clamp(
+			    signal[c] * scale / irradiance * gain[c] / 255.0, 0.0, 1.0);
 			const double encoded = inverseGamma == 1.0 ? v : std::pow(v, inverseGamma);
 			r.colour[i][c] = static_cast<uint8_t>(std::lround(255.0 * encoded));
 		}

@@ -187,3 +187,43 @@ TEST(ExposurePlan, FusionTakesTheLongestUnclippedExposurePerPixel)
 	EXPECT_EQ(c.at(0, 0, 1), 20);
 	EXPECT_EQ(c.at(10, 2, 1), 30);
 }
+
+TEST(ExposurePlan, FusionTestsTheBrightestChannelForSaturation)
+{
+	sl::PatternSetOptions po;
+	po.projectorWidth = 64;
+	po.projectorHeight = 32;
+	const auto ps = sl::makePatternSet(po);
+	ASSERT_TRUE(ps.status.ok());
+	const sl::PatternSet &set = ps.set;
+	const int white = set.indexOf(sl::FrameKind::White);
+	const int w = 20, h = 5, nf = set.frameCount();
+	/* Long exposure (x4) first, then the base: long white 240 (grey, unclipped), base 60. */
+	std::vector<std::vector<sl::Image>> brackets(2, std::vector<sl::Image>(static_cast<size_t>(nf)));
+	for (int b = 0; b < 2; ++b)
+		for (int f = 0; f < nf; ++f)
+			brackets[static_cast<size_t>(b)][static_cast<size_t>(f)] = sl::Image(w, h, 1, 100);
+	brackets[0][static_cast<size_t>(white)] = sl::Image(w, h, 1, 240);
+	brackets[1][static_cast<size_t>(white)] = sl::Image(w, h, 1, 60);
+	/* The long white's brightest channel (a red relic's red) clips at (15, 3) where its grey does not. */
+	sl::Image longBrightest(w, h, 1, 245), baseBrightest(w, h, 1, 70);
+	longBrightest.data[3 * w + 15] = 255;
+	std::vector<sl::Image> fused;
+	std::vector<uint8_t> choice;
+	/* The grey alone: the long exposure everywhere. */
+	sl::fuseBrackets(brackets, 1, white, 250, fused, choice, 1);
+	for (uint8_t c : choice)
+		ASSERT_EQ(c, 0);
+	sl::fuseBrackets(brackets, 1, white, 250, {&longBrightest, &baseBrightest}, fused, choice, 1);
+	ASSERT_EQ(choice.size(), static_cast<size_t>(w * h));
+	for (int y = 0; y < h; ++y)
+		for (int x = 0; x < w; ++x) {
+			const bool nearClip = std::abs(x - 15) <= 1 && std::abs(y - 3) <= 1;
+			EXPECT_EQ(choice[static_cast<size_t>(y * w + x)], nearClip ? 1 : 0) << x << "," << y;
+		}
+	EXPECT_EQ(fused[static_cast<size_t>(white)].at(0, 0), 240);
+	EXPECT_EQ(fused[static_cast<size_t>(white)].at(15, 3), 60);
+	/* A wrong count of saturation images: no fusion. */
+	sl::fuseBrackets(brackets, 1, white, 250, {&longBrightest}, fused, choice, 1);
+	EXPECT_TRUE(fused.empty());
+}

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <cstdio>
 #include <fstream>
 #include <random>
@@ -465,3 +466,61 @@ TEST(Reflectance, WhiteBalanceUndoesACameraCastOnTheBoardsWhite)
 	EXPECT_NEAR(r.colour[mid][1], r.colour[mid][2], 2.0);
 }
 
+
+/* HDR: a pixel's white and black from a 4x longer exposure, with a signal scale of 1/4, give the
+ * base exposure's reflectance (to the frames' 8-bit steps, a quarter of the base's there). */
+TEST(Reflectance, ASignalScaleTakesABracketsFramesToTheBaseExposure)
+{
+	const sl::Calibration c = pinholeRig();
+	const Eigen::Vector3d albedo(0.62, 0.45, 0.33);
+	const double kBase = 0.2;
+	const Eigen::Vector3d tilted(std::sin(30.0 * kPi / 180.0), 0.0, -std::cos(30.0 * kPi / 180.0));
+	const SyntheticView s = castView(c.camera, planeCaster({0, 0, 380}, tilted));
+	sl::Image white, black;
+	renderLambertian(s, c, albedo, 4.0 * kBase, 0.04, white, black);
+	const std::vector<float> quarter(white.pixels(), 0.25f);
+	const sl::ReflectanceResult r = sl::computeReflectance(s.view, white, black, c, 1, {}, quarter);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const sl::ReflectanceResult unscaled = sl::computeReflectance(s.view, white, black, c, 1);
+	size_t n = 0;
+	for (size_t i = 0; i < s.view.cloud.size(); ++i) {
+		if (r.cosIncidence[i] < 0.3 || r.normal[i].isZero())
+			continue;
+		for (int ch = 0; ch < 3; ++ch) {
+			EXPECT_NEAR(r.colour[i][ch], 255.0 * kBase * albedo[ch], 1.5) << i << " " << ch;
+			EXPECT_NEAR(unscaled.colour[i][ch], std::min(255.0, 255.0 * 4.0 * kBase * albedo[ch]), 3.0);
+		}
+		++n;
+	}
+	EXPECT_GT(n, 1000u);
+	const sl::ReflectanceResult bad = sl::computeReflectance(s.view, white, black, c, 1, {}, {1.0f, 2.0f});
+	EXPECT_FALSE(bad.status.ok());
+}
+
+/* A voxel whose points all weigh 0 (grazing light, clipped) takes the weighted colour of the voxels
+ * within 2 of it that have one; farther from any, the plain average of its own. */
+TEST(Reflectance, VoxelMergerFillsAnUnweightedVoxelFromItsWeightedNeighbours)
+{
+	auto point = [](const Eigen::Vector3f &p, cloud::Rgb c, float w) {
+		cloud::PointCloud v;
+		v.points.push_back(p);
+		v.colors.push_back(c);
+		v.colorWeights.push_back(w);
+		return v;
+	};
+	sl::VoxelMerger m(1.0);
+	m.fold(point({10.5f, 20.5f, 30.5f}, {200, 100, 60}, 1.0f));
+	m.fold(point({12.5f, 20.5f, 30.5f}, {100, 50, 30}, 3.0f));
+	m.fold(point({11.5f, 21.5f, 30.5f}, {20, 10, 5}, 0.0f)); // beside both: (200 + 3 x 100) / 4
+	m.fold(point({14.5f, 20.5f, 30.5f}, {20, 10, 5}, 0.0f)); // 2 from the second only
+	m.fold(point({15.5f, 20.5f, 30.5f}, {20, 10, 5}, 0.0f)); // 3 away: its own
+	const cloud::PointCloud out = m.averages();
+	ASSERT_EQ(out.size(), 5u);
+	std::map<int, cloud::Rgb> byX;
+	for (size_t i = 0; i < out.size(); ++i)
+		byX[static_cast<int>(std::floor(out.points[i].x()))] = out.colors[i];
+	EXPECT_EQ(byX[11], (cloud::Rgb {125, 63, 38}));
+	EXPECT_EQ(byX[14], (cloud::Rgb {100, 50, 30}));
+	EXPECT_EQ(byX[15], (cloud::Rgb {20, 10, 5}));
+	EXPECT_EQ(byX[10], (cloud::Rgb {200, 100, 60}));
+}

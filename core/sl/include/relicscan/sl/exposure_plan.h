@@ -98,6 +98,13 @@ std::vector<int> bracketFrames(const PatternSet &set);
  * frame that was captured. choice gets the exposure index per pixel. */
 void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex,
     int saturatedLevel, std::vector<Image> &fused, std::vector<uint8_t> &choice, int guardPx = 4);
+/* The same with the saturation tested on saturationWhite[b] (grey, one per bracket, the frames'
+ * size; empty: the grey white frames): an RGB camera's white frame as its brightest channel per
+ * pixel, since a clipped channel bends the grey (a weighted sum of the channels) before the grey
+ * itself reaches saturation, and the colour with it. */
+void fuseBrackets(const std::vector<std::vector<Image>> &brackets, size_t base, int whiteIndex,
+    int saturatedLevel, const std::vector<const Image *> &saturationWhite, std::vector<Image> &fused,
+    std::vector<uint8_t> &choice, int guardPx = 4);
 
 /* A colour (or grey) image per exposure fused by choice, each pixel scaled to the base exposure
  * (scale[b] = base signal / bracket b's signal), so that the colours are those of one exposure. */

@@ -70,9 +70,10 @@ MergeResult mergeTurntableViews(std::vector<cloud::PointCloud> views, const Merg
  * outlier removal are left. Folding views v0, v1, ... gives exactly what voxelDownsample of their
  * concatenation gives (the same sums in the same order, the voxels sorted by their key). One
  * caller at a time. When every folded cloud has colour weights (PointCloud::colorWeights: the
- * reflectance's blending weights), a voxel's colour is their weighted mean (the plain mean when its
- * weights sum to 0) and averages() gives each voxel the sum of its weights; otherwise colours are
- * plain means, as before.
+ * reflectance's blending weights), a voxel's colour is their weighted mean and averages() gives
+ * each voxel the sum of its weights; a voxel whose weights sum to 0 (no point with a usable colour)
+ * takes the weighted colour of the voxels within 2 voxels of it, the plain mean of its own when
+ * none has weight. Otherwise colours are plain means, as before.
  */
 class VoxelMerger
 {

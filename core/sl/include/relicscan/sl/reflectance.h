@@ -88,10 +88,13 @@ struct ReflectanceResult {
 };
 
 /* The reflectance of each point of a view. white and black: the view's white and black frames as
- * captured, RGB or grey, camera size. */
+ * captured, RGB or grey, camera size. signalScale (HDR): per camera pixel, the factor that makes
+ * its (white - black) the base exposure's, where a pixel's white and black come from another
+ * bracket (empty: 1 everywhere). The exposure quality and the clipping are those of the frames
+ * as captured. */
 ReflectanceResult computeReflectance(const TriangulateResult &view, const Image &white,
     const Image &black, const Calibration &calibration, int step,
-    const ReflectanceOptions &options = {});
+    const ReflectanceOptions &options = {}, const std::vector<float> &signalScale = {});
 
 /* Puts a view's reflectance into its cloud: colours and colour weights (for VoxelMerger). */
 void applyReflectance(TriangulateResult &view, const ReflectanceResult &reflectance);
