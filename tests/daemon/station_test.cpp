@@ -204,6 +204,19 @@ TEST_F(StationInProcess, CalibrationOnDevicesByHandRecoversTheRigWithinItsBounds
 	const json s = st.status();
 	ASSERT_EQ(st.state(), station::StationState::Done) << s.dump();
 	ASSERT_TRUE(s["calibration"].value("present", false)) << s.dump();
+	/* Each pose's frames at one exposure, metered and locked (the latency's on the clear plate,
+	 * then each placement's on its board) and recorded: on the sim camera's own auto exposure the
+	 * levels drifted between the patterns (axis line 0.203 mm, plate point 0.323 mm). */
+	ASSERT_TRUE(s["calibration"].contains("exposure")) << s.dump();
+	const json &exposures = s["calibration"]["exposure"];
+	std::printf("by hand: exposures %s\n", exposures.dump().c_str());
+	ASSERT_EQ(exposures.size(), placements.size() + 1) << exposures.dump();
+	for (size_t k = 0; k < exposures.size(); ++k) {
+		EXPECT_EQ(exposures[k].value("placement", -1), static_cast<int>(k));
+		EXPECT_GT(exposures[k].value("exposure_us", 0.0), 0.0);
+		EXPECT_GT(exposures[k].value("white_p99", 0.0), 150.0) << exposures.dump();
+		EXPECT_LT(exposures[k].value("white_p99", 255.0), 250.0) << exposures.dump();
+	}
 
 	const sl::CalibrationReadResult got = sl::readCalibration(st.store().currentCalibration());
 	ASSERT_TRUE(got.status.ok()) << got.status.message();
