@@ -644,9 +644,13 @@ TEST_F(WebPage, ScanThenTurnTheDial)
 	const double fraction = static_cast<double>(differ) / before->grey.size();
 	std::printf("dial %.1f deg: %.1f %% of %zu samples differ by more than 8 grey levels (mean %.1f)\n",
 		    deg.get<double>(), 100 * fraction, before->grey.size(), sum / before->grey.size());
-	// Measured here: 45 deg moves 82 % of the samples by more than 8 levels; a quarter turn, nearly
-	// a symmetry of this scan, 12 % (holes and noise); the same render twice, 0.
-	EXPECT_GT(fraction, 0.3) << "the shown image did not change with the rotation";
+	// The image itself is not compared: it was (45 deg moved 82 % of the samples by more than 8
+	// levels), but what moved was each view's lighting, 90 deg apart, not the relic: since the
+	// colour is the surface's reflectance (issue 23) this plain relic shows the same image at
+	// every angle (1.5 % of the samples; its relief likewise). A relic painted around its
+	// circumference in the rig's scene would bring the check back. What is checked: a new render,
+	// at the dial's angle (above).
+	(void)fraction;
 
 	// One legend per image (issue 23 item 8): relief.png draws its own colour bar and scale bar
 	// in a strip under the image; the page's bar is not laid over it (it hid the colour bar's
