@@ -3,7 +3,7 @@
  * used fields, the label's text, and its QR code through OpenCV's encoder, our SVG sheet and
  * OpenCV's detector. */
 #include <fstream>
-#include <regex>
+#include <cstdio>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -253,21 +253,27 @@ TEST(FindRecord, TheLabelSheetsCodesReadBackAsTheirLabels)
 	const LabelSheet sheet = labelSheetSvg(labels);
 	ASSERT_TRUE(sheet.status.ok()) << sheet.status.message();
 	EXPECT_NE(sheet.svg.find("width=\"210.000mm\" height=\"297.000mm\""), std::string::npos);
-	const std::regex pathRe(R"re(<path fill="#000"[^>]* d="([^"]*)")re");
-	const std::regex rectRe(R"(M([0-9.]+) ([0-9.]+)h([0-9.]+)v[0-9.]+h-[0-9.]+z)");
+	/* The paths and their squares read by hand: std::regex recurses once a character, and a
+	 * label's path overflows the stack under ASan. */
 	int n = 0;
-	for (auto it = std::sregex_iterator(sheet.svg.begin(), sheet.svg.end(), pathRe);
-	     it != std::sregex_iterator(); ++it, ++n) {
-		const std::string d = (*it)[1];
+	const std::string pathTag = "<path fill=\"#000\"";
+	for (size_t at = sheet.svg.find(pathTag); at != std::string::npos; at = sheet.svg.find(pathTag, at + 1), ++n) {
+		const size_t tagEnd = sheet.svg.find('>', at);
+		const size_t dAt = sheet.svg.find(" d=\"", at);
+		ASSERT_TRUE(dAt != std::string::npos && dAt < tagEnd) << "a path without d";
+		const size_t dEnd = sheet.svg.find('"', dAt + 4);
+		const std::string d = sheet.svg.substr(dAt + 4, dEnd - dAt - 4);
 		constexpr double kPx = 12.0;
 		double minX = 1e9, minY = 1e9;
 		std::vector<std::array<double, 3>> rects;
-		for (auto r = std::sregex_iterator(d.begin(), d.end(), rectRe);
-		     r != std::sregex_iterator(); ++r) {
-			rects.push_back(
-			    {std::stod((*r)[1]), std::stod((*r)[2]), std::stod((*r)[3])});
-			minX = std::min(minX, rects.back()[0]);
-			minY = std::min(minY, rects.back()[1]);
+		/* Each module: "M<x> <y>h<w>v<w>h-<w>z". */
+		for (size_t m = d.find('M'); m != std::string::npos; m = d.find('M', m + 1)) {
+			double x = 0, y = 0, w = 0;
+			if (std::sscanf(d.c_str() + m, "M%lf %lfh%lf", &x, &y, &w) != 3)
+				continue;
+			rects.push_back({x, y, w});
+			minX = std::min(minX, x);
+			minY = std::min(minY, y);
 		}
 		ASSERT_FALSE(rects.empty());
 		const double module = rects[0][2];
