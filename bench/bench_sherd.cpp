@@ -10,7 +10,12 @@
 
 using namespace relicscan;
 
-static void BM_SherdAxis(benchmark::State &state)
+namespace
+{
+
+/* 80 deg x 60 mm of a jar's wall, both faces 6 mm apart and its breaks, 150,000 points, tilted,
+ * no normals given (they are estimated). */
+cloud::SherdSpec benchSherd()
 {
 	cloud::SherdSpec spec;
 	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
@@ -23,6 +28,14 @@ static void BM_SherdAxis(benchmark::State &state)
 	spec.normals = false;
 	spec.tiltDeg = 35;
 	spec.yawDeg = 20;
+	return spec;
+}
+
+} // namespace
+
+static void BM_SherdAxis(benchmark::State &state)
+{
+	cloud::SherdSpec spec = benchSherd();
 	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
 	for (auto _ : state) {
 		const unfold::SherdAxisResult r = unfold::estimateSherdAxis(s.cloud.points, {});
@@ -37,17 +50,7 @@ BENCHMARK(BM_SherdAxis)->Unit(benchmark::kMillisecond)->UseRealTime();
  * from its shape, its faces, the exterior's and the interior's developments, the images. */
 static void BM_Sherd(benchmark::State &state)
 {
-	cloud::SherdSpec spec;
-	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
-	spec.thicknessMm = 6;
-	spec.points = 150000;
-	spec.noiseMm = 0.02;
-	spec.normals = false;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
+	cloud::SherdSpec spec = benchSherd();
 	spec.relief
 	    = [](double th, double z) { return 0.3 * std::sin(th * 30.0) * std::cos(z / 5.0); };
 	const cloud::SyntheticSherd s = cloud::makeSherd(spec);

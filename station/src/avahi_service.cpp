@@ -1,41 +1,10 @@
 #include "avahi_service.h"
+#include "relicscan/common/xml_escape.h"
 
 #include "relicscan/common/atomic_dir.h"
 
 namespace relicscan::station
 {
-
-namespace
-{
-
-std::string xmlEscaped(const std::string &s)
-{
-	std::string out;
-	for (char c : s) {
-		switch (c) {
-		case '&':
-			out += "&amp;";
-			break;
-		case '<':
-			out += "&lt;";
-			break;
-		case '>':
-			out += "&gt;";
-			break;
-		case '"':
-			out += "&quot;";
-			break;
-		case '\'':
-			out += "&apos;";
-			break;
-		default:
-			out += c;
-		}
-	}
-	return out;
-}
-
-} // namespace
 
 std::string avahiServiceXml(const std::string &name, int port, bool tls)
 {
@@ -45,7 +14,7 @@ std::string avahiServiceXml(const std::string &name, int port, bool tls)
 	       "/etc/relicscan/station.toml); removed when it stops. -->\n"
 	       "<service-group>\n"
 	       "  <name>"
-	    + xmlEscaped(name)
+	    + xmlEscape(name)
 	    + "</name>\n"
 	      "  <service>\n"
 	      "    <type>"

@@ -1,4 +1,5 @@
 #include "find_record.h"
+#include "relicscan/common/xml_escape.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -97,29 +98,6 @@ int hexDigit(char c)
 	return -1;
 }
 
-std::string xmlEscape(std::string_view s)
-{
-	std::string out;
-	for (char c : s) {
-		switch (c) {
-		case '&':
-			out += "&amp;";
-			break;
-		case '<':
-			out += "&lt;";
-			break;
-		case '>':
-			out += "&gt;";
-			break;
-		case '"':
-			out += "&quot;";
-			break;
-		default:
-			out += (static_cast<unsigned char>(c) < 0x20) ? ' ' : c;
-		}
-	}
-	return out;
-}
 
 /* At most n code points of s, "..." when cut (the code carries the whole value). */
 std::string printable(std::string_view s, size_t n)

@@ -1,4 +1,5 @@
 #include "relicscan/unfold/profile_drawing.h"
+#include "relicscan/common/xml_escape.h"
 
 #include <algorithm>
 #include <cmath>
@@ -36,21 +37,6 @@ double niceLength(double maxMm)
 	return p;
 }
 
-std::string escapeXml(const std::string &s)
-{
-	std::string out;
-	for (char c : s) {
-		if (c == '&')
-			out += "&amp;";
-		else if (c == '<')
-			out += "&lt;";
-		else if (c == '>')
-			out += "&gt;";
-		else
-			out += c;
-	}
-	return out;
-}
 
 using Polyline = std::vector<Eigen::Vector2d>; // drawing mm (x right, y down)
 
@@ -183,7 +169,7 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	};
 	svg += "<text x=\"" + num(0.5 * out.widthMm) + "\" y=\"" + num(o.marginMm + 2.0)
 	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(title, 3.5)
-	    + "\" text-anchor=\"middle\">" + escapeXml(title) + "</text>\n";
+	    + "\" text-anchor=\"middle\">" + xmlEscape(title) + "</text>\n";
 	svg += "<g id=\"scale\">";
 	for (int k = 0; k * scaleDiv < scaleLen - 1e-9; k++)
 		svg += "<rect x=\"" + num(sbX + k * scaleDiv) + "\" y=\"" + num(sbY) + "\" width=\""
@@ -196,7 +182,7 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	    + fmt("%.0f mm", scaleLen) + "</text></g>\n";
 	svg += "<text id=\"note\" x=\"" + num(sbX) + "\" y=\"" + num(out.heightMm - 2.0)
 	    + "\" font-family=\"sans-serif\" font-size=\"" + fontFor(note, 2.5) + "\">"
-	    + escapeXml(note) + "</text>\n";
+	    + xmlEscape(note) + "</text>\n";
 	svg += "</svg>\n";
 
 	/* profile.png: the same geometry. A very large vessel is drawn coarser (at most 12000 px
