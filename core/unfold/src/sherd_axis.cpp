@@ -346,6 +346,144 @@ std::vector<uint8_t> wallFacePoints(const std::vector<Eigen::Vector3d> &p,
 	return face;
 }
 
+/* The level ends of a fragment about the axis (o, d): per end (the top and the bottom along the
+ * axis), the points within a band of each angle bin's farthest, when they lie in one plane
+ * within `flatMm` whose normal is within `gateDeg` of the axis. A rim's lip is a level circle; a
+ * break is not level, and a rough one not flat. */
+struct LevelEnd {
+	std::vector<size_t> points;
+	Eigen::Vector3d normal = Eigen::Vector3d::UnitZ(); // of its plane, along d
+	double scatterMm = 0.0; // about the plane
+	double tiltDeg = 0.0; // of the plane from d
+	double sdDeg = 0.0; // of the plane's normal
+	int bins = 0; // the angle bins it spans
+};
+
+std::vector<LevelEnd> findLevelEndsOnce(const std::vector<Eigen::Vector3d> &p,
+    const Eigen::Vector3d &o, const Eigen::Vector3d &d, double bandMm, double flatMm,
+    double gateDeg)
+{
+	std::vector<LevelEnd> out;
+	const size_t n = p.size();
+	const Eigen::Matrix3d R = alignedFrame(d);
+	std::vector<double> theta(n), h(n);
+	double sc = 0.0, ss = 0.0;
+	for (size_t k = 0; k < n; k++) {
+		const Eigen::Vector3d a = R * (p[k] - o);
+		theta[k] = std::atan2(a.y(), a.x());
+		h[k] = a.z();
+		sc += std::cos(theta[k]);
+		ss += std::sin(theta[k]);
+	}
+	const double mid = std::atan2(ss, sc);
+	double tMin = 1e9, tMax = -1e9;
+	for (size_t k = 0; k < n; k++) {
+		theta[k] = std::remainder(theta[k] - mid, 2.0 * M_PI);
+		tMin = std::min(tMin, theta[k]);
+		tMax = std::max(tMax, theta[k]);
+	}
+	/* Bins of about 2 degrees; the first and the last (the arc's broken ends) are left out. */
+	const int bins = std::clamp(static_cast<int>((tMax - tMin) / kDeg / 2.0), 4, 90);
+	auto binOf = [&](double t) {
+		return std::clamp(static_cast<int>((t - tMin) / std::max(tMax - tMin, 1e-9) * bins),
+		    0, bins - 1);
+	};
+	for (double sign : {1.0, -1.0}) {
+		std::vector<double> first(bins, -1e300), second(bins, -1e300);
+		for (size_t k = 0; k < n; k++) {
+			const int b = binOf(theta[k]);
+			const double v = sign * h[k];
+			if (v > first[b]) {
+				second[b] = first[b];
+				first[b] = v;
+			} else if (v > second[b])
+				second[b] = v;
+		}
+		std::vector<size_t> group;
+		int used = 0;
+		std::vector<uint8_t> hit(bins, 0);
+		for (size_t k = 0; k < n; k++) {
+			const int b = binOf(theta[k]);
+			if (b == 0 || b == bins - 1 || second[b] < -1e299
+			    || sign * h[k] < second[b] - bandMm)
+				continue;
+			group.push_back(k);
+			used += !hit[b];
+			hit[b] = 1;
+		}
+		if (used < std::max(4, (bins - 2) * 3 / 4) || group.size() < 12)
+			continue;
+		/* The plane through them, and their scatter about it. */
+		Eigen::Vector3d c = Eigen::Vector3d::Zero();
+		for (size_t k : group)
+			c += p[k];
+		c /= static_cast<double>(group.size());
+		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+		for (size_t k : group)
+			cov += (p[k] - c) * (p[k] - c).transpose();
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		Eigen::Vector3d normal = eig.eigenvectors().col(0);
+		if (normal.dot(d) < 0.0)
+			normal = -normal;
+		std::vector<double> dist;
+		for (size_t k : group)
+			dist.push_back(normal.dot(p[k] - c));
+		const double scatter = robustScale(dist);
+		const double tilt = std::acos(std::min(1.0, std::abs(normal.dot(d)))) / kDeg;
+		/* The plane must span the arc (not a line along it: its normal would be free). */
+		if (!(eig.eigenvalues()(1) > 25.0 * eig.eigenvalues()(0)) || scatter > flatMm
+		    || tilt > gateDeg)
+			continue;
+		/* The normal's sd: the plane's tilt about each of its axes, sigma / sqrt(sum of
+		 * squares), with the points of one bin counted as one (a lip's unevenness runs
+		 * along it). */
+		const double perBin = static_cast<double>(group.size()) / used;
+		const double var = scatter * scatter * perBin
+		    * (1.0 / std::max(eig.eigenvalues()(1), 1e-12)
+			+ 1.0 / std::max(eig.eigenvalues()(2), 1e-12));
+		LevelEnd e;
+		e.points = std::move(group);
+		e.normal = normal;
+		e.scatterMm = scatter;
+		e.tiltDeg = tilt;
+		e.sdDeg = std::sqrt(var) / kDeg;
+		e.bins = used;
+		out.push_back(std::move(e));
+	}
+	return out;
+}
+
+/* The level ends, chosen again about each one's own plane until the choice settles (about an
+ * axis tilted from the lip, a band of height takes one side of a thick lip's edge and the wall
+ * below it). */
+std::vector<LevelEnd> findLevelEnds(const std::vector<Eigen::Vector3d> &p, const Eigen::Vector3d &o,
+    const Eigen::Vector3d &d, double bandMm, double flatMm, double gateDeg)
+{
+	Eigen::Vector3d c = Eigen::Vector3d::Zero();
+	for (const auto &q : p)
+		c += q;
+	c /= static_cast<double>(std::max<size_t>(p.size(), 1));
+	auto side = [&](const LevelEnd &e) { return (p[e.points[0]] - c).dot(d) > 0.0; };
+	std::vector<LevelEnd> out;
+	for (LevelEnd cur : findLevelEndsOnce(p, o, d, bandMm, 1e9, gateDeg)) {
+		bool ok = true;
+		for (int it = 0; it < 3 && ok; it++) {
+			ok = false;
+			for (LevelEnd &again : findLevelEndsOnce(p, o, cur.normal, bandMm, 1e9, 90.0))
+				if (side(again) == side(cur)) {
+					again.tiltDeg
+					    = std::acos(std::min(1.0, std::abs(again.normal.dot(d)))) / kDeg;
+					cur = std::move(again);
+					ok = true;
+					break;
+				}
+		}
+		if (ok && cur.scatterMm <= flatMm && cur.tiltDeg <= gateDeg)
+			out.push_back(std::move(cur));
+	}
+	return out;
+}
+
 } // namespace
 
 LineComplexAxis fitLineComplexAxis(const std::vector<Eigen::Vector3d> &points,
@@ -424,128 +562,148 @@ LineComplexAxis fitLineComplexAxis(const std::vector<Eigen::Vector3d> &points,
 	return out;
 }
 
-SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
+namespace
+{
+
+const char *const kRefuse = "give it with --axis X,Y,Z,DX,DY,DZ";
+
+/* The sample of the fit: points (with a normal, when given), evenly through the cloud's order;
+ * without normals, each sample point's from the plane through the cloud's points within
+ * normalRadiusMm (a wide patch: the line complex needs normals good to a fraction of a degree,
+ * which a few neighbours' plane is not on a noisy scan). */
+struct Sample {
+	Status status;
+	std::vector<Eigen::Vector3d> p, n;
+};
+
+Sample sampleWithNormals(const std::vector<Eigen::Vector3f> &points,
     const std::vector<Eigen::Vector3f> &normals, const SherdAxisOptions &options)
 {
-	SherdAxisResult result;
-	auto logger = log::category("unfold");
+	Sample out;
 	if (!normals.empty() && normals.size() != points.size()) {
-		result.status = {StatusCode::InvalidArgument,
+		out.status = {StatusCode::InvalidArgument,
 		    "the fragment's axis needs one normal per point, or none"};
-		return result;
+		return out;
 	}
-	/* The sample: points (with a normal, when given), evenly through the cloud's order. */
 	std::vector<size_t> usable;
 	for (size_t i = 0; i < points.size(); i++)
 		if (points[i].allFinite() && (normals.empty() || normals[i].norm() > 0.5f))
 			usable.push_back(i);
 	if (usable.size() < 100) {
-		result.status = {StatusCode::TooFewPoints,
+		out.status = {StatusCode::TooFewPoints,
 		    "too few points to find the fragment's axis: " + std::to_string(usable.size())
 			+ " (at least 100 needed)"};
-		return result;
+		return out;
 	}
 	const size_t want = std::min(usable.size(), std::max<size_t>(options.samplePoints, 100));
-	std::vector<Eigen::Vector3d> p(want), nn(want);
+	out.p.resize(want);
+	out.n.resize(want);
 	for (size_t k = 0; k < want; k++) {
 		const size_t i = usable[k * usable.size() / want];
-		p[k] = points[i].cast<double>();
+		out.p[k] = points[i].cast<double>();
 		if (!normals.empty())
-			nn[k] = normals[i].cast<double>().normalized();
+			out.n[k] = normals[i].cast<double>().normalized();
 	}
-	/* Without normals: each sample point's from the plane through the cloud's points within
-	 * normalRadiusMm (a wide patch: the line complex needs normals good to a fraction of a
-	 * degree, which a few neighbours' plane is not on a noisy scan). */
-	if (normals.empty()) {
-		/* Over at most kTreePoints of the cloud: enough neighbours within the radius for a
-		 * plane, and the tree and its searches stay cheap on a dense scan. */
-		constexpr size_t kTreePoints = 40000;
-		const size_t treeSize = std::min(usable.size(), kTreePoints);
-		pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-		cloud->resize(treeSize);
-		for (size_t k = 0; k < treeSize; k++) {
-			const Eigen::Vector3f &q = points[usable[k * usable.size() / treeSize]];
-			(*cloud)[k] = pcl::PointXYZ(q.x(), q.y(), q.z());
-		}
-		pcl::KdTreeFLANN<pcl::PointXYZ> tree;
-		tree.setInputCloud(cloud);
-		std::vector<int> idx;
-		std::vector<float> dist;
-		for (size_t k = 0; k < want; k++) {
-			nn[k].setZero();
-			const pcl::PointXYZ q(static_cast<float>(p[k].x()),
-			    static_cast<float>(p[k].y()), static_cast<float>(p[k].z()));
-			if (tree.radiusSearch(
-				q, static_cast<float>(options.normalRadiusMm), idx, dist, 2000)
-			    < 6)
-				continue;
-			Eigen::Vector3d c = Eigen::Vector3d::Zero();
-			for (int j : idx)
-				c += (*cloud)[j].getVector3fMap().cast<double>();
-			c /= static_cast<double>(idx.size());
-			Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-			for (int j : idx) {
-				const Eigen::Vector3d v
-				    = (*cloud)[j].getVector3fMap().cast<double>() - c;
-				cov += v * v.transpose();
-			}
-			Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-			nn[k] = eig.eigenvectors().col(0).normalized();
-		}
+	if (!normals.empty())
+		return out;
+	/* Over at most kTreePoints of the cloud: enough neighbours within the radius for a plane,
+	 * and the tree and its searches stay cheap on a dense scan. */
+	constexpr size_t kTreePoints = 40000;
+	const size_t treeSize = std::min(usable.size(), kTreePoints);
+	pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+	cloud->resize(treeSize);
+	for (size_t k = 0; k < treeSize; k++) {
+		const Eigen::Vector3f &q = points[usable[k * usable.size() / treeSize]];
+		(*cloud)[k] = pcl::PointXYZ(q.x(), q.y(), q.z());
 	}
-	result.pointsUsed = want;
-	const std::string refuse = "give it with --axis X,Y,Z,DX,DY,DZ";
-
-	/* 1. The line complex of the normals of the faces (a break's normals do not meet the axis:
-	 * a broken end's run along the section's tangent). */
-	const std::vector<uint8_t> onFace = wallFacePoints(p, nn, 6.0, 0.7);
-	std::vector<double> lcWeights(want);
-	for (size_t k = 0; k < want; k++)
-		lcWeights[k] = onFace[k];
-	const LineComplexAxis lc = fitLineComplexAxis(p, nn, lcWeights);
-	if (!lc.ok) {
-		result.status = {StatusCode::NotRotational,
-		    "the fragment's axis is not determined: its normals are all parallel (a flat "
-		    "piece); "
-			+ refuse};
-		return result;
-	}
-	result.pitchMm = lc.pitchMm;
-
-	/* 2. The axis with each face's profile, the faces told about the axis at hand (twice). */
-	std::vector<uint8_t> face(want, 0);
-	std::vector<Eigen::Vector3f> pf(want), nf(want);
+	pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+	tree.setInputCloud(cloud);
+	std::vector<int> idx;
+	std::vector<float> dist;
 	for (size_t k = 0; k < want; k++) {
-		pf[k] = p[k].cast<float>();
-		nf[k] = nn[k].cast<float>();
+		out.n[k].setZero();
+		const pcl::PointXYZ q(static_cast<float>(out.p[k].x()),
+		    static_cast<float>(out.p[k].y()), static_cast<float>(out.p[k].z()));
+		if (tree.radiusSearch(q, static_cast<float>(options.normalRadiusMm), idx, dist, 2000)
+		    < 6)
+			continue;
+		Eigen::Vector3d c = Eigen::Vector3d::Zero();
+		for (int j : idx)
+			c += (*cloud)[j].getVector3fMap().cast<double>();
+		c /= static_cast<double>(idx.size());
+		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+		for (int j : idx) {
+			const Eigen::Vector3d v = (*cloud)[j].getVector3fMap().cast<double>() - c;
+			cov += v * v.transpose();
+		}
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		out.n[k] = eig.eigenvectors().col(0).normalized();
 	}
-	std::vector<double> base(want, 1.0);
-	ProfileFit fit(p, face, std::max(1, options.profileSpans));
-	/* Rounds of: the faces about the axis at hand, then the axis with their profiles. Returns
-	 * the robust scatter and the share of the points on a face. */
-	auto refineFrom = [&](Eigen::Vector3d &o, Eigen::Vector3d &d, int rounds, int iterations,
-			      size_t every) {
+	return out;
+}
+
+/* Rounds of: the faces about the axis at hand, then the axis with their profiles. */
+class FaceRefiner
+{
+    public:
+	FaceRefiner(const std::vector<Eigen::Vector3d> &p, const std::vector<Eigen::Vector3d> &n,
+	    int spans)
+	    : face(p.size(), 0)
+	    , fit(p, face, spans)
+	    , pf_(p.size())
+	    , nf_(p.size())
+	    , base_(p.size(), 1.0)
+	{
+		for (size_t k = 0; k < p.size(); k++) {
+			pf_[k] = p[k].cast<float>();
+			nf_[k] = n[k].cast<float>();
+		}
+	}
+
+	/* Refines (o, d) on every `every`-th point; returns the robust scatter and the share of
+	 * the points on a face. */
+	std::pair<double, double> refineFrom(
+	    Eigen::Vector3d &o, Eigen::Vector3d &d, int rounds, int iterations, size_t every)
+	{
 		size_t onFaces = 0;
 		for (int round = 0; round < rounds; round++) {
-			const FaceResult faces = classifyFaces(pf, nf, o, d);
+			const FaceResult faces = classifyFaces(pf_, nf_, o, d);
 			onFaces = 0;
-			for (size_t k = 0; k < want; k++) {
+			for (size_t k = 0; k < face.size(); k++) {
 				face[k] = faces.face[k] == static_cast<uint8_t>(Face::Break)
 				    ? 2
 				    : faces.face[k];
-				base[k] = face[k] == 2 || k % every != 0 ? 0.0 : 1.0;
+				base_[k] = face[k] == 2 || k % every != 0 ? 0.0 : 1.0;
 				onFaces += face[k] != 2;
 			}
 			fit.origin = o;
 			fit.direction = d;
-			fit.refine(iterations, base);
+			fit.refine(iterations, base_);
 			o = fit.origin;
 			d = fit.direction;
 		}
-		return std::make_pair(fit.scale, static_cast<double>(onFaces) / want);
-	};
-	/* The candidates from the line complex, each refined a little; the one whose profiles fit
-	 * best (among those that keep most points on the faces) is refined to the end. */
+		return {fit.scale, static_cast<double>(onFaces) / std::max<size_t>(face.size(), 1)};
+	}
+
+	std::vector<uint8_t> face; // 0 exterior, 1 interior, 2 break (declared before fit, which refers to it)
+	ProfileFit fit;
+
+    private:
+	std::vector<Eigen::Vector3f> pf_, nf_;
+	std::vector<double> base_;
+};
+
+/* A candidate axis after a short refinement. */
+struct Screened {
+	Eigen::Vector3d o, d;
+	double scale, share, radius;
+};
+
+/* The line complex's candidates, each refined a little on a quarter of the sample. */
+std::vector<Screened> screenCandidates(
+    const LineComplexAxis &lc, const std::vector<Eigen::Vector3d> &p, FaceRefiner &refiner)
+{
+	auto logger = log::category("unfold");
 	std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> starts
 	    = {{lc.point, lc.direction}};
 	for (const auto &cand : lc.candidates) {
@@ -557,67 +715,320 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 		if (!same && cand.first.allFinite() && cand.second.allFinite())
 			starts.push_back(cand);
 	}
-	struct Screened {
-		Eigen::Vector3d o, d;
-		double scale, share, radius;
-	};
-	/* The median distance of the face points from an axis. */
-	auto radiusAbout = [&](const Eigen::Vector3d &o, const Eigen::Vector3d &d) {
-		std::vector<double> r;
-		for (size_t k = 0; k < want; k++)
-			if (face[k] != 2)
-				r.push_back((p[k] - o - (p[k] - o).dot(d) * d).norm());
-		return r.empty() ? 0.0 : median(r);
-	};
 	std::vector<Screened> screened;
 	for (auto st : starts) {
-		const auto [scale, share]
-		    = refineFrom(st.first, st.second, 2, 8, 4); // on a quarter of the sample
-		const double radius = radiusAbout(st.first, st.second.normalized());
+		const auto [scale, share] = refiner.refineFrom(st.first, st.second, 2, 8, 4);
+		/* The median distance of the face points from the axis. */
+		const Eigen::Vector3d d = st.second.normalized();
+		std::vector<double> r;
+		for (size_t k = 0; k < p.size(); k++)
+			if (refiner.face[k] != 2)
+				r.push_back((p[k] - st.first - (p[k] - st.first).dot(d) * d).norm());
+		const double radius = r.empty() ? 0.0 : median(r);
 		screened.push_back({st.first, st.second, scale, share, radius});
 		logger->debug("fragment axis candidate: scatter {:.3f} mm, {:.0f} % on faces, "
 			      "radius {:.0f} mm, rms {:.5f}",
 		    scale, 100.0 * share, radius,
-		    std::sqrt(fit.lastCost / std::max<size_t>(fit.lastCount, 1)));
+		    std::sqrt(refiner.fit.lastCost / std::max<size_t>(refiner.fit.lastCount, 1)));
 	}
-	/* A cylinder is also the limit of surfaces of revolution about an axis far across it: an
-	 * axis farther than any vessel's is no candidate. */
+	return screened;
+}
+
+/* Of the screened candidates within maxRadiusMm (a cylinder is also the limit of surfaces of
+ * revolution about an axis far across it), the one whose profiles fit best among those that
+ * keep most points on the faces; -1 when none. */
+int pickCandidate(const std::vector<Screened> &screened, double maxRadiusMm)
+{
 	double bestShare = 0.0;
 	for (const auto &sc : screened)
-		if (sc.radius <= options.maxRadiusMm)
+		if (sc.radius <= maxRadiusMm)
 			bestShare = std::max(bestShare, sc.share);
 	int pick = -1;
 	for (size_t k = 0; k < screened.size(); k++)
-		if (screened[k].radius <= options.maxRadiusMm
-		    && screened[k].share >= 0.8 * bestShare
+		if (screened[k].radius <= maxRadiusMm && screened[k].share >= 0.8 * bestShare
 		    && (pick < 0 || screened[k].scale < screened[pick].scale))
 			pick = static_cast<int>(k);
-	if (pick < 0) {
-		result.status = {StatusCode::NotRotational,
-		    "the fragment's axis is not determined: every axis its shape allows lies "
-		    "farther than "
-			+ std::to_string(static_cast<int>(options.maxRadiusMm))
-			+ " mm from it (a flat piece); " + refuse};
-		return result;
-	}
-	Eigen::Vector3d o = screened[pick].o, d = screened[pick].d;
-	refineFrom(o, d, 2, 12, 1);
-	/* Other candidates that fit as well (within kTie of the scatter) but end elsewhere: the
-	 * shape does not choose between them (a valley of the fit, or a patch whose two curvatures
-	 * two axes explain), so the axis is known no better than their distance. */
+	return pick;
+}
+
+/* Other candidates that fit as well (within 5 % of the scatter) but end elsewhere: the shape
+ * does not choose between them (a valley of the fit, or a patch whose two curvatures two axes
+ * explain), so the axis is known no better than their distance (degrees, mm). */
+std::pair<double, double> tieSpread(const std::vector<Screened> &screened, int pick,
+    const Eigen::Vector3d &o, const Eigen::Vector3d &dIn, double maxRadiusMm)
+{
 	constexpr double kTie = 0.05;
+	const Eigen::Vector3d d = dIn.normalized();
+	double bestShare = 0.0;
+	for (const auto &sc : screened)
+		if (sc.radius <= maxRadiusMm)
+			bestShare = std::max(bestShare, sc.share);
 	double spreadDeg = 0.0, spreadMm = 0.0;
 	for (size_t k = 0; k < screened.size(); k++) {
-		if (static_cast<int>(k) == pick || screened[k].radius > options.maxRadiusMm
+		if (static_cast<int>(k) == pick || screened[k].radius > maxRadiusMm
 		    || screened[k].share < 0.8 * bestShare
 		    || screened[k].scale > (1.0 + kTie) * screened[pick].scale)
 			continue;
 		const Eigen::Vector3d dk = screened[k].d.normalized();
-		spreadDeg = std::max(
-		    spreadDeg, std::acos(std::min(1.0, std::abs(dk.dot(d.normalized())))) / kDeg);
-		const Eigen::Vector3d a = pointInPlane(screened[k].o, dk, o, d.normalized()) - o;
-		spreadMm = std::max(spreadMm, (a - a.dot(d.normalized()) * d.normalized()).norm());
+		spreadDeg = std::max(spreadDeg, std::acos(std::min(1.0, std::abs(dk.dot(d)))) / kDeg);
+		const Eigen::Vector3d a = pointInPlane(screened[k].o, dk, o, d) - o;
+		spreadMm = std::max(spreadMm, (a - a.dot(d) * d).norm());
 	}
+	return {spreadDeg, spreadMm};
+}
+
+/* The direction's sd by the fit's own covariance, s^2 (J^T J)^-1 at the solution. */
+double covarianceSdDeg(const ProfileFit &fit)
+{
+	if (fit.lastCount <= 8)
+		return 0.0;
+	const double s2 = fit.lastCost / static_cast<double>(fit.lastCount - 4);
+	const Eigen::Matrix4d cov
+	    = s2 * (fit.lastJtJ + 1e-12 * Eigen::Matrix4d::Identity()).inverse();
+	return std::sqrt(std::max(0.0, cov(0, 0) + cov(1, 1))) / kDeg;
+}
+
+/* 2b. A level end (a rim's lip, a horizontal circle) gives the direction where the profile
+ * alone leaves it in a long valley (a bowl's rim is near a sphere's piece: there the profile's
+ * fit strays along the valley's floor by degrees): when the lip's plane is flat and known
+ * better than the profile's axis (profileSdDeg), the axis takes its normal and the profile gives
+ * its place. Kept when the profile fits about as well about it. Returns the direction's sd, or
+ * -1 when no level end is used (o, d as they were). A lip over a narrow arc is no help: its plane
+ * tilts about the chord on the lever of the arc's sagitta. */
+double holdByLevelEnds(const std::vector<Eigen::Vector3d> &p, FaceRefiner &refiner,
+    Eigen::Vector3d &o, Eigen::Vector3d &d, double profileSdDeg, const SherdAxisOptions &options,
+    int &used)
+{
+	auto logger = log::category("unfold");
+	ProfileFit &fit = refiner.fit;
+	const double band = std::max(0.05, 2.0 * fit.scale);
+	const double flat = std::max(0.3, 3.0 * fit.scale);
+	std::vector<LevelEnd> ends;
+	for (LevelEnd &e : findLevelEnds(p, o, d, band, flat, options.lipGateDeg))
+		if (e.sdDeg <= options.lipMaxSdDeg)
+			ends.push_back(std::move(e));
+	/* Two ends that disagree: the better determined one alone. */
+	if (ends.size() == 2
+	    && std::acos(std::min(1.0, ends[0].normal.dot(ends[1].normal))) / kDeg
+		> 3.0 * std::hypot(ends[0].sdDeg, ends[1].sdDeg) + 0.1)
+		ends.erase(ends.begin() + (ends[0].sdDeg <= ends[1].sdDeg ? 1 : 0));
+	if (ends.empty())
+		return -1.0;
+	Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+	double info = 0.0;
+	for (const LevelEnd &e : ends) {
+		const double w = 1.0 / std::max(e.sdDeg * e.sdDeg, 1e-12);
+		sum += w * e.normal;
+		info += w;
+	}
+	const double lipSdDeg = 1.0 / std::sqrt(info);
+	if (!(lipSdDeg < profileSdDeg)) {
+		logger->debug("fragment axis: {} level end(s), sd {:.3f} deg, not used: the profile's "
+			      "axis is known to {:.3f} deg",
+		    ends.size(), lipSdDeg, profileSdDeg);
+		return -1.0;
+	}
+	const Eigen::Vector3d o0 = o, d0 = d;
+	const double scale0 = fit.scale;
+	/* The axis keeps its point at the fragment's middle as it turns. */
+	Eigen::Vector3d g = Eigen::Vector3d::Zero();
+	for (const auto &q : p)
+		g += q;
+	g /= static_cast<double>(std::max<size_t>(p.size(), 1));
+	o = pointInPlane(o, d, g, d);
+	d = sum.normalized();
+	fit.positionOnly = true;
+	refiner.refineFrom(o, d, 2, 12, 1);
+	const bool kept = fit.scale <= 1.25 * scale0;
+	logger->debug("fragment axis: {} level end(s), tilt {:.2f} deg, scatter {:.3f} mm, sd {:.3f} "
+		      "deg; {} (profile scatter {:.3f} to {:.3f} mm)",
+	    ends.size(), ends[0].tiltDeg, ends[0].scatterMm, lipSdDeg, kept ? "used" : "not used",
+	    scale0, fit.scale);
+	if (kept) {
+		used = static_cast<int>(ends.size());
+		return lipSdDeg;
+	}
+	fit.positionOnly = false;
+	o = o0;
+	d = d0;
+	refiner.refineFrom(o, d, 1, 12, 1);
+	return -1.0;
+}
+
+/* The points' angles about the axis (from the fragment's middle direction, so that its arc does
+ * not wrap) and heights along it, from `mid`. */
+struct AxisCoordinates {
+	std::vector<double> theta, z;
+	double tMin = 1e9, tMax = -1e9, zMin = 1e300, zMax = -1e300;
+	double arcDeg = 0.0; // the degree bins the points cover
+};
+
+AxisCoordinates axisCoordinates(
+    const std::vector<Eigen::Vector3d> &p, const Eigen::Vector3d &mid, const Eigen::Vector3d &d)
+{
+	AxisCoordinates c;
+	const size_t n = p.size();
+	const Eigen::Matrix3d R = alignedFrame(d);
+	c.theta.resize(n);
+	c.z.resize(n);
+	double sc = 0.0, ss = 0.0;
+	for (size_t k = 0; k < n; k++) {
+		const Eigen::Vector3d a = R * (p[k] - mid);
+		c.theta[k] = std::atan2(a.y(), a.x());
+		c.z[k] = a.z();
+		sc += std::cos(c.theta[k]);
+		ss += std::sin(c.theta[k]);
+	}
+	const double thetaMid = std::atan2(ss, sc);
+	std::vector<uint8_t> bins(360, 0);
+	for (size_t k = 0; k < n; k++) {
+		c.theta[k] = std::remainder(c.theta[k] - thetaMid, 2.0 * M_PI);
+		c.tMin = std::min(c.tMin, c.theta[k]);
+		c.tMax = std::max(c.tMax, c.theta[k]);
+		c.zMin = std::min(c.zMin, c.z[k]);
+		c.zMax = std::max(c.zMax, c.z[k]);
+		bins[std::clamp(static_cast<int>((c.theta[k] + M_PI) / (2.0 * M_PI) * 360.0), 0, 359)]
+		    = 1;
+	}
+	c.arcDeg = std::count(bins.begin(), bins.end(), 1);
+	return c;
+}
+
+/* 3. The standard deviations by a bootstrap over 5 x 5 blocks of the surface (their residuals are
+ * correlated within, as a decoration's are): (degrees, mm at mid). */
+std::pair<double, double> bootstrapSd(const std::vector<Eigen::Vector3d> &p,
+    const std::vector<uint8_t> &face, const AxisCoordinates &c, const Eigen::Vector3d &mid,
+    const Eigen::Vector3d &d, bool positionOnly, const SherdAxisOptions &options)
+{
+	constexpr int kBlocks = 5;
+	const size_t n = p.size();
+	std::vector<int> block(n);
+	for (size_t k = 0; k < n; k++) {
+		const int bt = std::clamp(
+		    static_cast<int>((c.theta[k] - c.tMin) / std::max(c.tMax - c.tMin, 1e-9) * kBlocks),
+		    0, kBlocks - 1);
+		const int bz = std::clamp(
+		    static_cast<int>((c.z[k] - c.zMin) / std::max(c.zMax - c.zMin, 1e-9) * kBlocks), 0,
+		    kBlocks - 1);
+		block[k] = bz * kBlocks + bt;
+	}
+	std::mt19937 rng(options.seed);
+	std::uniform_int_distribution<int> pick(0, kBlocks * kBlocks - 1);
+	std::vector<Eigen::Vector3d> dirs, mids;
+	for (int b = 0; b < options.bootstrap; b++) {
+		std::vector<double> times(kBlocks * kBlocks, 0.0);
+		for (int k = 0; k < kBlocks * kBlocks; k++)
+			times[pick(rng)] += 1.0;
+		std::vector<double> w(n);
+		for (size_t k = 0; k < n; k++)
+			w[k] = face[k] == 2 ? 0.0 : times[block[k]];
+		ProfileFit rep(p, face, std::max(1, options.profileSpans));
+		rep.positionOnly = positionOnly;
+		/* Each replicate starts a few degrees off, so that where the fit has a long valley (a
+		 * flat piece) the replicates spread along it instead of staying put. */
+		std::normal_distribution<double> jitter(0.0, 1.0);
+		rep.origin = mid;
+		rep.direction = d;
+		rep.apply(Eigen::Vector4d(options.jitterDeg * kDeg * jitter(rng),
+		    options.jitterDeg * kDeg * jitter(rng), 0.25 * options.jitterDeg * jitter(rng),
+		    0.25 * options.jitterDeg * jitter(rng)));
+		rep.refine(8, w);
+		Eigen::Vector3d db = rep.direction;
+		if (db.dot(d) < 0.0)
+			db = -db;
+		dirs.push_back(db);
+		mids.push_back(pointInPlane(rep.origin, db, mid, d));
+	}
+	double a2 = 0.0, m2 = 0.0;
+	for (size_t b = 0; b < dirs.size(); b++) {
+		const double ang = std::acos(std::min(1.0, dirs[b].dot(d)));
+		a2 += ang * ang;
+		const Eigen::Vector3d off = mids[b] - mid;
+		m2 += (off - off.dot(d) * d).squaredNorm();
+	}
+	if (dirs.empty())
+		return {0.0, 0.0};
+	return {std::sqrt(a2 / dirs.size()) / kDeg, std::sqrt(m2 / dirs.size())};
+}
+
+/* The refusal when the shape does not determine the axis: a piece this flat around has no
+ * curvature to tell its axis by (a 40 mm piece of a jar 700 mm across landed 2 to 22 degrees off,
+ * each time with a small sd), or the sds exceed the limits. */
+Status refusal(const SherdAxisResult &r, const SherdAxisOptions &options)
+{
+	char buf[320];
+	if (r.arcDeg < options.minArcDeg) {
+		std::snprintf(buf, sizeof(buf),
+		    "the fragment's axis is not determined by its shape: it covers only %.0f degrees "
+		    "around the best axis (%.0f mm across, at least %.0f degrees needed): it is too "
+		    "flat for one; %s",
+		    r.arcDeg, 2.0 * r.meanRadiusMm, options.minArcDeg, kRefuse);
+		return {StatusCode::NotRotational, buf};
+	}
+	if (!(r.sdDeg <= options.maxSdDeg)
+	    || !(r.sdMm <= options.maxSdShare * std::max(r.meanRadiusMm, 1.0))) {
+		std::snprintf(buf, sizeof(buf),
+		    "the fragment's axis is not determined by its shape (sd %.1f deg, %.1f mm at its "
+		    "middle): it is too small or too flat for one; %s",
+		    r.sdDeg, r.sdMm, kRefuse);
+		return {StatusCode::NotRotational, buf};
+	}
+	return {};
+}
+
+} // namespace
+
+SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
+    const std::vector<Eigen::Vector3f> &normals, const SherdAxisOptions &options)
+{
+	SherdAxisResult result;
+	auto logger = log::category("unfold");
+	const Sample sample = sampleWithNormals(points, normals, options);
+	if (!sample.status.ok()) {
+		result.status = sample.status;
+		return result;
+	}
+	const std::vector<Eigen::Vector3d> &p = sample.p, &nn = sample.n;
+	const size_t want = p.size();
+	result.pointsUsed = want;
+
+	/* 1. The line complex of the normals of the faces (a break's normals do not meet the axis:
+	 * a broken end's run along the section's tangent). */
+	const std::vector<uint8_t> onFace = wallFacePoints(p, nn, 6.0, 0.7);
+	const std::vector<double> lcWeights(onFace.begin(), onFace.end());
+	const LineComplexAxis lc = fitLineComplexAxis(p, nn, lcWeights);
+	if (!lc.ok) {
+		result.status = {StatusCode::NotRotational,
+		    std::string("the fragment's axis is not determined: its normals are all parallel "
+				"(a flat piece); ")
+			+ kRefuse};
+		return result;
+	}
+	result.pitchMm = lc.pitchMm;
+
+	/* 2. The axis with each face's profile: the candidates from the line complex, each refined
+	 * a little; the best refined to the end. */
+	FaceRefiner refiner(p, nn, std::max(1, options.profileSpans));
+	ProfileFit &fit = refiner.fit;
+	const std::vector<Screened> screened = screenCandidates(lc, p, refiner);
+	const int pick = pickCandidate(screened, options.maxRadiusMm);
+	if (pick < 0) {
+		result.status = {StatusCode::NotRotational,
+		    "the fragment's axis is not determined: every axis its shape allows lies farther "
+		    "than "
+			+ std::to_string(static_cast<int>(options.maxRadiusMm))
+			+ " mm from it (a flat piece); " + kRefuse};
+		return result;
+	}
+	Eigen::Vector3d o = screened[pick].o, d = screened[pick].d;
+	refiner.refineFrom(o, d, 2, 12, 1);
+	auto [spreadDeg, spreadMm] = tieSpread(screened, pick, o, d, options.maxRadiusMm);
+	const double lipSdDeg = holdByLevelEnds(p, refiner, o, d,
+	    std::max(covarianceSdDeg(fit), 0.5 * spreadDeg), options, result.levelEnds);
+	const bool lipUsed = lipSdDeg >= 0.0;
+	/* With a level end the direction is the lip's: no candidate ties with it. */
+	if (lipUsed)
+		spreadDeg = spreadMm = 0.0;
 	if (d.z() < 0.0)
 		d = -d;
 	Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
@@ -630,132 +1041,40 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	result.residualMm = fit.scale;
 	result.initialErrorDeg = std::acos(std::min(1.0, std::abs(lc.direction.dot(d)))) / kDeg;
 
-	/* The arc, the mean radius and the blocks of the bootstrap in the axis' frame. */
-	const Eigen::Matrix3d R = alignedFrame(d);
-	std::vector<double> theta(want), z(want), radius;
-	for (size_t k = 0; k < want; k++) {
-		const Eigen::Vector3d a = R * (p[k] - mid);
-		theta[k] = std::atan2(a.y(), a.x());
-		z[k] = a.z();
-		if (face[k] == 0)
-			radius.push_back(std::hypot(a.x(), a.y()));
-	}
+	/* The arc and the mean radius in the axis' frame. */
+	const AxisCoordinates coords = axisCoordinates(p, mid, d);
+	std::vector<double> radius;
+	for (size_t k = 0; k < want; k++)
+		if (refiner.face[k] == 0) {
+			const Eigen::Vector3d a = p[k] - mid;
+			radius.push_back((a - a.dot(d) * d).norm());
+		}
 	result.meanRadiusMm = radius.empty() ? 0.0 : median(radius);
-	/* Angles about the fragment's middle direction, so that its arc does not wrap. */
-	double sc = 0.0, ss = 0.0;
-	for (double t : theta) {
-		sc += std::cos(t);
-		ss += std::sin(t);
-	}
-	const double thetaMid = std::atan2(ss, sc);
-	double tMin = 1e9, tMax = -1e9, zMin = 1e300, zMax = -1e300;
-	std::vector<uint8_t> bins(360, 0);
-	for (size_t k = 0; k < want; k++) {
-		theta[k] = std::remainder(theta[k] - thetaMid, 2.0 * M_PI);
-		tMin = std::min(tMin, theta[k]);
-		tMax = std::max(tMax, theta[k]);
-		zMin = std::min(zMin, z[k]);
-		zMax = std::max(zMax, z[k]);
-		bins[std::clamp(static_cast<int>((theta[k] + M_PI) / (2.0 * M_PI) * 360.0), 0, 359)]
-		    = 1;
-	}
-	result.arcDeg = std::count(bins.begin(), bins.end(), 1);
+	result.arcDeg = coords.arcDeg;
 
-	/* 3. The standard deviations: a bootstrap over 5 x 5 blocks of the surface (their residuals
-	 * are correlated within, as a decoration's are). */
-	if (options.bootstrap > 0) {
-		constexpr int kBlocks = 5;
-		std::vector<int> block(want);
-		for (size_t k = 0; k < want; k++) {
-			const int bt = std::clamp(static_cast<int>((theta[k] - tMin)
-						      / std::max(tMax - tMin, 1e-9) * kBlocks),
-			    0, kBlocks - 1);
-			const int bz = std::clamp(
-			    static_cast<int>((z[k] - zMin) / std::max(zMax - zMin, 1e-9) * kBlocks),
-			    0, kBlocks - 1);
-			block[k] = bz * kBlocks + bt;
-		}
-		std::mt19937 rng(options.seed);
-		std::uniform_int_distribution<int> pick(0, kBlocks * kBlocks - 1);
-		std::vector<Eigen::Vector3d> dirs, mids;
-		for (int b = 0; b < options.bootstrap; b++) {
-			std::vector<double> times(kBlocks * kBlocks, 0.0);
-			for (int k = 0; k < kBlocks * kBlocks; k++)
-				times[pick(rng)] += 1.0;
-			std::vector<double> w(want);
-			for (size_t k = 0; k < want; k++)
-				w[k] = face[k] == 2 ? 0.0 : times[block[k]];
-			ProfileFit rep(p, face, std::max(1, options.profileSpans));
-			/* Each replicate starts a few degrees off, so that where the fit has a long
-			 * valley (a flat piece) the replicates spread along it instead of staying
-			 * put. */
-			std::normal_distribution<double> jitter(0.0, 1.0);
-			rep.origin = mid;
-			rep.direction = d;
-			rep.apply(Eigen::Vector4d(options.jitterDeg * kDeg * jitter(rng),
-			    options.jitterDeg * kDeg * jitter(rng),
-			    0.25 * options.jitterDeg * jitter(rng),
-			    0.25 * options.jitterDeg * jitter(rng)));
-			rep.refine(8, w);
-			Eigen::Vector3d db = rep.direction;
-			if (db.dot(d) < 0.0)
-				db = -db;
-			dirs.push_back(db);
-			mids.push_back(pointInPlane(rep.origin, db, mid, d));
-		}
-		double a2 = 0.0, m2 = 0.0;
-		for (size_t b = 0; b < dirs.size(); b++) {
-			const double ang = std::acos(std::min(1.0, dirs[b].dot(d)));
-			a2 += ang * ang;
-			const Eigen::Vector3d off = mids[b] - mid;
-			m2 += (off - off.dot(d) * d).squaredNorm();
-		}
-		result.sdDeg = std::sqrt(a2 / dirs.size()) / kDeg;
-		result.sdMm = std::sqrt(m2 / dirs.size());
-	}
-	/* The fit's own covariance, s^2 (J^T J)^-1 at the solution: the larger of the two is kept
-	 * (the bootstrap misses what no resampling moves, the covariance the residuals'
-	 * correlation). */
+	/* 3. The standard deviations: the largest of the bootstrap's, the fit's covariance (the
+	 * bootstrap misses what no resampling moves, the covariance the residuals' correlation),
+	 * half the distance to a tie, and the lip's. */
+	if (options.bootstrap > 0)
+		std::tie(result.sdDeg, result.sdMm)
+		    = bootstrapSd(p, refiner.face, coords, mid, d, lipUsed, options);
 	if (fit.lastCount > 8) {
 		const double s2 = fit.lastCost / static_cast<double>(fit.lastCount - 4);
 		const Eigen::Matrix4d cov
 		    = s2 * (fit.lastJtJ + 1e-12 * Eigen::Matrix4d::Identity()).inverse();
-		result.sdDeg = std::max(
-		    result.sdDeg, std::sqrt(std::max(0.0, cov(0, 0) + cov(1, 1))) / kDeg);
+		if (!lipUsed)
+			result.sdDeg = std::max(result.sdDeg, covarianceSdDeg(fit));
 		result.sdMm
 		    = std::max(result.sdMm, std::sqrt(std::max(0.0, cov(2, 2) + cov(3, 3))));
 	}
-	result.sdDeg = std::max(result.sdDeg, 0.5 * spreadDeg);
+	result.sdDeg = std::max({result.sdDeg, 0.5 * spreadDeg, lipSdDeg});
 	result.sdMm = std::max(result.sdMm, 0.5 * spreadMm);
 	logger->debug("fragment axis: line complex {:.2f} deg from the refined one (pitch {:.3f} "
-		      "mm); sd {:.3f} deg, "
-		      "{:.3f} mm; radius {:.1f} mm, arc {:.0f} deg, residual {:.3f} mm",
+		      "mm); sd {:.3f} deg, {:.3f} mm; radius {:.1f} mm, arc {:.0f} deg, residual "
+		      "{:.3f} mm, {} level end(s)",
 	    result.initialErrorDeg, result.pitchMm, result.sdDeg, result.sdMm, result.meanRadiusMm,
-	    result.arcDeg, result.residualMm);
-	/* A piece this flat around has no curvature to tell its axis by: the fit's valley runs
-	 * for degrees (a 40 mm piece of a jar 700 mm across landed 2 to 22 degrees off, each time
-	 * with a small sd). */
-	if (result.arcDeg < options.minArcDeg) {
-		char buf[320];
-		std::snprintf(buf, sizeof(buf),
-		    "the fragment's axis is not determined by its shape: it covers only %.0f "
-		    "degrees around the "
-		    "best axis (%.0f mm across, at least %.0f degrees needed): it is too flat for "
-		    "one; %s",
-		    result.arcDeg, 2.0 * result.meanRadiusMm, options.minArcDeg, refuse.c_str());
-		result.status = {StatusCode::NotRotational, buf};
-		return result;
-	}
-	if (!(result.sdDeg <= options.maxSdDeg)
-	    || !(result.sdMm <= options.maxSdShare * std::max(result.meanRadiusMm, 1.0))) {
-		char buf[320];
-		std::snprintf(buf, sizeof(buf),
-		    "the fragment's axis is not determined by its shape (sd %.1f deg, %.1f mm at "
-		    "its middle): it is "
-		    "too small or too flat for one; %s",
-		    result.sdDeg, result.sdMm, refuse.c_str());
-		result.status = {StatusCode::NotRotational, buf};
-	}
+	    result.arcDeg, result.residualMm, result.levelEnds);
+	result.status = refusal(result, options);
 	return result;
 }
 

@@ -64,6 +64,19 @@ cloud::SherdSpec jarSherd(unsigned seed)
 	return spec;
 }
 
+/* A 60 deg x 30 mm rim sherd of a bowl 160 mm across (its rim at z = 60, the profile vertical
+ * there), both faces 5 mm apart, in jarSherd's pose. */
+cloud::SherdSpec bowlRimSherd(unsigned seed)
+{
+	cloud::SherdSpec spec = jarSherd(seed);
+	spec.radius = [](double z) { return 50.0 + 30.0 * std::sin(z / 60.0 * M_PI / 2.0); };
+	spec.z0Mm = 30;
+	spec.z1Mm = 60;
+	spec.arcDeg = 60;
+	spec.thicknessMm = 5;
+	return spec;
+}
+
 } // namespace
 
 TEST(SherdAxis, TheLineComplexOfExactNormalsIsTheAxis)
@@ -96,50 +109,67 @@ TEST(SherdAxis, TheIssuesSherdsGetTheirAxisFromTheirShape)
 {
 	/* The issue's cases, no normals given: 80 deg x 60 mm of a jar's wall, outer face only,
 	 * tilted 35 deg (auto took an axis 87 deg off); the same with its inner face 6 mm in and
-	 * its break faces, tilted 70 deg: both within 0.5 deg and 0.5 mm. A 60 deg x 30 mm rim
-	 * sherd of a bowl 160 mm across, both faces: its shape leaves the axis less certain (a
-	 * bowl's rim is near a sphere's piece), and the sd says so: the error is within two of it,
-	 * or the axis is refused as not determined. */
+	 * its break faces, tilted 70 deg; a 60 deg x 30 mm rim sherd of a bowl 160 mm across, both
+	 * faces, its lower break rough (1.5 mm): all within 0.5 deg and 0.5 mm. The bowl's profile
+	 * alone leaves the axis in a valley (a bowl's rim is near a sphere's piece: it was refused
+	 * with an sd of 4.2 deg, 5 deg off); its level lip holds the direction. */
 	cloud::SherdSpec outer = jarSherd(2);
 	cloud::SherdSpec both = jarSherd(3);
 	both.thicknessMm = 6;
 	both.tiltDeg = 70;
-	cloud::SherdSpec rim = jarSherd(4);
-	rim.radius = [](double z) {
-		return 50.0 + 30.0 * std::sin(z / 60.0 * M_PI / 2.0);
-	}; // 160 mm across at z = 60
-	rim.z0Mm = 30;
-	rim.z1Mm = 60;
-	rim.arcDeg = 60;
-	rim.thicknessMm = 5;
+	cloud::SherdSpec rim = bowlRimSherd(4);
+	rim.bottomRoughnessMm = 1.5;
 	int k = 0;
 	for (const auto &spec : {outer, both, rim}) {
 		const cloud::SyntheticSherd s = cloud::makeSherd(spec);
 		const SherdAxisResult r = estimateSherdAxis(s.cloud.points, {});
-		if (k == 2 && !r.status.ok()) {
-			/* The bowl's rim may be refused: "not determined", naming --axis. */
-			std::printf("rim sherd: %s\n", r.status.message().c_str());
-			EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
-			EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
-			continue;
-		}
 		ASSERT_TRUE(r.status.ok()) << r.status.message();
 		const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
 		std::printf("sherd %.0f deg x %.0f mm, thickness %.0f: axis %.3f deg, %.3f mm off "
 			    "(sd %.3f deg, %.3f mm), "
-			    "arc %.0f deg, line complex %.2f deg from the refined axis\n",
+			    "arc %.0f deg, line complex %.2f deg from the refined axis, %d level end(s)\n",
 		    spec.arcDeg, spec.z1Mm - spec.z0Mm, spec.thicknessMm, e.deg, e.mm, r.sdDeg,
-		    r.sdMm, r.arcDeg, r.initialErrorDeg);
-		if (k++ < 2) {
-			EXPECT_LT(e.deg, 0.5);
-			EXPECT_LT(e.mm, 0.5);
-		}
+		    r.sdMm, r.arcDeg, r.initialErrorDeg, r.levelEnds);
+		EXPECT_LT(e.deg, 0.5);
+		EXPECT_LT(e.mm, 0.5);
 		EXPECT_LE(e.deg, 2.0 * r.sdDeg);
 		EXPECT_LE(e.mm, 2.0 * r.sdMm);
 		EXPECT_NEAR(r.arcDeg, spec.arcDeg, 4.0);
 		EXPECT_GT(r.direction.dot(s.axisDirection),
 		    0.0); // +Z of the input and of the vessel agree here
+		/* The lip held the bowl's direction, and only its: the rough break is not level. */
+		EXPECT_EQ(r.levelEnds, k++ == 2 ? 1 : 0);
 	}
+}
+
+TEST(SherdAxis, ARoughBowlSherdWithoutItsRimIsRefusedOrItsSdCoversItsError)
+{
+	/* The bowl's sherd with both edges broken (rough by 1.5 mm): no level end holds it, and
+	 * the profile's valley is as long as ever: refused, or an sd that covers the error. Four
+	 * seeds. */
+	int refused = 0;
+	for (unsigned seed = 0; seed < 4; seed++) {
+		cloud::SherdSpec spec = bowlRimSherd(40 + seed);
+		spec.topRoughnessMm = 1.5;
+		spec.bottomRoughnessMm = 1.5;
+		spec.z1Mm = 58;
+		const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+		const SherdAxisResult r = estimateSherdAxis(s.cloud.points, {});
+		EXPECT_EQ(r.levelEnds, 0);
+		if (!r.status.ok()) {
+			std::printf("rough bowl sherd %u: %s\n", seed, r.status.message().c_str());
+			EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
+			EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
+			refused++;
+			continue;
+		}
+		const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
+		std::printf("rough bowl sherd %u: %.3f deg (sd %.3f), %.3f mm (sd %.3f)\n", seed, e.deg,
+		    r.sdDeg, e.mm, r.sdMm);
+		EXPECT_LE(e.deg, 2.0 * r.sdDeg);
+		EXPECT_LE(e.mm, 2.0 * r.sdMm);
+	}
+	std::printf("rough bowl sherds: %d of 4 refused\n", refused);
 }
 
 /* A 60 x 60 mm sherd of a jar 180 mm across, both faces 8 mm apart, in a pose and noise of its

@@ -26,6 +26,9 @@ struct SherdSpec {
 	double arcDeg = 80.0; // the arc it covers, centred on thetaMidDeg
 	double thetaMidDeg = 0.0;
 	double thicknessMm = 6.0; // 0: the exterior face alone
+	/* How far the top and the bottom edges wander below (above) z1 (z0), smoothly along the arc:
+	 * 0 leaves an edge a level circle (a rim's lip); a real break is not level. */
+	double topRoughnessMm = 0.0, bottomRoughnessMm = 0.0;
 	bool breaks = true; // the break faces (with a thickness)
 	/* Relief along the exterior's outward normal, as a function of (theta, z). */
 	std::function<double(double, double)> relief;
@@ -110,6 +113,16 @@ inline SyntheticSherd makeSherd(const SherdSpec &spec)
 	const double aAll = aExt + (thick ? aInt : 0.0) + aTop + aBottom + 2.0 * aSide;
 	const double density = spec.points / std::max(aAll, 1e-9);
 
+	/* The edges' heights along the arc: a smooth wander in [0, 1] of the roughness, of the
+	 * seed's phases. */
+	std::mt19937 phases(spec.seed ^ 0x9e3779b9u); // apart, so the points stay the seed's
+	const double ph1 = 2.0 * M_PI * uni(phases), ph2 = 2.0 * M_PI * uni(phases);
+	auto wander = [&](double th, double phase) {
+		const double t = (th - th0) / std::max(arc, 1e-9) * 2.0 * M_PI;
+		return 0.5 + 0.3 * std::sin(3.0 * t + phase) + 0.2 * std::sin(7.0 * t + 2.0 * phase);
+	};
+	auto zTop = [&](double th) { return z1 - spec.topRoughnessMm * wander(th, ph1); };
+	auto zBottom = [&](double th) { return z0 + spec.bottomRoughnessMm * wander(th, ph2); };
 	auto add = [&](Eigen::Vector3d p, Eigen::Vector3d n, SherdFace f, double th, double z,
 		       double rel) {
 		if (spec.noiseMm > 0.0)
@@ -139,7 +152,7 @@ inline SyntheticSherd makeSherd(const SherdSpec &spec)
 		while (made < want) {
 			const double z = z0 + uni(rng) * (z1 - z0), th = th0 + uni(rng) * arc;
 			const double w = spec.radius(z) * std::sqrt(1.0 + slope(z) * slope(z));
-			if (uni(rng) * wMax > w)
+			if (uni(rng) * wMax > w || z > zTop(th) || z < zBottom(th))
 				continue;
 			const Eigen::Vector2d n = profileNormal(z);
 			if (interior) {
@@ -162,12 +175,12 @@ inline SyntheticSherd makeSherd(const SherdSpec &spec)
 	 * profile's end, swept over the arc; normal along the profile's tangent, out of the piece.
 	 */
 	for (int end = 0; end < 2; end++) {
-		const double z = end == 0 ? z0 : z1;
-		const Eigen::Vector2d n = profileNormal(z), t(-n.y(), n.x()); // t: up the profile
-		const Eigen::Vector2d outward = end == 0 ? Eigen::Vector2d(-t) : t;
 		const size_t want = static_cast<size_t>(density * (end == 0 ? aBottom : aTop));
 		for (size_t k = 0; k < want; k++) {
 			const double depth = T * uni(rng), th = th0 + uni(rng) * arc;
+			const double z = end == 0 ? zBottom(th) : zTop(th);
+			const Eigen::Vector2d n = profileNormal(z), t(-n.y(), n.x()); // t: up the profile
+			const Eigen::Vector2d outward = end == 0 ? Eigen::Vector2d(-t) : t;
 			const double r = spec.radius(z) - depth * n.x(), zz = z - depth * n.y();
 			add(at(r, th, zz), radialDir(outward, th), SherdFace::Break, th, z, 0.0);
 		}
@@ -179,7 +192,8 @@ inline SyntheticSherd makeSherd(const SherdSpec &spec)
 		const Eigen::Vector3d tangent(-std::sin(th), std::cos(th), 0.0);
 		const size_t want = static_cast<size_t>(density * aSide);
 		for (size_t k = 0; k < want; k++) {
-			const double z = z0 + uni(rng) * (z1 - z0), depth = T * uni(rng);
+			const double z = zBottom(th) + uni(rng) * (zTop(th) - zBottom(th)),
+				     depth = T * uni(rng);
 			const Eigen::Vector2d n = profileNormal(z);
 			const double r = spec.radius(z) - depth * n.x(), zz = z - depth * n.y();
 			add(at(r, th, zz), end == 0 ? Eigen::Vector3d(-tangent) : tangent,

@@ -30,6 +30,10 @@ struct SherdAxisOptions {
 	/* No vessel is wider: an axis farther from the fragment is not taken (a cylinder's piece
 	 * also fits revolutions about axes far across it). */
 	double maxRadiusMm = 1000.0;
+	/* A level end (a rim's lip: a horizontal circle) sets the direction when its plane is
+	 * within lipGateDeg of the profile's axis and its normal's sd at most lipMaxSdDeg. */
+	double lipGateDeg = 8.0;
+	double lipMaxSdDeg = 0.25;
 	unsigned seed = 1;
 	/* Without normals given: each sample point's normal from the plane through the points
 	 * within this radius. */
@@ -51,6 +55,7 @@ struct SherdAxisResult {
 	double arcDeg = 0.0; // the arc the fragment covers about the axis
 	double initialErrorDeg = 0.0; // the line complex's axis against the refined one
 	size_t pointsUsed = 0;
+	int levelEnds = 0; // the level ends (rims) that held the direction
 };
 
 /* normals: one per point, unit length, their sign free (zero vectors are left out); or none,
