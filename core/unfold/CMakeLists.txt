@@ -33,5 +33,5 @@ target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 # have conditions or square roots in them (the radius and angle of every point: 5 x faster).
 # Results are unchanged: no reassociation, no fast-math.
 set_source_files_properties(src/unfold.cpp src/development.cpp src/projection.cpp src/grid.cpp src/ends.cpp src/filter.cpp src/distortion.cpp src/meridian_polyline.cpp src/base_profile.cpp src/sections.cpp src/plan.cpp src/parts.cpp src/splat.cpp src/raster.cpp src/png_writer.cpp src/png_deflate.cpp src/prime_meridian.cpp
-	src/section_fit.cpp src/axis_estimation.cpp src/bspline.cpp TARGET_DIRECTORY relicscan_core
+	src/section_fit.cpp src/axis_estimation.cpp src/bspline.cpp src/sherd_axis.cpp src/sherd_faces.cpp TARGET_DIRECTORY relicscan_core
 	PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")

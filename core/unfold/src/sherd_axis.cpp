@@ -7,6 +7,7 @@
 #include <random>
 
 #include <Eigen/Dense>
+#include <opencv2/core/utility.hpp>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -88,7 +89,7 @@ class ProfileFit
 			for (size_t i = 0; i < points_.size(); i++)
 				if (face_[i] == f && weights[i] > 0.0) {
 					const Eigen::Vector3d a = R * (points_[i] - origin);
-					q.emplace_back(std::hypot(a.x(), a.y()), a.z());
+					q.emplace_back(a.head<2>().norm(), a.z());
 				}
 			ProfileFrame &fr = frames_[f];
 			present_[f] = q.size() >= 30;
@@ -145,7 +146,7 @@ class ProfileFit
 					continue;
 				const Eigen::Vector3d a = R * (points_[i] - o);
 				const Eigen::Vector2d q
-				    = Eigen::Vector2d(std::hypot(a.x(), a.y()), a.z()) - fr.centre;
+				    = Eigen::Vector2d(a.head<2>().norm(), a.z()) - fr.centre;
 				const double t = (q.dot(fr.u) - fr.u0) / (fr.u1 - fr.u0) * spans_;
 				double bb[4];
 				const int s = cubicBasis(t, spans_, bb);
@@ -912,33 +913,43 @@ std::pair<double, double> bootstrapSd(const std::vector<Eigen::Vector3d> &p,
 		    kBlocks - 1);
 		block[k] = bz * kBlocks + bt;
 	}
+	/* The replicates' draws in order (the same figures whatever the threads), then the
+	 * replicates on all cores. */
 	std::mt19937 rng(options.seed);
 	std::uniform_int_distribution<int> pick(0, kBlocks * kBlocks - 1);
-	std::vector<Eigen::Vector3d> dirs, mids;
-	for (int b = 0; b < options.bootstrap; b++) {
-		std::vector<double> times(kBlocks * kBlocks, 0.0);
+	const int reps = std::max(options.bootstrap, 0);
+	std::vector<std::array<double, kBlocks * kBlocks>> times(reps);
+	std::vector<Eigen::Vector4d> jitters(reps);
+	for (int b = 0; b < reps; b++) {
+		times[b].fill(0.0);
 		for (int k = 0; k < kBlocks * kBlocks; k++)
-			times[pick(rng)] += 1.0;
-		std::vector<double> w(n);
-		for (size_t k = 0; k < n; k++)
-			w[k] = face[k] == 2 ? 0.0 : times[block[k]];
-		ProfileFit rep(p, face, std::max(1, options.profileSpans));
-		rep.positionOnly = positionOnly;
+			times[b][pick(rng)] += 1.0;
 		/* Each replicate starts a few degrees off, so that where the fit has a long valley (a
 		 * flat piece) the replicates spread along it instead of staying put. */
 		std::normal_distribution<double> jitter(0.0, 1.0);
-		rep.origin = mid;
-		rep.direction = d;
-		rep.apply(Eigen::Vector4d(options.jitterDeg * kDeg * jitter(rng),
-		    options.jitterDeg * kDeg * jitter(rng), 0.25 * options.jitterDeg * jitter(rng),
-		    0.25 * options.jitterDeg * jitter(rng)));
-		rep.refine(8, w);
-		Eigen::Vector3d db = rep.direction;
-		if (db.dot(d) < 0.0)
-			db = -db;
-		dirs.push_back(db);
-		mids.push_back(pointInPlane(rep.origin, db, mid, d));
+		const double j0 = jitter(rng), j1 = jitter(rng), j2 = jitter(rng), j3 = jitter(rng);
+		jitters[b] = Eigen::Vector4d(options.jitterDeg * kDeg * j0, options.jitterDeg * kDeg * j1,
+		    0.25 * options.jitterDeg * j2, 0.25 * options.jitterDeg * j3);
 	}
+	std::vector<Eigen::Vector3d> dirs(reps), mids(reps);
+	cv::parallel_for_(cv::Range(0, reps), [&](const cv::Range &range) {
+		for (int b = range.start; b < range.end; b++) {
+			std::vector<double> w(n);
+			for (size_t k = 0; k < n; k++)
+				w[k] = face[k] == 2 ? 0.0 : times[b][block[k]];
+			ProfileFit rep(p, face, std::max(1, options.profileSpans));
+			rep.positionOnly = positionOnly;
+			rep.origin = mid;
+			rep.direction = d;
+			rep.apply(jitters[b]);
+			rep.refine(8, w);
+			Eigen::Vector3d db = rep.direction;
+			if (db.dot(d) < 0.0)
+				db = -db;
+			dirs[b] = db;
+			mids[b] = pointInPlane(rep.origin, db, mid, d);
+		}
+	});
 	double a2 = 0.0, m2 = 0.0;
 	for (size_t b = 0; b < dirs.size(); b++) {
 		const double ang = std::acos(std::min(1.0, dirs[b].dot(d)));
