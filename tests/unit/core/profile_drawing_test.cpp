@@ -16,6 +16,7 @@
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/unfold/png_writer.h"
 #include "relicscan/unfold/profile_drawing.h"
+#include "relicscan/unfold/sherd_axis.h"
 #include "relicscan/unfold/sherd_record.h"
 #include "relicscan/unfold/unfold_outputs.h"
 #include "test_data.h"
@@ -188,6 +189,59 @@ TEST(SherdRecord, ARimSherdsDiameterIsWithinOnePercentWithEstimatedNormals)
 	EXPECT_EQ(rec.faceCounts[0] + rec.faceCounts[1] + rec.faceCounts[2], s.cloud.size());
 	/* The true axis has no sd: the diameter's is the lip's own, small. */
 	EXPECT_LT(rec.rimDiameterSdMm, 0.2);
+}
+
+TEST(SherdRecord, RimDiametersWithTheAxisFromTheSherdsShape)
+{
+	/* The rims of bowls, jars and plates with the axis their shape gives (no normals, no
+	 * truth): the rim diameter within 1 % on the 60 deg and wider rim sherds (the issue's
+	 * target). Before the lip's plane held the direction, the 60 deg bowl sherd's axis was
+	 * refused (sd 4.2 deg). */
+	unsigned seed = 31;
+	for (const Vessel &v : {kBowl, kJar, kPlate, kSmallBowl}) {
+		SCOPED_TRACE(v.name);
+		cloud::SyntheticSherd s = rimSherd(v, seed++);
+		s.cloud.normals.clear();
+		const SherdAxisResult found = estimateSherdAxis(s.cloud.points, {});
+		if (!found.status.ok()) {
+			std::printf("%s: refused: %s\n", v.name, found.status.message().c_str());
+			EXPECT_LT(v.arcDeg, 60.0) << "a rim sherd of 60 deg or more is refused";
+			continue;
+		}
+		AxisResult a;
+		a.origin = found.point;
+		a.direction = found.direction;
+		a.fragment = true;
+		a.arcDeg = found.arcDeg;
+		a.sdDeg = found.sdDeg;
+		a.sdMm = found.sdMm;
+		const SherdRecord rec = recordSherd(s.cloud, a);
+		ASSERT_TRUE(rec.status.ok()) << rec.status.message();
+		ASSERT_TRUE(rec.rim);
+		const double truth = 2.0 * v.radius(v.z1),
+			     err = std::abs(rec.rimDiameterMm - truth);
+		/* The axis' error: its angle, and its distance from the true axis at the rim. */
+		const Eigen::Vector3d td = s.axisDirection.normalized();
+		const Eigen::Vector3d rimCentre = s.axisPoint + v.z1 * td;
+		auto inPlane = [&](const Eigen::Vector3d &o, const Eigen::Vector3d &d) {
+			return Eigen::Vector3d(o + ((rimCentre - o).dot(td) / d.dot(td)) * d);
+		};
+		const double offMm
+		    = (inPlane(found.point, found.direction.normalized()) - rimCentre).norm();
+		const double offDeg
+		    = std::acos(std::min(1.0, std::abs(found.direction.normalized().dot(td))))
+		    * 180.0 / M_PI;
+		std::printf(
+		    "%s, axis from its shape: rim diameter %.2f +- %.2f mm (truth %.2f, %.2f %% "
+		    "off), axis %.3f deg (sd %.3f), %.3f mm off at the rim (sd %.3f at the "
+		    "middle), %d level end(s)\n",
+		    v.name, rec.rimDiameterMm, rec.rimDiameterSdMm, truth, 100.0 * err / truth,
+		    offDeg, found.sdDeg, offMm, found.sdMm, found.levelEnds);
+		if (v.arcDeg >= 60.0) {
+			EXPECT_LT(err / truth, 0.01);
+		}
+		EXPECT_NEAR(rec.rimEve, v.arcDeg / 360.0, 0.01);
+	}
 }
 
 TEST(SherdRecord, RimsOfBowlsJarsAndPlates)
