@@ -7,6 +7,7 @@
 #include "relicscan/cloud/synthetic_sherd.h"
 #include "relicscan/unfold/sherd_axis.h"
 #include "relicscan/unfold/unfold.h"
+#include "sherd_cases.h"
 
 using namespace relicscan;
 
@@ -17,17 +18,10 @@ namespace
  * no normals given (they are estimated). */
 cloud::SherdSpec benchSherd()
 {
-	cloud::SherdSpec spec;
-	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
-	spec.thicknessMm = 6;
+	cloud::SherdSpec spec = relicscan::test::jarWallSherd(1);
 	spec.points = 150000;
-	spec.noiseMm = 0.02;
 	spec.normals = false;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
+	spec.offsetMm = Eigen::Vector3d::Zero();
 	return spec;
 }
 

@@ -10,6 +10,7 @@
 #include "relicscan/unfold/pieces.h"
 #include "relicscan/unfold/unfold.h"
 #include "relicscan/unfold/unfold_outputs.h"
+#include "sherd_cases.h"
 #include "test_data.h"
 
 using namespace relicscan;
@@ -18,19 +19,15 @@ using namespace relicscan::unfold;
 namespace
 {
 
+/* The jar sherd (sherd_cases.h), 40,000 points without normals, tilted 30 deg, in place. */
 cloud::SherdSpec sherdSpec(unsigned seed)
 {
-	cloud::SherdSpec spec;
-	spec.radius = [](double z) { return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI); };
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
-	spec.thicknessMm = 6;
+	cloud::SherdSpec spec = relicscan::test::jarWallSherd(seed);
 	spec.points = 40000;
-	spec.noiseMm = 0.02;
-	spec.seed = seed;
 	spec.normals = false;
 	spec.tiltDeg = 30;
+	spec.yawDeg = 0;
+	spec.offsetMm = Eigen::Vector3d::Zero();
 	return spec;
 }
 

@@ -18,6 +18,8 @@
 #include "relicscan/unfold/profile_drawing.h"
 #include "relicscan/unfold/sherd_record.h"
 #include "relicscan/unfold/unfold_outputs.h"
+#include "sherd_cases.h"
+#include "sherd_truth.h"
 #include "test_data.h"
 
 using namespace relicscan;
@@ -28,10 +30,7 @@ namespace
 
 /* A bowl 160 mm across at its rim (z = 80), a jar with a neck (90 mm) and a flaring rim (104 mm),
  * a plate 240 mm across. */
-double bowlRadius(double z)
-{
-	return 20.0 + 0.75 * std::sqrt(std::max(0.0, 80.0 * 80.0 - (80.0 - z) * (80.0 - z)));
-}
+using relicscan::test::bowlRadius;
 double jarRadius(double z)
 {
 	return 45.0 + 0.0175 * (z - 120.0) * (z - 120.0);
@@ -41,51 +40,24 @@ double plateRadius(double z)
 	return 20.0 + 100.0 * std::sqrt(std::max(0.0, z) / 25.0);
 }
 
-struct Vessel {
-	const char *name;
-	std::function<double(double)> radius;
-	double z0, z1, arcDeg, thicknessMm;
-};
+using relicscan::test::cutSherd;
+using relicscan::test::distanceToPolyline;
+using relicscan::test::svgPath;
+using relicscan::test::trueAxis;
+using relicscan::test::TrueSection;
+using relicscan::test::trueSection;
+using relicscan::test::Vessel;
 
+/* The issue's jar sherd's points, pose and noise (sherd_cases.h) on the vessel's profile. */
 cloud::SherdSpec specOf(const Vessel &v, unsigned seed)
 {
-	cloud::SherdSpec spec;
+	cloud::SherdSpec spec = relicscan::test::jarWallSherd(seed);
 	spec.radius = v.radius;
 	spec.z0Mm = v.z0;
 	spec.z1Mm = v.z1;
 	spec.arcDeg = v.arcDeg;
 	spec.thicknessMm = v.thicknessMm;
-	spec.points = 60000;
-	spec.noiseMm = 0.02;
-	spec.seed = seed;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
-	spec.offsetMm = {5, 8, -3};
 	return spec;
-}
-
-/* A break wanders up and down along the arc: the points below (above) the height cut(theta) of
- * the profile are taken away, as a sherd broken off there has them not. */
-void cutSherd(cloud::SyntheticSherd &s, const std::function<bool(double theta, double z)> &gone)
-{
-	cloud::SyntheticSherd out;
-	out.axisPoint = s.axisPoint;
-	out.axisDirection = s.axisDirection;
-	out.rotation = s.rotation;
-	out.translation = s.translation;
-	for (size_t i = 0; i < s.cloud.size(); i++) {
-		if (gone(s.theta[i], s.z[i]))
-			continue;
-		out.cloud.points.push_back(s.cloud.points[i]);
-		if (s.cloud.hasNormals())
-			out.cloud.normals.push_back(s.cloud.normals[i]);
-		out.face.push_back(s.face[i]);
-		out.theta.push_back(s.theta[i]);
-		out.z.push_back(s.z[i]);
-		out.relief.push_back(s.relief[i]);
-		out.counts[s.face[i]]++;
-	}
-	s = std::move(out);
 }
 
 /* A rim sherd: its lower edge broken along a wandering line 4 to 12 mm above z0. */
@@ -96,68 +68,6 @@ cloud::SyntheticSherd rimSherd(const Vessel &v, unsigned seed)
 		return z < v.z0 + 8.0 + 3.0 * std::sin(9.0 * th + seed) + 1.0 * std::sin(31.0 * th);
 	});
 	return s;
-}
-
-AxisResult trueAxis(const cloud::SyntheticSherd &s)
-{
-	AxisResult a;
-	a.origin = s.axisPoint;
-	a.direction = s.axisDirection;
-	return a;
-}
-
-/* The true section's boundary in (r, z): the exterior, the interior (the exterior moved the
- * thickness in along its normal) and the top break between them. */
-struct TrueSection {
-	std::vector<Eigen::Vector2d> exterior, interior;
-	std::vector<double> param; // the profile's height z of each
-};
-
-TrueSection trueSection(const Vessel &v)
-{
-	TrueSection t;
-	for (int k = 0; k <= 4000; k++) {
-		const double z = v.z0 + (v.z1 - v.z0) * k / 4000.0, h = 1e-4;
-		const double dr
-		    = (v.radius(std::min(v.z1, z + h)) - v.radius(std::max(v.z0, z - h)))
-		    / (std::min(v.z1, z + h) - std::max(v.z0, z - h));
-		const Eigen::Vector2d n = Eigen::Vector2d(1.0, -dr).normalized();
-		t.exterior.emplace_back(v.radius(z), z);
-		t.param.push_back(z);
-		t.interior.push_back(Eigen::Vector2d(v.radius(z), z) - v.thicknessMm * n);
-	}
-	return t;
-}
-
-double distanceToPolyline(const Eigen::Vector2d &p, const std::vector<Eigen::Vector2d> &l)
-{
-	double best = 1e300;
-	for (size_t i = 0; i + 1 < l.size(); i++) {
-		const Eigen::Vector2d e = l[i + 1] - l[i];
-		const double t
-		    = std::clamp((p - l[i]).dot(e) / std::max(e.squaredNorm(), 1e-18), 0.0, 1.0);
-		best = std::min(best, (p - (l[i] + t * e)).norm());
-	}
-	return best;
-}
-
-/* The numbers of an SVG path's d attribute ("M x y L x y ... Z"), as points. */
-std::vector<Eigen::Vector2d> svgPath(const std::string &svg, const std::string &id)
-{
-	const std::regex re("<path id=\"" + id + "\" d=\"([^\"]*)\"");
-	std::smatch m;
-	std::vector<Eigen::Vector2d> out;
-	if (!std::regex_search(svg, m, re))
-		return out;
-	std::stringstream ss(m[1].str());
-	std::string tok;
-	std::vector<double> v;
-	while (ss >> tok)
-		if (tok != "M" && tok != "L" && tok != "Z")
-			v.push_back(std::stod(tok));
-	for (size_t i = 0; i + 1 < v.size(); i += 2)
-		out.emplace_back(v[i], v[i + 1]);
-	return out;
 }
 
 const Vessel kBowl {"bowl", bowlRadius, 50.0, 80.0, 60.0, 6.0};

@@ -8,6 +8,8 @@
 #include "relicscan/cloud/synthetic_sherd.h"
 #include "relicscan/unfold/sherd_axis.h"
 #include "relicscan/unfold/sherd_faces.h"
+#include "sherd_cases.h"
+#include "sherd_truth.h"
 
 using namespace relicscan;
 using namespace relicscan::unfold;
@@ -15,52 +17,15 @@ using namespace relicscan::unfold;
 namespace
 {
 
-double jarRadius(double z)
-{
-	return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI);
-}
+using relicscan::test::AxisError;
+using relicscan::test::axisError;
+using relicscan::test::centroidOf;
 
-/* The angle (degrees) between the axes and the distance (mm) between them at the point c. */
-struct AxisError {
-	double deg, mm;
-};
-AxisError axisError(const Eigen::Vector3d &p, const Eigen::Vector3d &d,
-    const cloud::SyntheticSherd &s, const Eigen::Vector3d &c)
-{
-	const Eigen::Vector3d td = s.axisDirection.normalized();
-	AxisError e;
-	e.deg = std::acos(std::min(1.0, std::abs(d.normalized().dot(td)))) * 180.0 / M_PI;
-	/* Both axes' points in the plane through c across the true axis. */
-	auto inPlane = [&](const Eigen::Vector3d &o, const Eigen::Vector3d &dd) {
-		return Eigen::Vector3d(o + ((c - o).dot(td) / dd.dot(td)) * dd);
-	};
-	const Eigen::Vector3d a = inPlane(p, d.normalized()), b = inPlane(s.axisPoint, td);
-	e.mm = (a - b).norm();
-	return e;
-}
-
-Eigen::Vector3d centroidOf(const cloud::PointCloud &c)
-{
-	Eigen::Vector3d g = Eigen::Vector3d::Zero();
-	for (const auto &p : c.points)
-		g += p.cast<double>();
-	return g / static_cast<double>(c.size());
-}
-
+/* The jar sherd (sherd_cases.h), its outer face alone. */
 cloud::SherdSpec jarSherd(unsigned seed)
 {
-	cloud::SherdSpec spec;
-	spec.radius = jarRadius;
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
+	cloud::SherdSpec spec = relicscan::test::jarWallSherd(seed);
 	spec.thicknessMm = 0.0;
-	spec.points = 60000;
-	spec.noiseMm = 0.02;
-	spec.seed = seed;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
-	spec.offsetMm = {5, 8, -3};
 	return spec;
 }
 

@@ -14,6 +14,8 @@
 #include "relicscan/unfold/sherd_faces.h"
 #include "relicscan/unfold/unfold.h"
 #include "relicscan/unfold/unfold_outputs.h"
+#include "sherd_cases.h"
+#include "sherd_truth.h"
 #include "test_data.h"
 
 using namespace relicscan;
@@ -22,14 +24,13 @@ using namespace relicscan::unfold;
 namespace
 {
 
-double jarRadius(double z)
-{
-	return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI);
-}
-double bowlRadius(double z) // 160 mm across at its rim (z = 80)
-{
-	return 20.0 + std::sqrt(std::max(0.0, 80.0 * 80.0 - (80.0 - z) * (80.0 - z))) * 0.75;
-}
+using relicscan::test::bowlRadius;
+using relicscan::test::Development;
+using relicscan::test::developmentError;
+using relicscan::test::jarRadius;
+using relicscan::test::pearson;
+using relicscan::test::scoreSherd;
+using relicscan::test::SherdScores;
 
 /* The exterior's relief: a band round the sherd and a row of bosses. */
 double jarRelief(double th, double z)
@@ -53,22 +54,14 @@ double innerRelief(double th, double z)
 	    * std::exp(-(std::pow((th - 0.44) * 80.0 / 3.0, 2) + std::pow((z - 90.0) / 3.0, 2)));
 }
 
+/* The jar sherd (sherd_cases.h), its middle at 25 deg, decorated, 120,000 points. */
 cloud::SherdSpec jarSherd(double thickness, unsigned seed)
 {
-	cloud::SherdSpec spec;
-	spec.radius = jarRadius;
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
+	cloud::SherdSpec spec = relicscan::test::jarWallSherd(seed);
 	spec.thetaMidDeg = 25;
 	spec.thicknessMm = thickness;
 	spec.relief = jarRelief;
 	spec.points = 120000;
-	spec.noiseMm = 0.02;
-	spec.seed = seed;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
-	spec.offsetMm = {5, 8, -3};
 	return spec;
 }
 
@@ -91,88 +84,6 @@ UnfoldOptions givenAxis(const cloud::SyntheticSherd &s)
 	o.axis.point = s.axisPoint;
 	o.axis.direction = s.axisDirection;
 	return o;
-}
-
-/* A face's profile: the exterior's r(z), or the interior's, moved the thickness in along the
- * normal, (r, height) at the exterior's height z. */
-Eigen::Vector2d faceProfile(const cloud::SherdSpec &spec, double inset, double z)
-{
-	const double h = 1e-4, dr = (spec.radius(z + h) - spec.radius(z - h)) / (2 * h),
-		     l = std::sqrt(1 + dr * dr);
-	return {spec.radius(z) - inset / l, z + inset * dr / l};
-}
-
-/* The arc length of a face's profile from z0 to z. */
-double profileArc(const cloud::SherdSpec &spec, double inset, double z)
-{
-	const int steps = 400;
-	double s = 0.0;
-	for (int k = 0; k < steps; k++) {
-		const double a = spec.z0Mm + (z - spec.z0Mm) * k / steps,
-			     b = spec.z0Mm + (z - spec.z0Mm) * (k + 1) / steps;
-		s += (faceProfile(spec, inset, b) - faceProfile(spec, inset, a)).norm();
-	}
-	return s;
-}
-
-double pearson(const std::vector<double> &a, const std::vector<double> &b)
-{
-	double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
-	const double n = static_cast<double>(a.size());
-	for (size_t k = 0; k < a.size(); k++) {
-		sa += a[k];
-		sb += b[k];
-		saa += a[k] * a[k];
-		sbb += b[k] * b[k];
-		sab += a[k] * b[k];
-	}
-	const double cov = sab / n - sa / n * sb / n;
-	return cov / std::sqrt((saa / n - sa / n * sa / n) * (sbb / n - sb / n * sb / n));
-}
-
-/* A face's development against the truth: x = r(z) (theta - theta0) (sign: the way x grows),
- * y = the profile's arc + a constant; theta0 and the constant by least squares. */
-struct Development {
-	double rms = 0.0;
-	size_t points = 0;
-};
-Development developmentError(const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec,
-    const UnfoldResult &r, uint8_t face, const std::vector<uint32_t> *index, double sign,
-    double inset)
-{
-	std::vector<size_t> at; // index into r's arrays
-	std::vector<size_t> src;
-	const size_t m = r.x.size();
-	for (size_t k = 0; k < m; k++) {
-		const size_t i = index ? (*index)[k] : k;
-		if (!r.kept[k] || s.face[i] != face)
-			continue;
-		at.push_back(k);
-		src.push_back(i);
-	}
-	Development d;
-	d.points = at.size();
-	if (at.empty())
-		return d;
-	double st = 0, sy = 0;
-	std::vector<double> rad(at.size()), arc(at.size());
-	for (size_t q = 0; q < at.size(); q++) {
-		const size_t i = src[q];
-		rad[q] = faceProfile(spec, inset, s.z[i]).x();
-		arc[q] = profileArc(spec, inset, s.z[i]);
-		st += s.theta[i] - sign * r.x[at[q]] / rad[q];
-		sy += r.y[at[q]] - arc[q];
-	}
-	const double th0 = st / at.size(), y0 = sy / at.size();
-	double ss = 0;
-	for (size_t q = 0; q < at.size(); q++) {
-		const size_t i = src[q];
-		const double ex = r.x[at[q]] - sign * rad[q] * (s.theta[i] - th0),
-			     ey = r.y[at[q]] - arc[q] - y0;
-		ss += ex * ex + ey * ey;
-	}
-	d.rms = std::sqrt(ss / at.size());
-	return d;
 }
 
 std::vector<uint8_t> readFile(const std::filesystem::path &p)
@@ -356,53 +267,6 @@ TEST(SherdDevelopment, JarWallWithBothFacesDevelopsEachFaceApart)
 	EXPECT_LT(medErr, 0.15) << "mm, thickness.png against the true thickness";
 	EXPECT_LT(p90, 0.4) << "mm";
 }
-
-namespace
-{
-
-/* The figures of the targets on one unfolding. */
-struct SherdScores {
-	double exteriorRms = 0.0, reliefCorr = 0.0, foreignShare = 0.0, innerShare = 0.0,
-	       interiorRms = 0.0;
-	double xCentre = 0.0; // (x min + x max) / 2 of the development
-};
-
-SherdScores scoreSherd(
-    const cloud::SyntheticSherd &s, const cloud::SherdSpec &spec, const UnfoldResult &r)
-{
-	SherdScores out;
-	out.exteriorRms = developmentError(s, spec, r, 0, nullptr, 1.0, 0.0).rms;
-	size_t kept = 0, foreign = 0;
-	double xMin = 1e30, xMax = -1e30;
-	std::vector<double> got, truth;
-	for (size_t i = 0; i < s.face.size(); i++) {
-		if (!r.kept[i])
-			continue;
-		kept++;
-		foreign += s.face[i] != 0;
-		xMin = std::min<double>(xMin, r.x[i]);
-		xMax = std::max<double>(xMax, r.x[i]);
-		if (s.face[i] == 0) {
-			got.push_back(r.relief[i]);
-			truth.push_back(s.relief[i]);
-		}
-	}
-	out.reliefCorr = got.empty() ? 0.0 : pearson(got, truth);
-	out.foreignShare = static_cast<double>(foreign) / std::max<size_t>(kept, 1);
-	out.xCentre = 0.5 * (xMin + xMax);
-	if (r.interior) {
-		size_t in = 0;
-		for (size_t k = 0; k < r.interiorIndex.size(); k++)
-			in += s.face[r.interiorIndex[k]] == 1 && r.interior->kept[k];
-		out.innerShare = static_cast<double>(in) / std::max<size_t>(s.counts[1], 1);
-		out.interiorRms = developmentError(
-		    s, spec, *r.interior, 1, &r.interiorIndex, -1.0, spec.thicknessMm)
-				      .rms;
-	}
-	return out;
-}
-
-} // namespace
 
 TEST(SherdDevelopment, OuterFaceAloneTiltedHasItsReliefTrue)
 {

@@ -6,6 +6,8 @@
 
 #include "relicscan/cloud/synthetic_sherd.h"
 #include "relicscan/unfold/sherd_faces.h"
+#include "sherd_cases.h"
+#include "sherd_truth.h"
 
 using namespace relicscan;
 using namespace relicscan::unfold;
@@ -13,53 +15,14 @@ using namespace relicscan::unfold;
 namespace
 {
 
-double jarRadius(double z)
-{
-	return 70.0 + 20.0 * std::sin(z / 200.0 * M_PI);
-}
-double bowlRadius(double z)
-{
-	return 20.0 + std::sqrt(std::max(0.0, 80.0 * 80.0 - (80.0 - z) * (80.0 - z))) * 0.75;
-}
+using relicscan::test::bowlRadius;
+using relicscan::test::FaceScore;
+using relicscan::test::scoreFaces;
 
-struct FaceScore {
-	double exteriorRecall = 0, interiorRecall = 0, breakRecall = 0;
-	double wrongSide = 0; // share of exterior/interior points put on the other face
-};
-
-FaceScore score(const cloud::SyntheticSherd &s, const FaceResult &f)
-{
-	size_t hit[3] = {0, 0, 0}, wrong = 0, faces = 0;
-	for (size_t i = 0; i < s.face.size(); i++) {
-		hit[s.face[i]] += f.face[i] == s.face[i];
-		if (s.face[i] != 2) {
-			faces++;
-			wrong += f.face[i] == 1 - s.face[i];
-		}
-	}
-	FaceScore out;
-	out.exteriorRecall = double(hit[0]) / std::max<size_t>(1, s.counts[0]);
-	out.interiorRecall = double(hit[1]) / std::max<size_t>(1, s.counts[1]);
-	out.breakRecall = double(hit[2]) / std::max<size_t>(1, s.counts[2]);
-	out.wrongSide = double(wrong) / std::max<size_t>(1, faces);
-	return out;
-}
-
+/* The jar sherd (sherd_cases.h): both faces 6 mm apart. */
 cloud::SherdSpec jarSherd(unsigned seed)
 {
-	cloud::SherdSpec spec;
-	spec.radius = jarRadius;
-	spec.z0Mm = 60;
-	spec.z1Mm = 120;
-	spec.arcDeg = 80;
-	spec.thicknessMm = 6;
-	spec.points = 60000;
-	spec.noiseMm = 0.02;
-	spec.seed = seed;
-	spec.tiltDeg = 35;
-	spec.yawDeg = 20;
-	spec.offsetMm = {5, 8, -3};
-	return spec;
+	return relicscan::test::jarWallSherd(seed);
 }
 
 } // namespace
@@ -96,7 +59,7 @@ TEST(SherdFaces, AJarWallSherdsFacesAreToldApartWithEstimatedNormals)
 	ASSERT_TRUE(f.status.ok()) << f.status.message();
 	EXPECT_TRUE(f.twoFaces);
 	EXPECT_NEAR(f.thicknessMm, 6.0, 0.6);
-	const FaceScore sc = score(s, f);
+	const FaceScore sc = scoreFaces(s, f);
 	EXPECT_GT(sc.exteriorRecall, 0.97);
 	EXPECT_GT(sc.interiorRecall, 0.97);
 	EXPECT_GT(sc.breakRecall, 0.6);
@@ -142,7 +105,7 @@ TEST(SherdFaces, ABowlRimSherdAndAPlateFloorWithOrientedNormals)
 		const FaceResult f = classifyFaces(
 		    s.cloud.points, s.cloud.normals, s.axisPoint, s.axisDirection, o);
 		ASSERT_TRUE(f.status.ok());
-		const FaceScore sc = score(s, f);
+		const FaceScore sc = scoreFaces(s, f);
 		EXPECT_GT(sc.exteriorRecall, 0.97) << spec.thicknessMm;
 		EXPECT_GT(sc.interiorRecall, 0.97) << spec.thicknessMm;
 		EXPECT_LT(sc.wrongSide, 0.01) << spec.thicknessMm;
