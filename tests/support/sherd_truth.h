@@ -295,4 +295,53 @@ inline std::vector<Eigen::Vector2d> svgPath(const std::string &svg, const std::s
 	return out;
 }
 
+/* One uint column (e.g. "index") of a binary little-endian PLY's vertices, as the unfolding writes
+ * developed.ply and interior_developed.ply; empty when the file or the column is not there. */
+inline std::vector<uint32_t> plyUintColumn(
+    const std::filesystem::path &path, const std::string &name)
+{
+	std::ifstream f(path, std::ios::binary);
+	std::string line;
+	size_t n = 0, stride = 0, at = 0;
+	bool found = false, binary = false, inVertex = false;
+	auto sizeOf = [](const std::string &t) -> size_t {
+		if (t == "char" || t == "uchar" || t == "int8" || t == "uint8")
+			return 1;
+		if (t == "short" || t == "ushort" || t == "int16" || t == "uint16")
+			return 2;
+		if (t == "double" || t == "float64")
+			return 8;
+		return 4;
+	};
+	while (std::getline(f, line) && line != "end_header") {
+		std::istringstream ls(line);
+		std::string word, type, prop;
+		ls >> word;
+		if (word == "format")
+			binary = line.find("binary_little_endian") != std::string::npos;
+		else if (word == "element") {
+			std::string element;
+			ls >> element >> n;
+			inVertex = element == "vertex";
+		} else if (word == "property" && inVertex) {
+			ls >> type >> prop;
+			if (prop == name && (type == "uint" || type == "uint32")) {
+				found = true;
+				at = stride;
+			}
+			stride += sizeOf(type);
+		}
+	}
+	std::vector<uint32_t> out;
+	if (!found || !binary)
+		return out;
+	std::vector<char> row(stride);
+	for (size_t i = 0; i < n && f.read(row.data(), static_cast<std::streamsize>(stride)); i++) {
+		uint32_t v;
+		std::memcpy(&v, row.data() + at, 4);
+		out.push_back(v);
+	}
+	return out;
+}
+
 } // namespace relicscan::test

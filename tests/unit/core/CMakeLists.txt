@@ -35,6 +35,7 @@ add_executable(core_tests
 	sherd_development_test.cpp
 	profile_drawing_test.cpp
 	pieces_test.cpp
+	sherd_heldout_test.cpp
 	xml_escape_test.cpp)
 target_link_libraries(core_tests PRIVATE relicscan::core relicscan_test_support PNG::PNG ZLIB::ZLIB)
 # counting_sort.h and png_deflate.h are the unfolding's own headers (not installed).
