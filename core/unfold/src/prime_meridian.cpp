@@ -129,16 +129,29 @@ Eigen::Vector2d outerWallMedian(size_t count, const Outward &outward, const At &
 /* The outline ordered by bins of the polar angle about (0, zc): per bin the outer wall, from the
  * farthest point inwards until a gap wider than a wall, its median the bin's sample. */
 std::vector<Eigen::Vector2d> binnedOutline(const CylindricalCloud &cloud, const std::vector<uint32_t> &band, int bins,
-					   double zc, double gap)
+					   double zc, double gap, bool overBand)
 {
 	struct Sample {
 		float dist, r, z;
 	};
+	/* The bins span the half turn (-pi/2 .. pi/2), or the band's own angles. */
+	double angLo = -M_PI_2, angSpan = M_PI;
+	if (overBand && !band.empty()) {
+		double lo = M_PI, hi = -M_PI;
+		for (uint32_t i : band) {
+			const double ang = std::atan2(cloud.z[i] - zc, static_cast<double>(cloud.r[i]));
+			lo = std::min(lo, ang);
+			hi = std::max(hi, ang);
+		}
+		const double pad = 0.5 * (hi - lo) / bins;
+		angLo = lo - pad;
+		angSpan = std::max(hi - lo + 2.0 * pad, 1e-9);
+	}
 	std::vector<std::vector<Sample>> perBin(bins);
 	for (uint32_t i : band) {
 		const double r = cloud.r[i], z = cloud.z[i];
 		const double ang = std::atan2(z - zc, r); // -pi/2 .. pi/2
-		int b = static_cast<int>((ang + M_PI_2) / M_PI * bins);
+		int b = static_cast<int>((ang - angLo) / angSpan * bins);
 		b = std::clamp(b, 0, bins - 1);
 		perBin[b].push_back({static_cast<float>(std::hypot(r, z - zc)), static_cast<float>(r),
 				     static_cast<float>(z)});
@@ -333,7 +346,7 @@ MeridianResult extractPrimeMeridian(const CylindricalCloud &cloud, const Meridia
 					     static_cast<int>(profileLength / std::max(spacing, 0.25))),
 				    24, 1500);
 	const double gap = options.wallGapMm > 0.0 ? options.wallGapMm : std::max(1.5, 4.0 * spacing);
-	result.profile = binnedOutline(cloud, band, bins, zc, gap);
+	result.profile = binnedOutline(cloud, band, bins, zc, gap, options.binsOverBand);
 	walkWhereTheOutlineJumps(cloud, band, spacing, gap, profileLength, result.profile);
 	dropInnerWall(gap, result.profile);
 	extendEnds(cloud, wideBand, spacing, gap, result.profile);

@@ -42,20 +42,27 @@ struct HalfPoint {
 	uint32_t index; // in the cloud
 };
 
+/* Whether a point of that part is drawn: the wall and the base, and a fragment's interior and
+ * break faces (parts 4 and 5); not an appendage (2) nor an end inside the wall (3). */
+inline bool drawnPart(uint8_t p)
+{
+	return p < 2 || p >= 4;
+}
+
 std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
     const AxisResult &axis, const std::vector<uint8_t> *part, size_t maxPoints)
 {
 	const Eigen::Matrix3d R = alignedFrame(axis.direction.normalized());
 	size_t usable = points.size();
 	if (part && part->size() == points.size())
-		usable = std::count_if(part->begin(), part->end(), [](uint8_t p) { return p < 2; });
+		usable = std::count_if(part->begin(), part->end(), drawnPart);
 	const size_t stride
 	    = std::max<size_t>(1, (usable + maxPoints - 1) / std::max<size_t>(maxPoints, 1));
 	std::vector<HalfPoint> out;
 	out.reserve(usable / stride + 1);
 	size_t k = 0;
 	for (size_t i = 0; i < points.size(); i++) {
-		if (part && part->size() == points.size() && (*part)[i] >= 2)
+		if (part && part->size() == points.size() && !drawnPart((*part)[i]))
 			continue;
 		if (k++ % stride)
 			continue;
@@ -701,7 +708,7 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 		for (size_t i = 0; i < pts.size(); i++)
 			face[i] = (*faces)[pts[i].index];
 		for (size_t i = 0; i < cloud.size(); i++)
-			if (!part || part->size() != cloud.size() || (*part)[i] < 2)
+			if (!part || part->size() != cloud.size() || drawnPart((*part)[i]))
 				rec.faceCounts[std::min<uint8_t>((*faces)[i], 2)]++;
 	} else {
 		std::vector<Eigen::Vector3f> p(pts.size()), n;

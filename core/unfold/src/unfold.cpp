@@ -1573,6 +1573,7 @@ Status Unfolder::Impl::planMeridian(UnfoldPlan &plan, double epsMm)
 	MeridianOptions mo;
 	mo.angleRad = plan.angleRad;
 	mo.halfWidthMm = epsMm;
+	mo.binsOverBand = fragment;
 	plan.meridian = extractPrimeMeridian(cyl, mo);
 	if (!plan.meridian.status.ok())
 		return plan.meridian.status;

@@ -231,9 +231,12 @@ TEST(HeldoutSherd, CarinatedBowlSixtyMillimetreSherdsAxisWithinHalfADegreeAndTwo
 {
 	if (!runKnownFailures())
 		GTEST_SKIP()
-		    << "known not to hold on main 880826d: all 10 seeds refused as not "
-		       "determined, sd 4.0 to 9.5 deg and 2.2 to 3.2 mm (the rim's plane is not "
-		       "used in the axis fit yet)";
+		    << "known not to hold: all 10 seeds refused as not determined, sd 4.0 to 9.5 "
+		       "deg and 2.2 to 3.2 mm: the profile's 6-span B-spline misses the carination's "
+		       "bend (residual 0.13 to 0.25 mm against 0.01 to 0.05 mm of noise), and its "
+		       "lip's plane (sd 0.3 to 1.2 deg over 56 deg of arc) is too weak to hold it; "
+		       "14 spans fit the bend but flatten every other sherd's valley (the 60 mm jar "
+		       "sherds went 0.4 to 2.9 deg off)";
 	const SweepResult r = axisSweep(
 	    "carinated bowl", carinatedBowlRadius, 2.0, 60.0, carinatedBowlRadius(31.0), 900);
 	EXPECT_EQ(r.within, 10);
@@ -416,27 +419,27 @@ void rimWithTheAxisFromTheShape(const RimCase &c)
 
 } // namespace
 
-/* The carinated bowl's and the necked jar's 60 deg rim sherds. */
+/* The carinated bowl's and the necked jar's 60 deg rim sherds, and the necked jar's 30 deg x 20
+ * mm one (its unfolding failed at the prime meridian, 5 profile samples, before the outline's
+ * bins spanned the fragment's own angles). */
 TEST(HeldoutSherd, RimDiameterWithinOnePercentWithTheAxisFromTheShape)
 {
 	const std::vector<RimCase> cases = rimCases();
 	rimWithTheAxisFromTheShape(cases[0]);
 	rimWithTheAxisFromTheShape(cases[1]);
+	rimWithTheAxisFromTheShape(cases[3]);
 }
 
-/* The dish's 60 deg rim sherd and the necked jar's 30 deg x 20 mm one. */
-TEST(HeldoutSherd, DishAndSmallRimDiameterWithinOnePercentWithTheAxisFromTheShape)
+/* The dish's 60 deg rim sherd. */
+TEST(HeldoutSherd, DishRimDiameterWithinOnePercentWithTheAxisFromTheShape)
 {
 	if (!runKnownFailures())
 		GTEST_SKIP()
-		    << "known not to hold on main 880826d: the dish's 60 deg x 16 mm rim "
-		       "sherd refused as not determined (sd 14.0 deg, 16.5 mm); the necked "
-		       "jar's 30 deg x 20 mm rim sherd's axis is accepted but its unfolding "
-		       "fails: \"the prime meridian has too few points to fit a curve (5 "
-		       "profile samples)\"";
-	const std::vector<RimCase> cases = rimCases();
-	rimWithTheAxisFromTheShape(cases[2]);
-	rimWithTheAxisFromTheShape(cases[3]);
+		    << "known not to hold: the dish's 60 deg x 16 mm rim sherd is refused as not "
+		       "determined (sd 14.0 deg, 16.5 mm): its wall leans out so far (its profile's "
+		       "fit off by 0.37 mm RMS about the best axis, 213 mm from it against 125) that "
+		       "no level lip lies within 8 deg of that axis to hold it";
+	rimWithTheAxisFromTheShape(rimCases()[2]);
 }
 
 namespace
@@ -594,16 +597,6 @@ TEST(HeldoutSherd, IncisedAndStampedSherdsDevelopWithinTheTargets)
  * sherds. */
 TEST(HeldoutSherd, ProfileSvgWithinTwoTenthsOfAMillimetreOfTheTrueProfile)
 {
-	if (!runKnownFailures())
-		GTEST_SKIP()
-		    << "known not to hold on main 880826d: profile.svg has no section (the "
-		       "exterior line alone) for the carinated bowl's and the necked jar's rim "
-		       "sherds: the unfolding passes its parts to recordSherd, which leaves out "
-		       "part >= 2, so the interior (part 4) and the breaks (5) too (with the faces "
-		       "alone the section is within 0.045 and 0.024 mm); the dish's 60 deg and "
-		       "the necked jar's 30 deg x 20 mm rim sherds do not unfold with the true "
-		       "axis: \"the prime meridian has too few points to fit a curve\" (2 and 5 "
-		       "profile samples)";
 	for (const RimCase &c : rimCases()) {
 		SCOPED_TRACE(c.v.name);
 		const cloud::SyntheticSherd s = makeRimSherd(c);

@@ -31,6 +31,10 @@ struct MeridianOptions {
 	size_t minPoints = 60;      // widen the band until this many points qualify
 	double wallGapMm = 0.0;     // 0: derived; gap that separates the outer wall from an inner one
 	double knotSpacingMm = 5.0; // B-spline control point spacing along the profile
+	/* The outline's bins of polar angle over the band's own angles, not the half turn: a short
+	 * fragment far from the axis (a dish's rim sherd) spans a few degrees of it seen from the
+	 * axis, and the half turn's bins left it 2 to 5 samples. */
+	bool binsOverBand = false;
 };
 
 struct MeridianResult {
