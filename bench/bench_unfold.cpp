@@ -3,6 +3,8 @@
  *     images, write all outputs.
  *   BM_Rerender: after a change of the dial (rotation) on a cached Unfolder: re-unfold and render
  *     the colour image in memory (what the web page's dial needs).
+ *   Both report the process's CPU time (all threads: the main thread's alone is under half of
+ *     BM_Unfold's work), which a loaded machine moves less than the wall time.
  *   BM_PngDeflate, BM_PngDeflateLibdeflate: the five images' rows deflated by relicscan's own
  *     deflate and by libdeflate's fastest level, on one core.
  *   BM_CylinderUnrollBaseline: the plain reference (cylinder_baseline.h): read the same PLY, unroll about Z
@@ -97,7 +99,7 @@ void BM_Unfold(benchmark::State &state)
 	for (const auto &[name, ms] : stageMs)
 		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
-BENCHMARK(BM_Unfold)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Unfold)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 
 void BM_Rerender(benchmark::State &state)
 {
@@ -123,7 +125,7 @@ void BM_Rerender(benchmark::State &state)
 	for (const auto &[name, ms] : stageMs)
 		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
-BENCHMARK(BM_Rerender)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Rerender)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 
 void BM_CylinderUnrollBaseline(benchmark::State &state)
 {

@@ -4,7 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
-#include <unordered_map>
+#include <utility>
 
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
@@ -422,9 +422,12 @@ AxisResult fragmentAxis(const std::vector<Eigen::Vector3f> &points, const SherdA
  * 15 degrees): for a surface of revolution about (o, d) nearly all do, decoration and handles
  * aside; an axis the surface's own curvature contradicts (a sherd's X direction, which took 97 %
  * "round sections") leaves most normals turned about it. Each probe's normal is the plane
- * through the sample's points within radiusMm (a hash grid of that cell). */
+ * through the sample's points within radiusMm (a grid of that cell). The probes stop as soon as
+ * the share is sure to reach enough whatever the others hold (half of them suffice on a vessel):
+ * the share returned is then the least they could leave, at least enough; below enough it is the
+ * share of all the probes. */
 double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::Vector3d &o, const Eigen::Vector3d &d,
-		       double radiusMm)
+		       double radiusMm, double enough)
 {
 	if (sample.size() < 50 || !(radiusMm > 0.0))
 		return 1.0;
@@ -433,12 +436,19 @@ double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::
 		return (static_cast<uint64_t>(c.x() & 0x1fffff) << 42) | (static_cast<uint64_t>(c.y() & 0x1fffff) << 21) |
 		       static_cast<uint64_t>(c.z() & 0x1fffff);
 	};
-	std::unordered_map<uint64_t, std::vector<uint32_t>> grid;
+	/* The grid as one sorted array of (cell, point): a cell's points are a run of it, in the
+	 * order of the sample (a map of vectors cost a heap block per cell, more than the probes). */
+	std::vector<std::pair<uint64_t, uint32_t>> grid(sample.size());
 	for (size_t i = 0; i < sample.size(); i++)
-		grid[key(sample[i])].push_back(static_cast<uint32_t>(i));
+		grid[i] = {key(sample[i]), static_cast<uint32_t>(i)};
+	std::sort(grid.begin(), grid.end());
 	const size_t probes = std::min<size_t>(600, sample.size());
 	size_t counted = 0, meridional = 0;
 	for (size_t k = 0; k < probes; k++) {
+		/* Were every probe left counted and out of its plane, the share would still be this. */
+		const double least = static_cast<double>(meridional) / static_cast<double>(counted + probes - k);
+		if (meridional > 0 && least >= enough)
+			return least;
 		const Eigen::Vector3d &p = sample[k * sample.size() / probes];
 		Eigen::Vector3d c = Eigen::Vector3d::Zero();
 		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
@@ -448,15 +458,16 @@ double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::
 			for (int dy = -1; dy <= 1; dy++)
 				for (int dx = -1; dx <= 1; dx++) {
 					const Eigen::Vector3d cellCorner = ((base + Eigen::Vector3i(dx, dy, dz)).cast<double>()) * radiusMm;
-					const auto it = grid.find(key(cellCorner + Eigen::Vector3d::Constant(0.5 * radiusMm)));
-					if (it == grid.end())
-						continue;
-					for (uint32_t j : it->second)
+					const uint64_t cell = key(cellCorner + Eigen::Vector3d::Constant(0.5 * radiusMm));
+					for (auto it = std::lower_bound(grid.begin(), grid.end(), std::make_pair(cell, uint32_t(0)));
+					     it != grid.end() && it->first == cell; ++it) {
+						const uint32_t j = it->second;
 						if ((sample[j] - p).squaredNorm() <= radiusMm * radiusMm) {
 							c += sample[j];
 							cov += sample[j] * sample[j].transpose();
 							m++;
 						}
+					}
 				}
 		if (m < 8)
 			continue;
@@ -506,7 +517,8 @@ AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOp
 		}
 		const double area = 2.0 * M_PI * std::max(whole.meanRadius, 1e-3) * std::max(zHi - zLo, 1e-3);
 		const double share =
-			meridionalShare(sample, whole.origin, whole.direction, 3.0 * std::sqrt(area / sample.size()));
+			meridionalShare(sample, whole.origin, whole.direction, 3.0 * std::sqrt(area / sample.size()),
+					kMinMeridionalShare);
 		/* A weak fit (below kSureShare of the points on its sections) may be a thick sherd's
 		 * closed section about an axis along it: the fragment's own axis is looked for too, and
 		 * taken when it finds a fragment. */
