@@ -11,6 +11,7 @@
  *     (x = R phi, y = z), splat the colours and write one PNG. */
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <filesystem>
 
 #include <map>
@@ -26,6 +27,8 @@
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/heap.h"
+#include "relicscan/unfold/profile_drawing.h"
+#include "relicscan/unfold/sherd_record.h"
 #include "relicscan/unfold/unfold_outputs.h"
 #include "synthetic_relic.h"
 
@@ -208,6 +211,77 @@ void BM_PngDeflateLibdeflate(benchmark::State &state)
 	state.counters["bytes_out"] = static_cast<double>(bytes);
 }
 BENCHMARK(BM_PngDeflateLibdeflate)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/* What a whole vessel's unfolding does since fd8c425 that it did not then (issue 23's speed), on
+ * the bench jar, each part on its own (docs/performance.md):
+ *   BM_WholeAxis: the axis stage's estimation as prepareAxis runs it: estimateAxis with the
+ *     whole vessel's coverage and meridional-normal checks, then orientAxis (which way up);
+ *     counters: checks_ms, what the checks add to the estimation alone, and orient_ms.
+ *   BM_WholeProfile: the pottery record and drawing that writeUnfoldOutputs makes of a whole
+ *     vessel (recordSherd from 15,000 of its meridian band's points, drawProfile, profile.png's
+ *     deflate); counters: record_ms, drawing_ms, png_ms.
+ * The counters are the process's CPU time (a loaded machine stretches the wall time). */
+double cpuMs()
+{
+	timespec t{};
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+	return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
+void BM_WholeAxis(benchmark::State &state)
+{
+	const auto input = cloud::readCloud(jarPly());
+	const auto &points = input.cloud.points;
+	double checksMs = 0.0, orientMs = 0.0;
+	for (auto _ : state) {
+		double t0 = cpuMs();
+		(void)unfold::estimateAxis(points, {});
+		const double alone = cpuMs() - t0;
+		t0 = cpuMs();
+		unfold::AxisResult axis = unfold::estimateAxis(points, {}, input.cloud.normals);
+		checksMs += (cpuMs() - t0) - alone;
+		t0 = cpuMs();
+		benchmark::DoNotOptimize(unfold::orientAxis(points, axis, false));
+		orientMs += cpuMs() - t0;
+	}
+	const double n = std::max<double>(1.0, static_cast<double>(state.iterations()));
+	state.counters["checks_ms"] = checksMs / n;
+	state.counters["orient_ms"] = orientMs / n;
+}
+BENCHMARK(BM_WholeAxis)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
+
+void BM_WholeProfile(benchmark::State &state)
+{
+	auto input = cloud::readCloud(jarPly());
+	unfold::Unfolder unfolder;
+	unfolder.setCloud(std::move(input.cloud));
+	const unfold::UnfoldResult r = unfolder.run({});
+	const cloud::PointCloud &cloud = unfolder.cloud();
+	unfold::RecordOptions ro;
+	ro.maxPoints = 15000; // a whole vessel's, as writeUnfoldOutputs sets it
+	double recordMs = 0.0, drawingMs = 0.0, pngMs = 0.0;
+	for (auto _ : state) {
+		double t0 = cpuMs();
+		const unfold::SherdRecord rec =
+			unfold::recordSherd(cloud, r.axis, nullptr, r.part.size() == cloud.size() ? &r.part : nullptr, ro);
+		recordMs += cpuMs() - t0;
+		if (!rec.status.ok()) {
+			state.SkipWithError("no record");
+			break;
+		}
+		t0 = cpuMs();
+		const unfold::ProfileDrawing drawing = unfold::drawProfile(rec);
+		drawingMs += cpuMs() - t0;
+		t0 = cpuMs();
+		benchmark::DoNotOptimize(unfold::deflatePngRows(drawing.png).size);
+		pngMs += cpuMs() - t0;
+	}
+	const double n = std::max<double>(1.0, static_cast<double>(state.iterations()));
+	state.counters["record_ms"] = recordMs / n;
+	state.counters["drawing_ms"] = drawingMs / n;
+	state.counters["png_ms"] = pngMs / n;
+}
+BENCHMARK(BM_WholeProfile)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime()->UseRealTime();
 
 } // namespace
 
