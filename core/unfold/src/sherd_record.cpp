@@ -73,15 +73,33 @@ std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
 	return out;
 }
 
-/* The arc the angles cover: 360 degrees less the largest gap between them. */
+/* The arc the angles cover: 360 degrees less the largest gap between them. The gap without
+ * sorting: in 2n buckets over the angles' range, narrower than half the mean gap, no two angles
+ * of one bucket are as far apart as the largest gap, which is thus between a bucket's largest
+ * angle and the next filled bucket's smallest (the same two angles and difference as sorted). */
 double coveredArcDeg(std::vector<double> theta)
 {
 	if (theta.size() < 2)
 		return 0.0;
-	std::sort(theta.begin(), theta.end());
-	double gap = theta.front() + 2.0 * M_PI - theta.back();
-	for (size_t i = 1; i < theta.size(); i++)
-		gap = std::max(gap, theta[i] - theta[i - 1]);
+	const auto [lo, hi] = std::minmax_element(theta.begin(), theta.end());
+	const double front = *lo, back = *hi;
+	double gap = front + 2.0 * M_PI - back;
+	if (back > front) {
+		const size_t nb = 2 * theta.size();
+		const double scale = static_cast<double>(nb) / (back - front);
+		std::vector<std::pair<double, double>> bucket(nb, {1e300, -1e300}); // smallest, largest
+		for (const double t : theta) {
+			auto &b = bucket[std::min(nb - 1, static_cast<size_t>((t - front) * scale))];
+			b.first = std::min(b.first, t);
+			b.second = std::max(b.second, t);
+		}
+		double last = front;
+		for (const auto &b : bucket)
+			if (b.second >= b.first) {
+				gap = std::max(gap, b.first - last);
+				last = b.second;
+			}
+	}
 	return std::clamp(360.0 - gap / kDeg, 0.0, 360.0);
 }
 
@@ -462,15 +480,16 @@ std::vector<HalfPoint> sectionPoints(
 	if (arcDeg < kWholeArcDeg && o.bandDeg <= 0.0)
 		return all;
 	double band = o.bandDeg > 0.0 ? o.bandDeg : 5.0;
+	/* Each point's angle from the meridian, once for all the widenings. */
+	std::vector<double> off(all.size());
+	for (size_t i = 0; i < all.size(); i++)
+		off[i] = std::abs(std::remainder(all[i].theta - o.meridianDeg * kDeg, 2.0 * M_PI));
 	std::vector<HalfPoint> out;
 	for (int attempt = 0; attempt < 6; attempt++, band *= 1.5) {
 		out.clear();
-		for (const auto &p : all) {
-			const double dt
-			    = std::remainder(p.theta - o.meridianDeg * kDeg, 2.0 * M_PI);
-			if (std::abs(dt) <= band * kDeg)
-				out.push_back(p);
-		}
+		for (size_t i = 0; i < all.size(); i++)
+			if (off[i] <= band * kDeg)
+				out.push_back(all[i]);
 		if (out.size() >= 2000 || o.bandDeg > 0.0)
 			break;
 	}
@@ -605,17 +624,15 @@ std::vector<Eigen::Vector3f> planeNormals(const std::vector<Eigen::Vector3f> &p)
 			      y = static_cast<int64_t>((p[i].y() - lo.y()) / h),
 			      z = static_cast<int64_t>((p[i].z() - lo.z()) / h);
 		near.clear();
+		/* The three cells along z of a column are consecutive keys: one run of the order. */
 		for (int dx = -1; dx <= 1; dx++)
-			for (int dy = -1; dy <= 1; dy++)
-				for (int dz = -1; dz <= 1; dz++) {
-					const int64_t key = cellOf(x + dx, y + dy, z + dz);
-					auto it = std::lower_bound(order.begin(), order.end(),
-					    std::make_pair(key, uint32_t(0)));
-					for (; it != order.end() && it->first == key; ++it)
-						near.push_back(
-						    {(p[it->second] - p[i]).squaredNorm(),
-							it->second});
-				}
+			for (int dy = -1; dy <= 1; dy++) {
+				const int64_t first = cellOf(x + dx, y + dy, z - 1), last = first + 2;
+				auto it = std::lower_bound(
+				    order.begin(), order.end(), std::make_pair(first, uint32_t(0)));
+				for (; it != order.end() && it->first <= last; ++it)
+					near.push_back({(p[it->second] - p[i]).squaredNorm(), it->second});
+			}
 		const size_t k = std::min<size_t>(16, near.size());
 		if (k < 5)
 			continue;
