@@ -53,7 +53,8 @@ const fs::path &jarPly()
 				 },
 				 .noiseMm = 0.03,
 				 .colour = true,
-				 .colourAt = {}});
+				 .colourAt = {},
+				 .handleAnglesDeg = {}});
 			(void)cloud::writePly(p, relic.cloud);
 		}
 		return p;
