@@ -646,7 +646,8 @@ std::vector<Eigen::Vector3f> planeNormals(const std::vector<Eigen::Vector3f> &p)
 			const Eigen::Vector3d d = p[near[j].second].cast<double>() - mean;
 			cov += d * d.transpose();
 		}
-		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+		eig.computeDirect(cov);
 		if (eig.eigenvalues()(1) > 0.0)
 			normals[i] = eig.eigenvectors().col(0).normalized().cast<float>();
 	}
