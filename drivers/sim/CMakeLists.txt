@@ -3,6 +3,7 @@
 add_library(relicscan_sim
 	src/scene.cpp
 	src/relic_surface.cpp
+	src/sherd_surface.cpp
 	src/virtual_rig.cpp
 	src/sim_calibration.cpp
 	src/sim_devices.cpp)

@@ -19,6 +19,7 @@
 #include "relicscan/sl/decode.h"
 #include "relicscan/sl/merge_views.h"
 #include "relicscan/sl/triangulate.h"
+#include "relicscan/unfold/axis_estimation.h"
 #include "relicscan/unfold/unfold_outputs.h"
 
 namespace relicscan::station {
@@ -95,6 +96,43 @@ nlohmann::json exposureJson(const ExposureReport &e, sl::HdrMode mode)
 				  {"gain", e.readBack.analogueGain.value_or(0.0)},
 				  {"auto_exposure", e.readBack.autoExposure.value_or(false)}};
 	return j;
+}
+
+/* A sherd on the turntable: the merged cloud is a fragment whose own axis (estimated from its
+ * normals and profile, as `relicscan unfold --axis auto` does) is not the turntable's: leant
+ * more than 1 deg from it, or more than 2 mm from it at the fragment's middle (and more than 3 of
+ * the estimate's sd either way). A whole vessel, a partial scan of one (its fragment axis is the
+ * turntable's) and a cloud whose axis is not found are unfolded about the turntable's axis, as
+ * before. */
+struct SherdCheck {
+	bool sherd = false;
+	unfold::AxisResult axis;
+	double offDeg = 0.0, offMm = 0.0; // of the fragment's axis from the turntable's
+	double ms = 0.0;
+};
+
+SherdCheck checkSherd(const cloud::PointCloud &cloud)
+{
+	SherdCheck c;
+	const auto t0 = Clock::now();
+	unfold::AxisOptions ao;
+	ao.mode = unfold::AxisMode::Auto;
+	c.axis = unfold::estimateAxis(cloud.points, ao, cloud.normals);
+	c.ms = msSince(t0);
+	if (!c.axis.status.ok() || !c.axis.fragment || cloud.points.empty())
+		return c;
+	const Eigen::Vector3d d = c.axis.direction.normalized();
+	c.offDeg = std::acos(std::min(1.0, std::fabs(d.z()))) * 180.0 / M_PI;
+	/* The fragment's middle: its points' mean; the fragment's axis point level with it. */
+	Eigen::Vector3d mid = Eigen::Vector3d::Zero();
+	for (const Eigen::Vector3f &p : cloud.points)
+		mid += p.cast<double>();
+	mid /= static_cast<double>(cloud.points.size());
+	const Eigen::Vector3d w = mid - c.axis.origin;
+	const Eigen::Vector3d onAxis = c.axis.origin + w.dot(d) * d;
+	c.offMm = std::hypot(onAxis.x(), onAxis.y());
+	c.sherd = (c.offDeg > std::max(1.0, 3.0 * c.axis.sdDeg)) || (c.offMm > std::max(2.0, 3.0 * c.axis.sdMm));
+	return c;
 }
 
 long peakRssKiB()
@@ -249,6 +287,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		files.push_back("calibration.yml");
 	}
 	nlohmann::json unfoldSummary;
+	SherdCheck sherdCheck;
 	if (options.unfold) {
 		t = Clock::now();
 		if (cancelled()) {
@@ -259,6 +298,18 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 			options.stage("unfolding");
 		unfold::UnfoldOptions uo;
 		uo.axis.mode = unfold::AxisMode::GivenZ;
+		/* A sherd standing in its holder is not coaxial with the table: it is unfolded about its
+		 * own axis (the fragment path's, with its sd in metadata.json). */
+		t = Clock::now();
+		sherdCheck = checkSherd(merged.cloud);
+		timings["sherd_check"] = sherdCheck.ms;
+		if (sherdCheck.sherd) {
+			uo.axis.mode = unfold::AxisMode::Auto;
+			log->info("a sherd: its own axis is {:.1f} deg and {:.1f} mm off the turntable's (sd {:.2f} deg, "
+				  "{:.2f} mm): unfolded about it",
+				  sherdCheck.offDeg, sherdCheck.offMm, sherdCheck.axis.sdDeg, sherdCheck.axis.sdMm);
+		}
+		t = Clock::now();
 		uo.rows = options.unfoldRows;
 		uo.cols = options.unfoldCols;
 		std::vector<uint32_t> index(merged.cloud.size());
@@ -270,7 +321,9 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		}
 		timings["unfold"] = msSince(t);
 		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
-				      "base.png", "developed.ply", "metadata.json"})
+				      "base.png", "developed.ply", "profile.svg", "profile.png", "thickness.png",
+				      "interior_unfolded.png", "interior_relief.png", "interior_relief16.png",
+				      "interior_developed.ply", "metadata.json"})
 			if (fs::exists(file(f)))
 				files.push_back(f);
 		if (options.progress)
@@ -311,9 +364,36 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 	m["peak_rss_kib"] = peakRssKiB();
 	m["files"] = files;
 	if (!unfoldSummary.is_null()) {
-		m["unfold"] = {{"axis", "z"}, {"metadata", "metadata.json"}, {"rows", options.unfoldRows}, {"cols", options.unfoldCols}};
+		m["unfold"] = {{"axis", sherdCheck.sherd ? "auto" : "z"},
+			       {"metadata", "metadata.json"},
+			       {"rows", options.unfoldRows},
+			       {"cols", options.unfoldCols}};
 		if (unfoldSummary.contains("mm_per_px"))
 			m["unfold"]["mm_per_px"] = unfoldSummary["mm_per_px"];
+		/* A sherd's record at a glance: its axis (point, direction, sd) in the turntable frame,
+		 * its arc, its rim's diameter +- sd and EVE when it has a rim. */
+		if (sherdCheck.sherd) {
+			nlohmann::json sh = {{"axis_off_turntable_deg", sherdCheck.offDeg},
+					     {"axis_off_turntable_mm", sherdCheck.offMm}};
+			if (unfoldSummary.contains("axis"))
+				sh["axis"] = unfoldSummary["axis"];
+			if (unfoldSummary.contains("sherd") && unfoldSummary["sherd"].is_object())
+				for (const char *k : {"fragment", "arc_deg", "rim_diameter_mm", "rim_diameter_sd_mm", "rim_eve",
+						      "height_mm"})
+					if (unfoldSummary["sherd"].contains(k))
+						sh[k] = unfoldSummary["sherd"][k];
+			/* The faces as the unfolding told them apart (its developments' points), the wall
+			 * as thickness.png measured it. */
+			if (unfoldSummary.contains("faces"))
+				sh["faces"] = unfoldSummary["faces"];
+			if (unfoldSummary.contains("thickness") && unfoldSummary["thickness"].is_object()) {
+				const nlohmann::json &th = unfoldSummary["thickness"];
+				sh["thickness_mm"] = {{"min", th.value("min_mm", 0.0)},
+						      {"median", th.value("median_mm", 0.0)},
+						      {"max", th.value("max_mm", 0.0)}};
+			}
+			m["unfold"]["sherd"] = sh;
+		}
 	}
 	if (intoFolder) {
 		log->info("scan {} reconstructed: {} points", options.scanId, merged.cloud.size());

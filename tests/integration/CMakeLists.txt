@@ -1,7 +1,8 @@
 add_executable(integration_tests
 	sim_scan_test.cpp
 	scan_session_test.cpp
-	colour_test.cpp)
+	colour_test.cpp
+	sherd_scan_test.cpp)
 target_include_directories(integration_tests PRIVATE ${CMAKE_SOURCE_DIR}/station/src)
 target_link_libraries(integration_tests PRIVATE relicscan::station relicscan::sim relicscan_test_support)
 gtest_discover_tests(integration_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)

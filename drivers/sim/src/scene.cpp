@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 #include <toml++/toml.h>
 
+#include "relicscan/sim/sherd_surface.h"
 #include "relicscan/sl/image_io.h"
 
 namespace relicscan::sim {
@@ -169,6 +170,120 @@ Status readReflectance(const toml::table &relic, RelicConfig &out)
 	return {};
 }
 
+/* A list of [z_mm, radius_mm], z increasing, radii > 0. */
+Status readProfile(const toml::array &prof, const std::string &key, std::vector<Eigen::Vector2d> &out)
+{
+	auto fail = [&](const std::string &m) { return Status{StatusCode::BadInput, "scene: " + key + m}; };
+	out.clear();
+	for (const toml::node &n : prof) {
+		const toml::array *pt = n.as_array();
+		if (!pt || pt->size() != 2 || !(*pt)[0].value<double>() || !(*pt)[1].value<double>())
+			return fail(" must be a list of [z_mm, radius_mm]");
+		out.emplace_back(*(*pt)[0].value<double>(), *(*pt)[1].value<double>());
+	}
+	if (out.size() < 2)
+		return fail(" needs at least 2 points");
+	for (size_t i = 0; i < out.size(); ++i) {
+		if (out[i].y() <= 0)
+			return fail(" radii must be > 0");
+		if (i > 0 && out[i].x() <= out[i - 1].x())
+			return fail(" z must increase");
+	}
+	return {};
+}
+
+Status readPair(const toml::table &t, const char *key, Eigen::Vector2d &out)
+{
+	const toml::node *n = t.get(key);
+	if (!n)
+		return {};
+	const toml::array *a = n->as_array();
+	if (!a || a->size() != 2 || !(*a)[0].value<double>() || !(*a)[1].value<double>())
+		return {StatusCode::BadInput, std::string("scene: sherd.") + key + " must be 2 numbers"};
+	out = {*(*a)[0].value<double>(), *(*a)[1].value<double>()};
+	return {};
+}
+
+Status readColour(const toml::table &t, const char *key, Eigen::Vector3d &out)
+{
+	const toml::node *n = t.get(key);
+	if (!n)
+		return {};
+	const toml::array *a = n->as_array();
+	const std::string m = std::string("scene: sherd.") + key + " must be 3 numbers (linear r g b in 0..1)";
+	if (!a || a->size() != 3)
+		return {StatusCode::BadInput, m};
+	for (size_t i = 0; i < 3; ++i) {
+		const auto v = (*a)[i].value<double>();
+		if (!v || *v < 0 || *v > 1)
+			return {StatusCode::BadInput, m};
+		out[static_cast<Eigen::Index>(i)] = *v;
+	}
+	return {};
+}
+
+/* [sherd]: a fragment of a profile standing in a holder (SherdConfig). */
+Status readSherd(const toml::table &t, const RelicConfig &relic, SherdConfig &out)
+{
+	if (Status st = checkKeys(t, "sherd.", {"profile", "arc_deg", "z_mm", "thickness_mm", "tilt_deg", "roll_deg",
+						"yaw_deg", "offset_mm", "lift_mm", "holder_size_mm", "holder_albedo",
+						"inner_albedo", "break_albedo"});
+	    !st.ok())
+		return st;
+	auto fail = [](const std::string &m) { return Status{StatusCode::BadInput, "scene: sherd." + m}; };
+	out.enabled = true;
+	if (const toml::array *prof = t["profile"].as_array()) {
+		if (Status st = readProfile(*prof, "sherd.profile", out.profile); !st.ok())
+			return st;
+	} else if (t.contains("profile")) {
+		return fail("profile must be a list of [z_mm, radius_mm]");
+	} else {
+		out.profile = relic.profile;
+	}
+	Eigen::Vector2d z(out.profile.front().x(), out.profile.back().x());
+	if (Status st = readPair(t, "z_mm", z); !st.ok())
+		return st;
+	out.z0Mm = z.x();
+	out.z1Mm = z.y();
+	if (!(out.z0Mm >= out.profile.front().x() && out.z1Mm <= out.profile.back().x() && out.z1Mm - out.z0Mm >= 2))
+		return fail("z_mm must be [z0, z1] within the profile's heights, at least 2 mm apart");
+	out.arcDeg = t["arc_deg"].value_or(out.arcDeg);
+	if (!(out.arcDeg >= 5 && out.arcDeg <= 300))
+		return fail("arc_deg must be in 5..300");
+	out.thicknessMm = t["thickness_mm"].value_or(out.thicknessMm);
+	double rMin = HUGE_VAL;
+	for (const auto &p : out.profile)
+		rMin = std::min(rMin, p.y());
+	if (!(out.thicknessMm >= 0.5 && out.thicknessMm < rMin))
+		return fail("thickness_mm must be at least 0.5 and less than the profile's smallest radius");
+	/* The inner face's profile must still rise (a thickness larger than the profile's curvature
+	 * radius folds it). */
+	const std::vector<Eigen::Vector2d> in = sherdInnerProfile(out.profile, out.thicknessMm);
+	for (size_t i = 0; i < in.size(); ++i)
+		if (in[i].y() <= 0 || (i > 0 && in[i].x() <= in[i - 1].x()))
+			return fail("thickness_mm folds the inner face (the profile bends more sharply than the wall is thick)");
+	out.tiltDeg = t["tilt_deg"].value_or(out.tiltDeg);
+	out.rollDeg = t["roll_deg"].value_or(out.rollDeg);
+	out.yawDeg = t["yaw_deg"].value_or(out.yawDeg);
+	if (std::fabs(out.tiltDeg) > 80 || std::fabs(out.rollDeg) > 80)
+		return fail("tilt_deg and roll_deg must be in -80..80");
+	if (Status st = readPair(t, "offset_mm", out.offsetMm); !st.ok())
+		return st;
+	out.liftMm = t["lift_mm"].value_or(out.liftMm);
+	if (!(out.liftMm >= 0 && out.liftMm <= 200))
+		return fail("lift_mm must be in 0..200");
+	if (Status st = readPair(t, "holder_size_mm", out.holderSizeMm); !st.ok())
+		return st;
+	if (!(out.holderSizeMm.minCoeff() > 0))
+		return fail("holder_size_mm must be 2 sizes > 0");
+	out.holderAlbedo = t["holder_albedo"].value_or(out.holderAlbedo);
+	if (!(out.holderAlbedo >= 0 && out.holderAlbedo <= 1))
+		return fail("holder_albedo must be in 0..1");
+	if (Status st = readColour(t, "inner_albedo", out.innerAlbedo); !st.ok())
+		return st;
+	return readColour(t, "break_albedo", out.breakAlbedo);
+}
+
 } // namespace
 
 RigConfig makeRig(const RigLayout &l)
@@ -226,7 +341,7 @@ SceneResult loadScene(const fs::path &path)
 		r.status = {StatusCode::BadInput, "scene " + path.string() + ": " + std::string(e.description())};
 		return r;
 	}
-	if (Status st = checkKeys(root, "", {"relic", "scan", "rig", "board"}); !st.ok())
+	if (Status st = checkKeys(root, "", {"relic", "scan", "rig", "board", "sherd"}); !st.ok())
 		return {st, {}};
 	const fs::path dir = path.parent_path();
 	auto fail = [&](const std::string &m) { return SceneResult{{StatusCode::BadInput, "scene: " + m}, {}}; };
@@ -270,6 +385,10 @@ SceneResult loadScene(const fs::path &path)
 				return {st, {}};
 		}
 		if (Status st = readReflectance(*relic, s.relic); !st.ok())
+			return {st, {}};
+	}
+	if (const toml::table *sherd = root["sherd"].as_table()) {
+		if (Status st = readSherd(*sherd, s.relic, s.sherd); !st.ok())
 			return {st, {}};
 	}
 	if (const toml::table *scan = root["scan"].as_table()) {

@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "relicscan/sim/relic_surface.h"
+#include "relicscan/sim/sherd_surface.h"
 
 namespace relicscan::sim {
 
@@ -39,6 +40,8 @@ float blinnPhong(const Eigen::Vector3d &n, const Eigen::Vector3d &toLight, const
 
 VirtualRig::VirtualRig(const SceneConfig &scene) : scene_(scene), relic_(std::make_unique<RelicSurface>(scene_.relic))
 {
+	if (scene_.sherd.enabled)
+		sherd_ = std::make_unique<SherdSurface>(scene_.sherd, scene_.relic);
 	const sl::CameraModel &cam = scene_.rig.camera;
 	cameraRays_.resize(static_cast<size_t>(cam.width) * cam.height);
 	cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &r) {
@@ -171,7 +174,15 @@ bool VirtualRig::castRay(const Eigen::Vector3d &o, const Eigen::Vector3d &d, dou
 	}
 	if (subject.kind == Subject::Kind::Relic || subject.kind == Subject::Kind::Label) {
 		SurfaceHit h;
-		if (relic_->intersect(o, d, 1e-9, t, h)) {
+		bool holder = false;
+		if (sherd_) {
+			if (sherd_->intersect(o, d, 1e-9, t, h, holder)) {
+				t = h.t;
+				normal = h.normal;
+				albedo = h.albedo;
+				kind = holder ? HitKind::Holder : HitKind::Sherd;
+			}
+		} else if (relic_->intersect(o, d, 1e-9, t, h)) {
 			t = h.t;
 			normal = h.normal;
 			albedo = h.albedo;
@@ -279,7 +290,7 @@ ViewGeometry VirtualRig::computeView(double turntableRad, const Subject &subject
 				if (castRay(p + 0.01 * nrm, l, dist, subject, boardPose, ts, ns, as, ks))
 					continue;
 				g.direct[i] = static_cast<float>(rig.exposure * cosi * (d0 / dist) * (d0 / dist));
-				if (glossy && (kind == HitKind::RelicSide || kind == HitKind::RelicLid))
+				if (glossy && (kind == HitKind::RelicSide || kind == HitKind::RelicLid || kind == HitKind::Sherd))
 					g.specular[i] = g.direct[i] * blinnPhong(nrm, l, -d, scene_.relic.specular, scene_.relic.gloss);
 			}
 		}

@@ -28,6 +28,36 @@ struct RelicConfig {
 	double gloss = 0.0;
 };
 
+/* A sherd (issue 19): a fragment of a vessel's wall, a closed solid (its outer face, its inner
+ * face and four break faces), standing in a holder on the plate in place of the relic. In the
+ * vessel's frame (its axis Z, the arc's middle at angle 0): the outer face is the profile's surface
+ * of revolution over the arc and heights given, the inner face the profile offset inward by the
+ * thickness along the profile's normal (a polyline offset), the breaks are the two meridian
+ * half-planes at the arc's ends and the two horizontal planes at its heights. */
+struct SherdConfig {
+	bool enabled = false;
+	std::vector<Eigen::Vector2d> profile; // (z, radius) of the outer face; z increasing
+	double arcDeg = 80.0;
+	double z0Mm = 0.0, z1Mm = 0.0;        // heights on the profile it spans
+	double thicknessMm = 6.0;             // the wall, along the profile's normal
+	/* How it stands: its centre (mid height, mid arc, mid wall) is put on the turntable's axis,
+	 * its exterior facing +X (the camera at angle 0); then its axis is leant by tiltDeg about the
+	 * horizontal tangent through the centre (positive: the exterior faces up), rolled by rollDeg
+	 * about the radial line, turned by yawDeg about the vertical, moved by offsetMm on the plate
+	 * and lifted so that its lowest point is liftMm above the plate. */
+	double tiltDeg = 0.0, rollDeg = 0.0, yawDeg = 0.0;
+	Eigen::Vector2d offsetMm = Eigen::Vector2d::Zero();
+	double liftMm = 10.0;
+	/* The holder: a block of black foam from the plate up to the sherd's lowest point, centred
+	 * under it (footprint x by y in mm at yaw 0), so dark that the patterns do not decode on it. */
+	Eigen::Vector2d holderSizeMm{30.0, 20.0};
+	double holderAlbedo = 0.01;
+	/* Linear RGB of the break faces and the inner face (the fabric and the inner surface); the
+	 * outer face takes the relic's albedo (image or uniform). */
+	Eigen::Vector3d innerAlbedo{0.55, 0.40, 0.30};
+	Eigen::Vector3d breakAlbedo{0.50, 0.33, 0.24};
+};
+
 struct BoardConfig {
 	int cols = 8;           // inner corners
 	int rows = 6;
@@ -69,6 +99,7 @@ struct RigConfig {
 struct SceneConfig {
 	std::string name = "default-jar";
 	RelicConfig relic;
+	SherdConfig sherd; // enabled: the sherd stands on the plate instead of the relic
 	BoardConfig board;
 	RigConfig rig;
 	int views = 24;

@@ -15,6 +15,7 @@
 namespace relicscan::sim {
 
 class RelicSurface;
+class SherdSurface;
 
 /* What stands on the plate for a view: the relic, or the calibration board in its holder, tilted
  * back by boardTiltDeg, its centre at boardOffsetMm on the plate (turntable frame at angle 0) and
@@ -36,7 +37,8 @@ struct Subject {
 	double labelTiltDeg = 0.0;
 };
 
-enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board, Label };
+/* Sherd: any face of the scene's sherd (SherdConfig); Holder: the block it stands in. */
+enum class HitKind : uint8_t { None = 0, RelicSide, RelicLid, Plate, Board, Label, Sherd, Holder };
 
 /* Everything about one view that does not depend on the projected pattern, computed once: per
  * camera pixel the projector coordinates of the surface point it sees, the shading terms, and the
@@ -68,6 +70,8 @@ public:
 
 	const SceneConfig &scene() const { return scene_; }
 	const RelicSurface &relic() const { return *relic_; }
+	/* The scene's sherd (null unless SherdConfig::enabled): it stands on the plate instead of the relic. */
+	const SherdSurface *sherd() const { return sherd_.get(); }
 
 	/* Ray casts every camera pixel (parallel over rows). */
 	ViewGeometry computeView(double turntableRad, const Subject &subject = {}) const;
@@ -110,6 +114,7 @@ private:
 
 	SceneConfig scene_;
 	std::unique_ptr<RelicSurface> relic_;
+	std::unique_ptr<SherdSurface> sherd_;
 	std::vector<Eigen::Vector2d> cameraRays_; // undistorted normalised coordinates per pixel
 };
 
