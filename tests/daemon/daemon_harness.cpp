@@ -95,7 +95,7 @@ bool Daemon::start(std::string &error)
 	port_ = freeLoopbackPort();
 	{
 		std::ofstream s(scene_);
-		s << "[rig]\npreset = \"small\"\n[scan]\nviews = " << options_.views << "\n";
+		s << options_.scene << "[rig]\npreset = \"small\"\n[scan]\nviews = " << options_.views << "\n";
 	}
 	{
 		std::ofstream c(config_);

@@ -41,6 +41,7 @@ struct DaemonOptions {
 	std::string http;         // more [http] lines ("tls_cert = ...\n")
 	bool tls = false;         // the http lines configure HTTPS: the harness speaks it (no verification)
 	int views = 3;
+	std::string scene;        // scene TOML put before the harness's [rig] and [scan] (a [sherd], a [relic])
 	int minFreeMb = 1;
 	std::string drivers = "turntable = \"sim\"\ncamera = \"sim\"\nprojector = \"sim\"\n";
 };
