@@ -161,6 +161,7 @@ struct Station::CachedUnfolder {
 	std::shared_ptr<unfold::Unfolder> unfolder;
 	std::shared_ptr<std::mutex> lock; // an Unfolder runs one request at a time
 	int rows = 20, cols = 36;         // the scan's own grid
+	bool ownAxis = false;             // a sherd's scan: unfolded about its own axis (manifest unfold.axis "auto")
 };
 
 /* The Unfolders of the last scans looked at. */
@@ -1294,6 +1295,7 @@ StationReply Station::cachedUnfolder(const std::string &id, CachedUnfolder &entr
 	if (store_.readManifest(id, m).ok() && m.contains("unfold") && m["unfold"].is_object()) {
 		entry.rows = m["unfold"].value("rows", config_.unfold.rows);
 		entry.cols = m["unfold"].value("cols", config_.unfold.cols);
+		entry.ownAxis = m["unfold"].value("axis", "z") == "auto";
 	} else {
 		entry.rows = config_.unfold.rows;
 		entry.cols = config_.unfold.cols;
@@ -1332,6 +1334,8 @@ PreviewReply Station::preview(const std::string &id, const RenderRequest &reques
 		out.reply = setup.reply;
 		return out;
 	}
+	if (entry.ownAxis)
+		setup.options.axis.mode = unfold::AxisMode::Auto; // as the scan job unfolded the sherd
 	std::lock_guard runLock(*entry.lock);
 	const unfold::UnfoldResult result = entry.unfolder->run(setup.options);
 	if (!result.status.ok()) {
@@ -1396,6 +1400,8 @@ StationReply Station::saveRender(const std::string &id, const RenderRequest &req
 	RenderSetup setup = renderOptions(request, entry.rows, entry.cols);
 	if (setup.reply.httpStatus >= 400)
 		return setup.reply;
+	if (entry.ownAxis)
+		setup.options.axis.mode = unfold::AxisMode::Auto; // as the scan job unfolded the sherd
 	/* Room on the disk: old renders go first (they can be made again), never scans. */
 	const int64_t minFree = config_.storage.minFreeMb;
 	for (auto old = store_.renders(); store_.freeMb() < minFree && !old.empty(); old.erase(old.begin()))
