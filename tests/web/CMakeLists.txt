@@ -9,9 +9,10 @@ endif()
 
 add_executable(web_page_test page_test.cpp)
 target_link_libraries(web_page_test PRIVATE PkgConfig::RELICSCAN_WEB_HTTPLIB nlohmann_json::nlohmann_json
-	relicscan_test_support relicscan::station)
+	relicscan_test_support relicscan::station relicscan::sim)
 # The sherd's scan is staged with the scan store (station/src/scan_store.h) and core's unfolding.
-target_include_directories(web_page_test PRIVATE ${CMAKE_SOURCE_DIR}/station/src)
+# The scanned sherd's truth: tests/integration/sherd_truth.h and the virtual rig's scene.
+target_include_directories(web_page_test PRIVATE ${CMAKE_SOURCE_DIR}/station/src ${CMAKE_SOURCE_DIR}/tests/integration)
 target_compile_definitions(web_page_test PRIVATE
 	RELICSCAN_WEB_ROOT="${CMAKE_SOURCE_DIR}/station/web"
 	RELICSCAN_WEB_ARTIFACTS="${CMAKE_CURRENT_BINARY_DIR}/artifacts")

@@ -8,8 +8,9 @@
  * for the re-rendered image and check that its pixels changed. A screenshot of the page is kept
  * in the build tree (tests/web/artifacts/page.png). A sherd's stored scan (staged with the scan
  * store and core's unfolding before the daemon starts): its exterior, interior, thickness and
- * profile tabs and its rim's figures (page-sherd.png). Skips, saying so, without chromium or its
- * driver.
+ * profile tabs and its rim's figures (page-sherd.png); the same on a sherd the daemon scanned on
+ * the virtual rig, standing in its holder (page-scanned-sherd.png), its tabs' pixels against the
+ * sherd's truth. Skips, saying so, without chromium or its driver.
  */
 #include <algorithm>
 #include <chrono>
@@ -40,8 +41,13 @@
  * httplib.h: its <resolv.h> _res macro breaks Eigen's headers after it). */
 #include "relicscan/cloud/cloud_io.h"
 #include "relicscan/cloud/synthetic_sherd.h"
+#include "relicscan/sim/scene.h"
+#include "relicscan/sim/sherd_surface.h"
+#include "relicscan/sim/virtual_rig.h"
+#include "relicscan/sl/calibration.h"
 #include "relicscan/unfold/unfold_outputs.h"
 #include "scan_store.h"
+#include "sherd_truth.h"
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
@@ -988,6 +994,220 @@ TEST_F(SherdPage, ASherdScanShowsItsFacesThicknessProfileAndRim)
 	}
 	EXPECT_NE(thickness["mean"], profile["mean"]);
 	saveScreenshot("page-sherd.png");
+}
+
+/* A sherd the daemon scans on the virtual rig: the jar rim sherd of tests/integration/sherd_truth.h
+ * standing in its holder (70 deg x 60 mm, rim 104 mm across, its axis 11 deg and 53 mm off the
+ * turntable's), with the rig's true calibration installed (no calibration job: the page is what
+ * is tested). Its exterior carries the default jar's painted bands (the dark band at z = 86 - 91:
+ * 9 - 14 mm below the rim), its interior is plain. */
+class ScannedSherdPage : public WebPage {
+protected:
+	static constexpr int kSherdViews = 24;
+	void beforeDaemon() override
+	{
+		std::ofstream(dir_ / "scene.toml") << relicscan::test::jarRimSherdToml() << "[rig]\npreset = \"small\"\n[scan]\nviews = "
+						   << kSherdViews << "\n";
+		const relicscan::sim::SceneResult sr = relicscan::sim::loadScene(dir_ / "scene.toml");
+		ASSERT_TRUE(sr.status.ok()) << sr.status.message();
+		const relicscan::sim::VirtualRig rig(sr.scene);
+		fs::create_directories(dir_ / "state" / "calibration");
+		ASSERT_TRUE(relicscan::sl::writeCalibration(dir_ / "state" / "calibration" / "current.yml", rig.trueCalibration()).ok());
+	}
+};
+
+/* The shown image's size, source and query, and per row the mean luminance of its opaque pixels. */
+constexpr const char *kImageRows = R"JS(
+	const img = document.getElementById('preview-img');
+	if (img.dataset.state !== 'ready' || !img.naturalWidth) return null;
+	const c = document.createElement('canvas');
+	c.width = img.naturalWidth; c.height = img.naturalHeight;
+	const g = c.getContext('2d');
+	g.drawImage(img, 0, 0);
+	const d = g.getImageData(0, 0, c.width, c.height).data;
+	const rows = [];
+	let drawn = 0;
+	for (let y = 0; y < c.height; y++) {
+		let n = 0, sum = 0;
+		for (let x = 0; x < c.width; x++) {
+			const i = 4 * (y * c.width + x);
+			if (d[i + 3] > 0) { n++; sum += 0.299 * d[i] + 0.587 * d[i + 1] + 0.114 * d[i + 2]; }
+		}
+		drawn += n;
+		rows.push(n ? sum / n : -1);
+	}
+	return {w: c.width, h: c.height, drawn, rows, source: img.dataset.source, params: img.dataset.params};)JS";
+
+TEST_F(ScannedSherdPage, TheScannedSherdsTabsShowItsFacesThicknessProfileAndRim)
+{
+	/* The daemon scans the sherd (24 views); its page shows the exterior, interior, thickness and
+	 * profile tabs and its rim's figures, each against the sherd's truth: the rim diameter within
+	 * 1 % and the arc within 2 deg; the exterior's development shows the painted dark band where
+	 * it is on the sherd (its darkest row 9 - 14 mm below the rim, under 0.75 of the median row's
+	 * luminance) and the plain interior does not (none under 0.82, a dip under half the
+	 * exterior's); each face's
+	 * development is its own width (the arc at its largest radius); thickness.png and
+	 * profile.png are the stored files, drawn. */
+	WebDriver &wd = *wd_;
+	const httplib::Headers auth = {{"Authorization", "Bearer " + token_}};
+	auto post = station_->Post("/api/v1/scans", auth, json{{"views", kSherdViews}}.dump(), "application/json");
+	ASSERT_TRUE(post);
+	ASSERT_EQ(post->status, 202) << post->body;
+	const std::string id = json::parse(post->body).value("id", "");
+	std::string state;
+	for (const auto until = Clock::now() + kIdleTimeout; Clock::now() < until && !exited(daemon_);) {
+		auto st = station_->Get("/api/v1/status", auth);
+		if (st && st->status == 200) {
+			const json j = json::parse(st->body);
+			if (j["job"].is_null()) {
+				state = j.value("state", "");
+				break;
+			}
+		}
+		std::this_thread::sleep_for(std::chrono::milliseconds(500));
+	}
+	ASSERT_EQ(state, "done") << tail(dir_ / "daemon.log");
+
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/")) << wd.error();
+	ASSERT_FALSE(wd.waitFor("return !document.getElementById('token-panel').hidden", std::chrono::seconds(20)).is_null());
+	ASSERT_TRUE(wd.type("#token-input", token_)) << wd.error();
+	ASSERT_TRUE(wd.click("#token-save")) << wd.error();
+	ASSERT_TRUE(wd.navigate("http://127.0.0.1:" + std::to_string(port_) + "/#/scan/" + id)) << wd.error();
+	const json figures = wd.waitFor(R"JS(const b = document.getElementById('sherd-figures');
+		return !b.hidden && b.dataset.rimMm ? {rim: document.getElementById('sherd-rim').textContent,
+			arc: document.getElementById('sherd-arc').textContent, more: document.getElementById('sherd-more').textContent,
+			rimMm: +b.dataset.rimMm, sdMm: +b.dataset.rimSdMm, arcDeg: +b.dataset.arcDeg,
+			tabs: Array.from(document.querySelectorAll('#tabs [role=tab]')).filter((t) => !t.hidden)
+				.map((t) => t.textContent)} : null;)JS",
+					std::chrono::seconds(60));
+	ASSERT_TRUE(figures.is_object()) << "no sherd figures on the page: " << pageSays();
+	EXPECT_EQ(figures["tabs"], json({"exterior", "relief", "sections", "distortion", "interior", "thickness", "profile"}));
+	const double rim = figures["rimMm"], sd = figures["sdMm"], arc = figures["arcDeg"];
+	EXPECT_NEAR(rim, relicscan::test::kJarRimSherdRimDiameterMm, 0.01 * relicscan::test::kJarRimSherdRimDiameterMm);
+	EXPECT_GT(sd, 0.0);
+	EXPECT_LT(sd, 2.0);
+	EXPECT_NEAR(arc, relicscan::test::kJarRimSherdArcDeg, 2.0);
+	char want[160];
+	std::snprintf(want, sizeof want, "rim diameter %.1f \u00b1 %.1f mm", rim, sd);
+	EXPECT_NE(figures["rim"].get<std::string>().find(want), std::string::npos) << figures["rim"] << " vs " << want;
+	/* The 6 mm wall, as thickness.png measured it (metadata.json's thickness; the page's "wall"
+	 * figure is the drawing's, which needs both faces in the record). */
+	const std::string more = figures["more"];
+	auto metaRes = station_->Get(("/api/v1/scans/" + id + "/files/metadata.json").c_str(), auth);
+	ASSERT_TRUE(metaRes && metaRes->status == 200);
+	const json meta = json::parse(metaRes->body);
+	EXPECT_NEAR(meta["thickness"].value("median_mm", 0.0), 6.0, 0.25) << meta["thickness"].dump();
+	if (const size_t at = more.find("wall "); at != std::string::npos)
+		EXPECT_NEAR(std::stod(more.substr(at + 5)), 6.0, 0.25) << more;
+
+	auto shown = [&](const std::string &tab, const std::string &source) {
+		wd.click("#tab-" + tab);
+		return wd.waitFor(std::string("const want = arguments[0];") + R"JS(
+			const t = document.getElementById('tab-' + want.tab);
+			if (t.getAttribute('aria-selected') !== 'true') return null;
+			const r = (function () {)JS" + kImageRows + R"JS(})();
+			return r && r.source === want.source ? r : null;)JS",
+				  kPreviewTimeout, json::array({json{{"tab", tab}, {"source", source}}}),
+				  [&] { return exited(daemon_); });
+	};
+	const json exterior = shown("unfolded", "preview");
+	ASSERT_TRUE(exterior.is_object()) << "no exterior: " << pageSays();
+	const json interior = shown("interior", "preview");
+	ASSERT_TRUE(interior.is_object()) << "no interior: " << pageSays();
+	EXPECT_EQ(queryValue(interior["params"], "face"), "interior");
+	const json thickness = shown("thickness", "file");
+	ASSERT_TRUE(thickness.is_object()) << "no thickness: " << pageSays();
+	const json profile = shown("profile", "file");
+	ASSERT_TRUE(profile.is_object()) << "no profile: " << pageSays();
+
+	/* Each face's development, as the API gives it at the page's query: its width in mm against
+	 * the arc at the face's largest radius (the shoulder's), its rows in pixels. */
+	const relicscan::sim::SceneResult sr = relicscan::sim::loadScene(dir_ / "scene.toml");
+	ASSERT_TRUE(sr.status.ok());
+	const relicscan::sim::VirtualRig rig(sr.scene);
+	const relicscan::sim::SherdSurface &truth = *rig.sherd();
+	double rOut = 0.0, rIn = 0.0;
+	for (double z = truth.z0(); z <= truth.z1(); z += 0.1) {
+		rOut = std::max(rOut, truth.outerRadius(z));
+		rIn = std::max(rIn, truth.innerRadius(z));
+	}
+	const double arcRad = 2.0 * truth.halfArcRad();
+	struct Face {
+		const json *img;
+		double widthMm, heightMm, mmPerPx, truthWidthMm;
+		double spread = 0.0; // the darkest row's dip below the median row: 1 - darkest / median
+		int darkest = -1;
+	};
+	Face faces[2] = {{&exterior, 0, 0, 0, arcRad * rOut}, {&interior, 0, 0, 0, arcRad * rIn}};
+	for (Face &f : faces) {
+		auto api = station_->Get(("/api/v1/scans/" + id + "/preview?" + (*f.img)["params"].get<std::string>()).c_str(), auth);
+		ASSERT_TRUE(api && api->status == 200);
+		f.widthMm = std::stod(api->get_header_value("X-Image-Width-Mm"));
+		f.heightMm = std::stod(api->get_header_value("X-Image-Height-Mm"));
+		f.mmPerPx = std::stod(api->get_header_value("X-Mm-Per-Px"));
+		EXPECT_NEAR(f.widthMm, f.truthWidthMm, 0.03 * f.truthWidthMm);
+		/* The development's rows (above its bars): their mean luminance, smoothed over 1 mm. */
+		const json &rows = (*f.img)["rows"];
+		const int n = std::min<int>(static_cast<int>(rows.size()), static_cast<int>(f.heightMm / f.mmPerPx));
+		const int k = std::max(1, static_cast<int>(0.5 / f.mmPerPx));
+		std::vector<double> m;
+		for (int y = 0; y < n; y++) {
+			double sum = 0;
+			int c = 0;
+			for (int j = std::max(0, y - k); j <= std::min(n - 1, y + k); j++)
+				if (rows[j].get<double>() >= 0) {
+					sum += rows[j].get<double>();
+					c++;
+				}
+			m.push_back(c ? sum / c : -1);
+		}
+		/* Rows 3 mm in from the development's top and bottom edges (the breaks' ragged lines):
+		 * the darkest one, and how much darker it is than the median row (the dip). */
+		const int margin = static_cast<int>(3.0 / f.mmPerPx);
+		std::vector<double> inner;
+		double lo = 1e9;
+		for (int y = margin; y < static_cast<int>(m.size()) - margin; y++) {
+			if (m[y] < 0)
+				continue;
+			inner.push_back(m[y]);
+			if (m[y] < lo) {
+				lo = m[y];
+				f.darkest = y;
+			}
+		}
+		ASSERT_FALSE(inner.empty());
+		std::nth_element(inner.begin(), inner.begin() + inner.size() / 2, inner.end());
+		f.spread = 1.0 - lo / inner[inner.size() / 2];
+	}
+	const double darkestMm = faces[0].darkest * faces[0].mmPerPx;
+	std::printf("scanned sherd's page: rim %.2f +- %.2f mm, arc %.1f deg, '%s'; exterior %.1f x %.1f mm (truth width "
+		    "%.1f), darkest row %.2f of the median row's luminance, %.1f mm below its top; interior %.1f x %.1f mm "
+		    "(truth %.1f), darkest row %.2f of the median; thickness %dx%d, profile %dx%d\n",
+		    rim, sd, arc, more.c_str(), faces[0].widthMm, faces[0].heightMm, faces[0].truthWidthMm, 1.0 - faces[0].spread,
+		    darkestMm, faces[1].widthMm, faces[1].heightMm, faces[1].truthWidthMm, 1.0 - faces[1].spread,
+		    thickness["w"].get<int>(), thickness["h"].get<int>(), profile["w"].get<int>(), profile["h"].get<int>());
+	/* The painted band on the exterior, 9 - 14 mm below the rim (the rim at the top: the sherd
+	 * is put rim up); the plain interior's rows hardly differ (its faint stripes, the lighting
+	 * of 24 views). */
+	EXPECT_GT(darkestMm, 8.0);
+	EXPECT_LT(darkestMm, 15.5);
+	EXPECT_GT(faces[0].spread, 0.25);
+	EXPECT_LT(faces[1].spread, 0.18);
+	EXPECT_GT(faces[0].spread, 2.0 * faces[1].spread);
+	/* thickness.png and profile.png are the stored files, drawn. */
+	for (const auto &[img, name] : {std::pair{&thickness, "thickness.png"}, std::pair{&profile, "profile.png"}}) {
+		auto f = station_->Get(("/api/v1/scans/" + id + "/files/" + name).c_str(), auth);
+		ASSERT_TRUE(f && f->status == 200) << name;
+		ASSERT_GT(f->body.size(), 24u);
+		const auto be32 = [&](size_t at) {
+			return int((uint8_t(f->body[at]) << 24) | (uint8_t(f->body[at + 1]) << 16) |
+				   (uint8_t(f->body[at + 2]) << 8) | uint8_t(f->body[at + 3]));
+		};
+		EXPECT_EQ((*img)["w"].get<int>(), be32(16)) << name;
+		EXPECT_EQ((*img)["h"].get<int>(), be32(20)) << name;
+		EXPECT_GT((*img)["drawn"].get<int>(), (*img)["w"].get<int>() * (*img)["h"].get<int>() / 20) << name;
+	}
+	saveScreenshot("page-scanned-sherd.png");
 }
 
 } // namespace
