@@ -730,6 +730,9 @@ void HttpApi::Impl::routes()
 					{"edits", rf.log.size()},
 					{"thumbnail", sc.hasUnfolded ? json("/api/v1/scans/" + sc.id + "/files/unfolded.png")
 								     : json(nullptr)}});
+			/* A sherd's rim diameter +- sd, EVE and arc (its manifest's unfold.sherd). */
+			if (sc.sherd.is_object())
+				list.back()["sherd"] = sc.sherd;
 		}
 		/* Each scan's place in the archive's queue ([archive] enabled): queued, sending, archived, failed. */
 		if (ArchiveSync *archive = station.archive())

@@ -737,6 +737,14 @@ std::vector<ScanSummary> ScanStore::list() const
 		    m["points"]["final"].is_number_unsigned())
 			sum.points = m["points"]["final"].get<uint64_t>();
 		sum.hasUnfolded = m.contains("files") && m["files"].is_object() && m["files"].contains("unfolded.png");
+		if (m.contains("unfold") && m["unfold"].is_object() && m["unfold"].contains("sherd") &&
+		    m["unfold"]["sherd"].is_object()) {
+			const json &sh = m["unfold"]["sherd"];
+			sum.sherd = json::object();
+			for (const char *k : {"arc_deg", "rim_diameter_mm", "rim_diameter_sd_mm", "rim_eve"})
+				if (sh.contains(k) && sh[k].is_number())
+					sum.sherd[k] = sh[k];
+		}
 		out.push_back(std::move(sum));
 	}
 	return out;

@@ -53,6 +53,9 @@ struct ScanSummary {
 	std::string started;  // ISO 8601 UTC from the manifest
 	uint64_t points = 0;  // manifest points.final (0 if absent)
 	bool hasUnfolded = false;
+	/* A sherd's scan (manifest unfold.sherd): arc_deg and, with a rim, rim_diameter_mm,
+	 * rim_diameter_sd_mm and rim_eve; null otherwise. */
+	nlohmann::json sherd;
 };
 
 /* A stored file, resolved and checked: the id and name are valid, the name is listed in the

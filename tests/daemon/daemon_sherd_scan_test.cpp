@@ -136,12 +136,19 @@ TEST(DaemonSherdScan, TwentyFourViewsOfASherdInItsHolder)
 	EXPECT_TRUE(meta["sherd"].value("fragment", false));
 	EXPECT_EQ(meta.value("orientation", ""), "rim");
 
-	/* The list shows the scan. */
+	/* The list (GET /scans) shows the scan ... */
 	auto list = c->Get("/api/v1/scans");
 	ASSERT_TRUE(list);
 	const json scans = json::parse(list->body)["scans"];
 	ASSERT_EQ(scans.size(), 1u);
 	EXPECT_EQ(scans[0]["id"], id);
+	/* ... with the sherd's rim diameter +- sd, EVE and arc. */
+	ASSERT_TRUE(scans[0].contains("sherd")) << scans[0].dump();
+	const json &ls = scans[0]["sherd"];
+	EXPECT_EQ(ls.value("rim_diameter_mm", 0.0), sh.value("rim_diameter_mm", -1.0));
+	EXPECT_EQ(ls.value("rim_diameter_sd_mm", 0.0), sh.value("rim_diameter_sd_mm", -1.0));
+	EXPECT_EQ(ls.value("rim_eve", 0.0), sh.value("rim_eve", -1.0));
+	EXPECT_EQ(ls.value("arc_deg", 0.0), sh.value("arc_deg", -1.0));
 
 	/* The API's previews of its faces: the exterior's and the interior's developments, each of
 	 * its own width (the arc at the faces' radii: the interior narrower). */
