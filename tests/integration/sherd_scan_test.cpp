@@ -189,3 +189,96 @@ TEST(SherdScan, TwelveViewsReconstructBothFacesAndUnfoldAboutTheSherdsAxis)
 		return;
 	expectSherdScan(c);
 }
+
+/* A body sherd (no rim on it: its top edge is a break) of another profile, stood otherwise: leant
+ * forward, turned and moved off the plate's centre, 8 views. Its axis within 2 of its sd, both
+ * faces, no rim figures. */
+TEST(SherdScan, ABodySherdLeantForwardOffCentre)
+{
+	test::TempDir tmp;
+	const fs::path scene = tmp.path() / "body.toml";
+	std::string prof = "[sherd]\nprofile = [";
+	for (int z = 0; z <= 120; z += 3) {
+		const double r = 70.0 + 20.0 * std::sin(z / 200.0 * M_PI)
+		    - 12.0 * std::sin(z / 60.0 * M_PI) * 0.5;
+		prof += (z ? ", [" : "[") + std::to_string(z) + ", " + std::to_string(r) + "]";
+	}
+	std::ofstream(scene) << prof
+			     << "]\narc_deg = 60\nz_mm = [20, 80]\nthickness_mm = 8\nbreak_low_deg "
+				"= -8\nbreak_high_deg = 12\ntilt_deg = -12\nroll_deg = "
+				"-4\nyaw_deg = 30\noffset_mm = [10, -8]\nlift_mm = "
+				"8\n[rig]\npreset = \"small\"\n[scan]\nviews = 8\n";
+	const sim::SceneResult sr = sim::loadScene(scene);
+	ASSERT_TRUE(sr.status.ok()) << sr.status.message();
+	const sim::VirtualRig rig(sr.scene);
+	const sim::SherdSurface &s = *rig.sherd();
+	const fs::path calib = tmp.path() / "true.yml";
+	ASSERT_TRUE(sl::writeCalibration(calib, rig.trueCalibration()).ok());
+	station::SimScanOptions o;
+	o.scene = scene;
+	o.calibration = calib;
+	o.outDir = tmp.path() / "scans";
+	o.scanId = "body";
+	const station::SimScanResult r = station::runSimScan(o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const fs::path dir = tmp.path() / "scans" / "body";
+	const cloud::ReadCloudResult cr = cloud::readCloud(dir / "cloud.ply");
+	ASSERT_TRUE(cr.status.ok());
+	const SherdFigures f = measureSherd(cr.cloud, s, 0.3);
+	const nlohmann::json manifest = nlohmann::json::parse(std::ifstream(dir / "manifest.json"));
+	const nlohmann::json meta = nlohmann::json::parse(std::ifstream(dir / "metadata.json"));
+	const nlohmann::json &ax = meta["axis"];
+	const Eigen::Vector3d o0(ax["origin"][0], ax["origin"][1], ax["origin"][2]),
+	    d0(ax["direction"][0], ax["direction"][1], ax["direction"][2]);
+	const AxisError e = axisError(o0, d0, s);
+	std::printf("body sherd, 8 views: %zu points, %zu on the sherd (rms %.3f mm), %zu near the "
+		    "holder; outer %.1f %%, "
+		    "inner %.1f %% within 0.3 mm; axis %.3f deg, %.3f mm off (sd %.3f deg, %.3f "
+		    "mm); sherd %s\n",
+	    f.points, f.onSherd, f.rmsMm, f.nearHolder, 100 * f.outerCoverage,
+	    100 * f.innerCoverage, e.deg, e.mm, ax.value("sd_deg", 0.0), ax.value("sd_mm", 0.0),
+	    meta["sherd"].dump().c_str());
+	EXPECT_GT(f.outerCoverage, 0.9);
+	EXPECT_GT(f.innerCoverage, 0.9);
+	EXPECT_LT(f.rmsMm, 0.05);
+	EXPECT_EQ(manifest["unfold"]["axis"], "auto");
+	EXPECT_LE(e.deg, 2.0 * ax.value("sd_deg", 0.0));
+	EXPECT_LE(e.mm, 2.0 * ax.value("sd_mm", 0.0));
+	EXPECT_TRUE(meta["sherd"].value("fragment", false));
+	EXPECT_NEAR(meta["sherd"].value("arc_deg", 0.0), 60.0, 2.0);
+	EXPECT_FALSE(meta["sherd"].contains("rim_diameter_mm")) << "no rim on a body sherd";
+	EXPECT_NEAR(meta["thickness"].value("median_mm", 0.0), 8.0, 0.3);
+}
+
+/* The scene's [sherd] keys: what is refused, naming the key. */
+TEST(SherdScan, TheSherdKeysAreChecked)
+{
+	test::TempDir tmp;
+	auto load = [&](const std::string &lines) {
+		const fs::path p = tmp.path() / "s.toml";
+		std::ofstream(p) << "[sherd]\nprofile = [[0, 40], [50, 50], [100, 45]]\n" << lines;
+		return sim::loadScene(p);
+	};
+	EXPECT_TRUE(load("").status.ok());
+	EXPECT_TRUE(load("").scene.sherd.enabled);
+	EXPECT_FALSE(sim::defaultScene().sherd.enabled);
+	for (const auto &[lines, says] : {std::pair {"colour = 1\n", "unknown key 'sherd.colour'"},
+		 std::pair {"arc_deg = 400\n", "sherd.arc_deg"},
+		 std::pair {"z_mm = [50, 120]\n", "sherd.z_mm"},
+		 std::pair {"z_mm = [50]\n", "sherd.z_mm"},
+		 std::pair {"thickness_mm = 45\n", "sherd.thickness_mm"},
+		 std::pair {"tilt_deg = 90\n", "sherd.tilt_deg"},
+		 std::pair {"lift_mm = -1\n", "sherd.lift_mm"},
+		 std::pair {"holder_size_mm = [0, 5]\n", "sherd.holder_size_mm"},
+		 std::pair {"inner_albedo = [1, 2, 0]\n", "sherd.inner_albedo"}}) {
+		const sim::SceneResult r = load(lines);
+		EXPECT_FALSE(r.status.ok()) << lines;
+		EXPECT_NE(r.status.message().find(says), std::string::npos) << r.status.message();
+	}
+	/* A wall thicker than the profile's bend folds the inner face. */
+	const fs::path p = tmp.path() / "fold.toml";
+	std::ofstream(p) << "[sherd]\nprofile = [[0, 40], [10, 60], [20, 40]]\nthickness_mm = 20\n";
+	const sim::SceneResult fold = sim::loadScene(p);
+	EXPECT_FALSE(fold.status.ok());
+	EXPECT_NE(fold.status.message().find("folds"), std::string::npos) << fold.status.message();
+}

@@ -225,7 +225,8 @@ Status readColour(const toml::table &t, const char *key, Eigen::Vector3d &out)
 /* [sherd]: a fragment of a profile standing in a holder (SherdConfig). */
 Status readSherd(const toml::table &t, const RelicConfig &relic, SherdConfig &out)
 {
-	if (Status st = checkKeys(t, "sherd.", {"profile", "arc_deg", "z_mm", "thickness_mm", "tilt_deg", "roll_deg",
+	if (Status st = checkKeys(t, "sherd.", {"profile", "arc_deg", "z_mm", "thickness_mm", "break_low_deg",
+						"break_high_deg", "tilt_deg", "roll_deg",
 						"yaw_deg", "offset_mm", "lift_mm", "holder_size_mm", "holder_albedo",
 						"inner_albedo", "break_albedo"});
 	    !st.ok())
@@ -262,6 +263,10 @@ Status readSherd(const toml::table &t, const RelicConfig &relic, SherdConfig &ou
 	for (size_t i = 0; i < in.size(); ++i)
 		if (in[i].y() <= 0 || (i > 0 && in[i].x() <= in[i - 1].x()))
 			return fail("thickness_mm folds the inner face (the profile bends more sharply than the wall is thick)");
+	out.breakLowDeg = t["break_low_deg"].value_or(out.breakLowDeg);
+	out.breakHighDeg = t["break_high_deg"].value_or(out.breakHighDeg);
+	if (std::fabs(out.breakLowDeg) > 60 || std::fabs(out.breakHighDeg) > 60)
+		return fail("break_low_deg and break_high_deg must be in -60..60");
 	out.tiltDeg = t["tilt_deg"].value_or(out.tiltDeg);
 	out.rollDeg = t["roll_deg"].value_or(out.rollDeg);
 	out.yawDeg = t["yaw_deg"].value_or(out.yawDeg);

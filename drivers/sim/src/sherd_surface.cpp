@@ -67,6 +67,14 @@ SherdSurface::SherdSurface(const SherdConfig &config, const RelicConfig &relic)
 	halfArc_ = 0.5 * config.arcDeg * M_PI / 180.0;
 	z0_ = config.z0Mm;
 	z1_ = config.z1Mm;
+	tanLo_ = std::tan(config.breakLowDeg * M_PI / 180.0);
+	tanHi_ = std::tan(config.breakHighDeg * M_PI / 180.0);
+	double rMax = 0.0;
+	for (const auto &q : outer_)
+		rMax = std::max(rMax, q.y());
+	const double yMax = rMax * std::sin(std::min(halfArc_, M_PI / 2)) + 1.0;
+	zLoExt_ = z0_ - std::fabs(tanLo_) * yMax;
+	zHiExt_ = z1_ + std::fabs(tanHi_) * yMax;
 	const double zc = 0.5 * (z0_ + z1_);
 	const Eigen::Vector3d c(0.5 * (outerRadius(zc) + innerRadius(zc)), 0.0, zc);
 	const Eigen::Matrix3d M = rot(Eigen::Vector3d::UnitZ(), config.yawDeg)
@@ -75,7 +83,8 @@ SherdSurface::SherdSurface(const SherdConfig &config, const RelicConfig &relic)
 	worldFromVessel_.R = M;
 	worldFromVessel_.t = Eigen::Vector3d(config.offsetMm.x(), config.offsetMm.y(), 0.0) - M * c;
 	/* Lifted so that its lowest point (over dense samples of every face) is liftMm up. */
-	double zMin = kInf, rMax = 0.0;
+	double zMin = kInf;
+	rMax = 0.0;
 	Eigen::Vector3d lowest = Eigen::Vector3d::Zero();
 	for (Face f : {Face::Outer, Face::Inner, Face::BreakLow, Face::BreakHigh, Face::BreakStart,
 		 Face::BreakEnd})
@@ -107,6 +116,11 @@ double SherdSurface::eval(const std::vector<Eigen::Vector2d> &poly, double z, do
 	return poly[i].y() + k * (z - poly[i].x());
 }
 
+bool SherdSurface::inHeights(const Eigen::Vector3d &p) const
+{
+	return p.z() >= z0_ + tanLo_ * p.y() && p.z() <= z1_ + tanHi_ * p.y();
+}
+
 bool SherdSurface::inArc(double x, double y) const
 {
 	return std::fabs(std::atan2(y, x)) <= halfArc_;
@@ -121,7 +135,7 @@ double SherdSurface::coneHits(const std::vector<Eigen::Vector2d> &poly, const Ei
 		 * lie outside it by the offset). */
 		const double za = i == 0 ? -kInf : poly[i].x(),
 			     zb = i + 2 == poly.size() ? kInf : poly[i + 1].x();
-		const double lo = std::max(za, z0_), hi = std::min(zb, z1_);
+		const double lo = std::max(za, zLoExt_), hi = std::min(zb, zHiExt_);
 		if (lo > hi)
 			continue;
 		const double k = (poly[i + 1].y() - poly[i].y()) / (poly[i + 1].x() - poly[i].x());
@@ -148,7 +162,7 @@ double SherdSurface::coneHits(const std::vector<Eigen::Vector2d> &poly, const Ei
 				continue;
 			const Eigen::Vector3d p = o + t * d;
 			if (p.z() < lo || p.z() > hi || a + k * t * d.z() < 0
-			    || !inArc(p.x(), p.y()))
+			    || !inArc(p.x(), p.y()) || !inHeights(p))
 				continue;
 			best = t;
 		}
@@ -169,18 +183,21 @@ double SherdSurface::hitVessel(
 	};
 	take(coneHits(outer_, o, d, tMin, best), Face::Outer);
 	take(coneHits(inner_, o, d, tMin, best), Face::Inner);
-	/* The horizontal breaks. */
-	if (std::fabs(d.z()) > 1e-12)
-		for (const auto &[zc, f] :
-		    {std::pair {z0_, Face::BreakLow}, std::pair {z1_, Face::BreakHigh}}) {
-			const double t = (zc - o.z()) / d.z();
-			if (t <= tMin || t >= best)
-				continue;
-			const Eigen::Vector3d p = o + t * d;
-			const double rho = std::hypot(p.x(), p.y());
-			if (rho >= innerRadius(zc) && rho <= outerRadius(zc) && inArc(p.x(), p.y()))
-				take(t, f);
-		}
+	/* The breaks at the bottom and the top: the planes z = zc + tan y (through the arc's
+	 * middle, sloping across the arc). */
+	for (const auto &[zc, tn, f] :
+	    {std::tuple {z0_, tanLo_, Face::BreakLow}, std::tuple {z1_, tanHi_, Face::BreakHigh}}) {
+		const double den = d.z() - tn * d.y();
+		if (std::fabs(den) < 1e-12)
+			continue;
+		const double t = (zc + tn * o.y() - o.z()) / den;
+		if (t <= tMin || t >= best)
+			continue;
+		const Eigen::Vector3d p = o + t * d;
+		const double rho = std::hypot(p.x(), p.y());
+		if (rho >= innerRadius(p.z()) && rho <= outerRadius(p.z()) && inArc(p.x(), p.y()))
+			take(t, f);
+	}
 	/* The meridian breaks at the arc's ends. */
 	for (const auto &[th, f] :
 	    {std::pair {-halfArc_, Face::BreakStart}, std::pair {halfArc_, Face::BreakEnd}}) {
@@ -194,8 +211,7 @@ double SherdSurface::hitVessel(
 			continue;
 		const Eigen::Vector3d p = o + t * d;
 		const double rho = p.dot(er);
-		if (p.z() >= z0_ && p.z() <= z1_ && rho >= innerRadius(p.z())
-		    && rho <= outerRadius(p.z()))
+		if (inHeights(p) && rho >= innerRadius(p.z()) && rho <= outerRadius(p.z()))
 			take(t, f);
 	}
 	return face == Face::None ? kInf : best;
@@ -214,9 +230,9 @@ Eigen::Vector3d SherdSurface::normalVessel(const Eigen::Vector3d &p, Face face) 
 		eval(inner_, p.z(), &k);
 		return -(er - k * Eigen::Vector3d::UnitZ()).normalized();
 	case Face::BreakLow:
-		return -Eigen::Vector3d::UnitZ();
+		return -Eigen::Vector3d(0.0, -tanLo_, 1.0).normalized();
 	case Face::BreakHigh:
-		return Eigen::Vector3d::UnitZ();
+		return Eigen::Vector3d(0.0, -tanHi_, 1.0).normalized();
 	case Face::BreakStart:
 		return {-std::sin(halfArc_), -std::cos(halfArc_), 0.0};
 	case Face::BreakEnd:
@@ -324,8 +340,8 @@ std::vector<Eigen::Vector3d> SherdSurface::sampleFace(Face face, double spacing)
 		const int fine = 2000;
 		std::vector<double> s(fine + 1, 0.0);
 		for (int i = 1; i <= fine; ++i) {
-			const double za = z0_ + (z1_ - z0_) * (i - 1) / fine,
-				     zb = z0_ + (z1_ - z0_) * i / fine;
+			const double za = zLoExt_ + (zHiExt_ - zLoExt_) * (i - 1) / fine,
+				     zb = zLoExt_ + (zHiExt_ - zLoExt_) * i / fine;
 			s[i] = s[i - 1] + std::hypot(zb - za, eval(poly, zb) - eval(poly, za));
 		}
 		const int nz = std::max(1, static_cast<int>(std::ceil(s[fine] / spacing)));
@@ -335,34 +351,50 @@ std::vector<Eigen::Vector3d> SherdSurface::sampleFace(Face face, double spacing)
 			    std::lower_bound(s.begin(), s.end(), target) - s.begin());
 			const double f
 			    = j > 0 ? (target - s[j - 1]) / std::max(s[j] - s[j - 1], 1e-12) : 0.0;
-			const double z = z0_ + (z1_ - z0_) * (std::max(j - 1, 0) + f) / fine;
+			const double z
+			    = zLoExt_ + (zHiExt_ - zLoExt_) * (std::max(j - 1, 0) + f) / fine;
 			const double rho = eval(poly, z);
 			const int nt = std::max(
 			    1, static_cast<int>(std::ceil(2.0 * halfArc_ * rho / spacing)));
-			for (int it = 0; it < nt; ++it)
-				put(rho, -halfArc_ + 2.0 * halfArc_ * (it + 0.5) / nt, z);
+			for (int it = 0; it < nt; ++it) {
+				const double th = -halfArc_ + 2.0 * halfArc_ * (it + 0.5) / nt;
+				if (inHeights({rho * std::cos(th), rho * std::sin(th), z}))
+					put(rho, th, z);
+			}
 		}
 	} else if (face == Face::BreakLow || face == Face::BreakHigh) {
-		const double z = face == Face::BreakLow ? z0_ : z1_;
-		const double r0 = innerRadius(z), r1 = outerRadius(z);
+		/* On its plane: rings about the axis between the faces' radii at the arc's middle,
+		 * each point kept where it lies between the faces. */
+		const double zc = face == Face::BreakLow ? z0_ : z1_,
+			     tn = face == Face::BreakLow ? tanLo_ : tanHi_;
+		const double r0 = innerRadius(zc) - 2.0 * std::fabs(tn) - 2.0,
+			     r1 = outerRadius(zc) + 2.0 * std::fabs(tn) + 2.0;
 		const int nr = std::max(1, static_cast<int>(std::ceil((r1 - r0) / spacing)));
 		for (int ir = 0; ir < nr; ++ir) {
 			const double rho = r0 + (r1 - r0) * (ir + 0.5) / nr;
 			const int nt = std::max(
 			    1, static_cast<int>(std::ceil(2.0 * halfArc_ * rho / spacing)));
-			for (int it = 0; it < nt; ++it)
-				put(rho, -halfArc_ + 2.0 * halfArc_ * (it + 0.5) / nt, z);
+			for (int it = 0; it < nt; ++it) {
+				const double th = -halfArc_ + 2.0 * halfArc_ * (it + 0.5) / nt;
+				const double z = zc + tn * rho * std::sin(th);
+				if (rho >= innerRadius(z) && rho <= outerRadius(z))
+					put(rho, th, z);
+			}
 		}
 	} else if (face == Face::BreakStart || face == Face::BreakEnd) {
 		const double theta = face == Face::BreakStart ? -halfArc_ : halfArc_;
-		const int nz = std::max(1, static_cast<int>(std::ceil((z1_ - z0_) / spacing)));
+		const int nz
+		    = std::max(1, static_cast<int>(std::ceil((zHiExt_ - zLoExt_) / spacing)));
 		for (int iz = 0; iz < nz; ++iz) {
-			const double z = z0_ + (z1_ - z0_) * (iz + 0.5) / nz;
+			const double z = zLoExt_ + (zHiExt_ - zLoExt_) * (iz + 0.5) / nz;
 			const double r0 = innerRadius(z), r1 = outerRadius(z);
 			const int nr
 			    = std::max(1, static_cast<int>(std::ceil((r1 - r0) / spacing)));
-			for (int ir = 0; ir < nr; ++ir)
-				put(r0 + (r1 - r0) * (ir + 0.5) / nr, theta, z);
+			for (int ir = 0; ir < nr; ++ir) {
+				const double rho = r0 + (r1 - r0) * (ir + 0.5) / nr;
+				if (inHeights({rho * std::cos(theta), rho * std::sin(theta), z}))
+					put(rho, theta, z);
+			}
 		}
 	}
 	return out;
@@ -376,10 +408,12 @@ double SherdSurface::distance(const Eigen::Vector3d &pw, Face *face) const
 	const double rO = eval(outer_, p.z(), &kO), rI = eval(inner_, p.z(), &kI);
 	/* The solid is the intersection of six half-spaces: the largest signed distance (exact
 	 * inside, a lower bound outside beyond an edge). */
-	const double d[6] = {(rho - rO) / std::sqrt(1.0 + kO * kO),
-	    (rI - rho) / std::sqrt(1.0 + kI * kI), z0_ - p.z(), p.z() - z1_,
-	    p.dot(Eigen::Vector3d(-std::sin(halfArc_), -std::cos(halfArc_), 0.0)),
-	    p.dot(Eigen::Vector3d(-std::sin(halfArc_), std::cos(halfArc_), 0.0))};
+	const double d[6]
+	    = {(rho - rO) / std::sqrt(1.0 + kO * kO), (rI - rho) / std::sqrt(1.0 + kI * kI),
+		(z0_ + tanLo_ * p.y() - p.z()) / std::sqrt(1.0 + tanLo_ * tanLo_),
+		(p.z() - z1_ - tanHi_ * p.y()) / std::sqrt(1.0 + tanHi_ * tanHi_),
+		p.dot(Eigen::Vector3d(-std::sin(halfArc_), -std::cos(halfArc_), 0.0)),
+		p.dot(Eigen::Vector3d(-std::sin(halfArc_), std::cos(halfArc_), 0.0))};
 	const int k = static_cast<int>(std::max_element(d, d + 6) - d);
 	if (face)
 		*face = static_cast<Face>(k);

@@ -40,6 +40,10 @@ struct SherdConfig {
 	double arcDeg = 80.0;
 	double z0Mm = 0.0, z1Mm = 0.0;        // heights on the profile it spans
 	double thicknessMm = 6.0;             // the wall, along the profile's normal
+	/* The bottom and top breaks are planes through the arc's middle at z0 and z1 that slope
+	 * across the arc by these angles (0: horizontal; a horizontal top at the profile's top is
+	 * the rim, a sloping one a break that runs across the wall). */
+	double breakLowDeg = 0.0, breakHighDeg = 0.0;
 	/* How it stands: its centre (mid height, mid arc, mid wall) is put on the turntable's axis,
 	 * its exterior facing +X (the camera at angle 0); then its axis is leant by tiltDeg about the
 	 * horizontal tangent through the centre (positive: the exterior faces up), rolled by rollDeg

@@ -70,6 +70,7 @@ class SherdSurface
 	double coneHits(const std::vector<Eigen::Vector2d> &poly, const Eigen::Vector3d &o,
 	    const Eigen::Vector3d &d, double tMin, double tMax) const;
 	bool inArc(double x, double y) const;
+	bool inHeights(const Eigen::Vector3d &p) const; // between the bottom and top breaks' planes
 	Eigen::Vector3d normalVessel(const Eigen::Vector3d &p, Face face) const;
 
 	SherdConfig config_;
@@ -77,6 +78,8 @@ class SherdSurface
 	double relicZMax_ = 1.0;
 	std::vector<Eigen::Vector2d> outer_, inner_; // (z, r) polylines
 	double halfArc_ = 0.0, z0_ = 0.0, z1_ = 0.0;
+	double tanLo_ = 0.0, tanHi_ = 0.0; // the breaks' slopes across the arc
+	double zLoExt_ = 0.0, zHiExt_ = 0.0; // the heights the sloping breaks reach
 	sl::Pose worldFromVessel_;
 	Eigen::Vector3d boundCentre_ = Eigen::Vector3d::Zero(); // turntable frame
 	double boundRadius_ = 0.0;
