@@ -70,7 +70,8 @@ void BM_Preview(benchmark::State &state)
 			 .relief = [](double th, double z) { return 0.3 * std::max(0.0, std::sin(12 * th) * std::sin(z / 6.0)); },
 			 .noiseMm = 0.03,
 			 .colour = true,
-			 .colourAt = {}});
+			 .colourAt = {},
+			 .handleAnglesDeg = {}});
 		(void)cloud::writePly(staged->file("cloud.ply"), relic.cloud);
 		if (Status st = staged->commit({{"id", id}, {"status", "complete"}, {"unfold", {{"rows", 20}, {"cols", 36}}}});
 		    !st.ok()) {

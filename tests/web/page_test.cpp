@@ -1097,8 +1097,9 @@ TEST_F(ScannedSherdPage, TheScannedSherdsTabsShowItsFacesThicknessProfileAndRim)
 	ASSERT_TRUE(metaRes && metaRes->status == 200);
 	const json meta = json::parse(metaRes->body);
 	EXPECT_NEAR(meta["thickness"].value("median_mm", 0.0), 6.0, 0.25) << meta["thickness"].dump();
-	if (const size_t at = more.find("wall "); at != std::string::npos)
+	if (const size_t at = more.find("wall "); at != std::string::npos) {
 		EXPECT_NEAR(std::stod(more.substr(at + 5)), 6.0, 0.25) << more;
+	}
 
 	auto shown = [&](const std::string &tab, const std::string &source) {
 		wd.click("#tab-" + tab);
