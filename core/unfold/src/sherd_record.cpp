@@ -869,7 +869,28 @@ Orientation orientAxis(
     const std::vector<Eigen::Vector3f> &points, AxisResult &axis, bool flip, const RecordOptions &o)
 {
 	Orientation result = Orientation::Input;
-	const std::vector<HalfPoint> pts = toHalfPlane(points, axis, nullptr, 20000);
+	/* A probe first: every 16th of the sample's points. Its arc is at most the sample's (more
+	 * points only narrow the gaps), so a probe all around is a whole vessel's, with no rim to
+	 * put up, and the sample is not needed. */
+	constexpr size_t kSample = 20000, kProbeEvery = 16;
+	{
+		const size_t stride = std::max<size_t>(1, (points.size() + kSample - 1) / kSample);
+		const Eigen::Matrix3d R = alignedFrame(axis.direction.normalized());
+		std::vector<double> theta;
+		theta.reserve(points.size() / (stride * kProbeEvery) + 1);
+		for (size_t i = 0; i < points.size(); i += stride * kProbeEvery) {
+			const Eigen::Vector3d a = R * (points[i].cast<double>() - axis.origin);
+			theta.push_back(std::atan2(a.y(), a.x()));
+		}
+		if (theta.size() >= 50 && coveredArcDeg(std::move(theta)) >= kWholeArcDeg) {
+			if (flip) {
+				turnOver(points, axis);
+				result = Orientation::Flipped;
+			}
+			return result;
+		}
+	}
+	const std::vector<HalfPoint> pts = toHalfPlane(points, axis, nullptr, kSample);
 	std::vector<double> theta;
 	for (const auto &p : pts)
 		theta.push_back(p.theta);
