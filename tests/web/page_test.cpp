@@ -889,6 +889,21 @@ protected:
 	json metadata_;
 };
 
+/* Clicks a tab, then waits until it is the one shown and its image, as `reader` (a script body
+ * returning {source, ...}) reads it, comes from `source` ("preview" or "file"). */
+json showTab(WebDriver &wd, const std::string &tab, const std::string &source, const char *reader,
+	     pid_t daemon)
+{
+	wd.click("#tab-" + tab);
+	return wd.waitFor(std::string("const want = arguments[0];") + R"JS(
+			const t = document.getElementById('tab-' + want.tab);
+			if (t.getAttribute('aria-selected') !== 'true') return null;
+			const r = (function () {)JS" + reader + R"JS(})();
+			return r && r.source === want.source ? r : null;)JS",
+			  kPreviewTimeout, json::array({json{{"tab", tab}, {"source", source}}}),
+			  [daemon] { return exited(daemon); });
+}
+
 /* The mean absolute difference of two PNGs' RGB, both drawn in a canvas of the first's size. */
 constexpr const char *kImagePixels = R"JS(
 	const img = document.getElementById('preview-img');
@@ -945,14 +960,7 @@ TEST_F(SherdPage, ASherdScanShowsItsFacesThicknessProfileAndRim)
 
 	/* Each tab's image, once it is the one shown. */
 	auto shown = [&](const std::string &tab, const std::string &source) {
-		wd.click("#tab-" + tab);
-		return wd.waitFor(std::string("const want = arguments[0];") + R"JS(
-			const t = document.getElementById('tab-' + want.tab);
-			if (t.getAttribute('aria-selected') !== 'true') return null;
-			const r = (function () {)JS" + kImagePixels + R"JS(})();
-			return r && r.source === want.source ? r : null;)JS",
-				  kPreviewTimeout, json::array({json{{"tab", tab}, {"source", source}}}),
-				  [&] { return exited(daemon_); });
+		return showTab(wd, tab, source, kImagePixels, daemon_);
 	};
 	const json exterior = shown("unfolded", "preview");
 	ASSERT_TRUE(exterior.is_object()) << "no exterior: " << pageSays();
@@ -1102,14 +1110,7 @@ TEST_F(ScannedSherdPage, TheScannedSherdsTabsShowItsFacesThicknessProfileAndRim)
 	}
 
 	auto shown = [&](const std::string &tab, const std::string &source) {
-		wd.click("#tab-" + tab);
-		return wd.waitFor(std::string("const want = arguments[0];") + R"JS(
-			const t = document.getElementById('tab-' + want.tab);
-			if (t.getAttribute('aria-selected') !== 'true') return null;
-			const r = (function () {)JS" + kImageRows + R"JS(})();
-			return r && r.source === want.source ? r : null;)JS",
-				  kPreviewTimeout, json::array({json{{"tab", tab}, {"source", source}}}),
-				  [&] { return exited(daemon_); });
+		return showTab(wd, tab, source, kImageRows, daemon_);
 	};
 	const json exterior = shown("unfolded", "preview");
 	ASSERT_TRUE(exterior.is_object()) << "no exterior: " << pageSays();
