@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "cone_ray.h"
+
 namespace relicscan::sim {
 
 namespace {
@@ -121,22 +123,8 @@ double RelicSurface::coneHit(const Eigen::Vector3d &o, const Eigen::Vector3d &d,
 		const double z0 = profile_[i].x(), z1 = profile_[i + 1].x();
 		const double k = slope_[i];
 		const double a = profile_[i].y() + off + k * (o.z() - z0);
-		const double A = d.x() * d.x() + d.y() * d.y() - k * k * d.z() * d.z();
-		const double B = 2.0 * (o.x() * d.x() + o.y() * d.y() - k * a * d.z());
-		const double C = o.x() * o.x() + o.y() * o.y() - a * a;
 		double roots[2];
-		int n = 0;
-		if (std::fabs(A) < 1e-12) {
-			if (std::fabs(B) > 1e-12)
-				roots[n++] = -C / B;
-		} else {
-			const double disc = B * B - 4 * A * C;
-			if (disc < 0)
-				continue;
-			const double sq = std::sqrt(disc);
-			roots[n++] = (-B - sq) / (2 * A);
-			roots[n++] = (-B + sq) / (2 * A);
-		}
+		const int n = coneRayRoots(o, d, a, k, roots);
 		for (int j = 0; j < n; ++j) {
 			const double t = roots[j];
 			if (t <= tMin || t >= tMax || t >= best)

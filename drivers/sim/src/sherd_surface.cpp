@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "cone_ray.h"
+
 #include <Eigen/Geometry>
 
 namespace relicscan::sim
@@ -140,22 +142,8 @@ double SherdSurface::coneHits(const std::vector<Eigen::Vector2d> &poly, const Ei
 			continue;
 		const double k = (poly[i + 1].y() - poly[i].y()) / (poly[i + 1].x() - poly[i].x());
 		const double a = poly[i].y() + k * (o.z() - poly[i].x());
-		const double A = d.x() * d.x() + d.y() * d.y() - k * k * d.z() * d.z();
-		const double B = 2.0 * (o.x() * d.x() + o.y() * d.y() - k * a * d.z());
-		const double C = o.x() * o.x() + o.y() * o.y() - a * a;
 		double roots[2];
-		int n = 0;
-		if (std::fabs(A) < 1e-12) {
-			if (std::fabs(B) > 1e-12)
-				roots[n++] = -C / B;
-		} else {
-			const double disc = B * B - 4 * A * C;
-			if (disc < 0)
-				continue;
-			const double sq = std::sqrt(disc);
-			roots[n++] = (-B - sq) / (2 * A);
-			roots[n++] = (-B + sq) / (2 * A);
-		}
+		const int n = coneRayRoots(o, d, a, k, roots);
 		for (int j = 0; j < n; ++j) {
 			const double t = roots[j];
 			if (t <= tMin || t >= tMax || t >= best)
