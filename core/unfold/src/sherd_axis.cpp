@@ -700,9 +700,10 @@ struct Screened {
 	double scale, share, radius;
 };
 
-/* The line complex's candidates, each refined a little on a quarter of the sample. */
-std::vector<Screened> screenCandidates(
-    const LineComplexAxis &lc, const std::vector<Eigen::Vector3d> &p, FaceRefiner &refiner)
+/* The line complex's candidates, each refined a little on a quarter of the sample, on all cores
+ * (each with its own refiner: the figures are the same as one after the other). */
+std::vector<Screened> screenCandidates(const LineComplexAxis &lc, const std::vector<Eigen::Vector3d> &p,
+    const std::vector<Eigen::Vector3d> &n, int spans)
 {
 	auto logger = log::category("unfold");
 	std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> starts
@@ -716,22 +717,29 @@ std::vector<Screened> screenCandidates(
 		if (!same && cand.first.allFinite() && cand.second.allFinite())
 			starts.push_back(cand);
 	}
-	std::vector<Screened> screened;
-	for (auto st : starts) {
-		const auto [scale, share] = refiner.refineFrom(st.first, st.second, 2, 8, 4);
-		/* The median distance of the face points from the axis. */
-		const Eigen::Vector3d d = st.second.normalized();
-		std::vector<double> r;
-		for (size_t k = 0; k < p.size(); k++)
-			if (refiner.face[k] != 2)
-				r.push_back((p[k] - st.first - (p[k] - st.first).dot(d) * d).norm());
-		const double radius = r.empty() ? 0.0 : median(r);
-		screened.push_back({st.first, st.second, scale, share, radius});
+	std::vector<Screened> screened(starts.size());
+	std::vector<double> rms(starts.size());
+	cv::parallel_for_(cv::Range(0, static_cast<int>(starts.size())), [&](const cv::Range &range) {
+		for (int c = range.start; c < range.end; c++) {
+			FaceRefiner refiner(p, n, spans);
+			auto st = starts[c];
+			const auto [scale, share] = refiner.refineFrom(st.first, st.second, 2, 8, 4);
+			/* The median distance of the face points from the axis. */
+			const Eigen::Vector3d d = st.second.normalized();
+			std::vector<double> r;
+			for (size_t k = 0; k < p.size(); k++)
+				if (refiner.face[k] != 2)
+					r.push_back((p[k] - st.first - (p[k] - st.first).dot(d) * d).norm());
+			const double radius = r.empty() ? 0.0 : median(r);
+			screened[c] = {st.first, st.second, scale, share, radius};
+			rms[c] = std::sqrt(
+			    refiner.fit.lastCost / std::max<size_t>(refiner.fit.lastCount, 1));
+		}
+	});
+	for (size_t c = 0; c < screened.size(); c++)
 		logger->debug("fragment axis candidate: scatter {:.3f} mm, {:.0f} % on faces, "
 			      "radius {:.0f} mm, rms {:.5f}",
-		    scale, 100.0 * share, radius,
-		    std::sqrt(refiner.fit.lastCost / std::max<size_t>(refiner.fit.lastCount, 1)));
-	}
+		    screened[c].scale, 100.0 * screened[c].share, screened[c].radius, rms[c]);
 	return screened;
 }
 
@@ -1021,7 +1029,8 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	 * a little; the best refined to the end. */
 	FaceRefiner refiner(p, nn, std::max(1, options.profileSpans));
 	ProfileFit &fit = refiner.fit;
-	const std::vector<Screened> screened = screenCandidates(lc, p, refiner);
+	const std::vector<Screened> screened
+	    = screenCandidates(lc, p, nn, std::max(1, options.profileSpans));
 	const int pick = pickCandidate(screened, options.maxRadiusMm);
 	if (pick < 0) {
 		result.status = {StatusCode::NotRotational,
