@@ -14,7 +14,7 @@ namespace relicscan::unfold
  * estimation): unoriented (their sign is arbitrary), unit length; a point whose neighbours do not
  * span a plane gets the zero vector. */
 struct NormalOptions {
-	int neighbours = 10;
+	int neighbours = 16;
 };
 std::vector<Eigen::Vector3f> estimateNormals(
     const std::vector<Eigen::Vector3f> &points, const NormalOptions &options = {});
