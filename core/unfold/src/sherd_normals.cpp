@@ -5,7 +5,8 @@
 #include <algorithm>
 #include <limits>
 
-#include <pcl/features/normal_3d_omp.h>
+#include <opencv2/core/utility.hpp>
+#include <pcl/features/normal_3d.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
@@ -23,21 +24,28 @@ std::vector<Eigen::Vector3f> estimateNormals(
 	cloud->resize(points.size());
 	for (size_t i = 0; i < points.size(); i++)
 		(*cloud)[i] = pcl::PointXYZ(points[i].x(), points[i].y(), points[i].z());
-	pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> estimation(2);
-	estimation.setInputCloud(cloud);
-	estimation.setSearchMethod(
-	    pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>));
-	estimation.setKSearch(std::clamp(options.neighbours, 3, static_cast<int>(points.size())));
-	/* No viewpoint flip: the sign is left arbitrary (the viewpoint would orient the interior
+	/* PCL's plane through each point's k nearest neighbours (its NormalEstimation, point by point:
+	 * the same search and the same plane), on OpenCV's threads: PCL's OpenMP team of its own beside
+	 * them made the two pools take turns at the two cores (BM_Sherd 450 to 700 ms from run to
+	 * run). No viewpoint flip: the sign is left arbitrary (a viewpoint would orient the interior
 	 * face the wrong way). */
-	estimation.setViewPoint(std::numeric_limits<float>::quiet_NaN(), 0.0f, 0.0f);
-	pcl::PointCloud<pcl::Normal> out;
-	estimation.compute(out);
-	for (size_t i = 0; i < points.size(); i++) {
-		const Eigen::Vector3f n(out[i].normal_x, out[i].normal_y, out[i].normal_z);
-		if (n.allFinite() && n.norm() > 0.5f)
-			normals[i] = n.normalized();
-	}
+	pcl::search::KdTree<pcl::PointXYZ> tree;
+	tree.setInputCloud(cloud);
+	const int k = std::clamp(options.neighbours, 3, static_cast<int>(points.size()));
+	cv::parallel_for_(cv::Range(0, static_cast<int>(points.size())), [&](const cv::Range &range) {
+		pcl::Indices near(k);
+		std::vector<float> dist(k);
+		for (int i = range.start; i < range.end; i++) {
+			Eigen::Vector4f plane;
+			float curvature = 0.0f;
+			if (tree.nearestKSearch(*cloud, i, k, near, dist) == 0
+			    || !pcl::computePointNormal(*cloud, near, plane, curvature))
+				continue;
+			const Eigen::Vector3f n(plane[0], plane[1], plane[2]);
+			if (n.allFinite() && n.norm() > 0.5f)
+				normals[i] = n.normalized();
+		}
+	});
 	return normals;
 }
 
