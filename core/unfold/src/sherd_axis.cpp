@@ -619,27 +619,31 @@ Sample sampleWithNormals(const std::vector<Eigen::Vector3f> &points,
 	}
 	pcl::KdTreeFLANN<pcl::PointXYZ> tree;
 	tree.setInputCloud(cloud);
-	std::vector<int> idx;
-	std::vector<float> dist;
-	for (size_t k = 0; k < want; k++) {
-		out.n[k].setZero();
-		const pcl::PointXYZ q(static_cast<float>(out.p[k].x()),
-		    static_cast<float>(out.p[k].y()), static_cast<float>(out.p[k].z()));
-		if (tree.radiusSearch(q, static_cast<float>(options.normalRadiusMm), idx, dist, 2000)
-		    < 6)
-			continue;
-		Eigen::Vector3d c = Eigen::Vector3d::Zero();
-		for (int j : idx)
-			c += (*cloud)[j].getVector3fMap().cast<double>();
-		c /= static_cast<double>(idx.size());
-		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-		for (int j : idx) {
-			const Eigen::Vector3d v = (*cloud)[j].getVector3fMap().cast<double>() - c;
-			cov += v * v.transpose();
+	/* On all cores: each sample point's plane is its own. */
+	cv::parallel_for_(cv::Range(0, static_cast<int>(want)), [&](const cv::Range &range) {
+		std::vector<int> idx;
+		std::vector<float> dist;
+		for (int k = range.start; k < range.end; k++) {
+			out.n[k].setZero();
+			const pcl::PointXYZ q(static_cast<float>(out.p[k].x()),
+			    static_cast<float>(out.p[k].y()), static_cast<float>(out.p[k].z()));
+			if (tree.radiusSearch(
+				q, static_cast<float>(options.normalRadiusMm), idx, dist, 2000)
+			    < 6)
+				continue;
+			Eigen::Vector3d c = Eigen::Vector3d::Zero();
+			for (int j : idx)
+				c += (*cloud)[j].getVector3fMap().cast<double>();
+			c /= static_cast<double>(idx.size());
+			Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+			for (int j : idx) {
+				const Eigen::Vector3d v = (*cloud)[j].getVector3fMap().cast<double>() - c;
+				cov += v * v.transpose();
+			}
+			Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+			out.n[k] = eig.eigenvectors().col(0).normalized();
 		}
-		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-		out.n[k] = eig.eigenvectors().col(0).normalized();
-	}
+	});
 	return out;
 }
 
