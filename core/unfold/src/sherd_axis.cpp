@@ -456,14 +456,10 @@ std::vector<LevelEnd> findLevelEndsOnce(const std::vector<Eigen::Vector3d> &p,
 
 /* The level ends, chosen again about each one's own plane until the choice settles (about an
  * axis tilted from the lip, a band of height takes one side of a thick lip's edge and the wall
- * below it). */
-std::vector<LevelEnd> findLevelEnds(const std::vector<Eigen::Vector3d> &p, const Eigen::Vector3d &o,
-    const Eigen::Vector3d &d, double bandMm, double flatMm, double gateDeg)
+ * below it); an end keeps its side of the sample's centroid c along the axis. */
+std::vector<LevelEnd> findLevelEnds(const std::vector<Eigen::Vector3d> &p, const Eigen::Vector3d &c,
+    const Eigen::Vector3d &o, const Eigen::Vector3d &d, double bandMm, double flatMm, double gateDeg)
 {
-	Eigen::Vector3d c = Eigen::Vector3d::Zero();
-	for (const auto &q : p)
-		c += q;
-	c /= static_cast<double>(std::max<size_t>(p.size(), 1));
 	auto side = [&](const LevelEnd &e) { return (p[e.points[0]] - c).dot(d) > 0.0; };
 	std::vector<LevelEnd> out;
 	for (LevelEnd cur : findLevelEndsOnce(p, o, d, bandMm, 1e9, gateDeg)) {
@@ -747,15 +743,22 @@ std::vector<Screened> screenCandidates(const LineComplexAxis &lc, const std::vec
 	return screened;
 }
 
-/* Of the screened candidates within maxRadiusMm (a cylinder is also the limit of surfaces of
- * revolution about an axis far across it), the one whose profiles fit best among those that
- * keep most points on the faces; -1 when none. */
-int pickCandidate(const std::vector<Screened> &screened, double maxRadiusMm)
+/* The largest share of points on the faces among the candidates within maxRadiusMm (a cylinder
+ * is also the limit of surfaces of revolution about an axis far across it). */
+double bestShareWithin(const std::vector<Screened> &screened, double maxRadiusMm)
 {
 	double bestShare = 0.0;
 	for (const auto &sc : screened)
 		if (sc.radius <= maxRadiusMm)
 			bestShare = std::max(bestShare, sc.share);
+	return bestShare;
+}
+
+/* Of the screened candidates within maxRadiusMm, the one whose profiles fit best among those
+ * that keep most points on the faces; -1 when none. */
+int pickCandidate(const std::vector<Screened> &screened, double maxRadiusMm)
+{
+	const double bestShare = bestShareWithin(screened, maxRadiusMm);
 	int pick = -1;
 	for (size_t k = 0; k < screened.size(); k++)
 		if (screened[k].radius <= maxRadiusMm && screened[k].share >= 0.8 * bestShare
@@ -772,10 +775,7 @@ std::pair<double, double> tieSpread(const std::vector<Screened> &screened, int p
 {
 	constexpr double kTie = 0.05;
 	const Eigen::Vector3d d = dIn.normalized();
-	double bestShare = 0.0;
-	for (const auto &sc : screened)
-		if (sc.radius <= maxRadiusMm)
-			bestShare = std::max(bestShare, sc.share);
+	const double bestShare = bestShareWithin(screened, maxRadiusMm);
 	double spreadDeg = 0.0, spreadMm = 0.0;
 	for (size_t k = 0; k < screened.size(); k++) {
 		if (static_cast<int>(k) == pick || screened[k].radius > maxRadiusMm
@@ -790,15 +790,17 @@ std::pair<double, double> tieSpread(const std::vector<Screened> &screened, int p
 	return {spreadDeg, spreadMm};
 }
 
-/* The direction's sd by the fit's own covariance, s^2 (J^T J)^-1 at the solution. */
-double covarianceSdDeg(const ProfileFit &fit)
+/* The sds by the fit's own covariance, s^2 (J^T J)^-1 at the solution: of the direction
+ * (degrees) and of the place across the axis (mm); 0 with too few points. */
+std::pair<double, double> covarianceSd(const ProfileFit &fit)
 {
 	if (fit.lastCount <= 8)
-		return 0.0;
+		return {0.0, 0.0};
 	const double s2 = fit.lastCost / static_cast<double>(fit.lastCount - 4);
 	const Eigen::Matrix4d cov
 	    = s2 * (fit.lastJtJ + 1e-12 * Eigen::Matrix4d::Identity()).inverse();
-	return std::sqrt(std::max(0.0, cov(0, 0) + cov(1, 1))) / kDeg;
+	return {std::sqrt(std::max(0.0, cov(0, 0) + cov(1, 1))) / kDeg,
+	    std::sqrt(std::max(0.0, cov(2, 2) + cov(3, 3)))};
 }
 
 /* 2b. A level end (a rim's lip, a horizontal circle) gives the direction where the profile
@@ -809,15 +811,15 @@ double covarianceSdDeg(const ProfileFit &fit)
  * -1 when no level end is used (o, d as they were). A lip over a narrow arc is no help: its plane
  * tilts about the chord on the lever of the arc's sagitta. */
 double holdByLevelEnds(const std::vector<Eigen::Vector3d> &p, FaceRefiner &refiner,
-    Eigen::Vector3d &o, Eigen::Vector3d &d, double profileSdDeg, const SherdAxisOptions &options,
-    int &used)
+    Eigen::Vector3d &o, Eigen::Vector3d &d, double profileSdDeg, const Eigen::Vector3d &centroid,
+    const SherdAxisOptions &options, int &used)
 {
 	auto logger = log::category("unfold");
 	ProfileFit &fit = refiner.fit;
 	const double band = std::max(0.05, 2.0 * fit.scale);
 	const double flat = std::max(0.3, 3.0 * fit.scale);
 	std::vector<LevelEnd> ends;
-	for (LevelEnd &e : findLevelEnds(p, o, d, band, flat, options.lipGateDeg))
+	for (LevelEnd &e : findLevelEnds(p, centroid, o, d, band, flat, options.lipGateDeg))
 		if (e.sdDeg <= options.lipMaxSdDeg)
 			ends.push_back(std::move(e));
 	/* Two ends that disagree: the better determined one alone. */
@@ -844,11 +846,7 @@ double holdByLevelEnds(const std::vector<Eigen::Vector3d> &p, FaceRefiner &refin
 	const Eigen::Vector3d o0 = o, d0 = d;
 	const double scale0 = fit.scale;
 	/* The axis keeps its point at the fragment's middle as it turns. */
-	Eigen::Vector3d g = Eigen::Vector3d::Zero();
-	for (const auto &q : p)
-		g += q;
-	g /= static_cast<double>(std::max<size_t>(p.size(), 1));
-	o = pointInPlane(o, d, g, d);
+	o = pointInPlane(o, d, centroid, d);
 	d = sum.normalized();
 	fit.positionOnly = true;
 	refiner.refineFrom(o, d, 2, 12, 1);
@@ -1046,19 +1044,19 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	}
 	Eigen::Vector3d o = screened[pick].o, d = screened[pick].d;
 	refiner.refineFrom(o, d, 2, 12, 1);
+	Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+	for (const auto &q : p)
+		centroid += q;
+	centroid /= static_cast<double>(want);
 	auto [spreadDeg, spreadMm] = tieSpread(screened, pick, o, d, options.maxRadiusMm);
 	const double lipSdDeg = holdByLevelEnds(p, refiner, o, d,
-	    std::max(covarianceSdDeg(fit), 0.5 * spreadDeg), options, result.levelEnds);
+	    std::max(covarianceSd(fit).first, 0.5 * spreadDeg), centroid, options, result.levelEnds);
 	const bool lipUsed = lipSdDeg >= 0.0;
 	/* With a level end the direction is the lip's: no candidate ties with it. */
 	if (lipUsed)
 		spreadDeg = spreadMm = 0.0;
 	if (d.z() < 0.0)
 		d = -d;
-	Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-	for (const auto &q : p)
-		centroid += q;
-	centroid /= static_cast<double>(want);
 	const Eigen::Vector3d mid = pointInPlane(o, d, centroid, d);
 	result.direction = d;
 	result.point = mid;
@@ -1082,14 +1080,11 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	if (options.bootstrap > 0)
 		std::tie(result.sdDeg, result.sdMm)
 		    = bootstrapSd(p, refiner.face, coords, mid, d, lipUsed, options);
-	if (fit.lastCount > 8) {
-		const double s2 = fit.lastCost / static_cast<double>(fit.lastCount - 4);
-		const Eigen::Matrix4d cov
-		    = s2 * (fit.lastJtJ + 1e-12 * Eigen::Matrix4d::Identity()).inverse();
+	{
+		const auto [covDeg, covMm] = covarianceSd(fit);
 		if (!lipUsed)
-			result.sdDeg = std::max(result.sdDeg, covarianceSdDeg(fit));
-		result.sdMm
-		    = std::max(result.sdMm, std::sqrt(std::max(0.0, cov(2, 2) + cov(3, 3))));
+			result.sdDeg = std::max(result.sdDeg, covDeg);
+		result.sdMm = std::max(result.sdMm, covMm);
 	}
 	result.sdDeg = std::max({result.sdDeg, 0.5 * spreadDeg, lipSdDeg});
 	result.sdMm = std::max(result.sdMm, 0.5 * spreadMm);
