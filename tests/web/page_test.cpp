@@ -889,6 +889,21 @@ protected:
 	json metadata_;
 };
 
+/* A PNG's width and height from its IHDR chunk (big-endian at bytes 16 and 20). */
+int pngBe32(const std::string &png, size_t at)
+{
+	return int((uint8_t(png[at]) << 24) | (uint8_t(png[at + 1]) << 16) | (uint8_t(png[at + 2]) << 8)
+		   | uint8_t(png[at + 3]));
+}
+int pngWidth(const std::string &png)
+{
+	return pngBe32(png, 16);
+}
+int pngHeight(const std::string &png)
+{
+	return pngBe32(png, 20);
+}
+
 /* Clicks a tab, then waits until it is the one shown and its image, as `reader` (a script body
  * returning {source, ...}) reads it, comes from `source` ("preview" or "file"). */
 json showTab(WebDriver &wd, const std::string &tab, const std::string &source, const char *reader,
@@ -992,12 +1007,8 @@ TEST_F(SherdPage, ASherdScanShowsItsFacesThicknessProfileAndRim)
 		auto f = station_->Get(("/api/v1/scans/" + id_ + "/files/" + name).c_str(), auth);
 		ASSERT_TRUE(f && f->status == 200) << name;
 		ASSERT_GT(f->body.size(), 24u);
-		const auto be32 = [&](size_t at) {
-			return int((uint8_t(f->body[at]) << 24) | (uint8_t(f->body[at + 1]) << 16) |
-				   (uint8_t(f->body[at + 2]) << 8) | uint8_t(f->body[at + 3]));
-		};
-		EXPECT_EQ((*img)["w"].get<int>(), be32(16)) << name;
-		EXPECT_EQ((*img)["h"].get<int>(), be32(20)) << name;
+		EXPECT_EQ((*img)["w"].get<int>(), pngWidth(f->body)) << name;
+		EXPECT_EQ((*img)["h"].get<int>(), pngHeight(f->body)) << name;
 		EXPECT_GT((*img)["drawn"].get<int>(), 0) << name;
 	}
 	EXPECT_NE(thickness["mean"], profile["mean"]);
@@ -1201,12 +1212,8 @@ TEST_F(ScannedSherdPage, TheScannedSherdsTabsShowItsFacesThicknessProfileAndRim)
 		auto f = station_->Get(("/api/v1/scans/" + id + "/files/" + name).c_str(), auth);
 		ASSERT_TRUE(f && f->status == 200) << name;
 		ASSERT_GT(f->body.size(), 24u);
-		const auto be32 = [&](size_t at) {
-			return int((uint8_t(f->body[at]) << 24) | (uint8_t(f->body[at + 1]) << 16) |
-				   (uint8_t(f->body[at + 2]) << 8) | uint8_t(f->body[at + 3]));
-		};
-		EXPECT_EQ((*img)["w"].get<int>(), be32(16)) << name;
-		EXPECT_EQ((*img)["h"].get<int>(), be32(20)) << name;
+		EXPECT_EQ((*img)["w"].get<int>(), pngWidth(f->body)) << name;
+		EXPECT_EQ((*img)["h"].get<int>(), pngHeight(f->body)) << name;
 		EXPECT_GT((*img)["drawn"].get<int>(), (*img)["w"].get<int>() * (*img)["h"].get<int>() / 20) << name;
 	}
 	saveScreenshot("page-scanned-sherd.png");
