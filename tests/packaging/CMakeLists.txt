@@ -15,7 +15,11 @@ add_test(NAME packaging.unit_security
 add_test(NAME packaging.install_tree
 	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR}
 		${CMAKE_INSTALL_PREFIX} ${CMAKE_INSTALL_FULL_SYSCONFDIR})
+# The executable's start-up: only the libraries its code calls (check_libraries.sh says why).
+add_test(NAME packaging.startup_libraries
+	COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_libraries.sh $<TARGET_FILE:relicscan>)
 set_tests_properties(packaging.unit_verify packaging.unit_security packaging.install_tree
+	packaging.startup_libraries
 	PROPERTIES LABELS packaging SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The default config through the daemon's own checker (station_config.cpp).

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <Eigen/Geometry>
+
 #include <opencv2/core/utility.hpp>
 
 #include "relicscan/common/fast_math.h"
