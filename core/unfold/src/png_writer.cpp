@@ -4,6 +4,7 @@
 #include <cmath>
 #include <csetjmp>
 
+#include <libdeflate.h>
 #include <opencv2/core/utility.hpp>
 #include <png.h>
 
@@ -51,11 +52,23 @@ bool encodePngTo(const ImageView &image, double dpi, Sink &sink)
 		return false;
 	}
 	png_write_info(png, info);
+	/* The IDAT chunks are framed here, their CRC by libdeflate's (carry-less multiply: zlib's
+	 * crc32, which png_write_chunk calls, took 1.3 % of an unfolding); the same bytes. */
 	constexpr size_t kChunk = size_t(1) << 20;
+	static const uint8_t kIdat[4] = {'I', 'D', 'A', 'T'};
+	const uint32_t idatCrc = libdeflate_crc32(0, kIdat, 4);
 	for (const auto &part : idat.parts)
-		for (size_t at = 0; at < part.size; at += kChunk)
-			png_write_chunk(png, reinterpret_cast<png_const_bytep>("IDAT"), part.data.get() + at,
-					std::min(kChunk, part.size - at));
+		for (size_t at = 0; at < part.size; at += kChunk) {
+			const size_t n = std::min(kChunk, part.size - at);
+			const uint32_t crc = libdeflate_crc32(idatCrc, part.data.get() + at, n);
+			uint8_t head[8], tail[4];
+			png_save_uint_32(head, static_cast<png_uint_32>(n));
+			std::copy(kIdat, kIdat + 4, head + 4);
+			png_save_uint_32(tail, crc);
+			sink(head, 8);
+			sink(part.data.get() + at, n);
+			sink(tail, 4);
+		}
 	png_write_chunk(png, reinterpret_cast<png_const_bytep>("IEND"), nullptr, 0);
 	png_destroy_write_struct(&png, &info);
 	return true;
