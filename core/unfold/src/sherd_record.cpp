@@ -60,12 +60,16 @@ std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
 	    = std::max<size_t>(1, (usable + maxPoints - 1) / std::max<size_t>(maxPoints, 1));
 	std::vector<HalfPoint> out;
 	out.reserve(usable / stride + 1);
-	size_t k = 0;
+	const bool byPart = part && part->size() == points.size();
+	size_t skip = 0; // every stride-th drawn point, the first included
 	for (size_t i = 0; i < points.size(); i++) {
-		if (part && part->size() == points.size() && !drawnPart((*part)[i]))
+		if (byPart && !drawnPart((*part)[i]))
 			continue;
-		if (k++ % stride)
+		if (skip) {
+			skip--;
 			continue;
+		}
+		skip = stride - 1;
 		const Eigen::Vector3d a = R * (points[i].cast<double>() - axis.origin);
 		out.push_back({{std::hypot(a.x(), a.y()), a.z()}, std::atan2(a.y(), a.x()),
 		    static_cast<uint32_t>(i)});
@@ -185,12 +189,18 @@ struct MidLine {
 	std::vector<double> s; // arc length at each vertex
 
 	bool ok() const { return m.size() >= 2; }
-	/* The arc s and the signed offset d (to the left of the direction of travel) of q. */
+	/* The arc s and the signed offset d (to the left of the direction of travel) of q: on the
+	 * nearest segment (the first of equals). A segment whose bounding box is farther than the
+	 * nearest found so far is not measured (the same segment, the same figures, as measuring
+	 * all of them in turn). */
 	void project(const Eigen::Vector2d &q, double &sOut, double &dOut) const
 	{
-		double best = 1e300;
 		const size_t K = m.size() - 1;
-		for (size_t i = 0; i < K; i++) {
+		if (boxLo_.size() != K)
+			boxSegments();
+		double best = 1e300;
+		size_t bestI = K;
+		auto measure = [&](size_t i) {
 			const Eigen::Vector2d e = m[i + 1] - m[i];
 			const double len = s[i + 1] - s[i];
 			const Eigen::Vector2d u = e / len;
@@ -201,13 +211,68 @@ struct MidLine {
 				lambda = std::min(lambda, len);
 			const Eigen::Vector2d foot = m[i] + lambda * u, off = q - foot;
 			const double dist = off.squaredNorm();
-			if (dist < best) {
+			if (dist < best || (dist == best && i < bestI)) {
 				best = dist;
+				bestI = i;
 				sOut = s[i] + lambda;
 				dOut = u.x() * off.y() - u.y() * off.x();
 			}
+		};
+		/* The end segments reach on without bound: always measured; then the last query's
+		 * nearest (neighbouring points, a near bound). */
+		measure(0);
+		if (K > 1)
+			measure(K - 1);
+		if (hint_ > 0 && hint_ + 1 < K)
+			measure(hint_);
+		/* The margin covers the rounding of a measured distance. */
+		auto farther = [&](const Eigen::Vector2d &lo, const Eigen::Vector2d &hi) {
+			const double dx = std::max(std::max(lo.x() - q.x(), q.x() - hi.x()), 0.0),
+				     dy = std::max(std::max(lo.y() - q.y(), q.y() - hi.y()), 0.0);
+			return dx * dx + dy * dy > best * (1.0 + 1e-9) + 1e-18;
+		};
+		/* The inner segments in runs of kRun, each run in its box first. */
+		for (size_t b = 0; b < runLo_.size(); b++) {
+			if (farther(runLo_[b], runHi_[b]))
+				continue;
+			const size_t end = std::min(K - 1, 1 + (b + 1) * kRun);
+			for (size_t i = 1 + b * kRun; i < end; i++)
+				if (i != hint_ && !farther(boxLo_[i], boxHi_[i]))
+					measure(i);
 		}
+		hint_ = bestI;
 	}
+	/* After m changed in place (same size): the boxes are measured again. */
+	void reshaped() { boxLo_.clear(); runLo_.clear(); }
+
+private:
+	void boxSegments() const
+	{
+		const size_t K = m.size() - 1;
+		boxLo_.resize(K);
+		boxHi_.resize(K);
+		for (size_t i = 0; i < K; i++) {
+			/* A foot at lambda = len is m[i + 1] to within rounding: the box is grown by
+			 * a micrometre's millionth. */
+			boxLo_[i] = m[i].cwiseMin(m[i + 1]).array() - 1e-9;
+			boxHi_[i] = m[i].cwiseMax(m[i + 1]).array() + 1e-9;
+		}
+		runLo_.clear();
+		runHi_.clear();
+		for (size_t i = 1; i + 1 < K; i += kRun) {
+			Eigen::Vector2d lo = boxLo_[i], hi = boxHi_[i];
+			for (size_t k = i + 1; k < std::min(K - 1, i + kRun); k++) {
+				lo = lo.cwiseMin(boxLo_[k]);
+				hi = hi.cwiseMax(boxHi_[k]);
+			}
+			runLo_.push_back(lo);
+			runHi_.push_back(hi);
+		}
+		hint_ = 0;
+	}
+	static constexpr size_t kRun = 16;
+	mutable std::vector<Eigen::Vector2d> boxLo_, boxHi_, runLo_, runHi_;
+	mutable size_t hint_ = 0;
 };
 
 MidLine walkMidLine(const std::vector<Eigen::Vector2d> &q, double radius)
@@ -283,6 +348,7 @@ void orderUp(MidLine &line)
 		std::reverse(line.s.begin(), line.s.end());
 		for (double &s : line.s)
 			s = total - s;
+		line.reshaped();
 	}
 }
 
