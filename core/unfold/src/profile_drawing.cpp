@@ -193,8 +193,10 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 	out.dpi = 25.4 / mmPerPx;
 	const int W = static_cast<int>(std::ceil(out.widthMm / mmPerPx)),
 		  H = static_cast<int>(std::ceil(out.heightMm / mmPerPx));
-	out.png = makeImage(W, H, 3, 8, 255);
-	cv::Mat img(H, W, CV_8UC3, out.png.data.data());
+	/* Black on white: one grey channel (the same pixels as in colour, a third of the bytes to
+	 * draw and deflate). */
+	out.png = makeImage(W, H, 1, 8, 255);
+	cv::Mat img(H, W, CV_8UC1, out.png.data.data());
 	constexpr int kShift = 4;
 	const double sub = (1 << kShift) / mmPerPx;
 	auto px = [&](const Eigen::Vector2d &p) {
@@ -208,7 +210,7 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 			v.push_back(px(p));
 		return v;
 	};
-	const cv::Scalar black(0, 0, 0);
+	const cv::Scalar black(0);
 	const int thick = std::max(1, static_cast<int>(std::lround(o.lineMm / mmPerPx)));
 	auto drawLine = [&](const Polyline &l, bool closed, int t) {
 		const std::vector<std::vector<cv::Point>> v = {poly(l)};
@@ -227,7 +229,7 @@ ProfileDrawing drawProfile(const SherdRecord &rec, const DrawingOptions &o)
 				for (int x = 0; x < W; x++)
 					if (mask.at<uint8_t>(y, x)
 					    && (x + y) % period < std::max(1, period / 4))
-						img.at<cv::Vec3b>(y, x) = cv::Vec3b(0, 0, 0);
+						img.at<uint8_t>(y, x) = 0;
 		}
 		drawLine(section, true, thick);
 	} else

@@ -41,7 +41,7 @@ struct DrawingOptions {
 struct ProfileDrawing {
 	Status status;
 	std::string svg;
-	Image png; // RGB, 8 bits
+	Image png; // grey, 8 bits (black on white)
 	double dpi = 0.0;
 	double widthMm = 0.0, heightMm = 0.0;
 	double axisXMm = 0.0, topYMm = 0.0; // the mapping above
