@@ -305,6 +305,7 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 		timings["sherd_check"] = sherdCheck.ms;
 		if (sherdCheck.sherd) {
 			uo.axis.mode = unfold::AxisMode::Auto;
+			uo.axis.found = sherdCheck.axis; // the check's: not estimated a second time
 			log->info("a sherd: its own axis is {:.1f} deg and {:.1f} mm off the turntable's (sd {:.2f} deg, "
 				  "{:.2f} mm): unfolded about it",
 				  sherdCheck.offDeg, sherdCheck.offMm, sherdCheck.axis.sdDeg, sherdCheck.axis.sdMm);

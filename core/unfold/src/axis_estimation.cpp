@@ -493,6 +493,8 @@ double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::
 AxisResult estimateAxis(const std::vector<Eigen::Vector3f> &points, const AxisOptions &options,
 			const std::vector<Eigen::Vector3f> &normals)
 {
+	if (options.mode == AxisMode::Auto && options.found)
+		return *options.found;
 	AxisResult whole = estimateAxis(points, options);
 	if (options.mode != AxisMode::Auto || whole.status.code() == StatusCode::TooFewPoints ||
 	    whole.status.code() == StatusCode::InvalidArgument)

@@ -250,7 +250,10 @@ bool sameAxisOptions(const AxisOptions &a, const AxisOptions &b)
 {
 	return a.mode == b.mode && a.point == b.point && a.direction == b.direction &&
 	       a.samplePoints == b.samplePoints && a.maxScatter == b.maxScatter &&
-	       a.minInlierShare == b.minInlierShare;
+	       a.minInlierShare == b.minInlierShare && a.minCoverage == b.minCoverage &&
+	       a.found.has_value() == b.found.has_value() &&
+	       (!a.found || (a.found->origin == b.found->origin && a.found->direction == b.found->direction &&
+			     a.found->sdDeg == b.found->sdDeg && a.found->sdMm == b.found->sdMm));
 }
 
 } // namespace

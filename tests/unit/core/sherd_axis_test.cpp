@@ -8,6 +8,7 @@
 #include "relicscan/cloud/synthetic_sherd.h"
 #include "relicscan/unfold/sherd_axis.h"
 #include "relicscan/unfold/sherd_faces.h"
+#include "relicscan/unfold/unfold.h"
 #include "sherd_cases.h"
 #include "sherd_truth.h"
 
@@ -242,4 +243,41 @@ TEST(SherdAxis, BadInputIsReported)
 	const SherdAxisResult r = estimateSherdAxis(disc, up);
 	EXPECT_EQ(r.status.code(), StatusCode::NotRotational);
 	EXPECT_NE(r.status.message().find("--axis"), std::string::npos);
+}
+
+/* An axis found before (the station's scan finds a sherd's to tell it from a whole vessel) is
+ * taken as it is by estimateAxis and by the unfolding: not searched for again. The found axis is
+ * moved (0.4 deg, 0.3 mm) and given its own sds, so that a second search would show. */
+TEST(SherdAxis, AnAxisFoundBeforeIsTakenAsItIsByTheUnfolding)
+{
+	cloud::SherdSpec spec = jarSherd(5);
+	spec.points = 20000;
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	AxisOptions ao;
+	const AxisResult found = estimateAxis(s.cloud.points, ao, s.cloud.normals);
+	ASSERT_TRUE(found.status.ok()) << found.status.message();
+	ASSERT_TRUE(found.fragment);
+	AxisResult moved = found;
+	const Eigen::Vector3d side = found.direction.unitOrthogonal();
+	moved.direction = Eigen::AngleAxisd(0.4 * M_PI / 180.0, side) * found.direction;
+	moved.origin = found.origin + 0.3 * side;
+	moved.sdDeg = 0.777;
+	moved.sdMm = 0.555;
+	ao.found = moved;
+	const AxisResult again = estimateAxis(s.cloud.points, ao, s.cloud.normals);
+	ASSERT_TRUE(again.status.ok());
+	EXPECT_EQ(again.direction, moved.direction);
+	EXPECT_EQ(again.origin, moved.origin);
+	EXPECT_EQ(again.sdDeg, 0.777);
+	UnfoldOptions o;
+	o.axis = ao;
+	const UnfoldResult r = unfoldCloud(s.cloud, o);
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	/* Turned over or not (which way up is the unfolding's), the same line. */
+	const double along = std::abs(r.axis.direction.normalized().dot(moved.direction.normalized()));
+	EXPECT_NEAR(along, 1.0, 1e-12);
+	const Eigen::Vector3d w = r.axis.origin - moved.origin;
+	EXPECT_LT((w - w.dot(moved.direction) * moved.direction).norm(), 1e-9);
+	EXPECT_EQ(r.axis.sdDeg, 0.777);
+	EXPECT_EQ(r.axis.sdMm, 0.555);
 }

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -12,20 +13,6 @@ enum class AxisMode {
 	Auto,   // estimate the symmetry axis
 	GivenZ, // the Z axis through the origin, as it is (a station scan is in that frame)
 	Given,  // the point and direction in AxisOptions
-};
-
-struct AxisOptions {
-	AxisMode mode = AxisMode::Auto;
-	Eigen::Vector3d point = Eigen::Vector3d::Zero();
-	Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
-	size_t samplePoints = 8000;   // points used by the estimation
-	double maxScatter = 0.06;      // (kept for callers; the refusal is decided by minInlierShare)
-	/* Auto: refuse ("not a relic of revolution") when fewer points than this share lie on round
-	 * or oval cross-sections about the best axis. */
-	double minInlierShare = 0.7;
-	/* Auto: a cloud covering less than this share of the circle about the axis found is a
-	 * fragment (a sherd), whose axis comes from its normals and profile instead. */
-	double minCoverage = 0.75;
 };
 
 struct AxisResult {
@@ -54,6 +41,24 @@ struct AxisResult {
 	double arcDeg = 360.0;
 	double sdDeg = 0.0;
 	double sdMm = 0.0;
+};
+
+struct AxisOptions {
+	AxisMode mode = AxisMode::Auto;
+	Eigen::Vector3d point = Eigen::Vector3d::Zero();
+	Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+	size_t samplePoints = 8000;   // points used by the estimation
+	double maxScatter = 0.06;      // (kept for callers; the refusal is decided by minInlierShare)
+	/* Auto: refuse ("not a relic of revolution") when fewer points than this share lie on round
+	 * or oval cross-sections about the best axis. */
+	double minInlierShare = 0.7;
+	/* Auto: a cloud covering less than this share of the circle about the axis found is a
+	 * fragment (a sherd), whose axis comes from its normals and profile instead. */
+	double minCoverage = 0.75;
+	/* Auto: the axis estimateAxis found earlier with these options on the same cloud (a caller
+	 * that checked it, as the station's scan does to tell a sherd, passes it on): taken as it
+	 * is, not searched for twice. */
+	std::optional<AxisResult> found;
 };
 
 /* Finds (or checks) the axis of a relic of revolution. Auto: starts from each principal axis and
