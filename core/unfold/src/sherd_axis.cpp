@@ -68,8 +68,8 @@ struct ProfileFrame {
 class ProfileFit
 {
     public:
-	ProfileFit(
-	    const std::vector<Eigen::Vector3d> &points, const std::vector<uint8_t> &face, int spans)
+	ProfileFit(const std::vector<Eigen::Vector3d> &points, const std::vector<uint8_t> &face,
+	    const std::array<int, 2> &spans)
 	    : points_(points)
 	    , face_(face)
 	    , spans_(spans)
@@ -84,40 +84,57 @@ class ProfileFit
 	void setFrames()
 	{
 		for (int f = 0; f < 2; f++) {
-			std::vector<Eigen::Vector2d> q;
-			const Eigen::Matrix3d R = alignedFrame(direction);
-			for (size_t i = 0; i < points_.size(); i++)
-				if (face_[i] == f && weights[i] > 0.0) {
-					const Eigen::Vector3d a = R * (points_[i] - origin);
-					q.emplace_back(a.head<2>().norm(), a.z());
-				}
-			ProfileFrame &fr = frames_[f];
+			std::vector<Eigen::Vector2d> q = halfPlane(f, weights);
 			present_[f] = q.size() >= 30;
-			if (!present_[f])
-				continue;
-			Eigen::Vector2d c = Eigen::Vector2d::Zero();
-			for (const auto &p : q)
-				c += p;
-			c /= static_cast<double>(q.size());
-			Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-			for (const auto &p : q)
-				cov += (p - c) * (p - c).transpose();
-			Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
-			fr.centre = c;
-			fr.u = eig.eigenvectors().col(1);
-			fr.v = eig.eigenvectors().col(0);
-			std::vector<double> us(q.size());
-			for (size_t k = 0; k < q.size(); k++)
-				us[k] = (q[k] - c).dot(fr.u);
-			std::sort(us.begin(), us.end());
-			const double lo = us[us.size() / 200],
-				     hi = us[us.size() - 1 - us.size() / 200];
-			fr.u0 = lo - 0.05 * (hi - lo);
-			fr.u1 = hi + 0.05 * (hi - lo);
-			if (!(fr.u1 > fr.u0 + 1e-6))
-				fr.u1 = fr.u0 + 1.0;
+			if (present_[f])
+				frames_[f] = frameOf(q);
 		}
 	}
+
+	/* The points of face f with a weight, in the half-plane (r, z) of the current axis. */
+	std::vector<Eigen::Vector2d> halfPlane(int f, const std::vector<double> &w) const
+	{
+		std::vector<Eigen::Vector2d> q;
+		const Eigen::Matrix3d R = alignedFrame(direction);
+		for (size_t i = 0; i < points_.size(); i++)
+			if (face_[i] == f && w[i] > 0.0) {
+				const Eigen::Vector3d a = R * (points_[i] - origin);
+				q.emplace_back(a.head<2>().norm(), a.z());
+			}
+		return q;
+	}
+
+	/* A face's frame: its points' principal directions in the half-plane, the profile's
+	 * parameter u along the first over the points' extent (and 5 % more each way). */
+	static ProfileFrame frameOf(const std::vector<Eigen::Vector2d> &q)
+	{
+		ProfileFrame fr;
+		Eigen::Vector2d c = Eigen::Vector2d::Zero();
+		for (const auto &p : q)
+			c += p;
+		c /= static_cast<double>(q.size());
+		Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+		for (const auto &p : q)
+			cov += (p - c) * (p - c).transpose();
+		Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+		fr.centre = c;
+		fr.u = eig.eigenvectors().col(1);
+		fr.v = eig.eigenvectors().col(0);
+		std::vector<double> us(q.size());
+		for (size_t k = 0; k < q.size(); k++)
+			us[k] = (q[k] - c).dot(fr.u);
+		std::sort(us.begin(), us.end());
+		const double lo = us[us.size() / 200], hi = us[us.size() - 1 - us.size() / 200];
+		fr.u0 = lo - 0.05 * (hi - lo);
+		fr.u1 = hi + 0.05 * (hi - lo);
+		if (!(fr.u1 > fr.u0 + 1e-6))
+			fr.u1 = fr.u0 + 1.0;
+		return fr;
+	}
+
+	/* Each face's spans (exterior, interior). */
+	void setSpans(const std::array<int, 2> &spans) { spans_ = spans; }
+	const std::array<int, 2> &spans() const { return spans_; }
 
 	/* The weighted residuals at the axis moved by x. */
 	void residuals(const Eigen::Vector4d &x, Eigen::VectorXd &res) const
@@ -128,10 +145,10 @@ class ProfileFit
 		const Eigen::Vector3d o = origin + x(2) * e1 + x(3) * e2;
 		const Eigen::Matrix3d R = alignedFrame(d);
 		res.setZero(static_cast<Eigen::Index>(points_.size()));
-		const int nc = spans_ + 3;
 		for (int f = 0; f < 2; f++) {
 			if (!present_[f])
 				continue;
+			const int spans = spans_[f], nc = spans + 3;
 			const ProfileFrame &fr = frames_[f];
 			Eigen::MatrixXd A = Eigen::MatrixXd::Zero(nc, nc);
 			Eigen::VectorXd b = Eigen::VectorXd::Zero(nc);
@@ -147,9 +164,9 @@ class ProfileFit
 				const Eigen::Vector3d a = R * (points_[i] - o);
 				const Eigen::Vector2d q
 				    = Eigen::Vector2d(a.head<2>().norm(), a.z()) - fr.centre;
-				const double t = (q.dot(fr.u) - fr.u0) / (fr.u1 - fr.u0) * spans_;
+				const double t = (q.dot(fr.u) - fr.u0) / (fr.u1 - fr.u0) * spans;
 				double bb[4];
-				const int s = cubicBasis(t, spans_, bb);
+				const int s = cubicBasis(t, spans, bb);
 				first[i] = s;
 				vs[i] = q.dot(fr.v);
 				for (int p = 0; p < 4; p++) {
@@ -281,10 +298,181 @@ class ProfileFit
     private:
 	const std::vector<Eigen::Vector3d> &points_;
 	const std::vector<uint8_t> &face_;
-	int spans_;
+	std::array<int, 2> spans_;
 	ProfileFrame frames_[2];
 	bool present_[2] = {false, false};
 };
+
+/* A face's profile v(t) as a least squares cubic B-spline of `spans` uniform spans over t in
+ * [0, 1], by the points with a weight, with the refinement's small pull towards a straight line:
+ * its spans + 3 coefficients. */
+Eigen::VectorXd fitProfileSpline(const std::vector<double> &t, const std::vector<double> &v,
+    const std::vector<double> &w, int spans)
+{
+	const int nc = spans + 3;
+	Eigen::MatrixXd A = Eigen::MatrixXd::Zero(nc, nc);
+	Eigen::VectorXd b = Eigen::VectorXd::Zero(nc);
+	for (size_t i = 0; i < t.size(); i++) {
+		if (w[i] <= 0.0)
+			continue;
+		double bb[4];
+		const int s = cubicBasis(t[i] * spans, spans, bb);
+		for (int p = 0; p < 4; p++) {
+			b(s + p) += w[i] * bb[p] * v[i];
+			for (int r = 0; r < 4; r++)
+				A(s + p, s + r) += w[i] * bb[p] * bb[r];
+		}
+	}
+	const double ridge = 1e-6 * std::max(A.diagonal().maxCoeff(), 1.0);
+	for (int k = 1; k + 1 < nc; k++) {
+		const int idx[3] = {k - 1, k, k + 1};
+		const double c[3] = {1.0, -2.0, 1.0};
+		for (int a = 0; a < 3; a++)
+			for (int e = 0; e < 3; e++)
+				A(idx[a], idx[e]) += ridge * c[a] * c[e];
+	}
+	return A.ldlt().solve(b);
+}
+
+inline double evalProfileSpline(const Eigen::VectorXd &c, double t, int spans)
+{
+	double bb[4];
+	const int s = cubicBasis(t * spans, spans, bb);
+	return bb[0] * c(s) + bb[1] * c(s + 1) + bb[2] * c(s + 2) + bb[3] * c(s + 3);
+}
+
+/* Tukey's biweight loss of a residual at the given scale (c = 4.685 sigma): r^2 / 2 near 0,
+ * c^2 / 6 beyond c. */
+inline double tukeyLoss(double residual, double sigma)
+{
+	const double c = 4.685 * std::max(sigma, 1e-9), t = residual / c;
+	if (std::abs(t) >= 1.0)
+		return c * c / 6.0;
+	const double s = 1.0 - t * t;
+	return c * c / 6.0 * (1.0 - s * s * s);
+}
+
+/* How well profiles of each number of spans in `choices` (ascending) predict each face about the
+ * axis (o, d), by cross-validation across the arc: a surface of revolution has the same profile
+ * at every angle, so more spans predict the angles they were not fitted on better only where the
+ * profile's shape asks for them (a carination's bend); a decoration that is not the same all
+ * round, or the noise, they fit on the angles they were fitted on only. The points of each face
+ * in 10 sectors of the arc, 5 folds of two sectors 5 apart; each fold's profile fitted without
+ * it (Tukey-reweighted once), its loss Tukey's on the fold's points at the scale of the most
+ * flexible profile's fit over all the points. A face with too few points keeps the first. */
+struct SpanChoice {
+	std::array<int, 2> spans = {0, 0}; // the least loss's
+	std::array<double, 2> excess = {1.0, 1.0}; // the fewest spans' loss over the least
+	std::array<std::vector<double>, 2> loss; // per choice: the cross-validated loss, mm^2
+};
+
+SpanChoice chooseSpans(const std::vector<Eigen::Vector3d> &p, const std::vector<uint8_t> &face,
+    const Eigen::Vector3d &o, const Eigen::Vector3d &d, const std::vector<int> &choices)
+{
+	constexpr int kSectors = 10, kFolds = 5;
+	SpanChoice out;
+	const Eigen::Matrix3d R = alignedFrame(d);
+	for (int f = 0; f < 2; f++) {
+		out.spans[f] = choices.front();
+		std::vector<Eigen::Vector2d> q;
+		std::vector<double> theta;
+		double sc = 0.0, ss = 0.0;
+		for (size_t i = 0; i < p.size(); i++)
+			if (face[i] == f) {
+				const Eigen::Vector3d a = R * (p[i] - o);
+				q.emplace_back(a.head<2>().norm(), a.z());
+				theta.push_back(std::atan2(a.y(), a.x()));
+				sc += std::cos(theta.back());
+				ss += std::sin(theta.back());
+			}
+		if (q.size() < 30 * kFolds || choices.size() < 2)
+			continue;
+		const ProfileFrame fr = ProfileFit::frameOf(q);
+		const size_t n = q.size();
+		std::vector<double> t(n), v(n);
+		std::vector<int> fold(n);
+		const double mid = std::atan2(ss, sc);
+		double tMin = 1e9, tMax = -1e9;
+		for (size_t k = 0; k < n; k++) {
+			theta[k] = std::remainder(theta[k] - mid, 2.0 * M_PI);
+			tMin = std::min(tMin, theta[k]);
+			tMax = std::max(tMax, theta[k]);
+			const Eigen::Vector2d qc = q[k] - fr.centre;
+			t[k] = (qc.dot(fr.u) - fr.u0) / (fr.u1 - fr.u0);
+			v[k] = qc.dot(fr.v);
+		}
+		for (size_t k = 0; k < n; k++)
+			fold[k] = std::clamp(static_cast<int>((theta[k] - tMin)
+						 / std::max(tMax - tMin, 1e-9) * kSectors),
+				      0, kSectors - 1)
+			    % kFolds;
+		/* The scale: the most flexible profile's robust scatter over all the points. */
+		const std::vector<double> all(n, 1.0);
+		double sigma;
+		{
+			const Eigen::VectorXd c = fitProfileSpline(t, v, all, choices.back());
+			std::vector<double> r(n);
+			for (size_t k = 0; k < n; k++)
+				r[k] = v[k] - evalProfileSpline(c, t[k], choices.back());
+			sigma = robustScale(r);
+		}
+		/* Per choice and fold, the fold's mean loss. */
+		const size_t nChoices = choices.size();
+		std::vector<std::array<double, kFolds>> foldLoss(nChoices);
+		const int jobs = static_cast<int>(nChoices * kFolds);
+		cv::parallel_for_(cv::Range(0, jobs), [&](const cv::Range &range) {
+			std::vector<double> w(n);
+			for (int job = range.start; job < range.end; job++) {
+				const int ci = job / kFolds, k = job % kFolds, spans = choices[ci];
+				for (size_t i = 0; i < n; i++)
+					w[i] = fold[i] == k ? 0.0 : 1.0;
+				Eigen::VectorXd c = fitProfileSpline(t, v, w, spans);
+				for (size_t i = 0; i < n; i++)
+					if (fold[i] != k)
+						w[i] = tukey(
+						    v[i] - evalProfileSpline(c, t[i], spans),
+						    sigma);
+				c = fitProfileSpline(t, v, w, spans);
+				double sum = 0.0;
+				size_t count = 0;
+				for (size_t i = 0; i < n; i++)
+					if (fold[i] == k) {
+						sum += tukeyLoss(
+						    v[i] - evalProfileSpline(c, t[i], spans),
+						    sigma);
+						count++;
+					}
+				foldLoss[ci][k] = count ? sum / count : 0.0;
+			}
+		});
+		std::vector<double> &loss = out.loss[f];
+		loss.assign(nChoices, 0.0);
+		size_t best = 0;
+		for (size_t ci = 0; ci < nChoices; ci++) {
+			for (int k = 0; k < kFolds; k++)
+				loss[ci] += foldLoss[ci][k] / kFolds;
+			if (loss[ci] < loss[best])
+				best = ci;
+		}
+		out.spans[f] = choices[best];
+		out.excess[f] = loss[0] / std::max(loss[best], 1e-300);
+	}
+	return out;
+}
+
+/* The spans a face's profile may take: profileSpans, then half as many again each step up to
+ * maxProfileSpans. */
+std::vector<int> spanChoices(const SherdAxisOptions &options)
+{
+	std::vector<int> out = {std::max(1, options.profileSpans)};
+	for (;;) {
+		const int next = static_cast<int>(std::lround(1.5 * out.back()));
+		if (next > options.maxProfileSpans || next <= out.back())
+			break;
+		out.push_back(next);
+	}
+	return out;
+}
 
 /* The point of the line (o, d) in the plane through c across `reference`. */
 Eigen::Vector3d pointInPlane(const Eigen::Vector3d &o, const Eigen::Vector3d &d,
@@ -648,7 +836,7 @@ class FaceRefiner
 {
     public:
 	FaceRefiner(const std::vector<Eigen::Vector3d> &p, const std::vector<Eigen::Vector3d> &n,
-	    int spans)
+	    const std::array<int, 2> &spans)
 	    : face(p.size(), 0)
 	    , fit(p, face, spans)
 	    , pf_(p.size())
@@ -700,15 +888,19 @@ struct Screened {
 	double scale, share, radius;
 };
 
-/* The line complex's candidates, each refined a little on a quarter of the sample, on all cores
- * (each with its own refiner: the figures are the same as one after the other). */
-std::vector<Screened> screenCandidates(const LineComplexAxis &lc, const std::vector<Eigen::Vector3d> &p,
-    const std::vector<Eigen::Vector3d> &n, int spans)
+using AxisLine = std::pair<Eigen::Vector3d, Eigen::Vector3d>; // (point, direction)
+
+/* The line complex's candidates (and `more`), each refined a little on a quarter of the sample,
+ * on all cores (each with its own refiner: the figures are the same as one after the other). */
+
+std::vector<Screened> screenCandidates(const LineComplexAxis &lc,
+    const std::vector<Eigen::Vector3d> &p, const std::vector<Eigen::Vector3d> &n,
+    const std::array<int, 2> &spans, const std::vector<AxisLine> &more = {})
 {
 	auto logger = log::category("unfold");
-	std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> starts
-	    = {{lc.point, lc.direction}};
-	for (const auto &cand : lc.candidates) {
+	std::vector<AxisLine> starts = {{lc.point, lc.direction}}, all = lc.candidates;
+	all.insert(all.end(), more.begin(), more.end());
+	for (const auto &cand : all) {
 		bool same = false;
 		for (const auto &st : starts)
 			same = same
@@ -909,7 +1101,8 @@ AxisCoordinates axisCoordinates(
  * correlated within, as a decoration's are): (degrees, mm at mid). */
 std::pair<double, double> bootstrapSd(const std::vector<Eigen::Vector3d> &p,
     const std::vector<uint8_t> &face, const AxisCoordinates &c, const Eigen::Vector3d &mid,
-    const Eigen::Vector3d &d, bool positionOnly, const SherdAxisOptions &options)
+    const Eigen::Vector3d &d, bool positionOnly, const std::array<int, 2> &spans,
+    const SherdAxisOptions &options)
 {
 	constexpr int kBlocks = 5;
 	const size_t n = p.size();
@@ -947,7 +1140,7 @@ std::pair<double, double> bootstrapSd(const std::vector<Eigen::Vector3d> &p,
 			std::vector<double> w(n);
 			for (size_t k = 0; k < n; k++)
 				w[k] = face[k] == 2 ? 0.0 : times[b][block[k]];
-			ProfileFit rep(p, face, std::max(1, options.profileSpans));
+			ProfileFit rep(p, face, spans);
 			rep.positionOnly = positionOnly;
 			rep.origin = mid;
 			rep.direction = d;
@@ -1029,11 +1222,12 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 
 	/* 2. The axis with each face's profile: the candidates from the line complex, each refined
 	 * a little; the best refined to the end. */
-	FaceRefiner refiner(p, nn, std::max(1, options.profileSpans));
+	const std::array<int, 2> fewest
+	    = {std::max(1, options.profileSpans), std::max(1, options.profileSpans)};
+	FaceRefiner refiner(p, nn, fewest);
 	ProfileFit &fit = refiner.fit;
-	const std::vector<Screened> screened
-	    = screenCandidates(lc, p, nn, std::max(1, options.profileSpans));
-	const int pick = pickCandidate(screened, options.maxRadiusMm);
+	std::vector<Screened> screened = screenCandidates(lc, p, nn, fewest);
+	int pick = pickCandidate(screened, options.maxRadiusMm);
 	if (pick < 0) {
 		result.status = {StatusCode::NotRotational,
 		    "the fragment's axis is not determined: every axis its shape allows lies farther "
@@ -1044,6 +1238,72 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	}
 	Eigen::Vector3d o = screened[pick].o, d = screened[pick].d;
 	refiner.refineFrom(o, d, 2, 12, 1);
+	/* 2a. Each face's profile as flexible as its shape asks (a carination's bend is sharper
+	 * than profileSpans follow: the misfit along it pulls the axis off, and about the right
+	 * axis the fit is worse than about a wrong one). When the fewest spans' cross-validated
+	 * loss exceeds the best's by kTrigger on a face, the candidates are screened again with the
+	 * most flexible profile (the axis at hand among them) and the best refined; about it a face
+	 * takes the spans of the least loss when the fewest's exceeds it by kNeeded (a misfit as
+	 * large as the noise), else the fewest; and when both faces keep the fewest, the first pick
+	 * stands. */
+	constexpr double kTrigger = 1.2, kNeeded = 2.0;
+	const std::vector<int> choices = spanChoices(options);
+	auto logChoice = [&](const SpanChoice &c) {
+		for (int f = 0; f < 2; f++) {
+			if (c.loss[f].empty())
+				continue;
+			std::string line;
+			for (size_t k = 0; k < choices.size(); k++) {
+				char buf[48];
+				std::snprintf(
+				    buf, sizeof(buf), " %d: %.3g", choices[k], c.loss[f][k]);
+				line += buf;
+			}
+			logger->debug(
+			    "fragment axis: the {}'s profile, cross-validated loss (mm^2) by "
+			    "spans{}",
+			    f == 0 ? "exterior" : "interior", line);
+		}
+	};
+	if (choices.size() > 1) {
+		SpanChoice chosen = chooseSpans(p, refiner.face, o, d, choices);
+		logChoice(chosen);
+		if (std::max(chosen.excess[0], chosen.excess[1]) > kTrigger) {
+			const std::vector<Screened> first = screened;
+			const int firstPick = pick;
+			const std::array<int, 2> most = {choices.back(), choices.back()};
+			fit.setSpans(most);
+			std::vector<Screened> again = screenCandidates(lc, p, nn, most, {{o, d}});
+			if (const int k = pickCandidate(again, options.maxRadiusMm); k >= 0) {
+				screened = std::move(again);
+				pick = k;
+				o = screened[pick].o;
+				d = screened[pick].d;
+			}
+			refiner.refineFrom(o, d, 2, 12, 1);
+			for (int round = 0; round < 2; round++) {
+				chosen = chooseSpans(p, refiner.face, o, d, choices);
+				logChoice(chosen);
+				std::array<int, 2> spans = fewest;
+				for (int f = 0; f < 2; f++)
+					if (chosen.excess[f] > kNeeded)
+						spans[f] = chosen.spans[f];
+				if (round == 0 && spans == fewest) {
+					screened = first;
+					pick = firstPick;
+					o = screened[pick].o;
+					d = screened[pick].d;
+				}
+				if (spans == fit.spans())
+					break;
+				fit.setSpans(spans);
+				refiner.refineFrom(o, d, 2, 12, 1);
+				if (spans == fewest)
+					break;
+			}
+		}
+	}
+	result.profileSpans = fit.spans();
 	Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
 	for (const auto &q : p)
 		centroid += q;
@@ -1079,7 +1339,7 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	 * half the distance to a tie, and the lip's. */
 	if (options.bootstrap > 0)
 		std::tie(result.sdDeg, result.sdMm)
-		    = bootstrapSd(p, refiner.face, coords, mid, d, lipUsed, options);
+		    = bootstrapSd(p, refiner.face, coords, mid, d, lipUsed, fit.spans(), options);
 	{
 		const auto [covDeg, covMm] = covarianceSd(fit);
 		if (!lipUsed)

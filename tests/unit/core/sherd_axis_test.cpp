@@ -104,6 +104,10 @@ TEST(SherdAxis, TheIssuesSherdsGetTheirAxisFromTheirShape)
 		    0.0); // +Z of the input and of the vessel agree here
 		/* The lip held the bowl's direction, and only its: the rough break is not level. */
 		EXPECT_EQ(r.levelEnds, k++ == 2 ? 1 : 0);
+		/* Smooth profiles: their 6 spans predict each face across the arc as well as more
+		 * do (cross-validated), and are kept. */
+		EXPECT_EQ(r.profileSpans[0], 6);
+		EXPECT_EQ(r.profileSpans[1], 6);
 	}
 }
 

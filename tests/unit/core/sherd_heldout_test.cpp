@@ -226,17 +226,13 @@ TEST(HeldoutSherd, NeckedJarSixtyMillimetreSherdsAxisWithinHalfADegreeAndTwoSds)
 }
 
 /* The same on the carinated bowl, 60 x 60 mm from near its foot across the carination to its rim.
- */
+ * Its bend is sharper than the profile's 6 spans follow (on main all 10 seeds were refused, sd 4.0
+ * to 9.5 deg: the misfit along the bend, 0.13 to 0.25 mm against 0.01 to 0.05 mm of noise, pulled
+ * the axis off); cross-validated across the arc, the exterior's profile takes 14 to 48 spans and
+ * the interior's (its bend sharper, a thickness in) 32 to 72: all 10 within 0.5 deg and 0.5 mm
+ * (0.002 to 0.282 deg, 0.002 to 0.153 mm; sd 0.021 to 0.536 deg), all 10 within two sds. */
 TEST(HeldoutSherd, CarinatedBowlSixtyMillimetreSherdsAxisWithinHalfADegreeAndTwoSds)
 {
-	if (!runKnownFailures())
-		GTEST_SKIP()
-		    << "known not to hold: all 10 seeds refused as not determined, sd 4.0 to 9.5 "
-		       "deg and 2.2 to 3.2 mm: the profile's 6-span B-spline misses the carination's "
-		       "bend (residual 0.13 to 0.25 mm against 0.01 to 0.05 mm of noise), and its "
-		       "lip's plane (sd 0.3 to 1.2 deg over 56 deg of arc) is too weak to hold it; "
-		       "14 spans fit the bend but flatten every other sherd's valley (the 60 mm jar "
-		       "sherds went 0.4 to 2.9 deg off)";
 	const SweepResult r = axisSweep(
 	    "carinated bowl", carinatedBowlRadius, 2.0, 60.0, carinatedBowlRadius(31.0), 900);
 	EXPECT_EQ(r.within, 10);

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <array>
 #include <utility>
 #include <vector>
 
@@ -22,7 +23,11 @@ struct SherdAxisOptions {
 	int bootstrap = 16; // replicates for the standard deviations (0: none)
 	double jitterDeg
 	    = 0.0; // each replicate starts this far off (sd, degrees; a quarter of it in mm)
-	int profileSpans = 6; // cubic B-spline spans of each face's profile curve
+	/* Cubic B-spline spans of each face's profile curve: at least profileSpans; up to
+	 * maxProfileSpans (half as many again each step) where the profile's shape asks for them,
+	 * by cross-validation across the arc (a carination's bend). */
+	int profileSpans = 6;
+	int maxProfileSpans = 72;
 	/* Refuse ("not determined") when the standard deviations exceed these. */
 	double maxSdDeg = 4.0;
 	double maxSdShare = 0.08; // of the fragment's mean radius, for sdMm
@@ -56,6 +61,8 @@ struct SherdAxisResult {
 	double initialErrorDeg = 0.0; // the line complex's axis against the refined one
 	size_t pointsUsed = 0;
 	int levelEnds = 0; // the level ends (rims) that held the direction
+	std::array<int, 2> profileSpans
+	    = {0, 0}; // the exterior's and the interior's profile's spans
 };
 
 /* normals: one per point, unit length, their sign free (zero vectors are left out); or none,
