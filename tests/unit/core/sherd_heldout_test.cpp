@@ -201,9 +201,9 @@ SweepResult axisSweep(const char *name, const std::function<double(double)> &rad
 		const AxisError e = axisError(r.point, r.direction, s, centroidOf(s.cloud));
 		std::printf(
 		    "%s seed %u (tilt %.0f, %.1f mm thick, noise %.2f, normals %d): %.3f deg "
-		    "(sd %.3f), %.3f mm (sd %.3f)\n",
+		    "(sd %.3f), %.3f mm (sd %.3f), profile spans %d, %d\n",
 		    name, k, spec.tiltDeg, spec.thicknessMm, spec.noiseMm, spec.normals, e.deg,
-		    r.sdDeg, e.mm, r.sdMm);
+		    r.sdDeg, e.mm, r.sdMm, r.profileSpans[0], r.profileSpans[1]);
 		out.within += e.deg <= 0.5 && e.mm <= 0.5;
 		out.covered += e.deg <= 2.0 * r.sdDeg && e.mm <= 2.0 * r.sdMm;
 	}
@@ -228,7 +228,7 @@ TEST(HeldoutSherd, NeckedJarSixtyMillimetreSherdsAxisWithinHalfADegreeAndTwoSds)
 /* The same on the carinated bowl, 60 x 60 mm from near its foot across the carination to its rim.
  * Its bend is sharper than the profile's 6 spans follow (on main all 10 seeds were refused, sd 4.0
  * to 9.5 deg: the misfit along the bend, 0.13 to 0.25 mm against 0.01 to 0.05 mm of noise, pulled
- * the axis off); cross-validated across the arc, the exterior's profile takes 14 to 48 spans and
+ * the axis off); cross-validated across the arc, the exterior's profile takes 21 to 72 spans and
  * the interior's (its bend sharper, a thickness in) 32 to 72: all 10 within 0.5 deg and 0.5 mm
  * (0.002 to 0.282 deg, 0.002 to 0.153 mm; sd 0.021 to 0.536 deg), all 10 within two sds. */
 TEST(HeldoutSherd, CarinatedBowlSixtyMillimetreSherdsAxisWithinHalfADegreeAndTwoSds)
@@ -426,7 +426,14 @@ TEST(HeldoutSherd, RimDiameterWithinOnePercentWithTheAxisFromTheShape)
 	rimWithTheAxisFromTheShape(cases[3]);
 }
 
-/* The dish's 60 deg rim sherd. */
+/* The dish's 60 deg rim sherd. Not the profile's flexibility: its cross-validated loss is the
+ * same for 6 to 72 spans (0.078 mm^2 about the pick, 0.0018 about the true axis). None of the line
+ * complex's 6 candidates lies in the true axis' valley (their radii 30 to 250 mm, the truth's
+ * about 110); a start from its lip's arc (the plane and circle through the largest coplanar group
+ * of points off the faces: 7.5 deg off) reaches that valley (scatter 0.060 mm), but there, as
+ * from the true axis itself, the fit settles where the rim is 4.8 % too small (238.9 mm, sd 3.8
+ * mm; axis sd 0.52 deg, 1.9 mm) with a scatter 3 times the 0.02 mm noise: something besides the
+ * profile's shape is misfit (the faces near the nearly level foot of the sherd?). */
 TEST(HeldoutSherd, DishRimDiameterWithinOnePercentWithTheAxisFromTheShape)
 {
 	if (!runKnownFailures())
