@@ -1109,7 +1109,7 @@ void Unfolder::Impl::keepDecoration(AppendageSlabs &s, std::vector<uint8_t> &fla
 	const std::vector<uint8_t> &slabOf = scratchSlab;
 	/* The cells with points found, as indices sl * bins + b. */
 	std::vector<int32_t> cellPiece(static_cast<size_t>(slabs) * bins, -1);
-	std::vector<uint8_t> slabFound(slabs, 0);
+	std::vector<uint8_t> slabFound(static_cast<size_t>(std::max(slabs, 0)), 0);
 	size_t candidates = 0;
 	for (const auto &out : found)
 		for (uint32_t i : out)
