@@ -1192,6 +1192,85 @@ Status refusal(const SherdAxisResult &r, const SherdAxisOptions &options)
 
 } // namespace
 
+namespace
+{
+
+/* The cross-validated losses of a span choice, at debug level. */
+void logSpanChoice(const std::vector<int> &choices, const SpanChoice &c)
+{
+	auto logger = log::category("unfold");
+	for (int f = 0; f < 2; f++) {
+		if (c.loss[f].empty())
+			continue;
+		std::string line;
+		for (size_t k = 0; k < choices.size(); k++) {
+			char buf[48];
+			std::snprintf(buf, sizeof(buf), " %d: %.3g", choices[k], c.loss[f][k]);
+			line += buf;
+		}
+		logger->debug("fragment axis: the {}'s profile, cross-validated loss (mm^2) by spans{}",
+		    f == 0 ? "exterior" : "interior", line);
+	}
+}
+
+/* Each face's profile as flexible as its shape asks (a carination's bend is sharper
+ * than profileSpans follow: the misfit along it pulls the axis off, and about the right
+ * axis the fit is worse than about a wrong one). When the fewest spans' cross-validated
+ * loss exceeds the best's by kTrigger on a face, the candidates are screened again with the
+ * most flexible profile (the axis at hand among them) and the best refined; about it a face
+ * takes the spans of the least loss when the fewest's exceeds it by kNeeded (a misfit as
+ * large as the noise), else the fewest; and when both faces keep the fewest, the first pick
+ * stands. */
+void adaptSpans(const LineComplexAxis &lc, const std::vector<Eigen::Vector3d> &p,
+    const std::vector<Eigen::Vector3d> &nn, const SherdAxisOptions &options,
+    const std::array<int, 2> &fewest, FaceRefiner &refiner, std::vector<Screened> &screened,
+    int &pick, Eigen::Vector3d &o, Eigen::Vector3d &d)
+{
+	ProfileFit &fit = refiner.fit;
+	constexpr double kTrigger = 1.2, kNeeded = 2.0;
+	const std::vector<int> choices = spanChoices(options);
+	if (choices.size() > 1) {
+		SpanChoice chosen = chooseSpans(p, refiner.face, o, d, choices);
+		logSpanChoice(choices, chosen);
+		if (std::max(chosen.excess[0], chosen.excess[1]) > kTrigger) {
+			const std::vector<Screened> first = screened;
+			const int firstPick = pick;
+			const std::array<int, 2> most = {choices.back(), choices.back()};
+			fit.setSpans(most);
+			std::vector<Screened> again = screenCandidates(lc, p, nn, most, {{o, d}});
+			if (const int k = pickCandidate(again, options.maxRadiusMm); k >= 0) {
+				screened = std::move(again);
+				pick = k;
+				o = screened[pick].o;
+				d = screened[pick].d;
+			}
+			refiner.refineFrom(o, d, 2, 12, 1);
+			for (int round = 0; round < 2; round++) {
+				chosen = chooseSpans(p, refiner.face, o, d, choices);
+				logSpanChoice(choices, chosen);
+				std::array<int, 2> spans = fewest;
+				for (int f = 0; f < 2; f++)
+					if (chosen.excess[f] > kNeeded)
+						spans[f] = chosen.spans[f];
+				if (round == 0 && spans == fewest) {
+					screened = first;
+					pick = firstPick;
+					o = screened[pick].o;
+					d = screened[pick].d;
+				}
+				if (spans == fit.spans())
+					break;
+				fit.setSpans(spans);
+				refiner.refineFrom(o, d, 2, 12, 1);
+				if (spans == fewest)
+					break;
+			}
+		}
+	}
+}
+
+} // namespace
+
 SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
     const std::vector<Eigen::Vector3f> &normals, const SherdAxisOptions &options)
 {
@@ -1238,71 +1317,8 @@ SherdAxisResult estimateSherdAxis(const std::vector<Eigen::Vector3f> &points,
 	}
 	Eigen::Vector3d o = screened[pick].o, d = screened[pick].d;
 	refiner.refineFrom(o, d, 2, 12, 1);
-	/* 2a. Each face's profile as flexible as its shape asks (a carination's bend is sharper
-	 * than profileSpans follow: the misfit along it pulls the axis off, and about the right
-	 * axis the fit is worse than about a wrong one). When the fewest spans' cross-validated
-	 * loss exceeds the best's by kTrigger on a face, the candidates are screened again with the
-	 * most flexible profile (the axis at hand among them) and the best refined; about it a face
-	 * takes the spans of the least loss when the fewest's exceeds it by kNeeded (a misfit as
-	 * large as the noise), else the fewest; and when both faces keep the fewest, the first pick
-	 * stands. */
-	constexpr double kTrigger = 1.2, kNeeded = 2.0;
-	const std::vector<int> choices = spanChoices(options);
-	auto logChoice = [&](const SpanChoice &c) {
-		for (int f = 0; f < 2; f++) {
-			if (c.loss[f].empty())
-				continue;
-			std::string line;
-			for (size_t k = 0; k < choices.size(); k++) {
-				char buf[48];
-				std::snprintf(
-				    buf, sizeof(buf), " %d: %.3g", choices[k], c.loss[f][k]);
-				line += buf;
-			}
-			logger->debug(
-			    "fragment axis: the {}'s profile, cross-validated loss (mm^2) by "
-			    "spans{}",
-			    f == 0 ? "exterior" : "interior", line);
-		}
-	};
-	if (choices.size() > 1) {
-		SpanChoice chosen = chooseSpans(p, refiner.face, o, d, choices);
-		logChoice(chosen);
-		if (std::max(chosen.excess[0], chosen.excess[1]) > kTrigger) {
-			const std::vector<Screened> first = screened;
-			const int firstPick = pick;
-			const std::array<int, 2> most = {choices.back(), choices.back()};
-			fit.setSpans(most);
-			std::vector<Screened> again = screenCandidates(lc, p, nn, most, {{o, d}});
-			if (const int k = pickCandidate(again, options.maxRadiusMm); k >= 0) {
-				screened = std::move(again);
-				pick = k;
-				o = screened[pick].o;
-				d = screened[pick].d;
-			}
-			refiner.refineFrom(o, d, 2, 12, 1);
-			for (int round = 0; round < 2; round++) {
-				chosen = chooseSpans(p, refiner.face, o, d, choices);
-				logChoice(chosen);
-				std::array<int, 2> spans = fewest;
-				for (int f = 0; f < 2; f++)
-					if (chosen.excess[f] > kNeeded)
-						spans[f] = chosen.spans[f];
-				if (round == 0 && spans == fewest) {
-					screened = first;
-					pick = firstPick;
-					o = screened[pick].o;
-					d = screened[pick].d;
-				}
-				if (spans == fit.spans())
-					break;
-				fit.setSpans(spans);
-				refiner.refineFrom(o, d, 2, 12, 1);
-				if (spans == fewest)
-					break;
-			}
-		}
-	}
+	/* 2a. Each face's profile as flexible as its shape asks (adaptSpans). */
+	adaptSpans(lc, p, nn, options, fewest, refiner, screened, pick, o, d);
 	result.profileSpans = fit.spans();
 	Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
 	for (const auto &q : p)

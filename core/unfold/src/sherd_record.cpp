@@ -747,6 +747,94 @@ const char *orientationName(Orientation o)
 	return "input";
 }
 
+namespace
+{
+
+/* The faces of a section's points: the unfolding's when it has them (and the counts over the
+ * drawn parts of the cloud), else classified from the points' normals (the cloud's, or fitted to
+ * planes of their neighbours). */
+Status sectionFaces(const cloud::PointCloud &cloud, const AxisResult &axis,
+    const std::vector<uint8_t> *faces, const std::vector<uint8_t> *part,
+    const std::vector<HalfPoint> &pts, std::vector<uint8_t> &face, size_t counts[3])
+{
+	face.assign(pts.size(), static_cast<uint8_t>(Face::Exterior));
+	if (faces && faces->size() == cloud.size()) {
+		for (size_t i = 0; i < pts.size(); i++)
+			face[i] = (*faces)[pts[i].index];
+		for (size_t i = 0; i < cloud.size(); i++)
+			if (!part || part->size() != cloud.size() || drawnPart((*part)[i]))
+				counts[std::min<uint8_t>((*faces)[i], 2)]++;
+	} else {
+		std::vector<Eigen::Vector3f> p(pts.size()), n;
+		for (size_t i = 0; i < pts.size(); i++)
+			p[i] = cloud.points[pts[i].index];
+		FaceOptions fo;
+		if (cloud.hasNormals()) {
+			n.resize(pts.size());
+			for (size_t i = 0; i < pts.size(); i++)
+				n[i] = cloud.normals[pts[i].index];
+			fo.normalsOriented = true;
+		} else {
+			n = planeNormals(p);
+		}
+		const FaceResult fr = classifyFaces(p, n, axis.origin, axis.direction, fo);
+		if (!fr.status.ok())
+			return fr.status;
+		face = fr.face;
+		counts[0] = fr.exterior;
+		counts[1] = fr.interior;
+		counts[2] = fr.breaks;
+	}
+	return {};
+}
+
+/* The rim: the section's upper end, tested on all points (a whole vessel's too, projected onto
+ * its meridian's line); its diameter, arc and EVE, and their sd from the axis' and the lip's. */
+void recordRim(const std::vector<HalfPoint> &all, const std::vector<HalfPoint> &pts,
+    const std::vector<double> &s, const MidLine &line, double radius, const LineSamples &ext,
+    const AxisResult &axis, const RecordOptions &o, SherdRecord &rec)
+{
+	const double zMin = rec.zMinMm, zMax = rec.zMaxMm;
+	std::vector<HalfPoint> rimPts = pts;
+	std::vector<double> rimS = s;
+	if (!rec.fragment) {
+		/* Only the points within 10 mm of the top and the bottom can be at an end that is
+		 * the topmost or bottommost point: the others are not projected. */
+		double zLo = 1e300, zHi = -1e300;
+		for (const auto &p : all) {
+			zLo = std::min(zLo, p.q.y());
+			zHi = std::max(zHi, p.q.y());
+		}
+		rimPts.clear();
+		for (const auto &p : all)
+			if (p.q.y() > zHi - 10.0 || p.q.y() < zLo + 10.0)
+				rimPts.push_back(p);
+		rimS.resize(rimPts.size());
+		double dd = 0.0;
+		for (size_t i = 0; i < rimPts.size(); i++)
+			line.project(rimPts[i].q, rimS[i], dd);
+	}
+	const EndTest top = testEnd(rimPts, rimS, true, rec.arcDeg, radius, o);
+	const EndTest bottom = testEnd(rimPts, rimS, false, rec.arcDeg, radius, o);
+	rec.rimAtBottom = bottom.rim && !top.rim;
+	if (top.rim) {
+		rec.rim = true;
+		rec.rimRadiusMm = ext.p.back().x();
+		rec.rimZMm = ext.p.back().y();
+		rec.rimDiameterMm = 2.0 * rec.rimRadiusMm;
+		rec.rimArcDeg = std::min(top.arcDeg, 360.0);
+		rec.rimEve = rec.rimArcDeg / 360.0;
+		/* The sd: the axis' across it at the rim's height (its sd at the middle and its
+		 * direction's over the lever), and the lip's own scatter. */
+		const double lever = rec.rimZMm - 0.5 * (zMin + zMax);
+		const double sdAxis = std::hypot(axis.sdMm, axis.sdDeg * kDeg * lever);
+		const double sdLip = ext.scatter.back();
+		rec.rimDiameterSdMm = 2.0 * std::hypot(sdAxis, sdLip);
+	}
+}
+
+} // namespace
+
 SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
     const std::vector<uint8_t> *faces, const std::vector<uint8_t> *part, const RecordOptions &o)
 {
@@ -787,35 +875,10 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 		return rec;
 	}
 	/* The faces of the section's points. */
-	std::vector<uint8_t> face(pts.size(), static_cast<uint8_t>(Face::Exterior));
-	if (faces && faces->size() == cloud.size()) {
-		for (size_t i = 0; i < pts.size(); i++)
-			face[i] = (*faces)[pts[i].index];
-		for (size_t i = 0; i < cloud.size(); i++)
-			if (!part || part->size() != cloud.size() || drawnPart((*part)[i]))
-				rec.faceCounts[std::min<uint8_t>((*faces)[i], 2)]++;
-	} else {
-		std::vector<Eigen::Vector3f> p(pts.size()), n;
-		for (size_t i = 0; i < pts.size(); i++)
-			p[i] = cloud.points[pts[i].index];
-		FaceOptions fo;
-		if (cloud.hasNormals()) {
-			n.resize(pts.size());
-			for (size_t i = 0; i < pts.size(); i++)
-				n[i] = cloud.normals[pts[i].index];
-			fo.normalsOriented = true;
-		} else {
-			n = planeNormals(p);
-		}
-		const FaceResult fr = classifyFaces(p, n, axis.origin, axis.direction, fo);
-		if (!fr.status.ok()) {
-			rec.status = fr.status;
-			return rec;
-		}
-		face = fr.face;
-		rec.faceCounts[0] = fr.exterior;
-		rec.faceCounts[1] = fr.interior;
-		rec.faceCounts[2] = fr.breaks;
+	std::vector<uint8_t> face;
+	if (Status st = sectionFaces(cloud, axis, faces, part, pts, face, rec.faceCounts); !st.ok()) {
+		rec.status = st;
+		return rec;
 	}
 	/* The wall's middle line, each point's arc and offset along it. */
 	std::vector<Eigen::Vector2d> q(pts.size());
@@ -890,44 +953,8 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 	rec.zMaxMm = zMax;
 	rec.heightMm = zMax - zMin;
 
-	/* The rim: the section's upper end, tested on all points (a whole vessel's too, projected
-	 * onto its meridian's line). */
-	std::vector<HalfPoint> rimPts = pts;
-	std::vector<double> rimS = s;
-	if (!rec.fragment) {
-		/* Only the points within 10 mm of the top and the bottom can be at an end that is
-		 * the topmost or bottommost point: the others are not projected. */
-		double zLo = 1e300, zHi = -1e300;
-		for (const auto &p : all) {
-			zLo = std::min(zLo, p.q.y());
-			zHi = std::max(zHi, p.q.y());
-		}
-		rimPts.clear();
-		for (const auto &p : all)
-			if (p.q.y() > zHi - 10.0 || p.q.y() < zLo + 10.0)
-				rimPts.push_back(p);
-		rimS.resize(rimPts.size());
-		double dd = 0.0;
-		for (size_t i = 0; i < rimPts.size(); i++)
-			line.project(rimPts[i].q, rimS[i], dd);
-	}
-	const EndTest top = testEnd(rimPts, rimS, true, rec.arcDeg, radius, o);
-	const EndTest bottom = testEnd(rimPts, rimS, false, rec.arcDeg, radius, o);
-	rec.rimAtBottom = bottom.rim && !top.rim;
-	if (top.rim) {
-		rec.rim = true;
-		rec.rimRadiusMm = ext.p.back().x();
-		rec.rimZMm = ext.p.back().y();
-		rec.rimDiameterMm = 2.0 * rec.rimRadiusMm;
-		rec.rimArcDeg = std::min(top.arcDeg, 360.0);
-		rec.rimEve = rec.rimArcDeg / 360.0;
-		/* The sd: the axis' across it at the rim's height (its sd at the middle and its
-		 * direction's over the lever), and the lip's own scatter. */
-		const double lever = rec.rimZMm - 0.5 * (zMin + zMax);
-		const double sdAxis = std::hypot(axis.sdMm, axis.sdDeg * kDeg * lever);
-		const double sdLip = ext.scatter.back();
-		rec.rimDiameterSdMm = 2.0 * std::hypot(sdAxis, sdLip);
-	}
+	/* The rim: the section's upper end (recordRim). */
+	recordRim(all, pts, s, line, radius, ext, axis, o, rec);
 	return rec;
 }
 
