@@ -49,6 +49,7 @@ struct UnfoldPlan {
 
 	/* The control grid from the section fits (planControlGrid). */
 	SectionFitOptions fits;
+	bool gridOnProfile = false; // a fragment's rows: the smooth profile's radius, the fits' shape
 	ControlGrid grid;
 
 	/* The development (planDevelopment). */

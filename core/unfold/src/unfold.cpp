@@ -9,6 +9,7 @@
 #include <map>
 #include <mutex>
 #include <numeric>
+#include <span>
 
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
@@ -224,7 +225,8 @@ struct Unfolder::Impl {
 			    const std::vector<std::vector<uint32_t>> &found) const;
 	void growAppendages(AppendageSlabs &s, std::vector<uint8_t> &flags) const;
 	void prepareSmoothProfile();
-	void smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const;
+	void smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs,
+				  std::vector<double> *arcs = nullptr) const;
 	double findBottomBaseTop() const;
 	Status prepareCenterline();
 	bool refineBaseCorner(double angleRad, const Eigen::Vector2d &base0, const Eigen::Vector2d &base1,
@@ -238,7 +240,8 @@ struct Unfolder::Impl {
 	Status planMeridian(UnfoldPlan &plan, double epsMm);
 	Status planBase(UnfoldPlan &plan, SplitMode askedSplit);
 	std::vector<double> baseRowHeights(const UnfoldPlan &plan) const;
-	void planControlGrid(UnfoldPlan &plan, int fourierOrder);
+	void planControlGrid(UnfoldPlan &plan, int fourierOrder, std::future<void> &profileJob);
+	double smoothRadiusAt(double z) const;
 	void planRelief(UnfoldPlan &plan, std::future<void> &profileJob);
 	ProjectionResult projectStage(const UnfoldPlan &plan);
 	Parts partsStage(const UnfoldPlan &plan, std::span<float> relief) const;
@@ -442,9 +445,58 @@ double evaluateSpline(const Eigen::VectorXd &coef, int spans, double step, doubl
 	return v;
 }
 
+/* The scatter of the points about the surface they sample, the decoration's and the profile's
+ * shape left out: each residual less the median of its cell (cellMm x cellMm of height and arc),
+ * 1.4826 times the median of their absolute values, over the cells of 5 samples or more; 0 when
+ * too few cells have them. zMm and arcMm: the samples' height and arc about the axis. */
+double scatterAboutCells(const std::vector<double> &zMm, std::span<const double> arcMm, const std::vector<double> &res,
+			 double cellMm)
+{
+	const size_t m = res.size();
+	double zLo = 1e300, aLo = 1e300, aHi = -1e300;
+	for (size_t k = 0; k < m; k++) {
+		zLo = std::min(zLo, zMm[k]);
+		aLo = std::min(aLo, arcMm[k]);
+		aHi = std::max(aHi, arcMm[k]);
+	}
+	const int64_t across = static_cast<int64_t>((aHi - aLo) / cellMm) + 1;
+	std::vector<std::pair<int64_t, double>> cells(m);
+	for (size_t k = 0; k < m; k++)
+		cells[k] = {static_cast<int64_t>((zMm[k] - zLo) / cellMm) * across + static_cast<int64_t>((arcMm[k] - aLo) / cellMm),
+			    res[k]};
+	std::sort(cells.begin(), cells.end());
+	std::vector<double> within, cell;
+	within.reserve(m);
+	for (size_t b = 0; b < m;) {
+		size_t e = b;
+		while (e < m && cells[e].first == cells[b].first)
+			e++;
+		if (e - b >= 5) {
+			cell.clear();
+			for (size_t k = b; k < e; k++)
+				cell.push_back(cells[k].second);
+			const double med = medianInPlace(cell);
+			for (size_t k = b; k < e; k++)
+				within.push_back(std::abs(cells[k].second - med));
+		}
+		b = e;
+	}
+	if (within.size() < 100)
+		return 0.0;
+	return 1.4826 * medianInPlace(within);
+}
+
 /* The robust fit of the profile's spline to samples (zs in spans, rs radii): from the 75th
- * percentile of each span, three Huber then seven Tukey iterations of weighted least squares. */
-Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vector<double> &rs, int spans)
+ * percentile of each span, three Huber then seven Tukey iterations of weighted least squares.
+ * With the samples' arcs (a fragment): the Tukey's scale halves every iteration from the
+ * residuals' down to the points' own scatter about the surface (scatterAboutCells), and runs
+ * until the spline settles (at most 20 iterations). The residuals' spread holds the decoration
+ * itself (a quarter of an incised sherd's points lie 0.1 mm or more off its smooth surface), so
+ * a scale from it keeps the incisions' and cordons' points in the fit, and the spline bent into
+ * them by 0.1 to 0.2 mm; at the points' scatter they weigh nothing, and the spline bridges them
+ * on the plain wall either side. */
+Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vector<double> &rs, int spans,
+				 std::span<const double> arcMm = {}, double stepMm = 1.0)
 {
 	const size_t m = zs.size();
 	const int coeffs = spans + 3;
@@ -473,7 +525,9 @@ Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vecto
 	for (size_t k = 0; k < m; k++)
 		cubicBasis(zs[k], spans, spanOf[k], basisOf[k].data());
 	std::vector<double> band(static_cast<size_t>(coeffs) * 4), rhs(coeffs);
-	for (int it = 0; it < 10; it++) {
+	const bool toScatter = arcMm.size() == m;
+	double floorScale = minScale, annealed = 0.0;
+	for (int it = 0; it < (toScatter ? 23 : 10); it++) {
 		for (size_t k = 0; k < m; k++) {
 			const double *bk = basisOf[k].data();
 			const int span = spanOf[k];
@@ -482,7 +536,18 @@ Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vecto
 				v += bk[q] * coef(span + q);
 			res[k] = rs[k] - v;
 		}
-		const double sigma = std::max(robustScale(res), minScale);
+		double sigma = std::max(robustScale(res), minScale);
+		if (toScatter && it >= 3) {
+			if (it == 3) {
+				std::vector<double> zMm(m);
+				for (size_t k = 0; k < m; k++)
+					zMm[k] = zs[k] * stepMm;
+				floorScale = std::max(minScale, scatterAboutCells(zMm, arcMm, res, 2.0));
+				annealed = sigma;
+			}
+			annealed = std::max(floorScale, 0.5 * annealed);
+			sigma = std::min(sigma, annealed);
+		}
 		/* The normal equations are banded (4 basis functions a sample): their lower band
 		 * (LDLT reads the lower triangle) summed in flat arrays, entry by entry in the
 		 * samples' order as into the matrix. */
@@ -524,7 +589,11 @@ Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vecto
 		const Eigen::VectorXd next = A.ldlt().solve(b);
 		if (!next.allFinite())
 			break;
+		const double moved = (next - coef).cwiseAbs().maxCoeff();
 		coef = next;
+		/* Settled at the points' scatter: a micrometre. */
+		if (toScatter && it >= 9 && sigma <= floorScale && moved < 1e-3)
+			break;
 	}
 	return coef;
 }
@@ -563,7 +632,8 @@ double Unfolder::Impl::findBottomBaseTop() const
 	return median + std::max(5.0 * scale, 0.05);
 }
 
-void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs) const
+void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, std::vector<double> &rs,
+					  std::vector<double> *arcs) const
 {
 	/* The outer wall's points (every stride-th: a spline of tens of coefficients), their height
 	 * in spans and their radius with the slab's oval harmonics taken out; a lid or a base far
@@ -594,6 +664,8 @@ void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, 
 			r -= hm[0] * c + hm[1] * sn + hm[2] * (2 * c * c - 1) + hm[3] * (2 * sn * c);
 		}
 		rs.push_back(r);
+		if (arcs)
+			arcs->push_back(std::remainder(static_cast<double>(cyl.theta[i]) - fragmentMiddleRad, kTwoPi) * meanRadius);
 	}
 }
 
@@ -745,7 +817,8 @@ void Unfolder::Impl::prepareSmoothProfile()
 	 * 4 point spacings apart), fitted robustly to the outer wall: from the 75th percentile of
 	 * each knot span (above an inner wall), three Huber then three Tukey iterations, so that
 	 * grooves, ridges and bands narrower than the knots are left out of it (they are relief) and
-	 * the chords of the grid do not enter it. */
+	 * the chords of the grid do not enter it. A fragment's down to the points' own scatter
+	 * (fitProfileSpline): its rows' radii come from it too (planControlGrid). */
 	haveProfile = true;
 	profileR.clear();
 	profileSlope.clear();
@@ -756,11 +829,11 @@ void Unfolder::Impl::prepareSmoothProfile()
 	const double h = std::max({6.0, 4.0 * cyl.spacingMm, height / 80.0});
 	const int spans = std::max(1, static_cast<int>(std::ceil(height / h)));
 	const double step = height / spans;
-	std::vector<double> zs, rs;
-	smoothProfileSamples(step, zs, rs);
+	std::vector<double> zs, rs, arcs;
+	smoothProfileSamples(step, zs, rs, fragment ? &arcs : nullptr);
 	if (zs.size() < 50)
 		return;
-	const Eigen::VectorXd coef = fitProfileSpline(zs, rs, spans);
+	const Eigen::VectorXd coef = fitProfileSpline(zs, rs, spans, arcs, step);
 	auto evaluate = [&](double u, double &slope) { return evaluateSpline(coef, spans, step, u, slope); };
 	constexpr int kTable = 4096;
 	profileR.resize(kTable + 1);
@@ -1670,7 +1743,16 @@ std::vector<double> Unfolder::Impl::baseRowHeights(const UnfoldPlan &plan) const
 	return baseRowZ;
 }
 
-void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
+double Unfolder::Impl::smoothRadiusAt(double z) const
+{
+	const double last = static_cast<double>(profileR.size() - 1);
+	const double u = std::clamp((z - profileZ0) * profileInvStep, 0.0, last);
+	const size_t q = std::min(profileR.size() - 2, static_cast<size_t>(u));
+	const double fu = u - q;
+	return profileR[q] + fu * (profileR[q + 1] - profileR[q]);
+}
+
+void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder, std::future<void> &profileJob)
 {
 	/* Control points: P_i0 on the meridian, P_ij from a robust smooth fit of the section. */
 	const int rows = plan.rows;
@@ -1706,7 +1788,23 @@ void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
 	gi.meridian = plan.profile.p;
 	const int cornerRow = plan.cornerRow;
 	const bool rowOnCorner = plan.rowOnCorner;
-	gi.fitSection = [&](int i, double &offset) {
+	/* A fragment's rows take their radius from the smooth profile r0(z) (prepareSmoothProfile,
+	 * waited for here), their shape around it from the sections' fits: a slab of half a row
+	 * (1.25 mm on a 50 mm sherd of 20 rows) follows an incised line or a cordon across it (its
+	 * radius 0.55 mm into a line 0.5 mm deep), and the grid carried the decoration into the
+	 * development: each row's length scaled by its radius, the meridian's arc lengthened over
+	 * every groove (0.14 mm RMS on the necked jar's incised shoulder, 0.07 on the profile). The
+	 * relief is measured from the same r0 (ProjectionOptions::useProfile). */
+	plan.gridOnProfile = false;
+	if (fragment && axisGuide && !plan.flatRows && plan.nBase == 0) {
+		if (profileJob.valid())
+			profileJob.get();
+		else if (!haveProfile)
+			prepareSmoothProfile();
+		plan.gridOnProfile = profileR.size() > 2;
+	}
+	const bool onProfile = plan.gridOnProfile;
+	gi.fitSection = [&, onProfile](int i, double &offset) {
 		Eigen::Vector3d fitOrigin = sec.origin[i];
 		double fitOffset = 0.0;
 		if (axisGuide) {
@@ -1720,7 +1818,16 @@ void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder)
 			fitOffset = sec.origin[i].z() - fitOrigin.z();
 		}
 		offset = fitOffset;
-		return sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
+		SectionFitResult fit = sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
+		if (onProfile && fit.ok && !(i == cornerRow && rowOnCorner)) {
+			/* r(a, s) = r0(z_i) + the fit's harmonics at a: its constant and its terms in the
+			 * offset s from the fit's plane replaced by r0 at the section's height. */
+			const int o = fit.order;
+			const double r0 = smoothRadiusAt(sec.origin[i].z());
+			fit.coefficients(0) = r0 - fit.coefficients(2 * o + 1) * fitOffset - fit.coefficients(2 * o + 2) * fitOffset * fitOffset;
+			fit.circleRadius = r0 - fit.circleSlope * fitOffset;
+		}
+		return fit;
 	};
 	plan.grid = buildControlGrid(gi, go);
 }
@@ -1850,7 +1957,7 @@ UnfoldResult Unfolder::run(const UnfoldOptions &options)
 		return result;
 	result.split = plan.split;
 	planSections(plan, m.guide);
-	m.planControlGrid(plan, options.fourierOrder);
+	m.planControlGrid(plan, options.fourierOrder, profileJob);
 	result.wallGapMm = plan.fits.wallGapMm;
 	result.controlPointsAligned = plan.grid.P;
 	result.timingsMs["sections"] = msSince(t0);

@@ -291,6 +291,66 @@ TEST(SherdDevelopment, OuterFaceAloneTiltedHasItsReliefTrue)
 	EXPECT_GT(r.pointsKept, static_cast<size_t>(0.98 * s.cloud.size()));
 }
 
+/* Incised lines 0.5 mm deep (2.4 mm wide) on the rows' heights (20 rows over 60 mm: 3 mm apart)
+ * and a cordon 0.6 mm high between them: a row's section fit (a slab of half a row) follows the
+ * line it lies in, and the grid carried it into the development (on main 778af5c the rows'
+ * radii up to 0.451 mm off the profile, xy 0.136 mm RMS). The rows' radii (the meridian's column
+ * of the control grid) lie on the true profile and the relief's mean over the lines and the
+ * cordon is the true one, each within 0.1 mm (the development's target); the development within
+ * 0.1 mm RMS. Measured: 0.053, +0.020 and -0.050 mm; 0.060 mm RMS, relief correlation 0.988. */
+TEST(SherdDevelopment, AnIncisedSherdsRowsAndReliefIgnoreItsLines)
+{
+	cloud::SherdSpec spec = jarSherd(6.0, 8);
+	spec.relief = [](double, double z) {
+		double v = 0.6 * std::exp(-std::pow((z - 85.5) / 1.5, 2));
+		for (double zl : {72.0, 78.0, 93.0, 99.0})
+			v -= 0.5 * std::exp(-std::pow((z - zl) / 1.0, 2));
+		return v;
+	};
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	/* The aligned frame's heights against the vessel's: its origin on the true axis. */
+	const double dz = (r.axis.origin - s.axisPoint).dot(s.axisDirection);
+	double worstRow = 0.0;
+	for (int i = 0; i <= r.rows; i++) {
+		const Eigen::Vector3d &p = r.controlPointsAligned[static_cast<size_t>(i) * (r.cols + 1)];
+		const double z = p.z() + dz;
+		if (z < spec.z0Mm + 1.0 || z > spec.z1Mm - 1.0)
+			continue;
+		worstRow = std::max(worstRow, std::abs(std::hypot(p.x(), p.y()) - jarRadius(z)));
+	}
+	/* The relief's mean error over the lines' and the cordon's cores (true relief beyond 0.3
+	 * mm either way). */
+	double lines = 0.0, cordon = 0.0;
+	size_t nLines = 0, nCordon = 0;
+	for (size_t i = 0; i < s.face.size(); i++) {
+		if (s.face[i] != 0 || !r.kept[i])
+			continue;
+		if (s.relief[i] < -0.3) {
+			lines += r.relief[i] - s.relief[i];
+			nLines++;
+		} else if (s.relief[i] > 0.3) {
+			cordon += r.relief[i] - s.relief[i];
+			nCordon++;
+		}
+	}
+	ASSERT_GT(nLines, 1000u);
+	ASSERT_GT(nCordon, 500u);
+	lines /= nLines;
+	cordon /= nCordon;
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("incised jar sherd: rows' radii within %.3f mm of the profile, the relief's mean "
+		    "error on the lines %+.3f mm and on the cordon %+.3f mm; xy rms %.4f mm, relief "
+		    "corr %.4f\n",
+	    worstRow, lines, cordon, sc.exteriorRms, sc.reliefCorr);
+	EXPECT_LT(worstRow, 0.1);
+	EXPECT_LT(std::abs(lines), 0.1);
+	EXPECT_LT(std::abs(cordon), 0.1);
+	EXPECT_LT(sc.exteriorRms, 0.1);
+	EXPECT_GT(sc.reliefCorr, 0.95);
+}
+
 TEST(SherdDevelopment, TheDialTurnsTheMeridianFromTheFragmentsMiddle)
 {
 	cloud::SherdSpec spec = jarSherd(0.0, 6);

@@ -571,15 +571,13 @@ TEST(HeldoutSherd, BothFacesDevelopWithinTheTargets)
 }
 
 /* The necked jar's shoulder and the carinated bowl's band incised (two lines 0.5 mm deep, 2.4 mm
- * wide) and stamped (rings 6 mm across), their axis given. */
+ * wide) and stamped (rings 6 mm across), their axis given. The exterior's development 0.0703 mm
+ * RMS, relief correlation 0.969 (the noise's ceiling 0.989) on the jar's shoulder, 0.0854 mm and
+ * 0.984 on the bowl (on main 880826d 0.1415 mm and 0.921, 0.161 mm and 0.953: the rows' section
+ * fits followed the incised lines and the cordon, and the smooth profile's Tukey scale, taken
+ * from residuals holding the decoration, left it bent into them; docs/ARCHITECTURE.md). */
 TEST(HeldoutSherd, IncisedAndStampedSherdsDevelopWithinTheTargets)
 {
-	if (!runKnownFailures())
-		GTEST_SKIP()
-		    << "known not to hold on main 880826d: the exterior's development 0.1415 "
-		       "mm RMS and relief correlation 0.921 (the noise's ceiling 0.989) on the "
-		       "necked jar's shoulder, 0.161 mm RMS (correlation 0.953) on the "
-		       "carinated bowl; without the decoration 0.061 and 0.080 mm";
 	developBothFaces(
 	    {"necked jar shoulder, incised", neckedJarShoulder([](double th, double z) {
 		     return incisedAndStamped(th, z, 100.0, 118.0, neckedJarRadius(118.0));
