@@ -448,10 +448,14 @@ double evaluateSpline(const Eigen::VectorXd &coef, int spans, double step, doubl
 /* The scatter of the points about the surface they sample, the decoration's and the profile's
  * shape left out: each residual less the median of its cell (cellMm x cellMm of height and arc),
  * 1.4826 times the median of their absolute values, over the cells of 5 samples or more; 0 when
- * too few cells have them. zMm and arcMm: the samples' height and arc about the axis. */
+ * too few cells have them. zMm and arcMm: the samples' height and arc about the axis. And the
+ * wander of the radius along the arc, which a profile of the height alone does not model (an
+ * oval, a hand-made wall): per row of cells (one height) the robust scale of its cells' medians,
+ * the median over the rows (a row of stamps is one row of many). */
 double scatterAboutCells(const std::vector<double> &zMm, std::span<const double> arcMm, const std::vector<double> &res,
-			 double cellMm)
+			 double cellMm, double &alongArc)
 {
+	alongArc = 0.0;
 	const size_t m = res.size();
 	double zLo = 1e300, aLo = 1e300, aHi = -1e300;
 	for (size_t k = 0; k < m; k++) {
@@ -465,24 +469,38 @@ double scatterAboutCells(const std::vector<double> &zMm, std::span<const double>
 		cells[k] = {static_cast<int64_t>((zMm[k] - zLo) / cellMm) * across + static_cast<int64_t>((arcMm[k] - aLo) / cellMm),
 			    res[k]};
 	std::sort(cells.begin(), cells.end());
-	std::vector<double> within, cell;
+	std::vector<double> within, cell, rowMedians, rowScales;
 	within.reserve(m);
+	int64_t row = -1;
+	auto endRow = [&] {
+		if (rowMedians.size() >= 4)
+			rowScales.push_back(robustScale(rowMedians));
+		rowMedians.clear();
+	};
 	for (size_t b = 0; b < m;) {
 		size_t e = b;
 		while (e < m && cells[e].first == cells[b].first)
 			e++;
+		if (cells[b].first / across != row) {
+			endRow();
+			row = cells[b].first / across;
+		}
 		if (e - b >= 5) {
 			cell.clear();
 			for (size_t k = b; k < e; k++)
 				cell.push_back(cells[k].second);
 			const double med = medianInPlace(cell);
+			rowMedians.push_back(med);
 			for (size_t k = b; k < e; k++)
 				within.push_back(std::abs(cells[k].second - med));
 		}
 		b = e;
 	}
+	endRow();
 	if (within.size() < 100)
 		return 0.0;
+	if (!rowScales.empty())
+		alongArc = medianInPlace(rowScales);
 	return 1.4826 * medianInPlace(within);
 }
 
@@ -542,7 +560,9 @@ Eigen::VectorXd fitProfileSpline(const std::vector<double> &zs, const std::vecto
 				std::vector<double> zMm(m);
 				for (size_t k = 0; k < m; k++)
 					zMm[k] = zs[k] * stepMm;
-				floorScale = std::max(minScale, scatterAboutCells(zMm, arcMm, res, 2.0));
+				double alongArc = 0.0;
+				const double scatter = scatterAboutCells(zMm, arcMm, res, 2.0, alongArc);
+				floorScale = std::max({minScale, scatter, alongArc});
 				annealed = sigma;
 			}
 			annealed = std::max(floorScale, 0.5 * annealed);
@@ -1820,11 +1840,20 @@ void Unfolder::Impl::planControlGrid(UnfoldPlan &plan, int fourierOrder, std::fu
 		offset = fitOffset;
 		SectionFitResult fit = sectionFit(fitOrigin, sec.tangent[i], sec.e1[i], sec.e2[i], halfWidth, axisGuide, fo);
 		if (onProfile && fit.ok && !(i == cornerRow && rowOnCorner)) {
-			/* r(a, s) = r0(z_i) + the fit's harmonics at a: its constant and its terms in the
-			 * offset s from the fit's plane replaced by r0 at the section's height. */
-			const int o = fit.order;
+			/* The fit moved to r0(z_i) at the section's offset, its mean over the bins it
+			 * covers (the profile's level over the arc), its shape kept; the circle of the
+			 * angles it does not cover on r0. */
+			double sum = 0.0;
+			int bins = 0;
+			const int nb = static_cast<int>(fit.covered.size());
+			for (int b = 0; b < nb; b++)
+				if (fit.covered[b]) {
+					sum += fit.radiusAt((b + 0.5) * kTwoPi / nb, fitOffset);
+					bins++;
+				}
 			const double r0 = smoothRadiusAt(sec.origin[i].z());
-			fit.coefficients(0) = r0 - fit.coefficients(2 * o + 1) * fitOffset - fit.coefficients(2 * o + 2) * fitOffset * fitOffset;
+			if (bins > 0)
+				fit.coefficients(0) += r0 - sum / bins;
 			fit.circleRadius = r0 - fit.circleSlope * fitOffset;
 		}
 		return fit;
