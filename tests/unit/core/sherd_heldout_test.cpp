@@ -663,3 +663,20 @@ TEST(HeldoutSherd, ProfileSvgWithinTwoTenthsOfAMillimetreOfTheTrueProfile)
 		EXPECT_LT(missed, 0.2);
 	}
 }
+
+/* A hand-made sherd: the carinated bowl's band (150 deg) with its radius wandering 0.3 mm along
+ * the arc (an oval, cos 2 theta) and nothing else. The truth's development is the circle's, which
+ * an oval's is not (about 0.21 mm RMS from it, as on main 880826d); at the points' scatter the
+ * smooth profile followed the angles holding most points and the development went 0.50 mm off.
+ * Within 0.3 mm: measured 0.21. */
+TEST(HeldoutSherd, AnOvalBandDevelopsWithinThreeTenthsOfTheCircles)
+{
+	const cloud::SherdSpec spec = carinatedBowlBand(
+	    [](double th, double) { return 0.3 * std::cos(2.0 * th + 0.7); });
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("carinated bowl, oval 0.3 mm: exterior xy rms %.4f mm\n", sc.exteriorRms);
+	EXPECT_LT(sc.exteriorRms, 0.3);
+}
