@@ -574,15 +574,13 @@ TEST(HeldoutSherd, BothFacesDevelopWithinTheTargets)
 }
 
 /* The necked jar's shoulder and the carinated bowl's band incised (two lines 0.5 mm deep, 2.4 mm
- * wide) and stamped (rings 6 mm across), their axis given. */
+ * wide) and stamped (rings 6 mm across), their axis given. The exterior's development 0.0703 mm
+ * RMS, relief correlation 0.969 (the noise's ceiling 0.989) on the jar's shoulder, 0.0854 mm and
+ * 0.984 on the bowl (on main 880826d 0.1415 mm and 0.921, 0.161 mm and 0.953: the rows' section
+ * fits followed the incised lines and the cordon, and the smooth profile's Tukey scale, taken
+ * from residuals holding the decoration, left it bent into them; docs/ARCHITECTURE.md). */
 TEST(HeldoutSherd, IncisedAndStampedSherdsDevelopWithinTheTargets)
 {
-	if (!runKnownFailures())
-		GTEST_SKIP()
-		    << "known not to hold on main 880826d: the exterior's development 0.1415 "
-		       "mm RMS and relief correlation 0.921 (the noise's ceiling 0.989) on the "
-		       "necked jar's shoulder, 0.161 mm RMS (correlation 0.953) on the "
-		       "carinated bowl; without the decoration 0.061 and 0.080 mm";
 	developBothFaces(
 	    {"necked jar shoulder, incised", neckedJarShoulder([](double th, double z) {
 		     return incisedAndStamped(th, z, 100.0, 118.0, neckedJarRadius(118.0));
@@ -667,4 +665,21 @@ TEST(HeldoutSherd, ProfileSvgWithinTwoTenthsOfAMillimetreOfTheTrueProfile)
 		EXPECT_LT(worst, 0.2);
 		EXPECT_LT(missed, 0.2);
 	}
+}
+
+/* A hand-made sherd: the carinated bowl's band (150 deg) with its radius wandering 0.3 mm along
+ * the arc (an oval, cos 2 theta) and nothing else. The truth's development is the circle's, which
+ * an oval's is not (about 0.21 mm RMS from it, as on main 880826d); at the points' scatter the
+ * smooth profile followed the angles holding most points and the development went 0.50 mm off.
+ * Within 0.3 mm: measured 0.21. */
+TEST(HeldoutSherd, AnOvalBandDevelopsWithinThreeTenthsOfTheCircles)
+{
+	const cloud::SherdSpec spec = carinatedBowlBand(
+	    [](double th, double) { return 0.3 * std::cos(2.0 * th + 0.7); });
+	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
+	const UnfoldResult r = unfoldCloud(s.cloud, givenAxis(s));
+	ASSERT_TRUE(r.status.ok()) << r.status.message();
+	const SherdScores sc = scoreSherd(s, spec, r);
+	std::printf("carinated bowl, oval 0.3 mm: exterior xy rms %.4f mm\n", sc.exteriorRms);
+	EXPECT_LT(sc.exteriorRms, 0.3);
 }
