@@ -207,6 +207,9 @@ struct Unfolder::Impl {
 	std::vector<uint32_t> interiorIndex;
 	std::unique_ptr<Unfolder> interior;
 	void prepareFragment(size_t n);
+	/* Whether the cloud is a fragment (less than 3/4 of the circle, one piece around the axis,
+	 * or one face), and the refusal of two pieces scanned together. */
+	Status decideFragment(const std::vector<uint8_t> &bins, double coverage);
 	void measureThickness(UnfoldResult &result) const;
 
 	Status prepareAxis(const AxisOptions &options, bool flip, std::map<std::string, double> &timings);
@@ -347,36 +350,8 @@ Status Unfolder::Impl::prepareAxis(const AxisOptions &options, bool flip, std::m
 	}
 	const double area = std::max(coverage * kTwoPi * meanRadius * std::max(zMax - zMin, 1e-3), 1e-6);
 	cyl.spacingMm = std::sqrt(area / std::max<size_t>(n, 1));
-	/* A fragment is one piece around the axis: its empty bins are one gap (at least 80 % of
-	 * them). A partial scan of a whole vessel from views far apart (two patches facing each
-	 * other) is not: it is unfolded as a whole vessel's, as before. */
-	int emptyBins = 0, largestGap = 0;
-	for (int start = 0, run = 0; start < 2 * 360; start++) {
-		run = bins[start % 360] ? 0 : run + 1;
-		largestGap = std::max(largestGap, std::min(run, 360));
-	}
-	emptyBins = static_cast<int>(std::count(bins.begin(), bins.end(), 0));
-	const bool onePiece = emptyBins == 0 || largestGap >= 0.8 * emptyBins;
-	fragment = coverage < 0.75 && (onePiece || oneFace);
-	/* A fragment is one piece: two sherds scanned together (points more than a few millimetres
-	 * apart, each with 5 % of the cloud or more) are refused, saying so, before anything is
-	 * written. */
-	if (fragment && !oneFace) {
-		PiecesOptions po;
-		po.cellMm = std::max(4.0, 4.0 * cyl.spacingMm);
-		const PiecesResult pr = findPieces(cloud.points, po);
-		if (pr.pieces > 1) {
-			std::string sizes;
-			for (size_t k = 0; k < pr.sizes.size() && k < 4; k++)
-				sizes += (k ? ", " : "") + std::to_string(pr.sizes[k] * cloud.size() / std::max<size_t>(pr.samplePoints, 1));
-			char buf[320];
-			std::snprintf(buf, sizeof(buf),
-				      "the cloud holds %d separate pieces (about %s points, more than %.0f mm apart): "
-				      "unfold one piece at a time (crop the others away)",
-				      pr.pieces, sizes.c_str(), po.cellMm);
-			return {StatusCode::BadInput, buf};
-		}
-	}
+	if (Status st = decideFragment(bins, coverage); !st.ok())
+		return st;
 	if (fragment) {
 		prepareFragment(n);
 		/* The exterior's spacing (the interior and the break faces are not on it). */
@@ -690,6 +665,41 @@ void Unfolder::Impl::smoothProfileSamples(double step, std::vector<double> &zs, 
 		if (arcs)
 			arcs->push_back(std::remainder(static_cast<double>(cyl.theta[i]) - fragmentMiddleRad, kTwoPi) * meanRadius);
 	}
+}
+
+Status Unfolder::Impl::decideFragment(const std::vector<uint8_t> &bins, double coverage)
+{
+	/* A fragment is one piece around the axis: its empty bins are one gap (at least 80 % of
+	 * them). A partial scan of a whole vessel from views far apart (two patches facing each
+	 * other) is not: it is unfolded as a whole vessel's, as before. */
+	int emptyBins = 0, largestGap = 0;
+	for (int start = 0, run = 0; start < 2 * 360; start++) {
+		run = bins[start % 360] ? 0 : run + 1;
+		largestGap = std::max(largestGap, std::min(run, 360));
+	}
+	emptyBins = static_cast<int>(std::count(bins.begin(), bins.end(), 0));
+	const bool onePiece = emptyBins == 0 || largestGap >= 0.8 * emptyBins;
+	fragment = coverage < 0.75 && (onePiece || oneFace);
+	/* A fragment is one piece: two sherds scanned together (points more than a few millimetres
+	 * apart, each with 5 % of the cloud or more) are refused, saying so, before anything is
+	 * written. */
+	if (fragment && !oneFace) {
+		PiecesOptions po;
+		po.cellMm = std::max(4.0, 4.0 * cyl.spacingMm);
+		const PiecesResult pr = findPieces(cloud.points, po);
+		if (pr.pieces > 1) {
+			std::string sizes;
+			for (size_t k = 0; k < pr.sizes.size() && k < 4; k++)
+				sizes += (k ? ", " : "") + std::to_string(pr.sizes[k] * cloud.size() / std::max<size_t>(pr.samplePoints, 1));
+			char buf[320];
+			std::snprintf(buf, sizeof(buf),
+				      "the cloud holds %d separate pieces (about %s points, more than %.0f mm apart): "
+				      "unfold one piece at a time (crop the others away)",
+				      pr.pieces, sizes.c_str(), po.cellMm);
+			return {StatusCode::BadInput, buf};
+		}
+	}
+	return {};
 }
 
 void Unfolder::Impl::prepareFragment(size_t n)
