@@ -26,3 +26,5 @@ target_link_libraries(relicscan_station_bench PRIVATE relicscan::station benchma
 # The synthetic relics of the unfolding's output checks (docs/performance.md, evidence).
 add_executable(relicscan_write_cases write_cases.cpp)
 target_link_libraries(relicscan_write_cases PRIVATE relicscan::core)
+# Designated initialisers with defaulted members, as in the tests.
+target_compile_options(relicscan_write_cases PRIVATE -Wno-missing-field-initializers)

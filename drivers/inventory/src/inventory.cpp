@@ -39,7 +39,7 @@ std::string modeText(const DrmMode &m)
 
 InventorySection formatGpioInventory(const Result<std::vector<GpioChipInfo>> &chips)
 {
-	InventorySection s{"gpio", {}, {}};
+	InventorySection s{"gpio", {}, {}, {}};
 	if (!chips) {
 		s.missing.push_back(chips.message());
 		return s;
@@ -61,7 +61,7 @@ InventorySection formatGpioInventory(const Result<std::vector<GpioChipInfo>> &ch
 
 InventorySection formatV4l2Inventory(const std::vector<V4l2DeviceInfo> &devices)
 {
-	InventorySection s{"v4l2", {}, {}};
+	InventorySection s{"v4l2", {}, {}, {}};
 	size_t capture = 0;
 	for (const auto &d : devices) {
 		if (!d.error.empty() && d.driver.empty()) {
@@ -94,7 +94,7 @@ InventorySection formatV4l2Inventory(const std::vector<V4l2DeviceInfo> &devices)
 
 InventorySection formatLibcameraInventory(const Result<std::vector<LcCameraListing>> &cameras)
 {
-	InventorySection s{"libcamera", {}, {}};
+	InventorySection s{"libcamera", {}, {}, {}};
 	if (!cameras) {
 		s.missing.push_back(cameras.message());
 		return s;
@@ -121,7 +121,7 @@ InventorySection formatLibcameraInventory(const Result<std::vector<LcCameraListi
 
 InventorySection formatDrmInventory(const Result<std::vector<DrmCardInfo>> &cards)
 {
-	InventorySection s{"drm", {}, {}};
+	InventorySection s{"drm", {}, {}, {}};
 	if (!cards) {
 		s.missing.push_back(cards.message());
 		return s;

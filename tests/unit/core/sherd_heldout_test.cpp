@@ -163,14 +163,6 @@ void breakBelow(cloud::SyntheticSherd &s, double z0, unsigned seed)
 	});
 }
 
-/* The cases known not to hold on main's code are skipped (with their measured figures) unless
- * RELICSCAN_HELDOUT_KNOWN=1: the lead enables each after its fix. */
-bool runKnownFailures()
-{
-	const char *e = std::getenv("RELICSCAN_HELDOUT_KNOWN");
-	return e && std::string(e) == "1";
-}
-
 /* Ten seeds of 60 x 60 mm sherds of a profile, each in its own pose, thickness (4 to 12 mm; one of
  * them the outer face alone), noise, with or without normals: the axis from the shape against the
  * truth. */
