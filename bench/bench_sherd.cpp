@@ -1,6 +1,9 @@
 /* The fragment's axis (issue 19): a 150,000-point sherd of a jar, both faces and its breaks,
  * tilted, no normals given (they are estimated), through estimateSherdAxis. */
+#include <algorithm>
 #include <cmath>
+#include <map>
+#include <string>
 
 #include <benchmark/benchmark.h>
 
@@ -50,6 +53,7 @@ static void BM_Sherd(benchmark::State &state)
 	const cloud::SyntheticSherd s = cloud::makeSherd(spec);
 	unfold::UnfoldOptions o;
 	o.axis.mode = unfold::AxisMode::Auto;
+	std::map<std::string, double> stageMs;
 	for (auto _ : state) {
 		const unfold::UnfoldResult r = unfold::unfoldCloud(s.cloud, o);
 		if (!r.status.ok())
@@ -58,6 +62,11 @@ static void BM_Sherd(benchmark::State &state)
 		state.counters["fragment"] = r.axis.fragment;
 		state.counters["sd_deg"] = r.axis.sdDeg;
 		state.counters["kept"] = static_cast<double>(r.pointsKept);
+		for (const auto &[name, ms] : r.timingsMs)
+			stageMs[name] += ms;
 	}
+	/* Where the time goes (mean wall ms per run of the unfolding's own stages). */
+	for (const auto &[name, ms] : stageMs)
+		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
 BENCHMARK(BM_Sherd)->Unit(benchmark::kMillisecond)->UseRealTime();

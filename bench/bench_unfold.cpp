@@ -62,6 +62,14 @@ const fs::path &jarPly()
 	return path;
 }
 
+/* The process's CPU time (all threads), ms. */
+double cpuMs()
+{
+	timespec t{};
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+	return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
 void BM_Unfold(benchmark::State &state)
 {
 	const fs::path in = jarPly();
@@ -78,16 +86,22 @@ void BM_Unfold(benchmark::State &state)
 		unfold::UnfoldOptions options;
 		unfold::Unfolder unfolder;
 		unfolder.setCloud(std::move(input.cloud));
+		double c0 = cpuMs();
+		auto tr = Clock::now();
 		auto result = unfolder.run(options);
+		stageMs["run"] += since(tr);
+		stageMs["run_cpu"] += cpuMs() - c0;
 		unfold::OutputContext ctx;
 		ctx.input = in.string();
 		ctx.pointsIn = input.pointsInFile;
 		ctx.sourceIndex = &input.sourceIndex;
 		unfold::RasterResult raster;
 		t0 = Clock::now();
+		c0 = cpuMs();
 		Status s = unfold::writeUnfoldOutputs(staged.path(), unfolder.cloud(), options, result, {}, ctx,
 						      nullptr, &raster);
 		stageMs["outputs"] += since(t0);
+		stageMs["outputs_cpu"] += cpuMs() - c0;
 		if (!s.ok() || !result.status.ok())
 			state.SkipWithError("unfold failed");
 		t0 = Clock::now();
@@ -99,7 +113,9 @@ void BM_Unfold(benchmark::State &state)
 	}
 	state.counters["points"] = kPoints;
 	/* Where the time goes (mean ms per run; outputs = drawing, encoding and writing, which
-	 * overlap: render, splat and write are its parts). */
+	 * overlap: render, splat and write are its parts; run = Unfolder::run, whose stages are
+	 * axis to filter_distortion). run_cpu and outputs_cpu: the process's CPU time in each (at
+	 * 2 x the wall time both cores are busy). */
 	for (const auto &[name, ms] : stageMs)
 		state.counters[name + "_ms"] = ms / std::max<double>(1.0, static_cast<double>(state.iterations()));
 }
@@ -222,12 +238,6 @@ BENCHMARK(BM_PngDeflateLibdeflate)->Unit(benchmark::kMillisecond)->UseRealTime()
  *     vessel (recordSherd from 15,000 of its meridian band's points, drawProfile, profile.png's
  *     deflate); counters: record_ms, drawing_ms, png_ms.
  * The counters are the process's CPU time (a loaded machine stretches the wall time). */
-double cpuMs()
-{
-	timespec t{};
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-	return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
-}
 
 void BM_WholeAxis(benchmark::State &state)
 {

@@ -258,6 +258,7 @@ private:
 	const uint8_t *tokenize(const uint8_t *p)
 	{
 		litFreq_.fill(0);
+		litFreqOdd_.fill(0);
 		distFreq_.fill(0);
 		nTokens_ = 0;
 		const uint8_t *stop = std::min(end_, p + blockBytes_);
@@ -275,10 +276,18 @@ private:
 				const uint64_t z1 = d1 ? zeroBytes(here ^ load64(p - d1)) : 0;
 				const uint64_t runs = (z0 & z0 >> 8 & z0 >> 16 & z0 >> 24) | (z1 & z1 >> 8 & z1 >> 16 & z1 >> 24);
 				if ((runs & 0x8080808080ull) == 0) {
-					for (int i = 0; i < 5; i++) {
-						litFreq_[p[i]]++;
-						tokens_[nTokens_++] = p[i];
-					}
+					/* Counted into two tables by turns: filtered rows repeat a few
+					 * byte values, and each count of one table waited for the store
+					 * of the one before it. */
+					uint16_t *const tok = tokens_.get() + nTokens_;
+					for (int i = 0; i < 5; i++)
+						tok[i] = p[i];
+					litFreq_[p[0]]++;
+					litFreqOdd_[p[1]]++;
+					litFreq_[p[2]]++;
+					litFreqOdd_[p[3]]++;
+					litFreq_[p[4]]++;
+					nTokens_ += 5;
 					p += 5;
 					continue;
 				}
@@ -331,6 +340,8 @@ private:
 
 	void writeBlock(const uint8_t *rawBegin, const uint8_t *rawEnd, bool final)
 	{
+		for (int b = 0; b < 256; b++)
+			litFreq_[b] += litFreqOdd_[b];
 		litFreq_[256] = 1; // end of block
 		atLeastTwoCodes(litFreq_.data(), kLitLenSymbols);
 		atLeastTwoCodes(distFreq_.data(), kDistSymbols);
@@ -448,10 +459,28 @@ private:
 		BitWriter bw = bw_;
 		const uint16_t *tokens = tokens_.get();
 		const size_t nTokens = nTokens_;
-		for (size_t t = 0; t < nTokens; t++) {
-			const uint16_t token = tokens[t];
+		/* Up to three tokens at a time, as many as fit together behind the at most 7 bits left
+		 * after a flush (three literals mostly do): their bits joined first, so that only one
+		 * shift waits for the writer's count. */
+		size_t t = 0;
+		while (t + 2 < nTokens) {
+			const uint16_t a = tokens[t], b = tokens[t + 1], c = tokens[t + 2];
+			const int na = tokenCount[a], nab = na + tokenCount[b], nabc = nab + tokenCount[c];
 			bw.flush();
-			bw.put64(tokenBits[token], tokenCount[token]);
+			if (nabc <= 49) {
+				bw.put64(tokenBits[a] | tokenBits[b] << na | tokenBits[c] << nab, nabc);
+				t += 3;
+			} else if (nab <= 49) {
+				bw.put64(tokenBits[a] | tokenBits[b] << na, nab);
+				t += 2;
+			} else {
+				bw.put64(tokenBits[a], na);
+				t++;
+			}
+		}
+		for (; t < nTokens; t++) {
+			bw.flush();
+			bw.put64(tokenBits[tokens[t]], tokenCount[tokens[t]]);
 		}
 		bw_ = bw;
 		bw_.flush();
@@ -467,6 +496,7 @@ private:
 	std::unique_ptr<uint16_t[]> tokens_;
 	size_t nTokens_ = 0;
 	std::array<uint32_t, kLitLenSymbols> litFreq_{};
+	std::array<uint32_t, 256> litFreqOdd_{}; // the fast path's second table of literals
 	std::array<uint32_t, kDistSymbols> distFreq_{};
 };
 
