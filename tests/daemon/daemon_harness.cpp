@@ -330,7 +330,14 @@ fs::path rigCalibrationCache(std::string &error)
 
 void installRigCalibration(const fs::path &stateDir)
 {
-	const fs::path cache = RELICSCAN_DAEMON_TEST_CACHE;
+	/* The cache made first when no test before this one in the process made it (a test run
+	 * alone: --gtest_filter, or ctest's one test per process). */
+	std::string error;
+	const fs::path cache = rigCalibrationCache(error);
+	if (cache.empty()) {
+		ADD_FAILURE() << "no calibration of the rig: " << error;
+		return;
+	}
 	fs::create_directories(stateDir / "calibration");
 	for (const char *f : {"current.yml", "current.json"})
 		if (fs::exists(cache / f))

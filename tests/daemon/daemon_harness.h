@@ -95,7 +95,7 @@ std::string readUntilClosed(int fd, std::chrono::milliseconds wait, bool &closed
  * one to get here calibrates under a lock while the others wait. Holds current.yml, current.json
  * and status.json (the /status calibration block). Empty with the reason on failure. */
 std::filesystem::path rigCalibrationCache(std::string &error);
-/* Copies it into a state dir's calibration/. */
+/* Copies it (made first when absent) into a state dir's calibration/. */
 void installRigCalibration(const std::filesystem::path &stateDir);
 /* A daemon on o.stateDir (which must be set) with the rig's calibration installed there, started
  * (a failure to start is a test failure, with the daemon's reason). */
