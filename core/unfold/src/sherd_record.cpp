@@ -1,6 +1,7 @@
 #include "relicscan/unfold/sherd_record.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 
@@ -58,21 +59,31 @@ std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
 		usable = std::count_if(part->begin(), part->end(), drawnPart);
 	const size_t stride
 	    = std::max<size_t>(1, (usable + maxPoints - 1) / std::max<size_t>(maxPoints, 1));
-	std::vector<HalfPoint> out;
-	out.reserve(usable / stride + 1);
-	const bool byPart = part && part->size() == points.size();
-	size_t skip = 0; // every stride-th drawn point, the first included
-	for (size_t i = 0; i < points.size(); i++) {
-		if (byPart && !drawnPart((*part)[i]))
-			continue;
-		if (skip) {
+	/* Every stride-th drawn point, the first included: picked first in a loop of its own (with
+	 * the transform in it, the pick cost 27 instructions a point of the whole cloud). */
+	std::vector<uint32_t> picked;
+	picked.reserve(usable / stride + 1);
+	if (part && part->size() == points.size()) {
+		const uint8_t *const pp = part->data();
+		size_t skip = 0;
+		for (size_t i = 0; i < points.size(); i++) {
+			if (!drawnPart(pp[i]))
+				continue;
+			if (skip == 0) {
+				picked.push_back(static_cast<uint32_t>(i));
+				skip = stride;
+			}
 			skip--;
-			continue;
 		}
-		skip = stride - 1;
+	} else {
+		for (size_t i = 0; i < points.size(); i += stride)
+			picked.push_back(static_cast<uint32_t>(i));
+	}
+	std::vector<HalfPoint> out(picked.size());
+	for (size_t k = 0; k < picked.size(); k++) {
+		const uint32_t i = picked[k];
 		const Eigen::Vector3d a = R * (points[i].cast<double>() - axis.origin);
-		out.push_back({{std::hypot(a.x(), a.y()), a.z()}, std::atan2(a.y(), a.x()),
-		    static_cast<uint32_t>(i)});
+		out[k] = {{std::hypot(a.x(), a.y()), a.z()}, std::atan2(a.y(), a.x()), i};
 	}
 	return out;
 }
@@ -648,6 +659,30 @@ LineSamples profileLine(const std::vector<HalfPoint> &pts, const std::vector<dou
 	return out;
 }
 
+/* The normal of the plane through the 16 nearest of a point's candidates (distance, index),
+ * left as it is when fewer than 5. */
+void fitNormal(const std::vector<Eigen::Vector3f> &p, std::vector<std::pair<float, uint32_t>> &near,
+    Eigen::Vector3f &normal)
+{
+	const size_t k = std::min<size_t>(16, near.size());
+	if (k < 5)
+		return;
+	std::partial_sort(near.begin(), near.begin() + k, near.end());
+	Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+	for (size_t j = 0; j < k; j++)
+		mean += p[near[j].second].cast<double>();
+	mean /= double(k);
+	Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+	for (size_t j = 0; j < k; j++) {
+		const Eigen::Vector3d d = p[near[j].second].cast<double>() - mean;
+		cov += d * d.transpose();
+	}
+	Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+	eig.computeDirect(cov);
+	if (eig.eigenvalues()(1) > 0.0)
+		normal = eig.eigenvectors().col(0).normalized().cast<float>();
+}
+
 /* Unoriented normals by the plane through each point's 16 nearest neighbours (the estimation
  * PCL's NormalEstimation makes), without PCL: the unfolding's command does not load it. The
  * neighbours are looked for in a voxel grid of 2.5 point spacings (the spacing from the voxels a
@@ -685,40 +720,40 @@ std::vector<Eigen::Vector3f> planeNormals(const std::vector<Eigen::Vector3f> &p)
 	auto cellOf
 	    = [&](int64_t x, int64_t y, int64_t z) { return (x * 1000003 + y) * 1000033 + z; };
 	std::vector<std::pair<float, uint32_t>> near;
-	for (size_t i = 0; i < p.size(); i++) {
-		const int64_t x = static_cast<int64_t>((p[i].x() - lo.x()) / h),
-			      y = static_cast<int64_t>((p[i].y() - lo.y()) / h),
-			      z = static_cast<int64_t>((p[i].z() - lo.z()) / h);
-		near.clear();
-		/* The three cells along z of a column are consecutive keys: one run of the order. */
+	/* The points cell by cell (the order's runs): the 27 cells about a point are its cell's, so
+	 * their runs are looked up once a cell. The three cells along z of a column are consecutive
+	 * keys: one run of the order. The k nearest are the same whatever the order they are found
+	 * in (sorted by distance, then index). */
+	std::array<std::pair<size_t, size_t>, 9> runs;
+	for (size_t at = 0; at < order.size();) {
+		const uint32_t i0 = order[at].second;
+		const int64_t x = static_cast<int64_t>((p[i0].x() - lo.x()) / h),
+			      y = static_cast<int64_t>((p[i0].y() - lo.y()) / h),
+			      z = static_cast<int64_t>((p[i0].z() - lo.z()) / h);
+		int r = 0;
 		for (int dx = -1; dx <= 1; dx++)
-			for (int dy = -1; dy <= 1; dy++) {
+			for (int dy = -1; dy <= 1; dy++, r++) {
 				const int64_t first = cellOf(x + dx, y + dy, z - 1), last = first + 2;
-				auto it = std::lower_bound(
+				auto b = std::lower_bound(
 				    order.begin(), order.end(), std::make_pair(first, uint32_t(0)));
-				for (; it != order.end() && it->first <= last; ++it)
-					near.push_back({(p[it->second] - p[i]).squaredNorm(), it->second});
+				auto e = b;
+				while (e != order.end() && e->first <= last)
+					++e;
+				runs[r] = {static_cast<size_t>(b - order.begin()), static_cast<size_t>(e - order.begin())};
 			}
-		const size_t k = std::min<size_t>(16, near.size());
-		if (k < 5)
-			continue;
-		std::partial_sort(near.begin(), near.begin() + k, near.end());
-		Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-		for (size_t j = 0; j < k; j++)
-			mean += p[near[j].second].cast<double>();
-		mean /= double(k);
-		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-		for (size_t j = 0; j < k; j++) {
-			const Eigen::Vector3d d = p[near[j].second].cast<double>() - mean;
-			cov += d * d.transpose();
+		const int64_t cell = order[at].first;
+		for (; at < order.size() && order[at].first == cell; at++) {
+			const uint32_t i = order[at].second;
+			near.clear();
+			for (const auto &[b, e] : runs)
+				for (size_t j = b; j < e; j++)
+					near.push_back({(p[order[j].second] - p[i]).squaredNorm(), order[j].second});
+			fitNormal(p, near, normals[i]);
 		}
-		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-		eig.computeDirect(cov);
-		if (eig.eigenvalues()(1) > 0.0)
-			normals[i] = eig.eigenvectors().col(0).normalized().cast<float>();
 	}
 	return normals;
 }
+
 
 void turnOver(const std::vector<Eigen::Vector3f> &points, AxisResult &axis)
 {
