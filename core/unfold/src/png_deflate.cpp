@@ -258,15 +258,22 @@ private:
 	const uint8_t *tokenize(const uint8_t *p)
 	{
 		litFreq_.fill(0);
-		litFreqOdd_.fill(0);
+		litFreqMore_.fill(0);
 		distFreq_.fill(0);
-		nTokens_ = 0;
+		/* The count, the tokens and the tables as locals: a store through any of them may alias
+		 * the input bytes (uint8_t), so members were stored back and bytes loaded again around
+		 * every store. The fast path reads its five bytes once, before its stores. */
+		uint16_t *const tokens = tokens_.get();
+		uint32_t *const litFreq = litFreq_.data(), *const litFreqMore = litFreqMore_.data();
+		uint32_t *const distFreq = distFreq_.data();
+		size_t nTokens = 0;
 		const uint8_t *stop = std::min(end_, p + blockBytes_);
 		const size_t d0 = distance_[0], d1 = distance_[1];
-		const uint8_t *from0 = begin_ + d0, *from1 = d1 ? begin_ + d1 : end_;
+		const uint8_t *const begin = begin_, *const end = end_;
+		const uint8_t *from0 = begin + d0, *from1 = d1 ? begin + d1 : end;
 		/* Where both distances reach back into the piece and 8 bytes can be read. */
 		const uint8_t *fastFrom = std::max(from0, d1 ? from1 : from0);
-		const uint8_t *fastTo = end_ - std::min<size_t>(end_ - begin_, 8);
+		const uint8_t *fastTo = end - std::min<size_t>(end - begin, 8);
 		while (p < stop) {
 			if (p >= fastFrom && p < fastTo) {
 				/* Five literals at once when no match of four starts at any of them: the
@@ -276,27 +283,31 @@ private:
 				const uint64_t z1 = d1 ? zeroBytes(here ^ load64(p - d1)) : 0;
 				const uint64_t runs = (z0 & z0 >> 8 & z0 >> 16 & z0 >> 24) | (z1 & z1 >> 8 & z1 >> 16 & z1 >> 24);
 				if ((runs & 0x8080808080ull) == 0) {
-					/* Counted into two tables by turns: filtered rows repeat a few
+					/* Counted into four tables by turns: filtered rows repeat a few
 					 * byte values, and each count of one table waited for the store
 					 * of the one before it. */
-					uint16_t *const tok = tokens_.get() + nTokens_;
-					for (int i = 0; i < 5; i++)
-						tok[i] = p[i];
-					litFreq_[p[0]]++;
-					litFreqOdd_[p[1]]++;
-					litFreq_[p[2]]++;
-					litFreqOdd_[p[3]]++;
-					litFreq_[p[4]]++;
-					nTokens_ += 5;
+					const uint32_t b0 = p[0], b1 = p[1], b2 = p[2], b3 = p[3], b4 = p[4];
+					uint16_t *const tok = tokens + nTokens;
+					tok[0] = static_cast<uint16_t>(b0);
+					tok[1] = static_cast<uint16_t>(b1);
+					tok[2] = static_cast<uint16_t>(b2);
+					tok[3] = static_cast<uint16_t>(b3);
+					tok[4] = static_cast<uint16_t>(b4);
+					litFreq[b0]++;
+					litFreqMore[b1]++;
+					litFreqMore[256 + b2]++;
+					litFreqMore[512 + b3]++;
+					litFreq[b4]++;
+					nTokens += 5;
 					p += 5;
 					continue;
 				}
 			}
 			size_t best = 0;
 			int which = 0;
-			if (p + kMinMatch <= end_) {
+			if (p + kMinMatch <= end) {
 				const uint32_t here = load32(p);
-				const size_t max = std::min<size_t>(kMaxMatch, end_ - p);
+				const size_t max = std::min<size_t>(kMaxMatch, end - p);
 				if (p >= from0 && load32(p - d0) == here)
 					best = matchLength(p, p - d0, max);
 				if (p >= from1 && best < max && load32(p - d1) == here) {
@@ -308,16 +319,18 @@ private:
 				}
 			}
 			if (best) {
-				tokens_[nTokens_++] = static_cast<uint16_t>(256 + (which << 8) + best - 3);
-				litFreq_[257 + kLengths.code[best]]++;
-				distFreq_[distCode_[which]]++;
+				tokens[nTokens++] = static_cast<uint16_t>(256 + (which << 8) + best - 3);
+				litFreq[257 + kLengths.code[best]]++;
+				distFreq[distCode_[which]]++;
 				p += best;
 			} else {
-				tokens_[nTokens_++] = *p;
-				litFreq_[*p]++;
+				const uint8_t b = *p;
+				tokens[nTokens++] = b;
+				litFreq[b]++;
 				p++;
 			}
 		}
+		nTokens_ = nTokens;
 		return p;
 	}
 
@@ -341,7 +354,7 @@ private:
 	void writeBlock(const uint8_t *rawBegin, const uint8_t *rawEnd, bool final)
 	{
 		for (int b = 0; b < 256; b++)
-			litFreq_[b] += litFreqOdd_[b];
+			litFreq_[b] += litFreqMore_[b] + litFreqMore_[256 + b] + litFreqMore_[512 + b];
 		litFreq_[256] = 1; // end of block
 		atLeastTwoCodes(litFreq_.data(), kLitLenSymbols);
 		atLeastTwoCodes(distFreq_.data(), kDistSymbols);
@@ -496,7 +509,7 @@ private:
 	std::unique_ptr<uint16_t[]> tokens_;
 	size_t nTokens_ = 0;
 	std::array<uint32_t, kLitLenSymbols> litFreq_{};
-	std::array<uint32_t, 256> litFreqOdd_{}; // the fast path's second table of literals
+	std::array<uint32_t, 768> litFreqMore_{}; // the fast path's three more tables of literals
 	std::array<uint32_t, kDistSymbols> distFreq_{};
 };
 
