@@ -667,7 +667,11 @@ void fitNormal(const std::vector<Eigen::Vector3f> &p, std::vector<std::pair<floa
 	const size_t k = std::min<size_t>(16, near.size());
 	if (k < 5)
 		return;
-	std::partial_sort(near.begin(), near.begin() + k, near.end());
+	/* The k smallest in order (as a partial sort leaves them: the pairs are all distinct), by a
+	 * selection and a sort of the k (a partial sort's heap cost twice as much). */
+	if (k < near.size())
+		std::nth_element(near.begin(), near.begin() + (k - 1), near.end());
+	std::sort(near.begin(), near.begin() + k);
 	Eigen::Vector3d mean = Eigen::Vector3d::Zero();
 	for (size_t j = 0; j < k; j++)
 		mean += p[near[j].second].cast<double>();
