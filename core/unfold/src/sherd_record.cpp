@@ -195,37 +195,57 @@ Disc disc(const Grid &grid, const std::vector<Eigen::Vector2d> &q, const Eigen::
 }
 
 /* The wall's middle line, a polyline with its end segments extended. */
-struct MidLine {
-	std::vector<Eigen::Vector2d> m;
-	std::vector<double> s; // arc length at each vertex
+/* The wall's middle line: its vertices and the arc length at each, fixed when it is made (so
+ * are the segments' boxes that project reads). */
+class MidLine
+{
+public:
+	MidLine() = default;
+	MidLine(std::vector<Eigen::Vector2d> vertices, std::vector<double> arcs)
+	    : vertices_(std::move(vertices))
+	    , arcs_(std::move(arcs))
+	{
+		if (vertices_.size() >= 2)
+			boxSegments();
+	}
+	const std::vector<Eigen::Vector2d> &vertices() const { return vertices_; }
+	const std::vector<double> &arcs() const { return arcs_; }
+	/* The same line from its other end (the arcs measured from there). */
+	MidLine reversed() const
+	{
+		std::vector<Eigen::Vector2d> rm(vertices_.rbegin(), vertices_.rend());
+		std::vector<double> rs(arcs_.rbegin(), arcs_.rend());
+		const double total = arcs_.empty() ? 0.0 : arcs_.back();
+		for (double &a : rs)
+			a = total - a;
+		return {std::move(rm), std::move(rs)};
+	}
 
-	bool ok() const { return m.size() >= 2; }
+	bool ok() const { return vertices_.size() >= 2; }
 	/* The arc s and the signed offset d (to the left of the direction of travel) of q: on the
 	 * nearest segment (the first of equals). A segment whose bounding box is farther than the
 	 * nearest found so far is not measured (the same segment, the same figures, as measuring
 	 * all of them in turn). */
 	void project(const Eigen::Vector2d &q, double &sOut, double &dOut) const
 	{
-		const size_t K = m.size() - 1;
-		if (boxLo_.size() != K)
-			boxSegments();
+		const size_t K = vertices_.size() - 1;
 		double best = 1e300;
 		size_t bestI = K;
 		auto measure = [&](size_t i) {
-			const Eigen::Vector2d e = m[i + 1] - m[i];
-			const double len = s[i + 1] - s[i];
+			const Eigen::Vector2d e = vertices_[i + 1] - vertices_[i];
+			const double len = arcs_[i + 1] - arcs_[i];
 			const Eigen::Vector2d u = e / len;
-			double lambda = (q - m[i]).dot(u);
+			double lambda = (q - vertices_[i]).dot(u);
 			if (i > 0)
 				lambda = std::max(lambda, 0.0);
 			if (i + 1 < K)
 				lambda = std::min(lambda, len);
-			const Eigen::Vector2d foot = m[i] + lambda * u, off = q - foot;
+			const Eigen::Vector2d foot = vertices_[i] + lambda * u, off = q - foot;
 			const double dist = off.squaredNorm();
 			if (dist < best || (dist == best && i < bestI)) {
 				best = dist;
 				bestI = i;
-				sOut = s[i] + lambda;
+				sOut = arcs_[i] + lambda;
 				dOut = u.x() * off.y() - u.y() * off.x();
 			}
 		};
@@ -253,20 +273,17 @@ struct MidLine {
 		}
 		hint_ = bestI;
 	}
-	/* After m changed in place (same size): the boxes are measured again. */
-	void reshaped() { boxLo_.clear(); runLo_.clear(); }
-
 private:
-	void boxSegments() const
+	void boxSegments()
 	{
-		const size_t K = m.size() - 1;
+		const size_t K = vertices_.size() - 1;
 		boxLo_.resize(K);
 		boxHi_.resize(K);
 		for (size_t i = 0; i < K; i++) {
-			/* A foot at lambda = len is m[i + 1] to within rounding: the box is grown by
+			/* A foot at lambda = len is vertices_[i + 1] to within rounding: the box is grown by
 			 * a micrometre's millionth. */
-			boxLo_[i] = m[i].cwiseMin(m[i + 1]).array() - 1e-9;
-			boxHi_[i] = m[i].cwiseMax(m[i + 1]).array() + 1e-9;
+			boxLo_[i] = vertices_[i].cwiseMin(vertices_[i + 1]).array() - 1e-9;
+			boxHi_[i] = vertices_[i].cwiseMax(vertices_[i + 1]).array() + 1e-9;
 		}
 		runLo_.clear();
 		runHi_.clear();
@@ -282,7 +299,11 @@ private:
 		hint_ = 0;
 	}
 	static constexpr size_t kRun = 16;
-	mutable std::vector<Eigen::Vector2d> boxLo_, boxHi_, runLo_, runHi_;
+	std::vector<Eigen::Vector2d> vertices_;
+	std::vector<double> arcs_; // arc length at each vertex
+	std::vector<Eigen::Vector2d> boxLo_, boxHi_, runLo_, runHi_;
+	/* The last query's nearest segment: the next query (a neighbouring point) measures it
+	 * first. Only a hint: any value gives the same figures. */
 	mutable size_t hint_ = 0;
 };
 
@@ -341,26 +362,20 @@ MidLine walkMidLine(const std::vector<Eigen::Vector2d> &q, double radius)
 	};
 	const std::vector<Eigen::Vector2d> ahead = walk(d0.centroid, d0.direction),
 					   behind = walk(d0.centroid, -d0.direction);
-	line.m.assign(behind.rbegin(), behind.rend());
-	line.m.push_back(d0.centroid);
-	line.m.insert(line.m.end(), ahead.begin(), ahead.end());
-	line.s.assign(1, 0.0);
-	for (size_t i = 1; i < line.m.size(); i++)
-		line.s.push_back(line.s.back() + (line.m[i] - line.m[i - 1]).norm());
-	return line;
+	std::vector<Eigen::Vector2d> m(behind.rbegin(), behind.rend());
+	m.push_back(d0.centroid);
+	m.insert(m.end(), ahead.begin(), ahead.end());
+	std::vector<double> s(1, 0.0);
+	for (size_t i = 1; i < m.size(); i++)
+		s.push_back(s.back() + (m[i] - m[i - 1]).norm());
+	return {std::move(m), std::move(s)};
 }
 
 /* From the lower end to the upper end. */
 void orderUp(MidLine &line)
 {
-	if (line.ok() && line.m.front().y() > line.m.back().y()) {
-		std::reverse(line.m.begin(), line.m.end());
-		const double total = line.s.back();
-		std::reverse(line.s.begin(), line.s.end());
-		for (double &s : line.s)
-			s = total - s;
-		line.reshaped();
-	}
+	if (line.ok() && line.vertices().front().y() > line.vertices().back().y())
+		line = line.reversed();
 }
 
 /* The middle line of a section, walked twice: first with a wide disc, then with one reaching
@@ -382,7 +397,6 @@ MidLine sectionLine(const std::vector<Eigen::Vector2d> &q, double &thicknessOut,
 	/* A short, thick section (a disc reaching across its wall covers most of it) is one
 	 * straight segment along its principal direction, through its centroid. */
 	auto straight = [&]() {
-		MidLine l;
 		Eigen::Vector2d mean = Eigen::Vector2d::Zero();
 		for (const auto &p : q)
 			mean += p;
@@ -393,19 +407,17 @@ MidLine sectionLine(const std::vector<Eigen::Vector2d> &q, double &thicknessOut,
 		Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
 		const Eigen::Vector2d t = eig.eigenvectors().col(1).normalized();
 		const double half = 0.5 * (hi - lo).norm();
-		l.m = {mean - half * t, mean + half * t};
-		l.s = {0.0, 2.0 * half};
-		return l;
+		return MidLine({mean - half * t, mean + half * t}, {0.0, 2.0 * half});
 	};
 	MidLine line;
 	for (int pass = 0; pass < 2; pass++) {
 		line = walkMidLine(q, radius);
-		if (line.m.size() < 3)
+		if (line.vertices().size() < 3)
 			line = straight();
 		/* The wall's width: per 2 mm of arc, the 2nd to 98th percentile of the offsets. */
 		const double bin = 2.0;
 		const int nb
-		    = std::max(1, static_cast<int>((line.s.back() + 4.0 * radius) / bin) + 1);
+		    = std::max(1, static_cast<int>((line.arcs().back() + 4.0 * radius) / bin) + 1);
 		std::vector<std::vector<double>> offsets(nb);
 		for (const auto &p : q) {
 			double s = 0, d = 0;
@@ -931,7 +943,7 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 			qe.push_back(q[i]);
 	double wall = 0.0, radius = 3.0;
 	MidLine line = walkMidLine(qe, radius);
-	if (line.m.size() < 3)
+	if (line.vertices().size() < 3)
 		line = sectionLine(q, wall, radius);
 	orderUp(line);
 	if (!line.ok()) {
