@@ -846,25 +846,27 @@ void recordRim(const std::vector<HalfPoint> &all, const std::vector<HalfPoint> &
     const AxisResult &axis, const RecordOptions &o, SherdRecord &rec)
 {
 	const double zMin = rec.zMinMm, zMax = rec.zMaxMm;
-	std::vector<HalfPoint> rimPts = pts;
-	std::vector<double> rimS = s;
+	/* A fragment's ends are tested on the section's own points; a whole vessel's on all the
+	 * points about it near its top and bottom (within 10 mm: only they can be at an end that is
+	 * the topmost or bottommost point), projected on the line here. */
+	std::vector<HalfPoint> endPts;
+	std::vector<double> endS;
 	if (!rec.fragment) {
-		/* Only the points within 10 mm of the top and the bottom can be at an end that is
-		 * the topmost or bottommost point: the others are not projected. */
 		double zLo = 1e300, zHi = -1e300;
 		for (const auto &p : all) {
 			zLo = std::min(zLo, p.q.y());
 			zHi = std::max(zHi, p.q.y());
 		}
-		rimPts.clear();
 		for (const auto &p : all)
 			if (p.q.y() > zHi - 10.0 || p.q.y() < zLo + 10.0)
-				rimPts.push_back(p);
-		rimS.resize(rimPts.size());
+				endPts.push_back(p);
+		endS.resize(endPts.size());
 		double dd = 0.0;
-		for (size_t i = 0; i < rimPts.size(); i++)
-			line.project(rimPts[i].q, rimS[i], dd);
+		for (size_t i = 0; i < endPts.size(); i++)
+			line.project(endPts[i].q, endS[i], dd);
 	}
+	const std::vector<HalfPoint> &rimPts = rec.fragment ? pts : endPts;
+	const std::vector<double> &rimS = rec.fragment ? s : endS;
 	const EndTest top = testEnd(rimPts, rimS, true, rec.arcDeg, radius, o);
 	const EndTest bottom = testEnd(rimPts, rimS, false, rec.arcDeg, radius, o);
 	rec.rimAtBottom = bottom.rim && !top.rim;
