@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <tuple>
+#include <utility>
 
 #include <Eigen/Dense>
 #include <opencv2/core/utility.hpp>
@@ -352,6 +354,20 @@ inline double tukeyLoss(double residual, double sigma)
 	return c * c / 6.0 * (1.0 - s * s * s);
 }
 
+/* Angles about their circular mean (from the sums of their cosines and sines), in (-pi, pi];
+ * their least and largest. */
+std::pair<double, double> recentreAngles(std::vector<double> &theta, double sumCos, double sumSin)
+{
+	const double mid = std::atan2(sumSin, sumCos);
+	double lo = 1e9, hi = -1e9;
+	for (double &t : theta) {
+		t = std::remainder(t - mid, 2.0 * M_PI);
+		lo = std::min(lo, t);
+		hi = std::max(hi, t);
+	}
+	return {lo, hi};
+}
+
 /* How well profiles of each number of spans in `choices` (ascending) predict each face about the
  * axis (o, d), by cross-validation across the arc: a surface of revolution has the same profile
  * at every angle, so more spans predict the angles they were not fitted on better only where the
@@ -391,12 +407,8 @@ SpanChoice chooseSpans(const std::vector<Eigen::Vector3d> &p, const std::vector<
 		const size_t n = q.size();
 		std::vector<double> t(n), v(n);
 		std::vector<int> fold(n);
-		const double mid = std::atan2(ss, sc);
-		double tMin = 1e9, tMax = -1e9;
+		const auto [tMin, tMax] = recentreAngles(theta, sc, ss);
 		for (size_t k = 0; k < n; k++) {
-			theta[k] = std::remainder(theta[k] - mid, 2.0 * M_PI);
-			tMin = std::min(tMin, theta[k]);
-			tMax = std::max(tMax, theta[k]);
 			const Eigen::Vector2d qc = q[k] - fr.centre;
 			t[k] = (qc.dot(fr.u) - fr.u0) / (fr.u1 - fr.u0);
 			v[k] = qc.dot(fr.v);
@@ -564,13 +576,7 @@ std::vector<LevelEnd> findLevelEndsOnce(const std::vector<Eigen::Vector3d> &p,
 		sc += std::cos(theta[k]);
 		ss += std::sin(theta[k]);
 	}
-	const double mid = std::atan2(ss, sc);
-	double tMin = 1e9, tMax = -1e9;
-	for (size_t k = 0; k < n; k++) {
-		theta[k] = std::remainder(theta[k] - mid, 2.0 * M_PI);
-		tMin = std::min(tMin, theta[k]);
-		tMax = std::max(tMax, theta[k]);
-	}
+	const auto [tMin, tMax] = recentreAngles(theta, sc, ss);
 	/* Bins of about 2 degrees; the first and the last (the arc's broken ends) are left out. */
 	const int bins = std::clamp(static_cast<int>((tMax - tMin) / kDeg / 2.0), 4, 90);
 	auto binOf = [&](double t) {
@@ -1082,12 +1088,9 @@ AxisCoordinates axisCoordinates(
 		sc += std::cos(c.theta[k]);
 		ss += std::sin(c.theta[k]);
 	}
-	const double thetaMid = std::atan2(ss, sc);
+	std::tie(c.tMin, c.tMax) = recentreAngles(c.theta, sc, ss);
 	std::vector<uint8_t> bins(360, 0);
 	for (size_t k = 0; k < n; k++) {
-		c.theta[k] = std::remainder(c.theta[k] - thetaMid, 2.0 * M_PI);
-		c.tMin = std::min(c.tMin, c.theta[k]);
-		c.tMax = std::max(c.tMax, c.theta[k]);
 		c.zMin = std::min(c.zMin, c.z[k]);
 		c.zMax = std::max(c.zMax, c.z[k]);
 		bins[std::clamp(static_cast<int>((c.theta[k] + M_PI) / (2.0 * M_PI) * 360.0), 0, 359)]
