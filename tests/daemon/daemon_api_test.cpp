@@ -182,7 +182,7 @@ TEST_F(DaemonApi, ScanFollowedOnEventsDownloadedPreviewedRenderedArchivedDeleted
 		ASSERT_EQ(fr->status, 200) << name;
 		EXPECT_EQ(fr->body.size(), info["size"].get<size_t>()) << name;
 		EXPECT_EQ(sha256Hex(fr->body), info["sha256"]) << name;
-		EXPECT_EQ(fr->get_header_value("ETag"), "\"" + info["sha256"].get<std::string>() + "\"") << name;
+		EXPECT_EQ(fr->get_header_value("ETag"), '"' + info["sha256"].get<std::string>() + '"') << name;
 	}
 
 	/* unfolded.png is a PNG of the size metadata.json gives, with drawn pixels. */

@@ -40,8 +40,11 @@ struct Loaded {
 std::string pluginSearchPath()
 {
 	std::string s;
-	for (const auto &d : searchDirs())
-		s += (s.empty() ? "" : ":") + d.string();
+	for (const auto &d : searchDirs()) {
+		if (!s.empty())
+			s += ':';
+		s += d.string();
+	}
 	return s;
 }
 
