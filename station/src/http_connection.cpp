@@ -412,17 +412,14 @@ std::string_view trim(std::string_view v)
 	return v;
 }
 
-/*
- * Reads one request's head and body under the limits; on success `out` is the request as
- * cpp-httplib is to read it (the head with its framing rewritten to a Content-Length, then the
- * body). r.buf_ keeps what follows the request.
- */
-Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
+/* Reads a request's head into r.buf_ under the head's bounds and deadline: on success headEnd is
+ * where the blank line after it starts. */
+Refusal readHead(Reader &r, const ConnectionLimits &l, size_t &headEnd)
 {
-	r.compact();
 	/* Empty lines before a request line are ignored (RFC 9112 2.2). */
 	const auto headDeadline = Clock::now() + std::chrono::milliseconds(l.headTimeoutMs);
-	size_t headEnd = std::string::npos, scanned = 0;
+	size_t scanned = 0;
+	headEnd = std::string::npos;
 	for (;;) {
 		while (r.buf_.size() >= 2 && r.buf_.compare(0, 2, "\r\n") == 0)
 			r.buf_.erase(0, 2);
@@ -435,7 +432,7 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 		if (headEnd != std::string::npos && headEnd + 4 > l.maxHeadBytes)
 			headEnd = std::string::npos; // refused below
 		if (headEnd != std::string::npos)
-			break;
+			return {};
 		scanned = r.buf_.size();
 		size_t lines = 0;
 		for (size_t p = r.buf_.find("\r\n");
@@ -455,55 +452,71 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 			return {-1, {}, {}};
 		}
 	}
+}
 
-	/* The request line and the framing headers. */
-	const std::string_view head(r.buf_.data(), headEnd + 2); // lines, each with its CRLF
-	{
-		size_t lines = 0, longest = 0;
-		for (size_t b = 0, e; (e = head.find("\r\n", b)) != std::string_view::npos;
-		     b = e + 2) {
-			++lines;
-			longest = std::max(longest, e - b);
-		}
-		/* cpp-httplib reads a header line of at most CPPHTTPLIB_HEADER_MAX_LENGTH (8 KiB).
-		 */
-		if (lines > size_t(l.maxHeaders) + 1 || longest + 2 > CPPHTTPLIB_HEADER_MAX_LENGTH)
-			return refuse(431, "headers_too_large",
-			    "the request has more than " + std::to_string(l.maxHeaders)
-				+ " header lines or one longer than 8 KiB");
+/* What a request's head says: its line, the headers passed on, and the body's framing. */
+struct RequestHead {
+	std::string method, path; // the path without its query
+	/* The request line and the headers but the framing ones, each with its CRLF. */
+	std::string kept;
+	std::optional<uint64_t> length;
+	bool chunked = false, framing = false, expectContinue = false;
+};
+
+/* The head's lines (each with its CRLF) against the header count and cpp-httplib's line length. */
+Refusal checkHeadLines(std::string_view head, const ConnectionLimits &l)
+{
+	size_t lines = 0, longest = 0;
+	for (size_t b = 0, e; (e = head.find("\r\n", b)) != std::string_view::npos; b = e + 2) {
+		++lines;
+		longest = std::max(longest, e - b);
 	}
-	size_t p = head.find("\r\n");
-	const std::string_view line = head.substr(0, p);
+	/* cpp-httplib reads a header line of at most CPPHTTPLIB_HEADER_MAX_LENGTH (8 KiB). */
+	if (lines > size_t(l.maxHeaders) + 1 || longest + 2 > CPPHTTPLIB_HEADER_MAX_LENGTH)
+		return refuse(431, "headers_too_large",
+		    "the request has more than " + std::to_string(l.maxHeaders)
+			+ " header lines or one longer than 8 KiB");
+	return {};
+}
+
+/* The request line (without its CRLF): the method, the path, and the line kept. */
+Refusal parseRequestLine(std::string_view line, RequestHead &h)
+{
 	const size_t sp1 = line.find(' '), sp2 = line.rfind(' ');
 	if (sp1 == std::string_view::npos || sp2 == sp1)
 		return refuse(400, "bad_request", "the request line is not METHOD TARGET VERSION");
-	const std::string method(line.substr(0, sp1));
-	std::string path(line.substr(sp1 + 1, sp2 - sp1 - 1));
-	if (const size_t q = path.find('?'); q != std::string::npos)
-		path.resize(q);
-	std::string kept(line);
-	kept += "\r\n";
-	std::optional<uint64_t> length;
-	bool chunked = false, framing = false, expectContinue = false;
-	for (p += 2; p < head.size();) {
-		const size_t e = head.find("\r\n", p);
-		const std::string_view h = head.substr(p, e - p);
+	h.method = std::string(line.substr(0, sp1));
+	h.path = std::string(line.substr(sp1 + 1, sp2 - sp1 - 1));
+	if (const size_t q = h.path.find('?'); q != std::string::npos)
+		h.path.resize(q);
+	h.kept = std::string(line);
+	h.kept += "\r\n";
+	return {};
+}
+
+/* The header lines (each with its CRLF): the framing ones read, the others kept. */
+Refusal parseHeaders(std::string_view headers, RequestHead &h)
+{
+	for (size_t p = 0; p < headers.size();) {
+		const size_t e = headers.find("\r\n", p);
+		const std::string_view line = headers.substr(p, e - p);
 		p = e + 2;
-		const size_t colon = h.find(':');
-		if (h.empty() || h.front() == ' ' || h.front() == '\t'
+		const size_t colon = line.find(':');
+		if (line.empty() || line.front() == ' ' || line.front() == '\t'
 		    || colon == std::string_view::npos || colon == 0
-		    || h.substr(0, colon).find_first_of(" \t") != std::string_view::npos)
+		    || line.substr(0, colon).find_first_of(" \t") != std::string_view::npos)
 			return refuse(400, "bad_request", "a header line is not NAME: VALUE");
-		const std::string_view name = h.substr(0, colon), value = trim(h.substr(colon + 1));
+		const std::string_view name = line.substr(0, colon),
+				       value = trim(line.substr(colon + 1));
 		if (iequals(name, "Transfer-Encoding")) {
-			if (!iequals(value, "chunked") || chunked)
+			if (!iequals(value, "chunked") || h.chunked)
 				return refuse(501, "not_implemented",
 				    "the only transfer coding taken is chunked");
-			chunked = framing = true;
+			h.chunked = h.framing = true;
 			continue;
 		}
 		if (iequals(name, "Expect")) {
-			expectContinue = iequals(value, "100-continue");
+			h.expectContinue = iequals(value, "100-continue");
 			continue;
 		}
 		if (iequals(name, "Content-Length")) {
@@ -511,70 +524,75 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 			const auto [ptr, ec]
 			    = std::from_chars(value.data(), value.data() + value.size(), n);
 			if (value.empty() || ec != std::errc() || ptr != value.data() + value.size()
-			    || (length && *length != n))
+			    || (h.length && *h.length != n))
 				return refuse(
 				    400, "bad_request", "Content-Length is not one number");
-			length = n;
-			framing = true;
+			h.length = n;
+			h.framing = true;
 			continue;
 		}
-		kept += h;
-		kept += "\r\n";
+		h.kept += line;
+		h.kept += "\r\n";
 	}
-	if (chunked && length)
+	return {};
+}
+
+/* The framing against the limits: one framing, a body only where one is taken, not too large. */
+Refusal checkFraming(const RequestHead &h, const ConnectionLimits &l)
+{
+	if (h.chunked && h.length)
 		return refuse(400, "bad_request", "both Content-Length and Transfer-Encoding");
-	if (framing && (!length || *length > 0) && l.bodyAllowed && !l.bodyAllowed(method, path))
+	if (h.framing && (!h.length || *h.length > 0) && l.bodyAllowed
+	    && !l.bodyAllowed(h.method, h.path))
 		return refuse(404, "not_found", "no such path takes a body");
-	if (length && *length > l.maxBody)
+	if (h.length && *h.length > l.maxBody)
 		return refuse(413, "payload_too_large",
 		    "the body is larger than " + std::to_string(l.maxBody / 1024) + " KiB");
-	r.pos_ = headEnd + 4;
+	return {};
+}
 
-	/* The body. */
-	if (expectContinue && (chunked || (length && *length > 0))) {
-		static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
-		r.write(kContinue);
+/* The request line and the headers (the head up to its last CRLF), checked in this order. */
+Refusal parseHead(std::string_view head, const ConnectionLimits &l, RequestHead &h)
+{
+	if (Refusal why = checkHeadLines(head, l); why.status != 0)
+		return why;
+	const size_t p = head.find("\r\n");
+	if (Refusal why = parseRequestLine(head.substr(0, p), h); why.status != 0)
+		return why;
+	if (Refusal why = parseHeaders(head.substr(p + 2), h); why.status != 0)
+		return why;
+	return checkFraming(h, l);
+}
+
+/* A body's bytes from r.pos_ on, all before the body's deadline. */
+class BodyReader
+{
+    public:
+	BodyReader(Reader &r, const ConnectionLimits &l)
+	    : r_(r)
+	    , l_(l)
+	    , deadline_(Clock::now() + std::chrono::milliseconds(l.bodyTimeoutMs))
+	    , slow_(refuse(408, "request_timeout",
+		  "the body did not arrive within " + std::to_string(l.bodyTimeoutMs / 1000)
+		      + " s"))
+	{
 	}
-	const auto bodyDeadline = Clock::now() + std::chrono::milliseconds(l.bodyTimeoutMs);
-	const Refusal slow = refuse(408, "request_timeout",
-	    "the body did not arrive within " + std::to_string(l.bodyTimeoutMs / 1000) + " s");
-	/* At least n bytes after pos_, or a refusal (status -1: the end). */
-	auto need = [&](size_t n, Refusal &why) {
-		while (r.buf_.size() - r.pos_ < n) {
-			bool timedOut = false;
-			if (!r.fill(bodyDeadline, timedOut)) {
-				why = timedOut ? slow : Refusal {-1, {}, {}};
-				return false;
-			}
-		}
-		return true;
-	};
-	/* A line (without its CRLF) of at most max bytes after pos_. */
-	auto lineOf = [&](size_t max, std::string &lineOut, Refusal &why) {
-		for (;;) {
-			const size_t e = r.buf_.find("\r\n", r.pos_);
-			if (e != std::string::npos && e - r.pos_ <= max) {
-				lineOut = r.buf_.substr(r.pos_, e - r.pos_);
-				r.pos_ = e + 2;
-				return true;
-			}
-			if (r.buf_.size() - r.pos_ > max + 2) {
-				why = refuse(400, "bad_request",
-				    "a chunk's size line or a trailer is too long");
-				return false;
-			}
-			if (!need(r.buf_.size() - r.pos_ + 1, why))
-				return false;
-		}
-	};
-	std::string body;
-	Refusal why;
-	if (length) {
-		if (!need(*length, why))
+
+	/* The body of a Content-Length. */
+	Refusal readLength(uint64_t length, std::string &body)
+	{
+		Refusal why;
+		if (!need(length, why))
 			return why;
-		body = r.buf_.substr(r.pos_, *length);
-		r.pos_ += *length;
-	} else if (chunked) {
+		body = r_.buf_.substr(r_.pos_, length);
+		r_.pos_ += length;
+		return {};
+	}
+
+	/* A chunked body, its trailers read and dropped. */
+	Refusal readChunked(std::string &body)
+	{
+		Refusal why;
 		for (;;) {
 			std::string sizeLine;
 			if (!lineOf(256, sizeLine, why))
@@ -587,37 +605,113 @@ Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
 			if (hex.empty() || ec != std::errc() || ptr != hex.data() + hex.size())
 				return refuse(400, "bad_request",
 				    "a chunk's size is not a hexadecimal number");
-			if (n > l.maxBody - body.size())
+			if (n > l_.maxBody - body.size())
 				return refuse(413, "payload_too_large",
-				    "the body is larger than " + std::to_string(l.maxBody / 1024)
+				    "the body is larger than " + std::to_string(l_.maxBody / 1024)
 					+ " KiB");
 			if (n == 0)
 				break;
 			if (!need(n + 2, why))
 				return why;
-			if (r.buf_.compare(r.pos_ + n, 2, "\r\n") != 0)
+			if (r_.buf_.compare(r_.pos_ + n, 2, "\r\n") != 0)
 				return refuse(400, "bad_request", "a chunk does not end with CRLF");
-			body.append(r.buf_, r.pos_, n);
-			r.pos_ += n + 2;
-			if (r.pos_ > 64 * 1024)
-				r.compact();
+			body.append(r_.buf_, r_.pos_, n);
+			r_.pos_ += n + 2;
+			if (r_.pos_ > 64 * 1024)
+				r_.compact();
 		}
 		/* Trailers: read and dropped, within the head's bounds. */
 		for (int count = 0;; ++count) {
 			std::string t;
-			if (!lineOf(l.maxHeadBytes, t, why))
+			if (!lineOf(l_.maxHeadBytes, t, why))
 				return why;
 			if (t.empty())
 				break;
-			if (count >= l.maxHeaders)
+			if (count >= l_.maxHeaders)
 				return refuse(431, "headers_too_large", "too many trailer lines");
 		}
+		return {};
 	}
-	if (framing || method == "POST" || method == "PUT" || method == "PATCH" || method == "PRI")
-		kept += "Content-Length: " + std::to_string(body.size()) + "\r\n";
-	out = std::move(kept);
+
+    private:
+	/* At least n bytes after pos_, or a refusal (status -1: the end). */
+	bool need(size_t n, Refusal &why)
+	{
+		while (r_.buf_.size() - r_.pos_ < n) {
+			bool timedOut = false;
+			if (!r_.fill(deadline_, timedOut)) {
+				why = timedOut ? slow_ : Refusal {-1, {}, {}};
+				return false;
+			}
+		}
+		return true;
+	}
+
+	/* A line (without its CRLF) of at most max bytes after pos_. */
+	bool lineOf(size_t max, std::string &lineOut, Refusal &why)
+	{
+		for (;;) {
+			const size_t e = r_.buf_.find("\r\n", r_.pos_);
+			if (e != std::string::npos && e - r_.pos_ <= max) {
+				lineOut = r_.buf_.substr(r_.pos_, e - r_.pos_);
+				r_.pos_ = e + 2;
+				return true;
+			}
+			if (r_.buf_.size() - r_.pos_ > max + 2) {
+				why = refuse(400, "bad_request",
+				    "a chunk's size line or a trailer is too long");
+				return false;
+			}
+			if (!need(r_.buf_.size() - r_.pos_ + 1, why))
+				return false;
+		}
+	}
+
+	Reader &r_;
+	const ConnectionLimits &l_;
+	const Clock::time_point deadline_;
+	const Refusal slow_;
+};
+
+/*
+ * Reads one request's head and body under the limits; on success `out` is the request as
+ * cpp-httplib is to read it (the head with its framing rewritten to a Content-Length, then the
+ * body). r.buf_ keeps what follows the request.
+ */
+Refusal readRequest(Reader &r, const ConnectionLimits &l, std::string &out)
+{
+	r.compact();
+	size_t headEnd = std::string::npos;
+	if (Refusal why = readHead(r, l, headEnd); why.status != 0)
+		return why;
+
+	/* The request line and the framing headers. */
+	RequestHead h;
+	const std::string_view head(r.buf_.data(), headEnd + 2); // lines, each with its CRLF
+	if (Refusal why = parseHead(head, l, h); why.status != 0)
+		return why;
+	r.pos_ = headEnd + 4;
+
+	/* The body. */
+	if (h.expectContinue && (h.chunked || (h.length && *h.length > 0))) {
+		static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
+		r.write(kContinue);
+	}
+	BodyReader body(r, l);
+	std::string bytes;
+	if (h.length) {
+		if (Refusal why = body.readLength(*h.length, bytes); why.status != 0)
+			return why;
+	} else if (h.chunked) {
+		if (Refusal why = body.readChunked(bytes); why.status != 0)
+			return why;
+	}
+	if (h.framing || h.method == "POST" || h.method == "PUT" || h.method == "PATCH"
+	    || h.method == "PRI")
+		h.kept += "Content-Length: " + std::to_string(bytes.size()) + "\r\n";
+	out = std::move(h.kept);
 	out += "\r\n";
-	out += body;
+	out += bytes;
 	return {};
 }
 
