@@ -272,6 +272,11 @@ struct EventQueue {
 	static constexpr size_t kMaxItems = 256; // a client that does not read loses the oldest
 };
 
+/* The routes' patterns: a scan's id, a render's id, a file's name. */
+const std::string kScanId = R"((\d{8}-\d{6}-\d{2}))";
+const std::string kRenderId = R"((r-\d{8}-\d{6}-\d{2}))";
+const std::string kFileName = R"(([a-z0-9_]{1,48}(?:\.[a-z0-9]{1,8}){1,3}))";
+
 } // namespace
 
 fs::path findWebRoot(const StationConfig &config)
@@ -321,6 +326,15 @@ struct HttpApi::Impl {
 	}
 
 	void routes();
+	void setHandlers();
+	void routesForPage();
+	void routesForStatus();
+	void routesForScans();
+	void routesForRecord();
+	void routesForScan();
+	void routesForArchive();
+	void routesForRenders();
+	void routesForCalibration();
 	void serveFile(httplib::Response &res, const StoredFile &f, const httplib::Request &req, const std::string &id);
 	void serveEvents(const httplib::Request &req, httplib::Response &res);
 	void serveStatic(const httplib::Request &req, httplib::Response &res, const std::string &name);
@@ -620,6 +634,22 @@ bool HttpApi::Impl::renderRequestFromQuery(const httplib::Request &req, RenderRe
 
 void HttpApi::Impl::routes()
 {
+	/* In this order: a request takes the first route whose pattern matches it. */
+	setHandlers();
+	routesForPage();
+	routesForStatus();
+	routesForScans();
+	routesForRecord();
+	routesForScan();
+	routesForArchive();
+	routesForRenders();
+	routesForCalibration();
+}
+
+/* What every request goes through: the token first, then the API's caching and the log line; the
+ * answers to errors and exceptions. */
+void HttpApi::Impl::setHandlers()
+{
 	httplib::Server &s = *server;
 	auto log = log::category("http");
 
@@ -663,23 +693,33 @@ void HttpApi::Impl::routes()
 		log->error("{} {}: {}", req.method, req.path, what);
 		sendError(res, 500, "internal", what);
 	});
+}
 
-	/* The page. */
+/* The page: index.html and its files. */
+void HttpApi::Impl::routesForPage()
+{
+	httplib::Server &s = *server;
 	s.Get("/", [this](const httplib::Request &req, httplib::Response &res) { serveStatic(req, res, "index.html"); });
 	s.Get(R"(/([a-z0-9_-]{1,64}\.(html|js|css|svg|png|json)))",
 	      [this](const httplib::Request &req, httplib::Response &res) { serveStatic(req, res, req.matches[1]); });
+}
 
-	const std::string id = R"((\d{8}-\d{6}-\d{2}))";
-	const std::string rid = R"((r-\d{8}-\d{6}-\d{2}))";
-	const std::string name = R"(([a-z0-9_]{1,48}(?:\.[a-z0-9]{1,8}){1,3}))";
-
+/* The station's health (no token), status and events. */
+void HttpApi::Impl::routesForStatus()
+{
+	httplib::Server &s = *server;
 	s.Get("/api/v1/health", [](const httplib::Request &, httplib::Response &res) {
 		sendJson(res, 200, {{"ok", true}, {"version", RELICSCAN_VERSION}});
 	});
 	s.Get("/api/v1/status",
 	      [this](const httplib::Request &, httplib::Response &res) { sendJson(res, 200, station.status()); });
 	s.Get("/api/v1/events", [this](const httplib::Request &req, httplib::Response &res) { serveEvents(req, res); });
+}
 
+/* Scans: start one, cancel the current one, the list. */
+void HttpApi::Impl::routesForScans()
+{
+	httplib::Server &s = *server;
 	s.Post("/api/v1/scans", [this](const httplib::Request &req, httplib::Response &res) {
 		json body;
 		std::string error;
@@ -740,8 +780,13 @@ void HttpApi::Impl::routes()
 				sc["archive"] = archive->stateOf(sc["id"].get<std::string>());
 		sendJson(res, 200, {{"scans", list}});
 	});
-	/* The find's record (find_record.h): read, edit (each change logged), the last used, a label. */
-	s.Get("/api/v1/scans/" + id + "/record", [this](const httplib::Request &req, httplib::Response &res) {
+}
+
+/* The find's record (find_record.h): read, edit (each change logged), the last used, a label. */
+void HttpApi::Impl::routesForRecord()
+{
+	httplib::Server &s = *server;
+	s.Get("/api/v1/scans/" + kScanId + "/record", [this](const httplib::Request &req, httplib::Response &res) {
 		const std::string sid = req.matches[1];
 		RecordFile rf;
 		if (!station.store().exists(sid)) {
@@ -756,7 +801,7 @@ void HttpApi::Impl::routes()
 		body["id"] = sid;
 		sendJson(res, 200, body);
 	});
-	s.Patch("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+	s.Patch("/api/v1/scans/" + kScanId, [this](const httplib::Request &req, httplib::Response &res) {
 		json body;
 		std::string error, by;
 		FindRecord changes;
@@ -789,7 +834,13 @@ void HttpApi::Impl::routes()
 	s.Post("/api/v1/label/read", [this](const httplib::Request &, httplib::Response &res) {
 		sendReply(res, station.readLabel());
 	});
-	s.Get("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+}
+
+/* One scan: its manifest, its deletion, its files, its renders' files and manifests. */
+void HttpApi::Impl::routesForScan()
+{
+	httplib::Server &s = *server;
+	s.Get("/api/v1/scans/" + kScanId, [this](const httplib::Request &req, httplib::Response &res) {
 		json m;
 		const std::string sid = req.matches[1];
 		if (Status st = station.store().readManifest(sid, m); !st.ok()) {
@@ -798,21 +849,21 @@ void HttpApi::Impl::routes()
 		}
 		sendJson(res, 200, m);
 	});
-	s.Delete("/api/v1/scans/" + id, [this](const httplib::Request &req, httplib::Response &res) {
+	s.Delete("/api/v1/scans/" + kScanId, [this](const httplib::Request &req, httplib::Response &res) {
 		sendReply(res, station.deleteScan(req.matches[1]));
 	});
-	s.Get("/api/v1/scans/" + id + "/files/" + name, [this](const httplib::Request &req, httplib::Response &res) {
+	s.Get("/api/v1/scans/" + kScanId + "/files/" + kFileName, [this](const httplib::Request &req, httplib::Response &res) {
 		serveFile(res, station.store().file(std::string(req.matches[1]), std::string(req.matches[2])), req,
 			  req.matches[1]);
 	});
-	s.Get("/api/v1/scans/" + id + "/renders/" + rid + "/files/" + name,
+	s.Get("/api/v1/scans/" + kScanId + "/renders/" + kRenderId + "/files/" + kFileName,
 	      [this](const httplib::Request &req, httplib::Response &res) {
 		      serveFile(res,
 				station.store().renderFile(std::string(req.matches[1]), std::string(req.matches[2]),
 							   std::string(req.matches[3])),
 				req, req.matches[1]);
 	      });
-	s.Get("/api/v1/scans/" + id + "/renders/" + rid, [this](const httplib::Request &req, httplib::Response &res) {
+	s.Get("/api/v1/scans/" + kScanId + "/renders/" + kRenderId, [this](const httplib::Request &req, httplib::Response &res) {
 		json m;
 		if (!station.store().readRenderManifest(std::string(req.matches[1]), std::string(req.matches[2]), m).ok()) {
 			sendError(res, 404, "not_found", "no such render");
@@ -820,7 +871,13 @@ void HttpApi::Impl::routes()
 		}
 		sendJson(res, 200, m);
 	});
-	s.Get("/api/v1/scans/" + id + "/archive", [this](const httplib::Request &req, httplib::Response &res) {
+}
+
+/* One scan as one tar file: its folder, or a BagIt package. */
+void HttpApi::Impl::routesForArchive()
+{
+	httplib::Server &s = *server;
+	s.Get("/api/v1/scans/" + kScanId + "/archive", [this](const httplib::Request &req, httplib::Response &res) {
 		const std::string sid = req.matches[1];
 		if (!station.store().exists(sid)) {
 			sendError(res, 404, "not_found", "no scan " + sid);
@@ -854,7 +911,13 @@ void HttpApi::Impl::routes()
 			return true;
 		});
 	});
-	s.Get("/api/v1/scans/" + id + "/preview", [this](const httplib::Request &req, httplib::Response &res) {
+}
+
+/* One scan's development: a preview, a render saved. */
+void HttpApi::Impl::routesForRenders()
+{
+	httplib::Server &s = *server;
+	s.Get("/api/v1/scans/" + kScanId + "/preview", [this](const httplib::Request &req, httplib::Response &res) {
 		RenderRequest q;
 		std::string error;
 		if (!renderRequestFromQuery(req, q, error)) {
@@ -877,7 +940,7 @@ void HttpApi::Impl::routes()
 		res.set_header("Cache-Control", "no-store");
 		res.set_content(std::string(p.png.begin(), p.png.end()), "image/png");
 	});
-	s.Post("/api/v1/scans/" + id + "/unfold", [this](const httplib::Request &req, httplib::Response &res) {
+	s.Post("/api/v1/scans/" + kScanId + "/unfold", [this](const httplib::Request &req, httplib::Response &res) {
 		json body;
 		std::string error;
 		RenderRequest q;
@@ -901,6 +964,12 @@ void HttpApi::Impl::routes()
 		}
 		sendReply(res, station.saveRender(req.matches[1], q));
 	});
+}
+
+/* The rig's calibration: start, continue after a placement. */
+void HttpApi::Impl::routesForCalibration()
+{
+	httplib::Server &s = *server;
 	s.Post("/api/v1/calibration",
 	       [this](const httplib::Request &, httplib::Response &res) { sendReply(res, station.startCalibration()); });
 	s.Post("/api/v1/calibration/continue", [this](const httplib::Request &, httplib::Response &res) {
