@@ -441,285 +441,423 @@ bool isCancelled(const Status &status)
 	return !status.ok() && m.size() >= k.size() && m.compare(m.size() - k.size(), k.size(), k) == 0;
 }
 
-ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSet &patterns,
-				 const sl::Calibration &calibration, const ScanSessionOptions &options)
+namespace {
+
+/* The worker: one view at a time. The capture hands a view over only when the worker is idle,
+ * so at most two views' frames exist: the one reconstructed and the one captured. Without
+ * overlap there is no thread: the capture reconstructs each view itself (process()) before it
+ * turns to the next. */
+class ViewWorker
 {
-	ScanSessionResult r;
-	auto log = log::category("scan");
-	if (options.views < 1 || options.views > 360) {
-		r.status = {StatusCode::InvalidArgument, "scan: views must be in 1..360"};
-		return r;
-	}
-	if (!calibration.hasAxis) {
-		r.status = {StatusCode::InvalidArgument, "scan: the calibration has no turntable axis"};
-		return r;
-	}
-	const int white = patterns.indexOf(sl::FrameKind::White);
-	const int black = options.reflectance ? patterns.indexOf(sl::FrameKind::Black) : -1;
-	if (white < 0) {
-		r.status = {StatusCode::InvalidArgument, "scan: the pattern set has no white frame"};
-		return r;
-	}
-	r.framesPerView = patterns.frameCount();
+public:
+	ViewWorker(Reconstructor &reconstructor, const ScanSessionOptions &options, ScanSessionResult &r)
+		: reconstructor_(reconstructor), options_(options), r_(r) {}
 
-	/* Devices up: motor on, home, screen, camera streaming. */
-	DeviceGuard guard(devices);
-	drivers::Turntable &table = devices.turntable;
-	drivers::Projector &projector = devices.projector;
-	drivers::Camera &camera = devices.camera;
-	if (int e = table.enable(true); e < 0) {
-		r.status = deviceStatus(table, "enable", e);
-		return r;
-	}
-	guard.tableEnabled = true;
-	auto cancelled = [&] { return options.cancel && options.cancel->load(std::memory_order_relaxed); };
-	const Status cancelStatus = cancelledStatus("scan");
-	if (options.home) {
-		if (options.stage)
-			options.stage("homing", 0, options.views);
-		if (cancelled()) {
-			r.status = cancelStatus;
-			return r;
-		}
-		if (int e = table.home(); e < 0) {
-			r.status = cancelled() ? cancelStatus : deviceStatus(table, "home", e);
-			return r;
-		}
-	}
-	if (int e = projector.open(); e < 0) {
-		r.status = deviceStatus(projector, "open", e);
-		return r;
-	}
-	guard.projectorOpen = true;
-	if (static_cast<int>(projector.mode().width) != patterns.projectorWidth() ||
-	    static_cast<int>(projector.mode().height) != patterns.projectorHeight()) {
-		r.status = {StatusCode::InvalidArgument,
-			    "projector: the display is " + std::to_string(projector.mode().width) + "x" +
-				    std::to_string(projector.mode().height) + ", the patterns are for " +
-				    std::to_string(patterns.projectorWidth()) + "x" + std::to_string(patterns.projectorHeight())};
-		return r;
-	}
-	if (int e = camera.open(options.cameraFormat); e < 0) {
-		r.status = deviceStatus(camera, "open", e);
-		return r;
-	}
-	guard.cameraOpen = true;
-	r.cameraFormat = camera.format();
-	if (static_cast<int>(camera.format().width) != calibration.camera.width ||
-	    static_cast<int>(camera.format().height) != calibration.camera.height) {
-		r.status = {StatusCode::InvalidArgument,
-			    "camera: gives " + std::to_string(camera.format().width) + "x" +
-				    std::to_string(camera.format().height) + " frames, the calibration is for " +
-				    std::to_string(calibration.camera.width) + "x" + std::to_string(calibration.camera.height)};
-		return r;
-	}
-	if (int e = camera.start(); e < 0) {
-		r.status = deviceStatus(camera, "start", e);
-		return r;
+	/* The thread, when the views overlap. */
+	void start()
+	{
+		if (options_.overlap)
+			thread_ = std::thread([this] { loop(); });
 	}
 
-	/* The patterns, rendered once. */
-	std::vector<sl::Image> images(static_cast<size_t>(patterns.frameCount()));
-	for (int i = 0; i < patterns.frameCount(); ++i)
-		images[i] = patterns.render(i);
+	bool running() const { return thread_.joinable(); }
 
-	/* Exposure per relic, at view 0, locked for the scan; the brackets each view is captured at. */
-	if (options.meterExposure) {
-		if (options.stage)
-			options.stage("metering", 0, options.views);
-		if (int e = table.rotateTo(0.0); e < 0) {
-			r.status = deviceStatus(table, "rotate to view 0", e);
-			return r;
-		}
-		r.status = meterRelic(devices, patterns, images, calibration, options, table.positionRad(),
-				      table.settledAtNs(), r.exposure);
-		if (!r.status.ok())
-			return r;
-		log->info("scan: exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN in {} mask pixels, {:.1f} % dark, "
-			  "{:.2f} % saturated; {} frames, {:.0f} ms); {} exposure(s) per view ({})",
-			  r.exposure.base.exposureUs, r.exposure.base.gain, r.exposure.levels.whiteP99,
-			  r.exposure.levels.pixels, 100 * r.exposure.levels.lowModulationFraction,
-			  100 * r.exposure.levels.saturatedFraction, r.exposure.meteringFrames, r.exposure.meteringMs,
-			  r.exposure.brackets.exposures.size(), r.exposure.brackets.reason);
+	/* A view's frames came (+1) or went (-1); the peak is the result's. */
+	void noteHeld(int delta)
+	{
+		std::lock_guard lock(mutex_);
+		held_ += delta;
+		r_.peakViewsHeld = std::max(r_.peakViewsHeld, held_);
 	}
-	const std::vector<int> bracketed = sl::bracketFrames(patterns);
-	r.framesGrabbedPerView =
-		r.framesPerView + static_cast<int>(bracketed.size()) *
-					  std::max(0, static_cast<int>(r.exposure.brackets.exposures.size()) - 1);
 
-	Reconstructor reconstructor(patterns, calibration, options);
-	ScanSessionTimings &tm = r.timings;
-
-	/* The worker: one view at a time. The capture hands a view over only when the worker is idle,
-	 * so at most two views' frames exist: the one reconstructed and the one captured. */
-	std::mutex mutex;
-	std::condition_variable cv;
-	std::optional<CapturedView> slot;
-	bool busy = false, finish = false;
-	Status workerStatus;
-	int held = 0;
-	auto noteHeld = [&](int delta) {
-		std::lock_guard lock(mutex);
-		held += delta;
-		r.peakViewsHeld = std::max(r.peakViewsHeld, held);
-	};
-	auto process = [&](CapturedView &v) -> Status {
+	/* Reconstructs v (its frames let go), the view into the result. */
+	Status process(CapturedView &v)
+	{
 		ScanView out;
-		Status st = reconstructor.run(v, out, tm);
+		Status st = reconstructor_.run(v, out, r_.timings);
 		v = {};
 		noteHeld(-1);
 		if (!st.ok())
 			return st;
-		r.views.push_back(std::move(out));
-		if (options.progress)
-			options.progress(static_cast<int>(r.views.size()), options.views);
+		r_.views.push_back(std::move(out));
+		if (options_.progress)
+			options_.progress(static_cast<int>(r_.views.size()), options_.views);
 		return {};
-	};
-	std::thread worker;
-	if (options.overlap)
-		worker = std::thread([&] {
-			for (;;) {
-				CapturedView v;
-				{
-					std::unique_lock lock(mutex);
-					cv.wait(lock, [&] { return slot.has_value() || finish; });
-					if (!slot)
-						return;
-					v = std::move(*slot);
-					slot.reset();
-				}
-				Status st = process(v);
-				std::lock_guard lock(mutex);
-				busy = false;
-				if (!st.ok() && workerStatus.ok())
-					workerStatus = st;
-				cv.notify_all();
+	}
+
+	/* The worker has failed a view: the capture stops. */
+	bool failed()
+	{
+		std::lock_guard lock(mutex_);
+		return !status_.ok();
+	}
+
+	/* Waits until the worker is idle and hands v over; false when the worker failed meanwhile (v
+	 * is dropped). */
+	bool handOver(CapturedView &v)
+	{
+		const auto tw = Clock::now();
+		std::unique_lock lock(mutex_);
+		cv_.wait(lock, [&] { return !busy_; });
+		r_.timings.waitMs += msSince(tw);
+		if (!status_.ok()) {
+			--held_; // this view is dropped
+			return false;
+		}
+		busy_ = true;
+		slot_ = std::move(v);
+		cv_.notify_all();
+		return true;
+	}
+
+	/* Waits for the view handed over last, then ends the thread. */
+	void finish()
+	{
+		const auto tw = Clock::now();
+		{
+			std::unique_lock lock(mutex_);
+			cv_.wait(lock, [&] { return !busy_; });
+			finish_ = true;
+			cv_.notify_all();
+		}
+		thread_.join();
+		r_.timings.waitMs += msSince(tw);
+	}
+
+	/* The first view the worker failed (read after finish()). */
+	const Status &status() const { return status_; }
+
+private:
+	void loop()
+	{
+		for (;;) {
+			CapturedView v;
+			{
+				std::unique_lock lock(mutex_);
+				cv_.wait(lock, [&] { return slot_.has_value() || finish_; });
+				if (!slot_)
+					return;
+				v = std::move(*slot_);
+				slot_.reset();
 			}
-		});
+			Status st = process(v);
+			std::lock_guard lock(mutex_);
+			busy_ = false;
+			if (!st.ok() && status_.ok())
+				status_ = st;
+			cv_.notify_all();
+		}
+	}
+
+	Reconstructor &reconstructor_;
+	const ScanSessionOptions &options_;
+	ScanSessionResult &r_;
+	std::mutex mutex_;
+	std::condition_variable cv_;
+	std::optional<CapturedView> slot_;
+	bool busy_ = false, finish_ = false;
+	Status status_;
+	int held_ = 0;
+	std::thread thread_;
+};
+
+/* How the views' loop ended: the capture's status and the worker's. */
+struct ViewsOutcome {
+	Status capture;
+	Status worker;
+};
+
+/* One runScanSession(): its stages in the order they run, and what they share (the devices'
+ * guard, the rendered patterns, the result they fill). Each stage returns its failure; the
+ * guard puts the devices back when the run goes out of scope. */
+class SessionRun
+{
+public:
+	SessionRun(const ScanDevices &devices, const sl::PatternSet &patterns, const sl::Calibration &calibration,
+		   const ScanSessionOptions &options, ScanSessionResult &r)
+		: devices_(devices), patterns_(patterns), calibration_(calibration), options_(options), r_(r),
+		  guard_(devices), white_(patterns.indexOf(sl::FrameKind::White)),
+		  black_(options.reflectance ? patterns.indexOf(sl::FrameKind::Black) : -1),
+		  cancelStatus_(cancelledStatus("scan"))
+	{
+	}
+
+	Status checkInputs() const;
+	Status bringUp();
+	void renderPatterns();
+	Status meter();
+	ViewsOutcome captureAndReconstruct();
+	void bringDown(ViewsOutcome outcome);
+
+private:
+	bool cancelled() const { return options_.cancel && options_.cancel->load(std::memory_order_relaxed); }
+	Status captureViews(ViewWorker &worker);
+	Status captureView(CapturedView &v);
+	Status captureFrames(CapturedView &v, int64_t settledAt);
+
+	const ScanDevices &devices_;
+	const sl::PatternSet &patterns_;
+	const sl::Calibration &calibration_;
+	const ScanSessionOptions &options_;
+	ScanSessionResult &r_;
+	DeviceGuard guard_;
+	const int white_, black_; // pattern indices; black -1 without the reflectance
+	const Status cancelStatus_;
+	std::vector<sl::Image> images_; // the patterns, rendered
+	std::vector<int> bracketed_;    // the frames HDR's other exposures grab again
+};
+
+/* What the scan cannot run with, before any device is touched. */
+Status SessionRun::checkInputs() const
+{
+	if (options_.views < 1 || options_.views > 360)
+		return {StatusCode::InvalidArgument, "scan: views must be in 1..360"};
+	if (!calibration_.hasAxis)
+		return {StatusCode::InvalidArgument, "scan: the calibration has no turntable axis"};
+	if (white_ < 0)
+		return {StatusCode::InvalidArgument, "scan: the pattern set has no white frame"};
+	return {};
+}
+
+/* Devices up: motor on, home, screen, camera streaming. Each device is marked in the guard as
+ * soon as it is up, so that a failure further on puts it back. */
+Status SessionRun::bringUp()
+{
+	drivers::Turntable &table = devices_.turntable;
+	drivers::Projector &projector = devices_.projector;
+	drivers::Camera &camera = devices_.camera;
+	if (int e = table.enable(true); e < 0)
+		return deviceStatus(table, "enable", e);
+	guard_.tableEnabled = true;
+	if (options_.home) {
+		if (options_.stage)
+			options_.stage("homing", 0, options_.views);
+		if (cancelled())
+			return cancelStatus_;
+		if (int e = table.home(); e < 0)
+			return cancelled() ? cancelStatus_ : deviceStatus(table, "home", e);
+	}
+	if (int e = projector.open(); e < 0)
+		return deviceStatus(projector, "open", e);
+	guard_.projectorOpen = true;
+	if (static_cast<int>(projector.mode().width) != patterns_.projectorWidth() ||
+	    static_cast<int>(projector.mode().height) != patterns_.projectorHeight())
+		return {StatusCode::InvalidArgument,
+			"projector: the display is " + std::to_string(projector.mode().width) + "x" +
+				std::to_string(projector.mode().height) + ", the patterns are for " +
+				std::to_string(patterns_.projectorWidth()) + "x" + std::to_string(patterns_.projectorHeight())};
+	if (int e = camera.open(options_.cameraFormat); e < 0)
+		return deviceStatus(camera, "open", e);
+	guard_.cameraOpen = true;
+	r_.cameraFormat = camera.format();
+	if (static_cast<int>(camera.format().width) != calibration_.camera.width ||
+	    static_cast<int>(camera.format().height) != calibration_.camera.height)
+		return {StatusCode::InvalidArgument,
+			"camera: gives " + std::to_string(camera.format().width) + "x" +
+				std::to_string(camera.format().height) + " frames, the calibration is for " +
+				std::to_string(calibration_.camera.width) + "x" + std::to_string(calibration_.camera.height)};
+	if (int e = camera.start(); e < 0)
+		return deviceStatus(camera, "start", e);
+	return {};
+}
+
+/* The patterns, rendered once. */
+void SessionRun::renderPatterns()
+{
+	images_.resize(static_cast<size_t>(patterns_.frameCount()));
+	for (int i = 0; i < patterns_.frameCount(); ++i)
+		images_[i] = patterns_.render(i);
+}
+
+/* Exposure per relic, at view 0, locked for the scan; the brackets each view is captured at.
+ * Off: nothing is moved or grabbed here. */
+Status SessionRun::meter()
+{
+	if (!options_.meterExposure)
+		return {};
+	drivers::Turntable &table = devices_.turntable;
+	if (options_.stage)
+		options_.stage("metering", 0, options_.views);
+	if (int e = table.rotateTo(0.0); e < 0)
+		return deviceStatus(table, "rotate to view 0", e);
+	if (Status st = meterRelic(devices_, patterns_, images_, calibration_, options_, table.positionRad(),
+				   table.settledAtNs(), r_.exposure);
+	    !st.ok())
+		return st;
+	const ExposureReport &x = r_.exposure;
+	log::category("scan")->info(
+		"scan: exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN in {} mask pixels, {:.1f} % dark, "
+		"{:.2f} % saturated; {} frames, {:.0f} ms); {} exposure(s) per view ({})",
+		x.base.exposureUs, x.base.gain, x.levels.whiteP99, x.levels.pixels, 100 * x.levels.lowModulationFraction,
+		100 * x.levels.saturatedFraction, x.meteringFrames, x.meteringMs, x.brackets.exposures.size(),
+		x.brackets.reason);
+	return {};
+}
+
+/* The views' loop: captured on the calling thread, reconstructed on the worker (or in turn,
+ * without overlap), then the loop's timings. */
+ViewsOutcome SessionRun::captureAndReconstruct()
+{
+	bracketed_ = sl::bracketFrames(patterns_);
+	r_.framesGrabbedPerView =
+		r_.framesPerView + static_cast<int>(bracketed_.size()) *
+					   std::max(0, static_cast<int>(r_.exposure.brackets.exposures.size()) - 1);
+
+	Reconstructor reconstructor(patterns_, calibration_, options_);
+	ScanSessionTimings &tm = r_.timings;
+	ViewWorker worker(reconstructor, options_, r_);
+	worker.start();
 
 	const auto tLoop = Clock::now();
+	ViewsOutcome outcome;
+	outcome.capture = captureViews(worker);
+	if (worker.running()) {
+		if (options_.stage && outcome.capture.ok())
+			options_.stage("reconstructing", options_.views, options_.views);
+		worker.finish();
+	}
+	outcome.worker = worker.status();
+	tm.loopMs = msSince(tLoop);
+	if (r_.lastFrame.time_since_epoch().count() != 0)
+		tm.lastViewMs = msSince(r_.lastFrame);
+	tm.overlapMs = std::max(0.0, tm.captureMs + tm.decodeMs + tm.triangulateMs - tm.loopMs);
+	return outcome;
+}
+
+/* Each view in turn until one fails, the worker fails or the caller cancels: captured, then
+ * handed to the worker (or reconstructed here, without overlap). */
+Status SessionRun::captureViews(ViewWorker &worker)
+{
+	ScanSessionTimings &tm = r_.timings;
 	Status captureStatus;
-	for (int k = 0; k < options.views && captureStatus.ok(); ++k) {
-		{
-			std::lock_guard lock(mutex);
-			if (!workerStatus.ok())
-				break;
-		}
+	for (int k = 0; k < options_.views && captureStatus.ok(); ++k) {
+		if (worker.failed())
+			break;
 		if (cancelled()) {
-			captureStatus = cancelStatus;
+			captureStatus = cancelStatus_;
 			break;
 		}
-		if (options.stage)
-			options.stage("capturing", k, options.views);
+		if (options_.stage)
+			options_.stage("capturing", k, options_.views);
 		const auto tc = Clock::now();
-		noteHeld(+1);
+		worker.noteHeld(+1);
 		CapturedView v;
 		v.index = k;
-		if (int e = table.rotateTo(2.0 * M_PI * k / options.views); e < 0) {
-			captureStatus = deviceStatus(table, "rotate to view " + std::to_string(k), e);
-			noteHeld(-1);
-			break;
-		}
-		v.turntableRad = table.positionRad(); // the step the table stands on, not the one asked
-		/* The plate rings for a while after the move's last step: no frame exposed before it
-		 * settled (the patterns are shown meanwhile; [turntable] settle_ms). */
-		const int64_t settledAt = table.settledAtNs();
-		v.frames.resize(images.size());
-		drivers::Frame frame;
-		for (size_t i = 0; i < images.size() && captureStatus.ok(); ++i) {
-			if (cancelled()) {
-				captureStatus = cancelStatus;
-				break;
-			}
-			const sl::Image &p = images[i];
-			const drivers::ImageView iv{static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height),
-						    drivers::PixelFormat::Grey8, static_cast<uint32_t>(p.width), p.data.data()};
-			int64_t shownAt = 0;
-			if (int e = projector.show(iv, shownAt); e < 0) {
-				captureStatus = deviceStatus(projector, "show pattern " + std::to_string(i), e);
-				break;
-			}
-			/* The first frame exposed after the pattern reached the screen. */
-			if (int e = camera.grab(std::max(shownAt, settledAt), options.grabTimeoutNs, frame); e < 0) {
-				captureStatus = deviceStatus(camera, "grab view " + std::to_string(k) + " pattern " + std::to_string(i), e);
-				break;
-			}
-			if (frame.width != camera.format().width || frame.height != camera.format().height) {
-				captureStatus = {StatusCode::Internal, "camera: a frame of another size than granted"};
-				break;
-			}
-			captureStatus = frameToImages(frame, v.frames[i],
-						      static_cast<int>(i) == white   ? &v.colour
-						      : static_cast<int>(i) == black ? &v.black
-										     : nullptr);
-			r.lastFrame = Clock::now();
-		}
-		const auto tb = Clock::now();
-		if (captureStatus.ok() && r.exposure.brackets.exposures.size() > 1) {
-			captureStatus = captureBrackets(devices, images, bracketed, white, black, r.exposure,
-							options.exposureLimits.saturatedLevel, settledAt,
-							options.grabTimeoutNs, v);
-		}
-		tm.bracketsMs += msSince(tb);
+		captureStatus = captureView(v);
 		if (!captureStatus.ok()) {
-			noteHeld(-1);
+			worker.noteHeld(-1);
 			break;
 		}
 		tm.captureMs += msSince(tc);
-		if (!options.overlap) {
-			captureStatus = process(v);
+		if (!options_.overlap) {
+			captureStatus = worker.process(v);
 			continue;
 		}
-		const auto tw = Clock::now();
-		std::unique_lock lock(mutex);
-		cv.wait(lock, [&] { return !busy; });
-		tm.waitMs += msSince(tw);
-		if (!workerStatus.ok()) {
-			--held; // this view is dropped
+		if (!worker.handOver(v))
 			break;
-		}
-		busy = true;
-		slot = std::move(v);
-		cv.notify_all();
 	}
-	if (worker.joinable()) {
-		if (options.stage && captureStatus.ok())
-			options.stage("reconstructing", options.views, options.views);
-		const auto tw = Clock::now();
-		{
-			std::unique_lock lock(mutex);
-			cv.wait(lock, [&] { return !busy; });
-			finish = true;
-			cv.notify_all();
-		}
-		worker.join();
-		tm.waitMs += msSince(tw);
-	}
-	tm.loopMs = msSince(tLoop);
-	if (r.lastFrame.time_since_epoch().count() != 0)
-		tm.lastViewMs = msSince(r.lastFrame);
-	tm.overlapMs = std::max(0.0, tm.captureMs + tm.decodeMs + tm.triangulateMs - tm.loopMs);
+	return captureStatus;
+}
 
-	/* Devices down (the guard does it again harmlessly): the last view's frames are done. */
-	if (int e = camera.stop(); e < 0 && captureStatus.ok() && workerStatus.ok())
-		captureStatus = deviceStatus(camera, "stop", e);
-	if (cancelled()) // a move ended by the caller's stop() reports ECANCELED: it is the cancel
-		r.status = cancelStatus;
-	else if (!captureStatus.ok())
-		r.status = captureStatus;
-	else if (!workerStatus.ok())
-		r.status = workerStatus;
-	if (!r.status.ok()) {
-		if (isCancelled(r.status))
-			log->info("scan stopped: {}", r.status.message());
-		else
-			log->error("scan stopped: {}", r.status.message());
-		r.views.clear();
-		return r;
+/* One view: the table turned there, every pattern's frame, then HDR's other exposures. */
+Status SessionRun::captureView(CapturedView &v)
+{
+	drivers::Turntable &table = devices_.turntable;
+	const int k = v.index;
+	if (int e = table.rotateTo(2.0 * M_PI * k / options_.views); e < 0)
+		return deviceStatus(table, "rotate to view " + std::to_string(k), e);
+	v.turntableRad = table.positionRad(); // the step the table stands on, not the one asked
+	/* The plate rings for a while after the move's last step: no frame exposed before it
+	 * settled (the patterns are shown meanwhile; [turntable] settle_ms). */
+	const int64_t settledAt = table.settledAtNs();
+	Status st = captureFrames(v, settledAt);
+	const auto tb = Clock::now();
+	if (st.ok() && r_.exposure.brackets.exposures.size() > 1) {
+		st = captureBrackets(devices_, images_, bracketed_, white_, black_, r_.exposure,
+				     options_.exposureLimits.saturatedLevel, settledAt, options_.grabTimeoutNs, v);
 	}
+	r_.timings.bracketsMs += msSince(tb);
+	return st;
+}
+
+/* Each pattern shown and the first frame exposed after it reached the screen (and after the
+ * plate settled) grabbed, as grey (white and black also as captured). */
+Status SessionRun::captureFrames(CapturedView &v, int64_t settledAt)
+{
+	drivers::Projector &projector = devices_.projector;
+	drivers::Camera &camera = devices_.camera;
+	const int k = v.index;
+	v.frames.resize(images_.size());
+	drivers::Frame frame;
+	for (size_t i = 0; i < images_.size(); ++i) {
+		if (cancelled())
+			return cancelStatus_;
+		const sl::Image &p = images_[i];
+		const drivers::ImageView iv{static_cast<uint32_t>(p.width), static_cast<uint32_t>(p.height),
+					    drivers::PixelFormat::Grey8, static_cast<uint32_t>(p.width), p.data.data()};
+		int64_t shownAt = 0;
+		if (int e = projector.show(iv, shownAt); e < 0)
+			return deviceStatus(projector, "show pattern " + std::to_string(i), e);
+		/* The first frame exposed after the pattern reached the screen. */
+		if (int e = camera.grab(std::max(shownAt, settledAt), options_.grabTimeoutNs, frame); e < 0)
+			return deviceStatus(camera, "grab view " + std::to_string(k) + " pattern " + std::to_string(i), e);
+		if (frame.width != camera.format().width || frame.height != camera.format().height)
+			return {StatusCode::Internal, "camera: a frame of another size than granted"};
+		const Status st = frameToImages(frame, v.frames[i],
+						static_cast<int>(i) == white_   ? &v.colour
+						: static_cast<int>(i) == black_ ? &v.black
+										: nullptr);
+		r_.lastFrame = Clock::now();
+		if (!st.ok())
+			return st;
+	}
+	return {};
+}
+
+/* Devices down (the guard does it again harmlessly): the last view's frames are done. Then the
+ * scan's status: a cancel first (a move ended by the caller's stop() reports ECANCELED: it is
+ * the cancel), else the capture's failure, else the worker's; a failed scan keeps no views. */
+void SessionRun::bringDown(ViewsOutcome outcome)
+{
+	auto log = log::category("scan");
+	if (int e = devices_.camera.stop(); e < 0 && outcome.capture.ok() && outcome.worker.ok())
+		outcome.capture = deviceStatus(devices_.camera, "stop", e);
+	if (cancelled())
+		r_.status = cancelStatus_;
+	else if (!outcome.capture.ok())
+		r_.status = outcome.capture;
+	else if (!outcome.worker.ok())
+		r_.status = outcome.worker;
+	if (!r_.status.ok()) {
+		if (isCancelled(r_.status))
+			log->info("scan stopped: {}", r_.status.message());
+		else
+			log->error("scan stopped: {}", r_.status.message());
+		r_.views.clear();
+		return;
+	}
+	const ScanSessionTimings &tm = r_.timings;
 	log->info("scan: {} views, capture {:.0f} ms, decode {:.0f} ms, triangulate {:.0f} ms, loop {:.0f} ms "
 		  "(overlap {:.0f} ms), at most {} views in memory",
-		  r.views.size(), tm.captureMs, tm.decodeMs, tm.triangulateMs, tm.loopMs, tm.overlapMs, r.peakViewsHeld);
+		  r_.views.size(), tm.captureMs, tm.decodeMs, tm.triangulateMs, tm.loopMs, tm.overlapMs, r_.peakViewsHeld);
+}
+
+} // namespace
+
+ScanSessionResult runScanSession(const ScanDevices &devices, const sl::PatternSet &patterns,
+				 const sl::Calibration &calibration, const ScanSessionOptions &options)
+{
+	ScanSessionResult r;
+	SessionRun run(devices, patterns, calibration, options, r);
+	if (r.status = run.checkInputs(); !r.status.ok())
+		return r;
+	r.framesPerView = patterns.frameCount();
+	if (r.status = run.bringUp(); !r.status.ok())
+		return r;
+	run.renderPatterns();
+	if (r.status = run.meter(); !r.status.ok())
+		return r;
+	run.bringDown(run.captureAndReconstruct());
 	return r;
 }
 
