@@ -142,6 +142,311 @@ long peakRssKiB()
 	return u.ru_maxrss;
 }
 
+/* One runDeviceScan(): its stages in the order they run, and what they share (the output folder,
+ * the timings, the session's result, the merged cloud, the files written). Each stage returns
+ * its failure; a staging folder opened here is removed when the run goes out of scope
+ * uncommitted. */
+class DeviceScan
+{
+public:
+	DeviceScan(const ScanDevices &devices, const sl::PatternSet &patterns, const sl::Calibration &calibration,
+		   const DeviceScanOptions &options, StagedDir *staged, SimScanResult &r)
+		: devices_(devices), patterns_(patterns), calibration_(calibration), options_(options), r_(r),
+		  staged_(staged), intoFolder_(!staged && !options.folder.empty()),
+		  outFolder_(intoFolder_ ? options.folder : fs::path()), mopt_(mergeOptions(options)),
+		  merger_(mopt_.voxelMm)
+	{
+	}
+
+	Status openOutput();
+	Status capture();
+	Status merge();
+	Status writeCloud();
+	Status unfoldCloud();
+	void fillManifest();
+	Status publish();
+
+private:
+	/* Without ICP (which needs the views apart) each view is folded into the merge's voxel grid
+	 * as it is reconstructed. */
+	static sl::MergeOptions mergeOptions(const DeviceScanOptions &options)
+	{
+		sl::MergeOptions mopt = options.session.crop;
+		mopt.icp = options.icp;
+		return mopt;
+	}
+	bool cancelled() const { return options_.session.cancel && options_.session.cancel->load(); }
+	fs::path file(const char *name) const { return intoFolder_ ? options_.folder / name : staged_->file(name); }
+	void sessionTimings();
+	nlohmann::json unfoldManifest() const;
+
+	const ScanDevices &devices_;
+	const sl::PatternSet &patterns_;
+	const sl::Calibration &calibration_;
+	const DeviceScanOptions &options_;
+	SimScanResult &r_;
+	StagedDir own_;
+	StagedDir *staged_;
+	const bool intoFolder_;
+	const fs::path outFolder_;
+	nlohmann::json timings_ = nlohmann::json::object();
+	const sl::MergeOptions mopt_;
+	sl::VoxelMerger merger_;
+	ScanSessionResult session_;
+	nlohmann::json viewInfo_ = nlohmann::json::array();
+	std::vector<cloud::PointCloud> views_;
+	sl::MergeResult merged_;
+	nlohmann::json files_;
+	nlohmann::json unfoldSummary_;
+	SherdCheck sherdCheck_;
+};
+
+/* The folder written into: the caller's staging folder, options.folder as it is, or a staging
+ * folder opened here for outDir/scanId; the timings the caller measured before. */
+Status DeviceScan::openOutput()
+{
+	if (!staged_ && !intoFolder_) {
+		if (options_.scanId.empty())
+			return {StatusCode::InvalidArgument, "scan: no scan id"};
+		if (Status st = own_.open(options_.outDir / options_.scanId); !st.ok())
+			return st;
+		staged_ = &own_;
+	}
+	if (options_.manifest.is_object() && options_.manifest.contains("timings_ms"))
+		timings_ = options_.manifest["timings_ms"];
+	return {};
+}
+
+/* Capture and reconstruct each view, the next view's capture overlapping this one's decoding;
+ * the views' figures kept for the manifest, their clouds (ICP) for the merge. */
+Status DeviceScan::capture()
+{
+	ScanSessionOptions so = options_.session;
+	if (!options_.icp)
+		so.merger = &merger_;
+	if (options_.progress)
+		so.progress = [&](int done, int total) { options_.progress("view", done, total); };
+	session_ = runScanSession(devices_, patterns_, calibration_, so);
+	if (!session_.status.ok())
+		return session_.status;
+	r_.lastFrame = session_.lastFrame;
+	sessionTimings();
+	for (ScanView &v : session_.views) {
+		viewInfo_.push_back({{"index", v.index},
+				     {"turntable_deg", v.turntableRad * 180.0 / M_PI},
+				     {"valid_pixels", v.validPixels},
+				     {"points", v.points},
+				     {"points_on_relic", v.keptPoints}});
+		views_.push_back(std::move(v.cloud));
+	}
+	session_.views.clear();
+	return {};
+}
+
+/* The session's clock into timings_ms. */
+void DeviceScan::sessionTimings()
+{
+	const ScanSessionTimings &st = session_.timings;
+	timings_["capture"] = st.captureMs;
+	timings_["capture_waiting"] = st.waitMs;
+	timings_["capture_brackets"] = st.bracketsMs;
+	timings_["decode"] = st.decodeMs;
+	timings_["triangulate"] = st.triangulateMs;
+	timings_["views"] = st.loopMs;
+	timings_["capture_overlapping_reconstruction"] = st.overlapMs;
+	timings_["last_view_after_its_frame"] = st.lastViewMs; // the first part of after_last_frame
+	timings_["last_view"] = {{"decode", st.lastView.decodeMs},
+				 {"triangulate", st.lastView.triangulateMs},
+				 {"crop_voxels", st.lastView.cropVoxelsMs},
+				 {"outliers", st.lastView.outliersMs},
+				 {"fold", st.lastView.foldMs}};
+}
+
+/* The views into one cloud: ICP over the views kept apart, or the folded voxels' averages. */
+Status DeviceScan::merge()
+{
+	if (cancelled())
+		return cancelledStatus("scan");
+	const auto t = Clock::now();
+	if (options_.stage)
+		options_.stage("merging");
+	/* Folded views had their outliers removed one by one on the worker (a statistical outlier
+	 * removal over the whole merged cloud took seconds after the last frame). */
+	sl::MergeOptions finish = mopt_;
+	finish.outlierNeighbours = 0;
+	merged_ = options_.icp ? sl::mergeTurntableViews(std::move(views_), mopt_) : sl::finishMerge(merger_, finish);
+	if (!merged_.status.ok())
+		return merged_.status;
+	timings_["merge"] = msSince(t);
+	if (options_.progress)
+		options_.progress("merged", 1, 1);
+	return {};
+}
+
+/* cloud.ply, and calibration.yml when asked; the files' list begun. */
+Status DeviceScan::writeCloud()
+{
+	const auto t = Clock::now();
+	if (cancelled())
+		return cancelledStatus("scan");
+	if (Status s = cloud::writePly(file("cloud.ply"), merged_.cloud); !s.ok())
+		return s;
+	timings_["write_cloud"] = msSince(t);
+
+	files_ = nlohmann::json::array({"cloud.ply"});
+	if (!intoFolder_)
+		files_.push_back("manifest.json");
+	if (options_.keepCalibration) {
+		if (Status s = sl::writeCalibration(file("calibration.yml"), calibration_); !s.ok())
+			return s;
+		files_.push_back("calibration.yml");
+	}
+	return {};
+}
+
+/* The unfold outputs (when asked), about the turntable's axis or a sherd's own. */
+Status DeviceScan::unfoldCloud()
+{
+	if (!options_.unfold)
+		return {};
+	if (cancelled())
+		return cancelledStatus("scan");
+	if (options_.stage)
+		options_.stage("unfolding");
+	unfold::UnfoldOptions uo;
+	uo.axis.mode = unfold::AxisMode::GivenZ;
+	/* A sherd standing in its holder is not coaxial with the table: it is unfolded about its
+	 * own axis (the fragment path's, with its sd in metadata.json). */
+	sherdCheck_ = checkSherd(merged_.cloud);
+	timings_["sherd_check"] = sherdCheck_.ms;
+	if (sherdCheck_.sherd) {
+		uo.axis.mode = unfold::AxisMode::Auto;
+		uo.axis.found = sherdCheck_.axis; // the check's: not estimated a second time
+		log::category("sl")->info(
+			"a sherd: its own axis is {:.1f} deg and {:.1f} mm off the turntable's (sd {:.2f} deg, "
+			"{:.2f} mm): unfolded about it",
+			sherdCheck_.offDeg, sherdCheck_.offMm, sherdCheck_.axis.sdDeg, sherdCheck_.axis.sdMm);
+	}
+	const auto t = Clock::now();
+	uo.rows = options_.unfoldRows;
+	uo.cols = options_.unfoldCols;
+	std::vector<uint32_t> index(merged_.cloud.size());
+	for (size_t i = 0; i < index.size(); ++i)
+		index[i] = static_cast<uint32_t>(i);
+	if (Status s = unfold::unfoldToFolder(merged_.cloud, index, uo, intoFolder_ ? outFolder_ : staged_->path(),
+					      &unfoldSummary_);
+	    !s.ok())
+		return {s.code(), "unfold: " + s.message()};
+	timings_["unfold"] = msSince(t);
+	for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
+			      "base.png", "developed.ply", "profile.svg", "profile.png", "thickness.png",
+			      "interior_unfolded.png", "interior_relief.png", "interior_relief16.png",
+			      "interior_developed.ply", "metadata.json"})
+		if (fs::exists(file(f)))
+			files_.push_back(f);
+	if (options_.progress)
+		options_.progress("unfolded", 1, 1);
+	if (options_.stage)
+		options_.stage("saving");
+	return {};
+}
+
+/* The manifest (into the result): the caller's keys, the devices, the patterns, each view, the
+ * capture, the points through the merge, the timings, the files, the unfolding. */
+void DeviceScan::fillManifest()
+{
+	timings_["total"] = msSince(options_.started);
+	timings_["after_last_frame"] = msSince(session_.lastFrame);
+
+	nlohmann::json &m = r_.manifest;
+	m = options_.manifest.is_object() ? options_.manifest : nlohmann::json::object();
+	m["scan_id"] = options_.scanId;
+	m["devices"] = {{"turntable", devices_.turntable.description()},
+			{"projector", devices_.projector.description()},
+			{"camera", devices_.camera.description()},
+			{"camera_format",
+			 {{"width", session_.cameraFormat.width},
+			  {"height", session_.cameraFormat.height},
+			  {"pixels", drivers::pixelFormatName(session_.cameraFormat.format)}}}};
+	m["patterns"] = patterns_.toJson();
+	m["views"] = viewInfo_;
+	m["capture"] = {{"frames_per_view", session_.framesPerView},
+			{"frames_grabbed_per_view", session_.framesGrabbedPerView},
+			{"overlap", options_.session.overlap},
+			{"views_in_memory_at_most", session_.peakViewsHeld}};
+	if (options_.session.meterExposure)
+		m["capture"]["exposure"] = exposureJson(session_.exposure, options_.session.hdr.mode);
+	m["points"] = {{"input", merged_.inputPoints},
+		       {"after_crop", merged_.afterCrop},
+		       {"after_voxel", merged_.afterVoxel},
+		       {"final", merged_.afterOutliers},
+		       {"voxel_mm", mopt_.voxelMm},
+		       {"icp_accepted", merged_.icpAccepted},
+		       {"icp_rejected", merged_.icpRejected}};
+	m["frame"] = "turntable: Z up along the axis, origin on the axis at the plate, mm";
+	m["timings_ms"] = timings_;
+	m["peak_rss_kib"] = peakRssKiB();
+	m["files"] = files_;
+	if (!unfoldSummary_.is_null())
+		m["unfold"] = unfoldManifest();
+}
+
+/* The manifest's "unfold": how it was unfolded, and a sherd's record at a glance. */
+nlohmann::json DeviceScan::unfoldManifest() const
+{
+	nlohmann::json u = {{"axis", sherdCheck_.sherd ? "auto" : "z"},
+			    {"metadata", "metadata.json"},
+			    {"rows", options_.unfoldRows},
+			    {"cols", options_.unfoldCols}};
+	const nlohmann::json &summary = unfoldSummary_;
+	if (summary.contains("mm_per_px"))
+		u["mm_per_px"] = summary["mm_per_px"];
+	if (!sherdCheck_.sherd)
+		return u;
+	/* A sherd's record at a glance: its axis (point, direction, sd) in the turntable frame,
+	 * its arc, its rim's diameter +- sd and EVE when it has a rim. */
+	nlohmann::json sh = {{"axis_off_turntable_deg", sherdCheck_.offDeg},
+			     {"axis_off_turntable_mm", sherdCheck_.offMm}};
+	if (summary.contains("axis"))
+		sh["axis"] = summary["axis"];
+	if (summary.contains("sherd") && summary["sherd"].is_object())
+		for (const char *k : {"fragment", "arc_deg", "rim_diameter_mm", "rim_diameter_sd_mm", "rim_eve",
+				      "height_mm"})
+			if (summary["sherd"].contains(k))
+				sh[k] = summary["sherd"][k];
+	/* The faces as the unfolding told them apart (its developments' points), the wall
+	 * as thickness.png measured it. */
+	if (summary.contains("faces"))
+		sh["faces"] = summary["faces"];
+	if (summary.contains("thickness") && summary["thickness"].is_object()) {
+		const nlohmann::json &th = summary["thickness"];
+		sh["thickness_mm"] = {{"min", th.value("min_mm", 0.0)},
+				      {"median", th.value("median_mm", 0.0)},
+				      {"max", th.value("max_mm", 0.0)}};
+	}
+	u["sherd"] = sh;
+	return u;
+}
+
+/* The scan made visible: into options.folder the caller publishes itself (the manifest comes
+ * back in the result); else manifest.json written and the staging folder committed as
+ * outDir/scanId. */
+Status DeviceScan::publish()
+{
+	auto log = log::category("sl");
+	if (intoFolder_) {
+		log->info("scan {} reconstructed: {} points", options_.scanId, merged_.cloud.size());
+		return {};
+	}
+	if (Status s = writeFileAtomic(staged_->file("manifest.json"), r_.manifest.dump(2) + "\n"); !s.ok())
+		return s;
+	if (Status s = staged_->commit(); !s.ok())
+		return s;
+	r_.scanDir = options_.outDir / options_.scanId;
+	log->info("scan {} written: {} points", options_.scanId, merged_.cloud.size());
+	return {};
+}
+
 } // namespace
 
 SimCalibrateResult runSimCalibrate(const SimCalibrateOptions &options)
@@ -178,238 +483,19 @@ SimScanResult runDeviceScan(const ScanDevices &devices, const sl::PatternSet &pa
 			    const sl::Calibration &calibration, const DeviceScanOptions &options, StagedDir *staged)
 {
 	SimScanResult r;
-	auto log = log::category("sl");
-	StagedDir own;
-	const bool intoFolder = !staged && !options.folder.empty();
-	auto file = [&](const char *name) { return intoFolder ? options.folder / name : staged->file(name); };
-	const fs::path outFolder = intoFolder ? options.folder : fs::path();
-	if (!staged && !intoFolder) {
-		if (options.scanId.empty()) {
-			r.status = {StatusCode::InvalidArgument, "scan: no scan id"};
-			return r;
-		}
-		if (Status st = own.open(options.outDir / options.scanId); !st.ok()) {
-			r.status = st;
-			return r;
-		}
-		staged = &own;
-	}
-	nlohmann::json timings = nlohmann::json::object();
-	if (options.manifest.is_object() && options.manifest.contains("timings_ms"))
-		timings = options.manifest["timings_ms"];
-	auto t = Clock::now();
-
-	/* Capture and reconstruct each view, the next view's capture overlapping this one's decoding. */
-	ScanSessionOptions so = options.session;
-	/* Without ICP (which needs the views apart) each view is folded into the merge's voxel grid
-	 * as it is reconstructed. */
-	sl::MergeOptions mopt = options.session.crop;
-	mopt.icp = options.icp;
-	sl::VoxelMerger merger(mopt.voxelMm);
-	if (!options.icp)
-		so.merger = &merger;
-	if (options.progress)
-		so.progress = [&](int done, int total) { options.progress("view", done, total); };
-	ScanSessionResult session = runScanSession(devices, patterns, calibration, so);
-	if (!session.status.ok()) {
-		r.status = session.status;
+	DeviceScan scan(devices, patterns, calibration, options, staged, r);
+	if (r.status = scan.openOutput(); !r.status.ok())
 		return r;
-	}
-	r.lastFrame = session.lastFrame;
-	const ScanSessionTimings &st = session.timings;
-	timings["capture"] = st.captureMs;
-	timings["capture_waiting"] = st.waitMs;
-	timings["capture_brackets"] = st.bracketsMs;
-	timings["decode"] = st.decodeMs;
-	timings["triangulate"] = st.triangulateMs;
-	timings["views"] = st.loopMs;
-	timings["capture_overlapping_reconstruction"] = st.overlapMs;
-	timings["last_view_after_its_frame"] = st.lastViewMs; // the first part of after_last_frame
-	timings["last_view"] = {{"decode", st.lastView.decodeMs},
-				{"triangulate", st.lastView.triangulateMs},
-				{"crop_voxels", st.lastView.cropVoxelsMs},
-				{"outliers", st.lastView.outliersMs},
-				{"fold", st.lastView.foldMs}};
-	nlohmann::json viewInfo = nlohmann::json::array();
-	std::vector<cloud::PointCloud> views;
-	for (ScanView &v : session.views) {
-		viewInfo.push_back({{"index", v.index},
-				    {"turntable_deg", v.turntableRad * 180.0 / M_PI},
-				    {"valid_pixels", v.validPixels},
-				    {"points", v.points},
-				    {"points_on_relic", v.keptPoints}});
-		views.push_back(std::move(v.cloud));
-	}
-	session.views.clear();
-
-	const std::atomic<bool> *cancel = options.session.cancel;
-	auto cancelled = [&] { return cancel && cancel->load(); };
-	if (cancelled()) {
-		r.status = cancelledStatus("scan");
+	if (r.status = scan.capture(); !r.status.ok())
 		return r;
-	}
-	t = Clock::now();
-	if (options.stage)
-		options.stage("merging");
-	/* Folded views had their outliers removed one by one on the worker (a statistical outlier
-	 * removal over the whole merged cloud took seconds after the last frame). */
-	sl::MergeOptions finish = mopt;
-	finish.outlierNeighbours = 0;
-	sl::MergeResult merged =
-		options.icp ? sl::mergeTurntableViews(std::move(views), mopt) : sl::finishMerge(merger, finish);
-	if (!merged.status.ok()) {
-		r.status = merged.status;
+	if (r.status = scan.merge(); !r.status.ok())
 		return r;
-	}
-	timings["merge"] = msSince(t);
-	if (options.progress)
-		options.progress("merged", 1, 1);
-
-	t = Clock::now();
-	if (cancelled()) {
-		r.status = cancelledStatus("scan");
+	if (r.status = scan.writeCloud(); !r.status.ok())
 		return r;
-	}
-	if (Status s = cloud::writePly(file("cloud.ply"), merged.cloud); !s.ok()) {
-		r.status = s;
+	if (r.status = scan.unfoldCloud(); !r.status.ok())
 		return r;
-	}
-	timings["write_cloud"] = msSince(t);
-
-	nlohmann::json files = nlohmann::json::array({"cloud.ply"});
-	if (!intoFolder)
-		files.push_back("manifest.json");
-	if (options.keepCalibration) {
-		if (Status s = sl::writeCalibration(file("calibration.yml"), calibration); !s.ok()) {
-			r.status = s;
-			return r;
-		}
-		files.push_back("calibration.yml");
-	}
-	nlohmann::json unfoldSummary;
-	SherdCheck sherdCheck;
-	if (options.unfold) {
-		t = Clock::now();
-		if (cancelled()) {
-			r.status = cancelledStatus("scan");
-			return r;
-		}
-		if (options.stage)
-			options.stage("unfolding");
-		unfold::UnfoldOptions uo;
-		uo.axis.mode = unfold::AxisMode::GivenZ;
-		/* A sherd standing in its holder is not coaxial with the table: it is unfolded about its
-		 * own axis (the fragment path's, with its sd in metadata.json). */
-		t = Clock::now();
-		sherdCheck = checkSherd(merged.cloud);
-		timings["sherd_check"] = sherdCheck.ms;
-		if (sherdCheck.sherd) {
-			uo.axis.mode = unfold::AxisMode::Auto;
-			uo.axis.found = sherdCheck.axis; // the check's: not estimated a second time
-			log->info("a sherd: its own axis is {:.1f} deg and {:.1f} mm off the turntable's (sd {:.2f} deg, "
-				  "{:.2f} mm): unfolded about it",
-				  sherdCheck.offDeg, sherdCheck.offMm, sherdCheck.axis.sdDeg, sherdCheck.axis.sdMm);
-		}
-		t = Clock::now();
-		uo.rows = options.unfoldRows;
-		uo.cols = options.unfoldCols;
-		std::vector<uint32_t> index(merged.cloud.size());
-		for (size_t i = 0; i < index.size(); ++i)
-			index[i] = static_cast<uint32_t>(i);
-		if (Status s = unfold::unfoldToFolder(merged.cloud, index, uo, intoFolder ? outFolder : staged->path(), &unfoldSummary); !s.ok()) {
-			r.status = {s.code(), "unfold: " + s.message()};
-			return r;
-		}
-		timings["unfold"] = msSince(t);
-		for (const char *f : {"unfolded.png", "relief.png", "relief16.png", "sections.png", "distortion.png",
-				      "base.png", "developed.ply", "profile.svg", "profile.png", "thickness.png",
-				      "interior_unfolded.png", "interior_relief.png", "interior_relief16.png",
-				      "interior_developed.ply", "metadata.json"})
-			if (fs::exists(file(f)))
-				files.push_back(f);
-		if (options.progress)
-			options.progress("unfolded", 1, 1);
-		if (options.stage)
-			options.stage("saving");
-	}
-	timings["total"] = msSince(options.started);
-	timings["after_last_frame"] = msSince(session.lastFrame);
-
-	nlohmann::json &m = r.manifest;
-	m = options.manifest.is_object() ? options.manifest : nlohmann::json::object();
-	m["scan_id"] = options.scanId;
-	m["devices"] = {{"turntable", devices.turntable.description()},
-			{"projector", devices.projector.description()},
-			{"camera", devices.camera.description()},
-			{"camera_format",
-			 {{"width", session.cameraFormat.width},
-			  {"height", session.cameraFormat.height},
-			  {"pixels", drivers::pixelFormatName(session.cameraFormat.format)}}}};
-	m["patterns"] = patterns.toJson();
-	m["views"] = viewInfo;
-	m["capture"] = {{"frames_per_view", session.framesPerView},
-			{"frames_grabbed_per_view", session.framesGrabbedPerView},
-			{"overlap", options.session.overlap},
-			{"views_in_memory_at_most", session.peakViewsHeld}};
-	if (options.session.meterExposure)
-		m["capture"]["exposure"] = exposureJson(session.exposure, options.session.hdr.mode);
-	m["points"] = {{"input", merged.inputPoints},
-		       {"after_crop", merged.afterCrop},
-		       {"after_voxel", merged.afterVoxel},
-		       {"final", merged.afterOutliers},
-		       {"voxel_mm", mopt.voxelMm},
-		       {"icp_accepted", merged.icpAccepted},
-		       {"icp_rejected", merged.icpRejected}};
-	m["frame"] = "turntable: Z up along the axis, origin on the axis at the plate, mm";
-	m["timings_ms"] = timings;
-	m["peak_rss_kib"] = peakRssKiB();
-	m["files"] = files;
-	if (!unfoldSummary.is_null()) {
-		m["unfold"] = {{"axis", sherdCheck.sherd ? "auto" : "z"},
-			       {"metadata", "metadata.json"},
-			       {"rows", options.unfoldRows},
-			       {"cols", options.unfoldCols}};
-		if (unfoldSummary.contains("mm_per_px"))
-			m["unfold"]["mm_per_px"] = unfoldSummary["mm_per_px"];
-		/* A sherd's record at a glance: its axis (point, direction, sd) in the turntable frame,
-		 * its arc, its rim's diameter +- sd and EVE when it has a rim. */
-		if (sherdCheck.sherd) {
-			nlohmann::json sh = {{"axis_off_turntable_deg", sherdCheck.offDeg},
-					     {"axis_off_turntable_mm", sherdCheck.offMm}};
-			if (unfoldSummary.contains("axis"))
-				sh["axis"] = unfoldSummary["axis"];
-			if (unfoldSummary.contains("sherd") && unfoldSummary["sherd"].is_object())
-				for (const char *k : {"fragment", "arc_deg", "rim_diameter_mm", "rim_diameter_sd_mm", "rim_eve",
-						      "height_mm"})
-					if (unfoldSummary["sherd"].contains(k))
-						sh[k] = unfoldSummary["sherd"][k];
-			/* The faces as the unfolding told them apart (its developments' points), the wall
-			 * as thickness.png measured it. */
-			if (unfoldSummary.contains("faces"))
-				sh["faces"] = unfoldSummary["faces"];
-			if (unfoldSummary.contains("thickness") && unfoldSummary["thickness"].is_object()) {
-				const nlohmann::json &th = unfoldSummary["thickness"];
-				sh["thickness_mm"] = {{"min", th.value("min_mm", 0.0)},
-						      {"median", th.value("median_mm", 0.0)},
-						      {"max", th.value("max_mm", 0.0)}};
-			}
-			m["unfold"]["sherd"] = sh;
-		}
-	}
-	if (intoFolder) {
-		log->info("scan {} reconstructed: {} points", options.scanId, merged.cloud.size());
-		return r;
-	}
-	if (Status s = writeFileAtomic(staged->file("manifest.json"), m.dump(2) + "\n"); !s.ok()) {
-		r.status = s;
-		return r;
-	}
-	if (Status s = staged->commit(); !s.ok()) {
-		r.status = s;
-		return r;
-	}
-	r.scanDir = options.outDir / options.scanId;
-	log->info("scan {} written: {} points", options.scanId, merged.cloud.size());
+	scan.fillManifest();
+	r.status = scan.publish();
 	return r;
 }
 
