@@ -447,6 +447,55 @@ Status DeviceScan::publish()
 	return {};
 }
 
+/* The sim scan's calibration: options.calibration read (it must have the turntable axis and be
+ * for the scene rig's camera and projector sizes), or the rig calibrated now (kept with the scan
+ * as calibration.yml); what the manifest says of it. */
+struct SimCalibration {
+	Status status;
+	sl::Calibration calibration;
+	nlohmann::json info;     // the manifest's "calibration"
+	bool calibrated = false; // on the rig, here
+};
+
+SimCalibration simCalibration(const SimScanOptions &options, const sim::SceneConfig &scene,
+			      const sim::VirtualRig &rig)
+{
+	SimCalibration r;
+	sl::Calibration &calib = r.calibration;
+	if (!options.calibration.empty()) {
+		sl::CalibrationReadResult cr = sl::readCalibration(options.calibration);
+		if (!cr.status.ok()) {
+			r.status = cr.status;
+			return r;
+		}
+		calib = cr.calibration;
+		if (!calib.hasAxis) {
+			r.status = {StatusCode::BadInput, options.calibration.string() + " has no turntable axis (calibrate with --sim)"};
+			return r;
+		}
+		if (calib.camera.width != scene.rig.camera.width || calib.camera.height != scene.rig.camera.height ||
+		    calib.projector.width != scene.rig.projector.width || calib.projector.height != scene.rig.projector.height) {
+			r.status = {StatusCode::BadInput, options.calibration.string() + " is for another camera or projector size than the scene's rig"};
+			return r;
+		}
+		r.info = {{"source", options.calibration.string()}};
+	} else {
+		sim::SimCalibrationOptions so;
+		if (options.progress)
+			so.progress = [&](int done, int total) { options.progress("calibration pose", done, total); };
+		const sl::ProcamCalibrationResult c = sim::calibrateSim(rig, so);
+		if (!c.status.ok()) {
+			r.status = c.status;
+			return r;
+		}
+		calib = c.calibration;
+		r.calibrated = true;
+		r.info = {{"source", "calibrated on the virtual rig"}, {"file", "calibration.yml"}, {"poses", c.posesUsed}};
+	}
+	r.info.update(calibrationJson(calib));
+	return r;
+}
+
 } // namespace
 
 SimCalibrateResult runSimCalibrate(const SimCalibrateOptions &options)
@@ -531,40 +580,11 @@ SimScanResult runSimScan(const SimScanOptions &options)
 
 	/* Calibration: given, or on the rig now (and kept with the scan). */
 	t = Clock::now();
-	sl::Calibration calib;
-	nlohmann::json calibInfo;
-	bool calibrated = false;
-	if (!options.calibration.empty()) {
-		sl::CalibrationReadResult cr = sl::readCalibration(options.calibration);
-		if (!cr.status.ok()) {
-			r.status = cr.status;
-			return r;
-		}
-		calib = cr.calibration;
-		if (!calib.hasAxis) {
-			r.status = {StatusCode::BadInput, options.calibration.string() + " has no turntable axis (calibrate with --sim)"};
-			return r;
-		}
-		if (calib.camera.width != scene.rig.camera.width || calib.camera.height != scene.rig.camera.height ||
-		    calib.projector.width != scene.rig.projector.width || calib.projector.height != scene.rig.projector.height) {
-			r.status = {StatusCode::BadInput, options.calibration.string() + " is for another camera or projector size than the scene's rig"};
-			return r;
-		}
-		calibInfo = {{"source", options.calibration.string()}};
-	} else {
-		sim::SimCalibrationOptions so;
-		if (options.progress)
-			so.progress = [&](int done, int total) { options.progress("calibration pose", done, total); };
-		const sl::ProcamCalibrationResult c = sim::calibrateSim(rig, so);
-		if (!c.status.ok()) {
-			r.status = c.status;
-			return r;
-		}
-		calib = c.calibration;
-		calibrated = true;
-		calibInfo = {{"source", "calibrated on the virtual rig"}, {"file", "calibration.yml"}, {"poses", c.posesUsed}};
+	const SimCalibration calibration = simCalibration(options, scene, rig);
+	if (!calibration.status.ok()) {
+		r.status = calibration.status;
+		return r;
 	}
-	calibInfo.update(calibrationJson(calib));
 	timings["calibration"] = msSince(t);
 
 	auto ps = sl::makePatternSet(sim::rigPatternOptions(scene.rig, false));
@@ -618,16 +638,16 @@ SimScanResult runSimScan(const SimScanOptions &options)
 	d.session.hdr.mode = options.meterExposure ? options.hdr : sl::HdrMode::Off;
 	d.icp = options.icp;
 	d.unfold = options.unfold;
-	d.keepCalibration = calibrated;
+	d.keepCalibration = calibration.calibrated;
 	d.started = tStart;
 	d.progress = options.progress;
 	d.manifest["scene"] = {{"name", scene.name},
 			       {"file", options.scene.empty() ? "built-in" : options.scene.string()},
 			       {"camera", {scene.rig.camera.width, scene.rig.camera.height}},
 			       {"projector", {scene.rig.projector.width, scene.rig.projector.height}}};
-	d.manifest["calibration"] = calibInfo;
+	d.manifest["calibration"] = calibration.info;
 	d.manifest["timings_ms"] = timings;
-	return runDeviceScan({**table, **projector, **camera}, ps.set, calib, d, &staged);
+	return runDeviceScan({**table, **projector, **camera}, ps.set, calibration.calibration, d, &staged);
 }
 
 } // namespace relicscan::station
