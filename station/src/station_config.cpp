@@ -359,22 +359,379 @@ std::string remoteProblem(const std::string &remote)
 	return {};
 }
 
-bool parseHostAndArchive(const toml::table &root, const std::string &file, StationConfig &c, std::string &error)
-{
+/* What the section parsers share: the file's tables, its name for the messages, the config they
+ * fill and the first error (each Section records into it; a parser that leaves it set stops the
+ * read there, so the error reported is the first one in the order the sections are read). */
+struct ConfigParse {
+	const toml::table &root;
+	const std::string &file;
+	StationConfig &config;
+	std::string error;
+
+	Section section(const char *name, std::vector<std::string> keys)
 	{
-		Section s(file, root, "station", {"name", "avahi_service"}, error);
-		if (s.string("name", c.host.name, 63) && !c.host.name.empty() && !isHostLabel(c.host.name))
-			s.fail("name", "'" + c.host.name + "' is not a host name (a-z, 0-9 and '-', 1..63 characters)");
-		s.path("avahi_service", c.host.avahiService, false);
-		if (!s.ok())
-			return false;
-		if (c.host.name.empty())
-			c.host.name = hostLabel();
+		return Section(file, root, name, std::move(keys), error);
 	}
-	Section s(file, root, "archive",
-		  {"enabled", "remote", "rclone_config", "bwlimit", "source_organization", "retry_min_s", "retry_max_s"},
-		  error);
-	auto &a = c.archive;
+};
+
+/* Every top-level name is a known section, and a table. */
+bool checkSections(ConfigParse &p)
+{
+	for (const auto &[k, v] : p.root) {
+		const std::string key(k.str());
+		if (std::find(kSections.begin(), kSections.end(), key) == kSections.end()) {
+			p.error = p.file + ": " +
+				  (v.is_table() ? "[" + key + "]: unknown section" : key + ": a key outside any section") +
+				  " (known sections: " + joined(kSections) + ")";
+			return false;
+		}
+		if (!v.is_table()) {
+			p.error = p.file + ": [" + key + "]: must be a section, not " + typeName(v);
+			return false;
+		}
+	}
+	return true;
+}
+
+/* [http]: the address and port, the token, TLS (both files or neither) and the limits of a
+ * connection. */
+bool parseHttp(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("http", {"bind", "port", "token_file", "tls_cert", "tls_key", "web_root",
+				       "max_connections_per_client", "timeout_s"});
+	if (s.string("bind", c.http.bind)) {
+		in6_addr a6;
+		in_addr a4;
+		if (c.http.bind != "localhost" && inet_pton(AF_INET, c.http.bind.c_str(), &a4) != 1 &&
+		    inet_pton(AF_INET6, c.http.bind.c_str(), &a6) != 1)
+			s.fail("bind", "'" + c.http.bind + "' is not an IPv4 or IPv6 address (or localhost)");
+	}
+	s.integer("port", 1, 65535, c.http.port);
+	s.path("token_file", c.http.tokenFile, true);
+	s.path("tls_cert", c.http.tlsCert, false);
+	s.path("tls_key", c.http.tlsKey, false);
+	s.path("web_root", c.http.webRoot, false);
+	s.integer("max_connections_per_client", 1, 64, c.http.maxConnectionsPerClient);
+	s.integer("timeout_s", 1, 600, c.http.timeoutS);
+	if (s.ok() && c.http.tlsCert.empty() != c.http.tlsKey.empty())
+		s.fail(c.http.tlsCert.empty() ? "tls_cert" : "tls_key",
+		       "must be set when " + std::string(c.http.tlsCert.empty() ? "tls_key" : "tls_cert") +
+			       " is (both or neither)");
+	checkExisting(s, "tls_cert", c.http.tlsCert, false);
+	checkExisting(s, "tls_key", c.http.tlsKey, false);
+	checkExisting(s, "web_root", c.http.webRoot, true);
+	return s.ok();
+}
+
+/* [storage]: where the scans live and the disk space they may take. */
+bool parseStorage(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("storage", {"state_dir", "min_free_mb", "render_quota_mb", "free_archived"});
+	s.path("state_dir", c.storage.stateDir, true);
+	s.integer("min_free_mb", int64_t(0), int64_t(10'000'000), c.storage.minFreeMb);
+	s.integer("render_quota_mb", int64_t(1), int64_t(10'000'000), c.storage.renderQuotaMb);
+	s.boolean("free_archived", c.storage.freeArchived);
+	return s.ok();
+}
+
+/* [drivers]: the device strings; the button's and the LED's also give their chip and line (the
+ * sections after this one read them), which must not be the same line. */
+bool parseDrivers(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("drivers", {"turntable", "camera", "projector", "button", "led"});
+	auto &d = c.drivers;
+	s.string("turntable", d.turntable, 256);
+	if (s.ok())
+		checkDevice(s, "turntable", d.turntable, {{"gpiod", 1}, {"mock", -1}, {"sim", 0}},
+			    "gpiod:CHIP, mock[:faults] or sim");
+	s.string("camera", d.camera, 256);
+	if (s.ok())
+		checkDevice(s, "camera", d.camera, {{"v4l2", 1}, {"libcamera", 1}, {"mock", -1}, {"sim", 0}},
+			    "v4l2:/dev/videoN, libcamera:N, mock or sim");
+	s.string("projector", d.projector, 256);
+	if (s.ok())
+		checkDevice(s, "projector", d.projector, {{"drm", 1}, {"mock", -1}, {"sim", 0}},
+			    "drm:/dev/dri/cardN, mock or sim");
+	s.string("button", d.button, 256);
+	if (s.ok())
+		lineDevice(s, "button", d.button, c.button.device, c.button.line.offset, c.buttonWired);
+	s.string("led", d.led, 256);
+	if (s.ok())
+		lineDevice(s, "led", d.led, c.led.device, c.led.line.offset, c.ledWired);
+	if (s.ok() && c.buttonWired && c.ledWired && c.button.line.wired() && c.button.device == c.led.device &&
+	    c.button.line.offset == c.led.line.offset)
+		s.fail("led", "line " + std::to_string(c.led.line.offset) + " is the button's line");
+	return s.ok();
+}
+
+/* A gpiod turntable's lines: step and dir set, no two the same, and none the button's or the
+ * LED's when they are on the table's chip. */
+void checkTurntableLines(Section &s, const StationConfig &c)
+{
+	const drivers::TurntableConfig &t = c.turntable;
+	if (!t.step.wired())
+		s.fail("step_line", "must be set when [drivers] turntable is gpiod");
+	else if (!t.dir.wired())
+		s.fail("dir_line", "must be set when [drivers] turntable is gpiod");
+	const std::pair<const char *, int> lines[] = {{"step_line", t.step.offset},
+						       {"dir_line", t.dir.offset},
+						       {"enable_line", t.enable.offset},
+						       {"home_line", t.home.offset}};
+	for (size_t i = 0; i < 4 && s.ok(); ++i)
+		for (size_t j = 0; j < i && s.ok(); ++j)
+			if (lines[i].second >= 0 && lines[i].second == lines[j].second)
+				s.fail(lines[i].first, std::to_string(lines[i].second) + " is also " + lines[j].first);
+	/* The button and the LED on the same chip must not take the table's lines. */
+	const std::pair<const char *, const drivers::GpioLineConfig *> others[] = {{"button", &c.button.line},
+										    {"led", &c.led.line}};
+	for (const auto &[name, line] : others) {
+		const std::string &dev = std::string(name) == "button" ? c.button.device : c.led.device;
+		if (!s.ok() || !line->wired() || dev.rfind("gpiod:", 0) != 0 || chipName(dev) != chipName(t.device))
+			continue;
+		for (const auto &[lname, off] : lines)
+			if (off == line->offset)
+				s.fail(lname, std::to_string(off) + " is also the " + name + "'s line");
+	}
+}
+
+/* [turntable]: the lines, the stepper's geometry and motion, the move's timing. */
+bool parseTurntable(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("turntable",
+			      {"step_line", "dir_line", "enable_line", "home_line", "dir_active_low", "enable_active_low",
+			       "home_active_low", "microsteps", "full_steps_per_rev", "gear_ratio", "max_speed_deg_s",
+			       "accel_deg_s2", "home_speed_deg_s", "home_offset_deg", "realtime", "settle_ms",
+			       "step_late_limit_us", "step_pulse_us"});
+	auto &t = c.turntable;
+	auto &st = t.stepper;
+	t.device = c.drivers.turntable;
+	s.integer("step_line", -1, 4095, t.step.offset);
+	s.integer("dir_line", -1, 4095, t.dir.offset);
+	s.integer("enable_line", -1, 4095, t.enable.offset);
+	s.integer("home_line", -1, 4095, t.home.offset);
+	s.boolean("dir_active_low", t.dir.activeLow);
+	s.boolean("enable_active_low", t.enable.activeLow);
+	s.boolean("home_active_low", t.home.activeLow);
+	s.integer("microsteps", 1, 256, st.microsteps);
+	s.integer("full_steps_per_rev", 1, 100'000, st.fullStepsPerRev);
+	s.real("gear_ratio", 0.0, 1000.0, st.gearRatio, true);
+	s.real("max_speed_deg_s", 0.0, 3600.0, st.maxSpeedDegS, true);
+	s.real("accel_deg_s2", 0.0, 100'000.0, st.accelDegS2, true);
+	s.real("home_speed_deg_s", 0.0, 3600.0, st.homeSpeedDegS, true);
+	s.real("home_offset_deg", -360.0, 360.0, st.homeOffsetDeg);
+	s.boolean("realtime", t.realtime);
+	/* The move's timing: the plate's settle time after a move (hw-check measures it), the
+	 * lateness that fails a move (0: none), the STEP pulse's high time. */
+	double settleMs = double(t.settleNs) / 1e6;
+	s.real("settle_ms", 0.0, 10'000.0, settleMs);
+	t.settleNs = int64_t(std::llround(settleMs * 1e6));
+	int64_t lateUs = t.stepLateLimitNs / 1000;
+	s.integer("step_late_limit_us", 0, 1'000'000, lateUs);
+	t.stepLateLimitNs = lateUs * 1000;
+	double pulseUs = t.stepPulseNs / 1000.0;
+	s.real("step_pulse_us", 0.1, 1000.0, pulseUs);
+	t.stepPulseNs = int(std::lround(pulseUs * 1000.0));
+	/* A real-time stepping thread also locks what it touches (stack, code, data: about 150 KiB,
+	 * within the unit's LimitMEMLOCK=8M): a page fault on it would be a late step. */
+	t.lockMemory = t.realtime;
+	if (s.ok() && (st.microsteps & (st.microsteps - 1)) != 0)
+		s.fail("microsteps", std::to_string(st.microsteps) + " is not a power of two (1, 2, 4 .. 256)");
+	if (s.ok()) {
+		const double exact = double(st.fullStepsPerRev) * st.microsteps * st.gearRatio;
+		if (std::abs(exact - std::round(exact)) > 1e-6)
+			s.fail("gear_ratio", "full_steps_per_rev * microsteps * gear_ratio = " + number(exact) +
+						     " is not a whole number of microsteps");
+	}
+	if (s.ok() && st.homeSpeedDegS > st.maxSpeedDegS)
+		s.fail("home_speed_deg_s",
+		       number(st.homeSpeedDegS) + " is above max_speed_deg_s (" + number(st.maxSpeedDegS) + ")");
+	if (s.ok() && t.device.rfind("gpiod", 0) == 0)
+		checkTurntableLines(s, c);
+	if (s.ok()) {
+		if (std::string why = st.validate(); !why.empty())
+			s.fail("stepper", why);
+	}
+	return s.ok();
+}
+
+/* [camera]: the format, and the exposure ("auto": metered per relic by the scan), gain and white
+ * balance the camera is given when it opens. */
+bool parseCamera(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("camera", {"width", "height", "pixel_format", "fps", "exposure", "exposure_us", "gain",
+					 "white_balance_k"});
+	auto &cam = c.camera;
+	cam.device = c.drivers.camera;
+	int w = int(cam.format.width), h = int(cam.format.height);
+	s.integer("width", 16, 16384, w);
+	s.integer("height", 16, 16384, h);
+	cam.format.width = uint32_t(w);
+	cam.format.height = uint32_t(h);
+	std::string pf = cam.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8";
+	s.choice("pixel_format", {"rgb8", "grey8"}, pf);
+	cam.format.format = pf == "rgb8" ? drivers::PixelFormat::Rgb8 : drivers::PixelFormat::Grey8;
+	s.real("fps", 0.0, 1000.0, cam.format.fps, true);
+	double exposure = 0, gain = 0;
+	s.real("exposure_us", 0.0, 10'000'000.0, exposure);
+	if (s.ok() && s.has("exposure")) {
+		/* "auto" (metered per relic) or microseconds; exposure_us is the older spelling. */
+		const toml::node *n = s.node("exposure");
+		if (s.has("exposure_us"))
+			s.fail("exposure", "is given with exposure_us too: give one (exposure = \"auto\" or microseconds)");
+		else if (n->is_string() && n->value<std::string>() == "auto")
+			exposure = 0;
+		else if (n->is_number())
+			s.real("exposure", 1.0, 10'000'000.0, exposure);
+		else
+			s.fail("exposure", "must be \"auto\" or microseconds (1..10000000)");
+	}
+	c.scan.meterExposure = exposure <= 0;
+	s.real("gain", 0.0, 1000.0, gain);
+	if (exposure > 0)
+		cam.controls.exposureUs = exposure;
+	if (gain > 0)
+		cam.controls.analogueGain = gain;
+	/* A fixed white balance (colour temperature), 0: automatic. */
+	double wb = 0;
+	s.real("white_balance_k", 0.0, 20'000.0, wb);
+	if (s.ok() && wb > 0 && wb < 1000)
+		s.fail("white_balance_k", number(wb) + " is not 0 (automatic) or 1000..20000");
+	if (wb > 0)
+		cam.controls.whiteBalanceK = wb;
+	return s.ok();
+}
+
+/* [projector]: the display's connector and mode (empty: the display's own). */
+bool parseProjector(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("projector", {"connector", "mode"});
+	auto &pc = c.projector;
+	pc.device = c.drivers.projector;
+	if (s.string("connector", pc.connector, 64) &&
+	    !std::all_of(pc.connector.begin(), pc.connector.end(),
+			 [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_'; }))
+		s.fail("connector", "'" + pc.connector + "' is not a connector name (HDMI-A-1, DSI-1, ...)");
+	if (s.string("mode", pc.mode, 64) && !pc.mode.empty()) {
+		if (auto m = drivers::parseDisplayMode(pc.mode); !m)
+			s.fail("mode", m.message());
+	}
+	return s.ok();
+}
+
+/* [button]: its line's polarity and bias, the long press and the debounce (below it). */
+bool parseButton(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("button", {"active_low", "bias", "long_press_ms", "debounce_ms"});
+	auto &b = c.button;
+	b.longPressMs = 2000.0;
+	s.boolean("active_low", b.line.activeLow);
+	std::string bias = biasName(b.line.bias);
+	s.choice("bias", {"as-is", "pull-up", "pull-down", "disabled"}, bias);
+	b.line.bias = bias == "pull-up"     ? drivers::GpioBias::PullUp
+		      : bias == "pull-down" ? drivers::GpioBias::PullDown
+		      : bias == "disabled"  ? drivers::GpioBias::Disabled
+					    : drivers::GpioBias::AsIs;
+	s.real("long_press_ms", 100.0, 60'000.0, b.longPressMs);
+	s.real("debounce_ms", 0.0, 1000.0, b.debounceMs);
+	if (s.ok() && b.debounceMs >= b.longPressMs)
+		s.fail("debounce_ms", number(b.debounceMs) + " is not below long_press_ms (" + number(b.longPressMs) + ")");
+	return s.ok();
+}
+
+/* [led]: its line's polarity. */
+bool parseLed(ConfigParse &p)
+{
+	Section s = p.section("led", {"active_low"});
+	s.boolean("active_low", p.config.led.line.activeLow);
+	return s.ok();
+}
+
+/* [sim]: the virtual rig's scene file (empty: the built-in one). */
+bool parseSim(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("sim", {"scene"});
+	s.path("scene", c.sim.scene, false);
+	checkExisting(s, "scene", c.sim.scene, false);
+	return s.ok();
+}
+
+/* [scan]: the views, the merge's voxel and ICP, and the exposures per view (hdr). */
+bool parseScan(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("scan", {"views", "voxel_mm", "icp", "hdr"});
+	s.integer("views", 1, 360, c.scan.views);
+	s.real("voxel_mm", 0.0, 10.0, c.scan.voxelMm);
+	s.boolean("icp", c.scan.icp);
+	if (const toml::node *n = s.node("hdr"); n && s.ok()) {
+		const std::string v = n->is_integer() ? std::to_string(n->value<int64_t>().value_or(0))
+						      : n->value<std::string>().value_or("?");
+		if (v == "auto")
+			c.scan.hdr = sl::HdrMode::Auto;
+		else if (v == "off")
+			c.scan.hdr = sl::HdrMode::Off;
+		else if (v == "2")
+			c.scan.hdr = sl::HdrMode::Two;
+		else if (v == "3")
+			c.scan.hdr = sl::HdrMode::Three;
+		else
+			s.fail("hdr", "must be \"auto\", \"off\", 2 or 3 (exposures per view)");
+	}
+	return s.ok();
+}
+
+/* [unfold]: the development's grid. */
+bool parseUnfold(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("unfold", {"rows", "cols"});
+	s.integer("rows", 1, 1000, c.unfold.rows);
+	s.integer("cols", 3, 3600, c.unfold.cols);
+	return s.ok();
+}
+
+/* [calibration]: the printed board (its inner corners, square and lift above the plate). */
+bool parseCalibration(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("calibration", {"board_cols", "board_rows", "square_mm", "lift_mm"});
+	s.integer("board_cols", 3, 50, c.calibration.boardCols);
+	s.integer("board_rows", 3, 50, c.calibration.boardRows);
+	s.real("square_mm", 1.0, 200.0, c.calibration.squareMm);
+	s.real("lift_mm", 0.0, 200.0, c.calibration.liftMm);
+	return s.ok();
+}
+
+/* [station]: the station's name (empty: the host's) and its Avahi service file. */
+bool parseStation(ConfigParse &p)
+{
+	StationConfig &c = p.config;
+	Section s = p.section("station", {"name", "avahi_service"});
+	if (s.string("name", c.host.name, 63) && !c.host.name.empty() && !isHostLabel(c.host.name))
+		s.fail("name", "'" + c.host.name + "' is not a host name (a-z, 0-9 and '-', 1..63 characters)");
+	s.path("avahi_service", c.host.avahiService, false);
+	if (!s.ok())
+		return false;
+	if (c.host.name.empty())
+		c.host.name = hostLabel();
+	return true;
+}
+
+/* [archive]: the rclone remote the scans are copied to, its config, bandwidth and backoff; when
+ * enabled, the remote and an existing rclone config are required. */
+bool parseArchive(ConfigParse &p)
+{
+	Section s = p.section("archive", {"enabled", "remote", "rclone_config", "bwlimit", "source_organization",
+					  "retry_min_s", "retry_max_s"});
+	auto &a = p.config.archive;
 	s.boolean("enabled", a.enabled);
 	if (s.string("remote", a.remote, 1024) && !a.remote.empty())
 		if (std::string why = remoteProblem(a.remote); !why.empty())
@@ -396,309 +753,18 @@ bool parseHostAndArchive(const toml::table &root, const std::string &file, Stati
 	return s.ok();
 }
 
+/* The sections in the order they are read (a later one reads what an earlier one filled: the
+ * device sections take [drivers]' strings, [turntable] the button's and the LED's lines); the
+ * first that fails ends the read with its error. */
 StationConfigResult parseTable(const toml::table &root, const std::string &file)
 {
 	StationConfigResult r;
-	StationConfig &c = r.config;
-	std::string error;
-	auto failed = [&] {
-		r.status = {StatusCode::InvalidArgument, error};
-		return r;
-	};
-
-	for (const auto &[k, v] : root) {
-		const std::string key(k.str());
-		if (std::find(kSections.begin(), kSections.end(), key) == kSections.end()) {
-			error = file + ": " + (v.is_table() ? "[" + key + "]: unknown section" : key + ": a key outside any section") +
-				" (known sections: " + joined(kSections) + ")";
-			return failed();
-		}
-		if (!v.is_table()) {
-			error = file + ": [" + key + "]: must be a section, not " + typeName(v);
-			return failed();
-		}
-	}
-
-	{
-		Section s(file, root, "http",
-			  {"bind", "port", "token_file", "tls_cert", "tls_key", "web_root", "max_connections_per_client",
-			   "timeout_s"},
-			  error);
-		if (s.string("bind", c.http.bind)) {
-			in6_addr a6;
-			in_addr a4;
-			if (c.http.bind != "localhost" && inet_pton(AF_INET, c.http.bind.c_str(), &a4) != 1 &&
-			    inet_pton(AF_INET6, c.http.bind.c_str(), &a6) != 1)
-				s.fail("bind", "'" + c.http.bind + "' is not an IPv4 or IPv6 address (or localhost)");
-		}
-		s.integer("port", 1, 65535, c.http.port);
-		s.path("token_file", c.http.tokenFile, true);
-		s.path("tls_cert", c.http.tlsCert, false);
-		s.path("tls_key", c.http.tlsKey, false);
-		s.path("web_root", c.http.webRoot, false);
-		s.integer("max_connections_per_client", 1, 64, c.http.maxConnectionsPerClient);
-		s.integer("timeout_s", 1, 600, c.http.timeoutS);
-		if (s.ok() && c.http.tlsCert.empty() != c.http.tlsKey.empty())
-			s.fail(c.http.tlsCert.empty() ? "tls_cert" : "tls_key",
-			       "must be set when " + std::string(c.http.tlsCert.empty() ? "tls_key" : "tls_cert") +
-				       " is (both or neither)");
-		checkExisting(s, "tls_cert", c.http.tlsCert, false);
-		checkExisting(s, "tls_key", c.http.tlsKey, false);
-		checkExisting(s, "web_root", c.http.webRoot, true);
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "storage", {"state_dir", "min_free_mb", "render_quota_mb", "free_archived"}, error);
-		s.path("state_dir", c.storage.stateDir, true);
-		s.integer("min_free_mb", int64_t(0), int64_t(10'000'000), c.storage.minFreeMb);
-		s.integer("render_quota_mb", int64_t(1), int64_t(10'000'000), c.storage.renderQuotaMb);
-		s.boolean("free_archived", c.storage.freeArchived);
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "drivers", {"turntable", "camera", "projector", "button", "led"}, error);
-		auto &d = c.drivers;
-		s.string("turntable", d.turntable, 256);
-		if (s.ok())
-			checkDevice(s, "turntable", d.turntable, {{"gpiod", 1}, {"mock", -1}, {"sim", 0}},
-				    "gpiod:CHIP, mock[:faults] or sim");
-		s.string("camera", d.camera, 256);
-		if (s.ok())
-			checkDevice(s, "camera", d.camera, {{"v4l2", 1}, {"libcamera", 1}, {"mock", -1}, {"sim", 0}},
-				    "v4l2:/dev/videoN, libcamera:N, mock or sim");
-		s.string("projector", d.projector, 256);
-		if (s.ok())
-			checkDevice(s, "projector", d.projector, {{"drm", 1}, {"mock", -1}, {"sim", 0}},
-				    "drm:/dev/dri/cardN, mock or sim");
-		s.string("button", d.button, 256);
-		if (s.ok())
-			lineDevice(s, "button", d.button, c.button.device, c.button.line.offset, c.buttonWired);
-		s.string("led", d.led, 256);
-		if (s.ok())
-			lineDevice(s, "led", d.led, c.led.device, c.led.line.offset, c.ledWired);
-		if (s.ok() && c.buttonWired && c.ledWired && c.button.line.wired() && c.button.device == c.led.device &&
-		    c.button.line.offset == c.led.line.offset)
-			s.fail("led", "line " + std::to_string(c.led.line.offset) + " is the button's line");
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "turntable",
-			  {"step_line", "dir_line", "enable_line", "home_line", "dir_active_low", "enable_active_low",
-			   "home_active_low", "microsteps", "full_steps_per_rev", "gear_ratio", "max_speed_deg_s",
-			   "accel_deg_s2", "home_speed_deg_s", "home_offset_deg", "realtime", "settle_ms",
-			   "step_late_limit_us", "step_pulse_us"},
-			  error);
-		auto &t = c.turntable;
-		auto &st = t.stepper;
-		t.device = c.drivers.turntable;
-		s.integer("step_line", -1, 4095, t.step.offset);
-		s.integer("dir_line", -1, 4095, t.dir.offset);
-		s.integer("enable_line", -1, 4095, t.enable.offset);
-		s.integer("home_line", -1, 4095, t.home.offset);
-		s.boolean("dir_active_low", t.dir.activeLow);
-		s.boolean("enable_active_low", t.enable.activeLow);
-		s.boolean("home_active_low", t.home.activeLow);
-		s.integer("microsteps", 1, 256, st.microsteps);
-		s.integer("full_steps_per_rev", 1, 100'000, st.fullStepsPerRev);
-		s.real("gear_ratio", 0.0, 1000.0, st.gearRatio, true);
-		s.real("max_speed_deg_s", 0.0, 3600.0, st.maxSpeedDegS, true);
-		s.real("accel_deg_s2", 0.0, 100'000.0, st.accelDegS2, true);
-		s.real("home_speed_deg_s", 0.0, 3600.0, st.homeSpeedDegS, true);
-		s.real("home_offset_deg", -360.0, 360.0, st.homeOffsetDeg);
-		s.boolean("realtime", t.realtime);
-		/* The move's timing: the plate's settle time after a move (hw-check measures it), the
-		 * lateness that fails a move (0: none), the STEP pulse's high time. */
-		double settleMs = double(t.settleNs) / 1e6;
-		s.real("settle_ms", 0.0, 10'000.0, settleMs);
-		t.settleNs = int64_t(std::llround(settleMs * 1e6));
-		int64_t lateUs = t.stepLateLimitNs / 1000;
-		s.integer("step_late_limit_us", 0, 1'000'000, lateUs);
-		t.stepLateLimitNs = lateUs * 1000;
-		double pulseUs = t.stepPulseNs / 1000.0;
-		s.real("step_pulse_us", 0.1, 1000.0, pulseUs);
-		t.stepPulseNs = int(std::lround(pulseUs * 1000.0));
-		/* A real-time stepping thread also locks what it touches (stack, code, data: about 150 KiB,
-		 * within the unit's LimitMEMLOCK=8M): a page fault on it would be a late step. */
-		t.lockMemory = t.realtime;
-		if (s.ok() && (st.microsteps & (st.microsteps - 1)) != 0)
-			s.fail("microsteps", std::to_string(st.microsteps) + " is not a power of two (1, 2, 4 .. 256)");
-		if (s.ok()) {
-			const double exact = double(st.fullStepsPerRev) * st.microsteps * st.gearRatio;
-			if (std::abs(exact - std::round(exact)) > 1e-6)
-				s.fail("gear_ratio", "full_steps_per_rev * microsteps * gear_ratio = " + number(exact) +
-							     " is not a whole number of microsteps");
-		}
-		if (s.ok() && st.homeSpeedDegS > st.maxSpeedDegS)
-			s.fail("home_speed_deg_s", number(st.homeSpeedDegS) + " is above max_speed_deg_s (" +
-							   number(st.maxSpeedDegS) + ")");
-		if (s.ok() && t.device.rfind("gpiod", 0) == 0) {
-			if (!t.step.wired())
-				s.fail("step_line", "must be set when [drivers] turntable is gpiod");
-			else if (!t.dir.wired())
-				s.fail("dir_line", "must be set when [drivers] turntable is gpiod");
-			const std::pair<const char *, int> lines[] = {{"step_line", t.step.offset},
-								       {"dir_line", t.dir.offset},
-								       {"enable_line", t.enable.offset},
-								       {"home_line", t.home.offset}};
-			for (size_t i = 0; i < 4 && s.ok(); ++i)
-				for (size_t j = 0; j < i && s.ok(); ++j)
-					if (lines[i].second >= 0 && lines[i].second == lines[j].second)
-						s.fail(lines[i].first, std::to_string(lines[i].second) + " is also " +
-									       lines[j].first);
-			/* The button and the LED on the same chip must not take the table's lines. */
-			const std::pair<const char *, drivers::GpioLineConfig *> others[] = {
-				{"button", &c.button.line}, {"led", &c.led.line}};
-			for (const auto &[name, line] : others) {
-				const std::string &dev = std::string(name) == "button" ? c.button.device : c.led.device;
-				if (!s.ok() || !line->wired() || dev.rfind("gpiod:", 0) != 0 ||
-				    chipName(dev) != chipName(t.device))
-					continue;
-				for (const auto &[lname, off] : lines)
-					if (off == line->offset)
-						s.fail(lname, std::to_string(off) + " is also the " + name + "'s line");
-			}
-		}
-		if (s.ok()) {
-			if (std::string why = st.validate(); !why.empty())
-				s.fail("stepper", why);
-		}
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "camera",
-			  {"width", "height", "pixel_format", "fps", "exposure", "exposure_us", "gain", "white_balance_k"}, error);
-		auto &cam = c.camera;
-		cam.device = c.drivers.camera;
-		int w = int(cam.format.width), h = int(cam.format.height);
-		s.integer("width", 16, 16384, w);
-		s.integer("height", 16, 16384, h);
-		cam.format.width = uint32_t(w);
-		cam.format.height = uint32_t(h);
-		std::string pf = cam.format.format == drivers::PixelFormat::Rgb8 ? "rgb8" : "grey8";
-		s.choice("pixel_format", {"rgb8", "grey8"}, pf);
-		cam.format.format = pf == "rgb8" ? drivers::PixelFormat::Rgb8 : drivers::PixelFormat::Grey8;
-		s.real("fps", 0.0, 1000.0, cam.format.fps, true);
-		double exposure = 0, gain = 0;
-		s.real("exposure_us", 0.0, 10'000'000.0, exposure);
-		if (s.ok() && s.has("exposure")) {
-			/* "auto" (metered per relic) or microseconds; exposure_us is the older spelling. */
-			const toml::node *n = s.node("exposure");
-			if (s.has("exposure_us"))
-				s.fail("exposure", "is given with exposure_us too: give one (exposure = \"auto\" or microseconds)");
-			else if (n->is_string() && n->value<std::string>() == "auto")
-				exposure = 0;
-			else if (n->is_number())
-				s.real("exposure", 1.0, 10'000'000.0, exposure);
-			else
-				s.fail("exposure", "must be \"auto\" or microseconds (1..10000000)");
-		}
-		c.scan.meterExposure = exposure <= 0;
-		s.real("gain", 0.0, 1000.0, gain);
-		if (exposure > 0)
-			cam.controls.exposureUs = exposure;
-		if (gain > 0)
-			cam.controls.analogueGain = gain;
-		/* A fixed white balance (colour temperature), 0: automatic. */
-		double wb = 0;
-		s.real("white_balance_k", 0.0, 20'000.0, wb);
-		if (s.ok() && wb > 0 && wb < 1000)
-			s.fail("white_balance_k", number(wb) + " is not 0 (automatic) or 1000..20000");
-		if (wb > 0)
-			cam.controls.whiteBalanceK = wb;
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "projector", {"connector", "mode"}, error);
-		auto &p = c.projector;
-		p.device = c.drivers.projector;
-		if (s.string("connector", p.connector, 64) &&
-		    !std::all_of(p.connector.begin(), p.connector.end(),
-				 [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_'; }))
-			s.fail("connector", "'" + p.connector + "' is not a connector name (HDMI-A-1, DSI-1, ...)");
-		if (s.string("mode", p.mode, 64) && !p.mode.empty()) {
-			if (auto m = drivers::parseDisplayMode(p.mode); !m)
-				s.fail("mode", m.message());
-		}
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "button", {"active_low", "bias", "long_press_ms", "debounce_ms"}, error);
-		auto &b = c.button;
-		b.longPressMs = 2000.0;
-		s.boolean("active_low", b.line.activeLow);
-		std::string bias = biasName(b.line.bias);
-		s.choice("bias", {"as-is", "pull-up", "pull-down", "disabled"}, bias);
-		b.line.bias = bias == "pull-up"     ? drivers::GpioBias::PullUp
-			      : bias == "pull-down" ? drivers::GpioBias::PullDown
-			      : bias == "disabled"  ? drivers::GpioBias::Disabled
-						    : drivers::GpioBias::AsIs;
-		s.real("long_press_ms", 100.0, 60'000.0, b.longPressMs);
-		s.real("debounce_ms", 0.0, 1000.0, b.debounceMs);
-		if (s.ok() && b.debounceMs >= b.longPressMs)
-			s.fail("debounce_ms", number(b.debounceMs) + " is not below long_press_ms (" +
-						      number(b.longPressMs) + ")");
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "led", {"active_low"}, error);
-		s.boolean("active_low", c.led.line.activeLow);
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "sim", {"scene"}, error);
-		s.path("scene", c.sim.scene, false);
-		checkExisting(s, "scene", c.sim.scene, false);
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "scan", {"views", "voxel_mm", "icp", "hdr"}, error);
-		s.integer("views", 1, 360, c.scan.views);
-		s.real("voxel_mm", 0.0, 10.0, c.scan.voxelMm);
-		s.boolean("icp", c.scan.icp);
-		if (const toml::node *n = s.node("hdr"); n && s.ok()) {
-			const std::string v = n->is_integer() ? std::to_string(n->value<int64_t>().value_or(0))
-								: n->value<std::string>().value_or("?");
-			if (v == "auto")
-				c.scan.hdr = sl::HdrMode::Auto;
-			else if (v == "off")
-				c.scan.hdr = sl::HdrMode::Off;
-			else if (v == "2")
-				c.scan.hdr = sl::HdrMode::Two;
-			else if (v == "3")
-				c.scan.hdr = sl::HdrMode::Three;
-			else
-				s.fail("hdr", "must be \"auto\", \"off\", 2 or 3 (exposures per view)");
-		}
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "unfold", {"rows", "cols"}, error);
-		s.integer("rows", 1, 1000, c.unfold.rows);
-		s.integer("cols", 3, 3600, c.unfold.cols);
-		if (!s.ok())
-			return failed();
-	}
-	{
-		Section s(file, root, "calibration", {"board_cols", "board_rows", "square_mm", "lift_mm"}, error);
-		s.integer("board_cols", 3, 50, c.calibration.boardCols);
-		s.integer("board_rows", 3, 50, c.calibration.boardRows);
-		s.real("square_mm", 1.0, 200.0, c.calibration.squareMm);
-		s.real("lift_mm", 0.0, 200.0, c.calibration.liftMm);
-		if (!s.ok())
-			return failed();
-	}
-	if (!parseHostAndArchive(root, file, c, error))
-		return failed();
+	ConfigParse p{root, file, r.config, {}};
+	const bool ok = checkSections(p) && parseHttp(p) && parseStorage(p) && parseDrivers(p) && parseTurntable(p) &&
+			parseCamera(p) && parseProjector(p) && parseButton(p) && parseLed(p) && parseSim(p) &&
+			parseScan(p) && parseUnfold(p) && parseCalibration(p) && parseStation(p) && parseArchive(p);
+	if (!ok)
+		r.status = {StatusCode::InvalidArgument, p.error};
 	return r;
 }
 
