@@ -100,6 +100,88 @@ json calibrationFigures(const sl::ProcamCalibrationResult &c)
 		{"projector_points", c.projectorPoints}};
 }
 
+/* A calibration past any of the bounds is refused, with its figures and the bounds. */
+Status checkCalibrationBounds(const sl::ProcamCalibrationResult &c)
+{
+	if (c.calibration.rmsCamera > kMaxRmsCameraPx || c.calibration.rmsProjector > kMaxRmsProjectorPx ||
+	    c.calibration.rmsStereo > kMaxRmsStereoPx || c.axisRmsMm > kMaxAxisRmsMm) {
+		char buf[256];
+		std::snprintf(buf, sizeof buf,
+			      "calibration refused: rms camera %.3f px (max %.1f), projector %.3f px (max %.1f), stereo %.3f px "
+			      "(max %.1f), axis %.3f mm (max %.1f)",
+			      c.calibration.rmsCamera, kMaxRmsCameraPx, c.calibration.rmsProjector, kMaxRmsProjectorPx,
+			      c.calibration.rmsStereo, kMaxRmsStereoPx, c.axisRmsMm, kMaxAxisRmsMm);
+		return {StatusCode::BadInput, buf};
+	}
+	return {};
+}
+
+/* What the user is asked to do for placement p of the board. */
+std::string placementInstruction(const std::vector<sim::BoardPlacement> &placements, int p)
+{
+	const sim::BoardPlacement &bp = placements[static_cast<size_t>(p)];
+	const int nPlacements = static_cast<int>(placements.size());
+	char buf[256];
+	std::snprintf(buf, sizeof buf,
+		      "placement %d of %d: stand the board on the turntable %.0f mm %s of the centre, %.0f mm %s "
+		      "the camera, tilted %.0f deg %s",
+		      p + 1, nPlacements, std::abs(bp.offsetMm.y()), bp.offsetMm.y() >= 0 ? "left" : "right",
+		      std::abs(bp.offsetMm.x()), bp.offsetMm.x() >= 0 ? "towards" : "away from", std::abs(bp.tiltDeg),
+		      bp.tiltDeg >= 0 ? "back" : "forward");
+	return std::string(buf);
+}
+
+/* A device's failure with the device's own words after the error's name (a control the camera
+ * lacks, a busy connector), as a scan reports them. */
+Status deviceFailure(const drivers::Device &device, const char *what, int e)
+{
+	std::string m = std::string(what) + drivers::errorName(e);
+	if (!device.lastError().empty())
+		m += ": " + device.lastError();
+	return Status{StatusCode::IoError, m};
+}
+
+/* A calibration's turn of the table that failed: the cancel when it stopped the table, else the
+ * turntable's error. */
+Status rotateFailure(bool cancelled, int e)
+{
+	return cancelled ? cancelledStatus("calibration")
+			 : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
+}
+
+/* Shows a pattern and grabs the first frame exposed after it as grey (RGB kept in rgbOut). */
+Status showAndGrab(drivers::Projector &projector, drivers::Camera &camera, const sl::Image &img, sl::Image &g,
+		   sl::Image *rgbOut)
+{
+	const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
+				    drivers::PixelFormat::Grey8, static_cast<uint32_t>(img.width), img.data.data()};
+	int64_t shownAt = 0;
+	if (int e = projector.show(iv, shownAt); e < 0)
+		return {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
+	drivers::Frame f;
+	if (int e = camera.grab(shownAt, 5'000'000'000, f); e < 0)
+		return {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
+	g = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
+	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+	for (uint32_t y = 0; y < f.height; ++y) {
+		const uint8_t *src = f.row(y);
+		uint8_t *dst = g.row(static_cast<int>(y));
+		for (uint32_t x = 0; x < f.width; ++x)
+			dst[x] = rgb ? static_cast<uint8_t>(
+					       (299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) / 1000u)
+				     : src[x];
+	}
+	if (rgbOut) {
+		if (rgb) {
+			*rgbOut = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
+			for (uint32_t y = 0; y < f.height; ++y)
+				std::memcpy(rgbOut->row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
+		} else
+			*rgbOut = {};
+	}
+	return {};
+}
+
 } // namespace
 
 const char *stationStateName(StationState state)
@@ -776,320 +858,69 @@ StationReply Station::continueCalibration()
 	return reply(202);
 }
 
+/* ---- the calibration ------------------------------------------------------------------- */
+
+/* What the calibration's stages share: the board's placements and the angles the table turns it
+ * to, the capture's state on the devices, and what the job found. */
+struct Station::CalibrationRun {
+	std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
+	std::vector<double> anglesDeg = sim::SimCalibrationOptions().anglesDeg;
+	int placementCount() const { return static_cast<int>(placements.size()); }
+
+	/* The capture on the devices. */
+	sl::BoardSpec board; // the station's printed board ([calibration] in the config)
+	bool projectorOpen = false, cameraOpen = false;
+	std::vector<sl::Image> images; // the pattern set with rows, rendered
+	int white = -1, black = -1;    // its white and black frames
+	sl::ExposureLimits limits;
+	std::vector<sl::BoardObservation> observations;
+	std::vector<sl::WhiteBalanceResult> balance; // from the board's white squares (RGB cameras)
+
+	/* What it found. */
+	sl::ProcamCalibrationResult result;
+	int64_t latencyNs = 0; // the projector's (the virtual rig's has none)
+	int64_t latencyLowerNs = 0, latencyJitterNs = 0;
+	json exposures = json::array(); // the locked exposure of the latency and of each placement
+};
+
+/* The calibration job: the poses captured (or on the virtual rig rendered), solved, checked
+ * against the bounds, stored as the current calibration and loaded; any failure ends the job
+ * with its reason and the current calibration stays. */
 void Station::runCalibration()
 {
 	auto log = log::category("station");
 	Devices &d = *devices_;
 	const auto t0 = Clock::now();
-	sl::ProcamCalibrationResult c;
-	int64_t projectorLatencyNs = 0; // the virtual rig's projector has none
-	int64_t projectorLatencyLowerNs = 0, projectorLatencyJitterNs = 0;
-	json calibrationExposures = json::array();
 	d.table->clearStop();
-	const std::vector<sim::BoardPlacement> placements = sim::defaultBoardPlacements();
-	const std::vector<double> anglesDeg = sim::SimCalibrationOptions().anglesDeg;
-	const int nPlacements = static_cast<int>(placements.size());
-	const int nAngles = static_cast<int>(anglesDeg.size());
-	auto placementProgress = [&](int placement, const std::string &instruction, double percent) {
-		{
-			std::lock_guard lock(mutex_);
-			if (job_.is_object()) {
-				job_["placement"] = placement;
-				job_["placements"] = nPlacements;
-				job_["instruction"] = instruction;
-			}
-		}
-		progress("calibrating", placement, nPlacements, percent);
-	};
-	auto instructionFor = [&](int p) {
-		const sim::BoardPlacement &bp = placements[static_cast<size_t>(p)];
-		char buf[256];
-		std::snprintf(buf, sizeof buf,
-			      "placement %d of %d: stand the board on the turntable %.0f mm %s of the centre, %.0f mm %s "
-			      "the camera, tilted %.0f deg %s",
-			      p + 1, nPlacements, std::abs(bp.offsetMm.y()), bp.offsetMm.y() >= 0 ? "left" : "right",
-			      std::abs(bp.offsetMm.x()), bp.offsetMm.x() >= 0 ? "towards" : "away from", std::abs(bp.tiltDeg),
-			      bp.tiltDeg >= 0 ? "back" : "forward");
-		return std::string(buf);
-	};
-
-	if (d.rig && !rigByHand_) {
-		/* The virtual rig: the same placements and angles, rendered (no one to place the board). */
-		sim::SimCalibrationOptions so;
-		so.cancel = &cancel_; // a cancel or SIGTERM stops it between poses (a pose is about a second)
-		so.progress = [&](int done, int total) {
-			const int p = std::min(nPlacements - 1, done / std::max(1, nAngles));
-			placementProgress(p + 1, instructionFor(p), 95.0 * done / std::max(1, total));
-		};
-		c = sim::calibrateSim(d.world->rig(), so);
-		if (cancel_ || isCancelled(c.status)) {
-			finishJob(cancelledStatus("calibration"), "calibration");
-			return;
-		}
-	} else {
-		/* Real devices: for each placement the user stands the board and confirms (button press or
-		 * POST /calibration/continue); the table turns it to each angle; the full pattern set with
-		 * rows is shown and captured; each pose is decoded and observed. */
-		std::vector<sl::BoardObservation> observations;
-		sl::BoardSpec board; // the station's printed board ([calibration] in the config)
-		{
-			std::lock_guard lock(mutex_);
-			board.cols = config_.calibration.boardCols;
-			board.rows = config_.calibration.boardRows;
-			board.squareMm = config_.calibration.squareMm;
-			board.liftMm = config_.calibration.liftMm;
-		}
-		Status st;
-		if (int e = d.table->enable(true); e < 0)
-			st = {StatusCode::IoError, "turntable: enable failed: " + drivers::errorName(e)};
-		if (st.ok())
-			if (int e = d.table->home(); e < 0)
-				st = {StatusCode::IoError, "turntable: home failed: " + drivers::errorName(e)};
-		bool projOpen = false, camOpen = false;
-		/* The device's own words after the error's name (a control the camera lacks, a busy
-		 * connector), as a scan reports them. */
-		auto failed = [](const drivers::Device &device, const char *what, int e) {
-			std::string m = std::string(what) + drivers::errorName(e);
-			if (!device.lastError().empty())
-				m += ": " + device.lastError();
-			return Status{StatusCode::IoError, m};
-		};
-		if (st.ok()) {
-			if (int e = d.projector->open(); e < 0)
-				st = failed(*d.projector, "projector: open failed: ", e);
-			else
-				projOpen = true;
-		}
-		if (st.ok()) {
-			if (int e = d.camera->open(d.cameraFormat); e < 0)
-				st = failed(*d.camera, "camera: open failed: ", e);
-			else if (camOpen = true; (e = d.camera->start()) < 0)
-				st = failed(*d.camera, "camera: start failed: ", e);
-		}
-		std::vector<sl::Image> images;
-		for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
-			images.push_back(d.calibPatterns.render(i));
-		const int white = d.calibPatterns.indexOf(sl::FrameKind::White);
-		const int black = d.calibPatterns.indexOf(sl::FrameKind::Black);
-		/* Shows a pattern and grabs the first frame exposed after it as grey (RGB kept in rgb). */
-		auto showAndGrab = [&](const sl::Image &img, sl::Image &g, sl::Image *rgbOut) -> Status {
-			const drivers::ImageView iv{static_cast<uint32_t>(img.width), static_cast<uint32_t>(img.height),
-						    drivers::PixelFormat::Grey8, static_cast<uint32_t>(img.width), img.data.data()};
-			int64_t shownAt = 0;
-			if (int e = d.projector->show(iv, shownAt); e < 0)
-				return {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
-			drivers::Frame f;
-			if (int e = d.camera->grab(shownAt, 5'000'000'000, f); e < 0)
-				return {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
-			g = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
-			const bool rgb = f.format == drivers::PixelFormat::Rgb8;
-			for (uint32_t y = 0; y < f.height; ++y) {
-				const uint8_t *src = f.row(y);
-				uint8_t *dst = g.row(static_cast<int>(y));
-				for (uint32_t x = 0; x < f.width; ++x)
-					dst[x] = rgb ? static_cast<uint8_t>(
-							       (299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) /
-							       1000u)
-						     : src[x];
-			}
-			if (rgbOut) {
-				if (rgb) {
-					*rgbOut = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
-					for (uint32_t y = 0; y < f.height; ++y)
-						std::memcpy(rgbOut->row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
-				} else
-					*rgbOut = {};
-			}
-			return {};
-		};
-		/* One exposure for all of a pose's frames (issue 21): a camera on its own auto exposure
-		 * moves it between the patterns, and the projector's latency is measured at a fixed one.
-		 * [camera] exposure given: the camera has it from its config. Else metered as a scan meters
-		 * its relic, on the whole frame (the plate for the latency, then the board of each
-		 * placement): the white frame's 99th percentile put under saturation, then locked. */
-		sl::ExposureLimits limits;
-		if (d.cameraFormat.fps > 0)
-			limits.maxUs = std::min(limits.maxUs, 1e6 / d.cameraFormat.fps);
-		json exposures = json::array();
-		auto meterAndLock = [&](int placement) -> Status {
-			if (!config_.scan.meterExposure)
-				return {};
-			sl::ExposureSetting e = sl::settingForScale(ScanSessionOptions().startExposureUs, limits);
-			sl::MaskLevels levels;
-			int frames = 0;
-			for (int step = 0; step < 6; ++step) {
-				drivers::CameraControls cc;
-				cc.exposureUs = e.exposureUs;
-				cc.analogueGain = e.gain;
-				cc.autoExposure = false;
-				if (int err = d.camera->setControls(cc); err < 0)
-					return failed(*d.camera, "camera: set exposure failed: ", err);
-				sl::Image w, b;
-				if (Status s = showAndGrab(images[static_cast<size_t>(white)], w, nullptr); !s.ok())
-					return s;
-				if (Status s = showAndGrab(images[static_cast<size_t>(black)], b, nullptr); !s.ok())
-					return s;
-				frames += 2;
-				levels = sl::measureMask(w, b, {}, limits.saturatedLevel, sl::HdrOptions().minModulation);
-				const sl::MeterStep ms = sl::meterStep(e, levels, limits);
-				if (ms.done)
-					break;
-				e = ms.next;
-			}
-			drivers::CameraControls cc;
-			cc.exposureUs = e.exposureUs;
-			cc.analogueGain = e.gain;
-			cc.autoExposure = false;
-			if (int err = d.camera->setControls(cc); err < 0)
-				return failed(*d.camera, "camera: set exposure failed: ", err);
-			exposures.push_back({{"placement", placement},
-					     {"exposure_us", e.exposureUs},
-					     {"gain", e.gain},
-					     {"white_p99", levels.whiteP99},
-					     {"saturated_fraction", levels.saturatedFraction},
-					     {"frames", frames}});
-			log->info("calibration: {} at exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN, {:.2f} % saturated; "
-				  "{} frames)",
-				  placement == 0 ? std::string("the latency") : "placement " + std::to_string(placement),
-				  e.exposureUs, e.gain, levels.whiteP99, 100 * levels.saturatedFraction, frames);
-			return {};
-		};
-		if (st.ok())
-			st = meterAndLock(0);
-		/* The projector's latency (scan-out and input lag), measured on the plate before the board
-		 * is placed, stored with the calibration and added to every show() from then on. */
-		int64_t latencyNs = 0;
-		if (st.ok()) {
-			placementProgress(0, "measuring the projector's latency: keep the plate clear", 1.0);
-			const drivers::ProjectorLatencyResult lat = drivers::measureProjectorLatency(*d.projector, *d.camera, {});
-			if (lat.status < 0)
-				st = {StatusCode::IoError, "projector: latency not measured: " + lat.message};
-			else {
-				latencyNs = lat.latencyNs;
-				projectorLatencyLowerNs = lat.lowerNs;
-				projectorLatencyJitterNs = lat.jitterNs;
-			}
-			d.projector->setLatencyNs(latencyNs);
-		}
-		/* The colour's white balance from the board's white squares (RGB cameras). */
-		std::vector<sl::WhiteBalanceResult> balance;
-		for (int p = 0; st.ok() && p < nPlacements; ++p) {
-			placementProgress(p + 1, instructionFor(p) + ", then press the button or \"continue\"",
-					  95.0 * p / nPlacements);
-			{
-				std::unique_lock lock(mutex_);
-				waitingPlacement_ = true;
-				if (job_.is_object())
-					job_["waiting"] = true; // for the page: "board placed, continue" now answers
-			}
-			emit("state", status());
-			{
-				std::unique_lock lock(mutex_);
-				placementCv_.wait(lock, [&] { return !waitingPlacement_ || cancel_ || stopping_; });
-				waitingPlacement_ = false;
-				if (job_.is_object())
-					job_["waiting"] = false;
-			}
-			if (cancel_ || stopping_) {
-				st = cancelledStatus("calibration");
-				break;
-			}
-			if (int e = d.table->rotateTo(anglesDeg.front() * M_PI / 180.0); e < 0) {
-				st = cancel_ ? cancelledStatus("calibration")
-					     : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
-				break;
-			}
-			if (st = meterAndLock(p + 1); !st.ok())
-				break;
-			for (int a = 0; st.ok() && a < nAngles; ++a) {
-				if (int e = d.table->rotateTo(anglesDeg[static_cast<size_t>(a)] * M_PI / 180.0); e < 0) {
-					st = cancel_ ? cancelledStatus("calibration")
-						     : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
-					break;
-				}
-				std::vector<sl::Image> frames(images.size());
-				sl::Image whiteRgb, blackRgb;
-				for (size_t i = 0; st.ok() && i < images.size(); ++i) {
-					const bool keepRgb = static_cast<int>(i) == white || static_cast<int>(i) == black;
-					st = showAndGrab(images[i], frames[i],
-							 keepRgb ? (static_cast<int>(i) == white ? &whiteRgb : &blackRgb) : nullptr);
-				}
-				if (!st.ok())
-					break;
-				std::vector<const sl::Image *> ptrs;
-				for (const auto &f : frames)
-					ptrs.push_back(&f);
-				sl::DecodeOptions dopt;
-				dopt.gamma = d.decodeGamma;
-				const sl::DecodeResult decoded = sl::decode(d.calibPatterns, ptrs, dopt);
-				sl::BoardObservation ob = sl::observeBoard(frames[static_cast<size_t>(white)], decoded, board);
-				ob.turntableRad = d.table->positionRad();
-				ob.placement = p;
-				if (!ob.corners.empty() && !whiteRgb.empty() && !blackRgb.empty()) {
-					sl::ReflectanceOptions ro;
-					ro.gamma = d.decodeGamma;
-					balance.push_back(sl::measureWhiteBalance(whiteRgb, blackRgb, ob.corners, board, ro));
-				}
-				observations.push_back(std::move(ob));
-			}
-		}
-		if (camOpen) {
-			(void)d.camera->stop();
-			d.camera->close();
-		}
-		if (projOpen) {
-			int64_t t = 0;
-			(void)d.projector->blank(t);
-			d.projector->close();
-		}
-		(void)d.table->enable(false);
-		if (!st.ok()) {
-			finishJob(st, "calibration");
-			return;
-		}
-		sl::ProcamCalibrationOptions po;
-		po.estimateAxis = true;
-		c = sl::calibrateProcam(observations, board, static_cast<int>(d.cameraFormat.width),
-					static_cast<int>(d.cameraFormat.height), d.calibPatterns.projectorWidth(),
-					d.calibPatterns.projectorHeight(), po);
-		if (const sl::WhiteBalanceResult wb = sl::combineWhiteBalance(balance); c.status.ok() && wb.status.ok())
-			c.calibration.whiteBalance = wb.gain;
-		projectorLatencyNs = latencyNs;
-		calibrationExposures = exposures;
+	CalibrationRun run;
+	Status st;
+	if (d.rig && !rigByHand_)
+		st = calibrateRig(run);
+	else if (st = captureCalibration(run); st.ok())
+		solveCalibration(run);
+	if (!st.ok()) {
+		finishJob(st, "calibration");
+		return;
 	}
+	const sl::ProcamCalibrationResult &c = run.result;
 	if (!c.status.ok()) {
 		finishJob({c.status.code(), "calibration: " + c.status.message()}, "calibration");
 		return;
 	}
 	json figures = calibrationFigures(c);
 	figures["created"] = isoNow();
-	figures["projector_latency_ns"] = projectorLatencyNs;
+	figures["projector_latency_ns"] = run.latencyNs;
 	/* its spread over the trials (files written before these keys read as before) */
-	figures["projector_latency_lower_ns"] = projectorLatencyLowerNs;
-	figures["projector_latency_jitter_ns"] = projectorLatencyJitterNs;
-	if (!calibrationExposures.empty())
-		figures["exposure"] = calibrationExposures; // the locked exposure of the latency and of each placement
+	figures["projector_latency_lower_ns"] = run.latencyLowerNs;
+	figures["projector_latency_jitter_ns"] = run.latencyJitterNs;
+	if (!run.exposures.empty())
+		figures["exposure"] = run.exposures; // the locked exposure of the latency and of each placement
 	figures["time_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-	if (c.calibration.rmsCamera > kMaxRmsCameraPx || c.calibration.rmsProjector > kMaxRmsProjectorPx ||
-	    c.calibration.rmsStereo > kMaxRmsStereoPx || c.axisRmsMm > kMaxAxisRmsMm) {
-		char buf[256];
-		std::snprintf(buf, sizeof buf,
-			      "calibration refused: rms camera %.3f px (max %.1f), projector %.3f px (max %.1f), stereo %.3f px "
-			      "(max %.1f), axis %.3f mm (max %.1f)",
-			      c.calibration.rmsCamera, kMaxRmsCameraPx, c.calibration.rmsProjector, kMaxRmsProjectorPx,
-			      c.calibration.rmsStereo, kMaxRmsStereoPx, c.axisRmsMm, kMaxAxisRmsMm);
-		finishJob({StatusCode::BadInput, buf}, "calibration");
+	if (st = checkCalibrationBounds(c); !st.ok()) {
+		finishJob(st, "calibration");
 		return;
 	}
-	const fs::path tmp = store_.stateDir() / ".incoming" / ("calibration-" + compactNow() + ".yml");
-	Status st = sl::writeCalibration(tmp, c.calibration);
-	if (st.ok())
-		st = store_.installCalibration(tmp, figures);
-	std::error_code ec;
-	fs::remove(tmp, ec);
-	if (st.ok())
-		st = loadCalibration();
-	if (!st.ok()) {
+	if (st = storeCalibration(run, figures); !st.ok()) {
 		finishJob(st, "calibration");
 		return;
 	}
@@ -1103,6 +934,287 @@ void Station::runCalibration()
 	}
 	emit("calibration_done", info);
 	finishJob({}, "calibration");
+}
+
+/* The job's placement (0: before the first) and what the user is asked to do, for the page. */
+void Station::placementProgress(int placement, int placements, const std::string &instruction, double percent)
+{
+	{
+		std::lock_guard lock(mutex_);
+		if (job_.is_object()) {
+			job_["placement"] = placement;
+			job_["placements"] = placements;
+			job_["instruction"] = instruction;
+		}
+	}
+	progress("calibrating", placement, placements, percent);
+}
+
+/* The virtual rig: the same placements and angles, rendered (no one to place the board). */
+Status Station::calibrateRig(CalibrationRun &run)
+{
+	Devices &d = *devices_;
+	const int nPlacements = run.placementCount();
+	const int nAngles = static_cast<int>(run.anglesDeg.size());
+	sim::SimCalibrationOptions so;
+	so.cancel = &cancel_; // a cancel or SIGTERM stops it between poses (a pose is about a second)
+	so.progress = [&](int done, int total) {
+		const int p = std::min(nPlacements - 1, done / std::max(1, nAngles));
+		placementProgress(p + 1, nPlacements, placementInstruction(run.placements, p),
+				  95.0 * done / std::max(1, total));
+	};
+	run.result = sim::calibrateSim(d.world->rig(), so);
+	if (cancel_ || isCancelled(run.result.status))
+		return cancelledStatus("calibration");
+	return {};
+}
+
+/* Real devices: for each placement the user stands the board and confirms (button press or
+ * POST /calibration/continue); the table turns it to each angle; the full pattern set with rows
+ * is shown and captured; each pose is decoded and observed. Whatever happens, the devices are
+ * closed and the table disabled at the end. */
+Status Station::captureCalibration(CalibrationRun &run)
+{
+	Devices &d = *devices_;
+	{
+		std::lock_guard lock(mutex_);
+		run.board.cols = config_.calibration.boardCols;
+		run.board.rows = config_.calibration.boardRows;
+		run.board.squareMm = config_.calibration.squareMm;
+		run.board.liftMm = config_.calibration.liftMm;
+	}
+	Status st = openCalibrationDevices(run);
+	for (int i = 0; st.ok() && i < d.calibPatterns.frameCount(); ++i)
+		run.images.push_back(d.calibPatterns.render(i));
+	run.white = d.calibPatterns.indexOf(sl::FrameKind::White);
+	run.black = d.calibPatterns.indexOf(sl::FrameKind::Black);
+	if (d.cameraFormat.fps > 0)
+		run.limits.maxUs = std::min(run.limits.maxUs, 1e6 / d.cameraFormat.fps);
+	if (st.ok())
+		st = meterCalibrationExposure(run, 0);
+	if (st.ok())
+		st = measureCalibrationLatency(run);
+	for (int p = 0; st.ok() && p < run.placementCount(); ++p)
+		st = captureCalibrationPlacement(run, p);
+	closeCalibrationDevices(run);
+	return st;
+}
+
+/* The table enabled and homed, the projector opened, the camera opened and started, in that
+ * order: the first failure stops there (run says what is open, for closeCalibrationDevices). */
+Status Station::openCalibrationDevices(CalibrationRun &run)
+{
+	Devices &d = *devices_;
+	if (int e = d.table->enable(true); e < 0)
+		return {StatusCode::IoError, "turntable: enable failed: " + drivers::errorName(e)};
+	if (int e = d.table->home(); e < 0)
+		return {StatusCode::IoError, "turntable: home failed: " + drivers::errorName(e)};
+	if (int e = d.projector->open(); e < 0)
+		return deviceFailure(*d.projector, "projector: open failed: ", e);
+	run.projectorOpen = true;
+	if (int e = d.camera->open(d.cameraFormat); e < 0)
+		return deviceFailure(*d.camera, "camera: open failed: ", e);
+	run.cameraOpen = true;
+	if (int e = d.camera->start(); e < 0)
+		return deviceFailure(*d.camera, "camera: start failed: ", e);
+	return {};
+}
+
+/* The camera stopped and closed, the projector blanked and closed (those that were opened), the
+ * table disabled. */
+void Station::closeCalibrationDevices(const CalibrationRun &run)
+{
+	Devices &d = *devices_;
+	if (run.cameraOpen) {
+		(void)d.camera->stop();
+		d.camera->close();
+	}
+	if (run.projectorOpen) {
+		int64_t t = 0;
+		(void)d.projector->blank(t);
+		d.projector->close();
+	}
+	(void)d.table->enable(false);
+}
+
+/* One exposure for all of a pose's frames (issue 21): a camera on its own auto exposure moves it
+ * between the patterns, and the projector's latency is measured at a fixed one. [camera] exposure
+ * given: the camera has it from its config. Else metered as a scan meters its relic, on the whole
+ * frame (the plate for the latency, placement 0, then the board of each placement): the white
+ * frame's 99th percentile put under saturation, then locked. */
+Status Station::meterCalibrationExposure(CalibrationRun &run, int placement)
+{
+	if (!config_.scan.meterExposure)
+		return {};
+	Devices &d = *devices_;
+	const sl::ExposureLimits &limits = run.limits;
+	sl::ExposureSetting e = sl::settingForScale(ScanSessionOptions().startExposureUs, limits);
+	sl::MaskLevels levels;
+	int frames = 0;
+	for (int step = 0; step < 6; ++step) {
+		drivers::CameraControls cc;
+		cc.exposureUs = e.exposureUs;
+		cc.analogueGain = e.gain;
+		cc.autoExposure = false;
+		if (int err = d.camera->setControls(cc); err < 0)
+			return deviceFailure(*d.camera, "camera: set exposure failed: ", err);
+		sl::Image w, b;
+		if (Status s = showAndGrab(*d.projector, *d.camera, run.images[static_cast<size_t>(run.white)], w, nullptr);
+		    !s.ok())
+			return s;
+		if (Status s = showAndGrab(*d.projector, *d.camera, run.images[static_cast<size_t>(run.black)], b, nullptr);
+		    !s.ok())
+			return s;
+		frames += 2;
+		levels = sl::measureMask(w, b, {}, limits.saturatedLevel, sl::HdrOptions().minModulation);
+		const sl::MeterStep ms = sl::meterStep(e, levels, limits);
+		if (ms.done)
+			break;
+		e = ms.next;
+	}
+	drivers::CameraControls cc;
+	cc.exposureUs = e.exposureUs;
+	cc.analogueGain = e.gain;
+	cc.autoExposure = false;
+	if (int err = d.camera->setControls(cc); err < 0)
+		return deviceFailure(*d.camera, "camera: set exposure failed: ", err);
+	run.exposures.push_back({{"placement", placement},
+				 {"exposure_us", e.exposureUs},
+				 {"gain", e.gain},
+				 {"white_p99", levels.whiteP99},
+				 {"saturated_fraction", levels.saturatedFraction},
+				 {"frames", frames}});
+	log::category("station")->info(
+		"calibration: {} at exposure {:.0f} us, gain {:.2f} (white p99 {:.0f} DN, {:.2f} % saturated; {} frames)",
+		placement == 0 ? std::string("the latency") : "placement " + std::to_string(placement), e.exposureUs,
+		e.gain, levels.whiteP99, 100 * levels.saturatedFraction, frames);
+	return {};
+}
+
+/* The projector's latency (scan-out and input lag), measured on the plate before the board is
+ * placed, stored with the calibration and added to every show() from then on. */
+Status Station::measureCalibrationLatency(CalibrationRun &run)
+{
+	Devices &d = *devices_;
+	placementProgress(0, run.placementCount(), "measuring the projector's latency: keep the plate clear", 1.0);
+	const drivers::ProjectorLatencyResult lat = drivers::measureProjectorLatency(*d.projector, *d.camera, {});
+	Status st;
+	if (lat.status < 0)
+		st = {StatusCode::IoError, "projector: latency not measured: " + lat.message};
+	else {
+		run.latencyNs = lat.latencyNs;
+		run.latencyLowerNs = lat.lowerNs;
+		run.latencyJitterNs = lat.jitterNs;
+	}
+	d.projector->setLatencyNs(run.latencyNs);
+	return st;
+}
+
+/* Waits for someone to stand the board and continue (the page shows the job waiting, so that
+ * "board placed, continue" answers); a cancel or a shutdown ends the wait and the calibration. */
+Status Station::waitForPlacement()
+{
+	{
+		std::unique_lock lock(mutex_);
+		waitingPlacement_ = true;
+		if (job_.is_object())
+			job_["waiting"] = true; // for the page: "board placed, continue" now answers
+	}
+	emit("state", status());
+	{
+		std::unique_lock lock(mutex_);
+		placementCv_.wait(lock, [&] { return !waitingPlacement_ || cancel_ || stopping_; });
+		waitingPlacement_ = false;
+		if (job_.is_object())
+			job_["waiting"] = false;
+	}
+	if (cancel_ || stopping_)
+		return cancelledStatus("calibration");
+	return {};
+}
+
+/* One placement of the board: the user asked to stand it and continue, the table turned to the
+ * first angle, the exposure metered on the board and locked, then each angle's pose captured. */
+Status Station::captureCalibrationPlacement(CalibrationRun &run, int placement)
+{
+	Devices &d = *devices_;
+	const int nPlacements = run.placementCount();
+	placementProgress(placement + 1, nPlacements,
+			  placementInstruction(run.placements, placement) + ", then press the button or \"continue\"",
+			  95.0 * placement / nPlacements);
+	if (Status st = waitForPlacement(); !st.ok())
+		return st;
+	if (int e = d.table->rotateTo(run.anglesDeg.front() * M_PI / 180.0); e < 0)
+		return rotateFailure(cancel_, e);
+	if (Status st = meterCalibrationExposure(run, placement + 1); !st.ok())
+		return st;
+	for (const double angleDeg : run.anglesDeg)
+		if (Status st = captureCalibrationPose(run, placement, angleDeg); !st.ok())
+			return st;
+	return {};
+}
+
+/* One pose: the table turned to the angle, every frame of the pattern set shown and grabbed (the
+ * white and the black kept in colour too), decoded and the board observed in it, where the table
+ * stands; its white squares give a white balance (RGB cameras). */
+Status Station::captureCalibrationPose(CalibrationRun &run, int placement, double angleDeg)
+{
+	Devices &d = *devices_;
+	if (int e = d.table->rotateTo(angleDeg * M_PI / 180.0); e < 0)
+		return rotateFailure(cancel_, e);
+	std::vector<sl::Image> frames(run.images.size());
+	sl::Image whiteRgb, blackRgb;
+	for (size_t i = 0; i < run.images.size(); ++i) {
+		const int k = static_cast<int>(i);
+		sl::Image *rgb = k == run.white ? &whiteRgb : k == run.black ? &blackRgb : nullptr;
+		if (Status st = showAndGrab(*d.projector, *d.camera, run.images[i], frames[i], rgb); !st.ok())
+			return st;
+	}
+	std::vector<const sl::Image *> ptrs;
+	for (const auto &f : frames)
+		ptrs.push_back(&f);
+	sl::DecodeOptions dopt;
+	dopt.gamma = d.decodeGamma;
+	const sl::DecodeResult decoded = sl::decode(d.calibPatterns, ptrs, dopt);
+	sl::BoardObservation ob = sl::observeBoard(frames[static_cast<size_t>(run.white)], decoded, run.board);
+	ob.turntableRad = d.table->positionRad();
+	ob.placement = placement;
+	if (!ob.corners.empty() && !whiteRgb.empty() && !blackRgb.empty()) {
+		sl::ReflectanceOptions ro;
+		ro.gamma = d.decodeGamma;
+		run.balance.push_back(sl::measureWhiteBalance(whiteRgb, blackRgb, ob.corners, run.board, ro));
+	}
+	run.observations.push_back(std::move(ob));
+	return {};
+}
+
+/* The camera, the projector and the turntable's axis solved from the observations, with the
+ * white balance of the board's white squares. */
+void Station::solveCalibration(CalibrationRun &run)
+{
+	const Devices &d = *devices_;
+	sl::ProcamCalibrationOptions po;
+	po.estimateAxis = true;
+	run.result = sl::calibrateProcam(run.observations, run.board, static_cast<int>(d.cameraFormat.width),
+					 static_cast<int>(d.cameraFormat.height), d.calibPatterns.projectorWidth(),
+					 d.calibPatterns.projectorHeight(), po);
+	if (const sl::WhiteBalanceResult wb = sl::combineWhiteBalance(run.balance);
+	    run.result.status.ok() && wb.status.ok())
+		run.result.calibration.whiteBalance = wb.gain;
+}
+
+/* Written to .incoming, installed as the current calibration with its figures, and loaded. */
+Status Station::storeCalibration(const CalibrationRun &run, const json &figures)
+{
+	const fs::path tmp = store_.stateDir() / ".incoming" / ("calibration-" + compactNow() + ".yml");
+	Status st = sl::writeCalibration(tmp, run.result.calibration);
+	if (st.ok())
+		st = store_.installCalibration(tmp, figures);
+	std::error_code ec;
+	fs::remove(tmp, ec);
+	if (st.ok())
+		st = loadCalibration();
+	return st;
 }
 
 /* ---- the button ------------------------------------------------------------------------ */
@@ -1545,23 +1657,17 @@ StationReply Station::readLabel()
 	}
 	Devices &d = *devices_;
 	Status st;
-	auto failed = [](const drivers::Device &device, const char *what, int e) {
-		std::string m = std::string(what) + drivers::errorName(e);
-		if (!device.lastError().empty())
-			m += ": " + device.lastError();
-		return Status{StatusCode::IoError, m};
-	};
 	bool projOpen = false, camOpen = false;
 	sl::Image grey;
 	if (int e = d.projector->open(); e < 0)
-		st = failed(*d.projector, "projector: open failed: ", e);
+		st = deviceFailure(*d.projector, "projector: open failed: ", e);
 	else
 		projOpen = true;
 	if (st.ok()) {
 		if (int e = d.camera->open(d.cameraFormat); e < 0)
-			st = failed(*d.camera, "camera: open failed: ", e);
+			st = deviceFailure(*d.camera, "camera: open failed: ", e);
 		else if (camOpen = true; (e = d.camera->start()) < 0)
-			st = failed(*d.camera, "camera: start failed: ", e);
+			st = deviceFailure(*d.camera, "camera: start failed: ", e);
 	}
 	if (st.ok()) {
 		/* The projector's white lights the label. */

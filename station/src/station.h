@@ -168,7 +168,21 @@ private:
 	void updateLed();
 	void finishJob(const Status &status, const std::string &kind);
 	void runScan(std::string id, ScanRequest request);
+	/* The calibration job and its stages (station.cpp), sharing a CalibrationRun. */
+	struct CalibrationRun;
 	void runCalibration();
+	void placementProgress(int placement, int placements, const std::string &instruction, double percent);
+	Status calibrateRig(CalibrationRun &run);
+	Status captureCalibration(CalibrationRun &run);
+	Status openCalibrationDevices(CalibrationRun &run);
+	void closeCalibrationDevices(const CalibrationRun &run);
+	Status meterCalibrationExposure(CalibrationRun &run, int placement);
+	Status measureCalibrationLatency(CalibrationRun &run);
+	Status waitForPlacement();
+	Status captureCalibrationPlacement(CalibrationRun &run, int placement);
+	Status captureCalibrationPose(CalibrationRun &run, int placement, double angleDeg);
+	void solveCalibration(CalibrationRun &run);
+	Status storeCalibration(const CalibrationRun &run, const nlohmann::json &figures);
 	Status loadCalibration();
 	void buttonLoop();
 	StationReply cachedUnfolder(const std::string &id, CachedUnfolder &entry);
