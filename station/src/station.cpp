@@ -356,8 +356,38 @@ Status Station::start()
 	if (!led_)
 		led_ = d.led.get();
 
-	/* The patterns are the projector's size: on the rig its configured one, else the mode the
-	 * display gives (opened once here, which also proves the projector is there). */
+	if (Status st = makePatternSets(); !st.ok())
+		return st;
+
+	if (Status st = loadCalibration(); !st.ok())
+		log->warn("no usable calibration: {}", st.message());
+
+	if (led_) {
+		if (int e = led_->set(drivers::LedPattern::On); e < 0)
+			log->warn("status LED: {}", drivers::errorName(e));
+	}
+	if (button_)
+		buttonThread_ = std::thread([this] { buttonLoop(); });
+
+	log->info("station ready: turntable {}, camera {}, projector {}, button {}, led {}, state {}",
+		  d.table->description(), d.camera->description(), d.projector->description(),
+		  button_ ? button_->description() : "none", led_ ? led_->description() : "none",
+		  config_.storage.stateDir.string());
+	if (d.rig && !hasCalibration_) {
+		log->info("the virtual rig has no calibration yet: calibrating it now");
+		StationReply r = startCalibration();
+		if (r.httpStatus >= 400)
+			return {StatusCode::Internal, "calibration: " + r.detail};
+	}
+	return {};
+}
+
+/* The patterns are the projector's size: on the rig its configured one, else the mode the display
+ * gives (opened once here, which also proves the projector is there). A scan's set, and the
+ * calibration's with rows. */
+Status Station::makePatternSets()
+{
+	Devices &d = *devices_;
 	sl::PatternSetOptions po;
 	if (d.rig) {
 		po = sim::rigPatternOptions(d.scene.rig, false);
@@ -380,27 +410,6 @@ Status Station::start()
 	if (!cps.status.ok())
 		return cps.status;
 	d.calibPatterns = std::move(cps.set);
-
-	if (Status st = loadCalibration(); !st.ok())
-		log->warn("no usable calibration: {}", st.message());
-
-	if (led_) {
-		if (int e = led_->set(drivers::LedPattern::On); e < 0)
-			log->warn("status LED: {}", drivers::errorName(e));
-	}
-	if (button_)
-		buttonThread_ = std::thread([this] { buttonLoop(); });
-
-	log->info("station ready: turntable {}, camera {}, projector {}, button {}, led {}, state {}",
-		  d.table->description(), d.camera->description(), d.projector->description(),
-		  button_ ? button_->description() : "none", led_ ? led_->description() : "none",
-		  config_.storage.stateDir.string());
-	if (d.rig && !hasCalibration_) {
-		log->info("the virtual rig has no calibration yet: calibrating it now");
-		StationReply r = startCalibration();
-		if (r.httpStatus >= 400)
-			return {StatusCode::Internal, "calibration: " + r.detail};
-	}
 	return {};
 }
 

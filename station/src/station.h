@@ -168,6 +168,7 @@ private:
 	void updateLed();
 	void finishJob(const Status &status, const std::string &kind);
 	void runScan(std::string id, ScanRequest request);
+
 	/* The calibration job and its stages (station.cpp), sharing a CalibrationRun. */
 	struct CalibrationRun;
 	void runCalibration();
@@ -183,6 +184,8 @@ private:
 	Status captureCalibrationPose(CalibrationRun &run, int placement, double angleDeg);
 	void solveCalibration(CalibrationRun &run);
 	Status storeCalibration(const CalibrationRun &run, const nlohmann::json &figures);
+
+	Status makePatternSets(); // start(): a scan's and the calibration's pattern sets
 	Status loadCalibration();
 	void buttonLoop();
 	StationReply cachedUnfolder(const std::string &id, CachedUnfolder &entry);
