@@ -688,10 +688,12 @@ StationReply Station::startScan(const ScanRequest &request)
 			withRecord.record[field] = value;
 	if (Status st = saveLastUsed(config_.storage.stateDir, withRecord.record); !st.ok())
 		log::category("station")->warn("cannot remember the last site, trench and operator: {}", st.message());
+	/* The state's event before the job starts: a job that ends at once (a device that fails its
+	 * first call) set its own end first, and this then left the station homing with no job. */
+	setState(StationState::Homing, "homing");
 	if (jobThread_.joinable())
 		jobThread_.join(); // the previous job's thread, already finished
 	jobThread_ = std::thread([this, id, withRecord] { runScan(id, withRecord); });
-	setState(StationState::Homing, "homing");
 	StationReply r = reply(202);
 	r.id = id;
 	return r;
@@ -848,10 +850,11 @@ StationReply Station::startCalibration()
 		job_ = {{"kind", "calibration"}, {"id", "calibration"}, {"stage", "starting"}, {"view", 0},
 			{"views", 0}, {"percent", 0.0}, {"started", isoNow()}};
 	}
+	/* The state's event before the job starts (see startScan). */
+	setState(StationState::Calibrating, "calibrating");
 	if (jobThread_.joinable())
 		jobThread_.join();
 	jobThread_ = std::thread([this] { runCalibration(); });
-	setState(StationState::Calibrating, "calibrating");
 	StationReply r = reply(202);
 	r.id = "calibration";
 	return r;
