@@ -1,8 +1,9 @@
 /* relicscan calibrate: a camera-projector(-turntable) calibration into one YAML file, from real
  * captures (procam-kamino410's layout) or through rendered boards on the virtual rig. */
 #include <algorithm>
+#include <charconv>
 #include <cstdio>
-#include <regex>
+#include <system_error>
 
 #include <nlohmann/json.hpp>
 
@@ -26,14 +27,23 @@ struct CalibrateArgs {
 	bool sim = false, quiet = false;
 };
 
+/* "AxB": two whole numbers (digits only) and an x between. A number too large for an int is
+ * refused with the same message (std::stoi threw on it). */
 Status parseSize(const std::string &s, const char *what, int &a, int &b)
 {
-	static const std::regex re(R"((\d+)x(\d+))");
-	std::smatch m;
-	if (!std::regex_match(s, m, re))
-		return {StatusCode::InvalidArgument, std::string(what) + " expects AxB (e.g. 9x7), got '" + s + "'"};
-	a = std::stoi(m[1]);
-	b = std::stoi(m[2]);
+	const Status bad = {StatusCode::InvalidArgument, std::string(what) + " expects AxB (e.g. 9x7), got '" + s + "'"};
+	auto number = [](const char *begin, const char *end, int &out) {
+		if (begin == end || *begin < '0' || *begin > '9')
+			return false;
+		const auto [at, ec] = std::from_chars(begin, end, out);
+		return ec == std::errc() && at == end;
+	};
+	const size_t x = s.find('x');
+	if (x == std::string::npos)
+		return bad;
+	const char *const p = s.data();
+	if (!number(p, p + x, a) || !number(p + x + 1, p + s.size(), b))
+		return bad;
 	return {};
 }
 

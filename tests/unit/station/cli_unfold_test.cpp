@@ -326,6 +326,24 @@ TEST(CliStationModule, CommandsAreForwardedToTheModule)
 		<< "-v should log the module being loaded:\n" << verbose.err;
 }
 
+/* The calibration's sizes are AxB: anything else, a number too large for an int included, gets
+ * one line naming the option, and nothing is written. */
+TEST(CliStationModule, CalibrateRefusesASizeThatIsNotAxB)
+{
+	test::TempDir dir;
+	const fs::path out = dir.path() / "calibration.yml";
+	for (const std::string board : {"9y7", "9x", "x7", "-9x7", "9x7x", "99999999999x7", "9 x7"}) {
+		const CliRun r = runCli("calibrate --procam " + dir.path().string() + " --square 20 --projector 1920x1080 -o " +
+					out.string() + " --board '" + board + "'");
+		EXPECT_NE(r.exitCode, 0) << board;
+		EXPECT_NE(r.exitCode, -1) << board << ": the process died\n" << r.err;
+		EXPECT_EQ(lines(r.err), 1u) << board << ":\n" << r.err;
+		EXPECT_NE(r.err.find("--board expects AxB (e.g. 9x7), got '" + board + "'"), std::string::npos)
+			<< board << ":\n" << r.err;
+		EXPECT_FALSE(fs::exists(out)) << board;
+	}
+}
+
 namespace {
 
 /* The vase as a mesh of rings (72 around, 41 up), its coordinates times `scale`, ascii PLY. */
