@@ -18,3 +18,8 @@ target_include_directories(relicscan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 set_source_files_properties(src/decode.cpp TARGET_DIRECTORY relicscan_core PROPERTIES
 	COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 target_link_libraries(relicscan_core PRIVATE opencv_calib3d)
+# GCC 12 takes Eigen's packet loads of a 3-vector in PCL 1.13's symmetric point-to-plane estimation
+# (pcl/registration, instantiated by the ICP here) for reads past it: a false -Warray-bounds in
+# PCL's and Eigen's headers, the build's only one.
+set_source_files_properties(src/merge_views.cpp TARGET_DIRECTORY relicscan_core PROPERTIES
+	COMPILE_OPTIONS "-Wno-array-bounds")
