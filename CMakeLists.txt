@@ -36,10 +36,6 @@ endfunction()
 add_link_options(-Wl,--as-needed)
 if(RELICSCAN_SANITIZE)
 	add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-	# The sanitizers' checks defeat GCC 12's flow analysis: -Wmaybe-uninitialized then fires 98
-	# times, every one in libstdc++'s std_function.h as std::regex instantiates it. The release
-	# build keeps the warning.
-	add_compile_options(-Wno-maybe-uninitialized)
 	add_link_options(-fsanitize=address,undefined)
 endif()
 
