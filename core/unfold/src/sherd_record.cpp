@@ -64,17 +64,20 @@ std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
 	std::vector<uint32_t> picked;
 	picked.reserve(usable / stride + 1);
 	if (part && part->size() == points.size()) {
+		/* Without a branch a point (a drawn part is no coin toss, but the pick is one in a
+		 * stride): each index is written at the next slot, which a pick keeps. */
 		const uint8_t *const pp = part->data();
-		size_t skip = 0;
+		picked.resize(usable / stride + 2);
+		uint32_t *const slot = picked.data();
+		size_t k = 0, skip = 0;
 		for (size_t i = 0; i < points.size(); i++) {
-			if (!drawnPart(pp[i]))
-				continue;
-			if (skip == 0) {
-				picked.push_back(static_cast<uint32_t>(i));
-				skip = stride;
-			}
-			skip--;
+			const size_t drawn = drawnPart(pp[i]);
+			const size_t take = drawn & static_cast<size_t>(skip == 0);
+			slot[k] = static_cast<uint32_t>(i);
+			k += take;
+			skip = take ? stride - 1 : skip - drawn;
 		}
+		picked.resize(k);
 	} else {
 		for (size_t i = 0; i < points.size(); i += stride)
 			picked.push_back(static_cast<uint32_t>(i));
@@ -273,6 +276,19 @@ public:
 		}
 		hint_ = bestI;
 	}
+	/* project of n points (pointOf(i) the i-th), in the order of their height: each the last
+	 * one's neighbour, whose nearest segment is measured first (the same figures as in any
+	 * order, and the farther segments' boxes are passed over). */
+	template<typename PointOf>
+	void projectAll(size_t n, const PointOf &pointOf, double *sOut, double *dOut) const
+	{
+		std::vector<std::pair<double, uint32_t>> order(n);
+		for (size_t i = 0; i < n; i++)
+			order[i] = {pointOf(i).y(), static_cast<uint32_t>(i)};
+		std::sort(order.begin(), order.end());
+		for (const auto &[z, i] : order)
+			project(pointOf(i), sOut[i], dOut[i]);
+	}
 private:
 	void boxSegments()
 	{
@@ -419,12 +435,13 @@ MidLine sectionLine(const std::vector<Eigen::Vector2d> &q, double &thicknessOut,
 		const int nb
 		    = std::max(1, static_cast<int>((line.arcs().back() + 4.0 * radius) / bin) + 1);
 		std::vector<std::vector<double>> offsets(nb);
-		for (const auto &p : q) {
-			double s = 0, d = 0;
-			line.project(p, s, d);
-			const int b = static_cast<int>((s + 2.0 * radius) / bin);
+		std::vector<double> qs(q.size()), qd(q.size());
+		line.projectAll(
+		    q.size(), [&](size_t i) -> const Eigen::Vector2d & { return q[i]; }, qs.data(), qd.data());
+		for (size_t i = 0; i < q.size(); i++) {
+			const int b = static_cast<int>((qs[i] + 2.0 * radius) / bin);
 			if (b >= 0 && b < nb)
-				offsets[b].push_back(d);
+				offsets[b].push_back(qd[i]);
 		}
 		std::vector<double> widths;
 		for (auto &o : offsets)
@@ -561,6 +578,17 @@ EndTest testEnd(const std::vector<HalfPoint> &pts, const std::vector<double> &s,
 	return out;
 }
 
+/* |remainder(a - b, 2 pi)|, the same double: within 3 pi the remainder is the difference less
+ * at most one turn, which a subtraction gives exactly (it is representable); beyond, the
+ * library's. */
+inline double angleApart(double a, double b)
+{
+	const double x = std::abs(a - b);
+	if (x <= M_PI)
+		return x;
+	return x < 3.0 * M_PI ? std::abs(x - 2.0 * M_PI) : std::abs(std::remainder(x, 2.0 * M_PI));
+}
+
 /* The points that make the section: a fragment's all, a whole vessel's within the band about
  * the meridian. */
 std::vector<HalfPoint> sectionPoints(
@@ -571,8 +599,9 @@ std::vector<HalfPoint> sectionPoints(
 	double band = o.bandDeg > 0.0 ? o.bandDeg : 5.0;
 	/* Each point's angle from the meridian, once for all the widenings. */
 	std::vector<double> off(all.size());
+	const double meridian = o.meridianDeg * kDeg;
 	for (size_t i = 0; i < all.size(); i++)
-		off[i] = std::abs(std::remainder(all[i].theta - o.meridianDeg * kDeg, 2.0 * M_PI));
+		off[i] = angleApart(all[i].theta, meridian);
 	std::vector<HalfPoint> out;
 	for (int attempt = 0; attempt < 6; attempt++, band *= 1.5) {
 		out.clear();
@@ -861,9 +890,10 @@ void recordRim(const std::vector<HalfPoint> &all, const std::vector<HalfPoint> &
 			if (p.q.y() > zHi - 10.0 || p.q.y() < zLo + 10.0)
 				endPts.push_back(p);
 		endS.resize(endPts.size());
-		double dd = 0.0;
-		for (size_t i = 0; i < endPts.size(); i++)
-			line.project(endPts[i].q, endS[i], dd);
+		std::vector<double> endD(endPts.size());
+		line.projectAll(
+		    endPts.size(), [&](size_t i) -> const Eigen::Vector2d & { return endPts[i].q; },
+		    endS.data(), endD.data());
 	}
 	const std::vector<HalfPoint> &rimPts = rec.fragment ? pts : endPts;
 	const std::vector<double> &rimS = rec.fragment ? s : endS;
@@ -955,8 +985,9 @@ SherdRecord recordSherd(const cloud::PointCloud &cloud, const AxisResult &axis,
 	}
 	std::vector<double> s(pts.size()), d(pts.size());
 	double sLo = 1e300, sHi = -1e300;
+	line.projectAll(
+	    q.size(), [&](size_t i) -> const Eigen::Vector2d & { return q[i]; }, s.data(), d.data());
 	for (size_t i = 0; i < pts.size(); i++) {
-		line.project(q[i], s[i], d[i]);
 		if (face[i] != static_cast<uint8_t>(Face::Break)) {
 			sLo = std::min(sLo, s[i]);
 			sHi = std::max(sHi, s[i]);
@@ -1048,10 +1079,9 @@ Orientation orientAxis(
 		double wall = 0.0, radius = 0.0;
 		const MidLine line = sectionLine(q, wall, radius);
 		if (line.ok()) {
-			std::vector<double> s(pts.size());
-			double dd = 0.0;
-			for (size_t i = 0; i < pts.size(); i++)
-				line.project(q[i], s[i], dd);
+			std::vector<double> s(pts.size()), dd(pts.size());
+			line.projectAll(
+			    q.size(), [&](size_t i) -> const Eigen::Vector2d & { return q[i]; }, s.data(), dd.data());
 			const bool top = testEnd(pts, s, true, arc, radius, o).rim;
 			const bool bottom = testEnd(pts, s, false, arc, radius, o).rim;
 			if (top)
