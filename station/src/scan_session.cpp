@@ -38,40 +38,6 @@ Status deviceStatus(const drivers::Device &device, const std::string &call, int 
 	return {code, m};
 }
 
-/* A camera frame as the decoder's grey image (luminance of RGB) and, when asked, as the colour
- * image kept for the points (RGB as captured, or the grey). */
-Status frameToImages(const drivers::Frame &f, sl::Image &grey, sl::Image *colour)
-{
-	const int w = static_cast<int>(f.width), h = static_cast<int>(f.height);
-	if (f.format != drivers::PixelFormat::Grey8 && f.format != drivers::PixelFormat::Rgb8)
-		return {StatusCode::InvalidArgument,
-			std::string("camera: the scan takes grey8 or rgb8 frames, not ") + drivers::pixelFormatName(f.format)};
-	if (f.data.size() < static_cast<size_t>(f.stride) * f.height)
-		return {StatusCode::Internal, "camera: a frame smaller than its size says"};
-	grey = sl::Image(w, h, 1);
-	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
-	for (int y = 0; y < h; ++y) {
-		const uint8_t *src = f.row(static_cast<uint32_t>(y));
-		uint8_t *dst = grey.row(y);
-		if (!rgb) {
-			std::memcpy(dst, src, static_cast<size_t>(w));
-			continue;
-		}
-		for (int x = 0; x < w; ++x)
-			dst[x] = static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) / 1000u);
-	}
-	if (colour) {
-		if (!rgb) {
-			*colour = grey;
-		} else {
-			*colour = sl::Image(w, h, 3);
-			for (int y = 0; y < h; ++y)
-				std::memcpy(colour->row(y), f.row(static_cast<uint32_t>(y)), static_cast<size_t>(w) * 3);
-		}
-	}
-	return {};
-}
-
 /* One view's frames, from capture to reconstruction. */
 struct CapturedView {
 	int index = 0;
@@ -424,6 +390,38 @@ Status captureBrackets(const ScanDevices &d, const std::vector<sl::Image> &image
 }
 
 } // namespace
+
+Status frameToImages(const drivers::Frame &f, sl::Image &grey, sl::Image *colour)
+{
+	const int w = static_cast<int>(f.width), h = static_cast<int>(f.height);
+	if (f.format != drivers::PixelFormat::Grey8 && f.format != drivers::PixelFormat::Rgb8)
+		return {StatusCode::InvalidArgument,
+			std::string("camera: the scan takes grey8 or rgb8 frames, not ") + drivers::pixelFormatName(f.format)};
+	if (f.data.size() < static_cast<size_t>(f.stride) * f.height)
+		return {StatusCode::Internal, "camera: a frame smaller than its size says"};
+	grey = sl::Image(w, h, 1);
+	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+	for (int y = 0; y < h; ++y) {
+		const uint8_t *src = f.row(static_cast<uint32_t>(y));
+		uint8_t *dst = grey.row(y);
+		if (!rgb) {
+			std::memcpy(dst, src, static_cast<size_t>(w));
+			continue;
+		}
+		for (int x = 0; x < w; ++x)
+			dst[x] = static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) / 1000u);
+	}
+	if (colour) {
+		if (!rgb) {
+			*colour = grey;
+		} else {
+			*colour = sl::Image(w, h, 3);
+			for (int y = 0; y < h; ++y)
+				std::memcpy(colour->row(y), f.row(static_cast<uint32_t>(y)), static_cast<size_t>(w) * 3);
+		}
+	}
+	return {};
+}
 
 namespace {
 constexpr const char *kCancelled = ": cancelled on request";

@@ -124,6 +124,12 @@ struct ScanSessionResult {
 	ExposureReport exposure;
 };
 
+/* A camera frame as the decoder's grey image (luminance of RGB, rounded: (299 R + 587 G + 114 B)
+ * / 1000) and, when asked, as the colour image kept for the points (RGB as captured, or the grey).
+ * Other pixel formats: InvalidArgument naming the format; data shorter than stride x height:
+ * Internal. */
+Status frameToImages(const drivers::Frame &f, sl::Image &grey, sl::Image *colour);
+
 /* A job stopped on request. Status has no code of its own for it (core's codes say what is wrong
  * with data); isCancelled() tells it from a failure. */
 Status cancelledStatus(const std::string &what);

@@ -149,7 +149,8 @@ Status rotateFailure(bool cancelled, int e)
 			 : Status{StatusCode::IoError, "turntable: rotate failed: " + drivers::errorName(e)};
 }
 
-/* Shows a pattern and grabs the first frame exposed after it as grey (RGB kept in rgbOut). */
+/* Shows a pattern and grabs the first frame exposed after it as grey (an RGB camera's colour kept
+ * in rgbOut; a grey camera's leaves it empty). */
 Status showAndGrab(drivers::Projector &projector, drivers::Camera &camera, const sl::Image &img, sl::Image &g,
 		   sl::Image *rgbOut)
 {
@@ -161,24 +162,10 @@ Status showAndGrab(drivers::Projector &projector, drivers::Camera &camera, const
 	drivers::Frame f;
 	if (int e = camera.grab(shownAt, 5'000'000'000, f); e < 0)
 		return {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
-	g = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
-	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
-	for (uint32_t y = 0; y < f.height; ++y) {
-		const uint8_t *src = f.row(y);
-		uint8_t *dst = g.row(static_cast<int>(y));
-		for (uint32_t x = 0; x < f.width; ++x)
-			dst[x] = rgb ? static_cast<uint8_t>(
-					       (299u * src[3 * x] + 587u * src[3 * x + 1] + 114u * src[3 * x + 2] + 500u) / 1000u)
-				     : src[x];
-	}
-	if (rgbOut) {
-		if (rgb) {
-			*rgbOut = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 3);
-			for (uint32_t y = 0; y < f.height; ++y)
-				std::memcpy(rgbOut->row(static_cast<int>(y)), f.row(y), static_cast<size_t>(f.width) * 3);
-		} else
-			*rgbOut = {};
-	}
+	if (Status s = frameToImages(f, g, rgbOut); !s.ok())
+		return s;
+	if (rgbOut && f.format != drivers::PixelFormat::Rgb8)
+		*rgbOut = {};
 	return {};
 }
 
@@ -1684,28 +1671,7 @@ StationReply Station::readLabel()
 	if (st.ok()) {
 		/* The projector's white lights the label. */
 		const sl::Image white = d.patterns.render(d.patterns.indexOf(sl::FrameKind::White));
-		const drivers::ImageView iv{static_cast<uint32_t>(white.width), static_cast<uint32_t>(white.height),
-					    drivers::PixelFormat::Grey8, static_cast<uint32_t>(white.width), white.data.data()};
-		int64_t shownAt = 0;
-		drivers::Frame f;
-		if (int e = d.projector->show(iv, shownAt); e < 0)
-			st = {StatusCode::IoError, "projector: show failed: " + drivers::errorName(e)};
-		else if ((e = d.camera->grab(shownAt, 5'000'000'000, f)) < 0)
-			st = {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
-		else if (f.format != drivers::PixelFormat::Rgb8 && f.format != drivers::PixelFormat::Grey8)
-			st = {StatusCode::IoError, "camera: a label is read from grey or RGB frames only"};
-		else {
-			grey = sl::Image(static_cast<int>(f.width), static_cast<int>(f.height), 1);
-			const bool rgb = f.format == drivers::PixelFormat::Rgb8;
-			for (uint32_t y = 0; y < f.height; ++y) {
-				const uint8_t *src = f.row(y);
-				uint8_t *dst = grey.row(static_cast<int>(y));
-				for (uint32_t x = 0; x < f.width; ++x)
-					dst[x] = rgb ? static_cast<uint8_t>((299u * src[3 * x] + 587u * src[3 * x + 1] +
-									     114u * src[3 * x + 2] + 500u) / 1000u)
-						     : src[x];
-			}
-		}
+		st = showAndGrab(*d.projector, *d.camera, white, grey, nullptr);
 	}
 	if (camOpen) {
 		(void)d.camera->stop();

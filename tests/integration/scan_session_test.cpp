@@ -267,3 +267,59 @@ TEST(ScanSession, FirstFrameAfterAMoveWaitsForTheRingingPlate)
 		}
 	}
 }
+
+/* A camera frame as the decoder's grey and the points' colour: RGB by its luminance (rounded
+ * 0.299 R + 0.587 G + 0.114 B), rows read at the frame's stride; grey copied; any other format
+ * and a frame shorter than it says refused, naming the problem. */
+TEST(FrameToImages, RgbByItsLuminanceGreyAsItIsOtherFormatsRefused)
+{
+	drivers::Frame rgb;
+	rgb.width = 5;
+	rgb.height = 2;
+	rgb.format = drivers::PixelFormat::Rgb8;
+	rgb.stride = 5 * 3 + 4; // padded rows
+	rgb.data.assign(static_cast<size_t>(rgb.stride) * rgb.height, 0xEE);
+	const uint8_t px[5][3] = {{255, 255, 255}, {0, 0, 0}, {255, 0, 0}, {0, 255, 0}, {0, 0, 255}};
+	const uint8_t luminance[5] = {255, 0, 76, 150, 29}; // 0.299 x 255 = 76.2, 0.587 x 255 = 149.7, 0.114 x 255 = 29.1
+	for (uint32_t y = 0; y < rgb.height; y++)
+		for (int x = 0; x < 5; x++)
+			for (int c = 0; c < 3; c++)
+				rgb.row(y)[3 * x + c] = px[(x + y) % 5][c];
+	sl::Image grey, colour;
+	ASSERT_TRUE(station::frameToImages(rgb, grey, &colour).ok());
+	ASSERT_EQ(grey.width, 5);
+	ASSERT_EQ(grey.height, 2);
+	ASSERT_EQ(grey.channels, 1);
+	ASSERT_EQ(colour.channels, 3);
+	for (int y = 0; y < 2; y++)
+		for (int x = 0; x < 5; x++) {
+			EXPECT_EQ(grey.row(y)[x], luminance[(x + y) % 5]) << x << "," << y;
+			for (int c = 0; c < 3; c++)
+				EXPECT_EQ(colour.row(y)[3 * x + c], px[(x + y) % 5][c]);
+		}
+
+	drivers::Frame g;
+	g.width = 3;
+	g.height = 2;
+	g.format = drivers::PixelFormat::Grey8;
+	g.stride = 8;
+	g.data = {10, 20, 30, 0, 0, 0, 0, 0, 40, 50, 60, 0, 0, 0, 0, 0};
+	ASSERT_TRUE(station::frameToImages(g, grey, &colour).ok());
+	ASSERT_EQ(colour.channels, 1);
+	for (int y = 0; y < 2; y++)
+		for (int x = 0; x < 3; x++) {
+			EXPECT_EQ(grey.row(y)[x], 10 * (1 + x + 3 * y));
+			EXPECT_EQ(colour.row(y)[x], grey.row(y)[x]);
+		}
+
+	drivers::Frame deep = g;
+	deep.format = drivers::PixelFormat::Grey16;
+	const Status s16 = station::frameToImages(deep, grey, nullptr);
+	EXPECT_EQ(s16.code(), StatusCode::InvalidArgument);
+	EXPECT_NE(s16.message().find(drivers::pixelFormatName(drivers::PixelFormat::Grey16)), std::string::npos)
+	    << s16.message();
+
+	drivers::Frame shortFrame = rgb;
+	shortFrame.data.resize(shortFrame.data.size() - 1);
+	EXPECT_EQ(station::frameToImages(shortFrame, grey, nullptr).code(), StatusCode::Internal);
+}
