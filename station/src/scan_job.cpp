@@ -447,6 +447,16 @@ Status DeviceScan::publish()
 	return {};
 }
 
+/* The virtual rig calibrated as `relicscan calibrate --sim` does it, its poses counted in progress. */
+sl::ProcamCalibrationResult calibrateRig(
+    const sim::VirtualRig &rig, const std::function<void(const std::string &, int, int)> &progress)
+{
+	sim::SimCalibrationOptions so;
+	if (progress)
+		so.progress = [&](int done, int total) { progress("calibration pose", done, total); };
+	return sim::calibrateSim(rig, so);
+}
+
 /* The sim scan's calibration: options.calibration read (it must have the turntable axis and be
  * for the scene rig's camera and projector sizes), or the rig calibrated now (kept with the scan
  * as calibration.yml); what the manifest says of it. */
@@ -480,10 +490,7 @@ SimCalibration simCalibration(const SimScanOptions &options, const sim::SceneCon
 		}
 		r.info = {{"source", options.calibration.string()}};
 	} else {
-		sim::SimCalibrationOptions so;
-		if (options.progress)
-			so.progress = [&](int done, int total) { options.progress("calibration pose", done, total); };
-		const sl::ProcamCalibrationResult c = sim::calibrateSim(rig, so);
+		const sl::ProcamCalibrationResult c = calibrateRig(rig, options.progress);
 		if (!c.status.ok()) {
 			r.status = c.status;
 			return r;
@@ -508,10 +515,7 @@ SimCalibrateResult runSimCalibrate(const SimCalibrateOptions &options)
 	}
 	const auto t0 = Clock::now();
 	const sim::VirtualRig rig(ls.scene);
-	sim::SimCalibrationOptions so;
-	if (options.progress)
-		so.progress = [&](int done, int total) { options.progress("calibration pose", done, total); };
-	const sl::ProcamCalibrationResult c = sim::calibrateSim(rig, so);
+	const sl::ProcamCalibrationResult c = calibrateRig(rig, options.progress);
 	if (!c.status.ok()) {
 		r.status = c.status;
 		return r;
