@@ -88,15 +88,10 @@ int runUnfold(const UnfoldArgs &a)
 	unfold::UnfoldOptions options;
 	options.rows = a.rows;
 	options.cols = a.cols;
-	options.guide = a.guide == "centerline" ? unfold::GuideMode::Centerline
-			: a.guide == "meridian" ? unfold::GuideMode::Meridian
-						: unfold::GuideMode::Axis;
-	options.split = a.split == "meridian" ? unfold::SplitMode::Meridian
-			: a.split == "guide"  ? unfold::SplitMode::Guide
-					      : unfold::SplitMode::Auto;
-	options.method = a.method == "cylinder" ? unfold::Method::Cylinder
-			 : a.method == "cone"   ? unfold::Method::Cone
-						: unfold::Method::Paper;
+	/* CLI11 checked the names (IsMember). */
+	options.guide = unfold::guideModeFromName(a.guide).value_or(unfold::GuideMode::Axis);
+	options.split = unfold::splitModeFromName(a.split).value_or(unfold::SplitMode::Auto);
+	options.method = unfold::methodFromName(a.method).value_or(unfold::Method::Paper);
 	options.rotateDeg = a.rotate;
 	options.epsMm = a.eps;
 	options.flip = a.flip;

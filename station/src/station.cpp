@@ -1333,28 +1333,16 @@ RenderSetup renderOptions(const RenderRequest &q, int defaultRows, int defaultCo
 	o.rotateDeg = q.rotateDeg.value_or(0.0);
 	o.filterLo = q.filterLo.value_or(0.0);
 	o.filterHi = q.filterHi.value_or(1.0);
-	if (q.method == "paper")
-		o.method = unfold::Method::Paper;
-	else if (q.method == "cylinder")
-		o.method = unfold::Method::Cylinder;
-	else if (q.method == "cone")
-		o.method = unfold::Method::Cone;
+	if (const auto m = unfold::methodFromName(q.method))
+		o.method = *m;
 	else
 		s.reply = reply(400, "invalid_field", "method must be paper, cylinder or cone");
-	if (q.guide == "axis")
-		o.guide = unfold::GuideMode::Axis;
-	else if (q.guide == "centerline")
-		o.guide = unfold::GuideMode::Centerline;
-	else if (q.guide == "meridian")
-		o.guide = unfold::GuideMode::Meridian;
+	if (const auto g = unfold::guideModeFromName(q.guide))
+		o.guide = *g;
 	else
 		s.reply = reply(400, "invalid_field", "guide must be axis, centerline or meridian");
-	if (q.split == "guide")
-		o.split = unfold::SplitMode::Guide;
-	else if (q.split == "meridian")
-		o.split = unfold::SplitMode::Meridian;
-	else if (q.split == "auto")
-		o.split = unfold::SplitMode::Auto;
+	if (const auto sp = unfold::splitModeFromName(q.split))
+		o.split = *sp;
 	else
 		s.reply = reply(400, "invalid_field", "split must be guide, meridian or auto");
 	if (q.face != "exterior" && q.face != "interior")

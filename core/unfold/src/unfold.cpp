@@ -87,6 +87,37 @@ const char *methodName(Method m)
 	return "paper";
 }
 
+namespace {
+
+template<typename Mode, size_t N>
+std::optional<Mode> modeNamed(std::string_view name, const Mode (&modes)[N], const char *(*nameOf)(Mode))
+{
+	for (Mode m : modes)
+		if (name == nameOf(m))
+			return m;
+	return std::nullopt;
+}
+
+} // namespace
+
+std::optional<GuideMode> guideModeFromName(std::string_view name)
+{
+	static constexpr GuideMode kAll[] = {GuideMode::Axis, GuideMode::Centerline, GuideMode::Meridian};
+	return modeNamed(name, kAll, guideModeName);
+}
+
+std::optional<SplitMode> splitModeFromName(std::string_view name)
+{
+	static constexpr SplitMode kAll[] = {SplitMode::Guide, SplitMode::Meridian, SplitMode::Auto};
+	return modeNamed(name, kAll, splitModeName);
+}
+
+std::optional<Method> methodFromName(std::string_view name)
+{
+	static constexpr Method kAll[] = {Method::Paper, Method::Cylinder, Method::Cone};
+	return modeNamed(name, kAll, methodName);
+}
+
 Status validateOptions(const UnfoldOptions &o)
 {
 	if (o.rows < 1 || o.rows > 1000)

@@ -103,3 +103,36 @@ TEST(ValidateOptionsDirect, RangesEndsAcceptedBeyondRefusedByName)
 		}
 	}
 }
+
+/* The modes by name: each of the CLI's and the API's spellings gives its mode and back the same
+ * name; a wrong case, a near miss or an empty name gives none. */
+TEST(ModeNamesDirect, EachNameGivesItsModeOtherNamesNone)
+{
+	const std::pair<const char *, GuideMode> guides[] = {
+	    {"axis", GuideMode::Axis}, {"centerline", GuideMode::Centerline}, {"meridian", GuideMode::Meridian}};
+	for (const auto &[name, mode] : guides) {
+		ASSERT_TRUE(guideModeFromName(name).has_value()) << name;
+		EXPECT_EQ(*guideModeFromName(name), mode) << name;
+		EXPECT_STREQ(guideModeName(mode), name);
+	}
+	const std::pair<const char *, SplitMode> splits[] = {
+	    {"guide", SplitMode::Guide}, {"meridian", SplitMode::Meridian}, {"auto", SplitMode::Auto}};
+	for (const auto &[name, mode] : splits) {
+		ASSERT_TRUE(splitModeFromName(name).has_value()) << name;
+		EXPECT_EQ(*splitModeFromName(name), mode) << name;
+		EXPECT_STREQ(splitModeName(mode), name);
+	}
+	const std::pair<const char *, Method> methods[] = {
+	    {"paper", Method::Paper}, {"cylinder", Method::Cylinder}, {"cone", Method::Cone}};
+	for (const auto &[name, mode] : methods) {
+		ASSERT_TRUE(methodFromName(name).has_value()) << name;
+		EXPECT_EQ(*methodFromName(name), mode) << name;
+		EXPECT_STREQ(methodName(mode), name);
+	}
+	for (const char *bad : {"", "Axis", "centreline", "axis ", "meridians", "cylinder\n"})
+		EXPECT_FALSE(guideModeFromName(bad).has_value()) << '"' << bad << '"';
+	for (const char *bad : {"", "Auto", "guides", "axis"})
+		EXPECT_FALSE(splitModeFromName(bad).has_value()) << '"' << bad << '"';
+	for (const char *bad : {"", "Paper", "cones", "meridian"})
+		EXPECT_FALSE(methodFromName(bad).has_value()) << '"' << bad << '"';
+}

@@ -5,7 +5,9 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -31,6 +33,11 @@ enum class Method { Paper, Cylinder, Cone };
 const char *guideModeName(GuideMode m);
 const char *splitModeName(SplitMode m);
 const char *methodName(Method m);
+/* The mode of that name (the names above, as the CLI's options and the API's fields spell them);
+ * nullopt for any other. */
+std::optional<GuideMode> guideModeFromName(std::string_view name);
+std::optional<SplitMode> splitModeFromName(std::string_view name);
+std::optional<Method> methodFromName(std::string_view name);
 
 struct UnfoldOptions {
 	int rows = 20;                  // control grid sections along the guide (paper 3.3), 1..1000
