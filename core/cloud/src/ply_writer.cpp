@@ -33,26 +33,44 @@ Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::v
 	if (Status s = file.open(path); !s.ok())
 		return s;
 	(void)file.write(header.data(), header.size());
-	/* Vertices in chunks of about 256 KiB, written as they are filled. */
-	const size_t perChunk = std::max<size_t>(1, (256u << 10) / std::max<size_t>(stride, 1));
-	std::vector<char> chunk(perChunk * stride);
+	/* Vertices in blocks of about 256 KiB (they stay in the cache while they are filled): first
+	 * a block's rows (the kept indices), then column by column into them, each column's
+	 * source, stride and offset in locals (one loop over all columns per vertex reloaded them at
+	 * every byte stored, which may alias them). Four or more blocks make a write of at least 1
+	 * MiB, which AtomicFile passes straight to the file (smaller ones it copies into its buffer). */
+	constexpr size_t kBlockBytes = size_t(256) << 10, kDirectWriteBytes = size_t(1) << 20;
+	const size_t blockRows = std::max<size_t>(1, kBlockBytes / std::max<size_t>(stride, 1));
+	const size_t blocksPerWrite = (kDirectWriteBytes + blockRows * stride - 1) / std::max<size_t>(blockRows * stride, 1);
+	const size_t writeRows = blockRows * std::max<size_t>(1, blocksPerWrite);
+	std::vector<char> chunk(writeRows * stride);
+	std::vector<size_t> rows(blockRows);
 	size_t k = 0;
 	while (k < n) {
-		char *p = chunk.data();
 		size_t filled = 0;
-		for (; k < n && filled < perChunk; k++) {
-			if (keep && !keep[k])
-				continue;
+		while (k < n && filled < writeRows) {
+			size_t got = 0;
+			for (; k < n && got < blockRows; k++) {
+				rows[got] = k;
+				got += keep ? keep[k] != 0 : 1;
+			}
+			const size_t *const row = rows.data();
+			char *const block = chunk.data() + filled * stride;
+			size_t offset = 0;
 			for (const auto &c : columns) {
-				const char *src = static_cast<const char *>(c.data) + k * c.stride;
+				const char *const src = static_cast<const char *>(c.data);
+				const size_t from = c.stride;
+				char *const dst = block + offset;
 				if (c.type == PlyColumn::Type::UChar) {
-					*p++ = *src;
+					for (size_t r = 0; r < got; r++)
+						dst[r * stride] = src[row[r] * from];
+					offset += 1;
 				} else {
-					std::memcpy(p, src, 4);
-					p += 4;
+					for (size_t r = 0; r < got; r++)
+						std::memcpy(dst + r * stride, src + row[r] * from, 4);
+					offset += 4;
 				}
 			}
-			filled++;
+			filled += got;
 		}
 		if (Status s = file.write(chunk.data(), filled * stride); !s.ok())
 			return s;

@@ -75,7 +75,7 @@ TEST(CloudIoDirect, WritePlyColumnsWritesTheColumnsByteForByte)
 		double unused;
 	};
 	std::vector<Vertex> v;
-	for (uint32_t k = 0; k < 70000; k++) /* more than one 256 KiB chunk */
+	for (uint32_t k = 0; k < 200000; k++) /* 2.8 MB kept: 256 KiB blocks, and writes of 1 MiB and a last one */
 		v.push_back({k * 0.5f, -1.25f * k, 3.0f + k, 0xA0000000u + k,
 		    static_cast<uint8_t>(k * 13), 0.0});
 	std::vector<float> extra(v.size());
