@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <cstdlib>
 #include <filesystem>
 
 #include <map>
@@ -300,6 +301,11 @@ BENCHMARK(BM_WholeProfile)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime
 int main(int argc, char **argv)
 {
 	relicscan::tuneHeapForLargeBuffers();
+	/* RELICSCAN_BENCH_THREADS=1: every parallel loop on the calling thread, so that callgrind's
+	 * counts of a function (--toggle-collect) hold all of its work, for comparing two builds
+	 * instruction by instruction (their times move by 5 % on this VM). */
+	if (const char *t = std::getenv("RELICSCAN_BENCH_THREADS"); t && std::atoi(t) > 0)
+		cv::setNumThreads(std::atoi(t));
 	benchmark::Initialize(&argc, argv);
 	if (benchmark::ReportUnrecognizedArguments(argc, argv))
 		return 1;
