@@ -64,20 +64,39 @@ std::vector<HalfPoint> toHalfPlane(const std::vector<Eigen::Vector3f> &points,
 	std::vector<uint32_t> picked;
 	picked.reserve(usable / stride + 1);
 	if (part && part->size() == points.size()) {
-		/* Without a branch a point (a drawn part is no coin toss, but the pick is one in a
-		 * stride): each index is written at the next slot, which a pick keeps. */
+		/* In blocks of 64: a block of drawn points only (a whole vessel's wall, nearly all of
+		 * them) has its picks every stride from the first, counted, not tested point by point
+		 * (17 instructions a point of the cloud); a block with other parts is walked. */
 		const uint8_t *const pp = part->data();
-		picked.resize(usable / stride + 2);
-		uint32_t *const slot = picked.data();
-		size_t k = 0, skip = 0;
-		for (size_t i = 0; i < points.size(); i++) {
-			const size_t drawn = drawnPart(pp[i]);
-			const size_t take = drawn & static_cast<size_t>(skip == 0);
-			slot[k] = static_cast<uint32_t>(i);
-			k += take;
-			skip = take ? stride - 1 : skip - drawn;
+		const size_t n = points.size();
+		constexpr size_t kBlock = 64;
+		size_t skip = 0; // drawn points to pass before the next pick
+		auto walk = [&](size_t from, size_t to) {
+			for (size_t i = from; i < to; i++) {
+				if (!drawnPart(pp[i]))
+					continue;
+				if (skip == 0) {
+					picked.push_back(static_cast<uint32_t>(i));
+					skip = stride;
+				}
+				skip--;
+			}
+		};
+		size_t i = 0;
+		for (; i + kBlock <= n; i += kBlock) {
+			unsigned drawn = 0;
+			for (size_t j = 0; j < kBlock; j++)
+				drawn += drawnPart(pp[i + j]);
+			if (drawn != kBlock) {
+				walk(i, i + kBlock);
+				continue;
+			}
+			size_t j = skip;
+			for (; j < kBlock; j += stride)
+				picked.push_back(static_cast<uint32_t>(i + j));
+			skip = j - kBlock;
 		}
-		picked.resize(k);
+		walk(i, n);
 	} else {
 		for (size_t i = 0; i < points.size(); i += stride)
 			picked.push_back(static_cast<uint32_t>(i));
