@@ -104,31 +104,30 @@ TEST(ValidateOptionsDirect, RangesEndsAcceptedBeyondRefusedByName)
 	}
 }
 
+/* Each (name, mode) pair: the name gives the mode, and the mode the name back. */
+template<typename Mode, size_t N, typename FromName, typename NameOf>
+void expectNamesRoundTrip(const std::pair<const char *, Mode> (&pairs)[N], FromName fromName, NameOf nameOf)
+{
+	for (const auto &[name, mode] : pairs) {
+		ASSERT_TRUE(fromName(name).has_value()) << name;
+		EXPECT_EQ(*fromName(name), mode) << name;
+		EXPECT_STREQ(nameOf(mode), name);
+	}
+}
+
 /* The modes by name: each of the CLI's and the API's spellings gives its mode and back the same
  * name; a wrong case, a near miss or an empty name gives none. */
 TEST(ModeNamesDirect, EachNameGivesItsModeOtherNamesNone)
 {
 	const std::pair<const char *, GuideMode> guides[] = {
 	    {"axis", GuideMode::Axis}, {"centerline", GuideMode::Centerline}, {"meridian", GuideMode::Meridian}};
-	for (const auto &[name, mode] : guides) {
-		ASSERT_TRUE(guideModeFromName(name).has_value()) << name;
-		EXPECT_EQ(*guideModeFromName(name), mode) << name;
-		EXPECT_STREQ(guideModeName(mode), name);
-	}
+	expectNamesRoundTrip(guides, guideModeFromName, guideModeName);
 	const std::pair<const char *, SplitMode> splits[] = {
 	    {"guide", SplitMode::Guide}, {"meridian", SplitMode::Meridian}, {"auto", SplitMode::Auto}};
-	for (const auto &[name, mode] : splits) {
-		ASSERT_TRUE(splitModeFromName(name).has_value()) << name;
-		EXPECT_EQ(*splitModeFromName(name), mode) << name;
-		EXPECT_STREQ(splitModeName(mode), name);
-	}
+	expectNamesRoundTrip(splits, splitModeFromName, splitModeName);
 	const std::pair<const char *, Method> methods[] = {
 	    {"paper", Method::Paper}, {"cylinder", Method::Cylinder}, {"cone", Method::Cone}};
-	for (const auto &[name, mode] : methods) {
-		ASSERT_TRUE(methodFromName(name).has_value()) << name;
-		EXPECT_EQ(*methodFromName(name), mode) << name;
-		EXPECT_STREQ(methodName(mode), name);
-	}
+	expectNamesRoundTrip(methods, methodFromName, methodName);
 	for (const char *bad : {"", "Axis", "centreline", "axis ", "meridians", "cylinder\n"})
 		EXPECT_FALSE(guideModeFromName(bad).has_value()) << '"' << bad << '"';
 	for (const char *bad : {"", "Auto", "guides", "axis"})
