@@ -2,6 +2,7 @@
 #include "relicscan/common/xml_escape.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 
@@ -14,11 +15,13 @@ namespace relicscan::unfold
 namespace
 {
 
+/* mm to 3 decimals, as printf's "%.3f" writes it, but in any locale and without printf's
+ * formatting machinery (a thousand numbers a drawing). */
 std::string num(double v)
 {
-	char buf[32];
-	std::snprintf(buf, sizeof(buf), "%.3f", v);
-	return buf;
+	char buf[400]; // fixed notation of the largest double
+	const auto r = std::to_chars(buf, buf + sizeof(buf), v, std::chars_format::fixed, 3);
+	return std::string(buf, r.ptr);
 }
 
 std::string fmt(const char *f, double v)
