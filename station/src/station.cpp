@@ -681,6 +681,8 @@ StationReply Station::startScan(const ScanRequest &request)
 	if (jobThread_.joinable())
 		jobThread_.join(); // the previous job's thread, already finished
 	jobThread_ = std::thread([this, id, withRecord] { runScan(id, withRecord); });
+	if (jobStartedHook_)
+		jobStartedHook_();
 	StationReply r = reply(202);
 	r.id = id;
 	return r;
@@ -842,6 +844,8 @@ StationReply Station::startCalibration()
 	if (jobThread_.joinable())
 		jobThread_.join();
 	jobThread_ = std::thread([this] { runCalibration(); });
+	if (jobStartedHook_)
+		jobStartedHook_();
 	StationReply r = reply(202);
 	r.id = "calibration";
 	return r;

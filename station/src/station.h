@@ -98,6 +98,11 @@ public:
 	 * mock button and read a mock LED this way). Not owned: they must outlive the station. */
 	void useButtonAndLed(drivers::Button *button, drivers::StatusLed *led);
 
+	/* Tests (before start()): called by startScan and startCalibration once the job's thread
+	 * runs, before they return. A test that waits in it for the job to end checks that a job
+	 * ending at once is not overwritten by the start's own state, on every run, not by chance. */
+	void setJobStartedHookForTest(std::function<void()> hook) { jobStartedHook_ = std::move(hook); }
+
 	/* The virtual rig's calibration as on the station's own devices (before start()): it waits at
 	 * each placement for someone to stand the board (a test, through sim::SimWorld::setSubject)
 	 * and continue, and solves from what the devices captured, instead of rendering the poses
@@ -211,6 +216,7 @@ private:
 	std::string currentScan_;
 
 	std::thread jobThread_, buttonThread_;
+	std::function<void()> jobStartedHook_; // setJobStartedHookForTest
 	std::atomic<bool> cancel_{false};
 	std::atomic<bool> stopping_{false};
 	bool waitingPlacement_ = false;

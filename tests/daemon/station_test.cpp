@@ -249,32 +249,34 @@ TEST_F(StationInProcess, CalibrationOnDevicesByHandRecoversTheRigWithinItsBounds
 
 TEST_F(StationInProcess, AJobThatFailsAtOnceLeavesTheStationFreeForTheNext)
 {
-	/* A turntable that refuses its first call ends the calibration at once: the job's end must
-	 * not be overwritten by the start's own "calibrating" (which left the station busy with no
-	 * job, refusing everything after). A race: tried many times. */
+	/* A turntable that refuses its first call ends a calibration or a scan at once: the job's
+	 * end must not be overwritten by the start's own "calibrating" or "homing" (which left the
+	 * station busy with no job, refusing everything after). The start waits, once the job's
+	 * thread runs, until the job has ended: the order that lost the race, on every run. */
 	const fs::path state = tmp_.path() / "state";
+	installRigCalibration(state);
 	drivers::MockButton button;
 	drivers::MockStatusLed led;
 	Station st(config("mock:fail-after=0", "sim", "sim", state));
 	st.useButtonAndLed(&button, &led);
+	int hookRuns = 0;
+	st.setJobStartedHookForTest([&] {
+		hookRuns++;
+		EXPECT_TRUE(waitFor([&] { return st.status()["job"].is_null(); }, 30s)) << st.status().dump();
+	});
 	ASSERT_TRUE(st.start().ok());
-	constexpr int kTries = 200;
-	int stuck = 0;
-	for (int k = 0; k < kTries; k++) {
-		const station::StationReply r = st.startCalibration();
-		ASSERT_EQ(r.httpStatus, 202) << "try " << k << ": " << r.detail << " " << st.status().dump();
-		ASSERT_TRUE(waitFor([&] { return st.status()["job"].is_null(); }, 30s)) << st.status().dump();
-		/* The job is over: the state says so, and stays so. */
-		std::this_thread::sleep_for(1ms);
-		if (station::stationBusy(st.state()))
-			stuck++;
-		else
-			EXPECT_EQ(st.state(), station::StationState::Failed) << st.status().dump();
-		if (stuck)
-			break;
+	for (int k = 0; k < 3; k++) {
+		SCOPED_TRACE(k);
+		const station::StationReply c = st.startCalibration();
+		ASSERT_EQ(c.httpStatus, 202) << c.detail << " " << st.status().dump();
+		EXPECT_EQ(st.state(), station::StationState::Failed) << st.status().dump();
+		EXPECT_EQ(st.status()["last_error"]["error"], "turntable") << st.status().dump();
+		const station::StationReply s = st.startScan({});
+		ASSERT_EQ(s.httpStatus, 202) << s.detail << " " << st.status().dump();
+		EXPECT_EQ(st.state(), station::StationState::Failed) << st.status().dump();
+		EXPECT_EQ(st.status()["last_error"]["error"], "turntable") << st.status().dump();
 	}
-	EXPECT_EQ(stuck, 0) << "the station stayed " << station::stationStateName(st.state()) << " with no job";
-	EXPECT_EQ(st.status()["last_error"]["error"], "turntable") << st.status().dump();
+	EXPECT_EQ(hookRuns, 6);
 }
 
 struct Fault {
