@@ -396,7 +396,7 @@ Status frameToImages(const drivers::Frame &f, sl::Image &grey, sl::Image *colour
 	const int w = static_cast<int>(f.width), h = static_cast<int>(f.height);
 	if (f.format != drivers::PixelFormat::Grey8 && f.format != drivers::PixelFormat::Rgb8)
 		return {StatusCode::InvalidArgument,
-			std::string("camera: the scan takes grey8 or rgb8 frames, not ") + drivers::pixelFormatName(f.format)};
+			std::string("camera: relicscan reads grey8 or rgb8 frames (a scan, a calibration, a label), not ") + drivers::pixelFormatName(f.format)};
 	if (f.data.size() < static_cast<size_t>(f.stride) * f.height)
 		return {StatusCode::Internal, "camera: a frame smaller than its size says"};
 	grey = sl::Image(w, h, 1);
