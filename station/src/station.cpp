@@ -162,9 +162,11 @@ Status showAndGrab(drivers::Projector &projector, drivers::Camera &camera, const
 	drivers::Frame f;
 	if (int e = camera.grab(shownAt, 5'000'000'000, f); e < 0)
 		return {StatusCode::IoError, "camera: grab failed: " + drivers::errorName(e)};
-	if (Status s = frameToImages(f, g, rgbOut); !s.ok())
+	/* A grey camera's frame is not copied as its colour only to be dropped. */
+	const bool rgb = f.format == drivers::PixelFormat::Rgb8;
+	if (Status s = frameToImages(f, g, rgb ? rgbOut : nullptr); !s.ok())
 		return s;
-	if (rgbOut && f.format != drivers::PixelFormat::Rgb8)
+	if (rgbOut && !rgb)
 		*rgbOut = {};
 	return {};
 }
