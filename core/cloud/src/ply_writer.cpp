@@ -40,8 +40,8 @@ Status writePlyColumns(const std::filesystem::path &path, size_t n, const std::v
 	 * MiB, which AtomicFile passes straight to the file (smaller ones it copies into its buffer). */
 	constexpr size_t kBlockBytes = size_t(256) << 10, kDirectWriteBytes = size_t(1) << 20;
 	const size_t blockRows = std::max<size_t>(1, kBlockBytes / std::max<size_t>(stride, 1));
-	const size_t blocksPerWrite = (kDirectWriteBytes + blockRows * stride - 1) / std::max<size_t>(blockRows * stride, 1);
-	const size_t writeRows = blockRows * std::max<size_t>(1, blocksPerWrite);
+	const size_t blockBytes = blockRows * stride;
+	const size_t writeRows = blockRows * (blockBytes ? (kDirectWriteBytes + blockBytes - 1) / blockBytes : 1);
 	std::vector<char> chunk(writeRows * stride);
 	std::vector<size_t> rows(blockRows);
 	size_t k = 0;
