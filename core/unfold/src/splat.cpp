@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "counting_sort.h"
@@ -245,6 +246,109 @@ struct TileJob {
 	int32_t *cells;
 };
 
+/* Where one row of pixels is written (pointers to the row's first pixel). */
+struct PixelRow {
+	float *d;
+	uint8_t *mask, *rgb, *candidate;
+};
+
+/* One pixel from its own sums and the box sums about it (planes 0 weight, 1 weight x D, 2-4 the
+ * colour's). kBlend (a footprint): its own sum blended with 0.15 of the box sum, drawn where the
+ * blend has weight. Otherwise its own sum where it holds a point, else the box sum (a hole
+ * candidate). Where the value has no weight, D is 0 and the colour is left as it is. */
+template<bool kColour, bool kBlend>
+inline void emitPixel(const float *const *own, const float *const *box, int c, const PixelRow &row)
+{
+	constexpr int kPlanes = kColour ? 5 : 2;
+	float v[kPlanes];
+	bool drawn;
+	if constexpr (kBlend) {
+		for (int k = 0; k < kPlanes; k++)
+			v[k] = own[k][c] + 0.15f * (box[k][c] - own[k][c]);
+		drawn = v[0] > 1e-6f;
+	} else {
+		drawn = own[0][c] > 1e-6f;
+		for (int k = 0; k < kPlanes; k++)
+			v[k] = drawn ? own[k][c] : box[k][c];
+	}
+	row.mask[c] = drawn ? 255 : 0;
+	if (!(v[0] > 1e-6f)) {
+		row.d[c] = 0.0f;
+		return;
+	}
+	if (!kBlend && !drawn)
+		row.candidate[c] = 1;
+	const float inv = 1.0f / v[0];
+	row.d[c] = v[1] * inv;
+	if constexpr (kColour)
+		for (int k = 0; k < 3; k++)
+			row.rgb[3 * c + k] = cv::saturate_cast<uint8_t>(v[2 + k] * inv);
+}
+
+/* emitPixel over a row of w pixels, 16 at a time in OpenCV's universal intrinsics (SSE2 or NEON):
+ * the same operations in the same order, so the same floats and bytes (the colour rounded to
+ * nearest as cvRound does; NEON without 64-bit floats, armhf, rounds halves away from zero);
+ * scalar in this form it was 60 instructions a pixel, a fifth of the splat's work. */
+template<bool kColour, bool kBlend>
+void emitRow(const float *const *own, const float *const *box, int w, const PixelRow &row)
+{
+	int c = 0;
+#if CV_SIMD128
+	constexpr int kPlanes = kColour ? 5 : 2;
+	const cv::v_float32x4 tiny = cv::v_setall_f32(1e-6f), share = cv::v_setall_f32(0.15f),
+			      one = cv::v_setall_f32(1.0f), zero = cv::v_setzero_f32();
+	for (; c + 16 <= w; c += 16) {
+		cv::v_int32x4 drawn4[4], has4[4], colour4[3][4];
+		for (int j = 0; j < 4; j++) {
+			const int at = c + 4 * j;
+			cv::v_float32x4 v[kPlanes], drawn;
+			if constexpr (kBlend) {
+				for (int k = 0; k < kPlanes; k++) {
+					const cv::v_float32x4 o = cv::v_load(own[k] + at);
+					v[k] = o + share * (cv::v_load(box[k] + at) - o);
+				}
+				drawn = v[0] > tiny;
+			} else {
+				drawn = cv::v_load(own[0] + at) > tiny;
+				for (int k = 0; k < kPlanes; k++)
+					v[k] = cv::v_select(drawn, cv::v_load(own[k] + at),
+					    cv::v_load(box[k] + at));
+			}
+			const cv::v_float32x4 has = v[0] > tiny, inv = one / v[0];
+			cv::v_store(row.d + at, cv::v_select(has, v[1] * inv, zero));
+			if constexpr (kColour)
+				for (int k = 0; k < 3; k++)
+					colour4[k][j] = cv::v_round(v[2 + k] * inv);
+			drawn4[j] = cv::v_reinterpret_as_s32(drawn);
+			has4[j] = cv::v_reinterpret_as_s32(has);
+		}
+		/* The lane masks (-1 or 0) and the colours packed to bytes with saturation. */
+		auto bytes = [](const cv::v_int32x4 *m) {
+			return cv::v_reinterpret_as_u8(
+			    cv::v_pack(cv::v_pack(m[0], m[1]), cv::v_pack(m[2], m[3])));
+		};
+		const cv::v_uint8x16 drawn = bytes(drawn4), has = bytes(has4);
+		cv::v_store(row.mask + c, drawn);
+		if constexpr (!kBlend) {
+			const cv::v_uint8x16 hole = has & ~drawn;
+			cv::v_store(row.candidate + c,
+			    cv::v_select(hole, cv::v_setall_u8(1), cv::v_load(row.candidate + c)));
+		}
+		if constexpr (kColour) {
+			cv::v_uint8x16 ch[3], old[3];
+			for (int k = 0; k < 3; k++)
+				ch[k] = cv::v_pack_u(cv::v_pack(colour4[k][0], colour4[k][1]),
+				    cv::v_pack(colour4[k][2], colour4[k][3]));
+			cv::v_load_deinterleave(row.rgb + 3 * c, old[0], old[1], old[2]);
+			cv::v_store_interleave(row.rgb + 3 * c, cv::v_select(has, ch[0], old[0]),
+			    cv::v_select(has, ch[1], old[1]), cv::v_select(has, ch[2], old[2]));
+		}
+	}
+#endif
+	for (; c < w; c++)
+		emitPixel<kColour, kBlend>(own, box, c, row);
+}
+
 /* Tiles [tBegin, tEnd): per tile its sums (with R rows above and below), then one pass over them
  * gives each pixel its value: with a footprint (rad > 0) its own sum blended with 0.15 of the box
  * sum of radius R about it, drawn where the blend has weight; without one its own sum where it
@@ -254,8 +358,8 @@ struct TileJob {
  * drawn). */
 void drawTiles(const TileJob job, int tBegin, int tEnd)
 {
-	/* Locals, and emit's captures by value (see sortIntoTiles): the stores of sums and pixels
-	 * otherwise reloaded each captured variable through its reference. */
+	/* Locals (see sortIntoTiles): the stores of sums otherwise reloaded each field of the job
+	 * through its reference. */
 	const Hit *const hitIn = job.hits;
 	const uint32_t *const tileFrom = job.tileStart;
 	const float med = job.med, soft = job.soft;
@@ -266,21 +370,17 @@ void drawTiles(const TileJob job, int tBegin, int tEnd)
 	uint8_t *const maskOut = job.mask, *const rgbOut = job.rgb, *const candOut = job.candidate;
 	float *const dst = job.d;
 	const int boxR = job.boxR, sumW = job.sumW;
-	auto emit = [=](size_t p, float vw, float vd, float vr, float vg, float vb, bool drawn) {
-		maskOut[p] = drawn ? 255 : 0;
-		if (vw > 1e-6f) {
-			if (!drawn && footprint == 0)
-				candOut[p] = 1;
-			const float inv = 1.0f / vw;
-			dst[p] = vd * inv;
-			if (col) {
-				rgbOut[3 * p] = cv::saturate_cast<uint8_t>(vr * inv);
-				rgbOut[3 * p + 1] = cv::saturate_cast<uint8_t>(vg * inv);
-				rgbOut[3 * p + 2] = cv::saturate_cast<uint8_t>(vb * inv);
-			}
-		} else {
-			dst[p] = 0.0f;
-		}
+	/* The row's pixel pass, by what it blends and whether it draws the colour. */
+	auto emitRowOf = [=](int r, const float *const *own, const float *const *b, bool blend) {
+		const size_t p = static_cast<size_t>(r) * W;
+		const PixelRow row = {dst + p, maskOut + p, col ? rgbOut + 3 * p : nullptr,
+		    blend ? nullptr : candOut + p};
+		if (col)
+			blend ? emitRow<true, true>(own, b, W, row)
+			      : emitRow<true, false>(own, b, W, row);
+		else
+			blend ? emitRow<false, true>(own, b, W, row)
+			      : emitRow<false, false>(own, b, W, row);
 	};
 	const int maxRows = tileRows + 2 * boxR;
 	const size_t sumPlane = static_cast<size_t>(maxRows) * sumW,
@@ -325,18 +425,13 @@ void drawTiles(const TileJob job, int tBegin, int tEnd)
 				if (cellOut && r >= r0 && r < r1)
 					cellOut[static_cast<size_t>(r) * W + hit.col] = hit.cell;
 			}
-		auto value = [&](const float *const *v, int c, int k) {
-			return col || k < 2 ? v[k][c] : 0.0f;
-		};
 		if (boxR == 0) {
+			/* Its own sum where it holds a point; no box: nothing else is drawn. */
 			for (int r = r0; r < r1; r++) {
 				const float *own[5];
 				for (int k = 0; k < planes; k++)
 					own[k] = sumRow(k, r);
-				for (int c = 0; c < W; c++)
-					emit(static_cast<size_t>(r) * W + c, own[0][c], own[1][c],
-					    value(own, c, 2), value(own, c, 3), value(own, c, 4),
-					    own[0][c] > 1e-6f);
+				emitRowOf(r, own, own, false);
 			}
 			continue;
 		}
@@ -359,30 +454,7 @@ void drawTiles(const TileJob job, int tBegin, int tEnd)
 				b[k] = o;
 				own[k] = sumRow(k, r);
 			}
-			for (int c = 0; c < W; c++) {
-				const size_t p = static_cast<size_t>(r) * W + c;
-				const float aw = own[0][c];
-				if (footprint > 0) {
-					/* Drawn where the blend has weight (a point far off the
-					 * surface alone weighs next to nothing: not drawn). */
-					auto blend = [&](int k) {
-						return value(own, c, k)
-						    + 0.15f * (value(b, c, k) - value(own, c, k));
-					};
-					const float vw = blend(0);
-					if (vw > 1e-6f)
-						emit(p, vw, blend(1), blend(2), blend(3), blend(4),
-						    true);
-					else
-						emit(p, 0, 0, 0, 0, 0, false);
-				} else if (aw > 1e-6f) {
-					emit(p, aw, own[1][c], value(own, c, 2), value(own, c, 3),
-					    value(own, c, 4), true);
-				} else {
-					emit(p, b[0][c], b[1][c], value(b, c, 2), value(b, c, 3),
-					    value(b, c, 4), false);
-				}
-			}
+			emitRowOf(r, own, b, footprint > 0);
 		}
 	}
 }
@@ -458,14 +530,29 @@ void spreadCells(int32_t *const cells, const uint8_t *const fp, int w, int h, in
 	cv::Mat near;
 	cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
 	cv::dilate(near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
+	/* Four pixels at a time in OpenCV's universal intrinsics: stored under the condition, one
+	 * at a time, it took 14 instructions a pixel. */
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
 		for (int r = rows.start; r < rows.end; r++) {
-			const float *nr = near.ptr<float>(r);
-			for (int c = 0; c < w; c++) {
-				const size_t p = static_cast<size_t>(r) * w + c;
-				if (fp[p] && cells[p] < 0)
-					cells[p] = static_cast<int32_t>(nr[c]);
+			const float *const nr = near.ptr<float>(r);
+			const uint8_t *const fr = fp + static_cast<size_t>(r) * w;
+			int32_t *const cr = cells + static_cast<size_t>(r) * w;
+			int c = 0;
+#if CV_SIMD128
+			const cv::v_int32x4 none = cv::v_setall_s32(0);
+			for (; c + 4 <= w; c += 4) {
+				const cv::v_int32x4 own = cv::v_load(cr + c);
+				const cv::v_int32x4 take
+				    = cv::v_reinterpret_as_s32(
+					  cv::v_load_expand_q(fr + c) != cv::v_setzero_u32())
+				    & (own < none);
+				cv::v_store(cr + c,
+				    cv::v_select(take, cv::v_trunc(cv::v_load(nr + c)), own));
 			}
+#endif
+			for (; c < w; c++)
+				if (fr[c] && cr[c] < 0)
+					cr[c] = static_cast<int32_t>(nr[c]);
 		}
 	});
 }
@@ -527,8 +614,8 @@ Splat splatPoints(
 	raster.invS = static_cast<float>(1.0 / S);
 	raster.tileRows = std::max(32, R);
 	raster.tiles = (h + raster.tileRows - 1) / raster.tileRows;
-	TileHits sorted = sortIntoTiles(
-	    u, relief.data(), colour ? cloud.colors.data() : nullptr, raster);
+	TileHits sorted
+	    = sortIntoTiles(u, relief.data(), colour ? cloud.colors.data() : nullptr, raster);
 
 	out.relief.reset(new float[npx]);
 	cv::Mat mask(h, w, CV_8U), dImg(h, w, CV_32F, out.relief.get());
@@ -562,8 +649,8 @@ Splat splatPoints(
 	/* Its own pixels (the splat's drawn mask): the fill tells drawn from closed pixels. */
 	out.drawn.reset(new uint8_t[npx]);
 	cv::Mat filled(h, w, CV_8U, out.drawn.get());
-	closeHoles(mask, filled, options.holeFillPx, R, rad, candidate.data(), job.d, job.rgb,
-	    colour);
+	closeHoles(
+	    mask, filled, options.holeFillPx, R, rad, candidate.data(), job.d, job.rgb, colour);
 	/* Only the sections and distortion images need cells. */
 	if (needCells && R > 0)
 		spreadCells(out.cells.get(), filled.ptr<uint8_t>(), w, h, R);
