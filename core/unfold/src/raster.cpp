@@ -9,6 +9,7 @@
 #include <memory>
 
 #include <opencv2/core.hpp>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "relicscan/common/atomic_dir.h"
@@ -93,6 +94,151 @@ template<typename Fn> void forRows(int h, const Fn &fn)
 inline long roundPositive(double v)
 {
 	return static_cast<long>(v + 0.5);
+}
+
+/* The painters' pixel loops in OpenCV's universal intrinsics (SSE2 or NEON), 16 pixels at a time:
+ * the same operations in the same order as the pixel function beside each, so the same bytes
+ * (rounding to nearest as cvRound does; armhf's NEON, without 64-bit floats, rounds halves away
+ * from zero). The pixel function draws what is left at a row's ends. */
+#if CV_SIMD128
+/* Sixteen lanes of int32 (four vectors) to bytes, with saturation. */
+inline cv::v_uint8x16 packBytes(const cv::v_int32x4 *v)
+{
+	return cv::v_pack_u(cv::v_pack(v[0], v[1]), cv::v_pack(v[2], v[3]));
+}
+
+/* Sixteen lane masks (-1 or 0) to byte masks. */
+inline cv::v_uint8x16 packMasks(const cv::v_int32x4 *m)
+{
+	return cv::v_reinterpret_as_u8(cv::v_pack(cv::v_pack(m[0], m[1]), cv::v_pack(m[2], m[3])));
+}
+
+/* Bytes 4j..4j+3 of sixteen as floats. */
+inline cv::v_float32x4 quarterAsFloat(const cv::v_uint8x16 &b, int j)
+{
+	cv::v_uint16x8 lo, hi;
+	cv::v_expand(b, lo, hi);
+	cv::v_uint32x4 q0, q1;
+	cv::v_expand(j < 2 ? lo : hi, q0, q1);
+	return cv::v_cvt_f32(cv::v_reinterpret_as_s32(j % 2 ? q1 : q0));
+}
+
+/* std::clamp(t, lo, hi) lane by lane, NaN passed through as std::clamp does. */
+inline cv::v_float32x4 clampLanes(
+    const cv::v_float32x4 &t, const cv::v_float32x4 &lo, const cv::v_float32x4 &hi)
+{
+	return cv::v_select(t < lo, lo, cv::v_select(hi < t, hi, t));
+}
+#endif
+
+/* The hill shading of pixel c of a row of D, light L, in 1/255 steps rounded half up. */
+inline uint8_t shadePixel(const float *row, const float *up, const float *down, int c, int w,
+    float z, const cv::Vec3f &light, float halfInvS)
+{
+	const float gx = (row[std::min(c + 1, w - 1)] - row[std::max(c - 1, 0)]) * halfInvS;
+	const float gy = (down[c] - up[c]) * halfInvS;
+	const float nx = -z * gx, ny = -z * gy;
+	const float inv = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
+	return static_cast<uint8_t>(roundPositive(std::min(
+	    255.0f, 255.0f * std::max(0.0f, (nx * light[0] + ny * light[1] + light[2]) * inv))));
+}
+
+/* shadePixel over a row of w pixels. */
+void shadeRow(const float *row, const float *up, const float *down, int w, float z,
+    const cv::Vec3f &light, float halfInvS, uint8_t *out)
+{
+	int c = 0;
+	if (w > 0)
+		out[c++] = shadePixel(row, up, down, 0, w, z, light, halfInvS);
+#if CV_SIMD128
+	const cv::v_float32x4 step = cv::v_setall_f32(halfInvS), minusZ = cv::v_setall_f32(-z),
+			      l0 = cv::v_setall_f32(light[0]), l1 = cv::v_setall_f32(light[1]),
+			      l2 = cv::v_setall_f32(light[2]), one = cv::v_setall_f32(1.0f),
+			      zero = cv::v_setzero_f32(), full = cv::v_setall_f32(255.0f),
+			      half = cv::v_setall_f32(0.5f);
+	/* Pixels c..c+15 read columns c-1..c+16: all inside the row. */
+	for (; c + 17 <= w; c += 16) {
+		cv::v_int32x4 level[4];
+		for (int j = 0; j < 4; j++) {
+			const int at = c + 4 * j;
+			const cv::v_float32x4 gx
+			    = (cv::v_load(row + at + 1) - cv::v_load(row + at - 1)) * step;
+			const cv::v_float32x4 gy
+			    = (cv::v_load(down + at) - cv::v_load(up + at)) * step;
+			const cv::v_float32x4 nx = minusZ * gx, ny = minusZ * gy;
+			const cv::v_float32x4 inv = one / cv::v_sqrt(nx * nx + ny * ny + one);
+			/* max(x, 0) and min(x, 255) with x first: a NaN gives 0 and 255 as std::max
+			 * and std::min with x second do. */
+			const cv::v_float32x4 v = cv::v_min(
+			    full * cv::v_max((nx * l0 + ny * l1 + l2) * inv, zero), full);
+			/* Half up, exactly: the integer part, plus one where the fraction is >=
+			 * 0.5. */
+			const cv::v_int32x4 whole = cv::v_trunc(v);
+			level[j]
+			    = whole - cv::v_reinterpret_as_s32(v - cv::v_cvt_f32(whole) >= half);
+		}
+		cv::v_store(out + c, packBytes(level));
+	}
+#endif
+	for (; c < w; c++)
+		out[c] = shadePixel(row, up, down, c, w, z, light, halfInvS);
+}
+
+/* relief.png's colour of pixel c: the diverging scale at D / scale, shaded. Undrawn pixels are
+ * left as they are. */
+inline void reliefPixel(
+    const float *d, const uint8_t *drawn, const uint8_t *shade, int c, float invScale, uint8_t *o)
+{
+	if (!drawn[c])
+		return;
+	const cv::Vec3f col = diverging(d[c] * invScale);
+	const float s = 0.45f + 0.55f * (static_cast<float>(shade[c]) * (1.0f / 255.0f));
+	o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
+	o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
+	o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
+}
+
+/* reliefPixel over a row of w pixels. */
+void reliefRow(
+    const float *d, const uint8_t *drawn, const uint8_t *shade, int w, float invScale, uint8_t *o)
+{
+	int c = 0;
+#if CV_SIMD128
+	/* diverging()'s ends and steps, as it computes them (cv::Vec3f arithmetic is per float). */
+	const cv::Vec3f white(247, 247, 247), blue(33, 102, 172), red(178, 24, 43);
+	const cv::Vec3f toBlue = blue - white, toRed = red - white;
+	const cv::v_float32x4 is = cv::v_setall_f32(invScale), lo = cv::v_setall_f32(-1.0f),
+			      hi = cv::v_setall_f32(1.0f), zero = cv::v_setzero_f32(),
+			      base = cv::v_setall_f32(0.45f), share = cv::v_setall_f32(0.55f),
+			      perLevel = cv::v_setall_f32(1.0f / 255.0f);
+	for (; c + 16 <= w; c += 16) {
+		const cv::v_uint8x16 shade16 = cv::v_load(shade + c);
+		cv::v_int32x4 channel[3][4];
+		for (int j = 0; j < 4; j++) {
+			const cv::v_float32x4 t
+			    = clampLanes(cv::v_load(d + c + 4 * j) * is, lo, hi);
+			const cv::v_float32x4 s
+			    = base + share * (quarterAsFloat(shade16, j) * perLevel);
+			const cv::v_float32x4 negative = t < zero, minusT = zero - t;
+			for (int k = 0; k < 3; k++) {
+				const cv::v_float32x4 w0 = cv::v_setall_f32(white[k]);
+				const cv::v_float32x4 col = cv::v_select(negative,
+				    w0 + minusT * cv::v_setall_f32(toBlue[k]),
+				    w0 + t * cv::v_setall_f32(toRed[k]));
+				channel[k][j] = cv::v_round(col * s);
+			}
+		}
+		const cv::v_uint8x16 drawn16 = cv::v_load(drawn + c) != cv::v_setzero_u8();
+		cv::v_uint8x16 old[3];
+		cv::v_load_deinterleave(o + 3 * c, old[0], old[1], old[2]);
+		cv::v_store_interleave(o + 3 * c,
+		    cv::v_select(drawn16, packBytes(channel[0]), old[0]),
+		    cv::v_select(drawn16, packBytes(channel[1]), old[1]),
+		    cv::v_select(drawn16, packBytes(channel[2]), old[2]));
+	}
+#endif
+	for (; c < w; c++)
+		reliefPixel(d, drawn, shade, c, invScale, o);
 }
 
 /* An image with room for a legend strip below. */
@@ -348,10 +494,11 @@ double reliefScale(const Canvas &canvas, bool wanted, double dScale, double fall
 		if (count > 0) {
 			scale = valueAtRank(std::min(count - 1, static_cast<size_t>(0.99 * count)));
 			scale = std::min(scale, std::max(6.0 * dScale, 0.05));
-			/* Decoration on a small share of the wall (a band, a stamp) is above the noise
-			 * but under the 99th percentile: the scale reaches the 90th percentile of the
-			 * pixels beyond 4 sigmas (and 0.01 mm) when they are 50 or more, so that it is
-			 * drawn in its colours and not saturated; a plain wall keeps the scale above. */
+			/* Decoration on a small share of the wall (a band, a stamp) is above the
+			 * noise but under the 99th percentile: the scale reaches the 90th
+			 * percentile of the pixels beyond 4 sigmas (and 0.01 mm) when they are 50
+			 * or more, so that it is drawn in its colours and not saturated; a plain
+			 * wall keeps the scale above. */
 			const double noise = std::max(4.0 * dScale, 0.01);
 			const int noiseBin = binOf(static_cast<float>(noise));
 			size_t quiet = 0;
@@ -360,7 +507,8 @@ double reliefScale(const Canvas &canvas, bool wanted, double dScale, double fall
 					quiet += hist[b][k];
 			const size_t loud = count - quiet;
 			if (loud >= 50) {
-				const double feature = valueAtRank(quiet + static_cast<size_t>(0.9 * (loud - 1)));
+				const double feature
+				    = valueAtRank(quiet + static_cast<size_t>(0.9 * (loud - 1)));
 				scale = std::max(scale, feature);
 			}
 		}
@@ -380,20 +528,9 @@ void drawRelief(const Canvas &canvas, double scale, const RasterOptions &options
 	cv::Mat out = wrap(res.relief);
 	const float invScale = static_cast<float>(1.0 / scale);
 	forRows(h, [&](int r) {
-		/* Locals: see forRows. */
-		const Canvas pixels = canvas;
-		const float is = invScale;
-		uint8_t *o = out.ptr<uint8_t>(r);
-		for (int c = 0; c < pixels.w; c++) {
-			const size_t p = static_cast<size_t>(r) * pixels.w + c;
-			if (!pixels.fp[p])
-				continue;
-			const cv::Vec3f col = diverging(pixels.dp[p] * is);
-			const float s = 0.45f + 0.55f * pixels.sp(p);
-			o[3 * c] = cv::saturate_cast<uint8_t>(col[0] * s);
-			o[3 * c + 1] = cv::saturate_cast<uint8_t>(col[1] * s);
-			o[3 * c + 2] = cv::saturate_cast<uint8_t>(col[2] * s);
-		}
+		const size_t p = static_cast<size_t>(r) * w;
+		reliefRow(canvas.dp + p, canvas.fp + p, canvas.shade + p, w, invScale,
+		    out.ptr<uint8_t>(r));
 	});
 	drawLegend(
 	    out, h, S, [](float t) { return diverging(2 * t - 1); }, fmt("-%.2f mm", scale), "0",
@@ -625,32 +762,10 @@ RasterResult renderImages(
 		const float zf = 3.0f;
 		const cv::Vec3f L = cv::normalize(cv::Vec3f(-1.0f, -1.0f, 1.4142f));
 		const float inv2S = static_cast<float>(0.5 / S);
-		cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rr) {
-			/* Locals: see forRows. */
-			const int W = w, H = h;
-			const float z = zf, halfInvS = inv2S;
-			const cv::Vec3f light = L;
-			uint8_t *const shadeOut = shade.get();
-			for (int r = rr.start; r < rr.end; r++) {
-				const float *row = dImg.ptr<float>(r);
-				const float *up = dImg.ptr<float>(std::max(r - 1, 0));
-				const float *down = dImg.ptr<float>(std::min(r + 1, H - 1));
-				uint8_t *ps = &shadeOut[static_cast<size_t>(r) * W];
-				for (int c = 0; c < W; c++) {
-					const float gx = (row[std::min(c + 1, W - 1)]
-							     - row[std::max(c - 1, 0)])
-					    * halfInvS;
-					const float gy = (down[c] - up[c]) * halfInvS;
-					const float nx = -z * gx, ny = -z * gy;
-					const float inv
-					    = 1.0f / std::sqrt(nx * nx + ny * ny + 1.0f);
-					ps[c] = static_cast<uint8_t>(roundPositive(std::min(255.0f,
-					    255.0f
-						* std::max(0.0f,
-						    (nx * light[0] + ny * light[1] + light[2])
-							* inv))));
-				}
-			}
+		forRows(h, [&](int r) {
+			shadeRow(dImg.ptr<float>(r), dImg.ptr<float>(std::max(r - 1, 0)),
+			    dImg.ptr<float>(std::min(r + 1, h - 1)), w, zf, L, inv2S,
+			    shade.get() + static_cast<size_t>(r) * w);
 		});
 	}
 	const float *dp = dOut;
@@ -710,9 +825,10 @@ RasterResult renderImages(
 std::array<uint8_t, 3> thicknessColour(double t)
 {
 	/* The ramp from its pale yellow on: its white start is the background's. */
-	const cv::Vec3f c = sequential(0.15f + 0.85f * std::clamp(static_cast<float>(t), 0.0f, 1.0f));
+	const cv::Vec3f c
+	    = sequential(0.15f + 0.85f * std::clamp(static_cast<float>(t), 0.0f, 1.0f));
 	return {cv::saturate_cast<uint8_t>(c[0]), cv::saturate_cast<uint8_t>(c[1]),
-		cv::saturate_cast<uint8_t>(c[2])};
+	    cv::saturate_cast<uint8_t>(c[2])};
 }
 
 ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid)
@@ -737,7 +853,8 @@ ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid)
 		px[1] += u.thickness[k];
 	}
 	const int R = std::clamp(static_cast<int>(std::lround(1.5 * u.pointSpacingMm / S)), 1, 64);
-	cv::boxFilter(sums, sums, -1, cv::Size(2 * R + 1, 2 * R + 1), cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+	cv::boxFilter(sums, sums, -1, cv::Size(2 * R + 1, 2 * R + 1), cv::Point(-1, -1), false,
+	    cv::BORDER_CONSTANT);
 	cv::Mat t(h, w, CV_32F, cv::Scalar(0));
 	cv::Mat mask(h, w, CV_8U, cv::Scalar(0));
 	std::vector<float> values;
@@ -778,12 +895,15 @@ ThicknessImage renderThickness(const UnfoldResult &u, const RasterResult &grid)
 		cv::Vec3b *o = img.ptr<cv::Vec3b>(r);
 		for (int c = 0; c < w; c++)
 			if (mr[c]) {
-				const std::array<uint8_t, 3> col = thicknessColour((tr[c] - lo) / span);
+				const std::array<uint8_t, 3> col
+				    = thicknessColour((tr[c] - lo) / span);
 				o[c] = cv::Vec3b(col[0], col[1], col[2]);
 			}
 	});
-	drawLegend(img, h, S, [](float x) { return sequential(0.15f + 0.85f * x); }, fmt("%.1f mm", out.loMm),
-		   fmt("%.1f", 0.5 * (out.loMm + out.hiMm)), fmt("%.1f mm", out.hiMm));
+	drawLegend(
+	    img, h, S, [](float x) { return sequential(0.15f + 0.85f * x); },
+	    fmt("%.1f mm", out.loMm), fmt("%.1f", 0.5 * (out.loMm + out.hiMm)),
+	    fmt("%.1f mm", out.hiMm));
 	return out;
 }
 

@@ -10,7 +10,8 @@
 using namespace relicscan;
 using namespace relicscan::unfold;
 
-namespace {
+namespace
+{
 
 constexpr double kRadius = 40.0, kHeight = 100.0;
 
@@ -23,12 +24,13 @@ test::SyntheticRelic cylinder(double gapDeg = 0.0)
 	spec.heightMm = kHeight;
 	spec.points = 500000;
 	spec.colour = true;
-	spec.colourAt = [](double, double) { return cloud::Rgb{200, 100, 50}; };
+	spec.colourAt = [](double, double) { return cloud::Rgb {200, 100, 50}; };
 	test::SyntheticRelic relic = test::makeRelic(spec);
 	if (gapDeg > 0) {
 		test::SyntheticRelic kept;
 		for (size_t k = 0; k < relic.cloud.size(); k++) {
-			if (std::abs(std::remainder(relic.theta[k] - M_PI / 2, 2 * M_PI)) < gapDeg * M_PI / 360)
+			if (std::abs(std::remainder(relic.theta[k] - M_PI / 2, 2 * M_PI))
+			    < gapDeg * M_PI / 360)
 				continue;
 			kept.cloud.points.push_back(relic.cloud.points[k]);
 			kept.cloud.colors.push_back(relic.cloud.colors[k]);
@@ -94,17 +96,19 @@ TEST(Raster, UniformCylinderIsOneColourWithoutHolesOrStreaks)
 				inside++;
 				if (white(img, x, y))
 					holes++;
-				else if (std::abs(p[0] - 200) > 1 || std::abs(p[1] - 100) > 1 || std::abs(p[2] - 50) > 1)
+				else if (std::abs(p[0] - 200) > 1 || std::abs(p[1] - 100) > 1
+				    || std::abs(p[2] - 50) > 1)
 					wrong++;
 			} else if (out && !white(img, x, y)) {
 				outsideDrawn++;
 			}
 		}
-	std::printf("%d x %d px, %zu inside: %zu holes, %zu off-colour; %zu drawn outside\n", img.width,
-		    img.height, inside, holes, wrong, outsideDrawn);
+	std::printf("%d x %d px, %zu inside: %zu holes, %zu off-colour; %zu drawn outside\n",
+	    img.width, img.height, inside, holes, wrong, outsideDrawn);
 	ASSERT_GT(inside, 1000000u);
 	/* Random sampling leaves a few gaps wider than the footprint and the 2 px hole fill. */
-	EXPECT_LT(static_cast<double>(holes), 1e-4 * static_cast<double>(inside)) << "small holes are filled";
+	EXPECT_LT(static_cast<double>(holes), 1e-4 * static_cast<double>(inside))
+	    << "small holes are filled";
 	EXPECT_EQ(wrong, 0u) << "every drawn pixel has the cylinder's colour (within 1 level)";
 	EXPECT_EQ(outsideDrawn, 0u) << "nothing drawn off the surface";
 }
@@ -129,4 +133,77 @@ TEST(Raster, RealGapStaysEmpty)
 	/* And the relief16 image marks the gap as no data (0). */
 	const auto *d16 = reinterpret_cast<const uint16_t *>(ra.relief16.data.data());
 	EXPECT_EQ(d16[static_cast<size_t>(rowOf(ra, kHeight / 2)) * ra.width + (cg0 + cg1) / 2], 0);
+}
+
+TEST(Raster, ReliefPngAndTheGreyUnfoldedAreTheScaleShadedByTheSlope)
+{
+	/* A development without colour straight to renderImages: a point at each pixel's centre
+	 * (0.25 mm, 165 x 40 px, so no footprint and no hole) on the plane D = 0.1 (x - 20.625)
+	 * + 0.05 (y - 5) mm, -2.3 to +2.3 mm. Its hill shading is the same at every pixel off the
+	 * image's edges: light (-1, -1, 1.4142) normalised, normal (-3 x 0.1, +3 x 0.05, 1)
+	 * normalised (the image's rows run down y), in 1/255 steps. relief.png is the diverging
+	 * scale (blue 33,102,172 - white 247 - red 178,24,43) at D over the scale metadata states,
+	 * times 0.45 + 0.55 shade; the grey unfolded.png is 40 + 215 shade. Computed here in
+	 * double, every pixel within 1 level; 165 columns are ten blocks of 16 drawn together and
+	 * the rest one by one. */
+	const double S = 0.25, slope = 0.1, slopeY = 0.05;
+	const int w = 165, h = 40;
+	UnfoldResult u;
+	cloud::PointCloud cloud;
+	for (int i = 0; i < h; i++)
+		for (int j = 0; j < w; j++) {
+			const float x = static_cast<float>(S * j + S / 2),
+				    y = static_cast<float>(S * i + S / 2);
+			const float d
+			    = static_cast<float>(slope * (x - 20.625) + slopeY * (y - 5.0));
+			u.x.push_back(x);
+			u.y.push_back(y);
+			u.relief.push_back(d);
+			u.d.push_back(d);
+			u.kept.push_back(1);
+			u.cell.push_back(0);
+			cloud.points.emplace_back(0.0f, 0.0f, 0.0f);
+		}
+	u.pointSpacingMm = S;
+	u.maxAbsRelief = u.maxAbsD = slope * 20.625 + slopeY * 5.0;
+	RasterOptions o;
+	o.mmPerPx = S;
+	o.relief16 = o.sections = o.distortion = o.base = false;
+	const RasterResult ra = renderImages(cloud, u, o);
+	ASSERT_TRUE(ra.status.ok()) << ra.status.message();
+	ASSERT_EQ(ra.width, w);
+	ASSERT_EQ(ra.height, h);
+	ASSERT_GT(ra.reliefScaleMm, 1.0);
+	const double L = std::sqrt(1.0 + 1.0 + 1.4142 * 1.4142), nx = -3.0 * slope,
+		     ny = 3.0 * slopeY;
+	const double shade = std::round(255.0 * (nx * (-1.0 / L) + ny * (-1.0 / L) + 1.4142 / L)
+				 / std::sqrt(nx * nx + ny * ny + 1.0))
+	    / 255.0;
+	const double white = 247, blue[3] = {33, 102, 172}, red[3] = {178, 24, 43};
+	int worstRelief = 0, worstGrey = 0;
+	size_t checked = 0, negative = 0;
+	for (int r = 1; r < h - 1; r++)
+		for (int c = 1; c < w - 1; c++) {
+			const double d
+			    = slope * (ra.x0 + S * c - 20.625) + slopeY * (ra.y0 - S * r - 5.0);
+			const double t = std::clamp(d / ra.reliefScaleMm, -1.0, 1.0);
+			negative += t < 0;
+			const uint8_t *px = ra.relief.pixel(c, r), *grey = ra.unfolded.pixel(c, r);
+			for (int k = 0; k < 3; k++) {
+				const double ramp = t < 0 ? white + -t * (blue[k] - white)
+							  : white + t * (red[k] - white);
+				worstRelief = std::max(worstRelief,
+				    std::abs(px[k]
+					- static_cast<int>(
+					    std::lround(ramp * (0.45 + 0.55 * shade)))));
+				worstGrey = std::max(worstGrey,
+				    std::abs(
+					grey[k] - static_cast<int>(std::lround(40 + 215 * shade))));
+			}
+			checked++;
+		}
+	EXPECT_EQ(checked, static_cast<size_t>(h - 2) * (w - 2));
+	EXPECT_GT(negative, checked / 3) << "both halves of the scale";
+	EXPECT_LE(worstRelief, 1) << "levels";
+	EXPECT_LE(worstGrey, 1) << "levels";
 }
