@@ -241,6 +241,55 @@ void reliefRow(
 		reliefPixel(d, drawn, shade, c, invScale, o);
 }
 
+/* relief16.png's value of pixel c: D in units about zero, rounded half up, in [1, 65535] (0: no
+ * data, left as it is). */
+inline void relief16Pixel(
+    const float *d, const uint8_t *drawn, int c, double zero, double inv, uint16_t *o)
+{
+	if (drawn[c])
+		o[c] = static_cast<uint16_t>(
+		    std::clamp<long>(roundPositive(std::max(0.0, zero + d[c] * inv)), 1, 65535));
+}
+
+/* relief16Pixel over a row of w pixels, 8 at a time in doubles where the vector unit has them. */
+void relief16Row(const float *d, const uint8_t *drawn, int w, double zero, double inv, uint16_t *o)
+{
+	int c = 0;
+#if CV_SIMD128_64F
+	const cv::v_float64x2 z
+	    = cv::v_setall_f64(zero),
+	    k = cv::v_setall_f64(inv), none = cv::v_setzero_f64(), half = cv::v_setall_f64(0.5),
+	    /* Past 65535 all is 65535: the truncation to 32 bits never overflows. */
+	    top = cv::v_setall_f64(65536.0);
+	const cv::v_int32x4 lo = cv::v_setall_s32(1), hi = cv::v_setall_s32(65535);
+	for (; c + 8 <= w; c += 8) {
+		cv::v_int32x4 q[2];
+		for (int j = 0; j < 2; j++) {
+			const cv::v_float32x4 f = cv::v_load(d + c + 4 * j);
+			/* max(x, 0) with x first: a NaN gives 0 as std::max(0.0, x) does. */
+			auto units = [&](const cv::v_float64x2 &x) {
+				return cv::v_trunc(
+				    cv::v_min(cv::v_max(z + x * k, none) + half, top));
+			};
+			q[j] = cv::v_max(cv::v_min(cv::v_combine_low(units(cv::v_cvt_f64(f)),
+						       units(cv::v_cvt_f64_high(f))),
+					     hi),
+			    lo);
+		}
+		const cv::v_uint16x8 value = cv::v_pack_u(q[0], q[1]);
+		/* The byte mask widened with its sign: 0xff becomes 0xffff. */
+		cv::v_int16x8 mask, unused;
+		cv::v_expand(
+		    cv::v_reinterpret_as_s8(cv::v_load_low(drawn + c) != cv::v_setzero_u8()), mask,
+		    unused);
+		cv::v_store(
+		    o + c, cv::v_select(cv::v_reinterpret_as_u16(mask), value, cv::v_load(o + c)));
+	}
+#endif
+	for (; c < w; c++)
+		relief16Pixel(d, drawn, c, zero, inv, o);
+}
+
 /* An image with room for a legend strip below. */
 Image makeLegendImage(int width, int height)
 {
@@ -641,13 +690,10 @@ void drawRelief16(const Canvas &canvas, const UnfoldResult &u, bool smooth,
 	res.relief16MmPerUnit = maxAbs / 32000.0;
 	res.relief16 = makeImage(w, h, 1, 16, 0);
 	auto *o = reinterpret_cast<uint16_t *>(res.relief16.data.data());
-	const double inv = 1.0 / res.relief16MmPerUnit;
+	const double inv = 1.0 / res.relief16MmPerUnit, zero = res.relief16Zero;
 	forRows(h, [&](int r) {
-		for (size_t p = static_cast<size_t>(r) * w; p < static_cast<size_t>(r + 1) * w; p++)
-			if (fp[p])
-				o[p] = static_cast<uint16_t>(std::clamp<long>(
-				    roundPositive(std::max(0.0, res.relief16Zero + dp[p] * inv)), 1,
-				    65535));
+		const size_t row = static_cast<size_t>(r) * w;
+		relief16Row(dp + row, fp + row, w, zero, inv, o + row);
 	});
 	if (options.onImage)
 		options.onImage("relief16.png", res.relief16, res.dpi);

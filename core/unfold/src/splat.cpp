@@ -477,47 +477,96 @@ void closeHoles(const cv::Mat &mask, cv::Mat &filled, int holeFillPx, int R, int
 	uint8_t *fw = filled.ptr<uint8_t>();
 	const uint8_t *maskp = mask.ptr<uint8_t>();
 	const int reach = 2 * std::max(holeFillPx, 0) + R;
-	/* Rows in parallel: only undrawn pixels are written, only drawn ones read around them. */
+	/* Pixel p of row r: left out (cleared), drawn or a candidate with its box sum (kept), or a
+	 * closed hole: the mean of the drawn pixels within reach, or left out when there is none.
+	 */
+	auto closePixel = [&](int r, int c) {
+		const size_t p = static_cast<size_t>(r) * w + c;
+		if (!fw[p]) {
+			dOut[p] = 0.0f;
+			if (colour)
+				rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] = 255;
+			return;
+		}
+		if (maskp[p] || (rad == 0 && candidate[p]))
+			return;
+		double sd = 0, sr = 0, sg = 0, sb = 0;
+		int cnt = 0;
+		const int qLast = std::min(h - 1, r + reach);
+		for (int q = std::max(0, r - reach); q <= qLast; q++)
+			for (int e = std::max(0, c - reach); e <= std::min(w - 1, c + reach); e++) {
+				const size_t o = static_cast<size_t>(q) * w + e;
+				if (!maskp[o])
+					continue;
+				sd += dOut[o];
+				sr += rgb[3 * o];
+				sg += rgb[3 * o + 1];
+				sb += rgb[3 * o + 2];
+				cnt++;
+			}
+		if (cnt == 0) {
+			fw[p] = 0;
+			return;
+		}
+		dOut[p] = static_cast<float>(sd / cnt);
+		if (colour) {
+			rgb[3 * p] = static_cast<uint8_t>(std::lround(sr / cnt));
+			rgb[3 * p + 1] = static_cast<uint8_t>(std::lround(sg / cnt));
+			rgb[3 * p + 2] = static_cast<uint8_t>(std::lround(sb / cnt));
+		}
+	};
+	/* Rows in parallel: only undrawn pixels are written, only drawn ones read around them (a
+	 * drawn pixel is filled), so the pixels may be taken in any order. Sixteen at a time in
+	 * OpenCV's universal intrinsics, the pixels left out cleared together; the holes, a few in
+	 * a thousand, one by one. */
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
 		for (int r = rows.start; r < rows.end; r++) {
-			for (int c = 0; c < w; c++) {
+			int c = 0;
+#if CV_SIMD128
+			const cv::v_uint8x16 none = cv::v_setzero_u8(),
+					     white = cv::v_setall_u8(255);
+			const cv::v_float32x4 zero = cv::v_setzero_f32();
+			for (; c + 16 <= w; c += 16) {
 				const size_t p = static_cast<size_t>(r) * w + c;
-				if (!fw[p]) {
-					dOut[p] = 0.0f;
-					if (colour)
-						rgb[3 * p] = rgb[3 * p + 1] = rgb[3 * p + 2] = 255;
-					continue;
-				}
-				if (maskp[p] || (rad == 0 && candidate[p]))
-					continue;
-				double sd = 0, sr = 0, sg = 0, sb = 0;
-				int cnt = 0;
-				const int qLast = std::min(h - 1, r + reach);
-				for (int q = std::max(0, r - reach); q <= qLast; q++)
-					for (int e = std::max(0, c - reach);
-					     e <= std::min(w - 1, c + reach); e++) {
-						const size_t o = static_cast<size_t>(q) * w + e;
-						if (!maskp[o])
-							continue;
-						sd += dOut[o];
-						sr += rgb[3 * o];
-						sg += rgb[3 * o + 1];
-						sb += rgb[3 * o + 2];
-						cnt++;
+				const cv::v_uint8x16 out = cv::v_load(fw + p) == none;
+				if (cv::v_check_any(out)) {
+					/* The byte masks widened to the floats' lanes (-1 stays
+					 * -1). */
+					cv::v_int16x8 lo, hi;
+					cv::v_expand(cv::v_reinterpret_as_s8(out), lo, hi);
+					for (int j = 0; j < 4; j++) {
+						cv::v_int32x4 m0, m1;
+						cv::v_expand(j < 2 ? lo : hi, m0, m1);
+						float *const d = dOut + p + 4 * j;
+						cv::v_store(d,
+						    cv::v_select(
+							cv::v_reinterpret_as_f32(j % 2 ? m1 : m0),
+							zero, cv::v_load(d)));
 					}
-				if (cnt == 0) {
-					fw[p] = 0;
-					continue;
+					if (colour) {
+						cv::v_uint8x16 cr, cg, cb;
+						cv::v_load_deinterleave(rgb + 3 * p, cr, cg, cb);
+						cv::v_store_interleave(rgb + 3 * p,
+						    cv::v_select(out, white, cr),
+						    cv::v_select(out, white, cg),
+						    cv::v_select(out, white, cb));
+					}
 				}
-				dOut[p] = static_cast<float>(sd / cnt);
-				if (colour) {
-					rgb[3 * p] = static_cast<uint8_t>(std::lround(sr / cnt));
-					rgb[3 * p + 1]
-					    = static_cast<uint8_t>(std::lround(sg / cnt));
-					rgb[3 * p + 2]
-					    = static_cast<uint8_t>(std::lround(sb / cnt));
+				cv::v_uint8x16 keep = cv::v_load(maskp + p) != none;
+				if (rad == 0)
+					keep = keep | (cv::v_load(candidate + p) != none);
+				const cv::v_uint8x16 hole = ~(out | keep);
+				if (cv::v_check_any(hole)) {
+					uint8_t lanes[16];
+					cv::v_store(lanes, hole);
+					for (int k = 0; k < 16; k++)
+						if (lanes[k])
+							closePixel(r, c + k);
 				}
 			}
+#endif
+			for (; c < w; c++)
+				closePixel(r, c);
 		}
 	});
 }

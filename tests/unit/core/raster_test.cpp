@@ -168,7 +168,7 @@ TEST(Raster, ReliefPngAndTheGreyUnfoldedAreTheScaleShadedByTheSlope)
 	u.maxAbsRelief = u.maxAbsD = slope * 20.625 + slopeY * 5.0;
 	RasterOptions o;
 	o.mmPerPx = S;
-	o.relief16 = o.sections = o.distortion = o.base = false;
+	o.sections = o.distortion = o.base = false;
 	const RasterResult ra = renderImages(cloud, u, o);
 	ASSERT_TRUE(ra.status.ok()) << ra.status.message();
 	ASSERT_EQ(ra.width, w);
@@ -206,4 +206,19 @@ TEST(Raster, ReliefPngAndTheGreyUnfoldedAreTheScaleShadedByTheSlope)
 	EXPECT_GT(negative, checked / 3) << "both halves of the scale";
 	EXPECT_LE(worstRelief, 1) << "levels";
 	EXPECT_LE(worstGrey, 1) << "levels";
+
+	/* relief16.png at every pixel, edges included: 32768 + D / mm_per_unit, within a unit (D
+	 * here in double, there in float). */
+	ASSERT_GT(ra.relief16MmPerUnit, 0.0);
+	const auto *units = reinterpret_cast<const uint16_t *>(ra.relief16.data.data());
+	double worstUnits = 0.0;
+	for (int r = 0; r < h; r++)
+		for (int c = 0; c < w; c++) {
+			const double d
+			    = slope * (ra.x0 + S * c - 20.625) + slopeY * (ra.y0 - S * r - 5.0);
+			worstUnits = std::max(worstUnits,
+			    std::abs(units[static_cast<size_t>(r) * w + c]
+				- (ra.relief16Zero + d / ra.relief16MmPerUnit)));
+		}
+	EXPECT_LE(worstUnits, 1.0) << "units of " << ra.relief16MmPerUnit << " mm";
 }
