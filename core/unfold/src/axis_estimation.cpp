@@ -443,24 +443,52 @@ double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::
 		grid[i] = {key(sample[i]), static_cast<uint32_t>(i)};
 	std::sort(grid.begin(), grid.end());
 	const size_t probes = std::min<size_t>(600, sample.size());
-	size_t counted = 0, meridional = 0;
-	for (size_t k = 0; k < probes; k++) {
-		/* Were every probe left counted and out of its plane, the share would still be this. */
-		const double least = static_cast<double>(meridional) / static_cast<double>(counted + probes - k);
-		if (meridional > 0 && least >= enough)
-			return least;
+	/* Probe k: 0 not counted (too few neighbours, no plane, on the axis), 1 counted and out of
+	 * its meridian plane, 2 in it. */
+	auto probe = [&](size_t k) -> uint8_t {
 		const Eigen::Vector3d &p = sample[k * sample.size() / probes];
 		Eigen::Vector3d c = Eigen::Vector3d::Zero();
 		Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
 		int m = 0;
 		const Eigen::Vector3i base = (p / radiusMm).array().floor().cast<int>().matrix();
-		for (int dz = -1; dz <= 1; dz++)
-			for (int dy = -1; dy <= 1; dy++)
-				for (int dx = -1; dx <= 1; dx++) {
-					const Eigen::Vector3d cellCorner = ((base + Eigen::Vector3i(dx, dy, dz)).cast<double>()) * radiusMm;
-					const uint64_t cell = key(cellCorner + Eigen::Vector3d::Constant(0.5 * radiusMm));
-					for (auto it = std::lower_bound(grid.begin(), grid.end(), std::make_pair(cell, uint32_t(0)));
-					     it != grid.end() && it->first == cell; ++it) {
+		auto cellKey = [&](int dx, int dy, int dz) {
+			const Eigen::Vector3d cellCorner = ((base + Eigen::Vector3i(dx, dy, dz)).cast<double>()) * radiusMm;
+			return key(cellCorner + Eigen::Vector3d::Constant(0.5 * radiusMm));
+		};
+		/* The 27 cells' runs of the grid. The three cells along z have consecutive keys (z is
+		 * the key's low field): one search finds all three, where a search per cell (12 steps
+		 * of unpredictable branches each) was nearly all of a probe's time. */
+		using Run = std::pair<const std::pair<uint64_t, uint32_t> *, const std::pair<uint64_t, uint32_t> *>;
+		Run runs[3][3][3]; // [dz][dy][dx]
+		const std::pair<uint64_t, uint32_t> *const gridBegin = grid.data(), *const gridEnd = gridBegin + grid.size();
+		auto runFrom = [&](const std::pair<uint64_t, uint32_t> *at, uint64_t cell) {
+			const auto *stop = at;
+			while (stop != gridEnd && stop->first == cell)
+				++stop;
+			return Run{at, stop};
+		};
+		auto search = [&](uint64_t cell) {
+			return std::lower_bound(gridBegin, gridEnd, std::make_pair(cell, uint32_t(0)));
+		};
+		for (int dy = -1; dy <= 1; dy++)
+			for (int dx = -1; dx <= 1; dx++) {
+				const uint64_t below = cellKey(dx, dy, -1), mid = cellKey(dx, dy, 0), above = cellKey(dx, dy, 1);
+				Run *r[3] = {&runs[0][dy + 1][dx + 1], &runs[1][dy + 1][dx + 1], &runs[2][dy + 1][dx + 1]};
+				if (mid == below + 1 && above == mid + 1) {
+					*r[0] = runFrom(search(below), below);
+					*r[1] = runFrom(r[0]->second, mid);
+					*r[2] = runFrom(r[1]->second, above);
+				} else { // the z field wraps
+					*r[0] = runFrom(search(below), below);
+					*r[1] = runFrom(search(mid), mid);
+					*r[2] = runFrom(search(above), above);
+				}
+			}
+		/* Visited cell by cell in the order of z, then y, then x, as before: the same sums. */
+		for (int dz = 0; dz < 3; dz++)
+			for (int dy = 0; dy < 3; dy++)
+				for (int dx = 0; dx < 3; dx++)
+					for (const auto *it = runs[dz][dy][dx].first; it != runs[dz][dy][dx].second; ++it) {
 						const uint32_t j = it->second;
 						if ((sample[j] - p).squaredNorm() <= radiusMm * radiusMm) {
 							c += sample[j];
@@ -468,22 +496,45 @@ double meridionalShare(const std::vector<Eigen::Vector3d> &sample, const Eigen::
 							m++;
 						}
 					}
-				}
 		if (m < 8)
-			continue;
+			return 0;
 		c /= m;
 		cov = cov / m - c * c.transpose();
 		Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
 		/* A plane: its normal's spread well below the other two. */
 		if (!(eig.eigenvalues()(0) < 0.2 * eig.eigenvalues()(1)))
-			continue;
+			return 0;
 		const Eigen::Vector3d n = eig.eigenvectors().col(0);
 		const Eigen::Vector3d radial = (p - o) - (p - o).dot(d) * d;
 		if (radial.norm() < 1e-9)
-			continue;
+			return 0;
 		const Eigen::Vector3d tangent = d.cross(radial).normalized();
-		counted++;
-		meridional += std::abs(n.dot(tangent)) < 0.25;
+		return std::abs(n.dot(tangent)) < 0.25 ? 2 : 1;
+	};
+	/* The probes in blocks of 64 on all cores (each reads the grid only), then counted in order
+	 * with the stop between any two, as one loop would: the same share, and at most a block's
+	 * probes taken past the stop. */
+	constexpr size_t kBlock = 64;
+	std::array<uint8_t, kBlock> outcome;
+	size_t counted = 0, meridional = 0;
+	/* Were every probe from k on counted and out of its plane, the share would still be this. */
+	auto least = [&](size_t k) {
+		return static_cast<double>(meridional) / static_cast<double>(counted + probes - k);
+	};
+	for (size_t k0 = 0; k0 < probes; k0 += kBlock) {
+		if (meridional > 0 && least(k0) >= enough)
+			return least(k0);
+		const size_t k1 = std::min(probes, k0 + kBlock);
+		cv::parallel_for_(cv::Range(static_cast<int>(k0), static_cast<int>(k1)), [&](const cv::Range &r) {
+			for (int k = r.start; k < r.end; k++)
+				outcome[k - k0] = probe(k);
+		});
+		for (size_t k = k0; k < k1; k++) {
+			if (meridional > 0 && least(k) >= enough)
+				return least(k);
+			counted += outcome[k - k0] > 0;
+			meridional += outcome[k - k0] == 2;
+		}
 	}
 	return counted >= 50 ? static_cast<double>(meridional) / counted : 1.0;
 }
