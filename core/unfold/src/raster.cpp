@@ -9,9 +9,9 @@
 #include <memory>
 
 #include <opencv2/core.hpp>
-#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "pixel_simd.h"
 #include "relicscan/common/atomic_dir.h"
 #include "relicscan/common/parallel.h"
 #include "splat.h"
@@ -100,36 +100,7 @@ inline long roundPositive(double v)
  * the same operations in the same order as the pixel function beside each, so the same bytes
  * (rounding to nearest as cvRound does; armhf's NEON, without 64-bit floats, rounds halves away
  * from zero). The pixel function draws what is left at a row's ends. */
-#if CV_SIMD128
-/* Sixteen lanes of int32 (four vectors) to bytes, with saturation. */
-inline cv::v_uint8x16 packBytes(const cv::v_int32x4 *v)
-{
-	return cv::v_pack_u(cv::v_pack(v[0], v[1]), cv::v_pack(v[2], v[3]));
-}
-
-/* Sixteen lane masks (-1 or 0) to byte masks. */
-inline cv::v_uint8x16 packMasks(const cv::v_int32x4 *m)
-{
-	return cv::v_reinterpret_as_u8(cv::v_pack(cv::v_pack(m[0], m[1]), cv::v_pack(m[2], m[3])));
-}
-
-/* Bytes 4j..4j+3 of sixteen as floats. */
-inline cv::v_float32x4 quarterAsFloat(const cv::v_uint8x16 &b, int j)
-{
-	cv::v_uint16x8 lo, hi;
-	cv::v_expand(b, lo, hi);
-	cv::v_uint32x4 q0, q1;
-	cv::v_expand(j < 2 ? lo : hi, q0, q1);
-	return cv::v_cvt_f32(cv::v_reinterpret_as_s32(j % 2 ? q1 : q0));
-}
-
-/* std::clamp(t, lo, hi) lane by lane, NaN passed through as std::clamp does. */
-inline cv::v_float32x4 clampLanes(
-    const cv::v_float32x4 &t, const cv::v_float32x4 &lo, const cv::v_float32x4 &hi)
-{
-	return cv::v_select(t < lo, lo, cv::v_select(hi < t, hi, t));
-}
-#endif
+using namespace simd;
 
 /* The hill shading of pixel c of a row of D, light L, in 1/255 steps rounded half up. */
 inline uint8_t shadePixel(const float *row, const float *up, const float *down, int c, int w,

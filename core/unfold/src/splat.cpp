@@ -8,10 +8,10 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
-#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "counting_sort.h"
+#include "pixel_simd.h"
 #include "relicscan/common/parallel.h"
 #include "robust.h"
 
@@ -323,11 +323,7 @@ void emitRow(const float *const *own, const float *const *box, int w, const Pixe
 			has4[j] = cv::v_reinterpret_as_s32(has);
 		}
 		/* The lane masks (-1 or 0) and the colours packed to bytes with saturation. */
-		auto bytes = [](const cv::v_int32x4 *m) {
-			return cv::v_reinterpret_as_u8(
-			    cv::v_pack(cv::v_pack(m[0], m[1]), cv::v_pack(m[2], m[3])));
-		};
-		const cv::v_uint8x16 drawn = bytes(drawn4), has = bytes(has4);
+		const cv::v_uint8x16 drawn = simd::packMasks(drawn4), has = simd::packMasks(has4);
 		cv::v_store(row.mask + c, drawn);
 		if constexpr (!kBlend) {
 			const cv::v_uint8x16 hole = has & ~drawn;
@@ -337,8 +333,7 @@ void emitRow(const float *const *own, const float *const *box, int w, const Pixe
 		if constexpr (kColour) {
 			cv::v_uint8x16 ch[3], old[3];
 			for (int k = 0; k < 3; k++)
-				ch[k] = cv::v_pack_u(cv::v_pack(colour4[k][0], colour4[k][1]),
-				    cv::v_pack(colour4[k][2], colour4[k][3]));
+				ch[k] = simd::packBytes(colour4[k]);
 			cv::v_load_deinterleave(row.rgb + 3 * c, old[0], old[1], old[2]);
 			cv::v_store_interleave(row.rgb + 3 * c, cv::v_select(has, ch[0], old[0]),
 			    cv::v_select(has, ch[1], old[1]), cv::v_select(has, ch[2], old[2]));
@@ -530,17 +525,11 @@ void closeHoles(const cv::Mat &mask, cv::Mat &filled, int holeFillPx, int R, int
 				const size_t p = static_cast<size_t>(r) * w + c;
 				const cv::v_uint8x16 out = cv::v_load(fw + p) == none;
 				if (cv::v_check_any(out)) {
-					/* The byte masks widened to the floats' lanes (-1 stays
-					 * -1). */
-					cv::v_int16x8 lo, hi;
-					cv::v_expand(cv::v_reinterpret_as_s8(out), lo, hi);
 					for (int j = 0; j < 4; j++) {
-						cv::v_int32x4 m0, m1;
-						cv::v_expand(j < 2 ? lo : hi, m0, m1);
 						float *const d = dOut + p + 4 * j;
 						cv::v_store(d,
-						    cv::v_select(
-							cv::v_reinterpret_as_f32(j % 2 ? m1 : m0),
+						    cv::v_select(cv::v_reinterpret_as_f32(
+								     simd::quarterMask(out, j)),
 							zero, cv::v_load(d)));
 					}
 					if (colour) {
