@@ -568,8 +568,8 @@ void spreadCells(int32_t *const cells, const uint8_t *const fp, int w, int h, in
 	cv::Mat near;
 	cv::Mat(h, w, CV_32S, cells).convertTo(near, CV_32F);
 	cv::dilate(near, near, cv::getStructuringElement(cv::MORPH_RECT, {2 * R + 1, 2 * R + 1}));
-	/* Four pixels at a time in OpenCV's universal intrinsics: stored under the condition, one
-	 * at a time, it took 14 instructions a pixel. */
+	/* Sixteen pixels at a time in OpenCV's universal intrinsics: stored under the condition,
+	 * one at a time, it took 14 instructions a pixel. */
 	cv::parallel_for_(cv::Range(0, h), [&](const cv::Range &rows) {
 		for (int r = rows.start; r < rows.end; r++) {
 			const float *const nr = near.ptr<float>(r);
@@ -577,15 +577,21 @@ void spreadCells(int32_t *const cells, const uint8_t *const fp, int w, int h, in
 			int32_t *const cr = cells + static_cast<size_t>(r) * w;
 			int c = 0;
 #if CV_SIMD128
+			/* The drawn bytes loaded 16 at a time and widened (OpenCV's 4-byte load
+			 * reads them as an int at any address, which UBSan refuses). */
 			const cv::v_int32x4 none = cv::v_setall_s32(0);
-			for (; c + 4 <= w; c += 4) {
-				const cv::v_int32x4 own = cv::v_load(cr + c);
-				const cv::v_int32x4 take
-				    = cv::v_reinterpret_as_s32(
-					  cv::v_load_expand_q(fr + c) != cv::v_setzero_u32())
-				    & (own < none);
-				cv::v_store(cr + c,
-				    cv::v_select(take, cv::v_trunc(cv::v_load(nr + c)), own));
+			for (; c + 16 <= w; c += 16) {
+				const cv::v_uint8x16 drawn
+				    = cv::v_load(fr + c) != cv::v_setzero_u8();
+				for (int j = 0; j < 4; j++) {
+					int32_t *const at = cr + c + 4 * j;
+					const cv::v_int32x4 own = cv::v_load(at);
+					const cv::v_int32x4 take
+					    = simd::quarterMask(drawn, j) & (own < none);
+					cv::v_store(at,
+					    cv::v_select(take,
+						cv::v_trunc(cv::v_load(nr + c + 4 * j)), own));
+				}
 			}
 #endif
 			for (; c < w; c++)
