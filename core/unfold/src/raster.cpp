@@ -37,11 +37,15 @@ cv::Mat wrap(Image &img)
 }
 
 /* Diverging blue - white - red for t in [-1, 1], as RGB. */
+const cv::Vec3f kDivergingWhite(247, 247, 247), kDivergingBlue(33, 102, 172),
+    kDivergingRed(178, 24, 43);
+
 inline cv::Vec3f diverging(float t)
 {
 	t = std::clamp(t, -1.0f, 1.0f);
-	const cv::Vec3f white(247, 247, 247), blue(33, 102, 172), red(178, 24, 43);
-	return t < 0 ? white + (-t) * (blue - white) : white + t * (red - white);
+	const cv::Vec3f &white = kDivergingWhite;
+	return t < 0 ? white + (-t) * (kDivergingBlue - white)
+		     : white + t * (kDivergingRed - white);
 }
 
 /* Sequential ramp (dark blue - yellow) for t in [0, 1], as RGB. */
@@ -176,8 +180,8 @@ void reliefRow(
 	int c = 0;
 #if CV_SIMD128
 	/* diverging()'s ends and steps, as it computes them (cv::Vec3f arithmetic is per float). */
-	const cv::Vec3f white(247, 247, 247), blue(33, 102, 172), red(178, 24, 43);
-	const cv::Vec3f toBlue = blue - white, toRed = red - white;
+	const cv::Vec3f &white = kDivergingWhite;
+	const cv::Vec3f toBlue = kDivergingBlue - white, toRed = kDivergingRed - white;
 	const cv::v_float32x4 is = cv::v_setall_f32(invScale), lo = cv::v_setall_f32(-1.0f),
 			      hi = cv::v_setall_f32(1.0f), zero = cv::v_setzero_f32(),
 			      base = cv::v_setall_f32(0.45f), share = cv::v_setall_f32(0.55f),
